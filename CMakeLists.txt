@@ -48,7 +48,9 @@ target_link_libraries(gouache PUBLIC PkgConfig::EPOXY PkgConfig::EGL PkgConfig::
                       OpenColorIO::OpenColorIO)
 target_compile_options(gouache PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
-add_executable(gouache_cli cli/main.cpp)
+# The command: main.cpp dispatches; each larger subcommand may live in its own cli/*.cpp.
+file(GLOB GOUACHE_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
+add_executable(gouache_cli ${GOUACHE_CLI_SOURCES})
 set_target_properties(gouache_cli PROPERTIES OUTPUT_NAME gouache)
 target_link_libraries(gouache_cli PRIVATE gouache CLI11::CLI11)
 target_compile_options(gouache_cli PRIVATE -Wall -Wextra -Wno-unused-parameter)
