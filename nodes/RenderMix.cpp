@@ -28,16 +28,20 @@
 // Cost. The points are a uniform vec4 array looped over per pixel (the seed's loop), never a pass
 // per point; two passes in all (out, wb_dist). On llvmpipe the loop is what a pass costs, so it
 // is pruned without changing any weight:
-//  * image spaces: per 4×4-pixel tile, the host lists the elements that can be nearest there or
-//    matter at all (within the largest dr3 in use; see buildTiles), so a pixel visits a handful;
+//  * image spaces: per tile (4×4 pixels up to 1024², 8×8 at 2048²), the host keeps only the
+//    elements that can be nearest somewhere in the tile (see keptElements: a corner bound, a
+//    gradient-spread bound that is sharp far from the geometry, and a shared-vertex rule for
+//    polylines) or that matter at all (within the largest dr3 in use). Up to 3 indices sit in the
+//    tile's own texel and the elements are a uniform array, so the common pixel does one fetch
+//    beyond its renderings. The seed reports that the key-point count does not change the frame
+//    rate; with this culling a pixel visits ~1 element whatever the count: on the bench's sine
+//    polyline (1024², normalized, max dr3 0.5) 1.00 / 1.01 / 1.10 elements per tile on average
+//    for 1 / 4 / 64 key points (it was 1.2 / 2.9 with the corner bound alone).
 //  * world space (and image space when tiles would not help): the elements in runs of 8, each
 //    with a bounding sphere, skipped when no nearer than the best so far; the search starts just
 //    past the largest dr3 of the pass, beyond which every weight is 0.
-// Measured with GPU timer queries on llvmpipe, 256², 4 renderings, a polyline along a sine, per
-// pass (mix / wb_dist, min of 15): pixels 4 points 3.5 / 1.8 ms, 64 points 5.4 / 3.7 ms, 256
-// points 11.8 / 10.1 ms; world (a P plane, same geometry) 2.9 / 1.3, 9.7 / 4.1, 20 / 11.5 ms.
-// The plain loop gave ~2.5, ~13 and ~50 ms for the mix. Not measured on a GPU (no device here).
-//
+// Not measured on a GPU (no device here); bench/results/nodes.md has the llvmpipe times.
+
 // Second output `wb_dist` (the seed's "wb dist", white-to-black distance): v = weight(d,
 // wb_distances); the straight colour is the grey v with alpha v, so it is opaque white inside
 // [dr1, dr2] and a darker, more transparent grey towards dr0 and dr3 (alpha in [0, 1) there) and
@@ -49,7 +53,7 @@
 // the size rule names the ports). With nothing connected: the graph size.
 //
 // Skipping renderings (NodeType::inputsNeeded): in the image spaces the host bounds d over the
-// rectangle of pixel centres (nodes/rendermix/Distance.h: exact lower bound, proven upper bound);
+// rectangle of pixel centres (of the requested region, when the plan asks about one) (nodes/rendermix/Distance.h: exact lower bound, proven upper bound);
 // a rendering with dr3 below the lower bound or dr0 above the upper bound weighs 0 on every pixel
 // and is never evaluated. The position input is not needed in the image spaces. In world space
 // the distance depends on the pixels of `position`, so every connected input is needed.
@@ -105,17 +109,34 @@ float elementDistance(int i, vec3 f) {
 #ifdef TILED
 // Image space: the elements that can matter in this pixel's tile (see buildTiles); none means
 // every element is farther than every dr3, and the far value gives weight 0 everywhere.
-uniform sampler2D u_tiles;  // per tile: (offset, count) into u_list
-uniform sampler2D u_list;   // element indices, u_listWidth per row
-uniform int u_tileSize;
+uniform sampler2D u_tiles;  // per tile: (e0, e1, e2, count) for up to 3 elements, else (e0, offset, -, count)
+uniform sampler2D u_list;   // elements 1 .. count − 1 of the tiles with more than 3, u_listWidth per row
 uniform int u_listWidth;
+uniform int u_tileSize;
+uniform vec4 u_segs[256];   // element i as (a.xy, b − a); a point has b − a = 0
+// The seed's three cases folded into one clamp of the projection (the same distance; for a point
+// t = 0 and it is |af|), squared: the loop takes one square root in all.
+float recordDistance2(vec4 e, vec2 f) {
+    vec2 af = f - e.xy;
+    float l2 = dot(e.zw, e.zw);
+    float t = l2 > 0.0 ? clamp(dot(e.zw, af) / l2, 0.0, 1.0) : 0.0;
+    vec2 v = af - t * e.zw;
+    return dot(v, v);
+}
 float keyDistance(vec3 f) {
-    vec2 oc = texelFetch(u_tiles, ivec2(gl_FragCoord.xy) / u_tileSize, 0).xy;
-    int off = int(oc.x), cnt = int(oc.y);
-    float d = 3.402823466e38;
-    for (int k = off; k < off + cnt; ++k)
-        d = min(d, elementDistance(int(texelFetch(u_list, ivec2(k % u_listWidth, k / u_listWidth), 0).r), f));
-    return d;
+    vec4 t = texelFetch(u_tiles, ivec2(gl_FragCoord.xy) / u_tileSize, 0);
+    int cnt = int(t.w);
+    if (cnt == 0) return 3.402823466e38;
+    float d2 = recordDistance2(u_segs[int(t.x)], f.xy);
+    if (cnt <= 3) {  // the common case: the indices are in the tile's texel, no list fetch
+        if (cnt > 1) d2 = min(d2, recordDistance2(u_segs[int(t.y)], f.xy));
+        if (cnt > 2) d2 = min(d2, recordDistance2(u_segs[int(t.z)], f.xy));
+        return sqrt(d2);
+    }
+    int off = int(t.y);  // elements 1 .. cnt − 1 are in the list
+    for (int k = off; k < off + cnt - 1; ++k)
+        d2 = min(d2, recordDistance2(u_segs[int(texelFetch(u_list, ivec2(k % u_listWidth, k / u_listWidth), 0).r)], f.xy));
+    return sqrt(d2);
 }
 #else
 // Every element, in runs of 8 with a bounding sphere each (groupUniform): a run whose sphere is
@@ -250,9 +271,11 @@ Result<Size> mixSize(const SizeContext& c) {
     return size ? *size : c.settings.size;
 }
 
-// The rectangle spanned by the pixel centres, in the key points' units.
-rendermix::Rect centreRect(Size s, Space space) {
-    rendermix::Rect r{0.5, 0.5, s.width - 0.5, s.height - 0.5};
+// The rectangle spanned by the pixel centres of `part` (default: the whole image), in the key
+// points' units.
+rendermix::Rect centreRect(Size s, Space space, std::optional<Rect> part = std::nullopt) {
+    const Rect p = part ? *part : Rect{0, 0, s.width, s.height};
+    rendermix::Rect r{p.x + 0.5, p.y + 0.5, p.x1() - 0.5, p.y1() - 0.5};
     if (space == Space::Normalized) {
         r.x0 /= s.width;
         r.x1 /= s.width;
@@ -278,32 +301,90 @@ struct Tiles {
 };
 
 // The elements of `subset` that the rule keeps for rectangle r.
+// The unit vector from element e's nearest point to q (q not on e).
+rendermix::P3 nearestDirection(const rendermix::Element& e, const rendermix::P3& q) {
+    const rendermix::P3 ab = rendermix::sub(e.b, e.a), aq = rendermix::sub(q, e.a);
+    const double l2 = rendermix::dot3(ab, ab);
+    const double t = l2 > 0.0 ? std::clamp(rendermix::dot3(ab, aq) / l2, 0.0, 1.0) : 0.0;
+    const rendermix::P3 v{aq[0] - t * ab[0], aq[1] - t * ab[1], aq[2] - t * ab[2]};
+    const double n = rendermix::norm3(v);
+    return n > 0.0 ? rendermix::P3{v[0] / n, v[1] / n, v[2] / n} : rendermix::P3{0.0, 0.0, 0.0};
+}
+
+// True when segment e shares an end point V with element o and V is e's nearest point on the
+// whole rectangle (every corner lies behind V, looking along e; the set is a half-plane, so the
+// corners decide). Then dist(·, e) = |· − V| >= dist(·, o) there: e never beats o and is dropped
+// (a polyline's neighbours at a vertex, on the vertex's outer side).
+bool behindSharedEnd(const rendermix::Element& e, const rendermix::Element& o, const std::array<rendermix::P3, 4>& cs) {
+    if (e.point) return false;
+    for (int end = 0; end < 2; ++end) {
+        const rendermix::P3& v = end == 0 ? e.a : e.b;
+        const rendermix::P3& w = end == 0 ? e.b : e.a;
+        if (v != o.a && v != o.b) continue;
+        const rendermix::P3 vw = rendermix::sub(w, v);
+        bool all = true;
+        for (const auto& q : cs) all = all && rendermix::dot3(rendermix::sub(q, v), vw) <= 0.0;
+        if (all) return true;
+    }
+    return false;
+}
+
 std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const std::vector<int>& subset,
                               const rendermix::Rect& r, double cut, double slack) {
+    // Cheap bounds first, the exact ones only where they can decide: with c the rectangle's centre
+    // and h its half diagonal, dist(·, e) over r lies within [dc − h, dc + h] (dc = dist(c, e);
+    // distance is 1-Lipschitz), and its maximum over r (at a corner, by convexity) is >= dc.
+    const rendermix::P3 c{(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, 0.0};
+    const double h = 0.5 * std::hypot(r.x1 - r.x0, r.y1 - r.y0);
     const auto cs = rendermix::corners(r);
-    std::vector<double> lo(subset.size());
-    double u = std::numeric_limits<double>::infinity();
+    std::vector<double> dc(subset.size());
+    std::size_t best = 0;
     for (std::size_t k = 0; k < subset.size(); ++k) {
-        const auto& e = els[subset[k]];
-        lo[k] = rendermix::rectElementDistance(r, e);
-        double far = 0.0;
-        for (const auto& c : cs) far = std::max(far, rendermix::elementDistance(e, c));
-        u = std::min(u, far);
+        dc[k] = rendermix::elementDistance(els[subset[k]], c);
+        if (dc[k] < dc[best]) best = k;
     }
+    auto farthest = [&](std::size_t k) {
+        double far = 0.0;
+        for (const auto& q : cs) far = std::max(far, rendermix::elementDistance(els[subset[k]], q));
+        return far;
+    };
+    // U = min_e max_r dist(·, e); an element with dc >= U cannot lower it.
+    double u = subset.empty() ? std::numeric_limits<double>::infinity() : farthest(best);
+    for (std::size_t k = 0; k < subset.size(); ++k)
+        if (k != best && dc[k] < u) u = std::min(u, farthest(k));
     // A little slack, so that fp32 rounding on the GPU cannot prefer a dropped element.
     const double keep = std::min(u, cut) * (1.0 + 1e-6) + slack;
+    // A second, much sharper test away from the elements: e can be nearest somewhere in r only if
+    // g = dist(·, e) − dist(·, e*) (e* nearest at c) reaches 0 there. For a point q at distance
+    // > 0 from element e with nearest point π(q), the gradient of dist(·, e) is the unit vector
+    // n_e(q) = (q − π(q)) / |q − π(q)|; π is 1-Lipschitz and |x/|x| − y/|y|| <= 2|x − y| / |x|, so
+    // |n_e(q) − n_e(c)| <= 4|q − c| / dc_e. Integrating along c → F (|F − c| <= h):
+    //   g(F) >= g(c) − h·|n_e(c) − n_e*(c)| − 4h²·(1/dc_e + 1/dc_e*),
+    // valid when dc_e, dc_e* > h. Far from the key geometry nearby elements point the same way,
+    // so only those that really compete survive (the corner rule keeps a band ~2h wide).
+    const rendermix::P3 nb = nearestDirection(els[subset[best]], c);
     std::vector<int> kept;
-    for (std::size_t k = 0; k < subset.size(); ++k)
-        if (lo[k] <= keep) kept.push_back(subset[k]);
+    for (std::size_t k = 0; k < subset.size(); ++k) {
+        if (dc[k] - h > keep) continue;
+        if (k != best && behindSharedEnd(els[subset[k]], els[subset[best]], cs)) continue;
+        if (k != best && dc[best] > h && dc[k] > h) {
+            const rendermix::P3 nk = nearestDirection(els[subset[k]], c);
+            const double spread = rendermix::norm3(rendermix::sub(nk, nb));
+            const double low = dc[k] - dc[best] - h * spread - 4.0 * h * h * (1.0 / dc[k] + 1.0 / dc[best]);
+            if (low > slack + 1e-9 * dc[best]) continue;
+        }
+        if (rendermix::rectElementDistance(r, els[subset[k]]) <= keep) kept.push_back(subset[k]);
+    }
     return kept;
 }
 
-// Two levels keep the host work small: blocks of 4 × 4 tiles first, then each tile tests only
-// its block's elements. That is still exact: an element nearest somewhere in a tile is nearest
-// there in its block too, so the block keeps it (and U over the block's elements can only be
-// larger than over all elements, which keeps more, never fewer).
+// A quadtree over the tiles keeps the host work small: each quadrant tests only its parent's
+// elements, and a quadrant that keeps none (everything beyond the cut) leaves its tiles empty at
+// once. That is still exact: an element nearest somewhere in a tile is nearest there in every
+// rectangle holding the tile too, so each ancestor keeps it (and U over an ancestor's elements
+// can only be larger than over all elements, which keeps more, never fewer).
 // Gives up (nothing: the pass loops over every element) when the tiles keep more than half the
-// elements on average (e.g. many coincident points: the lists would only add fetches), or past
+// elements on average (e.g. many coincident points: the lists would only add work), or past
 // kMaxListEntries (the indices are floats, exact below 2^24, and the list stays a modest upload).
 constexpr std::size_t kMaxListEntries = std::size_t(1) << 22;
 
@@ -323,21 +404,36 @@ std::optional<Tiles> buildTiles(const std::vector<rendermix::Element>& els, Size
     std::vector<int> all(els.size());
     for (std::size_t e = 0; e < els.size(); ++e) all[e] = int(e);
     std::vector<float> table(std::size_t(tx) * ty * 4, 0.0f), list;
-    constexpr int B = 4;
-    for (int bj = 0; bj < ty; bj += B)
-        for (int bi = 0; bi < tx; bi += B) {
-            const auto block = keptElements(els, all, rect(bi, bj, std::min(bi + B, tx), std::min(bj + B, ty)), cut, slack);
-            for (int j = bj; j < std::min(bj + B, ty); ++j)
-                for (int i = bi; i < std::min(bi + B, tx); ++i) {
-                    const auto kept = keptElements(els, block, rect(i, j, i + 1, j + 1), cut, slack);
-                    float* cell = &table[(std::size_t(j) * tx + i) * 4];
-                    cell[0] = float(list.size());
-                    cell[1] = float(kept.size());
-                    for (int e : kept) list.push_back(float(e));
-                    if (list.size() > kMaxListEntries) return std::nullopt;
-                }
+    std::size_t total = 0;  // list entries over all tiles, inline ones included
+    bool overflow = false;
+    std::function<void(const std::vector<int>&, int, int, int, int)> visit = [&](const std::vector<int>& parent, int i0,
+                                                                                int j0, int i1, int j1) {
+        if (overflow) return;
+        const auto kept = keptElements(els, parent, rect(i0, j0, i1, j1), cut, slack);
+        if (kept.empty()) return;  // the table already says 0
+        if (i1 - i0 > 1 || j1 - j0 > 1) {
+            const int im = i1 - i0 > 1 ? (i0 + i1) / 2 : i1, jm = j1 - j0 > 1 ? (j0 + j1) / 2 : j1;
+            visit(kept, i0, j0, im, jm);
+            if (im < i1) visit(kept, im, j0, i1, jm);
+            if (jm < j1) visit(kept, i0, jm, im, j1);
+            if (im < i1 && jm < j1) visit(kept, im, jm, i1, j1);
+            return;
         }
-    if (2 * list.size() > std::size_t(tx) * ty * els.size()) return std::nullopt;
+        total += kept.size();
+        float* cell = &table[(std::size_t(j0) * tx + i0) * 4];
+        cell[3] = float(kept.size());
+        if (kept.size() <= 3) {
+            for (std::size_t k = 0; k < kept.size(); ++k) cell[k] = float(kept[k]);
+            return;
+        }
+        cell[0] = float(kept[0]);
+        cell[1] = float(list.size());
+        for (std::size_t k = 1; k < kept.size(); ++k) list.push_back(float(kept[k]));
+        overflow = list.size() > kMaxListEntries;
+    };
+    visit(all, 0, 0, tx, ty);
+    if (overflow) return std::nullopt;
+    if (2 * total > std::size_t(tx) * ty * els.size()) return std::nullopt;
     t.table.samplerName = "u_tiles";
     t.table.dimensions = 2;
     t.table.width = tx;
@@ -461,7 +557,9 @@ NodeType makeRenderMixType() {
         auto size = mixSize(c);
         if (!size.ok()) return needed;  // the size rule reports it
         const auto els = rendermix::elements(keyPoints(c.params), modeOf(c.params));
-        const auto b = rendermix::distanceBounds(els, centreRect(*size, space));
+        // Over the region the plan asks about (a region of interest), else the whole image.
+        if (c.region && c.region->empty()) return needed;
+        const auto b = rendermix::distanceBounds(els, centreRect(*size, space, c.region));
         for (int k = 0; k < kMaxInputs; ++k) {
             const auto dr = distancesOf(c.params, distName(k));
             if (dr[3] < b.lower || dr[0] > b.upper) needed[k] = false;
@@ -491,6 +589,10 @@ NodeType makeRenderMixType() {
                 tiled = true;
                 common.push_back(gpu::Uniform::integer("u_tileSize", tiles->tileSize));
                 common.push_back(gpu::Uniform::integer("u_listWidth", tiles->list.width));
+                std::vector<float> segs;
+                for (const auto& e : els)
+                    segs.insert(segs.end(), {float(e.a[0]), float(e.a[1]), float(e.b[0] - e.a[0]), float(e.b[1] - e.a[1])});
+                common.push_back(gpu::Uniform::vec4s("u_segs", std::move(segs)));
                 luts = {std::move(tiles->table), std::move(tiles->list)};
             }
         }

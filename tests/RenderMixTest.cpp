@@ -538,6 +538,57 @@ TEST(RenderMixGpu, RandomGeometryMatchesReference) {
     }
 }
 
+// A long polyline of many short segments, with the key geometry's far field inside every dr3
+// (the bench's case): the sharper tile culling (gradient-spread bound, shared-vertex rule) keeps
+// about one element per tile there, and every pixel still gets its true nearest element.
+TEST(RenderMixGpu, ManyShortSegmentsFarFieldMatchesReference) {
+    for (int n : {4, 64, 200}) {
+        std::vector<double> pts;
+        for (int k = 0; k < n; ++k) {
+            const double x = double(k) / (n - 1);
+            pts.insert(pts.end(), {x, 0.5 + 0.3 * std::sin(6.2831853 * x), 0.0});
+        }
+        Graph g = mixGraph({96, 80}, "normalized", "polyline", pts, 1.0 / 48);
+        must(g.setParam("m", "dist3", std::vector<double>{0.2, 0.3, 0.4, 0.9}));  // the far field counts
+        checkBoth(g, (std::to_string(n) + " points").c_str());
+        must(g.setParam("m", "mode", std::string("loop")));
+        checkBoth(g, (std::to_string(n) + " points, loop").c_str());
+    }
+}
+
+// With a region of interest the zero-weight test runs over the region only: a rendering that
+// weighs something elsewhere in the frame but nothing inside the region is not evaluated.
+TEST(RenderMixPlan, ZeroWeightOverTheRegionOfInterestIsNotEvaluated) {
+    Graph g(registry());
+    g.settings().size = {64, 64};
+    addPattern(g, "near", 1);
+    addPattern(g, "far", 2);
+    must(g.addNode("render_mix", "m"));
+    must(g.connect({"near"}, "m", "in0"));
+    must(g.connect({"far"}, "m", "in1"));
+    must(g.setParam("m", "space", std::string("pixels")));
+    must(g.setParam("m", "points", std::vector<double>{8, 8, 0}));
+    must(g.setParam("m", "dist0", std::vector<double>{0, 0, 10, 20}));
+    must(g.setParam("m", "dist1", std::vector<double>{30, 35, 80, 90}));  // only far from (8, 8)
+    {
+        Evaluator ev(test::testBackend());
+        must(ev.evaluate(g, {{"m"}}));
+        EXPECT_EQ(ev.executionCounts().at("far"), 1) << "weighted in the far corner of the full frame";
+    }
+    {
+        Evaluator ev(test::testBackend());
+        ev.setRegionOfInterest(Rect{0, 0, 16, 16});  // centres at most ~10.6 px from (8, 8)
+        must(ev.evaluate(g, {{"m"}}));
+        EXPECT_EQ(ev.executionCounts().count("far"), 0u) << "weight 0 everywhere in the region";
+        EXPECT_EQ(ev.executionCounts().at("near"), 1);
+        const Plan* plan = ev.lastPlan();
+        ASSERT_NE(plan, nullptr);
+        bool said = false;
+        for (const auto& sk : plan->skipped) said = said || g.nodes()[sk.node].id == "far";
+        EXPECT_TRUE(said) << "the plan names the skipped rendering";
+    }
+}
+
 // 256 coincident points: every tile would list all 256, so the pass falls back to the plain
 // loop over every point; same result.
 TEST(RenderMixGpu, CoincidentPointsFallBackToThePlainLoop) {
