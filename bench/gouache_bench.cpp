@@ -1,9 +1,22 @@
-// Run time against error, per node and working format: GPU time of the node's own passes
-// (GL_TIME_ELAPSED, median of the timed repetitions after a warm-up), wall time of the whole
-// evaluation, and the error against the fp64 CPU reference (max abs, RMS, PSNR over [0,1]).
-// Writes bench/results/nodes.csv and bench/results/nodes.md.
+// Run time against error, per node family, algorithm/mode and working format: GPU time of the
+// node's own passes (GL_TIME_ELAPSED timer queries, median of the timed repetitions after a
+// warm-up), wall time of one evaluation of the node alone (its inputs come from the result cache,
+// so only its own passes run; the evaluation waits for the GPU), and the error against the fp64 CPU
+// reference (max abs, RMS, PSNR over a [0, 1] range). OpenColorIO cases add a row for OCIO's own
+// CPU processor on the same image (single thread), the path a CPU compositor would take.
+// Writes <out>/nodes.csv and <out>/nodes.md.
 //
-//   gouache_bench [--sizes 512,2048] [--reps 5] [--out bench/results] [--filter TEXT]
+//   gouache_bench [--sizes 512,2048] [--ref-sizes SMALLEST] [--reps 5] [--out bench/results]
+//                 [--filter TEXT] [--skip NODE,...] [--list]
+//
+// --sizes: square image sizes. Every case runs at the smallest; cases marked `big` (one or a few
+// variants per node type) also run at the larger sizes, to keep a full run near 10 minutes on a
+// 2-core llvmpipe machine. --ref-sizes: sizes at which the fp64 reference is computed (default: the
+// smallest; the reference is the slow part, and the error of these nodes hardly depends on size). --skip: node types left out (e.g.
+// `blur`, which bench/blur_bench sweeps on its own). --filter: only cases whose "node variant"
+// contains TEXT.
+#include <OpenColorIO/OpenColorIO.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -12,23 +25,37 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <optional>
+#include <sstream>
 #include <string>
 #include <vector>
 
 #include "gpu/GlBackend.h"
 #include "graph/Evaluator.h"
+#include "nodes/brush/Dabs.h"
+#include "nodes/color/Ocio.h"
 #include "tests/TestNodes.h"
 
+#ifndef GOUACHE_SOURCE_DIR
+#define GOUACHE_SOURCE_DIR "."
+#endif
+
 using namespace gouache;
+namespace OCIO = OCIO_NAMESPACE;
 
 namespace {
 
+const std::string kOcioConfig = std::string(GOUACHE_SOURCE_DIR) + "/tests/data/ocio/config.ocio";
+
 struct Case {
-    std::string name;       // "over"
-    std::string variant;    // algorithm or mode, "" when there is one
-    std::string type;       // node type whose tolerance applies
-    // Builds the graph; the node under test must have id "out".
-    std::function<void(Graph&)> build;
+    std::string family;   // "blend"
+    std::string name;     // node type under test: "porter_duff"
+    std::string variant;  // algorithm, mode or setting; "" when there is one
+    bool big = false;     // also run at the sizes above the smallest
+    // Builds the graph at size n×n; the node under test must have id "out".
+    std::function<void(Graph&, int n)> build;
+    // OCIO cases: the processor, for the CPU-processor row.
+    std::function<OCIO::ConstProcessorRcPtr()> ocioCpu;
 };
 
 void must(const Status& s) {
@@ -38,28 +65,218 @@ void must(const Status& s) {
     }
 }
 
+void pattern(Graph& g, const std::string& id, std::int64_t seed) {
+    must(g.addNode("pattern", id));
+    must(g.setParam(id, "seed", seed));
+}
+
+using Setter = std::function<void(Graph&, int n)>;
+
+// A one-input node on a pattern plate.
+Case unary(std::string family, std::string type, std::string variant, bool big, Setter set) {
+    return {family, type, variant, big, [type, set](Graph& g, int n) {
+                pattern(g, "a", 1);
+                must(g.addNode(type, "out"));
+                must(g.connect({"a", ""}, "out", "in"));
+                if (set) set(g, n);
+            }};
+}
+
+// fg onto bg, both patterns of the output's size.
+Case binary(std::string family, std::string type, std::string variant, bool big, Setter set) {
+    return {family, type, variant, big, [type, set](Graph& g, int n) {
+                pattern(g, "a", 1);
+                pattern(g, "b", 2);
+                must(g.addNode(type, "out"));
+                must(g.connect({"a", ""}, "out", "fg"));
+                must(g.connect({"b", ""}, "out", "bg"));
+                if (set) set(g, n);
+            }};
+}
+
+Setter param(std::string name, ParamValue v) {
+    return [name, v](Graph& g, int) { must(g.setParam("out", name, v)); };
+}
+Setter params(std::vector<std::pair<std::string, ParamValue>> list) {
+    return [list](Graph& g, int) {
+        for (const auto& [k, v] : list) must(g.setParam("out", k, v));
+    };
+}
+
+// One stroke of exactly `dabs` dabs of radius n/32, half a radius apart, snaking across an n×n
+// plate in rows (later rows overlap earlier ones, as repeated strokes do).
+std::string strokesJson(int n, int dabs, const char* extra, brush::StrokeKind kind = brush::StrokeKind::Paint) {
+    const double r = n / 32.0, spacing = 0.5, step = spacing * r;
+    double left = (dabs - 1) * step + 1e-6 * r;  // placeDabs: first dab on the first point, then every step
+    const double x0 = 0.1 * n, x1 = 0.9 * n, rowGap = 0.02 * n;
+    std::vector<std::pair<double, double>> pts{{x0, 0.1 * n}};
+    for (int row = 0; left > 0; ++row) {
+        const double y = 0.1 * n + (row % 40) * rowGap;
+        const double xTo = row % 2 ? x0 : x1;
+        const double run = std::min(left, x1 - x0);
+        pts.push_back({pts.back().first + (xTo > pts.back().first ? run : -run), y});
+        left -= run;
+        if (left <= 0) break;
+        const double drop = std::min(left, rowGap);
+        pts.push_back({pts.back().first, y + drop});
+        left -= drop;
+    }
+    std::ostringstream s;
+    s.precision(17);
+    s << "[{\"points\": [";
+    for (std::size_t i = 0; i < pts.size(); ++i) s << (i ? ", " : "") << "[" << pts[i].first << ", " << pts[i].second << "]";
+    s << "], \"radius\": " << r << ", \"spacing\": " << spacing << ", \"hardness\": 0.4, \"pressure\": \"none\"" << extra
+      << "}]";
+    // The variant names the dab count: hold the geometry to it.
+    auto strokes = brush::parseStrokes(s.str(), kind);
+    if (!strokes.ok() || int(brush::placeDabs(*strokes).size()) != dabs) {
+        std::fprintf(stderr, "gouache_bench: the %d-dab stroke places %d dabs\n", dabs,
+                     strokes.ok() ? int(brush::placeDabs(*strokes).size()) : -1);
+        std::exit(1);
+    }
+    return s.str();
+}
+
+OCIO::ConstProcessorRcPtr ocioColorspace(const char* src, const char* dst) {
+    auto cfg = OCIO::Config::CreateFromFile(kOcioConfig.c_str());
+    return cfg->getProcessor(src, dst);
+}
+
 std::vector<Case> cases() {
     std::vector<Case> c;
-    c.push_back({"constant", "", "constant", [](Graph& g) {
+    // generator + noise: fp32 vs fp16 comes from the format loop; octave count and modes here.
+    c.push_back({"generator", "constant", "", true, [](Graph& g, int) {
                      must(g.addNode("constant", "out"));
                      must(g.setParam("out", "color", std::vector<double>{0.3, 0.6, 0.9, 0.5}));
                  }});
-    c.push_back({"over", "", "over", [](Graph& g) {
-                     must(g.addNode("pattern", "a"));
-                     must(g.addNode("pattern", "b"));
-                     must(g.setParam("b", "seed", std::int64_t(2)));
+    for (int oct : {1, 4, 8})
+        c.push_back({"noise", "noise", "fbm " + std::to_string(oct) + " oct", true, [oct](Graph& g, int) {
+                         must(g.addNode("noise", "out"));
+                         must(g.setParam("out", "octaves", std::int64_t(oct)));
+                     }});
+    for (const char* mode : {"turbulence", "seed_remap"})
+        c.push_back({"noise", "noise", std::string(mode) + " 4 oct", false, [mode](Graph& g, int) {
+                         must(g.addNode("noise", "out"));
+                         must(g.setParam("out", "mode", std::string(mode)));
+                         must(g.setParam("out", "octaves", std::int64_t(4)));
+                     }});
+
+    // filter: the Gaussian's algorithms (bench/blur_bench sweeps them in depth; --skip blur).
+    for (double sigma : {2.0, 8.0})
+        for (const char* alg : {"exact", "linear"}) {
+            char v[64];
+            std::snprintf(v, sizeof v, "%s s=%g", alg, sigma);
+            c.push_back(unary("filter", "blur", v, true, params({{"sigma", sigma}, {"algorithm", std::string(alg)}})));
+        }
+    for (int r : {2, 16})
+        c.push_back(unary("filter", "box_blur", "r=" + std::to_string(r), r == 16, param("radius", std::int64_t(r))));
+    for (int it : {1, 8}) {
+        c.push_back(unary("filter", "smooth", std::to_string(it) + " iter", it == 8, param("iterations", std::int64_t(it))));
+        c.push_back(unary("filter", "sharpen", std::to_string(it) + " iter", it == 1, param("iterations", std::int64_t(it))));
+    }
+    c.push_back(unary("filter", "unsharp_mask", "r=2", true, params({{"radius", 2.0}, {"amount", 1.5}})));
+    c.push_back(unary("filter", "convolve", "3x3 2-D", false, param("kernel", std::string("0 -1 0  -1 5 -1  0 -1 0"))));
+    {
+        // 7x7: the binomial outer product is rank 1 (2 separable passes); adding a centre spike is not.
+        const int b[7] = {1, 6, 15, 20, 15, 6, 1};
+        std::string sep, full;
+        for (int j = 0; j < 7; ++j)
+            for (int i = 0; i < 7; ++i) {
+                sep += std::to_string(b[j] * b[i]) + " ";
+                full += std::to_string(b[j] * b[i] + (i == 3 && j == 3 ? 1000 : 0)) + " ";
+            }
+        c.push_back(unary("filter", "convolve", "7x7 separable", false, params({{"kernel", sep}, {"normalize", true}})));
+        c.push_back(unary("filter", "convolve", "7x7 2-D", true, params({{"kernel", full}, {"normalize", true}})));
+    }
+    c.push_back(unary("filter", "edge_detect", "gradient", false, param("mode", std::string("gradient"))));
+    c.push_back(unary("filter", "edge_detect", "sobel", true, param("mode", std::string("sobel"))));
+
+    // blend
+    c.push_back(binary("blend", "over", "", true, nullptr));
+    c.push_back({"blend", "over", "opacity+mask", false, [](Graph& g, int) {
+                     pattern(g, "a", 1);
+                     pattern(g, "b", 2);
+                     pattern(g, "m", 3);
                      must(g.addNode("over", "out"));
                      must(g.connect({"a", ""}, "out", "fg"));
                      must(g.connect({"b", ""}, "out", "bg"));
+                     must(g.connect({"m", ""}, "out", "mask"));
+                     must(g.setParam("out", "opacity", 0.5));
                  }});
+    for (const char* op : {"clear", "src", "dst", "src_over", "dst_over", "src_in", "dst_in", "src_out", "dst_out",
+                           "src_atop", "dst_atop", "xor", "plus"})
+        c.push_back(binary("blend", "porter_duff", op, std::string(op) == "xor", param("operator", std::string(op))));
+    for (const char* m : {"normal", "multiply", "screen", "overlay", "darken", "lighten", "color_dodge", "color_burn",
+                          "hard_light", "soft_light", "difference", "exclusion", "hue", "saturation", "color",
+                          "luminosity"}) {
+        std::string s = m;
+        c.push_back(binary("blend", "blend", m, s == "multiply" || s == "soft_light" || s == "hue", param("mode", s)));
+    }
+    for (const char* e : {"add", "subtract", "min", "max"})
+        c.push_back(binary("blend", "blend_equation", e, std::string(e) == "add", param("equation", std::string(e))));
+
+    // colour: the analytic curves, and OpenColorIO's GPU path against its CPU processor.
+    c.push_back(unary("color", "gamma", "2.2", true, nullptr));
+    c.push_back(unary("color", "degamma", "2.2", false, nullptr));
+    c.push_back(unary("color", "srgb", "to-linear", false, param("direction", std::string("to-linear"))));
+    c.push_back(unary("color", "srgb", "to-srgb", true, param("direction", std::string("to-srgb"))));
+    struct OcioSpace {
+        const char* dst;
+        const char* what;
+    };
+    for (OcioSpace o : {OcioSpace{"ACEScg", "matrix"}, OcioSpace{"log", "1-D LUT"}, OcioSpace{"film-sRGB", "3-D LUT"}}) {
+        Case k = unary("color", "ocio", std::string("linear->") + o.dst + " (" + o.what + ")", true,
+                       params({{"config", kOcioConfig}, {"src", std::string("linear")}, {"dst", std::string(o.dst)}}));
+        k.ocioCpu = [o] { return ocioColorspace("linear", o.dst); };
+        c.push_back(k);
+    }
+
+    // transform: every filter on the same downscaling rotation; perspective through cornerpin.
+    for (const char* f : {"nearest", "bilinear", "bicubic", "mipmap", "anisotropic"}) {
+        std::string s = f;
+        c.push_back(unary("transform", "transform", f, s != "nearest",
+                          params({{"rotate", 20.0}, {"scale", std::vector<double>{0.45, 0.45}}, {"filter", s}})));
+    }
+    for (const char* f : {"bilinear", "anisotropic"}) {
+        std::string s = f;
+        c.push_back(unary("transform", "cornerpin", f, s == "bilinear",
+                          params({{"top_left", std::vector<double>{0.1, 0.2}},
+                                  {"top_right", std::vector<double>{0.9, 0.05}},
+                                  {"bottom_right", std::vector<double>{0.7, 0.95}},
+                                  {"bottom_left", std::vector<double>{0.2, 0.8}},
+                                  {"filter", s}})));
+    }
+
+    // watercolor
+    for (int d : {4, 16})
+        c.push_back({"watercolor", "watercolor", "3 layers, " + std::to_string(d) + " smoothings", d == 4,
+                     [d](Graph& g, int) {
+                         pattern(g, "a", 1);
+                         pattern(g, "b", 2);
+                         must(g.addNode("watercolor", "out"));
+                         must(g.connect({"a", ""}, "out", "shading"));
+                         must(g.connect({"b", ""}, "out", "noise"));
+                         must(g.setParam("out", "unlit_distortions", std::int64_t(d)));
+                     }});
+    for (int layers : {1, 4})
+        c.push_back({"watercolor", "glaze", std::to_string(layers) + (layers == 1 ? " layer" : " layers"), layers == 4,
+                     [layers](Graph& g, int) {
+                         must(g.addNode("glaze", "out"));
+                         for (int i = 0; i < layers; ++i) {
+                             std::string id = "t" + std::to_string(i);
+                             pattern(g, id, 10 + i);
+                             must(g.connect({id, ""}, "out", "thickness" + std::to_string(i)));
+                         }
+                         if (layers > 1) {
+                             pattern(g, "paper", 3);
+                             must(g.connect({"paper", ""}, "out", "paper"));
+                         }
+                     }});
+
     // render_mix: the seed reports that the number of key points does not change the cost.
     for (int points : {4, 64}) {
-        c.push_back({"render_mix", std::to_string(points) + " points", "render_mix", [points](Graph& g) {
-                         for (int i = 0; i < 4; ++i) {
-                             std::string id = "r" + std::to_string(i);
-                             must(g.addNode("pattern", id));
-                             must(g.setParam(id, "seed", std::int64_t(i + 1)));
-                         }
+        c.push_back({"render_mix", "render_mix", std::to_string(points) + " points", true, [points](Graph& g, int) {
+                         for (int i = 0; i < 4; ++i) pattern(g, "r" + std::to_string(i), i + 1);
                          must(g.addNode("render_mix", "out"));
                          std::vector<double> pts;
                          for (int k = 0; k < points; ++k) {  // a polyline along a sine, in normalised space
@@ -77,6 +294,19 @@ std::vector<Case> cases() {
                          }
                      }});
     }
+
+    // paint: cost per dab (radius n/32).
+    for (int dabs : {10, 100, 1000})
+        c.push_back(unary("paint", "brush", std::to_string(dabs) + " dabs", true, [dabs](Graph& g, int n) {
+            must(g.setParam("out", "strokes", JsonText{strokesJson(n, dabs, ", \"color\": [0.9, 0.3, 0.1, 1], \"opacity\": 0.6")}));
+        }));
+    c.push_back(unary("paint", "clone_brush", "100 dabs", true, [](Graph& g, int n) {
+        must(g.setParam("out", "strokes", JsonText{strokesJson(n, 100, "", brush::StrokeKind::Clone)}));
+        must(g.setParam("out", "offset", std::vector<double>{n / 16.0, n / 24.0}));
+    }));
+    c.push_back(unary("paint", "liquefy", "100 dabs", true, [](Graph& g, int n) {
+        must(g.setParam("out", "strokes", JsonText{strokesJson(n, 100, ", \"strength\": 0.5", brush::StrokeKind::Liquefy)}));
+    }));
     return c;
 }
 
@@ -86,37 +316,134 @@ double median(std::vector<double> v) {
     return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 
-struct Row {
-    std::string name, variant, format;
-    int size;
-    double gpuMs, wallMs, maxAbs, rms, psnr;
+struct Error3 {
+    double maxAbs = NAN, rms = NAN, psnr = NAN;
 };
+
+template <class A>
+Error3 compare(const std::vector<A>& got, const std::vector<double>& ref) {
+    double maxAbs = 0, sum = 0;
+    for (std::size_t i = 0; i < got.size(); ++i) {
+        double d = std::abs(double(got[i]) - ref[i]);
+        if (!(d == d)) d = INFINITY;  // NaN counts as the worst error
+        maxAbs = std::max(maxAbs, d);
+        sum += d * d;
+    }
+    Error3 e;
+    e.maxAbs = maxAbs;
+    e.rms = std::sqrt(sum / double(got.size()));
+    e.psnr = e.rms > 0 ? 20 * std::log10(1.0 / e.rms) : INFINITY;
+    return e;
+}
+
+struct Row {
+    std::string family, name, variant, format;
+    int size;
+    double gpuMs, wallMs;
+    Error3 err;
+};
+
+// OCIO's CPU processor on the pattern image in float, one thread, with the ocio node's pixel rule
+// (un-premultiply where alpha > 0, transform RGB, re-premultiply): the CPU path a compositor takes.
+Row ocioCpuRow(const Case& c, int size, int reps, const ImageD* ref) {
+    auto proc = c.ocioCpu();
+    auto cpu = proc->getOptimizedCPUProcessor(OCIO::BIT_DEPTH_F32, OCIO::BIT_DEPTH_F32, color::ocioOptimization());
+    const ImageF src = test::patternImage({size, size}, 1);
+    ImageF img;
+    std::vector<double> times;
+    for (int r = 0; r <= reps; ++r) {  // r = 0 warms up
+        img = src;
+        auto t0 = std::chrono::steady_clock::now();
+        const std::size_t n = std::size_t(size) * size;
+        for (std::size_t i = 0; i < n; ++i) {
+            float* p = &img.pixels[i * 4];
+            if (p[3] > 0)
+                for (int k = 0; k < 3; ++k) p[k] /= p[3];
+        }
+        OCIO::PackedImageDesc desc(img.pixels.data(), size, size, 4);
+        cpu->apply(desc);
+        for (std::size_t i = 0; i < n; ++i) {
+            float* p = &img.pixels[i * 4];
+            if (src.pixels[i * 4 + 3] > 0) {
+                for (int k = 0; k < 3; ++k) p[k] *= p[3];
+            } else {
+                for (int k = 0; k < 3; ++k) p[k] = src.pixels[i * 4 + k];  // alpha <= 0 passes unchanged
+            }
+        }
+        double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+        if (r > 0) times.push_back(ms);
+    }
+    Row row{c.family, c.name, c.variant + " [OCIO CPU]", "cpu-f32", size, NAN, median(times), {}};
+    if (ref) row.err = compare(img.pixels, ref->pixels);
+    return row;
+}
+
+std::string num(double v, const char* fmt = "%.6g") {
+    if (std::isnan(v)) return "";
+    if (std::isinf(v)) return "inf";
+    char b[64];
+    std::snprintf(b, sizeof b, fmt, v);
+    return b;
+}
+
+std::vector<int> parseInts(const std::string& s) {
+    std::vector<int> v;
+    for (std::size_t p = 0; p < s.size();) {
+        std::size_t q = s.find(',', p);
+        v.push_back(std::stoi(s.substr(p, q - p)));
+        p = q == std::string::npos ? s.size() : q + 1;
+    }
+    return v;
+}
+
+std::vector<std::string> parseList(const std::string& s) {
+    std::vector<std::string> v;
+    std::stringstream ss(s);
+    for (std::string item; std::getline(ss, item, ',');)
+        if (!item.empty()) v.push_back(item);
+    return v;
+}
 
 }  // namespace
 
 int main(int argc, char** argv) {
-    std::vector<int> sizes{512, 2048};
+    std::vector<int> sizes{512, 2048}, refSizes;  // refSizes default: the smallest size
     int reps = 5;
+    bool list = false;
     std::string outDir = "bench/results", filter;
+    std::vector<std::string> skip;
     for (int i = 1; i < argc; ++i) {
         std::string a = argv[i];
         auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
-        if (a == "--sizes") {
-            sizes.clear();
-            std::string s = next();
-            for (std::size_t p = 0; p < s.size();) {
-                std::size_t q = s.find(',', p);
-                sizes.push_back(std::stoi(s.substr(p, q - p)));
-                p = q == std::string::npos ? s.size() : q + 1;
-            }
-        } else if (a == "--reps") reps = std::max(1, std::stoi(next()));
+        if (a == "--sizes") sizes = parseInts(next());
+        else if (a == "--ref-sizes") refSizes = parseInts(next());
+        else if (a == "--reps") reps = std::max(1, std::stoi(next()));
         else if (a == "--out") outDir = next();
         else if (a == "--filter") filter = next();
+        else if (a == "--skip") skip = parseList(next());
+        else if (a == "--list") list = true;
         else {
-            std::fprintf(stderr, "usage: gouache_bench [--sizes 512,2048] [--reps 5] [--out DIR] [--filter TEXT]\n");
+            std::fprintf(stderr,
+                         "usage: gouache_bench [--sizes 512,2048] [--ref-sizes 512] [--reps 5] [--out DIR] "
+                         "[--filter TEXT] [--skip NODE,...] [--list]\n");
             return 2;
         }
     }
+    if (sizes.empty()) return 2;
+    std::sort(sizes.begin(), sizes.end());
+    if (refSizes.empty()) refSizes = {sizes.front()};
+
+    std::vector<Case> all;
+    for (Case& c : cases()) {
+        if (std::find(skip.begin(), skip.end(), c.name) != skip.end()) continue;
+        if (!filter.empty() && (c.name + " " + c.variant).find(filter) == std::string::npos) continue;
+        all.push_back(std::move(c));
+    }
+    if (list) {
+        for (const Case& c : all) std::printf("%-10s %-14s %-28s%s\n", c.family.c_str(), c.name.c_str(), c.variant.c_str(), c.big ? " big" : "");
+        return 0;
+    }
+
     auto backend = gpu::GlBackend::create();
     if (!backend.ok()) {
         std::fprintf(stderr, "gouache_bench: %s\n", backend.geterror().c_str());
@@ -124,70 +451,114 @@ int main(int argc, char** argv) {
     }
     std::string device = (*backend)->describe();
     std::printf("device: %s\n", device.c_str());
+    const auto start = std::chrono::steady_clock::now();
 
     std::vector<Row> rows;
-    for (const Case& c : cases()) {
-        if (!filter.empty() && (c.name + c.variant).find(filter) == std::string::npos) continue;
-        for (int size : sizes)
+    for (const Case& c : all) {
+        for (int size : sizes) {
+            if (size != sizes.front() && !c.big) continue;
+            const bool withRef = std::find(refSizes.begin(), refSizes.end(), size) != refSizes.end();
+            std::optional<ImageD> ref;  // the same for both formats
             for (auto fmt : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
                 Graph g(test::testNodes());
                 g.settings().size = {size, size};
                 g.settings().format = fmt;
-                c.build(g);
+                c.build(g, size);
                 g.addOutput({"out", ""});
-                Evaluator ev(**backend, EvaluatorOptions{0, true});
-                must(ev.evaluate(g));  // warm-up: compiles programs, fills the pool
+                // Inputs stay in the result cache, so a timed evaluation runs the node's passes only.
+                const Node* out = g.findNode("out");
+                const bool hasInputs = !out->inputs.empty();
+                Evaluator ev(**backend, EvaluatorOptions{hasInputs ? std::size_t(4) << 30 : 0, true});
+                must(ev.evaluate(g, {{"out", ""}}));  // warm-up: compiles programs, makes the inputs
                 std::vector<double> gpu, wall;
                 for (int r = 0; r < reps; ++r) {
+                    if (hasInputs) {
+                        // Drop the node's own result: evaluating one input hands `out` to the cache
+                        // (from which it is removed) while that input is a cache hit with no passes.
+                        const Plan& p = *ev.lastPlan();
+                        const std::uint64_t h = p.value(p.outputs[0])->hash;
+                        must(ev.evaluate(g, {out->inputs.front().second}));
+                        if (auto t = ev.cache().take(h)) ev.backend().releaseTexture(*t);
+                    }
                     auto t0 = std::chrono::steady_clock::now();
-                    must(ev.evaluate(g));  // waits for the timer queries, so the GPU is done
+                    must(ev.evaluate(g, {{"out", ""}}));  // waits for the timer queries, so the GPU is done
                     wall.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
                     double ms = 0;
                     for (const auto& t : ev.lastStats().timings)
                         if (t.label == "out" || t.label.rfind("out/", 0) == 0) ms += t.gpuMilliseconds;
                     gpu.push_back(ms);
+                    if (hasInputs && ev.lastStats().executedNodes != std::vector<std::string>{"out"}) {
+                        std::fprintf(stderr, "gouache_bench: %s: a timed run evaluated more than the node\n", c.name.c_str());
+                        return 1;
+                    }
                 }
-                auto img = ev.read({"out", ""});
-                auto ref = evaluateReference(g, {{"out", ""}});
-                if (!img.ok() || !ref.ok()) {
-                    std::fprintf(stderr, "gouache_bench: %s: readback or reference failed\n", c.name.c_str());
-                    return 1;
+                Error3 err;
+                if (withRef) {
+                    auto img = ev.read({"out", ""});
+                    if (!ref) {
+                        auto r = evaluateReference(g, {{"out", ""}});
+                        if (!r.ok()) {
+                            std::fprintf(stderr, "gouache_bench: %s: reference: %s\n", c.name.c_str(), r.geterror().c_str());
+                            return 1;
+                        }
+                        ref = std::move((*r)[0]);
+                    }
+                    if (!img.ok()) {
+                        std::fprintf(stderr, "gouache_bench: %s: readback: %s\n", c.name.c_str(), img.geterror().c_str());
+                        return 1;
+                    }
+                    err = compare(img->pixels, ref->pixels);
                 }
-                double maxAbs = 0, sum = 0;
-                for (std::size_t i = 0; i < img->pixels.size(); ++i) {
-                    double d = std::abs(double(img->pixels[i]) - (*ref)[0].pixels[i]);
-                    maxAbs = std::max(maxAbs, d);
-                    sum += d * d;
-                }
-                double rms = std::sqrt(sum / double(img->pixels.size()));
-                double psnr = rms > 0 ? 20 * std::log10(1.0 / rms) : INFINITY;
-                rows.push_back({c.name, c.variant, gpu::formatName(fmt), size, median(gpu), median(wall), maxAbs, rms, psnr});
+                rows.push_back({c.family, c.name, c.variant, gpu::formatName(fmt), size, median(gpu), median(wall), err});
                 const Row& r = rows.back();
-                std::printf("%-10s %-8s %-5s %5d²  gpu %9.3f ms  wall %9.3f ms  max %.3g  rms %.3g  psnr %.1f dB\n",
-                            r.name.c_str(), r.variant.c_str(), r.format.c_str(), r.size, r.gpuMs, r.wallMs, r.maxAbs,
-                            r.rms, r.psnr);
+                std::printf("%-12s %-28s %-5s %5d²  gpu %9.3f ms  wall %9.3f ms  max %-9s rms %-9s psnr %s\n",
+                            r.name.c_str(), r.variant.c_str(), r.format.c_str(), r.size, r.gpuMs, r.wallMs,
+                            num(r.err.maxAbs, "%.3g").c_str(), num(r.err.rms, "%.3g").c_str(),
+                            num(r.err.psnr, "%.1f").c_str());
+                std::fflush(stdout);
             }
+            if (c.ocioCpu) {
+                rows.push_back(ocioCpuRow(c, size, reps, ref ? &*ref : nullptr));
+                const Row& r = rows.back();
+                std::printf("%-12s %-28s %-5s %5d²  cpu %9.3f ms  max %s\n", r.name.c_str(), r.variant.c_str(),
+                            r.format.c_str(), r.size, r.wallMs, num(r.err.maxAbs, "%.3g").c_str());
+            }
+        }
     }
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
     std::filesystem::create_directories(outDir);
     std::ofstream csv(outDir + "/nodes.csv");
-    csv << "node,variant,format,size,gpu_ms,wall_ms,max_abs,rms,psnr_db\n";
+    csv << "family,node,variant,format,size,gpu_ms,wall_ms,max_abs,rms,psnr_db\n";
     for (const auto& r : rows)
-        csv << r.name << ',' << r.variant << ',' << r.format << ',' << r.size << ',' << r.gpuMs << ',' << r.wallMs << ','
-            << r.maxAbs << ',' << r.rms << ',' << r.psnr << '\n';
+        csv << r.family << ',' << r.name << ",\"" << r.variant << "\"," << r.format << ',' << r.size << ','
+            << num(r.gpuMs) << ',' << num(r.wallMs) << ',' << num(r.err.maxAbs) << ',' << num(r.err.rms) << ','
+            << num(r.err.psnr) << '\n';
     std::ofstream md(outDir + "/nodes.md");
-    md << "# Node run time against error\n\nDevice: " << device << "  \nGPU time: median of " << reps
-       << " timed runs after a warm-up (timer queries, the node's own passes). Wall: the whole evaluation,"
-          " inputs included. Error: against the fp64 CPU reference.\n\n"
-          "| node | variant | format | size | GPU ms | wall ms | max abs error | RMS error | PSNR dB |\n"
-          "|---|---|---|---|---:|---:|---:|---:|---:|\n";
-    for (const auto& r : rows) {
-        char line[512];
-        std::snprintf(line, sizeof line, "| %s | %s | %s | %d² | %.3f | %.3f | %.3g | %.3g | %.1f |\n", r.name.c_str(),
-                      r.variant.empty() ? "—" : r.variant.c_str(), r.format.c_str(), r.size, r.gpuMs, r.wallMs,
-                      r.maxAbs, r.rms, r.psnr);
-        md << line;
-    }
-    std::printf("wrote %s/nodes.csv and %s/nodes.md\n", outDir.c_str(), outDir.c_str());
+    std::string sizeList, refList;
+    for (int s : sizes) sizeList += (sizeList.empty() ? "" : ", ") + std::to_string(s) + "²";
+    for (int s : refSizes) refList += (refList.empty() ? "" : ", ") + std::to_string(s) + "²";
+    md << "# Node run time against error\n\nDevice: " << device << "  \nSizes: " << sizeList
+       << " (every case at the smallest; one or a few variants per node type at the larger ones).  \n"
+       << "GPU ms: median of " << reps
+       << " timed runs after a warm-up, GL timer queries around the node's own passes. Wall ms: one evaluation of "
+          "the node alone (its inputs come from the result cache), until the GPU is done. Error: against the "
+          "fp64 CPU reference, computed at "
+       << refList
+       << " only (the reference is the slow part; blank where not computed). PSNR over a [0, 1] range. Inputs are "
+          "the tests' `pattern` noise (premultiplied, with alpha 0 and 1 pixels), so half rows include the "
+          "rounding of the inputs to half. `cpu-f32` rows: OpenColorIO's own CPU processor (one thread) on the same "
+          "image, for the GPU-vs-CPU comparison. Whole run: "
+       << num(seconds, "%.0f") << " s.\n\n"
+       << "| family | node | variant | format | size | GPU ms | wall ms | max abs error | RMS error | PSNR dB |\n"
+          "|---|---|---|---|---|---:|---:|---:|---:|---:|\n";
+    for (const auto& r : rows)
+        md << "| " << r.family << " | " << r.name << " | " << (r.variant.empty() ? "—" : r.variant) << " | " << r.format
+           << " | " << r.size << "² | " << (std::isnan(r.gpuMs) ? "—" : num(r.gpuMs, "%.3f")) << " | "
+           << num(r.wallMs, "%.3f") << " | " << (std::isnan(r.err.maxAbs) ? "—" : num(r.err.maxAbs, "%.3g")) << " | "
+           << (std::isnan(r.err.rms) ? "—" : num(r.err.rms, "%.3g")) << " | "
+           << (std::isnan(r.err.psnr) ? "—" : num(r.err.psnr, "%.1f")) << " |\n";
+    std::printf("wrote %s/nodes.csv and %s/nodes.md (%zu rows, %.0f s)\n", outDir.c_str(), outDir.c_str(), rows.size(),
+                seconds);
     return 0;
 }

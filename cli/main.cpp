@@ -2,12 +2,18 @@
 #include <CLI/CLI.hpp>
 
 #include <chrono>
+#include <cstdlib>
+#include <memory>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
 
+#include "cli/Batch.h"
+#include "cli/Sequence.h"
 #include "gpu/GlBackend.h"
+#include "graph/DiskCache.h"
 #include "graph/Evaluator.h"
 #include "graph/Plan.h"
 #include "nodes/Nodes.h"
@@ -47,7 +53,52 @@ struct GraphOptions {
     std::string size;
     std::string format;
     std::string ocio;
+    std::string roi;  // --roi x,y,w,h (render and plan)
 };
+
+void addRoiOption(CLI::App* cmd, GraphOptions& o) {
+    cmd->add_option("--roi", o.roi,
+                    "region of interest x,y,w,h in output pixels (y from the top): only that rect of each output is "
+                    "computed, and each write node writes a w x h image of it");
+}
+
+// --roi: a crop node in front of every write node (each then writes the w×h rect), and the rect
+// as the plan's region of interest for requested values that are not written. The regions of
+// graph/Plan.cpp then compute only what the rect needs.
+int applyRoi(Graph& g, const std::string& roi, const std::string& graphPath, std::optional<Rect>& out) {
+    if (roi.empty()) return 0;
+    int x = 0, y = 0, w = 0, h = 0;
+    char extra = 0;
+    if (std::sscanf(roi.c_str(), "%d,%d,%d,%d%c", &x, &y, &w, &h, &extra) != 4 || w < 1 || h < 1 || w > 65536 ||
+        h > 65536)
+        return report("", Error(ErrorKind::Usage, "--roi must be x,y,w,h with w, h in 1..65536, found '" + roi + "'"));
+    out = Rect{x, y, w, h};
+    int k = 0;
+    std::map<std::string, std::string> cropOf;  // source "node.port" → its crop (writes of one value share it)
+    for (const auto& o : g.effectiveOutputs()) {
+        const Node* n = g.findNode(o.node);
+        if (!n || n->type->name != "write") continue;
+        const PortRef* src = n->inputFor("in");
+        if (!src) continue;
+        const PortRef from = *src;
+        if (auto it = cropOf.find(from.str()); it != cropOf.end()) {
+            if (Status st = g.connect({it->second, ""}, o.node, "in"); !st.ok()) return report(graphPath + ": ", st.error());
+            continue;
+        }
+        std::string id = "roi_crop";
+        while (g.findNode(id)) id = "roi_crop" + std::to_string(++k);
+        Status st = g.addNode("crop", id);
+        if (st.ok()) st = g.setParam(id, "x", std::int64_t(x));
+        if (st.ok()) st = g.setParam(id, "y", std::int64_t(y));
+        if (st.ok()) st = g.setParam(id, "width", std::int64_t(w));
+        if (st.ok()) st = g.setParam(id, "height", std::int64_t(h));
+        if (st.ok()) st = g.connect(from, id, "in");
+        if (st.ok()) st = g.connect({id, ""}, o.node, "in");
+        if (!st.ok()) return report(graphPath + ": ", st.error());
+        cropOf[from.str()] = id;
+    }
+    return 0;
+}
 
 void addGraphOptions(CLI::App* cmd, GraphOptions& o) {
     cmd->add_option("GRAPH", o.graphPath, "graph file (JSON, format gouache-graph)")->required();
@@ -113,14 +164,41 @@ int applyOutput(Graph& g, const std::string& output, const std::string& graphPat
     return 0;
 }
 
+// Sequence options of `render` (cli/Sequence.h).
+struct RenderSequenceArgs {
+    cli::FrameOptions frames;
+    bool skipExisting = false;
+    std::string progress = "auto";
+    bool noAsyncIO = false;
+};
+
+// --disk-cache DIR (or $GOUACHE_DISK_CACHE) and its budget (graph/DiskCache.h).
+struct DiskCacheArgs {
+    std::string dir;
+    double sizeMb = 0;  // 0: no limit
+};
+
 int cmdRender(const GraphOptions& go, const std::string& output, const std::string& gpuOption, double cacheMb,
-              bool stats, bool quiet) {
+              bool stats, bool quiet, const RenderSequenceArgs& seq, DiskCacheArgs diskArgs = {}) {
     std::optional<Graph> g;
     if (int rc = loadGraph(go, g)) return rc;
     if (!output.empty())
         if (int rc = applyOutput(*g, output, go.graphPath)) return rc;
+    std::optional<Rect> roi;
+    if (int rc = applyRoi(*g, go.roi, go.graphPath, roi)) return rc;
+    // Frames: --frames or --start/--end, else the graph's own frame; checked before the GPU.
+    auto frameList = cli::framesFromOptions(seq.frames);
+    if (!frameList.ok()) return report("", frameList.error());
+    const FrameList frames = frameList->value_or(FrameList{{g->settings().frame}});
+    if (Status fs = cli::checkOutputPatterns(*g, frames, !output.empty()); !fs.ok())
+        return report(go.graphPath + ": ", fs.error());
+    g->settings().frame = frames.frames.front();
+    const cli::ProgressMode progress = cli::parseProgress(seq.progress);
+    if (progress == cli::ProgressMode::Json) quiet = true;  // stdout carries JSON lines only
     // Plan first: a bad graph is reported without starting the GPU.
-    auto plan = Plan::build(*g);
+    PlanOptions firstPlan;
+    firstPlan.roi = roi;
+    auto plan = Plan::build(*g, firstPlan);
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
 
     auto opts = gpu::parseGpuOption(gpuOption);
@@ -131,22 +209,54 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (!quiet) std::printf("gpu: %s\n", (*backend)->describe().c_str());
 
     EvaluatorOptions eo;
+    // No --cache-size: off for one frame, kSequenceCacheMiB for a range (static branches once).
+    if (cacheMb < 0) cacheMb = frames.size() > 1 ? cli::kSequenceCacheMiB : 0;
     eo.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
     eo.gpuTiming = stats;
+    eo.fuse = true;  // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
+    if (diskArgs.dir.empty())
+        if (const char* env = std::getenv("GOUACHE_DISK_CACHE"); env && *env) diskArgs.dir = env;
+    std::unique_ptr<DiskCache> disk;
+    if (!diskArgs.dir.empty()) {
+        auto d = DiskCache::open(diskArgs.dir, std::size_t(diskArgs.sizeMb * 1024 * 1024));
+        if (!d.ok()) return report("", d.error());
+        disk = std::move(*d);
+        eo.diskCache = disk.get();
+    }
     Evaluator ev(**backend, eo);
-    Status st = ev.evaluate(*g);
-    if (!st.ok()) return report(go.graphPath + ": ", st.error());
+    ev.setRegionOfInterest(roi);
+    cli::SequenceOptions so;
+    so.frames = frames;
+    so.skipExisting = seq.skipExisting;
+    so.progress = progress;
+    so.asyncIO = !seq.noAsyncIO;
+    so.quiet = quiet;
+    // Every frame: graph.settings().frame set, then this (wrote lines come from renderSequence).
+    int diskHits = 0, diskStores = 0;
+    auto sum = cli::renderSequence(*g, ev, [&](const Graph& gr) {
+        Status st = ev.evaluate(gr);
+        diskHits += ev.lastStats().diskHits;
+        diskStores += ev.lastStats().diskStores;
+        return st;
+    }, so);
+    for (const auto& e : sum.errors) report(go.graphPath + ": ", e);
+    if (!sum.errors.empty()) return cli::worstExitCode(sum.errors);
     double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!ev.lastPlan()) {  // every frame skipped
+        if (!quiet) std::printf("skipped %d frame(s): outputs exist\n", sum.skipped);
+        return 0;
+    }
     const Plan& p = *ev.lastPlan();
     if (!quiet) {
-        for (int sink : p.sinks) {
-            const Node& n = g->nodes()[sink];
-            if (n.type->name == "write")
-                std::printf("wrote %s\n", resolvePath(g->baseDir(), n.paramSet().getString("path")).c_str());
-        }
-        std::printf("rendered %zu node(s), %llu pass(es), %s working format, in %.3f s\n",
-                    ev.lastStats().executedNodes.size(), static_cast<unsigned long long>(ev.lastStats().passes),
-                    gpu::formatName(g->settings().format), seconds);
+        if (frames.size() == 1)
+            std::printf("rendered %zu node(s), %llu pass(es), %s working format, in %.3f s\n",
+                        ev.lastStats().executedNodes.size(), static_cast<unsigned long long>(ev.lastStats().passes),
+                        gpu::formatName(g->settings().format), seconds);
+        else
+            std::printf("rendered %d frame(s), skipped %d, %s working format, in %.3f s (%.3f s/frame)\n",
+                        sum.rendered, sum.skipped, gpu::formatName(g->settings().format), seconds,
+                        sum.rendered ? seconds / sum.rendered : 0.0);
+        if (disk) std::printf("disk cache: %d hit(s), %d stored (%s)\n", diskHits, diskStores, disk->dir().c_str());
     }
     if (stats) {
         for (const auto& s : p.skipped)
@@ -168,11 +278,25 @@ int cmdValidate(const GraphOptions& go) {
     return 0;
 }
 
+// The node type's own line about this step (NodeType::describe), e.g. the blur algorithm picked.
+std::string stepNote(const Graph& g, const Plan& plan, const PlanStep& st) {
+    const Node& n = g.nodes()[st.node];
+    if (!n.type->describe) return {};
+    ParamSet params = n.paramSet(plan.settings.frame);
+    std::vector<std::optional<Size>> inputs;
+    for (const auto& k : st.inputs) inputs.push_back(k ? std::optional<Size>(plan.value(*k)->size) : std::nullopt);
+    SizeContext sc{params, inputs, plan.settings, g.baseDir(), std::nullopt};
+    return n.type->describe(sc);
+}
+
 // Explains what a render would do, without a GPU.
 int cmdPlan(const GraphOptions& go, bool json) {
     std::optional<Graph> g;
     if (int rc = loadGraph(go, g)) return rc;
-    auto plan = Plan::build(*g);
+    PlanOptions planOptions;
+    planOptions.fuse = true;  // as `render` runs it
+    if (int rc = applyRoi(*g, go.roi, go.graphPath, planOptions.roi)) return rc;
+    auto plan = Plan::build(*g, planOptions);
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
     const auto& nodes = g->nodes();
     auto sizeText = [](Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); };
@@ -181,10 +305,12 @@ int cmdPlan(const GraphOptions& go, bool json) {
         j["graph"] = go.graphPath;
         j["size"] = {g->settings().size.width, g->settings().size.height};
         j["working_format"] = gpu::formatName(plan->settings.format);
+        j["frame"] = plan->settings.frame;
         j["steps"] = nlohmann::ordered_json::array();
         for (const auto& st : plan->steps) {
             const Node& n = nodes[st.node];
-            nlohmann::ordered_json sj{{"node", n.id}, {"type", n.type->name}, {"hash", hashToHex(plan->nodeHashes[st.node])}};
+            nlohmann::ordered_json sj{{"node", n.id}, {"type", n.type->name}, {"hash", hashToHex(plan->nodeHashes[st.node])},
+                                      {"time_dependent", bool(plan->timeDependent[st.node])}};
             sj["outputs"] = nlohmann::ordered_json::array();
             for (auto k : st.outputs) {
                 const ValueInfo* v = plan->value(k);
@@ -193,6 +319,14 @@ int cmdPlan(const GraphOptions& go, bool json) {
                                          {"bytes", std::size_t(v->size.width) * v->size.height *
                                                        gpu::bytesPerPixel(plan->settings.format)}});
             }
+            if (std::string note = stepNote(*g, *plan, st); !note.empty()) sj["note"] = note;
+            // Regions: the rect the step computes, its scratch textures, and whether it only clears.
+            sj["region"] = {st.region.x, st.region.y, st.region.w, st.region.h};
+            if (st.outsideRegion) sj["outside_region"] = true;
+            sj["scratch"] = nlohmann::ordered_json::array();
+            for (const auto& sc : st.scratch)
+                sj["scratch"].push_back({{"size", {sc.size.width, sc.size.height}},
+                                         {"format", gpu::formatName(sc.format.value_or(plan->settings.format))}});
             sj["releases"] = nlohmann::ordered_json::array();
             for (auto k : st.releaseAfter) sj["releases"].push_back(nodes[k.node].id + "." + nodes[k.node].type->outputs[k.output]);
             j["steps"].push_back(sj);
@@ -200,13 +334,22 @@ int cmdPlan(const GraphOptions& go, bool json) {
         j["skipped"] = nlohmann::ordered_json::array();
         for (const auto& sk : plan->skipped)
             j["skipped"].push_back({{"node", nodes[sk.node].id}, {"reason", skipReasonName(sk.reason)}});
+        j["fused"] = nlohmann::ordered_json::array();  // units run as one generated pass each
+        for (const auto& u : plan->fused) {
+            nlohmann::ordered_json uj{{"output", nodes[u.output.node].id}};
+            uj["nodes"] = nlohmann::ordered_json::array();
+            for (int s : u.steps) uj["nodes"].push_back(nodes[plan->steps[s].node].id);
+            uj["samples"] = nlohmann::ordered_json::array();
+            for (auto k : u.inputs) uj["samples"].push_back(nodes[k.node].id + "." + nodes[k.node].type->outputs[k.output]);
+            j["fused"].push_back(uj);
+        }
         j["peak_live_textures"] = plan->peakLiveTextures;
         j["peak_live_bytes"] = plan->peakLiveBytes;
         std::printf("%s\n", j.dump(2).c_str());
         return 0;
     }
-    std::printf("plan for %s: graph size %s, %s working format\n", go.graphPath.c_str(),
-                sizeText(g->settings().size).c_str(), gpu::formatName(plan->settings.format));
+    std::printf("plan for %s: graph size %s, %s working format, frame %d\n", go.graphPath.c_str(),
+                sizeText(g->settings().size).c_str(), gpu::formatName(plan->settings.format), plan->settings.frame);
     int i = 0;
     for (const auto& st : plan->steps) {
         const Node& n = nodes[st.node];
@@ -214,9 +357,33 @@ int cmdPlan(const GraphOptions& go, bool json) {
         for (auto k : st.outputs) outs += (outs.empty() ? "" : ", ") + sizeText(plan->value(k)->size);
         std::string rel;
         for (auto k : st.releaseAfter) rel += (rel.empty() ? "" : ", ") + nodes[k.node].id;
-        std::printf("%3d  %-16s %-12s %-10s hash %s%s\n", ++i, n.id.c_str(), n.type->name.c_str(),
+        const std::string note = stepNote(*g, *plan, st);
+        // "time": the node's output can change from frame to frame (animated or fed by something that is).
+        std::printf("%3d  %-16s %-12s %-10s hash %s%s%s\n", ++i, n.id.c_str(), n.type->name.c_str(),
                     outs.empty() ? "(sink)" : outs.c_str(), hashToHex(plan->nodeHashes[st.node]).c_str(),
-                    rel.empty() ? "" : ("  frees " + rel).c_str());
+                    plan->timeDependent[st.node] ? "  time" : "", rel.empty() ? "" : ("  frees " + rel).c_str());
+        if (!note.empty()) std::printf("     %-16s [%s]\n", "", note.c_str());
+        {
+            // Regions: what the step computes when it is not the whole output; scratch textures.
+            const bool whole = st.outputs.empty() || st.region.covers(plan->value(st.outputs[0])->size);
+            std::string sc;
+            for (const auto& t : st.scratch)
+                sc += (sc.empty() ? "" : ", ") + sizeText(t.size) + " " +
+                      gpu::formatName(t.format.value_or(plan->settings.format));
+            if (!whole || st.outsideRegion || !sc.empty())
+                std::printf("     %-16s [%s%s%s]\n", "",
+                            st.outsideRegion ? "outside region: cleared only, " : "",
+                            whole ? "region: whole output" : ("region " + st.region.str()).c_str(),
+                            sc.empty() ? "" : ("; scratch " + sc).c_str());
+        }
+        if (st.fusedUnit >= 0 && &st == &plan->steps[plan->fused[st.fusedUnit].steps.back()])
+            std::printf("     %-16s [fused unit %d ends: one pass]\n", "", st.fusedUnit + 1);
+    }
+    for (std::size_t u = 0; u < plan->fused.size(); ++u) {
+        std::string ids;
+        for (int s : plan->fused[u].steps) ids += (ids.empty() ? "" : " + ") + nodes[plan->steps[s].node].id;
+        std::printf("fused %zu: %s  (one generated pass, %zu sampled input(s))\n", u + 1, ids.c_str(),
+                    plan->fused[u].inputs.size());
     }
     for (const auto& sk : plan->skipped)
         std::printf("skip %-16s %s\n", nodes[sk.node].id.c_str(), skipReasonName(sk.reason));
@@ -376,15 +543,34 @@ int main(int argc, char** argv) {
     GraphOptions renderGraph, validateGraph, planGraph;
     bool planJson = false;
     std::string output, gpuOption = "auto", infoGpu = "auto", nodeType;
-    double cacheMb = 0;
+    double cacheMb = -1;  // not given
     bool stats = false, quiet = false, nodesJson = false, nodesMarkdown = false;
 
     auto* render = app.add_subcommand("render", "render a graph's outputs to files");
     addGraphOptions(render, renderGraph);
+    addRoiOption(render, renderGraph);
     render->add_option("-o,--output", output,
                        "output file: sets the path of the graph's one write node, or writes its first output");
     render->add_option("--gpu", gpuOption, "EGL platform: auto, surfaceless, device or device:N (or $GOUACHE_GPU)");
-    render->add_option("--cache-size", cacheMb, "result cache budget in MiB (0: off)")->check(CLI::NonNegativeNumber);
+    render->add_option("--cache-size", cacheMb, "result cache budget in MiB (0: off; default 0 for one frame, 512 for a range)")
+        ->check(CLI::NonNegativeNumber);
+    RenderSequenceArgs renderSeq;
+    DiskCacheArgs diskArgs;
+    render->add_option("--disk-cache", diskArgs.dir,
+                       "persistent cache folder shared between processes (or $GOUACHE_DISK_CACHE): static values are "
+                       "stored as EXR files and read back by later renders");
+    render->add_option("--disk-cache-size", diskArgs.sizeMb, "disk cache budget in MiB, oldest files pruned first (0: no limit)")
+        ->check(CLI::NonNegativeNumber);
+    render->add_option("--frames", renderSeq.frames.frames, "frames in Nuke's syntax: 1-100, 1-100x2, 1,5,10-20, -10--5");
+    render->add_option("--start", renderSeq.frames.start, "first frame (with --end; farm templates' #FRAME_START#)");
+    render->add_option("--end", renderSeq.frames.end, "last frame, inclusive (with --start)");
+    render->add_option("--step", renderSeq.frames.step, "frame step with --start/--end (default 1)");
+    render->add_flag("--skip-existing", renderSeq.skipExisting,
+                     "skip frames whose every output file exists and opens as an image (retried farm tasks)");
+    render->add_option("--progress", renderSeq.progress,
+                       "bar (stderr), json (JSON lines on stdout) or none; default: bar on a terminal, else none")
+        ->check(CLI::IsMember({"auto", "bar", "json", "none"}));
+    render->add_flag("--no-io-threads", renderSeq.noAsyncIO, "read and write files on the GPU thread (for benchmarks)");
     render->add_flag("--stats", stats, "print skipped nodes, GPU time per pass and peak texture memory");
     render->add_flag("-q,--quiet", quiet, "print nothing on success");
     render->footer(kExitCodes);
@@ -395,6 +581,7 @@ int main(int argc, char** argv) {
 
     auto* planCmd = app.add_subcommand("plan", "explain what a render would run, skip, free and allocate (no GPU)");
     addGraphOptions(planCmd, planGraph);
+    addRoiOption(planCmd, planGraph);
     planCmd->add_flag("--json", planJson, "the same as JSON");
     planCmd->footer(kExitCodes);
 
@@ -402,6 +589,11 @@ int main(int argc, char** argv) {
     nodes->add_option("TYPE", nodeType, "show only this type");
     nodes->add_flag("--json", nodesJson, "machine-readable schema");
     nodes->add_flag("--markdown", nodesMarkdown, "the reference page docs/nodes.md");
+
+    cli::BatchArgs batchArgs;
+    auto* batch = app.add_subcommand("batch", "render many graphs, or one graph's variants from a manifest, in one process");
+    cli::addBatchOptions(batch, batchArgs);
+    batch->footer(kExitCodes);
 
     auto* info = app.add_subcommand("info", "show the EGL platform, device and OpenGL renderer in use");
     info->add_option("--gpu", infoGpu, "EGL platform: auto, surfaceless, device or device:N");
@@ -421,11 +613,19 @@ int main(int argc, char** argv) {
         return exitCodeFor(ErrorKind::Usage);
     }
     try {
-        if (*render) return cmdRender(renderGraph, output, gpuOption, cacheMb, stats, quiet);
+        if (*render) return cmdRender(renderGraph, output, gpuOption, cacheMb, stats, quiet, renderSeq, diskArgs);
         if (*validate) return cmdValidate(validateGraph);
         if (*planCmd) return cmdPlan(planGraph, planJson);
         if (*nodes) return cmdNodes(nodeType, nodesJson, nodesMarkdown);
         if (*info) return cmdInfo(infoGpu);
+        if (*batch)
+            return cli::cmdBatch(batchArgs, [](const cli::BatchItem& item, std::optional<Graph>& g) {
+                GraphOptions go;
+                go.graphPath = item.graph;
+                go.sets = item.sets;
+                if (int rc = loadGraph(go, g)) return rc;
+                return item.output.empty() ? 0 : applyOutput(*g, item.output, item.graph);
+            });
     } catch (const std::exception& e) {
         return report("", Error(ErrorKind::Internal, std::string("unexpected: ") + e.what()));
     }

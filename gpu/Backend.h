@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "core/Image.h"
+#include "core/Rect.h"
 #include "core/Result.h"
 
 namespace gouache::gpu {
@@ -155,6 +156,38 @@ struct PassDesc {
     std::optional<QuadInstances> quads;        // set: draw these quads instead of the full frame
     BlendState blend;                          // fixed-function blending with the target (off)
     std::optional<std::array<float, 4>> clear;  // set: clear the target to this RGBA first
+    // Set: only these target pixels (x, y, w, h from the top-left, y down) are written, by the
+    // clear and the draw alike (GL's scissor test); an empty rect writes nothing.
+    std::optional<Rect> scissor;
+};
+
+// A compute dispatch (GL 4.3 compute shaders), for work that a full-frame fragment pass does
+// badly: recursive (IIR) filters and running sums, one thread per row or column.
+//
+// The compute source is a body; the backend prepends this header:
+//   #version 430 core
+//   #line 1
+// and nothing else: the body declares its own `layout(local_size_x = ...) in;`, its samplers
+// (`uniform sampler2D name;`), its images (`layout(rgba32f) uniform image2D name;` — the format
+// qualifier must match the bound texture's format: rgba32f for RGBA32F, rgba16f for RGBA16F;
+// `readonly` / `writeonly` as it likes) and its uniforms. Images are bound to image units 0, 1, …
+// in the order of `images`, samplers to texture units 0, 1, … in the order of `samplers`.
+// After the dispatch the backend issues glMemoryBarrier for texture fetches, image access and
+// texture updates, so any later pass, compute dispatch or download sees the writes.
+struct ImageBinding {
+    enum class Access { Read, Write, ReadWrite };
+    std::string name;  // the image2D uniform in the compute source
+    TextureRef texture;
+    Access access = Access::ReadWrite;
+};
+
+struct ComputeDesc {
+    std::string label;  // as PassDesc::label
+    std::string computeSource;
+    std::vector<SamplerBinding> samplers;
+    std::vector<ImageBinding> images;
+    std::vector<Uniform> uniforms;
+    std::array<int, 3> groups{1, 1, 1};  // work groups dispatched along x, y, z (each ≥ 1)
 };
 
 struct PassTiming {
@@ -164,6 +197,7 @@ struct PassTiming {
 
 struct BackendStats {
     std::uint64_t passes = 0;          // runPass calls that succeeded
+    std::uint64_t computeDispatches = 0;  // runCompute calls that succeeded (not in `passes`)
     std::uint64_t uploads = 0;
     std::uint64_t downloads = 0;
     std::uint64_t texturesCreated = 0;  // real allocations (a pool reuse does not count)
@@ -188,6 +222,11 @@ public:
     virtual Status upload(TextureRef target, const ImageF& image) = 0;  // sizes must match
     virtual Result<ImageF> download(TextureRef source) = 0;
     virtual Status runPass(const PassDesc& pass) = 0;
+    // One compute dispatch (see ComputeDesc); timed like passes when timing is on. The default
+    // fails: a backend without compute shaders (a test double) says so by label.
+    virtual Status runCompute(const ComputeDesc& compute) {
+        return Error(ErrorKind::Execution, "compute '" + compute.label + "': this backend has no compute shaders");
+    }
 
     // GPU time per pass, gathered since the last call (empty where timer queries are off).
     virtual std::vector<PassTiming> takeTimings() { return {}; }

@@ -83,6 +83,7 @@ Result<std::unique_ptr<GlBackend>> GlBackend::create(const EglOptions& options) 
     glPixelStorei(GL_PACK_ALIGNMENT, 4);
     glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
     glGetIntegerv(GL_MAX_TEXTURE_IMAGE_UNITS, &b->maxTextureUnits_);
+    for (GLuint i = 0; i < 3; ++i) glGetIntegeri_v(GL_MAX_COMPUTE_WORK_GROUP_COUNT, i, &b->maxComputeGroups_[i]);
     {
         // llvmpipe reports nonsense for the first timed draw of a context: spend it on a 1x1 pass.
         auto t = b->acquireTexture({1, 1}, Format::RGBA32F);
@@ -359,6 +360,12 @@ Status GlBackend::runPass(const PassDesc& pass) {
         query = gl::Query();
         glBeginQuery(GL_TIME_ELAPSED, query.id());
     }
+    // Image rows run top-down and so do the framebuffer's (row 0 = window y 0): no flip.
+    if (pass.scissor) {
+        const Rect r = pass.scissor->empty() ? Rect{} : *pass.scissor;
+        glEnable(GL_SCISSOR_TEST);
+        glScissor(r.x, r.y, std::max(r.w, 0), std::max(r.h, 0));
+    }
     if (pass.clear) {
         glClearColor((*pass.clear)[0], (*pass.clear)[1], (*pass.clear)[2], (*pass.clear)[3]);
         glClear(GL_COLOR_BUFFER_BIT);
@@ -397,6 +404,7 @@ Status GlBackend::runPass(const PassDesc& pass) {
         glBindBuffer(GL_ARRAY_BUFFER, 0);
     }
     if (pass.blend.enabled) glDisable(GL_BLEND);
+    if (pass.scissor) glDisable(GL_SCISSOR_TEST);
     if (timing_) {
         glEndQuery(GL_TIME_ELAPSED);
         pendingTimings_.emplace_back(label, std::move(query));
@@ -420,12 +428,102 @@ Status GlBackend::runPass(const PassDesc& pass) {
     return {};
 }
 
+// Compute dispatches: images on image units 0.., samplers on texture units 0.., uniforms as in
+// runPass, timed like passes (their timings carry the label), counted apart from passes.
+Status GlBackend::runCompute(const ComputeDesc& c) {
+    const std::string& label = c.label;
+    const std::string what = "compute '" + label + "'";
+    for (int i = 0; i < 3; ++i)
+        if (c.groups[i] < 1 || c.groups[i] > maxComputeGroups_[i])
+            return Error(ErrorKind::Internal, what + ": work-group count " + std::to_string(c.groups[i]) +
+                                                  " on axis " + std::to_string(i) + " is outside 1.." +
+                                                  std::to_string(maxComputeGroups_[i]));
+    for (const auto& im : c.images) {
+        if (!im.texture.valid()) return Error(ErrorKind::Internal, what + ": image '" + im.name + "' has no texture");
+        if (im.access != ImageBinding::Access::Read)
+            for (const auto& s : c.samplers)
+                if (s.texture.id == im.texture.id)
+                    return Error(ErrorKind::Internal,
+                                 what + ": samples texture of image '" + im.name + "' that it writes");
+    }
+    if (c.samplers.size() > std::size_t(maxTextureUnits_))
+        return Error(ErrorKind::Execution, what + ": needs " + std::to_string(c.samplers.size()) +
+                                               " texture units, the GPU has " + std::to_string(maxTextureUnits_));
+    auto prog = programs_.getCompute(c.computeSource, label);
+    if (!prog.ok()) {
+        (void)check("");
+        return prog.error();
+    }
+    CachedProgram& p = **prog;
+    glUseProgram(p.program.id());
+    for (std::size_t i = 0; i < c.samplers.size(); ++i) {
+        const auto& s = c.samplers[i];
+        glActiveTexture(GL_TEXTURE0 + GLenum(i));
+        glBindTexture(GL_TEXTURE_2D, s.texture.id);
+        glBindSampler(GLuint(i), sampler(s.filter, s.wrap));
+        glUniform1i(p.location(s.name), GLint(i));
+    }
+    for (std::size_t i = 0; i < c.images.size(); ++i) {
+        const auto& im = c.images[i];
+        const GLenum access = im.access == ImageBinding::Access::Read    ? GL_READ_ONLY
+                              : im.access == ImageBinding::Access::Write ? GL_WRITE_ONLY
+                                                                         : GL_READ_WRITE;
+        glBindImageTexture(GLuint(i), im.texture.id, 0, GL_FALSE, 0, access, internalFormat(im.texture.format));
+        glUniform1i(p.location(im.name), GLint(i));
+    }
+    for (const auto& u : c.uniforms) {
+        GLint loc = p.location(u.name);
+        if (loc < 0) continue;
+        switch (u.kind) {
+            case Uniform::Kind::Int: glUniform1i(loc, u.i); break;
+            case Uniform::Kind::Float: glUniform1f(loc, u.f.at(0)); break;
+            case Uniform::Kind::Vec2: glUniform2fv(loc, 1, u.f.data()); break;
+            case Uniform::Kind::Vec3: glUniform3fv(loc, 1, u.f.data()); break;
+            case Uniform::Kind::Vec4: glUniform4fv(loc, 1, u.f.data()); break;
+            case Uniform::Kind::Mat3: glUniformMatrix3fv(loc, 1, GL_FALSE, u.f.data()); break;
+            case Uniform::Kind::FloatArray: glUniform1fv(loc, GLsizei(u.f.size()), u.f.data()); break;
+            case Uniform::Kind::Vec4Array: glUniform4fv(loc, GLsizei(u.f.size() / 4), u.f.data()); break;
+        }
+    }
+    gl::Query query{gl::NoCreate}, end{gl::NoCreate};
+    if (timing_) {
+        query = gl::Query();
+        glQueryCounter(query.id(), GL_TIMESTAMP);
+    }
+    glDispatchCompute(GLuint(c.groups[0]), GLuint(c.groups[1]), GLuint(c.groups[2]));
+    // Image stores are incoherent: make them visible to later fetches, image loads, uploads and
+    // readbacks (glGetTexImage) before anything else touches these textures.
+    glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT | GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_TEXTURE_UPDATE_BARRIER_BIT |
+                    GL_FRAMEBUFFER_BARRIER_BIT | GL_PIXEL_BUFFER_BARRIER_BIT);
+    if (timing_) {
+        end = gl::Query();
+        glQueryCounter(end.id(), GL_TIMESTAMP);
+        pendingTimings_.emplace_back(label, std::move(query), std::move(end));
+    }
+    for (std::size_t i = 0; i < c.samplers.size(); ++i) {
+        glActiveTexture(GL_TEXTURE0 + GLenum(i));
+        glBindTexture(GL_TEXTURE_2D, 0);
+        glBindSampler(GLuint(i), 0);
+    }
+    for (std::size_t i = 0; i < c.images.size(); ++i)
+        glBindImageTexture(GLuint(i), 0, 0, GL_FALSE, 0, GL_READ_ONLY, GL_RGBA32F);
+    glActiveTexture(GL_TEXTURE0);
+    GOUACHE_TRY(check(what));
+    ++computeDispatches_;
+    return {};
+}
+
 std::vector<PassTiming> GlBackend::takeTimings() {
     std::vector<PassTiming> out;
-    for (auto& [label, q] : pendingTimings_) {
+    for (auto& t : pendingTimings_) {
         GLuint64 ns = 0;
-        glGetQueryObjectui64v(q.id(), GL_QUERY_RESULT, &ns);
-        out.push_back({label, double(ns) / 1e6});
+        glGetQueryObjectui64v(t.query.id(), GL_QUERY_RESULT, &ns);
+        if (t.end) {  // timestamps: end − start
+            GLuint64 e = 0;
+            glGetQueryObjectui64v(t.end.id(), GL_QUERY_RESULT, &e);
+            ns = e > ns ? e - ns : 0;
+        }
+        out.push_back({t.label, double(ns) / 1e6});
     }
     pendingTimings_.clear();
     return out;
@@ -434,6 +532,7 @@ std::vector<PassTiming> GlBackend::takeTimings() {
 BackendStats GlBackend::stats() const {
     BackendStats s;
     s.passes = passes_;
+    s.computeDispatches = computeDispatches_;
     s.uploads = uploads_;
     s.downloads = downloads_;
     s.texturesCreated = pool_->created();

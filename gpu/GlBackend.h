@@ -28,6 +28,7 @@ public:
     Status upload(TextureRef target, const ImageF& image) override;
     Result<ImageF> download(TextureRef source) override;
     Status runPass(const PassDesc& pass) override;
+    Status runCompute(const ComputeDesc& compute) override;
     std::vector<PassTiming> takeTimings() override;
     void setTimingEnabled(bool on) override { timing_ = on; }
     BackendStats stats() const override;
@@ -73,8 +74,19 @@ private:
     std::size_t instanceBufferBytes_ = 0;
     std::map<std::pair<int, int>, gl::Sampler> samplers_;
     bool timing_ = false;
-    std::deque<std::pair<std::string, gl::Query>> pendingTimings_;
+    // A pass's GL_TIME_ELAPSED query; compute dispatches use two GL_TIMESTAMP queries instead
+    // (start in `query`, end in `end`): llvmpipe's elapsed-time queries see draws only.
+    struct PendingTiming {
+        PendingTiming(std::string l, gl::Query q, gl::Query e = gl::Query(gl::NoCreate))
+            : label(std::move(l)), query(std::move(q)), end(std::move(e)) {}
+        std::string label;
+        gl::Query query;
+        gl::Query end;
+    };
+    std::deque<PendingTiming> pendingTimings_;
     std::uint64_t passes_ = 0, uploads_ = 0, downloads_ = 0;
+    std::uint64_t computeDispatches_ = 0;
+    GLint maxComputeGroups_[3] = {65535, 65535, 65535};  // GL_MAX_COMPUTE_WORK_GROUP_COUNT
     std::unordered_map<std::uint64_t, CachedLut> luts_;  // key: hash of shape, filter and texels
     std::size_t lutBytes_ = 0;
     std::uint64_t lutClock_ = 0, lutUploads_ = 0;

@@ -73,6 +73,12 @@ void main() {
 )";
 }
 
+const char* ProgramCache::computeHeader() {
+    return R"(#version 430 core
+#line 1
+)";
+}
+
 static std::string shaderLog(GLuint shader) {
     GLint len = 0;
     glGetShaderiv(shader, GL_INFO_LOG_LENGTH, &len);
@@ -97,7 +103,7 @@ static Result<gl::Shader> compile(GLenum type, const std::string& source, const 
     glGetShaderiv(s.id(), GL_COMPILE_STATUS, &ok);
     if (!ok)
         return Error(ErrorKind::Execution, "pass '" + label + "': " +
-                                               (type == GL_VERTEX_SHADER ? "vertex" : "fragment") +
+                                               (type == GL_VERTEX_SHADER ? "vertex" : type == GL_COMPUTE_SHADER ? "compute" : "fragment") +
                                                " shader failed to compile: " + oneLine(shaderLog(s.id())));
     return s;
 }
@@ -110,6 +116,33 @@ Result<CachedProgram*> ProgramCache::getQuads(const std::string& vertexBody, con
                                               const std::string& label) {
     return link(std::string(quadVertexHeader()) + (vertexBody.empty() ? standardQuadVertexBody() : vertexBody),
                 std::string(fragmentHeader()) + fragmentBody, label);
+}
+
+Result<CachedProgram*> ProgramCache::getCompute(const std::string& computeBody, const std::string& label) {
+    // Keyed apart from vertex + fragment pairs by a leading '\1' (no GLSL source starts with it).
+    const std::string source = std::string(computeHeader()) + computeBody;
+    std::string key = "\1" + source;
+    auto it = programs_.find(key);
+    if (it != programs_.end()) return &it->second;
+    auto cs = compile(GL_COMPUTE_SHADER, source, label);
+    if (!cs.ok()) return cs.error();
+    gl::Program p;
+    glAttachShader(p.id(), cs->id());
+    glLinkProgram(p.id());
+    glDetachShader(p.id(), cs->id());
+    GLint ok = 0;
+    glGetProgramiv(p.id(), GL_LINK_STATUS, &ok);
+    if (!ok) {
+        GLint len = 0;
+        glGetProgramiv(p.id(), GL_INFO_LOG_LENGTH, &len);
+        std::vector<char> log(std::size_t(len > 1 ? len : 1), '\0');
+        if (len > 1) glGetProgramInfoLog(p.id(), len, nullptr, log.data());
+        return Error(ErrorKind::Execution, "compute '" + label + "': program failed to link: " + oneLine(log.data()));
+    }
+    ++compiles_;
+    CachedProgram& entry = programs_[key];
+    entry.program = std::move(p);
+    return &entry;
 }
 
 Result<CachedProgram*> ProgramCache::link(const std::string& vertexSource, const std::string& fragmentSource,

@@ -33,6 +33,10 @@ public:
     // The instanced-quad program of a vertex body (empty: the standard quad shader) and a fragment body.
     Result<CachedProgram*> getQuads(const std::string& vertexBody, const std::string& fragmentBody,
                                     const std::string& label);
+    // The compute program of a compute body (header: see ComputeDesc in gpu/Backend.h), keyed by
+    // its source like the others.
+    static const char* computeHeader();
+    Result<CachedProgram*> getCompute(const std::string& computeBody, const std::string& label);
     std::size_t size() const { return programs_.size(); }
     std::uint64_t compiles() const { return compiles_; }
     void clear() { programs_.clear(); }

@@ -1,6 +1,10 @@
 #include "graph/Evaluator.h"
 
 #include <algorithm>
+#include <set>
+
+#include "graph/DiskCache.h"
+#include "graph/Fusion.h"
 
 namespace gouache {
 
@@ -79,10 +83,38 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
 
     PlanOptions po;
     po.outputs = outputs;
-    if (cache_.enabled()) po.cacheHas = [this](std::uint64_t h) { return cache_.contains(h); };
-    auto planned = Plan::build(graph, po);
-    if (!planned.ok()) return planned.error();
-    plan_ = std::move(planned.value());
+    po.roi = roi_;
+    // The disk cache is consulted at plan time: a file is read (and checked) when the plan asks
+    // about its hash, so an unusable file makes its node run instead (graph/DiskCache.h).
+    DiskCache* disk = options_.diskCache;
+    const gpu::Format diskFormat = graph.settings().format;
+    std::map<std::uint64_t, ImageF> fromDisk;
+    std::set<std::uint64_t> refused;  // read back with the wrong size: recompute
+    if (cache_.enabled() || disk)
+        po.cacheHas = [&, this](std::uint64_t h) {
+            if (cache_.enabled() && cache_.contains(h)) return true;
+            if (!disk || refused.count(h)) return false;
+            if (fromDisk.count(h)) return true;
+            auto img = disk->load(h, diskFormat);
+            if (!img) return false;
+            fromDisk.emplace(h, std::move(*img));
+            return true;
+        };
+    po.fuse = options_.fuse;
+    for (int attempt = 0;; ++attempt) {
+        auto planned = Plan::build(graph, po);
+        if (!planned.ok()) return planned.error();
+        bool again = false;
+        for (const auto& v : planned->values)
+            if (auto d = fromDisk.find(v.hash); v.fromCache && d != fromDisk.end() && !(d->second.size() == v.size) &&
+                                                !(cache_.enabled() && cache_.contains(v.hash))) {
+                refused.insert(v.hash);
+                fromDisk.erase(d);
+                again = true;
+            }
+        plan_ = std::move(planned.value());
+        if (!again || attempt >= 3) break;
+    }
     const Plan& plan = *plan_;
     const auto& nodes = graph.nodes();
 
@@ -95,6 +127,20 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
     for (const auto& v : plan.values)
         if (v.fromCache) {
             auto t = cache_.take(v.hash);
+            if (auto d = fromDisk.find(v.hash); !t && d != fromDisk.end() && d->second.size() == v.size) {
+                auto nt = backend_.acquireTexture(v.size, plan.settings.format);
+                if (!nt.ok()) {
+                    releaseAll();
+                    return nt.error();
+                }
+                live[v.key] = *nt;
+                if (Status up = backend_.upload(*nt, d->second); !up.ok()) {
+                    releaseAll();
+                    return up.error();
+                }
+                ++stats_.diskHits;
+                continue;
+            }
             if (!t) {
                 releaseAll();
                 return Error(ErrorKind::Internal, "Evaluator::evaluate: cache entry vanished before use");
@@ -106,9 +152,12 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
     for (const auto& step : plan.steps) {
         const Node& node = nodes[step.node];
         const NodeType& type = *node.type;
+        // A fused unit runs as one generated pass at its last step (graph/Fusion.h).
+        const FusedUnit* unit = step.fusedUnit >= 0 ? &plan.fused.at(std::size_t(step.fusedUnit)) : nullptr;
+        if (unit && &step != &plan.steps[std::size_t(unit->steps.back())]) continue;
         std::vector<std::optional<gpu::TextureRef>> inputs;
         for (const auto& in : step.inputs) {
-            if (in) inputs.push_back(live.at(*in));
+            if (in && !unit) inputs.push_back(live.at(*in));
             else inputs.push_back(std::nullopt);
         }
         std::vector<gpu::TextureRef> outs;
@@ -121,22 +170,71 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             live[k] = *t;
             outs.push_back(*t);
         }
+        if (step.outsideRegion) {
+            // Nothing of the node shows in its region: transparent there, no node pass.
+            for (const auto& o : outs) {
+                if (step.region.empty()) break;
+                gpu::PassDesc clear;
+                clear.label = node.id + "/clear (outside region)";
+                clear.fragmentSource = "void main() { o_color = vec4(0.0); }\n";
+                clear.target = o;
+                clear.scissor = step.region;
+                Status cs = backend_.runPass(clear);
+                if (!cs.ok()) {
+                    releaseAll();
+                    return Error(cs.error().kind, "node '" + node.id + "' (" + type.name + "): " + cs.error().message);
+                }
+            }
+            for (auto k : step.releaseAfter) {
+                auto it = live.find(k);
+                if (it == live.end()) continue;
+                cache_.put(plan.value(k)->hash, it->second);
+                live.erase(it);
+            }
+            continue;
+        }
         if (!type.gpu) {
             releaseAll();
             return Error(ErrorKind::Internal, "node '" + node.id + "' (" + type.name + ") has no GPU implementation");
         }
         Status st;
-        {
-            ParamSet params = node.paramSet();
+        if (unit) {
+            // The unit's region is its output's region (the last step's).
+            std::optional<Rect> scissor;
+            if (!step.region.covers(outs.at(0).size)) scissor = step.region;
+            st = fusion::runUnit(graph, plan, *unit, [&](ValueKey k) { return live.at(k); }, outs.at(0), backend_,
+                                 scissor);
+            // Every member counts as executed (in execution order), though the unit is one pass.
+            for (int s : unit->steps) {
+                const std::string& id = nodes[plan.steps[std::size_t(s)].node].id;
+                ++executionCounts_[id];
+                stats_.executedNodes.push_back(id);
+            }
+        } else {
+            ParamSet params = node.paramSet(plan.settings.frame);
             NodeGpuContext ctx(node.id, params, inputs, outs, backend_, plan.settings, graph.baseDir());
+            if (!outs.empty() && !step.region.covers(outs[0].size))
+                ctx.setRegion(step.region, step.scratchRegion, type.scissorOutputs);
+            std::vector<std::uint64_t> inputHashes;  // writers stamp them into file headers
+            for (const auto& in : step.inputs) inputHashes.push_back(in ? plan.value(*in)->hash : 0);
+            ctx.setInputHashes(std::move(inputHashes));
             st = type.gpu(ctx);
+            ++executionCounts_[node.id];
+            stats_.executedNodes.push_back(node.id);
         }
-        ++executionCounts_[node.id];
-        stats_.executedNodes.push_back(node.id);
         if (!st.ok()) {
             releaseAll();
             return Error(st.error().kind, "node '" + node.id + "' (" + type.name + "): " + st.error().message);
         }
+        if (disk)  // values worth keeping across processes go to disk as soon as they exist
+            for (auto k : step.outputs) {
+                const ValueInfo* v = plan.value(k);
+                auto it = live.find(k);
+                if (!v || it == live.end() || !diskCacheWorthy(graph, plan, step, *v) || disk->has(v->hash, diskFormat))
+                    continue;
+                auto img = backend_.download(it->second);
+                if (img.ok() && disk->store(v->hash, diskFormat, *img).ok()) ++stats_.diskStores;
+            }
         for (auto k : step.releaseAfter) {
             auto it = live.find(k);
             if (it == live.end()) continue;
@@ -202,7 +300,7 @@ Result<std::vector<ImageD>> evaluateReference(const Graph& graph, const std::vec
         for (const auto& in : step.inputs) ins.push_back(in ? &live.at(*in) : nullptr);
         std::vector<Size> sizes;
         for (auto k : step.outputs) sizes.push_back(plan.value(k)->size);
-        ParamSet params = node.paramSet();
+        ParamSet params = node.paramSet(plan.settings.frame);
         NodeCpuContext ctx{node.id, params, ins, sizes, plan.settings, graph.baseDir()};
         auto r = node.type->cpu(ctx);
         if (!r.ok()) return Error(r.error().kind, "node '" + node.id + "' (" + node.type->name + "): " + r.error().message);

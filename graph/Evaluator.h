@@ -16,6 +16,8 @@
 
 namespace gouache {
 
+class DiskCache;  // graph/DiskCache.h
+
 // Textures kept after their last consumer, keyed by content hash, evicted least recently used
 // first once their bytes pass the budget. A budget of 0 turns caching off.
 class ResultCache {
@@ -62,11 +64,21 @@ struct EvaluationStats {
     int peakLiveTextures = 0;                // measured on the backend, scratch included
     std::size_t peakLiveBytes = 0;
     std::vector<gpu::PassTiming> timings;    // when timing is enabled
+    int diskHits = 0;                        // values read back from the disk cache
+    int diskStores = 0;                      // values written to the disk cache
 };
 
 struct EvaluatorOptions {
     std::size_t cacheBytes = 0;  // 0: no result cache
     bool gpuTiming = false;
+    // Runs of pixel-wise nodes as one generated pass each (graph/Fusion.h). Off by default here so
+    // that pass counts stay one per node for callers that count them; `gouache render` turns it on.
+    // Content hashes and the cache's keys do not change; links inside a unit are never cached.
+    bool fuse = false;
+    // Optional persistent cache shared between processes (graph/DiskCache.h; not owned): values
+    // whose file is there are uploaded from it instead of computed, and the values its policy
+    // picks are written after they are computed.
+    DiskCache* diskCache = nullptr;
 };
 
 class Evaluator {
@@ -80,6 +92,11 @@ public:
     Result<ImageF> read(const PortRef& output) const;
     // The texture of a requested output of the last evaluation.
     Result<gpu::TextureRef> texture(const PortRef& output) const;
+
+    // Region of interest of the requested (non-sink) outputs for the next evaluations (unset: the
+    // whole outputs): only that rect of each output is computed, the rest of its texture is
+    // undefined (PlanOptions::roi).
+    void setRegionOfInterest(std::optional<Rect> roi) { roi_ = roi; }
 
     const EvaluationStats& lastStats() const { return stats_; }
     const Plan* lastPlan() const { return plan_ ? &*plan_ : nullptr; }
@@ -104,6 +121,7 @@ private:
     std::map<ValueKey, Held> held_;               // requested values of the last evaluation
     std::map<std::string, ValueKey> heldNames_;   // "node.port" and "node" → value
     std::map<std::string, int> executionCounts_;
+    std::optional<Rect> roi_;
 };
 
 // fp64 CPU reference of a whole graph: runs every node's `cpu` function in plan order.

@@ -19,6 +19,43 @@ const PortRef* Node::inputFor(const std::string& port) const {
     return nullptr;
 }
 
+const ParamAnimation* Node::animation(const std::string& param) const {
+    for (const auto& [p, a] : animations)
+        if (p == param) return &a;
+    return nullptr;
+}
+
+bool Node::isAnimated() const {
+    return std::any_of(animations.begin(), animations.end(), [](const auto& a) { return a.second.varies(); });
+}
+
+ParamSet Node::paramSet(int frame) const {
+    if (animations.empty()) return ParamSet(*type, params);
+    auto resolved = std::make_shared<ParamSet::Explicit>(params);
+    for (auto& [name, v] : *resolved) {
+        const ParamAnimation* a = animation(name);
+        const ParamSpec* spec = a ? type->findParam(name) : nullptr;
+        if (!spec) continue;
+        // A failure keeps the stand-in; Plan::build reports it (animationProblemsAt) before anything runs.
+        if (auto r = resolveAnimation(*spec, *a, double(frame)); r.ok()) v = std::move(*r);
+    }
+    return ParamSet(*type, std::shared_ptr<const ParamSet::Explicit>(std::move(resolved)));
+}
+
+std::vector<Problem> animationProblemsAt(const Node& node, int frame) {
+    std::vector<Problem> out;
+    for (const auto& [name, a] : node.animations) {
+        const ParamSpec* spec = node.type->findParam(name);
+        if (!spec) continue;
+        std::string where = nodePointer(node.id) + "/params/" + jsonPointerToken(name);
+        auto r = resolveAnimation(*spec, a, double(frame));
+        if (!r.ok()) out.push_back({where + "/expr", r.error().message});
+        else if (auto problem = checkParamValue(*spec, *r))
+            out.push_back({where, "at frame " + std::to_string(frame) + ": " + *problem});
+    }
+    return out;
+}
+
 std::string jsonPointerToken(const std::string& s) {
     std::string out;
     for (char c : s) {
@@ -106,6 +143,7 @@ Status Graph::setParam(const std::string& id, const std::string& param, ParamVal
                          paramNames(*n->type));
     if (auto problem = checkParamValue(*spec, value)) return Error(ErrorKind::InvalidGraph, where + ": " + *problem);
     value = normaliseParamValue(*spec, value);
+    std::erase_if(n->animations, [&](const auto& a) { return a.first == param; });
     for (auto& [name, v] : n->params)
         if (name == param) {
             v = std::move(value);
@@ -115,10 +153,43 @@ Status Graph::setParam(const std::string& id, const std::string& param, ParamVal
     return {};
 }
 
+Status Graph::setAnimation(const std::string& id, const std::string& param, ParamAnimation animation) {
+    Node* n = findMutable(id);
+    if (!n) return Error(ErrorKind::Usage, nodePointer(id) + ": no such node");
+    const ParamSpec* spec = n->type->findParam(param);
+    std::string where = nodePointer(id) + "/params/" + jsonPointerToken(param);
+    if (!spec)
+        return Error(ErrorKind::InvalidGraph,
+                     where + ": node type '" + n->type->name + "' has no param '" + param + "'; params: " +
+                         paramNames(*n->type));
+    if (auto problem = checkAnimation(*spec, animation))
+        return Error(ErrorKind::InvalidGraph, where + problem->where + ": " + problem->message);
+    for (auto& k : animation.keys) k.value = normaliseParamValue(*spec, k.value);
+    // The stand-in value in `params` (see Node::animations).
+    ParamValue standIn = spec->defaultValue;
+    if (!animation.keys.empty()) standIn = animation.keys.front().value;
+    else if (auto r = resolveAnimation(*spec, animation, 1.0); r.ok() && !checkParamValue(*spec, *r)) standIn = *r;
+    bool found = false;
+    for (auto& [name, v] : n->params)
+        if (name == param) {
+            v = standIn;
+            found = true;
+        }
+    if (!found) n->params.emplace_back(param, standIn);
+    for (auto& [name, a] : n->animations)
+        if (name == param) {
+            a = std::move(animation);
+            return {};
+        }
+    n->animations.emplace_back(param, std::move(animation));
+    return {};
+}
+
 Status Graph::clearParam(const std::string& id, const std::string& param) {
     Node* n = findMutable(id);
     if (!n) return Error(ErrorKind::Usage, nodePointer(id) + ": no such node");
     std::erase_if(n->params, [&](const auto& p) { return p.first == param; });
+    std::erase_if(n->animations, [&](const auto& a) { return a.first == param; });
     return {};
 }
 
@@ -236,7 +307,9 @@ bool Graph::operator==(const Graph& o) const {
         return false;
     for (std::size_t i = 0; i < nodes_.size(); ++i) {
         const Node &a = nodes_[i], &b = o.nodes_[i];
-        if (a.id != b.id || a.type != b.type || a.params != b.params || a.inputs != b.inputs) return false;
+        if (a.id != b.id || a.type != b.type || a.params != b.params || a.inputs != b.inputs ||
+            a.animations != b.animations)
+            return false;
     }
     return true;
 }

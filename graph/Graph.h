@@ -16,6 +16,7 @@
 
 #include "core/Result.h"
 #include "graph/NodeType.h"
+#include "graph/ParamAnimation.h"
 
 namespace gouache {
 
@@ -33,9 +34,19 @@ struct Node {
     const NodeType* type = nullptr;
     ParamSet::Explicit params;                          // explicitly set, in the order they were set
     std::vector<std::pair<std::string, PortRef>> inputs;  // input port → source, in connection order
+    // Animated params (keyframes or expressions). Each also has an entry in `params`, which keeps
+    // the order they were set in and holds a stand-in value (the first key's value; for an
+    // expression, its value at frame 1) for code that has no frame.
+    std::vector<std::pair<std::string, ParamAnimation>> animations;
 
+    // The values at `frame` (GraphSettings::frame): what planning, hashing and execution use.
+    ParamSet paramSet(int frame) const;
+    // Static values only: animated params read their stand-in. Prefer paramSet(frame).
     ParamSet paramSet() const { return ParamSet(*type, params); }
     const PortRef* inputFor(const std::string& port) const;
+    const ParamAnimation* animation(const std::string& param) const;  // nullptr when not animated
+    // True when some param's value can differ between frames.
+    bool isAnimated() const;
 };
 
 // Escapes a node id or key for use inside a JSON pointer (RFC 6901: ~ → ~0, / → ~1).
@@ -51,7 +62,9 @@ public:
     // Each fails with a message naming the node (and param or port) when the call makes no sense.
     Status addNode(const std::string& type, const std::string& id);
     Status removeNode(const std::string& id);
-    Status setParam(const std::string& id, const std::string& param, ParamValue value);
+    Status setParam(const std::string& id, const std::string& param, ParamValue value);  // drops any animation
+    // Keyframes or expressions; checked against the schema (every key value in range, ...).
+    Status setAnimation(const std::string& id, const std::string& param, ParamAnimation animation);
     Status clearParam(const std::string& id, const std::string& param);
     // The source node may be added later; validate() reports links to nodes that never appear.
     Status connect(const PortRef& source, const std::string& id, const std::string& inputPort);
@@ -88,6 +101,10 @@ private:
     GraphSettings settings_;
     std::string baseDir_ = ".";
 };
+
+// Problems of the node's animated params at `frame`: an expression that cannot be evaluated there
+// (x/0), or a resolved value that fails the param's own check. Pointers name the param.
+std::vector<Problem> animationProblemsAt(const Node& node, int frame);
 
 // Resolves `path` against `baseDir` unless it is absolute.
 std::string resolvePath(const std::string& baseDir, const std::string& path);

@@ -44,11 +44,35 @@ NodeGpuContext::~NodeGpuContext() {
 
 Status NodeGpuContext::runPass(gpu::PassDesc pass) {
     pass.label = pass.label.empty() ? nodeId_ : nodeId_ + "/" + pass.label;
+    // Regions: outputs are computed only inside the node's region, same-size scratch (when the
+    // type asks for it) only inside what the node reads of its first input. A scissor the node
+    // set itself wins.
+    if (regionSet_ && !pass.scissor) {
+        bool isOutput = false;
+        for (const auto& o : outputs_) isOutput = isOutput || o.id == pass.target.id;
+        if (isOutput) {
+            if (scissorOutputs_ && !region_.covers(pass.target.size)) pass.scissor = region_;
+        } else if (scratchRegion_ && !outputs_.empty() && pass.target.size == outputs_[0].size) {
+            for (const auto& t : scratch_)
+                if (t.id == pass.target.id && !scratchRegion_->covers(pass.target.size)) pass.scissor = *scratchRegion_;
+        }
+    }
     return backend_.runPass(pass);
 }
 
 Result<gpu::TextureRef> NodeGpuContext::scratch(Size size) {
     auto t = backend_.acquireTexture(size, settings_.format);
+    if (t.ok()) scratch_.push_back(*t);
+    return t;
+}
+
+Status NodeGpuContext::runCompute(gpu::ComputeDesc compute) {
+    compute.label = compute.label.empty() ? nodeId_ : nodeId_ + "/" + compute.label;
+    return backend_.runCompute(compute);
+}
+
+Result<gpu::TextureRef> NodeGpuContext::scratch(Size size, gpu::Format format) {
+    auto t = backend_.acquireTexture(size, format);
     if (t.ok()) scratch_.push_back(*t);
     return t;
 }

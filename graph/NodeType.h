@@ -11,6 +11,7 @@
 
 #include "core/Hash.h"
 #include "core/Image.h"
+#include "core/Rect.h"
 #include "core/Result.h"
 #include "gpu/Backend.h"
 #include "graph/Param.h"
@@ -30,6 +31,9 @@ class ParamSet {
 public:
     using Explicit = std::vector<std::pair<std::string, ParamValue>>;
     ParamSet(const NodeType& type, const Explicit& explicitValues) : type_(&type), explicit_(&explicitValues) {}
+    // Owns its values: animated params resolved at a frame (Node::paramSet(frame)).
+    ParamSet(const NodeType& type, std::shared_ptr<const Explicit> owned)
+        : type_(&type), owned_(std::move(owned)), explicit_(owned_.get()) {}
 
     const ParamValue& get(const std::string& name) const;  // explicit value, else the default
     bool isSet(const std::string& name) const;
@@ -44,6 +48,7 @@ public:
 
 private:
     const NodeType* type_;
+    std::shared_ptr<const Explicit> owned_;  // empty when the values live in the node
     const Explicit* explicit_;
 };
 
@@ -63,6 +68,10 @@ struct SizeContext {
     std::vector<std::optional<Size>> inputs;  // per input port; empty where unconnected
     const GraphSettings& settings;
     std::string baseDir;  // folder that relative paths resolve against
+    // The part of the output being computed (graph/Plan.cpp regions); unset = the whole output.
+    // Unset for sizes and hashes; set when the plan asks inputsNeeded / passthrough about a region
+    // (e.g. a brush with no dab inside it passes its input through).
+    std::optional<Rect> region;
 };
 
 // What a node's GPU compute sees.
@@ -86,11 +95,33 @@ public:
 
     // Runs a pass; the label gets the node id in front ("blur1/horizontal").
     Status runPass(gpu::PassDesc pass);
+    // Runs a compute dispatch (gpu::ComputeDesc), labelled like passes.
+    Status runCompute(gpu::ComputeDesc compute);
     Status upload(gpu::TextureRef target, const ImageF& image) { return backend_.upload(target, image); }
     Result<ImageF> download(gpu::TextureRef source) { return backend_.download(source); }
+    // Content hash of the value on an input port (0 where unconnected or not set by the caller):
+    // writers stamp it into file headers (gouache/graph_hash).
+    std::uint64_t inputHash(std::size_t port) const { return port < inputHashes_.size() ? inputHashes_[port] : 0; }
+    void setInputHashes(std::vector<std::uint64_t> hashes) { inputHashes_ = std::move(hashes); }
 
     // Scratch textures for multi-pass nodes, returned to the pool when the node finishes.
     Result<gpu::TextureRef> scratch(Size size);
+
+    // The part of the outputs this run must compute (the plan's region; the whole output unless
+    // a region of interest or a consumer asks for less). Outside it the outputs' contents are
+    // undefined and nobody reads there. Passes into the outputs are scissored to it unless the
+    // type turns that off (NodeType::scissorOutputs); passes into same-size scratch textures are
+    // scissored to scratchRegion() when the type asks for it (NodeType::scissorScratch).
+    Rect region() const { return regionSet_ || outputs_.empty() ? region_ : Rect::of(outputs_[0].size); }
+    const std::optional<Rect>& scratchRegion() const { return scratchRegion_; }
+    void setRegion(Rect region, std::optional<Rect> scratchRegion, bool scissorOutputs) {
+        region_ = region;
+        scratchRegion_ = scratchRegion;
+        scissorOutputs_ = scissorOutputs;
+        regionSet_ = true;
+    }
+    // A scratch texture in a given format (e.g. RGBA32F intermediates of a half-format graph).
+    Result<gpu::TextureRef> scratch(Size size, gpu::Format format);
 
 private:
     std::string nodeId_;
@@ -101,6 +132,11 @@ private:
     const GraphSettings& settings_;
     std::string baseDir_;
     std::vector<gpu::TextureRef> scratch_;
+    std::vector<std::uint64_t> inputHashes_;  // per input port (setInputHashes)
+    Rect region_;
+    std::optional<Rect> scratchRegion_;
+    bool scissorOutputs_ = true;
+    bool regionSet_ = false;  // unset: whole outputs, no scissor
 };
 
 // What a node's fp64 CPU reference sees.
@@ -111,6 +147,29 @@ struct NodeCpuContext {
     std::vector<Size> outputSizes;
     const GraphSettings& settings;
     std::string baseDir;
+};
+
+// A pixel-wise node's maths as a GLSL function, so that runs of such nodes can be compiled into one
+// generated pass (graph/Fusion.h) whose links never touch memory. `glsl` defines
+//     vec4 $apply(vec4 in0, ..., vec4 inN)   // one vec4 per input port, in port order
+// and everything else it needs at global scope (uniforms, consts, helpers). Every global name
+// contains `$`: the generator replaces each `$` with a prefix unique to the node within the pass
+// ("m0_", "m1_", ...), so names never collide when several nodes are fused. Inputs are read at the
+// pixel being written, transparent black outside the input's extent (the two-input placement
+// rule); an unconnected optional input reads as `unconnected[port]` (all ones when not given).
+// `uniforms` gives the uniforms' values from the params; their names contain `$` too.
+// The node's own gpu() must run the same function (fusion::usePixelFunction does both), so the
+// maths exists once and fused == unfused up to the working format's rounding of the links.
+struct PixelFunction {
+    std::string glsl;
+    std::function<std::vector<gpu::Uniform>(const ParamSet&, const GraphSettings&)> uniforms;
+    std::vector<std::array<float, 4>> unconnected;  // per input port; missing entries: (1, 1, 1, 1)
+};
+
+// One scratch texture a node acquires (NodeType::scratchSizes).
+struct ScratchTexture {
+    Size size;
+    std::optional<gpu::Format> format;  // unset: the graph's working format
 };
 
 class NodeType {
@@ -143,13 +202,51 @@ public:
     // Sinks have side effects (files) and run whenever they are requested, cache or not.
     bool isSink() const { return outputs.empty(); }
 
+    // ---- Regions (graph/Plan.cpp): requests flow from the outputs to the sources ----
+    // Where the output can be non-transparent, in output pixels, given the domains of the input
+    // ports (an empty Rect where unconnected). Unset: the whole output (always safe). A node whose
+    // requested region misses its domain runs nothing (its region is cleared to transparent).
+    std::function<Rect(const SizeContext&, const std::vector<Rect>& inputDomains)> domain;
+    // The part of input `port` (in that input's pixels) that computing `region` of the output
+    // reads. Unset: the same rect (pixel-wise nodes, inputs placed at the top-left). The plan
+    // clips it to the input's extent.
+    std::function<Rect(const SizeContext&, const Rect& region, int port)> inputRegion;
+    // The scratch textures gpu() acquires (NodeGpuContext::scratch), all alive until the node
+    // ends, so the plan's peak memory counts them. Unset: none. Keep it in step with gpu().
+    std::function<std::vector<ScratchTexture>(const SizeContext&)> scratchSizes;
+    // Passes into the outputs are scissored to the node's region. Off for nodes that read their
+    // own output back outside the region (clone_brush).
+    bool scissorOutputs = true;
+    // Passes into scratch textures of the output's size are scissored to inputRegion(region, 0)
+    // ∩ the output (filters, whose intermediates are read only within what they read of port 0).
+    bool scissorScratch = false;
+    // Set for types whose output changes with GraphSettings::frame by itself (they read
+    // settings.frame, e.g. a frame-numbered file); returns whether it does for these params.
+    // Only such nodes get the frame in their hash; animated params need nothing here (their
+    // resolved values are hashed).
+    std::function<bool(const ParamSet&)> timeVarying;
+
+    // A line for `gouache plan` about what the node will run for these params and input sizes
+    // (e.g. which blur algorithm `auto` picked and why). Unset: nothing to add.
+    std::function<std::string(const SizeContext&)> describe;
+
     std::function<Status(NodeGpuContext&)> gpu;
+    // Set for pixel-wise nodes (see PixelFunction); such nodes may be fused into one pass.
+    std::optional<PixelFunction> pixel;
     std::function<Result<std::vector<ImageD>>(const NodeCpuContext&)> cpu;
 
     const ParamSpec* findParam(const std::string& n) const;
     int findInput(const std::string& n) const;   // -1 when absent
     int findOutput(const std::string& n) const;  // -1 when absent
 };
+
+// NodeType::domain for nodes whose inputs all sit at the top-left of the output and that leave
+// transparent pixels transparent: the union of the input domains, clipped to the output.
+inline Rect domainOfInputs(const SizeContext& c, const std::vector<Rect>& inputDomains) {
+    Rect r;
+    for (const auto& d : inputDomains) r = r.unite(d);
+    return r;  // the plan clips domains to the output's extent
+}
 
 class NodeRegistry {
 public:

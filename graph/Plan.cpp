@@ -5,6 +5,8 @@
 #include <map>
 #include <set>
 
+#include "graph/Fusion.h"
+
 namespace gouache {
 
 const char* skipReasonName(SkipReason r) {
@@ -14,6 +16,8 @@ const char* skipReasonName(SkipReason r) {
         case SkipReason::CoveredByCache: return "not needed: its consumers come from the cache";
         case SkipReason::Folded: return "folded: passes an input through unchanged";
         case SkipReason::NotNeeded: return "not needed by its consumers (e.g. zero weight)";
+        case SkipReason::OutsideRegion: return "outside region: nothing it makes is visible in the region asked of it";
+        case SkipReason::FoldedInRegion: return "folded in its region: passes an input through unchanged there";
     }
     return "?";
 }
@@ -50,6 +54,7 @@ void hashParam(Hasher& h, const ParamValue& v) {
 struct NodeInfo {
     std::vector<Size> sizes;
     std::uint64_t hash = 0;
+    bool timeDependent = false;      // the output can change from frame to frame
     std::vector<bool> inputNeeded;   // per input port
     std::optional<int> passthrough;  // the input port this node forwards, when it folds
 };
@@ -65,10 +70,20 @@ public:
         if (failed_[i]) return nullptr;
         const Node& n = g_.nodes()[i];
         const NodeType& t = *n.type;
-        ParamSet params = n.paramSet();
+        const int frame = g_.settings().frame;
+        if (!n.animations.empty()) {
+            auto animProblems = animationProblemsAt(n, frame);
+            if (!animProblems.empty()) {
+                problems.insert(problems.end(), animProblems.begin(), animProblems.end());
+                failed_[i] = true;
+                return nullptr;
+            }
+        }
+        ParamSet params = n.paramSet(frame);
 
         std::vector<std::optional<Size>> inputSizes(t.inputs.size());
         std::vector<std::uint64_t> inputHashes(t.inputs.size(), 0);
+        std::vector<bool> inputTime(t.inputs.size(), false);
         bool ok = true;
         for (std::size_t p = 0; p < t.inputs.size(); ++p) {
             const PortRef* src = n.inputFor(t.inputs[p].name);
@@ -82,6 +97,7 @@ public:
             int out = src->port.empty() ? 0 : g_.nodes()[j].type->findOutput(src->port);
             inputSizes[p] = si->sizes.at(out);
             inputHashes[p] = valueHash(si->hash, out);
+            inputTime[p] = si->timeDependent;
         }
         if (!ok) {
             failed_[i] = true;
@@ -89,7 +105,7 @@ public:
         }
 
         NodeInfo info;
-        SizeContext sc{params, inputSizes, g_.settings(), g_.baseDir()};
+        SizeContext sc{params, inputSizes, g_.settings(), g_.baseDir(), std::nullopt};
         if (t.outputSizes) {
             auto r = t.outputSizes(sc);
             if (!r.ok()) {
@@ -134,6 +150,10 @@ public:
         for (std::size_t p = 0; p < t.inputs.size(); ++p)
             if (!inputSizes[p]) info.inputNeeded[p] = false;
         if (t.passthrough) info.passthrough = t.passthrough(sc);
+        const bool varying = t.timeVarying && t.timeVarying(params);
+        info.timeDependent = varying || n.isAnimated();
+        for (std::size_t p = 0; p < t.inputs.size(); ++p)
+            if (info.inputNeeded[p] && inputTime[p]) info.timeDependent = true;
         if (info.passthrough) {
             int p = *info.passthrough;
             if (p < 0 || p >= int(t.inputs.size()) || !inputSizes[p] || info.sizes.size() != 1 ||
@@ -162,6 +182,8 @@ public:
             else h.str("-");
         }
         if (t.hashExtra) t.hashExtra(params, g_.settings(), g_.baseDir(), h);
+        // The frame itself only where the type reads it; animated params are in as resolved values.
+        if (varying) h.str("frame").i64(frame);
         info.hash = h.digest();
         memo_[i] = std::move(info);
         return &*memo_[i];
@@ -196,6 +218,18 @@ Result<std::vector<std::uint64_t>> computeNodeHashes(const Graph& graph) {
     return hashes;
 }
 
+Result<std::vector<bool>> computeTimeDependence(const Graph& graph) {
+    auto problems = graph.validate();
+    std::erase_if(problems, [](const Problem& p) { return p.where == "/outputs"; });
+    if (!problems.empty()) return problemsError(problems, ErrorKind::InvalidGraph);
+    Resolver r(graph);
+    std::vector<bool> out(graph.nodes().size(), false);
+    for (std::size_t i = 0; i < graph.nodes().size(); ++i)
+        if (const NodeInfo* info = r.resolve(int(i))) out[i] = info->timeDependent;
+    if (!r.problems.empty()) return problemsError(r.problems, r.kind);
+    return out;
+}
+
 Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
     auto problems = graph.validate();
     std::vector<PortRef> requested = options.outputs.empty() ? graph.effectiveOutputs() : options.outputs;
@@ -215,12 +249,16 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
     Plan plan;
     plan.settings = graph.settings();
     plan.nodeHashes.assign(nodes.size(), 0);
+    plan.timeDependent.assign(nodes.size(), false);
     Resolver resolver(graph);
     bool resolvedAll = true;
     auto info = [&](int i) -> const NodeInfo* {
         const NodeInfo* r = resolver.resolve(i);
         if (!r) resolvedAll = false;
-        else plan.nodeHashes[i] = r->hash;
+        else {
+            plan.nodeHashes[i] = r->hash;
+            plan.timeDependent[i] = r->timeDependent;
+        }
         return r;
     };
 
@@ -232,13 +270,21 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
         int out = src->port.empty() ? 0 : nodes[j].type->findOutput(src->port);
         return ValueKey{j, out};
     };
+    // Regions (filled in below, before the demand): per node, the port it folds onto within its
+    // region, the inputs it needs there, whether the region misses its domain.
+    std::vector<std::optional<int>> regionFold(nodes.size());
+    std::vector<std::vector<bool>> regionNeeded(nodes.size());  // empty: as the resolver says
+    std::vector<bool> outsideRegion(nodes.size(), false);
+    std::vector<std::optional<Rect>> nodeRegion(nodes.size());  // unset: the whole outputs
+    auto foldOf = [&](int i, const NodeInfo* ni) { return ni->passthrough ? ni->passthrough : regionFold[i]; };
     // Follows folded (passthrough) nodes to the value that really holds the pixels.
     auto unfold = [&](ValueKey v) -> std::optional<ValueKey> {
         for (int guard = 0; guard <= int(nodes.size()); ++guard) {
             const NodeInfo* ni = info(v.node);
             if (!ni) return std::nullopt;
-            if (!ni->passthrough) return v;
-            auto next = rawSource(nodes[v.node], std::size_t(*ni->passthrough));
+            auto fold = foldOf(v.node, ni);
+            if (!fold) return v;
+            auto next = rawSource(nodes[v.node], std::size_t(*fold));
             if (!next) return std::nullopt;
             v = *next;
         }
@@ -247,7 +293,8 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
     // The value a port reads at run time: nothing when the node does not need it.
     auto sourceOf = [&](int node, std::size_t port) -> std::optional<ValueKey> {
         const NodeInfo* ni = info(node);
-        if (!ni || !ni->inputNeeded[port]) return std::nullopt;
+        if (!ni || !ni->inputNeeded[port] || outsideRegion[node]) return std::nullopt;
+        if (!regionNeeded[node].empty() && !regionNeeded[node][port]) return std::nullopt;
         auto raw = rawSource(nodes[node], port);
         return raw ? unfold(*raw) : std::nullopt;
     };
@@ -255,6 +302,117 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
         int i = graph.indexOf(o.node);
         return {i, o.port.empty() ? 0 : nodes[i].type->findOutput(o.port)};
     };
+
+    // Regions: requests flow from the outputs to the sources, consumers first (reverse
+    // topological order over the needed links), so a node's region is the union of every
+    // consumer's request before it asks its own inputs (NodeType::inputRegion).
+    const int frame = graph.settings().frame;
+    auto extentOf = [&](const NodeInfo* ni) {
+        Rect r;
+        for (const auto& sz : ni->sizes) r = r.unite(Rect::of(sz));
+        return r;
+    };
+    auto inputSizesOf = [&](int i) {
+        const Node& n = nodes[i];
+        std::vector<std::optional<Size>> sizes(n.type->inputs.size());
+        for (std::size_t p = 0; p < sizes.size(); ++p)
+            if (auto s = rawSource(n, p))
+                if (const NodeInfo* si = info(s->node)) sizes[p] = si->sizes.at(s->output);
+        return sizes;
+    };
+    std::vector<std::optional<Rect>> domains(nodes.size());
+    std::function<Rect(int)> domainOf = [&](int i) -> Rect {
+        if (domains[i]) return *domains[i];
+        const Node& n = nodes[i];
+        const NodeInfo* ni = info(i);
+        Rect d;
+        if (ni) {
+            std::vector<Rect> ins(n.type->inputs.size());
+            for (std::size_t p = 0; p < ins.size(); ++p)
+                if (auto s = rawSource(n, p)) ins[p] = domainOf(s->node);
+            if (ni->passthrough) d = ins.at(std::size_t(*ni->passthrough));
+            else if (n.type->domain) {
+                ParamSet params = n.paramSet(frame);
+                SizeContext sc{params, inputSizesOf(i), graph.settings(), graph.baseDir(), std::nullopt};
+                d = n.type->domain(sc, ins).intersect(extentOf(ni));
+            } else d = extentOf(ni);
+        }
+        domains[i] = d;
+        return d;
+    };
+    {
+        std::vector<int> topo;
+        std::vector<bool> seen(nodes.size(), false);
+        std::function<void(int)> visit = [&](int i) {
+            if (seen[i]) return;
+            seen[i] = true;
+            if (const NodeInfo* ni = info(i))
+                for (std::size_t p = 0; p < nodes[i].type->inputs.size(); ++p)
+                    if (ni->inputNeeded[p])
+                        if (auto s = rawSource(nodes[i], p)) visit(s->node);
+            topo.push_back(i);
+        };
+        for (const auto& o : requested) visit(graph.indexOf(o.node));
+        std::vector<std::vector<std::optional<Rect>>> asked(nodes.size());  // per node, per output
+        auto ask = [&](ValueKey v, Rect r) {
+            const NodeInfo* ni = info(v.node);
+            if (!ni) return;
+            auto& a = asked[v.node];
+            if (a.empty()) a.resize(ni->sizes.size());
+            r = r.intersect(Rect::of(ni->sizes.at(v.output)));
+            a[v.output] = a[v.output] ? a[v.output]->unite(r) : r;
+        };
+        for (const auto& o : requested) {
+            ValueKey v = requestedValue(o);
+            if (nodes[v.node].type->isSink() || !info(v.node)) continue;
+            ask(v, options.roi ? *options.roi : Rect::of(info(v.node)->sizes.at(v.output)));
+        }
+        for (auto it = topo.rbegin(); it != topo.rend(); ++it) {
+            const int i = *it;
+            const Node& n = nodes[i];
+            const NodeType& t = *n.type;
+            const NodeInfo* ni = info(i);
+            if (!ni) continue;
+            if (t.isSink()) {  // a sink writes its whole inputs
+                for (std::size_t p = 0; p < t.inputs.size(); ++p)
+                    if (auto s = rawSource(n, p); s && ni->inputNeeded[p])
+                        if (const NodeInfo* si = info(s->node)) ask(*s, Rect::of(si->sizes.at(s->output)));
+                continue;
+            }
+            if (asked[i].empty()) continue;  // nothing reads it (its consumers folded or miss their domain)
+            Rect r;
+            for (const auto& a : asked[i])
+                if (a) r = r.unite(*a);
+            nodeRegion[i] = r;
+            const bool whole = r == extentOf(ni);
+            const auto inSizes = inputSizesOf(i);
+            ParamSet params = n.paramSet(frame);
+            SizeContext sc{params, inSizes, graph.settings(), graph.baseDir(), r};
+            std::optional<int> fold = ni->passthrough;
+            if (!fold && !whole && t.passthrough) {
+                auto p = t.passthrough(sc);
+                if (p && *p >= 0 && *p < int(t.inputs.size()) && inSizes[*p] && ni->sizes.size() == 1 &&
+                    *inSizes[*p] == ni->sizes[0])
+                    fold = regionFold[i] = p;
+            }
+            if (fold) {
+                if (auto s = rawSource(n, std::size_t(*fold))) ask(*s, r);
+                continue;
+            }
+            if (r.empty() || !r.intersects(domainOf(i))) {
+                outsideRegion[i] = true;
+                continue;
+            }
+            std::vector<bool> needed = ni->inputNeeded;
+            if (!whole && t.inputsNeeded) {
+                auto rn = t.inputsNeeded(sc);
+                for (std::size_t p = 0; p < needed.size() && p < rn.size(); ++p) needed[p] = needed[p] && rn[p];
+                regionNeeded[i] = needed;
+            }
+            for (std::size_t p = 0; p < t.inputs.size(); ++p)
+                if (auto s = rawSource(n, p); s && needed[p]) ask(*s, t.inputRegion ? t.inputRegion(sc, r, int(p)) : r);
+        }
+    }
 
     // Demand: which nodes execute, which values come from the cache.
     std::vector<bool> executes(nodes.size(), false);
@@ -265,6 +423,16 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
         vi.key = v;
         vi.size = ni->sizes.at(v.output);
         vi.hash = valueHash(ni->hash, v.output);
+        vi.region = nodeRegion[v.node] ? nodeRegion[v.node]->intersect(Rect::of(vi.size)) : Rect::of(vi.size);
+        if (!vi.region.covers(vi.size))  // a partial result is another cache entry than the whole
+            vi.hash = Hasher()
+                          .u64(vi.hash)
+                          .str("region")
+                          .i64(vi.region.x)
+                          .i64(vi.region.y)
+                          .i64(vi.region.w)
+                          .i64(vi.region.h)
+                          .digest();
         return &vi;
     };
     std::function<void(int)> execute;
@@ -272,7 +440,7 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
         if (!info(v.node)) return;
         ValueInfo* vi = describeValue(v);
         if (executes[v.node]) return;
-        if (options.cacheHas && options.cacheHas(vi->hash)) {
+        if (options.cacheHas && !outsideRegion[v.node] && options.cacheHas(vi->hash)) {
             vi->fromCache = true;
             return;
         }
@@ -353,6 +521,23 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
             step.outputs.push_back(k);
             describeValue(k);
         }
+        const NodeInfo* ni = info(order[s]);
+        step.region = nodeRegion[order[s]] ? *nodeRegion[order[s]] : extentOf(ni);
+        step.outsideRegion = outsideRegion[order[s]];
+        if (!step.outsideRegion && (n.type->scratchSizes || n.type->scissorScratch)) {
+            // What the node sees at run time: sizes of the inputs it reads, and its region.
+            std::vector<std::optional<Size>> inSizes(n.type->inputs.size());
+            for (std::size_t p = 0; p < inSizes.size(); ++p)
+                if (step.inputs[p]) inSizes[p] = info(step.inputs[p]->node)->sizes.at(step.inputs[p]->output);
+            ParamSet params = n.paramSet(frame);
+            SizeContext sc{params, inSizes, graph.settings(), graph.baseDir(), step.region};
+            if (n.type->scratchSizes) step.scratch = n.type->scratchSizes(sc);
+            if (n.type->scissorScratch && !ni->sizes.empty() && !step.region.covers(ni->sizes[0])) {
+                const Rect out = Rect::of(ni->sizes[0]);
+                step.scratchRegion = (n.type->inputRegion ? n.type->inputRegion(sc, step.region, 0) : step.region)
+                                         .intersect(out);
+            }
+        }
         plan.steps.push_back(std::move(step));
     }
     for (std::size_t s = 0; s < plan.steps.size(); ++s)
@@ -360,6 +545,9 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
             if (!lastUse.count(k)) lastUse[k] = int(s);  // produced, never read: free at once
     for (auto& [k, s] : lastUse)
         if (!values[k].requested) plan.steps[s].releaseAfter.push_back(k);
+
+    // Fused units (graph/Fusion.h): their links are never allocated; releases move to the unit's end.
+    if (options.fuse) plan.fused = fusion::findUnits(graph, plan.steps, values, plan.outputs);
 
     // Peak estimate: outputs are allocated before a step runs; cache hits are taken at the start.
     std::set<ValueKey> live;
@@ -374,9 +562,14 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
     plan.peakLiveBytes = liveBytes;
     for (const auto& step : plan.steps) {
         for (auto k : step.outputs)
-            if (live.insert(k).second) liveBytes += bytesOf(k);
-        plan.peakLiveTextures = std::max(plan.peakLiveTextures, int(live.size()));
-        plan.peakLiveBytes = std::max(plan.peakLiveBytes, liveBytes);
+            if (!values[k].fused && live.insert(k).second) liveBytes += bytesOf(k);
+        // Scratch is acquired while the node runs and returned when it ends.
+        std::size_t scratchBytes = 0;
+        for (const auto& sc : step.scratch)
+            scratchBytes += std::size_t(sc.size.width) * sc.size.height *
+                            gpu::bytesPerPixel(sc.format.value_or(plan.settings.format));
+        plan.peakLiveTextures = std::max(plan.peakLiveTextures, int(live.size() + step.scratch.size()));
+        plan.peakLiveBytes = std::max(plan.peakLiveBytes, liveBytes + scratchBytes);
         for (auto k : step.releaseAfter)
             if (live.erase(k)) liveBytes -= bytesOf(k);
     }
@@ -405,13 +598,16 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
         reachNeeded(graph.indexOf(o.node));
     }
     for (std::size_t i = 0; i < nodes.size(); ++i) {
+        if (executes[i] && outsideRegion[i]) plan.skipped.push_back({int(i), SkipReason::OutsideRegion});
         if (executes[i]) continue;
         bool cached = false;
         for (const auto& [k, v] : values)
             if (k.node == int(i) && v.fromCache) cached = true;
         const NodeInfo* ni = needed[i] ? info(int(i)) : nullptr;
         SkipReason why = cached                       ? SkipReason::CacheHit
+                         : regionFold[i]              ? SkipReason::FoldedInRegion
                          : (ni && ni->passthrough)    ? SkipReason::Folded
+                         : (needed[i] && !nodeRegion[i] && !ni->passthrough) ? SkipReason::OutsideRegion
                          : needed[i]                  ? SkipReason::CoveredByCache
                          : linked[i]                  ? SkipReason::NotNeeded
                                                       : SkipReason::Unreachable;

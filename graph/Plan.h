@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "core/Rect.h"
 #include "core/Result.h"
 #include "graph/Graph.h"
 
@@ -27,6 +28,11 @@ struct ValueInfo {
     std::uint64_t hash = 0;
     bool fromCache = false;  // already in the result cache: the producing node does not run
     bool requested = false;  // a graph output: kept until the end of the evaluation
+    // The part computed (union of what its consumers read, ∩ its extent). The texture is full
+    // size; outside this rect its contents are undefined. When it is not the whole extent, `hash`
+    // (the cache key) includes it, so a partial result never stands in for a whole one.
+    Rect region;
+    bool fused = false;      // a link inside a fused unit: lives in registers, never allocated
 };
 
 struct PlanStep {
@@ -34,6 +40,27 @@ struct PlanStep {
     std::vector<std::optional<ValueKey>> inputs;  // per input port of the node's type
     std::vector<ValueKey> outputs;
     std::vector<ValueKey> releaseAfter;  // values whose last consumer is this step
+    // The part of the outputs the step computes (its values' regions united); passes into the
+    // outputs are scissored to it.
+    Rect region;
+    // The requested region misses the node's domain (or is empty): the node runs nothing and its
+    // outputs are only cleared to transparent inside `region` (listed in Plan::skipped too).
+    bool outsideRegion = false;
+    std::vector<ScratchTexture> scratch;  // scratch textures the node acquires (NodeType::scratchSizes)
+    // Set when the type scissors its scratch passes (NodeType::scissorScratch) and the region is
+    // not the whole output: what it reads of its first input, ∩ the output.
+    std::optional<Rect> scratchRegion;
+    int fusedUnit = -1;  // index into Plan::fused when this step is part of a fused unit
+};
+
+// Pixel-wise steps run as one generated pass (graph/Fusion.h). The unit runs at the position of
+// its last step; the other members run nothing where they stand, and releases of the unit's
+// inputs are moved to the last step (they are sampled there).
+struct FusedUnit {
+    std::vector<int> steps;          // indices into Plan::steps, in execution order; the last makes `output`
+    ValueKey output;
+    std::vector<ValueKey> inputs;    // values sampled by the generated pass (sampler order)
+    std::vector<ValueKey> internal;  // links inside the unit (ValueInfo::fused)
 };
 
 struct PlanOptions {
@@ -41,13 +68,22 @@ struct PlanOptions {
     // Tells whether the result cache holds a value with this hash; nodes whose every needed
     // output is cached are not scheduled, and neither is anything only they needed.
     std::function<bool(std::uint64_t)> cacheHas;
+    // Group runs of pixel-wise nodes into fused units (graph/Fusion.h). Off by default in the
+    // library (tests count passes per node); the CLI turns it on.
+    bool fuse = false;
+    // Region of interest of the (non-sink) requested outputs, in their pixels; unset: the whole
+    // outputs. Each node then computes only what the requested rects need (NodeType::inputRegion).
+    std::optional<Rect> roi;
 };
 
 // Unreachable: no requested output links to it. CacheHit: its result is in the cache.
 // CoveredByCache: needed, but everything that needs it comes from the cache.
 // Folded: it passes an input through unchanged (NodeType::passthrough), so it runs nothing.
 // NotNeeded: linked, but its consumers do not need it (NodeType::inputsNeeded, e.g. zero weight).
-enum class SkipReason { Unreachable, CacheHit, CoveredByCache, Folded, NotNeeded };
+// OutsideRegion: the region asked of it is empty or misses its domain (NodeType::domain): no pass.
+// FoldedInRegion: it passes an input through unchanged within the region asked of it (a brush
+// with no dab there).
+enum class SkipReason { Unreachable, CacheHit, CoveredByCache, Folded, NotNeeded, OutsideRegion, FoldedInRegion };
 const char* skipReasonName(SkipReason r);
 
 struct SkippedNode {
@@ -64,7 +100,11 @@ struct Plan {
     std::vector<int> sinks;              // requested sink nodes (they run for their side effects)
     std::vector<SkippedNode> skipped;    // nodes that will not run, and why
     std::vector<std::uint64_t> nodeHashes;  // per graph node (0 where not computed)
-    int peakLiveTextures = 0;            // estimate from the lifetimes, excluding node scratch
+    // Per graph node: its output can change from frame to frame (an animated param, a
+    // time-varying type, or a needed input that is time-dependent). False where not computed.
+    std::vector<bool> timeDependent;
+    std::vector<FusedUnit> fused;        // with PlanOptions::fuse: units of two or more steps
+    int peakLiveTextures = 0;            // estimate from the lifetimes, node scratch included
     std::size_t peakLiveBytes = 0;
 
     const ValueInfo* value(ValueKey k) const;
@@ -73,10 +113,14 @@ struct Plan {
     static Result<Plan> build(const Graph& graph, const PlanOptions& options = {});
 };
 
-// Content hash of every node of the graph: type, version, working format, resolved params,
-// output sizes, input hashes per port, and the type's extra content. Unreachable nodes get one too.
-// Fails where sizes cannot be resolved.
+// Content hash of every node of the graph: type, version, working format, params resolved at
+// the graph's frame, output sizes, input hashes per port, the type's extra content, and the frame
+// itself only for time-varying types (NodeType::timeVarying). So a static node hashes the same
+// on every frame, and an animated one whenever its resolved values are the same.
+// Unreachable nodes get one too. Fails where sizes or animated values cannot be resolved.
 Result<std::vector<std::uint64_t>> computeNodeHashes(const Graph& graph);
+// Per node: whether its output can change from frame to frame (see Plan::timeDependent).
+Result<std::vector<bool>> computeTimeDependence(const Graph& graph);
 
 std::uint64_t valueHash(std::uint64_t nodeHash, int output);
 

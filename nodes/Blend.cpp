@@ -52,6 +52,7 @@
 #include <string>
 #include <vector>
 
+#include "graph/Fusion.h"
 #include "nodes/Nodes.h"
 
 namespace gouache {
@@ -63,34 +64,26 @@ namespace {
 constexpr double kAlphaTiny = 2.3283064365386963e-10;  // 2^-32
 
 // ---------------------------------------------------------------------------------------------
-// Shared GPU prologue: reads fg / bg / mask with the family's placement, straight-alpha and
-// opacity rules; each node supplies `vec4 composite(vec4 s, vec4 b)`.
+// Shared GPU prologue: the family's straight-alpha and opacity rules around each node's
+// `vec4 $composite(vec4 s, vec4 b)`. Every node of the family is a pixel function
+// (graph/Fusion.h): its inputs arrive already placed (transparent outside their extent), an
+// unconnected mask reads as (1, 1, 1, 1) so that k = opacity · 1 = opacity exactly, and `$` marks
+// the names the fusion generator makes unique.
 
 const char* kPrologue = R"(
-uniform sampler2D u_fg;
-uniform sampler2D u_bg;
-uniform sampler2D u_mask;
-uniform int u_hasMask;
-uniform int u_fgStraight;
-uniform int u_bgStraight;
-uniform float u_opacity;
-const float ALPHA_TINY = 2.3283064365386963e-10;  // 2^-32
+uniform int u_$fgStraight;
+uniform int u_$bgStraight;
+uniform float u_$opacity;
+const float $ALPHA_TINY = 2.3283064365386963e-10;  // 2^-32
 
-vec4 composite(vec4 s, vec4 b);
+vec4 $composite(vec4 s, vec4 b);
 
-void main() {
-    ivec2 p = ivec2(gl_FragCoord.xy);
-    vec4 b = texelFetch(u_bg, p, 0);
-    if (u_bgStraight != 0) b.rgb *= b.a;
-    vec4 s = all(lessThan(p, textureSize(u_fg, 0))) ? texelFetch(u_fg, p, 0) : vec4(0.0);
-    if (u_fgStraight != 0) s.rgb *= s.a;
-    float k = u_opacity;
-    if (u_hasMask != 0) {
-        float m = all(lessThan(p, textureSize(u_mask, 0))) ? texelFetch(u_mask, p, 0).a : 0.0;
-        k *= clamp(m, 0.0, 1.0);
-    }
-    vec4 r = composite(s, b);
-    o_color = b * (1.0 - k) + r * k;
+vec4 $apply(vec4 s, vec4 b, vec4 mask) {
+    if (u_$bgStraight != 0) b.rgb *= b.a;
+    if (u_$fgStraight != 0) s.rgb *= s.a;
+    float k = u_$opacity * clamp(mask.a, 0.0, 1.0);
+    vec4 r = $composite(s, b);
+    return b * (1.0 - k) + r * k;
 }
 )";
 
@@ -116,20 +109,18 @@ int enumIndex(const std::vector<std::string>& values, const std::string& value) 
     return it == values.end() ? 0 : int(it - values.begin());
 }
 
-// Runs the family's single pass: prologue + `body` (which defines composite()) + `uniforms`.
-Status runFamilyPass(NodeGpuContext& c, const std::string& body, std::vector<gpu::Uniform> uniforms) {
-    gpu::PassDesc pass;
-    pass.fragmentSource = std::string(kPrologue) + body;
-    pass.samplers = {{"u_fg", c.input(kFg)}, {"u_bg", c.input(kBg)}};
-    if (c.hasInput(kMask)) pass.samplers.push_back({"u_mask", c.input(kMask)});
-    const ParamSet& p = c.params();
-    uniforms.push_back(gpu::Uniform::integer("u_hasMask", c.hasInput(kMask) ? 1 : 0));
-    uniforms.push_back(gpu::Uniform::integer("u_fgStraight", p.getBool("fg_straight") ? 1 : 0));
-    uniforms.push_back(gpu::Uniform::integer("u_bgStraight", p.getBool("bg_straight") ? 1 : 0));
-    uniforms.push_back(gpu::Uniform::scalar("u_opacity", p.getFloat("opacity")));
-    pass.uniforms = std::move(uniforms);
-    pass.target = c.output();
-    return c.runPass(std::move(pass));
+// Makes t a pixel function: prologue + `body` (which defines $composite()), with the node's own
+// uniforms from `own` plus the family's.
+void useFamilyPixelFunction(NodeType& t, const char* body,
+                            std::function<std::vector<gpu::Uniform>(const ParamSet&)> own) {
+    auto uniforms = [own = std::move(own)](const ParamSet& p, const GraphSettings&) {
+        std::vector<gpu::Uniform> u = own(p);
+        u.push_back(gpu::Uniform::integer("u_$fgStraight", p.getBool("fg_straight") ? 1 : 0));
+        u.push_back(gpu::Uniform::integer("u_$bgStraight", p.getBool("bg_straight") ? 1 : 0));
+        u.push_back(gpu::Uniform::scalar("u_$opacity", p.getFloat("opacity")));
+        return u;
+    };
+    fusion::usePixelFunction(t, {std::string(kPrologue) + body, std::move(uniforms), {}});
 }
 
 using Px = std::array<double, 4>;
@@ -212,9 +203,9 @@ std::array<double, 2> porterDuffFactors(int op, double as, double ab) {
 }
 
 const char* kPorterDuffGlsl = R"(
-uniform int u_op;
-vec2 factors(float as, float ab) {
-    switch (u_op) {
+uniform int u_$op;
+vec2 $factors(float as, float ab) {
+    switch (u_$op) {
         case 0: return vec2(0.0, 0.0);
         case 1: return vec2(1.0, 0.0);
         case 2: return vec2(0.0, 1.0);
@@ -230,8 +221,8 @@ vec2 factors(float as, float ab) {
         default: return vec2(1.0, 1.0);
     }
 }
-vec4 composite(vec4 s, vec4 b) {
-    vec2 f = factors(s.a, b.a);
+vec4 $composite(vec4 s, vec4 b) {
+    vec2 f = $factors(s.a, b.a);
     return f.x * s + f.y * b;
 }
 )";
@@ -249,10 +240,10 @@ void registerPorterDuff(NodeRegistry& registry) {
     // (inputs and result rounded to half, 2^-11 relative each).
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 2e-3;
-    t.gpu = [](NodeGpuContext& c) -> Status {
-        int op = enumIndex(kPorterDuffOps, c.params().getString("operator"));
-        return runFamilyPass(c, kPorterDuffGlsl, {gpu::Uniform::integer("u_op", op)});
-    };
+    useFamilyPixelFunction(t, kPorterDuffGlsl, [](const ParamSet& p) {
+        int op = enumIndex(kPorterDuffOps, p.getString("operator"));
+        return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$op", op)};
+    });
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         int op = enumIndex(kPorterDuffOps, c.params.getString("operator"));
         return referenceFamily(c, [op](const Px& s, const Px& b) {
@@ -334,14 +325,14 @@ EquationSetup equationSetup(const ParamSet& p) {
 }
 
 const char* kEquationGlsl = R"(
-uniform int u_eqRgb;
-uniform int u_eqAlpha;
-uniform int u_srcRgb;
-uniform int u_dstRgb;
-uniform int u_srcAlpha;
-uniform int u_dstAlpha;
-uniform vec4 u_constant;
-vec4 glFactor(int f, vec4 S, vec4 D) {
+uniform int u_$eqRgb;
+uniform int u_$eqAlpha;
+uniform int u_$srcRgb;
+uniform int u_$dstRgb;
+uniform int u_$srcAlpha;
+uniform int u_$dstAlpha;
+uniform vec4 u_$constant;
+vec4 $glFactor(int f, vec4 S, vec4 D) {
     switch (f) {
         case 0: return vec4(0.0);
         case 1: return vec4(1.0);
@@ -353,13 +344,13 @@ vec4 glFactor(int f, vec4 S, vec4 D) {
         case 7: return vec4(1.0 - S.a);
         case 8: return vec4(D.a);
         case 9: return vec4(1.0 - D.a);
-        case 10: return u_constant;
-        case 11: return 1.0 - u_constant;
-        case 12: return vec4(u_constant.a);
-        default: return vec4(1.0 - u_constant.a);
+        case 10: return u_$constant;
+        case 11: return 1.0 - u_$constant;
+        case 12: return vec4(u_$constant.a);
+        default: return vec4(1.0 - u_$constant.a);
     }
 }
-vec4 glEquation(int e, vec4 S, vec4 D, vec4 sf, vec4 df) {
+vec4 $glEquation(int e, vec4 S, vec4 D, vec4 sf, vec4 df) {
     switch (e) {
         case 0: return sf * S + df * D;
         case 1: return sf * S - df * D;
@@ -368,9 +359,9 @@ vec4 glEquation(int e, vec4 S, vec4 D, vec4 sf, vec4 df) {
         default: return max(S, D);
     }
 }
-vec4 composite(vec4 s, vec4 b) {
-    vec4 rgb = glEquation(u_eqRgb, s, b, glFactor(u_srcRgb, s, b), glFactor(u_dstRgb, s, b));
-    vec4 a = glEquation(u_eqAlpha, s, b, glFactor(u_srcAlpha, s, b), glFactor(u_dstAlpha, s, b));
+vec4 $composite(vec4 s, vec4 b) {
+    vec4 rgb = $glEquation(u_$eqRgb, s, b, $glFactor(u_$srcRgb, s, b), $glFactor(u_$dstRgb, s, b));
+    vec4 a = $glEquation(u_$eqAlpha, s, b, $glFactor(u_$srcAlpha, s, b), $glFactor(u_$dstAlpha, s, b));
     return vec4(rgb.rgb, a.a);
 }
 )";
@@ -402,15 +393,14 @@ void registerBlendEquation(NodeRegistry& registry) {
     // 2^-11 relative each; src_color-type factors square the input's rounding).
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 3e-3;
-    t.gpu = [](NodeGpuContext& c) -> Status {
-        EquationSetup e = equationSetup(c.params());
-        return runFamilyPass(c, kEquationGlsl,
-                             {gpu::Uniform::integer("u_eqRgb", e.eqRgb), gpu::Uniform::integer("u_eqAlpha", e.eqAlpha),
-                              gpu::Uniform::integer("u_srcRgb", e.srcRgb), gpu::Uniform::integer("u_dstRgb", e.dstRgb),
-                              gpu::Uniform::integer("u_srcAlpha", e.srcAlpha),
-                              gpu::Uniform::integer("u_dstAlpha", e.dstAlpha),
-                              gpu::Uniform::vec4("u_constant", e.constant)});
-    };
+    useFamilyPixelFunction(t, kEquationGlsl, [](const ParamSet& p) {
+        EquationSetup e = equationSetup(p);
+        return std::vector<gpu::Uniform>{
+            gpu::Uniform::integer("u_$eqRgb", e.eqRgb),       gpu::Uniform::integer("u_$eqAlpha", e.eqAlpha),
+            gpu::Uniform::integer("u_$srcRgb", e.srcRgb),     gpu::Uniform::integer("u_$dstRgb", e.dstRgb),
+            gpu::Uniform::integer("u_$srcAlpha", e.srcAlpha), gpu::Uniform::integer("u_$dstAlpha", e.dstAlpha),
+            gpu::Uniform::vec4("u_$constant", e.constant)};
+    });
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         EquationSetup e = equationSetup(c.params);
         return referenceFamily(c, [e](const Px& S, const Px& D) {
@@ -526,55 +516,55 @@ Rgb unpremultiply(const Px& p) {
 }
 
 const char* kBlendGlsl = R"(
-uniform int u_mode;
+uniform int u_$mode;
 
 // A plain division: correctly rounded on llvmpipe (checked: 65536 random quotients, and a/a is
 // exactly 1), so the edge rules at 0, 0.5 and 1 see the values fp64 sees. (A Newton step on the
 // residual made it worse there: GLSL's fma() need not be fused.)
-vec3 unpremultiply(vec4 p) {
-    if (!(p.a > ALPHA_TINY)) return vec3(0.0);
+vec3 $unpremultiply(vec4 p) {
+    if (!(p.a > $ALPHA_TINY)) return vec3(0.0);
     return p.rgb / p.a;
 }
 
-float multiplyB(float cb, float cs) { return cb * cs; }
-float screenB(float cb, float cs) { return cb + cs - cb * cs; }
-float hardLightB(float cb, float cs) { return cs <= 0.5 ? multiplyB(cb, 2.0 * cs) : screenB(cb, 2.0 * cs - 1.0); }
-float softLightD(float cb) { return cb <= 0.25 ? ((16.0 * cb - 12.0) * cb + 4.0) * cb : sqrt(cb); }
-float softLightB(float cb, float cs) {
-    return cs <= 0.5 ? cb - (1.0 - 2.0 * cs) * cb * (1.0 - cb) : cb + (2.0 * cs - 1.0) * (softLightD(cb) - cb);
+float $multiplyB(float cb, float cs) { return cb * cs; }
+float $screenB(float cb, float cs) { return cb + cs - cb * cs; }
+float $hardLightB(float cb, float cs) { return cs <= 0.5 ? $multiplyB(cb, 2.0 * cs) : $screenB(cb, 2.0 * cs - 1.0); }
+float $softLightD(float cb) { return cb <= 0.25 ? ((16.0 * cb - 12.0) * cb + 4.0) * cb : sqrt(cb); }
+float $softLightB(float cb, float cs) {
+    return cs <= 0.5 ? cb - (1.0 - 2.0 * cs) * cb * (1.0 - cb) : cb + (2.0 * cs - 1.0) * ($softLightD(cb) - cb);
 }
-float colorDodgeB(float cb, float cs) {
+float $colorDodgeB(float cb, float cs) {
     if (cb == 0.0) return 0.0;
     if (cs >= 1.0) return 1.0;
     return min(1.0, cb / (1.0 - cs));
 }
-float colorBurnB(float cb, float cs) {
+float $colorBurnB(float cb, float cs) {
     if (cb == 1.0) return 1.0;
-    if (cs <= ALPHA_TINY) return 0.0;
+    if (cs <= $ALPHA_TINY) return 0.0;
     return 1.0 - min(1.0, (1.0 - cb) / cs);
 }
-float separableB(float cb, float cs) {
-    switch (u_mode) {
+float $separableB(float cb, float cs) {
+    switch (u_$mode) {
         case 0: return cs;
-        case 1: return multiplyB(cb, cs);
-        case 2: return screenB(cb, cs);
-        case 3: return hardLightB(cs, cb);
+        case 1: return $multiplyB(cb, cs);
+        case 2: return $screenB(cb, cs);
+        case 3: return $hardLightB(cs, cb);
         case 4: return min(cb, cs);
         case 5: return max(cb, cs);
-        case 6: return colorDodgeB(cb, cs);
-        case 7: return colorBurnB(cb, cs);
-        case 8: return hardLightB(cb, cs);
-        case 9: return softLightB(cb, cs);
+        case 6: return $colorDodgeB(cb, cs);
+        case 7: return $colorBurnB(cb, cs);
+        case 8: return $hardLightB(cb, cs);
+        case 9: return $softLightB(cb, cs);
         case 10: return abs(cb - cs);
         default: return cb + cs - 2.0 * cb * cs;
     }
 }
 
-float lum(vec3 c) { return 0.3 * c.r + 0.59 * c.g + 0.11 * c.b; }
-float cmin(vec3 c) { return min(c.r, min(c.g, c.b)); }
-float cmax(vec3 c) { return max(c.r, max(c.g, c.b)); }
-vec3 clipColor(vec3 c) {
-    float l = lum(c), n = cmin(c), x = cmax(c);
+float $lum(vec3 c) { return 0.3 * c.r + 0.59 * c.g + 0.11 * c.b; }
+float $cmin(vec3 c) { return min(c.r, min(c.g, c.b)); }
+float $cmax(vec3 c) { return max(c.r, max(c.g, c.b)); }
+vec3 $clipColor(vec3 c) {
+    float l = $lum(c), n = $cmin(c), x = $cmax(c);
     if (n < 0.0) {
         float k = l > 0.0 ? l / (l - n) : 0.0;
         c = l + (c - l) * k;
@@ -585,24 +575,24 @@ vec3 clipColor(vec3 c) {
     }
     return c;
 }
-vec3 setLum(vec3 c, float l) { return clipColor(c + (l - lum(c))); }
-float sat(vec3 c) { return cmax(c) - cmin(c); }
-vec3 setSat(vec3 c, float s) {
-    float mn = cmin(c), range = cmax(c) - mn;
+vec3 $setLum(vec3 c, float l) { return $clipColor(c + (l - $lum(c))); }
+float $sat(vec3 c) { return $cmax(c) - $cmin(c); }
+vec3 $setSat(vec3 c, float s) {
+    float mn = $cmin(c), range = $cmax(c) - mn;
     if (!(range > 0.0)) return vec3(0.0);
     return (c - mn) / range * s;
 }
-vec3 blendB(vec3 cb, vec3 cs) {
-    switch (u_mode) {
-        case 12: return setLum(setSat(cs, sat(cb)), lum(cb));
-        case 13: return setLum(setSat(cb, sat(cs)), lum(cb));
-        case 14: return setLum(cs, lum(cb));
-        case 15: return setLum(cb, lum(cs));
-        default: return vec3(separableB(cb.r, cs.r), separableB(cb.g, cs.g), separableB(cb.b, cs.b));
+vec3 $blendB(vec3 cb, vec3 cs) {
+    switch (u_$mode) {
+        case 12: return $setLum($setSat(cs, $sat(cb)), $lum(cb));
+        case 13: return $setLum($setSat(cb, $sat(cs)), $lum(cb));
+        case 14: return $setLum(cs, $lum(cb));
+        case 15: return $setLum(cb, $lum(cs));
+        default: return vec3($separableB(cb.r, cs.r), $separableB(cb.g, cs.g), $separableB(cb.b, cs.b));
     }
 }
-vec4 composite(vec4 s, vec4 b) {
-    vec3 B = blendB(unpremultiply(b), unpremultiply(s));
+vec4 $composite(vec4 s, vec4 b) {
+    vec3 B = $blendB($unpremultiply(b), $unpremultiply(s));
     vec3 co = s.rgb * (1.0 - b.a) + b.rgb * (1.0 - s.a) + (s.a * b.a) * B;
     return vec4(co, s.a + b.a * (1.0 - s.a));
 }
@@ -624,10 +614,10 @@ void registerBlend(NodeRegistry& registry) {
     // mode ≤ 1.4e-3, which the tests check separately; the grid (half-exact values) ≤ 9.6e-4.
     t.toleranceFloat = 2e-6;
     t.toleranceHalf = 1e-2;
-    t.gpu = [](NodeGpuContext& c) -> Status {
-        int mode = enumIndex(kModes, c.params().getString("mode"));
-        return runFamilyPass(c, kBlendGlsl, {gpu::Uniform::integer("u_mode", mode)});
-    };
+    useFamilyPixelFunction(t, kBlendGlsl, [](const ParamSet& p) {
+        int mode = enumIndex(kModes, p.getString("mode"));
+        return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$mode", mode)};
+    });
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         int mode = enumIndex(kModes, c.params.getString("mode"));
         return referenceFamily(c, [mode](const Px& s, const Px& b) {

@@ -286,10 +286,28 @@ NodeType baseType(const char* name, StrokeKind kind, const char* description) {
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         return std::vector<Size>{c.inputs[0].value()};
     };
+    // Regions: with no dab inside the region asked of it, the node is its input there.
     t.passthrough = [kind](const SizeContext& c) -> std::optional<int> {
         if (!c.inputs[0]) return std::nullopt;
-        if (effectiveDabs(c.params, kind, *c.inputs[0]).dabs.empty()) return 0;
+        const Work w = effectiveDabs(c.params, kind, *c.inputs[0]);
+        if (w.dabs.empty()) return 0;
+        if (c.region) {
+            const PixelRect r{c.region->x, c.region->y, c.region->x1(), c.region->y1()};
+            for (const Dab& d : w.dabs)
+                if (brush::dabRect(d, *c.inputs[0]).intersects(r)) return std::nullopt;
+            return 0;
+        }
         return std::nullopt;
+    };
+    // The input's domain and the dabs' squares (outside them every kind leaves the input alone).
+    t.domain = [kind](const SizeContext& c, const std::vector<Rect>& in) {
+        Rect d = in.at(0);
+        if (!c.inputs[0]) return d;
+        for (const Dab& dab : effectiveDabs(c.params, kind, *c.inputs[0]).dabs) {
+            const PixelRect r = brush::dabRect(dab, *c.inputs[0]);
+            d = d.unite(Rect::corners(r.x0, r.y0, r.x1, r.y1));
+        }
+        return d;
     };
     return t;
 }
@@ -378,6 +396,11 @@ void registerCloneBrush(NodeRegistry& registry) {
     // (hard dabs, whole-pixel offset) is bit-exact.
     t.toleranceFloat = 1e-5;
     t.toleranceHalf = 5e-3;
+    // Regions: dabs read the output itself at their sources, which may lie outside the region,
+    // and each dab reads earlier dabs' results: the whole image, unscissored, once any dab is in.
+    t.scissorOutputs = false;
+    t.inputRegion = [](const SizeContext& c, const Rect&, int) { return Rect::of(*c.inputs[0]); };
+    t.scratchSizes = [](const SizeContext& c) { return std::vector<ScratchTexture>{{*c.inputs[0], {}}}; };
     t.gpu = [](NodeGpuContext& c) -> Status {
         const Size size = c.output().size;
         const ParamSet& p = c.params();
@@ -462,6 +485,9 @@ void registerLiquefy(NodeRegistry& registry) {
     // the plate and the result rounded to half, and the lo sums' roundings.
     t.toleranceFloat = 2e-5;
     t.toleranceHalf = 3e-3;
+    // Regions: the warp may fetch from anywhere the offsets reach: the whole input.
+    t.inputRegion = [](const SizeContext& c, const Rect&, int) { return Rect::of(*c.inputs[0]); };
+    t.scratchSizes = [](const SizeContext& c) { return std::vector<ScratchTexture>{{*c.inputs[0], {}}}; };
     t.gpu = [](NodeGpuContext& c) -> Status {
         const Size size = c.output().size;
         const ParamSet& p = c.params();

@@ -21,6 +21,7 @@
 #include <cmath>
 
 #include "core/ColorMath.h"
+#include "graph/Fusion.h"
 #include "nodes/Nodes.h"
 #include "nodes/color/Ocio.h"
 
@@ -28,24 +29,23 @@ namespace gouache {
 
 namespace {
 
+// gamma, degamma and srgb are pixel functions (graph/Fusion.h): `$` marks the names the fusion
+// generator makes unique; the node's own pass and any fused pass run the same code.
 const char* kGammaShader = R"(
-uniform sampler2D u_in;
-uniform vec3 u_exponent;
-uniform int u_premultiplied;
-void main() {
-    vec4 p = texelFetch(u_in, ivec2(gl_FragCoord.xy), 0);
-    bool un = u_premultiplied != 0 && p.a > 0.0;
+uniform vec3 u_$exponent;
+uniform int u_$premultiplied;
+vec4 $apply(vec4 p) {
+    bool un = u_$premultiplied != 0 && p.a > 0.0;
     vec3 c = un ? p.rgb / p.a : p.rgb;
-    c = sign(c) * pow(abs(c), u_exponent);
-    o_color = vec4(un ? c * p.a : c, p.a);
+    c = sign(c) * pow(abs(c), u_$exponent);
+    return vec4(un ? c * p.a : c, p.a);
 }
 )";
 
 const char* kSrgbShader = R"(
-uniform sampler2D u_in;
-uniform int u_toLinear;
-uniform int u_premultiplied;
-vec3 toLinear(vec3 v) {
+uniform int u_$toLinear;
+uniform int u_$premultiplied;
+vec3 $toLinear(vec3 v) {
     vec3 a = abs(v);
     vec3 curve = mix(pow((a + 0.055) / 1.055, vec3(2.4)), a / 12.92, lessThanEqual(a, vec3(0.04045)));
     return sign(v) * curve;
@@ -53,17 +53,16 @@ vec3 toLinear(vec3 v) {
 // The breakpoints are the normative "v <= 0.04045" and "v <= 0.0031308" on float inputs: 0.04045
 // rounds down to a float, but 0.0031308 rounds UP (to 0.00313080009), so the encode test uses the
 // largest float below 0.0031308 instead; either way the GPU takes the fp64 reference's branch.
-vec3 toSrgb(vec3 v) {
+vec3 $toSrgb(vec3 v) {
     vec3 a = abs(v);
     vec3 curve = mix(1.055 * pow(a, vec3(1.0 / 2.4)) - 0.055, a * 12.92, lessThanEqual(a, vec3(3.1307998579e-03)));
     return sign(v) * curve;
 }
-void main() {
-    vec4 p = texelFetch(u_in, ivec2(gl_FragCoord.xy), 0);
-    bool un = u_premultiplied != 0 && p.a > 0.0;
+vec4 $apply(vec4 p) {
+    bool un = u_$premultiplied != 0 && p.a > 0.0;
     vec3 c = un ? p.rgb / p.a : p.rgb;
-    c = u_toLinear != 0 ? toLinear(c) : toSrgb(c);
-    o_color = vec4(un ? c * p.a : c, p.a);
+    c = u_$toLinear != 0 ? $toLinear(c) : $toSrgb(c);
+    return vec4(un ? c * p.a : c, p.a);
 }
 )";
 
@@ -129,16 +128,12 @@ void addPowerNode(NodeRegistry& registry, bool perChannel) {
         }
         return e;
     };
-    t.gpu = [exponents](NodeGpuContext& c) -> Status {
-        auto e = exponents(c.params());
-        gpu::PassDesc pass;
-        pass.fragmentSource = kGammaShader;
-        pass.samplers = {{"u_in", c.input(0)}};
-        pass.uniforms = {gpu::Uniform::vec3("u_exponent", e[0], e[1], e[2]),
-                         gpu::Uniform::integer("u_premultiplied", c.params().getBool("premultiplied") ? 1 : 0)};
-        pass.target = c.output();
-        return c.runPass(std::move(pass));
-    };
+    fusion::usePixelFunction(t, {kGammaShader, [exponents](const ParamSet& p, const GraphSettings&) {
+                                     auto e = exponents(p);
+                                     return std::vector<gpu::Uniform>{
+                                         gpu::Uniform::vec3("u_$exponent", e[0], e[1], e[2]),
+                                         gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
+                                 }, {}});
     t.cpu = [exponents](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         auto e = exponents(c.params);
         return std::vector<ImageD>{mapColour(*c.inputs[0], c.params.getBool("premultiplied"),
@@ -162,15 +157,11 @@ void addSrgbNode(NodeRegistry& registry) {
     // 2.4 of the power segment times the ~2^-10 error of c/α in half, plus the output rounding).
     t.toleranceFloat = 2e-6;
     t.toleranceHalf = 4e-3;
-    t.gpu = [](NodeGpuContext& c) -> Status {
-        gpu::PassDesc pass;
-        pass.fragmentSource = kSrgbShader;
-        pass.samplers = {{"u_in", c.input(0)}};
-        pass.uniforms = {gpu::Uniform::integer("u_toLinear", c.params().getString("direction") == "to-linear"),
-                         gpu::Uniform::integer("u_premultiplied", c.params().getBool("premultiplied") ? 1 : 0)};
-        pass.target = c.output();
-        return c.runPass(std::move(pass));
-    };
+    fusion::usePixelFunction(t, {kSrgbShader, [](const ParamSet& p, const GraphSettings&) {
+                                     return std::vector<gpu::Uniform>{
+                                         gpu::Uniform::integer("u_$toLinear", p.getString("direction") == "to-linear"),
+                                         gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
+                                 }, {}});
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const bool toLinear = c.params.getString("direction") == "to-linear";
         return std::vector<ImageD>{mapColour(*c.inputs[0], c.params.getBool("premultiplied"), [&](double v, int) {

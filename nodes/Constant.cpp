@@ -1,5 +1,6 @@
 // constant: a flat colour at a given size (a generator). The colour is given straight
 // (un-premultiplied) unless `premultiplied` says it already is; the output is premultiplied.
+#include "graph/Fusion.h"
 #include "nodes/Nodes.h"
 
 namespace gouache {
@@ -13,9 +14,10 @@ std::array<double, 4> outputColor(const ParamSet& p) {
     return c;
 }
 
-const char* kShader = R"(
-uniform vec4 u_color;
-void main() { o_color = u_color; }
+// Pixel function (graph/Fusion.h): the node's own pass and any fused pass run this.
+const char* kPixelGlsl = R"(
+uniform vec4 u_$color;
+vec4 $apply() { return u_$color; }
 )";
 
 }  // namespace
@@ -41,13 +43,9 @@ void registerConstantNode(NodeRegistry& registry) {
         if (auto h = c.params.getInt("height")) s.height = int(h);
         return std::vector<Size>{s};
     };
-    t.gpu = [](NodeGpuContext& c) -> Status {
-        gpu::PassDesc pass;
-        pass.fragmentSource = kShader;
-        pass.uniforms = {gpu::Uniform::vec4("u_color", outputColor(c.params()))};
-        pass.target = c.output();
-        return c.runPass(std::move(pass));
-    };
+    fusion::usePixelFunction(t, {kPixelGlsl, [](const ParamSet& p, const GraphSettings&) {
+                                     return std::vector<gpu::Uniform>{gpu::Uniform::vec4("u_$color", outputColor(p))};
+                                 }, {}});
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         auto col = outputColor(c.params);
         ImageD img(c.outputSizes[0].width, c.outputSizes[0].height);

@@ -6,12 +6,14 @@
 // Kernel maths (Gaussian taps, linear-sampling taps, kernel parsing, rank-1 test, reference
 // convolutions) live in nodes/filter/Kernels.h so the tests can use them too.
 #include <cmath>
+#include <cstdio>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "nodes/Nodes.h"
 #include "nodes/filter/Kernels.h"
+#include "nodes/filter/GaussPasses.h"
 
 namespace gouache {
 
@@ -166,6 +168,27 @@ ParamSpec boundaryParam() {
 
 Boundary boundaryOf(const ParamSet& p) { return filter::parseBoundary(p.getString("boundary")); }
 
+// Regions (NodeType::inputRegion): what a filter of radii (rx, ry) reads of its input for `r` of
+// its output: `r` grown by the radii. With wrap, an axis on which the growth crosses an edge reads
+// the far side too: the whole axis.
+Rect grownRegion(const SizeContext& c, const Rect& r, int rx, int ry) {
+    const Size in = c.inputs.empty() || !c.inputs[0] ? Size{} : *c.inputs[0];
+    Rect g = r.grow(rx, ry);
+    if (boundaryOf(c.params) == Boundary::Wrap && !g.empty()) {
+        if (g.x < 0 || g.x1() > in.width) g = Rect{0, g.y, in.width, g.h};
+        if (g.y < 0 || g.y1() > in.height) g = Rect{g.x, 0, g.w, in.height};
+    }
+    return g;
+}
+
+// NodeType::scratchSizes of separablePasses: one intermediate when both axes filter.
+std::vector<ScratchTexture> separableScratch(const Kernel1D& kx, const Kernel1D& ky, Size size) {
+    if (kx.identity() || ky.identity()) return {};
+    return {{size, std::nullopt}};
+}
+
+Size inputSize(const SizeContext& c) { return c.inputs.empty() || !c.inputs[0] ? c.settings.size : *c.inputs[0]; }
+
 Result<std::vector<ImageD>> one(ImageD img) { return std::vector<ImageD>{std::move(img)}; }
 
 // ---------------------------------------------------------------------------------------------
@@ -176,11 +199,74 @@ double axisValue(const ParamSet& p, const char* both, const char* axis) {
     return v >= 0 ? v : p.getFloat(both);
 }
 
-// The `algorithm` param; `auto` follows filter::autoUsesLinear (its rule and reasons are there).
-bool useLinear(const std::string& algorithm, gpu::Format format, int radius) {
-    if (algorithm == "linear") return true;
-    if (algorithm == "exact") return false;
-    return filter::autoUsesLinear(format, radius);
+// The pyramid (see filter::Pyramid in Gauss.h): k downsamples ×2, the exact blur at level k
+// with σ_k per axis, one cubic B-spline upsample into `to`. k + 3 passes.
+Status pyramidPasses(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, const filter::Pyramid& p,
+                     Boundary b) {
+    const gpu::Wrap wrap = filter::samplerWrap(b);
+    const std::vector<int> margin = filter::pyramidMargins(p);
+    gpu::TextureRef level = from;
+    Size size = from.size;  // unpadded
+    for (int k = 1; k <= p.levels; ++k) {
+        size = filter::halfSize(size);
+        const int m = margin[std::size_t(k)];
+        auto next = c.scratch({size.width + 2 * m, size.height + 2 * m});
+        if (!next.ok()) return next.error();
+        gpu::PassDesc pass;
+        pass.label = "down" + std::to_string(k);
+        pass.fragmentSource = filter::kPyramidDownGlsl;
+        // Level 0 applies the boundary rule; the margins of coarser levels already hold it.
+        pass.samplers = {{"u_src", level, gpu::Filter::Linear, k == 1 ? wrap : gpu::Wrap::Clamp}};
+        pass.uniforms = {gpu::Uniform::scalar("u_inMargin", margin[std::size_t(k) - 1]),
+                         gpu::Uniform::scalar("u_outMargin", m)};
+        pass.target = *next;
+        GOUACHE_TRY(c.runPass(std::move(pass)));
+        level = *next;
+    }
+    auto blurred = c.scratch(level.size);
+    if (!blurred.ok()) return blurred.error();
+    auto tmp = c.scratch(level.size);
+    if (!tmp.ok()) return tmp.error();
+    GOUACHE_TRY(pass1D(c, level, *tmp, filter::gaussianKernel(p.sigmaX), 0, Boundary::Clamp, "level-horizontal"));
+    GOUACHE_TRY(pass1D(c, *tmp, *blurred, filter::gaussianKernel(p.sigmaY), 1, Boundary::Clamp, "level-vertical"));
+    gpu::PassDesc up;
+    up.label = "upsample";
+    up.fragmentSource = filter::kPyramidUpGlsl;
+    up.samplers = {{"u_src", *blurred, gpu::Filter::Linear, gpu::Wrap::Clamp}};
+    up.uniforms = {gpu::Uniform::scalar("u_scale", std::ldexp(1.0, p.levels)),
+                   gpu::Uniform::scalar("u_margin", margin[std::size_t(p.levels)])};
+    up.target = to;
+    return c.runPass(std::move(up));
+}
+
+// What blur runs for these params, format and size, and a line for the plan saying why.
+struct BlurRun {
+    filter::BlurAlgorithm algorithm = filter::BlurAlgorithm::Exact;
+    std::string note;
+};
+
+BlurRun blurRun(const ParamSet& p, gpu::Format format, Size size) {
+    const double sx = axisValue(p, "sigma", "sigma_x"), sy = axisValue(p, "sigma", "sigma_y");
+    BlurRun r;
+    const std::string& name = p.getString("algorithm");
+    if (name == "auto") {
+        r.algorithm = filter::autoBlurAlgorithm(sx, sy, format, size, p.getFloat("tolerance"), &r.note);
+        return r;
+    }
+    r.algorithm = filter::parseBlurAlgorithm(name).value_or(filter::BlurAlgorithm::Exact);
+    r.note = name;
+    std::string no = filter::blurInapplicable(r.algorithm, sx, sy, size);
+    if (!no.empty()) {
+        r.algorithm = filter::BlurAlgorithm::Exact;
+        r.note = "exact (" + no + ")";
+    } else if (r.algorithm == filter::BlurAlgorithm::Pyramid) {
+        auto pl = filter::pyramidPlan(sx, sy, size);
+        char buf[96];
+        std::snprintf(buf, sizeof buf, "pyramid (%d levels, level sigma %.3g x %.3g)", pl.levels, pl.sigmaX,
+                      pl.sigmaY);
+        r.note = buf;
+    }
+    return r;
 }
 
 void registerBlur(NodeRegistry& registry) {
@@ -188,7 +274,13 @@ void registerBlur(NodeRegistry& registry) {
     t.name = "blur";
     t.family = "filter";
     t.description =
-        "Gaussian blur, separable (2 passes); kernel radius ceil(3 sigma), weights normalised (keeps input size)";
+        "Gaussian blur (keeps input size). exact: separable taps, radius ceil(3 sigma), weights normalised (the "
+        "reference); linear: the same taps merged in pairs into bilinear fetches; box3: three box filters per axis "
+        "(running sums, O(1) in sigma; measured max error on hard edges: no blur below sigma 0.8, 14% of the edge "
+        "contrast at sigma 1, 5% at 2, 1-2% from 3 up); recursive: Young-van Vliet IIR with Triggs-Sdika edges "
+        "(O(1) in sigma, sigma >= 0.5, else exact; 9% at sigma 1, 2.5% at 3-5, 1% at 16; wrap by warm-up); "
+        "pyramid: downsample, blur small, B-spline upsample (sigma >= 4.3, else exact; 0.1-0.2%); auto with a "
+        "tolerance picks the fastest whose measured error is under it (nodes/filter/BlurChoice.h)";
     t.inputs = {{"in", false, "image to blur (premultiplied RGBA, filtered as is)"}};
     t.params = {
         floatParam("sigma", 2.0, 0.0, filter::kMaxSigma, "standard deviation in pixels on both axes; 0 = no blur"),
@@ -197,10 +289,16 @@ void registerBlur(NodeRegistry& registry) {
         floatParam("sigma_y", -1.0, -1.0, filter::kMaxSigma,
                    "vertical sigma in pixels; -1 = `sigma`; 0 = no vertical blur (pass through)"),
         boundaryParam(),
-        enumParam("algorithm", "auto", {"auto", "exact", "linear"},
+        enumParam("algorithm", "auto", {"auto", "exact", "linear", "box3", "recursive", "pyramid"},
                   "exact = one tap per texel; linear = pairs of taps merged into one bilinear fetch (half the "
-                  "fetches, error up to 2^-8 x neighbour contrast per pass on 8-bit-fraction hardware); auto = "
-                  "linear in half for radius >= 4, else exact"),
+                  "fetches, error up to 2^-8 x neighbour contrast per pass on 8-bit-fraction hardware); box3 = 3 "
+                  "running-sum boxes per axis (compute shader); recursive = Young-van Vliet IIR per row and column "
+                  "(compute shader, fp32 inside); pyramid = blur a downsampled image (sigma >= 4.3, else exact); "
+                  "auto = with tolerance 0: linear in half for radius >= 4, else exact; with a tolerance: the "
+                  "fastest algorithm whose measured max error is <= tolerance. `gouache plan` shows the pick"),
+        floatParam("tolerance", 0.0, 0.0, 1.0,
+                   "for auto: the max abs error (vs the exact Gaussian, on [0,1] content) the pick may have; 0 = "
+                   "exact or linear only"),
     };
     // Measured (FilterBlur.*, llvmpipe, premultiplied noise): exact fp32 max rel 1.9e-7 for
     // sigma <= 8, 6.0e-7 at sigma 100 (601 taps); half 9.8e-4 (input, scratch and output each
@@ -208,6 +306,9 @@ void registerBlur(NodeRegistry& registry) {
     // exact; on 8-bit-fraction hardware linear adds up to the bound in Kernels.h, which the
     // linear tests add to these tolerances (auto in half is covered by toleranceHalf only on
     // devices whose filtering is that precise: an open point for the GPU run).
+    // These are the bounds of the default (auto, tolerance 0 = exact/linear). box3, recursive
+    // and pyramid approximate the Gaussian: their measured bounds are filter::kBlurBounds
+    // (Gauss.h), enforced by tests/BlurAlgorithmsTest.cpp.
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 2e-3;
     // σ 0 on both axes: the output is the input (no pass; the copy below is the fallback).
@@ -215,12 +316,77 @@ void registerBlur(NodeRegistry& registry) {
         if (axisValue(c.params, "sigma", "sigma_x") == 0 && axisValue(c.params, "sigma", "sigma_y") == 0) return 0;
         return std::nullopt;
     };
+    // auto with a tolerance picks from the checked-in table: a regenerated table may change the
+    // pick (and the pixels) for the same params, so the table is part of such a node's hash.
+    t.hashExtra = [](const ParamSet& p, const GraphSettings&, const std::string&, Hasher& h) {
+        if (p.getString("algorithm") != "auto" || p.getFloat("tolerance") <= 0) return;
+        for (const auto& r : filter::kBlurChoiceRows)
+            h.str(r.format).f64(r.sigma).str(r.algorithm).f64(r.maxAbsError).f64(r.gpuMsPerMegapixel);
+    };
+    t.describe = [](const SizeContext& c) -> std::string {
+        Size size = c.inputs.empty() || !c.inputs[0] ? c.settings.size : *c.inputs[0];
+        return blurRun(c.params, c.settings.format, size).note;
+    };
+    // Regions: exact and linear read the kernel radius around each pixel; the other algorithms
+    // (compute passes, the pyramid) read the whole input. Keep scratchSizes in step with gpu().
+    t.scissorScratch = true;
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int) -> Rect {
+        const Size in = inputSize(c);
+        const auto a = blurRun(c.params, c.settings.format, in).algorithm;
+        if (a != filter::BlurAlgorithm::Exact && a != filter::BlurAlgorithm::Linear) return Rect::of(in);
+        // linear: a bilinear fetch at the last tap touches the texel beyond it (with weight 0,
+        // but 0 x an undefined NaN is NaN): one more pixel.
+        const int extra = a == filter::BlurAlgorithm::Linear ? 1 : 0;
+        return grownRegion(c, r, filter::gaussianKernel(axisValue(c.params, "sigma", "sigma_x")).radius + extra,
+                           filter::gaussianKernel(axisValue(c.params, "sigma", "sigma_y")).radius + extra);
+    };
+    t.scratchSizes = [](const SizeContext& c) -> std::vector<ScratchTexture> {
+        const Size in = inputSize(c);
+        const double sx = axisValue(c.params, "sigma", "sigma_x"), sy = axisValue(c.params, "sigma", "sigma_y");
+        switch (blurRun(c.params, c.settings.format, in).algorithm) {
+            case filter::BlurAlgorithm::Box3: {
+                const Size padded{in.width + 2 * filter::box3Widths(sx).padding(),
+                                  in.height + 2 * filter::box3Widths(sy).padding()};
+                return {{padded, gpu::Format::RGBA32F}, {padded, gpu::Format::RGBA32F}};
+            }
+            case filter::BlurAlgorithm::Recursive: return {{in, gpu::Format::RGBA32F}};
+            case filter::BlurAlgorithm::Pyramid: {
+                // Levels 1..k with their margins (filter::pyramidMargins), then two of level k's size.
+                std::vector<ScratchTexture> v;
+                const filter::Pyramid pl = filter::pyramidPlan(sx, sy, in);
+                const std::vector<int> margin = filter::pyramidMargins(pl);
+                Size s = in, padded = in;
+                for (int k = 1; k <= pl.levels; ++k) {
+                    s = filter::halfSize(s);
+                    const int m = margin[std::size_t(k)];
+                    padded = {s.width + 2 * m, s.height + 2 * m};
+                    v.push_back({padded, {}});
+                }
+                v.push_back({padded, {}});
+                v.push_back({padded, {}});
+                return v;
+            }
+            case filter::BlurAlgorithm::Linear:
+            case filter::BlurAlgorithm::Exact: break;
+        }
+        return separableScratch(filter::gaussianKernel(sx), filter::gaussianKernel(sy), in);
+    };
     t.gpu = [](NodeGpuContext& c) -> Status {
         const ParamSet& p = c.params();
-        Kernel1D kx = filter::gaussianKernel(axisValue(p, "sigma", "sigma_x"));
-        Kernel1D ky = filter::gaussianKernel(axisValue(p, "sigma", "sigma_y"));
-        bool linear = useLinear(p.getString("algorithm"), c.settings().format, std::max(kx.radius, ky.radius));
-        return separablePasses(c, c.input(0), c.output(), kx, ky, boundaryOf(p), linear);
+        const double sx = axisValue(p, "sigma", "sigma_x"), sy = axisValue(p, "sigma", "sigma_y");
+        const Boundary b = boundaryOf(p);
+        switch (blurRun(p, c.settings().format, c.input(0).size).algorithm) {
+            case filter::BlurAlgorithm::Box3: return filter::box3Passes(c, c.input(0), c.output(), sx, sy, b);
+            case filter::BlurAlgorithm::Recursive:
+                return filter::recursivePasses(c, c.input(0), c.output(), sx, sy, b);
+            case filter::BlurAlgorithm::Pyramid:
+                return pyramidPasses(c, c.input(0), c.output(), filter::pyramidPlan(sx, sy, c.input(0).size), b);
+            case filter::BlurAlgorithm::Linear:
+            case filter::BlurAlgorithm::Exact: break;
+        }
+        const bool linear = blurRun(p, c.settings().format, c.input(0).size).algorithm == filter::BlurAlgorithm::Linear;
+        return separablePasses(c, c.input(0), c.output(), filter::gaussianKernel(sx), filter::gaussianKernel(sy), b,
+                               linear);
     };
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         Kernel1D kx = filter::gaussianKernel(axisValue(c.params, "sigma", "sigma_x"));
@@ -256,6 +422,14 @@ void registerBoxBlur(NodeRegistry& registry) {
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
         if (axisRadius(c.params, "radius_x") == 0 && axisRadius(c.params, "radius_y") == 0) return 0;
         return std::nullopt;
+    };
+    t.scissorScratch = true;
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
+        return grownRegion(c, r, axisRadius(c.params, "radius_x"), axisRadius(c.params, "radius_y"));
+    };
+    t.scratchSizes = [](const SizeContext& c) {
+        return separableScratch(filter::boxKernel(axisRadius(c.params, "radius_x")),
+                                filter::boxKernel(axisRadius(c.params, "radius_y")), inputSize(c));
     };
     t.gpu = [](NodeGpuContext& c) -> Status {
         const ParamSet& p = c.params();
@@ -328,6 +502,16 @@ void registerIterated(NodeRegistry& registry, const char* name, Kernel2D (*kerne
         if (c.params.getInt("iterations") == 0) return 0;
         return std::nullopt;
     };
+    // N 3x3 passes read N pixels around; ping-pong scratch as iteratePasses.
+    t.scissorScratch = true;
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
+        const int n = int(c.params.getInt("iterations"));
+        return grownRegion(c, r, n, n);
+    };
+    t.scratchSizes = [](const SizeContext& c) {
+        const int n = int(c.params.getInt("iterations"));
+        return std::vector<ScratchTexture>(std::size_t(std::clamp(n - 1, 0, 2)), ScratchTexture{inputSize(c), {}});
+    };
     t.gpu = [kernel](NodeGpuContext& c) -> Status {
         return iteratePasses(c, kernel(), int(c.params().getInt("iterations")), boundaryOf(c.params()));
     };
@@ -389,6 +573,18 @@ void registerUnsharpMask(NodeRegistry& registry) {
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
         if (c.params.getFloat("amount") == 0 || c.params.getFloat("radius") == 0) return 0;
         return std::nullopt;
+    };
+    t.scissorScratch = true;
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
+        const int k = filter::gaussianKernel(c.params.getFloat("radius")).radius;
+        return grownRegion(c, r, k, k);
+    };
+    t.scratchSizes = [](const SizeContext& c) -> std::vector<ScratchTexture> {
+        Kernel1D k = filter::gaussianKernel(c.params.getFloat("radius"));
+        if (k.identity()) return {};
+        auto v = separableScratch(k, k, inputSize(c));
+        v.insert(v.begin(), ScratchTexture{inputSize(c), {}});  // `blurred`, then the separable's own
+        return v;
     };
     t.gpu = [](NodeGpuContext& c) -> Status {
         const ParamSet& p = c.params();
@@ -470,6 +666,17 @@ void registerConvolve(NodeRegistry& registry) {
             if (k->k[i] != (i == k->k.size() / 2 ? 1.0 : 0.0)) return std::nullopt;
         return 0;
     };
+    t.scissorScratch = true;
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
+        auto k = kernelOf(c.params);
+        const int radius = k.ok() ? k->size / 2 : 0;
+        return grownRegion(c, r, radius, radius);
+    };
+    t.scratchSizes = [](const SizeContext& c) -> std::vector<ScratchTexture> {
+        auto k = kernelOf(c.params);
+        if (k.ok() && filter::separate(*k)) return {{inputSize(c), {}}};
+        return {};
+    };
     t.gpu = [](NodeGpuContext& c) -> Status {
         auto k = kernelOf(c.params());
         if (!k.ok()) return k.error();
@@ -547,6 +754,7 @@ void registerEdgeDetect(NodeRegistry& registry) {
     // (the rounding of up to 8 half inputs enters the differences).
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 3e-3;
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int) { return grownRegion(c, r, 1, 1); };
     t.gpu = [](NodeGpuContext& c) -> Status {
         const ParamSet& p = c.params();
         std::string defs = std::string("#define SOBEL ") + (p.getString("mode") == "sobel" ? "1" : "0") +

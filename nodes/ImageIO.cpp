@@ -32,12 +32,17 @@
 // done in double precision and rounded once to float).
 #include <OpenImageIO/imageio.h>
 
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <array>
 #include <cctype>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <system_error>
@@ -45,8 +50,12 @@
 
 #include "core/AtomicFile.h"
 #include "core/ColorMath.h"
+#include "core/Hash.h"
 #include "graph/Graph.h"
 #include "nodes/Nodes.h"
+#include "core/FramePattern.h"
+#include "nodes/imageio/AsyncIO.h"
+#include "nodes/color/Ocio.h"
 
 #ifndef GOUACHE_VERSION
 #define GOUACHE_VERSION "unknown"
@@ -96,6 +105,122 @@ Error writeError(const std::string& path, const std::string& what) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Colour spaces (the `colorspace` param of read and the writers)
+//
+// The working space is the config's scene_linear role. read converts colorspace → scene_linear
+// after decoding the file, the writers scene_linear → colorspace before encoding; empty means no
+// conversion. The config is the graph setting ocio_config (`gouache render --ocio`), else $OCIO.
+// The conversion runs on the CPU with OCIO's CPU processor (the pixels pass through the CPU on
+// their way to or from the file anyway), on un-premultiplied colour where alpha > 0 (pixels with
+// alpha <= 0 pass unchanged), like the `ocio` node.
+
+struct IoConfig {
+    std::string path;  // empty: none given
+    std::string from;
+};
+
+IoConfig chooseIoConfig(const GraphSettings& settings, const std::string& baseDir) {
+    if (!settings.ocioConfig.empty()) return {resolvePath(baseDir, settings.ocioConfig), "graph setting 'ocio_config'"};
+    if (const char* env = std::getenv("OCIO"); env && *env) return {env, "$OCIO"};
+    return {};
+}
+
+struct IoConfigStamp {
+    std::uintmax_t size = 0;
+    std::int64_t mtime = 0;
+    bool operator==(const IoConfigStamp&) const = default;
+};
+
+std::optional<IoConfigStamp> stampFile(const std::string& path) {
+    std::error_code ec;
+    if (!fs::is_regular_file(path, ec)) return std::nullopt;
+    IoConfigStamp s;
+    s.size = fs::file_size(path, ec);
+    auto t = fs::last_write_time(path, ec);
+    s.mtime = ec ? -1 : std::int64_t(t.time_since_epoch().count());
+    return s;
+}
+
+std::string oneLine(std::string s) {
+    for (char& c : s)
+        if (c == '\n' || c == '\r') c = ' ';
+    return s;
+}
+
+// Configs by resolved path, reloaded when the file changes.
+Result<color::OCIO::ConstConfigRcPtr> loadIoConfig(const IoConfig& choice) {
+    static std::mutex mutex;
+    static std::map<std::string, std::pair<IoConfigStamp, color::OCIO::ConstConfigRcPtr>> configs;
+    const std::string where = "OCIO config '" + choice.path + "' (from " + choice.from + ")";
+    auto st = stampFile(choice.path);
+    if (!st) return Error(ErrorKind::Input, where + " does not exist or is not a file");
+    std::lock_guard lock(mutex);
+    auto it = configs.find(choice.path);
+    if (it != configs.end() && it->second.first == *st) return it->second.second;
+    try {
+        auto cfg = color::OCIO::Config::CreateFromFile(choice.path.c_str());
+        configs[choice.path] = {*st, cfg};
+        return cfg;
+    } catch (const std::exception& e) {
+        return Error(ErrorKind::Input, where + ": " + oneLine(e.what()));
+    }
+}
+
+// The processor between `colorspace` and the working space (toWorking: file → working).
+Result<color::OCIO::ConstProcessorRcPtr> ioProcessor(const std::string& colorspace, bool toWorking,
+                                                     const GraphSettings& settings, const std::string& baseDir) {
+    const IoConfig choice = chooseIoConfig(settings, baseDir);
+    if (choice.path.empty())
+        return Error(ErrorKind::Input, "colorspace \"" + colorspace +
+                                           "\" needs an OCIO config: set ocio_config in the graph, pass --ocio, or set $OCIO");
+    auto cfg = loadIoConfig(choice);
+    if (!cfg.ok()) return cfg.error();
+    try {
+        if (!(*cfg)->getColorSpace(colorspace.c_str())) {
+            std::string spaces;
+            for (int i = 0; i < (*cfg)->getNumColorSpaces(); ++i)
+                spaces += std::string(i ? ", " : "") + (*cfg)->getColorSpaceNameByIndex(i);
+            return Error(ErrorKind::InvalidGraph, "colorspace \"" + colorspace + "\" is not a colour space of " +
+                                                      choice.path + " (it has " + spaces + ")");
+        }
+        if (!(*cfg)->getColorSpace(color::OCIO::ROLE_SCENE_LINEAR))
+            return Error(ErrorKind::InvalidGraph, choice.path + " has no scene_linear role (the working space)");
+        return toWorking ? (*cfg)->getProcessor(colorspace.c_str(), color::OCIO::ROLE_SCENE_LINEAR)
+                         : (*cfg)->getProcessor(color::OCIO::ROLE_SCENE_LINEAR, colorspace.c_str());
+    } catch (const std::exception& e) {
+        return Error(ErrorKind::Input, choice.path + ": " + oneLine(e.what()));
+    }
+}
+
+// Part of the hash of a node with a colorspace: which config, which version of it.
+void hashColorConfig(const std::string& colorspace, const GraphSettings& settings, const std::string& baseDir,
+                     Hasher& h) {
+    if (trim(colorspace).empty()) return;
+    const IoConfig choice = chooseIoConfig(settings, baseDir);
+    h.str("ocio").str(choice.path);
+    auto st = stampFile(choice.path);
+    h.u64(st ? std::uint64_t(st->size) : ~std::uint64_t(0)).i64(st ? st->mtime : -1);
+    if (st)
+        if (auto cfg = loadIoConfig(choice); cfg.ok()) {
+            try {
+                h.str((*cfg)->getCacheID());
+            } catch (const std::exception& e) {
+                h.str(e.what());
+            }
+        }
+    h.str(color::OCIO::GetVersion());
+}
+
+// Converts premultiplied pixels in place (nothing when colorspace is empty).
+Status convertColour(ImageD& img, const std::string& colorspace, bool toWorking, const GraphSettings& settings,
+                     const std::string& baseDir) {
+    if (trim(colorspace).empty()) return {};
+    auto proc = ioProcessor(trim(colorspace), toWorking, settings, baseDir);
+    if (!proc.ok()) return proc.error();
+    return color::ocioApplyCpu(*proc, img, true);
+}
+
+// ---------------------------------------------------------------------------------------------
 // read
 
 // Which file channel feeds each of R, G, B, A (-1: a constant, 0 for colour and 1 for alpha).
@@ -112,27 +237,8 @@ std::string channelList(const OIIO::ImageSpec& spec) {
     return s;
 }
 
-Result<ChannelMap> mapChannels(const OIIO::ImageSpec& spec, const std::string& channels, const std::string& path) {
-    ChannelMap m;
-    auto find = [&](const std::string& name) { return spec.channelindex(name); };
-
-    if (trim(channels).empty()) {
-        // Automatic: R,G,B(,A) by name when present, else by position.
-        int r = find("R"), g = find("G"), b = find("B");
-        if (r >= 0 && g >= 0 && b >= 0) {
-            int a = find("A");
-            if (a < 0) a = spec.alpha_channel;
-            m.source = {r, g, b, a};
-        } else if (spec.nchannels == 1) {
-            m.source = {0, 0, 0, -1};  // luminance (or any lone channel) replicated, opaque
-        } else if (spec.nchannels == 2 && spec.alpha_channel == 1) {
-            m.source = {0, 0, 0, 1};  // luminance + alpha, e.g. a grey PNG with alpha ("Y","A")
-        } else {
-            for (int c = 0; c < std::min(spec.nchannels, 4); ++c) m.source[c] = c;
-        }
-        return m;
-    }
-
+// The names in a `channels` param ("diffuse.R, diffuse.G"), checked.
+Result<std::vector<std::string>> splitChannels(const std::string& channels, const std::string& path) {
     std::vector<std::string> names;
     std::size_t start = 0;
     while (true) {
@@ -144,21 +250,92 @@ Result<ChannelMap> mapChannels(const OIIO::ImageSpec& spec, const std::string& c
     if (names.size() > 4)
         return Error(ErrorKind::InvalidGraph, path + ": channels \"" + channels +
                                                   "\" names more than 4 channels (they map to R,G,B,A)");
-    std::vector<std::string> missing;
-    for (std::size_t i = 0; i < names.size(); ++i) {
-        if (names[i].empty())
-            return Error(ErrorKind::InvalidGraph, path + ": channels \"" + channels + "\" has an empty name");
-        int idx = find(names[i]);
-        if (idx < 0) missing.push_back(names[i]);
-        m.source[i] = idx;
-    }
-    if (!missing.empty()) {
-        std::string what = "no channel";
-        for (std::size_t i = 0; i < missing.size(); ++i) what += (i ? ", \"" : " \"") + missing[i] + "\"";
-        what += " (the file has " + channelList(spec) + ")";
-        return inputError(path, what);
+    for (const auto& n : names)
+        if (n.empty()) return Error(ErrorKind::InvalidGraph, path + ": channels \"" + channels + "\" has an empty name");
+    return names;
+}
+
+// Automatic: R,G,B(,A) by name when present, else by position.
+ChannelMap mapAutomatic(const OIIO::ImageSpec& spec) {
+    ChannelMap m;
+    int r = spec.channelindex("R"), g = spec.channelindex("G"), b = spec.channelindex("B");
+    if (r >= 0 && g >= 0 && b >= 0) {
+        int a = spec.channelindex("A");
+        if (a < 0) a = spec.alpha_channel;
+        m.source = {r, g, b, a};
+    } else if (spec.nchannels == 1) {
+        m.source = {0, 0, 0, -1};  // luminance (or any lone channel) replicated, opaque
+    } else if (spec.nchannels == 2 && spec.alpha_channel == 1) {
+        m.source = {0, 0, 0, 1};  // luminance + alpha, e.g. a grey PNG with alpha ("Y","A")
+    } else {
+        for (int c = 0; c < std::min(spec.nchannels, 4); ++c) m.source[c] = c;
     }
     return m;
+}
+
+// Explicit names in one part; `missing` gets the names the part lacks.
+std::optional<ChannelMap> mapNamed(const OIIO::ImageSpec& spec, const std::vector<std::string>& names,
+                                   std::vector<std::string>& missing) {
+    ChannelMap m;
+    missing.clear();
+    for (std::size_t i = 0; i < names.size(); ++i) {
+        m.source[i] = spec.channelindex(names[i]);
+        if (m.source[i] < 0) missing.push_back(names[i]);
+    }
+    if (!missing.empty()) return std::nullopt;
+    return m;
+}
+
+// A layer "L" of one part: the channels "L.<suffix>", with R,G,B,A found by the usual suffixes
+// (R/G/B/A, r/g/b/a, red/green/blue/alpha, X/Y/Z, x/y/z, U/V) and a lone non-alpha channel
+// replicated like a grey image; or a lone channel named "L" itself (e.g. Z); or, in a part whose
+// name is L (multi-part files that keep bare channel names inside each part), the part's own
+// channels as an automatic read. Nothing when the part has no such layer.
+std::optional<ChannelMap> mapLayer(const OIIO::ImageSpec& spec, const std::string& layer) {
+    const std::string prefix = layer + ".";
+    std::vector<std::pair<std::string, int>> members;  // suffix, channel index
+    for (int c = 0; c < spec.nchannels; ++c) {
+        const std::string& n = spec.channelnames[c];
+        if (n.size() > prefix.size() && n.compare(0, prefix.size(), prefix) == 0) {
+            std::string suffix = n.substr(prefix.size());
+            if (suffix.find('.') == std::string::npos) members.emplace_back(suffix, c);  // not a sub-layer
+        }
+    }
+    if (members.empty()) {
+        int lone = spec.channelindex(layer);
+        if (lone >= 0) {
+            ChannelMap m;
+            m.source = {lone, lone, lone, -1};
+            return m;
+        }
+        if (spec.get_string_attribute("oiio:subimagename") == layer) return mapAutomatic(spec);
+        return std::nullopt;
+    }
+    auto pick = [&](std::initializer_list<const char*> suffixes) -> int {
+        for (const char* s : suffixes)
+            for (const auto& [suffix, c] : members)
+                if (suffix == s) return c;
+        return -1;
+    };
+    ChannelMap m;
+    const int a = pick({"A", "a", "alpha"});
+    std::vector<int> colour;
+    for (const auto& [suffix, c] : members)
+        if (c != a) colour.push_back(c);
+    if (colour.size() == 1) {
+        m.source = {colour[0], colour[0], colour[0], a};
+        return m;
+    }
+    m.source = {pick({"R", "r", "red", "X", "x", "U", "u"}), pick({"G", "g", "green", "Y", "y", "V", "v"}),
+                pick({"B", "b", "blue", "Z", "z"}), a};
+    if (m.source[0] < 0 && m.source[1] < 0 && m.source[2] < 0)  // unknown suffixes: file order
+        for (std::size_t i = 0; i < colour.size() && i < 3; ++i) m.source[i] = colour[i];
+    return m;
+}
+
+std::string partLabel(const OIIO::ImageSpec& spec, int index) {
+    std::string name = spec.get_string_attribute("oiio:subimagename");
+    return "part " + std::to_string(index) + (name.empty() ? "" : " \"" + name + "\"");
 }
 
 bool isIntegerFormat(OIIO::TypeDesc t) {
@@ -182,50 +359,112 @@ struct OpenedFile {
     bool srgb = false;
 };
 
-// Opens the file and reads its header only: enough for sizes, channel checks and the transfer.
-Result<OpenedFile> openHeader(const ParamSet& ps, const std::string& baseDir) {
+// Opens the file and reads its headers only: enough for sizes, channel checks and the transfer.
+// The part (subimage) is the one named by `part`, else the one `subimage` sets explicitly, else
+// the first part that holds the requested layer or channels (multi-part EXRs keep each layer in
+// its own part).
+Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
     const std::string& param = ps.getString("path");
     if (param.empty()) return Error(ErrorKind::Input, "read: the path param is empty");
     OpenedFile f;
-    f.path = resolvePath(baseDir, param);
+    f.path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded at settings.frame
 
     std::error_code ec;
     auto st = fs::status(f.path, ec);
     if (ec || !fs::exists(st)) return inputError(f.path, "file does not exist");
     if (fs::is_directory(st)) return inputError(f.path, "is a folder, not an image file");
 
+    const std::string& channels = ps.getString("channels");
+    const std::string layer = trim(ps.getString("layer"));
+    if (!trim(channels).empty() && !layer.empty())
+        return Error(ErrorKind::InvalidGraph, f.path + ": set either channels or layer, not both");
+    std::vector<std::string> names;
+    if (!trim(channels).empty()) {
+        auto n = splitChannels(channels, f.path);
+        if (!n.ok()) return n.error();
+        names = *n;
+    }
+
     OIIO::ImageSpec config;
     config.attribute("oiio:UnassociatedAlpha", 1);  // hand back what is stored: straight stays straight
     f.in = OIIO::ImageInput::open(f.path, &config);
     if (!f.in) return inputError(f.path, tidyOiioError(OIIO::geterror()));
 
-    std::int64_t sub = ps.getInt("subimage");
-    f.subimage = int(sub);
-    if (sub != 0 && !f.in->seek_subimage(f.subimage, 0)) {
-        (void)f.in->geterror();
-        int count = 1;
-        while (f.in->seek_subimage(count, 0)) ++count;
-        (void)f.in->geterror();
-        return inputError(f.path, "has no subimage " + std::to_string(sub) + " (it has " + std::to_string(count) +
-                                      (count == 1 ? " subimage)" : " subimages)"));
+    // Every part's header (cheap: no pixels).
+    std::vector<OIIO::ImageSpec> parts{f.in->spec()};
+    while (f.in->seek_subimage(int(parts.size()), 0)) parts.push_back(f.in->spec());
+    (void)f.in->geterror();
+
+    std::vector<int> candidates;
+    const std::string part = trim(ps.getString("part"));
+    if (!part.empty()) {
+        std::string have;
+        for (std::size_t i = 0; i < parts.size(); ++i) {
+            std::string n = parts[i].get_string_attribute("oiio:subimagename");
+            if (n == part) candidates.push_back(int(i));
+            have += std::string(i ? ", " : "") + (n.empty() ? "(unnamed)" : "\"" + n + "\"");
+        }
+        if (candidates.empty()) return inputError(f.path, "has no part named \"" + part + "\" (its parts: " + have + ")");
+        candidates.resize(1);
+    } else if (ps.isSet("subimage") || ps.getInt("subimage") != 0) {
+        std::int64_t sub = ps.getInt("subimage");
+        if (sub >= std::int64_t(parts.size()))
+            return inputError(f.path, "has no subimage " + std::to_string(sub) + " (it has " +
+                                          std::to_string(parts.size()) +
+                                          (parts.size() == 1 ? " subimage)" : " subimages)"));
+        candidates.push_back(int(sub));
+    } else {
+        for (std::size_t i = 0; i < parts.size(); ++i) candidates.push_back(int(i));
     }
-    f.spec = f.in->spec();
+
+    std::optional<ChannelMap> found;
+    std::vector<std::string> missing;
+    for (int c : candidates) {
+        const OIIO::ImageSpec& spec = parts[c];
+        if (!names.empty()) found = mapNamed(spec, names, missing);
+        else if (!layer.empty()) found = mapLayer(spec, layer);
+        else found = mapAutomatic(spec);
+        if (found) {
+            f.subimage = c;
+            break;
+        }
+    }
+    if (!found) {
+        std::string what;
+        if (!names.empty()) {
+            what = "no channel";
+            for (std::size_t i = 0; i < missing.size(); ++i) what += (i ? ", \"" : " \"") + missing[i] + "\"";
+        } else {
+            what = "no layer \"" + layer + "\"";
+        }
+        if (candidates.size() == 1 && parts.size() == 1) {
+            what += " (the file has " + channelList(parts[0]) + ")";
+        } else {
+            what += candidates.size() == 1 ? " in " + partLabel(parts[candidates[0]], candidates[0]) : " in any part";
+            what += " (";
+            for (std::size_t i = 0; i < candidates.size(); ++i)
+                what += (i ? "; " : "") + partLabel(parts[candidates[i]], candidates[i]) + ": " +
+                        channelList(parts[candidates[i]]);
+            what += ")";
+        }
+        return inputError(f.path, what);
+    }
+    f.map = *found;
+    f.spec = parts[f.subimage];
     if (f.spec.deep) return inputError(f.path, "deep images are not supported");
     if (f.spec.depth > 1) return inputError(f.path, "volume images are not supported");
     if (f.spec.width <= 0 || f.spec.height <= 0 || f.spec.nchannels <= 0) return inputError(f.path, "image is empty");
 
-    auto map = mapChannels(f.spec, ps.getString("channels"), f.path);
-    if (!map.ok()) return map.error();
-    f.map = *map;
-
     const std::string& transfer = ps.getString("transfer");
-    f.srgb = transfer == "srgb" || (transfer == "auto" && isIntegerFormat(f.spec.format));
+    // With a colour space the OCIO conversion owns the curve: auto means no sRGB decode of its own.
+    const bool managed = !trim(ps.getString("colorspace")).empty();
+    f.srgb = transfer == "srgb" || (transfer == "auto" && !managed && isIntegerFormat(f.spec.format));
     return f;
 }
 
 // Header, then pixels: the file's values as linear premultiplied RGBA in float.
-Result<ImageF> loadImage(const ParamSet& ps, const std::string& baseDir) {
-    auto opened = openHeader(ps, baseDir);
+Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
+    auto opened = openHeader(ps, settings, baseDir);
     if (!opened.ok()) return opened.error();
     OpenedFile& f = *opened;
     const OIIO::ImageSpec& spec = f.spec;
@@ -251,7 +490,7 @@ Result<ImageF> loadImage(const ParamSet& ps, const std::string& baseDir) {
     // associated TIFF are premultiplied already.
     const bool straight = spec.get_int_attribute("oiio:UnassociatedAlpha", 0) != 0;
 
-    ImageF img(w, h);
+    ImageD img(w, h);
     for (std::size_t p = 0; p < npix; ++p) {
         double v[4];
         for (int c = 0; c < 4; ++c) {
@@ -264,10 +503,13 @@ Result<ImageF> loadImage(const ParamSet& ps, const std::string& baseDir) {
         } else if (f.srgb) {
             for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbDecode(v[c] / a) * a : srgbDecode(v[c]);
         }
-        float* out = &img.pixels[p * 4];
-        for (int c = 0; c < 4; ++c) out[c] = float(v[c]);
+        double* out = &img.pixels[p * 4];
+        for (int c = 0; c < 4; ++c) out[c] = v[c];
     }
-    return img;
+    // The colour space conversion works in double and the result is rounded to float once.
+    Status cs = convertColour(img, ps.getString("colorspace"), true, settings, baseDir);
+    if (!cs.ok()) return Error(cs.error().kind, f.path + ": " + cs.error().message);
+    return img.cast<float>();
 }
 
 NodeType makeReadType() {
@@ -285,7 +527,17 @@ NodeType makeReadType() {
                     "or up to 4 comma-separated file channels mapped to R,G,B,A, e.g. diffuse.R,diffuse.G,diffuse.B"),
         enumParam("transfer", "auto", {"auto", "linear", "srgb"},
                   "how stored colour maps to linear: auto = srgb for 8/16-bit integer files, linear for half/float"),
-        intParam("subimage", 0, 0.0, std::nullopt, "subimage (part) of a multi-part file"),
+        stringParam("layer", "",
+                    "a layer by name instead of channels: \"diffuse\" reads diffuse.R/G/B(/A) (also .X/.Y/.Z, "
+                    ".r/.g/.b/.a; one channel is replicated; a lone channel named like the layer, e.g. Z, too), "
+                    "searching every part of a multi-part file"),
+        stringParam("part", "", "the part (subimage) of a multi-part EXR by name; empty: subimage if set, else the "
+                                "first part holding the channels or layer asked for"),
+        intParam("subimage", 0, 0.0, std::nullopt, "subimage (part) of a multi-part file by index"),
+        stringParam("colorspace", "",
+                    "OCIO colour space of the file, converted to the working space (the config's scene_linear "
+                    "role; config: graph setting ocio_config / --ocio, else $OCIO); empty: no conversion. With a "
+                    "colour space, transfer auto does no sRGB decoding of its own"),
     };
     // An upload: exact in float; half rounds to 11 significant bits (< 1e-3 for values <= 1).
     t.toleranceFloat = 0.0;
@@ -295,17 +547,23 @@ NodeType makeReadType() {
     // window with an offset (EXR overscan or crops) is ignored for now and the data window's
     // top-left pixel becomes pixel (0,0).
     t.outputSizes = [](const SizeContext& ctx) -> Result<std::vector<Size>> {
-        auto f = openHeader(ctx.params, ctx.baseDir);
+        auto f = openHeader(ctx.params, ctx.settings, ctx.baseDir);
         if (!f.ok()) return f.error();
+        if (const std::string cs = trim(ctx.params.getString("colorspace")); !cs.empty()) {
+            auto proc = ioProcessor(cs, true, ctx.settings, ctx.baseDir);  // a bad name fails at validation
+            if (!proc.ok()) return Error(proc.error().kind, f->path + ": " + proc.error().message);
+        }
         return std::vector<Size>{Size{f->spec.width, f->spec.height}};
     };
 
     // The params say which file; this says which version of it, so an edit on disk (new size or
     // new mtime) gives a new hash and a stale cached texture is never reused.
-    t.hashExtra = [](const ParamSet& ps, const GraphSettings&, const std::string& baseDir, Hasher& h) {
+    t.hashExtra = [](const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir, Hasher& h) {
+        hashColorConfig(ps.getString("colorspace"), settings, baseDir, h);
         const std::string& param = ps.getString("path");
         if (param.empty()) return;
-        std::string resolved = resolvePath(baseDir, param);
+        // The expanded file: a sequence read is frame-dependent, a static read is not.
+        std::string resolved = imageio::nodeFilePath(ps, settings, baseDir);
         h.str(resolved);
         std::error_code ec;
         auto size = fs::file_size(resolved, ec);
@@ -313,26 +571,76 @@ NodeType makeReadType() {
         auto mtime = fs::last_write_time(resolved, ec);
         h.i64(ec ? std::int64_t(-1) : std::int64_t(mtime.time_since_epoch().count()));
     };
+    // A path with a frame pattern (core/FramePattern.h) reads another file at every frame.
+    t.timeVarying = [](const ParamSet& ps) { return hasFramePattern(ps.getString("path")); };
 
     t.gpu = [](NodeGpuContext& ctx) -> Status {
-        auto img = loadImage(ctx.params(), ctx.baseDir());
+        // Sequences: the file may have been decoded already on an I/O thread (AsyncIO.h).
+        std::optional<Result<ImageF>> pre;
+        if (imageio::AsyncIO* io = imageio::AsyncIO::active())
+            pre = io->takePrefetched(ctx.nodeId(), ctx.params(), ctx.settings(), ctx.baseDir());
+        auto img = pre ? std::move(*pre) : loadImage(ctx.params(), ctx.settings(), ctx.baseDir());
         if (!img.ok()) return img.error();
         gpu::TextureRef target = ctx.output(0);
         if (target.size != img->size()) {
-            return inputError(resolvePath(ctx.baseDir(), ctx.params().getString("path")),
+            return inputError(imageio::nodeFilePath(ctx.params(), ctx.settings(), ctx.baseDir()),
                               "file changed size since the graph was planned");
         }
         return ctx.upload(target, *img);
     };
 
     t.cpu = [](const NodeCpuContext& ctx) -> Result<std::vector<ImageD>> {
-        auto img = loadImage(ctx.params, ctx.baseDir);
+        auto img = loadImage(ctx.params, ctx.settings, ctx.baseDir);
         if (!img.ok()) return img.error();
         std::vector<ImageD> out;
         out.push_back(img->cast<double>());
         return out;
     };
     return t;
+}
+
+// ---------------------------------------------------------------------------------------------
+// compression names (checked by the schema, so a typo is reported at load with its JSON pointer)
+
+const std::vector<std::string>& exrCompressions() {
+    static const std::vector<std::string> names = {"none", "rle",  "zip",  "zips", "piz",
+                                                   "pxr24", "b44", "b44a", "dwaa", "dwab"};
+    return names;
+}
+
+// "name" or "name:level" (zip, zips, dwaa, dwab and jpeg take a level). Empty: the default.
+std::optional<std::string> checkCompressionName(const std::string& value, bool exrOnly) {
+    if (value.empty()) return std::nullopt;
+    std::string name = value, level;
+    const auto colon = value.find(':');
+    if (colon != std::string::npos) {
+        name = value.substr(0, colon);
+        level = value.substr(colon + 1);
+    }
+    std::vector<std::string> allowed = exrCompressions();
+    if (!exrOnly)
+        for (const char* n : {"lzw", "packbits", "jpeg"}) allowed.push_back(n);  // TIFF / JPEG
+    if (std::find(allowed.begin(), allowed.end(), name) == allowed.end()) {
+        std::string list;
+        for (const auto& n : allowed) list += (list.empty() ? "" : ", ") + n;
+        return "unknown compression \"" + value + "\"; expected one of " + list + " (optionally name:level)";
+    }
+    if (colon != std::string::npos) {
+        const bool takesLevel = name == "zip" || name == "zips" || name == "dwaa" || name == "dwab" || name == "jpeg";
+        if (!takesLevel) return "compression \"" + name + "\" takes no level";
+        if (level.empty() || level.find_first_not_of("0123456789.") != std::string::npos)
+            return "compression level in \"" + value + "\" is not a number";
+    }
+    return std::nullopt;
+}
+
+ParamSpec compressionParam(std::string def, bool exrOnly, std::string description) {
+    ParamSpec p = stringParam("compression", std::move(def), std::move(description));
+    p.check = [exrOnly](const ParamValue& v) -> std::optional<std::string> {
+        const auto* s = std::get_if<std::string>(&v);
+        return s ? checkCompressionName(*s, exrOnly) : std::nullopt;
+    };
+    return p;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -358,12 +666,18 @@ OIIO::TypeDesc datatypeFor(const std::string& datatype, const std::string& ext) 
     return OIIO::TypeDesc::FLOAT;
 }
 
-Status writeImage(const ImageF& img, const ParamSet& ps, const std::string& baseDir) {
-    const std::string& param = ps.getString("path");
-    if (param.empty()) return Error(ErrorKind::Write, "write: the path param is empty");
-    const std::string path = resolvePath(baseDir, param);
+// The header attributes every Gouache EXR (and TIFF, ...) carries: the engine version and the
+// content hash of what was written (hex, as `gouache plan` prints hashes), so a file can be traced
+// back to the graph state that made it.
+void stampHeader(OIIO::ImageSpec& spec, const std::string& graphHash) {
+    spec.attribute("gouache:version", GOUACHE_VERSION);
+    spec.attribute("gouache/version", GOUACHE_VERSION);
+    if (!graphHash.empty()) spec.attribute("gouache/graph_hash", graphHash);
+    spec.attribute("Software", "Gouache " GOUACHE_VERSION);
+}
 
-    // Folders are never created behind the user's back: a typo in a folder name is an error.
+// Checks the destination folder (never created behind the user's back) and that the path is no folder.
+Status checkOutputPath(const std::string& path) {
     fs::path parent = fs::path(path).parent_path();
     if (!parent.empty()) {
         std::error_code ec;
@@ -371,16 +685,30 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const std::string& base
         if (!fs::exists(st)) return writeError(path, "folder does not exist: " + parent.string());
         if (!fs::is_directory(st)) return writeError(path, "not a folder: " + parent.string());
     }
-    {
-        std::error_code ec;
-        if (fs::is_directory(path, ec)) return writeError(path, "is a folder");
-    }
+    std::error_code ec;
+    if (fs::is_directory(path, ec)) return writeError(path, "is a folder");
+    return {};
+}
+
+Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
+                  const std::string& graphHash = {}) {
+    const std::string& param = ps.getString("path");
+    if (param.empty()) return Error(ErrorKind::Write, "write: the path param is empty");
+    const std::string path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded
+
+    // Folders are never created behind the user's back: a typo in a folder name is an error.
+    GOUACHE_TRY(checkOutputPath(path));
 
     const std::string ext = extensionOf(path);
     const OIIO::TypeDesc type = datatypeFor(ps.getString("datatype"), ext);
     const bool integer = isIntegerFormat(type);
     const std::string& transfer = ps.getString("transfer");
-    const bool srgb = transfer == "srgb" || (transfer == "auto" && integer);
+    const std::string colorspace = trim(ps.getString("colorspace"));
+    // With a colour space the OCIO conversion owns the curve: auto means no sRGB encode of its own.
+    const bool srgb = transfer == "srgb" || (transfer == "auto" && integer && colorspace.empty());
+    ImageD src = img.cast<double>();
+    if (Status cs = convertColour(src, colorspace, false, settings, baseDir); !cs.ok())
+        return Error(cs.error().kind, path + ": " + cs.error().message);
 
     // Same folder, same extension: the rename is atomic and OIIO still picks the right plugin.
     const std::string tmp = temporaryPathFor(path);
@@ -397,7 +725,7 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const std::string& base
     const std::size_t npix = std::size_t(w) * h;
     std::vector<float> data(npix * nch);
     for (std::size_t p = 0; p < npix; ++p) {
-        const float* in = &img.pixels[p * 4];
+        const double* in = &src.pixels[p * 4];
         double v[4] = {in[0], in[1], in[2], in[3]};
         const double a = v[3];
         if (nch == 3) {
@@ -421,9 +749,9 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const std::string& base
                                  : std::vector<std::string>{"R", "G", "B"};
     spec.alpha_channel = nch == 4 ? 3 : -1;
     if (straight) spec.attribute("oiio:UnassociatedAlpha", 1);  // already straight: do not divide again
-    spec.attribute("oiio:ColorSpace", srgb ? "sRGB" : "Linear");
-    spec.attribute("gouache:version", GOUACHE_VERSION);
-    spec.attribute("Software", "Gouache " GOUACHE_VERSION);
+    spec.attribute("oiio:ColorSpace", !colorspace.empty() ? colorspace : srgb ? "sRGB" : "Linear");
+    if (!colorspace.empty()) spec.attribute("gouache/colorspace", colorspace);  // oiio:ColorSpace is not stored in EXR
+    stampHeader(spec, graphHash);
     const std::string& compression = ps.getString("compression");
     if (!compression.empty()) spec.attribute("compression", compression);
 
@@ -457,7 +785,13 @@ NodeType makeWriteType() {
                   "stored type: auto = uint8 for png/jpg, uint16 for tif, half for exr, float otherwise"),
         enumParam("transfer", "auto", {"auto", "linear", "srgb"},
                   "how linear colour is stored: auto = srgb for integer datatypes, linear for half/float"),
-        stringParam("compression", "", "OIIO compression, e.g. zip, piz, none; empty: the format's default"),
+        compressionParam("", false,
+                         "compression: EXR none, rle, zip, zips, piz, pxr24, b44, b44a, dwaa, dwab (dwaa:45, zip:6 set a "
+                         "level); TIFF lzw, zip, packbits, none; jpeg:90 for JPEG quality; empty: the format's default"),
+        stringParam("colorspace", "",
+                    "OCIO colour space to store (converted from the working space, the config's scene_linear role; "
+                    "config: graph setting ocio_config / --ocio, else $OCIO); empty: no conversion. With a colour "
+                    "space, transfer auto does no sRGB encoding of its own"),
     };
     t.toleranceFloat = 0.0;
     t.toleranceHalf = 1e-3;
@@ -467,14 +801,28 @@ NodeType makeWriteType() {
             return Error(ErrorKind::InvalidGraph, "write: input 'in' has no image (not connected)");
         if (ctx.params.getString("path").empty())
             return Error(ErrorKind::InvalidGraph, "write: the path param is empty");
+        if (const std::string cs = trim(ctx.params.getString("colorspace")); !cs.empty()) {
+            auto proc = ioProcessor(cs, false, ctx.settings, ctx.baseDir);  // a bad name fails at validation
+            if (!proc.ok()) return proc.error();
+        }
         return std::vector<Size>{};
+    };
+    t.hashExtra = [](const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir, Hasher& h) {
+        hashColorConfig(ps.getString("colorspace"), settings, baseDir, h);
     };
 
     t.gpu = [](NodeGpuContext& ctx) -> Status {
         if (!ctx.hasInput(0)) return Error(ErrorKind::InvalidGraph, "write: input 'in' is not connected");
         auto img = ctx.download(ctx.input(0));
         if (!img.ok()) return img.error();
-        return writeImage(*img, ctx.params(), ctx.baseDir());
+        // Sequences: encode + write on an I/O thread while the GPU goes on (AsyncIO.h); the
+        // params view stays valid because the owner drains before touching the graph.
+        if (imageio::AsyncIO* io = imageio::AsyncIO::active())
+            return io->submitWrite([img = std::move(*img), ps = ctx.params(), settings = ctx.settings(),
+                                    baseDir = ctx.baseDir(), hash = hashToHex(ctx.inputHash(0))] {
+                return writeImage(img, ps, settings, baseDir, hash);
+            });
+        return writeImage(*img, ctx.params(), ctx.settings(), ctx.baseDir(), hashToHex(ctx.inputHash(0)));
     };
 
     // Sinks produce nothing in the reference.
@@ -482,11 +830,312 @@ NodeType makeWriteType() {
     return t;
 }
 
+// ---------------------------------------------------------------------------------------------
+// write_layers: several images into one EXR, as named layers (what a renderer writes and what
+// Nuke's Write with several channel sets, or oiiotool's multi-layer output, makes): the `in`
+// image is the main layer R,G,B,A, and input layerN becomes the layer named by layers[N-1], e.g.
+// diffuse.R/G/B/A. One part with every channel (the classic multi-layer EXR, readable by every
+// EXR reader), or with `multipart` one part per layer named after it (channels keep their layer
+// prefix, as Nuke writes them; the main part is named "rgba"). Per-layer pixel type half or float.
+
+constexpr int kMaxLayers = 8;
+
+struct LayerEntry {
+    std::string name;
+    std::string channels = "rgba";  // rgba | rgb | xyz | mono
+    std::string pixelType;          // "" = the node's pixel_type
+};
+
+Result<std::vector<LayerEntry>> parseLayers(const std::string& text) {
+    nlohmann::json j;
+    try {
+        j = nlohmann::json::parse(text);
+    } catch (const std::exception& e) {
+        return Error(ErrorKind::InvalidGraph, std::string("layers: not JSON: ") + e.what());
+    }
+    if (!j.is_array()) return Error(ErrorKind::InvalidGraph, "layers: expected an array of layer names or objects");
+    if (j.size() > std::size_t(kMaxLayers))
+        return Error(ErrorKind::InvalidGraph, "layers: at most " + std::to_string(kMaxLayers) + " layers (inputs layer1..layer" +
+                                                  std::to_string(kMaxLayers) + "), found " + std::to_string(j.size()));
+    std::vector<LayerEntry> out;
+    for (std::size_t i = 0; i < j.size(); ++i) {
+        const auto& e = j[i];
+        const std::string where = "layers[" + std::to_string(i) + "]";
+        LayerEntry l;
+        if (e.is_string()) {
+            l.name = e.get<std::string>();
+        } else if (e.is_object()) {
+            for (const auto& [k, v] : e.items()) {
+                if (k != "name" && k != "channels" && k != "pixel_type")
+                    return Error(ErrorKind::InvalidGraph, where + ": unknown key \"" + k + "\" (expected name, channels, pixel_type)");
+                if (!v.is_string()) return Error(ErrorKind::InvalidGraph, where + "." + k + ": expected a string");
+            }
+            if (!e.contains("name")) return Error(ErrorKind::InvalidGraph, where + ": needs a \"name\"");
+            l.name = e["name"].get<std::string>();
+            if (e.contains("channels")) l.channels = e["channels"].get<std::string>();
+            if (e.contains("pixel_type")) l.pixelType = e["pixel_type"].get<std::string>();
+        } else {
+            return Error(ErrorKind::InvalidGraph, where + ": expected a layer name or {name, channels, pixel_type}");
+        }
+        if (trim(l.name).empty() || trim(l.name) != l.name)
+            return Error(ErrorKind::InvalidGraph, where + ": the name is empty or has surrounding spaces");
+        if (l.channels != "rgba" && l.channels != "rgb" && l.channels != "xyz" && l.channels != "mono")
+            return Error(ErrorKind::InvalidGraph, where + ".channels: \"" + l.channels + "\" is not rgba, rgb, xyz or mono");
+        if (!l.pixelType.empty() && l.pixelType != "half" && l.pixelType != "float")
+            return Error(ErrorKind::InvalidGraph, where + ".pixel_type: \"" + l.pixelType + "\" is not half or float");
+        for (const auto& o : out)
+            if (o.name == l.name) return Error(ErrorKind::InvalidGraph, where + ": layer \"" + l.name + "\" appears twice");
+        out.push_back(std::move(l));
+    }
+    return out;
+}
+
+// The file channels of a layer and the RGBA component each takes (mono: the layer name itself,
+// e.g. Z, from R; xyz: L.X, L.Y, L.Z from R, G, B).
+std::vector<std::pair<std::string, int>> layerChannels(const LayerEntry& l) {
+    if (l.channels == "mono") return {{l.name, 0}};
+    if (l.channels == "xyz") return {{l.name + ".X", 0}, {l.name + ".Y", 1}, {l.name + ".Z", 2}};
+    std::vector<std::pair<std::string, int>> c = {{l.name + ".R", 0}, {l.name + ".G", 1}, {l.name + ".B", 2}};
+    if (l.channels == "rgba") c.push_back({l.name + ".A", 3});
+    return c;
+}
+
+// One part's worth of channels.
+struct PartData {
+    std::string name;  // multipart: the part's name
+    std::vector<std::string> channels;
+    std::vector<OIIO::TypeDesc> formats;
+    std::vector<const ImageD*> images;  // per channel
+    std::vector<int> components;        // per channel
+    int alpha = -1;
+};
+
+Status writeLayersFile(const std::vector<std::optional<ImageD>>& images, const ParamSet& ps, const GraphSettings& settings,
+                       const std::string& baseDir, const std::string& graphHash) {
+    const std::string path = resolvePath(baseDir, ps.getString("path"));
+    GOUACHE_TRY(checkOutputPath(path));
+    auto layers = parseLayers(ps.getJson("layers"));
+    if (!layers.ok()) return Error(ErrorKind::InvalidGraph, layers.error().message);
+    const OIIO::TypeDesc defaultType = ps.getString("pixel_type") == "float" ? OIIO::TypeDesc::FLOAT : OIIO::TypeDesc::HALF;
+    const bool multipart = ps.getBool("multipart");
+
+    // Colour spaces convert colour, never data: the main layer and rgb/rgba layers only.
+    const std::string colorspace = trim(ps.getString("colorspace"));
+    std::vector<std::optional<ImageD>> conv(images.size());
+    for (std::size_t i = 0; i < images.size(); ++i) {
+        if (!images[i]) continue;
+        const bool colour = i == 0 || (*layers)[i - 1].channels == "rgba" || (*layers)[i - 1].channels == "rgb";
+        if (colour && !colorspace.empty()) {
+            conv[i] = *images[i];
+            if (Status cs = convertColour(*conv[i], colorspace, false, settings, baseDir); !cs.ok())
+                return Error(cs.error().kind, path + ": " + cs.error().message);
+        }
+    }
+    auto imageOf = [&](std::size_t i) -> const ImageD* { return conv[i] ? &*conv[i] : &*images[i]; };
+
+    std::vector<PartData> parts;
+    if (images[0]) {
+        PartData p;
+        p.name = "rgba";
+        for (int c = 0; c < 4; ++c) {
+            p.channels.push_back(std::string(1, "RGBA"[c]));
+            p.formats.push_back(defaultType);
+            p.images.push_back(imageOf(0));
+            p.components.push_back(c);
+        }
+        p.alpha = 3;
+        parts.push_back(std::move(p));
+    }
+    for (std::size_t i = 0; i < layers->size(); ++i) {
+        const LayerEntry& l = (*layers)[i];
+        if (!images[i + 1]) return writeError(path, "input layer" + std::to_string(i + 1) + " is not connected");
+        if (multipart || parts.empty()) parts.push_back(PartData{l.name, {}, {}, {}, {}, -1});
+        PartData& p = parts.back();
+        const OIIO::TypeDesc type = l.pixelType.empty() ? defaultType
+                                    : l.pixelType == "float" ? OIIO::TypeDesc::FLOAT
+                                                             : OIIO::TypeDesc::HALF;
+        for (const auto& [name, comp] : layerChannels(l)) {
+            p.channels.push_back(name);
+            p.formats.push_back(type);
+            p.images.push_back(imageOf(i + 1));
+            p.components.push_back(comp);
+        }
+    }
+    if (parts.empty()) return writeError(path, "nothing to write: connect in or a layer input");
+    const int w = parts[0].images[0]->width, h = parts[0].images[0]->height;
+
+    std::vector<OIIO::ImageSpec> specs;
+    for (const PartData& p : parts) {
+        const int nch = int(p.channels.size());
+        const bool mixed = std::any_of(p.formats.begin(), p.formats.end(), [&](auto f) { return f != p.formats[0]; });
+        const bool anyFloat = std::any_of(p.formats.begin(), p.formats.end(), [](auto f) { return f == OIIO::TypeDesc::FLOAT; });
+        OIIO::ImageSpec spec(w, h, nch, anyFloat ? OIIO::TypeDesc::FLOAT : OIIO::TypeDesc::HALF);
+        spec.channelnames = p.channels;
+        if (mixed) spec.channelformats = p.formats;
+        spec.alpha_channel = p.alpha;
+        if (multipart) spec.attribute("oiio:subimagename", p.name);
+        spec.attribute("oiio:ColorSpace", colorspace.empty() ? "Linear" : colorspace);
+        if (!colorspace.empty()) spec.attribute("gouache/colorspace", colorspace);
+        stampHeader(spec, graphHash);
+        const std::string& compression = ps.getString("compression");
+        if (!compression.empty()) spec.attribute("compression", compression);
+        specs.push_back(std::move(spec));
+    }
+
+    const std::string tmp = temporaryPathFor(path);
+    auto out = OIIO::ImageOutput::create(tmp);
+    if (!out) return writeError(path, tidyOiioError(OIIO::geterror(), tmp, path));
+    if (multipart && specs.size() > 1 && !out->supports("multiimage"))
+        return writeError(path, "this format cannot hold several parts");
+    auto fail = [&](const std::string& what) -> Status {
+        discardTemporary(tmp);
+        return writeError(path, tidyOiioError(what, tmp, path));
+    };
+    const std::size_t npix = std::size_t(w) * h;
+    for (std::size_t s = 0; s < specs.size(); ++s) {
+        bool opened = s == 0 ? out->open(tmp, int(specs.size()), specs.data())
+                             : out->open(tmp, specs[s], OIIO::ImageOutput::AppendSubimage);
+        if (!opened) {
+            std::string err = out->geterror();
+            if (s > 0) out->close();
+            return fail(err);
+        }
+        const PartData& p = parts[s];
+        const std::size_t nch = p.channels.size();
+        std::vector<float> data(npix * nch);
+        for (std::size_t px = 0; px < npix; ++px)
+            for (std::size_t c = 0; c < nch; ++c) data[px * nch + c] = float(p.images[c]->pixels[px * 4 + p.components[c]]);
+        if (!out->write_image(OIIO::TypeDesc::FLOAT, data.data())) {
+            std::string err = out->geterror();
+            out->close();
+            (void)out->geterror();
+            return fail(err);
+        }
+    }
+    if (!out->close()) return fail(out->geterror());
+    out.reset();
+    return commitTemporary(tmp, path);
+}
+
+// The content hash of everything a write_layers node writes (its inputs in port order).
+std::string layersHash(const NodeGpuContext& ctx, std::size_t ports) {
+    Hasher h;
+    h.str("gouache-write-layers");
+    for (std::size_t p = 0; p < ports; ++p) h.u64(ctx.hasInput(p) ? ctx.inputHash(p) : 0);
+    return hashToHex(h.digest());
+}
+
+NodeType makeWriteLayersType() {
+    NodeType t;
+    t.name = "write_layers";
+    t.family = "image";
+    t.description =
+        "Writes several images into one multi-layer EXR: `in` as the main R,G,B,A and layerN as the layer "
+        "named by layers[N-1] (e.g. diffuse.R/G/B/A); one part, or one part per layer (atomically written)";
+    t.version = 1;
+    t.inputs = {PortSpec{"in", true, "the main (beauty) layer, stored as R,G,B,A"}};
+    for (int i = 1; i <= kMaxLayers; ++i)
+        t.inputs.push_back(PortSpec{"layer" + std::to_string(i), true,
+                                    "the layer named by layers[" + std::to_string(i - 1) + "]"});
+    t.outputs = {};  // a sink
+    t.params = {
+        pathParam("path", "", "EXR file to write (.exr); the folder must exist"),
+        jsonParam("layers", "[]",
+                  "one entry per connected layerN input, in order: a name (\"diffuse\" → diffuse.R/G/B/A) or "
+                  "{\"name\", \"channels\": rgba|rgb|xyz|mono, \"pixel_type\": half|float}; xyz stores R,G,B as "
+                  "name.X/Y/Z (normals, positions), mono stores R as the channel `name` itself (e.g. Z)",
+                  [](const ParamValue& v) -> std::optional<std::string> {
+                      const auto* j = std::get_if<JsonText>(&v);
+                      if (!j) return std::nullopt;
+                      auto r = parseLayers(j->text);
+                      if (!r.ok()) return r.error().message;
+                      return std::nullopt;
+                  }),
+        enumParam("pixel_type", "half", {"half", "float"}, "stored type of every layer without its own pixel_type"),
+        compressionParam("zip", true, "EXR compression: none, rle, zip, zips, piz, pxr24, b44, b44a, dwaa, dwab (dwaa:45 sets a level)"),
+        boolParam("multipart", false,
+                  "one part per layer (the part named after the layer, the main layer's part \"rgba\"); off: one part "
+                  "with every channel"),
+        stringParam("colorspace", "",
+                    "OCIO colour space to store the main layer and rgb/rgba layers in (from the working space, the "
+                    "config's scene_linear role); xyz and mono layers are data and never converted; empty: none"),
+    };
+    t.toleranceFloat = 0.0;
+    t.toleranceHalf = 1e-3;
+
+    t.outputSizes = [](const SizeContext& ctx) -> Result<std::vector<Size>> {
+        const std::string& path = ctx.params.getString("path");
+        if (path.empty()) return Error(ErrorKind::InvalidGraph, "write_layers: the path param is empty");
+        if (extensionOf(path) != "exr")
+            return Error(ErrorKind::InvalidGraph, "write_layers: path \"" + path + "\" must end in .exr (layers are an EXR feature)");
+        auto layers = parseLayers(ctx.params.getJson("layers"));
+        if (!layers.ok()) return layers.error();
+        auto connected = [&](std::size_t p) { return p < ctx.inputs.size() && ctx.inputs[p].has_value(); };
+        std::optional<Size> size;
+        std::vector<std::string> channels = connected(0) ? std::vector<std::string>{"R", "G", "B", "A"}
+                                                         : std::vector<std::string>{};
+        if (connected(0)) size = ctx.inputs[0];
+        for (std::size_t p = 1; p <= std::size_t(kMaxLayers); ++p) {
+            const std::string port = "layer" + std::to_string(p);
+            if (p <= layers->size()) {
+                if (!connected(p))
+                    return Error(ErrorKind::InvalidGraph, "write_layers: layers names \"" + (*layers)[p - 1].name +
+                                                              "\" for input " + port + ", which is not connected");
+                for (const auto& [name, comp] : layerChannels((*layers)[p - 1])) {
+                    if (std::find(channels.begin(), channels.end(), name) != channels.end())
+                        return Error(ErrorKind::InvalidGraph, "write_layers: channel " + name + " would be written twice");
+                    channels.push_back(name);
+                }
+            } else if (connected(p)) {
+                return Error(ErrorKind::InvalidGraph, "write_layers: input " + port + " is connected but layers has no entry " +
+                                                          std::to_string(p - 1) + " naming it");
+            }
+            if (connected(p)) {
+                if (size && !(*size == *ctx.inputs[p]))
+                    return Error(ErrorKind::InvalidGraph, "write_layers: input " + port + " is " +
+                                                              std::to_string(ctx.inputs[p]->width) + "x" +
+                                                              std::to_string(ctx.inputs[p]->height) + ", the others " +
+                                                              std::to_string(size->width) + "x" + std::to_string(size->height) +
+                                                              " (every layer of an EXR has one size)");
+                size = ctx.inputs[p];
+            }
+        }
+        if (!size) return Error(ErrorKind::InvalidGraph, "write_layers: nothing to write: connect in or layer1..");
+        if (const std::string cs = trim(ctx.params.getString("colorspace")); !cs.empty()) {
+            auto proc = ioProcessor(cs, false, ctx.settings, ctx.baseDir);
+            if (!proc.ok()) return proc.error();
+        }
+        return std::vector<Size>{};
+    };
+    t.hashExtra = [](const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir, Hasher& h) {
+        hashColorConfig(ps.getString("colorspace"), settings, baseDir, h);
+    };
+
+    t.gpu = [](NodeGpuContext& ctx) -> Status {
+        const std::size_t ports = std::size_t(kMaxLayers) + 1;
+        std::vector<std::optional<ImageD>> images(ports);
+        for (std::size_t p = 0; p < ports; ++p) {
+            if (!ctx.hasInput(p)) continue;
+            auto img = ctx.download(ctx.input(p));
+            if (!img.ok()) return img.error();
+            images[p] = img->cast<double>();
+        }
+        return writeLayersFile(images, ctx.params(), ctx.settings(), ctx.baseDir(), layersHash(ctx, ports));
+    };
+    t.cpu = [](const NodeCpuContext&) -> Result<std::vector<ImageD>> { return std::vector<ImageD>{}; };
+    return t;
+}
+
 }  // namespace
+
+Result<ImageF> imageio::loadReadNode(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir) {
+    return loadImage(params, settings, baseDir);
+}
 
 void registerImageIONodes(NodeRegistry& registry) {
     registry.add(makeReadType());
     registry.add(makeWriteType());
+    registry.add(makeWriteLayersType());
 }
 
 }  // namespace gouache

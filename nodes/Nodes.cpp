@@ -15,6 +15,7 @@ void registerBuiltinNodes(NodeRegistry& r) {
     registerGlazeNodes(r);
     registerRenderMixNodes(r);
     registerBrushNodes(r);
+    registerCropNode(r);
 }
 
 const NodeRegistry& builtinNodes() {

@@ -24,5 +24,6 @@ void registerWatercolorNodes(NodeRegistry& registry); // nodes/Watercolor.cpp
 void registerGlazeNodes(NodeRegistry& registry);     // nodes/Glaze.cpp (Kubelka-Munk)
 void registerRenderMixNodes(NodeRegistry& registry); // nodes/RenderMix.cpp
 void registerBrushNodes(NodeRegistry& registry);     // nodes/Brush.cpp
+void registerCropNode(NodeRegistry& registry);       // nodes/Crop.cpp
 
 }  // namespace gouache

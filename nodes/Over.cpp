@@ -7,33 +7,25 @@
 // bg's (0,0) and are transparent where they do not reach.
 #include <algorithm>
 
+#include "graph/Fusion.h"
 #include "nodes/Nodes.h"
 
 namespace gouache {
 
 namespace {
 
+// A pixel function (graph/Fusion.h): inputs arrive already placed (transparent outside their
+// extent); an unconnected mask reads as (1, 1, 1, 1), so k = opacity · 1 = opacity exactly.
 const char* kShader = R"(
-uniform sampler2D u_fg;
-uniform sampler2D u_bg;
-uniform sampler2D u_mask;
-uniform int u_hasMask;
-uniform int u_fgStraight;
-uniform int u_bgStraight;
-uniform float u_opacity;
-void main() {
-    ivec2 p = ivec2(gl_FragCoord.xy);
-    vec4 bg = texelFetch(u_bg, p, 0);
-    if (u_bgStraight != 0) bg.rgb *= bg.a;
-    vec4 fg = all(lessThan(p, textureSize(u_fg, 0))) ? texelFetch(u_fg, p, 0) : vec4(0.0);
-    if (u_fgStraight != 0) fg.rgb *= fg.a;
-    float k = u_opacity;
-    if (u_hasMask != 0) {
-        float m = all(lessThan(p, textureSize(u_mask, 0))) ? texelFetch(u_mask, p, 0).a : 0.0;
-        k *= clamp(m, 0.0, 1.0);
-    }
+uniform int u_$fgStraight;
+uniform int u_$bgStraight;
+uniform float u_$opacity;
+vec4 $apply(vec4 fg, vec4 bg, vec4 mask) {
+    if (u_$bgStraight != 0) bg.rgb *= bg.a;
+    if (u_$fgStraight != 0) fg.rgb *= fg.a;
+    float k = u_$opacity * clamp(mask.a, 0.0, 1.0);
     fg *= k;
-    o_color = fg + bg * (1.0 - fg.a);
+    return fg + bg * (1.0 - fg.a);
 }
 )";
 
@@ -66,19 +58,12 @@ void registerOverNode(NodeRegistry& registry) {
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         return std::vector<Size>{c.inputs[1].value()};
     };
-    t.gpu = [](NodeGpuContext& c) -> Status {
-        gpu::PassDesc pass;
-        pass.fragmentSource = kShader;
-        pass.samplers = {{"u_fg", c.input(0)}, {"u_bg", c.input(1)}};
-        if (c.hasInput(2)) pass.samplers.push_back({"u_mask", c.input(2)});
-        const ParamSet& p = c.params();
-        pass.uniforms = {gpu::Uniform::integer("u_hasMask", c.hasInput(2) ? 1 : 0),
-                         gpu::Uniform::integer("u_fgStraight", p.getBool("fg_straight") ? 1 : 0),
-                         gpu::Uniform::integer("u_bgStraight", p.getBool("bg_straight") ? 1 : 0),
-                         gpu::Uniform::scalar("u_opacity", p.getFloat("opacity"))};
-        pass.target = c.output();
-        return c.runPass(std::move(pass));
-    };
+    fusion::usePixelFunction(t, {kShader, [](const ParamSet& p, const GraphSettings&) {
+                                     return std::vector<gpu::Uniform>{
+                                         gpu::Uniform::integer("u_$fgStraight", p.getBool("fg_straight") ? 1 : 0),
+                                         gpu::Uniform::integer("u_$bgStraight", p.getBool("bg_straight") ? 1 : 0),
+                                         gpu::Uniform::scalar("u_$opacity", p.getFloat("opacity"))};
+                                 }, {}});
     // The reference follows the family's rule literally: lerp(bg, over(fg, bg), k).
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const ImageD& fg = *c.inputs[0];

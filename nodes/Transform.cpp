@@ -639,6 +639,64 @@ void setTolerances(NodeType& t) {
     t.toleranceHalf = 3e-3;
 }
 
+// Regions: the input pixels that output rect `r` samples. Affine maps with nearest, bilinear or
+// bicubic and black or clamp outside: the bounding box of r's inverse-mapped corners, grown by
+// 3 px (bicubic reaches 2 texels past the one below the sample, plus float slack); with clamp,
+// pulled onto the edge texels it would repeat. Perspective maps, wrap and the pyramid filters
+// (whose coarse levels mix the whole input): the whole input.
+Rect transformInputRegion(const Mat3& inv, const Sampling& s, Size in, const Rect& r) {
+    const Rect full = Rect::of(in);
+    if (r.empty()) return Rect{};
+    if (s.usesPyramid() || s.outside == Outside::Wrap) return full;
+    if (inv(2, 0) != 0 || inv(2, 1) != 0 || !(inv(2, 2) > 0)) return full;
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    for (int k = 0; k < 4; ++k) {
+        const double px = k & 1 ? r.x1() : r.x, py = k & 2 ? r.y1() : r.y;
+        const double ux = (inv(0, 0) * px + inv(0, 1) * py + inv(0, 2)) / inv(2, 2);
+        const double uy = (inv(1, 0) * px + inv(1, 1) * py + inv(1, 2)) / inv(2, 2);
+        if (!std::isfinite(ux) || !std::isfinite(uy)) return full;
+        x0 = std::min(x0, ux), y0 = std::min(y0, uy), x1 = std::max(x1, ux), y1 = std::max(y1, uy);
+    }
+    auto toInt = [](double v) { return int(std::clamp(v, -1e9, 1e9)); };
+    int ix0 = toInt(std::floor(x0) - 3), iy0 = toInt(std::floor(y0) - 3);
+    int ix1 = toInt(std::ceil(x1) + 3), iy1 = toInt(std::ceil(y1) + 3);
+    if (s.outside == Outside::Clamp) {
+        ix0 = std::clamp(ix0, 0, in.width - 1), iy0 = std::clamp(iy0, 0, in.height - 1);
+        ix1 = std::clamp(ix1, ix0 + 1, in.width), iy1 = std::clamp(iy1, iy0 + 1, in.height);
+    }
+    return Rect::corners(ix0, iy0, ix1, iy1).intersect(full);
+}
+
+// Domain: where an affine map with black outside can put non-transparent pixels: the input
+// domain grown by the filter's reach (3 px), mapped forward, grown by 1 px. Otherwise (clamp and
+// wrap repeat edges everywhere; perspective; the pyramid's coarse levels) the whole output.
+Rect transformDomain(const Mat3& f, const Sampling& s, const Rect& in, Size out) {
+    if (s.usesPyramid() || s.outside != Outside::Black) return Rect::of(out);
+    if (in.empty()) return Rect{};
+    if (f(2, 0) != 0 || f(2, 1) != 0 || !(f(2, 2) > 0)) return Rect::of(out);
+    const Rect g = in.grow(3);
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    for (int k = 0; k < 4; ++k) {
+        const double px = k & 1 ? g.x1() : g.x, py = k & 2 ? g.y1() : g.y;
+        const double ox = (f(0, 0) * px + f(0, 1) * py + f(0, 2)) / f(2, 2);
+        const double oy = (f(1, 0) * px + f(1, 1) * py + f(1, 2)) / f(2, 2);
+        if (!std::isfinite(ox) || !std::isfinite(oy)) return Rect::of(out);
+        x0 = std::min(x0, ox), y0 = std::min(y0, oy), x1 = std::max(x1, ox), y1 = std::max(y1, oy);
+    }
+    auto toInt = [](double v) { return int(std::clamp(v, -1e9, 1e9)); };
+    return Rect::corners(toInt(std::floor(x0) - 1), toInt(std::floor(y0) - 1), toInt(std::ceil(x1) + 1),
+                         toInt(std::ceil(y1) + 1))
+        .intersect(Rect::of(out));
+}
+
+// The pyramid levels below the input are scratch textures (gpuResample).
+std::vector<ScratchTexture> pyramidScratch(const Sampling& s, Size in) {
+    std::vector<ScratchTexture> v;
+    const auto sizes = pyramidSizes(in, s.usesPyramid());
+    for (std::size_t k = 1; k < sizes.size(); ++k) v.push_back({sizes[k], {}});
+    return v;
+}
+
 }  // namespace
 
 void registerTransformNodes(NodeRegistry& registry) {
@@ -668,6 +726,15 @@ void registerTransformNodes(NodeRegistry& registry) {
         for (auto& p : samplingParams()) t.params.push_back(std::move(p));
         setTolerances(t);
         t.outputSizes = canvasRule();
+        t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
+            const Size in = *c.inputs[0];
+            return transformInputRegion(inverseForSampling(transformForward(c.params, in), in), samplingOf(c.params), in, r);
+        };
+        t.scratchSizes = [](const SizeContext& c) { return pyramidScratch(samplingOf(c.params), *c.inputs[0]); };
+        t.domain = [](const SizeContext& c, const std::vector<Rect>& ins) {
+            const Size in = *c.inputs[0];
+            return transformDomain(transformForward(c.params, in), samplingOf(c.params), ins.at(0), canvasSize(c.params, in));
+        };
         t.gpu = [](NodeGpuContext& c) -> Status {
             const Size in = c.input(0).size;
             return gpuResample(c, inverseForSampling(transformForward(c.params(), in), in), samplingOf(c.params()));
@@ -697,6 +764,12 @@ void registerTransformNodes(NodeRegistry& registry) {
         for (auto& p : samplingParams()) t.params.push_back(std::move(p));
         setTolerances(t);
         t.outputSizes = canvasRule();
+        t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
+            const Size in = *c.inputs[0];
+            const Mat3 f = cornerpinForward(c.params, in, canvasSize(c.params, in));
+            return transformInputRegion(inverseForSampling(f, in), samplingOf(c.params), in, r);
+        };
+        t.scratchSizes = [](const SizeContext& c) { return pyramidScratch(samplingOf(c.params), *c.inputs[0]); };
         t.gpu = [](NodeGpuContext& c) -> Status {
             const Size in = c.input(0).size;
             const Mat3 f = cornerpinForward(c.params(), in, c.output().size);

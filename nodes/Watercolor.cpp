@@ -417,6 +417,25 @@ void registerWatercolorNodes(NodeRegistry& registry) {
         const bool any = c.params.getBool("diffuse") || c.params.getBool("unlit") || c.params.getBool("perlin");
         return std::vector<bool>{true, c.params.getBool("perlin"), any};
     };
+    // Regions: the unlit smoothing reads unlit_distortions pixels around (wrap: the far side);
+    // noise is read at the pixel; the transfer LUT whole. Scratch: runGpu's ping-pong pair.
+    t.scissorScratch = true;
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int port) -> Rect {
+        if (port == 1) return r;
+        const Size in = port == 0 ? c.inputs[0].value() : c.inputs[port].value_or(Size{});
+        if (port == 2) return Rect::of(in);
+        const int n = smoothingPasses(c.params);
+        Rect g = r.grow(n);
+        if (boundaryOf(c.params) == Boundary::Wrap && !g.empty()) {
+            if (g.x < 0 || g.x1() > in.width) g = Rect{0, g.y, in.width, g.h};
+            if (g.y < 0 || g.y1() > in.height) g = Rect{g.x, 0, g.w, in.height};
+        }
+        return g;
+    };
+    t.scratchSizes = [](const SizeContext& c) {
+        return std::vector<ScratchTexture>(std::size_t(std::min(smoothingPasses(c.params), 2)),
+                                           ScratchTexture{c.inputs[0].value(), {}});
+    };
     t.gpu = runGpu;
     t.cpu = reference;
     registry.add(std::move(t));

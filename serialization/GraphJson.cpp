@@ -17,6 +17,7 @@
 
 #include "core/AtomicFile.h"
 #include "gpu/Backend.h"
+#include "graph/ParamAnimation.h"
 
 namespace gouache {
 
@@ -222,6 +223,109 @@ Json paramToJson(const ParamValue& v, std::size_t group = 1) {
             }
         },
         v);
+}
+
+// {"keys": [[frame, value], ...], "interp": "linear"|"smooth"|"step"} or {"expr": "..."} (an
+// array of expressions, one per component, for vec2/vec3/color). `where` is the param's pointer;
+// the problem names the exact place inside the object.
+Result<ParamAnimation> animationFromJson(const ParamSpec& spec, const Json& j, const std::string& where,
+                                         Problem& problem) {
+    auto fail = [&](std::string at, std::string message) {
+        problem = {std::move(at), std::move(message)};
+        return Error(ErrorKind::InvalidGraph, problem.line());
+    };
+    if (!animatable(spec.type))
+        return fail(where, "expected " + expectedFor(spec) + " (" + paramTypeName(spec.type) +
+                               " params cannot be animated), found " + describe(j));
+    for (const auto& [key, value] : j.items())
+        if (key != "keys" && key != "interp" && key != "expr" && key != "comment")
+            return fail(child(where, key), "unknown key '" + key + "'; expected one of: keys, interp, expr, comment");
+    bool hasKeys = j.contains("keys"), hasExpr = j.contains("expr");
+    if (hasKeys == hasExpr)
+        return fail(where, std::string(hasKeys ? "give either \"keys\" or \"expr\", not both"
+                                               : "expected a value, {\"keys\": [[frame, value], ...]} or "
+                                                 "{\"expr\": \"...\"}") +
+                               ", found " + describe(j));
+    if (auto c = j.find("comment"); c != j.end() && !c->is_string())
+        return fail(child(where, "comment"), "expected string, found " + describe(*c));
+    ParamAnimation anim;
+    if (hasExpr) {
+        if (j.contains("interp")) return fail(child(where, "interp"), "\"interp\" applies to \"keys\" only");
+        const Json& e = j["expr"];
+        std::string at = child(where, "expr");
+        auto one = [&](const Json& text, const std::string& ptr) -> bool {
+            if (!text.is_string()) {
+                fail(ptr, "expected an expression (string), found " + describe(text));
+                return false;
+            }
+            auto parsed = FrameExpression::parse(text.get<std::string>());
+            if (!parsed) {
+                fail(ptr, "expression " + jsonQuoted(text.get<std::string>()) + ": " + parsed.error().message);
+                return false;
+            }
+            anim.exprs.push_back(std::move(*parsed));
+            return true;
+        };
+        if (e.is_array()) {
+            for (std::size_t i = 0; i < e.size(); ++i)
+                if (!one(e[i], child(at, i))) return Error(ErrorKind::InvalidGraph, problem.line());
+        } else if (!one(e, at)) {
+            return Error(ErrorKind::InvalidGraph, problem.line());
+        }
+    } else {
+        const Json& keys = j["keys"];
+        std::string at = child(where, "keys");
+        if (!keys.is_array() || keys.empty())
+            return fail(at, "expected a non-empty array of [frame, value] keys, found " + describe(keys));
+        for (std::size_t i = 0; i < keys.size(); ++i) {
+            const Json& k = keys[i];
+            if (!k.is_array() || k.size() != 2)
+                return fail(child(at, i), "expected a key [frame, value], found " + describe(k));
+            double frame = 0;
+            if (!finiteNumber(k[0], frame))
+                return fail(child(child(at, i), 0), "expected a frame number, found " + describe(k[0]));
+            auto v = paramFromJson(spec, k[1]);
+            if (!v) return fail(child(child(at, i), 1), v.error().message);
+            anim.keys.push_back({frame, std::move(*v)});
+        }
+        if (auto it = j.find("interp"); it != j.end()) {
+            auto interp = it->is_string() ? parseInterpolation(it->get<std::string>()) : std::nullopt;
+            if (!interp) return fail(child(where, "interp"), "expected \"linear\", \"smooth\" or \"step\", found " +
+                                                                 describe(*it));
+            anim.interp = *interp;
+        } else {
+            anim.interp = interpolable(spec.type) ? Interpolation::Linear : Interpolation::Step;
+        }
+    }
+    if (auto p = checkAnimation(spec, anim)) return fail(where + p->where, p->message);
+    return anim;
+}
+
+Json animationToJson(const ParamSpec* spec, const ParamAnimation& a) {
+    const std::size_t group = spec && spec->type == ParamType::FloatList ? spec->group : 1;
+    Json o = Json::object();
+    if (a.isExpression()) {
+        if (a.exprs.size() == 1) {
+            o["expr"] = a.exprs[0].text();
+        } else {
+            Json e = Json::array();
+            for (const auto& x : a.exprs) e.push_back(x.text());
+            o["expr"] = std::move(e);
+        }
+        return o;
+    }
+    Json keys = Json::array();
+    for (const ParamKey& k : a.keys) {
+        Json item = Json::array();
+        // Whole frames read as integers; others keep every digit.
+        if (k.frame == std::trunc(k.frame) && std::fabs(k.frame) < 9.0e15) item.push_back(std::int64_t(k.frame));
+        else item.push_back(k.frame);
+        item.push_back(paramToJson(spec ? normaliseParamValue(*spec, k.value) : k.value, group));
+        keys.push_back(std::move(item));
+    }
+    o["keys"] = std::move(keys);
+    o["interp"] = interpolationName(a.interp);
+    return o;
 }
 
 std::string paramNames(const NodeType& type) {
@@ -505,6 +609,20 @@ private:
                 add(where, unknownParamMessage(*type, name));
                 continue;
             }
+            // An object is never a static value (except for json params): keyframes or an expression.
+            if (value.is_object() && spec->type != ParamType::Json) {
+                Problem problem;
+                auto anim = animationFromJson(*spec, value, where, problem);
+                if (!anim) {
+                    add(problem.where, problem.message);
+                    continue;
+                }
+                if (added) {
+                    auto st = graph_.setAnimation(id, name, std::move(*anim));
+                    if (!st) add(where, st.error().message);
+                }
+                continue;
+            }
             auto v = paramFromJson(*spec, value);
             if (!v) {
                 add(where, v.error().message);
@@ -747,6 +865,10 @@ std::string saveGraphString(const Graph& graph) {
             for (const auto& [name, value] : node.params) {
                 // Canonical storage, so an int set on a float param is written as a float.
                 const ParamSpec* spec = node.type->findParam(name);
+                if (const ParamAnimation* anim = node.animation(name)) {
+                    params[name] = animationToJson(spec, *anim);
+                    continue;
+                }
                 params[name] = paramToJson(spec ? normaliseParamValue(*spec, value) : value,
                                            spec && spec->type == ParamType::FloatList ? spec->group : 1);
             }
@@ -818,6 +940,15 @@ Status applyParamOverride(Graph& graph, const std::string& assignment) {
     }
 
     Json value = Json::parse(text, nullptr, /*allow_exceptions=*/false);
+    // Keyframes or an expression, as in the file: {"keys": [[1, 0], [10, 2]]}, {"expr": "frame*0.1"}.
+    if (!value.is_discarded() && value.is_object() && spec->type != ParamType::Json) {
+        Problem problem;
+        auto anim = animationFromJson(*spec, value, "", problem);
+        if (!anim) return usage(problem.line());
+        auto st = graph.setAnimation(nodeId, param, std::move(*anim));
+        if (!st) return usage(st.error().message);
+        return {};
+    }
     // Not JSON, or JSON of another kind for a string param (path=123, name=true): the text itself.
     bool stringParam =
         spec->type == ParamType::String || spec->type == ParamType::Enum || spec->type == ParamType::Path;

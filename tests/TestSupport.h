@@ -32,12 +32,18 @@ public:
         labels.push_back(pass.label);
         return {};
     }
+    Status runCompute(const gpu::ComputeDesc& compute) override {
+        ++stats_.computeDispatches;
+        computeLabels.push_back(compute.label);
+        return {};
+    }
     gpu::BackendStats stats() const override { return stats_; }
     void resetPeaks() override {
         stats_.peakLiveTextures = stats_.liveTextures;
         stats_.peakLiveBytes = stats_.liveBytes;
     }
     std::vector<std::string> labels;  // every pass run, in order
+    std::vector<std::string> computeLabels;  // every compute dispatch, in order (not in `labels`)
 
 private:
     gpu::BackendStats stats_;

@@ -1,0 +1,426 @@
+#!/usr/bin/env python3
+"""Gouache against its peers, in the same run, on the same input files.
+
+For each operation, times whole processes (median of --runs after one untimed warm-up run, which
+also fills the page cache): `gouache render` of an equivalent graph and each peer's command line
+(libvips `vips`, OpenImageIO `oiiotool`, GEGL `gegl`, OpenColorIO `ocioconvert`), reads our pure
+GPU time from `gouache render --stats`, and reports peer / gouache ratios. Then checks agreement
+with peers used as independent oracles (max abs and RMS difference, measured by `oiiotool --diff`).
+
+Inputs: two float RGBA TIFFs (uncompressed) of premultiplied uniform noise made by oiiotool, so no
+tool gets its input from Gouache. Every output is an uncompressed float TIFF, the one float format
+that all of vips, oiiotool, GEGL and ocioconvert both read and write here.
+
+Peers are optional: a missing tool is reported and its rows are left out; only oiiotool (which
+makes the inputs and measures the differences) is needed, and without it nothing is compared.
+Standard library only.
+
+  bench/peers.py --gouache build/gouache [--size 2048] [--runs 3] [--out bench/results] [--note TEXT]
+"""
+import argparse
+import csv
+import json
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+OCIO_CONFIG = os.path.join(ROOT, "tests", "data", "ocio", "config.ocio")
+TIMEOUT_S = 600
+# libvips 8.14 loads a float RGB(A) TIFF as scRGB and does not hand its RGB back as it came (a plain
+# `vips copy a.tif b.tif` writes R, G, B times 255; alpha is kept), and its compositing takes float
+# alpha as 0..255. So vips is timed on the RGBA files like every tool, and checked as an oracle on a
+# one-band float TIFF (interpreted as b-w, where it is exact): ours gets the same band as grey.
+
+
+def log(msg):
+    print("peers: " + msg, flush=True)
+
+
+def run(cmd, cwd, env=None):
+    """Runs cmd; returns (ok, seconds, combined output)."""
+    t0 = time.perf_counter()
+    try:
+        p = subprocess.run(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           timeout=TIMEOUT_S, text=True)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        return False, time.perf_counter() - t0, str(e)
+    return p.returncode == 0, time.perf_counter() - t0, p.stdout
+
+
+def timed(cmd, cwd, runs, env=None):
+    """Median wall ms of `runs` runs after one warm-up run; None (and the output) when it fails."""
+    ok, _, out = run(cmd, cwd, env)
+    if not ok:
+        return None, out
+    times = []
+    for _ in range(runs):
+        ok, s, out = run(cmd, cwd, env)
+        if not ok:
+            return None, out
+        times.append(s * 1000.0)
+    return statistics.median(times), ""
+
+
+def diff(a, b, cwd):
+    """(max abs, RMS) difference of two images by oiiotool, or (None, why)."""
+    ok, _, out = run(["oiiotool", "--fail", "0", "--warn", "0", a, b, "--diff"], cwd)
+    if "PASS" in out and "Max error" not in out:
+        return 0.0, 0.0
+    m = re.search(r"Max error\s*=\s*([0-9.eE+-]+|inf|nan)", out)
+    r = re.search(r"RMS error\s*=\s*([0-9.eE+-]+|inf|nan)", out)
+    if not m:
+        return None, out.strip().splitlines()[-1] if out.strip() else "oiiotool --diff failed"
+    return float(m.group(1)), float(r.group(1)) if r else None
+
+
+def graph(size, nodes, settings_extra=None):
+    s = {"width": size, "height": size, "working_format": "float"}
+    if settings_extra:
+        s.update(settings_extra)
+    return {"format": "gouache-graph", "version": 1, "settings": s, "nodes": nodes}
+
+
+def write_node(src, path):
+    return {"type": "write", "inputs": {"in": src},
+            "params": {"path": path, "datatype": "float", "compression": "none"}}
+
+
+def read_node(path):
+    return {"type": "read", "params": {"path": path}}
+
+
+def operations(size):
+    """Each operation: our graph (and the node whose passes are ours), the peers, the oracles."""
+    half = size // 2
+    cells = max(1, size // 256)  # vips perlin's default cell size is 256 px
+    ops = []
+    ops.append({
+        "name": "gaussian blur",
+        "what": "σ = 8 px, radius 24 = ceil(3σ), clamp-to-edge, all four channels (premultiplied) blurred alike",
+        "node": "op",
+        "graph": graph(size, {"a": read_node("a.tif"),
+                              "op": {"type": "blur", "inputs": {"in": "a"},
+                                     "params": {"sigma": 8.0, "algorithm": "exact", "boundary": "clamp"}},
+                              "w": write_node("op", "blur.gouache.tif")}),
+        "ours": "blur.gouache.tif",
+        "peers": [
+            ("vips", ["vips", "gaussblur", "a.tif", "blur.vips.tif", "8", "--precision", "float",
+                      "--min-ampl", "0.01"], "blur.vips.tif",
+             "--precision float; --min-ampl 0.01 keeps taps down to exp(-24²/128) = 0.011: radius 24 like ours"),
+            ("gegl", ["gegl", "a.tif", "-o", "blur.gegl.tif", "--", "gaussian-blur", "std-dev-x=8", "std-dev-y=8",
+                      "abyss-policy=clamp"], "blur.gegl.tif", "gaussian-blur, filter auto (IIR or FIR by σ)"),
+        ],
+        "grey": {"ours": ("op", {"type": "blur", "inputs": {"in": "a"},
+                                 "params": {"sigma": 8.0, "algorithm": "exact", "boundary": "clamp"}}),
+                 "vips": ["vips", "gaussblur", "g.tif", "OUT", "8", "--precision", "float", "--min-ampl", "0.01"],
+                 "what": "our float Gaussian vs vips gaussblur --precision float, one band (same σ, radius, clamp)"},
+        "oracles": [
+                    ("gegl", "vs GEGL gaussian-blur (its own filter choice: not the same kernel)")],
+    })
+    ops.append({
+        "name": "over",
+        "what": "premultiplied a over b",
+        "node": "op",
+        "graph": graph(size, {"a": read_node("a.tif"), "b": read_node("b.tif"),
+                              "op": {"type": "over", "inputs": {"fg": "a", "bg": "b"}},
+                              "w": write_node("op", "over.gouache.tif")}),
+        "ours": "over.gouache.tif",
+        "peers": [
+            ("oiiotool", ["oiiotool", "a.tif", "b.tif", "--over", "--compression", "none", "-o", "over.oiio.tif"],
+             "over.oiio.tif", "--over (premultiplied)"),
+            ("vips", ["vips", "composite2", "b.tif", "a.tif", "over.vips.tif", "over", "--premultiplied",
+                      "--compositing-space", "scrgb"], "over.vips.tif",
+             "composite2 … over --premultiplied; vips 8.14 takes float alpha as 0..255, so its values differ: timed only"),
+            ("gegl", ["gegl", "b.tif", "-o", "over.gegl.tif", "--", "over", "aux=[", "load", "path=a.tif", "]"],
+             "over.gegl.tif", "svg:src-over via `over aux=[ load ]`; GEGL reads TIFF alpha as straight"),
+        ],
+        "oracles": [("oiiotool", "our over vs oiiotool --over"),
+                    ("gegl", "vs GEGL over (straight-alpha reading of the files: expected to differ)")],
+    })
+    ops.append({
+        "name": "perlin noise",
+        "what": f"{size}² Perlin noise, one octave, {cells} cells across (vips' 256 px cells); "
+                "we write grey RGBA, vips one band, GEGL one band",
+        "node": "op",
+        "graph": graph(size, {"op": {"type": "noise",
+                                     "params": {"octaves": 1, "scale": [cells, cells], "range": "raw"}},
+                              "w": write_node("op", "perlin.gouache.tif")}),
+        "ours": "perlin.gouache.tif",
+        "peers": [
+            ("vips", ["vips", "perlin", "perlin.vips.tif", str(size), str(size), "--cell-size", "256"],
+             "perlin.vips.tif", "vips perlin, 1 band"),
+            ("gegl", ["gegl", "-o", "perlin.gegl.tif", "--", "perlin-noise", "n=1", "crop",
+                      f"width={size}", f"height={size}"], "perlin.gegl.tif", "perlin-noise n=1, cropped"),
+        ],
+        "oracles": [],  # different noise functions: nothing to agree on
+    })
+    ops.append({
+        "name": "colour convert (matrix)",
+        "what": "OCIO linear -> ACEScg with tests/data/ocio/config.ocio (a 3x3 matrix: premultiplication commutes)",
+        "node": "op",
+        "graph": graph(size, {"a": read_node("a.tif"),
+                              "op": {"type": "ocio", "inputs": {"in": "a"},
+                                     "params": {"config": OCIO_CONFIG, "src": "linear", "dst": "ACEScg"}},
+                              "w": write_node("op", "acescg.gouache.tif")}),
+        "ours": "acescg.gouache.tif",
+        "peers": [
+            ("oiiotool", ["oiiotool", "--colorconfig", OCIO_CONFIG, "a.tif", "--colorconvert", "linear", "ACEScg",
+                          "--compression", "none", "-o", "acescg.oiio.tif"], "acescg.oiio.tif", "--colorconvert"),
+            ("ocioconvert", ["ocioconvert", "a.tif", "linear", "acescg.ocio.tif", "ACEScg"], "acescg.ocio.tif",
+             "OCIO's CPU processor, $OCIO = the same config"),
+        ],
+        "oracles": [("ocioconvert", "our OCIO GPU path vs ocioconvert (CPU)"),
+                    ("oiiotool", "vs oiiotool --colorconvert")],
+    })
+    ops.append({
+        "name": "colour convert (3-D LUT)",
+        "what": "OCIO linear -> film-sRGB (sRGB curve + 17³ LUT, tetrahedral) on the stored RGB "
+                "(ocio premultiplied=false, as ocioconvert does it)",
+        "node": "op",
+        "graph": graph(size, {"a": read_node("a.tif"),
+                              "op": {"type": "ocio", "inputs": {"in": "a"},
+                                     "params": {"config": OCIO_CONFIG, "src": "linear", "dst": "film-sRGB",
+                                                "premultiplied": False}},
+                              "w": write_node("op", "film.gouache.tif")}),
+        "ours": "film.gouache.tif",
+        "peers": [
+            ("ocioconvert", ["ocioconvert", "a.tif", "linear", "film.ocio.tif", "film-sRGB"], "film.ocio.tif",
+             "OCIO's CPU processor"),
+            ("oiiotool", ["oiiotool", "--colorconfig", OCIO_CONFIG, "a.tif", "--colorconvert:unpremult=0", "linear",
+                          "film-sRGB", "--compression", "none", "-o", "film.oiio.tif"], "film.oiio.tif",
+             "--colorconvert:unpremult=0"),
+        ],
+        "oracles": [("ocioconvert", "our OCIO GPU path (3-D LUT in a texture) vs ocioconvert (CPU)"),
+                    ("oiiotool", "vs oiiotool --colorconvert:unpremult=0")],
+    })
+    ops.append({
+        "name": "resize 1/2 (box)",
+        "what": f"{size}² -> {half}², 2x2 box average (our mipmap filter at LOD 1)",
+        "node": "op",
+        "graph": graph(size, {"a": read_node("a.tif"),
+                              "op": {"type": "transform", "inputs": {"in": "a"},
+                                     "params": {"scale": [0.5, 0.5], "pivot_from": "top-left", "filter": "mipmap",
+                                                "width": half, "height": half}},
+                              "w": write_node("op", "resize.gouache.tif")}),
+        "ours": "resize.gouache.tif",
+        "peers": [
+            ("oiiotool", ["oiiotool", "a.tif", "--resize:filter=box", f"{half}x{half}", "--compression", "none",
+                          "-o", "resize.oiio.tif"], "resize.oiio.tif", "--resize:filter=box"),
+            ("oiiotool", ["oiiotool", "a.tif", "--resize", f"{half}x{half}", "--compression", "none",
+                          "-o", "resize.oiio-default.tif"], "resize.oiio-default.tif",
+             "--resize, its default filter (a wider, costlier kernel)"),
+            ("vips", ["vips", "shrink", "a.tif", "resize.vips.tif", "2", "2"], "resize.vips.tif", "shrink 2 2 (box)"),
+            ("gegl", ["gegl", "a.tif", "-o", "resize.gegl.tif", "--", "scale-ratio", "x=0.5", "y=0.5",
+                      "sampler=linear"], "resize.gegl.tif", "scale-ratio 0.5, linear sampler"),
+        ],
+        "grey": {"ours": ("op", {"type": "transform", "inputs": {"in": "a"},
+                                 "params": {"scale": [0.5, 0.5], "pivot_from": "top-left", "filter": "mipmap",
+                                            "width": half, "height": half}}),
+                 "vips": ["vips", "shrink", "g.tif", "OUT", "2", "2"],
+                 "what": "our mipmap (2x2 box) vs vips shrink 2 2, one band"},
+        "oracles": [("oiiotool", "our mipmap (2x2 box) vs oiiotool --resize:filter=box")],
+    })
+    return ops
+
+
+def gpu_ms_from_stats(text, node):
+    total, seen = 0.0, False
+    for m in re.finditer(r"^pass\s+(\S+)\s+([0-9.]+) ms GPU", text, re.M):
+        label = m.group(1)
+        if label == node or label.startswith(node + "/"):
+            total += float(m.group(2))
+            seen = True
+    return total if seen else None
+
+
+def fmt(v, spec="{:.0f}"):
+    return "" if v is None else spec.format(v)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--gouache", required=True, help="the gouache executable")
+    ap.add_argument("--size", type=int, default=2048)
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--out", default=os.path.join(ROOT, "bench", "results"))
+    ap.add_argument("--work", default=None, help="scratch folder for inputs and outputs (default: <out>/../peers-work)")
+    ap.add_argument("--note", default="", help="a line about the machine's state, written into peers.md")
+    ap.add_argument("--only", default="", help="run only operations whose name contains this")
+    args = ap.parse_args()
+
+    gouache = os.path.abspath(args.gouache)
+    work = os.path.abspath(args.work or os.path.join(ROOT, "build-bench-peers"))
+    os.makedirs(work, exist_ok=True)
+    os.makedirs(args.out, exist_ok=True)
+    env = dict(os.environ, OCIO=OCIO_CONFIG)
+
+    have = {t: shutil.which(t) is not None for t in ("vips", "oiiotool", "gegl", "ocioconvert")}
+    have["gouache"] = os.access(gouache, os.X_OK)
+    for t, ok in have.items():
+        log(f"{t}: {'found' if ok else 'MISSING (its rows are left out)'}")
+    missing = [t for t, ok in have.items() if not ok]
+    if not have["oiiotool"] or not have["gouache"]:
+        log("oiiotool and gouache are needed to make inputs and compare; writing an empty report")
+        with open(os.path.join(args.out, "peers.md"), "w") as f:
+            f.write("# Peers\n\nNot run: missing " + ", ".join(missing) + " (install with scripts/bench-setup.sh).\n")
+        return 0
+
+    size = args.size
+    for name, seed in (("a.tif", 1), ("b.tif", 2)):
+        ok, _, out = run(["oiiotool", "--pattern", f"noise:type=uniform:min=0:max=1:seed={seed}", f"{size}x{size}", "4",
+                          "-d", "float", "--premult", "--compression", "none", "-o", name], work)
+        if not ok:
+            log("could not make the inputs: " + out)
+            return 1
+    ok, _, out = run(["oiiotool", "a.tif", "--ch", "R", "-d", "float", "--compression", "none", "-o", "g.tif"], work)
+    if not ok:
+        log("could not make the one-band input: " + out)
+        return 1
+    ok, _, out = run([gouache, "info"], work)
+    lines = out.strip().splitlines()
+    info = {l.split(":", 1)[0].strip(): l.split(":", 1)[1].strip() for l in lines if ":" in l}
+    device = " / ".join(v for v in (info.get("EGL platform"), info.get("GL renderer"), info.get("GL version")) if v)
+    device = device or "unknown"
+    timing_rows, agree_rows = measure(args, size, gouache, work, env, have)
+    report(args, size, device, missing, timing_rows, agree_rows)
+    return 0
+
+
+def measure(args, size, gouache, work, env, have):
+    timing_rows, agree_rows = [], []
+    for op in operations(size):
+        if args.only and args.only not in op["name"]:
+            continue
+        log(f"{op['name']}: {op['what']}")
+        gpath = os.path.join(work, re.sub(r"[^a-z0-9]+", "-", op["name"].lower()).strip("-") + ".json")
+        with open(gpath, "w") as f:
+            json.dump(op["graph"], f, indent=1)
+        ours_ms, why = timed([gouache, "render", gpath, "-q"], work, args.runs)
+        gpu = None
+        if ours_ms is not None:
+            ok, _, stats = run([gouache, "render", gpath, "--stats"], work)
+            gpu = gpu_ms_from_stats(stats, op["node"]) if ok else None
+        else:
+            log("  gouache render failed: " + why.strip()[-300:])
+        timing_rows.append({"operation": op["name"], "tool": "gouache", "size": size, "runs": args.runs,
+                            "wall_ms": ours_ms, "gouache_wall_ms": ours_ms, "ratio": 1.0 if ours_ms else None,
+                            "gouache_gpu_ms": gpu, "command": "gouache render " + os.path.basename(gpath),
+                            "note": "whole process: EGL start, read, GPU passes, readback, write"})
+        log(f"  gouache render: {fmt(ours_ms)} ms (GPU {fmt(gpu, '{:.1f}')} ms)")
+        produced = {}
+        for tool, cmd, outfile, note in op["peers"]:
+            if not have.get(tool):
+                timing_rows.append({"operation": op["name"], "tool": tool, "size": size, "runs": 0, "wall_ms": None,
+                                    "gouache_wall_ms": ours_ms, "ratio": None, "gouache_gpu_ms": gpu,
+                                    "command": " ".join(cmd), "note": "not installed"})
+                continue
+            ms, why = timed(cmd, work, args.runs, env)
+            if ms is None:
+                log(f"  {tool} failed: {why.strip()[-300:]}")
+                note = "failed: " + (why.strip().splitlines() or ["?"])[-1][:120]
+            else:
+                produced.setdefault(tool, outfile)
+            ratio = ms / ours_ms if ms is not None and ours_ms else None
+            timing_rows.append({"operation": op["name"], "tool": tool, "size": size, "runs": args.runs, "wall_ms": ms,
+                                "gouache_wall_ms": ours_ms, "ratio": ratio, "gouache_gpu_ms": gpu,
+                                "command": " ".join(c if c != OCIO_CONFIG else "tests/data/ocio/config.ocio" for c in cmd),
+                                "note": note})
+            log(f"  {tool}: {fmt(ms)} ms (peer/gouache {fmt(ratio, '{:.2f}')})")
+        for tool, what in op["oracles"]:
+            if ours_ms is None or tool not in produced:
+                agree_rows.append({"operation": op["name"], "oracle": tool, "max_abs": None, "rms": None,
+                                   "what": what + (" — not run" if ours_ms is not None else " — our render failed")})
+                continue
+            theirs = produced[tool]
+            mx, rms = diff(op["ours"], theirs, work)
+            if mx is None:
+                agree_rows.append({"operation": op["name"], "oracle": tool, "max_abs": None, "rms": None,
+                                   "what": what + " — " + str(rms)})
+            else:
+                agree_rows.append({"operation": op["name"], "oracle": tool, "max_abs": mx, "rms": rms, "what": what})
+            log(f"  agreement with {tool}: max {mx} rms {rms}")
+
+        if "grey" in op and ours_ms is not None:
+            agree_rows.append(grey_oracle(op, size, gouache, work, have))
+    return timing_rows, agree_rows
+
+
+def grey_oracle(op, size, gouache, work, have):
+    """The vips oracle on one band: both tools on g.tif, band 0 compared."""
+    g = op["grey"]
+    base = re.sub(r"[^a-z0-9]+", "-", op["name"].lower()).strip("-")
+    theirs, ours = f"{base}.grey.vips.tif", f"{base}.grey.gouache.tif"
+    if not have.get("vips"):
+        return {"operation": op["name"], "oracle": "vips (1 band)", "max_abs": None, "rms": None,
+                "what": g["what"] + " — vips not installed"}
+    node_id, node = g["ours"]
+    gpath = os.path.join(work, base + "-grey.json")
+    with open(gpath, "w") as f:
+        json.dump(graph(size, {"a": read_node("g.tif"), node_id: node, "w": write_node(node_id, ours)}), f)
+    ok1, _, o1 = run([gouache, "render", gpath, "-q"], work)
+    ok2, _, o2 = run([c if c != "OUT" else theirs for c in g["vips"]], work)
+    if ok1 and ok2:
+        ok3, _, _ = run(["oiiotool", ours, "--ch", "R", "-o", "ours-R.tif"], work)
+        mx, rms = diff("ours-R.tif", theirs, work) if ok3 else (None, "oiiotool --ch failed")
+    else:
+        mx, rms = None, (o1 if not ok1 else o2).strip()[-200:]
+    if mx is None:
+        return {"operation": op["name"], "oracle": "vips (1 band)", "max_abs": None, "rms": None,
+                "what": g["what"] + " — " + str(rms)}
+    log(f"  agreement with vips (1 band): max {mx} rms {rms}")
+    return {"operation": op["name"], "oracle": "vips (1 band)", "max_abs": mx, "rms": rms, "what": g["what"]}
+
+
+def report(args, size, device, missing, timing_rows, agree_rows):
+    with open(os.path.join(args.out, "peers.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["operation", "tool", "size", "runs", "wall_ms", "gouache_wall_ms", "peer_over_gouache",
+                    "gouache_gpu_ms", "command", "note"])
+        for r in timing_rows:
+            w.writerow([r["operation"], r["tool"], r["size"], r["runs"], fmt(r["wall_ms"], "{:.1f}"),
+                        fmt(r["gouache_wall_ms"], "{:.1f}"), fmt(r["ratio"], "{:.3f}"),
+                        fmt(r["gouache_gpu_ms"], "{:.2f}"), r["command"], r["note"]])
+    with open(os.path.join(args.out, "agreement.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["operation", "oracle", "max_abs", "rms", "what"])
+        for r in agree_rows:
+            w.writerow([r["operation"], r["oracle"], fmt(r["max_abs"], "{:.3g}"), fmt(r["rms"], "{:.3g}"), r["what"]])
+
+    with open(os.path.join(args.out, "peers.md"), "w") as f:
+        f.write("# Gouache and its peers, same run, same input\n\n")
+        f.write(f"Machine: {os.cpu_count()} CPU cores; Gouache on {device}. "
+                "On this machine class Gouache's \"GPU\" is Mesa's llvmpipe, a CPU rasteriser, so every tool "
+                "here runs on the same CPU cores.  \n")
+        if args.note:
+            f.write(args.note + "  \n")
+        f.write(f"Input: two {size}² float RGBA TIFFs (uncompressed) of premultiplied uniform noise made by oiiotool. "
+                f"Wall ms: the whole process, median of {args.runs} runs after a warm-up run; every tool reads the "
+                "TIFFs and writes an uncompressed float TIFF. peer/gouache > 1: the peer takes longer than "
+                "`gouache render`; < 1: the peer is faster. Our GPU ms: the operation's passes alone "
+                "(timer queries, `gouache render --stats`).\n\n")
+        f.write("| operation | tool | wall ms | peer/gouache | our GPU ms | note |\n|---|---|---:|---:|---:|---|\n")
+        for r in timing_rows:
+            ratio = fmt(r["ratio"], "{:.2f}") if r["tool"] != "gouache" else "1"
+            f.write(f"| {r['operation']} | {r['tool']} | {fmt(r['wall_ms']) or '—'} | {ratio or '—'} | "
+                    f"{fmt(r['gouache_gpu_ms'], '{:.1f}') or '—'} | {r['note']} |\n")
+        f.write("\nCommands (run in the scratch folder, $OCIO = tests/data/ocio/config.ocio):\n\n")
+        for r in timing_rows:
+            f.write(f"- {r['operation']}, {r['tool']}: `{r['command']}`\n")
+        f.write("\n## Agreement (peers as independent oracles)\n\n"
+                "Max abs and RMS difference over every pixel and channel, by `oiiotool --diff`.\n\n"
+                "| operation | oracle | max abs | RMS | what was compared |\n|---|---|---:|---:|---|\n")
+        for r in agree_rows:
+            f.write(f"| {r['operation']} | {r['oracle']} | {fmt(r['max_abs'], '{:.3g}') or '—'} | "
+                    f"{fmt(r['rms'], '{:.3g}') or '—'} | {r['what']} |\n")
+        if missing:
+            f.write("\nNot installed (rows left out): " + ", ".join(missing) + ". `scripts/bench-setup.sh` installs them.\n")
+    log(f"wrote {args.out}/peers.csv, peers.md, agreement.csv")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

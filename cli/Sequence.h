@@ -1,0 +1,70 @@
+// Rendering a graph over a frame range in one process: one GPU context, one evaluator (compiled
+// programs and cached static branches stay warm), frame patterns in read/write paths expanded
+// at each frame, file I/O on worker threads (nodes/imageio/AsyncIO.h), --skip-existing and
+// --progress. Used by `gouache render` and `gouache batch`.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/FrameRange.h"
+#include "core/Result.h"
+#include "graph/Evaluator.h"
+#include "graph/Graph.h"
+
+namespace gouache::cli {
+
+enum class ProgressMode { None, Bar, Json };
+// "bar", "json", "none", or "auto" (a bar when stderr is a terminal, else none).
+ProgressMode parseProgress(const std::string& text);
+
+// Result cache budget for sequences when --cache-size is not given: static branches (a
+// background plate, a grade of a still) are computed once for the whole range.
+inline constexpr double kSequenceCacheMiB = 512;
+
+struct FrameOptions {
+    std::string frames;                          // --frames, Nuke syntax
+    std::optional<std::int64_t> start, end;      // --start/--end
+    std::int64_t step = 1;                       // --step (with --start/--end)
+    bool given() const { return !frames.empty() || start || end; }
+};
+// The list from --frames or --start/--end (Usage errors); nullopt when neither was given.
+Result<std::optional<FrameList>> framesFromOptions(const FrameOptions& options);
+
+// Indices of the write nodes among the graph's effective outputs.
+std::vector<int> outputWriteNodes(const Graph& graph);
+// A render of several frames whose write path has no frame pattern would overwrite one file:
+// a Usage error naming the node (or -o) and the path.
+Status checkOutputPatterns(const Graph& graph, const FrameList& frames, bool fromDashO);
+
+struct SequenceOptions {
+    FrameList frames;  // at least one frame
+    bool skipExisting = false;
+    ProgressMode progress = ProgressMode::None;
+    bool asyncIO = true;    // worker threads for reads and writes
+    bool quiet = false;     // no "wrote ..." lines
+    std::string item;       // batch item label for messages and JSON lines ("" for render)
+};
+
+struct SequenceSummary {
+    int rendered = 0;
+    int skipped = 0;
+    double seconds = 0;
+    std::vector<Error> errors;  // the first failed frame's error, and every failed write
+};
+
+// Renders `graph` at each frame (graph.settings().frame is set before each evaluation) with
+// `evaluate` (normally ev.evaluate(graph)); waits for every queued write before returning.
+using EvaluateFn = std::function<Status(const Graph&)>;
+SequenceSummary renderSequence(Graph& graph, Evaluator& ev, const EvaluateFn& evaluate, const SequenceOptions& options);
+
+// Prints a possibly multi-line error as "gouache: <prefix><line>" lines; returns its exit code.
+int reportError(const std::string& prefix, const Error& error);
+// The exit code for several failures: the most severe kind (internal, GPU init, GPU execution,
+// write, input, invalid graph, usage — in that order).
+int worstExitCode(const std::vector<Error>& errors);
+
+}  // namespace gouache::cli

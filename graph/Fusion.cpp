@@ -1,0 +1,292 @@
+#include "graph/Fusion.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <set>
+
+namespace gouache::fusion {
+
+namespace {
+
+bool pixelWise(const Graph& graph, const PlanStep& step) {
+    const NodeType& t = *graph.nodes()[step.node].type;
+    // A step outside its region runs no node pass (the evaluator only clears it): not fusable.
+    return t.pixel && t.outputs.size() == 1 && step.outputs.size() == 1 && !step.outsideRegion;
+}
+
+std::string renamed(const std::string& text, const std::string& prefix) {
+    std::string out;
+    out.reserve(text.size() + 64);
+    for (char ch : text) {
+        if (ch == '$') out += prefix;
+        else out += ch;
+    }
+    return out;
+}
+
+// A float literal GLSL reads back as the same float.
+std::string floatLiteral(float v) {
+    char buf[48];
+    std::snprintf(buf, sizeof buf, "%.9e", double(v));
+    return buf;
+}
+
+std::array<float, 4> unconnectedValue(const PixelFunction& f, std::size_t port) {
+    if (port < f.unconnected.size()) return f.unconnected[port];
+    return {1.0f, 1.0f, 1.0f, 1.0f};
+}
+
+}  // namespace
+
+std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& steps,
+                                 std::map<ValueKey, ValueInfo>& values, const std::vector<ValueKey>& requested) {
+    const std::size_t n = steps.size();
+    std::map<ValueKey, int> producer;
+    std::map<ValueKey, std::set<int>> consumers;
+    for (std::size_t s = 0; s < n; ++s) {
+        for (auto k : steps[s].outputs) producer[k] = int(s);
+        for (const auto& in : steps[s].inputs)
+            if (in) consumers[*in].insert(int(s));
+    }
+    const std::set<ValueKey> wanted(requested.begin(), requested.end());
+
+    // owner[s]: the last step of the unit that s belongs to (s itself when alone). A value a unit
+    // samples is released at the later of its own release and that unit's last step.
+    std::vector<int> owner(n);
+    for (std::size_t s = 0; s < n; ++s) owner[s] = int(s);
+    std::set<ValueKey> links;
+    auto releaseStep = [&](ValueKey k, int at) {
+        if (auto it = consumers.find(k); it != consumers.end())
+            for (int c : it->second) at = std::max(at, owner[c]);
+        return at;
+    };
+    // The plan's peak rule (outputs allocated before a step, cache hits from the start), for the
+    // current grouping: a merge that would raise it is not taken, so fusion never costs memory.
+    const std::size_t bpp = gpu::bytesPerPixel(graph.settings().format);
+    auto bytesOf = [&](ValueKey k) { return std::size_t(values[k].size.width) * values[k].size.height * bpp; };
+    auto peak = [&]() {
+        std::vector<std::vector<ValueKey>> rel(n);
+        for (std::size_t s = 0; s < n; ++s)
+            for (auto k : steps[s].releaseAfter)
+                if (!links.count(k)) rel[std::size_t(releaseStep(k, int(s)))].push_back(k);
+        std::set<ValueKey> live;
+        std::size_t bytes = 0;
+        for (const auto& [k, v] : values)
+            if (v.fromCache && live.insert(k).second) bytes += bytesOf(k);
+        std::pair<std::size_t, std::size_t> worst{live.size(), bytes};
+        for (std::size_t s = 0; s < n; ++s) {
+            for (auto k : steps[s].outputs)
+                if (!links.count(k) && live.insert(k).second) bytes += bytesOf(k);
+            worst.first = std::max(worst.first, live.size());
+            worst.second = std::max(worst.second, bytes);
+            for (auto k : rel[s])
+                if (live.erase(k)) bytes -= bytesOf(k);
+        }
+        return worst;
+    };
+    const auto unfusedPeak = peak();
+
+    // Each step starts as its own unit; a consumer absorbs the unit of a qualifying input's producer.
+    // Steps come in dependency order, so a producer's unit is complete when its consumer looks at it.
+    std::vector<std::vector<int>> members(n);
+    std::vector<std::vector<ValueKey>> sampled(n), internal(n);  // sampled: first-use order
+    std::vector<bool> absorbed(n, false);
+    auto addSampled = [](std::vector<ValueKey>& list, ValueKey k) {
+        if (std::find(list.begin(), list.end(), k) == list.end()) list.push_back(k);
+    };
+    for (std::size_t c = 0; c < n; ++c) {
+        members[c] = {int(c)};
+        for (const auto& in : steps[c].inputs)
+            if (in) addSampled(sampled[c], *in);
+        if (!pixelWise(graph, steps[c])) continue;
+        const Size outSize = values[steps[c].outputs[0]].size;
+        for (const auto& in : steps[c].inputs) {
+            if (!in) continue;
+            const ValueKey v = *in;
+            auto pit = producer.find(v);
+            if (pit == producer.end()) continue;  // from the cache
+            const int s = pit->second;
+            if (absorbed[s] || !pixelWise(graph, steps[s])) continue;
+            const ValueInfo& vi = values[v];
+            if (wanted.count(v) || vi.fromCache || consumers[v].size() != 1 || !(vi.size == outSize)) continue;
+            if (std::find(sampled[c].begin(), sampled[c].end(), v) == sampled[c].end()) continue;  // done already
+            std::vector<ValueKey> merged;
+            for (auto k : sampled[s]) addSampled(merged, k);
+            for (auto k : sampled[c])
+                if (!(k == v)) addSampled(merged, k);
+            if (merged.size() > kMaxSamplers || members[c].size() + members[s].size() > kMaxMembers) continue;
+            for (int m : members[s]) owner[m] = int(c);
+            links.insert(v);
+            auto tried = peak();
+            if (tried.first > unfusedPeak.first || tried.second > unfusedPeak.second) {
+                for (int m : members[s]) owner[m] = s;
+                links.erase(v);
+                continue;
+            }
+            members[c].insert(members[c].end(), members[s].begin(), members[s].end());
+            internal[c].insert(internal[c].end(), internal[s].begin(), internal[s].end());
+            internal[c].push_back(v);
+            sampled[c] = std::move(merged);
+            absorbed[s] = true;
+            members[s].clear();
+        }
+    }
+
+    std::vector<FusedUnit> units;
+    for (std::size_t c = 0; c < n; ++c) {
+        if (absorbed[c] || members[c].size() < 2) continue;
+        FusedUnit u;
+        u.steps = members[c];
+        std::sort(u.steps.begin(), u.steps.end());
+        u.output = steps[c].outputs[0];
+        u.internal = internal[c];
+        // Sampler order: as the members read them in execution order (deterministic source).
+        std::set<ValueKey> links(u.internal.begin(), u.internal.end());
+        for (int s : u.steps)
+            for (const auto& in : steps[s].inputs)
+                if (in && !links.count(*in) && std::find(u.inputs.begin(), u.inputs.end(), *in) == u.inputs.end())
+                    u.inputs.push_back(*in);
+        units.push_back(std::move(u));
+    }
+
+    // Membership, fused links, and releases: a unit samples its inputs at its last step.
+    for (std::size_t ui = 0; ui < units.size(); ++ui) {
+        for (int s : units[ui].steps) steps[s].fusedUnit = int(ui);
+        for (auto k : units[ui].internal) values[k].fused = true;
+    }
+    std::vector<std::vector<ValueKey>> releases(n);
+    for (std::size_t s = 0; s < n; ++s)
+        for (auto k : steps[s].releaseAfter)
+            if (!values[k].fused) releases[std::size_t(releaseStep(k, int(s)))].push_back(k);
+    for (std::size_t s = 0; s < n; ++s) steps[s].releaseAfter = std::move(releases[s]);
+    return units;
+}
+
+Generated generate(const std::vector<Member>& members, int samplerCount) {
+    Generated g;
+    std::string& src = g.source;
+    src += "// generated by graph/Fusion.cpp: " + std::to_string(members.size()) + " pixel-wise node(s) in one pass\n";
+    for (int i = 0; i < samplerCount; ++i) {
+        g.samplers.push_back("fx_in" + std::to_string(i));
+        src += "uniform sampler2D fx_in" + std::to_string(i) + ";\n";
+    }
+    // The two-input placement rule: transparent black outside the input's extent.
+    src += "vec4 fx_read(sampler2D s, ivec2 p) {\n"
+           "    return all(lessThan(p, textureSize(s, 0))) ? texelFetch(s, p, 0) : vec4(0.0);\n}\n";
+    for (std::size_t m = 0; m < members.size(); ++m) {
+        const std::string prefix = "m" + std::to_string(m) + "_";
+        src += "// ---- " + prefix + ": " + members[m].typeName + "\n";
+        src += renamed(members[m].function->glsl, prefix);
+        src += "\n";
+        for (const auto& u : members[m].uniforms) {
+            gpu::Uniform r = u;
+            r.name = renamed(u.name, prefix);
+            g.uniforms.push_back(std::move(r));
+        }
+    }
+    src += "void main() {\n    ivec2 p = ivec2(gl_FragCoord.xy);\n";
+    for (int i = 0; i < samplerCount; ++i)
+        src += "    vec4 x" + std::to_string(i) + " = fx_read(fx_in" + std::to_string(i) + ", p);\n";
+    for (std::size_t m = 0; m < members.size(); ++m) {
+        src += "    vec4 v" + std::to_string(m) + " = m" + std::to_string(m) + "_apply(";
+        for (std::size_t a = 0; a < members[m].args.size(); ++a) {
+            const Operand& op = members[m].args[a];
+            if (a) src += ", ";
+            switch (op.kind) {
+                case Operand::Kind::Sampled: src += "x" + std::to_string(op.index); break;
+                case Operand::Kind::Member: src += "v" + std::to_string(op.index); break;
+                case Operand::Kind::Constant:
+                    src += "vec4(" + floatLiteral(op.value[0]) + ", " + floatLiteral(op.value[1]) + ", " +
+                           floatLiteral(op.value[2]) + ", " + floatLiteral(op.value[3]) + ")";
+                    break;
+            }
+        }
+        src += ");\n";
+    }
+    src += "    o_color = v" + std::to_string(members.empty() ? 0 : members.size() - 1) + ";\n}\n";
+    return g;
+}
+
+Status runUnit(const Graph& graph, const Plan& plan, const FusedUnit& unit,
+               const std::function<gpu::TextureRef(ValueKey)>& texture, gpu::TextureRef target,
+               gpu::Backend& backend, std::optional<Rect> scissor) {
+    const auto& nodes = graph.nodes();
+    std::map<ValueKey, int> memberOf;  // value → member position producing it
+    std::vector<Member> members;
+    std::string label;
+    for (std::size_t m = 0; m < unit.steps.size(); ++m) {
+        const PlanStep& step = plan.steps[unit.steps[m]];
+        const Node& node = nodes[step.node];
+        const NodeType& t = *node.type;
+        if (!t.pixel) return Error(ErrorKind::Internal, "fused node '" + node.id + "' has no pixel function");
+        Member mem;
+        mem.function = &*t.pixel;
+        mem.typeName = t.name;
+        ParamSet params = node.paramSet(plan.settings.frame);
+        if (t.pixel->uniforms) mem.uniforms = t.pixel->uniforms(params, plan.settings);
+        for (std::size_t p = 0; p < step.inputs.size(); ++p) {
+            Operand op;
+            if (!step.inputs[p]) {
+                op.kind = Operand::Kind::Constant;
+                op.value = unconnectedValue(*t.pixel, p);
+            } else if (auto it = memberOf.find(*step.inputs[p]); it != memberOf.end()) {
+                op.kind = Operand::Kind::Member;
+                op.index = it->second;
+            } else {
+                auto pos = std::find(unit.inputs.begin(), unit.inputs.end(), *step.inputs[p]);
+                if (pos == unit.inputs.end())
+                    return Error(ErrorKind::Internal, "fused node '" + node.id + "': input not in its unit");
+                op.kind = Operand::Kind::Sampled;
+                op.index = int(pos - unit.inputs.begin());
+            }
+            mem.args.push_back(op);
+        }
+        memberOf[step.outputs.at(0)] = int(m);
+        members.push_back(std::move(mem));
+        label += (label.empty() ? "" : "+") + node.id;
+    }
+    Generated gen = generate(members, int(unit.inputs.size()));
+    gpu::PassDesc pass;
+    pass.label = nodes[plan.steps[unit.steps.back()].node].id + "/fused[" + label + "]";
+    pass.fragmentSource = std::move(gen.source);
+    for (std::size_t i = 0; i < unit.inputs.size(); ++i) pass.samplers.push_back({gen.samplers[i], texture(unit.inputs[i])});
+    pass.uniforms = std::move(gen.uniforms);
+    pass.target = target;
+    pass.scissor = scissor;  // the unit's region is its output's region
+    return backend.runPass(pass);
+}
+
+Status runPixelPass(NodeGpuContext& c, const PixelFunction& f, std::size_t ports) {
+    Member mem;
+    mem.function = &f;
+    mem.typeName = "single";
+    if (f.uniforms) mem.uniforms = f.uniforms(c.params(), c.settings());
+    std::vector<gpu::TextureRef> textures;
+    for (std::size_t p = 0; p < ports; ++p) {
+        Operand op;
+        if (c.hasInput(p)) {
+            op.kind = Operand::Kind::Sampled;
+            op.index = int(textures.size());
+            textures.push_back(c.input(p));
+        } else {
+            op.kind = Operand::Kind::Constant;
+            op.value = unconnectedValue(f, p);
+        }
+        mem.args.push_back(op);
+    }
+    Generated gen = generate({mem}, int(textures.size()));
+    gpu::PassDesc pass;
+    pass.fragmentSource = std::move(gen.source);
+    for (std::size_t i = 0; i < textures.size(); ++i) pass.samplers.push_back({gen.samplers[i], textures[i]});
+    pass.uniforms = std::move(gen.uniforms);
+    pass.target = c.output();
+    return c.runPass(std::move(pass));
+}
+
+void usePixelFunction(NodeType& t, PixelFunction f) {
+    const std::size_t ports = t.inputs.size();
+    t.pixel = f;
+    t.gpu = [f = std::move(f), ports](NodeGpuContext& c) { return runPixelPass(c, f, ports); };
+}
+
+}  // namespace gouache::fusion

@@ -1,0 +1,95 @@
+// crop: the rect (x, y, width, height) of the input as an image of its own (width × height),
+// transparent where the rect leaves the input. Output size: width × height (0 = to the input's
+// right / bottom edge from x / y). With regions (graph/Plan.cpp) the input is computed only inside
+// the rect, which is what makes `gouache render --roi` cheap.
+#include <algorithm>
+
+#include "nodes/Nodes.h"
+
+namespace gouache {
+
+namespace {
+
+const char* kCropGlsl = R"(
+uniform sampler2D u_in;
+uniform int u_offX;
+uniform int u_offY;
+void main() {
+    ivec2 q = ivec2(gl_FragCoord.xy) + ivec2(u_offX, u_offY);
+    bool inside = all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, textureSize(u_in, 0)));
+    o_color = inside ? texelFetch(u_in, q, 0) : vec4(0.0);
+}
+)";
+
+Size cropSize(const ParamSet& p, Size in) {
+    const int x = int(p.getInt("x")), y = int(p.getInt("y"));
+    int w = int(p.getInt("width")), h = int(p.getInt("height"));
+    if (w == 0) w = in.width - x;
+    if (h == 0) h = in.height - y;
+    return {w, h};
+}
+
+}  // namespace
+
+void registerCropNode(NodeRegistry& registry) {
+    NodeType t;
+    t.name = "crop";
+    t.family = "transform";
+    t.description = "The rect (x, y, width, height) of the input as its own image; transparent where the rect leaves "
+                    "the input (output size width x height)";
+    t.inputs = {{"in", false, "the image to crop (premultiplied RGBA)"}};
+    t.params = {
+        intParam("x", 0, -65536, 65536, "left edge of the rect in input pixels (may lie outside the input)"),
+        intParam("y", 0, -65536, 65536, "top edge of the rect in input pixels, from the top row"),
+        intParam("width", 0, 0, 65536, "width of the rect; 0 = up to the input's right edge"),
+        intParam("height", 0, 0, 65536, "height of the rect; 0 = down to the input's bottom edge"),
+    };
+    // A copy: exact in both formats.
+    t.toleranceFloat = 0;
+    t.toleranceHalf = 0;
+    t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
+        const Size s = cropSize(c.params, c.inputs[0].value());
+        if (s.empty())
+            return Error(ErrorKind::InvalidGraph, "crop rect is empty (" + std::to_string(s.width) + "x" +
+                                                      std::to_string(s.height) + "): x/y lie beyond the input");
+        return std::vector<Size>{s};
+    };
+    // The whole input at offset (0, 0) with the input's size is the input itself.
+    t.passthrough = [](const SizeContext& c) -> std::optional<int> {
+        if (c.params.getInt("x") == 0 && c.params.getInt("y") == 0 && cropSize(c.params, *c.inputs[0]) == *c.inputs[0])
+            return 0;
+        return std::nullopt;
+    };
+    t.domain = [](const SizeContext& c, const std::vector<Rect>& in) {
+        return in.at(0).translate(-int(c.params.getInt("x")), -int(c.params.getInt("y")));
+    };
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
+        return r.translate(int(c.params.getInt("x")), int(c.params.getInt("y")));
+    };
+    t.gpu = [](NodeGpuContext& c) -> Status {
+        gpu::PassDesc pass;
+        pass.label = "crop";
+        pass.fragmentSource = kCropGlsl;
+        pass.samplers = {{"u_in", c.input(0)}};
+        pass.uniforms = {gpu::Uniform::integer("u_offX", int(c.params().getInt("x"))),
+                         gpu::Uniform::integer("u_offY", int(c.params().getInt("y")))};
+        pass.target = c.output();
+        return c.runPass(std::move(pass));
+    };
+    t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
+        const ImageD& in = *c.inputs[0];
+        const Size s = c.outputSizes[0];
+        const int x0 = int(c.params.getInt("x")), y0 = int(c.params.getInt("y"));
+        ImageD out(s.width, s.height);
+        for (int y = 0; y < s.height; ++y)
+            for (int x = 0; x < s.width; ++x) {
+                const int qx = x + x0, qy = y + y0;
+                if (qx < 0 || qy < 0 || qx >= in.width || qy >= in.height) continue;  // ImageD starts at 0
+                for (int k = 0; k < 4; ++k) out.at(x, y)[k] = in.at(qx, qy)[k];
+            }
+        return std::vector<ImageD>{std::move(out)};
+    };
+    registry.add(std::move(t));
+}
+
+}  // namespace gouache

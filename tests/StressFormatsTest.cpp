@@ -1,0 +1,420 @@
+// Numerical stress suite, part 2 (issue #5; part 1 is tests/StressTest.cpp):
+//   StressFormats.*  every registered node type rendered in fp16 and fp32 against the fp64
+//                    reference (the half error within the node's toleranceHalf), and banding of
+//                    a gradient through 10 chained nodes in half;
+//   StressNanInf.*   every node type fed an image with NaN, +Inf and −Inf pixels: no crash, no GL
+//                    or evaluation error (GPU and reference), and the bad values stay within the
+//                    node's documented reach (docs/numerics.md, "NaN and Inf").
+// The node graphs come from the registry, so a new node type is covered as soon as it is
+// registered (with its default params; the table below gives the few that need more to do
+// anything, e.g. brush strokes).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <cstdio>
+#include <functional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "tests/StressTestSupport.h"
+
+using namespace gouache;
+using namespace gouache::stress;
+
+namespace {
+
+const std::string kSource = GOUACHE_SOURCE_DIR;
+const Size kSize{48, 40};
+
+// Param values that make a node type do real work on a 48×40 test image (defaults elsewhere).
+// The transforms stay identities in the NaN test (see reachOf) but turn in the format test.
+std::vector<std::pair<std::string, ParamValue>> paramsFor(const std::string& type, bool forNaN) {
+    if (type == "ocio")
+        return {{"config", kSource + "/tests/data/ocio/config.ocio"}, {"src", std::string("linear")},
+                {"dst", std::string("sRGB")}};
+    if (type == "read") return {{"path", kSource + "/graphs/assets/checker.png"}};
+    if (type == "brush")
+        return {{"strokes", JsonText{R"([{"points": [[6, 6], [40, 30]], "radius": 6, "color": [0.9, 0.4, 0.1, 0.8]}])"}}};
+    if (type == "clone_brush")
+        return {{"strokes", JsonText{R"([{"points": [[10, 10], [36, 28]], "radius": 5}])"}},
+                {"offset", std::vector<double>{6, 4}}};
+    if (type == "liquefy")
+        return {{"strokes", JsonText{R"([{"points": [[8, 20], [38, 20]], "radius": 6, "strength": 0.5}])"}}};
+    if (type == "convolve") return {{"kernel", std::string("0 -1 0  -1 5 -1  0 -1 0")}};
+    if (type == "transform" && !forNaN)
+        return {{"rotate", 12.0}, {"scale", std::vector<double>{0.9, 1.1}}, {"translate", std::vector<double>{1.5, -2.25}}};
+    if (type == "crop" && !forNaN)
+        return {{"x", std::int64_t(3)}, {"y", std::int64_t(-2)}, {"width", std::int64_t(40)}, {"height", std::int64_t(30)}};
+    if (type == "cornerpin" && !forNaN)
+        return {{"top_left", std::vector<double>{0.05, 0.02}}, {"top_right", std::vector<double>{0.97, 0.1}}};
+    return {};
+}
+
+// Types the registry-wide tests leave out, and why.
+std::string skipReason(const NodeType& t) {
+    if (t.isSink()) return "a sink (writes files; its input is what the other nodes make)";
+    if (t.family == "test") return "a test-only node";
+    return "";
+}
+
+// How far (Chebyshev distance in pixels) a bad input pixel on `port` may reach in the outputs
+// of `type` with paramsFor(type, true); −1: not local (no bound promised). Documented in
+// docs/numerics.md; keep both in step.
+int reachOf(const std::string& type, const std::string& port) {
+    static const std::set<std::string> pixelwise = {"blend", "blend_equation", "over", "porter_duff", "gamma",
+                                                    "degamma", "srgb", "ocio", "glaze", "render_mix", "brush",
+                                                    "crop" /* identity with the defaults */};
+    if (pixelwise.count(type)) return 0;
+    if (type == "smooth" || type == "sharpen" || type == "edge_detect" || type == "convolve") return 1;
+    if (type == "box_blur") return 2;   // radius 2
+    if (type == "blur") return 7;  // ceil(3 sigma) = 6 for sigma 2, +1 for the linear algorithm (half)
+    if (type == "unsharp_mask") return 6;
+    if (type == "transform" || type == "cornerpin") return 1;  // identity map, bilinear footprint
+    if (type == "clone_brush") return 7;  // the dabs read the image 6, 4 pixels away (+1 bilinear)
+    if (type == "liquefy") return 8;      // the painted drag: at most the stroke's radius (6) + bilinear
+    if (type == "watercolor") return port == "transfer" ? -1 : 4;  // 4 smoothings; the LUT is global
+    return -1;
+}
+
+// The pattern with every value rounded to half: the GPU sees the same input in both formats,
+// so the half error measured is the node's own, not the upload's.
+ImageF halfExactPattern(std::int64_t seed) {
+    ImageF img = test::patternImage(kSize, seed);
+    for (float& v : img.pixels) v = roundToHalf(v);
+    return img;
+}
+
+// A smooth transfer LUT for watercolor (its top row is read): half-exact ramps per channel.
+ImageF smoothLut() {
+    ImageF img(kSize.width, kSize.height);
+    for (int y = 0; y < img.height; ++y)
+        for (int x = 0; x < img.width; ++x) {
+            const double u = double(x) / (img.width - 1);
+            float* p = img.at(x, y);
+            p[0] = roundToHalf(float(0.1 + 0.8 * u)), p[1] = roundToHalf(float(0.7 - 0.5 * u));
+            p[2] = roundToHalf(float(0.3 + 0.4 * u * u)), p[3] = 1;
+        }
+    return img;
+}
+
+// The graph: `type` as node "n", every input port fed by its own half-exact pattern (or by `bad`
+// on port `badPort`), params from paramsFor.
+Graph nodeGraph(const NodeType& t, bool forNaN, int badPort = -1, const ImageF* bad = nullptr) {
+    Graph g(registry());
+    g.settings().size = kSize;
+    must(g.addNode(t.name, "n"));
+    for (const auto& [k, v] : paramsFor(t.name, forNaN)) must(g.setParam("n", k, v));
+    for (std::size_t i = 0; i < t.inputs.size(); ++i) {
+        const std::string src = "in" + std::to_string(i);
+        if (int(i) == badPort) addImage(g, src, *bad);
+        else if (t.name == "watercolor" && t.inputs[i].name == "transfer")
+            addImage(g, src, smoothLut());  // a LUT of random texels would amplify rounding by its slope
+        else
+            addImage(g, src, halfExactPattern(std::int64_t(40 + i)));
+        must(g.connect({src}, "n", t.inputs[i].name));
+    }
+    return g;
+}
+
+std::vector<std::string> outputsOf(const NodeType& t) {
+    std::vector<std::string> outs;
+    for (const auto& o : t.outputs) outs.push_back("n." + o);
+    return outs;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// fp16 working format: for every node type, |half − fp64 ref| ≤ toleranceHalf · max(1, |ref|)
+// (and fp32 within toleranceFloat), on the same graph. Prints the table of docs/numerics.md.
+
+TEST(StressFormats, EveryNodeTypeInHalfStaysWithinItsDocumentedBound) {
+    int covered = 0;
+    std::printf("[half] %-15s %-8s %12s %12s %12s %12s %12s\n", "node", "output", "float-ref", "tolFloat", "half-ref",
+                "tolHalf", "half-float");
+    for (const NodeType* t : registry().all()) {
+        const std::string why = skipReason(*t);
+        if (!why.empty()) {
+            std::printf("[half] %-15s skipped: %s\n", t->name.c_str(), why.c_str());
+            continue;
+        }
+        SCOPED_TRACE(t->name);
+        Graph g = nodeGraph(*t, false);
+        const auto outs = outputsOf(*t);
+        const auto ref = refRender(g, outs);
+        const auto f32 = gpuRender(g, outs, gpu::Format::RGBA32F);
+        const auto f16 = gpuRender(g, outs, gpu::Format::RGBA16F);
+        for (std::size_t o = 0; o < outs.size(); ++o) {
+            const auto ef = test::compare(f32[o], ref[o]);
+            const auto eh = test::compare(f16[o], ref[o]);
+            const auto ehf = test::compare(f16[o], f32[o].cast<double>());
+            std::printf("[half] %-15s %-8s %12.3g %12.3g %12.3g %12.3g %12.3g\n", t->name.c_str(),
+                        t->outputs[o].c_str(), ef.maxRel, t->toleranceFloat, eh.maxRel, t->toleranceHalf, ehf.maxRel);
+            EXPECT_TRUE(eh.sameSize && eh.finite) << outs[o];
+            EXPECT_LE(eh.maxRel, t->toleranceHalf) << outs[o] << ": half vs the fp64 reference";
+            EXPECT_LE(ef.maxRel, t->toleranceFloat) << outs[o] << ": float vs the fp64 reference";
+        }
+        ++covered;
+    }
+    EXPECT_GE(covered, 25) << "every built-in node type but the sink";
+}
+
+// ---------------------------------------------------------------------------------------------
+// NaN and ±Inf in an input image.
+
+namespace {
+
+// The pattern with bad pixels: NaN in all four channels, +Inf, −Inf, and NaN in alpha only and
+// in red only, each at its own pixel, far enough apart that reaches do not overlap the checks.
+struct BadPixel {
+    int x, y;
+    const char* what;
+};
+const std::vector<BadPixel> kBad = {{10, 10, "NaN"}, {36, 10, "+Inf"}, {10, 30, "-Inf"}, {36, 30, "NaN alpha"},
+                                    {24, 20, "NaN red"}};
+
+ImageF badImage(std::int64_t seed) {
+    ImageF img = halfExactPattern(seed);
+    const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+    for (const auto& b : kBad) {
+        float* p = img.at(b.x, b.y);
+        const std::string w = b.what;
+        if (w == "NaN") p[0] = p[1] = p[2] = p[3] = nan;
+        if (w == "+Inf") p[0] = p[1] = p[2] = p[3] = inf;
+        if (w == "-Inf") p[0] = p[1] = p[2] = p[3] = -inf;
+        if (w == "NaN alpha") p[3] = nan;
+        if (w == "NaN red") p[0] = nan;
+    }
+    return img;
+}
+
+int distanceToBad(int x, int y) {
+    int d = 1 << 30;
+    for (const auto& b : kBad) d = std::min(d, std::max(std::abs(x - b.x), std::abs(y - b.y)));
+    return d;
+}
+
+// Pixels (outside `reach` of every bad pixel) where `with` differs from `clean` or is not
+// finite where `clean` is, and the farthest non-finite pixel's distance.
+struct Spread {
+    int differing = 0;      // beyond the reach
+    int farthestBad = -1;   // Chebyshev distance of the farthest non-finite output pixel (−1: none)
+    int nonFiniteAtBad = 0; // bad input pixels whose output pixel is not finite (in some channel)
+};
+template <class T>
+Spread spreadOf(const Image<T>& with, const Image<T>& clean, int reach) {
+    Spread s;
+    if (with.size() != clean.size()) {
+        s.differing = -1;
+        return s;
+    }
+    for (int y = 0; y < with.height; ++y)
+        for (int x = 0; x < with.width; ++x) {
+            const int d = distanceToBad(x, y);
+            bool finite = true, same = true;
+            for (int c = 0; c < 4; ++c) {
+                const double a = with.at(x, y)[c], b = clean.at(x, y)[c];
+                finite = finite && std::isfinite(a);
+                same = same && (a == b || (std::isnan(a) && std::isnan(b)));
+            }
+            if (!finite) s.farthestBad = std::max(s.farthestBad, d);
+            if (!finite && d == 0) ++s.nonFiniteAtBad;
+            if (reach >= 0 && d > reach && !same) ++s.differing;
+        }
+    return s;
+}
+
+}  // namespace
+
+TEST(StressNanInf, EveryNodeTypeRendersAndKeepsBadValuesWithinItsReach) {
+    int covered = 0;
+    for (const NodeType* t : registry().all()) {
+        if (!skipReason(*t).empty()) continue;
+        SCOPED_TRACE(t->name);
+        const auto outs = outputsOf(*t);
+        if (t->inputs.empty()) {
+            std::printf("[nan] %-15s a generator: no image input\n", t->name.c_str());
+            continue;
+        }
+        for (std::size_t port = 0; port < t->inputs.size(); ++port) {
+            const std::string& portName = t->inputs[port].name;
+            SCOPED_TRACE(portName);
+            const int reach = reachOf(t->name, portName);
+            const ImageF bad = badImage(std::int64_t(40 + port));
+            Graph g = nodeGraph(*t, true, int(port), &bad);
+            Graph clean = nodeGraph(*t, true);
+            for (auto fmt : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
+                Status st;
+                const auto with = gpuRender(g, outs, fmt, &st);
+                ASSERT_TRUE(st.ok()) << gpu::formatName(fmt) << ": " << st.geterror();
+                const auto ok = gpuRender(clean, outs, fmt);
+                for (std::size_t o = 0; o < outs.size(); ++o) {
+                    const Spread s = spreadOf(with[o], ok[o], reach);
+                    std::printf("[nan] %-15s %-10s %-7s %-5s bad pixels non-finite out: %d of %zu, farthest "
+                                "non-finite at distance %d (reach %d), changed beyond the reach: %d\n",
+                                t->name.c_str(), portName.c_str(), t->outputs[o].c_str(), gpu::formatName(fmt),
+                                s.nonFiniteAtBad, kBad.size(), s.farthestBad, reach, s.differing);
+                    EXPECT_EQ(s.differing, 0) << outs[o] << " in " << gpu::formatName(fmt)
+                                              << ": bad input values reached beyond " << reach << " pixels";
+                    // Documented as finite whatever the input (they clamp what they read).
+                    if (t->name == "glaze" || t->name == "watercolor" || portName == "mask")
+                        EXPECT_EQ(s.farthestBad, -1) << outs[o] << " in " << gpu::formatName(fmt)
+                                                     << ": documented to clamp NaN/Inf to finite values";
+                }
+            }
+            // The fp64 reference must not crash either (e.g. a NaN turned into a LUT index) and
+            // follows the same locality.
+            auto ref = evaluateReference(g, {PortRef::parse(outs[0])});
+            ASSERT_TRUE(ref.ok()) << ref.geterror();
+            auto refClean = evaluateReference(clean, {PortRef::parse(outs[0])});
+            ASSERT_TRUE(refClean.ok()) << refClean.geterror();
+            const Spread s = spreadOf((*ref)[0], (*refClean)[0], reach);
+            EXPECT_EQ(s.differing, 0) << "reference: bad input values reached beyond " << reach << " pixels";
+        }
+        ++covered;
+    }
+    EXPECT_GE(covered, 20);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Banding: a horizontal gradient through 10 chained nodes that together are the identity (gamma
+// and its inverse, the sRGB pair, degamma and its inverse gamma, multiply by opaque white, the
+// identity convolution, a vertical blur of a horizontal ramp, over with a transparent fg), in
+// the half working format. Two ramps of 256 pixels: the full range [0, 1] (8-bit steps of 1/255)
+// and a dark ramp [0, 1/64] (steps of 6.1e-5, ~8 half ulps at its top).
+
+namespace {
+
+// The half next to h toward 0 (h a positive half value).
+float halfTowardZero(float h) {
+    _Float16 f = static_cast<_Float16>(h);
+    std::uint16_t bits;
+    std::memcpy(&bits, &f, 2);
+    if (bits & 0x7fff) --bits;
+    std::memcpy(&f, &bits, 2);
+    return float(f);
+}
+
+struct Banding {
+    int levels = 0;           // distinct output values along the row
+    int reversals = 0;        // steps that go down
+    double maxErr = 0;        // max |out − ideal|
+    double maxStep = 0;       // largest step between neighbours
+    double minStep = INFINITY;
+    int eightBitMismatches = 0;  // pixels whose round(255·out) differs from round(255·ideal)
+    int worstX = 0;
+    int formatLevels = 0;  // distinct levels the format can hold at the darkest intermediate
+};
+
+Banding bandingOf(double top, gpu::Format format) {
+    const int W = 256;
+    Graph g(registry());
+    g.settings().size = {W, 4};
+    ImageF ramp(W, 4);
+    for (int y = 0; y < 4; ++y)
+        for (int x = 0; x < W; ++x) {
+            float* p = ramp.at(x, y);
+            p[0] = p[1] = p[2] = float(top * x / (W - 1));
+            p[3] = 1;
+        }
+    addImage(g, "ramp", ramp);
+    must(g.addNode("constant", "white"));
+    must(g.setParam("white", "color", std::vector<double>{1, 1, 1, 1}));
+    must(g.addNode("constant", "clear"));
+    must(g.setParam("clear", "color", std::vector<double>{0, 0, 0, 0}));
+    struct Step {
+        std::string type;
+        std::vector<std::pair<std::string, ParamValue>> params;
+        std::string fg;  // two-input nodes: the fg source
+    };
+    const std::vector<double> g22{2.2, 2.2, 2.2};
+    const std::vector<Step> chain = {
+        {"gamma", {{"gamma", g22}}, ""},
+        {"gamma", {{"gamma", g22}, {"invert", true}}, ""},
+        {"srgb", {{"direction", std::string("to-linear")}}, ""},
+        {"srgb", {{"direction", std::string("to-srgb")}}, ""},
+        {"degamma", {{"gamma", 2.2}}, ""},
+        {"gamma", {{"gamma", g22}, {"invert", true}}, ""},
+        {"blend", {{"mode", std::string("multiply")}}, "white"},
+        {"convolve", {{"kernel", std::string("0 0 0  0 1 0  0 0 0")}}, ""},
+        {"blur", {{"sigma_x", 0.0}, {"sigma_y", 1.0}}, ""},
+        {"over", {}, "clear"},
+    };
+    std::string prev = "ramp";
+    for (std::size_t i = 0; i < chain.size(); ++i) {
+        const std::string id = "c" + std::to_string(i);
+        must(g.addNode(chain[i].type, id));
+        for (const auto& [k, v] : chain[i].params) must(g.setParam(id, k, v));
+        if (chain[i].fg.empty()) must(g.connect({prev}, id, "in"));
+        else {
+            must(g.connect({chain[i].fg}, id, "fg"));
+            must(g.connect({prev}, id, "bg"));
+        }
+        prev = id;
+    }
+    const ImageF out = gpuRender1(g, prev, format);
+    Banding b;
+    std::set<float> levels;
+    for (int x = 0; x < W; ++x) {
+        const float v = out.at(x, 1)[0];
+        levels.insert(v);
+        const double ideal = top * x / (W - 1);
+        if (std::abs(v - ideal) > b.maxErr) b.worstX = x;
+        b.maxErr = std::max(b.maxErr, std::abs(v - ideal));
+        if (std::lround(255 * v) != std::lround(255 * ideal)) ++b.eightBitMismatches;
+        if (x > 0) {
+            const double step = double(v) - out.at(x - 1, 1)[0];
+            if (step < 0) ++b.reversals;
+            b.maxStep = std::max(b.maxStep, step);
+            b.minStep = std::min(b.minStep, step);
+        }
+    }
+    b.levels = int(levels.size());
+    // The levels the format itself keeps at the chain's darkest intermediate (c^2.2 after the
+    // first gamma), rounding to nearest or toward zero (llvmpipe's float → half store truncates:
+    // see docs/numerics.md); no node may lose levels beyond these.
+    std::set<float> nearest, truncated;
+    for (int x = 0; x < W; ++x) {
+        const float v = float(std::pow(top * x / (W - 1), 2.2));
+        const float h = roundToHalf(v);
+        nearest.insert(h);
+        truncated.insert(h > v ? halfTowardZero(h) : h);
+    }
+    b.formatLevels = format == gpu::Format::RGBA16F ? int(std::min(nearest.size(), truncated.size())) : W;
+    return b;
+}
+
+}  // namespace
+
+TEST(StressFormats, GradientThroughTenNodesInHalfShowsNoBanding) {
+    for (double top : {1.0, 1.0 / 64}) {
+        const double ideal = top / 255;
+        for (auto fmt : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
+            const Banding b = bandingOf(top, fmt);
+            std::printf("[banding] ramp [0, %g] %-5s: %d distinct levels of 256 (the format keeps %d), %d reversals, "
+                        "max |out - ideal| %.3g (%.3g steps, at x = %d), steps in [%.3g, %.3g] x the ideal step, "
+                        "8-bit mismatches %d\n",
+                        top, gpu::formatName(fmt), b.levels, b.formatLevels, b.reversals, b.maxErr, b.maxErr / ideal,
+                        b.worstX, b.minStep / ideal, b.maxStep / ideal, b.eightBitMismatches);
+            SCOPED_TRACE(std::string(gpu::formatName(fmt)) + " ramp top " + std::to_string(top));
+            EXPECT_EQ(b.reversals, 0) << "the ramp stays monotonic";
+            // The chain goes through c^2.2 twice (gamma, then degamma on already rounded values),
+            // so one level more than a single rounding loses may merge (measured: 240 vs 241).
+            EXPECT_GE(b.levels, b.formatLevels - 1) << "no level lost beyond what the format loses at c^2.2";
+            if (fmt == gpu::Format::RGBA32F) {
+                EXPECT_EQ(b.levels, 256);
+                EXPECT_LE(b.maxErr, 1e-6);
+            } else if (top == 1.0) {
+                // Full range: every level distinct, no step below half or above 1.5 ideal steps
+                // (a band would show as a 0 step next to a 2x one), and at most one half ulp at
+                // 1 (2^-11) per node of drift: the half error of each node rounding its output.
+                EXPECT_EQ(b.levels, 256);
+                EXPECT_GE(b.minStep, 0.5 * ideal);
+                EXPECT_LE(b.maxStep, 1.5 * ideal);
+                EXPECT_LE(b.maxErr, 10 * std::ldexp(1.0, -11));
+            }
+        }
+    }
+}
