@@ -32,6 +32,7 @@ if(NOT TARGET OpenColorIO::OpenColorIO)
 endif()
 
 set(GOUACHE_VERSION_STRING "${PROJECT_VERSION}")
+include(GNUInstallDirs)
 
 # The engine: every layer in one library; cli/ is a thin front end over it.
 file(GLOB GOUACHE_SOURCES CONFIGURE_DEPENDS
@@ -42,7 +43,9 @@ file(GLOB GOUACHE_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/nodes/*/*.cpp  # helper files of a family: nodes/<family>/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/serialization/*.cpp)
 add_library(gouache STATIC ${GOUACHE_SOURCES})
-target_include_directories(gouache PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# Includes are "graph/Plan.h"-style: the source root here, include/gouache once installed.
+target_include_directories(gouache PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+                                          $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/gouache>)
 target_compile_definitions(gouache PUBLIC GOUACHE_VERSION="${GOUACHE_VERSION_STRING}")
 target_link_libraries(gouache PUBLIC PkgConfig::EPOXY PkgConfig::EGL PkgConfig::OIIO Imath::Imath nlohmann_json::nlohmann_json
                       OpenColorIO::OpenColorIO)
@@ -54,6 +57,10 @@ add_executable(gouache_cli ${GOUACHE_CLI_SOURCES})
 set_target_properties(gouache_cli PROPERTIES OUTPUT_NAME gouache)
 target_link_libraries(gouache_cli PRIVATE gouache CLI11::CLI11)
 target_compile_options(gouache_cli PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+# `cmake --install`: the library, its headers, the CLI and a CMake package (cmake/GouacheConfig.cmake.in)
+# so that a project finds it with find_package(Gouache) and links Gouache::gouache.
+include(cmake/GouacheInstall.cmake)
 
 if(GOUACHE_BUILD_TESTS)
   enable_testing()

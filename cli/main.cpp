@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/Batch.h"
+#include "cli/Farm.h"
 #include "cli/Sequence.h"
 #include "gpu/GlBackend.h"
 #include "graph/DiskCache.h"
@@ -595,6 +596,9 @@ int main(int argc, char** argv) {
     cli::addBatchOptions(batch, batchArgs);
     batch->footer(kExitCodes);
 
+    cli::FarmArgs farmArgs;
+    cli::addFarmCommands(app, farmArgs)->footer(kExitCodes);
+
     auto* info = app.add_subcommand("info", "show the EGL platform, device and OpenGL renderer in use");
     info->add_option("--gpu", infoGpu, "EGL platform: auto, surfaceless, device or device:N");
     info->footer(kExitCodes);
@@ -618,6 +622,12 @@ int main(int argc, char** argv) {
         if (*planCmd) return cmdPlan(planGraph, planJson);
         if (*nodes) return cmdNodes(nodeType, nodesJson, nodesMarkdown);
         if (*info) return cmdInfo(infoGpu);
+        if (farmArgs.slurm && (*farmArgs.slurm || *farmArgs.opencue || *farmArgs.deadline))
+            return cli::cmdFarm(farmArgs, [](const cli::FarmArgs& fa, std::optional<Graph>& g) {
+                GraphOptions go{fa.graph, fa.sets, fa.size, fa.format, "", ""};
+                if (int rc = loadGraph(go, g)) return rc;
+                return fa.output.empty() ? 0 : applyOutput(*g, fa.output, fa.graph);
+            });
         if (*batch)
             return cli::cmdBatch(batchArgs, [](const cli::BatchItem& item, std::optional<Graph>& g) {
                 GraphOptions go;

@@ -8,6 +8,7 @@
 #include <system_error>
 
 #include "core/AtomicFile.h"
+#include "core/DateStamp.h"
 #include "core/Hash.h"
 
 #ifndef GOUACHE_VERSION
@@ -131,6 +132,7 @@ Status DiskCache::store(std::uint64_t hash, gpu::Format format, const ImageF& im
     spec.attribute("gouache/version", GOUACHE_VERSION);
     spec.attribute("gouache/format", formatTag(format));
     spec.attribute("Software", "Gouache " GOUACHE_VERSION " disk cache");
+    spec.attribute("DateTime", headerDateTime());  // deterministic bytes (core/DateStamp.h)
     if (!out->open(tmp, spec)) return fail(tmp, out->geterror());
     if (!out->write_image(OIIO::TypeDesc::FLOAT, image.pixels.data())) {
         std::string err = out->geterror();

@@ -161,7 +161,12 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             else inputs.push_back(std::nullopt);
         }
         std::vector<gpu::TextureRef> outs;
-        for (auto k : step.outputs) {
+        for (std::size_t o = 0; o < step.outputs.size(); ++o) {
+            const ValueKey k = step.outputs[o];
+            if (!step.outputUsed[o]) {  // nobody reads it: not allocated (NodeType::optionalOutputs)
+                outs.push_back(gpu::TextureRef{});
+                continue;
+            }
             auto t = backend_.acquireTexture(plan.value(k)->size, plan.settings.format);
             if (!t.ok()) {
                 releaseAll();
@@ -174,6 +179,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             // Nothing of the node shows in its region: transparent there, no node pass.
             for (const auto& o : outs) {
                 if (step.region.empty()) break;
+                if (!o.valid()) continue;
                 gpu::PassDesc clear;
                 clear.label = node.id + "/clear (outside region)";
                 clear.fragmentSource = "void main() { o_color = vec4(0.0); }\n";

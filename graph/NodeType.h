@@ -92,6 +92,8 @@ public:
     bool hasInput(std::size_t port) const { return port < inputs_.size() && inputs_[port].has_value(); }
     gpu::TextureRef input(std::size_t port) const { return inputs_.at(port).value(); }
     gpu::TextureRef output(std::size_t index = 0) const { return outputs_.at(index); }
+    // False for an output nobody reads, of a type with NodeType::optionalOutputs (not allocated).
+    bool hasOutput(std::size_t index) const { return index < outputs_.size() && outputs_[index].valid(); }
 
     // Runs a pass; the label gets the node id in front ("blur1/horizontal").
     Status runPass(gpu::PassDesc pass);
@@ -201,6 +203,9 @@ public:
     std::function<std::optional<int>(const SizeContext&)> passthrough;
     // Sinks have side effects (files) and run whenever they are requested, cache or not.
     bool isSink() const { return outputs.empty(); }
+    // Outputs that no consumer reads and no one requested are not allocated and the gpu function
+    // must skip them (NodeGpuContext::hasOutput): e.g. render_mix's wb_dist pass when unused.
+    bool optionalOutputs = false;
 
     // ---- Regions (graph/Plan.cpp): requests flow from the outputs to the sources ----
     // Where the output can be non-transparent, in output pixels, given the domains of the input

@@ -540,9 +540,15 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
         }
         plan.steps.push_back(std::move(step));
     }
-    for (std::size_t s = 0; s < plan.steps.size(); ++s)
-        for (auto k : plan.steps[s].outputs)
+    for (std::size_t s = 0; s < plan.steps.size(); ++s) {
+        auto& st = plan.steps[s];
+        const bool optional = nodes[st.node].type->optionalOutputs;
+        for (auto k : st.outputs) {
+            const bool read = lastUse.count(k) || values[k].requested;
+            st.outputUsed.push_back(read || !optional);
             if (!lastUse.count(k)) lastUse[k] = int(s);  // produced, never read: free at once
+        }
+    }
     for (auto& [k, s] : lastUse)
         if (!values[k].requested) plan.steps[s].releaseAfter.push_back(k);
 
@@ -561,8 +567,10 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
     plan.peakLiveTextures = int(live.size());
     plan.peakLiveBytes = liveBytes;
     for (const auto& step : plan.steps) {
-        for (auto k : step.outputs)
-            if (!values[k].fused && live.insert(k).second) liveBytes += bytesOf(k);
+        for (std::size_t o = 0; o < step.outputs.size(); ++o) {
+            const ValueKey k = step.outputs[o];
+            if (step.outputUsed[o] && !values[k].fused && live.insert(k).second) liveBytes += bytesOf(k);
+        }
         // Scratch is acquired while the node runs and returned when it ends.
         std::size_t scratchBytes = 0;
         for (const auto& sc : step.scratch)

@@ -39,6 +39,9 @@ struct PlanStep {
     int node = -1;  // index into Graph::nodes()
     std::vector<std::optional<ValueKey>> inputs;  // per input port of the node's type
     std::vector<ValueKey> outputs;
+    // Per output: false where nothing reads it and it is not requested, for a type with
+    // NodeType::optionalOutputs (the evaluator does not allocate it; the node skips its passes).
+    std::vector<bool> outputUsed;
     std::vector<ValueKey> releaseAfter;  // values whose last consumer is this step
     // The part of the outputs the step computes (its values' regions united); passes into the
     // outputs are scissored to it.

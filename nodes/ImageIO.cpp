@@ -50,6 +50,7 @@
 
 #include "core/AtomicFile.h"
 #include "core/ColorMath.h"
+#include "core/DateStamp.h"
 #include "core/Hash.h"
 #include "graph/Graph.h"
 #include "nodes/Nodes.h"
@@ -476,6 +477,48 @@ Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, cons
 
     const int w = spec.width, h = spec.height;
     const std::size_t npix = std::size_t(w) * h;
+    // The stored colour is straight where the reader says so (PNG, unassociated TIFF); EXR and
+    // associated TIFF are premultiplied already.
+    const bool straight = spec.get_int_attribute("oiio:UnassociatedAlpha", 0) != 0;
+    const std::string colorspace = trim(ps.getString("colorspace"));
+
+    // The hot path of EXR sequences: half/float premultiplied data taken as it is. Half and
+    // float are exact in float, so decoding straight to float into the final image gives the
+    // same bits as the double path below, without a double buffer and two conversions. Four
+    // contiguous channels (R,G,B,A in file order) are decoded into the image itself; otherwise
+    // into a float span that is then shuffled.
+    const bool exactInFloat = spec.format == OIIO::TypeDesc::HALF || spec.format == OIIO::TypeDesc::FLOAT;
+    bool channelsExact = spec.channelformats.empty();
+    for (const auto& cf : spec.channelformats)
+        channelsExact = channelsExact && (cf == OIIO::TypeDesc::HALF || cf == OIIO::TypeDesc::FLOAT);
+    if (exactInFloat && channelsExact && !straight && !f.srgb && colorspace.empty()) {
+        ImageF img(w, h);
+        const auto& src = f.map.source;
+        const bool direct = src[0] >= 0 && src[1] == src[0] + 1 && src[2] == src[0] + 2 && src[3] == src[0] + 3;
+        if (direct) {
+            if (!f.in->read_image(f.subimage, 0, src[0], src[0] + 4, OIIO::TypeDesc::FLOAT, img.pixels.data()))
+                return inputError(f.path, tidyOiioError(f.in->geterror()));
+        } else {
+            std::vector<float> data;
+            int span = 0;
+            if (chEnd > chBegin) {
+                span = chEnd - chBegin;
+                data.resize(npix * span);
+                if (!f.in->read_image(f.subimage, 0, chBegin, chEnd, OIIO::TypeDesc::FLOAT, data.data()))
+                    return inputError(f.path, tidyOiioError(f.in->geterror()));
+            }
+            for (std::size_t p = 0; p < npix; ++p) {
+                float* out = &img.pixels[p * 4];
+                for (int c = 0; c < 4; ++c) {
+                    const int s = src[c];
+                    out[c] = s >= 0 ? data[p * span + (s - chBegin)] : (c == 3 ? 1.0f : 0.0f);
+                }
+            }
+        }
+        f.in->close();
+        return img;
+    }
+
     std::vector<double> data;
     int span = 0;
     if (chEnd > chBegin) {
@@ -485,10 +528,6 @@ Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, cons
             return inputError(f.path, tidyOiioError(f.in->geterror()));
     }
     f.in->close();
-
-    // The stored colour is straight where the reader says so (PNG, unassociated TIFF); EXR and
-    // associated TIFF are premultiplied already.
-    const bool straight = spec.get_int_attribute("oiio:UnassociatedAlpha", 0) != 0;
 
     ImageD img(w, h);
     for (std::size_t p = 0; p < npix; ++p) {
@@ -507,7 +546,7 @@ Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, cons
         for (int c = 0; c < 4; ++c) out[c] = v[c];
     }
     // The colour space conversion works in double and the result is rounded to float once.
-    Status cs = convertColour(img, ps.getString("colorspace"), true, settings, baseDir);
+    Status cs = convertColour(img, colorspace, true, settings, baseDir);
     if (!cs.ok()) return Error(cs.error().kind, f.path + ": " + cs.error().message);
     return img.cast<float>();
 }
@@ -669,7 +708,10 @@ OIIO::TypeDesc datatypeFor(const std::string& datatype, const std::string& ext) 
 // The header attributes every Gouache EXR (and TIFF, ...) carries: the engine version and the
 // content hash of what was written (hex, as `gouache plan` prints hashes), so a file can be traced
 // back to the graph state that made it.
+// DateTime is deterministic (core/DateStamp.h: $SOURCE_DATE_EPOCH, else 1970:01:01 00:00:00) so
+// that the same graph gives the same bytes; OIIO would otherwise stamp the current time.
 void stampHeader(OIIO::ImageSpec& spec, const std::string& graphHash) {
+    spec.attribute("DateTime", headerDateTime());
     spec.attribute("gouache:version", GOUACHE_VERSION);
     spec.attribute("gouache/version", GOUACHE_VERSION);
     if (!graphHash.empty()) spec.attribute("gouache/graph_hash", graphHash);
@@ -706,9 +748,13 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     const std::string colorspace = trim(ps.getString("colorspace"));
     // With a colour space the OCIO conversion owns the curve: auto means no sRGB encode of its own.
     const bool srgb = transfer == "srgb" || (transfer == "auto" && integer && colorspace.empty());
-    ImageD src = img.cast<double>();
-    if (Status cs = convertColour(src, colorspace, false, settings, baseDir); !cs.ok())
-        return Error(cs.error().kind, path + ": " + cs.error().message);
+    // The double copy exists only for the OCIO conversion (done in double, rounded once).
+    std::optional<ImageD> converted;
+    if (!colorspace.empty()) {
+        converted = img.cast<double>();
+        if (Status cs = convertColour(*converted, colorspace, false, settings, baseDir); !cs.ok())
+            return Error(cs.error().kind, path + ": " + cs.error().message);
+    }
 
     // Same folder, same extension: the rename is atomic and OIIO still picks the right plugin.
     const std::string tmp = temporaryPathFor(path);
@@ -723,10 +769,16 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
 
     const int w = img.width, h = img.height;
     const std::size_t npix = std::size_t(w) * h;
-    std::vector<float> data(npix * nch);
-    for (std::size_t p = 0; p < npix; ++p) {
-        const double* in = &src.pixels[p * 4];
-        double v[4] = {in[0], in[1], in[2], in[3]};
+    // Premultiplied RGBA stored as it is (EXR, float TIFF): the input itself goes to OIIO, which
+    // converts to the file's type (half) on its own; the same bits as a float copy would give.
+    const bool passthrough = nch == 4 && !straight && !srgb && !converted;
+    std::vector<float> data(passthrough ? 0 : npix * nch);
+    for (std::size_t p = 0; p < (passthrough ? 0 : npix); ++p) {
+        double v[4];
+        if (converted)
+            for (int c = 0; c < 4; ++c) v[c] = converted->pixels[p * 4 + c];
+        else
+            for (int c = 0; c < 4; ++c) v[c] = img.pixels[p * 4 + c];
         const double a = v[3];
         if (nch == 3) {
             // No alpha in the file: the premultiplied colour is the image over black.
@@ -760,7 +812,7 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
         return writeError(path, tidyOiioError(what, tmp, path));
     };
     if (!out->open(tmp, spec)) return fail(out->geterror());
-    if (!out->write_image(OIIO::TypeDesc::FLOAT, data.data())) {
+    if (!out->write_image(OIIO::TypeDesc::FLOAT, passthrough ? img.pixels.data() : data.data())) {
         std::string err = out->geterror();
         out->close();
         (void)out->geterror();
@@ -905,12 +957,12 @@ struct PartData {
     std::string name;  // multipart: the part's name
     std::vector<std::string> channels;
     std::vector<OIIO::TypeDesc> formats;
-    std::vector<const ImageD*> images;  // per channel
+    std::vector<const ImageF*> images;  // per channel
     std::vector<int> components;        // per channel
     int alpha = -1;
 };
 
-Status writeLayersFile(const std::vector<std::optional<ImageD>>& images, const ParamSet& ps, const GraphSettings& settings,
+Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const ParamSet& ps, const GraphSettings& settings,
                        const std::string& baseDir, const std::string& graphHash) {
     const std::string path = resolvePath(baseDir, ps.getString("path"));
     GOUACHE_TRY(checkOutputPath(path));
@@ -921,17 +973,19 @@ Status writeLayersFile(const std::vector<std::optional<ImageD>>& images, const P
 
     // Colour spaces convert colour, never data: the main layer and rgb/rgba layers only.
     const std::string colorspace = trim(ps.getString("colorspace"));
-    std::vector<std::optional<ImageD>> conv(images.size());
+    // The conversion runs in double and is rounded to float once, as the file stores it.
+    std::vector<std::optional<ImageF>> conv(images.size());
     for (std::size_t i = 0; i < images.size(); ++i) {
         if (!images[i]) continue;
         const bool colour = i == 0 || (*layers)[i - 1].channels == "rgba" || (*layers)[i - 1].channels == "rgb";
         if (colour && !colorspace.empty()) {
-            conv[i] = *images[i];
-            if (Status cs = convertColour(*conv[i], colorspace, false, settings, baseDir); !cs.ok())
+            ImageD d = images[i]->cast<double>();
+            if (Status cs = convertColour(d, colorspace, false, settings, baseDir); !cs.ok())
                 return Error(cs.error().kind, path + ": " + cs.error().message);
+            conv[i] = d.cast<float>();
         }
     }
-    auto imageOf = [&](std::size_t i) -> const ImageD* { return conv[i] ? &*conv[i] : &*images[i]; };
+    auto imageOf = [&](std::size_t i) -> const ImageF* { return conv[i] ? &*conv[i] : &*images[i]; };
 
     std::vector<PartData> parts;
     if (images[0]) {
@@ -1004,7 +1058,7 @@ Status writeLayersFile(const std::vector<std::optional<ImageD>>& images, const P
         const std::size_t nch = p.channels.size();
         std::vector<float> data(npix * nch);
         for (std::size_t px = 0; px < npix; ++px)
-            for (std::size_t c = 0; c < nch; ++c) data[px * nch + c] = float(p.images[c]->pixels[px * 4 + p.components[c]]);
+            for (std::size_t c = 0; c < nch; ++c) data[px * nch + c] = p.images[c]->pixels[px * 4 + p.components[c]];
         if (!out->write_image(OIIO::TypeDesc::FLOAT, data.data())) {
             std::string err = out->geterror();
             out->close();
@@ -1113,12 +1167,12 @@ NodeType makeWriteLayersType() {
 
     t.gpu = [](NodeGpuContext& ctx) -> Status {
         const std::size_t ports = std::size_t(kMaxLayers) + 1;
-        std::vector<std::optional<ImageD>> images(ports);
+        std::vector<std::optional<ImageF>> images(ports);
         for (std::size_t p = 0; p < ports; ++p) {
             if (!ctx.hasInput(p)) continue;
             auto img = ctx.download(ctx.input(p));
             if (!img.ok()) return img.error();
-            images[p] = img->cast<double>();
+            images[p] = std::move(*img);
         }
         return writeLayersFile(images, ctx.params(), ctx.settings(), ctx.baseDir(), layersHash(ctx, ports));
     };

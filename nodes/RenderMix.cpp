@@ -506,6 +506,7 @@ NodeType makeRenderMixType() {
     t.inputs.push_back({"position", true,
                         "world-space position per pixel in RGB (a P AOV); needed for space 'world', unused otherwise"});
     t.outputs = {"out", "wb_dist"};
+    t.optionalOutputs = true;  // each output is its own pass: one nobody reads is not drawn
 
     t.params = {
         enumParam("space", "normalized", {"pixels", "normalized", "world"},
@@ -585,7 +586,7 @@ NodeType makeRenderMixType() {
         if (space == Space::World) {
             commonSamplers.push_back({"u_position", c.input(kPositionPort)});
         } else {
-            if (auto tiles = buildTiles(els, c.output(0).size, space, std::max(mixCut, wbCut))) {
+            if (auto tiles = buildTiles(els, c.output(c.hasOutput(0) ? 0 : 1).size, space, std::max(mixCut, wbCut))) {
                 tiled = true;
                 common.push_back(gpu::Uniform::integer("u_tileSize", tiles->tileSize));
                 common.push_back(gpu::Uniform::integer("u_listWidth", tiles->list.width));
@@ -630,7 +631,8 @@ NodeType makeRenderMixType() {
         if (!tiled) mix.uniforms.push_back(gpu::Uniform::scalar("u_cut", searchCut(mixCut)));
         mix.luts = luts;
         mix.target = c.output(0);
-        GOUACHE_TRY(c.runPass(std::move(mix)));
+        if (c.hasOutput(0)) GOUACHE_TRY(c.runPass(std::move(mix)));
+        if (!c.hasOutput(1)) return {};
 
         gpu::PassDesc wb;
         wb.label = "wb_dist";

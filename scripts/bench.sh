@@ -12,7 +12,8 @@
 # peer, tool or other benchmark is missing; a failed build or a failed gouache_bench does fail it.
 #
 #   bash scripts/bench.sh [--quick]
-# --quick: small sizes and few runs, for checking the harness (about 2 minutes), not for results.
+# --quick: small sizes and few runs, for checking the harness (5–7 minutes on a busy 2-core machine),
+# not for results; it skips the benchmark scripts (they write into bench/results themselves).
 # Environment: BENCH_NOTE="text" adds a line about the machine's state to the results (e.g. "taken
 # while other builds ran"); BENCH_SIZES (default 512,2048; 4096 is left out on 2-core machines),
 # BENCH_REPS (5), PEERS_SIZE (2048), PEERS_RUNS (3), BENCH_OUT (bench/results), BENCH_SKIP (names

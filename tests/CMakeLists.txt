@@ -14,3 +14,10 @@ gtest_discover_tests(gouache_tests
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
   DISCOVERY_TIMEOUT 60
   PROPERTIES TIMEOUT 600)
+
+# `gouache farm slurm` on a real Slurm (munged + slurmctld + slurmd started on localhost by the
+# script, Debian packages installed on first run). Exit 77 = the daemons cannot run here: skipped.
+add_test(NAME slurm.integration
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm-integration.sh $<TARGET_FILE:gouache_cli>
+                 ${CMAKE_CURRENT_BINARY_DIR}/slurm-integration)
+set_tests_properties(slurm.integration PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)

@@ -556,6 +556,35 @@ TEST(RenderMixGpu, ManyShortSegmentsFarFieldMatchesReference) {
     }
 }
 
+// An output nobody reads is neither allocated nor drawn (NodeType::optionalOutputs): asking for
+// `out` alone runs one pass fewer than asking for both, and the plan's peak counts one texture less.
+TEST(RenderMixPlan, UnreadWbDistIsNotDrawn) {
+    Graph g = mixGraph({48, 40}, "pixels", "polyline", {5, 5, 0, 40, 30, 0}, 1.0);
+    struct Run {
+        std::uint64_t passes;
+        int planPeak, measuredPeak;
+        std::vector<ImageF> images;
+    };
+    // One evaluator at a time, so that the backend's live count is this evaluation's alone.
+    auto run = [&](const std::vector<PortRef>& outs) {
+        Evaluator ev(test::testBackend());
+        must(ev.evaluate(g, outs));
+        Run r{ev.lastStats().passes, ev.lastPlan()->peakLiveTextures, ev.lastStats().peakLiveTextures, {}};
+        for (const auto& o : outs) r.images.push_back(*ev.read(o));
+        return r;
+    };
+    const Run both = run({{"m"}, {"m", "wb_dist"}});
+    const Run out = run({{"m"}});
+    const Run wb = run({{"m", "wb_dist"}});
+    EXPECT_EQ(out.passes + 1, both.passes);
+    EXPECT_EQ(wb.passes + 1, both.passes);
+    EXPECT_EQ(out.planPeak + 1, both.planPeak);
+    for (const Run* r : {&both, &out, &wb}) EXPECT_EQ(r->measuredPeak, r->planPeak) << "plan peak == measured peak";
+    // Each alone equals the same output of the run that drew both.
+    EXPECT_EQ(out.images[0].pixels, both.images[0].pixels);
+    EXPECT_EQ(wb.images[0].pixels, both.images[1].pixels);
+}
+
 // With a region of interest the zero-weight test runs over the region only: a rendering that
 // weighs something elsewhere in the frame but nothing inside the region is not evaluated.
 TEST(RenderMixPlan, ZeroWeightOverTheRegionOfInterestIsNotEvaluated) {

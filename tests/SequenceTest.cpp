@@ -6,12 +6,14 @@
 
 #include <OpenImageIO/imageio.h>
 
+#include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <regex>
 #include <sstream>
+#include <thread>
 
 #include "core/FramePattern.h"
 #include "core/FrameRange.h"
@@ -87,16 +89,17 @@ std::string fileBytes(const std::string& path) {
     return ss.str();
 }
 
-// The file's bytes, hashed, with the one field that legitimately differs between runs blanked:
-// the "DateTime" stamp (YYYY:MM:DD HH:MM:SS) OpenImageIO puts in EXR headers. Everything else —
-// pixels, every other header byte — must be identical.
+// The file's bytes, hashed: every byte counts, the header's DateTime included (Gouache writes a
+// deterministic one, core/DateStamp.h).
 std::uint64_t fileHash(const std::string& path) {
-    std::string bytes = fileBytes(path);
-    static const std::regex stamp("[0-9]{4}:[0-9]{2}:[0-9]{2} [0-9]{2}:[0-9]{2}:[0-9]{2}");
-    bytes = std::regex_replace(bytes, stamp, "YYYY:MM:DD hh:mm:ss");
     Hasher h;
-    h.str(bytes);
+    h.str(fileBytes(path));
     return h.digest();
+}
+
+std::string headerDateTime(const std::string& path) {
+    auto in = OIIO::ImageInput::open(path);
+    return in ? in->spec().get_string_attribute("DateTime") : "(unreadable)";
 }
 
 // in.0001.exr .. in.000N.exr with red = frame / 10, and a read -> srgb-free passthrough graph.
@@ -300,15 +303,30 @@ TEST(SequenceCli, ProgressJsonLinesParse) {
 TEST(SequenceCli, RerunIsBitIdentical) {
     std::string dir = test::makeTempDir("seq-determinism");
     std::string g = makeSequence(dir, 1, 3);
+    const char* saved = std::getenv("SOURCE_DATE_EPOCH");
+    const std::string savedValue = saved ? saved : "";
+    unsetenv("SOURCE_DATE_EPOCH");
     for (const char* sub : {"a", "b"}) {
         fs::create_directories(dir + "/" + sub);
         CliResult r = cli("render " + g + " --frames 1-3 -q --set w.path=" + sub + "/o.####.exr");
         ASSERT_EQ(r.code, 0) << r.out;
+        // More than a second apart, so a wall-clock DateTime (OIIO's default) would differ.
+        if (sub[0] == 'a') std::this_thread::sleep_for(std::chrono::milliseconds(1100));
     }
+    // $SOURCE_DATE_EPOCH sets the stamp (86400 s = one day after the epoch).
+    setenv("SOURCE_DATE_EPOCH", "86400", 1);
+    fs::create_directories(dir + "/c");
+    CliResult r = cli("render " + g + " --frames 1 -q --set w.path=c/o.####.exr");
+    if (saved) setenv("SOURCE_DATE_EPOCH", savedValue.c_str(), 1);
+    else unsetenv("SOURCE_DATE_EPOCH");
+    ASSERT_EQ(r.code, 0) << r.out;
     for (int f = 1; f <= 3; ++f) {
         std::string name = "/o.000" + std::to_string(f) + ".exr";
-        EXPECT_EQ(fileHash(dir + "/a" + name), fileHash(dir + "/b" + name)) << name;
+        EXPECT_TRUE(fileBytes(dir + "/a" + name) == fileBytes(dir + "/b" + name)) << name << " differs between runs";
+        EXPECT_EQ(headerDateTime(dir + "/a" + name), "1970:01:01 00:00:00") << name;
     }
+    EXPECT_EQ(headerDateTime(dir + "/c/o.0001.exr"), "1970:01:02 00:00:00");
+    EXPECT_NE(fileHash(dir + "/c/o.0001.exr"), fileHash(dir + "/a/o.0001.exr"));  // only the stamp differs
 }
 
 TEST(SequenceCli, BatchManifestRunsEveryItemAndReportsTheWorstFailure) {

@@ -202,6 +202,7 @@ struct Spread {
     int differing = 0;      // beyond the reach
     int farthestBad = -1;   // Chebyshev distance of the farthest non-finite output pixel (−1: none)
     int nonFiniteAtBad = 0; // bad input pixels whose output pixel is not finite (in some channel)
+    std::string which;      // their names
 };
 template <class T>
 Spread spreadOf(const Image<T>& with, const Image<T>& clean, int reach) {
@@ -220,7 +221,11 @@ Spread spreadOf(const Image<T>& with, const Image<T>& clean, int reach) {
                 same = same && (a == b || (std::isnan(a) && std::isnan(b)));
             }
             if (!finite) s.farthestBad = std::max(s.farthestBad, d);
-            if (!finite && d == 0) ++s.nonFiniteAtBad;
+            if (!finite && d == 0) {
+                ++s.nonFiniteAtBad;
+                for (const auto& b : kBad)
+                    if (b.x == x && b.y == y) s.which += std::string(s.which.empty() ? "" : ", ") + b.what;
+            }
             if (reach >= 0 && d > reach && !same) ++s.differing;
         }
     return s;
@@ -253,9 +258,9 @@ TEST(StressNanInf, EveryNodeTypeRendersAndKeepsBadValuesWithinItsReach) {
                 for (std::size_t o = 0; o < outs.size(); ++o) {
                     const Spread s = spreadOf(with[o], ok[o], reach);
                     std::printf("[nan] %-15s %-10s %-7s %-5s bad pixels non-finite out: %d of %zu, farthest "
-                                "non-finite at distance %d (reach %d), changed beyond the reach: %d\n",
+                                "non-finite at distance %d (reach %d), changed beyond the reach: %d [%s]\n",
                                 t->name.c_str(), portName.c_str(), t->outputs[o].c_str(), gpu::formatName(fmt),
-                                s.nonFiniteAtBad, kBad.size(), s.farthestBad, reach, s.differing);
+                                s.nonFiniteAtBad, kBad.size(), s.farthestBad, reach, s.differing, s.which.c_str());
                     EXPECT_EQ(s.differing, 0) << outs[o] << " in " << gpu::formatName(fmt)
                                               << ": bad input values reached beyond " << reach << " pixels";
                     // Documented as finite whatever the input (they clamp what they read).

@@ -1,0 +1,206 @@
+// `gouache farm`: the Slurm job-array script (chunks, quoting, what each array task runs, exit
+// codes passed through) checked by running the generated script with a stand-in for gouache, and
+// the OpenCue/Deadline templates. The real Slurm round trip is tests/slurm/slurm-integration.sh.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "core/FrameRange.h"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct ShRun {
+    int code = -1;
+    std::string out;
+};
+
+ShRun sh(const std::string& cmd) {
+    ShRun r;
+    FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+    char buf[4096];
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) r.out.append(buf, n);
+    int status = pclose(p);
+    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return r;
+}
+
+std::string readFile(const fs::path& p) {
+    std::ifstream in(p);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+}
+
+class Farm : public ::testing::Test {
+protected:
+    void SetUp() override {
+        dir = fs::temp_directory_path() / ("gouache_farm_test_" + std::to_string(getpid()) + "_" +
+                                           ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::remove_all(dir);
+        fs::create_directories(dir);
+        graph = (dir / "g.json").string();
+        std::ofstream(graph) << R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
+          "nodes": {"c": {"type": "constant", "params": {"color": [1, 0, 0, 1]}},
+                    "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.####.png"}}},
+          "outputs": ["w"]})";
+        // Stands in for gouache in the tasks: records its arguments one per line, exits $FAKE_RC.
+        fake = (dir / "fake-gouache").string();
+        std::ofstream(fake) << "#!/bin/bash\nprintf '%s\\n' \"$@\" > \"$(dirname \"$0\")/args.txt\"\nexit ${FAKE_RC:-0}\n";
+        fs::permissions(fake, fs::perms::owner_all);
+    }
+    void TearDown() override { fs::remove_all(dir); }
+
+    std::string cli(const std::string& args) { return std::string(GOUACHE_CLI) + " " + args; }
+    // Writes the script for `frames`/`chunk`; returns its text.
+    std::string script(const std::string& frames, int chunk, const std::string& extra = "") {
+        ShRun r = sh(cli("farm slurm " + graph + " --frames=" + frames + " --chunk " + std::to_string(chunk) +
+                       " --gouache " + fake + " --script " + (dir / "job.sbatch").string() + " --output-dir " +
+                       (dir / "logs").string() + " " + extra));
+        EXPECT_EQ(r.code, 0) << r.out;
+        return readFile(dir / "job.sbatch");
+    }
+    // The frame lists of the script's CHUNKS array, in order.
+    static std::vector<std::string> chunks(const std::string& text) {
+        std::vector<std::string> out;
+        std::istringstream in(text);
+        std::string line;
+        bool inside = false;
+        while (std::getline(in, line)) {
+            if (line == "CHUNKS=(") inside = true;
+            else if (line == ")") inside = false;
+            else if (inside) out.push_back(line.substr(2, line.find("  #") - 2));
+        }
+        return out;
+    }
+    // Runs array task `index` of the script; the arguments the (fake) gouache got.
+    ShRun task(int index, int fakeRc = 0) {
+        fs::remove(dir / "args.txt");
+        return sh("cd / && SLURM_ARRAY_TASK_ID=" + std::to_string(index) + " FAKE_RC=" + std::to_string(fakeRc) +
+                  " bash " + (dir / "job.sbatch").string());
+    }
+    std::vector<std::string> taskArgs() {
+        std::vector<std::string> out;
+        std::istringstream in(readFile(dir / "args.txt"));
+        for (std::string l; std::getline(in, l);) out.push_back(l);
+        return out;
+    }
+
+    fs::path dir;
+    std::string graph, fake;
+};
+
+TEST_F(Farm, SlurmScriptCutsTenFramesIntoChunksOfFour) {
+    const std::string text = script("1-10", 4, "--partition debug --job-name shot_010");
+    EXPECT_NE(text.find("#SBATCH --array=0-2\n"), std::string::npos) << text;
+    EXPECT_NE(text.find("#SBATCH --partition=debug\n"), std::string::npos);
+    EXPECT_NE(text.find("#SBATCH --job-name=shot_010\n"), std::string::npos);
+    EXPECT_NE(text.find("#SBATCH --output=" + (dir / "logs").string() + "/%x_%A_%a.out\n"), std::string::npos) << text;
+    EXPECT_TRUE(fs::is_directory(dir / "logs"));  // sbatch would not create it
+    EXPECT_EQ(chunks(text), (std::vector<std::string>{"1-4", "5-8", "9-10"}));
+
+    // Task 1 runs gouache render on frames 5-8 of the absolute graph path, from any folder.
+    ShRun r = task(1);
+    EXPECT_EQ(r.code, 0) << r.out;
+    const auto args = taskArgs();
+    const std::vector<std::string> expect{"render", graph, "--skip-existing", "--progress", "json", "--frames=5-8"};
+    EXPECT_EQ(args, expect);
+}
+
+TEST_F(Farm, TaskExitCodeIsGouachesAndBadIndicesFail) {
+    script("1-10", 4);
+    EXPECT_EQ(task(2, 6).code, 6);  // a write failure stays a write failure for the farm
+    EXPECT_EQ(taskArgs().back(), "--frames=9-10");
+    EXPECT_EQ(task(3).code, 2);  // past the last chunk
+    EXPECT_EQ(sh("SLURM_ARRAY_TASK_ID= bash " + (dir / "job.sbatch").string()).code, 2);
+}
+
+TEST_F(Farm, ChunksOfStepsNegativesAndListsReadBackAsTheSameFrames) {
+    struct Case {
+        std::string frames;
+        int chunk;
+        std::vector<std::string> expect;
+    };
+    const std::vector<Case> cases{
+        {"1-20x2", 4, {"1-7x2", "9-15x2", "17,19"}},
+        {"-3--1,5,7,9,20-10x5", 2, {"-3--2", "-1,5", "7,9", "20,15", "10"}},
+        {"10-1", 3, {"10-8", "7-5", "4-2", "1"}},
+        {"-5-5x5", 10, {"-5-5x5"}},
+        {"1,2,4,8,16", 5, {"1-2,4,8,16"}},
+        {"7", 10, {"7"}},
+    };
+    for (const auto& c : cases) {
+        const auto got = chunks(script(c.frames, c.chunk));
+        EXPECT_EQ(got, c.expect) << c.frames;
+        // Together the chunks are the list, in its order.
+        std::vector<int> all;
+        for (const auto& t : got) {
+            auto part = gouache::parseFrameRanges(t);
+            ASSERT_TRUE(part.ok()) << t;
+            all.insert(all.end(), part->frames.begin(), part->frames.end());
+        }
+        EXPECT_EQ(all, gouache::parseFrameRanges(c.frames)->frames) << c.frames;
+    }
+    // Each task's --frames is its chunk (a negative first frame needs the = form).
+    script("-3--1,5,7,9,20-10x5", 2);
+    ASSERT_EQ(task(0).code, 0);
+    EXPECT_EQ(taskArgs().back(), "--frames=-3--2");
+}
+
+TEST_F(Farm, OverridesAndOutputAreQuotedAndAbsolute) {
+    const std::string out = "my frames/it's.####.exr";  // a space and a quote survive the shell
+    script("1-3", 2, "--set 'c.color=[0,1,0,1]' -o \"" + (dir / out).string() + "\" --format half");
+    ASSERT_EQ(task(0).code, 0);
+    const std::vector<std::string> expect{"render", graph, "-o", (dir / out).string(), "--set", "c.color=[0,1,0,1]",
+                                          "--format", "half", "--skip-existing", "--progress", "json", "--frames=1-2"};
+    EXPECT_EQ(taskArgs(), expect);
+}
+
+TEST_F(Farm, ProblemsAreReportedBeforeAnyScriptIsWritten) {
+    const std::string base = "farm slurm " + graph + " --script " + (dir / "s.sbatch").string();
+    EXPECT_EQ(sh(cli(base)).code, 2);                                   // no --frames
+    EXPECT_EQ(sh(cli(base + " --frames 1-5x0")).code, 2);               // bad step
+    EXPECT_EQ(sh(cli(base + " --frames 1-5 --chunk 0")).code, 2);
+    EXPECT_EQ(sh(cli(base + " --frames 1-5 --set c.nope=1")).code, 2);  // unknown param
+    EXPECT_EQ(sh(cli(base + " --frames 1-5 --job-name 'a b'")).code, 2);
+    ShRun noPattern = sh(cli(base + " --frames 1-5 -o " + (dir / "one.exr").string()));
+    EXPECT_EQ(noPattern.code, 2);
+    EXPECT_NE(noPattern.out.find("no frame pattern"), std::string::npos) << noPattern.out;
+    std::ofstream(dir / "bad.json") << "{";
+    EXPECT_EQ(sh(cli("farm slurm " + (dir / "bad.json").string() + " --frames 1-5")).code, 3);
+    EXPECT_FALSE(fs::exists(dir / "s.sbatch"));
+}
+
+TEST_F(Farm, SubmitWithoutSbatchFailsAndKeepsTheScript) {
+    fs::create_directories(dir / "empty-path");
+    ShRun r = sh("PATH=" + (dir / "empty-path").string() + " " +
+               cli("farm slurm " + graph + " --frames 1-4 --submit --output-dir " + (dir / "logs").string()));
+    EXPECT_EQ(r.code, 2) << r.out;
+    EXPECT_NE(r.out.find("sbatch"), std::string::npos) << r.out;
+    EXPECT_TRUE(fs::exists(dir / "logs" / "gouache.sbatch"));
+}
+
+TEST_F(Farm, OpenCueAndDeadlineTemplatesUseTheirFrameTokens) {
+    ShRun cue = sh(cli("farm opencue " + graph + " --gouache " + fake));
+    EXPECT_EQ(cue.code, 0) << cue.out;
+    EXPECT_EQ(cue.out, fake + " render " + graph + " --skip-existing --progress json --start #FRAME_START# --end #FRAME_END#\n");
+    ShRun dl = sh(cli("farm deadline " + graph + " --gouache " + fake + " --frames 1-100 --chunk 5"));
+    EXPECT_EQ(dl.code, 0) << dl.out;
+    EXPECT_NE(dl.out.find("Plugin=CommandLine\n"), std::string::npos) << dl.out;
+    EXPECT_NE(dl.out.find("Frames=1-100\nChunkSize=5\n"), std::string::npos) << dl.out;
+    EXPECT_NE(dl.out.find("Executable=" + fake + "\n"), std::string::npos) << dl.out;
+    EXPECT_NE(dl.out.find("Arguments=render " + graph + " --skip-existing --progress json --start <STARTFRAME> --end <ENDFRAME>\n"),
+              std::string::npos) << dl.out;
+    // A graph whose write path has no pattern would overwrite one file per task.
+    EXPECT_EQ(sh(cli("farm opencue " + graph + " -o " + (dir / "one.exr").string())).code, 2);
+}
+
+}  // namespace
