@@ -205,6 +205,20 @@ private:
 
 }  // namespace
 
+void tuneAllocatorForFrames() {
+    // Frame-sized buffers (33 MB for 1080p RGBA float: the decoded read, the download, OIIO's
+    // half conversion) are above glibc's largest mmap threshold (32 MB), so each one would be
+    // mmapped and unmapped again every frame, and every frame would pay the page faults and the
+    // kernel's zeroing of fresh pages (a third of a frame's CPU time, measured with perf). Served
+    // from the heap and kept there, they are reused from frame to frame. One arena: the I/O
+    // threads allocate frames that other threads free, and a per-thread arena (at most 64 MB,
+    // two frames) would map and unmap a fresh heap for them every frame instead. The arena
+    // limit only holds for threads started afterwards, hence "before any thread".
+    mallopt(M_MMAP_MAX, 0);
+    mallopt(M_TRIM_THRESHOLD, 1 << 30);
+    mallopt(M_ARENA_MAX, 1);
+}
+
 SequenceSummary renderSequence(Graph& g, Evaluator& ev, const EvaluateFn& evaluate, const SequenceOptions& o) {
     SequenceSummary sum;
     Progress progress(o.progress, o.frames.size(), o.item);
@@ -213,19 +227,6 @@ SequenceSummary renderSequence(Graph& g, Evaluator& ev, const EvaluateFn& evalua
     for (int i : writes) writeIds.push_back(g.nodes()[i].id);
     // "wrote" lines: always for one frame; with a bar or JSON the progress says it instead.
     const bool printWrites = !o.quiet && (o.frames.size() == 1 || o.progress == ProgressMode::None);
-
-    // Frame-sized buffers (33 MB for 1080p RGBA float: the decoded read, the download, OIIO's
-    // half conversion) are above glibc's largest mmap threshold (32 MB), so each one would be
-    // mmapped and unmapped again every frame, and every frame would pay the page faults and the
-    // kernel's zeroing of fresh pages (a third of a frame's CPU time, measured with perf). Served
-    // from the heap and kept there, they are reused from frame to frame. One arena: the I/O
-    // threads allocate frames that other threads free, and a per-thread arena (at most 64 MB,
-    // two frames) would map and unmap a fresh heap for them every frame instead.
-    if (o.frames.size() > 1) {
-        mallopt(M_MMAP_MAX, 0);
-        mallopt(M_TRIM_THRESHOLD, 1 << 30);
-        mallopt(M_ARENA_MAX, 1);
-    }
 
     std::unique_ptr<imageio::AsyncIO> io;
     // One frame has nothing to overlap with: plain synchronous I/O, errors in order.

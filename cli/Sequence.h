@@ -59,6 +59,10 @@ struct SequenceSummary {
 // Renders `graph` at each frame (graph.settings().frame is set before each evaluation) with
 // `evaluate` (normally ev.evaluate(graph)); waits for every queued write before returning.
 using EvaluateFn = std::function<Status(const Graph&)>;
+// Sets glibc's allocator up for frame-sized buffers (kept in one heap and reused, never mapped
+// per frame). Call first thing in main, before any thread starts.
+void tuneAllocatorForFrames();
+
 SequenceSummary renderSequence(Graph& graph, Evaluator& ev, const EvaluateFn& evaluate, const SequenceOptions& options);
 
 // Prints a possibly multi-line error as "gouache: <prefix><line>" lines; returns its exit code.

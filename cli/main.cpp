@@ -536,6 +536,7 @@ int cmdInfo(const std::string& gpuOption) {
 }  // namespace
 
 int main(int argc, char** argv) {
+    cli::tuneAllocatorForFrames();  // before any thread (EGL, I/O threads): cli/Sequence.h
     CLI::App app{"Gouache: a node-based compositing graph engine on the GPU (headless EGL + OpenGL)", "gouache"};
     app.footer(kExitCodes);
     app.set_version_flag("--version", std::string("gouache ") + GOUACHE_VERSION);
