@@ -123,32 +123,19 @@ float recordDistance2(vec4 e, vec2 f) {
     vec2 v = af - t * e.zw;
     return dot(v, v);
 }
-#ifdef WORLD
-// World space: u_segs[i] = (a.xyz, 0), u_segsB[i] = (b − a, 0); the same folded rule in 3-D.
-uniform vec4 u_segsB[256];
-float elementDistance2(int i, vec3 f) {
-    vec3 ab = u_segsB[i].xyz, af = f - u_segs[i].xyz;
-    float l2 = dot(ab, ab);
-    float t = l2 > 0.0 ? clamp(dot(ab, af) / l2, 0.0, 1.0) : 0.0;
-    vec3 v = af - t * ab;
-    return dot(v, v);
-}
-#else
-float elementDistance2(int i, vec3 f) { return recordDistance2(u_segs[i], f.xy); }
-#endif
 float keyDistance(vec3 f) {
     vec4 t = texelFetch(u_tiles, ivec2(gl_FragCoord.xy) / u_tileSize, 0);
     int cnt = int(t.w);
     if (cnt == 0) return 3.402823466e38;
-    float d2 = elementDistance2(int(t.x), f);
+    float d2 = recordDistance2(u_segs[int(t.x)], f.xy);
     if (cnt <= 3) {  // the common case: the indices are in the tile's texel, no list fetch
-        if (cnt > 1) d2 = min(d2, elementDistance2(int(t.y), f));
-        if (cnt > 2) d2 = min(d2, elementDistance2(int(t.z), f));
+        if (cnt > 1) d2 = min(d2, recordDistance2(u_segs[int(t.y)], f.xy));
+        if (cnt > 2) d2 = min(d2, recordDistance2(u_segs[int(t.z)], f.xy));
         return sqrt(d2);
     }
     int off = int(t.y);  // elements 1 .. cnt − 1 are in the list
     for (int k = off; k < off + cnt - 1; ++k)
-        d2 = min(d2, elementDistance2(int(texelFetch(u_list, ivec2(k % u_listWidth, k / u_listWidth), 0).r), f));
+        d2 = min(d2, recordDistance2(u_segs[int(texelFetch(u_list, ivec2(k % u_listWidth, k / u_listWidth), 0).r)], f.xy));
     return sqrt(d2);
 }
 #else
@@ -325,10 +312,10 @@ rendermix::P3 nearestDirection(const rendermix::Element& e, const rendermix::P3&
 }
 
 // True when segment e shares an end point V with element o and V is e's nearest point on the
-// whole region (every corner lies behind V, looking along e; the set is a half-space, so the
-// corners of a rectangle or box decide). Then dist(·, e) = |· − V| >= dist(·, o) there: e never
-// beats o and is dropped (a polyline's neighbours at a vertex, on the vertex's outer side).
-bool behindSharedEnd(const rendermix::Element& e, const rendermix::Element& o, const std::vector<rendermix::P3>& cs) {
+// whole rectangle (every corner lies behind V, looking along e; the set is a half-plane, so the
+// corners decide). Then dist(·, e) = |· − V| >= dist(·, o) there: e never beats o and is dropped
+// (a polyline's neighbours at a vertex, on the vertex's outer side).
+bool behindSharedEnd(const rendermix::Element& e, const rendermix::Element& o, const std::array<rendermix::P3, 4>& cs) {
     if (e.point) return false;
     for (int end = 0; end < 2; ++end) {
         const rendermix::P3& v = end == 0 ? e.a : e.b;
@@ -342,40 +329,36 @@ bool behindSharedEnd(const rendermix::Element& e, const rendermix::Element& o, c
     return false;
 }
 
-// The elements of `subset` that can be nearest somewhere in a convex region (a rectangle of pixel
-// centres, or a box holding a tile's world positions) given by its corners, its centre c and a
-// radius h with every point within h of c; `exactLow` (optional) is the exact minimum distance of
-// an element over the region, else dc − h stands in (a true lower bound, keeping more).
 std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const std::vector<int>& subset,
-                              const std::vector<rendermix::P3>& cs, const rendermix::P3& c, double h, double cut,
-                              double slack, const std::function<double(const rendermix::Element&)>& exactLow) {
-    // Cheap bounds first, the exact ones only where they can decide: dist(·, e) over the region
-    // lies within [dc − h, dc + h] (dc = dist(c, e); distance is 1-Lipschitz), and its maximum
-    // over the region (at a corner, by convexity) is >= dc.
+                              const rendermix::Rect& r, double cut, double slack) {
+    // Cheap bounds first, the exact ones only where they can decide: with c the rectangle's centre
+    // and h its half diagonal, dist(·, e) over r lies within [dc − h, dc + h] (dc = dist(c, e);
+    // distance is 1-Lipschitz), and its maximum over r (at a corner, by convexity) is >= dc.
+    const rendermix::P3 c{(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, 0.0};
+    const double h = 0.5 * std::hypot(r.x1 - r.x0, r.y1 - r.y0);
+    const auto cs = rendermix::corners(r);
     std::vector<double> dc(subset.size());
     std::size_t best = 0;
     for (std::size_t k = 0; k < subset.size(); ++k) {
         dc[k] = rendermix::elementDistance(els[subset[k]], c);
         if (dc[k] < dc[best]) best = k;
     }
-    if (subset.empty()) return {};
     auto farthest = [&](std::size_t k) {
         double far = 0.0;
         for (const auto& q : cs) far = std::max(far, rendermix::elementDistance(els[subset[k]], q));
         return far;
     };
-    // U = min_e max dist(·, e) over the region; an element with dc >= U cannot lower it.
-    double u = farthest(best);
+    // U = min_e max_r dist(·, e); an element with dc >= U cannot lower it.
+    double u = subset.empty() ? std::numeric_limits<double>::infinity() : farthest(best);
     for (std::size_t k = 0; k < subset.size(); ++k)
         if (k != best && dc[k] < u) u = std::min(u, farthest(k));
     // A little slack, so that fp32 rounding on the GPU cannot prefer a dropped element.
     const double keep = std::min(u, cut) * (1.0 + 1e-6) + slack;
-    // A second, much sharper test away from the elements: e can be nearest somewhere in the
-    // region only if g = dist(·, e) − dist(·, e*) (e* nearest at c) reaches 0 there. For a point
-    // q at distance > 0 from element e with nearest point π(q), the gradient of dist(·, e) is the
-    // unit vector n_e(q) = (q − π(q)) / |q − π(q)|; π is 1-Lipschitz and
-    // |x/|x| − y/|y|| <= 2|x − y| / |x|, so |n_e(q) − n_e(c)| <= 4|q − c| / dc_e. Integrating
-    // along c → F (|F − c| <= h):
+    // A second, much sharper test away from the elements: e can be nearest somewhere in r only if
+    // g = dist(·, e) − dist(·, e*) (e* nearest at c) reaches 0 there. For a point q at distance
+    // > 0 from element e with nearest point π(q), the gradient of dist(·, e) is the unit vector
+    // n_e(q) = (q − π(q)) / |q − π(q)|; π is 1-Lipschitz and |x/|x| − y/|y|| <= 2|x − y| / |x|, so
+    // |n_e(q) − n_e(c)| <= 4|q − c| / dc_e. Integrating along c → F (|F − c| <= h):
     //   g(F) >= g(c) − h·|n_e(c) − n_e*(c)| − 4h²·(1/dc_e + 1/dc_e*),
     // valid when dc_e, dc_e* > h. Far from the key geometry nearby elements point the same way,
     // so only those that really compete survive (the corner rule keeps a band ~2h wide).
@@ -390,20 +373,9 @@ std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const 
             const double low = dc[k] - dc[best] - h * spread - 4.0 * h * h * (1.0 / dc[k] + 1.0 / dc[best]);
             if (low > slack + 1e-9 * dc[best]) continue;
         }
-        if (!exactLow || exactLow(els[subset[k]]) <= keep) kept.push_back(subset[k]);
+        if (rendermix::rectElementDistance(r, els[subset[k]]) <= keep) kept.push_back(subset[k]);
     }
     return kept;
-}
-
-// The same for a rectangle of pixel centres (image spaces).
-std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const std::vector<int>& subset,
-                              const rendermix::Rect& r, double cut, double slack) {
-    const auto c4 = rendermix::corners(r);
-    const std::vector<rendermix::P3> cs(c4.begin(), c4.end());
-    const rendermix::P3 c{(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, 0.0};
-    const double h = 0.5 * std::hypot(r.x1 - r.x0, r.y1 - r.y0);
-    return keptElements(els, subset, cs, c, h, cut, slack,
-                        [&r](const rendermix::Element& e) { return rendermix::rectElementDistance(r, e); });
 }
 
 // A quadtree over the tiles keeps the host work small: each quadrant tests only its parent's
@@ -416,22 +388,28 @@ std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const 
 // kMaxListEntries (the indices are floats, exact below 2^24, and the list stays a modest upload).
 constexpr std::size_t kMaxListEntries = std::size_t(1) << 22;
 
-// The tile table for a tx × ty grid, built top-down by `keep(parent, i0, j0, i1, j1)`: the
-// elements of `parent` that the rule keeps for the tiles [i0, i1) × [j0, j1).
-using TileKeep = std::function<std::vector<int>(const std::vector<int>&, int, int, int, int)>;
-
-std::optional<Tiles> buildTileTable(int T, int tx, int ty, std::size_t elementCount, const TileKeep& keep) {
+std::optional<Tiles> buildTiles(const std::vector<rendermix::Element>& els, Size size, Space space, double cut) {
     Tiles t;
-    t.tileSize = T;
-    std::vector<int> all(elementCount);
-    for (std::size_t e = 0; e < elementCount; ++e) all[e] = int(e);
+    t.tileSize = std::max(4, (std::max(size.width, size.height) + 255) / 256);  // at most 256 x 256 tiles
+    const int T = t.tileSize;
+    const int tx = (size.width + T - 1) / T, ty = (size.height + T - 1) / T;
+    const double sx = space == Space::Normalized ? 1.0 / size.width : 1.0;
+    const double sy = space == Space::Normalized ? 1.0 / size.height : 1.0;
+    const double slack = 1e-6 * std::min(sx, sy);
+    // The rectangle of the pixel centres in tiles [i0, i1) x [j0, j1).
+    auto rect = [&](int i0, int j0, int i1, int j1) {
+        return rendermix::Rect{(i0 * T + 0.5) * sx, (j0 * T + 0.5) * sy, (std::min(i1 * T, size.width) - 0.5) * sx,
+                               (std::min(j1 * T, size.height) - 0.5) * sy};
+    };
+    std::vector<int> all(els.size());
+    for (std::size_t e = 0; e < els.size(); ++e) all[e] = int(e);
     std::vector<float> table(std::size_t(tx) * ty * 4, 0.0f), list;
     std::size_t total = 0;  // list entries over all tiles, inline ones included
     bool overflow = false;
     std::function<void(const std::vector<int>&, int, int, int, int)> visit = [&](const std::vector<int>& parent, int i0,
                                                                                 int j0, int i1, int j1) {
         if (overflow) return;
-        const auto kept = keep(parent, i0, j0, i1, j1);
+        const auto kept = keptElements(els, parent, rect(i0, j0, i1, j1), cut, slack);
         if (kept.empty()) return;  // the table already says 0
         if (i1 - i0 > 1 || j1 - j0 > 1) {
             const int im = i1 - i0 > 1 ? (i0 + i1) / 2 : i1, jm = j1 - j0 > 1 ? (j0 + j1) / 2 : j1;
@@ -453,9 +431,9 @@ std::optional<Tiles> buildTileTable(int T, int tx, int ty, std::size_t elementCo
         for (std::size_t k = 1; k < kept.size(); ++k) list.push_back(float(kept[k]));
         overflow = list.size() > kMaxListEntries;
     };
-    if (tx > 0 && ty > 0) visit(all, 0, 0, tx, ty);
+    visit(all, 0, 0, tx, ty);
     if (overflow) return std::nullopt;
-    if (2 * total > std::size_t(tx) * ty * elementCount) return std::nullopt;
+    if (2 * total > std::size_t(tx) * ty * els.size()) return std::nullopt;
     t.table.samplerName = "u_tiles";
     t.table.dimensions = 2;
     t.table.width = tx;
@@ -474,68 +452,6 @@ std::optional<Tiles> buildTileTable(int T, int tx, int ty, std::size_t elementCo
     t.list.data = std::move(list);
     t.list.filter = gpu::Filter::Nearest;
     return t;
-}
-
-int tileSizeFor(Size size) { return std::max(4, (std::max(size.width, size.height) + 255) / 256); }  // <= 256 x 256 tiles
-
-std::optional<Tiles> buildTiles(const std::vector<rendermix::Element>& els, Size size, Space space, double cut) {
-    const int T = tileSizeFor(size);
-    const int tx = (size.width + T - 1) / T, ty = (size.height + T - 1) / T;
-    const double sx = space == Space::Normalized ? 1.0 / size.width : 1.0;
-    const double sy = space == Space::Normalized ? 1.0 / size.height : 1.0;
-    const double slack = 1e-6 * std::min(sx, sy);
-    // The rectangle of the pixel centres in tiles [i0, i1) x [j0, j1).
-    auto rect = [&](int i0, int j0, int i1, int j1) {
-        return rendermix::Rect{(i0 * T + 0.5) * sx, (j0 * T + 0.5) * sy, (std::min(i1 * T, size.width) - 0.5) * sx,
-                               (std::min(j1 * T, size.height) - 0.5) * sy};
-    };
-    return buildTileTable(T, tx, ty, els.size(), [&](const std::vector<int>& parent, int i0, int j0, int i1, int j1) {
-        return keptElements(els, parent, rect(i0, j0, i1, j1), cut, slack);
-    });
-}
-
-// World space: the tiles' regions are the boxes holding their pixels' positions (read back from
-// the position input), so the same rules apply in 3-D (box corners, centre, half diagonal; the
-// exact minimum over a box is replaced by its lower bound dc − h). Nothing when a position is not
-// finite (a NaN box bounds nothing): the pass then walks every element.
-std::optional<Tiles> buildWorldTiles(const std::vector<rendermix::Element>& els, const ImageF& position, double cut) {
-    const Size size{position.width, position.height};
-    const int T = tileSizeFor(size);
-    const int tx = (size.width + T - 1) / T, ty = (size.height + T - 1) / T;
-    struct Box {
-        rendermix::P3 lo{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
-                         std::numeric_limits<double>::infinity()};
-        rendermix::P3 hi{-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
-                         -std::numeric_limits<double>::infinity()};
-        void add(const Box& b) {
-            for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], b.lo[k]), hi[k] = std::max(hi[k], b.hi[k]);
-        }
-    };
-    std::vector<Box> boxes(std::size_t(tx) * ty);
-    double extent = 0.0;
-    for (int y = 0; y < size.height; ++y)
-        for (int x = 0; x < size.width; ++x) {
-            const float* p = &position.pixels[(std::size_t(y) * size.width + x) * 4];
-            if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) return std::nullopt;
-            Box& b = boxes[std::size_t(y / T) * tx + x / T];
-            for (int k = 0; k < 3; ++k) {
-                b.lo[k] = std::min(b.lo[k], double(p[k]));
-                b.hi[k] = std::max(b.hi[k], double(p[k]));
-                extent = std::max(extent, std::abs(double(p[k])));
-            }
-        }
-    const double slack = 1e-6 * (extent + 1e-30);
-    return buildTileTable(T, tx, ty, els.size(), [&](const std::vector<int>& parent, int i0, int j0, int i1, int j1) {
-        Box b;
-        for (int j = j0; j < j1; ++j)
-            for (int i = i0; i < i1; ++i) b.add(boxes[std::size_t(j) * tx + i]);
-        std::vector<rendermix::P3> cs;
-        for (int k = 0; k < 8; ++k)
-            cs.push_back({(k & 1) ? b.hi[0] : b.lo[0], (k & 2) ? b.hi[1] : b.lo[1], (k & 4) ? b.hi[2] : b.lo[2]});
-        const rendermix::P3 c{(b.lo[0] + b.hi[0]) / 2, (b.lo[1] + b.hi[1]) / 2, (b.lo[2] + b.hi[2]) / 2};
-        const double h = 0.5 * rendermix::norm3(rendermix::sub(b.hi, b.lo));
-        return keptElements(els, parent, cs, c, h, cut, slack, nullptr);
-    });
 }
 
 // Bounding spheres of the runs of 8 consecutive elements the untiled shader walks: centre = the
@@ -667,33 +583,19 @@ NodeType makeRenderMixType() {
         std::vector<gpu::SamplerBinding> commonSamplers;
         std::vector<gpu::LutTexture> luts;
         bool tiled = false;
-        std::optional<Tiles> tiles;
         if (space == Space::World) {
             commonSamplers.push_back({"u_position", c.input(kPositionPort)});
-            // The positions come back to the host once, for the tiles' boxes (a readback; the
-            // pass then visits ~1 element per pixel instead of walking every run of 8).
-            auto position = c.download(c.input(kPositionPort));
-            if (!position.ok()) return position.error();
-            tiles = buildWorldTiles(els, *position, std::max(mixCut, wbCut));
         } else {
-            tiles = buildTiles(els, c.output(c.hasOutput(0) ? 0 : 1).size, space, std::max(mixCut, wbCut));
-        }
-        if (tiles) {
-            tiled = true;
-            common.push_back(gpu::Uniform::integer("u_tileSize", tiles->tileSize));
-            common.push_back(gpu::Uniform::integer("u_listWidth", tiles->list.width));
-            std::vector<float> segs, segsB;
-            for (const auto& e : els) {
-                if (space == Space::World) {
-                    segs.insert(segs.end(), {float(e.a[0]), float(e.a[1]), float(e.a[2]), 0.0f});
-                    segsB.insert(segsB.end(), {float(e.b[0] - e.a[0]), float(e.b[1] - e.a[1]), float(e.b[2] - e.a[2]), 0.0f});
-                } else {
+            if (auto tiles = buildTiles(els, c.output(c.hasOutput(0) ? 0 : 1).size, space, std::max(mixCut, wbCut))) {
+                tiled = true;
+                common.push_back(gpu::Uniform::integer("u_tileSize", tiles->tileSize));
+                common.push_back(gpu::Uniform::integer("u_listWidth", tiles->list.width));
+                std::vector<float> segs;
+                for (const auto& e : els)
                     segs.insert(segs.end(), {float(e.a[0]), float(e.a[1]), float(e.b[0] - e.a[0]), float(e.b[1] - e.a[1])});
-                }
+                common.push_back(gpu::Uniform::vec4s("u_segs", std::move(segs)));
+                luts = {std::move(tiles->table), std::move(tiles->list)};
             }
-            common.push_back(gpu::Uniform::vec4s("u_segs", std::move(segs)));
-            if (space == Space::World) common.push_back(gpu::Uniform::vec4s("u_segsB", std::move(segsB)));
-            luts = {std::move(tiles->table), std::move(tiles->list)};
         }
         if (!tiled) common.push_back(gpu::Uniform::vec4s("u_groups", groupUniform(els)));
         const std::string prologue = defines(space, tiled) + kCommon;
