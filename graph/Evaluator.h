@@ -71,10 +71,10 @@ struct EvaluationStats {
 struct EvaluatorOptions {
     std::size_t cacheBytes = 0;  // 0: no result cache
     bool gpuTiming = false;
-    // Runs of pixel-wise nodes as one generated pass each (graph/Fusion.h). Off by default here so
-    // that pass counts stay one per node for callers that count them; `gouache render` turns it on.
-    // Content hashes and the cache's keys do not change; links inside a unit are never cached.
-    bool fuse = false;
+    // Runs of pixel-wise nodes as one generated pass each (graph/Fusion.h), as `gouache render`
+    // runs them. Content hashes and the cache's keys do not change; links inside a unit are never
+    // cached (turn it off to keep every intermediate value cacheable, or to count one pass a node).
+    bool fuse = true;
     // Optional persistent cache shared between processes (graph/DiskCache.h; not owned): values
     // whose file is there are uploaded from it instead of computed, and the values its policy
     // picks are written after they are computed.

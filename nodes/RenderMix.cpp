@@ -61,6 +61,8 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <list>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -388,7 +390,38 @@ std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const 
 // kMaxListEntries (the indices are floats, exact below 2^24, and the list stays a modest upload).
 constexpr std::size_t kMaxListEntries = std::size_t(1) << 22;
 
+std::optional<Tiles> buildTilesUncached(const std::vector<rendermix::Element>& els, Size size, Space space, double cut);
+
+// The host work is a few ms at 2048² and grows with the element count, while the lists depend
+// only on (elements, size, space, cut): the last few are kept, so re-evaluating with the same key
+// points (other params changed, a frame sequence, interactive edits of the renderings) reuses them.
 std::optional<Tiles> buildTiles(const std::vector<rendermix::Element>& els, Size size, Space space, double cut) {
+    Hasher h;
+    h.str("render_mix tiles").i64(size.width).i64(size.height).i64(int(space)).f64(cut);
+    for (const auto& e : els) {
+        for (double v : e.a) h.f64(v);
+        for (double v : e.b) h.f64(v);
+        h.i64(e.point ? 1 : 0);
+    }
+    const std::uint64_t key = h.digest();
+    static std::mutex mutex;
+    static std::list<std::pair<std::uint64_t, std::optional<Tiles>>> recent;  // front = newest
+    {
+        std::lock_guard<std::mutex> lock(mutex);
+        for (auto it = recent.begin(); it != recent.end(); ++it)
+            if (it->first == key) {
+                recent.splice(recent.begin(), recent, it);
+                return recent.front().second;
+            }
+    }
+    auto tiles = buildTilesUncached(els, size, space, cut);
+    std::lock_guard<std::mutex> lock(mutex);
+    recent.emplace_front(key, tiles);
+    if (recent.size() > 4) recent.pop_back();
+    return tiles;
+}
+
+std::optional<Tiles> buildTilesUncached(const std::vector<rendermix::Element>& els, Size size, Space space, double cut) {
     Tiles t;
     t.tileSize = std::max(4, (std::max(size.width, size.height) + 255) / 256);  // at most 256 x 256 tiles
     const int T = t.tileSize;

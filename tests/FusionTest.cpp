@@ -132,7 +132,7 @@ Both renderBoth(const Graph& g, const std::string& out) {
         b.fusedPasses = ev.lastStats().passes;
     }
     {
-        Evaluator ev(test::testBackend());
+        Evaluator ev(test::testBackend(), test::unfused());
         EXPECT_TRUE(ev.evaluate(g).ok());
         b.unfused = *ev.read({out});
         b.unfusedPasses = ev.lastStats().passes;
@@ -179,9 +179,13 @@ TEST(Fusion, EightChainRunsAsOnePassAndCountsEveryMember) {
     ASSERT_EQ(backend.labels.size(), 1u);
     EXPECT_EQ(backend.labels[0], "s6/fused[c+s0+s1+s2+s3+s4+s5+s6]");
 
-    Evaluator plain(backend);
+    Evaluator byDefault(backend);
+    must(byDefault.evaluate(g));
+    EXPECT_EQ(byDefault.lastStats().passes, 1u) << "the evaluator fuses by default";
+
+    Evaluator plain(backend, test::unfused());
     must(plain.evaluate(g));
-    EXPECT_EQ(plain.lastStats().passes, 8u) << "fusion is off by default";
+    EXPECT_EQ(plain.lastStats().passes, 8u) << "fuse = false runs a pass per node";
 }
 
 TEST(Fusion, UnitsStopAtFilters) {

@@ -155,7 +155,7 @@ TEST(Gpu, TimerQueriesReportEveryPass) {
     ASSERT_TRUE(g.connect({"a"}, "o", "fg").ok());
     ASSERT_TRUE(g.connect({"b"}, "o", "bg").ok());
     g.addOutput({"o"});
-    Evaluator ev(test::testBackend(), EvaluatorOptions{0, true});
+    Evaluator ev(test::testBackend(), test::unfused(0, true));
     ASSERT_TRUE(ev.evaluate(g).ok());
     const auto& timings = ev.lastStats().timings;
     ASSERT_EQ(timings.size(), 3u);

@@ -114,7 +114,7 @@ TEST(Evaluator, TwentyChainOnTheGpuPeaksAtThreeLiveTextures) {
     auto& backend = test::testBackend();
     int liveBefore = backend.stats().liveTextures;
     {
-        Evaluator ev(backend);
+        Evaluator ev(backend, test::unfused());  // lifetimes of 41 separate passes
         must(ev.evaluate(g));
         EXPECT_LE(ev.lastStats().peakLiveTextures - liveBefore, 3);
         EXPECT_EQ(ev.lastStats().passes, 41u);

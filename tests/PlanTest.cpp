@@ -133,7 +133,7 @@ TEST(Plan, DeadBranchesNeverExecute) {
     for (const auto& s : plan->skipped) EXPECT_EQ(s.reason, SkipReason::Unreachable);
 
     test::NullBackend backend;
-    Evaluator ev(backend);
+    Evaluator ev(backend, test::unfused());
     must(ev.evaluate(g));
     EXPECT_EQ(ev.executionCounts().count("dead_c"), 0u);
     EXPECT_EQ(ev.executionCounts().count("dead_over"), 0u);
@@ -162,7 +162,7 @@ TEST(Plan, TwentyChainPeaksAtThreeLiveTexturesWithoutCache) {
         EXPECT_LE(plan->peakLiveTextures, 3) << "shared=" << shared;
 
         test::NullBackend backend;
-        Evaluator ev(backend);  // cache off
+        Evaluator ev(backend, test::unfused());  // cache off
         must(ev.evaluate(g));
         EXPECT_LE(ev.lastStats().peakLiveTextures, 3) << "shared=" << shared;
         EXPECT_EQ(ev.lastStats().passes, shared ? 22u : 41u);
@@ -223,7 +223,7 @@ TEST(Cache, UnchangedGraphRunsZeroPassesAndAParamChangeRerunsOnlyDownstream) {
     g.addOutput({"o3"});
 
     test::NullBackend backend;
-    Evaluator ev(backend, EvaluatorOptions{64 << 20});
+    Evaluator ev(backend, test::unfused(64 << 20));
     must(ev.evaluate(g));
     EXPECT_EQ(ev.lastStats().passes, 7u);
 
@@ -276,7 +276,7 @@ TEST(Cache, BudgetEvictsLeastRecentlyUsed) {
 TEST(Cache, OffMeansEverythingReturnsToThePool) {
     Graph g = chain(3);
     test::NullBackend backend;
-    Evaluator ev(backend);
+    Evaluator ev(backend, test::unfused());
     must(ev.evaluate(g));
     must(ev.evaluate(g));
     EXPECT_EQ(ev.lastStats().passes, 7u) << "without a cache every evaluation runs";
@@ -366,7 +366,7 @@ TEST(Plan, InputsAConsumerDoesNotNeedNeverRunAndLeaveTheHash) {
     EXPECT_EQ(plan->skipped[0].reason, SkipReason::NotNeeded);
 
     test::NullBackend backend;
-    Evaluator ev(backend);
+    Evaluator ev(backend, test::unfused());
     must(ev.evaluate(g));
     EXPECT_EQ(ev.executionCounts().count("b"), 0u) << "zero weight: b never executes";
 
@@ -406,7 +406,7 @@ TEST(Plan, FoldedNodesRunNothingAndTheirConsumersReadTheInput) {
     EXPECT_EQ(over.inputs[1]->node, g.indexOf("a")) << "o reads a directly";
 
     test::NullBackend backend;
-    Evaluator ev(backend);
+    Evaluator ev(backend, test::unfused());
     must(ev.evaluate(g));
     EXPECT_EQ(ev.lastStats().passes, 3u);  // a, fg, o
     EXPECT_TRUE(ev.read({"m"}).ok());
@@ -426,7 +426,7 @@ TEST(Plan, ZeroOpacityBlendsFoldOntoTheirBackground) {
         must(g.setParam("b", "opacity", 0.0));
         g.addOutput({"b"});
         test::NullBackend backend;
-        Evaluator ev(backend);
+        Evaluator ev(backend, test::unfused());
         must(ev.evaluate(g));
         EXPECT_EQ(ev.lastStats().executedNodes, (std::vector<std::string>{"bg"})) << type;
         std::map<std::string, SkipReason> why;

@@ -8,6 +8,8 @@
 #include "gpu/Backend.h"
 #include "graph/Graph.h"
 
+#include "graph/Evaluator.h"
+
 namespace gouache::test {
 
 // The process-wide EGL/OpenGL backend (surfaceless llvmpipe here, a device on GPU machines).
@@ -73,5 +75,15 @@ std::vector<FormatError> checkAgainstReference(Graph& g, const std::string& outp
 
 // Writes a small file under a fresh temporary folder and returns the folder.
 std::string makeTempDir(const std::string& tag);
+
+// Evaluator options with fusion off: one pass per node, every intermediate value cacheable (the
+// tests that count passes, live textures or cache entries per node).
+inline EvaluatorOptions unfused(std::size_t cacheBytes = 0, bool gpuTiming = false) {
+    EvaluatorOptions o;
+    o.cacheBytes = cacheBytes;
+    o.gpuTiming = gpuTiming;
+    o.fuse = false;
+    return o;
+}
 
 }  // namespace gouache::test
