@@ -15,8 +15,10 @@
 // Generated source (generate): one `uniform sampler2D fx_in<i>` per sampled value, then each
 // member's PixelFunction::glsl with `$` replaced by "m<i>_" (i = position in the unit), then a
 // main() that calls m0_apply … in execution order and writes the last result. Member positions,
-// not node ids or params, name things, so the same structure always gives the same source and the
-// backend's ProgramCache (keyed by source) compiles it once.
+// not node ids, name things. Integer uniforms (modes, flags) are written into the source as
+// constants so that the compiler removes the branches a mode does not take; float params stay
+// uniforms. So the same structure and modes always give the same source, and the backend's
+// ProgramCache (keyed by source) compiles it once, whatever the float params or the frame.
 #pragma once
 
 #include <array>
@@ -62,7 +64,9 @@ struct Generated {
     std::vector<std::string> samplers;   // fx_in0 …, bind textures in this order
     std::vector<gpu::Uniform> uniforms;  // renamed
 };
-Generated generate(const std::vector<Member>& members, int samplerCount);
+// covers[i]: sampler i is at least as large as the target, so it is read without the placement
+// rule's bounds test (missing entries: tested).
+Generated generate(const std::vector<Member>& members, int samplerCount, const std::vector<bool>& covers = {});
 
 // Runs `unit` of `plan` (of `graph`) as one pass into `target`; `texture` gives the live texture of
 // each sampled value; `scissor` limits the written pixels (the output's region).

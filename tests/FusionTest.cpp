@@ -435,13 +435,24 @@ TEST(Fusion, GeneratedProgramCompilesOnceAcrossEvaluations) {
     must(ev.evaluate(g));
     const auto compiles = gl->programs().compiles();
     auto first = *ev.read({"s6"});
-    // Different params, same structure: the same source, so no new program.
-    must(g.setParam("s1", "mode", std::string("screen")));
+    // Different float params, same structure and modes: the same source, so no new program.
     must(g.setParam("s0", "gamma", std::vector<double>{1.5, 1.5, 1.5}));
     must(ev.evaluate(g));
     EXPECT_EQ(ev.lastStats().passes, 1u);
     EXPECT_EQ(gl->programs().compiles(), compiles) << "generated programs are cached by their source";
     EXPECT_NE(ev.read({"s6"})->pixels, first.pixels) << "the params did reach the pass";
+    // A mode is written into the source as a constant: a new mode compiles once, and going back
+    // to an earlier one finds its program in the cache.
+    const auto second = *ev.read({"s6"});
+    must(g.setParam("s1", "mode", std::string("screen")));
+    must(ev.evaluate(g));
+    EXPECT_EQ(gl->programs().compiles(), compiles + 1) << "a new mode is a new specialised program";
+    EXPECT_NE(ev.read({"s6"})->pixels, second.pixels) << "the mode did reach the pass";
+    must(g.setParam("s1", "mode", std::string("normal")));  // the default: s1's first program
+    must(ev.evaluate(g));
+    must(g.setParam("s1", "mode", std::string("screen")));
+    must(ev.evaluate(g));
+    EXPECT_EQ(gl->programs().compiles(), compiles + 1) << "each mode's program compiles once";
     // And it is the unfused result.
     Both b = renderBoth(g, "s6");
     EXPECT_LE(diff(b.fused, b.unfused).first, 4e-7);
