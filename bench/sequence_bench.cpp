@@ -48,6 +48,7 @@ struct Run {
 Run runSequence(gpu::Backend& backend, Graph& g, int frames, bool cache) {
     EvaluatorOptions eo;
     eo.cacheBytes = cache ? std::size_t(256) << 20 : 0;
+    eo.cacheTimeDependent = false;  // as `gouache render` runs a range
     Evaluator ev(backend, eo);
     Run r;
     double restTotal = 0;

@@ -215,6 +215,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     eo.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
     eo.gpuTiming = stats;
     eo.fuse = true;  // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
+    eo.cacheTimeDependent = frames.size() == 1;  // a range never asks for an earlier frame's values
     if (diskArgs.dir.empty())
         if (const char* env = std::getenv("GOUACHE_DISK_CACHE"); env && *env) diskArgs.dir = env;
     std::unique_ptr<DiskCache> disk;

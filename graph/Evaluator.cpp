@@ -67,9 +67,23 @@ Evaluator::~Evaluator() {
     held_.clear();
 }
 
+namespace {
+bool timeDependentValue(const Plan& plan, ValueKey k) {
+    return k.node >= 0 && std::size_t(k.node) < plan.timeDependent.size() && plan.timeDependent[std::size_t(k.node)];
+}
+}  // namespace
+
+void Evaluator::retire(const Plan& plan, ValueKey k, gpu::TextureRef texture) {
+    if (!options_.cacheTimeDependent && timeDependentValue(plan, k)) backend_.releaseTexture(texture);
+    else cache_.put(plan.value(k)->hash, texture);
+}
+
 void Evaluator::releaseHeld() {
     // Requested outputs of the last run become ordinary cache entries (or pool textures).
-    for (const auto& [key, h] : held_) cache_.put(h.hash, h.texture);
+    for (const auto& [key, h] : held_) {
+        if (h.cacheable) cache_.put(h.hash, h.texture);
+        else backend_.releaseTexture(h.texture);
+    }
     held_.clear();
     heldNames_.clear();
 }
@@ -194,7 +208,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             for (auto k : step.releaseAfter) {
                 auto it = live.find(k);
                 if (it == live.end()) continue;
-                cache_.put(plan.value(k)->hash, it->second);
+                retire(plan, k, it->second);
                 live.erase(it);
             }
             continue;
@@ -244,7 +258,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         for (auto k : step.releaseAfter) {
             auto it = live.find(k);
             if (it == live.end()) continue;
-            cache_.put(plan.value(k)->hash, it->second);
+            retire(plan, k, it->second);
             live.erase(it);
         }
     }
@@ -253,7 +267,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         ValueKey k = plan.outputs[o];
         auto it = live.find(k);
         if (it != live.end()) {
-            held_[k] = {it->second, plan.value(k)->hash};
+            held_[k] = {it->second, plan.value(k)->hash, options_.cacheTimeDependent || !timeDependentValue(plan, k)};
             live.erase(it);
         }
         if (held_.count(k)) {

@@ -79,6 +79,12 @@ struct EvaluatorOptions {
     // whose file is there are uploaded from it instead of computed, and the values its policy
     // picks are written after they are computed.
     DiskCache* diskCache = nullptr;
+    // Off: values that can change from frame to frame (Plan::timeDependent) go back to the
+    // texture pool instead of the result cache. A frame sequence never asks for frame N's
+    // values again, so caching them only pushes static branches out and makes the pool create
+    // fresh textures (fresh GPU memory; on llvmpipe in a VM its first touch costs ~3 ms per MiB).
+    // `gouache render` turns it off for ranges; on (the default) suits re-evaluating one frame.
+    bool cacheTimeDependent = true;
 };
 
 class Evaluator {
@@ -113,10 +119,13 @@ private:
     EvaluatorOptions options_;
     ResultCache cache_;
     EvaluationStats stats_;
+    // Puts the value's texture in the cache, or returns it to the pool (cacheTimeDependent).
+    void retire(const Plan& plan, ValueKey k, gpu::TextureRef texture);
     std::optional<Plan> plan_;
     struct Held {
         gpu::TextureRef texture;
         std::uint64_t hash;
+        bool cacheable = true;  // false: back to the pool, not the cache (cacheTimeDependent)
     };
     std::map<ValueKey, Held> held_;               // requested values of the last evaluation
     std::map<std::string, ValueKey> heldNames_;   // "node.port" and "node" → value

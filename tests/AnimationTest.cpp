@@ -394,6 +394,33 @@ TEST(AnimationTest, CachedSequenceRunsTheStaticBranchOnce) {
     EXPECT_EQ(off.executionCounts().at("tex"), 10);
 }
 
+// What `gouache render` does for a range: frame-dependent values go back to the pool, so the
+// cache holds only the static branch, which still runs once.
+TEST(AnimationTest, SequenceCacheKeepsOnlyStaticValues) {
+    Graph g = sequenceGraph(test::testNodes());
+    test::NullBackend backend;
+    EvaluatorOptions o;
+    o.cacheBytes = 64u << 20;
+    o.cacheTimeDependent = false;
+    Evaluator ev(backend, o);
+    EvaluatorOptions all = o;
+    all.cacheTimeDependent = true;
+    Evaluator keepsAll(backend, all);
+    for (int f = 1; f <= 10; ++f) {
+        g.settings().frame = f;
+        ASSERT_TRUE(ev.evaluate(g).ok());
+        ASSERT_TRUE(keepsAll.evaluate(g).ok());
+    }
+    const auto& counts = ev.executionCounts();
+    EXPECT_EQ(counts.at("tex"), 1);
+    EXPECT_EQ(counts.at("soft"), 1);
+    EXPECT_EQ(counts.at("fade"), 10);
+    EXPECT_EQ(counts.at("comp"), 10);
+    ASSERT_TRUE(ev.read({"comp", ""}).ok()) << "the last frame's output stays readable";
+    EXPECT_EQ(ev.cache().entries(), 2u) << "tex and soft only";
+    EXPECT_GE(keepsAll.cache().entries(), 2u + 9u) << "every earlier frame's output too";
+}
+
 TEST(AnimationTest, NoiseDrivenByAnExpressionMatchesTheStaticValue) {
     // On the GPU and in the fp64 reference: z = frame·0.25 at frame 3 is the z = 0.75 slice.
     auto make = [](const std::string& z) {
