@@ -32,6 +32,30 @@ void must(const Status& s) {
     }
 }
 
+// The full-frame chain plus branches the output does not need: an unreachable heavy branch (noise
+// → exact blur σ 24, read by nothing) and a blend with opacity 0 whose fg is another heavy branch
+// (the plan folds the blend to its bg and never runs the fg). Output "zero": the folded blend.
+Graph chain(int n, bool crop);
+Graph withDeadBranches(int n) {
+    Graph g = chain(n, false);
+    g.clearOutputs();
+    for (const char* b : {"dead", "hidden"}) {
+        const std::string noise = std::string(b) + "_noise", blur = std::string(b) + "_blur";
+        must(g.addNode("noise", noise));
+        must(g.setParam(noise, "octaves", std::int64_t(8)));
+        must(g.addNode("blur", blur));
+        must(g.setParam(blur, "sigma", 24.0));
+        must(g.setParam(blur, "algorithm", std::string("exact")));
+        must(g.connect({noise}, blur, "in"));
+    }
+    must(g.addNode("over", "zero"));
+    must(g.setParam("zero", "opacity", 0.0));
+    must(g.connect({"grade"}, "zero", "bg"));
+    must(g.connect({"hidden_blur"}, "zero", "fg"));
+    g.addOutput({"zero"});
+    return g;
+}
+
 Graph chain(int n, bool crop) {
     Graph g(builtinNodes());
     g.settings().size = {n, n};
@@ -106,6 +130,7 @@ int main(int argc, char** argv) {
     std::vector<Case> cases;
     cases.push_back({"full frame", "grade", chain(n, false), {}, {}, 0, 0});
     cases.push_back({"crop 1/16 (roi)", "view", chain(n, true), {}, {}, 0, 0});
+    cases.push_back({"full frame + dead branches", "zero", withDeadBranches(n), {}, {}, 0, 0});
     EvaluatorOptions o;
     o.gpuTiming = true;
     Evaluator ev(gl, o);
@@ -132,6 +157,9 @@ int main(int argc, char** argv) {
                     static_cast<unsigned long long>(c.passes), median(c.gpuMs), median(c.wallMs),
                     double(c.peakBytes) / (1024.0 * 1024.0));
     std::printf("crop / full: GPU %.3f, wall %.3f (target <= 0.125)\n", gpuRatio, wallRatio);
+    const double deadGpu = fullGpu > 0 ? median(cases[2].gpuMs) / fullGpu : 0;
+    std::printf("dead branches / full: GPU %.3f, passes %llu vs %llu\n", deadGpu,
+                static_cast<unsigned long long>(cases[2].passes), static_cast<unsigned long long>(cases[0].passes));
 
     std::filesystem::create_directories(out);
     std::ofstream csv(out + "/roi.csv");
@@ -141,12 +169,15 @@ int main(int argc, char** argv) {
             << c.peakBytes << "," << (fullGpu > 0 ? median(c.gpuMs) / fullGpu : 0) << ","
             << (fullWall > 0 ? median(c.wallMs) / fullWall : 0) << "\n";
     std::ofstream md(out + "/roi.md");
-    md << "# Region of interest: a 1/16 crop vs the full frame\n\n";
+    md << "# Region of interest: a 1/16 crop vs the full frame; dead branches\n\n";
     md << "Device: " << device << ". Graph: noise (fbm, 4 octaves) → blur (exact, σ 4) → blend (multiply, fg a "
        << "2-octave noise) → gamma, at " << n << "²; the crop is the centre " << n / 4 << "² (what "
        << "`gouache render --roi` builds). Median of " << reps << " repetitions, full and crop interleaved; "
        << "GPU = timer queries summed over the passes, wall = evaluate + read back. No result cache. "
-       << "Target: crop ≤ 1/8 of the full frame.\n\n";
+       << "Target: crop ≤ 1/8 of the full frame. The third row is the full frame with two heavy "
+       << "branches (noise, 8 octaves → exact blur σ 24) the output does not need: one read by nothing, "
+       << "one the fg of an `over` at opacity 0 in front of the output (folded to its bg): they must "
+       << "cost nothing, i.e. the same passes and the full frame's time within noise.\n\n";
     md << "| size | case | passes | GPU ms | wall ms | peak MiB | GPU × full | wall × full |\n"
        << "|---:|---|---:|---:|---:|---:|---:|---:|\n";
     char buf[256];
