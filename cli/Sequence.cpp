@@ -50,7 +50,9 @@ std::vector<int> outputWriteNodes(const Graph& g) {
     std::vector<int> out;
     for (const auto& o : g.effectiveOutputs()) {
         int i = g.indexOf(o.node);
-        if (i >= 0 && g.nodes()[i].type->name == "write" &&
+        // Every file-writing sink: its path gets the frame-pattern check, --skip-existing and
+        // the "wrote" lines.
+        if (i >= 0 && (g.nodes()[i].type->name == "write" || g.nodes()[i].type->name == "write_layers") &&
             std::find(out.begin(), out.end(), i) == out.end())
             out.push_back(i);
     }

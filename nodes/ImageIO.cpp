@@ -964,7 +964,7 @@ struct PartData {
 
 Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const ParamSet& ps, const GraphSettings& settings,
                        const std::string& baseDir, const std::string& graphHash) {
-    const std::string path = resolvePath(baseDir, ps.getString("path"));
+    const std::string path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded, as write
     GOUACHE_TRY(checkOutputPath(path));
     auto layers = parseLayers(ps.getJson("layers"));
     if (!layers.ok()) return Error(ErrorKind::InvalidGraph, layers.error().message);

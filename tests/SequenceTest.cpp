@@ -270,6 +270,35 @@ TEST(SequenceCli, SkipExistingLeavesFinishedFramesAlone) {
     EXPECT_NE(again.out.find("skipped 3 frame(s)"), std::string::npos) << again.out;
 }
 
+// write_layers is a file-writing sink like write: its path gets the pattern check, the "wrote"
+// lines and --skip-existing too.
+TEST(SequenceCli, WriteLayersFollowsTheSequenceRules) {
+    std::string dir = test::makeTempDir("seq-layers");
+    makeSequence(dir, 1, 2);
+    std::string g = writeText(dir + "/layers.json", R"({"format": "gouache-graph", "version": 1,
+      "settings": {"width": 16, "height": 8},
+      "nodes": {"r": {"type": "read", "params": {"path": "in.####.exr"}},
+                "bg": {"type": "constant", "params": {"color": [0, 0, 0, 1]}},
+                "o": {"type": "over", "inputs": {"fg": "r", "bg": "bg"}},
+                "w": {"type": "write_layers", "inputs": {"in": "o", "layer1": "r"},
+                      "params": {"path": "out/L.####.exr", "layers": ["plate"]}}}})");
+    fs::create_directories(dir + "/out");
+    CliResult fixed = cli("render " + g + " --frames 1-2 --set w.path=out/L.exr");
+    EXPECT_EQ(fixed.code, 2) << fixed.out;
+    EXPECT_NE(fixed.out.find("node 'w'"), std::string::npos) << fixed.out;
+    EXPECT_FALSE(fs::exists(dir + "/out/L.exr"));
+    CliResult r = cli("render " + g + " --frames 1-2 --progress none");
+    ASSERT_EQ(r.code, 0) << r.out;
+    for (int f = 1; f <= 2; ++f) {
+        const std::string out = dir + "/out/L." + expandFramePattern("####", f) + ".exr";
+        EXPECT_TRUE(fs::exists(out)) << out;
+        EXPECT_NE(r.out.find("wrote " + out), std::string::npos) << r.out;
+    }
+    CliResult again = cli("render " + g + " --frames 1-2 --skip-existing --progress none");
+    EXPECT_EQ(again.code, 0) << again.out;
+    EXPECT_NE(again.out.find("skipped 2 frame(s)"), std::string::npos) << again.out;
+}
+
 TEST(SequenceCli, ProgressJsonLinesParse) {
     std::string dir = test::makeTempDir("seq-json");
     std::string g = makeSequence(dir, 1, 3);
