@@ -295,6 +295,76 @@ std::vector<Case> cases() {
                      }});
     }
 
+    // render_mix in world space: a P AOV of a ground plane and spheres (benchPositions), a path on
+    // the ground as 4 key points or the same path cut into 64 (the same geometry: the same image);
+    // "3-D": the path's corners at heights 0.2 to 1 (not in a plane: a 3-D grid).
+    for (bool flat : {true, false})
+    for (int points : {4, 64}) {
+        c.push_back({"render_mix", "render_mix", std::string(flat ? "world, " : "world 3-D, ") + std::to_string(points) + " points", true, [points, flat](Graph& g, int) {
+                         for (int i = 0; i < 3; ++i) pattern(g, "r" + std::to_string(i), i + 1);
+                         pattern(g, "bg", 9);
+                         must(g.addNode("bench_positions", "P"));
+                         must(g.addNode("render_mix", "out"));
+                         const double y[4] = {flat ? 0.0 : 0.2, flat ? 0.0 : 0.8, flat ? 0.0 : 0.3, flat ? 0.0 : 1.0};
+                         const double path[4][3] = {{-3.4, y[0], 3.2}, {-0.1, y[1], 1.6}, {1.9, y[2], -0.2}, {4.5, y[3], -1.8}};
+                         std::vector<double> pts;
+                         const int per = points == 4 ? 1 : 21;  // 3 · 21 + 1 = 64
+                         for (int s = 0; s < 3; ++s)
+                             for (int k = 0; k < per; ++k)
+                                 for (int j = 0; j < 3; ++j) pts.push_back(path[s][j] + (path[s + 1][j] - path[s][j]) * k / per);
+                         pts.insert(pts.end(), {path[3][0], path[3][1], path[3][2]});
+                         must(g.setParam("out", "space", std::string("world")));
+                         must(g.setParam("out", "mode", std::string("polyline")));
+                         must(g.setParam("out", "points", pts));
+                         const std::vector<double> dr[3] = {{0, 0, 0.7, 1.1}, {0.7, 1.1, 1.6, 2.0}, {1.6, 2.0, 2.8, 3.4}};
+                         for (int i = 0; i < 3; ++i) {
+                             must(g.connect({"r" + std::to_string(i), ""}, "out", "in" + std::to_string(i)));
+                             must(g.setParam("out", "dist" + std::to_string(i), dr[i]));
+                         }
+                         must(g.connect({"bg", ""}, "out", "background"));
+                         must(g.connect({"P", ""}, "out", "position"));
+                     }});
+    }
+
+    // The example graph's mix (graphs/render-mix.json) on its scene (256 x 160 whatever the size):
+    // its 7 key points, or the same path cut into 64 (each segment into pieces by length).
+    for (int points : {7, 64}) {
+        c.push_back({"render_mix", "render_mix", "world scene, " + std::to_string(points) + " points", false, [points](Graph& g, int) {
+                         const std::string scene = std::string(GOUACHE_SOURCE_DIR) + "/graphs/assets/scene.exr";
+                         auto read = [&](const std::string& id, const std::string& channels) {
+                             must(g.addNode("read", id));
+                             must(g.setParam(id, "path", scene));
+                             must(g.setParam(id, "channels", channels));
+                         };
+                         read("beauty", "beauty.R,beauty.G,beauty.B,beauty.A");
+                         read("diffuse", "diffuse.R,diffuse.G,diffuse.B");
+                         read("N", "N.X,N.Y,N.Z");
+                         read("P", "P.X,P.Y,P.Z");
+                         must(g.addNode("render_mix", "out"));
+                         const double path[7][3] = {{-3.4, 0, 3.2}, {-1.6, 0, 1.9}, {-0.1, 0, 1.6}, {1.6, 0, 1.6},
+                                                    {1.9, 0, -0.2}, {2.6, 0, -1.4}, {4.5, 0, -1.8}};
+                         const int pieces[6] = {13, 9, 10, 11, 8, 12};  // 63 in all, about one per 0.17
+                         std::vector<double> pts;
+                         for (int s = 0; s < 6; ++s) {
+                             const int per = points == 7 ? 1 : pieces[s];
+                             for (int k = 0; k < per; ++k)
+                                 for (int j = 0; j < 3; ++j) pts.push_back(path[s][j] + (path[s + 1][j] - path[s][j]) * k / per);
+                         }
+                         pts.insert(pts.end(), {path[6][0], path[6][1], path[6][2]});
+                         must(g.setParam("out", "space", std::string("world")));
+                         must(g.setParam("out", "mode", std::string("polyline")));
+                         must(g.setParam("out", "points", pts));
+                         const char* in[3] = {"beauty", "diffuse", "N"};
+                         const std::vector<double> dr[3] = {{0, 0, 0.7, 1.1}, {0.7, 1.1, 1.6, 2.0}, {1.6, 2.0, 2.8, 3.4}};
+                         for (int i = 0; i < 3; ++i) {
+                             must(g.connect({in[i], ""}, "out", "in" + std::to_string(i)));
+                             must(g.setParam("out", "dist" + std::to_string(i), dr[i]));
+                         }
+                         must(g.connect({"diffuse", ""}, "out", "background"));
+                         must(g.connect({"P", ""}, "out", "position"));
+                     }});
+    }
+
     // paint: cost per dab (radius n/32).
     for (int dabs : {10, 100, 1000})
         c.push_back(unary("paint", "brush", std::to_string(dabs) + " dabs", true, [dabs](Graph& g, int n) {
@@ -308,6 +378,63 @@ std::vector<Case> cases() {
         must(g.setParam("out", "strokes", JsonText{strokesJson(n, 100, ", \"strength\": 0.5", brush::StrokeKind::Liquefy)}));
     }));
     return c;
+}
+
+// World positions for the world-space render_mix case: a camera at (0, 1.8, 7) looking at
+// (0, 0.6, 0) (as tools/SceneGen) over the ground plane y = 0 with three spheres; the sky is the
+// ray's point 1000 away.
+ImageF benchPositions(Size s) {
+    ImageF img(s.width, s.height);
+    const double eye[3] = {0, 1.8, 7}, spheres[3][4] = {{-1.5, 0.6, 0.5, 0.6}, {0.8, 0.9, -0.8, 0.9}, {2.4, 0.5, 1.2, 0.5}};
+    double f[3] = {0 - eye[0], 0.6 - eye[1], 0 - eye[2]};
+    const double fl = std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+    for (double& v : f) v /= fl;
+    double r[3] = {-f[2], 0, f[0]};  // forward × up
+    const double rl = std::sqrt(r[0] * r[0] + r[2] * r[2]);
+    r[0] /= rl, r[2] /= rl;
+    const double u[3] = {r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]};
+    const double th = std::tan(0.5 * 50.0 * 3.14159265358979 / 180.0), aspect = double(s.width) / s.height;
+    for (int y = 0; y < s.height; ++y)
+        for (int x = 0; x < s.width; ++x) {
+            const double sx = (2.0 * (x + 0.5) / s.width - 1.0) * th * aspect, sy = (1.0 - 2.0 * (y + 0.5) / s.height) * th;
+            double d[3];
+            for (int k = 0; k < 3; ++k) d[k] = f[k] + sx * r[k] + sy * u[k];
+            const double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            for (double& v : d) v /= dl;
+            double t = 1000.0;
+            if (d[1] < 0) t = std::min(t, -eye[1] / d[1]);
+            for (const auto& sp : spheres) {
+                const double oc[3] = {eye[0] - sp[0], eye[1] - sp[1], eye[2] - sp[2]};
+                const double b = oc[0] * d[0] + oc[1] * d[1] + oc[2] * d[2];
+                const double c = oc[0] * oc[0] + oc[1] * oc[1] + oc[2] * oc[2] - sp[3] * sp[3];
+                if (b * b - c > 0 && -b - std::sqrt(b * b - c) > 0) t = std::min(t, -b - std::sqrt(b * b - c));
+            }
+            float* p = img.at(x, y);
+            for (int k = 0; k < 3; ++k) p[k] = float(eye[k] + t * d[k]);
+            p[3] = 1.0f;
+        }
+    return img;
+}
+
+// The tests' nodes plus bench_positions.
+const NodeRegistry& benchNodes() {
+    static const NodeRegistry r = [] {
+        NodeRegistry reg;
+        for (const NodeType* t : test::testNodes().all()) reg.add(*t);
+        NodeType t;
+        t.name = "bench_positions";
+        t.family = "bench";
+        t.description = "P of a ground plane and spheres (bench only)";
+        t.toleranceFloat = 0;
+        t.toleranceHalf = 0;
+        t.gpu = [](NodeGpuContext& c) -> Status { return c.upload(c.output(), benchPositions(c.output().size)); };
+        t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
+            return std::vector<ImageD>{benchPositions(c.outputSizes[0]).cast<double>()};
+        };
+        reg.add(std::move(t));
+        return reg;
+    }();
+    return r;
 }
 
 double median(std::vector<double> v) {
@@ -460,7 +587,7 @@ int main(int argc, char** argv) {
             const bool withRef = std::find(refSizes.begin(), refSizes.end(), size) != refSizes.end();
             std::optional<ImageD> ref;  // the same for both formats
             for (auto fmt : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
-                Graph g(test::testNodes());
+                Graph g(benchNodes());
                 g.settings().size = {size, size};
                 g.settings().format = fmt;
                 c.build(g, size);

@@ -37,9 +37,21 @@
 //    rate; with this culling a pixel visits ~1 element whatever the count: on the bench's sine
 //    polyline (1024², normalized, max dr3 0.5) 1.00 / 1.01 / 1.10 elements per tile on average
 //    for 1 / 4 / 64 key points (it was 1.2 / 2.9 with the corner bound alone).
-//  * world space (and image space when tiles would not help): the elements in runs of 8, each
-//    with a bounding sphere, skipped when no nearer than the best so far; the search starts just
-//    past the largest dr3 of the pass, beyond which every weight is 0.
+//  * world space: P is only known on the GPU, so the host tiles space instead of the screen (see
+//    buildGrid): a uniform grid over the elements' box widened past the pass's largest dr3, each
+//    cell listing the elements the same rule keeps for the cell's box (8 corners, the exact
+//    box distance, and a second-order test from the curvature bound of a distance). A P outside
+//    the grid or in an empty cell is past every dr3 and loops over nothing. Key geometry in a
+//    plane normal to an axis (a path on the ground) gets a 2-D grid in that plane, exact since
+//    the nearest element of F is that of F's projection. On the example scene (the path on
+//    y = 0) the 7 points and the same path cut into 64 cost the same GPU time (see
+//    bench/results/render-mix-keypoints.md); the runs of 8 below cost about 2x for 64, and
+//    the grid's cell fetch costs 12-27% more than them on a few points. Not in a plane, the
+//    3-D cells (64k in all) can be larger than short segments: 64 points cost 1.7x 4 there.
+//  * otherwise (image space when tiles would not help, world space when the grid would not):
+//    the elements in runs of 8, each with a bounding sphere, skipped when no nearer than the
+//    best so far; the search starts just past the largest dr3 of the pass, beyond which every
+//    weight is 0.
 // Not measured on a GPU (no device here); bench/results/nodes.md has the llvmpipe times.
 
 // Second output `wb_dist` (the seed's "wb dist", white-to-black distance): v = weight(d,
@@ -138,6 +150,50 @@ float keyDistance(vec3 f) {
     int off = int(t.y);  // elements 1 .. cnt − 1 are in the list
     for (int k = off; k < off + cnt - 1; ++k)
         d2 = min(d2, recordDistance2(u_segs[int(texelFetch(u_list, ivec2(k % u_listWidth, k / u_listWidth), 0).r)], f.xy));
+    return sqrt(d2);
+}
+#elif defined(GRID)
+// World space: the elements that can matter in P's grid cell (see buildGrid); outside the grid,
+// or in a cell that lists none, every element is farther than every dr3 (weight 0 everywhere).
+uniform sampler2D u_grid;   // cell c at texel (c·u_gridTexelX, c·u_gridTexelY): one integer, see buildGrid
+uniform sampler2D u_list;   // the elements of the cells with more than 2, each list ended by −1, u_listWidth per row
+uniform int u_listWidth;
+uniform vec3 u_gridOrigin, u_gridScale, u_gridCells, u_gridTexelX, u_gridTexelY;
+#ifdef SEGMENTS
+uniform vec4 u_segD[256];   // segment i is u_points[i] → u_points[i] + u_segD[i]
+#endif
+// Squared, one square root in all; the seed's three cases are one clamp of the projection.
+// Points and segments are #defines rather than a branch on u_mode: llvmpipe would run both.
+float worldDistance2(int i, vec3 f) {
+    vec3 af = f - u_points[i].xyz;
+#ifdef SEGMENTS
+    vec3 d = u_segD[i].xyz;
+    float l2 = dot(d, d);
+    af -= (l2 > 0.0 ? clamp(dot(d, af) / l2, 0.0, 1.0) : 0.0) * d;
+#endif
+    return dot(af, af);
+}
+float keyDistance(vec3 f) {
+    vec3 q = (f - u_gridOrigin) * u_gridScale;
+    // NaN fails both tests and is far too (the reference: no element is nearer than +inf).
+    if (!(all(greaterThanEqual(q, vec3(0.0))) && all(lessThan(q, u_gridCells)))) return 3.402823466e38;
+    vec3 c = floor(q);
+    // One R32F texel per cell (a quarter of the bytes of an RGBA table to hash and upload):
+    // kind + 4·payload; kind 0 empty, 1 and 2 that many elements inline (8 bits each), 3 a list
+    // at offset payload.
+    int v = int(texelFetch(u_grid, ivec2(dot(c, u_gridTexelX), dot(c, u_gridTexelY)), 0).r);
+    if (v == 0) return 3.402823466e38;
+    int kind = v & 3, pay = v >> 2;
+    // Loops, not ifs: llvmpipe runs both sides of an if under a mask, but leaves a loop once no
+    // pixel of the group needs another turn (most cells list one element, and neighbours share).
+    float d2 = 3.402823466e38;
+    for (int k = 0; k < (kind == 3 ? 0 : kind); ++k) d2 = min(d2, worldDistance2((pay >> (8 * k)) & 255, f));
+    // (Ended by −1 rather than led by a count: a count would be one more fetch for every pixel.)
+    for (int k = kind == 3 ? pay : -1; k >= 0; ++k) {
+        int e = int(texelFetch(u_list, ivec2(k % u_listWidth, k / u_listWidth), 0).r);
+        if (e < 0) break;
+        d2 = min(d2, worldDistance2(e, f));
+    }
     return sqrt(d2);
 }
 #else
@@ -317,7 +373,9 @@ rendermix::P3 nearestDirection(const rendermix::Element& e, const rendermix::P3&
 // whole rectangle (every corner lies behind V, looking along e; the set is a half-plane, so the
 // corners decide). Then dist(·, e) = |· − V| >= dist(·, o) there: e never beats o and is dropped
 // (a polyline's neighbours at a vertex, on the vertex's outer side).
-bool behindSharedEnd(const rendermix::Element& e, const rendermix::Element& o, const std::array<rendermix::P3, 4>& cs) {
+// (The same holds for a box: the corners of any convex polytope decide.)
+template <std::size_t N>
+bool behindSharedEnd(const rendermix::Element& e, const rendermix::Element& o, const std::array<rendermix::P3, N>& cs) {
     if (e.point) return false;
     for (int end = 0; end < 2; ++end) {
         const rendermix::P3& v = end == 0 ? e.a : e.b;
@@ -331,14 +389,16 @@ bool behindSharedEnd(const rendermix::Element& e, const rendermix::Element& o, c
     return false;
 }
 
-std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const std::vector<int>& subset,
-                              const rendermix::Rect& r, double cut, double slack) {
-    // Cheap bounds first, the exact ones only where they can decide: with c the rectangle's centre
-    // and h its half diagonal, dist(·, e) over r lies within [dc − h, dc + h] (dc = dist(c, e);
-    // distance is 1-Lipschitz), and its maximum over r (at a corner, by convexity) is >= dc.
-    const rendermix::P3 c{(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, 0.0};
-    const double h = 0.5 * std::hypot(r.x1 - r.x0, r.y1 - r.y0);
-    const auto cs = rendermix::corners(r);
+// The rule for any convex polytope region (an image rectangle, a world-space box): c its centre, h
+// its half diagonal, cs its corners, lower(e) = the exact min over the region of dist(·, e).
+// halfWidths (a box's, or null): enables the second-order test below.
+template <std::size_t N, class Lower>
+std::vector<int> keptElementsIn(const std::vector<rendermix::Element>& els, const std::vector<int>& subset,
+                                const rendermix::P3& c, double h, const std::array<rendermix::P3, N>& cs,
+                                const Lower& lower, double cut, double slack, const rendermix::P3* halfWidths = nullptr) {
+    // Cheap bounds first, the exact ones only where they can decide: dist(·, e) over the region
+    // lies within [dc − h, dc + h] (dc = dist(c, e); distance is 1-Lipschitz), and its maximum
+    // over the region (at a corner, by convexity) is >= dc.
     std::vector<double> dc(subset.size());
     std::size_t best = 0;
     for (std::size_t k = 0; k < subset.size(); ++k) {
@@ -350,13 +410,13 @@ std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const 
         for (const auto& q : cs) far = std::max(far, rendermix::elementDistance(els[subset[k]], q));
         return far;
     };
-    // U = min_e max_r dist(·, e); an element with dc >= U cannot lower it.
+    // U = min_e max_region dist(·, e); an element with dc >= U cannot lower it.
     double u = subset.empty() ? std::numeric_limits<double>::infinity() : farthest(best);
     for (std::size_t k = 0; k < subset.size(); ++k)
         if (k != best && dc[k] < u) u = std::min(u, farthest(k));
     // A little slack, so that fp32 rounding on the GPU cannot prefer a dropped element.
     const double keep = std::min(u, cut) * (1.0 + 1e-6) + slack;
-    // A second, much sharper test away from the elements: e can be nearest somewhere in r only if
+    // A second, much sharper test away from the elements: e can be nearest somewhere in the region only if
     // g = dist(·, e) − dist(·, e*) (e* nearest at c) reaches 0 there. For a point q at distance
     // > 0 from element e with nearest point π(q), the gradient of dist(·, e) is the unit vector
     // n_e(q) = (q − π(q)) / |q − π(q)|; π is 1-Lipschitz and |x/|x| − y/|y|| <= 2|x − y| / |x|, so
@@ -374,10 +434,39 @@ std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const 
             const double spread = rendermix::norm3(rendermix::sub(nk, nb));
             const double low = dc[k] - dc[best] - h * spread - 4.0 * h * h * (1.0 / dc[k] + 1.0 / dc[best]);
             if (low > slack + 1e-9 * dc[best]) continue;
+            // Sharper, from the Hessian of a distance to a convex set (PSD, norm <= 1/dist): by
+            // convexity dist(F, e) >= dc_e + n_e(c)·v (v = F − c), and by the curvature bound
+            // dist(F, e*) <= dc_e* + n_e*(c)·v + |v|²/(2(dc_e* − h)) (valid while dc_e* > h). Over
+            // the box, min (n_e − n_e*)·v = −Σ_k |n_e,k − n_e*,k|·halfWidth_k and |v| <= h.
+            if (halfWidths) {
+                double lin = 0.0;
+                for (int q = 0; q < 3; ++q) lin += std::abs(nk[q] - nb[q]) * (*halfWidths)[q];
+                const double low2 = dc[k] - dc[best] - lin - 0.5 * h * h / (dc[best] - h);
+                if (low2 > slack + 1e-9 * dc[best]) continue;
+            }
         }
-        if (rendermix::rectElementDistance(r, els[subset[k]]) <= keep) kept.push_back(subset[k]);
+        if (lower(els[subset[k]]) <= keep) kept.push_back(subset[k]);
     }
     return kept;
+}
+
+std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const std::vector<int>& subset,
+                              const rendermix::Rect& r, double cut, double slack) {
+    const rendermix::P3 c{(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, 0.0};
+    const double h = 0.5 * std::hypot(r.x1 - r.x0, r.y1 - r.y0);
+    return keptElementsIn(els, subset, c, h, rendermix::corners(r),
+                          [&r](const rendermix::Element& e) { return rendermix::rectElementDistance(r, e); }, cut, slack);
+}
+
+// The same rule over a world-space box.
+std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const std::vector<int>& subset,
+                              const rendermix::Box& b, double cut, double slack) {
+    const rendermix::P3 c{(b.lo[0] + b.hi[0]) / 2, (b.lo[1] + b.hi[1]) / 2, (b.lo[2] + b.hi[2]) / 2};
+    const double h = 0.5 * rendermix::norm3(rendermix::sub(b.hi, b.lo));
+    const rendermix::P3 w{(b.hi[0] - b.lo[0]) / 2, (b.hi[1] - b.lo[1]) / 2, (b.hi[2] - b.lo[2]) / 2};
+    return keptElementsIn(
+        els, subset, c, h, rendermix::corners(b),
+        [&b](const rendermix::Element& e) { return rendermix::boxElementDistance(b, e); }, cut, slack, &w);
 }
 
 // A quadtree over the tiles keeps the host work small: each quadrant tests only its parent's
@@ -487,6 +576,217 @@ std::optional<Tiles> buildTilesUncached(const std::vector<rendermix::Element>& e
     return t;
 }
 
+// World space: a uniform 3-D grid of candidate lists, the world-space counterpart of the tiles.
+// The P of a pixel is only known on the GPU, so the host cannot tile the screen usefully (a
+// screen tile's P box spans metres on a ground plane); it tiles space instead. The grid covers the
+// elements' bounding box widened by a margin above the cut: a P outside it is farther than the cut
+// from every element, every weight is 0, and the shader returns the far value without looping.
+// Inside, each cell lists the elements keptElements keeps for the cell's box (the same rule as
+// the tiles, over 8 corners and the exact box distance), so every weight is unchanged. Cells are
+// widened by `eps` on every side, so that the fp32 cell index the shader computes from P (which
+// may round a P near a face into the neighbour) still finds its nearest element listed.
+struct Grid {
+    std::array<float, 3> origin{}, scale{};  // cell index = floor((P − origin) · scale)
+    std::array<int, 3> cells{};
+    std::array<float, 3> texelX{}, texelY{};  // cell c is texel (c·texelX, c·texelY) of the table
+    std::size_t listedCells = 0, entries = 0;
+    gpu::LutTexture table, list;
+};
+
+constexpr int kGridMaxAxis = 64;
+constexpr int k2DGridMaxAxis = 256;
+constexpr std::size_t kGridMaxCells = std::size_t(1) << 16;
+constexpr std::size_t kGridMaxListEntries = std::size_t(1) << 21;  // offsets · 4 stay below 2^24
+
+// Above every dr3 in `dr3s` (and finite distances): where no element is nearer, every weight is 0.
+double searchCut(double maxDr3) { return maxDr3 * (1.0 + 1e-5) + 1e-20; }
+
+std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els, double cut) {
+    if (els.empty()) return std::nullopt;
+    rendermix::P3 lo = els[0].a, hi = els[0].a;
+    for (const auto& e : els)
+        for (const auto& q : {e.a, e.b})
+            for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], q[k]), hi[k] = std::max(hi[k], q[k]);
+    // Key geometry in a plane normal to an axis (a path on a ground plane y = const, the usual
+    // case): the nearest point of any element to F is its nearest point to F's projection on the
+    // plane, so the nearest element, and "farther than the cut" (the in-plane distance is
+    // already farther), are decided in the plane. The grid is then 2-D: one cell along that
+    // axis, whose index the shader forces to 0 (scale 0), and zero-thickness cell boxes in the
+    // plane, 4 times finer per axis for the same texel count.
+    int flat = -1;
+    for (int k = 0; k < 3 && flat < 0; ++k)
+        if (lo[k] == hi[k]) flat = k;
+    const double plane = flat >= 0 ? lo[flat] : 0.0;
+    double scaleOfCoords = cut;
+    for (int k = 0; k < 3; ++k) scaleOfCoords = std::max({scaleOfCoords, std::abs(lo[k]), std::abs(hi[k])});
+    // fp32 rounding of P − origin and of the cell index is ~1e-7 of the coordinates' size.
+    const double eps = 1e-5 * scaleOfCoords + 1e-30;
+    const double margin = searchCut(cut) + 2.0 * eps;
+    std::array<double, 3> extent{};
+    for (int k = 0; k < 3; ++k) {
+        lo[k] -= margin;
+        hi[k] += margin;
+        extent[k] = k == flat ? 1.0 : hi[k] - lo[k];
+    }
+    // Near-cubic (near-square) cells, at most kGridMaxAxis (k2DGridMaxAxis) along the longest
+    // axis and kGridMaxCells in all.
+    const int maxAxis = flat >= 0 ? k2DGridMaxAxis : kGridMaxAxis;
+    double side = 0.0, volume = 1.0;
+    for (int k = 0; k < 3; ++k)
+        if (k != flat) side = std::max(side, extent[k] / maxAxis), volume *= extent[k];
+    side = std::max(side, flat >= 0 ? std::sqrt(volume / double(kGridMaxCells)) : std::cbrt(volume / double(kGridMaxCells)));
+    // No finer than needed: cells half the typical element (median segment length, or distance
+    // between neighbouring points) keep ~1 element each (more than 3 in ~1% of the cells on the
+    // example path cut into 64), and a smaller table is cheaper to hash and upload (the example's
+    // 7 points: 17 x 13 cells; cut into 64: 203 x 163, not 256 x 206).
+    std::vector<double> spans;
+    for (std::size_t i = 0; i < els.size(); ++i) {
+        double span = rendermix::norm3(rendermix::sub(els[i].b, els[i].a));
+        if (els[i].point) {
+            span = std::numeric_limits<double>::infinity();
+            for (std::size_t j = 0; j < els.size(); ++j)
+                if (j != i) span = std::min(span, rendermix::norm3(rendermix::sub(els[j].a, els[i].a)));
+        }
+        if (std::isfinite(span)) spans.push_back(span);
+    }
+    if (!spans.empty()) {
+        std::nth_element(spans.begin(), spans.begin() + spans.size() / 2, spans.end());
+        side = std::max(side, spans[spans.size() / 2] / 2.0);
+    }
+    Grid g;
+    for (;;) {
+        std::size_t total = 1;
+        for (int k = 0; k < 3; ++k) {
+            g.cells[k] = k == flat ? 1 : std::clamp(int(std::ceil(extent[k] / side - 1e-9)), 1, maxAxis);
+            total *= std::size_t(g.cells[k]);
+        }
+        if (total <= kGridMaxCells) break;
+        side *= 1.02;
+    }
+    // The shader's origin and scale are fp32: the host's cell boxes use the same rounded values.
+    std::array<double, 3> o{}, cellSize{};
+    for (int k = 0; k < 3; ++k) {
+        if (k == flat) continue;  // origin 0, scale 0: index 0 for every finite P
+        g.origin[k] = float(lo[k]);
+        g.scale[k] = float(g.cells[k] / extent[k]);
+        o[k] = g.origin[k];
+        cellSize[k] = 1.0 / double(g.scale[k]);
+    }
+    // The fp32 origin and scale may leave a sliver of the margin box outside the grid: still
+    // farther than the cut while the grid covers the elements' box widened by searchCut + eps.
+    for (int k = 0; k < 3; ++k)
+        if (k != flat && (o[k] > lo[k] + eps || o[k] + g.cells[k] * cellSize[k] < hi[k] - eps)) return std::nullopt;
+    const int nx = g.cells[0], ny = g.cells[1], nz = g.cells[2];
+    auto box = [&](int i0, int j0, int k0, int i1, int j1, int k1) {
+        rendermix::Box b{{o[0] + i0 * cellSize[0] - eps, o[1] + j0 * cellSize[1] - eps, o[2] + k0 * cellSize[2] - eps},
+                         {o[0] + i1 * cellSize[0] + eps, o[1] + j1 * cellSize[1] + eps, o[2] + k1 * cellSize[2] + eps}};
+        if (flat >= 0) b.lo[flat] = b.hi[flat] = plane;
+        return b;
+    };
+    const double slack = eps;
+    std::vector<int> all(els.size());
+    for (std::size_t e = 0; e < els.size(); ++e) all[e] = int(e);
+    // The table's layout: 3-D, cell (i, j, k) at texel (i, k·ny + j) (at most 64 x 4096); 2-D,
+    // the two axes of the plane (at most 256 x 256, within every GL's texture size).
+    const int ax = flat == 0 ? 1 : 0, ay = flat < 0 ? 1 : flat == 2 ? 1 : 2;
+    g.texelX[ax] = 1.0f;
+    g.texelY[ay] = 1.0f;
+    if (flat < 0) g.texelY[2] = float(ny);
+    const int width = g.cells[ax], height = flat < 0 ? ny * nz : g.cells[ay];
+    std::vector<float> table(std::size_t(width) * height, 0.0f), list;
+    std::size_t total = 0, listed = 0;  // list entries (inline ones included), non-empty cells
+    bool overflow = false;
+    // An octree over the cells, as the tiles' quadtree: each octant tests only its parent's
+    // elements, and one that keeps none leaves its cells empty at once.
+    std::function<void(const std::vector<int>&, int, int, int, int, int, int)> visit =
+        [&](const std::vector<int>& parent, int i0, int j0, int k0, int i1, int j1, int k1) {
+            if (overflow) return;
+            const auto kept = keptElements(els, parent, box(i0, j0, k0, i1, j1, k1), cut, slack);
+            if (kept.empty()) return;
+            if (i1 - i0 > 1 || j1 - j0 > 1 || k1 - k0 > 1) {
+                const int im = i1 - i0 > 1 ? (i0 + i1) / 2 : i1, jm = j1 - j0 > 1 ? (j0 + j1) / 2 : j1,
+                          km = k1 - k0 > 1 ? (k0 + k1) / 2 : k1;
+                for (int a = 0; a < 2; ++a)
+                    for (int b = 0; b < 2; ++b)
+                        for (int c = 0; c < 2; ++c) {
+                            const int x0 = a ? im : i0, x1 = a ? i1 : im, y0 = b ? jm : j0, y1 = b ? j1 : jm,
+                                      z0 = c ? km : k0, z1 = c ? k1 : km;
+                            if (x0 < x1 && y0 < y1 && z0 < z1) visit(kept, x0, y0, z0, x1, y1, z1);
+                        }
+                return;
+            }
+            total += kept.size();
+            ++listed;
+            const std::array<int, 3> c{i0, j0, k0};
+            const auto tx = std::size_t(g.texelX[0] * c[0] + g.texelX[1] * c[1] + g.texelX[2] * c[2]);
+            const auto ty = std::size_t(g.texelY[0] * c[0] + g.texelY[1] * c[1] + g.texelY[2] * c[2]);
+            // kind + 4·payload (exact in fp32 below 2^24): kind 1, 2 = that many element indices
+            // (< 256) inline, 8 bits each; kind 3 = offset of (elements..., −1) in the list.
+            float& cell = table[ty * std::size_t(width) + tx];
+            if (kept.size() <= 2) {
+                const int pay = kept[0] + (kept.size() == 2 ? 256 * kept[1] : 0);
+                cell = float(int(kept.size()) + 4 * pay);
+                return;
+            }
+            cell = float(3 + 4 * std::int64_t(list.size()));
+            for (int e : kept) list.push_back(float(e));
+            list.push_back(-1.0f);
+            overflow = list.size() > kGridMaxListEntries;
+        };
+    visit(all, 0, 0, 0, nx, ny, nz);
+    // Gives up where the lists would only add work: more than half the elements per listed cell
+    // on average (a single element, many coincident points).
+    if (overflow || 2 * total > listed * els.size()) return std::nullopt;
+    g.listedCells = listed;
+    g.entries = total;
+    g.table.samplerName = "u_grid";
+    g.table.dimensions = 2;  // (a 3-D texture costs llvmpipe more, first use included)
+    g.table.width = width;
+    g.table.height = height;
+    g.table.channels = 1;
+    g.table.data = std::move(table);
+    g.table.filter = gpu::Filter::Nearest;
+    const int listWidth = int(std::clamp<std::size_t>(list.size(), 1, 4096));
+    const int rows = int(std::max<std::size_t>(1, (list.size() + listWidth - 1) / listWidth));
+    list.resize(std::size_t(listWidth) * rows, 0.0f);
+    g.list.samplerName = "u_list";
+    g.list.dimensions = 2;
+    g.list.width = listWidth;
+    g.list.height = rows;
+    g.list.channels = 1;
+    g.list.data = std::move(list);
+    g.list.filter = gpu::Filter::Nearest;
+    return g;
+}
+
+// The grid depends only on (elements, cut) and costs a few ms: the last few are kept, like the
+// tiles (a frame sequence or edits of the renderings reuse them; the two passes have two cuts).
+std::optional<Grid> buildGrid(const std::vector<rendermix::Element>& els, double cut) {
+    Hasher h;
+    h.str("render_mix grid").i64(kGridMaxAxis).i64(k2DGridMaxAxis).i64(std::int64_t(kGridMaxCells)).f64(cut);
+    for (const auto& e : els) {
+        for (double v : e.a) h.f64(v);
+        for (double v : e.b) h.f64(v);
+        h.i64(e.point ? 1 : 0);
+    }
+    const std::uint64_t key = h.digest();
+    static std::mutex mutex;
+    static std::list<std::pair<std::uint64_t, std::optional<Grid>>> recent;  // front = newest
+    {
+        std::lock_guard<std::mutex> lock(mutex);
+        for (auto it = recent.begin(); it != recent.end(); ++it)
+            if (it->first == key) {
+                recent.splice(recent.begin(), recent, it);
+                return recent.front().second;
+            }
+    }
+    auto grid = buildGridUncached(els, cut);
+    std::lock_guard<std::mutex> lock(mutex);
+    recent.emplace_front(key, grid);
+    if (recent.size() > 4) recent.pop_back();
+    return grid;
+}
+
 // Bounding spheres of the runs of 8 consecutive elements the untiled shader walks: centre = the
 // middle of the run's bounding box, radius = the farthest end point (a segment lies in any ball
 // holding its ends), widened so that fp32 rounding cannot skip a run that holds the nearest one.
@@ -508,18 +808,19 @@ std::vector<float> groupUniform(const std::vector<rendermix::Element>& els) {
     return f;
 }
 
-// Above every dr3 in `dr3s` (and finite distances): where no element is nearer, every weight is 0.
-double searchCut(double maxDr3) { return maxDr3 * (1.0 + 1e-5) + 1e-20; }
-
 std::vector<float> pointUniform(const std::vector<rendermix::P3>& pts) {
     std::vector<float> f;
     for (const auto& p : pts) f.insert(f.end(), {float(p[0]), float(p[1]), float(p[2]), 0.0f});
     return f;
 }
 
-std::string defines(Space space, bool tiled) {
+enum class Lists { None, Tiles, Grid };
+
+std::string defines(Space space, Lists lists, bool segments) {
     std::string d = space == Space::World ? "#define WORLD 1\n" : space == Space::Normalized ? "#define NORMALIZED 1\n" : "";
-    return tiled ? d + "#define TILED 1\n" : d;
+    if (lists == Lists::Tiles) d += "#define TILED 1\n";
+    if (lists == Lists::Grid) d += segments ? "#define GRID 1\n#define SEGMENTS 1\n" : "#define GRID 1\n";
+    return d;
 }
 
 NodeType makeRenderMixType() {
@@ -614,67 +915,95 @@ NodeType makeRenderMixType() {
         for (int k = 0; k < kMaxInputs; ++k)
             if (c.hasInput(std::size_t(k))) mixCut = std::max(mixCut, p.getVector(distName(k))[3]);
         std::vector<gpu::SamplerBinding> commonSamplers;
-        std::vector<gpu::LutTexture> luts;
-        bool tiled = false;
-        if (space == Space::World) {
-            commonSamplers.push_back({"u_position", c.input(kPositionPort)});
-        } else {
-            if (auto tiles = buildTiles(els, c.output(c.hasOutput(0) ? 0 : 1).size, space, std::max(mixCut, wbCut))) {
-                tiled = true;
-                common.push_back(gpu::Uniform::integer("u_tileSize", tiles->tileSize));
-                common.push_back(gpu::Uniform::integer("u_listWidth", tiles->list.width));
+        if (space == Space::World) commonSamplers.push_back({"u_position", c.input(kPositionPort)});
+        // How a pass with this cut finds its elements: tiles (image spaces, one set for both
+        // passes), a grid (world space, per cut: the grid box depends on it), else the runs of 8.
+        struct Setup {
+            std::string prologue;
+            std::vector<gpu::Uniform> uniforms;
+            std::vector<gpu::LutTexture> luts;
+        };
+        std::optional<Tiles> tiles;
+        if (space != Space::World) tiles = buildTiles(els, c.output(c.hasOutput(0) ? 0 : 1).size, space, std::max(mixCut, wbCut));
+        auto setup = [&](double cut) {
+            Setup su;
+            su.uniforms = common;
+            Lists lists = Lists::None;
+            if (tiles) {
+                lists = Lists::Tiles;
+                su.uniforms.push_back(gpu::Uniform::integer("u_tileSize", tiles->tileSize));
+                su.uniforms.push_back(gpu::Uniform::integer("u_listWidth", tiles->list.width));
                 std::vector<float> segs;
                 for (const auto& e : els)
                     segs.insert(segs.end(), {float(e.a[0]), float(e.a[1]), float(e.b[0] - e.a[0]), float(e.b[1] - e.a[1])});
-                common.push_back(gpu::Uniform::vec4s("u_segs", std::move(segs)));
-                luts = {std::move(tiles->table), std::move(tiles->list)};
+                su.uniforms.push_back(gpu::Uniform::vec4s("u_segs", std::move(segs)));
+                su.luts = {tiles->table, tiles->list};
+            } else if (auto grid = space == Space::World ? buildGrid(els, cut) : std::nullopt) {
+                lists = Lists::Grid;
+                su.uniforms.push_back(gpu::Uniform::integer("u_listWidth", grid->list.width));
+                su.uniforms.push_back(gpu::Uniform::vec3("u_gridOrigin", grid->origin[0], grid->origin[1], grid->origin[2]));
+                su.uniforms.push_back(gpu::Uniform::vec3("u_gridScale", grid->scale[0], grid->scale[1], grid->scale[2]));
+                su.uniforms.push_back(gpu::Uniform::vec3("u_gridCells", grid->cells[0], grid->cells[1], grid->cells[2]));
+                su.uniforms.push_back(gpu::Uniform::vec3("u_gridTexelX", grid->texelX[0], grid->texelX[1], grid->texelX[2]));
+                su.uniforms.push_back(gpu::Uniform::vec3("u_gridTexelY", grid->texelY[0], grid->texelY[1], grid->texelY[2]));
+                if (!els.front().point) {
+                    std::vector<float> d;  // element i starts at u_points[i] (elements() keeps that order)
+                    for (const auto& e : els) d.insert(d.end(), {float(e.b[0] - e.a[0]), float(e.b[1] - e.a[1]), float(e.b[2] - e.a[2]), 0.0f});
+                    su.uniforms.push_back(gpu::Uniform::vec4s("u_segD", std::move(d)));
+                }
+                su.luts = {std::move(grid->table), std::move(grid->list)};
+            } else {
+                su.uniforms.push_back(gpu::Uniform::vec4s("u_groups", groupUniform(els)));
+                su.uniforms.push_back(gpu::Uniform::scalar("u_cut", searchCut(cut)));
             }
-        }
-        if (!tiled) common.push_back(gpu::Uniform::vec4s("u_groups", groupUniform(els)));
-        const std::string prologue = defines(space, tiled) + kCommon;
+            su.prologue = defines(space, lists, !els.empty() && !els.front().point) + kCommon;
+            return su;
+        };
 
         // The mix: one fetch per rendering, and only where it weighs something.
-        std::string body = prologue + "uniform vec4 u_dist[8];\nuniform int u_clamp;\n";
-        gpu::PassDesc mix;
-        mix.label = "mix";
-        mix.samplers = commonSamplers;
-        std::string main = "void main() {\n    ivec2 p = ivec2(gl_FragCoord.xy);\n    float d = pixelDistance();\n"
-                           "    vec4 sum = vec4(0.0);\n    float sv = 0.0;\n";
-        std::vector<float> dist;
-        for (int k = 0; k < kMaxInputs; ++k) {
-            for (double x : distancesOf(p, distName(k))) dist.push_back(float(x));
-            if (!c.hasInput(std::size_t(k))) continue;
-            const std::string s = "u_in" + std::to_string(k);
-            body += "uniform sampler2D " + s + ";\n";
-            main += "    { float v = mixWeight(d, u_dist[" + std::to_string(k) + "]); if (v > 0.0) { sum += v * texelFetch(" +
-                    s + ", p, 0); sv += v; } }\n";
-            mix.samplers.push_back({s, c.input(std::size_t(k))});
+        if (c.hasOutput(0)) {
+            Setup su = setup(mixCut);
+            std::string body = su.prologue + "uniform vec4 u_dist[8];\nuniform int u_clamp;\n";
+            gpu::PassDesc mix;
+            mix.label = "mix";
+            mix.samplers = commonSamplers;
+            std::string main = "void main() {\n    ivec2 p = ivec2(gl_FragCoord.xy);\n    float d = pixelDistance();\n"
+                               "    vec4 sum = vec4(0.0);\n    float sv = 0.0;\n";
+            std::vector<float> dist;
+            for (int k = 0; k < kMaxInputs; ++k) {
+                for (double x : distancesOf(p, distName(k))) dist.push_back(float(x));
+                if (!c.hasInput(std::size_t(k))) continue;
+                const std::string s = "u_in" + std::to_string(k);
+                body += "uniform sampler2D " + s + ";\n";
+                main += "    { float v = mixWeight(d, u_dist[" + std::to_string(k) + "]); if (v > 0.0) { sum += v * texelFetch(" +
+                        s + ", p, 0); sv += v; } }\n";
+                mix.samplers.push_back({s, c.input(std::size_t(k))});
+            }
+            main += "    if (u_clamp != 0) sum = clamp(sum, 0.0, 1.0);\n";
+            if (c.hasInput(kBackgroundPort)) {
+                body += "uniform sampler2D u_bg;\n";
+                main += "    sum += texelFetch(u_bg, p, 0) * (1.0 - clamp(sv, 0.0, 1.0));\n";
+                mix.samplers.push_back({"u_bg", c.input(kBackgroundPort)});
+            }
+            main += "    o_color = sum;\n}\n";
+            mix.fragmentSource = body + main;
+            mix.uniforms = std::move(su.uniforms);
+            mix.uniforms.push_back(gpu::Uniform::vec4s("u_dist", dist));
+            mix.uniforms.push_back(gpu::Uniform::integer("u_clamp", p.getBool("clamp") ? 1 : 0));
+            mix.luts = std::move(su.luts);
+            mix.target = c.output(0);
+            GOUACHE_TRY(c.runPass(std::move(mix)));
         }
-        main += "    if (u_clamp != 0) sum = clamp(sum, 0.0, 1.0);\n";
-        if (c.hasInput(kBackgroundPort)) {
-            body += "uniform sampler2D u_bg;\n";
-            main += "    sum += texelFetch(u_bg, p, 0) * (1.0 - clamp(sv, 0.0, 1.0));\n";
-            mix.samplers.push_back({"u_bg", c.input(kBackgroundPort)});
-        }
-        main += "    o_color = sum;\n}\n";
-        mix.fragmentSource = body + main;
-        mix.uniforms = common;
-        mix.uniforms.push_back(gpu::Uniform::vec4s("u_dist", dist));
-        mix.uniforms.push_back(gpu::Uniform::integer("u_clamp", p.getBool("clamp") ? 1 : 0));
-        if (!tiled) mix.uniforms.push_back(gpu::Uniform::scalar("u_cut", searchCut(mixCut)));
-        mix.luts = luts;
-        mix.target = c.output(0);
-        if (c.hasOutput(0)) GOUACHE_TRY(c.runPass(std::move(mix)));
         if (!c.hasOutput(1)) return {};
 
+        Setup su = setup(wbCut);
         gpu::PassDesc wb;
         wb.label = "wb_dist";
-        wb.fragmentSource = prologue + kWbMain;
+        wb.fragmentSource = su.prologue + kWbMain;
         wb.samplers = commonSamplers;
-        wb.uniforms = common;
+        wb.uniforms = std::move(su.uniforms);
         wb.uniforms.push_back(gpu::Uniform::vec4("u_wb", distancesOf(p, "wb_distances")));
-        if (!tiled) wb.uniforms.push_back(gpu::Uniform::scalar("u_cut", searchCut(wbCut)));
-        wb.luts = std::move(luts);
+        wb.luts = std::move(su.luts);
         wb.target = c.output(1);
         return c.runPass(std::move(wb));
     };
@@ -740,5 +1069,11 @@ NodeType makeRenderMixType() {
 }  // namespace
 
 void registerRenderMixNodes(NodeRegistry& registry) { registry.add(makeRenderMixType()); }
+
+std::optional<rendermix::WorldGridInfo> rendermix::worldGridInfo(const std::vector<Element>& els, double cut) {
+    const auto g = buildGrid(els, cut);
+    if (!g) return std::nullopt;
+    return WorldGridInfo{g->origin, g->scale, g->cells, g->listedCells, g->entries};
+}
 
 }  // namespace gouache

@@ -43,11 +43,46 @@ ImageF positionImage(Size s) {
     return img;
 }
 
+// Positions from a list (the world-space grid tests put P on elements, on cell faces and outside
+// the grid): pixel i holds list[i mod n] of the list `set` picks. Each list is its own param value,
+// so its own content hash.
+std::vector<std::vector<std::array<float, 3>>>& positionLists() {
+    static std::vector<std::vector<std::array<float, 3>>> lists;
+    return lists;
+}
+
+ImageF listedPositions(Size s, std::int64_t set) {
+    const auto& list = positionLists().at(std::size_t(set));
+    ImageF img(s.width, s.height);
+    for (int i = 0; i < s.width * s.height; ++i) {
+        float* p = img.at(i % s.width, i / s.width);
+        const auto& q = list[std::size_t(i) % list.size()];
+        p[0] = q[0], p[1] = q[1], p[2] = q[2], p[3] = 1.0f;
+    }
+    return img;
+}
+
 const NodeRegistry& registry() {
     static const NodeRegistry r = [] {
         NodeRegistry reg;
         registerBuiltinNodes(reg);
         reg.add(*test::testNodes().find("pattern"));
+        {
+            NodeType t;
+            t.name = "rm_listed_positions";
+            t.family = "test";
+            t.description = "P from a list the test registered (tests only)";
+            t.params = {intParam("set", 0, 0, 1e6, "index into positionLists()")};
+            t.toleranceFloat = 0;
+            t.toleranceHalf = 0;
+            t.gpu = [](NodeGpuContext& c) -> Status {
+                return c.upload(c.output(), listedPositions(c.output().size, c.params().getInt("set")));
+            };
+            t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
+                return std::vector<ImageD>{listedPositions(c.outputSizes[0], c.params.getInt("set")).cast<double>()};
+            };
+            reg.add(std::move(t));
+        }
         NodeType t;
         t.name = "rm_positions";
         t.family = "test";
@@ -625,6 +660,187 @@ TEST(RenderMixGpu, CoincidentPointsFallBackToThePlainLoop) {
     for (int i = 0; i < 256; ++i) pts.insert(pts.end(), {30.0 + (i % 2) * 1e-3, 20.0, 0});
     Graph g = mixGraph({64, 64}, "pixels", "points", pts, 1.0);
     checkBoth(g, "coincident points");
+}
+
+// ---------------------------------------------------------------------------------------------
+// World space: the candidate grid (nodes/RenderMix.cpp, buildGrid).
+
+namespace {
+
+float toHalf(float v) { return float(static_cast<_Float16>(v)); }
+
+// Key points along a closed curve of `n` points: in the plane where axis `flat` is 0.25 (y: the
+// ground), or not in a plane (flat = -1).
+std::vector<double> worldCurve(int n, int flat) {
+    std::vector<double> pts;
+    for (int i = 0; i < n; ++i) {
+        const double t = double(i) / n * 2 * 3.14159265358979;
+        const double h = flat >= 0 ? 0.25 : 0.4 + 0.3 * std::sin(2 * t);
+        const double u = 2.6 * std::cos(t) + 0.3 * std::sin(3 * t), v = 1.7 * std::sin(t);
+        if (flat == 0) pts.insert(pts.end(), {h, u, v});
+        else if (flat == 2) pts.insert(pts.end(), {u, v, h});
+        else pts.insert(pts.end(), {u, h, v});
+    }
+    return pts;
+}
+
+// The elements as the GPU orders them (points sorted along the longest extent: the layout and
+// counts of the grid do not depend on it, the tests only read those).
+std::vector<rm::Element> worldElements(const std::vector<double>& pts, rm::Mode mode) {
+    std::vector<rm::P3> p;
+    for (std::size_t i = 0; i + 2 < pts.size(); i += 3) p.push_back({pts[i], pts[i + 1], pts[i + 2]});
+    return rm::elements(p, mode);
+}
+
+rm::Mode modeNamed(const std::string& m) {
+    return m == "loop" ? rm::Mode::Loop : m == "polyline" ? rm::Mode::Polyline : rm::Mode::Points;
+}
+
+// Hard positions for the grid of `els` at `cut`: on the elements (ends, middles, random), near
+// them at distances up to past the cut, on the grid's cell faces (the fp32 face values: the
+// shader's index may round either way there), on and just past its outer faces, and far away.
+// `half`: every coordinate exact in half (both working formats then see the same P).
+std::vector<std::array<float, 3>> hardPositions(const std::vector<rm::Element>& els, const rm::WorldGridInfo& grid,
+                                                double cut, bool half, std::uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    std::vector<std::array<float, 3>> out;
+    auto add = [&](double x, double y, double z) {
+        std::array<float, 3> q{float(x), float(y), float(z)};
+        if (half)
+            for (float& v : q) v = toHalf(v);
+        out.push_back(q);
+    };
+    for (const auto& e : els) {
+        for (double t : {0.0, 0.5, 1.0, u(rng)}) add(e.a[0] + t * (e.b[0] - e.a[0]), e.a[1] + t * (e.b[1] - e.a[1]), e.a[2] + t * (e.b[2] - e.a[2]));
+        for (int k = 0; k < 3; ++k) {
+            const double r = u(rng) * 1.3 * cut, th = u(rng) * 6.2831853, ph = std::acos(2 * u(rng) - 1);
+            add(e.a[0] + r * std::sin(ph) * std::cos(th), e.a[1] + r * std::cos(ph), e.a[2] + r * std::sin(ph) * std::sin(th));
+        }
+    }
+    // A face coordinate along axis k (fp32, like the shader's), and a random coordinate inside.
+    auto face = [&](int k, int i) { return double(grid.origin[k]) + double(i) / double(grid.scale[k]); };
+    auto inside = [&](int k) {  // on a flat axis: around the plane 0.25
+        return grid.scale[k] == 0.0f ? 0.25 + (u(rng) - 0.5) * cut : face(k, 0) + u(rng) * grid.cells[k] / double(grid.scale[k]);
+    };
+    for (int n = 0; n < 400; ++n) {
+        std::array<double, 3> q{inside(0), inside(1), inside(2)};
+        const int k = n % 3;
+        if (grid.scale[k] != 0.0f) {
+            const int i = n % 7 == 0 ? 0 : n % 7 == 1 ? grid.cells[k] : int(u(rng) * (grid.cells[k] + 1));
+            q[k] = face(k, i);
+            if (n % 11 == 0) q[k] = std::nextafter(float(q[k]), n % 2 ? 1e30f : -1e30f);
+        }
+        add(q[0], q[1], q[2]);
+    }
+    for (double f : {-1000.0, 1000.0, 60.0}) add(f, 0.25, -f), add(0.25, f, f), add(-f, f, 0.25);
+    return out;
+}
+
+// The GPU's out and wb_dist in RGBA32F against the fp64 reference, with render_mix's float
+// tolerance (for positions that are not exact in half).
+void checkFloat(Graph& g, const char* what) {
+    SCOPED_TRACE(what);
+    const double tol = registry().find("render_mix")->toleranceFloat;
+    for (const char* out : {"m", "m.wb_dist"}) {
+        auto ref = evaluateReference(g, {PortRef::parse(out)});
+        ASSERT_TRUE(ref.ok()) << ref.geterror();
+        g.settings().format = gpu::Format::RGBA32F;
+        Evaluator ev(test::testBackend());
+        must(ev.evaluate(g, {PortRef::parse(out)}));
+        auto img = ev.read(PortRef::parse(out));
+        ASSERT_TRUE(img.ok());
+        const auto err = test::compare(*img, (*ref)[0]);
+        EXPECT_TRUE(err.finite);
+        EXPECT_LE(err.maxRel, tol) << out;
+    }
+}
+
+// mixGraph with P from a registered list; the cuts of its two passes.
+Graph listedGraph(const std::string& mode, const std::vector<double>& pts, double unit, std::vector<std::array<float, 3>> ps) {
+    Graph g = mixGraph({64, 48}, "pixels", mode, pts, unit);
+    must(g.setParam("m", "space", std::string("world")));
+    positionLists().push_back(std::move(ps));
+    must(g.addNode("rm_listed_positions", "P"));
+    must(g.setParam("P", "set", std::int64_t(positionLists().size() - 1)));
+    must(g.connect({"P"}, "m", "position"));
+    return g;
+}
+constexpr double kUnit = 0.02;             // mixGraph's distances in world units
+constexpr double kMixCut = 60 * kUnit;     // dist3's dr3 (the largest of in0, in1, in3)
+constexpr double kWbCut = 14 * kUnit;      // wb_distances' dr3
+
+}  // namespace
+
+// Many elements in every mode, on the ground plane (a 2-D grid) and not (3-D), and one polyline
+// in each other axis plane (the table's other layouts): the grid is used for both passes, and P
+// on the elements, near them, on cell faces (rounding either way in the shader), on the grid's
+// outer faces and outside it render like the reference.
+TEST(RenderMixGrid, ManyElementsOnHardPositionsMatchReference) {
+    for (int flat : {1, -1, 0, 2})
+        for (const char* mode : {"points", "polyline", "loop"})
+            for (int n : {64, 200}) {
+                if ((flat == 0 || flat == 2) && (std::string(mode) != "polyline" || n != 64)) continue;
+                const auto pts = worldCurve(n, flat);
+                const auto els = worldElements(pts, modeNamed(mode));
+                const auto mixGrid = rm::worldGridInfo(els, kMixCut), wbGrid = rm::worldGridInfo(els, kWbCut);
+                ASSERT_TRUE(mixGrid && wbGrid) << mode << " " << n;
+                for (int k = 0; k < 3; ++k)
+                    EXPECT_EQ(mixGrid->scale[k] == 0.0f, k == flat) << "a planar path gets a 2-D grid in its plane";
+                const std::string what = "flat axis " + std::to_string(flat) + " " + mode + " " + std::to_string(n);
+                // Exact in half: both formats.
+                std::vector<std::array<float, 3>> ps = hardPositions(els, *mixGrid, kMixCut, true, 7);
+                for (const auto& q : hardPositions(els, *wbGrid, kWbCut, true, 8)) ps.push_back(q);
+                Graph g = listedGraph(mode, pts, kUnit, ps);
+                checkBoth(g, what.c_str());
+                // fp32 face values (not exact in half): RGBA32F only.
+                ps = hardPositions(els, *mixGrid, kMixCut, false, 9);
+                for (const auto& q : hardPositions(els, *wbGrid, kWbCut, false, 10)) ps.push_back(q);
+                Graph f = listedGraph(mode, pts, kUnit, ps);
+                checkFloat(f, (what + " fp32 faces").c_str());
+            }
+}
+
+// The culling keeps about one element per listed cell on a path on the ground cut into many
+// short segments (what makes 64 key points cost what 4 do), and the grid's box ends past the
+// cut: cells of a pass with a smaller cut are fewer.
+TEST(RenderMixGrid, PlanarPathKeepsAboutOneElementPerCell) {
+    for (int n : {4, 64, 200}) {
+        std::vector<double> pts;
+        for (int k = 0; k < n; ++k) {
+            const double x = -3.0 + 6.0 * k / (n - 1);
+            pts.insert(pts.end(), {x, 0.0, 1.5 * std::sin(x)});
+        }
+        const auto els = worldElements(pts, rm::Mode::Polyline);
+        const auto grid = rm::worldGridInfo(els, 3.4);
+        ASSERT_TRUE(grid) << n;
+        EXPECT_EQ(grid->scale[1], 0.0f);
+        EXPECT_EQ(grid->cells[1], 1);
+        EXPECT_GT(grid->listedCells, 0u);
+        // 200 points: segments of 0.03, below the finest cells the texel budget allows (0.04).
+        const double perCell = double(grid->entries) / grid->listedCells;
+        EXPECT_LT(perCell, n <= 64 ? 1.5 : 2.5) << n << " points: " << grid->entries << " entries in " << grid->listedCells << " cells";
+        std::printf("[grid] %d points: %dx%dx%d cells, %.3f elements per listed cell\n", n, grid->cells[0], grid->cells[1],
+                    grid->cells[2], perCell);
+    }
+}
+
+// Where the lists would only add work the pass falls back to the runs of 8 (one element; many
+// coincident points), with the same result. (A polyline through the same points keeps few per
+// cell: its segments share ends, and the shared-vertex rule drops most.)
+TEST(RenderMixGrid, GivesUpAndFallsBackToTheRunsOfEight) {
+    std::vector<double> one{0.5, 0.3, -0.2};
+    EXPECT_FALSE(rm::worldGridInfo(worldElements(one, rm::Mode::Points), kMixCut)) << "one element";
+    std::vector<double> same;
+    for (int i = 0; i < 100; ++i) same.insert(same.end(), {0.5 + (i % 2) * 1e-4, 0.3, -0.2});
+    EXPECT_FALSE(rm::worldGridInfo(worldElements(same, rm::Mode::Points), kMixCut));
+    EXPECT_FALSE(rm::worldGridInfo(worldElements(same, rm::Mode::Points), kWbCut));
+    for (const char* mode : {"points", "polyline"}) {
+        Graph g = mixGraph({64, 48}, "world", mode, same, kUnit);
+        checkBoth(g, (std::string("coincident, ") + mode).c_str());
+    }
+    Graph g = mixGraph({64, 48}, "world", "points", one, kUnit);
+    checkBoth(g, "one point");
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <vector>
 
 namespace gouache::rendermix {
@@ -117,6 +118,83 @@ inline double rectElementDistance(const Rect& r, const Element& e) {
     for (const P3& c : corners(r)) m = std::min(m, segmentDistance(e.a, e.b, c));
     return m;
 }
+
+// ---------------------------------------------------------------------------------------------
+// Distance from an axis-aligned box B = [lo, hi] (world space) to an element, exact: what the
+// world-space grid of nodes/RenderMix.cpp culls with.
+
+struct Box {
+    P3 lo, hi;
+};
+
+inline double boxPointDistance(const Box& b, const P3& q) {
+    double s = 0.0;
+    for (int k = 0; k < 3; ++k) {
+        const double g = std::max({b.lo[k] - q[k], 0.0, q[k] - b.hi[k]});
+        s += g * g;
+    }
+    return std::sqrt(s);
+}
+
+inline std::array<P3, 8> corners(const Box& b) {
+    std::array<P3, 8> c;
+    for (int i = 0; i < 8; ++i) c[i] = {(i & 1) ? b.hi[0] : b.lo[0], (i & 2) ? b.hi[1] : b.lo[1], (i & 4) ? b.hi[2] : b.lo[2]};
+    return c;
+}
+
+// min over B of the distance to one element. Along the segment p(t) = a + t(b − a), t in [0, 1],
+// the squared distance to B is a sum over the axes of 0 (inside the slab) or the squared gap to
+// the slab's nearer face; which case holds changes only where p(t) crosses one of the six face
+// planes. Between those (at most 6) parameters it is one quadratic in t, so the minimum is at a
+// breakpoint or at a clamped vertex of one of these quadratics: no iteration, exact up to
+// rounding (0 when the segment meets B).
+inline double boxElementDistance(const Box& b, const Element& e) {
+    if (e.point) return boxPointDistance(b, e.a);
+    const P3 d = sub(e.b, e.a);
+    double ts[8];
+    int n = 0;
+    ts[n++] = 0.0;
+    ts[n++] = 1.0;
+    for (int k = 0; k < 3; ++k) {
+        if (d[k] == 0.0) continue;
+        for (double plane : {b.lo[k], b.hi[k]}) {
+            const double t = (plane - e.a[k]) / d[k];
+            if (t > 0.0 && t < 1.0) ts[n++] = t;
+        }
+    }
+    std::sort(ts, ts + n);
+    auto at = [&](double t) { return boxPointDistance(b, P3{e.a[0] + t * d[0], e.a[1] + t * d[1], e.a[2] + t * d[2]}); };
+    double m = at(0.0);
+    for (int i = 0; i + 1 < n; ++i) {
+        m = std::min(m, at(ts[i + 1]));
+        const double t0 = ts[i], t1 = ts[i + 1], tm = 0.5 * (t0 + t1);
+        // The quadratic A t² + B t + C of this interval: the axes outside their slab at tm.
+        double qa = 0.0, qb = 0.0;
+        for (int k = 0; k < 3; ++k) {
+            const double x = e.a[k] + tm * d[k];
+            const double face = x < b.lo[k] ? b.lo[k] : x > b.hi[k] ? b.hi[k] : x;
+            if (face == x) continue;
+            const double g = e.a[k] - face;
+            qa += d[k] * d[k];
+            qb += 2.0 * g * d[k];
+        }
+        if (qa > 0.0) m = std::min(m, at(std::clamp(-qb / (2.0 * qa), t0, t1)));
+    }
+    return m;
+}
+
+// The world-space candidate grid of render_mix (nodes/RenderMix.cpp) for a pass whose largest
+// dr3 is `cut`, as its shader sees it (for tests): cell index = floor((P − origin) · scale) per
+// axis, `cells` per axis (a planar grid has scale 0 and 1 cell on its flat axis); listedCells
+// cells list at least one element, entries elements in all. Empty when the pass falls back to
+// the runs of 8. `els` in the GPU's order (points sorted, see gpuKeyPoints; the layout and the
+// counts do not depend on it).
+struct WorldGridInfo {
+    std::array<float, 3> origin, scale;
+    std::array<int, 3> cells;
+    std::size_t listedCells = 0, entries = 0;
+};
+std::optional<WorldGridInfo> worldGridInfo(const std::vector<Element>& els, double cut);
 
 struct DistanceBounds {
     double lower = 0;  // <= d(F) for every F in R
