@@ -47,7 +47,11 @@
 //    y = 0) the 7 points and the same path cut into 64 cost the same GPU time (see
 //    bench/results/render-mix-keypoints.md); the runs of 8 below cost about 2x for 64, and
 //    the grid's cell fetch costs 12-27% more than them on a few points. Not in a plane, the
-//    3-D cells (64k in all) can be larger than short segments: 64 points cost 1.7x 4 there.
+//    3-D cells (64k in all) can be larger than short segments: a cell that would list more
+//    than 2 is refined into a block of sub-cells (a second texture, one more fetch for the
+//    pixels in it), split along each axis by how fast the nearest point moves along its
+//    elements there; 64 points then cost 1.00-1.17x 4 on the bench's 3-D path (1.7x with the
+//    coarse cells alone).
 //  * otherwise (image space when tiles would not help, world space when the grid would not):
 //    the elements in runs of 8, each with a bounding sphere, skipped when no nearer than the
 //    best so far; the search starts just past the largest dr3 of the pass, beyond which every
@@ -71,6 +75,7 @@
 // the distance depends on the pixels of `position`, so every connected input is needed.
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <limits>
 #include <list>
@@ -159,6 +164,10 @@ uniform sampler2D u_grid;   // cell c at texel (c·u_gridTexelX, c·u_gridTexelY
 uniform sampler2D u_list;   // the elements of the cells with more than 2, each list ended by −1, u_listWidth per row
 uniform int u_listWidth;
 uniform vec3 u_gridOrigin, u_gridScale, u_gridCells, u_gridTexelX, u_gridTexelY;
+#ifdef FINE
+uniform sampler2D u_fine;   // the blocks of the refined cells, texel i at (i & u_fineMask, i >> u_fineShift)
+uniform int u_fineMask, u_fineShift;
+#endif
 #ifdef SEGMENTS
 uniform vec4 u_segD[256];   // segment i is u_points[i] → u_points[i] + u_segD[i]
 #endif
@@ -182,6 +191,19 @@ float keyDistance(vec3 f) {
     // kind + 4·payload; kind 0 empty, 1 and 2 that many elements inline (8 bits each), 3 a list
     // at offset payload.
     int v = int(texelFetch(u_grid, ivec2(dot(c, u_gridTexelX), dot(c, u_gridTexelY)), 0).r);
+#ifdef FINE
+    // A refined cell (v = −1 − (offset·64 + lb.x + 4·lb.y + 16·lb.z)): its block of 2^lb sub-cells
+    // per axis at texel `offset` of u_fine holds texels of the same encoding. (q − c)·2^lb is
+    // exact in fp32 (Sterbenz, a power of 2), so the sub-cell is floor(2^lb·q) − 2^lb·c of the
+    // fp32 q, as the host assumes. A loop, not an if (see below): only groups with a refined cell
+    // pay the second fetch.
+    for (int r = -1 - v; r >= 0; r = -1) {
+        ivec3 lb = ivec3(r, r >> 2, r >> 4) & 3;  // log2 of the split per axis
+        ivec3 s = ivec3(floor((q - c) * vec3(ivec3(1) << lb)));
+        int i = (r >> 6) + s.x + (s.y << lb.x) + (s.z << (lb.x + lb.y));
+        v = int(texelFetch(u_fine, ivec2(i & u_fineMask, i >> u_fineShift), 0).r);
+    }
+#endif
     if (v == 0) return 3.402823466e38;
     int kind = v & 3, pay = v >> 2;
     // Loops, not ifs: llvmpipe runs both sides of an if under a mask, but leaves a loop once no
@@ -425,10 +447,67 @@ std::vector<int> keptElementsIn(const std::vector<rendermix::Element>& els, cons
     // valid when dc_e, dc_e* > h. Far from the key geometry nearby elements point the same way,
     // so only those that really compete survive (the corner rule keeps a band ~2h wide).
     const rendermix::P3 nb = nearestDirection(els[subset[best]], c);
+    // Chains of the shared-vertex rule (behindSharedEnd): segment e whose nearest point on the whole
+    // region is its end V is dominated there by the neighbour o sharing V (dist(·, o) <= |· − V|);
+    // o may in turn be dominated at its other end by its own neighbour, and so on along the path.
+    // A chain that ends at an element not itself dropped by this rule (its nearest point on the
+    // region is no single vertex, or no neighbour in the subset shares it) drops every element
+    // before it: each is never nearer than that element, which the other tests keep unless it is
+    // nearest nowhere or past the cut, and then so is each element it dominates. A chain that
+    // meets an element whose nearest point is the very vertex it came through (a tie: both are
+    // |· − V| everywhere) drops nothing. Far from a path cut into short segments this keeps only
+    // the segments whose interior the region's nearest points can reach (the rule against the
+    // nearest at the centre alone kept about 2x more). Neighbours are the index neighbours
+    // (element i = P_i P_i+1, wrapping for a loop), when they share the vertex exactly.
+    std::vector<unsigned char> behindEnds(subset.size(), 0);  // bit t: behind end t (0 = a, 1 = b)
+    for (std::size_t k = 0; k < subset.size(); ++k) {
+        const rendermix::Element& e = els[subset[k]];
+        if (e.point) continue;
+        for (int t = 0; t < 2; ++t) {
+            const rendermix::P3& v = t == 0 ? e.a : e.b;
+            const rendermix::P3 vw = rendermix::sub(t == 0 ? e.b : e.a, v);
+            bool all = true;
+            for (const auto& q : cs) all = all && rendermix::dot3(rendermix::sub(q, v), vw) <= 0.0;
+            if (all) behindEnds[k] |= (unsigned char)(1 << t);
+        }
+    }
+    auto position = [&](int element) -> std::ptrdiff_t {  // in the subset (sorted), or −1
+        const auto it = std::lower_bound(subset.begin(), subset.end(), element);
+        return it != subset.end() && *it == element ? it - subset.begin() : -1;
+    };
+    auto chainDominated = [&](std::size_t k) {
+        const int n = int(els.size());
+        std::size_t cur = k;
+        rendermix::P3 arrival{};
+        for (std::size_t step = 0; step <= subset.size(); ++step) {
+            const rendermix::Element& e = els[subset[cur]];
+            int end = -1;
+            bool tie = false;
+            for (int t = 0; t < 2; ++t) {
+                if (!(behindEnds[cur] >> t & 1)) continue;
+                const rendermix::P3& v = t == 0 ? e.a : e.b;
+                if (step > 0 && v == arrival) tie = true;
+                else if (end < 0) end = t;
+            }
+            if (end < 0) return step > 0 && !tie;
+            const rendermix::P3 v = end == 0 ? e.a : e.b;
+            std::ptrdiff_t next = -1;
+            for (int o : {(subset[cur] + n - 1) % n, (subset[cur] + 1) % n}) {
+                if (o == subset[cur] || els[o].point || (els[o].a != v && els[o].b != v)) continue;
+                next = position(o);
+                if (next >= 0) break;
+            }
+            if (next < 0) return step > 0;
+            arrival = v;
+            cur = std::size_t(next);
+        }
+        return false;
+    };
     std::vector<int> kept;
     for (std::size_t k = 0; k < subset.size(); ++k) {
         if (dc[k] - h > keep) continue;
         if (k != best && behindSharedEnd(els[subset[k]], els[subset[best]], cs)) continue;
+        if (k != best && behindEnds[k] && chainDominated(k)) continue;
         if (k != best && dc[best] > h && dc[k] > h) {
             const rendermix::P3 nk = nearestDirection(els[subset[k]], c);
             const double spread = rendermix::norm3(rendermix::sub(nk, nb));
@@ -589,14 +668,25 @@ struct Grid {
     std::array<float, 3> origin{}, scale{};  // cell index = floor((P − origin) · scale)
     std::array<int, 3> cells{};
     std::array<float, 3> texelX{}, texelY{};  // cell c is texel (c·texelX, c·texelY) of the table
-    std::size_t listedCells = 0, entries = 0;
-    gpu::LutTexture table, list;
+    std::size_t listedCells = 0, entries = 0;  // coarse cells
+    // Refined cells (see buildGridUncached): `split` the finest split of a block along an axis
+    // (1: none), `fineShift` = log2 of fine's width.
+    int split = 1, fineShift = 0;
+    std::size_t refinedCells = 0, leafCells = 0, leafEntries = 0;
+    double leafVolumeMean = 0.0;
+    gpu::LutTexture table, list, fine;
 };
 
 constexpr int kGridMaxAxis = 64;
 constexpr int k2DGridMaxAxis = 256;
 constexpr std::size_t kGridMaxCells = std::size_t(1) << 16;
 constexpr std::size_t kGridMaxListEntries = std::size_t(1) << 21;  // offsets · 4 stay below 2^24
+// Refinement: a cell that would list more than kFineAbove elements gets a block of sub-cells,
+// a power of 2 up to kFineMaxSplit along each axis, while the blocks' texels stay within
+// kFineMaxTexels (offset·64 exact in fp32, and a modest texture to hash per pass).
+constexpr int kFineMaxSplit = 8;
+constexpr std::size_t kFineAbove = 2;
+constexpr std::size_t kFineMaxTexels = std::size_t(1) << 18;
 
 // Above every dr3 in `dr3s` (and finite distances): where no element is nearer, every weight is 0.
 double searchCut(double maxDr3) { return maxDr3 * (1.0 + 1e-5) + 1e-20; }
@@ -649,9 +739,11 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
         }
         if (std::isfinite(span)) spans.push_back(span);
     }
+    double median = 0.0;
     if (!spans.empty()) {
         std::nth_element(spans.begin(), spans.begin() + spans.size() / 2, spans.end());
-        side = std::max(side, spans[spans.size() / 2] / 2.0);
+        median = spans[spans.size() / 2];
+        side = std::max(side, median / 2.0);
     }
     Grid g;
     for (;;) {
@@ -677,11 +769,58 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
     for (int k = 0; k < 3; ++k)
         if (k != flat && (o[k] > lo[k] + eps || o[k] + g.cells[k] * cellSize[k] < hi[k] - eps)) return std::nullopt;
     const int nx = g.cells[0], ny = g.cells[1], nz = g.cells[2];
-    auto box = [&](int i0, int j0, int k0, int i1, int j1, int k1) {
-        rendermix::Box b{{o[0] + i0 * cellSize[0] - eps, o[1] + j0 * cellSize[1] - eps, o[2] + k0 * cellSize[2] - eps},
-                         {o[0] + i1 * cellSize[0] + eps, o[1] + j1 * cellSize[1] + eps, o[2] + k1 * cellSize[2] + eps}};
+    // Cells larger than the elements (the texel budget, in 3-D) keep several each near the key
+    // geometry. Such a cell is refined into a block of sub-cells, 2^lb_k along axis k (up to
+    // kFineMaxSplit), chosen per cell from its elements (see splitFor).
+    double cellSide = 0.0;
+    for (int k = 0; k < 3; ++k)
+        if (k != flat) cellSide = std::max(cellSide, cellSize[k]);
+    const bool mayRefine = median > 0.0 && cellSide > 0.75 * median;
+    // The box of sub-cells [i0, i1) x ... at res_k sub-cells per cell along axis k (1: cells),
+    // widened by eps: the shader's sub-cell index is floor(res·q) of the same fp32 q (see
+    // keyDistance), so the fp32 rounding the cells allow for covers the sub-cells too.
+    // cellSize / res is exact.
+    using Res = std::array<int, 3>;
+    auto box = [&](const Res& res, int i0, int j0, int k0, int i1, int j1, int k1) {
+        const double sx = cellSize[0] / res[0], sy = cellSize[1] / res[1], sz = cellSize[2] / res[2];
+        rendermix::Box b{{o[0] + i0 * sx - eps, o[1] + j0 * sy - eps, o[2] + k0 * sz - eps},
+                         {o[0] + i1 * sx + eps, o[1] + j1 * sy + eps, o[2] + k1 * sz + eps}};
         if (flat >= 0) b.lo[flat] = b.hi[flat] = plane;
         return b;
+    };
+    const Res unit{1, 1, 1};
+    auto boxVolume = [&](const rendermix::Box& b) {
+        double v = 1.0;
+        for (int k = 0; k < 3; ++k)
+            if (k != flat) v *= b.hi[k] - b.lo[k] - 2.0 * eps;
+        return v;
+    };
+    // The split of a cell keeping `kept`: along axis k, the nearest point of a P moving across
+    // the cell moves along a segment e by about w_k·|t_k| (t_e its unit direction, w_k the cell's
+    // width), crossing w_k·|t_k| / |e| segments; the planar cells (half the median element) see
+    // about 0.5 and keep ~1.2 elements each. So axis k is split until each sub-cell sees 0.5 of
+    // the shortest kept element at most; for points, the distance between the nearest two.
+    auto splitFor = [&](const std::vector<int>& kept) {
+        std::array<double, 3> rate{};
+        double spacing = std::numeric_limits<double>::infinity();
+        for (std::size_t x = 0; x < kept.size(); ++x) {
+            const rendermix::Element& e = els[kept[x]];
+            if (e.point) {
+                for (std::size_t y = x + 1; y < kept.size(); ++y)
+                    spacing = std::min(spacing, rendermix::norm3(rendermix::sub(els[kept[y]].a, e.a)));
+                continue;
+            }
+            const rendermix::P3 d = rendermix::sub(e.b, e.a);
+            const double l2 = rendermix::dot3(d, d);
+            if (l2 > 0.0)
+                for (int k = 0; k < 3; ++k) rate[k] = std::max(rate[k], cellSize[k] * std::abs(d[k]) / l2);
+        }
+        if (std::isfinite(spacing) && spacing > 0.0)
+            for (int k = 0; k < 3; ++k) rate[k] = std::max(rate[k], cellSize[k] / spacing);
+        Res lb{};
+        for (int k = 0; k < 3; ++k)
+            while (k != flat && (1 << lb[k]) < kFineMaxSplit && rate[k] / (1 << lb[k]) > 0.5) ++lb[k];
+        return lb;
     };
     const double slack = eps;
     std::vector<int> all(els.size());
@@ -693,15 +832,73 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
     g.texelY[ay] = 1.0f;
     if (flat < 0) g.texelY[2] = float(ny);
     const int width = g.cells[ax], height = flat < 0 ? ny * nz : g.cells[ay];
-    std::vector<float> table(std::size_t(width) * height, 0.0f), list;
-    std::size_t total = 0, listed = 0;  // list entries (inline ones included), non-empty cells
+    std::vector<float> table(std::size_t(width) * height, 0.0f), list, fine;
+    std::size_t total = 0, listed = 0;  // coarse cells: list entries (inline ones included), non-empty cells
+    std::size_t leafCells = 0, leafEntries = 0, refined = 0;
+    double leafVolume = 0.0, leafWeighted = 0.0;
     bool overflow = false;
+    // kind + 4·payload (exact in fp32 below 2^24): kind 1, 2 = that many element indices (< 256)
+    // inline, 8 bits each; kind 3 = offset of (elements..., −1) in the list.
+    auto encode = [&](const std::vector<int>& kept) {
+        if (kept.size() <= 2) return float(int(kept.size()) + 4 * (kept[0] + (kept.size() == 2 ? 256 * kept[1] : 0)));
+        const float v = float(3 + 4 * std::int64_t(list.size()));
+        for (int e : kept) list.push_back(float(e));
+        list.push_back(-1.0f);
+        overflow = overflow || list.size() > kGridMaxListEntries;
+        return v;
+    };
+    auto leaf = [&](const std::vector<int>& kept, const rendermix::Box& b) {
+        ++leafCells;
+        leafEntries += kept.size();
+        const double v = boxVolume(b);
+        leafVolume += v;
+        leafWeighted += v * double(kept.size());
+    };
     // An octree over the cells, as the tiles' quadtree: each octant tests only its parent's
-    // elements, and one that keeps none leaves its cells empty at once.
+    // elements, and one that keeps none leaves its cells empty at once. The same inside a
+    // refined cell, from the cell's elements (an element nearest somewhere in a sub-cell is
+    // nearest somewhere in the cell), so a block costs a few cells' work.
+    // (i, j, k): sub-cell indices over the whole grid at 2^lb per cell; base: the block's first
+    // texel, where sub-cell s is texel s_x + s_y·2^lb_x + s_z·2^(lb_x + lb_y).
+    std::function<void(const std::vector<int>&, const Res&, std::size_t, int, int, int, int, int, int)> visitFine =
+        [&](const std::vector<int>& parent, const Res& lb, std::size_t base, int i0, int j0, int k0, int i1, int j1, int k1) {
+            const Res res{1 << lb[0], 1 << lb[1], 1 << lb[2]};
+            const rendermix::Box b = box(res, i0, j0, k0, i1, j1, k1);
+            const auto kept = keptElements(els, parent, b, cut, slack);
+            if (kept.empty()) return;
+            auto texel = [&](int i, int j, int k) {
+                return base + std::size_t(i % res[0]) + (std::size_t(j % res[1]) << lb[0]) + (std::size_t(k % res[2]) << (lb[0] + lb[1]));
+            };
+            if (kept.size() == 1) {  // cannot get fewer (sub-cells past the cut would list none: as good)
+                const float v = encode(kept);
+                for (int k = k0; k < k1; ++k)
+                    for (int j = j0; j < j1; ++j)
+                        for (int i = i0; i < i1; ++i) fine[texel(i, j, k)] = v;
+                leafCells += std::size_t(i1 - i0) * (j1 - j0) * (k1 - k0);
+                leafEntries += std::size_t(i1 - i0) * (j1 - j0) * (k1 - k0);
+                leafVolume += boxVolume(b);
+                leafWeighted += boxVolume(b);
+                return;
+            }
+            if (i1 - i0 > 1 || j1 - j0 > 1 || k1 - k0 > 1) {
+                const int im = i1 - i0 > 1 ? (i0 + i1) / 2 : i1, jm = j1 - j0 > 1 ? (j0 + j1) / 2 : j1,
+                          km = k1 - k0 > 1 ? (k0 + k1) / 2 : k1;
+                for (int x = 0; x < 2; ++x)
+                    for (int y = 0; y < 2; ++y)
+                        for (int z = 0; z < 2; ++z) {
+                            const int x0 = x ? im : i0, x1 = x ? i1 : im, y0 = y ? jm : j0, y1 = y ? j1 : jm,
+                                      z0 = z ? km : k0, z1 = z ? k1 : km;
+                            if (x0 < x1 && y0 < y1 && z0 < z1) visitFine(kept, lb, base, x0, y0, z0, x1, y1, z1);
+                        }
+                return;
+            }
+            leaf(kept, b);
+            fine[texel(i0, j0, k0)] = encode(kept);
+        };
     std::function<void(const std::vector<int>&, int, int, int, int, int, int)> visit =
         [&](const std::vector<int>& parent, int i0, int j0, int k0, int i1, int j1, int k1) {
             if (overflow) return;
-            const auto kept = keptElements(els, parent, box(i0, j0, k0, i1, j1, k1), cut, slack);
+            const auto kept = keptElements(els, parent, box(unit, i0, j0, k0, i1, j1, k1), cut, slack);
             if (kept.empty()) return;
             if (i1 - i0 > 1 || j1 - j0 > 1 || k1 - k0 > 1) {
                 const int im = i1 - i0 > 1 ? (i0 + i1) / 2 : i1, jm = j1 - j0 > 1 ? (j0 + j1) / 2 : j1,
@@ -720,18 +917,32 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
             const std::array<int, 3> c{i0, j0, k0};
             const auto tx = std::size_t(g.texelX[0] * c[0] + g.texelX[1] * c[1] + g.texelX[2] * c[2]);
             const auto ty = std::size_t(g.texelY[0] * c[0] + g.texelY[1] * c[1] + g.texelY[2] * c[2]);
-            // kind + 4·payload (exact in fp32 below 2^24): kind 1, 2 = that many element indices
-            // (< 256) inline, 8 bits each; kind 3 = offset of (elements..., −1) in the list.
             float& cell = table[ty * std::size_t(width) + tx];
-            if (kept.size() <= 2) {
-                const int pay = kept[0] + (kept.size() == 2 ? 256 * kept[1] : 0);
-                cell = float(int(kept.size()) + 4 * pay);
-                return;
+            const Res lb = mayRefine && kept.size() > kFineAbove ? splitFor(kept) : Res{};
+            const std::size_t texels = std::size_t(1) << (lb[0] + lb[1] + lb[2]), base = fine.size();
+            if (texels > 1 && base + texels <= kFineMaxTexels) {
+                // Refined: v = −1 − (offset·64 + lb_x + 4·lb_y + 16·lb_z), offset = the block's first
+                // texel (below 2^18: exact in fp32). Undone (the cell lists its elements) when no
+                // sub-cell keeps kFineAbove or fewer: the second fetch would buy nothing.
+                const std::size_t listBefore = list.size(), leavesBefore = leafCells, entriesBefore = leafEntries;
+                const double volumeBefore = leafVolume, weightedBefore = leafWeighted;
+                fine.resize(base + texels, 0.0f);
+                const int f0 = i0 << lb[0], f1 = j0 << lb[1], f2 = k0 << lb[2];
+                visitFine(kept, lb, base, f0, f1, f2, f0 + (1 << lb[0]), f1 + (1 << lb[1]), f2 + (1 << lb[2]));
+                bool gain = false;
+                for (std::size_t t = base; t < fine.size() && !gain; ++t) gain = (int(fine[t]) & 3) != 3;
+                if (gain) {
+                    cell = -1.0f - float(base * 64 + std::size_t(lb[0] + 4 * lb[1] + 16 * lb[2]));
+                    ++refined;
+                    g.split = std::max({g.split, 1 << lb[0], 1 << lb[1], 1 << lb[2]});
+                    return;
+                }
+                fine.resize(base);
+                list.resize(listBefore);
+                leafCells = leavesBefore, leafEntries = entriesBefore, leafVolume = volumeBefore, leafWeighted = weightedBefore;
             }
-            cell = float(3 + 4 * std::int64_t(list.size()));
-            for (int e : kept) list.push_back(float(e));
-            list.push_back(-1.0f);
-            overflow = list.size() > kGridMaxListEntries;
+            leaf(kept, box(unit, i0, j0, k0, i1, j1, k1));
+            cell = encode(kept);
         };
     visit(all, 0, 0, 0, nx, ny, nz);
     // Gives up where the lists would only add work: more than half the elements per listed cell
@@ -739,6 +950,10 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
     if (overflow || 2 * total > listed * els.size()) return std::nullopt;
     g.listedCells = listed;
     g.entries = total;
+    g.refinedCells = refined;
+    g.leafCells = leafCells;
+    g.leafEntries = leafEntries;
+    g.leafVolumeMean = leafVolume > 0.0 ? leafWeighted / leafVolume : 0.0;
     g.table.samplerName = "u_grid";
     g.table.dimensions = 2;  // (a 3-D texture costs llvmpipe more, first use included)
     g.table.width = width;
@@ -746,16 +961,26 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
     g.table.channels = 1;
     g.table.data = std::move(table);
     g.table.filter = gpu::Filter::Nearest;
+    auto texture = [](const char* name, std::vector<float> data, int w) {
+        gpu::LutTexture t;
+        const int rows = int(std::max<std::size_t>(1, (data.size() + w - 1) / w));
+        data.resize(std::size_t(w) * rows, 0.0f);
+        t.samplerName = name;
+        t.dimensions = 2;
+        t.width = w;
+        t.height = rows;
+        t.channels = 1;
+        t.data = std::move(data);
+        t.filter = gpu::Filter::Nearest;
+        return t;
+    };
     const int listWidth = int(std::clamp<std::size_t>(list.size(), 1, 4096));
-    const int rows = int(std::max<std::size_t>(1, (list.size() + listWidth - 1) / listWidth));
-    list.resize(std::size_t(listWidth) * rows, 0.0f);
-    g.list.samplerName = "u_list";
-    g.list.dimensions = 2;
-    g.list.width = listWidth;
-    g.list.height = rows;
-    g.list.channels = 1;
-    g.list.data = std::move(list);
-    g.list.filter = gpu::Filter::Nearest;
+    g.list = texture("u_list", std::move(list), listWidth);
+    if (refined > 0) {
+        // A power-of-2 width (the shader masks and shifts), at most 4096.
+        while ((std::size_t(1) << g.fineShift) < std::min<std::size_t>(fine.size(), 4096)) ++g.fineShift;
+        g.fine = texture("u_fine", std::move(fine), 1 << g.fineShift);
+    }
     return g;
 }
 
@@ -764,6 +989,7 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
 std::optional<Grid> buildGrid(const std::vector<rendermix::Element>& els, double cut) {
     Hasher h;
     h.str("render_mix grid").i64(kGridMaxAxis).i64(k2DGridMaxAxis).i64(std::int64_t(kGridMaxCells)).f64(cut);
+    h.i64(kFineMaxSplit).i64(std::int64_t(kFineAbove)).i64(std::int64_t(kFineMaxTexels));
     for (const auto& e : els) {
         for (double v : e.a) h.f64(v);
         for (double v : e.b) h.f64(v);
@@ -785,6 +1011,33 @@ std::optional<Grid> buildGrid(const std::vector<rendermix::Element>& els, double
     recent.emplace_front(key, grid);
     if (recent.size() > 4) recent.pop_back();
     return grid;
+}
+
+// kCommon's GRID keyDistance on the host, in the same fp32 steps: the elements it loops over at p.
+std::vector<int> gridCandidates(const Grid& g, const std::array<float, 3>& p) {
+    std::vector<int> out;
+    std::array<float, 3> q{}, c{};
+    for (int k = 0; k < 3; ++k) {
+        const volatile float d = p[k] - g.origin[k];  // (no contraction into an fma: the shader rounds here)
+        q[k] = d * g.scale[k];
+        if (!(q[k] >= 0.0f && q[k] < float(g.cells[k]))) return out;
+        c[k] = std::floor(q[k]);
+    }
+    auto dot = [](const std::array<float, 3>& a, const std::array<float, 3>& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; };
+    int v = int(g.table.data[std::size_t(dot(c, g.texelY)) * std::size_t(g.table.width) + std::size_t(dot(c, g.texelX))]);
+    if (v < 0) {
+        const int r = -1 - v, lb[3] = {r & 3, (r >> 2) & 3, (r >> 4) & 3};
+        int sub[3];
+        for (int k = 0; k < 3; ++k) sub[k] = int(std::floor((q[k] - c[k]) * float(1 << lb[k])));
+        v = int(g.fine.data[std::size_t((r >> 6) + sub[0] + (sub[1] << lb[0]) + (sub[2] << (lb[0] + lb[1])))]);
+    }
+    if (v == 0) return out;
+    const int kind = v & 3, pay = v >> 2;
+    if (kind < 3)
+        for (int k = 0; k < kind; ++k) out.push_back((pay >> (8 * k)) & 255);
+    else
+        for (std::size_t k = std::size_t(pay); g.list.data[k] >= 0.0f; ++k) out.push_back(int(g.list.data[k]));
+    return out;
 }
 
 // Bounding spheres of the runs of 8 consecutive elements the untiled shader walks: centre = the
@@ -816,10 +1069,11 @@ std::vector<float> pointUniform(const std::vector<rendermix::P3>& pts) {
 
 enum class Lists { None, Tiles, Grid };
 
-std::string defines(Space space, Lists lists, bool segments) {
+std::string defines(Space space, Lists lists, bool segments, bool fine) {
     std::string d = space == Space::World ? "#define WORLD 1\n" : space == Space::Normalized ? "#define NORMALIZED 1\n" : "";
     if (lists == Lists::Tiles) d += "#define TILED 1\n";
     if (lists == Lists::Grid) d += segments ? "#define GRID 1\n#define SEGMENTS 1\n" : "#define GRID 1\n";
+    if (lists == Lists::Grid && fine) d += "#define FINE 1\n";
     return d;
 }
 
@@ -929,6 +1183,7 @@ NodeType makeRenderMixType() {
             Setup su;
             su.uniforms = common;
             Lists lists = Lists::None;
+            bool fine = false;
             if (tiles) {
                 lists = Lists::Tiles;
                 su.uniforms.push_back(gpu::Uniform::integer("u_tileSize", tiles->tileSize));
@@ -952,11 +1207,17 @@ NodeType makeRenderMixType() {
                     su.uniforms.push_back(gpu::Uniform::vec4s("u_segD", std::move(d)));
                 }
                 su.luts = {std::move(grid->table), std::move(grid->list)};
+                if (grid->refinedCells > 0) {
+                    fine = true;
+                    su.uniforms.push_back(gpu::Uniform::integer("u_fineMask", (1 << grid->fineShift) - 1));
+                    su.uniforms.push_back(gpu::Uniform::integer("u_fineShift", grid->fineShift));
+                    su.luts.push_back(std::move(grid->fine));
+                }
             } else {
                 su.uniforms.push_back(gpu::Uniform::vec4s("u_groups", groupUniform(els)));
                 su.uniforms.push_back(gpu::Uniform::scalar("u_cut", searchCut(cut)));
             }
-            su.prologue = defines(space, lists, !els.empty() && !els.front().point) + kCommon;
+            su.prologue = defines(space, lists, !els.empty() && !els.front().point, fine) + kCommon;
             return su;
         };
 
@@ -1073,7 +1334,23 @@ void registerRenderMixNodes(NodeRegistry& registry) { registry.add(makeRenderMix
 std::optional<rendermix::WorldGridInfo> rendermix::worldGridInfo(const std::vector<Element>& els, double cut) {
     const auto g = buildGrid(els, cut);
     if (!g) return std::nullopt;
-    return WorldGridInfo{g->origin, g->scale, g->cells, g->listedCells, g->entries};
+    WorldGridInfo info{g->origin, g->scale, g->cells, g->listedCells, g->entries};
+    info.split = g->split;
+    info.refinedCells = g->refinedCells;
+    info.leafCells = g->leafCells;
+    info.leafEntries = g->leafEntries;
+    info.leafVolumeMean = g->leafVolumeMean;
+    return info;
+}
+
+// kCommon's GRID keyDistance on the host, in the same fp32 steps.
+std::optional<std::vector<std::vector<int>>> rendermix::worldGridCandidates(const std::vector<Element>& els, double cut,
+                                                                            const std::vector<std::array<float, 3>>& ps) {
+    const auto g = buildGrid(els, cut);
+    if (!g) return std::nullopt;
+    std::vector<std::vector<int>> all;
+    for (const auto& p : ps) all.push_back(gridCandidates(*g, p));
+    return all;
 }
 
 }  // namespace gouache

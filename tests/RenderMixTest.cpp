@@ -718,8 +718,10 @@ std::vector<std::array<float, 3>> hardPositions(const std::vector<rm::Element>& 
             add(e.a[0] + r * std::sin(ph) * std::cos(th), e.a[1] + r * std::cos(ph), e.a[2] + r * std::sin(ph) * std::sin(th));
         }
     }
-    // A face coordinate along axis k (fp32, like the shader's), and a random coordinate inside.
-    auto face = [&](int k, int i) { return double(grid.origin[k]) + double(i) / double(grid.scale[k]); };
+    // A face coordinate along axis k (fp32, like the shader's) at the finest sub-cells of refined
+    // cells (every cell face is one too), and a random coordinate inside.
+    const int split = grid.split;
+    auto face = [&](int k, int i) { return double(grid.origin[k]) + double(i) / (double(grid.scale[k]) * split); };
     auto inside = [&](int k) {  // on a flat axis: around the plane 0.25
         return grid.scale[k] == 0.0f ? 0.25 + (u(rng) - 0.5) * cut : face(k, 0) + u(rng) * grid.cells[k] / double(grid.scale[k]);
     };
@@ -727,7 +729,8 @@ std::vector<std::array<float, 3>> hardPositions(const std::vector<rm::Element>& 
         std::array<double, 3> q{inside(0), inside(1), inside(2)};
         const int k = n % 3;
         if (grid.scale[k] != 0.0f) {
-            const int i = n % 7 == 0 ? 0 : n % 7 == 1 ? grid.cells[k] : int(u(rng) * (grid.cells[k] + 1));
+            const int last = grid.cells[k] * split;
+            const int i = n % 7 == 0 ? 0 : n % 7 == 1 ? last : int(u(rng) * (last + 1));
             q[k] = face(k, i);
             if (n % 11 == 0) q[k] = std::nextafter(float(q[k]), n % 2 ? 1e30f : -1e30f);
         }
@@ -787,6 +790,14 @@ TEST(RenderMixGrid, ManyElementsOnHardPositionsMatchReference) {
                 ASSERT_TRUE(mixGrid && wbGrid) << mode << " " << n;
                 for (int k = 0; k < 3; ++k)
                     EXPECT_EQ(mixGrid->scale[k] == 0.0f, k == flat) << "a planar path gets a 2-D grid in its plane";
+                // Not planar, the 200-point cases' cells are larger than their elements: refined
+                // cells (and P on their sub-cell faces, see hardPositions) for both passes.
+                if (flat < 0 && n == 200) {
+                    EXPECT_GT(mixGrid->refinedCells, 0u) << mode;
+                    EXPECT_GT(wbGrid->refinedCells, 0u) << mode;
+                }
+                std::printf("[grid] flat %d %s %d: split %d / %d, %zu / %zu refined cells\n", flat, mode, n, mixGrid->split,
+                            wbGrid->split, mixGrid->refinedCells, wbGrid->refinedCells);
                 const std::string what = "flat axis " + std::to_string(flat) + " " + mode + " " + std::to_string(n);
                 // Exact in half: both formats.
                 std::vector<std::array<float, 3>> ps = hardPositions(els, *mixGrid, kMixCut, true, 7);
@@ -822,6 +833,111 @@ TEST(RenderMixGrid, PlanarPathKeepsAboutOneElementPerCell) {
         EXPECT_LT(perCell, n <= 64 ? 1.5 : 2.5) << n << " points: " << grid->entries << " entries in " << grid->listedCells << " cells";
         std::printf("[grid] %d points: %dx%dx%d cells, %.3f elements per listed cell\n", n, grid->cells[0], grid->cells[1],
                     grid->cells[2], perCell);
+    }
+}
+
+// The path of the bench's "world 3-D" case (its corners at heights 0.2 to 1: not planar), as 4
+// key points or the same path cut into 64.
+std::vector<double> benchPath3D(int n) {
+    const double path[4][3] = {{-3.4, 0.2, 3.2}, {-0.1, 0.8, 1.6}, {1.9, 0.3, -0.2}, {4.5, 1.0, -1.8}};
+    std::vector<double> pts;
+    const int per = n == 4 ? 1 : 21;
+    for (int s = 0; s < 3; ++s)
+        for (int k = 0; k < per; ++k)
+            for (int j = 0; j < 3; ++j) pts.push_back(path[s][j] + (path[s + 1][j] - path[s][j]) * k / per);
+    pts.insert(pts.end(), {path[3][0], path[3][1], path[3][2]});
+    return pts;
+}
+
+// Not in a plane, the 64k-cell budget makes cells (0.27 here) larger than the segments
+// (0.13-0.17), and the coarse cells alone kept ~5 elements each (2.8 with the chains of the
+// shared-vertex rule): the cells near the path are refined into sub-cells, so a P on the ground
+// (where the bench's pixels are) or in the air around the path loops over fewer than 2 elements,
+// close to what the 4-point path's coarse cells give.
+TEST(RenderMixGrid, NonPlanarPathRefinedToAboutOneElementPerLookup) {
+    for (int n : {4, 64}) {
+        const auto els = worldElements(benchPath3D(n), rm::Mode::Polyline);
+        const double cut = 3.4;
+        const auto grid = rm::worldGridInfo(els, cut);
+        ASSERT_TRUE(grid) << n;
+        EXPECT_NE(grid->scale[1], 0.0f) << "a 3-D grid";
+        std::mt19937 rng(n);
+        std::uniform_real_distribution<double> u(0.0, 1.0);
+        std::vector<std::array<float, 3>> ps;
+        for (int i = 0; i < 20000; ++i)
+            ps.push_back({float(-7.0 + 15.0 * u(rng)), i % 2 == 0 ? 0.0f : float(-1.0 + 3.0 * u(rng)), float(-5.0 + 12.0 * u(rng))});
+        const auto cs = rm::worldGridCandidates(els, cut, ps);
+        ASSERT_TRUE(cs);
+        std::size_t lookups = 0, candidates = 0, nearLookups = 0, nearCandidates = 0;
+        for (std::size_t i = 0; i < ps.size(); ++i) {
+            const auto& c = (*cs)[i];
+            if (c.empty()) continue;
+            ++lookups;
+            candidates += c.size();
+            if (rm::keyDistance(els, {ps[i][0], ps[i][1], ps[i][2]}) < 1.1) ++nearLookups, nearCandidates += c.size();
+        }
+        const double mean = double(candidates) / lookups, nearMean = double(nearCandidates) / nearLookups;
+        std::printf("[grid 3-D] %d points: %dx%dx%d cells, %zu refined (split up to %d); %.3f elements per listed coarse "
+                    "cell, %.3f per leaf (by volume); lookups: %.3f elements, %.3f within 1.1 of the path\n",
+                    n, grid->cells[0], grid->cells[1], grid->cells[2], grid->refinedCells, grid->split,
+                    double(grid->entries) / grid->listedCells, grid->leafVolumeMean, mean, nearMean);
+        if (n == 64) {
+            EXPECT_GT(grid->split, 1);
+            EXPECT_GT(grid->refinedCells, 1000u);
+        }
+        EXPECT_LT(mean, 1.8) << n;
+        EXPECT_LT(nearMean, 2.1) << n;
+        EXPECT_LT(grid->leafVolumeMean, 1.8) << n;
+    }
+}
+
+// The grid on the host (the shader's fp32 cell and sub-cell index, worldGridCandidates) lists the
+// nearest element of every P within the cut: P random, on and next to the elements, and on the
+// cell and sub-cell faces (hardPositions), for the bench's 3-D path and a 3-D closed curve of 200
+// points in every mode, both passes' cuts. Many more positions than the GPU tests can render.
+TEST(RenderMixGrid, RefinedCellsListTheNearestElement) {
+    struct Case {
+        std::vector<double> pts;
+        const char* mode;
+        double cut;
+    };
+    std::vector<Case> cases;
+    for (double cut : {3.4, 0.35}) cases.push_back({benchPath3D(64), "polyline", cut});
+    for (const char* mode : {"points", "polyline", "loop"})
+        for (double cut : {kMixCut, kWbCut}) cases.push_back({worldCurve(200, -1), mode, cut});
+    for (const auto& c : cases) {
+        const auto els = worldElements(c.pts, modeNamed(c.mode));
+        const auto grid = rm::worldGridInfo(els, c.cut);
+        ASSERT_TRUE(grid);
+        EXPECT_GT(grid->refinedCells, 0u) << c.mode << " " << c.cut;
+        std::vector<std::array<float, 3>> ps;
+        for (std::uint32_t seed = 0; seed < 20; ++seed)
+            for (const auto& q : hardPositions(els, *grid, c.cut, false, seed)) ps.push_back(q);
+        std::mt19937 rng(5);
+        std::uniform_real_distribution<double> u(-1.0, 1.0);
+        for (int i = 0; i < 20000; ++i) {
+            const auto& e = els[std::size_t(i) % els.size()];
+            const double r = c.cut * 1.1;
+            ps.push_back({float(e.a[0] + r * u(rng)), float(e.a[1] + r * u(rng)), float(e.a[2] + r * u(rng))});
+        }
+        const auto cs = rm::worldGridCandidates(els, c.cut, ps);
+        ASSERT_TRUE(cs);
+        std::size_t within = 0, missed = 0;
+        for (std::size_t i = 0; i < ps.size(); ++i) {
+            const rm::P3 f{ps[i][0], ps[i][1], ps[i][2]};
+            const double d = rm::keyDistance(els, f);
+            if (!(d <= c.cut)) continue;
+            ++within;
+            double best = std::numeric_limits<double>::infinity();
+            for (int e : (*cs)[i]) best = std::min(best, rm::elementDistance(els[std::size_t(e)], f));
+            if (!(best <= d * (1 + 1e-12) + 1e-12)) {
+                if (++missed <= 5)
+                    ADD_FAILURE() << c.mode << " cut " << c.cut << ": P (" << f[0] << ", " << f[1] << ", " << f[2] << ") d " << d
+                                  << ", listed best " << best << " of " << (*cs)[i].size();
+            }
+        }
+        EXPECT_EQ(missed, 0u) << c.mode << " " << c.cut;
+        EXPECT_GT(within, ps.size() / 4) << c.mode << " " << c.cut;
     }
 }
 

@@ -162,7 +162,9 @@ inline double boxElementDistance(const Box& b, const Element& e) {
             if (t > 0.0 && t < 1.0) ts[n++] = t;
         }
     }
-    std::sort(ts, ts + n);
+    // (At most 8: an insertion sort; std::sort inlined here draws a false -Warray-bounds.)
+    for (int i = 1; i < n; ++i)
+        for (int j = i; j > 0 && ts[j - 1] > ts[j]; --j) std::swap(ts[j - 1], ts[j]);
     auto at = [&](double t) { return boxPointDistance(b, P3{e.a[0] + t * d[0], e.a[1] + t * d[1], e.a[2] + t * d[2]}); };
     double m = at(0.0);
     for (int i = 0; i + 1 < n; ++i) {
@@ -189,12 +191,27 @@ inline double boxElementDistance(const Box& b, const Element& e) {
 // cells list at least one element, entries elements in all. Empty when the pass falls back to
 // the runs of 8. `els` in the GPU's order (points sorted, see gpuKeyPoints; the layout and the
 // counts do not depend on it).
+// Refinement: refinedCells cells are split into 2^lb_k sub-cells along axis k, lb chosen per cell
+// (sub-cell index = floor(2^lb_k · (P − origin) · scale) − 2^lb_k · cell); `split` is the largest
+// 2^lb_k of the grid (1: none refined, and each sub-cell face is at a multiple of 1/split of a
+// cell, so tests can put P on them). The leaves are the unrefined listed cells
+// and the non-empty sub-cells: leafCells of them, leafEntries elements in all, and
+// leafVolumeMean the elements a P spread evenly over the leaves' volume (area, in a plane) sees.
 struct WorldGridInfo {
     std::array<float, 3> origin, scale;
     std::array<int, 3> cells;
     std::size_t listedCells = 0, entries = 0;
+    int split = 1;
+    std::size_t refinedCells = 0, leafCells = 0, leafEntries = 0;
+    double leafVolumeMean = 0.0;
 };
 std::optional<WorldGridInfo> worldGridInfo(const std::vector<Element>& els, double cut);
+
+// The elements the shader of that grid loops over at each P of `ps` (the same fp32 cell and
+// sub-cell index): empty where it returns "farther than the cut". Empty optional when there is
+// no grid.
+std::optional<std::vector<std::vector<int>>> worldGridCandidates(const std::vector<Element>& els, double cut,
+                                                                 const std::vector<std::array<float, 3>>& ps);
 
 struct DistanceBounds {
     double lower = 0;  // <= d(F) for every F in R
