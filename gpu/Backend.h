@@ -77,6 +77,9 @@ struct LutTexture {
     int channels = 1;         // 1 (R32F), 3 (RGB32F) or 4 (RGBA32F)
     std::vector<float> data;  // width·height·depth·channels floats, x fastest, then y, then z
     Filter filter = Filter::Linear;
+    // Nonzero: the caller's key for `data` (equal keys ⇒ equal data, e.g. a hash of what the data
+    // was built from), used by the backend's LUT cache instead of hashing the data every pass.
+    std::uint64_t contentKey = 0;
 };
 
 // Fixed-function blending of a pass's fragments with what the target holds (GL's

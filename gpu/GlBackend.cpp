@@ -215,7 +215,8 @@ Result<const GlBackend::CachedLut*> GlBackend::lutTexture(const LutTexture& lut,
 
     Hasher h;
     h.str("lut").i64(d).i64(lut.width).i64(lut.height).i64(lut.depth).i64(lut.channels).i64(int(lut.filter));
-    h.bytes(lut.data.data(), count * sizeof(float));
+    if (lut.contentKey != 0) h.str("key").u64(lut.contentKey);
+    else h.bytes(lut.data.data(), count * sizeof(float));
     const std::uint64_t key = h.digest();
     auto it = luts_.find(key);
     if (it != luts_.end()) {

@@ -583,6 +583,10 @@ std::optional<Tiles> buildTiles(const std::vector<rendermix::Element>& els, Size
             }
     }
     auto tiles = buildTilesUncached(els, size, space, cut);
+    if (tiles) {  // the key decides the contents: the backend need not hash them every pass
+        tiles->table.contentKey = Hasher().u64(key).str("table").digest();
+        tiles->list.contentKey = Hasher().u64(key).str("list").digest();
+    }
     std::lock_guard<std::mutex> lock(mutex);
     recent.emplace_front(key, tiles);
     if (recent.size() > 4) recent.pop_back();
@@ -1007,6 +1011,11 @@ std::optional<Grid> buildGrid(const std::vector<rendermix::Element>& els, double
             }
     }
     auto grid = buildGridUncached(els, cut);
+    if (grid) {  // the key decides the contents: the backend need not hash them every pass
+        grid->table.contentKey = Hasher().u64(key).str("table").digest();
+        grid->list.contentKey = Hasher().u64(key).str("list").digest();
+        grid->fine.contentKey = Hasher().u64(key).str("fine").digest();
+    }
     std::lock_guard<std::mutex> lock(mutex);
     recent.emplace_front(key, grid);
     if (recent.size() > 4) recent.pop_back();
