@@ -700,6 +700,51 @@ TEST(ColorLutTextures, OneTwoAndThreeDimensionsWithEachChannelCount) {
     be.releaseTexture(*target);
 }
 
+// A caller's content key stands for the data: the cache finds the texture by the key (no upload,
+// whatever the data now holds), and a new key uploads again.
+TEST(ColorLutTextures, ContentKeyFindsTheCachedTexture) {
+    auto* gl = dynamic_cast<gpu::GlBackend*>(&test::testBackend());
+    ASSERT_NE(gl, nullptr);
+    auto target = gl->acquireTexture({2, 1}, gpu::Format::RGBA32F);
+    ASSERT_TRUE(target.ok());
+    auto run = [&](gpu::LutTexture lut) -> Result<ImageF> {
+        gpu::PassDesc pass;
+        pass.label = "lut-key";
+        pass.fragmentSource =
+            "uniform sampler1D u_lut;\nvoid main() { o_color = vec4(texelFetch(u_lut, int(gl_FragCoord.x), 0).r); }\n";
+        lut.samplerName = "u_lut";
+        pass.luts = {std::move(lut)};
+        pass.target = *target;
+        Status st = gl->runPass(pass);
+        if (!st.ok()) return st.error();
+        return gl->download(*target);
+    };
+    gpu::LutTexture l;
+    l.dimensions = 1;
+    l.width = 2;
+    l.channels = 1;
+    l.filter = gpu::Filter::Nearest;
+    l.data = {0.25f, 0.75f};
+    l.contentKey = 0x5eed0001;
+    const auto before = gl->lutUploads();
+    auto a = run(l);
+    ASSERT_TRUE(a.ok()) << a.geterror();
+    EXPECT_EQ(a->at(1, 0)[0], 0.75f);
+    EXPECT_EQ(gl->lutUploads(), before + 1);
+    gpu::LutTexture same = l;
+    same.data = {9.0f, 9.0f};  // breaks the caller's promise on purpose: the key decides
+    auto b = run(same);
+    ASSERT_TRUE(b.ok());
+    EXPECT_EQ(gl->lutUploads(), before + 1) << "found by its key, not uploaded";
+    EXPECT_EQ(b->at(1, 0)[0], 0.75f);
+    same.contentKey = 0x5eed0002;
+    auto c = run(same);
+    ASSERT_TRUE(c.ok());
+    EXPECT_EQ(gl->lutUploads(), before + 2);
+    EXPECT_EQ(c->at(1, 0)[0], 9.0f);
+    gl->releaseTexture(*target);
+}
+
 TEST(ColorLutTextures, LutsSitAfterTheRegularSamplers) {
     // A pass with an image sampler and two LUTs: each sampler reads its own texture.
     auto& be = test::testBackend();
