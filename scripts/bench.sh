@@ -149,6 +149,7 @@ load_end=$(cut -d' ' -f1-3 /proc/loadavg)
       peers.*) what="whole-process times beside libvips, oiiotool, GEGL, ocioconvert; peer/gouache ratios (peers.py)" ;;
       agreement.*) what="peers as independent oracles: max abs / RMS difference (peers.py)" ;;
       pareto.png) what="Pareto plot: GPU time vs max error at the smallest size, log axes (pareto.py)" ;;
+      render-mix-keypoints.md) what="render_mix 4 vs 64 key points, image and world space: runs by hand with gouache_bench --filter, dated in the file" ;;
       *) what="from ${b%.*}_bench" ;;
     esac
     echo "| [$b]($b) | $what |"
