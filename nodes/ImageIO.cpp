@@ -1174,6 +1174,12 @@ NodeType makeWriteLayersType() {
             if (!img.ok()) return img.error();
             images[p] = std::move(*img);
         }
+        // Sequences: encode + write on an I/O thread, as `write` does (AsyncIO.h).
+        if (imageio::AsyncIO* io = imageio::AsyncIO::active())
+            return io->submitWrite([images = std::move(images), ps = ctx.params(), settings = ctx.settings(),
+                                    baseDir = ctx.baseDir(), hash = layersHash(ctx, ports)] {
+                return writeLayersFile(images, ps, settings, baseDir, hash);
+            });
         return writeLayersFile(images, ctx.params(), ctx.settings(), ctx.baseDir(), layersHash(ctx, ports));
     };
     t.cpu = [](const NodeCpuContext&) -> Result<std::vector<ImageD>> { return std::vector<ImageD>{}; };

@@ -297,6 +297,17 @@ TEST(SequenceCli, WriteLayersFollowsTheSequenceRules) {
     CliResult again = cli("render " + g + " --frames 1-2 --skip-existing --progress none");
     EXPECT_EQ(again.code, 0) << again.out;
     EXPECT_NE(again.out.find("skipped 2 frame(s)"), std::string::npos) << again.out;
+    // Its writes run on the I/O threads too: the same bytes as synchronous I/O, and a failed
+    // write is the write exit code.
+    fs::create_directories(dir + "/sync");
+    ASSERT_EQ(cli("render " + g + " --frames 1-2 -q --no-io-threads --set w.path=sync/L.####.exr").code, 0);
+    for (int f = 1; f <= 2; ++f) {
+        const std::string name = "L." + expandFramePattern("####", f) + ".exr";
+        EXPECT_EQ(fileHash(dir + "/sync/" + name), fileHash(dir + "/out/" + name)) << name;
+    }
+    CliResult bad = cli("render " + g + " --frames 1-2 -q --set w.path=nofolder/L.####.exr");
+    EXPECT_EQ(bad.code, 6) << bad.out;
+    EXPECT_NE(bad.out.find("folder does not exist"), std::string::npos) << bad.out;
 }
 
 TEST(SequenceCli, ProgressJsonLinesParse) {
