@@ -61,7 +61,7 @@ private:
     std::string found() const {
         return pos_ < s_.size() ? "'" + std::string(1, s_[pos_]) + "'" : std::string("the end");
     }
-    void emit(OpKind k) { code_->push_back({k}); }
+    void emit(OpKind k) { code_->push_back({k, 0, {}, 0}); }
 
     bool sum() {
         if (!product()) return false;
@@ -105,7 +105,7 @@ private:
             double v = std::strtod(begin, &end);
             if (end == begin || !std::isfinite(v)) return fail("bad number");
             pos_ += std::size_t(end - begin);
-            code_->push_back({OpKind::Number, v});
+            code_->push_back({OpKind::Number, v, {}, 0});
             return true;
         }
         if (c == '(') {
@@ -128,7 +128,7 @@ private:
                 return true;
             }
             if (name == "pi") {
-                code_->push_back({OpKind::Number, 3.14159265358979323846});
+                code_->push_back({OpKind::Number, 3.14159265358979323846, {}, 0});
                 return true;
             }
             const Function* fn = nullptr;
