@@ -18,6 +18,7 @@
 #include <OpenColorIO/OpenColorIO.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -63,6 +64,34 @@ void must(const Status& s) {
         std::fprintf(stderr, "gouache_bench: %s\n", s.geterror().c_str());
         std::exit(1);
     }
+}
+
+// The polyline through `corners` (x, y, z each), segment s cut into pieces[s] equal parts, as
+// render_mix's flat `points` list.
+std::vector<double> subdividedPath(const std::vector<std::array<double, 3>>& corners, const std::vector<int>& pieces) {
+    std::vector<double> pts;
+    for (std::size_t s = 0; s + 1 < corners.size(); ++s)
+        for (int k = 0; k < pieces[s]; ++k)
+            for (int j = 0; j < 3; ++j) pts.push_back(corners[s][j] + (corners[s + 1][j] - corners[s][j]) * k / pieces[s]);
+    pts.insert(pts.end(), corners.back().begin(), corners.back().end());
+    return pts;
+}
+
+// render_mix "out" in world space along `pts` (position from node "P"): the three renderings with
+// the example graph's distances, over `background`.
+void worldMix(Graph& g, const std::vector<double>& pts, const std::array<std::string, 3>& renderings,
+              const std::string& background) {
+    must(g.addNode("render_mix", "out"));
+    must(g.setParam("out", "space", std::string("world")));
+    must(g.setParam("out", "mode", std::string("polyline")));
+    must(g.setParam("out", "points", pts));
+    const std::vector<double> dr[3] = {{0, 0, 0.7, 1.1}, {0.7, 1.1, 1.6, 2.0}, {1.6, 2.0, 2.8, 3.4}};
+    for (int i = 0; i < 3; ++i) {
+        must(g.connect({renderings[std::size_t(i)], ""}, "out", "in" + std::to_string(i)));
+        must(g.setParam("out", "dist" + std::to_string(i), dr[i]));
+    }
+    must(g.connect({background, ""}, "out", "background"));
+    must(g.connect({"P", ""}, "out", "position"));
 }
 
 void pattern(Graph& g, const std::string& id, std::int64_t seed) {
@@ -304,25 +333,11 @@ std::vector<Case> cases() {
                          for (int i = 0; i < 3; ++i) pattern(g, "r" + std::to_string(i), i + 1);
                          pattern(g, "bg", 9);
                          must(g.addNode("bench_positions", "P"));
-                         must(g.addNode("render_mix", "out"));
                          const double y[4] = {flat ? 0.0 : 0.2, flat ? 0.0 : 0.8, flat ? 0.0 : 0.3, flat ? 0.0 : 1.0};
-                         const double path[4][3] = {{-3.4, y[0], 3.2}, {-0.1, y[1], 1.6}, {1.9, y[2], -0.2}, {4.5, y[3], -1.8}};
-                         std::vector<double> pts;
                          const int per = points == 4 ? 1 : 21;  // 3 · 21 + 1 = 64
-                         for (int s = 0; s < 3; ++s)
-                             for (int k = 0; k < per; ++k)
-                                 for (int j = 0; j < 3; ++j) pts.push_back(path[s][j] + (path[s + 1][j] - path[s][j]) * k / per);
-                         pts.insert(pts.end(), {path[3][0], path[3][1], path[3][2]});
-                         must(g.setParam("out", "space", std::string("world")));
-                         must(g.setParam("out", "mode", std::string("polyline")));
-                         must(g.setParam("out", "points", pts));
-                         const std::vector<double> dr[3] = {{0, 0, 0.7, 1.1}, {0.7, 1.1, 1.6, 2.0}, {1.6, 2.0, 2.8, 3.4}};
-                         for (int i = 0; i < 3; ++i) {
-                             must(g.connect({"r" + std::to_string(i), ""}, "out", "in" + std::to_string(i)));
-                             must(g.setParam("out", "dist" + std::to_string(i), dr[i]));
-                         }
-                         must(g.connect({"bg", ""}, "out", "background"));
-                         must(g.connect({"P", ""}, "out", "position"));
+                         worldMix(g, subdividedPath({{-3.4, y[0], 3.2}, {-0.1, y[1], 1.6}, {1.9, y[2], -0.2}, {4.5, y[3], -1.8}},
+                                                    {per, per, per}),
+                                  {"r0", "r1", "r2"}, "bg");
                      }});
     }
 
@@ -340,28 +355,13 @@ std::vector<Case> cases() {
                          read("diffuse", "diffuse.R,diffuse.G,diffuse.B");
                          read("N", "N.X,N.Y,N.Z");
                          read("P", "P.X,P.Y,P.Z");
-                         must(g.addNode("render_mix", "out"));
-                         const double path[7][3] = {{-3.4, 0, 3.2}, {-1.6, 0, 1.9}, {-0.1, 0, 1.6}, {1.6, 0, 1.6},
-                                                    {1.9, 0, -0.2}, {2.6, 0, -1.4}, {4.5, 0, -1.8}};
-                         const int pieces[6] = {13, 9, 10, 11, 8, 12};  // 63 in all, about one per 0.17
-                         std::vector<double> pts;
-                         for (int s = 0; s < 6; ++s) {
-                             const int per = points == 7 ? 1 : pieces[s];
-                             for (int k = 0; k < per; ++k)
-                                 for (int j = 0; j < 3; ++j) pts.push_back(path[s][j] + (path[s + 1][j] - path[s][j]) * k / per);
-                         }
-                         pts.insert(pts.end(), {path[6][0], path[6][1], path[6][2]});
-                         must(g.setParam("out", "space", std::string("world")));
-                         must(g.setParam("out", "mode", std::string("polyline")));
-                         must(g.setParam("out", "points", pts));
-                         const char* in[3] = {"beauty", "diffuse", "N"};
-                         const std::vector<double> dr[3] = {{0, 0, 0.7, 1.1}, {0.7, 1.1, 1.6, 2.0}, {1.6, 2.0, 2.8, 3.4}};
-                         for (int i = 0; i < 3; ++i) {
-                             must(g.connect({in[i], ""}, "out", "in" + std::to_string(i)));
-                             must(g.setParam("out", "dist" + std::to_string(i), dr[i]));
-                         }
-                         must(g.connect({"diffuse", ""}, "out", "background"));
-                         must(g.connect({"P", ""}, "out", "position"));
+                         const std::vector<int> pieces = points == 7 ? std::vector<int>(6, 1)
+                                                                     : std::vector<int>{13, 9, 10, 11, 8, 12};  // 63 in all, about one per 0.17
+                         worldMix(g,
+                                  subdividedPath({{-3.4, 0, 3.2}, {-1.6, 0, 1.9}, {-0.1, 0, 1.6}, {1.6, 0, 1.6},
+                                                  {1.9, 0, -0.2}, {2.6, 0, -1.4}, {4.5, 0, -1.8}},
+                                                 pieces),
+                                  {"beauty", "diffuse", "N"}, "diffuse");
                      }});
     }
 
@@ -421,17 +421,8 @@ const NodeRegistry& benchNodes() {
     static const NodeRegistry r = [] {
         NodeRegistry reg;
         for (const NodeType* t : test::testNodes().all()) reg.add(*t);
-        NodeType t;
-        t.name = "bench_positions";
-        t.family = "bench";
-        t.description = "P of a ground plane and spheres (bench only)";
-        t.toleranceFloat = 0;
-        t.toleranceHalf = 0;
-        t.gpu = [](NodeGpuContext& c) -> Status { return c.upload(c.output(), benchPositions(c.output().size)); };
-        t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-            return std::vector<ImageD>{benchPositions(c.outputSizes[0]).cast<double>()};
-        };
-        reg.add(std::move(t));
+        reg.add(test::imageSourceType("bench_positions", "P of a ground plane and spheres (bench only)",
+                                      [](Size size, const ParamSet&) { return benchPositions(size); }));
         return reg;
     }();
     return r;

@@ -63,7 +63,7 @@ Evaluator::Evaluator(gpu::Backend& backend, EvaluatorOptions options)
 
 Evaluator::~Evaluator() {
     // Outputs go straight back to the pool: the cache is dropped with the evaluator.
-    for (const auto& [key, h] : held_) backend_.releaseTexture(h.texture);
+    for (const auto& [key, texture] : held_) backend_.releaseTexture(texture);
     held_.clear();
 }
 
@@ -80,9 +80,10 @@ void Evaluator::retire(const Plan& plan, ValueKey k, gpu::TextureRef texture) {
 
 void Evaluator::releaseHeld() {
     // Requested outputs of the last run become ordinary cache entries (or pool textures).
-    for (const auto& [key, h] : held_) {
-        if (h.cacheable) cache_.put(h.hash, h.texture);
-        else backend_.releaseTexture(h.texture);
+    // plan_ is still the plan that produced them.
+    for (const auto& [key, texture] : held_) {
+        if (plan_) retire(*plan_, key, texture);
+        else backend_.releaseTexture(texture);
     }
     held_.clear();
     heldNames_.clear();
@@ -267,7 +268,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         ValueKey k = plan.outputs[o];
         auto it = live.find(k);
         if (it != live.end()) {
-            held_[k] = {it->second, plan.value(k)->hash, options_.cacheTimeDependent || !timeDependentValue(plan, k)};
+            held_[k] = it->second;
             live.erase(it);
         }
         if (held_.count(k)) {
@@ -292,7 +293,7 @@ Result<gpu::TextureRef> Evaluator::texture(const PortRef& output) const {
     auto it = heldNames_.find(output.str());
     if (it == heldNames_.end())
         return Error(ErrorKind::Usage, "Evaluator::read: '" + output.str() + "' is not an output of the last evaluation");
-    return held_.at(it->second).texture;
+    return held_.at(it->second);
 }
 
 Result<ImageF> Evaluator::read(const PortRef& output) const {

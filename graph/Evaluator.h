@@ -122,12 +122,7 @@ private:
     // Puts the value's texture in the cache, or returns it to the pool (cacheTimeDependent).
     void retire(const Plan& plan, ValueKey k, gpu::TextureRef texture);
     std::optional<Plan> plan_;
-    struct Held {
-        gpu::TextureRef texture;
-        std::uint64_t hash;
-        bool cacheable = true;  // false: back to the pool, not the cache (cacheTimeDependent)
-    };
-    std::map<ValueKey, Held> held_;               // requested values of the last evaluation
+    std::map<ValueKey, gpu::TextureRef> held_;    // requested values of the last evaluation (of plan_)
     std::map<std::string, ValueKey> heldNames_;   // "node.port" and "node" → value
     std::map<std::string, int> executionCounts_;
     std::optional<Rect> roi_;

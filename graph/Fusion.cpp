@@ -261,16 +261,17 @@ Status runUnit(const Graph& graph, const Plan& plan, const FusedUnit& unit,
         members.push_back(std::move(mem));
         label += (label.empty() ? "" : "+") + node.id;
     }
+    std::vector<gpu::TextureRef> inputs;
     std::vector<bool> covers;
     for (auto k : unit.inputs) {
-        const Size s = texture(k).size;
-        covers.push_back(s.width >= target.size.width && s.height >= target.size.height);
+        inputs.push_back(texture(k));
+        covers.push_back(inputs.back().size.width >= target.size.width && inputs.back().size.height >= target.size.height);
     }
     Generated gen = generate(members, int(unit.inputs.size()), covers);
     gpu::PassDesc pass;
     pass.label = nodes[plan.steps[unit.steps.back()].node].id + "/fused[" + label + "]";
     pass.fragmentSource = std::move(gen.source);
-    for (std::size_t i = 0; i < unit.inputs.size(); ++i) pass.samplers.push_back({gen.samplers[i], texture(unit.inputs[i])});
+    for (std::size_t i = 0; i < inputs.size(); ++i) pass.samplers.push_back({gen.samplers[i], inputs[i]});
     pass.uniforms = std::move(gen.uniforms);
     pass.target = target;
     pass.scissor = scissor;  // the unit's region is its output's region

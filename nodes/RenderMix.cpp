@@ -560,20 +560,25 @@ constexpr std::size_t kMaxListEntries = std::size_t(1) << 22;
 
 std::optional<Tiles> buildTilesUncached(const std::vector<rendermix::Element>& els, Size size, Space space, double cut);
 
-// The host work is a few ms at 2048² and grows with the element count, while the lists depend
-// only on (elements, size, space, cut): the last few are kept, so re-evaluating with the same key
-// points (other params changed, a frame sequence, interactive edits of the renderings) reuses them.
-std::optional<Tiles> buildTiles(const std::vector<rendermix::Element>& els, Size size, Space space, double cut) {
-    Hasher h;
-    h.str("render_mix tiles").i64(size.width).i64(size.height).i64(int(space)).f64(cut);
+// Adds the elements to `h` (what the tiles and the grid are built from, with their own params).
+Hasher& hashElements(Hasher& h, const std::vector<rendermix::Element>& els) {
     for (const auto& e : els) {
         for (double v : e.a) h.f64(v);
         for (double v : e.b) h.f64(v);
         h.i64(e.point ? 1 : 0);
     }
-    const std::uint64_t key = h.digest();
+    return h;
+}
+
+// The last 4 results of `build` by key (one list per T, shared by every render_mix node): the
+// tiles and the grid cost ms of host work and depend only on what their key hashes, so
+// re-evaluating with the same key points (other params changed, a frame sequence, interactive
+// edits of the renderings) reuses them. `keyTextures(T&, key)` stamps the LUTs with content keys
+// derived from the key, so the backend need not hash their data every pass.
+template <class T, class Build, class KeyTextures>
+std::optional<T> recentlyBuilt(std::uint64_t key, const Build& build, const KeyTextures& keyTextures) {
     static std::mutex mutex;
-    static std::list<std::pair<std::uint64_t, std::optional<Tiles>>> recent;  // front = newest
+    static std::list<std::pair<std::uint64_t, std::optional<T>>> recent;  // front = newest
     {
         std::lock_guard<std::mutex> lock(mutex);
         for (auto it = recent.begin(); it != recent.end(); ++it)
@@ -582,15 +587,26 @@ std::optional<Tiles> buildTiles(const std::vector<rendermix::Element>& els, Size
                 return recent.front().second;
             }
     }
-    auto tiles = buildTilesUncached(els, size, space, cut);
-    if (tiles) {  // the key decides the contents: the backend need not hash them every pass
-        tiles->table.contentKey = Hasher().u64(key).str("table").digest();
-        tiles->list.contentKey = Hasher().u64(key).str("list").digest();
-    }
+    std::optional<T> built = build();
+    if (built) keyTextures(*built, key);
     std::lock_guard<std::mutex> lock(mutex);
-    recent.emplace_front(key, tiles);
+    recent.emplace_front(key, built);
     if (recent.size() > 4) recent.pop_back();
-    return tiles;
+    return built;
+}
+
+std::uint64_t lutKey(std::uint64_t key, const char* which) { return Hasher().u64(key).str(which).digest(); }
+
+// The lists depend only on (elements, size, space, cut).
+std::optional<Tiles> buildTiles(const std::vector<rendermix::Element>& els, Size size, Space space, double cut) {
+    Hasher h;
+    h.str("render_mix tiles").i64(size.width).i64(size.height).i64(int(space)).f64(cut);
+    return recentlyBuilt<Tiles>(
+        hashElements(h, els).digest(), [&] { return buildTilesUncached(els, size, space, cut); },
+        [](Tiles& t, std::uint64_t key) {
+            t.table.contentKey = lutKey(key, "table");
+            t.list.contentKey = lutKey(key, "list");
+        });
 }
 
 std::optional<Tiles> buildTilesUncached(const std::vector<rendermix::Element>& els, Size size, Space space, double cut) {
@@ -988,38 +1004,18 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
     return g;
 }
 
-// The grid depends only on (elements, cut) and costs a few ms: the last few are kept, like the
-// tiles (a frame sequence or edits of the renderings reuse them; the two passes have two cuts).
+// The grid depends only on (elements, cut) (the two passes have two cuts).
 std::optional<Grid> buildGrid(const std::vector<rendermix::Element>& els, double cut) {
     Hasher h;
     h.str("render_mix grid").i64(kGridMaxAxis).i64(k2DGridMaxAxis).i64(std::int64_t(kGridMaxCells)).f64(cut);
     h.i64(kFineMaxSplit).i64(std::int64_t(kFineAbove)).i64(std::int64_t(kFineMaxTexels));
-    for (const auto& e : els) {
-        for (double v : e.a) h.f64(v);
-        for (double v : e.b) h.f64(v);
-        h.i64(e.point ? 1 : 0);
-    }
-    const std::uint64_t key = h.digest();
-    static std::mutex mutex;
-    static std::list<std::pair<std::uint64_t, std::optional<Grid>>> recent;  // front = newest
-    {
-        std::lock_guard<std::mutex> lock(mutex);
-        for (auto it = recent.begin(); it != recent.end(); ++it)
-            if (it->first == key) {
-                recent.splice(recent.begin(), recent, it);
-                return recent.front().second;
-            }
-    }
-    auto grid = buildGridUncached(els, cut);
-    if (grid) {  // the key decides the contents: the backend need not hash them every pass
-        grid->table.contentKey = Hasher().u64(key).str("table").digest();
-        grid->list.contentKey = Hasher().u64(key).str("list").digest();
-        grid->fine.contentKey = Hasher().u64(key).str("fine").digest();
-    }
-    std::lock_guard<std::mutex> lock(mutex);
-    recent.emplace_front(key, grid);
-    if (recent.size() > 4) recent.pop_back();
-    return grid;
+    return recentlyBuilt<Grid>(
+        hashElements(h, els).digest(), [&] { return buildGridUncached(els, cut); },
+        [](Grid& g, std::uint64_t key) {
+            g.table.contentKey = lutKey(key, "table");
+            g.list.contentKey = lutKey(key, "list");
+            g.fine.contentKey = lutKey(key, "fine");
+        });
 }
 
 // kCommon's GRID keyDistance on the host, in the same fp32 steps: the elements it loops over at p.

@@ -67,33 +67,12 @@ const NodeRegistry& registry() {
         NodeRegistry reg;
         registerBuiltinNodes(reg);
         reg.add(*test::testNodes().find("pattern"));
-        {
-            NodeType t;
-            t.name = "rm_listed_positions";
-            t.family = "test";
-            t.description = "P from a list the test registered (tests only)";
-            t.params = {intParam("set", 0, 0, 1e6, "index into positionLists()")};
-            t.toleranceFloat = 0;
-            t.toleranceHalf = 0;
-            t.gpu = [](NodeGpuContext& c) -> Status {
-                return c.upload(c.output(), listedPositions(c.output().size, c.params().getInt("set")));
-            };
-            t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-                return std::vector<ImageD>{listedPositions(c.outputSizes[0], c.params.getInt("set")).cast<double>()};
-            };
-            reg.add(std::move(t));
-        }
-        NodeType t;
-        t.name = "rm_positions";
-        t.family = "test";
-        t.description = "synthetic P image (tests only)";
-        t.toleranceFloat = 0;
-        t.toleranceHalf = 0;
-        t.gpu = [](NodeGpuContext& c) -> Status { return c.upload(c.output(), positionImage(c.output().size)); };
-        t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-            return std::vector<ImageD>{positionImage(c.outputSizes[0]).cast<double>()};
-        };
-        reg.add(std::move(t));
+        reg.add(test::imageSourceType(
+            "rm_listed_positions", "P from a list the test registered (tests only)",
+            [](Size size, const ParamSet& p) { return listedPositions(size, p.getInt("set")); },
+            {intParam("set", 0, 0, 1e6, "index into positionLists()")}));
+        reg.add(test::imageSourceType("rm_positions", "synthetic P image (tests only)",
+                                      [](Size size, const ParamSet&) { return positionImage(size); }));
         return reg;
     }();
     return r;

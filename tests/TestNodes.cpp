@@ -23,6 +23,22 @@ ImageF patternImage(Size size, std::int64_t seed) {
     return img;
 }
 
+NodeType imageSourceType(std::string name, std::string description,
+                         std::function<ImageF(Size, const ParamSet&)> image, std::vector<ParamSpec> params) {
+    NodeType t;
+    t.name = std::move(name);
+    t.family = "test";
+    t.description = std::move(description);
+    t.params = std::move(params);
+    t.toleranceFloat = 0;
+    t.toleranceHalf = 0;
+    t.gpu = [image](NodeGpuContext& c) -> Status { return c.upload(c.output(), image(c.output().size, c.params())); };
+    t.cpu = [image](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
+        return std::vector<ImageD>{image(c.outputSizes[0], c.params).cast<double>()};
+    };
+    return t;
+}
+
 const NodeRegistry& testNodes() {
     static const NodeRegistry registry = [] {
         NodeRegistry r;

@@ -2,6 +2,10 @@
 // awkward values (alpha 0 and 1, zero colour) in it, so GPU-vs-reference tests see real data.
 #pragma once
 
+#include <functional>
+#include <string>
+#include <vector>
+
 #include "graph/NodeType.h"
 
 namespace gouache::test {
@@ -11,5 +15,10 @@ const NodeRegistry& testNodes();
 
 // The pattern the node makes, in float (what the GPU gets) — the reference uses the same values.
 ImageF patternImage(Size size, std::int64_t seed);
+
+// A test-only source node type (family "test", exact tolerances): its output is image(size,
+// params), uploaded on the GPU and the same values in the reference.
+NodeType imageSourceType(std::string name, std::string description,
+                         std::function<ImageF(Size, const ParamSet&)> image, std::vector<ParamSpec> params = {});
 
 }  // namespace gouache::test
