@@ -36,6 +36,18 @@ std::array<float, 4> unconnectedValue(const PixelFunction& f, std::size_t port) 
     return {1.0f, 1.0f, 1.0f, 1.0f};
 }
 
+// Fills m's source, uniforms and LUTs for this evaluation where f's code depends on the params.
+Status memberCode(const PixelFunction& f, const ParamSet& params, const GraphSettings& settings,
+                  const std::string& baseDir, Member& m) {
+    if (!f.code) return {};
+    auto code = f.code(params, settings, baseDir);
+    if (!code.ok()) return code.error();
+    m.glsl = std::move(code->glsl);
+    m.uniforms = std::move(code->uniforms);
+    m.luts = std::move(code->luts);
+    return {};
+}
+
 }  // namespace
 
 std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& steps,
@@ -91,6 +103,9 @@ std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& step
     std::vector<std::vector<int>> members(n);
     std::vector<std::vector<ValueKey>> sampled(n), internal(n);  // sampled: first-use order
     std::vector<bool> absorbed(n, false);
+    std::vector<std::size_t> lutUnits(n, 0);  // texture units the unit's LUTs may take
+    for (std::size_t s = 0; s < n; ++s)
+        if (const auto& px = graph.nodes()[steps[s].node].type->pixel) lutUnits[s] = std::size_t(std::max(px->lutUnits, 0));
     auto addSampled = [](std::vector<ValueKey>& list, ValueKey k) {
         if (std::find(list.begin(), list.end(), k) == list.end()) list.push_back(k);
     };
@@ -114,7 +129,9 @@ std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& step
             for (auto k : sampled[s]) addSampled(merged, k);
             for (auto k : sampled[c])
                 if (!(k == v)) addSampled(merged, k);
-            if (merged.size() > kMaxSamplers || members[c].size() + members[s].size() > kMaxMembers) continue;
+            if (merged.size() + lutUnits[c] + lutUnits[s] > kMaxSamplers ||
+                members[c].size() + members[s].size() > kMaxMembers)
+                continue;
             for (int m : members[s]) owner[m] = int(c);
             links.insert(v);
             auto tried = peak();
@@ -127,6 +144,7 @@ std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& step
             internal[c].insert(internal[c].end(), internal[s].begin(), internal[s].end());
             internal[c].push_back(v);
             sampled[c] = std::move(merged);
+            lutUnits[c] += lutUnits[s];
             absorbed[s] = true;
             members[s].clear();
         }
@@ -176,7 +194,11 @@ Generated generate(const std::vector<Member>& members, int samplerCount, const s
     for (std::size_t m = 0; m < members.size(); ++m) {
         const std::string prefix = "m" + std::to_string(m) + "_";
         src += "// ---- " + prefix + ": " + members[m].typeName + "\n";
-        std::string body = renamed(members[m].function->glsl, prefix);
+        std::string body = renamed(members[m].glsl.empty() ? members[m].function->glsl : members[m].glsl, prefix);
+        for (const auto& lut : members[m].luts) {
+            g.luts.push_back(lut);
+            g.luts.back().samplerName = renamed(lut.samplerName, prefix);
+        }
         for (const auto& u : members[m].uniforms) {
             gpu::Uniform r = u;
             r.name = renamed(u.name, prefix);
@@ -239,7 +261,11 @@ Status runUnit(const Graph& graph, const Plan& plan, const FusedUnit& unit,
         mem.function = &*t.pixel;
         mem.typeName = t.name;
         ParamSet params = node.paramSet(plan.settings.frame);
-        if (t.pixel->uniforms) mem.uniforms = t.pixel->uniforms(params, plan.settings);
+        std::vector<bool> connected(step.inputs.size());
+        for (std::size_t p = 0; p < step.inputs.size(); ++p) connected[p] = step.inputs[p].has_value();
+        if (t.pixel->uniforms) mem.uniforms = t.pixel->uniforms(params, plan.settings, connected);
+        if (Status st = memberCode(*t.pixel, params, plan.settings, graph.baseDir(), mem); !st.ok())
+            return Error(st.error().kind, "node '" + node.id + "': " + st.error().message);
         for (std::size_t p = 0; p < step.inputs.size(); ++p) {
             Operand op;
             if (!step.inputs[p]) {
@@ -273,6 +299,7 @@ Status runUnit(const Graph& graph, const Plan& plan, const FusedUnit& unit,
     pass.fragmentSource = std::move(gen.source);
     for (std::size_t i = 0; i < inputs.size(); ++i) pass.samplers.push_back({gen.samplers[i], inputs[i]});
     pass.uniforms = std::move(gen.uniforms);
+    pass.luts = std::move(gen.luts);
     pass.target = target;
     pass.scissor = scissor;  // the unit's region is its output's region
     return backend.runPass(pass);
@@ -282,7 +309,10 @@ Status runPixelPass(NodeGpuContext& c, const PixelFunction& f, std::size_t ports
     Member mem;
     mem.function = &f;
     mem.typeName = "single";
-    if (f.uniforms) mem.uniforms = f.uniforms(c.params(), c.settings());
+    std::vector<bool> connected(ports);
+    for (std::size_t p = 0; p < ports; ++p) connected[p] = c.hasInput(p);
+    if (f.uniforms) mem.uniforms = f.uniforms(c.params(), c.settings(), connected);
+    GOUACHE_TRY(memberCode(f, c.params(), c.settings(), c.baseDir(), mem));
     std::vector<gpu::TextureRef> textures;
     for (std::size_t p = 0; p < ports; ++p) {
         Operand op;
@@ -304,6 +334,7 @@ Status runPixelPass(NodeGpuContext& c, const PixelFunction& f, std::size_t ports
     pass.fragmentSource = std::move(gen.source);
     for (std::size_t i = 0; i < textures.size(); ++i) pass.samplers.push_back({gen.samplers[i], textures[i]});
     pass.uniforms = std::move(gen.uniforms);
+    pass.luts = std::move(gen.luts);
     pass.target = c.output();
     return c.runPass(std::move(pass));
 }

@@ -7,8 +7,9 @@
 // output size (a node that places a smaller input at the top-left keeps that input outside the
 // unit: it is sampled with the placement rule instead). A unit stops at anything else: filters and
 // other neighbourhood nodes (no pixel function), values read twice, outputs, size changes. A unit
-// samples at most kMaxSamplers distinct textures and holds at most kMaxMembers nodes. Every value a
-// unit samples stays alive until the unit runs, so side inputs made between its members pile up:
+// samples at most kMaxSamplers distinct textures (its members' PixelFunction::lutUnits included)
+// and holds at most kMaxMembers nodes. Every value a unit samples stays alive until the unit runs,
+// so side inputs made between its members pile up:
 // a merge that would raise the plan's peak (live textures or bytes) above the unfused plan's is
 // not taken, so fusion never costs memory.
 //
@@ -18,7 +19,9 @@
 // not node ids, name things. Integer uniforms (modes, flags) are written into the source as
 // constants so that the compiler removes the branches a mode does not take; float params stay
 // uniforms. So the same structure and modes always give the same source, and the backend's
-// ProgramCache (keyed by source) compiles it once, whatever the float params or the frame.
+// ProgramCache (keyed by source) compiles it once, whatever the float params or the frame. A
+// member whose code depends on its params (PixelFunction::code: an OpenColorIO transform) brings
+// its own source, uniforms and LUT textures, renamed the same way; its LUTs follow the samplers.
 #pragma once
 
 #include <array>
@@ -57,12 +60,15 @@ struct Member {
     std::string typeName;               // written as a comment into the source
     std::vector<gpu::Uniform> uniforms;  // names still hold `$`
     std::vector<Operand> args;          // one per input port
+    std::string glsl;                   // from PixelFunction::code where set (else function->glsl)
+    std::vector<gpu::LutTexture> luts;  // from PixelFunction::code; sampler names still hold `$`
 };
 
 struct Generated {
     std::string source;                  // fragment body (the backend adds its header)
     std::vector<std::string> samplers;   // fx_in0 …, bind textures in this order
     std::vector<gpu::Uniform> uniforms;  // renamed
+    std::vector<gpu::LutTexture> luts;   // renamed, in member order (units after the samplers)
 };
 // covers[i]: sampler i is at least as large as the target, so it is read without the placement
 // rule's bounds test (missing entries: tested).

@@ -159,13 +159,28 @@ struct NodeCpuContext {
 // ("m0_", "m1_", ...), so names never collide when several nodes are fused. Inputs are read at the
 // pixel being written, transparent black outside the input's extent (the two-input placement
 // rule); an unconnected optional input reads as `unconnected[port]` (all ones when not given).
-// `uniforms` gives the uniforms' values from the params; their names contain `$` too.
+// `uniforms` gives the uniforms' values from the params and which input ports carry a value in this
+// evaluation (connected and needed); their names contain `$` too.
 // The node's own gpu() must run the same function (fusion::usePixelFunction does both), so the
 // maths exists once and fused == unfused up to the working format's rounding of the links.
+// What a pixel function's code callback gives for one evaluation.
+struct PixelCode {
+    std::string glsl;                    // as PixelFunction::glsl
+    std::vector<gpu::Uniform> uniforms;  // names contain `$`
+    std::vector<gpu::LutTexture> luts;   // sampler names contain `$`; declared by glsl
+};
+
 struct PixelFunction {
     std::string glsl;
-    std::function<std::vector<gpu::Uniform>(const ParamSet&, const GraphSettings&)> uniforms;
+    std::function<std::vector<gpu::Uniform>(const ParamSet&, const GraphSettings&, const std::vector<bool>& connected)>
+        uniforms;
     std::vector<std::array<float, 4>> unconnected;  // per input port; missing entries: (1, 1, 1, 1)
+    // Set where the code itself depends on the params (an OpenColorIO transform's shader and LUT
+    // textures): it replaces glsl and uniforms. Its LUTs are bound after the pass's samplers; in
+    // a fused unit they count as lutUnits texture units against fusion::kMaxSamplers (the
+    // backend still checks the real total against the device's limit).
+    std::function<Result<PixelCode>(const ParamSet&, const GraphSettings&, const std::string& baseDir)> code;
+    int lutUnits = 0;
 };
 
 // One scratch texture a node acquires (NodeType::scratchSizes).

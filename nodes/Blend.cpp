@@ -113,7 +113,7 @@ int enumIndex(const std::vector<std::string>& values, const std::string& value) 
 // uniforms from `own` plus the family's.
 void useFamilyPixelFunction(NodeType& t, const char* body,
                             std::function<std::vector<gpu::Uniform>(const ParamSet&)> own) {
-    auto uniforms = [own = std::move(own)](const ParamSet& p, const GraphSettings&) {
+    auto uniforms = [own = std::move(own)](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
         std::vector<gpu::Uniform> u = own(p);
         u.push_back(gpu::Uniform::integer("u_$fgStraight", p.getBool("fg_straight") ? 1 : 0));
         u.push_back(gpu::Uniform::integer("u_$bgStraight", p.getBool("bg_straight") ? 1 : 0));

@@ -128,7 +128,7 @@ void addPowerNode(NodeRegistry& registry, bool perChannel) {
         }
         return e;
     };
-    fusion::usePixelFunction(t, {kGammaShader, [exponents](const ParamSet& p, const GraphSettings&) {
+    fusion::usePixelFunction(t, {kGammaShader, [exponents](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
                                      auto e = exponents(p);
                                      return std::vector<gpu::Uniform>{
                                          gpu::Uniform::vec3("u_$exponent", e[0], e[1], e[2]),
@@ -157,7 +157,7 @@ void addSrgbNode(NodeRegistry& registry) {
     // 2.4 of the power segment times the ~2^-10 error of c/α in half, plus the output rounding).
     t.toleranceFloat = 2e-6;
     t.toleranceHalf = 4e-3;
-    fusion::usePixelFunction(t, {kSrgbShader, [](const ParamSet& p, const GraphSettings&) {
+    fusion::usePixelFunction(t, {kSrgbShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
                                      return std::vector<gpu::Uniform>{
                                          gpu::Uniform::integer("u_$toLinear", p.getString("direction") == "to-linear"),
                                          gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};

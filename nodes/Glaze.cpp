@@ -50,6 +50,7 @@
 #include <string>
 #include <vector>
 
+#include "graph/Fusion.h"
 #include "nodes/Nodes.h"
 #include "nodes/glaze/KubelkaMunk.h"
 
@@ -60,42 +61,33 @@ namespace {
 constexpr int kLayers = 4;
 const char* const kChannelNames[3] = {"r", "g", "b"};
 
-// The shader body; the host prepends #defines LAYER0..LAYER3 (1 where the layer takes part),
-// HAS_PAPER and RESULT (0 over paper, 1 stack reflectance, 2 stack transmittance).
+// The pixel function (graph/Fusion.h): glaze runs in fused passes with its pixel-wise neighbours
+// (a gamma or an over after it), and its own pass runs the same code. The int uniforms are flags
+// the fusion generator writes in as constants, so absent layers and the unused paper branch
+// compile away: u_$layers has bit i set where layer i takes part (its input has a value),
+// u_$result is 0 over paper, 1 stack reflectance, 2 stack transmittance.
 const char* kGlazeGlsl = R"(
-uniform vec4 u_K[4];        // absorption per layer (rgb)
-uniform vec4 u_S[4];        // scattering per layer (rgb)
-uniform float u_scale[4];   // thickness multiplier per layer
-uniform int u_channel;      // 0..3: r, g, b, a; 4: Rec. 709 luminance
-uniform vec3 u_paper;       // paper reflectance without a paper input
-#if LAYER0
-uniform sampler2D u_t0;
-#endif
-#if LAYER1
-uniform sampler2D u_t1;
-#endif
-#if LAYER2
-uniform sampler2D u_t2;
-#endif
-#if LAYER3
-uniform sampler2D u_t3;
-#endif
-#if HAS_PAPER
-uniform sampler2D u_paperTex;
-#endif
+uniform vec4 u_$K[4];        // absorption per layer (rgb)
+uniform vec4 u_$S[4];        // scattering per layer (rgb)
+uniform float u_$scale[4];   // thickness multiplier per layer
+uniform int u_$channel;
+uniform int u_$layers;
+uniform int u_$hasPaper;
+uniform int u_$result;
+uniform vec3 u_$paper;       // paper reflectance without a paper input
 
-const float kMaxThickness = 1e30;
-const float kDenomEps = 1e-6;
+const float $kMaxThickness = 1e30;
+const float $kDenomEps = 1e-6;
 
-float thicknessAt(sampler2D s, ivec2 p, float scale) {
-    vec4 v = texelFetch(s, p, 0);
-    float t = u_channel == 4 ? dot(v.rgb, vec3(0.2126, 0.7152, 0.0722)) : v[min(u_channel, 3)];
+// u_$channel 0..3: r, g, b, a; 4: Rec. 709 luminance.
+float $thickness(vec4 v, float scale) {
+    float t = u_$channel == 4 ? dot(v.rgb, vec3(0.2126, 0.7152, 0.0722)) : v[min(u_$channel, 3)];
     float x = t * scale;
-    return x > 0.0 ? min(x, kMaxThickness) : 0.0;  // negative and NaN: no paint
+    return x > 0.0 ? min(x, $kMaxThickness) : 0.0;  // negative and NaN: no paint
 }
 
 // R = S g/(1 + d g), T = e^{-u}/(1 + d g): see the file header of nodes/Glaze.cpp.
-void kmLayer(vec3 K, vec3 S, float x, out vec3 R, out vec3 T) {
+void $kmLayer(vec3 K, vec3 S, float x, out vec3 R, out vec3 T) {
     vec3 beta = sqrt(K * (K + 2.0 * S));
     vec3 u = beta * x;
     vec3 z = 2.0 * u;
@@ -110,50 +102,30 @@ void kmLayer(vec3 K, vec3 S, float x, out vec3 R, out vec3 T) {
     T = exp(-u) / den;
 }
 
-// Lays layer (Rl, Tl) on top of the stack (R, T).
-void addOnTop(vec3 Rl, vec3 Tl, inout vec3 R, inout vec3 T) {
-    vec3 den = max(1.0 - Rl * R, vec3(kDenomEps));
+// Lays layer i, of thickness input v, on top of the stack (R, T) where it takes part.
+void $layerOnTop(int i, vec4 v, inout vec3 R, inout vec3 T) {
+    if ((u_$layers & (1 << i)) == 0) return;
+    vec3 Rl, Tl;
+    $kmLayer(u_$K[i].rgb, u_$S[i].rgb, $thickness(v, u_$scale[i]), Rl, Tl);
+    vec3 den = max(1.0 - Rl * R, vec3($kDenomEps));
     vec3 Rn = Rl + Tl * Tl * R / den;
     T = Tl * T / den;
     R = Rn;
 }
 
-void main() {
-    ivec2 p = ivec2(gl_FragCoord.xy);
-#if RESULT == 0
-#if HAS_PAPER
-    vec3 pp = texelFetch(u_paperTex, p, 0).rgb;
-    vec3 R = mix(vec3(0.0), min(pp, vec3(1.0)), greaterThan(pp, vec3(0.0)));  // NaN -> 0
-#else
-    vec3 R = u_paper;
-#endif
-    vec3 T = vec3(0.0);
-#else
+vec4 $apply(vec4 t0, vec4 t1, vec4 t2, vec4 t3, vec4 paper) {
     vec3 R = vec3(0.0);
-    vec3 T = vec3(1.0);
-#endif
-    vec3 Rl, Tl;
-#if LAYER3
-    kmLayer(u_K[3].rgb, u_S[3].rgb, thicknessAt(u_t3, p, u_scale[3]), Rl, Tl);
-    addOnTop(Rl, Tl, R, T);
-#endif
-#if LAYER2
-    kmLayer(u_K[2].rgb, u_S[2].rgb, thicknessAt(u_t2, p, u_scale[2]), Rl, Tl);
-    addOnTop(Rl, Tl, R, T);
-#endif
-#if LAYER1
-    kmLayer(u_K[1].rgb, u_S[1].rgb, thicknessAt(u_t1, p, u_scale[1]), Rl, Tl);
-    addOnTop(Rl, Tl, R, T);
-#endif
-#if LAYER0
-    kmLayer(u_K[0].rgb, u_S[0].rgb, thicknessAt(u_t0, p, u_scale[0]), Rl, Tl);
-    addOnTop(Rl, Tl, R, T);
-#endif
-#if RESULT == 2
-    o_color = vec4(clamp(T, 0.0, 1.0), 1.0);
-#else
-    o_color = vec4(clamp(R, 0.0, 1.0), 1.0);
-#endif
+    vec3 T = vec3(1.0);  // the empty stack
+    if (u_$result == 0) {
+        R = u_$hasPaper != 0 ? mix(vec3(0.0), min(paper.rgb, vec3(1.0)), greaterThan(paper.rgb, vec3(0.0)))  // NaN -> 0
+                             : u_$paper;
+        T = vec3(0.0);
+    }
+    $layerOnTop(3, t3, R, T);
+    $layerOnTop(2, t2, R, T);
+    $layerOnTop(1, t1, R, T);
+    $layerOnTop(0, t0, R, T);
+    return vec4(clamp(u_$result == 2 ? T : R, 0.0, 1.0), 1.0);
 }
 )";
 
@@ -247,35 +219,33 @@ std::vector<bool> glazeInputsNeeded(const SizeContext& c) {
     return needed;
 }
 
-Status glazeGpu(NodeGpuContext& c) {
-    const ParamSet& p = c.params();
+// The pixel function's uniforms. Bad colour pairs were reported at load (glazeSizes); should
+// one get here, its layers read as absent.
+std::vector<gpu::Uniform> glazeUniforms(const ParamSet& p, const GraphSettings&, const std::vector<bool>& connected) {
     auto layers = layersOf(p);
-    if (!layers.ok()) return layers.error();
     const ResultKind result = resultOf(p);
-    const bool hasPaper = result == ResultKind::OverPaper && c.hasInput(kPaperPort);
-
-    gpu::PassDesc pass;
-    std::string defs;
     std::vector<float> K(16, 0.0f), S(16, 0.0f), scale(4, 0.0f);
+    int present = 0;
     for (int i = 0; i < kLayers; ++i) {
-        defs += "#define LAYER" + std::to_string(i) + (c.hasInput(i) ? " 1\n" : " 0\n");
-        if (c.hasInput(i)) pass.samplers.push_back({idx("u_t", i), c.input(i)});
+        if (!layers.ok()) break;
+        if (std::size_t(i) < connected.size() && connected[std::size_t(i)]) present |= 1 << i;
         for (int ch = 0; ch < 3; ++ch) {
             K[4 * i + ch] = float((*layers)[i].K[ch]);
             S[4 * i + ch] = float((*layers)[i].S[ch]);
         }
         scale[i] = float((*layers)[i].scale);
     }
-    defs += std::string("#define HAS_PAPER ") + (hasPaper ? "1\n" : "0\n");
-    defs += "#define RESULT " + std::to_string(int(result)) + "\n";
-    if (hasPaper) pass.samplers.push_back({"u_paperTex", c.input(kPaperPort)});
-    pass.fragmentSource = defs + kGlazeGlsl;
+    const bool hasPaper = result == ResultKind::OverPaper && std::size_t(kPaperPort) < connected.size() &&
+                          connected[std::size_t(kPaperPort)];
     const auto& paper = p.getVector("paper_color");
-    pass.uniforms = {gpu::Uniform::vec4s("u_K", K), gpu::Uniform::vec4s("u_S", S),
-                     gpu::Uniform::floats("u_scale", scale), gpu::Uniform::integer("u_channel", channelOf(p)),
-                     gpu::Uniform::vec3("u_paper", paper[0], paper[1], paper[2])};
-    pass.target = c.output();
-    return c.runPass(std::move(pass));
+    return {gpu::Uniform::vec4s("u_$K", K),
+            gpu::Uniform::vec4s("u_$S", S),
+            gpu::Uniform::floats("u_$scale", scale),
+            gpu::Uniform::integer("u_$channel", channelOf(p)),
+            gpu::Uniform::integer("u_$layers", present),
+            gpu::Uniform::integer("u_$hasPaper", hasPaper ? 1 : 0),
+            gpu::Uniform::integer("u_$result", int(result)),
+            gpu::Uniform::vec3("u_$paper", paper[0], paper[1], paper[2])};
 }
 
 // The fp64 reference: km::layer and km::compose per pixel and channel, from the paper up.
@@ -383,7 +353,8 @@ void registerGlazeNodes(NodeRegistry& registry) {
     t.toleranceHalf = 1.5e-3;
     t.outputSizes = glazeSizes;
     t.inputsNeeded = glazeInputsNeeded;
-    t.gpu = glazeGpu;
+    // Pixel-wise (every output pixel reads its inputs at that pixel), so it fuses with neighbours.
+    fusion::usePixelFunction(t, {kGlazeGlsl, glazeUniforms, {}});
     t.cpu = glazeCpu;
     registry.add(std::move(t));
 }

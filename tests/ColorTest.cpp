@@ -334,6 +334,77 @@ TEST(ColorOcio, CubeLutMatchesCpu) {
     checkBoth(r, "ocio", {{"mode", std::string("file")}, {"file", cube}, {"direction", std::string("inverse")}});
 }
 
+// ocio is a pixel function whose code comes from its params: it fuses with the colour and blend
+// nodes around it, two of them with their LUTs (a 1-D and a 3-D texture) in one pass, and the
+// fused pass gives the unfused result.
+TEST(ColorOcio, FusesWithItsNeighboursLutsIncluded) {
+    Graph g = chain(patternIndex(), "gamma", {{"gamma", std::vector<double>{1.4, 1.4, 1.4}}});
+    auto add = [&](const std::string& type, const std::string& id,
+                   const std::vector<std::pair<std::string, ParamValue>>& params) {
+        must(g.addNode(type, id));
+        for (const auto& [name, value] : params) must(g.setParam(id, name, value));
+    };
+    add("ocio", "tolog", {{"config", kConfig}, {"src", std::string("linear")}, {"dst", std::string("log")}});
+    add("ocio", "film", {{"mode", std::string("file")}, {"file", kOcioDir + "/film-stock.cube"}});
+    add("constant", "tint", {{"color", std::vector<double>{0.1, 0.2, 0.3, 0.25}}});
+    add("over", "o", {});
+    must(g.connect({"n"}, "tolog", "in"));
+    must(g.connect({"tolog"}, "film", "in"));
+    must(g.connect({"tint"}, "o", "fg"));
+    must(g.connect({"film"}, "o", "bg"));
+    g.addOutput({"o"});
+
+    PlanOptions po;
+    po.fuse = true;
+    auto plan = Plan::build(g, po);
+    ASSERT_TRUE(plan.ok()) << plan.geterror();
+    ASSERT_EQ(plan->fused.size(), 1u);
+    std::vector<std::string> ids;
+    for (int s : plan->fused[0].steps) ids.push_back(g.nodes()[plan->steps[s].node].id);
+    EXPECT_EQ(ids, (std::vector<std::string>{"n", "tolog", "film", "tint", "o"}));
+
+    auto render = [&](EvaluatorOptions o, std::uint64_t passes) {
+        Evaluator ev(test::testBackend(), o);
+        Status st = ev.evaluate(g);
+        EXPECT_TRUE(st.ok()) << st.geterror();
+        EXPECT_EQ(ev.lastStats().passes, passes);
+        return *ev.read({"o"});
+    };
+    ImageF fused = render({}, 1);  // the source is an upload, not a pass
+    ImageF unfused = render(test::unfused(), 5);
+    double worst = 0;
+    for (std::size_t i = 0; i < fused.pixels.size(); ++i)
+        worst = std::max(worst, double(std::abs(fused.pixels[i] - unfused.pixels[i])));
+    EXPECT_LE(worst, 1e-6) << "fp32 links: only the compiler's freedom across inlined calls may differ";
+    auto ref = evaluateReference(g);
+    ASSERT_TRUE(ref.ok()) << ref.geterror();
+    EXPECT_LE(test::compare(fused, (*ref)[0]).maxRel, 1e-4);
+}
+
+// Each ocio member sets four texture units aside for its LUTs: with the source sampled, a fifth
+// unit member would pass GL's guaranteed 16, so the run splits there (plan only, no GPU).
+TEST(ColorOcio, FusedUnitsKeepTextureUnitsForTheLuts) {
+    Graph g = chain(patternIndex(), "gamma", {});
+    std::string prev = "n";
+    for (int i = 0; i < 4; ++i) {
+        const std::string id = "lut" + std::to_string(i);
+        must(g.addNode("ocio", id));
+        must(g.setParam(id, "mode", std::string("file")));
+        must(g.setParam(id, "file", kOcioDir + "/film-stock.cube"));
+        must(g.connect({prev}, id, "in"));
+        prev = id;
+    }
+    g.addOutput({prev});
+    PlanOptions po;
+    po.fuse = true;
+    auto plan = Plan::build(g, po);
+    ASSERT_TRUE(plan.ok()) << plan.geterror();
+    ASSERT_EQ(plan->fused.size(), 1u);
+    std::vector<std::string> ids;
+    for (int s : plan->fused[0].steps) ids.push_back(g.nodes()[plan->steps[s].node].id);
+    EXPECT_EQ(ids, (std::vector<std::string>{"n", "lut0", "lut1", "lut2"})) << "1 sampler + 3 x 4 LUT units; lut3 runs alone";
+}
+
 TEST(ColorOcio, CubeIsReadAsWrittenAndIsNotSeparable) {
     // Lattice points go through the LUT exactly: OCIO's reading of the .cube (red fastest) must give
     // make_luts.py's film() back, on the CPU reference and on the GPU.
@@ -579,7 +650,7 @@ TEST(ColorOcio, DynamicPropertyUniformsMatchCpu) {
         gpu::PassDesc pass;
         pass.label = "dynamic-ocio";
         pass.fragmentSource = prog->fragmentSource;
-        pass.samplers = {{"u_in", *in}};
+        pass.samplers = {{prog->input, *in}};
         pass.uniforms = prog->uniforms;
         pass.luts = prog->luts;
         pass.target = *out;

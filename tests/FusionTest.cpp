@@ -458,6 +458,55 @@ TEST(Fusion, GeneratedProgramCompilesOnceAcrossEvaluations) {
     EXPECT_LE(diff(b.fused, b.unfused).first, 4e-7);
 }
 
+// Glaze (the watercolor layer maths) is pixel-wise: it fuses with the colour and blend nodes after
+// it, in every result mode, with absent layers and with or without a paper input, and the fused
+// pass gives the unfused result, which is the fp64 reference's within glaze's tolerance.
+TEST(Fusion, GlazeFusesWithTheColourAndBlendNodesAfterIt) {
+    struct Config {
+        const char* result;
+        bool paperInput;
+    };
+    for (Config cfg : {Config{"over_paper", true}, Config{"over_paper", false}, Config{"stack_reflectance", false},
+                       Config{"stack_transmittance", true}}) {
+        SCOPED_TRACE(std::string(cfg.result) + (cfg.paperInput ? " with a paper input" : " on paper_color"));
+        Graph g(test::testNodes());
+        g.settings().size = {48, 40};
+        for (auto [id, seed] : {std::pair{"t0", 4}, std::pair{"t2", 5}, std::pair{"paper", 6}}) {
+            must(g.addNode("pattern", id));
+            must(g.setParam(id, "seed", std::int64_t(seed)));
+        }
+        must(g.addNode("glaze", "gl"));
+        must(g.connect({"t0"}, "gl", "thickness0"));  // layers 1 and 3 are absent
+        must(g.connect({"t2"}, "gl", "thickness2"));
+        if (cfg.paperInput) must(g.connect({"paper"}, "gl", "paper"));
+        must(g.setParam("gl", "scale0", 3.0));
+        must(g.setParam("gl", "thickness_channel", std::string("g")));
+        must(g.setParam("gl", "result", std::string(cfg.result)));
+        must(g.addNode("srgb", "enc"));
+        must(g.setParam("enc", "direction", std::string("to-srgb")));
+        must(g.connect({"gl"}, "enc", "in"));
+        must(g.addNode("constant", "tint"));
+        must(g.setParam("tint", "color", std::vector<double>{0.2, 0.1, 0.05, 0.3}));
+        must(g.addNode("over", "o"));
+        must(g.connect({"tint"}, "o", "fg"));
+        must(g.connect({"enc"}, "o", "bg"));
+        g.addOutput({"o"});
+
+        Plan p = fusedPlan(g);
+        ASSERT_EQ(p.fused.size(), 1u);
+        EXPECT_EQ(unitIds(g, p)[0], (std::vector<std::string>{"gl", "enc", "tint", "o"}));
+        Both b = renderBoth(g, "o");
+        EXPECT_EQ(b.fusedPasses, 1u);
+        EXPECT_EQ(b.unfusedPasses, 4u);
+        auto [rel, differing] = diff(b.fused, b.unfused);
+        EXPECT_LE(rel, 4e-7) << differing << " values differ";
+        auto ref = evaluateReference(g);
+        ASSERT_TRUE(ref.ok()) << ref.geterror();
+        // glaze's own bound, carried through the sRGB curve's slope (≤ 12.92) and the over.
+        EXPECT_LE(test::compare(b.fused, (*ref)[0]).maxAbs, 12.92 * 2e-6 + 1e-6);
+    }
+}
+
 // With a region of interest the unit's pass is scissored to its output's region, and inside it the
 // result is the unfused one.
 TEST(Fusion, RegionOfInterestIsRespected) {

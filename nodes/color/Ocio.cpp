@@ -31,6 +31,7 @@
 #include <mutex>
 #include <system_error>
 
+#include "graph/Fusion.h"
 #include "graph/Graph.h"
 
 namespace gouache::color {
@@ -244,18 +245,14 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
     }
 }
 
-const char* kMainPremultiplied = R"(
-void main() {
-    vec4 p = texelFetch(u_in, ivec2(gl_FragCoord.xy), 0);
-    if (p.a > 0.0) o_color = vec4(ocio_transform(vec4(p.rgb / p.a, 1.0)).rgb * p.a, p.a);
-    else o_color = p;
-}
-)";
-
-const char* kMainStraight = R"(
-void main() {
-    vec4 p = texelFetch(u_in, ivec2(gl_FragCoord.xy), 0);
-    o_color = vec4(ocio_transform(vec4(p.rgb, 1.0)).rgb, p.a);
+// The pixel rule around OCIO's function (graph/Fusion.h's $apply): with `premultiplied`,
+// un-premultiply where alpha > 0, transform, re-premultiply, and pass alpha <= 0 unchanged.
+// u_$premultiplied is written into the generated source as a constant.
+const char* kApply = R"(
+uniform int u_$premultiplied;
+vec4 $apply(vec4 p) {
+    if (u_$premultiplied == 0) return vec4($ocio_transform(vec4(p.rgb, 1.0)).rgb, p.a);
+    return p.a > 0.0 ? vec4($ocio_transform(vec4(p.rgb / p.a, 1.0)).rgb * p.a, p.a) : p;
 }
 )";
 
@@ -265,16 +262,17 @@ OCIO::OptimizationFlags ocioOptimization() {
     return OCIO::OptimizationFlags(OCIO::OPTIMIZATION_DEFAULT & ~OCIO::OPTIMIZATION_FAST_LOG_EXP_POW);
 }
 
-Result<OcioGpuProgram> ocioGpuProgram(const OCIO::ConstProcessorRcPtr& processor, bool premultiplied) {
+Result<PixelCode> ocioPixelCode(const OCIO::ConstProcessorRcPtr& processor, bool premultiplied) {
     try {
         OCIO::ConstGPUProcessorRcPtr gp = processor->getOptimizedGPUProcessor(ocioOptimization());
         OCIO::GpuShaderDescRcPtr desc = OCIO::GpuShaderDesc::CreateShaderDesc();
         desc->setLanguage(OCIO::GPU_LANGUAGE_GLSL_4_0);
-        desc->setFunctionName("ocio_transform");
-        desc->setResourcePrefix("ocio_");
+        // Every name OCIO declares starts with `$`, which the fusion generator makes unique.
+        desc->setFunctionName("$ocio_transform");
+        desc->setResourcePrefix("$ocio_");
         gp->extractGpuShaderInfo(desc);
 
-        OcioGpuProgram prog;
+        PixelCode prog;
         // 1-D LUTs: a 1-D texture, or a 2-D one (rows of getTextureMaxWidth texels) when long.
         for (unsigned i = 0; i < desc->getNumTextures(); ++i) {
             const char* textureName = nullptr;
@@ -340,12 +338,27 @@ Result<OcioGpuProgram> ocioGpuProgram(const OCIO::ConstProcessorRcPtr& processor
                                                            "dynamic grading curve)");
             }
         }
-        prog.fragmentSource = std::string("uniform sampler2D u_in;\n") + desc->getShaderText() +
-                              (premultiplied ? kMainPremultiplied : kMainStraight);
+        prog.uniforms.push_back(gpu::Uniform::integer("u_$premultiplied", premultiplied ? 1 : 0));
+        prog.glsl = std::string(desc->getShaderText()) + kApply;
         return prog;
     } catch (const std::exception& e) {
         return Error(ErrorKind::Execution, "OpenColorIO GPU shader: " + oneLine(e.what()));
     }
+}
+
+Result<OcioGpuProgram> ocioGpuProgram(const OCIO::ConstProcessorRcPtr& processor, bool premultiplied) {
+    PixelFunction f;
+    auto code = ocioPixelCode(processor, premultiplied);
+    if (!code.ok()) return code.error();
+    fusion::Member m;
+    m.function = &f;
+    m.typeName = "ocio";
+    m.glsl = std::move(code->glsl);
+    m.uniforms = std::move(code->uniforms);
+    m.luts = std::move(code->luts);
+    m.args = {{fusion::Operand::Kind::Sampled, 0, {}}};
+    fusion::Generated gen = fusion::generate({m}, 1, {true});
+    return OcioGpuProgram{std::move(gen.source), gen.samplers.at(0), std::move(gen.uniforms), std::move(gen.luts)};
 }
 
 Status ocioApplyCpu(const OCIO::ConstProcessorRcPtr& processor, ImageD& image, bool premultiplied) {
@@ -440,19 +453,17 @@ void registerOcioNode(NodeRegistry& registry) {
         }
         h.str(OCIO::GetVersion());
     };
-    t.gpu = [](NodeGpuContext& c) -> Status {
-        auto proc = makeProcessor(c.params(), c.settings(), c.baseDir());
+    // A pixel function whose code comes from the params (the transform's shader and LUTs), so ocio
+    // fuses with the colour and blend nodes around it. Four texture units are set aside for its
+    // LUTs in a fused pass (OCIO's optimiser leaves one or two for the usual transforms).
+    PixelFunction pf;
+    pf.code = [](const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) -> Result<PixelCode> {
+        auto proc = makeProcessor(ps, settings, baseDir);
         if (!proc.ok()) return proc.error();
-        auto prog = ocioGpuProgram(*proc, c.params().getBool("premultiplied"));
-        if (!prog.ok()) return prog.error();
-        gpu::PassDesc pass;
-        pass.fragmentSource = std::move(prog->fragmentSource);
-        pass.samplers = {{"u_in", c.input(0)}};
-        pass.uniforms = std::move(prog->uniforms);
-        pass.luts = std::move(prog->luts);
-        pass.target = c.output();
-        return c.runPass(std::move(pass));
+        return ocioPixelCode(*proc, ps.getBool("premultiplied"));
     };
+    pf.lutUnits = 4;
+    fusion::usePixelFunction(t, std::move(pf));
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         auto proc = makeProcessor(c.params, c.settings, c.baseDir);
         if (!proc.ok()) return proc.error();

@@ -22,11 +22,18 @@ namespace OCIO = OCIO_NAMESPACE;
 // never uses those). LUT_INV_FAST stays on: the GPU can only invert a LUT that way.
 OCIO::OptimizationFlags ocioOptimization();
 
-// A fragment body that reads `u_in`, applies the processor and writes o_color, with what it needs.
+// The node's pixel function code (graph/NodeType.h PixelCode) for a processor: OCIO's GLSL 4.0
+// function with every name `$`-prefixed, the pixel rule below as $apply, OCIO's dynamic-property
+// uniforms at their current values and its 1-D (as 1-D or 2-D textures) and 3-D LUTs.
+Result<PixelCode> ocioPixelCode(const OCIO::ConstProcessorRcPtr& processor, bool premultiplied);
+
+// The same as one stand-alone fragment body (the node's own pass): reads `input`, applies the
+// processor and writes o_color.
 struct OcioGpuProgram {
     std::string fragmentSource;
-    std::vector<gpu::Uniform> uniforms;   // OCIO's dynamic-property uniforms, at their current values
-    std::vector<gpu::LutTexture> luts;    // OCIO's 1-D (as 1-D or 2-D textures) and 3-D LUTs
+    std::string input;                    // the sampler to bind the input texture to
+    std::vector<gpu::Uniform> uniforms;
+    std::vector<gpu::LutTexture> luts;
 };
 
 // premultiplied: un-premultiply where alpha > 0, transform, re-premultiply; pixels with alpha ≤ 0
