@@ -249,6 +249,11 @@ std::vector<Case> cases() {
     c.push_back(unary("color", "degamma", "2.2", false, nullptr));
     c.push_back(unary("color", "srgb", "to-linear", false, param("direction", std::string("to-linear"))));
     c.push_back(unary("color", "srgb", "to-srgb", true, param("direction", std::string("to-srgb"))));
+    c.push_back(unary("color", "grade", "lift/gain", false,
+                      params({{"lift", std::vector<double>{0.05, 0.0, 0.02}}, {"gain", std::vector<double>{1.2, 0.9, 1.1}}})));
+    c.push_back(unary("color", "grade", "lift/gain/gamma", true,
+                      params({{"lift", std::vector<double>{0.05, 0.0, 0.02}}, {"gain", std::vector<double>{1.2, 0.9, 1.1}},
+                              {"gamma", std::vector<double>{1.3, 1.3, 1.3}}})));
     struct OcioSpace {
         const char* dst;
         const char* what;

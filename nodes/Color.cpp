@@ -7,6 +7,8 @@
 //   srgb     the exact piecewise IEC 61966-2-1 sRGB curve, to linear or to sRGB
 //   ocio     OpenColorIO colour spaces, display/view transforms and LUT files (the seed's film
 //            stock 3-D LUT): nodes/color/Ocio.cpp
+//   grade    the compositor's remap (blackpoint/whitepoint → lift/gain, multiply, offset, gamma,
+//            clamps): nodes/color/Grade.cpp
 //
 // All keep the input's size and pass alpha through. Input is premultiplied; these curves are
 // non-linear, so with `premultiplied` on (the default) they work on un-premultiplied colour:
@@ -26,6 +28,10 @@
 #include "nodes/color/Ocio.h"
 
 namespace gouache {
+
+namespace color {
+void registerGradeNode(NodeRegistry& registry);  // nodes/color/Grade.cpp
+}
 
 namespace {
 
@@ -178,6 +184,7 @@ void registerColorNodes(NodeRegistry& registry) {
     addPowerNode(registry, false);
     addSrgbNode(registry);
     color::registerOcioNode(registry);
+    color::registerGradeNode(registry);
 }
 
 }  // namespace gouache

@@ -154,6 +154,101 @@ std::array<double, 3> film(double r, double g, double b) {
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
+// grade
+
+TEST(ColorGrade, MatchesReferenceOnRampAndPattern) {
+    static const std::int64_t r = addImage(ramp(-0.5, 2.0));
+    using V = std::vector<double>;
+    const std::vector<std::vector<std::pair<std::string, ParamValue>>> settings = {
+        {{"blackpoint", V{0.1, 0.05, 0.0}}, {"whitepoint", V{0.9, 1.2, 0.8}}, {"lift", V{0.02, 0.0, 0.1}},
+         {"gain", V{1.1, 0.9, 1.3}}},
+        {{"multiply", V{1.5, 0.7, 1.0}}, {"offset", V{-0.05, 0.1, 0.0}}, {"gamma", V{2.2, 1.0, 0.6}}},
+        {{"lift", V{0.1, 0.1, 0.1}}, {"gamma", V{1.8, 1.8, 1.8}}, {"clamp_black", true}, {"clamp_white", true}},
+        {{"gain", V{2.0, 2.0, 2.0}}, {"gamma", V{0.8, 0.8, 0.8}}, {"premultiplied", false}},
+    };
+    for (const auto& s : settings) {
+        auto [f32, f16] = checkBoth(r, "grade", s);
+        EXPECT_GT(f32 + f16, 0.0) << "the grade ran";
+    }
+}
+
+TEST(ColorGrade, MapsBlackAndWhitePointsAndLeavesTransparentPixels) {
+    ImageF img(4, 1);
+    const float px[4][4] = {{0.1f, 0.1f, 0.1f, 1.0f},       // the blackpoint
+                            {0.45f, 0.45f, 0.45f, 0.5f},   // straight 0.9: the whitepoint
+                            {0.0f, 0.0f, 0.0f, 0.0f},      // transparent
+                            {-0.2f, 2.0f, 0.5f, 1.0f}};    // below and above the range
+    for (int x = 0; x < 4; ++x)
+        for (int k = 0; k < 4; ++k) img.at(x, 0)[k] = px[x][k];
+    const std::int64_t i = addImage(img);
+    using V = std::vector<double>;
+    Graph g = chain(i, "grade", {{"blackpoint", V{0.1, 0.1, 0.1}}, {"whitepoint", V{0.9, 0.9, 0.9}},
+                                 {"lift", V{0.2, 0.2, 0.2}}, {"gain", V{0.8, 0.8, 0.8}}});
+    auto out = renderFloat(g);
+    ASSERT_TRUE(out.ok()) << out.geterror();
+    for (int k = 0; k < 3; ++k) {
+        EXPECT_NEAR(out->at(0, 0)[k], 0.2, 1e-6);
+        EXPECT_NEAR(out->at(1, 0)[k], 0.8 * 0.5, 1e-6);  // re-premultiplied
+        EXPECT_EQ(out->at(2, 0)[k], 0.0f) << "lift does not light transparent pixels";
+    }
+    EXPECT_NEAR(out->at(3, 0)[0], 0.2 + 0.75 * (-0.3), 1e-6);  // linear beyond the points
+    EXPECT_NEAR(out->at(3, 0)[1], 0.2 + 0.75 * 1.9, 1e-6);
+    EXPECT_EQ(out->at(1, 0)[3], 0.5f);
+    must(g.setParam("n", "clamp_black", true));
+    must(g.setParam("n", "clamp_white", true));
+    out = renderFloat(g);
+    ASSERT_TRUE(out.ok());
+    EXPECT_EQ(out->at(3, 0)[0], 0.0f);
+    EXPECT_EQ(out->at(3, 0)[1], 1.0f);
+    // gamma acts on positive values only: v^(1/2) of 0.25 straight, negatives as they are.
+    Graph gm = chain(i, "grade", {{"gamma", V{2.0, 2.0, 2.0}}, {"offset", V{-0.2, 0.15, -0.25}}});
+    auto o2 = renderFloat(gm);
+    ASSERT_TRUE(o2.ok());
+    EXPECT_NEAR(o2->at(3, 0)[0], -0.4, 1e-6);
+    EXPECT_NEAR(o2->at(3, 0)[1], std::sqrt(2.15), 1e-6);
+    EXPECT_NEAR(o2->at(3, 0)[2], 0.5, 1e-6);
+}
+
+TEST(ColorGrade, IdentityFoldsAndEqualPointsAreAnInvalidGraph) {
+    Graph g = chain(patternIndex(), "grade", {});
+    g.addOutput({"n"});
+    auto plan = Plan::build(g);
+    ASSERT_TRUE(plan.ok()) << plan.geterror();
+    bool folded = false;
+    for (const auto& s : plan->skipped) folded = folded || (g.nodes()[s.node].id == "n" && s.reason == SkipReason::Folded);
+    EXPECT_TRUE(folded) << "the default grade is the identity: no pass";
+    must(g.setParam("n", "offset", std::vector<double>{0.0, 0.0, 0.01}));
+    plan = Plan::build(g);
+    ASSERT_TRUE(plan.ok());
+    EXPECT_TRUE(plan->skipped.empty());
+
+    must(g.setParam("n", "whitepoint", std::vector<double>{1.0, 0.5, 1.0}));
+    must(g.setParam("n", "blackpoint", std::vector<double>{0.0, 0.5, 0.0}));
+    auto bad = Plan::build(g);
+    ASSERT_FALSE(bad.ok());
+    EXPECT_EQ(bad.error().kind, ErrorKind::InvalidGraph);
+    EXPECT_NE(bad.geterror().find("/nodes/n"), std::string::npos) << bad.geterror();
+    EXPECT_NE(bad.geterror().find("channel g"), std::string::npos) << bad.geterror();
+}
+
+TEST(ColorGrade, FusesWithTheColourNodesAroundIt) {
+    Graph g = chain(patternIndex(), "grade", {{"gain", std::vector<double>{1.2, 1.0, 0.9}}, {"gamma", std::vector<double>{1.4, 1.4, 1.4}}});
+    must(g.addNode("srgb", "enc"));
+    must(g.setParam("enc", "direction", std::string("to-srgb")));
+    must(g.connect({"n"}, "enc", "in"));
+    g.addOutput({"enc"});
+    Evaluator fused(test::testBackend()), plain(test::testBackend(), test::unfused());
+    must(fused.evaluate(g));
+    must(plain.evaluate(g));
+    EXPECT_EQ(fused.lastStats().passes, 1u);
+    EXPECT_EQ(plain.lastStats().passes, 2u);
+    ImageF a = *fused.read({"enc"}), b = *plain.read({"enc"});
+    double worst = 0;
+    for (std::size_t k = 0; k < a.pixels.size(); ++k) worst = std::max(worst, double(std::abs(a.pixels[k] - b.pixels[k])));
+    EXPECT_LE(worst, 1e-6);
+}
+
+// ---------------------------------------------------------------------------------------------
 // gamma, degamma, srgb
 
 TEST(ColorGamma, MatchesReferenceOnRampAndPattern) {

@@ -35,6 +35,9 @@ std::vector<std::pair<std::string, ParamValue>> paramsFor(const std::string& typ
         return {{"config", kSource + "/tests/data/ocio/config.ocio"}, {"src", std::string("linear")},
                 {"dst", std::string("sRGB")}};
     if (type == "read") return {{"path", kSource + "/graphs/assets/checker.png"}};
+    if (type == "grade")  // the defaults are the identity, which folds away
+        return {{"lift", std::vector<double>{0.05, 0.0, 0.02}}, {"gain", std::vector<double>{1.2, 0.9, 1.1}},
+                {"gamma", std::vector<double>{1.3, 1.0, 0.8}}};
     if (type == "brush")
         return {{"strokes", JsonText{R"([{"points": [[6, 6], [40, 30]], "radius": 6, "color": [0.9, 0.4, 0.1, 0.8]}])"}}};
     if (type == "clone_brush")
@@ -64,7 +67,7 @@ std::string skipReason(const NodeType& t) {
 // docs/numerics.md; keep both in step.
 int reachOf(const std::string& type, const std::string& port) {
     static const std::set<std::string> pixelwise = {"blend", "blend_equation", "over", "porter_duff", "gamma",
-                                                    "degamma", "srgb", "ocio", "glaze", "render_mix", "brush",
+                                                    "degamma", "srgb", "ocio", "grade", "glaze", "render_mix", "brush",
                                                     "crop" /* identity with the defaults */};
     if (pixelwise.count(type)) return 0;
     if (type == "smooth" || type == "sharpen" || type == "edge_detect" || type == "convolve") return 1;
