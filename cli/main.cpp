@@ -60,12 +60,14 @@ struct GraphOptions {
 void addRoiOption(CLI::App* cmd, GraphOptions& o) {
     cmd->add_option("--roi", o.roi,
                     "region of interest x,y,w,h in output pixels (y from the top): only that rect of each output is "
-                    "computed, and each write node writes a w x h image of it");
+                    "computed, and each write and write_layers node writes a w x h image of it (an EXR keeps its place: "
+                    "data window at x,y in a display window of the full frame)");
 }
 
-// --roi: a crop node in front of every write node (each then writes the w×h rect), and the rect
-// as the plan's region of interest for requested values that are not written. The regions of
-// graph/Plan.cpp then compute only what the rect needs.
+// --roi: a crop node in front of every input of every write and write_layers node (each then
+// writes the w×h rect; an EXR records where it sits: data window at x, y in a display window of
+// the full frame's size), and the rect as the plan's region of interest for requested values that
+// are not written. The regions of graph/Plan.cpp then compute only what the rect needs.
 int applyRoi(Graph& g, const std::string& roi, const std::string& graphPath, std::optional<Rect>& out) {
     if (roi.empty()) return 0;
     int x = 0, y = 0, w = 0, h = 0;
@@ -74,29 +76,54 @@ int applyRoi(Graph& g, const std::string& roi, const std::string& graphPath, std
         h > 65536)
         return report("", Error(ErrorKind::Usage, "--roi must be x,y,w,h with w, h in 1..65536, found '" + roi + "'"));
     out = Rect{x, y, w, h};
-    int k = 0;
-    std::map<std::string, std::string> cropOf;  // source "node.port" → its crop (writes of one value share it)
+    // Every input of a sink that writes the rect: (sink id, port, source).
+    struct Cut {
+        std::string sink, port;
+        PortRef from;
+    };
+    std::vector<Cut> cuts;
+    std::vector<PortRef> sources;
     for (const auto& o : g.effectiveOutputs()) {
         const Node* n = g.findNode(o.node);
-        if (!n || n->type->name != "write") continue;
-        const PortRef* src = n->inputFor("in");
-        if (!src) continue;
-        const PortRef from = *src;
-        if (auto it = cropOf.find(from.str()); it != cropOf.end()) {
-            if (Status st = g.connect({it->second, ""}, o.node, "in"); !st.ok()) return report(graphPath + ": ", st.error());
-            continue;
+        if (!n || (n->type->name != "write" && n->type->name != "write_layers")) continue;
+        for (const auto& [port, src] : n->inputs) {
+            cuts.push_back({o.node, port, src});
+            sources.push_back(src);
         }
-        std::string id = "roi_crop";
-        while (g.findNode(id)) id = "roi_crop" + std::to_string(++k);
-        Status st = g.addNode("crop", id);
-        if (st.ok()) st = g.setParam(id, "x", std::int64_t(x));
-        if (st.ok()) st = g.setParam(id, "y", std::int64_t(y));
-        if (st.ok()) st = g.setParam(id, "width", std::int64_t(w));
-        if (st.ok()) st = g.setParam(id, "height", std::int64_t(h));
-        if (st.ok()) st = g.connect(from, id, "in");
-        if (st.ok()) st = g.connect({id, ""}, o.node, "in");
+    }
+    // The full frames' sizes, for the EXR display windows (a graph that does not plan reports its
+    // problems later, with or without them).
+    std::map<std::string, Size> fullSize;
+    PlanOptions sizesOnly;
+    sizesOnly.outputs = sources;
+    if (auto plan = Plan::build(g, sizesOnly); plan.ok())
+        for (std::size_t i = 0; i < plan->outputs.size() && i < sources.size(); ++i)
+            if (const ValueInfo* v = plan->value(plan->outputs[i])) fullSize[sources[i].str()] = v->size;
+    int k = 0;
+    std::map<std::string, std::string> cropOf;  // source "node.port" → its crop (sinks of one value share it)
+    for (const Cut& c : cuts) {
+        std::string id;
+        if (auto it = cropOf.find(c.from.str()); it != cropOf.end()) {
+            id = it->second;
+        } else {
+            id = "roi_crop";
+            while (g.findNode(id)) id = "roi_crop" + std::to_string(++k);
+            Status st = g.addNode("crop", id);
+            if (st.ok()) st = g.setParam(id, "x", std::int64_t(x));
+            if (st.ok()) st = g.setParam(id, "y", std::int64_t(y));
+            if (st.ok()) st = g.setParam(id, "width", std::int64_t(w));
+            if (st.ok()) st = g.setParam(id, "height", std::int64_t(h));
+            if (st.ok()) st = g.connect(c.from, id, "in");
+            if (!st.ok()) return report(graphPath + ": ", st.error());
+            cropOf[c.from.str()] = id;
+        }
+        Status st = g.connect({id, ""}, c.sink, c.port);
+        if (st.ok()) st = g.setParam(c.sink, "origin", std::vector<double>{double(x), double(y)});
+        if (st.ok())
+            if (auto it = fullSize.find(c.from.str()); it != fullSize.end())
+                st = g.setParam(c.sink, "display_size",
+                                std::vector<double>{double(it->second.width), double(it->second.height)});
         if (!st.ok()) return report(graphPath + ": ", st.error());
-        cropOf[from.str()] = id;
     }
     return 0;
 }

@@ -463,11 +463,42 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
     return f;
 }
 
-// Header, then pixels: the file's values as linear premultiplied RGBA in float.
+// The read node's output size: the display window, or the data window with window = data.
+bool usesDisplayWindow(const ParamSet& ps, const OIIO::ImageSpec& spec) {
+    return ps.getString("window") == "display" && spec.full_width > 0 && spec.full_height > 0 &&
+           (spec.x != spec.full_x || spec.y != spec.full_y || spec.width != spec.full_width ||
+            spec.height != spec.full_height);
+}
+Size readSize(const ParamSet& ps, const OIIO::ImageSpec& spec) {
+    return usesDisplayWindow(ps, spec) ? Size{spec.full_width, spec.full_height} : Size{spec.width, spec.height};
+}
+
+// The data window's pixels placed in the display window: transparent where the data window has
+// none, cut where it reaches beyond (overscan).
+ImageF placeInDisplay(const ImageF& data, const OIIO::ImageSpec& spec) {
+    ImageF out(spec.full_width, spec.full_height, 0.0f);
+    const int dx = spec.x - spec.full_x, dy = spec.y - spec.full_y;
+    const int x0 = std::max(0, dx), x1 = std::min(out.width, dx + data.width);
+    for (int y = std::max(0, dy); y < std::min(out.height, dy + data.height); ++y)
+        if (x1 > x0) std::copy_n(data.at(x0 - dx, y - dy), std::size_t(x1 - x0) * 4, out.at(x0, y));
+    return out;
+}
+
+Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir);
+
+// Header, then pixels: the file's values as linear premultiplied RGBA in float, in the display
+// window unless the node asks for the data window.
 Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
     auto opened = openHeader(ps, settings, baseDir);
     if (!opened.ok()) return opened.error();
-    OpenedFile& f = *opened;
+    const OIIO::ImageSpec spec = opened->spec;
+    auto img = loadStored(*opened, ps, settings, baseDir);
+    if (!img.ok() || !usesDisplayWindow(ps, spec)) return img;
+    return placeInDisplay(*img, spec);
+}
+
+// The data window's pixels.
+Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
     const OIIO::ImageSpec& spec = f.spec;
 
     // Read only the span of channels used (a multi-layer EXR may hold many more).
@@ -556,7 +587,7 @@ NodeType makeReadType() {
     t.name = "read";
     t.family = "image";
     t.description = "Reads an image file (PNG, TIFF, EXR, JPEG, ...) as linear premultiplied RGBA";
-    t.version = 1;
+    t.version = 2;  // 2: EXR display windows (window = display)
     t.inputs = {};
     t.outputs = {"out"};
     t.params = {
@@ -577,14 +608,18 @@ NodeType makeReadType() {
                     "OCIO colour space of the file, converted to the working space (the config's scene_linear "
                     "role; config: graph setting ocio_config / --ocio, else $OCIO); empty: no conversion. With a "
                     "colour space, transfer auto does no sRGB decoding of its own"),
+        enumParam("window", "display", {"display", "data"},
+                  "display: the file's display window (EXR's full frame), the stored pixels placed where their data "
+                  "window sits in it, transparent elsewhere, overscan cut; data: the stored pixels alone, their "
+                  "top-left as pixel 0,0. The same for files whose windows agree"),
     };
     // An upload: exact in float; half rounds to 11 significant bits (< 1e-3 for values <= 1).
     t.toleranceFloat = 0.0;
     t.toleranceHalf = 1e-3;
 
-    // Header only: this runs at plan time, before any GL. The size is the data window; a display
-    // window with an offset (EXR overscan or crops) is ignored for now and the data window's
-    // top-left pixel becomes pixel (0,0).
+    // Header only: this runs at plan time, before any GL. The size is the display window (EXR's
+    // full frame: a crop's data window lands where it was, overscan is cut), or with window =
+    // data the stored pixels alone, the data window's top-left pixel becoming pixel (0,0).
     t.outputSizes = [](const SizeContext& ctx) -> Result<std::vector<Size>> {
         auto f = openHeader(ctx.params, ctx.settings, ctx.baseDir);
         if (!f.ok()) return f.error();
@@ -592,7 +627,7 @@ NodeType makeReadType() {
             auto proc = ioProcessor(cs, true, ctx.settings, ctx.baseDir);  // a bad name fails at validation
             if (!proc.ok()) return Error(proc.error().kind, f->path + ": " + proc.error().message);
         }
-        return std::vector<Size>{Size{f->spec.width, f->spec.height}};
+        return std::vector<Size>{readSize(ctx.params, f->spec)};
     };
 
     // The params say which file; this says which version of it, so an edit on disk (new size or
@@ -718,6 +753,44 @@ void stampHeader(OIIO::ImageSpec& spec, const std::string& graphHash) {
     spec.attribute("Software", "Gouache " GOUACHE_VERSION);
 }
 
+// The data window's place in the display window (`origin`, `display_size`): where the written
+// rect sits in the full frame, as a renderer's crop or a compositor's bounding box is stored.
+// OpenEXR keeps it (dataWindow / displayWindow); the other formats store the rect alone.
+std::vector<ParamSpec> windowParams() {
+    return {vec2Param("origin", {0, 0}, -1e9, 1e9,
+                      "EXR: the data window's top-left corner in the display window, in whole pixels (y from the top; "
+                      "`render --roi x,y,w,h` sets it to x, y); other formats store the image alone"),
+            vec2Param("display_size", {0, 0}, 0, 65536,
+                      "EXR: the display window's width and height in whole pixels; 0, 0 = the image's own size "
+                      "(`render --roi` sets the full frame's)")};
+}
+
+Status checkWindowParams(const ParamSet& ps) {
+    for (const char* name : {"origin", "display_size"}) {
+        const auto& v = ps.getVector(name);
+        for (double x : v)
+            if (x != std::floor(x))
+                return Error(ErrorKind::InvalidGraph, std::string(name) + " must be whole pixels, found " + std::to_string(x));
+    }
+    const auto& d = ps.getVector("display_size");
+    if ((d[0] == 0) != (d[1] == 0))
+        return Error(ErrorKind::InvalidGraph, "display_size: give both width and height, or 0, 0 for the image's size");
+    return {};
+}
+
+// Sets the spec's data window origin and display window from the params (EXR only).
+void applyWindow(OIIO::ImageSpec& spec, const ParamSet& ps, const std::string& ext) {
+    if (ext != "exr") return;
+    const auto& o = ps.getVector("origin");
+    const auto& d = ps.getVector("display_size");
+    spec.x = int(o[0]);
+    spec.y = int(o[1]);
+    spec.full_x = 0;
+    spec.full_y = 0;
+    spec.full_width = d[0] > 0 ? int(d[0]) : spec.width;
+    spec.full_height = d[1] > 0 ? int(d[1]) : spec.height;
+}
+
 // Checks the destination folder (never created behind the user's back) and that the path is no folder.
 Status checkOutputPath(const std::string& path) {
     fs::path parent = fs::path(path).parent_path();
@@ -806,6 +879,7 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     stampHeader(spec, graphHash);
     const std::string& compression = ps.getString("compression");
     if (!compression.empty()) spec.attribute("compression", compression);
+    applyWindow(spec, ps, ext);
 
     auto fail = [&](const std::string& what) -> Status {
         discardTemporary(tmp);
@@ -845,6 +919,7 @@ NodeType makeWriteType() {
                     "config: graph setting ocio_config / --ocio, else $OCIO); empty: no conversion. With a colour "
                     "space, transfer auto does no sRGB encoding of its own"),
     };
+    for (auto& w : windowParams()) t.params.push_back(std::move(w));
     t.toleranceFloat = 0.0;
     t.toleranceHalf = 1e-3;
 
@@ -853,6 +928,7 @@ NodeType makeWriteType() {
             return Error(ErrorKind::InvalidGraph, "write: input 'in' has no image (not connected)");
         if (ctx.params.getString("path").empty())
             return Error(ErrorKind::InvalidGraph, "write: the path param is empty");
+        GOUACHE_TRY(checkWindowParams(ctx.params));
         if (const std::string cs = trim(ctx.params.getString("colorspace")); !cs.empty()) {
             auto proc = ioProcessor(cs, false, ctx.settings, ctx.baseDir);  // a bad name fails at validation
             if (!proc.ok()) return proc.error();
@@ -1033,6 +1109,7 @@ Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const P
         stampHeader(spec, graphHash);
         const std::string& compression = ps.getString("compression");
         if (!compression.empty()) spec.attribute("compression", compression);
+        applyWindow(spec, ps, "exr");
         specs.push_back(std::move(spec));
     }
 
@@ -1114,6 +1191,7 @@ NodeType makeWriteLayersType() {
                     "OCIO colour space to store the main layer and rgb/rgba layers in (from the working space, the "
                     "config's scene_linear role); xyz and mono layers are data and never converted; empty: none"),
     };
+    for (auto& w : windowParams()) t.params.push_back(std::move(w));
     t.toleranceFloat = 0.0;
     t.toleranceHalf = 1e-3;
 
@@ -1155,6 +1233,7 @@ NodeType makeWriteLayersType() {
             }
         }
         if (!size) return Error(ErrorKind::InvalidGraph, "write_layers: nothing to write: connect in or layer1..");
+        GOUACHE_TRY(checkWindowParams(ctx.params));
         if (const std::string cs = trim(ctx.params.getString("colorspace")); !cs.empty()) {
             auto proc = ioProcessor(cs, false, ctx.settings, ctx.baseDir);
             if (!proc.ok()) return proc.error();

@@ -226,6 +226,57 @@ TEST(ImageIO, ReadExrIsPassedThroughPremultiplied) {
     for (std::size_t i = 0; i < px.size(); ++i) EXPECT_EQ(img->pixels[i], double(px[i])) << i;
 }
 
+// An EXR whose data window is not its display window (a renderer's crop, or overscan): read
+// places the stored pixels in the display window by default, and hands them back alone with
+// window = data.
+TEST(ImageIO, ReadExrPlacesTheDataWindowInTheDisplayWindow) {
+    TempDir dir;
+    auto writeWindowed = [](const std::string& file, int x, int y, int w, int h, int fullW, int fullH) {
+        auto out = OIIO::ImageOutput::create(file);
+        ASSERT_TRUE(out);
+        OIIO::ImageSpec spec(w, h, 4, OIIO::TypeDesc::FLOAT);
+        spec.channelnames = {"R", "G", "B", "A"};
+        spec.alpha_channel = 3;
+        spec.x = x, spec.y = y, spec.full_x = 0, spec.full_y = 0, spec.full_width = fullW, spec.full_height = fullH;
+        std::vector<float> px(std::size_t(w) * h * 4);
+        for (int j = 0; j < h; ++j)
+            for (int i = 0; i < w; ++i)
+                for (int c = 0; c < 4; ++c) px[(std::size_t(j) * w + i) * 4 + c] = c == 3 ? 1.0f : float(100 * j + i + c) / 1000.f;
+        ASSERT_TRUE(out->open(file, spec)) << out->geterror();
+        ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, px.data()));
+        ASSERT_TRUE(out->close());
+    };
+    // A crop: 3x2 stored at (4, 1) of an 8x5 frame.
+    const std::string crop = dir.file("crop.exr");
+    writeWindowed(crop, 4, 1, 3, 2, 8, 5);
+    Graph g = readGraph(crop);
+    auto sizes = sizesOf(g, "r");
+    ASSERT_TRUE(sizes.ok()) << sizes.geterror();
+    EXPECT_EQ(sizes->at(0), (Size{8, 5}));
+    auto img = cpuRead(g);
+    ASSERT_TRUE(img.ok()) << img.geterror();
+    ASSERT_EQ(img->size(), (Size{8, 5}));
+    expectPixel(*img, 4, 1, {0.0, 0.001, 0.002, 1.0}, 1e-7);
+    expectPixel(*img, 6, 2, {0.102, 0.103, 0.104, 1.0}, 1e-7);
+    expectPixel(*img, 3, 1, {0, 0, 0, 0}, 0);
+    expectPixel(*img, 7, 4, {0, 0, 0, 0}, 0);
+    Graph d = readGraph(crop, {{"window", std::string("data")}});
+    EXPECT_EQ(sizesOf(d, "r")->at(0), (Size{3, 2}));
+    auto data = cpuRead(d);
+    ASSERT_TRUE(data.ok());
+    expectPixel(*data, 0, 0, {0.0, 0.001, 0.002, 1.0}, 1e-7);
+
+    // Overscan: 6x4 stored from (-1, -1) around a 4x2 frame: the border is cut.
+    const std::string over = dir.file("overscan.exr");
+    writeWindowed(over, -1, -1, 6, 4, 4, 2);
+    Graph o = readGraph(over);
+    auto ov = cpuRead(o);
+    ASSERT_TRUE(ov.ok()) << ov.geterror();
+    ASSERT_EQ(ov->size(), (Size{4, 2}));
+    expectPixel(*ov, 0, 0, {0.101, 0.102, 0.103, 1.0}, 1e-7);  // stored pixel (1, 1)
+    expectPixel(*ov, 3, 1, {0.204, 0.205, 0.206, 1.0}, 1e-7);
+}
+
 TEST(ImageIO, ReadExrLayerChannelsByName) {
     TempDir dir;
     std::string file = dir.file("layers.exr");
@@ -400,6 +451,18 @@ TEST(ImageIO, WriteSizesNeedAnInputAndGiveNoOutputs) {
     auto ok = sizesOf(g, "w", {Size{4, 4}});
     ASSERT_TRUE(ok.ok()) << ok.geterror();
     EXPECT_TRUE(ok->empty());
+    // The EXR window params are whole pixels, and a display size has both sides or neither.
+    ASSERT_TRUE(g.setParam("w", "origin", std::vector<double>{2.5, 0}).ok());
+    auto half = sizesOf(g, "w", {Size{4, 4}});
+    ASSERT_FALSE(half.ok());
+    EXPECT_NE(half.geterror().find("origin must be whole pixels"), std::string::npos) << half.geterror();
+    ASSERT_TRUE(g.setParam("w", "origin", std::vector<double>{2, -3}).ok());
+    ASSERT_TRUE(g.setParam("w", "display_size", std::vector<double>{8, 0}).ok());
+    auto oneSide = sizesOf(g, "w", {Size{4, 4}});
+    ASSERT_FALSE(oneSide.ok());
+    EXPECT_NE(oneSide.geterror().find("display_size"), std::string::npos) << oneSide.geterror();
+    ASSERT_TRUE(g.setParam("w", "display_size", std::vector<double>{8, 6}).ok());
+    EXPECT_TRUE(sizesOf(g, "w", {Size{4, 4}}).ok());
 
     // The reference of a sink is nothing (and writes nothing).
     const Node* n = g.findNode("w");

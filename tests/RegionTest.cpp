@@ -361,6 +361,71 @@ TEST(RegionPeak, PlanPeakEqualsMeasuredOnExampleGraphs) {
     EXPECT_GE(graphs, 8);
 }
 
+// --roi crops write_layers' inputs as it does write's, and an EXR records the rect's place: its data
+// window at x, y of a display window the full frame's size. Read back, it lands where it was.
+TEST(RegionCli, RoiExrsKeepTheirPlaceInTheFrame) {
+    const std::string cli = GOUACHE_CLI;
+    const std::string dir = test::makeTempDir("roi-exr");
+    const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/exr-layers.json";
+    const std::string layers = dir + "/layers.exr", beauty = dir + "/full.exr";
+    // The example's write_layers node is "exr"; its png is written too.
+    const std::string cmd = cli + " render -q " + graph + " --set exr.path=" + layers + " --set png.path=" + dir +
+                            "/out.png --roi 10,20,64,48";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    auto in = OIIO::ImageInput::open(layers);
+    ASSERT_TRUE(in) << layers;
+    const OIIO::ImageSpec spec = in->spec();
+    in->close();
+    EXPECT_EQ(spec.width, 64);
+    EXPECT_EQ(spec.height, 48);
+    EXPECT_EQ(spec.x, 10);
+    EXPECT_EQ(spec.y, 20);
+    EXPECT_EQ(spec.full_width, 256);
+    EXPECT_EQ(spec.full_height, 160);
+    EXPECT_GE(spec.nchannels, 8) << "every layer is there, cropped alike";
+    // The whole frame, then both read back: the rect's pixels agree, and outside it the crop is empty.
+    const std::string full = cli + " render -q " + graph + " --set exr.path=" + beauty + " --set png.path=" + dir + "/full.png";
+    ASSERT_EQ(std::system(full.c_str()), 0) << full;
+    auto load = [](const std::string& file, int& w, int& h) {
+        auto f = OIIO::ImageInput::open(file);
+        EXPECT_TRUE(f) << file;
+        std::vector<float> px;
+        if (!f) return px;
+        OIIO::ImageSpec s = f->spec();
+        w = s.full_width, h = s.full_height;
+        px.assign(std::size_t(w) * h * 4, 0.0f);
+        // Into the display window, as the read node places it.
+        std::vector<float> data(std::size_t(s.width) * s.height * 4);
+        EXPECT_TRUE(f->read_image(0, 0, 0, 4, OIIO::TypeDesc::FLOAT, data.data()));
+        for (int j = 0; j < s.height; ++j)
+            for (int i = 0; i < s.width; ++i)
+                for (int c = 0; c < 4; ++c)
+                    px[(std::size_t(j + s.y) * w + i + s.x) * 4 + c] = data[(std::size_t(j) * s.width + i) * 4 + c];
+        f->close();
+        return px;
+    };
+    int w1 = 0, h1 = 0, w2 = 0, h2 = 0;
+    auto crop = load(layers, w1, h1), whole = load(beauty, w2, h2);
+    ASSERT_EQ(w1, w2);
+    ASSERT_EQ(h1, h2);
+    std::size_t inside = 0, differ = 0, outsideLit = 0;
+    for (int y = 0; y < h1; ++y)
+        for (int x = 0; x < w1; ++x)
+            for (int c = 0; c < 4; ++c) {
+                const std::size_t i = (std::size_t(y) * w1 + x) * 4 + c;
+                if (x >= 10 && x < 74 && y >= 20 && y < 68) {
+                    ++inside;
+                    if (crop[i] != whole[i]) ++differ;
+                } else if (crop[i] != 0.0f) {
+                    ++outsideLit;
+                }
+            }
+    EXPECT_EQ(inside, 64u * 48u * 4u);
+    EXPECT_EQ(differ, 0u);
+    EXPECT_EQ(outsideLit, 0u);
+    std::filesystem::remove_all(dir);
+}
+
 TEST(RegionCli, RoiRenderWritesTheRectAndPlanShowsRegions) {
     const std::string cli = GOUACHE_CLI;
     const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/filter.json";
@@ -375,6 +440,14 @@ TEST(RegionCli, RoiRenderWritesTheRectAndPlanShowsRegions) {
     EXPECT_EQ(in->spec().width, 40);
     EXPECT_EQ(in->spec().height, 20);
     in->close();
+    // The EXR keeps the rect's place in the frame; the PNG, which has no data window, does not.
+    auto ex = OIIO::ImageInput::open(exr.string());
+    ASSERT_TRUE(ex) << exr;
+    EXPECT_EQ(ex->spec().width, 40);
+    EXPECT_EQ(ex->spec().x, 16);
+    EXPECT_EQ(ex->spec().y, 8);
+    EXPECT_GT(ex->spec().full_width, 40);
+    ex->close();
     std::filesystem::remove(out);
     std::filesystem::remove(exr);
     const auto planOut = std::filesystem::temp_directory_path() / "gouache_roi_plan.txt";
