@@ -272,8 +272,9 @@ int main(int argc, char** argv) {
           "- compositing: blend (multiply), over, porter_duff (src_atop), blend (screen), blend_equation (add), "
           "over, blend (difference), porter_duff (xor).\n\n"
           "\"one pass\" is the chain's first node alone. \"fetch + write only\" is a raw pass that reads the plate "
-          "and writes it: the part of every pass that fusion removes from the links. Target: fused ≤ 1.5× one "
-          "pass.\n\n";
+          "and writes it: the part of every pass that fusion removes from the links (the compositing chain's one "
+          "pass reads its two inputs, the plate twice, so its \"arithmetic\" below holds one more fetch). Target: "
+          "fused ≤ 1.5× one pass.\n\n";
     {
         std::ifstream load("/proc/loadavg");
         std::string l1;

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <set>
 #include <nlohmann/json.hpp>
 
 #include "cli/Batch.h"
@@ -91,16 +92,21 @@ int applyRoi(Graph& g, const std::string& roi, const std::string& graphPath, std
             sources.push_back(src);
         }
     }
-    // The full frames' sizes, for the EXR display windows (a graph that does not plan reports its
-    // problems later, with or without them).
+    // The full frames' sizes (at the graph's frame: callers set the first frame before), for the
+    // EXR display windows, one source at a time. A graph that does not plan reports its problems
+    // later, in the render's own plan.
     std::map<std::string, Size> fullSize;
-    PlanOptions sizesOnly;
-    sizesOnly.outputs = sources;
-    if (auto plan = Plan::build(g, sizesOnly); plan.ok())
-        for (std::size_t i = 0; i < plan->outputs.size() && i < sources.size(); ++i)
-            if (const ValueInfo* v = plan->value(plan->outputs[i])) fullSize[sources[i].str()] = v->size;
+    for (const PortRef& src : sources) {
+        if (fullSize.count(src.str())) continue;
+        PlanOptions one;
+        one.outputs = {src};
+        auto plan = Plan::build(g, one);
+        if (plan.ok() && plan->outputs.size() == 1)
+            if (const ValueInfo* v = plan->value(plan->outputs[0])) fullSize[src.str()] = v->size;
+    }
     int k = 0;
     std::map<std::string, std::string> cropOf;  // source "node.port" → its crop (sinks of one value share it)
+    std::set<std::string> placed;               // sinks whose origin and display size are set
     for (const Cut& c : cuts) {
         std::string id;
         if (auto it = cropOf.find(c.from.str()); it != cropOf.end()) {
@@ -118,8 +124,15 @@ int applyRoi(Graph& g, const std::string& roi, const std::string& graphPath, std
             cropOf[c.from.str()] = id;
         }
         Status st = g.connect({id, ""}, c.sink, c.port);
-        if (st.ok()) st = g.setParam(c.sink, "origin", std::vector<double>{double(x), double(y)});
-        if (st.ok())
+        if (!st.ok()) return report(graphPath + ": ", st.error());
+        if (!placed.insert(c.sink).second) continue;  // write_layers: one origin for all its inputs
+        // The rect's place: where the sink already puts its image (its own origin, display size),
+        // moved by x, y.
+        const Node* sink = g.findNode(c.sink);
+        const ParamSet ps = sink->paramSet(g.settings().frame);
+        const auto& origin = ps.getVector("origin");
+        if (st.ok()) st = g.setParam(c.sink, "origin", std::vector<double>{origin[0] + x, origin[1] + y});
+        if (st.ok() && ps.getVector("display_size")[0] == 0)
             if (auto it = fullSize.find(c.from.str()); it != fullSize.end())
                 st = g.setParam(c.sink, "display_size",
                                 std::vector<double>{double(it->second.width), double(it->second.height)});
@@ -212,8 +225,6 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (int rc = loadGraph(go, g)) return rc;
     if (!output.empty())
         if (int rc = applyOutput(*g, output, go.graphPath)) return rc;
-    std::optional<Rect> roi;
-    if (int rc = applyRoi(*g, go.roi, go.graphPath, roi)) return rc;
     // Frames: --frames or --start/--end, else the graph's own frame; checked before the GPU.
     auto frameList = cli::framesFromOptions(seq.frames);
     if (!frameList.ok()) return report("", frameList.error());
@@ -221,6 +232,9 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (Status fs = cli::checkOutputPatterns(*g, frames, !output.empty()); !fs.ok())
         return report(go.graphPath + ": ", fs.error());
     g->settings().frame = frames.frames.front();
+    // After the first frame is set: the full frame's size comes from that frame's files.
+    std::optional<Rect> roi;
+    if (int rc = applyRoi(*g, go.roi, go.graphPath, roi)) return rc;
     const cli::ProgressMode progress = cli::parseProgress(seq.progress);
     if (progress == cli::ProgressMode::Json) quiet = true;  // stdout carries JSON lines only
     // Plan first: a bad graph is reported without starting the GPU.
@@ -318,16 +332,64 @@ std::string stepNote(const Graph& g, const Plan& plan, const PlanStep& st) {
     return n.type->describe(sc);
 }
 
+// What frames 2..N of a range do, as `render --frames` runs them: values that do not change with
+// the frame were computed on the first frame and come from the result cache (render caches them
+// over a range, under --cache-size); everything else runs again.
+struct LaterFrames {
+    int frame = 0;                 // the second frame of the list
+    std::size_t frames = 0;        // the whole list's length
+    std::optional<Plan> plan;      // the second frame's plan with those values in the cache
+    std::size_t cachedBytes = 0;   // what the cache holds for them
+};
+
+Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const FrameList& frames,
+                                    const PlanOptions& options) {
+    LaterFrames later;
+    later.frames = frames.size();
+    if (frames.size() < 2) return later;
+    later.frame = frames.frames[1];
+    std::set<std::uint64_t> cached;
+    const std::size_t bpp = gpu::bytesPerPixel(first.settings.format);
+    for (const auto& v : first.values)
+        if (!v.fused && !first.timeDependent[v.key.node] && cached.insert(v.hash).second)
+            later.cachedBytes += std::size_t(v.size.width) * v.size.height * bpp;
+    Graph next = g;
+    next.settings().frame = later.frame;
+    PlanOptions o = options;
+    o.cacheHas = [cached](std::uint64_t h) { return cached.count(h) > 0; };
+    auto plan = Plan::build(next, o);
+    if (!plan.ok()) return Error(plan.error().kind, "frame " + std::to_string(later.frame) + ": " + plan.error().message);
+    later.plan = std::move(*plan);
+    return later;
+}
+
 // Explains what a render would do, without a GPU.
-int cmdPlan(const GraphOptions& go, bool json) {
+int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions) {
     std::optional<Graph> g;
     if (int rc = loadGraph(go, g)) return rc;
+    auto frameList = cli::framesFromOptions(frameOptions);
+    if (!frameList.ok()) return report("", frameList.error());
+    const FrameList frames = frameList->value_or(FrameList{{g->settings().frame}});
+    g->settings().frame = frames.frames.front();
     PlanOptions planOptions;
     planOptions.fuse = true;  // as `render` runs it
     if (int rc = applyRoi(*g, go.roi, go.graphPath, planOptions.roi)) return rc;
     auto plan = Plan::build(*g, planOptions);
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
+    auto later = planLaterFrames(*g, *plan, frames, planOptions);
+    if (!later.ok()) return report(go.graphPath + ": ", later.error());
     const auto& nodes = g->nodes();
+    auto idsOf = [&](const Plan& p, bool cacheHits) {
+        std::vector<std::string> ids;
+        if (cacheHits) {
+            for (const auto& sk : p.skipped)
+                if (sk.reason == SkipReason::CacheHit || sk.reason == SkipReason::CoveredByCache)
+                    ids.push_back(nodes[sk.node].id);
+        } else {
+            for (const auto& st : p.steps) ids.push_back(nodes[st.node].id);
+        }
+        return ids;
+    };
     auto sizeText = [](Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); };
     if (json) {
         nlohmann::ordered_json j;
@@ -374,6 +436,16 @@ int cmdPlan(const GraphOptions& go, bool json) {
         }
         j["peak_live_textures"] = plan->peakLiveTextures;
         j["peak_live_bytes"] = plan->peakLiveBytes;
+        if (later->plan) {
+            const Plan& lp = *later->plan;
+            j["frames"] = {{"count", later->frames}, {"first", frames.frames.front()}, {"last", frames.frames.back()}};
+            j["later_frames"] = {{"frame", later->frame},
+                                 {"runs", idsOf(lp, false)},
+                                 {"from_cache", idsOf(lp, true)},
+                                 {"cached_bytes", later->cachedBytes},
+                                 {"peak_live_textures", lp.peakLiveTextures},
+                                 {"peak_live_bytes", lp.peakLiveBytes}};
+        }
         std::printf("%s\n", j.dump(2).c_str());
         return 0;
     }
@@ -418,6 +490,23 @@ int cmdPlan(const GraphOptions& go, bool json) {
         std::printf("skip %-16s %s\n", nodes[sk.node].id.c_str(), skipReasonName(sk.reason));
     std::printf("peak: %d live texture(s), %.2f MiB\n", plan->peakLiveTextures,
                 double(plan->peakLiveBytes) / (1024.0 * 1024.0));
+    if (later->plan) {
+        const Plan& lp = *later->plan;
+        auto join = [](const std::vector<std::string>& ids) {
+            std::string out;
+            for (const auto& id : ids) out += (out.empty() ? "" : ", ") + id;
+            return out.empty() ? std::string("none") : out;
+        };
+        const auto runs = idsOf(lp, false), cached = idsOf(lp, true);
+        std::printf("frames %d..%d (%zu frames): from frame %d on, %zu node(s) run again: %s\n", frames.frames.front(),
+                    frames.frames.back(), later->frames, later->frame, runs.size(), join(runs).c_str());
+        std::printf("  from the result cache (computed on frame %d, %.2f MiB held under --cache-size, default %.0f "
+                    "MiB): %s\n",
+                    frames.frames.front(), double(later->cachedBytes) / (1024.0 * 1024.0), cli::kSequenceCacheMiB,
+                    join(cached).c_str());
+        std::printf("  peak from frame %d on: %d live texture(s), %.2f MiB (the cache's own memory aside)\n",
+                    later->frame, lp.peakLiveTextures, double(lp.peakLiveBytes) / (1024.0 * 1024.0));
+    }
     return 0;
 }
 
@@ -613,6 +702,13 @@ int main(int argc, char** argv) {
     addGraphOptions(planCmd, planGraph);
     addRoiOption(planCmd, planGraph);
     planCmd->add_flag("--json", planJson, "the same as JSON");
+    cli::FrameOptions planFrames;
+    planCmd->add_option("--frames", planFrames.frames,
+                        "plan the first frame of this list (Nuke's syntax), then say what frames 2..N run again and "
+                        "what comes from the result cache");
+    planCmd->add_option("--start", planFrames.start, "first frame (with --end)");
+    planCmd->add_option("--end", planFrames.end, "last frame, inclusive (with --start)");
+    planCmd->add_option("--step", planFrames.step, "frame step with --start/--end (default 1)");
     planCmd->footer(kExitCodes);
 
     auto* nodes = app.add_subcommand("nodes", "list node types with their ports and params");
@@ -648,7 +744,7 @@ int main(int argc, char** argv) {
     try {
         if (*render) return cmdRender(renderGraph, output, gpuOption, cacheMb, stats, quiet, renderSeq, diskArgs);
         if (*validate) return cmdValidate(validateGraph);
-        if (*planCmd) return cmdPlan(planGraph, planJson);
+        if (*planCmd) return cmdPlan(planGraph, planJson, planFrames);
         if (*nodes) return cmdNodes(nodeType, nodesJson, nodesMarkdown);
         if (*info) return cmdInfo(infoGpu);
         if (farmArgs.slurm && (*farmArgs.slurm || *farmArgs.opencue || *farmArgs.deadline))

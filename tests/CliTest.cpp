@@ -10,6 +10,11 @@
 #include <fstream>
 #include <sstream>
 
+#include <nlohmann/json.hpp>
+
+#include "graph/Evaluator.h"
+#include "nodes/Nodes.h"
+#include "serialization/GraphJson.h"
 #include "tests/TestSupport.h"
 
 namespace fs = std::filesystem;
@@ -203,4 +208,45 @@ TEST(Cli, PlanExplainsWithoutAGpu) {
     CliRun j = runCli("plan --json " + std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json");
     ASSERT_EQ(j.code, 0) << j.out;
     EXPECT_NE(j.out.find("\"peak_live_textures\": 3"), std::string::npos) << j.out;
+}
+
+// plan --frames: the first frame's plan, then what frames 2..N run again and what comes from the
+// result cache, which is what a range render does (checked by execution counts in process).
+TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
+    using namespace gouache;
+    const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/animated-noise.json";
+    CliRun r = runCli("plan " + graph + " --frames 1-10");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("frames 1..10 (10 frames): from frame 2 on, 3 node(s) run again: flow, comp, png"),
+              std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("plate, soft"), std::string::npos) << r.out;
+    CliRun j = runCli("plan --json " + graph + " --start 5 --end 9 --step 2");
+    ASSERT_EQ(j.code, 0) << j.out;
+    auto doc = nlohmann::json::parse(j.out.substr(j.out.find('{')));
+    EXPECT_EQ(doc["frame"], 5);
+    EXPECT_EQ(doc["frames"]["count"], 3);
+    EXPECT_EQ(doc["later_frames"]["frame"], 7);
+    EXPECT_EQ(doc["later_frames"]["runs"], (nlohmann::json{"flow", "comp", "png"}));
+    EXPECT_EQ(doc["later_frames"]["from_cache"], (nlohmann::json{"plate", "soft"}));
+    EXPECT_EQ(doc["later_frames"]["cached_bytes"], 2 * 192 * 128 * 16);
+    EXPECT_EQ(runCli("plan " + graph + " --frames 1-3 --start 1 --end 3").code, 2) << "one way of giving frames";
+    CliRun one = runCli("plan " + graph);
+    EXPECT_EQ(one.out.find("from frame"), std::string::npos) << "one frame: no later-frames section";
+
+    // The render the plan describes: 10 frames, the static branch once, the rest every frame.
+    GraphLoad load = loadGraphFile(graph, builtinNodes());
+    ASSERT_TRUE(load.ok());
+    Graph g = std::move(*load.graph);
+    EvaluatorOptions o;
+    o.cacheBytes = 512u << 20;
+    o.cacheTimeDependent = false;  // as render runs a range
+    Evaluator ev(test::testBackend(), o);
+    for (int f = 1; f <= 10; ++f) {
+        g.settings().frame = f;
+        ASSERT_TRUE(ev.evaluate(g, {{"comp"}}).ok());
+    }
+    EXPECT_EQ(ev.executionCounts().at("plate"), 1);
+    EXPECT_EQ(ev.executionCounts().at("soft"), 1);
+    EXPECT_EQ(ev.executionCounts().at("flow"), 10);
+    EXPECT_EQ(ev.executionCounts().at("comp"), 10);
 }

@@ -426,6 +426,40 @@ TEST(RegionCli, RoiExrsKeepTheirPlaceInTheFrame) {
     std::filesystem::remove_all(dir);
 }
 
+// Each sink's display window is its own source's full frame, whether sinks share a source or
+// not, and a sink's own origin moves with the rect.
+TEST(RegionCli, RoiDisplayWindowsFollowEachSinksSource) {
+    const std::string cli = GOUACHE_CLI;
+    const std::string dir = test::makeTempDir("roi-windows");
+    const std::string graph = dir + "/g.json";
+    std::ofstream(graph) << R"({ "format": "gouache-graph", "version": 1,
+  "settings": { "width": 64, "height": 48 },
+  "nodes": {
+    "big":   { "type": "constant", "params": { "color": [0.5, 0.5, 0.5, 1] } },
+    "small": { "type": "constant", "params": { "color": [1, 0, 0, 1], "width": 16, "height": 12 } },
+    "w1": { "type": "write", "inputs": { "in": "big" }, "params": { "path": "w1.exr" } },
+    "w2": { "type": "write", "inputs": { "in": "big" }, "params": { "path": "w2.exr", "origin": [100, 200] } },
+    "w3": { "type": "write", "inputs": { "in": "small" }, "params": { "path": "w3.exr" } } } })";
+    const std::string cmd = cli + " render -q " + graph + " --roi 2,3,8,6";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    struct Want {
+        const char* file;
+        int x, y, fullW, fullH;
+    };
+    for (Want w : {Want{"w1.exr", 2, 3, 64, 48}, Want{"w2.exr", 102, 203, 64, 48}, Want{"w3.exr", 2, 3, 16, 12}}) {
+        auto in = OIIO::ImageInput::open(dir + "/" + w.file);
+        ASSERT_TRUE(in) << w.file;
+        const OIIO::ImageSpec spec = in->spec();
+        in->close();
+        EXPECT_EQ(spec.width, 8) << w.file;
+        EXPECT_EQ(spec.x, w.x) << w.file;
+        EXPECT_EQ(spec.y, w.y) << w.file;
+        EXPECT_EQ(spec.full_width, w.fullW) << w.file;
+        EXPECT_EQ(spec.full_height, w.fullH) << w.file;
+    }
+    std::filesystem::remove_all(dir);
+}
+
 TEST(RegionCli, RoiRenderWritesTheRectAndPlanShowsRegions) {
     const std::string cli = GOUACHE_CLI;
     const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/filter.json";

@@ -3,7 +3,7 @@
 // B = offset + lift − A·blackpoint:
 //     v = A·c + B                    blackpoint → lift, whitepoint → gain, then × multiply, + offset
 //     v = v^(1/gamma) where v > 0    (values ≤ 0 are left as they are; gamma 1 skips the power)
-//     v = max(v, 0) with clamp_black, min(v, 1) with clamp_white
+//     v = max(v, 0) with clamp_black (NaN → 0), min(v, 1) with clamp_white (NaN stays)
 // Alpha passes through. With `premultiplied` (the default) the grade works on c/α where α > 0
 // and re-premultiplies; a remap need not map 0 to 0 (lift, offset), so pixels with α ≤ 0 pass
 // unchanged (transparent pixels must not start to glow), as in the ocio node. whitepoint must
@@ -39,8 +39,10 @@ vec3 $grade(vec3 c) {
         bvec3 on = bvec3(positive.x && curved.x, positive.y && curved.y, positive.z && curved.z);
         v = mix(v, pow(max(v, vec3(0.0)), u_$exponent), on);
     }
-    if (u_$clampBlack != 0) v = max(v, vec3(0.0));
-    if (u_$clampWhite != 0) v = min(v, vec3(1.0));
+    // Selects, not min/max (which GLSL leaves undefined for NaN): NaN → 0 under clamp_black, kept
+    // under clamp_white alone, as the reference does.
+    if (u_$clampBlack != 0) v = mix(vec3(0.0), v, greaterThan(v, vec3(0.0)));
+    if (u_$clampWhite != 0) v = mix(v, vec3(1.0), greaterThan(v, vec3(1.0)));
     return v;
 }
 vec4 $apply(vec4 p) {
@@ -76,8 +78,8 @@ GradeCoefficients coefficientsOf(const ParamSet& p) {
 double gradeValue(double c, const GradeCoefficients& g, int k, bool clampBlack, bool clampWhite) {
     double v = g.a[k] * c + g.b[k];
     if (v > 0 && g.exponent[k] != 1.0) v = std::pow(v, g.exponent[k]);
-    if (clampBlack) v = std::max(v, 0.0);
-    if (clampWhite) v = std::min(v, 1.0);
+    if (clampBlack) v = v > 0 ? v : 0.0;  // NaN → 0
+    if (clampWhite) v = v > 1 ? 1.0 : v;  // NaN stays
     return v;
 }
 
