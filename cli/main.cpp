@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <list>
 #include <map>
 #include <set>
 #include <nlohmann/json.hpp>
@@ -332,64 +333,131 @@ std::string stepNote(const Graph& g, const Plan& plan, const PlanStep& st) {
     return n.type->describe(sc);
 }
 
-// What frames 2..N of a range do, as `render --frames` runs them: values that do not change with
-// the frame were computed on the first frame and come from the result cache (render caches them
-// over a range, under --cache-size); everything else runs again.
+// The result cache as a range render fills it (graph/Evaluator.cpp's ResultCache, with
+// cacheTimeDependent off): a frame takes its cache hits out, and every value it releases that does
+// not change with the frame goes back in, most recent first; a value larger than the budget is
+// refused, and the least recently put ones are evicted to stay within it.
+class CacheModel {
+public:
+    explicit CacheModel(std::size_t budget) : budget_(budget) {}
+    bool has(std::uint64_t h) const { return index_.count(h) > 0; }
+    std::size_t bytes() const { return bytes_; }
+    void take(std::uint64_t h) {
+        auto it = index_.find(h);
+        if (it == index_.end()) return;
+        bytes_ -= it->second->second;
+        lru_.erase(it->second);
+        index_.erase(it);
+    }
+    void put(std::uint64_t h, std::size_t bytes) {
+        if (bytes > budget_ || has(h)) return;
+        lru_.push_front({h, bytes});
+        index_[h] = lru_.begin();
+        bytes_ += bytes;
+        while (bytes_ > budget_ && !lru_.empty()) {
+            bytes_ -= lru_.back().second;
+            index_.erase(lru_.back().first);
+            lru_.pop_back();
+        }
+    }
+    // One frame's evaluation of `plan`.
+    void run(const Plan& plan) {
+        const std::size_t bpp = gpu::bytesPerPixel(plan.settings.format);
+        auto bytesOf = [&](ValueKey k) {
+            const ValueInfo* v = plan.value(k);
+            return v ? std::size_t(v->size.width) * v->size.height * bpp : 0;
+        };
+        auto retire = [&](ValueKey k) {
+            if (!plan.timeDependent[std::size_t(k.node)]) put(plan.value(k)->hash, bytesOf(k));
+        };
+        for (const auto& v : plan.values)
+            if (v.fromCache) take(v.hash);
+        for (const auto& st : plan.steps)
+            for (auto k : st.releaseAfter) retire(k);
+        for (auto k : plan.outputs) retire(k);  // held until the next frame, then retired
+    }
+
+private:
+    std::size_t budget_;
+    std::size_t bytes_ = 0;
+    std::list<std::pair<std::uint64_t, std::size_t>> lru_;
+    std::map<std::uint64_t, std::list<std::pair<std::uint64_t, std::size_t>>::iterator> index_;
+};
+
+// What frames 2..N of a range do, as `render --frames` runs them: each frame planned with the
+// result cache the frames before it left (CacheModel), so values that do not change with the frame
+// come from the cache once computed, within the budget.
 struct LaterFrames {
-    int frame = 0;                 // the second frame of the list
-    std::size_t frames = 0;        // the whole list's length
-    std::optional<Plan> plan;      // the second frame's plan with those values in the cache
-    std::size_t cachedBytes = 0;   // what the cache holds for them
+    std::size_t frames = 0;  // the whole list's length
+    std::optional<Plan> second;  // the second frame's plan
+    std::map<int, std::size_t> runs;         // graph node → on how many of frames 2..N it runs
+    std::map<int, std::size_t> fromCache;    // graph node → on how many it is a cache skip
+    std::size_t cachedBytes = 0;             // what the cache holds after the first frame
+    std::size_t budget = 0;
+    int peakLiveTextures = 0;                // the largest over frames 2..N
+    std::size_t peakLiveBytes = 0;
 };
 
 Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const FrameList& frames,
-                                    const PlanOptions& options) {
+                                    const PlanOptions& options, std::size_t budget) {
     LaterFrames later;
     later.frames = frames.size();
+    later.budget = budget;
     if (frames.size() < 2) return later;
-    later.frame = frames.frames[1];
-    std::set<std::uint64_t> cached;
-    const std::size_t bpp = gpu::bytesPerPixel(first.settings.format);
-    for (const auto& v : first.values)
-        if (!v.fused && !first.timeDependent[v.key.node] && cached.insert(v.hash).second)
-            later.cachedBytes += std::size_t(v.size.width) * v.size.height * bpp;
+    CacheModel cache(budget);
+    cache.run(first);
+    later.cachedBytes = cache.bytes();
     Graph next = g;
-    next.settings().frame = later.frame;
-    PlanOptions o = options;
-    o.cacheHas = [cached](std::uint64_t h) { return cached.count(h) > 0; };
-    auto plan = Plan::build(next, o);
-    if (!plan.ok()) return Error(plan.error().kind, "frame " + std::to_string(later.frame) + ": " + plan.error().message);
-    later.plan = std::move(*plan);
+    for (std::size_t i = 1; i < frames.size(); ++i) {
+        next.settings().frame = frames.frames[i];
+        PlanOptions o = options;
+        o.cacheHas = [&cache](std::uint64_t h) { return cache.has(h); };
+        auto plan = Plan::build(next, o);
+        if (!plan.ok())
+            return Error(plan.error().kind, "frame " + std::to_string(frames.frames[i]) + ": " + plan.error().message);
+        for (const auto& st : plan->steps) ++later.runs[st.node];
+        for (const auto& sk : plan->skipped)
+            if (sk.reason == SkipReason::CacheHit || sk.reason == SkipReason::CoveredByCache) ++later.fromCache[sk.node];
+        later.peakLiveTextures = std::max(later.peakLiveTextures, plan->peakLiveTextures);
+        later.peakLiveBytes = std::max(later.peakLiveBytes, plan->peakLiveBytes);
+        cache.run(*plan);
+        if (i == 1) later.second = std::move(*plan);
+    }
     return later;
 }
 
 // Explains what a render would do, without a GPU.
-int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions) {
+int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions, double cacheMb) {
     std::optional<Graph> g;
     if (int rc = loadGraph(go, g)) return rc;
     auto frameList = cli::framesFromOptions(frameOptions);
     if (!frameList.ok()) return report("", frameList.error());
     const FrameList frames = frameList->value_or(FrameList{{g->settings().frame}});
+    // The checks render makes before it starts: a range needs frame patterns in its write paths.
+    if (Status fs = cli::checkOutputPatterns(*g, frames, false); !fs.ok()) return report(go.graphPath + ": ", fs.error());
     g->settings().frame = frames.frames.front();
     PlanOptions planOptions;
     planOptions.fuse = true;  // as `render` runs it
     if (int rc = applyRoi(*g, go.roi, go.graphPath, planOptions.roi)) return rc;
     auto plan = Plan::build(*g, planOptions);
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
-    auto later = planLaterFrames(*g, *plan, frames, planOptions);
+    // render's budget: --cache-size, else off for one frame and kSequenceCacheMiB for a range.
+    if (cacheMb < 0) cacheMb = frames.size() > 1 ? cli::kSequenceCacheMiB : 0;
+    auto later = planLaterFrames(*g, *plan, frames, planOptions, std::size_t(cacheMb * 1024 * 1024));
     if (!later.ok()) return report(go.graphPath + ": ", later.error());
     const auto& nodes = g->nodes();
-    auto idsOf = [&](const Plan& p, bool cacheHits) {
-        std::vector<std::string> ids;
-        if (cacheHits) {
-            for (const auto& sk : p.skipped)
-                if (sk.reason == SkipReason::CacheHit || sk.reason == SkipReason::CoveredByCache)
-                    ids.push_back(nodes[sk.node].id);
-        } else {
-            for (const auto& st : p.steps) ids.push_back(nodes[st.node].id);
-        }
-        return ids;
-    };
+    // Over frames 2..N: nodes that run on every one, on some (with the count), and nodes of the
+    // first frame that never run again (their values come from the cache).
+    const std::size_t laterCount = frames.size() > 1 ? frames.size() - 1 : 0;
+    std::vector<std::string> every, cachedIds;
+    std::vector<std::pair<std::string, std::size_t>> some;
+    for (std::size_t n = 0; n < nodes.size(); ++n) {
+        auto it = later->runs.find(int(n));
+        const std::size_t k = it == later->runs.end() ? 0 : it->second;
+        if (k == laterCount && k > 0) every.push_back(nodes[n].id);
+        else if (k > 0) some.push_back({nodes[n].id, k});
+        else if (later->fromCache.count(int(n))) cachedIds.push_back(nodes[n].id);
+    }
     auto sizeText = [](Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); };
     if (json) {
         nlohmann::ordered_json j;
@@ -436,15 +504,18 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
         }
         j["peak_live_textures"] = plan->peakLiveTextures;
         j["peak_live_bytes"] = plan->peakLiveBytes;
-        if (later->plan) {
-            const Plan& lp = *later->plan;
-            j["frames"] = {{"count", later->frames}, {"first", frames.frames.front()}, {"last", frames.frames.back()}};
-            j["later_frames"] = {{"frame", later->frame},
-                                 {"runs", idsOf(lp, false)},
-                                 {"from_cache", idsOf(lp, true)},
-                                 {"cached_bytes", later->cachedBytes},
-                                 {"peak_live_textures", lp.peakLiveTextures},
-                                 {"peak_live_bytes", lp.peakLiveBytes}};
+        if (laterCount > 0) {
+            j["frames"] = {{"count", frames.size()}, {"first", frames.frames.front()}, {"last", frames.frames.back()}};
+            nlohmann::ordered_json runs = nlohmann::ordered_json::object(), from = nlohmann::ordered_json::object();
+            for (const auto& [n, k] : later->runs) runs[nodes[std::size_t(n)].id] = k;
+            for (const auto& [n, k] : later->fromCache) from[nodes[std::size_t(n)].id] = k;
+            j["later_frames"] = {{"frames", laterCount},
+                                 {"runs", runs},           // node → on how many of frames 2..N it runs
+                                 {"from_cache", from},     // node → on how many it is a cache skip
+                                 {"cache_budget_bytes", later->budget},
+                                 {"cached_bytes_after_first", later->cachedBytes},
+                                 {"peak_live_textures", later->peakLiveTextures},
+                                 {"peak_live_bytes", later->peakLiveBytes}};
         }
         std::printf("%s\n", j.dump(2).c_str());
         return 0;
@@ -490,22 +561,24 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
         std::printf("skip %-16s %s\n", nodes[sk.node].id.c_str(), skipReasonName(sk.reason));
     std::printf("peak: %d live texture(s), %.2f MiB\n", plan->peakLiveTextures,
                 double(plan->peakLiveBytes) / (1024.0 * 1024.0));
-    if (later->plan) {
-        const Plan& lp = *later->plan;
+    if (laterCount > 0) {
         auto join = [](const std::vector<std::string>& ids) {
             std::string out;
             for (const auto& id : ids) out += (out.empty() ? "" : ", ") + id;
             return out.empty() ? std::string("none") : out;
         };
-        const auto runs = idsOf(lp, false), cached = idsOf(lp, true);
-        std::printf("frames %d..%d (%zu frames): from frame %d on, %zu node(s) run again: %s\n", frames.frames.front(),
-                    frames.frames.back(), later->frames, later->frame, runs.size(), join(runs).c_str());
-        std::printf("  from the result cache (computed on frame %d, %.2f MiB held under --cache-size, default %.0f "
-                    "MiB): %s\n",
-                    frames.frames.front(), double(later->cachedBytes) / (1024.0 * 1024.0), cli::kSequenceCacheMiB,
-                    join(cached).c_str());
-        std::printf("  peak from frame %d on: %d live texture(s), %.2f MiB (the cache's own memory aside)\n",
-                    later->frame, lp.peakLiveTextures, double(lp.peakLiveBytes) / (1024.0 * 1024.0));
+        std::vector<std::string> someText;
+        for (const auto& [id, k] : some) someText.push_back(id + " (" + std::to_string(k) + ")");
+        std::printf("%zu frames (first %d, last %d), with a %.0f MiB result cache: on the %zu frames after the first\n",
+                    frames.size(), frames.frames.front(), frames.frames.back(), double(later->budget) / (1024.0 * 1024.0),
+                    laterCount);
+        std::printf("  run on every one: %s\n", join(every).c_str());
+        if (!some.empty()) std::printf("  run on some (how many): %s\n", join(someText).c_str());
+        std::printf("  from the result cache: %s (%.2f MiB held after the first frame)\n", join(cachedIds).c_str(),
+                    double(later->cachedBytes) / (1024.0 * 1024.0));
+        std::printf("  peak on them: %d live texture(s), %.2f MiB (the cache's own memory aside; the disk cache is not "
+                    "counted)\n",
+                    later->peakLiveTextures, double(later->peakLiveBytes) / (1024.0 * 1024.0));
     }
     return 0;
 }
@@ -709,6 +782,9 @@ int main(int argc, char** argv) {
     planCmd->add_option("--start", planFrames.start, "first frame (with --end)");
     planCmd->add_option("--end", planFrames.end, "last frame, inclusive (with --start)");
     planCmd->add_option("--step", planFrames.step, "frame step with --start/--end (default 1)");
+    double planCacheMb = -1;
+    planCmd->add_option("--cache-size", planCacheMb, "the result cache budget render would have, in MiB (default as render: 0 for one frame, 512 for a range)")
+        ->check(CLI::NonNegativeNumber);
     planCmd->footer(kExitCodes);
 
     auto* nodes = app.add_subcommand("nodes", "list node types with their ports and params");
@@ -744,7 +820,7 @@ int main(int argc, char** argv) {
     try {
         if (*render) return cmdRender(renderGraph, output, gpuOption, cacheMb, stats, quiet, renderSeq, diskArgs);
         if (*validate) return cmdValidate(validateGraph);
-        if (*planCmd) return cmdPlan(planGraph, planJson, planFrames);
+        if (*planCmd) return cmdPlan(planGraph, planJson, planFrames, planCacheMb);
         if (*nodes) return cmdNodes(nodeType, nodesJson, nodesMarkdown);
         if (*info) return cmdInfo(infoGpu);
         if (farmArgs.slurm && (*farmArgs.slurm || *farmArgs.opencue || *farmArgs.deadline))

@@ -210,43 +210,69 @@ TEST(Cli, PlanExplainsWithoutAGpu) {
     EXPECT_NE(j.out.find("\"peak_live_textures\": 3"), std::string::npos) << j.out;
 }
 
-// plan --frames: the first frame's plan, then what frames 2..N run again and what comes from the
-// result cache, which is what a range render does (checked by execution counts in process).
+// plan --frames: the first frame's plan, then what frames 2..N run and what comes from the result
+// cache. Checked against what a range render does: the same graphs rendered frame by frame in
+// process as `render` runs a range (cache budget, cacheTimeDependent off), by execution counts.
 TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
     using namespace gouache;
-    const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/animated-noise.json";
-    CliRun r = runCli("plan " + graph + " --frames 1-10");
-    ASSERT_EQ(r.code, 0) << r.out;
-    EXPECT_NE(r.out.find("frames 1..10 (10 frames): from frame 2 on, 3 node(s) run again: flow, comp, png"),
-              std::string::npos) << r.out;
-    EXPECT_NE(r.out.find("plate, soft"), std::string::npos) << r.out;
-    CliRun j = runCli("plan --json " + graph + " --start 5 --end 9 --step 2");
-    ASSERT_EQ(j.code, 0) << j.out;
-    auto doc = nlohmann::json::parse(j.out.substr(j.out.find('{')));
-    EXPECT_EQ(doc["frame"], 5);
-    EXPECT_EQ(doc["frames"]["count"], 3);
-    EXPECT_EQ(doc["later_frames"]["frame"], 7);
-    EXPECT_EQ(doc["later_frames"]["runs"], (nlohmann::json{"flow", "comp", "png"}));
-    EXPECT_EQ(doc["later_frames"]["from_cache"], (nlohmann::json{"plate", "soft"}));
-    EXPECT_EQ(doc["later_frames"]["cached_bytes"], 2 * 192 * 128 * 16);
-    EXPECT_EQ(runCli("plan " + graph + " --frames 1-3 --start 1 --end 3").code, 2) << "one way of giving frames";
-    CliRun one = runCli("plan " + graph);
-    EXPECT_EQ(one.out.find("from frame"), std::string::npos) << "one frame: no later-frames section";
+    const std::string dir = test::makeTempDir("cli-plan-frames");
+    const std::string animated = std::string(GOUACHE_SOURCE_DIR) + "/graphs/animated-noise.json";
+    // A static b that no frame needs until the blend's opacity leaves 0 on frame 2.
+    const std::string late = dir + "/late.json";
+    std::ofstream(late) << R"({ "format": "gouache-graph", "version": 1, "settings": { "width": 64, "height": 64 },
+  "nodes": { "a": { "type": "noise", "params": { "seed": 1 } }, "b": { "type": "noise", "params": { "seed": 2 } },
+    "comp": { "type": "blend", "inputs": { "fg": "b", "bg": "a" },
+              "params": { "opacity": { "keys": [[1, 0.0], [2, 1.0]], "interp": "linear" } } },
+    "w": { "type": "write", "inputs": { "in": "comp" }, "params": { "path": "late.####.exr" } } } })";
+    const std::string pattern = " --set png.path=" + dir + "/an.####.png";
 
-    // The render the plan describes: 10 frames, the static branch once, the rest every frame.
-    GraphLoad load = loadGraphFile(graph, builtinNodes());
-    ASSERT_TRUE(load.ok());
-    Graph g = std::move(*load.graph);
-    EvaluatorOptions o;
-    o.cacheBytes = 512u << 20;
-    o.cacheTimeDependent = false;  // as render runs a range
-    Evaluator ev(test::testBackend(), o);
-    for (int f = 1; f <= 10; ++f) {
-        g.settings().frame = f;
-        ASSERT_TRUE(ev.evaluate(g, {{"comp"}}).ok());
+    CliRun r = runCli("plan " + animated + pattern + " --frames 1-10");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("10 frames (first 1, last 10), with a 512 MiB result cache: on the 9 frames after the first"),
+              std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("run on every one: flow, comp, png"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("from the result cache: plate, soft (0.75 MiB"), std::string::npos) << r.out;
+    EXPECT_EQ(runCli("plan " + animated + " --frames 1-3").code, 2) << "a range needs a frame pattern, as in render";
+    EXPECT_EQ(runCli("plan " + animated + pattern + " --frames 1-3 --start 1 --end 3").code, 2);
+    EXPECT_EQ(runCli("plan " + animated).out.find("after the first"), std::string::npos) << "one frame: no such part";
+
+    struct Case {
+        std::string graph, args;
+        int first, count;
+        double cacheMb;
+    };
+    for (const Case& c : {Case{animated, pattern + " --start 5 --end 13 --step 2", 5, 5, 512},
+                          Case{animated, pattern + " --frames 1-4 --cache-size 0.3", 1, 4, 0.3},  // < one value
+                          Case{late, " --frames 1-4", 1, 4, 512}}) {
+        SCOPED_TRACE(c.graph + c.args);
+        CliRun j = runCli("plan --json " + c.graph + c.args);
+        ASSERT_EQ(j.code, 0) << j.out;
+        auto doc = nlohmann::json::parse(j.out.substr(j.out.find('{')));
+        ASSERT_EQ(doc["frames"]["count"], c.count);
+        const auto& lf = doc["later_frames"];
+        EXPECT_EQ(lf["frames"], c.count - 1);
+
+        GraphLoad load = loadGraphFile(c.graph, builtinNodes());
+        ASSERT_TRUE(load.ok());
+        Graph g = std::move(*load.graph);
+        for (const auto& n : g.nodes())
+            if (n.type->name == "write") ASSERT_TRUE(g.setParam(n.id, "path", dir + "/" + n.id + ".####.exr").ok());
+        EvaluatorOptions o;
+        o.cacheBytes = std::size_t(c.cacheMb * 1024 * 1024);
+        o.cacheTimeDependent = false;  // as render runs a range
+        Evaluator ev(test::testBackend(), o);
+        std::map<std::string, int> afterFirst;
+        const int step = c.args.find("--step 2") != std::string::npos ? 2 : 1;
+        for (int i = 0; i < c.count; ++i) {
+            g.settings().frame = c.first + i * step;
+            ASSERT_TRUE(ev.evaluate(g).ok());
+            if (i == 0) afterFirst = ev.executionCounts();
+        }
+        for (const auto& n : g.nodes()) {
+            auto count = [&](const std::map<std::string, int>& m) { auto it = m.find(n.id); return it == m.end() ? 0 : it->second; };
+            const int later = count(ev.executionCounts()) - count(afterFirst);
+            EXPECT_EQ(lf["runs"].value(n.id, 0), later) << n.id << ": frames 2..N, plan vs render";
+        }
     }
-    EXPECT_EQ(ev.executionCounts().at("plate"), 1);
-    EXPECT_EQ(ev.executionCounts().at("soft"), 1);
-    EXPECT_EQ(ev.executionCounts().at("flow"), 10);
-    EXPECT_EQ(ev.executionCounts().at("comp"), 10);
+    std::filesystem::remove_all(dir);
 }

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -207,6 +208,33 @@ TEST(ColorGrade, MapsBlackAndWhitePointsAndLeavesTransparentPixels) {
     EXPECT_NEAR(o2->at(3, 0)[0], -0.4, 1e-6);
     EXPECT_NEAR(o2->at(3, 0)[1], std::sqrt(2.15), 1e-6);
     EXPECT_NEAR(o2->at(3, 0)[2], 0.5, 1e-6);
+}
+
+// NaN under the clamps, the same on the GPU and in the reference: clamp_black makes it 0,
+// clamp_white alone keeps it (the shader's selects must not become min/max).
+TEST(ColorGrade, NanUnderTheClampsMatchesTheReference) {
+    ImageF img(2, 1);
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    const float px[2][4] = {{nan, 2.0f, 0.5f, 1.0f}, {0.25f, nan, -1.0f, 1.0f}};
+    for (int x = 0; x < 2; ++x)
+        for (int k = 0; k < 4; ++k) img.at(x, 0)[k] = px[x][k];
+    const std::int64_t i = addImage(img);
+    for (auto [black, white] : {std::pair{false, true}, std::pair{true, false}, std::pair{true, true}}) {
+        SCOPED_TRACE(std::string("clamp_black ") + (black ? "on" : "off") + ", clamp_white " + (white ? "on" : "off"));
+        Graph g = chain(i, "grade", {{"gain", std::vector<double>{1.5, 1.5, 1.5}}, {"clamp_black", black},
+                                     {"clamp_white", white}, {"premultiplied", false}});
+        g.addOutput({"n"});
+        auto gpu = renderFloat(g);
+        ASSERT_TRUE(gpu.ok()) << gpu.geterror();
+        auto ref = evaluateReference(g);
+        ASSERT_TRUE(ref.ok()) << ref.geterror();
+        for (std::size_t k = 0; k < gpu->pixels.size(); ++k) {
+            const double r = (*ref)[0].pixels[k];
+            if (std::isnan(r)) EXPECT_TRUE(std::isnan(gpu->pixels[k])) << k;
+            else EXPECT_NEAR(gpu->pixels[k], r, 1e-6) << k;
+        }
+        EXPECT_EQ(std::isnan(gpu->at(0, 0)[0]), !black) << "NaN: 0 under clamp_black, else kept";
+    }
 }
 
 TEST(ColorGrade, IdentityFoldsAndEqualPointsAreAnInvalidGraph) {

@@ -40,10 +40,11 @@ vec3 $grade(vec3 c) {
         v = mix(v, pow(max(v, vec3(0.0)), u_$exponent), on);
     }
     // Selects, not min/max (which GLSL leaves undefined for NaN): NaN → 0 under clamp_black, kept
-    // under clamp_white alone, as the reference does.
+    // under clamp_white alone, as the reference does (test ColorGrade.NanUnderTheClampsMatchesTheReference).
     if (u_$clampBlack != 0) v = mix(vec3(0.0), v, greaterThan(v, vec3(0.0)));
-    if (u_$clampWhite != 0) v = mix(v, vec3(1.0), greaterThan(v, vec3(1.0)));
-    return v;
+    precise vec3 w = v;  // keeps the compiler from turning the select below into min(), which drops NaN
+    if (u_$clampWhite != 0) w = mix(v, vec3(1.0), greaterThan(v, vec3(1.0)));
+    return w;
 }
 vec4 $apply(vec4 p) {
     if (u_$premultiplied == 0) return vec4($grade(p.rgb), p.a);
