@@ -318,7 +318,7 @@ int main(int argc, char** argv) {
               "the 7 links' traffic, which is all it can remove; whether 8 fused nodes fit in 1.5× one pass "
               "then depends on how their arithmetic compares with the fixed part. The compositing chain's "
               "members are a few multiply-adds each; the curves chain's four pow() curves (exp2 and log2 "
-              "polynomials, per channel) cost llvmpipe more than the fixed part of a pass. On a GPU the "
+              "polynomials, per channel) together cost llvmpipe well over the fixed part of a pass. On a GPU the "
               "fixed part is memory traffic (a 2048² float pass moves 128 MiB) and the arithmetic is cheap, "
               "which is the case the target describes. Modes and flags are compiled into the generated source "
               "as constants (graph/Fusion.cpp): llvmpipe runs both sides of a branch on a uniform, and before "
