@@ -84,6 +84,42 @@ def label(p):
     return p["node"] + (" " + p["variant"] if p["variant"] else "")
 
 
+def place_labels(sel, xr, yr):
+    """gnuplot `set label` lines for the front's points, each placed at the first of eight spots
+    around its point (right or left, above or below, near or farther) whose box overlaps no label
+    placed before it, else at the spot with the least overlap. Boxes are estimated in pixels of the
+    1600x1100 canvas (plot area about 1280x1000, font 7: about 5.2 x 10 pixels a character)."""
+    W, H, CW, CH = 1280.0, 1000.0, 5.2, 10.0
+    def px(p):
+        return ((math.log10(p["ms"]) - xr[0]) / (xr[1] - xr[0]) * W,
+                (math.log10(p["err"]) - yr[0]) / (yr[1] - yr[0]) * H)
+    spots = [(6, 3, "left"), (6, -12, "left"), (-6, 3, "right"), (-6, -12, "right"),
+             (6, 14, "left"), (6, -23, "left"), (-6, 14, "right"), (-6, -23, "right")]
+    def overlap(a, b):
+        return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    placed, lines = [], []
+    for p in sorted(sel, key=lambda p: (p["err"], p["ms"])):
+        text = (label(p) + " " + p["format"]).replace('"', "'")
+        x, y = px(p)
+        w = len(text) * CW
+        best = None
+        for dx, dy, align in spots:
+            x0 = x + dx if align == "left" else x + dx - w
+            box = (x0, y + dy, x0 + w, y + dy + CH)
+            cost = sum(overlap(box, b) for b in placed)
+            if box[0] < 0 or box[2] > W:
+                cost += w * CH  # leaving the plot area counts as a full overlap
+            if best is None or cost < best[0]:
+                best = (cost, dx, dy, align, box)
+            if cost == 0:
+                break
+        _, dx, dy, align, box = best
+        placed.append(box)
+        lines.append(f'set label "{text}" at {p["ms"]:.6g},{p["err"]:.6g} {align} '
+                     f"offset screen {dx / 1600:.4f},{dy / 1100:.4f} font ',7' front")
+    return lines
+
+
 def plot_gnuplot(points, front, out, title):
     work = out + ".d"
     os.makedirs(work, exist_ok=True)
@@ -106,13 +142,12 @@ def plot_gnuplot(points, front, out, title):
             plots.append(f"'{dat}' using 1:2 with points pt {shapes.get(fmt, 1)} ps 1.3 lc rgb '{palette[fi % len(palette)]}' "
                          f"title \"{title_txt}\"")
     sel = [p for p in points if id(p) in front]
-    if sel:
-        dat = os.path.join(work, "front.dat")
-        with open(dat, "w") as f:
-            for p in sel:
-                lab = (label(p) + " " + p["format"]).replace('"', "'")
-                f.write(f"{p['ms']:.6g}\t{p['err']:.6g}\t\"{lab}\"\n")
-        plots.append(f"'{dat}' using 1:2:3 with labels left offset 0.5,0.3 font ',7' notitle")
+    # Fixed axis ranges (whole decades), so that label boxes can be laid out in pixels.
+    lx0 = math.floor(math.log10(min(p["ms"] for p in points)))
+    lx1 = math.ceil(math.log10(max(p["ms"] for p in points)))
+    ly0 = math.floor(math.log10(min(p["err"] for p in points)))
+    ly1 = max(ly0 + 1, math.ceil(math.log10(max(p["err"] for p in points))))
+    labels = "\n".join(place_labels(sel, (lx0, lx1), (ly0, ly1)))
     script = f"""
 set terminal pngcairo size 1600,1100 font ',10' noenhanced
 set output '{out}'
@@ -124,6 +159,9 @@ set ylabel 'max abs error against the fp64 CPU reference'
 set title "{title}"
 set grid
 set key outside right top
+set xrange [1e{lx0}:1e{lx1}]
+set yrange [1e{ly0}:1e{ly1}]
+{labels}
 plot {', '.join(plots)}
 """
     script = script if _has_cairo() else script.replace(
