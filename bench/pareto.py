@@ -91,8 +91,8 @@ def place_labels(sel, xr, yr):
     1600x1100 canvas (plot area about 1280x1000, font 7: about 5.2 x 10 pixels a character)."""
     W, H, CW, CH = 1280.0, 1000.0, 5.2, 10.0
     def px(p):
-        return ((math.log10(p["ms"]) - xr[0]) / (xr[1] - xr[0]) * W,
-                (math.log10(p["err"]) - yr[0]) / (yr[1] - yr[0]) * H)
+        return ((math.log10(max(p["ms"], 1e-12)) - xr[0]) / (xr[1] - xr[0]) * W,
+                (math.log10(max(p["err"], 1e-12)) - yr[0]) / (yr[1] - yr[0]) * H)
     spots = [(6, 3, "left"), (6, -12, "left"), (-6, 3, "right"), (-6, -12, "right"),
              (6, 14, "left"), (6, -23, "left"), (-6, 14, "right"), (-6, -23, "right")]
     def overlap(a, b):
@@ -143,10 +143,11 @@ def plot_gnuplot(points, front, out, title):
                          f"title \"{title_txt}\"")
     sel = [p for p in points if id(p) in front]
     # Fixed axis ranges (whole decades), so that label boxes can be laid out in pixels.
-    lx0 = math.floor(math.log10(min(p["ms"] for p in points)))
-    lx1 = math.ceil(math.log10(max(p["ms"] for p in points)))
-    ly0 = math.floor(math.log10(min(p["err"] for p in points)))
-    ly1 = max(ly0 + 1, math.ceil(math.log10(max(p["err"] for p in points))))
+    pos = lambda v: max(v, 1e-12)  # log axes: a 0 would have no place
+    lx0 = math.floor(math.log10(pos(min(p["ms"] for p in points))))
+    lx1 = max(lx0 + 1, math.ceil(math.log10(pos(max(p["ms"] for p in points)))))
+    ly0 = math.floor(math.log10(pos(min(p["err"] for p in points))))
+    ly1 = max(ly0 + 1, math.ceil(math.log10(pos(max(p["err"] for p in points)))))
     labels = "\n".join(place_labels(sel, (lx0, lx1), (ly0, ly1)))
     script = f"""
 set terminal pngcairo size 1600,1100 font ',10' noenhanced
