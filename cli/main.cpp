@@ -367,8 +367,12 @@ public:
             const ValueInfo* v = plan.value(k);
             return v ? std::size_t(v->size.width) * v->size.height * bpp : 0;
         };
+        std::set<ValueKey> unused;  // optional outputs nobody reads are never allocated
+        for (const auto& st : plan.steps)
+            for (std::size_t o = 0; o < st.outputs.size() && o < st.outputUsed.size(); ++o)
+                if (!st.outputUsed[o]) unused.insert(st.outputs[o]);
         auto retire = [&](ValueKey k) {
-            if (!plan.timeDependent[std::size_t(k.node)]) put(plan.value(k)->hash, bytesOf(k));
+            if (!plan.timeDependent[std::size_t(k.node)] && !unused.count(k)) put(plan.value(k)->hash, bytesOf(k));
         };
         for (const auto& v : plan.values)
             if (v.fromCache) take(v.hash);
