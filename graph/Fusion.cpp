@@ -104,8 +104,16 @@ std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& step
     std::vector<std::vector<ValueKey>> sampled(n), internal(n);  // sampled: first-use order
     std::vector<bool> absorbed(n, false);
     std::vector<std::size_t> lutUnits(n, 0);  // texture units the unit's LUTs may take
-    for (std::size_t s = 0; s < n; ++s)
-        if (const auto& px = graph.nodes()[steps[s].node].type->pixel) lutUnits[s] = std::size_t(std::max(px->lutUnits, 0));
+    for (std::size_t s = 0; s < n; ++s) {
+        const Node& node = graph.nodes()[steps[s].node];
+        const auto& px = node.type->pixel;
+        if (!px || !pixelWise(graph, steps[s])) continue;
+        int units = px->lutUnits;
+        if (px->lutCount)
+            if (int c = px->lutCount(node.paramSet(graph.settings().frame), graph.settings(), graph.baseDir()); c >= 0)
+                units = c;
+        lutUnits[s] = std::size_t(std::max(units, 0));
+    }
     auto addSampled = [](std::vector<ValueKey>& list, ValueKey k) {
         if (std::find(list.begin(), list.end(), k) == list.end()) list.push_back(k);
     };

@@ -7,7 +7,7 @@
 // output size (a node that places a smaller input at the top-left keeps that input outside the
 // unit: it is sampled with the placement rule instead). A unit stops at anything else: filters and
 // other neighbourhood nodes (no pixel function), values read twice, outputs, size changes. A unit
-// samples at most kMaxSamplers distinct textures (its members' PixelFunction::lutUnits included)
+// samples at most kMaxSamplers distinct textures (its members' LUT textures included)
 // and holds at most kMaxMembers nodes. Every value a unit samples stays alive until the unit runs,
 // so side inputs made between its members pile up:
 // a merge that would raise the plan's peak (live textures or bytes) above the unfused plan's is

@@ -177,9 +177,10 @@ struct PixelFunction {
     std::vector<std::array<float, 4>> unconnected;  // per input port; missing entries: (1, 1, 1, 1)
     // Set where the code itself depends on the params (an OpenColorIO transform's shader and LUT
     // textures): it replaces glsl and uniforms. Its LUTs are bound after the pass's samplers; in
-    // a fused unit they count as lutUnits texture units against fusion::kMaxSamplers (the
-    // backend still checks the real total against the device's limit).
+    // a fused unit they count against fusion::kMaxSamplers: lutCount's answer for the params
+    // where it is set and gives one (≥ 0), else lutUnits.
     std::function<Result<PixelCode>(const ParamSet&, const GraphSettings&, const std::string& baseDir)> code;
+    std::function<int(const ParamSet&, const GraphSettings&, const std::string& baseDir)> lutCount;  // -1: unknown
     int lutUnits = 0;
 };
 

@@ -504,12 +504,18 @@ TEST(ColorOcio, FusesWithItsNeighboursLutsIncluded) {
     EXPECT_LE(test::compare(fused, (*ref)[0]).maxRel, 1e-4);
 }
 
-// Each ocio member sets four texture units aside for its LUTs: with the source sampled, a fifth
-// unit member would pass GL's guaranteed 16, so the run splits there (plan only, no GPU).
-TEST(ColorOcio, FusedUnitsKeepTextureUnitsForTheLuts) {
+// Each ocio member counts the LUT textures its transform binds (known at plan time): a run of
+// them splits where the unit would pass GL's guaranteed 16 texture units (plan only, no GPU).
+TEST(ColorOcio, FusedUnitsCountTheLutTextures) {
+    auto cfg = OCIO::Config::CreateFromFile(kConfig.c_str());
+    auto file = OCIO::FileTransform::Create();
+    file->setSrc((kOcioDir + "/film-stock.cube").c_str());
+    EXPECT_EQ(color::ocioLutCount(OCIO::Config::CreateRaw()->getProcessor(file)), 1) << "one 3-D LUT";
+    EXPECT_EQ(color::ocioLutCount(cfg->getProcessor("ACEScg", "sRGB")), 0) << "a matrix and an analytic curve";
+
     Graph g = chain(patternIndex(), "gamma", {});
     std::string prev = "n";
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < 16; ++i) {
         const std::string id = "lut" + std::to_string(i);
         must(g.addNode("ocio", id));
         must(g.setParam(id, "mode", std::string("file")));
@@ -525,7 +531,9 @@ TEST(ColorOcio, FusedUnitsKeepTextureUnitsForTheLuts) {
     ASSERT_EQ(plan->fused.size(), 1u);
     std::vector<std::string> ids;
     for (int s : plan->fused[0].steps) ids.push_back(g.nodes()[plan->steps[s].node].id);
-    EXPECT_EQ(ids, (std::vector<std::string>{"n", "lut0", "lut1", "lut2"})) << "1 sampler + 3 x 4 LUT units; lut3 runs alone";
+    ASSERT_EQ(ids.size(), 16u) << "1 sampler + 15 LUTs; lut15 would be the 17th texture unit";
+    EXPECT_EQ(ids.front(), "n");
+    EXPECT_EQ(ids.back(), "lut14");
 }
 
 TEST(ColorOcio, CubeIsReadAsWrittenAndIsNotSeparable) {

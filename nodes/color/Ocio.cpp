@@ -346,6 +346,27 @@ Result<PixelCode> ocioPixelCode(const OCIO::ConstProcessorRcPtr& processor, bool
     }
 }
 
+int ocioLutCount(const OCIO::ConstProcessorRcPtr& processor) {
+    // Plans run per frame: one shader extraction per transform and process.
+    static std::mutex mutex;
+    static std::map<std::string, int> counts;
+    std::string key;
+    try {
+        key = processor->getCacheID();
+    } catch (const std::exception&) {
+        return -1;
+    }
+    {
+        std::lock_guard lock(mutex);
+        if (auto it = counts.find(key); it != counts.end()) return it->second;
+    }
+    auto code = ocioPixelCode(processor, true);
+    const int n = code.ok() ? int(code->luts.size()) : -1;
+    std::lock_guard lock(mutex);
+    counts[key] = n;
+    return n;
+}
+
 Result<OcioGpuProgram> ocioGpuProgram(const OCIO::ConstProcessorRcPtr& processor, bool premultiplied) {
     PixelFunction f;
     auto code = ocioPixelCode(processor, premultiplied);
@@ -454,9 +475,14 @@ void registerOcioNode(NodeRegistry& registry) {
         h.str(OCIO::GetVersion());
     };
     // A pixel function whose code comes from the params (the transform's shader and LUTs), so ocio
-    // fuses with the colour and blend nodes around it. Four texture units are set aside for its
-    // LUTs in a fused pass (OCIO's optimiser leaves one or two for the usual transforms).
+    // fuses with the colour and blend nodes around it. Its LUT count is known at plan time, so a
+    // fused unit never needs more texture units than GL guarantees; where the processor cannot be
+    // made (its error surfaces when the node runs), four units are set aside.
     PixelFunction pf;
+    pf.lutCount = [](const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) -> int {
+        auto proc = makeProcessor(ps, settings, baseDir);
+        return proc.ok() ? ocioLutCount(*proc) : -1;
+    };
     pf.code = [](const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) -> Result<PixelCode> {
         auto proc = makeProcessor(ps, settings, baseDir);
         if (!proc.ok()) return proc.error();

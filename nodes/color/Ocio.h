@@ -27,6 +27,10 @@ OCIO::OptimizationFlags ocioOptimization();
 // uniforms at their current values and its 1-D (as 1-D or 2-D textures) and 3-D LUTs.
 Result<PixelCode> ocioPixelCode(const OCIO::ConstProcessorRcPtr& processor, bool premultiplied);
 
+// How many LUT textures ocioPixelCode binds for the processor (-1 if OCIO cannot make its shader);
+// remembered per processor cache ID.
+int ocioLutCount(const OCIO::ConstProcessorRcPtr& processor);
+
 // The same as one stand-alone fragment body (the node's own pass): reads `input`, applies the
 // processor and writes o_color.
 struct OcioGpuProgram {
