@@ -24,6 +24,11 @@ ProgressMode parseProgress(const std::string& text);
 // Result cache budget for sequences when --cache-size is not given: static branches (a
 // background plate, a grade of a still) are computed once for the whole range.
 inline constexpr double kSequenceCacheMiB = 512;
+// The result cache budget in MiB: --cache-size where given (≥ 0), else off for one frame and
+// kSequenceCacheMiB for a range.
+inline double cacheBudgetMiB(double given, std::size_t frames) {
+    return given >= 0 ? given : frames > 1 ? kSequenceCacheMiB : 0;
+}
 
 struct FrameOptions {
     std::string frames;                          // --frames, Nuke syntax

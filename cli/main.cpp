@@ -94,16 +94,22 @@ int applyRoi(Graph& g, const std::string& roi, const std::string& graphPath, std
         }
     }
     // The full frames' sizes (at the graph's frame: callers set the first frame before), for the
-    // EXR display windows, one source at a time. A graph that does not plan reports its problems
-    // later, in the render's own plan.
+    // EXR display windows: one plan of every source, whose outputs are named "node.port"
+    // (duplicates and sources that fold to nothing dropped), so each source is found by name. A
+    // graph that does not plan reports its problems later, in the render's own plan.
     std::map<std::string, Size> fullSize;
-    for (const PortRef& src : sources) {
-        if (fullSize.count(src.str())) continue;
-        PlanOptions one;
-        one.outputs = {src};
-        auto plan = Plan::build(g, one);
-        if (plan.ok() && plan->outputs.size() == 1)
-            if (const ValueInfo* v = plan->value(plan->outputs[0])) fullSize[src.str()] = v->size;
+    PlanOptions all;
+    all.outputs = sources;
+    if (auto plan = Plan::build(g, all); plan.ok()) {
+        std::map<std::string, Size> byName;
+        for (std::size_t i = 0; i < plan->outputs.size(); ++i)
+            if (const ValueInfo* v = plan->value(plan->outputs[i])) byName[plan->outputNames[i]] = v->size;
+        for (const PortRef& src : sources) {
+            const Node* n = g.findNode(src.node);
+            if (!n || n->type->outputs.empty()) continue;
+            auto it = byName.find(src.node + "." + (src.port.empty() ? n->type->outputs[0] : src.port));
+            if (it != byName.end()) fullSize[src.str()] = it->second;
+        }
     }
     int k = 0;
     std::map<std::string, std::string> cropOf;  // source "node.port" → its crop (sinks of one value share it)
@@ -253,7 +259,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
 
     EvaluatorOptions eo;
     // No --cache-size: off for one frame, kSequenceCacheMiB for a range (static branches once).
-    if (cacheMb < 0) cacheMb = frames.size() > 1 ? cli::kSequenceCacheMiB : 0;
+    cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());
     eo.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
     eo.gpuTiming = stats;
     eo.fuse = true;  // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
@@ -445,8 +451,7 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     if (int rc = applyRoi(*g, go.roi, go.graphPath, planOptions.roi)) return rc;
     auto plan = Plan::build(*g, planOptions);
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
-    // render's budget: --cache-size, else off for one frame and kSequenceCacheMiB for a range.
-    if (cacheMb < 0) cacheMb = frames.size() > 1 ? cli::kSequenceCacheMiB : 0;
+    cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());  // render's budget
     auto later = planLaterFrames(*g, *plan, frames, planOptions, std::size_t(cacheMb * 1024 * 1024));
     if (!later.ok()) return report(go.graphPath + ": ", later.error());
     const auto& nodes = g->nodes();

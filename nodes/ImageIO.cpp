@@ -491,10 +491,9 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
 Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
     auto opened = openHeader(ps, settings, baseDir);
     if (!opened.ok()) return opened.error();
-    const OIIO::ImageSpec spec = opened->spec;
-    auto img = loadStored(*opened, ps, settings, baseDir);
-    if (!img.ok() || !usesDisplayWindow(ps, spec)) return img;
-    return placeInDisplay(*img, spec);
+    auto img = loadStored(*opened, ps, settings, baseDir);  // keeps opened->spec
+    if (!img.ok() || !usesDisplayWindow(ps, opened->spec)) return img;
+    return placeInDisplay(*img, opened->spec);
 }
 
 // The data window's pixels.

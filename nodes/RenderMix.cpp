@@ -675,6 +675,23 @@ std::optional<Tiles> buildTilesUncached(const std::vector<rendermix::Element>& e
     return t;
 }
 
+// Splits the cell block [i0, i1) × [j0, j1) × [k0, k1) in halves along every axis longer than one
+// cell and calls f on each non-empty octant; false (nothing called) for a single cell.
+template <class F>
+bool forEachOctant(int i0, int j0, int k0, int i1, int j1, int k1, F&& f) {
+    if (i1 - i0 <= 1 && j1 - j0 <= 1 && k1 - k0 <= 1) return false;
+    const int im = i1 - i0 > 1 ? (i0 + i1) / 2 : i1, jm = j1 - j0 > 1 ? (j0 + j1) / 2 : j1,
+              km = k1 - k0 > 1 ? (k0 + k1) / 2 : k1;
+    for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b)
+            for (int c = 0; c < 2; ++c) {
+                const int x0 = a ? im : i0, x1 = a ? i1 : im, y0 = b ? jm : j0, y1 = b ? j1 : jm, z0 = c ? km : k0,
+                          z1 = c ? k1 : km;
+                if (x0 < x1 && y0 < y1 && z0 < z1) f(x0, y0, z0, x1, y1, z1);
+            }
+    return true;
+}
+
 // World space: a uniform 3-D grid of candidate lists, the world-space counterpart of the tiles.
 // The P of a pixel is only known on the GPU, so the host cannot tile the screen usefully (a
 // screen tile's P box spans metres on a ground plane); it tiles space instead. The grid covers the
@@ -900,18 +917,10 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
                 leafWeighted += boxVolume(b);
                 return;
             }
-            if (i1 - i0 > 1 || j1 - j0 > 1 || k1 - k0 > 1) {
-                const int im = i1 - i0 > 1 ? (i0 + i1) / 2 : i1, jm = j1 - j0 > 1 ? (j0 + j1) / 2 : j1,
-                          km = k1 - k0 > 1 ? (k0 + k1) / 2 : k1;
-                for (int x = 0; x < 2; ++x)
-                    for (int y = 0; y < 2; ++y)
-                        for (int z = 0; z < 2; ++z) {
-                            const int x0 = x ? im : i0, x1 = x ? i1 : im, y0 = y ? jm : j0, y1 = y ? j1 : jm,
-                                      z0 = z ? km : k0, z1 = z ? k1 : km;
-                            if (x0 < x1 && y0 < y1 && z0 < z1) visitFine(kept, lb, base, x0, y0, z0, x1, y1, z1);
-                        }
+            if (forEachOctant(i0, j0, k0, i1, j1, k1, [&](int x0, int y0, int z0, int x1, int y1, int z1) {
+                    visitFine(kept, lb, base, x0, y0, z0, x1, y1, z1);
+                }))
                 return;
-            }
             leaf(kept, b);
             fine[texel(i0, j0, k0)] = encode(kept);
         };
@@ -920,18 +929,10 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
             if (overflow) return;
             const auto kept = keptElements(els, parent, box(unit, i0, j0, k0, i1, j1, k1), cut, slack);
             if (kept.empty()) return;
-            if (i1 - i0 > 1 || j1 - j0 > 1 || k1 - k0 > 1) {
-                const int im = i1 - i0 > 1 ? (i0 + i1) / 2 : i1, jm = j1 - j0 > 1 ? (j0 + j1) / 2 : j1,
-                          km = k1 - k0 > 1 ? (k0 + k1) / 2 : k1;
-                for (int a = 0; a < 2; ++a)
-                    for (int b = 0; b < 2; ++b)
-                        for (int c = 0; c < 2; ++c) {
-                            const int x0 = a ? im : i0, x1 = a ? i1 : im, y0 = b ? jm : j0, y1 = b ? j1 : jm,
-                                      z0 = c ? km : k0, z1 = c ? k1 : km;
-                            if (x0 < x1 && y0 < y1 && z0 < z1) visit(kept, x0, y0, z0, x1, y1, z1);
-                        }
+            if (forEachOctant(i0, j0, k0, i1, j1, k1, [&](int x0, int y0, int z0, int x1, int y1, int z1) {
+                    visit(kept, x0, y0, z0, x1, y1, z1);
+                }))
                 return;
-            }
             total += kept.size();
             ++listed;
             const std::array<int, 3> c{i0, j0, k0};

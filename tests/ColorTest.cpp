@@ -482,8 +482,7 @@ TEST(ColorOcio, FusesWithItsNeighboursLutsIncluded) {
     auto plan = Plan::build(g, po);
     ASSERT_TRUE(plan.ok()) << plan.geterror();
     ASSERT_EQ(plan->fused.size(), 1u);
-    std::vector<std::string> ids;
-    for (int s : plan->fused[0].steps) ids.push_back(g.nodes()[plan->steps[s].node].id);
+    const std::vector<std::string> ids = test::fusedUnitIds(g, *plan)[0];
     EXPECT_EQ(ids, (std::vector<std::string>{"n", "tolog", "film", "tint", "o"}));
 
     auto render = [&](EvaluatorOptions o, std::uint64_t passes) {
@@ -529,8 +528,7 @@ TEST(ColorOcio, FusedUnitsCountTheLutTextures) {
     auto plan = Plan::build(g, po);
     ASSERT_TRUE(plan.ok()) << plan.geterror();
     ASSERT_EQ(plan->fused.size(), 1u);
-    std::vector<std::string> ids;
-    for (int s : plan->fused[0].steps) ids.push_back(g.nodes()[plan->steps[s].node].id);
+    const std::vector<std::string> ids = test::fusedUnitIds(g, *plan)[0];
     ASSERT_EQ(ids.size(), 16u) << "1 sampler + 15 LUTs; lut15 would be the 17th texture unit";
     EXPECT_EQ(ids.front(), "n");
     EXPECT_EQ(ids.back(), "lut14");

@@ -21,17 +21,6 @@ namespace {
 
 void must(const Status& s) { ASSERT_TRUE(s.ok()) << s.error().message; }
 
-// Node ids of each fused unit, in execution order.
-std::vector<std::vector<std::string>> unitIds(const Graph& g, const Plan& p) {
-    std::vector<std::vector<std::string>> out;
-    for (const auto& u : p.fused) {
-        std::vector<std::string> ids;
-        for (int s : u.steps) ids.push_back(g.nodes()[p.steps[s].node].id);
-        out.push_back(ids);
-    }
-    return out;
-}
-
 Plan fusedPlan(const Graph& g) {
     PlanOptions po;
     po.fuse = true;
@@ -158,7 +147,7 @@ TEST(Fusion, MixedChainIsOneUnitWithItsSideInputsSampled) {
     Graph g = mixedChain();
     Plan p = fusedPlan(g);
     ASSERT_EQ(p.fused.size(), 1u);
-    EXPECT_EQ(unitIds(g, p)[0], (std::vector<std::string>{"n1", "n2", "n3", "n4", "n5", "n6", "n7", "n8"}));
+    EXPECT_EQ(test::fusedUnitIds(g, p)[0], (std::vector<std::string>{"n1", "n2", "n3", "n4", "n5", "n6", "n7", "n8"}));
     std::set<std::string> sampled;
     for (auto k : p.fused[0].inputs) sampled.insert(g.nodes()[k.node].id);
     EXPECT_EQ(sampled, (std::set<std::string>{"p", "q", "m"})) << "patterns are not pixel-wise: sampled once each";
@@ -204,7 +193,7 @@ TEST(Fusion, UnitsStopAtFilters) {
     must(g.connect({"c"}, "d", "in"));
     g.addOutput({"d"});
     Plan p = fusedPlan(g);
-    EXPECT_EQ(unitIds(g, p), (std::vector<std::vector<std::string>>{{"a", "b"}, {"c", "d"}}));
+    EXPECT_EQ(test::fusedUnitIds(g, p), (std::vector<std::vector<std::string>>{{"a", "b"}, {"c", "d"}}));
 }
 
 TEST(Fusion, UnitsStopAtValuesReadTwiceAndAtRequestedOutputs) {
@@ -227,7 +216,7 @@ TEST(Fusion, UnitsStopAtValuesReadTwiceAndAtRequestedOutputs) {
     g.addOutput({"tail"});
     g.addOutput({"o"});  // requested as well: materialised, so `tail` starts a new unit
     Plan p = fusedPlan(g);
-    auto units = unitIds(g, p);
+    auto units = test::fusedUnitIds(g, p);
     EXPECT_EQ(units.size(), 2u);
     EXPECT_TRUE(std::count(units.begin(), units.end(), std::vector<std::string>{"a", "shared"}));
     bool found = false;
@@ -260,7 +249,7 @@ TEST(Fusion, UnitsStopAtSizeChanges) {
     must(g.connect({"o"}, "t", "in"));
     g.addOutput({"t"});
     Plan p = fusedPlan(g);
-    EXPECT_EQ(unitIds(g, p), (std::vector<std::vector<std::string>>{{"small", "sg"}, {"o", "t"}}));
+    EXPECT_EQ(test::fusedUnitIds(g, p), (std::vector<std::vector<std::string>>{{"small", "sg"}, {"o", "t"}}));
     // And the result is the unfused one: the 8×8 value is sampled with the placement rule.
     Both b = renderBoth(g, "t");
     EXPECT_EQ(b.fusedPasses, 2u);
@@ -281,7 +270,7 @@ TEST(Fusion, CacheHitsAreSampledNotFused) {
     must(ev.evaluate(g));
     EXPECT_EQ(ev.lastStats().cacheHits, 1);
     EXPECT_EQ(ev.lastStats().passes, 1u);
-    auto units = unitIds(g, *ev.lastPlan());
+    auto units = test::fusedUnitIds(g, *ev.lastPlan());
     EXPECT_EQ(units, (std::vector<std::vector<std::string>>{{"s3", "s4", "s5", "s6"}}));
 }
 
@@ -336,7 +325,7 @@ TEST(Fusion, UnitsStopWhereSideInputsWouldRaiseThePeak) {
     EXPECT_EQ(unfused.peakLiveTextures, 3);
     EXPECT_EQ(p.peakLiveTextures, 3);
     EXPECT_LE(p.peakLiveBytes, unfused.peakLiveBytes);
-    EXPECT_EQ(unitIds(g, p), (std::vector<std::vector<std::string>>{{"paper", "o0", "o1"}}));
+    EXPECT_EQ(test::fusedUnitIds(g, p), (std::vector<std::vector<std::string>>{{"paper", "o0", "o1"}}));
 }
 
 TEST(Fusion, HashesDoNotChange) {
@@ -494,7 +483,7 @@ TEST(Fusion, GlazeFusesWithTheColourAndBlendNodesAfterIt) {
 
         Plan p = fusedPlan(g);
         ASSERT_EQ(p.fused.size(), 1u);
-        EXPECT_EQ(unitIds(g, p)[0], (std::vector<std::string>{"gl", "enc", "tint", "o"}));
+        EXPECT_EQ(test::fusedUnitIds(g, p)[0], (std::vector<std::string>{"gl", "enc", "tint", "o"}));
         Both b = renderBoth(g, "o");
         EXPECT_EQ(b.fusedPasses, 1u);
         EXPECT_EQ(b.unfusedPasses, 4u);

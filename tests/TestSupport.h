@@ -76,6 +76,17 @@ std::vector<FormatError> checkAgainstReference(Graph& g, const std::string& outp
 // Writes a small file under a fresh temporary folder and returns the folder.
 std::string makeTempDir(const std::string& tag);
 
+// Node ids of each of the plan's fused units, in execution order.
+inline std::vector<std::vector<std::string>> fusedUnitIds(const Graph& g, const Plan& p) {
+    std::vector<std::vector<std::string>> out;
+    for (const auto& u : p.fused) {
+        std::vector<std::string> ids;
+        for (int s : u.steps) ids.push_back(g.nodes()[p.steps[s].node].id);
+        out.push_back(ids);
+    }
+    return out;
+}
+
 // Evaluator options with fusion off: one pass per node, every intermediate value cacheable (the
 // tests that count passes, live textures or cache entries per node).
 inline EvaluatorOptions unfused(std::size_t cacheBytes = 0, bool gpuTiming = false) {
