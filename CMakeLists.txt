@@ -16,8 +16,10 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
 pkg_check_modules(EGL REQUIRED IMPORTED_TARGET egl)
 # Debian 12's OpenImageIOConfig.cmake names /usr/include/opencv4 (not installed): use pkg-config.
+# OpenImageIO is linked only into the module libgouache_oiio.so (core/ImageFile.h), never the engine.
 pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
-find_package(Imath CONFIG REQUIRED)  # OIIO's headers use Imath types
+find_package(Imath CONFIG REQUIRED)
+find_package(OpenEXR CONFIG REQUIRED)  # EXR files, directly (core/ExrFile.cpp)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 # OpenColorIO (the `ocio` colour node). Debian 12's libopencolorio-dev puts OpenColorIOConfig.cmake
@@ -47,9 +49,23 @@ add_library(gouache STATIC ${GOUACHE_SOURCES})
 target_include_directories(gouache PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
                                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/gouache>)
 target_compile_definitions(gouache PUBLIC GOUACHE_VERSION="${GOUACHE_VERSION_STRING}")
-target_link_libraries(gouache PUBLIC PkgConfig::EPOXY PkgConfig::EGL PkgConfig::OIIO Imath::Imath nlohmann_json::nlohmann_json
-                      OpenColorIO::OpenColorIO)
+target_link_libraries(gouache PUBLIC PkgConfig::EPOXY PkgConfig::EGL OpenEXR::OpenEXR Imath::Imath nlohmann_json::nlohmann_json
+                      OpenColorIO::OpenColorIO ${CMAKE_DL_LIBS})
 target_compile_options(gouache PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+# Every image format but EXR: OpenImageIO in a module that the engine loads on first use, so that
+# a process that needs no such file never loads OpenImageIO's 263 shared libraries. Built beside
+# the gouache executable (where it is looked for first); its build and install paths are compiled
+# into the engine as the last places to look.
+add_library(gouache_oiio MODULE core/imagefile/OiioModule.cpp)
+target_include_directories(gouache_oiio PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(gouache_oiio PRIVATE PkgConfig::OIIO)
+target_compile_options(gouache_oiio PRIVATE -Wall -Wextra -Wno-unused-parameter)
+set_target_properties(gouache_oiio PROPERTIES PREFIX "lib" LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}
+                                              CXX_VISIBILITY_PRESET hidden)
+set_source_files_properties(core/ImageFile.cpp PROPERTIES COMPILE_DEFINITIONS
+  "GOUACHE_OIIO_MODULE_BUILD_PATH=\"$<TARGET_FILE:gouache_oiio>\";GOUACHE_OIIO_MODULE_INSTALL_PATH=\"${CMAKE_INSTALL_FULL_LIBDIR}/gouache/libgouache_oiio.so\"")
+add_dependencies(gouache gouache_oiio)
 
 # The command: main.cpp dispatches; each larger subcommand may live in its own cli/*.cpp.
 file(GLOB GOUACHE_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)

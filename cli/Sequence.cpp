@@ -1,6 +1,5 @@
 #include "cli/Sequence.h"
 
-#include <OpenImageIO/imageio.h>
 #include <malloc.h>
 #include <unistd.h>
 
@@ -13,6 +12,8 @@
 #include <nlohmann/json.hpp>
 
 #include "core/FramePattern.h"
+#include "core/ImageFile.h"
+#include "core/Phases.h"
 #include "nodes/imageio/AsyncIO.h"
 
 namespace gouache::cli {
@@ -115,12 +116,8 @@ bool outputsExist(const Graph& g, const std::vector<int>& writes, int frame, std
         std::string path = imageio::nodeFilePath(g.nodes()[i].paramSet(frame), s, g.baseDir());
         std::error_code ec;
         if (!fs::is_regular_file(path, ec)) return false;
-        auto in = OIIO::ImageInput::open(path);
-        if (!in) {
-            (void)OIIO::geterror();
-            return false;
-        }
-        in->close();
+        std::string err;
+        if (!imagefile::openImage(path, err)) return false;
         paths.push_back(path);
     }
     return true;
@@ -191,6 +188,17 @@ public:
         j["exit_code"] = worstExitCode(s.errors);
         j["elapsed"] = round3(elapsed());
         if (!s.errors.empty()) j["error"] = s.errors.front().message;
+        // Where the process's time went so far (core/Phases.h), in seconds.
+        const PhaseTotals t = phases::snapshot();
+        nlohmann::ordered_json ph, bg;
+        for (int i = 0; i < int(Phase::Count); ++i) {
+            ph[phaseName(Phase(i))] = std::round(t.mainThread[i] * 1e6) / 1e6;
+            if (t.background[i] > 0) bg[phaseName(Phase(i))] = std::round(t.background[i] * 1e6) / 1e6;
+        }
+        ph["unaccounted"] = std::round(t.unaccounted() * 1e6) / 1e6;
+        ph["wall"] = std::round(t.wall * 1e6) / 1e6;
+        j["phases"] = ph;
+        if (!bg.empty()) j["io_thread_phases"] = bg;
         std::printf("%s\n", j.dump().c_str());
         std::fflush(stdout);
     }

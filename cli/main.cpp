@@ -15,6 +15,7 @@
 #include "cli/Batch.h"
 #include "cli/Farm.h"
 #include "cli/Sequence.h"
+#include "core/Phases.h"
 #include "gpu/GlBackend.h"
 #include "graph/DiskCache.h"
 #include "graph/Evaluator.h"
@@ -159,6 +160,7 @@ void addGraphOptions(CLI::App* cmd, GraphOptions& o) {
 
 // Loads the graph and applies the command-line overrides; prints problems and returns an exit code.
 int loadGraph(const GraphOptions& o, std::optional<Graph>& out) {
+    PhaseScope phase(Phase::LoadPlan);
     GraphLoad load = loadGraphFile(o.graphPath, builtinNodes());
     if (!load.ok()) {
         // Problems without a pointer (syntax, unreadable file) already start with the file name.
@@ -247,13 +249,19 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     // Plan first: a bad graph is reported without starting the GPU.
     PlanOptions firstPlan;
     firstPlan.roi = roi;
-    auto plan = Plan::build(*g, firstPlan);
+    auto plan = [&] {
+        PhaseScope phase(Phase::LoadPlan);
+        return Plan::build(*g, firstPlan);
+    }();
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
 
     auto opts = gpu::parseGpuOption(gpuOption);
     if (!opts.ok()) return report("", opts.error());
     auto t0 = std::chrono::steady_clock::now();
-    auto backend = gpu::GlBackend::create(*opts);
+    auto backend = [&] {
+        PhaseScope phase(Phase::GpuInit);
+        return gpu::GlBackend::create(*opts);
+    }();
     if (!backend.ok()) return report("", backend.error());
     if (!quiet) std::printf("gpu: %s\n", (*backend)->describe().c_str());
 
@@ -314,6 +322,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
         for (const auto& t : ev.lastStats().timings) std::printf("pass %-24s %9.3f ms GPU\n", t.label.c_str(), t.gpuMilliseconds);
         std::printf("peak live textures %d (%.1f MiB)\n", ev.lastStats().peakLiveTextures,
                     double(ev.lastStats().peakLiveBytes) / (1024.0 * 1024.0));
+        std::fputs(phases::describe(phases::snapshot()).c_str(), stdout);
     }
     return 0;
 }
@@ -735,6 +744,7 @@ int cmdInfo(const std::string& gpuOption) {
 }  // namespace
 
 int main(int argc, char** argv) {
+    phases::markMain();  // first: the start-up phase is the time before this line
     cli::tuneAllocatorForFrames();  // before any thread (EGL, I/O threads): cli/Sequence.h
     CLI::App app{"Gouache: a node-based compositing graph engine on the GPU (headless EGL + OpenGL)", "gouache"};
     app.footer(kExitCodes);

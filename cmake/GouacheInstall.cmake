@@ -19,6 +19,8 @@ install(TARGETS gouache EXPORT GouacheTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
         INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/gouache)
 install(TARGETS gouache_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# The OpenImageIO module, found from the executable as ../lib/gouache/libgouache_oiio.so.
+install(TARGETS gouache_oiio LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/gouache)
 
 # Headers keep their paths relative to the source root ("graph/Plan.h").
 foreach(dir core gpu graph nodes serialization)

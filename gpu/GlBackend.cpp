@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "core/Hash.h"
+#include "core/Phases.h"
 
 namespace gouache::gpu {
 
@@ -155,6 +156,7 @@ Result<TextureRef> GlBackend::acquireTexture(Size size, Format format) {
 void GlBackend::releaseTexture(TextureRef texture) { pool_->release(texture); }
 
 Status GlBackend::upload(TextureRef target, const ImageF& image) {
+    PhaseScope phase(Phase::Upload);
     if (image.size() != target.size)
         return Error(ErrorKind::Internal, "GlBackend::upload: image is " + std::to_string(image.width) + "x" +
                                               std::to_string(image.height) + ", texture is " +
@@ -168,6 +170,7 @@ Status GlBackend::upload(TextureRef target, const ImageF& image) {
 }
 
 Result<ImageF> GlBackend::download(TextureRef source) {
+    PhaseScope phase(Phase::Readback);
     ImageF img(source.size.width, source.size.height);
     glBindTexture(GL_TEXTURE_2D, source.id);
     glGetTexImage(GL_TEXTURE_2D, 0, GL_RGBA, GL_FLOAT, img.pixels.data());

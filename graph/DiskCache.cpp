@@ -1,6 +1,5 @@
 #include "graph/DiskCache.h"
 
-#include <OpenImageIO/imageio.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -10,6 +9,8 @@
 #include "core/AtomicFile.h"
 #include "core/DateStamp.h"
 #include "core/Hash.h"
+#include "core/ImageFile.h"
+#include "core/Phases.h"
 
 #ifndef GOUACHE_VERSION
 #define GOUACHE_VERSION "unknown"
@@ -88,24 +89,25 @@ std::optional<ImageF> DiskCache::load(std::uint64_t hash, gpu::Format format, st
         warn("disk cache: ignoring " + file + ": " + oneLine(why) + "; the value is recomputed");
         return std::nullopt;
     };
-    auto in = OIIO::ImageInput::open(file);
-    if (!in) return reject(OIIO::geterror());
-    const OIIO::ImageSpec spec = in->spec();
-    const OIIO::TypeDesc want = format == gpu::Format::RGBA16F ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT;
-    if (spec.get_string_attribute("gouache/cache_hash") != hashToHex(hash))
-        return reject("its header names another value (gouache/cache_hash '" +
-                      std::string(spec.get_string_attribute("gouache/cache_hash")) + "')");
-    if (spec.get_string_attribute("gouache/version") != GOUACHE_VERSION)
-        return reject("written by another engine version");
-    if (spec.nchannels != 4 || spec.channelformats.size() > 0 || spec.format != want || spec.deep || spec.depth > 1)
+    PhaseScope phase(Phase::Decode);
+    using imagefile::PixelType;
+    std::string err;
+    auto in = imagefile::exrCodec().open(file, err);
+    if (!in) return reject(err);
+    const imagefile::ImagePart spec = in->parts().front();
+    const PixelType want = format == gpu::Format::RGBA16F ? PixelType::Half : PixelType::Float;
+    if (spec.attribute("gouache/cache_hash") != hashToHex(hash))
+        return reject("its header names another value (gouache/cache_hash '" + spec.attribute("gouache/cache_hash") + "')");
+    if (spec.attribute("gouache/version") != GOUACHE_VERSION) return reject("written by another engine version");
+    if (in->parts().size() != 1 || spec.channels.size() != 4 || spec.mixedTypes() || spec.type != want || spec.deep ||
+        spec.depth > 1 || spec.channels != std::vector<std::string>{"R", "G", "B", "A"})
         return reject("not a 4-channel " + std::string(formatTag(format)) + " image");
     if (spec.width <= 0 || spec.height <= 0 || (size && !(*size == Size{spec.width, spec.height})))
         return reject("its size " + std::to_string(spec.width) + "x" + std::to_string(spec.height) +
                       " is not the value's");
     ImageF img(spec.width, spec.height);
-    if (!in->read_image(0, 0, 0, 4, OIIO::TypeDesc::FLOAT, img.pixels.data())) return reject(in->geterror());
-    in->close();
-    if (in->has_error()) return reject(in->geterror());
+    if (!in->read(0, 0, 4, PixelType::Float, img.pixels.data())) return reject(in->error());
+    in.reset();
     // A hit makes the file young again, so pruning drops what has not been used for longest.
     fs::last_write_time(file, fs::file_time_type::clock::now(), ec);
     ++stats_.hits;
@@ -121,26 +123,22 @@ Status DiskCache::store(std::uint64_t hash, gpu::Format format, const ImageF& im
         return Error(ErrorKind::Write, msg);
     };
     const std::string tmp = temporaryPathFor(file);
-    auto out = OIIO::ImageOutput::create(tmp);
-    if (!out) return fail("", OIIO::geterror());
-    OIIO::ImageSpec spec(image.width, image.height, 4,
-                         format == gpu::Format::RGBA16F ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT);
-    spec.channelnames = {"R", "G", "B", "A"};
-    spec.alpha_channel = 3;
-    spec.attribute("compression", "zip");  // lossless
-    spec.attribute("gouache/cache_hash", hashToHex(hash));
-    spec.attribute("gouache/version", GOUACHE_VERSION);
-    spec.attribute("gouache/format", formatTag(format));
-    spec.attribute("Software", "Gouache " GOUACHE_VERSION " disk cache");
-    spec.attribute("DateTime", headerDateTime());  // deterministic bytes (core/DateStamp.h)
-    if (!out->open(tmp, spec)) return fail(tmp, out->geterror());
-    if (!out->write_image(OIIO::TypeDesc::FLOAT, image.pixels.data())) {
-        std::string err = out->geterror();
-        out->close();
-        return fail(tmp, err);
-    }
-    if (!out->close()) return fail(tmp, out->geterror());
-    out.reset();
+    PhaseScope phase(Phase::Encode);
+    imagefile::ImagePart spec;
+    spec.width = image.width;
+    spec.height = image.height;
+    spec.type = format == gpu::Format::RGBA16F ? imagefile::PixelType::Half : imagefile::PixelType::Float;
+    spec.channels = {"R", "G", "B", "A"};
+    spec.channelTypes.assign(4, spec.type);
+    spec.alpha = 3;
+    spec.compression = "zip";  // lossless
+    spec.attributes = {{"gouache/cache_hash", hashToHex(hash)},
+                       {"gouache/version", GOUACHE_VERSION},
+                       {"gouache/format", formatTag(format)},
+                       {"Software", "Gouache " GOUACHE_VERSION " disk cache"},
+                       {"DateTime", headerDateTime()}};  // deterministic bytes (core/DateStamp.h)
+    std::string err;
+    if (!imagefile::exrCodec().write(tmp, {spec}, {image.pixels.data()}, err)) return fail(tmp, err);
     if (Status st = commitTemporary(tmp, file); !st.ok()) return fail("", st.error().message);
     bad_.erase(file);
     ++stats_.stores;

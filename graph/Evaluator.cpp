@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <set>
 
+#include "core/Phases.h"
 #include "graph/DiskCache.h"
 #include "graph/Fusion.h"
 
@@ -90,6 +91,7 @@ void Evaluator::releaseHeld() {
 }
 
 Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outputs) {
+    PhaseScope phase(Phase::Passes);  // uploads, readbacks and file I/O inside charge their own phases
     releaseHeld();
     stats_ = {};
     backend_.takeTimings();
@@ -117,7 +119,10 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         };
     po.fuse = options_.fuse;
     for (int attempt = 0;; ++attempt) {
-        auto planned = Plan::build(graph, po);
+        auto planned = [&] {
+            PhaseScope planning(Phase::LoadPlan);
+            return Plan::build(graph, po);
+        }();
         if (!planned.ok()) return planned.error();
         bool again = false;
         for (const auto& v : planned->values)

@@ -6,9 +6,10 @@
 // Inside Gouache every value is linear, premultiplied (associated) RGBA, row 0 = top row. Files
 // are converted at the boundary, and only there:
 //
-//  * Reading. Files are opened with the OIIO hint oiio:UnassociatedAlpha=1, so OIIO hands back
-//    the stored numbers untouched: straight colour for PNG and unassociated TIFF (the spec then
-//    carries oiio:UnassociatedAlpha=1), premultiplied colour for EXR and associated TIFF.
+//  * Reading. Files are read through core/ImageFile.h (EXR by OpenEXR, the rest by OpenImageIO
+//    with the hint oiio:UnassociatedAlpha=1), which hands back the stored numbers untouched:
+//    straight colour for PNG and unassociated TIFF (ImagePart::unassociated), premultiplied colour
+//    for EXR and associated TIFF.
 //      - transfer "srgb" (the default for uint8/uint16 files) decodes the exact piecewise sRGB
 //        curve on straight colour: straight files are decoded and then premultiplied; files that
 //        are already premultiplied are un-premultiplied, decoded and re-premultiplied (pixels
@@ -18,9 +19,9 @@
 //  * Writing. The input is premultiplied linear.
 //      - Integer datatypes (except in EXR, which is premultiplied by definition) and PNG store
 //        straight alpha: colour is un-premultiplied (alpha <= 0 gives colour 0), sRGB-encoded
-//        when transfer is srgb, and the spec gets oiio:UnassociatedAlpha=1 so that OIIO does not
+//        when transfer is srgb, and the part is marked unassociated so that OIIO does not
 //        un-premultiply a second time. Clamping and rounding to the integer type happen in
-//        OIIO's conversion.
+//        the codec's conversion (OpenImageIO's).
 //      - Half/float in EXR, TIFF and the like store premultiplied values unchanged (an explicit
 //        transfer=srgb encodes the un-premultiplied colour and re-premultiplies it).
 //      - Formats without alpha (JPEG) get 3 channels holding the premultiplied colour, i.e. the
@@ -30,8 +31,6 @@
 // The fp64 reference of `read` is the very float image the GPU path uploads, converted to
 // double: the file is the truth, and this keeps toleranceFloat at 0 (the arithmetic itself is
 // done in double precision and rounded once to float).
-#include <OpenImageIO/imageio.h>
-
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -52,6 +51,8 @@
 #include "core/ColorMath.h"
 #include "core/DateStamp.h"
 #include "core/Hash.h"
+#include "core/ImageFile.h"
+#include "core/Phases.h"
 #include "graph/Graph.h"
 #include "nodes/Nodes.h"
 #include "core/FramePattern.h"
@@ -82,9 +83,9 @@ std::string lower(std::string s) {
     return s;
 }
 
-// OIIO messages can span lines and mention the temporary file; errors are one line and name the
+// Codec messages can span lines and mention the temporary file; errors are one line and name the
 // file the user asked for.
-std::string tidyOiioError(std::string msg, const std::string& tmpPath = {}, const std::string& finalPath = {}) {
+std::string tidyIoError(std::string msg, const std::string& tmpPath = {}, const std::string& finalPath = {}) {
     if (!tmpPath.empty()) {
         for (std::size_t pos = msg.find(tmpPath); pos != std::string::npos; pos = msg.find(tmpPath, pos)) {
             msg.replace(pos, tmpPath.size(), finalPath);
@@ -94,7 +95,13 @@ std::string tidyOiioError(std::string msg, const std::string& tmpPath = {}, cons
     for (char& c : msg)
         if (c == '\n' || c == '\r') c = ' ';
     msg = trim(msg);
-    return msg.empty() ? "unknown OpenImageIO error" : msg;
+    return msg.empty() ? "unknown image I/O error" : msg;
+}
+
+// The codecs' messages start with the path they were given; ours add it themselves.
+std::string stripPathPrefix(const std::string& msg, const std::string& path) {
+    const std::string prefix = path + ": ";
+    return msg.compare(0, prefix.size(), prefix) == 0 ? msg.substr(prefix.size()) : msg;
 }
 
 Error inputError(const std::string& path, const std::string& what) {
@@ -229,11 +236,11 @@ struct ChannelMap {
     std::array<int, 4> source{-1, -1, -1, -1};
 };
 
-std::string channelList(const OIIO::ImageSpec& spec) {
+std::string channelList(const imagefile::ImagePart& spec) {
     std::string s;
-    for (int c = 0; c < spec.nchannels; ++c) {
+    for (std::size_t c = 0; c < spec.channels.size(); ++c) {
         if (c) s += ",";
-        s += spec.channel_name(c);
+        s += spec.channels[c];
     }
     return s;
 }
@@ -257,30 +264,37 @@ Result<std::vector<std::string>> splitChannels(const std::string& channels, cons
 }
 
 // Automatic: R,G,B(,A) by name when present, else by position.
-ChannelMap mapAutomatic(const OIIO::ImageSpec& spec) {
+ChannelMap mapAutomatic(const imagefile::ImagePart& spec) {
     ChannelMap m;
-    int r = spec.channelindex("R"), g = spec.channelindex("G"), b = spec.channelindex("B");
+    const int n = int(spec.channels.size());
+    int r = spec.channelIndex("R"), g = spec.channelIndex("G"), b = spec.channelIndex("B");
+    int y = spec.channelIndex("Y");
     if (r >= 0 && g >= 0 && b >= 0) {
-        int a = spec.channelindex("A");
-        if (a < 0) a = spec.alpha_channel;
+        int a = spec.channelIndex("A");
+        if (a < 0) a = spec.alpha;
         m.source = {r, g, b, a};
-    } else if (spec.nchannels == 1) {
+    } else if (n == 1) {
         m.source = {0, 0, 0, -1};  // luminance (or any lone channel) replicated, opaque
-    } else if (spec.nchannels == 2 && spec.alpha_channel == 1) {
+    } else if (n == 2 && spec.alpha == 1) {
         m.source = {0, 0, 0, 1};  // luminance + alpha, e.g. a grey PNG with alpha ("Y","A")
+    } else if (y >= 0) {
+        // Luminance-only, e.g. a multi-view file's default view (Y beside right.Y): grey from Y.
+        int a = spec.channelIndex("A");
+        if (a < 0) a = spec.alpha;
+        m.source = {y, y, y, a};
     } else {
-        for (int c = 0; c < std::min(spec.nchannels, 4); ++c) m.source[c] = c;
+        for (int c = 0; c < std::min(n, 4); ++c) m.source[c] = c;
     }
     return m;
 }
 
 // Explicit names in one part; `missing` gets the names the part lacks.
-std::optional<ChannelMap> mapNamed(const OIIO::ImageSpec& spec, const std::vector<std::string>& names,
+std::optional<ChannelMap> mapNamed(const imagefile::ImagePart& spec, const std::vector<std::string>& names,
                                    std::vector<std::string>& missing) {
     ChannelMap m;
     missing.clear();
     for (std::size_t i = 0; i < names.size(); ++i) {
-        m.source[i] = spec.channelindex(names[i]);
+        m.source[i] = spec.channelIndex(names[i]);
         if (m.source[i] < 0) missing.push_back(names[i]);
     }
     if (!missing.empty()) return std::nullopt;
@@ -292,24 +306,24 @@ std::optional<ChannelMap> mapNamed(const OIIO::ImageSpec& spec, const std::vecto
 // replicated like a grey image; or a lone channel named "L" itself (e.g. Z); or, in a part whose
 // name is L (multi-part files that keep bare channel names inside each part), the part's own
 // channels as an automatic read. Nothing when the part has no such layer.
-std::optional<ChannelMap> mapLayer(const OIIO::ImageSpec& spec, const std::string& layer) {
+std::optional<ChannelMap> mapLayer(const imagefile::ImagePart& spec, const std::string& layer) {
     const std::string prefix = layer + ".";
     std::vector<std::pair<std::string, int>> members;  // suffix, channel index
-    for (int c = 0; c < spec.nchannels; ++c) {
-        const std::string& n = spec.channelnames[c];
+    for (int c = 0; c < int(spec.channels.size()); ++c) {
+        const std::string& n = spec.channels[std::size_t(c)];
         if (n.size() > prefix.size() && n.compare(0, prefix.size(), prefix) == 0) {
             std::string suffix = n.substr(prefix.size());
             if (suffix.find('.') == std::string::npos) members.emplace_back(suffix, c);  // not a sub-layer
         }
     }
     if (members.empty()) {
-        int lone = spec.channelindex(layer);
+        int lone = spec.channelIndex(layer);
         if (lone >= 0) {
             ChannelMap m;
             m.source = {lone, lone, lone, -1};
             return m;
         }
-        if (spec.get_string_attribute("oiio:subimagename") == layer) return mapAutomatic(spec);
+        if (!spec.name.empty() && spec.name == layer) return mapAutomatic(spec);
         return std::nullopt;
     }
     auto pick = [&](std::initializer_list<const char*> suffixes) -> int {
@@ -334,26 +348,16 @@ std::optional<ChannelMap> mapLayer(const OIIO::ImageSpec& spec, const std::strin
     return m;
 }
 
-std::string partLabel(const OIIO::ImageSpec& spec, int index) {
-    std::string name = spec.get_string_attribute("oiio:subimagename");
+std::string partLabel(const imagefile::ImagePart& spec, int index) {
+    const std::string& name = spec.name;
     return "part " + std::to_string(index) + (name.empty() ? "" : " \"" + name + "\"");
 }
 
-bool isIntegerFormat(OIIO::TypeDesc t) {
-    switch (t.basetype) {
-        case OIIO::TypeDesc::UINT8:
-        case OIIO::TypeDesc::INT8:
-        case OIIO::TypeDesc::UINT16:
-        case OIIO::TypeDesc::INT16:
-            return true;
-        default:
-            return false;
-    }
-}
+bool isIntegerFormat(imagefile::PixelType t) { return imagefile::isSmallInteger(t); }
 
 struct OpenedFile {
-    std::unique_ptr<OIIO::ImageInput> in;
-    OIIO::ImageSpec spec;
+    std::unique_ptr<imagefile::ImageReader> in;
+    imagefile::ImagePart spec;
     std::string path;  // resolved
     int subimage = 0;
     ChannelMap map;
@@ -386,22 +390,19 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
         names = *n;
     }
 
-    OIIO::ImageSpec config;
-    config.attribute("oiio:UnassociatedAlpha", 1);  // hand back what is stored: straight stays straight
-    f.in = OIIO::ImageInput::open(f.path, &config);
-    if (!f.in) return inputError(f.path, tidyOiioError(OIIO::geterror()));
+    std::string openError;
+    f.in = imagefile::openImage(f.path, openError);
+    if (!f.in) return inputError(f.path, tidyIoError(stripPathPrefix(openError, f.path)));
 
     // Every part's header (cheap: no pixels).
-    std::vector<OIIO::ImageSpec> parts{f.in->spec()};
-    while (f.in->seek_subimage(int(parts.size()), 0)) parts.push_back(f.in->spec());
-    (void)f.in->geterror();
+    const std::vector<imagefile::ImagePart>& parts = f.in->parts();
 
     std::vector<int> candidates;
     const std::string part = trim(ps.getString("part"));
     if (!part.empty()) {
         std::string have;
         for (std::size_t i = 0; i < parts.size(); ++i) {
-            std::string n = parts[i].get_string_attribute("oiio:subimagename");
+            const std::string& n = parts[i].name;
             if (n == part) candidates.push_back(int(i));
             have += std::string(i ? ", " : "") + (n.empty() ? "(unnamed)" : "\"" + n + "\"");
         }
@@ -421,7 +422,7 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
     std::optional<ChannelMap> found;
     std::vector<std::string> missing;
     for (int c : candidates) {
-        const OIIO::ImageSpec& spec = parts[c];
+        const imagefile::ImagePart& spec = parts[std::size_t(c)];
         if (!names.empty()) found = mapNamed(spec, names, missing);
         else if (!layer.empty()) found = mapLayer(spec, layer);
         else found = mapAutomatic(spec);
@@ -454,30 +455,30 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
     f.spec = parts[f.subimage];
     if (f.spec.deep) return inputError(f.path, "deep images are not supported");
     if (f.spec.depth > 1) return inputError(f.path, "volume images are not supported");
-    if (f.spec.width <= 0 || f.spec.height <= 0 || f.spec.nchannels <= 0) return inputError(f.path, "image is empty");
+    if (f.spec.width <= 0 || f.spec.height <= 0 || f.spec.channels.empty()) return inputError(f.path, "image is empty");
 
     const std::string& transfer = ps.getString("transfer");
     // With a colour space the OCIO conversion owns the curve: auto means no sRGB decode of its own.
     const bool managed = !trim(ps.getString("colorspace")).empty();
-    f.srgb = transfer == "srgb" || (transfer == "auto" && !managed && isIntegerFormat(f.spec.format));
+    f.srgb = transfer == "srgb" || (transfer == "auto" && !managed && isIntegerFormat(f.spec.type));
     return f;
 }
 
 // The read node's output size: the display window, or the data window with window = data.
-bool usesDisplayWindow(const ParamSet& ps, const OIIO::ImageSpec& spec) {
-    return ps.getString("window") == "display" && spec.full_width > 0 && spec.full_height > 0 &&
-           (spec.x != spec.full_x || spec.y != spec.full_y || spec.width != spec.full_width ||
-            spec.height != spec.full_height);
+bool usesDisplayWindow(const ParamSet& ps, const imagefile::ImagePart& spec) {
+    return ps.getString("window") == "display" && spec.fullWidth > 0 && spec.fullHeight > 0 &&
+           (spec.x != spec.fullX || spec.y != spec.fullY || spec.width != spec.fullWidth ||
+            spec.height != spec.fullHeight);
 }
-Size readSize(const ParamSet& ps, const OIIO::ImageSpec& spec) {
-    return usesDisplayWindow(ps, spec) ? Size{spec.full_width, spec.full_height} : Size{spec.width, spec.height};
+Size readSize(const ParamSet& ps, const imagefile::ImagePart& spec) {
+    return usesDisplayWindow(ps, spec) ? Size{spec.fullWidth, spec.fullHeight} : Size{spec.width, spec.height};
 }
 
 // The data window's pixels placed in the display window: transparent where the data window has
 // none, cut where it reaches beyond (overscan).
-ImageF placeInDisplay(const ImageF& data, const OIIO::ImageSpec& spec) {
-    ImageF out(spec.full_width, spec.full_height, 0.0f);
-    const int dx = spec.x - spec.full_x, dy = spec.y - spec.full_y;
+ImageF placeInDisplay(const ImageF& data, const imagefile::ImagePart& spec) {
+    ImageF out(spec.fullWidth, spec.fullHeight, 0.0f);
+    const int dx = spec.x - spec.fullX, dy = spec.y - spec.fullY;
     const int x0 = std::max(0, dx), x1 = std::min(out.width, dx + data.width);
     for (int y = std::max(0, dy); y < std::min(out.height, dy + data.height); ++y)
         if (x1 > x0) std::copy_n(data.at(x0 - dx, y - dy), std::size_t(x1 - x0) * 4, out.at(x0, y));
@@ -489,6 +490,7 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
 // Header, then pixels: the file's values as linear premultiplied RGBA in float, in the display
 // window unless the node asks for the data window.
 Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
+    PhaseScope phase(Phase::Decode);
     auto opened = openHeader(ps, settings, baseDir);
     if (!opened.ok()) return opened.error();
     auto img = loadStored(*opened, ps, settings, baseDir);  // keeps opened->spec
@@ -498,10 +500,10 @@ Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, cons
 
 // The data window's pixels.
 Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
-    const OIIO::ImageSpec& spec = f.spec;
+    const imagefile::ImagePart& spec = f.spec;
 
     // Read only the span of channels used (a multi-layer EXR may hold many more).
-    int chBegin = spec.nchannels, chEnd = 0;
+    int chBegin = int(spec.channels.size()), chEnd = 0;
     for (int s : f.map.source)
         if (s >= 0) chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
 
@@ -509,7 +511,7 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
     const std::size_t npix = std::size_t(w) * h;
     // The stored colour is straight where the reader says so (PNG, unassociated TIFF); EXR and
     // associated TIFF are premultiplied already.
-    const bool straight = spec.get_int_attribute("oiio:UnassociatedAlpha", 0) != 0;
+    const bool straight = spec.unassociated;
     const std::string colorspace = trim(ps.getString("colorspace"));
 
     // The hot path of EXR sequences: half/float premultiplied data taken as it is. Half and
@@ -517,25 +519,25 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
     // same bits as the double path below, without a double buffer and two conversions. Four
     // contiguous channels (R,G,B,A in file order) are decoded into the image itself; otherwise
     // into a float span that is then shuffled.
-    const bool exactInFloat = spec.format == OIIO::TypeDesc::HALF || spec.format == OIIO::TypeDesc::FLOAT;
-    bool channelsExact = spec.channelformats.empty();
-    for (const auto& cf : spec.channelformats)
-        channelsExact = channelsExact && (cf == OIIO::TypeDesc::HALF || cf == OIIO::TypeDesc::FLOAT);
+    using imagefile::PixelType;
+    const bool exactInFloat = spec.type == PixelType::Half || spec.type == PixelType::Float;
+    bool channelsExact = true;
+    for (PixelType t : spec.channelTypes) channelsExact = channelsExact && (t == PixelType::Half || t == PixelType::Float);
     if (exactInFloat && channelsExact && !straight && !f.srgb && colorspace.empty()) {
         ImageF img(w, h);
         const auto& src = f.map.source;
         const bool direct = src[0] >= 0 && src[1] == src[0] + 1 && src[2] == src[0] + 2 && src[3] == src[0] + 3;
         if (direct) {
-            if (!f.in->read_image(f.subimage, 0, src[0], src[0] + 4, OIIO::TypeDesc::FLOAT, img.pixels.data()))
-                return inputError(f.path, tidyOiioError(f.in->geterror()));
+            if (!f.in->read(f.subimage, src[0], src[0] + 4, PixelType::Float, img.pixels.data()))
+                return inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path)));
         } else {
             std::vector<float> data;
             int span = 0;
             if (chEnd > chBegin) {
                 span = chEnd - chBegin;
                 data.resize(npix * span);
-                if (!f.in->read_image(f.subimage, 0, chBegin, chEnd, OIIO::TypeDesc::FLOAT, data.data()))
-                    return inputError(f.path, tidyOiioError(f.in->geterror()));
+                if (!f.in->read(f.subimage, chBegin, chEnd, PixelType::Float, data.data()))
+                    return inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path)));
             }
             for (std::size_t p = 0; p < npix; ++p) {
                 float* out = &img.pixels[p * 4];
@@ -545,7 +547,7 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
                 }
             }
         }
-        f.in->close();
+        f.in.reset();
         return img;
     }
 
@@ -554,10 +556,10 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
     if (chEnd > chBegin) {
         span = chEnd - chBegin;
         data.resize(npix * span);
-        if (!f.in->read_image(f.subimage, 0, chBegin, chEnd, OIIO::TypeDesc::DOUBLE, data.data()))
-            return inputError(f.path, tidyOiioError(f.in->geterror()));
+        if (!f.in->read(f.subimage, chBegin, chEnd, imagefile::PixelType::Double, data.data()))
+            return inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path)));
     }
-    f.in->close();
+    f.in.reset();
 
     ImageD img(w, h);
     for (std::size_t p = 0; p < npix; ++p) {
@@ -725,7 +727,7 @@ std::string extensionOf(const std::string& path) {
     return ext;
 }
 
-OIIO::TypeDesc datatypeFor(const std::string& datatype, const std::string& ext) {
+imagefile::PixelType datatypeFor(const std::string& datatype, const std::string& ext) {
     std::string d = datatype;
     if (d == "auto") {
         if (ext == "png" || ext == "jpg" || ext == "jpeg") d = "uint8";
@@ -733,10 +735,10 @@ OIIO::TypeDesc datatypeFor(const std::string& datatype, const std::string& ext) 
         else if (ext == "exr") d = "half";
         else d = "float";
     }
-    if (d == "uint8") return OIIO::TypeDesc::UINT8;
-    if (d == "uint16") return OIIO::TypeDesc::UINT16;
-    if (d == "half") return OIIO::TypeDesc::HALF;
-    return OIIO::TypeDesc::FLOAT;
+    if (d == "uint8") return imagefile::PixelType::UInt8;
+    if (d == "uint16") return imagefile::PixelType::UInt16;
+    if (d == "half") return imagefile::PixelType::Half;
+    return imagefile::PixelType::Float;
 }
 
 // The header attributes every Gouache EXR (and TIFF, ...) carries: the engine version and the
@@ -744,12 +746,12 @@ OIIO::TypeDesc datatypeFor(const std::string& datatype, const std::string& ext) 
 // back to the graph state that made it.
 // DateTime is deterministic (core/DateStamp.h: $SOURCE_DATE_EPOCH, else 1970:01:01 00:00:00) so
 // that the same graph gives the same bytes; OIIO would otherwise stamp the current time.
-void stampHeader(OIIO::ImageSpec& spec, const std::string& graphHash) {
-    spec.attribute("DateTime", headerDateTime());
-    spec.attribute("gouache:version", GOUACHE_VERSION);
-    spec.attribute("gouache/version", GOUACHE_VERSION);
-    if (!graphHash.empty()) spec.attribute("gouache/graph_hash", graphHash);
-    spec.attribute("Software", "Gouache " GOUACHE_VERSION);
+void stampHeader(imagefile::ImagePart& spec, const std::string& graphHash) {
+    spec.attributes.emplace_back("DateTime", headerDateTime());
+    spec.attributes.emplace_back("gouache:version", GOUACHE_VERSION);
+    spec.attributes.emplace_back("gouache/version", GOUACHE_VERSION);
+    if (!graphHash.empty()) spec.attributes.emplace_back("gouache/graph_hash", graphHash);
+    spec.attributes.emplace_back("Software", "Gouache " GOUACHE_VERSION);
 }
 
 // The data window's place in the display window (`origin`, `display_size`): where the written
@@ -778,16 +780,16 @@ Status checkWindowParams(const ParamSet& ps) {
 }
 
 // Sets the spec's data window origin and display window from the params (EXR only).
-void applyWindow(OIIO::ImageSpec& spec, const ParamSet& ps, const std::string& ext) {
+void applyWindow(imagefile::ImagePart& spec, const ParamSet& ps, const std::string& ext) {
     if (ext != "exr") return;
     const auto& o = ps.getVector("origin");
     const auto& d = ps.getVector("display_size");
     spec.x = int(o[0]);
     spec.y = int(o[1]);
-    spec.full_x = 0;
-    spec.full_y = 0;
-    spec.full_width = d[0] > 0 ? int(d[0]) : spec.width;
-    spec.full_height = d[1] > 0 ? int(d[1]) : spec.height;
+    spec.fullX = 0;
+    spec.fullY = 0;
+    spec.fullWidth = d[0] > 0 ? int(d[0]) : spec.width;
+    spec.fullHeight = d[1] > 0 ? int(d[1]) : spec.height;
 }
 
 // Checks the destination folder (never created behind the user's back) and that the path is no folder.
@@ -806,6 +808,7 @@ Status checkOutputPath(const std::string& path) {
 
 Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
                   const std::string& graphHash = {}) {
+    PhaseScope phase(Phase::Encode);
     const std::string& param = ps.getString("path");
     if (param.empty()) return Error(ErrorKind::Write, "write: the path param is empty");
     const std::string path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded
@@ -814,7 +817,7 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     GOUACHE_TRY(checkOutputPath(path));
 
     const std::string ext = extensionOf(path);
-    const OIIO::TypeDesc type = datatypeFor(ps.getString("datatype"), ext);
+    const imagefile::PixelType type = datatypeFor(ps.getString("datatype"), ext);
     const bool integer = isIntegerFormat(type);
     const std::string& transfer = ps.getString("transfer");
     const std::string colorspace = trim(ps.getString("colorspace"));
@@ -828,12 +831,15 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
             return Error(cs.error().kind, path + ": " + cs.error().message);
     }
 
-    // Same folder, same extension: the rename is atomic and OIIO still picks the right plugin.
+    // Same folder, same extension: the rename is atomic and the codec still picks the right format.
     const std::string tmp = temporaryPathFor(path);
-    auto out = OIIO::ImageOutput::create(tmp);
-    if (!out) return writeError(path, tidyOiioError(OIIO::geterror(), tmp, path));
+    std::string codecError;
+    imagefile::ImageCodec* codec = imagefile::codecForWriting(tmp, codecError);
+    bool hasAlpha = false;
+    if (!codec || !codec->formatSupports(tmp, "alpha", hasAlpha, codecError))
+        return writeError(path, tidyIoError(codecError, tmp, path));
 
-    const int nch = out->supports("alpha") ? 4 : 3;
+    const int nch = hasAlpha ? 4 : 3;
     // PNG can only store straight alpha; integer data elsewhere follows the same convention (what
     // 8/16-bit consumers expect). Float/half keep premultiplied values, and EXR is premultiplied
     // by definition whatever the datatype asked for.
@@ -841,7 +847,7 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
 
     const int w = img.width, h = img.height;
     const std::size_t npix = std::size_t(w) * h;
-    // Premultiplied RGBA stored as it is (EXR, float TIFF): the input itself goes to OIIO, which
+    // Premultiplied RGBA stored as it is (EXR, float TIFF): the input itself goes to the codec, which
     // converts to the file's type (half) on its own; the same bits as a float copy would give.
     const bool passthrough = nch == 4 && !straight && !srgb && !converted;
     std::vector<float> data(passthrough ? 0 : npix * nch);
@@ -868,31 +874,25 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
         for (int c = 0; c < nch; ++c) o[c] = float(v[c]);
     }
 
-    OIIO::ImageSpec spec(w, h, nch, type);
-    spec.channelnames = nch == 4 ? std::vector<std::string>{"R", "G", "B", "A"}
-                                 : std::vector<std::string>{"R", "G", "B"};
-    spec.alpha_channel = nch == 4 ? 3 : -1;
-    if (straight) spec.attribute("oiio:UnassociatedAlpha", 1);  // already straight: do not divide again
-    spec.attribute("oiio:ColorSpace", !colorspace.empty() ? colorspace : srgb ? "sRGB" : "Linear");
-    if (!colorspace.empty()) spec.attribute("gouache/colorspace", colorspace);  // oiio:ColorSpace is not stored in EXR
+    imagefile::ImagePart spec;
+    spec.width = w;
+    spec.height = h;
+    spec.type = type;
+    spec.channels = nch == 4 ? std::vector<std::string>{"R", "G", "B", "A"} : std::vector<std::string>{"R", "G", "B"};
+    spec.channelTypes.assign(std::size_t(nch), type);
+    spec.alpha = nch == 4 ? 3 : -1;
+    spec.unassociated = straight;  // already straight: do not divide again
+    spec.attributes.emplace_back("oiio:ColorSpace", !colorspace.empty() ? colorspace : srgb ? "sRGB" : "Linear");
+    if (!colorspace.empty()) spec.attributes.emplace_back("gouache/colorspace", colorspace);  // oiio:ColorSpace is not stored in EXR
     stampHeader(spec, graphHash);
-    const std::string& compression = ps.getString("compression");
-    if (!compression.empty()) spec.attribute("compression", compression);
+    spec.compression = ps.getString("compression");
     applyWindow(spec, ps, ext);
 
-    auto fail = [&](const std::string& what) -> Status {
+    std::string err;
+    if (!codec->write(tmp, {spec}, {passthrough ? img.pixels.data() : data.data()}, err)) {
         discardTemporary(tmp);
-        return writeError(path, tidyOiioError(what, tmp, path));
-    };
-    if (!out->open(tmp, spec)) return fail(out->geterror());
-    if (!out->write_image(OIIO::TypeDesc::FLOAT, passthrough ? img.pixels.data() : data.data())) {
-        std::string err = out->geterror();
-        out->close();
-        (void)out->geterror();
-        return fail(err);
+        return writeError(path, tidyIoError(stripPathPrefix(err, tmp), tmp, path));
     }
-    if (!out->close()) return fail(out->geterror());
-    out.reset();
     return commitTemporary(tmp, path);
 }
 
@@ -1031,7 +1031,7 @@ std::vector<std::pair<std::string, int>> layerChannels(const LayerEntry& l) {
 struct PartData {
     std::string name;  // multipart: the part's name
     std::vector<std::string> channels;
-    std::vector<OIIO::TypeDesc> formats;
+    std::vector<imagefile::PixelType> formats;
     std::vector<const ImageF*> images;  // per channel
     std::vector<int> components;        // per channel
     int alpha = -1;
@@ -1039,11 +1039,13 @@ struct PartData {
 
 Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const ParamSet& ps, const GraphSettings& settings,
                        const std::string& baseDir, const std::string& graphHash) {
+    PhaseScope phase(Phase::Encode);
     const std::string path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded, as write
     GOUACHE_TRY(checkOutputPath(path));
     auto layers = parseLayers(ps.getJson("layers"));
     if (!layers.ok()) return Error(ErrorKind::InvalidGraph, layers.error().message);
-    const OIIO::TypeDesc defaultType = ps.getString("pixel_type") == "float" ? OIIO::TypeDesc::FLOAT : OIIO::TypeDesc::HALF;
+    using imagefile::PixelType;
+    const PixelType defaultType = ps.getString("pixel_type") == "float" ? PixelType::Float : PixelType::Half;
     const bool multipart = ps.getBool("multipart");
 
     // Colour spaces convert colour, never data: the main layer and rgb/rgba layers only.
@@ -1080,9 +1082,9 @@ Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const P
         if (!images[i + 1]) return writeError(path, "input layer" + std::to_string(i + 1) + " is not connected");
         if (multipart || parts.empty()) parts.push_back(PartData{l.name, {}, {}, {}, {}, -1});
         PartData& p = parts.back();
-        const OIIO::TypeDesc type = l.pixelType.empty() ? defaultType
-                                    : l.pixelType == "float" ? OIIO::TypeDesc::FLOAT
-                                                             : OIIO::TypeDesc::HALF;
+        const PixelType type = l.pixelType.empty() ? defaultType
+                               : l.pixelType == "float" ? PixelType::Float
+                                                        : PixelType::Half;
         for (const auto& [name, comp] : layerChannels(l)) {
             p.channels.push_back(name);
             p.formats.push_back(type);
@@ -1093,57 +1095,42 @@ Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const P
     if (parts.empty()) return writeError(path, "nothing to write: connect in or a layer input");
     const int w = parts[0].images[0]->width, h = parts[0].images[0]->height;
 
-    std::vector<OIIO::ImageSpec> specs;
+    std::vector<imagefile::ImagePart> specs;
     for (const PartData& p : parts) {
-        const int nch = int(p.channels.size());
-        const bool mixed = std::any_of(p.formats.begin(), p.formats.end(), [&](auto f) { return f != p.formats[0]; });
-        const bool anyFloat = std::any_of(p.formats.begin(), p.formats.end(), [](auto f) { return f == OIIO::TypeDesc::FLOAT; });
-        OIIO::ImageSpec spec(w, h, nch, anyFloat ? OIIO::TypeDesc::FLOAT : OIIO::TypeDesc::HALF);
-        spec.channelnames = p.channels;
-        if (mixed) spec.channelformats = p.formats;
-        spec.alpha_channel = p.alpha;
-        if (multipart) spec.attribute("oiio:subimagename", p.name);
-        spec.attribute("oiio:ColorSpace", colorspace.empty() ? "Linear" : colorspace);
-        if (!colorspace.empty()) spec.attribute("gouache/colorspace", colorspace);
+        const bool anyFloat = std::any_of(p.formats.begin(), p.formats.end(), [](auto f) { return f == PixelType::Float; });
+        imagefile::ImagePart spec;
+        spec.width = w;
+        spec.height = h;
+        spec.type = anyFloat ? PixelType::Float : PixelType::Half;
+        spec.channels = p.channels;
+        spec.channelTypes = p.formats;
+        spec.alpha = p.alpha;
+        if (multipart) spec.name = p.name;
+        spec.attributes.emplace_back("oiio:ColorSpace", colorspace.empty() ? "Linear" : colorspace);
+        if (!colorspace.empty()) spec.attributes.emplace_back("gouache/colorspace", colorspace);
         stampHeader(spec, graphHash);
-        const std::string& compression = ps.getString("compression");
-        if (!compression.empty()) spec.attribute("compression", compression);
+        spec.compression = ps.getString("compression");
         applyWindow(spec, ps, "exr");
         specs.push_back(std::move(spec));
     }
 
     const std::string tmp = temporaryPathFor(path);
-    auto out = OIIO::ImageOutput::create(tmp);
-    if (!out) return writeError(path, tidyOiioError(OIIO::geterror(), tmp, path));
-    if (multipart && specs.size() > 1 && !out->supports("multiimage"))
-        return writeError(path, "this format cannot hold several parts");
-    auto fail = [&](const std::string& what) -> Status {
-        discardTemporary(tmp);
-        return writeError(path, tidyOiioError(what, tmp, path));
-    };
     const std::size_t npix = std::size_t(w) * h;
-    for (std::size_t s = 0; s < specs.size(); ++s) {
-        bool opened = s == 0 ? out->open(tmp, int(specs.size()), specs.data())
-                             : out->open(tmp, specs[s], OIIO::ImageOutput::AppendSubimage);
-        if (!opened) {
-            std::string err = out->geterror();
-            if (s > 0) out->close();
-            return fail(err);
-        }
+    std::vector<std::vector<float>> data(parts.size());
+    std::vector<const float*> pixels;
+    for (std::size_t s = 0; s < parts.size(); ++s) {
         const PartData& p = parts[s];
         const std::size_t nch = p.channels.size();
-        std::vector<float> data(npix * nch);
+        data[s].resize(npix * nch);
         for (std::size_t px = 0; px < npix; ++px)
-            for (std::size_t c = 0; c < nch; ++c) data[px * nch + c] = p.images[c]->pixels[px * 4 + p.components[c]];
-        if (!out->write_image(OIIO::TypeDesc::FLOAT, data.data())) {
-            std::string err = out->geterror();
-            out->close();
-            (void)out->geterror();
-            return fail(err);
-        }
+            for (std::size_t c = 0; c < nch; ++c) data[s][px * nch + c] = p.images[c]->pixels[px * 4 + p.components[c]];
+        pixels.push_back(data[s].data());
     }
-    if (!out->close()) return fail(out->geterror());
-    out.reset();
+    std::string err;
+    if (!imagefile::exrCodec().write(tmp, specs, pixels, err)) {
+        discardTemporary(tmp);
+        return writeError(path, tidyIoError(stripPathPrefix(err, tmp), tmp, path));
+    }
     return commitTemporary(tmp, path);
 }
 

@@ -3,7 +3,8 @@ include(GoogleTest)
 
 file(GLOB GOUACHE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(gouache_tests ${GOUACHE_TEST_SOURCES})
-target_link_libraries(gouache_tests PRIVATE gouache GTest::gtest GTest::gtest_main)
+# The tests make and check files with OpenImageIO itself (an oracle independent of our codecs).
+target_link_libraries(gouache_tests PRIVATE gouache PkgConfig::OIIO GTest::gtest GTest::gtest_main)
 target_compile_definitions(gouache_tests PRIVATE
   GOUACHE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   GOUACHE_CLI="$<TARGET_FILE:gouache_cli>")

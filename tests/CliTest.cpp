@@ -276,3 +276,129 @@ TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
     }
     std::filesystem::remove_all(dir);
 }
+
+// --stats and the end event of --progress json say where the process's time went, phase by phase
+// (core/Phases.h): the main thread's phases and what is left add up to the wall time.
+TEST(Cli, RenderReportsWallTimePerPhase) {
+    std::string dir = gouache::test::makeTempDir("cli-phases");
+    std::string g = writeFile(dir, "g.json", std::string("{") + kHeader + R"(
+      "nodes": {
+        "c": {"type": "constant", "params": {"color": [0.2, 0.4, 0.6, 1.0]}},
+        "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.####.exr"}}
+      }})");
+    CliRun s = runCli("render " + g + " --stats -q");
+    ASSERT_EQ(s.code, 0) << s.out;
+    for (const char* phase : {"startup", "gpu_init", "load_plan", "decode", "upload", "passes", "readback",
+                              "encode_write", "unaccounted", "wall"})
+        EXPECT_NE(s.out.find(std::string("phase ") + phase + " "), std::string::npos) << phase << "\n" << s.out;
+
+    CliRun j = runCli("render " + g + " --frames 1-2 --progress json 2>/dev/null");
+    ASSERT_EQ(j.code, 0) << j.out;
+    const std::string last = j.out.substr(j.out.rfind("{\"event\":\"end\""));
+    auto end = nlohmann::json::parse(last);
+    ASSERT_TRUE(end.contains("phases")) << last;
+    const auto& ph = end["phases"];
+    double sum = 0;
+    for (const char* phase : {"startup", "gpu_init", "load_plan", "decode", "upload", "passes", "readback", "encode_write"}) {
+        ASSERT_TRUE(ph.contains(phase)) << phase;
+        EXPECT_GE(ph[phase].get<double>(), 0.0) << phase;
+        sum += ph[phase].get<double>();
+    }
+    EXPECT_GT(ph["startup"].get<double>(), 0.0);
+    EXPECT_GT(ph["gpu_init"].get<double>(), 0.0);
+    EXPECT_GT(ph["passes"].get<double>(), 0.0);
+    EXPECT_GT(ph["readback"].get<double>(), 0.0);
+    // Two EXR frames written: on the I/O threads (the range writes asynchronously) or the main one.
+    const double encode = ph["encode_write"].get<double>() +
+                          (end.contains("io_thread_phases") ? end["io_thread_phases"].value("encode_write", 0.0) : 0.0);
+    EXPECT_GT(encode, 0.0);
+    EXPECT_NEAR(sum + ph["unaccounted"].get<double>(), ph["wall"].get<double>(), 2e-6 * 10);
+    EXPECT_GE(ph["unaccounted"].get<double>(), -1e-5);
+}
+
+namespace {
+// Whether the dynamic loader opened OpenImageIO while running `args` (LD_DEBUG=files logs every
+// shared object it loads, on stderr); `code` gets the command's exit code.
+bool loadsOpenImageIO(const std::string& args, int& code) {
+    const std::string cmd = "bash -c 'LD_DEBUG=files " + std::string(GOUACHE_CLI) + " " + args +
+                            " 2>&1 >/dev/null | grep -c \"file=.*libOpenImageIO\\.so\"; exit ${PIPESTATUS[0]}'";
+    FILE* p = popen(cmd.c_str(), "r");
+    char buf[256];
+    std::string out;
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+    int status = pclose(p);
+    code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return std::atoi(out.c_str()) > 0;
+}
+}  // namespace
+
+// Start-up: only what the graph's files need is loaded. OpenImageIO (263 shared libraries on
+// Debian) comes in for PNG/TIFF/JPEG files alone; EXR goes through OpenEXR directly.
+TEST(Cli, OpenImageIOIsLoadedOnlyForTheFormatsThatNeedIt) {
+    std::string dir = gouache::test::makeTempDir("cli-lazy-oiio");
+    std::string exr = writeFile(dir, "exr.json", std::string("{") + kHeader + R"(
+      "nodes": {
+        "c": {"type": "constant", "params": {"color": [0.2, 0.4, 0.6, 1.0]}},
+        "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.exr"}}
+      }})");
+    std::string readExr = writeFile(dir, "read-exr.json", std::string("{") + kHeader + R"(
+      "nodes": {
+        "r": {"type": "read", "params": {"path": "out.exr"}},
+        "w": {"type": "write", "inputs": {"in": "r"}, "params": {"path": "copy.exr"}}
+      }})");
+    std::string png = writeFile(dir, "png.json", std::string("{") + kHeader + R"(
+      "nodes": {
+        "c": {"type": "constant", "params": {"color": [0.2, 0.4, 0.6, 1.0]}},
+        "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.png"}}
+      }})");
+    int code = -1;
+    EXPECT_FALSE(loadsOpenImageIO("--version", code));
+    EXPECT_EQ(code, 0);
+    EXPECT_FALSE(loadsOpenImageIO("nodes", code));
+    EXPECT_EQ(code, 0);
+    EXPECT_FALSE(loadsOpenImageIO("validate " + png, code));
+    EXPECT_EQ(code, 0);
+    EXPECT_FALSE(loadsOpenImageIO("plan " + png, code));
+    EXPECT_EQ(code, 0);
+    EXPECT_FALSE(loadsOpenImageIO("render -q " + exr, code));
+    EXPECT_EQ(code, 0);
+    EXPECT_FALSE(loadsOpenImageIO("validate " + readExr, code));  // reads the EXR's header
+    EXPECT_EQ(code, 0);
+    EXPECT_FALSE(loadsOpenImageIO("render -q " + readExr, code));
+    EXPECT_EQ(code, 0);
+    EXPECT_TRUE(fs::exists(dir + "/copy.exr"));
+    // And the check can fail: a PNG needs OpenImageIO.
+    EXPECT_TRUE(loadsOpenImageIO("render -q " + png, code));
+    EXPECT_EQ(code, 0);
+    EXPECT_TRUE(fs::exists(dir + "/out.png"));
+}
+
+// Without the module, EXR still works and other formats fail with one line that says why.
+TEST(Cli, MissingOpenImageIOModuleFailsOnlyTheFormatsThatNeedIt) {
+    std::string dir = gouache::test::makeTempDir("cli-no-module");
+    std::string g = writeFile(dir, "g.json", std::string("{") + kHeader + R"(
+      "nodes": {
+        "c": {"type": "constant", "params": {"color": [0.2, 0.4, 0.6, 1.0]}},
+        "e": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.exr"}},
+        "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.png"}}
+      }})");
+    // $GOUACHE_OIIO_MODULE, when set, is the only place looked in.
+    const std::string cmd = "GOUACHE_OIIO_MODULE=" + dir + "/none.so " + std::string(GOUACHE_CLI) + " render -q " + g +
+                            " 2>&1";
+    FILE* p = popen(cmd.c_str(), "r");
+    char buf[4096];
+    std::string out;
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+    const int status = pclose(p);
+    EXPECT_EQ(WIFEXITED(status) ? WEXITSTATUS(status) : -1, 6) << out;  // an output could not be written
+    EXPECT_EQ(countLines(out), 1) << out;
+    EXPECT_NE(out.find("out.png"), std::string::npos) << out;
+    EXPECT_NE(out.find("libgouache_oiio.so"), std::string::npos) << out;
+    EXPECT_NE(out.find(dir + "/none.so"), std::string::npos) << out;
+    EXPECT_TRUE(fs::exists(dir + "/out.exr"));
+    EXPECT_FALSE(fs::exists(dir + "/out.png"));
+    // With the module found, both are written.
+    CliRun ok = runCli("render -q " + g);
+    EXPECT_EQ(ok.code, 0) << ok.out;
+    EXPECT_TRUE(fs::exists(dir + "/out.png"));
+}

@@ -1,0 +1,109 @@
+// Image files on disk: headers, pixels in, pixels out. The one place that knows file formats.
+//
+// Two codecs stand behind this interface, chosen so that a process loads only what its files need:
+//  * EXR through OpenEXR directly (core/ExrFile.cpp): multi-part, layers, data/display windows,
+//    per-channel types, luminance/chroma and luminance-only files, mip/rip level 0, deep refused.
+//    OpenEXR loads in a few milliseconds.
+//  * Every other format (PNG, TIFF, JPEG, ...) through OpenImageIO in a separate module,
+//    libgouache_oiio.so, loaded with dlopen on first use. Debian's OpenImageIO pulls in 263 shared
+//    libraries (~0.3 s per process), so `--version`, `validate`, `plan` and an EXR-only render
+//    never pay for it.
+//
+// The shared contract: pixels are interleaved, row 0 the top row of the data window, channels in
+// the order of ImagePart::channels. Reads convert to float or double as OpenImageIO does
+// (integers normalised to [0, 1]; EXR's 32-bit UINT channels keep their integer values). Writes
+// take float and convert to each channel's stored type (integers clamped and rounded). Errors are
+// one line, naming the file the caller gave.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace gouache::imagefile {
+
+enum class PixelType : int { Unknown, UInt8, Int8, UInt16, Int16, UInt32, Int32, Half, Float, Double };
+
+const char* pixelTypeName(PixelType t);
+bool isSmallInteger(PixelType t);  // 8 or 16 bits: what sRGB-encoded files store
+
+// One part (subimage) of a file: what `read` needs to choose channels, and what a writer stores.
+struct ImagePart {
+    std::string name;  // a multi-part EXR's part name; empty otherwise
+    // Data window (the stored pixels) and display window, in pixels.
+    int x = 0, y = 0, width = 0, height = 0;
+    int fullX = 0, fullY = 0, fullWidth = 0, fullHeight = 0;
+    std::vector<std::string> channels;
+    std::vector<PixelType> channelTypes;  // one per channel
+    PixelType type = PixelType::Float;    // the part's type: the channels' own when they agree, else the widest
+    int alpha = -1;                       // index of the alpha channel, -1: none
+    bool unassociated = false;            // colour is stored straight (PNG, unassociated TIFF)
+    bool deep = false;
+    int depth = 1;  // > 1: a volume
+    // String metadata: read from the file; on writing, stored in its header.
+    std::vector<std::pair<std::string, std::string>> attributes;
+    std::string compression;  // writing: "" (the format's default), "zip", "dwaa:45", ...
+
+    int channelIndex(const std::string& n) const {
+        for (std::size_t c = 0; c < channels.size(); ++c)
+            if (channels[c] == n) return int(c);
+        return -1;
+    }
+    std::string attribute(const std::string& n) const {  // empty when absent
+        for (const auto& [k, v] : attributes)
+            if (k == n) return v;
+        return {};
+    }
+    bool mixedTypes() const {
+        for (PixelType t : channelTypes)
+            if (t != channelTypes.front()) return true;
+        return false;
+    }
+};
+
+// An open file, headers read; pixels on request.
+class ImageReader {
+public:
+    virtual ~ImageReader() = default;
+    virtual const std::vector<ImagePart>& parts() const = 0;
+    // Channels [begin, end) of part `part` (level 0) into `out` (width × height × (end − begin)
+    // values of `as`, Float or Double). False with error() set on failure.
+    virtual bool read(int part, int begin, int end, PixelType as, void* out) = 0;
+    virtual std::string error() const = 0;
+};
+
+// A family of formats. Implemented by the EXR codec and the OpenImageIO module.
+class ImageCodec {
+public:
+    virtual ~ImageCodec() = default;
+    virtual std::unique_ptr<ImageReader> open(const std::string& path, std::string& error) = 0;
+    // Writes every part (one unless the format holds several) to `path`, whose extension picks
+    // the format; pixels[i] holds part i's channels as float. The file is written where asked:
+    // atomicity (temporary + rename) is the caller's.
+    virtual bool write(const std::string& path, const std::vector<ImagePart>& parts,
+                       const std::vector<const float*>& pixels, std::string& error) = 0;
+    // What the format of `path`'s extension can store. False with error() for an unknown one.
+    virtual bool formatSupports(const std::string& path, const std::string& feature, bool& supported,
+                                std::string& error) = 0;
+};
+
+// Opens a file with the codec its first bytes call for (EXR's magic number: OpenEXR; anything
+// else: the OpenImageIO module). Null with `error` set when it cannot be opened.
+std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& error);
+
+// The codec that writes files with `path`'s extension (.exr: OpenEXR), or null with `error` set
+// when the OpenImageIO module is needed and cannot be loaded.
+ImageCodec* codecForWriting(const std::string& path, std::string& error);
+
+ImageCodec& exrCodec();
+// The OpenImageIO module, loaded on first call; null with `error` when it cannot be found.
+// Searched for as $GOUACHE_OIIO_MODULE (when set, the only place), else beside the executable, in
+// ../lib/gouache from it, in the build tree and in the install prefix it was configured with.
+ImageCodec* oiioCodec(std::string& error);
+bool oiioModuleLoaded();  // whether this process has loaded OpenImageIO (for tests and --stats)
+
+}  // namespace gouache::imagefile
+
+// The module's one entry point (C linkage, looked up with dlsym).
+extern "C" gouache::imagefile::ImageCodec* gouache_oiio_codec_v1();

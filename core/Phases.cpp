@@ -1,0 +1,133 @@
+#include "core/Phases.h"
+
+#include <time.h>
+
+#include <atomic>
+#include <cstdio>
+#include <mutex>
+#include <thread>
+
+namespace gouache {
+
+namespace {
+
+double monotonicSeconds() {
+    timespec ts{};
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
+}
+
+struct Accounts {
+    std::mutex mutex;
+    PhaseTotals totals;
+    double processStart = -1;  // monotonic seconds, estimated by markMain (else the first use)
+    std::atomic<std::thread::id> mainThread{};
+};
+
+Accounts& accounts() {
+    static Accounts a;
+    return a;
+}
+
+// The calling thread's current phase and since when it runs.
+struct ThreadState {
+    int phase = -1;  // -1: none
+    double since = 0;
+};
+thread_local ThreadState tls;
+
+void charge(int phase, double seconds) {
+    if (phase < 0 || seconds <= 0) return;
+    Accounts& a = accounts();
+    const bool main = std::this_thread::get_id() == a.mainThread.load();
+    std::lock_guard lock(a.mutex);
+    (main ? a.totals.mainThread : a.totals.background)[std::size_t(phase)] += seconds;
+}
+
+}  // namespace
+
+const char* phaseName(Phase p) {
+    switch (p) {
+        case Phase::Startup: return "startup";
+        case Phase::GpuInit: return "gpu_init";
+        case Phase::LoadPlan: return "load_plan";
+        case Phase::Decode: return "decode";
+        case Phase::Upload: return "upload";
+        case Phase::Passes: return "passes";
+        case Phase::Readback: return "readback";
+        case Phase::Encode: return "encode_write";
+        case Phase::Count: break;
+    }
+    return "?";
+}
+
+double PhaseTotals::unaccounted() const {
+    double sum = 0;
+    for (double s : mainThread) sum += s;
+    return wall - sum;
+}
+
+PhaseScope::PhaseScope(Phase p) : previous_(Phase(tls.phase)), hadPrevious_(tls.phase >= 0) {
+    const double now = monotonicSeconds();
+    if (hadPrevious_) charge(tls.phase, now - tls.since);
+    tls.phase = int(p);
+    tls.since = now;
+}
+
+PhaseScope::~PhaseScope() {
+    const double now = monotonicSeconds();
+    charge(tls.phase, now - tls.since);
+    tls.phase = hadPrevious_ ? int(previous_) : -1;
+    tls.since = now;
+}
+
+namespace phases {
+
+void markMain() {
+    Accounts& a = accounts();
+    timespec cpu{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu);
+    const double beforeMain = double(cpu.tv_sec) + double(cpu.tv_nsec) * 1e-9;
+    a.mainThread.store(std::this_thread::get_id());
+    std::lock_guard lock(a.mutex);
+    a.processStart = monotonicSeconds() - beforeMain;
+    a.totals.mainThread[std::size_t(Phase::Startup)] = beforeMain;
+}
+
+PhaseTotals snapshot() {
+    Accounts& a = accounts();
+    const double now = monotonicSeconds();
+    std::lock_guard lock(a.mutex);
+    if (a.processStart < 0) a.processStart = now;
+    PhaseTotals t = a.totals;
+    t.wall = now - a.processStart;
+    // The calling thread's open phase counts up to now.
+    if (tls.phase >= 0) {
+        const bool main = std::this_thread::get_id() == a.mainThread.load();
+        (main ? t.mainThread : t.background)[std::size_t(tls.phase)] += now - tls.since;
+    }
+    return t;
+}
+
+std::string describe(const PhaseTotals& t) {
+    std::string out;
+    char line[128];
+    for (int p = 0; p < int(Phase::Count); ++p) {
+        std::snprintf(line, sizeof line, "phase %-13s %9.1f ms\n", phaseName(Phase(p)), t.mainThread[p] * 1e3);
+        out += line;
+    }
+    std::snprintf(line, sizeof line, "phase %-13s %9.1f ms\n", "unaccounted", t.unaccounted() * 1e3);
+    out += line;
+    std::snprintf(line, sizeof line, "phase %-13s %9.1f ms (process start to now)\n", "wall", t.wall * 1e3);
+    out += line;
+    for (int p = 0; p < int(Phase::Count); ++p)
+        if (t.background[p] > 0) {
+            std::snprintf(line, sizeof line, "phase %-13s %9.1f ms on I/O threads (overlapping the above)\n",
+                          phaseName(Phase(p)), t.background[p] * 1e3);
+            out += line;
+        }
+    return out;
+}
+
+}  // namespace phases
+}  // namespace gouache

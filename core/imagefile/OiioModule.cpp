@@ -1,0 +1,184 @@
+// libgouache_oiio.so: every image format but EXR, through OpenImageIO, behind core/ImageFile.h's
+// ImageCodec. Loaded with dlopen on first use (core/ImageFile.cpp), so a process that reads and
+// writes only EXR, or none, never loads OpenImageIO and its 263 shared libraries.
+//
+// Files are opened with oiio:UnassociatedAlpha=1: OpenImageIO hands back the stored numbers, and
+// ImagePart::unassociated says when colour is straight. Writes set it back for straight parts.
+// Self-contained: it uses only the header's types, never the gouache library.
+#include <OpenImageIO/imageio.h>
+
+#include "core/ImageFile.h"
+
+namespace {
+
+using gouache::imagefile::ImageCodec;
+using gouache::imagefile::ImagePart;
+using gouache::imagefile::ImageReader;
+using gouache::imagefile::PixelType;
+
+// OpenImageIO messages can span lines; ours are one.
+std::string oneLine(std::string msg) {
+    for (char& c : msg)
+        if (c == '\n' || c == '\r') c = ' ';
+    std::size_t b = msg.find_first_not_of(' '), e = msg.find_last_not_of(' ');
+    msg = b == std::string::npos ? std::string() : msg.substr(b, e - b + 1);
+    return msg.empty() ? "unknown OpenImageIO error" : msg;
+}
+
+PixelType fromOiio(OIIO::TypeDesc t) {
+    switch (t.basetype) {
+        case OIIO::TypeDesc::UINT8: return PixelType::UInt8;
+        case OIIO::TypeDesc::INT8: return PixelType::Int8;
+        case OIIO::TypeDesc::UINT16: return PixelType::UInt16;
+        case OIIO::TypeDesc::INT16: return PixelType::Int16;
+        case OIIO::TypeDesc::UINT32: return PixelType::UInt32;
+        case OIIO::TypeDesc::INT32: return PixelType::Int32;
+        case OIIO::TypeDesc::HALF: return PixelType::Half;
+        case OIIO::TypeDesc::FLOAT: return PixelType::Float;
+        case OIIO::TypeDesc::DOUBLE: return PixelType::Double;
+        default: return PixelType::Unknown;
+    }
+}
+
+OIIO::TypeDesc toOiio(PixelType t) {
+    switch (t) {
+        case PixelType::UInt8: return OIIO::TypeDesc::UINT8;
+        case PixelType::Int8: return OIIO::TypeDesc::INT8;
+        case PixelType::UInt16: return OIIO::TypeDesc::UINT16;
+        case PixelType::Int16: return OIIO::TypeDesc::INT16;
+        case PixelType::UInt32: return OIIO::TypeDesc::UINT32;
+        case PixelType::Int32: return OIIO::TypeDesc::INT32;
+        case PixelType::Half: return OIIO::TypeDesc::HALF;
+        case PixelType::Double: return OIIO::TypeDesc::DOUBLE;
+        default: return OIIO::TypeDesc::FLOAT;
+    }
+}
+
+ImagePart partOf(const OIIO::ImageSpec& spec) {
+    ImagePart p;
+    p.name = spec.get_string_attribute("oiio:subimagename");
+    p.x = spec.x;
+    p.y = spec.y;
+    p.width = spec.width;
+    p.height = spec.height;
+    p.fullX = spec.full_x;
+    p.fullY = spec.full_y;
+    p.fullWidth = spec.full_width;
+    p.fullHeight = spec.full_height;
+    p.channels = spec.channelnames;
+    for (int c = 0; c < spec.nchannels; ++c) p.channelTypes.push_back(fromOiio(spec.channelformat(c)));
+    p.type = fromOiio(spec.format);
+    p.alpha = spec.alpha_channel;
+    p.unassociated = spec.get_int_attribute("oiio:UnassociatedAlpha", 0) != 0;
+    p.deep = spec.deep;
+    p.depth = spec.depth;
+    for (const auto& a : spec.extra_attribs)
+        if (a.type() == OIIO::TypeDesc::STRING) p.attributes.emplace_back(a.name().string(), a.get_string());
+    return p;
+}
+
+class OiioReader final : public ImageReader {
+public:
+    OiioReader(std::unique_ptr<OIIO::ImageInput> in, std::vector<ImagePart> parts, std::string path)
+        : in_(std::move(in)), parts_(std::move(parts)), path_(std::move(path)) {}
+    const std::vector<ImagePart>& parts() const override { return parts_; }
+    std::string error() const override { return error_; }
+    bool read(int part, int begin, int end, PixelType as, void* out) override {
+        const OIIO::TypeDesc type = as == PixelType::Double ? OIIO::TypeDesc::DOUBLE : OIIO::TypeDesc::FLOAT;
+        if (!in_->read_image(part, 0, begin, end, type, out)) {
+            error_ = path_ + ": " + oneLine(in_->geterror());
+            return false;
+        }
+        return true;
+    }
+
+private:
+    std::unique_ptr<OIIO::ImageInput> in_;
+    std::vector<ImagePart> parts_;
+    std::string path_, error_;
+};
+
+OIIO::ImageSpec specOf(const ImagePart& p) {
+    OIIO::ImageSpec spec(p.width, p.height, int(p.channels.size()), toOiio(p.type));
+    spec.x = p.x;
+    spec.y = p.y;
+    spec.full_x = p.fullX;
+    spec.full_y = p.fullY;
+    spec.full_width = p.fullWidth > 0 ? p.fullWidth : p.width;
+    spec.full_height = p.fullHeight > 0 ? p.fullHeight : p.height;
+    spec.channelnames = p.channels;
+    if (p.mixedTypes())
+        for (PixelType t : p.channelTypes) spec.channelformats.push_back(toOiio(t));
+    spec.alpha_channel = p.alpha;
+    if (p.unassociated) spec.attribute("oiio:UnassociatedAlpha", 1);  // already straight: do not divide again
+    if (!p.name.empty()) spec.attribute("oiio:subimagename", p.name);
+    for (const auto& [k, v] : p.attributes) spec.attribute(k, v);
+    if (!p.compression.empty()) spec.attribute("compression", p.compression);
+    return spec;
+}
+
+class OiioCodec final : public ImageCodec {
+public:
+    std::unique_ptr<ImageReader> open(const std::string& path, std::string& error) override {
+        OIIO::ImageSpec config;
+        config.attribute("oiio:UnassociatedAlpha", 1);  // hand back what is stored: straight stays straight
+        auto in = OIIO::ImageInput::open(path, &config);
+        if (!in) {
+            error = oneLine(OIIO::geterror());
+            return nullptr;
+        }
+        std::vector<ImagePart> parts{partOf(in->spec())};
+        while (in->seek_subimage(int(parts.size()), 0)) parts.push_back(partOf(in->spec()));
+        (void)in->geterror();
+        return std::make_unique<OiioReader>(std::move(in), std::move(parts), path);
+    }
+
+    bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const float*>& pixels,
+               std::string& error) override {
+        auto out = OIIO::ImageOutput::create(path);
+        if (!out) {
+            error = oneLine(OIIO::geterror());
+            return false;
+        }
+        std::vector<OIIO::ImageSpec> specs;
+        for (const ImagePart& p : parts) specs.push_back(specOf(p));
+        for (std::size_t s = 0; s < specs.size(); ++s) {
+            const bool opened = s == 0 ? out->open(path, int(specs.size()), specs.data())
+                                       : out->open(path, specs[s], OIIO::ImageOutput::AppendSubimage);
+            if (!opened) {
+                error = oneLine(out->geterror());
+                if (s > 0) out->close();
+                return false;
+            }
+            if (!out->write_image(OIIO::TypeDesc::FLOAT, pixels[s])) {
+                error = oneLine(out->geterror());
+                out->close();
+                (void)out->geterror();
+                return false;
+            }
+        }
+        if (!out->close()) {
+            error = oneLine(out->geterror());
+            return false;
+        }
+        return true;
+    }
+
+    bool formatSupports(const std::string& path, const std::string& feature, bool& supported,
+                        std::string& error) override {
+        auto out = OIIO::ImageOutput::create(path);
+        if (!out) {
+            error = oneLine(OIIO::geterror());
+            return false;
+        }
+        supported = out->supports(feature) != 0;
+        return true;
+    }
+};
+
+}  // namespace
+
+extern "C" __attribute__((visibility("default"))) gouache::imagefile::ImageCodec* gouache_oiio_codec_v1() {
+    static OiioCodec codec;
+    return &codec;
+}

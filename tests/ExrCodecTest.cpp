@@ -1,0 +1,312 @@
+// The EXR codec (core/ExrFile.cpp) on files OpenEXR itself writes: what OpenEXR reads, `read`
+// reads — luminance/chroma and luminance-only images, a multi-view file's default view, cube
+// maps, mip-mapped tiles, deep files refused — and a write to a full disk is an error. The files
+// are made with OpenEXR's own interfaces, and expectations come from OpenEXR's RGBA reader, so
+// nothing here checks the codec against itself.
+#include <gtest/gtest.h>
+
+#include <ImfChannelList.h>
+#include <ImfDeepFrameBuffer.h>
+#include <ImfDeepScanLineOutputFile.h>
+#include <ImfEnvmapAttribute.h>
+#include <ImfFrameBuffer.h>
+#include <ImfHeader.h>
+#include <ImfMultiView.h>
+#include <ImfOutputFile.h>
+#include <ImfPartType.h>
+#include <ImfRgbaFile.h>
+#include <ImfStandardAttributes.h>
+#include <ImfTiledRgbaFile.h>
+
+#include <cmath>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/ImageFile.h"
+#include "graph/Graph.h"
+#include "nodes/Nodes.h"
+#include "tests/TestSupport.h"
+
+namespace gouache {
+namespace {
+
+namespace fs = std::filesystem;
+
+// The read node's fp64 path (the very image the GPU path uploads) and its planned size.
+struct ReadResult {
+    Size size;
+    ImageD image;
+    std::string error;
+};
+
+ReadResult readNode(const std::string& file) {
+    Graph g(builtinNodes());
+    EXPECT_TRUE(g.addNode("read", "r").ok());
+    EXPECT_TRUE(g.setParam("r", "path", file).ok());
+    const Node* n = g.findNode("r");
+    ParamSet ps = n->paramSet();
+    ReadResult r;
+    SizeContext sctx{ps, {}, g.settings(), g.baseDir()};
+    auto sizes = n->type->outputSizes(sctx);
+    if (!sizes.ok()) {
+        r.error = sizes.error().message;
+        return r;
+    }
+    r.size = sizes->at(0);
+    NodeCpuContext ctx{"r", ps, {}, *sizes, g.settings(), g.baseDir()};
+    auto out = n->type->cpu(ctx);
+    if (!out.ok()) {
+        r.error = out.error().message;
+        return r;
+    }
+    r.image = out->at(0);
+    return r;
+}
+
+// A smooth RGBA pattern with colour that varies within 2x2 blocks (so chroma subsampling shows).
+Imf::Rgba patternPixel(int x, int y, int w, int h) {
+    const float a = 0.25f + 0.75f * float(x) / float(w);
+    return Imf::Rgba(0.9f * float(x) / float(w) * a, 0.6f * float(y) / float(h) * a,
+                     (0.2f + 0.3f * float((x + y) % 3)) * a, a);
+}
+
+// What OpenEXR's RGBA interface makes of a file.
+std::vector<Imf::Rgba> readWithRgbaInterface(const std::string& file, int& w, int& h) {
+    Imf::RgbaInputFile in(file.c_str());
+    const Imath::Box2i dw = in.dataWindow();
+    w = dw.max.x - dw.min.x + 1;
+    h = dw.max.y - dw.min.y + 1;
+    std::vector<Imf::Rgba> px(std::size_t(w) * h);
+    in.setFrameBuffer(px.data() - dw.min.x - std::ptrdiff_t(dw.min.y) * w, 1, std::size_t(w));
+    in.readPixels(dw.min.y, dw.max.y);
+    return px;
+}
+
+TEST(ExrCodec, LuminanceChromaReadsAsOpenExrsRgbaInterfaceConvertsIt) {
+    const std::string dir = test::makeTempDir("exr-yc");
+    const std::string file = dir + "/yca.exr";
+    const int w = 64, h = 48;
+    std::vector<Imf::Rgba> src(std::size_t(w) * h);
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) src[std::size_t(y) * w + x] = patternPixel(x, y, w, h);
+    {
+        Imf::RgbaOutputFile out(file.c_str(), w, h, Imf::WRITE_YCA);
+        out.setFrameBuffer(src.data(), 1, std::size_t(w));
+        out.writePixels(h);
+    }
+    int rw = 0, rh = 0;
+    const std::vector<Imf::Rgba> want = readWithRgbaInterface(file, rw, rh);
+    ReadResult r = readNode(file);
+    ASSERT_TRUE(r.error.empty()) << r.error;
+    ASSERT_EQ(r.size, (Size{w, h}));
+    double maxFromSource = 0;
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            const Imf::Rgba& e = want[std::size_t(y) * w + x];
+            const double* p = r.image.at(x, y);
+            const float ev[4] = {float(e.r), float(e.g), float(e.b), float(e.a)};
+            for (int c = 0; c < 4; ++c) ASSERT_EQ(p[c], double(ev[c])) << x << "," << y << " channel " << c;
+            maxFromSource = std::max(maxFromSource, std::abs(p[0] - double(float(src[std::size_t(y) * w + x].r))));
+        }
+    // Subsampled chroma is lossy, but it is the picture: red within a few per cent of the source.
+    EXPECT_LT(maxFromSource, 0.2);
+    EXPECT_GT(maxFromSource, 0.0);  // and really reconstructed (a copy of R would be exact)
+}
+
+TEST(ExrCodec, LuminanceOnlyReadsAsGrey) {
+    const std::string dir = test::makeTempDir("exr-y");
+    const std::string file = dir + "/y.exr";
+    const int w = 16, h = 8;
+    std::vector<Imf::Rgba> src(std::size_t(w) * h);
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) src[std::size_t(y) * w + x] = patternPixel(x, y, w, h);
+    {
+        Imf::RgbaOutputFile out(file.c_str(), w, h, Imf::WRITE_Y);
+        out.setFrameBuffer(src.data(), 1, std::size_t(w));
+        out.writePixels(h);
+    }
+    int rw = 0, rh = 0;
+    const std::vector<Imf::Rgba> want = readWithRgbaInterface(file, rw, rh);
+    ReadResult r = readNode(file);
+    ASSERT_TRUE(r.error.empty()) << r.error;
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            const double* p = r.image.at(x, y);
+            const Imf::Rgba& e = want[std::size_t(y) * w + x];
+            EXPECT_EQ(p[0], double(float(e.r)));
+            EXPECT_EQ(p[1], p[0]);
+            EXPECT_EQ(p[2], p[0]);
+            EXPECT_EQ(p[3], 1.0);
+        }
+}
+
+// A stereo file keeps its default view's channels unprefixed (Y) and the other view's prefixed
+// (right.Y); `read` with no channels asked gives the default view.
+TEST(ExrCodec, MultiViewLuminanceGivesTheDefaultView) {
+    const std::string dir = test::makeTempDir("exr-views");
+    const std::string file = dir + "/stereo.exr";
+    const int w = 4, h = 2;
+    Imf::Header header(w, h);
+    header.channels().insert("Y", Imf::Channel(Imf::FLOAT));
+    header.channels().insert("right.Y", Imf::Channel(Imf::FLOAT));
+    Imf::addMultiView(header, Imf::StringVector{"left", "right"});
+    std::vector<float> left(std::size_t(w) * h, 0.25f), right(std::size_t(w) * h, 0.75f);
+    {
+        Imf::OutputFile out(file.c_str(), header);
+        Imf::FrameBuffer fb;
+        fb.insert("Y", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(left.data()), sizeof(float), sizeof(float) * w));
+        fb.insert("right.Y", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(right.data()), sizeof(float), sizeof(float) * w));
+        out.setFrameBuffer(fb);
+        out.writePixels(h);
+    }
+    ReadResult r = readNode(file);
+    ASSERT_TRUE(r.error.empty()) << r.error;
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            const double* p = r.image.at(x, y);
+            EXPECT_EQ(p[0], 0.25);
+            EXPECT_EQ(p[1], 0.25);
+            EXPECT_EQ(p[2], 0.25);
+            EXPECT_EQ(p[3], 1.0);
+        }
+}
+
+// A cube map is one image of six faces stacked (+X, -X, +Y, -Y, +Z, -Z), each face w × w.
+TEST(ExrCodec, CubeMapReadsAsItsSixFaceFrame) {
+    const std::string dir = test::makeTempDir("exr-cube");
+    const std::string file = dir + "/cube.exr";
+    const int face = 8;
+    Imf::Header header(face, face * 6);
+    Imf::addEnvmap(header, Imf::ENVMAP_CUBE);
+    std::vector<Imf::Rgba> px(std::size_t(face) * face * 6);
+    for (int f = 0; f < 6; ++f)
+        for (int i = 0; i < face * face; ++i) px[std::size_t(f) * face * face + i] = Imf::Rgba(float(f) / 8.0f, 0, 0, 1);
+    {
+        Imf::RgbaOutputFile out(file.c_str(), header, Imf::WRITE_RGBA);
+        out.setFrameBuffer(px.data(), 1, std::size_t(face));
+        out.writePixels(face * 6);
+    }
+    ReadResult r = readNode(file);
+    ASSERT_TRUE(r.error.empty()) << r.error;
+    ASSERT_EQ(r.size, (Size{face, face * 6}));
+    for (int f = 0; f < 6; ++f) EXPECT_EQ(r.image.at(3, f * face + 4)[0], double(f) / 8.0) << "face " << f;
+}
+
+TEST(ExrCodec, MipMappedTilesReadLevelZero) {
+    const std::string dir = test::makeTempDir("exr-mip");
+    const std::string file = dir + "/mip.exr";
+    const int w = 32, h = 16;
+    {
+        Imf::TiledRgbaOutputFile out(file.c_str(), w, h, 8, 8, Imf::MIPMAP_LEVELS, Imf::ROUND_DOWN, Imf::WRITE_RGBA);
+        for (int level = 0; level < out.numLevels(); ++level) {
+            const int lw = out.levelWidth(level), lh = out.levelHeight(level);
+            std::vector<Imf::Rgba> px(std::size_t(lw) * lh);
+            for (int y = 0; y < lh; ++y)
+                for (int x = 0; x < lw; ++x)
+                    px[std::size_t(y) * lw + x] = Imf::Rgba(float(level) + float(x) / 64.0f, float(y) / 64.0f, 0, 1);
+            out.setFrameBuffer(px.data(), 1, std::size_t(lw));
+            out.writeTiles(0, out.numXTiles(level) - 1, 0, out.numYTiles(level) - 1, level);
+        }
+    }
+    ReadResult r = readNode(file);
+    ASSERT_TRUE(r.error.empty()) << r.error;
+    ASSERT_EQ(r.size, (Size{w, h}));
+    for (int y = 0; y < h; y += 5)
+        for (int x = 0; x < w; x += 7) {
+            EXPECT_EQ(r.image.at(x, y)[0], double(float(Imath::half(float(x) / 64.0f))));
+            EXPECT_EQ(r.image.at(x, y)[1], double(float(Imath::half(float(y) / 64.0f))));
+        }
+}
+
+TEST(ExrCodec, DeepFilesAreRefusedSayingSo) {
+    const std::string dir = test::makeTempDir("exr-deep");
+    const std::string file = dir + "/deep.exr";
+    const int w = 2, h = 2;
+    Imf::Header header(w, h);
+    header.setType(Imf::DEEPSCANLINE);
+    header.compression() = Imf::ZIPS_COMPRESSION;
+    header.channels().insert("Z", Imf::Channel(Imf::FLOAT));
+    {
+        Imf::DeepScanLineOutputFile out(file.c_str(), header);
+        std::vector<unsigned int> counts(std::size_t(w) * h, 1);
+        std::vector<float> z(std::size_t(w) * h, 1.5f);
+        std::vector<float*> zp(std::size_t(w) * h);
+        for (std::size_t i = 0; i < zp.size(); ++i) zp[i] = &z[i];
+        Imf::DeepFrameBuffer fb;
+        fb.insertSampleCountSlice(Imf::Slice(Imf::UINT, reinterpret_cast<char*>(counts.data()), sizeof(unsigned int),
+                                             sizeof(unsigned int) * w));
+        fb.insert("Z", Imf::DeepSlice(Imf::FLOAT, reinterpret_cast<char*>(zp.data()), sizeof(float*), sizeof(float*) * w,
+                                      sizeof(float)));
+        out.setFrameBuffer(fb);
+        out.writePixels(h);
+    }
+    ReadResult r = readNode(file);
+    ASSERT_FALSE(r.error.empty());
+    EXPECT_NE(r.error.find("deep"), std::string::npos) << r.error;
+    EXPECT_NE(r.error.find(file), std::string::npos) << r.error;
+}
+
+// OpenEXR writes its offset table as the file closes; a full disk there must still fail.
+TEST(ExrCodec, WriteToAFullDiskFails) {
+    if (!fs::exists("/dev/full")) GTEST_SKIP() << "no /dev/full";
+    imagefile::ImagePart part;
+    part.width = 64;
+    part.height = 64;
+    part.type = imagefile::PixelType::Half;
+    part.channels = {"R", "G", "B", "A"};
+    part.channelTypes.assign(4, part.type);
+    part.alpha = 3;
+    std::vector<float> px(64 * 64 * 4, 0.5f);
+    std::string err;
+    EXPECT_FALSE(imagefile::exrCodec().write("/dev/full", {part}, {px.data()}, err));
+    EXPECT_NE(err.find("/dev/full"), std::string::npos) << err;
+}
+
+// The codec's header attributes and windows, read back by OpenEXR's own interface.
+TEST(ExrCodec, WrittenHeaderKeepsWindowsAttributesAndTypes) {
+    const std::string dir = test::makeTempDir("exr-header");
+    const std::string file = dir + "/h.exr";
+    imagefile::ImagePart part;
+    part.x = 10;
+    part.y = 20;
+    part.width = 4;
+    part.height = 3;
+    part.fullWidth = 64;
+    part.fullHeight = 48;
+    part.type = imagefile::PixelType::Float;
+    part.channels = {"R", "G", "B", "A", "Z"};
+    part.channelTypes = {imagefile::PixelType::Half, imagefile::PixelType::Half, imagefile::PixelType::Half,
+                         imagefile::PixelType::Half, imagefile::PixelType::Float};
+    part.attributes = {{"DateTime", "1970:01:01 00:00:00"}, {"gouache/version", "x"}, {"oiio:ColorSpace", "Linear"}};
+    part.compression = "piz";
+    std::vector<float> px(4 * 3 * 5);
+    for (std::size_t i = 0; i < px.size(); ++i) px[i] = float(i) * 0.001f + 1.0f / 3.0f;
+    std::string err;
+    ASSERT_TRUE(imagefile::exrCodec().write(file, {part}, {px.data()}, err)) << err;
+    Imf::RgbaInputFile in(file.c_str());
+    const Imf::Header& h = in.header();
+    EXPECT_EQ(h.dataWindow().min, Imath::V2i(10, 20));
+    EXPECT_EQ(h.dataWindow().max, Imath::V2i(13, 22));
+    EXPECT_EQ(h.displayWindow().max, Imath::V2i(63, 47));
+    EXPECT_EQ(h.compression(), Imf::PIZ_COMPRESSION);
+    EXPECT_EQ(h.channels().findChannel("Z")->type, Imf::FLOAT);
+    EXPECT_EQ(h.channels().findChannel("R")->type, Imf::HALF);
+    ASSERT_TRUE(h.findTypedAttribute<Imf::StringAttribute>("capDate"));
+    EXPECT_EQ(h.findTypedAttribute<Imf::StringAttribute>("capDate")->value(), "1970:01:01 00:00:00");
+    EXPECT_TRUE(h.findTypedAttribute<Imf::StringAttribute>("gouache/version"));
+    EXPECT_EQ(h.find("oiio:ColorSpace"), h.end());
+    // Half channels rounded as Imath rounds, float channels exact.
+    std::string err2;
+    auto reader = imagefile::exrCodec().open(file, err2);
+    ASSERT_TRUE(reader) << err2;
+    ASSERT_EQ(reader->parts().size(), 1u);
+    EXPECT_EQ(reader->parts()[0].channels, (std::vector<std::string>{"R", "G", "B", "A", "Z"}));
+    std::vector<float> back(px.size());
+    ASSERT_TRUE(reader->read(0, 0, 5, imagefile::PixelType::Float, back.data())) << reader->error();
+    for (std::size_t i = 0; i < px.size(); ++i)
+        EXPECT_EQ(back[i], i % 5 == 4 ? px[i] : float(Imath::half(px[i]))) << i;
+}
+
+}  // namespace
+}  // namespace gouache
