@@ -238,10 +238,11 @@ SequenceSummary renderSequence(Graph& g, Evaluator& ev, const EvaluateFn& evalua
     // "wrote" lines: always for one frame; with a bar or JSON the progress says it instead.
     const bool printWrites = !o.quiet && (o.frames.size() == 1 || o.progress == ProgressMode::None);
 
-    std::unique_ptr<imageio::AsyncIO> io;
+    std::unique_ptr<imageio::AsyncIO> owned;
     // One frame has nothing to overlap with: plain synchronous I/O, errors in order.
-    if (o.asyncIO && o.frames.size() > 1) io = std::make_unique<imageio::AsyncIO>();
-    imageio::AsyncIO::Activation activation(io.get());
+    if (!o.io && o.asyncIO && o.frames.size() > 1) owned = std::make_unique<imageio::AsyncIO>();
+    imageio::AsyncIO* io = o.io ? o.io : owned.get();
+    imageio::AsyncIO::Activation activation(io);
     std::vector<int> reads = sequenceReads(g);
 
     const auto& frames = o.frames.frames;

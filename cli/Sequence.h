@@ -15,6 +15,10 @@
 #include "graph/Evaluator.h"
 #include "graph/Graph.h"
 
+namespace gouache::imageio {
+class AsyncIO;
+}
+
 namespace gouache::cli {
 
 enum class ProgressMode { None, Bar, Json };
@@ -52,6 +56,9 @@ struct SequenceOptions {
     bool asyncIO = true;    // worker threads for reads and writes
     bool quiet = false;     // no "wrote ..." lines
     std::string item;       // batch item label for messages and JSON lines ("" for render)
+    // The I/O threads to use, already started (render starts them before the GPU, to decode the
+    // first frame's files while EGL initialises); null: renderSequence makes its own for a range.
+    imageio::AsyncIO* io = nullptr;
 };
 
 struct SequenceSummary {

@@ -3,8 +3,10 @@
 
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
 #include <memory>
 #include <cstdio>
+#include <thread>
 #include <filesystem>
 #include <iostream>
 #include <list>
@@ -17,6 +19,7 @@
 #include "cli/Sequence.h"
 #include "core/Phases.h"
 #include "gpu/GlBackend.h"
+#include "nodes/imageio/AsyncIO.h"
 #include "graph/DiskCache.h"
 #include "graph/Evaluator.h"
 #include "graph/Plan.h"
@@ -258,6 +261,22 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     auto opts = gpu::parseGpuOption(gpuOption);
     if (!opts.ok()) return report("", opts.error());
     auto t0 = std::chrono::steady_clock::now();
+    // The first frame's files decode on I/O threads (one per file, up to the cores) while EGL and
+    // the driver start (~50 ms on llvmpipe), not after; a range keeps the threads for its
+    // prefetching and writes. --no-io-threads: everything synchronous, for comparison.
+    std::unique_ptr<imageio::AsyncIO> io;
+    if (!seq.noAsyncIO) {
+        std::vector<int> reads;
+        for (const auto& step : plan->steps)
+            if (g->nodes()[std::size_t(step.node)].type->name == "read") reads.push_back(step.node);
+        imageio::AsyncIOOptions ioOptions;
+        ioOptions.readThreads = int(std::clamp<std::size_t>(reads.size(), 1, std::max(1u, std::thread::hardware_concurrency())));
+        ioOptions.asyncWrites = frames.size() > 1;
+        if (frames.size() > 1 || !reads.empty()) {
+            io = std::make_unique<imageio::AsyncIO>(ioOptions);
+            if (!reads.empty()) io->prefetch(*g, reads, g->settings(), /*includeStatic=*/true);
+        }
+    }
     auto backend = [&] {
         PhaseScope phase(Phase::GpuInit);
         return gpu::GlBackend::create(*opts);
@@ -289,6 +308,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     so.progress = progress;
     so.asyncIO = !seq.noAsyncIO;
     so.quiet = quiet;
+    so.io = io.get();
     // Every frame: graph.settings().frame set, then this (wrote lines come from renderSequence).
     int diskHits = 0, diskStores = 0;
     auto sum = cli::renderSequence(*g, ev, [&](const Graph& gr) {
@@ -324,7 +344,11 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
                     double(ev.lastStats().peakLiveBytes) / (1024.0 * 1024.0));
         std::fputs(phases::describe(phases::snapshot()).c_str(), stdout);
     }
-    return 0;
+    // Every output is written and renamed, the I/O threads drained: leave without tearing down
+    // the GL context, the texture pool and the images (30-60 ms at 2048² on llvmpipe).
+    std::cout.flush();
+    std::fflush(nullptr);
+    std::_Exit(0);
 }
 
 int cmdValidate(const GraphOptions& go) {
@@ -744,6 +768,12 @@ int cmdInfo(const std::string& gpuOption) {
 }  // namespace
 
 int main(int argc, char** argv) {
+    // render and batch touch hundreds of MiB of fresh memory (images, and the driver's textures,
+    // which llvmpipe allocates with malloc and zeroes): on 4 KiB pages that first touch costs more
+    // than the passes. glibc gives malloc'd memory transparent huge pages only when told at exec
+    // time, so these two commands re-execute themselves once with glibc.malloc.hugetlb=1 (~4 ms).
+    if (argc > 1 && (std::strcmp(argv[1], "render") == 0 || std::strcmp(argv[1], "batch") == 0))
+        phases::reexecWithHugePages(argv);
     phases::markMain();  // first: the start-up phase is the time before this line
     cli::tuneAllocatorForFrames();  // before any thread (EGL, I/O threads): cli/Sequence.h
     CLI::App app{"Gouache: a node-based compositing graph engine on the GPU (headless EGL + OpenGL)", "gouache"};

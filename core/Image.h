@@ -6,6 +6,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/PixelAllocator.h"
+
 namespace gouache {
 
 struct Size {
@@ -19,7 +21,7 @@ template <class T>
 struct Image {
     int width = 0;
     int height = 0;
-    std::vector<T> pixels;  // width * height * 4, interleaved RGBA
+    std::vector<T, PixelAllocator<T>> pixels;  // width * height * 4, interleaved RGBA
 
     Image() = default;
     Image(int w, int h, T fill = T(0)) : width(w), height(h), pixels(std::size_t(w) * h * 4, fill) {}

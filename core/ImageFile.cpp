@@ -44,13 +44,21 @@ bool isSmallInteger(PixelType t) {
 
 namespace {
 
-bool isExrFile(const std::string& path) {
+enum class Magic { Exr, Tiff, Other };
+
+// A file's format by its first bytes (extensions lie).
+Magic sniff(const std::string& path) {
     std::FILE* f = std::fopen(path.c_str(), "rb");
-    if (!f) return false;
-    std::array<unsigned char, 4> magic{};
-    const bool got = std::fread(magic.data(), 1, 4, f) == 4;
+    if (!f) return Magic::Other;
+    std::array<unsigned char, 4> m{};
+    const bool got = std::fread(m.data(), 1, 4, f) == 4;
     std::fclose(f);
-    return got && magic == std::array<unsigned char, 4>{0x76, 0x2f, 0x31, 0x01};
+    if (!got) return Magic::Other;
+    if (m == std::array<unsigned char, 4>{0x76, 0x2f, 0x31, 0x01}) return Magic::Exr;
+    if ((m[0] == 'I' && m[1] == 'I' && (m[2] == 42 || m[2] == 43) && m[3] == 0) ||
+        (m[0] == 'M' && m[1] == 'M' && m[2] == 0 && (m[3] == 42 || m[3] == 43)))
+        return Magic::Tiff;
+    return Magic::Other;
 }
 
 std::string lowerExtension(const std::string& path) {
@@ -126,14 +134,20 @@ ImageCodec* oiioCodec(std::string& error) {
 bool oiioModuleLoaded() { return module().codec.load() != nullptr; }
 
 std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& error) {
-    if (isExrFile(path)) return exrCodec().open(path, error);
+    switch (sniff(path)) {
+        case Magic::Exr: return exrCodec().open(path, error);
+        case Magic::Tiff: return tiffCodec().open(path, error);
+        case Magic::Other: break;
+    }
     ImageCodec* codec = oiioCodec(error);
     if (!codec) return nullptr;
     return codec->open(path, error);
 }
 
 ImageCodec* codecForWriting(const std::string& path, std::string& error) {
-    if (lowerExtension(path) == ".exr") return &exrCodec();
+    const std::string ext = lowerExtension(path);
+    if (ext == ".exr") return &exrCodec();
+    if (ext == ".tif" || ext == ".tiff") return &tiffCodec();
     return oiioCodec(error);
 }
 

@@ -4,7 +4,9 @@
 //  * EXR through OpenEXR directly (core/ExrFile.cpp): multi-part, layers, data/display windows,
 //    per-channel types, luminance/chroma and luminance-only files, mip/rip level 0, deep refused.
 //    OpenEXR loads in a few milliseconds.
-//  * Every other format (PNG, TIFF, JPEG, ...) through OpenImageIO in a separate module,
+//  * TIFF through libtiff (core/TiffFile.cpp) for one-image strip files of 8/16-bit or float
+//    RGB(A)/grey(+alpha); other TIFFs go to the module below.
+//  * Every other format (PNG, JPEG, ...) through OpenImageIO in a separate module,
 //    libgouache_oiio.so, loaded with dlopen on first use. Debian's OpenImageIO pulls in 263 shared
 //    libraries (~0.3 s per process), so `--version`, `validate`, `plan` and an EXR-only render
 //    never pay for it.
@@ -88,8 +90,8 @@ public:
                                 std::string& error) = 0;
 };
 
-// Opens a file with the codec its first bytes call for (EXR's magic number: OpenEXR; anything
-// else: the OpenImageIO module). Null with `error` set when it cannot be opened.
+// Opens a file with the codec its first bytes call for (EXR's magic number: OpenEXR; TIFF's:
+// libtiff, falling back to the module; anything else: the OpenImageIO module). Null with `error` set when it cannot be opened.
 std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& error);
 
 // The codec that writes files with `path`'s extension (.exr: OpenEXR), or null with `error` set
@@ -97,6 +99,8 @@ std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& err
 ImageCodec* codecForWriting(const std::string& path, std::string& error);
 
 ImageCodec& exrCodec();
+// TIFF through libtiff for the layouts pipelines use (core/TiffFile.cpp), the module for the rest.
+ImageCodec& tiffCodec();
 // The OpenImageIO module, loaded on first call; null with `error` when it cannot be found.
 // Searched for as $GOUACHE_OIIO_MODULE (when set, the only place), else beside the executable, in
 // ../lib/gouache from it, in the build tree and in the install prefix it was configured with.

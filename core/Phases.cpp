@@ -1,6 +1,11 @@
 #include "core/Phases.h"
 
 #include <time.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <string>
 
 #include <atomic>
 #include <cstdio>
@@ -83,15 +88,53 @@ PhaseScope::~PhaseScope() {
 
 namespace phases {
 
-void markMain() {
-    Accounts& a = accounts();
+namespace {
+double processCpuSeconds() {
     timespec cpu{};
     clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu);
-    const double beforeMain = double(cpu.tv_sec) + double(cpu.tv_nsec) * 1e-9;
+    return double(cpu.tv_sec) + double(cpu.tv_nsec) * 1e-9;
+}
+}  // namespace
+
+void markMain() {
+    Accounts& a = accounts();
+    const double now = monotonicSeconds();
+    double start = now - processCpuSeconds();
+    // Started by reexecWithHugePages: the first process's start is the user's.
+    if (const char* s = std::getenv("GOUACHE_PROCESS_START"); s && *s) {
+        char* end = nullptr;
+        const double v = std::strtod(s, &end);
+        if (end && *end == 0 && v > 0 && v <= now) start = v;
+        unsetenv("GOUACHE_PROCESS_START");
+    }
     a.mainThread.store(std::this_thread::get_id());
     std::lock_guard lock(a.mutex);
-    a.processStart = monotonicSeconds() - beforeMain;
-    a.totals.mainThread[std::size_t(Phase::Startup)] = beforeMain;
+    a.processStart = start;
+    a.totals.mainThread[std::size_t(Phase::Startup)] = now - start;
+}
+
+void reexecWithHugePages(char** argv) {
+    const char* tunables = std::getenv("GLIBC_TUNABLES");
+    if (tunables && std::strstr(tunables, "glibc.malloc.hugetlb")) return;  // done, or the user's choice
+    if (const char* opt = std::getenv("GOUACHE_HUGE_PAGES"); opt && std::strcmp(opt, "0") == 0) return;
+    if (std::FILE* f = std::fopen("/sys/kernel/mm/transparent_hugepage/enabled", "r")) {
+        char mode[128] = {0};
+        const bool got = std::fgets(mode, sizeof mode, f) != nullptr;
+        std::fclose(f);
+        if (!got || std::strstr(mode, "[never]")) return;
+    } else {
+        return;  // no THP in this kernel
+    }
+    const std::string value = tunables && *tunables ? std::string(tunables) + ":glibc.malloc.hugetlb=1"
+                                                    : std::string("glibc.malloc.hugetlb=1");
+    char start[64];
+    std::snprintf(start, sizeof start, "%.9f", monotonicSeconds() - processCpuSeconds());
+    if (setenv("GLIBC_TUNABLES", value.c_str(), 1) != 0 || setenv("GOUACHE_PROCESS_START", start, 1) != 0) return;
+    execv("/proc/self/exe", argv);
+    // exec failed: carry on in this process, as it was.
+    if (tunables) setenv("GLIBC_TUNABLES", tunables, 1);
+    else unsetenv("GLIBC_TUNABLES");
+    unsetenv("GOUACHE_PROCESS_START");
 }
 
 PhaseTotals snapshot() {

@@ -53,6 +53,11 @@ namespace phases {
 // time before this call (exec to main runs on one thread, so with the binary and its libraries
 // in the page cache this is its wall time too). Call first thing in main.
 void markMain();
+// Re-executes the process (same argv, same environment plus glibc.malloc.hugetlb=1 in
+// $GLIBC_TUNABLES) unless that tunable is already set, $GOUACHE_HUGE_PAGES is 0 or the kernel has
+// transparent huge pages off. Returns only when it does not re-execute. The new process's
+// start-up phase starts at this process's start ($GOUACHE_PROCESS_START carries it).
+void reexecWithHugePages(char** argv);
 // Everything charged so far, and the wall time since the process started (exec, not main).
 PhaseTotals snapshot();
 // One line per phase with a non-zero time ("phase decode   12.3 ms"), the main thread's first.

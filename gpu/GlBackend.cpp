@@ -170,6 +170,11 @@ Status GlBackend::upload(TextureRef target, const ImageF& image) {
 }
 
 Result<ImageF> GlBackend::download(TextureRef source) {
+    {
+        // The readback waits for the passes queued before it: that wait is the passes' time.
+        PhaseScope passes(Phase::Passes);
+        glFinish();
+    }
     PhaseScope phase(Phase::Readback);
     ImageF img(source.size.width, source.size.height);
     glBindTexture(GL_TEXTURE_2D, source.id);

@@ -944,7 +944,7 @@ NodeType makeWriteType() {
         if (!img.ok()) return img.error();
         // Sequences: encode + write on an I/O thread while the GPU goes on (AsyncIO.h); the
         // params view stays valid because the owner drains before touching the graph.
-        if (imageio::AsyncIO* io = imageio::AsyncIO::active())
+        if (imageio::AsyncIO* io = imageio::AsyncIO::active(); io && io->asyncWrites())
             return io->submitWrite([img = std::move(*img), ps = ctx.params(), settings = ctx.settings(),
                                     baseDir = ctx.baseDir(), hash = hashToHex(ctx.inputHash(0))] {
                 return writeImage(img, ps, settings, baseDir, hash);
@@ -1240,7 +1240,7 @@ NodeType makeWriteLayersType() {
             images[p] = std::move(*img);
         }
         // Sequences: encode + write on an I/O thread, as `write` does (AsyncIO.h).
-        if (imageio::AsyncIO* io = imageio::AsyncIO::active())
+        if (imageio::AsyncIO* io = imageio::AsyncIO::active(); io && io->asyncWrites())
             return io->submitWrite([images = std::move(images), ps = ctx.params(), settings = ctx.settings(),
                                     baseDir = ctx.baseDir(), hash = layersHash(ctx, ports)] {
                 return writeLayersFile(images, ps, settings, baseDir, hash);

@@ -45,7 +45,7 @@ const NodeRegistry& registry() {
             ImageD img(int(p.getInt("width")), int(p.getInt("height")));
             const auto& px = p.getVector("pixels");
             if (px.size() != img.pixels.size()) return Error(ErrorKind::InvalidGraph, "wc_image: pixel count");
-            img.pixels = px;
+            img.pixels.assign(px.begin(), px.end());
             return img;
         };
         t.gpu = [make](NodeGpuContext& c) -> Status {

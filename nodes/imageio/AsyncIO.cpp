@@ -1,9 +1,11 @@
 #include "nodes/imageio/AsyncIO.h"
 
+#include <algorithm>
 #include <atomic>
 #include <filesystem>
 
 #include "core/FramePattern.h"
+#include "core/Phases.h"
 
 namespace gouache::imageio {
 
@@ -33,7 +35,7 @@ std::string nodeFilePath(const ParamSet& params, const GraphSettings& settings, 
 AsyncIO::AsyncIO(AsyncIOOptions options) : options_(options) {
     if (options_.writeThreads < 1) options_.writeThreads = 1;
     if (options_.maxPendingWrites < 1) options_.maxPendingWrites = 1;
-    threads_.emplace_back([this] { workerLoop(readQueue_, stop_); });
+    for (int i = 0; i < std::max(1, options_.readThreads); ++i) threads_.emplace_back([this] { workerLoop(readQueue_, stop_); });
     for (int i = 0; i < options_.writeThreads; ++i) threads_.emplace_back([this] { workerLoop(writeQueue_, stop_); });
 }
 
@@ -69,12 +71,13 @@ void AsyncIO::workerLoop(std::deque<std::function<void()>>& queue, bool& stop) {
     }
 }
 
-void AsyncIO::prefetch(const Graph& graph, const std::vector<int>& readNodes, const GraphSettings& settings) {
+void AsyncIO::prefetch(const Graph& graph, const std::vector<int>& readNodes, const GraphSettings& settings,
+                       bool includeStatic) {
     for (int index : readNodes) {
         const Node& node = graph.nodes().at(std::size_t(index));
         if (node.type->name != "read") continue;
         ParamSet ps = node.paramSet(settings.frame);
-        if (!hasFramePattern(ps.getString("path"))) continue;
+        if (!includeStatic && !hasFramePattern(ps.getString("path"))) continue;
         std::string path = nodeFilePath(ps, settings, graph.baseDir());
         std::string key = readKey(node.id, path);
         std::string stamp = fileStamp(path);
@@ -105,7 +108,10 @@ std::optional<Result<ImageF>> AsyncIO::takePrefetched(const std::string& nodeId,
         ++misses_;
         return std::nullopt;
     }
-    cv_.wait(lock, [&] { return it->second.done; });
+    {
+        PhaseScope waiting(Phase::Decode);  // the decode this thread waits for is its time too
+        cv_.wait(lock, [&] { return it->second.done; });
+    }
     Prefetched entry = std::move(it->second);
     prefetched_.erase(it);
     lock.unlock();

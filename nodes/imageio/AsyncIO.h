@@ -32,8 +32,10 @@ std::string nodeFilePath(const ParamSet& params, const GraphSettings& settings, 
 Result<ImageF> loadReadNode(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir);
 
 struct AsyncIOOptions {
+    int readThreads = 1;       // decoders (a single frame's reads all at once: one per file, up to the cores)
     int writeThreads = 1;      // encoders; EXR compression is itself multi-threaded by OpenEXR
     int maxPendingWrites = 3;  // submitWrite blocks beyond this (bounds memory: one image each)
+    bool asyncWrites = true;   // false: writes stay synchronous (one frame: nothing to overlap them with)
 };
 
 class AsyncIO {
@@ -60,7 +62,10 @@ public:
     // Starts decoding, for `settings.frame`, the files of the given read nodes of `graph` whose
     // path has a frame pattern (static reads come from the result cache instead). Entries are
     // keyed by node id and file, so the graph must not change until they are taken.
-    void prefetch(const Graph& graph, const std::vector<int>& readNodes, const GraphSettings& settings);
+    // With includeStatic, reads without a frame pattern too (the first frame, before the GPU starts).
+    void prefetch(const Graph& graph, const std::vector<int>& readNodes, const GraphSettings& settings,
+                  bool includeStatic = false);
+    bool asyncWrites() const { return options_.asyncWrites; }
     // The prefetched image for this read (waiting for it if still decoding), or nullopt when it
     // was not prefetched or the file changed (size or mtime) since.
     std::optional<Result<ImageF>> takePrefetched(const std::string& nodeId, const ParamSet& params,

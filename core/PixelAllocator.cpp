@@ -1,0 +1,99 @@
+#include "core/PixelAllocator.h"
+
+#include <sys/mman.h>
+
+#include <cstdlib>
+#include <mutex>
+#include <vector>
+
+namespace gouache::pixelmemory {
+
+namespace {
+
+constexpr std::size_t kLarge = std::size_t(2) << 20;     // from here on: mapped, huge pages
+constexpr std::size_t kCacheLimit = std::size_t(512) << 20;  // freed mappings kept for reuse, in all
+constexpr std::size_t kCacheEntries = 8;
+
+struct Cache {
+    std::mutex mutex;
+    std::vector<std::pair<void*, std::size_t>> free;  // mapping, its length
+    std::size_t bytes = 0;
+    std::size_t reuses = 0;
+};
+
+Cache& cache() {
+    static Cache* c = new Cache;  // never destroyed: images may outlive static destructors
+    return *c;
+}
+
+std::size_t mappedLength(std::size_t bytes) {
+    constexpr std::size_t page = std::size_t(2) << 20;
+    return (bytes + page - 1) / page * page;
+}
+
+}  // namespace
+
+void* allocate(std::size_t bytes) {
+    if (bytes < kLarge) {
+        void* p = std::malloc(bytes ? bytes : 1);
+        if (!p) throw std::bad_alloc();
+        return p;
+    }
+    const std::size_t len = mappedLength(bytes);
+    std::vector<std::pair<void*, std::size_t>> stale;
+    {
+        Cache& c = cache();
+        std::lock_guard lock(c.mutex);
+        for (std::size_t i = 0; i < c.free.size(); ++i)
+            if (c.free[i].second == len) {
+                void* p = c.free[i].first;
+                c.free.erase(c.free.begin() + std::ptrdiff_t(i));
+                c.bytes -= len;
+                ++c.reuses;
+                return p;
+            }
+        // Sizes nobody asks for now: give them back rather than grow the process.
+        stale.swap(c.free);
+        c.bytes = 0;
+    }
+    for (auto [q, n] : stale) munmap(q, n);
+    void* p = mmap(nullptr, len, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (p == MAP_FAILED) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+    madvise(p, len, MADV_HUGEPAGE);  // advice only: without THP this is ordinary memory
+#endif
+    return p;
+}
+
+void deallocate(void* p, std::size_t bytes) {
+    if (!p) return;
+    if (bytes < kLarge) {
+        std::free(p);
+        return;
+    }
+    const std::size_t len = mappedLength(bytes);
+    {
+        Cache& c = cache();
+        std::lock_guard lock(c.mutex);
+        if (c.free.size() < kCacheEntries && c.bytes + len <= kCacheLimit) {
+            c.free.emplace_back(p, len);
+            c.bytes += len;
+            return;
+        }
+    }
+    munmap(p, len);
+}
+
+std::size_t cachedBytes() {
+    Cache& c = cache();
+    std::lock_guard lock(c.mutex);
+    return c.bytes;
+}
+
+std::size_t reuses() {
+    Cache& c = cache();
+    std::lock_guard lock(c.mutex);
+    return c.reuses;
+}
+
+}  // namespace gouache::pixelmemory
