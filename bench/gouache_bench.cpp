@@ -443,8 +443,8 @@ struct Error3 {
     double maxAbs = NAN, rms = NAN, psnr = NAN;
 };
 
-template <class A>
-Error3 compare(const std::vector<A>& got, const std::vector<double>& ref) {
+template <class VA, class VB>
+Error3 compare(const VA& got, const VB& ref) {
     double maxAbs = 0, sum = 0;
     for (std::size_t i = 0; i < got.size(); ++i) {
         double d = std::abs(double(got[i]) - ref[i]);
