@@ -42,11 +42,12 @@ struct SamplerBinding {
 };
 
 struct Uniform {
-    enum class Kind { Int, Float, Vec2, Vec3, Vec4, Mat3, FloatArray, Vec4Array };
+    enum class Kind { Int, Float, Vec2, Vec3, Vec4, Mat3, FloatArray, Vec4Array, IntArray };
     std::string name;
     Kind kind = Kind::Float;
     int i = 0;
     std::vector<float> f;
+    std::vector<std::int32_t> ints;  // IntArray
 
     static Uniform integer(std::string n, int v) { return {std::move(n), Kind::Int, v, {}}; }
     static Uniform scalar(std::string n, double v) { return {std::move(n), Kind::Float, 0, {float(v)}}; }
@@ -63,6 +64,9 @@ struct Uniform {
     }
     static Uniform floats(std::string n, std::vector<float> v) { return {std::move(n), Kind::FloatArray, 0, std::move(v)}; }
     static Uniform vec4s(std::string n, std::vector<float> v) { return {std::move(n), Kind::Vec4Array, 0, std::move(v)}; }
+    static Uniform integers(std::string n, std::vector<std::int32_t> v) {
+        return {std::move(n), Kind::IntArray, 0, {}, std::move(v)};
+    }
 };
 
 // A lookup table sampled by a pass (OpenColorIO's 1-D, 2-D and 3-D LUTs): plain float texels that

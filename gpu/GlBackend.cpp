@@ -362,6 +362,7 @@ Status GlBackend::runPass(const PassDesc& pass) {
             case Uniform::Kind::Mat3: glUniformMatrix3fv(loc, 1, GL_FALSE, u.f.data()); break;
             case Uniform::Kind::FloatArray: glUniform1fv(loc, GLsizei(u.f.size()), u.f.data()); break;
             case Uniform::Kind::Vec4Array: glUniform4fv(loc, GLsizei(u.f.size() / 4), u.f.data()); break;
+            case Uniform::Kind::IntArray: glUniform1iv(loc, GLsizei(u.ints.size()), u.ints.data()); break;
         }
     }
     gl::Query query{gl::NoCreate};
@@ -492,6 +493,7 @@ Status GlBackend::runCompute(const ComputeDesc& c) {
             case Uniform::Kind::Mat3: glUniformMatrix3fv(loc, 1, GL_FALSE, u.f.data()); break;
             case Uniform::Kind::FloatArray: glUniform1fv(loc, GLsizei(u.f.size()), u.f.data()); break;
             case Uniform::Kind::Vec4Array: glUniform4fv(loc, GLsizei(u.f.size() / 4), u.f.data()); break;
+            case Uniform::Kind::IntArray: glUniform1iv(loc, GLsizei(u.ints.size()), u.ints.data()); break;
         }
     }
     gl::Query query{gl::NoCreate}, end{gl::NoCreate};

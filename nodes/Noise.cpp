@@ -244,8 +244,14 @@ ImageD referenceImage(const Setup& s) {
 // ---------------------------------------------------------------------------------------------
 // GPU.
 
+// What llvmpipe paid for (36 ns per pixel per octave at 2048²): picking a component of a vec4 by a
+// per-pixel index (the permutation packed four per vec4), the three `& 255` between lookups, and
+// six integer `%` per pixel, which AVX has no instruction for (LLVM does them lane by lane). Now
+// the permutation is doubled (Perlin's own p[256 + i] = p[i]) as an int array, one entry per
+// index, so a hash is three plain lookups; the corner cells are reduced modulo the period in
+// float with exact fix-ups. Every value is the same as before, bit for bit.
 const char* kShader = R"(
-uniform vec4 u_perm[64];   // the 256-entry permutation, four per vec4
+uniform int u_perm[512];   // the permutation twice over: p[p[p[x] + y] + z] needs no & 255
 // Four vec4 per octave: (cells per pixel x, y, amplitude, -), fraction of the octave's lattice
 // origin, its integer cell reduced modulo the period, and the period.
 uniform vec4 u_oct[64];
@@ -255,8 +261,17 @@ uniform int u_unit;        // 1: map to [0, 1] and clamp
 uniform float u_ampSum;    // Σ 1/α^i
 uniform float u_remapGain; // volparam / 3
 
-int perm(int i) { return int(u_perm[i >> 2][i & 3]); }
-int hash3(int x, int y, int z) { return perm((perm((perm(x) + y) & 255) + z) & 255); }
+// x, y, z in [0, 255]: p[x] + y < 511, and p[that] + z < 511.
+int hash3(int x, int y, int z) { return u_perm[u_perm[u_perm[x] + y] + z]; }
+// a mod m for 0 <= a < 2^24 and 1 <= m <= 2^24, exactly: the float quotient may be one off, the
+// fix-ups put it right.
+ivec3 modPeriod(ivec3 a, ivec3 m) {
+    vec3 af = vec3(a), mf = vec3(m);
+    ivec3 r = a - m * ivec3(floor(af / mf));
+    r += ivec3(lessThan(r, ivec3(0))) * m;
+    r -= ivec3(greaterThanEqual(r, m)) * m;
+    return r;
+}
 float fade(float t) { return t * t * t * (t * (t * 6.0 - 15.0) + 10.0); }
 float lerpP(float t, float a, float b) { return a + t * (b - a); }
 float grad(int hash, float x, float y, float z) {
@@ -272,8 +287,9 @@ float perlin(vec3 q, vec3 cell, vec3 period) {
     vec3 fl = floor(q);
     vec3 f = q - fl;
     ivec3 P = ivec3(period);
-    ivec3 c0 = (ivec3(fl) + ivec3(cell)) % P;
-    ivec3 c1 = (c0 + 1) % P;
+    ivec3 c0 = modPeriod(ivec3(fl) + ivec3(cell), P);
+    ivec3 c1 = c0 + 1;
+    c1 -= ivec3(equal(c1, P)) * P;
     c0 &= 255;
     c1 &= 255;
     float u = fade(f.x), v = fade(f.y), w = fade(f.z);
@@ -303,8 +319,8 @@ void main() {
 )";
 
 gpu::PassDesc makePass(const Setup& s) {
-    std::vector<float> perm(256);
-    for (int i = 0; i < 256; ++i) perm[i] = float(s.perm[i]);
+    std::vector<std::int32_t> perm(512);
+    for (int i = 0; i < 512; ++i) perm[std::size_t(i)] = std::int32_t(s.perm[std::size_t(i & 255)]);
     std::vector<float> oct(std::size_t(kMaxOctaves) * 16, 0.0f);
     for (std::size_t i = 0; i < s.octaves.size(); ++i) {
         const Octave& o = s.octaves[i];
@@ -327,7 +343,7 @@ gpu::PassDesc makePass(const Setup& s) {
     gpu::PassDesc pass;
     pass.fragmentSource = kShader;
     pass.uniforms = {
-        gpu::Uniform::vec4s("u_perm", std::move(perm)),
+        gpu::Uniform::integers("u_perm", std::move(perm)),
         gpu::Uniform::vec4s("u_oct", std::move(oct)),
         gpu::Uniform::integer("u_octaves", int(s.octaves.size())),
         gpu::Uniform::integer("u_mode", int(s.mode)),
