@@ -52,18 +52,19 @@ def run(cmd, cwd, env=None):
     return p.returncode == 0, time.perf_counter() - t0, p.stdout
 
 
-def timed(cmd, cwd, runs, env=None):
-    """Median wall ms of `runs` runs after one warm-up run; None (and the output) when it fails."""
-    ok, _, out = run(cmd, cwd, env)
-    if not ok:
-        return None, out
-    times = []
-    for _ in range(runs):
-        ok, s, out = run(cmd, cwd, env)
-        if not ok:
-            return None, out
-        times.append(s * 1000.0)
-    return statistics.median(times), ""
+def timed_pid(cmd, cwd, env=None):
+    """One run: (ok, wall ms, output, peak RSS MiB), the RSS from wait4 of this very child."""
+    t0 = time.monotonic()
+    try:
+        p = subprocess.Popen(cmd, cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT)
+    except OSError as e:
+        return False, None, str(e), None
+    out = p.stdout.read()
+    _, status, ru = os.wait4(p.pid, 0)
+    wall = (time.monotonic() - t0) * 1000.0
+    p.returncode = os.waitstatus_to_exitcode(status)
+    return p.returncode == 0, wall, out.decode(errors="replace"), ru.ru_maxrss / 1024.0
 
 
 def diff(a, b, cwd):
@@ -145,11 +146,13 @@ def operations(size):
     ops.append({
         "name": "perlin noise",
         "what": f"{size}² Perlin noise, one octave, {cells} cells across (vips' 256 px cells); "
-                "we write grey RGBA, vips one band, GEGL one band",
+                "every tool writes one float band",
         "node": "op",
         "graph": graph(size, {"op": {"type": "noise",
                                      "params": {"octaves": 1, "scale": [cells, cells], "range": "raw"}},
-                              "w": write_node("op", "perlin.gouache.tif")}),
+                              "w": dict(write_node("op", "perlin.gouache.tif"),
+                                        params={"path": "perlin.gouache.tif", "datatype": "float",
+                                                "compression": "none", "channels": "y"})}),
         "ours": "perlin.gouache.tif",
         "peers": [
             ("vips", ["vips", "perlin", "perlin.vips.tif", str(size), str(size), "--cell-size", "256"],
@@ -251,6 +254,8 @@ def main():
     ap.add_argument("--work", default=None, help="scratch folder for inputs and outputs (default: <out>/../peers-work)")
     ap.add_argument("--note", default="", help="a line about the machine's state, written into peers.md")
     ap.add_argument("--only", default="", help="run only operations whose name contains this")
+    ap.add_argument("--gouache-before", default="",
+                    help="an earlier build of gouache, timed in the same rounds as `gouache (before)`")
     args = ap.parse_args()
 
     gouache = os.path.abspath(args.gouache)
@@ -291,45 +296,131 @@ def main():
     return 0
 
 
+PHASES = ["startup", "gpu_init", "prefault", "load_plan", "decode", "upload", "passes", "readback", "encode_write",
+          "unaccounted", "wall"]
+
+
+def end_event(out):
+    """The `end` event of `--progress json` (its phases), or None."""
+    for line in reversed(out.splitlines()):
+        if line.startswith('{"event":"end"'):
+            try:
+                return json.loads(line)
+            except ValueError:
+                return None
+    return None
+
+
+def median_or_none(values):
+    values = [v for v in values if v is not None]
+    return statistics.median(values) if values else None
+
+
+def rounds(tools, runs, work, env):
+    """Paired timing: one warm-up round, then `runs` rounds, each running every tool once in turn
+    (so drift on a shared machine hits every tool alike). tools: [(key, cmd)]. Returns per key
+    {"wall": [ms], "rss": [MiB], "out": [text], "failed": text or None}."""
+    res = {k: {"wall": [], "rss": [], "out": [], "failed": None} for k, _ in tools}
+    for r in range(runs + 1):
+        for key, cmd in tools:
+            if res[key]["failed"]:
+                continue
+            ok, wall, out, rss = timed_pid(cmd, work, env)
+            if not ok:
+                res[key]["failed"] = out.strip()[-300:] or "failed"
+                continue
+            if r == 0:
+                continue  # warm-up: page cache, shader cache
+            res[key]["wall"].append(wall)
+            res[key]["rss"].append(rss)
+            res[key]["out"].append(out)
+    return res
+
+
 def measure(args, size, gouache, work, env, have):
     timing_rows, agree_rows = [], []
+    before = os.path.abspath(args.gouache_before) if args.gouache_before else ""
     for op in operations(size):
         if args.only and args.only not in op["name"]:
             continue
         log(f"{op['name']}: {op['what']}")
-        gpath = os.path.join(work, re.sub(r"[^a-z0-9]+", "-", op["name"].lower()).strip("-") + ".json")
+        base = re.sub(r"[^a-z0-9]+", "-", op["name"].lower()).strip("-")
+        gpath = os.path.join(work, base + ".json")
         with open(gpath, "w") as f:
             json.dump(op["graph"], f, indent=1)
-        ours_ms, why = timed([gouache, "render", gpath, "-q"], work, args.runs)
+        tools = [("gouache", [gouache, "render", gpath, "--progress", "json"])]
+        if before:
+            # An earlier build may not know newer params (write's channels): it gets them left out.
+            old = json.loads(json.dumps(op["graph"]))
+            for n in old["nodes"].values():
+                n.get("params", {}).pop("channels", None)
+            bpath = os.path.join(work, base + ".before.json")
+            with open(bpath, "w") as f:
+                json.dump(old, f, indent=1)
+            tools.append(("gouache (before)", [before, "render", bpath, "-q"]))
+        peers = []
+        for tool, cmd, outfile, note in op["peers"]:
+            key = f"{tool}#{len(peers)}"
+            peers.append((key, tool, cmd, outfile, note))
+            if have.get(tool):
+                tools.append((key, cmd))
+        res = rounds(tools, args.runs, work, env)
+        ours = res["gouache"]
+        ours_ms = median_or_none(ours["wall"]) if not ours["failed"] else None
+        if ours["failed"]:
+            log("  gouache render failed: " + ours["failed"])
+        phases = {}
+        events = [end_event(o) for o in ours["out"]]
+        for ph in PHASES:
+            phases[ph] = median_or_none([e["phases"][ph] * 1000.0 for e in events if e and "phases" in e])
+        phases["io_decode"] = median_or_none([e.get("io_thread_phases", {}).get("decode", 0.0) * 1000.0
+                                              for e in events if e])
         gpu = None
         if ours_ms is not None:
             ok, _, stats = run([gouache, "render", gpath, "--stats"], work)
             gpu = gpu_ms_from_stats(stats, op["node"]) if ok else None
-        else:
-            log("  gouache render failed: " + why.strip()[-300:])
+
+        def paired(key):
+            a, b = res[key]["wall"], ours["wall"]
+            if res[key]["failed"] or not a or len(a) != len(b):
+                return None
+            return statistics.median(x / y for x, y in zip(a, b))
+
         timing_rows.append({"operation": op["name"], "tool": "gouache", "size": size, "runs": args.runs,
-                            "wall_ms": ours_ms, "gouache_wall_ms": ours_ms, "ratio": 1.0 if ours_ms else None,
-                            "gouache_gpu_ms": gpu, "command": "gouache render " + os.path.basename(gpath),
-                            "note": "whole process: EGL start, read, GPU passes, readback, write"})
-        log(f"  gouache render: {fmt(ours_ms)} ms (GPU {fmt(gpu, '{:.1f}')} ms)")
+                            "wall_ms": ours_ms, "rss_mib": median_or_none(ours["rss"]), "gouache_wall_ms": ours_ms,
+                            "ratio": 1.0 if ours_ms else None, "gouache_gpu_ms": gpu, "phases": phases,
+                            "command": "gouache render " + os.path.basename(gpath),
+                            "note": "whole process: start-up, EGL, read, GPU passes, readback, write"})
+        log(f"  gouache render: {fmt(ours_ms)} ms (GPU {fmt(gpu, '{:.1f}')} ms) phases " +
+            " ".join(f"{k}={fmt(v)}" for k, v in phases.items()))
+        if before:
+            r = res["gouache (before)"]
+            ms = median_or_none(r["wall"]) if not r["failed"] else None
+            timing_rows.append({"operation": op["name"], "tool": "gouache (before)", "size": size, "runs": args.runs,
+                                "wall_ms": ms, "rss_mib": median_or_none(r["rss"]), "gouache_wall_ms": ours_ms,
+                                "ratio": paired("gouache (before)"), "gouache_gpu_ms": gpu,
+                                "command": "gouache-before render " + os.path.basename(gpath).replace(".json", ".before.json"),
+                                "note": "the build before this work, same rounds" +
+                                        (": " + r["failed"][-120:] if r["failed"] else "")})
         produced = {}
-        for tool, cmd, outfile, note in op["peers"]:
+        for key, tool, cmd, outfile, note in peers:
+            shown = " ".join(c if c != OCIO_CONFIG else "tests/data/ocio/config.ocio" for c in cmd)
             if not have.get(tool):
                 timing_rows.append({"operation": op["name"], "tool": tool, "size": size, "runs": 0, "wall_ms": None,
-                                    "gouache_wall_ms": ours_ms, "ratio": None, "gouache_gpu_ms": gpu,
-                                    "command": " ".join(cmd), "note": "not installed"})
+                                    "rss_mib": None, "gouache_wall_ms": ours_ms, "ratio": None, "gouache_gpu_ms": gpu,
+                                    "command": shown, "note": "not installed"})
                 continue
-            ms, why = timed(cmd, work, args.runs, env)
+            r = res[key]
+            ms = median_or_none(r["wall"]) if not r["failed"] else None
             if ms is None:
-                log(f"  {tool} failed: {why.strip()[-300:]}")
-                note = "failed: " + (why.strip().splitlines() or ["?"])[-1][:120]
+                log(f"  {tool} failed: {r['failed']}")
+                note = "failed: " + (r["failed"].splitlines() or ["?"])[-1][:120]
             else:
                 produced.setdefault(tool, outfile)
-            ratio = ms / ours_ms if ms is not None and ours_ms else None
+            ratio = paired(key)
             timing_rows.append({"operation": op["name"], "tool": tool, "size": size, "runs": args.runs, "wall_ms": ms,
-                                "gouache_wall_ms": ours_ms, "ratio": ratio, "gouache_gpu_ms": gpu,
-                                "command": " ".join(c if c != OCIO_CONFIG else "tests/data/ocio/config.ocio" for c in cmd),
-                                "note": note})
+                                "rss_mib": median_or_none(r["rss"]), "gouache_wall_ms": ours_ms, "ratio": ratio,
+                                "gouache_gpu_ms": gpu, "command": shown, "note": note})
             log(f"  {tool}: {fmt(ms)} ms (peer/gouache {fmt(ratio, '{:.2f}')})")
         for tool, what in op["oracles"]:
             if ours_ms is None or tool not in produced:
@@ -379,12 +470,19 @@ def grey_oracle(op, size, gouache, work, have):
 def report(args, size, device, missing, timing_rows, agree_rows):
     with open(os.path.join(args.out, "peers.csv"), "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["operation", "tool", "size", "runs", "wall_ms", "gouache_wall_ms", "peer_over_gouache",
-                    "gouache_gpu_ms", "command", "note"])
+        w.writerow(["operation", "tool", "size", "runs", "wall_ms", "peak_rss_mib", "gouache_wall_ms",
+                    "peer_over_gouache", "gouache_gpu_ms", "command", "note"])
         for r in timing_rows:
             w.writerow([r["operation"], r["tool"], r["size"], r["runs"], fmt(r["wall_ms"], "{:.1f}"),
-                        fmt(r["gouache_wall_ms"], "{:.1f}"), fmt(r["ratio"], "{:.3f}"),
+                        fmt(r.get("rss_mib"), "{:.1f}"), fmt(r["gouache_wall_ms"], "{:.1f}"), fmt(r["ratio"], "{:.3f}"),
                         fmt(r["gouache_gpu_ms"], "{:.2f}"), r["command"], r["note"]])
+    with open(os.path.join(args.out, "peers-phases.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["operation"] + [p + "_ms" for p in PHASES] + ["io_thread_decode_ms"])
+        for r in timing_rows:
+            if r["tool"] == "gouache" and r.get("phases"):
+                w.writerow([r["operation"]] + [fmt(r["phases"].get(p), "{:.1f}") for p in PHASES] +
+                           [fmt(r["phases"].get("io_decode"), "{:.1f}")])
     with open(os.path.join(args.out, "agreement.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["operation", "oracle", "max_abs", "rms", "what"])
@@ -399,15 +497,28 @@ def report(args, size, device, missing, timing_rows, agree_rows):
         if args.note:
             f.write(args.note + "  \n")
         f.write(f"Input: two {size}² float RGBA TIFFs (uncompressed) of premultiplied uniform noise made by oiiotool. "
-                f"Wall ms: the whole process, median of {args.runs} runs after a warm-up run; every tool reads the "
-                "TIFFs and writes an uncompressed float TIFF. peer/gouache > 1: the peer takes longer than "
-                "`gouache render`; < 1: the peer is faster. Our GPU ms: the operation's passes alone "
-                "(timer queries, `gouache render --stats`).\n\n")
-        f.write("| operation | tool | wall ms | peer/gouache | our GPU ms | note |\n|---|---|---:|---:|---:|---|\n")
+                f"Wall ms: the whole process, median of {args.runs} paired rounds after a warm-up round (each round "
+                "runs every tool of the operation once, in turn); every tool reads the TIFFs and writes an "
+                "uncompressed float TIFF. peer/gouache: the median over rounds of the peer's time over gouache's "
+                "in the same round; > 1: the peer takes longer than `gouache render`, < 1: the peer is faster. "
+                "Peak RSS: the process's maximum resident memory (wait4), median. Our GPU ms: the operation's "
+                "passes alone (timer queries, `gouache render --stats`), never to be set beside a wall time.\n\n")
+        f.write("| operation | tool | wall ms | peak RSS MiB | peer/gouache | our GPU ms | note |\n"
+                "|---|---|---:|---:|---:|---:|---|\n")
         for r in timing_rows:
             ratio = fmt(r["ratio"], "{:.2f}") if r["tool"] != "gouache" else "1"
-            f.write(f"| {r['operation']} | {r['tool']} | {fmt(r['wall_ms']) or '—'} | {ratio or '—'} | "
-                    f"{fmt(r['gouache_gpu_ms'], '{:.1f}') or '—'} | {r['note']} |\n")
+            f.write(f"| {r['operation']} | {r['tool']} | {fmt(r['wall_ms']) or '—'} | {fmt(r.get('rss_mib')) or '—'} | "
+                    f"{ratio or '—'} | {fmt(r['gouache_gpu_ms'], '{:.1f}') or '—'} | {r['note']} |\n")
+        f.write("\n## Where gouache's time goes (phases, ms)\n\n"
+                "From the `end` event of `gouache render --progress json` in the very runs timed above (median per "
+                "phase; core/Phases.h). The main thread's phases and `unaccounted` add up to `wall` (process start "
+                "to the end event; the exit after it is in the table above only). `decode on I/O threads` runs "
+                "while EGL starts, overlapping the main thread. passes includes waiting for the GPU.\n\n")
+        f.write("| operation | " + " | ".join(PHASES) + " | decode on I/O threads |\n|---|" + "---:|" * (len(PHASES) + 1) + "\n")
+        for r in timing_rows:
+            if r["tool"] == "gouache" and r.get("phases"):
+                f.write(f"| {r['operation']} | " + " | ".join(fmt(r["phases"].get(p)) or "—" for p in PHASES) +
+                        f" | {fmt(r['phases'].get('io_decode')) or '—'} |\n")
         f.write("\nCommands (run in the scratch folder, $OCIO = tests/data/ocio/config.ocio):\n\n")
         for r in timing_rows:
             f.write(f"- {r['operation']}, {r['tool']}: `{r['command']}`\n")

@@ -18,6 +18,7 @@
 #include "cli/Farm.h"
 #include "cli/Sequence.h"
 #include "core/Phases.h"
+#include "core/PixelAllocator.h"
 #include "gpu/GlBackend.h"
 #include "nodes/imageio/AsyncIO.h"
 #include "graph/DiskCache.h"
@@ -231,6 +232,17 @@ struct DiskCacheArgs {
     double sizeMb = 0;  // 0: no limit
 };
 
+// Whether passes will run on the CPU (Mesa's llvmpipe): no render node or NVIDIA device to be
+// found, or the surfaceless platform asked for.
+bool softwareRasteriserLikely(const gpu::EglOptions& o) {
+    if (o.platform == gpu::EglOptions::Platform::Surfaceless) return true;
+    std::error_code ec;
+    if (std::filesystem::exists("/dev/nvidia0", ec)) return false;
+    for (const auto& e : std::filesystem::directory_iterator("/dev/dri", ec))
+        if (e.path().filename().string().rfind("renderD", 0) == 0) return false;
+    return true;
+}
+
 int cmdRender(const GraphOptions& go, const std::string& output, const std::string& gpuOption, double cacheMb,
               bool stats, bool quiet, const RenderSequenceArgs& seq, DiskCacheArgs diskArgs = {}) {
     std::optional<Graph> g;
@@ -277,10 +289,29 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
             if (!reads.empty()) io->prefetch(*g, reads, g->settings(), /*includeStatic=*/true);
         }
     }
+    // On a software rasteriser (no GPU device node: Mesa's llvmpipe) textures live in host memory,
+    // which llvmpipe takes from malloc and zeroes, and a readback needs a frame-sized buffer too.
+    // Fault that memory in on the idle core while EGL starts; the texture allocations then find it
+    // (cli::tuneAllocatorForFrames keeps freed heap memory in the heap).
+    std::optional<pixelmemory::Prefault> warm;
+    if (softwareRasteriserLikely(*opts)) {
+        std::size_t bytes = plan->peakLiveBytes;
+        for (int w : cli::outputWriteNodes(*g))
+            for (const auto& step : plan->steps)
+                if (step.node == w)
+                    for (const auto& in : step.inputs)
+                        if (in && plan->value(*in)) bytes += std::size_t(plan->value(*in)->size.width) *
+                                                             std::size_t(plan->value(*in)->size.height) * 16;
+        warm.emplace(bytes);
+    }
     auto backend = [&] {
         PhaseScope phase(Phase::GpuInit);
         return gpu::GlBackend::create(*opts);
     }();
+    if (warm) {
+        PhaseScope phase(Phase::Prefault);
+        warm->finish();
+    }
     if (!backend.ok()) return report("", backend.error());
     if (!quiet) std::printf("gpu: %s\n", (*backend)->describe().c_str());
 

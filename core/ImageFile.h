@@ -73,6 +73,14 @@ public:
     // values of `as`, Float or Double). False with error() set on failure.
     virtual bool read(int part, int begin, int end, PixelType as, void* out) = 0;
     virtual std::string error() const = 0;
+    // When the file stores part `part` exactly as interleaved RGBA float rows, top row first, in
+    // this machine's byte order and uncompressed (the channels R, G, B, A in that order): those
+    // bytes, mapped read-only (and pre-faulted), with what keeps the mapping alive. Else null.
+    struct Mapped {
+        const void* pixels = nullptr;  // any alignment (TIFF strips may start at any byte)
+        std::shared_ptr<const void> mapping;
+    };
+    virtual Mapped mapRgbaFloat(int part) { return {}; }
 };
 
 // A family of formats. Implemented by the EXR codec and the OpenImageIO module.
@@ -101,6 +109,9 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error);
 ImageCodec& exrCodec();
 // TIFF through libtiff for the layouts pipelines use (core/TiffFile.cpp), the module for the rest.
 ImageCodec& tiffCodec();
+// The native TIFF reader alone: null with an empty `error` when it declines the file's layout
+// (tiles, planes, palettes, several directories, ...; tiffCodec() then asks the module).
+std::unique_ptr<ImageReader> openTiffNative(const std::string& path, std::string& error);
 // The OpenImageIO module, loaded on first call; null with `error` when it cannot be found.
 // Searched for as $GOUACHE_OIIO_MODULE (when set, the only place), else beside the executable, in
 // ../lib/gouache from it, in the build tree and in the install prefix it was configured with.

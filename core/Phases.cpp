@@ -55,6 +55,7 @@ const char* phaseName(Phase p) {
     switch (p) {
         case Phase::Startup: return "startup";
         case Phase::GpuInit: return "gpu_init";
+        case Phase::Prefault: return "prefault";
         case Phase::LoadPlan: return "load_plan";
         case Phase::Decode: return "decode";
         case Phase::Upload: return "upload";
@@ -116,7 +117,9 @@ void markMain() {
 void reexecWithHugePages(char** argv) {
     const char* tunables = std::getenv("GLIBC_TUNABLES");
     if (tunables && std::strstr(tunables, "glibc.malloc.hugetlb")) return;  // done, or the user's choice
-    if (const char* opt = std::getenv("GOUACHE_HUGE_PAGES"); opt && std::strcmp(opt, "0") == 0) return;
+    // Opt-in: see core/Phases.h.
+    const char* opt = std::getenv("GOUACHE_HUGE_PAGES");
+    if (!opt || std::strcmp(opt, "1") != 0) return;
     if (std::FILE* f = std::fopen("/sys/kernel/mm/transparent_hugepage/enabled", "r")) {
         char mode[128] = {0};
         const bool got = std::fgets(mode, sizeof mode, f) != nullptr;

@@ -17,6 +17,7 @@ namespace gouache {
 enum class Phase : int {
     Startup,   // exec to main: dynamic loading, relocations, static initialisers
     GpuInit,   // EGL display, context and GL function loading
+    Prefault,  // what is left of faulting in texture memory ahead of need (software rasteriser)
     LoadPlan,  // graph file, schema, plan (image headers included)
     Decode,    // image files read and decoded to pixels
     Upload,    // pixels to textures
@@ -53,10 +54,14 @@ namespace phases {
 // time before this call (exec to main runs on one thread, so with the binary and its libraries
 // in the page cache this is its wall time too). Call first thing in main.
 void markMain();
-// Re-executes the process (same argv, same environment plus glibc.malloc.hugetlb=1 in
-// $GLIBC_TUNABLES) unless that tunable is already set, $GOUACHE_HUGE_PAGES is 0 or the kernel has
+// With $GOUACHE_HUGE_PAGES=1: re-executes the process (same argv, same environment plus
+// glibc.malloc.hugetlb=1 in $GLIBC_TUNABLES) unless that tunable is already set or the kernel has
 // transparent huge pages off. Returns only when it does not re-execute. The new process's
 // start-up phase starts at this process's start ($GOUACHE_PROCESS_START carries it).
+// Off by default: on a bare machine huge pages halve a 2048² render (the driver's textures are
+// zeroed 2 MiB at a time), but in a VM that hands freed 2 MiB blocks back to its host (free page
+// reporting, as this project's machines do) every huge page faults on the host again, and the
+// same render takes twice as long after other processes ran (bench/results/peers.md).
 void reexecWithHugePages(char** argv);
 // Everything charged so far, and the wall time since the process started (exec, not main).
 PhaseTotals snapshot();

@@ -2,6 +2,7 @@
 
 #include <sys/mman.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <mutex>
 #include <vector>
@@ -26,6 +27,15 @@ Cache& cache() {
     return *c;
 }
 
+// $GOUACHE_HUGE_PAGES=1 (see core/Phases.h for why it is off by default).
+bool hugePages() {
+    static const bool on = [] {
+        const char* v = std::getenv("GOUACHE_HUGE_PAGES");
+        return v && v[0] == '1' && v[1] == 0;
+    }();
+    return on;
+}
+
 std::size_t mappedLength(std::size_t bytes) {
     constexpr std::size_t page = std::size_t(2) << 20;
     return (bytes + page - 1) / page * page;
@@ -34,7 +44,7 @@ std::size_t mappedLength(std::size_t bytes) {
 }  // namespace
 
 void* allocate(std::size_t bytes) {
-    if (bytes < kLarge) {
+    if (bytes < kLarge || !hugePages()) {
         void* p = std::malloc(bytes ? bytes : 1);
         if (!p) throw std::bad_alloc();
         return p;
@@ -67,7 +77,7 @@ void* allocate(std::size_t bytes) {
 
 void deallocate(void* p, std::size_t bytes) {
     if (!p) return;
-    if (bytes < kLarge) {
+    if (bytes < kLarge || !hugePages()) {
         std::free(p);
         return;
     }
@@ -83,6 +93,36 @@ void deallocate(void* p, std::size_t bytes) {
     }
     munmap(p, len);
 }
+
+Prefault::Prefault(std::size_t bytes) : bytes_(bytes) {
+    if (bytes_ == 0) return;
+    // From the heap, so that the memory stays in it when freed (cli::tuneAllocatorForFrames keeps
+    // glibc from trimming or mapping large blocks) and the next large allocations, the driver's
+    // included, find it faulted in.
+    block_ = static_cast<char*>(std::malloc(bytes_));
+    if (!block_) return;
+    thread_ = std::thread([this] { work(); });
+}
+
+void Prefault::work() {
+    constexpr std::size_t kChunk = std::size_t(4) << 20;
+    const std::size_t chunks = (bytes_ + kChunk - 1) / kChunk;
+    for (std::size_t c = next_.fetch_add(1); c < chunks; c = next_.fetch_add(1)) {
+        volatile char* p = block_ + c * kChunk;
+        const std::size_t n = std::min(kChunk, bytes_ - c * kChunk);
+        for (std::size_t i = 0; i < n; i += 4096) p[i] = 0;
+    }
+}
+
+void Prefault::finish() {
+    if (!block_) return;
+    work();  // the calling thread takes what is left, beside the worker
+    if (thread_.joinable()) thread_.join();
+    std::free(block_);
+    block_ = nullptr;
+}
+
+Prefault::~Prefault() { finish(); }
 
 std::size_t cachedBytes() {
     Cache& c = cache();

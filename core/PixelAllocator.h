@@ -1,18 +1,40 @@
 // Host memory for image pixels. A 2048² RGBA float image is 64 MiB, and touching fresh pages
-// costs more than the work done on them (0.5–1 ms per MiB in a VM): this allocator gives large
-// buffers transparent huge pages (madvise: first touch of 64 MiB ~9 ms instead of 35–70) and
-// keeps a few freed ones for the next image of the same size, so a sequence's frames reuse
-// memory that is already mapped. Small buffers come from the ordinary heap.
+// costs more than the work done on them (0.5–1 ms per MiB in a VM). By default pixels come from
+// the heap, which cli::tuneAllocatorForFrames keeps from trimming or mapping large blocks, so
+// freed images are reused by the next ones (a sequence's frames, a readback after uploads), and
+// prefault() can fault memory in ahead of need on an idle core. With $GOUACHE_HUGE_PAGES=1 large
+// buffers are mapped with transparent huge pages instead, a few freed ones kept for reuse (see
+// core/Phases.h for when that pays).
 #pragma once
 
 #include <cstddef>
+#include <atomic>
 #include <new>
+#include <thread>
 
 namespace gouache {
 
 namespace pixelmemory {
 void* allocate(std::size_t bytes);
 void deallocate(void* p, std::size_t bytes);
+// Grows the heap by `bytes` and touches every page on a thread of its own; finish() helps with
+// what is left, waits, and frees it again: the process's next large allocations (pixels, a
+// software rasteriser's textures) then land on faulted-in memory.
+class Prefault {
+public:
+    explicit Prefault(std::size_t bytes);
+    ~Prefault();
+    void finish();
+    Prefault(const Prefault&) = delete;
+    Prefault& operator=(const Prefault&) = delete;
+
+private:
+    void work();
+    std::size_t bytes_;
+    char* block_ = nullptr;
+    std::atomic<std::size_t> next_{0};
+    std::thread thread_;
+};
 // Large mappings the process holds for reuse (bytes), and how many allocations reused one.
 std::size_t cachedBytes();
 std::size_t reuses();

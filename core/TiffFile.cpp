@@ -4,7 +4,7 @@
 // It takes the TIFFs a compositing pipeline writes and reads — one image, strips, contiguous
 // samples, RGB(A) or grey(+alpha), 8/16-bit unsigned or 32-bit float, any compression libtiff
 // decodes — and gives them exactly as OpenImageIO did: channels R,G,B(,A) or Y(,A), integers
-// normalised as v × (1 / max) in double, alpha associated or not as ExtraSamples says. Anything
+// normalised as float(v) × (1 / max) in float (a double read too), alpha associated or not as ExtraSamples says. Anything
 // else (tiles, planes, palettes, YCbCr, several directories, offsets, other depths, alpha not
 // marked) is declined, and the OpenImageIO module reads it instead.
 //
@@ -14,7 +14,11 @@
 // not write OpenImageIO's EXIF sub-directory (ColorSpace = sRGB for integer files).
 #include "core/ImageFile.h"
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
 #include <tiffio.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -52,6 +56,19 @@ TIFF* openTiff(const std::string& path, const char* mode, Messages& messages) {
     return tif;
 }
 
+template <class T>
+T field(TIFF* tif, ttag_t tag, T fallback) {
+    T v = fallback;
+    if (!TIFFGetField(tif, tag, &v)) return fallback;
+    return v;
+}
+
+std::string stringField(TIFF* tif, ttag_t tag) {
+    char* s = nullptr;
+    if (!TIFFGetField(tif, tag, &s) || !s) return {};
+    return s;
+}
+
 struct Layout {
     int width = 0, height = 0, spp = 0, bits = 0, rowsPerStrip = 0;
     bool isFloat = false;
@@ -65,6 +82,43 @@ public:
 
     const std::vector<ImagePart>& parts() const override { return parts_; }
     std::string error() const override { return error_; }
+
+    Mapped mapRgbaFloat(int part) override {
+        const Layout& L = layout_;
+        if (part != 0 || !L.isFloat || L.spp != 4 || TIFFIsByteSwapped(tif_) ||
+            field<std::uint16_t>(tif_, TIFFTAG_COMPRESSION, COMPRESSION_NONE) != COMPRESSION_NONE ||
+            field<std::uint16_t>(tif_, TIFFTAG_PREDICTOR, PREDICTOR_NONE) != PREDICTOR_NONE)
+            return {};
+        // The strips must follow each other with no gap: then the file holds the image as one run.
+        std::uint64_t* offsets = nullptr;
+        std::uint64_t* counts = nullptr;
+        if (!TIFFGetField(tif_, TIFFTAG_STRIPOFFSETS, &offsets) || !TIFFGetField(tif_, TIFFTAG_STRIPBYTECOUNTS, &counts) ||
+            !offsets || !counts)
+            return {};
+        const std::uint64_t rowBytes = std::uint64_t(L.width) * 16;
+        const tstrip_t strips = TIFFNumberOfStrips(tif_);
+        std::uint64_t next = offsets[0];
+        for (tstrip_t s = 0; s < strips; ++s) {
+            const int rows = std::min(L.rowsPerStrip, L.height - int(s) * L.rowsPerStrip);
+            if (rows <= 0 || offsets[s] != next || counts[s] != rowBytes * std::uint64_t(rows)) return {};
+            next += counts[s];
+        }
+        const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+        if (fd < 0) return {};
+        struct stat st {};
+        if (fstat(fd, &st) != 0 || std::uint64_t(st.st_size) < next) {
+            ::close(fd);
+            return {};
+        }
+        // MAP_POPULATE: the page tables are filled here, on the thread that opens the file (an I/O
+        // thread while EGL starts), not in the upload.
+        void* base = mmap(nullptr, std::size_t(next), PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
+        ::close(fd);
+        if (base == MAP_FAILED) return {};
+        const std::size_t length = std::size_t(next);
+        std::shared_ptr<const void> keep(base, [length](const void* p) { munmap(const_cast<void*>(p), length); });
+        return {static_cast<const char*>(base) + offsets[0], std::move(keep)};
+    }
 
     bool read(int part, int begin, int end, PixelType as, void* out) override {
         const Layout& L = layout_;
@@ -102,11 +156,12 @@ public:
                         std::memcpy(&f, strip.data() + i * 4, 4);
                         v = f;
                     } else if (L.bits == 8) {
-                        v = double(strip[i]) * (1.0 / 255.0);
+                        // Through float, as OpenImageIO converts (a double read included).
+                        v = double(float(strip[i]) * (1.0f / 255.0f));
                     } else {
                         std::uint16_t u;
                         std::memcpy(&u, strip.data() + i * 2, 2);
-                        v = double(u) * (1.0 / 65535.0);
+                        v = double(float(u) * (1.0f / 65535.0f));
                     }
                     const std::size_t o = first + p * span + std::size_t(c - begin);
                     if (as == PixelType::Double) static_cast<double*>(out)[o] = v;
@@ -124,19 +179,6 @@ private:
     Layout layout_;
     std::string error_;
 };
-
-template <class T>
-T field(TIFF* tif, ttag_t tag, T fallback) {
-    T v = fallback;
-    if (!TIFFGetField(tif, tag, &v)) return fallback;
-    return v;
-}
-
-std::string stringField(TIFF* tif, ttag_t tag) {
-    char* s = nullptr;
-    if (!TIFFGetField(tif, tag, &s) || !s) return {};
-    return s;
-}
 
 // Float → stored integer, as OpenImageIO converts: scaled, rounded half away from zero, clamped.
 template <class T>
@@ -216,8 +258,8 @@ bool tiffNativeWrites(const std::vector<ImagePart>& parts) {
     const bool known = name.empty() || name == "none" || name == "zip" || name == "lzw" || name == "packbits";
     const bool types = (p.type == PixelType::UInt8 || p.type == PixelType::UInt16 || p.type == PixelType::Float) &&
                        !p.mixedTypes();
-    const bool layout = (p.channels.size() == 3 || p.channels.size() == 4) && p.x == 0 && p.y == 0 &&
-                        (p.channels.size() == 3 || p.alpha == 3);
+    const std::size_t n = p.channels.size();
+    const bool layout = (n == 1 || n == 3 || n == 4) && p.x == 0 && p.y == 0 && (n != 4 || p.alpha == 3);
     return known && types && layout && p.width > 0 && p.height > 0;
 }
 
@@ -243,7 +285,7 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const float* p
     TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, std::uint16_t(bits));
     TIFFSetField(tif, TIFFTAG_SAMPLEFORMAT, std::uint16_t(bits == 32 ? SAMPLEFORMAT_IEEEFP : SAMPLEFORMAT_UINT));
     TIFFSetField(tif, TIFFTAG_COMPRESSION, std::uint16_t(compression));
-    TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, std::uint16_t(PHOTOMETRIC_RGB));
+    TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, std::uint16_t(spp == 1 ? PHOTOMETRIC_MINISBLACK : PHOTOMETRIC_RGB));
     if (spp == 4) {
         std::uint16_t extra = p.unassociated ? EXTRASAMPLE_UNASSALPHA : EXTRASAMPLE_ASSOCALPHA;
         TIFFSetField(tif, TIFFTAG_EXTRASAMPLES, std::uint16_t(1), &extra);
@@ -275,6 +317,11 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const float* p
         const int rows = std::min(kRowsPerStrip, p.height - y0);
         const float* src = pixels + std::size_t(y0) * rowSamples;
         const std::size_t n = std::size_t(rows) * rowSamples;
+        if (bits == 32 && compression == COMPRESSION_NONE && !TIFFIsByteSwapped(tif)) {
+            // Stored as given: the caller's rows go to the file without a copy.
+            ok = TIFFWriteRawStrip(tif, tstrip_t(s), const_cast<float*>(src), tmsize_t(n * 4)) >= 0;
+            continue;
+        }
         // libtiff's predictors difference the buffer in place: always hand it a copy.
         if (bits == 32) std::memcpy(strip.data(), src, n * 4);
         else if (bits == 16)

@@ -3,8 +3,10 @@
 // (tests/NullBackend) as well as the real EGL/OpenGL one (gpu/GlBackend).
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
+#include <cstring>
 #include <optional>
 #include <string>
 #include <vector>
@@ -227,12 +229,25 @@ public:
     virtual void releaseTexture(TextureRef texture) = 0;
 
     virtual Status upload(TextureRef target, const ImageF& image) = 0;  // sizes must match
+    // target.size's RGBA float pixels from memory the caller owns (a mapped file; any alignment):
+    // no ImageF. The default copies into an ImageF and uploads that.
+    virtual Status uploadRgba(TextureRef target, const void* rgba) {
+        ImageF img(target.size.width, target.size.height);
+        std::memcpy(img.pixels.data(), rgba, img.pixels.size() * sizeof(float));
+        return upload(target, img);
+    }
     virtual Result<ImageF> download(TextureRef source) = 0;
     virtual Status runPass(const PassDesc& pass) = 0;
     // One compute dispatch (see ComputeDesc); timed like passes when timing is on. The default
     // fails: a backend without compute shaders (a test double) says so by label.
     virtual Status runCompute(const ComputeDesc& compute) {
         return Error(ErrorKind::Execution, "compute '" + compute.label + "': this backend has no compute shaders");
+    }
+
+    // The device's own copy of one texture into another of the same size and format (no shader:
+    // glCopyImageSubData), timed like passes under `label`. The default fails: a test double has none.
+    virtual Status copyTexture(TextureRef from, TextureRef to, const std::string& label) {
+        return Error(ErrorKind::Execution, "copy '" + label + "': this backend has no texture copy");
     }
 
     // GPU time per pass, gathered since the last call (empty where timer queries are off).

@@ -162,8 +162,30 @@ Status GlBackend::upload(TextureRef target, const ImageF& image) {
                                               std::to_string(image.height) + ", texture is " +
                                               std::to_string(target.size.width) + "x" +
                                               std::to_string(target.size.height));
+    return uploadRgba(target, image.pixels.data());
+}
+
+Status GlBackend::copyTexture(TextureRef from, TextureRef to, const std::string& label) {
+    if (from.size != to.size || from.format != to.format)
+        return Error(ErrorKind::Internal, "copy '" + label + "': the textures differ in size or format");
+    gl::Query query{gl::NoCreate};
+    if (timing_) {
+        query = gl::Query();
+        glBeginQuery(GL_TIME_ELAPSED, query.id());
+    }
+    glCopyImageSubData(from.id, GL_TEXTURE_2D, 0, 0, 0, 0, to.id, GL_TEXTURE_2D, 0, 0, 0, 0, from.size.width,
+                       from.size.height, 1);
+    if (timing_) {
+        glEndQuery(GL_TIME_ELAPSED);
+        pendingTimings_.emplace_back(label, std::move(query));
+    }
+    return check("copy '" + label + "'");
+}
+
+Status GlBackend::uploadRgba(TextureRef target, const void* rgba) {
+    PhaseScope phase(Phase::Upload);
     glBindTexture(GL_TEXTURE_2D, target.id);
-    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, image.width, image.height, GL_RGBA, GL_FLOAT, image.pixels.data());
+    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, target.size.width, target.size.height, GL_RGBA, GL_FLOAT, rgba);
     glBindTexture(GL_TEXTURE_2D, 0);
     ++uploads_;
     return check("GlBackend::upload");

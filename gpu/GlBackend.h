@@ -26,6 +26,8 @@ public:
     Result<TextureRef> acquireTexture(Size size, Format format) override;
     void releaseTexture(TextureRef texture) override;
     Status upload(TextureRef target, const ImageF& image) override;
+    Status uploadRgba(TextureRef target, const void* rgba) override;
+    Status copyTexture(TextureRef from, TextureRef to, const std::string& label) override;
     Result<ImageF> download(TextureRef source) override;
     Status runPass(const PassDesc& pass) override;
     Status runCompute(const ComputeDesc& compute) override;

@@ -100,6 +100,8 @@ public:
     // Runs a compute dispatch (gpu::ComputeDesc), labelled like passes.
     Status runCompute(gpu::ComputeDesc compute);
     Status upload(gpu::TextureRef target, const ImageF& image) { return backend_.upload(target, image); }
+    // Interleaved RGBA float rows of target's size, top row first (e.g. a mapped file).
+    Status uploadRgba(gpu::TextureRef target, const void* rgba) { return backend_.uploadRgba(target, rgba); }
     Result<ImageF> download(gpu::TextureRef source) { return backend_.download(source); }
     // Content hash of the value on an input port (0 where unconnected or not set by the caller):
     // writers stamp it into file headers (gouache/graph_hash).

@@ -487,6 +487,40 @@ ImageF placeInDisplay(const ImageF& data, const imagefile::ImagePart& spec) {
 
 Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir);
 
+// The file's own bytes when they are the texture's: RGBA float as stored, premultiplied, no
+// transfer, no colour space, the data window the whole image (an uncompressed float TIFF such
+// as renderers and other tools write). Else nothing, and the file is decoded.
+std::optional<imageio::ReadPixels> mapAsStored(OpenedFile& f, const ParamSet& ps) {
+    const imagefile::ImagePart& spec = f.spec;
+    const auto& src = f.map.source;
+    if (spec.unassociated || f.srgb || !trim(ps.getString("colorspace")).empty() || usesDisplayWindow(ps, spec) ||
+        spec.channels.size() != 4 || src != std::array<int, 4>{0, 1, 2, 3})
+        return std::nullopt;
+    for (imagefile::PixelType t : spec.channelTypes)
+        if (t != imagefile::PixelType::Float) return std::nullopt;
+    auto m = f.in->mapRgbaFloat(f.subimage);
+    if (!m.pixels) return std::nullopt;
+    imageio::ReadPixels px;
+    px.mapped = m.pixels;
+    px.mapping = std::move(m.mapping);
+    px.size = {spec.width, spec.height};
+    return px;
+}
+
+// What the read node uploads: the mapped file where it can be, else the decoded image.
+Result<imageio::ReadPixels> loadPixels(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
+    PhaseScope phase(Phase::Decode);
+    auto opened = openHeader(ps, settings, baseDir);
+    if (!opened.ok()) return opened.error();
+    if (auto mapped = mapAsStored(*opened, ps)) return std::move(*mapped);
+    auto img = loadStored(*opened, ps, settings, baseDir);
+    if (!img.ok()) return img.error();
+    imageio::ReadPixels px;
+    px.image = usesDisplayWindow(ps, opened->spec) ? placeInDisplay(*img, opened->spec) : std::move(*img);
+    px.size = px.image.size();
+    return px;
+}
+
 // Header, then pixels: the file's values as linear premultiplied RGBA in float, in the display
 // window unless the node asks for the data window.
 Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
@@ -651,17 +685,18 @@ NodeType makeReadType() {
 
     t.gpu = [](NodeGpuContext& ctx) -> Status {
         // Sequences: the file may have been decoded already on an I/O thread (AsyncIO.h).
-        std::optional<Result<ImageF>> pre;
+        std::optional<Result<imageio::ReadPixels>> pre;
         if (imageio::AsyncIO* io = imageio::AsyncIO::active())
             pre = io->takePrefetched(ctx.nodeId(), ctx.params(), ctx.settings(), ctx.baseDir());
-        auto img = pre ? std::move(*pre) : loadImage(ctx.params(), ctx.settings(), ctx.baseDir());
-        if (!img.ok()) return img.error();
+        auto px = pre ? std::move(*pre) : loadPixels(ctx.params(), ctx.settings(), ctx.baseDir());
+        if (!px.ok()) return px.error();
         gpu::TextureRef target = ctx.output(0);
-        if (target.size != img->size()) {
+        if (target.size != px->size) {
             return inputError(imageio::nodeFilePath(ctx.params(), ctx.settings(), ctx.baseDir()),
                               "file changed size since the graph was planned");
         }
-        return ctx.upload(target, *img);
+        if (px->mapped) return ctx.uploadRgba(target, px->mapped);
+        return ctx.upload(target, px->image);
     };
 
     t.cpu = [](const NodeCpuContext& ctx) -> Result<std::vector<ImageD>> {
@@ -839,7 +874,10 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     if (!codec || !codec->formatSupports(tmp, "alpha", hasAlpha, codecError))
         return writeError(path, tidyIoError(codecError, tmp, path));
 
-    const int nch = hasAlpha ? 4 : 3;
+    // channels: rgba (rgb where the format has no alpha), rgb, or y: the red channel alone, as
+    // one grey channel (a height map, a mask, a noise).
+    const std::string& chans = ps.getString("channels");
+    const int nch = chans == "y" ? 1 : chans == "rgb" || !hasAlpha ? 3 : 4;
     // PNG can only store straight alpha; integer data elsewhere follows the same convention (what
     // 8/16-bit consumers expect). Float/half keep premultiplied values, and EXR is premultiplied
     // by definition whatever the datatype asked for.
@@ -858,7 +896,7 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
         else
             for (int c = 0; c < 4; ++c) v[c] = img.pixels[p * 4 + c];
         const double a = v[3];
-        if (nch == 3) {
+        if (nch < 4) {
             // No alpha in the file: the premultiplied colour is the image over black.
             if (srgb)
                 for (int c = 0; c < 3; ++c) v[c] = srgbEncode(v[c]);
@@ -878,7 +916,9 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     spec.width = w;
     spec.height = h;
     spec.type = type;
-    spec.channels = nch == 4 ? std::vector<std::string>{"R", "G", "B", "A"} : std::vector<std::string>{"R", "G", "B"};
+    spec.channels = nch == 4   ? std::vector<std::string>{"R", "G", "B", "A"}
+                    : nch == 3 ? std::vector<std::string>{"R", "G", "B"}
+                               : std::vector<std::string>{"Y"};
     spec.channelTypes.assign(std::size_t(nch), type);
     spec.alpha = nch == 4 ? 3 : -1;
     spec.unassociated = straight;  // already straight: do not divide again
@@ -913,6 +953,9 @@ NodeType makeWriteType() {
         compressionParam("", false,
                          "compression: EXR none, rle, zip, zips, piz, pxr24, b44, b44a, dwaa, dwab (dwaa:45, zip:6 set a "
                          "level); TIFF lzw, zip, packbits, none; jpeg:90 for JPEG quality; empty: the format's default"),
+        enumParam("channels", "rgba", {"rgba", "rgb", "y"},
+                  "what is stored: rgba (rgb for formats without alpha, e.g. JPEG), rgb (the image over black), or y: "
+                  "the red channel alone as one grey channel (Y), for masks, height maps and noise"),
         stringParam("colorspace", "",
                     "OCIO colour space to store (converted from the working space, the config's scene_linear role; "
                     "config: graph setting ocio_config / --ocio, else $OCIO); empty: no conversion. With a colour "
@@ -1253,8 +1296,9 @@ NodeType makeWriteLayersType() {
 
 }  // namespace
 
-Result<ImageF> imageio::loadReadNode(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir) {
-    return loadImage(params, settings, baseDir);
+Result<imageio::ReadPixels> imageio::loadReadNode(const ParamSet& params, const GraphSettings& settings,
+                                                  const std::string& baseDir) {
+    return loadPixels(params, settings, baseDir);
 }
 
 void registerImageIONodes(NodeRegistry& registry) {

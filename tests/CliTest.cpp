@@ -288,8 +288,8 @@ TEST(Cli, RenderReportsWallTimePerPhase) {
       }})");
     CliRun s = runCli("render " + g + " --stats -q");
     ASSERT_EQ(s.code, 0) << s.out;
-    for (const char* phase : {"startup", "gpu_init", "load_plan", "decode", "upload", "passes", "readback",
-                              "encode_write", "unaccounted", "wall"})
+    for (const char* phase : {"startup", "gpu_init", "prefault", "load_plan", "decode", "upload", "passes",
+                              "readback", "encode_write", "unaccounted", "wall"})
         EXPECT_NE(s.out.find(std::string("phase ") + phase + " "), std::string::npos) << phase << "\n" << s.out;
 
     CliRun j = runCli("render " + g + " --frames 1-2 --progress json 2>/dev/null");
@@ -299,7 +299,8 @@ TEST(Cli, RenderReportsWallTimePerPhase) {
     ASSERT_TRUE(end.contains("phases")) << last;
     const auto& ph = end["phases"];
     double sum = 0;
-    for (const char* phase : {"startup", "gpu_init", "load_plan", "decode", "upload", "passes", "readback", "encode_write"}) {
+    for (const char* phase :
+         {"startup", "gpu_init", "prefault", "load_plan", "decode", "upload", "passes", "readback", "encode_write"}) {
         ASSERT_TRUE(ph.contains(phase)) << phase;
         EXPECT_GE(ph[phase].get<double>(), 0.0) << phase;
         sum += ph[phase].get<double>();

@@ -98,7 +98,7 @@ void AsyncIO::prefetch(const Graph& graph, const std::vector<int>& readNodes, co
     }
 }
 
-std::optional<Result<ImageF>> AsyncIO::takePrefetched(const std::string& nodeId, const ParamSet& params,
+std::optional<Result<ReadPixels>> AsyncIO::takePrefetched(const std::string& nodeId, const ParamSet& params,
                                                       const GraphSettings& settings, const std::string& baseDir) {
     std::string path = nodeFilePath(params, settings, baseDir);
     std::string key = readKey(nodeId, path);

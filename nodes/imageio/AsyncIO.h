@@ -12,6 +12,7 @@
 #include <deque>
 #include <functional>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -28,8 +29,17 @@ namespace gouache::imageio {
 // (core/FramePattern.h) expanded, resolved against baseDir.
 std::string nodeFilePath(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir);
 
-// What a read node's GPU path uploads (defined in nodes/ImageIO.cpp); safe on any thread.
-Result<ImageF> loadReadNode(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir);
+// What a read node's GPU path uploads: decoded pixels, or — for a file that stores exactly the
+// texture's RGBA float rows (an uncompressed float TIFF) — the file's own bytes, mapped, so that
+// the upload reads the page cache and no image-sized buffer is touched.
+struct ReadPixels {
+    ImageF image;                        // decoded; empty when `mapped` is set
+    const void* mapped = nullptr;        // interleaved RGBA float, row 0 at the top, any alignment
+    std::shared_ptr<const void> mapping; // keeps `mapped` valid
+    Size size;
+};
+// Defined in nodes/ImageIO.cpp; safe on any thread.
+Result<ReadPixels> loadReadNode(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir);
 
 struct AsyncIOOptions {
     int readThreads = 1;       // decoders (a single frame's reads all at once: one per file, up to the cores)
@@ -68,7 +78,7 @@ public:
     bool asyncWrites() const { return options_.asyncWrites; }
     // The prefetched image for this read (waiting for it if still decoding), or nullopt when it
     // was not prefetched or the file changed (size or mtime) since.
-    std::optional<Result<ImageF>> takePrefetched(const std::string& nodeId, const ParamSet& params,
+    std::optional<Result<ReadPixels>> takePrefetched(const std::string& nodeId, const ParamSet& params,
                                                  const GraphSettings& settings, const std::string& baseDir);
     // Drops prefetched images of `frame` nobody took (e.g. a read that came from the cache).
     void discardFrame(int frame);
@@ -89,7 +99,7 @@ private:
         int frame = 0;
         std::string stamp;  // size + mtime when the decode started
         bool done = false;
-        std::optional<Result<ImageF>> result;
+        std::optional<Result<ReadPixels>> result;
     };
     void workerLoop(std::deque<std::function<void()>>& queue, bool& stop);
 

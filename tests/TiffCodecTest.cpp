@@ -1,0 +1,233 @@
+// The TIFF codec (core/TiffFile.cpp) against OpenImageIO, the reader and writer it replaces:
+// files written by OpenImageIO read the same through both (headers and every value, bit for
+// bit, in float and double), files the codec writes hold the values OpenImageIO writes, the
+// layouts it declines go to the module, and an uncompressed float TIFF uploads from its mapping
+// with the same texels as a decode.
+#include <gtest/gtest.h>
+
+#include <OpenImageIO/imageio.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "core/ImageFile.h"
+#include "graph/Evaluator.h"
+#include "graph/Graph.h"
+#include "nodes/Nodes.h"
+#include "tests/TestSupport.h"
+
+namespace gouache {
+namespace {
+
+using imagefile::PixelType;
+
+void writeOiio(const std::string& file, int w, int h, int nch, OIIO::TypeDesc type, const std::vector<float>& px,
+               const std::string& compression, bool unassociated) {
+    auto out = OIIO::ImageOutput::create(file);
+    ASSERT_TRUE(out) << OIIO::geterror();
+    OIIO::ImageSpec spec(w, h, nch, type);
+    if (nch == 4) spec.alpha_channel = 3;
+    if (nch == 2) spec.alpha_channel = 1;
+    if (unassociated) spec.attribute("oiio:UnassociatedAlpha", 1);
+    spec.attribute("compression", compression);
+    ASSERT_TRUE(out->open(file, spec)) << out->geterror();
+    ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, px.data())) << out->geterror();
+    ASSERT_TRUE(out->close()) << out->geterror();
+}
+
+std::vector<float> randomValues(std::size_t n, unsigned seed, float lo, float hi) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> d(lo, hi);
+    std::vector<float> v(n);
+    for (auto& x : v) x = d(rng);
+    return v;
+}
+
+// Both codecs' views of one file: the same parts, the same values.
+void expectSameAsModule(const std::string& file, bool expectNative) {
+    std::string err;
+    auto native = imagefile::tiffCodec().open(file, err);
+    ASSERT_TRUE(native) << err;
+    auto* module = imagefile::oiioCodec(err);
+    ASSERT_TRUE(module) << err;
+    auto oiio = module->open(file, err);
+    ASSERT_TRUE(oiio) << err;
+    const auto& a = native->parts().at(0);
+    const auto& b = oiio->parts().at(0);
+    EXPECT_EQ(a.channels, b.channels) << file;
+    EXPECT_EQ(a.alpha, b.alpha) << file;
+    EXPECT_EQ(a.unassociated, b.unassociated) << file;
+    EXPECT_EQ(int(a.type), int(b.type)) << file;
+    EXPECT_EQ(a.width, b.width);
+    EXPECT_EQ(a.height, b.height);
+    const int n = int(a.channels.size());
+    const std::size_t count = std::size_t(a.width) * a.height * n;
+    std::vector<double> da(count), db(count);
+    ASSERT_TRUE(native->read(0, 0, n, PixelType::Double, da.data())) << native->error();
+    ASSERT_TRUE(oiio->read(0, 0, n, PixelType::Double, db.data())) << oiio->error();
+    for (std::size_t i = 0; i < count; ++i) ASSERT_EQ(da[i], db[i]) << file << " value " << i;
+    std::vector<float> fa(count), fb(count);
+    ASSERT_TRUE(native->read(0, 0, n, PixelType::Float, fa.data())) << native->error();
+    ASSERT_TRUE(oiio->read(0, 0, n, PixelType::Float, fb.data())) << oiio->error();
+    for (std::size_t i = 0; i < count; ++i) ASSERT_EQ(fa[i], fb[i]) << file << " value " << i;
+    (void)expectNative;
+}
+
+TEST(TiffCodec, ReadsWhatOpenImageIOWroteExactlyAsOpenImageIOReadsIt) {
+    const std::string dir = test::makeTempDir("tiff-read");
+    const int w = 37, h = 45;  // odd sizes: a partial last strip
+    int k = 0;
+    for (auto type : {OIIO::TypeDesc::UINT8, OIIO::TypeDesc::UINT16, OIIO::TypeDesc::FLOAT})
+        for (int nch : {1, 2, 3, 4})
+            for (const char* comp : {"none", "zip", "lzw", "packbits"})
+                for (bool straight : {false, true}) {
+                    if (nch != 4 && nch != 2 && straight) continue;
+                    const std::string file = dir + "/t" + std::to_string(k++) + ".tif";
+                    auto px = randomValues(std::size_t(w) * h * nch, unsigned(k), -0.2f, 1.3f);
+                    writeOiio(file, w, h, nch, type, px, comp, straight);
+                    std::string err;
+                    auto r = imagefile::openImage(file, err);
+                    ASSERT_TRUE(r) << err;
+                    expectSameAsModule(file, true);
+                }
+}
+
+// Values the native writer stores equal OpenImageIO's for the same floats: rounding, clamping,
+// NaN and infinities included.
+TEST(TiffCodec, WritesTheValuesOpenImageIOWrites) {
+    const std::string dir = test::makeTempDir("tiff-write");
+    const int w = 19, h = 70;
+    for (PixelType t : {PixelType::UInt8, PixelType::UInt16, PixelType::Float})
+        for (int nch : {1, 3, 4})
+            for (const char* comp : {"", "none", "zip:9", "lzw"}) {
+                auto px = randomValues(std::size_t(w) * h * nch, unsigned(nch * 7 + int(t)), -0.3f, 1.4f);
+                px[0] = NAN;
+                px[1] = INFINITY;
+                px[2] = -INFINITY;
+                px[3] = 0.5f / 255.0f;  // a rounding tie for uint8
+                imagefile::ImagePart part;
+                part.width = w;
+                part.height = h;
+                part.type = t;
+                part.channels = nch == 4 ? std::vector<std::string>{"R", "G", "B", "A"}
+                                : nch == 3 ? std::vector<std::string>{"R", "G", "B"}
+                                           : std::vector<std::string>{"Y"};
+                part.channelTypes.assign(std::size_t(nch), t);
+                part.alpha = nch == 4 ? 3 : -1;
+                part.compression = comp;
+                const std::string ours = dir + "/ours.tif", theirs = dir + "/theirs.tif";
+                std::string err;
+                ASSERT_TRUE(imagefile::tiffCodec().write(ours, {part}, {px.data()}, err)) << err;
+                auto* module = imagefile::oiioCodec(err);
+                ASSERT_TRUE(module) << err;
+                ASSERT_TRUE(module->write(theirs, {part}, {px.data()}, err)) << err;
+                auto a = OIIO::ImageInput::open(ours);
+                auto b = OIIO::ImageInput::open(theirs);
+                ASSERT_TRUE(a && b) << OIIO::geterror();
+                EXPECT_EQ(a->spec().nchannels, nch);
+                EXPECT_EQ(a->spec().format, b->spec().format);
+                const std::size_t count = std::size_t(w) * h * nch;
+                std::vector<double> da(count), db(count);
+                ASSERT_TRUE(a->read_image(0, 0, 0, nch, OIIO::TypeDesc::DOUBLE, da.data()));
+                ASSERT_TRUE(b->read_image(0, 0, 0, nch, OIIO::TypeDesc::DOUBLE, db.data()));
+                for (std::size_t i = 0; i < count; ++i) {
+                    if (std::isnan(db[i])) {
+                        EXPECT_TRUE(std::isnan(da[i])) << i;
+                        continue;
+                    }
+                    ASSERT_EQ(da[i], db[i]) << "type " << int(t) << " channels " << nch << " compression '" << comp
+                                            << "' value " << i << " from " << px[i];
+                }
+            }
+}
+
+// Tiles, separate planes and several directories are the module's.
+TEST(TiffCodec, LayoutsItDeclinesAreReadByTheModule) {
+    const std::string dir = test::makeTempDir("tiff-decline");
+    const std::string file = dir + "/tiled.tif";
+    {
+        auto out = OIIO::ImageOutput::create(file);
+        ASSERT_TRUE(out);
+        OIIO::ImageSpec spec(40, 24, 4, OIIO::TypeDesc::FLOAT);
+        spec.tile_width = 16;
+        spec.tile_height = 16;
+        spec.alpha_channel = 3;
+        ASSERT_TRUE(out->open(file, spec)) << out->geterror();
+        auto px = randomValues(40 * 24 * 4, 3, 0, 1);
+        ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, px.data()));
+        ASSERT_TRUE(out->close());
+    }
+    std::string err;
+    EXPECT_FALSE(imagefile::openTiffNative(file, err));
+    EXPECT_TRUE(err.empty()) << err;  // declined, not an error
+    auto r = imagefile::openImage(file, err);
+    ASSERT_TRUE(r) << err;
+    EXPECT_EQ(r->parts().at(0).width, 40);
+}
+
+// An uncompressed float RGBA TIFF is uploaded from its mapping: the same texels as the decoded
+// path (a zip file with the same values), and an unmappable one (compressed) still reads.
+TEST(TiffCodecGpu, MappedUploadEqualsDecodedUpload) {
+    const std::string dir = test::makeTempDir("tiff-mapped");
+    const int w = 64, h = 40;
+    auto px = randomValues(std::size_t(w) * h * 4, 11, -0.5f, 2.0f);
+    writeOiio(dir + "/raw.tif", w, h, 4, OIIO::TypeDesc::FLOAT, px, "none", false);
+    writeOiio(dir + "/zip.tif", w, h, 4, OIIO::TypeDesc::FLOAT, px, "zip", false);
+    std::string err;
+    auto raw = imagefile::openImage(dir + "/raw.tif", err);
+    ASSERT_TRUE(raw) << err;
+    auto mapped = raw->mapRgbaFloat(0);
+    ASSERT_TRUE(mapped.pixels) << "an uncompressed float RGBA TIFF maps";
+    std::vector<float> got(px.size());
+    std::memcpy(got.data(), mapped.pixels, got.size() * sizeof(float));
+    for (std::size_t i = 0; i < px.size(); ++i) ASSERT_EQ(got[i], px[i]) << i;
+    auto zip = imagefile::openImage(dir + "/zip.tif", err);
+    ASSERT_TRUE(zip) << err;
+    EXPECT_FALSE(zip->mapRgbaFloat(0).pixels) << "a compressed one does not";
+
+    for (const char* name : {"raw.tif", "zip.tif"}) {
+        Graph g(builtinNodes());
+        g.settings().size = {w, h};
+        ASSERT_TRUE(g.addNode("read", "r").ok());
+        ASSERT_TRUE(g.setParam("r", "path", dir + "/" + name).ok());
+        g.addOutput({"r"});
+        Evaluator ev(test::testBackend());
+        ASSERT_TRUE(ev.evaluate(g).ok());
+        auto img = ev.read({"r"});
+        ASSERT_TRUE(img.ok()) << img.geterror();
+        for (std::size_t i = 0; i < px.size(); ++i) ASSERT_EQ(img->pixels[i], px[i]) << name << " " << i;
+    }
+}
+
+// write's channels = y stores one grey channel (TIFF min-is-black, EXR "Y").
+TEST(TiffCodecGpu, WriteChannelsYStoresOneGreyChannel) {
+    const std::string dir = test::makeTempDir("write-y");
+    for (const char* ext : {"tif", "exr", "png"}) {
+        Graph g(builtinNodes());
+        g.settings().size = {16, 8};
+        ASSERT_TRUE(g.addNode("constant", "c").ok());
+        ASSERT_TRUE(g.setParam("c", "color", std::vector<double>{0.25, 0.5, 0.75, 1.0}).ok());
+        ASSERT_TRUE(g.addNode("write", "w").ok());
+        ASSERT_TRUE(g.setParam("w", "path", dir + "/y." + ext).ok());
+        ASSERT_TRUE(g.setParam("w", "channels", std::string("y")).ok());
+        ASSERT_TRUE(g.setParam("w", "datatype", std::string(std::string(ext) == "png" ? "uint8" : "float")).ok());
+        ASSERT_TRUE(g.setParam("w", "transfer", std::string("linear")).ok());
+        ASSERT_TRUE(g.connect({"c"}, "w", "in").ok());
+        g.addOutput({"w"});
+        Evaluator ev(test::testBackend());
+        ASSERT_TRUE(ev.evaluate(g).ok());
+        auto in = OIIO::ImageInput::open(dir + "/y." + ext);
+        ASSERT_TRUE(in) << OIIO::geterror();
+        EXPECT_EQ(in->spec().nchannels, 1) << ext;
+        std::vector<float> v(16 * 8);
+        ASSERT_TRUE(in->read_image(0, 0, 0, 1, OIIO::TypeDesc::FLOAT, v.data()));
+        const float want = std::string(ext) == "png" ? std::round(0.25f * 255) / 255 : 0.25f;
+        EXPECT_NEAR(v[5], want, 1e-7) << ext;
+    }
+}
+
+}  // namespace
+}  // namespace gouache
