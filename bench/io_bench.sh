@@ -4,14 +4,13 @@
 # oiiotool reading and writing the same frames in one process (its fastest fair form: no pixel
 # op, no float conversion it does not need). Gouache runs twice: with its I/O threads (the
 # default) and with --no-io-threads (read, GPU, download, encode all on one thread).
-# Runs are interleaved REPS times and the minimum of each is kept (the machine may be busy).
-#   bash bench/io_bench.sh [GOUACHE_BINARY]      env: FRAMES=50 REPS=2 WORK=/tmp/gouache-io-bench
-# Writes bench/results/io.csv (one row per run of this script, appended) and bench/results/io.md.
+# Paired whole-process timing, median of PAIRS pairs (shared/tools/pair-time).
+#   bash bench/io_bench.sh [GOUACHE_BINARY]      env: FRAMES=50 PAIRS=5 WORK=/tmp/gouache-io-bench
+# Writes bench/results/io.csv, io.md and logs/io_bench.log.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-gouache="${1:-build/gouache}"
+gouache="$(realpath "${1:-build/gouache}")"
 frames="${FRAMES:-50}"
-reps="${REPS:-2}"
 work="${WORK:-/tmp/gouache-io-bench}"
 command -v oiiotool >/dev/null || { echo "io_bench: oiiotool not found (Debian: openimageio-tools)" >&2; exit 1; }
 [ -x "$gouache" ] || { echo "io_bench: no gouache binary at $gouache" >&2; exit 1; }
@@ -29,27 +28,19 @@ cat > "$work/io.json" <<JSON
            "w": {"type": "write", "inputs": {"in": "g"}, "params": {"path": "async/out.####.exr"}}}}
 JSON
 
-# Wall seconds, and CPU seconds (user + sys, children included) of "$@" into $wall / $cpu.
-timeit() {
-  local out
-  out=$( { TIMEFORMAT='%R %U %S'; time "$@" >/dev/null 2>"$work/last.err"; } 2>&1 ) ||
-    { echo "io_bench: failed: $*" >&2; cat "$work/last.err" >&2; exit 1; }
-  wall=$(echo "$out" | tail -1 | cut -d' ' -f1)
-  cpu=$(echo "$out" | tail -1 | awk '{print $2 + $3}')
-}
-min() { if [ -z "$1" ] || [ "$(echo "$2 < $1" | bc -l)" = 1 ]; then echo "$2"; else echo "$1"; fi; }
-
-best_oiio="" best_async="" best_sync="" cpu_oiio="" cpu_async="" cpu_sync=""
-for rep in $(seq 1 "$reps"); do
-  timeit oiiotool --frames "1-$frames" "$work/in/in.%04d.exr" -o "$work/oiio/out.%04d.exr"
-  best_oiio=$(min "$best_oiio" "$wall"); cpu_oiio=$(min "$cpu_oiio" "$cpu")
-  timeit "$gouache" render "$work/io.json" --frames "1-$frames" -q --progress none
-  best_async=$(min "$best_async" "$wall"); cpu_async=$(min "$cpu_async" "$cpu")
-  timeit "$gouache" render "$work/io.json" --frames "1-$frames" -q --progress none --no-io-threads \
-        --set w.path=sync/out.####.exr
-  best_sync=$(min "$best_sync" "$wall"); cpu_sync=$(min "$cpu_sync" "$cpu")
-  echo "io_bench: rep $rep (best so far, wall / CPU s): oiiotool $best_oiio / $cpu_oiio, gouache I/O threads $best_async / $cpu_async, one thread $best_sync / $cpu_sync"
-done
+# Paired timing with shared/tools/pair-time (beside the checkout, as on every machine here):
+# A and B in turn, PAIRS times after a warm-up; median walls, peak RSS, median A/B.
+pair_time=""
+for t in ../shared/tools/pair-time "$(dirname "$0")/../../shared/tools/pair-time"; do [ -x "$t" ] && pair_time="$t" && break; done
+[ -n "$pair_time" ] || { echo "io_bench: shared/tools/pair-time not found" >&2; exit 1; }
+pairs="${PAIRS:-5}"
+cd "$work"
+log_oiio=$("$pair_time" -n "$pairs" -- "$gouache" render io.json --frames "1-$frames" -q --progress none \
+             --vs oiiotool --frames "1-$frames" in/in.%04d.exr -o oiio/out.%04d.exr)
+log_sync=$("$pair_time" -n "$pairs" -- "$gouache" render io.json --frames "1-$frames" -q --progress none \
+             --vs "$gouache" render io.json --frames "1-$frames" -q --progress none --no-io-threads --set w.path=sync/out.####.exr)
+cd - >/dev/null
+echo "$log_oiio"; echo "$log_sync"
 # The files must be byte-identical with and without I/O threads (the header's DateTime too:
 # Gouache stamps $SOURCE_DATE_EPOCH or 1970:01:01 00:00:00, never the wall clock).
 for f in 1 "$frames"; do
@@ -57,33 +48,36 @@ for f in 1 "$frames"; do
   cmp -s "$work/async/out.$n.exr" "$work/sync/out.$n.exr" ||
     { echo "io_bench: frame $f differs between I/O modes" >&2; exit 1; }
 done
-
-ratio_async=$(echo "$best_async / $best_oiio" | bc -l)
-ratio_sync=$(echo "$best_sync / $best_oiio" | bc -l)
+wall() { echo "$1" | sed -n "$2"'p' | sed 's/.*wall \([0-9.]*\) s.*/\1/'; }
+rss() { echo "$1" | sed -n "$2"'p' | sed 's/.*peak RSS \([0-9.]*\) MiB.*/\1/'; }
+ratio() { echo "$1" | sed -n 's/^A\/B wall, median of [0-9]* pairs: \([0-9.]*\).*/\1/p'; }
+g_wall=$(wall "$log_oiio" 2); o_wall=$(wall "$log_oiio" 4); r_oiio=$(ratio "$log_oiio")
+g_rss=$(rss "$log_oiio" 2); o_rss=$(rss "$log_oiio" 4)
+a_wall=$(wall "$log_sync" 2); s_wall=$(wall "$log_sync" 4); r_sync=$(ratio "$log_sync"); s_rss=$(rss "$log_sync" 4)
 machine="$(nproc) cores, load $(cut -d' ' -f1 /proc/loadavg) at the end, $("$gouache" info 2>/dev/null | sed -n 's/^GL renderer: *//p')"
 stamp=$(date -u +%Y-%m-%dT%H:%MZ)
-mkdir -p bench/results
+commit=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
+mkdir -p bench/results/logs
+{ echo "$log_oiio"; echo; echo "$log_sync"; } > bench/results/logs/io_bench.log
 csv=bench/results/io.csv
-[ -f "$csv" ] || echo "date,machine,frames,width,height,oiiotool_s,gouache_io_threads_s,gouache_one_thread_s,ratio_io_threads,ratio_one_thread,oiiotool_cpu_s,gouache_io_threads_cpu_s,gouache_one_thread_cpu_s" > "$csv"
-printf '%s,"%s",%s,1920,1080,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f\n' "$stamp" "$machine" "$frames" "$best_oiio" "$best_async" \
-  "$best_sync" "$ratio_async" "$ratio_sync" "$cpu_oiio" "$cpu_async" "$cpu_sync" >> "$csv"
+echo "date,commit,machine,frames,pairs,gouache_s,oiiotool_s,gouache_over_oiiotool,gouache_io_threads_s,gouache_one_thread_s,io_threads_over_one_thread,gouache_rss_mib,oiiotool_rss_mib,one_thread_rss_mib" > "$csv"
+echo "$stamp,$commit,\"$machine\",$frames,$pairs,$g_wall,$o_wall,$r_oiio,$a_wall,$s_wall,$r_sync,$g_rss,$o_rss,$s_rss" >> "$csv"
 {
-  echo "# I/O overlap: $frames-frame 1080p EXR sequence"
+  echo "# I/O: $frames-frame 1080p EXR sequence"
   echo
-  echo "Generated by \`bash bench/io_bench.sh\` ($stamp, $machine). Half-float RGBA EXR (zip, OIIO's default level, for both) in and out;"
-  echo "gouache runs read -> gamma -> write over \`--frames 1-$frames\` in one process; oiiotool reads and"
-  echo "writes the same frames in one process (\`oiiotool --frames 1-$frames in.%04d.exr -o out.%04d.exr\`)."
-  echo "Best of $reps interleaved runs each. Target (issue #7): gouache ≤ 1.3 × oiiotool."
+  echo "Generated by \`bash bench/io_bench.sh\` at $commit ($stamp, $machine). Half-float RGBA EXR, zip"
+  echo "(OpenEXR's default level 4 on both sides), in and out; gouache runs read -> gamma -> write over"
+  echo "\`--frames 1-$frames\` in one process; oiiotool reads and writes the same frames in one process"
+  echo "(\`oiiotool --frames 1-$frames in.%04d.exr -o out.%04d.exr\`). Whole process, paired: the two commands"
+  echo "of a row run in turn, $pairs pairs after a warm-up (shared/tools/pair-time); medians. Targets (issue 12):"
+  echo "gouache ≤ 0.5 × oiiotool; the I/O threads measurably faster than \`--no-io-threads\`."
   echo
-  echo "| run | wall s | wall per frame | × oiiotool (wall) | CPU s (user+sys) |"
-  echo "|---|---|---|---|---|"
-  printf '| oiiotool | %.2f | %.3f | 1.00 | %.2f |\n' "$best_oiio" "$(echo "$best_oiio / $frames" | bc -l)" "$cpu_oiio"
-  printf '| gouache, I/O threads (default) | %.2f | %.3f | %.2f | %.2f |\n' "$best_async" "$(echo "$best_async / $frames" | bc -l)" "$ratio_async" "$cpu_async"
-  printf '| gouache, --no-io-threads | %.2f | %.3f | %.2f | %.2f |\n' "$best_sync" "$(echo "$best_sync / $frames" | bc -l)" "$ratio_sync" "$cpu_sync"
+  echo "| comparison | A wall s | B wall s | A/B (median of pairs) | A peak RSS MiB | B peak RSS MiB |"
+  echo "|---|---:|---:|---:|---:|---:|"
+  echo "| gouache (A) vs oiiotool (B) | $g_wall | $o_wall | $r_oiio | $g_rss | $o_rss |"
+  echo "| gouache, I/O threads (A) vs --no-io-threads (B) | $a_wall | $s_wall | $r_sync | $g_rss | $s_rss |"
   echo
-  echo "Wall time is what the target is about; CPU time shows the work done, which matters when"
-  echo "the machine is shared (a loaded machine stretches wall time by its load, not by I/O)."
-  echo
-  echo "Every row of bench/results/io.csv is one run of the script (history)."
+  echo "Outputs with and without I/O threads are compared byte for byte (frames 1 and $frames). The raw"
+  echo "pair-time output of this run: [logs/io_bench.log](logs/io_bench.log)."
 } > bench/results/io.md
 cat bench/results/io.md

@@ -30,7 +30,14 @@
 #include <ImfStringAttribute.h>
 #include <ImfThreading.h>
 
+#include <fcntl.h>
+#include <libdeflate.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -137,7 +144,128 @@ public:
     }
 
 private:
+    // ZIP/ZIPS scanline files of half/float channels, one part: the chunks inflated with
+    // libdeflate on every core, straight into `dst` (the mirror of writeFastZip). False when the
+    // file is anything else or anything in it looks wrong: OpenEXR then reads it (and reports).
+    bool readFastZip(int partIndex, int begin, int end, float* dst) {
+        if (file_->parts() != 1) return false;
+        const Imf::Header& h = file_->header(partIndex);
+        if (h.hasType() && h.type() != Imf::SCANLINEIMAGE) return false;
+        const int linesPerChunk = h.compression() == Imf::ZIP_COMPRESSION ? 16 : h.compression() == Imf::ZIPS_COMPRESSION ? 1 : 0;
+        if (!linesPerChunk) return false;
+        const ImagePart& p = parts_[partIndex];
+        struct Chan {
+            int target;  // index in dst's pixel (-1: not asked for)
+            int bytes;   // 2 half, 4 float
+        };
+        std::vector<Chan> chans;  // in file order
+        std::size_t lineBytes = 0;
+        for (auto c = h.channels().begin(); c != h.channels().end(); ++c) {
+            if (c.channel().xSampling != 1 || c.channel().ySampling != 1) return false;
+            if (c.channel().type != Imf::HALF && c.channel().type != Imf::FLOAT) return false;
+            int target = -1;
+            for (int k = begin; k < end; ++k)
+                if (layouts_[std::size_t(partIndex)].fileNames[std::size_t(k)] == c.name()) target = k - begin;
+            chans.push_back({target, c.channel().type == Imf::HALF ? 2 : 4});
+            lineBytes += std::size_t(p.width) * std::size_t(chans.back().bytes);
+        }
+        const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+        if (fd < 0) return false;
+        struct stat st {};
+        if (fstat(fd, &st) != 0 || st.st_size < 8) {
+            ::close(fd);
+            return false;
+        }
+        const std::size_t size = std::size_t(st.st_size);
+        void* base = mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
+        ::close(fd);
+        if (base == MAP_FAILED) return false;
+        const auto* f = static_cast<const unsigned char*>(base);
+        auto u32 = [&](std::size_t at) {
+            std::uint32_t v = 0;
+            for (int i = 3; i >= 0; --i) v = (v << 8) | f[at + std::size_t(i)];
+            return v;
+        };
+        bool ok = (u32(4) & 0x1e00) == 0;  // no tiles, long names are fine, no deep, one part
+        std::size_t at = 8;
+        // The header's attributes: name\0 type\0 size value, ended by an empty name.
+        while (ok) {
+            const void* z = at < size ? std::memchr(f + at, 0, size - at) : nullptr;
+            if (!z) { ok = false; break; }
+            const std::size_t nameEnd = std::size_t(static_cast<const unsigned char*>(z) - f);
+            if (nameEnd == at) { ++at; break; }
+            const void* z2 = std::memchr(f + nameEnd + 1, 0, size - nameEnd - 1);
+            if (!z2) { ok = false; break; }
+            const std::size_t typeEnd = std::size_t(static_cast<const unsigned char*>(z2) - f);
+            if (typeEnd + 5 > size) { ok = false; break; }
+            const std::size_t len = u32(typeEnd + 1);
+            at = typeEnd + 5 + len;
+            if (at > size) ok = false;
+        }
+        const int chunks = (p.height + linesPerChunk - 1) / linesPerChunk;
+        if (ok && at + std::size_t(chunks) * 8 > size) ok = false;
+        std::atomic<int> next{0};
+        std::atomic<bool> bad{!ok};
+        auto work = [&] {
+            libdeflate_decompressor* z = libdeflate_alloc_decompressor();
+            if (!z) { bad = true; return; }
+            std::vector<unsigned char> packed, raw;
+            const std::size_t span = std::size_t(end - begin);
+            for (int k = next.fetch_add(1); k < chunks && !bad; k = next.fetch_add(1)) {
+                std::uint64_t off = 0;
+                for (int i = 7; i >= 0; --i) off = (off << 8) | f[at + std::size_t(k) * 8 + std::size_t(i)];
+                if (off + 8 > size) { bad = true; break; }
+                const int y = int(u32(std::size_t(off)));
+                const std::size_t n = u32(std::size_t(off) + 4);
+                const int y0 = y - p.y;
+                if (y0 < 0 || y0 >= p.height || y0 % linesPerChunk != 0 || off + 8 + n > size) { bad = true; break; }
+                const int rows = std::min(linesPerChunk, p.height - y0);
+                const std::size_t rawSize = lineBytes * std::size_t(rows);
+                const unsigned char* src = f + off + 8;
+                raw.resize(rawSize);
+                if (n < rawSize) {
+                    packed.resize(rawSize);
+                    std::size_t got = 0;
+                    if (libdeflate_zlib_decompress(z, src, n, packed.data(), rawSize, &got) != LIBDEFLATE_SUCCESS ||
+                        got != rawSize) { bad = true; break; }
+                    // Undo the predictor, then interleave the two halves again.
+                    for (std::size_t i = 1; i < rawSize; ++i) packed[i] = (unsigned char)(int(packed[i - 1]) + int(packed[i]) - 128);
+                    const std::size_t half = (rawSize + 1) / 2;
+                    for (std::size_t i = 0; i < rawSize; ++i) raw[i] = (i & 1) ? packed[half + i / 2] : packed[i / 2];
+                } else if (n == rawSize) {
+                    std::memcpy(raw.data(), src, rawSize);
+                } else { bad = true; break; }
+                const unsigned char* q = raw.data();
+                for (int r = 0; r < rows; ++r) {
+                    float* row = dst + (std::size_t(y0 + r) * std::size_t(p.width)) * span;
+                    for (const Chan& c : chans) {
+                        if (c.target < 0) { q += std::size_t(p.width) * std::size_t(c.bytes); continue; }
+                        float* o = row + c.target;
+                        if (c.bytes == 2) {
+                            for (int x = 0; x < p.width; ++x, q += 2) {
+                                Imath::half hv;
+                                hv.setBits(std::uint16_t(q[0] | (q[1] << 8)));
+                                o[std::size_t(x) * span] = float(hv);
+                            }
+                        } else {
+                            for (int x = 0; x < p.width; ++x, q += 4) std::memcpy(&o[std::size_t(x) * span], q, 4);
+                        }
+                    }
+                }
+            }
+            libdeflate_free_decompressor(z);
+        };
+        const int threads = std::clamp(int(std::thread::hardware_concurrency()), 1, std::max(1, chunks));
+        std::vector<std::thread> pool;
+        for (int t = 1; t < threads; ++t) pool.emplace_back(work);
+        work();
+        for (auto& t : pool) t.join();
+        munmap(base, size);
+        return !bad;
+    }
+
     void readChannels(int partIndex, int begin, int end, float* dst) {
+        if (readFastZip(partIndex, begin, end, dst)) return;
         const ImagePart& p = parts_[partIndex];
         Imf::InputPart part(*file_, partIndex);
         const Imath::Box2i dw = part.header().dataWindow();
@@ -294,6 +422,202 @@ Imf::FrameBuffer frameBufferFor(const ImagePart& p, const Imf::Header& h, const 
     return fb;
 }
 
+// ---------------------------------------------------------------------------------------------
+// The fast path for the files sequences write most: one scanline part, ZIP (16 lines a chunk) or
+// ZIPS (1 line), half/float channels. OpenEXR 3.1 deflates with zlib, which is most of a frame's
+// CPU time; this writes the same format (OpenEXR's chunk layout, byte split and predictor, zlib
+// streams) with libdeflate, which compresses the same bytes about twice as fast. Every reader of
+// OpenEXR files reads it; the tests read it back with OpenEXR itself.
+
+void put32(std::vector<unsigned char>& o, std::uint32_t v) {
+    for (int i = 0; i < 4; ++i) o.push_back((unsigned char)(v >> (8 * i)));
+}
+void putF(std::vector<unsigned char>& o, float f) {
+    std::uint32_t v;
+    std::memcpy(&v, &f, 4);
+    put32(o, v);
+}
+void putAttr(std::vector<unsigned char>& o, const std::string& name, const char* type,
+             const std::vector<unsigned char>& value) {
+    o.insert(o.end(), name.begin(), name.end());
+    o.push_back(0);
+    o.insert(o.end(), type, type + std::strlen(type));
+    o.push_back(0);
+    put32(o, std::uint32_t(value.size()));
+    o.insert(o.end(), value.begin(), value.end());
+}
+
+bool fastZipApplies(const ImagePart& p, int& linesPerChunk, int& level) {
+    std::string name = p.compression, lv;
+    if (auto c = name.find(':'); c != std::string::npos) {
+        lv = name.substr(c + 1);
+        name = name.substr(0, c);
+    }
+    if (name.empty()) name = "zip";
+    if (name != "zip" && name != "zips") return false;
+    linesPerChunk = name == "zip" ? 16 : 1;
+    level = 4;  // OpenEXR 3.1's default zip level
+    if (!lv.empty()) {
+        try {
+            level = std::clamp(std::stoi(lv), 1, 9);
+        } catch (const std::exception&) {
+            return false;
+        }
+    }
+    for (std::size_t c = 0; c < p.channels.size(); ++c) {
+        const PixelType t = c < p.channelTypes.size() ? p.channelTypes[c] : p.type;
+        if (t != PixelType::Half && t != PixelType::Float) return false;
+        if (p.channels[c].empty() || p.channels[c].size() > 31) return false;  // long names need the flag
+    }
+    for (const auto& [k, v] : p.attributes)
+        if (k.size() > 31) return false;
+    return !p.channels.empty() && p.width > 0 && p.height > 0;
+}
+
+bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixels, int linesPerChunk, int level,
+                  std::string& error) {
+    const std::size_t nch = p.channels.size();
+    // Channels in the file's (alphabetical) order, with their source column and type.
+    std::vector<std::size_t> order(nch);
+    for (std::size_t i = 0; i < nch; ++i) order[i] = i;
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return p.channels[a] < p.channels[b]; });
+    auto typeOf = [&](std::size_t c) { return c < p.channelTypes.size() ? p.channelTypes[c] : p.type; };
+    std::size_t lineBytes = 0;
+    for (std::size_t c : order) lineBytes += std::size_t(p.width) * (typeOf(c) == PixelType::Half ? 2 : 4);
+
+    // Header: attributes sorted by name, as OpenEXR writes them.
+    std::vector<std::pair<std::string, std::pair<std::string, std::vector<unsigned char>>>> attrs;
+    {
+        std::vector<unsigned char> v;
+        for (std::size_t c : order) {
+            v.insert(v.end(), p.channels[c].begin(), p.channels[c].end());
+            v.push_back(0);
+            put32(v, typeOf(c) == PixelType::Half ? 1 : 2);
+            v.insert(v.end(), {0, 0, 0, 0});  // pLinear, reserved
+            put32(v, 1);
+            put32(v, 1);
+        }
+        v.push_back(0);
+        attrs.push_back({"channels", {"chlist", v}});
+    }
+    attrs.push_back({"compression", {"compression", {(unsigned char)(linesPerChunk == 16 ? 3 : 2)}}});
+    auto box = [](int x0, int y0, int x1, int y1) {
+        std::vector<unsigned char> v;
+        for (int k : {x0, y0, x1, y1}) put32(v, std::uint32_t(k));
+        return v;
+    };
+    const int fw = p.fullWidth > 0 ? p.fullWidth : p.width, fh = p.fullHeight > 0 ? p.fullHeight : p.height;
+    attrs.push_back({"dataWindow", {"box2i", box(p.x, p.y, p.x + p.width - 1, p.y + p.height - 1)}});
+    attrs.push_back({"displayWindow", {"box2i", box(p.fullX, p.fullY, p.fullX + fw - 1, p.fullY + fh - 1)}});
+    attrs.push_back({"lineOrder", {"lineOrder", {0}}});
+    {
+        std::vector<unsigned char> v;
+        putF(v, 1.0f);
+        attrs.push_back({"pixelAspectRatio", {"float", v}});
+        std::vector<unsigned char> c;
+        putF(c, 0.0f);
+        putF(c, 0.0f);
+        attrs.push_back({"screenWindowCenter", {"v2f", c}});
+        attrs.push_back({"screenWindowWidth", {"float", v}});
+    }
+    const std::string type = "scanlineimage";
+    attrs.push_back({"type", {"string", std::vector<unsigned char>(type.begin(), type.end())}});
+    if (!p.name.empty()) attrs.push_back({"name", {"string", std::vector<unsigned char>(p.name.begin(), p.name.end())}});
+    for (const auto& [key, value] : p.attributes) {
+        if (key.rfind("oiio:", 0) == 0) continue;
+        const std::string k = key == "DateTime" ? "capDate" : key;
+        attrs.push_back({k, {"string", std::vector<unsigned char>(value.begin(), value.end())}});
+    }
+    std::stable_sort(attrs.begin(), attrs.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    std::vector<unsigned char> head = {0x76, 0x2f, 0x31, 0x01, 2, 0, 0, 0};
+    for (const auto& [name, tv] : attrs) putAttr(head, name, tv.first.c_str(), tv.second);
+    head.push_back(0);
+
+    // Chunks, compressed on every core.
+    const int chunks = (p.height + linesPerChunk - 1) / linesPerChunk;
+    std::vector<std::vector<unsigned char>> data(static_cast<std::size_t>(chunks));
+    std::atomic<int> next{0};
+    std::atomic<bool> failed{false};
+    auto work = [&] {
+        libdeflate_compressor* z = libdeflate_alloc_compressor(level);
+        if (!z) {
+            failed = true;
+            return;
+        }
+        std::vector<unsigned char> raw, split;
+        for (int k = next.fetch_add(1); k < chunks; k = next.fetch_add(1)) {
+            const int y0 = k * linesPerChunk, rows = std::min(linesPerChunk, p.height - y0);
+            raw.resize(lineBytes * std::size_t(rows));
+            unsigned char* o = raw.data();
+            for (int y = y0; y < y0 + rows; ++y) {
+                const float* row = pixels + std::size_t(y) * std::size_t(p.width) * nch;
+                for (std::size_t c : order) {
+                    if (typeOf(c) == PixelType::Half) {
+                        for (int x = 0; x < p.width; ++x) {
+                            const std::uint16_t b = Imath::half(row[std::size_t(x) * nch + c]).bits();
+                            *o++ = (unsigned char)(b & 0xff);
+                            *o++ = (unsigned char)(b >> 8);
+                        }
+                    } else {
+                        for (int x = 0; x < p.width; ++x) {
+                            std::memcpy(o, &row[std::size_t(x) * nch + c], 4);
+                            o += 4;
+                        }
+                    }
+                }
+            }
+            // OpenEXR's ZIP: bytes split into even and odd halves, then each byte as its
+            // difference from the one before (+128).
+            const std::size_t n = raw.size();
+            split.resize(n);
+            std::size_t e = 0, od = (n + 1) / 2;
+            for (std::size_t i = 0; i < n; ++i) split[(i & 1) ? od++ : e++] = raw[i];
+            for (std::size_t i = n - 1; i > 0; --i) split[i] = (unsigned char)(int(split[i]) - int(split[i - 1]) + 128 + 256);
+            std::vector<unsigned char>& out = data[std::size_t(k)];
+            out.resize(8 + libdeflate_zlib_compress_bound(z, n));
+            std::size_t m = libdeflate_zlib_compress(z, split.data(), n, out.data() + 8, out.size() - 8);
+            if (m == 0 || m >= n) {  // no gain: OpenEXR stores such a chunk as it is
+                std::memcpy(out.data() + 8, raw.data(), n);
+                m = n;
+            }
+            out.resize(8 + m);
+            const std::uint32_t yy = std::uint32_t(p.y + y0), mm = std::uint32_t(m);
+            for (int i = 0; i < 4; ++i) out[std::size_t(i)] = (unsigned char)(yy >> (8 * i));
+            for (int i = 0; i < 4; ++i) out[std::size_t(4 + i)] = (unsigned char)(mm >> (8 * i));
+        }
+        libdeflate_free_compressor(z);
+    };
+    const int threads = std::clamp(int(std::thread::hardware_concurrency()), 1, std::max(1, chunks));
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(work);
+    work();
+    for (auto& t : pool) t.join();
+    if (failed) {
+        error = path + ": cannot start the compressor";
+        return false;
+    }
+
+    CheckedOStream stream(path);
+    if (!stream.opened()) {
+        error = path + ": cannot create the file: " + stream.error();
+        return false;
+    }
+    stream.write(reinterpret_cast<const char*>(head.data()), int(head.size()));
+    std::uint64_t offset = head.size() + std::uint64_t(chunks) * 8;
+    std::vector<unsigned char> table;
+    for (const auto& d : data) {
+        for (int i = 0; i < 8; ++i) table.push_back((unsigned char)(offset >> (8 * i)));
+        offset += d.size();
+    }
+    stream.write(reinterpret_cast<const char*>(table.data()), int(table.size()));
+    for (const auto& d : data) stream.write(reinterpret_cast<const char*>(d.data()), int(d.size()));
+    if (std::string why = stream.finish(); !why.empty()) {
+        error = path + ": write failed: " + why;
+        return false;
+    }
+    return true;
+}
+
 class ExrCodec final : public ImageCodec {
 public:
     std::unique_ptr<ImageReader> open(const std::string& path, std::string& error) override {
@@ -405,6 +729,9 @@ public:
             return false;
         }
         const bool multipart = parts.size() > 1;
+        int linesPerChunk = 0, level = 0;
+        if (!multipart && fastZipApplies(parts[0], linesPerChunk, level))
+            return writeFastZip(path, parts[0], pixels[0], linesPerChunk, level, error);
         std::vector<Imf::Header> headers;
         for (const ImagePart& p : parts) {
             std::string why;

@@ -6,7 +6,7 @@ set -euo pipefail
 packages=(
   cmake g++ ninja-build pkg-config
   libegl-dev libegl-mesa0 libgl1-mesa-dri libepoxy-dev          # headless EGL + OpenGL (llvmpipe on CPUs)
-  libopenimageio-dev openimageio-tools libopenexr-dev libimath-dev libtiff-dev
+  libopenimageio-dev openimageio-tools libopenexr-dev libimath-dev libtiff-dev libdeflate-dev
   libopencolorio-dev libglm-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )

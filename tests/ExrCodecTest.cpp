@@ -11,10 +11,12 @@
 #include <ImfEnvmapAttribute.h>
 #include <ImfFrameBuffer.h>
 #include <ImfHeader.h>
+#include <ImfInputFile.h>
 #include <ImfMultiView.h>
 #include <ImfOutputFile.h>
 #include <ImfPartType.h>
 #include <ImfRgbaFile.h>
+#include <ImfStringAttribute.h>
 #include <ImfStandardAttributes.h>
 #include <ImfTiledRgbaFile.h>
 
@@ -306,6 +308,56 @@ TEST(ExrCodec, WrittenHeaderKeepsWindowsAttributesAndTypes) {
     ASSERT_TRUE(reader->read(0, 0, 5, imagefile::PixelType::Float, back.data())) << reader->error();
     for (std::size_t i = 0; i < px.size(); ++i)
         EXPECT_EQ(back[i], i % 5 == 4 ? px[i] : float(Imath::half(px[i]))) << i;
+}
+
+// ZIP and ZIPS files go through the codec's own writer (libdeflate): OpenEXR must read them back
+// exactly — mixed half/float channels, a partial last chunk, a data window off the origin, and
+// chunks that do not compress (stored raw, as OpenEXR does).
+TEST(ExrCodec, ZipFilesWrittenWithLibdeflateReadBackThroughOpenExr) {
+    const std::string dir = test::makeTempDir("exr-zip");
+    for (const char* comp : {"", "zip", "zips", "zip:9", "zip:1"}) {
+        imagefile::ImagePart part;
+        part.x = 3;
+        part.y = -5;
+        part.width = 37;
+        part.height = 41;  // 16-line chunks: the last holds 9
+        part.fullWidth = 50;
+        part.fullHeight = 40;
+        part.type = imagefile::PixelType::Float;
+        part.channels = {"R", "G", "B", "A", "depth.Z"};
+        part.channelTypes = {imagefile::PixelType::Half, imagefile::PixelType::Half, imagefile::PixelType::Half,
+                             imagefile::PixelType::Half, imagefile::PixelType::Float};
+        part.attributes = {{"DateTime", "1970:01:01 00:00:00"}, {"Software", "test"}};
+        part.compression = comp;
+        std::vector<float> px(std::size_t(part.width) * part.height * 5);
+        std::uint32_t state = 12345;
+        for (std::size_t i = 0; i < px.size(); ++i) {
+            state = state * 1664525u + 1013904223u;
+            // Smooth in the top rows (compresses), noise below (does not: stored raw).
+            const std::size_t row = i / (std::size_t(part.width) * 5);
+            px[i] = row < 16 ? float(i % 97) * 0.01f : float(state >> 8) * (1.0f / 16777216.0f) * 4.0f - 1.0f;
+        }
+        const std::string file = dir + "/z.exr";
+        std::string err;
+        ASSERT_TRUE(imagefile::exrCodec().write(file, {part}, {px.data()}, err)) << err;
+        Imf::InputFile in(file.c_str());
+        const Imf::Header& h = in.header();
+        EXPECT_EQ(h.compression(), std::string(comp).rfind("zips", 0) == 0 ? Imf::ZIPS_COMPRESSION : Imf::ZIP_COMPRESSION) << comp;
+        EXPECT_EQ(h.dataWindow().min, Imath::V2i(3, -5));
+        EXPECT_EQ(h.displayWindow().max, Imath::V2i(49, 39));
+        ASSERT_TRUE(h.findTypedAttribute<Imf::StringAttribute>("capDate"));
+        EXPECT_EQ(h.channels().findChannel("depth.Z")->type, Imf::FLOAT);
+        const Imath::Box2i dw = h.dataWindow();
+        std::vector<float> back(px.size());
+        Imf::FrameBuffer fb;
+        const std::size_t xs = 5 * sizeof(float), ys = xs * std::size_t(part.width);
+        const char* names[] = {"R", "G", "B", "A", "depth.Z"};
+        for (int c = 0; c < 5; ++c) fb.insert(names[c], Imf::Slice::Make(Imf::FLOAT, back.data() + c, dw, xs, ys));
+        in.setFrameBuffer(fb);
+        in.readPixels(dw.min.y, dw.max.y);
+        for (std::size_t i = 0; i < px.size(); ++i)
+            ASSERT_EQ(back[i], i % 5 == 4 ? px[i] : float(Imath::half(px[i]))) << comp << " value " << i;
+    }
 }
 
 }  // namespace
