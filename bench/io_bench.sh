@@ -31,7 +31,7 @@ JSON
 # Paired timing with shared/tools/pair-time (beside the checkout, as on every machine here):
 # A and B in turn, PAIRS times after a warm-up; median walls, peak RSS, median A/B.
 pair_time=""
-for t in ../shared/tools/pair-time "$(dirname "$0")/../../shared/tools/pair-time"; do [ -x "$t" ] && pair_time="$t" && break; done
+for t in ../shared/tools/pair-time "$(dirname "$0")/../../shared/tools/pair-time"; do [ -x "$t" ] && pair_time="$(realpath "$t")" && break; done
 [ -n "$pair_time" ] || { echo "io_bench: shared/tools/pair-time not found" >&2; exit 1; }
 pairs="${PAIRS:-5}"
 cd "$work"

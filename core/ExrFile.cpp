@@ -31,6 +31,7 @@
 #include <ImfThreading.h>
 
 #include <fcntl.h>
+#include <immintrin.h>
 #include <libdeflate.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
@@ -97,6 +98,46 @@ void initThreads() {
         // As OpenImageIO did: OpenEXR's pool decodes and encodes chunks on every core.
         Imf::setGlobalThreadCount(int(std::max(1u, std::thread::hardware_concurrency())));
     });
+}
+
+// Half <-> float for whole rows. With F16C (checked at run time) eight at a time; the results are
+// Imath's bit for bit (round to nearest even, denormals kept), NaNs excepted, whose payloads
+// F16C and Imath shorten differently: a row with a NaN goes through Imath.
+__attribute__((target("avx,f16c"))) bool floatsToHalvesF16c(const float* src, std::uint16_t* dst, std::size_t n) {
+    std::size_t i = 0;
+    for (; i + 8 <= n; i += 8) {
+        const __m256 v = _mm256_loadu_ps(src + i);
+        if (_mm256_movemask_ps(_mm256_cmp_ps(v, v, _CMP_UNORD_Q))) return false;
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + i), _mm256_cvtps_ph(v, _MM_FROUND_TO_NEAREST_INT));
+    }
+    for (; i < n; ++i) dst[i] = Imath::half(src[i]).bits();
+    return true;
+}
+__attribute__((target("avx,f16c"))) void halvesToFloatsF16c(const std::uint16_t* src, float* dst, std::size_t n) {
+    std::size_t i = 0;
+    for (; i + 8 <= n; i += 8)
+        _mm256_storeu_ps(dst + i, _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(src + i))));
+    for (; i < n; ++i) {
+        Imath::half h;
+        h.setBits(src[i]);
+        dst[i] = float(h);
+    }
+}
+bool hasF16c() {
+    static const bool yes = __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx");
+    return yes;
+}
+void floatsToHalves(const float* src, std::uint16_t* dst, std::size_t n) {
+    if (hasF16c() && floatsToHalvesF16c(src, dst, n)) return;
+    for (std::size_t i = 0; i < n; ++i) dst[i] = Imath::half(src[i]).bits();
+}
+void halvesToFloats(const std::uint16_t* src, float* dst, std::size_t n) {
+    if (hasF16c()) return halvesToFloatsF16c(src, dst, n);
+    for (std::size_t i = 0; i < n; ++i) {
+        Imath::half h;
+        h.setBits(src[i]);
+        dst[i] = float(h);
+    }
 }
 
 // One part as read: our channel order mapped to the file's channel names.
@@ -210,6 +251,8 @@ private:
             libdeflate_decompressor* z = libdeflate_alloc_decompressor();
             if (!z) { bad = true; return; }
             std::vector<unsigned char> packed, raw;
+            std::vector<std::uint16_t> rowHalves;
+            std::vector<float> rowFloats;
             const std::size_t span = std::size_t(end - begin);
             for (int k = next.fetch_add(1); k < chunks && !bad; k = next.fetch_add(1)) {
                 std::uint64_t off = 0;
@@ -229,9 +272,16 @@ private:
                     if (libdeflate_zlib_decompress(z, src, n, packed.data(), rawSize, &got) != LIBDEFLATE_SUCCESS ||
                         got != rawSize) { bad = true; break; }
                     // Undo the predictor, then interleave the two halves again.
-                    for (std::size_t i = 1; i < rawSize; ++i) packed[i] = (unsigned char)(int(packed[i - 1]) + int(packed[i]) - 128);
+                    unsigned char acc = packed[0];
+                    for (std::size_t i = 1; i < rawSize; ++i) packed[i] = acc = (unsigned char)(acc + packed[i] - 128);
                     const std::size_t half = (rawSize + 1) / 2;
-                    for (std::size_t i = 0; i < rawSize; ++i) raw[i] = (i & 1) ? packed[half + i / 2] : packed[i / 2];
+                    const unsigned char* even = packed.data();
+                    const unsigned char* odd = packed.data() + half;
+                    for (std::size_t i = 0; i < rawSize / 2; ++i) {
+                        raw[2 * i] = even[i];
+                        raw[2 * i + 1] = odd[i];
+                    }
+                    if (rawSize & 1) raw[rawSize - 1] = even[rawSize / 2];
                 } else if (n == rawSize) {
                     std::memcpy(raw.data(), src, rawSize);
                 } else { bad = true; break; }
@@ -242,11 +292,12 @@ private:
                         if (c.target < 0) { q += std::size_t(p.width) * std::size_t(c.bytes); continue; }
                         float* o = row + c.target;
                         if (c.bytes == 2) {
-                            for (int x = 0; x < p.width; ++x, q += 2) {
-                                Imath::half hv;
-                                hv.setBits(std::uint16_t(q[0] | (q[1] << 8)));
-                                o[std::size_t(x) * span] = float(hv);
-                            }
+                            rowHalves.resize(std::size_t(p.width));
+                            rowFloats.resize(std::size_t(p.width));
+                            std::memcpy(rowHalves.data(), q, std::size_t(p.width) * 2);  // little-endian host
+                            halvesToFloats(rowHalves.data(), rowFloats.data(), std::size_t(p.width));
+                            for (int x = 0; x < p.width; ++x) o[std::size_t(x) * span] = rowFloats[std::size_t(x)];
+                            q += std::size_t(p.width) * 2;
                         } else {
                             for (int x = 0; x < p.width; ++x, q += 4) std::memcpy(&o[std::size_t(x) * span], q, 4);
                         }
@@ -483,7 +534,11 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
     std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return p.channels[a] < p.channels[b]; });
     auto typeOf = [&](std::size_t c) { return c < p.channelTypes.size() ? p.channelTypes[c] : p.type; };
     std::size_t lineBytes = 0;
-    for (std::size_t c : order) lineBytes += std::size_t(p.width) * (typeOf(c) == PixelType::Half ? 2 : 4);
+    bool anyHalf = false;
+    for (std::size_t c : order) {
+        lineBytes += std::size_t(p.width) * (typeOf(c) == PixelType::Half ? 2 : 4);
+        anyHalf = anyHalf || typeOf(c) == PixelType::Half;
+    }
 
     // Header: attributes sorted by name, as OpenEXR writes them.
     std::vector<std::pair<std::string, std::pair<std::string, std::vector<unsigned char>>>> attrs;
@@ -544,17 +599,22 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
             failed = true;
             return;
         }
-        std::vector<unsigned char> raw, split;
+        std::vector<unsigned char> raw, split, pred;
+        std::vector<std::uint16_t> rowHalves;
         for (int k = next.fetch_add(1); k < chunks; k = next.fetch_add(1)) {
             const int y0 = k * linesPerChunk, rows = std::min(linesPerChunk, p.height - y0);
             raw.resize(lineBytes * std::size_t(rows));
             unsigned char* o = raw.data();
             for (int y = y0; y < y0 + rows; ++y) {
                 const float* row = pixels + std::size_t(y) * std::size_t(p.width) * nch;
+                if (anyHalf) {
+                    rowHalves.resize(std::size_t(p.width) * nch);
+                    floatsToHalves(row, rowHalves.data(), rowHalves.size());
+                }
                 for (std::size_t c : order) {
                     if (typeOf(c) == PixelType::Half) {
                         for (int x = 0; x < p.width; ++x) {
-                            const std::uint16_t b = Imath::half(row[std::size_t(x) * nch + c]).bits();
+                            const std::uint16_t b = rowHalves[std::size_t(x) * nch + c];
                             *o++ = (unsigned char)(b & 0xff);
                             *o++ = (unsigned char)(b >> 8);
                         }
@@ -570,12 +630,19 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
             // difference from the one before (+128).
             const std::size_t n = raw.size();
             split.resize(n);
-            std::size_t e = 0, od = (n + 1) / 2;
-            for (std::size_t i = 0; i < n; ++i) split[(i & 1) ? od++ : e++] = raw[i];
-            for (std::size_t i = n - 1; i > 0; --i) split[i] = (unsigned char)(int(split[i]) - int(split[i - 1]) + 128 + 256);
+            const std::size_t half = (n + 1) / 2;
+            for (std::size_t i = 0; i < n / 2; ++i) {
+                split[i] = raw[2 * i];
+                split[half + i] = raw[2 * i + 1];
+            }
+            if (n & 1) split[n / 2] = raw[n - 1];
+            // The predictor, from the unmodified split bytes into a third buffer: vectorisable.
+            pred.resize(n);
+            pred[0] = split[0];
+            for (std::size_t i = 1; i < n; ++i) pred[i] = (unsigned char)(split[i] - split[i - 1] + 128);
             std::vector<unsigned char>& out = data[std::size_t(k)];
             out.resize(8 + libdeflate_zlib_compress_bound(z, n));
-            std::size_t m = libdeflate_zlib_compress(z, split.data(), n, out.data() + 8, out.size() - 8);
+            std::size_t m = libdeflate_zlib_compress(z, pred.data(), n, out.data() + 8, out.size() - 8);
             if (m == 0 || m >= n) {  // no gain: OpenEXR stores such a chunk as it is
                 std::memcpy(out.data() + 8, raw.data(), n);
                 m = n;

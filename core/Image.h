@@ -25,6 +25,9 @@ struct Image {
 
     Image() = default;
     Image(int w, int h, T fill = T(0)) : width(w), height(h), pixels(std::size_t(w) * h * 4, fill) {}
+    // Pixels left uninitialised, for a buffer that is about to be overwritten whole (a readback).
+    struct NoInit {};
+    Image(int w, int h, NoInit) : width(w), height(h) { pixels.resize(std::size_t(w) * h * 4); }
 
     Size size() const { return {width, height}; }
     std::size_t index(int x, int y) const { return (std::size_t(y) * width + x) * 4; }

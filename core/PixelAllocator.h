@@ -10,6 +10,7 @@
 #include <cstddef>
 #include <atomic>
 #include <new>
+#include <utility>
 #include <thread>
 
 namespace gouache {
@@ -50,6 +51,17 @@ struct PixelAllocator {
     void deallocate(T* p, std::size_t n) noexcept { pixelmemory::deallocate(p, n * sizeof(T)); }
     template <class U>
     bool operator==(const PixelAllocator<U>&) const noexcept { return true; }
+    // Construction without a value leaves a pixel uninitialised (Image's NoInit constructor, for
+    // buffers that are overwritten whole: zeroing 64 MiB first costs ~10 ms); with a value, as
+    // std::allocator constructs.
+    template <class U>
+    void construct(U* p) noexcept {
+        ::new (static_cast<void*>(p)) U;
+    }
+    template <class U, class... Args>
+    void construct(U* p, Args&&... args) {
+        ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+    }
 };
 
 }  // namespace gouache

@@ -198,7 +198,7 @@ Result<ImageF> GlBackend::download(TextureRef source) {
         glFinish();
     }
     PhaseScope phase(Phase::Readback);
-    ImageF img(source.size.width, source.size.height);
+    ImageF img(source.size.width, source.size.height, ImageF::NoInit{});  // glGetTexImage writes every texel
     glBindTexture(GL_TEXTURE_2D, source.id);
     glGetTexImage(GL_TEXTURE_2D, 0, GL_RGBA, GL_FLOAT, img.pixels.data());
     glBindTexture(GL_TEXTURE_2D, 0);

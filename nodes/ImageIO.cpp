@@ -558,7 +558,7 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
     bool channelsExact = true;
     for (PixelType t : spec.channelTypes) channelsExact = channelsExact && (t == PixelType::Half || t == PixelType::Float);
     if (exactInFloat && channelsExact && !straight && !f.srgb && colorspace.empty()) {
-        ImageF img(w, h);
+        ImageF img(w, h, ImageF::NoInit{});  // every channel of every pixel is written below
         const auto& src = f.map.source;
         const bool direct = src[0] >= 0 && src[1] == src[0] + 1 && src[2] == src[0] + 2 && src[3] == src[0] + 3;
         if (direct) {

@@ -27,7 +27,7 @@ quick=0
 sizes="${BENCH_SIZES:-512,2048}"
 reps="${BENCH_REPS:-5}"
 peers_size="${PEERS_SIZE:-2048}"
-peers_runs="${PEERS_RUNS:-3}"
+peers_runs="${PEERS_RUNS:-5}"
 out="${BENCH_OUT:-bench/results}"
 if [ $quick -eq 1 ]; then
   sizes="${BENCH_SIZES:-128,256}"; reps="${BENCH_REPS:-5}"; peers_size="${PEERS_SIZE:-256}"; peers_runs="${PEERS_RUNS:-3}"

@@ -21,6 +21,7 @@
 #include <ImfTiledRgbaFile.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -357,6 +358,77 @@ TEST(ExrCodec, ZipFilesWrittenWithLibdeflateReadBackThroughOpenExr) {
         in.readPixels(dw.min.y, dw.max.y);
         for (std::size_t i = 0; i < px.size(); ++i)
             ASSERT_EQ(back[i], i % 5 == 4 ? px[i] : float(Imath::half(px[i]))) << comp << " value " << i;
+    }
+}
+
+// Half conversion on the fast zip path (F16C where the CPU has it) is Imath's, bit for bit: every
+// one of the 65536 half patterns read, and floats (ties, denormals, overflow, NaN, random bits)
+// written.
+TEST(ExrCodec, ZipPathHalfConversionIsImathsBitForBit) {
+    const std::string dir = test::makeTempDir("exr-half");
+    {
+        // Read: a file of all 65536 half patterns, written by OpenEXR.
+        const std::string file = dir + "/all.exr";
+        const int w = 256, h = 256;
+        Imf::Header header(w, h);
+        header.compression() = Imf::ZIP_COMPRESSION;
+        header.channels().insert("Y", Imf::Channel(Imf::HALF));
+        std::vector<std::uint16_t> bits(std::size_t(w) * h);
+        for (std::size_t i = 0; i < bits.size(); ++i) bits[i] = std::uint16_t(i);
+        {
+            Imf::OutputFile out(file.c_str(), header);
+            Imf::FrameBuffer fb;
+            fb.insert("Y", Imf::Slice(Imf::HALF, reinterpret_cast<char*>(bits.data()), 2, 2 * w));
+            out.setFrameBuffer(fb);
+            out.writePixels(h);
+        }
+        std::string err;
+        auto r = imagefile::exrCodec().open(file, err);
+        ASSERT_TRUE(r) << err;
+        std::vector<float> got(bits.size());
+        ASSERT_TRUE(r->read(0, 0, 1, imagefile::PixelType::Float, got.data())) << r->error();
+        for (std::size_t i = 0; i < bits.size(); ++i) {
+            Imath::half hv;
+            hv.setBits(bits[i]);
+            if (hv.isNan()) ASSERT_TRUE(std::isnan(got[i])) << i;
+            else ASSERT_EQ(got[i], float(hv)) << "half bits " << i;
+        }
+    }
+    {
+        // Write: floats through the codec, read back by OpenEXR as half bits.
+        std::vector<float> v;
+        for (float f : {0.0f, -0.0f, 1.0f, 65504.0f, 65520.0f, 65519.99f, 1e-8f, 5.96e-8f, 2.98e-8f, 6.1e-5f,
+                        6.09e-5f, INFINITY, -INFINITY, NAN, 1.0f + 1.0f / 2048, 1.0f + 3.0f / 2048, -3.14159f})
+            v.push_back(f);
+        std::uint32_t state = 7;
+        while (v.size() < 64 * 64) {
+            state = state * 1664525u + 1013904223u;
+            float f;
+            std::memcpy(&f, &state, 4);
+            v.push_back(f);
+        }
+        imagefile::ImagePart part;
+        part.width = 64;
+        part.height = 64;
+        part.type = imagefile::PixelType::Half;
+        part.channels = {"Y"};
+        part.channelTypes = {imagefile::PixelType::Half};
+        const std::string file = dir + "/w.exr";
+        std::string err;
+        ASSERT_TRUE(imagefile::exrCodec().write(file, {part}, {v.data()}, err)) << err;
+        Imf::InputFile in(file.c_str());
+        std::vector<std::uint16_t> back(v.size());
+        Imf::FrameBuffer fb;
+        fb.insert("Y", Imf::Slice(Imf::HALF, reinterpret_cast<char*>(back.data()), 2, 2 * 64));
+        in.setFrameBuffer(fb);
+        in.readPixels(0, 63);
+        for (std::size_t i = 0; i < v.size(); ++i) {
+            const Imath::half want(v[i]);
+            Imath::half got;
+            got.setBits(back[i]);
+            if (want.isNan()) ASSERT_TRUE(got.isNan()) << i;
+            else ASSERT_EQ(back[i], want.bits()) << "float " << v[i] << " at " << i;
+        }
     }
 }
 

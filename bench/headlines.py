@@ -1,0 +1,118 @@
+#!/usr/bin/env python3
+"""The README's whole-process speed headlines, generated from the committed result files
+(bench/results/peers.csv, peers-phases.csv, io.csv, startup.csv), so that every number there
+comes from a result file through this script. Prints the block; with --update README.md replaces
+the text between <!-- speed-headlines:begin --> and <!-- speed-headlines:end -->.
+
+  bench/headlines.py [--results bench/results] [--update README.md]
+"""
+import argparse
+import csv
+import os
+import re
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BEGIN, END = "<!-- speed-headlines:begin -->", "<!-- speed-headlines:end -->"
+
+
+def rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def num(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return None
+
+
+def block(results):
+    peers = rows(os.path.join(results, "peers.csv"))
+    phases = {r["operation"]: r for r in rows(os.path.join(results, "peers-phases.csv"))}
+    io = rows(os.path.join(results, "io.csv"))[-1]
+    startup = rows(os.path.join(results, "startup.csv"))
+    ours = {r["operation"]: r for r in peers if r["tool"] == "gouache"}
+    out = []
+    # Targets of issue 12, as ratios of our time to the peer's: gouache / peer = 1 / (peer/gouache).
+    targets = {("over", "vips"): 1.0, ("gaussian blur", "vips"): 1.0, ("resize 1/2 (box)", "vips"): 1.0,
+               ("perlin noise", "vips"): 2.5}
+    lines = []
+    for r in peers:
+        if r["tool"] in ("gouache",):
+            continue
+        ratio = num(r["peer_over_gouache"])
+        if ratio is None or ratio <= 0:
+            continue
+        ours_over_peer = 1.0 / ratio
+        tool = r["tool"]
+        target = targets.get((r["operation"], tool))
+        if tool == "oiiotool":
+            target = 0.5
+        if tool == "ocioconvert":
+            target = 0.7
+        if tool == "gouache (before)":
+            lines.append(f"{r['operation']}: this build takes {ours_over_peer:.2f}× the time of the build before "
+                         f"({num(r['gouache_wall_ms']):.0f} vs {num(r['wall_ms']):.0f} ms)")
+            continue
+        verdict = ""
+        if target is not None:
+            verdict = f" (target ≤ {target:g}×: {'met' if ours_over_peer <= target else 'not met'})"
+        lines.append(f"{r['operation']} vs {tool}: {ours_over_peer:.2f}× its time "
+                     f"({num(r['gouache_wall_ms']):.0f} vs {num(r['wall_ms']):.0f} ms; peak RSS "
+                     f"{num(ours[r['operation']]['peak_rss_mib']):.0f} vs {num(r['peak_rss_mib']):.0f} MiB){verdict}")
+    out.append("- **Whole process against the peers** (2048² float TIFFs, paired medians of "
+               f"{ours and next(iter(ours.values()))['runs']} rounds; [peers.md](bench/results/peers.md)), "
+               "gouache's wall time as a multiple of the peer's:")
+    for l in lines:
+        out.append("  - " + l)
+    if "over" in phases:
+        p = phases["over"]
+        keys = ["startup", "gpu_init", "prefault", "load_plan", "decode", "upload", "passes", "readback",
+                "encode_write", "unaccounted"]
+        parts = ", ".join(f"{k} {num(p[k + '_ms']):.0f}" for k in keys if num(p.get(k + "_ms")) is not None)
+        out.append(f"- **Where `over`'s {num(p['wall_ms']):.0f} ms go** (ms, from the same runs; the process exit "
+                   f"after them is in the wall time above): {parts}.")
+    g, o, r = num(io["gouache_s"]), num(io["oiiotool_s"]), num(io["gouache_over_oiiotool"])
+    a, s, rs = num(io["gouache_io_threads_s"]), num(io["gouache_one_thread_s"]), num(io["io_threads_over_one_thread"])
+    out.append(f"- **{io['frames']}-frame 1080p half EXR sequence** (read → gamma → write, zip; "
+               f"[io.md](bench/results/io.md)): {g:.1f} s against oiiotool's {o:.1f} s, {r:.2f}× "
+               f"(target ≤ 0.5×: {'met' if r <= 0.5 else 'not met'}); the I/O threads {a:.1f} s against "
+               f"{s:.1f} s without them ({rs:.2f}×).")
+    mine = [x for x in startup if not x["binary"].startswith("before")]
+    before = {x["command"]: x for x in startup if x["binary"].startswith("before")}
+    parts = []
+    for x in mine:
+        b = before.get(x["command"])
+        parts.append(f"`{x['command']}` {num(x['median_ms']):.0f} ms" +
+                     (f" (before: {num(b['median_ms']):.0f})" if b else ""))
+    loads = any(x["loads_openimageio"] == "yes" for x in mine)
+    out.append(f"- **Start-up** (median of {mine[0]['runs'] if mine else '?'} runs; "
+               f"[startup.md](bench/results/startup.md); target ≤ 40 ms): " + ", ".join(parts) +
+               ("; OpenImageIO is not loaded by any of them." if not loads else "; OpenImageIO is still loaded."))
+    return "\n".join(out) + "\n"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--results", default=os.path.join(ROOT, "bench", "results"))
+    ap.add_argument("--update", default="")
+    args = ap.parse_args()
+    text = block(args.results)
+    if not args.update:
+        sys.stdout.write(text)
+        return 0
+    with open(args.update) as f:
+        doc = f.read()
+    if BEGIN not in doc or END not in doc:
+        sys.exit(f"headlines: {args.update} has no {BEGIN} ... {END} block")
+    doc = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), BEGIN + "\n" + text + END, doc, flags=re.S)
+    with open(args.update, "w") as f:
+        f.write(doc)
+    print(f"headlines: updated {args.update}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
