@@ -39,6 +39,9 @@ def block(results):
     targets = {("over", "vips"): 1.0, ("gaussian blur", "vips"): 1.0, ("resize 1/2 (box)", "vips"): 1.0,
                ("perlin noise", "vips"): 2.5}
     lines = []
+    seen = {}
+    for r in peers:
+        seen[(r["operation"], r["tool"])] = seen.get((r["operation"], r["tool"]), 0) + 1
     for r in peers:
         if r["tool"] in ("gouache",):
             continue
@@ -59,7 +62,8 @@ def block(results):
         verdict = ""
         if target is not None:
             verdict = f" (target ≤ {target:g}×: {'met' if ours_over_peer <= target else 'not met'})"
-        lines.append(f"{r['operation']} vs {tool}: {ours_over_peer:.2f}× its time "
+        label = tool + (f" ({r['note'].split(',')[0]})" if seen[(r["operation"], tool)] > 1 else "")
+        lines.append(f"{r['operation']} vs {label}: {ours_over_peer:.2f}× its time "
                      f"({num(r['gouache_wall_ms']):.0f} vs {num(r['wall_ms']):.0f} ms; peak RSS "
                      f"{num(ours[r['operation']]['peak_rss_mib']):.0f} vs {num(r['peak_rss_mib']):.0f} MiB){verdict}")
     out.append("- **Whole process against the peers** (2048² float TIFFs, paired medians of "

@@ -120,6 +120,8 @@ if command -v python3 >/dev/null 2>&1; then
     || note "peers.py failed (log: logs/peers.log)"
   # 4. The plot.
   python3 bench/pareto.py --results "$out" 2>&1 | tee "$out/logs/pareto.log" || note "pareto.py failed (log: logs/pareto.log)"
+  # 5. The README's whole-process headlines, from the files just written.
+  [ "$out" = bench/results ] && { python3 bench/headlines.py --update README.md || note "headlines.py failed"; }
 else
   note "python3 not found: no peers, no plot"
 fi
@@ -146,7 +148,10 @@ load_end=$(cut -d' ' -f1-3 /proc/loadavg)
     [ "$b" = README.md ] && continue
     case "$b" in
       nodes.*) what="every node family × algorithm/mode × format: GPU ms, wall ms, error vs fp64 (gouache_bench)" ;;
+      peers-phases.*) what="where gouache's time goes per peers row: wall ms per phase, from the same runs (peers.py)" ;;
       peers.*) what="whole-process times beside libvips, oiiotool, GEGL, ocioconvert; peer/gouache ratios (peers.py)" ;;
+      startup.*) what="start-up of commands that do no image work, and whether they load OpenImageIO (startup_bench.sh)" ;;
+      bandwidth.*) what="a copy pass's bytes/s against the device's own texture copy (bandwidth_bench)" ;;
       agreement.*) what="peers as independent oracles: max abs / RMS difference (peers.py)" ;;
       pareto.png) what="Pareto plot: GPU time vs max error at the smallest size, log axes (pareto.py)" ;;
       render-mix-keypoints.md) what="render_mix 4 vs 64 key points, image and world space: runs by hand with gouache_bench --filter, dated in the file" ;;
