@@ -17,6 +17,7 @@
 #include "cli/Batch.h"
 #include "cli/Farm.h"
 #include "cli/Sequence.h"
+#include "core/ImageFile.h"
 #include "core/Phases.h"
 #include "core/PixelAllocator.h"
 #include "gpu/GlBackend.h"
@@ -374,6 +375,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
         std::printf("peak live textures %d (%.1f MiB)\n", ev.lastStats().peakLiveTextures,
                     double(ev.lastStats().peakLiveBytes) / (1024.0 * 1024.0));
         std::fputs(phases::describe(phases::snapshot()).c_str(), stdout);
+        std::printf("openimageio module %s\n", imagefile::oiioModuleLoaded() ? "loaded (a file needed it)" : "not loaded");
     }
     // Every output is written and renamed, the I/O threads drained: leave without tearing down
     // the GL context, the texture pool and the images (30-60 ms at 2048² on llvmpipe).

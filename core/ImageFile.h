@@ -116,7 +116,7 @@ std::unique_ptr<ImageReader> openTiffNative(const std::string& path, std::string
 // Searched for as $GOUACHE_OIIO_MODULE (when set, the only place), else beside the executable, in
 // ../lib/gouache from it, in the build tree and in the install prefix it was configured with.
 ImageCodec* oiioCodec(std::string& error);
-bool oiioModuleLoaded();  // whether this process has loaded OpenImageIO (for tests and --stats)
+bool oiioModuleLoaded();  // whether this process has loaded OpenImageIO (render --stats says)
 
 }  // namespace gouache::imagefile
 

@@ -291,6 +291,7 @@ TEST(Cli, RenderReportsWallTimePerPhase) {
     for (const char* phase : {"startup", "gpu_init", "prefault", "load_plan", "decode", "upload", "passes",
                               "readback", "encode_write", "unaccounted", "wall"})
         EXPECT_NE(s.out.find(std::string("phase ") + phase + " "), std::string::npos) << phase << "\n" << s.out;
+    EXPECT_NE(s.out.find("openimageio module not loaded"), std::string::npos) << s.out;  // an EXR-only render
 
     CliRun j = runCli("render " + g + " --frames 1-2 --progress json 2>/dev/null");
     ASSERT_EQ(j.code, 0) << j.out;
