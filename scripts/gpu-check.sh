@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The checks that need a real GPU, as one command (under 5 minutes on a 16-core machine with an
 # NVIDIA GPU): builds Gouache with its benchmarks, prints `gouache info` (which must say "EGL
-# device platform" there), then runs the fusion bench, the peers rows with their phase breakdown
+# platform: device" there), then runs the fusion bench, the peers rows with their phase breakdown
 # and the bandwidth bench (a copy pass's bytes/s against the device's own texture copy), writing
 # every table to OUT (default bench/results/gpu/). Each table names the device it ran on, so a
 # run on llvmpipe (how this script is tested on CPU-only machines) is never mistaken for a GPU's.
@@ -26,7 +26,8 @@ commit=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
   echo "cores: $(nproc)"
   "$build/gouache" info
 } | tee "$out/info.txt"
-grep -q "EGL device platform" "$out/info.txt" || echo "gpu-check: NOTE: not on the EGL device platform (no GPU used); the tables are this device's"
+grep -q "^EGL platform: device" "$out/info.txt" ||
+  echo "gpu-check: NOTE: not on the EGL device platform (no GPU used); the tables are this device's"
 "$build/bench/fusion_bench" --sizes 512,2048 --out "$out"
 "$build/bench/bandwidth_bench" --sizes 2048,4096 --out "$out"
 python3 bench/peers.py --gouache "$build/gouache" --runs 5 --out "$out" --work "$build/peers-work" \
