@@ -42,6 +42,7 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <functional>
 #include <mutex>
 #include <thread>
 
@@ -138,6 +139,17 @@ void halvesToFloats(const std::uint16_t* src, float* dst, std::size_t n) {
         h.setBits(src[i]);
         dst[i] = float(h);
     }
+}
+
+// Runs `work` (which takes chunks from a shared counter until none is left) on the calling thread
+// and on up to one more thread per core, no more threads than there are chunks.
+template <class Work>
+void onEveryCore(int chunks, Work& work) {
+    const int threads = std::clamp(int(std::thread::hardware_concurrency()), 1, std::max(1, chunks));
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(std::ref(work));
+    work();
+    for (auto& t : pool) t.join();
 }
 
 // One part as read: our channel order mapped to the file's channel names.
@@ -306,11 +318,7 @@ private:
             }
             libdeflate_free_decompressor(z);
         };
-        const int threads = std::clamp(int(std::thread::hardware_concurrency()), 1, std::max(1, chunks));
-        std::vector<std::thread> pool;
-        for (int t = 1; t < threads; ++t) pool.emplace_back(work);
-        work();
-        for (auto& t : pool) t.join();
+        onEveryCore(chunks, work);
         munmap(base, size);
         return !bad;
     }
@@ -654,11 +662,7 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
         }
         libdeflate_free_compressor(z);
     };
-    const int threads = std::clamp(int(std::thread::hardware_concurrency()), 1, std::max(1, chunks));
-    std::vector<std::thread> pool;
-    for (int t = 1; t < threads; ++t) pool.emplace_back(work);
-    work();
-    for (auto& t : pool) t.join();
+    onEveryCore(chunks, work);
     if (failed) {
         error = path + ": cannot start the compressor";
         return false;

@@ -16,11 +16,12 @@ namespace gouache {
 
 namespace {
 
-double monotonicSeconds() {
+double clockSeconds(clockid_t clock) {
     timespec ts{};
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(clock, &ts);
     return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
 }
+double monotonicSeconds() { return clockSeconds(CLOCK_MONOTONIC); }
 
 struct Accounts {
     std::mutex mutex;
@@ -90,11 +91,7 @@ PhaseScope::~PhaseScope() {
 namespace phases {
 
 namespace {
-double processCpuSeconds() {
-    timespec cpu{};
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu);
-    return double(cpu.tv_sec) + double(cpu.tv_nsec) * 1e-9;
-}
+double processCpuSeconds() { return clockSeconds(CLOCK_PROCESS_CPUTIME_ID); }
 }  // namespace
 
 void markMain() {

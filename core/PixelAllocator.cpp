@@ -19,7 +19,6 @@ struct Cache {
     std::mutex mutex;
     std::vector<std::pair<void*, std::size_t>> free;  // mapping, its length
     std::size_t bytes = 0;
-    std::size_t reuses = 0;
 };
 
 Cache& cache() {
@@ -59,7 +58,6 @@ void* allocate(std::size_t bytes) {
                 void* p = c.free[i].first;
                 c.free.erase(c.free.begin() + std::ptrdiff_t(i));
                 c.bytes -= len;
-                ++c.reuses;
                 return p;
             }
         // Sizes nobody asks for now: give them back rather than grow the process.
@@ -123,17 +121,5 @@ void Prefault::finish() {
 }
 
 Prefault::~Prefault() { finish(); }
-
-std::size_t cachedBytes() {
-    Cache& c = cache();
-    std::lock_guard lock(c.mutex);
-    return c.bytes;
-}
-
-std::size_t reuses() {
-    Cache& c = cache();
-    std::lock_guard lock(c.mutex);
-    return c.reuses;
-}
 
 }  // namespace gouache::pixelmemory

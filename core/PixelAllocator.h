@@ -36,9 +36,6 @@ private:
     std::atomic<std::size_t> next_{0};
     std::thread thread_;
 };
-// Large mappings the process holds for reuse (bytes), and how many allocations reused one.
-std::size_t cachedBytes();
-std::size_t reuses();
 }  // namespace pixelmemory
 
 template <class T>

@@ -507,12 +507,15 @@ std::optional<imageio::ReadPixels> mapAsStored(OpenedFile& f, const ParamSet& ps
     return px;
 }
 
-// What the read node uploads: the mapped file where it can be, else the decoded image.
-Result<imageio::ReadPixels> loadPixels(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
+// What the read node uploads: the mapped file where it can be (and mapping is allowed), else the
+// decoded image.
+Result<imageio::ReadPixels> loadPixels(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
+                                       bool allowMapping = true) {
     PhaseScope phase(Phase::Decode);
     auto opened = openHeader(ps, settings, baseDir);
     if (!opened.ok()) return opened.error();
-    if (auto mapped = mapAsStored(*opened, ps)) return std::move(*mapped);
+    if (allowMapping)
+        if (auto mapped = mapAsStored(*opened, ps)) return std::move(*mapped);
     auto img = loadStored(*opened, ps, settings, baseDir);
     if (!img.ok()) return img.error();
     imageio::ReadPixels px;
@@ -524,12 +527,9 @@ Result<imageio::ReadPixels> loadPixels(const ParamSet& ps, const GraphSettings& 
 // Header, then pixels: the file's values as linear premultiplied RGBA in float, in the display
 // window unless the node asks for the data window.
 Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
-    PhaseScope phase(Phase::Decode);
-    auto opened = openHeader(ps, settings, baseDir);
-    if (!opened.ok()) return opened.error();
-    auto img = loadStored(*opened, ps, settings, baseDir);  // keeps opened->spec
-    if (!img.ok() || !usesDisplayWindow(ps, opened->spec)) return img;
-    return placeInDisplay(*img, opened->spec);
+    auto px = loadPixels(ps, settings, baseDir, /*allowMapping=*/false);
+    if (!px.ok()) return px.error();
+    return std::move(px->image);
 }
 
 // The data window's pixels.

@@ -86,18 +86,22 @@ std::vector<Imf::Rgba> readWithRgbaInterface(const std::string& file, int& w, in
     return px;
 }
 
+// The pattern, w × h, written through OpenEXR's RGBA interface with `channels` (WRITE_YCA, ...).
+std::vector<Imf::Rgba> writePattern(const std::string& file, int w, int h, Imf::RgbaChannels channels) {
+    std::vector<Imf::Rgba> src(std::size_t(w) * h);
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) src[std::size_t(y) * w + x] = patternPixel(x, y, w, h);
+    Imf::RgbaOutputFile out(file.c_str(), w, h, channels);
+    out.setFrameBuffer(src.data(), 1, std::size_t(w));
+    out.writePixels(h);
+    return src;
+}
+
 TEST(ExrCodec, LuminanceChromaReadsAsOpenExrsRgbaInterfaceConvertsIt) {
     const std::string dir = test::makeTempDir("exr-yc");
     const std::string file = dir + "/yca.exr";
     const int w = 64, h = 48;
-    std::vector<Imf::Rgba> src(std::size_t(w) * h);
-    for (int y = 0; y < h; ++y)
-        for (int x = 0; x < w; ++x) src[std::size_t(y) * w + x] = patternPixel(x, y, w, h);
-    {
-        Imf::RgbaOutputFile out(file.c_str(), w, h, Imf::WRITE_YCA);
-        out.setFrameBuffer(src.data(), 1, std::size_t(w));
-        out.writePixels(h);
-    }
+    const std::vector<Imf::Rgba> src = writePattern(file, w, h, Imf::WRITE_YCA);
     int rw = 0, rh = 0;
     const std::vector<Imf::Rgba> want = readWithRgbaInterface(file, rw, rh);
     ReadResult r = readNode(file);
@@ -121,14 +125,7 @@ TEST(ExrCodec, LuminanceOnlyReadsAsGrey) {
     const std::string dir = test::makeTempDir("exr-y");
     const std::string file = dir + "/y.exr";
     const int w = 16, h = 8;
-    std::vector<Imf::Rgba> src(std::size_t(w) * h);
-    for (int y = 0; y < h; ++y)
-        for (int x = 0; x < w; ++x) src[std::size_t(y) * w + x] = patternPixel(x, y, w, h);
-    {
-        Imf::RgbaOutputFile out(file.c_str(), w, h, Imf::WRITE_Y);
-        out.setFrameBuffer(src.data(), 1, std::size_t(w));
-        out.writePixels(h);
-    }
+    writePattern(file, w, h, Imf::WRITE_Y);
     int rw = 0, rh = 0;
     const std::vector<Imf::Rgba> want = readWithRgbaInterface(file, rw, rh);
     ReadResult r = readNode(file);
