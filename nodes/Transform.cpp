@@ -266,6 +266,34 @@ std::vector<Size> pyramidSizes(Size in, bool full) {
     return sizes;
 }
 
+// How many pyramid levels the sample pass can reach. A perspective map's footprint varies per pixel,
+// so it may reach any level. An affine map's (inverse third row 0 0 w) is the same at every pixel:
+// its LOD is known here, and levels past ⌊λ⌋+1 would never be read (⌊λ⌋+1 itself only when the
+// trilinear fraction is non-zero; it is kept so that float rounding of λ near an integer in the
+// shader never clamps to a level the double λ below would not). The fp64 reference always builds
+// the whole pyramid, so this plan decision is checked against it rather than shared with it.
+int reachableLevels(const Mat3& inv, const Sampling& s, Size in) {
+    const int full = int(pyramidSizes(in, s.usesPyramid()).size());
+    if (full == 1 || inv(2, 0) != 0 || inv(2, 1) != 0 || !(inv(2, 2) > 0)) return full;
+    const double w = inv(2, 2);
+    const double dxx = inv(0, 0) / w, dxy = inv(1, 0) / w, dyx = inv(0, 1) / w, dyy = inv(1, 1) / w;
+    double lod = 0;
+    if (s.filter == FilterMode::Mipmap) {
+        const double rho = std::max(std::hypot(dxx, dxy), std::hypot(dyx, dyy));
+        lod = rho > 0 ? std::log2(rho) : 0.0;
+    } else {
+        const double e = dxx * dxx + dyx * dyx, g = dxy * dxy + dyy * dyy, f = dxx * dxy + dyx * dyy;
+        const double pmax = std::sqrt(0.5 * (e + g) + std::sqrt(0.25 * (e - g) * (e - g) + f * f));
+        const double pmin = pmax > 0 ? std::abs(dxx * dyy - dyx * dxy) / pmax : 0.0;
+        const double n = pmin > 0 ? std::clamp(std::ceil(pmax / pmin - 1.0 / 1024.0), 1.0, double(s.maxAnisotropy))
+                                  : double(s.maxAnisotropy);
+        lod = pmax > 0 ? std::log2(pmax / n) : 0.0;
+    }
+    if (!std::isfinite(lod)) return full;
+    lod = std::clamp(lod, 0.0, double(full - 1));
+    return std::min(full, int(std::floor(lod)) + 2);
+}
+
 // ---------------------------------------------------------------------------------------------
 // GLSL
 
@@ -414,7 +442,8 @@ std::array<double, 9> columnMajor(const Mat3& m) {
 
 Status gpuResample(NodeGpuContext& c, const Mat3& inv, const Sampling& s) {
     const gpu::TextureRef in = c.input(0);
-    const std::vector<Size> sizes = pyramidSizes(in.size, s.usesPyramid());
+    std::vector<Size> sizes = pyramidSizes(in.size, s.usesPyramid());
+    sizes.resize(std::size_t(reachableLevels(inv, s, in.size)));
     std::vector<gpu::TextureRef> levels{in};
     const std::string down = defines(s, 1) + levelAccess(1) + kTexelRule + kDownsample;
     for (std::size_t k = 1; k < sizes.size(); ++k) {
@@ -690,10 +719,11 @@ Rect transformDomain(const Mat3& f, const Sampling& s, const Rect& in, Size out)
 }
 
 // The pyramid levels below the input are scratch textures (gpuResample).
-std::vector<ScratchTexture> pyramidScratch(const Sampling& s, Size in) {
+std::vector<ScratchTexture> pyramidScratch(const Mat3& inv, const Sampling& s, Size in) {
     std::vector<ScratchTexture> v;
     const auto sizes = pyramidSizes(in, s.usesPyramid());
-    for (std::size_t k = 1; k < sizes.size(); ++k) v.push_back({sizes[k], {}});
+    const std::size_t reach = std::size_t(reachableLevels(inv, s, in));
+    for (std::size_t k = 1; k < reach; ++k) v.push_back({sizes[k], {}});
     return v;
 }
 
@@ -730,7 +760,10 @@ void registerTransformNodes(NodeRegistry& registry) {
             const Size in = *c.inputs[0];
             return transformInputRegion(inverseForSampling(transformForward(c.params, in), in), samplingOf(c.params), in, r);
         };
-        t.scratchSizes = [](const SizeContext& c) { return pyramidScratch(samplingOf(c.params), *c.inputs[0]); };
+        t.scratchSizes = [](const SizeContext& c) {
+            const Size in = *c.inputs[0];
+            return pyramidScratch(inverseForSampling(transformForward(c.params, in), in), samplingOf(c.params), in);
+        };
         t.domain = [](const SizeContext& c, const std::vector<Rect>& ins) {
             const Size in = *c.inputs[0];
             return transformDomain(transformForward(c.params, in), samplingOf(c.params), ins.at(0), canvasSize(c.params, in));
@@ -769,7 +802,11 @@ void registerTransformNodes(NodeRegistry& registry) {
             const Mat3 f = cornerpinForward(c.params, in, canvasSize(c.params, in));
             return transformInputRegion(inverseForSampling(f, in), samplingOf(c.params), in, r);
         };
-        t.scratchSizes = [](const SizeContext& c) { return pyramidScratch(samplingOf(c.params), *c.inputs[0]); };
+        t.scratchSizes = [](const SizeContext& c) {
+            const Size in = *c.inputs[0];
+            const Mat3 f = cornerpinForward(c.params, in, canvasSize(c.params, in));
+            return pyramidScratch(inverseForSampling(f, in), samplingOf(c.params), in);
+        };
         t.gpu = [](NodeGpuContext& c) -> Status {
             const Size in = c.input(0).size;
             const Mat3 f = cornerpinForward(c.params(), in, c.output().size);

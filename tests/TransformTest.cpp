@@ -508,3 +508,42 @@ TEST(TransformCanvas, WidthAndHeightSetTheOutputSizeAndTheInputStaysTopLeft) {
     Graph g = makeGraph(name, {{"width", std::int64_t(9)}}, "cornerpin");
     EXPECT_EQ(reference(g).size(), (Size{9, 16}));
 }
+
+// An affine map's LOD is the same at every pixel, so only the pyramid levels up to ⌊λ⌋ + 1 are
+// built (nodes/Transform.cpp, reachableLevels); a perspective map may reach any level. The fp64
+// reference always builds the whole pyramid, so the results below also check that no level the
+// sample pass needed was left out.
+TEST(TransformPyramid, AffineMapsBuildOnlyTheLevelsTheirLodReaches) {
+    std::string noise = hold("noise256", test::patternImage({256, 256}, 13));
+    auto pyramidPasses = [&](const Params& p) {
+        test::NullBackend null;
+        Graph g = makeGraph(noise, p);
+        Evaluator ev(null);
+        Status st = ev.evaluate(g, {{"t"}});
+        EXPECT_TRUE(st.ok()) << (st.ok() ? "" : st.geterror());
+        int n = 0;
+        for (const auto& l : null.labels) n += l.rfind("t/pyramid", 0) == 0;
+        return n;
+    };
+    const auto mip = std::string("mipmap"), aniso = std::string("anisotropic");
+    // ½: λ = 1 → levels 0..2 (level 2 only for the float slack at an integer λ).
+    EXPECT_EQ(pyramidPasses({{"filter", mip}, {"scale", v2(0.5, 0.5)}}), 2);
+    // ⅛ with a turn: λ = 3 → levels 0..4.
+    EXPECT_EQ(pyramidPasses({{"filter", mip}, {"scale", v2(0.125, 0.125)}, {"rotate", 30.0}}), 4);
+    // Magnified: λ clamps to 0 → level 1 is still built for the slack.
+    EXPECT_EQ(pyramidPasses({{"filter", mip}, {"scale", v2(3, 3)}}), 1);
+    // Anisotropic 1 × ⅛: 8 probes of the minor footprint, λ = log2(8 / 8) = 0.
+    EXPECT_EQ(pyramidPasses({{"filter", aniso}, {"scale", v2(1, 0.125)}}), 1);
+    // Perspective, and a singular map: the whole pyramid (256 → 1 is 8 halvings).
+    EXPECT_EQ(pyramidPasses({{"filter", mip}, {"matrix_row2", v3(0.001, 0.0, 1)}}), 8);
+    EXPECT_EQ(pyramidPasses({{"filter", mip}, {"scale", v2(0, 0)}}), 8);
+    EXPECT_EQ(pyramidPasses({{"filter", std::string("bilinear")}, {"scale", v2(0.125, 0.125)}}), 0);
+
+    for (const Params& p : {Params{{"filter", mip}, {"scale", v2(0.125, 0.19)}, {"rotate", 30.0}},
+                            Params{{"filter", mip}, {"scale", v2(0.5, 0.5)}, {"pivot_from", std::string("top-left")}},
+                            Params{{"filter", aniso}, {"scale", v2(0.7, 0.06)}, {"rotate", -12.0}},
+                            Params{{"filter", mip}, {"scale", v2(0.26, 0.26)}, {"outside", std::string("wrap")}}}) {
+        Graph g = makeGraph(noise, p);
+        test::checkAgainstReference(g, "t", "transform");
+    }
+}
