@@ -262,9 +262,19 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (int rc = applyRoi(*g, go.roi, go.graphPath, roi)) return rc;
     const cli::ProgressMode progress = cli::parseProgress(seq.progress);
     if (progress == cli::ProgressMode::Json) quiet = true;  // stdout carries JSON lines only
-    // Plan first: a bad graph is reported without starting the GPU.
+    EvaluatorOptions eo;
+    // No --cache-size: off for one frame, kSequenceCacheMiB for a range (static branches once).
+    cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());
+    eo.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
+    eo.gpuTiming = stats;
+    eo.fuse = true;  // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
+    eo.cacheTimeDependent = frames.size() == 1;  // a range never asks for an earlier frame's values
+    // Plan first: a bad graph is reported without starting the GPU. It is the plan the evaluator
+    // will make for the first frame (fused, in place), so its peak sizes the prefault below.
     PlanOptions firstPlan;
     firstPlan.roi = roi;
+    firstPlan.fuse = eo.fuse;
+    firstPlan.inPlace = inPlaceRule(eo);
     auto plan = [&] {
         PhaseScope phase(Phase::LoadPlan);
         return Plan::build(*g, firstPlan);
@@ -316,13 +326,6 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (!backend.ok()) return report("", backend.error());
     if (!quiet) std::printf("gpu: %s\n", (*backend)->describe().c_str());
 
-    EvaluatorOptions eo;
-    // No --cache-size: off for one frame, kSequenceCacheMiB for a range (static branches once).
-    cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());
-    eo.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
-    eo.gpuTiming = stats;
-    eo.fuse = true;  // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
-    eo.cacheTimeDependent = frames.size() == 1;  // a range never asks for an earlier frame's values
     if (diskArgs.dir.empty())
         if (const char* env = std::getenv("GOUACHE_DISK_CACHE"); env && *env) diskArgs.dir = env;
     std::unique_ptr<DiskCache> disk;
@@ -512,12 +515,16 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     // The checks render makes before it starts: a range needs frame patterns in its write paths.
     if (Status fs = cli::checkOutputPatterns(*g, frames, false); !fs.ok()) return report(go.graphPath + ": ", fs.error());
     g->settings().frame = frames.frames.front();
+    cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());  // render's budget
+    EvaluatorOptions rendered;  // as `render` runs it: fused, in place where no cache keeps a value
+    rendered.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
+    rendered.cacheTimeDependent = frames.size() == 1;
     PlanOptions planOptions;
-    planOptions.fuse = true;  // as `render` runs it
+    planOptions.fuse = true;
+    planOptions.inPlace = inPlaceRule(rendered);
     if (int rc = applyRoi(*g, go.roi, go.graphPath, planOptions.roi)) return rc;
     auto plan = Plan::build(*g, planOptions);
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
-    cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());  // render's budget
     auto later = planLaterFrames(*g, *plan, frames, planOptions, std::size_t(cacheMb * 1024 * 1024));
     if (!later.ok()) return report(go.graphPath + ": ", later.error());
     const auto& nodes = g->nodes();
@@ -561,6 +568,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
             for (const auto& sc : st.scratch)
                 sj["scratch"].push_back({{"size", {sc.size.width, sc.size.height}},
                                          {"format", gpu::formatName(sc.format.value_or(plan->settings.format))}});
+            if (st.inPlaceOf)  // the output is written into this input's texture
+                sj["in_place_of"] = nodes[st.inPlaceOf->node].id + "." + nodes[st.inPlaceOf->node].type->outputs[st.inPlaceOf->output];
             sj["releases"] = nlohmann::ordered_json::array();
             for (auto k : st.releaseAfter) sj["releases"].push_back(nodes[k.node].id + "." + nodes[k.node].type->outputs[k.output]);
             j["steps"].push_back(sj);
@@ -610,6 +619,7 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
                     outs.empty() ? "(sink)" : outs.c_str(), hashToHex(plan->nodeHashes[st.node]).c_str(),
                     plan->timeDependent[st.node] ? "  time" : "", rel.empty() ? "" : ("  frees " + rel).c_str());
         if (!note.empty()) std::printf("     %-16s [%s]\n", "", note.c_str());
+        if (st.inPlaceOf) std::printf("     %-16s [written in place of %s]\n", "", nodes[st.inPlaceOf->node].id.c_str());
         {
             // Regions: what the step computes when it is not the whole output; scratch textures.
             const bool whole = st.outputs.empty() || st.region.covers(plan->value(st.outputs[0])->size);

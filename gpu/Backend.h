@@ -168,6 +168,11 @@ struct PassDesc {
     // Set: only these target pixels (x, y, w, h from the top-left, y down) are written, by the
     // clear and the draw alike (GL's scissor test); an empty rect writes nothing.
     std::optional<Rect> scissor;
+    // Set: samplers may be the target itself, each read with texelFetch only at the pixel the
+    // fragment writes (a pixel-wise pass in place). GL defines that after a texture barrier
+    // (ARB_texture_barrier, core in 4.5), which the backend issues; unset, sampling the target
+    // is refused as a feedback loop.
+    bool readsTargetAtOwnPixel = false;
 };
 
 // A compute dispatch (GL 4.3 compute shaders), for work that a full-frame fragment pass does

@@ -308,9 +308,13 @@ void GlBackend::trimLutCache() {
 Status GlBackend::runPass(const PassDesc& pass) {
     const std::string& label = pass.label;
     if (!pass.target.valid()) return Error(ErrorKind::Internal, "pass '" + label + "': no target texture");
-    for (const auto& s : pass.samplers)
-        if (s.texture.id == pass.target.id)
-            return Error(ErrorKind::Internal, "pass '" + label + "': samples its own target (feedback loop)");
+    bool samplesTarget = false;
+    for (const auto& s : pass.samplers) samplesTarget |= s.texture.id == pass.target.id;
+    if (samplesTarget && !pass.readsTargetAtOwnPixel)
+        return Error(ErrorKind::Internal, "pass '" + label + "': samples its own target (feedback loop)");
+    if (samplesTarget && (pass.quads || pass.blend.enabled || pass.clear))
+        return Error(ErrorKind::Internal,
+                     "pass '" + label + "': an in-place pass draws one full-frame triangle, unblended, uncleared");
     const QuadInstances* quads = pass.quads ? &*pass.quads : nullptr;
     if (quads) {
         if (quads->count < 0)
@@ -408,6 +412,8 @@ Status GlBackend::runPass(const PassDesc& pass) {
                             glFactor(pass.blend.dstAlpha));
         glBlendEquationSeparate(glBlendOp(pass.blend.opColor), glBlendOp(pass.blend.opAlpha));
     }
+    // Earlier writes to the target must land before this pass reads it (ARB_texture_barrier).
+    if (samplesTarget) glTextureBarrier();
     if (!quads) {
         glBindVertexArray(vao_.id());
         glDrawArrays(GL_TRIANGLES, 0, 3);

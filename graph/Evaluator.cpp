@@ -57,6 +57,15 @@ void ResultCache::setBudget(std::size_t bytes) {
 
 // ---- Evaluator ----
 
+std::function<bool(const ValueInfo&, bool)> inPlaceRule(const EvaluatorOptions& o) {
+    if (!o.inPlace) return {};
+    // Only where retire() hands the released texture back to the pool instead of caching it.
+    const bool cacheOn = o.cacheBytes > 0, cacheTimeDependent = o.cacheTimeDependent;
+    return [cacheOn, cacheTimeDependent](const ValueInfo&, bool timeDependent) {
+        return !cacheOn || (timeDependent && !cacheTimeDependent);
+    };
+}
+
 Evaluator::Evaluator(gpu::Backend& backend, EvaluatorOptions options)
     : backend_(backend), options_(options), cache_(backend, options.cacheBytes) {
     backend_.setTimingEnabled(options.gpuTiming);
@@ -118,6 +127,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             return true;
         };
     po.fuse = options_.fuse;
+    po.inPlace = inPlaceRule(options_);
     for (int attempt = 0;; ++attempt) {
         auto planned = [&] {
             PhaseScope planning(Phase::LoadPlan);
@@ -139,7 +149,10 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
     const auto& nodes = graph.nodes();
 
     std::map<ValueKey, gpu::TextureRef> live;
+    // While an in-place step runs, its dying input and its output name the same texture.
+    std::optional<ValueKey> handedOver;
     auto releaseAll = [&] {
+        if (handedOver) live.erase(*handedOver);
         for (const auto& [k, t] : live) backend_.releaseTexture(t);
         live.clear();
     };
@@ -185,6 +198,17 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             const ValueKey k = step.outputs[o];
             if (!step.outputUsed[o]) {  // nobody reads it: not allocated (NodeType::optionalOutputs)
                 outs.push_back(gpu::TextureRef{});
+                continue;
+            }
+            if (step.inPlaceOf) {  // the output takes over a dying input's texture (PlanOptions::inPlace)
+                auto in = live.find(*step.inPlaceOf);
+                if (in == live.end()) {
+                    releaseAll();
+                    return Error(ErrorKind::Internal, "node '" + node.id + "': in-place input is not live");
+                }
+                live[k] = in->second;
+                outs.push_back(in->second);
+                handedOver = *step.inPlaceOf;  // still sampled by the step; dropped after it
                 continue;
             }
             auto t = backend_.acquireTexture(plan.value(k)->size, plan.settings.format);
@@ -261,6 +285,10 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
                 auto img = backend_.download(it->second);
                 if (img.ok() && disk->store(v->hash, diskFormat, *img).ok()) ++stats_.diskStores;
             }
+        if (handedOver) {  // its texture is the output's now
+            live.erase(*handedOver);
+            handedOver.reset();
+        }
         for (auto k : step.releaseAfter) {
             auto it = live.find(k);
             if (it == live.end()) continue;

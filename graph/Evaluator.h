@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <list>
 #include <map>
 #include <string>
@@ -75,6 +76,9 @@ struct EvaluatorOptions {
     // runs them. Content hashes and the cache's keys do not change; links inside a unit are never
     // cached (turn it off to keep every intermediate value cacheable, or to count one pass a node).
     bool fuse = true;
+    // Pixel-wise passes write into an input texture that dies there when no cache keeps it
+    // (PlanOptions::inPlace): less texture memory, and on llvmpipe fewer fresh pages.
+    bool inPlace = true;
     // Optional persistent cache shared between processes (graph/DiskCache.h; not owned): values
     // whose file is there are uploaded from it instead of computed, and the values its policy
     // picks are written after they are computed.
@@ -86,6 +90,11 @@ struct EvaluatorOptions {
     // `gouache render` turns it off for ranges; on (the default) suits re-evaluating one frame.
     bool cacheTimeDependent = true;
 };
+
+// The in-place rule an evaluator with these options plans with (PlanOptions::inPlace), for code
+// that plans what it will run (`gouache plan`, the CLI's prefaulting): a released value may be
+// overwritten where no result cache keeps it. Empty when options.inPlace is off.
+std::function<bool(const ValueInfo&, bool timeDependent)> inPlaceRule(const EvaluatorOptions& options);
 
 class Evaluator {
 public:

@@ -310,6 +310,7 @@ Status runUnit(const Graph& graph, const Plan& plan, const FusedUnit& unit,
     pass.luts = std::move(gen.luts);
     pass.target = target;
     pass.scissor = scissor;  // the unit's region is its output's region
+    pass.readsTargetAtOwnPixel = true;  // in place (PlanStep::inPlaceOf): inputs are read at p only
     return backend.runPass(pass);
 }
 
@@ -344,6 +345,7 @@ Status runPixelPass(NodeGpuContext& c, const PixelFunction& f, std::size_t ports
     pass.uniforms = std::move(gen.uniforms);
     pass.luts = std::move(gen.luts);
     pass.target = c.output();
+    pass.readsTargetAtOwnPixel = true;  // in place (PlanStep::inPlaceOf): inputs are read at p only
     return c.runPass(std::move(pass));
 }
 

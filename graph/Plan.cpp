@@ -230,6 +230,38 @@ Result<std::vector<bool>> computeTimeDependence(const Graph& graph) {
     return out;
 }
 
+namespace {
+
+// PlanOptions::inPlace: which pixel-wise steps write into an input texture that dies there.
+void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, ValueInfo>& values,
+                   const std::function<bool(const ValueInfo&, bool)>& mayOverwrite) {
+    const auto& nodes = graph.nodes();
+    for (auto& step : plan.steps) {
+        const FusedUnit* unit = step.fusedUnit >= 0 ? &plan.fused[std::size_t(step.fusedUnit)] : nullptr;
+        if (unit && &step != &plan.steps[std::size_t(unit->steps.back())]) continue;  // runs nothing here
+        if (!unit && !nodes[step.node].type->pixel) continue;
+        if (step.outputs.size() != 1 || !step.outputUsed[0] || step.outsideRegion) continue;
+        const ValueInfo& out = values.at(step.outputs[0]);
+        std::vector<ValueKey> sampled;
+        if (unit) sampled = unit->inputs;
+        else
+            for (const auto& in : step.inputs)
+                if (in) sampled.push_back(*in);
+        for (ValueKey k : sampled) {
+            const ValueInfo& v = values.at(k);
+            const bool dies = std::find(step.releaseAfter.begin(), step.releaseAfter.end(), k) != step.releaseAfter.end();
+            const bool timeDependent = k.node >= 0 && std::size_t(k.node) < plan.timeDependent.size() &&
+                                       plan.timeDependent[std::size_t(k.node)];
+            if (!dies || v.fused || v.requested || v.fromCache || !(v.size == out.size) || !mayOverwrite(v, timeDependent))
+                continue;
+            step.inPlaceOf = k;
+            break;
+        }
+    }
+}
+
+}  // namespace
+
 Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
     auto problems = graph.validate();
     std::vector<PortRef> requested = options.outputs.empty() ? graph.effectiveOutputs() : options.outputs;
@@ -555,6 +587,8 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
     // Fused units (graph/Fusion.h): their links are never allocated; releases move to the unit's end.
     if (options.fuse) plan.fused = fusion::findUnits(graph, plan.steps, values, plan.outputs);
 
+    if (options.inPlace) assignInPlace(graph, plan, values, options.inPlace);
+
     // Peak estimate: outputs are allocated before a step runs; cache hits are taken at the start.
     std::set<ValueKey> live;
     std::size_t liveBytes = 0;
@@ -571,6 +605,8 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
             const ValueKey k = step.outputs[o];
             if (step.outputUsed[o] && !values[k].fused && live.insert(k).second) liveBytes += bytesOf(k);
         }
+        // An in-place output took over its input's texture (released at this step anyway).
+        if (step.inPlaceOf && live.erase(*step.inPlaceOf)) liveBytes -= bytesOf(*step.inPlaceOf);
         // Scratch is acquired while the node runs and returned when it ends.
         std::size_t scratchBytes = 0;
         for (const auto& sc : step.scratch)

@@ -54,6 +54,9 @@ struct PlanStep {
     // not the whole output: what it reads of its first input, ∩ the output.
     std::optional<Rect> scratchRegion;
     int fusedUnit = -1;  // index into Plan::fused when this step is part of a fused unit
+    // Set (PlanOptions::inPlace) when the step writes its output into the texture of this input,
+    // whose last reader it is: the evaluator hands that texture on instead of acquiring one.
+    std::optional<ValueKey> inPlaceOf;
 };
 
 // Pixel-wise steps run as one generated pass (graph/Fusion.h). The unit runs at the position of
@@ -77,6 +80,15 @@ struct PlanOptions {
     // Region of interest of the (non-sink) requested outputs, in their pixels; unset: the whole
     // outputs. Each node then computes only what the requested rects need (NodeType::inputRegion).
     std::optional<Rect> roi;
+    // In-place pixel passes. A pixel-wise step (a node with NodeType::pixel, or a fused unit's
+    // last step) reads each input only at the pixel it writes, which GL allows for the texture
+    // being rendered to (ARB_texture_barrier's single-read-and-write rule). So when one of the
+    // step's sampled inputs dies at the step, has the output's size, is neither requested nor a
+    // cache hit, and inPlace(value, timeDependent) says the caller would not keep it once
+    // released (no result cache holds it), the output takes over that input's texture: one
+    // image-sized texture less at the step, and on a software rasteriser one less to fault in.
+    // Unset: never.
+    std::function<bool(const ValueInfo&, bool timeDependent)> inPlace;
 };
 
 // Unreachable: no requested output links to it. CacheHit: its result is in the cache.

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <set>
 
 #include "gpu/GlBackend.h"
@@ -21,9 +22,11 @@ namespace {
 
 void must(const Status& s) { ASSERT_TRUE(s.ok()) << s.error().message; }
 
+// The plan an evaluator with default options (fused, in place, no cache) makes.
 Plan fusedPlan(const Graph& g) {
     PlanOptions po;
     po.fuse = true;
+    po.inPlace = inPlaceRule(EvaluatorOptions{});
     auto p = Plan::build(g, po);
     EXPECT_TRUE(p.ok()) << p.geterror();
     return p.ok() ? std::move(*p) : Plan{};
@@ -534,4 +537,104 @@ TEST(Fusion, PlanPeakIsTheMeasuredPeakOnTheGpu) {
 }
 
 }  // namespace
+}  // namespace gouache
+
+// ---- in place (PlanOptions::inPlace) ----
+
+namespace gouache {
+namespace {
+
+Plan planWith(const Graph& g, const EvaluatorOptions& o) {
+    PlanOptions po;
+    po.fuse = o.fuse;
+    po.inPlace = inPlaceRule(o);
+    auto p = Plan::build(g, po);
+    EXPECT_TRUE(p.ok()) << p.geterror();
+    return p.ok() ? std::move(*p) : Plan{};
+}
+
+// node id → the id whose texture it writes into ("" where it allocates its own).
+std::map<std::string, std::string> inPlaceOf(const Graph& g, const Plan& p) {
+    std::map<std::string, std::string> m;
+    for (const auto& st : p.steps)
+        m[g.nodes()[st.node].id] = st.inPlaceOf ? g.nodes()[st.inPlaceOf->node].id : "";
+    return m;
+}
+
+}  // namespace
+
+// Unfused, every pixel-wise step writes into the first sampled input (in port order) that dies
+// there; values still read later, requested outputs and cached values are never overwritten.
+TEST(InPlace, PixelStepsWriteIntoAnInputThatDiesThere) {
+    Graph g = mixedChain(16);
+    EvaluatorOptions o;
+    o.fuse = false;
+    Plan p = planWith(g, o);
+    auto m = inPlaceOf(g, p);
+    EXPECT_EQ(m["p"], "");   // a source: nothing to write into
+    EXPECT_EQ(m["n1"], "p");
+    EXPECT_EQ(m["n2"], "n1");  // fg = q is read again by n6 and n7
+    EXPECT_EQ(m["n3"], "n2");
+    EXPECT_EQ(m["n5"], "n4");  // fg before bg
+    EXPECT_EQ(m["n6"], "n5");
+    EXPECT_EQ(m["n7"], "n6");
+    EXPECT_EQ(m["n8"], "n7");
+    EvaluatorOptions off = o;
+    off.inPlace = false;
+    Plan plain = planWith(g, off);
+    for (const auto& st : plain.steps) EXPECT_FALSE(st.inPlaceOf.has_value());
+    EXPECT_LT(p.peakLiveBytes, plain.peakLiveBytes);
+    // The plan's peak is what the evaluator measures.
+    test::NullBackend backend;
+    Evaluator ev(backend, o);
+    must(ev.evaluate(g));
+    EXPECT_EQ(ev.lastStats().peakLiveTextures, p.peakLiveTextures);
+    EXPECT_EQ(ev.lastStats().peakLiveBytes, p.peakLiveBytes);
+
+    // A requested intermediate is kept: n5 then writes into n4 still, and nothing into n3.
+    Graph r = mixedChain(16);
+    r.addOutput({"n3"});
+    auto mr = inPlaceOf(r, planWith(r, o));
+    EXPECT_EQ(mr["n5"], "n4");
+    for (const auto& [id, into] : mr) EXPECT_NE(into, "n3") << id;
+
+    // With a result cache, released values are kept: nothing is overwritten.
+    EvaluatorOptions cached = o;
+    cached.cacheBytes = 64 << 20;
+    for (const auto& [id, into] : inPlaceOf(g, planWith(g, cached))) EXPECT_EQ(into, "") << id;
+    // A range's cache keeps only what does not change with the frame, so time-dependent values
+    // may still be overwritten: here nothing is time-dependent.
+    cached.cacheTimeDependent = false;
+    for (const auto& [id, into] : inPlaceOf(g, planWith(g, cached))) EXPECT_EQ(into, "") << id;
+
+    // A fused unit writes into one of the values it samples.
+    EvaluatorOptions fused;
+    Plan f = planWith(g, fused);
+    ASSERT_EQ(f.fused.size(), 1u);
+    const auto& last = f.steps[std::size_t(f.fused[0].steps.back())];
+    ASSERT_TRUE(last.inPlaceOf.has_value());
+    EXPECT_NE(std::find(f.fused[0].inputs.begin(), f.fused[0].inputs.end(), *last.inPlaceOf), f.fused[0].inputs.end());
+}
+
+// In place gives the same pixels, bit for bit, fused and unfused, with requested intermediates.
+TEST(InPlace, ResultsAreBitIdenticalOnTheGpu) {
+    for (bool fuse : {false, true}) {
+        Graph g = mixedChain(64);
+        g.addOutput({"n3"});
+        std::map<std::string, ImageF> out[2];
+        for (int inPlace = 0; inPlace < 2; ++inPlace) {
+            EvaluatorOptions o;
+            o.fuse = fuse;
+            o.inPlace = inPlace == 1;
+            Evaluator ev(test::testBackend(), o);
+            must(ev.evaluate(g));
+            for (const char* id : {"n3", "n8"}) out[inPlace][id] = *ev.read({id});
+        }
+        for (const char* id : {"n3", "n8"}) {
+            auto [rel, differing] = diff(out[1][id], out[0][id]);
+            EXPECT_EQ(differing, 0u) << id << (fuse ? " fused" : " unfused") << ", max rel " << rel;
+        }
+    }
+}
+
 }  // namespace gouache
