@@ -600,7 +600,7 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
     const int chunks = (p.height + linesPerChunk - 1) / linesPerChunk;
     std::vector<std::vector<unsigned char>> data(static_cast<std::size_t>(chunks));
     std::atomic<int> next{0};
-    std::atomic<bool> failed{false};
+    std::atomic<bool> failed{false}, starved{false};
     auto work = [&] {
         libdeflate_compressor* z = libdeflate_alloc_compressor(level);
         if (!z) {
@@ -611,6 +611,10 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
         std::vector<std::uint16_t> rowHalves;
         for (int k = next.fetch_add(1); k < chunks; k = next.fetch_add(1)) {
             const int y0 = k * linesPerChunk, rows = std::min(linesPerChunk, p.height - y0);
+            if (!p.rowsArrived(y0 + rows)) {  // chunks are taken in order: rows arrive in order
+                starved = true;
+                break;
+            }
             raw.resize(lineBytes * std::size_t(rows));
             unsigned char* o = raw.data();
             for (int y = y0; y < y0 + rows; ++y) {
@@ -665,6 +669,10 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
     onEveryCore(chunks, work);
     if (failed) {
         error = path + ": cannot start the compressor";
+        return false;
+    }
+    if (starved) {
+        error = path + ": the pixels did not arrive (readback failed)";
         return false;
     }
 
@@ -803,6 +811,11 @@ public:
         int linesPerChunk = 0, level = 0;
         if (!multipart && fastZipApplies(parts[0], linesPerChunk, level))
             return writeFastZip(path, parts[0], pixels[0], linesPerChunk, level, error);
+        for (const ImagePart& p : parts)  // OpenEXR's own writer takes the whole image
+            if (!p.rowsArrived(p.height)) {
+                error = path + ": the pixels did not arrive (readback failed)";
+                return false;
+            }
         std::vector<Imf::Header> headers;
         for (const ImagePart& p : parts) {
             std::string why;

@@ -18,7 +18,10 @@
 // one line, naming the file the caller gave.
 #pragma once
 
+#include <algorithm>
+#include <condition_variable>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <utility>
 #include <vector>
@@ -29,6 +32,39 @@ enum class PixelType : int { Unknown, UInt8, Int8, UInt16, Int16, UInt32, Int32,
 
 const char* pixelTypeName(PixelType t);
 bool isSmallInteger(PixelType t);  // 8 or 16 bits: what sRGB-encoded files store
+
+// Rows of a part's pixels that arrive top-down while it is written (a readback in bands, so that
+// encoding overlaps it). A codec reads rows [0, y) of the part only after waitFor(y) returned
+// true; false: the producer failed and no more rows will come, so the write fails. Header-only:
+// the OpenImageIO module uses it too.
+class RowsReady {
+public:
+    void publish(int rows) {
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            rows_ = std::max(rows_, rows);
+        }
+        cv_.notify_all();
+    }
+    void fail() {
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            failed_ = true;
+        }
+        cv_.notify_all();
+    }
+    bool waitFor(int rows) const {
+        std::unique_lock<std::mutex> lock(mutex_);
+        cv_.wait(lock, [&] { return failed_ || rows_ >= rows; });
+        return rows_ >= rows;
+    }
+
+private:
+    mutable std::mutex mutex_;
+    mutable std::condition_variable cv_;
+    int rows_ = 0;
+    bool failed_ = false;
+};
 
 // One part (subimage) of a file: what `read` needs to choose channels, and what a writer stores.
 struct ImagePart {
@@ -46,6 +82,9 @@ struct ImagePart {
     // String metadata: read from the file; on writing, stored in its header.
     std::vector<std::pair<std::string, std::string>> attributes;
     std::string compression;  // writing: "" (the format's default), "zip", "dwaa:45", ...
+    // Writing: set when the pixels are still arriving (see RowsReady); unset, every row is there.
+    const RowsReady* rows = nullptr;
+    bool rowsArrived(int y) const { return !rows || rows->waitFor(y); }
 
     int channelIndex(const std::string& n) const {
         for (std::size_t c = 0; c < channels.size(); ++c)

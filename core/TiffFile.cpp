@@ -317,6 +317,11 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const float* p
         const int rows = std::min(kRowsPerStrip, p.height - y0);
         const float* src = pixels + std::size_t(y0) * rowSamples;
         const std::size_t n = std::size_t(rows) * rowSamples;
+        if (!p.rowsArrived(y0 + rows)) {
+            messages.error = "the pixels did not arrive (readback failed)";
+            ok = false;
+            break;
+        }
         if (bits == 32 && compression == COMPRESSION_NONE && !TIFFIsByteSwapped(tif)) {
             // Stored as given: the caller's rows go to the file without a copy.
             ok = TIFFWriteRawStrip(tif, tstrip_t(s), const_cast<float*>(src), tmsize_t(n * 4)) >= 0;

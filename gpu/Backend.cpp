@@ -13,3 +13,15 @@ Result<Format> parseFormat(const std::string& s) {
 }
 
 }  // namespace gouache::gpu
+
+namespace gouache::gpu {
+
+Status Backend::downloadRows(TextureRef source, float* rgba, const std::function<void(int)>& rowsDone) {
+    auto img = download(source);
+    if (!img.ok()) return img.error();
+    std::memcpy(rgba, img->pixels.data(), img->pixels.size() * sizeof(float));
+    if (rowsDone) rowsDone(source.size.height);
+    return {};
+}
+
+}  // namespace gouache::gpu

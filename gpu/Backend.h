@@ -7,6 +7,7 @@
 #include <array>
 #include <cstdint>
 #include <cstring>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -242,6 +243,11 @@ public:
         return upload(target, img);
     }
     virtual Result<ImageF> download(TextureRef source) = 0;
+    // The same pixels into `rgba` (width·height·4 floats, row 0 at the top), in bands of rows
+    // top-down, calling rowsDone(y) once rows [0, y) are there, so that a consumer on another
+    // thread (an encoder) can start on the first rows while the rest arrive. The default
+    // downloads the whole image and then reports every row.
+    virtual Status downloadRows(TextureRef source, float* rgba, const std::function<void(int)>& rowsDone);
     virtual Status runPass(const PassDesc& pass) = 0;
     // One compute dispatch (see ComputeDesc); timed like passes when timing is on. The default
     // fails: a backend without compute shaders (a test double) says so by label.

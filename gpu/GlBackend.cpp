@@ -207,6 +207,28 @@ Result<ImageF> GlBackend::download(TextureRef source) {
     return img;
 }
 
+Status GlBackend::downloadRows(TextureRef source, float* rgba, const std::function<void(int)>& rowsDone) {
+    {
+        PhaseScope passes(Phase::Passes);
+        glFinish();
+    }
+    PhaseScope phase(Phase::Readback);
+    const int w = source.size.width, h = source.size.height;
+    // Bands of ~2 MiB: small enough that the consumer starts early, large enough that the
+    // per-call cost (a map of the texture on llvmpipe) stays negligible.
+    const int band = std::max(1, int((std::size_t(2) << 20) / (std::size_t(w) * 16)));
+    for (int y = 0; y < h; y += band) {
+        const int rows = std::min(band, h - y);
+        float* dst = rgba + std::size_t(y) * std::size_t(w) * 4;
+        glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, GL_RGBA, GL_FLOAT,
+                             GLsizei(std::size_t(rows) * std::size_t(w) * 16), dst);
+        GOUACHE_TRY(check("GlBackend::downloadRows"));
+        if (rowsDone) rowsDone(y + rows);
+    }
+    ++downloads_;
+    return {};
+}
+
 GLuint GlBackend::sampler(Filter f, Wrap w) {
     auto key = std::pair{int(f), int(w)};
     auto it = samplers_.find(key);

@@ -44,6 +44,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
 #include <system_error>
 #include <vector>
 
@@ -841,8 +842,10 @@ Status checkOutputPath(const std::string& path) {
     return {};
 }
 
+// `rows`, when set, says which of img's rows have arrived (a banded readback still filling it):
+// every read of img waits for its rows, so the conversion and the encoder overlap the readback.
 Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
-                  const std::string& graphHash = {}) {
+                  const std::string& graphHash = {}, const imagefile::RowsReady* rows = nullptr) {
     PhaseScope phase(Phase::Encode);
     const std::string& param = ps.getString("path");
     if (param.empty()) return Error(ErrorKind::Write, "write: the path param is empty");
@@ -860,7 +863,9 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     const bool srgb = transfer == "srgb" || (transfer == "auto" && integer && colorspace.empty());
     // The double copy exists only for the OCIO conversion (done in double, rounded once).
     std::optional<ImageD> converted;
+    const auto notArrived = [&] { return writeError(path, "the pixels did not arrive (readback failed)"); };
     if (!colorspace.empty()) {
+        if (rows && !rows->waitFor(img.height)) return notArrived();
         converted = img.cast<double>();
         if (Status cs = convertColour(*converted, colorspace, false, settings, baseDir); !cs.ok())
             return Error(cs.error().kind, path + ": " + cs.error().message);
@@ -890,6 +895,7 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     const bool passthrough = nch == 4 && !straight && !srgb && !converted;
     std::vector<float> data(passthrough ? 0 : npix * nch);
     for (std::size_t p = 0; p < (passthrough ? 0 : npix); ++p) {
+        if (rows && p % std::size_t(w) == 0 && !rows->waitFor(int(p / std::size_t(w)) + 1)) return notArrived();
         double v[4];
         if (converted)
             for (int c = 0; c < 4; ++c) v[c] = converted->pixels[p * 4 + c];
@@ -927,6 +933,7 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     stampHeader(spec, graphHash);
     spec.compression = ps.getString("compression");
     applyWindow(spec, ps, ext);
+    if (passthrough) spec.rows = rows;  // the codec waits for them; a converted copy is complete
 
     std::string err;
     if (!codec->write(tmp, {spec}, {passthrough ? img.pixels.data() : data.data()}, err)) {
@@ -983,16 +990,33 @@ NodeType makeWriteType() {
 
     t.gpu = [](NodeGpuContext& ctx) -> Status {
         if (!ctx.hasInput(0)) return Error(ErrorKind::InvalidGraph, "write: input 'in' is not connected");
-        auto img = ctx.download(ctx.input(0));
-        if (!img.ok()) return img.error();
         // Sequences: encode + write on an I/O thread while the GPU goes on (AsyncIO.h); the
         // params view stays valid because the owner drains before touching the graph.
-        if (imageio::AsyncIO* io = imageio::AsyncIO::active(); io && io->asyncWrites())
+        if (imageio::AsyncIO* io = imageio::AsyncIO::active(); io && io->asyncWrites()) {
+            auto img = ctx.download(ctx.input(0));
+            if (!img.ok()) return img.error();
             return io->submitWrite([img = std::move(*img), ps = ctx.params(), settings = ctx.settings(),
                                     baseDir = ctx.baseDir(), hash = hashToHex(ctx.inputHash(0))] {
                 return writeImage(img, ps, settings, baseDir, hash);
             });
-        return writeImage(*img, ctx.params(), ctx.settings(), ctx.baseDir(), hashToHex(ctx.inputHash(0)));
+        }
+        // Otherwise the encoder runs on a thread of its own while the rows are read back in
+        // bands, starting on the first band; this thread then waits for it.
+        const gpu::TextureRef source = ctx.input(0);
+        ImageF img(source.size.width, source.size.height, ImageF::NoInit{});
+        imagefile::RowsReady rows;
+        Status written;
+        std::thread encoder([&] {
+            written = writeImage(img, ctx.params(), ctx.settings(), ctx.baseDir(), hashToHex(ctx.inputHash(0)), &rows);
+        });
+        Status got = ctx.downloadRows(source, img.pixels.data(), [&](int y) { rows.publish(y); });
+        if (!got.ok()) rows.fail();
+        {
+            PhaseScope waiting(Phase::Encode);
+            encoder.join();
+        }
+        if (!got.ok()) return got;
+        return written;
     };
 
     // Sinks produce nothing in the reference.

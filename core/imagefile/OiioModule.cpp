@@ -135,6 +135,11 @@ public:
 
     bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const float*>& pixels,
                std::string& error) override {
+        for (const ImagePart& p : parts)  // OpenImageIO writes from the whole image
+            if (!p.rowsArrived(p.height)) {
+                error = path + ": the pixels did not arrive (readback failed)";
+                return false;
+            }
         auto out = OIIO::ImageOutput::create(path);
         if (!out) {
             error = oneLine(OIIO::geterror());
