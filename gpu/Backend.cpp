@@ -16,10 +16,14 @@ Result<Format> parseFormat(const std::string& s) {
 
 namespace gouache::gpu {
 
-Status Backend::downloadRows(TextureRef source, float* rgba, const std::function<void(int)>& rowsDone) {
+Status Backend::downloadRows(TextureRef source, float* dst, int channels, const std::function<void(int)>& rowsDone) {
+    if (channels != 1 && channels != 3 && channels != 4)
+        return Error(ErrorKind::Internal, "downloadRows: channels must be 1, 3 or 4, not " + std::to_string(channels));
     auto img = download(source);
     if (!img.ok()) return img.error();
-    std::memcpy(rgba, img->pixels.data(), img->pixels.size() * sizeof(float));
+    const std::size_t n = std::size_t(img->width) * std::size_t(img->height);
+    for (std::size_t p = 0; p < n; ++p)
+        for (int c = 0; c < channels; ++c) dst[p * std::size_t(channels) + std::size_t(c)] = img->pixels[p * 4 + std::size_t(c)];
     if (rowsDone) rowsDone(source.size.height);
     return {};
 }

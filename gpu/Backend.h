@@ -243,11 +243,12 @@ public:
         return upload(target, img);
     }
     virtual Result<ImageF> download(TextureRef source) = 0;
-    // The same pixels into `rgba` (width·height·4 floats, row 0 at the top), in bands of rows
-    // top-down, calling rowsDone(y) once rows [0, y) are there, so that a consumer on another
-    // thread (an encoder) can start on the first rows while the rest arrive. The default
-    // downloads the whole image and then reports every row.
-    virtual Status downloadRows(TextureRef source, float* rgba, const std::function<void(int)>& rowsDone);
+    // The first `channels` (1: R, 3: RGB, 4: RGBA) of the same pixels into `dst` (width·height·
+    // channels floats, interleaved, row 0 at the top), in bands of rows top-down, calling
+    // rowsDone(y) once rows [0, y) are there, so that a consumer on another thread (an encoder)
+    // can start on the first rows while the rest arrive; a grey or RGB file moves only the
+    // channels it stores. The default downloads the whole image, then copies and reports.
+    virtual Status downloadRows(TextureRef source, float* dst, int channels, const std::function<void(int)>& rowsDone);
     virtual Status runPass(const PassDesc& pass) = 0;
     // One compute dispatch (see ComputeDesc); timed like passes when timing is on. The default
     // fails: a backend without compute shaders (a test double) says so by label.

@@ -207,7 +207,10 @@ Result<ImageF> GlBackend::download(TextureRef source) {
     return img;
 }
 
-Status GlBackend::downloadRows(TextureRef source, float* rgba, const std::function<void(int)>& rowsDone) {
+Status GlBackend::downloadRows(TextureRef source, float* dst, int channels, const std::function<void(int)>& rowsDone) {
+    if (channels != 1 && channels != 3 && channels != 4)
+        return Error(ErrorKind::Internal, "downloadRows: channels must be 1, 3 or 4, not " + std::to_string(channels));
+    const GLenum format = channels == 1 ? GL_RED : channels == 3 ? GL_RGB : GL_RGBA;
     {
         PhaseScope passes(Phase::Passes);
         glFinish();
@@ -216,12 +219,12 @@ Status GlBackend::downloadRows(TextureRef source, float* rgba, const std::functi
     const int w = source.size.width, h = source.size.height;
     // Bands of ~2 MiB: small enough that the consumer starts early, large enough that the
     // per-call cost (a map of the texture on llvmpipe) stays negligible.
-    const int band = std::max(1, int((std::size_t(2) << 20) / (std::size_t(w) * 16)));
+    const std::size_t rowBytes = std::size_t(w) * std::size_t(channels) * sizeof(float);
+    const int band = std::max(1, int((std::size_t(2) << 20) / rowBytes));
     for (int y = 0; y < h; y += band) {
         const int rows = std::min(band, h - y);
-        float* dst = rgba + std::size_t(y) * std::size_t(w) * 4;
-        glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, GL_RGBA, GL_FLOAT,
-                             GLsizei(std::size_t(rows) * std::size_t(w) * 16), dst);
+        glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, format, GL_FLOAT, GLsizei(std::size_t(rows) * rowBytes),
+                             dst + std::size_t(y) * std::size_t(w) * std::size_t(channels));
         GOUACHE_TRY(check("GlBackend::downloadRows"));
         if (rowsDone) rowsDone(y + rows);
     }

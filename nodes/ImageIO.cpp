@@ -842,10 +842,41 @@ Status checkOutputPath(const std::string& path) {
     return {};
 }
 
-// `rows`, when set, says which of img's rows have arrived (a banded readback still filling it):
-// every read of img waits for its rows, so the conversion and the encoder overlap the readback.
+// The channels a write stores: rgba (rgb where the format has no alpha), rgb, or y: the red
+// channel alone, as one grey channel (a height map, a mask, a noise). 4 where the format is
+// unknown (the write then reports it).
+int storedChannelCount(const ParamSet& ps, const std::string& path) {
+    const std::string& chans = ps.getString("channels");
+    if (chans == "y") return 1;
+    if (chans == "rgb") return 3;
+    std::string err;
+    const std::string tmp = temporaryPathFor(path);
+    imagefile::ImageCodec* codec = imagefile::codecForWriting(tmp, err);
+    bool hasAlpha = true;
+    if (!codec || !codec->formatSupports(tmp, "alpha", hasAlpha, err)) return 4;
+    return hasAlpha ? 4 : 3;
+}
+
+// The pixels a write encodes: `channels` interleaved floats per pixel (the first of RGBA), row 0
+// at the top. `rows`, when set, says which rows have arrived (a banded readback still filling
+// them): every read waits for its rows, so the conversion and the encoder overlap the readback.
+struct PixelsToWrite {
+    const float* data = nullptr;
+    int width = 0, height = 0, channels = 4;
+    const imagefile::RowsReady* rows = nullptr;
+};
+
+Status writePixels(const PixelsToWrite& src, const ParamSet& ps, const GraphSettings& settings,
+                   const std::string& baseDir, const std::string& graphHash);
+
 Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
-                  const std::string& graphHash = {}, const imagefile::RowsReady* rows = nullptr) {
+                  const std::string& graphHash = {}) {
+    return writePixels({img.pixels.data(), img.width, img.height, 4, nullptr}, ps, settings, baseDir, graphHash);
+}
+
+Status writePixels(const PixelsToWrite& src, const ParamSet& ps, const GraphSettings& settings,
+                   const std::string& baseDir, const std::string& graphHash) {
+    const imagefile::RowsReady* rows = src.rows;
     PhaseScope phase(Phase::Encode);
     const std::string& param = ps.getString("path");
     if (param.empty()) return Error(ErrorKind::Write, "write: the path param is empty");
@@ -865,8 +896,10 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     std::optional<ImageD> converted;
     const auto notArrived = [&] { return writeError(path, "the pixels did not arrive (readback failed)"); };
     if (!colorspace.empty()) {
-        if (rows && !rows->waitFor(img.height)) return notArrived();
-        converted = img.cast<double>();
+        if (src.channels != 4) return Error(ErrorKind::Internal, path + ": a colour conversion needs RGBA pixels");
+        if (rows && !rows->waitFor(src.height)) return notArrived();
+        converted = ImageD(src.width, src.height, ImageD::NoInit{});
+        std::copy(src.data, src.data + converted->pixels.size(), converted->pixels.begin());
         if (Status cs = convertColour(*converted, colorspace, false, settings, baseDir); !cs.ok())
             return Error(cs.error().kind, path + ": " + cs.error().message);
     }
@@ -879,28 +912,30 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     if (!codec || !codec->formatSupports(tmp, "alpha", hasAlpha, codecError))
         return writeError(path, tidyIoError(codecError, tmp, path));
 
-    // channels: rgba (rgb where the format has no alpha), rgb, or y: the red channel alone, as
-    // one grey channel (a height map, a mask, a noise).
+    // channels: see storedChannelCount.
     const std::string& chans = ps.getString("channels");
     const int nch = chans == "y" ? 1 : chans == "rgb" || !hasAlpha ? 3 : 4;
+    if (src.channels < nch) return Error(ErrorKind::Internal, path + ": fewer channels read back than stored");
     // PNG can only store straight alpha; integer data elsewhere follows the same convention (what
     // 8/16-bit consumers expect). Float/half keep premultiplied values, and EXR is premultiplied
     // by definition whatever the datatype asked for.
     const bool straight = nch == 4 && ext != "exr" && (integer || ext == "png");
 
-    const int w = img.width, h = img.height;
+    const int w = src.width, h = src.height;
     const std::size_t npix = std::size_t(w) * h;
-    // Premultiplied RGBA stored as it is (EXR, float TIFF): the input itself goes to the codec, which
-    // converts to the file's type (half) on its own; the same bits as a float copy would give.
-    const bool passthrough = nch == 4 && !straight && !srgb && !converted;
+    const std::size_t sch = std::size_t(src.channels);
+    // Stored as they are (premultiplied RGBA in EXR or float TIFF, linear grey or RGB read back
+    // with just those channels): the pixels themselves go to the codec, which converts to the
+    // file's type (half) on its own; the same bits as a float copy would give.
+    const bool passthrough = nch == src.channels && !straight && !srgb && !converted;
     std::vector<float> data(passthrough ? 0 : npix * nch);
     for (std::size_t p = 0; p < (passthrough ? 0 : npix); ++p) {
         if (rows && p % std::size_t(w) == 0 && !rows->waitFor(int(p / std::size_t(w)) + 1)) return notArrived();
-        double v[4];
+        double v[4] = {0, 0, 0, 1};
         if (converted)
             for (int c = 0; c < 4; ++c) v[c] = converted->pixels[p * 4 + c];
         else
-            for (int c = 0; c < 4; ++c) v[c] = img.pixels[p * 4 + c];
+            for (std::size_t c = 0; c < sch; ++c) v[c] = src.data[p * sch + c];
         const double a = v[3];
         if (nch < 4) {
             // No alpha in the file: the premultiplied colour is the image over black.
@@ -936,7 +971,7 @@ Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& se
     if (passthrough) spec.rows = rows;  // the codec waits for them; a converted copy is complete
 
     std::string err;
-    if (!codec->write(tmp, {spec}, {passthrough ? img.pixels.data() : data.data()}, err)) {
+    if (!codec->write(tmp, {spec}, {passthrough ? src.data : data.data()}, err)) {
         discardTemporary(tmp);
         return writeError(path, tidyIoError(stripPathPrefix(err, tmp), tmp, path));
     }
@@ -1001,15 +1036,20 @@ NodeType makeWriteType() {
             });
         }
         // Otherwise the encoder runs on a thread of its own while the rows are read back in
-        // bands, starting on the first band; this thread then waits for it.
+        // bands, starting on the first band; this thread then waits for it. Only the channels
+        // the file stores are read back (all four where a colour conversion needs them).
         const gpu::TextureRef source = ctx.input(0);
-        ImageF img(source.size.width, source.size.height, ImageF::NoInit{});
+        const std::string path = imageio::nodeFilePath(ctx.params(), ctx.settings(), ctx.baseDir());
+        const int channels = trim(ctx.params().getString("colorspace")).empty() ? storedChannelCount(ctx.params(), path) : 4;
+        std::vector<float, PixelAllocator<float>> pixels(std::size_t(source.size.width) * std::size_t(source.size.height) *
+                                                         std::size_t(channels));
         imagefile::RowsReady rows;
         Status written;
         std::thread encoder([&] {
-            written = writeImage(img, ctx.params(), ctx.settings(), ctx.baseDir(), hashToHex(ctx.inputHash(0)), &rows);
+            written = writePixels({pixels.data(), source.size.width, source.size.height, channels, &rows}, ctx.params(),
+                                  ctx.settings(), ctx.baseDir(), hashToHex(ctx.inputHash(0)));
         });
-        Status got = ctx.downloadRows(source, img.pixels.data(), [&](int y) { rows.publish(y); });
+        Status got = ctx.downloadRows(source, pixels.data(), channels, [&](int y) { rows.publish(y); });
         if (!got.ok()) rows.fail();
         {
             PhaseScope waiting(Phase::Encode);

@@ -1,7 +1,7 @@
 // Writing while the pixels still arrive (imagefile::RowsReady): a readback in bands
 // (Backend::downloadRows) feeds an encoder on another thread. Every codec gives the same file as
 // when every row was there from the start, a producer that fails makes the write fail, and the
-// banded readback gives the pixels of a whole one.
+// banded readback gives the pixels of a whole one (all four channels, or the first three or one).
 #include <gtest/gtest.h>
 
 #include <chrono>
@@ -128,14 +128,21 @@ TEST(StreamedWriteGpu, BandedReadbackEqualsAWholeOne) {
         ASSERT_TRUE(gl.upload(*t, img).ok());
         auto whole = gl.download(*t);
         ASSERT_TRUE(whole.ok());
-        std::vector<float> banded(std::size_t(w) * h * 4, -1.0f);
-        std::vector<int> reported;
-        ASSERT_TRUE(gl.downloadRows(*t, banded.data(), [&](int y) { reported.push_back(y); }).ok());
+        for (int channels : {4, 3, 1}) {
+            SCOPED_TRACE(channels);
+            std::vector<float> banded(std::size_t(w) * h * std::size_t(channels), -1.0f), expected;
+            for (std::size_t p = 0; p < std::size_t(w) * h; ++p)
+                for (int c = 0; c < channels; ++c) expected.push_back(whole->pixels[p * 4 + std::size_t(c)]);
+            std::vector<int> reported;
+            ASSERT_TRUE(gl.downloadRows(*t, banded.data(), channels, [&](int y) { reported.push_back(y); }).ok());
+            EXPECT_TRUE(banded == expected);
+            ASSERT_GE(reported.size(), 2u) << "in bands";
+            for (std::size_t i = 1; i < reported.size(); ++i) EXPECT_GT(reported[i], reported[i - 1]);
+            EXPECT_EQ(reported.back(), h);
+        }
+        std::vector<float> two(std::size_t(w) * h * 2);
+        EXPECT_FALSE(gl.downloadRows(*t, two.data(), 2, {}).ok()) << "1, 3 or 4 channels only";
         gl.releaseTexture(*t);
-        EXPECT_TRUE(banded == std::vector<float>(whole->pixels.begin(), whole->pixels.end()));
-        ASSERT_GE(reported.size(), 2u) << "in bands";
-        for (std::size_t i = 1; i < reported.size(); ++i) EXPECT_GT(reported[i], reported[i - 1]);
-        EXPECT_EQ(reported.back(), h);
     }
 }
 

@@ -229,5 +229,52 @@ TEST(TiffCodecGpu, WriteChannelsYStoresOneGreyChannel) {
     }
 }
 
+// rgb and y read back only the channels they store (Backend::downloadRows): the stored values are
+// those of the RGBA readback, bit for bit, in float and through the sRGB encode of 8-bit files.
+TEST(TiffCodecGpu, RgbAndYStoreTheRgbaReadbacksChannels) {
+    const std::string dir = test::makeTempDir("write-channels");
+    auto readAll = [](const std::string& file, int& nch) {
+        auto in = OIIO::ImageInput::open(file);
+        EXPECT_TRUE(in) << OIIO::geterror();
+        if (!in) return std::vector<float>{};
+        nch = in->spec().nchannels;
+        std::vector<float> v(std::size_t(in->spec().width) * in->spec().height * nch);
+        EXPECT_TRUE(in->read_image(0, 0, 0, nch, OIIO::TypeDesc::FLOAT, v.data()));
+        return v;
+    };
+    for (const char* ext : {"tif", "png"}) {
+        Graph g(builtinNodes());
+        g.settings().size = {67, 45};
+        ASSERT_TRUE(g.addNode("noise", "n").ok());
+        ASSERT_TRUE(g.setParam("n", "range", std::string("unit")).ok());
+        const std::string datatype = std::string(ext) == "png" ? "uint8" : "float";
+        for (const char* chans : {"rgba", "rgb", "y"}) {
+            const std::string id = std::string("w_") + chans;
+            ASSERT_TRUE(g.addNode("write", id).ok());
+            ASSERT_TRUE(g.setParam(id, "path", dir + "/" + chans + "." + ext).ok());
+            ASSERT_TRUE(g.setParam(id, "channels", std::string(chans)).ok());
+            ASSERT_TRUE(g.setParam(id, "datatype", datatype).ok());
+            ASSERT_TRUE(g.connect({"n"}, id, "in").ok());
+            g.addOutput({id});
+        }
+        Evaluator ev(test::testBackend());
+        ASSERT_TRUE(ev.evaluate(g).ok());
+        int n4 = 0, n3 = 0, n1 = 0;
+        const auto rgba = readAll(dir + "/rgba." + ext, n4), rgb = readAll(dir + "/rgb." + ext, n3),
+                   y = readAll(dir + "/y." + ext, n1);
+        ASSERT_EQ(n4, 4);
+        ASSERT_EQ(n3, 3);
+        ASSERT_EQ(n1, 1);
+        ASSERT_EQ(rgb.size(), 67u * 45 * 3);
+        // PNG stores straight alpha: the noise is opaque, so straight = premultiplied there too.
+        std::size_t differ = 0;
+        for (std::size_t p = 0; p < 67u * 45; ++p) {
+            for (int c = 0; c < 3; ++c) differ += rgb[p * 3 + std::size_t(c)] != rgba[p * 4 + std::size_t(c)];
+            differ += y[p] != rgba[p * 4];
+        }
+        EXPECT_EQ(differ, 0u) << ext;
+    }
+}
+
 }  // namespace
 }  // namespace gouache
