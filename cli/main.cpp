@@ -313,6 +313,10 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
                     for (const auto& in : step.inputs)
                         if (in && plan->value(*in)) bytes += std::size_t(plan->value(*in)->size.width) *
                                                              std::size_t(plan->value(*in)->size.height) * 16;
+        // Slack for what else lands in that memory first (the driver's texture padding and its
+        // small allocations): without it the readback buffer, allocated last, found a few MiB
+        // unfaulted and the readback of a 2048² float image took 35 ms instead of 7.
+        bytes += (std::size_t(4) << 20) * std::size_t(std::max(1, plan->peakLiveTextures));
         warm.emplace(bytes);
     }
     auto backend = [&] {
