@@ -310,9 +310,15 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
         for (int w : cli::outputWriteNodes(*g))
             for (const auto& step : plan->steps)
                 if (step.node == w)
-                    for (const auto& in : step.inputs)
-                        if (in && plan->value(*in)) bytes += std::size_t(plan->value(*in)->size.width) *
-                                                             std::size_t(plan->value(*in)->size.height) * 16;
+                    for (const auto& in : step.inputs) {
+                        if (!in || !plan->value(*in)) continue;
+                        const Size size = plan->value(*in)->size;
+                        const Node& node = g->nodes()[std::size_t(w)];
+                        // A range writes on I/O threads from whole RGBA images; one frame stages less.
+                        bytes += frames.size() > 1 || node.type->name != "write"
+                                     ? std::size_t(size.width) * std::size_t(size.height) * 16
+                                     : writeStagingBytes(node.paramSet(g->settings().frame), g->settings(), g->baseDir(), size);
+                    }
         // Slack for what else lands in that memory first (the driver's texture padding and its
         // small allocations): without it the readback buffer, allocated last, found a few MiB
         // unfaulted and the readback of a 2048² float image took 35 ms instead of 7.

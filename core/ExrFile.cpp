@@ -601,6 +601,9 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
     std::vector<std::vector<unsigned char>> data(static_cast<std::size_t>(chunks));
     std::atomic<int> next{0};
     std::atomic<bool> failed{false}, starved{false};
+    std::mutex releaseMutex;  // chunks finish out of order; rows are released in order
+    std::vector<char> copied(std::size_t(chunks), 0);
+    int releasedChunks = 0;
     auto work = [&] {
         libdeflate_compressor* z = libdeflate_alloc_compressor(level);
         if (!z) {
@@ -618,7 +621,7 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
             raw.resize(lineBytes * std::size_t(rows));
             unsigned char* o = raw.data();
             for (int y = y0; y < y0 + rows; ++y) {
-                const float* row = pixels + std::size_t(y) * std::size_t(p.width) * nch;
+                const float* row = p.rows ? p.rows->row(y) : pixels + std::size_t(y) * std::size_t(p.width) * nch;
                 if (anyHalf) {
                     rowHalves.resize(std::size_t(p.width) * nch);
                     floatsToHalves(row, rowHalves.data(), rowHalves.size());
@@ -637,6 +640,12 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
                         }
                     }
                 }
+            }
+            if (p.rows) {  // the chunk's rows are copied: release what is done, in order
+                std::lock_guard<std::mutex> lock(releaseMutex);
+                copied[std::size_t(k)] = 1;
+                while (releasedChunks < chunks && copied[std::size_t(releasedChunks)]) ++releasedChunks;
+                p.rows->release(std::min(p.height, releasedChunks * linesPerChunk));
             }
             // OpenEXR's ZIP: bytes split into even and odd halves, then each byte as its
             // difference from the one before (+128).
@@ -811,7 +820,7 @@ public:
         int linesPerChunk = 0, level = 0;
         if (!multipart && fastZipApplies(parts[0], linesPerChunk, level))
             return writeFastZip(path, parts[0], pixels[0], linesPerChunk, level, error);
-        for (const ImagePart& p : parts)  // OpenEXR's own writer takes the whole image
+        for (const ImagePart& p : parts)  // OpenEXR's own writer takes the whole image (streams() is false)
             if (!p.rowsArrived(p.height)) {
                 error = path + ": the pixels did not arrive (readback failed)";
                 return false;
@@ -860,6 +869,10 @@ public:
     bool formatSupports(const std::string&, const std::string& feature, bool& supported, std::string&) override {
         supported = feature == "alpha" || feature == "multiimage";
         return true;
+    }
+    bool streams(const std::string&, const ImagePart& part) const override {
+        int lines = 0, level = 0;
+        return fastZipApplies(part, lines, level);
     }
 };
 

@@ -34,11 +34,23 @@ const char* pixelTypeName(PixelType t);
 bool isSmallInteger(PixelType t);  // 8 or 16 bits: what sRGB-encoded files store
 
 // Rows of a part's pixels that arrive top-down while it is written (a readback in bands, so that
-// encoding overlaps it). A codec reads rows [0, y) of the part only after waitFor(y) returned
-// true; false: the producer failed and no more rows will come, so the write fails. Header-only:
-// the OpenImageIO module uses it too.
+// encoding overlaps it). A codec reads rows [0, y) only after waitFor(y) returned true (false:
+// the producer failed, no more rows will come, and the write fails), finds row y at row(y), and
+// says with release(y) that it will not read rows [0, y) again. Over a ring (setRing) the
+// producer reuses released rows, so an image of any height passes through a few MiB; a codec
+// that streams (ImageCodec::streams) reads each row once, in order, and a strip or chunk never
+// straddles the ring's end (its row count divides the ring's). Without a ring, row y is at
+// base + y·rowFloats. Header-only: the OpenImageIO module uses it too.
 class RowsReady {
 public:
+    RowsReady(float* base, std::size_t rowFloats) : base_(base), rowFloats_(rowFloats) {}
+    // Row y at base + (y mod ringRows)·rowFloats.
+    void setRing(int ringRows) { ringRows_ = ringRows; }
+    int ringRows() const { return ringRows_; }
+    const float* row(int y) const { return base_ + std::size_t(ringRows_ > 0 ? y % ringRows_ : y) * rowFloats_; }
+    float* rowForWriting(int y) { return base_ + std::size_t(ringRows_ > 0 ? y % ringRows_ : y) * rowFloats_; }
+
+    // Producer side.
     void publish(int rows) {
         {
             std::lock_guard<std::mutex> lock(mutex_);
@@ -53,17 +65,45 @@ public:
         }
         cv_.notify_all();
     }
+    // Waits until rows [0, end) can be written: over a ring, until the rows they overwrite were
+    // released. False: the consumer gave up (released everything before the end) — stop.
+    bool waitForRoom(int end) {
+        std::unique_lock<std::mutex> lock(mutex_);
+        if (ringRows_ <= 0) return !abandoned_;
+        cv_.wait(lock, [&] { return abandoned_ || released_ >= end - ringRows_; });
+        return !abandoned_;
+    }
+
+    // Consumer side.
     bool waitFor(int rows) const {
         std::unique_lock<std::mutex> lock(mutex_);
         cv_.wait(lock, [&] { return failed_ || rows_ >= rows; });
         return rows_ >= rows;
     }
+    void release(int rows) {
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            released_ = std::max(released_, rows);
+        }
+        cv_.notify_all();
+    }
+    // The consumer is done (written or failed): the producer never waits for it again.
+    void abandon() {
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            abandoned_ = true;
+        }
+        cv_.notify_all();
+    }
 
 private:
+    float* base_;
+    std::size_t rowFloats_;
+    int ringRows_ = 0;
     mutable std::mutex mutex_;
     mutable std::condition_variable cv_;
-    int rows_ = 0;
-    bool failed_ = false;
+    int rows_ = 0, released_ = 0;
+    bool failed_ = false, abandoned_ = false;
 };
 
 // One part (subimage) of a file: what `read` needs to choose channels, and what a writer stores.
@@ -83,7 +123,7 @@ struct ImagePart {
     std::vector<std::pair<std::string, std::string>> attributes;
     std::string compression;  // writing: "" (the format's default), "zip", "dwaa:45", ...
     // Writing: set when the pixels are still arriving (see RowsReady); unset, every row is there.
-    const RowsReady* rows = nullptr;
+    RowsReady* rows = nullptr;
     bool rowsArrived(int y) const { return !rows || rows->waitFor(y); }
 
     int channelIndex(const std::string& n) const {
@@ -135,6 +175,13 @@ public:
     // What the format of `path`'s extension can store. False with error() for an unknown one.
     virtual bool formatSupports(const std::string& path, const std::string& feature, bool& supported,
                                 std::string& error) = 0;
+    // Whether write() reads this part's rows once each, in order, through ImagePart::rows (so a
+    // ring of rows is enough, see RowsReady). Others need the whole image at the pixels pointer.
+    virtual bool streams(const std::string& path, const ImagePart& part) const {
+        (void)path;
+        (void)part;
+        return false;
+    }
 };
 
 // Opens a file with the codec its first bytes call for (EXR's magic number: OpenEXR; TIFF's:

@@ -315,16 +315,18 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const float* p
     bool ok = true;
     for (int y0 = 0, s = 0; y0 < p.height && ok; y0 += kRowsPerStrip, ++s) {
         const int rows = std::min(kRowsPerStrip, p.height - y0);
-        const float* src = pixels + std::size_t(y0) * rowSamples;
         const std::size_t n = std::size_t(rows) * rowSamples;
         if (!p.rowsArrived(y0 + rows)) {
             messages.error = "the pixels did not arrive (readback failed)";
             ok = false;
             break;
         }
+        // A strip's rows are contiguous in a ring too (RowsReady: 32 divides its rows).
+        const float* src = p.rows ? p.rows->row(y0) : pixels + std::size_t(y0) * rowSamples;
         if (bits == 32 && compression == COMPRESSION_NONE && !TIFFIsByteSwapped(tif)) {
             // Stored as given: the caller's rows go to the file without a copy.
             ok = TIFFWriteRawStrip(tif, tstrip_t(s), const_cast<float*>(src), tmsize_t(n * 4)) >= 0;
+            if (p.rows) p.rows->release(y0 + rows);
             continue;
         }
         // libtiff's predictors difference the buffer in place: always hand it a copy.
@@ -336,6 +338,7 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const float* p
             }
         else
             for (std::size_t i = 0; i < n; ++i) strip[i] = toInteger<std::uint8_t>(src[i]);
+        if (p.rows) p.rows->release(y0 + rows);  // the strip holds a copy
         ok = TIFFWriteEncodedStrip(tif, tstrip_t(s), strip.data(), tmsize_t(rowBytes) * rows) >= 0;
     }
     // TIFFClose writes the directory; a failure there (a full disk) is only seen through
@@ -383,6 +386,7 @@ public:
         supported = feature == "alpha" || feature == "multiimage";
         return true;
     }
+    bool streams(const std::string&, const ImagePart& part) const override { return tiffNativeWrites({part}); }
 };
 
 }  // namespace

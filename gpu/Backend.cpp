@@ -16,15 +16,29 @@ Result<Format> parseFormat(const std::string& s) {
 
 namespace gouache::gpu {
 
-Status Backend::downloadRows(TextureRef source, float* dst, int channels, const std::function<void(int)>& rowsDone) {
+int Backend::bandRowsFor(std::size_t rowBytes, std::size_t bytes, int multiple) {
+    const std::size_t m = std::size_t(std::max(1, multiple));
+    return int(std::max<std::size_t>(1, bytes / std::max<std::size_t>(1, rowBytes * m)) * m);
+}
+
+Status Backend::downloadRows(TextureRef source, int channels, int bandRows, const BandDestination& destination,
+                             const std::function<void(int)>& rowsDone) {
     if (channels != 1 && channels != 3 && channels != 4)
         return Error(ErrorKind::Internal, "downloadRows: channels must be 1, 3 or 4, not " + std::to_string(channels));
     auto img = download(source);
     if (!img.ok()) return img.error();
-    const std::size_t n = std::size_t(img->width) * std::size_t(img->height);
-    for (std::size_t p = 0; p < n; ++p)
-        for (int c = 0; c < channels; ++c) dst[p * std::size_t(channels) + std::size_t(c)] = img->pixels[p * 4 + std::size_t(c)];
-    if (rowsDone) rowsDone(source.size.height);
+    const int w = img->width, h = img->height;
+    if (bandRows <= 0) bandRows = bandRowsFor(std::size_t(w) * std::size_t(channels) * 4, std::size_t(2) << 20, 1);
+    for (int y = 0; y < h; y += bandRows) {
+        const int rows = std::min(bandRows, h - y);
+        float* dst = destination(y, rows);
+        if (!dst) return Error(ErrorKind::Execution, "readback stopped: its consumer gave up");
+        for (std::size_t p = 0; p < std::size_t(rows) * std::size_t(w); ++p)
+            for (int c = 0; c < channels; ++c)
+                dst[p * std::size_t(channels) + std::size_t(c)] =
+                    img->pixels[(std::size_t(y) * std::size_t(w) + p) * 4 + std::size_t(c)];
+        if (rowsDone) rowsDone(y + rows);
+    }
     return {};
 }
 

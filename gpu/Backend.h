@@ -243,12 +243,18 @@ public:
         return upload(target, img);
     }
     virtual Result<ImageF> download(TextureRef source) = 0;
-    // The first `channels` (1: R, 3: RGB, 4: RGBA) of the same pixels into `dst` (width·height·
-    // channels floats, interleaved, row 0 at the top), in bands of rows top-down, calling
-    // rowsDone(y) once rows [0, y) are there, so that a consumer on another thread (an encoder)
-    // can start on the first rows while the rest arrive; a grey or RGB file moves only the
-    // channels it stores. The default downloads the whole image, then copies and reports.
-    virtual Status downloadRows(TextureRef source, float* dst, int channels, const std::function<void(int)>& rowsDone);
+    // The first `channels` (1: R, 3: RGB, 4: RGBA) of the same pixels, interleaved floats, row 0
+    // at the top, in bands of `bandRows` rows top-down (≤ 0: ~2 MiB each): destination(y, rows)
+    // says where band [y, y + rows) goes (contiguous rows; it may wait for room, and null stops
+    // the readback), and rowsDone(y) follows once rows [0, y) are there. So a consumer on another
+    // thread (an encoder) starts on the first rows while the rest arrive, a grey or RGB file
+    // moves only the channels it stores, and a ring of a few bands can stand for the image. The
+    // default downloads the whole image, then copies band by band.
+    using BandDestination = std::function<float*(int y, int rows)>;
+    virtual Status downloadRows(TextureRef source, int channels, int bandRows, const BandDestination& destination,
+                                const std::function<void(int)>& rowsDone);
+    // Rows per band of about `bytes` for rows of `rowBytes`, a multiple of `multiple`.
+    static int bandRowsFor(std::size_t rowBytes, std::size_t bytes, int multiple);
     virtual Status runPass(const PassDesc& pass) = 0;
     // One compute dispatch (see ComputeDesc); timed like passes when timing is on. The default
     // fails: a backend without compute shaders (a test double) says so by label.

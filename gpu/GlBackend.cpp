@@ -207,7 +207,8 @@ Result<ImageF> GlBackend::download(TextureRef source) {
     return img;
 }
 
-Status GlBackend::downloadRows(TextureRef source, float* dst, int channels, const std::function<void(int)>& rowsDone) {
+Status GlBackend::downloadRows(TextureRef source, int channels, int bandRows, const BandDestination& destination,
+                               const std::function<void(int)>& rowsDone) {
     if (channels != 1 && channels != 3 && channels != 4)
         return Error(ErrorKind::Internal, "downloadRows: channels must be 1, 3 or 4, not " + std::to_string(channels));
     const GLenum format = channels == 1 ? GL_RED : channels == 3 ? GL_RGB : GL_RGBA;
@@ -217,14 +218,15 @@ Status GlBackend::downloadRows(TextureRef source, float* dst, int channels, cons
     }
     PhaseScope phase(Phase::Readback);
     const int w = source.size.width, h = source.size.height;
-    // Bands of ~2 MiB: small enough that the consumer starts early, large enough that the
-    // per-call cost (a map of the texture on llvmpipe) stays negligible.
     const std::size_t rowBytes = std::size_t(w) * std::size_t(channels) * sizeof(float);
-    const int band = std::max(1, int((std::size_t(2) << 20) / rowBytes));
+    // Bands of ~2 MiB by default: small enough that the consumer starts early, large enough that
+    // the per-call cost (a map of the texture on llvmpipe) stays negligible.
+    const int band = bandRows > 0 ? bandRows : bandRowsFor(rowBytes, std::size_t(2) << 20, 1);
     for (int y = 0; y < h; y += band) {
         const int rows = std::min(band, h - y);
-        glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, format, GL_FLOAT, GLsizei(std::size_t(rows) * rowBytes),
-                             dst + std::size_t(y) * std::size_t(w) * std::size_t(channels));
+        float* dst = destination(y, rows);
+        if (!dst) return Error(ErrorKind::Execution, "readback stopped: its consumer gave up");
+        glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, format, GL_FLOAT, GLsizei(std::size_t(rows) * rowBytes), dst);
         GOUACHE_TRY(check("GlBackend::downloadRows"));
         if (rowsDone) rowsDone(y + rows);
     }

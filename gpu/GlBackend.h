@@ -29,7 +29,8 @@ public:
     Status uploadRgba(TextureRef target, const void* rgba) override;
     Status copyTexture(TextureRef from, TextureRef to, const std::string& label) override;
     Result<ImageF> download(TextureRef source) override;
-    Status downloadRows(TextureRef source, float* dst, int channels, const std::function<void(int)>& rowsDone) override;
+    Status downloadRows(TextureRef source, int channels, int bandRows, const BandDestination& destination,
+                        const std::function<void(int)>& rowsDone) override;
     Status runPass(const PassDesc& pass) override;
     Status runCompute(const ComputeDesc& compute) override;
     std::vector<PassTiming> takeTimings() override;

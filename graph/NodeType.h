@@ -103,8 +103,9 @@ public:
     // Interleaved RGBA float rows of target's size, top row first (e.g. a mapped file).
     Status uploadRgba(gpu::TextureRef target, const void* rgba) { return backend_.uploadRgba(target, rgba); }
     Result<ImageF> download(gpu::TextureRef source) { return backend_.download(source); }
-    Status downloadRows(gpu::TextureRef source, float* dst, int channels, const std::function<void(int)>& rowsDone) {
-        return backend_.downloadRows(source, dst, channels, rowsDone);
+    Status downloadRows(gpu::TextureRef source, int channels, int bandRows, const gpu::Backend::BandDestination& destination,
+                        const std::function<void(int)>& rowsDone) {
+        return backend_.downloadRows(source, channels, bandRows, destination, rowsDone);
     }
     // Content hash of the value on an input port (0 where unconnected or not set by the caller):
     // writers stamp it into file headers (gouache/graph_hash).

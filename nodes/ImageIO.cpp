@@ -842,140 +842,178 @@ Status checkOutputPath(const std::string& path) {
     return {};
 }
 
-// The channels a write stores: rgba (rgb where the format has no alpha), rgb, or y: the red
-// channel alone, as one grey channel (a height map, a mask, a noise). 4 where the format is
-// unknown (the write then reports it).
-int storedChannelCount(const ParamSet& ps, const std::string& path) {
-    const std::string& chans = ps.getString("channels");
-    if (chans == "y") return 1;
-    if (chans == "rgb") return 3;
-    std::string err;
-    const std::string tmp = temporaryPathFor(path);
-    imagefile::ImageCodec* codec = imagefile::codecForWriting(tmp, err);
-    bool hasAlpha = true;
-    if (!codec || !codec->formatSupports(tmp, "alpha", hasAlpha, err)) return 4;
-    return hasAlpha ? 4 : 3;
-}
-
-// The pixels a write encodes: `channels` interleaved floats per pixel (the first of RGBA), row 0
-// at the top. `rows`, when set, says which rows have arrived (a banded readback still filling
-// them): every read waits for its rows, so the conversion and the encoder overlap the readback.
-struct PixelsToWrite {
-    const float* data = nullptr;
-    int width = 0, height = 0, channels = 4;
-    const imagefile::RowsReady* rows = nullptr;
+// A write decided before its pixels exist: the file, its codec, and what is stored.
+struct PreparedWrite {
+    std::string path, tmp, ext;
+    imagefile::ImageCodec* codec = nullptr;
+    imagefile::ImagePart spec;  // everything but the pixels
+    // Stored: rgba (rgb where the format has no alpha), rgb, or y: the red channel alone, as one
+    // grey channel (a height map, a mask, a noise).
+    int channels = 4;
+    bool srgb = false, straight = false;
+    std::string colorspace;     // the OCIO conversion, done in double on a copy
+    // The given pixels go to the codec as they are (premultiplied RGBA in EXR or float TIFF,
+    // linear grey or RGB read back with just those channels); the codec converts to the file's
+    // type (half) on its own, the same bits as a float copy would give.
+    bool passthrough(int sourceChannels) const {
+        return channels == sourceChannels && !straight && !srgb && colorspace.empty();
+    }
+    // And the codec reads them once each, in order: a ring of rows will do (RowsReady).
+    bool streams(int sourceChannels) const { return passthrough(sourceChannels) && codec->streams(tmp, spec); }
 };
 
-Status writePixels(const PixelsToWrite& src, const ParamSet& ps, const GraphSettings& settings,
-                   const std::string& baseDir, const std::string& graphHash);
-
-Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
-                  const std::string& graphHash = {}) {
-    return writePixels({img.pixels.data(), img.width, img.height, 4, nullptr}, ps, settings, baseDir, graphHash);
-}
-
-Status writePixels(const PixelsToWrite& src, const ParamSet& ps, const GraphSettings& settings,
-                   const std::string& baseDir, const std::string& graphHash) {
-    const imagefile::RowsReady* rows = src.rows;
-    PhaseScope phase(Phase::Encode);
+Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
+                                   const std::string& graphHash, Size size) {
+    PreparedWrite w;
     const std::string& param = ps.getString("path");
     if (param.empty()) return Error(ErrorKind::Write, "write: the path param is empty");
-    const std::string path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded
-
+    w.path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded
     // Folders are never created behind the user's back: a typo in a folder name is an error.
-    GOUACHE_TRY(checkOutputPath(path));
+    GOUACHE_TRY(checkOutputPath(w.path));
 
-    const std::string ext = extensionOf(path);
-    const imagefile::PixelType type = datatypeFor(ps.getString("datatype"), ext);
+    w.ext = extensionOf(w.path);
+    const imagefile::PixelType type = datatypeFor(ps.getString("datatype"), w.ext);
     const bool integer = isIntegerFormat(type);
     const std::string& transfer = ps.getString("transfer");
-    const std::string colorspace = trim(ps.getString("colorspace"));
+    w.colorspace = trim(ps.getString("colorspace"));
     // With a colour space the OCIO conversion owns the curve: auto means no sRGB encode of its own.
-    const bool srgb = transfer == "srgb" || (transfer == "auto" && integer && colorspace.empty());
-    // The double copy exists only for the OCIO conversion (done in double, rounded once).
-    std::optional<ImageD> converted;
-    const auto notArrived = [&] { return writeError(path, "the pixels did not arrive (readback failed)"); };
-    if (!colorspace.empty()) {
-        if (src.channels != 4) return Error(ErrorKind::Internal, path + ": a colour conversion needs RGBA pixels");
-        if (rows && !rows->waitFor(src.height)) return notArrived();
-        converted = ImageD(src.width, src.height, ImageD::NoInit{});
-        std::copy(src.data, src.data + converted->pixels.size(), converted->pixels.begin());
-        if (Status cs = convertColour(*converted, colorspace, false, settings, baseDir); !cs.ok())
-            return Error(cs.error().kind, path + ": " + cs.error().message);
-    }
+    w.srgb = transfer == "srgb" || (transfer == "auto" && integer && w.colorspace.empty());
 
     // Same folder, same extension: the rename is atomic and the codec still picks the right format.
-    const std::string tmp = temporaryPathFor(path);
+    w.tmp = temporaryPathFor(w.path);
     std::string codecError;
-    imagefile::ImageCodec* codec = imagefile::codecForWriting(tmp, codecError);
+    w.codec = imagefile::codecForWriting(w.tmp, codecError);
     bool hasAlpha = false;
-    if (!codec || !codec->formatSupports(tmp, "alpha", hasAlpha, codecError))
-        return writeError(path, tidyIoError(codecError, tmp, path));
-
-    // channels: see storedChannelCount.
+    if (!w.codec || !w.codec->formatSupports(w.tmp, "alpha", hasAlpha, codecError))
+        return writeError(w.path, tidyIoError(codecError, w.tmp, w.path));
     const std::string& chans = ps.getString("channels");
-    const int nch = chans == "y" ? 1 : chans == "rgb" || !hasAlpha ? 3 : 4;
-    if (src.channels < nch) return Error(ErrorKind::Internal, path + ": fewer channels read back than stored");
+    w.channels = chans == "y" ? 1 : chans == "rgb" || !hasAlpha ? 3 : 4;
     // PNG can only store straight alpha; integer data elsewhere follows the same convention (what
     // 8/16-bit consumers expect). Float/half keep premultiplied values, and EXR is premultiplied
     // by definition whatever the datatype asked for.
-    const bool straight = nch == 4 && ext != "exr" && (integer || ext == "png");
+    w.straight = w.channels == 4 && w.ext != "exr" && (integer || w.ext == "png");
 
-    const int w = src.width, h = src.height;
-    const std::size_t npix = std::size_t(w) * h;
-    const std::size_t sch = std::size_t(src.channels);
-    // Stored as they are (premultiplied RGBA in EXR or float TIFF, linear grey or RGB read back
-    // with just those channels): the pixels themselves go to the codec, which converts to the
-    // file's type (half) on its own; the same bits as a float copy would give.
-    const bool passthrough = nch == src.channels && !straight && !srgb && !converted;
-    std::vector<float> data(passthrough ? 0 : npix * nch);
-    for (std::size_t p = 0; p < (passthrough ? 0 : npix); ++p) {
-        if (rows && p % std::size_t(w) == 0 && !rows->waitFor(int(p / std::size_t(w)) + 1)) return notArrived();
-        double v[4] = {0, 0, 0, 1};
-        if (converted)
-            for (int c = 0; c < 4; ++c) v[c] = converted->pixels[p * 4 + c];
-        else
-            for (std::size_t c = 0; c < sch; ++c) v[c] = src.data[p * sch + c];
-        const double a = v[3];
-        if (nch < 4) {
-            // No alpha in the file: the premultiplied colour is the image over black.
-            if (srgb)
-                for (int c = 0; c < 3; ++c) v[c] = srgbEncode(v[c]);
-        } else if (straight) {
-            for (int c = 0; c < 3; ++c) {
-                double s = a > 0 ? v[c] / a : (std::isnan(a) ? v[c] / a : 0.0);
-                v[c] = srgb ? srgbEncode(s) : s;
-            }
-        } else if (srgb) {
-            for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbEncode(v[c] / a) * a : srgbEncode(v[c]);
-        }
-        float* o = &data[p * nch];
-        for (int c = 0; c < nch; ++c) o[c] = float(v[c]);
-    }
-
-    imagefile::ImagePart spec;
-    spec.width = w;
-    spec.height = h;
+    imagefile::ImagePart& spec = w.spec;
+    spec.width = size.width;
+    spec.height = size.height;
     spec.type = type;
-    spec.channels = nch == 4   ? std::vector<std::string>{"R", "G", "B", "A"}
-                    : nch == 3 ? std::vector<std::string>{"R", "G", "B"}
-                               : std::vector<std::string>{"Y"};
-    spec.channelTypes.assign(std::size_t(nch), type);
-    spec.alpha = nch == 4 ? 3 : -1;
-    spec.unassociated = straight;  // already straight: do not divide again
-    spec.attributes.emplace_back("oiio:ColorSpace", !colorspace.empty() ? colorspace : srgb ? "sRGB" : "Linear");
-    if (!colorspace.empty()) spec.attributes.emplace_back("gouache/colorspace", colorspace);  // oiio:ColorSpace is not stored in EXR
+    spec.channels = w.channels == 4   ? std::vector<std::string>{"R", "G", "B", "A"}
+                    : w.channels == 3 ? std::vector<std::string>{"R", "G", "B"}
+                                      : std::vector<std::string>{"Y"};
+    spec.channelTypes.assign(std::size_t(w.channels), type);
+    spec.alpha = w.channels == 4 ? 3 : -1;
+    spec.unassociated = w.straight;  // already straight: do not divide again
+    spec.attributes.emplace_back("oiio:ColorSpace", !w.colorspace.empty() ? w.colorspace : w.srgb ? "sRGB" : "Linear");
+    if (!w.colorspace.empty()) spec.attributes.emplace_back("gouache/colorspace", w.colorspace);  // oiio:ColorSpace is not stored in EXR
     stampHeader(spec, graphHash);
     spec.compression = ps.getString("compression");
-    applyWindow(spec, ps, ext);
-    if (passthrough) spec.rows = rows;  // the codec waits for them; a converted copy is complete
+    applyWindow(spec, ps, w.ext);
+    return w;
+}
 
-    std::string err;
-    if (!codec->write(tmp, {spec}, {passthrough ? src.data : data.data()}, err)) {
-        discardTemporary(tmp);
-        return writeError(path, tidyIoError(stripPathPrefix(err, tmp), tmp, path));
+// The pixels a write encodes: `channels` interleaved floats per pixel (the first of RGBA), row 0
+// at the top, at `data`; or, with `rows` set, rows that are still arriving (a banded readback,
+// maybe through a ring: RowsReady), every read waiting for its rows, so that the conversion and
+// the encoder overlap the readback.
+struct PixelsToWrite {
+    const float* data = nullptr;
+    int width = 0, height = 0, channels = 4;
+    imagefile::RowsReady* rows = nullptr;
+};
+
+Status runWrite(const PreparedWrite& w, const PixelsToWrite& src, const GraphSettings& settings,
+                const std::string& baseDir) {
+    PhaseScope phase(Phase::Encode);
+    imagefile::RowsReady* rows = src.rows;
+    const auto notArrived = [&] { return writeError(w.path, "the pixels did not arrive (readback failed)"); };
+    const auto row = [&](int y) { return rows ? rows->row(y) : src.data + std::size_t(y) * std::size_t(src.width) * std::size_t(src.channels); };
+    if (src.channels < w.channels) return Error(ErrorKind::Internal, w.path + ": fewer channels read back than stored");
+    if (rows && rows->ringRows() > 0 && !w.streams(src.channels))
+        return Error(ErrorKind::Internal, w.path + ": a ring of rows for a write that needs the whole image");
+    const int width = src.width, h = src.height;
+    // The double copy exists only for the OCIO conversion (done in double, rounded once).
+    std::optional<ImageD> converted;
+    if (!w.colorspace.empty()) {
+        if (src.channels != 4) return Error(ErrorKind::Internal, w.path + ": a colour conversion needs RGBA pixels");
+        if (rows && !rows->waitFor(h)) return notArrived();
+        converted = ImageD(width, h, ImageD::NoInit{});
+        for (int y = 0; y < h; ++y)
+            std::copy(row(y), row(y) + std::size_t(width) * 4, converted->pixels.begin() + std::ptrdiff_t(y) * width * 4);
+        if (Status cs = convertColour(*converted, w.colorspace, false, settings, baseDir); !cs.ok())
+            return Error(cs.error().kind, w.path + ": " + cs.error().message);
     }
-    return commitTemporary(tmp, path);
+
+    const int nch = w.channels;
+    const std::size_t sch = std::size_t(src.channels);
+    const bool passthrough = w.passthrough(src.channels);
+    std::vector<float> data(passthrough ? 0 : std::size_t(width) * h * nch);
+    for (int y = 0; y < (passthrough ? 0 : h); ++y) {
+        if (rows && !converted && !rows->waitFor(y + 1)) return notArrived();
+        const float* in = converted ? nullptr : row(y);
+        for (int x = 0; x < width; ++x) {
+            double v[4] = {0, 0, 0, 1};
+            if (converted)
+                for (int c = 0; c < 4; ++c) v[c] = converted->pixels[(std::size_t(y) * width + x) * 4 + c];
+            else
+                for (std::size_t c = 0; c < sch; ++c) v[c] = in[std::size_t(x) * sch + c];
+            const double a = v[3];
+            if (nch < 4) {
+                // No alpha in the file: the premultiplied colour is the image over black.
+                if (w.srgb)
+                    for (int c = 0; c < 3; ++c) v[c] = srgbEncode(v[c]);
+            } else if (w.straight) {
+                for (int c = 0; c < 3; ++c) {
+                    double s = a > 0 ? v[c] / a : (std::isnan(a) ? v[c] / a : 0.0);
+                    v[c] = w.srgb ? srgbEncode(s) : s;
+                }
+            } else if (w.srgb) {
+                for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbEncode(v[c] / a) * a : srgbEncode(v[c]);
+            }
+            float* o = &data[(std::size_t(y) * width + x) * nch];
+            for (int c = 0; c < nch; ++c) o[c] = float(v[c]);
+        }
+        if (rows && !converted) rows->release(y + 1);
+    }
+
+    imagefile::ImagePart spec = w.spec;
+    spec.width = width;
+    spec.height = h;
+    if (passthrough) spec.rows = rows;  // the codec waits for them; a converted copy is complete
+    std::string err;
+    if (!w.codec->write(w.tmp, {spec}, {passthrough ? src.data : data.data()}, err)) {
+        discardTemporary(w.tmp);
+        return writeError(w.path, tidyIoError(stripPathPrefix(err, w.tmp), w.tmp, w.path));
+    }
+    return commitTemporary(w.tmp, w.path);
+}
+
+// Where a one-frame write stages its readback: only the channels the file stores (all four where
+// a colour conversion needs them), and where the codec writes rows once each, in order, a ring of
+// four bands instead of an image-sized buffer. Bands are multiples of 32 rows, so a TIFF strip
+// (32) or an EXR chunk (16, 1) never straddles the ring's end.
+struct WriteStaging {
+    int channels = 4;
+    int bandRows = 0;
+    int ringRows = 0;  // 0: the whole image
+    std::size_t floats = 0;
+};
+
+WriteStaging stagingFor(const PreparedWrite& w, Size size) {
+    WriteStaging s;
+    s.channels = w.colorspace.empty() ? w.channels : 4;
+    const std::size_t rowFloats = std::size_t(size.width) * std::size_t(s.channels);
+    s.bandRows = gpu::Backend::bandRowsFor(rowFloats * 4, std::size_t(2) << 20, 32);
+    if (w.streams(s.channels) && size.height > 4 * s.bandRows) s.ringRows = 4 * s.bandRows;
+    s.floats = rowFloats * std::size_t(s.ringRows > 0 ? s.ringRows : size.height);
+    return s;
+}
+
+Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
+                  const std::string& graphHash = {}) {
+    PhaseScope phase(Phase::Encode);
+    auto w = prepareWrite(ps, settings, baseDir, graphHash, img.size());
+    if (!w.ok()) return w.error();
+    return runWrite(*w, {img.pixels.data(), img.width, img.height, 4, nullptr}, settings, baseDir);
 }
 
 NodeType makeWriteType() {
@@ -1036,27 +1074,33 @@ NodeType makeWriteType() {
             });
         }
         // Otherwise the encoder runs on a thread of its own while the rows are read back in
-        // bands, starting on the first band; this thread then waits for it. Only the channels
-        // the file stores are read back (all four where a colour conversion needs them).
+        // bands (stagingFor), starting on the first band; this thread then waits for it.
         const gpu::TextureRef source = ctx.input(0);
-        const std::string path = imageio::nodeFilePath(ctx.params(), ctx.settings(), ctx.baseDir());
-        const int channels = trim(ctx.params().getString("colorspace")).empty() ? storedChannelCount(ctx.params(), path) : 4;
-        std::vector<float, PixelAllocator<float>> pixels(std::size_t(source.size.width) * std::size_t(source.size.height) *
-                                                         std::size_t(channels));
-        imagefile::RowsReady rows;
+        const std::string hash = hashToHex(ctx.inputHash(0));
+        auto prepared = prepareWrite(ctx.params(), ctx.settings(), ctx.baseDir(), hash, source.size);
+        if (!prepared.ok()) return prepared.error();
+        const WriteStaging staging = stagingFor(*prepared, source.size);
+        const int channels = staging.channels, band = staging.bandRows;
+        std::vector<float, PixelAllocator<float>> pixels(staging.floats);
+        imagefile::RowsReady rows(pixels.data(), std::size_t(source.size.width) * std::size_t(channels));
+        if (staging.ringRows > 0) rows.setRing(staging.ringRows);
         Status written;
         std::thread encoder([&] {
-            written = writePixels({pixels.data(), source.size.width, source.size.height, channels, &rows}, ctx.params(),
-                                  ctx.settings(), ctx.baseDir(), hashToHex(ctx.inputHash(0)));
+            written = runWrite(*prepared, {pixels.data(), source.size.width, source.size.height, channels, &rows},
+                               ctx.settings(), ctx.baseDir());
+            rows.abandon();  // done either way: the readback never waits for room again
         });
-        Status got = ctx.downloadRows(source, pixels.data(), channels, [&](int y) { rows.publish(y); });
+        Status got = ctx.downloadRows(
+            source, channels, band,
+            [&](int y, int n) { return rows.waitForRoom(y + n) ? rows.rowForWriting(y) : nullptr; },
+            [&](int y) { rows.publish(y); });
         if (!got.ok()) rows.fail();
         {
             PhaseScope waiting(Phase::Encode);
             encoder.join();
         }
-        if (!got.ok()) return got;
-        return written;
+        if (!written.ok()) return written;  // the encoder's error (a full disk) says more than a stopped readback
+        return got;
     };
 
     // Sinks produce nothing in the reference.
@@ -1363,6 +1407,13 @@ NodeType makeWriteLayersType() {
 Result<imageio::ReadPixels> imageio::loadReadNode(const ParamSet& params, const GraphSettings& settings,
                                                   const std::string& baseDir) {
     return loadPixels(params, settings, baseDir);
+}
+
+std::size_t writeStagingBytes(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir,
+                              Size size) {
+    auto w = prepareWrite(params, settings, baseDir, {}, size);
+    if (!w.ok()) return std::size_t(size.width) * std::size_t(size.height) * 16;  // the write will report it
+    return stagingFor(*w, size).floats * sizeof(float);
 }
 
 void registerImageIONodes(NodeRegistry& registry) {

@@ -15,6 +15,10 @@ void registerBuiltinNodes(NodeRegistry& registry);
 void registerConstantNode(NodeRegistry& registry);   // nodes/Constant.cpp
 void registerOverNode(NodeRegistry& registry);       // nodes/Over.cpp
 void registerImageIONodes(NodeRegistry& registry);   // nodes/ImageIO.cpp: read, write
+// Host memory a one-frame `write` of an image of `size` stages its readback in (nodes/ImageIO.cpp:
+// the stored channels, through a ring of rows where the codec streams): what to prefault.
+std::size_t writeStagingBytes(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir,
+                              Size size);
 void registerNoiseNodes(NodeRegistry& registry);     // nodes/Noise.cpp
 void registerFilterNodes(NodeRegistry& registry);    // nodes/Filter.cpp
 void registerBlendNodes(NodeRegistry& registry);     // nodes/Blend.cpp

@@ -12,7 +12,12 @@
 #include <thread>
 #include <vector>
 
+#include <OpenImageIO/imageio.h>
+
 #include "core/ImageFile.h"
+#include "graph/Evaluator.h"
+#include "graph/Graph.h"
+#include "nodes/Nodes.h"
 #include "tests/TestSupport.h"
 
 namespace gouache {
@@ -48,28 +53,39 @@ std::vector<float> randomRgba(int w, int h, unsigned seed) {
 
 // Writes `px` to `path` while a producer thread copies it into the buffer the codec reads, a few
 // rows at a time with pauses (so the codec really waits), failing after `failAt` rows if ≥ 0.
+// With `ringRows` > 0 the buffer is a ring of that many rows, as the write node uses for codecs
+// that stream; the producer then waits for room as the readback does.
 bool writeStreamed(const std::string& path, imagefile::ImagePart part, const std::vector<float>& px, int failAt,
-                   std::string& err) {
-    std::vector<float> buffer(px.size(), -1.0f);
-    imagefile::RowsReady rows;
+                   std::string& err, int ringRows = 0) {
+    const int w = part.width, h = part.height;
+    const std::size_t rowFloats = std::size_t(w) * 4;
+    std::vector<float> buffer(rowFloats * std::size_t(ringRows > 0 ? ringRows : h), -1.0f);
+    imagefile::RowsReady rows(buffer.data(), rowFloats);
+    if (ringRows > 0) rows.setRing(ringRows);
     part.rows = &rows;
     imagefile::ImageCodec* codec = imagefile::codecForWriting(path, err);
     if (!codec) return false;
-    const int w = part.width, h = part.height;
+    if (ringRows > 0 && !codec->streams(path, part)) {
+        err = "does not stream";
+        return false;
+    }
     std::thread producer([&] {
-        for (int y = 0; y < h; y += 7) {
+        for (int y = 0; y < h; y += 32) {
             if (failAt >= 0 && y >= failAt) {
                 rows.fail();
                 return;
             }
-            const int end = std::min(h, y + 7);
-            std::copy(px.begin() + std::ptrdiff_t(y) * w * 4, px.begin() + std::ptrdiff_t(end) * w * 4,
-                      buffer.begin() + std::ptrdiff_t(y) * w * 4);
-            if (y % 35 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+            const int end = std::min(h, y + 32);
+            if (!rows.waitForRoom(end)) return;
+            for (int r = y; r < end; ++r)
+                std::copy(px.begin() + std::ptrdiff_t(r) * w * 4, px.begin() + std::ptrdiff_t(r + 1) * w * 4,
+                          rows.rowForWriting(r));
+            if (y % 96 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
             rows.publish(end);
         }
     });
     const bool ok = codec->write(path, {part}, {buffer.data()}, err);
+    rows.abandon();
     producer.join();
     return ok;
 }
@@ -98,7 +114,23 @@ TEST(StreamedWrite, EveryCodecWritesTheSameFileAsFromACompleteImage) {
         const std::string a = fileBytes(whole), b = fileBytes(streamed);
         EXPECT_GT(a.size(), 100u);
         EXPECT_TRUE(a == b) << "the streamed file differs (" << b.size() << " vs " << a.size() << " bytes)";
+        // Through a ring of 64 rows (the image has 181), where the codec streams.
+        const bool streams = codec->streams(whole, part);
+        EXPECT_EQ(streams, std::string(c.file) != "piz.exr" && std::string(c.file) != "module.png") << c.file;
+        if (!streams) continue;
+        const std::string ringed = dir + "/ring-" + c.file;
+        ASSERT_TRUE(writeStreamed(ringed, part, px, -1, err, 64)) << err;
+        EXPECT_TRUE(fileBytes(ringed) == a) << "the file written through a ring differs";
     }
+}
+
+// A codec that fails while the producer waits for room in the ring (a full disk) lets it go.
+TEST(StreamedWrite, AFailingCodecReleasesAProducerWaitingForRoom) {
+    const int w = 64, h = 400;
+    const std::vector<float> px = randomRgba(w, h, 5);
+    std::string err;
+    EXPECT_FALSE(writeStreamed("/dev/full", partFor(w, h, PixelType::Float, "none"), px, -1, err, 64));
+    EXPECT_FALSE(err.empty());
 }
 
 TEST(StreamedWrite, AProducerThatFailsFailsTheWrite) {
@@ -134,15 +166,90 @@ TEST(StreamedWriteGpu, BandedReadbackEqualsAWholeOne) {
             for (std::size_t p = 0; p < std::size_t(w) * h; ++p)
                 for (int c = 0; c < channels; ++c) expected.push_back(whole->pixels[p * 4 + std::size_t(c)]);
             std::vector<int> reported;
-            ASSERT_TRUE(gl.downloadRows(*t, banded.data(), channels, [&](int y) { reported.push_back(y); }).ok());
+            const std::size_t rowFloats = std::size_t(w) * std::size_t(channels);
+            ASSERT_TRUE(gl.downloadRows(
+                              *t, channels, 0, [&](int y, int) { return banded.data() + std::size_t(y) * rowFloats; },
+                              [&](int y) { reported.push_back(y); })
+                            .ok());
             EXPECT_TRUE(banded == expected);
             ASSERT_GE(reported.size(), 2u) << "in bands";
             for (std::size_t i = 1; i < reported.size(); ++i) EXPECT_GT(reported[i], reported[i - 1]);
             EXPECT_EQ(reported.back(), h);
         }
         std::vector<float> two(std::size_t(w) * h * 2);
-        EXPECT_FALSE(gl.downloadRows(*t, two.data(), 2, {}).ok()) << "1, 3 or 4 channels only";
+        EXPECT_FALSE(gl.downloadRows(*t, 2, 0, [&](int, int) { return two.data(); }, {}).ok()) << "1, 3 or 4 channels only";
+        // A destination that gives up stops the readback.
+        EXPECT_FALSE(gl.downloadRows(*t, 4, 64, [&](int y, int) { return y < 128 ? two.data() : nullptr; }, {}).ok());
         gl.releaseTexture(*t);
+    }
+}
+
+// The write node stages a one-frame readback through a ring of four bands where the codec
+// streams (raw or zip TIFF, zip EXR), else the whole image in the channels it stores.
+TEST(StreamedWrite, WriteStagingIsARingWhereTheCodecStreams) {
+    Graph g(builtinNodes());
+    ASSERT_TRUE(g.addNode("write", "w").ok());
+    auto bytesFor = [&](const std::string& path, const std::string& channels, const std::string& datatype = "auto") {
+        EXPECT_TRUE(g.setParam("w", "path", path).ok());
+        EXPECT_TRUE(g.setParam("w", "channels", channels).ok());
+        EXPECT_TRUE(g.setParam("w", "datatype", datatype).ok());
+        const Node& n = g.nodes()[std::size_t(g.indexOf("w"))];
+        return writeStagingBytes(n.paramSet(1), g.settings(), test::makeTempDir("staging"), {2048, 2048});
+    };
+    const std::size_t MiB = 1 << 20;
+    EXPECT_EQ(bytesFor("a.tif", "rgba", "float"), 8 * MiB);  // bands of 64 rows of 32 KiB
+    EXPECT_EQ(bytesFor("a.exr", "rgba"), 8 * MiB);           // half, zip
+    EXPECT_EQ(bytesFor("a.tif", "y", "float"), 8 * MiB);     // bands of 256 rows of 8 KiB
+    EXPECT_EQ(bytesFor("a.tif", "rgba"), 64 * MiB);          // uint16 sRGB, straight: a converted copy
+    EXPECT_EQ(bytesFor("a.exr", "rgba", "float"), 8 * MiB);
+    EXPECT_EQ(bytesFor("a.png", "rgba"), 64 * MiB);          // the module takes the whole image
+    EXPECT_EQ(bytesFor("a.jpg", "rgba"), 48 * MiB);          // no alpha in JPEG: RGB, whole
+}
+
+// End to end through the ring (a 1024² image, bands of 128 rows, a ring of 512): the files hold
+// the values of the RGBA readback.
+TEST(StreamedWriteGpu, WritesThroughTheRingHoldTheImage) {
+    const std::string dir = test::makeTempDir("ring-write");
+    Graph g(builtinNodes());
+    g.settings().size = {1024, 1024};
+    ASSERT_TRUE(g.addNode("noise", "n").ok());
+    ASSERT_TRUE(g.setParam("n", "range", std::string("unit")).ok());
+    ASSERT_TRUE(g.setParam("n", "octaves", std::int64_t(3)).ok());
+    struct Out {
+        const char* file;
+        const char* channels;
+    };
+    const Out outs[] = {{"raw.tif", "rgba"}, {"zip.exr", "rgba"}, {"y.tif", "y"}};
+    for (const Out& o : outs) {
+        const std::string id = "w" + std::to_string(&o - outs);
+        ASSERT_TRUE(g.addNode("write", id).ok());
+        ASSERT_TRUE(g.setParam(id, "path", dir + "/" + o.file).ok());
+        ASSERT_TRUE(g.setParam(id, "channels", std::string(o.channels)).ok());
+        ASSERT_TRUE(g.setParam(id, "datatype", std::string("float")).ok());
+        if (std::string(o.file) == "raw.tif") ASSERT_TRUE(g.setParam(id, "compression", std::string("none")).ok());
+        ASSERT_TRUE(g.connect({"n"}, id, "in").ok());
+        g.addOutput({id});
+        const Node& n = g.nodes()[std::size_t(g.indexOf(id))];
+        EXPECT_LT(writeStagingBytes(n.paramSet(1), g.settings(), g.baseDir(), {1024, 1024}), std::size_t(16) << 20)
+            << o.file << " goes through a ring";
+    }
+    g.addOutput({"n"});
+    Evaluator ev(test::testBackend());
+    ASSERT_TRUE(ev.evaluate(g).ok());
+    auto img = ev.read({"n"});
+    ASSERT_TRUE(img.ok());
+    for (const Out& o : outs) {
+        SCOPED_TRACE(o.file);
+        auto in = OIIO::ImageInput::open(dir + "/" + o.file);
+        ASSERT_TRUE(in) << OIIO::geterror();
+        const int nch = in->spec().nchannels;
+        ASSERT_EQ(nch, std::string(o.channels) == "y" ? 1 : 4);
+        std::vector<float> v(std::size_t(1024) * 1024 * std::size_t(nch));
+        ASSERT_TRUE(in->read_image(0, 0, 0, nch, OIIO::TypeDesc::FLOAT, v.data()));
+        std::size_t differ = 0;
+        for (std::size_t p = 0; p < std::size_t(1024) * 1024; ++p)
+            for (int c = 0; c < nch; ++c) differ += v[p * std::size_t(nch) + std::size_t(c)] != img->pixels[p * 4 + std::size_t(c)];
+        EXPECT_EQ(differ, 0u);
     }
 }
 
