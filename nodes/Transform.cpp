@@ -294,6 +294,27 @@ int reachableLevels(const Mat3& inv, const Sampling& s, Size in) {
     return std::min(full, int(std::floor(lod)) + 2);
 }
 
+// An exact power-of-two box reduction: mipmap through an affine map that scales by exactly 2^-k
+// (k ≥ 1) in both axes with no turn, skew or offset, onto an output no larger than level k. Its
+// LOD is exactly k and every sample lands on a level-k texel centre, where the bilinear weights
+// are 1 and 0: the output is level k's top-left part, texel for texel (so says the reference,
+// which samples its whole pyramid). Then level k is built straight into the output and there is
+// no sample pass. Returns k, or 0 where this does not apply.
+int exactReductionLevel(const Mat3& inv, const Sampling& s, Size in, Size out) {
+    if (s.filter != FilterMode::Mipmap) return 0;
+    if (inv(2, 0) != 0 || inv(2, 1) != 0 || inv(2, 2) != 1 || inv(0, 1) != 0 || inv(1, 0) != 0) return 0;
+    if (inv(0, 2) != 0 || inv(1, 2) != 0 || inv(0, 0) != inv(1, 1)) return 0;
+    int k = 0;
+    const double f = std::frexp(inv(0, 0), &k);  // inv(0,0) = f · 2^k, f in [0.5, 1)
+    if (f != 0.5 || k - 1 < 1) return 0;
+    k -= 1;
+    const std::vector<Size> sizes = pyramidSizes(in, true);
+    if (k >= int(sizes.size())) return 0;
+    const Size level = sizes[std::size_t(k)];
+    if (out.width > level.width || out.height > level.height) return 0;
+    return k;
+}
+
 // ---------------------------------------------------------------------------------------------
 // GLSL
 
@@ -442,6 +463,28 @@ std::array<double, 9> columnMajor(const Mat3& m) {
 
 Status gpuResample(NodeGpuContext& c, const Mat3& inv, const Sampling& s) {
     const gpu::TextureRef in = c.input(0);
+    if (const int k = exactReductionLevel(inv, s, in.size, c.output().size)) {
+        // Levels 1..k-1 as scratch, level k straight into the output (its top-left part).
+        const std::vector<Size> sizes = pyramidSizes(in.size, true);
+        const std::string down = defines(s, 1) + levelAccess(1) + kTexelRule + kDownsample;
+        gpu::TextureRef level = in;
+        for (int j = 1; j <= k; ++j) {
+            gpu::TextureRef target = c.output();
+            if (j < k) {
+                auto t = c.scratch(sizes[std::size_t(j)]);
+                if (!t.ok()) return t.error();
+                target = *t;
+            }
+            gpu::PassDesc pass;
+            pass.label = "pyramid" + std::to_string(j) + (j == k ? " (the output: an exact 2^-k box reduction)" : "");
+            pass.fragmentSource = down;
+            pass.samplers = {{"u_lev0", level}};
+            pass.target = target;
+            GOUACHE_TRY(c.runPass(std::move(pass)));
+            level = target;
+        }
+        return {};
+    }
     std::vector<Size> sizes = pyramidSizes(in.size, s.usesPyramid());
     sizes.resize(std::size_t(reachableLevels(inv, s, in.size)));
     std::vector<gpu::TextureRef> levels{in};
@@ -719,10 +762,11 @@ Rect transformDomain(const Mat3& f, const Sampling& s, const Rect& in, Size out)
 }
 
 // The pyramid levels below the input are scratch textures (gpuResample).
-std::vector<ScratchTexture> pyramidScratch(const Mat3& inv, const Sampling& s, Size in) {
+std::vector<ScratchTexture> pyramidScratch(const Mat3& inv, const Sampling& s, Size in, Size out) {
     std::vector<ScratchTexture> v;
     const auto sizes = pyramidSizes(in, s.usesPyramid());
-    const std::size_t reach = std::size_t(reachableLevels(inv, s, in));
+    const int exact = exactReductionLevel(inv, s, in, out);
+    const std::size_t reach = exact ? std::size_t(exact) : std::size_t(reachableLevels(inv, s, in));
     for (std::size_t k = 1; k < reach; ++k) v.push_back({sizes[k], {}});
     return v;
 }
@@ -762,7 +806,8 @@ void registerTransformNodes(NodeRegistry& registry) {
         };
         t.scratchSizes = [](const SizeContext& c) {
             const Size in = *c.inputs[0];
-            return pyramidScratch(inverseForSampling(transformForward(c.params, in), in), samplingOf(c.params), in);
+            return pyramidScratch(inverseForSampling(transformForward(c.params, in), in), samplingOf(c.params), in,
+                                  canvasSize(c.params, in));
         };
         t.domain = [](const SizeContext& c, const std::vector<Rect>& ins) {
             const Size in = *c.inputs[0];
@@ -805,7 +850,7 @@ void registerTransformNodes(NodeRegistry& registry) {
         t.scratchSizes = [](const SizeContext& c) {
             const Size in = *c.inputs[0];
             const Mat3 f = cornerpinForward(c.params, in, canvasSize(c.params, in));
-            return pyramidScratch(inverseForSampling(f, in), samplingOf(c.params), in);
+            return pyramidScratch(inverseForSampling(f, in), samplingOf(c.params), in, canvasSize(c.params, in));
         };
         t.gpu = [](NodeGpuContext& c) -> Status {
             const Size in = c.input(0).size;

@@ -539,6 +539,33 @@ TEST(TransformPyramid, AffineMapsBuildOnlyTheLevelsTheirLodReaches) {
     EXPECT_EQ(pyramidPasses({{"filter", mip}, {"scale", v2(0, 0)}}), 8);
     EXPECT_EQ(pyramidPasses({{"filter", std::string("bilinear")}, {"scale", v2(0.125, 0.125)}}), 0);
 
+    // An exact 2^-k box reduction about the top-left corner onto a canvas no larger than level k:
+    // level k is built into the output, with no sample pass.
+    auto labelsOf = [&](const Graph& g) {
+        test::NullBackend null;
+        Evaluator ev(null);
+        EXPECT_TRUE(ev.evaluate(g, {{"t"}}).ok());
+        return null.labels;
+    };
+    const auto topLeft = std::string("top-left");
+    auto reduction = [&](const std::string& image, double scale, int w, int h, const std::string& outside) {
+        return makeGraph(image, {{"filter", mip}, {"scale", v2(scale, scale)}, {"pivot_from", topLeft},
+                                 {"width", std::int64_t(w)}, {"height", std::int64_t(h)}, {"outside", outside}});
+    };
+    EXPECT_EQ(labelsOf(reduction(noise, 0.5, 128, 128, "black")),
+              (std::vector<std::string>{"t/pyramid1 (the output: an exact 2^-k box reduction)"}));
+    EXPECT_EQ(labelsOf(reduction(noise, 0.25, 64, 64, "black")).size(), 2u);
+    EXPECT_EQ(labelsOf(reduction(noise, 0.25, 65, 64, "black")).back(), "t/sample") << "canvas larger than level 2";
+    EXPECT_EQ(labelsOf(reduction(noise, 0.3, 64, 64, "black")).back(), "t/sample") << "not a power of two";
+    // Odd level sizes, where `outside` fills the last texels: 250 → 125 → 63 → 32.
+    std::string odd = hold("noise250", test::patternImage({250, 250}, 17));
+    for (const char* outside : {"black", "clamp", "wrap"})
+        for (double scale : {0.5, 0.125}) {
+            const int n = scale == 0.5 ? 125 : 32;
+            Graph g = reduction(odd, scale, n, n - 3, outside);
+            test::checkAgainstReference(g, "t", "transform");
+        }
+
     for (const Params& p : {Params{{"filter", mip}, {"scale", v2(0.125, 0.19)}, {"rotate", 30.0}},
                             Params{{"filter", mip}, {"scale", v2(0.5, 0.5)}, {"pivot_from", std::string("top-left")}},
                             Params{{"filter", aniso}, {"scale", v2(0.7, 0.06)}, {"rotate", -12.0}},
