@@ -268,12 +268,14 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     eo.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
     eo.gpuTiming = stats;
     eo.fuse = true;  // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
+    eo.foldConstants = true;  // pixel-wise nodes of constants: evaluated at plan time
     eo.cacheTimeDependent = frames.size() == 1;  // a range never asks for an earlier frame's values
     // Plan first: a bad graph is reported without starting the GPU. It is the plan the evaluator
     // will make for the first frame (fused, in place), so its peak sizes the prefault below.
     PlanOptions firstPlan;
     firstPlan.roi = roi;
     firstPlan.fuse = eo.fuse;
+    firstPlan.foldConstants = eo.foldConstants;
     firstPlan.inPlace = inPlaceRule(eo);
     auto plan = [&] {
         PhaseScope phase(Phase::LoadPlan);
@@ -531,6 +533,7 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     rendered.cacheTimeDependent = frames.size() == 1;
     PlanOptions planOptions;
     planOptions.fuse = true;
+    planOptions.foldConstants = true;
     planOptions.inPlace = inPlaceRule(rendered);
     if (int rc = applyRoi(*g, go.roi, go.graphPath, planOptions.roi)) return rc;
     auto plan = Plan::build(*g, planOptions);
@@ -585,8 +588,12 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
             j["steps"].push_back(sj);
         }
         j["skipped"] = nlohmann::ordered_json::array();
-        for (const auto& sk : plan->skipped)
-            j["skipped"].push_back({{"node", nodes[sk.node].id}, {"reason", skipReasonName(sk.reason)}});
+        for (const auto& sk : plan->skipped) {
+            nlohmann::ordered_json sj{{"node", nodes[sk.node].id}, {"reason", skipReasonName(sk.reason)}};
+            if (const ValueInfo* v = plan->value({sk.node, 0}); v && v->constant && sk.reason == SkipReason::FoldedToConstant)
+                sj["constant"] = {(*v->constant)[0], (*v->constant)[1], (*v->constant)[2], (*v->constant)[3]};
+            j["skipped"].push_back(sj);
+        }
         j["fused"] = nlohmann::ordered_json::array();  // units run as one generated pass each
         for (const auto& u : plan->fused) {
             nlohmann::ordered_json uj{{"output", nodes[u.output.node].id}};
@@ -652,8 +659,16 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
         std::printf("fused %zu: %s  (one generated pass, %zu sampled input(s))\n", u + 1, ids.c_str(),
                     plan->fused[u].inputs.size());
     }
-    for (const auto& sk : plan->skipped)
-        std::printf("skip %-16s %s\n", nodes[sk.node].id.c_str(), skipReasonName(sk.reason));
+    for (const auto& sk : plan->skipped) {
+        std::string colour;
+        if (const ValueInfo* v = plan->value({sk.node, 0}); v && v->constant && sk.reason == SkipReason::FoldedToConstant) {
+            char buf[96];
+            std::snprintf(buf, sizeof buf, " (%.6g, %.6g, %.6g, %.6g)", (*v->constant)[0], (*v->constant)[1],
+                          (*v->constant)[2], (*v->constant)[3]);
+            colour = buf;
+        }
+        std::printf("skip %-16s %s%s\n", nodes[sk.node].id.c_str(), skipReasonName(sk.reason), colour.c_str());
+    }
     std::printf("peak: %d live texture(s), %.2f MiB\n", plan->peakLiveTextures,
                 double(plan->peakLiveBytes) / (1024.0 * 1024.0));
     if (laterCount > 0) {

@@ -52,21 +52,21 @@ struct Uniform {
     std::vector<float> f;
     std::vector<std::int32_t> ints;  // IntArray
 
-    static Uniform integer(std::string n, int v) { return {std::move(n), Kind::Int, v, {}}; }
-    static Uniform scalar(std::string n, double v) { return {std::move(n), Kind::Float, 0, {float(v)}}; }
-    static Uniform vec2(std::string n, double x, double y) { return {std::move(n), Kind::Vec2, 0, {float(x), float(y)}}; }
+    static Uniform integer(std::string n, int v) { return {std::move(n), Kind::Int, v, {}, {}}; }
+    static Uniform scalar(std::string n, double v) { return {std::move(n), Kind::Float, 0, {float(v)}, {}}; }
+    static Uniform vec2(std::string n, double x, double y) { return {std::move(n), Kind::Vec2, 0, {float(x), float(y)}, {}}; }
     static Uniform vec3(std::string n, double x, double y, double z) {
-        return {std::move(n), Kind::Vec3, 0, {float(x), float(y), float(z)}};
+        return {std::move(n), Kind::Vec3, 0, {float(x), float(y), float(z)}, {}};
     }
     static Uniform vec4(std::string n, const std::array<double, 4>& v) {
-        return {std::move(n), Kind::Vec4, 0, {float(v[0]), float(v[1]), float(v[2]), float(v[3])}};
+        return {std::move(n), Kind::Vec4, 0, {float(v[0]), float(v[1]), float(v[2]), float(v[3])}, {}};
     }
     static Uniform mat3(std::string n, const std::array<double, 9>& columnMajor) {
         std::vector<float> m(columnMajor.begin(), columnMajor.end());
-        return {std::move(n), Kind::Mat3, 0, std::move(m)};
+        return {std::move(n), Kind::Mat3, 0, std::move(m), {}};
     }
-    static Uniform floats(std::string n, std::vector<float> v) { return {std::move(n), Kind::FloatArray, 0, std::move(v)}; }
-    static Uniform vec4s(std::string n, std::vector<float> v) { return {std::move(n), Kind::Vec4Array, 0, std::move(v)}; }
+    static Uniform floats(std::string n, std::vector<float> v) { return {std::move(n), Kind::FloatArray, 0, std::move(v), {}}; }
+    static Uniform vec4s(std::string n, std::vector<float> v) { return {std::move(n), Kind::Vec4Array, 0, std::move(v), {}}; }
     static Uniform integers(std::string n, std::vector<std::int32_t> v) {
         return {std::move(n), Kind::IntArray, 0, {}, std::move(v)};
     }

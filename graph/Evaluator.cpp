@@ -128,6 +128,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         };
     po.fuse = options_.fuse;
     po.inPlace = inPlaceRule(options_);
+    po.foldConstants = options_.foldConstants;
     for (int attempt = 0;; ++attempt) {
         auto planned = [&] {
             PhaseScope planning(Phase::LoadPlan);
@@ -182,14 +183,44 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             ++stats_.cacheHits;
         }
 
+    // A folded value as a texture, for a consumer that is not pixel-wise (or a requested output).
+    auto materialize = [&](ValueKey k) -> Status {
+        if (live.count(k)) return {};
+        const ValueInfo* v = plan.value(k);
+        auto t = backend_.acquireTexture(v->size, plan.settings.format);
+        if (!t.ok()) return t.error();
+        live[k] = *t;
+        gpu::PassDesc fill;
+        fill.label = nodes[std::size_t(k.node)].id + "/fill (folded to constant)";
+        fill.fragmentSource = "uniform vec4 u_color;\nvoid main() { o_color = u_color; }\n";
+        const auto& c = *v->constant;
+        fill.uniforms = {gpu::Uniform::vec4("u_color", {c[0], c[1], c[2], c[3]})};
+        fill.target = *t;
+        return backend_.runPass(fill);
+    };
+
     for (const auto& step : plan.steps) {
         const Node& node = nodes[step.node];
         const NodeType& type = *node.type;
         // A fused unit runs as one generated pass at its last step (graph/Fusion.h).
         const FusedUnit* unit = step.fusedUnit >= 0 ? &plan.fused.at(std::size_t(step.fusedUnit)) : nullptr;
         if (unit && &step != &plan.steps[std::size_t(unit->steps.back())]) continue;
+        for (auto k : step.materialize)
+            if (Status m = materialize(k); !m.ok()) {
+                releaseAll();
+                return Error(m.error().kind, "node '" + node.id + "' (" + type.name + "): " + m.error().message);
+            }
         std::vector<std::optional<gpu::TextureRef>> inputs;
+        std::vector<std::optional<NodeGpuContext::ConstantInput>> constants;  // folded inputs read as operands
         for (const auto& in : step.inputs) {
+            const ValueInfo* v = in ? plan.value(*in) : nullptr;
+            if (v && !unit && type.pixel && !live.count(*in) && readsAsConstant(*v)) {
+                inputs.push_back(std::nullopt);
+                const auto& c = *v->constant;
+                constants.push_back(NodeGpuContext::ConstantInput{{float(c[0]), float(c[1]), float(c[2]), float(c[3])}, v->size});
+                continue;
+            }
+            constants.push_back(std::nullopt);
             if (in && !unit) inputs.push_back(live.at(*in));
             else inputs.push_back(std::nullopt);
         }
@@ -263,6 +294,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         } else {
             ParamSet params = node.paramSet(plan.settings.frame);
             NodeGpuContext ctx(node.id, params, inputs, outs, backend_, plan.settings, graph.baseDir());
+            ctx.setConstantInputs(std::move(constants));
             if (!outs.empty() && !step.region.covers(outs[0].size))
                 ctx.setRegion(step.region, step.scratchRegion, type.scissorOutputs);
             std::vector<std::uint64_t> inputHashes;  // writers stamp them into file headers
@@ -297,6 +329,11 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         }
     }
 
+    for (auto k : plan.materializeOutputs)
+        if (Status m = materialize(k); !m.ok()) {
+            releaseAll();
+            return m.error();
+        }
     for (std::size_t o = 0; o < plan.outputs.size(); ++o) {
         ValueKey k = plan.outputs[o];
         auto it = live.find(k);

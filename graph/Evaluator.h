@@ -79,6 +79,10 @@ struct EvaluatorOptions {
     // Pixel-wise passes write into an input texture that dies there when no cache keeps it
     // (PlanOptions::inPlace): less texture memory, and on llvmpipe fewer fresh pages.
     bool inPlace = true;
+    // Constant folding (PlanOptions::foldConstants): pixel-wise nodes with constant inputs are
+    // evaluated at plan time. Off by default in the library (tests count passes per node and
+    // compare constants made on the GPU); `gouache render` turns it on.
+    bool foldConstants = false;
     // Optional persistent cache shared between processes (graph/DiskCache.h; not owned): values
     // whose file is there are uploaded from it instead of computed, and the values its policy
     // picks are written after they are computed.

@@ -117,10 +117,14 @@ std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& step
     auto addSampled = [](std::vector<ValueKey>& list, ValueKey k) {
         if (std::find(list.begin(), list.end(), k) == list.end()) list.push_back(k);
     };
+    // A folded constant a pixel-wise step reads is an operand of the generated pass, not a sampler.
+    auto constantOperand = [&](std::size_t s, ValueKey k) {
+        return pixelWise(graph, steps[s]) && readsAsConstant(values[k]);
+    };
     for (std::size_t c = 0; c < n; ++c) {
         members[c] = {int(c)};
         for (const auto& in : steps[c].inputs)
-            if (in) addSampled(sampled[c], *in);
+            if (in && !constantOperand(c, *in)) addSampled(sampled[c], *in);
         if (!pixelWise(graph, steps[c])) continue;
         const Size outSize = values[steps[c].outputs[0]].size;
         for (const auto& in : steps[c].inputs) {
@@ -170,7 +174,8 @@ std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& step
         std::set<ValueKey> links(u.internal.begin(), u.internal.end());
         for (int s : u.steps)
             for (const auto& in : steps[s].inputs)
-                if (in && !links.count(*in) && std::find(u.inputs.begin(), u.inputs.end(), *in) == u.inputs.end())
+                if (in && !links.count(*in) && !constantOperand(std::size_t(s), *in) &&
+                    std::find(u.inputs.begin(), u.inputs.end(), *in) == u.inputs.end())
                     u.inputs.push_back(*in);
         units.push_back(std::move(u));
     }
@@ -241,10 +246,15 @@ Generated generate(const std::vector<Member>& members, int samplerCount, const s
             switch (op.kind) {
                 case Operand::Kind::Sampled: src += "x" + std::to_string(op.index); break;
                 case Operand::Kind::Member: src += "v" + std::to_string(op.index); break;
-                case Operand::Kind::Constant:
-                    src += "vec4(" + floatLiteral(op.value[0]) + ", " + floatLiteral(op.value[1]) + ", " +
-                           floatLiteral(op.value[2]) + ", " + floatLiteral(op.value[3]) + ")";
+                case Operand::Kind::Constant: {
+                    const std::string c = "vec4(" + floatLiteral(op.value[0]) + ", " + floatLiteral(op.value[1]) +
+                                          ", " + floatLiteral(op.value[2]) + ", " + floatLiteral(op.value[3]) + ")";
+                    if (op.extent.empty()) src += c;
+                    else  // placed at the top-left, transparent outside (the two-input rule)
+                        src += "(all(lessThan(p, ivec2(" + std::to_string(op.extent.width) + ", " +
+                               std::to_string(op.extent.height) + "))) ? " + c + " : vec4(0.0))";
                     break;
+                }
             }
         }
         src += ");\n";
@@ -276,9 +286,15 @@ Status runUnit(const Graph& graph, const Plan& plan, const FusedUnit& unit,
             return Error(st.error().kind, "node '" + node.id + "': " + st.error().message);
         for (std::size_t p = 0; p < step.inputs.size(); ++p) {
             Operand op;
+            const ValueInfo* folded = step.inputs[p] ? plan.value(*step.inputs[p]) : nullptr;
             if (!step.inputs[p]) {
                 op.kind = Operand::Kind::Constant;
                 op.value = unconnectedValue(*t.pixel, p);
+            } else if (folded && readsAsConstant(*folded)) {  // folded at plan time
+                op.kind = Operand::Kind::Constant;
+                for (int k = 0; k < 4; ++k) op.value[std::size_t(k)] = float((*folded->constant)[std::size_t(k)]);
+                if (folded->size.width < target.size.width || folded->size.height < target.size.height)
+                    op.extent = folded->size;
             } else if (auto it = memberOf.find(*step.inputs[p]); it != memberOf.end()) {
                 op.kind = Operand::Kind::Member;
                 op.index = it->second;
@@ -325,7 +341,12 @@ Status runPixelPass(NodeGpuContext& c, const PixelFunction& f, std::size_t ports
     std::vector<gpu::TextureRef> textures;
     for (std::size_t p = 0; p < ports; ++p) {
         Operand op;
-        if (c.hasInput(p)) {
+        if (auto folded = c.constantInput(p)) {  // folded at plan time: an operand, not a sampler
+            op.kind = Operand::Kind::Constant;
+            op.value = folded->colour;
+            const Size out = c.output().size;
+            if (folded->size.width < out.width || folded->size.height < out.height) op.extent = folded->size;
+        } else if (c.hasInput(p)) {
             op.kind = Operand::Kind::Sampled;
             op.index = int(textures.size());
             textures.push_back(c.input(p));

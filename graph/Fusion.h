@@ -53,6 +53,9 @@ struct Operand {
     enum class Kind { Sampled, Member, Constant } kind = Kind::Constant;
     int index = 0;                 // sampler index (Sampled) or member position (Member)
     std::array<float, 4> value{};  // Constant
+    // Constant: a folded value's size when it may be smaller than the pass's target (placed at the
+    // top-left, transparent outside); empty: everywhere.
+    Size extent;
 };
 
 struct Member {

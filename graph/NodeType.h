@@ -2,6 +2,7 @@
 // fp64 CPU reference. Nodes never touch EGL or GL: they describe passes to a gpu::Backend.
 #pragma once
 
+#include <array>
 #include <functional>
 #include <map>
 #include <memory>
@@ -89,7 +90,20 @@ public:
     const GraphSettings& settings() const { return settings_; }
     const std::string& baseDir() const { return baseDir_; }
 
-    bool hasInput(std::size_t port) const { return port < inputs_.size() && inputs_[port].has_value(); }
+    // Connected and needed: a texture, or a constant folded at plan time (constantInput).
+    bool hasInput(std::size_t port) const {
+        return (port < inputs_.size() && inputs_[port].has_value()) || constantInput(port).has_value();
+    }
+    // Pixel-wise nodes only (PlanOptions::foldConstants): an input folded to this colour, given
+    // as a constant operand instead of a texture (input(port) has none).
+    struct ConstantInput {
+        std::array<float, 4> colour{};
+        Size size;  // placed at the top-left like any input: transparent outside it
+    };
+    std::optional<ConstantInput> constantInput(std::size_t port) const {
+        return port < constants_.size() ? constants_[port] : std::nullopt;
+    }
+    void setConstantInputs(std::vector<std::optional<ConstantInput>> constants) { constants_ = std::move(constants); }
     gpu::TextureRef input(std::size_t port) const { return inputs_.at(port).value(); }
     gpu::TextureRef output(std::size_t index = 0) const { return outputs_.at(index); }
     // False for an output nobody reads, of a type with NodeType::optionalOutputs (not allocated).
@@ -135,6 +149,7 @@ private:
     std::string nodeId_;
     const ParamSet& params_;
     std::vector<std::optional<gpu::TextureRef>> inputs_;
+    std::vector<std::optional<ConstantInput>> constants_;
     std::vector<gpu::TextureRef> outputs_;
     gpu::Backend& backend_;
     const GraphSettings& settings_;

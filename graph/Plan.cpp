@@ -18,6 +18,7 @@ const char* skipReasonName(SkipReason r) {
         case SkipReason::NotNeeded: return "not needed by its consumers (e.g. zero weight)";
         case SkipReason::OutsideRegion: return "outside region: nothing it makes is visible in the region asked of it";
         case SkipReason::FoldedInRegion: return "folded in its region: passes an input through unchanged there";
+        case SkipReason::FoldedToConstant: return "folded to constant";
     }
     return "?";
 }
@@ -232,6 +233,39 @@ Result<std::vector<bool>> computeTimeDependence(const Graph& graph) {
 
 namespace {
 
+bool pixelStep(const Graph& graph, const PlanStep& step) {
+    const NodeType& t = *graph.nodes()[step.node].type;
+    return t.pixel && t.outputs.size() == 1 && step.outputs.size() == 1 && !step.outsideRegion;
+}
+
+// PlanOptions::foldConstants: the colour of a pixel-wise step whose inputs are all constants of
+// its size, from its fp64 reference on one pixel; nullopt where it does not fold.
+std::optional<std::array<double, 4>> foldedColour(const Graph& graph, const PlanStep& step,
+                                                 const std::map<ValueKey, ValueInfo>& values, Size out) {
+    const Node& n = graph.nodes()[step.node];
+    const NodeType& t = *n.type;
+    if (!pixelStep(graph, step) || !t.cpu || !step.scratch.empty() || t.timeVarying) return std::nullopt;
+    std::vector<ImageD> pixels;
+    pixels.reserve(step.inputs.size());
+    std::vector<const ImageD*> ins(step.inputs.size(), nullptr);
+    for (std::size_t p = 0; p < step.inputs.size(); ++p) {
+        if (!step.inputs[p]) continue;
+        auto it = values.find(*step.inputs[p]);
+        if (it == values.end() || !it->second.constant || !(it->second.size == out)) return std::nullopt;
+        ImageD one(1, 1);
+        for (int c = 0; c < 4; ++c) one.pixels[std::size_t(c)] = (*it->second.constant)[std::size_t(c)];
+        pixels.push_back(std::move(one));
+        ins[p] = &pixels.back();
+    }
+    const ParamSet params = n.paramSet(graph.settings().frame);
+    NodeCpuContext ctx{n.id, params, ins, {Size{1, 1}}, graph.settings(), graph.baseDir()};
+    auto r = t.cpu(ctx);
+    if (!r.ok() || r->size() != 1 || (*r)[0].pixels.size() != 4) return std::nullopt;
+    std::array<double, 4> c{};
+    for (int k = 0; k < 4; ++k) c[std::size_t(k)] = (*r)[0].pixels[std::size_t(k)];
+    return c;
+}
+
 // PlanOptions::inPlace: which pixel-wise steps write into an input texture that dies there.
 void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, ValueInfo>& values,
                    const std::function<bool(const ValueInfo&, bool)>& mayOverwrite) {
@@ -249,6 +283,7 @@ void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, Valu
                 if (in) sampled.push_back(*in);
         for (ValueKey k : sampled) {
             const ValueInfo& v = values.at(k);
+            if (v.constant) continue;  // a constant operand, or a texture filled for another consumer
             const bool dies = std::find(step.releaseAfter.begin(), step.releaseAfter.end(), k) != step.releaseAfter.end();
             const bool timeDependent = k.node >= 0 && std::size_t(k.node) < plan.timeDependent.size() &&
                                        plan.timeDependent[std::size_t(k.node)];
@@ -539,15 +574,12 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
 
     // Steps and lifetimes.
     std::map<ValueKey, int> lastUse;
+    std::vector<int> foldedNodes;
     for (std::size_t s = 0; s < order.size(); ++s) {
         const Node& n = nodes[order[s]];
         PlanStep step;
         step.node = order[s];
-        for (std::size_t p = 0; p < n.type->inputs.size(); ++p) {
-            auto src = sourceOf(order[s], p);
-            step.inputs.push_back(src);
-            if (src) lastUse[*src] = int(s);
-        }
+        for (std::size_t p = 0; p < n.type->inputs.size(); ++p) step.inputs.push_back(sourceOf(order[s], p));
         for (std::size_t o = 0; o < n.type->outputs.size(); ++o) {
             ValueKey k{order[s], int(o)};
             step.outputs.push_back(k);
@@ -570,7 +602,26 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
                                          .intersect(out);
             }
         }
+        if (options.foldConstants && !ni->sizes.empty())
+            if (auto c = foldedColour(graph, step, values, ni->sizes[0])) {
+                values[step.outputs[0]].constant = *c;
+                foldedNodes.push_back(step.node);
+                continue;  // no step: consumers read the colour, or a texture filled with it
+            }
+        for (const auto& src : step.inputs)
+            if (src) lastUse[*src] = int(plan.steps.size());
         plan.steps.push_back(std::move(step));
+    }
+    // Folded values a consumer needs as a texture: filled before its first such consumer.
+    {
+        std::set<ValueKey> filled;
+        for (auto& st : plan.steps) {
+            const bool pixel = pixelStep(graph, st);
+            for (const auto& in : st.inputs)
+                if (in && values[*in].constant && !pixel && filled.insert(*in).second) st.materialize.push_back(*in);
+        }
+        for (auto k : plan.outputs)
+            if (values[k].constant && !filled.count(k)) plan.materializeOutputs.push_back(k);
     }
     for (std::size_t s = 0; s < plan.steps.size(); ++s) {
         auto& st = plan.steps[s];
@@ -601,6 +652,8 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
     plan.peakLiveTextures = int(live.size());
     plan.peakLiveBytes = liveBytes;
     for (const auto& step : plan.steps) {
+        for (auto k : step.materialize)
+            if (live.insert(k).second) liveBytes += bytesOf(k);
         for (std::size_t o = 0; o < step.outputs.size(); ++o) {
             const ValueKey k = step.outputs[o];
             if (step.outputUsed[o] && !values[k].fused && live.insert(k).second) liveBytes += bytesOf(k);
@@ -617,6 +670,12 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
         for (auto k : step.releaseAfter)
             if (live.erase(k)) liveBytes -= bytesOf(k);
     }
+    for (auto k : plan.materializeOutputs)
+        if (live.insert(k).second) {
+            liveBytes += bytesOf(k);
+            plan.peakLiveTextures = std::max(plan.peakLiveTextures, int(live.size()));
+            plan.peakLiveBytes = std::max(plan.peakLiveBytes, liveBytes);
+        }
 
     for (auto& [k, v] : values) plan.values.push_back(v);
 
@@ -641,6 +700,7 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
         reachLinked(graph.indexOf(o.node));
         reachNeeded(graph.indexOf(o.node));
     }
+    for (int i : foldedNodes) plan.skipped.push_back({i, SkipReason::FoldedToConstant});
     for (std::size_t i = 0; i < nodes.size(); ++i) {
         if (executes[i] && outsideRegion[i]) plan.skipped.push_back({int(i), SkipReason::OutsideRegion});
         if (executes[i]) continue;

@@ -2,6 +2,7 @@
 // Built before any GL call, so it is testable with no context at all.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -33,7 +34,16 @@ struct ValueInfo {
     // (the cache key) includes it, so a partial result never stands in for a whole one.
     Rect region;
     bool fused = false;      // a link inside a fused unit: lives in registers, never allocated
+    // Folded to this colour at plan time (PlanOptions::foldConstants): no step makes it.
+    // Pixel-wise consumers read it as a constant; any other consumer, and a requested output,
+    // gets a texture filled with it (PlanStep::materialize, Plan::materializeOutputs).
+    // Kept in double along a folded chain; rounded to float where the GPU reads it.
+    std::optional<std::array<double, 4>> constant;
 };
+
+// A folded value (ValueInfo::constant) read by a pixel-wise consumer: a constant operand of its
+// pass (placed at the top-left with the two-input rule when smaller than the consumer's output).
+inline bool readsAsConstant(const ValueInfo& v) { return v.constant.has_value(); }
 
 struct PlanStep {
     int node = -1;  // index into Graph::nodes()
@@ -54,6 +64,8 @@ struct PlanStep {
     // not the whole output: what it reads of its first input, ∩ the output.
     std::optional<Rect> scratchRegion;
     int fusedUnit = -1;  // index into Plan::fused when this step is part of a fused unit
+    // Folded values this step needs as textures (it is not pixel-wise): filled before it runs.
+    std::vector<ValueKey> materialize;
     // Set (PlanOptions::inPlace) when the step writes its output into the texture of this input,
     // whose last reader it is: the evaluator hands that texture on instead of acquiring one.
     std::optional<ValueKey> inPlaceOf;
@@ -89,6 +101,12 @@ struct PlanOptions {
     // image-sized texture less at the step, and on a software rasteriser one less to fault in.
     // Unset: never.
     std::function<bool(const ValueInfo&, bool timeDependent)> inPlace;
+    // Constant folding: a pixel-wise node (NodeType::pixel) whose inputs are all constants of its
+    // own size (or that has none, as `constant`) is evaluated at plan time on one pixel by its
+    // fp64 reference (NodeType::cpu): no pass, and no texture until a consumer that is not
+    // pixel-wise needs one. Off by default: the fp64 reference evaluation
+    // (evaluateReference) never folds, so that folding is checked against it.
+    bool foldConstants = false;
 };
 
 // Unreachable: no requested output links to it. CacheHit: its result is in the cache.
@@ -98,7 +116,8 @@ struct PlanOptions {
 // OutsideRegion: the region asked of it is empty or misses its domain (NodeType::domain): no pass.
 // FoldedInRegion: it passes an input through unchanged within the region asked of it (a brush
 // with no dab there).
-enum class SkipReason { Unreachable, CacheHit, CoveredByCache, Folded, NotNeeded, OutsideRegion, FoldedInRegion };
+// FoldedToConstant: pixel-wise with constant inputs: evaluated at plan time (PlanOptions::foldConstants).
+enum class SkipReason { Unreachable, CacheHit, CoveredByCache, Folded, NotNeeded, OutsideRegion, FoldedInRegion, FoldedToConstant };
 const char* skipReasonName(SkipReason r);
 
 struct SkippedNode {
@@ -119,6 +138,7 @@ struct Plan {
     // time-varying type, or a needed input that is time-dependent). False where not computed.
     std::vector<bool> timeDependent;
     std::vector<FusedUnit> fused;        // with PlanOptions::fuse: units of two or more steps
+    std::vector<ValueKey> materializeOutputs;  // folded requested outputs: filled at the end
     int peakLiveTextures = 0;            // estimate from the lifetimes, node scratch included
     std::size_t peakLiveBytes = 0;
 

@@ -204,10 +204,20 @@ TEST(Cli, PlanExplainsWithoutAGpu) {
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_NE(r.out.find("skip unused"), std::string::npos) << r.out;
     EXPECT_NE(r.out.find("unreachable"), std::string::npos) << r.out;
-    EXPECT_NE(r.out.find("peak: 3 live texture(s)"), std::string::npos) << r.out;
+    // The four constants fold (their colours printed) into the one pass of the three overs, which
+    // is the only texture.
+    EXPECT_NE(r.out.find("skip spot             folded to constant (0.8, 0.68, 0.16, 0.8)"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("peak: 1 live texture(s)"), std::string::npos) << r.out;
     CliRun j = runCli("plan --json " + std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json");
     ASSERT_EQ(j.code, 0) << j.out;
-    EXPECT_NE(j.out.find("\"peak_live_textures\": 3"), std::string::npos) << j.out;
+    EXPECT_NE(j.out.find("\"peak_live_textures\": 1"), std::string::npos) << j.out;
+    EXPECT_NE(j.out.find("\"reason\": \"folded to constant\""), std::string::npos) << j.out;
+    // And render does what plan says: one pass.
+    const std::string dir = gouache::test::makeTempDir("plan-fold");  // the graph has no inputs: a copy renders there
+    std::filesystem::copy_file(std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json", dir + "/hello-over.json");
+    CliRun rr = runCli("render " + dir + "/hello-over.json --stats");
+    ASSERT_EQ(rr.code, 0) << rr.out;
+    EXPECT_NE(rr.out.find("1 pass(es)"), std::string::npos) << rr.out;
 }
 
 // plan --frames: the first frame's plan, then what frames 2..N run and what comes from the result
