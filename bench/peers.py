@@ -233,7 +233,7 @@ def operations(size):
 
 def gpu_ms_from_stats(text, node):
     total, seen = 0.0, False
-    for m in re.finditer(r"^pass\s+(\S+)\s+([0-9.]+) ms GPU", text, re.M):
+    for m in re.finditer(r"^pass\s+(.+?)\s+([0-9.]+) ms GPU$", text, re.M):  # labels may hold spaces
         label = m.group(1)
         if label == node or label.startswith(node + "/"):
             total += float(m.group(2))

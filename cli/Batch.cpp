@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "core/AtomicFile.h"
 #include "gpu/GlBackend.h"
 #include "graph/Evaluator.h"
 #include "graph/Plan.h"
@@ -35,6 +36,8 @@ void addBatchOptions(CLI::App* cmd, BatchArgs& a) {
 }
 
 Result<std::vector<BatchItem>> loadManifest(const std::string& path, const std::string& defaultGraph) {
+    if (std::string why = notARegularFile(path); !why.empty())
+        return Error(ErrorKind::Input, path + ": cannot read the manifest: " + why);
     std::ifstream in(path);
     if (!in) return Error(ErrorKind::Input, path + ": cannot read the manifest");
     std::stringstream ss;

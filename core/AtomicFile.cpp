@@ -1,5 +1,6 @@
 #include "core/AtomicFile.h"
 
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -29,5 +30,16 @@ Status commitTemporary(const std::string& tmpPath, const std::string& finalPath)
 }
 
 void discardTemporary(const std::string& tmpPath) { std::remove(tmpPath.c_str()); }
+
+std::string notARegularFile(const std::string& path) {
+    struct stat st {};
+    if (::stat(path.c_str(), &st) != 0) return {};
+    if (S_ISREG(st.st_mode)) return {};
+    if (S_ISDIR(st.st_mode)) return "is a folder, not a file";
+    if (S_ISFIFO(st.st_mode)) return "is a FIFO (a named pipe), not a regular file";
+    if (S_ISCHR(st.st_mode) || S_ISBLK(st.st_mode)) return "is a device, not a regular file";
+    if (S_ISSOCK(st.st_mode)) return "is a socket, not a regular file";
+    return "is not a regular file";
+}
 
 }  // namespace gouache

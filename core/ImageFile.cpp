@@ -11,6 +11,8 @@
 #include <filesystem>
 #include <mutex>
 
+#include "core/AtomicFile.h"
+
 #ifndef GOUACHE_OIIO_MODULE_BUILD_PATH
 #define GOUACHE_OIIO_MODULE_BUILD_PATH ""
 #endif
@@ -134,6 +136,10 @@ ImageCodec* oiioCodec(std::string& error) {
 bool oiioModuleLoaded() { return module().codec.load() != nullptr; }
 
 std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& error) {
+    if (std::string why = notARegularFile(path); !why.empty()) {  // never read a device or a FIFO
+        error = path + ": " + why;
+        return nullptr;
+    }
     switch (sniff(path)) {
         case Magic::Exr: return exrCodec().open(path, error);
         case Magic::Tiff: return tiffCodec().open(path, error);

@@ -5,6 +5,8 @@
 #include <functional>
 #include <set>
 
+#include "core/DeepStack.h"
+
 namespace gouache {
 
 PortRef PortRef::parse(const std::string& s) {
@@ -229,6 +231,14 @@ std::vector<PortRef> Graph::effectiveOutputs() const {
 }
 
 std::vector<Problem> Graph::validate() const {
+    if (nodes_.size() > kMaxGraphNodes)
+        return {{"/nodes", "the graph has " + std::to_string(nodes_.size()) + " nodes; at most " +
+                               std::to_string(kMaxGraphNodes)}};
+    // The cycle search recurses once per node along a chain (core/DeepStack.h).
+    return withStackForDepth(nodes_.size(), [this] { return validateUnbounded(); });
+}
+
+std::vector<Problem> Graph::validateUnbounded() const {
     std::vector<Problem> problems;
     // Links.
     for (const auto& n : nodes_) {

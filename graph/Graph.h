@@ -92,6 +92,7 @@ public:
     bool operator==(const Graph& other) const;
 
 private:
+    std::vector<Problem> validateUnbounded() const;  // validate() on a stack deep enough
     Node* findMutable(const std::string& id);
 
     const NodeRegistry* registry_;

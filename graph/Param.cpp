@@ -1,6 +1,7 @@
 #include "graph/Param.h"
 
 #include <cmath>
+#include <cstdlib>
 #include <sstream>
 
 namespace gouache {
@@ -34,7 +35,8 @@ std::string number(double v) {
         std::ostringstream t;
         t.precision(p);
         t << v;
-        if (std::stod(t.str()) == v) return t.str();
+        // strtod, not stod: a subnormal (1e-310) is a number JSON allows, and stod throws on it.
+        if (std::strtod(t.str().c_str(), nullptr) == v) return t.str();
     }
     return s;
 }

@@ -5,6 +5,7 @@
 #include <map>
 #include <set>
 
+#include "core/DeepStack.h"
 #include "graph/Fusion.h"
 
 namespace gouache {
@@ -207,7 +208,26 @@ Error problemsError(const std::vector<Problem>& problems, ErrorKind kind) {
 
 }  // namespace
 
+namespace {
+Result<std::vector<std::uint64_t>> nodeHashesUnbounded(const Graph& graph);
+Result<std::vector<bool>> timeDependenceUnbounded(const Graph& graph);
+Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options);
+}  // namespace
+
+// The resolution recurses once per node along a chain: on a stack deep enough (core/DeepStack.h).
 Result<std::vector<std::uint64_t>> computeNodeHashes(const Graph& graph) {
+    return withStackForDepth(graph.nodes().size(), [&] { return nodeHashesUnbounded(graph); });
+}
+Result<std::vector<bool>> computeTimeDependence(const Graph& graph) {
+    return withStackForDepth(graph.nodes().size(), [&] { return timeDependenceUnbounded(graph); });
+}
+Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
+    return withStackForDepth(graph.nodes().size(), [&] { return buildUnbounded(graph, options); });
+}
+
+namespace {
+
+Result<std::vector<std::uint64_t>> nodeHashesUnbounded(const Graph& graph) {
     auto problems = graph.validate();
     std::erase_if(problems, [](const Problem& p) { return p.where == "/outputs"; });
     if (!problems.empty()) return problemsError(problems, ErrorKind::InvalidGraph);
@@ -219,7 +239,7 @@ Result<std::vector<std::uint64_t>> computeNodeHashes(const Graph& graph) {
     return hashes;
 }
 
-Result<std::vector<bool>> computeTimeDependence(const Graph& graph) {
+Result<std::vector<bool>> timeDependenceUnbounded(const Graph& graph) {
     auto problems = graph.validate();
     std::erase_if(problems, [](const Problem& p) { return p.where == "/outputs"; });
     if (!problems.empty()) return problemsError(problems, ErrorKind::InvalidGraph);
@@ -297,7 +317,7 @@ void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, Valu
 
 }  // namespace
 
-Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
+Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
     auto problems = graph.validate();
     std::vector<PortRef> requested = options.outputs.empty() ? graph.effectiveOutputs() : options.outputs;
     if (!options.outputs.empty()) {
@@ -719,5 +739,7 @@ Result<Plan> Plan::build(const Graph& graph, const PlanOptions& options) {
     }
     return plan;
 }
+
+}  // namespace
 
 }  // namespace gouache

@@ -369,6 +369,9 @@ struct OpenedFile {
 // The part (subimage) is the one named by `part`, else the one `subimage` sets explicitly, else
 // the first part that holds the requested layer or channels (multi-part EXRs keep each layer in
 // its own part).
+// The plan's limit on any image side (graph/Plan.cpp refuses larger outputs the same way).
+constexpr int kMaxImageSide = 65536;
+
 Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
     const std::string& param = ps.getString("path");
     if (param.empty()) return Error(ErrorKind::Input, "read: the path param is empty");
@@ -457,6 +460,16 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
     if (f.spec.deep) return inputError(f.path, "deep images are not supported");
     if (f.spec.depth > 1) return inputError(f.path, "volume images are not supported");
     if (f.spec.width <= 0 || f.spec.height <= 0 || f.spec.channels.empty()) return inputError(f.path, "image is empty");
+    // Headers can claim anything (a damaged file, a fuzzer's): the stored pixels and the frame
+    // must fit what a texture can hold before anything is allocated for them (validate sees it).
+    const auto tooLarge = [](int w, int h) { return w > kMaxImageSide || h > kMaxImageSide; };
+    if (tooLarge(f.spec.width, f.spec.height))
+        return inputError(f.path, "its header claims " + std::to_string(f.spec.width) + "x" + std::to_string(f.spec.height) +
+                                      " stored pixels; at most " + std::to_string(kMaxImageSide) + " on a side");
+    if (tooLarge(f.spec.fullWidth, f.spec.fullHeight))
+        return inputError(f.path, "its header claims a " + std::to_string(f.spec.fullWidth) + "x" +
+                                      std::to_string(f.spec.fullHeight) + " display window; at most " +
+                                      std::to_string(kMaxImageSide) + " on a side");
 
     const std::string& transfer = ps.getString("transfer");
     // With a colour space the OCIO conversion owns the curve: auto means no sRGB decode of its own.

@@ -772,6 +772,41 @@ void writePretty(const Json& j, std::string& out, int indent) {
     }
 }
 
+// The shape of `text` before it is parsed: where it nests arrays and objects deeper than
+// kMaxJsonDepth, or gives an object more than kMaxJsonObjectMembers members (the byte offset of
+// the bracket or key that goes too far), strings skipped. A graph file nests about six levels; a
+// hostile one nested 10^6 deep would otherwise end the parse and its destruction in an
+// allocation failure or a stack overflow, and the parser's key-ordered objects insert in linear
+// time, so an object of 10^6 members would take hours.
+struct JsonShapeProblem {
+    std::size_t at = std::string::npos;
+    std::string what;
+};
+
+JsonShapeProblem jsonShapeProblem(const std::string& text) {
+    std::vector<std::pair<bool, std::size_t>> open;  // (object, members so far) per level
+    bool inString = false;
+    for (std::size_t i = 0; i < text.size(); ++i) {
+        const char c = text[i];
+        if (inString) {
+            if (c == '\\') ++i;
+            else if (c == '"') inString = false;
+        } else if (c == '"') {
+            inString = true;
+        } else if (c == '[' || c == '{') {
+            open.push_back({c == '{', 0});
+            if (int(open.size()) > kMaxJsonDepth)
+                return {i, "nested deeper than " + std::to_string(kMaxJsonDepth) + " arrays/objects"};
+        } else if (c == ']' || c == '}') {
+            if (!open.empty()) open.pop_back();
+        } else if (c == ':' && !open.empty() && open.back().first && ++open.back().second > kMaxJsonObjectMembers) {
+            return {i, "an object with more than " + std::to_string(kMaxJsonObjectMembers) + " members"};
+        }
+    }
+    return {};
+}
+
+
 std::string syntaxErrorMessage(const std::string& text, const Json::parse_error& e, const std::string& sourceName) {
     // e.byte counts the offending character (1-based); 0 when unknown.
     auto [line, column] = lineColumn(text, e.byte > 0 ? e.byte - 1 : 0);
@@ -796,6 +831,20 @@ std::string GraphLoad::message() const {
 
 GraphLoad loadGraphString(const std::string& text, const NodeRegistry& registry, const std::string& baseDir,
                           const std::string& sourceName) {
+    if (text.size() > kMaxGraphFileBytes) {
+        GraphLoad out;
+        out.kind = ErrorKind::InvalidGraph;
+        out.problems.push_back({"", sourceName + ": the graph is " + std::to_string(text.size() >> 20) +
+                                        " MiB; graph files are at most " + std::to_string(kMaxGraphFileBytes >> 20) + " MiB"});
+        return out;
+    }
+    if (const JsonShapeProblem shape = jsonShapeProblem(text); shape.at != std::string::npos) {
+        auto [line, column] = lineColumn(text, shape.at);
+        GraphLoad out;
+        out.problems.push_back({"", sourceName + ":" + std::to_string(line) + ":" + std::to_string(column) +
+                                        ": refused: " + shape.what});
+        return out;
+    }
     std::vector<Problem> duplicates;
     DuplicateKeyFinder finder(duplicates);
     Json root;
@@ -826,12 +875,19 @@ GraphLoad loadGraphFile(const std::string& path, const NodeRegistry& registry) {
         out.problems.push_back({"", path + ": cannot read graph file: " + std::strerror(err)});
         return out;
     };
+    if (std::string why = notARegularFile(path); !why.empty()) {
+        GraphLoad out;
+        out.kind = ErrorKind::Input;
+        out.problems.push_back({"", path + ": cannot read graph file: " + why});
+        return out;
+    }
     std::FILE* f = std::fopen(path.c_str(), "rb");
     if (!f) return cannotRead(errno);
     std::string text;
     char buffer[65536];
     std::size_t n = 0;
-    while ((n = std::fread(buffer, 1, sizeof buffer, f)) > 0) text.append(buffer, n);
+    // One byte past the limit is enough to refuse it (loadGraphString says how large it may be).
+    while (text.size() <= kMaxGraphFileBytes && (n = std::fread(buffer, 1, sizeof buffer, f)) > 0) text.append(buffer, n);
     if (std::ferror(f)) {  // e.g. EISDIR: fopen succeeds on a folder, reading fails
         int err = errno;
         std::fclose(f);
@@ -939,6 +995,8 @@ Status applyParamOverride(Graph& graph, const std::string& assignment) {
                      (node->type->params.empty() ? std::string() : "; params: " + paramNames(*node->type)));
     }
 
+    if (const JsonShapeProblem shape = jsonShapeProblem(text); shape.at != std::string::npos)
+        return usage("the value of " + nodeId + "." + param + " is refused: " + shape.what);
     Json value = Json::parse(text, nullptr, /*allow_exceptions=*/false);
     // Keyframes or an expression, as in the file: {"keys": [[1, 0], [10, 2]]}, {"expr": "frame*0.1"}.
     if (!value.is_discarded() && value.is_object() && spec->type != ParamType::Json) {

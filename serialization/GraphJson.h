@@ -2,6 +2,7 @@
 // docs/graph-format.md. Every problem names its JSON pointer and says what was expected and found.
 #pragma once
 
+#include <cstddef>
 #include <optional>
 #include <string>
 #include <vector>
@@ -13,6 +14,10 @@ namespace gouache {
 
 inline constexpr const char* kGraphFormatName = "gouache-graph";
 inline constexpr int kGraphFormatVersion = 1;
+// Limits of what a graph file may be, refused with their own message before parsing.
+inline constexpr std::size_t kMaxGraphFileBytes = std::size_t(64) << 20;
+inline constexpr int kMaxJsonDepth = 256;  // nested arrays/objects (a graph file nests about six)
+inline constexpr std::size_t kMaxJsonObjectMembers = 50000;  // as many nodes as a graph may have
 
 struct GraphLoad {
     std::optional<Graph> graph;     // set when there are no problems

@@ -1,0 +1,214 @@
+// Hostile input through the command line: what a bad graph, file or path gets is one clear line
+// with its own exit code, never a hang, a crash or an allocation failure (exit 1). Each case here
+// was one of those before.
+#include <gtest/gtest.h>
+
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iterator>
+#include <string>
+
+#include "core/DeepStack.h"
+#include "graph/Graph.h"
+#include "graph/Plan.h"
+#include "nodes/Nodes.h"
+#include "tests/TestSupport.h"
+
+namespace {
+
+struct CliRun {
+    int code = -1;
+    std::string out;  // stdout and stderr together
+};
+
+// `timeout` turns a hang into exit 124, which no case expects.
+CliRun runCli(const std::string& args) {
+    CliRun r;
+    const std::string cmd = "timeout 20 " + std::string(GOUACHE_CLI) + " " + args + " 2>&1";
+    FILE* p = popen(cmd.c_str(), "r");
+    char buf[4096];
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) r.out.append(buf, n);
+    const int status = pclose(p);
+    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return r;
+}
+
+std::string writeFile(const std::string& path, const std::string& text) {
+    std::ofstream(path) << text;
+    return path;
+}
+
+std::string readGraph(const std::string& path) {
+    return R"({"format": "gouache-graph", "version": 1, "nodes": {
+        "r": {"type": "read", "params": {"path": ")" + path + R"("}},
+        "w": {"type": "write", "inputs": {"in": "r"}, "params": {"path": "out.exr"}}}})";
+}
+
+TEST(HostileInput, GraphFilesThatAreNotRegularFilesAreRefusedAtOnce) {
+    const std::string dir = gouache::test::makeTempDir("hostile-graph");
+    const std::string fifo = dir + "/graph.json";
+    ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+    for (const std::string& path : {std::string("/dev/zero"), std::string("/dev/urandom"), fifo}) {
+        for (const char* cmd : {"validate", "plan", "render"}) {
+            CliRun r = runCli(std::string(cmd) + " " + path);
+            EXPECT_EQ(r.code, 4) << cmd << " " << path << ": " << r.out;
+            EXPECT_NE(r.out.find("not a regular file"), std::string::npos) << r.out;
+        }
+    }
+}
+
+TEST(HostileInput, ReadPathsThatAreNotRegularFilesAreRefusedAtValidation) {
+    const std::string dir = gouache::test::makeTempDir("hostile-read");
+    const std::string fifo = dir + "/in.exr";
+    ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+    for (const std::string& path : {std::string("/dev/zero"), std::string("/dev/urandom"), fifo}) {
+        const std::string graph = writeFile(dir + "/g.json", readGraph(path));
+        for (const char* cmd : {"validate", "render"}) {
+            CliRun r = runCli(std::string(cmd) + " " + graph);
+            EXPECT_EQ(r.code, 4) << cmd << " " << path << ": " << r.out;
+            EXPECT_NE(r.out.find("/nodes/r"), std::string::npos) << r.out;
+            EXPECT_NE(r.out.find("not a regular file"), std::string::npos) << r.out;
+        }
+    }
+}
+
+TEST(HostileInput, DeepNestingIsRefusedWithItsPlace) {
+    const std::string dir = gouache::test::makeTempDir("hostile-deep");
+    for (int depth : {300, 100000, 1000000}) {
+        // Inside a comment, where nothing else would look at it.
+        const std::string text = R"({"format": "gouache-graph", "version": 1, "comment": )" + std::string(depth, '[') +
+                                 std::string(depth, ']') + R"(, "nodes": {}})";
+        const std::string graph = writeFile(dir + "/deep.json", text);
+        CliRun r = runCli("validate " + graph);
+        EXPECT_EQ(r.code, 3) << depth << ": " << r.out;
+        EXPECT_NE(r.out.find("deep.json:1:"), std::string::npos) << r.out;
+        EXPECT_NE(r.out.find("refused: nested deeper than 256"), std::string::npos) << r.out;
+    }
+    // Brackets inside strings do not count.
+    const std::string ok = writeFile(dir + "/strings.json", R"({"format": "gouache-graph", "version": 1, "comment": ")" +
+                                                                std::string(1000, '[') + R"(", "nodes": {
+        "c": {"type": "constant"}, "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o.exr"}}}})");
+    CliRun r = runCli("validate " + ok);
+    EXPECT_EQ(r.code, 0) << r.out;
+    // --set values too.
+    CliRun s = runCli("validate " + ok + " --set 'c.color=" + std::string(400, '[') + std::string(400, ']') + "'");
+    EXPECT_EQ(s.code, 2) << s.out;
+    EXPECT_NE(s.out.find("refused: nested deeper than 256"), std::string::npos) << s.out;
+}
+
+// Long chains validate, plan and render (their traversals used to overflow the stack at ~15,000
+// nodes); graphs beyond the node limit are refused with a message, not parsed for hours.
+TEST(HostileInput, LongChainsWorkAndHugeGraphsAreRefused) {
+    const std::string dir = gouache::test::makeTempDir("hostile-chain");
+    auto chain = [&](int n, const std::string& name) {
+        std::string text = R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
+            "nodes": {"c": {"type": "constant"}, )";
+        std::string prev = "c";
+        for (int i = 0; i < n; ++i) {
+            const std::string id = "g" + std::to_string(i);
+            text += "\"" + id + "\": {\"type\": \"gamma\", \"inputs\": {\"in\": \"" + prev + "\"}}, ";
+            prev = id;
+        }
+        text += R"("w": {"type": "write", "inputs": {"in": ")" + prev + R"("}, "params": {"path": "out.exr"}}}})";
+        return writeFile(dir + "/" + name, text);
+    };
+    const std::string longChain = chain(20000, "chain.json");
+    for (const char* cmd : {"validate", "plan", "render"}) {
+        CliRun r = runCli(std::string(cmd) + " " + longChain);
+        EXPECT_EQ(r.code, 0) << cmd << ": " << r.out.substr(0, 400);
+    }
+    CliRun huge = runCli("validate " + chain(50001, "huge.json"));
+    EXPECT_EQ(huge.code, 3) << huge.out.substr(0, 400);
+    EXPECT_NE(huge.out.find("an object with more than 50000 members"), std::string::npos) << huge.out.substr(0, 400);
+}
+
+TEST(HostileInput, OversizedGraphFilesAreRefused) {
+    const std::string dir = gouache::test::makeTempDir("hostile-size");
+    const std::string path = dir + "/big.json";
+    {
+        std::ofstream f(path);
+        f << R"({"format": "gouache-graph", "version": 1, "comment": ")";
+    }
+    ASSERT_EQ(truncate(path.c_str(), (65ll << 20)), 0);  // a sparse 65 MiB file
+    CliRun r = runCli("validate " + path);
+    EXPECT_EQ(r.code, 3) << r.out;
+    EXPECT_NE(r.out.find("at most 64 MiB"), std::string::npos) << r.out;
+}
+
+// Subnormal numbers are finite numbers JSON allows (they used to end in "unexpected: stod").
+TEST(HostileInput, SubnormalNumbersAreNumbers) {
+    const std::string dir = gouache::test::makeTempDir("hostile-subnormal");
+    const std::string graph = writeFile(dir + "/g.json", R"({"format": "gouache-graph", "version": 1, "nodes": {
+        "c": {"type": "constant", "params": {"color": [1e-310, 4.9e-324, 0.5, 1]}},
+        "g": {"type": "gamma", "inputs": {"in": "c"}, "params": {"gamma": [1e-310, 1, 1]}},
+        "w": {"type": "write", "inputs": {"in": "g"}, "params": {"path": "o.exr"}}}})");
+    CliRun r = runCli("validate " + graph);
+    // gamma must be > 0 or in its range: either ok or a range message, never exit 1.
+    EXPECT_TRUE(r.code == 0 || r.code == 3) << r.out;
+    EXPECT_EQ(r.out.find("unexpected"), std::string::npos) << r.out;
+    CliRun s = runCli("plan " + graph + " --set c.color=[1e-310,0,0,1]");
+    EXPECT_TRUE(s.code == 0 || s.code == 3) << s.out;
+    EXPECT_EQ(s.out.find("unexpected"), std::string::npos) << s.out;
+}
+
+// A header that claims more pixels than any texture can hold is refused before anything is
+// allocated, by validate too (it used to pass validate and end render in std::bad_alloc).
+TEST(HostileInput, ImageHeadersClaimingHugeSizesAreRefused) {
+    const std::string dir = gouache::test::makeTempDir("hostile-header");
+    std::ifstream in(std::string(GOUACHE_SOURCE_DIR) + "/graphs/assets/scene.exr", std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string key = std::string("dataWindow") + '\0' + "box2i" + '\0';
+    const std::size_t at = bytes.find(key);
+    ASSERT_NE(at, std::string::npos);
+    const std::size_t box = at + key.size() + 4;  // after the attribute's size
+    const int claims[][4] = {{0, 0, 100663296, 0}, {0, 0, 262660, 15104}, {0, 0, 590747, 5119}};
+    for (const auto& c : claims) {
+        std::string damaged = bytes;
+        std::memcpy(&damaged[box], c, sizeof c);
+        std::ofstream(dir + "/damaged.exr", std::ios::binary) << damaged;
+        const std::string graph = writeFile(dir + "/g.json", readGraph(dir + "/damaged.exr"));
+        for (const char* cmd : {"validate", "render"}) {
+            CliRun r = runCli(std::string(cmd) + " " + graph);
+            EXPECT_EQ(r.code, 4) << cmd << ": " << r.out;
+            EXPECT_NE(r.out.find("at most 65536 on a side"), std::string::npos) << r.out;
+        }
+    }
+}
+
+TEST(HostileInput, ManifestsThatAreNotRegularFilesAreRefused) {
+    CliRun r = runCli("batch --manifest /dev/zero");
+    EXPECT_EQ(r.code, 4) << r.out;
+    EXPECT_NE(r.out.find("not a regular file"), std::string::npos) << r.out;
+}
+
+}  // namespace
+
+namespace gouache {
+namespace {
+
+// The node limit holds for graphs built in code too.
+TEST(HostileInput, GraphsBuiltInCodeBeyondTheNodeLimitAreRefused) {
+    Graph g(builtinNodes());
+    ASSERT_TRUE(g.addNode("constant", "c").ok());
+    std::string prev = "c";
+    for (std::size_t i = 0; i < kMaxGraphNodes; ++i) {
+        const std::string id = "g" + std::to_string(i);
+        ASSERT_TRUE(g.addNode("gamma", id).ok());
+        ASSERT_TRUE(g.connect({prev}, id, "in").ok());
+        prev = id;
+    }
+    g.addOutput({prev});
+    const auto problems = g.validate();
+    ASSERT_EQ(problems.size(), 1u);
+    EXPECT_EQ(problems[0].where, "/nodes");
+    EXPECT_NE(problems[0].message.find("at most 50000"), std::string::npos) << problems[0].message;
+    EXPECT_FALSE(Plan::build(g).ok());
+}
+
+}  // namespace
+}  // namespace gouache
