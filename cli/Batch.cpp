@@ -112,7 +112,8 @@ int cmdBatch(const BatchArgs& a, const BatchLoader& load) {
     if (!quiet) std::printf("gpu: %s\n", (*backend)->describe().c_str());
     EvaluatorOptions eo;
     eo.cacheBytes = std::size_t(a.cacheMb * 1024 * 1024);
-    eo.fuse = true;  // as `render` runs it (graph/Fusion.h)
+    eo.fuse = true;           // as `render` runs it (graph/Fusion.h)
+    eo.foldConstants = true;  // likewise: pixel-wise nodes of constants at plan time
     Evaluator ev(**backend, eo);
 
     std::vector<Error> failures;

@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <memory>
+#include <csignal>
 #include <cstdio>
 #include <thread>
 #include <filesystem>
@@ -844,6 +845,10 @@ int main(int argc, char** argv) {
         phases::reexecWithHugePages(argv);
     phases::markMain();  // first: the start-up phase is the time before this line
     cli::tuneAllocatorForFrames();  // before any thread (EGL, I/O threads): cli/Sequence.h
+    // A file-size limit (ulimit -f, a farm's quota) makes writes past it fail with EFBIG, which
+    // every encoder reports as a failed write (exit 6, temporary removed), instead of a signal
+    // that kills the process mid-write and leaves the temporary behind.
+    std::signal(SIGXFSZ, SIG_IGN);
     CLI::App app{"Gouache: a node-based compositing graph engine on the GPU (headless EGL + OpenGL)", "gouache"};
     app.footer(kExitCodes);
     app.set_version_flag("--version", std::string("gouache ") + GOUACHE_VERSION);

@@ -24,6 +24,7 @@
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
+#include <cerrno>
 #include <cstring>
 #include <limits>
 
@@ -313,6 +314,7 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const float* p
     const std::size_t rowBytes = rowSamples * std::size_t(bits / 8);
     std::vector<unsigned char> strip(rowBytes * kRowsPerStrip);
     bool ok = true;
+    int writeErrno = 0;  // libtiff's messages do not say why a write failed (a full disk)
     for (int y0 = 0, s = 0; y0 < p.height && ok; y0 += kRowsPerStrip, ++s) {
         const int rows = std::min(kRowsPerStrip, p.height - y0);
         const std::size_t n = std::size_t(rows) * rowSamples;
@@ -325,7 +327,9 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const float* p
         const float* src = p.rows ? p.rows->row(y0) : pixels + std::size_t(y0) * rowSamples;
         if (bits == 32 && compression == COMPRESSION_NONE && !TIFFIsByteSwapped(tif)) {
             // Stored as given: the caller's rows go to the file without a copy.
+            errno = 0;
             ok = TIFFWriteRawStrip(tif, tstrip_t(s), const_cast<float*>(src), tmsize_t(n * 4)) >= 0;
+            if (!ok) writeErrno = errno;
             if (p.rows) p.rows->release(y0 + rows);
             continue;
         }
@@ -339,14 +343,21 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const float* p
         else
             for (std::size_t i = 0; i < n; ++i) strip[i] = toInteger<std::uint8_t>(src[i]);
         if (p.rows) p.rows->release(y0 + rows);  // the strip holds a copy
+        errno = 0;
         ok = TIFFWriteEncodedStrip(tif, tstrip_t(s), strip.data(), tmsize_t(rowBytes) * rows) >= 0;
+        if (!ok) writeErrno = errno;
     }
     // TIFFClose writes the directory; a failure there (a full disk) is only seen through
     // TIFFFlush, so flush first and check.
-    if (ok) ok = TIFFFlush(tif) == 1;
+    if (ok) {
+        errno = 0;
+        ok = TIFFFlush(tif) == 1;
+        if (!ok) writeErrno = errno;
+    }
     TIFFClose(tif);
     if (!ok || !messages.error.empty()) {
-        error = path + ": " + (messages.error.empty() ? "write failed" : messages.error);
+        error = path + ": " + (messages.error.empty() ? "write failed" : messages.error) +
+                (writeErrno ? std::string(": ") + std::strerror(writeErrno) : std::string());
         return false;
     }
     return true;

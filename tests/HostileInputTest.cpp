@@ -9,6 +9,7 @@
 
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <string>
@@ -177,6 +178,38 @@ TEST(HostileInput, ImageHeadersClaimingHugeSizesAreRefused) {
             EXPECT_EQ(r.code, 4) << cmd << ": " << r.out;
             EXPECT_NE(r.out.find("at most 65536 on a side"), std::string::npos) << r.out;
         }
+    }
+}
+
+// A write that runs out of room (here a file-size limit, as a full disk or a quota) fails with
+// exit 6 for every format and leaves neither the final file nor a temporary. PNG used to be
+// left truncated under its final name with exit 0 (OpenImageIO drops libpng's write errors), and
+// the size limit's signal killed the process with the temporary left behind.
+TEST(HostileInput, WritesThatRunOutOfRoomFailCleanly) {
+    const std::string dir = gouache::test::makeTempDir("hostile-full");
+    for (const char* ext : {"png", "jpg", "exr", "tif"}) {
+        SCOPED_TRACE(ext);
+        const std::string graph = writeFile(dir + "/g.json", std::string(R"({"format": "gouache-graph", "version": 1,
+            "settings": {"width": 512, "height": 512}, "nodes": {
+            "n": {"type": "noise", "params": {"octaves": 4}},
+            "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.)") + ext + R"("}}}})");
+        CliRun r;
+        {
+            const std::string cmd = "cd " + dir + " && ulimit -f 16 && timeout 20 " + std::string(GOUACHE_CLI) +
+                                    " render g.json 2>&1";
+            FILE* p = popen(("bash -c '" + cmd + "'").c_str(), "r");
+            char buf[4096];
+            while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) r.out.append(buf, n);
+            const int status = pclose(p);
+            r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+        }
+        EXPECT_EQ(r.code, 6) << r.out;
+        EXPECT_NE(r.out.find("File too large"), std::string::npos) << r.out;
+        EXPECT_FALSE(std::ifstream(dir + "/out." + ext).good()) << "nothing under the final name";
+        std::size_t temporaries = 0;
+        for (const auto& e : std::filesystem::directory_iterator(dir))
+            temporaries += e.path().filename().string().find("gouache-tmp") != std::string::npos;
+        EXPECT_EQ(temporaries, 0u);
     }
 }
 

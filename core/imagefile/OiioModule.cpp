@@ -5,7 +5,14 @@
 // Files are opened with oiio:UnassociatedAlpha=1: OpenImageIO hands back the stored numbers, and
 // ImagePart::unassociated says when colour is straight. Writes set it back for straight parts.
 // Self-contained: it uses only the header's types, never the gouache library.
+#include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <vector>
 
 #include "core/ImageFile.h"
 
@@ -145,6 +152,16 @@ public:
             error = oneLine(OIIO::geterror());
             return false;
         }
+        // OpenImageIO does not report libpng's or libjpeg's own write errors: on a full disk it
+        // left a truncated PNG and said it had written it. So the encoder writes into memory
+        // where the format allows a proxy, and the bytes go to the file with every write
+        // checked; other formats are read back whole once written.
+        std::vector<unsigned char> bytes;
+        std::unique_ptr<OIIO::Filesystem::IOVecOutput> proxy;
+        if (out->supports("ioproxy")) {
+            proxy = std::make_unique<OIIO::Filesystem::IOVecOutput>(bytes);
+            if (!out->set_ioproxy(proxy.get())) proxy.reset();
+        }
         std::vector<OIIO::ImageSpec> specs;
         for (const ImagePart& p : parts) specs.push_back(specOf(p));
         for (std::size_t s = 0; s < specs.size(); ++s) {
@@ -166,7 +183,37 @@ public:
             error = oneLine(out->geterror());
             return false;
         }
-        return true;
+        return proxy ? writeChecked(path, bytes, error) : readsBackWhole(path, error);
+    }
+
+    // The encoded bytes to the file: every write, the flush and the close checked.
+    static bool writeChecked(const std::string& path, const std::vector<unsigned char>& bytes, std::string& error) {
+        std::FILE* f = std::fopen(path.c_str(), "wb");
+        if (!f) {
+            error = path + ": cannot create the file: " + std::strerror(errno);
+            return false;
+        }
+        bool ok = bytes.empty() || std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
+        int err = ok ? 0 : errno;
+        if (ok && std::fflush(f) != 0) ok = false, err = errno;
+        if (std::fclose(f) != 0 && ok) ok = false, err = errno;
+        if (!ok) error = path + ": write failed: " + std::strerror(err);
+        return ok;
+    }
+
+    // For formats whose encoder writes the file itself: the file must decode completely.
+    static bool readsBackWhole(const std::string& path, std::string& error) {
+        auto in = OIIO::ImageInput::open(path);
+        bool ok = bool(in);
+        if (in) {
+            const OIIO::ImageSpec& spec = in->spec();
+            std::vector<float> pixels(std::size_t(spec.width) * std::size_t(spec.height) * std::size_t(spec.nchannels));
+            ok = in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data());
+            in->close();
+        }
+        (void)OIIO::geterror();
+        if (!ok) error = path + ": write failed: the written file does not read back whole (a full disk?)";
+        return ok;
     }
 
     bool formatSupports(const std::string& path, const std::string& feature, bool& supported,
