@@ -18,6 +18,7 @@
 #include "cli/Batch.h"
 #include "cli/Farm.h"
 #include "cli/Sequence.h"
+#include "core/AtomicFile.h"
 #include "core/ImageFile.h"
 #include "core/Phases.h"
 #include "core/PixelAllocator.h"
@@ -42,6 +43,7 @@ const char* kExitCodes = R"(Exit codes:
   5  GPU/EGL initialisation failure
   6  an output could not be written (nothing half-written is left behind)
   7  GPU execution failure (shader compile or GL error in a pass)
+  8  stopped by SIGTERM, SIGINT or SIGHUP (temporary files removed; finished outputs stay)
 Messages go to stderr, one line each, naming the file, JSON pointer or node.)";
 
 // Prints each line of a (possibly multi-line) message with a prefix; returns the exit code.
@@ -849,6 +851,7 @@ int main(int argc, char** argv) {
     // every encoder reports as a failed write (exit 6, temporary removed), instead of a signal
     // that kills the process mid-write and leaves the temporary behind.
     std::signal(SIGXFSZ, SIG_IGN);
+    removeTemporariesOnSignals();  // SIGTERM, SIGINT, SIGHUP: temporaries removed, exit 8
     CLI::App app{"Gouache: a node-based compositing graph engine on the GPU (headless EGL + OpenGL)", "gouache"};
     app.footer(kExitCodes);
     app.set_version_flag("--version", std::string("gouache ") + GOUACHE_VERSION);

@@ -24,7 +24,8 @@ const char* errorKindName(ErrorKind kind);
 
 // Exit codes of the `gouache` command, one per kind (documented in `gouache --help` and the
 // README): 0 ok, 1 internal, 2 usage, 3 invalid graph, 4 unreadable input, 5 GPU/EGL
-// initialisation, 6 write failure, 7 GPU execution failure. Never 33 and never above 125.
+// initialisation, 6 write failure, 7 GPU execution failure; 8 is a stop by signal (core/AtomicFile.h).
+// Never 33 and never above 125.
 int exitCodeFor(ErrorKind kind);
 
 struct Error {

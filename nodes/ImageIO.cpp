@@ -892,13 +892,11 @@ Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& sett
     // With a colour space the OCIO conversion owns the curve: auto means no sRGB encode of its own.
     w.srgb = transfer == "srgb" || (transfer == "auto" && integer && w.colorspace.empty());
 
-    // Same folder, same extension: the rename is atomic and the codec still picks the right format.
-    w.tmp = temporaryPathFor(w.path);
     std::string codecError;
-    w.codec = imagefile::codecForWriting(w.tmp, codecError);
+    w.codec = imagefile::codecForWriting(w.path, codecError);
     bool hasAlpha = false;
-    if (!w.codec || !w.codec->formatSupports(w.tmp, "alpha", hasAlpha, codecError))
-        return writeError(w.path, tidyIoError(codecError, w.tmp, w.path));
+    if (!w.codec || !w.codec->formatSupports(w.path, "alpha", hasAlpha, codecError))
+        return writeError(w.path, tidyIoError(codecError, w.path, w.path));
     const std::string& chans = ps.getString("channels");
     w.channels = chans == "y" ? 1 : chans == "rgb" || !hasAlpha ? 3 : 4;
     // PNG can only store straight alpha; integer data elsewhere follows the same convention (what
@@ -921,6 +919,9 @@ Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& sett
     stampHeader(spec, graphHash);
     spec.compression = ps.getString("compression");
     applyWindow(spec, ps, w.ext);
+    // Same folder, same extension: the rename is atomic and the codec still picks the right
+    // format. Registered (core/AtomicFile.h) until runWrite commits or discards it.
+    w.tmp = temporaryPathFor(w.path);
     return w;
 }
 
@@ -934,8 +935,19 @@ struct PixelsToWrite {
     imagefile::RowsReady* rows = nullptr;
 };
 
+Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const GraphSettings& settings,
+                         const std::string& baseDir);
+
+// Commits the temporary, or on any failure removes it (and its registration).
 Status runWrite(const PreparedWrite& w, const PixelsToWrite& src, const GraphSettings& settings,
                 const std::string& baseDir) {
+    Status st = runWriteUnguarded(w, src, settings, baseDir);
+    if (!st.ok()) discardTemporary(w.tmp);
+    return st;
+}
+
+Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const GraphSettings& settings,
+                         const std::string& baseDir) {
     PhaseScope phase(Phase::Encode);
     imagefile::RowsReady* rows = src.rows;
     const auto notArrived = [&] { return writeError(w.path, "the pixels did not arrive (readback failed)"); };
@@ -1426,6 +1438,7 @@ std::size_t writeStagingBytes(const ParamSet& params, const GraphSettings& setti
                               Size size) {
     auto w = prepareWrite(params, settings, baseDir, {}, size);
     if (!w.ok()) return std::size_t(size.width) * std::size_t(size.height) * 16;  // the write will report it
+    discardTemporary(w->tmp);  // never created: only its registration goes
     return stagingFor(*w, size).floats * sizeof(float);
 }
 

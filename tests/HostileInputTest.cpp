@@ -213,6 +213,60 @@ TEST(HostileInput, WritesThatRunOutOfRoomFailCleanly) {
     }
 }
 
+std::size_t temporariesIn(const std::string& dir) {
+    std::size_t n = 0;
+    for (const auto& e : std::filesystem::directory_iterator(dir)) n += e.path().filename().string().find("gouache-tmp") != std::string::npos;
+    return n;
+}
+
+// SIGTERM, SIGINT and SIGHUP at varied points of a large render: exit 8 and no temporary left;
+// an output under its final name is always complete (it was renamed into place whole).
+TEST(HostileInput, SignalsRemoveTheTemporariesAndExit8) {
+    const std::string dir = gouache::test::makeTempDir("hostile-signal");
+    writeFile(dir + "/g.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 2048, "height": 2048},
+        "nodes": {"n": {"type": "noise", "params": {"octaves": 2}},
+                  "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.exr", "datatype": "float"}},
+                  "t": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.tif", "compression": "zip"}}}})");
+    int stopped = 0;
+    const char* signals[] = {"TERM", "INT", "HUP"};
+    for (int i = 0; i < 9; ++i) {
+        std::filesystem::remove(dir + "/out.exr");
+        std::filesystem::remove(dir + "/out.tif");
+        const std::string delay = std::to_string(0.15 + 0.1 * i);
+        const std::string cmd = "cd " + dir + " && (" + std::string(GOUACHE_CLI) + " render g.json >/dev/null 2>&1 & pid=$!; sleep " +
+                                delay + "; kill -" + signals[i % 3] + " $pid; wait $pid; echo rc=$?)";
+        FILE* p = popen(("bash -c '" + cmd + "'").c_str(), "r");
+        std::string out;
+        char buf[256];
+        while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+        pclose(p);
+        const bool finished = out.find("rc=0") != std::string::npos;
+        EXPECT_TRUE(finished || out.find("rc=8") != std::string::npos) << "after " << delay << " s: " << out;
+        stopped += !finished;
+        EXPECT_EQ(temporariesIn(dir), 0u) << "after " << delay << " s";
+    }
+    EXPECT_GT(stopped, 0) << "no run was stopped: the delays are too long for this machine";
+}
+
+// Temporaries of processes that are gone (a SIGKILL) are removed by the next write into the
+// folder; those of a live process are not.
+TEST(HostileInput, StaleTemporariesOfDeadProcessesAreRemoved) {
+    const std::string dir = gouache::test::makeTempDir("hostile-stale");
+    pid_t dead = fork();
+    if (dead == 0) _exit(0);
+    waitpid(dead, nullptr, 0);  // a pid that is gone (not reused this soon)
+    const std::string stale = dir + "/.out.gouache-tmp-" + std::to_string(dead) + "-0.exr";
+    const std::string live = dir + "/.other.gouache-tmp-" + std::to_string(getpid()) + "-3.exr";
+    writeFile(stale, "half-written");
+    writeFile(live, "being written");
+    writeFile(dir + "/g.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
+        "nodes": {"c": {"type": "constant"}, "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.exr"}}}})");
+    CliRun r = runCli("render " + dir + "/g.json");
+    EXPECT_EQ(r.code, 0) << r.out;
+    EXPECT_FALSE(std::filesystem::exists(stale));
+    EXPECT_TRUE(std::filesystem::exists(live));
+}
+
 TEST(HostileInput, ManifestsThatAreNotRegularFilesAreRefused) {
     CliRun r = runCli("batch --manifest /dev/zero");
     EXPECT_EQ(r.code, 4) << r.out;
