@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "cli/Validators.h"
 #include "core/AtomicFile.h"
 #include "gpu/GlBackend.h"
 #include "graph/Evaluator.h"
@@ -21,7 +22,7 @@ void addBatchOptions(CLI::App* cmd, BatchArgs& a) {
     cmd->add_option("--manifest", a.manifest,
                     "JSON list of items {\"name\", \"graph\", \"set\": {\"NODE.PARAM\": VALUE}, \"output\", \"frames\"}");
     cmd->add_option("--set", a.sets, "override a param in every item: NODE.PARAM=VALUE");
-    cmd->add_option("--frames", a.frames.frames, "frames in Nuke's syntax (items without their own \"frames\")");
+    cmd->add_option("--frames", a.frames.frames, "frames in Nuke's syntax (items without their own \"frames\")")->check(NonEmpty);
     cmd->add_option("--start", a.frames.start, "first frame (with --end)");
     cmd->add_option("--end", a.frames.end, "last frame, inclusive (with --start)");
     cmd->add_option("--step", a.frames.step, "frame step with --start/--end");
@@ -31,7 +32,7 @@ void addBatchOptions(CLI::App* cmd, BatchArgs& a) {
     cmd->add_flag("--no-io-threads", a.noAsyncIO, "read and write files on the GPU thread");
     cmd->add_option("--gpu", a.gpu, "EGL platform: auto, surfaceless, device or device:N");
     cmd->add_option("--cache-size", a.cacheMb, "result cache budget in MiB, shared by all items (default 512)")
-        ->check(CLI::NonNegativeNumber);
+        ->check(FiniteNonNegative);
     cmd->add_flag("-q,--quiet", a.quiet, "print only failures and the summary");
 }
 

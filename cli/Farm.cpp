@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 
 #include "cli/Sequence.h"
+#include "cli/Validators.h"
 
 namespace gouache::cli {
 
@@ -18,7 +19,7 @@ namespace {
 void addCommon(CLI::App* cmd, FarmArgs& a) {
     cmd->add_option("GRAPH", a.graph, "graph file (JSON); loaded and checked now, named by absolute path in the tasks")
         ->required();
-    cmd->add_option("-o,--output", a.output, "output file pattern (as render -o), e.g. out.####.exr");
+    cmd->add_option("-o,--output", a.output, "output file pattern (as render -o), e.g. out.####.exr")->check(NonEmpty);
     cmd->add_option("--set", a.sets, "override a param in every task: NODE.PARAM=VALUE");
     cmd->add_option("--size", a.size, "graph size WxH (as render --size)");
     cmd->add_option("--format", a.format, "working format: half or float")->check(CLI::IsMember({"half", "float"}));
@@ -245,7 +246,7 @@ CLI::App* addFarmCommands(CLI::App& app, FarmArgs& a) {
     farm->require_subcommand(1);
     a.slurm = farm->add_subcommand("slurm", "write (and with --submit, sbatch) a job-array script: one array task per chunk");
     addCommon(a.slurm, a);
-    a.slurm->add_option("--frames", a.frames, "frames in Nuke's syntax: 1-1000, 1-100x2, 1,5,10-20 (required)");
+    a.slurm->add_option("--frames", a.frames, "frames in Nuke's syntax: 1-1000, 1-100x2, 1,5,10-20 (required)")->check(NonEmpty);
     a.slurm->add_option("--chunk", a.chunk, "frames per array task (default 10)")->check(CLI::Range(1, 1000000));
     a.slurm->add_option("--partition", a.partition, "Slurm partition (#SBATCH --partition)");
     a.slurm->add_option("--time", a.time, "time limit per task (#SBATCH --time), e.g. 00:30:00");
@@ -258,7 +259,7 @@ CLI::App* addFarmCommands(CLI::App& app, FarmArgs& a) {
     addCommon(a.opencue, a);
     a.deadline = farm->add_subcommand("deadline", "print Deadline CommandLine job and plugin info (<STARTFRAME> / <ENDFRAME>)");
     addCommon(a.deadline, a);
-    a.deadline->add_option("--frames", a.frames, "the job's frame list (Frames=), Nuke syntax");
+    a.deadline->add_option("--frames", a.frames, "the job's frame list (Frames=), Nuke syntax")->check(NonEmpty);
     a.deadline->add_option("--chunk", a.chunk, "frames per task (ChunkSize=, default 10)")->check(CLI::Range(1, 1000000));
     a.deadline->add_option("--job-name", a.jobName, "job name (default gouache)");
     return farm;

@@ -18,6 +18,7 @@
 #include "cli/Batch.h"
 #include "cli/Farm.h"
 #include "cli/Sequence.h"
+#include "cli/Validators.h"
 #include "core/AtomicFile.h"
 #include "core/ImageFile.h"
 #include "core/Phases.h"
@@ -118,6 +119,16 @@ int applyRoi(Graph& g, const std::string& roi, const std::string& graphPath, std
             if (!n || n->type->outputs.empty()) continue;
             auto it = byName.find(src.node + "." + (src.port.empty() ? n->type->outputs[0] : src.port));
             if (it != byName.end()) fullSize[src.str()] = it->second;
+        }
+    }
+    // A rect that misses every frame it would cut is a typo (it would write empty images).
+    if (!fullSize.empty()) {
+        bool meets = false;
+        for (const auto& [name, size] : fullSize) meets = meets || !out->intersect(Rect::of(size)).empty();
+        if (!meets) {
+            const Size s = fullSize.begin()->second;
+            return report("", Error(ErrorKind::Usage, "--roi " + roi + " lies wholly outside the " + std::to_string(s.width) +
+                                                          "x" + std::to_string(s.height) + " frame"));
         }
     }
     int k = 0;
@@ -867,18 +878,18 @@ int main(int argc, char** argv) {
     addGraphOptions(render, renderGraph);
     addRoiOption(render, renderGraph);
     render->add_option("-o,--output", output,
-                       "output file: sets the path of the graph's one write node, or writes its first output");
+                       "output file: sets the path of the graph's one write node, or writes its first output")->check(cli::NonEmpty);
     render->add_option("--gpu", gpuOption, "EGL platform: auto, surfaceless, device or device:N (or $GOUACHE_GPU)");
     render->add_option("--cache-size", cacheMb, "result cache budget in MiB (0: off; default 0 for one frame, 512 for a range)")
-        ->check(CLI::NonNegativeNumber);
+        ->check(cli::FiniteNonNegative);
     RenderSequenceArgs renderSeq;
     DiskCacheArgs diskArgs;
     render->add_option("--disk-cache", diskArgs.dir,
                        "persistent cache folder shared between processes (or $GOUACHE_DISK_CACHE): static values are "
                        "stored as EXR files and read back by later renders");
     render->add_option("--disk-cache-size", diskArgs.sizeMb, "disk cache budget in MiB, oldest files pruned first (0: no limit)")
-        ->check(CLI::NonNegativeNumber);
-    render->add_option("--frames", renderSeq.frames.frames, "frames in Nuke's syntax: 1-100, 1-100x2, 1,5,10-20, -10--5");
+        ->check(cli::FiniteNonNegative);
+    render->add_option("--frames", renderSeq.frames.frames, "frames in Nuke's syntax: 1-100, 1-100x2, 1,5,10-20, -10--5")->check(cli::NonEmpty);
     render->add_option("--start", renderSeq.frames.start, "first frame (with --end; farm templates' #FRAME_START#)");
     render->add_option("--end", renderSeq.frames.end, "last frame, inclusive (with --start)");
     render->add_option("--step", renderSeq.frames.step, "frame step with --start/--end (default 1)");
@@ -903,13 +914,13 @@ int main(int argc, char** argv) {
     cli::FrameOptions planFrames;
     planCmd->add_option("--frames", planFrames.frames,
                         "plan the first frame of this list (Nuke's syntax), then say what frames 2..N run again and "
-                        "what comes from the result cache");
+                        "what comes from the result cache")->check(cli::NonEmpty);
     planCmd->add_option("--start", planFrames.start, "first frame (with --end)");
     planCmd->add_option("--end", planFrames.end, "last frame, inclusive (with --start)");
     planCmd->add_option("--step", planFrames.step, "frame step with --start/--end (default 1)");
     double planCacheMb = -1;
     planCmd->add_option("--cache-size", planCacheMb, "the result cache budget render would have, in MiB (default as render: 0 for one frame, 512 for a range)")
-        ->check(CLI::NonNegativeNumber);
+        ->check(cli::FiniteNonNegative);
     planCmd->footer(kExitCodes);
 
     auto* nodes = app.add_subcommand("nodes", "list node types with their ports and params");

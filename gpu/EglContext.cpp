@@ -3,6 +3,7 @@
 #include <epoxy/egl.h>
 #include <epoxy/gl.h>
 
+#include <cerrno>
 #include <cstdlib>
 #include <cstring>
 #include <vector>
@@ -81,8 +82,12 @@ Result<EglOptions> parseGpuOption(const std::string& text) {
     if (text.rfind("device:", 0) == 0) {
         o.platform = EglOptions::Platform::Device;
         char* end = nullptr;
+        errno = 0;
         long n = std::strtol(text.c_str() + 7, &end, 10);
-        if (end && *end == '\0' && n >= 0 && end != text.c_str() + 7) {
+        if (end && *end == '\0' && end != text.c_str() + 7) {
+            // An index past any machine's devices (or one that overflows) is a typo, not device 0.
+            if (errno == ERANGE || n < 0 || n > 65535)
+                return Error(ErrorKind::Usage, "--gpu device:N: N must be 0..65535, found '" + text.substr(7) + "'");
             o.device = int(n);
             return o;
         }

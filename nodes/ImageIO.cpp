@@ -758,6 +758,39 @@ std::optional<std::string> checkCompressionName(const std::string& value, bool e
     return std::nullopt;
 }
 
+// The compression a write asks for must be one its file's format has, with a level in range:
+// a PNG asked for "piz", a TIFF for "rle", or zip:99 used to be written with something else.
+Status checkCompressionForFormat(const ParamSet& ps) {
+    const std::string value = ps.getString("compression");
+    if (value.empty()) return {};
+    std::string ext = lower(fs::path(ps.getString("path")).extension().string());
+    if (!ext.empty() && ext[0] == '.') ext.erase(0, 1);
+    const auto colon = value.find(':');
+    const std::string name = value.substr(0, colon);
+    const std::string level = colon == std::string::npos ? "" : value.substr(colon + 1);
+    std::vector<std::string> allowed;
+    std::string format;
+    if (ext == "exr") allowed = exrCompressions(), format = "EXR";
+    else if (ext == "tif" || ext == "tiff") allowed = {"none", "lzw", "zip", "packbits"}, format = "TIFF";
+    else if (ext == "png") allowed = {"zip"}, format = "PNG";
+    else if (ext == "jpg" || ext == "jpeg") allowed = {"jpeg"}, format = "JPEG";
+    else return {};  // other formats: OpenImageIO takes what it knows
+    if (std::find(allowed.begin(), allowed.end(), name) == allowed.end()) {
+        std::string list;
+        for (const auto& n : allowed) list += (list.empty() ? "" : ", ") + n;
+        return Error(ErrorKind::InvalidGraph, "compression \"" + value + "\" is not a compression " + format + " files have (" + list + ")");
+    }
+    if (!level.empty()) {
+        const double v = std::strtod(level.c_str(), nullptr);
+        const bool zip = name == "zip" || name == "zips";
+        const double lo = zip || name == "jpeg" ? 1 : 0, hi = zip ? 9 : name == "jpeg" ? 100 : 1e6;
+        if (!(v >= lo && v <= hi) || (name != "dwaa" && name != "dwab" && v != std::floor(v)))
+            return Error(ErrorKind::InvalidGraph, "compression level in \"" + value + "\" is outside " +
+                                                      std::to_string(int(lo)) + ".." + std::to_string(int(hi)));
+    }
+    return {};
+}
+
 ParamSpec compressionParam(std::string def, bool exrOnly, std::string description) {
     ParamSpec p = stringParam("compression", std::move(def), std::move(description));
     p.check = [exrOnly](const ParamValue& v) -> std::optional<std::string> {
@@ -1076,6 +1109,7 @@ NodeType makeWriteType() {
         if (ctx.params.getString("path").empty())
             return Error(ErrorKind::InvalidGraph, "write: the path param is empty");
         GOUACHE_TRY(checkWindowParams(ctx.params));
+        GOUACHE_TRY(checkCompressionForFormat(ctx.params));
         if (const std::string cs = trim(ctx.params.getString("colorspace")); !cs.empty()) {
             auto proc = ioProcessor(cs, false, ctx.settings, ctx.baseDir);  // a bad name fails at validation
             if (!proc.ok()) return proc.error();

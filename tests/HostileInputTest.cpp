@@ -13,6 +13,7 @@
 #include <fstream>
 #include <iterator>
 #include <string>
+#include <vector>
 
 #include "core/DeepStack.h"
 #include "graph/Graph.h"
@@ -265,6 +266,46 @@ TEST(HostileInput, StaleTemporariesOfDeadProcessesAreRemoved) {
     EXPECT_EQ(r.code, 0) << r.out;
     EXPECT_FALSE(std::filesystem::exists(stale));
     EXPECT_TRUE(std::filesystem::exists(live));
+}
+
+// Options that are nonsense are usage errors naming the option (they used to render, exit 0).
+TEST(HostileInput, NonsenseOptionsAreUsageErrors) {
+    const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json";
+    struct Case {
+        std::string args, says;
+    };
+    const std::vector<Case> cases = {
+        {"render " + graph + " --frames ''", "--frames: must not be empty"},
+        {"plan " + graph + " --frames ''", "--frames: must not be empty"},
+        {"render " + graph + " -o ''", "--output: must not be empty"},
+        {"render " + graph + " --gpu device:99999999999999999999", "N must be 0..65535"},
+        {"render " + graph + " --gpu device:-1", "--gpu"},
+        {"render " + graph + " --cache-size nan", "must be a finite number"},
+        {"render " + graph + " --cache-size inf", "must be a finite number"},
+        {"plan " + graph + " --cache-size -1", "must be a finite number"},
+        {"render " + graph + " --roi 5000,5000,10,10", "lies wholly outside the 320x200 frame"},
+        {"render " + graph + " --roi -50,-50,20,20", "lies wholly outside"},
+    };
+    for (const Case& c : cases) {
+        CliRun r = runCli(c.args);
+        EXPECT_EQ(r.code, 2) << c.args << ": " << r.out;
+        EXPECT_NE(r.out.find(c.says), std::string::npos) << c.args << ": " << r.out;
+    }
+}
+
+// A compression its file's format does not have, or a level out of range, is refused at validation.
+TEST(HostileInput, CompressionsMustBeTheFormatsOwn) {
+    const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json";
+    for (const char* set : {"png.compression=piz", "exr.compression=lzw", "png.compression=zip:99", "exr.compression=zip:0",
+                            "exr.compression=zips:4.5"}) {
+        CliRun r = runCli("validate " + graph + " --set " + set);
+        EXPECT_EQ(r.code, 3) << set << ": " << r.out;
+        EXPECT_NE(r.out.find("compression"), std::string::npos) << r.out;
+    }
+    for (const char* set : {"png.compression=zip:6", "exr.compression=dwaa:45", "exr.compression=piz", "png.compression=zip"}) {
+        CliRun r = runCli("validate " + graph + " --set " + set);
+        EXPECT_EQ(r.code, 0) << set << ": " << r.out;
+    }
 }
 
 TEST(HostileInput, ManifestsThatAreNotRegularFilesAreRefused) {
