@@ -32,9 +32,17 @@ struct Error {
     ErrorKind kind = ErrorKind::Internal;
     // One line: where it happened (function, JSON pointer, node id or file) and what.
     std::string message;
+    // Where in its node the problem lies, as a JSON pointer suffix ("/params/path"), for errors
+    // a node type reports about one of its params; the plan prefixes the node's pointer.
+    std::string param;
 
     Error() = default;
     Error(ErrorKind k, std::string m) : kind(k), message(std::move(m)) {}
+    // This error, about the param `name` ("/params/<name>").
+    Error&& about(const std::string& name) && {
+        param = "/params/" + name;
+        return std::move(*this);
+    }
 };
 
 // Several problems found at once (validation reports every problem, not the first).

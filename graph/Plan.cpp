@@ -111,7 +111,7 @@ public:
         if (t.outputSizes) {
             auto r = t.outputSizes(sc);
             if (!r.ok()) {
-                problems.push_back({nodePointer(n.id), r.error().message});
+                problems.push_back({nodePointer(n.id) + r.error().param, r.error().message});
                 if (r.error().kind == ErrorKind::Input) kind = ErrorKind::Input;
                 failed_[i] = true;
                 return nullptr;

@@ -374,29 +374,29 @@ constexpr int kMaxImageSide = 65536;
 
 Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
     const std::string& param = ps.getString("path");
-    if (param.empty()) return Error(ErrorKind::Input, "read: the path param is empty");
+    if (param.empty()) return Error(ErrorKind::Input, "read: the path param is empty").about("path");
     OpenedFile f;
     f.path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded at settings.frame
 
     std::error_code ec;
     auto st = fs::status(f.path, ec);
-    if (ec || !fs::exists(st)) return inputError(f.path, "file does not exist");
-    if (fs::is_directory(st)) return inputError(f.path, "is a folder, not an image file");
+    if (ec || !fs::exists(st)) return inputError(f.path, "file does not exist").about("path");
+    if (fs::is_directory(st)) return inputError(f.path, "is a folder, not an image file").about("path");
 
     const std::string& channels = ps.getString("channels");
     const std::string layer = trim(ps.getString("layer"));
     if (!trim(channels).empty() && !layer.empty())
-        return Error(ErrorKind::InvalidGraph, f.path + ": set either channels or layer, not both");
+        return Error(ErrorKind::InvalidGraph, f.path + ": set either channels or layer, not both").about("channels");
     std::vector<std::string> names;
     if (!trim(channels).empty()) {
         auto n = splitChannels(channels, f.path);
-        if (!n.ok()) return n.error();
+        if (!n.ok()) return Error(n.error()).about("channels");
         names = *n;
     }
 
     std::string openError;
     f.in = imagefile::openImage(f.path, openError);
-    if (!f.in) return inputError(f.path, tidyIoError(stripPathPrefix(openError, f.path)));
+    if (!f.in) return inputError(f.path, tidyIoError(stripPathPrefix(openError, f.path))).about("path");
 
     // Every part's header (cheap: no pixels).
     const std::vector<imagefile::ImagePart>& parts = f.in->parts();
@@ -410,14 +410,15 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
             if (n == part) candidates.push_back(int(i));
             have += std::string(i ? ", " : "") + (n.empty() ? "(unnamed)" : "\"" + n + "\"");
         }
-        if (candidates.empty()) return inputError(f.path, "has no part named \"" + part + "\" (its parts: " + have + ")");
+        if (candidates.empty()) return inputError(f.path, "has no part named \"" + part + "\" (its parts: " + have + ")").about("part");
         candidates.resize(1);
     } else if (ps.isSet("subimage") || ps.getInt("subimage") != 0) {
         std::int64_t sub = ps.getInt("subimage");
         if (sub >= std::int64_t(parts.size()))
             return inputError(f.path, "has no subimage " + std::to_string(sub) + " (it has " +
                                           std::to_string(parts.size()) +
-                                          (parts.size() == 1 ? " subimage)" : " subimages)"));
+                                          (parts.size() == 1 ? " subimage)" : " subimages)"))
+                .about("subimage");
         candidates.push_back(int(sub));
     } else {
         for (std::size_t i = 0; i < parts.size(); ++i) candidates.push_back(int(i));
@@ -453,23 +454,23 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
                         channelList(parts[candidates[i]]);
             what += ")";
         }
-        return inputError(f.path, what);
+        return inputError(f.path, what).about(names.empty() ? "layer" : "channels");
     }
     f.map = *found;
     f.spec = parts[f.subimage];
-    if (f.spec.deep) return inputError(f.path, "deep images are not supported");
-    if (f.spec.depth > 1) return inputError(f.path, "volume images are not supported");
-    if (f.spec.width <= 0 || f.spec.height <= 0 || f.spec.channels.empty()) return inputError(f.path, "image is empty");
+    if (f.spec.deep) return inputError(f.path, "deep images are not supported").about("path");
+    if (f.spec.depth > 1) return inputError(f.path, "volume images are not supported").about("path");
+    if (f.spec.width <= 0 || f.spec.height <= 0 || f.spec.channels.empty()) return inputError(f.path, "image is empty").about("path");
     // Headers can claim anything (a damaged file, a fuzzer's): the stored pixels and the frame
     // must fit what a texture can hold before anything is allocated for them (validate sees it).
     const auto tooLarge = [](int w, int h) { return w > kMaxImageSide || h > kMaxImageSide; };
     if (tooLarge(f.spec.width, f.spec.height))
         return inputError(f.path, "its header claims " + std::to_string(f.spec.width) + "x" + std::to_string(f.spec.height) +
-                                      " stored pixels; at most " + std::to_string(kMaxImageSide) + " on a side");
+                                      " stored pixels; at most " + std::to_string(kMaxImageSide) + " on a side").about("path");
     if (tooLarge(f.spec.fullWidth, f.spec.fullHeight))
         return inputError(f.path, "its header claims a " + std::to_string(f.spec.fullWidth) + "x" +
                                       std::to_string(f.spec.fullHeight) + " display window; at most " +
-                                      std::to_string(kMaxImageSide) + " on a side");
+                                      std::to_string(kMaxImageSide) + " on a side").about("path");
 
     const std::string& transfer = ps.getString("transfer");
     // With a colour space the OCIO conversion owns the curve: auto means no sRGB decode of its own.
@@ -1107,9 +1108,9 @@ NodeType makeWriteType() {
         if (ctx.inputs.empty() || !ctx.inputs[0].has_value())
             return Error(ErrorKind::InvalidGraph, "write: input 'in' has no image (not connected)");
         if (ctx.params.getString("path").empty())
-            return Error(ErrorKind::InvalidGraph, "write: the path param is empty");
+            return Error(ErrorKind::InvalidGraph, "write: the path param is empty").about("path");
         GOUACHE_TRY(checkWindowParams(ctx.params));
-        GOUACHE_TRY(checkCompressionForFormat(ctx.params));
+        if (Status c = checkCompressionForFormat(ctx.params); !c.ok()) return Error(c.error()).about("compression");
         if (const std::string cs = trim(ctx.params.getString("colorspace")); !cs.empty()) {
             auto proc = ioProcessor(cs, false, ctx.settings, ctx.baseDir);  // a bad name fails at validation
             if (!proc.ok()) return proc.error();

@@ -308,6 +308,23 @@ TEST(HostileInput, CompressionsMustBeTheFormatsOwn) {
     }
 }
 
+// Problems with a param's content name the param, not just its node.
+TEST(HostileInput, MessagesNameTheParam) {
+    const std::string dir = gouache::test::makeTempDir("hostile-pointer");
+    const std::string missing = writeFile(dir + "/missing.json", readGraph(dir + "/nope.exr"));
+    CliRun r = runCli("validate " + missing);
+    EXPECT_EQ(r.code, 4) << r.out;
+    EXPECT_NE(r.out.find("/nodes/r/params/path: "), std::string::npos) << r.out;
+    const std::string layers = std::string(GOUACHE_SOURCE_DIR) + "/graphs/exr-layers.json";
+    CliRun l = runCli("validate " + layers + " --set diffuse.layer=nosuch");
+    EXPECT_NE(l.out.find("/nodes/diffuse/params/layer: "), std::string::npos) << l.out;
+    CliRun c = runCli("validate " + layers + " --set diffuse.channels=R,nosuch");
+    EXPECT_NE(c.out.find("/nodes/diffuse/params/channels: "), std::string::npos) << c.out;
+    const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json";
+    CliRun w = runCli("validate " + graph + " --set png.compression=piz");
+    EXPECT_NE(w.out.find("/nodes/png/params/compression: "), std::string::npos) << w.out;
+}
+
 TEST(HostileInput, ManifestsThatAreNotRegularFilesAreRefused) {
     CliRun r = runCli("batch --manifest /dev/zero");
     EXPECT_EQ(r.code, 4) << r.out;
