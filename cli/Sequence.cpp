@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <vector>
 #include <nlohmann/json.hpp>
 
 #include "core/FramePattern.h"
@@ -116,8 +117,17 @@ bool outputsExist(const Graph& g, const std::vector<int>& writes, int frame, std
         std::string path = imageio::nodeFilePath(g.nodes()[i].paramSet(frame), s, g.baseDir());
         std::error_code ec;
         if (!fs::is_regular_file(path, ec)) return false;
+        // Complete, not merely present: every part decodes (a file cut short by a crash or a full
+        // disk under someone else's writer has a good header and missing pixels).
         std::string err;
-        if (!imagefile::openImage(path, err)) return false;
+        auto in = imagefile::openImage(path, err);
+        if (!in) return false;
+        for (std::size_t p = 0; p < in->parts().size(); ++p) {
+            const imagefile::ImagePart& part = in->parts()[p];
+            if (part.deep || part.channels.empty()) return false;
+            std::vector<float> pixels(std::size_t(part.width) * std::size_t(part.height) * part.channels.size());
+            if (!in->read(int(p), 0, int(part.channels.size()), imagefile::PixelType::Float, pixels.data())) return false;
+        }
         paths.push_back(path);
     }
     return true;

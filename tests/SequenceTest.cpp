@@ -270,6 +270,23 @@ TEST(SequenceCli, SkipExistingLeavesFinishedFramesAlone) {
     EXPECT_NE(again.out.find("skipped 3 frame(s)"), std::string::npos) << again.out;
 }
 
+// A frame cut short (good header, missing pixels: a crash or a full disk under another writer)
+// is redone by --skip-existing, not skipped because it exists.
+TEST(SequenceCli, SkipExistingRedoesFramesThatDoNotDecode) {
+    std::string dir = test::makeTempDir("seq-skip-truncated");
+    std::string g = makeSequence(dir, 1, 3);
+    fs::create_directories(dir + "/out");
+    ASSERT_EQ(cli("render " + g + " --frames 1-3 -q").code, 0);
+    const std::string cut = dir + "/out/o.0002.exr";
+    fs::resize_file(cut, fs::file_size(cut) * 2 / 3);
+    CliResult r = cli("render " + g + " --frames 1-3 --skip-existing --progress none");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("skipped frame 1"), std::string::npos) << r.out;
+    EXPECT_EQ(r.out.find("skipped frame 2"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("skipped frame 3"), std::string::npos) << r.out;
+    EXPECT_NEAR(firstRed(cut), 0.2, 1e-3);
+}
+
 // write_layers is a file-writing sink like write: its path gets the pattern check, the "wrote"
 // lines and --skip-existing too.
 TEST(SequenceCli, WriteLayersFollowsTheSequenceRules) {
