@@ -308,6 +308,31 @@ TEST(HostileInput, CompressionsMustBeTheFormatsOwn) {
     }
 }
 
+// In a batch, an item whose output runs out of room is that item's failure (exit 6): the later
+// items still run and the summary is printed (a JPEG on a full disk used to end the process).
+TEST(HostileInput, AnItemThatCannotWriteNeverEndsABatch) {
+    const std::string dir = gouache::test::makeTempDir("hostile-batch");
+    writeFile(dir + "/big.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 512, "height": 512},
+        "nodes": {"n": {"type": "noise", "params": {"octaves": 4}},
+                  "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "big.jpg"}}}})");
+    writeFile(dir + "/small.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
+        "nodes": {"c": {"type": "constant"}, "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "small.exr"}}}})");
+    const std::string cmd = "cd " + dir + " && ulimit -f 16 && timeout 30 " + std::string(GOUACHE_CLI) +
+                            " batch big.json small.json 2>&1; echo rc=$?";
+    FILE* p = popen(("bash -c '" + cmd + "'").c_str(), "r");
+    std::string out;
+    char buf[4096];
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+    pclose(p);
+    EXPECT_NE(out.find("batch 1/2 big.json: failed, exit 6"), std::string::npos) << out;
+    EXPECT_NE(out.find("batch 2/2 small.json: ok"), std::string::npos) << out;
+    EXPECT_NE(out.find("1 of 2 item(s) ok"), std::string::npos) << out;
+    EXPECT_NE(out.find("rc=6"), std::string::npos) << out;
+    EXPECT_FALSE(std::filesystem::exists(dir + "/big.jpg"));
+    EXPECT_TRUE(std::filesystem::exists(dir + "/small.exr"));
+    EXPECT_EQ(temporariesIn(dir), 0u);
+}
+
 // Problems with a param's content name the param, not just its node.
 TEST(HostileInput, MessagesNameTheParam) {
     const std::string dir = gouache::test::makeTempDir("hostile-pointer");
