@@ -52,18 +52,10 @@ public:
 
     // Producer side.
     void publish(int rows) {
-        {
-            std::lock_guard<std::mutex> lock(mutex_);
-            rows_ = std::max(rows_, rows);
-        }
-        cv_.notify_all();
+        update([&] { rows_ = std::max(rows_, rows); });
     }
     void fail() {
-        {
-            std::lock_guard<std::mutex> lock(mutex_);
-            failed_ = true;
-        }
-        cv_.notify_all();
+        update([&] { failed_ = true; });
     }
     // Waits until rows [0, end) can be written: over a ring, until the rows they overwrite were
     // released. False: the consumer gave up (released everything before the end) — stop.
@@ -81,22 +73,23 @@ public:
         return rows_ >= rows;
     }
     void release(int rows) {
-        {
-            std::lock_guard<std::mutex> lock(mutex_);
-            released_ = std::max(released_, rows);
-        }
-        cv_.notify_all();
+        update([&] { released_ = std::max(released_, rows); });
     }
     // The consumer is done (written or failed): the producer never waits for it again.
     void abandon() {
+        update([&] { abandoned_ = true; });
+    }
+
+private:
+    template <class F>
+    void update(F&& change) {
         {
             std::lock_guard<std::mutex> lock(mutex_);
-            abandoned_ = true;
+            change();
         }
         cv_.notify_all();
     }
 
-private:
     float* base_;
     std::size_t rowFloats_;
     int ringRows_ = 0;

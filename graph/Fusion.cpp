@@ -8,12 +8,6 @@ namespace gouache::fusion {
 
 namespace {
 
-bool pixelWise(const Graph& graph, const PlanStep& step) {
-    const NodeType& t = *graph.nodes()[step.node].type;
-    // A step outside its region runs no node pass (the evaluator only clears it): not fusable.
-    return t.pixel && t.outputs.size() == 1 && step.outputs.size() == 1 && !step.outsideRegion;
-}
-
 std::string renamed(const std::string& text, const std::string& prefix) {
     std::string out;
     out.reserve(text.size() + 64);
@@ -107,7 +101,7 @@ std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& step
     for (std::size_t s = 0; s < n; ++s) {
         const Node& node = graph.nodes()[steps[s].node];
         const auto& px = node.type->pixel;
-        if (!px || !pixelWise(graph, steps[s])) continue;
+        if (!px || !pixelWiseStep(graph, steps[s])) continue;
         int units = px->lutUnits;
         if (px->lutCount)
             if (int c = px->lutCount(node.paramSet(graph.settings().frame), graph.settings(), graph.baseDir()); c >= 0)
@@ -119,13 +113,13 @@ std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& step
     };
     // A folded constant a pixel-wise step reads is an operand of the generated pass, not a sampler.
     auto constantOperand = [&](std::size_t s, ValueKey k) {
-        return pixelWise(graph, steps[s]) && readsAsConstant(values[k]);
+        return pixelWiseStep(graph, steps[s]) && readsAsConstant(values[k]);
     };
     for (std::size_t c = 0; c < n; ++c) {
         members[c] = {int(c)};
         for (const auto& in : steps[c].inputs)
             if (in && !constantOperand(c, *in)) addSampled(sampled[c], *in);
-        if (!pixelWise(graph, steps[c])) continue;
+        if (!pixelWiseStep(graph, steps[c])) continue;
         const Size outSize = values[steps[c].outputs[0]].size;
         for (const auto& in : steps[c].inputs) {
             if (!in) continue;
@@ -133,7 +127,7 @@ std::vector<FusedUnit> findUnits(const Graph& graph, std::vector<PlanStep>& step
             auto pit = producer.find(v);
             if (pit == producer.end()) continue;  // from the cache
             const int s = pit->second;
-            if (absorbed[s] || !pixelWise(graph, steps[s])) continue;
+            if (absorbed[s] || !pixelWiseStep(graph, steps[s])) continue;
             const ValueInfo& vi = values[v];
             if (wanted.count(v) || vi.fromCache || consumers[v].size() != 1 || !(vi.size == outSize)) continue;
             if (std::find(sampled[c].begin(), sampled[c].end(), v) == sampled[c].end()) continue;  // done already

@@ -214,6 +214,12 @@ Result<std::vector<bool>> timeDependenceUnbounded(const Graph& graph);
 Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options);
 }  // namespace
 
+bool pixelWiseStep(const Graph& graph, const PlanStep& step) {
+    const NodeType& t = *graph.nodes()[step.node].type;
+    // A step outside its region runs no node pass (the evaluator only clears it).
+    return t.pixel && t.outputs.size() == 1 && step.outputs.size() == 1 && !step.outsideRegion;
+}
+
 // The resolution recurses once per node along a chain: on a stack deep enough (core/DeepStack.h).
 Result<std::vector<std::uint64_t>> computeNodeHashes(const Graph& graph) {
     return withStackForDepth(graph.nodes().size(), [&] { return nodeHashesUnbounded(graph); });
@@ -251,20 +257,13 @@ Result<std::vector<bool>> timeDependenceUnbounded(const Graph& graph) {
     return out;
 }
 
-namespace {
-
-bool pixelStep(const Graph& graph, const PlanStep& step) {
-    const NodeType& t = *graph.nodes()[step.node].type;
-    return t.pixel && t.outputs.size() == 1 && step.outputs.size() == 1 && !step.outsideRegion;
-}
-
 // PlanOptions::foldConstants: the colour of a pixel-wise step whose inputs are all constants of
 // its size, from its fp64 reference on one pixel; nullopt where it does not fold.
 std::optional<std::array<double, 4>> foldedColour(const Graph& graph, const PlanStep& step,
                                                  const std::map<ValueKey, ValueInfo>& values, Size out) {
     const Node& n = graph.nodes()[step.node];
     const NodeType& t = *n.type;
-    if (!pixelStep(graph, step) || !t.cpu || !step.scratch.empty() || t.timeVarying) return std::nullopt;
+    if (!pixelWiseStep(graph, step) || !t.cpu || !step.scratch.empty() || t.timeVarying) return std::nullopt;
     std::vector<ImageD> pixels;
     pixels.reserve(step.inputs.size());
     std::vector<const ImageD*> ins(step.inputs.size(), nullptr);
@@ -293,8 +292,7 @@ void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, Valu
     for (auto& step : plan.steps) {
         const FusedUnit* unit = step.fusedUnit >= 0 ? &plan.fused[std::size_t(step.fusedUnit)] : nullptr;
         if (unit && &step != &plan.steps[std::size_t(unit->steps.back())]) continue;  // runs nothing here
-        if (!unit && !nodes[step.node].type->pixel) continue;
-        if (step.outputs.size() != 1 || !step.outputUsed[0] || step.outsideRegion) continue;
+        if (!pixelWiseStep(graph, step) || !step.outputUsed[0]) continue;
         const ValueInfo& out = values.at(step.outputs[0]);
         std::vector<ValueKey> sampled;
         if (unit) sampled = unit->inputs;
@@ -315,7 +313,6 @@ void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, Valu
     }
 }
 
-}  // namespace
 
 Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
     auto problems = graph.validate();
@@ -636,7 +633,7 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
     {
         std::set<ValueKey> filled;
         for (auto& st : plan.steps) {
-            const bool pixel = pixelStep(graph, st);
+            const bool pixel = pixelWiseStep(graph, st);
             for (const auto& in : st.inputs)
                 if (in && values[*in].constant && !pixel && filled.insert(*in).second) st.materialize.push_back(*in);
         }

@@ -45,6 +45,11 @@ struct ValueInfo {
 // pass (placed at the top-left with the two-input rule when smaller than the consumer's output).
 inline bool readsAsConstant(const ValueInfo& v) { return v.constant.has_value(); }
 
+struct PlanStep;
+// A step that runs a pixel function (NodeType::pixel) with one output, inside its region: what
+// fusion, constant folding and in-place passes act on.
+bool pixelWiseStep(const Graph& graph, const PlanStep& step);
+
 struct PlanStep {
     int node = -1;  // index into Graph::nodes()
     std::vector<std::optional<ValueKey>> inputs;  // per input port of the node's type

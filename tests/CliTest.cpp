@@ -21,21 +21,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct CliRun {
-    int code = -1;
-    std::string out;  // stdout and stderr together
-};
+using CliRun = gouache::test::ShellRun;  // stdout and stderr together
 
-CliRun runCli(const std::string& args) {
-    CliRun r;
-    std::string cmd = std::string(GOUACHE_CLI) + " " + args + " 2>&1";
-    FILE* p = popen(cmd.c_str(), "r");
-    char buf[4096];
-    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) r.out.append(buf, n);
-    int status = pclose(p);
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    return r;
-}
+CliRun runCli(const std::string& args) { return gouache::test::runShell(std::string(GOUACHE_CLI) + " " + args); }
 
 std::string writeFile(const std::string& dir, const std::string& name, const std::string& text) {
     std::string path = dir + "/" + name;

@@ -23,22 +23,10 @@
 
 namespace {
 
-struct CliRun {
-    int code = -1;
-    std::string out;  // stdout and stderr together
-};
+using CliRun = gouache::test::ShellRun;
 
 // `timeout` turns a hang into exit 124, which no case expects.
-CliRun runCli(const std::string& args) {
-    CliRun r;
-    const std::string cmd = "timeout 20 " + std::string(GOUACHE_CLI) + " " + args + " 2>&1";
-    FILE* p = popen(cmd.c_str(), "r");
-    char buf[4096];
-    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) r.out.append(buf, n);
-    const int status = pclose(p);
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    return r;
-}
+CliRun runCli(const std::string& args) { return gouache::test::runShell("timeout 20 " + std::string(GOUACHE_CLI) + " " + args); }
 
 std::string writeFile(const std::string& path, const std::string& text) {
     std::ofstream(path) << text;
@@ -194,16 +182,8 @@ TEST(HostileInput, WritesThatRunOutOfRoomFailCleanly) {
             "settings": {"width": 512, "height": 512}, "nodes": {
             "n": {"type": "noise", "params": {"octaves": 4}},
             "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.)") + ext + R"("}}}})");
-        CliRun r;
-        {
-            const std::string cmd = "cd " + dir + " && ulimit -f 16 && timeout 20 " + std::string(GOUACHE_CLI) +
-                                    " render g.json 2>&1";
-            FILE* p = popen(("bash -c '" + cmd + "'").c_str(), "r");
-            char buf[4096];
-            while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) r.out.append(buf, n);
-            const int status = pclose(p);
-            r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-        }
+        CliRun r = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && timeout 20 " + std::string(GOUACHE_CLI) +
+                                           " render g.json");
         EXPECT_EQ(r.code, 6) << r.out;
         EXPECT_NE(r.out.find("File too large"), std::string::npos) << r.out;
         EXPECT_FALSE(std::ifstream(dir + "/out." + ext).good()) << "nothing under the final name";
@@ -234,13 +214,10 @@ TEST(HostileInput, SignalsRemoveTheTemporariesAndExit8) {
         std::filesystem::remove(dir + "/out.exr");
         std::filesystem::remove(dir + "/out.tif");
         const std::string delay = std::to_string(0.15 + 0.1 * i);
-        const std::string cmd = "cd " + dir + " && (" + std::string(GOUACHE_CLI) + " render g.json >/dev/null 2>&1 & pid=$!; sleep " +
-                                delay + "; kill -" + signals[i % 3] + " $pid; wait $pid; echo rc=$?)";
-        FILE* p = popen(("bash -c '" + cmd + "'").c_str(), "r");
-        std::string out;
-        char buf[256];
-        while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
-        pclose(p);
+        const std::string out =
+            gouache::test::runShell("cd " + dir + " && (" + std::string(GOUACHE_CLI) + " render g.json >/dev/null 2>&1 & pid=$!; sleep " +
+                                    delay + "; kill -" + signals[i % 3] + " $pid; wait $pid; echo rc=$?)")
+                .out;
         const bool finished = out.find("rc=0") != std::string::npos;
         EXPECT_TRUE(finished || out.find("rc=8") != std::string::npos) << "after " << delay << " s: " << out;
         stopped += !finished;
@@ -317,13 +294,9 @@ TEST(HostileInput, AnItemThatCannotWriteNeverEndsABatch) {
                   "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "big.jpg"}}}})");
     writeFile(dir + "/small.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
         "nodes": {"c": {"type": "constant"}, "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "small.exr"}}}})");
-    const std::string cmd = "cd " + dir + " && ulimit -f 16 && timeout 30 " + std::string(GOUACHE_CLI) +
-                            " batch big.json small.json 2>&1; echo rc=$?";
-    FILE* p = popen(("bash -c '" + cmd + "'").c_str(), "r");
-    std::string out;
-    char buf[4096];
-    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
-    pclose(p);
+    const std::string out = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && timeout 30 " + std::string(GOUACHE_CLI) +
+                                                    " batch big.json small.json; echo rc=$?")
+                                .out;
     EXPECT_NE(out.find("batch 1/2 big.json: failed, exit 6"), std::string::npos) << out;
     EXPECT_NE(out.find("batch 2/2 small.json: ok"), std::string::npos) << out;
     EXPECT_NE(out.find("1 of 2 item(s) ok"), std::string::npos) << out;

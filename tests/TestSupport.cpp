@@ -1,5 +1,6 @@
 #include "tests/TestSupport.h"
 
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -104,6 +105,17 @@ std::vector<FormatError> checkAgainstReference(Graph& g, const std::string& outp
     }
     g.settings().format = original;
     return results;
+}
+
+ShellRun runShell(const std::string& command) {
+    ShellRun r;
+    FILE* p = popen(("(" + command + ") 2>&1").c_str(), "r");
+    if (!p) return r;
+    char buf[4096];
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) r.out.append(buf, n);
+    const int status = pclose(p);
+    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return r;
 }
 
 std::string makeTempDir(const std::string& tag) {

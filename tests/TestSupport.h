@@ -76,6 +76,14 @@ std::vector<FormatError> checkAgainstReference(Graph& g, const std::string& outp
 // Writes a small file under a fresh temporary folder and returns the folder.
 std::string makeTempDir(const std::string& tag);
 
+// A shell command's exit code (-1 when it did not exit normally) and its stdout and stderr
+// together; the command is run by /bin/sh, so it may hold pipes, `cd` and `ulimit`.
+struct ShellRun {
+    int code = -1;
+    std::string out;
+};
+ShellRun runShell(const std::string& command);
+
 // Node ids of each of the plan's fused units, in execution order.
 inline std::vector<std::vector<std::string>> fusedUnitIds(const Graph& g, const Plan& p) {
     std::vector<std::vector<std::string>> out;
