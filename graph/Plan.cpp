@@ -313,7 +313,6 @@ void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, Valu
     }
 }
 
-
 Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
     auto problems = graph.validate();
     std::vector<PortRef> requested = options.outputs.empty() ? graph.effectiveOutputs() : options.outputs;
