@@ -13,6 +13,7 @@
 // file is written through a stream that checks every write and the final close, so a full disk
 // is an error, never a truncated file reported as written.
 #include "core/ImageFile.h"
+#include "core/HalfFloat.h"
 
 #include <ImfChannelList.h>
 #include <ImfCompression.h>
@@ -101,46 +102,6 @@ void initThreads() {
     });
 }
 
-// Half <-> float for whole rows. With F16C (checked at run time) eight at a time; the results are
-// Imath's bit for bit (round to nearest even, denormals kept), NaNs excepted, whose payloads
-// F16C and Imath shorten differently: a row with a NaN goes through Imath.
-__attribute__((target("avx,f16c"))) bool floatsToHalvesF16c(const float* src, std::uint16_t* dst, std::size_t n) {
-    std::size_t i = 0;
-    for (; i + 8 <= n; i += 8) {
-        const __m256 v = _mm256_loadu_ps(src + i);
-        if (_mm256_movemask_ps(_mm256_cmp_ps(v, v, _CMP_UNORD_Q))) return false;
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + i), _mm256_cvtps_ph(v, _MM_FROUND_TO_NEAREST_INT));
-    }
-    for (; i < n; ++i) dst[i] = Imath::half(src[i]).bits();
-    return true;
-}
-__attribute__((target("avx,f16c"))) void halvesToFloatsF16c(const std::uint16_t* src, float* dst, std::size_t n) {
-    std::size_t i = 0;
-    for (; i + 8 <= n; i += 8)
-        _mm256_storeu_ps(dst + i, _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(src + i))));
-    for (; i < n; ++i) {
-        Imath::half h;
-        h.setBits(src[i]);
-        dst[i] = float(h);
-    }
-}
-bool hasF16c() {
-    static const bool yes = __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx");
-    return yes;
-}
-void floatsToHalves(const float* src, std::uint16_t* dst, std::size_t n) {
-    if (hasF16c() && floatsToHalvesF16c(src, dst, n)) return;
-    for (std::size_t i = 0; i < n; ++i) dst[i] = Imath::half(src[i]).bits();
-}
-void halvesToFloats(const std::uint16_t* src, float* dst, std::size_t n) {
-    if (hasF16c()) return halvesToFloatsF16c(src, dst, n);
-    for (std::size_t i = 0; i < n; ++i) {
-        Imath::half h;
-        h.setBits(src[i]);
-        dst[i] = float(h);
-    }
-}
-
 // Runs `work` (which takes chunks from a shared counter until none is left) on the calling thread
 // and on up to one more thread per core, no more threads than there are chunks.
 template <class Work>
@@ -166,14 +127,30 @@ public:
 
     const std::vector<ImagePart>& parts() const override { return parts_; }
     std::string error() const override { return error_; }
+    bool readsHalf() const override { return true; }
 
     bool read(int partIndex, int begin, int end, PixelType as, void* out) override {
         if (partIndex < 0 || partIndex >= int(parts_.size()) || begin < 0 || end > int(parts_[partIndex].channels.size()) ||
-            begin >= end || (as != PixelType::Float && as != PixelType::Double)) {
+            begin >= end || (as != PixelType::Float && as != PixelType::Double && as != PixelType::Half)) {
             error_ = path_ + ": bad channel range or type asked of the EXR reader";
             return false;
         }
         const ImagePart& p = parts_[partIndex];
+        if (as == PixelType::Half) {
+            for (int c = begin; c < end; ++c)
+                if (p.channelTypes[std::size_t(c)] != PixelType::Half) {
+                    error_ = path_ + ": channel " + p.channels[std::size_t(c)] + " is not stored as half";
+                    return false;
+                }
+            try {
+                if (layouts_[partIndex].lumaChroma) readLumaChroma(p, begin, end, out, true);
+                else readChannels(partIndex, begin, end, out, true);
+            } catch (const std::exception& e) {
+                error_ = path_ + ": " + oneLine(e.what());
+                return false;
+            }
+            return true;
+        }
         const std::size_t span = std::size_t(end - begin);
         const std::size_t count = std::size_t(p.width) * std::size_t(p.height) * span;
         std::vector<float> staging;
@@ -183,8 +160,8 @@ public:
             dst = staging.data();
         }
         try {
-            if (layouts_[partIndex].lumaChroma) readLumaChroma(p, begin, end, dst);
-            else readChannels(partIndex, begin, end, dst);
+            if (layouts_[partIndex].lumaChroma) readLumaChroma(p, begin, end, dst, false);
+            else readChannels(partIndex, begin, end, dst, false);
         } catch (const std::exception& e) {
             error_ = path_ + ": " + oneLine(e.what());
             return false;
@@ -200,7 +177,8 @@ private:
     // ZIP/ZIPS scanline files of half/float channels, one part: the chunks inflated with
     // libdeflate on every core, straight into `dst` (the mirror of writeFastZip). False when the
     // file is anything else or anything in it looks wrong: OpenEXR then reads it (and reports).
-    bool readFastZip(int partIndex, int begin, int end, float* dst) {
+    // `dst` holds floats, or with `halves` the channels' own half bits (every one asked is half).
+    bool readFastZip(int partIndex, int begin, int end, void* dst, bool halves) {
         if (file_->parts() != 1) return false;
         const Imf::Header& h = file_->header(partIndex);
         if (h.hasType() && h.type() != Imf::SCANLINEIMAGE) return false;
@@ -299,10 +277,16 @@ private:
                 } else { bad = true; break; }
                 const unsigned char* q = raw.data();
                 for (int r = 0; r < rows; ++r) {
-                    float* row = dst + (std::size_t(y0 + r) * std::size_t(p.width)) * span;
+                    const std::size_t rowStart = (std::size_t(y0 + r) * std::size_t(p.width)) * span;
                     for (const Chan& c : chans) {
                         if (c.target < 0) { q += std::size_t(p.width) * std::size_t(c.bytes); continue; }
-                        float* o = row + c.target;
+                        if (halves) {
+                            if (c.bytes != 2) { bad = true; break; }
+                            std::uint16_t* o = static_cast<std::uint16_t*>(dst) + rowStart + std::size_t(c.target);
+                            for (int x = 0; x < p.width; ++x, q += 2) std::memcpy(&o[std::size_t(x) * span], q, 2);
+                            continue;
+                        }
+                        float* o = static_cast<float*>(dst) + rowStart + std::size_t(c.target);
                         if (c.bytes == 2) {
                             rowHalves.resize(std::size_t(p.width));
                             rowFloats.resize(std::size_t(p.width));
@@ -323,23 +307,25 @@ private:
         return !bad;
     }
 
-    void readChannels(int partIndex, int begin, int end, float* dst) {
-        if (readFastZip(partIndex, begin, end, dst)) return;
+    void readChannels(int partIndex, int begin, int end, void* dst, bool halves) {
+        if (readFastZip(partIndex, begin, end, dst, halves)) return;
         const ImagePart& p = parts_[partIndex];
         Imf::InputPart part(*file_, partIndex);
         const Imath::Box2i dw = part.header().dataWindow();
         const std::size_t span = std::size_t(end - begin);
-        const std::size_t xStride = sizeof(float) * span, yStride = xStride * std::size_t(p.width);
+        const std::size_t bytes = halves ? 2 : sizeof(float);
+        const std::size_t xStride = bytes * span, yStride = xStride * std::size_t(p.width);
         Imf::FrameBuffer fb;
         for (int c = begin; c < end; ++c)
             fb.insert(layouts_[partIndex].fileNames[std::size_t(c)],
-                      Imf::Slice::Make(Imf::FLOAT, dst + (c - begin), dw, xStride, yStride));
+                      Imf::Slice::Make(halves ? Imf::HALF : Imf::FLOAT, static_cast<char*>(dst) + std::size_t(c - begin) * bytes,
+                                       dw, xStride, yStride));
         part.setFrameBuffer(fb);
         part.readPixels(dw.min.y, dw.max.y);
     }
 
     // R, G, B(, A) from luminance and subsampled chroma, as OpenEXR's RGBA interface converts them.
-    void readLumaChroma(const ImagePart& p, int begin, int end, float* dst) {
+    void readLumaChroma(const ImagePart& p, int begin, int end, void* out, bool halves) {
         Imf::RgbaInputFile in(path_.c_str());
         const Imath::Box2i dw = in.dataWindow();
         std::vector<Imf::Rgba> rgba(std::size_t(p.width) * std::size_t(p.height));
@@ -347,10 +333,13 @@ private:
         in.readPixels(dw.min.y, dw.max.y);
         const std::size_t span = std::size_t(end - begin);
         for (std::size_t i = 0; i < rgba.size(); ++i) {
-            const float v[4] = {float(rgba[i].r), float(rgba[i].g), float(rgba[i].b), float(rgba[i].a)};
+            const half v[4] = {rgba[i].r, rgba[i].g, rgba[i].b, rgba[i].a};
             for (int c = begin; c < end; ++c) {
                 const std::string& n = p.channels[std::size_t(c)];
-                dst[i * span + std::size_t(c - begin)] = n == "R" ? v[0] : n == "G" ? v[1] : n == "B" ? v[2] : v[3];
+                const half h = n == "R" ? v[0] : n == "G" ? v[1] : n == "B" ? v[2] : v[3];
+                const std::size_t at = i * span + std::size_t(c - begin);
+                if (halves) static_cast<std::uint16_t*>(out)[at] = h.bits();
+                else static_cast<float*>(out)[at] = float(h);
             }
         }
     }

@@ -46,5 +46,6 @@ struct Image {
 
 using ImageF = Image<float>;   // what the GPU hands back
 using ImageD = Image<double>;  // the fp64 CPU reference works in these
+using ImageH = Image<std::uint16_t>;  // half floats as their IEEE binary16 bit patterns (core/HalfFloat.h)
 
 }  // namespace gouache

@@ -142,8 +142,11 @@ public:
     virtual ~ImageReader() = default;
     virtual const std::vector<ImagePart>& parts() const = 0;
     // Channels [begin, end) of part `part` (level 0) into `out` (width × height × (end − begin)
-    // values of `as`, Float or Double). False with error() set on failure.
+    // values of `as`, Float or Double). False with error() set on failure. Where readsHalf(),
+    // `as` may also be Half when every channel asked for is stored as half: the stored 16-bit
+    // patterns, unconverted (half the bytes, and a half texture takes them as they are).
     virtual bool read(int part, int begin, int end, PixelType as, void* out) = 0;
+    virtual bool readsHalf() const { return false; }
     virtual std::string error() const = 0;
     // When the file stores part `part` exactly as interleaved RGBA float rows, top row first, in
     // this machine's byte order and uncompressed (the channels R, G, B, A in that order): those

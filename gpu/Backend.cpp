@@ -1,5 +1,7 @@
 #include "gpu/Backend.h"
 
+#include "core/HalfFloat.h"
+
 namespace gouache::gpu {
 
 const char* formatName(Format f) { return f == Format::RGBA16F ? "half" : "float"; }
@@ -15,6 +17,12 @@ Result<Format> parseFormat(const std::string& s) {
 }  // namespace gouache::gpu
 
 namespace gouache::gpu {
+
+Status Backend::uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) {
+    ImageF img(target.size.width, target.size.height, ImageF::NoInit{});
+    halvesToFloats(rgba, img.pixels.data(), img.pixels.size());
+    return upload(target, img);
+}
 
 int Backend::bandRowsFor(std::size_t rowBytes, std::size_t bytes, int multiple) {
     const std::size_t m = std::size_t(std::max(1, multiple));

@@ -215,6 +215,8 @@ struct BackendStats {
     std::uint64_t computeDispatches = 0;  // runCompute calls that succeeded (not in `passes`)
     std::uint64_t uploads = 0;
     std::uint64_t downloads = 0;
+    std::uint64_t uploadBytes = 0;    // host bytes handed to uploads (a half source moves half of float's)
+    std::uint64_t downloadBytes = 0;  // host bytes read back
     std::uint64_t texturesCreated = 0;  // real allocations (a pool reuse does not count)
     int liveTextures = 0;               // acquired and not yet released
     int peakLiveTextures = 0;
@@ -242,6 +244,10 @@ public:
         std::memcpy(img.pixels.data(), rgba, img.pixels.size() * sizeof(float));
         return upload(target, img);
     }
+    // The same from half floats (RGBA interleaved IEEE binary16, as a half EXR stores them): a
+    // half texture takes them as they are, half the bytes of float. The default converts to float
+    // (exactly) and uploads that.
+    virtual Status uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba);
     virtual Result<ImageF> download(TextureRef source) = 0;
     // The first `channels` (1: R, 3: RGB, 4: RGBA) of the same pixels, interleaved floats, row 0
     // at the top, in bands of `bandRows` rows top-down (≤ 0: ~2 MiB each): destination(y, rows)

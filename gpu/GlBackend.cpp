@@ -188,7 +188,19 @@ Status GlBackend::uploadRgba(TextureRef target, const void* rgba) {
     glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, target.size.width, target.size.height, GL_RGBA, GL_FLOAT, rgba);
     glBindTexture(GL_TEXTURE_2D, 0);
     ++uploads_;
+    uploadBytes_ += std::uint64_t(target.size.width) * std::uint64_t(target.size.height) * 16;
     return check("GlBackend::upload");
+}
+
+Status GlBackend::uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) {
+    PhaseScope phase(Phase::Upload);
+    // Half rows are 8 bytes a pixel: any width keeps the default 4-byte row alignment.
+    glBindTexture(GL_TEXTURE_2D, target.id);
+    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, target.size.width, target.size.height, GL_RGBA, GL_HALF_FLOAT, rgba);
+    glBindTexture(GL_TEXTURE_2D, 0);
+    ++uploads_;
+    uploadBytes_ += std::uint64_t(target.size.width) * std::uint64_t(target.size.height) * 8;
+    return check("GlBackend::uploadRgbaHalf");
 }
 
 Result<ImageF> GlBackend::download(TextureRef source) {
@@ -203,6 +215,7 @@ Result<ImageF> GlBackend::download(TextureRef source) {
     glGetTexImage(GL_TEXTURE_2D, 0, GL_RGBA, GL_FLOAT, img.pixels.data());
     glBindTexture(GL_TEXTURE_2D, 0);
     ++downloads_;
+    downloadBytes_ += img.pixels.size() * sizeof(float);
     GOUACHE_TRY(check("GlBackend::download"));
     return img;
 }
@@ -228,6 +241,7 @@ Status GlBackend::downloadRows(TextureRef source, int channels, int bandRows, co
         if (!dst) return Error(ErrorKind::Execution, "readback stopped: its consumer gave up");
         glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, format, GL_FLOAT, GLsizei(std::size_t(rows) * rowBytes), dst);
         GOUACHE_TRY(check("GlBackend::downloadRows"));
+        downloadBytes_ += std::size_t(rows) * rowBytes;
         if (rowsDone) rowsDone(y + rows);
     }
     ++downloads_;
@@ -601,6 +615,8 @@ BackendStats GlBackend::stats() const {
     s.computeDispatches = computeDispatches_;
     s.uploads = uploads_;
     s.downloads = downloads_;
+    s.uploadBytes = uploadBytes_;
+    s.downloadBytes = downloadBytes_;
     s.texturesCreated = pool_->created();
     s.liveTextures = pool_->live();
     s.peakLiveTextures = pool_->peakLive();

@@ -27,6 +27,7 @@ public:
     void releaseTexture(TextureRef texture) override;
     Status upload(TextureRef target, const ImageF& image) override;
     Status uploadRgba(TextureRef target, const void* rgba) override;
+    Status uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) override;
     Status copyTexture(TextureRef from, TextureRef to, const std::string& label) override;
     Result<ImageF> download(TextureRef source) override;
     Status downloadRows(TextureRef source, int channels, int bandRows, const BandDestination& destination,
@@ -88,7 +89,7 @@ private:
         gl::Query end;
     };
     std::deque<PendingTiming> pendingTimings_;
-    std::uint64_t passes_ = 0, uploads_ = 0, downloads_ = 0;
+    std::uint64_t passes_ = 0, uploads_ = 0, downloads_ = 0, uploadBytes_ = 0, downloadBytes_ = 0;
     std::uint64_t computeDispatches_ = 0;
     GLint maxComputeGroups_[3] = {65535, 65535, 65535};  // GL_MAX_COMPUTE_WORK_GROUP_COUNT
     std::unordered_map<std::uint64_t, CachedLut> luts_;  // key: hash of shape, filter and texels

@@ -116,6 +116,8 @@ public:
     Status upload(gpu::TextureRef target, const ImageF& image) { return backend_.upload(target, image); }
     // Interleaved RGBA float rows of target's size, top row first (e.g. a mapped file).
     Status uploadRgba(gpu::TextureRef target, const void* rgba) { return backend_.uploadRgba(target, rgba); }
+    // The same from half floats (IEEE binary16 bits, as a half EXR stores them).
+    Status uploadRgbaHalf(gpu::TextureRef target, const std::uint16_t* rgba) { return backend_.uploadRgbaHalf(target, rgba); }
     Result<ImageF> download(gpu::TextureRef source) { return backend_.download(source); }
     Status downloadRows(gpu::TextureRef source, int channels, int bandRows, const gpu::Backend::BandDestination& destination,
                         const std::function<void(int)>& rowsDone) {

@@ -288,7 +288,6 @@ std::optional<std::array<double, 4>> foldedColour(const Graph& graph, const Plan
 // PlanOptions::inPlace: which pixel-wise steps write into an input texture that dies there.
 void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, ValueInfo>& values,
                    const std::function<bool(const ValueInfo&, bool)>& mayOverwrite) {
-    const auto& nodes = graph.nodes();
     for (auto& step : plan.steps) {
         const FusedUnit* unit = step.fusedUnit >= 0 ? &plan.fused[std::size_t(step.fusedUnit)] : nullptr;
         if (unit && &step != &plan.steps[std::size_t(unit->steps.back())]) continue;  // runs nothing here

@@ -491,8 +491,9 @@ Size readSize(const ParamSet& ps, const imagefile::ImagePart& spec) {
 
 // The data window's pixels placed in the display window: transparent where the data window has
 // none, cut where it reaches beyond (overscan).
-ImageF placeInDisplay(const ImageF& data, const imagefile::ImagePart& spec) {
-    ImageF out(spec.fullWidth, spec.fullHeight, 0.0f);
+template <class T>
+Image<T> placeInDisplay(const Image<T>& data, const imagefile::ImagePart& spec) {
+    Image<T> out(spec.fullWidth, spec.fullHeight, T(0));  // 0 is 0.0 in half bits too
     const int dx = spec.x - spec.fullX, dy = spec.y - spec.fullY;
     const int x0 = std::max(0, dx), x1 = std::min(out.width, dx + data.width);
     for (int y = std::max(0, dy); y < std::min(out.height, dy + data.height); ++y)
@@ -522,15 +523,67 @@ std::optional<imageio::ReadPixels> mapAsStored(OpenedFile& f, const ParamSet& ps
     return px;
 }
 
-// What the read node uploads: the mapped file where it can be (and mapping is allowed), else the
-// decoded image.
+// Half files into a half working format: the stored half bits as they are, RGBA interleaved,
+// when they need no conversion (premultiplied, no transfer, no colour space) and every channel
+// read is half. Nothing when the file or the reader does not qualify: it is decoded to float.
+// The values are the float path's exactly (a half is exact in float, and back).
+std::optional<Result<ImageH>> loadStoredHalf(OpenedFile& f, const ParamSet& ps) {
+    using imagefile::PixelType;
+    const imagefile::ImagePart& spec = f.spec;
+    const auto& src = f.map.source;
+    if (!f.in->readsHalf() || spec.unassociated || f.srgb || !trim(ps.getString("colorspace")).empty())
+        return std::nullopt;
+    int chBegin = int(spec.channels.size()), chEnd = 0;
+    for (int s : src) {
+        if (s < 0) continue;
+        if (spec.channelTypes[std::size_t(s)] != PixelType::Half) return std::nullopt;
+        chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
+    }
+    for (int c = chBegin; c < chEnd; ++c)  // the span read may hold channels not used
+        if (spec.channelTypes[std::size_t(c)] != PixelType::Half) return std::nullopt;
+    const int w = spec.width, h = spec.height;
+    const std::size_t npix = std::size_t(w) * std::size_t(h);
+    ImageH img(w, h, ImageH::NoInit{});  // every channel of every pixel is written below
+    auto failed = [&] { return Result<ImageH>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path)))); };
+    const bool direct = src[0] >= 0 && src[1] == src[0] + 1 && src[2] == src[0] + 2 && src[3] == src[0] + 3;
+    if (direct) {
+        if (!f.in->read(f.subimage, src[0], src[0] + 4, PixelType::Half, img.pixels.data())) return failed();
+    } else {
+        constexpr std::uint16_t kHalfOne = 0x3C00, kHalfZero = 0;
+        std::vector<std::uint16_t, PixelAllocator<std::uint16_t>> data;
+        const int span = chEnd > chBegin ? chEnd - chBegin : 0;
+        if (span) {
+            data.resize(npix * std::size_t(span));
+            if (!f.in->read(f.subimage, chBegin, chEnd, PixelType::Half, data.data())) return failed();
+        }
+        for (std::size_t p = 0; p < npix; ++p)
+            for (int c = 0; c < 4; ++c)
+                img.pixels[p * 4 + std::size_t(c)] = src[c] >= 0 ? data[p * std::size_t(span) + std::size_t(src[c] - chBegin)]
+                                                              : (c == 3 ? kHalfOne : kHalfZero);
+    }
+    f.in.reset();
+    if (usesDisplayWindow(ps, spec)) return placeInDisplay(img, spec);
+    return img;
+}
+
+// What the read node uploads: the mapped file where it can be, half bits for a half texture
+// where they need no conversion, else the decoded float image (forUpload false: always that).
 Result<imageio::ReadPixels> loadPixels(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
-                                       bool allowMapping = true) {
+                                       bool forUpload = true) {
     PhaseScope phase(Phase::Decode);
     auto opened = openHeader(ps, settings, baseDir);
     if (!opened.ok()) return opened.error();
-    if (allowMapping)
+    if (forUpload) {
         if (auto mapped = mapAsStored(*opened, ps)) return std::move(*mapped);
+        if (settings.format == gpu::Format::RGBA16F)
+            if (auto half = loadStoredHalf(*opened, ps)) {
+                if (!half->ok()) return half->error();
+                imageio::ReadPixels px;
+                px.half = std::move(**half);
+                px.size = px.half.size();
+                return px;
+            }
+    }
     auto img = loadStored(*opened, ps, settings, baseDir);
     if (!img.ok()) return img.error();
     imageio::ReadPixels px;
@@ -542,7 +595,7 @@ Result<imageio::ReadPixels> loadPixels(const ParamSet& ps, const GraphSettings& 
 // Header, then pixels: the file's values as linear premultiplied RGBA in float, in the display
 // window unless the node asks for the data window.
 Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
-    auto px = loadPixels(ps, settings, baseDir, /*allowMapping=*/false);
+    auto px = loadPixels(ps, settings, baseDir, /*forUpload=*/false);
     if (!px.ok()) return px.error();
     return std::move(px->image);
 }
@@ -711,6 +764,7 @@ NodeType makeReadType() {
                               "file changed size since the graph was planned");
         }
         if (px->mapped) return ctx.uploadRgba(target, px->mapped);
+        if (!px->half.pixels.empty()) return ctx.uploadRgbaHalf(target, px->half.pixels.data());
         return ctx.upload(target, px->image);
     };
 

@@ -429,5 +429,85 @@ TEST(ExrCodec, ZipPathHalfConversionIsImathsBitForBit) {
     }
 }
 
+// Reads as Half (ImageReader::readsHalf) give the stored 16-bit patterns, unconverted, on every
+// path: the libdeflate zip reader, OpenEXR's (PIZ, uncompressed), a span of channels, and a
+// luminance/chroma file (as OpenEXR's RGBA interface converts it). A span with a float channel
+// is refused.
+TEST(ExrCodec, HalfReadsGiveTheStoredBitsOnEveryPath) {
+    const std::string dir = test::makeTempDir("exr-halfbits");
+    const int w = 37, h = 41;  // 16-line zip chunks: the last holds 9
+    std::vector<std::uint16_t> bits(std::size_t(w) * h * 4);
+    std::uint32_t state = 99;
+    for (auto& b : bits) {
+        state = state * 1664525u + 1013904223u;
+        b = std::uint16_t(state >> 16);
+        if ((b & 0x7C00) == 0x7C00) b &= 0xFBFF;  // no Inf/NaN: OpenEXR may canonicalise NaN payloads
+    }
+    std::vector<float> depth(std::size_t(w) * h, 2.5f);
+    for (Imf::Compression comp : {Imf::ZIP_COMPRESSION, Imf::ZIPS_COMPRESSION, Imf::PIZ_COMPRESSION, Imf::NO_COMPRESSION}) {
+        const std::string file = dir + "/h" + std::to_string(int(comp)) + ".exr";
+        Imf::Header header(w, h);
+        header.compression() = comp;
+        const char* names[] = {"R", "G", "B", "A"};
+        for (const char* n : names) header.channels().insert(n, Imf::Channel(Imf::HALF));
+        header.channels().insert("Z", Imf::Channel(Imf::FLOAT));
+        {
+            Imf::OutputFile out(file.c_str(), header);
+            Imf::FrameBuffer fb;
+            for (int c = 0; c < 4; ++c)
+                fb.insert(names[c], Imf::Slice(Imf::HALF, reinterpret_cast<char*>(bits.data() + c), 8, 8 * std::size_t(w)));
+            fb.insert("Z", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(depth.data()), 4, 4 * std::size_t(w)));
+            out.setFrameBuffer(fb);
+            out.writePixels(h);
+        }
+        std::string err;
+        auto r = imagefile::exrCodec().open(file, err);
+        ASSERT_TRUE(r) << err;
+        ASSERT_TRUE(r->readsHalf());
+        const auto& part = r->parts().at(0);
+        const int cr = part.channelIndex("R"), cg = part.channelIndex("G"), cb = part.channelIndex("B"),
+                  ca = part.channelIndex("A"), cz = part.channelIndex("Z");
+        ASSERT_TRUE(cr >= 0 && cg >= 0 && cb >= 0 && ca >= 0 && cz >= 0);
+        // Every half channel, in the reader's channel order.
+        int hb = std::min({cr, cg, cb, ca}), he = std::max({cr, cg, cb, ca}) + 1;
+        ASSERT_EQ(he - hb, 4) << "the four half channels are contiguous";
+        std::vector<std::uint16_t> got(std::size_t(w) * h * 4, 0xFFFF);
+        ASSERT_TRUE(r->read(0, hb, he, imagefile::PixelType::Half, got.data())) << r->error();
+        const int src[4] = {cr, cg, cb, ca};
+        for (std::size_t p = 0; p < std::size_t(w) * h; ++p)
+            for (int c = 0; c < 4; ++c)
+                ASSERT_EQ(got[p * 4 + std::size_t(src[c] - hb)], bits[p * 4 + std::size_t(c)])
+                    << "compression " << int(comp) << " pixel " << p << " " << names[c];
+        // A span of two.
+        std::vector<std::uint16_t> two(std::size_t(w) * h * 2);
+        ASSERT_TRUE(r->read(0, hb + 1, hb + 3, imagefile::PixelType::Half, two.data())) << r->error();
+        for (std::size_t p = 0; p < std::size_t(w) * h; ++p)
+            for (int k = 0; k < 2; ++k)
+                ASSERT_EQ(two[p * 2 + std::size_t(k)], got[p * 4 + 1 + std::size_t(k)]) << int(comp) << " pixel " << p;
+        // The float channel cannot come as half.
+        std::vector<std::uint16_t> all(std::size_t(w) * h * 5);
+        EXPECT_FALSE(r->read(0, 0, 5, imagefile::PixelType::Half, all.data()));
+        EXPECT_NE(r->error().find("not stored as half"), std::string::npos) << r->error();
+    }
+    // Luminance/chroma: the RGBA interface's halves.
+    const std::string yca = dir + "/yca.exr";
+    writePattern(yca, 64, 48, Imf::WRITE_YCA);
+    int rw = 0, rh = 0;
+    const std::vector<Imf::Rgba> want = readWithRgbaInterface(yca, rw, rh);
+    std::string err;
+    auto r = imagefile::exrCodec().open(yca, err);
+    ASSERT_TRUE(r) << err;
+    const auto& part = r->parts().at(0);
+    ASSERT_EQ(part.channels.size(), 4u);
+    std::vector<std::uint16_t> got(std::size_t(rw) * rh * 4);
+    ASSERT_TRUE(r->read(0, 0, 4, imagefile::PixelType::Half, got.data())) << r->error();
+    for (std::size_t p = 0; p < want.size(); ++p)
+        for (int c = 0; c < 4; ++c) {
+            const std::string& n = part.channels[std::size_t(c)];
+            const Imath::half e = n == "R" ? want[p].r : n == "G" ? want[p].g : n == "B" ? want[p].b : want[p].a;
+            ASSERT_EQ(got[p * 4 + std::size_t(c)], e.bits()) << "pixel " << p << " " << n;
+        }
+}
+
 }  // namespace
 }  // namespace gouache

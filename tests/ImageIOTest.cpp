@@ -647,5 +647,72 @@ TEST(ImageIOGpu, SuccessfulWriteReplacesFileAndLeavesNoTemporary) {
     EXPECT_EQ(names, (std::vector<std::string>{"out.exr", "src.exr"}));
 }
 
+// A half EXR read into a half working format goes up as its own bits: half the bytes of float,
+// and the very values of the float path (a half is exact in float and back), which the fp64
+// reference gives. So for RGBA, RGB (alpha 1), a layer's channels, the data window placed in the
+// display window (overscan cut, the rest transparent); a file with a float channel among those
+// read takes the float path, and a float working format always does.
+TEST(ImageIOGpu, HalfExrIntoHalfTexturesUploadsItsOwnBits) {
+    TempDir dir;
+    const int w = 61, h = 37;
+    auto value = [](std::size_t i) {  // half-exact, signed, over 1, denormal now and then
+        const int k = int((i * 2654435761u) % 4096);
+        return k % 97 == 0 ? float(half(3.0e-6f)) : float(half(float(k - 1024) / 512.0f));
+    };
+    auto writeExr = [&](const std::string& file, std::vector<std::string> names, std::vector<OIIO::TypeDesc> types,
+                        int x = 0, int y = 0, int fullW = 0, int fullH = 0) {
+        auto out = OIIO::ImageOutput::create(file);
+        ASSERT_TRUE(out);
+        OIIO::ImageSpec spec(w, h, int(names.size()), OIIO::TypeDesc::HALF);
+        spec.channelnames = names;
+        spec.channelformats = types;
+        spec.alpha_channel = -1;
+        if (fullW) spec.x = x, spec.y = y, spec.full_x = 0, spec.full_y = 0, spec.full_width = fullW, spec.full_height = fullH;
+        std::vector<float> px(std::size_t(w) * h * names.size());
+        for (std::size_t i = 0; i < px.size(); ++i) px[i] = value(i);
+        ASSERT_TRUE(out->open(file, spec)) << out->geterror();
+        ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, px.data())) << out->geterror();
+        ASSERT_TRUE(out->close());
+    };
+    const OIIO::TypeDesc H = OIIO::TypeDesc::HALF, F = OIIO::TypeDesc::FLOAT;
+    writeExr(dir.file("rgba.exr"), {"R", "G", "B", "A"}, {H, H, H, H});
+    writeExr(dir.file("rgb.exr"), {"R", "G", "B"}, {H, H, H});
+    writeExr(dir.file("layer.exr"), {"R", "G", "B", "A", "spec.B", "spec.G", "spec.R"}, {H, H, H, H, H, H, H});
+    writeExr(dir.file("window.exr"), {"R", "G", "B", "A"}, {H, H, H, H}, -3, 5, 50, 45);
+    writeExr(dir.file("mixed.exr"), {"R", "G", "B", "A"}, {H, H, H, F});
+    struct Case {
+        const char* file;
+        std::vector<std::pair<std::string, ParamValue>> params;
+        bool halfPath;
+    };
+    const std::vector<Case> cases = {{"rgba.exr", {}, true},
+                                     {"rgb.exr", {}, true},
+                                     {"layer.exr", {{"layer", std::string("spec")}}, true},
+                                     {"window.exr", {}, true},
+                                     {"window.exr", {{"window", std::string("data")}}, true},
+                                     {"mixed.exr", {}, false}};
+    for (const Case& c : cases)
+        for (gpu::Format format : {gpu::Format::RGBA16F, gpu::Format::RGBA32F}) {
+            SCOPED_TRACE(std::string(c.file) + " " + gpu::formatName(format) + (c.params.empty() ? "" : " with params"));
+            Graph g = readGraph(dir.file(c.file), c.params);
+            g.settings().format = format;
+            g.addOutput({"r", ""});
+            auto ref = cpuRead(g);
+            ASSERT_TRUE(ref.ok()) << ref.geterror();
+            Evaluator ev(backend());
+            const std::uint64_t before = backend().stats().uploadBytes;
+            Status st = ev.evaluate(g);
+            ASSERT_TRUE(st.ok()) << st.geterror();
+            const std::uint64_t pixels = std::uint64_t(ref->width) * std::uint64_t(ref->height);
+            const bool half = c.halfPath && format == gpu::Format::RGBA16F;
+            EXPECT_EQ(backend().stats().uploadBytes - before, pixels * (half ? 8 : 16));
+            auto got = ev.read({"r", ""});
+            ASSERT_TRUE(got.ok()) << got.geterror();
+            ASSERT_EQ(got->size(), ref->size());
+            for (std::size_t i = 0; i < ref->pixels.size(); ++i)
+                ASSERT_EQ(double(got->pixels[i]), ref->pixels[i]) << "value " << i;
+        }
+}
+
 }  // namespace
 }  // namespace gouache

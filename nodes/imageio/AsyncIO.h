@@ -33,7 +33,8 @@ std::string nodeFilePath(const ParamSet& params, const GraphSettings& settings, 
 // texture's RGBA float rows (an uncompressed float TIFF) — the file's own bytes, mapped, so that
 // the upload reads the page cache and no image-sized buffer is touched.
 struct ReadPixels {
-    ImageF image;                        // decoded; empty when `mapped` is set
+    ImageF image;                        // decoded; empty when `mapped` or `half` is set
+    ImageH half;                         // a half file's own bits for a half texture (RGBA interleaved)
     const void* mapped = nullptr;        // interleaved RGBA float, row 0 at the top, any alignment
     std::shared_ptr<const void> mapping; // keeps `mapped` valid
     Size size;
