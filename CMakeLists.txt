@@ -10,6 +10,14 @@ endif()
 
 option(GOUACHE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(GOUACHE_BUILD_BENCH "Build the benchmarks under bench/" OFF)
+# Sanitizers for every target of this build (a build folder of its own, see scripts/test.sh):
+# -DGOUACHE_SANITIZE=address,undefined. Undefined behaviour stops the program (no recovery), so a
+# test that meets any fails.
+set(GOUACHE_SANITIZE "" CACHE STRING "sanitizers to build with, e.g. address,undefined (empty: none)")
+if(GOUACHE_SANITIZE)
+  add_compile_options(-fsanitize=${GOUACHE_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${GOUACHE_SANITIZE})
+endif()
 
 # Every dependency comes from Debian's packages (scripts/setup.sh installs them).
 find_package(PkgConfig REQUIRED)

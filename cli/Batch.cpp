@@ -34,6 +34,10 @@ void addBatchOptions(CLI::App* cmd, BatchArgs& a) {
     cmd->add_option("--cache-size", a.cacheMb, "result cache budget in MiB, shared by all items (default 512)")
         ->check(FiniteNonNegative);
     cmd->add_flag("-q,--quiet", a.quiet, "print only failures and the summary");
+    cmd->add_option("--allow-read", a.allowRead, "sandbox for every item: files may be read only under this folder (repeatable)")
+        ->check(NonEmpty);
+    cmd->add_option("--allow-write", a.allowWrite, "sandbox for every item: outputs may be written only under this folder (repeatable)")
+        ->check(NonEmpty);
 }
 
 Result<std::vector<BatchItem>> loadManifest(const std::string& path, const std::string& defaultGraph) {
@@ -45,16 +49,39 @@ Result<std::vector<BatchItem>> loadManifest(const std::string& path, const std::
     ss << in.rdbuf();
     nlohmann::json j = nlohmann::json::parse(ss.str(), nullptr, false);
     if (j.is_discarded()) return Error(ErrorKind::InvalidGraph, path + ": not valid JSON");
-    if (j.is_object() && j.contains("items")) j = j["items"];
-    if (!j.is_array()) return Error(ErrorKind::InvalidGraph, path + ": expected a JSON array of items (or {\"items\": [...]})");
     const fs::path base = fs::absolute(path).parent_path();
     auto here = [&](const std::string& p) { return fs::path(p).is_absolute() ? p : (base / p).lexically_normal().string(); };
+    // "allow_read" / "allow_write": lists of folder names.
+    auto folders = [&](const nlohmann::json& v, const std::string& at, std::vector<std::string>& into) -> Status {
+        if (!v.is_array()) return Error(ErrorKind::InvalidGraph, at + ": expected a list of folders");
+        for (std::size_t i = 0; i < v.size(); ++i) {
+            if (!v[i].is_string() || v[i].get<std::string>().empty())
+                return Error(ErrorKind::InvalidGraph, at + "/" + std::to_string(i) + ": expected a folder name");
+            into.push_back(here(v[i].get<std::string>()));
+        }
+        return {};
+    };
+    std::vector<std::string> allowRead, allowWrite;  // the manifest's own, for every item
+    if (j.is_object() && j.contains("items")) {
+        for (auto it = j.begin(); it != j.end(); ++it) {
+            const std::string at = path + ": /" + it.key();
+            if (it.key() == "allow_read") GOUACHE_TRY(folders(it.value(), at, allowRead));
+            else if (it.key() == "allow_write") GOUACHE_TRY(folders(it.value(), at, allowWrite));
+            else if (it.key() != "items")
+                return Error(ErrorKind::InvalidGraph, at + ": unknown key (expected items, allow_read, allow_write)");
+        }
+        nlohmann::json list = std::move(j["items"]);
+        j = std::move(list);
+    }
+    if (!j.is_array()) return Error(ErrorKind::InvalidGraph, path + ": expected a JSON array of items (or {\"items\": [...]})");
     std::vector<BatchItem> items;
     for (std::size_t i = 0; i < j.size(); ++i) {
         const auto& e = j[i];
         const std::string at = path + ": /" + std::to_string(i);
         if (!e.is_object()) return Error(ErrorKind::InvalidGraph, at + ": expected an object");
         BatchItem item;
+        item.allowRead = allowRead;
+        item.allowWrite = allowWrite;
         for (auto it = e.begin(); it != e.end(); ++it) {
             const std::string& k = it.key();
             const auto& v = it.value();
@@ -69,12 +96,14 @@ Result<std::vector<BatchItem>> loadManifest(const std::string& path, const std::
                     if (!f.ok()) return Error(ErrorKind::InvalidGraph, at + "/frames: " + f.error().message);
                     item.frames = *f;
                 }
+            } else if (k == "allow_read" || k == "allow_write") {
+                GOUACHE_TRY(folders(v, at + "/" + k, k == "allow_read" ? item.allowRead : item.allowWrite));
             } else if (k == "set") {
                 if (!v.is_object()) return Error(ErrorKind::InvalidGraph, at + "/set: expected {\"NODE.PARAM\": VALUE, ...}");
                 for (auto s = v.begin(); s != v.end(); ++s) item.sets.push_back(s.key() + "=" + s.value().dump());
             } else {
                 return Error(ErrorKind::InvalidGraph,
-                             at + "/" + k + ": unknown key (expected name, graph, set, output, frames)");
+                             at + "/" + k + ": unknown key (expected name, graph, set, output, frames, allow_read, allow_write)");
             }
         }
         if (item.graph.empty()) item.graph = defaultGraph;
@@ -100,9 +129,13 @@ int cmdBatch(const BatchArgs& a, const BatchLoader& load) {
         items = std::move(*m);
     } else {
         if (a.graphs.empty()) return reportError("", Error(ErrorKind::Usage, "batch: give graph files or --manifest"));
-        for (const auto& g : a.graphs) items.push_back(BatchItem{g, g, {}, "", std::nullopt});
+        for (const auto& g : a.graphs) items.push_back(BatchItem{g, g, {}, "", std::nullopt, {}, {}});
     }
-    for (auto& item : items) item.sets.insert(item.sets.begin(), a.sets.begin(), a.sets.end());
+    for (auto& item : items) {
+        item.sets.insert(item.sets.begin(), a.sets.begin(), a.sets.end());
+        item.allowRead.insert(item.allowRead.begin(), a.allowRead.begin(), a.allowRead.end());
+        item.allowWrite.insert(item.allowWrite.begin(), a.allowWrite.begin(), a.allowWrite.end());
+    }
 
     const ProgressMode progress = parseProgress(a.progress);
     const bool quiet = a.quiet || progress == ProgressMode::Json;

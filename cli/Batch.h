@@ -6,8 +6,11 @@
 // A manifest is a JSON array of items (or {"items": [...]}); each item is an object with, all
 // optional: "name" (label in messages), "graph" (a graph file instead of the command line's),
 // "set" ({"NODE.PARAM": VALUE, ...}, as --set; VALUE is any JSON value), "output" (as -o),
-// "frames" (Nuke syntax, as --frames; else the command line's frames). Relative "graph" and
-// "output" paths resolve against the manifest's folder.
+// "frames" (Nuke syntax, as --frames; else the command line's frames), "allow_read" and
+// "allow_write" (lists of folders: the sandbox of core/PathPolicy.h, added to the command line's
+// --allow-read/--allow-write and to the manifest's own top-level lists, given as
+// {"allow_read": [...], "allow_write": [...], "items": [...]}). Relative "graph", "output" and
+// folder paths resolve against the manifest's folder.
 // Items run in order; a failed item is reported and the batch goes on. Exit code: 0 when every
 // item succeeded, else the most severe failure's code (cli/Sequence.h worstExitCode).
 #pragma once
@@ -35,6 +38,7 @@ struct BatchArgs {
     std::string gpu = "auto";
     double cacheMb = kSequenceCacheMiB;
     bool quiet = false;
+    std::vector<std::string> allowRead, allowWrite;  // the sandbox for every item
 };
 
 void addBatchOptions(CLI::App* cmd, BatchArgs& args);
@@ -45,6 +49,7 @@ struct BatchItem {
     std::vector<std::string> sets;  // "NODE.PARAM=VALUE"
     std::string output;             // "" : the graph's own write nodes
     std::optional<FrameList> frames;
+    std::vector<std::string> allowRead, allowWrite;  // the sandbox's folders (empty, both: none)
 };
 
 // Loads a graph with overrides and output applied (main.cpp's loadGraph + applyOutput); prints

@@ -88,9 +88,9 @@ int reportError(const std::string& prefix, const Error& e) {
 }
 
 int worstExitCode(const std::vector<Error>& errors) {
-    static const ErrorKind order[] = {ErrorKind::Internal, ErrorKind::Gpu,          ErrorKind::Execution,
-                                      ErrorKind::Write,    ErrorKind::Input,        ErrorKind::InvalidGraph,
-                                      ErrorKind::Usage};
+    static const ErrorKind order[] = {ErrorKind::Internal, ErrorKind::Gpu,       ErrorKind::Execution,
+                                      ErrorKind::Write,    ErrorKind::Forbidden, ErrorKind::Input,
+                                      ErrorKind::InvalidGraph, ErrorKind::Usage};
     for (ErrorKind k : order)
         for (const auto& e : errors)
             if (e.kind == k) return exitCodeFor(k);

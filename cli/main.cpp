@@ -45,6 +45,7 @@ const char* kExitCodes = R"(Exit codes:
   6  an output could not be written (nothing half-written is left behind)
   7  GPU execution failure (shader compile or GL error in a pass)
   8  stopped by SIGTERM, SIGINT or SIGHUP (temporary files removed; finished outputs stay)
+  9  a path outside the folders --allow-read / --allow-write permit (refused before it is opened)
 Messages go to stderr, one line each, naming the file, JSON pointer or node.)";
 
 // Prints each line of a (possibly multi-line) message with a prefix; returns the exit code.
@@ -67,6 +68,7 @@ struct GraphOptions {
     std::string format;
     std::string ocio;
     std::string roi;  // --roi x,y,w,h (render and plan)
+    std::vector<std::string> allowRead, allowWrite;  // the sandbox (core/PathPolicy.h); empty: none
 };
 
 void addRoiOption(CLI::App* cmd, GraphOptions& o) {
@@ -175,6 +177,14 @@ void addGraphOptions(CLI::App* cmd, GraphOptions& o) {
     cmd->add_option("--format", o.format, "working format: half (RGBA16F) or float (RGBA32F)")
         ->check(CLI::IsMember({"half", "float"}));
     cmd->add_option("--ocio", o.ocio, "OCIO config for colour nodes without their own (overrides settings.ocio_config)");
+    cmd->add_option("--allow-read", o.allowRead,
+                    "sandbox: files the graph names may be read only under this folder (repeatable; also allowed: "
+                    "the --allow-write folders). Without --allow-read/--allow-write: no restriction")
+        ->check(cli::NonEmpty);
+    cmd->add_option("--allow-write", o.allowWrite,
+                    "sandbox: the graph's outputs may be written only under this folder (repeatable); with "
+                    "--allow-read alone no output may be written")
+        ->check(cli::NonEmpty);
 }
 
 // Loads the graph and applies the command-line overrides; prints problems and returns an exit code.
@@ -203,6 +213,12 @@ int loadGraph(const GraphOptions& o, std::optional<Graph>& out) {
     }
     if (!o.format.empty()) g.settings().format = *gpu::parseFormat(o.format);
     if (!o.ocio.empty()) g.settings().ocioConfig = std::filesystem::absolute(o.ocio).string();
+    if (!o.allowRead.empty() || !o.allowWrite.empty()) {
+        auto policy = PathPolicy::make(o.allowRead, o.allowWrite);
+        if (!policy.ok()) return report("", policy.error());
+        if (!o.ocio.empty()) policy->allowFile(g.settings().ocioConfig, false);  // the operator's own choice
+        g.settings().paths = std::make_shared<const PathPolicy>(std::move(*policy));
+    }
     out = std::move(g);
     return 0;
 }
@@ -970,6 +986,8 @@ int main(int argc, char** argv) {
                 GraphOptions go;
                 go.graphPath = item.graph;
                 go.sets = item.sets;
+                go.allowRead = item.allowRead;
+                go.allowWrite = item.allowWrite;
                 if (int rc = loadGraph(go, g)) return rc;
                 return item.output.empty() ? 0 : applyOutput(*g, item.output, item.graph);
             });

@@ -11,6 +11,7 @@ const char* errorKindName(ErrorKind kind) {
         case ErrorKind::Gpu: return "GPU initialisation error";
         case ErrorKind::Execution: return "execution error";
         case ErrorKind::Write: return "write error";
+        case ErrorKind::Forbidden: return "path not allowed";
     }
     return "error";
 }
@@ -24,6 +25,7 @@ int exitCodeFor(ErrorKind kind) {
         case ErrorKind::Gpu: return 5;
         case ErrorKind::Write: return 6;
         case ErrorKind::Execution: return 7;
+        case ErrorKind::Forbidden: return 9;
     }
     return 1;
 }

@@ -18,13 +18,15 @@ enum class ErrorKind {
     Gpu,           // EGL/GL initialisation failure
     Execution,     // a pass failed at run time (shader compile, GL error)
     Write,         // an output could not be written
+    Forbidden,     // a path outside the folders the sandbox allows (core/PathPolicy.h)
 };
 
 const char* errorKindName(ErrorKind kind);
 
 // Exit codes of the `gouache` command, one per kind (documented in `gouache --help` and the
 // README): 0 ok, 1 internal, 2 usage, 3 invalid graph, 4 unreadable input, 5 GPU/EGL
-// initialisation, 6 write failure, 7 GPU execution failure; 8 is a stop by signal (core/AtomicFile.h).
+// initialisation, 6 write failure, 7 GPU execution failure; 8 is a stop by signal (core/AtomicFile.h);
+// 9 a path the sandbox refuses.
 // Never 33 and never above 125.
 int exitCodeFor(ErrorKind kind);
 

@@ -5,6 +5,18 @@
 
 namespace gouache {
 
+Status allowedToRead(const GraphSettings& settings, const std::string& path, const std::string& param) {
+    if (!settings.paths) return {};
+    if (auto why = settings.paths->refuseRead(path)) return Error(ErrorKind::Forbidden, *why).about(param);
+    return {};
+}
+
+Status allowedToWrite(const GraphSettings& settings, const std::string& path, const std::string& param) {
+    if (!settings.paths) return {};
+    if (auto why = settings.paths->refuseWrite(path)) return Error(ErrorKind::Forbidden, *why).about(param);
+    return {};
+}
+
 // ParamSet getters are called with names from the node's own schema; a wrong name or type is a
 // programming error in the node file, so it throws (never on user input, which is validated).
 const ParamValue& ParamSet::get(const std::string& name) const {

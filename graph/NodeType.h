@@ -12,6 +12,7 @@
 
 #include "core/Hash.h"
 #include "core/Image.h"
+#include "core/PathPolicy.h"
 #include "core/Rect.h"
 #include "core/Result.h"
 #include "gpu/Backend.h"
@@ -61,8 +62,16 @@ struct GraphSettings {
     // change with it (keyframes) or that read it (time-varying types, frame patterns in paths)
     // become frame-dependent.
     int frame = 1;
+    // The sandbox for graphs from elsewhere (core/PathPolicy.h); null: no restriction. Set by the
+    // caller (the CLI's --allow-read / --allow-write), never by the graph file.
+    std::shared_ptr<const PathPolicy> paths;
     bool operator==(const GraphSettings&) const = default;
 };
+
+// The sandbox on a file a node reads / writes (`path` as resolved against the graph's folder):
+// Ok, or an Error of kind Forbidden about param `param` (its JSON pointer).
+Status allowedToRead(const GraphSettings& settings, const std::string& path, const std::string& param);
+Status allowedToWrite(const GraphSettings& settings, const std::string& path, const std::string& param);
 
 struct SizeContext {
     const ParamSet& params;

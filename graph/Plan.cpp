@@ -112,7 +112,10 @@ public:
             auto r = t.outputSizes(sc);
             if (!r.ok()) {
                 problems.push_back({nodePointer(n.id) + r.error().param, r.error().message});
-                if (r.error().kind == ErrorKind::Input) kind = ErrorKind::Input;
+                // A path the sandbox refuses (exit 9) outranks an unreadable input (4), which
+                // outranks a bad graph (3).
+                if (r.error().kind == ErrorKind::Forbidden) kind = ErrorKind::Forbidden;
+                else if (r.error().kind == ErrorKind::Input && kind != ErrorKind::Forbidden) kind = ErrorKind::Input;
                 failed_[i] = true;
                 return nullptr;
             }

@@ -126,11 +126,17 @@ Error writeError(const std::string& path, const std::string& what) {
 struct IoConfig {
     std::string path;  // empty: none given
     std::string from;
+    std::optional<std::string> refused;  // the sandbox's reason (core/PathPolicy.h): never opened
 };
 
 IoConfig chooseIoConfig(const GraphSettings& settings, const std::string& baseDir) {
-    if (!settings.ocioConfig.empty()) return {resolvePath(baseDir, settings.ocioConfig), "graph setting 'ocio_config'"};
-    if (const char* env = std::getenv("OCIO"); env && *env) return {env, "$OCIO"};
+    if (!settings.ocioConfig.empty()) {
+        IoConfig c{resolvePath(baseDir, settings.ocioConfig), "graph setting 'ocio_config'", std::nullopt};
+        if (settings.paths) c.refused = settings.paths->refuseRead(c.path);
+        return c;
+    }
+    // $OCIO is the operator's, not the graph's: the sandbox leaves it alone.
+    if (const char* env = std::getenv("OCIO"); env && *env) return {env, "$OCIO", std::nullopt};
     return {};
 }
 
@@ -179,6 +185,7 @@ Result<color::OCIO::ConstConfigRcPtr> loadIoConfig(const IoConfig& choice) {
 Result<color::OCIO::ConstProcessorRcPtr> ioProcessor(const std::string& colorspace, bool toWorking,
                                                      const GraphSettings& settings, const std::string& baseDir) {
     const IoConfig choice = chooseIoConfig(settings, baseDir);
+    if (choice.refused) return Error(ErrorKind::Forbidden, "/settings/ocio_config: " + *choice.refused);
     if (choice.path.empty())
         return Error(ErrorKind::Input, "colorspace \"" + colorspace +
                                            "\" needs an OCIO config: set ocio_config in the graph, pass --ocio, or set $OCIO");
@@ -207,6 +214,7 @@ void hashColorConfig(const std::string& colorspace, const GraphSettings& setting
     if (trim(colorspace).empty()) return;
     const IoConfig choice = chooseIoConfig(settings, baseDir);
     h.str("ocio").str(choice.path);
+    if (choice.refused) return;  // never looked at: the node reports it
     auto st = stampFile(choice.path);
     h.u64(st ? std::uint64_t(st->size) : ~std::uint64_t(0)).i64(st ? st->mtime : -1);
     if (st)
@@ -377,6 +385,7 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
     if (param.empty()) return Error(ErrorKind::Input, "read: the path param is empty").about("path");
     OpenedFile f;
     f.path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded at settings.frame
+    if (Status allowed = allowedToRead(settings, f.path, "path"); !allowed.ok()) return allowed.error();
 
     std::error_code ec;
     auto st = fs::status(f.path, ec);
@@ -742,6 +751,7 @@ NodeType makeReadType() {
         // The expanded file: a sequence read is frame-dependent, a static read is not.
         std::string resolved = imageio::nodeFilePath(ps, settings, baseDir);
         h.str(resolved);
+        if (!allowedToRead(settings, resolved, "path").ok()) return;  // never looked at: the node reports it
         std::error_code ec;
         auto size = fs::file_size(resolved, ec);
         h.u64(ec ? ~std::uint64_t(0) : std::uint64_t(size));
@@ -969,6 +979,7 @@ Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& sett
     const std::string& param = ps.getString("path");
     if (param.empty()) return Error(ErrorKind::Write, "write: the path param is empty");
     w.path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded
+    GOUACHE_TRY(allowedToWrite(settings, w.path, "path"));
     // Folders are never created behind the user's back: a typo in a folder name is an error.
     GOUACHE_TRY(checkOutputPath(w.path));
 
@@ -1163,6 +1174,7 @@ NodeType makeWriteType() {
             return Error(ErrorKind::InvalidGraph, "write: input 'in' has no image (not connected)");
         if (ctx.params.getString("path").empty())
             return Error(ErrorKind::InvalidGraph, "write: the path param is empty").about("path");
+        GOUACHE_TRY(allowedToWrite(ctx.settings, imageio::nodeFilePath(ctx.params, ctx.settings, ctx.baseDir), "path"));
         GOUACHE_TRY(checkWindowParams(ctx.params));
         if (Status c = checkCompressionForFormat(ctx.params); !c.ok()) return Error(c.error()).about("compression");
         if (const std::string cs = trim(ctx.params.getString("colorspace")); !cs.empty()) {
@@ -1306,6 +1318,7 @@ Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const P
                        const std::string& baseDir, const std::string& graphHash) {
     PhaseScope phase(Phase::Encode);
     const std::string path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded, as write
+    GOUACHE_TRY(allowedToWrite(settings, path, "path"));
     GOUACHE_TRY(checkOutputPath(path));
     auto layers = parseLayers(ps.getJson("layers"));
     if (!layers.ok()) return Error(ErrorKind::InvalidGraph, layers.error().message);
@@ -1448,7 +1461,8 @@ NodeType makeWriteLayersType() {
 
     t.outputSizes = [](const SizeContext& ctx) -> Result<std::vector<Size>> {
         const std::string& path = ctx.params.getString("path");
-        if (path.empty()) return Error(ErrorKind::InvalidGraph, "write_layers: the path param is empty");
+        if (path.empty()) return Error(ErrorKind::InvalidGraph, "write_layers: the path param is empty").about("path");
+        GOUACHE_TRY(allowedToWrite(ctx.settings, imageio::nodeFilePath(ctx.params, ctx.settings, ctx.baseDir), "path"));
         if (extensionOf(path) != "exr")
             return Error(ErrorKind::InvalidGraph, "write_layers: path \"" + path + "\" must end in .exr (layers are an EXR feature)");
         auto layers = parseLayers(ctx.params.getJson("layers"));

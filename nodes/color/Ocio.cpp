@@ -77,15 +77,23 @@ void forgetEverythingLocked() {
 struct ConfigChoice {
     std::string path;  // empty: none given
     std::string from;  // "param 'config'" or "$OCIO"
+    std::optional<Error> refused;  // by the sandbox (core/PathPolicy.h): never opened
 };
 
 ConfigChoice chooseConfig(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
     const std::string& p = ps.getString("config");
-    if (!p.empty()) return {resolvePath(baseDir, p), "param 'config'"};
-    if (!settings.ocioConfig.empty())
-        return {resolvePath(baseDir, settings.ocioConfig), "graph setting 'ocio_config'"};
-    if (const char* env = std::getenv("OCIO"); env && *env) return {env, "$OCIO"};
-    return {};
+    ConfigChoice c;
+    if (!p.empty()) {
+        c = {resolvePath(baseDir, p), "param 'config'", std::nullopt};
+        if (Status a = allowedToRead(settings, c.path, "config"); !a.ok()) c.refused = a.error();
+    } else if (!settings.ocioConfig.empty()) {
+        c = {resolvePath(baseDir, settings.ocioConfig), "graph setting 'ocio_config'", std::nullopt};
+        if (Status a = allowedToRead(settings, c.path, "config"); !a.ok())
+            c.refused = Error(ErrorKind::Forbidden, "/settings/ocio_config: " + a.error().message);
+    } else if (const char* env = std::getenv("OCIO"); env && *env) {
+        c = {env, "$OCIO", std::nullopt};  // the operator's, not the graph's: the sandbox leaves it alone
+    }
+    return c;
 }
 
 std::string oneLine(std::string s) {
@@ -161,11 +169,13 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
                                                const std::string& baseDir) {
     const std::string& mode = ps.getString("mode");
     const ConfigChoice choice = chooseConfig(ps, settings, baseDir);
+    if (choice.refused) return *choice.refused;
     try {
         if (mode == "file") {
             const std::string& param = ps.getString("file");
             if (param.empty()) return Error(ErrorKind::InvalidGraph, "param 'file' is empty: name a LUT file (.cube, .spi3d, ...)");
             const std::string path = resolvePath(baseDir, param);
+            GOUACHE_TRY(allowedToRead(settings, path, "file"));
             FileStamp st = stampOf(path);
             if (!st.exists) return Error(ErrorKind::Input, "param 'file': '" + path + "' does not exist or is not a file");
             {
@@ -455,7 +465,7 @@ void registerOcioNode(NodeRegistry& registry) {
     t.hashExtra = [](const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir, Hasher& h) {
         const ConfigChoice choice = chooseConfig(ps, settings, baseDir);
         h.str("ocio-config").str(choice.path);
-        if (!choice.path.empty()) {
+        if (!choice.path.empty() && !choice.refused) {  // a refused file is never looked at
             FileStamp st = stampOf(choice.path);
             h.u64(st.size).i64(st.exists ? st.mtime : -1);
             auto cfg = loadConfig(choice);
@@ -469,7 +479,7 @@ void registerOcioNode(NodeRegistry& registry) {
         }
         if (ps.getString("mode") == "file") {
             const std::string path = resolvePath(baseDir, ps.getString("file"));
-            FileStamp st = stampOf(path);
+            FileStamp st = allowedToRead(settings, path, "file").ok() ? stampOf(path) : FileStamp{};
             h.str(path).u64(st.size).i64(st.exists ? st.mtime : -1);
         }
         h.str(OCIO::GetVersion());
