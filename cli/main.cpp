@@ -69,7 +69,23 @@ struct GraphOptions {
     std::string ocio;
     std::string roi;  // --roi x,y,w,h (render and plan)
     std::vector<std::string> allowRead, allowWrite;  // the sandbox (core/PathPolicy.h); empty: none
+    std::string memoryLimit;  // --memory-limit: texture memory a plan's peak may take ("" : the device's)
 };
+
+std::size_t memoryLimitOf(const GraphOptions& o) {
+    return o.memoryLimit.empty() ? 0 : cli::parseByteSize(o.memoryLimit).value_or(0);
+}
+
+// validate and plan start no device: a plan is held to the largest texture of any GPU and to
+// --memory-limit when given (render holds it to the device's own limits too).
+Status fitsAnyDevice(const Graph& g, const Plan& plan, const GraphOptions& o) {
+    gpu::DeviceLimits limits;
+    limits.maxTextureSide = kLargestTextureSideOfAnyDevice;
+    limits.sideSource = "any current GPU";
+    limits.memoryBytes = memoryLimitOf(o);
+    limits.memorySource = "--memory-limit " + o.memoryLimit;
+    return checkPlanFits(g, plan, limits);
+}
 
 void addRoiOption(CLI::App* cmd, GraphOptions& o) {
     cmd->add_option("--roi", o.roi,
@@ -181,6 +197,10 @@ void addGraphOptions(CLI::App* cmd, GraphOptions& o) {
                     "sandbox: files the graph names may be read only under this folder (repeatable; also allowed: "
                     "the --allow-write folders). Without --allow-read/--allow-write: no restriction")
         ->check(cli::NonEmpty);
+    cmd->add_option("--memory-limit", o.memoryLimit,
+                    "texture memory the plan's peak may take (8G, 512MiB, bytes); a plan beyond it, or beyond the "
+                    "device's memory, is refused before any work (exit 3)")
+        ->check(cli::ByteSize);
     cmd->add_option("--allow-write", o.allowWrite,
                     "sandbox: the graph's outputs may be written only under this folder (repeatable); with "
                     "--allow-read alone no output may be written")
@@ -300,6 +320,8 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     eo.fuse = true;  // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
     eo.foldConstants = true;  // pixel-wise nodes of constants: evaluated at plan time
     eo.cacheTimeDependent = frames.size() == 1;  // a range never asks for an earlier frame's values
+    eo.memoryLimit = memoryLimitOf(go);
+    eo.memoryLimitSource = "--memory-limit " + go.memoryLimit;
     // Plan first: a bad graph is reported without starting the GPU. It is the plan the evaluator
     // will make for the first frame (fused, in place), so its peak sizes the prefault below.
     PlanOptions firstPlan;
@@ -312,6 +334,9 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
         return Plan::build(*g, firstPlan);
     }();
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
+    // What no device holds is refused before one starts (and before the prefault below sizes
+    // itself by the plan); the device's own limits are the evaluator's to check.
+    if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
 
     auto opts = gpu::parseGpuOption(gpuOption);
     if (!opts.ok()) return report("", opts.error());
@@ -434,6 +459,15 @@ int cmdValidate(const GraphOptions& go) {
     if (int rc = loadGraph(go, g)) return rc;
     auto plan = Plan::build(*g);
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
+    {
+        // Its memory as render would plan it (fused, folded, in place).
+        PlanOptions asRendered;
+        asRendered.fuse = asRendered.foldConstants = true;
+        asRendered.inPlace = inPlaceRule(EvaluatorOptions{});
+        auto rendered = Plan::build(*g, asRendered);
+        if (!rendered.ok()) return report(go.graphPath + ": ", rendered.error());
+        if (Status fits = fitsAnyDevice(*g, *rendered, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
+    }
     std::printf("%s: ok: %zu node(s), %zu will run, %zu unreachable\n", go.graphPath.c_str(), g->nodes().size(),
                 plan->steps.size(), plan->skipped.size());
     return 0;
@@ -568,6 +602,7 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     if (int rc = applyRoi(*g, go.roi, go.graphPath, planOptions.roi)) return rc;
     auto plan = Plan::build(*g, planOptions);
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
+    if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
     auto later = planLaterFrames(*g, *plan, frames, planOptions, std::size_t(cacheMb * 1024 * 1024));
     if (!later.ok()) return report(go.graphPath + ": ", later.error());
     const auto& nodes = g->nodes();

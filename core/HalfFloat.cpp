@@ -2,6 +2,7 @@
 #include "core/HalfFloat.h"
 
 #include <Imath/half.h>
+#include <cpuid.h>
 #include <immintrin.h>
 
 namespace gouache {
@@ -27,7 +28,11 @@ static __attribute__((target("avx,f16c"))) void halvesToFloatsF16c(const std::ui
     }
 }
 static bool hasF16c() {
-    static const bool yes = __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx");
+    // CPUID leaf 1, ECX bit 29 (clang's __builtin_cpu_supports knows no "f16c").
+    static const bool yes = [] {
+        unsigned a = 0, b = 0, c = 0, d = 0;
+        return __builtin_cpu_supports("avx") && __get_cpuid(1, &a, &b, &c, &d) && (c & (1u << 29)) != 0;
+    }();
     return yes;
 }
 void floatsToHalves(const float* src, std::uint16_t* dst, std::size_t n) {

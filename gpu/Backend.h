@@ -225,6 +225,15 @@ struct BackendStats {
     std::size_t pooledBytes = 0;        // free textures kept for reuse
 };
 
+// What a device can hold, for refusing a plan before any work (graph/Plan.h checkPlanFits).
+// 0: not known (no limit applied).
+struct DeviceLimits {
+    int maxTextureSide = 0;       // GL_MAX_TEXTURE_SIZE
+    std::string sideSource = "this device";  // whose maxTextureSide it is, for messages
+    std::size_t memoryBytes = 0;  // texture memory the plan's peak must fit in
+    std::string memorySource;     // where memoryBytes comes from, for messages
+};
+
 class Backend {
 public:
     virtual ~Backend() = default;
@@ -278,6 +287,7 @@ public:
     virtual std::vector<PassTiming> takeTimings() { return {}; }
     virtual void setTimingEnabled(bool) {}
 
+    virtual DeviceLimits limits() const { return {}; }
     virtual BackendStats stats() const = 0;
     virtual void resetPeaks() = 0;  // peak counters restart from the current live values
 };

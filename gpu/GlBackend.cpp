@@ -58,6 +58,41 @@ GLenum glBlendOp(BlendOp o) {
     return GL_FUNC_ADD;
 }
 
+// The largest texture, and the memory textures may take: NVIDIA's dedicated video memory
+// (GL_NVX_gpu_memory_info), AMD's free texture memory (GL_ATI_meminfo), and on a software
+// rasteriser (llvmpipe, softpipe: textures in host memory) the host's available memory.
+DeviceLimits deviceLimits() {
+    DeviceLimits l;
+    GLint side = 0;
+    glGetIntegerv(GL_MAX_TEXTURE_SIZE, &side);
+    l.maxTextureSide = side;
+    if (epoxy_has_gl_extension("GL_NVX_gpu_memory_info")) {
+        GLint kib = 0;
+        glGetIntegerv(0x9047 /* GL_GPU_MEMORY_INFO_DEDICATED_VIDMEM_NVX */, &kib);
+        if (kib > 0) l.memoryBytes = std::size_t(kib) * 1024, l.memorySource = "the device's video memory";
+    } else if (epoxy_has_gl_extension("GL_ATI_meminfo")) {
+        GLint info[4] = {0, 0, 0, 0};
+        glGetIntegerv(0x87FC /* GL_TEXTURE_FREE_MEMORY_ATI */, info);
+        if (info[0] > 0) l.memoryBytes = std::size_t(info[0]) * 1024, l.memorySource = "the device's free texture memory";
+    } else {
+        const char* renderer = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
+        const std::string r = renderer ? renderer : "";
+        if (r.find("llvmpipe") != std::string::npos || r.find("softpipe") != std::string::npos) {
+            std::FILE* f = std::fopen("/proc/meminfo", "r");
+            char line[256];
+            while (f && std::fgets(line, sizeof line, f)) {
+                unsigned long long kib = 0;
+                if (std::sscanf(line, "MemAvailable: %llu kB", &kib) == 1) {
+                    l.memoryBytes = std::size_t(kib) * 1024;
+                    l.memorySource = "the host's available memory (a software rasteriser keeps textures there)";
+                }
+            }
+            if (f) std::fclose(f);
+        }
+    }
+    return l;
+}
+
 }  // namespace
 
 Result<std::unique_ptr<GlBackend>> GlBackend::create(const EglOptions& options) {
@@ -84,6 +119,7 @@ Result<std::unique_ptr<GlBackend>> GlBackend::create(const EglOptions& options) 
     glPixelStorei(GL_PACK_ALIGNMENT, 4);
     glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
     glGetIntegerv(GL_MAX_TEXTURE_IMAGE_UNITS, &b->maxTextureUnits_);
+    b->limits_ = deviceLimits();
     for (GLuint i = 0; i < 3; ++i) glGetIntegeri_v(GL_MAX_COMPUTE_WORK_GROUP_COUNT, i, &b->maxComputeGroups_[i]);
     {
         // llvmpipe reports nonsense for the first timed draw of a context: spend it on a 1x1 pass.

@@ -28,6 +28,7 @@ public:
     Status upload(TextureRef target, const ImageF& image) override;
     Status uploadRgba(TextureRef target, const void* rgba) override;
     Status uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) override;
+    DeviceLimits limits() const override { return limits_; }
     Status copyTexture(TextureRef from, TextureRef to, const std::string& label) override;
     Result<ImageF> download(TextureRef source) override;
     Status downloadRows(TextureRef source, int channels, int bandRows, const BandDestination& destination,
@@ -95,6 +96,7 @@ private:
     std::unordered_map<std::uint64_t, CachedLut> luts_;  // key: hash of shape, filter and texels
     std::size_t lutBytes_ = 0;
     std::uint64_t lutClock_ = 0, lutUploads_ = 0;
+    DeviceLimits limits_;
     GLint maxTextureUnits_ = 16;  // GL_MAX_TEXTURE_IMAGE_UNITS of the fragment stage
 
 public:

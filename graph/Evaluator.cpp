@@ -148,6 +148,12 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
     }
     const Plan& plan = *plan_;
     const auto& nodes = graph.nodes();
+    {
+        gpu::DeviceLimits limits = backend_.limits();
+        if (options_.memoryLimit && (!limits.memoryBytes || options_.memoryLimit < limits.memoryBytes))
+            limits.memoryBytes = options_.memoryLimit, limits.memorySource = options_.memoryLimitSource;
+        GOUACHE_TRY(checkPlanFits(graph, plan, limits));
+    }
 
     std::map<ValueKey, gpu::TextureRef> live;
     // While an in-place step runs, its dying input and its output name the same texture.

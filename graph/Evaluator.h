@@ -93,6 +93,10 @@ struct EvaluatorOptions {
     // fresh textures (fresh GPU memory; on llvmpipe in a VM its first touch costs ~3 ms per MiB).
     // `gouache render` turns it off for ranges; on (the default) suits re-evaluating one frame.
     bool cacheTimeDependent = true;
+    // Texture memory a plan's peak may take (bytes; 0: the device's own, Backend::limits). A plan
+    // beyond it, or beyond the device, is refused before any pass (checkPlanFits, exit 3).
+    std::size_t memoryLimit = 0;
+    std::string memoryLimitSource = "the memory limit";  // how messages name it ("--memory-limit")
 };
 
 // The in-place rule an evaluator with these options plans with (PlanOptions::inPlace), for code

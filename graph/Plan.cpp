@@ -1,6 +1,7 @@
 #include "graph/Plan.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <functional>
 #include <map>
 #include <set>
@@ -739,5 +740,40 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
 }
 
 }  // namespace
+
+Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimits& limits) {
+    auto gib = [](std::size_t b) {
+        char buf[32];
+        std::snprintf(buf, sizeof buf, b >= (std::size_t(1) << 30) ? "%.1f GiB" : "%.0f MiB",
+                      b >= (std::size_t(1) << 30) ? double(b) / double(1 << 30) : double(b) / double(1 << 20));
+        return std::string(buf);
+    };
+    const auto& nodes = graph.nodes();
+    if (limits.maxTextureSide > 0)
+        for (const auto& v : plan.values) {
+            if (v.fused || v.constant) continue;  // no texture of its own
+            if (v.size.width > limits.maxTextureSide || v.size.height > limits.maxTextureSide)
+                return Error(ErrorKind::InvalidGraph,
+                             nodePointer(nodes[std::size_t(v.key.node)].id) + ": its image is " + std::to_string(v.size.width) +
+                                 "x" + std::to_string(v.size.height) + ", larger than the largest texture " + limits.sideSource +
+                                 " takes (" + std::to_string(limits.maxTextureSide) + " a side)");
+        }
+    if (limits.memoryBytes > 0 && plan.peakLiveBytes > limits.memoryBytes) {
+        std::size_t largest = 0;
+        int at = -1;
+        for (const auto& v : plan.values) {
+            const std::size_t b = std::size_t(v.size.width) * std::size_t(v.size.height) * gpu::bytesPerPixel(plan.settings.format);
+            if (!v.fused && !v.constant && b > largest) largest = b, at = v.key.node;
+        }
+        return Error(ErrorKind::InvalidGraph,
+                     "the plan needs " + gib(plan.peakLiveBytes) + " of textures at its peak (" +
+                         std::to_string(plan.peakLiveTextures) + " live; the largest, " +
+                         (at >= 0 ? "node '" + nodes[std::size_t(at)].id + "', " : std::string()) + gib(largest) +
+                         "), more than the " + gib(limits.memoryBytes) + " of " +
+                         (limits.memorySource.empty() ? std::string("the limit") : limits.memorySource) +
+                         "; lower the size or use the half working format");
+    }
+    return {};
+}
 
 }  // namespace gouache

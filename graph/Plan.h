@@ -153,6 +153,14 @@ struct Plan {
     static Result<Plan> build(const Graph& graph, const PlanOptions& options = {});
 };
 
+// Refuses, before any work, a plan the device cannot hold: an image a side larger than its
+// largest texture, or a peak of live textures beyond its memory (DeviceLimits; 0 checks
+// nothing). InvalidGraph (exit 3), naming the node and what would fit.
+Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimits& limits);
+// The largest texture any current GPU offers (NVIDIA: 32768 a side; llvmpipe 16384): what
+// `validate` and `plan`, which start no device, hold images to.
+inline constexpr int kLargestTextureSideOfAnyDevice = 32768;
+
 // Content hash of every node of the graph: type, version, working format, params resolved at
 // the graph's frame, output sizes, input hashes per port, the type's extra content, and the frame
 // itself only for time-varying types (NodeType::timeVarying). So a static node hashes the same

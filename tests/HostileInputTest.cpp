@@ -353,5 +353,39 @@ TEST(HostileInput, GraphsBuiltInCodeBeyondTheNodeLimitAreRefused) {
     EXPECT_FALSE(Plan::build(g).ok());
 }
 
+// Plans no device can hold are refused by validate, plan and render before any work, each with
+// its own line and exit 3; --memory-limit holds the peak to what the operator says (exit 2 for
+// a size that is not one). Nothing is written.
+TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
+    const std::string dir = gouache::test::makeTempDir("hostile-size");
+    writeFile(dir + "/n.json", R"({"format": "gouache-graph", "version": 1, "nodes": {"n": {"type": "noise"},
+        "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 3}},
+        "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": "n.exr"}}}})");
+    const std::string g = dir + "/n.json";
+    for (const char* cmd : {"validate", "plan", "render -q"}) {
+        for (const char* size : {"65536x65536", "40000x8"}) {
+            CliRun r = runCli(std::string(cmd) + " " + g + " --size " + size);
+            EXPECT_EQ(r.code, 3) << cmd << " " << size << ": " << r.out;
+            EXPECT_NE(r.out.find("/nodes/n: its image is"), std::string::npos) << r.out;
+            EXPECT_NE(r.out.find("larger than the largest texture any current GPU takes (32768 a side)"), std::string::npos) << r.out;
+        }
+        CliRun m = runCli(std::string(cmd) + " " + g + " --size 4096x4096 --memory-limit 64MiB");
+        EXPECT_EQ(m.code, 3) << cmd << ": " << m.out;
+        EXPECT_NE(m.out.find("of textures at its peak"), std::string::npos) << m.out;
+        EXPECT_NE(m.out.find("more than the 64 MiB of --memory-limit 64MiB"), std::string::npos) << m.out;
+        for (const char* bad : {"0", "12x", "-5G", "99999999999999999999", "1.5G", "G"}) {
+            CliRun b = runCli(std::string(cmd) + " " + g + " --memory-limit " + bad);
+            EXPECT_EQ(b.code, 2) << cmd << " --memory-limit " << bad << ": " << b.out;
+        }
+        EXPECT_EQ(runCli(std::string(cmd) + " " + g + " --size 64x64 --memory-limit 1G").code, 0) << cmd;
+    }
+    EXPECT_FALSE(std::filesystem::exists(dir + "/n.exr") && std::filesystem::file_size(dir + "/n.exr") == 0);
+    // Beyond this device (llvmpipe takes 16384 a side) but not every GPU: the evaluator refuses
+    // it before any pass.
+    CliRun dev = runCli("render -q " + g + " --size 20000x64");
+    EXPECT_EQ(dev.code, 3) << dev.out;
+    EXPECT_NE(dev.out.find("larger than the largest texture this device takes"), std::string::npos) << dev.out;
+}
+
 }  // namespace
 }  // namespace gouache

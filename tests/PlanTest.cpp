@@ -435,3 +435,53 @@ TEST(Plan, ZeroOpacityBlendsFoldOntoTheirBackground) {
         EXPECT_EQ(why["fg"], SkipReason::NotNeeded) << type;
     }
 }
+
+// A plan the device cannot hold is refused before any pass: an image larger than its largest
+// texture (naming the node), or a peak beyond its memory or the caller's limit.
+TEST(Plan, PlansBeyondTheDeviceAreRefusedBeforeAnyPass) {
+    Graph g = chain(5);
+    g.settings().size = {300, 200};
+    auto plan = Plan::build(g);
+    ASSERT_TRUE(plan.ok()) << plan.geterror();
+    EXPECT_TRUE(checkPlanFits(g, *plan, {}).ok());
+    gpu::DeviceLimits small;
+    small.maxTextureSide = 256;
+    Status side = checkPlanFits(g, *plan, small);
+    ASSERT_FALSE(side.ok());
+    EXPECT_EQ(side.error().kind, ErrorKind::InvalidGraph);
+    EXPECT_NE(side.error().message.find("is 300x200, larger than the largest texture this device takes (256 a side)"),
+              std::string::npos) << side.error().message;
+    EXPECT_EQ(side.error().message.rfind("/nodes/", 0), 0u) << side.error().message;
+    small.maxTextureSide = 300;
+    EXPECT_TRUE(checkPlanFits(g, *plan, small).ok());
+    gpu::DeviceLimits memory;
+    memory.memoryBytes = plan->peakLiveBytes;
+    EXPECT_TRUE(checkPlanFits(g, *plan, memory).ok());
+    memory.memoryBytes = plan->peakLiveBytes - 1;
+    memory.memorySource = "the test's limit";
+    Status over = checkPlanFits(g, *plan, memory);
+    ASSERT_FALSE(over.ok());
+    EXPECT_NE(over.error().message.find("more than the"), std::string::npos) << over.error().message;
+    EXPECT_NE(over.error().message.find("the test's limit"), std::string::npos) << over.error().message;
+
+    // Through the evaluator, held to its own plan's peak: over it, nothing runs.
+    EvaluatorOptions eo = test::unfused();
+    std::size_t peak = 0;
+    {
+        test::NullBackend probe;
+        Evaluator ev(probe, eo);
+        ASSERT_TRUE(ev.evaluate(g).ok());
+        peak = ev.lastPlan()->peakLiveBytes;
+    }
+    test::NullBackend backend;
+    eo.memoryLimit = peak - 1;
+    Evaluator ev(backend, eo);
+    Status st = ev.evaluate(g);
+    ASSERT_FALSE(st.ok());
+    EXPECT_EQ(st.error().kind, ErrorKind::InvalidGraph);
+    EXPECT_EQ(backend.stats().passes, 0u);
+    EXPECT_EQ(backend.stats().texturesCreated, 0u);
+    eo.memoryLimit = peak;
+    Evaluator fits(backend, eo);
+    EXPECT_TRUE(fits.evaluate(g).ok());
+}
