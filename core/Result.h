@@ -51,7 +51,12 @@ struct Error {
 struct Problem {
     std::string where;    // JSON pointer such as /nodes/blur1/params/sigma
     std::string message;  // what was expected and what was found
-    std::string line() const { return where.empty() ? message : where + ": " + message; }
+    // A pointer through a hostile key can be any length: past 200 characters it is cut, saying so.
+    std::string line() const {
+        if (where.empty()) return message;
+        if (where.size() <= 200) return where + ": " + message;
+        return where.substr(0, 160) + "... (a pointer of " + std::to_string(where.size()) + " characters): " + message;
+    }
 };
 
 template <class T>

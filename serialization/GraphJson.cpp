@@ -32,6 +32,12 @@ constexpr int kMaxGraphSize = 65536;
 std::string dumpJson(const Json& j) { return j.dump(-1, ' ', false, Json::error_handler_t::replace); }
 
 std::string jsonQuoted(const std::string& s) { return dumpJson(Json(s)); }
+// A string quoted for a message: cut after 60 characters, saying how long it was, so that a line
+// stays one readable line whatever a hostile file holds.
+std::string quotedForMessage(const std::string& s) {
+    if (s.size() <= 60) return jsonQuoted(s);
+    return jsonQuoted(s.substr(0, 57)) + "... (" + std::to_string(s.size()) + " characters)";
+}
 
 std::string joined(const std::vector<std::string>& items, const char* separator = ", ") {
     std::string out;
@@ -260,7 +266,7 @@ Result<ParamAnimation> animationFromJson(const ParamSpec& spec, const Json& j, c
             }
             auto parsed = FrameExpression::parse(text.get<std::string>());
             if (!parsed) {
-                fail(ptr, "expression " + jsonQuoted(text.get<std::string>()) + ": " + parsed.error().message);
+                fail(ptr, "expression " + quotedForMessage(text.get<std::string>()) + ": " + parsed.error().message);
                 return false;
             }
             anim.exprs.push_back(std::move(*parsed));
@@ -386,7 +392,7 @@ public:
                 f.key = parsed.get<std::string>();
                 if (!f.keys.insert(f.key).second)
                     problems_.push_back(
-                        {childPointer(), "duplicate key " + jsonQuoted(f.key) + " (keys must be unique)"});
+                        {childPointer(), "duplicate key " + quotedForMessage(f.key) + " (keys must be unique)"});
                 break;
             }
             case E::object_end:
@@ -557,7 +563,7 @@ private:
         const std::string pointer = nodePointer(id);
         bool idOk = isValidId(id);
         if (!idOk)
-            add(pointer, "invalid node id " + jsonQuoted(id) +
+            add(pointer, "invalid node id " + quotedForMessage(id) +
                              ": ids are non-empty and use only letters, digits, '_' and '-'");
         if (!node.is_object()) {
             add(pointer, "expected object with a \"type\", found " + describe(node));

@@ -387,5 +387,24 @@ TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
     EXPECT_NE(dev.out.find("larger than the largest texture this device takes"), std::string::npos) << dev.out;
 }
 
+// Expressions are bounded (1000 characters, 64 levels of nesting) and a message never echoes a
+// hostile string whole: one readable line however long the expression or the duplicated key.
+TEST(HostileInput, LongStringsInMessagesAreCut) {
+    const std::string dir = gouache::test::makeTempDir("hostile-long");
+    const std::string deep = std::string(200000, '(') + "1" + std::string(200000, ')');
+    const std::string key(100000, 'k');
+    for (const std::string& body :
+         {R"("n": {"type": "noise", "params": {"z": {"expr": ")" + deep + R"("}}})",
+          R"("n": {"type": "noise", "params": {"z": {"expr": ")" + std::string(70, '(') + "1" + std::string(70, ')') + R"("}}})",
+          R"("n": {"type": "noise", "params": {"z": {"expr": ")" + std::string(100000, '-') + R"(1"}}})",
+          R"("n": {"type": "noise", "comment": {")" + key + R"(": 1, ")" + key + R"(": 2}})"}) {
+        writeFile(dir + "/g.json", R"({"format": "gouache-graph", "version": 1, "nodes": {)" + body + "}}");
+        CliRun r = runCli("validate " + dir + "/g.json");
+        EXPECT_EQ(r.code, 3) << r.out.substr(0, 300);
+        EXPECT_LT(r.out.size(), 1200u) << r.out.substr(0, 300);
+        EXPECT_NE(r.out.find("/nodes/n/"), std::string::npos) << r.out.substr(0, 300);
+    }
+}
+
 }  // namespace
 }  // namespace gouache

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Imath/half.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -646,7 +648,7 @@ TEST(RenderMixGpu, CoincidentPointsFallBackToThePlainLoop) {
 
 namespace {
 
-float toHalf(float v) { return float(static_cast<_Float16>(v)); }
+float toHalf(float v) { return float(Imath::half(v)); }
 
 // Key points along a closed curve of `n` points: in the plane where axis `flat` is 0.25 (y: the
 // ground), or not in a plane (flat = -1).

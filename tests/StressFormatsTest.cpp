@@ -297,11 +297,10 @@ namespace {
 
 // The half next to h toward 0 (h a positive half value).
 float halfTowardZero(float h) {
-    _Float16 f = static_cast<_Float16>(h);
-    std::uint16_t bits;
-    std::memcpy(&bits, &f, 2);
+    Imath::half f(h);
+    std::uint16_t bits = f.bits();
     if (bits & 0x7fff) --bits;
-    std::memcpy(&f, &bits, 2);
+    f.setBits(bits);
     return float(f);
 }
 

@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Imath/half.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -151,6 +153,6 @@ int countNonFinite(const Image<T>& img) {
 
 // The value a float becomes when stored in a half texture (round to nearest even; overflow to
 // ±Inf; subnormals kept) — what the GPU sees of an uploaded value in the RGBA16F format.
-inline float roundToHalf(float v) { return float(static_cast<_Float16>(v)); }
+inline float roundToHalf(float v) { return float(Imath::half(v)); }  // round to nearest even
 
 }  // namespace gouache::stress
