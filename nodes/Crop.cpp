@@ -51,7 +51,7 @@ void registerCropNode(NodeRegistry& registry) {
         const Size s = cropSize(c.params, c.inputs[0].value());
         if (s.empty())
             return Error(ErrorKind::InvalidGraph, "crop rect is empty (" + std::to_string(s.width) + "x" +
-                                                      std::to_string(s.height) + "): x/y lie beyond the input");
+                                                      std::to_string(s.height) + "): x/y lie beyond the input").about("x");
         return std::vector<Size>{s};
     };
     // The whole input at offset (0, 0) with the input's size is the input itself.

@@ -655,7 +655,7 @@ void registerConvolve(NodeRegistry& registry) {
     t.toleranceHalf = 4e-3;
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         auto k = kernelOf(c.params);
-        if (!k.ok()) return k.error();
+        if (!k.ok()) return Error(k.error()).about("kernel");
         return std::vector<Size>{c.inputs[0].value()};
     };
     // The identity kernel (a lone 1 in the centre) forwards its input.

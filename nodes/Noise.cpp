@@ -166,7 +166,7 @@ Result<Setup> makeSetup(const ParamSet& p, Size size) {
                 return Error(ErrorKind::InvalidGraph,
                              std::string("noise: octave ") + std::to_string(i) + " has " + std::to_string(across) +
                                  " lattice cells " + (a < 2 ? "across the image" : "in its z period") +
-                                 " (scale·beta^i); at most 2^24 can be drawn in fp32 — lower scale, beta or octaves");
+                                 " (scale·beta^i); at most 2^24 can be drawn in fp32 — lower scale, beta or octaves").about("scale");
         }
         s.ampSum += amp;
         s.octaves.push_back(o);

@@ -126,7 +126,7 @@ void registerGradeNode(NodeRegistry& registry) {
             if (white[k] == black[k])
                 return Error(ErrorKind::InvalidGraph, "params whitepoint and blackpoint are both " +
                                                           std::to_string(white[k]) + " in channel " + kChannel[k] +
-                                                          ": they must differ in every channel");
+                                                          ": they must differ in every channel").about("whitepoint");
         return std::vector<Size>{c.inputs[0].value()};
     };
     // The identity grade (the defaults) folds onto its input: no pass, and the plan says so.

@@ -148,7 +148,8 @@ Status checkColorSpace(const OCIO::ConstConfigRcPtr& cfg, const std::string& par
     if (!name.empty() && cfg->getColorSpace(name.c_str())) return {};
     const std::string what = name.empty() ? "is empty" : "names no colour space: '" + name + "'";
     return Error(ErrorKind::InvalidGraph,
-                 "param '" + param + "' " + what + "; config '" + choice.path + "' has " + colorSpacesOf(cfg));
+                 "param '" + param + "' " + what + "; config '" + choice.path + "' has " + colorSpacesOf(cfg))
+        .about(param);
 }
 
 OCIO::TransformDirection directionOf(const ParamSet& ps) {
@@ -173,11 +174,11 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
     try {
         if (mode == "file") {
             const std::string& param = ps.getString("file");
-            if (param.empty()) return Error(ErrorKind::InvalidGraph, "param 'file' is empty: name a LUT file (.cube, .spi3d, ...)");
+            if (param.empty()) return Error(ErrorKind::InvalidGraph, "param 'file' is empty: name a LUT file (.cube, .spi3d, ...)").about("file");
             const std::string path = resolvePath(baseDir, param);
             GOUACHE_TRY(allowedToRead(settings, path, "file"));
             FileStamp st = stampOf(path);
-            if (!st.exists) return Error(ErrorKind::Input, "param 'file': '" + path + "' does not exist or is not a file");
+            if (!st.exists) return Error(ErrorKind::Input, "param 'file': '" + path + "' does not exist or is not a file").about("file");
             {
                 std::lock_guard lock(g_mutex);
                 auto it = g_lutStamps.find(path);
@@ -199,7 +200,7 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
             try {
                 return cfg->getProcessor(t);
             } catch (const std::exception& e) {
-                return Error(ErrorKind::Input, "param 'file': '" + path + "': " + oneLine(e.what()));
+                return Error(ErrorKind::Input, "param 'file': '" + path + "': " + oneLine(e.what())).about("file");
             }
         }
 
@@ -228,7 +229,7 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
             if (display.empty()) display = cfg->getDefaultDisplay();
             if (std::find(displays.begin(), displays.end(), display) == displays.end())
                 return Error(ErrorKind::InvalidGraph, "param 'display': '" + display + "' is not a display of config '" +
-                                                          choice.path + "'; it has " + listOf(displays));
+                                                          choice.path + "'; it has " + listOf(displays)).about("display");
             std::vector<std::string> views;
             for (int i = 0; i < cfg->getNumViews(display.c_str()); ++i) views.emplace_back(cfg->getView(display.c_str(), i));
             std::string view = ps.getString("view");
@@ -236,7 +237,7 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
             if (std::find(views.begin(), views.end(), view) == views.end())
                 return Error(ErrorKind::InvalidGraph, "param 'view': '" + view + "' is not a view of display '" +
                                                           display + "' in config '" + choice.path + "'; it has " +
-                                                          listOf(views));
+                                                          listOf(views)).about("view");
             auto t = OCIO::DisplayViewTransform::Create();
             t->setSrc(src.c_str());
             t->setDisplay(display.c_str());
