@@ -321,6 +321,17 @@ TEST(HostileInput, MessagesNameTheParam) {
     const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json";
     CliRun w = runCli("validate " + graph + " --set png.compression=piz");
     EXPECT_NE(w.out.find("/nodes/png/params/compression: "), std::string::npos) << w.out;
+    // Content errors of other nodes' params.
+    const std::string content = writeFile(dir + "/content.json", R"({"format": "gouache-graph", "version": 1, "nodes": {
+        "n": {"type": "noise"},
+        "k": {"type": "convolve", "inputs": {"in": "n"}, "params": {"kernel": "1 2 x"}},
+        "g": {"type": "grade", "inputs": {"in": "n"}, "params": {"blackpoint": [0.5, 0, 0], "whitepoint": [0.5, 1, 1]}},
+        "o": {"type": "ocio", "inputs": {"in": "n"}, "params": {"mode": "file", "file": "nope.cube"}}},
+        "outputs": ["k", "g", "o"]})");
+    CliRun k = runCli("validate " + content);
+    EXPECT_EQ(k.code, 4) << k.out;  // the missing LUT file outranks the bad params
+    for (const char* pointer : {"/nodes/k/params/kernel: ", "/nodes/g/params/whitepoint: ", "/nodes/o/params/file: "})
+        EXPECT_NE(k.out.find(pointer), std::string::npos) << pointer << "\n" << k.out;
 }
 
 TEST(HostileInput, ManifestsThatAreNotRegularFilesAreRefused) {
