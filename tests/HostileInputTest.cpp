@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "core/DeepStack.h"
+#include "core/ImageFile.h"
 #include "graph/Graph.h"
 #include "graph/Plan.h"
 #include "nodes/Nodes.h"
@@ -224,6 +225,47 @@ TEST(HostileInput, SignalsRemoveTheTemporariesAndExit8) {
         EXPECT_EQ(temporariesIn(dir), 0u) << "after " << delay << " s";
     }
     EXPECT_GT(stopped, 0) << "no run was stopped: the delays are too long for this machine";
+}
+
+// SIGKILL (which nothing can catch) at varied points of a large render with EXR, TIFF and PNG
+// outputs: whatever is under a final name opens and decodes completely (it was renamed into
+// place whole), and the next run of the same command removes the killed run's temporaries.
+TEST(HostileInput, KilledRendersLeaveOnlyCompleteFilesAndTheNextRunCleansUp) {
+    const std::string dir = gouache::test::makeTempDir("hostile-kill");
+    writeFile(dir + "/g.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 2048, "height": 2048},
+        "nodes": {"n": {"type": "noise", "params": {"octaves": 2}},
+                  "e": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.exr", "datatype": "float"}},
+                  "t": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.tif", "compression": "zip"}},
+                  "p": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.png"}}}})");
+    auto decodesWhole = [](const std::string& file) {
+        std::string err;
+        auto in = gouache::imagefile::openImage(file, err);
+        if (!in) return false;
+        const auto& part = in->parts().at(0);
+        std::vector<float> px(std::size_t(part.width) * std::size_t(part.height) * part.channels.size());
+        return part.width == 2048 && part.height == 2048 &&
+               in->read(0, 0, int(part.channels.size()), gouache::imagefile::PixelType::Float, px.data());
+    };
+    int killed = 0;
+    for (int i = 0; i < 6; ++i) {
+        const std::string delay = std::to_string(0.1 + 0.15 * i);
+        const std::string out =
+            gouache::test::runShell("cd " + dir + " && (" + std::string(GOUACHE_CLI) + " render g.json >/dev/null 2>&1 & pid=$!; sleep " +
+                                    delay + "; kill -KILL $pid; wait $pid; echo rc=$?)")
+                .out;
+        killed += out.find("rc=137") != std::string::npos;
+        for (const char* name : {"out.exr", "out.tif", "out.png"}) {
+            const std::string file = dir + "/" + name;
+            if (std::filesystem::exists(file)) EXPECT_TRUE(decodesWhole(file)) << name << " after a kill at " << delay << " s";
+        }
+        // The same command again, to the end: every output whole, no temporary of either run left.
+        CliRun again = runCli("render -q " + dir + "/g.json");
+        EXPECT_EQ(again.code, 0) << again.out;
+        EXPECT_EQ(temporariesIn(dir), 0u) << "after a kill at " << delay << " s and a rerun";
+        for (const char* name : {"out.exr", "out.tif", "out.png"}) EXPECT_TRUE(decodesWhole(dir + "/" + name)) << name;
+        for (const char* name : {"out.exr", "out.tif", "out.png"}) std::filesystem::remove(dir + "/" + name);
+    }
+    EXPECT_GT(killed, 0) << "no run was killed: the delays are too long for this machine";
 }
 
 // Temporaries of processes that are gone (a SIGKILL) are removed by the next write into the
