@@ -18,6 +18,15 @@ if(GOUACHE_SANITIZE)
   add_compile_options(-fsanitize=${GOUACHE_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${GOUACHE_SANITIZE})
 endif()
+# libFuzzer targets (fuzz/, scripts/fuzz.sh): clang only. Every target of the build is then
+# compiled with the fuzzer's coverage instrumentation; use with GOUACHE_SANITIZE.
+option(GOUACHE_FUZZ "Build the libFuzzer targets under fuzz/ (clang)" OFF)
+if(GOUACHE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "GOUACHE_FUZZ needs clang (CXX=clang++): libFuzzer is part of clang")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 # Every dependency comes from Debian's packages (scripts/setup.sh installs them).
 find_package(PkgConfig REQUIRED)
@@ -99,3 +108,7 @@ add_subdirectory(tools)
 if(GOUACHE_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+
+# The fuzz targets: libFuzzer binaries under GOUACHE_FUZZ; in every build with tests, the same
+# targets with a plain main that replays fuzz/regressions/ (the crashers found so far) as a test.
+add_subdirectory(fuzz)

@@ -6,9 +6,13 @@ add_test(NAME example.build_graph_in_code
 
 # The installed package: `cmake --install` into a temporary prefix, then examples/consumer (its own
 # project, find_package(Gouache)) is configured, built and run against it.
+# Not in sanitizer or fuzzing builds: the installed library then needs the consumer to be built
+# with the same instrumentation, which a consumer's own project does not ask for.
+if(NOT GOUACHE_SANITIZE AND NOT GOUACHE_FUZZ)
 add_test(NAME example.consumer_find_package
          COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
                  -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer-test -DGENERATOR=${CMAKE_GENERATOR}
                  -DCXX=${CMAKE_CXX_COMPILER} -DLAUNCHER=${CMAKE_CXX_COMPILER_LAUNCHER}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer_test.cmake)
 set_tests_properties(example.consumer_find_package PROPERTIES TIMEOUT 300)
+endif()

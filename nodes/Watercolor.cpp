@@ -237,7 +237,10 @@ struct Transfer {
     // Texel i at v = (i + 0.5) / W, linear between, clamped beyond the end texels.
     Rgb fromLut(double v) const {
         const int w = lut->width;
-        double x = v * w - 0.5, x0 = std::floor(x), f = x - x0;
+        if (std::isnan(v)) return {v, v, v};  // NaN in, NaN out (no index to take)
+        // Beyond the ends the end texels (as the GPU's clamp to edge); clamped first, so that an
+        // infinite v never reaches the int conversion.
+        double x = std::clamp(v * w - 0.5, -1.0, double(w)), x0 = std::floor(x), f = x - x0;
         int i0 = std::clamp(int(x0), 0, w - 1), i1 = std::clamp(int(x0) + 1, 0, w - 1);
         const double* a = lut->at(i0, 0);
         const double* b = lut->at(i1, 0);

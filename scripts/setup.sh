@@ -9,6 +9,7 @@ packages=(
   libopenimageio-dev openimageio-tools libopenexr-dev libimath-dev libtiff-dev libdeflate-dev
   libopencolorio-dev libglm-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  clang libclang-rt-14-dev llvm                                  # the sanitizer build and libFuzzer (scripts/test.sh, fuzz.sh)
 )
 
 missing=()

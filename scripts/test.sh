@@ -5,3 +5,8 @@ cd "$(dirname "$0")/.."
 bash scripts/build.sh
 ./build/gouache info
 ctest --test-dir build --output-on-failure --parallel "$(nproc)" --timeout 900
+[ "${GOUACHE_QUICK_TESTS:-0}" = 1 ] && exit 0
+# The same suite under AddressSanitizer + UndefinedBehaviorSanitizer (clang, build-sanitize/),
+# then each fuzz target for a minute.
+bash scripts/sanitize.sh
+bash scripts/fuzz.sh "${FUZZ_SECONDS:-60}"

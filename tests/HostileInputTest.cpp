@@ -27,7 +27,7 @@ namespace {
 using CliRun = gouache::test::ShellRun;
 
 // `timeout` turns a hang into exit 124, which no case expects.
-CliRun runCli(const std::string& args) { return gouache::test::runShell("timeout 20 " + std::string(GOUACHE_CLI) + " " + args); }
+CliRun runCli(const std::string& args) { return gouache::test::runShell(gouache::test::timeoutFor(20) + std::string(GOUACHE_CLI) + " " + args); }
 
 std::string writeFile(const std::string& path, const std::string& text) {
     std::ofstream(path) << text;
@@ -183,7 +183,7 @@ TEST(HostileInput, WritesThatRunOutOfRoomFailCleanly) {
             "settings": {"width": 512, "height": 512}, "nodes": {
             "n": {"type": "noise", "params": {"octaves": 4}},
             "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.)") + ext + R"("}}}})");
-        CliRun r = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && timeout 20 " + std::string(GOUACHE_CLI) +
+        CliRun r = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && " + gouache::test::timeoutFor(20) + std::string(GOUACHE_CLI) +
                                            " render g.json");
         EXPECT_EQ(r.code, 6) << r.out;
         EXPECT_NE(r.out.find("File too large"), std::string::npos) << r.out;
@@ -336,7 +336,7 @@ TEST(HostileInput, AnItemThatCannotWriteNeverEndsABatch) {
                   "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "big.jpg"}}}})");
     writeFile(dir + "/small.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
         "nodes": {"c": {"type": "constant"}, "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "small.exr"}}}})");
-    const std::string out = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && timeout 30 " + std::string(GOUACHE_CLI) +
+    const std::string out = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && " + gouache::test::timeoutFor(30) + std::string(GOUACHE_CLI) +
                                                     " batch big.json small.json; echo rc=$?")
                                 .out;
     EXPECT_NE(out.find("batch 1/2 big.json: failed, exit 6"), std::string::npos) << out;

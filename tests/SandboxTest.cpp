@@ -21,7 +21,7 @@ using gouache::PathPolicy;
 using CliRun = gouache::test::ShellRun;
 
 CliRun inDir(const std::string& dir, const std::string& args) {
-    return gouache::test::runShell("cd " + dir + " && timeout 30 " + std::string(GOUACHE_CLI) + " " + args);
+    return gouache::test::runShell("cd " + dir + " && " + gouache::test::timeoutFor(30) + std::string(GOUACHE_CLI) + " " + args);
 }
 
 void writeFile(const std::string& path, const std::string& text) { std::ofstream(path) << text; }

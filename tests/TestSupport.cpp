@@ -107,6 +107,12 @@ std::vector<FormatError> checkAgainstReference(Graph& g, const std::string& outp
     return results;
 }
 
+std::string timeoutFor(int seconds) {
+    double scale = 1;
+    if (const char* env = std::getenv("GOUACHE_TEST_TIME_SCALE"); env && *env) scale = std::max(1.0, std::atof(env));
+    return "timeout " + std::to_string(int(seconds * scale)) + " ";
+}
+
 ShellRun runShell(const std::string& command) {
     ShellRun r;
     FILE* p = popen(("(" + command + ") 2>&1").c_str(), "r");

@@ -83,6 +83,9 @@ struct ShellRun {
     std::string out;
 };
 ShellRun runShell(const std::string& command);
+// "timeout N" for a command the test runs, N = seconds × $GOUACHE_TEST_TIME_SCALE (default 1;
+// scripts/sanitize.sh sets it, since sanitized builds run several times slower).
+std::string timeoutFor(int seconds);
 
 // Node ids of each of the plan's fused units, in execution order.
 inline std::vector<std::vector<std::string>> fusedUnitIds(const Graph& g, const Plan& p) {

@@ -1,0 +1,20 @@
+set(GOUACHE_FUZZ_TARGETS graph expression)
+foreach(name ${GOUACHE_FUZZ_TARGETS})
+  string(SUBSTRING ${name} 0 1 first)
+  string(TOUPPER ${first} first)
+  string(SUBSTRING ${name} 1 -1 rest)
+  set(source ${CMAKE_CURRENT_SOURCE_DIR}/${first}${rest}Fuzzer.cpp)
+  if(GOUACHE_FUZZ)
+    add_executable(gouache_fuzz_${name} ${source})
+    target_link_libraries(gouache_fuzz_${name} PRIVATE gouache)
+    target_link_options(gouache_fuzz_${name} PRIVATE -fsanitize=fuzzer)
+  endif()
+  if(GOUACHE_BUILD_TESTS)
+    # Replays every file of fuzz/regressions/<name>/ (and the seed corpus) through the target.
+    add_executable(gouache_replay_${name} ${source} ${CMAKE_CURRENT_SOURCE_DIR}/ReplayMain.cpp)
+    target_link_libraries(gouache_replay_${name} PRIVATE gouache)
+    add_test(NAME FuzzRegressions.${name}
+             COMMAND gouache_replay_${name} ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name}
+                     $<$<STREQUAL:${name},graph>:${PROJECT_SOURCE_DIR}/graphs>)
+  endif()
+endforeach()
