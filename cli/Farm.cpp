@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 
 #include "cli/Sequence.h"
+#include "core/FramePattern.h"
 #include "cli/Validators.h"
 
 namespace gouache::cli {
@@ -24,6 +25,8 @@ void addCommon(CLI::App* cmd, FarmArgs& a) {
     cmd->add_option("--size", a.size, "graph size WxH (as render --size)");
     cmd->add_option("--format", a.format, "working format: half or float")->check(CLI::IsMember({"half", "float"}));
     cmd->add_option("--gpu", a.gpu, "EGL platform of the tasks (as render --gpu)");
+    cmd->add_option("--allow-read", a.allowRead, "sandbox of every task (as render --allow-read; repeatable)")->check(NonEmpty);
+    cmd->add_option("--allow-write", a.allowWrite, "sandbox of every task (as render --allow-write; repeatable)")->check(NonEmpty);
     cmd->add_option("--gouache", a.gouache, "the gouache executable the tasks run (default: this one, absolute path)");
 }
 
@@ -43,6 +46,8 @@ std::vector<std::string> renderCommand(const FarmArgs& a) {
     if (!a.size.empty()) cmd.insert(cmd.end(), {"--size", a.size});
     if (!a.format.empty()) cmd.insert(cmd.end(), {"--format", a.format});
     if (!a.gpu.empty()) cmd.insert(cmd.end(), {"--gpu", a.gpu});
+    for (const auto& d : a.allowRead) cmd.insert(cmd.end(), {"--allow-read", fs::absolute(d).lexically_normal().string()});
+    for (const auto& d : a.allowWrite) cmd.insert(cmd.end(), {"--allow-write", fs::absolute(d).lexically_normal().string()});
     cmd.insert(cmd.end(), {"--skip-existing", "--progress", "json"});
     return cmd;
 }
@@ -75,6 +80,19 @@ int checkGraph(const FarmArgs& a, const FarmLoader& load, const FrameList& frame
     if (int rc = load(a, g)) return rc;
     if (Status st = checkOutputPatterns(*g, frames, !a.output.empty()); !st.ok())
         return reportError(a.graph + ": ", st.error());
+    // The sandbox, on every path param at the first frame, without opening anything (inputs may
+    // not exist yet when the job is made): writers' paths must be writable, the rest readable.
+    if (g->settings().paths)
+        for (const Node& n : g->nodes())
+            for (const ParamSpec& spec : n.type->params) {
+                if (spec.type != ParamType::Path) continue;
+                const std::string value = n.paramSet(frames.frames.front()).getString(spec.name);
+                if (value.empty()) continue;
+                const std::string path = resolvePath(g->baseDir(), expandFramePattern(value, frames.frames.front()));
+                Status st = n.type->isSink() ? allowedToWrite(g->settings(), path, spec.name)
+                                             : allowedToRead(g->settings(), path, spec.name);
+                if (!st.ok()) return reportError(a.graph + ": /nodes/" + n.id + st.error().param + ": ", st.error());
+            }
     return 0;
 }
 

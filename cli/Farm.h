@@ -37,6 +37,7 @@ struct FarmArgs {
     std::string output;  // -o
     std::vector<std::string> sets;
     std::string size, format, gpu;
+    std::vector<std::string> allowRead, allowWrite;  // the sandbox, checked now and passed to every task
     std::string partition, jobName = "gouache", logDir, gouache, script, time;
     bool submit = false;
 };

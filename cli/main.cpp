@@ -1013,6 +1013,8 @@ int main(int argc, char** argv) {
         if (farmArgs.slurm && (*farmArgs.slurm || *farmArgs.opencue || *farmArgs.deadline))
             return cli::cmdFarm(farmArgs, [](const cli::FarmArgs& fa, std::optional<Graph>& g) {
                 GraphOptions go{fa.graph, fa.sets, fa.size, fa.format, "", ""};
+                go.allowRead = fa.allowRead;  // refused now, not on the farm
+                go.allowWrite = fa.allowWrite;
                 if (int rc = loadGraph(go, g)) return rc;
                 return fa.output.empty() ? 0 : applyOutput(*g, fa.output, fa.graph);
             });

@@ -164,6 +164,21 @@ TEST_F(Farm, OverridesAndOutputAreQuotedAndAbsolute) {
     EXPECT_EQ(taskArgs(), expect);
 }
 
+// The sandbox is checked when the script is made and passed to every task, folders absolute.
+TEST_F(Farm, SandboxFoldersReachEveryTaskAndAreCheckedNow) {
+    const std::string out = (dir / "out.####.exr").string();
+    script("1-2", 2, "-o " + out + " --allow-read " + dir.string() + " --allow-write " + dir.string());
+    ASSERT_EQ(task(0).code, 0);
+    const std::vector<std::string> expect{"render", graph, "-o", out, "--allow-read", dir.string(), "--allow-write",
+                                          dir.string(), "--skip-existing", "--progress", "json", "--frames=1-2"};
+    EXPECT_EQ(taskArgs(), expect);
+    fs::create_directories(dir / "elsewhere");
+    ShRun refused = sh(cli("farm slurm " + graph + " --frames 1-2 -o " + out + " --allow-write " +
+                           (dir / "elsewhere").string() + " --script " + (dir / "r.sbatch").string()));
+    EXPECT_EQ(refused.code, 9) << refused.out;
+    EXPECT_FALSE(fs::exists(dir / "r.sbatch"));
+}
+
 TEST_F(Farm, ProblemsAreReportedBeforeAnyScriptIsWritten) {
     const std::string base = "farm slurm " + graph + " --script " + (dir / "s.sbatch").string();
     EXPECT_EQ(sh(cli(base)).code, 2);                                   // no --frames
