@@ -28,6 +28,7 @@ constexpr Function kFunctions[] = {{"sin", 1},   {"cos", 1}, {"floor", 1}, {"cei
                                    {"abs", 1},   {"min", 2}, {"max", 2},   {"mod", 2}};
 constexpr std::size_t kMaxLength = 1000;
 constexpr int kMaxDepth = 64;  // parentheses, calls and unary signs nested deeper are refused
+constexpr std::size_t kMaxKeys = 100000;  // keys of one animated param
 
 // Recursive descent over the text, emitting postfix code:
 //   sum     := product (('+' | '-') product)*
@@ -340,6 +341,9 @@ std::optional<AnimationProblem> checkAnimation(const ParamSpec& spec, const Para
         return std::nullopt;
     }
     if (anim.keys.empty()) return AnimationProblem{"/keys", "expected at least one key [frame, value]"};
+    if (anim.keys.size() > kMaxKeys)
+        return AnimationProblem{"/keys", "more than " + std::to_string(kMaxKeys) + " keys (" + std::to_string(anim.keys.size()) +
+                                             "); use an expression or fewer keys"};
     if (anim.interp != Interpolation::Step && !interpolable(spec.type))
         return AnimationProblem{"/interp", std::string(paramTypeName(spec.type)) +
                                                " params can only be keyed with \"interp\": \"step\""};

@@ -459,5 +459,24 @@ TEST(HostileInput, LongStringsInMessagesAreCut) {
     }
 }
 
+// An animated param holds at most 100,000 keys (a brush node at most 20,000 dabs): one line with
+// the pointer, exit 3.
+TEST(HostileInput, KeyCountsAreBounded) {
+    const std::string dir = gouache::test::makeTempDir("hostile-keys");
+    for (int n : {100000, 100001}) {
+        std::string keys;
+        for (int i = 0; i < n; ++i) keys += (i ? "," : "") + std::string("[") + std::to_string(i) + ", [4, 4]]";
+        writeFile(dir + "/g.json", R"({"format": "gouache-graph", "version": 1, "nodes": {"n": {"type": "noise",
+            "params": {"scale": {"keys": [)" + keys + R"(]}}}, "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "o.exr"}}}})");
+        CliRun r = runCli("validate " + dir + "/g.json");
+        if (n == 100000) {
+            EXPECT_EQ(r.code, 0) << r.out.substr(0, 300);
+        } else {
+            EXPECT_EQ(r.code, 3) << r.out.substr(0, 300);
+            EXPECT_NE(r.out.find("/nodes/n/params/scale/keys: more than 100000 keys"), std::string::npos) << r.out.substr(0, 300);
+        }
+    }
+}
+
 }  // namespace
 }  // namespace gouache
