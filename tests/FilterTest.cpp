@@ -110,6 +110,32 @@ TEST(FilterKernels, GaussianIsNormalisedWithRadiusCeilThreeSigma) {
     EXPECT_TRUE(filter::gaussianKernel(0).identity());
 }
 
+// The kernel's shape against the analytic sampled Gaussian, computed here in long double and
+// independently of filter::gaussianKernel: w_i = exp(−i²/2σ²) / Σ_{|j|≤r} exp(−j²/2σ²), and the
+// ratio of neighbouring taps is exp(−(2i−1)/2σ²) — over the schema's whole σ range.
+TEST(FilterKernels, GaussianIsTheAnalyticSampledGaussian) {
+    for (double sigma : {0.05, 0.3, 0.5, 1.0, 1.7, 2.5, 8.0, 33.3, 99.9, filter::kMaxSigma}) {
+        const auto k = filter::gaussianKernel(sigma);
+        const int r = int(std::ceil(3.0L * sigma));
+        ASSERT_EQ(k.radius, r) << sigma;
+        ASSERT_LE(k.radius, filter::kMaxRadius);
+        long double sum = 0;
+        for (int j = -r; j <= r; ++j) sum += std::exp(-(long double)(j) * j / (2.0L * sigma * sigma));
+        for (int i = -r; i <= r; ++i) {
+            const long double want = std::exp(-(long double)(i) * i / (2.0L * sigma * sigma)) / sum;
+            EXPECT_NEAR(double(k.w[std::size_t(i + r)] / want), 1.0, 1e-13) << "sigma " << sigma << " tap " << i;
+        }
+        for (int i = 1; i <= r; ++i) {
+            const double ratio = k.w[std::size_t(i + r)] / k.w[std::size_t(i - 1 + r)];
+            const double want = double(std::exp(-(2.0L * i - 1) / (2.0L * sigma * sigma)));
+            if (want > 1e-300) EXPECT_NEAR(ratio / want, 1.0, 1e-12) << "sigma " << sigma << " ratio at " << i;
+        }
+        // The taps reach 3σ: the last one is exp(−r²/2σ²) ≤ exp(−4.5) of the centre, the one beyond
+        // (not taken) would be smaller still.
+        EXPECT_LE(k.w[0] / k.w[std::size_t(r)], std::exp(-4.5) * (1 + 1e-12)) << sigma;
+    }
+}
+
 TEST(FilterKernels, LinearTapsReproduceTheKernelExactlyWithExactFractions) {
     // Spreading each merged tap back over its two texels by (1 − α, α) gives the kernel back.
     for (double sigma : {0.7, 2.0, 3.3}) {
