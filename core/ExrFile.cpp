@@ -136,32 +136,24 @@ public:
             return false;
         }
         const ImagePart& p = parts_[partIndex];
-        if (as == PixelType::Half) {
+        const bool halves = as == PixelType::Half;  // the stored bits, into `out` as they are
+        if (halves)
             for (int c = begin; c < end; ++c)
                 if (p.channelTypes[std::size_t(c)] != PixelType::Half) {
                     error_ = path_ + ": channel " + p.channels[std::size_t(c)] + " is not stored as half";
                     return false;
                 }
-            try {
-                if (layouts_[partIndex].lumaChroma) readLumaChroma(p, begin, end, out, true);
-                else readChannels(partIndex, begin, end, out, true);
-            } catch (const std::exception& e) {
-                error_ = path_ + ": " + oneLine(e.what());
-                return false;
-            }
-            return true;
-        }
         const std::size_t span = std::size_t(end - begin);
         const std::size_t count = std::size_t(p.width) * std::size_t(p.height) * span;
         std::vector<float> staging;
-        float* dst = static_cast<float*>(out);
+        void* dst = out;
         if (as == PixelType::Double) {
             staging.resize(count);
             dst = staging.data();
         }
         try {
-            if (layouts_[partIndex].lumaChroma) readLumaChroma(p, begin, end, dst, false);
-            else readChannels(partIndex, begin, end, dst, false);
+            if (layouts_[partIndex].lumaChroma) readLumaChroma(p, begin, end, dst, halves);
+            else readChannels(partIndex, begin, end, dst, halves);
         } catch (const std::exception& e) {
             error_ = path_ + ": " + oneLine(e.what());
             return false;

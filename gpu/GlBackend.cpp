@@ -219,24 +219,23 @@ Status GlBackend::copyTexture(TextureRef from, TextureRef to, const std::string&
 }
 
 Status GlBackend::uploadRgba(TextureRef target, const void* rgba) {
-    PhaseScope phase(Phase::Upload);
-    glBindTexture(GL_TEXTURE_2D, target.id);
-    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, target.size.width, target.size.height, GL_RGBA, GL_FLOAT, rgba);
-    glBindTexture(GL_TEXTURE_2D, 0);
-    ++uploads_;
-    uploadBytes_ += std::uint64_t(target.size.width) * std::uint64_t(target.size.height) * 16;
-    return check("GlBackend::upload");
+    return uploadPixels(target, GL_FLOAT, 16, rgba, "GlBackend::upload");
 }
 
 Status GlBackend::uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) {
-    PhaseScope phase(Phase::Upload);
     // Half rows are 8 bytes a pixel: any width keeps the default 4-byte row alignment.
+    return uploadPixels(target, GL_HALF_FLOAT, 8, rgba, "GlBackend::uploadRgbaHalf");
+}
+
+Status GlBackend::uploadPixels(TextureRef target, GLenum type, std::size_t bytesPerPixel, const void* pixels,
+                               const char* label) {
+    PhaseScope phase(Phase::Upload);
     glBindTexture(GL_TEXTURE_2D, target.id);
-    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, target.size.width, target.size.height, GL_RGBA, GL_HALF_FLOAT, rgba);
+    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, target.size.width, target.size.height, GL_RGBA, type, pixels);
     glBindTexture(GL_TEXTURE_2D, 0);
     ++uploads_;
-    uploadBytes_ += std::uint64_t(target.size.width) * std::uint64_t(target.size.height) * 8;
-    return check("GlBackend::uploadRgbaHalf");
+    uploadBytes_ += std::uint64_t(target.size.width) * std::uint64_t(target.size.height) * bytesPerPixel;
+    return check(label);
 }
 
 Result<ImageF> GlBackend::download(TextureRef source) {

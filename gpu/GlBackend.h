@@ -96,6 +96,8 @@ private:
     std::unordered_map<std::uint64_t, CachedLut> luts_;  // key: hash of shape, filter and texels
     std::size_t lutBytes_ = 0;
     std::uint64_t lutClock_ = 0, lutUploads_ = 0;
+    // Interleaved RGBA rows of `type` (GL_FLOAT, GL_HALF_FLOAT) into the whole texture.
+    Status uploadPixels(TextureRef target, GLenum type, std::size_t bytesPerPixel, const void* pixels, const char* label);
     DeviceLimits limits_;
     GLint maxTextureUnits_ = 16;  // GL_MAX_TEXTURE_IMAGE_UNITS of the fragment stage
 
