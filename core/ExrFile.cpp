@@ -113,6 +113,141 @@ void onEveryCore(int chunks, Work& work) {
     for (auto& t : pool) t.join();
 }
 
+// OpenEXR's C++ reader allocates what a header declares before it reads it: an attribute's size,
+// the chunk offset tables (one entry per chunk of the data window), line buffers as wide as the
+// data window. A damaged or hostile file of a few bytes can so make `validate` take gigabytes.
+// This walks the headers first, as the file format document lays them out, and refuses a file
+// whose attributes run past its end, whose data window is empty or wider or taller than
+// kMaxImageSide, or whose offset tables could not fit in it. It is never stricter than OpenEXR:
+// what it cannot interpret it leaves to OpenEXR. Empty: the file may be opened.
+// The stored size of OpenEXR's fixed-size attribute types; -1: variable or unknown.
+int fixedSizeOfExrType(const std::string& type) {
+    static const std::pair<const char*, int> sizes[] = {
+        {"box2i", 16},       {"box2f", 16},   {"compression", 1}, {"envmap", 1},  {"lineOrder", 1},
+        {"deepImageState", 1}, {"int", 4},    {"float", 4},       {"double", 8},  {"rational", 8},
+        {"timecode", 8},     {"keycode", 28}, {"chromaticities", 32}, {"tiledesc", 9}, {"v2i", 8},
+        {"v2f", 8},          {"v2d", 16},     {"v3i", 12},        {"v3f", 12},    {"v3d", 24},
+        {"m33f", 36},        {"m33d", 72},    {"m44f", 64},       {"m44d", 128}};
+    for (const auto& [name, size] : sizes)
+        if (type == name) return size;
+    return -1;
+}
+
+std::string exrHeaderProblem(const std::string& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return {};  // OpenEXR's own open reports it
+    struct stat st {};
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || st.st_size < 8) {
+        ::close(fd);
+        return {};
+    }
+    const std::size_t size = std::size_t(st.st_size);
+    void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
+    ::close(fd);
+    if (map == MAP_FAILED) return {};
+    const unsigned char* b = static_cast<const unsigned char*>(map);
+    struct Unmap {
+        void* p;
+        std::size_t n;
+        ~Unmap() { ::munmap(p, n); }
+    } unmap{map, size};
+
+    auto u32 = [&](std::size_t at) {
+        return std::uint32_t(b[at]) | std::uint32_t(b[at + 1]) << 8 | std::uint32_t(b[at + 2]) << 16 |
+               std::uint32_t(b[at + 3]) << 24;
+    };
+    auto i32 = [&](std::size_t at) { return std::int32_t(u32(at)); };
+    const std::uint32_t version = u32(4);
+    const bool singleTiled = version & 0x200, multiPart = version & 0x1000;
+    std::size_t at = 8;
+    // A null-terminated name of at most 255 bytes (OpenEXR's long-name limit); false: malformed.
+    auto name = [&](std::string& out) {
+        out.clear();
+        while (at < size && b[at] != 0) {
+            if (out.size() >= 255) return false;
+            out.push_back(char(b[at++]));
+        }
+        if (at >= size) return false;
+        ++at;
+        return true;
+    };
+    std::uint64_t chunks = 0;  // a lower bound on the chunks of every part
+    std::string attribute, type;
+    for (int part = 0;; ++part) {
+        if (multiPart && at < size && b[at] == 0) break;  // the empty header ends the list
+        bool haveWindow = false, tiled = singleTiled && !multiPart, deep = false;
+        std::int64_t width = 0, height = 0, chunkCount = -1;
+        int compression = -1;
+        std::uint32_t tileX = 0, tileY = 0;
+        for (;;) {
+            if (!name(attribute)) return "its header is cut short or malformed";
+            if (attribute.empty()) break;
+            if (!name(type) || at + 4 > size) return "its header is cut short or malformed";
+            const std::int32_t bytes = i32(at);
+            at += 4;
+            if (bytes < 0 || std::size_t(bytes) > size - at)
+                return "its header's attribute \"" + attribute + "\" claims " + std::to_string(bytes) +
+                       " bytes, more than the file holds";
+            const std::size_t value = at;
+            at += std::size_t(bytes);
+            // OpenEXR reads a fixed-size type's value whatever size the file gives, and a preview
+            // allocates its width x height before reading: both must agree with the size.
+            if (const int expected = fixedSizeOfExrType(type); expected >= 0 && bytes != expected)
+                return "its header's attribute \"" + attribute + "\" has " + std::to_string(bytes) + " bytes; a " + type +
+                       " has " + std::to_string(expected);
+            if (type == "preview" &&
+                (bytes < 8 || std::uint64_t(u32(value)) * u32(value + 4) * 4 != std::uint64_t(bytes) - 8))
+                return "its header's preview image \"" + attribute + "\" does not match its " + std::to_string(bytes) +
+                       " bytes";
+            if (attribute == "dataWindow" && type == "box2i" && bytes == 16) {
+                width = std::int64_t(i32(value + 8)) - i32(value) + 1;
+                height = std::int64_t(i32(value + 12)) - i32(value + 4) + 1;
+                haveWindow = true;
+            } else if (attribute == "compression" && type == "compression" && bytes == 1) {
+                compression = b[value];
+            } else if (attribute == "tiles" && type == "tiledesc" && bytes == 9) {
+                tileX = u32(value);
+                tileY = u32(value + 4);
+            } else if (attribute == "type" && type == "string") {
+                const std::string t(reinterpret_cast<const char*>(b + value), std::size_t(bytes));
+                tiled = t == "tiledimage" || t == "deeptile";
+                deep = t == "deepscanline" || t == "deeptile";
+            } else if (attribute == "chunkCount" && type == "int" && bytes == 4) {
+                chunkCount = i32(value);
+            }
+        }
+        if (haveWindow) {
+            if (width <= 0 || height <= 0)
+                return "its header's data window is empty (" + std::to_string(width) + "x" + std::to_string(height) + ")";
+            if (width > kMaxImageSide || height > kMaxImageSide)
+                return "its header claims " + std::to_string(width) + "x" + std::to_string(height) +
+                       " stored pixels; at most " + std::to_string(kMaxImageSide) + " on a side";
+            std::uint64_t partChunks = 0;
+            if (tiled) {
+                if (tileX > 0 && tileY > 0)
+                    partChunks = ((std::uint64_t(width) + tileX - 1) / tileX) * ((std::uint64_t(height) + tileY - 1) / tileY);
+            } else {
+                // Lines per chunk of each compression (OpenEXR's numbering); unknown ones (newer
+                // than this reader) count as the largest, so that the bound stays a lower one.
+                static const int linesPerChunk[] = {1, 1, 1, 16, 32, 16, 32, 32, 32, 256};
+                const int lines = compression >= 0 && compression < 10 && !deep ? linesPerChunk[compression] : 256;
+                partChunks = (std::uint64_t(height) + lines - 1) / std::uint64_t(lines);
+            }
+            if (chunkCount > 0) partChunks = std::max<std::uint64_t>(partChunks, std::uint64_t(chunkCount));
+            chunks += partChunks;
+        } else if (chunkCount > 0) {
+            chunks += std::uint64_t(chunkCount);
+        }
+        if (!multiPart || part >= 100000) break;
+        if (at >= size) return "its header is cut short or malformed";
+    }
+    if (multiPart) ++at;  // the empty header
+    if (at > size || chunks > (size - at) / 8)
+        return "its header claims " + std::to_string(chunks) + " chunks, more than the file's " + std::to_string(size) +
+               " bytes can index";
+    return {};
+}
+
 // One part as read: our channel order mapped to the file's channel names.
 struct PartLayout {
     std::vector<std::string> fileNames;  // per channel of ImagePart::channels
@@ -691,6 +826,10 @@ class ExrCodec final : public ImageCodec {
 public:
     std::unique_ptr<ImageReader> open(const std::string& path, std::string& error) override {
         initThreads();
+        if (std::string problem = exrHeaderProblem(path); !problem.empty()) {
+            error = path + ": " + problem;
+            return nullptr;
+        }
         std::unique_ptr<Imf::MultiPartInputFile> file;
         try {
             file = std::make_unique<Imf::MultiPartInputFile>(path.c_str(), Imf::globalThreadCount());

@@ -28,6 +28,10 @@
 
 namespace gouache::imagefile {
 
+// The largest image side any file may claim, stored or displayed (a texture's limit on every
+// device Gouache knows is at most this; graph/Plan.cpp refuses larger outputs the same way).
+constexpr int kMaxImageSide = 65536;
+
 enum class PixelType : int { Unknown, UInt8, Int8, UInt16, Int16, UInt32, Int32, Half, Float, Double };
 
 const char* pixelTypeName(PixelType t);

@@ -1,4 +1,4 @@
-set(GOUACHE_FUZZ_TARGETS graph expression)
+set(GOUACHE_FUZZ_TARGETS graph expression image)
 foreach(name ${GOUACHE_FUZZ_TARGETS})
   string(SUBSTRING ${name} 0 1 first)
   string(TOUPPER ${first} first)

@@ -377,8 +377,7 @@ struct OpenedFile {
 // The part (subimage) is the one named by `part`, else the one `subimage` sets explicitly, else
 // the first part that holds the requested layer or channels (multi-part EXRs keep each layer in
 // its own part).
-// The plan's limit on any image side (graph/Plan.cpp refuses larger outputs the same way).
-constexpr int kMaxImageSide = 65536;
+using imagefile::kMaxImageSide;
 
 Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
     const std::string& param = ps.getString("path");

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# libFuzzer over what a graph file or command line can hold (fuzz/): the graph loader, validation
-# and planner, and the expression, frame-list and frame-pattern parsers.
+# libFuzzer over what a graph file, a command line or an input image can hold (fuzz/): the graph
+# loader, validation and planner; the expression, frame-list and frame-pattern parsers; the EXR and
+# TIFF readers.
 #   bash scripts/fuzz.sh [SECONDS]        each target SECONDS (default 60); env: FUZZ_JOBS=1
 # Builds build-sanitize/ (clang; address + undefined sanitizers; shared with scripts/sanitize.sh)
 # when needed. Each target's corpus grows in build-sanitize/corpus/<target>, seeded from
@@ -12,7 +13,7 @@ cd "$(dirname "$0")/.."
 seconds="${1:-60}"
 bash scripts/sanitize.sh --build-only
 status=0
-for target in graph expression; do
+for target in graph expression image; do
   corpus="build-sanitize/corpus/$target"
   findings="build-sanitize/findings/$target"
   mkdir -p "$corpus" "$findings"

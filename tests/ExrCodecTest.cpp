@@ -23,6 +23,8 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <string>
 #include <vector>
 
@@ -245,6 +247,111 @@ TEST(ExrCodec, DeepFilesAreRefusedSayingSo) {
     ASSERT_FALSE(r.error.empty());
     EXPECT_NE(r.error.find("deep"), std::string::npos) << r.error;
     EXPECT_NE(r.error.find(file), std::string::npos) << r.error;
+}
+
+// OpenEXR allocates what a header declares before reading it, so the codec checks the header's
+// claims against the file first: an attribute longer than the file, a data window past the side
+// limit, offset tables the file cannot hold are refused with what the header claims (and no
+// gigabytes allocated). Files OpenEXR writes still open: scanline, tiled, multi-part.
+TEST(ExrCodec, HeaderClaimsAreCheckedAgainstTheFileBeforeOpenExrAllocatesThem) {
+    const std::string dir = test::makeTempDir("exr-claims");
+    auto bytesOf = [](const std::string& f) {
+        std::ifstream in(f, std::ios::binary);
+        return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    };
+    auto put = [](const std::string& f, const std::string& bytes) {
+        std::ofstream(f, std::ios::binary | std::ios::trunc) << bytes;
+    };
+    auto openError = [](const std::string& f) {
+        std::string error;
+        auto in = imagefile::exrCodec().open(f, error);
+        return in ? std::string() : error;
+    };
+    auto setInt = [](std::string& bytes, std::size_t at, std::int32_t v) {
+        for (int k = 0; k < 4; ++k) bytes[at + std::size_t(k)] = char((std::uint32_t(v) >> (8 * k)) & 0xff);
+    };
+
+    // A valid scanline file with a comment, 8 x 300, no compression (300 chunks).
+    const std::string good = dir + "/good.exr";
+    {
+        Imf::Header header(8, 300);
+        header.compression() = Imf::NO_COMPRESSION;
+        header.insert("comments", Imf::StringAttribute("hello"));
+        Imf::RgbaOutputFile out(good.c_str(), header, Imf::WRITE_RGBA);
+        std::vector<Imf::Rgba> px(8 * 300, Imf::Rgba(0.5f, 0.25f, 0.125f, 1.0f));
+        out.setFrameBuffer(px.data(), 1, 8);
+        out.writePixels(300);
+    }
+    EXPECT_EQ(openError(good), "");
+    const std::string original = bytesOf(good);
+
+    // The comment's size says 2 GB.
+    {
+        std::string bytes = original;
+        const std::size_t at = bytes.find(std::string("comments\0string\0", 16));
+        ASSERT_NE(at, std::string::npos);
+        setInt(bytes, at + 16, 0x7fffff00);
+        const std::string f = dir + "/long-attribute.exr";
+        put(f, bytes);
+        const std::string e = openError(f);
+        EXPECT_NE(e.find("\"comments\" claims 2147483392 bytes, more than the file holds"), std::string::npos) << e;
+        EXPECT_EQ(e.rfind(f, 0), 0u) << e;
+    }
+    // The data window says 8 x 100000 (past the side limit), then 8 x 60000: 60000 chunks, whose
+    // offsets alone need more bytes than the file has.
+    {
+        std::string bytes = original;
+        const std::size_t at = bytes.find(std::string("dataWindow\0box2i\0", 17));
+        ASSERT_NE(at, std::string::npos);
+        const std::size_t maxY = at + 17 + 4 + 12;  // size, then xMin yMin xMax yMax
+        setInt(bytes, maxY, 99999);
+        const std::string tall = dir + "/tall.exr";
+        put(tall, bytes);
+        std::string e = openError(tall);
+        EXPECT_NE(e.find("its header claims 8x100000 stored pixels; at most 65536 on a side"), std::string::npos) << e;
+        setInt(bytes, maxY, 59999);
+        const std::string chunks = dir + "/chunks.exr";
+        put(chunks, bytes);
+        e = openError(chunks);
+        EXPECT_NE(e.find("its header claims 60000 chunks, more than the file's " + std::to_string(bytes.size()) +
+                         " bytes can index"),
+                  std::string::npos)
+            << e;
+    }
+    // Cut short inside the header.
+    {
+        const std::string f = dir + "/cut.exr";
+        put(f, original.substr(0, 40));  // inside the channel list
+        EXPECT_NE(openError(f).find("its header's attribute \"channels\" claims 73 bytes, more than the file holds"),
+                  std::string::npos)
+            << openError(f);
+        put(f, original.substr(0, 20));  // inside the first attribute's name
+        EXPECT_NE(openError(f).find("its header is cut short or malformed"), std::string::npos) << openError(f);
+    }
+    // Tiled (1 x 1 tiles: one chunk per pixel) and multi-part files OpenEXR writes open.
+    {
+        const std::string tiled = dir + "/tiled.exr";
+        {
+            Imf::TiledRgbaOutputFile out(tiled.c_str(), 5, 3, 1, 1, Imf::ONE_LEVEL, Imf::ROUND_DOWN, Imf::WRITE_RGBA);
+            std::vector<Imf::Rgba> px(15, Imf::Rgba(0.5f, 0.5f, 0.5f, 1.0f));
+            out.setFrameBuffer(px.data(), 1, 5);
+            out.writeTiles(0, out.numXTiles() - 1, 0, out.numYTiles() - 1);
+        }
+        EXPECT_EQ(openError(tiled), "");
+        // Its 15 tile offsets need 120 bytes after the header: cut the file inside the table (which
+        // starts where its first entry, the first tile's offset, minus 120 points).
+        std::string bytes = bytesOf(tiled);
+        std::size_t table = 0;
+        for (std::size_t at = 8; at + 8 <= bytes.size() && !table; ++at) {
+            std::uint64_t v = 0;
+            std::memcpy(&v, bytes.data() + at, 8);
+            if (v == at + 120) table = at;
+        }
+        ASSERT_NE(table, 0u);
+        const std::string cut = dir + "/tiled-cut.exr";
+        put(cut, bytes.substr(0, table + 64));
+        EXPECT_NE(openError(cut).find("its header claims 15 chunks"), std::string::npos) << openError(cut);
+    }
 }
 
 // OpenEXR writes its offset table as the file closes; a full disk there must still fail.
