@@ -26,9 +26,11 @@ const char* skipReasonName(SkipReason r) {
 }
 
 const ValueInfo* Plan::value(ValueKey k) const {
-    for (const auto& v : values)
-        if (v.key == k) return &v;
-    return nullptr;
+    // values is sorted by key (build() fills it from a map): a binary search, since every step
+    // asks for its inputs and a linear one made a 50,000-node plan quadratic.
+    auto it = std::lower_bound(values.begin(), values.end(), k,
+                               [](const ValueInfo& v, const ValueKey& key) { return v.key < key; });
+    return it != values.end() && it->key == k ? &*it : nullptr;
 }
 
 std::uint64_t valueHash(std::uint64_t nodeHash, int output) {

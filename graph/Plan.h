@@ -133,7 +133,7 @@ struct SkippedNode {
 struct Plan {
     GraphSettings settings;
     std::vector<PlanStep> steps;         // execution order
-    std::vector<ValueInfo> values;       // every value some step or output touches
+    std::vector<ValueInfo> values;       // every value some step or output touches, sorted by key
     std::vector<ValueKey> outputs;       // requested values (after folding), in request order
     std::vector<std::string> outputNames;  // parallel to outputs: "node.port" as requested
     std::vector<int> sinks;              // requested sink nodes (they run for their side effects)

@@ -12,6 +12,8 @@
 #include <functional>
 #include <limits>
 #include <set>
+#include <stdexcept>
+#include <unordered_set>
 
 #include <nlohmann/json.hpp>
 
@@ -376,55 +378,96 @@ std::pair<std::size_t, std::size_t> lineColumn(const std::string& text, std::siz
     return {line, offset - lineStart + 1};
 }
 
-// nlohmann silently keeps the last of duplicate keys; a duplicated node id would lose a node.
-// This parser callback tracks the JSON pointer of every value and reports repeated keys.
-class DuplicateKeyFinder {
+// Builds the document from nlohmann's SAX events, as its own DOM parser would, and reports
+// repeated keys with their JSON pointer (nlohmann silently keeps the last of duplicate keys; a
+// duplicated node id would lose a node). Its own parser is no use here: ordered_json finds each
+// key by a linear search of the object, and a parser callback rescans the parent at every
+// object's end, so a graph of n nodes loads in O(n²) (4 s at 50,000 nodes). Here a key is
+// checked against a hashed set and appended, so loading is linear.
+class GraphJsonSax final : public nlohmann::json_sax<Json> {
 public:
-    explicit DuplicateKeyFinder(std::vector<Problem>& problems) : problems_(problems) {}
+    GraphJsonSax(Json& root, std::vector<Problem>& problems) : root_(root), problems_(problems) {}
 
-    bool operator()(int, Json::parse_event_t event, Json& parsed) {
-        using E = Json::parse_event_t;
-        switch (event) {
-            case E::object_start:
-            case E::array_start: stack_.push_back({event == E::object_start, childPointer(), {}, {}, 0}); break;
-            case E::key: {
-                Frame& f = stack_.back();
-                f.key = parsed.get<std::string>();
-                if (!f.keys.insert(f.key).second)
-                    problems_.push_back(
-                        {childPointer(), "duplicate key " + quotedForMessage(f.key) + " (keys must be unique)"});
-                break;
-            }
-            case E::object_end:
-            case E::array_end:
-                stack_.pop_back();
-                advance();
-                break;
-            case E::value: advance(); break;
+    bool null() override { return put(nullptr); }
+    bool boolean(bool v) override { return put(v); }
+    bool number_integer(number_integer_t v) override { return put(v); }
+    bool number_unsigned(number_unsigned_t v) override { return put(v); }
+    bool number_float(number_float_t v, const string_t&) override { return put(v); }
+    bool string(string_t& v) override { return put(std::move(v)); }
+    bool binary(binary_t& v) override { return put(Json::binary(std::move(v))); }
+    bool start_object(std::size_t) override { return open(Json::object()); }
+    bool start_array(std::size_t) override { return open(Json::array()); }
+    bool end_object() override { return close(); }
+    bool end_array() override { return close(); }
+
+    bool key(string_t& k) override {
+        Frame& f = stack_.back();
+        f.key = k;
+        auto& members = static_cast<Json::object_t::Container&>(*f.value->get_ptr<Json::object_t*>());
+        if (f.keys.insert(k).second) {
+            members.emplace_back(k, Json());
+            slot_ = &members.back().second;
+        } else {
+            problems_.push_back({childPointer(), "duplicate key " + quotedForMessage(k) + " (keys must be unique)"});
+            for (auto& m : members)  // rare: the last value wins, in the first one's place
+                if (m.first == k) slot_ = &m.second;
         }
         return true;
     }
 
+    bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception& ex) override {
+        if (ex.id / 100 == 1) throw *static_cast<const Json::parse_error*>(&ex);
+        if (ex.id / 100 == 4) throw *static_cast<const Json::out_of_range*>(&ex);
+        throw std::runtime_error(ex.what());
+    }
+
 private:
     struct Frame {
-        bool object;
+        Json* value;
         std::string pointer;
-        std::set<std::string> keys;
+        std::unordered_set<std::string> keys;
         std::string key;
-        std::size_t index;
     };
 
+    // Where the next value goes: the root, the member whose key came last, or the array's end.
+    Json* place(Json&& v) {
+        if (stack_.empty()) {
+            root_ = std::move(v);
+            return &root_;
+        }
+        Frame& f = stack_.back();
+        if (f.value->is_object()) {
+            *slot_ = std::move(v);
+            return slot_;
+        }
+        auto& items = *f.value->get_ptr<Json::array_t*>();
+        items.push_back(std::move(v));
+        return &items.back();
+    }
+    bool put(Json&& v) {
+        place(std::move(v));
+        return true;
+    }
+    bool open(Json&& container) {
+        std::string pointer = childPointer();
+        Json* at = place(std::move(container));
+        stack_.push_back({at, std::move(pointer), {}, {}});
+        return true;
+    }
+    bool close() {
+        stack_.pop_back();
+        return true;
+    }
     std::string childPointer() const {
         if (stack_.empty()) return "";
         const Frame& f = stack_.back();
-        return f.object ? child(f.pointer, f.key) : child(f.pointer, f.index);
-    }
-    void advance() {
-        if (!stack_.empty() && !stack_.back().object) ++stack_.back().index;
+        return f.value->is_object() ? child(f.pointer, f.key) : child(f.pointer, f.value->size());
     }
 
+    Json& root_;
     std::vector<Problem>& problems_;
     std::vector<Frame> stack_;
+    Json* slot_ = nullptr;
 };
 
 // The schema pass and the graph build in one walk, so every problem is found in one load.
@@ -852,17 +895,15 @@ GraphLoad loadGraphString(const std::string& text, const NodeRegistry& registry,
         return out;
     }
     std::vector<Problem> duplicates;
-    DuplicateKeyFinder finder(duplicates);
     Json root;
     try {
-        root = Json::parse(text, [&finder](int depth, Json::parse_event_t event, Json& parsed) {
-            return finder(depth, event, parsed);
-        });
+        GraphJsonSax sax(root, duplicates);
+        Json::sax_parse(text, &sax);
     } catch (const Json::parse_error& e) {
         GraphLoad out;
         out.problems.push_back({"", syntaxErrorMessage(text, e, sourceName)});
         return out;
-    } catch (const Json::exception& e) {
+    } catch (const std::exception& e) {
         GraphLoad out;
         out.problems.push_back({"", sourceName + ": invalid JSON: " + e.what()});
         return out;
