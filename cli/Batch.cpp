@@ -38,6 +38,10 @@ void addBatchOptions(CLI::App* cmd, BatchArgs& a) {
         ->check(NonEmpty);
     cmd->add_option("--allow-write", a.allowWrite, "sandbox for every item: outputs may be written only under this folder (repeatable)")
         ->check(NonEmpty);
+    cmd->add_option("--memory-limit", a.memoryLimit,
+                    "texture memory each item's plan may take at its peak (8G, 512MiB, bytes); an item beyond it, or "
+                    "beyond the device's memory, fails before any of its frames (exit 3) and the batch goes on")
+        ->check(ByteSize);
 }
 
 Result<std::vector<BatchItem>> loadManifest(const std::string& path, const std::string& defaultGraph) {
@@ -148,6 +152,15 @@ int cmdBatch(const BatchArgs& a, const BatchLoader& load) {
     eo.cacheBytes = std::size_t(a.cacheMb * 1024 * 1024);
     eo.fuse = true;           // as `render` runs it (graph/Fusion.h)
     eo.foldConstants = true;  // likewise: pixel-wise nodes of constants at plan time
+    eo.memoryLimit = a.memoryLimit.empty() ? 0 : parseByteSize(a.memoryLimit).value_or(0);
+    eo.memoryLimitSource = "--memory-limit " + a.memoryLimit;
+    // What an item's plan is held to before its first frame: the device's own limits and
+    // --memory-limit, with the evaluator's messages.
+    gpu::DeviceLimits limits = (*backend)->limits();
+    if (eo.memoryLimit && (!limits.memoryBytes || eo.memoryLimit < limits.memoryBytes)) {
+        limits.memoryBytes = eo.memoryLimit;
+        limits.memorySource = eo.memoryLimitSource;
+    }
     Evaluator ev(**backend, eo);
 
     std::vector<Error> failures;
@@ -172,8 +185,14 @@ int cmdBatch(const BatchArgs& a, const BatchLoader& load) {
                 Status st = checkOutputPatterns(*g, frames, !item.output.empty());
                 if (st.ok()) {
                     g->settings().frame = frames.frames.front();
-                    auto plan = Plan::build(*g);  // a bad graph fails before any frame
+                    // A bad graph, or one too big for the device, fails before any frame.
+                    PlanOptions po;
+                    po.fuse = eo.fuse;
+                    po.foldConstants = eo.foldConstants;
+                    po.inPlace = inPlaceRule(eo);
+                    auto plan = Plan::build(*g, po);
                     if (!plan.ok()) st = plan.error();
+                    else st = checkPlanFits(*g, *plan, limits);
                 }
                 if (!st.ok()) {
                     code = reportError(item.graph + ": ", st.error());

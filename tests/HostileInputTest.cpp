@@ -440,6 +440,29 @@ TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
     EXPECT_NE(dev.out.find("larger than the largest texture this device takes"), std::string::npos) << dev.out;
 }
 
+// batch --memory-limit holds every item's plan to it: the item over it fails before any frame
+// with the same line as render (exit 3), and the batch goes on with the next item.
+TEST(HostileInput, BatchMemoryLimitFailsOnlyTheItemOverIt) {
+    const std::string dir = gouache::test::makeTempDir("hostile-batch-memory");
+    auto graph = [&](const std::string& name, int side) {
+        writeFile(dir + "/" + name + ".json",
+                  R"({"format": "gouache-graph", "version": 1, "settings": {"width": )" + std::to_string(side) +
+                      R"(, "height": )" + std::to_string(side) + R"(}, "nodes": {"n": {"type": "noise"},
+            "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 3}},
+            "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": ")" + name + R"(.exr"}}}})");
+        return dir + "/" + name + ".json";
+    };
+    const std::string big = graph("big", 4096), small = graph("small", 32);
+    CliRun r = runCli("batch -q --memory-limit 64MiB " + big + " " + small);
+    EXPECT_EQ(r.code, 3) << r.out;
+    EXPECT_NE(r.out.find("more than the 64 MiB of --memory-limit 64MiB"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("batch: 1 of 2 item(s) ok"), std::string::npos) << r.out;
+    EXPECT_FALSE(std::filesystem::exists(dir + "/big.exr"));
+    EXPECT_TRUE(std::filesystem::exists(dir + "/small.exr"));
+    EXPECT_EQ(runCli("batch -q --memory-limit 1G " + big + " " + small).code, 0);
+    EXPECT_EQ(runCli("batch -q --memory-limit 12x " + small).code, 2);
+}
+
 // Expressions are bounded (1000 characters, 64 levels of nesting) and a message never echoes a
 // hostile string whole: one readable line however long the expression or the duplicated key.
 TEST(HostileInput, LongStringsInMessagesAreCut) {
