@@ -374,11 +374,12 @@ private:
             for (int k = next.fetch_add(1); k < chunks && !bad; k = next.fetch_add(1)) {
                 std::uint64_t off = 0;
                 for (int i = 7; i >= 0; --i) off = (off << 8) | f[at + std::size_t(k) * 8 + std::size_t(i)];
-                if (off + 8 > size) { bad = true; break; }
-                const int y = int(u32(std::size_t(off)));
+                if (off > size || size - off < 8) { bad = true; break; }  // (off + 8 could wrap)
+                const std::int64_t y = std::int32_t(u32(std::size_t(off)));
                 const std::size_t n = u32(std::size_t(off) + 4);
-                const int y0 = y - p.y;
-                if (y0 < 0 || y0 >= p.height || y0 % linesPerChunk != 0 || off + 8 + n > size) { bad = true; break; }
+                const std::int64_t line = y - p.y;  // (in 64 bits: a hostile y minus p.y must not overflow)
+                if (line < 0 || line >= p.height || line % linesPerChunk != 0 || off + 8 + n > size) { bad = true; break; }
+                const int y0 = int(line);
                 const int rows = std::min(linesPerChunk, p.height - y0);
                 const std::size_t rawSize = lineBytes * std::size_t(rows);
                 const unsigned char* src = f + off + 8;

@@ -1,5 +1,7 @@
 #include "core/PathPolicy.h"
 
+#include <algorithm>
+
 #include <filesystem>
 #include <system_error>
 
@@ -78,6 +80,11 @@ std::optional<std::string> PathPolicy::refuseWrite(const std::string& path) cons
 void PathPolicy::allowFile(const std::string& path, bool write) {
     const std::string resolved = resolvedForPolicy(path);
     if (!resolved.empty()) (write ? writeFiles_ : readFiles_).push_back(resolved);
+}
+
+bool PathPolicy::namedByOperator(const std::string& path) const {
+    const std::string resolved = resolvedForPolicy(path);
+    return !resolved.empty() && std::find(readFiles_.begin(), readFiles_.end(), resolved) != readFiles_.end();
 }
 
 }  // namespace gouache

@@ -5,7 +5,8 @@
 //
 // The trust model: the command line, the environment ($OCIO, $GOUACHE_*) and the disk cache
 // folder are the operator's and are not restricted; everything a graph names is — every read
-// node's file, every writer's file, OCIO configs and LUT files, the graph's `ocio_config`.
+// node's file, every writer's file, OCIO configs and LUT files, the graph's `ocio_config`, and
+// the LUT files a config the graph names reads (the operator's --ocio config reads its own).
 // Once the sandbox is on, reads are allowed under the read and the write folders, writes only
 // under the write folders (no --allow-write: no output may be written). A path is judged by
 // where it resolves: relative to the graph's folder, `..` applied, and every symlink of the part
@@ -34,6 +35,8 @@ public:
 
     // One file the operator named on the command line (--ocio, -o): allowed as well.
     void allowFile(const std::string& path, bool write);
+    // Whether `path` is such a file (read): an operator's OCIO config reads its own LUTs freely.
+    bool namedByOperator(const std::string& path) const;
 
     const std::vector<std::string>& readDirs() const { return readDirs_; }
     const std::vector<std::string>& writeDirs() const { return writeDirs_; }

@@ -102,6 +102,7 @@ public:
         for (tstrip_t s = 0; s < strips; ++s) {
             const int rows = std::min(L.rowsPerStrip, L.height - int(s) * L.rowsPerStrip);
             if (rows <= 0 || offsets[s] != next || counts[s] != rowBytes * std::uint64_t(rows)) return {};
+            if (counts[s] > UINT64_MAX - next) return {};  // a hostile offset near 2^64 must not wrap
             next += counts[s];
         }
         const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);

@@ -9,6 +9,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 
 #include "core/PathPolicy.h"
@@ -126,6 +127,46 @@ TEST(Sandbox, OcioConfigsAndLutFilesAreJudgedToo) {
     // Unrestricted, both are fine.
     EXPECT_EQ(inDir(t.root, "validate in/lut.json").code, 0);
     EXPECT_EQ(inDir(t.root, "validate in/cfg.json").code, 0);
+}
+
+// A config the graph names, inside the sandbox, may still read LUT files only from inside it:
+// its search path leading out is refused (exit 9, the param's pointer, the colour space and the
+// file), even for a colour space the graph does not use; its own folder's LUTs are fine.
+TEST(Sandbox, AConfigTheGraphNamesReadsLutsOnlyInsideTheSandbox) {
+    Tree t;
+    const std::string data = std::string(GOUACHE_SOURCE_DIR) + "/tests/data/ocio/";
+    fs::create_directories(t.root + "/in/cfg");
+    for (const char* lut : {"film-stock.cube", "log-curve.spi1d", "tint-rgb.spi1d"}) {
+        fs::copy_file(data + lut, t.root + "/secret/" + lut);
+        fs::copy_file(data + lut, t.root + "/in/cfg/" + lut);
+    }
+    std::ifstream in(data + "config.ocio");
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    writeFile(t.root + "/in/cfg/config.ocio", text);
+    const std::string dot = "search_path: \".\"";
+    ASSERT_NE(text.find(dot), std::string::npos);
+    writeFile(t.root + "/in/cfg/outside.ocio", text.replace(text.find(dot), dot.size(), "search_path: \"../../secret\""));
+    auto graph = [&](const std::string& config) {
+        writeFile(t.root + "/in/c.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 16, "height": 16},
+            "nodes": {"r": {"type": "read", "params": {"path": "checker.png"}},
+                      "c": {"type": "ocio", "inputs": {"in": "r"},
+                            "params": {"config": ")" + config + R"(", "src": "linear", "dst": "sRGB"}},
+                      "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "../out/o.png"}}}})");
+    };
+    graph("cfg/outside.ocio");
+    for (const char* cmd : {"validate", "render -q"}) {
+        CliRun r = inDir(t.root, std::string(cmd) + " in/c.json" + t.sandbox());
+        EXPECT_EQ(r.code, 9) << cmd << ": " << r.out;
+        EXPECT_TRUE(has(r.out, "/nodes/c/params/config: ")) << r.out;
+        EXPECT_TRUE(has(r.out, "reads a LUT file outside the sandbox")) << r.out;
+        EXPECT_TRUE(has(r.out, "secret/")) << r.out;
+    }
+    EXPECT_FALSE(fs::exists(t.root + "/out/o.png"));
+    EXPECT_EQ(inDir(t.root, "validate in/c.json").code, 0);  // unrestricted: fine
+    graph("cfg/config.ocio");
+    CliRun inside = inDir(t.root, "render -q in/c.json" + t.sandbox());
+    EXPECT_EQ(inside.code, 0) << inside.out;
+    EXPECT_TRUE(fs::exists(t.root + "/out/o.png"));
 }
 
 TEST(Sandbox, BatchManifestsCarryFoldersForEveryItemAndPerItem) {

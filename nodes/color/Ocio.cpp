@@ -27,6 +27,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <system_error>
@@ -100,6 +101,71 @@ std::string oneLine(std::string s) {
     for (char& c : s)
         if (c == '\n' || c == '\r') c = ' ';
     return s;
+}
+
+// Every file a config's transforms read (each FileTransform's source, resolved as OCIO resolves
+// it: search paths, context variables), with what names it. Every colour space, look, view
+// transform and named transform counts, used or not: what a config may read is judged whole.
+std::vector<std::pair<std::string, std::string>> filesOfConfig(const OCIO::ConstConfigRcPtr& cfg) {
+    std::vector<std::pair<std::string, std::string>> files;
+    const OCIO::ConstContextRcPtr context = cfg->getCurrentContext();
+    std::function<void(const OCIO::ConstTransformRcPtr&, const std::string&)> walk =
+        [&](const OCIO::ConstTransformRcPtr& t, const std::string& owner) {
+            if (!t) return;
+            if (auto group = OCIO::DynamicPtrCast<const OCIO::GroupTransform>(t)) {
+                for (int i = 0; i < group->getNumTransforms(); ++i) walk(group->getTransform(i), owner);
+            } else if (auto file = OCIO::DynamicPtrCast<const OCIO::FileTransform>(t)) {
+                try {
+                    files.emplace_back(context->resolveFileLocation(file->getSrc()), owner);
+                } catch (const std::exception&) {
+                    // Not found: OCIO reports it when the processor is built; nothing is read.
+                }
+            }
+        };
+    for (int i = 0; i < cfg->getNumColorSpaces(OCIO::SEARCH_REFERENCE_SPACE_ALL, OCIO::COLORSPACE_ALL); ++i) {
+        const char* name = cfg->getColorSpaceNameByIndex(OCIO::SEARCH_REFERENCE_SPACE_ALL, OCIO::COLORSPACE_ALL, i);
+        if (auto cs = cfg->getColorSpace(name)) {
+            const std::string owner = std::string("colour space '") + name + "'";
+            walk(cs->getTransform(OCIO::COLORSPACE_DIR_TO_REFERENCE), owner);
+            walk(cs->getTransform(OCIO::COLORSPACE_DIR_FROM_REFERENCE), owner);
+        }
+    }
+    for (int i = 0; i < cfg->getNumLooks(); ++i) {
+        const char* name = cfg->getLookNameByIndex(i);
+        if (auto look = cfg->getLook(name)) {
+            walk(look->getTransform(), std::string("look '") + name + "'");
+            walk(look->getInverseTransform(), std::string("look '") + name + "'");
+        }
+    }
+    for (int i = 0; i < cfg->getNumViewTransforms(); ++i) {
+        const char* name = cfg->getViewTransformNameByIndex(i);
+        if (auto vt = cfg->getViewTransform(name)) {
+            walk(vt->getTransform(OCIO::VIEWTRANSFORM_DIR_TO_REFERENCE), std::string("view transform '") + name + "'");
+            walk(vt->getTransform(OCIO::VIEWTRANSFORM_DIR_FROM_REFERENCE), std::string("view transform '") + name + "'");
+        }
+    }
+    for (int i = 0; i < cfg->getNumNamedTransforms(OCIO::NAMEDTRANSFORM_ALL); ++i) {
+        const char* name = cfg->getNamedTransformNameByIndex(OCIO::NAMEDTRANSFORM_ALL, i);
+        if (auto nt = cfg->getNamedTransform(name)) {
+            walk(nt->getTransform(OCIO::TRANSFORM_DIR_FORWARD), std::string("named transform '") + name + "'");
+            walk(nt->getTransform(OCIO::TRANSFORM_DIR_INVERSE), std::string("named transform '") + name + "'");
+        }
+    }
+    return files;
+}
+
+// Under the sandbox a config the graph names may read only files the sandbox allows (the
+// operator's own, $OCIO or --ocio, reads what it likes).
+Status checkConfigFiles(const OCIO::ConstConfigRcPtr& cfg, const ConfigChoice& choice, const GraphSettings& settings) {
+    if (!settings.paths || choice.from == "$OCIO" || settings.paths->namedByOperator(choice.path)) return {};
+    for (const auto& [file, owner] : filesOfConfig(cfg))
+        if (auto why = settings.paths->refuseRead(file)) {
+            Error e(ErrorKind::Forbidden, "config '" + choice.path + "' (" + owner + ") reads a LUT file outside the sandbox: " + *why);
+            if (choice.from == "param 'config'") return std::move(e).about("config");
+            e.message = "/settings/ocio_config: " + e.message;
+            return e;
+        }
+    return {};
 }
 
 Result<OCIO::ConstConfigRcPtr> loadConfig(const ConfigChoice& choice) {
@@ -192,6 +258,7 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
                 auto c = loadConfig(choice);
                 if (!c.ok()) return c.error();
                 cfg = *c;
+                GOUACHE_TRY(checkConfigFiles(cfg, choice, settings));
             }
             auto t = OCIO::FileTransform::Create();
             t->setSrc(path.c_str());
@@ -210,6 +277,7 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
         auto c = loadConfig(choice);
         if (!c.ok()) return c.error();
         const OCIO::ConstConfigRcPtr& cfg = *c;
+        GOUACHE_TRY(checkConfigFiles(cfg, choice, settings));
         const std::string& src = ps.getString("src");
         GOUACHE_TRY(checkColorSpace(cfg, "src", src, choice));
 
