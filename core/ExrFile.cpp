@@ -113,13 +113,6 @@ void onEveryCore(int chunks, Work& work) {
     for (auto& t : pool) t.join();
 }
 
-// OpenEXR's C++ reader allocates what a header declares before it reads it: an attribute's size,
-// the chunk offset tables (one entry per chunk of the data window), line buffers as wide as the
-// data window. A damaged or hostile file of a few bytes can so make `validate` take gigabytes.
-// This walks the headers first, as the file format document lays them out, and refuses a file
-// whose attributes run past its end, whose data window is empty or wider or taller than
-// kMaxImageSide, or whose offset tables could not fit in it. It is never stricter than OpenEXR:
-// what it cannot interpret it leaves to OpenEXR. Empty: the file may be opened.
 // The stored size of OpenEXR's fixed-size attribute types; -1: variable or unknown.
 int fixedSizeOfExrType(const std::string& type) {
     static const std::pair<const char*, int> sizes[] = {
@@ -133,6 +126,44 @@ int fixedSizeOfExrType(const std::string& type) {
     return -1;
 }
 
+// The chunks of a tiled part: its tiles over every level, as OpenEXR's tile description counts
+// them (level mode and rounding in the low and high nibble of `mode`); -1: a mode it does not know.
+std::int64_t tileChunks(std::int64_t width, std::int64_t height, std::uint32_t tileX, std::uint32_t tileY, unsigned mode) {
+    if (tileX == 0 || tileY == 0) return -1;
+    const unsigned levelMode = mode & 0x0f, rounding = mode >> 4;
+    if (levelMode > 2 || rounding > 1) return -1;
+    auto levels = [&](std::int64_t side) {  // floor or ceil of log2(side), plus one
+        int n = 0;
+        while ((std::int64_t(1) << (n + 1)) <= side) ++n;
+        if (rounding == 1 && (std::int64_t(1) << n) < side) ++n;
+        return n + 1;
+    };
+    auto sideAt = [&](std::int64_t side, int level) {
+        const std::int64_t d = std::int64_t(1) << level;
+        return std::max<std::int64_t>(1, rounding == 1 ? (side + d - 1) / d : side / d);
+    };
+    auto tiles = [&](std::int64_t w, std::int64_t h) { return ((w + tileX - 1) / tileX) * ((h + tileY - 1) / tileY); };
+    if (levelMode == 0) return tiles(width, height);
+    std::int64_t n = 0;
+    if (levelMode == 1) {
+        for (int l = 0, count = levels(std::max(width, height)); l < count; ++l) n += tiles(sideAt(width, l), sideAt(height, l));
+    } else {
+        for (int ly = 0, cy = levels(height); ly < cy; ++ly)
+            for (int lx = 0, cx = levels(width); lx < cx; ++lx) n += tiles(sideAt(width, lx), sideAt(height, ly));
+    }
+    return n;
+}
+
+// OpenEXR's C++ reader allocates what a file declares before it reads it: an attribute's size,
+// the chunk offset tables (one entry per chunk of the data window), line buffers as wide as the
+// data window, and, when an offset table is damaged, each chunk's declared size while it
+// rebuilds the table. A damaged or hostile file of a few bytes can so make `validate` take
+// gigabytes. This walks the headers and offset tables first, as the file format document lays
+// them out, and refuses a file whose attributes run past its end or disagree with their type's
+// size, whose data window is empty or wider or taller than kMaxImageSide, whose offset tables
+// could not fit in it, or whose offset table points outside it (OpenEXR would rebuild that one
+// table; here the file is refused as damaged). Deep files are refused (Gouache reads none).
+// What it cannot interpret it leaves to OpenEXR. Empty: the file may be opened.
 std::string exrHeaderProblem(const std::string& path) {
     const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
     if (fd < 0) return {};  // OpenEXR's own open reports it
@@ -157,6 +188,7 @@ std::string exrHeaderProblem(const std::string& path) {
                std::uint32_t(b[at + 3]) << 24;
     };
     auto i32 = [&](std::size_t at) { return std::int32_t(u32(at)); };
+    auto u64 = [&](std::size_t at) { return std::uint64_t(u32(at)) | std::uint64_t(u32(at + 4)) << 32; };
     const std::uint32_t version = u32(4);
     const bool singleTiled = version & 0x200, multiPart = version & 0x1000;
     std::size_t at = 8;
@@ -171,14 +203,20 @@ std::string exrHeaderProblem(const std::string& path) {
         ++at;
         return true;
     };
-    std::uint64_t chunks = 0;  // a lower bound on the chunks of every part
+    struct PartChunks {
+        std::uint64_t atLeast = 0;  // a lower bound on its chunks
+        std::int64_t exactly = -1;  // its offset table's length; -1: not known here
+        bool tiled = false;
+    };
+    std::vector<PartChunks> parts;
     std::string attribute, type;
     for (int part = 0;; ++part) {
         if (multiPart && at < size && b[at] == 0) break;  // the empty header ends the list
-        bool haveWindow = false, tiled = singleTiled && !multiPart, deep = false;
+        bool haveWindow = false, tiled = singleTiled && !multiPart;
         std::int64_t width = 0, height = 0, chunkCount = -1;
         int compression = -1;
         std::uint32_t tileX = 0, tileY = 0;
+        unsigned tileMode = 0;
         for (;;) {
             if (!name(attribute)) return "its header is cut short or malformed";
             if (attribute.empty()) break;
@@ -199,52 +237,86 @@ std::string exrHeaderProblem(const std::string& path) {
                 (bytes < 8 || std::uint64_t(u32(value)) * u32(value + 4) * 4 != std::uint64_t(bytes) - 8))
                 return "its header's preview image \"" + attribute + "\" does not match its " + std::to_string(bytes) +
                        " bytes";
-            if (attribute == "dataWindow" && type == "box2i" && bytes == 16) {
+            // OpenEXR keeps the last of repeated attributes; so does this.
+            if (attribute == "dataWindow" && type == "box2i") {
                 width = std::int64_t(i32(value + 8)) - i32(value) + 1;
                 height = std::int64_t(i32(value + 12)) - i32(value + 4) + 1;
                 haveWindow = true;
-            } else if (attribute == "compression" && type == "compression" && bytes == 1) {
+            } else if (attribute == "compression" && type == "compression") {
                 compression = b[value];
-            } else if (attribute == "tiles" && type == "tiledesc" && bytes == 9) {
+            } else if (attribute == "tiles" && type == "tiledesc") {
                 tileX = u32(value);
                 tileY = u32(value + 4);
+                tileMode = b[value + 8];
             } else if (attribute == "type" && type == "string") {
                 const std::string t(reinterpret_cast<const char*>(b + value), std::size_t(bytes));
-                tiled = t == "tiledimage" || t == "deeptile";
-                deep = t == "deepscanline" || t == "deeptile";
-            } else if (attribute == "chunkCount" && type == "int" && bytes == 4) {
+                if (t == "deepscanline" || t == "deeptile") return "deep images are not supported";
+                tiled = t == "tiledimage";
+            } else if (attribute == "chunkCount" && type == "int") {
                 chunkCount = i32(value);
             }
         }
+        PartChunks pc;
+        pc.tiled = tiled;
         if (haveWindow) {
             if (width <= 0 || height <= 0)
                 return "its header's data window is empty (" + std::to_string(width) + "x" + std::to_string(height) + ")";
             if (width > kMaxImageSide || height > kMaxImageSide)
                 return "its header claims " + std::to_string(width) + "x" + std::to_string(height) +
                        " stored pixels; at most " + std::to_string(kMaxImageSide) + " on a side";
-            std::uint64_t partChunks = 0;
             if (tiled) {
+                pc.exactly = tileChunks(width, height, tileX, tileY, tileMode);
                 if (tileX > 0 && tileY > 0)
-                    partChunks = ((std::uint64_t(width) + tileX - 1) / tileX) * ((std::uint64_t(height) + tileY - 1) / tileY);
+                    pc.atLeast = ((std::uint64_t(width) + tileX - 1) / tileX) * ((std::uint64_t(height) + tileY - 1) / tileY);
             } else {
-                // Lines per chunk of each compression (OpenEXR's numbering); unknown ones (newer
-                // than this reader) count as the largest, so that the bound stays a lower one.
+                // Lines per chunk of each compression (OpenEXR's numbering); an unknown one
+                // (newer than this reader) counts as the largest, so that the bound stays a lower one.
                 static const int linesPerChunk[] = {1, 1, 1, 16, 32, 16, 32, 32, 32, 256};
-                const int lines = compression >= 0 && compression < 10 && !deep ? linesPerChunk[compression] : 256;
-                partChunks = (std::uint64_t(height) + lines - 1) / std::uint64_t(lines);
+                const bool known = compression >= 0 && compression < 10;
+                const int lines = known ? linesPerChunk[compression] : 256;
+                pc.atLeast = (std::uint64_t(height) + lines - 1) / std::uint64_t(lines);
+                if (known) pc.exactly = std::int64_t(pc.atLeast);
             }
-            if (chunkCount > 0) partChunks = std::max<std::uint64_t>(partChunks, std::uint64_t(chunkCount));
-            chunks += partChunks;
-        } else if (chunkCount > 0) {
-            chunks += std::uint64_t(chunkCount);
         }
+        if (multiPart) pc.exactly = chunkCount;  // what OpenEXR takes a part's table length to be
+        if (chunkCount > 0) pc.atLeast = std::max<std::uint64_t>(pc.atLeast, std::uint64_t(chunkCount));
+        parts.push_back(pc);
         if (!multiPart || part >= 100000) break;
         if (at >= size) return "its header is cut short or malformed";
     }
     if (multiPart) ++at;  // the empty header
+    std::uint64_t chunks = 0;
+    for (const PartChunks& pc : parts) chunks += pc.atLeast;
     if (at > size || chunks > (size - at) / 8)
         return "its header claims " + std::to_string(chunks) + " chunks, more than the file's " + std::to_string(size) +
                " bytes can index";
+
+    // The offset tables, when every length is known: each entry must point at a chunk inside the
+    // file whose declared size fits in it.
+    std::uint64_t entries = 0;
+    for (const PartChunks& pc : parts) {
+        if (pc.exactly < 0) return {};
+        entries += std::uint64_t(pc.exactly);
+    }
+    if (entries > (size - at) / 8)
+        return "its offset tables (" + std::to_string(entries) + " entries) do not fit in the file's " +
+               std::to_string(size) + " bytes";
+    const std::uint64_t tablesEnd = at + entries * 8;
+    for (std::size_t p = 0; p < parts.size(); ++p) {
+        // A chunk starts with its part number (multi-part), its tile's x, y and levels or its first
+        // line, then the size of its data.
+        const std::uint64_t head = (multiPart ? 4 : 0) + (parts[p].tiled ? 16 : 4) + 4;
+        for (std::int64_t k = 0; k < parts[p].exactly; ++k, at += 8) {
+            const std::uint64_t offset = u64(at);
+            if (offset < tablesEnd || offset > size || size - offset < head)
+                return "its chunk offset table is damaged (part " + std::to_string(p) + ", entry " + std::to_string(k) +
+                       " points outside the file)";
+            const std::int32_t data = i32(std::size_t(offset + head - 4));
+            if (data < 0 || std::uint64_t(data) > size - offset - head)
+                return "its chunk " + std::to_string(k) + " (part " + std::to_string(p) + ") claims " +
+                       std::to_string(data) + " bytes, more than the file holds";
+        }
+    }
     return {};
 }
 

@@ -318,6 +318,31 @@ TEST(ExrCodec, HeaderClaimsAreCheckedAgainstTheFileBeforeOpenExrAllocatesThem) {
                   std::string::npos)
             << e;
     }
+    // A damaged offset table (OpenEXR would rebuild it, allocating what each chunk claims), and a
+    // chunk that claims more bytes than the file has.
+    {
+        std::size_t table = 0;
+        for (std::size_t at = 8; at + 8 <= original.size() && !table; ++at) {
+            std::uint64_t v = 0;
+            std::memcpy(&v, original.data() + at, 8);
+            if (v == at + 300 * 8) table = at;  // the first entry points just past the 300 entries
+        }
+        ASSERT_NE(table, 0u);
+        std::string bytes = original;
+        const std::uint64_t outside = 0x7fffffff00ull;
+        std::memcpy(&bytes[table + 5 * 8], &outside, 8);
+        const std::string f = dir + "/table.exr";
+        put(f, bytes);
+        EXPECT_NE(openError(f).find("its chunk offset table is damaged (part 0, entry 5 points outside the file)"),
+                  std::string::npos)
+            << openError(f);
+        bytes = original;
+        setInt(bytes, table + 300 * 8 + 4, 0x7fff0000);  // chunk 0: its line, then its size
+        put(f, bytes);
+        EXPECT_NE(openError(f).find("its chunk 0 (part 0) claims 2147418112 bytes, more than the file holds"),
+                  std::string::npos)
+            << openError(f);
+    }
     // Cut short inside the header.
     {
         const std::string f = dir + "/cut.exr";
