@@ -2,9 +2,11 @@
 """The README's whole-process speed headlines, generated from the committed result files
 (bench/results/peers.csv, peers-phases.csv, io.csv, startup.csv), so that every number there
 comes from a result file through this script. Prints the block; with --update README.md replaces
-the text between <!-- speed-headlines:begin --> and <!-- speed-headlines:end -->.
+the text between <!-- speed-headlines:begin --> and <!-- speed-headlines:end -->; with --check
+README.md exits 1 (printing both) when the README's block is not what the result files give (a
+test runs it: tests/CMakeLists.txt, Bench.ReadmeHeadlinesComeFromResults).
 
-  bench/headlines.py [--results bench/results] [--update README.md]
+  bench/headlines.py [--results bench/results] [--update README.md | --check README.md]
 """
 import argparse
 import csv
@@ -102,8 +104,22 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--results", default=os.path.join(ROOT, "bench", "results"))
     ap.add_argument("--update", default="")
+    ap.add_argument("--check", default="")
     args = ap.parse_args()
     text = block(args.results)
+    if args.check:
+        with open(args.check) as f:
+            doc = f.read()
+        m = re.search(re.escape(BEGIN) + "\n(.*?)" + re.escape(END), doc, flags=re.S)
+        if not m:
+            print(f"headlines: {args.check} has no {BEGIN} ... {END} block")
+            return 1
+        if m.group(1) != text:
+            print(f"headlines: {args.check}'s block differs from what {args.results} gives; "
+                  f"run bench/headlines.py --update {args.check}\n--- in the README:\n{m.group(1)}--- generated:\n{text}")
+            return 1
+        print(f"headlines: {args.check} matches {args.results}")
+        return 0
     if not args.update:
         sys.stdout.write(text)
         return 0

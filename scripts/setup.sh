@@ -4,7 +4,7 @@
 set -euo pipefail
 
 packages=(
-  cmake g++ ninja-build pkg-config
+  cmake g++ ninja-build pkg-config python3                     # python3: bench scripts and the headline check
   libegl-dev libegl-mesa0 libgl1-mesa-dri libepoxy-dev          # headless EGL + OpenGL (llvmpipe on CPUs)
   libopenimageio-dev openimageio-tools libopenexr-dev libimath-dev libtiff-dev libdeflate-dev
   libopencolorio-dev libglm-dev nlohmann-json3-dev libcli11-dev

@@ -22,3 +22,13 @@ add_test(NAME slurm.integration
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm-integration.sh $<TARGET_FILE:gouache_cli>
                  ${CMAKE_CURRENT_BINARY_DIR}/slurm-integration)
 set_tests_properties(slurm.integration PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
+
+# The README's speed headlines are what bench/headlines.py makes of the committed result files
+# (bench/results/*.csv): a hand edit, or a new result without --update, fails here.
+find_program(GOUACHE_PYTHON3 python3)
+if(NOT GOUACHE_PYTHON3)
+  message(FATAL_ERROR "the tests need python3 (scripts/setup.sh installs it), or configure with -DGOUACHE_BUILD_TESTS=OFF")
+endif()
+add_test(NAME Bench.ReadmeHeadlinesComeFromResults
+         COMMAND ${GOUACHE_PYTHON3} ${PROJECT_SOURCE_DIR}/bench/headlines.py
+                 --results ${PROJECT_SOURCE_DIR}/bench/results --check ${PROJECT_SOURCE_DIR}/README.md)

@@ -1,6 +1,7 @@
 // The `gouache` command end to end: exit codes, one-line messages naming JSON pointers, renders
 // of every shipped graph, -o and --set.
 #include <gtest/gtest.h>
+#include <iterator>
 #include <sys/wait.h>
 
 #include <OpenImageIO/imageio.h>
@@ -174,6 +175,41 @@ TEST(Cli, ShippedGraphsRender) {
         EXPECT_GT(written, 0) << e.path();
     }
     EXPECT_GE(graphs, 2);
+}
+
+// Determinism: every shipped graph, rendered twice (two processes, the same inputs), writes the
+// same bytes in every file it writes, headers included.
+TEST(Cli, ShippedGraphsRenderTheSameBytesTwice) {
+    const std::string dir = gouache::test::makeTempDir("cli-graphs-twice");
+    fs::copy(std::string(GOUACHE_SOURCE_DIR) + "/graphs", dir, fs::copy_options::recursive);
+    auto bytesOf = [](const std::string& f) {
+        std::ifstream in(f, std::ios::binary);
+        return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    };
+    auto written = [](const std::string& out) {
+        std::vector<std::string> files;
+        std::istringstream lines(out);
+        for (std::string line; std::getline(lines, line);)
+            if (line.rfind("wrote ", 0) == 0) files.push_back(line.substr(6));
+        return files;
+    };
+    int compared = 0;
+    for (const auto& e : fs::directory_iterator(dir)) {
+        if (e.path().extension() != ".json") continue;
+        CliRun first = runCli("render " + e.path().string());
+        ASSERT_EQ(first.code, 0) << e.path() << ": " << first.out;
+        std::vector<std::pair<std::string, std::string>> files;
+        for (const std::string& f : written(first.out)) files.emplace_back(f, bytesOf(f));
+        EXPECT_FALSE(files.empty()) << e.path();
+        CliRun second = runCli("render " + e.path().string());
+        ASSERT_EQ(second.code, 0) << e.path() << ": " << second.out;
+        EXPECT_EQ(written(second.out).size(), files.size()) << e.path();
+        for (const auto& [f, bytes] : files) {
+            EXPECT_TRUE(bytesOf(f) == bytes) << f << " differs between two renders";
+            ++compared;
+        }
+    }
+    EXPECT_GE(compared, 10);
 }
 
 // docs/nodes.md is generated from the schema; regenerate with

@@ -160,6 +160,31 @@ TEST(Gpu, TimerQueriesReportEveryPass) {
     const auto& timings = ev.lastStats().timings;
     ASSERT_EQ(timings.size(), 3u);
     EXPECT_EQ(timings.back().label, "o");
-    for (const auto& t : timings) EXPECT_GE(t.gpuMilliseconds, 0.0);
+    for (const auto& t : timings) EXPECT_GT(t.gpuMilliseconds, 0.0) << t.label;
     test::testBackend().setTimingEnabled(false);
+}
+
+// A timer measures the work: the same pass over 4× the pixels takes longer (the least of three
+// runs each, so that a stall of the machine does not decide it).
+TEST(Gpu, TimerQueriesGrowWithTheWork) {
+    auto passMs = [](int side) {
+        Graph g(builtinNodes());
+        g.settings().size = {side, side};
+        EXPECT_TRUE(g.addNode("noise", "n").ok());
+        EXPECT_TRUE(g.setParam("n", "octaves", std::int64_t(4)).ok());
+        g.addOutput({"n"});
+        double least = 1e300;
+        for (int run = 0; run < 3; ++run) {
+            Evaluator ev(test::testBackend(), test::unfused(0, true));
+            EXPECT_TRUE(ev.evaluate(g).ok());
+            const auto& timings = ev.lastStats().timings;
+            EXPECT_EQ(timings.size(), 1u);
+            if (!timings.empty()) least = std::min(least, timings.back().gpuMilliseconds);
+        }
+        return least;
+    };
+    const double small = passMs(256), large = passMs(512);
+    test::testBackend().setTimingEnabled(false);
+    EXPECT_GT(small, 0.0);
+    EXPECT_GT(large, small) << "256²: " << small << " ms, 512²: " << large << " ms";
 }
