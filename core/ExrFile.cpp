@@ -212,9 +212,11 @@ std::string exrHeaderProblem(const std::string& path) {
     std::string attribute, type;
     for (int part = 0;; ++part) {
         if (multiPart && at < size && b[at] == 0) break;  // the empty header ends the list
-        bool haveWindow = false, tiled = singleTiled && !multiPart;
-        std::int64_t width = 0, height = 0, chunkCount = -1;
-        int compression = -1;
+        // What OpenEXR's default header holds where the file says nothing: a 64 x 64 data
+        // window, zip compression.
+        bool tiled = singleTiled && !multiPart;
+        std::int64_t width = 64, height = 64, chunkCount = -1;
+        int compression = 3;
         std::uint32_t tileX = 0, tileY = 0;
         unsigned tileMode = 0;
         for (;;) {
@@ -241,7 +243,6 @@ std::string exrHeaderProblem(const std::string& path) {
             if (attribute == "dataWindow" && type == "box2i") {
                 width = std::int64_t(i32(value + 8)) - i32(value) + 1;
                 height = std::int64_t(i32(value + 12)) - i32(value + 4) + 1;
-                haveWindow = true;
             } else if (attribute == "compression" && type == "compression") {
                 compression = b[value];
             } else if (attribute == "tiles" && type == "tiledesc") {
@@ -258,25 +259,23 @@ std::string exrHeaderProblem(const std::string& path) {
         }
         PartChunks pc;
         pc.tiled = tiled;
-        if (haveWindow) {
-            if (width <= 0 || height <= 0)
-                return "its header's data window is empty (" + std::to_string(width) + "x" + std::to_string(height) + ")";
-            if (width > kMaxImageSide || height > kMaxImageSide)
-                return "its header claims " + std::to_string(width) + "x" + std::to_string(height) +
-                       " stored pixels; at most " + std::to_string(kMaxImageSide) + " on a side";
-            if (tiled) {
-                pc.exactly = tileChunks(width, height, tileX, tileY, tileMode);
-                if (tileX > 0 && tileY > 0)
-                    pc.atLeast = ((std::uint64_t(width) + tileX - 1) / tileX) * ((std::uint64_t(height) + tileY - 1) / tileY);
-            } else {
-                // Lines per chunk of each compression (OpenEXR's numbering); an unknown one
-                // (newer than this reader) counts as the largest, so that the bound stays a lower one.
-                static const int linesPerChunk[] = {1, 1, 1, 16, 32, 16, 32, 32, 32, 256};
-                const bool known = compression >= 0 && compression < 10;
-                const int lines = known ? linesPerChunk[compression] : 256;
-                pc.atLeast = (std::uint64_t(height) + lines - 1) / std::uint64_t(lines);
-                if (known) pc.exactly = std::int64_t(pc.atLeast);
-            }
+        if (width <= 0 || height <= 0)
+            return "its header's data window is empty (" + std::to_string(width) + "x" + std::to_string(height) + ")";
+        if (width > kMaxImageSide || height > kMaxImageSide)
+            return "its header claims " + std::to_string(width) + "x" + std::to_string(height) +
+                   " stored pixels; at most " + std::to_string(kMaxImageSide) + " on a side";
+        if (tiled) {
+            pc.exactly = tileChunks(width, height, tileX, tileY, tileMode);
+            if (tileX > 0 && tileY > 0)
+                pc.atLeast = ((std::uint64_t(width) + tileX - 1) / tileX) * ((std::uint64_t(height) + tileY - 1) / tileY);
+        } else {
+            // Lines per chunk of each compression (OpenEXR's numbering); an unknown one
+            // (newer than this reader) counts as the largest, so that the bound stays a lower one.
+            static const int linesPerChunk[] = {1, 1, 1, 16, 32, 16, 32, 32, 32, 256};
+            const bool known = compression >= 0 && compression < 10;
+            const int lines = known ? linesPerChunk[compression] : 256;
+            pc.atLeast = (std::uint64_t(height) + lines - 1) / std::uint64_t(lines);
+            if (known) pc.exactly = std::int64_t(pc.atLeast);
         }
         if (multiPart) pc.exactly = chunkCount;  // what OpenEXR takes a part's table length to be
         if (chunkCount > 0) pc.atLeast = std::max<std::uint64_t>(pc.atLeast, std::uint64_t(chunkCount));
