@@ -254,11 +254,12 @@ TEST(NoiseNode, MatchesReferenceInBothFormats) {
 }
 
 // The host splits the octave's lattice origin into a cell (mod the period) and a fraction, so the
-// shader only ever adds small numbers: an offset of 10⁶ must be exactly as good as 0.
+// shader only ever adds small numbers: an offset of 10⁶, or the schema's limit 10⁹, must be as
+// good as 0.
 TEST(NoiseNode, FarFromTheOriginIsAsExactAsAtTheOrigin) {
     for (double beta : {2.0, 1.9}) {
         double errOrigin = -1;
-        for (double base : {0.0, 1e3, 1e6, -1e6}) {
+        for (double base : {0.0, 1e3, 1e6, -1e6, 1e9 - 1, -1e9}) {  // to the schema's ±1e9
             SCOPED_TRACE("beta " + std::to_string(beta) + " offset " + std::to_string(base));
             std::printf("beta %.2f, offset %g (+ fractions)\n", beta, base);
             Graph g = noiseGraph({64, 64}, {{"offset", v3(base + 0.37, base + 0.61, base + 0.23)},
@@ -282,6 +283,8 @@ TEST(NoiseNode, FarFromTheOriginIsAsExactAsAtTheOrigin) {
     };
     ImageF far = img(1e6), near = img(64), shifted = img(1e6 + 2);
     EXPECT_LE(maxAbsDiff(far, near), 1e-6);
+    EXPECT_LE(maxAbsDiff(img(1e9 - 256 + 64), near), 1e-6) << "10⁹ ≡ 0 (mod 256)";
+    EXPECT_LE(maxAbsDiff(img(-1e9 + 64), near), 1e-6);
     double worst = 0;
     for (int y = 0; y < 32; ++y)
         for (int x = 0; x + 16 < 64; ++x) worst = std::max(worst, double(std::abs(shifted.at(x, y)[0] - far.at(x + 16, y)[0])));

@@ -14,6 +14,7 @@
 #include <cstring>
 #include <cstdio>
 #include <functional>
+#include <limits>
 #include <set>
 #include <string>
 #include <vector>
@@ -162,6 +163,53 @@ TEST(StressFormats, EveryNodeTypeInHalfStaysWithinItsDocumentedBound) {
         ++covered;
     }
     EXPECT_GE(covered, 25) << "every built-in node type but the sink";
+}
+
+// fp32 subnormal inputs (GPUs may flush them to zero; the reference keeps them): every node type
+// fed, on each port in turn, the pattern with subnormal pixels — a premultiplied pixel whose alpha
+// and colour are subnormal, subnormal colour under alpha 1, a subnormal alpha over colour 0, and
+// negative subnormals — renders in fp32 finite wherever the reference is, and within the node's
+// float tolerance of the fp64 reference.
+TEST(StressFormats, EveryNodeTypeWithSubnormalInputsMatchesTheReference) {
+    const float sub = std::numeric_limits<float>::denorm_min() * 1000.0f;  // 1.4e-42
+    const float subMax = std::numeric_limits<float>::min() * 0.5f;          // 5.9e-39, subnormal too
+    ASSERT_TRUE(std::fpclassify(sub) == FP_SUBNORMAL && std::fpclassify(subMax) == FP_SUBNORMAL);
+    int covered = 0;
+    for (const NodeType* t : registry().all()) {
+        if (!skipReason(*t).empty() || t->inputs.empty()) continue;
+        SCOPED_TRACE(t->name);
+        const auto outs = outputsOf(*t);
+        for (std::size_t port = 0; port < t->inputs.size(); ++port) {
+            if (t->name == "watercolor" && t->inputs[port].name == "transfer") continue;  // a LUT, not an image
+            SCOPED_TRACE(t->inputs[port].name);
+            ImageF img = halfExactPattern(std::int64_t(40 + port));
+            for (int y = 0; y < img.height; ++y)
+                for (int x = 0; x < img.width; ++x) {
+                    float* px = img.at(x, y);
+                    switch ((x * 7 + y * 3) % 8) {
+                        case 0: px[0] = px[1] = px[2] = sub, px[3] = subMax; break;      // subnormal premultiplied
+                        case 1: px[0] = subMax, px[1] = sub, px[2] = -sub, px[3] = 1; break;  // under opaque
+                        case 2: px[0] = px[1] = px[2] = 0, px[3] = sub; break;            // subnormal alpha
+                        case 3: px[0] = -subMax, px[1] = -sub, px[2] = 0; break;          // negative colour
+                        default: break;
+                    }
+                }
+            Graph g = nodeGraph(*t, false, int(port), &img);
+            const auto ref = refRender(g, outs);
+            Status st;
+            const auto f32 = gpuRender(g, outs, gpu::Format::RGBA32F, &st);
+            ASSERT_TRUE(st.ok()) << st.geterror();
+            for (std::size_t o = 0; o < outs.size(); ++o) {
+                const auto e = test::compare(f32[o], ref[o]);
+                std::printf("[subnormal] %-15s %-10s %-7s float-ref %10.3g (tolerance %g)\n", t->name.c_str(),
+                            t->inputs[port].name.c_str(), t->outputs[o].c_str(), e.maxRel, t->toleranceFloat);
+                EXPECT_TRUE(e.sameSize && e.finite) << outs[o];
+                EXPECT_LE(e.maxRel, t->toleranceFloat) << outs[o] << ": float vs the fp64 reference";
+            }
+        }
+        ++covered;
+    }
+    EXPECT_GE(covered, 20);
 }
 
 // ---------------------------------------------------------------------------------------------
