@@ -192,15 +192,19 @@ std::string exrHeaderProblem(const std::string& path) {
     const std::uint32_t version = u32(4);
     const bool singleTiled = version & 0x200, multiPart = version & 0x1000;
     std::size_t at = 8;
-    // A null-terminated name of at most 255 bytes (OpenEXR's long-name limit); false: malformed.
+    // A name as OpenEXR's Xdr reads one: up to and including its null byte, but never more than
+    // 32 bytes (256 with the long-names flag), so that a longer name runs into the type that
+    // follows, as it does in OpenEXR (3.1 takes the next bytes as the type and the size: the
+    // fuzzer's 1.8 GB attributes). False: the file ends first.
+    const std::size_t maxName = (version & 0x400) ? 255 : 31;
     auto name = [&](std::string& out) {
         out.clear();
-        while (at < size && b[at] != 0) {
-            if (out.size() >= 255) return false;
-            out.push_back(char(b[at++]));
+        while (out.size() <= maxName) {
+            if (at >= size) return false;
+            const unsigned char c = b[at++];
+            if (c == 0) return true;
+            out.push_back(char(c));
         }
-        if (at >= size) return false;
-        ++at;
         return true;
     };
     struct PartChunks {
