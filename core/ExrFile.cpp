@@ -239,6 +239,27 @@ std::string exrHeaderProblem(const std::string& path) {
             if (const int expected = fixedSizeOfExrType(type); expected >= 0 && bytes != expected)
                 return "its header's attribute \"" + attribute + "\" has " + std::to_string(bytes) + " bytes; a " + type +
                        " has " + std::to_string(expected);
+            // OpenEXR reads a channel list up to its empty name, whatever size the file gives:
+            // it must end exactly where the size says (name, then type, pLinear, 3 reserved
+            // bytes, x and y sampling), or OpenEXR would read on into what follows.
+            if (type == "chlist") {
+                std::size_t c = value;
+                const std::size_t end = value + std::size_t(bytes);
+                bool fits = false;
+                while (c < end) {
+                    std::size_t n = 0;
+                    while (c + n < end && b[c + n] != 0 && n <= 255) ++n;
+                    if (c + n >= end || b[c + n] != 0) break;
+                    if (n == 0) {
+                        fits = c + 1 == end;
+                        break;
+                    }
+                    c += n + 1 + 16;
+                }
+                if (!fits)
+                    return "its header's channel list \"" + attribute + "\" does not end where its " +
+                           std::to_string(bytes) + " bytes do";
+            }
             if (type == "preview" &&
                 (bytes < 8 || std::uint64_t(u32(value)) * u32(value + 4) * 4 != std::uint64_t(bytes) - 8))
                 return "its header's preview image \"" + attribute + "\" does not match its " + std::to_string(bytes) +
