@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Debian packages Gouache needs, skipping what is already there. Idempotent.
 # Debian 12 (bookworm); run as root (or with sudo available).
+#   bash scripts/setup.sh [--tests]
 set -euo pipefail
 
 packages=(
@@ -11,6 +12,11 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev llvm                                  # the sanitizer build and libFuzzer (scripts/test.sh, fuzz.sh)
 )
+
+# --tests: also what only the test suite needs (Slurm and munge for tests/slurm's integration test).
+if [ "${1:-}" = --tests ]; then
+  packages+=(slurmctld slurmd slurm-client munge)
+fi
 
 missing=()
 for p in "${packages[@]}"; do

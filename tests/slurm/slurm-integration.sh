@@ -9,7 +9,8 @@
 #   tests/slurm/slurm-integration.sh GOUACHE_BINARY [WORK_DIR]
 #
 # Exit: 0 passed, 1 failed, 77 skipped (CTest SKIP_RETURN_CODE): Slurm or munge cannot be
-# installed or their daemons cannot start on this machine, which says nothing about gouache.
+# installed or their daemons cannot start on this machine, which says nothing about gouache
+# (scripts/setup.sh --tests installs them; with CI=true a skip fails instead).
 # Only the daemons this script started are stopped, by their PIDs.
 set -uo pipefail
 
@@ -25,7 +26,11 @@ fi
 TIMEOUT=${GOUACHE_SLURM_TIMEOUT:-120}   # seconds, for each wait
 
 say() { echo "slurm-integration: $*"; }
-skip() { say "SKIPPED: $*"; exit $SKIP; }
+# Under CI (CI=true) a skip is a failure: CI must not be green without this test having run.
+skip() {
+    if [[ ${CI:-} == true ]]; then say "FAILED (CI=true, where a skip is a failure): $*"; exit 1; fi
+    say "SKIPPED: $*"; exit $SKIP
+}
 fail() { say "FAILED: $*"; dump_logs; exit 1; }
 dump_logs() {
     for f in "$WORK"/log/*.log "$WORK"/jobs/*.out; do
