@@ -193,10 +193,10 @@ std::string exrHeaderProblem(const std::string& path) {
     const bool singleTiled = version & 0x200, multiPart = version & 0x1000;
     std::size_t at = 8;
     // A name as OpenEXR's Xdr reads one: up to and including its null byte, but never more than
-    // 32 bytes (256 with the long-names flag), so that a longer name runs into the type that
-    // follows, as it does in OpenEXR (3.1 takes the next bytes as the type and the size: the
-    // fuzzer's 1.8 GB attributes). False: the file ends first.
-    const std::size_t maxName = (version & 0x400) ? 255 : 31;
+    // 256 bytes (with or without the long-names flag: OpenEXR 3.1 reads long names either way),
+    // so that a longer one runs into what follows, as it does in OpenEXR. False: the file ends
+    // first.
+    const std::size_t maxName = 255;
     auto name = [&](std::string& out) {
         out.clear();
         while (out.size() <= maxName) {

@@ -343,6 +343,19 @@ TEST(ExrCodec, HeaderClaimsAreCheckedAgainstTheFileBeforeOpenExrAllocatesThem) {
                   std::string::npos)
             << openError(f);
     }
+    // A channel list whose size says less than its channels take (OpenEXR reads channels up to
+    // the empty name, whatever the size: it would read on into the next attribute).
+    {
+        std::string bytes = original;
+        const std::size_t at = bytes.find(std::string("channels\0chlist\0", 16));
+        ASSERT_NE(at, std::string::npos);
+        setInt(bytes, at + 16, 19);
+        const std::string f = dir + "/chlist.exr";
+        put(f, bytes);
+        EXPECT_NE(openError(f).find("its header's channel list \"channels\" does not end where its 19 bytes do"),
+                  std::string::npos)
+            << openError(f);
+    }
     // Cut short inside the header.
     {
         const std::string f = dir + "/cut.exr";
