@@ -441,19 +441,22 @@ double median(std::vector<double> v) {
 
 struct Error3 {
     double maxAbs = NAN, rms = NAN, psnr = NAN;
+    double maxRel = NAN;  // max |got − ref| / max(1, |ref|): what a node's tolerance bounds
 };
 
 template <class VA, class VB>
 Error3 compare(const VA& got, const VB& ref) {
-    double maxAbs = 0, sum = 0;
+    double maxAbs = 0, maxRel = 0, sum = 0;
     for (std::size_t i = 0; i < got.size(); ++i) {
         double d = std::abs(double(got[i]) - ref[i]);
         if (!(d == d)) d = INFINITY;  // NaN counts as the worst error
         maxAbs = std::max(maxAbs, d);
+        maxRel = std::max(maxRel, d / std::max(1.0, std::abs(double(ref[i]))));
         sum += d * d;
     }
     Error3 e;
     e.maxAbs = maxAbs;
+    e.maxRel = maxRel;
     e.rms = std::sqrt(sum / double(got.size()));
     e.psnr = e.rms > 0 ? 20 * std::log10(1.0 / e.rms) : INFINITY;
     return e;
@@ -464,6 +467,7 @@ struct Row {
     int size;
     double gpuMs, wallMs;
     Error3 err;
+    double tolerance = NAN;  // the node's stated bound for these params and this format
 };
 
 // OCIO's CPU processor on the pattern image in float, one thread, with the ocio node's pixel rule
@@ -632,7 +636,9 @@ int main(int argc, char** argv) {
                     }
                     err = compare(img->pixels, ref->pixels);
                 }
-                rows.push_back({c.family, c.name, c.variant, gpu::formatName(fmt), size, median(gpu), median(wall), err});
+                const NodeType::Tolerance tol = out->type->tolerance(out->paramSet());
+                rows.push_back({c.family, c.name, c.variant, gpu::formatName(fmt), size, median(gpu), median(wall), err,
+                                withRef ? (fmt == gpu::Format::RGBA32F ? tol.fp32 : tol.fp16) : NAN});
                 const Row& r = rows.back();
                 std::printf("%-12s %-28s %-5s %5d²  gpu %9.3f ms  wall %9.3f ms  max %-9s rms %-9s psnr %s\n",
                             r.name.c_str(), r.variant.c_str(), r.format.c_str(), r.size, r.gpuMs, r.wallMs,
@@ -652,11 +658,11 @@ int main(int argc, char** argv) {
 
     std::filesystem::create_directories(outDir);
     std::ofstream csv(outDir + "/nodes.csv");
-    csv << "family,node,variant,format,size,gpu_ms,wall_ms,max_abs,rms,psnr_db\n";
+    csv << "family,node,variant,format,size,gpu_ms,wall_ms,max_abs,rms,psnr_db,max_rel,tolerance\n";
     for (const auto& r : rows)
         csv << r.family << ',' << r.name << ",\"" << r.variant << "\"," << r.format << ',' << r.size << ','
             << num(r.gpuMs) << ',' << num(r.wallMs) << ',' << num(r.err.maxAbs) << ',' << num(r.err.rms) << ','
-            << num(r.err.psnr) << '\n';
+            << num(r.err.psnr) << ',' << num(r.err.maxRel) << ',' << num(r.tolerance) << '\n';
     std::ofstream md(outDir + "/nodes.md");
     std::string sizeList, refList;
     for (int s : sizes) sizeList += (sizeList.empty() ? "" : ", ") + std::to_string(s) + "²";
@@ -673,14 +679,20 @@ int main(int argc, char** argv) {
           "rounding of the inputs to half. `cpu-f32` rows: OpenColorIO's own CPU processor (one thread) on the same "
           "image, for the GPU-vs-CPU comparison. Whole run: "
        << num(seconds, "%.0f") << " s.\n\n"
-       << "| family | node | variant | format | size | GPU ms | wall ms | max abs error | RMS error | PSNR dB |\n"
-          "|---|---|---|---|---|---:|---:|---:|---:|---:|\n";
+       << "Max rel error: max |GPU − reference| / max(1, |reference|), the measure a node's tolerance bounds; "
+          "tolerance: the node's stated bound for the row's params and format (`gouache nodes`); a row above it is "
+          "marked **over** (and fails bench/check_tolerances.py, run by the tests).\n\n"
+       << "| family | node | variant | format | size | GPU ms | wall ms | max abs error | RMS error | PSNR dB | max rel error | tolerance |\n"
+          "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n";
     for (const auto& r : rows)
         md << "| " << r.family << " | " << r.name << " | " << (r.variant.empty() ? "—" : r.variant) << " | " << r.format
            << " | " << r.size << "² | " << (std::isnan(r.gpuMs) ? "—" : num(r.gpuMs, "%.3f")) << " | "
            << num(r.wallMs, "%.3f") << " | " << (std::isnan(r.err.maxAbs) ? "—" : num(r.err.maxAbs, "%.3g")) << " | "
            << (std::isnan(r.err.rms) ? "—" : num(r.err.rms, "%.3g")) << " | "
-           << (std::isnan(r.err.psnr) ? "—" : num(r.err.psnr, "%.1f")) << " |\n";
+           << (std::isnan(r.err.psnr) ? "—" : num(r.err.psnr, "%.1f")) << " | "
+           << (std::isnan(r.err.maxRel) ? "—" : num(r.err.maxRel, "%.3g")) << " | "
+           << (std::isnan(r.tolerance) ? "—" : num(r.tolerance, "%.3g") + (r.err.maxRel > r.tolerance ? " **over**" : ""))
+           << " |\n";
     std::printf("wrote %s/nodes.csv and %s/nodes.md (%zu rows, %.0f s)\n", outDir.c_str(), outDir.c_str(), rows.size(),
                 seconds);
     return 0;

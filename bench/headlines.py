@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """The README's whole-process speed headlines, generated from the committed result files
-(bench/results/peers.csv, peers-phases.csv, io.csv, startup.csv), so that every number there
+(bench/results/peers.csv, peers-phases.csv, io.csv, startup.csv; and nodes.csv for the in-process
+node headlines, a second block), so that every number there
 comes from a result file through this script. Prints the block; with --update README.md replaces
 the text between <!-- speed-headlines:begin --> and <!-- speed-headlines:end -->; with --check
 README.md exits 1 (printing both) when the README's block is not what the result files give (a
@@ -16,6 +17,8 @@ import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BEGIN, END = "<!-- speed-headlines:begin -->", "<!-- speed-headlines:end -->"
+# The in-process node headlines, from bench/results/nodes.csv (gouache_bench).
+NODE_BEGIN, NODE_END = "<!-- node-headlines:begin -->", "<!-- node-headlines:end -->"
 
 
 def rows(path):
@@ -100,34 +103,82 @@ def block(results):
     return "\n".join(out) + "\n"
 
 
+def node_block(results):
+    nodes = rows(os.path.join(results, "nodes.csv"))
+    at = {(r["node"], r["variant"], r["format"], int(r["size"])): r for r in nodes}
+    big = max(int(r["size"]) for r in nodes)
+    out = []
+    ocio = []
+    for r in nodes:
+        if r["node"] == "ocio" and r["format"] == "float" and int(r["size"]) == big:
+            cpu = at.get(("ocio", r["variant"] + " [OCIO CPU]", "cpu-f32", big))
+            if cpu:
+                ocio.append(f"{r['variant']} {num(r['gpu_ms']):.1f} vs {num(cpu['wall_ms']):.1f} ms")
+    if ocio:
+        out.append(f"- **In process, OCIO on the GPU path vs OCIO's CPU processor** ({big}², float, one CPU thread, "
+                   f"the same image; [nodes.md](bench/results/nodes.md)): " + ", ".join(ocio) +
+                   " — on llvmpipe that is a CPU rasteriser on 2 cores against one CPU thread.")
+    mix = []
+    for label, few, many in (("image space", "4 points", "64 points"),
+                             ("world space along a path on the ground", "world, 4 points", "world, 64 points"),
+                             ("a non-planar world path", "world 3-D, 4 points", "world 3-D, 64 points")):
+        ratios = []
+        for fmt in ("float", "half"):
+            a, b = at.get(("render_mix", few, fmt, big)), at.get(("render_mix", many, fmt, big))
+            if a and b and num(a["gpu_ms"]) and num(b["gpu_ms"]):
+                ratios.append(f"{num(b['gpu_ms']) / num(a['gpu_ms']):.2f}")
+        if len(ratios) == 2:
+            mix.append(f"{label} {ratios[0]} / {ratios[1]}")
+    if mix:
+        out.append(f"- **render_mix: the GPU time of 64 key points over that of 4** ({big}², float / half; "
+                   f"[nodes.md](bench/results/nodes.md)): " + ", ".join(mix) + ".")
+    small = min(int(r["size"]) for r in nodes)
+    dabs = [(d, at.get(("brush", f"{d} dabs", "float", small))) for d in (10, 100, 1000)]
+    if all(r for _, r in dabs):
+        out.append(f"- **Brush cost by dab count** ({small}², float, GPU): " +
+                   " / ".join(f"{d}" for d, _ in dabs) + " dabs: " +
+                   " / ".join(f"{num(r['gpu_ms']):.1f}" for _, r in dabs) + " ms.")
+    return "\n".join(out) + "\n"
+
+
+def blocks(results):
+    return [(BEGIN, END, block(results)), (NODE_BEGIN, NODE_END, node_block(results))]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--results", default=os.path.join(ROOT, "bench", "results"))
     ap.add_argument("--update", default="")
     ap.add_argument("--check", default="")
     args = ap.parse_args()
-    text = block(args.results)
+    made = blocks(args.results)
     if args.check:
         with open(args.check) as f:
             doc = f.read()
-        m = re.search(re.escape(BEGIN) + "\n(.*?)" + re.escape(END), doc, flags=re.S)
-        if not m:
-            print(f"headlines: {args.check} has no {BEGIN} ... {END} block")
-            return 1
-        if m.group(1) != text:
-            print(f"headlines: {args.check}'s block differs from what {args.results} gives; "
-                  f"run bench/headlines.py --update {args.check}\n--- in the README:\n{m.group(1)}--- generated:\n{text}")
-            return 1
-        print(f"headlines: {args.check} matches {args.results}")
-        return 0
+        bad = 0
+        for begin, end, text in made:
+            m = re.search(re.escape(begin) + "\n(.*?)" + re.escape(end), doc, flags=re.S)
+            if not m:
+                print(f"headlines: {args.check} has no {begin} ... {end} block")
+                bad += 1
+            elif m.group(1) != text:
+                print(f"headlines: {args.check}'s {begin} block differs from what {args.results} gives; "
+                      f"run bench/headlines.py --update {args.check}\n--- in the README:\n{m.group(1)}"
+                      f"--- generated:\n{text}")
+                bad += 1
+        if not bad:
+            print(f"headlines: {args.check} matches {args.results}")
+        return 1 if bad else 0
     if not args.update:
-        sys.stdout.write(text)
+        for _, _, text in made:
+            sys.stdout.write(text)
         return 0
     with open(args.update) as f:
         doc = f.read()
-    if BEGIN not in doc or END not in doc:
-        sys.exit(f"headlines: {args.update} has no {BEGIN} ... {END} block")
-    doc = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), BEGIN + "\n" + text + END, doc, flags=re.S)
+    for begin, end, text in made:
+        if begin not in doc or end not in doc:
+            sys.exit(f"headlines: {args.update} has no {begin} ... {end} block")
+        doc = re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda _: begin + "\n" + text + end, doc, flags=re.S)
     with open(args.update, "w") as f:
         f.write(doc)
     print(f"headlines: updated {args.update}")

@@ -809,7 +809,8 @@ int printNodesMarkdown(const std::vector<const NodeType*>& types) {
             }
             std::printf("\n");
         }
-        std::printf("Tolerance: %g (float), %g (half).\n", t->toleranceFloat, t->toleranceHalf);
+        std::printf("Tolerance (max |GPU - fp64 reference| / max(1, |reference|)): %g (float), %g (half)%s.\n",
+                    t->toleranceFloat, t->toleranceHalf, t->toleranceNote.empty() ? "" : ("; " + t->toleranceNote).c_str());
     }
     return 0;
 }
@@ -842,6 +843,7 @@ int cmdNodes(const std::string& only, bool json, bool markdown) {
                 j["params"].push_back(pj);
             }
             j["tolerance"] = {{"float", t->toleranceFloat}, {"half", t->toleranceHalf}};
+            if (!t->toleranceNote.empty()) j["tolerance"]["note"] = t->toleranceNote;
             out.push_back(j);
         }
         std::printf("%s\n", out.dump(2).c_str());
@@ -875,7 +877,8 @@ int cmdNodes(const std::string& only, bool json, bool markdown) {
             std::printf("  param  %-12s %-6s = %s%s — %s\n", p.name.c_str(), paramTypeName(p.type),
                         paramValueToString(p.defaultValue).c_str(), range.c_str(), p.description.c_str());
         }
-        std::printf("  tolerance vs fp64 reference: %.2g (float), %.2g (half)\n", t->toleranceFloat, t->toleranceHalf);
+        std::printf("  tolerance vs fp64 reference: %.2g (float), %.2g (half)%s\n", t->toleranceFloat, t->toleranceHalf,
+                    t->toleranceNote.empty() ? "" : ("; " + t->toleranceNote).c_str());
     }
     return 0;
 }

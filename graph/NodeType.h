@@ -233,9 +233,20 @@ public:
     std::vector<std::string> outputs{"out"};  // empty for sinks such as `write`
     std::vector<ParamSpec> params;
 
-    // Measured bounds of |GPU − fp64 reference| for each working format; tests enforce them.
+    // Measured bounds of |GPU − fp64 reference| / max(1, |reference|) for each working format,
+    // over the whole legal parameter range; tests and the bench check them.
     double toleranceFloat = 1e-6;
     double toleranceHalf = 1e-3;
+    // Where the bound depends on the params (iterations that compound the error, ...): the bound
+    // for these params; unset: the two constants above, whatever the params.
+    struct Tolerance {
+        double fp32, fp16;
+    };
+    std::function<Tolerance(const ParamSet&)> toleranceFor;
+    std::string toleranceNote;  // how toleranceFor depends on the params, for `gouache nodes`
+    Tolerance tolerance(const ParamSet& ps) const {
+        return toleranceFor ? toleranceFor(ps) : Tolerance{toleranceFloat, toleranceHalf};
+    }
 
     // Output sizes. When unset: the first connected input's size, else the graph size.
     std::function<Result<std::vector<Size>>(const SizeContext&)> outputSizes;

@@ -612,8 +612,27 @@ void registerBlend(NodeRegistry& registry) {
     // (2^-11 relative) and some modes amplify that: color_burn 7.8e-3, saturation 4.6e-3,
     // color_dodge 3.1e-3 (quotients near their poles, SetSat on near-grey colours); every other
     // mode ≤ 1.4e-3, which the tests check separately; the grid (half-exact values) ≤ 9.6e-4.
+    //
+    // Per mode (toleranceFor), measured at 512² on noise that is not half-exact (bench/results/
+    // nodes.csv): the separable polynomial modes stay within 1.5e-3 in half and 2e-7 in float.
+    // color_dodge and color_burn are quotients with a pole (dodge at Cs = 1, burn at Cs = 0) and a
+    // jump beside it (Cb = 0, Cb = 1): rounding an input to half can move the result across the
+    // whole clamp range, so in half no bound below 1 holds for every input (0.14 measured on
+    // noise). hue and saturation divide by max − min of a colour (SetSat), which rounding to half
+    // changes by its whole size on near-grey colours: no bound below the colour's own range holds
+    // (1.2e-2 measured); color and luminosity only shift by a luminance (2.6e-3).
     t.toleranceFloat = 2e-6;
     t.toleranceHalf = 1e-2;
+    t.toleranceFor = [](const ParamSet& ps) {
+        const std::string& mode = ps.getString("mode");
+        if (mode == "color_dodge" || mode == "color_burn") return NodeType::Tolerance{4e-6, 1.0};
+        if (mode == "hue" || mode == "saturation") return NodeType::Tolerance{4e-6, 1.0};
+        if (mode == "color" || mode == "luminosity") return NodeType::Tolerance{2e-6, 1e-2};
+        return NodeType::Tolerance{1e-6, 3e-3};
+    };
+    t.toleranceNote = "by mode: the separable polynomial modes 1e-6 (float), 3e-3 (half); color, luminosity 2e-6, 1e-2; "
+                      "color_dodge, color_burn, hue, saturation 4e-6 in float and no bound below 1 in half (a pole or "
+                      "a division by a colour's range that rounding an input to half can cross)";
     useFamilyPixelFunction(t, kBlendGlsl, [](const ParamSet& p) {
         int mode = enumIndex(kModes, p.getString("mode"));
         return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$mode", mode)};

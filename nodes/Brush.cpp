@@ -482,9 +482,12 @@ void registerLiquefy(NodeRegistry& registry) {
     // ~9 px): fp32 max rel 4.6e-6 (float sampling positions near 100 px carry ~1e-5 px, times the
     // noise plate's contrast between neighbours, up to 1); fp16 max rel 1.25e-3 with the hi/lo
     // split of the offsets (0.09 when the offsets were added to half directly): what is left is
-    // the plate and the result rounded to half, and the lo sums' roundings.
-    t.toleranceFloat = 2e-5;
+    // the plate and the result rounded to half, and the lo sums' roundings. At 512² (bench, 100
+    // dabs, positions up to 512 px) fp32 2.2e-5: the float bound is stated for sampling positions
+    // up to 1000 px and grows in proportion beyond, as the transforms' does.
+    t.toleranceFloat = 4e-5;
     t.toleranceHalf = 3e-3;
+    t.toleranceNote = "float: for sampling positions up to 1000 px from the origin; beyond, in proportion to the distance";
     // Regions: the warp may fetch from anywhere the offsets reach: the whole input.
     t.inputRegion = [](const SizeContext& c, const Rect&, int) { return Rect::of(*c.inputs[0]); };
     t.scratchSizes = [](const SizeContext& c) { return std::vector<ScratchTexture>{{*c.inputs[0], {}}}; };

@@ -481,9 +481,12 @@ Status iteratePasses(NodeGpuContext& c, const Kernel2D& k, int n, Boundary b) {
     return {};
 }
 
-// Tolerances are per iteration (tests scale them by the count): every pass rounds to the
-// working format again, and the rounding of neighbouring pixels is correlated, so N passes of a
-// smoothing kernel do not average it away.
+// Tolerances are per iteration: every pass rounds to the working format again, and the rounding
+// of neighbouring pixels is correlated, so N passes of a smoothing kernel do not average it away.
+// The bound for N passes follows from the kernel: the error e_N <= ||K||_1 e_(N-1) + d, with d the
+// one-pass bound, so e_N <= d (1 + g + ... + g^(N-1)), g = ||K||_1 (the sum of |weights|): N d for
+// the smoothing kernel (g = 1), d (2.5^N - 1) / 1.5 for sharpening (g = 2.5: it amplifies earlier
+// rounding as it amplifies detail).
 void registerIterated(NodeRegistry& registry, const char* name, Kernel2D (*kernel)(), const char* what,
                       double tolFloat, double tolHalf) {
     NodeType t;
@@ -498,6 +501,17 @@ void registerIterated(NodeRegistry& registry, const char* name, Kernel2D (*kerne
     };
     t.toleranceFloat = tolFloat;
     t.toleranceHalf = tolHalf;
+    double gain = 0;
+    for (double w : kernel().k) gain += std::abs(w);
+    t.toleranceFor = [tolFloat, tolHalf, gain](const ParamSet& ps) {
+        const int n = int(std::max<std::int64_t>(1, ps.getInt("iterations")));
+        double growth = 0, power = 1;  // 1 + g + ... + g^(n-1)
+        for (int i = 0; i < n; ++i, power *= gain) growth += power;
+        return NodeType::Tolerance{tolFloat * growth, tolHalf * growth};
+    };
+    t.toleranceNote = gain <= 1 + 1e-12 ? "per iteration: N iterations, N times it"
+                                        : "per iteration: N iterations, (1 + g + ... + g^(N-1)) times it, g = " +
+                                              std::to_string(gain).substr(0, 3) + " (the kernel's sum of |weights|)";
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
         if (c.params.getInt("iterations") == 0) return 0;
         return std::nullopt;

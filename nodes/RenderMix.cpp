@@ -1134,6 +1134,27 @@ NodeType makeRenderMixType() {
     // inputs and of the result add up).
     t.toleranceFloat = 5e-6;
     t.toleranceHalf = 2e-3;
+    // In world space the position input is itself an image, and in half it is rounded to half
+    // when it is not half-exact (a P AOV read from a float file, a generated one): each coordinate
+    // moves by up to 2^-11·|p|, the distance by √3 times that, and a weight by that over the ramp's
+    // width. Stated for positions up to 32 units from the origin (in proportion beyond): the bench's
+    // generated P on a 512² frame measures 9.1e-3 with ramps of 0.4.
+    t.toleranceFor = [](const ParamSet& ps) {
+        NodeType::Tolerance tol{5e-6, 2e-3};
+        if (ps.getString("space") != "world") return tol;
+        double ramp = 1e300;
+        auto narrowest = [&](const std::vector<double>& d) {
+            if (d.size() != 4) return;
+            if (d[1] > d[0]) ramp = std::min(ramp, d[1] - d[0]);
+            if (d[3] > d[2]) ramp = std::min(ramp, d[3] - d[2]);
+        };
+        for (int k = 0; k < kMaxInputs; ++k) narrowest(ps.getVector(distName(k)));
+        narrowest(ps.getVector("wb_distances"));
+        if (ramp < 1e300) tol.fp16 += std::ldexp(1.0, -11) * std::sqrt(3.0) * 32.0 / ramp;
+        return tol;
+    };
+    t.toleranceNote = "half, world space: plus 2^-11·√3·32 / (the narrowest ramp of the distances), for positions up to "
+                      "32 units from the origin (the position input is rounded to half)";
 
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         auto s = mixSize(c);

@@ -706,9 +706,14 @@ std::function<Result<std::vector<Size>>(const SizeContext&)> canvasRule() {
 //          sample positions from the origin (tiling far out with `wrap`).
 //   half:  worst 1.4e-3 (bicubic; the others ≤ 1.2e-3), from rounding the input, every pyramid
 //          level and the output to half.
+// At 512² on white noise the bench measures more (bilinear cornerpin 2.0e-4, anisotropic 1.3e-4:
+// sample positions up to ~700 px): the float bound is stated for positions up to 1000 px from the
+// origin and grows in proportion beyond (~4e-7 × the distance in pixels × the picture's gradient).
 void setTolerances(NodeType& t) {
-    t.toleranceFloat = 1e-4;
+    t.toleranceFloat = 4e-4;
     t.toleranceHalf = 3e-3;
+    t.toleranceNote = "float: for sample positions up to 1000 px from the origin; beyond, in proportion to the distance "
+                      "(fp32 position arithmetic times the picture's gradient)";
 }
 
 // Regions: the input pixels that output rect `r` samples. Affine maps with nearest, bilinear or

@@ -32,3 +32,8 @@ endif()
 add_test(NAME Bench.ReadmeHeadlinesComeFromResults
          COMMAND ${GOUACHE_PYTHON3} ${PROJECT_SOURCE_DIR}/bench/headlines.py
                  --results ${PROJECT_SOURCE_DIR}/bench/results --check ${PROJECT_SOURCE_DIR}/README.md)
+# Every row of the committed node bench (bench/results/nodes.csv) within its node's stated
+# tolerance for that row's params and format.
+add_test(NAME Bench.NodeErrorsWithinTheirTolerances
+         COMMAND ${GOUACHE_PYTHON3} ${PROJECT_SOURCE_DIR}/bench/check_tolerances.py
+                 ${PROJECT_SOURCE_DIR}/bench/results/nodes.csv)
