@@ -342,6 +342,75 @@ TEST(BlendModes, GridHalfValuesReachTheGpuExactly) {
 
 // --- Porter–Duff algebra --------------------------------------------------------------------
 
+// Every operator from Porter & Duff's own construction (1984, section 4), not from a factor
+// table: a pixel's coverage splits into the regions where only the source covers it
+// (αs·(1 − αb)), only the backdrop (αb·(1 − αs)), and both (αs·αb); each operator shows, in each
+// region, the source's colour, the backdrop's or nothing (their table 1, written here as which
+// picture each region shows). With premultiplied colour, a region showing the source adds
+// cs·(its area)/αs. `plus` is their "plus": the sum. fp32 on the GPU against this, in double.
+TEST(BlendPorterDuff, EveryOperatorIsItsRegionsOfPorterAndDuff) {
+    struct Regions {
+        const char* op;
+        char sourceOnly, backdropOnly, both;  // 'S' source, 'B' backdrop, 0 nothing
+    };
+    const Regions table[] = {{"clear", 0, 0, 0},         {"src", 'S', 0, 'S'},      {"dst", 0, 'B', 'B'},
+                             {"src_over", 'S', 'B', 'S'}, {"dst_over", 'S', 'B', 'B'}, {"src_in", 0, 0, 'S'},
+                             {"dst_in", 0, 0, 'B'},       {"src_out", 'S', 0, 0},    {"dst_out", 0, 'B', 0},
+                             {"src_atop", 0, 'B', 'S'},   {"dst_atop", 'S', 0, 'B'}, {"xor", 'S', 'B', 0}};
+    Graph base(blendTestNodes());
+    base.settings().size = {64, 48};
+    must(base.addNode("pattern", "fg"));
+    must(base.setParam("fg", "seed", std::int64_t(3)));
+    must(base.addNode("pattern", "bg"));
+    must(base.setParam("bg", "seed", std::int64_t(4)));
+    const ImageF fg = render(base, "fg"), bg = render(base, "bg");
+    ASSERT_EQ(fg.size(), bg.size());
+    int checked = 0;
+    for (const Regions& r : table) {
+        SCOPED_TRACE(r.op);
+        Graph g = base;
+        must(g.addNode("porter_duff", "node"));
+        must(g.setParam("node", "operator", std::string(r.op)));
+        must(g.connect({"fg"}, "node", "fg"));
+        must(g.connect({"bg"}, "node", "bg"));
+        const ImageF got = render(g, "node");
+        ASSERT_EQ(got.size(), bg.size());
+        double worst = 0;
+        for (int y = 0; y < bg.height; ++y)
+            for (int x = 0; x < bg.width; ++x) {
+                const float* s = fg.at(x, y);
+                const float* b = bg.at(x, y);
+                const double as = s[3], ab = b[3];
+                const double onlyS = as * (1 - ab), onlyB = ab * (1 - as), both = as * ab;
+                for (int c = 0; c < 4; ++c) {
+                    // Straight colour times area; premultiplied: cs / αs · area (0 where αs is 0:
+                    // the region is then empty too).
+                    auto shown = [&](char who, double area) {
+                        if (who == 'S') return as > 0 ? double(s[c]) / as * area : 0.0;
+                        if (who == 'B') return ab > 0 ? double(b[c]) / ab * area : 0.0;
+                        return 0.0;
+                    };
+                    const double want = shown(r.sourceOnly, onlyS) + shown(r.backdropOnly, onlyB) + shown(r.both, both);
+                    worst = std::max(worst, std::abs(double(got.at(x, y)[c]) - want) / std::max(1.0, std::abs(want)));
+                }
+            }
+        EXPECT_LE(worst, 1e-6) << r.op;
+        ++checked;
+    }
+    EXPECT_EQ(checked, 12);
+    // plus: the sum, unclamped.
+    Graph g = base;
+    must(g.addNode("porter_duff", "node"));
+    must(g.setParam("node", "operator", std::string("plus")));
+    must(g.connect({"fg"}, "node", "fg"));
+    must(g.connect({"bg"}, "node", "bg"));
+    const ImageF got = render(g, "node");
+    double worst = 0;
+    for (std::size_t i = 0; i < got.pixels.size(); ++i)
+        worst = std::max(worst, std::abs(double(got.pixels[i]) - (double(fg.pixels[i]) + double(bg.pixels[i]))));
+    EXPECT_LE(worst, 1e-6);
+}
+
 TEST(BlendPorterDuff, SrcOverEqualsOver) {
     Graph g = patternGraph("porter_duff");
     must(g.addNode("over", "over"));
