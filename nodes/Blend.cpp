@@ -625,8 +625,8 @@ void registerBlend(NodeRegistry& registry) {
     t.toleranceHalf = 1e-2;
     t.toleranceFor = [](const ParamSet& ps) {
         const std::string& mode = ps.getString("mode");
-        if (mode == "color_dodge" || mode == "color_burn") return NodeType::Tolerance{4e-6, 1.0};
-        if (mode == "hue" || mode == "saturation") return NodeType::Tolerance{4e-6, 1.0};
+        if (mode == "color_dodge" || mode == "color_burn" || mode == "hue" || mode == "saturation")
+            return NodeType::Tolerance{4e-6, 1.0};
         if (mode == "color" || mode == "luminosity") return NodeType::Tolerance{2e-6, 1e-2};
         return NodeType::Tolerance{1e-6, 3e-3};
     };

@@ -365,15 +365,18 @@ TEST(BlendPorterDuff, EveryOperatorIsItsRegionsOfPorterAndDuff) {
     must(base.setParam("bg", "seed", std::int64_t(4)));
     const ImageF fg = render(base, "fg"), bg = render(base, "bg");
     ASSERT_EQ(fg.size(), bg.size());
+    auto composite = [&](const std::string& op) {
+        Graph g = base;
+        must(g.addNode("porter_duff", "node"));
+        must(g.setParam("node", "operator", op));
+        must(g.connect({"fg"}, "node", "fg"));
+        must(g.connect({"bg"}, "node", "bg"));
+        return render(g, "node");
+    };
     int checked = 0;
     for (const Regions& r : table) {
         SCOPED_TRACE(r.op);
-        Graph g = base;
-        must(g.addNode("porter_duff", "node"));
-        must(g.setParam("node", "operator", std::string(r.op)));
-        must(g.connect({"fg"}, "node", "fg"));
-        must(g.connect({"bg"}, "node", "bg"));
-        const ImageF got = render(g, "node");
+        const ImageF got = composite(r.op);
         ASSERT_EQ(got.size(), bg.size());
         double worst = 0;
         for (int y = 0; y < bg.height; ++y)
@@ -399,12 +402,7 @@ TEST(BlendPorterDuff, EveryOperatorIsItsRegionsOfPorterAndDuff) {
     }
     EXPECT_EQ(checked, 12);
     // plus: the sum, unclamped.
-    Graph g = base;
-    must(g.addNode("porter_duff", "node"));
-    must(g.setParam("node", "operator", std::string("plus")));
-    must(g.connect({"fg"}, "node", "fg"));
-    must(g.connect({"bg"}, "node", "bg"));
-    const ImageF got = render(g, "node");
+    const ImageF got = composite("plus");
     double worst = 0;
     for (std::size_t i = 0; i < got.pixels.size(); ++i)
         worst = std::max(worst, std::abs(double(got.pixels[i]) - (double(fg.pixels[i]) + double(bg.pixels[i]))));

@@ -270,6 +270,16 @@ TEST(ExrCodec, HeaderClaimsAreCheckedAgainstTheFileBeforeOpenExrAllocatesThem) {
     auto setInt = [](std::string& bytes, std::size_t at, std::int32_t v) {
         for (int k = 0; k < 4; ++k) bytes[at + std::size_t(k)] = char((std::uint32_t(v) >> (8 * k)) & 0xff);
     };
+    // Where an offset table of `entries` entries starts: its first entry, the first chunk's
+    // offset, points just past the table. 0: not found.
+    auto tableStart = [](const std::string& bytes, std::size_t entries) {
+        for (std::size_t at = 8; at + 8 <= bytes.size(); ++at) {
+            std::uint64_t v = 0;
+            std::memcpy(&v, bytes.data() + at, 8);
+            if (v == at + entries * 8) return at;
+        }
+        return std::size_t(0);
+    };
 
     // A valid scanline file with a comment, 8 x 300, no compression (300 chunks).
     const std::string good = dir + "/good.exr";
@@ -321,12 +331,7 @@ TEST(ExrCodec, HeaderClaimsAreCheckedAgainstTheFileBeforeOpenExrAllocatesThem) {
     // A damaged offset table (OpenEXR would rebuild it, allocating what each chunk claims), and a
     // chunk that claims more bytes than the file has.
     {
-        std::size_t table = 0;
-        for (std::size_t at = 8; at + 8 <= original.size() && !table; ++at) {
-            std::uint64_t v = 0;
-            std::memcpy(&v, original.data() + at, 8);
-            if (v == at + 300 * 8) table = at;  // the first entry points just past the 300 entries
-        }
+        const std::size_t table = tableStart(original, 300);
         ASSERT_NE(table, 0u);
         std::string bytes = original;
         const std::uint64_t outside = 0x7fffffff00ull;
@@ -376,15 +381,9 @@ TEST(ExrCodec, HeaderClaimsAreCheckedAgainstTheFileBeforeOpenExrAllocatesThem) {
             out.writeTiles(0, out.numXTiles() - 1, 0, out.numYTiles() - 1);
         }
         EXPECT_EQ(openError(tiled), "");
-        // Its 15 tile offsets need 120 bytes after the header: cut the file inside the table (which
-        // starts where its first entry, the first tile's offset, minus 120 points).
+        // Its 15 tile offsets need 120 bytes after the header: cut the file inside the table.
         std::string bytes = bytesOf(tiled);
-        std::size_t table = 0;
-        for (std::size_t at = 8; at + 8 <= bytes.size() && !table; ++at) {
-            std::uint64_t v = 0;
-            std::memcpy(&v, bytes.data() + at, 8);
-            if (v == at + 120) table = at;
-        }
+        const std::size_t table = tableStart(bytes, 15);
         ASSERT_NE(table, 0u);
         const std::string cut = dir + "/tiled-cut.exr";
         put(cut, bytes.substr(0, table + 64));
