@@ -379,35 +379,120 @@ Result<ImageF> Evaluator::read(const PortRef& output) const {
 }
 
 // ---- fp64 reference ----
+//
+// Independent of the plan's decisions: Plan::build only validates the graph (the same errors as
+// render). Then every node reachable from the requested outputs through every link is evaluated
+// in full, by its `cpu` function, at its whole size: no fold (passthrough), no skipped input
+// (inputsNeeded), no region or domain, no constant folding, no cache. So each of the plan's skips
+// is checked against the node's own maths (tests/FoldTest.cpp, FoldsAndSkipsGiveTheReference...).
 
 Result<std::vector<ImageD>> evaluateReference(const Graph& graph, const std::vector<PortRef>& outputs) {
     PlanOptions po;
     po.outputs = outputs;
     auto planned = Plan::build(graph, po);
     if (!planned.ok()) return planned.error();
-    const Plan& plan = *planned;
+    const GraphSettings& settings = graph.settings();
     const auto& nodes = graph.nodes();
-    std::map<ValueKey, ImageD> live;
-    for (const auto& step : plan.steps) {
-        const Node& node = nodes[step.node];
-        if (node.type->isSink()) continue;
-        if (!node.type->cpu)
-            return Error(ErrorKind::Internal, "node '" + node.id + "' (" + node.type->name + ") has no CPU reference");
-        std::vector<const ImageD*> ins;
-        for (const auto& in : step.inputs) ins.push_back(in ? &live.at(*in) : nullptr);
-        std::vector<Size> sizes;
-        for (auto k : step.outputs) sizes.push_back(plan.value(k)->size);
-        ParamSet params = node.paramSet(plan.settings.frame);
-        NodeCpuContext ctx{node.id, params, ins, sizes, plan.settings, graph.baseDir()};
-        auto r = node.type->cpu(ctx);
-        if (!r.ok()) return Error(r.error().kind, "node '" + node.id + "' (" + node.type->name + "): " + r.error().message);
-        if (r->size() != step.outputs.size())
-            return Error(ErrorKind::Internal, "node '" + node.id + "': CPU reference returned the wrong number of images");
-        for (std::size_t o = 0; o < step.outputs.size(); ++o) live[step.outputs[o]] = std::move((*r)[o]);
-        for (auto k : step.releaseAfter) live.erase(k);
+    const std::vector<PortRef> requested = outputs.empty() ? graph.effectiveOutputs() : outputs;
+
+    // The source node of each input port (-1: unconnected) and its output index.
+    auto sourceOf = [&](int i, std::size_t port) -> std::pair<int, int> {
+        const Node& n = nodes[std::size_t(i)];
+        const PortRef* src = n.inputFor(n.type->inputs[port].name);
+        if (!src) return {-1, 0};
+        const int j = graph.indexOf(src->node);
+        return {j, src->port.empty() ? 0 : nodes[std::size_t(j)].type->findOutput(src->port)};
+    };
+
+    // What the requested outputs reach, in dependency order (iterative: any depth), and how many
+    // links read each node, so a value is dropped after its last reader.
+    std::vector<int> order, readers(nodes.size(), 0);
+    std::vector<char> state(nodes.size(), 0);  // 0 unseen, 1 open, 2 ordered
+    std::vector<std::pair<int, bool>> stack;
+    std::vector<int> roots;
+    for (const auto& o : requested) {
+        const int i = graph.indexOf(o.node);
+        if (i >= 0 && !nodes[std::size_t(i)].type->isSink()) roots.push_back(i);
     }
+    for (int root : roots) {
+        stack.push_back({root, false});
+        while (!stack.empty()) {
+            auto [i, expanded] = stack.back();
+            stack.pop_back();
+            if (expanded) {
+                state[std::size_t(i)] = 2;
+                order.push_back(i);
+                continue;
+            }
+            if (state[std::size_t(i)] != 0) continue;
+            state[std::size_t(i)] = 1;
+            stack.push_back({i, true});
+            for (std::size_t p = 0; p < nodes[std::size_t(i)].type->inputs.size(); ++p) {
+                const int j = sourceOf(i, p).first;
+                if (j >= 0 && state[std::size_t(j)] == 0) stack.push_back({j, false});
+            }
+        }
+    }
+    for (int i : order)
+        for (std::size_t p = 0; p < nodes[std::size_t(i)].type->inputs.size(); ++p)
+            if (const int j = sourceOf(i, p).first; j >= 0) ++readers[std::size_t(j)];
+    std::vector<char> keep(nodes.size(), 0);
+    for (int r : roots) keep[std::size_t(r)] = 1;
+
+    std::vector<std::vector<ImageD>> live(nodes.size());
+    for (int i : order) {
+        const Node& node = nodes[std::size_t(i)];
+        const NodeType& t = *node.type;
+        if (!t.cpu) return Error(ErrorKind::Internal, "node '" + node.id + "' (" + t.name + ") has no CPU reference");
+        const ParamSet params = node.paramSet(settings.frame);
+        std::vector<const ImageD*> ins(t.inputs.size(), nullptr);
+        std::vector<std::optional<Size>> inSizes(t.inputs.size());
+        for (std::size_t p = 0; p < t.inputs.size(); ++p) {
+            const auto [j, out] = sourceOf(i, p);
+            if (j < 0) continue;
+            const ImageD& img = live[std::size_t(j)].at(std::size_t(out));
+            ins[p] = &img;
+            inSizes[p] = Size{img.width, img.height};
+        }
+        // Output sizes by the type's own rule (else the first connected input's, else the frame's).
+        std::vector<Size> sizes;
+        SizeContext sc{params, inSizes, settings, graph.baseDir(), std::nullopt};
+        if (t.outputSizes) {
+            auto r = t.outputSizes(sc);
+            if (!r.ok()) return Error(r.error().kind, "node '" + node.id + "' (" + t.name + "): " + r.error().message);
+            sizes = *r;
+        } else {
+            Size s = settings.size;
+            for (const auto& in : inSizes)
+                if (in) {
+                    s = *in;
+                    break;
+                }
+            sizes.assign(t.outputs.size(), s);
+        }
+        NodeCpuContext ctx{node.id, params, ins, sizes, settings, graph.baseDir()};
+        auto r = t.cpu(ctx);
+        if (!r.ok()) return Error(r.error().kind, "node '" + node.id + "' (" + t.name + "): " + r.error().message);
+        if (r->size() != t.outputs.size())
+            return Error(ErrorKind::Internal, "node '" + node.id + "': CPU reference returned the wrong number of images");
+        live[std::size_t(i)] = std::move(*r);
+        for (std::size_t p = 0; p < t.inputs.size(); ++p)
+            if (const int j = sourceOf(i, p).first; j >= 0 && --readers[std::size_t(j)] == 0 && !keep[std::size_t(j)])
+                live[std::size_t(j)].clear();
+    }
+
+    // One image per requested output that is not a sink, once per name (as Plan::outputNames).
     std::vector<ImageD> result;
-    for (auto k : plan.outputs) result.push_back(live.at(k));
+    std::vector<std::string> names;
+    for (const auto& o : requested) {
+        const int i = graph.indexOf(o.node);
+        if (i < 0 || nodes[std::size_t(i)].type->isSink()) continue;
+        const int out = o.port.empty() ? 0 : nodes[std::size_t(i)].type->findOutput(o.port);
+        const std::string name = o.node + "." + nodes[std::size_t(i)].type->outputs[std::size_t(out)];
+        if (std::find(names.begin(), names.end(), name) != names.end()) continue;
+        names.push_back(name);
+        result.push_back(live[std::size_t(i)].at(std::size_t(out)));
+    }
     return result;
 }
 

@@ -145,8 +145,10 @@ private:
     std::optional<Rect> roi_;
 };
 
-// fp64 CPU reference of a whole graph: runs every node's `cpu` function in plan order.
-// Sinks are skipped. Returns the requested values in request order.
+// fp64 CPU reference of a whole graph: every node the requested outputs reach, through every
+// link, by its `cpu` function at its whole size. It shares none of the plan's decisions (folds,
+// skipped inputs, regions, constant folding, caches): the plan only validates the graph. Sinks
+// are skipped. Returns the requested values in request order (once per name).
 Result<std::vector<ImageD>> evaluateReference(const Graph& graph, const std::vector<PortRef>& outputs = {});
 
 }  // namespace gouache

@@ -11,6 +11,7 @@
 #include "graph/Evaluator.h"
 #include "graph/Graph.h"
 #include "graph/Plan.h"
+#include "serialization/GraphJson.h"
 #include "tests/TestNodes.h"
 #include "tests/TestSupport.h"
 
@@ -195,6 +196,109 @@ TEST(Fold, AnimatedConstantsFoldToEachFramesValue) {
         auto ref = evaluateReference(g, {{"gm"}});
         ASSERT_TRUE(ref.ok());
         EXPECT_EQ((*v->constant)[0], float((*ref)[0].pixels[0])) << frame;
+    }
+}
+
+// Every fold and skip of the plan against the fp64 reference, which evaluates every node in full
+// (evaluateReference shares none of the plan's decisions). Each case names the node the render
+// plan skips and why; the GPU result with that skip (folding on, as the CLI renders) must be the
+// node's own maths within its float tolerance (crop's 0 included), over the region evaluated.
+struct SkipCase {
+    const char* name;
+    const char* skipped;  // the node the plan skips
+    SkipReason reason;
+    const char* nodes;     // JSON of the graph's nodes besides "n" and "n2" (two exact patterns)
+    const char* output;
+    const char* toleranceOf;  // the node type whose float tolerance applies
+    std::optional<Rect> roi = std::nullopt;
+};
+
+TEST(Fold, EveryFoldAndSkipGivesTheReferencesResult) {
+    const SkipCase cases[] = {
+        {"blend opacity 0", "x", SkipReason::Folded,
+         R"("x": {"type": "blend", "params": {"mode": "color_dodge", "opacity": 0}, "inputs": {"fg": "n2", "bg": "n"}})", "x", "blend"},
+        {"over opacity 0", "x", SkipReason::Folded,
+         R"("x": {"type": "over", "params": {"opacity": 0}, "inputs": {"fg": "n2", "bg": "n"}})", "x", "over"},
+        {"blur sigma 0", "x", SkipReason::Folded,
+         R"("x": {"type": "blur", "params": {"sigma": 0}, "inputs": {"in": "n"}})", "x", "blur"},
+        {"box_blur radius 0", "x", SkipReason::Folded,
+         R"("x": {"type": "box_blur", "params": {"radius": 0}, "inputs": {"in": "n"}})", "x", "box_blur"},
+        {"smooth 0 iterations", "x", SkipReason::Folded,
+         R"("x": {"type": "smooth", "params": {"iterations": 0}, "inputs": {"in": "n"}})", "x", "smooth"},
+        {"sharpen 0 iterations", "x", SkipReason::Folded,
+         R"("x": {"type": "sharpen", "params": {"iterations": 0}, "inputs": {"in": "n"}})", "x", "sharpen"},
+        {"unsharp_mask amount 0", "x", SkipReason::Folded,
+         R"("x": {"type": "unsharp_mask", "params": {"amount": 0, "radius": 3}, "inputs": {"in": "n"}})", "x", "unsharp_mask"},
+        {"unsharp_mask radius 0", "x", SkipReason::Folded,
+         R"("x": {"type": "unsharp_mask", "params": {"amount": 2, "radius": 0}, "inputs": {"in": "n"}})", "x", "unsharp_mask"},
+        {"convolve identity 5x5", "x", SkipReason::Folded,
+         R"("x": {"type": "convolve", "params": {"kernel": "0 0 0 0 0  0 0 0 0 0  0 0 1 0 0  0 0 0 0 0  0 0 0 0 0"}, "inputs": {"in": "n"}})",
+         "x", "convolve"},
+        {"crop of the whole input", "x", SkipReason::Folded,
+         R"("x": {"type": "crop", "params": {"x": 0, "y": 0}, "inputs": {"in": "n"}})", "x", "crop"},
+        {"grade identity", "x", SkipReason::Folded,
+         R"("x": {"type": "grade", "params": {"multiply": [1, 1, 1]}, "inputs": {"in": "n"}})", "x", "grade"},
+        {"brush with every dab off the image", "x", SkipReason::Folded,
+         R"("x": {"type": "brush", "params": {"strokes": [{"points": [[-500, -500], [-400, -520]], "radius": 8}]}, "inputs": {"in": "n"}})",
+         "x", "brush"},
+        {"brush with no dab in the region", "x", SkipReason::FoldedInRegion,
+         R"("x": {"type": "brush", "params": {"strokes": [{"points": [[100, 70], [110, 75]], "radius": 4, "color": [1, 0, 0, 1]}]}, "inputs": {"in": "n"}})",
+         "x", "brush", Rect{0, 0, 40, 30}},
+        {"crop wholly outside its input", "x", SkipReason::OutsideRegion,
+         R"("x": {"type": "crop", "params": {"x": 500, "y": 0, "width": 64, "height": 48}, "inputs": {"in": "n"}})", "x", "crop"},
+        {"render_mix input of weight 0 everywhere", "n2", SkipReason::NotNeeded,
+         R"("x": {"type": "render_mix", "params": {"space": "normalized", "points": [0.5, 0.5, 0], "dist0": [0, 0, 0.3, 0.6],
+                                                   "dist1": [5, 5, 6, 6]}, "inputs": {"in0": "n", "in1": "n2"}})", "x", "render_mix"},
+        {"watercolor without a perlin layer", "n2", SkipReason::NotNeeded,
+         R"("x": {"type": "watercolor", "params": {"perlin": false}, "inputs": {"shading": "n", "noise": "n2"}})", "x", "watercolor"},
+        {"glaze layer of scale 0", "n2", SkipReason::NotNeeded,
+         R"("x": {"type": "glaze", "params": {"scale1": 0}, "inputs": {"thickness0": "n", "thickness1": "n2"}})", "x", "glaze"},
+        {"gamma of a constant", "x", SkipReason::FoldedToConstant,
+         R"("c": {"type": "constant", "params": {"color": [0.6, 0.3, 0.2, 0.9]}},
+            "x": {"type": "gamma", "params": {"gamma": [2.2, 1.8, 0.45]}, "inputs": {"in": "c"}},
+            "y": {"type": "over", "params": {"opacity": 0.7}, "inputs": {"fg": "x", "bg": "n"}})", "y", "over"},
+    };
+    for (const SkipCase& c : cases) {
+        SCOPED_TRACE(c.name);
+        const std::string text = std::string(R"({"format": "gouache-graph", "version": 1,
+            "settings": {"width": 128, "height": 96, "working_format": "float"},
+            "nodes": {"n": {"type": "pattern", "params": {"seed": 4}}, "n2": {"type": "pattern", "params": {"seed": 8}},
+                      )") + c.nodes + R"(}, "outputs": [")" + c.output + R"("]})";
+        auto loaded = loadGraphString(text, test::testNodes());
+        ASSERT_TRUE(loaded.ok()) << loaded.message();
+        Graph& g = *loaded.graph;
+
+        PlanOptions po;
+        po.foldConstants = true;
+        po.roi = c.roi;
+        auto plan = Plan::build(g, po);
+        ASSERT_TRUE(plan.ok()) << plan.geterror();
+        EXPECT_TRUE(skippedAs(g, *plan, c.skipped, c.reason)) << c.skipped << " is not skipped for the expected reason";
+
+        EvaluatorOptions o;
+        o.foldConstants = true;
+        Evaluator ev(test::testBackend(), o);
+        ev.setRegionOfInterest(c.roi);
+        must(ev.evaluate(g));
+        auto gpu = ev.read({c.output});
+        ASSERT_TRUE(gpu.ok()) << gpu.geterror();
+        auto ref = evaluateReference(g, {{c.output}});
+        ASSERT_TRUE(ref.ok()) << ref.geterror();
+        const ImageD& r = (*ref)[0];
+        ASSERT_EQ(gpu->width, r.width);
+        ASSERT_EQ(gpu->height, r.height);
+        const Rect area = c.roi ? *c.roi : Rect::of(Size{r.width, r.height});
+        double worst = 0;
+        for (int y = area.y; y < area.y1(); ++y)
+            for (int x = area.x; x < area.x1(); ++x)
+                for (int k = 0; k < 4; ++k) {
+                    const std::size_t i = (std::size_t(y) * std::size_t(r.width) + std::size_t(x)) * 4 + std::size_t(k);
+                    const double ref_v = r.pixels[i];
+                    worst = std::max(worst, std::abs(double(gpu->pixels[i]) - ref_v) / std::max(1.0, std::abs(ref_v)));
+                }
+        const double tol = test::testNodes().find(c.toleranceOf)->toleranceFloat;
+        std::printf("[skip] %-40s max rel %.3g (tolerance %.3g)\n", c.name, worst, tol);
+        EXPECT_LE(worst, tol);
     }
 }
 
