@@ -503,6 +503,59 @@ TEST(ColorOcio, FusesWithItsNeighboursLutsIncluded) {
     EXPECT_LE(test::compare(fused, (*ref)[0]).maxRel, 1e-4);
 }
 
+// The ocio node's fp64 reference is ours (nodes/color/OcioReference.cpp), not OCIO's CPU
+// processor: it covers every processor of the GPU tests above but the inverse LUT, and where it
+// covers one it agrees with OCIO's own F32 CPU evaluation to float precision (two independent
+// implementations of the same formulas), while trilinear and tetrahedral stay apart.
+TEST(ColorOcio, TheReferenceEvaluatesTheParsedOperationsItself) {
+    auto cfg = OCIO::Config::CreateFromFile(kConfig.c_str());
+    auto raw = OCIO::Config::CreateRaw();
+    auto cube = [&](OCIO::Interpolation in, OCIO::TransformDirection dir) {
+        auto f = OCIO::FileTransform::Create();
+        f->setSrc((kOcioDir + "/film-stock.cube").c_str());
+        f->setInterpolation(in);
+        f->setDirection(dir);
+        return raw->getProcessor(f);
+    };
+    struct Case {
+        const char* what;
+        OCIO::ConstProcessorRcPtr processor;
+        bool covered;
+    } cases[] = {
+        {"ACEScg -> sRGB (matrix, sRGB curve)", cfg->getProcessor("ACEScg", "sRGB"), true},
+        {"sRGB -> ACEScg (both inverted)", cfg->getProcessor("sRGB", "ACEScg"), true},
+        {"linear -> log (1-D LUT)", cfg->getProcessor("linear", "log"), true},
+        {"linear -> monitor (RGB 1-D LUT)", cfg->getProcessor("linear", "monitor"), true},
+        {"display sRGB/Film (3-D LUT)", cfg->getProcessor("linear", "sRGB", "Film", OCIO::TRANSFORM_DIR_FORWARD), true},
+        {"cube tetrahedral", cube(OCIO::INTERP_TETRAHEDRAL, OCIO::TRANSFORM_DIR_FORWARD), true},
+        {"cube trilinear", cube(OCIO::INTERP_LINEAR, OCIO::TRANSFORM_DIR_FORWARD), true},
+        {"cube best", cube(OCIO::INTERP_BEST, OCIO::TRANSFORM_DIR_FORWARD), true},
+        {"cube inverse (OCIO bakes it)", cube(OCIO::INTERP_LINEAR, OCIO::TRANSFORM_DIR_INVERSE), false},
+        {"display Monitor inverse (inverse 1-D LUT)",
+         cfg->getProcessor("linear", "Monitor", "Tinted", OCIO::TRANSFORM_DIR_INVERSE), false},
+    };
+    const ImageD input = ramp(-0.25, 1.5).cast<double>();
+    for (const auto& c : cases) {
+        SCOPED_TRACE(c.what);
+        EXPECT_EQ(color::ocioReferenceCovers(c.processor), c.covered);
+        ImageD ours = input, theirs = input;
+        must(color::ocioApplyReference(c.processor, ours, true));
+        must(color::ocioApplyCpu(c.processor, theirs, true));
+        double worst = 0;
+        for (std::size_t i = 0; i < ours.pixels.size(); ++i)
+            worst = std::max(worst, std::abs(ours.pixels[i] - theirs.pixels[i]) / std::max(1.0, std::abs(ours.pixels[i])));
+        std::printf("[ocio ref] %-44s fp64 reference vs OCIO's F32 CPU: max rel %.3g\n", c.what, worst);
+        EXPECT_LE(worst, 1e-6);
+    }
+    // Trilinear and tetrahedral differ between lattice points, by far more than the node's bound.
+    ImageD tri = input, tet = input;
+    must(color::ocioApplyReference(cube(OCIO::INTERP_LINEAR, OCIO::TRANSFORM_DIR_FORWARD), tri, true));
+    must(color::ocioApplyReference(cube(OCIO::INTERP_TETRAHEDRAL, OCIO::TRANSFORM_DIR_FORWARD), tet, true));
+    double apart = 0;
+    for (std::size_t i = 0; i < tri.pixels.size(); ++i) apart = std::max(apart, std::abs(tri.pixels[i] - tet.pixels[i]));
+    EXPECT_GT(apart, 50 * test::testNodes().find("ocio")->toleranceFloat);
+}
+
 // Each ocio member counts the LUT textures its transform binds (known at plan time): a run of
 // them splits where the unit would pass GL's guaranteed 16 texture units (plan only, no GPU).
 TEST(ColorOcio, FusedUnitsCountTheLutTextures) {

@@ -514,17 +514,23 @@ void registerOcioNode(NodeRegistry& registry) {
                   "un-premultiply (alpha > 0) before and re-premultiply after; alpha <= 0 passes unchanged. Off: "
                   "transform the stored RGB as it is"),
     };
-    // Measured (tests/ColorTest.cpp; llvmpipe GPU vs OCIO's CPU processor on a 64² ramp and the
-    // pattern): fp32 max rel 3.5e-7 ACEScg -> sRGB (matrix + sRGB curve), 8.6e-8 linear -> log
-    // (1-D LUT texture), 3.6e-7 linear -> monitor (RGB 1-D LUT as a 4096x2 texture), 2.5e-7
-    // display/view Film (3-D LUT), 7.7e-7 inverse display, 1.5e-7 .cube tetrahedral, 8.7e-8 .cube
-    // trilinear and inverse. The bound is the task's 1e-4. llvmpipe filters textures with float
-    // weights; GPUs that use 8-bit weights err by up to 1/512 of the step between neighbouring LUT
-    // entries where OCIO relies on texture filtering (1-D LUTs, trilinear 3-D LUTs), which passes
-    // 1e-4 once steps exceed ~0.05 (e.g. the 17³ film LUT with interpolation "linear": not
-    // measured on such a GPU here). Tetrahedral 3-D LUTs are computed in the shader. fp16 max rel 5.0e-3 (ACEScg -> sRGB: matrix rows summing to 2.4 amplify the half
-    // rounding of c/α, and the output is rounded once more).
-    t.toleranceFloat = 1e-4;
+    // Measured (tests/ColorTest.cpp; llvmpipe GPU against the fp64 reference of OcioReference.cpp,
+    // which evaluates OCIO's parsed operations itself) on 64² ramps and the pattern: fp32 max rel
+    // 8.7e-7 ACEScg -> sRGB (matrix + sRGB curve), 6.1e-8 linear -> log (1-D LUT texture), 2.1e-7
+    // linear -> monitor (RGB 1-D LUT as a 4096x2 texture), 1.8e-7 display/view Film (3-D LUT),
+    // 1.2e-7 .cube tetrahedral and trilinear; 7.7e-7 for the inverse display, whose inverse 1-D LUT
+    // the reference leaves to OCIO's CPU processor (ocioReferenceCovers). Bound 2e-6. llvmpipe
+    // filters textures with float weights; GPUs that use 8-bit weights err by up to 1/512 of the
+    // step between neighbouring LUT entries where OCIO relies on texture filtering (1-D LUTs,
+    // trilinear 3-D LUTs): on such a GPU the float bound is 2e-6 + step/512 (toleranceNote; not
+    // measured here). Tetrahedral 3-D LUTs are computed in the shader. fp16 max rel 5.0e-3
+    // (ACEScg -> sRGB: matrix rows summing to 2.4 amplify the half rounding of c/α, and the
+    // output is rounded once more).
+    t.toleranceFloat = 2e-6;
+    t.toleranceNote =
+        "float: on GPUs whose texture filtering uses 8-bit weights, plus 1/512 of the largest step between "
+        "neighbouring entries of a 1-D or trilinear 3-D LUT (OCIO samples those through the filter); the bound "
+        "above is measured with float filtering";
     t.toleranceHalf = 6e-3;
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         auto p = makeProcessor(c.params, c.settings, c.baseDir);  // report config and name problems at validation
@@ -573,7 +579,7 @@ void registerOcioNode(NodeRegistry& registry) {
         auto proc = makeProcessor(c.params, c.settings, c.baseDir);
         if (!proc.ok()) return proc.error();
         ImageD out = *c.inputs[0];
-        GOUACHE_TRY(ocioApplyCpu(*proc, out, c.params.getBool("premultiplied")));
+        GOUACHE_TRY(ocioApplyReference(*proc, out, c.params.getBool("premultiplied")));
         return std::vector<ImageD>{std::move(out)};
     };
     registry.add(std::move(t));

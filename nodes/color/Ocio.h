@@ -46,8 +46,17 @@ struct OcioGpuProgram {
 // Errors: Execution (OCIO failed to make a shader, or needs an int-array uniform).
 Result<OcioGpuProgram> ocioGpuProgram(const OCIO::ConstProcessorRcPtr& processor, bool premultiplied);
 
-// The fp64 reference: the same pixel rule around OCIO's CPU processor (F32 in and out).
+// The same pixel rule around OCIO's CPU processor (F32 in and out): what read and write use to
+// convert colour spaces on the CPU.
 Status ocioApplyCpu(const OCIO::ConstProcessorRcPtr& processor, ImageD& image, bool premultiplied);
+
+// The node's fp64 reference (OcioReference.cpp): the same pixel rule, with the processor's
+// operations (matrices, exponent curves, ranges, 1-D and 3-D LUTs as OCIO parsed them from the
+// config and files) evaluated in double by code of our own, not OCIO's. Where the processor holds
+// an operation it does not cover (ocioReferenceCovers false: inverse LUTs, log, CDL, ...), falls
+// back to ocioApplyCpu.
+Status ocioApplyReference(const OCIO::ConstProcessorRcPtr& processor, ImageD& image, bool premultiplied);
+bool ocioReferenceCovers(const OCIO::ConstProcessorRcPtr& processor);
 
 void registerOcioNode(NodeRegistry& registry);
 
