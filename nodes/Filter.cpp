@@ -87,6 +87,13 @@ void main() {
 
 std::vector<float> toFloats(const std::vector<double>& v) { return std::vector<float>(v.begin(), v.end()); }
 
+// Linear-sampling weights as floats: the centre once, every other fetch at +o and −o.
+std::vector<float> linearWeights(const filter::LinearTaps& t) {
+    std::vector<int> count(t.weight.size(), 2);
+    count[0] = 1;
+    return filter::floatWeightsSummingToOne(t.weight, count);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Passes.
 
@@ -106,7 +113,7 @@ Status pass1D(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, const
     pass.fragmentSource = withFetch(b, kPass1DGlsl.c_str());
     pass.samplers = {{"u_src", from}};
     pass.uniforms = {gpu::Uniform::integer("u_axis", axis), gpu::Uniform::integer("u_radius", k.radius),
-                     gpu::Uniform::floats("u_w", toFloats(k.w))};
+                     gpu::Uniform::floats("u_w", filter::symmetricFloatWeights(k.w))};
     pass.target = to;
     return c.runPass(std::move(pass));
 }
@@ -122,7 +129,7 @@ Status passLinear(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, c
                                         axis == 1 ? 1.0 / from.size.height : 0.0),
                      gpu::Uniform::integer("u_taps", int(t.offset.size())),
                      gpu::Uniform::floats("u_off", toFloats(t.offset)),
-                     gpu::Uniform::floats("u_wt", toFloats(t.weight))};
+                     gpu::Uniform::floats("u_wt", linearWeights(t))};
     pass.target = to;
     return c.runPass(std::move(pass));
 }

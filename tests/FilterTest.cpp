@@ -113,6 +113,44 @@ TEST(FilterKernels, GaussianIsNormalisedWithRadiusCeilThreeSigma) {
 // The kernel's shape against the analytic sampled Gaussian, computed here in long double and
 // independently of filter::gaussianKernel: w_i = exp(−i²/2σ²) / Σ_{|j|≤r} exp(−j²/2σ²), and the
 // ratio of neighbouring taps is exp(−(2i−1)/2σ²) — over the schema's whole σ range.
+// Float weights of normalised kernels sum to 1 far more closely than weights rounded one by one
+// (whose sum is off by up to a few 1e-8, the same at every pixel: a systematic gain per pass),
+// none further from its exact value than one ulp of the largest weight, pairs kept equal.
+TEST(FilterKernels, FloatWeightsOfNormalisedKernelsSumToOne) {
+    double worstPlain = 0, worstOurs = 0;
+    for (double sigma : {0.05, 0.3, 0.5, 1.0, 1.5, 2.0, 3.7, 8.0, 16.0, 33.3, 64.0, 100.0}) {
+        const filter::Kernel1D k = filter::gaussianKernel(sigma);
+        const std::vector<float> f = filter::symmetricFloatWeights(k.w);
+        long double plain = 0, ours = 0;
+        for (std::size_t i = 0; i < f.size(); ++i) {
+            plain += (long double)float(k.w[i]);
+            ours += (long double)f[i];
+            const double largest = *std::max_element(k.w.begin(), k.w.end());
+            const double ulp = double(std::nextafter(float(largest), HUGE_VALF)) - double(float(largest));
+            EXPECT_LE(std::fabs(double(f[i]) - k.w[i]), ulp) << "sigma " << sigma << " tap " << i;
+            EXPECT_EQ(f[i], f[f.size() - 1 - i]) << "sigma " << sigma << ": symmetric";
+        }
+        worstPlain = std::max(worstPlain, std::fabs(double(plain - 1.0L)));
+        worstOurs = std::max(worstOurs, std::fabs(double(ours - 1.0L)));
+        EXPECT_LE(std::fabs(double(ours - 1.0L)), 1e-9) << "sigma " << sigma;
+        // The linear-sampling taps (centre once, the rest at ±o) too.
+        const filter::LinearTaps t = filter::linearTaps(k);
+        std::vector<int> count(t.weight.size(), 2);
+        count[0] = 1;
+        const std::vector<float> lw = filter::floatWeightsSummingToOne(t.weight, count);
+        long double ls = 0;
+        for (std::size_t i = 0; i < lw.size(); ++i) ls += (long double)lw[i] * count[i];
+        EXPECT_LE(std::fabs(double(ls - 1.0L)), 1e-9) << "sigma " << sigma << " (linear taps)";
+    }
+    std::printf("[kernel] |sum of float weights - 1| over sigma 0.05..100: rounded one by one %.3g, ours %.3g\n", worstPlain,
+                worstOurs);
+    EXPECT_GT(worstPlain, 1e-8);  // what the plain rounding leaves, so the check above can fail
+    // A kernel that does not sum to 1 is rounded plainly.
+    const std::vector<float> g = filter::floatWeightsSummingToOne({0.5, 0.75}, {1, 2});
+    EXPECT_EQ(g[0], 0.5f);
+    EXPECT_EQ(g[1], 0.75f);
+}
+
 TEST(FilterKernels, GaussianIsTheAnalyticSampledGaussian) {
     for (double sigma : {0.05, 0.3, 0.5, 1.0, 1.7, 2.5, 8.0, 33.3, 99.9, filter::kMaxSigma}) {
         const auto k = filter::gaussianKernel(sigma);

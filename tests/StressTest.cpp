@@ -60,10 +60,10 @@ MeanDrift meanDrift(const ImageF& gpu, const ImageD& ref, const ImageF& in) {
     return d;
 }
 
-// Smoothing chains (smooth, blur) converge to the mean: fp32 must keep the mean within 1e-4,
+// Smoothing chains (smooth, blur) converge to the mean: fp32 must keep the mean within meanBound,
 // stay finite, stay within the input's range (a weighted average cannot leave it, so a value
 // outside it is drift towards saturation), and end where the fp64 reference ends.
-void checkSmoothingChain(const std::string& what, Graph& g, const std::string& last, double tolAgainstRef) {
+void checkSmoothingChain(const std::string& what, Graph& g, const std::string& last, double meanBound, double tolAgainstRef) {
     const ImageF in = test::patternImage(kIterSize, kIterSeed);
     const ImageF out = gpuRender1(g, last);
     const ImageD ref = refRender1(g, last);
@@ -80,7 +80,7 @@ void checkSmoothingChain(const std::string& what, Graph& g, const std::string& l
                 "red range fp32 [%.7f, %.7f], ref [%.7f, %.7f]\n",
                 what.c_str(), kIterations, d.gpu, d.ref, e.maxAbs, tolAgainstRef, lo, hi, rlo, rhi);
     EXPECT_EQ(countNonFinite(out), 0) << what;
-    EXPECT_LE(d.gpu, 1e-4) << what << ": mean preserved within 1e-4 in fp32";
+    EXPECT_LE(d.gpu, meanBound) << what << ": mean preserved within " << meanBound << " in fp32";
     EXPECT_LE(d.ref, 1e-12) << what << ": the fp64 reference keeps the mean";
     EXPECT_LE(e.maxAbs, tolAgainstRef) << what << ": fp32 ends where the fp64 reference ends";
     for (int c = 0; c < 4; ++c) {
@@ -105,18 +105,20 @@ void checkSmoothingChain(const std::string& what, Graph& g, const std::string& l
 TEST(StressIterate, SmoothThousandTimesKeepsTheMeanAndMatchesTheReference) {
     // 10 nodes × 100 iterations (the node's maximum) = 1000 passes.
     Graph g = iteratedChain("smooth", 10, {{"iterations", std::int64_t(100)}, {"boundary", std::string("wrap")}});
-    // Both converge to the (same) mean; what is left is rounding near the mean's value.
-    checkSmoothingChain("smooth", g, "f9", 1e-5);
+    // Both converge to the (same) mean; what is left is rounding near the mean's value. The
+    // binomial's sixteenths are exact in float: the drift is the passes' own rounding (8.2e-9
+    // measured on llvmpipe).
+    checkSmoothingChain("smooth", g, "f9", 5e-8, 1e-6);
 }
 
 // Existing: FilterBlur.ConstantStaysConstant (one blur). 1000 chained blur nodes (2000 passes).
 TEST(StressIterate, BlurThousandTimesKeepsTheMeanAndMatchesTheReference) {
     Graph g = iteratedChain("blur", kIterations, {{"sigma", 1.0}, {"boundary", std::string("wrap")}});
-    // Unlike smooth's binomial (sixteenths, exact in float), the Gaussian's 7 weights are rounded
-    // to float and their float sum misses 1 by ~5e-8: over 2000 passes the image drifts by ~1e-4
-    // relative, all pixels alike (measured 2.8e-5 at a mean of 0.25). The bound is the issue's
-    // 1e-4 for the mean, here on every pixel (both chains end near-uniform).
-    checkSmoothingChain("blur", g, "f" + std::to_string(kIterations - 1), 1e-4);
+    // The Gaussian's 7 weights rounded to float one by one summed to 1 + ~5e-8, which over 2000
+    // passes scaled the image by ~1e-4 (mean drift 2.8e-5 at a mean of 0.25). Their float values
+    // now sum to exactly 1 (filter::floatWeightsSummingToOne): measured drift 9.3e-9 and max
+    // |fp32 − ref| 1.2e-7 on llvmpipe, as smooth's, and the same bounds.
+    checkSmoothingChain("blur", g, "f" + std::to_string(kIterations - 1), 5e-8, 1e-6);
 }
 
 // Sharpen (2δ − smooth) doubles the highest frequency every pass: after n passes the image's

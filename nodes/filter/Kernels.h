@@ -111,6 +111,63 @@ inline Kernel1D gaussianKernel(double sigma) {
     return k;
 }
 
+// Float weights for a kernel whose weights sum to 1 (in double): each weight rounded to float,
+// then some moved so that the exact sum of the float weights — each counted `count[i]` times (a
+// symmetric kernel's pairs twice) — is as close to 1 as floats allow. Rounding each weight on its
+// own leaves the sum off 1 by up to a few 1e-8, the same at every pixel: a blur repeated 2000
+// times then scales the image by 1e-4. No weight moves further from its exact value than one ulp
+// of the largest weight (what plain rounding already allows the largest one), so the kernel is as
+// accurate as before. Kernels that do not sum to 1 (a convolve's factors) are rounded plainly.
+inline std::vector<float> floatWeightsSummingToOne(const std::vector<double>& w, const std::vector<int>& count) {
+    std::vector<float> f(w.begin(), w.end());
+    long double target = 0;
+    for (std::size_t i = 0; i < w.size(); ++i) target += (long double)w[i] * count[i];
+    if (w.empty() || std::fabs(double(target - 1.0L)) > 1e-12) return f;
+    double largest = 0;
+    for (double v : w) largest = std::max(largest, std::fabs(v));
+    const double reach = double(std::nextafter(float(largest), HUGE_VALF)) - double(float(largest));  // one ulp of it
+    auto residual = [&] {  // 1 − Σ count·f; long double holds these sums to well below 1e-15
+        long double s = 0;
+        for (std::size_t i = 0; i < f.size(); ++i) s += (long double)f[i] * count[i];
+        return 1.0L - s;
+    };
+    // Greedy: give the residual to the weight that absorbs it best, largest corrections first.
+    for (std::size_t round = 0; round < f.size() + 4; ++round) {
+        const long double r = residual();
+        if (r == 0) break;
+        std::size_t best = f.size();
+        float bestValue = 0;
+        long double bestAbs = std::fabs(r);
+        for (std::size_t i = 0; i < f.size(); ++i) {
+            if (w[i] <= 0) continue;
+            const double lo = w[i] - reach, hi = w[i] + reach;
+            const float wanted = float(std::clamp(double(f[i]) + double(r) / count[i], lo, hi));
+            for (float c : {wanted, std::nextafter(wanted, 0.0f), std::nextafter(wanted, HUGE_VALF)}) {
+                if (c <= 0 || double(c) < lo || double(c) > hi) continue;
+                const long double after = std::fabs(r - ((long double)c - f[i]) * count[i]);
+                if (after < bestAbs) bestAbs = after, best = i, bestValue = c;
+            }
+        }
+        if (best == f.size()) break;
+        f[best] = bestValue;
+    }
+    return f;
+}
+
+// The same for a symmetric kernel of taps −r..r (w[i + r]): the pairs move together.
+inline std::vector<float> symmetricFloatWeights(const std::vector<double>& w) {
+    const int r = int(w.size()) / 2;
+    std::vector<double> half(w.begin() + r, w.end());  // centre, then offsets 1..r
+    std::vector<int> count(half.size(), 2);
+    count[0] = 1;
+    for (int i = 1; i <= r; ++i)
+        if (w[std::size_t(r - i)] != w[std::size_t(r + i)]) return std::vector<float>(w.begin(), w.end());  // not symmetric
+    const std::vector<float> h = floatWeightsSummingToOne(half, count);
+    std::vector<float> f(w.size());
+    for (int i = 0; i <= r; ++i) f[std::size_t(r + i)] = f[std::size_t(r - i)] = h[std::size_t(i)];
+    return f;
+}
+
 // A box of 2r + 1 equal weights.
 inline Kernel1D boxKernel(int radius) {
     Kernel1D k;
