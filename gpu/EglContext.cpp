@@ -8,6 +8,20 @@
 #include <cstring>
 #include <vector>
 
+// LeakSanitizer builds (GOUACHE_SANITIZE=address): see pinDriverModules.
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(leak_sanitizer)
+#define GOUACHE_PIN_DRIVER_MODULES 1
+#endif
+#endif
+#if !defined(GOUACHE_PIN_DRIVER_MODULES) && defined(__SANITIZE_ADDRESS__)
+#define GOUACHE_PIN_DRIVER_MODULES 1
+#endif
+#ifdef GOUACHE_PIN_DRIVER_MODULES
+#include <dlfcn.h>
+#include <link.h>
+#endif
+
 namespace gouache::gpu {
 
 namespace {
@@ -18,6 +32,25 @@ bool hasExtension(const char* list, const char* name) {
     for (const char* p = list; (p = std::strstr(p, name)); p += n)
         if ((p == list || p[-1] == ' ') && (p[n] == ' ' || p[n] == '\0')) return true;
     return false;
+}
+
+// In instrumented builds only: the GL driver (Mesa's llvmpipe and its LLVM, or a vendor's) keeps
+// some allocations until exit and unloads itself before LeakSanitizer looks, so the report could
+// not name the module they came from and no suppression could match them. Once a context is
+// current, every loaded shared object is pinned (RTLD_NODELETE): what the driver keeps stays
+// mapped and reachable from its globals, so it is not reported, while a leak of ours still is
+// (scripts/sanitize.sh runs the suite with detect_leaks=1 and no suppressions). A release build
+// does nothing here.
+void pinDriverModules() {
+#ifdef GOUACHE_PIN_DRIVER_MODULES
+    dl_iterate_phdr(
+        [](dl_phdr_info* info, size_t, void*) {
+            // RTLD_NOLOAD: only what is loaded already. The handle is the pin: never closed.
+            if (info->dlpi_name && info->dlpi_name[0]) dlopen(info->dlpi_name, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+            return 0;
+        },
+        nullptr);
+#endif
 }
 
 std::string eglErrorName(EGLint e) {
@@ -162,6 +195,7 @@ Result<std::unique_ptr<EglContext>> EglContext::openOn(unsigned platform, void* 
         eglDestroyContext(dpy, ctx);
         return fail("eglMakeCurrent(surfaceless)");
     }
+    pinDriverModules();
     std::unique_ptr<EglContext> c(new EglContext());
     c->display_ = dpy;
     c->context_ = ctx;
