@@ -1,7 +1,7 @@
 // Every shipped graph (graphs/*.json) on the GPU, as `gouache render` evaluates it (fused, constants
 // folded), against the graph's fp64 reference evaluation (graph/Evaluator.h evaluateReference:
 // every node in full, no plan decision shared): each image a write node stores, in the float
-// working format, within the graph's stated bound. What the bound is made of is stated per graph.
+// working format, within the sum of its nodes' float tolerances.
 #include <gtest/gtest.h>
 
 #include <algorithm>
