@@ -328,16 +328,28 @@ TEST(BlurAlgorithms, AutoPicksTheFastestWithinTolerance) {
 }
 
 TEST(BlurAlgorithms, AutoWithToleranceRendersWithinIt) {
-    const ImageF in = test::blurTestImage(kSize);
-    for (double tol : {3e-3, 3e-2}) {
-        ParamSet::Explicit p{{"sigma", 6.0}, {"tolerance", tol}};
-        auto r = test::runBlurNode(test::testNodes(), test::testBackend(), in, gpu::Format::RGBA32F, p);
-        ASSERT_TRUE(r.ok());
-        Err e = diff(*r, exactReference(in, 6.0, 6.0, Boundary::Clamp));
-        std::string why;
-        filter::autoBlurAlgorithm(6, 6, gpu::Format::RGBA32F, kSize, tol, &why);
-        std::printf("[error] blur auto tolerance %.3g sigma 6 float: %s: max abs %.3g\n", tol, why.c_str(), e.maxAbs);
-        // The table was measured on a bigger picture of the same kind; allow it 1.5x here.
-        EXPECT_LE(e.maxAbs, 1.5 * tol) << why;
-    }
+    // Independent of the table auto reads: whatever it picks is rendered here and its error
+    // measured against the fp64 exact Gaussian, for each format, sigma and tolerance, on a 256²
+    // picture of the kind the table was measured on (2048²).
+    const Size size{256, 256};
+    const ImageF in = test::blurTestImage(size);
+    int checked = 0;
+    for (auto f : {gpu::Format::RGBA32F, gpu::Format::RGBA16F})
+        for (double sigma : {1.0, 3.0, 8.0, 20.0}) {
+            const ImageD ref = exactReference(in, sigma, sigma, Boundary::Clamp);
+            for (double tol : {1e-4, 3e-3, 1e-2, 3e-2}) {
+                std::string why;
+                filter::autoBlurAlgorithm(sigma, sigma, f, size, tol, &why);
+                if (why.find("nothing in the table") != std::string::npos) continue;  // exact/linear: checkBound's
+                ParamSet::Explicit p{{"sigma", sigma}, {"tolerance", tol}};
+                auto r = test::runBlurNode(test::testNodes(), test::testBackend(), in, f, p);
+                ASSERT_TRUE(r.ok());
+                Err e = diff(*r, ref);
+                std::printf("[error] blur auto %-5s sigma %4.1f tolerance %.3g: %s: max abs %.3g\n", fmtName(f), sigma, tol,
+                            why.c_str(), e.maxAbs);
+                EXPECT_LE(e.maxAbs, tol) << fmtName(f) << " sigma " << sigma << ": " << why;
+                ++checked;
+            }
+        }
+    EXPECT_GE(checked, 20);
 }
