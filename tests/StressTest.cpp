@@ -230,14 +230,23 @@ struct GridResult {
     std::string worstWhere;
 };
 
-// Compares the node's output with the reference. The bound is the node's tolerance relative to
-// the size of the terms being added, not only of the result: with colours of ±1e4 the terms of
-// co = cs·Fa + cb·Fb (+ αs·αb·B) reach 1e4 (1e8 for products such as multiply's cs·cb) while
-// their sum can be 0, so an fp32 rounding of 1e4·2^-24 is what even an exact shader leaves.
-// scale = max(1, |ref|, M·(1 + M·products)) with M the largest |value| of both input pixels.
-GridResult checkStressGrid(Graph& g, const std::string& type, gpu::Format format, bool products) {
+// Compares the node's output with the reference. The bound is the node's tolerance (for its
+// params) relative to the formula's condition at that pixel: S = Σ_i |x_i · ∂f/∂x_i| over the
+// eight input values (fg and bg RGBA), from central differences of the fp64 reference at ±1e-6
+// relative. That is what rounding the inputs or the terms by ε does to an exact evaluation (with
+// colours of ±1e4, co = cs·Fa + cb·Fb reaches 1e4-sized terms while the sum can be 0; multiply's
+// cs·cb has S = 2|cs·cb|, not M²), so scale = max(1, |ref|, S) and |gpu − ref| ≤ tol · scale,
+// in both formats. Where the formula has a kink or a pole between the two samples, S is large
+// there, as the condition is. The non-separable modes (hue, saturation, color, luminosity; W3C
+// SetLum then ClipColor) are computed through intermediate colours as large as the inputs'
+// largest |value| M even where the result is small (SetLum adds a luminance difference to every
+// channel): their scale also holds M (`intermediatesOfInputSize`), the rounding of those terms.
+GridResult checkStressGrid(Graph& g, const std::string& type, gpu::Format format, bool intermediatesOfInputSize) {
     const NodeType* t = g.registry().find(type);
-    const double tol = format == gpu::Format::RGBA32F ? t->toleranceFloat : t->toleranceHalf;
+    const Node* node = g.findNode("node");
+    const ParamSet params = node->paramSet(g.settings().frame);
+    const NodeType::Tolerance bounds = t->tolerance(params);
+    const double tol = format == gpu::Format::RGBA32F ? bounds.fp32 : bounds.fp16;
     const ImageF out = gpuRender1(g, "node", format);
     const auto refs = refRender(g, {"node", "fg", "bg"});
     const ImageD& ref = refs[0];
@@ -246,12 +255,37 @@ GridResult checkStressGrid(Graph& g, const std::string& type, gpu::Format format
         ADD_FAILURE() << "size";
         return r;
     }
+    // The condition S per pixel and channel.
+    ImageD cond(ref.width, ref.height, 0.0);
+    constexpr double h = 1e-6;
+    for (int k = 0; k < 2; ++k)
+        for (int c = 0; c < 4; ++c) {
+            ImageD lo = refs[std::size_t(1 + k)], hi = lo;
+            for (std::size_t i = std::size_t(c); i < lo.pixels.size(); i += 4) {
+                lo.pixels[i] *= 1 - h;
+                hi.pixels[i] *= 1 + h;
+            }
+            auto eval = [&](const ImageD& in) {
+                std::vector<const ImageD*> ins = {k == 0 ? &in : &refs[1], k == 1 ? &in : &refs[2]};
+                NodeCpuContext ctx{"node", params, ins, {Size{ref.width, ref.height}}, g.settings(), g.baseDir()};
+                auto res = t->cpu(ctx);
+                EXPECT_TRUE(res.ok());
+                return res.ok() ? std::move((*res)[0]) : ImageD(ref.width, ref.height, 0.0);
+            };
+            const ImageD fl = eval(lo), fh = eval(hi);
+            for (std::size_t i = 0; i < cond.pixels.size(); ++i) {
+                const double d = std::abs(fh.pixels[i] - fl.pixels[i]) / (2 * h);
+                if (std::isfinite(d)) cond.pixels[i] += d;
+                else cond.pixels[i] = INFINITY;
+            }
+        }
     for (int y = 0; y < ref.height; ++y)
         for (int x = 0; x < ref.width; ++x) {
             double M = 0;
-            for (int c = 0; c < 4; ++c) M = std::max({M, std::abs(refs[1].at(x, y)[c]), std::abs(refs[2].at(x, y)[c])});
-            const double termScale = M * (products ? std::max(1.0, M) : 1.0);
+            if (intermediatesOfInputSize)
+                for (int c = 0; c < 4; ++c) M = std::max({M, std::abs(refs[1].at(x, y)[c]), std::abs(refs[2].at(x, y)[c])});
             for (int c = 0; c < 4; ++c) {
+                const double termScale = std::max(cond.at(x, y)[c], M);
                 const double rv = ref.at(x, y)[c], v = out.at(x, y)[c];
                 if (!std::isfinite(rv)) {
                     ++r.refNonFinite;
@@ -307,9 +341,8 @@ TEST(StressGrid, BlendModesOnTheIssueGridAreFiniteAndMatchTheReference) {
                 must(g.setParam("node", "mode", mode));
                 must(g.setParam("node", "fg_straight", straight));
                 must(g.setParam("node", "bg_straight", straight));
-                // Straight inputs are multiplied by α on read (terms ≤ M²); the separable and
-                // non-separable modes multiply straight colours (≤ M²/α² · α²).
-                const GridResult r = checkStressGrid(g, "blend", half ? gpu::Format::RGBA16F : gpu::Format::RGBA32F, true);
+                const bool setLum = mode == "hue" || mode == "saturation" || mode == "color" || mode == "luminosity";
+                const GridResult r = checkStressGrid(g, "blend", half ? gpu::Format::RGBA16F : gpu::Format::RGBA32F, setLum);
                 std::printf("[grid] blend %-24s max |gpu-ref|/max(1,|ref|) %.3g, /scale %.3g%s\n", what.c_str(),
                             r.worstRel, r.worstScaled, r.overflow ? " (some results beyond the half range)" : "");
             }
