@@ -158,6 +158,18 @@ int cmdSlurm(const FarmArgs& a, const FarmLoader& load) {
         if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.'))
             return reportError("", Error(ErrorKind::Usage, "--job-name may hold letters, digits, '_', '-' and '.' only, found '" +
                                                                a.jobName + "'"));
+    // Both go into the script as #SBATCH lines: a newline or a shell character would be a command.
+    auto onlyChars = [](const std::string& v, const char* extra) {
+        for (char c : v)
+            if (!(std::isalnum(static_cast<unsigned char>(c)) || std::strchr(extra, c))) return false;
+        return true;
+    };
+    if (!onlyChars(a.partition, "_-.,"))
+        return reportError("", Error(ErrorKind::Usage, "--partition may hold letters, digits, '_', '-', '.' and ',' only, found " +
+                                                           ("'" + printable(a.partition) + "'")));
+    if (!onlyChars(a.time, ":-"))
+        return reportError("", Error(ErrorKind::Usage, "--time is Slurm's [D-]HH:MM:SS or minutes (digits, ':' and '-'), found " +
+                                                           ("'" + printable(a.time) + "'")));
     // sbatch does not create the folder of --output; a task would fail without a log.
     fs::create_directories(logDir, ec);
     if (ec) return reportError("", Error(ErrorKind::Write, logDir + ": cannot create the log folder: " + ec.message()));
@@ -170,6 +182,9 @@ int cmdSlurm(const FarmArgs& a, const FarmLoader& load) {
         return 0;
     }
     scriptPath = fs::absolute(scriptPath).lexically_normal().string();
+    // A FIFO or a device would block or swallow the script: only a regular file (or a new one).
+    if (fs::exists(scriptPath, ec) && !fs::is_regular_file(scriptPath, ec))
+        return reportError("", Error(ErrorKind::Write, scriptPath + ": --script exists and is not a regular file"));
     {
         std::ofstream f(scriptPath, std::ios::binary | std::ios::trunc);
         f << text;

@@ -81,7 +81,7 @@ int reportError(const std::string& prefix, const Error& e) {
     do {
         std::size_t end = m.find('\n', start);
         std::string line = m.substr(start, end == std::string::npos ? std::string::npos : end - start);
-        std::fprintf(stderr, "gouache: %s%s\n", prefix.c_str(), line.c_str());
+        std::fprintf(stderr, "gouache: %s%s\n", prefix.c_str(), printable(line).c_str());
         start = end == std::string::npos ? m.size() : end + 1;
     } while (start < m.size());
     return exitCodeFor(e.kind);

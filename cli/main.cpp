@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cstdlib>
+#include <cerrno>
 #include <cstring>
 #include <memory>
 #include <csignal>
@@ -55,10 +56,21 @@ int report(const std::string& prefix, const Error& e) {
     do {
         std::size_t end = m.find('\n', start);
         std::string line = m.substr(start, end == std::string::npos ? std::string::npos : end - start);
-        std::fprintf(stderr, "gouache: %s%s\n", prefix.c_str(), line.c_str());
+        std::fprintf(stderr, "gouache: %s%s\n", prefix.c_str(), printable(line).c_str());
         start = end == std::string::npos ? m.size() : end + 1;
     } while (start < m.size());
     return exitCodeFor(e.kind);
+}
+
+// What every command prints to stdout (a plan, a job script, node docs, progress) is an output
+// like a file: a write that failed (a full disk, a closed pipe) is exit 6 with a line saying so,
+// never a silent exit 0. Returns the exit code to leave with.
+int finishStdout(int rc) {
+    if (std::fflush(stdout) != 0 || std::ferror(stdout)) {
+        std::fprintf(stderr, "gouache: standard output: write failed: %s\n", std::strerror(errno ? errno : EIO));
+        return rc == 0 ? exitCodeFor(ErrorKind::Write) : rc;
+    }
+    return rc;
 }
 
 struct GraphOptions {
@@ -214,8 +226,8 @@ int loadGraph(const GraphOptions& o, std::optional<Graph>& out) {
     if (!load.ok()) {
         // Problems without a pointer (syntax, unreadable file) already start with the file name.
         for (const auto& p : load.problems)
-            if (p.where.empty()) std::fprintf(stderr, "gouache: %s\n", p.message.c_str());
-            else std::fprintf(stderr, "gouache: %s: %s\n", o.graphPath.c_str(), p.line().c_str());
+            if (p.where.empty()) std::fprintf(stderr, "gouache: %s\n", printable(p.message).c_str());
+            else std::fprintf(stderr, "gouache: %s: %s\n", o.graphPath.c_str(), printable(p.line()).c_str());
         return exitCodeFor(load.kind);
     }
     Graph g = std::move(*load.graph);
@@ -451,7 +463,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     // the GL context, the texture pool and the images (30-60 ms at 2048² on llvmpipe).
     std::cout.flush();
     std::fflush(nullptr);
-    std::_Exit(0);
+    std::_Exit(finishStdout(0));
 }
 
 int cmdValidate(const GraphOptions& go) {
@@ -903,7 +915,16 @@ int cmdInfo(const std::string& gpuOption) {
 
 }  // namespace
 
+int run(int argc, char** argv);
+
 int main(int argc, char** argv) {
+    // A reader that goes away (`| head`) makes writes to stdout fail with EPIPE instead of
+    // killing the process mid-render with its temporaries left behind.
+    std::signal(SIGPIPE, SIG_IGN);
+    return finishStdout(run(argc, argv));
+}
+
+int run(int argc, char** argv) {
     // render and batch touch hundreds of MiB of fresh memory (images, and the driver's textures,
     // which llvmpipe allocates with malloc and zeroes): on 4 KiB pages that first touch costs more
     // than the passes. glibc gives malloc'd memory transparent huge pages only when told at exec

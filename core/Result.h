@@ -103,6 +103,24 @@ using Status = Result<void>;
 
 inline Error makeError(ErrorKind kind, std::string message) { return Error(kind, std::move(message)); }
 
+// One message line as it may be printed: control characters (a NUL, a newline from a hostile
+// value) written as \xNN, so the line is neither cut short nor split.
+inline std::string printable(const std::string& line) {
+    static const char* hex = "0123456789abcdef";
+    std::string out;
+    out.reserve(line.size());
+    for (unsigned char c : line) {
+        if (c < 0x20 || c == 0x7f) {
+            out += "\\x";
+            out += hex[c >> 4];
+            out += hex[c & 15];
+        } else {
+            out += char(c);
+        }
+    }
+    return out;
+}
+
 }  // namespace gouache
 
 // Propagate an error from an expression returning Result<...>.

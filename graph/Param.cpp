@@ -1,6 +1,7 @@
 #include "graph/Param.h"
 
 #include <cmath>
+#include <limits>
 #include <cstdlib>
 #include <sstream>
 
@@ -100,8 +101,17 @@ static std::optional<std::string> checkType(const ParamSpec& spec, const ParamVa
     auto expected = [&](const std::string& what) {
         return "expected " + what + ", found " + kindOfValue(value) + " " + paramValueToString(value);
     };
+    // Every float reaches the GPU as a 32-bit float: beyond its range it would become ±Inf there
+    // (a shader constant `inf` does not even compile), so the schema stops at FLT_MAX.
     auto inRange = [&](double x) {
-        return std::isfinite(x) && (!spec.min || x >= *spec.min) && (!spec.max || x <= *spec.max);
+        return std::isfinite(x) && std::abs(x) <= double(std::numeric_limits<float>::max()) &&
+               (!spec.min || x >= *spec.min) && (!spec.max || x <= *spec.max);
+    };
+    auto beyondFloat = [&](double x) -> std::optional<std::string> {
+        if (std::isfinite(x) && std::abs(x) > double(std::numeric_limits<float>::max()))
+            return std::string(paramTypeName(spec.type)) + ": " + paramValueToString(ParamValue(x)) +
+                   " is beyond the 32-bit float range (±3.4e+38) the GPU computes in";
+        return std::nullopt;
     };
     switch (spec.type) {
         case ParamType::Bool:
@@ -117,6 +127,7 @@ static std::optional<std::string> checkType(const ParamSpec& spec, const ParamVa
             if (value.index() == 1) x = double(std::get<1>(value));
             else if (value.index() == 2) x = std::get<2>(value);
             else return expected(std::string("float") + rangeText(spec));
+            if (auto b = beyondFloat(x)) return b;
             if (!inRange(x)) return expected(std::string("finite float") + rangeText(spec));
             return std::nullopt;
         }
@@ -127,18 +138,26 @@ static std::optional<std::string> checkType(const ParamSpec& spec, const ParamVa
                                std::to_string(spec.components()) + " numbers" + rangeText(spec) + ")";
             if (value.index() != 3 || std::get<3>(value).size() != spec.components()) return expected(what);
             for (double x : std::get<3>(value))
+                if (auto b = beyondFloat(x)) return b;
+            for (double x : std::get<3>(value))
                 if (!inRange(x)) return expected(what);
             return std::nullopt;
         }
         case ParamType::String:
         case ParamType::Path:
             if (value.index() != 4) return expected(paramTypeName(spec.type));
+            // A NUL would cut a path short where the system reads it (o\0x.png writes `o`) and a
+            // message where it is printed.
+            if (std::get<4>(value).find('\0') != std::string::npos)
+                return std::string(paramTypeName(spec.type)) + " contains a NUL character";
             return std::nullopt;
         case ParamType::FloatList: {
             std::string what = "a list of numbers" +
                                (spec.group > 1 ? " in groups of " + std::to_string(spec.group) : std::string()) +
                                rangeText(spec);
             if (value.index() != 3 || std::get<3>(value).size() % spec.group != 0) return expected(what);
+            for (double x : std::get<3>(value))
+                if (auto b = beyondFloat(x)) return b;
             for (double x : std::get<3>(value))
                 if (!inRange(x)) return expected(what);
             return std::nullopt;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 
 namespace gouache {
@@ -351,6 +352,12 @@ std::optional<AnimationProblem> checkAnimation(const ParamSpec& spec, const Para
         const ParamKey& k = anim.keys[i];
         std::string at = "/keys/" + std::to_string(i);
         if (!std::isfinite(k.frame)) return AnimationProblem{at + "/0", "expected a finite frame number"};
+        // Interpolation divides by the distance between keys: frames of ±1e308 overflow it to inf.
+        if (std::fabs(k.frame) > 1e9) {
+            char frame[32];
+            std::snprintf(frame, sizeof frame, "%g", k.frame);
+            return AnimationProblem{at + "/0", std::string("frame ") + frame + " is outside [-1e9, 1e9]"};
+        }
         if (i > 0 && !(k.frame > anim.keys[i - 1].frame))
             return AnimationProblem{at + "/0", "key frames must increase: frame " + paramValueToString(k.frame) +
                                                    " follows frame " + paramValueToString(anim.keys[i - 1].frame)};

@@ -753,7 +753,9 @@ Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimi
     const auto& nodes = graph.nodes();
     if (limits.maxTextureSide > 0)
         for (const auto& v : plan.values) {
-            if (v.fused || v.constant) continue;  // no texture of its own
+            // A folded constant has no texture until a consumer that is not pixel-wise, or a
+            // requested output, materialises it at its size: held to the same limit.
+            if (v.fused) continue;  // no texture of its own
             if (v.size.width > limits.maxTextureSide || v.size.height > limits.maxTextureSide)
                 return Error(ErrorKind::InvalidGraph,
                              nodePointer(nodes[std::size_t(v.key.node)].id) + ": its image is " + std::to_string(v.size.width) +
@@ -765,7 +767,7 @@ Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimi
         int at = -1;
         for (const auto& v : plan.values) {
             const std::size_t b = std::size_t(v.size.width) * std::size_t(v.size.height) * gpu::bytesPerPixel(plan.settings.format);
-            if (!v.fused && !v.constant && b > largest) largest = b, at = v.key.node;
+            if (!v.fused && b > largest) largest = b, at = v.key.node;
         }
         return Error(ErrorKind::InvalidGraph,
                      "the plan needs " + gib(plan.peakLiveBytes) + " of textures at its peak (" +

@@ -702,7 +702,7 @@ NodeType makeReadType() {
     t.inputs = {};
     t.outputs = {"out"};
     t.params = {
-        pathParam("path", "", "image file to read; relative paths resolve against the graph file's folder"),
+        pathParam("path", "", "image file to read: EXR, TIFF, PNG or JPEG, known by its first bytes; relative paths resolve against the graph file's folder"),
         stringParam("channels", "",
                     "empty: R,G,B,A when present (one channel is replicated to RGB, missing alpha is 1); "
                     "or up to 4 comma-separated file channels mapped to R,G,B,A, e.g. diffuse.R,diffuse.G,diffuse.B"),
@@ -824,6 +824,18 @@ std::optional<std::string> checkCompressionName(const std::string& value, bool e
 
 // The compression a write asks for must be one its file's format has, with a level in range:
 // a PNG asked for "piz", a TIFF for "rle", or zip:99 used to be written with something else.
+// The formats write stores: those whose encoders Gouache drives and checks (OpenEXR, libtiff,
+// libpng and libjpeg through OpenImageIO). Others are refused at validation: OpenImageIO's other
+// writers are not held to the same checks (its JPEG 2000 writer leaves a file that does not open
+// for images under 32 pixels and reports success).
+Status checkWritableFormat(const std::string& path) {
+    std::string ext = lower(fs::path(path).extension().string());
+    for (const char* ok : {".exr", ".tif", ".tiff", ".png", ".jpg", ".jpeg"})
+        if (ext == ok) return {};
+    return Error(ErrorKind::InvalidGraph, (ext.empty() ? std::string("a path without an extension") : "'" + ext + "'") +
+                                              " is not a format write stores (exr, tif, tiff, png, jpg, jpeg)");
+}
+
 Status checkCompressionForFormat(const ParamSet& ps) {
     const std::string value = ps.getString("compression");
     if (value.empty()) return {};
@@ -1148,7 +1160,7 @@ NodeType makeWriteType() {
     t.inputs = {PortSpec{"in", false, "the image to write (linear premultiplied RGBA)"}};
     t.outputs = {};  // a sink
     t.params = {
-        pathParam("path", "", "file to write; the extension picks the format; the folder must exist"),
+        pathParam("path", "", "file to write: .exr, .tif/.tiff, .png or .jpg/.jpeg, the extension picks the format; the folder must exist"),
         enumParam("datatype", "auto", {"auto", "uint8", "uint16", "half", "float"},
                   "stored type: auto = uint8 for png/jpg, uint16 for tif, half for exr, float otherwise"),
         enumParam("transfer", "auto", {"auto", "linear", "srgb"},
@@ -1175,6 +1187,7 @@ NodeType makeWriteType() {
             return Error(ErrorKind::InvalidGraph, "write: the path param is empty").about("path");
         GOUACHE_TRY(allowedToWrite(ctx.settings, imageio::nodeFilePath(ctx.params, ctx.settings, ctx.baseDir), "path"));
         GOUACHE_TRY(checkWindowParams(ctx.params));
+        if (Status f = checkWritableFormat(ctx.params.getString("path")); !f.ok()) return Error(f.error()).about("path");
         if (Status c = checkCompressionForFormat(ctx.params); !c.ok()) return Error(c.error()).about("compression");
         if (const std::string cs = trim(ctx.params.getString("colorspace")); !cs.empty()) {
             auto proc = ioProcessor(cs, false, ctx.settings, ctx.baseDir);  // a bad name fails at validation
@@ -1282,6 +1295,11 @@ Result<std::vector<LayerEntry>> parseLayers(const std::string& text) {
         }
         if (trim(l.name).empty() || trim(l.name) != l.name)
             return Error(ErrorKind::InvalidGraph, where + ": the name is empty or has surrounding spaces");
+        // EXR channel names are C strings: a NUL would cut the name (to nothing, a file no reader opens).
+        for (unsigned char ch : l.name)
+            if (ch < 0x20 || ch == 0x7f)
+                return Error(ErrorKind::InvalidGraph, where + ": the name has a control character (" +
+                                                          std::to_string(int(ch)) + ")");
         if (l.channels != "rgba" && l.channels != "rgb" && l.channels != "xyz" && l.channels != "mono")
             return Error(ErrorKind::InvalidGraph, where + ".channels: \"" + l.channels + "\" is not rgba, rgb, xyz or mono");
         if (!l.pixelType.empty() && l.pixelType != "half" && l.pixelType != "float")

@@ -503,3 +503,73 @@ TEST(HostileInput, KeyCountsAreBounded) {
 
 }  // namespace
 }  // namespace gouache
+
+// What a seeded hostile campaign (scripts/hostile_campaign.py, ~8000 cases) found, one case each.
+TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
+    const std::string dir = gouache::test::makeTempDir("hostile-campaign");
+    auto graph = [&](const std::string& name, const std::string& nodes) {
+        return writeFile(dir + "/" + name, R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
+            "nodes": {)" + nodes + "}}");
+    };
+    auto expect = [](const CliRun& r, int code, const std::string& says, const char* what) {
+        EXPECT_EQ(r.code, code) << what << ": " << r.out;
+        EXPECT_NE(r.out.find(says), std::string::npos) << what << ": " << r.out;
+    };
+    // A file of a format whose OpenImageIO reader is not hardened (a damaged IFF corrupted the
+    // heap: SIGABRT) is refused by its first bytes, renamed or not; so is writing one (JPEG 2000
+    // under 32 px wrote a file that does not open, exit 0).
+    writeFile(dir + "/c.iff", std::string("FOR4\0\0\0\x40" "CIMG", 12) + std::string(64, 'x'));
+    writeFile(dir + "/c.png", std::string("FOR4\0\0\0\x40" "CIMG", 12) + std::string(64, 'x'));
+    for (const char* f : {"c.iff", "c.png"}) {
+        const std::string g = graph(std::string("r-") + f + ".json",
+                                    std::string(R"("r": {"type": "read", "params": {"path": ")") + f + R"("}},
+            "w": {"type": "write", "inputs": {"in": "r"}, "params": {"path": "o.png"}})");
+        expect(runCli("render -q " + g), 4, "not a PNG, JPEG, TIFF or EXR file", f);
+    }
+    expect(runCli("validate " + graph("jp2.json", R"("c": {"type": "constant"},
+            "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o.jp2"}})")),
+           3, "/nodes/w/params/path: '.jp2' is not a format write stores", "jp2");
+    // A NUL in a layer name (exit 1: "unexpected: Image channel name cannot be an empty string")
+    // or in a path (o\0x.png wrote `o`), and in a node id (the message was cut at the NUL).
+    expect(runCli("validate " + graph("nul-layer.json", R"("c": {"type": "constant"},
+            "w": {"type": "write_layers", "inputs": {"in": "c", "layer1": "c"},
+                  "params": {"path": "l.exr", "layers": ["\u0000"], "multipart": true}})")),
+           3, "/nodes/w/params/layers: layers[0]: the name has a control character", "NUL layer");
+    expect(runCli("validate " + graph("nul-path.json", R"("c": {"type": "constant"},
+            "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o\u0000x.png"}})")),
+           3, "/nodes/w/params/path: path contains a NUL character", "NUL path");
+    expect(runCli("validate " + graph("nul-id.json", R"("c\u0000": {"type": "constant"})")), 3, "/nodes/c\\x00: invalid node id",
+           "NUL id");
+    // A finite colour beyond float (1e39 became `inf` in a shader: exit 7).
+    expect(runCli("validate " + graph("inf.json", R"("c": {"type": "constant", "params": {"color": [0, 1e39, 0, 1]}},
+            "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o.exr"}})")),
+           3, "/nodes/c/params/color: color: 1e+39 is beyond the 32-bit float range", "1e39");
+    // Key frames of ±1e308 (their distance overflowed to a NaN value).
+    expect(runCli("validate " + graph("keys.json", R"("n": {"type": "noise", "params": {"z": {"keys": [[-1e308, 0], [1e308, 1]], "interp": "smooth"}}},
+            "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "o.exr"}})")),
+           3, "/nodes/n/params/z/keys/0/0: frame -1e+308 is outside [-1e9, 1e9]", "keys");
+    // A constant larger than any texture (it passed validate; 16384x32768 took 17 GB, then exit 7).
+    expect(runCli("validate " + graph("big.json", R"("c": {"type": "constant", "params": {"width": 40000, "height": 8}},
+            "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o.png"}})")),
+           3, "/nodes/c: its image is 40000x8, larger than the largest texture", "big constant");
+    // stdout is an output: a full one is exit 6 (it was 0 with the job script lost), and a reader
+    // that goes away is a failed write, not SIGPIPE (which left temporaries).
+    const std::string one = graph("one.json", R"("c": {"type": "constant"},
+            "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o.####.png"}})");
+    expect(runCli("farm slurm " + one + " --frames 1-4 > /dev/full"), 6, "standard output: write failed", "/dev/full");
+    expect(runCli("plan " + one + " > /dev/full"), 6, "standard output: write failed", "plan /dev/full");
+    CliRun piped = gouache::test::runShell("cd " + dir + " && (" + gouache::test::timeoutFor(20) + GOUACHE_CLI + " render " + one +
+                                           " --frames 1-40 --progress json 2>err.txt; echo $? >rc.txt) | head -c 1 >/dev/null; cat rc.txt err.txt");
+    EXPECT_EQ(piped.out.rfind("6\n", 0), 0u) << piped.out;
+    EXPECT_NE(piped.out.find("standard output: write failed: Broken pipe"), std::string::npos) << piped.out;
+    // Slurm options are lines of the script: a newline would be a shell command. A FIFO as the
+    // script blocked forever.
+    expect(runCli("farm slurm " + one + " --frames 1-2 --partition \"$(printf 'gpu\\ntouch " + dir + "/INJECTED')\""), 2,
+           "--partition may hold", "partition");
+    EXPECT_FALSE(std::filesystem::exists(dir + "/INJECTED"));
+    expect(runCli("farm slurm " + one + " --frames 1-2 --time '1:00;id'"), 2, "--time is Slurm's", "time");
+    ASSERT_EQ(::mkfifo((dir + "/fifo").c_str(), 0600), 0);
+    expect(runCli("farm slurm " + one + " --frames 1-4 --script " + dir + "/fifo"), 6, "is not a regular file", "fifo");
+    for (const auto& e : std::filesystem::directory_iterator(dir))
+        EXPECT_EQ(e.path().filename().string().find("gouache-tmp"), std::string::npos) << e.path();
+}

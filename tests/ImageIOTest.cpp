@@ -623,10 +623,10 @@ TEST(ImageIOGpu, FailedWriteLeavesNoTemporary) {
     TempDir dir;
     std::string src = dir.file("src.exr");
     writeWithOiio(src, kW, kH, {"R", "G", "B", "A"}, OIIO::TypeDesc::FLOAT, kPremultiplied, false);
-    // An extension no OIIO plugin writes.
+    // An extension write does not store: refused before anything is written (checkWritableFormat).
     Status st = runReadWrite(src, dir.file("out.nosuchformat"));
     ASSERT_FALSE(st.ok());
-    EXPECT_EQ(st.error().kind, ErrorKind::Write);
+    EXPECT_EQ(st.error().kind, ErrorKind::InvalidGraph);
     EXPECT_FALSE(contains(st.geterror(), ".gouache-tmp-")) << st.geterror();  // names the real path
     EXPECT_EQ(dir.entries(), std::vector<std::string>{"src.exr"});
 }

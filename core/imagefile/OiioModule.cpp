@@ -124,14 +124,44 @@ OIIO::ImageSpec specOf(const ImagePart& p) {
     return spec;
 }
 
+// The OpenImageIO reader for the file's first bytes, or null for a format not read.
+const char* formatOf(const std::string& path) {
+    unsigned char m[8] = {};
+    std::FILE* f = std::fopen(path.c_str(), "rb");
+    if (!f) return "png";  // let the reader say why it cannot open it
+    const std::size_t n = std::fread(m, 1, sizeof m, f);
+    std::fclose(f);
+    static const unsigned char png[8] = {0x89, 'P', 'N', 'G', 0x0d, 0x0a, 0x1a, 0x0a};
+    if (n >= 8 && std::memcmp(m, png, 8) == 0) return "png";
+    if (n >= 3 && m[0] == 0xff && m[1] == 0xd8 && m[2] == 0xff) return "jpeg";
+    if (n >= 4 && ((m[0] == 'I' && m[1] == 'I' && (m[2] == 42 || m[2] == 43) && m[3] == 0) ||
+                   (m[0] == 'M' && m[1] == 'M' && m[2] == 0 && (m[3] == 42 || m[3] == 43))))
+        return "tiff";
+    if (n >= 4 && m[0] == 0x76 && m[1] == 0x2f && m[2] == 0x31 && m[3] == 0x01) return "openexr";
+    return nullptr;
+}
+
 class OiioCodec final : public ImageCodec {
 public:
     std::unique_ptr<ImageReader> open(const std::string& path, std::string& error) override {
+        // Only formats whose decoders are hardened against damaged files (libpng, libjpeg-turbo,
+        // libtiff: all fuzzed continuously), chosen by the file's first bytes, and no fallback:
+        // OpenImageIO's open() tries every reader it has on a file its first pick declines, and
+        // some (its IFF reader) corrupt the heap on a damaged file.
+        const char* format = formatOf(path);
+        if (!format) {
+            error = path + ": not a PNG, JPEG, TIFF or EXR file (Gouache reads no other formats: their decoders are "
+                           "not hardened against damaged files)";
+            return nullptr;
+        }
         OIIO::ImageSpec config;
         config.attribute("oiio:UnassociatedAlpha", 1);  // hand back what is stored: straight stays straight
-        auto in = OIIO::ImageInput::open(path, &config);
-        if (!in) {
-            error = oneLine(OIIO::geterror());
+        auto in = OIIO::ImageInput::create(format, false, &config);
+        OIIO::ImageSpec opened;
+        if (!in || !in->open(path, opened, config)) {
+            std::string why = in ? in->geterror() : std::string();
+            if (why.empty()) why = OIIO::geterror();
+            error = oneLine(why.empty() ? path + ": cannot be opened as " + format : why);
             return nullptr;
         }
         std::vector<ImagePart> parts{partOf(in->spec())};
