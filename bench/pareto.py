@@ -1,26 +1,30 @@
 #!/usr/bin/env python3
-"""The Pareto plot: run time against max error, log axes, one point per algorithm × format.
+"""The accuracy/time trade-offs, drawn where there is one (gnuplot, Debian: gnuplot-nox).
 
-Reads every CSV under --results that has the columns node, variant, format, size, gpu_ms and max_abs
-(gouache_bench's nodes.csv; any other bench that writes the same columns joins in; blur_bench's
-blur.csv joins with its σ = 8 rows as blur's algorithm points), takes each point at the smallest size that has an error, and plots GPU ms (or, for CPU rows
-such as OCIO's CPU processor, their wall ms) against max abs error. Colours: node family (the
-`family` column, else the node); shapes: working format. The Pareto front (no other point of the
-same format is both faster and more accurate) is drawn and its points labelled. Errors of 0 are
-drawn at 1e-10. Uses gnuplot (Debian: gnuplot-nox), else matplotlib; standard library otherwise.
+Three panels, log axes, max abs error against the fp64 reference versus GPU time:
+  1, 2. blur's algorithms (exact, linear, box3, recursive, pyramid) at each sigma of blur_bench's
+        sweep (bench/results/blur.csv, 512x512, the size every sigma was measured at), float and
+        half: per sigma the Pareto front (no other algorithm of that sigma is both faster and more
+        accurate) is drawn as a line through filled points, dominated algorithms hollow; the dashed
+        line is blur's stated tolerance in that format (`gouache nodes blur`), what the exact
+        algorithm is held to.
+  3.    float against half per node type (bench/results/nodes.csv, 512x512, each type's first
+        variant): an arrow from the float point to the half point. Half is the faster choice only
+        where the arrow points left; its error is the price.
+Every number comes from the CSVs; the title names their commits.
 
-  bench/pareto.py [--results bench/results] [--out bench/results/pareto.png]
+  bench/pareto.py [--results bench/results] [--out bench/results/pareto.png] [--gouache build/gouache]
 """
 import argparse
 import csv
-import glob
 import math
 import os
 import shutil
 import subprocess
 import sys
+import tempfile
 
-FLOOR = 1e-10
+FLOOR = 1e-9  # errors of 0 are drawn here
 
 
 def num(s):
@@ -31,211 +35,143 @@ def num(s):
     return v if math.isfinite(v) else None
 
 
-def load(results):
-    points = {}
-    for path in sorted(glob.glob(os.path.join(results, "*.csv"))):
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
-        if rows and {"algorithm", "sigma", "format", "gpu_ms", "max_abs"} <= set(rows[0]) and "node" not in rows[0]:
-            # blur_bench's sweep: one σ of it (8 px where it has that), as blur's algorithm points.
-            sigmas = sorted({num(r["sigma"]) for r in rows if num(r["sigma"]) is not None})
-            pick = 8.0 if 8.0 in sigmas else (sigmas[len(sigmas) // 2] if sigmas else None)
-            rows = [dict(r, node="blur", variant=f"{r['algorithm']} s={r['sigma']}", family="filter")
-                    for r in rows if num(r["sigma"]) == pick]
-        if not rows or not {"node", "variant", "format", "size", "gpu_ms", "max_abs"} <= set(rows[0]):
+def rows_of(path):
+    if not os.path.exists(path):
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def blur_points(rows, fmt):
+    """{sigma: [(algorithm, ms, err)]} at 512^2 for one format."""
+    out = {}
+    for r in rows:
+        if r["format"] != fmt or r["size"] != "512":
             continue
-        for r in rows:
-            err = num(r["max_abs"])
-            t = num(r["gpu_ms"])
-            if t is None:
-                t = num(r.get("wall_ms"))
-            size = num(r["size"])
-            if err is None or t is None or size is None:
-                continue
-            key = (r["node"], r["variant"], r["format"])
-            if key not in points or size < points[key]["size"]:
-                points[key] = {"node": r["node"], "variant": r["variant"], "format": r["format"],
-                               "family": r.get("family") or r["node"], "size": int(size), "ms": max(t, 1e-3),
-                               "err": max(err, FLOOR), "src": os.path.basename(path)}
-    return list(points.values())
-
-
-def pareto(points):
-    """Points on their own node type's front (no point of the same node is both faster and more
-    accurate), for node types whose variants are alternatives for one job (algorithms, filters,
-    point/dab/octave counts, GPU vs CPU): blend modes are different operations, so not those."""
-    front = set()
-    by_node = {}
-    for p in points:
-        by_node.setdefault(p["node"], []).append(p)
-    for node, pts in by_node.items():
-        if pts[0]["family"] in ("blend", "generator"):
+        s, t, e = num(r["sigma"]), num(r["gpu_ms"]), num(r["max_abs"])
+        if s is None or t is None or e is None:
             continue
-        pts = sorted(pts, key=lambda p: (p["ms"], p["err"]))
-        best = math.inf
-        for p in pts:
-            if p["err"] < best:
-                front.add(id(p))
-                best = p["err"]
-    return front
+        pts = out.setdefault(s, [])
+        if all(p[0] != r["algorithm"] for p in pts):
+            pts.append((r["algorithm"], t, max(e, FLOOR)))
+    return out
 
 
-def label(p):
-    return p["node"] + (" " + p["variant"] if p["variant"] else "")
-
-
-def place_labels(sel, xr, yr):
-    """gnuplot `set label` lines for the front's points, each placed at the first of eight spots
-    around its point (right or left, above or below, near or farther) whose box overlaps no label
-    placed before it, else at the spot with the least overlap. Boxes are estimated in pixels of the
-    1600x1100 canvas (plot area about 1280x1000, font 7: about 5.2 x 10 pixels a character)."""
-    W, H, CW, CH = 1280.0, 1000.0, 5.2, 10.0
-    def px(p):
-        return ((math.log10(max(p["ms"], 1e-12)) - xr[0]) / (xr[1] - xr[0]) * W,
-                (math.log10(max(p["err"], 1e-12)) - yr[0]) / (yr[1] - yr[0]) * H)
-    spots = [(6, 3, "left"), (6, -12, "left"), (-6, 3, "right"), (-6, -12, "right"),
-             (6, 14, "left"), (6, -23, "left"), (-6, 14, "right"), (-6, -23, "right")]
-    def overlap(a, b):
-        return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    placed, lines = [], []
-    for p in sorted(sel, key=lambda p: (p["err"], p["ms"])):
-        text = (label(p) + " " + p["format"]).replace('"', "'")
-        x, y = px(p)
-        w = len(text) * CW
-        best = None
-        for dx, dy, align in spots:
-            x0 = x + dx if align == "left" else x + dx - w
-            box = (x0, y + dy, x0 + w, y + dy + CH)
-            cost = sum(overlap(box, b) for b in placed)
-            if box[0] < 0 or box[2] > W:
-                cost += w * CH  # leaving the plot area counts as a full overlap
-            if best is None or cost < best[0]:
-                best = (cost, dx, dy, align, box)
-            if cost == 0:
-                break
-        _, dx, dy, align, box = best
-        placed.append(box)
-        lines.append(f'set label "{text}" at {p["ms"]:.6g},{p["err"]:.6g} {align} '
-                     f"offset screen {dx / 1600:.4f},{dy / 1100:.4f} font ',7' front")
-    return lines
-
-
-def plot_gnuplot(points, front, out, title):
-    work = out + ".d"
-    os.makedirs(work, exist_ok=True)
-    families = sorted({p["family"] for p in points})
-    formats = sorted({p["format"] for p in points})
-    shapes = {"float": 7, "half": 5, "cpu-f32": 9}
-    palette = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-               "#bcbd22", "#17becf", "#000000", "#aec7e8"]
-    plots = []
-    for fi, fam in enumerate(families):
-        for fmt in formats:
-            sel = [p for p in points if p["family"] == fam and p["format"] == fmt]
-            if not sel:
-                continue
-            dat = os.path.join(work, f"{fi}-{fmt}.dat")
-            with open(dat, "w") as f:
-                for p in sel:
-                    f.write(f"{p['ms']:.6g}\t{p['err']:.6g}\n")
-            title_txt = f"{fam} ({fmt})"
-            plots.append(f"'{dat}' using 1:2 with points pt {shapes.get(fmt, 1)} ps 1.3 lc rgb '{palette[fi % len(palette)]}' "
-                         f"title \"{title_txt}\"")
-    sel = [p for p in points if id(p) in front]
-    # Fixed axis ranges (whole decades), so that label boxes can be laid out in pixels.
-    pos = lambda v: max(v, 1e-12)  # log axes: a 0 would have no place
-    lx0 = math.floor(math.log10(pos(min(p["ms"] for p in points))))
-    lx1 = max(lx0 + 1, math.ceil(math.log10(pos(max(p["ms"] for p in points)))))
-    ly0 = math.floor(math.log10(pos(min(p["err"] for p in points))))
-    ly1 = max(ly0 + 1, math.ceil(math.log10(pos(max(p["err"] for p in points)))))
-    labels = "\n".join(place_labels(sel, (lx0, lx1), (ly0, ly1)))
-    script = f"""
-set terminal pngcairo size 1600,1100 font ',10' noenhanced
-set output '{out}'
-set logscale xy
-set format x '10^{{%L}}'
-set format y '10^{{%L}}'
-set xlabel 'run time (ms): GPU timer queries for Gouache passes; wall time for cpu-f32 rows'
-set ylabel 'max abs error against the fp64 CPU reference'
-set title "{title}"
-set grid
-set key outside right top
-set xrange [1e{lx0}:1e{lx1}]
-set yrange [1e{ly0}:1e{ly1}]
-{labels}
-plot {', '.join(plots)}
-"""
-    script = script if _has_cairo() else script.replace(
-        "set terminal pngcairo size 1600,1100 font ',10' noenhanced", "set terminal png size 1600,1100")
-    with open(os.path.join(work, "pareto.gp"), "w") as f:
-        f.write(script)
-    p = subprocess.run(["gnuplot", os.path.join(work, "pareto.gp")], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                       text=True)
-    if p.returncode != 0:
-        print(p.stdout, file=sys.stderr)
-        return False
-    shutil.rmtree(work, ignore_errors=True)
-    return True
-
-
-def _has_cairo():
-    p = subprocess.run(["gnuplot", "-e", "set terminal"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    return "pngcairo" in p.stdout
-
-
-def plot_matplotlib(points, front, out, title):
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return False
-    fig, ax = plt.subplots(figsize=(16, 11))
-    families = sorted({p["family"] for p in points})
-    markers = {"float": "o", "half": "^", "cpu-f32": "s"}
-    for fi, fam in enumerate(families):
-        for fmt in sorted({p["format"] for p in points}):
-            sel = [p for p in points if p["family"] == fam and p["format"] == fmt]
-            if sel:
-                ax.scatter([p["ms"] for p in sel], [p["err"] for p in sel], marker=markers.get(fmt, "x"),
-                           color=f"C{fi % 10}", label=f"{fam} ({fmt})")
+def front(points):
+    """The points no other point beats in both time and error."""
+    keep = []
     for p in points:
-        if id(p) in front:
-            ax.annotate(label(p), (p["ms"], p["err"]), fontsize=7, xytext=(4, 3), textcoords="offset points")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("run time (ms)")
-    ax.set_ylabel("max abs error against the fp64 CPU reference")
-    ax.set_title(title)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1, 0.5))
-    fig.tight_layout()
-    fig.savefig(out, dpi=100)
-    return True
+        if not any(q is not p and q[1] <= p[1] and q[2] <= p[2] and (q[1] < p[1] or q[2] < p[2]) for q in points):
+            keep.append(p)
+    return sorted(keep, key=lambda p: p[1])
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--results", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "results"))
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--results", default="bench/results")
     ap.add_argument("--out", default=None)
-    args = ap.parse_args()
-    out = os.path.abspath(args.out or os.path.join(args.results, "pareto.png"))
-    points = load(args.results)
-    if not points:
-        print("pareto: no rows with both a time and an error under " + args.results, file=sys.stderr)
+    ap.add_argument("--gouache", default="build/gouache", help="for blur's stated tolerance (gouache nodes --json blur)")
+    a = ap.parse_args()
+    out = a.out or os.path.join(a.results, "pareto.png")
+    gnuplot = shutil.which("gnuplot")
+    if not gnuplot:
+        print("pareto.py: gnuplot not found (Debian: gnuplot-nox)", file=sys.stderr)
         return 1
-    front = pareto(points)
-    sizes = sorted({p["size"] for p in points})
-    title = (f"Run time vs error, one point per algorithm x format ({', '.join(str(s) + 'x' + str(s) for s in sizes)}); "
-             "errors of 0 drawn at 1e-10")
-    ok = shutil.which("gnuplot") and plot_gnuplot(points, front, out, title)
-    if not ok:
-        ok = plot_matplotlib(points, front, out, title)
-    if not ok:
-        print("pareto: neither gnuplot nor matplotlib is available (scripts/bench-setup.sh installs gnuplot-nox)",
-              file=sys.stderr)
+    blur = rows_of(os.path.join(a.results, "blur.csv"))
+    nodes = rows_of(os.path.join(a.results, "nodes.csv"))
+    if not blur or not nodes:
+        print("pareto.py: needs blur.csv and nodes.csv under " + a.results, file=sys.stderr)
         return 1
-    print(f"pareto: {len(points)} points ({len(front)} on the fronts) -> {out}")
+    # blur's stated tolerance per format, as `gouache nodes` states it.
+    tol = {}
+    try:
+        import json
+        info = json.loads(subprocess.run([a.gouache, "nodes", "--json", "blur"], capture_output=True, text=True,
+                                         check=True).stdout)
+        tol = {k: float(v) for k, v in info[0]["tolerance"].items() if k in ("float", "half")}
+    except (OSError, ValueError, KeyError, IndexError, subprocess.CalledProcessError):
+        print(f"pareto.py: no stated tolerance from {a.gouache} (the line is left out)", file=sys.stderr)
+    tmp = tempfile.mkdtemp(prefix="gouache-pareto-")
+    script = []
+    script.append(f'set terminal pngcairo enhanced size 1800,650 font ",10"\nset output "{out}"')
+    script.append('set multiplot layout 1,3 title "Accuracy against GPU time (llvmpipe, 512x512; '
+                  'bench/results/blur.csv and nodes.csv)" font ",12"')
+    script.append('set logscale xy\nset format x "10^{%L}"\nset format y "10^{%L}"\nset grid xtics ytics lc rgb "#dddddd"')
+    script.append('set key top right box opaque font ",9"')
+    sigma_colors = ["#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d"]
+    printed = []
+    for fmt in ("float", "half"):
+        pts = blur_points(blur, fmt)
+        files = []
+        for i, (s, p) in enumerate(sorted(pts.items())):
+            f_all = os.path.join(tmp, f"blur-{fmt}-{s:g}-all.dat")
+            f_front = os.path.join(tmp, f"blur-{fmt}-{s:g}-front.dat")
+            with open(f_all, "w") as fa:
+                for alg, t, e in p:
+                    fa.write(f"{t} {e} {alg}\n")
+            fr = front(p)
+            with open(f_front, "w") as ff:
+                for alg, t, e in fr:
+                    ff.write(f"{t} {e} {alg}\n")
+            color = sigma_colors[i % len(sigma_colors)]
+            files.append((s, f_all, f_front, color))
+            printed.append(f"blur {fmt} sigma {s:g}: front " + ", ".join(f"{alg} ({t:.2f} ms, {e:.2g})" for alg, t, e in fr) +
+                           "; dominated " + (", ".join(alg for alg, t, e in p if (alg, t, e) not in fr) or "none"))
+        script.append(f'set title "blur: algorithms per sigma, {fmt} working format\\n'
+                      f'filled = on the front of its sigma, hollow = dominated"')
+        script.append('set xlabel "GPU ms (timer queries)"\nset ylabel "max abs error vs the fp64 exact Gaussian"')
+        script.append("set yrange [1e-9:1]")
+        plots = []
+        for s, f_all, f_front, color in files:
+            plots.append(f'"{f_front}" using 1:2 with linespoints pt 7 ps 1.3 lw 2 lc rgb "{color}" title "sigma {s:g}"')
+            plots.append(f'"{f_all}" using 1:2 with points pt 6 ps 1.3 lc rgb "{color}" notitle')
+            plots.append(f'"{f_all}" using 1:2:3 with labels offset 0.8,0.5 left font ",8" noenhanced tc rgb "{color}" notitle')
+        if tol.get(fmt):
+            plots.append(f'{tol[fmt]} with lines dt 2 lw 2 lc rgb "black" title "stated tolerance ({tol[fmt]:g})"')
+        script.append("plot " + ", \\\n     ".join(plots))
+    # Panel 3: float -> half per node type, the first variant of each.
+    arrows = []
+    first = {}
+    for r in nodes:
+        if r["size"] != "512" or r["format"] not in ("float", "half"):
+            continue
+        key = (r["node"], r["variant"])
+        if r["node"] not in first:
+            first[r["node"]] = r["variant"]
+        if first[r["node"]] != r["variant"]:
+            continue
+        t, e = num(r["gpu_ms"]), num(r["max_abs"])
+        if t is None or e is None:
+            continue
+        arrows.append((r["node"], r["format"], t, max(e, FLOOR)))
+    pairs = {}
+    for node, fmt, t, e in arrows:
+        pairs.setdefault(node, {})[fmt] = (t, e)
+    f_vec = os.path.join(tmp, "nodes-vec.dat")
+    f_pts = os.path.join(tmp, "nodes-float.dat")
+    with open(f_vec, "w") as fv, open(f_pts, "w") as fp:
+        for node, p in sorted(pairs.items()):
+            if "float" in p and "half" in p:
+                (t0, e0), (t1, e1) = p["float"], p["half"]
+                fv.write(f"{t0} {e0} {t1 - t0} {e1 - e0}\n")
+                fp.write(f"{t0} {e0} {node}\n")
+                printed.append(f"{node}: float {t0:.2f} ms / {e0:.2g}, half {t1:.2f} ms / {e1:.2g}")
+    script.append('set title "float -> half per node type (first variant)\\nthe arrow points to the half result"')
+    script.append('set xlabel "GPU ms (timer queries)"\nset ylabel "max abs error vs the fp64 reference"\nset yrange [1e-9:1]')
+    script.append(f'plot "{f_vec}" using 1:2:3:4 with vectors head filled size screen 0.008,20 lw 1.2 lc rgb "#377eb8" '
+                  f'title "float -> half", "{f_pts}" using 1:2 with points pt 7 ps 0.9 lc rgb "#e41a1c" title "float", '
+                  f'"{f_pts}" using 1:2:3 with labels offset 0.6,-0.6 left font ",7" noenhanced notitle')
+    script.append("unset multiplot")
+    sp = os.path.join(tmp, "plot.gp")
+    with open(sp, "w") as f:
+        f.write("\n".join(script) + "\n")
+    r = subprocess.run([gnuplot, sp], capture_output=True, text=True)
+    if r.returncode != 0:
+        print(r.stderr, file=sys.stderr)
+        return 1
+    for line in printed:
+        print(line)
+    print(f"wrote {out}")
     return 0
 
 

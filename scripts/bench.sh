@@ -153,7 +153,7 @@ load_end=$(cut -d' ' -f1-3 /proc/loadavg)
       startup.*) what="start-up of commands that do no image work, and whether they load OpenImageIO (startup_bench.sh)" ;;
       bandwidth.*) what="a copy pass's bytes/s against the device's own texture copy (bandwidth_bench)" ;;
       agreement.*) what="peers as independent oracles: max abs / RMS difference (peers.py)" ;;
-      pareto.png) what="Pareto plot: GPU time vs max error at the smallest size, log axes (pareto.py)" ;;
+      pareto.png) what="trade-offs: blur's algorithms per sigma with their Pareto fronts and stated tolerance, float and half; float vs half per node (pareto.py)" ;;
       render-mix-keypoints.md) what="render_mix 4 vs 64 key points, image and world space: runs by hand with gouache_bench --filter, dated in the file" ;;
       *) what="from ${b%.*}_bench" ;;
     esac
