@@ -487,7 +487,12 @@ void registerLiquefy(NodeRegistry& registry) {
     // up to 1000 px and grows in proportion beyond, as the transforms' does.
     t.toleranceFloat = 4e-5;
     t.toleranceHalf = 3e-3;
-    t.toleranceNote = "float: for sampling positions up to 1000 px from the origin; beyond, in proportion to the distance";
+    // |scale| multiplies the half offsets' rounding (measured half 4.0e-3 at scale ±100, the edge).
+    t.toleranceFor = [](const ParamSet& ps) {
+        return NodeType::Tolerance{4e-5, 3e-3 * std::max(1.0, std::abs(ps.getFloat("scale")) / 50.0)};
+    };
+    t.toleranceNote = "float: for sampling positions up to 1000 px from the origin; beyond, in proportion to the "
+                      "distance; half: times max(1, |scale| / 50)";
     // Regions: the warp may fetch from anywhere the offsets reach: the whole input.
     t.inputRegion = [](const SizeContext& c, const Rect&, int) { return Rect::of(*c.inputs[0]); };
     t.scratchSizes = [](const SizeContext& c) { return std::vector<ScratchTexture>{{*c.inputs[0], {}}}; };

@@ -318,6 +318,23 @@ void registerBlur(NodeRegistry& registry) {
     // (Gauss.h), enforced by tests/BlurAlgorithmsTest.cpp.
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 2e-3;
+    t.toleranceFor = [](const ParamSet& ps) {
+        NodeType::Tolerance tol{1e-6, 2e-3};
+        const std::string name = ps.getString("algorithm");
+        if (name == "auto") {
+            const double t = ps.getFloat("tolerance");  // the pick's measured error is at most t
+            if (t > 0) tol = {std::max(tol.fp32, t), std::max(tol.fp16, t)};
+            return tol;
+        }
+        const double sigma = std::max(axisValue(ps, "sigma", "sigma_x"), axisValue(ps, "sigma", "sigma_y"));
+        if (auto a = filter::parseBlurAlgorithm(name)) {
+            if (auto b = filter::blurErrorBound(*a, sigma, gpu::Format::RGBA32F)) tol.fp32 = std::max(tol.fp32, *b);
+            if (auto b = filter::blurErrorBound(*a, sigma, gpu::Format::RGBA16F)) tol.fp16 = std::max(tol.fp16, *b);
+        }
+        return tol;
+    };
+    t.toleranceNote = "algorithm box3, recursive or pyramid: that algorithm's bound at the sigma (filter::kBlurBounds); "
+                      "auto with a tolerance t > 0: at most t";
     // σ 0 on both axes: the output is the input (no pass; the copy below is the fallback).
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
         if (axisValue(c.params, "sigma", "sigma_x") == 0 && axisValue(c.params, "sigma", "sigma_y") == 0) return 0;
@@ -424,8 +441,15 @@ void registerBoxBlur(NodeRegistry& registry) {
         boundaryParam(),
     };
     // Measured (FilterBoxBlur.*, llvmpipe, noise, radii 3 x 1): fp32 max rel 1.3e-7, half 9.3e-4.
+    // Each pass sums 2r + 1 terms in fp32: the rounding grows with the window (measured 5.6e-6 at
+    // r = 300, the range's edge), so the float bound is max(1e-6, (2r + 1) · 1.2e-8).
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 2e-3;
+    t.toleranceFor = [](const ParamSet& ps) {
+        const int r = std::max(axisRadius(ps, "radius_x"), axisRadius(ps, "radius_y"));
+        return NodeType::Tolerance{std::max(1e-6, (2.0 * r + 1) * 1.2e-8), 2e-3};
+    };
+    t.toleranceNote = "float: max(1e-6, (2r + 1) x 1.2e-8) for the larger radius r (sums of 2r + 1 terms)";
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
         if (axisRadius(c.params, "radius_x") == 0 && axisRadius(c.params, "radius_y") == 0) return 0;
         return std::nullopt;
@@ -591,6 +615,13 @@ void registerUnsharpMask(NodeRegistry& registry) {
     // 1.9e-3 (the output adds amount × a half-rounded difference to the half-rounded input).
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 3e-3;
+    // amount multiplies the difference's error (measured at amount 100, the range's edge: fp32
+    // 6.8e-6, half 0.062).
+    t.toleranceFor = [](const ParamSet& ps) {
+        const double k = std::max(1.0, 0.25 * ps.getFloat("amount"));
+        return NodeType::Tolerance{1e-6 * k, 3e-3 * k};
+    };
+    t.toleranceNote = "times max(1, amount / 4) (the amount scales the difference's error)";
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
         if (c.params.getFloat("amount") == 0 || c.params.getFloat("radius") == 0) return 0;
         return std::nullopt;

@@ -399,6 +399,28 @@ void registerNoiseNodes(NodeRegistry& registry) {
     // values just above 1).
     t.toleranceFloat = 4e-6;
     t.toleranceHalf = 1.5e-3;
+    // Far from those settings the fp32 in-image lattice position dominates: octave i has
+    // c_i = max(scale)·beta^i cells across the image, a position error of ~c_i·2^-24 cells, which
+    // the output weighs by 1/alpha^i over the normalisation (S for unit range, times volparam/3
+    // for seed_remap; 1 for raw). So the bound adds 4·2^-24·Σ_i c_i/alpha^i / N: measured fp32
+    // 2.9e-3 at beta 16 (6 octaves, 4.2M cells in the last), 4.6e-6 at alpha 0.1.
+    t.toleranceFor = [](const ParamSet& ps) {
+        const auto& sc = ps.getVector("scale");
+        const double alpha = ps.getFloat("alpha"), beta = ps.getFloat("beta");
+        double cells = std::max(sc[0], sc[1]), amp = 1, sum = 0, ampSum = 0;
+        for (std::int64_t i = 0; i < ps.getInt("octaves"); ++i) {
+            sum += cells * amp;
+            ampSum += amp;
+            cells *= beta;
+            amp /= alpha;
+        }
+        double norm = ps.getString("range") == "raw" ? 1.0 : ampSum;
+        if (ps.getString("mode") == "seed_remap") norm /= std::max(1.0, ps.getFloat("volparam") / 3.0);
+        const double lattice = 4.0 * std::ldexp(1.0, -24) * sum / norm;
+        return NodeType::Tolerance{4e-6 + lattice, 1.5e-3 + lattice};
+    };
+    t.toleranceNote = "plus 4·2^-24·Σ_i max(scale)·beta^i/alpha^i over the normalisation (S = Σ 1/alpha^i for unit "
+                      "range, S·3/volparam for seed_remap, 1 for raw): the fp32 in-image lattice position";
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         Size s = sizeFor(c.params, c.settings);
         GOUACHE_TRY(makeSetup(c.params, s));  // report impossible lattices at planning time

@@ -412,6 +412,12 @@ void registerWatercolorNodes(NodeRegistry& registry) {
     // each smoothing pass rounded again, the output rounded once more; 7e-4 for one layer alone).
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 3e-3;
+    // In half every smoothing pass rounds its scratch to half: the error walks with the number of
+    // passes (measured 9.0e-3 after 100, the range's edge).
+    t.toleranceFor = [](const ParamSet& ps) {
+        return NodeType::Tolerance{1e-6, 3e-3 * std::max(1.0, std::sqrt(smoothingPasses(ps) / 4.0))};
+    };
+    t.toleranceNote = "half: times max(1, sqrt(N / 4)) for N unlit smoothings (each rounds to half)";
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         return std::vector<Size>{c.inputs[0].value()};
     };

@@ -165,6 +165,82 @@ TEST(StressFormats, EveryNodeTypeInHalfStaysWithinItsDocumentedBound) {
     EXPECT_GE(covered, 25) << "every built-in node type but the sink";
 }
 
+// The edges of every param range: for every node type and every numeric param with a stated
+// bound, that param at its minimum and at its maximum (every component; the others as
+// paramsFor), both formats against the fp64 reference within the node's tolerance for those
+// params (NodeType::tolerance: the per-param bounds of blend, smooth/sharpen, render_mix, ...).
+// A combination the schema or the node refuses (a grade whose white point meets its black point)
+// must be refused cleanly, and is counted.
+TEST(StressFormats, EveryNodeTypeAtTheEdgesOfItsParamRanges) {
+    int rendered = 0, refused = 0;
+    double worstFloat = 0, worstHalf = 0;
+    std::string worstFloatAt, worstHalfAt;
+    for (const NodeType* t : registry().all()) {
+        if (!skipReason(*t).empty()) continue;
+        for (const ParamSpec& spec : t->params) {
+            const bool numeric = spec.type == ParamType::Int || spec.type == ParamType::Float || spec.type == ParamType::Vec2 ||
+                                 spec.type == ParamType::Vec3 || spec.type == ParamType::Color;
+            if (!numeric) continue;
+            for (const std::optional<double>& edge : {spec.min, spec.max}) {
+                if (!edge) continue;
+                ParamValue v;
+                if (spec.type == ParamType::Int) v = std::int64_t(*edge);
+                else if (spec.type == ParamType::Float) v = *edge;
+                else v = std::vector<double>(spec.components(), *edge);
+                const std::string what = t->name + " " + spec.name + " = " + paramValueToString(v);
+                SCOPED_TRACE(what);
+                Graph g = nodeGraph(*t, false);
+                if (!g.setParam("n", spec.name, v).ok()) {
+                    ++refused;
+                    continue;
+                }
+                const auto outs = outputsOf(*t);
+                PlanOptions po;
+                for (const auto& o : outs) po.outputs.push_back(PortRef::parse(o));
+                auto plan = Plan::build(g, po);
+                Status fits = plan.ok() ? checkPlanFits(g, *plan, test::testBackend().limits()) : Status(plan.error());
+                if (!fits.ok()) {  // refused with its message (65536 a side on this device): not a crash
+                    EXPECT_NE(fits.error().kind, ErrorKind::Internal) << fits.geterror();
+                    ++refused;
+                    continue;
+                }
+                const auto ref = refRender(g, outs);
+                const NodeType::Tolerance tol = t->tolerance(g.findNode("n")->paramSet(g.settings().frame));
+                for (gpu::Format f : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
+                    const auto out = gpuRender(g, outs, f);
+                    for (std::size_t o = 0; o < outs.size(); ++o) {
+                        const bool half = f == gpu::Format::RGBA16F;
+                        // Values beyond half's range cannot be stored in half (v^100 of 1.2): there
+                        // only required not to be NaN; the rest is compared.
+                        ImageD r = ref[o];
+                        ImageF v = out[o];
+                        if (half && v.pixels.size() == r.pixels.size())
+                            for (std::size_t i = 0; i < r.pixels.size(); ++i)
+                                if (std::abs(r.pixels[i]) > 65504.0) {
+                                    EXPECT_FALSE(std::isnan(v.pixels[i])) << outs[o];
+                                    r.pixels[i] = 0, v.pixels[i] = 0;
+                                }
+                        const auto e = test::compare(v, r);
+                        const double bound = half ? tol.fp16 : tol.fp32;
+                        EXPECT_TRUE(e.sameSize && e.finite) << outs[o] << " " << gpu::formatName(f);
+                        EXPECT_LE(e.maxRel, bound) << outs[o] << " " << gpu::formatName(f);
+                        double& worst = half ? worstHalf : worstFloat;
+                        if (e.maxRel / std::max(bound, 1e-30) > worst) {
+                            worst = e.maxRel / std::max(bound, 1e-30);
+                            (half ? worstHalfAt : worstFloatAt) = what + " (" + outs[o] + ")";
+                        }
+                    }
+                }
+                ++rendered;
+            }
+        }
+    }
+    std::printf("[edges] %d param edges rendered in both formats, %d refused cleanly; worst error / bound: float %.3g (%s), "
+                "half %.3g (%s)\n",
+                rendered, refused, worstFloat, worstFloatAt.c_str(), worstHalf, worstHalfAt.c_str());
+    EXPECT_GE(rendered, 100);
+}
+
 // fp32 subnormal inputs (GPUs may flush them to zero; the reference keeps them): every node type
 // fed, on each port in turn, the pattern with subnormal pixels — a premultiplied pixel whose alpha
 // and colour are subnormal, subnormal colour under alpha 1, a subnormal alpha over colour 0, and

@@ -119,6 +119,14 @@ void registerGradeNode(NodeRegistry& registry) {
     // the output rounded once more; 4e-3 as for the power curves.
     t.toleranceFloat = 2e-6;
     t.toleranceHalf = 4e-3;
+    // v^(1/gamma) multiplies a relative error of v by 1/gamma: a gamma of 0.01 (the range's edge)
+    // turns one ulp into 100 (measured fp32 1.5e-5 there).
+    t.toleranceFor = [](const ParamSet& ps) {
+        double p = 1;
+        for (double g : ps.getVector("gamma")) p = std::max(p, 1.0 / g);
+        return NodeType::Tolerance{2e-6 * p, 4e-3 * p};
+    };
+    t.toleranceNote = "times max(1, 1/gamma) of the smallest gamma (the power amplifies relative errors by 1/gamma)";
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         const auto& black = c.params.getVector("blackpoint");
         const auto& white = c.params.getVector("whitepoint");
