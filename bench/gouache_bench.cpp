@@ -25,6 +25,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <thread>
+#include <ctime>
 #include <functional>
 #include <optional>
 #include <sstream>
@@ -667,7 +669,21 @@ int main(int argc, char** argv) {
     std::string sizeList, refList;
     for (int s : sizes) sizeList += (sizeList.empty() ? "" : ", ") + std::to_string(s) + "²";
     for (int s : refSizes) refList += (refList.empty() ? "" : ", ") + std::to_string(s) + "²";
-    md << "# Node run time against error\n\nDevice: " << device << "  \nSizes: " << sizeList
+    // What was measured and under what load: the commit of the source tree (with "+changes" when
+    // it differs from that commit), the date, and the load average when the run ended.
+    std::string commit = "unknown", load = "?";
+    if (std::FILE* p = ::popen("git -C \"" GOUACHE_SOURCE_DIR "\" describe --always --dirty=+changes 2>/dev/null", "r")) {
+        char buf[128] = {};
+        if (std::fgets(buf, sizeof buf, p)) commit = std::string(buf, std::strcspn(buf, "\n"));
+        ::pclose(p);
+    }
+    if (std::ifstream la("/proc/loadavg"); la) la >> load;
+    char stamp[32];
+    const std::time_t now = std::time(nullptr);
+    std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%MZ", std::gmtime(&now));
+    md << "# Node run time against error\n\nMeasured at " << commit << " on " << stamp << "; load average (1 min) "
+       << load << " on " << std::thread::hardware_concurrency() << " cores when the run ended.  \nDevice: " << device
+       << "  \nSizes: " << sizeList
        << " (every case at the smallest; one or a few variants per node type at the larger ones).  \n"
        << "GPU ms: median of " << reps
        << " timed runs after a warm-up, GL timer queries around the node's own passes. Wall ms: one evaluation of "
