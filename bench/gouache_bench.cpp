@@ -672,9 +672,13 @@ int main(int argc, char** argv) {
     // What was measured and under what load: the commit of the source tree (with "+changes" when
     // it differs from that commit), the date, and the load average when the run ended.
     std::string commit = "unknown", load = "?";
-    if (std::FILE* p = ::popen("git -C \"" GOUACHE_SOURCE_DIR "\" describe --always --dirty=+changes 2>/dev/null", "r")) {
+    // (the results folder itself, being written, does not count as a change)
+    if (std::FILE* p = ::popen("cd \"" GOUACHE_SOURCE_DIR "\" && git describe --always 2>/dev/null && "
+                               "{ git diff --quiet HEAD -- . ':(exclude)bench/results' 2>/dev/null || echo +changes; }",
+                               "r")) {
         char buf[128] = {};
         if (std::fgets(buf, sizeof buf, p)) commit = std::string(buf, std::strcspn(buf, "\n"));
+        if (std::fgets(buf, sizeof buf, p)) commit += std::string(buf, std::strcspn(buf, "\n"));
         ::pclose(p);
     }
     if (std::ifstream la("/proc/loadavg"); la) la >> load;
