@@ -230,6 +230,9 @@ struct BackendStats {
 struct DeviceLimits {
     int maxTextureSide = 0;       // GL_MAX_TEXTURE_SIZE
     std::string sideSource = "this device";  // whose maxTextureSide it is, for messages
+    // The largest single texture in bytes the driver accepts (GL proxy textures: llvmpipe takes
+    // at most 1 GiB, so 16384² float fails with GL_OUT_OF_MEMORY though its side is allowed).
+    std::size_t maxTextureBytes = 0;
     std::size_t memoryBytes = 0;  // texture memory the plan's peak must fit in
     std::string memorySource;     // where memoryBytes comes from, for messages
 };

@@ -66,6 +66,25 @@ DeviceLimits deviceLimits() {
     GLint side = 0;
     glGetIntegerv(GL_MAX_TEXTURE_SIZE, &side);
     l.maxTextureSide = side;
+    // A proxy texture asks the driver whether it would create a texture, allocating nothing.
+    auto accepts = [](GLsizei w, GLsizei h) {
+        glTexImage2D(GL_PROXY_TEXTURE_2D, 0, GL_RGBA32F, w, h, 0, GL_RGBA, GL_FLOAT, nullptr);
+        GLint got = 0;
+        glGetTexLevelParameteriv(GL_PROXY_TEXTURE_2D, 0, GL_TEXTURE_WIDTH, &got);
+        return got == w;
+    };
+    if (side > 0 && !accepts(side, side)) {
+        GLsizei lo = 1, hi = side;  // accepts(side, lo) holds, accepts(side, hi) does not
+        if (accepts(side, lo)) {
+            while (hi - lo > 1) {
+                const GLsizei mid = lo + (hi - lo) / 2;
+                (accepts(side, mid) ? lo : hi) = mid;
+            }
+            l.maxTextureBytes = std::size_t(side) * std::size_t(lo) * 16;
+        }
+    }
+    while (glGetError() != GL_NO_ERROR) {
+    }
     if (epoxy_has_gl_extension("GL_NVX_gpu_memory_info")) {
         GLint kib = 0;
         glGetIntegerv(0x9047 /* GL_GPU_MEMORY_INFO_DEDICATED_VIDMEM_NVX */, &kib);

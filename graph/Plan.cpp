@@ -762,6 +762,19 @@ Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimi
                                  "x" + std::to_string(v.size.height) + ", larger than the largest texture " + limits.sideSource +
                                  " takes (" + std::to_string(limits.maxTextureSide) + " a side)");
         }
+    if (limits.maxTextureBytes > 0)
+        for (const auto& v : plan.values) {
+            if (v.fused) continue;
+            const std::size_t b = std::size_t(v.size.width) * std::size_t(v.size.height) * gpu::bytesPerPixel(plan.settings.format);
+            if (b > limits.maxTextureBytes)
+                return Error(ErrorKind::InvalidGraph,
+                             nodePointer(nodes[std::size_t(v.key.node)].id) + ": its image is " + std::to_string(v.size.width) +
+                                 "x" + std::to_string(v.size.height) + " " + gpu::formatName(plan.settings.format) + " (" +
+                                 gib(b) + "), more than one texture " + limits.sideSource + " takes (" +
+                                 gib(limits.maxTextureBytes) + ")" +
+                                 (plan.settings.format == gpu::Format::RGBA32F ? "; use the half working format or a smaller size"
+                                                                               : "; use a smaller size"));
+        }
     if (limits.memoryBytes > 0 && plan.peakLiveBytes > limits.memoryBytes) {
         std::size_t largest = 0;
         int at = -1;

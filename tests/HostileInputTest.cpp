@@ -570,6 +570,17 @@ TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
     expect(runCli("farm slurm " + one + " --frames 1-2 --time '1:00;id'"), 2, "--time is Slurm's", "time");
     ASSERT_EQ(::mkfifo((dir + "/fifo").c_str(), 0600), 0);
     expect(runCli("farm slurm " + one + " --frames 1-4 --script " + dir + "/fifo"), 6, "is not a regular file", "fifo");
+    // A texture whose side is allowed but whose bytes the driver refuses (llvmpipe: 16384² float
+    // is 4 GiB, it takes 1.5) is refused before any pass, not GL_OUT_OF_MEMORY (exit 7).
+    const std::size_t maxBytes = gouache::test::testBackend().limits().maxTextureBytes;
+    if (maxBytes > 0 && maxBytes < (std::size_t(4) << 30)) {
+        const std::string big = writeFile(dir + "/n16k.json", R"({"format": "gouache-graph", "version": 1,
+            "settings": {"width": 16384, "height": 16384},
+            "nodes": {"n": {"type": "noise", "params": {"octaves": 1}},
+                      "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "o.exr"}}}})");
+        expect(runCli("render -q " + big), 3, "/nodes/n: its image is 16384x16384 float (4.0 GiB), more than one texture",
+               "16384^2 float");
+    }
     for (const auto& e : std::filesystem::directory_iterator(dir))
         EXPECT_EQ(e.path().filename().string().find("gouache-tmp"), std::string::npos) << e.path();
 }
