@@ -39,8 +39,8 @@ bool hasExtension(const char* list, const char* name) {
 // not name the module they came from and no suppression could match them. Once a context is
 // current, every loaded shared object is pinned (RTLD_NODELETE): what the driver keeps stays
 // mapped and reachable from its globals, so it is not reported, while a leak of ours still is
-// (scripts/sanitize.sh runs the suite with detect_leaks=1 and no suppressions). A release build
-// does nothing here.
+// (GOUACHE_LEAK_CHECK=1 bash scripts/sanitize.sh: the suite leak-checked, no suppressions). A
+// release build does nothing here.
 void pinDriverModules() {
 #ifdef GOUACHE_PIN_DRIVER_MODULES
     dl_iterate_phdr(
