@@ -751,37 +751,30 @@ Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimi
         return std::string(buf);
     };
     const auto& nodes = graph.nodes();
-    if (limits.maxTextureSide > 0)
-        for (const auto& v : plan.values) {
-            // A folded constant has no texture until a consumer that is not pixel-wise, or a
-            // requested output, materialises it at its size: held to the same limit.
-            if (v.fused) continue;  // no texture of its own
-            if (v.size.width > limits.maxTextureSide || v.size.height > limits.maxTextureSide)
-                return Error(ErrorKind::InvalidGraph,
-                             nodePointer(nodes[std::size_t(v.key.node)].id) + ": its image is " + std::to_string(v.size.width) +
-                                 "x" + std::to_string(v.size.height) + ", larger than the largest texture " + limits.sideSource +
-                                 " takes (" + std::to_string(limits.maxTextureSide) + " a side)");
-        }
-    if (limits.maxTextureBytes > 0)
-        for (const auto& v : plan.values) {
-            if (v.fused) continue;
-            const std::size_t b = std::size_t(v.size.width) * std::size_t(v.size.height) * gpu::bytesPerPixel(plan.settings.format);
-            if (b > limits.maxTextureBytes)
-                return Error(ErrorKind::InvalidGraph,
-                             nodePointer(nodes[std::size_t(v.key.node)].id) + ": its image is " + std::to_string(v.size.width) +
-                                 "x" + std::to_string(v.size.height) + " " + gpu::formatName(plan.settings.format) + " (" +
-                                 gib(b) + "), more than one texture " + limits.sideSource + " takes (" +
-                                 gib(limits.maxTextureBytes) + ")" +
-                                 (plan.settings.format == gpu::Format::RGBA32F ? "; use the half working format or a smaller size"
-                                                                               : "; use a smaller size"));
-        }
+    auto bytesOf = [&](const ValueInfo& v) {
+        return std::size_t(v.size.width) * std::size_t(v.size.height) * gpu::bytesPerPixel(plan.settings.format);
+    };
+    for (const auto& v : plan.values) {
+        // A folded constant has no texture until a consumer that is not pixel-wise, or a
+        // requested output, materialises it at its size: held to the same limits.
+        if (v.fused) continue;  // no texture of its own
+        const std::string image = nodePointer(nodes[std::size_t(v.key.node)].id) + ": its image is " +
+                                  std::to_string(v.size.width) + "x" + std::to_string(v.size.height);
+        if (limits.maxTextureSide > 0 && (v.size.width > limits.maxTextureSide || v.size.height > limits.maxTextureSide))
+            return Error(ErrorKind::InvalidGraph, image + ", larger than the largest texture " + limits.sideSource + " takes (" +
+                                                      std::to_string(limits.maxTextureSide) + " a side)");
+        if (limits.maxTextureBytes > 0 && bytesOf(v) > limits.maxTextureBytes)
+            return Error(ErrorKind::InvalidGraph,
+                         image + " " + gpu::formatName(plan.settings.format) + " (" + gib(bytesOf(v)) +
+                             "), more than one texture " + limits.sideSource + " takes (" + gib(limits.maxTextureBytes) + ")" +
+                             (plan.settings.format == gpu::Format::RGBA32F ? "; use the half working format or a smaller size"
+                                                                           : "; use a smaller size"));
+    }
     if (limits.memoryBytes > 0 && plan.peakLiveBytes > limits.memoryBytes) {
         std::size_t largest = 0;
         int at = -1;
-        for (const auto& v : plan.values) {
-            const std::size_t b = std::size_t(v.size.width) * std::size_t(v.size.height) * gpu::bytesPerPixel(plan.settings.format);
-            if (!v.fused && b > largest) largest = b, at = v.key.node;
-        }
+        for (const auto& v : plan.values)
+            if (!v.fused && bytesOf(v) > largest) largest = bytesOf(v), at = v.key.node;
         return Error(ErrorKind::InvalidGraph,
                      "the plan needs " + gib(plan.peakLiveBytes) + " of textures at its peak (" +
                          std::to_string(plan.peakLiveTextures) + " live; the largest, " +

@@ -243,6 +243,27 @@ class Case:
         self.check_outputs = []   # relative paths expected to decode if present
 
 
+def write_case_files(case, folder, link):
+    """The case's files under `folder`: its own bytes, then its shared inputs, hard-linked where
+    `link` (and possible, else copied)."""
+    for rel, data in case.files.items():
+        p = os.path.join(folder, rel)
+        os.makedirs(os.path.dirname(p), exist_ok=True)
+        with open(p, "wb") as f:
+            f.write(data)
+    for rel, src in case.hardlinks.items():
+        p = os.path.join(folder, rel)
+        os.makedirs(os.path.dirname(p), exist_ok=True)
+        if os.path.lexists(p):
+            continue
+        try:
+            if not link:
+                raise OSError
+            os.link(src, p)
+        except OSError:
+            shutil.copy(src, p)
+
+
 class Campaign:
     def __init__(self, args):
         self.args = args
@@ -1573,19 +1594,7 @@ class Campaign:
         if os.path.lexists(cdir):
             shutil.rmtree(cdir, ignore_errors=True)
         os.makedirs(cdir)
-        for rel, data in case.files.items():
-            p = os.path.join(cdir, rel)
-            os.makedirs(os.path.dirname(p), exist_ok=True)
-            with open(p, "wb") as f:
-                f.write(data)
-        for rel, src in case.hardlinks.items():
-            p = os.path.join(cdir, rel)
-            os.makedirs(os.path.dirname(p), exist_ok=True)
-            if not os.path.lexists(p):
-                try:
-                    os.link(src, p)
-                except OSError:
-                    shutil.copy(src, p)
+        write_case_files(case, cdir, link=True)
         if case.setup:
             senv = dict(os.environ, GOUACHE=self.gouache)
             try:
@@ -1767,15 +1776,7 @@ class Campaign:
         h = hashlib.sha1(repr(key).encode()).hexdigest()[:8]
         d = os.path.join(self.outdir, flag, "%04d-%s" % (self.saved, h))
         os.makedirs(d, exist_ok=True)
-        for rel, data in case.files.items():
-            p = os.path.join(d, rel)
-            os.makedirs(os.path.dirname(p), exist_ok=True)
-            with open(p, "wb") as f:
-                f.write(data)
-        for rel, src in case.hardlinks.items():
-            p = os.path.join(d, rel)
-            os.makedirs(os.path.dirname(p), exist_ok=True)
-            shutil.copy(src, p)
+        write_case_files(case, d, link=False)  # a reproducer owns copies
         argv = ["\"$GOUACHE\"" if a == "GOUACHE" else shlex.quote(a) for a in case.argv]
         lines = ["#!/bin/bash", "# reproducer: %s (%s)" % (flag, case.kind), "# %s" % case.note.replace("\n", " ")[:2000],
                  'GOUACHE=${GOUACHE:-%s}' % shlex.quote(self.gouache), 'cd "$(dirname "$0")"',
