@@ -8,7 +8,7 @@ GPU time from `gouache render --stats`, and reports peer / gouache ratios. Then 
 with peers used as independent oracles (max abs and RMS difference, measured by `oiiotool --diff`).
 
 Inputs: two float RGBA TIFFs (uncompressed) of premultiplied uniform noise made by oiiotool, so no
-tool gets its input from Gouache. Every output is an uncompressed float TIFF, the one float format
+tool gets its input from Gouache (and two 8-bit straight RGBA TIFFs for the 8-bit row). Every output is an uncompressed float TIFF, the one float format
 that all of vips, oiiotool, GEGL and ocioconvert both read and write here.
 
 Peers are optional: a missing tool is reported and its rows are left out; only oiiotool (which
@@ -142,6 +142,26 @@ def operations(size):
         ],
         "oracles": [("oiiotool", "our over vs oiiotool --over"),
                     ("gegl", "vs GEGL over (straight-alpha reading of the files: expected to differ)")],
+    })
+    ops.append({
+        "name": "over (8-bit)",
+        "what": "a over b from 8-bit sRGB RGBA TIFFs (straight alpha, uncompressed) to the same; gouache decodes "
+                "to linear premultiplied, composites, encodes back",
+        "node": "op",
+        "graph": graph(size, {"a": read_node("a8.tif"), "b": read_node("b8.tif"),
+                              "op": {"type": "over", "inputs": {"fg": "a", "bg": "b"}},
+                              "w": {"type": "write", "inputs": {"in": "op"},
+                                    "params": {"path": "over8.gouache.tif", "datatype": "uint8",
+                                               "compression": "none"}}}),
+        "ours": "over8.gouache.tif",
+        "peers": [
+            ("oiiotool", ["oiiotool", "a8.tif", "b8.tif", "--over", "-d", "uint8", "--compression", "none",
+                          "-o", "over8.oiio.tif"], "over8.oiio.tif",
+             "--over on the stored (sRGB) values, premultiplied on reading: other maths, timed only"),
+            ("vips", ["vips", "composite2", "b8.tif", "a8.tif", "over8.vips.tif", "over"], "over8.vips.tif",
+             "composite2 over, in its default compositing space: other maths, timed only"),
+        ],
+        "oracles": [],  # each tool composites 8-bit sRGB in its own space: nothing to agree on
     })
     ops.append({
         "name": "perlin noise",
@@ -281,6 +301,12 @@ def main():
                           "-d", "float", "--premult", "--compression", "none", "-o", name], work)
         if not ok:
             log("could not make the inputs: " + out)
+            return 1
+    for name, seed in (("a8.tif", 3), ("b8.tif", 4)):  # 8-bit straight RGBA, as a renderer's preview or a scan
+        ok, _, out = run(["oiiotool", "--pattern", f"noise:type=uniform:min=0:max=1:seed={seed}", f"{size}x{size}", "4",
+                          "-d", "uint8", "--compression", "none", "-o", name], work)
+        if not ok:
+            log("could not make the 8-bit inputs: " + out)
             return 1
     ok, _, out = run(["oiiotool", "a.tif", "--ch", "R", "-d", "float", "--compression", "none", "-o", "g.tif"], work)
     if not ok:
@@ -496,10 +522,11 @@ def report(args, size, device, missing, timing_rows, agree_rows):
                 "here runs on the same CPU cores.  \n")
         if args.note:
             f.write(args.note + "  \n")
-        f.write(f"Input: two {size}² float RGBA TIFFs (uncompressed) of premultiplied uniform noise made by oiiotool. "
+        f.write(f"Input: two {size}² float RGBA TIFFs (uncompressed) of premultiplied uniform noise made by oiiotool "
+                "(the 8-bit row: two 8-bit straight RGBA TIFFs of the same kind). "
                 f"Wall ms: the whole process, median of {args.runs} paired rounds after a warm-up round (each round "
                 "runs every tool of the operation once, in turn); every tool reads the TIFFs and writes an "
-                "uncompressed float TIFF. peer/gouache: the median over rounds of the peer's time over gouache's "
+                "uncompressed float TIFF (the 8-bit row: an 8-bit one). peer/gouache: the median over rounds of the peer's time over gouache's "
                 "in the same round; > 1: the peer takes longer than `gouache render`, < 1: the peer is faster. "
                 "Peak RSS: the process's maximum resident memory (wait4), median. Our GPU ms: the operation's "
                 "passes alone (timer queries, `gouache render --stats`), never to be set beside a wall time.\n\n")

@@ -665,10 +665,18 @@ Imf::Header makeHeader(const ImagePart& p, bool multipart, std::string& error) {
 
 // OpenEXR writes each channel from a slice of its own type: half channels are converted here
 // (Imath's round-to-nearest-even, as OpenImageIO converts), into `halves`.
-Imf::FrameBuffer frameBufferFor(const ImagePart& p, const Imf::Header& h, const float* pixels,
+Imf::FrameBuffer frameBufferFor(const ImagePart& p, const Imf::Header& h, const void* data,
                                 std::vector<Imath::half>& halves) {
     Imf::FrameBuffer fb;
     const std::size_t nch = p.channels.size();
+    if (p.halfPixels) {  // every channel is half (takesHalf): OpenEXR reads the bits as they are
+        const char* base = static_cast<const char*>(data);
+        for (std::size_t c = 0; c < nch; ++c)
+            fb.insert(p.channels[c], Imf::Slice::Make(Imf::HALF, base + c * sizeof(Imath::half), h.dataWindow(),
+                                                      sizeof(Imath::half) * nch, sizeof(Imath::half) * nch * std::size_t(p.width)));
+        return fb;
+    }
+    const float* pixels = static_cast<const float*>(data);
     const std::size_t npix = std::size_t(p.width) * std::size_t(p.height);
     std::vector<std::size_t> halfChannels;
     for (std::size_t c = 0; c < nch; ++c)
@@ -746,7 +754,7 @@ bool fastZipApplies(const ImagePart& p, int& linesPerChunk, int& level) {
     return !p.channels.empty() && p.width > 0 && p.height > 0;
 }
 
-bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixels, int linesPerChunk, int level,
+bool writeFastZip(const std::string& path, const ImagePart& p, const void* pixels, int linesPerChunk, int level,
                   std::string& error) {
     const std::size_t nch = p.channels.size();
     // Channels in the file's (alphabetical) order, with their source column and type.
@@ -833,16 +841,20 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const float* pixe
             }
             raw.resize(lineBytes * std::size_t(rows));
             unsigned char* o = raw.data();
+            const std::size_t rowBytes = std::size_t(p.width) * nch * (p.halfPixels ? 2 : 4);
             for (int y = y0; y < y0 + rows; ++y) {
-                const float* row = p.rows ? p.rows->row(y) : pixels + std::size_t(y) * std::size_t(p.width) * nch;
-                if (anyHalf) {
+                const void* rowData = p.rows ? p.rows->rowData(y) : static_cast<const char*>(pixels) + std::size_t(y) * rowBytes;
+                const float* row = static_cast<const float*>(rowData);  // unless halfPixels
+                const std::uint16_t* halves = static_cast<const std::uint16_t*>(rowData);
+                if (anyHalf && !p.halfPixels) {
                     rowHalves.resize(std::size_t(p.width) * nch);
                     floatsToHalves(row, rowHalves.data(), rowHalves.size());
+                    halves = rowHalves.data();
                 }
                 for (std::size_t c : order) {
                     if (typeOf(c) == PixelType::Half) {
                         for (int x = 0; x < p.width; ++x) {
-                            const std::uint16_t b = rowHalves[std::size_t(x) * nch + c];
+                            const std::uint16_t b = halves[std::size_t(x) * nch + c];
                             *o++ = (unsigned char)(b & 0xff);
                             *o++ = (unsigned char)(b >> 8);
                         }
@@ -1026,13 +1038,18 @@ public:
         return std::make_unique<ExrReader>(path, std::move(file), std::move(parts), std::move(layouts));
     }
 
-    bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const float*>& pixels,
+    bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const void*>& pixels,
                std::string& error) override {
         initThreads();
         if (parts.empty() || pixels.size() != parts.size()) {
             error = path + ": nothing to write";
             return false;
         }
+        for (const ImagePart& p : parts)
+            if (p.halfPixels && !takesHalf(p)) {
+                error = path + ": half pixels for a part that does not store every channel as half";
+                return false;
+            }
         const bool multipart = parts.size() > 1;
         int linesPerChunk = 0, level = 0;
         if (!multipart && fastZipApplies(parts[0], linesPerChunk, level))
@@ -1090,6 +1107,11 @@ public:
     bool streams(const std::string&, const ImagePart& part) const override {
         int lines = 0, level = 0;
         return fastZipApplies(part, lines, level);
+    }
+    bool takesHalf(const ImagePart& part) const override {
+        for (std::size_t c = 0; c < part.channels.size(); ++c)
+            if ((c < part.channelTypes.size() ? part.channelTypes[c] : part.type) != PixelType::Half) return false;
+        return !part.channels.empty();
     }
 };
 

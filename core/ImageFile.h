@@ -19,6 +19,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cstdint>
 #include <condition_variable>
 #include <memory>
 #include <mutex>
@@ -44,15 +45,18 @@ bool isSmallInteger(PixelType t);  // 8 or 16 bits: what sRGB-encoded files stor
 // producer reuses released rows, so an image of any height passes through a few MiB; a codec
 // that streams (ImageCodec::streams) reads each row once, in order, and a strip or chunk never
 // straddles the ring's end (its row count divides the ring's). Without a ring, row y is at
-// base + y·rowFloats. Header-only: the OpenImageIO module uses it too.
+// base + y·rowBytes. The rows hold floats, or half bits where the part says so
+// (ImagePart::halfPixels). Header-only: the OpenImageIO module uses it too.
 class RowsReady {
 public:
-    RowsReady(float* base, std::size_t rowFloats) : base_(base), rowFloats_(rowFloats) {}
-    // Row y at base + (y mod ringRows)·rowFloats.
+    RowsReady(void* base, std::size_t rowBytes) : base_(static_cast<unsigned char*>(base)), rowBytes_(rowBytes) {}
+    // Row y at base + (y mod ringRows)·rowBytes.
     void setRing(int ringRows) { ringRows_ = ringRows; }
     int ringRows() const { return ringRows_; }
-    const float* row(int y) const { return base_ + std::size_t(ringRows_ > 0 ? y % ringRows_ : y) * rowFloats_; }
-    float* rowForWriting(int y) { return base_ + std::size_t(ringRows_ > 0 ? y % ringRows_ : y) * rowFloats_; }
+    const void* rowData(int y) const { return base_ + std::size_t(ringRows_ > 0 ? y % ringRows_ : y) * rowBytes_; }
+    const float* row(int y) const { return static_cast<const float*>(rowData(y)); }
+    const std::uint16_t* halfRow(int y) const { return static_cast<const std::uint16_t*>(rowData(y)); }
+    void* rowForWriting(int y) { return base_ + std::size_t(ringRows_ > 0 ? y % ringRows_ : y) * rowBytes_; }
 
     // Producer side.
     void publish(int rows) {
@@ -94,8 +98,8 @@ private:
         cv_.notify_all();
     }
 
-    float* base_;
-    std::size_t rowFloats_;
+    unsigned char* base_;
+    std::size_t rowBytes_;
     int ringRows_ = 0;
     mutable std::mutex mutex_;
     mutable std::condition_variable cv_;
@@ -121,6 +125,9 @@ struct ImagePart {
     std::string compression;  // writing: "" (the format's default), "zip", "dwaa:45", ...
     // Writing: set when the pixels are still arriving (see RowsReady); unset, every row is there.
     RowsReady* rows = nullptr;
+    // Writing: the pixels are the channels' half bits (IEEE binary16), not floats: only for a
+    // codec whose takesHalf() says so, every channel stored as half, values written as they are.
+    bool halfPixels = false;
     bool rowsArrived(int y) const { return !rows || rows->waitFor(y); }
 
     int channelIndex(const std::string& n) const {
@@ -149,8 +156,11 @@ public:
     // values of `as`, Float or Double). False with error() set on failure. Where readsHalf(),
     // `as` may also be Half when every channel asked for is stored as half: the stored 16-bit
     // patterns, unconverted (half the bytes, and a half texture takes them as they are).
+    // Where readsBytes(), `as` may be UInt8 when every channel asked for is stored as 8-bit: the
+    // stored bytes (a quarter of float's, decoded on the GPU: gpu::Backend::uploadRgba8).
     virtual bool read(int part, int begin, int end, PixelType as, void* out) = 0;
     virtual bool readsHalf() const { return false; }
+    virtual bool readsBytes() const { return false; }
     virtual std::string error() const = 0;
     // When the file stores part `part` exactly as interleaved RGBA float rows, top row first, in
     // this machine's byte order and uncompressed (the channels R, G, B, A in that order): those
@@ -168,10 +178,16 @@ public:
     virtual ~ImageCodec() = default;
     virtual std::unique_ptr<ImageReader> open(const std::string& path, std::string& error) = 0;
     // Writes every part (one unless the format holds several) to `path`, whose extension picks
-    // the format; pixels[i] holds part i's channels as float. The file is written where asked:
-    // atomicity (temporary + rename) is the caller's.
+    // the format; pixels[i] holds part i's channels as float (half bits where parts[i].halfPixels).
+    // The file is written where asked: atomicity (temporary + rename) is the caller's.
     virtual bool write(const std::string& path, const std::vector<ImagePart>& parts,
-                       const std::vector<const float*>& pixels, std::string& error) = 0;
+                       const std::vector<const void*>& pixels, std::string& error) = 0;
+    // Whether write() takes this part's pixels as half bits (ImagePart::halfPixels): a half file
+    // from a half texture, with no conversion on either side.
+    virtual bool takesHalf(const ImagePart& part) const {
+        (void)part;
+        return false;
+    }
     // What the format of `path`'s extension can store. False with error() for an unknown one.
     virtual bool formatSupports(const std::string& path, const std::string& feature, bool& supported,
                                 std::string& error) = 0;
@@ -183,6 +199,16 @@ public:
         return false;
     }
 };
+
+// For the codecs that take floats only: true, with `error` set, when a part says halfPixels.
+inline bool refusesHalfPixels(const std::string& path, const std::vector<ImagePart>& parts, std::string& error) {
+    for (const ImagePart& p : parts)
+        if (p.halfPixels) {
+            error = path + ": this format's writer takes float pixels, not half";
+            return true;
+        }
+    return false;
+}
 
 // Opens a file with the codec its first bytes call for (EXR's magic number: OpenEXR; TIFF's:
 // libtiff, falling back to the module; anything else: the OpenImageIO module). Null with `error` set when it cannot be opened.

@@ -124,7 +124,9 @@ public:
 
     bool read(int part, int begin, int end, PixelType as, void* out) override {
         const Layout& L = layout_;
-        if (part != 0 || begin < 0 || end > L.spp || begin >= end || (as != PixelType::Float && as != PixelType::Double)) {
+        const bool bytes = as == PixelType::UInt8 && L.bits == 8 && !L.isFloat;
+        if (part != 0 || begin < 0 || end > L.spp || begin >= end ||
+            (as != PixelType::Float && as != PixelType::Double && !bytes)) {
             error_ = path_ + ": bad channel range or type asked of the TIFF reader";
             return false;
         }
@@ -149,6 +151,12 @@ public:
             if (direct) continue;
             const std::size_t n = std::size_t(rows) * std::size_t(L.width);
             const std::size_t first = std::size_t(y0) * std::size_t(L.width) * span;
+            if (bytes) {
+                unsigned char* o = static_cast<unsigned char*>(out) + first;
+                for (std::size_t p = 0; p < n; ++p)
+                    for (int c = begin; c < end; ++c) *o++ = strip[p * std::size_t(L.spp) + std::size_t(c)];
+                continue;
+            }
             for (std::size_t p = 0; p < n; ++p)
                 for (int c = begin; c < end; ++c) {
                     const std::size_t i = p * std::size_t(L.spp) + std::size_t(c);
@@ -172,6 +180,8 @@ public:
         }
         return true;
     }
+
+    bool readsBytes() const override { return true; }
 
 private:
     std::string path_;
@@ -388,9 +398,11 @@ public:
         ImageCodec* oiio = oiioCodec(error);
         return oiio ? oiio->open(path, error) : nullptr;
     }
-    bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const float*>& pixels,
+    bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const void*>& pixels,
                std::string& error) override {
-        if (tiffNativeWrites(parts) && pixels.size() == 1) return writeTiffNative(path, parts[0], pixels[0], error);
+        if (refusesHalfPixels(path, parts, error)) return false;
+        if (tiffNativeWrites(parts) && pixels.size() == 1)
+            return writeTiffNative(path, parts[0], static_cast<const float*>(pixels[0]), error);
         ImageCodec* oiio = oiioCodec(error);
         return oiio && oiio->write(path, parts, pixels, error);
     }

@@ -24,27 +24,51 @@ Status Backend::uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) {
     return upload(target, img);
 }
 
+Status Backend::uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table) {
+    ImageF img(target.size.width, target.size.height, ImageF::NoInit{});
+    for (std::size_t p = 0; p < img.pixels.size(); p += 4) {
+        const int a = rgba[p + 3];
+        for (std::size_t c = 0; c < 3; ++c) img.pixels[p + c] = table.value(rgba[p + c], a);
+        img.pixels[p + 3] = table.alpha(a);
+    }
+    return upload(target, img);
+}
+
 int Backend::bandRowsFor(std::size_t rowBytes, std::size_t bytes, int multiple) {
     const std::size_t m = std::size_t(std::max(1, multiple));
     return int(std::max<std::size_t>(1, bytes / std::max<std::size_t>(1, rowBytes * m)) * m);
 }
 
-Status Backend::downloadRows(TextureRef source, int channels, int bandRows, const BandDestination& destination,
-                             const std::function<void(int)>& rowsDone) {
+Result<ImageH> Backend::downloadHalf(TextureRef source) {
+    auto img = download(source);
+    if (!img.ok()) return img.error();
+    ImageH half(img->width, img->height, ImageH::NoInit{});
+    floatsToHalves(img->pixels.data(), half.pixels.data(), half.pixels.size());
+    return half;
+}
+
+Status Backend::downloadRows(TextureRef source, int channels, Sample sample, int bandRows,
+                             const BandDestination& destination, const std::function<void(int)>& rowsDone) {
     if (channels != 1 && channels != 3 && channels != 4)
         return Error(ErrorKind::Internal, "downloadRows: channels must be 1, 3 or 4, not " + std::to_string(channels));
     auto img = download(source);
     if (!img.ok()) return img.error();
     const int w = img->width, h = img->height;
-    if (bandRows <= 0) bandRows = bandRowsFor(std::size_t(w) * std::size_t(channels) * 4, std::size_t(2) << 20, 1);
+    const std::size_t sampleBytes = sample == Sample::Half ? 2 : 4;
+    if (bandRows <= 0) bandRows = bandRowsFor(std::size_t(w) * std::size_t(channels) * sampleBytes, std::size_t(2) << 20, 1);
+    std::vector<float> band;
     for (int y = 0; y < h; y += bandRows) {
         const int rows = std::min(bandRows, h - y);
-        float* dst = destination(y, rows);
+        void* dst = destination(y, rows);
         if (!dst) return Error(ErrorKind::Execution, "readback stopped: its consumer gave up");
+        const std::size_t n = std::size_t(rows) * std::size_t(w) * std::size_t(channels);
+        band.resize(n);
+        float* out = sample == Sample::Float ? static_cast<float*>(dst) : band.data();
         for (std::size_t p = 0; p < std::size_t(rows) * std::size_t(w); ++p)
             for (int c = 0; c < channels; ++c)
-                dst[p * std::size_t(channels) + std::size_t(c)] =
+                out[p * std::size_t(channels) + std::size_t(c)] =
                     img->pixels[(std::size_t(y) * std::size_t(w) + p) * 4 + std::size_t(c)];
+        if (sample == Sample::Half) floatsToHalves(band.data(), static_cast<std::uint16_t*>(dst), n);
         if (rowsDone) rowsDone(y + rows);
     }
     return {};

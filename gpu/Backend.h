@@ -89,6 +89,18 @@ struct LutTexture {
     std::uint64_t contentKey = 0;
 };
 
+// What each byte of an 8-bit RGBA image stands for: value(c, a) is colour byte c under alpha byte
+// a (so a straight file's premultiply and an sRGB curve are in it), alpha(a) alpha byte a. The
+// caller computes the table in double and rounds once, so a GPU decode through it gives exactly
+// the CPU's floats.
+struct ByteDecodeTable {
+    static constexpr int kSize = 256;
+    std::vector<float> values;  // kSize × (kSize + 1): [c + kSize·a] colour, [a + kSize·kSize] alpha
+    std::uint64_t key = 0;      // equal keys ⇒ equal tables (the LUT cache's key)
+    float value(int c, int a) const { return values[std::size_t(c) + std::size_t(kSize) * std::size_t(a)]; }
+    float alpha(int a) const { return values[std::size_t(a) + std::size_t(kSize) * kSize]; }
+};
+
 // Fixed-function blending of a pass's fragments with what the target holds (GL's
 // glBlendFuncSeparate + glBlendEquationSeparate): result = op(src·srcFactor, dst·dstFactor), with
 // separate factors and operators for colour (RGB) and alpha. Off by default: fragments replace texels.
@@ -260,17 +272,26 @@ public:
     // half texture takes them as they are, half the bytes of float. The default converts to float
     // (exactly) and uploads that.
     virtual Status uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba);
+    // 8-bit RGBA (as a PNG, JPEG or 8-bit TIFF stores it) decoded on the GPU through `table`, so
+    // the host moves 4 bytes a pixel instead of 16 and does no per-pixel work. The default
+    // decodes on the CPU with the same table and uploads floats: the same values.
+    virtual Status uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table);
     virtual Result<ImageF> download(TextureRef source) = 0;
-    // The first `channels` (1: R, 3: RGB, 4: RGBA) of the same pixels, interleaved floats, row 0
-    // at the top, in bands of `bandRows` rows top-down (≤ 0: ~2 MiB each): destination(y, rows)
-    // says where band [y, y + rows) goes (contiguous rows; it may wait for room, and null stops
-    // the readback), and rowsDone(y) follows once rows [0, y) are there. So a consumer on another
-    // thread (an encoder) starts on the first rows while the rest arrive, a grey or RGB file
-    // moves only the channels it stores, and a ring of a few bands can stand for the image. The
+    // The same as half floats (IEEE binary16 bits): a half texture's values exactly, in half the
+    // bytes. The default downloads float and rounds (exact for a half texture).
+    virtual Result<ImageH> downloadHalf(TextureRef source);
+    // The first `channels` (1: R, 3: RGB, 4: RGBA) of the same pixels, interleaved, as float or
+    // (Sample::Half) as half bits, row 0 at the top, in bands of `bandRows` rows top-down (≤ 0:
+    // ~2 MiB each): destination(y, rows) says where band [y, y + rows) goes (contiguous rows; it
+    // may wait for room, and null stops the readback), and rowsDone(y) follows once rows [0, y)
+    // are there. So a consumer on another thread (an encoder) starts on the first rows while the
+    // rest arrive, a grey or RGB file moves only the channels it stores, a half file from a half
+    // texture moves half the bytes, and a ring of a few bands can stand for the image. The
     // default downloads the whole image, then copies band by band.
-    using BandDestination = std::function<float*(int y, int rows)>;
-    virtual Status downloadRows(TextureRef source, int channels, int bandRows, const BandDestination& destination,
-                                const std::function<void(int)>& rowsDone);
+    enum class Sample { Float, Half };
+    using BandDestination = std::function<void*(int y, int rows)>;
+    virtual Status downloadRows(TextureRef source, int channels, Sample sample, int bandRows,
+                                const BandDestination& destination, const std::function<void(int)>& rowsDone);
     // Rows per band of about `bytes` for rows of `rowBytes`, a multiple of `multiple`.
     static int bandRowsFor(std::size_t rowBytes, std::size_t bytes, int multiple);
     virtual Status runPass(const PassDesc& pass) = 0;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstdio>
 
+#include "core/HalfFloat.h"
 #include "core/Hash.h"
 #include "core/Phases.h"
 
@@ -246,60 +247,142 @@ Status GlBackend::uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) {
     return uploadPixels(target, GL_HALF_FLOAT, 8, rgba, "GlBackend::uploadRgbaHalf");
 }
 
+Status GlBackend::uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table) {
+    constexpr int n = ByteDecodeTable::kSize;
+    if (table.values.size() != std::size_t(n) * (n + 1))
+        return Error(ErrorKind::Internal, "uploadRgba8: the decode table has " + std::to_string(table.values.size()) +
+                                              " values, not " + std::to_string(n * (n + 1)));
+    const int w = target.size.width, h = target.size.height;
+    gl::Texture bytes;
+    {
+        PhaseScope phase(Phase::Upload);
+        glBindTexture(GL_TEXTURE_2D, bytes.id());
+        glTexStorage2D(GL_TEXTURE_2D, 1, GL_RGBA8UI, w, h);
+        glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, w, h, GL_RGBA_INTEGER, GL_UNSIGNED_BYTE, rgba);
+        glBindTexture(GL_TEXTURE_2D, 0);
+        ++uploads_;
+        uploadBytes_ += std::uint64_t(w) * std::uint64_t(h) * 4;
+        GOUACHE_TRY(check("GlBackend::uploadRgba8"));
+    }
+    // One pass looks every byte up: integer texels, so no filtering and no normalisation by the
+    // driver; the table's floats are written as they are (rounded to half by a half target).
+    PassDesc pass;
+    pass.label = "read/decode 8-bit";
+    pass.fragmentSource = R"(
+uniform usampler2D u_bytes;
+uniform sampler2D u_table;  // 256 × 257: (c, a) colour byte c under alpha byte a; row 256: alpha
+void main() {
+    const uvec4 b = texelFetch(u_bytes, ivec2(gl_FragCoord.xy), 0);
+    const int a = int(b.a);
+    o_color = vec4(texelFetch(u_table, ivec2(int(b.r), a), 0).r, texelFetch(u_table, ivec2(int(b.g), a), 0).r,
+                   texelFetch(u_table, ivec2(int(b.b), a), 0).r, texelFetch(u_table, ivec2(a, 256), 0).r);
+}
+)";
+    pass.samplers.push_back({"u_bytes", TextureRef{bytes.id(), target.size, target.format}, Filter::Nearest, Wrap::Clamp});
+    LutTexture lut;
+    lut.samplerName = "u_table";
+    lut.dimensions = 2;
+    lut.width = n;
+    lut.height = n + 1;
+    lut.channels = 1;
+    lut.data = table.values;
+    lut.filter = Filter::Nearest;
+    lut.contentKey = table.key;
+    pass.luts.push_back(std::move(lut));
+    pass.target = target;
+    return runPass(pass);
+}
+
 Status GlBackend::uploadPixels(TextureRef target, GLenum type, std::size_t bytesPerPixel, const void* pixels,
                                const char* label) {
     PhaseScope phase(Phase::Upload);
     glBindTexture(GL_TEXTURE_2D, target.id);
-    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, target.size.width, target.size.height, GL_RGBA, type, pixels);
+    if (type == GL_FLOAT && target.format == Format::RGBA16F) {
+        // Floats into a half texture are rounded here, to nearest even, band by band: a driver's
+        // own conversion may truncate (llvmpipe's does), and half moves half the bytes.
+        const int w = target.size.width, h = target.size.height;
+        const std::size_t rowFloats = std::size_t(w) * 4;
+        const int band = bandRowsFor(rowFloats * 2, std::size_t(2) << 20, 1);
+        std::vector<std::uint16_t> halves(rowFloats * std::size_t(std::min(band, h)));
+        std::vector<float> row(rowFloats);  // the source may be unaligned (a mapped TIFF strip)
+        for (int y = 0; y < h; y += band) {
+            const int rows = std::min(band, h - y);
+            for (int r = 0; r < rows; ++r) {
+                std::memcpy(row.data(), static_cast<const char*>(pixels) + std::size_t(y + r) * rowFloats * 4, rowFloats * 4);
+                floatsToHalves(row.data(), halves.data() + std::size_t(r) * rowFloats, rowFloats);
+            }
+            glTexSubImage2D(GL_TEXTURE_2D, 0, 0, y, w, rows, GL_RGBA, GL_HALF_FLOAT, halves.data());
+        }
+    } else {
+        glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, target.size.width, target.size.height, GL_RGBA, type, pixels);
+    }
     glBindTexture(GL_TEXTURE_2D, 0);
     ++uploads_;
     uploadBytes_ += std::uint64_t(target.size.width) * std::uint64_t(target.size.height) * bytesPerPixel;
     return check(label);
 }
 
-Result<ImageF> GlBackend::download(TextureRef source) {
+Status GlBackend::readPixels(TextureRef source, GLenum type, void* pixels, std::size_t bytes, const char* label) {
     {
         // The readback waits for the passes queued before it: that wait is the passes' time.
         PhaseScope passes(Phase::Passes);
         glFinish();
     }
     PhaseScope phase(Phase::Readback);
-    ImageF img(source.size.width, source.size.height, ImageF::NoInit{});  // glGetTexImage writes every texel
-    glBindTexture(GL_TEXTURE_2D, source.id);
-    glGetTexImage(GL_TEXTURE_2D, 0, GL_RGBA, GL_FLOAT, img.pixels.data());
-    glBindTexture(GL_TEXTURE_2D, 0);
+    glGetTextureImage(source.id, 0, GL_RGBA, type, GLsizei(bytes), pixels);
     ++downloads_;
-    downloadBytes_ += img.pixels.size() * sizeof(float);
-    GOUACHE_TRY(check("GlBackend::download"));
+    downloadBytes_ += bytes;
+    return check(label);
+}
+
+Result<ImageF> GlBackend::download(TextureRef source) {
+    ImageF img(source.size.width, source.size.height, ImageF::NoInit{});  // the readback writes every texel
+    GOUACHE_TRY(readPixels(source, GL_FLOAT, img.pixels.data(), img.pixels.size() * sizeof(float), "GlBackend::download"));
     return img;
 }
 
-Status GlBackend::downloadRows(TextureRef source, int channels, int bandRows, const BandDestination& destination,
-                               const std::function<void(int)>& rowsDone) {
+Result<ImageH> GlBackend::downloadHalf(TextureRef source) {
+    ImageH img(source.size.width, source.size.height, ImageH::NoInit{});
+    GOUACHE_TRY(readPixels(source, GL_HALF_FLOAT, img.pixels.data(), img.pixels.size() * sizeof(std::uint16_t),
+                           "GlBackend::downloadHalf"));
+    return img;
+}
+
+Status GlBackend::downloadRows(TextureRef source, int channels, Sample sample, int bandRows,
+                               const BandDestination& destination, const std::function<void(int)>& rowsDone) {
     if (channels != 1 && channels != 3 && channels != 4)
         return Error(ErrorKind::Internal, "downloadRows: channels must be 1, 3 or 4, not " + std::to_string(channels));
     const GLenum format = channels == 1 ? GL_RED : channels == 3 ? GL_RGB : GL_RGBA;
+    const GLenum type = sample == Sample::Half ? GL_HALF_FLOAT : GL_FLOAT;
     {
         PhaseScope passes(Phase::Passes);
         glFinish();
     }
     PhaseScope phase(Phase::Readback);
     const int w = source.size.width, h = source.size.height;
-    const std::size_t rowBytes = std::size_t(w) * std::size_t(channels) * sizeof(float);
+    const std::size_t rowBytes = std::size_t(w) * std::size_t(channels) * (sample == Sample::Half ? 2 : 4);
+    // Rows of half RGB or grey need not be a multiple of 4 bytes: pack them tightly.
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
     // Bands of ~2 MiB by default: small enough that the consumer starts early, large enough that
     // the per-call cost (a map of the texture on llvmpipe) stays negligible.
     const int band = bandRows > 0 ? bandRows : bandRowsFor(rowBytes, std::size_t(2) << 20, 1);
-    for (int y = 0; y < h; y += band) {
+    Status result;
+    for (int y = 0; y < h && result.ok(); y += band) {
         const int rows = std::min(band, h - y);
-        float* dst = destination(y, rows);
-        if (!dst) return Error(ErrorKind::Execution, "readback stopped: its consumer gave up");
-        glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, format, GL_FLOAT, GLsizei(std::size_t(rows) * rowBytes), dst);
-        GOUACHE_TRY(check("GlBackend::downloadRows"));
+        void* dst = destination(y, rows);
+        if (!dst) {
+            result = Error(ErrorKind::Execution, "readback stopped: its consumer gave up");
+            break;
+        }
+        glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, format, type, GLsizei(std::size_t(rows) * rowBytes), dst);
+        result = check("GlBackend::downloadRows");
+        if (!result.ok()) break;
         downloadBytes_ += std::size_t(rows) * rowBytes;
         if (rowsDone) rowsDone(y + rows);
     }
-    ++downloads_;
-    return {};
+    glPixelStorei(GL_PACK_ALIGNMENT, 4);
+    if (result.ok()) ++downloads_;
+    return result;
 }
 
 GLuint GlBackend::sampler(Filter f, Wrap w) {

@@ -28,10 +28,12 @@ public:
     Status upload(TextureRef target, const ImageF& image) override;
     Status uploadRgba(TextureRef target, const void* rgba) override;
     Status uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) override;
+    Status uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table) override;
     DeviceLimits limits() const override { return limits_; }
     Status copyTexture(TextureRef from, TextureRef to, const std::string& label) override;
     Result<ImageF> download(TextureRef source) override;
-    Status downloadRows(TextureRef source, int channels, int bandRows, const BandDestination& destination,
+    Result<ImageH> downloadHalf(TextureRef source) override;
+    Status downloadRows(TextureRef source, int channels, Sample sample, int bandRows, const BandDestination& destination,
                         const std::function<void(int)>& rowsDone) override;
     Status runPass(const PassDesc& pass) override;
     Status runCompute(const ComputeDesc& compute) override;
@@ -98,6 +100,8 @@ private:
     std::uint64_t lutClock_ = 0, lutUploads_ = 0;
     // Interleaved RGBA rows of `type` (GL_FLOAT, GL_HALF_FLOAT) into the whole texture.
     Status uploadPixels(TextureRef target, GLenum type, std::size_t bytesPerPixel, const void* pixels, const char* label);
+    // The whole texture as RGBA of `type` into `pixels` (bytes long), after the queued passes.
+    Status readPixels(TextureRef source, GLenum type, void* pixels, std::size_t bytes, const char* label);
     DeviceLimits limits_;
     GLint maxTextureUnits_ = 16;  // GL_MAX_TEXTURE_IMAGE_UNITS of the fragment stage
 

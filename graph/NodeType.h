@@ -127,10 +127,15 @@ public:
     Status uploadRgba(gpu::TextureRef target, const void* rgba) { return backend_.uploadRgba(target, rgba); }
     // The same from half floats (IEEE binary16 bits, as a half EXR stores them).
     Status uploadRgbaHalf(gpu::TextureRef target, const std::uint16_t* rgba) { return backend_.uploadRgbaHalf(target, rgba); }
+    // 8-bit RGBA decoded on the GPU (gpu::Backend::uploadRgba8).
+    Status uploadRgba8(gpu::TextureRef target, const std::uint8_t* rgba, const gpu::ByteDecodeTable& table) {
+        return backend_.uploadRgba8(target, rgba, table);
+    }
     Result<ImageF> download(gpu::TextureRef source) { return backend_.download(source); }
-    Status downloadRows(gpu::TextureRef source, int channels, int bandRows, const gpu::Backend::BandDestination& destination,
-                        const std::function<void(int)>& rowsDone) {
-        return backend_.downloadRows(source, channels, bandRows, destination, rowsDone);
+    Result<ImageH> downloadHalf(gpu::TextureRef source) { return backend_.downloadHalf(source); }
+    Status downloadRows(gpu::TextureRef source, int channels, gpu::Backend::Sample sample, int bandRows,
+                        const gpu::Backend::BandDestination& destination, const std::function<void(int)>& rowsDone) {
+        return backend_.downloadRows(source, channels, sample, bandRows, destination, rowsDone);
     }
     // Content hash of the value on an input port (0 where unconnected or not set by the caller):
     // writers stamp it into file headers (gouache/graph_hash).

@@ -51,6 +51,7 @@
 #include "core/AtomicFile.h"
 #include "core/ColorMath.h"
 #include "core/DateStamp.h"
+#include "core/HalfFloat.h"
 #include "core/Hash.h"
 #include "core/ImageFile.h"
 #include "core/Phases.h"
@@ -574,8 +575,81 @@ std::optional<Result<ImageH>> loadStoredHalf(OpenedFile& f, const ParamSet& ps) 
     return img;
 }
 
-// What the read node uploads: the mapped file where it can be, half bits for a half texture
-// where they need no conversion, else the decoded float image (forUpload false: always that).
+// What each byte stands for, exactly as loadStored's double path computes it (bytes normalised
+// through float as the readers do, the sRGB curve and a straight file's premultiply in double,
+// rounded to float once): the GPU decode through this table gives the same floats. For a half
+// texture the floats are rounded to half here, to nearest even as a float upload is: a GPU may
+// round a shader's output otherwise (llvmpipe truncates), and a half-exact value has one rounding.
+gpu::ByteDecodeTable byteDecodeTable(bool straight, bool srgb, gpu::Format format) {
+    constexpr int n = gpu::ByteDecodeTable::kSize;
+    gpu::ByteDecodeTable t;
+    t.values.resize(std::size_t(n) * (n + 1));
+    double v[n], decoded[n];
+    for (int b = 0; b < n; ++b) {
+        v[b] = double(float(b) * (1.0f / 255.0f));
+        decoded[b] = srgb ? srgbDecode(v[b]) : v[b];
+    }
+    for (int a = 0; a < n; ++a) {
+        for (int c = 0; c < n; ++c) {
+            double x = v[c];
+            if (straight) x = decoded[c] * v[a];
+            else if (srgb) x = v[a] > 0 ? srgbDecode(v[c] / v[a]) * v[a] : decoded[c];
+            t.values[std::size_t(c) + std::size_t(n) * std::size_t(a)] = float(x);
+        }
+        t.values[std::size_t(a) + std::size_t(n) * n] = float(v[a]);
+    }
+    if (format == gpu::Format::RGBA16F) {
+        std::vector<std::uint16_t> halves(t.values.size());
+        floatsToHalves(t.values.data(), halves.data(), halves.size());
+        halvesToFloats(halves.data(), t.values.data(), halves.size());
+    }
+    t.key = Hasher().str("byte-decode").i64(straight).i64(srgb).i64(int(format)).digest();
+    return t;
+}
+
+// 8-bit files (PNG, JPEG, 8-bit TIFF) as their own bytes, RGBA interleaved, for the GPU to decode
+// (byteDecodeTable), when the reader gives bytes, every channel read is 8-bit and no OCIO
+// conversion follows. A missing colour channel is byte 0 and a missing alpha 255, which decode to
+// the 0 and 1 of the float path. Nothing when the file does not qualify: it is decoded to float.
+std::optional<Result<imageio::ReadPixels>> loadStoredBytes(OpenedFile& f, const ParamSet& ps, gpu::Format format) {
+    using imagefile::PixelType;
+    const imagefile::ImagePart& spec = f.spec;
+    const auto& src = f.map.source;
+    if (!f.in->readsBytes() || !trim(ps.getString("colorspace")).empty()) return std::nullopt;
+    int chBegin = int(spec.channels.size()), chEnd = 0;
+    for (int s : src)
+        if (s >= 0) chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
+    if (chEnd <= chBegin) return std::nullopt;
+    for (int c = chBegin; c < chEnd; ++c)  // the span read may hold channels not used
+        if (spec.channelTypes[std::size_t(c)] != PixelType::UInt8) return std::nullopt;
+    const int w = spec.width, h = spec.height, span = chEnd - chBegin;
+    const std::size_t npix = std::size_t(w) * std::size_t(h);
+    ImageU8 img(w, h, ImageU8::NoInit{});  // every channel of every pixel is written below
+    auto failed = [&] {
+        return Result<imageio::ReadPixels>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path))));
+    };
+    const bool direct = span == 4 && src == std::array<int, 4>{chBegin, chBegin + 1, chBegin + 2, chBegin + 3};
+    if (direct) {
+        if (!f.in->read(f.subimage, chBegin, chEnd, PixelType::UInt8, img.pixels.data())) return failed();
+    } else {
+        std::vector<std::uint8_t, PixelAllocator<std::uint8_t>> data(npix * std::size_t(span));
+        if (!f.in->read(f.subimage, chBegin, chEnd, PixelType::UInt8, data.data())) return failed();
+        for (std::size_t p = 0; p < npix; ++p)
+            for (int c = 0; c < 4; ++c)
+                img.pixels[p * 4 + std::size_t(c)] =
+                    src[c] >= 0 ? data[p * std::size_t(span) + std::size_t(src[c] - chBegin)] : (c == 3 ? 255 : 0);
+    }
+    f.in.reset();
+    imageio::ReadPixels px;
+    px.bytes = usesDisplayWindow(ps, spec) ? placeInDisplay(img, spec) : std::move(img);
+    px.size = px.bytes.size();
+    px.decode = byteDecodeTable(spec.unassociated, f.srgb, format);
+    return px;
+}
+
+// What the read node uploads: the mapped file where it can be, an 8-bit file's bytes, half bits
+// for a half texture where they need no conversion, else the decoded float image (forUpload
+// false: always that).
 Result<imageio::ReadPixels> loadPixels(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
                                        bool forUpload = true) {
     PhaseScope phase(Phase::Decode);
@@ -583,6 +657,7 @@ Result<imageio::ReadPixels> loadPixels(const ParamSet& ps, const GraphSettings& 
     if (!opened.ok()) return opened.error();
     if (forUpload) {
         if (auto mapped = mapAsStored(*opened, ps)) return std::move(*mapped);
+        if (auto bytes = loadStoredBytes(*opened, ps, settings.format)) return std::move(*bytes);
         if (settings.format == gpu::Format::RGBA16F)
             if (auto half = loadStoredHalf(*opened, ps)) {
                 if (!half->ok()) return half->error();
@@ -774,6 +849,7 @@ NodeType makeReadType() {
         }
         if (px->mapped) return ctx.uploadRgba(target, px->mapped);
         if (!px->half.pixels.empty()) return ctx.uploadRgbaHalf(target, px->half.pixels.data());
+        if (!px->bytes.pixels.empty()) return ctx.uploadRgba8(target, px->bytes.pixels.data(), px->decode);
         return ctx.upload(target, px->image);
     };
 
@@ -982,6 +1058,9 @@ struct PreparedWrite {
     }
     // And the codec reads them once each, in order: a ring of rows will do (RowsReady).
     bool streams(int sourceChannels) const { return passthrough(sourceChannels) && codec->streams(tmp, spec); }
+    // And it takes them as half bits (a half EXR): a half texture is read back as it is, half
+    // the bytes of float and no conversion on either side (the same file: half → float → half is exact).
+    bool takesHalf(int sourceChannels) const { return passthrough(sourceChannels) && codec->takesHalf(spec); }
 };
 
 Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
@@ -1038,11 +1117,13 @@ Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& sett
 // The pixels a write encodes: `channels` interleaved floats per pixel (the first of RGBA), row 0
 // at the top, at `data`; or, with `rows` set, rows that are still arriving (a banded readback,
 // maybe through a ring: RowsReady), every read waiting for its rows, so that the conversion and
-// the encoder overlap the readback.
+// the encoder overlap the readback. With `half`, half bits instead of floats, for a write that
+// takesHalf().
 struct PixelsToWrite {
-    const float* data = nullptr;
+    const void* data = nullptr;
     int width = 0, height = 0, channels = 4;
     imagefile::RowsReady* rows = nullptr;
+    bool half = false;
 };
 
 Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const GraphSettings& settings,
@@ -1061,8 +1142,10 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     PhaseScope phase(Phase::Encode);
     imagefile::RowsReady* rows = src.rows;
     const auto notArrived = [&] { return writeError(w.path, "the pixels did not arrive (readback failed)"); };
-    const auto row = [&](int y) { return rows ? rows->row(y) : src.data + std::size_t(y) * std::size_t(src.width) * std::size_t(src.channels); };
+    const float* floats = static_cast<const float*>(src.data);  // unless half, which passes through
+    const auto row = [&](int y) { return rows ? rows->row(y) : floats + std::size_t(y) * std::size_t(src.width) * std::size_t(src.channels); };
     if (src.channels < w.channels) return Error(ErrorKind::Internal, w.path + ": fewer channels read back than stored");
+    if (src.half && !w.takesHalf(src.channels)) return Error(ErrorKind::Internal, w.path + ": half pixels for a write that converts");
     if (rows && rows->ringRows() > 0 && !w.streams(src.channels))
         return Error(ErrorKind::Internal, w.path + ": a ring of rows for a write that needs the whole image");
     const int width = src.width, h = src.height;
@@ -1114,6 +1197,7 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     spec.width = width;
     spec.height = h;
     if (passthrough) spec.rows = rows;  // the codec waits for them; a converted copy is complete
+    spec.halfPixels = src.half;
     std::string err;
     if (!w.codec->write(w.tmp, {spec}, {passthrough ? src.data : data.data()}, err)) {
         discardTemporary(w.tmp);
@@ -1126,29 +1210,25 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
 // a colour conversion needs them), and where the codec writes rows once each, in order, a ring of
 // four bands instead of an image-sized buffer. Bands are multiples of 32 rows, so a TIFF strip
 // (32) or an EXR chunk (16, 1) never straddles the ring's end.
+// A half texture bound for a half EXR is read back as half bits (half the bytes).
 struct WriteStaging {
     int channels = 4;
+    bool half = false;
+    std::size_t rowBytes = 0;
     int bandRows = 0;
     int ringRows = 0;  // 0: the whole image
-    std::size_t floats = 0;
+    std::size_t bytes = 0;
 };
 
-WriteStaging stagingFor(const PreparedWrite& w, Size size) {
+WriteStaging stagingFor(const PreparedWrite& w, Size size, gpu::Format textureFormat) {
     WriteStaging s;
     s.channels = w.colorspace.empty() ? w.channels : 4;
-    const std::size_t rowFloats = std::size_t(size.width) * std::size_t(s.channels);
-    s.bandRows = gpu::Backend::bandRowsFor(rowFloats * 4, std::size_t(2) << 20, 32);
+    s.half = textureFormat == gpu::Format::RGBA16F && w.takesHalf(s.channels);
+    s.rowBytes = std::size_t(size.width) * std::size_t(s.channels) * (s.half ? 2 : 4);
+    s.bandRows = gpu::Backend::bandRowsFor(s.rowBytes, std::size_t(2) << 20, 32);
     if (w.streams(s.channels) && size.height > 4 * s.bandRows) s.ringRows = 4 * s.bandRows;
-    s.floats = rowFloats * std::size_t(s.ringRows > 0 ? s.ringRows : size.height);
+    s.bytes = s.rowBytes * std::size_t(s.ringRows > 0 ? s.ringRows : size.height);
     return s;
-}
-
-Status writeImage(const ImageF& img, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
-                  const std::string& graphHash = {}) {
-    PhaseScope phase(Phase::Encode);
-    auto w = prepareWrite(ps, settings, baseDir, graphHash, img.size());
-    if (!w.ok()) return w.error();
-    return runWrite(*w, {img.pixels.data(), img.width, img.height, 4, nullptr}, settings, baseDir);
 }
 
 NodeType makeWriteType() {
@@ -1203,33 +1283,43 @@ NodeType makeWriteType() {
         if (!ctx.hasInput(0)) return Error(ErrorKind::InvalidGraph, "write: input 'in' is not connected");
         // Sequences: encode + write on an I/O thread while the GPU goes on (AsyncIO.h); the
         // params view stays valid because the owner drains before touching the graph.
-        if (imageio::AsyncIO* io = imageio::AsyncIO::active(); io && io->asyncWrites()) {
-            auto img = ctx.download(ctx.input(0));
-            if (!img.ok()) return img.error();
-            return io->submitWrite([img = std::move(*img), ps = ctx.params(), settings = ctx.settings(),
-                                    baseDir = ctx.baseDir(), hash = hashToHex(ctx.inputHash(0))] {
-                return writeImage(img, ps, settings, baseDir, hash);
-            });
-        }
-        // Otherwise the encoder runs on a thread of its own while the rows are read back in
-        // bands (stagingFor), starting on the first band; this thread then waits for it.
         const gpu::TextureRef source = ctx.input(0);
         const std::string hash = hashToHex(ctx.inputHash(0));
         auto prepared = prepareWrite(ctx.params(), ctx.settings(), ctx.baseDir(), hash, source.size);
         if (!prepared.ok()) return prepared.error();
-        const WriteStaging staging = stagingFor(*prepared, source.size);
+        const int w = source.size.width, h = source.size.height;
+        if (imageio::AsyncIO* io = imageio::AsyncIO::active(); io && io->asyncWrites()) {
+            auto submit = [&](auto img, bool half) {
+                return io->submitWrite([img = std::move(img), half, w, h, prepared = std::move(*prepared),
+                                        settings = ctx.settings(), baseDir = ctx.baseDir()] {
+                    return runWrite(prepared, {img.pixels.data(), w, h, 4, nullptr, half}, settings, baseDir);
+                });
+            };
+            const auto failed = [&](const Error& e) {
+                discardTemporary(prepared->tmp);  // never created: only its registration goes
+                return e;
+            };
+            if (source.format == gpu::Format::RGBA16F && prepared->takesHalf(4)) {
+                auto img = ctx.downloadHalf(source);
+                return img.ok() ? submit(std::move(*img), true) : failed(img.error());
+            }
+            auto img = ctx.download(source);
+            return img.ok() ? submit(std::move(*img), false) : failed(img.error());
+        }
+        // Otherwise the encoder runs on a thread of its own while the rows are read back in
+        // bands (stagingFor), starting on the first band; this thread then waits for it.
+        const WriteStaging staging = stagingFor(*prepared, source.size, source.format);
         const int channels = staging.channels, band = staging.bandRows;
-        std::vector<float, PixelAllocator<float>> pixels(staging.floats);
-        imagefile::RowsReady rows(pixels.data(), std::size_t(source.size.width) * std::size_t(channels));
+        std::vector<float, PixelAllocator<float>> pixels((staging.bytes + 3) / 4);
+        imagefile::RowsReady rows(pixels.data(), staging.rowBytes);
         if (staging.ringRows > 0) rows.setRing(staging.ringRows);
         Status written;
         std::thread encoder([&] {
-            written = runWrite(*prepared, {pixels.data(), source.size.width, source.size.height, channels, &rows},
-                               ctx.settings(), ctx.baseDir());
+            written = runWrite(*prepared, {pixels.data(), w, h, channels, &rows, staging.half}, ctx.settings(), ctx.baseDir());
             rows.abandon();  // done either way: the readback never waits for room again
         });
         Status got = ctx.downloadRows(
-            source, channels, band,
+            source, channels, staging.half ? gpu::Backend::Sample::Half : gpu::Backend::Sample::Float, band,
             [&](int y, int n) { return rows.waitForRoom(y + n) ? rows.rowForWriting(y) : nullptr; },
             [&](int y) { rows.publish(y); });
         if (!got.ok()) rows.fail();
@@ -1412,7 +1502,7 @@ Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const P
     const std::string tmp = temporaryPathFor(path);
     const std::size_t npix = std::size_t(w) * h;
     std::vector<std::vector<float>> data(parts.size());
-    std::vector<const float*> pixels;
+    std::vector<const void*> pixels;
     for (std::size_t s = 0; s < parts.size(); ++s) {
         const PartData& p = parts[s];
         const std::size_t nch = p.channels.size();
@@ -1559,7 +1649,7 @@ std::size_t writeStagingBytes(const ParamSet& params, const GraphSettings& setti
     auto w = prepareWrite(params, settings, baseDir, {}, size);
     if (!w.ok()) return std::size_t(size.width) * std::size_t(size.height) * 16;  // the write will report it
     discardTemporary(w->tmp);  // never created: only its registration goes
-    return stagingFor(*w, size).floats * sizeof(float);
+    return stagingFor(*w, size, settings.format).bytes;
 }
 
 void registerImageIONodes(NodeRegistry& registry) {

@@ -90,6 +90,30 @@ TEST(Gpu, UploadDownloadRoundTripsInBothFormats) {
     b.releaseTexture(t);
 }
 
+// Floats uploaded into a half texture round to nearest, ties to even (the backend converts; a
+// driver may truncate, as llvmpipe does), as the fp64 reference's half rounding assumes.
+TEST(Gpu, FloatUploadsIntoHalfTexturesRoundToNearestEven) {
+    auto& b = gl();
+    const float u = 1.0f / 1024;  // half's ulp at 1
+    const std::vector<std::pair<float, float>> cases = {
+        {1.0f + 0.75f * u, 1.0f + u},        // above the midpoint: up (truncation gives 1)
+        {1.0f + 0.5f * u, 1.0f},             // a tie: to the even 1
+        {1.0f + 1.5f * u, 1.0f + 2 * u},     // a tie: to the even 1 + 2u
+        {-(1.0f + 0.75f * u), -(1.0f + u)},  // the same below zero
+        {0.1f, 0.0999755859375f},            // 0.1 in half, to nearest
+    };
+    ImageF img(int(cases.size()), 1);
+    for (std::size_t i = 0; i < cases.size(); ++i)
+        for (int c = 0; c < 4; ++c) img.at(int(i), 0)[c] = cases[i].first;
+    auto t = *b.acquireTexture(img.size(), gpu::Format::RGBA16F);
+    ASSERT_TRUE(b.upload(t, img).ok());
+    auto back = b.download(t);
+    ASSERT_TRUE(back.ok());
+    for (std::size_t i = 0; i < cases.size(); ++i)
+        for (int c = 0; c < 4; ++c) EXPECT_EQ(back->at(int(i), 0)[c], cases[i].second) << "case " << i;
+    b.releaseTexture(t);
+}
+
 TEST(Gpu, ProgramCacheCompilesEachSourceOnce) {
     auto& b = gl();
     auto t = *b.acquireTexture({4, 4}, gpu::Format::RGBA32F);

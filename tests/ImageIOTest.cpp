@@ -714,5 +714,70 @@ TEST(ImageIOGpu, HalfExrIntoHalfTexturesUploadsItsOwnBits) {
         }
 }
 
+// 8-bit files (PNG, JPEG, 8-bit TIFF) go to the GPU as their bytes, a quarter of float's, and are
+// decoded there through a table: exactly the floats of the CPU decode, for every colour byte under
+// every alpha byte, straight or associated, sRGB or linear, grey or RGB, with and without alpha.
+TEST(ImageIOGpu, EightBitFilesDecodeOnTheGpuToTheCpuValuesExactly) {
+    TempDir dir;
+    const int w = 256, h = 256;
+    auto byteImage = [&](int channels) {  // R: x, G: y, B: x + y, A: y — every (colour, alpha) pair
+        std::vector<float> px;
+        for (int y = 0; y < h; ++y)
+            for (int x = 0; x < w; ++x)
+                for (int c = 0; c < channels; ++c) {
+                    const int b = channels < 3 ? (c == 0 ? x : y) : c == 0 ? x : c == 1 ? y : c == 2 ? (x + y) & 255 : y;
+                    px.push_back(float(b) / 255.0f);
+                }
+        return px;
+    };
+    const OIIO::TypeDesc U8 = OIIO::TypeDesc::UINT8;
+    writeWithOiio(dir.file("rgba.png"), w, h, {"R", "G", "B", "A"}, U8, byteImage(4));
+    writeWithOiio(dir.file("rgb.png"), w, h, {"R", "G", "B"}, U8, byteImage(3));
+    writeWithOiio(dir.file("y.png"), w, h, {"Y"}, U8, byteImage(1));
+    writeWithOiio(dir.file("ya.png"), w, h, {"Y", "A"}, U8, byteImage(2));
+    writeWithOiio(dir.file("straight.tif"), w, h, {"R", "G", "B", "A"}, U8, byteImage(4));
+    writeWithOiio(dir.file("associated.tif"), w, h, {"R", "G", "B", "A"}, U8, byteImage(4), /*unassociated=*/false);
+    writeWithOiio(dir.file("rgb.jpg"), w, h, {"R", "G", "B"}, U8, byteImage(3));
+    struct Case {
+        const char* file;
+        std::vector<std::pair<std::string, ParamValue>> params;
+    };
+    const std::vector<Case> cases = {{"rgba.png", {}},
+                                     {"rgba.png", {{"transfer", std::string("linear")}}},
+                                     {"rgb.png", {}},
+                                     {"y.png", {}},
+                                     {"ya.png", {}},
+                                     {"straight.tif", {}},
+                                     {"straight.tif", {{"transfer", std::string("linear")}}},
+                                     {"associated.tif", {}},
+                                     {"associated.tif", {{"transfer", std::string("linear")}}},
+                                     {"rgb.jpg", {}},
+                                     {"rgba.png", {{"channels", std::string("A,B,G,R")}}}};
+    for (const Case& c : cases)
+        for (gpu::Format format : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
+            SCOPED_TRACE(std::string(c.file) + " " + gpu::formatName(format) + (c.params.empty() ? "" : " with params"));
+            Graph g = readGraph(dir.file(c.file), c.params);
+            g.settings().format = format;
+            g.addOutput({"r", ""});
+            auto ref = cpuRead(g);
+            ASSERT_TRUE(ref.ok()) << ref.geterror();
+            Evaluator ev(backend());
+            const std::uint64_t before = backend().stats().uploadBytes;
+            Status st = ev.evaluate(g);
+            ASSERT_TRUE(st.ok()) << st.geterror();
+            EXPECT_EQ(backend().stats().uploadBytes - before, std::uint64_t(w) * h * 4) << "the file's bytes";
+            auto got = ev.read({"r", ""});
+            ASSERT_TRUE(got.ok()) << got.geterror();
+            ASSERT_EQ(got->size(), ref->size());
+            std::size_t differ = 0, first = 0;
+            for (std::size_t i = 0; i < ref->pixels.size(); ++i) {
+                float want = float(ref->pixels[i]);
+                if (format == gpu::Format::RGBA16F) want = float(half(want));
+                if (got->pixels[i] != want && differ++ == 0) first = i;
+            }
+            EXPECT_EQ(differ, 0u) << "first at value " << first << ": " << got->pixels[first] << " vs " << ref->pixels[first];
+        }
+}
+
 }  // namespace
 }  // namespace gouache

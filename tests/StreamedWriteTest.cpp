@@ -14,6 +14,7 @@
 
 #include <OpenImageIO/imageio.h>
 
+#include "core/HalfFloat.h"
 #include "core/ImageFile.h"
 #include "graph/Evaluator.h"
 #include "graph/Graph.h"
@@ -60,7 +61,7 @@ bool writeStreamed(const std::string& path, imagefile::ImagePart part, const std
     const int w = part.width, h = part.height;
     const std::size_t rowFloats = std::size_t(w) * 4;
     std::vector<float> buffer(rowFloats * std::size_t(ringRows > 0 ? ringRows : h), -1.0f);
-    imagefile::RowsReady rows(buffer.data(), rowFloats);
+    imagefile::RowsReady rows(buffer.data(), rowFloats * sizeof(float));
     if (ringRows > 0) rows.setRing(ringRows);
     part.rows = &rows;
     imagefile::ImageCodec* codec = imagefile::codecForWriting(path, err);
@@ -79,7 +80,7 @@ bool writeStreamed(const std::string& path, imagefile::ImagePart part, const std
             if (!rows.waitForRoom(end)) return;
             for (int r = y; r < end; ++r)
                 std::copy(px.begin() + std::ptrdiff_t(r) * w * 4, px.begin() + std::ptrdiff_t(r + 1) * w * 4,
-                          rows.rowForWriting(r));
+                          static_cast<float*>(rows.rowForWriting(r)));
             if (y % 96 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
             rows.publish(end);
         }
@@ -168,18 +169,38 @@ TEST(StreamedWriteGpu, BandedReadbackEqualsAWholeOne) {
             std::vector<int> reported;
             const std::size_t rowFloats = std::size_t(w) * std::size_t(channels);
             ASSERT_TRUE(gl.downloadRows(
-                              *t, channels, 0, [&](int y, int) { return banded.data() + std::size_t(y) * rowFloats; },
+                              *t, channels, gpu::Backend::Sample::Float, 0,
+                              [&](int y, int) { return banded.data() + std::size_t(y) * rowFloats; },
                               [&](int y) { reported.push_back(y); })
                             .ok());
             EXPECT_TRUE(banded == expected);
             ASSERT_GE(reported.size(), 2u) << "in bands";
             for (std::size_t i = 1; i < reported.size(); ++i) EXPECT_GT(reported[i], reported[i - 1]);
             EXPECT_EQ(reported.back(), h);
+            // As half bits: the float values rounded to half (exact for a half texture), in half
+            // the bytes.
+            std::vector<std::uint16_t> halves(banded.size(), 0xFFFF), expectedHalves(banded.size());
+            floatsToHalves(expected.data(), expectedHalves.data(), expected.size());
+            const std::uint64_t before = gl.stats().downloadBytes;
+            ASSERT_TRUE(gl.downloadRows(
+                              *t, channels, gpu::Backend::Sample::Half, 0,
+                              [&](int y, int) { return halves.data() + std::size_t(y) * rowFloats; }, {})
+                            .ok());
+            EXPECT_TRUE(halves == expectedHalves);
+            EXPECT_EQ(gl.stats().downloadBytes - before, halves.size() * 2);
         }
+        auto wholeHalf = gl.downloadHalf(*t);
+        ASSERT_TRUE(wholeHalf.ok());
+        std::vector<std::uint16_t> expectedHalf(whole->pixels.size());
+        floatsToHalves(whole->pixels.data(), expectedHalf.data(), expectedHalf.size());
+        EXPECT_TRUE(std::equal(wholeHalf->pixels.begin(), wholeHalf->pixels.end(), expectedHalf.begin()));
         std::vector<float> two(std::size_t(w) * h * 2);
-        EXPECT_FALSE(gl.downloadRows(*t, 2, 0, [&](int, int) { return two.data(); }, {}).ok()) << "1, 3 or 4 channels only";
+        EXPECT_FALSE(gl.downloadRows(*t, 2, gpu::Backend::Sample::Float, 0, [&](int, int) { return two.data(); }, {}).ok())
+            << "1, 3 or 4 channels only";
         // A destination that gives up stops the readback.
-        EXPECT_FALSE(gl.downloadRows(*t, 4, 64, [&](int y, int) { return y < 128 ? two.data() : nullptr; }, {}).ok());
+        EXPECT_FALSE(gl.downloadRows(*t, 4, gpu::Backend::Sample::Float, 64,
+                                     [&](int y, int) { return y < 128 ? two.data() : nullptr; }, {})
+                         .ok());
         gl.releaseTexture(*t);
     }
 }
@@ -204,6 +225,12 @@ TEST(StreamedWrite, WriteStagingIsARingWhereTheCodecStreams) {
     EXPECT_EQ(bytesFor("a.exr", "rgba", "float"), 8 * MiB);
     EXPECT_EQ(bytesFor("a.png", "rgba"), 64 * MiB);          // the module takes the whole image
     EXPECT_EQ(bytesFor("a.jpg", "rgba"), 48 * MiB);          // no alpha in JPEG: RGB, whole
+    // A half working format is read back as half bits for a half EXR: bands of 128 rows of
+    // 16 KiB, the same ring in bytes.
+    g.settings().format = gpu::Format::RGBA16F;
+    EXPECT_EQ(bytesFor("a.exr", "rgba"), 8 * MiB);
+    EXPECT_EQ(bytesFor("a.exr", "rgba", "float"), 8 * MiB);  // a float file: float rows
+    EXPECT_EQ(bytesFor("a.tif", "rgba", "float"), 8 * MiB);
 }
 
 // End to end through the ring (a 1024² image, bands of 128 rows, a ring of 512): the files hold
@@ -249,6 +276,59 @@ TEST(StreamedWriteGpu, WritesThroughTheRingHoldTheImage) {
         std::size_t differ = 0;
         for (std::size_t p = 0; p < std::size_t(1024) * 1024; ++p)
             for (int c = 0; c < nch; ++c) differ += v[p * std::size_t(nch) + std::size_t(c)] != img->pixels[p * 4 + std::size_t(c)];
+        EXPECT_EQ(differ, 0u);
+    }
+}
+
+// A half working format writes half EXRs from half bits read back as they are (the streamed zip
+// path and OpenEXR's own writer): half the readback bytes, and the values of the texture exactly.
+TEST(StreamedWriteGpu, HalfTexturesGoToHalfFilesAsTheyAre) {
+    const std::string dir = test::makeTempDir("half-write");
+    Graph g(builtinNodes());
+    const int w = 640, h = 520;
+    g.settings().size = {w, h};
+    g.settings().format = gpu::Format::RGBA16F;
+    ASSERT_TRUE(g.addNode("noise", "n").ok());
+    ASSERT_TRUE(g.setParam("n", "range", std::string("raw")).ok());
+    ASSERT_TRUE(g.setParam("n", "octaves", std::int64_t(3)).ok());
+    struct Out {
+        const char* file;
+        const char* datatype;
+        const char* compression;
+        std::size_t readbackBytesPerPixel;
+    };
+    const Out outs[] = {{"zip.exr", "auto", "zip", 8}, {"piz.exr", "half", "piz", 8}, {"float.exr", "float", "zip", 16}};
+    for (const Out& o : outs) {
+        const std::string id = "w" + std::to_string(&o - outs);
+        ASSERT_TRUE(g.addNode("write", id).ok());
+        ASSERT_TRUE(g.setParam(id, "path", dir + "/" + o.file).ok());
+        ASSERT_TRUE(g.setParam(id, "datatype", std::string(o.datatype)).ok());
+        ASSERT_TRUE(g.setParam(id, "compression", std::string(o.compression)).ok());
+        ASSERT_TRUE(g.connect({"n"}, id, "in").ok());
+        g.addOutput({id});
+    }
+    g.addOutput({"n"});
+    Evaluator ev(test::testBackend());
+    const std::uint64_t before = test::testBackend().stats().downloadBytes;
+    ASSERT_TRUE(ev.evaluate(g).ok());
+    std::uint64_t expected = 0;
+    for (const Out& o : outs) expected += std::uint64_t(w) * h * o.readbackBytesPerPixel;
+    EXPECT_EQ(test::testBackend().stats().downloadBytes - before, expected);
+    auto img = ev.read({"n"});
+    ASSERT_TRUE(img.ok());
+    std::size_t negative = 0;
+    for (float v : img->pixels) negative += v < 0;
+    EXPECT_GT(negative, img->pixels.size() / 8) << "signed noise: the sign bit travels too";
+    for (const Out& o : outs) {
+        SCOPED_TRACE(o.file);
+        auto in = OIIO::ImageInput::open(dir + "/" + o.file);
+        ASSERT_TRUE(in) << OIIO::geterror();
+        ASSERT_EQ(in->spec().nchannels, 4);
+        EXPECT_EQ(in->spec().format, std::string(o.datatype) == "float" ? OIIO::TypeDesc::FLOAT : OIIO::TypeDesc::HALF);
+        std::vector<float> v(std::size_t(w) * h * 4);
+        ASSERT_TRUE(in->read_image(0, 0, 0, 4, OIIO::TypeDesc::FLOAT, v.data()));
+        std::size_t differ = 0;
+        for (std::size_t i = 0; i < v.size(); ++i) differ += v[i] != img->pixels[i];
         EXPECT_EQ(differ, 0u);
     }
 }

@@ -91,13 +91,27 @@ public:
     const std::vector<ImagePart>& parts() const override { return parts_; }
     std::string error() const override { return error_; }
     bool read(int part, int begin, int end, PixelType as, void* out) override {
-        const OIIO::TypeDesc type = as == PixelType::Double ? OIIO::TypeDesc::DOUBLE : OIIO::TypeDesc::FLOAT;
+        if (as == PixelType::UInt8)  // only where every channel asked is stored as 8-bit
+            for (int c = begin; c < end; ++c) {
+                const bool stored8 = part >= 0 && std::size_t(part) < parts_.size() && c >= 0 &&
+                                     std::size_t(c) < parts_[std::size_t(part)].channelTypes.size() &&
+                                     parts_[std::size_t(part)].channelTypes[std::size_t(c)] == PixelType::UInt8;
+                if (!stored8) {
+                    error_ = path_ + ": channel " + std::to_string(c) + " is not stored as 8-bit";
+                    return false;
+                }
+            }
+        const OIIO::TypeDesc type = as == PixelType::Double  ? OIIO::TypeDesc::DOUBLE
+                                    : as == PixelType::UInt8 ? OIIO::TypeDesc::UINT8
+                                                             : OIIO::TypeDesc::FLOAT;
         if (!in_->read_image(part, 0, begin, end, type, out)) {
             error_ = path_ + ": " + oneLine(in_->geterror());
             return false;
         }
         return true;
     }
+
+    bool readsBytes() const override { return true; }
 
 private:
     std::unique_ptr<OIIO::ImageInput> in_;
@@ -170,8 +184,9 @@ public:
         return std::make_unique<OiioReader>(std::move(in), std::move(parts), path);
     }
 
-    bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const float*>& pixels,
+    bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const void*>& pixels,
                std::string& error) override {
+        if (refusesHalfPixels(path, parts, error)) return false;
         for (const ImagePart& p : parts)  // OpenImageIO writes from the whole image
             if (!p.rowsArrived(p.height)) {
                 error = path + ": the pixels did not arrive (readback failed)";

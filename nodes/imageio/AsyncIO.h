@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "core/Image.h"
+#include "gpu/Backend.h"
 #include "core/Result.h"
 #include "graph/Graph.h"
 
@@ -35,6 +36,8 @@ std::string nodeFilePath(const ParamSet& params, const GraphSettings& settings, 
 struct ReadPixels {
     ImageF image;                        // decoded; empty when `mapped` or `half` is set
     ImageH half;                         // a half file's own bits for a half texture (RGBA interleaved)
+    ImageU8 bytes;                       // an 8-bit file's own bytes (RGBA), decoded on the GPU through `decode`
+    gpu::ByteDecodeTable decode;
     const void* mapped = nullptr;        // interleaved RGBA float, row 0 at the top, any alignment
     std::shared_ptr<const void> mapping; // keeps `mapped` valid
     Size size;
