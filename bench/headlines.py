@@ -35,7 +35,7 @@ def num(v):
 
 def block(results):
     peers = rows(os.path.join(results, "peers.csv"))
-    phases = {r["operation"]: r for r in rows(os.path.join(results, "peers-phases.csv"))}
+    phases = {r["operation"]: r for r in rows(os.path.join(results, "peers-phases.csv")) if r.get("build", "this") == "this"}
     io = rows(os.path.join(results, "io.csv"))[-1]
     startup = rows(os.path.join(results, "startup.csv"))
     ours = {r["operation"]: r for r in peers if r["tool"] == "gouache"}
@@ -71,7 +71,7 @@ def block(results):
         lines.append(f"{r['operation']} vs {label}: {ours_over_peer:.2f}× its time "
                      f"({num(r['gouache_wall_ms']):.0f} vs {num(r['wall_ms']):.0f} ms; peak RSS "
                      f"{num(ours[r['operation']]['peak_rss_mib']):.0f} vs {num(r['peak_rss_mib']):.0f} MiB){verdict}")
-    out.append("- **Whole process against the peers** (2048² float TIFFs, paired medians of "
+    out.append("- **Whole process against the peers** (2048² TIFFs, float unless the row says 8-bit; paired medians of "
                f"{ours and next(iter(ours.values()))['runs']} rounds; [peers.md](bench/results/peers.md)), "
                "gouache's wall time as a multiple of the peer's:")
     for l in lines:

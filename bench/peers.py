@@ -337,6 +337,15 @@ def end_event(out):
     return None
 
 
+def phases_of(outs):
+    """Median per phase (ms) over the `end` events of these runs' output."""
+    events = [end_event(o) for o in outs]
+    phases = {ph: median_or_none([e["phases"][ph] * 1000.0 for e in events if e and "phases" in e]) for ph in PHASES}
+    phases["io_decode"] = median_or_none([e.get("io_thread_phases", {}).get("decode", 0.0) * 1000.0
+                                          for e in events if e])
+    return phases
+
+
 def median_or_none(values):
     values = [v for v in values if v is not None]
     return statistics.median(values) if values else None
@@ -383,7 +392,7 @@ def measure(args, size, gouache, work, env, have):
             bpath = os.path.join(work, base + ".before.json")
             with open(bpath, "w") as f:
                 json.dump(old, f, indent=1)
-            tools.append(("gouache (before)", [before, "render", bpath, "-q"]))
+            tools.append(("gouache (before)", [before, "render", bpath, "--progress", "json"]))
         peers = []
         for tool, cmd, outfile, note in op["peers"]:
             key = f"{tool}#{len(peers)}"
@@ -395,12 +404,7 @@ def measure(args, size, gouache, work, env, have):
         ours_ms = median_or_none(ours["wall"]) if not ours["failed"] else None
         if ours["failed"]:
             log("  gouache render failed: " + ours["failed"])
-        phases = {}
-        events = [end_event(o) for o in ours["out"]]
-        for ph in PHASES:
-            phases[ph] = median_or_none([e["phases"][ph] * 1000.0 for e in events if e and "phases" in e])
-        phases["io_decode"] = median_or_none([e.get("io_thread_phases", {}).get("decode", 0.0) * 1000.0
-                                              for e in events if e])
+        phases = phases_of(ours["out"])
         gpu = None
         if ours_ms is not None:
             ok, _, stats = run([gouache, "render", gpath, "--stats"], work)
@@ -425,6 +429,7 @@ def measure(args, size, gouache, work, env, have):
             timing_rows.append({"operation": op["name"], "tool": "gouache (before)", "size": size, "runs": args.runs,
                                 "wall_ms": ms, "rss_mib": median_or_none(r["rss"]), "gouache_wall_ms": ours_ms,
                                 "ratio": paired("gouache (before)"), "gouache_gpu_ms": gpu,
+                                "phases": phases_of(r["out"]) if not r["failed"] else None,
                                 "command": "gouache-before render " + os.path.basename(gpath).replace(".json", ".before.json"),
                                 "note": "the build before this work, same rounds" +
                                         (": " + r["failed"][-120:] if r["failed"] else "")})
@@ -504,11 +509,11 @@ def report(args, size, device, missing, timing_rows, agree_rows):
                         fmt(r["gouache_gpu_ms"], "{:.2f}"), r["command"], r["note"]])
     with open(os.path.join(args.out, "peers-phases.csv"), "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["operation"] + [p + "_ms" for p in PHASES] + ["io_thread_decode_ms"])
+        w.writerow(["operation", "build"] + [p + "_ms" for p in PHASES] + ["io_thread_decode_ms"])
         for r in timing_rows:
-            if r["tool"] == "gouache" and r.get("phases"):
-                w.writerow([r["operation"]] + [fmt(r["phases"].get(p), "{:.1f}") for p in PHASES] +
-                           [fmt(r["phases"].get("io_decode"), "{:.1f}")])
+            if r["tool"] in ("gouache", "gouache (before)") and r.get("phases"):
+                w.writerow([r["operation"], "this" if r["tool"] == "gouache" else "before"] +
+                           [fmt(r["phases"].get(p), "{:.1f}") for p in PHASES] + [fmt(r["phases"].get("io_decode"), "{:.1f}")])
     with open(os.path.join(args.out, "agreement.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["operation", "oracle", "max_abs", "rms", "what"])
@@ -540,11 +545,14 @@ def report(args, size, device, missing, timing_rows, agree_rows):
                 "From the `end` event of `gouache render --progress json` in the very runs timed above (median per "
                 "phase; core/Phases.h). The main thread's phases and `unaccounted` add up to `wall` (process start "
                 "to the end event; the exit after it is in the table above only). `decode on I/O threads` runs "
-                "while EGL starts, overlapping the main thread. passes includes waiting for the GPU.\n\n")
-        f.write("| operation | " + " | ".join(PHASES) + " | decode on I/O threads |\n|---|" + "---:|" * (len(PHASES) + 1) + "\n")
+                "while EGL starts, overlapping the main thread. passes includes waiting for the GPU. Rows marked "
+                "before: the earlier build, in the same rounds.\n\n")
+        f.write("| operation | build | " + " | ".join(PHASES) + " | decode on I/O threads |\n|---|---|" +
+                "---:|" * (len(PHASES) + 1) + "\n")
         for r in timing_rows:
-            if r["tool"] == "gouache" and r.get("phases"):
-                f.write(f"| {r['operation']} | " + " | ".join(fmt(r["phases"].get(p)) or "—" for p in PHASES) +
+            if r["tool"] in ("gouache", "gouache (before)") and r.get("phases"):
+                build = "this" if r["tool"] == "gouache" else "before"
+                f.write(f"| {r['operation']} | {build} | " + " | ".join(fmt(r["phases"].get(p)) or "—" for p in PHASES) +
                         f" | {fmt(r['phases'].get('io_decode')) or '—'} |\n")
         f.write("\nCommands (run in the scratch folder, $OCIO = tests/data/ocio/config.ocio):\n\n")
         for r in timing_rows:

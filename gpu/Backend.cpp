@@ -34,6 +34,16 @@ Status Backend::uploadRgba8(TextureRef target, const std::uint8_t* rgba, const B
     return upload(target, img);
 }
 
+Result<Backend::StagingArea> Backend::acquireStaging(std::size_t bytes) {
+    auto memory = std::unique_ptr<unsigned char[]>(new (std::nothrow) unsigned char[std::max<std::size_t>(bytes, 1)]);
+    if (!memory) return Error(ErrorKind::Execution, "no host memory for a " + std::to_string(bytes) + "-byte readback");
+    StagingArea area{memory.get(), bytes, nextStagingId_++, false};
+    hostStaging_.emplace(area.id, std::move(memory));
+    return area;
+}
+
+void Backend::releaseStaging(const StagingArea& area) { hostStaging_.erase(area.id); }
+
 int Backend::bandRowsFor(std::size_t rowBytes, std::size_t bytes, int multiple) {
     const std::size_t m = std::size_t(std::max(1, multiple));
     return int(std::max<std::size_t>(1, bytes / std::max<std::size_t>(1, rowBytes * m)) * m);

@@ -8,6 +8,8 @@
 #include <cstdint>
 #include <cstring>
 #include <functional>
+#include <memory>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -292,6 +294,23 @@ public:
     using BandDestination = std::function<void*(int y, int rows)>;
     virtual Status downloadRows(TextureRef source, int channels, Sample sample, int bandRows,
                                 const BandDestination& destination, const std::function<void(int)>& rowsDone);
+    // Host memory for readbacks to land in, owned by the backend until released: downloadRows
+    // into it may run asynchronously. On GL (unless $GOUACHE_READBACK=host) it is a
+    // persistently mapped pixel-pack buffer:
+    // each band is a copy the GPU runs on its own, fenced, so the next band's copy, the queued
+    // passes and the consumer's work on earlier rows overlap, and the consumer (an encoder) reads
+    // the rows where they landed, with no copy of its own. rowsDone(y) then follows once band's
+    // fence has signalled, one band behind the copies: a ring over it needs at least 3 bands.
+    // GlBackend keeps released buffers for reuse (a sequence's frames land in the same pages).
+    // The default is plain host memory.
+    struct StagingArea {
+        void* data = nullptr;
+        std::size_t bytes = 0;
+        std::uint32_t id = 0;
+        bool mappedBuffer = false;  // a GL buffer (the asynchronous path), not plain host memory
+    };
+    virtual Result<StagingArea> acquireStaging(std::size_t bytes);
+    virtual void releaseStaging(const StagingArea& area);
     // Rows per band of about `bytes` for rows of `rowBytes`, a multiple of `multiple`.
     static int bandRowsFor(std::size_t rowBytes, std::size_t bytes, int multiple);
     virtual Status runPass(const PassDesc& pass) = 0;
@@ -314,6 +333,10 @@ public:
     virtual DeviceLimits limits() const { return {}; }
     virtual BackendStats stats() const = 0;
     virtual void resetPeaks() = 0;  // peak counters restart from the current live values
+
+private:
+    std::map<std::uint32_t, std::unique_ptr<unsigned char[]>> hostStaging_;  // the default staging
+    std::uint32_t nextStagingId_ = 1;
 };
 
 }  // namespace gouache::gpu

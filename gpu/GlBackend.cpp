@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 
 #include "core/HalfFloat.h"
 #include "core/Hash.h"
@@ -59,6 +60,21 @@ GLenum glBlendOp(BlendOp o) {
     return GL_FUNC_ADD;
 }
 
+// llvmpipe or softpipe: a CPU rasteriser, its textures and buffers in host memory.
+bool softwareRenderer() {
+    const char* renderer = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
+    const std::string r = renderer ? renderer : "";
+    return r.find("llvmpipe") != std::string::npos || r.find("softpipe") != std::string::npos;
+}
+
+// Readbacks into mapped pixel buffers (acquireStaging) unless $GOUACHE_READBACK is "host". On
+// llvmpipe, where the buffer is host memory too, the two measured the same (a 2048² one-frame
+// write: 0.975× and 1.015× of host, paired medians), so every device takes the same path.
+bool mappedReadbackWanted() {
+    const char* env = std::getenv("GOUACHE_READBACK");
+    return !(env && std::string(env) == "host");
+}
+
 // The largest texture, and the memory textures may take: NVIDIA's dedicated video memory
 // (GL_NVX_gpu_memory_info), AMD's free texture memory (GL_ATI_meminfo), and on a software
 // rasteriser (llvmpipe, softpipe: textures in host memory) the host's available memory.
@@ -95,9 +111,7 @@ DeviceLimits deviceLimits() {
         glGetIntegerv(0x87FC /* GL_TEXTURE_FREE_MEMORY_ATI */, info);
         if (info[0] > 0) l.memoryBytes = std::size_t(info[0]) * 1024, l.memorySource = "the device's free texture memory";
     } else {
-        const char* renderer = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
-        const std::string r = renderer ? renderer : "";
-        if (r.find("llvmpipe") != std::string::npos || r.find("softpipe") != std::string::npos) {
+        if (softwareRenderer()) {
             std::FILE* f = std::fopen("/proc/meminfo", "r");
             char line[256];
             while (f && std::fgets(line, sizeof line, f)) {
@@ -140,6 +154,7 @@ Result<std::unique_ptr<GlBackend>> GlBackend::create(const EglOptions& options) 
     glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
     glGetIntegerv(GL_MAX_TEXTURE_IMAGE_UNITS, &b->maxTextureUnits_);
     b->limits_ = deviceLimits();
+    b->mappedReadback_ = mappedReadbackWanted() && (epoxy_gl_version() >= 44 || epoxy_has_gl_extension("GL_ARB_buffer_storage"));
     for (GLuint i = 0; i < 3; ++i) glGetIntegeri_v(GL_MAX_COMPUTE_WORK_GROUP_COUNT, i, &b->maxComputeGroups_[i]);
     {
         // llvmpipe reports nonsense for the first timed draw of a context: spend it on a 1x1 pass.
@@ -167,6 +182,7 @@ GlBackend::~GlBackend() {
     pendingTimings_.clear();
     samplers_.clear();
     luts_.clear();
+    staging_.clear();
     pool_.reset();  // destroys pooled textures through textures_
     textures_.clear();
     programs_.clear();
@@ -348,6 +364,51 @@ Result<ImageH> GlBackend::downloadHalf(TextureRef source) {
     return img;
 }
 
+Result<Backend::StagingArea> GlBackend::acquireStaging(std::size_t bytes) {
+    if (!mappedReadback_) return Backend::acquireStaging(bytes);
+    for (auto& s : staging_)
+        if (!s.inUse && s.area.bytes == bytes) {
+            s.inUse = true;
+            return s.area;
+        }
+    MappedStaging s;
+    s.buffer = gl::Buffer();
+    constexpr GLbitfield flags = GL_MAP_READ_BIT | GL_MAP_PERSISTENT_BIT | GL_MAP_COHERENT_BIT;
+    glBindBuffer(GL_PIXEL_PACK_BUFFER, s.buffer.id());
+    glBufferStorage(GL_PIXEL_PACK_BUFFER, GLsizeiptr(std::max<std::size_t>(bytes, 1)), nullptr, flags);
+    void* data = glMapBufferRange(GL_PIXEL_PACK_BUFFER, 0, GLsizeiptr(std::max<std::size_t>(bytes, 1)), flags);
+    glBindBuffer(GL_PIXEL_PACK_BUFFER, 0);
+    if (!data) {
+        (void)check("");
+        return Backend::acquireStaging(bytes);  // the driver would not map it: plain memory will do
+    }
+    s.area = {data, bytes, nextMappedId_++, true};
+    s.inUse = true;
+    staging_.push_back(std::move(s));
+    return staging_.back().area;
+}
+
+void GlBackend::releaseStaging(const StagingArea& area) {
+    if (!area.mappedBuffer) return Backend::releaseStaging(area);
+    for (auto& s : staging_)
+        if (s.area.id == area.id) s.inUse = false;
+    // Keep two free buffers (a sequence's frames reuse them), drop the rest.
+    std::size_t free = 0;
+    for (auto it = staging_.rbegin(); it != staging_.rend(); ++it) free += !it->inUse;
+    for (auto it = staging_.begin(); it != staging_.end() && free > 2;)
+        if (!it->inUse) it = staging_.erase(it), --free;
+        else ++it;
+}
+
+const GlBackend::MappedStaging* GlBackend::mappedStagingHolding(const void* p, std::size_t bytes) const {
+    const auto* c = static_cast<const unsigned char*>(p);
+    for (const auto& s : staging_) {
+        const auto* base = static_cast<const unsigned char*>(s.area.data);
+        if (s.inUse && c >= base && c + bytes <= base + s.area.bytes) return &s;
+    }
+    return nullptr;
+}
+
 Status GlBackend::downloadRows(TextureRef source, int channels, Sample sample, int bandRows,
                                const BandDestination& destination, const std::function<void(int)>& rowsDone) {
     if (channels != 1 && channels != 3 && channels != 4)
@@ -366,6 +427,21 @@ Status GlBackend::downloadRows(TextureRef source, int channels, Sample sample, i
     // Bands of ~2 MiB by default: small enough that the consumer starts early, large enough that
     // the per-call cost (a map of the texture on llvmpipe) stays negligible.
     const int band = bandRows > 0 ? bandRows : bandRowsFor(rowBytes, std::size_t(2) << 20, 1);
+    // Bands into a mapped staging buffer are copies the GPU runs on its own: each is fenced, and
+    // its rows are handed on once the fence has signalled, while the next band is being copied.
+    struct InFlight {
+        GLsync fence;
+        int end;
+    };
+    std::deque<InFlight> inFlight;
+    const auto handOn = [&](const InFlight& f) -> Status {
+        const GLenum waited = glClientWaitSync(f.fence, GL_SYNC_FLUSH_COMMANDS_BIT, GLuint64(60) * 1000000000u);
+        glDeleteSync(f.fence);
+        if (waited != GL_ALREADY_SIGNALED && waited != GL_CONDITION_SATISFIED)
+            return Error(ErrorKind::Execution, "GlBackend::downloadRows: the GPU's copy did not finish");
+        if (rowsDone) rowsDone(f.end);
+        return {};
+    };
     Status result;
     for (int y = 0; y < h && result.ok(); y += band) {
         const int rows = std::min(band, h - y);
@@ -374,11 +450,29 @@ Status GlBackend::downloadRows(TextureRef source, int channels, Sample sample, i
             result = Error(ErrorKind::Execution, "readback stopped: its consumer gave up");
             break;
         }
-        glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, format, type, GLsizei(std::size_t(rows) * rowBytes), dst);
+        const std::size_t bytes = std::size_t(rows) * rowBytes;
+        if (const MappedStaging* staged = mappedStagingHolding(dst, bytes)) {
+            const std::size_t offset = std::size_t(static_cast<unsigned char*>(dst) - static_cast<unsigned char*>(staged->area.data));
+            glBindBuffer(GL_PIXEL_PACK_BUFFER, staged->buffer.id());
+            glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, format, type, GLsizei(bytes),
+                                 reinterpret_cast<void*>(offset));
+            glBindBuffer(GL_PIXEL_PACK_BUFFER, 0);
+            inFlight.push_back({glFenceSync(GL_SYNC_GPU_COMMANDS_COMPLETE, 0), y + rows});
+        } else {
+            glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, format, type, GLsizei(bytes), dst);
+        }
         result = check("GlBackend::downloadRows");
         if (!result.ok()) break;
-        downloadBytes_ += std::size_t(rows) * rowBytes;
-        if (rowsDone) rowsDone(y + rows);
+        downloadBytes_ += bytes;
+        while (result.ok() && inFlight.size() > 1) {  // one band behind the copies
+            result = handOn(inFlight.front());
+            inFlight.pop_front();
+        }
+        if (result.ok() && inFlight.empty() && rowsDone) rowsDone(y + rows);
+    }
+    for (const InFlight& f : inFlight) {  // the last band; on failure, the fences are still deleted
+        Status st = handOn(f);
+        if (result.ok()) result = st;
     }
     glPixelStorei(GL_PACK_ALIGNMENT, 4);
     if (result.ok()) ++downloads_;

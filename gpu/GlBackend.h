@@ -35,6 +35,8 @@ public:
     Result<ImageH> downloadHalf(TextureRef source) override;
     Status downloadRows(TextureRef source, int channels, Sample sample, int bandRows, const BandDestination& destination,
                         const std::function<void(int)>& rowsDone) override;
+    Result<StagingArea> acquireStaging(std::size_t bytes) override;
+    void releaseStaging(const StagingArea& area) override;
     Status runPass(const PassDesc& pass) override;
     Status runCompute(const ComputeDesc& compute) override;
     std::vector<PassTiming> takeTimings() override;
@@ -102,6 +104,17 @@ private:
     Status uploadPixels(TextureRef target, GLenum type, std::size_t bytesPerPixel, const void* pixels, const char* label);
     // The whole texture as RGBA of `type` into `pixels` (bytes long), after the queued passes.
     Status readPixels(TextureRef source, GLenum type, void* pixels, std::size_t bytes, const char* label);
+    // Staging areas as persistently mapped pixel-pack buffers (acquireStaging), in use or kept.
+    struct MappedStaging {
+        gl::Buffer buffer{gl::NoCreate};
+        StagingArea area;
+        bool inUse = false;
+    };
+    std::vector<MappedStaging> staging_;
+    std::uint32_t nextMappedId_ = 1u << 31;  // apart from the base class's host areas
+    bool mappedReadback_ = false;
+    // The mapped staging buffer in use that holds [p, p + bytes), or null.
+    const MappedStaging* mappedStagingHolding(const void* p, std::size_t bytes) const;
     DeviceLimits limits_;
     GLint maxTextureUnits_ = 16;  // GL_MAX_TEXTURE_IMAGE_UNITS of the fragment stage
 

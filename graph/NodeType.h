@@ -133,6 +133,9 @@ public:
     }
     Result<ImageF> download(gpu::TextureRef source) { return backend_.download(source); }
     Result<ImageH> downloadHalf(gpu::TextureRef source) { return backend_.downloadHalf(source); }
+    // Host memory for downloadRows to land in, maybe read back asynchronously (gpu::Backend::acquireStaging).
+    Result<gpu::Backend::StagingArea> acquireStaging(std::size_t bytes) { return backend_.acquireStaging(bytes); }
+    void releaseStaging(const gpu::Backend::StagingArea& area) { backend_.releaseStaging(area); }
     Status downloadRows(gpu::TextureRef source, int channels, gpu::Backend::Sample sample, int bandRows,
                         const gpu::Backend::BandDestination& destination, const std::function<void(int)>& rowsDone) {
         return backend_.downloadRows(source, channels, sample, bandRows, destination, rowsDone);

@@ -1310,12 +1310,21 @@ NodeType makeWriteType() {
         // bands (stagingFor), starting on the first band; this thread then waits for it.
         const WriteStaging staging = stagingFor(*prepared, source.size, source.format);
         const int channels = staging.channels, band = staging.bandRows;
-        std::vector<float, PixelAllocator<float>> pixels((staging.bytes + 3) / 4);
-        imagefile::RowsReady rows(pixels.data(), staging.rowBytes);
+        // Where the backend can, the rows land in a mapped buffer that the GPU copies into on its
+        // own, and the encoder reads them there.
+        auto area = ctx.acquireStaging(staging.bytes);
+        if (!area.ok()) return area.error();
+        struct Release {
+            NodeGpuContext& ctx;
+            gpu::Backend::StagingArea area;
+            ~Release() { ctx.releaseStaging(area); }
+        } release{ctx, *area};
+        void* pixels = area->data;
+        imagefile::RowsReady rows(pixels, staging.rowBytes);
         if (staging.ringRows > 0) rows.setRing(staging.ringRows);
         Status written;
         std::thread encoder([&] {
-            written = runWrite(*prepared, {pixels.data(), w, h, channels, &rows, staging.half}, ctx.settings(), ctx.baseDir());
+            written = runWrite(*prepared, {pixels, w, h, channels, &rows, staging.half}, ctx.settings(), ctx.baseDir());
             rows.abandon();  // done either way: the readback never waits for room again
         });
         Status got = ctx.downloadRows(

@@ -201,7 +201,10 @@ TEST(Cli, ShippedGraphsRenderTheSameBytesTwice) {
         std::vector<std::pair<std::string, std::string>> files;
         for (const std::string& f : written(first.out)) files.emplace_back(f, bytesOf(f));
         EXPECT_FALSE(files.empty()) << e.path();
-        CliRun second = runCli("render " + e.path().string());
+        // The second render reads back into plain host memory, the first into mapped pixel
+        // buffers (gpu::Backend::acquireStaging): the same bytes either way.
+        CliRun second = gouache::test::runShell("GOUACHE_READBACK=host " + std::string(GOUACHE_CLI) + " render " +
+                                                e.path().string());
         ASSERT_EQ(second.code, 0) << e.path() << ": " << second.out;
         EXPECT_EQ(written(second.out).size(), files.size()) << e.path();
         for (const auto& [f, bytes] : files) {
