@@ -46,23 +46,6 @@ bool isSmallInteger(PixelType t) {
 
 namespace {
 
-enum class Magic { Exr, Tiff, Other };
-
-// A file's format by its first bytes (extensions lie).
-Magic sniff(const std::string& path) {
-    std::FILE* f = std::fopen(path.c_str(), "rb");
-    if (!f) return Magic::Other;
-    std::array<unsigned char, 4> m{};
-    const bool got = std::fread(m.data(), 1, 4, f) == 4;
-    std::fclose(f);
-    if (!got) return Magic::Other;
-    if (m == std::array<unsigned char, 4>{0x76, 0x2f, 0x31, 0x01}) return Magic::Exr;
-    if ((m[0] == 'I' && m[1] == 'I' && (m[2] == 42 || m[2] == 43) && m[3] == 0) ||
-        (m[0] == 'M' && m[1] == 'M' && m[2] == 0 && (m[3] == 42 || m[3] == 43)))
-        return Magic::Tiff;
-    return Magic::Other;
-}
-
 std::string lowerExtension(const std::string& path) {
     std::string ext = fs::path(path).extension().string();
     for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
@@ -140,10 +123,10 @@ std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& err
         error = path + ": " + why;
         return nullptr;
     }
-    switch (sniff(path)) {
-        case Magic::Exr: return exrCodec().open(path, error);
-        case Magic::Tiff: return tiffCodec().open(path, error);
-        case Magic::Other: break;
+    switch (sniffFormat(path)) {
+        case FileFormat::Exr: return exrCodec().open(path, error);
+        case FileFormat::Tiff: return tiffCodec().open(path, error);
+        default: break;  // the module decides, and says why it will not read the rest
     }
     ImageCodec* codec = oiioCodec(error);
     if (!codec) return nullptr;

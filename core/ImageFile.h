@@ -21,6 +21,8 @@
 #include <algorithm>
 #include <cstdint>
 #include <condition_variable>
+#include <cstdio>
+#include <cstring>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -199,6 +201,26 @@ public:
         return false;
     }
 };
+
+// What a file's first bytes say it is (extensions lie): the magic numbers of the formats Gouache
+// reads. Unopened: the file cannot be opened (the reader then says why). Header-only: the
+// OpenImageIO module uses it too.
+enum class FileFormat { Exr, Tiff, Png, Jpeg, Other, Unopened };
+inline FileFormat sniffFormat(const std::string& path) {
+    std::FILE* f = std::fopen(path.c_str(), "rb");
+    if (!f) return FileFormat::Unopened;
+    unsigned char m[8] = {};
+    const std::size_t n = std::fread(m, 1, sizeof m, f);
+    std::fclose(f);
+    static const unsigned char png[8] = {0x89, 'P', 'N', 'G', 0x0d, 0x0a, 0x1a, 0x0a};
+    if (n >= 4 && m[0] == 0x76 && m[1] == 0x2f && m[2] == 0x31 && m[3] == 0x01) return FileFormat::Exr;
+    if (n >= 4 && ((m[0] == 'I' && m[1] == 'I' && (m[2] == 42 || m[2] == 43) && m[3] == 0) ||
+                   (m[0] == 'M' && m[1] == 'M' && m[2] == 0 && (m[3] == 42 || m[3] == 43))))
+        return FileFormat::Tiff;
+    if (n >= 8 && std::memcmp(m, png, 8) == 0) return FileFormat::Png;
+    if (n >= 3 && m[0] == 0xff && m[1] == 0xd8 && m[2] == 0xff) return FileFormat::Jpeg;
+    return FileFormat::Other;
+}
 
 // For the codecs that take floats only: true, with `error` set, when a part says halfPixels.
 inline bool refusesHalfPixels(const std::string& path, const std::vector<ImagePart>& parts, std::string& error) {

@@ -196,9 +196,10 @@ private:
 template <class T>
 T toInteger(float v) {
     constexpr float maxv = float(std::numeric_limits<T>::max());
-    if (!(v == v)) return 0;
+    // Branch-free (selects only), so that a strip's loop vectorises; NaN stores 0.
     float s = v * maxv;
     s += s < 0 ? -0.5f : 0.5f;
+    s = s == s ? s : 0.0f;
     s = std::clamp(s, 0.0f, maxv);
     return T(s);
 }

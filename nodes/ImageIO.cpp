@@ -34,6 +34,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <array>
 #include <cctype>
 #include <cmath>
@@ -59,6 +60,7 @@
 #include "nodes/Nodes.h"
 #include "core/FramePattern.h"
 #include "nodes/imageio/AsyncIO.h"
+#include "nodes/imageio/SrgbToBytes.h"
 #include "nodes/color/Ocio.h"
 
 #ifndef GOUACHE_VERSION
@@ -1164,33 +1166,66 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     const int nch = w.channels;
     const std::size_t sch = std::size_t(src.channels);
     const bool passthrough = w.passthrough(src.channels);
-    std::vector<float> data(passthrough ? 0 : std::size_t(width) * h * nch);
-    for (int y = 0; y < (passthrough ? 0 : h); ++y) {
-        if (rows && !converted && !rows->waitFor(y + 1)) return notArrived();
-        const float* in = converted ? nullptr : row(y);
-        for (int x = 0; x < width; ++x) {
-            double v[4] = {0, 0, 0, 1};
-            if (converted)
-                for (int c = 0; c < 4; ++c) v[c] = converted->pixels[(std::size_t(y) * width + x) * 4 + c];
-            else
-                for (std::size_t c = 0; c < sch; ++c) v[c] = in[std::size_t(x) * sch + c];
-            const double a = v[3];
-            if (nch < 4) {
-                // No alpha in the file: the premultiplied colour is the image over black.
-                if (w.srgb)
-                    for (int c = 0; c < 3; ++c) v[c] = srgbEncode(v[c]);
-            } else if (w.straight) {
-                for (int c = 0; c < 3; ++c) {
-                    double s = a > 0 ? v[c] / a : (std::isnan(a) ? v[c] / a : 0.0);
-                    v[c] = w.srgb ? srgbEncode(s) : s;
+    // sRGB into 8 bits: the stored bytes without a pow per sample. The premultiplied-sRGB branch
+    // below multiplies after encoding, so only the straight and alpha-less ones take it (every
+    // integer file with alpha is straight).
+    std::optional<imageio::SrgbToBytes> bytes;
+    if (w.srgb && !passthrough && w.spec.type == imagefile::PixelType::UInt8 && (nch < 4 || w.straight)) bytes.emplace();
+    const auto encode = [&](double x) { return bytes ? bytes->encode(x) : srgbEncode(x); };
+    // Uninitialised (PixelAllocator): every sample is written below, and zeroing 64 MiB first
+    // costs more than converting it.
+    std::vector<float, PixelAllocator<float>> data(passthrough ? 0 : std::size_t(width) * h * nch);
+    const auto convertRows = [&](int y0, int y1) {
+        for (int y = y0; y < y1; ++y) {
+            const float* in = converted ? nullptr : row(y);
+            for (int x = 0; x < width; ++x) {
+                double v[4] = {0, 0, 0, 1};
+                if (converted)
+                    for (int c = 0; c < 4; ++c) v[c] = converted->pixels[(std::size_t(y) * width + x) * 4 + c];
+                else
+                    for (std::size_t c = 0; c < sch; ++c) v[c] = in[std::size_t(x) * sch + c];
+                const double a = v[3];
+                if (nch < 4) {
+                    // No alpha in the file: the premultiplied colour is the image over black.
+                    if (w.srgb)
+                        for (int c = 0; c < 3; ++c) v[c] = encode(v[c]);
+                } else if (w.straight) {
+                    for (int c = 0; c < 3; ++c) {
+                        double s = a > 0 ? v[c] / a : (std::isnan(a) ? v[c] / a : 0.0);
+                        v[c] = w.srgb ? encode(s) : s;
+                    }
+                } else if (w.srgb) {
+                    for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbEncode(v[c] / a) * a : srgbEncode(v[c]);
                 }
-            } else if (w.srgb) {
-                for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbEncode(v[c] / a) * a : srgbEncode(v[c]);
+                float* o = &data[(std::size_t(y) * width + x) * nch];
+                for (int c = 0; c < nch; ++c) o[c] = float(v[c]);
             }
-            float* o = &data[(std::size_t(y) * width + x) * nch];
-            for (int c = 0; c < nch; ++c) o[c] = float(v[c]);
         }
-        if (rows && !converted) rows->release(y + 1);
+    };
+    if (!passthrough) {
+        // Bands of rows on every core, taken in order as the rows arrive (no ring here: the rows
+        // stay until the codec has the converted copy).
+        constexpr int kBand = 16;
+        const int bands = (h + kBand - 1) / kBand;
+        std::atomic<int> next{0};
+        std::atomic<bool> starved{false};
+        const auto work = [&] {
+            for (int b = next.fetch_add(1); b < bands && !starved; b = next.fetch_add(1)) {
+                const int y0 = b * kBand, y1 = std::min(h, y0 + kBand);
+                if (rows && !converted && !rows->waitFor(y1)) {
+                    starved = true;
+                    return;
+                }
+                convertRows(y0, y1);
+            }
+        };
+        const int helpers = std::clamp(int(std::thread::hardware_concurrency()), 1, std::max(1, bands)) - 1;
+        std::vector<std::thread> threads;
+        for (int i = 0; i < helpers; ++i) threads.emplace_back(work);
+        work();
+        for (auto& t : threads) t.join();
+        if (starved) return notArrived();
+        if (rows && !converted) rows->release(h);
     }
 
     imagefile::ImagePart spec = w.spec;

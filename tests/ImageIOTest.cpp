@@ -8,10 +8,12 @@
 #include <OpenImageIO/half.h>
 #include <OpenImageIO/imageio.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -19,6 +21,7 @@
 #include "graph/Graph.h"
 #include "graph/Plan.h"
 #include "nodes/Nodes.h"
+#include "nodes/imageio/SrgbToBytes.h"
 #include "tests/TestSupport.h"
 
 namespace gouache {
@@ -139,6 +142,40 @@ bool contains(const std::string& s, const std::string& part) { return s.find(par
 
 // ---------------------------------------------------------------------------------------------
 // No GL needed.
+
+// The 8-bit sRGB table stores exactly the bytes of the chain it replaces (srgbEncode, float, the
+// codecs' rounding), over a dense sweep of [−0.01, 1.01], at and just below every threshold,
+// and for the specials.
+TEST(ImageIO, SrgbToBytesStoresTheChainsBytes) {
+    const imageio::SrgbToBytes bytes;
+    auto codecStores = [](float f) {  // as the codecs store a float into 8 bits (core/TiffFile.cpp)
+        if (!(f == f)) return 0;
+        float x = f * 255.0f;
+        x += x < 0 ? -0.5f : 0.5f;
+        return int(std::clamp(x, 0.0f, 255.0f));
+    };
+    std::size_t differ = 0, checked = 0;
+    auto check = [&](double s) {  // the test's own sRGB curve, NaN stored as 0
+        ++checked;
+        differ += codecStores(float(bytes.encode(s))) != codecStores(float(linearToSrgb(s)));
+    };
+    for (int i = 0; i <= 10'200'000; ++i) check(-0.01 + double(i) * 1e-7);
+    for (int k = 0; k <= 256; ++k) {
+        const double t = (double(k) - 0.5) / 255.0;  // near every byte's edge, in encoded space
+        for (double d = -1e-9; d <= 1e-9; d += 1e-11) {
+            const double e = t + d;  // invert the curve roughly, then probe around it
+            const double s = e <= 0.04045 ? e / 12.92 : std::pow((e + 0.055) / 1.055, 2.4);
+            check(s);
+            check(std::nextafter(s, -1.0));
+            check(std::nextafter(s, 2.0));
+        }
+    }
+    for (double s : {0.0, -0.0, 1.0, 2.0, -1.0, 1e300, -1e300, std::numeric_limits<double>::infinity(),
+                     -std::numeric_limits<double>::infinity(), std::numeric_limits<double>::quiet_NaN(), 5e-324})
+        check(s);
+    EXPECT_EQ(differ, 0u) << "of " << checked;
+    EXPECT_EQ(codecStores(float(bytes.encode(0.5))), 188);  // 0.5 linear is sRGB 0.7354: 187.5… → 188
+}
 
 TEST(ImageIO, RegistersReadAndWrite) {
     const NodeType* r = builtinNodes().find("read");

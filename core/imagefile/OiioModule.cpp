@@ -21,7 +21,9 @@ namespace {
 using gouache::imagefile::ImageCodec;
 using gouache::imagefile::ImagePart;
 using gouache::imagefile::ImageReader;
+using gouache::imagefile::FileFormat;
 using gouache::imagefile::PixelType;
+using gouache::imagefile::sniffFormat;
 
 // OpenImageIO messages can span lines; ours are one.
 std::string oneLine(std::string msg) {
@@ -140,18 +142,14 @@ OIIO::ImageSpec specOf(const ImagePart& p) {
 
 // The OpenImageIO reader for the file's first bytes, or null for a format not read.
 const char* formatOf(const std::string& path) {
-    unsigned char m[8] = {};
-    std::FILE* f = std::fopen(path.c_str(), "rb");
-    if (!f) return "png";  // let the reader say why it cannot open it
-    const std::size_t n = std::fread(m, 1, sizeof m, f);
-    std::fclose(f);
-    static const unsigned char png[8] = {0x89, 'P', 'N', 'G', 0x0d, 0x0a, 0x1a, 0x0a};
-    if (n >= 8 && std::memcmp(m, png, 8) == 0) return "png";
-    if (n >= 3 && m[0] == 0xff && m[1] == 0xd8 && m[2] == 0xff) return "jpeg";
-    if (n >= 4 && ((m[0] == 'I' && m[1] == 'I' && (m[2] == 42 || m[2] == 43) && m[3] == 0) ||
-                   (m[0] == 'M' && m[1] == 'M' && m[2] == 0 && (m[3] == 42 || m[3] == 43))))
-        return "tiff";
-    if (n >= 4 && m[0] == 0x76 && m[1] == 0x2f && m[2] == 0x31 && m[3] == 0x01) return "openexr";
+    switch (sniffFormat(path)) {
+        case FileFormat::Png: return "png";
+        case FileFormat::Jpeg: return "jpeg";
+        case FileFormat::Tiff: return "tiff";  // the layouts libtiff's own reader declines
+        case FileFormat::Exr: return "openexr";
+        case FileFormat::Unopened: return "png";  // let the reader say why it cannot open it
+        case FileFormat::Other: break;
+    }
     return nullptr;
 }
 

@@ -1,0 +1,33 @@
+// 8-bit sRGB output without a pow per sample (the write node's straight and alpha-less files).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace gouache::imageio {
+
+// Linear values into the bytes of an 8-bit sRGB file, exactly as srgbEncode and the codecs'
+// rounding store them (stored()), without a pow per sample. The byte never decreases as the value
+// grows, so 255 thresholds decide it; a table over the top bits of the value's double (16
+// binades below 1, 1024 buckets each, at most one threshold in a bucket) finds the byte with
+// one comparison. encode(s) gives the byte's own k/255, which every codec stores as k.
+class SrgbToBytes {
+public:
+    SrgbToBytes();
+    double encode(double s) const { return double(float(byteOf(s)) / 255.0f); }
+    int byteOf(double s) const;
+    static int stored(double s);  // the chain itself: srgbEncode, float, ×255, rounded, clamped
+
+private:
+    static constexpr int kBinades = 16, kBucketBits = 10;
+    std::array<double, 255> thresholds_{};  // [k − 1]: the lowest value stored as k or more
+    struct Bucket {
+        double threshold;  // the one threshold inside the bucket, else +inf
+        int low;           // the byte at the bucket's start
+    };
+    std::vector<Bucket> buckets_;
+    std::uint64_t firstBucketBits_ = 0;  // the bits of 2^-16 >> (52 − kBucketBits)
+};
+
+}  // namespace gouache::imageio
