@@ -1046,8 +1046,8 @@ public:
             return false;
         }
         for (const ImagePart& p : parts)
-            if (p.halfPixels && !takesHalf(p)) {
-                error = path + ": half pixels for a part that does not store every channel as half";
+            if (p.bytePixels || (p.halfPixels && !takesHalf(p))) {
+                error = path + ": half pixels for a part that does not store every channel as half, or bytes (EXR stores no 8-bit)";
                 return false;
             }
         const bool multipart = parts.size() > 1;

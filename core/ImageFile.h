@@ -23,6 +23,7 @@
 #include <condition_variable>
 #include <cstdio>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -130,6 +131,9 @@ struct ImagePart {
     // Writing: the pixels are the channels' half bits (IEEE binary16), not floats: only for a
     // codec whose takesHalf() says so, every channel stored as half, values written as they are.
     bool halfPixels = false;
+    // Writing: the pixels are the channels' stored bytes (8-bit files), for a codec whose
+    // takesBytes() says so: the caller did the rounding (storedInteger), the codec copies.
+    bool bytePixels = false;
     bool rowsArrived(int y) const { return !rows || rows->waitFor(y); }
 
     int channelIndex(const std::string& n) const {
@@ -190,6 +194,11 @@ public:
         (void)part;
         return false;
     }
+    // Whether write() takes this part's pixels as its stored bytes (ImagePart::bytePixels).
+    virtual bool takesBytes(const ImagePart& part) const {
+        (void)part;
+        return false;
+    }
     // What the format of `path`'s extension can store. False with error() for an unknown one.
     virtual bool formatSupports(const std::string& path, const std::string& feature, bool& supported,
                                 std::string& error) = 0;
@@ -220,6 +229,25 @@ inline FileFormat sniffFormat(const std::string& path) {
     if (n >= 8 && std::memcmp(m, png, 8) == 0) return FileFormat::Png;
     if (n >= 3 && m[0] == 0xff && m[1] == 0xd8 && m[2] == 0xff) return FileFormat::Jpeg;
     return FileFormat::Other;
+}
+
+// A float as every codec stores it in an integer channel (OpenImageIO's rule): scaled, rounded
+// half away from zero, clamped, NaN as 0. Branch-free (selects only), so that loops vectorise.
+template <class T>
+T storedInteger(float v) {
+    constexpr float maxv = float(std::numeric_limits<T>::max());
+    float s = v * maxv;
+    s += s < 0 ? -0.5f : 0.5f;
+    s = s == s ? s : 0.0f;
+    s = std::clamp(s, 0.0f, maxv);
+    return T(s);
+}
+
+// Every channel of the part stored as 8-bit (what takesBytes asks of a part).
+inline bool storesBytes(const ImagePart& p) {
+    for (std::size_t c = 0; c < p.channels.size(); ++c)
+        if ((c < p.channelTypes.size() ? p.channelTypes[c] : p.type) != PixelType::UInt8) return false;
+    return !p.channels.empty();
 }
 
 // For the codecs that take floats only: true, with `error` set, when a part says halfPixels.

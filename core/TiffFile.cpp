@@ -133,7 +133,7 @@ public:
         const std::size_t span = std::size_t(end - begin);
         const std::size_t bytesPerSample = std::size_t(L.bits / 8);
         const std::size_t rowBytes = std::size_t(L.width) * std::size_t(L.spp) * bytesPerSample;
-        const bool direct = as == PixelType::Float && L.isFloat && begin == 0 && end == L.spp;
+        const bool direct = ((as == PixelType::Float && L.isFloat) || bytes) && begin == 0 && end == L.spp;
         std::vector<unsigned char> strip;
         if (!direct) strip.resize(rowBytes * std::size_t(L.rowsPerStrip));
         const tstrip_t strips = TIFFNumberOfStrips(tif_);
@@ -191,18 +191,6 @@ private:
     Layout layout_;
     std::string error_;
 };
-
-// Float → stored integer, as OpenImageIO converts: scaled, rounded half away from zero, clamped.
-template <class T>
-T toInteger(float v) {
-    constexpr float maxv = float(std::numeric_limits<T>::max());
-    // Branch-free (selects only), so that a strip's loop vectorises; NaN stores 0.
-    float s = v * maxv;
-    s += s < 0 ? -0.5f : 0.5f;
-    s = s == s ? s : 0.0f;
-    s = std::clamp(s, 0.0f, maxv);
-    return T(s);
-}
 
 }  // namespace
 
@@ -276,7 +264,8 @@ bool tiffNativeWrites(const std::vector<ImagePart>& parts) {
     return known && types && layout && p.width > 0 && p.height > 0;
 }
 
-bool writeTiffNative(const std::string& path, const ImagePart& p, const float* pixels, std::string& error) {
+bool writeTiffNative(const std::string& path, const ImagePart& p, const void* data, std::string& error) {
+    const float* pixels = static_cast<const float*>(data);  // unless bytePixels
     Messages messages;
     TIFF* tif = openTiff(path, p.width * std::uint64_t(p.height) * p.channels.size() * 4 > (3ull << 30) ? "w8" : "w",
                          messages);
@@ -336,6 +325,16 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const float* p
             break;
         }
         // A strip's rows are contiguous in a ring too (RowsReady: 32 divides its rows).
+        if (p.bytePixels) {  // the stored bytes already (8-bit, takesBytes)
+            const unsigned char* bytes = p.rows ? static_cast<const unsigned char*>(p.rows->rowData(y0))
+                                                : static_cast<const unsigned char*>(data) + std::size_t(y0) * rowSamples;
+            std::memcpy(strip.data(), bytes, n);  // libtiff's predictors work in place: a copy
+            if (p.rows) p.rows->release(y0 + rows);
+            errno = 0;
+            ok = TIFFWriteEncodedStrip(tif, tstrip_t(s), strip.data(), tmsize_t(rowBytes) * rows) >= 0;
+            if (!ok) writeErrno = errno;
+            continue;
+        }
         const float* src = p.rows ? p.rows->row(y0) : pixels + std::size_t(y0) * rowSamples;
         if (bits == 32 && compression == COMPRESSION_NONE && !TIFFIsByteSwapped(tif)) {
             // Stored as given: the caller's rows go to the file without a copy.
@@ -349,11 +348,11 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const float* p
         if (bits == 32) std::memcpy(strip.data(), src, n * 4);
         else if (bits == 16)
             for (std::size_t i = 0; i < n; ++i) {
-                const std::uint16_t u = toInteger<std::uint16_t>(src[i]);
+                const std::uint16_t u = storedInteger<std::uint16_t>(src[i]);
                 std::memcpy(strip.data() + i * 2, &u, 2);
             }
         else
-            for (std::size_t i = 0; i < n; ++i) strip[i] = toInteger<std::uint8_t>(src[i]);
+            for (std::size_t i = 0; i < n; ++i) strip[i] = storedInteger<std::uint8_t>(src[i]);
         if (p.rows) p.rows->release(y0 + rows);  // the strip holds a copy
         errno = 0;
         ok = TIFFWriteEncodedStrip(tif, tstrip_t(s), strip.data(), tmsize_t(rowBytes) * rows) >= 0;
@@ -402,8 +401,7 @@ public:
     bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const void*>& pixels,
                std::string& error) override {
         if (refusesHalfPixels(path, parts, error)) return false;
-        if (tiffNativeWrites(parts) && pixels.size() == 1)
-            return writeTiffNative(path, parts[0], static_cast<const float*>(pixels[0]), error);
+        if (tiffNativeWrites(parts) && pixels.size() == 1) return writeTiffNative(path, parts[0], pixels[0], error);
         ImageCodec* oiio = oiioCodec(error);
         return oiio && oiio->write(path, parts, pixels, error);
     }
@@ -412,6 +410,8 @@ public:
         return true;
     }
     bool streams(const std::string&, const ImagePart& part) const override { return tiffNativeWrites({part}); }
+    // 8-bit files natively, and through the module (which takes bytes too) for the rest.
+    bool takesBytes(const ImagePart& part) const override { return storesBytes(part); }
 };
 
 }  // namespace

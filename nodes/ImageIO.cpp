@@ -1169,12 +1169,16 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     // sRGB into 8 bits: the stored bytes without a pow per sample. The premultiplied-sRGB branch
     // below multiplies after encoding, so only the straight and alpha-less ones take it (every
     // integer file with alpha is straight).
-    std::optional<imageio::SrgbToBytes> bytes;
-    if (w.srgb && !passthrough && w.spec.type == imagefile::PixelType::UInt8 && (nch < 4 || w.straight)) bytes.emplace();
-    const auto encode = [&](double x) { return bytes ? bytes->encode(x) : srgbEncode(x); };
+    std::optional<imageio::SrgbToBytes> srgbBytes;
+    if (w.srgb && !passthrough && w.spec.type == imagefile::PixelType::UInt8 && (nch < 4 || w.straight)) srgbBytes.emplace();
+    const auto encode = [&](double x) { return srgbBytes ? srgbBytes->encode(x) : srgbEncode(x); };
+    // An 8-bit file gets its bytes rounded here (as the codec would round the floats), a quarter
+    // of the memory of a float copy, where its codec takes them.
+    const bool storeBytes = !passthrough && w.spec.type == imagefile::PixelType::UInt8 && w.codec->takesBytes(w.spec);
     // Uninitialised (PixelAllocator): every sample is written below, and zeroing 64 MiB first
     // costs more than converting it.
-    std::vector<float, PixelAllocator<float>> data(passthrough ? 0 : std::size_t(width) * h * nch);
+    std::vector<float, PixelAllocator<float>> data(passthrough || storeBytes ? 0 : std::size_t(width) * h * nch);
+    std::vector<std::uint8_t, PixelAllocator<std::uint8_t>> stored(storeBytes ? std::size_t(width) * h * nch : 0);
     const auto convertRows = [&](int y0, int y1) {
         for (int y = y0; y < y1; ++y) {
             const float* in = converted ? nullptr : row(y);
@@ -1197,8 +1201,11 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
                 } else if (w.srgb) {
                     for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbEncode(v[c] / a) * a : srgbEncode(v[c]);
                 }
-                float* o = &data[(std::size_t(y) * width + x) * nch];
-                for (int c = 0; c < nch; ++c) o[c] = float(v[c]);
+                const std::size_t at = (std::size_t(y) * width + x) * nch;
+                if (storeBytes)
+                    for (int c = 0; c < nch; ++c) stored[at + c] = imagefile::storedInteger<std::uint8_t>(float(v[c]));
+                else
+                    for (int c = 0; c < nch; ++c) data[at + c] = float(v[c]);
             }
         }
     };
@@ -1233,8 +1240,10 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     spec.height = h;
     if (passthrough) spec.rows = rows;  // the codec waits for them; a converted copy is complete
     spec.halfPixels = src.half;
+    spec.bytePixels = storeBytes;
+    const void* pixels = passthrough ? src.data : storeBytes ? static_cast<const void*>(stored.data()) : data.data();
     std::string err;
-    if (!w.codec->write(w.tmp, {spec}, {passthrough ? src.data : data.data()}, err)) {
+    if (!w.codec->write(w.tmp, {spec}, {pixels}, err)) {
         discardTemporary(w.tmp);
         return writeError(w.path, tidyIoError(stripPathPrefix(err, w.tmp), w.tmp, w.path));
     }

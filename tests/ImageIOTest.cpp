@@ -592,6 +592,73 @@ TEST(ImageIOGpu, PngRoundTripStoresStraightSrgb) {
     EXPECT_FALSE(hasTemporary(dir));
 }
 
+// 8-bit files store exactly the bytes of the documented chain (straight colour, sRGB curve, then
+// scaled by 255, rounded half away from zero, clamped; NaN as 0), computed here on our own, for
+// PNG (the OpenImageIO module) and TIFF (libtiff), with and without alpha and curve: the write
+// rounds to bytes itself and the 8-bit sRGB curve comes from a table (imageio::SrgbToBytes).
+TEST(ImageIOGpu, EightBitWritesStoreTheChainsBytes) {
+    TempDir dir;
+    const int w = 257, h = 129;
+    std::vector<float> px(std::size_t(w) * h * 4);
+    std::uint32_t state = 12345;
+    auto next = [&] { return (state = state * 1664525u + 1013904223u) / 4294967296.0f; };
+    for (std::size_t p = 0; p < std::size_t(w) * h; ++p) {
+        const float a = p % 17 == 0 ? 0.0f : p % 13 == 0 ? 1.0f : next();
+        for (int c = 0; c < 3; ++c) px[p * 4 + c] = (next() * 1.2f - 0.1f) * (p % 7 == 0 ? 1.0f : a);
+        px[p * 4 + 3] = a;
+    }
+    px[4 * 5] = std::numeric_limits<float>::quiet_NaN();
+    const std::string src = dir.file("src.exr");
+    writeWithOiio(src, w, h, {"R", "G", "B", "A"}, OIIO::TypeDesc::FLOAT, px, false);
+    auto byteOf = [](double x) {  // x ≥ 0; in float arithmetic, as OpenImageIO rounds (x·255 is rounded to float first)
+        const float f = float(x);
+        if (!(f == f)) return 0;
+        const float scaled = f * 255.0f;
+        return int(std::clamp(std::floor(scaled + 0.5f), 0.0f, 255.0f));
+    };
+    struct Case {
+        const char* file;
+        const char* channels;
+        const char* transfer;
+    };
+    for (const Case& c : {Case{"a.png", "rgba", "auto"}, Case{"b.png", "rgb", "auto"}, Case{"c.png", "y", "linear"},
+                          Case{"d.tif", "rgba", "auto"}, Case{"e.tif", "rgba", "linear"}, Case{"f.tif", "rgb", "srgb"}}) {
+        SCOPED_TRACE(c.file);
+        Status st = runReadWrite(src, dir.file(c.file), {{"channels", std::string(c.channels)},
+                                                          {"transfer", std::string(c.transfer)},
+                                                          {"datatype", std::string("uint8")}});
+        ASSERT_TRUE(st.ok()) << st.geterror();
+        OIIO::ImageSpec config;
+        config.attribute("oiio:UnassociatedAlpha", 1);  // the stored bytes, not premultiplied on reading
+        auto in = OIIO::ImageInput::open(dir.file(c.file), &config);
+        ASSERT_TRUE(in);
+        const int nch = in->spec().nchannels;
+        std::vector<unsigned char> got(std::size_t(w) * h * std::size_t(nch));
+        ASSERT_TRUE(in->read_image(0, 0, 0, nch, OIIO::TypeDesc::UINT8, got.data()));
+        const bool srgb = std::string(c.transfer) != "linear";
+        std::size_t differ = 0;
+        for (std::size_t p = 0; p < std::size_t(w) * h; ++p) {
+            const double a = px[p * 4 + 3];
+            for (int k = 0; k < nch; ++k) {
+                double v = px[p * 4 + std::size_t(k)];
+                int want;
+                if (nch == 4 && k == 3) {
+                    want = byteOf(std::max(a, 0.0));
+                } else {
+                    if (nch == 4) v = a > 0 ? v / a : 0.0;  // straight colour in files with alpha
+                    const double e = srgb ? linearToSrgb(v) : v;
+                    want = e != e ? 0 : byteOf(std::max(e, 0.0));
+                }
+                const int stored = got[p * std::size_t(nch) + std::size_t(k)];
+                if (stored != want && differ++ < 3)
+                    ADD_FAILURE() << "pixel " << p << " channel " << k << ": " << stored << " vs " << want << " from "
+                                  << px[p * 4 + std::size_t(k)] << " alpha " << a;
+            }
+        }
+        EXPECT_EQ(differ, 0u);
+    }
+}
+
 TEST(ImageIOGpu, WriteExrHalfKeepsPremultipliedValues) {
     TempDir dir;
     std::string src = dir.file("src.exr"), dst = dir.file("out.exr");

@@ -185,6 +185,11 @@ public:
     bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const void*>& pixels,
                std::string& error) override {
         if (refusesHalfPixels(path, parts, error)) return false;
+        for (const ImagePart& p : parts)
+            if (p.bytePixels && !takesBytes(p)) {
+                error = path + ": byte pixels for a part not stored as 8-bit";
+                return false;
+            }
         for (const ImagePart& p : parts)  // OpenImageIO writes from the whole image
             if (!p.rowsArrived(p.height)) {
                 error = path + ": the pixels did not arrive (readback failed)";
@@ -215,7 +220,7 @@ public:
                 if (s > 0) out->close();
                 return false;
             }
-            if (!out->write_image(OIIO::TypeDesc::FLOAT, pixels[s])) {
+            if (!out->write_image(parts[s].bytePixels ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::FLOAT, pixels[s])) {
                 error = oneLine(out->geterror());
                 out->close();
                 (void)out->geterror();
@@ -259,6 +264,7 @@ public:
         return ok;
     }
 
+    bool takesBytes(const ImagePart& part) const override { return gouache::imagefile::storesBytes(part); }
     bool formatSupports(const std::string& path, const std::string& feature, bool& supported,
                         std::string& error) override {
         auto out = OIIO::ImageOutput::create(path);
