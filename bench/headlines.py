@@ -88,7 +88,9 @@ def block(results):
     out.append(f"- **{io['frames']}-frame 1080p half EXR sequence** (read → gamma → write, zip; "
                f"[io.md](bench/results/io.md)): {g:.1f} s against oiiotool's {o:.1f} s, {r:.2f}× "
                f"(target ≤ 0.5×: {'met' if r <= 0.5 else 'not met'}); the I/O threads {a:.1f} s against "
-               f"{s:.1f} s without them ({rs:.2f}×).")
+               f"{s:.1f} s without them ({rs:.2f}×)" +
+               (f"; in the half working format {num(io['half_s']):.1f} s ({num(io['half_over_float']):.2f}× the "
+                f"float default, peak RSS {num(io['half_rss_mib']):.0f} MiB)" if num(io.get("half_s")) else "") + ".")
     mine = [x for x in startup if not x["binary"].startswith("before")]
     before = {x["command"]: x for x in startup if x["binary"].startswith("before")}
     parts = []

@@ -39,8 +39,13 @@ log_oiio=$("$pair_time" -n "$pairs" -- "$gouache" render io.json --frames "1-$fr
              --vs oiiotool --frames "1-$frames" in/in.%04d.exr -o oiio/out.%04d.exr)
 log_sync=$("$pair_time" -n "$pairs" -- "$gouache" render io.json --frames "1-$frames" -q --progress none \
              --vs "$gouache" render io.json --frames "1-$frames" -q --progress none --no-io-threads --set w.path=sync/out.####.exr)
+# The half working format: the files' half bits uploaded as they are and read back as half for the
+# half EXRs written (half the bytes each way), against the float default.
+mkdir -p half
+log_half=$("$pair_time" -n "$pairs" -- "$gouache" render io.json --frames "1-$frames" -q --progress none --format half \
+             --set w.path=half/out.####.exr --vs "$gouache" render io.json --frames "1-$frames" -q --progress none)
 cd - >/dev/null
-echo "$log_oiio"; echo "$log_sync"
+echo "$log_oiio"; echo "$log_sync"; echo "$log_half"
 # The files must be byte-identical with and without I/O threads (the header's DateTime too:
 # Gouache stamps $SOURCE_DATE_EPOCH or 1970:01:01 00:00:00, never the wall clock).
 for f in 1 "$frames"; do
@@ -54,14 +59,16 @@ ratio() { echo "$1" | sed -n 's/^A\/B wall, median of [0-9]* pairs: \([0-9.]*\).
 g_wall=$(wall "$log_oiio" 2); o_wall=$(wall "$log_oiio" 4); r_oiio=$(ratio "$log_oiio")
 g_rss=$(rss "$log_oiio" 2); o_rss=$(rss "$log_oiio" 4)
 a_wall=$(wall "$log_sync" 2); s_wall=$(wall "$log_sync" 4); r_sync=$(ratio "$log_sync"); s_rss=$(rss "$log_sync" 4)
+h_wall=$(wall "$log_half" 2); f_wall=$(wall "$log_half" 4); r_half=$(ratio "$log_half"); h_rss=$(rss "$log_half" 2)
+f_rss=$(rss "$log_half" 4)
 machine="$(nproc) cores, load $(cut -d' ' -f1 /proc/loadavg) at the end, $("$gouache" info 2>/dev/null | sed -n 's/^GL renderer: *//p')"
 stamp=$(date -u +%Y-%m-%dT%H:%MZ)
 commit=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
 mkdir -p bench/results/logs
-{ echo "$log_oiio"; echo; echo "$log_sync"; } > bench/results/logs/io_bench.log
+{ echo "$log_oiio"; echo; echo "$log_sync"; echo; echo "$log_half"; } > bench/results/logs/io_bench.log
 csv=bench/results/io.csv
-echo "date,commit,machine,frames,pairs,gouache_s,oiiotool_s,gouache_over_oiiotool,gouache_io_threads_s,gouache_one_thread_s,io_threads_over_one_thread,gouache_rss_mib,oiiotool_rss_mib,one_thread_rss_mib" > "$csv"
-echo "$stamp,$commit,\"$machine\",$frames,$pairs,$g_wall,$o_wall,$r_oiio,$a_wall,$s_wall,$r_sync,$g_rss,$o_rss,$s_rss" >> "$csv"
+echo "date,commit,machine,frames,pairs,gouache_s,oiiotool_s,gouache_over_oiiotool,gouache_io_threads_s,gouache_one_thread_s,io_threads_over_one_thread,gouache_rss_mib,oiiotool_rss_mib,one_thread_rss_mib,half_s,float_s,half_over_float,half_rss_mib" > "$csv"
+echo "$stamp,$commit,\"$machine\",$frames,$pairs,$g_wall,$o_wall,$r_oiio,$a_wall,$s_wall,$r_sync,$g_rss,$o_rss,$s_rss,$h_wall,$f_wall,$r_half,$h_rss" >> "$csv"
 {
   echo "# I/O: $frames-frame 1080p EXR sequence"
   echo
@@ -76,6 +83,7 @@ echo "$stamp,$commit,\"$machine\",$frames,$pairs,$g_wall,$o_wall,$r_oiio,$a_wall
   echo "|---|---:|---:|---:|---:|---:|"
   echo "| gouache (A) vs oiiotool (B) | $g_wall | $o_wall | $r_oiio | $g_rss | $o_rss |"
   echo "| gouache, I/O threads (A) vs --no-io-threads (B) | $a_wall | $s_wall | $r_sync | $g_rss | $s_rss |"
+  echo "| gouache --format half (A) vs float, the default (B) | $h_wall | $f_wall | $r_half | $h_rss | $f_rss |"
   echo
   echo "Outputs with and without I/O threads are compared byte for byte (frames 1 and $frames). The raw"
   echo "pair-time output of this run: [logs/io_bench.log](logs/io_bench.log)."

@@ -2,7 +2,7 @@
 // OpenEXR and the libdeflate zip path (core/ExrFile.cpp), TIFF through libtiff and the mapped strip
 // path (core/TiffFile.cpp). Headers are read; every part whose size `read` would accept (at most
 // 65536 on a side, and here at most 4 Mi values so the run stays fast) is read in float, in
-// double and, where the reader offers it, as half bits; a TIFF is also mapped. Bytes of any other
+// double and, where the reader offers it, as half bits or 8-bit bytes; a TIFF is also mapped. Bytes of any other
 // format are left to the OpenImageIO module, which is not fuzzed here (it is Debian's code).
 // A crash, hang, sanitizer report or escaping exception is a finding; a refusal with an error is
 // the expected outcome for most inputs.
@@ -62,6 +62,15 @@ void readEveryPart(gouache::imagefile::ImageReader& in) {
             if (allHalf) {
                 std::vector<std::uint16_t> h(values);
                 (void)in.read(int(i), 0, n, PixelType::Half, h.data());
+            }
+        }
+        if (in.readsBytes()) {  // 8-bit files as their bytes (what an 8-bit texture upload takes)
+            bool allBytes = true;
+            for (PixelType t : p.channelTypes) allBytes = allBytes && t == PixelType::UInt8;
+            if (allBytes) {
+                std::vector<std::uint8_t> b(values);
+                (void)in.read(int(i), 0, n, PixelType::UInt8, b.data());
+                if (n > 1) (void)in.read(int(i), 1, n, PixelType::UInt8, b.data());
             }
         }
         ImageReader::Mapped m = in.mapRgbaFloat(int(i));
