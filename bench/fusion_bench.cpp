@@ -23,6 +23,7 @@
 #include <thread>
 #include <vector>
 
+#include "bench/RunStamp.h"
 #include "gpu/GlBackend.h"
 #include "graph/Evaluator.h"
 #include "tests/TestNodes.h"
@@ -256,14 +257,16 @@ int main(int argc, char** argv) {
     }
 
     std::filesystem::create_directories(out);
+    const bench::RunStamp stamp = bench::runStamp();
+    const std::string stampCols = "," + stamp.commit + "," + stamp.date;
     std::ofstream csv(out + "/fusion.csv");
-    csv << "size,chain,case,passes,gpu_ms,wall_ms,ratio_to_one_pass\n";
-    for (const auto& [n, ms] : rawMs) csv << n << ",\"\",\"fetch + write only\",1," << ms << ",,\n";
+    csv << "size,chain,case,passes,gpu_ms,wall_ms,ratio_to_one_pass,commit,date\n";
+    for (const auto& [n, ms] : rawMs) csv << n << ",\"\",\"fetch + write only\",1," << ms << ",," << stampCols << "\n";
     for (const auto& r : rows)
         csv << r.size << ",\"" << r.chain << "\",\"" << r.name << "\"," << r.passes << "," << r.gpuMs << "," << r.wallMs
-            << "," << r.ratio << "\n";
+            << "," << r.ratio << stampCols << "\n";
     std::ofstream md(out + "/fusion.md");
-    md << "# Pixel-op fusion: 8 pixel-wise nodes fused vs one pass vs unfused\n\n";
+    md << "# Pixel-op fusion: 8 pixel-wise nodes fused vs one pass vs unfused\n\n" << stamp.line() << "\n\n";
     md << "Device: " << device << ". Median of " << reps
        << " repetitions (interleaved), GPU time from timer queries summed over the evaluation's passes; the "
           "input plate comes from the result cache. Chains (the plate is the other input of every blend):\n\n"

@@ -33,6 +33,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/RunStamp.h"
 #include "gpu/GlBackend.h"
 #include "graph/Evaluator.h"
 #include "nodes/brush/Dabs.h"
@@ -669,24 +670,8 @@ int main(int argc, char** argv) {
     std::string sizeList, refList;
     for (int s : sizes) sizeList += (sizeList.empty() ? "" : ", ") + std::to_string(s) + "²";
     for (int s : refSizes) refList += (refList.empty() ? "" : ", ") + std::to_string(s) + "²";
-    // What was measured and under what load: the commit of the source tree (with "+changes" when
-    // it differs from that commit), the date, and the load average when the run ended.
-    std::string commit = "unknown", load = "?";
-    // (the results folder itself, being written, does not count as a change)
-    if (std::FILE* p = ::popen("cd \"" GOUACHE_SOURCE_DIR "\" && git describe --always 2>/dev/null && "
-                               "{ git diff --quiet HEAD -- . ':(exclude)bench/results' 2>/dev/null || echo +changes; }",
-                               "r")) {
-        char buf[128] = {};
-        if (std::fgets(buf, sizeof buf, p)) commit = std::string(buf, std::strcspn(buf, "\n"));
-        if (std::fgets(buf, sizeof buf, p)) commit += std::string(buf, std::strcspn(buf, "\n"));
-        ::pclose(p);
-    }
-    if (std::ifstream la("/proc/loadavg"); la) la >> load;
-    char stamp[32];
-    const std::time_t now = std::time(nullptr);
-    std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%MZ", std::gmtime(&now));
-    md << "# Node run time against error\n\nMeasured at " << commit << " on " << stamp << "; load average (1 min) "
-       << load << " on " << std::thread::hardware_concurrency() << " cores when the run ended.  \nDevice: " << device
+    const bench::RunStamp stamp = bench::runStamp();
+    md << "# Node run time against error\n\n" << stamp.line() << "  \nDevice: " << device
        << "  \nSizes: " << sizeList
        << " (every case at the smallest; one or a few variants per node type at the larger ones).  \n"
        << "GPU ms: median of " << reps

@@ -61,7 +61,8 @@ def block(results):
         if tool == "ocioconvert":
             target = 0.7
         if tool == "gouache (before)":
-            lines.append(f"{r['operation']}: this build takes {ours_over_peer:.2f}× the time of the build before "
+            before = r["note"].split(", same rounds")[0] or "the build before"
+            lines.append(f"{r['operation']}: this build takes {ours_over_peer:.2f}× the time of {before} "
                          f"({num(r['gouache_wall_ms']):.0f} vs {num(r['wall_ms']):.0f} ms)")
             continue
         verdict = ""
@@ -71,8 +72,10 @@ def block(results):
         lines.append(f"{r['operation']} vs {label}: {ours_over_peer:.2f}× its time "
                      f"({num(r['gouache_wall_ms']):.0f} vs {num(r['wall_ms']):.0f} ms; peak RSS "
                      f"{num(ours[r['operation']]['peak_rss_mib']):.0f} vs {num(r['peak_rss_mib']):.0f} MiB){verdict}")
+    first = next(iter(ours.values()), {}) if ours else {}
     out.append("- **Whole process against the peers** (2048² TIFFs, float unless the row says 8-bit; paired medians of "
-               f"{ours and next(iter(ours.values()))['runs']} rounds; [peers.md](bench/results/peers.md)), "
+               f"{first.get('runs', '?')} rounds; [peers.md](bench/results/peers.md)"
+               + (f"; {measured(first)}" if measured(first) else "") + "), "
                "gouache's wall time as a multiple of the peer's:")
     for l in lines:
         out.append("  - " + l)
@@ -102,7 +105,85 @@ def block(results):
     out.append(f"- **Start-up** (median of {mine[0]['runs'] if mine else '?'} runs; "
                f"[startup.md](bench/results/startup.md); target ≤ 40 ms): " + ", ".join(parts) +
                ("; OpenImageIO is not loaded by any of them." if not loads else "; OpenImageIO is still loaded."))
+    out.extend(skipping_and_fusion(results))
+    out.extend(agreement(results))
     return "\n".join(out) + "\n"
+
+
+def measured(r):
+    """ "measured at <commit>, <date>" from a row's commit and date columns, or "" for older files."""
+    c, d = r.get("commit"), r.get("date")
+    return f"measured at {c}, {d}" if c and d else ""
+
+
+def skipping_and_fusion(results):
+    """The ROI, dead-branch, fusion and sequence-cache numbers (roi.csv, fusion.csv, sequence.csv)."""
+    out = []
+    roi = {r["case"]: r for r in rows(os.path.join(results, "roi.csv"))}
+    fusion = rows(os.path.join(results, "fusion.csv"))
+    seq = {r["cache"]: r for r in rows(os.path.join(results, "sequence.csv"))}
+    crop, dead, full = roi.get("crop 1/16 (roi)"), roi.get("full frame + dead branches"), roi.get("full frame")
+    parts = []
+    if crop and full:
+        parts.append(f"a 1/16 `--roi` crop costs {num(crop['gpu_ratio_to_full']):.3f} of the full frame's GPU time "
+                     f"(target ≤ 1/8: {'met' if num(crop['gpu_ratio_to_full']) <= 0.125 else 'not met'})")
+    if dead and full:
+        same = dead["passes"] == full["passes"]
+        parts.append(f"two heavy branches the output does not need (one unreachable, one behind an `over` at opacity 0) "
+                     f"add {'no pass' if same else str(int(dead['passes']) - int(full['passes'])) + ' passes'} and "
+                     f"{num(dead['gpu_ratio_to_full']):.3f}× the GPU time")
+
+    def by(chain, case):
+        return {int(r["size"]): r for r in fusion if r["chain"] == chain and r["case"] == case}
+
+    fused, unfused = by("compositing", "8 nodes fused"), by("compositing", "8 nodes unfused")
+    sizes = sorted(fused)
+    if sizes:
+        ratios = [num(fused[n]["ratio_to_one_pass"]) for n in sizes]
+        speed = [num(unfused[n]["gpu_ms"]) / num(fused[n]["gpu_ms"]) for n in sizes if n in unfused]
+        parts.append(f"8 compositing nodes (blend modes, over, Porter–Duff) fused into one pass cost "
+                     + " / ".join(f"{x:.2f}" for x in ratios) + f"× one blend pass at "
+                     + " / ".join(f"{n}²" for n in sizes)
+                     + f" (target ≤ 1.5×: {'met' if max(ratios) <= 1.5 else 'not met'}) and run "
+                     + " / ".join(f"{x:.1f}" for x in speed) + "× faster than unfused")
+    curves = by("curves", "8 nodes fused")
+    raw = {int(r["size"]): num(r["gpu_ms"]) for r in fusion if r["case"] == "fetch + write only"}
+    one = by("curves", "one pass (gamma)")
+    if curves:
+        n = max(curves)
+        parts.append(f"the chain with four pow() curves costs " + " / ".join(
+            f"{num(curves[k]['ratio_to_one_pass']):.2f}" for k in sorted(curves)) + "× one gamma pass"
+            + (f" (at {n}²: {num(curves[n]['gpu_ms']) - raw[n]:.0f} ms of arithmetic against {raw[n]:.0f} ms for a "
+               f"pass's fetch and write, which is all fusion removes; a CPU rasteriser pays the curves' exp2/log2)"
+               if n in raw else ""))
+    if "on" in seq and "off" in seq and num(seq["on"]["frames2toN_mean_ms"]):
+        parts.append(f"frames 2..N of a sequence with a static noise branch run "
+                     f"{num(seq['off']['frames2toN_mean_ms']) / num(seq['on']['frames2toN_mean_ms']):.1f}× faster with "
+                     f"the cache ({seq['on']['static_executions']} static-branch runs in {seq['on']['frames']} frames "
+                     f"against {seq['off']['static_executions']})")
+    stamps = sorted({m for m in (measured(next(iter(roi.values()), {})), measured(fusion[0] if fusion else {}),
+                                 measured(seq.get("on", {}))) if m})
+    if parts:
+        out.append("- **Skipping and fusion** (GPU time, timer queries; [roi](bench/results/roi.md), "
+                   "[fusion](bench/results/fusion.md), [sequence](bench/results/sequence.md)"
+                   + ("; " + "; ".join(stamps) if stamps else "") + "): " + "; ".join(parts) + ".")
+    return out
+
+
+def agreement(results):
+    """Peers as independent oracles (agreement.csv): max abs difference per comparison, every row."""
+    rows_ = [r for r in rows(os.path.join(results, "agreement.csv")) if num(r["max_abs"]) is not None]
+    if not rows_:
+        return []
+    parts = []
+    for r in rows_:
+        differ = "expected to differ" in r["what"] or "not the same" in r["what"]
+        parts.append(f"{r['operation']} vs {r['oracle']}: max {num(r['max_abs']):.2g}" +
+                     (" (not the same maths: " + r["what"].split("(", 1)[-1].rstrip(")") + ")" if differ else ""))
+    return ["- **Agreement with peers as independent oracles** (max abs difference over every pixel and channel, "
+            "`oiiotool --diff`, in the runs timed above; [peers.md](bench/results/peers.md)): " + "; ".join(parts) +
+            ". vips 8.14 mishandles float RGBA TIFFs (scRGB) in `composite2` and on write, so it is timed on them "
+            "but compared on one band."]
 
 
 def node_block(results):

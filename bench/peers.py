@@ -261,6 +261,16 @@ def gpu_ms_from_stats(text, node):
     return total if seen else None
 
 
+def run_stamp():
+    """(commit, date): the source tree's commit ("+changes" where it differs, bench/results aside), UTC now."""
+    ok, _, out = run(["git", "describe", "--always"], ROOT)
+    commit = out.strip() if ok and out.strip() else "unknown"
+    clean, _, _ = run(["git", "diff", "--quiet", "HEAD", "--", ".", ":(exclude)bench/results"], ROOT)
+    if ok and not clean:
+        commit += "+changes"
+    return commit, time.strftime("%Y-%m-%dT%H:%MZ", time.gmtime())
+
+
 def fmt(v, spec="{:.0f}"):
     return "" if v is None else spec.format(v)
 
@@ -276,6 +286,8 @@ def main():
     ap.add_argument("--only", default="", help="run only operations whose name contains this")
     ap.add_argument("--gouache-before", default="",
                     help="an earlier build of gouache, timed in the same rounds as `gouache (before)`")
+    ap.add_argument("--before-label", default="the build before this work",
+                    help="what the earlier build is, for its rows' note (e.g. `c7ce6ab, before the transfer work`)")
     args = ap.parse_args()
 
     gouache = os.path.abspath(args.gouache)
@@ -431,7 +443,7 @@ def measure(args, size, gouache, work, env, have):
                                 "ratio": paired("gouache (before)"), "gouache_gpu_ms": gpu,
                                 "phases": phases_of(r["out"]) if not r["failed"] else None,
                                 "command": "gouache-before render " + os.path.basename(gpath).replace(".json", ".before.json"),
-                                "note": "the build before this work, same rounds" +
+                                "note": args.before_label + ", same rounds" +
                                         (": " + r["failed"][-120:] if r["failed"] else "")})
         produced = {}
         for key, tool, cmd, outfile, note in peers:
@@ -502,11 +514,12 @@ def report(args, size, device, missing, timing_rows, agree_rows):
     with open(os.path.join(args.out, "peers.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["operation", "tool", "size", "runs", "wall_ms", "peak_rss_mib", "gouache_wall_ms",
-                    "peer_over_gouache", "gouache_gpu_ms", "command", "note"])
+                    "peer_over_gouache", "gouache_gpu_ms", "command", "note", "commit", "date"])
+        commit, date = run_stamp()
         for r in timing_rows:
             w.writerow([r["operation"], r["tool"], r["size"], r["runs"], fmt(r["wall_ms"], "{:.1f}"),
                         fmt(r.get("rss_mib"), "{:.1f}"), fmt(r["gouache_wall_ms"], "{:.1f}"), fmt(r["ratio"], "{:.3f}"),
-                        fmt(r["gouache_gpu_ms"], "{:.2f}"), r["command"], r["note"]])
+                        fmt(r["gouache_gpu_ms"], "{:.2f}"), r["command"], r["note"], commit, date])
     with open(os.path.join(args.out, "peers-phases.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["operation", "build"] + [p + "_ms" for p in PHASES] + ["io_thread_decode_ms"])

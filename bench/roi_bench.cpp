@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/RunStamp.h"
 #include "gpu/GlBackend.h"
 #include "graph/Evaluator.h"
 #include "nodes/Nodes.h"
@@ -162,14 +163,15 @@ int main(int argc, char** argv) {
                 static_cast<unsigned long long>(cases[2].passes), static_cast<unsigned long long>(cases[0].passes));
 
     std::filesystem::create_directories(out);
+    const bench::RunStamp stamp = bench::runStamp();
     std::ofstream csv(out + "/roi.csv");
-    csv << "size,case,passes,gpu_ms,wall_ms,peak_bytes,gpu_ratio_to_full,wall_ratio_to_full\n";
+    csv << "size,case,passes,gpu_ms,wall_ms,peak_bytes,gpu_ratio_to_full,wall_ratio_to_full,commit,date\n";
     for (const auto& c : cases)
         csv << n << ",\"" << c.name << "\"," << c.passes << "," << median(c.gpuMs) << "," << median(c.wallMs) << ","
             << c.peakBytes << "," << (fullGpu > 0 ? median(c.gpuMs) / fullGpu : 0) << ","
-            << (fullWall > 0 ? median(c.wallMs) / fullWall : 0) << "\n";
+            << (fullWall > 0 ? median(c.wallMs) / fullWall : 0) << "," << stamp.commit << "," << stamp.date << "\n";
     std::ofstream md(out + "/roi.md");
-    md << "# Region of interest: a 1/16 crop vs the full frame; dead branches\n\n";
+    md << "# Region of interest: a 1/16 crop vs the full frame; dead branches\n\n" << stamp.line() << "\n\n";
     md << "Device: " << device << ". Graph: noise (fbm, 4 octaves) → blur (exact, σ 4) → blend (multiply, fg a "
        << "2-octave noise) → gamma, at " << n << "²; the crop is the centre " << n / 4 << "² (what "
        << "`gouache render --roi` builds). Median of " << reps << " repetitions, full and crop interleaved; "
