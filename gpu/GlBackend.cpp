@@ -68,8 +68,8 @@ bool softwareRenderer() {
 }
 
 // Readbacks into mapped pixel buffers (acquireStaging) unless $GOUACHE_READBACK is "host". On
-// llvmpipe, where the buffer is host memory too, the two measured the same (a 2048² one-frame
-// write: 0.975× and 1.015× of host, paired medians), so every device takes the same path.
+// llvmpipe, where the buffer is host memory too, the two measure the same
+// (bench/results/readback.md), so every device takes the same path.
 bool mappedReadbackWanted() {
     const char* env = std::getenv("GOUACHE_READBACK");
     return !(env && std::string(env) == "host");

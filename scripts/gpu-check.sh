@@ -3,7 +3,7 @@
 # NVIDIA GPU): builds Gouache with its benchmarks, prints `gouache info` (which must say "EGL
 # platform: device" there), then runs the fusion bench, the peers rows with their phase breakdown,
 # the bandwidth bench (a copy pass's bytes/s against the device's own texture copy) and readback
-# into mapped pixel buffers against plain memory (readback.txt), writing
+# into mapped pixel buffers against plain memory (readback.md), writing
 # every table to OUT (default bench/results/gpu/). Each table names the device it ran on, so a
 # run on llvmpipe (how this script is tested on CPU-only machines) is never mistaken for a GPU's.
 #
@@ -33,13 +33,7 @@ grep -q "^EGL platform: device" "$out/info.txt" ||
 "$build/bench/bandwidth_bench" --sizes 2048,4096 --out "$out"
 python3 bench/peers.py --gouache "$build/gouache" --runs 5 --out "$out" --work "$build/peers-work" \
   --note "scripts/gpu-check.sh at $commit"
-# Readback into mapped pixel buffers (the default) against plain host memory, on the over row's
-# graph that peers.py just wrote: where a GPU copies on its own, the mapped path should win.
-pair_time=""
-for t in ../shared/tools/pair-time "$(dirname "$0")/../../shared/tools/pair-time"; do [ -x "$t" ] && pair_time="$(realpath "$t")" && break; done
-if [ -n "$pair_time" ]; then
-  g="$(realpath "$build/gouache")"
-  (cd "$build/peers-work" && "$pair_time" -n 5 -- env GOUACHE_READBACK=pbo "$g" render over.json -q --progress none \
-      --vs env GOUACHE_READBACK=host "$g" render over.json -q --progress none) | tee "$out/readback.txt"
-fi
+# Readback into mapped pixel buffers (the default) against plain host memory: where a GPU copies
+# on its own, the mapped path should win.
+bash bench/readback_bench.sh "$build/gouache" --out "$out" || echo "gpu-check: the readback bench failed"
 echo "gpu-check: done in $(( $(date +%s) - start )) s; tables in $out"
