@@ -44,9 +44,10 @@ void registerCropNode(NodeRegistry& registry) {
         intParam("width", 0, 0, 65536, "width of the rect; 0 = up to the input's right edge"),
         intParam("height", 0, 0, 65536, "height of the rect; 0 = down to the input's bottom edge"),
     };
-    // A copy: exact in both formats.
+    // A copy: exact in float; in half the input's own rounding to half (2^-11 relative, round to
+    // nearest) when it arrives in float, as a float file read into the half format does.
     t.toleranceFloat = 0;
-    t.toleranceHalf = 0;
+    t.toleranceHalf = 0x1p-11;
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         const Size s = cropSize(c.params, c.inputs[0].value());
         if (s.empty())

@@ -84,15 +84,16 @@ int reachOf(const std::string& type, const std::string& port) {
 
 // The pattern with every value rounded to half: the GPU sees the same input in both formats,
 // so the half error measured is the node's own, not the upload's.
-ImageF halfExactPattern(std::int64_t seed) {
-    ImageF img = test::patternImage(kSize, seed);
-    for (float& v : img.pixels) v = roundToHalf(v);
+ImageF halfExactPattern(std::int64_t seed, Size size = kSize, bool halfExact = true) {
+    ImageF img = test::patternImage(size, seed);
+    if (halfExact)
+        for (float& v : img.pixels) v = roundToHalf(v);
     return img;
 }
 
 // A smooth transfer LUT for watercolor (its top row is read): half-exact ramps per channel.
-ImageF smoothLut() {
-    ImageF img(kSize.width, kSize.height);
+ImageF smoothLut(Size size = kSize) {
+    ImageF img(size.width, size.height);
     for (int y = 0; y < img.height; ++y)
         for (int x = 0; x < img.width; ++x) {
             const double u = double(x) / (img.width - 1);
@@ -105,18 +106,20 @@ ImageF smoothLut() {
 
 // The graph: `type` as node "n", every input port fed by its own half-exact pattern (or by `bad`
 // on port `badPort`), params from paramsFor.
-Graph nodeGraph(const NodeType& t, bool forNaN, int badPort = -1, const ImageF* bad = nullptr) {
+// At another size and with inputs that are not half-exact where asked.
+Graph nodeGraph(const NodeType& t, bool forNaN, int badPort = -1, const ImageF* bad = nullptr, Size size = kSize,
+                bool halfExact = true) {
     Graph g(registry());
-    g.settings().size = kSize;
+    g.settings().size = size;
     must(g.addNode(t.name, "n"));
     for (const auto& [k, v] : paramsFor(t.name, forNaN)) must(g.setParam("n", k, v));
     for (std::size_t i = 0; i < t.inputs.size(); ++i) {
         const std::string src = "in" + std::to_string(i);
         if (int(i) == badPort) addImage(g, src, *bad);
         else if (t.name == "watercolor" && t.inputs[i].name == "transfer")
-            addImage(g, src, smoothLut());  // a LUT of random texels would amplify rounding by its slope
+            addImage(g, src, smoothLut(size));  // a LUT of random texels would amplify rounding by its slope
         else
-            addImage(g, src, halfExactPattern(std::int64_t(40 + i)));
+            addImage(g, src, halfExactPattern(std::int64_t(40 + i), size, halfExact));
         must(g.connect({src}, "n", t.inputs[i].name));
     }
     return g;
@@ -159,6 +162,36 @@ TEST(StressFormats, EveryNodeTypeInHalfStaysWithinItsDocumentedBound) {
             EXPECT_TRUE(eh.sameSize && eh.finite) << outs[o];
             EXPECT_LE(eh.maxRel, t->toleranceHalf) << outs[o] << ": half vs the fp64 reference";
             EXPECT_LE(ef.maxRel, t->toleranceFloat) << outs[o] << ": float vs the fp64 reference";
+        }
+        ++covered;
+    }
+    EXPECT_GE(covered, 25) << "every built-in node type but the sink";
+}
+
+// Where users work: every node type at 512², its inputs not half-exact (so the half bound must hold
+// the inputs' own rounding to half on upload, as a float file read into the half format has),
+// both formats against the fp64 reference within the node's tolerance for its params. The
+// in-process bench (bench/results/nodes.md) repeats this at 512² and 2048² on noise.
+TEST(StressFormats, EveryNodeTypeAt512WithInputsNotHalfExact) {
+    const Size size{512, 512};
+    int covered = 0;
+    for (const NodeType* t : registry().all()) {
+        if (!skipReason(*t).empty()) continue;
+        SCOPED_TRACE(t->name);
+        Graph g = nodeGraph(*t, false, -1, nullptr, size, /*halfExact=*/false);
+        const auto outs = outputsOf(*t);
+        const auto ref = refRender(g, outs);
+        const NodeType::Tolerance tol = t->tolerance(g.findNode("n")->paramSet(g.settings().frame));
+        for (gpu::Format f : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
+            const auto out = gpuRender(g, outs, f);
+            for (std::size_t o = 0; o < outs.size(); ++o) {
+                const auto e = test::compare(out[o], ref[o]);
+                const bool half = f == gpu::Format::RGBA16F;
+                std::printf("[512] %-15s %-8s %-5s %12.3g (bound %.3g)\n", t->name.c_str(), t->outputs[o].c_str(),
+                            gpu::formatName(f), e.maxRel, half ? tol.fp16 : tol.fp32);
+                EXPECT_TRUE(e.sameSize && e.finite) << outs[o] << " " << gpu::formatName(f);
+                EXPECT_LE(e.maxRel, half ? tol.fp16 : tol.fp32) << outs[o] << " " << gpu::formatName(f);
+            }
         }
         ++covered;
     }
