@@ -126,6 +126,7 @@ std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& err
     switch (sniffFormat(path)) {
         case FileFormat::Exr: return exrCodec().open(path, error);
         case FileFormat::Tiff: return tiffCodec().open(path, error);
+        case FileFormat::Png: return pngCodec().open(path, error);
         default: break;  // the module decides, and says why it will not read the rest
     }
     ImageCodec* codec = oiioCodec(error);
@@ -137,6 +138,7 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error) {
     const std::string ext = lowerExtension(path);
     if (ext == ".exr") return &exrCodec();
     if (ext == ".tif" || ext == ".tiff") return &tiffCodec();
+    if (ext == ".png") return &pngCodec();
     return oiioCodec(error);
 }
 

@@ -1,12 +1,13 @@
 // Image files on disk: headers, pixels in, pixels out. The one place that knows file formats.
 //
-// Two codecs stand behind this interface, chosen so that a process loads only what its files need:
+// These codecs stand behind this interface, chosen so that a process loads only what its files need:
 //  * EXR through OpenEXR directly (core/ExrFile.cpp): multi-part, layers, data/display windows,
 //    per-channel types, luminance/chroma and luminance-only files, mip/rip level 0, deep refused.
 //    OpenEXR loads in a few milliseconds.
 //  * TIFF through libtiff (core/TiffFile.cpp) for one-image strip files of 8/16-bit or float
 //    RGB(A)/grey(+alpha); other TIFFs go to the module below.
-//  * Every other format (PNG, JPEG, ...) through OpenImageIO in a separate module,
+//  * PNG through libpng (core/PngFile.cpp), every PNG.
+//  * Every other format (JPEG, the TIFFs above) through OpenImageIO in a separate module,
 //    libgouache_oiio.so, loaded with dlopen on first use. Debian's OpenImageIO pulls in 263 shared
 //    libraries (~0.3 s per process), so `--version`, `validate`, `plan` and an EXR-only render
 //    never pay for it.
@@ -269,6 +270,8 @@ std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& err
 ImageCodec* codecForWriting(const std::string& path, std::string& error);
 
 ImageCodec& exrCodec();
+// PNG through libpng (core/PngFile.cpp): every PNG, read and written.
+ImageCodec& pngCodec();
 // TIFF through libtiff for the layouts pipelines use (core/TiffFile.cpp), the module for the rest.
 ImageCodec& tiffCodec();
 // The native TIFF reader alone: null with an empty `error` when it declines the file's layout

@@ -406,10 +406,26 @@ TEST(Cli, OpenImageIOIsLoadedOnlyForTheFormatsThatNeedIt) {
     EXPECT_FALSE(loadsOpenImageIO("render -q " + readExr, code));
     EXPECT_EQ(code, 0);
     EXPECT_TRUE(fs::exists(dir + "/copy.exr"));
-    // And the check can fail: a PNG needs OpenImageIO.
-    EXPECT_TRUE(loadsOpenImageIO("render -q " + png, code));
+    // PNG is read and written through libpng (core/PngFile.cpp), not the module.
+    EXPECT_FALSE(loadsOpenImageIO("render -q " + png, code));
     EXPECT_EQ(code, 0);
     EXPECT_TRUE(fs::exists(dir + "/out.png"));
+    std::string readPng = writeFile(dir, "read-png.json", std::string("{") + kHeader + R"(
+      "nodes": {
+        "r": {"type": "read", "params": {"path": "out.png"}},
+        "w": {"type": "write", "inputs": {"in": "r"}, "params": {"path": "copy.png"}}
+      }})");
+    EXPECT_FALSE(loadsOpenImageIO("render -q " + readPng, code));
+    EXPECT_EQ(code, 0);
+    // And the check can fail: a JPEG needs OpenImageIO.
+    std::string jpg = writeFile(dir, "jpg.json", std::string("{") + kHeader + R"(
+      "nodes": {
+        "c": {"type": "constant", "params": {"color": [0.2, 0.4, 0.6, 1.0]}},
+        "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.jpg"}}
+      }})");
+    EXPECT_TRUE(loadsOpenImageIO("render -q " + jpg, code));
+    EXPECT_EQ(code, 0);
+    EXPECT_TRUE(fs::exists(dir + "/out.jpg"));
 }
 
 // Without the module, EXR still works and other formats fail with one line that says why.
@@ -419,7 +435,8 @@ TEST(Cli, MissingOpenImageIOModuleFailsOnlyTheFormatsThatNeedIt) {
       "nodes": {
         "c": {"type": "constant", "params": {"color": [0.2, 0.4, 0.6, 1.0]}},
         "e": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.exr"}},
-        "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.png"}}
+        "p": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.png"}},
+        "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.jpg"}}
       }})");
     // $GOUACHE_OIIO_MODULE, when set, is the only place looked in.
     const std::string cmd = "GOUACHE_OIIO_MODULE=" + dir + "/none.so " + std::string(GOUACHE_CLI) + " render -q " + g +
@@ -431,13 +448,14 @@ TEST(Cli, MissingOpenImageIOModuleFailsOnlyTheFormatsThatNeedIt) {
     const int status = pclose(p);
     EXPECT_EQ(WIFEXITED(status) ? WEXITSTATUS(status) : -1, 6) << out;  // an output could not be written
     EXPECT_EQ(countLines(out), 1) << out;
-    EXPECT_NE(out.find("out.png"), std::string::npos) << out;
+    EXPECT_NE(out.find("out.jpg"), std::string::npos) << out;
     EXPECT_NE(out.find("libgouache_oiio.so"), std::string::npos) << out;
     EXPECT_NE(out.find(dir + "/none.so"), std::string::npos) << out;
     EXPECT_TRUE(fs::exists(dir + "/out.exr"));
-    EXPECT_FALSE(fs::exists(dir + "/out.png"));
-    // With the module found, both are written.
+    EXPECT_TRUE(fs::exists(dir + "/out.png"));  // libpng's own
+    EXPECT_FALSE(fs::exists(dir + "/out.jpg"));
+    // With the module found, all are written.
     CliRun ok = runCli("render -q " + g);
     EXPECT_EQ(ok.code, 0) << ok.out;
-    EXPECT_TRUE(fs::exists(dir + "/out.png"));
+    EXPECT_TRUE(fs::exists(dir + "/out.jpg"));
 }

@@ -1,0 +1,347 @@
+// PNG through libpng directly: every PNG Gouache reads or writes, so that a graph with PNG inputs
+// or outputs never loads OpenImageIO (its module costs ~0.17 s of start-up per process), and a
+// damaged file gives one line of our own (libpng's default handlers print to stderr).
+//
+// Reading: 1, 2, 4, 8 and 16-bit grey, grey + alpha, RGB, RGBA and palette files, interlaced or
+// not; palettes and low bit depths are expanded to 8 bits, a tRNS chunk becomes an alpha channel
+// (what OpenImageIO's reader hands back). Channels are Y / Y, A / R, G, B / R, G, B, A, stored
+// straight (ImagePart::unassociated); values normalise through float as the other readers do.
+// Text chunks and tIME are attributes. Writing: 8 or 16-bit grey, RGB or RGBA, straight, zlib
+// level 6 (or compression "zip:N"), an sRGB chunk for sRGB data and gAMA 1.0 for linear, tEXt
+// for the attributes, tIME from DateTime; every write is checked, so a full disk is an error.
+#include "core/ImageFile.h"
+
+#include <png.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <csetjmp>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace gouache::imagefile {
+
+namespace {
+
+// libpng reports through these: the message is kept and the call unwinds with longjmp to the
+// setjmp of the libpng call in progress (its documented error model; no C++ objects with
+// destructors live between the two).
+struct PngMessages {
+    std::string error;
+};
+void onPngError(png_structp png, png_const_charp msg) {
+    if (auto* m = static_cast<PngMessages*>(png_get_error_ptr(png))) m->error = msg ? msg : "libpng error";
+    png_longjmp(png, 1);
+}
+void onPngWarning(png_structp, png_const_charp) {}  // warnings (a bad text chunk) are not failures
+
+class PngReader final : public ImageReader {
+public:
+    static std::unique_ptr<PngReader> open(const std::string& path, std::string& error) {
+        auto r = std::unique_ptr<PngReader>(new PngReader(path));
+        if (!r->file_) {
+            error = path + ": cannot open: " + std::strerror(errno);
+            return nullptr;
+        }
+        if (!r->readHeader()) {
+            error = path + ": " + r->error_;
+            return nullptr;
+        }
+        return r;
+    }
+    ~PngReader() override {
+        png_destroy_read_struct(&png_, &info_, nullptr);
+        if (file_) std::fclose(file_);
+    }
+    const std::vector<ImagePart>& parts() const override { return parts_; }
+    std::string error() const override { return error_; }
+    bool readsBytes() const override { return true; }
+
+    bool read(int part, int begin, int end, PixelType as, void* out) override {
+        const ImagePart& p = parts_[0];
+        const int n = int(p.channels.size());
+        const bool bytes = as == PixelType::UInt8 && bits_ == 8;
+        if (part != 0 || begin < 0 || end > n || begin >= end || (as != PixelType::Float && as != PixelType::Double && !bytes)) {
+            error_ = path_ + ": bad channel range or type asked of the PNG reader";
+            return false;
+        }
+        if (pixels_.empty() && !decode()) return false;
+        const std::size_t npix = std::size_t(p.width) * std::size_t(p.height), span = std::size_t(end - begin);
+        for (std::size_t i = 0; i < npix; ++i)
+            for (int c = begin; c < end; ++c) {
+                const std::size_t s = i * std::size_t(n) + std::size_t(c), o = i * span + std::size_t(c - begin);
+                if (bytes) {
+                    static_cast<unsigned char*>(out)[o] = pixels_[s];
+                    continue;
+                }
+                // Through float, as OpenImageIO converts (a double read included).
+                float f;
+                if (bits_ == 8) {
+                    f = float(pixels_[s]) * (1.0f / 255.0f);
+                } else {
+                    const unsigned v = unsigned(pixels_[2 * s]) << 8 | pixels_[2 * s + 1];  // PNG is big-endian
+                    f = float(v) * (1.0f / 65535.0f);
+                }
+                if (as == PixelType::Double) static_cast<double*>(out)[o] = f;
+                else static_cast<float*>(out)[o] = f;
+            }
+        return true;
+    }
+
+private:
+    explicit PngReader(std::string path) : path_(std::move(path)), file_(std::fopen(path_.c_str(), "rb")) {}
+
+    bool start() {
+        png_ = png_create_read_struct(PNG_LIBPNG_VER_STRING, &messages_, onPngError, onPngWarning);
+        if (png_) info_ = png_create_info_struct(png_);
+        if (!png_ || !info_) {
+            error_ = "out of memory for the PNG reader";
+            return false;
+        }
+        return true;
+    }
+
+    bool readHeader() {
+        if (!start()) return false;
+        if (setjmp(png_jmpbuf(png_))) {
+            error_ = messages_.error.empty() ? "not a readable PNG file" : messages_.error;
+            return false;
+        }
+        png_set_user_limits(png_, kMaxImageSide, kMaxImageSide);
+        png_set_chunk_malloc_max(png_, 64u << 20);  // a text or ICC chunk of more is a damaged file
+        png_init_io(png_, file_);
+        png_read_info(png_, info_);
+        png_uint_32 w = 0, h = 0;
+        int depth = 0, colour = 0, interlace = 0;
+        png_get_IHDR(png_, info_, &w, &h, &depth, &colour, &interlace, nullptr, nullptr);
+        // What OpenImageIO hands back: palettes and low bit depths as 8 bits, tRNS as alpha.
+        if (colour == PNG_COLOR_TYPE_PALETTE) png_set_palette_to_rgb(png_);
+        if (colour == PNG_COLOR_TYPE_GRAY && depth < 8) png_set_expand_gray_1_2_4_to_8(png_);
+        if (png_get_valid(png_, info_, PNG_INFO_tRNS)) png_set_tRNS_to_alpha(png_);
+        if (interlace != PNG_INTERLACE_NONE) (void)png_set_interlace_handling(png_);  // png_read_image does the passes
+        png_read_update_info(png_, info_);
+        const int channels = png_get_channels(png_, info_);
+        bits_ = png_get_bit_depth(png_, info_);
+        if ((bits_ != 8 && bits_ != 16) || channels < 1 || channels > 4) {
+            error_ = "unsupported PNG layout (" + std::to_string(channels) + " channels of " + std::to_string(bits_) + " bits)";
+            return false;
+        }
+        ImagePart p;
+        p.width = p.fullWidth = int(w);
+        p.height = p.fullHeight = int(h);
+        p.channels = channels == 1   ? std::vector<std::string>{"Y"}
+                     : channels == 2 ? std::vector<std::string>{"Y", "A"}
+                     : channels == 3 ? std::vector<std::string>{"R", "G", "B"}
+                                     : std::vector<std::string>{"R", "G", "B", "A"};
+        p.type = bits_ == 8 ? PixelType::UInt8 : PixelType::UInt16;
+        p.channelTypes.assign(std::size_t(channels), p.type);
+        p.alpha = channels == 2 ? 1 : channels == 4 ? 3 : -1;
+        p.unassociated = true;  // PNG stores straight colour
+        png_textp text = nullptr;
+        int texts = 0;
+        if (png_get_text(png_, info_, &text, &texts) > 0)
+            for (int i = 0; i < texts; ++i)
+                if (text[i].key && text[i].text) p.attributes.emplace_back(text[i].key, text[i].text);
+        png_timep t = nullptr;
+        if (png_get_tIME(png_, info_, &t) && t) {
+            char buf[32];
+            std::snprintf(buf, sizeof buf, "%04d:%02d:%02d %02d:%02d:%02d", t->year, t->month, t->day, t->hour,
+                          t->minute, t->second);
+            p.attributes.emplace_back("DateTime", buf);
+        }
+        p.attributes.emplace_back("oiio:ColorSpace", png_get_valid(png_, info_, PNG_INFO_sRGB) ? "sRGB" : "");
+        parts_.push_back(std::move(p));
+        return true;
+    }
+
+    bool decode() {
+        const ImagePart& p = parts_[0];
+        const std::size_t rowBytes = std::size_t(p.width) * p.channels.size() * std::size_t(bits_ / 8);
+        std::vector<png_bytep> rows(std::size_t(p.height));
+        pixels_.resize(rowBytes * std::size_t(p.height));
+        for (std::size_t y = 0; y < rows.size(); ++y) rows[y] = pixels_.data() + y * rowBytes;
+        if (setjmp(png_jmpbuf(png_))) {
+            error_ = path_ + ": " + (messages_.error.empty() ? "damaged PNG data" : messages_.error);
+            pixels_.clear();
+            return false;
+        }
+        png_read_image(png_, rows.data());
+        return true;
+    }
+
+    std::string path_;
+    std::FILE* file_ = nullptr;
+    png_structp png_ = nullptr;
+    png_infop info_ = nullptr;
+    PngMessages messages_;
+    std::vector<ImagePart> parts_;
+    int bits_ = 8;
+    std::vector<unsigned char> pixels_;  // the decoded rows as libpng gives them (16-bit big-endian)
+    std::string error_;
+};
+
+// libpng writes through this: every write and the final flush are checked (a full disk).
+struct PngSink {
+    std::FILE* file = nullptr;
+    int writeErrno = 0;
+};
+void onPngWrite(png_structp png, png_bytep data, png_size_t n) {
+    auto* s = static_cast<PngSink*>(png_get_io_ptr(png));
+    if (!s->writeErrno && std::fwrite(data, 1, n, s->file) != n) s->writeErrno = errno ? errno : EIO;
+}
+void onPngFlush(png_structp png) {
+    auto* s = static_cast<PngSink*>(png_get_io_ptr(png));
+    if (!s->writeErrno && std::fflush(s->file) != 0) s->writeErrno = errno ? errno : EIO;
+}
+
+// What a PNG write hands libpng, all made before the setjmp below (libpng's errors unwind with
+// longjmp, past any destructor).
+struct PngWriteJob {
+    const ImagePart* part;
+    const void* pixels;
+    int channels, bits, level;
+    bool srgb, linear, dated;
+    png_time when;
+    std::vector<png_text> texts;
+    std::vector<unsigned char> row;  // one row in the file's format (16-bit big-endian)
+    std::string* failure;            // set when the rows do not arrive
+};
+
+// The libpng calls of a write, under one setjmp: false when libpng failed (its message is in the
+// error pointer's PngMessages) or the rows did not arrive.
+bool runPngWrite(png_structp png, png_infop info, PngSink* sink, PngWriteJob* job) {
+    if (setjmp(png_jmpbuf(png))) return false;
+    const ImagePart& p = *job->part;
+    png_set_write_fn(png, sink, onPngWrite, onPngFlush);
+    png_set_compression_level(png, job->level);
+    const int colour = job->channels == 1 ? PNG_COLOR_TYPE_GRAY : job->channels == 3 ? PNG_COLOR_TYPE_RGB : PNG_COLOR_TYPE_RGB_ALPHA;
+    png_set_IHDR(png, info, png_uint_32(p.width), png_uint_32(p.height), job->bits, colour, PNG_INTERLACE_NONE,
+                 PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+    if (job->srgb) png_set_sRGB_gAMA_and_cHRM(png, info, PNG_sRGB_INTENT_PERCEPTUAL);
+    else if (job->linear) png_set_gAMA_fixed(png, info, PNG_FP_1);
+    if (!job->texts.empty()) png_set_text(png, info, job->texts.data(), int(job->texts.size()));
+    if (job->dated) png_set_tIME(png, info, &job->when);
+    png_write_info(png, info);
+    const std::size_t rowSamples = std::size_t(p.width) * std::size_t(job->channels);
+    unsigned char* row = job->row.data();
+    for (int y = 0; y < p.height && !sink->writeErrno; ++y) {
+        if (!p.rowsArrived(y + 1)) {
+            *job->failure = "the pixels did not arrive (readback failed)";
+            return false;
+        }
+        if (p.bytePixels) {
+            const auto* src = p.rows ? static_cast<const unsigned char*>(p.rows->rowData(y))
+                                     : static_cast<const unsigned char*>(job->pixels) + std::size_t(y) * rowSamples;
+            std::memcpy(row, src, rowSamples);
+        } else {
+            const float* src = p.rows ? p.rows->row(y) : static_cast<const float*>(job->pixels) + std::size_t(y) * rowSamples;
+            if (job->bits == 8) {
+                for (std::size_t i = 0; i < rowSamples; ++i) row[i] = storedInteger<std::uint8_t>(src[i]);
+            } else {
+                for (std::size_t i = 0; i < rowSamples; ++i) {
+                    const std::uint16_t v = storedInteger<std::uint16_t>(src[i]);
+                    row[2 * i] = static_cast<unsigned char>(v >> 8), row[2 * i + 1] = static_cast<unsigned char>(v);
+                }
+            }
+        }
+        png_write_row(png, row);
+    }
+    if (!sink->writeErrno) png_write_end(png, info);
+    return true;
+}
+
+bool writePng(const std::string& path, const ImagePart& p, const void* pixels, std::string& error) {
+    const int n = int(p.channels.size());
+    const int bits = p.type == PixelType::UInt16 ? 16 : 8;
+    if ((n != 1 && n != 3 && n != 4) || (p.type != PixelType::UInt8 && p.type != PixelType::UInt16) || p.width <= 0 ||
+        p.height <= 0) {
+        error = path + ": PNG stores 1, 3 or 4 channels of 8 or 16 bits";
+        return false;
+    }
+    if (p.bytePixels && bits != 8) {
+        error = path + ": byte pixels for a 16-bit PNG";
+        return false;
+    }
+    std::string failure;
+    PngWriteJob job{&p, pixels, n, bits, 6, false, false, false, {}, {}, {}, &failure};
+    if (auto c = p.compression.find(':'); c != std::string::npos)  // "zip:N"; 6 is OpenImageIO's default
+        job.level = std::clamp(std::atoi(p.compression.c_str() + c + 1), 1, 9);
+    const std::string colourSpace = p.attribute("oiio:ColorSpace");
+    job.srgb = colourSpace == "sRGB";
+    job.linear = colourSpace == "Linear" || colourSpace == "linear";
+    for (const auto& [key, value] : p.attributes) {
+        if (key.rfind("oiio:", 0) == 0 || key == "DateTime" || key.empty() || key.size() > 79) continue;
+        png_text t{};
+        t.compression = PNG_TEXT_COMPRESSION_NONE;
+        t.key = const_cast<char*>(key.c_str());
+        t.text = const_cast<char*>(value.c_str());
+        t.text_length = value.size();
+        job.texts.push_back(t);
+    }
+    int Y, M, D, h, m, s;  // DateTime is "YYYY:MM:DD HH:MM:SS"
+    job.dated = std::sscanf(p.attribute("DateTime").c_str(), "%d:%d:%d %d:%d:%d", &Y, &M, &D, &h, &m, &s) == 6;
+    if (job.dated) {
+        job.when.year = png_uint_16(Y), job.when.month = png_byte(M), job.when.day = png_byte(D);
+        job.when.hour = png_byte(h), job.when.minute = png_byte(m), job.when.second = png_byte(s);
+    }
+    job.row.resize(std::size_t(p.width) * std::size_t(n) * std::size_t(bits / 8));
+
+    PngSink sink;
+    sink.file = std::fopen(path.c_str(), "wb");
+    if (!sink.file) {
+        error = path + ": cannot create the file: " + std::strerror(errno);
+        return false;
+    }
+    PngMessages messages;
+    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, &messages, onPngError, onPngWarning);
+    png_infop info = png ? png_create_info_struct(png) : nullptr;
+    const bool ok = png && info && runPngWrite(png, info, &sink, &job);
+    png_destroy_write_struct(&png, &info);
+    errno = 0;
+    const bool closed = std::fclose(sink.file) == 0;
+    const int closeErrno = errno;
+    if (!ok || sink.writeErrno || !closed) {
+        const std::string why = !failure.empty()            ? failure
+                                : sink.writeErrno           ? std::strerror(sink.writeErrno)
+                                : !messages.error.empty()   ? messages.error
+                                : !closed                   ? std::strerror(closeErrno ? closeErrno : EIO)
+                                : !png || !info             ? "out of memory for the PNG writer"
+                                                            : "libpng error";
+        error = path + ": write failed: " + why;
+        return false;
+    }
+    return true;
+}
+
+class PngCodec final : public ImageCodec {
+public:
+    std::unique_ptr<ImageReader> open(const std::string& path, std::string& error) override {
+        return PngReader::open(path, error);
+    }
+    bool write(const std::string& path, const std::vector<ImagePart>& parts, const std::vector<const void*>& pixels,
+               std::string& error) override {
+        if (refusesHalfPixels(path, parts, error)) return false;
+        if (parts.size() != 1 || pixels.size() != 1) {
+            error = path + ": a PNG holds one image";
+            return false;
+        }
+        return writePng(path, parts[0], pixels[0], error);
+    }
+    bool formatSupports(const std::string&, const std::string& feature, bool& supported, std::string&) override {
+        supported = feature == "alpha";
+        return true;
+    }
+    bool takesBytes(const ImagePart& part) const override { return storesBytes(part); }
+};
+
+}  // namespace
+
+ImageCodec& pngCodec() {
+    static PngCodec codec;
+    return codec;
+}
+
+}  // namespace gouache::imagefile

@@ -1,0 +1,244 @@
+// The PNG codec (core/PngFile.cpp) against OpenImageIO, the reader and writer it replaces: files
+// of every PNG layout (grey, grey + alpha, RGB, RGBA, palettes with and without tRNS, 1/2/4/8/16
+// bits, interlaced) read the same through both, headers and every value bit for bit in float,
+// double and bytes; files the codec writes hold the values OpenImageIO reads back; damaged files
+// give one line of our own.
+#include <gtest/gtest.h>
+
+#include <png.h>
+
+#include <OpenImageIO/imageio.h>
+
+#include <csetjmp>
+#include <cstdio>
+#include <fstream>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "core/ImageFile.h"
+#include "tests/TestSupport.h"
+
+namespace gouache {
+namespace {
+
+using imagefile::PixelType;
+
+// A PNG written with libpng itself, any layout: `colour` a PNG_COLOR_TYPE_*, `depth` its bits;
+// samples are random at that depth (palette indices for palette files).
+struct Layout {
+    const char* name;
+    int colour, depth;
+    bool interlaced = false, trns = false;
+};
+
+bool writeLibpng(const std::string& file, const Layout& l, int w, int h, unsigned seed) {
+    std::FILE* f = std::fopen(file.c_str(), "wb");
+    if (!f) return false;
+    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+    png_infop info = png_create_info_struct(png);
+    const int channels = l.colour == PNG_COLOR_TYPE_GRAY         ? 1
+                         : l.colour == PNG_COLOR_TYPE_GRAY_ALPHA ? 2
+                         : l.colour == PNG_COLOR_TYPE_RGB        ? 3
+                         : l.colour == PNG_COLOR_TYPE_RGB_ALPHA  ? 4
+                                                                 : 1;
+    const std::size_t rowBytes = (std::size_t(w) * std::size_t(channels) * std::size_t(l.depth) + 7) / 8;
+    std::vector<unsigned char> data(rowBytes * std::size_t(h));
+    std::mt19937 rng(seed);
+    for (auto& b : data) b = (unsigned char)(rng() & 0xff);
+    std::vector<png_bytep> rows(static_cast<std::size_t>(h));
+    for (int y = 0; y < h; ++y) rows[std::size_t(y)] = data.data() + std::size_t(y) * rowBytes;
+    if (setjmp(png_jmpbuf(png))) {
+        png_destroy_write_struct(&png, &info);
+        std::fclose(f);
+        return false;
+    }
+    png_init_io(png, f);
+    png_set_IHDR(png, info, png_uint_32(w), png_uint_32(h), l.depth, l.colour,
+                 l.interlaced ? PNG_INTERLACE_ADAM7 : PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
+                 PNG_FILTER_TYPE_DEFAULT);
+    png_color palette[256];
+    png_byte alphas[256];
+    png_color_16 key{};
+    if (l.colour == PNG_COLOR_TYPE_PALETTE) {
+        for (int i = 0; i < 256; ++i) {
+            palette[i] = {png_byte(rng()), png_byte(rng()), png_byte(rng())};
+            alphas[i] = png_byte(rng());
+        }
+        png_set_PLTE(png, info, palette, 1 << l.depth);
+        if (l.trns) png_set_tRNS(png, info, alphas, 1 << l.depth, nullptr);
+    } else if (l.trns) {
+        key.gray = key.red = 3, key.green = 5, key.blue = 7;  // the colour taken as transparent
+        png_set_tRNS(png, info, nullptr, 0, &key);
+    }
+    png_text t{};
+    t.compression = PNG_TEXT_COMPRESSION_NONE;
+    t.key = const_cast<char*>("Software");
+    t.text = const_cast<char*>("a test");
+    png_set_text(png, info, &t, 1);
+    png_write_info(png, info);
+    png_write_image(png, rows.data());
+    png_write_end(png, info);
+    png_destroy_write_struct(&png, &info);
+    return std::fclose(f) == 0;
+}
+
+TEST(PngCodec, EveryLayoutReadsAsOpenImageIOReadsIt) {
+    const std::string dir = test::makeTempDir("png-codec");
+    const std::vector<Layout> layouts = {
+        {"grey1", PNG_COLOR_TYPE_GRAY, 1},          {"grey2", PNG_COLOR_TYPE_GRAY, 2},
+        {"grey4", PNG_COLOR_TYPE_GRAY, 4},          {"grey8", PNG_COLOR_TYPE_GRAY, 8},
+        {"grey16", PNG_COLOR_TYPE_GRAY, 16},        {"greyalpha8", PNG_COLOR_TYPE_GRAY_ALPHA, 8},
+        {"greyalpha16", PNG_COLOR_TYPE_GRAY_ALPHA, 16}, {"rgb8", PNG_COLOR_TYPE_RGB, 8},
+        {"rgb16", PNG_COLOR_TYPE_RGB, 16},          {"rgba8", PNG_COLOR_TYPE_RGB_ALPHA, 8},
+        {"rgba16", PNG_COLOR_TYPE_RGB_ALPHA, 16},   {"palette8", PNG_COLOR_TYPE_PALETTE, 8},
+        {"palette4", PNG_COLOR_TYPE_PALETTE, 4},    {"palette8trns", PNG_COLOR_TYPE_PALETTE, 8, false, true},
+        {"rgb8trns", PNG_COLOR_TYPE_RGB, 8, false, true}, {"grey8trns", PNG_COLOR_TYPE_GRAY, 8, false, true},
+        {"rgba8interlaced", PNG_COLOR_TYPE_RGB_ALPHA, 8, true}, {"grey16interlaced", PNG_COLOR_TYPE_GRAY, 16, true},
+    };
+    std::string err;
+    auto* module = imagefile::oiioCodec(err);
+    ASSERT_TRUE(module) << err;
+    for (const Layout& l : layouts) {
+        SCOPED_TRACE(l.name);
+        const std::string file = dir + "/" + l.name + ".png";
+        ASSERT_TRUE(writeLibpng(file, l, 37, 23, unsigned(l.colour * 100 + l.depth)));
+        auto native = imagefile::pngCodec().open(file, err);
+        ASSERT_TRUE(native) << err;
+        auto oiio = module->open(file, err);
+        ASSERT_TRUE(oiio) << err;
+        const auto& a = native->parts().at(0);
+        const auto& b = oiio->parts().at(0);
+        EXPECT_EQ(a.channels, b.channels);
+        EXPECT_EQ(a.channelTypes, b.channelTypes);
+        EXPECT_EQ(a.width, b.width);
+        EXPECT_EQ(a.height, b.height);
+        EXPECT_EQ(a.alpha, b.alpha);
+        EXPECT_EQ(a.unassociated, b.unassociated);
+        EXPECT_EQ(a.attribute("Software"), "a test");
+        const int n = int(a.channels.size());
+        const std::size_t values = std::size_t(a.width) * std::size_t(a.height) * std::size_t(n);
+        for (PixelType as : {PixelType::Float, PixelType::Double}) {
+            std::vector<double> x(values), y(values);
+            if (as == PixelType::Float) {
+                std::vector<float> fx(values), fy(values);
+                ASSERT_TRUE(native->read(0, 0, n, as, fx.data())) << native->error();
+                ASSERT_TRUE(oiio->read(0, 0, n, as, fy.data())) << oiio->error();
+                x.assign(fx.begin(), fx.end()), y.assign(fy.begin(), fy.end());
+            } else {
+                ASSERT_TRUE(native->read(0, 0, n, as, x.data())) << native->error();
+                ASSERT_TRUE(oiio->read(0, 0, n, as, y.data())) << oiio->error();
+            }
+            std::size_t differ = 0;
+            for (std::size_t i = 0; i < values; ++i) differ += x[i] != y[i];
+            EXPECT_EQ(differ, 0u) << (as == PixelType::Float ? "float" : "double");
+        }
+        if (a.type == PixelType::UInt8) {  // bytes where both give them
+            std::vector<unsigned char> x(values), y(values);
+            ASSERT_TRUE(native->read(0, 0, n, PixelType::UInt8, x.data())) << native->error();
+            ASSERT_TRUE(oiio->read(0, 0, n, PixelType::UInt8, y.data())) << oiio->error();
+            EXPECT_TRUE(x == y);
+        }
+        if (n > 1) {  // a channel span that does not start at 0
+            std::vector<float> x(values), y(values);
+            ASSERT_TRUE(native->read(0, 1, n, PixelType::Float, x.data()));
+            ASSERT_TRUE(oiio->read(0, 1, n, PixelType::Float, y.data()));
+            x.resize(values / std::size_t(n) * std::size_t(n - 1)), y.resize(x.size());
+            EXPECT_TRUE(x == y);
+        }
+    }
+}
+
+// What the codec writes, OpenImageIO reads back: the same values (8 and 16 bits, grey, RGB and
+// RGBA, from floats and from bytes), the colour space and the text attributes.
+TEST(PngCodec, WrittenFilesReadBackThroughOpenImageIO) {
+    const std::string dir = test::makeTempDir("png-codec-write");
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> d(-0.1f, 1.1f);
+    for (int n : {1, 3, 4})
+        for (PixelType type : {PixelType::UInt8, PixelType::UInt16})
+            for (bool bytes : {false, true}) {
+                if (bytes && type != PixelType::UInt8) continue;
+                SCOPED_TRACE(std::to_string(n) + " channels, " + imagefile::pixelTypeName(type) + (bytes ? " from bytes" : ""));
+                imagefile::ImagePart p;
+                p.width = p.fullWidth = 41;
+                p.height = p.fullHeight = 19;
+                p.channels = n == 1 ? std::vector<std::string>{"Y"}
+                             : n == 3 ? std::vector<std::string>{"R", "G", "B"}
+                                      : std::vector<std::string>{"R", "G", "B", "A"};
+                p.type = type;
+                p.channelTypes.assign(std::size_t(n), type);
+                p.alpha = n == 4 ? 3 : -1;
+                p.unassociated = true;
+                p.bytePixels = bytes;
+                p.attributes = {{"oiio:ColorSpace", "sRGB"}, {"Software", "Gouache test"}, {"DateTime", "1970:01:01 00:00:00"}};
+                const std::size_t values = std::size_t(p.width) * std::size_t(p.height) * std::size_t(n);
+                std::vector<float> f(values);
+                std::vector<unsigned char> b(values);
+                for (std::size_t i = 0; i < values; ++i) f[i] = d(rng), b[i] = (unsigned char)(rng() & 0xff);
+                const std::string file = dir + "/w" + std::to_string(n) + imagefile::pixelTypeName(type) + (bytes ? "b" : "") + ".png";
+                std::string err;
+                ASSERT_TRUE(imagefile::pngCodec().write(file, {p}, {bytes ? static_cast<const void*>(b.data()) : f.data()}, err))
+                    << err;
+                OIIO::ImageSpec config;
+                config.attribute("oiio:UnassociatedAlpha", 1);
+                auto in = OIIO::ImageInput::open(file, &config);
+                ASSERT_TRUE(in) << OIIO::geterror();
+                ASSERT_EQ(in->spec().nchannels, n);
+                EXPECT_EQ(in->spec().format, type == PixelType::UInt8 ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::UINT16);
+                EXPECT_EQ(in->spec().get_string_attribute("oiio:ColorSpace"), "sRGB");
+                EXPECT_EQ(in->spec().get_string_attribute("Software"), "Gouache test");
+                std::vector<float> back(values);
+                ASSERT_TRUE(in->read_image(0, 0, 0, n, OIIO::TypeDesc::FLOAT, back.data()));
+                std::size_t differ = 0;
+                for (std::size_t i = 0; i < values; ++i) {
+                    const double want = bytes ? b[i] / 255.0
+                                        : type == PixelType::UInt8
+                                            ? imagefile::storedInteger<std::uint8_t>(f[i]) / 255.0
+                                            : imagefile::storedInteger<std::uint16_t>(f[i]) / 65535.0;
+                    differ += std::abs(back[i] - want) > 1e-7;
+                }
+                EXPECT_EQ(differ, 0u);
+            }
+}
+
+// A damaged PNG: one line of our own, naming the file, and nothing on stderr from libpng.
+TEST(PngCodec, DamagedFilesGiveOneLineOfTheirOwn) {
+    const std::string dir = test::makeTempDir("png-codec-damaged");
+    const std::string good = dir + "/good.png";
+    ASSERT_TRUE(writeLibpng(good, {"rgba8", PNG_COLOR_TYPE_RGB_ALPHA, 8}, 64, 64, 3));
+    std::ifstream in(good, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    struct Damage {
+        const char* name;
+        std::string data;
+    };
+    std::string flipped = bytes;
+    flipped[bytes.size() / 2] ^= 0x5a;                      // inside the image data: a CRC or zlib error
+    std::string cut = bytes.substr(0, bytes.size() * 2 / 3);  // truncated
+    std::string huge = bytes;
+    huge[16] = 0x7f;  // IHDR width ~2^31: beyond the user limit
+    for (const Damage& dmg : {Damage{"flipped", flipped}, Damage{"cut", cut}, Damage{"huge", huge}}) {
+        SCOPED_TRACE(dmg.name);
+        const std::string file = dir + "/" + dmg.name + ".png";
+        std::ofstream(file, std::ios::binary) << dmg.data;
+        std::string err;
+        testing::internal::CaptureStderr();
+        auto r = imagefile::pngCodec().open(file, err);
+        bool failed = !r;
+        if (r) {
+            const auto& p = r->parts().at(0);
+            std::vector<float> px(std::size_t(p.width) * std::size_t(p.height) * p.channels.size());
+            failed = !r->read(0, 0, int(p.channels.size()), PixelType::Float, px.data());
+            if (failed) err = r->error();
+        }
+        const std::string printed = testing::internal::GetCapturedStderr();
+        EXPECT_TRUE(failed);
+        EXPECT_EQ(printed, "") << "libpng printed on its own";
+        EXPECT_NE(err.find(file), std::string::npos) << err;
+        EXPECT_EQ(err.find('\n'), std::string::npos) << err;
+    }
+}
+
+}  // namespace
+}  // namespace gouache
