@@ -104,14 +104,43 @@ private:
         return true;
     }
 
+    // Every chunk's claimed length against what the file holds, before libpng sees it: libpng
+    // allocates a text chunk's claimed length before reading it (2 GB for a damaged length field;
+    // its chunk size limit did not stop it), so a chunk longer than the rest of the file is refused
+    // here. Leaves the file at its start.
+    bool chunksFitTheFile() {
+        std::fseek(file_, 0, SEEK_END);
+        const long size = std::ftell(file_);
+        long at = 8;  // the signature
+        unsigned char head[8];
+        while (size >= 0 && at + 12 <= size) {
+            if (std::fseek(file_, at, SEEK_SET) != 0 || std::fread(head, 1, 8, file_) != 8) break;
+            const unsigned long length = (unsigned long)head[0] << 24 | (unsigned long)head[1] << 16 |
+                                         (unsigned long)head[2] << 8 | head[3];
+            if (length > (unsigned long)(size - at - 12)) {
+                error_ = "damaged PNG: chunk '" + std::string(reinterpret_cast<const char*>(head + 4), 4) +
+                         "' claims " + std::to_string(length) + " bytes, the file has " + std::to_string(size - at - 12) +
+                         " left";
+                for (char& c : error_)
+                    if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) > 0x7e) c = '?';
+                return false;
+            }
+            if (std::memcmp(head + 4, "IEND", 4) == 0) break;
+            at += 12 + long(length);
+        }
+        std::rewind(file_);
+        return true;
+    }
+
     bool readHeader() {
-        if (!start()) return false;
+        if (!chunksFitTheFile() || !start()) return false;
         if (setjmp(png_jmpbuf(png_))) {
             error_ = messages_.error.empty() ? "not a readable PNG file" : messages_.error;
             return false;
         }
         png_set_user_limits(png_, kMaxImageSide, kMaxImageSide);
         png_set_chunk_malloc_max(png_, 64u << 20);  // a text or ICC chunk of more is a damaged file
+        png_set_chunk_cache_max(png_, 1000);        // and so are thousands of ancillary chunks
         png_init_io(png_, file_);
         png_read_info(png_, info_);
         png_uint_32 w = 0, h = 0;
