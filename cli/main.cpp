@@ -1024,7 +1024,8 @@ int run(int argc, char** argv) {
     } catch (const CLI::CallForVersion& e) {
         return app.exit(e);
     } catch (const CLI::ParseError& e) {
-        std::fprintf(stderr, "gouache: %s\n", e.what());
+        // CLI11 quotes the arguments it did not expect: a newline in one stays on this line.
+        std::fprintf(stderr, "gouache: %s\n", printable(e.what()).c_str());
         std::fprintf(stderr, "gouache: run `gouache --help` or `gouache COMMAND --help`\n");
         return exitCodeFor(ErrorKind::Usage);
     }

@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -304,11 +305,17 @@ TEST(HostileInput, NonsenseOptionsAreUsageErrors) {
         {"plan " + graph + " --cache-size -1", "must be a finite number"},
         {"render " + graph + " --roi 5000,5000,10,10", "lies wholly outside the 320x200 frame"},
         {"render " + graph + " --roi -50,-50,20,20", "lies wholly outside"},
+        // An argument CLI11 did not expect, with a newline in it (the campaign's finding): quoted
+        // on the message's one line.
+        {"info --job-name 'a\nb'", "not expected: a\\x0ab"},
     };
     for (const Case& c : cases) {
         CliRun r = runCli(c.args);
         EXPECT_EQ(r.code, 2) << c.args << ": " << r.out;
         EXPECT_NE(r.out.find(c.says), std::string::npos) << c.args << ": " << r.out;
+        std::istringstream lines(r.out);
+        for (std::string line; std::getline(lines, line);)
+            EXPECT_EQ(line.rfind("gouache: ", 0), 0u) << "every line is a message of its own: " << r.out;
     }
 }
 
