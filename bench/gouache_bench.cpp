@@ -660,17 +660,18 @@ int main(int argc, char** argv) {
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
     std::filesystem::create_directories(outDir);
+    const bench::RunStamp stamp = bench::runStamp();
     std::ofstream csv(outDir + "/nodes.csv");
-    csv << "family,node,variant,format,size,gpu_ms,wall_ms,max_abs,rms,psnr_db,max_rel,tolerance\n";
+    csv << "family,node,variant,format,size,gpu_ms,wall_ms,max_abs,rms,psnr_db,max_rel,tolerance,commit,date\n";
     for (const auto& r : rows)
         csv << r.family << ',' << r.name << ",\"" << r.variant << "\"," << r.format << ',' << r.size << ','
             << num(r.gpuMs) << ',' << num(r.wallMs) << ',' << num(r.err.maxAbs) << ',' << num(r.err.rms) << ','
-            << num(r.err.psnr) << ',' << num(r.err.maxRel) << ',' << num(r.tolerance) << '\n';
+            << num(r.err.psnr) << ',' << num(r.err.maxRel) << ',' << num(r.tolerance) << ',' << stamp.commit << ','
+            << stamp.date << '\n';
     std::ofstream md(outDir + "/nodes.md");
     std::string sizeList, refList;
     for (int s : sizes) sizeList += (sizeList.empty() ? "" : ", ") + std::to_string(s) + "²";
     for (int s : refSizes) refList += (refList.empty() ? "" : ", ") + std::to_string(s) + "²";
-    const bench::RunStamp stamp = bench::runStamp();
     md << "# Node run time against error\n\n" << stamp.line() << "  \nDevice: " << device
        << "  \nSizes: " << sizeList
        << " (every case at the smallest; one or a few variants per node type at the larger ones).  \n"

@@ -197,9 +197,11 @@ def node_block(results):
             cpu = at.get(("ocio", r["variant"] + " [OCIO CPU]", "cpu-f32", big))
             if cpu:
                 ocio.append(f"{r['variant']} {num(r['gpu_ms']):.1f} vs {num(cpu['wall_ms']):.1f} ms")
+    stamp = measured(nodes[0]) if nodes else ""
+    where = "[nodes.md](bench/results/nodes.md)" + (f"; {stamp}" if stamp else "")
     if ocio:
         out.append(f"- **In process, OCIO on the GPU path vs OCIO's CPU processor** ({big}², float, one CPU thread, "
-                   f"the same image; [nodes.md](bench/results/nodes.md)): " + ", ".join(ocio) +
+                   f"the same image; {where}): " + ", ".join(ocio) +
                    " — on llvmpipe that is a CPU rasteriser on 2 cores against one CPU thread.")
     mix = []
     for label, few, many in (("image space", "4 points", "64 points"),
@@ -214,11 +216,11 @@ def node_block(results):
             mix.append(f"{label} {ratios[0]} / {ratios[1]}")
     if mix:
         out.append(f"- **render_mix: the GPU time of 64 key points over that of 4** ({big}², float / half; "
-                   f"[nodes.md](bench/results/nodes.md)): " + ", ".join(mix) + ".")
+                   f"{where}): " + ", ".join(mix) + ".")
     small = min(int(r["size"]) for r in nodes)
     dabs = [(d, at.get(("brush", f"{d} dabs", "float", small))) for d in (10, 100, 1000)]
     if all(r for _, r in dabs):
-        out.append(f"- **Brush cost by dab count** ({small}², float, GPU): " +
+        out.append(f"- **Brush cost by dab count** ({small}², float, GPU; {where}): " +
                    " / ".join(f"{d}" for d, _ in dabs) + " dabs: " +
                    " / ".join(f"{num(r['gpu_ms']):.1f}" for _, r in dabs) + " ms.")
     return "\n".join(out) + "\n"

@@ -68,7 +68,11 @@ public:
             error_ = path_ + ": bad channel range or type asked of the PNG reader";
             return false;
         }
-        if (pixels_.empty() && !decode()) return false;
+        if (decodeFailed_) return false;  // libpng's state after an error is not to be used again
+        if (pixels_.empty() && !decode()) {
+            decodeFailed_ = true;
+            return false;
+        }
         const std::size_t npix = std::size_t(p.width) * std::size_t(p.height), span = std::size_t(end - begin);
         for (std::size_t i = 0; i < npix; ++i)
             for (int c = begin; c < end; ++c) {
@@ -208,6 +212,7 @@ private:
     PngMessages messages_;
     std::vector<ImagePart> parts_;
     int bits_ = 8;
+    bool decodeFailed_ = false;
     std::vector<unsigned char> pixels_;  // the decoded rows as libpng gives them (16-bit big-endian)
     std::string error_;
 };
