@@ -40,6 +40,7 @@ find_package(OpenEXR CONFIG REQUIRED)  # EXR files, directly (core/ExrFile.cpp)
 pkg_check_modules(TIFF REQUIRED IMPORTED_TARGET libtiff-4)  # TIFF files, directly (core/TiffFile.cpp)
 pkg_check_modules(DEFLATE REQUIRED IMPORTED_TARGET libdeflate)  # EXR zip chunks (core/ExrFile.cpp)
 pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)  # PNG files, directly (core/PngFile.cpp)
+pkg_check_modules(JPEG REQUIRED IMPORTED_TARGET libjpeg)  # JPEG files, directly (core/JpegFile.cpp)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 # OpenColorIO (the `ocio` colour node). Debian 12's libopencolorio-dev puts OpenColorIOConfig.cmake
@@ -69,7 +70,7 @@ add_library(gouache STATIC ${GOUACHE_SOURCES})
 target_include_directories(gouache PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
                                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/gouache>)
 target_compile_definitions(gouache PUBLIC GOUACHE_VERSION="${GOUACHE_VERSION_STRING}")
-target_link_libraries(gouache PUBLIC PkgConfig::EPOXY PkgConfig::EGL OpenEXR::OpenEXR PkgConfig::TIFF PkgConfig::DEFLATE PkgConfig::PNG Imath::Imath nlohmann_json::nlohmann_json
+target_link_libraries(gouache PUBLIC PkgConfig::EPOXY PkgConfig::EGL OpenEXR::OpenEXR PkgConfig::TIFF PkgConfig::DEFLATE PkgConfig::PNG PkgConfig::JPEG Imath::Imath nlohmann_json::nlohmann_json
                       OpenColorIO::OpenColorIO ${CMAKE_DL_LIBS})
 target_compile_options(gouache PRIVATE -Wall -Wextra -Wno-unused-parameter)
 

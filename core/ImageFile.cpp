@@ -127,6 +127,7 @@ std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& err
         case FileFormat::Exr: return exrCodec().open(path, error);
         case FileFormat::Tiff: return tiffCodec().open(path, error);
         case FileFormat::Png: return pngCodec().open(path, error);
+        case FileFormat::Jpeg: return jpegCodec().open(path, error);
         default: break;  // the module decides, and says why it will not read the rest
     }
     ImageCodec* codec = oiioCodec(error);
@@ -139,6 +140,7 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error) {
     if (ext == ".exr") return &exrCodec();
     if (ext == ".tif" || ext == ".tiff") return &tiffCodec();
     if (ext == ".png") return &pngCodec();
+    if (ext == ".jpg" || ext == ".jpeg") return &jpegCodec();
     return oiioCodec(error);
 }
 

@@ -6,8 +6,9 @@
 //    OpenEXR loads in a few milliseconds.
 //  * TIFF through libtiff (core/TiffFile.cpp) for one-image strip files of 8/16-bit or float
 //    RGB(A)/grey(+alpha); other TIFFs go to the module below.
-//  * PNG through libpng (core/PngFile.cpp), every PNG.
-//  * Every other format (JPEG, the TIFFs above) through OpenImageIO in a separate module,
+//  * PNG through libpng (core/PngFile.cpp), every PNG; JPEG through libjpeg (core/JpegFile.cpp),
+//    grey and RGB files.
+//  * What is left (CMYK JPEGs, the TIFFs above) through OpenImageIO in a separate module,
 //    libgouache_oiio.so, loaded with dlopen on first use. Debian's OpenImageIO pulls in 263 shared
 //    libraries (~0.3 s per process), so `--version`, `validate`, `plan` and an EXR-only render
 //    never pay for it.
@@ -272,11 +273,16 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error);
 ImageCodec& exrCodec();
 // PNG through libpng (core/PngFile.cpp): every PNG, read and written.
 ImageCodec& pngCodec();
+// JPEG through libjpeg (core/JpegFile.cpp): grey and RGB files; CMYK/YCCK go to the module.
+ImageCodec& jpegCodec();
 // TIFF through libtiff for the layouts pipelines use (core/TiffFile.cpp), the module for the rest.
 ImageCodec& tiffCodec();
 // The native TIFF reader alone: null with an empty `error` when it declines the file's layout
 // (tiles, planes, palettes, several directories, ...; tiffCodec() then asks the module).
 std::unique_ptr<ImageReader> openTiffNative(const std::string& path, std::string& error);
+// The native JPEG reader alone: null with an empty `error` when it declines the file (CMYK,
+// YCCK: jpegCodec() then asks the module).
+std::unique_ptr<ImageReader> openJpegNative(const std::string& path, std::string& error);
 // The OpenImageIO module, loaded on first call; null with `error` when it cannot be found.
 // Searched for as $GOUACHE_OIIO_MODULE (when set, the only place), else beside the executable, in
 // ../lib/gouache from it, in the build tree and in the install prefix it was configured with.

@@ -1,10 +1,11 @@
 // libFuzzer target: an image file's bytes through the codecs Gouache itself drives: EXR through
 // OpenEXR and the libdeflate zip path (core/ExrFile.cpp), TIFF through libtiff and the mapped
-// strip path (core/TiffFile.cpp), PNG through libpng (core/PngFile.cpp). Headers are read; every
+// strip path (core/TiffFile.cpp), PNG through libpng (core/PngFile.cpp), JPEG through libjpeg
+// (core/JpegFile.cpp). Headers are read; every
 // part whose size `read` would accept (at most 65536 on a side, and here at most 4 Mi values so
 // the run stays fast) is read in float, in double and, where the reader offers it, as half bits
-// or 8-bit bytes; a TIFF is also mapped. Bytes of any other format (JPEG) are left to the
-// OpenImageIO module, which is not fuzzed here (it is Debian's code). A crash, hang, sanitizer
+// or 8-bit bytes; a TIFF is also mapped. What the native readers decline (CMYK JPEGs, tiled
+// TIFFs) is left to the OpenImageIO module, which is not fuzzed here (it is Debian's code). A crash, hang, sanitizer
 // report or escaping exception is a finding; a refusal with an error is the expected outcome
 // for most inputs.
 #include <unistd.h>
@@ -96,14 +97,17 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
                       (data[0] == 'M' && data[1] == 'M' && data[2] == 0 && data[3] == 42);
     static const unsigned char pngMagic[8] = {0x89, 'P', 'N', 'G', 0x0d, 0x0a, 0x1a, 0x0a};
     const bool png = size >= 8 && std::memcmp(data, pngMagic, 8) == 0;
-    if (!exr && !tiff && !png) return 0;
+    const bool jpeg = data[0] == 0xff && data[1] == 0xd8 && data[2] == 0xff;
+    if (!exr && !tiff && !png && !jpeg) return 0;
     if (!writeScratch(data, size)) return 0;
     std::string error;
-    std::unique_ptr<ImageReader> in = exr ? exrCodec().open(scratchPath(), error)
-                                      : png ? pngCodec().open(scratchPath(), error)
-                                            : openTiffNative(scratchPath(), error);
+    // JPEG through the native codec's own reader (jpegCodec() would hand a CMYK file to the module).
+    std::unique_ptr<ImageReader> in = exr    ? exrCodec().open(scratchPath(), error)
+                                      : png  ? pngCodec().open(scratchPath(), error)
+                                      : jpeg ? openJpegNative(scratchPath(), error)
+                                             : openTiffNative(scratchPath(), error);
     if (!in) {
-        // A refusal says why, except the native TIFF reader's "not my layout" (the module's turn).
+        // A refusal says why, except the native TIFF and JPEG readers' "not my layout" (the module's turn).
         if ((exr || png) && error.empty()) __builtin_trap();
         return 0;
     }

@@ -7,7 +7,7 @@ set -euo pipefail
 packages=(
   cmake g++ ninja-build pkg-config python3                     # python3: bench scripts and the headline check
   libegl-dev libegl-mesa0 libgl1-mesa-dri libepoxy-dev          # headless EGL + OpenGL (llvmpipe on CPUs)
-  libopenimageio-dev openimageio-tools libopenexr-dev libimath-dev libtiff-dev libdeflate-dev libpng-dev
+  libopenimageio-dev openimageio-tools libopenexr-dev libimath-dev libtiff-dev libdeflate-dev libpng-dev libjpeg-dev
   libopencolorio-dev libglm-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev llvm                                  # the sanitizer build and libFuzzer (scripts/test.sh, fuzz.sh)

@@ -371,6 +371,18 @@ bool loadsOpenImageIO(const std::string& args, int& code) {
 }
 }  // namespace
 
+// A 32×32 tiled RGBA float TIFF (16×16 tiles): a layout libtiff's direct path leaves to the module.
+void writeTiledTiff(const std::string& file) {
+    auto out = OIIO::ImageOutput::create(file);
+    ASSERT_TRUE(out) << OIIO::geterror();
+    OIIO::ImageSpec spec(32, 32, 4, OIIO::TypeDesc::FLOAT);
+    spec.tile_width = spec.tile_height = 16;
+    ASSERT_TRUE(out->open(file, spec)) << out->geterror();
+    std::vector<float> px(32 * 32 * 4, 0.5f);
+    ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, px.data())) << out->geterror();
+    ASSERT_TRUE(out->close());
+}
+
 // Start-up: only what the graph's files need is loaded. OpenImageIO (263 shared libraries on
 // Debian) comes in for PNG/TIFF/JPEG files alone; EXR goes through OpenEXR directly.
 TEST(Cli, OpenImageIOIsLoadedOnlyForTheFormatsThatNeedIt) {
@@ -417,45 +429,70 @@ TEST(Cli, OpenImageIOIsLoadedOnlyForTheFormatsThatNeedIt) {
       }})");
     EXPECT_FALSE(loadsOpenImageIO("render -q " + readPng, code));
     EXPECT_EQ(code, 0);
-    // And the check can fail: a JPEG needs OpenImageIO.
+    // JPEG through libjpeg (core/JpegFile.cpp), not the module either.
     std::string jpg = writeFile(dir, "jpg.json", std::string("{") + kHeader + R"(
       "nodes": {
         "c": {"type": "constant", "params": {"color": [0.2, 0.4, 0.6, 1.0]}},
         "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.jpg"}}
       }})");
-    EXPECT_TRUE(loadsOpenImageIO("render -q " + jpg, code));
+    EXPECT_FALSE(loadsOpenImageIO("render -q " + jpg, code));
     EXPECT_EQ(code, 0);
     EXPECT_TRUE(fs::exists(dir + "/out.jpg"));
+    // And the check can fail: a tiled TIFF (a layout libtiff's direct path declines) needs OpenImageIO.
+    writeTiledTiff(dir + "/tiled.tif");
+    std::string tiled = writeFile(dir, "tiled.json", std::string("{") + kHeader + R"(
+      "nodes": {
+        "r": {"type": "read", "params": {"path": "tiled.tif"}},
+        "w": {"type": "write", "inputs": {"in": "r"}, "params": {"path": "from-tiled.exr"}}
+      }})");
+    EXPECT_TRUE(loadsOpenImageIO("render -q " + tiled, code));
+    EXPECT_EQ(code, 0);
+    EXPECT_TRUE(fs::exists(dir + "/from-tiled.exr"));
 }
 
-// Without the module, EXR still works and other formats fail with one line that says why.
+// Without the module, EXR, TIFF, PNG and JPEG still work, and what needs it (a tiled TIFF) fails
+// with one line that says why.
 TEST(Cli, MissingOpenImageIOModuleFailsOnlyTheFormatsThatNeedIt) {
     std::string dir = gouache::test::makeTempDir("cli-no-module");
     std::string g = writeFile(dir, "g.json", std::string("{") + kHeader + R"(
       "nodes": {
         "c": {"type": "constant", "params": {"color": [0.2, 0.4, 0.6, 1.0]}},
         "e": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.exr"}},
+        "t": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.tif"}},
         "p": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.png"}},
         "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.jpg"}}
       }})");
+    writeTiledTiff(dir + "/tiled.tif");
+    std::string tiled = writeFile(dir, "tiled.json", std::string("{") + kHeader + R"(
+      "nodes": {
+        "r": {"type": "read", "params": {"path": "tiled.tif"}},
+        "w": {"type": "write", "inputs": {"in": "r"}, "params": {"path": "from-tiled.exr"}}
+      }})");
     // $GOUACHE_OIIO_MODULE, when set, is the only place looked in.
-    const std::string cmd = "GOUACHE_OIIO_MODULE=" + dir + "/none.so " + std::string(GOUACHE_CLI) + " render -q " + g +
-                            " 2>&1";
-    FILE* p = popen(cmd.c_str(), "r");
-    char buf[4096];
-    std::string out;
-    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
-    const int status = pclose(p);
-    EXPECT_EQ(WIFEXITED(status) ? WEXITSTATUS(status) : -1, 6) << out;  // an output could not be written
+    auto withoutModule = [&](const std::string& graph, int& code) {
+        const std::string cmd = "GOUACHE_OIIO_MODULE=" + dir + "/none.so " + std::string(GOUACHE_CLI) + " render -q " +
+                                graph + " 2>&1";
+        FILE* p = popen(cmd.c_str(), "r");
+        char buf[4096];
+        std::string out;
+        while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+        const int status = pclose(p);
+        code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+        return out;
+    };
+    int code = -1;
+    std::string out = withoutModule(g, code);
+    EXPECT_EQ(code, 0) << out;
+    for (const char* f : {"out.exr", "out.tif", "out.png", "out.jpg"}) EXPECT_TRUE(fs::exists(dir + "/" + f)) << f;
+    out = withoutModule(tiled, code);
+    EXPECT_EQ(code, 4) << out;  // an input could not be read
     EXPECT_EQ(countLines(out), 1) << out;
-    EXPECT_NE(out.find("out.jpg"), std::string::npos) << out;
+    EXPECT_NE(out.find("tiled.tif"), std::string::npos) << out;
     EXPECT_NE(out.find("libgouache_oiio.so"), std::string::npos) << out;
     EXPECT_NE(out.find(dir + "/none.so"), std::string::npos) << out;
-    EXPECT_TRUE(fs::exists(dir + "/out.exr"));
-    EXPECT_TRUE(fs::exists(dir + "/out.png"));  // libpng's own
-    EXPECT_FALSE(fs::exists(dir + "/out.jpg"));
-    // With the module found, all are written.
-    CliRun ok = runCli("render -q " + g);
+    EXPECT_FALSE(fs::exists(dir + "/from-tiled.exr"));
+    // With the module found, it is read.
+    CliRun ok = runCli("render -q " + tiled);
     EXPECT_EQ(ok.code, 0) << ok.out;
-    EXPECT_TRUE(fs::exists(dir + "/out.jpg"));
+    EXPECT_TRUE(fs::exists(dir + "/from-tiled.exr"));
 }
