@@ -245,6 +245,15 @@ T storedInteger(float v) {
     return T(s);
 }
 
+// A stored integer as every reader hands it on (OpenImageIO's rule): scaled to [0, 1] in float,
+// v · (1 / max); a double read takes that float as it is. The GPU's 8-bit decode table uses it
+// too, so that both give the same values.
+template <class T>
+float normalisedInteger(T v) {
+    constexpr float scale = 1.0f / float(std::numeric_limits<T>::max());
+    return float(v) * scale;
+}
+
 // Every channel of the part stored as 8-bit (what takesBytes asks of a part).
 inline bool storesBytes(const ImagePart& p) {
     for (std::size_t c = 0; c < p.channels.size(); ++c)

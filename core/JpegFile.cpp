@@ -90,8 +90,8 @@ public:
                 const unsigned char b = pixels_[i * std::size_t(n) + std::size_t(c)];
                 const std::size_t o = i * span + std::size_t(c - begin);
                 if (as == PixelType::UInt8) static_cast<unsigned char*>(out)[o] = b;
-                else if (as == PixelType::Double) static_cast<double*>(out)[o] = double(float(b) * (1.0f / 255.0f));
-                else static_cast<float*>(out)[o] = float(b) * (1.0f / 255.0f);  // as OpenImageIO converts
+                else if (as == PixelType::Double) static_cast<double*>(out)[o] = double(normalisedInteger(b));
+                else static_cast<float*>(out)[o] = normalisedInteger(b);
             }
         return true;
     }

@@ -84,10 +84,10 @@ public:
                 // Through float, as OpenImageIO converts (a double read included).
                 float f;
                 if (bits_ == 8) {
-                    f = float(pixels_[s]) * (1.0f / 255.0f);
+                    f = normalisedInteger(pixels_[s]);
                 } else {
-                    const unsigned v = unsigned(pixels_[2 * s]) << 8 | pixels_[2 * s + 1];  // PNG is big-endian
-                    f = float(v) * (1.0f / 65535.0f);
+                    const auto v = std::uint16_t(pixels_[2 * s] << 8 | pixels_[2 * s + 1]);  // PNG is big-endian
+                    f = normalisedInteger(v);
                 }
                 if (as == PixelType::Double) static_cast<double*>(out)[o] = f;
                 else static_cast<float*>(out)[o] = f;

@@ -167,11 +167,11 @@ public:
                         v = f;
                     } else if (L.bits == 8) {
                         // Through float, as OpenImageIO converts (a double read included).
-                        v = double(float(strip[i]) * (1.0f / 255.0f));
+                        v = double(normalisedInteger(strip[i]));
                     } else {
                         std::uint16_t u;
                         std::memcpy(&u, strip.data() + i * 2, 2);
-                        v = double(float(u) * (1.0f / 65535.0f));
+                        v = double(normalisedInteger(u));
                     }
                     const std::size_t o = first + p * span + std::size_t(c - begin);
                     if (as == PixelType::Double) static_cast<double*>(out)[o] = v;

@@ -338,12 +338,14 @@ Status GlBackend::uploadPixels(TextureRef target, GLenum type, std::size_t bytes
     return check(label);
 }
 
+void GlBackend::finishQueuedPasses() {
+    // A readback waits for the passes queued before it: that wait is the passes' time.
+    PhaseScope passes(Phase::Passes);
+    glFinish();
+}
+
 Status GlBackend::readPixels(TextureRef source, GLenum type, void* pixels, std::size_t bytes, const char* label) {
-    {
-        // The readback waits for the passes queued before it: that wait is the passes' time.
-        PhaseScope passes(Phase::Passes);
-        glFinish();
-    }
+    finishQueuedPasses();
     PhaseScope phase(Phase::Readback);
     glGetTextureImage(source.id, 0, GL_RGBA, type, GLsizei(bytes), pixels);
     ++downloads_;
@@ -415,10 +417,7 @@ Status GlBackend::downloadRows(TextureRef source, int channels, Sample sample, i
         return Error(ErrorKind::Internal, "downloadRows: channels must be 1, 3 or 4, not " + std::to_string(channels));
     const GLenum format = channels == 1 ? GL_RED : channels == 3 ? GL_RGB : GL_RGBA;
     const GLenum type = sample == Sample::Half ? GL_HALF_FLOAT : GL_FLOAT;
-    {
-        PhaseScope passes(Phase::Passes);
-        glFinish();
-    }
+    finishQueuedPasses();
     PhaseScope phase(Phase::Readback);
     const int w = source.size.width, h = source.size.height;
     const std::size_t rowBytes = std::size_t(w) * std::size_t(channels) * (sample == Sample::Half ? 2 : 4);

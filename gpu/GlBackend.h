@@ -102,6 +102,8 @@ private:
     std::uint64_t lutClock_ = 0, lutUploads_ = 0;
     // Interleaved RGBA rows of `type` (GL_FLOAT, GL_HALF_FLOAT) into the whole texture.
     Status uploadPixels(TextureRef target, GLenum type, std::size_t bytesPerPixel, const void* pixels, const char* label);
+    // Waits for the queued passes (timed as Phase::Passes), before a readback.
+    void finishQueuedPasses();
     // The whole texture as RGBA of `type` into `pixels` (bytes long), after the queued passes.
     Status readPixels(TextureRef source, GLenum type, void* pixels, std::size_t bytes, const char* label);
     // Staging areas as persistently mapped pixel-pack buffers (acquireStaging), in use or kept.

@@ -588,7 +588,7 @@ gpu::ByteDecodeTable byteDecodeTable(bool straight, bool srgb, gpu::Format forma
     t.values.resize(std::size_t(n) * (n + 1));
     double v[n], decoded[n];
     for (int b = 0; b < n; ++b) {
-        v[b] = double(float(b) * (1.0f / 255.0f));
+        v[b] = double(imagefile::normalisedInteger(std::uint8_t(b)));
         decoded[b] = srgb ? srgbDecode(v[b]) : v[b];
     }
     for (int a = 0; a < n; ++a) {

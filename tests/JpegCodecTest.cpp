@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "core/ImageFile.h"
+#include "tests/CodecCompare.h"
 #include "tests/TestSupport.h"
 
 namespace gouache {
@@ -69,26 +70,7 @@ TEST(JpegCodec, FilesReadAsOpenImageIOReadsThem) {
         ASSERT_TRUE(native) << err;
         auto oiio = module->open(file, err);
         ASSERT_TRUE(oiio) << err;
-        const auto& a = native->parts().at(0);
-        const auto& b = oiio->parts().at(0);
-        EXPECT_EQ(a.channels, b.channels);
-        EXPECT_EQ(a.channelTypes, b.channelTypes);
-        EXPECT_EQ(a.width, b.width);
-        EXPECT_EQ(a.height, b.height);
-        const int n = int(a.channels.size());
-        const std::size_t values = std::size_t(a.width) * std::size_t(a.height) * std::size_t(n);
-        std::vector<float> fx(values), fy(values);
-        ASSERT_TRUE(native->read(0, 0, n, PixelType::Float, fx.data())) << native->error();
-        ASSERT_TRUE(oiio->read(0, 0, n, PixelType::Float, fy.data())) << oiio->error();
-        EXPECT_TRUE(fx == fy) << "float";
-        std::vector<double> dx(values), dy(values);
-        ASSERT_TRUE(native->read(0, 0, n, PixelType::Double, dx.data()));
-        ASSERT_TRUE(oiio->read(0, 0, n, PixelType::Double, dy.data()));
-        EXPECT_TRUE(dx == dy) << "double";
-        std::vector<unsigned char> bx(values), by(values);
-        ASSERT_TRUE(native->read(0, 0, n, PixelType::UInt8, bx.data()));
-        ASSERT_TRUE(oiio->read(0, 0, n, PixelType::UInt8, by.data()));
-        EXPECT_TRUE(bx == by) << "bytes";
+        test::expectReadsAlike(*native, *oiio);
     }
 }
 

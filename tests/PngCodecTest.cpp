@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "core/ImageFile.h"
+#include "tests/CodecCompare.h"
 #include "tests/TestSupport.h"
 
 namespace gouache {
@@ -107,45 +108,8 @@ TEST(PngCodec, EveryLayoutReadsAsOpenImageIOReadsIt) {
         ASSERT_TRUE(native) << err;
         auto oiio = module->open(file, err);
         ASSERT_TRUE(oiio) << err;
-        const auto& a = native->parts().at(0);
-        const auto& b = oiio->parts().at(0);
-        EXPECT_EQ(a.channels, b.channels);
-        EXPECT_EQ(a.channelTypes, b.channelTypes);
-        EXPECT_EQ(a.width, b.width);
-        EXPECT_EQ(a.height, b.height);
-        EXPECT_EQ(a.alpha, b.alpha);
-        EXPECT_EQ(a.unassociated, b.unassociated);
-        EXPECT_EQ(a.attribute("Software"), "a test");
-        const int n = int(a.channels.size());
-        const std::size_t values = std::size_t(a.width) * std::size_t(a.height) * std::size_t(n);
-        for (PixelType as : {PixelType::Float, PixelType::Double}) {
-            std::vector<double> x(values), y(values);
-            if (as == PixelType::Float) {
-                std::vector<float> fx(values), fy(values);
-                ASSERT_TRUE(native->read(0, 0, n, as, fx.data())) << native->error();
-                ASSERT_TRUE(oiio->read(0, 0, n, as, fy.data())) << oiio->error();
-                x.assign(fx.begin(), fx.end()), y.assign(fy.begin(), fy.end());
-            } else {
-                ASSERT_TRUE(native->read(0, 0, n, as, x.data())) << native->error();
-                ASSERT_TRUE(oiio->read(0, 0, n, as, y.data())) << oiio->error();
-            }
-            std::size_t differ = 0;
-            for (std::size_t i = 0; i < values; ++i) differ += x[i] != y[i];
-            EXPECT_EQ(differ, 0u) << (as == PixelType::Float ? "float" : "double");
-        }
-        if (a.type == PixelType::UInt8) {  // bytes where both give them
-            std::vector<unsigned char> x(values), y(values);
-            ASSERT_TRUE(native->read(0, 0, n, PixelType::UInt8, x.data())) << native->error();
-            ASSERT_TRUE(oiio->read(0, 0, n, PixelType::UInt8, y.data())) << oiio->error();
-            EXPECT_TRUE(x == y);
-        }
-        if (n > 1) {  // a channel span that does not start at 0
-            std::vector<float> x(values), y(values);
-            ASSERT_TRUE(native->read(0, 1, n, PixelType::Float, x.data()));
-            ASSERT_TRUE(oiio->read(0, 1, n, PixelType::Float, y.data()));
-            x.resize(values / std::size_t(n) * std::size_t(n - 1)), y.resize(x.size());
-            EXPECT_TRUE(x == y);
-        }
+        EXPECT_EQ(native->parts().at(0).attribute("Software"), "a test");
+        test::expectReadsAlike(*native, *oiio);
     }
 }
 
