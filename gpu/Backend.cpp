@@ -34,6 +34,39 @@ Status Backend::uploadRgba8(TextureRef target, const std::uint8_t* rgba, const B
     return upload(target, img);
 }
 
+Result<TextureRef> Backend::uploadBytes(Size, Format, const std::uint8_t*, const ByteDecodeTable&) {
+    return Error(ErrorKind::Internal, "this backend does not keep 8-bit textures (Backend::keepsBytes)");
+}
+
+Status Backend::decodeBytes(TextureRef, TextureRef) {
+    return Error(ErrorKind::Internal, "this backend does not keep 8-bit textures (Backend::keepsBytes)");
+}
+
+std::string byteDecodeGlsl(const std::string& function, const std::string& bytes, const std::string& table) {
+    // Integer texels: no filtering, no normalisation by the driver. Row 256 of the table: alpha.
+    return "vec4 " + function + "(ivec2 p) {\n"
+           "    const uvec4 b = texelFetch(" + bytes + ", p, 0);\n"
+           "    const int a = int(b.a);\n"
+           "    return vec4(texelFetch(" + table + ", ivec2(int(b.r), a), 0).r, texelFetch(" + table +
+           ", ivec2(int(b.g), a), 0).r,\n"
+           "                texelFetch(" + table + ", ivec2(int(b.b), a), 0).r, texelFetch(" + table +
+           ", ivec2(a, 256), 0).r);\n"
+           "}\n";
+}
+
+LutTexture byteDecodeLut(const ByteDecodeTable& table, const std::string& samplerName) {
+    LutTexture lut;
+    lut.samplerName = samplerName;
+    lut.dimensions = 2;
+    lut.width = ByteDecodeTable::kSize;
+    lut.height = ByteDecodeTable::kSize + 1;
+    lut.channels = 1;
+    lut.data = table.values;
+    lut.filter = Filter::Nearest;
+    lut.contentKey = table.key;
+    return lut;
+}
+
 Result<Backend::StagingArea> Backend::acquireStaging(std::size_t bytes) {
     auto memory = std::unique_ptr<unsigned char[]>(new (std::nothrow) unsigned char[std::max<std::size_t>(bytes, 1)]);
     if (!memory) return Error(ErrorKind::Execution, "no host memory for a " + std::to_string(bytes) + "-byte readback");

@@ -27,12 +27,20 @@ const char* formatName(Format f);             // "half" / "float"
 std::size_t bytesPerPixel(Format f);          // 8 / 16
 Result<Format> parseFormat(const std::string& s);  // accepts half|float|rgba16f|rgba32f
 
+struct ByteDecodeTable;
+
 struct TextureRef {
     std::uint32_t id = 0;  // backend-specific name; 0 = none
     Size size;
-    Format format = Format::RGBA32F;
+    Format format = Format::RGBA32F;  // the values' format as a pass sees them
+    // Set: the texture holds 8-bit RGBA (RGBA8UI) that stands for the table's values in `format`
+    // (Backend::uploadBytes); only generated pixel passes sample it (graph/Fusion.h), decoding as
+    // they fetch. The backend owns the table until the texture is released.
+    const ByteDecodeTable* decode = nullptr;
     bool valid() const { return id != 0; }
-    std::size_t bytes() const { return std::size_t(size.width) * size.height * bytesPerPixel(format); }
+    std::size_t bytes() const {
+        return std::size_t(size.width) * size.height * (decode ? 4 : bytesPerPixel(format));
+    }
 };
 
 enum class Filter { Nearest, Linear };
@@ -102,6 +110,11 @@ struct ByteDecodeTable {
     float value(int c, int a) const { return values[std::size_t(c) + std::size_t(kSize) * std::size_t(a)]; }
     float alpha(int a) const { return values[std::size_t(a) + std::size_t(kSize) * kSize]; }
 };
+// The GLSL that decodes through a table: `vec4 <function>(ivec2 p)` fetches texel p of the
+// usampler2D <bytes> and looks it up in the sampler2D <table> (byteDecodeLut). One text for the
+// backend's own decode pass and for the pixel passes that sample bytes, so they cannot differ.
+std::string byteDecodeGlsl(const std::string& function, const std::string& bytes, const std::string& table);
+LutTexture byteDecodeLut(const ByteDecodeTable& table, const std::string& samplerName);
 
 // Fixed-function blending of a pass's fragments with what the target holds (GL's
 // glBlendFuncSeparate + glBlendEquationSeparate): result = op(src·srcFactor, dst·dstFactor), with
@@ -278,6 +291,14 @@ public:
     // the host moves 4 bytes a pixel instead of 16 and does no per-pixel work. The default
     // decodes on the CPU with the same table and uploads floats: the same values.
     virtual Status uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table);
+    // The same bytes kept as bytes: a texture of `size` whose TextureRef::decode is a copy of
+    // `table` (values in `format`), for the evaluator to hand to pixel passes that decode as they
+    // sample, so no float copy of the image is ever written (EvaluatorOptions::keepBytes). Released
+    // with releaseTexture. decodeBytes writes the decoded values into a texture of the working
+    // format for any other reader. Backends that cannot (keepsBytes() false) refuse both.
+    virtual bool keepsBytes() const { return false; }
+    virtual Result<TextureRef> uploadBytes(Size size, Format format, const std::uint8_t* rgba, const ByteDecodeTable& table);
+    virtual Status decodeBytes(TextureRef bytes, TextureRef target);
     virtual Result<ImageF> download(TextureRef source) = 0;
     // The same as half floats (IEEE binary16 bits): a half texture's values exactly, in half the
     // bytes. The default downloads float and rounds (exact for a half texture).

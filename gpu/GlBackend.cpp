@@ -225,7 +225,13 @@ Result<TextureRef> GlBackend::acquireTexture(Size size, Format format) {
     return pool_->acquire(size, format);
 }
 
-void GlBackend::releaseTexture(TextureRef texture) { pool_->release(texture); }
+void GlBackend::releaseTexture(TextureRef texture) {
+    if (texture.decode) {
+        if (byteTextures_.erase(texture.id)) pool_->uncountOutside(texture);
+    } else {
+        pool_->release(texture);
+    }
+}
 
 Status GlBackend::upload(TextureRef target, const ImageF& image) {
     PhaseScope phase(Phase::Upload);
@@ -264,47 +270,54 @@ Status GlBackend::uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) {
 }
 
 Status GlBackend::uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table) {
+    // A texture for the one pass only: not in the live figures (the plan counts the value once).
+    auto bytes = uploadByteTexture(target.size, target.format, rgba, table);
+    if (!bytes.ok()) return bytes.error();
+    Status st = decodeBytes(*bytes, target);
+    byteTextures_.erase(bytes->id);
+    return st;
+}
+
+Result<TextureRef> GlBackend::uploadBytes(Size size, Format format, const std::uint8_t* rgba, const ByteDecodeTable& table) {
+    auto ref = uploadByteTexture(size, format, rgba, table);
+    if (ref.ok()) pool_->countOutside(*ref);
+    return ref;
+}
+
+Result<TextureRef> GlBackend::uploadByteTexture(Size size, Format format, const std::uint8_t* rgba,
+                                                const ByteDecodeTable& table) {
     constexpr int n = ByteDecodeTable::kSize;
     if (table.values.size() != std::size_t(n) * (n + 1))
-        return Error(ErrorKind::Internal, "uploadRgba8: the decode table has " + std::to_string(table.values.size()) +
+        return Error(ErrorKind::Internal, "uploadBytes: the decode table has " + std::to_string(table.values.size()) +
                                               " values, not " + std::to_string(n * (n + 1)));
-    const int w = target.size.width, h = target.size.height;
-    gl::Texture bytes;
-    {
-        PhaseScope phase(Phase::Upload);
-        glBindTexture(GL_TEXTURE_2D, bytes.id());
-        glTexStorage2D(GL_TEXTURE_2D, 1, GL_RGBA8UI, w, h);
-        glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, w, h, GL_RGBA_INTEGER, GL_UNSIGNED_BYTE, rgba);
-        glBindTexture(GL_TEXTURE_2D, 0);
-        ++uploads_;
-        uploadBytes_ += std::uint64_t(w) * std::uint64_t(h) * 4;
-        GOUACHE_TRY(check("GlBackend::uploadRgba8"));
-    }
-    // One pass looks every byte up: integer texels, so no filtering and no normalisation by the
-    // driver; the table's floats are written as they are (rounded to half by a half target).
+    if (size.empty()) return Error(ErrorKind::Internal, "uploadBytes: empty size");
+    PhaseScope phase(Phase::Upload);
+    auto entry = std::make_unique<ByteTexture>(ByteTexture{gl::Texture(), table});
+    glBindTexture(GL_TEXTURE_2D, entry->texture.id());
+    glTexStorage2D(GL_TEXTURE_2D, 1, GL_RGBA8UI, size.width, size.height);
+    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, size.width, size.height, GL_RGBA_INTEGER, GL_UNSIGNED_BYTE, rgba);
+    glBindTexture(GL_TEXTURE_2D, 0);
+    ++uploads_;
+    uploadBytes_ += std::uint64_t(size.width) * std::uint64_t(size.height) * 4;
+    GOUACHE_TRY(check("GlBackend::uploadBytes"));
+    TextureRef ref{entry->texture.id(), size, format, &entry->table};
+    byteTextures_.emplace(ref.id, std::move(entry));
+    return ref;
+}
+
+Status GlBackend::decodeBytes(TextureRef bytes, TextureRef target) {
+    if (!bytes.decode || bytes.size != target.size || target.decode)
+        return Error(ErrorKind::Internal, "decodeBytes: not an 8-bit texture and a target of its size");
+    // The table's floats are written as they are (rounded to half by a half target).
     PassDesc pass;
     pass.label = "read/decode 8-bit";
-    pass.fragmentSource = R"(
-uniform usampler2D u_bytes;
-uniform sampler2D u_table;  // 256 × 257: (c, a) colour byte c under alpha byte a; row 256: alpha
-void main() {
-    const uvec4 b = texelFetch(u_bytes, ivec2(gl_FragCoord.xy), 0);
-    const int a = int(b.a);
-    o_color = vec4(texelFetch(u_table, ivec2(int(b.r), a), 0).r, texelFetch(u_table, ivec2(int(b.g), a), 0).r,
-                   texelFetch(u_table, ivec2(int(b.b), a), 0).r, texelFetch(u_table, ivec2(a, 256), 0).r);
-}
-)";
-    pass.samplers.push_back({"u_bytes", TextureRef{bytes.id(), target.size, target.format}, Filter::Nearest, Wrap::Clamp});
-    LutTexture lut;
-    lut.samplerName = "u_table";
-    lut.dimensions = 2;
-    lut.width = n;
-    lut.height = n + 1;
-    lut.channels = 1;
-    lut.data = table.values;
-    lut.filter = Filter::Nearest;
-    lut.contentKey = table.key;
-    pass.luts.push_back(std::move(lut));
+    pass.fragmentSource = "uniform usampler2D u_bytes;\nuniform sampler2D u_table;\n" +
+                          byteDecodeGlsl("decoded", "u_bytes", "u_table") +
+                          "void main() { o_color = decoded(ivec2(gl_FragCoord.xy)); }\n";
+    TextureRef source = bytes;
+    source.decode = nullptr;  // bound as the integer texture it is
+    pass.samplers.push_back({"u_bytes", source, Filter::Nearest, Wrap::Clamp});
+    pass.luts.push_back(byteDecodeLut(*bytes.decode, "u_table"));
     pass.target = target;
     return runPass(pass);
 }

@@ -29,6 +29,9 @@ public:
     Status uploadRgba(TextureRef target, const void* rgba) override;
     Status uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) override;
     Status uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table) override;
+    bool keepsBytes() const override { return true; }
+    Result<TextureRef> uploadBytes(Size size, Format format, const std::uint8_t* rgba, const ByteDecodeTable& table) override;
+    Status decodeBytes(TextureRef bytes, TextureRef target) override;
     DeviceLimits limits() const override { return limits_; }
     Status copyTexture(TextureRef from, TextureRef to, const std::string& label) override;
     Result<ImageF> download(TextureRef source) override;
@@ -74,6 +77,12 @@ private:
     std::unique_ptr<EglContext> egl_;
     std::unique_ptr<TexturePool> pool_;
     std::unordered_map<GLuint, gl::Texture> textures_;
+    struct ByteTexture {  // uploadBytes: outside the pool, with the table its TextureRef points to
+        gl::Texture texture;
+        ByteDecodeTable table;
+    };
+    std::unordered_map<GLuint, std::unique_ptr<ByteTexture>> byteTextures_;
+    Result<TextureRef> uploadByteTexture(Size size, Format format, const std::uint8_t* rgba, const ByteDecodeTable& table);
     ProgramCache programs_;
     gl::Framebuffer fbo_{gl::NoCreate};
     gl::VertexArray vao_{gl::NoCreate};

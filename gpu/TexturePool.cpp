@@ -34,6 +34,17 @@ void TexturePool::release(TextureRef t) {
     freeBytes_ += t.bytes();
 }
 
+void TexturePool::countOutside(TextureRef t) {
+    if (!live_.insert(t.id).second) return;
+    liveBytes_ += t.bytes();
+    peakLive_ = std::max(peakLive_, live());
+    peakLiveBytes_ = std::max(peakLiveBytes_, liveBytes_);
+}
+
+void TexturePool::uncountOutside(TextureRef t) {
+    if (live_.erase(t.id)) liveBytes_ -= t.bytes();
+}
+
 void TexturePool::trim(std::size_t keepBytes) {
     for (auto& [key, list] : free_) {
         while (!list.empty() && freeBytes_ > keepBytes) {

@@ -26,6 +26,10 @@ public:
     Result<TextureRef> acquire(Size size, Format format);
     void release(TextureRef texture);  // releasing an unknown or already released texture is ignored
     void trim(std::size_t keepBytes = 0);  // destroys free textures until at most keepBytes remain
+    // A texture made outside the pool (an 8-bit one, GlBackend::uploadBytes) counts in the live
+    // and peak figures while it lives, so that they say what the GPU holds.
+    void countOutside(TextureRef texture);
+    void uncountOutside(TextureRef texture);
 
     std::uint64_t created() const { return created_; }
     int live() const { return int(live_.size()); }

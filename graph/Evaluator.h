@@ -83,6 +83,12 @@ struct EvaluatorOptions {
     // evaluated at plan time. Off by default in the library (tests count passes per node and
     // compare constants made on the GPU); `gouache render` turns it on.
     bool foldConstants = false;
+    // 8-bit files stay 8-bit on the GPU where every reader of the read's value is a generated
+    // pixel pass (a fused unit or a lone pixel-wise node), which decodes through the file's table
+    // as it samples (gpu::Backend::uploadBytes): the same values, without the decode pass and
+    // the float texture it writes. Not for requested outputs or values the disk cache keeps; a
+    // cached 8-bit value read by anything else is decoded first.
+    bool keepBytes = true;
     // Optional persistent cache shared between processes (graph/DiskCache.h; not owned): values
     // whose file is there are uploaded from it instead of computed, and the values its policy
     // picks are written after they are computed.

@@ -74,8 +74,14 @@ struct Generated {
     std::vector<gpu::LutTexture> luts;   // renamed, in member order (units after the samplers)
 };
 // covers[i]: sampler i is at least as large as the target, so it is read without the placement
-// rule's bounds test (missing entries: tested).
-Generated generate(const std::vector<Member>& members, int samplerCount, const std::vector<bool>& covers = {});
+// rule's bounds test (missing entries: tested). decodes[i] set: sampler i holds 8-bit texels
+// (gpu::TextureRef::decode), declared usampler2D and decoded through its table, which takes one
+// more texture unit (a LUT after the members' own; the evaluator counts it, lutUnitsOf).
+Generated generate(const std::vector<Member>& members, int samplerCount, const std::vector<bool>& covers = {},
+                   const std::vector<const gpu::ByteDecodeTable*>& decodes = {});
+
+// The texture units a pixel-wise step's LUTs may take (PixelFunction::lutUnits / lutCount).
+std::size_t lutUnitsOf(const Graph& graph, const PlanStep& step);
 
 // Runs `unit` of `plan` (of `graph`) as one pass into `target`; `texture` gives the live texture of
 // each sampled value; `scissor` limits the written pixels (the output's region).

@@ -52,6 +52,22 @@ const std::string& ParamSet::getJson(const std::string& name) const { return std
 
 NodeGpuContext::~NodeGpuContext() {
     for (auto t : scratch_) backend_.releaseTexture(t);
+    for (const auto& t : kept_)
+        if (t) backend_.releaseTexture(*t);
+}
+
+Status NodeGpuContext::keepBytes(std::size_t index, const std::uint8_t* rgba, const gpu::ByteDecodeTable& table) {
+    if (!mayKeepBytes(index)) return Error(ErrorKind::Internal, "node '" + nodeId_ + "': output kept as bytes without leave");
+    // The output texture goes back first (never written), so that the peak counts one of the two.
+    const gpu::TextureRef out = output(index);
+    backend_.releaseTexture(out);
+    outputs_[index] = gpu::TextureRef{};
+    auto bytes = backend_.uploadBytes(out.size, out.format, rgba, table);
+    if (!bytes.ok()) return bytes.error();
+    if (kept_.size() <= index) kept_.resize(index + 1);
+    if (kept_[index]) backend_.releaseTexture(*kept_[index]);
+    kept_[index] = *bytes;
+    return {};
 }
 
 Status NodeGpuContext::runPass(gpu::PassDesc pass) {

@@ -8,6 +8,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/Hash.h"
@@ -131,6 +132,17 @@ public:
     Status uploadRgba8(gpu::TextureRef target, const std::uint8_t* rgba, const gpu::ByteDecodeTable& table) {
         return backend_.uploadRgba8(target, rgba, table);
     }
+    // Whether output `index` may stay as 8-bit texels (EvaluatorOptions::keepBytes: every reader is
+    // a generated pixel pass, which decodes as it samples). keepBytes uploads them instead of a
+    // decoded output(index) (gpu::Backend::uploadBytes); the evaluator then hands that texture to
+    // the readers, and output(index) is never written.
+    bool mayKeepBytes(std::size_t index = 0) const { return index < keepBytesAllowed_.size() && keepBytesAllowed_[index]; }
+    Status keepBytes(std::size_t index, const std::uint8_t* rgba, const gpu::ByteDecodeTable& table);
+    void allowKeepingBytes(std::vector<bool> allowed) { keepBytesAllowed_ = std::move(allowed); }
+    std::optional<gpu::TextureRef> takeKeptBytes(std::size_t index) {  // released with the context if not taken
+        if (index >= kept_.size()) return std::nullopt;
+        return std::exchange(kept_[index], std::nullopt);
+    }
     Result<ImageF> download(gpu::TextureRef source) { return backend_.download(source); }
     Result<ImageH> downloadHalf(gpu::TextureRef source) { return backend_.downloadHalf(source); }
     // Host memory for downloadRows to land in, maybe read back asynchronously (gpu::Backend::acquireStaging).
@@ -175,6 +187,8 @@ private:
     std::string baseDir_;
     std::vector<gpu::TextureRef> scratch_;
     std::vector<std::uint64_t> inputHashes_;  // per input port (setInputHashes)
+    std::vector<bool> keepBytesAllowed_;
+    std::vector<std::optional<gpu::TextureRef>> kept_;  // keepBytes; the evaluator takes them over
     Rect region_;
     std::optional<Rect> scratchRegion_;
     bool scissorOutputs_ = true;

@@ -851,7 +851,11 @@ NodeType makeReadType() {
         }
         if (px->mapped) return ctx.uploadRgba(target, px->mapped);
         if (!px->half.pixels.empty()) return ctx.uploadRgbaHalf(target, px->half.pixels.data());
-        if (!px->bytes.pixels.empty()) return ctx.uploadRgba8(target, px->bytes.pixels.data(), px->decode);
+        if (!px->bytes.pixels.empty()) {
+            // Where every reader is a pixel pass, they decode as they sample: no float copy at all.
+            if (ctx.mayKeepBytes(0)) return ctx.keepBytes(0, px->bytes.pixels.data(), px->decode);
+            return ctx.uploadRgba8(target, px->bytes.pixels.data(), px->decode);
+        }
         return ctx.upload(target, px->image);
     };
 
@@ -1179,7 +1183,38 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     // costs more than converting it.
     std::vector<float, PixelAllocator<float>> data(passthrough || storeBytes ? 0 : std::size_t(width) * h * nch);
     std::vector<std::uint8_t, PixelAllocator<std::uint8_t>> stored(storeBytes ? std::size_t(width) * h * nch : 0);
+    // The common 8-bit case (straight sRGB RGBA, or sRGB RGB, into bytes) in one tight loop: the
+    // same bytes as the general loop below (byteOf(v / a) is what encode() then storedInteger
+    // give), without the double round trip through k/255 and the per-sample branches.
+    const bool srgbToBytes = storeBytes && srgbBytes && !converted &&
+                             ((nch == 3 && sch >= 3) || (nch == 4 && sch == 4 && w.straight));
+    const auto bytesOfRows = [&](int y0, int y1) {
+        const imageio::SrgbToBytes::Lookup byteOf = srgbBytes->lookup();
+        for (int y = y0; y < y1; ++y) {
+            const float* in = row(y);
+            std::uint8_t* out = stored.data() + std::size_t(y) * width * nch;
+            for (int x = 0; x < width; ++x, in += sch, out += nch) {
+                if (nch == 3) {
+                    const int r = byteOf(in[0]), g = byteOf(in[1]), b = byteOf(in[2]);
+                    out[0] = std::uint8_t(r), out[1] = std::uint8_t(g), out[2] = std::uint8_t(b);
+                    continue;
+                }
+                const float a = in[3];
+                double s[3] = {in[0], in[1], in[2]};
+                if (a != 1.0f) {
+                    // a = 0 stores black (and a NaN alpha gives NaN, which stores 0): dividing by
+                    // +inf gives the same.
+                    const double da = a > 0.0f || a != a ? double(a) : std::numeric_limits<double>::infinity();
+                    for (double& v : s) v /= da;
+                }
+                const int r = byteOf(s[0]), g = byteOf(s[1]), b = byteOf(s[2]);
+                out[0] = std::uint8_t(r), out[1] = std::uint8_t(g), out[2] = std::uint8_t(b);
+                out[3] = imagefile::storedInteger<std::uint8_t>(a);
+            }
+        }
+    };
     const auto convertRows = [&](int y0, int y1) {
+        if (srgbToBytes) return bytesOfRows(y0, y1);
         for (int y = y0; y < y1; ++y) {
             const float* in = converted ? nullptr : row(y);
             for (int x = 0; x < width; ++x) {

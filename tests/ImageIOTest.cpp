@@ -883,5 +883,94 @@ TEST(ImageIOGpu, EightBitFilesDecodeOnTheGpuToTheCpuValuesExactly) {
         }
 }
 
+// Where every reader of an 8-bit file's value is a generated pixel pass, the value stays 8-bit on
+// the GPU and the readers decode as they sample (EvaluatorOptions::keepBytes): no decode pass and
+// no float copy, and exactly the values of the decoded path, fused or alone, float or half, with a
+// smaller input placed at the top-left, and with a pass planned to write in place of the bytes.
+// Readers that need floats (a blur, a requested output, a cache hit read by a blur) get them decoded.
+TEST(ImageIOGpu, EightBitValuesStayBytesForPixelPassesWithTheDecodedValues) {
+    TempDir dir;
+    auto bytesImage = [](int w, int h, int seed) {
+        std::vector<float> px;
+        for (int y = 0; y < h; ++y)
+            for (int x = 0; x < w; ++x)
+                for (int c = 0; c < 4; ++c) px.push_back(float((x * 7 + y * 13 + c * 61 + seed * 101) % 256) / 255.0f);
+        return px;
+    };
+    writeWithOiio(dir.file("a.png"), 48, 40, {"R", "G", "B", "A"}, OIIO::TypeDesc::UINT8, bytesImage(48, 40, 1));
+    writeWithOiio(dir.file("b.tif"), 64, 56, {"R", "G", "B", "A"}, OIIO::TypeDesc::UINT8, bytesImage(64, 56, 2));
+    // a over b (a smaller: placed), then gamma; `blurred` adds a reader that needs floats.
+    auto graph = [&](bool blurred, gpu::Format format) {
+        Graph g(builtinNodes());
+        g.settings().format = format;
+        EXPECT_TRUE(g.addNode("read", "a").ok());
+        EXPECT_TRUE(g.setParam("a", "path", dir.file("a.png")).ok());
+        EXPECT_TRUE(g.addNode("read", "b").ok());
+        EXPECT_TRUE(g.setParam("b", "path", dir.file("b.tif")).ok());
+        EXPECT_TRUE(g.addNode("over", "o").ok());
+        EXPECT_TRUE(g.connect({"a", ""}, "o", "fg").ok());
+        EXPECT_TRUE(g.connect({"b", ""}, "o", "bg").ok());
+        EXPECT_TRUE(g.addNode("gamma", "gm").ok());
+        EXPECT_TRUE(g.setParam("gm", "gamma", std::vector<double>{1.7, 1.3, 2.1}).ok());
+        EXPECT_TRUE(g.connect({"o", ""}, "gm", "in").ok());
+        g.addOutput({"gm", ""});
+        if (blurred) {
+            EXPECT_TRUE(g.addNode("blur", "bl").ok());
+            EXPECT_TRUE(g.setParam("bl", "sigma", 2.0).ok());
+            EXPECT_TRUE(g.connect({"b", ""}, "bl", "in").ok());
+            g.addOutput({"bl", ""});
+        }
+        return g;
+    };
+    struct Run {
+        ImageF gm, bl;
+        std::uint64_t passes = 0;
+        int peakTextures = 0;
+    };
+    auto run = [&](const Graph& g, bool keepBytes, bool fuse, bool inPlace) {
+        EvaluatorOptions eo;
+        eo.keepBytes = keepBytes;
+        eo.fuse = fuse;
+        eo.inPlace = inPlace;
+        Evaluator ev(backend(), eo);
+        Run r;
+        const auto before = backend().stats().passes;
+        Status st = ev.evaluate(g);
+        EXPECT_TRUE(st.ok()) << st.geterror();
+        if (!st.ok()) return r;
+        r.passes = backend().stats().passes - before;
+        r.peakTextures = ev.lastStats().peakLiveTextures;
+        r.gm = *ev.read({"gm", ""});
+        if (g.findNode("bl")) r.bl = *ev.read({"bl", ""});
+        return r;
+    };
+    for (gpu::Format format : {gpu::Format::RGBA32F, gpu::Format::RGBA16F})
+        for (bool blurred : {false, true})
+            for (int mode = 0; mode < 3; ++mode) {  // fused in place, fused, alone
+                const bool fuse = mode < 2, inPlace = mode == 0;
+                SCOPED_TRACE(std::string(gpu::formatName(format)) + (blurred ? " blurred" : "") +
+                             (fuse ? " fused" : " alone") + (inPlace ? " in place" : ""));
+                const Graph g = graph(blurred, format);
+                const Run decoded = run(g, false, fuse, inPlace), kept = run(g, true, fuse, inPlace);
+                ASSERT_EQ(kept.gm.size(), decoded.gm.size());
+                EXPECT_EQ(kept.gm.pixels, decoded.gm.pixels) << "the same values, exactly";
+                EXPECT_EQ(kept.bl.pixels, decoded.bl.pixels);
+                // a's decode pass always goes; b's too unless the blur reads it (decoded once).
+                EXPECT_EQ(kept.passes, decoded.passes - (blurred ? 1 : 2));
+            }
+
+    // A cached 8-bit value read next by a reader that needs floats is decoded for it.
+    EvaluatorOptions eo;
+    eo.cacheBytes = std::size_t(64) << 20;
+    Evaluator ev(backend(), eo);
+    ASSERT_TRUE(ev.evaluate(graph(false, gpu::Format::RGBA32F)).ok());
+    const Graph both = graph(true, gpu::Format::RGBA32F);
+    Status st = ev.evaluate(both);
+    ASSERT_TRUE(st.ok()) << st.geterror();
+    EXPECT_GE(ev.lastStats().cacheHits, 1u);
+    const Run reference = run(both, false, true, true);
+    EXPECT_EQ(ev.read({"bl", ""})->pixels, reference.bl.pixels);
+}
+
 }  // namespace
 }  // namespace gouache

@@ -347,14 +347,27 @@ TEST(RegionPeak, PlanPeakEqualsMeasuredOnExampleGraphs) {
         }
         ASSERT_FALSE(outs.empty()) << e.path();
         for (int withRoi = 0; withRoi < 2; ++withRoi) {
-            Evaluator ev(test::testBackend());
-            if (withRoi) ev.setRegionOfInterest(Rect{8, 8, 40, 24});
-            Status st = ev.evaluate(g, outs);
-            ASSERT_TRUE(st.ok()) << e.path() << ": " << st.geterror();
-            EXPECT_EQ(ev.lastPlan()->peakLiveBytes, ev.lastStats().peakLiveBytes)
-                << e.path() << (withRoi ? " with roi" : "");
-            EXPECT_EQ(ev.lastPlan()->peakLiveTextures, ev.lastStats().peakLiveTextures)
-                << e.path() << (withRoi ? " with roi" : "");
+            // The plan counts every value as a working-format texture; an 8-bit file's value kept
+            // as bytes (EvaluatorOptions::keepBytes) takes 4 bytes a pixel, but a pass planned to
+            // write in place of it takes a fresh texture: at most 4 / bytesPerPixel of the plan's
+            // peak more (and a texture more per such pass). Exact with keepBytes off.
+            for (bool keepBytes : {false, true}) {
+                EvaluatorOptions eo;
+                eo.keepBytes = keepBytes;
+                Evaluator ev(test::testBackend(), eo);
+                if (withRoi) ev.setRegionOfInterest(Rect{8, 8, 40, 24});
+                Status st = ev.evaluate(g, outs);
+                ASSERT_TRUE(st.ok()) << e.path() << ": " << st.geterror();
+                const std::string where = e.path().string() + (withRoi ? " with roi" : "") + (keepBytes ? " keeping bytes" : "");
+                if (keepBytes) {
+                    const std::size_t peak = ev.lastPlan()->peakLiveBytes;
+                    EXPECT_LE(ev.lastStats().peakLiveBytes, peak + peak / gpu::bytesPerPixel(g.settings().format) * 4) << where;
+                    EXPECT_LE(ev.lastStats().peakLiveTextures, 2 * ev.lastPlan()->peakLiveTextures) << where;
+                    continue;
+                }
+                EXPECT_EQ(ev.lastPlan()->peakLiveBytes, ev.lastStats().peakLiveBytes) << where;
+                EXPECT_EQ(ev.lastPlan()->peakLiveTextures, ev.lastStats().peakLiveTextures) << where;
+            }
         }
         ++graphs;
     }

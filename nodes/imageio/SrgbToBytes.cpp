@@ -61,13 +61,8 @@ SrgbToBytes::SrgbToBytes() {
     }
 }
 
-int SrgbToBytes::byteOf(double s) const {
-    if (!(s >= std::ldexp(1.0, -kBinades))) return 0;  // NaN, negatives and tiny values store 0 (as stored() does)
-    if (s >= 1.0) return 255;
-    const Bucket& b = buckets_[std::size_t((bitsOf(s) >> (52 - kBucketBits)) - firstBucketBits_)];
-    if (b.threshold != b.threshold)  // more than one threshold in the bucket
-        return int(std::upper_bound(thresholds_.begin(), thresholds_.end(), s) - thresholds_.begin());
-    return b.low + (s >= b.threshold);
+int SrgbToBytes::searched(double s) const {
+    return int(std::upper_bound(thresholds_.begin(), thresholds_.end(), s) - thresholds_.begin());
 }
 
 }  // namespace gouache::imageio

@@ -3,6 +3,7 @@
 
 #include <array>
 #include <cstdint>
+#include <cstring>
 #include <vector>
 
 namespace gouache::imageio {
@@ -16,11 +17,31 @@ class SrgbToBytes {
 public:
     SrgbToBytes();
     double encode(double s) const { return double(float(byteOf(s)) / 255.0f); }
-    int byteOf(double s) const;
+    int byteOf(double s) const { return lookup()(s); }
+    // byteOf over raw pointers, for inner loops: a copy held in registers, so that stores through
+    // an 8-bit output pointer (which may alias anything) do not reload the table's fields.
+    struct Lookup {
+        const void* buckets;
+        std::uint64_t firstBucketBits;
+        const SrgbToBytes* owner;
+        int operator()(double s) const {
+            if (!(s >= kSmallest)) return 0;  // NaN, negatives and tiny values store 0 (as stored() does)
+            if (s >= 1.0) return 255;
+            std::uint64_t bits;
+            std::memcpy(&bits, &s, sizeof bits);
+            const Bucket& b = static_cast<const Bucket*>(buckets)[(bits >> (52 - kBucketBits)) - firstBucketBits];
+            if (b.threshold != b.threshold) return owner->searched(s);  // more than one threshold in the bucket
+            return b.low + (s >= b.threshold);
+        }
+    };
+    Lookup lookup() const { return {buckets_.data(), firstBucketBits_, this}; }
     static int stored(double s);  // the chain itself: srgbEncode, float, ×255, rounded, clamped
 
 private:
     static constexpr int kBinades = 16, kBucketBits = 10;
+    static constexpr double kSmallest = 1.0 / 65536.0;  // 2^-kBinades
+    static_assert(kBinades == 16, "kSmallest is 2^-kBinades");
+    int searched(double s) const;
     std::array<double, 255> thresholds_{};  // [k − 1]: the lowest value stored as k or more
     struct Bucket {
         double threshold;  // the one threshold inside the bucket, else +inf
