@@ -1193,23 +1193,13 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
         for (int y = y0; y < y1; ++y) {
             const float* in = row(y);
             std::uint8_t* out = stored.data() + std::size_t(y) * width * nch;
-            for (int x = 0; x < width; ++x, in += sch, out += nch) {
-                if (nch == 3) {
-                    const int r = byteOf(in[0]), g = byteOf(in[1]), b = byteOf(in[2]);
-                    out[0] = std::uint8_t(r), out[1] = std::uint8_t(g), out[2] = std::uint8_t(b);
-                    continue;
-                }
-                const float a = in[3];
-                double s[3] = {in[0], in[1], in[2]};
-                if (a != 1.0f) {
-                    // a = 0 stores black (and a NaN alpha gives NaN, which stores 0): dividing by
-                    // +inf gives the same.
-                    const double da = a > 0.0f || a != a ? double(a) : std::numeric_limits<double>::infinity();
-                    for (double& v : s) v /= da;
-                }
-                const int r = byteOf(s[0]), g = byteOf(s[1]), b = byteOf(s[2]);
+            if (nch == 4) {
+                srgbBytes->straightRgbaRow(in, out, width);
+                continue;
+            }
+            for (int x = 0; x < width; ++x, in += sch, out += 3) {
+                const int r = byteOf(in[0]), g = byteOf(in[1]), b = byteOf(in[2]);
                 out[0] = std::uint8_t(r), out[1] = std::uint8_t(g), out[2] = std::uint8_t(b);
-                out[3] = imagefile::storedInteger<std::uint8_t>(a);
             }
         }
     };

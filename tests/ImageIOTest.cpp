@@ -177,6 +177,69 @@ TEST(ImageIO, SrgbToBytesStoresTheChainsBytes) {
     EXPECT_EQ(codecStores(float(bytes.encode(0.5))), 188);  // 0.5 linear is sRGB 0.7354: 187.5… → 188
 }
 
+// The write's straight 8-bit RGBA rows (four pixels at a time where the CPU has AVX2) store what
+// the chain stores pixel by pixel: colour stored(c / a) (0 where a ≤ 0), alpha rounded as the
+// codecs round it; over random colours and alphas, every special value and a ragged row end.
+TEST(ImageIO, SrgbToBytesStraightRowsStoreThePixelChain) {
+    const imageio::SrgbToBytes bytes;
+    const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+    const std::vector<float> specials = {0.0f, -0.0f, 1.0f, -1.0f, 2.0f, nan, inf, -inf, 1e-40f, 1e-5f, 1.5259e-5f,
+                                         0.5f, 0.999999f, 1.000001f, 3e38f};
+    std::vector<float> px;
+    std::uint32_t state = 12345;
+    auto next = [&] {  // xorshift: reproducible
+        state ^= state << 13, state ^= state >> 17, state ^= state << 5;
+        return state;
+    };
+    for (int i = 0; i < 200'003; ++i) {  // not a multiple of 4: the tail takes the one-pixel path
+        float a = float(next() % 1000001) / 1e6f;
+        if (next() % 8 == 0) a = specials[next() % specials.size()];
+        for (int c = 0; c < 3; ++c) {
+            float v = a * float(next() % 1000001) / 1e6f;  // premultiplied: at most a
+            if (next() % 16 == 0) v = specials[next() % specials.size()];
+            px.push_back(v);
+        }
+        px.push_back(a);
+    }
+    // Each byte's edge: the lowest float that stores k, and the float below it, alone and under alpha ½.
+    for (int k = 1; k <= 255; ++k) {
+        std::uint32_t lo = 0, hi = 0x3f800000;  // float bits of 0 and 1: stored(lo) < k <= stored(hi)
+        while (hi - lo > 1) {
+            const std::uint32_t mid = lo + (hi - lo) / 2;
+            float f;
+            std::memcpy(&f, &mid, sizeof f);
+            (imageio::SrgbToBytes::stored(f) >= k ? hi : lo) = mid;
+        }
+        for (std::uint32_t bits : {lo, hi}) {
+            float f;
+            std::memcpy(&f, &bits, sizeof f);
+            px.insert(px.end(), {f, f, f, 1.0f, f * 0.5f, f * 0.5f, f * 0.5f, 0.5f});
+        }
+    }
+    const int n = int(px.size() / 4);
+    std::vector<std::uint8_t> row(px.size()), each(px.size());
+    bytes.straightRgbaRow(px.data(), row.data(), n);
+    auto codecStores = [](float f) {  // the codecs' rounding of a float into 8 bits
+        if (!(f == f)) return 0;
+        float x = f * 255.0f;
+        x += x < 0 ? -0.5f : 0.5f;
+        return int(std::clamp(x, 0.0f, 255.0f));
+    };
+    std::size_t differ = 0, first = 0;
+    for (int i = 0; i < n; ++i) {
+        const float* p = &px[std::size_t(i) * 4];
+        bytes.straightRgbaPixel(p, &each[std::size_t(i) * 4]);
+        for (int c = 0; c < 4; ++c) {
+            const double a = p[3];
+            const int want = c == 3 ? codecStores(p[3])
+                                    : imageio::SrgbToBytes::stored(a > 0 || std::isnan(a) ? double(p[c]) / a : 0.0);
+            const std::size_t at = std::size_t(i) * 4 + std::size_t(c);
+            if ((row[at] != want || each[at] != want) && differ++ == 0) first = at;
+        }
+    }
+    EXPECT_EQ(differ, 0u) << "first at sample " << first << ": row " << int(row[first]) << ", pixel " << int(each[first]);
+}
+
 TEST(ImageIO, RegistersReadAndWrite) {
     const NodeType* r = builtinNodes().find("read");
     const NodeType* w = builtinNodes().find("write");

@@ -35,6 +35,14 @@ public:
         }
     };
     Lookup lookup() const { return {buckets_.data(), firstBucketBits_, this}; }
+
+    // A row of premultiplied linear RGBA floats into the bytes of a straight 8-bit sRGB RGBA file:
+    // colour byteOf(c / a) (0 where a is 0 or negative; a NaN alpha gives NaN, stored 0), alpha
+    // as the codecs round it (imagefile::storedInteger). Four pixels at a time where the CPU has
+    // AVX2 (the same IEEE division and comparisons, so the same bytes), one at a time otherwise.
+    void straightRgbaRow(const float* in, std::uint8_t* out, int pixels) const;
+    // One pixel of the same (the reference for the row, and its tail).
+    void straightRgbaPixel(const float* in, std::uint8_t* out) const;
     static int stored(double s);  // the chain itself: srgbEncode, float, ×255, rounded, clamped
 
 private:
@@ -42,6 +50,7 @@ private:
     static constexpr double kSmallest = 1.0 / 65536.0;  // 2^-kBinades
     static_assert(kBinades == 16, "kSmallest is 2^-kBinades");
     int searched(double s) const;
+    int straightRgbaRowAvx2(const float* in, std::uint8_t* out, int pixels) const;  // pixels done
     std::array<double, 255> thresholds_{};  // [k − 1]: the lowest value stored as k or more
     struct Bucket {
         double threshold;  // the one threshold inside the bucket, else +inf
