@@ -341,6 +341,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     firstPlan.fuse = eo.fuse;
     firstPlan.foldConstants = eo.foldConstants;
     firstPlan.inPlace = inPlaceRule(eo);
+    firstPlan.keepBytes = eo.keepBytes;  // the GL backend keeps 8-bit values (gpu::Backend::keepsBytes)
     auto plan = [&] {
         PhaseScope phase(Phase::LoadPlan);
         return Plan::build(*g, firstPlan);
@@ -476,6 +477,7 @@ int cmdValidate(const GraphOptions& go) {
         PlanOptions asRendered;
         asRendered.fuse = asRendered.foldConstants = true;
         asRendered.inPlace = inPlaceRule(EvaluatorOptions{});
+        asRendered.keepBytes = EvaluatorOptions{}.keepBytes;
         auto rendered = Plan::build(*g, asRendered);
         if (!rendered.ok()) return report(go.graphPath + ": ", rendered.error());
         if (Status fits = fitsAnyDevice(*g, *rendered, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
@@ -611,6 +613,7 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     planOptions.fuse = true;
     planOptions.foldConstants = true;
     planOptions.inPlace = inPlaceRule(rendered);
+    planOptions.keepBytes = rendered.keepBytes;
     if (int rc = applyRoi(*g, go.roi, go.graphPath, planOptions.roi)) return rc;
     auto plan = Plan::build(*g, planOptions);
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
@@ -645,10 +648,12 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
             sj["outputs"] = nlohmann::ordered_json::array();
             for (auto k : st.outputs) {
                 const ValueInfo* v = plan->value(k);
-                sj["outputs"].push_back({{"port", n.type->outputs[k.output]},
-                                         {"size", {v->size.width, v->size.height}},
-                                         {"bytes", std::size_t(v->size.width) * v->size.height *
-                                                       gpu::bytesPerPixel(plan->settings.format)}});
+                nlohmann::ordered_json o = {{"port", n.type->outputs[k.output]},
+                                            {"size", {v->size.width, v->size.height}},
+                                            {"bytes", std::size_t(v->size.width) * v->size.height *
+                                                          (v->keptAsBytes ? 4 : gpu::bytesPerPixel(plan->settings.format))}};
+                if (v->keptAsBytes) o["kept_as_8_bit"] = true;
+                sj["outputs"].push_back(std::move(o));
             }
             if (std::string note = stepNote(*g, *plan, st); !note.empty()) sj["note"] = note;
             // Regions: the rect the step computes, its scratch textures, and whether it only clears.
@@ -714,6 +719,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
                     plan->timeDependent[st.node] ? "  time" : "", rel.empty() ? "" : ("  frees " + rel).c_str());
         if (!note.empty()) std::printf("     %-16s [%s]\n", "", note.c_str());
         if (st.inPlaceOf) std::printf("     %-16s [written in place of %s]\n", "", nodes[st.inPlaceOf->node].id.c_str());
+        if (!st.outputs.empty() && plan->value(st.outputs[0])->keptAsBytes)
+            std::printf("     %-16s [kept as 8-bit: its readers decode as they sample]\n", "");
         {
             // Regions: what the step computes when it is not the whole output; scratch textures.
             const bool whole = st.outputs.empty() || st.region.covers(plan->value(st.outputs[0])->size);

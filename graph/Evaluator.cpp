@@ -128,6 +128,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         };
     po.fuse = options_.fuse;
     po.inPlace = inPlaceRule(options_);
+    po.keepBytes = options_.keepBytes && backend_.keepsBytes();
     po.foldConstants = options_.foldConstants;
     for (int attempt = 0;; ++attempt) {
         auto planned = [&] {
@@ -148,10 +149,12 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
     }
     const Plan& plan = *plan_;
     const auto& nodes = graph.nodes();
-    gpu::DeviceLimits limits = backend_.limits();
-    if (options_.memoryLimit && (!limits.memoryBytes || options_.memoryLimit < limits.memoryBytes))
-        limits.memoryBytes = options_.memoryLimit, limits.memorySource = options_.memoryLimitSource;
-    GOUACHE_TRY(checkPlanFits(graph, plan, limits));
+    {
+        gpu::DeviceLimits limits = backend_.limits();
+        if (options_.memoryLimit && (!limits.memoryBytes || options_.memoryLimit < limits.memoryBytes))
+            limits.memoryBytes = options_.memoryLimit, limits.memorySource = options_.memoryLimitSource;
+        GOUACHE_TRY(checkPlanFits(graph, plan, limits));
+    }
 
     std::map<ValueKey, gpu::TextureRef> live;
     // While an in-place step runs, its dying input and its output name the same texture.
@@ -161,54 +164,9 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         for (const auto& [k, t] : live) backend_.releaseTexture(t);
         live.clear();
     };
-    // Values that may stay as 8-bit texels (EvaluatorOptions::keepBytes): every reader a generated
-    // pixel pass with texture units to spare (each 8-bit input takes two: its texels and its
-    // table; counted for every input of the pass, so several 8-bit inputs fit), not a requested
-    // output, not a value the disk cache keeps. A pass planned to write in place of one gets a
-    // fresh texture instead (bytes cannot be written over): a decode pass costs more than that.
-    std::set<ValueKey> mayStayBytes;
-    if (options_.keepBytes && backend_.keepsBytes()) {
-        std::map<ValueKey, std::vector<const PlanStep*>> readers;
-        for (const auto& st : plan.steps)
-            for (const auto& in : st.inputs)
-                if (in) readers[*in].push_back(&st);
-        const std::set<ValueKey> requested(plan.outputs.begin(), plan.outputs.end());
-        const std::size_t peak = plan.peakLiveBytes, most = peak + peak / gpu::bytesPerPixel(plan.settings.format) * 4;
-        const bool roomBesideBytes = !limits.memoryBytes || most <= limits.memoryBytes;
-        auto passTakes = [&](const PlanStep& c) -> std::optional<std::size_t> {  // texture units, at most
-            if (c.fusedUnit >= 0) {
-                const FusedUnit& u = plan.fused.at(std::size_t(c.fusedUnit));
-                std::size_t units = 2 * u.inputs.size();
-                for (int m : u.steps) units += fusion::lutUnitsOf(graph, plan.steps[std::size_t(m)]);
-                return units;
-            }
-            if (!pixelWiseStep(graph, c)) return std::nullopt;
-            std::size_t units = fusion::lutUnitsOf(graph, c);
-            for (const auto& in : c.inputs) units += in ? 2 : 0;
-            return units;
-        };
-        for (const auto& [k, list] : readers) {
-            if (requested.count(k)) continue;
-            bool ok = true;
-            for (const PlanStep* c : list) {
-                auto units = passTakes(*c);
-                const bool sampled = c->fusedUnit < 0 || [&] {
-                    const auto& ins = plan.fused.at(std::size_t(c->fusedUnit)).inputs;
-                    return std::find(ins.begin(), ins.end(), k) != ins.end();
-                }();
-                // Planned in place of it: the writer gets a fresh texture while the bytes live,
-                // up to 4 / bytesPerPixel of the plan's peak more; taken only where that fits.
-                const PlanStep& writer =
-                    c->fusedUnit < 0 ? *c : plan.steps[std::size_t(plan.fused.at(std::size_t(c->fusedUnit)).steps.back())];
-                if (writer.inPlaceOf && *writer.inPlaceOf == k && !roomBesideBytes) ok = false;
-                if (!units || *units > fusion::kMaxSamplers || !sampled) ok = false;
-            }
-            if (ok) mayStayBytes.insert(k);
-        }
-    }
     // An 8-bit value (a cache hit) for a reader that needs floats: decoded into a texture first.
     auto decodedForFloatReaders = [&](ValueKey k, gpu::TextureRef t) -> Result<gpu::TextureRef> {
-        if (!t.decode || mayStayBytes.count(k)) return t;
+        if (!t.decode || plan.value(k)->keptAsBytes) return t;
         auto f = backend_.acquireTexture(t.size, t.format);
         if (!f.ok()) {
             backend_.releaseTexture(t);
@@ -296,7 +254,6 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             else inputs.push_back(std::nullopt);
         }
         std::vector<gpu::TextureRef> outs;
-        std::optional<ValueKey> bytesDyingHere;  // an 8-bit input the plan meant to write over
         for (std::size_t o = 0; o < step.outputs.size(); ++o) {
             const ValueKey k = step.outputs[o];
             if (!step.outputUsed[o]) {  // nobody reads it: not allocated (NodeType::optionalOutputs)
@@ -309,16 +266,9 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
                     releaseAll();
                     return Error(ErrorKind::Internal, "node '" + node.id + "': in-place input is not live");
                 }
-                if (in->second.decode) {
-                    bytesDyingHere = *step.inPlaceOf;  // released after the step, which still samples it
-                    auto t = backend_.acquireTexture(plan.value(k)->size, plan.settings.format);
-                    if (!t.ok()) {
-                        releaseAll();
-                        return Error(t.error().kind, "node '" + node.id + "' (" + type.name + "): " + t.error().message);
-                    }
-                    live[k] = *t;
-                    outs.push_back(*t);
-                    continue;
+                if (in->second.decode) {  // the plan never writes over 8-bit texels (ValueInfo::keptAsBytes)
+                    releaseAll();
+                    return Error(ErrorKind::Internal, "node '" + node.id + "': in place of an 8-bit value");
                 }
                 live[k] = in->second;
                 outs.push_back(in->second);
@@ -378,9 +328,9 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             ParamSet params = node.paramSet(plan.settings.frame);
             NodeGpuContext ctx(node.id, params, inputs, outs, backend_, plan.settings, graph.baseDir());
             ctx.setConstantInputs(std::move(constants));
-            std::vector<bool> keep(step.outputs.size(), false);
+            std::vector<bool> keep(step.outputs.size(), false);  // planned 8-bit (PlanOptions::keepBytes)
             for (std::size_t o = 0; o < step.outputs.size(); ++o)
-                keep[o] = outs[o].valid() && !step.inPlaceOf && mayStayBytes.count(step.outputs[o]) &&
+                keep[o] = outs[o].valid() && plan.value(step.outputs[o])->keptAsBytes &&
                           !(disk && diskCacheWorthy(graph, plan, step, *plan.value(step.outputs[o])));
             ctx.allowKeepingBytes(std::move(keep));
             if (!outs.empty() && !step.region.covers(outs[0].size))
@@ -411,11 +361,6 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             live.erase(*handedOver);
             handedOver.reset();
         }
-        if (bytesDyingHere)
-            if (auto it = live.find(*bytesDyingHere); it != live.end()) {
-                backend_.releaseTexture(it->second);
-                live.erase(it);
-            }
         for (auto k : step.releaseAfter) {
             auto it = live.find(k);
             if (it == live.end()) continue;

@@ -272,6 +272,10 @@ public:
 
     // Output sizes. When unset: the first connected input's size, else the graph size.
     std::function<Result<std::vector<Size>>(const SizeContext&)> outputSizes;
+    // Whether output 0's value will come as 8-bit texels that a pixel pass decodes as it samples
+    // (NodeGpuContext::keepBytes: the read of an 8-bit file). At plan time, from the header only;
+    // the plan keeps such a value as bytes where every reader is a pixel pass (PlanOptions::keepBytes).
+    std::function<bool(const SizeContext&)> comesAsBytes;
     // Extra content for the hash beyond type, params and inputs (e.g. a read file's mtime).
     std::function<void(const ParamSet&, const GraphSettings&, const std::string& baseDir, Hasher&)> hashExtra;
     // Which inputs the output depends on, given params and input sizes (unset: all). An input

@@ -291,6 +291,47 @@ std::optional<std::array<double, 4>> foldedColour(const Graph& graph, const Plan
     return c;
 }
 
+// PlanOptions::keepBytes: which values stay as 8-bit texels for the pixel passes that read them.
+void assignKeptBytes(const Graph& graph, Plan& plan, std::map<ValueKey, ValueInfo>& values) {
+    std::map<ValueKey, std::vector<const PlanStep*>> readers;
+    for (const auto& st : plan.steps)
+        for (const auto& in : st.inputs)
+            if (in) readers[*in].push_back(&st);
+    auto unitsTaken = [&](const PlanStep& c) -> std::optional<std::size_t> {  // texture units, at most
+        if (c.fusedUnit >= 0) {
+            const FusedUnit& u = plan.fused.at(std::size_t(c.fusedUnit));
+            std::size_t units = 2 * u.inputs.size();
+            for (int m : u.steps) units += fusion::lutUnitsOf(graph, plan.steps[std::size_t(m)]);
+            return units;
+        }
+        if (!pixelWiseStep(graph, c)) return std::nullopt;
+        std::size_t units = fusion::lutUnitsOf(graph, c);
+        for (const auto& in : c.inputs) units += in ? 2 : 0;
+        return units;
+    };
+    for (const auto& st : plan.steps) {
+        const Node& node = graph.nodes()[st.node];
+        if (!node.type->comesAsBytes || st.outputs.size() != 1 || !st.outputUsed[0] || st.outsideRegion) continue;
+        const ValueKey k = st.outputs[0];
+        ValueInfo& v = values.at(k);
+        auto r = readers.find(k);
+        if (v.requested || v.fromCache || v.constant || r == readers.end()) continue;
+        bool ok = true;
+        for (const PlanStep* c : r->second) {
+            auto units = unitsTaken(*c);
+            const bool sampled = c->fusedUnit < 0 || [&] {
+                const auto& ins = plan.fused.at(std::size_t(c->fusedUnit)).inputs;
+                return std::find(ins.begin(), ins.end(), k) != ins.end();
+            }();
+            if (!units || *units > fusion::kMaxSamplers || !sampled) ok = false;
+        }
+        if (!ok) continue;
+        const ParamSet params = node.paramSet(graph.settings().frame);
+        SizeContext sc{params, {}, graph.settings(), graph.baseDir(), std::nullopt};
+        v.keptAsBytes = node.type->comesAsBytes(sc);
+    }
+}
+
 // PlanOptions::inPlace: which pixel-wise steps write into an input texture that dies there.
 void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, ValueInfo>& values,
                    const std::function<bool(const ValueInfo&, bool)>& mayOverwrite) {
@@ -306,7 +347,7 @@ void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, Valu
                 if (in) sampled.push_back(*in);
         for (ValueKey k : sampled) {
             const ValueInfo& v = values.at(k);
-            if (v.constant) continue;  // a constant operand, or a texture filled for another consumer
+            if (v.constant || v.keptAsBytes) continue;  // a constant operand or a filled texture; 8-bit texels
             const bool dies = std::find(step.releaseAfter.begin(), step.releaseAfter.end(), k) != step.releaseAfter.end();
             const bool timeDependent = k.node >= 0 && std::size_t(k.node) < plan.timeDependent.size() &&
                                        plan.timeDependent[std::size_t(k.node)];
@@ -659,6 +700,7 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
     // Fused units (graph/Fusion.h): their links are never allocated; releases move to the unit's end.
     if (options.fuse) plan.fused = fusion::findUnits(graph, plan.steps, values, plan.outputs);
 
+    if (options.keepBytes) assignKeptBytes(graph, plan, values);
     if (options.inPlace) assignInPlace(graph, plan, values, options.inPlace);
 
     // Peak estimate: outputs are allocated before a step runs; cache hits are taken at the start.
@@ -666,7 +708,7 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
     std::size_t liveBytes = 0;
     auto bytesOf = [&](ValueKey k) {
         const auto& v = values[k];
-        return std::size_t(v.size.width) * v.size.height * gpu::bytesPerPixel(plan.settings.format);
+        return std::size_t(v.size.width) * v.size.height * (v.keptAsBytes ? 4 : gpu::bytesPerPixel(plan.settings.format));
     };
     for (const auto& [k, v] : values)
         if (v.fromCache && live.insert(k).second) liveBytes += bytesOf(k);

@@ -39,6 +39,10 @@ struct ValueInfo {
     // gets a texture filled with it (PlanStep::materialize, Plan::materializeOutputs).
     // Kept in double along a folded chain; rounded to float where the GPU reads it.
     std::optional<std::array<double, 4>> constant;
+    // Kept as 8-bit texels (PlanOptions::keepBytes): its producer says it comes so, and every
+    // reader is a generated pixel pass that decodes as it samples. 4 bytes a pixel in the peak;
+    // never written over in place.
+    bool keptAsBytes = false;
 };
 
 // A folded value (ValueInfo::constant) read by a pixel-wise consumer: a constant operand of its
@@ -112,6 +116,12 @@ struct PlanOptions {
     // pixel-wise needs one. Off by default: the fp64 reference evaluation
     // (evaluateReference) never folds, so that folding is checked against it.
     bool foldConstants = false;
+    // 8-bit values stay 8-bit (ValueInfo::keptAsBytes) where their producer says they come so
+    // (NodeType::comesAsBytes) and every reader is a generated pixel pass (a fused unit or a lone
+    // pixel-wise step) with texture units to spare: each such input takes two, its texels and its
+    // table (fusion::generate). Not for requested outputs. The backend must keep bytes
+    // (gpu::Backend::keepsBytes); the evaluator sets it from EvaluatorOptions::keepBytes.
+    bool keepBytes = false;
 };
 
 // Unreachable: no requested output links to it. CacheHit: its result is in the cache.

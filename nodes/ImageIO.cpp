@@ -613,17 +613,27 @@ gpu::ByteDecodeTable byteDecodeTable(bool straight, bool srgb, gpu::Format forma
 // (byteDecodeTable), when the reader gives bytes, every channel read is 8-bit and no OCIO
 // conversion follows. A missing colour channel is byte 0 and a missing alpha 255, which decode to
 // the 0 and 1 of the float path. Nothing when the file does not qualify: it is decoded to float.
+// The span of channels read [begin, end) where the file qualifies (also the plan's
+// NodeType::comesAsBytes, from the header alone).
+std::optional<std::pair<int, int>> storedBytesSpan(const OpenedFile& f, const ParamSet& ps) {
+    const imagefile::ImagePart& spec = f.spec;
+    if (!f.in->readsBytes() || !trim(ps.getString("colorspace")).empty()) return std::nullopt;
+    int chBegin = int(spec.channels.size()), chEnd = 0;
+    for (int s : f.map.source)
+        if (s >= 0) chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
+    if (chEnd <= chBegin) return std::nullopt;
+    for (int c = chBegin; c < chEnd; ++c)  // the span read may hold channels not used
+        if (spec.channelTypes[std::size_t(c)] != imagefile::PixelType::UInt8) return std::nullopt;
+    return std::pair{chBegin, chEnd};
+}
+
 std::optional<Result<imageio::ReadPixels>> loadStoredBytes(OpenedFile& f, const ParamSet& ps, gpu::Format format) {
     using imagefile::PixelType;
     const imagefile::ImagePart& spec = f.spec;
     const auto& src = f.map.source;
-    if (!f.in->readsBytes() || !trim(ps.getString("colorspace")).empty()) return std::nullopt;
-    int chBegin = int(spec.channels.size()), chEnd = 0;
-    for (int s : src)
-        if (s >= 0) chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
-    if (chEnd <= chBegin) return std::nullopt;
-    for (int c = chBegin; c < chEnd; ++c)  // the span read may hold channels not used
-        if (spec.channelTypes[std::size_t(c)] != PixelType::UInt8) return std::nullopt;
+    const auto qualifies = storedBytesSpan(f, ps);
+    if (!qualifies) return std::nullopt;
+    const auto [chBegin, chEnd] = *qualifies;
     const int w = spec.width, h = spec.height, span = chEnd - chBegin;
     const std::size_t npix = std::size_t(w) * std::size_t(h);
     ImageU8 img(w, h, ImageU8::NoInit{});  // every channel of every pixel is written below
@@ -816,6 +826,11 @@ NodeType makeReadType() {
             if (!proc.ok()) return Error(proc.error().kind, f->path + ": " + proc.error().message);
         }
         return std::vector<Size>{readSize(ctx.params, f->spec)};
+    };
+
+    t.comesAsBytes = [](const SizeContext& ctx) {
+        auto f = openHeader(ctx.params, ctx.settings, ctx.baseDir);
+        return f.ok() && storedBytesSpan(*f, ctx.params).has_value();
     };
 
     // The params say which file; this says which version of it, so an edit on disk (new size or

@@ -1022,6 +1022,20 @@ TEST(ImageIOGpu, EightBitValuesStayBytesForPixelPassesWithTheDecodedValues) {
                 EXPECT_EQ(kept.passes, decoded.passes - (blurred ? 1 : 2));
             }
 
+    // The plan says which values stay 8-bit, and counts them at 4 bytes a pixel: a (read by the
+    // over alone) is kept, b (a blur reads it too) is not; nothing is kept without keepBytes.
+    for (bool keepBytes : {false, true}) {
+        PlanOptions po;
+        po.fuse = true;
+        po.keepBytes = keepBytes;
+        const Graph g = graph(true, gpu::Format::RGBA32F);
+        auto plan = Plan::build(g, po);
+        ASSERT_TRUE(plan.ok()) << plan.geterror();
+        const auto kept = [&](const char* id) { return plan->value(ValueKey{g.indexOf(id), 0})->keptAsBytes; };
+        EXPECT_EQ(kept("a"), keepBytes);
+        EXPECT_FALSE(kept("b"));
+    }
+
     // A cached 8-bit value read next by a reader that needs floats is decoded for it.
     EvaluatorOptions eo;
     eo.cacheBytes = std::size_t(64) << 20;

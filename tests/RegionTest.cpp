@@ -347,10 +347,7 @@ TEST(RegionPeak, PlanPeakEqualsMeasuredOnExampleGraphs) {
         }
         ASSERT_FALSE(outs.empty()) << e.path();
         for (int withRoi = 0; withRoi < 2; ++withRoi) {
-            // The plan counts every value as a working-format texture; an 8-bit file's value kept
-            // as bytes (EvaluatorOptions::keepBytes) takes 4 bytes a pixel, but a pass planned to
-            // write in place of it takes a fresh texture: at most 4 / bytesPerPixel of the plan's
-            // peak more (and a texture more per such pass). Exact with keepBytes off.
+            // With 8-bit values kept as bytes (PlanOptions::keepBytes, the default) and without.
             for (bool keepBytes : {false, true}) {
                 EvaluatorOptions eo;
                 eo.keepBytes = keepBytes;
@@ -359,12 +356,6 @@ TEST(RegionPeak, PlanPeakEqualsMeasuredOnExampleGraphs) {
                 Status st = ev.evaluate(g, outs);
                 ASSERT_TRUE(st.ok()) << e.path() << ": " << st.geterror();
                 const std::string where = e.path().string() + (withRoi ? " with roi" : "") + (keepBytes ? " keeping bytes" : "");
-                if (keepBytes) {
-                    const std::size_t peak = ev.lastPlan()->peakLiveBytes;
-                    EXPECT_LE(ev.lastStats().peakLiveBytes, peak + peak / gpu::bytesPerPixel(g.settings().format) * 4) << where;
-                    EXPECT_LE(ev.lastStats().peakLiveTextures, 2 * ev.lastPlan()->peakLiveTextures) << where;
-                    continue;
-                }
                 EXPECT_EQ(ev.lastPlan()->peakLiveBytes, ev.lastStats().peakLiveBytes) << where;
                 EXPECT_EQ(ev.lastPlan()->peakLiveTextures, ev.lastStats().peakLiveTextures) << where;
             }
