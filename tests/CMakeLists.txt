@@ -32,6 +32,12 @@ endif()
 add_test(NAME Bench.ReadmeHeadlinesComeFromResults
          COMMAND ${GOUACHE_PYTHON3} ${PROJECT_SOURCE_DIR}/bench/headlines.py
                  --results ${PROJECT_SOURCE_DIR}/bench/results --check ${PROJECT_SOURCE_DIR}/README.md)
+# docs/numerics.md's per-node error tables are what bench/numerics_tables.py makes of the committed
+# run (bench/results/numerics-formats.csv), their tolerances are the ones the nodes state today, and
+# every measured error is within its bound.
+add_test(NAME Docs.NumericsTablesComeFromResults
+         COMMAND ${GOUACHE_PYTHON3} ${PROJECT_SOURCE_DIR}/bench/numerics_tables.py
+                 --check ${PROJECT_SOURCE_DIR}/docs/numerics.md --gouache $<TARGET_FILE:gouache_cli>)
 # Every row of the committed node bench (bench/results/nodes.csv) within its node's stated
 # tolerance for that row's params and format.
 add_test(NAME Bench.NodeErrorsWithinTheirTolerances
