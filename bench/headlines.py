@@ -5,7 +5,9 @@ node headlines, a second block), so that every number there
 comes from a result file through this script. Prints the block; with --update README.md replaces
 the text between <!-- speed-headlines:begin --> and <!-- speed-headlines:end -->; with --check
 README.md exits 1 (printing both) when the README's block is not what the result files give (a
-test runs it: tests/CMakeLists.txt, Bench.ReadmeHeadlinesComeFromResults).
+test runs it: tests/CMakeLists.txt, Bench.ReadmeHeadlinesComeFromResults). The block's last line
+says, for each result file, whether the code it measures has changed since its commit (git); that
+line is written by --update and left out of --check, which must not fail on a later commit.
 
   bench/headlines.py [--results bench/results] [--update README.md | --check README.md]
 """
@@ -107,7 +109,55 @@ def block(results):
                ("; OpenImageIO is not loaded by any of them." if not loads else "; OpenImageIO is still loaded."))
     out.extend(skipping_and_fusion(results))
     out.extend(agreement(results))
+    out.append(freshness(results))
     return "\n".join(out) + "\n"
+
+
+# What the speed tables measure: a commit to any of these after a table's stamp makes it stale.
+MEASURED_CODE = ["core", "gpu", "graph", "nodes", "serialization", "cli", "bench/peers.py", "bench/io_bench.sh",
+                 "bench/startup_bench.sh", "bench/gouache_bench.cpp", "bench/roi_bench.cpp", "bench/fusion_bench.cpp",
+                 "bench/sequence_bench.cpp"]
+FRESHNESS = "- **Freshness**"
+
+
+def changes_since(commit):
+    """How many commits to the measured code came after `commit` ("+changes" ignored), or None
+    when git cannot say (no history: an export, a shallow clone)."""
+    import subprocess
+    base = (commit or "").replace("+changes", "")
+    if not base or base == "unknown":
+        return None
+    paths = [p for p in MEASURED_CODE if os.path.exists(os.path.join(ROOT, p))]
+    r = subprocess.run(["git", "rev-list", "--count", f"{base}..HEAD", "--", *paths], cwd=ROOT,
+                       capture_output=True, text=True)
+    return int(r.stdout.strip()) if r.returncode == 0 and r.stdout.strip().isdigit() else None
+
+
+def freshness(results):
+    """One line: each result file's commit, and whether the code it measures changed since."""
+    parts = []
+    for name in ("peers.csv", "io.csv", "startup.csv", "roi.csv", "fusion.csv", "sequence.csv", "nodes.csv"):
+        path = os.path.join(results, name)
+        if not os.path.exists(path):
+            continue
+        rs = rows(path)
+        commit = next((r.get("commit") for r in rs if r.get("commit")), None)
+        if not commit and name == "startup.csv" and rs:  # "this build (b412ca8)"
+            m = re.search(r"\(([0-9a-f]{7,}[^)]*)\)", rs[0].get("binary", ""))
+            commit = m.group(1) if m else None
+        if not commit:
+            parts.append(f"{name}: no commit recorded")
+            continue
+        n = changes_since(commit)
+        state = ("current" if n == 0 else f"stale: {n} commit(s) to the measured code since" if n
+                 else "git cannot say whether the code changed since")
+        parts.append(f"{name} at {commit} ({state})")
+    return f"{FRESHNESS}, as of this block's last generation (git, over {', '.join(MEASURED_CODE[:6])} and the bench sources): " + "; ".join(parts) + "."
+
+
+def without_freshness(text):
+    """The block as --check compares it: the freshness line depends on the commits made since."""
+    return "\n".join(l for l in text.split("\n") if not l.startswith(FRESHNESS))
 
 
 def measured(r):
@@ -246,7 +296,7 @@ def main():
             if not m:
                 print(f"headlines: {args.check} has no {begin} ... {end} block")
                 bad += 1
-            elif m.group(1) != text:
+            elif without_freshness(m.group(1)) != without_freshness(text):
                 print(f"headlines: {args.check}'s {begin} block differs from what {args.results} gives; "
                       f"run bench/headlines.py --update {args.check}\n--- in the README:\n{m.group(1)}"
                       f"--- generated:\n{text}")
