@@ -67,6 +67,14 @@ def block(results):
             lines.append(f"{r['operation']}: this build takes {ours_over_peer:.2f}× the time of {before} "
                          f"({num(r['gouache_wall_ms']):.0f} vs {num(r['wall_ms']):.0f} ms)")
             continue
+        if "timed only" in r["note"]:
+            # Not the same result (issue 13: a peer that computes something else is left out of
+            # the ratios and their targets): its time is shown, beside ours, and why.
+            why = r["note"].split(":")[0].split(";")[-1].strip() if ";" in r["note"].split(":")[0] else r["note"].split(":")[0]
+            lines.append(f"{r['operation']} vs {tool}: not compared, the peer computes another result ({why.strip()}); "
+                         f"timed only: {num(r['gouache_wall_ms']):.0f} vs {num(r['wall_ms']):.0f} ms, peak RSS "
+                         f"{num(ours[r['operation']]['peak_rss_mib']):.0f} vs {num(r['peak_rss_mib']):.0f} MiB")
+            continue
         verdict = ""
         if target is not None:
             verdict = f" (target ≤ {target:g}×: {'met' if ours_over_peer <= target else 'not met'})"

@@ -155,13 +155,23 @@ def operations(size):
                                                "compression": "none"}}}),
         "ours": "over8.gouache.tif",
         "peers": [
+            # The same maths as ours, step by step: read straight, linearise, premultiply, over,
+            # unpremultiply, encode, store straight.
+            ("oiiotool", ["oiiotool", "--iconfig", "oiio:UnassociatedAlpha", "1", "a8.tif",
+                          "--colorconvert:unpremult=0", "sRGB", "linear", "--premult",
+                          "--iconfig", "oiio:UnassociatedAlpha", "1", "b8.tif",
+                          "--colorconvert:unpremult=0", "sRGB", "linear", "--premult", "--over", "--unpremult",
+                          "--colorconvert:unpremult=0", "linear", "sRGB", "-d", "uint8",
+                          "--attrib", "oiio:UnassociatedAlpha", "1", "--compression", "none", "-o", "over8.oiio.tif"],
+             "over8.oiio.tif",
+             "the same maths: read straight, --colorconvert sRGB linear, --premult, --over, --unpremult, back to sRGB"),
             ("oiiotool", ["oiiotool", "a8.tif", "b8.tif", "--over", "-d", "uint8", "--compression", "none",
-                          "-o", "over8.oiio.tif"], "over8.oiio.tif",
-             "--over on the stored (sRGB) values, premultiplied on reading: other maths, timed only"),
+                          "-o", "over8.oiio-stored.tif"], "over8.oiio-stored.tif",
+             "--over alone, on the stored (sRGB) values premultiplied on reading: other maths, timed only"),
             ("vips", ["vips", "composite2", "b8.tif", "a8.tif", "over8.vips.tif", "over"], "over8.vips.tif",
              "composite2 over, in its default compositing space: other maths, timed only"),
         ],
-        "oracles": [],  # each tool composites 8-bit sRGB in its own space: nothing to agree on
+        "oracles": [("oiiotool", "our 8-bit over vs oiiotool's same steps (within one 8-bit code)")],
     })
     ops.append({
         "name": "perlin noise",
@@ -315,8 +325,12 @@ def main():
             log("could not make the inputs: " + out)
             return 1
     for name, seed in (("a8.tif", 3), ("b8.tif", 4)):  # 8-bit straight RGBA, as a renderer's preview or a scan
+        # oiio:UnassociatedAlpha: stored as they are and marked straight (ExtraSamples = unassociated);
+        # without it the TIFF says associated, and noise with colour above alpha is not a valid
+        # premultiplied image (every reader then unpremultiplies to values far above 1).
         ok, _, out = run(["oiiotool", "--pattern", f"noise:type=uniform:min=0:max=1:seed={seed}", f"{size}x{size}", "4",
-                          "-d", "uint8", "--compression", "none", "-o", name], work)
+                          "-d", "uint8", "--attrib", "oiio:UnassociatedAlpha", "1", "--compression", "none", "-o", name],
+                         work)
         if not ok:
             log("could not make the 8-bit inputs: " + out)
             return 1
