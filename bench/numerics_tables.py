@@ -26,6 +26,8 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CSV = os.path.join(ROOT, "bench", "results", "numerics-formats.csv")
+LOG = os.path.join(ROOT, "bench", "results", "logs", "numerics.log")
+LOG_FILTER = "Stress*:GlazeStress*:NoiseNode.FarFromTheOrigin*"
 FIELDS = ["commit", "date", "test", "node", "output", "format", "error", "bound", "tol_float", "tol_half", "half_vs_float"]
 HALF = re.compile(r"^\[half\] (\S+)\s+(\S+)\s+(\S+)\s+(\S+)\s+(\S+)\s+(\S+)\s+(\S+)\s*$")
 AT512 = re.compile(r"^\[512\] (\S+)\s+(\S+)\s+(\S+)\s+(\S+) \(bound (\S+)\)\s*$")
@@ -44,8 +46,10 @@ def run_stamp():
 
 
 def run_tests(binary):
-    out = subprocess.run([binary, "--gtest_filter=StressFormats.EveryNodeTypeInHalf*:StressFormats.EveryNodeTypeAt512*"],
-                         capture_output=True, text=True)
+    # Every stress suite docs/numerics.md quotes: its tables come from the [half] and [512] lines,
+    # and the tagged lines of all of them ([iter], [grid], [noise], [km], [banding], [nan], ...) are
+    # kept as the log beside the document, from the same run.
+    out = subprocess.run([binary, "--gtest_filter=" + LOG_FILTER], capture_output=True, text=True)
     if out.returncode != 0:
         sys.stderr.write(out.stdout[-4000:] + out.stderr[-2000:])
         sys.exit("numerics_tables: the stress tests failed; nothing written")
@@ -68,6 +72,10 @@ def run_tests(binary):
         w = csv.DictWriter(f, fieldnames=FIELDS)
         w.writeheader()
         w.writerows(rows)
+    tagged = [l for l in out.stdout.splitlines() if re.match(r"^\[[a-z0-9]+\] ", l)]
+    with open(LOG, "w") as f:
+        f.write(f"# {os.path.basename(binary)} --gtest_filter={LOG_FILTER}\n# measured at {commit} on {date}, llvmpipe\n")
+        f.write("\n".join(tagged) + "\n")
     print(f"numerics_tables: wrote {os.path.relpath(CSV, ROOT)} ({len(rows)} rows at {commit})")
 
 
@@ -98,7 +106,10 @@ def blocks(rows):
         f, h = by.get("float"), by.get("half")
         cell = lambda r, k: g3(r[k]) if r else ""
         u.append(f"| {node} | {output} | {cell(f, 'error')} | {cell(f, 'bound')} | {cell(h, 'error')} | {cell(h, 'bound')} |")
-    return {"numerics-formats-48x40": "\n".join(t), "numerics-formats-512": "\n".join(u)}
+    log = (f"The measured column comes from [logs/numerics.log](../bench/results/logs/numerics.log): the tagged "
+           f"lines of every stress suite quoted here, from the run of the tables below ({rows[0]['commit']}, "
+           f"{rows[0]['date']}; `bench/numerics_tables.py --run`).")
+    return {"numerics-formats-48x40": "\n".join(t), "numerics-formats-512": "\n".join(u), "numerics-log": log}
 
 
 def marked(name):
@@ -123,6 +134,12 @@ def check(doc, gouache):
                         "(run bench/numerics_tables.py --update docs/numerics.md)")
     nodes = subprocess.run([gouache, "nodes", "--json"], capture_output=True, text=True, check=True).stdout
     stated = {n["name"]: n["tolerance"] for n in json.loads(nodes)}
+    try:
+        stamp = open(LOG).read().split("\n")[1]
+        if f"measured at {rows[0]['commit']} on {rows[0]['date']}" not in stamp:
+            problems.append(f"{os.path.relpath(LOG, ROOT)} is not from the run of {os.path.relpath(CSV, ROOT)}")
+    except (OSError, IndexError):
+        problems.append(f"no {os.path.relpath(LOG, ROOT)}")
     for r in rows:
         if r["test"] == "48x40":
             tol = stated.get(r["node"])
