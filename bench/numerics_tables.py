@@ -109,7 +109,29 @@ def blocks(rows):
     log = (f"The measured column comes from [logs/numerics.log](../bench/results/logs/numerics.log): the tagged "
            f"lines of every stress suite quoted here, from the run of the tables below ({rows[0]['commit']}, "
            f"{rows[0]['date']}; `bench/numerics_tables.py --run`).")
-    return {"numerics-formats-48x40": "\n".join(t), "numerics-formats-512": "\n".join(u), "numerics-log": log}
+    return {"numerics-formats-48x40": "\n".join(t), "numerics-formats-512": "\n".join(u), "numerics-log": log,
+            "numerics-banding": banding_block()}
+
+
+BANDING = re.compile(r"^\[banding\] ramp \[0, ([0-9.e+-]+)\] (\w+)\s*: (\d+) distinct levels of (\d+) \(the format keeps (\d+)\), "
+                     r"(\d+) reversals, max \|out - ideal\| (\S+) \((\S+) steps, at x = (\d+)\), steps in \[(\S+), (\S+)\] x the "
+                     r"ideal step, 8-bit mismatches (\d+)")
+
+
+def banding_block():
+    """The banding table, from the log's [banding] lines."""
+    rows = []
+    for line in open(LOG).read().splitlines():
+        if m := BANDING.match(line):
+            top, fmt, levels, of, keeps, rev, err, steps, at, lo, hi, mism = m.groups()
+            ramp = "[0, 1]" if float(top) == 1 else f"[0, 1/{round(1 / float(top))}]"
+            rows.append(f"| {ramp} | {fmt} | {levels} of {of} (the format keeps {keeps}) | {rev} | {g3(err)} ({g3(steps)} steps, "
+                        f"at x = {at}) | [{g3(lo)}, {g3(hi)}] | {mism} |")
+    if not rows:
+        sys.exit("numerics_tables: no [banding] lines in the log")
+    return "\n".join(["From [logs/numerics.log](../bench/results/logs/numerics.log) (`StressFormats.Gradient*`).", "",
+                      "| ramp | format | distinct levels | reversals | max \\|out − ideal\\| | steps / ideal step | 8-bit mismatches |",
+                      "|---|---|---|---|---|---|---|"] + rows)
 
 
 def marked(name):
