@@ -66,9 +66,29 @@ file(GLOB GOUACHE_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/nodes/*/*.cpp  # helper files of a family: nodes/<family>/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/serialization/*.cpp)
 add_library(gouache STATIC ${GOUACHE_SOURCES})
-# Includes are "graph/Plan.h"-style: the source root here, include/gouache once installed.
-target_include_directories(gouache PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
-                                          $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/gouache>)
+# Includes are "graph/Plan.h"-style: the source root for what uses the library, include/gouache
+# once installed. The library's own sources do not see the root: each sees a view of it that
+# holds its own layer and the layers below only (core <- gpu <- graph <- nodes, serialization),
+# made of symbolic links under the build folder, so an include that points up (gpu/ including
+# graph/...) fails to compile. The test Build.UpwardIncludeFailsToCompile tries one.
+target_include_directories(gouache INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+                                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/gouache>)
+set(GOUACHE_LAYER_VIEW_core core)
+set(GOUACHE_LAYER_VIEW_gpu core gpu)
+set(GOUACHE_LAYER_VIEW_graph core gpu graph)
+set(GOUACHE_LAYER_VIEW_nodes core gpu graph nodes)
+set(GOUACHE_LAYER_VIEW_serialization core gpu graph serialization)
+foreach(layer core gpu graph nodes serialization)
+  set(view ${CMAKE_BINARY_DIR}/layer-views/${layer})
+  file(MAKE_DIRECTORY ${view})
+  foreach(below ${GOUACHE_LAYER_VIEW_${layer}})
+    if(NOT EXISTS ${view}/${below})
+      file(CREATE_LINK ${CMAKE_CURRENT_SOURCE_DIR}/${below} ${view}/${below} SYMBOLIC)
+    endif()
+  endforeach()
+  file(GLOB_RECURSE layer_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/*.cpp)
+  set_source_files_properties(${layer_sources} PROPERTIES INCLUDE_DIRECTORIES ${view})
+endforeach()
 target_compile_definitions(gouache PUBLIC GOUACHE_VERSION="${GOUACHE_VERSION_STRING}")
 target_link_libraries(gouache PUBLIC PkgConfig::EPOXY PkgConfig::EGL OpenEXR::OpenEXR PkgConfig::TIFF PkgConfig::DEFLATE PkgConfig::PNG PkgConfig::JPEG Imath::Imath nlohmann_json::nlohmann_json
                       OpenColorIO::OpenColorIO ${CMAKE_DL_LIBS})
