@@ -75,6 +75,8 @@ Status checkOutputPatterns(const Graph& g, const FrameList& frames, bool fromDas
     return {};
 }
 
+// Prints each line of a (possibly multi-line) message with a prefix ("gouache: " first); returns
+// the exit code for its kind. Every command reports through it.
 int reportError(const std::string& prefix, const Error& e) {
     std::size_t start = 0;
     const std::string& m = e.message;

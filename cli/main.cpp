@@ -49,18 +49,8 @@ const char* kExitCodes = R"(Exit codes:
   9  a path outside the folders --allow-read / --allow-write permit (refused before it is opened)
 Messages go to stderr, one line each, naming the file, JSON pointer or node.)";
 
-// Prints each line of a (possibly multi-line) message with a prefix; returns the exit code.
-int report(const std::string& prefix, const Error& e) {
-    std::size_t start = 0;
-    const std::string& m = e.message;
-    do {
-        std::size_t end = m.find('\n', start);
-        std::string line = m.substr(start, end == std::string::npos ? std::string::npos : end - start);
-        std::fprintf(stderr, "gouache: %s%s\n", prefix.c_str(), printable(line).c_str());
-        start = end == std::string::npos ? m.size() : end + 1;
-    } while (start < m.size());
-    return exitCodeFor(e.kind);
-}
+// Each line of a (possibly multi-line) message with a prefix; the exit code (cli/Sequence.h).
+int report(const std::string& prefix, const Error& e) { return cli::reportError(prefix, e); }
 
 // What every command prints to stdout (a plan, a job script, node docs, progress) is an output
 // like a file: a write that failed (a full disk, a closed pipe) is exit 6 with a line saying so,
@@ -1044,7 +1034,11 @@ int run(int argc, char** argv) {
         if (*info) return cmdInfo(infoGpu);
         if (farmArgs.slurm && (*farmArgs.slurm || *farmArgs.opencue || *farmArgs.deadline))
             return cli::cmdFarm(farmArgs, [](const cli::FarmArgs& fa, std::optional<Graph>& g) {
-                GraphOptions go{fa.graph, fa.sets, fa.size, fa.format, "", ""};
+                GraphOptions go;
+                go.graphPath = fa.graph;
+                go.sets = fa.sets;
+                go.size = fa.size;
+                go.format = fa.format;
                 go.allowRead = fa.allowRead;  // refused now, not on the farm
                 go.allowWrite = fa.allowWrite;
                 if (int rc = loadGraph(go, g)) return rc;

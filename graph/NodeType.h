@@ -225,9 +225,17 @@ struct PixelCode {
 };
 
 struct PixelFunction {
+    using Uniforms =
+        std::function<std::vector<gpu::Uniform>(const ParamSet&, const GraphSettings&, const std::vector<bool>& connected)>;
+    // The common case: a fixed shader and its uniforms, every other member at its default.
+    static PixelFunction of(std::string glsl, Uniforms uniforms) {
+        PixelFunction f;
+        f.glsl = std::move(glsl);
+        f.uniforms = std::move(uniforms);
+        return f;
+    }
     std::string glsl;
-    std::function<std::vector<gpu::Uniform>(const ParamSet&, const GraphSettings&, const std::vector<bool>& connected)>
-        uniforms;
+    Uniforms uniforms;
     std::vector<std::array<float, 4>> unconnected;  // per input port; missing entries: (1, 1, 1, 1)
     // Set where the code itself depends on the params (an OpenColorIO transform's shader and LUT
     // textures): it replaces glsl and uniforms. Its LUTs are bound after the pass's samplers; in

@@ -120,7 +120,7 @@ void useFamilyPixelFunction(NodeType& t, const char* body,
         u.push_back(gpu::Uniform::scalar("u_$opacity", p.getFloat("opacity")));
         return u;
     };
-    fusion::usePixelFunction(t, {std::string(kPrologue) + body, std::move(uniforms), {}});
+    fusion::usePixelFunction(t, PixelFunction::of(std::string(kPrologue) + body, std::move(uniforms)));
 }
 
 using Px = std::array<double, 4>;

@@ -1,11 +1,11 @@
-// The colour family: per-pixel colour manipulation (the seed's "Manipulating Color" examples).
+// The colour family: per-pixel colour manipulation (Jargstorff's "Manipulating Color" examples).
 //
-//   gamma    out = c^gamma per channel (vec3: the seed's per-channel monitor gamma correction), or
+//   gamma    out = c^gamma per channel (vec3: Jargstorff's per-channel monitor gamma correction), or
 //            c^(1/gamma) with `invert`
-//   degamma  out = c^gamma with one exponent, 2.2 by default (the seed's De-Gamma: display-encoded
+//   degamma  out = c^gamma with one exponent, 2.2 by default (Jargstorff's De-Gamma: display-encoded
 //            values to linear)
 //   srgb     the exact piecewise IEC 61966-2-1 sRGB curve, to linear or to sRGB
-//   ocio     OpenColorIO colour spaces, display/view transforms and LUT files (the seed's film
+//   ocio     OpenColorIO colour spaces, display/view transforms and LUT files (Jargstorff's film
 //            stock 3-D LUT): nodes/color/Ocio.cpp
 //   grade    the compositor's remap (blackpoint/whitepoint → lift/gain, multiply, offset, gamma,
 //            clamps): nodes/color/Grade.cpp
@@ -134,12 +134,12 @@ void addPowerNode(NodeRegistry& registry, bool perChannel) {
         }
         return e;
     };
-    fusion::usePixelFunction(t, {kGammaShader, [exponents](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
+    fusion::usePixelFunction(t, PixelFunction::of(kGammaShader, [exponents](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
                                      auto e = exponents(p);
                                      return std::vector<gpu::Uniform>{
                                          gpu::Uniform::vec3("u_$exponent", e[0], e[1], e[2]),
                                          gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
-                                 }, {}});
+                                 }));
     t.cpu = [exponents](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         auto e = exponents(c.params);
         return std::vector<ImageD>{mapColour(*c.inputs[0], c.params.getBool("premultiplied"),
@@ -163,11 +163,11 @@ void addSrgbNode(NodeRegistry& registry) {
     // 2.4 of the power segment times the ~2^-10 error of c/α in half, plus the output rounding).
     t.toleranceFloat = 2e-6;
     t.toleranceHalf = 4e-3;
-    fusion::usePixelFunction(t, {kSrgbShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
+    fusion::usePixelFunction(t, PixelFunction::of(kSrgbShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
                                      return std::vector<gpu::Uniform>{
                                          gpu::Uniform::integer("u_$toLinear", p.getString("direction") == "to-linear"),
                                          gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
-                                 }, {}});
+                                 }));
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const bool toLinear = c.params.getString("direction") == "to-linear";
         return std::vector<ImageD>{mapColour(*c.inputs[0], c.params.getBool("premultiplied"), [&](double v, int) {

@@ -354,7 +354,7 @@ void registerGlazeNodes(NodeRegistry& registry) {
     t.outputSizes = glazeSizes;
     t.inputsNeeded = glazeInputsNeeded;
     // Pixel-wise (every output pixel reads its inputs at that pixel), so it fuses with neighbours.
-    fusion::usePixelFunction(t, {kGlazeGlsl, glazeUniforms, {}});
+    fusion::usePixelFunction(t, PixelFunction::of(kGlazeGlsl, glazeUniforms));
     t.cpu = glazeCpu;
     registry.add(std::move(t));
 }

@@ -145,8 +145,7 @@ void registerGradeNode(NodeRegistry& registry) {
         if (g.power || c.params.getBool("clamp_black") || c.params.getBool("clamp_white")) return std::nullopt;
         return 0;
     };
-    fusion::usePixelFunction(
-        t, {kGradeShader,
+    fusion::usePixelFunction(t, PixelFunction::of(kGradeShader,
             [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
                 const GradeCoefficients g = coefficientsOf(p);
                 return std::vector<gpu::Uniform>{
@@ -157,8 +156,7 @@ void registerGradeNode(NodeRegistry& registry) {
                     gpu::Uniform::integer("u_$clampBlack", p.getBool("clamp_black") ? 1 : 0),
                     gpu::Uniform::integer("u_$clampWhite", p.getBool("clamp_white") ? 1 : 0),
                     gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
-            },
-            {}});
+            }));
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const GradeCoefficients g = coefficientsOf(c.params);
         const bool premultiplied = c.params.getBool("premultiplied");

@@ -4,7 +4,7 @@
 // Modes
 //   colorspace  src → dst colour-space conversion (names or roles of the config)
 //   display     src → (display, view), the config's display/view transform
-//   file        a LUT file (.cube, .spi3d, .spi1d, .clf, … anything OCIO reads): the seed's
+//   file        a LUT file (.cube, .spi3d, .spi1d, .clf, … anything OCIO reads): Jargstorff's
 //               "film stock" 3-D LUT
 // Every mode takes `direction` (forward / inverse).
 //
@@ -456,7 +456,9 @@ Result<OcioGpuProgram> ocioGpuProgram(const OCIO::ConstProcessorRcPtr& processor
     m.glsl = std::move(code->glsl);
     m.uniforms = std::move(code->uniforms);
     m.luts = std::move(code->luts);
-    m.args = {{fusion::Operand::Kind::Sampled, 0, {}}};
+    fusion::Operand sampled;
+    sampled.kind = fusion::Operand::Kind::Sampled;
+    m.args = {sampled};
     fusion::Generated gen = fusion::generate({m}, 1, {true});
     return OcioGpuProgram{std::move(gen.source), gen.samplers.at(0), std::move(gen.uniforms), std::move(gen.luts)};
 }
