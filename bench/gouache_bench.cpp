@@ -310,7 +310,7 @@ std::vector<Case> cases() {
                          }
                      }});
 
-    // render_mix: the seed reports that the number of key points does not change the cost.
+    // render_mix: Boyer & Sobczyk report that the number of key points does not change the cost.
     for (int points : {4, 64}) {
         c.push_back({"render_mix", "render_mix", std::to_string(points) + " points", true, [points](Graph& g, int) {
                          for (int i = 0; i < 4; ++i) pattern(g, "r" + std::to_string(i), i + 1);

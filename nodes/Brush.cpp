@@ -28,7 +28,7 @@
 // the premultiplied fragment src = (c.rgb·A, A)·k·α, and every dab is composited with over onto
 // what the dabs before it left: dst = src + dst·(1 − src.a), strokes in order and dabs in order
 // within a stroke. So overlapping dabs build up like an airbrush (a stroke at opacity 0.2 gets
-// denser where its dabs overlap); that is the seed's "draw the brush with over", with each dab an
+// denser where its dabs overlap); that is Jargstorff's "draw the brush with over", with each dab an
 // object, and it is what fixed-function blending gives for free.
 // GPU: a full-frame copy of the input into the output, then ONE instanced draw of every dab (one
 // quad per dab covering its bounding square, instance order = painting order) with GL blending
@@ -38,13 +38,13 @@
 //
 // clone_brush. A dab with alpha a = k·α at pixel p reads the image as it was after the previous
 // dab, both where it paints and where it copies from: out(p) = a·I(p + offset) + (1 − a)·I(p),
-// I bilinear with clamp-to-edge at the (fractional) source position — the seed's manual blend,
+// I bilinear with clamp-to-edge at the (fractional) source position — Jargstorff's manual blend,
 // i.e. a lerp towards the source (so cloned transparency is copied too, not laid over). Dabs run
 // strictly in order, so a stroke that crosses its own earlier dabs clones what they painted.
-// GPU: the seed's "blending using buffer ping-ponging". The output is buffer A (a copy of the
+// GPU: Jargstorff's "blending using buffer ping-ponging". The output is buffer A (a copy of the
 // input), a scratch texture is B. Each step draws the dabs of one batch as quads reading A and
 // writing B (no blending: the shader does the lerp), then copies the same quads B → A, so A and B
-// agree again wherever a dab wrote — the seed's swap-then-copy, with the result always back in A.
+// agree again wherever a dab wrote — Jargstorff's swap-then-copy, with the result always back in A.
 // B is never read outside those quads, so it needs no initial copy. A batch is a run of
 // consecutive dabs none of which reads (its square or its source taps) pixels that an earlier dab
 // of the same batch writes; then drawing them at once gives exactly the one-by-one result. Dabs

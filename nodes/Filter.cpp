@@ -49,7 +49,7 @@ void main() {
 }
 )";
 
-// The seed's linear sampling: the centre texel, then merged pairs fetched bilinearly at ±offset.
+// Jargstorff's linear sampling: the centre texel, then merged pairs fetched bilinearly at ±offset.
 // The sampler's wrap mode (clamp / repeat / transparent border) applies the boundary rule to
 // both texels of each bilinear fetch.
 constexpr int kMaxLinearTaps = 1 + (filter::kMaxRadius + 1) / 2;
@@ -476,13 +476,13 @@ void registerBoxBlur(NodeRegistry& registry) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// smooth and sharpen: the seed's repeated SmoothVolume / SharpVolume on images.
+// smooth and sharpen: Sokol's repeated SmoothVolume / SharpVolume on images.
 //
 //   smooth  S = 1/16 [1 2 1; 2 4 2; 1 2 1]             (the binomial, a discrete Gaussian σ² = 1/2)
 //   sharpen P = 2δ − S = 1/16 [−1 −2 −1; −2 28 −2; −1 −2 −1]
 // Both sum to 1, so means survive (exactly with wrap). P undoes S to first order and boosts the
 // highest frequency by 2 per iteration (a Laplacian sharpen [0 −1 0; −1 5 −1; 0 −1 0] would
-// boost it by 9 per iteration and blow up within a few of the seed's "distortions").
+// boost it by 9 per iteration and blow up within a few of Sokol's "distortions").
 
 Kernel2D smoothKernel() {
     return {3, {1 / 16.0, 2 / 16.0, 1 / 16.0, 2 / 16.0, 4 / 16.0, 2 / 16.0, 1 / 16.0, 2 / 16.0, 1 / 16.0}};
@@ -526,7 +526,7 @@ void registerIterated(NodeRegistry& registry, const char* name, Kernel2D (*kerne
     t.description = what;
     t.inputs = {{"in", false, "image (premultiplied RGBA, filtered as is)"}};
     t.params = {
-        intParam("iterations", 1, 0, 100, "how many times the 3x3 kernel is applied (the seed's distortions); 0 = "
+        intParam("iterations", 1, 0, 100, "how many times the 3x3 kernel is applied (Sokol's distortions); 0 = "
                                           "pass through"),
         boundaryParam(),
     };
@@ -752,9 +752,9 @@ void registerConvolve(NodeRegistry& registry) {
 
 // ---------------------------------------------------------------------------------------------
 // edge_detect
-//   gradient: the seed's central differences e = |in(x+1,y) − in(x−1,y)| + |in(x,y+1) − in(x,y−1)|
-//             per colour channel. (The seed's shader subtracts vdeltav in its u term — a typo; the
-//             intent, both terms along their own axis, is what runs here.) No ½ factor, as in the seed.
+//   gradient: Jargstorff's central differences e = |in(x+1,y) − in(x−1,y)| + |in(x,y+1) − in(x,y−1)|
+//             per colour channel. (Jargstorff's shader subtracts vdeltav in its u term — a typo; the
+//             intent, both terms along their own axis, is what runs here.) No ½ factor, as in Jargstorff's.
 //   sobel:    gx = [−1 0 1; −2 0 2; −1 0 1] ⋆ in, gy = its transpose, e = sqrt(gx² + gy²) per channel.
 // out.rgb = scale · e on the premultiplied colour; out.a = 1 (alpha "one": an opaque edge map), the
 // input's alpha ("keep": rgb may then exceed alpha, i.e. it is no longer a valid premultiplied
@@ -790,7 +790,7 @@ void registerEdgeDetect(NodeRegistry& registry) {
     NodeType t;
     t.name = "edge_detect";
     t.family = "filter";
-    t.description = "Edge magnitude per colour channel: the seed's |du|+|dv| gradient or Sobel (keeps input size)";
+    t.description = "Edge magnitude per colour channel: Jargstorff's |du|+|dv| gradient or Sobel (keeps input size)";
     t.inputs = {{"in", false, "image (premultiplied RGBA)"}};
     t.params = {
         enumParam("mode", "gradient", {"gradient", "sobel"},
@@ -865,14 +865,14 @@ void registerFilterNodes(NodeRegistry& registry) {
     // Measured (FilterSmooth.*, llvmpipe, noise): fp32 max rel 1.1e-7 / 1.3e-7 / 1.2e-7 after 1 / 4 /
     // 16 iterations (fp32 rounding stays put); half 7.3e-4 / 1.5e-3 / 4.1e-3 (grows ~ N·2^-12).
     registerIterated(registry, "smooth", smoothKernel,
-                     "Applies the 3x3 binomial 1/16 [1 2 1; 2 4 2; 1 2 1] N times, one pass each (the seed's "
+                     "Applies the 3x3 binomial 1/16 [1 2 1; 2 4 2; 1 2 1] N times, one pass each (Jargstorff's "
                      "SmoothVolume; keeps input size; tolerance per iteration)",
                      1e-6, 1e-3);
     // Measured (FilterSharpen.*, llvmpipe, noise): fp32 2.0e-7 / 7.2e-7, half 1.7e-3 / 4.1e-3 after
     // 1 / 3 iterations (sharpening also amplifies earlier rounding, by up to 2 per iteration).
     registerIterated(registry, "sharpen", sharpenKernel,
                      "Applies the 3x3 sharpening kernel 2 delta - smooth = 1/16 [-1 -2 -1; -2 28 -2; -1 -2 -1] N times, "
-                     "one pass each (the seed's SharpVolume; keeps input size; tolerance per iteration)",
+                     "one pass each (Sokol's SharpVolume; keeps input size; tolerance per iteration)",
                      1e-6, 2.5e-3);
     registerUnsharpMask(registry);
     registerConvolve(registry);

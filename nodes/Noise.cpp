@@ -11,13 +11,13 @@
 //     P(px, py) = ((px + ½)/W · scale.x, (py + ½)/H · scale.y, z) + offset
 // i.e. `scale` counts lattice cells (cycles of the first octave) across the image, and `z` is the
 // slice (or time) along the third axis. Octave i (i = 0 … octaves−1) samples noise(P·βⁱ) with
-// amplitude 1/αⁱ, as the seed's PerlinNoise3D does (sum += noise(p)/scale; scale *= α; p *= β).
+// amplitude 1/αⁱ, as Sokol's PerlinNoise3D does (sum += noise(p)/scale; scale *= α; p *= β).
 //
 // Modes (r is the octave sum, S = Σ 1/αⁱ its amplitude bound):
 //   fbm         Σ noise(P·βⁱ)/αⁱ                        unit range: clamp(½ + ½·Σ/S, 0, 1)
 //   turbulence  Σ |noise(P·βⁱ)|/αⁱ  (Perlin's turbulence) unit range: clamp(Σ/S, 0, 1)
-//   seed_remap  the seed's volume remap  r = |Σ noise(P·βⁱ)/αⁱ| (its abs() wraps the whole
-//               PerlinNoise3D sum), val = r·volparam, out = (3 − val)·dd. The seed writes bytes
+//   seed_remap  Sokol's volume remap  r = |Σ noise(P·βⁱ)/αⁱ| (its abs() wraps the whole
+//               PerlinNoise3D sum), val = r·volparam, out = (3 − val)·dd. Sokol writes bytes
 //               with dd = 255/volparam, which lands in [0, 255] only for volparam = 3; we take the
 //               255 to 1.0 (float images) and volparam to 3 in dd, so dd = 1/3 and
 //               out = 1 − r·volparam/3: 1 where the noise is 0, falling to 0 at r = 3/volparam;
@@ -25,7 +25,7 @@
 //   range "raw" skips the mapping and the clamp (fbm and turbulence give the sum itself).
 // Perlin's 3-D noise stays within about ±1.04, so the unit clamp only touches rare extremes.
 //
-// Tiling (the seed's pwrap): with `wrap` the lattice x and y are periodic across the image. The
+// Tiling (Sokol's pwrap): with `wrap` the lattice x and y are periodic across the image. The
 // period of the first octave is scale rounded to whole cells (≥ 1), and it is also the number of
 // cells drawn across the image; octave i gets the period Pᵢ = max(1, round(P·βⁱ)) and samples at
 // P·(Pᵢ/P) instead of P·βⁱ (the same for whole β), so every octave has whole cells across the
@@ -361,13 +361,13 @@ void registerNoiseNodes(NodeRegistry& registry) {
     t.name = "noise";
     t.family = "noise";
     t.description =
-        "Perlin's improved noise (2002) as fBm, turbulence or the watercolor seed's remap; grey in RGB, alpha 1; "
+        "Perlin's improved noise (2002) as fBm, turbulence or Sokol's remap; grey in RGB, alpha 1; "
         "size from width/height or the graph's size.";
     t.params = {
         enumParam("mode", "fbm", {"fbm", "turbulence", "seed_remap"},
                   "fbm: sum of noise(p·beta^i)/alpha^i; turbulence: sum of |noise(p·beta^i)|/alpha^i; seed_remap: "
-                  "the watercolor seed's (3 − |fbm|·volparam)/3"),
-        intParam("octaves", 6, 1, kMaxOctaves, "number of octaves n (the seed's harm)"),
+                  "Sokol's (3 − |fbm|·volparam)/3"),
+        intParam("octaves", 6, 1, kMaxOctaves, "number of octaves n (Sokol's harm)"),
         floatParam("alpha", 2.0, 0.1, 16.0, "amplitude divisor per octave: octave i is weighted 1/alpha^i"),
         floatParam("beta", 2.0, 0.1, 16.0, "frequency multiplier per octave: octave i samples p·beta^i"),
         vec2Param("scale", {4.0, 4.0}, 0.0, 1e6,
@@ -378,7 +378,7 @@ void registerNoiseNodes(NodeRegistry& registry) {
         floatParam("z", 0.0, -1e9, 1e9, "lattice z of the slice (time for animation); 0 gives the z = 0 slice"),
         intParam("seed", 0, 0, 2147483647, "0: Perlin's own permutation; another value shuffles it deterministically"),
         boolParam("wrap", false,
-                  "tile seamlessly in x and y (the seed's pwrap): the lattice is periodic with the image, each "
+                  "tile seamlessly in x and y (Sokol's pwrap): the lattice is periodic with the image, each "
                   "octave with round(scale·beta^i) cells"),
         intParam("z_period", 0, 0, 65536,
                  "when > 0, the lattice z is periodic with this many cells (octave i: round(z_period·beta^i)), "
@@ -387,7 +387,7 @@ void registerNoiseNodes(NodeRegistry& registry) {
                   "unit: fbm → clamp(0.5 + 0.5·sum/S), turbulence → clamp(sum/S), seed_remap → clamp to [0, 1], "
                   "with S = sum of 1/alpha^i; raw: the value itself, unclamped"),
         floatParam("volparam", 3.0, 0.01, 100.0,
-                   "seed_remap only: the seed's volparam, val = |fbm|·volparam; out = (3 − val)/3 (contrast)"),
+                   "seed_remap only: Sokol's volparam, val = |fbm|·volparam; out = (3 − val)/3 (contrast)"),
         intParam("width", 0, 0, 65536, "width in pixels; 0 takes the graph's width"),
         intParam("height", 0, 0, 65536, "height in pixels; 0 takes the graph's height"),
     };

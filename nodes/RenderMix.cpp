@@ -1,14 +1,13 @@
 // The render_mix family: `render_mix`, mixing renderings by distance to key points (Boyer &
-// Sobczyk, "Enhancing Information on Large Scenes by Mixing Renderings"; the formulas of
-// /work/shared/seeds/mixing-renderings.txt are the spec).
+// Sobczyk, "Enhancing Information on Large Scenes by Mixing Renderings": its formulas are the spec).
 //
 // For every pixel F:
 //   1. d = the distance from F to the key points (nodes/rendermix/Distance.h: modes points,
-//      polyline, loop; the seed's segment rule). Computed once per pixel, shared by all inputs.
-//   2. for each connected rendering k (ports in0..in7), v_k = weight(d, dist_k), the seed's
+//      polyline, loop; Boyer & Sobczyk's segment rule). Computed once per pixel, shared by all inputs.
+//   2. for each connected rendering k (ports in0..in7), v_k = weight(d, dist_k), Boyer & Sobczyk's
 //      trapezoid on dist_k = [dr0, dr1, dr2, dr3] (nodes/rendermix/Weight.h).
 //   3. out = Σ v_k · in_k (premultiplied RGBA, every component), clamped to [0, 1] per component
-//      (the seed's rule; `clamp: false` keeps HDR sums).
+//      (Boyer & Sobczyk's rule; `clamp: false` keeps HDR sums).
 //   4. blending with the background (when the `background` input is connected):
 //        out = out + background · (1 − clamp(Σ v_k, 0, 1))
 //      i.e. the mixed renderings act as a layer whose coverage is the summed weight: where no
@@ -25,7 +24,7 @@
 // Key points: `points`, 3 numbers (x, y, z) per point, 1 to 256 points; z is ignored (taken as 0)
 // in the image spaces.
 //
-// Cost. The points are a uniform vec4 array looped over per pixel (the seed's loop), never a pass
+// Cost. The points are a uniform vec4 array looped over per pixel (Boyer & Sobczyk's loop), never a pass
 // per point; two passes in all (out, wb_dist). On llvmpipe the loop is what a pass costs, so it
 // is pruned without changing any weight:
 //  * image spaces: per tile (4×4 pixels up to 1024², 8×8 at 2048²), the host keeps only the
@@ -33,7 +32,7 @@
 //    gradient-spread bound that is sharp far from the geometry, and a shared-vertex rule for
 //    polylines) or that matter at all (within the largest dr3 in use). Up to 3 indices sit in the
 //    tile's own texel and the elements are a uniform array, so the common pixel does one fetch
-//    beyond its renderings. The seed reports that the key-point count does not change the frame
+//    beyond its renderings. Boyer & Sobczyk report that the key-point count does not change the frame
 //    rate; with this culling a pixel visits ~1 element whatever the count: on the bench's sine
 //    polyline (1024², normalized, max dr3 0.5) 1.00 / 1.01 / 1.10 elements per tile on average
 //    for 1 / 4 / 64 key points (it was 1.2 / 2.9 with the corner bound alone).
@@ -58,7 +57,7 @@
 //    weight is 0.
 // Not measured on a GPU (no device here); bench/results/nodes.md has the llvmpipe times.
 
-// Second output `wb_dist` (the seed's "wb dist", white-to-black distance): v = weight(d,
+// Second output `wb_dist` (Boyer & Sobczyk's "wb dist", white-to-black distance): v = weight(d,
 // wb_distances); the straight colour is the grey v with alpha v, so it is opaque white inside
 // [dr1, dr2] and a darker, more transparent grey towards dr0 and dr3 (alpha in [0, 1) there) and
 // transparent black outside [dr0, dr3]. Premultiplied: (v², v², v², v). Over a rendering it makes
@@ -97,7 +96,7 @@ constexpr int kBackgroundPort = kMaxInputs;
 constexpr int kPositionPort = kMaxInputs + 1;
 constexpr std::size_t kMaxPoints = 256;
 
-// The key points are a uniform array (the seed's loop over key points, one per pixel, never a
+// The key points are a uniform array (Boyer & Sobczyk's loop over key points, one per pixel, never a
 // pass per point): 256 vec4 = 1024 components, plus 8 vec4 of distances. That is above the GL
 // minimum (1024) but within what desktop implementations give a fragment shader (llvmpipe
 // 16384, NVIDIA 4096).
@@ -109,7 +108,7 @@ uniform int u_mode;   // 0 points, 1 polyline, 2 loop
 uniform sampler2D u_position;
 #endif
 
-// The seed's segment rule; a zero-length segment is its point.
+// Boyer & Sobczyk's segment rule; a zero-length segment is its point.
 float segmentDistance(vec3 a, vec3 b, vec3 f) {
     vec3 ab = b - a, af = f - a;
     float t = dot(ab, af);
@@ -133,7 +132,7 @@ uniform sampler2D u_list;   // elements 1 .. count − 1 of the tiles with more 
 uniform int u_listWidth;
 uniform int u_tileSize;
 uniform vec4 u_segs[256];   // element i as (a.xy, b − a); a point has b − a = 0
-// The seed's three cases folded into one clamp of the projection (the same distance; for a point
+// Boyer & Sobczyk's three cases folded into one clamp of the projection (the same distance; for a point
 // t = 0 and it is |af|), squared: the loop takes one square root in all.
 float recordDistance2(vec4 e, vec2 f) {
     vec2 af = f - e.xy;
@@ -171,7 +170,7 @@ uniform int u_fineMask, u_fineShift;
 #ifdef SEGMENTS
 uniform vec4 u_segD[256];   // segment i is u_points[i] → u_points[i] + u_segD[i]
 #endif
-// Squared, one square root in all; the seed's three cases are one clamp of the projection.
+// Squared, one square root in all; Boyer & Sobczyk's three cases are one clamp of the projection.
 // Points and segments are #defines rather than a branch on u_mode: llvmpipe would run both.
 float worldDistance2(int i, vec3 f) {
     vec3 af = f - u_points[i].xyz;
@@ -237,7 +236,7 @@ float keyDistance(vec3 f) {
 }
 #endif
 
-// The seed's trapezoid weight; r = (dr0, dr1, dr2, dr3).
+// Boyer & Sobczyk's trapezoid weight; r = (dr0, dr1, dr2, dr3).
 float mixWeight(float d, vec4 r) {
     if (!(d >= r.x && d <= r.w)) return 0.0;
     if (d < r.y) return r.y > r.x ? (d - r.x) / (r.y - r.x) : 1.0;
@@ -1089,7 +1088,7 @@ NodeType makeRenderMixType() {
     t.family = "render_mix";
     t.description =
         "Mixes up to 8 renderings by distance to key points (points, polyline or loop; in pixels, normalized "
-        "image coordinates or world space through a P input), with the seed's trapezoid weights; second output "
+        "image coordinates or world space through a P input), with Boyer & Sobczyk's trapezoid weights; second output "
         "wb_dist (white-to-black distance halo). Output size: the first connected input's.";
     t.version = 1;
     for (int k = 0; k < kMaxInputs; ++k)
@@ -1123,7 +1122,7 @@ NodeType makeRenderMixType() {
                                       "[dr0, dr1, dr2, dr3] of the wb_dist output: premultiplied (v^2, v^2, v^2, v)"));
     t.params.back().check = checkDistances;
     t.params.push_back(boolParam("clamp", true,
-                                 "clamp the weighted sum to [0, 1] per component (the seed's rule) before the "
+                                 "clamp the weighted sum to [0, 1] per component (Boyer & Sobczyk's rule) before the "
                                  "background is added"));
 
     // Distance and weights are fp32 in both working formats; a distance error δ moves a weight by

@@ -1,7 +1,7 @@
 // The watercolor family: `watercolor`, the layered shading of Sokol's "Non-photorealistic Volume
 // Rendering in Watercolor" (after Lum & Ma 2001, Curtis et al. 1997) as a compositing node.
 //
-// The seed's algorithm, per pixel, with its own names:
+// Sokol's algorithm, per pixel, with its own names:
 //   if (perlin)  vol2 = noise, smoothed / sharpened perlin_distortions times   (upstream, in the graph)
 //   if (unlit)   SmoothVolume(vol) unlit_distortions times                      (inside this node)
 //   color  = transfunc[pixval]·diffthick·(1 − de)                               if (diffuse)
@@ -11,7 +11,7 @@
 // with transfunc = T (the pigment transfer function), de = Il (diffuse-light colour), am = Ia
 // (ambient colour).
 //
-// Thicknesses — Lum & Ma's inverted subtractive lighting model, as the seed summarises it ("the
+// Thicknesses — Lum & Ma's inverted subtractive lighting model, as Sokol summarises it ("the
 // layer thickness distribution [is calculated] using an inverted subtractive lighting model").
 // A lighting model adds light to black: I = Ia·ka + Il·kd·(N·L). Watercolour works the other way:
 // the paper is white and every layer of pigment takes light away, so the model is inverted —
@@ -25,7 +25,7 @@
 //     Where α = 0 there is no paint: diffthick = 0.
 //   - the unlit wash is the ambient term inverted: light reaches the whole object equally, so the
 //     wash is a uniform layer over it, of thickness equal to the coverage of the "volume" after
-//     SmoothVolume N times (the seed: "the more smoothing the more feathered the edges"):
+//     SmoothVolume N times (Sokol: "the more smoothing the more feathered the edges"):
 //         unlitthick = clamp(α_N, 0, 1)        (α_N = alpha of the shading smoothed N times)
 //   - pixval, the value the transfer function colours, is the shading value v = I_d. The unlit
 //     wash is the smoothed volume, so its pigment comes from the smoothed shading, un-premultiplied
@@ -33,9 +33,9 @@
 //         v_u = clamp(s_N / α_N, 0, 1)         (0 where α_N = 0); v_u = v when N = 0.
 //     So unlit_distortions changes only the terms with unlitthick in them (the unlit term and the
 //     gain half of the perlin term); diffuse and the bias half never see the smoothing.
-// The seed computes both thicknesses for every pixel whatever is switched on: the switches gate
+// Sokol computes both thicknesses for every pixel whatever is switched on: the switches gate
 // their terms only (the perlin term uses diffthick with diffuse off), and with unlit off nothing
-// is smoothed (the seed smooths the volume only `if (unlit)`), so unlitthick = α there.
+// is smoothed (Sokol smooths the volume only `if (unlit)`), so unlitthick = α there.
 //
 // Colours:
 //   T[v]  the pigment transfer function: the `transfer` input (a 1-D LUT image, RGB of its top
@@ -43,7 +43,7 @@
 //         v = (i + 0.5)/W, clamped to the end texels beyond — exactly the `ramp` whose stops are at
 //         the texel centres), else the `ramp` param (stops (v, r, g, b) sorted by v, linear
 //         between stops, the end colours beyond them). T is what a unit layer takes away from
-//         white paper (its absorbance, in the seed's inverted colour space): a unit layer under
+//         white paper (its absorbance, in Sokol's inverted colour space): a unit layer under
 //         black light looks 1 − T, so a blue paint has T ≈ (0.8, 0.5, 0.2).
 //   Il, Ia  the diffuse-light and ambient colours (RGB; alpha ignored): brighter light, less
 //         paint; a warm light leaves less red absorbed, i.e. a warmer painting.
@@ -111,7 +111,7 @@ Channel channelOf(const ParamSet& p) {
 
 Boundary boundaryOf(const ParamSet& p) { return filter::parseBoundary(p.getString("boundary")); }
 
-// Smoothing happens only for the unlit wash (the seed: `if (unlit) for (...) SmoothVolume(vol)`).
+// Smoothing happens only for the unlit wash (Sokol: `if (unlit) for (...) SmoothVolume(vol)`).
 int smoothingPasses(const ParamSet& p) { return p.getBool("unlit") ? int(p.getInt("unlit_distortions")) : 0; }
 
 // ---------------------------------------------------------------------------------------------
@@ -371,7 +371,7 @@ void registerWatercolorNodes(NodeRegistry& registry) {
          "alpha the coverage; diffthick = alpha*(1 - v), unlitthick = alpha after unlit_distortions smoothings"},
         {"noise", true,
          "the perlin layer's texture (vol2): luminance of its RGB, clamped to [0, 1], placed at the top-left; no "
-         "perlin layer where it does not reach (smooth / sharpen it upstream for the seed's distortions)"},
+         "perlin layer where it does not reach (smooth / sharpen it upstream for Sokol's distortions)"},
         {"transfer", true,
          "a 1-D LUT image replacing `ramp`: T(v) = RGB of its top row at u = v (texel i at v = (i + 0.5)/width, "
          "linear between, clamped beyond)"},

@@ -24,7 +24,7 @@ void must(const Status& s) { ASSERT_TRUE(s.ok()) << s.geterror(); }
 
 gpu::GlBackend& gl() { return static_cast<gpu::GlBackend&>(test::testBackend()); }
 
-// The seed's smoothstep fall-off, written out again here (not brush::dabAlpha) for the profile test.
+// Jargstorff's smoothstep fall-off, written out again here (not brush::dabAlpha) for the profile test.
 double expectedAlpha(double x, double h) {
     if (x >= 1) return 0;
     if (x <= h) return 1;

@@ -316,7 +316,7 @@ TEST(ColorGamma, WorksOnUnpremultipliedColourAndMirrorsNegatives) {
     ASSERT_TRUE(straight.ok());
     EXPECT_NEAR(straight->at(0, 0)[0], 0.0625, 1e-7);  // 0.25², alpha ignored
 
-    // degamma is the seed's pow(c, 2.2)
+    // degamma is Jargstorff's pow(c, 2.2)
     Graph d = chain(i, "degamma", {});
     auto dg = renderFloat(d);
     ASSERT_TRUE(dg.ok());

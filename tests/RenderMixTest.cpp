@@ -1,4 +1,4 @@
-// render_mix (nodes/RenderMix.cpp): the seed's weight and distance rules, GPU against the fp64
+// render_mix (nodes/RenderMix.cpp): Boyer & Sobczyk's weight and distance rules, GPU against the fp64
 // reference in every space and mode, skipped renderings, wb_dist, and the scene asset generator.
 #include <OpenImageIO/imageio.h>
 
@@ -135,7 +135,7 @@ void checkBoth(Graph& g, const char* what) {
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
-// The seed's rules on the host.
+// Boyer & Sobczyk's rules on the host.
 
 TEST(RenderMixWeight, SeedPiecewiseFormulaAtBreakpointsAndBetween) {
     const std::array<double, 4> dr{10, 20, 30, 40};
@@ -259,7 +259,7 @@ TEST(RenderMixGpu, UnclampedSumWithoutBackgroundMatchesReference) {
     EXPECT_GT(maxA, 1.0) << "clamp: false keeps sums above 1";
 }
 
-// The seed's weight on the GPU, exactly: one key point at pixel centre (0.5, 0.5) puts pixel x of
+// Boyer & Sobczyk's weight on the GPU, exactly: one key point at pixel centre (0.5, 0.5) puts pixel x of
 // row 0 at distance x, so a white rendering shows v(x) itself.
 TEST(RenderMixGpu, WeightRampOnOneRowIsTheSeedsPiecewiseFormula) {
     Graph g(registry());

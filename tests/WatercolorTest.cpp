@@ -81,7 +81,7 @@ void addWatercolor(Graph& g, bool diffuse, bool unlit, bool perlin, int distorti
 }
 
 // Shading = pattern (premultiplied noise with alpha 0 and 1 in it); optional noise = Perlin fBm
-// smoothed (or sharpened) upstream as the seed's distortions; optional transfer = an 8x2 LUT.
+// smoothed (or sharpened) upstream as Sokol's distortions; optional transfer = an 8x2 LUT.
 Graph patternGraph(Size size, bool noise, bool transfer, bool sharpenNoise = false) {
     Graph g(registry());
     g.settings().size = size;
@@ -221,7 +221,7 @@ TEST(WatercolorReference, PassesAreTheSmoothingsPlusOneCombine) {
         std::uint64_t passes = 0;
         render(g, "w", &passes);
         EXPECT_EQ(passes, std::uint64_t(n + 1)) << n;
-        must(g.setParam("w", "unlit", false));  // the seed smooths only for the unlit wash
+        must(g.setParam("w", "unlit", false));  // Sokol smooths only for the unlit wash
         render(g, "w", &passes);
         EXPECT_EQ(passes, 1u) << n;
     }
@@ -324,7 +324,7 @@ TEST(WatercolorLayers, UnlitDistortionsChangeOnlyTheUnlitthickTerms) {
                                          double(u3.first.pixels[i] - u0.first.pixels[i])));
     }
     EXPECT_LT(worst, 4e-6);
-    // ... and with gain > 0 the perlin term follows the smoothed unlitthick too (as the seed writes it).
+    // ... and with gain > 0 the perlin term follows the smoothed unlitthick too (as Sokol writes it).
     auto g0 = at(0, true, true, true, 1.0), g3 = at(3, true, true, true, 1.0);
     EXPECT_GT(maxDiff(g3.first, g0.first), maxDiff(a3.first, a0.first) + 1e-3);
     // Diffuse alone never smooths.

@@ -176,7 +176,7 @@ inline Kernel1D boxKernel(int radius) {
     return k;
 }
 
-// The seed's "linear sampling" trick for a symmetric kernel: the centre tap alone, then each
+// Jargstorff's "linear sampling" trick for a symmetric kernel: the centre tap alone, then each
 // pair (i, i+1), i = 1, 3, 5, …, merged into one bilinear fetch at
 //   o = (i·w_i + (i+1)·w_{i+1}) / (w_i + w_{i+1})   with weight  w_i + w_{i+1},
 // taken at +o and −o (w_{r+1} = 0 closes an odd radius: that fetch lands on a texel centre).

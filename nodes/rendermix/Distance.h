@@ -6,9 +6,9 @@
 //   points    d = min_i |P_i F|
 //   polyline  d = min over segments P_i P_i+1, i in [0, n − 2]
 //   loop      the polyline plus the closing segment P_n−1 P_0
-// Segment rule (the seed's): t = P_iP_i+1 · P_iF; t < 0 → |P_iF|; t > |P_iP_i+1|² → |P_i+1F|;
+// Segment rule (Boyer & Sobczyk's): t = P_iP_i+1 · P_iF; t < 0 → |P_iF|; t > |P_iP_i+1|² → |P_i+1F|;
 // else |P_iP_i+1 × P_iF| / |P_iP_i+1|. A zero-length segment (repeated point) is the point |P_iF|
-// (the seed's rule would divide 0 by 0). With one key point every mode is the point itself.
+// (Boyer & Sobczyk's rule would divide 0 by 0). With one key point every mode is the point itself.
 // Image space uses the same 3-D formulas with z = 0, so the cross product's norm is |z component|.
 #pragma once
 
@@ -32,7 +32,7 @@ inline P3 cross3(const P3& a, const P3& b) {
     return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
 }
 
-// The seed's segment distance, literally.
+// Boyer & Sobczyk's segment distance, literally.
 inline double segmentDistance(const P3& a, const P3& b, const P3& f) {
     const P3 ab = sub(b, a), af = sub(f, a);
     const double t = dot3(ab, af);
