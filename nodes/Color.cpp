@@ -5,6 +5,8 @@
 //   degamma  out = c^gamma with one exponent, 2.2 by default (Jargstorff's De-Gamma: display-encoded
 //            values to linear)
 //   srgb     the exact piecewise IEC 61966-2-1 sRGB curve, to linear or to sRGB
+//   invert   the colour's complement under its alpha: α − c premultiplied (α·(1 − c/α) without the
+//            division; transparent stays transparent), 1 − c on the stored values otherwise
 //   ocio     OpenColorIO colour spaces, display/view transforms and LUT files (Jargstorff's film
 //            stock 3-D LUT): nodes/color/Ocio.cpp
 //   grade    the compositor's remap (blackpoint/whitepoint → lift/gain, multiply, offset, gamma,
@@ -69,6 +71,13 @@ vec4 $apply(vec4 p) {
     vec3 c = un ? p.rgb / p.a : p.rgb;
     c = u_$toLinear != 0 ? $toLinear(c) : $toSrgb(c);
     return vec4(un ? c * p.a : c, p.a);
+}
+)";
+
+const char* kInvertShader = R"(
+uniform int u_$premultiplied;
+vec4 $apply(vec4 p) {
+    return vec4((u_$premultiplied != 0 ? vec3(p.a) : vec3(1.0)) - p.rgb, p.a);
 }
 )";
 
@@ -177,12 +186,41 @@ void addSrgbNode(NodeRegistry& registry) {
     registry.add(std::move(t));
 }
 
+void addInvertNode(NodeRegistry& registry) {
+    NodeType t;
+    t.name = "invert";
+    t.family = "color";
+    t.description = "The colour's complement under its alpha, alpha kept: alpha − c on premultiplied colour (1 − c "
+                    "on the stored values with premultiplied off); output has the input's size.";
+    t.inputs = {{"in", false, "premultiplied RGBA"}};
+    t.params = {boolParam("premultiplied", true,
+                          "input is premultiplied: alpha − c, the straight colour's 1 − c/alpha re-premultiplied "
+                          "without a division; off: 1 − c on the stored RGB")};
+    // One subtraction, rounded once in fp32; in half the output's rounding (llvmpipe truncates:
+    // one half ulp, 2^-11) plus the inputs' own rounding to half on upload (2^-12 each).
+    t.toleranceFloat = 1e-7;
+    t.toleranceHalf = 1.5e-3;
+    fusion::usePixelFunction(t, PixelFunction::of(kInvertShader, [](const ParamSet& p, const GraphSettings&,
+                                                                    const std::vector<bool>&) {
+        return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
+    }));
+    t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
+        const bool premultiplied = c.params.getBool("premultiplied");
+        ImageD out = *c.inputs[0];
+        for (std::size_t i = 0; i < out.pixels.size(); i += 4)
+            for (std::size_t k = 0; k < 3; ++k) out.pixels[i + k] = (premultiplied ? out.pixels[i + 3] : 1.0) - out.pixels[i + k];
+        return std::vector<ImageD>{std::move(out)};
+    };
+    registry.add(std::move(t));
+}
+
 }  // namespace
 
 void registerColorNodes(NodeRegistry& registry) {
     addPowerNode(registry, true);
     addPowerNode(registry, false);
     addSrgbNode(registry);
+    addInvertNode(registry);
     color::registerOcioNode(registry);
     color::registerGradeNode(registry);
 }

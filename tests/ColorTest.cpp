@@ -279,6 +279,46 @@ TEST(ColorGrade, FusesWithTheColourNodesAroundIt) {
 // ---------------------------------------------------------------------------------------------
 // gamma, degamma, srgb
 
+// ---------------------------------------------------------------------------------------------
+// invert
+
+TEST(ColorInvert, MatchesReferenceOnRampAndPattern) {
+    static const std::int64_t r = addImage(ramp(-2.0, 4.0));
+    for (bool premultiplied : {true, false}) {
+        SCOPED_TRACE(std::string("premultiplied ") + (premultiplied ? "on" : "off"));
+        checkBoth(r, "invert", {{"premultiplied", premultiplied}});
+    }
+}
+
+// The complement under alpha, exactly: alpha − c premultiplied (a straight colour's 1 − c/alpha),
+// transparent stays transparent, alpha passes through; 1 − c on the stored values otherwise. And
+// twice is the identity.
+TEST(ColorInvert, IsTheComplementUnderAlphaAndItsOwnInverse) {
+    ImageF img(3, 1);
+    const float px[3][4] = {{0.25f, 0.125f, 0.0f, 0.5f}, {0.0f, 0.0f, 0.0f, 0.0f}, {0.75f, 1.0f, 0.5f, 1.0f}};
+    for (int x = 0; x < 3; ++x)
+        for (int c = 0; c < 4; ++c) img.pixels[std::size_t(x) * 4 + c] = px[x][c];
+    const std::int64_t i = addImage(img);
+    for (bool premultiplied : {true, false}) {
+        Graph g = chain(i, "invert", {{"premultiplied", premultiplied}});
+        g.settings().size = {3, 1};
+        auto out = renderFloat(g);
+        ASSERT_TRUE(out.ok()) << out.geterror();
+        for (int x = 0; x < 3; ++x)
+            for (int c = 0; c < 4; ++c) {
+                const float want = c == 3 ? px[x][3] : (premultiplied ? px[x][3] : 1.0f) - px[x][c];
+                EXPECT_EQ(out->pixels[std::size_t(x) * 4 + c], want) << "pixel " << x << " channel " << c;
+            }
+        // Twice: the identity.
+        ASSERT_TRUE(g.addNode("invert", "n2").ok());
+        ASSERT_TRUE(g.setParam("n2", "premultiplied", premultiplied).ok());
+        ASSERT_TRUE(g.connect({"n"}, "n2", "in").ok());
+        auto twice = renderFloat(g, "n2");
+        ASSERT_TRUE(twice.ok()) << twice.geterror();
+        EXPECT_EQ(twice->pixels, img.pixels);
+    }
+}
+
 TEST(ColorGamma, MatchesReferenceOnRampAndPattern) {
     static const std::int64_t r = addImage(ramp(-2.0, 4.0));
     for (bool invert : {false, true})
