@@ -385,6 +385,22 @@ std::vector<Case> cases() {
     c.push_back(unary("paint", "liquefy", "100 dabs", true, [](Graph& g, int n) {
         must(g.setParam("out", "strokes", JsonText{strokesJson(n, 100, ", \"strength\": 0.5", brush::StrokeKind::Liquefy)}));
     }));
+    c.push_back(unary("transform", "crop", "centre half", false, [](Graph& g, int n) {
+        must(g.setParam("out", "x", std::int64_t(n / 4)));
+        must(g.setParam("out", "y", std::int64_t(n / 4)));
+        must(g.setParam("out", "width", std::int64_t(n / 2)));
+        must(g.setParam("out", "height", std::int64_t(n / 2)));
+    }));
+    // Every other built-in type with one image input `in` at its defaults, so that a new node has
+    // a row without an entry above (give it one there for variants that matter).
+    std::vector<std::string> covered;
+    for (const Case& k : c) covered.push_back(k.name);
+    for (const NodeType* t : test::testNodes().all()) {
+        const bool one = t->inputs.size() == 1 && t->inputs[0].name == "in";
+        if (t->family == "test" || t->isSink() || !one || std::find(covered.begin(), covered.end(), t->name) != covered.end())
+            continue;
+        c.push_back(unary(t->family, t->name, "defaults", false, nullptr));
+    }
     return c;
 }
 

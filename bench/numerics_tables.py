@@ -155,7 +155,12 @@ def check(doc, gouache):
         problems.append(f"{doc}: a table block differs from what {os.path.relpath(CSV, ROOT)} gives "
                         "(run bench/numerics_tables.py --update docs/numerics.md)")
     nodes = subprocess.run([gouache, "nodes", "--json"], capture_output=True, text=True, check=True).stdout
-    stated = {n["name"]: n["tolerance"] for n in json.loads(nodes)}
+    types = json.loads(nodes)
+    stated = {n["name"]: n["tolerance"] for n in types}
+    tabled = {r["node"] for r in rows if r["test"] == "48x40"}
+    for n in types:  # a node type added without a rerun: missing from the tables
+        if n.get("outputs") and n.get("family") != "test" and n["name"] not in tabled:
+            problems.append(f"{n['name']}: a node type missing from the tables (rerun: bench/numerics_tables.py --run ...)")
     try:
         stamp = open(LOG).read().split("\n")[1]
         if f"measured at {rows[0]['commit']} on {rows[0]['date']}" not in stamp:

@@ -65,8 +65,11 @@ std::string skipReason(const NodeType& t) {
 
 // How far (Chebyshev distance in pixels) a bad input pixel on `port` may reach in the outputs
 // of `type` with paramsFor(type, true); −1: not local (no bound promised). Documented in
-// docs/numerics.md; keep both in step.
+// docs/numerics.md ("NaN and Inf"); the other node types here are listed by hand.
 int reachOf(const std::string& type, const std::string& port) {
+    // A pixel function (NodeType::pixel) reads its inputs at the pixel it writes, by construction:
+    // a new pixel-wise node needs no entry here.
+    if (const NodeType* t = registry().find(type); t && t->pixel) return 0;
     static const std::set<std::string> pixelwise = {"blend", "blend_equation", "over", "porter_duff", "gamma",
                                                     "degamma", "srgb", "ocio", "grade", "glaze", "render_mix", "brush",
                                                     "crop" /* identity with the defaults */};
