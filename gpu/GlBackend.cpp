@@ -127,6 +127,25 @@ DeviceLimits deviceLimits() {
     return l;
 }
 
+// The uniforms of a pass or a dispatch, into the bound program (one switch for both).
+void bindUniforms(CachedProgram& p, const std::vector<Uniform>& uniforms) {
+    for (const auto& u : uniforms) {
+        const GLint loc = p.location(u.name);
+        if (loc < 0) continue;  // optimised out by the compiler
+        switch (u.kind) {
+            case Uniform::Kind::Int: glUniform1i(loc, u.i); break;
+            case Uniform::Kind::Float: glUniform1f(loc, u.f.at(0)); break;
+            case Uniform::Kind::Vec2: glUniform2fv(loc, 1, u.f.data()); break;
+            case Uniform::Kind::Vec3: glUniform3fv(loc, 1, u.f.data()); break;
+            case Uniform::Kind::Vec4: glUniform4fv(loc, 1, u.f.data()); break;
+            case Uniform::Kind::Mat3: glUniformMatrix3fv(loc, 1, GL_FALSE, u.f.data()); break;
+            case Uniform::Kind::FloatArray: glUniform1fv(loc, GLsizei(u.f.size()), u.f.data()); break;
+            case Uniform::Kind::Vec4Array: glUniform4fv(loc, GLsizei(u.f.size() / 4), u.f.data()); break;
+            case Uniform::Kind::IntArray: glUniform1iv(loc, GLsizei(u.ints.size()), u.ints.data()); break;
+        }
+    }
+}
+
 }  // namespace
 
 Result<std::unique_ptr<GlBackend>> GlBackend::create(const EglOptions& options) {
@@ -660,21 +679,7 @@ Status GlBackend::runPass(const PassDesc& pass) {
         glBindSampler(unit, 0);
         glUniform1i(p.location(pass.luts[j].samplerName), GLint(unit));
     }
-    for (const auto& u : pass.uniforms) {
-        GLint loc = p.location(u.name);
-        if (loc < 0) continue;  // optimised out by the compiler
-        switch (u.kind) {
-            case Uniform::Kind::Int: glUniform1i(loc, u.i); break;
-            case Uniform::Kind::Float: glUniform1f(loc, u.f.at(0)); break;
-            case Uniform::Kind::Vec2: glUniform2fv(loc, 1, u.f.data()); break;
-            case Uniform::Kind::Vec3: glUniform3fv(loc, 1, u.f.data()); break;
-            case Uniform::Kind::Vec4: glUniform4fv(loc, 1, u.f.data()); break;
-            case Uniform::Kind::Mat3: glUniformMatrix3fv(loc, 1, GL_FALSE, u.f.data()); break;
-            case Uniform::Kind::FloatArray: glUniform1fv(loc, GLsizei(u.f.size()), u.f.data()); break;
-            case Uniform::Kind::Vec4Array: glUniform4fv(loc, GLsizei(u.f.size() / 4), u.f.data()); break;
-            case Uniform::Kind::IntArray: glUniform1iv(loc, GLsizei(u.ints.size()), u.ints.data()); break;
-        }
-    }
+    bindUniforms(p, pass.uniforms);
     gl::Query query{gl::NoCreate};
     if (timing_) {
         query = gl::Query();
@@ -793,21 +798,7 @@ Status GlBackend::runCompute(const ComputeDesc& c) {
         glBindImageTexture(GLuint(i), im.texture.id, 0, GL_FALSE, 0, access, internalFormat(im.texture.format));
         glUniform1i(p.location(im.name), GLint(i));
     }
-    for (const auto& u : c.uniforms) {
-        GLint loc = p.location(u.name);
-        if (loc < 0) continue;
-        switch (u.kind) {
-            case Uniform::Kind::Int: glUniform1i(loc, u.i); break;
-            case Uniform::Kind::Float: glUniform1f(loc, u.f.at(0)); break;
-            case Uniform::Kind::Vec2: glUniform2fv(loc, 1, u.f.data()); break;
-            case Uniform::Kind::Vec3: glUniform3fv(loc, 1, u.f.data()); break;
-            case Uniform::Kind::Vec4: glUniform4fv(loc, 1, u.f.data()); break;
-            case Uniform::Kind::Mat3: glUniformMatrix3fv(loc, 1, GL_FALSE, u.f.data()); break;
-            case Uniform::Kind::FloatArray: glUniform1fv(loc, GLsizei(u.f.size()), u.f.data()); break;
-            case Uniform::Kind::Vec4Array: glUniform4fv(loc, GLsizei(u.f.size() / 4), u.f.data()); break;
-            case Uniform::Kind::IntArray: glUniform1iv(loc, GLsizei(u.ints.size()), u.ints.data()); break;
-        }
-    }
+    bindUniforms(p, c.uniforms);
     gl::Query query{gl::NoCreate}, end{gl::NoCreate};
     if (timing_) {
         query = gl::Query();

@@ -121,28 +121,11 @@ Result<CachedProgram*> ProgramCache::getQuads(const std::string& vertexBody, con
 Result<CachedProgram*> ProgramCache::getCompute(const std::string& computeBody, const std::string& label) {
     // Keyed apart from vertex + fragment pairs by a leading '\1' (no GLSL source starts with it).
     const std::string source = std::string(computeHeader()) + computeBody;
-    std::string key = "\1" + source;
-    auto it = programs_.find(key);
-    if (it != programs_.end()) return &it->second;
+    const std::string key = "\1" + source;
+    if (auto it = programs_.find(key); it != programs_.end()) return &it->second;
     auto cs = compile(GL_COMPUTE_SHADER, source, label);
     if (!cs.ok()) return cs.error();
-    gl::Program p;
-    glAttachShader(p.id(), cs->id());
-    glLinkProgram(p.id());
-    glDetachShader(p.id(), cs->id());
-    GLint ok = 0;
-    glGetProgramiv(p.id(), GL_LINK_STATUS, &ok);
-    if (!ok) {
-        GLint len = 0;
-        glGetProgramiv(p.id(), GL_INFO_LOG_LENGTH, &len);
-        std::vector<char> log(std::size_t(len > 1 ? len : 1), '\0');
-        if (len > 1) glGetProgramInfoLog(p.id(), len, nullptr, log.data());
-        return Error(ErrorKind::Execution, "compute '" + label + "': program failed to link: " + oneLine(log.data()));
-    }
-    ++compiles_;
-    CachedProgram& entry = programs_[key];
-    entry.program = std::move(p);
-    return &entry;
+    return linkProgram(key, {cs->id()}, "compute '" + label + "'");
 }
 
 Result<CachedProgram*> ProgramCache::link(const std::string& vertexSource, const std::string& fragmentSource,
@@ -150,19 +133,20 @@ Result<CachedProgram*> ProgramCache::link(const std::string& vertexSource, const
     std::string key = vertexSource;
     key += '\0';
     key += fragmentSource;
-    auto it = programs_.find(key);
-    if (it != programs_.end()) return &it->second;
-
+    if (auto it = programs_.find(key); it != programs_.end()) return &it->second;
     auto vs = compile(GL_VERTEX_SHADER, vertexSource, label);
     if (!vs.ok()) return vs.error();
     auto fs = compile(GL_FRAGMENT_SHADER, fragmentSource, label);
     if (!fs.ok()) return fs.error();
+    return linkProgram(key, {vs->id(), fs->id()}, "pass '" + label + "'");
+}
+
+Result<CachedProgram*> ProgramCache::linkProgram(const std::string& key, std::initializer_list<GLuint> shaders,
+                                                 const std::string& what) {
     gl::Program p;
-    glAttachShader(p.id(), vs->id());
-    glAttachShader(p.id(), fs->id());
+    for (GLuint s : shaders) glAttachShader(p.id(), s);
     glLinkProgram(p.id());
-    glDetachShader(p.id(), vs->id());
-    glDetachShader(p.id(), fs->id());
+    for (GLuint s : shaders) glDetachShader(p.id(), s);
     GLint ok = 0;
     glGetProgramiv(p.id(), GL_LINK_STATUS, &ok);
     if (!ok) {
@@ -170,7 +154,7 @@ Result<CachedProgram*> ProgramCache::link(const std::string& vertexSource, const
         glGetProgramiv(p.id(), GL_INFO_LOG_LENGTH, &len);
         std::vector<char> log(std::size_t(len > 1 ? len : 1), '\0');
         if (len > 1) glGetProgramInfoLog(p.id(), len, nullptr, log.data());
-        return Error(ErrorKind::Execution, "pass '" + label + "': program failed to link: " + oneLine(log.data()));
+        return Error(ErrorKind::Execution, what + ": program failed to link: " + oneLine(log.data()));
     }
     ++compiles_;
     CachedProgram& entry = programs_[key];

@@ -1,6 +1,8 @@
 // Linked programs keyed by their full vertex + fragment sources, with uniform locations looked up once.
 #pragma once
 
+#include <initializer_list>
+
 #include <string>
 #include <unordered_map>
 
@@ -45,6 +47,9 @@ private:
     // Both sources complete; the key is vertex + '\0' + fragment.
     Result<CachedProgram*> link(const std::string& vertexSource, const std::string& fragmentSource,
                                 const std::string& label);
+    // Links compiled shaders into the entry for `key`; `what` names it in the error ("pass 'x'").
+    Result<CachedProgram*> linkProgram(const std::string& key, std::initializer_list<GLuint> shaders,
+                                       const std::string& what);
     std::unordered_map<std::string, CachedProgram> programs_;
     std::uint64_t compiles_ = 0;
 };
