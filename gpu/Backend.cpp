@@ -4,20 +4,6 @@
 
 namespace gouache::gpu {
 
-const char* formatName(Format f) { return f == Format::RGBA16F ? "half" : "float"; }
-
-std::size_t bytesPerPixel(Format f) { return f == Format::RGBA16F ? 8 : 16; }
-
-Result<Format> parseFormat(const std::string& s) {
-    if (s == "half" || s == "rgba16f" || s == "RGBA16F") return Format::RGBA16F;
-    if (s == "float" || s == "rgba32f" || s == "RGBA32F") return Format::RGBA32F;
-    return Error(ErrorKind::Usage, "working format must be 'half' or 'float', found '" + s + "'");
-}
-
-}  // namespace gouache::gpu
-
-namespace gouache::gpu {
-
 Status Backend::uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) {
     ImageF img(target.size.width, target.size.height, ImageF::NoInit{});
     halvesToFloats(rgba, img.pixels.data(), img.pixels.size());

@@ -17,15 +17,15 @@
 #include "core/Image.h"
 #include "core/Rect.h"
 #include "core/Result.h"
+#include "core/WorkingFormat.h"
 
 namespace gouache::gpu {
 
-// Working formats: every intermediate texture of a graph has one of these.
-enum class Format { RGBA16F, RGBA32F };
-
-const char* formatName(Format f);             // "half" / "float"
-std::size_t bytesPerPixel(Format f);          // 8 / 16
-Result<Format> parseFormat(const std::string& s);  // accepts half|float|rgba16f|rgba32f
+// Textures are in the graph's working format (core/WorkingFormat.h).
+using Format = WorkingFormat;
+using gouache::bytesPerPixel;
+using gouache::formatName;
+using gouache::parseFormat;
 
 struct ByteDecodeTable;
 

@@ -57,7 +57,7 @@ private:
 
 struct GraphSettings {
     Size size{256, 256};                          // what generators make unless told otherwise
-    gpu::Format format = gpu::Format::RGBA32F;    // the working format of every texture
+    WorkingFormat format = WorkingFormat::RGBA32F;  // the working format of every value (core/WorkingFormat.h)
     std::string ocioConfig;  // OCIO config for colour nodes whose own `config` is empty ("" = $OCIO)
     // The frame being rendered. Not part of any hash by itself: only nodes whose resolved params
     // change with it (keyframes) or that read it (time-varying types, frame patterns in paths)

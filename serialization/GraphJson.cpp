@@ -18,7 +18,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/AtomicFile.h"
-#include "gpu/Backend.h"
+#include "core/WorkingFormat.h"
 #include "graph/ParamAnimation.h"
 
 namespace gouache {
@@ -580,7 +580,7 @@ private:
         if (auto it = s.find("working_format"); it != s.end()) {
             std::optional<gpu::Format> format;
             if (it->is_string()) {
-                auto parsed = gpu::parseFormat(it->get<std::string>());
+                auto parsed = parseFormat(it->get<std::string>());
                 if (parsed) format = *parsed;
             }
             if (format)
@@ -955,7 +955,7 @@ std::string saveGraphString(const Graph& graph) {
     Json settings = Json::object();
     settings["width"] = graph.settings().size.width;
     settings["height"] = graph.settings().size.height;
-    settings["working_format"] = gpu::formatName(graph.settings().format);
+    settings["working_format"] = formatName(graph.settings().format);
     if (!graph.settings().ocioConfig.empty()) settings["ocio_config"] = graph.settings().ocioConfig;
     root["settings"] = std::move(settings);
 
