@@ -1,6 +1,6 @@
 // The GPU as the evaluator sees it: textures, full-frame passes, upload and readback.
 // No GL types leak out of this header, so graph logic can run against a recording no-op backend
-// (tests/NullBackend) as well as the real EGL/OpenGL one (gpu/GlBackend).
+// (gpu/NullBackend.h) as well as the real EGL/OpenGL one (gpu/GlBackend).
 #pragma once
 
 #include <algorithm>

@@ -29,30 +29,6 @@ gpu::Backend& testBackend() {
     return *backend;
 }
 
-Result<gpu::TextureRef> NullBackend::acquireTexture(Size size, gpu::Format format) {
-    gpu::TextureRef t;
-    auto it = std::find_if(free_.begin(), free_.end(),
-                           [&](const gpu::TextureRef& f) { return f.size == size && f.format == format; });
-    if (it != free_.end()) {
-        t = *it;
-        free_.erase(it);
-    } else {
-        t = {next_++, size, format};
-        ++stats_.texturesCreated;
-    }
-    ++stats_.liveTextures;
-    stats_.liveBytes += t.bytes();
-    stats_.peakLiveTextures = std::max(stats_.peakLiveTextures, stats_.liveTextures);
-    stats_.peakLiveBytes = std::max(stats_.peakLiveBytes, stats_.liveBytes);
-    return t;
-}
-
-void NullBackend::releaseTexture(gpu::TextureRef texture) {
-    --stats_.liveTextures;
-    stats_.liveBytes -= texture.bytes();
-    free_.push_back(texture);
-}
-
 ImageError compare(const ImageF& a, const ImageD& b) {
     ImageError e;
     if (a.width != b.width || a.height != b.height) {

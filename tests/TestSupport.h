@@ -6,6 +6,7 @@
 
 #include "core/Image.h"
 #include "gpu/Backend.h"
+#include "gpu/NullBackend.h"
 #include "graph/Graph.h"
 
 #include "graph/Evaluator.h"
@@ -15,43 +16,8 @@ namespace gouache::test {
 // The process-wide EGL/OpenGL backend (surfaceless llvmpipe here, a device on GPU machines).
 gpu::Backend& testBackend();
 
-// A backend that runs nothing: textures are numbers, passes are counted, downloads are zeros.
-class NullBackend final : public gpu::Backend {
-public:
-    std::string describe() const override { return "null backend"; }
-    Result<gpu::TextureRef> acquireTexture(Size size, gpu::Format format) override;
-    void releaseTexture(gpu::TextureRef texture) override;
-    Status upload(gpu::TextureRef, const ImageF&) override {
-        ++stats_.uploads;
-        return {};
-    }
-    Result<ImageF> download(gpu::TextureRef t) override {
-        ++stats_.downloads;
-        return ImageF(t.size.width, t.size.height);
-    }
-    Status runPass(const gpu::PassDesc& pass) override {
-        ++stats_.passes;
-        labels.push_back(pass.label);
-        return {};
-    }
-    Status runCompute(const gpu::ComputeDesc& compute) override {
-        ++stats_.computeDispatches;
-        computeLabels.push_back(compute.label);
-        return {};
-    }
-    gpu::BackendStats stats() const override { return stats_; }
-    void resetPeaks() override {
-        stats_.peakLiveTextures = stats_.liveTextures;
-        stats_.peakLiveBytes = stats_.liveBytes;
-    }
-    std::vector<std::string> labels;  // every pass run, in order
-    std::vector<std::string> computeLabels;  // every compute dispatch, in order (not in `labels`)
-
-private:
-    gpu::BackendStats stats_;
-    std::uint32_t next_ = 1;
-    std::vector<gpu::TextureRef> free_;
-};
+// The recording no-op backend is a product backend now: gpu/NullBackend.h.
+using gpu::NullBackend;
 
 struct ImageError {
     double maxAbs = 0;   // max |a − b|
