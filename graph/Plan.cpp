@@ -1,3 +1,19 @@
+// Plan::build: a graph and the outputs asked of it into the steps the evaluator runs. GL-free.
+// Its phases, in order (each marked below by a comment of the same name):
+//
+//   validate ─▶ resolve ─▶ regions ─▶ demand ─▶ order ─▶ steps and lifetimes
+//   (Graph::      (sizes,     (the rect     (what runs,     (depth first,    (inputs, releases,
+//    validate)     hashes,     each node     what comes      heaviest input   folded values
+//                  folds;      must make,    from the        first)           filled for the
+//                  Resolver)   consumers     cache)                           consumers that
+//                              first)                                         need a texture)
+//      ─▶ fused units ─▶ 8-bit values ─▶ in place ─▶ peak estimate ─▶ skip reasons
+//         (Fusion.h)     (keptAsBytes)   (inPlaceOf)  (textures and    (why each other node
+//                                                     bytes alive)     does not run)
+//
+// Each phase reads what the earlier ones decided and writes only its own part of the Plan, so
+// the peak is that of the steps as fused, kept as bytes and written in place, and equals what
+// the evaluator measures (RegionPeak.PlanPeakEqualsMeasuredOnExampleGraphs).
 #include "graph/Plan.h"
 
 #include <algorithm>
@@ -360,6 +376,7 @@ void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, Valu
 }
 
 Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
+    // Validate: the graph's own problems, and outputs asked of it that it does not have.
     auto problems = graph.validate();
     std::vector<PortRef> requested = options.outputs.empty() ? graph.effectiveOutputs() : options.outputs;
     if (!options.outputs.empty()) {
@@ -379,6 +396,7 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
     plan.settings = graph.settings();
     plan.nodeHashes.assign(nodes.size(), 0);
     plan.timeDependent.assign(nodes.size(), false);
+    // Resolve: sizes, hashes and folds of every node the outputs reach (memoised, on demand).
     Resolver resolver(graph);
     bool resolvedAll = true;
     auto info = [&](int i) -> const NodeInfo* {
@@ -700,7 +718,9 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
     // Fused units (graph/Fusion.h): their links are never allocated; releases move to the unit's end.
     if (options.fuse) plan.fused = fusion::findUnits(graph, plan.steps, values, plan.outputs);
 
+    // 8-bit values: before in place, which never writes over one.
     if (options.keepBytes) assignKeptBytes(graph, plan, values);
+    // In place: pixel-wise steps that write into an input dying there.
     if (options.inPlace) assignInPlace(graph, plan, values, options.inPlace);
 
     // Peak estimate: outputs are allocated before a step runs; cache hits are taken at the start.
