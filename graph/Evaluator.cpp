@@ -164,6 +164,12 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         for (const auto& [k, t] : live) backend_.releaseTexture(t);
         live.clear();
     };
+    // Whatever way evaluate() leaves (an error at any step included), every texture still live
+    // goes back: a lease on them all, not a release before each return.
+    struct Lease {
+        std::function<void()> release;
+        ~Lease() { release(); }
+    } lease{releaseAll};
     // An 8-bit value (a cache hit) for a reader that needs floats: decoded into a texture first.
     auto decodedForFloatReaders = [&](ValueKey k, gpu::TextureRef t) -> Result<gpu::TextureRef> {
         if (!t.decode || plan.value(k)->keptAsBytes) return t;
@@ -188,24 +194,20 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             if (auto d = fromDisk.find(v.hash); !t && d != fromDisk.end() && d->second.size() == v.size) {
                 auto nt = backend_.acquireTexture(v.size, plan.settings.format);
                 if (!nt.ok()) {
-                    releaseAll();
                     return nt.error();
                 }
                 live[v.key] = *nt;
                 if (Status up = backend_.upload(*nt, d->second); !up.ok()) {
-                    releaseAll();
                     return up.error();
                 }
                 ++stats_.diskHits;
                 continue;
             }
             if (!t) {
-                releaseAll();
                 return Error(ErrorKind::Internal, "Evaluator::evaluate: cache entry vanished before use");
             }
             auto usable = decodedForFloatReaders(v.key, *t);
             if (!usable.ok()) {
-                releaseAll();
                 return usable.error();
             }
             live[v.key] = *usable;
@@ -236,7 +238,6 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         if (unit && &step != &plan.steps[std::size_t(unit->steps.back())]) continue;
         for (auto k : step.materialize)
             if (Status m = materialize(k); !m.ok()) {
-                releaseAll();
                 return Error(m.error().kind, "node '" + node.id + "' (" + type.name + "): " + m.error().message);
             }
         std::vector<std::optional<gpu::TextureRef>> inputs;
@@ -263,11 +264,9 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             if (step.inPlaceOf) {  // the output takes over a dying input's texture (PlanOptions::inPlace)
                 auto in = live.find(*step.inPlaceOf);
                 if (in == live.end()) {
-                    releaseAll();
                     return Error(ErrorKind::Internal, "node '" + node.id + "': in-place input is not live");
                 }
                 if (in->second.decode) {  // the plan never writes over 8-bit texels (ValueInfo::keptAsBytes)
-                    releaseAll();
                     return Error(ErrorKind::Internal, "node '" + node.id + "': in place of an 8-bit value");
                 }
                 live[k] = in->second;
@@ -277,7 +276,6 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             }
             auto t = backend_.acquireTexture(plan.value(k)->size, plan.settings.format);
             if (!t.ok()) {
-                releaseAll();
                 return Error(t.error().kind, "node '" + node.id + "' (" + type.name + "): " + t.error().message);
             }
             live[k] = *t;
@@ -295,7 +293,6 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
                 clear.scissor = step.region;
                 Status cs = backend_.runPass(clear);
                 if (!cs.ok()) {
-                    releaseAll();
                     return Error(cs.error().kind, "node '" + node.id + "' (" + type.name + "): " + cs.error().message);
                 }
             }
@@ -308,7 +305,6 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             continue;
         }
         if (!type.gpu) {
-            releaseAll();
             return Error(ErrorKind::Internal, "node '" + node.id + "' (" + type.name + ") has no GPU implementation");
         }
         Status st;
@@ -345,7 +341,6 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             stats_.executedNodes.push_back(node.id);
         }
         if (!st.ok()) {
-            releaseAll();
             return Error(st.error().kind, "node '" + node.id + "' (" + type.name + "): " + st.error().message);
         }
         if (disk)  // values worth keeping across processes go to disk as soon as they exist
@@ -371,7 +366,6 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
 
     for (auto k : plan.materializeOutputs)
         if (Status m = materialize(k); !m.ok()) {
-            releaseAll();
             return m.error();
         }
     for (std::size_t o = 0; o < plan.outputs.size(); ++o) {
