@@ -492,55 +492,35 @@ std::string stepNote(const Graph& g, const Plan& plan, const PlanStep& st) {
 // cacheTimeDependent off): a frame takes its cache hits out, and every value it releases that does
 // not change with the frame goes back in, most recent first; a value larger than the budget is
 // refused, and the least recently put ones are evicted to stay within it.
+// The result cache as `render --frames` leaves it from frame to frame: the evaluator's policy
+// (graph/CachePolicy.h) over the values' sizes, and its retire rule (cacheTimeDependent off for a
+// range: only values that do not change with the frame are kept).
 class CacheModel {
 public:
-    explicit CacheModel(std::size_t budget) : budget_(budget) {}
-    bool has(std::uint64_t h) const { return index_.count(h) > 0; }
-    std::size_t bytes() const { return bytes_; }
-    void take(std::uint64_t h) {
-        auto it = index_.find(h);
-        if (it == index_.end()) return;
-        bytes_ -= it->second->second;
-        lru_.erase(it->second);
-        index_.erase(it);
-    }
-    void put(std::uint64_t h, std::size_t bytes) {
-        if (bytes > budget_ || has(h)) return;
-        lru_.push_front({h, bytes});
-        index_[h] = lru_.begin();
-        bytes_ += bytes;
-        while (bytes_ > budget_ && !lru_.empty()) {
-            bytes_ -= lru_.back().second;
-            index_.erase(lru_.back().first);
-            lru_.pop_back();
-        }
-    }
+    explicit CacheModel(std::size_t budget) : policy_(budget) {}
+    bool has(std::uint64_t h) const { return policy_.contains(h); }
+    std::size_t bytes() const { return policy_.bytes(); }
     // One frame's evaluation of `plan`.
     void run(const Plan& plan) {
-        const std::size_t bpp = gpu::bytesPerPixel(plan.settings.format);
-        auto bytesOf = [&](ValueKey k) {
-            const ValueInfo* v = plan.value(k);
-            return v ? std::size_t(v->size.width) * v->size.height * bpp : 0;
-        };
         std::set<ValueKey> unused;  // optional outputs nobody reads are never allocated
         for (const auto& st : plan.steps)
             for (std::size_t o = 0; o < st.outputs.size() && o < st.outputUsed.size(); ++o)
                 if (!st.outputUsed[o]) unused.insert(st.outputs[o]);
         auto retire = [&](ValueKey k) {
-            if (!plan.timeDependent[std::size_t(k.node)] && !unused.count(k)) put(plan.value(k)->hash, bytesOf(k));
+            const ValueInfo* v = plan.value(k);
+            if (v && !plan.timeDependent[std::size_t(k.node)] && !unused.count(k))
+                policy_.put(v->hash, Held{}, valueBytes(*v, plan.settings.format));
         };
         for (const auto& v : plan.values)
-            if (v.fromCache) take(v.hash);
+            if (v.fromCache) policy_.take(v.hash);
         for (const auto& st : plan.steps)
             for (auto k : st.releaseAfter) retire(k);
         for (auto k : plan.outputs) retire(k);  // held until the next frame, then retired
     }
 
 private:
-    std::size_t budget_;
-    std::size_t bytes_ = 0;
-    std::list<std::pair<std::uint64_t, std::size_t>> lru_;
-    std::map<std::uint64_t, std::list<std::pair<std::uint64_t, std::size_t>>::iterator> index_;
+    struct Held {};  // a size is all the model needs
+    CachePolicy<Held> policy_;
 };
 
 // What frames 2..N of a range do, as `render --frames` runs them: each frame planned with the

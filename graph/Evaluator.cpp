@@ -9,52 +9,6 @@
 
 namespace gouache {
 
-// ---- ResultCache ----
-
-std::optional<gpu::TextureRef> ResultCache::take(std::uint64_t hash) {
-    auto it = index_.find(hash);
-    if (it == index_.end()) return std::nullopt;
-    gpu::TextureRef t = it->second->texture;
-    bytes_ -= t.bytes();
-    lru_.erase(it->second);
-    index_.erase(it);
-    return t;
-}
-
-void ResultCache::put(std::uint64_t hash, gpu::TextureRef texture) {
-    if (!enabled() || texture.bytes() > budget_ || contains(hash)) {
-        backend_.releaseTexture(texture);
-        return;
-    }
-    lru_.push_front({hash, texture});
-    index_[hash] = lru_.begin();
-    bytes_ += texture.bytes();
-    evictTo(budget_);
-}
-
-void ResultCache::evictTo(std::size_t limit) {
-    while (bytes_ > limit && !lru_.empty()) {
-        const Entry& e = lru_.back();
-        bytes_ -= e.texture.bytes();
-        backend_.releaseTexture(e.texture);
-        index_.erase(e.hash);
-        lru_.pop_back();
-        ++evictions_;
-    }
-}
-
-void ResultCache::clear() {
-    for (const auto& e : lru_) backend_.releaseTexture(e.texture);
-    lru_.clear();
-    index_.clear();
-    bytes_ = 0;
-}
-
-void ResultCache::setBudget(std::size_t bytes) {
-    budget_ = bytes;
-    evictTo(budget_);
-}
-
 // ---- Evaluator ----
 
 std::function<bool(const ValueInfo&, bool)> inPlaceRule(const EvaluatorOptions& o) {

@@ -12,6 +12,7 @@
 
 #include "core/Result.h"
 #include "gpu/Backend.h"
+#include "graph/CachePolicy.h"
 #include "graph/Graph.h"
 #include "graph/Plan.h"
 
@@ -23,39 +24,31 @@ class DiskCache;  // graph/DiskCache.h
 // first once their bytes pass the budget. A budget of 0 turns caching off.
 class ResultCache {
 public:
-    explicit ResultCache(gpu::Backend& backend, std::size_t budgetBytes = 0)
-        : backend_(backend), budget_(budgetBytes) {}
+    explicit ResultCache(gpu::Backend& backend, std::size_t budgetBytes = 0) : backend_(backend), policy_(budgetBytes) {}
     ~ResultCache() { clear(); }
     ResultCache(const ResultCache&) = delete;
     ResultCache& operator=(const ResultCache&) = delete;
 
-    bool enabled() const { return budget_ > 0; }
-    bool contains(std::uint64_t hash) const { return index_.count(hash) != 0; }
+    bool enabled() const { return policy_.enabled(); }
+    bool contains(std::uint64_t hash) const { return policy_.contains(hash); }
     // Removes the entry and hands its texture to the caller (who gives it back with put()).
-    std::optional<gpu::TextureRef> take(std::uint64_t hash);
+    std::optional<gpu::TextureRef> take(std::uint64_t hash) { return policy_.take(hash); }
     // Keeps the texture (or returns it to the pool when caching is off or it does not fit).
-    void put(std::uint64_t hash, gpu::TextureRef texture);
-    void clear();
-    void setBudget(std::size_t bytes);
+    void put(std::uint64_t hash, gpu::TextureRef texture) { release(policy_.put(hash, texture, texture.bytes())); }
+    void clear() { release(policy_.clear()); }
+    void setBudget(std::size_t bytes) { release(policy_.setBudget(bytes)); }
 
-    std::size_t bytes() const { return bytes_; }
-    std::size_t budget() const { return budget_; }
-    std::size_t entries() const { return lru_.size(); }
-    std::uint64_t evictions() const { return evictions_; }
+    std::size_t bytes() const { return policy_.bytes(); }
+    std::size_t budget() const { return policy_.budget(); }
+    std::size_t entries() const { return policy_.entries(); }
+    std::uint64_t evictions() const { return policy_.evictions(); }
 
 private:
-    struct Entry {
-        std::uint64_t hash;
-        gpu::TextureRef texture;
-    };
-    void evictTo(std::size_t bytes);
-
+    void release(const std::vector<gpu::TextureRef>& textures) {
+        for (const auto& t : textures) backend_.releaseTexture(t);
+    }
     gpu::Backend& backend_;
-    std::size_t budget_;
-    std::size_t bytes_ = 0;
-    std::uint64_t evictions_ = 0;
-    std::list<Entry> lru_;  // front = most recently used
-    std::unordered_map<std::uint64_t, std::list<Entry>::iterator> index_;
+    CachePolicy<gpu::TextureRef> policy_;  // graph/CachePolicy.h: shared with `plan`'s model
 };
 
 struct EvaluationStats {

@@ -325,13 +325,19 @@ void assignKeptBytes(const Graph& graph, Plan& plan, std::map<ValueKey, ValueInf
         for (const auto& in : c.inputs) units += in ? 2 : 0;
         return units;
     };
-    for (const auto& st : plan.steps) {
-        const Node& node = graph.nodes()[st.node];
-        if (!node.type->comesAsBytes || st.outputs.size() != 1 || !st.outputUsed[0] || st.outsideRegion) continue;
-        const ValueKey k = st.outputs[0];
+    // Candidates: the single output of a step that runs, and values the cache holds (an 8-bit
+    // value was cached as its bytes where it was kept so; left as they are, they are not decoded).
+    std::vector<ValueKey> candidates;
+    for (const auto& st : plan.steps)
+        if (st.outputs.size() == 1 && st.outputUsed[0] && !st.outsideRegion) candidates.push_back(st.outputs[0]);
+    for (const auto& [k, v] : values)
+        if (v.fromCache) candidates.push_back(k);
+    for (const ValueKey k : candidates) {
+        const Node& node = graph.nodes()[std::size_t(k.node)];
+        if (!node.type->comesAsBytes || node.type->outputs.size() != 1) continue;
         ValueInfo& v = values.at(k);
         auto r = readers.find(k);
-        if (v.requested || v.fromCache || v.constant || r == readers.end()) continue;
+        if (v.requested || v.constant || r == readers.end()) continue;
         bool ok = true;
         for (const PlanStep* c : r->second) {
             auto units = unitsTaken(*c);
@@ -727,8 +733,7 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
     std::set<ValueKey> live;
     std::size_t liveBytes = 0;
     auto bytesOf = [&](ValueKey k) {
-        const auto& v = values[k];
-        return std::size_t(v.size.width) * v.size.height * (v.keptAsBytes ? 4 : gpu::bytesPerPixel(plan.settings.format));
+        return valueBytes(values[k], plan.settings.format);
     };
     for (const auto& [k, v] : values)
         if (v.fromCache && live.insert(k).second) liveBytes += bytesOf(k);

@@ -45,6 +45,11 @@ struct ValueInfo {
     bool keptAsBytes = false;
 };
 
+// The bytes a value's texture takes: 4 a pixel kept as 8-bit texels, else the working format's.
+inline std::size_t valueBytes(const ValueInfo& v, WorkingFormat format) {
+    return std::size_t(v.size.width) * std::size_t(v.size.height) * (v.keptAsBytes ? 4 : bytesPerPixel(format));
+}
+
 // A folded value (ValueInfo::constant) read by a pixel-wise consumer: a constant operand of its
 // pass (placed at the top-left with the two-input rule when smaller than the consumer's output).
 inline bool readsAsConstant(const ValueInfo& v) { return v.constant.has_value(); }

@@ -262,6 +262,14 @@ TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
               "params": { "opacity": { "keys": [[1, 0.0], [2, 1.0]], "interp": "linear" } } },
     "w": { "type": "write", "inputs": { "in": "comp" }, "params": { "path": "late.####.exr" } } } })";
     const std::string pattern = " --set png.path=" + dir + "/an.####.png";
+    // A static 8-bit read kept as its bytes (64 KiB; 256 KiB as floats) under a 0.1 MiB cache: it
+    // fits only as bytes, so the model must count it as the evaluator's cache does.
+    const std::string bytes8 = dir + "/bytes8.json";
+    std::ofstream(bytes8) << R"({ "format": "gouache-graph", "version": 1, "settings": { "width": 128, "height": 128 },
+  "nodes": { "plate": { "type": "read", "params": { "path": ")" << GOUACHE_SOURCE_DIR << R"(/graphs/assets/checker.png" } },
+    "n": { "type": "noise", "params": { "z": { "expr": "frame * 0.05" } } },
+    "comp": { "type": "blend", "inputs": { "fg": "n", "bg": "plate" }, "params": { "opacity": 0.5 } },
+    "w": { "type": "write", "inputs": { "in": "comp" }, "params": { "path": "k8.####.exr" } } } })";
 
     CliRun r = runCli("plan " + animated + pattern + " --frames 1-10");
     ASSERT_EQ(r.code, 0) << r.out;
@@ -280,7 +288,8 @@ TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
     };
     for (const Case& c : {Case{animated, pattern + " --start 5 --end 13 --step 2", 5, 5, 512},
                           Case{animated, pattern + " --frames 1-4 --cache-size 0.3", 1, 4, 0.3},  // < one value
-                          Case{late, " --frames 1-4", 1, 4, 512}}) {
+                          Case{late, " --frames 1-4", 1, 4, 512},
+                          Case{bytes8, " --frames 1-4 --cache-size 0.1", 1, 4, 0.1}}) {
         SCOPED_TRACE(c.graph + c.args);
         CliRun j = runCli("plan --json " + c.graph + c.args);
         ASSERT_EQ(j.code, 0) << j.out;
@@ -310,6 +319,7 @@ TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
             const int later = count(ev.executionCounts()) - count(afterFirst);
             EXPECT_EQ(lf["runs"].value(n.id, 0), later) << n.id << ": frames 2..N, plan vs render";
         }
+        if (c.graph == bytes8) EXPECT_EQ(lf["runs"].value("plate", 0), 0) << "the 8-bit plate stays cached, as bytes";
     }
     std::filesystem::remove_all(dir);
 }
