@@ -2,6 +2,7 @@
 
 #include <signal.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -45,8 +46,18 @@ void unregisterTemporary(const std::string& path) {
 }
 
 extern "C" void removeTemporariesAndExit(int) {
-    for (auto& slot : g_temporaries)
-        if (slot.state.load() == 2) ::unlink(slot.path);  // async-signal-safe
+    // Another thread (an encoder) may be inside open(O_CREAT) of a registered temporary while
+    // this runs: its file can appear after the first unlink, and _exit lets that syscall finish.
+    // So unlink, give such a call time to complete (20 ms; every call here is async-signal-safe),
+    // and unlink again. A hostile campaign caught one left behind with a single pass.
+    for (int pass = 0; pass < 2; ++pass) {
+        for (auto& slot : g_temporaries)
+            if (slot.state.load() == 2) ::unlink(slot.path);
+        if (pass == 0) {
+            struct timespec wait {0, 20 * 1000 * 1000};
+            ::nanosleep(&wait, nullptr);
+        }
+    }
     ::_exit(kExitInterrupted);
 }
 
