@@ -70,8 +70,8 @@ def block(results):
         if "timed only" in r["note"]:
             # Not the same result (issue 13: a peer that computes something else is left out of
             # the ratios and their targets): its time is shown, beside ours, and why.
-            why = r["note"].split(":")[0].split(";")[-1].strip() if ";" in r["note"].split(":")[0] else r["note"].split(":")[0]
-            lines.append(f"{r['operation']} vs {tool}: not compared, the peer computes another result ({why.strip()}); "
+            why = r["note"].split(":")[0].split(";")[-1].strip()  # the reason before the verdict
+            lines.append(f"{r['operation']} vs {tool}: not compared, the peer computes another result ({why}); "
                          f"timed only: {num(r['gouache_wall_ms']):.0f} vs {num(r['wall_ms']):.0f} ms, peak RSS "
                          f"{num(ours[r['operation']]['peak_rss_mib']):.0f} vs {num(r['peak_rss_mib']):.0f} MiB")
             continue

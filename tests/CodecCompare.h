@@ -1,16 +1,29 @@
 // Two readers of one file (a native codec and the OpenImageIO module it replaces) agree: the
 // same part 0 (channels, types, size, alpha, straight or not) and the same values, bit for bit, in
 // float and double, as bytes where the part is 8-bit, and for a channel span that does not start
-// at 0. Used by the PNG and JPEG codec tests.
+// at 0. Used by the PNG and JPEG codec tests, with opensAndReadsWhole for their damaged files.
 #pragma once
 
 #include <gtest/gtest.h>
 
+#include <string>
 #include <vector>
 
 #include "core/ImageFile.h"
 
 namespace gouache::test {
+
+// Opens `file` with `codec` and reads part 0 whole as floats: false, with `error` set, where
+// either step fails (a damaged file must fail one of them, and say why).
+inline bool opensAndReadsWhole(imagefile::ImageCodec& codec, const std::string& file, std::string& error) {
+    auto r = codec.open(file, error);
+    if (!r) return false;
+    const auto& p = r->parts().at(0);
+    std::vector<float> px(std::size_t(p.width) * std::size_t(p.height) * p.channels.size());
+    if (r->read(0, 0, int(p.channels.size()), imagefile::PixelType::Float, px.data())) return true;
+    error = r->error();
+    return false;
+}
 
 inline void expectReadsAlike(imagefile::ImageReader& ours, imagefile::ImageReader& theirs) {
     using imagefile::PixelType;

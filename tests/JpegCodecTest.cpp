@@ -134,14 +134,7 @@ TEST(JpegCodec, DamagedFilesGiveOneLineOfTheirOwn) {
         std::ofstream(file, std::ios::binary) << data;
         std::string err;
         testing::internal::CaptureStderr();
-        auto r = imagefile::jpegCodec().open(file, err);
-        bool failed = !r;
-        if (r) {
-            const auto& p = r->parts().at(0);
-            std::vector<float> px(std::size_t(p.width) * std::size_t(p.height) * p.channels.size());
-            failed = !r->read(0, 0, int(p.channels.size()), PixelType::Float, px.data());
-            if (failed) err = r->error();
-        }
+        const bool failed = !test::opensAndReadsWhole(imagefile::jpegCodec(), file, err);
         EXPECT_EQ(testing::internal::GetCapturedStderr(), "") << "libjpeg printed on its own";
         EXPECT_TRUE(failed);
         EXPECT_NE(err.find(file), std::string::npos) << err;

@@ -188,14 +188,7 @@ TEST(PngCodec, DamagedFilesGiveOneLineOfTheirOwn) {
         std::ofstream(file, std::ios::binary) << dmg.data;
         std::string err;
         testing::internal::CaptureStderr();
-        auto r = imagefile::pngCodec().open(file, err);
-        bool failed = !r;
-        if (r) {
-            const auto& p = r->parts().at(0);
-            std::vector<float> px(std::size_t(p.width) * std::size_t(p.height) * p.channels.size());
-            failed = !r->read(0, 0, int(p.channels.size()), PixelType::Float, px.data());
-            if (failed) err = r->error();
-        }
+        const bool failed = !test::opensAndReadsWhole(imagefile::pngCodec(), file, err);
         const std::string printed = testing::internal::GetCapturedStderr();
         EXPECT_TRUE(failed);
         EXPECT_EQ(printed, "") << "libpng printed on its own";
