@@ -68,28 +68,26 @@ endif()
 set(GOUACHE_VERSION_STRING "${PROJECT_VERSION}")
 include(GNUInstallDirs)
 
-# The engine: every layer in one library; cli/ is a thin front end over it.
-file(GLOB GOUACHE_SOURCES CONFIGURE_DEPENDS
-  ${CMAKE_CURRENT_SOURCE_DIR}/core/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/gpu/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/graph/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/nodes/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/nodes/*/*.cpp  # helper files of a family: nodes/<family>/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/serialization/*.cpp)
-add_library(gouache STATIC ${GOUACHE_SOURCES})
-# Includes are "graph/Plan.h"-style: the source root for what uses the library, include/gouache
-# once installed. The library's own sources do not see the root: each sees a view of it that
-# holds its own layer and the layers below only (core <- gpu <- graph <- nodes, serialization),
-# made of symbolic links under the build folder, so an include that points up (gpu/ including
-# graph/...) fails to compile. The test Build.UpwardIncludeFailsToCompile tries one.
-target_include_directories(gouache INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
-                                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/gouache>)
+# The engine, one CMake target per layer: core <- gpu <- graph <- nodes, serialization. Each layer
+# is an object library that links only the layer(s) below it and compiles against a view of the
+# source tree that holds its own folder and the folders below, made of symbolic links under the
+# build folder (build/layer-views/<layer>/), so an include that points up (gpu/ including graph/...)
+# fails to compile. The test Build.UpwardIncludeFailsToCompile tries one with gpu's own include
+# directories. `gouache`, the library the CLI, tests and consumers link, is the union of the layers'
+# objects; includes through it are "graph/Plan.h"-style from the source root (include/gouache once
+# installed).
+set(GOUACHE_LAYER_BELOW_core "")
+set(GOUACHE_LAYER_BELOW_gpu core)
+set(GOUACHE_LAYER_BELOW_graph gpu)
+set(GOUACHE_LAYER_BELOW_nodes graph)
+set(GOUACHE_LAYER_BELOW_serialization graph)
 set(GOUACHE_LAYER_VIEW_core core)
 set(GOUACHE_LAYER_VIEW_gpu core gpu)
 set(GOUACHE_LAYER_VIEW_graph core gpu graph)
 set(GOUACHE_LAYER_VIEW_nodes core gpu graph nodes)
 set(GOUACHE_LAYER_VIEW_serialization core gpu graph serialization)
-foreach(layer core gpu graph nodes serialization)
+set(GOUACHE_LAYERS core gpu graph nodes serialization)
+foreach(layer ${GOUACHE_LAYERS})
   set(view ${CMAKE_BINARY_DIR}/layer-views/${layer})
   file(MAKE_DIRECTORY ${view})
   foreach(below ${GOUACHE_LAYER_VIEW_${layer}})
@@ -97,13 +95,37 @@ foreach(layer core gpu graph nodes serialization)
       file(CREATE_LINK ${CMAKE_CURRENT_SOURCE_DIR}/${below} ${view}/${below} SYMBOLIC)
     endif()
   endforeach()
+  # nodes/<family>/*.cpp are a family's own files.
   file(GLOB_RECURSE layer_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/*.cpp)
-  set_source_files_properties(${layer_sources} PROPERTIES INCLUDE_DIRECTORIES ${view})
+  if(layer STREQUAL "core")
+    list(FILTER layer_sources EXCLUDE REGEX "/core/imagefile/")  # the OpenImageIO module, below
+  endif()
+  add_library(gouache_${layer} OBJECT ${layer_sources})
+  target_include_directories(gouache_${layer} PRIVATE ${view})
+  target_compile_options(gouache_${layer} PRIVATE -Wall -Wextra -Wno-unused-parameter)
+  target_compile_features(gouache_${layer} PUBLIC cxx_std_20)
+  foreach(below ${GOUACHE_LAYER_BELOW_${layer}})
+    target_link_libraries(gouache_${layer} PUBLIC gouache_${below})
+  endforeach()
 endforeach()
+# What each layer's sources include from outside (usage requirements flow down to up).
+target_compile_definitions(gouache_core PUBLIC GOUACHE_VERSION="${GOUACHE_VERSION_STRING}")
+target_link_libraries(gouache_core PUBLIC OpenEXR::OpenEXR Imath::Imath PkgConfig::TIFF PkgConfig::DEFLATE
+                      PkgConfig::PNG PkgConfig::JPEG ${CMAKE_DL_LIBS})
+target_link_libraries(gouache_gpu PUBLIC PkgConfig::EPOXY PkgConfig::EGL)
+target_link_libraries(gouache_nodes PUBLIC OpenColorIO::OpenColorIO nlohmann_json::nlohmann_json)
+target_link_libraries(gouache_serialization PUBLIC nlohmann_json::nlohmann_json)
+
+set(GOUACHE_LAYER_OBJECTS "")
+foreach(layer ${GOUACHE_LAYERS})
+  list(APPEND GOUACHE_LAYER_OBJECTS $<TARGET_OBJECTS:gouache_${layer}>)
+endforeach()
+add_library(gouache STATIC ${GOUACHE_LAYER_OBJECTS})
+target_include_directories(gouache INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+                                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/gouache>)
 target_compile_definitions(gouache PUBLIC GOUACHE_VERSION="${GOUACHE_VERSION_STRING}")
 target_link_libraries(gouache PUBLIC PkgConfig::EPOXY PkgConfig::EGL OpenEXR::OpenEXR PkgConfig::TIFF PkgConfig::DEFLATE PkgConfig::PNG PkgConfig::JPEG Imath::Imath nlohmann_json::nlohmann_json
                       OpenColorIO::OpenColorIO ${CMAKE_DL_LIBS})
-target_compile_options(gouache PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
 # Every image format but EXR: OpenImageIO in a module that the engine loads on first use, so that
 # a process that needs no such file never loads OpenImageIO's 263 shared libraries. Built beside
@@ -117,7 +139,7 @@ set_target_properties(gouache_oiio PROPERTIES PREFIX "lib" LIBRARY_OUTPUT_DIRECT
                                               CXX_VISIBILITY_PRESET hidden)
 set_source_files_properties(core/ImageFile.cpp PROPERTIES COMPILE_DEFINITIONS
   "GOUACHE_OIIO_MODULE_BUILD_PATH=\"$<TARGET_FILE:gouache_oiio>\";GOUACHE_OIIO_MODULE_INSTALL_PATH=\"${CMAKE_INSTALL_FULL_LIBDIR}/gouache/libgouache_oiio.so\"")
-add_dependencies(gouache gouache_oiio)
+add_dependencies(gouache_core gouache_oiio)
 
 # The command: main.cpp dispatches; each larger subcommand may live in its own cli/*.cpp.
 file(GLOB GOUACHE_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)

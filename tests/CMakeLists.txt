@@ -23,10 +23,11 @@ add_test(NAME slurm.integration
                  ${CMAKE_CURRENT_BINARY_DIR}/slurm-integration)
 set_tests_properties(slurm.integration PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
 
-# The layers hold: an include that points up fails to compile, GL stays in gpu/ (tests/layers-check.sh).
+# The layers hold: an include that points up fails to compile with the include directories the
+# gpu layer's own target compiles with, GL stays in gpu/ (tests/layers-check.sh).
 add_test(NAME Build.UpwardIncludeFailsToCompile
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layers-check.sh ${CMAKE_CXX_COMPILER} ${PROJECT_BINARY_DIR}
-                 ${PROJECT_SOURCE_DIR})
+                 ${PROJECT_SOURCE_DIR} "$<JOIN:$<TARGET_PROPERTY:gouache_gpu,INCLUDE_DIRECTORIES>,:>")
 
 # The README's speed headlines are what bench/headlines.py makes of the committed result files
 # (bench/results/*.csv): a hand edit, or a new result without --update, fails here.
