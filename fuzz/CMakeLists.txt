@@ -16,5 +16,6 @@ foreach(name ${GOUACHE_FUZZ_TARGETS})
     add_test(NAME FuzzRegressions.${name}
              COMMAND gouache_replay_${name} ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name}
                      $<$<STREQUAL:${name},graph>:${PROJECT_SOURCE_DIR}/graphs>)
+    set_tests_properties(FuzzRegressions.${name} PROPERTIES LABELS nogpu)
   endif()
 endforeach()

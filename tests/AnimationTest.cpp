@@ -421,7 +421,7 @@ TEST(AnimationTest, SequenceCacheKeepsOnlyStaticValues) {
     EXPECT_GE(keepsAll.cache().entries(), 2u + 9u) << "every earlier frame's output too";
 }
 
-TEST(AnimationTest, NoiseDrivenByAnExpressionMatchesTheStaticValue) {
+GPU_TEST(AnimationTest, NoiseDrivenByAnExpressionMatchesTheStaticValue) {
     // On the GPU and in the fp64 reference: z = frame·0.25 at frame 3 is the z = 0.75 slice.
     auto make = [](const std::string& z) {
         auto l = loadGraphString(graphWithParams(R"({"scale": [3, 3], "z": )" + z + "}"), test::testNodes());

@@ -159,7 +159,7 @@ double maxAbsDiff(const ImageF& a, const ImageF& b) {
 
 // --- every mode / operator / equation against the fp64 reference ------------------------------
 
-TEST(BlendModes, EveryModeMatchesReferenceInBothFormats) {
+GPU_TEST(BlendModes, EveryModeMatchesReferenceInBothFormats) {
     for (const auto& mode : kModes) {
         SCOPED_TRACE(mode);
         std::printf("mode %s\n", mode.c_str());
@@ -174,7 +174,7 @@ TEST(BlendModes, EveryModeMatchesReferenceInBothFormats) {
     }
 }
 
-TEST(BlendModes, StraightInputsOpacityAndMaskMatchReference) {
+GPU_TEST(BlendModes, StraightInputsOpacityAndMaskMatchReference) {
     for (const auto& mode : kModes) {
         SCOPED_TRACE(mode);
         std::printf("mode %s (straight inputs, opacity 0.7, mask)\n", mode.c_str());
@@ -187,7 +187,7 @@ TEST(BlendModes, StraightInputsOpacityAndMaskMatchReference) {
     }
 }
 
-TEST(BlendPorterDuff, EveryOperatorMatchesReferenceInBothFormats) {
+GPU_TEST(BlendPorterDuff, EveryOperatorMatchesReferenceInBothFormats) {
     for (const auto& op : kOps) {
         SCOPED_TRACE(op);
         std::printf("operator %s\n", op.c_str());
@@ -201,7 +201,7 @@ TEST(BlendPorterDuff, EveryOperatorMatchesReferenceInBothFormats) {
     }
 }
 
-TEST(BlendEquation, EveryEquationAndFactorMatchesReferenceInBothFormats) {
+GPU_TEST(BlendEquation, EveryEquationAndFactorMatchesReferenceInBothFormats) {
     const std::vector<double> constant{0.3, 0.6, 0.9, 0.4};
     for (const auto& eq : kEquations) {
         SCOPED_TRACE(eq);
@@ -240,7 +240,7 @@ TEST(BlendEquation, EveryEquationAndFactorMatchesReferenceInBothFormats) {
     test::checkAgainstReference(g, "node", "blend_equation");
 }
 
-TEST(BlendOver, OpacityMaskAndStraightInputsMatchReference) {
+GPU_TEST(BlendOver, OpacityMaskAndStraightInputsMatchReference) {
     Graph g = patternGraph("over", true);
     must(g.setParam("node", "opacity", 0.35));
     test::checkAgainstReference(g, "node", "over");
@@ -303,7 +303,7 @@ Graph gridGraph(const std::string& type, double tiny) {
     return g;
 }
 
-TEST(BlendModes, EdgeValueGridIsFiniteAndMatchesReference) {
+GPU_TEST(BlendModes, EdgeValueGridIsFiniteAndMatchesReference) {
     // fp32 with tiny = 1e-8 (straight colours up to 2e8); fp16 with tiny = 2^-24, the smallest
     // half, so that the GPU sees exactly the values the reference sees.
     for (const auto& mode : kModes) {
@@ -323,7 +323,7 @@ TEST(BlendModes, EdgeValueGridIsFiniteAndMatchesReference) {
     }
 }
 
-TEST(BlendPorterDuff, EdgeValueGridIsFiniteAndMatchesReference) {
+GPU_TEST(BlendPorterDuff, EdgeValueGridIsFiniteAndMatchesReference) {
     for (const auto& op : kOps) {
         Graph g = gridGraph("porter_duff", 1e-8);
         must(g.setParam("node", "operator", op));
@@ -331,7 +331,7 @@ TEST(BlendPorterDuff, EdgeValueGridIsFiniteAndMatchesReference) {
     }
 }
 
-TEST(BlendModes, GridHalfValuesReachTheGpuExactly) {
+GPU_TEST(BlendModes, GridHalfValuesReachTheGpuExactly) {
     // The half grid relies on its values being representable; check that the upload keeps them.
     Graph g = gridGraph("blend", std::ldexp(1.0, -24));
     g.settings().format = gpu::Format::RGBA16F;
@@ -348,7 +348,7 @@ TEST(BlendModes, GridHalfValuesReachTheGpuExactly) {
 // region, the source's colour, the backdrop's or nothing (their table 1, written here as which
 // picture each region shows). With premultiplied colour, a region showing the source adds
 // cs·(its area)/αs. `plus` is their "plus": the sum. fp32 on the GPU against this, in double.
-TEST(BlendPorterDuff, EveryOperatorIsItsRegionsOfPorterAndDuff) {
+GPU_TEST(BlendPorterDuff, EveryOperatorIsItsRegionsOfPorterAndDuff) {
     struct Regions {
         const char* op;
         char sourceOnly, backdropOnly, both;  // 'S' source, 'B' backdrop, 0 nothing
@@ -409,7 +409,7 @@ TEST(BlendPorterDuff, EveryOperatorIsItsRegionsOfPorterAndDuff) {
     EXPECT_LE(worst, 1e-6);
 }
 
-TEST(BlendPorterDuff, SrcOverEqualsOver) {
+GPU_TEST(BlendPorterDuff, SrcOverEqualsOver) {
     Graph g = patternGraph("porter_duff");
     must(g.addNode("over", "over"));
     must(g.connect({"fg"}, "over", "fg"));
@@ -420,7 +420,7 @@ TEST(BlendPorterDuff, SrcOverEqualsOver) {
     for (std::size_t i = 0; i < rpd.pixels.size(); ++i) ASSERT_NEAR(rpd.pixels[i], rover.pixels[i], 1e-15);
 }
 
-TEST(BlendPorterDuff, DstOverIsSrcOverWithInputsSwapped) {
+GPU_TEST(BlendPorterDuff, DstOverIsSrcOverWithInputsSwapped) {
     Graph g(blendTestNodes());
     g.settings().size = {40, 32};
     must(g.addNode("pattern", "a"));
@@ -439,7 +439,7 @@ TEST(BlendPorterDuff, DstOverIsSrcOverWithInputsSwapped) {
     for (std::size_t i = 0; i < x.pixels.size(); ++i) ASSERT_NEAR(x.pixels[i], y.pixels[i], 1e-15);
 }
 
-TEST(BlendPorterDuff, ClearGivesZeroAndXorOfOpaqueImagesGivesZero) {
+GPU_TEST(BlendPorterDuff, ClearGivesZeroAndXorOfOpaqueImagesGivesZero) {
     Graph g(blendTestNodes());
     g.settings().size = {24, 16};
     must(g.addNode("pattern", "a"));
@@ -483,7 +483,7 @@ TEST(BlendPorterDuff, ClearGivesZeroAndXorOfOpaqueImagesGivesZero) {
 
 // --- opacity and mask -----------------------------------------------------------------------
 
-TEST(BlendOpacity, ZeroOpacityReturnsBgExactly) {
+GPU_TEST(BlendOpacity, ZeroOpacityReturnsBgExactly) {
     auto bg = test::patternImage({64, 48}, 4);
     auto check = [&](Graph& g, const std::string& what) {
         must(g.setParam("node", "opacity", 0.0));
@@ -516,7 +516,7 @@ TEST(BlendOpacity, ZeroOpacityReturnsBgExactly) {
     check(over, "over");
 }
 
-TEST(BlendMask, TransparentMaskReturnsBgAndPartialMaskInterpolates) {
+GPU_TEST(BlendMask, TransparentMaskReturnsBgAndPartialMaskInterpolates) {
     for (const std::string type : {"blend", "porter_duff", "blend_equation", "over"}) {
         SCOPED_TRACE(type);
         Graph g = patternGraph(type);
@@ -557,7 +557,7 @@ TEST(BlendMask, TransparentMaskReturnsBgAndPartialMaskInterpolates) {
     }
 }
 
-TEST(BlendOver, OpacityScalesTheForeground) {
+GPU_TEST(BlendOver, OpacityScalesTheForeground) {
     // over with opacity k = over of k·fg: fg (0.8, 0.4, 0.2) straight at alpha 0.5 on an opaque
     // bg (0.1, 0.2, 0.3) at opacity 0.5: fg·k = (0.2, 0.1, 0.05, 0.25),
     // out = fg·k + bg·0.75 = (0.275, 0.25, 0.275, 1).
@@ -587,7 +587,7 @@ TEST(BlendOver, OpacityScalesTheForeground) {
     for (int k = 0; k < 4; ++k) EXPECT_NEAR(img.at(3, 0)[k], want[k], 1e-6);
 }
 
-TEST(BlendStraight, StraightFlagsPremultiplyOnRead) {
+GPU_TEST(BlendStraight, StraightFlagsPremultiplyOnRead) {
     // A constant that stores straight colour (premultiplied=true keeps it as given) read with
     // fg_straight/bg_straight must equal the premultiplied constant read normally.
     for (const std::string type : {"blend", "porter_duff", "blend_equation", "over"}) {
@@ -653,7 +653,7 @@ void expectPixel(const std::string& mode, std::vector<double> cs, std::vector<do
 
 }  // namespace
 
-TEST(BlendModes, HandComputedValues) {
+GPU_TEST(BlendModes, HandComputedValues) {
     // Opaque source and backdrop: the result is B(Cb, Cs) itself.
     expectPixel("multiply", {0.5, 0.25, 1, 1}, {0.5, 0.5, 0.3, 1}, {0.25, 0.125, 0.3, 1});
     expectPixel("screen", {0.5, 0.25, 1, 1}, {0.5, 0.5, 0.3, 1}, {0.75, 0.625, 1, 1});
@@ -689,7 +689,7 @@ TEST(BlendModes, HandComputedValues) {
     expectPixel("hue", {0.3, 0.6, 0.9, 0.8}, {0.2, 0.4, 0.6, 0}, {0.24, 0.48, 0.72, 0.8});
 }
 
-TEST(BlendModes, NormalEqualsOver) {
+GPU_TEST(BlendModes, NormalEqualsOver) {
     Graph g = patternGraph("blend");
     must(g.addNode("over", "over"));
     must(g.connect({"fg"}, "over", "fg"));
@@ -699,7 +699,7 @@ TEST(BlendModes, NormalEqualsOver) {
     EXPECT_LE(maxAbsDiff(render(g, "node"), render(g, "over")), 1e-6);
 }
 
-TEST(BlendEquation, DefaultsArePremultipliedOverAndMinMaxIgnoreFactors) {
+GPU_TEST(BlendEquation, DefaultsArePremultipliedOverAndMinMaxIgnoreFactors) {
     Graph g = patternGraph("blend_equation");
     must(g.addNode("over", "over"));
     must(g.connect({"fg"}, "over", "fg"));

@@ -141,7 +141,7 @@ TEST(BlurAlgorithms, PyramidVarianceCorrection) {
 
 // ---- GPU implementation vs a double model of the same algorithm ----
 
-TEST(BlurAlgorithms, Box3GpuEqualsItsKernel) {
+GPU_TEST(BlurAlgorithms, Box3GpuEqualsItsKernel) {
     const ImageF in = test::blurTestImage(kSize);
     for (const std::string& bname : {"clamp", "wrap", "black"}) {
         const Boundary b = filter::parseBoundary(bname);
@@ -155,7 +155,7 @@ TEST(BlurAlgorithms, Box3GpuEqualsItsKernel) {
     }
 }
 
-TEST(BlurAlgorithms, RecursiveGpuEqualsItsDoubleModel) {
+GPU_TEST(BlurAlgorithms, RecursiveGpuEqualsItsDoubleModel) {
     const ImageF in = test::blurTestImage(kSize);
     for (const std::string& bname : {"clamp", "black"}) {
         const Boundary b = filter::parseBoundary(bname);
@@ -184,14 +184,14 @@ TEST(BlurAlgorithms, RecursiveGpuEqualsItsDoubleModel) {
 
 // ---- each algorithm against the exact Gaussian (the bounds in Gauss.h) ----
 
-TEST(BlurAlgorithms, Box3Error) {
+GPU_TEST(BlurAlgorithms, Box3Error) {
     const ImageF in = test::blurTestImage(kSize);
     for (double s : {0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 8.0, 16.0}) checkBound(BlurAlgorithm::Box3, in, s);
     checkBound(BlurAlgorithm::Box3, in, 3.0, "wrap");
     checkBound(BlurAlgorithm::Box3, in, 3.0, "black");
 }
 
-TEST(BlurAlgorithms, RecursiveError) {
+GPU_TEST(BlurAlgorithms, RecursiveError) {
     const ImageF in = test::blurTestImage(kSize);
     for (double s : {0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 16.0}) checkBound(BlurAlgorithm::Recursive, in, s);
     checkBound(BlurAlgorithm::Recursive, in, 3.0, "black");
@@ -200,14 +200,14 @@ TEST(BlurAlgorithms, RecursiveError) {
     checkBound(BlurAlgorithm::Recursive, in, 16.0, "wrap");
 }
 
-TEST(BlurAlgorithms, PyramidError) {
+GPU_TEST(BlurAlgorithms, PyramidError) {
     const ImageF in = test::blurTestImage({128, 128});
     for (double s : {5.0, 8.0, 16.0, 24.0}) checkBound(BlurAlgorithm::Pyramid, in, s);
     checkBound(BlurAlgorithm::Pyramid, in, 8.0, "black");
     checkBound(BlurAlgorithm::Pyramid, in, 8.0, "wrap");  // 128 = 2^7: the levels keep the period
 }
 
-TEST(BlurAlgorithms, AnisotropicSigmas) {
+GPU_TEST(BlurAlgorithms, AnisotropicSigmas) {
     const ImageF in = test::blurTestImage(kSize);
     const ImageD ref = exactReference(in, 6.0, 2.0, Boundary::Clamp);
     for (const char* a : {"box3", "recursive"}) {
@@ -223,7 +223,7 @@ TEST(BlurAlgorithms, AnisotropicSigmas) {
     }
 }
 
-TEST(BlurAlgorithms, ConstantsStayConstant) {
+GPU_TEST(BlurAlgorithms, ConstantsStayConstant) {
     // Every algorithm has unit DC gain and honours clamp exactly on a flat picture.
     ImageF flat(40, 24);
     for (std::size_t i = 0; i < flat.pixels.size(); i += 4)
@@ -239,7 +239,7 @@ TEST(BlurAlgorithms, ConstantsStayConstant) {
 
 // ---- plumbing and auto ----
 
-TEST(BlurAlgorithms, ComputeDispatchesAreRecordedAndCounted) {
+GPU_TEST(BlurAlgorithms, ComputeDispatchesAreRecordedAndCounted) {
     test::NullBackend null;
     ImageF in(32, 16);
     auto r = test::runBlurNode(test::testNodes(), null, in, gpu::Format::RGBA16F,
@@ -264,7 +264,7 @@ TEST(BlurAlgorithms, ComputeDispatchesAreRecordedAndCounted) {
     EXPECT_EQ(gl.stats().passes, before.passes);
 }
 
-TEST(BlurAlgorithms, ComputeErrorsNameTheLabel) {
+GPU_TEST(BlurAlgorithms, ComputeErrorsNameTheLabel) {
     gpu::ComputeDesc d;
     d.label = "broken/compute";
     d.computeSource = "layout(local_size_x = 1) in;\nvoid main() { this does not compile; }\n";
@@ -278,7 +278,7 @@ TEST(BlurAlgorithms, ComputeErrorsNameTheLabel) {
     EXPECT_NE(st.geterror().find("broken/compute"), std::string::npos) << st.geterror();
 }
 
-TEST(BlurAlgorithms, InapplicableAlgorithmsRunExactAndSaySo) {
+GPU_TEST(BlurAlgorithms, InapplicableAlgorithmsRunExactAndSaySo) {
     const NodeType* t = test::testNodes().find("blur");
     ASSERT_NE(t, nullptr);
     ASSERT_TRUE(bool(t->describe));
@@ -327,7 +327,7 @@ TEST(BlurAlgorithms, AutoPicksTheFastestWithinTolerance) {
     EXPECT_EQ(filter::autoBlurAlgorithm(3, 3, gpu::Format::RGBA16F, {64, 64}, 0, nullptr), BlurAlgorithm::Linear);
 }
 
-TEST(BlurAlgorithms, AutoWithToleranceRendersWithinIt) {
+GPU_TEST(BlurAlgorithms, AutoWithToleranceRendersWithinIt) {
     // Independent of the table auto reads: whatever it picks is rendered here and its error
     // measured against the fp64 exact Gaussian, for each format, sigma and tolerance, on a 256²
     // picture of the kind the table was measured on (2048²).

@@ -101,7 +101,7 @@ gpu::TextureRef texture(Size s, gpu::Format f = gpu::Format::RGBA32F) {
 // ---------------------------------------------------------------------------------------------
 // The backend: instanced quads, blending, clears.
 
-TEST(BrushBackend, InstancedQuadsWriteExactlyTheirPixelsInInstanceOrder) {
+GPU_TEST(BrushBackend, InstancedQuadsWriteExactlyTheirPixelsInInstanceOrder) {
     const Size size{32, 24};
     auto t = texture(size);
     gpu::PassDesc p;
@@ -168,7 +168,7 @@ TEST(BrushBackend, InstancedQuadsWriteExactlyTheirPixelsInInstanceOrder) {
     gl().releaseTexture(t);
 }
 
-TEST(BrushBackend, BlendingOnAndOffInBothFormatsAndItDoesNotLeak) {
+GPU_TEST(BrushBackend, BlendingOnAndOffInBothFormatsAndItDoesNotLeak) {
     for (auto fmt : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
         const Size size{8, 8};
         ImageF base = test::patternImage(size, 11);
@@ -214,7 +214,7 @@ TEST(BrushBackend, BlendingOnAndOffInBothFormatsAndItDoesNotLeak) {
     }
 }
 
-TEST(BrushBackend, ErrorPathsAndTextureUnitLimitStillWorkForQuads) {
+GPU_TEST(BrushBackend, ErrorPathsAndTextureUnitLimitStillWorkForQuads) {
     auto t = texture({4, 4});
     gpu::PassDesc p;
     p.label = "paint1/dabs";
@@ -284,7 +284,7 @@ TEST(BrushBackend, ErrorPathsAndTextureUnitLimitStillWorkForQuads) {
 // ---------------------------------------------------------------------------------------------
 // Profile and placement.
 
-TEST(BrushProfile, AlphaAlongARadiusFollowsTheHardnessRule) {
+GPU_TEST(BrushProfile, AlphaAlongARadiusFollowsTheHardnessRule) {
     // One opaque dab centred on a pixel centre of row 8, on transparent black: along the row the
     // distances are whole pixels, x = d / 20.
     for (double h : {0.0, 0.4, 0.85, 1.0}) {
@@ -328,7 +328,7 @@ TEST(BrushProfile, AlphaAlongARadiusFollowsTheHardnessRule) {
     }
 }
 
-TEST(BrushPlacement, DabCountsAndSpacingAlongPolylines) {
+GPU_TEST(BrushPlacement, DabCountsAndSpacingAlongPolylines) {
     brush::Stroke s;
     s.radius = 4;
     s.spacing = 0.25;  // step 1 px
@@ -388,7 +388,7 @@ TEST(BrushPlacement, DabCountsAndSpacingAlongPolylines) {
 // ---------------------------------------------------------------------------------------------
 // GPU against the fp64 references.
 
-TEST(BrushGpu, BrushMatchesReferenceInBothFormats) {
+GPU_TEST(BrushGpu, BrushMatchesReferenceInBothFormats) {
     Graph g = plate({96, 80}, "brush", R"([
         {"points": [[5, 10], [60, 30], [90, 12]], "radius": 9, "spacing": 0.25, "color": [1, 0.2, 0.1, 1],
          "opacity": 0.35, "hardness": 0.2},
@@ -402,7 +402,7 @@ TEST(BrushGpu, BrushMatchesReferenceInBothFormats) {
     test::checkAgainstReference(g, "b", "brush");
 }
 
-TEST(BrushGpu, CloneMatchesReferenceInBothFormats) {
+GPU_TEST(BrushGpu, CloneMatchesReferenceInBothFormats) {
     // Strokes that cross their own earlier dabs, fractional offsets, soft and hard edges.
     Graph g = plate({80, 64}, "clone_brush", R"([
         {"points": [[10, 10], [60, 20], [20, 40], [60, 50]], "radius": 7, "spacing": 0.6, "hardness": 0.3,
@@ -416,7 +416,7 @@ TEST(BrushGpu, CloneMatchesReferenceInBothFormats) {
     test::checkAgainstReference(g, "b", "clone_brush");
 }
 
-TEST(BrushGpu, LiquefyMatchesReferenceInBothFormats) {
+GPU_TEST(BrushGpu, LiquefyMatchesReferenceInBothFormats) {
     Graph g = plate({96, 80}, "liquefy", R"([
         {"points": [[10, 40], [50, 35], [85, 50]], "radius": 14, "spacing": 0.2, "strength": 0.6, "hardness": 0.2},
         {"points": [[60, 70, 1], [40, 10, 0.3]], "radius": 10, "spacing": 0.25, "strength": -0.4}])");
@@ -429,7 +429,7 @@ TEST(BrushGpu, LiquefyMatchesReferenceInBothFormats) {
 // ---------------------------------------------------------------------------------------------
 // Semantics.
 
-TEST(BrushClone, EachDabReadsTheImageTheDabBeforeLeft) {
+GPU_TEST(BrushClone, EachDabReadsTheImageTheDabBeforeLeft) {
     // Two hard dabs, both copying from 4 px to the right. Dab 1 (centre x 12) fills x 10..13 with
     // the plate from x 14..17; dab 2 (centre x 8) copies x 10..13 — which dab 1 has just painted —
     // into x 6..9. So dab 2's pixels end up holding the plate from 8 px to their right (reading the
@@ -464,7 +464,7 @@ TEST(BrushClone, EachDabReadsTheImageTheDabBeforeLeft) {
     test::checkAgainstReference(apart, "b", "clone_brush");
 }
 
-TEST(BrushLiquefy, ZeroStrengthIsTheIdentity) {
+GPU_TEST(BrushLiquefy, ZeroStrengthIsTheIdentity) {
     const std::string strokes = R"([{"points": [[10, 10], [50, 40]], "radius": 12, "strength": 0}])";
     Graph g = plate({64, 48}, "liquefy", strokes);
     Rendered r = render(g);
@@ -483,7 +483,7 @@ TEST(BrushLiquefy, ZeroStrengthIsTheIdentity) {
     for (int k = 0; k < 4; ++k) EXPECT_EQ(moved.image.at(60, 5)[k], r.image.at(60, 5)[k]) << "far from the stroke";
 }
 
-TEST(BrushFold, NoStrokesOrStrokesOffTheImageRunNoPass) {
+GPU_TEST(BrushFold, NoStrokesOrStrokesOffTheImageRunNoPass) {
     for (const char* type : {"brush", "clone_brush", "liquefy"}) {
         const std::string clone = std::string(type) == "clone_brush" ? R"(, "offset": [5, 5])" : "";
         for (std::string strokes : {std::string("[]"),

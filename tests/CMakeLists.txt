@@ -11,17 +11,44 @@ target_compile_definitions(gouache_tests PRIVATE
 add_dependencies(gouache_tests gouache_cli)
 # One GL context per test process: discovery runs each test in its own process, which keeps
 # failures independent; llvmpipe starts in milliseconds.
+# The tests written GPU_TEST(Suite, Name) (tests/TestSupport.h) need OpenGL: label `gpu`; every
+# other test is `nogpu` (`ctest -L nogpu` runs where there is no GL at all).
+set(GOUACHE_GPU_TESTS "")
+foreach(source ${GOUACHE_TEST_SOURCES})
+  file(STRINGS ${source} lines REGEX "^GPU_TEST\\(")
+  foreach(line ${lines})
+    string(REGEX REPLACE "^GPU_TEST\\(([A-Za-z0-9_]+), *([A-Za-z0-9_]+)\\).*" "\\1.\\2" name "${line}")
+    list(APPEND GOUACHE_GPU_TESTS ${name})
+  endforeach()
+endforeach()
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${GOUACHE_TEST_SOURCES})
+list(LENGTH GOUACHE_GPU_TESTS GOUACHE_GPU_TEST_COUNT)
+list(JOIN GOUACHE_GPU_TESTS ":" GOUACHE_GPU_FILTER)
 gtest_discover_tests(gouache_tests
+  TEST_FILTER "${GOUACHE_GPU_FILTER}"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
   DISCOVERY_TIMEOUT 60
-  PROPERTIES TIMEOUT 600)
+  PROPERTIES TIMEOUT 600 LABELS gpu)
+gtest_discover_tests(gouache_tests
+  TEST_FILTER "-${GOUACHE_GPU_FILTER}"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+  DISCOVERY_TIMEOUT 60
+  PROPERTIES TIMEOUT 600 LABELS nogpu)
+# The labels hold: the whole binary run with no GL driver at all (libglvnd given no vendor) passes,
+# with exactly the GPU_TESTs skipped.
+add_test(NAME NoGpu.EveryTestOutsideGpuTestsPassesWithoutGL
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/nogpu-check.sh $<TARGET_FILE:gouache_tests> ${GOUACHE_GPU_TEST_COUNT})
+set_tests_properties(NoGpu.EveryTestOutsideGpuTestsPassesWithoutGL PROPERTIES TIMEOUT 900 LABELS nogpu)
 
 # `gouache farm slurm` on a real Slurm (munged + slurmctld + slurmd started on localhost by the
 # script, Debian packages installed on first run). Exit 77 = the daemons cannot run here: skipped.
 add_test(NAME slurm.integration
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm-integration.sh $<TARGET_FILE:gouache_cli>
                  ${CMAKE_CURRENT_BINARY_DIR}/slurm-integration)
-set_tests_properties(slurm.integration PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
+# Without a GL context the engine says EglContext::create: …; the test is then skipped, as the
+# GPU_TESTs are.
+set_tests_properties(slurm.integration PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 LABELS gpu
+                     SKIP_REGULAR_EXPRESSION "EglContext::create: ")
 
 # The layers hold: an include that points up fails to compile with the include directories the
 # gpu layer's own target compiles with, GL stays in gpu/ (tests/layers-check.sh).
@@ -49,3 +76,6 @@ add_test(NAME Docs.NumericsTablesComeFromResults
 add_test(NAME Bench.NodeErrorsWithinTheirTolerances
          COMMAND ${GOUACHE_PYTHON3} ${PROJECT_SOURCE_DIR}/bench/check_tolerances.py
                  ${PROJECT_SOURCE_DIR}/bench/results/nodes.csv)
+set_tests_properties(Build.UpwardIncludeFailsToCompile Bench.ReadmeHeadlinesComeFromResults
+                     Docs.NumericsTablesComeFromResults Bench.NodeErrorsWithinTheirTolerances
+                     PROPERTIES LABELS nogpu)

@@ -75,7 +75,7 @@ TEST(Cli, CycleProblemNamesTheNodesOfTheCycle) {
     EXPECT_NE(r.out.find("a -> b -> a"), std::string::npos) << r.out;
 }
 
-TEST(Cli, ExitCodesTellTheKindOfFailure) {
+GPU_TEST(Cli, ExitCodesTellTheKindOfFailure) {
     std::string dir = gouache::test::makeTempDir("cli-codes");
     EXPECT_EQ(runCli("").code, 2);
     EXPECT_EQ(runCli("render").code, 2);
@@ -115,7 +115,7 @@ TEST(Cli, ExitCodesTellTheKindOfFailure) {
     EXPECT_EQ(badSize.code, 2) << badSize.out;
 }
 
-TEST(Cli, RenderWithOutputSetAndSize) {
+GPU_TEST(Cli, RenderWithOutputSetAndSize) {
     std::string dir = gouache::test::makeTempDir("cli-render");
     std::string g = writeFile(dir, "g.json", std::string("{") + kHeader + R"(
       "nodes": {"bg": {"type": "constant", "params": {"color": [0, 0, 1, 1]}},
@@ -138,7 +138,7 @@ TEST(Cli, RenderWithOutputSetAndSize) {
         EXPECT_EQ(e.path().filename().string().find(".gouache-tmp-"), std::string::npos) << "temporary left behind";
 }
 
-TEST(Cli, NodesAndInfo) {
+GPU_TEST(Cli, NodesAndInfo) {
     CliRun n = runCli("nodes");
     EXPECT_EQ(n.code, 0);
     for (const char* t : {"constant", "over", "read", "write"}) EXPECT_NE(n.out.find(t), std::string::npos) << t;
@@ -154,7 +154,7 @@ TEST(Cli, NodesAndInfo) {
 
 // Every graph under graphs/ renders out of the box (in a copy, so the tree stays clean), and
 // every file it writes opens in OpenImageIO.
-TEST(Cli, ShippedGraphsRender) {
+GPU_TEST(Cli, ShippedGraphsRender) {
     std::string dir = gouache::test::makeTempDir("cli-graphs");
     fs::copy(std::string(GOUACHE_SOURCE_DIR) + "/graphs", dir, fs::copy_options::recursive);
     int graphs = 0;
@@ -179,7 +179,7 @@ TEST(Cli, ShippedGraphsRender) {
 
 // Determinism: every shipped graph, rendered twice (two processes, the same inputs), writes the
 // same bytes in every file it writes, headers included.
-TEST(Cli, ShippedGraphsRenderTheSameBytesTwice) {
+GPU_TEST(Cli, ShippedGraphsRenderTheSameBytesTwice) {
     const std::string dir = gouache::test::makeTempDir("cli-graphs-twice");
     fs::copy(std::string(GOUACHE_SOURCE_DIR) + "/graphs", dir, fs::copy_options::recursive);
     auto bytesOf = [](const std::string& f) {
@@ -226,7 +226,7 @@ TEST(Cli, NodeReferenceDocIsUpToDate) {
     EXPECT_EQ(doc.str(), r.out) << "docs/nodes.md is stale: run `build/gouache nodes --markdown > docs/nodes.md`";
 }
 
-TEST(Cli, PlanExplainsWithoutAGpu) {
+GPU_TEST(Cli, PlanExplainsWithoutAGpu) {
     CliRun r = runCli("plan " + std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json");
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_NE(r.out.find("skip unused"), std::string::npos) << r.out;
@@ -250,7 +250,7 @@ TEST(Cli, PlanExplainsWithoutAGpu) {
 // plan --frames: the first frame's plan, then what frames 2..N run and what comes from the result
 // cache. Checked against what a range render does: the same graphs rendered frame by frame in
 // process as `render` runs a range (cache budget, cacheTimeDependent off), by execution counts.
-TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
+GPU_TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
     using namespace gouache;
     const std::string dir = test::makeTempDir("cli-plan-frames");
     const std::string animated = std::string(GOUACHE_SOURCE_DIR) + "/graphs/animated-noise.json";
@@ -326,7 +326,7 @@ TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
 
 // --stats and the end event of --progress json say where the process's time went, phase by phase
 // (core/Phases.h): the main thread's phases and what is left add up to the wall time.
-TEST(Cli, RenderReportsWallTimePerPhase) {
+GPU_TEST(Cli, RenderReportsWallTimePerPhase) {
     std::string dir = gouache::test::makeTempDir("cli-phases");
     std::string g = writeFile(dir, "g.json", std::string("{") + kHeader + R"(
       "nodes": {
@@ -395,7 +395,7 @@ void writeTiledTiff(const std::string& file) {
 
 // Start-up: only what the graph's files need is loaded. OpenImageIO (263 shared libraries on
 // Debian) comes in for PNG/TIFF/JPEG files alone; EXR goes through OpenEXR directly.
-TEST(Cli, OpenImageIOIsLoadedOnlyForTheFormatsThatNeedIt) {
+GPU_TEST(Cli, OpenImageIOIsLoadedOnlyForTheFormatsThatNeedIt) {
     std::string dir = gouache::test::makeTempDir("cli-lazy-oiio");
     std::string exr = writeFile(dir, "exr.json", std::string("{") + kHeader + R"(
       "nodes": {
@@ -462,7 +462,7 @@ TEST(Cli, OpenImageIOIsLoadedOnlyForTheFormatsThatNeedIt) {
 
 // Without the module, EXR, TIFF, PNG and JPEG still work, and what needs it (a tiled TIFF) fails
 // with one line that says why.
-TEST(Cli, MissingOpenImageIOModuleFailsOnlyTheFormatsThatNeedIt) {
+GPU_TEST(Cli, MissingOpenImageIOModuleFailsOnlyTheFormatsThatNeedIt) {
     std::string dir = gouache::test::makeTempDir("cli-no-module");
     std::string g = writeFile(dir, "g.json", std::string("{") + kHeader + R"(
       "nodes": {

@@ -157,7 +157,7 @@ std::array<double, 3> film(double r, double g, double b) {
 // ---------------------------------------------------------------------------------------------
 // grade
 
-TEST(ColorGrade, MatchesReferenceOnRampAndPattern) {
+GPU_TEST(ColorGrade, MatchesReferenceOnRampAndPattern) {
     static const std::int64_t r = addImage(ramp(-0.5, 2.0));
     using V = std::vector<double>;
     const std::vector<std::vector<std::pair<std::string, ParamValue>>> settings = {
@@ -173,7 +173,7 @@ TEST(ColorGrade, MatchesReferenceOnRampAndPattern) {
     }
 }
 
-TEST(ColorGrade, MapsBlackAndWhitePointsAndLeavesTransparentPixels) {
+GPU_TEST(ColorGrade, MapsBlackAndWhitePointsAndLeavesTransparentPixels) {
     ImageF img(4, 1);
     const float px[4][4] = {{0.1f, 0.1f, 0.1f, 1.0f},       // the blackpoint
                             {0.45f, 0.45f, 0.45f, 0.5f},   // straight 0.9: the whitepoint
@@ -212,7 +212,7 @@ TEST(ColorGrade, MapsBlackAndWhitePointsAndLeavesTransparentPixels) {
 
 // NaN under the clamps, the same on the GPU and in the reference: clamp_black makes it 0,
 // clamp_white alone keeps it (the shader's selects must not become min/max).
-TEST(ColorGrade, NanUnderTheClampsMatchesTheReference) {
+GPU_TEST(ColorGrade, NanUnderTheClampsMatchesTheReference) {
     ImageF img(2, 1);
     const float nan = std::numeric_limits<float>::quiet_NaN();
     const float px[2][4] = {{nan, 2.0f, 0.5f, 1.0f}, {0.25f, nan, -1.0f, 1.0f}};
@@ -259,7 +259,7 @@ TEST(ColorGrade, IdentityFoldsAndEqualPointsAreAnInvalidGraph) {
     EXPECT_NE(bad.geterror().find("channel g"), std::string::npos) << bad.geterror();
 }
 
-TEST(ColorGrade, FusesWithTheColourNodesAroundIt) {
+GPU_TEST(ColorGrade, FusesWithTheColourNodesAroundIt) {
     Graph g = chain(patternIndex(), "grade", {{"gain", std::vector<double>{1.2, 1.0, 0.9}}, {"gamma", std::vector<double>{1.4, 1.4, 1.4}}});
     must(g.addNode("srgb", "enc"));
     must(g.setParam("enc", "direction", std::string("to-srgb")));
@@ -282,7 +282,7 @@ TEST(ColorGrade, FusesWithTheColourNodesAroundIt) {
 // ---------------------------------------------------------------------------------------------
 // invert
 
-TEST(ColorInvert, MatchesReferenceOnRampAndPattern) {
+GPU_TEST(ColorInvert, MatchesReferenceOnRampAndPattern) {
     static const std::int64_t r = addImage(ramp(-2.0, 4.0));
     for (bool premultiplied : {true, false}) {
         SCOPED_TRACE(std::string("premultiplied ") + (premultiplied ? "on" : "off"));
@@ -293,7 +293,7 @@ TEST(ColorInvert, MatchesReferenceOnRampAndPattern) {
 // The complement under alpha, exactly: alpha − c premultiplied (a straight colour's 1 − c/alpha),
 // transparent stays transparent, alpha passes through; 1 − c on the stored values otherwise. And
 // twice is the identity.
-TEST(ColorInvert, IsTheComplementUnderAlphaAndItsOwnInverse) {
+GPU_TEST(ColorInvert, IsTheComplementUnderAlphaAndItsOwnInverse) {
     ImageF img(3, 1);
     const float px[3][4] = {{0.25f, 0.125f, 0.0f, 0.5f}, {0.0f, 0.0f, 0.0f, 0.0f}, {0.75f, 1.0f, 0.5f, 1.0f}};
     for (int x = 0; x < 3; ++x)
@@ -319,7 +319,7 @@ TEST(ColorInvert, IsTheComplementUnderAlphaAndItsOwnInverse) {
     }
 }
 
-TEST(ColorGamma, MatchesReferenceOnRampAndPattern) {
+GPU_TEST(ColorGamma, MatchesReferenceOnRampAndPattern) {
     static const std::int64_t r = addImage(ramp(-2.0, 4.0));
     for (bool invert : {false, true})
         for (bool premultiplied : {true, false}) {
@@ -332,7 +332,7 @@ TEST(ColorGamma, MatchesReferenceOnRampAndPattern) {
     checkBoth(r, "degamma", {{"gamma", 2.6}});
 }
 
-TEST(ColorGamma, WorksOnUnpremultipliedColourAndMirrorsNegatives) {
+GPU_TEST(ColorGamma, WorksOnUnpremultipliedColourAndMirrorsNegatives) {
     ImageF img(4, 1);
     const float px[4][4] = {{0.25f, 0.25f, 0.25f, 0.5f},   // straight 0.5
                             {-0.5f, 0.5f, 0.0f, 1.0f},     // negative: mirrored
@@ -363,7 +363,7 @@ TEST(ColorGamma, WorksOnUnpremultipliedColourAndMirrorsNegatives) {
     EXPECT_NEAR(dg->at(0, 0)[0], std::pow(0.5, 2.2) * 0.5, 1e-7);
 }
 
-TEST(ColorSrgb, MatchesReferenceBothDirections) {
+GPU_TEST(ColorSrgb, MatchesReferenceBothDirections) {
     static const std::int64_t r = addImage(ramp(-2.0, 4.0));
     for (const char* dir : {"to-linear", "to-srgb"})
         for (bool premultiplied : {true, false}) {
@@ -372,7 +372,7 @@ TEST(ColorSrgb, MatchesReferenceBothDirections) {
         }
 }
 
-TEST(ColorSrgb, RoundTripIsWithin1e6InFloat) {
+GPU_TEST(ColorSrgb, RoundTripIsWithin1e6InFloat) {
     // Straight values over [-2, 4] in fine steps (denser near the breakpoints), opaque.
     ImageF img(64, 64);
     for (int i = 0; i < 64 * 64; ++i) {
@@ -396,7 +396,7 @@ TEST(ColorSrgb, RoundTripIsWithin1e6InFloat) {
     EXPECT_LE(e.maxRel, 1e-6);
 }
 
-TEST(ColorSrgb, PiecewiseBreakpoints) {
+GPU_TEST(ColorSrgb, PiecewiseBreakpoints) {
     // Around each breakpoint: the float below, the breakpoint's float, the float above.
     const float d0 = 0.04045f, e0 = 0.0031308f;
     const float decodeIn[3] = {std::nextafter(d0, 0.0f), d0, std::nextafter(d0, 1.0f)};
@@ -440,7 +440,7 @@ TEST(ColorSrgb, PiecewiseBreakpoints) {
 // ---------------------------------------------------------------------------------------------
 // ocio: GPU against OCIO's CPU processor
 
-TEST(ColorOcio, ColourSpaceConversionsMatchCpu) {
+GPU_TEST(ColorOcio, ColourSpaceConversionsMatchCpu) {
     static const std::int64_t r = addImage(ramp(-0.25, 1.5));
     static const std::int64_t hdr = addImage(ramp(0.0, 16.0));
     struct Case {
@@ -461,7 +461,7 @@ TEST(ColorOcio, ColourSpaceConversionsMatchCpu) {
     }
 }
 
-TEST(ColorOcio, DisplayViewMatchesCpu) {
+GPU_TEST(ColorOcio, DisplayViewMatchesCpu) {
     static const std::int64_t r = addImage(ramp(-0.25, 1.5));
     for (const char* view : {"Film", "Standard", "Log"}) {
         SCOPED_TRACE(view);
@@ -476,7 +476,7 @@ TEST(ColorOcio, DisplayViewMatchesCpu) {
                {"direction", std::string("inverse")}});
 }
 
-TEST(ColorOcio, CubeLutMatchesCpu) {
+GPU_TEST(ColorOcio, CubeLutMatchesCpu) {
     static const std::int64_t r = addImage(ramp(-0.1, 1.1));
     const std::string cube = kOcioDir + "/film-stock.cube";
     for (const char* interp : {"best", "linear", "tetrahedral", "nearest"}) {
@@ -500,7 +500,7 @@ TEST(ColorOcio, CubeLutMatchesCpu) {
 // ocio is a pixel function whose code comes from its params: it fuses with the colour and blend
 // nodes around it, two of them with their LUTs (a 1-D and a 3-D texture) in one pass, and the
 // fused pass gives the unfused result.
-TEST(ColorOcio, FusesWithItsNeighboursLutsIncluded) {
+GPU_TEST(ColorOcio, FusesWithItsNeighboursLutsIncluded) {
     Graph g = chain(patternIndex(), "gamma", {{"gamma", std::vector<double>{1.4, 1.4, 1.4}}});
     auto add = [&](const std::string& type, const std::string& id,
                    const std::vector<std::pair<std::string, ParamValue>>& params) {
@@ -627,7 +627,7 @@ TEST(ColorOcio, FusedUnitsCountTheLutTextures) {
     EXPECT_EQ(ids.back(), "lut14");
 }
 
-TEST(ColorOcio, CubeIsReadAsWrittenAndIsNotSeparable) {
+GPU_TEST(ColorOcio, CubeIsReadAsWrittenAndIsNotSeparable) {
     // Lattice points go through the LUT exactly: OCIO's reading of the .cube (red fastest) must give
     // make_luts.py's film() back, on the CPU reference and on the GPU.
     ImageF img(17, 17);
@@ -670,7 +670,7 @@ TEST(ColorOcio, CubeIsReadAsWrittenAndIsNotSeparable) {
     EXPECT_GT(std::abs(film(0.5, 1.0, 0.5)[0] - film(0.5, 0.0, 0.5)[0]), 0.05);
 }
 
-TEST(ColorOcio, TransparentPixelsStayTransparentAndAlphaPassesThrough) {
+GPU_TEST(ColorOcio, TransparentPixelsStayTransparentAndAlphaPassesThrough) {
     ImageF img(2, 1);
     img.at(1, 0)[0] = 0.2f;
     img.at(1, 0)[3] = 0.4f;  // straight 0.5
@@ -688,7 +688,7 @@ TEST(ColorOcio, TransparentPixelsStayTransparentAndAlphaPassesThrough) {
     EXPECT_EQ(straight->at(0, 0)[3], 0.0f);
 }
 
-TEST(ColorOcio, ConfigComesFromParamThenEnvironment) {
+GPU_TEST(ColorOcio, ConfigComesFromParamThenEnvironment) {
     static const std::int64_t r = addImage(ramp(0.0, 1.0));
     const char* old = std::getenv("OCIO");
     const std::string saved = old ? old : "";
@@ -750,7 +750,7 @@ TEST(ColorOcio, ConfigComesFromParamThenEnvironment) {
     if (old) ::setenv("OCIO", saved.c_str(), 1);
 }
 
-TEST(ColorOcio, UnknownNamesListWhatTheConfigHas) {
+GPU_TEST(ColorOcio, UnknownNamesListWhatTheConfigHas) {
     static const std::int64_t r = addImage(ramp(0.0, 1.0));
     auto failure = [&](const std::vector<std::pair<std::string, ParamValue>>& params) {
         Graph g = chain(r, "ocio", params);
@@ -782,7 +782,7 @@ TEST(ColorOcio, UnknownNamesListWhatTheConfigHas) {
     EXPECT_NE(e.message.find("param 'file'"), std::string::npos) << e.message;
 }
 
-TEST(ColorOcio, EditingTheConfigOrTheLutChangesTheHashAndTheResult) {
+GPU_TEST(ColorOcio, EditingTheConfigOrTheLutChangesTheHashAndTheResult) {
     const std::string dir = test::makeTempDir("ocio");
     for (const char* f : {"config.ocio", "film-stock.cube", "log-curve.spi1d", "tint-rgb.spi1d"})
         fs::copy_file(kOcioDir + "/" + f, dir + "/" + f);
@@ -839,7 +839,7 @@ TEST(ColorOcio, EditingTheConfigOrTheLutChangesTheHashAndTheResult) {
     fs::remove_all(dir);
 }
 
-TEST(ColorOcio, BigLutIsUploadedOncePerBackend) {
+GPU_TEST(ColorOcio, BigLutIsUploadedOncePerBackend) {
     auto* gl = dynamic_cast<gpu::GlBackend*>(&test::testBackend());
     ASSERT_NE(gl, nullptr);
     static const std::int64_t r = addImage(ramp(0.0, 1.0));
@@ -858,7 +858,7 @@ TEST(ColorOcio, BigLutIsUploadedOncePerBackend) {
 }
 
 // Dynamic properties arrive as uniforms (double, bool, float3); int arrays are refused.
-TEST(ColorOcio, DynamicPropertyUniformsMatchCpu) {
+GPU_TEST(ColorOcio, DynamicPropertyUniformsMatchCpu) {
     const ImageF img = test::patternImage({32, 32}, 11);
     auto runOnGpu = [&](const OCIO::ConstProcessorRcPtr& proc) -> Result<ImageF> {
         auto prog = color::ocioGpuProgram(proc, true);
@@ -922,7 +922,7 @@ TEST(ColorOcio, DynamicPropertyUniformsMatchCpu) {
 // ---------------------------------------------------------------------------------------------
 // The GPU layer's LUT textures (PassDesc::luts)
 
-TEST(ColorLutTextures, OneTwoAndThreeDimensionsWithEachChannelCount) {
+GPU_TEST(ColorLutTextures, OneTwoAndThreeDimensionsWithEachChannelCount) {
     auto& be = test::testBackend();
     auto target = be.acquireTexture({4, 1}, gpu::Format::RGBA32F);
     ASSERT_TRUE(target.ok());
@@ -995,7 +995,7 @@ TEST(ColorLutTextures, OneTwoAndThreeDimensionsWithEachChannelCount) {
 
 // A caller's content key stands for the data: the cache finds the texture by the key (no upload,
 // whatever the data now holds), and a new key uploads again.
-TEST(ColorLutTextures, ContentKeyFindsTheCachedTexture) {
+GPU_TEST(ColorLutTextures, ContentKeyFindsTheCachedTexture) {
     auto* gl = dynamic_cast<gpu::GlBackend*>(&test::testBackend());
     ASSERT_NE(gl, nullptr);
     auto target = gl->acquireTexture({2, 1}, gpu::Format::RGBA32F);
@@ -1038,7 +1038,7 @@ TEST(ColorLutTextures, ContentKeyFindsTheCachedTexture) {
     gl->releaseTexture(*target);
 }
 
-TEST(ColorLutTextures, LutsSitAfterTheRegularSamplers) {
+GPU_TEST(ColorLutTextures, LutsSitAfterTheRegularSamplers) {
     // A pass with an image sampler and two LUTs: each sampler reads its own texture.
     auto& be = test::testBackend();
     ImageF img(2, 2, 0.25f);

@@ -127,7 +127,7 @@ int count(const Rendered& r, const std::string& id) {
     return it == r.counts.end() ? 0 : it->second;
 }
 
-TEST(DiskCache, SecondProcessRunsNothingOfTheStaticBranchAndIsBitIdentical) {
+GPU_TEST(DiskCache, SecondProcessRunsNothingOfTheStaticBranchAndIsBitIdentical) {
     for (gpu::Format format : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
         SCOPED_TRACE(gpu::formatName(format));
         CacheDir dir;
@@ -162,7 +162,7 @@ TEST(DiskCache, SecondProcessRunsNothingOfTheStaticBranchAndIsBitIdentical) {
     }
 }
 
-TEST(DiskCache, CorruptOrTruncatedFilesAreIgnoredWithAWarningAndRecomputed) {
+GPU_TEST(DiskCache, CorruptOrTruncatedFilesAreIgnoredWithAWarningAndRecomputed) {
     CacheDir dir;
     const Rendered plain = render(branchGraph(0.75), "");
     (void)render(branchGraph(0.5), dir.str());
@@ -207,7 +207,7 @@ TEST(DiskCache, CorruptOrTruncatedFilesAreIgnoredWithAWarningAndRecomputed) {
     expectBitIdentical(third.image, plain9.image);
 }
 
-TEST(DiskCache, OtherVersionOrFormatNeverHits) {
+GPU_TEST(DiskCache, OtherVersionOrFormatNeverHits) {
     CacheDir dir;
     (void)render(branchGraph(0.5, gpu::Format::RGBA32F), dir.str());
     // Another working format: another hash and another name; nothing hits.
@@ -242,7 +242,7 @@ TEST(DiskCache, OtherVersionOrFormatNeverHits) {
     EXPECT_NE(warnings[0].find("another engine version"), std::string::npos) << warnings[0];
 }
 
-TEST(DiskCache, TimeDependentValuesAreNotStored) {
+GPU_TEST(DiskCache, TimeDependentValuesAreNotStored) {
     CacheDir dir;
     Graph g = branchGraph(0.5);
     ParamAnimation anim;
@@ -312,7 +312,7 @@ std::vector<float> exrPixels(const std::string& file) {
     return px;
 }
 
-TEST(DiskCacheCli, SecondProcessReadsTheStaticBranchBack) {
+GPU_TEST(DiskCacheCli, SecondProcessReadsTheStaticBranchBack) {
     CacheDir work;
     const std::string cache = work.str() + "/cache";
     const std::string graph = work.str() + "/g.json";

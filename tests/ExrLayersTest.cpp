@@ -281,7 +281,7 @@ std::vector<Part> readParts(const std::string& file) {
 
 float asHalf(float v) { return float(Imath::half(v)); }
 
-TEST(ExrLayersGpu, WriteLayersRoundTripNamesTypesCompressionAndHeader) {
+GPU_TEST(ExrLayersGpu, WriteLayersRoundTripNamesTypesCompressionAndHeader) {
     ExrDir dir;
     const std::string file = dir.file("layers.exr");
     Graph g = layersGraph(file,
@@ -343,7 +343,7 @@ TEST(ExrLayersGpu, WriteLayersRoundTripNamesTypesCompressionAndHeader) {
     for (int i = 0; i < 16 * 12 * 4; ++i) EXPECT_EQ(d->pixels[i], double(asHalf(p1.pixels[i])));
 }
 
-TEST(ExrLayersGpu, WriteLayersMultipartNamesEachPart) {
+GPU_TEST(ExrLayersGpu, WriteLayersMultipartNamesEachPart) {
     ExrDir dir;
     const std::string file = dir.file("parts.exr");
     Graph g = layersGraph(file, R"(["diffuse", {"name": "P", "channels": "xyz"}, {"name": "depth", "channels": "mono"}])",
@@ -412,7 +412,7 @@ TEST(ExrLayers, WriteLayersSchemaAndLinkChecks) {
     EXPECT_TRUE(contains(planError(clash), "twice")) << planError(clash);
 }
 
-TEST(ExrLayersGpu, WriteStampsVersionAndInputHash) {
+GPU_TEST(ExrLayersGpu, WriteStampsVersionAndInputHash) {
     ExrDir dir;
     const std::string file = dir.file("out.exr");
     Graph g(test::testNodes());
@@ -504,7 +504,7 @@ TEST(ExrLayers, ReadColorspaceConvertsToSceneLinearLikeOcio) {
     }
 }
 
-TEST(ExrLayersGpu, WriteColorspaceConvertsFromSceneLinearLikeOcio) {
+GPU_TEST(ExrLayersGpu, WriteColorspaceConvertsFromSceneLinearLikeOcio) {
     ExrDir dir;
     const std::string file = dir.file("acescg.exr");
     Graph g(test::testNodes());

@@ -212,7 +212,7 @@ TEST(FilterKernels, RankOneTestSeparatesOuterProductsOnly) {
 // ---------------------------------------------------------------------------------------------
 // blur
 
-TEST(FilterBlur, ExactMatchesReferenceForEveryBoundary) {
+GPU_TEST(FilterBlur, ExactMatchesReferenceForEveryBoundary) {
     for (const auto& b : kBoundaries) {
         Graph g = noiseInto("blur");
         must(g.setParam("f", "sigma_x", 2.5));
@@ -229,7 +229,7 @@ TEST(FilterBlur, ExactMatchesReferenceForEveryBoundary) {
     test::checkAgainstReference(big, "f", "blur");
 }
 
-TEST(FilterBlur, LinearMatchesReferenceWithinItsBound) {
+GPU_TEST(FilterBlur, LinearMatchesReferenceWithinItsBound) {
     // Linear's own error is bounded by the hardware's fraction precision (Kernels.h): 2 passes ×
     // 2^-8 × (1 − w0) × contrast, contrast ≤ 1 for this noise, on top of the node tolerance.
     for (const auto& b : kBoundaries) {
@@ -242,7 +242,7 @@ TEST(FilterBlur, LinearMatchesReferenceWithinItsBound) {
     }
 }
 
-TEST(FilterBlur, AutoMatchesReferenceAtTheNodeTolerance) {
+GPU_TEST(FilterBlur, AutoMatchesReferenceAtTheNodeTolerance) {
     // auto: exact in fp32; linear in half (radius 9 here), which must meet the half tolerance.
     for (const auto& b : kBoundaries) {
         Graph g = noiseInto("blur");
@@ -253,7 +253,7 @@ TEST(FilterBlur, AutoMatchesReferenceAtTheNodeTolerance) {
     }
 }
 
-TEST(FilterBlur, AutoPicksByFormatAndRadius) {
+GPU_TEST(FilterBlur, AutoPicksByFormatAndRadius) {
     // The rule of filter::autoUsesLinear, seen in the pixels: auto renders bit for bit what the
     // algorithm it picks renders.
     struct Case {
@@ -273,7 +273,7 @@ TEST(FilterBlur, AutoPicksByFormatAndRadius) {
     }
 }
 
-TEST(FilterBlur, LargestSigmaOnASmallImage) {
+GPU_TEST(FilterBlur, LargestSigmaOnASmallImage) {
     // sigma 100: radius 300 (the uniform arrays' full length) on a 20x12 image, far wider than it.
     for (const std::string algorithm : {"exact", "linear"})
         for (const auto& b : kBoundaries) {
@@ -289,7 +289,7 @@ TEST(FilterBlur, LargestSigmaOnASmallImage) {
         }
 }
 
-TEST(FilterBlur, BilinearSubTexelPrecision) {
+GPU_TEST(FilterBlur, BilinearSubTexelPrecision) {
     // The hardware fact the linear algorithm rests on: fetch between texels 0 and 1 of a [0, 1]
     // ramp at 65536 fractions α = (i + 0.5) / 65536 and see how far the result is from α, and
     // how many distinct weights the filter unit has (NVIDIA documents 256).
@@ -331,7 +331,7 @@ void main() {
     }
 }
 
-TEST(FilterBlur, LinearVersusExact) {
+GPU_TEST(FilterBlur, LinearVersusExact) {
     // The difference between the two algorithms is the hardware's bilinear weight rounding;
     // report it on pixel noise (contrast up to 1) and on a smooth image, and bound it.
     for (double sigma : {1.5, 3.0, 6.0}) {
@@ -372,7 +372,7 @@ TEST(FilterBlur, LinearVersusExact) {
     EXPECT_LE(d, bound + 1e-6);
 }
 
-TEST(FilterBlur, ConstantStaysConstant) {
+GPU_TEST(FilterBlur, ConstantStaysConstant) {
     const std::vector<double> col{0.3, 0.6, 0.9, 1.0};
     const Size size{40, 30};
     for (const std::string algorithm : {"exact", "linear"})
@@ -411,7 +411,7 @@ TEST(FilterBlur, ConstantStaysConstant) {
         }
 }
 
-TEST(FilterBlur, SigmaZeroIsIdentityAndOneAxisRunsOnePass) {
+GPU_TEST(FilterBlur, SigmaZeroIsIdentityAndOneAxisRunsOnePass) {
     Graph g = noiseInto("blur");
     must(g.setParam("f", "sigma", 0.0));
     Rendered r = render(g);
@@ -435,7 +435,7 @@ TEST(FilterBlur, SigmaZeroIsIdentityAndOneAxisRunsOnePass) {
 // ---------------------------------------------------------------------------------------------
 // box_blur
 
-TEST(FilterBoxBlur, MatchesReferenceForEveryBoundary) {
+GPU_TEST(FilterBoxBlur, MatchesReferenceForEveryBoundary) {
     for (const auto& b : kBoundaries) {
         Graph g = noiseInto("box_blur");
         must(g.setParam("f", "radius_x", std::int64_t(3)));
@@ -446,7 +446,7 @@ TEST(FilterBoxBlur, MatchesReferenceForEveryBoundary) {
     }
 }
 
-TEST(FilterBoxBlur, IsTheWindowMean) {
+GPU_TEST(FilterBoxBlur, IsTheWindowMean) {
     Graph g = noiseInto("box_blur");
     must(g.setParam("f", "radius", std::int64_t(2)));
     Rendered r = render(g);
@@ -469,7 +469,7 @@ TEST(FilterBoxBlur, IsTheWindowMean) {
 // ---------------------------------------------------------------------------------------------
 // smooth and sharpen
 
-TEST(FilterSmooth, MatchesReferenceForEveryBoundary) {
+GPU_TEST(FilterSmooth, MatchesReferenceForEveryBoundary) {
     for (std::int64_t n : {1, 4, 16})
         for (const auto& b : kBoundaries) {
             Graph g = noiseInto("smooth");
@@ -481,7 +481,7 @@ TEST(FilterSmooth, MatchesReferenceForEveryBoundary) {
         }
 }
 
-TEST(FilterSmooth, FiftyIterationsKeepTheMean) {
+GPU_TEST(FilterSmooth, FiftyIterationsKeepTheMean) {
     Graph g = noiseInto("smooth", {64, 64}, 9);
     must(g.setParam("f", "iterations", std::int64_t(50)));
     must(g.setParam("f", "boundary", std::string("wrap")));
@@ -500,7 +500,7 @@ TEST(FilterSmooth, FiftyIterationsKeepTheMean) {
     EXPECT_LT(var, 0.02);
 }
 
-TEST(FilterSmooth, ZeroIterationsIsIdentity) {
+GPU_TEST(FilterSmooth, ZeroIterationsIsIdentity) {
     Graph g = noiseInto("smooth");
     must(g.setParam("f", "iterations", std::int64_t(0)));
     Rendered r = render(g);
@@ -508,7 +508,7 @@ TEST(FilterSmooth, ZeroIterationsIsIdentity) {
     EXPECT_EQ(r.passes, 0u);
 }
 
-TEST(FilterSharpen, MatchesReferenceForEveryBoundary) {
+GPU_TEST(FilterSharpen, MatchesReferenceForEveryBoundary) {
     // Sharpening amplifies earlier passes' rounding (up to 2x per iteration at the highest
     // frequency): the tolerance is per iteration, scaled by the count.
     for (const auto& b : kBoundaries) {
@@ -522,7 +522,7 @@ TEST(FilterSharpen, MatchesReferenceForEveryBoundary) {
     test::checkAgainstReference(one, "f", "sharpen");
 }
 
-TEST(FilterSharpen, KeepsTheMeanAndRaisesContrast) {
+GPU_TEST(FilterSharpen, KeepsTheMeanAndRaisesContrast) {
     Graph g = noiseInto("sharpen", {64, 64}, 9);
     must(g.setParam("f", "iterations", std::int64_t(2)));
     must(g.setParam("f", "boundary", std::string("wrap")));
@@ -540,7 +540,7 @@ TEST(FilterSharpen, KeepsTheMeanAndRaisesContrast) {
 // ---------------------------------------------------------------------------------------------
 // unsharp_mask
 
-TEST(FilterUnsharpMask, MatchesReferenceWithoutThreshold) {
+GPU_TEST(FilterUnsharpMask, MatchesReferenceWithoutThreshold) {
     for (const std::string mode : {"channel", "luminance"})
         for (const auto& b : kBoundaries) {
             Graph g = noiseInto("unsharp_mask");
@@ -554,7 +554,7 @@ TEST(FilterUnsharpMask, MatchesReferenceWithoutThreshold) {
         }
 }
 
-TEST(FilterUnsharpMask, ThresholdLeavesSmallDifferencesAlone) {
+GPU_TEST(FilterUnsharpMask, ThresholdLeavesSmallDifferencesAlone) {
     // Pixels whose difference sits within 2e-3 of the threshold may fall either side on the GPU
     // (its blur is off by up to the tolerance); compare everywhere else.
     for (const std::string mode : {"channel", "luminance"})
@@ -599,7 +599,7 @@ TEST(FilterUnsharpMask, ThresholdLeavesSmallDifferencesAlone) {
         }
 }
 
-TEST(FilterUnsharpMask, ZeroAmountOrRadiusIsIdentity) {
+GPU_TEST(FilterUnsharpMask, ZeroAmountOrRadiusIsIdentity) {
     auto in = test::patternImage({64, 48}, 5);
     Graph g = noiseInto("unsharp_mask");
     must(g.setParam("f", "radius", 0.0));
@@ -618,7 +618,7 @@ TEST(FilterUnsharpMask, ZeroAmountOrRadiusIsIdentity) {
 // ---------------------------------------------------------------------------------------------
 // convolve
 
-TEST(FilterConvolve, SeparableKernelsRunTwoPassesOthersOne) {
+GPU_TEST(FilterConvolve, SeparableKernelsRunTwoPassesOthersOne) {
     struct Case {
         const char* kernel;
         int size;
@@ -646,7 +646,7 @@ TEST(FilterConvolve, SeparableKernelsRunTwoPassesOthersOne) {
     }
 }
 
-TEST(FilterConvolve, KernelRowZeroReachesUpAndColumnZeroLeft) {
+GPU_TEST(FilterConvolve, KernelRowZeroReachesUpAndColumnZeroLeft) {
     // Only the entry right of centre: out(x, y) = in(x + 1, y). Only the one above: in(x, y − 1).
     auto in = test::patternImage({64, 48}, 5);
     Graph g = noiseInto("convolve");
@@ -668,7 +668,7 @@ TEST(FilterConvolve, KernelRowZeroReachesUpAndColumnZeroLeft) {
     EXPECT_EQ(render(g).image.at(63, 7)[3], 0.0f);
 }
 
-TEST(FilterConvolve, IdentityKernelIsTheInput) {
+GPU_TEST(FilterConvolve, IdentityKernelIsTheInput) {
     Graph g = noiseInto("convolve");  // the default kernel is the 3x3 identity
     Rendered r = render(g);
     EXPECT_EQ(r.image.pixels, test::patternImage({64, 48}, 5).pixels);
@@ -676,7 +676,7 @@ TEST(FilterConvolve, IdentityKernelIsTheInput) {
     test::checkAgainstReference(g, "f", "convolve");
 }
 
-TEST(FilterConvolve, BadKernelsAreInvalidGraphErrorsNamingTheProblem) {
+GPU_TEST(FilterConvolve, BadKernelsAreInvalidGraphErrorsNamingTheProblem) {
     struct Case {
         const char* kernel;
         int size;
@@ -710,7 +710,7 @@ TEST(FilterConvolve, BadKernelsAreInvalidGraphErrorsNamingTheProblem) {
 // ---------------------------------------------------------------------------------------------
 // edge_detect
 
-TEST(FilterEdgeDetect, MatchesReference) {
+GPU_TEST(FilterEdgeDetect, MatchesReference) {
     for (const std::string mode : {"gradient", "sobel"})
         for (const std::string alpha : {"one", "keep", "zero"})
             for (const auto& b : kBoundaries) {
@@ -723,7 +723,7 @@ TEST(FilterEdgeDetect, MatchesReference) {
             }
 }
 
-TEST(FilterEdgeDetect, StepEdgeValues) {
+GPU_TEST(FilterEdgeDetect, StepEdgeValues) {
     // A vertical step 1 | 0 (opaque white left of column 8, black right): the gradient at the columns
     // beside it is |1 − 0| = 1; Sobel's is 1 + 2 + 1 = 4; flat areas give 0.
     Graph g(test::testNodes());

@@ -103,7 +103,7 @@ TEST(Fold, ANonPixelConsumerGetsATextureFilledWithTheColour) {
 // Passes: unfused, folding leaves the over's one pass (the blur's: a fill and its two); fused, the
 // unfolded chain is one generated pass already, and folding keeps it so. The results match the
 // unfolded evaluation within float rounding of the fold, and the fp64 reference within tolerance.
-TEST(Fold, GpuResultsMatchTheUnfoldedGraphAndTheReference) {
+GPU_TEST(Fold, GpuResultsMatchTheUnfoldedGraphAndTheReference) {
     for (const char* out : {"o", "bl", "s1"}) {
         SCOPED_TRACE(out);
         Graph g = constantChain({96, 80});
@@ -151,7 +151,7 @@ TEST(Fold, GpuResultsMatchTheUnfoldedGraphAndTheReference) {
 
 // A constant smaller than the output is placed at the top-left, transparent outside, as a
 // texture input would be.
-TEST(Fold, ASmallerConstantIsPlacedAtTheTopLeft) {
+GPU_TEST(Fold, ASmallerConstantIsPlacedAtTheTopLeft) {
     Graph g(test::testNodes());
     g.settings().size = {40, 30};
     ASSERT_TRUE(g.addNode("constant", "small").ok());
@@ -213,7 +213,7 @@ struct SkipCase {
     std::optional<Rect> roi = std::nullopt;
 };
 
-TEST(Fold, EveryFoldAndSkipGivesTheReferencesResult) {
+GPU_TEST(Fold, EveryFoldAndSkipGivesTheReferencesResult) {
     const SkipCase cases[] = {
         {"blend opacity 0", "x", SkipReason::Folded,
          R"("x": {"type": "blend", "params": {"mode": "color_dodge", "opacity": 0}, "inputs": {"fg": "n2", "bg": "n"}})", "x", "blend"},

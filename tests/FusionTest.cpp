@@ -235,7 +235,7 @@ TEST(Fusion, UnitsStopAtValuesReadTwiceAndAtRequestedOutputs) {
     }
 }
 
-TEST(Fusion, UnitsStopAtSizeChanges) {
+GPU_TEST(Fusion, UnitsStopAtSizeChanges) {
     Graph g(test::testNodes());
     g.settings().size = {32, 32};
     must(g.addNode("pattern", "p"));
@@ -355,7 +355,7 @@ TEST(Fusion, GeneratedSourcePrefixesEveryMember) {
 
 // ---- on the GPU ----
 
-TEST(Fusion, FusedEqualsUnfusedInFloat) {
+GPU_TEST(Fusion, FusedEqualsUnfusedInFloat) {
     Graph g = mixedChain(64);
     Both b = renderBoth(g, "n8");
     EXPECT_EQ(b.fusedPasses, 1u);
@@ -394,7 +394,7 @@ Graph conditionedChain(int size) {
     return g;
 }
 
-TEST(Fusion, FusedEqualsUnfusedInHalfWithinTheLinksRounding) {
+GPU_TEST(Fusion, FusedEqualsUnfusedInHalfWithinTheLinksRounding) {
     Graph g = conditionedChain(64);
     {
         Both f = renderBoth(g, "n8");
@@ -417,7 +417,7 @@ TEST(Fusion, FusedEqualsUnfusedInHalfWithinTheLinksRounding) {
     EXPECT_LE(fusedErr, unfusedErr + std::ldexp(1.0, -11)) << "fused is no worse than unfused";
 }
 
-TEST(Fusion, GeneratedProgramCompilesOnceAcrossEvaluations) {
+GPU_TEST(Fusion, GeneratedProgramCompilesOnceAcrossEvaluations) {
     auto* gl = dynamic_cast<gpu::GlBackend*>(&test::testBackend());
     ASSERT_NE(gl, nullptr);
     Graph g = eightChain({32, 32});
@@ -453,7 +453,7 @@ TEST(Fusion, GeneratedProgramCompilesOnceAcrossEvaluations) {
 // Glaze (the watercolor layer maths) is pixel-wise: it fuses with the colour and blend nodes after
 // it, in every result mode, with absent layers and with or without a paper input, and the fused
 // pass gives the unfused result, which is the fp64 reference's within glaze's tolerance.
-TEST(Fusion, GlazeFusesWithTheColourAndBlendNodesAfterIt) {
+GPU_TEST(Fusion, GlazeFusesWithTheColourAndBlendNodesAfterIt) {
     struct Config {
         const char* result;
         bool paperInput;
@@ -501,7 +501,7 @@ TEST(Fusion, GlazeFusesWithTheColourAndBlendNodesAfterIt) {
 
 // With a region of interest the unit's pass is scissored to its output's region, and inside it the
 // result is the unfused one.
-TEST(Fusion, RegionOfInterestIsRespected) {
+GPU_TEST(Fusion, RegionOfInterestIsRespected) {
     Graph g = mixedChain(64);
     const Rect roi{10, 20, 30, 17};
     EvaluatorOptions o;
@@ -522,7 +522,7 @@ TEST(Fusion, RegionOfInterestIsRespected) {
     EXPECT_EQ(differ, 0u);
 }
 
-TEST(Fusion, PlanPeakIsTheMeasuredPeakOnTheGpu) {
+GPU_TEST(Fusion, PlanPeakIsTheMeasuredPeakOnTheGpu) {
     Graph g = mixedChain(32);
     Plan p = fusedPlan(g);
     auto& backend = test::testBackend();
@@ -617,7 +617,7 @@ TEST(InPlace, PixelStepsWriteIntoAnInputThatDiesThere) {
 }
 
 // In place gives the same pixels, bit for bit, fused and unfused, with requested intermediates.
-TEST(InPlace, ResultsAreBitIdenticalOnTheGpu) {
+GPU_TEST(InPlace, ResultsAreBitIdenticalOnTheGpu) {
     for (bool fuse : {false, true}) {
         Graph g = mixedChain(64);
         g.addOutput({"n3"});

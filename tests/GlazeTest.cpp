@@ -169,7 +169,7 @@ TEST(GlazeReference, MatchesCurtisFormulaAndLimits) {
 // ---------------------------------------------------------------------------------------------
 // GPU against the reference on realistic inputs.
 
-TEST(GlazeNode, FourLayersOverPaperImageMatchReference) {
+GPU_TEST(GlazeNode, FourLayersOverPaperImageMatchReference) {
     Graph g(registry());
     g.settings().size = {64, 48};
     for (int i = 0; i < 4; ++i) {
@@ -193,7 +193,7 @@ TEST(GlazeNode, FourLayersOverPaperImageMatchReference) {
     test::checkAgainstReference(g, "gl", "glaze");
 }
 
-TEST(GlazeNode, ColoursModeNoiseThicknessAndChannelsMatchReference) {
+GPU_TEST(GlazeNode, ColoursModeNoiseThicknessAndChannelsMatchReference) {
     Graph g(registry());
     g.settings().size = {64, 64};
     must(g.addNode("noise", "n0"));
@@ -232,7 +232,7 @@ TEST(GlazeNode, ColoursModeNoiseThicknessAndChannelsMatchReference) {
 // ---------------------------------------------------------------------------------------------
 // The stress grid: K, S, x each over {0, 1e-6, 1, 1e4}, all 64 combinations per channel.
 
-TEST(GlazeStress, GridIsFiniteBoundedAndConservesEnergy) {
+GPU_TEST(GlazeStress, GridIsFiniteBoundedAndConservesEnergy) {
     Graph g(registry());
     ImageF thick(4, 1);
     for (int i = 0; i < 4; ++i)
@@ -299,7 +299,7 @@ TEST(GlazeStress, GridIsFiniteBoundedAndConservesEnergy) {
 }
 
 // Hostile thickness values: NaN, negative, +inf and huge are finite and clamped as documented.
-TEST(GlazeStress, HostileThicknessIsClamped) {
+GPU_TEST(GlazeStress, HostileThicknessIsClamped) {
     Graph g(registry());
     const float inf = std::numeric_limits<float>::infinity();
     const float vals[6] = {std::numeric_limits<float>::quiet_NaN(), -1.0f, -inf, inf, 3e38f, 0.0f};
@@ -335,7 +335,7 @@ TEST(GlazeStress, HostileThicknessIsClamped) {
 // (u ≈ (K + S)·x); for K → 0 it is 1/(S·x² + x) (u² ≈ 2K·S·x²), which at x = 1e4 is far below
 // 1e-6 (T falls from 1e-4 at K = 0 to 2e-9 at K = 1e-6 there — a steep but smooth function,
 // not a jump). There ε = 1e-2 × that scale, down to 1e-14.
-TEST(GlazeStress, LimitsAreContinuousWithTheGeneralFormula) {
+GPU_TEST(GlazeStress, LimitsAreContinuousWithTheGeneralFormula) {
     Graph g(registry());
     for (int i = 0; i < 4; ++i) addImage(g, "x" + std::to_string(i), 120 + i, uniformImage(1, 1, float(kGrid[i])));
     const double fixed[3] = {1e-6, 1.0, 1e4};  // the other parameter, one value per channel
@@ -393,7 +393,7 @@ TEST(GlazeStress, LimitsAreContinuousWithTheGeneralFormula) {
 // ---------------------------------------------------------------------------------------------
 // A single layer over black and white paper; zero thickness.
 
-TEST(GlazeSingleLayer, OverBlackGivesROverWhiteGivesRPlusTSquaredOverOneMinusR) {
+GPU_TEST(GlazeSingleLayer, OverBlackGivesROverWhiteGivesRPlusTSquaredOverOneMinusR) {
     const std::vector<double> K = v3(0.3, 1.7, 0.05), S = v3(0.7, 0.02, 2.5);
     const double x = 1.3;
     Graph g(registry());
@@ -417,7 +417,7 @@ TEST(GlazeSingleLayer, OverBlackGivesROverWhiteGivesRPlusTSquaredOverOneMinusR) 
     }
 }
 
-TEST(GlazeSingleLayer, ZeroThicknessGivesThePaperExactly) {
+GPU_TEST(GlazeSingleLayer, ZeroThicknessGivesThePaperExactly) {
     Graph g(registry());
     g.settings().size = {32, 32};
     addImage(g, "zero", 104, uniformImage(32, 32, 0.0f));
@@ -490,7 +490,7 @@ TEST(GlazeInverse, RecoversKAndSFromTheColoursTheyProduce) {
 }
 
 // In colours mode a unit-thickness layer over white and black paper shows the two colours.
-TEST(GlazeInverse, ColoursModeRendersItsColoursOnTheGpu) {
+GPU_TEST(GlazeInverse, ColoursModeRendersItsColoursOnTheGpu) {
     const std::vector<double> w = v3(0.93, 0.42, 0.62), b = v3(0.05, 0.02, 0.04);
     Graph g(registry());
     addImage(g, "one", 105, uniformImage(4, 4, 1.0f));
@@ -513,7 +513,7 @@ TEST(GlazeInverse, ColoursModeRendersItsColoursOnTheGpu) {
     }
 }
 
-TEST(GlazeInverse, ImpossibleColoursAreAnInvalidGraphNamingTheLayer) {
+GPU_TEST(GlazeInverse, ImpossibleColoursAreAnInvalidGraphNamingTheLayer) {
     Graph g(registry());
     addImage(g, "one", 106, uniformImage(4, 4, 1.0f));
     must(g.addNode("glaze", "gl"));
@@ -534,7 +534,7 @@ TEST(GlazeInverse, ImpossibleColoursAreAnInvalidGraphNamingTheLayer) {
 // ---------------------------------------------------------------------------------------------
 // Two layers: the node equals the explicit composition formula.
 
-TEST(GlazeCompose, TwoLayersEqualTheExplicitFormula) {
+GPU_TEST(GlazeCompose, TwoLayersEqualTheExplicitFormula) {
     const std::vector<double> K1 = v3(0.2, 1.4, 0.6), S1 = v3(0.05, 0.3, 1.1);
     const std::vector<double> K2 = v3(0.9, 0.1, 2.0), S2 = v3(0.6, 0.02, 0.2);
     const std::vector<double> paper = v3(0.9, 0.85, 0.7);
@@ -587,7 +587,7 @@ TEST(GlazeCompose, TwoLayersEqualTheExplicitFormula) {
 // ---------------------------------------------------------------------------------------------
 // Sizes, missing layers, inputs that are not needed.
 
-TEST(GlazeNode, MismatchedSizesAreAnInvalidGraphNamingThePorts) {
+GPU_TEST(GlazeNode, MismatchedSizesAreAnInvalidGraphNamingThePorts) {
     Graph g(registry());
     addImage(g, "a", 109, uniformImage(32, 32, 0.5f));
     addImage(g, "b", 110, uniformImage(16, 32, 0.5f));
@@ -607,7 +607,7 @@ TEST(GlazeNode, MismatchedSizesAreAnInvalidGraphNamingThePorts) {
     EXPECT_EQ(m.find("thickness2 is"), std::string::npos) << m;
 }
 
-TEST(GlazeNode, SizeComesFromTheFirstThicknessThenPaperThenGraph) {
+GPU_TEST(GlazeNode, SizeComesFromTheFirstThicknessThenPaperThenGraph) {
     Graph g(registry());
     g.settings().size = {12, 10};
     addImage(g, "a", 112, uniformImage(20, 6, 0.5f));
@@ -626,7 +626,7 @@ TEST(GlazeNode, SizeComesFromTheFirstThicknessThenPaperThenGraph) {
     test::checkAgainstReference(g, "withLayer", "glaze");
 }
 
-TEST(GlazeNode, InputsThatCannotShowAreNotEvaluated) {
+GPU_TEST(GlazeNode, InputsThatCannotShowAreNotEvaluated) {
     Graph g(registry());
     g.settings().size = {8, 8};
     must(g.addNode("pattern", "t0"));

@@ -16,7 +16,7 @@ namespace {
 gpu::GlBackend& gl() { return static_cast<gpu::GlBackend&>(test::testBackend()); }
 }  // namespace
 
-TEST(Gpu, ContextIsOpenGL43CoreOrLaterAndSaysWhichPlatform) {
+GPU_TEST(Gpu, ContextIsOpenGL43CoreOrLaterAndSaysWhichPlatform) {
     const auto& ctx = gl().context();
     EXPECT_TRUE(ctx.platform() == "surfaceless" || ctx.platform() == "device") << ctx.platform();
     EXPECT_TRUE(ctx.glMajor() > 4 || (ctx.glMajor() == 4 && ctx.glMinor() >= 3)) << ctx.glVersion();
@@ -35,7 +35,7 @@ TEST(Gpu, GpuOptionParsing) {
     EXPECT_FALSE(gpu::parseGpuOption("cuda").ok());
 }
 
-TEST(Gpu, MissingDeviceIndexIsAGpuError) {
+GPU_TEST(Gpu, MissingDeviceIndexIsAGpuError) {
     gpu::EglOptions o;
     o.platform = gpu::EglOptions::Platform::Device;
     o.device = 999;
@@ -46,7 +46,7 @@ TEST(Gpu, MissingDeviceIndexIsAGpuError) {
     EXPECT_TRUE(gl().context().platform().size() > 0);
 }
 
-TEST(Gpu, PoolReusesTexturesBySizeAndFormat) {
+GPU_TEST(Gpu, PoolReusesTexturesBySizeAndFormat) {
     auto& b = gl();
     auto before = b.stats().texturesCreated;
     auto t1 = b.acquireTexture({17, 9}, gpu::Format::RGBA16F);
@@ -63,7 +63,7 @@ TEST(Gpu, PoolReusesTexturesBySizeAndFormat) {
     b.releaseTexture(*t3);
 }
 
-TEST(Gpu, UploadDownloadRoundTripsInBothFormats) {
+GPU_TEST(Gpu, UploadDownloadRoundTripsInBothFormats) {
     auto& b = gl();
     ImageF img = test::patternImage({13, 7}, 5);
     img.at(0, 0)[0] = 1e6f;  // beyond half's range: fp32 keeps it
@@ -92,7 +92,7 @@ TEST(Gpu, UploadDownloadRoundTripsInBothFormats) {
 
 // Floats uploaded into a half texture round to nearest, ties to even (the backend converts; a
 // driver may truncate, as llvmpipe does), as the fp64 reference's half rounding assumes.
-TEST(Gpu, FloatUploadsIntoHalfTexturesRoundToNearestEven) {
+GPU_TEST(Gpu, FloatUploadsIntoHalfTexturesRoundToNearestEven) {
     auto& b = gl();
     const float u = 1.0f / 1024;  // half's ulp at 1
     const std::vector<std::pair<float, float>> cases = {
@@ -114,7 +114,7 @@ TEST(Gpu, FloatUploadsIntoHalfTexturesRoundToNearestEven) {
     b.releaseTexture(t);
 }
 
-TEST(Gpu, ProgramCacheCompilesEachSourceOnce) {
+GPU_TEST(Gpu, ProgramCacheCompilesEachSourceOnce) {
     auto& b = gl();
     auto t = *b.acquireTexture({4, 4}, gpu::Format::RGBA32F);
     gpu::PassDesc p;
@@ -132,7 +132,7 @@ TEST(Gpu, ProgramCacheCompilesEachSourceOnce) {
     b.releaseTexture(t);
 }
 
-TEST(Gpu, ShaderErrorsNameThePass) {
+GPU_TEST(Gpu, ShaderErrorsNameThePass) {
     auto& b = gl();
     auto t = *b.acquireTexture({4, 4}, gpu::Format::RGBA32F);
     gpu::PassDesc p;
@@ -152,7 +152,7 @@ TEST(Gpu, ShaderErrorsNameThePass) {
     b.releaseTexture(t);
 }
 
-TEST(Gpu, PixelCentresAndOrientation) {
+GPU_TEST(Gpu, PixelCentresAndOrientation) {
     // Row 0 is the top row everywhere: gl_FragCoord.y = 0.5 lands in image row 0.
     auto& b = gl();
     auto t = *b.acquireTexture({4, 3}, gpu::Format::RGBA32F);
@@ -170,7 +170,7 @@ TEST(Gpu, PixelCentresAndOrientation) {
     b.releaseTexture(t);
 }
 
-TEST(Gpu, TimerQueriesReportEveryPass) {
+GPU_TEST(Gpu, TimerQueriesReportEveryPass) {
     Graph g(builtinNodes());
     g.settings().size = {16, 16};
     ASSERT_TRUE(g.addNode("constant", "a").ok());
@@ -190,7 +190,7 @@ TEST(Gpu, TimerQueriesReportEveryPass) {
 
 // A timer measures the work: the same pass over 4× the pixels takes longer (the least of three
 // runs each, so that a stall of the machine does not decide it).
-TEST(Gpu, TimerQueriesGrowWithTheWork) {
+GPU_TEST(Gpu, TimerQueriesGrowWithTheWork) {
     auto passMs = [](int side) {
         Graph g(builtinNodes());
         g.settings().size = {side, side};

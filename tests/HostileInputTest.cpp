@@ -95,7 +95,7 @@ TEST(HostileInput, DeepNestingIsRefusedWithItsPlace) {
 
 // Long chains validate, plan and render (their traversals used to overflow the stack at ~15,000
 // nodes); graphs beyond the node limit are refused with a message, not parsed for hours.
-TEST(HostileInput, LongChainsWorkAndHugeGraphsAreRefused) {
+GPU_TEST(HostileInput, LongChainsWorkAndHugeGraphsAreRefused) {
     const std::string dir = gouache::test::makeTempDir("hostile-chain");
     auto chain = [&](int n, const std::string& name) {
         std::string text = R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
@@ -176,7 +176,7 @@ TEST(HostileInput, ImageHeadersClaimingHugeSizesAreRefused) {
 // exit 6 for every format and leaves neither the final file nor a temporary. PNG used to be
 // left truncated under its final name with exit 0 (OpenImageIO drops libpng's write errors), and
 // the size limit's signal killed the process with the temporary left behind.
-TEST(HostileInput, WritesThatRunOutOfRoomFailCleanly) {
+GPU_TEST(HostileInput, WritesThatRunOutOfRoomFailCleanly) {
     const std::string dir = gouache::test::makeTempDir("hostile-full");
     for (const char* ext : {"png", "jpg", "exr", "tif"}) {
         SCOPED_TRACE(ext);
@@ -204,7 +204,7 @@ std::size_t temporariesIn(const std::string& dir) {
 
 // SIGTERM, SIGINT and SIGHUP at varied points of a large render: exit 8 and no temporary left;
 // an output under its final name is always complete (it was renamed into place whole).
-TEST(HostileInput, SignalsRemoveTheTemporariesAndExit8) {
+GPU_TEST(HostileInput, SignalsRemoveTheTemporariesAndExit8) {
     const std::string dir = gouache::test::makeTempDir("hostile-signal");
     writeFile(dir + "/g.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 2048, "height": 2048},
         "nodes": {"n": {"type": "noise", "params": {"octaves": 2}},
@@ -231,7 +231,7 @@ TEST(HostileInput, SignalsRemoveTheTemporariesAndExit8) {
 // SIGKILL (which nothing can catch) at varied points of a large render with EXR, TIFF and PNG
 // outputs: whatever is under a final name opens and decodes completely (it was renamed into
 // place whole), and the next run of the same command removes the killed run's temporaries.
-TEST(HostileInput, KilledRendersLeaveOnlyCompleteFilesAndTheNextRunCleansUp) {
+GPU_TEST(HostileInput, KilledRendersLeaveOnlyCompleteFilesAndTheNextRunCleansUp) {
     const std::string dir = gouache::test::makeTempDir("hostile-kill");
     writeFile(dir + "/g.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 2048, "height": 2048},
         "nodes": {"n": {"type": "noise", "params": {"octaves": 2}},
@@ -271,7 +271,7 @@ TEST(HostileInput, KilledRendersLeaveOnlyCompleteFilesAndTheNextRunCleansUp) {
 
 // Temporaries of processes that are gone (a SIGKILL) are removed by the next write into the
 // folder; those of a live process are not.
-TEST(HostileInput, StaleTemporariesOfDeadProcessesAreRemoved) {
+GPU_TEST(HostileInput, StaleTemporariesOfDeadProcessesAreRemoved) {
     const std::string dir = gouache::test::makeTempDir("hostile-stale");
     pid_t dead = fork();
     if (dead == 0) _exit(0);
@@ -336,7 +336,7 @@ TEST(HostileInput, CompressionsMustBeTheFormatsOwn) {
 
 // In a batch, an item whose output runs out of room is that item's failure (exit 6): the later
 // items still run and the summary is printed (a JPEG on a full disk used to end the process).
-TEST(HostileInput, AnItemThatCannotWriteNeverEndsABatch) {
+GPU_TEST(HostileInput, AnItemThatCannotWriteNeverEndsABatch) {
     const std::string dir = gouache::test::makeTempDir("hostile-batch");
     writeFile(dir + "/big.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 512, "height": 512},
         "nodes": {"n": {"type": "noise", "params": {"octaves": 4}},
@@ -416,7 +416,7 @@ TEST(HostileInput, GraphsBuiltInCodeBeyondTheNodeLimitAreRefused) {
 // Plans no device can hold are refused by validate, plan and render before any work, each with
 // its own line and exit 3; --memory-limit holds the peak to what the operator says (exit 2 for
 // a size that is not one). Nothing is written.
-TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
+GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
     const std::string dir = gouache::test::makeTempDir("hostile-size");
     writeFile(dir + "/n.json", R"({"format": "gouache-graph", "version": 1, "nodes": {"n": {"type": "noise"},
         "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 3}},
@@ -449,7 +449,7 @@ TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
 
 // batch --memory-limit holds every item's plan to it: the item over it fails before any frame
 // with the same line as render (exit 3), and the batch goes on with the next item.
-TEST(HostileInput, BatchMemoryLimitFailsOnlyTheItemOverIt) {
+GPU_TEST(HostileInput, BatchMemoryLimitFailsOnlyTheItemOverIt) {
     const std::string dir = gouache::test::makeTempDir("hostile-batch-memory");
     auto graph = [&](const std::string& name, int side) {
         writeFile(dir + "/" + name + ".json",
@@ -512,7 +512,7 @@ TEST(HostileInput, KeyCountsAreBounded) {
 }  // namespace gouache
 
 // What a seeded hostile campaign (scripts/hostile_campaign.py, ~8000 cases) found, one case each.
-TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
+GPU_TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
     const std::string dir = gouache::test::makeTempDir("hostile-campaign");
     auto graph = [&](const std::string& name, const std::string& nodes) {
         return writeFile(dir + "/" + name, R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},

@@ -608,7 +608,7 @@ const std::vector<float> kPremultiplied = {
 };
 constexpr int kW = 3, kH = 2;
 
-TEST(ImageIOGpu, ReadMatchesReferenceExactly) {
+GPU_TEST(ImageIOGpu, ReadMatchesReferenceExactly) {
     TempDir dir;
     std::string file = dir.file("a.png");
     std::vector<float> px;
@@ -630,7 +630,7 @@ TEST(ImageIOGpu, ReadMatchesReferenceExactly) {
     EXPECT_LE(worst, builtinNodes().find("read")->toleranceFloat);
 }
 
-TEST(ImageIOGpu, PngRoundTripStoresStraightSrgb) {
+GPU_TEST(ImageIOGpu, PngRoundTripStoresStraightSrgb) {
     TempDir dir;
     std::string src = dir.file("src.exr"), dst = dir.file("out.png");
     writeWithOiio(src, kW, kH, {"R", "G", "B", "A"}, OIIO::TypeDesc::FLOAT, kPremultiplied, false);
@@ -659,7 +659,7 @@ TEST(ImageIOGpu, PngRoundTripStoresStraightSrgb) {
 // scaled by 255, rounded half away from zero, clamped; NaN as 0), computed here on our own, for
 // PNG (the OpenImageIO module) and TIFF (libtiff), with and without alpha and curve: the write
 // rounds to bytes itself and the 8-bit sRGB curve comes from a table (imageio::SrgbToBytes).
-TEST(ImageIOGpu, EightBitWritesStoreTheChainsBytes) {
+GPU_TEST(ImageIOGpu, EightBitWritesStoreTheChainsBytes) {
     TempDir dir;
     const int w = 257, h = 129;
     std::vector<float> px(std::size_t(w) * h * 4);
@@ -722,7 +722,7 @@ TEST(ImageIOGpu, EightBitWritesStoreTheChainsBytes) {
     }
 }
 
-TEST(ImageIOGpu, WriteExrHalfKeepsPremultipliedValues) {
+GPU_TEST(ImageIOGpu, WriteExrHalfKeepsPremultipliedValues) {
     TempDir dir;
     std::string src = dir.file("src.exr"), dst = dir.file("out.exr");
     std::vector<float> px = kPremultiplied;
@@ -743,7 +743,7 @@ TEST(ImageIOGpu, WriteExrHalfKeepsPremultipliedValues) {
     EXPECT_FALSE(hasTemporary(dir));
 }
 
-TEST(ImageIOGpu, WriteTiff16ReadsBackThroughRead) {
+GPU_TEST(ImageIOGpu, WriteTiff16ReadsBackThroughRead) {
     // The straight-alpha convention must agree between write and read: a 16-bit TIFF round trip
     // gives the premultiplied values back to 16-bit sRGB precision.
     TempDir dir;
@@ -759,7 +759,7 @@ TEST(ImageIOGpu, WriteTiff16ReadsBackThroughRead) {
     for (std::size_t i = 0; i < px.size(); ++i) EXPECT_NEAR(back->pixels[i], px[i], 1e-4) << i;
 }
 
-TEST(ImageIOGpu, WriteJpegHasThreeChannelsOverBlack) {
+GPU_TEST(ImageIOGpu, WriteJpegHasThreeChannelsOverBlack) {
     TempDir dir;
     std::string src = dir.file("src.exr"), dst = dir.file("out.jpg");
     std::vector<float> px(8 * 8 * 4);
@@ -772,7 +772,7 @@ TEST(ImageIOGpu, WriteJpegHasThreeChannelsOverBlack) {
     EXPECT_NEAR(d.pixels[0], linearToSrgb(0.25), 3.0 / 255);  // lossy: a few codes of slack
 }
 
-TEST(ImageIOGpu, WriteIntoMissingFolderIsWriteErrorAndLeavesNothing) {
+GPU_TEST(ImageIOGpu, WriteIntoMissingFolderIsWriteErrorAndLeavesNothing) {
     TempDir dir;
     std::string src = dir.file("src.exr");
     writeWithOiio(src, kW, kH, {"R", "G", "B", "A"}, OIIO::TypeDesc::FLOAT, kPremultiplied, false);
@@ -786,7 +786,7 @@ TEST(ImageIOGpu, WriteIntoMissingFolderIsWriteErrorAndLeavesNothing) {
     EXPECT_EQ(dir.entries(), std::vector<std::string>{"src.exr"});
 }
 
-TEST(ImageIOGpu, FailedWriteLeavesNoTemporary) {
+GPU_TEST(ImageIOGpu, FailedWriteLeavesNoTemporary) {
     TempDir dir;
     std::string src = dir.file("src.exr");
     writeWithOiio(src, kW, kH, {"R", "G", "B", "A"}, OIIO::TypeDesc::FLOAT, kPremultiplied, false);
@@ -798,7 +798,7 @@ TEST(ImageIOGpu, FailedWriteLeavesNoTemporary) {
     EXPECT_EQ(dir.entries(), std::vector<std::string>{"src.exr"});
 }
 
-TEST(ImageIOGpu, SuccessfulWriteReplacesFileAndLeavesNoTemporary) {
+GPU_TEST(ImageIOGpu, SuccessfulWriteReplacesFileAndLeavesNoTemporary) {
     TempDir dir;
     std::string src = dir.file("src.exr"), dst = dir.file("out.exr");
     writeWithOiio(src, kW, kH, {"R", "G", "B", "A"}, OIIO::TypeDesc::FLOAT, kPremultiplied, false);
@@ -819,7 +819,7 @@ TEST(ImageIOGpu, SuccessfulWriteReplacesFileAndLeavesNoTemporary) {
 // reference gives. So for RGBA, RGB (alpha 1), a layer's channels, the data window placed in the
 // display window (overscan cut, the rest transparent); a file with a float channel among those
 // read takes the float path, and a float working format always does.
-TEST(ImageIOGpu, HalfExrIntoHalfTexturesUploadsItsOwnBits) {
+GPU_TEST(ImageIOGpu, HalfExrIntoHalfTexturesUploadsItsOwnBits) {
     TempDir dir;
     const int w = 61, h = 37;
     auto value = [](std::size_t i) {  // half-exact, signed, over 1, denormal now and then
@@ -884,7 +884,7 @@ TEST(ImageIOGpu, HalfExrIntoHalfTexturesUploadsItsOwnBits) {
 // 8-bit files (PNG, JPEG, 8-bit TIFF) go to the GPU as their bytes, a quarter of float's, and are
 // decoded there through a table: exactly the floats of the CPU decode, for every colour byte under
 // every alpha byte, straight or associated, sRGB or linear, grey or RGB, with and without alpha.
-TEST(ImageIOGpu, EightBitFilesDecodeOnTheGpuToTheCpuValuesExactly) {
+GPU_TEST(ImageIOGpu, EightBitFilesDecodeOnTheGpuToTheCpuValuesExactly) {
     TempDir dir;
     const int w = 256, h = 256;
     auto byteImage = [&](int channels) {  // R: x, G: y, B: x + y, A: y — every (colour, alpha) pair
@@ -951,7 +951,7 @@ TEST(ImageIOGpu, EightBitFilesDecodeOnTheGpuToTheCpuValuesExactly) {
 // no float copy, and exactly the values of the decoded path, fused or alone, float or half, with a
 // smaller input placed at the top-left, and with a pass planned to write in place of the bytes.
 // Readers that need floats (a blur, a requested output, a cache hit read by a blur) get them decoded.
-TEST(ImageIOGpu, EightBitValuesStayBytesForPixelPassesWithTheDecodedValues) {
+GPU_TEST(ImageIOGpu, EightBitValuesStayBytesForPixelPassesWithTheDecodedValues) {
     TempDir dir;
     auto bytesImage = [](int w, int h, int seed) {
         std::vector<float> px;

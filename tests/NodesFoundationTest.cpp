@@ -15,7 +15,7 @@ void must(const Status& s) { ASSERT_TRUE(s.ok()) << s.geterror(); }
 
 }  // namespace
 
-TEST(ConstantNode, MatchesReference) {
+GPU_TEST(ConstantNode, MatchesReference) {
     Graph g(test::testNodes());
     g.settings().size = {32, 16};
     must(g.addNode("constant", "c"));
@@ -40,7 +40,7 @@ TEST(ConstantNode, PremultipliesStraightColour) {
     EXPECT_DOUBLE_EQ(p[3], 0.5);
 }
 
-TEST(OverNode, MatchesReferenceOnPatterns) {
+GPU_TEST(OverNode, MatchesReferenceOnPatterns) {
     Graph g(test::testNodes());
     g.settings().size = {64, 48};
     must(g.addNode("pattern", "fg"));
@@ -53,7 +53,7 @@ TEST(OverNode, MatchesReferenceOnPatterns) {
     test::checkAgainstReference(g, "o", "over");
 }
 
-TEST(OverNode, SmallerForegroundSitsTopLeftAndBgSetsTheSize) {
+GPU_TEST(OverNode, SmallerForegroundSitsTopLeftAndBgSetsTheSize) {
     Graph g(test::testNodes());
     g.settings().size = {40, 30};
     must(g.addNode("pattern", "fg"));
@@ -72,7 +72,7 @@ TEST(OverNode, SmallerForegroundSitsTopLeftAndBgSetsTheSize) {
     for (int k = 0; k < 4; ++k) EXPECT_EQ(img.at(20, 5)[k], bg.at(20, 5)[k]) << "outside fg: bg unchanged";
 }
 
-TEST(OverNode, OpaqueForegroundHidesBackgroundAndTransparentShowsIt) {
+GPU_TEST(OverNode, OpaqueForegroundHidesBackgroundAndTransparentShowsIt) {
     Graph g(test::testNodes());
     g.settings().size = {8, 8};
     must(g.addNode("constant", "opaque"));
@@ -96,7 +96,7 @@ TEST(OverNode, OpaqueForegroundHidesBackgroundAndTransparentShowsIt) {
     for (int k = 0; k < 4; ++k) EXPECT_EQ(b.at(3, 3)[k], bg.at(3, 3)[k]);
 }
 
-TEST(Evaluator, TwentyChainOnTheGpuPeaksAtThreeLiveTextures) {
+GPU_TEST(Evaluator, TwentyChainOnTheGpuPeaksAtThreeLiveTextures) {
     Graph g(builtinNodes());
     g.settings().size = {16, 16};
     must(g.addNode("constant", "c0"));
@@ -126,7 +126,7 @@ TEST(Evaluator, TwentyChainOnTheGpuPeaksAtThreeLiveTextures) {
     EXPECT_EQ(backend.stats().liveTextures, liveBefore) << "evaluator gives everything back";
 }
 
-TEST(Evaluator, CachedReevaluationOnTheGpuRunsNoPasses) {
+GPU_TEST(Evaluator, CachedReevaluationOnTheGpuRunsNoPasses) {
     Graph g(test::testNodes());
     g.settings().size = {16, 16};
     must(g.addNode("pattern", "p"));

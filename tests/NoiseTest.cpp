@@ -184,7 +184,7 @@ TEST(NoiseOracle, ReproducesPerlinsReferenceValue) {
 
 // Single points: a 1×1 image with scale (1, 1) samples (0.5, 0.5, 0) + offset (+ z), so the offset
 // places the pixel anywhere. Octaves 1, range raw: the plain Perlin value.
-TEST(NoisePerlin, GpuAndReferenceMatchTheOracleAtHandPickedPoints) {
+GPU_TEST(NoisePerlin, GpuAndReferenceMatchTheOracleAtHandPickedPoints) {
     const double points[][3] = {{3.14, 42, 7},          {0.5, 0.5, 0.5},      {0.1, 0.9, 0.3},
                                 {-1.25, 2.75, 0.1},     {100.37, -7.9, 13.13}, {255.9, 0.01, 511.5},
                                 {-300.123, 77.7, -0.6}, {12.001, 12.999, 5.5}, {64.25, 128.75, 192.125}};
@@ -216,7 +216,7 @@ TEST(NoisePerlin, GpuAndReferenceMatchTheOracleAtHandPickedPoints) {
 
 // Pixel centres on whole lattice points (scale = one cell per pixel, offset −½): every octave of a
 // whole β lands on the lattice too, where Perlin noise is exactly 0.
-TEST(NoisePerlin, IsZeroOnTheIntegerLattice) {
+GPU_TEST(NoisePerlin, IsZeroOnTheIntegerLattice) {
     Graph g = noiseGraph({16, 16}, {{"scale", v2(16, 16)},
                                     {"offset", v3(37 - 0.5, -5 - 0.5, 0)},
                                     {"z", 3.0},
@@ -234,7 +234,7 @@ TEST(NoisePerlin, IsZeroOnTheIntegerLattice) {
     }
 }
 
-TEST(NoiseNode, MatchesReferenceInBothFormats) {
+GPU_TEST(NoiseNode, MatchesReferenceInBothFormats) {
     const std::vector<std::pair<const char*, Params>> cases = {
         {"defaults (fbm, unit)", {}},
         {"fbm raw, 3-D slice", {{"range", std::string("raw")}, {"z", 0.37}, {"scale", v2(6, 3.5)}}},
@@ -256,7 +256,7 @@ TEST(NoiseNode, MatchesReferenceInBothFormats) {
 // The host splits the octave's lattice origin into a cell (mod the period) and a fraction, so the
 // shader only ever adds small numbers: an offset of 10⁶, or the schema's limit 10⁹, must be as
 // good as 0.
-TEST(NoiseNode, FarFromTheOriginIsAsExactAsAtTheOrigin) {
+GPU_TEST(NoiseNode, FarFromTheOriginIsAsExactAsAtTheOrigin) {
     for (double beta : {2.0, 1.9}) {
         double errOrigin = -1;
         for (double base : {0.0, 1e3, 1e6, -1e6, 1e9 - 1, -1e9}) {  // to the schema's ±1e9
@@ -316,7 +316,7 @@ SeamStats seamStats(const ImageF& img, bool alongRows) {
 
 }  // namespace
 
-TEST(NoiseNode, WrapTilesSeamlessly) {
+GPU_TEST(NoiseNode, WrapTilesSeamlessly) {
     for (double beta : {2.0, 2.5}) {
         SCOPED_TRACE("beta " + std::to_string(beta));
         const Params common = {{"scale", v2(4.3, 3)}, {"octaves", i64(3)}, {"beta", beta}, {"z", 0.35}};
@@ -367,7 +367,7 @@ TEST(NoiseNode, WrapTilesSeamlessly) {
 }
 
 // octaves / alpha / beta do what PerlinNoise3D's sum says, checked on the CPU with the oracle.
-TEST(NoiseNode, OctavesAlphaAndBetaFollowTheFormula) {
+GPU_TEST(NoiseNode, OctavesAlphaAndBetaFollowTheFormula) {
     const Size size{64, 48};
     const Mapping m{size, 5, 3, 0.3, 0.7, 0.1, 0.45};
     const Params where = {{"scale", v2(5, 3)}, {"offset", v3(0.3, 0.7, 0.1)}, {"z", 0.45}};
@@ -421,7 +421,7 @@ TEST(NoiseNode, OctavesAlphaAndBetaFollowTheFormula) {
     }
 }
 
-TEST(NoiseNode, SeedsAreDeterministicAndDistinct) {
+GPU_TEST(NoiseNode, SeedsAreDeterministicAndDistinct) {
     auto render = [](std::int64_t seed) {
         Graph g = noiseGraph({48, 48}, {{"seed", seed}});
         return gpuImage(g);
@@ -450,7 +450,7 @@ TEST(NoiseNode, SeedsAreDeterministicAndDistinct) {
     for (float v : gpuImage(lat).pixels) EXPECT_TRUE(v == 0.0f || v == 1.0f);  // colour 0, alpha 1
 }
 
-TEST(NoiseNode, SizeFromParamsOrGraphAndGreyOpaqueOutput) {
+GPU_TEST(NoiseNode, SizeFromParamsOrGraphAndGreyOpaqueOutput) {
     Graph g = noiseGraph({256, 256}, {{"width", i64(40)}, {"height", i64(24)}, {"mode", std::string("turbulence")}});
     ImageF img = gpuImage(g);
     ASSERT_EQ(img.size(), (Size{40, 24}));
@@ -471,7 +471,7 @@ TEST(NoiseNode, SizeFromParamsOrGraphAndGreyOpaqueOutput) {
     EXPECT_EQ(gpuImage(h).size(), (Size{20, 10})) << "0 takes the graph's size";
 }
 
-TEST(NoiseNode, RefusesLatticesTooFineForFp32) {
+GPU_TEST(NoiseNode, RefusesLatticesTooFineForFp32) {
     Graph g = noiseGraph({16, 16}, {{"scale", v2(1e5, 4)}, {"octaves", i64(10)}, {"beta", 4.0}});
     Evaluator ev(test::testBackend());
     Status st = ev.evaluate(g, {{"n"}});

@@ -124,7 +124,7 @@ TEST(RegionRect, Helpers) {
 }
 
 // The scissor: a pass with one leaves every pixel outside the rect as it was (rows from the top).
-TEST(RegionScissor, PassWritesOnlyInsideTheRect) {
+GPU_TEST(RegionScissor, PassWritesOnlyInsideTheRect) {
     auto& be = test::testBackend();
     auto t = be.acquireTexture({16, 8}, gpu::Format::RGBA32F);
     ASSERT_TRUE(t.ok());
@@ -145,7 +145,7 @@ TEST(RegionScissor, PassWritesOnlyInsideTheRect) {
     be.releaseTexture(*t);
 }
 
-TEST(RegionExact, Filters) {
+GPU_TEST(RegionExact, Filters) {
     {
         Graph g = patternGraph();
         add(g, "blur", "f", "p", {{"sigma", 2.5}, {"algorithm", std::string("exact")}});
@@ -187,7 +187,7 @@ TEST(RegionExact, Filters) {
     }
 }
 
-TEST(RegionExact, TransformsAndPixelWise) {
+GPU_TEST(RegionExact, TransformsAndPixelWise) {
     {
         Graph g = patternGraph();
         add(g, "transform", "t", "p", {{"rotate", 30.0}, {"scale", std::vector<double>{1.3, 0.8}},
@@ -228,7 +228,7 @@ TEST(RegionExact, TransformsAndPixelWise) {
     }
 }
 
-TEST(RegionExact, PaintAndWatercolor) {
+GPU_TEST(RegionExact, PaintAndWatercolor) {
     const std::string strokes = R"([{"points": [[8, 8], [30, 20]], "radius": 5}, {"points": [[50, 40]], "radius": 4}])";
     for (const char* type : {"brush", "clone_brush", "liquefy"}) {
         Graph g = patternGraph();
@@ -249,7 +249,7 @@ TEST(RegionExact, PaintAndWatercolor) {
 
 // A brush with no dab in the region passes its input through there (no pass); a node whose
 // domain misses the region only clears it.
-TEST(RegionSkip, BrushOutsideRegionAndCropOutsideDomain) {
+GPU_TEST(RegionSkip, BrushOutsideRegionAndCropOutsideDomain) {
     Graph g = patternGraph();
     add(g, "brush", "b", "p", {{"strokes", JsonText{R"([{"points": [[50, 40]], "radius": 4}])"}}});
     add(g, "gamma", "c", "b");
@@ -329,7 +329,7 @@ TEST(RegionPlan, RegionsFlowBackThroughFilters) {
 
 // The plan's peak (outputs, lifetimes and scratch) is what the backend measures, on every
 // example graph, whole and with a region of interest.
-TEST(RegionPeak, PlanPeakEqualsMeasuredOnExampleGraphs) {
+GPU_TEST(RegionPeak, PlanPeakEqualsMeasuredOnExampleGraphs) {
     const std::filesystem::path dir = std::filesystem::path(GOUACHE_SOURCE_DIR) / "graphs";
     int graphs = 0;
     for (const auto& e : std::filesystem::directory_iterator(dir)) {
@@ -367,7 +367,7 @@ TEST(RegionPeak, PlanPeakEqualsMeasuredOnExampleGraphs) {
 
 // --roi crops write_layers' inputs as it does write's, and an EXR records the rect's place: its data
 // window at x, y of a display window the full frame's size. Read back, it lands where it was.
-TEST(RegionCli, RoiExrsKeepTheirPlaceInTheFrame) {
+GPU_TEST(RegionCli, RoiExrsKeepTheirPlaceInTheFrame) {
     const std::string cli = GOUACHE_CLI;
     const std::string dir = test::makeTempDir("roi-exr");
     const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/exr-layers.json";
@@ -432,7 +432,7 @@ TEST(RegionCli, RoiExrsKeepTheirPlaceInTheFrame) {
 
 // Each sink's display window is its own source's full frame, whether sinks share a source or
 // not, and a sink's own origin moves with the rect.
-TEST(RegionCli, RoiDisplayWindowsFollowEachSinksSource) {
+GPU_TEST(RegionCli, RoiDisplayWindowsFollowEachSinksSource) {
     const std::string cli = GOUACHE_CLI;
     const std::string dir = test::makeTempDir("roi-windows");
     const std::string graph = dir + "/g.json";
@@ -464,7 +464,7 @@ TEST(RegionCli, RoiDisplayWindowsFollowEachSinksSource) {
     std::filesystem::remove_all(dir);
 }
 
-TEST(RegionCli, RoiRenderWritesTheRectAndPlanShowsRegions) {
+GPU_TEST(RegionCli, RoiRenderWritesTheRectAndPlanShowsRegions) {
     const std::string cli = GOUACHE_CLI;
     const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/filter.json";
     const auto out = std::filesystem::temp_directory_path() / "gouache_roi_test.png";

@@ -219,7 +219,7 @@ TEST(RenderMixDistance, RectangleBoundsHoldOnEveryPixelCentre) {
 // ---------------------------------------------------------------------------------------------
 // GPU against the fp64 reference.
 
-TEST(RenderMixGpu, PixelSpaceEveryModeMatchesReference) {
+GPU_TEST(RenderMixGpu, PixelSpaceEveryModeMatchesReference) {
     const std::vector<double> pts{10, 10, 0, 50, 20, 0, 30, 40, 0};
     for (const char* mode : {"points", "polyline", "loop"}) {
         Graph g = mixGraph({64, 48}, "pixels", mode, pts, 1.0);
@@ -227,7 +227,7 @@ TEST(RenderMixGpu, PixelSpaceEveryModeMatchesReference) {
     }
 }
 
-TEST(RenderMixGpu, NormalizedSpaceEveryModeMatchesReference) {
+GPU_TEST(RenderMixGpu, NormalizedSpaceEveryModeMatchesReference) {
     const std::vector<double> pts{0.2, 0.3, 0, 0.8, 0.2, 0, 0.5, 0.85, 0};
     for (const char* mode : {"points", "polyline", "loop"}) {
         Graph g = mixGraph({64, 48}, "normalized", mode, pts, 1.0 / 64);
@@ -235,7 +235,7 @@ TEST(RenderMixGpu, NormalizedSpaceEveryModeMatchesReference) {
     }
 }
 
-TEST(RenderMixGpu, WorldSpaceEveryModeMatchesReferenceOnSyntheticPositions) {
+GPU_TEST(RenderMixGpu, WorldSpaceEveryModeMatchesReferenceOnSyntheticPositions) {
     const std::vector<double> pts{-2, 0.2, -1, 1, 0.5, 1.5, 3, 0, -2};
     for (const char* mode : {"points", "polyline", "loop"}) {
         Graph g = mixGraph({64, 48}, "world", mode, pts, 0.1);
@@ -243,7 +243,7 @@ TEST(RenderMixGpu, WorldSpaceEveryModeMatchesReferenceOnSyntheticPositions) {
     }
 }
 
-TEST(RenderMixGpu, UnclampedSumWithoutBackgroundMatchesReference) {
+GPU_TEST(RenderMixGpu, UnclampedSumWithoutBackgroundMatchesReference) {
     Graph g = mixGraph({40, 40}, "pixels", "polyline", {5, 5, 0, 35, 30, 0}, 1.0);
     must(g.disconnect("m", "background"));
     must(g.setParam("m", "clamp", false));
@@ -261,7 +261,7 @@ TEST(RenderMixGpu, UnclampedSumWithoutBackgroundMatchesReference) {
 
 // Boyer & Sobczyk's weight on the GPU, exactly: one key point at pixel centre (0.5, 0.5) puts pixel x of
 // row 0 at distance x, so a white rendering shows v(x) itself.
-TEST(RenderMixGpu, WeightRampOnOneRowIsTheSeedsPiecewiseFormula) {
+GPU_TEST(RenderMixGpu, WeightRampOnOneRowIsTheSeedsPiecewiseFormula) {
     Graph g(registry());
     g.settings().size = {64, 1};
     addWhite(g, "w");
@@ -298,7 +298,7 @@ TEST(RenderMixGpu, WeightRampOnOneRowIsTheSeedsPiecewiseFormula) {
 }
 
 // wb_dist: opaque white inside [dr1, dr2], premultiplied (v², v², v², v) on the ramps, clear outside.
-TEST(RenderMixGpu, WbDistIsWhiteInsideAndAnAchromaticRampOutside) {
+GPU_TEST(RenderMixGpu, WbDistIsWhiteInsideAndAnAchromaticRampOutside) {
     Graph g(registry());
     g.settings().size = {48, 1};
     must(g.addNode("render_mix", "m"));
@@ -330,7 +330,7 @@ TEST(RenderMixGpu, WbDistIsWhiteInsideAndAnAchromaticRampOutside) {
 }
 
 // Polyline and loop differ only where the closing segment is nearer than the polyline.
-TEST(RenderMixGpu, PolylineAndLoopDifferOnlyNearTheClosingSegment) {
+GPU_TEST(RenderMixGpu, PolylineAndLoopDifferOnlyNearTheClosingSegment) {
     const std::vector<double> pts{10, 10, 0, 54, 12, 0, 40, 54, 0};
     auto render = [&](const char* mode) {
         Graph g(registry());
@@ -371,7 +371,7 @@ TEST(RenderMixGpu, PolylineAndLoopDifferOnlyNearTheClosingSegment) {
 }
 
 // World space on the committed scene: the P layer drives the mix (256×160, one pass).
-TEST(RenderMixGpu, WorldSpaceOnTheSceneAssetMatchesReference) {
+GPU_TEST(RenderMixGpu, WorldSpaceOnTheSceneAssetMatchesReference) {
     const std::string scene = std::string(GOUACHE_SOURCE_DIR) + "/graphs/assets/scene.exr";
     Graph g(registry());
     auto read = [&](const std::string& id, const std::string& channels) {
@@ -411,7 +411,7 @@ TEST(RenderMixGpu, WorldSpaceOnTheSceneAssetMatchesReference) {
 // ---------------------------------------------------------------------------------------------
 // Renderings that weigh nothing are never evaluated.
 
-TEST(RenderMixPlan, ZeroWeightRenderingNeverExecutesAndPartlyWeightedOneDoes) {
+GPU_TEST(RenderMixPlan, ZeroWeightRenderingNeverExecutesAndPartlyWeightedOneDoes) {
     Graph g(registry());
     g.settings().size = {64, 64};
     addPattern(g, "near", 1);
@@ -517,7 +517,7 @@ TEST(RenderMixGraph, DistanceOrderAndPointCountAreCheckedAtTheirPointer) {
 }
 
 // 256 key points (the limit) render like the reference: the uniform array is used to its end.
-TEST(RenderMixGpu, TwoHundredFiftySixKeyPointsMatchReference) {
+GPU_TEST(RenderMixGpu, TwoHundredFiftySixKeyPointsMatchReference) {
     std::vector<double> pts;
     for (int i = 0; i < 256; ++i) {
         double t = i / 256.0 * 2 * 3.14159265358979;
@@ -529,7 +529,7 @@ TEST(RenderMixGpu, TwoHundredFiftySixKeyPointsMatchReference) {
 
 // Random key geometry and distances in every space and mode (tiles, runs of 8 and the search cut
 // all take part): the GPU still matches the reference.
-TEST(RenderMixGpu, RandomGeometryMatchesReference) {
+GPU_TEST(RenderMixGpu, RandomGeometryMatchesReference) {
     std::mt19937 rng(2024);
     std::uniform_real_distribution<double> u(0.0, 1.0);
     const char* spaces[] = {"pixels", "normalized", "world"};
@@ -557,7 +557,7 @@ TEST(RenderMixGpu, RandomGeometryMatchesReference) {
 // A long polyline of many short segments, with the key geometry's far field inside every dr3
 // (the bench's case): the sharper tile culling (gradient-spread bound, shared-vertex rule) keeps
 // about one element per tile there, and every pixel still gets its true nearest element.
-TEST(RenderMixGpu, ManyShortSegmentsFarFieldMatchesReference) {
+GPU_TEST(RenderMixGpu, ManyShortSegmentsFarFieldMatchesReference) {
     for (int n : {4, 64, 200}) {
         std::vector<double> pts;
         for (int k = 0; k < n; ++k) {
@@ -574,7 +574,7 @@ TEST(RenderMixGpu, ManyShortSegmentsFarFieldMatchesReference) {
 
 // An output nobody reads is neither allocated nor drawn (NodeType::optionalOutputs): asking for
 // `out` alone runs one pass fewer than asking for both, and the plan's peak counts one texture less.
-TEST(RenderMixPlan, UnreadWbDistIsNotDrawn) {
+GPU_TEST(RenderMixPlan, UnreadWbDistIsNotDrawn) {
     Graph g = mixGraph({48, 40}, "pixels", "polyline", {5, 5, 0, 40, 30, 0}, 1.0);
     struct Run {
         std::uint64_t passes;
@@ -603,7 +603,7 @@ TEST(RenderMixPlan, UnreadWbDistIsNotDrawn) {
 
 // With a region of interest the zero-weight test runs over the region only: a rendering that
 // weighs something elsewhere in the frame but nothing inside the region is not evaluated.
-TEST(RenderMixPlan, ZeroWeightOverTheRegionOfInterestIsNotEvaluated) {
+GPU_TEST(RenderMixPlan, ZeroWeightOverTheRegionOfInterestIsNotEvaluated) {
     Graph g(registry());
     g.settings().size = {64, 64};
     addPattern(g, "near", 1);
@@ -636,7 +636,7 @@ TEST(RenderMixPlan, ZeroWeightOverTheRegionOfInterestIsNotEvaluated) {
 
 // 256 coincident points: every tile would list all 256, so the pass falls back to the plain
 // loop over every point; same result.
-TEST(RenderMixGpu, CoincidentPointsFallBackToThePlainLoop) {
+GPU_TEST(RenderMixGpu, CoincidentPointsFallBackToThePlainLoop) {
     std::vector<double> pts;
     for (int i = 0; i < 256; ++i) pts.insert(pts.end(), {30.0 + (i % 2) * 1e-3, 20.0, 0});
     Graph g = mixGraph({64, 64}, "pixels", "points", pts, 1.0);
@@ -760,7 +760,7 @@ constexpr double kWbCut = 14 * kUnit;      // wb_distances' dr3
 // in each other axis plane (the table's other layouts): the grid is used for both passes, and P
 // on the elements, near them, on cell faces (rounding either way in the shader), on the grid's
 // outer faces and outside it render like the reference.
-TEST(RenderMixGrid, ManyElementsOnHardPositionsMatchReference) {
+GPU_TEST(RenderMixGrid, ManyElementsOnHardPositionsMatchReference) {
     for (int flat : {1, -1, 0, 2})
         for (const char* mode : {"points", "polyline", "loop"})
             for (int n : {64, 200}) {
@@ -925,7 +925,7 @@ TEST(RenderMixGrid, RefinedCellsListTheNearestElement) {
 // Where the lists would only add work the pass falls back to the runs of 8 (one element; many
 // coincident points), with the same result. (A polyline through the same points keeps few per
 // cell: its segments share ends, and the shared-vertex rule drops most.)
-TEST(RenderMixGrid, GivesUpAndFallsBackToTheRunsOfEight) {
+GPU_TEST(RenderMixGrid, GivesUpAndFallsBackToTheRunsOfEight) {
     std::vector<double> one{0.5, 0.3, -0.2};
     EXPECT_FALSE(rm::worldGridInfo(worldElements(one, rm::Mode::Points), kMixCut)) << "one element";
     std::vector<double> same;

@@ -51,14 +51,14 @@ struct Tree {
     std::string sandbox() const { return " --allow-read in --allow-write out"; }
 };
 
-TEST(Sandbox, WithoutOptionsNothingIsRestricted) {
+GPU_TEST(Sandbox, WithoutOptionsNothingIsRestricted) {
     Tree t;
     CliRun r = inDir(t.root, "render in/g.json -q --set r.path=../secret/s.png");
     EXPECT_EQ(r.code, 0) << r.out;
     EXPECT_TRUE(fs::exists(t.root + "/out/o.png"));
 }
 
-TEST(Sandbox, InsideTheFoldersRenders) {
+GPU_TEST(Sandbox, InsideTheFoldersRenders) {
     Tree t;
     CliRun r = inDir(t.root, "render in/g.json -q" + t.sandbox());
     EXPECT_EQ(r.code, 0) << r.out;
@@ -81,7 +81,7 @@ TEST(Sandbox, ReadsThatResolveOutsideAreRefusedByEveryCommand) {
     EXPECT_FALSE(fs::exists(t.root + "/out/o.png"));  // refused before anything ran
 }
 
-TEST(Sandbox, WritesOutsideTheWriteFoldersAreRefused) {
+GPU_TEST(Sandbox, WritesOutsideTheWriteFoldersAreRefused) {
     Tree t;
     for (const std::string& path : {std::string("../secret/x.png"), t.root + "/secret/x.png", std::string("../out/escape/x.png"),
                                     std::string("x.png")}) {
@@ -132,7 +132,7 @@ TEST(Sandbox, OcioConfigsAndLutFilesAreJudgedToo) {
 // A config the graph names, inside the sandbox, may still read LUT files only from inside it:
 // its search path leading out is refused (exit 9, the param's pointer, the colour space and the
 // file), even for a colour space the graph does not use; its own folder's LUTs are fine.
-TEST(Sandbox, AConfigTheGraphNamesReadsLutsOnlyInsideTheSandbox) {
+GPU_TEST(Sandbox, AConfigTheGraphNamesReadsLutsOnlyInsideTheSandbox) {
     Tree t;
     const std::string data = std::string(GOUACHE_SOURCE_DIR) + "/tests/data/ocio/";
     fs::create_directories(t.root + "/in/cfg");
@@ -169,7 +169,7 @@ TEST(Sandbox, AConfigTheGraphNamesReadsLutsOnlyInsideTheSandbox) {
     EXPECT_TRUE(fs::exists(t.root + "/out/o.png"));
 }
 
-TEST(Sandbox, BatchManifestsCarryFoldersForEveryItemAndPerItem) {
+GPU_TEST(Sandbox, BatchManifestsCarryFoldersForEveryItemAndPerItem) {
     Tree t;
     writeFile(t.root + "/m.json", R"({"allow_read": ["in"], "items": [
         {"name": "fine", "graph": "in/g.json", "allow_write": ["out"]},

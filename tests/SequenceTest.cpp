@@ -180,7 +180,7 @@ TEST(SequencePattern, HashesAndPrintf) {
     EXPECT_EQ(expandFramePattern("50%.%03d%", 5), "50%.005%");
 }
 
-TEST(SequenceCli, RendersEveryFrameToItsPattern) {
+GPU_TEST(SequenceCli, RendersEveryFrameToItsPattern) {
     std::string dir = test::makeTempDir("seq-render");
     std::string g = makeSequence(dir, 1, 5);
     fs::create_directories(dir + "/out");
@@ -205,7 +205,7 @@ TEST(SequenceCli, RendersEveryFrameToItsPattern) {
         EXPECT_EQ(e.path().filename().string().find(".gouache-tmp-"), std::string::npos) << "temporary left behind";
 }
 
-TEST(SequenceCli, NegativeFrames) {
+GPU_TEST(SequenceCli, NegativeFrames) {
     std::string dir = test::makeTempDir("seq-negative");
     for (int f = -2; f <= 0; ++f) writeExr(dir + "/" + expandFramePattern("in.####.exr", f), 0.5f);
     std::string g = makeSequence(dir, 1, 0);  // graph only
@@ -215,7 +215,7 @@ TEST(SequenceCli, NegativeFrames) {
     for (const char* name : {"o.-0002.exr", "o.-0001.exr", "o.0000.exr"}) EXPECT_TRUE(fs::exists(dir + "/out/" + name)) << name;
 }
 
-TEST(SequenceCli, PatternlessOutputOnSeveralFramesIsAUsageError) {
+GPU_TEST(SequenceCli, PatternlessOutputOnSeveralFramesIsAUsageError) {
     std::string dir = test::makeTempDir("seq-nopattern");
     std::string g = makeSequence(dir, 1, 2);
     CliResult a = cli("render " + g + " --frames 1-2 -o " + dir + "/single.exr");
@@ -236,7 +236,7 @@ TEST(SequenceCli, PatternlessOutputOnSeveralFramesIsAUsageError) {
     EXPECT_EQ(cli("render " + g + " --start 1").code, 2);
 }
 
-TEST(SequenceCli, MissingFrameAndFailedWriteExitCodes) {
+GPU_TEST(SequenceCli, MissingFrameAndFailedWriteExitCodes) {
     std::string dir = test::makeTempDir("seq-codes");
     std::string g = makeSequence(dir, 1, 2);
     fs::create_directories(dir + "/out");
@@ -249,7 +249,7 @@ TEST(SequenceCli, MissingFrameAndFailedWriteExitCodes) {
     EXPECT_NE(b.out.find("folder does not exist"), std::string::npos) << b.out;
 }
 
-TEST(SequenceCli, SkipExistingLeavesFinishedFramesAlone) {
+GPU_TEST(SequenceCli, SkipExistingLeavesFinishedFramesAlone) {
     std::string dir = test::makeTempDir("seq-skip");
     std::string g = makeSequence(dir, 1, 3);
     fs::create_directories(dir + "/out");
@@ -272,7 +272,7 @@ TEST(SequenceCli, SkipExistingLeavesFinishedFramesAlone) {
 
 // A frame cut short (good header, missing pixels: a crash or a full disk under another writer)
 // is redone by --skip-existing, not skipped because it exists.
-TEST(SequenceCli, SkipExistingRedoesFramesThatDoNotDecode) {
+GPU_TEST(SequenceCli, SkipExistingRedoesFramesThatDoNotDecode) {
     std::string dir = test::makeTempDir("seq-skip-truncated");
     std::string g = makeSequence(dir, 1, 3);
     fs::create_directories(dir + "/out");
@@ -289,7 +289,7 @@ TEST(SequenceCli, SkipExistingRedoesFramesThatDoNotDecode) {
 
 // write_layers is a file-writing sink like write: its path gets the pattern check, the "wrote"
 // lines and --skip-existing too.
-TEST(SequenceCli, WriteLayersFollowsTheSequenceRules) {
+GPU_TEST(SequenceCli, WriteLayersFollowsTheSequenceRules) {
     std::string dir = test::makeTempDir("seq-layers");
     makeSequence(dir, 1, 2);
     std::string g = writeText(dir + "/layers.json", R"({"format": "gouache-graph", "version": 1,
@@ -327,7 +327,7 @@ TEST(SequenceCli, WriteLayersFollowsTheSequenceRules) {
     EXPECT_NE(bad.out.find("folder does not exist"), std::string::npos) << bad.out;
 }
 
-TEST(SequenceCli, ProgressJsonLinesParse) {
+GPU_TEST(SequenceCli, ProgressJsonLinesParse) {
     std::string dir = test::makeTempDir("seq-json");
     std::string g = makeSequence(dir, 1, 3);
     fs::create_directories(dir + "/out");
@@ -357,7 +357,7 @@ TEST(SequenceCli, ProgressJsonLinesParse) {
     EXPECT_EQ(ends, 1);
 }
 
-TEST(SequenceCli, RerunIsBitIdentical) {
+GPU_TEST(SequenceCli, RerunIsBitIdentical) {
     std::string dir = test::makeTempDir("seq-determinism");
     std::string g = makeSequence(dir, 1, 3);
     const char* saved = std::getenv("SOURCE_DATE_EPOCH");
@@ -386,7 +386,7 @@ TEST(SequenceCli, RerunIsBitIdentical) {
     EXPECT_NE(fileHash(dir + "/c/o.0001.exr"), fileHash(dir + "/a/o.0001.exr"));  // only the stamp differs
 }
 
-TEST(SequenceCli, BatchManifestRunsEveryItemAndReportsTheWorstFailure) {
+GPU_TEST(SequenceCli, BatchManifestRunsEveryItemAndReportsTheWorstFailure) {
     std::string dir = test::makeTempDir("seq-batch");
     std::string g = makeSequence(dir, 1, 2);
     fs::create_directories(dir + "/out");

@@ -34,7 +34,7 @@ std::vector<PortRef> storedImages(const Graph& g) {
     return out;
 }
 
-TEST(ShippedGraphs, EveryStoredImageMatchesTheGraphsFp64Reference) {
+GPU_TEST(ShippedGraphs, EveryStoredImageMatchesTheGraphsFp64Reference) {
     // Max |gpu − ref| / max(1, |ref|) allowed per graph, float working format: the sum of the
     // float tolerances of the graph's nodes (for their params), the bound of a chain whose nodes
     // each add their own error and pass their input's on with a gain of at most 1.

@@ -149,7 +149,7 @@ TEST(StreamedWrite, AProducerThatFailsFailsTheWrite) {
     }
 }
 
-TEST(StreamedWriteGpu, BandedReadbackEqualsAWholeOne) {
+GPU_TEST(StreamedWriteGpu, BandedReadbackEqualsAWholeOne) {
     gpu::Backend& gl = test::testBackend();
     for (gpu::Format f : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
         const int w = 700, h = 1033;  // bands of 2 MiB / (700·16 B) = 187 rows: 6 bands, the last short
@@ -235,7 +235,7 @@ TEST(StreamedWrite, WriteStagingIsARingWhereTheCodecStreams) {
 
 // End to end through the ring (a 1024² image, bands of 128 rows, a ring of 512): the files hold
 // the values of the RGBA readback.
-TEST(StreamedWriteGpu, WritesThroughTheRingHoldTheImage) {
+GPU_TEST(StreamedWriteGpu, WritesThroughTheRingHoldTheImage) {
     const std::string dir = test::makeTempDir("ring-write");
     Graph g(builtinNodes());
     g.settings().size = {1024, 1024};
@@ -282,7 +282,7 @@ TEST(StreamedWriteGpu, WritesThroughTheRingHoldTheImage) {
 
 // A half working format writes half EXRs from half bits read back as they are (the streamed zip
 // path and OpenEXR's own writer): half the readback bytes, and the values of the texture exactly.
-TEST(StreamedWriteGpu, HalfTexturesGoToHalfFilesAsTheyAre) {
+GPU_TEST(StreamedWriteGpu, HalfTexturesGoToHalfFilesAsTheyAre) {
     const std::string dir = test::makeTempDir("half-write");
     Graph g(builtinNodes());
     const int w = 640, h = 520;

@@ -140,7 +140,7 @@ std::vector<std::string> outputsOf(const NodeType& t) {
 // fp16 working format: for every node type, |half − fp64 ref| ≤ toleranceHalf · max(1, |ref|)
 // (and fp32 within toleranceFloat), on the same graph. Prints the table of docs/numerics.md.
 
-TEST(StressFormats, EveryNodeTypeInHalfStaysWithinItsDocumentedBound) {
+GPU_TEST(StressFormats, EveryNodeTypeInHalfStaysWithinItsDocumentedBound) {
     int covered = 0;
     std::printf("[half] %-15s %-8s %12s %12s %12s %12s %12s\n", "node", "output", "float-ref", "tolFloat", "half-ref",
                 "tolHalf", "half-float");
@@ -175,7 +175,7 @@ TEST(StressFormats, EveryNodeTypeInHalfStaysWithinItsDocumentedBound) {
 // the inputs' own rounding to half on upload, as a float file read into the half format has),
 // both formats against the fp64 reference within the node's tolerance for its params. The
 // in-process bench (bench/results/nodes.md) repeats this at 512² and 2048² on noise.
-TEST(StressFormats, EveryNodeTypeAt512WithInputsNotHalfExact) {
+GPU_TEST(StressFormats, EveryNodeTypeAt512WithInputsNotHalfExact) {
     const Size size{512, 512};
     int covered = 0;
     for (const NodeType* t : registry().all()) {
@@ -207,7 +207,7 @@ TEST(StressFormats, EveryNodeTypeAt512WithInputsNotHalfExact) {
 // params (NodeType::tolerance: the per-param bounds of blend, smooth/sharpen, render_mix, ...).
 // A combination the schema or the node refuses (a grade whose white point meets its black point)
 // must be refused cleanly, and is counted.
-TEST(StressFormats, EveryNodeTypeAtTheEdgesOfItsParamRanges) {
+GPU_TEST(StressFormats, EveryNodeTypeAtTheEdgesOfItsParamRanges) {
     int rendered = 0, refused = 0;
     double worstFloat = 0, worstHalf = 0;
     std::string worstFloatAt, worstHalfAt;
@@ -282,7 +282,7 @@ TEST(StressFormats, EveryNodeTypeAtTheEdgesOfItsParamRanges) {
 // and colour are subnormal, subnormal colour under alpha 1, a subnormal alpha over colour 0, and
 // negative subnormals — renders in fp32 finite wherever the reference is, and within the node's
 // float tolerance of the fp64 reference.
-TEST(StressFormats, EveryNodeTypeWithSubnormalInputsMatchesTheReference) {
+GPU_TEST(StressFormats, EveryNodeTypeWithSubnormalInputsMatchesTheReference) {
     const float sub = std::numeric_limits<float>::denorm_min() * 1000.0f;  // 1.4e-42
     const float subMax = std::numeric_limits<float>::min() * 0.5f;          // 5.9e-39, subnormal too
     ASSERT_TRUE(std::fpclassify(sub) == FP_SUBNORMAL && std::fpclassify(subMax) == FP_SUBNORMAL);
@@ -396,7 +396,7 @@ Spread spreadOf(const Image<T>& with, const Image<T>& clean, int reach) {
 
 }  // namespace
 
-TEST(StressNanInf, EveryNodeTypeRendersAndKeepsBadValuesWithinItsReach) {
+GPU_TEST(StressNanInf, EveryNodeTypeRendersAndKeepsBadValuesWithinItsReach) {
     int covered = 0;
     for (const NodeType* t : registry().all()) {
         if (!skipReason(*t).empty()) continue;
@@ -555,7 +555,7 @@ Banding bandingOf(double top, gpu::Format format) {
 
 }  // namespace
 
-TEST(StressFormats, GradientThroughTenNodesInHalfShowsNoBanding) {
+GPU_TEST(StressFormats, GradientThroughTenNodesInHalfShowsNoBanding) {
     for (double top : {1.0, 1.0 / 64}) {
         const double ideal = top / 255;
         for (auto fmt : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {

@@ -102,7 +102,7 @@ void checkSmoothingChain(const std::string& what, Graph& g, const std::string& l
 }  // namespace
 
 // Existing: FilterSmooth.FiftyIterationsKeepTheMean (50 iterations, fp32 only, no reference).
-TEST(StressIterate, SmoothThousandTimesKeepsTheMeanAndMatchesTheReference) {
+GPU_TEST(StressIterate, SmoothThousandTimesKeepsTheMeanAndMatchesTheReference) {
     // 10 nodes × 100 iterations (the node's maximum) = 1000 passes.
     Graph g = iteratedChain("smooth", 10, {{"iterations", std::int64_t(100)}, {"boundary", std::string("wrap")}});
     // Both converge to the (same) mean; what is left is rounding near the mean's value. The
@@ -112,7 +112,7 @@ TEST(StressIterate, SmoothThousandTimesKeepsTheMeanAndMatchesTheReference) {
 }
 
 // Existing: FilterBlur.ConstantStaysConstant (one blur). 1000 chained blur nodes (2000 passes).
-TEST(StressIterate, BlurThousandTimesKeepsTheMeanAndMatchesTheReference) {
+GPU_TEST(StressIterate, BlurThousandTimesKeepsTheMeanAndMatchesTheReference) {
     Graph g = iteratedChain("blur", kIterations, {{"sigma", 1.0}, {"boundary", std::string("wrap")}});
     // The Gaussian's 7 weights rounded to float one by one summed to 1 + ~5e-8, which over 2000
     // passes scaled the image by ~1e-4 (mean drift 2.8e-5 at a mean of 0.25). Their float values
@@ -128,7 +128,7 @@ TEST(StressIterate, BlurThousandTimesKeepsTheMeanAndMatchesTheReference) {
 // 1e-4 relative to the image's amplitude, |fp32 − ref| ≤ n · toleranceFloat · max(1, A_n)
 // (the node's per-iteration tolerance, as FilterSharpen.* uses it), and no overflow before the
 // reference's own values approach FLT_MAX. Checked every 10 passes (100 nodes × 10 iterations).
-TEST(StressIterate, SharpenThousandTimesFollowsTheReferenceUntilFp32Overflows) {
+GPU_TEST(StressIterate, SharpenThousandTimesFollowsTheReferenceUntilFp32Overflows) {
     constexpr int kPer = 10, kNodes = kIterations / kPer;
     Graph g = iteratedChain("sharpen", kNodes, {{"iterations", std::int64_t(kPer)}, {"boundary", std::string("wrap")}});
     std::vector<std::string> outs;
@@ -331,7 +331,7 @@ const std::vector<std::string> kOps = {"clear",  "src",     "dst",     "src_over
 
 }  // namespace
 
-TEST(StressGrid, BlendModesOnTheIssueGridAreFiniteAndMatchTheReference) {
+GPU_TEST(StressGrid, BlendModesOnTheIssueGridAreFiniteAndMatchTheReference) {
     for (const auto& mode : kModes)
         for (bool straight : {false, true})
             for (bool half : {false, true}) {
@@ -348,7 +348,7 @@ TEST(StressGrid, BlendModesOnTheIssueGridAreFiniteAndMatchTheReference) {
             }
 }
 
-TEST(StressGrid, PorterDuffOnTheIssueGridIsFiniteAndMatchesTheReference) {
+GPU_TEST(StressGrid, PorterDuffOnTheIssueGridIsFiniteAndMatchesTheReference) {
     for (const auto& op : kOps)
         for (bool half : {false, true}) {
             const std::string what = op + (half ? " half" : " float");
@@ -374,7 +374,7 @@ TEST(StressGrid, PorterDuffOnTheIssueGridIsFiniteAndMatchesTheReference) {
 // the fp64 reference at an offset stays within the node's tolerance and within 3× the error at
 // the origin (+1e-6): no precision collapse.
 
-TEST(StressNoise, EveryModeFarFromTheOriginIsAsExactAsAtTheOrigin) {
+GPU_TEST(StressNoise, EveryModeFarFromTheOriginIsAsExactAsAtTheOrigin) {
     struct Case {
         std::string mode;
         bool wrap;
@@ -416,7 +416,7 @@ TEST(StressNoise, EveryModeFarFromTheOriginIsAsExactAsAtTheOrigin) {
 // R = R1 + T1²R2/(1 − R1R2) divides by 1 − R1R2, which reaches 0 for two white layers):
 // every layer takes every (K, S) pair and every thickness, in 256 thickness combinations.
 
-TEST(StressKubelkaMunk, FourLayerStacksOnTheGridAreFiniteBoundedAndConserveEnergy) {
+GPU_TEST(StressKubelkaMunk, FourLayerStacksOnTheGridAreFiniteBoundedAndConserveEnergy) {
     const double kGrid[4] = {0, 1e-6, 1, 1e4};
     Graph g(registry());
     // Pixel x = (i0, i1, i2, i3) base 4: layer l's thickness is kGrid[digit l of x], rounded to

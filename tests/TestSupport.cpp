@@ -17,16 +17,44 @@
 
 namespace gouache::test {
 
-gpu::Backend& testBackend() {
-    static std::unique_ptr<gpu::GlBackend> backend = [] {
+namespace {
+
+struct TestGl {
+    std::unique_ptr<gpu::GlBackend> backend;
+    std::string whyNot;
+};
+
+TestGl& testGl() {
+    static TestGl gl = [] {
+        TestGl t;
         auto b = gpu::GlBackend::create();
-        if (!b.ok()) {
-            std::fprintf(stderr, "testBackend: %s\n", b.error().message.c_str());
-            std::abort();
-        }
-        return std::move(b.value());
+        if (b.ok()) t.backend = std::move(b.value());
+        else t.whyNot = b.error().message;
+        return t;
     }();
-    return *backend;
+    return gl;
+}
+
+int gpuTestDepth = 0;
+
+}  // namespace
+
+bool gpuAvailable() { return testGl().backend != nullptr; }
+const std::string& gpuUnavailableReason() { return testGl().whyNot; }
+
+GpuTestScope::GpuTestScope() { ++gpuTestDepth; }
+GpuTestScope::~GpuTestScope() { --gpuTestDepth; }
+
+gpu::Backend& testBackend() {
+    if (gpuTestDepth == 0)
+        ADD_FAILURE() << "testBackend() outside a GPU_TEST: declare this test with GPU_TEST (tests/TestSupport.h) "
+                         "so that it is labelled `gpu` and skipped where there is no GL";
+    TestGl& gl = testGl();
+    if (!gl.backend) {
+        std::fprintf(stderr, "testBackend: %s\n", gl.whyNot.c_str());
+        std::abort();
+    }
+    return *gl.backend;
 }
 
 ImageError compare(const ImageF& a, const ImageD& b) {

@@ -4,6 +4,8 @@
 
 #include <string>
 
+#include <gtest/gtest.h>
+
 #include "core/Image.h"
 #include "gpu/Backend.h"
 #include "gpu/NullBackend.h"
@@ -14,7 +16,21 @@
 namespace gouache::test {
 
 // The process-wide EGL/OpenGL backend (surfaceless llvmpipe here, a device on GPU machines).
+// Only a GPU_TEST may ask for it: anywhere else it fails the test (the test's CTest label would
+// be wrong), and without a GL context it aborts (a GPU_TEST skips before it gets here).
 gpu::Backend& testBackend();
+
+// Whether an OpenGL context can be made in this process (tried once), and why not.
+bool gpuAvailable();
+const std::string& gpuUnavailableReason();
+
+// While a GPU_TEST's body runs (testBackend's check).
+struct GpuTestScope {
+    GpuTestScope();
+    ~GpuTestScope();
+    GpuTestScope(const GpuTestScope&) = delete;
+    GpuTestScope& operator=(const GpuTestScope&) = delete;
+};
 
 // The recording no-op backend is a product backend now: gpu/NullBackend.h.
 using gpu::NullBackend;
@@ -75,3 +91,19 @@ inline EvaluatorOptions unfused(std::size_t cacheBytes = 0, bool gpuTiming = fal
 }
 
 }  // namespace gouache::test
+
+// A test that needs OpenGL, directly or through the gouache command: GPU_TEST(Suite, Name) { … }
+// in place of TEST. Without a GL context it is skipped (GTEST_SKIP, with the reason), not failed
+// or aborted. tests/CMakeLists.txt reads these lines to give such tests the CTest label `gpu`
+// (every other test is `nogpu`), and the test NoGpu.EveryTestOutsideGpuTestsPassesWithoutGL runs
+// the whole binary with no GL driver to show the labels hold. The body is a function of its own so
+// that the skip comes first; ASSERT_*, GTEST_SKIP and return work in it as in a TEST.
+#define GPU_TEST(suite, name)                                                                     \
+    static void gouacheGpuTestBody_##suite##_##name();                                            \
+    TEST(suite, name) {                                                                           \
+        if (!::gouache::test::gpuAvailable())                                                     \
+            GTEST_SKIP() << "no OpenGL context: " << ::gouache::test::gpuUnavailableReason();     \
+        ::gouache::test::GpuTestScope gouacheGpuTestScope;                                        \
+        gouacheGpuTestBody_##suite##_##name();                                                    \
+    }                                                                                             \
+    static void gouacheGpuTestBody_##suite##_##name()

@@ -170,7 +170,7 @@ TEST(TiffCodec, LayoutsItDeclinesAreReadByTheModule) {
 
 // An uncompressed float RGBA TIFF is uploaded from its mapping: the same texels as the decoded
 // path (a zip file with the same values), and an unmappable one (compressed) still reads.
-TEST(TiffCodecGpu, MappedUploadEqualsDecodedUpload) {
+GPU_TEST(TiffCodecGpu, MappedUploadEqualsDecodedUpload) {
     const std::string dir = test::makeTempDir("tiff-mapped");
     const int w = 64, h = 40;
     auto px = randomValues(std::size_t(w) * h * 4, 11, -0.5f, 2.0f);
@@ -203,7 +203,7 @@ TEST(TiffCodecGpu, MappedUploadEqualsDecodedUpload) {
 }
 
 // write's channels = y stores one grey channel (TIFF min-is-black, EXR "Y").
-TEST(TiffCodecGpu, WriteChannelsYStoresOneGreyChannel) {
+GPU_TEST(TiffCodecGpu, WriteChannelsYStoresOneGreyChannel) {
     const std::string dir = test::makeTempDir("write-y");
     for (const char* ext : {"tif", "exr", "png"}) {
         Graph g(builtinNodes());
@@ -231,7 +231,7 @@ TEST(TiffCodecGpu, WriteChannelsYStoresOneGreyChannel) {
 
 // rgb and y read back only the channels they store (Backend::downloadRows): the stored values are
 // those of the RGBA readback, bit for bit, in float and through the sRGB encode of 8-bit files.
-TEST(TiffCodecGpu, RgbAndYStoreTheRgbaReadbacksChannels) {
+GPU_TEST(TiffCodecGpu, RgbAndYStoreTheRgbaReadbacksChannels) {
     const std::string dir = test::makeTempDir("write-channels");
     auto readAll = [](const std::string& file, int& nch) {
         auto in = OIIO::ImageInput::open(file);

@@ -185,7 +185,7 @@ double rmsDifference(const ImageF& a, const ImageD& b) {
 // Every filter, on noise, through an affine map (rotate + anisotropic scale + skew + subpixel
 // translate), perspective ones (mild, and strongly minifying) and a magnifying one, under each
 // outside rule. 96×80 gives odd pyramid levels (5×3, 3×2), where `outside` fills the missing texels.
-TEST(TransformReference, EveryFilterMatchesFp64InBothFormats) {
+GPU_TEST(TransformReference, EveryFilterMatchesFp64InBothFormats) {
     std::string noise = hold("noise", test::patternImage({96, 80}, 5));
     struct Case {
         const char* label;
@@ -225,7 +225,7 @@ TEST(TransformReference, EveryFilterMatchesFp64InBothFormats) {
     }
 }
 
-TEST(TransformReference, CornerpinMatchesFp64) {
+GPU_TEST(TransformReference, CornerpinMatchesFp64) {
     std::string noise = hold("noise64", test::patternImage({64, 64}, 9));
     for (const auto& f : {"bilinear", "bicubic", "mipmap", "anisotropic"}) {
         Graph g = makeGraph(noise,
@@ -242,7 +242,7 @@ TEST(TransformReference, CornerpinMatchesFp64) {
 }
 
 // Pixel centres map to pixel centres, so every filter weights exactly one texel by 1.
-TEST(TransformExact, IdentityReturnsTheInputForEveryFilter) {
+GPU_TEST(TransformExact, IdentityReturnsTheInputForEveryFilter) {
     ImageF src = test::patternImage({61, 47}, 3);
     std::string name = hold("odd", src);
     for (const auto& f : kFilters)
@@ -254,7 +254,7 @@ TEST(TransformExact, IdentityReturnsTheInputForEveryFilter) {
     EXPECT_EQ(countDifferent(render(makeGraph(name, {{"filter", std::string("bicubic")}}, "cornerpin")), src), 0u);
 }
 
-TEST(TransformExact, IntegerTranslateShiftsThePixels) {
+GPU_TEST(TransformExact, IntegerTranslateShiftsThePixels) {
     ImageF src = test::patternImage({40, 30}, 4);
     std::string name = hold("shift", src);
     for (const auto& f : kFilters) {
@@ -274,7 +274,7 @@ TEST(TransformExact, IntegerTranslateShiftsThePixels) {
 }
 
 // Positive angles turn clockwise on screen (y down): out(x, y) = in(y, W − 1 − x) for 90°.
-TEST(TransformExact, QuarterTurnIsAnExactPixelRotation) {
+GPU_TEST(TransformExact, QuarterTurnIsAnExactPixelRotation) {
     for (int w : {64, 63}) {
         ImageF src = test::patternImage({w, w}, 7);
         std::string name = hold("square" + std::to_string(w), src);
@@ -301,7 +301,7 @@ TEST(TransformExact, QuarterTurnIsAnExactPixelRotation) {
 
 // A one-pixel checker shrunk to a quarter (and turned a little, so plain sampling cannot land on
 // a lucky phase): without a pyramid the result aliases into a moiré; with it, it is flat grey.
-TEST(TransformMinification, MipmapRemovesTheAliasingOfAFineChecker) {
+GPU_TEST(TransformMinification, MipmapRemovesTheAliasingOfAFineChecker) {
     std::string name = hold("fine", checker(128, 128, 1));
     auto deviation = [&](const std::string& filter) {
         ImageF out = render(makeGraph(name, {{"filter", filter}, {"scale", v2(0.25, 0.25)}, {"rotate", 5.0}}));
@@ -327,7 +327,7 @@ TEST(TransformMinification, MipmapRemovesTheAliasingOfAFineChecker) {
 // the exact inverse map (a homography solved here independently), each taking the texel it lands
 // in — the box-filtered area average of the piecewise-constant picture. Trilinear blurs the
 // receding rows (its LOD follows the longer footprint axis); anisotropic probes stay sharp across.
-TEST(TransformMinification, AnisotropicIsCloserToSupersampledTruthThanTrilinear) {
+GPU_TEST(TransformMinification, AnisotropicIsCloserToSupersampledTruthThanTrilinear) {
     const int n = 128, cell = 4;
     ImageF tex = checker(n, n, cell);
     std::string name = hold("floor", tex);
@@ -371,7 +371,7 @@ TEST(TransformMinification, AnisotropicIsCloserToSupersampledTruthThanTrilinear)
 
 // The perspective matrix alone: F(x, y) = (x, y) / (1 + x/64). A ramp shows, in every output pixel,
 // the input position it sampled; mapping that position forward must give the pixel's centre.
-TEST(TransformPerspective, MatrixMapsPointsWhereExpected) {
+GPU_TEST(TransformPerspective, MatrixMapsPointsWhereExpected) {
     std::string name = hold("ramp96", ramp(96, 96));
     ImageF out = render(makeGraph(name, {{"matrix_row2", v3(1.0 / 64, 0, 1)}}));
     // A point worked by hand: output centre (31.5, 15.5) comes from (31.5, 15.5)·64/32.5.
@@ -395,7 +395,7 @@ TEST(TransformPerspective, MatrixMapsPointsWhereExpected) {
     EXPECT_GT(checked, 1000);
 }
 
-TEST(TransformPerspective, CornerpinPutsTheCornersOnThePoints) {
+GPU_TEST(TransformPerspective, CornerpinPutsTheCornersOnThePoints) {
     std::string name = hold("ramp64", ramp(64, 64));
     const std::array<std::array<double, 2>, 4> quad{{{10, 4}, {60, 12}, {50, 62}, {3, 40}}};
     const std::array<std::array<double, 2>, 4> rect{{{0, 0}, {64, 0}, {64, 64}, {0, 64}}};
@@ -419,7 +419,7 @@ TEST(TransformPerspective, CornerpinPutsTheCornersOnThePoints) {
     }
 }
 
-TEST(TransformOutside, BlackClampAndWrap) {
+GPU_TEST(TransformOutside, BlackClampAndWrap) {
     ImageF src = ramp(32, 24);
     std::string name = hold("ramp32", src);
     auto run = [&](const char* outside, Params p) {
@@ -461,7 +461,7 @@ TEST(TransformOutside, BlackClampAndWrap) {
 
 // Beyond the horizon of a perspective map nothing is drawn, not even by clamp or wrap; a singular
 // map draws nothing; and −M is the same projective map as M.
-TEST(TransformOutside, HorizonAndSingularMapsAreTransparent) {
+GPU_TEST(TransformOutside, HorizonAndSingularMapsAreTransparent) {
     ImageF white(64, 64, 1.0f);
     std::string name = hold("white", white);
     // Inverse map q.z = 1.5 − y/32 (zero at output row 48): forward row 2 = (0, 1/48, 2/3).
@@ -490,7 +490,7 @@ TEST(TransformOutside, HorizonAndSingularMapsAreTransparent) {
     for (float v : pinned.pixels) ASSERT_EQ(v, 0.0f) << "three corners on a line";
 }
 
-TEST(TransformCanvas, WidthAndHeightSetTheOutputSizeAndTheInputStaysTopLeft) {
+GPU_TEST(TransformCanvas, WidthAndHeightSetTheOutputSizeAndTheInputStaysTopLeft) {
     ImageF src = test::patternImage({20, 16}, 2);
     std::string name = hold("small", src);
     ImageF same = render(makeGraph(name, {{"rotate", 10.0}}));
@@ -513,7 +513,7 @@ TEST(TransformCanvas, WidthAndHeightSetTheOutputSizeAndTheInputStaysTopLeft) {
 // built (nodes/Transform.cpp, reachableLevels); a perspective map may reach any level. The fp64
 // reference always builds the whole pyramid, so the results below also check that no level the
 // sample pass needed was left out.
-TEST(TransformPyramid, AffineMapsBuildOnlyTheLevelsTheirLodReaches) {
+GPU_TEST(TransformPyramid, AffineMapsBuildOnlyTheLevelsTheirLodReaches) {
     std::string noise = hold("noise256", test::patternImage({256, 256}, 13));
     auto pyramidPasses = [&](const Params& p) {
         test::NullBackend null;

@@ -173,7 +173,7 @@ double maxDiff(const ImageF& a, const ImageF& b) {
 // ---------------------------------------------------------------------------------------------
 // GPU against the fp64 reference.
 
-TEST(WatercolorReference, EachLayerAloneAndAllTogetherWithAndWithoutInputs) {
+GPU_TEST(WatercolorReference, EachLayerAloneAndAllTogetherWithAndWithoutInputs) {
     struct Layers {
         const char* name;
         bool d, u, p;
@@ -190,7 +190,7 @@ TEST(WatercolorReference, EachLayerAloneAndAllTogetherWithAndWithoutInputs) {
         }
 }
 
-TEST(WatercolorReference, SharpenedNoiseChannelsBoundariesAndNoSmoothing) {
+GPU_TEST(WatercolorReference, SharpenedNoiseChannelsBoundariesAndNoSmoothing) {
     for (const char* boundary : {"clamp", "wrap", "black"}) {
         Graph g = patternGraph({48, 40}, true, false, true);
         addWatercolor(g, true, true, true, 3);
@@ -213,7 +213,7 @@ TEST(WatercolorReference, SharpenedNoiseChannelsBoundariesAndNoSmoothing) {
     }
 }
 
-TEST(WatercolorReference, PassesAreTheSmoothingsPlusOneCombine) {
+GPU_TEST(WatercolorReference, PassesAreTheSmoothingsPlusOneCombine) {
     for (int n : {0, 1, 3}) {
         Graph g = patternGraph({16, 16}, false, false);
         addWatercolor(g, true, true, false, n);
@@ -231,7 +231,7 @@ TEST(WatercolorReference, PassesAreTheSmoothingsPlusOneCombine) {
 // The formula at hand-computed pixels (ramp T(v) = (1 − 0.8v, 0.5, 0.2 + 0.4v), Il = (.2, .4, 0),
 // Ia = (.5, 0, .25), shading kShade4, no smoothing).
 
-TEST(WatercolorLayers, DiffuseOnlyIsOneMinusTvTimesDiffthickTimesInverseIl) {
+GPU_TEST(WatercolorLayers, DiffuseOnlyIsOneMinusTvTimesDiffthickTimesInverseIl) {
     // P0: v .25, diffthick .75, T (.8, .5, .3), 1 − Il (.8, .6, 1) → colour (.48, .225, .225).
     // P1: v .6, diffthick .5·.4 = .2, T (.52, .5, .44) → colour (.0832, .06, .088).
     // P2: alpha 0 → no paint. P3 = P0.
@@ -239,14 +239,14 @@ TEST(WatercolorLayers, DiffuseOnlyIsOneMinusTvTimesDiffthickTimesInverseIl) {
     expectPixels(g, {{0.52, 0.775, 0.775}, {0.9168, 0.94, 0.912}, {1, 1, 1}, {0.52, 0.775, 0.775}});
 }
 
-TEST(WatercolorLayers, UnlitOnlyIsOneMinusTvTimesUnlitthickTimesInverseIa) {
+GPU_TEST(WatercolorLayers, UnlitOnlyIsOneMinusTvTimesUnlitthickTimesInverseIa) {
     // P0: unlitthick 1, T(.25) = (.8, .5, .3), 1 − Ia (.5, 1, .75) → colour (.4, .5, .225).
     // P1: unlitthick .5, T(.6) = (.52, .5, .44) → colour (.13, .25, .165).
     Graph g = handGraph(false, true, false);
     expectPixels(g, {{0.6, 0.5, 0.775}, {0.87, 0.75, 0.835}, {1, 1, 1}, {0.6, 0.5, 0.775}});
 }
 
-TEST(WatercolorLayers, PerlinOnlyIsTnoiseTimesGainAndBiasTermsClampedAndAbsentOutsideTheNoise) {
+GPU_TEST(WatercolorLayers, PerlinOnlyIsTnoiseTimesGainAndBiasTermsClampedAndAbsentOutsideTheNoise) {
     Graph g = handGraph(false, false, true);
     must(g.setParam("w", "gain", 2.0));
     must(g.setParam("w", "bias", 0.5));
@@ -262,7 +262,7 @@ TEST(WatercolorLayers, PerlinOnlyIsTnoiseTimesGainAndBiasTermsClampedAndAbsentOu
     expectPixels(g, {{1, 1, 1}, {1, 1, 1}, {1, 1, 1}, {1, 1, 1}});
 }
 
-TEST(WatercolorLayers, AllLayersPaintTheSumOfTheTerms) {
+GPU_TEST(WatercolorLayers, AllLayersPaintTheSumOfTheTerms) {
     // No smoothing (so unlitthick is the same with the wash on or off) and no clamping (light
     // colours high, thin paint): 1 − out_all = Σ over the layers alone of (1 − out_layer).
     Graph g = patternGraph({40, 32}, true, false);
@@ -299,7 +299,7 @@ TEST(WatercolorLayers, AllLayersPaintTheSumOfTheTerms) {
     for (int l = 0; l < 3; ++l) EXPECT_GT(maxDiff(one[l], ImageF(40, 32, 1.0f)), 0.05) << l;
 }
 
-TEST(WatercolorLayers, UnlitDistortionsChangeOnlyTheUnlitthickTerms) {
+GPU_TEST(WatercolorLayers, UnlitDistortionsChangeOnlyTheUnlitthickTerms) {
     auto at = [](int n, bool d, bool u, bool p, double gain) {
         Graph g = patternGraph({40, 32}, true, false);
         addWatercolor(g, d, u, p, n);
@@ -332,7 +332,7 @@ TEST(WatercolorLayers, UnlitDistortionsChangeOnlyTheUnlitthickTerms) {
     EXPECT_EQ(maxDiff(d0.first, d3.first), 0.0);
 }
 
-TEST(WatercolorLayers, SmoothingFeathersTheWashPastTheEdge) {
+GPU_TEST(WatercolorLayers, SmoothingFeathersTheWashPastTheEdge) {
     // An opaque 4x4 square in a transparent 16x16 frame: with 3 smoothings the wash reaches 3
     // pixels out (the binomial's support grows by one per pass), thinning outwards, with the
     // square's own pigment and the filter family's `smooth` as its thickness.
@@ -378,7 +378,7 @@ TEST(WatercolorLayers, SmoothingFeathersTheWashPastTheEdge) {
 // ---------------------------------------------------------------------------------------------
 // White paper.
 
-TEST(WatercolorPaper, NoPaintLeavesWhitePaper) {
+GPU_TEST(WatercolorPaper, NoPaintLeavesWhitePaper) {
     // Transparent shading: no coverage, no thickness, whatever is switched on.
     {
         Graph g(registry());
@@ -426,7 +426,7 @@ TEST(WatercolorPaper, NoPaintLeavesWhitePaper) {
 // ---------------------------------------------------------------------------------------------
 // The transfer function.
 
-TEST(WatercolorRamp, InterpolatesLinearlyBetweenStopsAndHoldsTheEndsBeyond) {
+GPU_TEST(WatercolorRamp, InterpolatesLinearlyBetweenStopsAndHoldsTheEndsBeyond) {
     // Unlit wash alone, no smoothing, Ia = 0, opaque grey v: out = 1 − T(v).
     const std::vector<double> vs{0.0, 0.1, 0.2, 0.35, 0.5, 0.7, 0.9, 1.0};
     std::vector<double> px;
@@ -470,7 +470,7 @@ TEST(WatercolorRamp, DefaultIsASinglePigmentDarkeningWithThickness) {
     }
 }
 
-TEST(WatercolorTransfer, LutImageEqualsTheSameRampInParams) {
+GPU_TEST(WatercolorTransfer, LutImageEqualsTheSameRampInParams) {
     // An 8-texel LUT (plus a second row that must not be read) against the ramp with the same
     // colours at the texel centres (i + 0.5)/8.
     Graph lut = patternGraph({48, 32}, true, true);
@@ -522,7 +522,7 @@ TEST(WatercolorParams, RampMustBeSortedStopsInRange) {
     EXPECT_TRUE(g.setParam("w", "ramp", std::vector<double>(64 * 4, 0.0)).ok()) << "64 equal stops are fine";
 }
 
-TEST(WatercolorParams, NoiseIsNotEvaluatedWithoutThePerlinLayer) {
+GPU_TEST(WatercolorParams, NoiseIsNotEvaluatedWithoutThePerlinLayer) {
     Graph g = patternGraph({16, 16}, true, false);
     addWatercolor(g, true, true, false, 1);
     connectAll(g, true, false);
