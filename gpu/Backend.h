@@ -334,6 +334,9 @@ public:
     virtual void releaseStaging(const StagingArea& area);
     // Rows per band of about `bytes` for rows of `rowBytes`, a multiple of `multiple`.
     static int bandRowsFor(std::size_t rowBytes, std::size_t bytes, int multiple);
+    // Names `texture` after what it holds now ("blur1", "mix/wb_dist") in GPU captures (RenderDoc,
+    // Nsight, apitrace); a pooled texture is renamed as it is reused. The default names nothing.
+    virtual void labelTexture(TextureRef texture, const std::string& label) {}
     virtual Status runPass(const PassDesc& pass) = 0;
     // One compute dispatch (see ComputeDesc); timed like passes when timing is on. The default
     // fails: a backend without compute shaders (a test double) says so by label.

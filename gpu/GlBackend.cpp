@@ -23,13 +23,29 @@ const char* glErrorName(GLenum e) {
     }
 }
 
-void GLAPIENTRY onDebugMessage(GLenum, GLenum type, GLuint, GLenum severity, GLsizei, const GLchar* message,
+void GLAPIENTRY onDebugMessage(GLenum, GLenum type, GLuint, GLenum severity, GLsizei length, const GLchar* message,
                                const void* user) {
+    auto* self = static_cast<GlBackend*>(const_cast<void*>(user));
+    if (type == GL_DEBUG_TYPE_PUSH_GROUP) {
+        if (self->capturingDebugGroups) self->captureDebugGroup(std::string(message, std::size_t(length)));
+        return;
+    }
     // Errors and high-severity messages fail the pass; performance notes are not our business here.
     if (type != GL_DEBUG_TYPE_ERROR && severity != GL_DEBUG_SEVERITY_HIGH) return;
-    auto* self = static_cast<GlBackend*>(const_cast<void*>(user));
     if (self->debugMessages.size() < 16) self->debugMessages.emplace_back(message);
 }
+
+// A KHR_debug group around one pass: its label on the capture's timeline.
+class DebugGroup {
+public:
+    DebugGroup(const std::string& label, GLint maxLength) {
+        glPushDebugGroup(GL_DEBUG_SOURCE_APPLICATION, 0, GLsizei(std::min<std::size_t>(label.size(), std::size_t(maxLength - 1))),
+                         label.c_str());
+    }
+    ~DebugGroup() { glPopDebugGroup(); }
+    DebugGroup(const DebugGroup&) = delete;
+    DebugGroup& operator=(const DebugGroup&) = delete;
+};
 
 GLenum internalFormat(Format f) { return f == Format::RGBA16F ? GL_RGBA16F : GL_RGBA32F; }
 
@@ -161,7 +177,12 @@ Result<std::unique_ptr<GlBackend>> GlBackend::create(const EglOptions& options) 
         glEnable(GL_DEBUG_OUTPUT);
         glEnable(GL_DEBUG_OUTPUT_SYNCHRONOUS);
         glDebugMessageCallback(onDebugMessage, self);
+        // Every pass pushes a group; the driver need not echo them to the callback but for a test.
+        glDebugMessageControl(GL_DONT_CARE, GL_DEBUG_TYPE_PUSH_GROUP, GL_DONT_CARE, 0, nullptr, GL_FALSE);
+        glDebugMessageControl(GL_DONT_CARE, GL_DEBUG_TYPE_POP_GROUP, GL_DONT_CARE, 0, nullptr, GL_FALSE);
     }
+    glGetIntegerv(GL_MAX_LABEL_LENGTH, &b->maxLabelLength_);
+    if (b->maxLabelLength_ < 2) b->maxLabelLength_ = 2;
     b->fbo_ = gl::Framebuffer();
     b->vao_ = gl::VertexArray();
     b->quadVao_ = gl::VertexArray();
@@ -252,6 +273,25 @@ void GlBackend::releaseTexture(TextureRef texture) {
     }
 }
 
+void GlBackend::labelTexture(TextureRef texture, const std::string& label) {
+    if (!texture.valid()) return;
+    glObjectLabel(GL_TEXTURE, texture.id, GLsizei(std::min<std::size_t>(label.size(), std::size_t(maxLabelLength_ - 1))),
+                  label.c_str());
+}
+
+std::string GlBackend::objectLabel(TextureRef texture) const {
+    std::vector<char> buf(std::size_t(maxLabelLength_), '\0');
+    GLsizei length = 0;
+    glGetObjectLabel(GL_TEXTURE, texture.id, GLsizei(buf.size()), &length, buf.data());
+    return std::string(buf.data(), std::size_t(length));
+}
+
+void GlBackend::captureDebugGroups(bool on) {
+    capturingDebugGroups = on;
+    glDebugMessageControl(GL_DEBUG_SOURCE_APPLICATION, GL_DEBUG_TYPE_PUSH_GROUP, GL_DONT_CARE, 0, nullptr,
+                          on ? GL_TRUE : GL_FALSE);
+}
+
 Status GlBackend::upload(TextureRef target, const ImageF& image) {
     PhaseScope phase(Phase::Upload);
     if (image.size() != target.size)
@@ -265,6 +305,7 @@ Status GlBackend::upload(TextureRef target, const ImageF& image) {
 Status GlBackend::copyTexture(TextureRef from, TextureRef to, const std::string& label) {
     if (from.size != to.size || from.format != to.format)
         return Error(ErrorKind::Internal, "copy '" + label + "': the textures differ in size or format");
+    DebugGroup group(label, maxLabelLength_);
     gl::Query query{gl::NoCreate};
     if (timing_) {
         query = gl::Query();
@@ -587,6 +628,9 @@ Result<const GlBackend::CachedLut*> GlBackend::lutTexture(const LutTexture& lut,
     glTexParameteri(target, GL_TEXTURE_BASE_LEVEL, 0);
     glTexParameteri(target, GL_TEXTURE_MAX_LEVEL, 0);
     glBindTexture(target, 0);
+    const std::string name = "LUT '" + lut.samplerName + "' (first for " + label + ")";
+    glObjectLabel(GL_TEXTURE, c.texture.id(), GLsizei(std::min<std::size_t>(name.size(), std::size_t(maxLabelLength_ - 1))),
+                  name.c_str());
     GOUACHE_TRY(check(what + " (" + std::to_string(lut.width) + "x" + std::to_string(lut.height) + "x" +
                       std::to_string(lut.depth) + ", " + std::to_string(lut.channels) + " channels)"));
     ++lutUploads_;
@@ -609,6 +653,7 @@ void GlBackend::trimLutCache() {
 }
 
 Status GlBackend::runPass(const PassDesc& pass) {
+    DebugGroup group(pass.label, maxLabelLength_);
     const std::string& label = pass.label;
     if (!pass.target.valid()) return Error(ErrorKind::Internal, "pass '" + label + "': no target texture");
     bool samplesTarget = false;
@@ -758,6 +803,7 @@ Status GlBackend::runPass(const PassDesc& pass) {
 // Compute dispatches: images on image units 0.., samplers on texture units 0.., uniforms as in
 // runPass, timed like passes (their timings carry the label), counted apart from passes.
 Status GlBackend::runCompute(const ComputeDesc& c) {
+    DebugGroup group(c.label, maxLabelLength_);
     const std::string& label = c.label;
     const std::string what = "compute '" + label + "'";
     for (int i = 0; i < 3; ++i)

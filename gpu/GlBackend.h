@@ -40,6 +40,7 @@ public:
                         const std::function<void(int)>& rowsDone) override;
     Result<StagingArea> acquireStaging(std::size_t bytes) override;
     void releaseStaging(const StagingArea& area) override;
+    void labelTexture(TextureRef texture, const std::string& label) override;
     Status runPass(const PassDesc& pass) override;
     Status runCompute(const ComputeDesc& compute) override;
     std::vector<PassTiming> takeTimings() override;
@@ -52,6 +53,15 @@ public:
     std::uint64_t lutUploads() const { return lutUploads_; }
     // LUTs beyond this many bytes are dropped, least recently used first, after a pass.
     static constexpr std::size_t kLutCacheBudget = std::size_t(256) << 20;
+
+    // GPU captures read like the plan (KHR_debug, core in the OpenGL 4.3 this backend needs): every
+    // pass, compute dispatch and copy runs inside a debug group named by its label, programs are
+    // named by the pass that first linked them, value textures by labelTexture, LUTs by their
+    // sampler. For tests: the label GL holds for a texture, and the debug groups pushed while
+    // capturing (the driver's own GL_DEBUG_TYPE_PUSH_GROUP messages, in order).
+    std::string objectLabel(TextureRef texture) const;
+    void captureDebugGroups(bool on);
+    std::vector<std::string> takeDebugGroups() { return std::exchange(debugGroups_, {}); }
 
     const EglContext& context() const { return *egl_; }
     ProgramCache& programs() { return programs_; }
@@ -129,8 +139,13 @@ private:
     DeviceLimits limits_;
     GLint maxTextureUnits_ = 16;  // GL_MAX_TEXTURE_IMAGE_UNITS of the fragment stage
 
+    GLint maxLabelLength_ = 256;  // GL_MAX_LABEL_LENGTH
+    std::vector<std::string> debugGroups_;
+
 public:
     std::vector<std::string> debugMessages;  // filled by the GL debug callback
+    bool capturingDebugGroups = false;       // read by the GL debug callback
+    void captureDebugGroup(std::string label) { debugGroups_.push_back(std::move(label)); }
 };
 
 }  // namespace gouache::gpu

@@ -234,6 +234,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             }
             live[k] = *t;
             outs.push_back(*t);
+            backend_.labelTexture(*t, type.outputs.size() > 1 ? node.id + "/" + type.outputs[o] : node.id);
         }
         if (step.outsideRegion) {
             // Nothing of the node shows in its region: transparent there, no node pass.

@@ -212,3 +212,43 @@ GPU_TEST(Gpu, TimerQueriesGrowWithTheWork) {
     EXPECT_GT(small, 0.0);
     EXPECT_GT(large, small) << "256²: " << small << " ms, 512²: " << large << " ms";
 }
+
+// A GPU capture reads like the plan: each pass inside a debug group named by its label (what the
+// driver echoes back as GL_DEBUG_TYPE_PUSH_GROUP), value textures named by their node.
+GPU_TEST(Gpu, PassesRunInDebugGroupsAndValueTexturesCarryTheirNodesNames) {
+    auto t = gl().acquireTexture({4, 4}, gpu::Format::RGBA32F);
+    ASSERT_TRUE(t.ok());
+    gl().labelTexture(*t, "some/value");
+    EXPECT_EQ(gl().objectLabel(*t), "some/value");
+    gl().captureDebugGroups(true);
+    gpu::PassDesc p;
+    p.label = "node1/the pass";
+    p.fragmentSource = "void main() { o_color = vec4(1.0); }\n";
+    p.target = *t;
+    ASSERT_TRUE(gl().runPass(p).ok());
+    EXPECT_EQ(gl().takeDebugGroups(), std::vector<std::string>{"node1/the pass"});
+    gl().releaseTexture(*t);
+
+    Graph g(builtinNodes());
+    ASSERT_TRUE(g.addNode("constant", "paint").ok());
+    ASSERT_TRUE(g.addNode("blur", "soften").ok());
+    ASSERT_TRUE(g.setParam("soften", "sigma", 2.0).ok());
+    ASSERT_TRUE(g.connect({"paint"}, "soften", "in").ok());
+    g.addOutput({"soften"});
+    g.settings().size = {32, 32};
+    Evaluator ev(gl(), test::unfused());
+    ASSERT_TRUE(ev.evaluate(g).ok());
+    const auto groups = gl().takeDebugGroups();
+    gl().captureDebugGroups(false);
+    ASSERT_FALSE(groups.empty());
+    bool paint = false, soften = false;
+    for (const auto& name : groups) {
+        paint |= name.rfind("paint", 0) == 0;
+        soften |= name.rfind("soften", 0) == 0;
+    }
+    EXPECT_TRUE(paint && soften) << ::testing::PrintToString(groups);
+    auto out = ev.texture({"soften"});
+    ASSERT_TRUE(out.ok());
+    EXPECT_EQ(gl().objectLabel(*out), "soften");
+    EXPECT_TRUE(gl().takeDebugGroups().empty());  // capture off: nothing recorded
+}
