@@ -254,7 +254,7 @@ SequenceSummary renderSequence(Graph& g, Evaluator& ev, const EvaluateFn& evalua
     // One frame has nothing to overlap with: plain synchronous I/O, errors in order.
     if (!o.io && o.asyncIO && o.frames.size() > 1) owned = std::make_unique<imageio::AsyncIO>();
     imageio::AsyncIO* io = o.io ? o.io : owned.get();
-    imageio::AsyncIO::Activation activation(io);
+    Loan<imageio::AsyncIO> loan(ev.services(), io);
     std::vector<int> reads = sequenceReads(g);
 
     const auto& frames = o.frames.frames;

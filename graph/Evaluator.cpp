@@ -278,6 +278,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         } else {
             ParamSet params = node.paramSet(plan.settings.frame);
             NodeGpuContext ctx(node.id, params, inputs, outs, backend_, plan.settings, graph.baseDir());
+            ctx.setServices(services_);
             ctx.setConstantInputs(std::move(constants));
             std::vector<bool> keep(step.outputs.size(), false);  // planned 8-bit (PlanOptions::keepBytes)
             for (std::size_t o = 0; o < step.outputs.size(); ++o)

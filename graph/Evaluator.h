@@ -123,6 +123,8 @@ public:
     const EvaluationStats& lastStats() const { return stats_; }
     const Plan* lastPlan() const { return plan_ ? &*plan_ : nullptr; }
     ResultCache& cache() { return cache_; }
+    // What the nodes keep between evaluations and what the caller lends them (graph/NodeServices.h).
+    NodeServices& services() { return services_; }
     gpu::Backend& backend() { return backend_; }
 
     // Executions per node id since the evaluator was made (tests count these).
@@ -134,6 +136,7 @@ private:
     gpu::Backend& backend_;
     EvaluatorOptions options_;
     ResultCache cache_;
+    NodeServices services_;
     EvaluationStats stats_;
     // Puts the value's texture in the cache, or returns it to the pool (cacheTimeDependent).
     void retire(const Plan& plan, ValueKey k, gpu::TextureRef texture);

@@ -50,6 +50,12 @@ std::array<double, 4> ParamSet::getColor(const std::string& name) const {
 
 const std::string& ParamSet::getJson(const std::string& name) const { return std::get<JsonText>(get(name)).text; }
 
+NodeServices& NodeGpuContext::services() {
+    if (services_) return *services_;
+    if (!ownServices_) ownServices_ = std::make_unique<NodeServices>();
+    return *ownServices_;
+}
+
 NodeGpuContext::~NodeGpuContext() {
     for (auto t : scratch_) backend_.releaseTexture(t);
     for (const auto& t : kept_)

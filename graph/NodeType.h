@@ -17,6 +17,7 @@
 #include "core/Rect.h"
 #include "core/Result.h"
 #include "gpu/Backend.h"
+#include "graph/NodeServices.h"
 #include "graph/Param.h"
 
 namespace gouache {
@@ -99,6 +100,10 @@ public:
     const ParamSet& params() const { return params_; }
     const GraphSettings& settings() const { return settings_; }
     const std::string& baseDir() const { return baseDir_; }
+    // The caches and lent objects of the evaluator running this node (graph/NodeServices.h); a
+    // context made outside an evaluator (a bench) gets services of its own.
+    NodeServices& services();
+    void setServices(NodeServices& services) { services_ = &services; }
 
     // Connected and needed: a texture, or a constant folded at plan time (constantInput).
     bool hasInput(std::size_t port) const {
@@ -193,6 +198,8 @@ private:
     std::optional<Rect> scratchRegion_;
     bool scissorOutputs_ = true;
     bool regionSet_ = false;  // unset: whole outputs, no scissor
+    NodeServices* services_ = nullptr;
+    std::unique_ptr<NodeServices> ownServices_;  // when none was set
 };
 
 // What a node's fp64 CPU reference sees.

@@ -165,23 +165,9 @@ std::string oneLine(std::string s) {
     return s;
 }
 
-// Configs by resolved path, reloaded when the file changes.
+// The shared config cache (nodes/color/Ocio.h), reloaded when the file changes.
 Result<color::OCIO::ConstConfigRcPtr> loadIoConfig(const IoConfig& choice) {
-    static std::mutex mutex;
-    static std::map<std::string, std::pair<IoConfigStamp, color::OCIO::ConstConfigRcPtr>> configs;
-    const std::string where = "OCIO config '" + choice.path + "' (from " + choice.from + ")";
-    auto st = stampFile(choice.path);
-    if (!st) return Error(ErrorKind::Input, where + " does not exist or is not a file");
-    std::lock_guard lock(mutex);
-    auto it = configs.find(choice.path);
-    if (it != configs.end() && it->second.first == *st) return it->second.second;
-    try {
-        auto cfg = color::OCIO::Config::CreateFromFile(choice.path.c_str());
-        configs[choice.path] = {*st, cfg};
-        return cfg;
-    } catch (const std::exception& e) {
-        return Error(ErrorKind::Input, where + ": " + oneLine(e.what()));
-    }
+    return color::loadConfigFile(choice.path, "OCIO config '" + choice.path + "' (from " + choice.from + ")");
 }
 
 // The processor between `colorspace` and the working space (toWorking: file → working).
@@ -855,7 +841,7 @@ NodeType makeReadType() {
     t.gpu = [](NodeGpuContext& ctx) -> Status {
         // Sequences: the file may have been decoded already on an I/O thread (AsyncIO.h).
         std::optional<Result<imageio::ReadPixels>> pre;
-        if (imageio::AsyncIO* io = imageio::AsyncIO::active())
+        if (imageio::AsyncIO* io = ctx.services().lent<imageio::AsyncIO>())
             pre = io->takePrefetched(ctx.nodeId(), ctx.params(), ctx.settings(), ctx.baseDir());
         auto px = pre ? std::move(*pre) : loadPixels(ctx.params(), ctx.settings(), ctx.baseDir());
         if (!px.ok()) return px.error();
@@ -1372,7 +1358,7 @@ NodeType makeWriteType() {
         auto prepared = prepareWrite(ctx.params(), ctx.settings(), ctx.baseDir(), hash, source.size);
         if (!prepared.ok()) return prepared.error();
         const int w = source.size.width, h = source.size.height;
-        if (imageio::AsyncIO* io = imageio::AsyncIO::active(); io && io->asyncWrites()) {
+        if (imageio::AsyncIO* io = ctx.services().lent<imageio::AsyncIO>(); io && io->asyncWrites()) {
             auto submit = [&](auto img, bool half) {
                 return io->submitWrite([img = std::move(img), half, w, h, prepared = std::move(*prepared),
                                         settings = ctx.settings(), baseDir = ctx.baseDir()] {
@@ -1719,7 +1705,7 @@ NodeType makeWriteLayersType() {
             images[p] = std::move(*img);
         }
         // Sequences: encode + write on an I/O thread, as `write` does (AsyncIO.h).
-        if (imageio::AsyncIO* io = imageio::AsyncIO::active(); io && io->asyncWrites())
+        if (imageio::AsyncIO* io = ctx.services().lent<imageio::AsyncIO>(); io && io->asyncWrites())
             return io->submitWrite([images = std::move(images), ps = ctx.params(), settings = ctx.settings(),
                                     baseDir = ctx.baseDir(), hash = layersHash(ctx, ports)] {
                 return writeLayersFile(images, ps, settings, baseDir, hash);

@@ -569,39 +569,49 @@ Hasher& hashElements(Hasher& h, const std::vector<rendermix::Element>& els) {
     return h;
 }
 
-// The last 4 results of `build` by key (one list per T, shared by every render_mix node): the
-// tiles and the grid cost ms of host work and depend only on what their key hashes, so
-// re-evaluating with the same key points (other params changed, a frame sequence, interactive
-// edits of the renderings) reuses them. `keyTextures(T&, key)` stamps the LUTs with content keys
-// derived from the key, so the backend need not hash their data every pass.
+// The last 4 results of a build by key, one list per T in the evaluator's services (shared by its
+// render_mix nodes, graph/NodeServices.h): the tiles and the grid cost ms of host work and depend
+// only on what their key hashes, so re-evaluating with the same key points (other params changed,
+// a frame sequence, interactive edits of the renderings) reuses them.
+template <class T>
+struct RecentlyBuilt {
+    std::mutex mutex;
+    std::list<std::pair<std::uint64_t, std::optional<T>>> recent;  // front = newest
+};
+
+// `keyTextures(T&, key)` stamps the LUTs with content keys derived from the key, so the backend
+// need not hash their data every pass. Without services (the host-side inspection helpers) it
+// builds every time.
 template <class T, class Build, class KeyTextures>
-std::optional<T> recentlyBuilt(std::uint64_t key, const Build& build, const KeyTextures& keyTextures) {
-    static std::mutex mutex;
-    static std::list<std::pair<std::uint64_t, std::optional<T>>> recent;  // front = newest
-    {
-        std::lock_guard<std::mutex> lock(mutex);
-        for (auto it = recent.begin(); it != recent.end(); ++it)
+std::optional<T> recentlyBuilt(NodeServices* services, std::uint64_t key, const Build& build,
+                               const KeyTextures& keyTextures) {
+    RecentlyBuilt<T>* memo = services ? &services->cache<RecentlyBuilt<T>>() : nullptr;
+    if (memo) {
+        std::lock_guard<std::mutex> lock(memo->mutex);
+        for (auto it = memo->recent.begin(); it != memo->recent.end(); ++it)
             if (it->first == key) {
-                recent.splice(recent.begin(), recent, it);
-                return recent.front().second;
+                memo->recent.splice(memo->recent.begin(), memo->recent, it);
+                return memo->recent.front().second;
             }
     }
     std::optional<T> built = build();
     if (built) keyTextures(*built, key);
-    std::lock_guard<std::mutex> lock(mutex);
-    recent.emplace_front(key, built);
-    if (recent.size() > 4) recent.pop_back();
+    if (!memo) return built;
+    std::lock_guard<std::mutex> lock(memo->mutex);
+    memo->recent.emplace_front(key, built);
+    if (memo->recent.size() > 4) memo->recent.pop_back();
     return built;
 }
 
 std::uint64_t lutKey(std::uint64_t key, const char* which) { return Hasher().u64(key).str(which).digest(); }
 
 // The lists depend only on (elements, size, space, cut).
-std::optional<Tiles> buildTiles(const std::vector<rendermix::Element>& els, Size size, Space space, double cut) {
+std::optional<Tiles> buildTiles(NodeServices* services, const std::vector<rendermix::Element>& els, Size size, Space space,
+                                double cut) {
     Hasher h;
     h.str("render_mix tiles").i64(size.width).i64(size.height).i64(int(space)).f64(cut);
     return recentlyBuilt<Tiles>(
-        hashElements(h, els).digest(), [&] { return buildTilesUncached(els, size, space, cut); },
+        services, hashElements(h, els).digest(), [&] { return buildTilesUncached(els, size, space, cut); },
         [](Tiles& t, std::uint64_t key) {
             t.table.contentKey = lutKey(key, "table");
             t.list.contentKey = lutKey(key, "list");
@@ -1005,12 +1015,12 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
 }
 
 // The grid depends only on (elements, cut) (the two passes have two cuts).
-std::optional<Grid> buildGrid(const std::vector<rendermix::Element>& els, double cut) {
+std::optional<Grid> buildGrid(NodeServices* services, const std::vector<rendermix::Element>& els, double cut) {
     Hasher h;
     h.str("render_mix grid").i64(kGridMaxAxis).i64(k2DGridMaxAxis).i64(std::int64_t(kGridMaxCells)).f64(cut);
     h.i64(kFineMaxSplit).i64(std::int64_t(kFineAbove)).i64(std::int64_t(kFineMaxTexels));
     return recentlyBuilt<Grid>(
-        hashElements(h, els).digest(), [&] { return buildGridUncached(els, cut); },
+        services, hashElements(h, els).digest(), [&] { return buildGridUncached(els, cut); },
         [](Grid& g, std::uint64_t key) {
             g.table.contentKey = lutKey(key, "table");
             g.list.contentKey = lutKey(key, "list");
@@ -1204,7 +1214,7 @@ NodeType makeRenderMixType() {
             std::vector<gpu::LutTexture> luts;
         };
         std::optional<Tiles> tiles;
-        if (space != Space::World) tiles = buildTiles(els, c.output(c.hasOutput(0) ? 0 : 1).size, space, std::max(mixCut, wbCut));
+        if (space != Space::World) tiles = buildTiles(&c.services(), els, c.output(c.hasOutput(0) ? 0 : 1).size, space, std::max(mixCut, wbCut));
         auto setup = [&](double cut) {
             Setup su;
             su.uniforms = common;
@@ -1219,7 +1229,7 @@ NodeType makeRenderMixType() {
                     segs.insert(segs.end(), {float(e.a[0]), float(e.a[1]), float(e.b[0] - e.a[0]), float(e.b[1] - e.a[1])});
                 su.uniforms.push_back(gpu::Uniform::vec4s("u_segs", std::move(segs)));
                 su.luts = {tiles->table, tiles->list};
-            } else if (auto grid = space == Space::World ? buildGrid(els, cut) : std::nullopt) {
+            } else if (auto grid = space == Space::World ? buildGrid(&c.services(), els, cut) : std::nullopt) {
                 lists = Lists::Grid;
                 su.uniforms.push_back(gpu::Uniform::integer("u_listWidth", grid->list.width));
                 su.uniforms.push_back(gpu::Uniform::vec3("u_gridOrigin", grid->origin[0], grid->origin[1], grid->origin[2]));
@@ -1358,7 +1368,7 @@ NodeType makeRenderMixType() {
 void registerRenderMixNodes(NodeRegistry& registry) { registry.add(makeRenderMixType()); }
 
 std::optional<rendermix::WorldGridInfo> rendermix::worldGridInfo(const std::vector<Element>& els, double cut) {
-    const auto g = buildGrid(els, cut);
+    const auto g = buildGrid(nullptr, els, cut);
     if (!g) return std::nullopt;
     WorldGridInfo info{g->origin, g->scale, g->cells, g->listedCells, g->entries};
     info.split = g->split;
@@ -1372,7 +1382,7 @@ std::optional<rendermix::WorldGridInfo> rendermix::worldGridInfo(const std::vect
 // kCommon's GRID keyDistance on the host, in the same fp32 steps.
 std::optional<std::vector<std::vector<int>>> rendermix::worldGridCandidates(const std::vector<Element>& els, double cut,
                                                                             const std::vector<std::array<float, 3>>& ps) {
-    const auto g = buildGrid(els, cut);
+    const auto g = buildGrid(nullptr, els, cut);
     if (!g) return std::nullopt;
     std::vector<std::vector<int>> all;
     for (const auto& p : ps) all.push_back(gridCandidates(*g, p));

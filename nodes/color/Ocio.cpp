@@ -59,21 +59,30 @@ FileStamp stampOf(const std::string& path) {
     return s;
 }
 
-std::mutex g_mutex;
-struct CachedConfig {
-    FileStamp stamp;
-    OCIO::ConstConfigRcPtr config;
-};
-std::map<std::string, CachedConfig> g_configs;  // by resolved path
-std::map<std::string, FileStamp> g_lutStamps;   // file-mode LUTs seen so far
-OCIO::ConstConfigRcPtr g_raw;
+// The one state the colour nodes keep. OpenColorIO caches LUT files and processors process-wide,
+// by path (OCIO::ClearAllCaches clears them for every caller), so the configs that mirror those
+// caches are process-wide too, in this one object, shared by the ocio node and the read/write
+// colour conversions (loadConfigFile). Everything else a node keeps lives in its evaluator's
+// services (graph/NodeServices.h).
+struct OcioState {
+    std::mutex mutex;
+    struct CachedConfig {
+        FileStamp stamp;
+        OCIO::ConstConfigRcPtr config;
+    };
+    std::map<std::string, CachedConfig> configs;  // by resolved path
+    std::map<std::string, FileStamp> lutStamps;   // file-mode LUTs seen so far
+    OCIO::ConstConfigRcPtr raw;
+    std::map<std::string, int> lutCounts;          // ocioLutCount, by processor cache ID
 
-// OCIO keeps LUT files (and processors) cached by path: after an edit on disk, start afresh.
-void forgetEverythingLocked() {
-    OCIO::ClearAllCaches();
-    g_configs.clear();
-    g_raw.reset();
-}
+    // OCIO keeps LUT files (and processors) cached by path: after an edit on disk, start afresh.
+    void forgetEverythingLocked() {
+        OCIO::ClearAllCaches();
+        configs.clear();
+        raw.reset();
+    }
+};
+OcioState g_ocio;
 
 struct ConfigChoice {
     std::string path;  // empty: none given
@@ -169,28 +178,13 @@ Status checkConfigFiles(const OCIO::ConstConfigRcPtr& cfg, const ConfigChoice& c
 }
 
 Result<OCIO::ConstConfigRcPtr> loadConfig(const ConfigChoice& choice) {
-    const std::string where = "config '" + choice.path + "' (from " + choice.from + ")";
-    FileStamp st = stampOf(choice.path);
-    if (!st.exists) return Error(ErrorKind::Input, where + " does not exist or is not a file");
-    std::lock_guard lock(g_mutex);
-    auto it = g_configs.find(choice.path);
-    if (it != g_configs.end()) {
-        if (it->second.stamp == st) return it->second.config;
-        forgetEverythingLocked();
-    }
-    try {
-        OCIO::ConstConfigRcPtr cfg = OCIO::Config::CreateFromFile(choice.path.c_str());
-        g_configs[choice.path] = {st, cfg};
-        return cfg;
-    } catch (const std::exception& e) {
-        return Error(ErrorKind::Input, where + ": " + oneLine(e.what()));
-    }
+    return loadConfigFile(choice.path, "config '" + choice.path + "' (from " + choice.from + ")");
 }
 
 OCIO::ConstConfigRcPtr rawConfig() {
-    std::lock_guard lock(g_mutex);
-    if (!g_raw) g_raw = OCIO::Config::CreateRaw();
-    return g_raw;
+    std::lock_guard lock(g_ocio.mutex);
+    if (!g_ocio.raw) g_ocio.raw = OCIO::Config::CreateRaw();
+    return g_ocio.raw;
 }
 
 std::string listOf(const std::vector<std::string>& names) {
@@ -246,10 +240,10 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
             FileStamp st = stampOf(path);
             if (!st.exists) return Error(ErrorKind::Input, "param 'file': '" + path + "' does not exist or is not a file").about("file");
             {
-                std::lock_guard lock(g_mutex);
-                auto it = g_lutStamps.find(path);
-                if (it != g_lutStamps.end() && !(it->second == st)) forgetEverythingLocked();
-                g_lutStamps[path] = st;
+                std::lock_guard lock(g_ocio.mutex);
+                auto it = g_ocio.lutStamps.find(path);
+                if (it != g_ocio.lutStamps.end() && !(it->second == st)) g_ocio.forgetEverythingLocked();
+                g_ocio.lutStamps[path] = st;
             }
             OCIO::ConstConfigRcPtr cfg;
             if (choice.path.empty()) {
@@ -425,10 +419,26 @@ Result<PixelCode> ocioPixelCode(const OCIO::ConstProcessorRcPtr& processor, bool
     }
 }
 
+Result<OCIO::ConstConfigRcPtr> loadConfigFile(const std::string& path, const std::string& where) {
+    FileStamp st = stampOf(path);
+    if (!st.exists) return Error(ErrorKind::Input, where + " does not exist or is not a file");
+    std::lock_guard lock(g_ocio.mutex);
+    auto it = g_ocio.configs.find(path);
+    if (it != g_ocio.configs.end()) {
+        if (it->second.stamp == st) return it->second.config;
+        g_ocio.forgetEverythingLocked();
+    }
+    try {
+        OCIO::ConstConfigRcPtr cfg = OCIO::Config::CreateFromFile(path.c_str());
+        g_ocio.configs[path] = {st, cfg};
+        return cfg;
+    } catch (const std::exception& e) {
+        return Error(ErrorKind::Input, where + ": " + oneLine(e.what()));
+    }
+}
+
 int ocioLutCount(const OCIO::ConstProcessorRcPtr& processor) {
-    // Plans run per frame: one shader extraction per transform and process.
-    static std::mutex mutex;
-    static std::map<std::string, int> counts;
+    // Plans run per frame: one shader extraction per transform and process (OcioState).
     std::string key;
     try {
         key = processor->getCacheID();
@@ -436,13 +446,13 @@ int ocioLutCount(const OCIO::ConstProcessorRcPtr& processor) {
         return -1;
     }
     {
-        std::lock_guard lock(mutex);
-        if (auto it = counts.find(key); it != counts.end()) return it->second;
+        std::lock_guard lock(g_ocio.mutex);
+        if (auto it = g_ocio.lutCounts.find(key); it != g_ocio.lutCounts.end()) return it->second;
     }
     auto code = ocioPixelCode(processor, true);
     const int n = code.ok() ? int(code->luts.size()) : -1;
-    std::lock_guard lock(mutex);
-    counts[key] = n;
+    std::lock_guard lock(g_ocio.mutex);
+    g_ocio.lutCounts[key] = n;
     return n;
 }
 

@@ -27,6 +27,11 @@ OCIO::OptimizationFlags ocioOptimization();
 // uniforms at their current values and its 1-D (as 1-D or 2-D textures) and 3-D LUTs.
 Result<PixelCode> ocioPixelCode(const OCIO::ConstProcessorRcPtr& processor, bool premultiplied);
 
+// The OpenColorIO config at `path`, loaded once and reloaded (with every OCIO cache cleared) when
+// the file changes on disk; `where` names it in errors. The ocio node and read/write's colour
+// conversions share these configs.
+Result<OCIO::ConstConfigRcPtr> loadConfigFile(const std::string& path, const std::string& where);
+
 // How many LUT textures ocioPixelCode binds for the processor (-1 if OCIO cannot make its shader);
 // remembered per processor cache ID.
 int ocioLutCount(const OCIO::ConstProcessorRcPtr& processor);

@@ -13,8 +13,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::atomic<AsyncIO*> g_active{nullptr};
-
 // Size and mtime: a file rewritten between prefetch and use is decoded again.
 std::string fileStamp(const std::string& path) {
     std::error_code ec;
@@ -48,14 +46,7 @@ AsyncIO::~AsyncIO() {
     }
     cv_.notify_all();
     for (auto& t : threads_) t.join();
-    AsyncIO* self = this;
-    g_active.compare_exchange_strong(self, nullptr);
 }
-
-AsyncIO* AsyncIO::active() { return g_active.load(); }
-
-AsyncIO::Activation::Activation(AsyncIO* io) : previous_(g_active.exchange(io)) {}
-AsyncIO::Activation::~Activation() { g_active.store(previous_); }
 
 void AsyncIO::workerLoop(std::deque<std::function<void()>>& queue, bool& stop) {
     std::unique_lock lock(mutex_);

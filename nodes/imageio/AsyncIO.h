@@ -1,8 +1,8 @@
 // I/O threads for sequence renders: while the GPU works on frame N, a prefetch thread decodes
 // the files frame N+1 reads, and writer threads encode and (atomically) write the frames already
-// downloaded. The read and write nodes (nodes/ImageIO.cpp) use the active instance when there
-// is one and fall back to synchronous I/O otherwise, so single renders, tests and the C++ API
-// are unchanged.
+// downloaded. The owner lends it to the evaluator (Evaluator::services().lend, or a Loan), and the
+// read and write nodes (nodes/ImageIO.cpp) use it when one is lent and fall back to synchronous
+// I/O otherwise, so single renders, tests and the C++ API are unchanged.
 //
 // Lifetime rule: queued writes hold views of the graph's node params (ParamSet); the owner must
 // call drain() before the graph is changed or destroyed.
@@ -58,20 +58,6 @@ public:
     ~AsyncIO();  // waits for every queued job
     AsyncIO(const AsyncIO&) = delete;
     AsyncIO& operator=(const AsyncIO&) = delete;
-
-    // The instance the read/write nodes use (nullptr: synchronous I/O).
-    static AsyncIO* active();
-    // Makes this the active instance for the scope of the returned guard.
-    class Activation {
-    public:
-        explicit Activation(AsyncIO* io);
-        ~Activation();
-        Activation(const Activation&) = delete;
-        Activation& operator=(const Activation&) = delete;
-
-    private:
-        AsyncIO* previous_;
-    };
 
     // Starts decoding, for `settings.frame`, the files of the given read nodes of `graph` whose
     // path has a frame pattern (static reads come from the result cache instead). Entries are
