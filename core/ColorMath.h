@@ -1,5 +1,5 @@
 // The sRGB transfer curve (IEC 61966-2-1, the exact piecewise form, not a 2.2 gamma), in double,
-// shared by file I/O (nodes/ImageIO.cpp) and the srgb colour node's reference (nodes/Color.cpp).
+// shared by file I/O (nodes/imageio/) and the srgb colour node's reference (nodes/color/Color.cpp).
 #pragma once
 
 #include <cmath>

@@ -56,7 +56,7 @@
 // paper, white where there is no paint. Stack sheets with `blend` mode multiply (glazes).
 //
 // Passes: unlit on and N > 0: N passes of the filter family's SmoothVolume, the 3x3 binomial
-// 1/16 [1 2 1; 2 4 2; 1 2 1] (nodes/Filter.cpp `smooth`, the same boundary rules, reference
+// 1/16 [1 2 1; 2 4 2; 1 2 1] (nodes/filter/Filter.cpp `smooth`, the same boundary rules, reference
 // filter::convolve2D in double) on the premultiplied shading, ping-ponging through scratch
 // textures; then one combine pass.
 #include <algorithm>

@@ -1,4 +1,4 @@
-// Production EXR (nodes/ImageIO.cpp): layers and parts by name in `read`, the multi-layer
+// Production EXR (nodes/imageio/): layers and parts by name in `read`, the multi-layer
 // `write_layers` sink (names, pixel types, compression, parts), header attributes
 // (gouache/version, gouache/graph_hash) and OCIO colour spaces on read/write. Files are written
 // and read back with OpenImageIO directly, so the nodes are checked against OIIO's view of them.

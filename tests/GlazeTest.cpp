@@ -1,4 +1,4 @@
-// glaze: Kubelka–Munk glazes (nodes/Glaze.cpp). GPU against the fp64 reference in both formats;
+// glaze: Kubelka–Munk glazes (nodes/glaze/Glaze.cpp). GPU against the fp64 reference in both formats;
 // the KM stress grid (K, S, thickness over {0, 1e-6, 1, 1e4}: finite, in [0, 1], R + T ≤ 1);
 // continuity of the S → 0 and K → 0 limits; a single layer over black and white paper; zero
 // thickness returns the paper exactly; Curtis' inverse; two-layer composition; size rules and

@@ -1,4 +1,4 @@
-// Tests of the image family (nodes/ImageIO.cpp): `read` through its cpu/outputSizes/hash
+// Tests of the image family (nodes/imageio/): `read` through its cpu/outputSizes/hash
 // functions (no GL), and `read` → `write` round trips through the Evaluator on the GL backend.
 // Files are written with OpenImageIO directly so that the tests check the nodes against OIIO's
 // view of the file, not against themselves.

@@ -1,4 +1,4 @@
-// render_mix (nodes/RenderMix.cpp): Boyer & Sobczyk's weight and distance rules, GPU against the fp64
+// render_mix (nodes/rendermix/RenderMix.cpp): Boyer & Sobczyk's weight and distance rules, GPU against the fp64
 // reference in every space and mode, skipped renderings, wb_dist, and the scene asset generator.
 #include <OpenImageIO/imageio.h>
 
@@ -644,7 +644,7 @@ GPU_TEST(RenderMixGpu, CoincidentPointsFallBackToThePlainLoop) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// World space: the candidate grid (nodes/RenderMix.cpp, buildGrid).
+// World space: the candidate grid (nodes/rendermix/RenderMix.cpp, buildGrid).
 
 namespace {
 

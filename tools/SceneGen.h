@@ -1,5 +1,5 @@
 // A tiny deterministic CPU ray caster that makes the multi-layer render graphs/assets/scene.exr:
-// the input of the render-mix example (nodes/RenderMix.cpp), which composites renderings of a
+// the input of the render-mix example (nodes/rendermix/RenderMix.cpp), which composites renderings of a
 // scene by the distance of each pixel's world position to key points.
 //
 // Scene: six analytic spheres (matte, glossy, mirror materials) on a checkered ground plane y = 0,

@@ -1,6 +1,6 @@
 // The paint family's shared geometry: stroke data parsed from a node's `strokes` JSON, the dabs a
 // stroke places, the brush profile, and the pixel rectangle a dab touches. Used by the GPU nodes
-// and by the fp64 references alike (nodes/Brush.cpp), and by the tests.
+// and by the fp64 references alike (nodes/brush/Brush.cpp), and by the tests.
 //
 // Coordinates are pixels of the node's input: (0,0) is the top-left corner of the picture, y points
 // down, pixel (i,j) has its centre at (i + 0.5, j + 0.5).

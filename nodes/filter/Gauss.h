@@ -3,7 +3,7 @@
 // Triggs–Sdika boundary matrix, pyramid levels with the variance correction), and their GLSL.
 // The GPU drivers are in nodes/filter/GaussPasses.h; the fp64 reference is always the exact
 // sampled Gaussian (Kernels.h), and each algorithm's measured error against it is written in
-// nodes/Filter.cpp beside the blur registration and enforced by tests/BlurAlgorithmsTest.cpp.
+// nodes/filter/Filter.cpp beside the blur registration and enforced by tests/BlurAlgorithmsTest.cpp.
 #pragma once
 
 #include <algorithm>

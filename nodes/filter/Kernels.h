@@ -1,4 +1,4 @@
-// Kernel maths shared by the filter family (nodes/Filter.cpp) and its tests: boundary rules,
+// Kernel maths shared by the filter family (nodes/filter/Filter.cpp) and its tests: boundary rules,
 // Gaussian / box / linear-sampling taps, parsing and rank-1 (separability) test of general
 // kernels, and the fp64 reference convolutions. Header-only: CMake globs nodes/*.cpp (not
 // sub-folders), so helpers of the family live in headers here.

@@ -1,4 +1,4 @@
-// Kubelka–Munk maths of the `glaze` node (nodes/Glaze.cpp) in double precision: its fp64
+// Kubelka–Munk maths of the `glaze` node (nodes/glaze/Glaze.cpp) in double precision: its fp64
 // reference and the helpers its tests and its host code share. Header-only (CMake globs
 // nodes/*.cpp, not sub-folders).
 //
@@ -17,7 +17,7 @@
 //     x = 0:  R = 0, T = 1             S = 0:  R = 0, T = exp(−K·x)
 //     K = 0 (a = 1, b = 0):  R = S·x/(1 + S·x),  T = 1/(1 + S·x)
 // The GPU uses a different rewrite of the same function (exponential form with a series for
-// small arguments, derived in nodes/Glaze.cpp), so reference and shader are independent.
+// small arguments, derived in nodes/glaze/Glaze.cpp), so reference and shader are independent.
 #pragma once
 
 #include <cmath>

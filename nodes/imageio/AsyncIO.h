@@ -1,7 +1,7 @@
 // I/O threads for sequence renders: while the GPU works on frame N, a prefetch thread decodes
 // the files frame N+1 reads, and writer threads encode and (atomically) write the frames already
 // downloaded. The owner lends it to the evaluator (Evaluator::services().lend, or a Loan), and the
-// read and write nodes (nodes/ImageIO.cpp) use it when one is lent and fall back to synchronous
+// read and write nodes (nodes/imageio/Read.cpp, Write.cpp) use it when one is lent and fall back to synchronous
 // I/O otherwise, so single renders, tests and the C++ API are unchanged.
 //
 // Lifetime rule: queued writes hold views of the graph's node params (ParamSet); the owner must
@@ -42,7 +42,7 @@ struct ReadPixels {
     std::shared_ptr<const void> mapping; // keeps `mapped` valid
     Size size;
 };
-// Defined in nodes/ImageIO.cpp; safe on any thread.
+// Defined in nodes/imageio/Read.cpp; safe on any thread.
 Result<ReadPixels> loadReadNode(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir);
 
 struct AsyncIOOptions {

@@ -121,7 +121,7 @@ inline double rectElementDistance(const Rect& r, const Element& e) {
 
 // ---------------------------------------------------------------------------------------------
 // Distance from an axis-aligned box B = [lo, hi] (world space) to an element, exact: what the
-// world-space grid of nodes/RenderMix.cpp culls with.
+// world-space grid of nodes/rendermix/RenderMix.cpp culls with.
 
 struct Box {
     P3 lo, hi;
@@ -185,7 +185,7 @@ inline double boxElementDistance(const Box& b, const Element& e) {
     return m;
 }
 
-// The world-space candidate grid of render_mix (nodes/RenderMix.cpp) for a pass whose largest
+// The world-space candidate grid of render_mix (nodes/rendermix/RenderMix.cpp) for a pass whose largest
 // dr3 is `cut`, as its shader sees it (for tests): cell index = floor((P − origin) · scale) per
 // axis, `cells` per axis (a planar grid has scale 0 and 1 cell on its flat axis); listedCells
 // cells list at least one element, entries elements in all. Empty when the pass falls back to

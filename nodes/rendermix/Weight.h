@@ -1,6 +1,6 @@
 // The weight of one rendering at distance d from the key points (Boyer & Sobczyk, "Enhancing
 // Information on Large Scenes by Mixing Renderings", section 2.2), in double precision: the fp64
-// reference of `render_mix` and the tests use it; the GLSL in nodes/RenderMix.cpp is the same
+// reference of `render_mix` and the tests use it; the GLSL in nodes/rendermix/RenderMix.cpp is the same
 // piecewise rule in float.
 //
 //   d outside [dr0, dr3]  → 0

@@ -86,7 +86,7 @@ float $thickness(vec4 v, float scale) {
     return x > 0.0 ? min(x, $kMaxThickness) : 0.0;  // negative and NaN: no paint
 }
 
-// R = S g/(1 + d g), T = e^{-u}/(1 + d g): see the file header of nodes/Glaze.cpp.
+// R = S g/(1 + d g), T = e^{-u}/(1 + d g): see the file header of nodes/glaze/Glaze.cpp.
 void $kmLayer(vec3 K, vec3 S, float x, out vec3 R, out vec3 T) {
     vec3 beta = sqrt(K * (K + 2.0 * S));
     vec3 u = beta * x;

@@ -1,0 +1,99 @@
+// What `write` and `write_layers` share (nodes/imageio/WriteFile.cpp).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/ImageFile.h"
+#include "core/Result.h"
+#include "graph/NodeType.h"
+
+namespace gouache::imageio {
+
+// A write decided before its pixels exist: the file, its codec, and what is stored.
+struct PreparedWrite {
+    std::string path, tmp, ext;
+    imagefile::ImageCodec* codec = nullptr;
+    imagefile::ImagePart spec;  // everything but the pixels
+    // Stored: rgba (rgb where the format has no alpha), rgb, or y: the red channel alone, as one
+    // grey channel (a height map, a mask, a noise).
+    int channels = 4;
+    bool srgb = false, straight = false;
+    std::string colorspace;     // the OCIO conversion, done in double on a copy
+    // The given pixels go to the codec as they are (premultiplied RGBA in EXR or float TIFF,
+    // linear grey or RGB read back with just those channels); the codec converts to the file's
+    // type (half) on its own, the same bits as a float copy would give.
+    bool passthrough(int sourceChannels) const {
+        return channels == sourceChannels && !straight && !srgb && colorspace.empty();
+    }
+    // And the codec reads them once each, in order: a ring of rows will do (RowsReady).
+    bool streams(int sourceChannels) const { return passthrough(sourceChannels) && codec->streams(tmp, spec); }
+    // And it takes them as half bits (a half EXR): a half texture is read back as it is, half
+    // the bytes of float and no conversion on either side (the same file: half → float → half is exact).
+    bool takesHalf(int sourceChannels) const { return passthrough(sourceChannels) && codec->takesHalf(spec); }
+};
+
+// The pixels a write encodes: `channels` interleaved floats per pixel (the first of RGBA), row 0
+// at the top, at `data`; or, with `rows` set, rows that are still arriving (a banded readback,
+// maybe through a ring: RowsReady), every read waiting for its rows, so that the conversion and
+// the encoder overlap the readback. With `half`, half bits instead of floats, for a write that
+// takesHalf().
+struct PixelsToWrite {
+    const void* data = nullptr;
+    int width = 0, height = 0, channels = 4;
+    imagefile::RowsReady* rows = nullptr;
+    bool half = false;
+};
+
+// Where a one-frame write stages its readback: only the channels the file stores (all four where
+// a colour conversion needs them), and where the codec writes rows once each, in order, a ring of
+// four bands instead of an image-sized buffer. Bands are multiples of 32 rows, so a TIFF strip
+// (32) or an EXR chunk (16, 1) never straddles the ring's end.
+// A half texture bound for a half EXR is read back as half bits (half the bytes).
+struct WriteStaging {
+    int channels = 4;
+    bool half = false;
+    std::size_t rowBytes = 0;
+    int bandRows = 0;
+    int ringRows = 0;  // 0: the whole image
+    std::size_t bytes = 0;
+};
+
+// The compression a write asks for must be one its file's format has, with a level in range:
+// a PNG asked for "piz", a TIFF for "rle", or zip:99 used to be written with something else.
+// The formats write stores: those whose encoders Gouache drives and checks (OpenEXR, libtiff,
+// libpng and libjpeg through OpenImageIO). Others are refused at validation: OpenImageIO's other
+// writers are not held to the same checks (its JPEG 2000 writer leaves a file that does not open
+// for images under 32 pixels and reports success).
+Status checkWritableFormat(const std::string& path);
+Status checkCompressionForFormat(const ParamSet& ps);
+ParamSpec compressionParam(std::string def, bool exrOnly, std::string description);
+std::string extensionOf(const std::string& path);
+
+// The header attributes every Gouache EXR (and TIFF, ...) carries: the engine version and the
+// content hash of what was written (hex, as `gouache plan` prints hashes), so a file can be traced
+// back to the graph state that made it.
+// DateTime is deterministic (core/DateStamp.h: $SOURCE_DATE_EPOCH, else 1970:01:01 00:00:00) so
+// that the same graph gives the same bytes; OIIO would otherwise stamp the current time.
+void stampHeader(imagefile::ImagePart& spec, const std::string& graphHash);
+
+// The data window's place in the display window (`origin`, `display_size`): where the written
+// rect sits in the full frame, as a renderer's crop or a compositor's bounding box is stored.
+// OpenEXR keeps it (dataWindow / displayWindow); the other formats store the rect alone.
+std::vector<ParamSpec> windowParams();
+Status checkWindowParams(const ParamSet& ps);
+
+// Sets the spec's data window origin and display window from the params (EXR only).
+void applyWindow(imagefile::ImagePart& spec, const ParamSet& ps, const std::string& ext);
+
+// Checks the destination folder (never created behind the user's back) and that the path is no folder.
+Status checkOutputPath(const std::string& path);
+Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
+                                   const std::string& graphHash, Size size);
+
+// Commits the temporary, or on any failure removes it (and its registration).
+Status runWrite(const PreparedWrite& w, const PixelsToWrite& src, const GraphSettings& settings,
+                const std::string& baseDir);
+WriteStaging stagingFor(const PreparedWrite& w, Size size, gpu::Format textureFormat);
+
+}  // namespace gouache::imageio
