@@ -1,5 +1,5 @@
 // Plan::build: a graph and the outputs asked of it into the steps the evaluator runs. GL-free.
-// Its phases, in order (each marked below by a comment of the same name):
+// Its phases, in order (each a member function of PlanBuilder, below, named as here):
 //
 //   validate ─▶ resolve ─▶ regions ─▶ demand ─▶ order ─▶ steps and lifetimes
 //   (Graph::      (sizes,     (the rect     (what runs,     (depth first,    (inputs, releases,
@@ -381,102 +381,118 @@ void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, Valu
     }
 }
 
-Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
-    // Validate: the graph's own problems, and outputs asked of it that it does not have.
-    auto problems = graph.validate();
-    std::vector<PortRef> requested = options.outputs.empty() ? graph.effectiveOutputs() : options.outputs;
-    if (!options.outputs.empty()) {
-        // Explicit outputs replace the graph's own, so its "nothing to render" does not apply.
-        std::erase_if(problems, [](const Problem& p) { return p.where == "/outputs"; });
-        for (const auto& o : options.outputs) {
-            const Node* n = graph.findNode(o.node);
-            if (!n) problems.push_back({"", "requested output '" + o.str() + "': no such node"});
-            else if (!o.port.empty() && n->type->findOutput(o.port) < 0)
-                problems.push_back({nodePointer(o.node), "requested output '" + o.str() + "': no such output port"});
-        }
-    }
-    if (!problems.empty()) return problemsError(problems, ErrorKind::InvalidGraph);
+// The phases of Plan::build over one graph, each a member function named as in the diagram at the
+// top of this file. The members are what the phases hand on: the resolver's per-node facts, the
+// regions, the demand, the order; `plan` is filled part by part.
+class PlanBuilder {
+public:
+    PlanBuilder(const Graph& graph, const PlanOptions& options)
+        : graph_(graph), options_(options), nodes_(graph.nodes()), resolver_(graph), regionFold_(nodes_.size()),
+          regionNeeded_(nodes_.size()), outsideRegion_(nodes_.size(), false), nodeRegion_(nodes_.size()),
+          domains_(nodes_.size()), executes_(nodes_.size(), false), weight_(nodes_.size(), -1),
+          visited_(nodes_.size(), false), frame_(graph.settings().frame) {}
 
-    const auto& nodes = graph.nodes();
-    Plan plan;
-    plan.settings = graph.settings();
-    plan.nodeHashes.assign(nodes.size(), 0);
-    plan.timeDependent.assign(nodes.size(), false);
-    // Resolve: sizes, hashes and folds of every node the outputs reach (memoised, on demand).
-    Resolver resolver(graph);
-    bool resolvedAll = true;
-    auto info = [&](int i) -> const NodeInfo* {
-        const NodeInfo* r = resolver.resolve(i);
-        if (!r) resolvedAll = false;
+    Result<Plan> run() {
+        GOUACHE_TRY(validate());
+        plan_.settings = graph_.settings();
+        plan_.nodeHashes.assign(nodes_.size(), 0);
+        plan_.timeDependent.assign(nodes_.size(), false);
+        regions();
+        GOUACHE_TRY(demand());
+        order();
+        stepsAndLifetimes();
+        // Fused units (graph/Fusion.h): their links are never allocated; releases move to the unit's end.
+        if (options_.fuse) plan_.fused = fusion::findUnits(graph_, plan_.steps, values_, plan_.outputs);
+        // 8-bit values: before in place, which never writes over one.
+        if (options_.keepBytes) assignKeptBytes(graph_, plan_, values_);
+        // In place: pixel-wise steps that write into an input dying there.
+        if (options_.inPlace) assignInPlace(graph_, plan_, values_, options_.inPlace);
+        peakEstimate();
+        for (auto& [k, v] : values_) plan_.values.push_back(v);
+        skipReasons();
+        return std::move(plan_);
+    }
+
+private:
+    // --- validate: the graph's own problems, and outputs asked of it that it does not have.
+    Status validate() {
+        auto problems = graph_.validate();
+        requested_ = options_.outputs.empty() ? graph_.effectiveOutputs() : options_.outputs;
+        if (!options_.outputs.empty()) {
+            // Explicit outputs replace the graph's own, so its "nothing to render" does not apply.
+            std::erase_if(problems, [](const Problem& p) { return p.where == "/outputs"; });
+            for (const auto& o : options_.outputs) {
+                const Node* n = graph_.findNode(o.node);
+                if (!n) problems.push_back({"", "requested output '" + o.str() + "': no such node"});
+                else if (!o.port.empty() && n->type->findOutput(o.port) < 0)
+                    problems.push_back({nodePointer(o.node), "requested output '" + o.str() + "': no such output port"});
+            }
+        }
+        if (!problems.empty()) return problemsError(problems, ErrorKind::InvalidGraph);
+        return {};
+    }
+
+    // --- resolve: sizes, hashes and folds of every node the outputs reach (memoised, on demand).
+    const NodeInfo* info(int i) {
+        const NodeInfo* r = resolver_.resolve(i);
+        if (!r) resolvedAll_ = false;
         else {
-            plan.nodeHashes[i] = r->hash;
-            plan.timeDependent[i] = r->timeDependent;
+            plan_.nodeHashes[i] = r->hash;
+            plan_.timeDependent[i] = r->timeDependent;
         }
         return r;
-    };
-
+    }
     // The link on a port, as written in the graph.
-    auto rawSource = [&](const Node& n, std::size_t port) -> std::optional<ValueKey> {
+    std::optional<ValueKey> rawSource(const Node& n, std::size_t port) const {
         const PortRef* src = n.inputFor(n.type->inputs[port].name);
         if (!src) return std::nullopt;
-        int j = graph.indexOf(src->node);
-        int out = src->port.empty() ? 0 : nodes[j].type->findOutput(src->port);
+        int j = graph_.indexOf(src->node);
+        int out = src->port.empty() ? 0 : nodes_[j].type->findOutput(src->port);
         return ValueKey{j, out};
-    };
-    // Regions (filled in below, before the demand): per node, the port it folds onto within its
-    // region, the inputs it needs there, whether the region misses its domain.
-    std::vector<std::optional<int>> regionFold(nodes.size());
-    std::vector<std::vector<bool>> regionNeeded(nodes.size());  // empty: as the resolver says
-    std::vector<bool> outsideRegion(nodes.size(), false);
-    std::vector<std::optional<Rect>> nodeRegion(nodes.size());  // unset: the whole outputs
-    auto foldOf = [&](int i, const NodeInfo* ni) { return ni->passthrough ? ni->passthrough : regionFold[i]; };
+    }
+    std::optional<int> foldOf(int i, const NodeInfo* ni) const { return ni->passthrough ? ni->passthrough : regionFold_[i]; }
     // Follows folded (passthrough) nodes to the value that really holds the pixels.
-    auto unfold = [&](ValueKey v) -> std::optional<ValueKey> {
-        for (int guard = 0; guard <= int(nodes.size()); ++guard) {
+    std::optional<ValueKey> unfold(ValueKey v) {
+        for (int guard = 0; guard <= int(nodes_.size()); ++guard) {
             const NodeInfo* ni = info(v.node);
             if (!ni) return std::nullopt;
             auto fold = foldOf(v.node, ni);
             if (!fold) return v;
-            auto next = rawSource(nodes[v.node], std::size_t(*fold));
+            auto next = rawSource(nodes_[v.node], std::size_t(*fold));
             if (!next) return std::nullopt;
             v = *next;
         }
         return std::nullopt;
-    };
+    }
     // The value a port reads at run time: nothing when the node does not need it.
-    auto sourceOf = [&](int node, std::size_t port) -> std::optional<ValueKey> {
+    std::optional<ValueKey> sourceOf(int node, std::size_t port) {
         const NodeInfo* ni = info(node);
-        if (!ni || !ni->inputNeeded[port] || outsideRegion[node]) return std::nullopt;
-        if (!regionNeeded[node].empty() && !regionNeeded[node][port]) return std::nullopt;
-        auto raw = rawSource(nodes[node], port);
+        if (!ni || !ni->inputNeeded[port] || outsideRegion_[node]) return std::nullopt;
+        if (!regionNeeded_[node].empty() && !regionNeeded_[node][port]) return std::nullopt;
+        auto raw = rawSource(nodes_[node], port);
         return raw ? unfold(*raw) : std::nullopt;
-    };
-    auto requestedValue = [&](const PortRef& o) -> ValueKey {
-        int i = graph.indexOf(o.node);
-        return {i, o.port.empty() ? 0 : nodes[i].type->findOutput(o.port)};
-    };
-
-    // Regions: requests flow from the outputs to the sources, consumers first (reverse
-    // topological order over the needed links), so a node's region is the union of every
-    // consumer's request before it asks its own inputs (NodeType::inputRegion).
-    const int frame = graph.settings().frame;
-    auto extentOf = [&](const NodeInfo* ni) {
+    }
+    ValueKey requestedValue(const PortRef& o) const {
+        int i = graph_.indexOf(o.node);
+        return {i, o.port.empty() ? 0 : nodes_[i].type->findOutput(o.port)};
+    }
+    static Rect extentOf(const NodeInfo* ni) {
         Rect r;
         for (const auto& sz : ni->sizes) r = r.unite(Rect::of(sz));
         return r;
-    };
-    auto inputSizesOf = [&](int i) {
-        const Node& n = nodes[i];
+    }
+    std::vector<std::optional<Size>> inputSizesOf(int i) {
+        const Node& n = nodes_[i];
         std::vector<std::optional<Size>> sizes(n.type->inputs.size());
         for (std::size_t p = 0; p < sizes.size(); ++p)
             if (auto s = rawSource(n, p))
                 if (const NodeInfo* si = info(s->node)) sizes[p] = si->sizes.at(s->output);
         return sizes;
-    };
-    std::vector<std::optional<Rect>> domains(nodes.size());
-    std::function<Rect(int)> domainOf = [&](int i) -> Rect {
-        if (domains[i]) return *domains[i];
-        const Node& n = nodes[i];
+    }
+    // Where a node's pixels can be non-transparent (NodeType::domain), memoised.
+    Rect domainOf(int i) {
+        if (domains_[i]) return *domains_[i];
+        const Node& n = nodes_[i];
         const NodeInfo* ni = info(i);
         Rect d;
         if (ni) {
@@ -485,28 +501,33 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
                 if (auto s = rawSource(n, p)) ins[p] = domainOf(s->node);
             if (ni->passthrough) d = ins.at(std::size_t(*ni->passthrough));
             else if (n.type->domain) {
-                ParamSet params = n.paramSet(frame);
-                SizeContext sc{params, inputSizesOf(i), graph.settings(), graph.baseDir(), std::nullopt};
+                ParamSet params = n.paramSet(frame_);
+                SizeContext sc{params, inputSizesOf(i), graph_.settings(), graph_.baseDir(), std::nullopt};
                 d = n.type->domain(sc, ins).intersect(extentOf(ni));
             } else d = extentOf(ni);
         }
-        domains[i] = d;
+        domains_[i] = d;
         return d;
-    };
-    {
+    }
+
+    // --- regions: requests flow from the outputs to the sources, consumers first (reverse
+    // topological order over the needed links), so a node's region is the union of every
+    // consumer's request before it asks its own inputs (NodeType::inputRegion). Per node: the port
+    // it folds onto within its region, the inputs it needs there, whether the region misses its domain.
+    void regions() {
         std::vector<int> topo;
-        std::vector<bool> seen(nodes.size(), false);
+        std::vector<bool> seen(nodes_.size(), false);
         std::function<void(int)> visit = [&](int i) {
             if (seen[i]) return;
             seen[i] = true;
             if (const NodeInfo* ni = info(i))
-                for (std::size_t p = 0; p < nodes[i].type->inputs.size(); ++p)
+                for (std::size_t p = 0; p < nodes_[i].type->inputs.size(); ++p)
                     if (ni->inputNeeded[p])
-                        if (auto s = rawSource(nodes[i], p)) visit(s->node);
+                        if (auto s = rawSource(nodes_[i], p)) visit(s->node);
             topo.push_back(i);
         };
-        for (const auto& o : requested) visit(graph.indexOf(o.node));
-        std::vector<std::vector<std::optional<Rect>>> asked(nodes.size());  // per node, per output
+        for (const auto& o : requested_) visit(graph_.indexOf(o.node));
+        std::vector<std::vector<std::optional<Rect>>> asked(nodes_.size());  // per node, per output
         auto ask = [&](ValueKey v, Rect r) {
             const NodeInfo* ni = info(v.node);
             if (!ni) return;
@@ -515,14 +536,14 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
             r = r.intersect(Rect::of(ni->sizes.at(v.output)));
             a[v.output] = a[v.output] ? a[v.output]->unite(r) : r;
         };
-        for (const auto& o : requested) {
+        for (const auto& o : requested_) {
             ValueKey v = requestedValue(o);
-            if (nodes[v.node].type->isSink() || !info(v.node)) continue;
-            ask(v, options.roi ? *options.roi : Rect::of(info(v.node)->sizes.at(v.output)));
+            if (nodes_[v.node].type->isSink() || !info(v.node)) continue;
+            ask(v, options_.roi ? *options_.roi : Rect::of(info(v.node)->sizes.at(v.output)));
         }
         for (auto it = topo.rbegin(); it != topo.rend(); ++it) {
             const int i = *it;
-            const Node& n = nodes[i];
+            const Node& n = nodes_[i];
             const NodeType& t = *n.type;
             const NodeInfo* ni = info(i);
             if (!ni) continue;
@@ -536,47 +557,45 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
             Rect r;
             for (const auto& a : asked[i])
                 if (a) r = r.unite(*a);
-            nodeRegion[i] = r;
+            nodeRegion_[i] = r;
             const bool whole = r == extentOf(ni);
             const auto inSizes = inputSizesOf(i);
-            ParamSet params = n.paramSet(frame);
-            SizeContext sc{params, inSizes, graph.settings(), graph.baseDir(), r};
+            ParamSet params = n.paramSet(frame_);
+            SizeContext sc{params, inSizes, graph_.settings(), graph_.baseDir(), r};
             std::optional<int> fold = ni->passthrough;
             if (!fold && !whole && t.passthrough) {
                 auto p = t.passthrough(sc);
                 if (p && *p >= 0 && *p < int(t.inputs.size()) && inSizes[*p] && ni->sizes.size() == 1 &&
                     *inSizes[*p] == ni->sizes[0])
-                    fold = regionFold[i] = p;
+                    fold = regionFold_[i] = p;
             }
             if (fold) {
                 if (auto s = rawSource(n, std::size_t(*fold))) ask(*s, r);
                 continue;
             }
             if (r.empty() || !r.intersects(domainOf(i))) {
-                outsideRegion[i] = true;
+                outsideRegion_[i] = true;
                 continue;
             }
             std::vector<bool> needed = ni->inputNeeded;
             if (!whole && t.inputsNeeded) {
                 auto rn = t.inputsNeeded(sc);
                 for (std::size_t p = 0; p < needed.size() && p < rn.size(); ++p) needed[p] = needed[p] && rn[p];
-                regionNeeded[i] = needed;
+                regionNeeded_[i] = needed;
             }
             for (std::size_t p = 0; p < t.inputs.size(); ++p)
                 if (auto s = rawSource(n, p); s && needed[p]) ask(*s, t.inputRegion ? t.inputRegion(sc, r, int(p)) : r);
         }
     }
 
-    // Demand: which nodes execute, which values come from the cache.
-    std::vector<bool> executes(nodes.size(), false);
-    std::map<ValueKey, ValueInfo> values;
-    auto describeValue = [&](ValueKey v) {
+    // --- demand: which nodes execute, which values come from the cache.
+    ValueInfo* describeValue(ValueKey v) {
         const NodeInfo* ni = info(v.node);
-        auto& vi = values[v];
+        auto& vi = values_[v];
         vi.key = v;
         vi.size = ni->sizes.at(v.output);
         vi.hash = valueHash(ni->hash, v.output);
-        vi.region = nodeRegion[v.node] ? nodeRegion[v.node]->intersect(Rect::of(vi.size)) : Rect::of(vi.size);
+        vi.region = nodeRegion_[v.node] ? nodeRegion_[v.node]->intersect(Rect::of(vi.size)) : Rect::of(vi.size);
         if (!vi.region.covers(vi.size))  // a partial result is another cache entry than the whole
             vi.hash = Hasher()
                           .u64(vi.hash)
@@ -587,226 +606,246 @@ Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
                           .i64(vi.region.h)
                           .digest();
         return &vi;
-    };
-    std::function<void(int)> execute;
-    std::function<void(ValueKey)> demand = [&](ValueKey v) {
+    }
+    void demandValue(ValueKey v) {
         if (!info(v.node)) return;
         ValueInfo* vi = describeValue(v);
-        if (executes[v.node]) return;
-        if (options.cacheHas && !outsideRegion[v.node] && options.cacheHas(vi->hash)) {
+        if (executes_[v.node]) return;
+        if (options_.cacheHas && !outsideRegion_[v.node] && options_.cacheHas(vi->hash)) {
             vi->fromCache = true;
             return;
         }
         execute(v.node);
-    };
-    execute = [&](int i) {
-        if (executes[i]) return;
-        executes[i] = true;
-        for (std::size_t p = 0; p < nodes[i].type->inputs.size(); ++p)
-            if (auto src = sourceOf(i, p)) demand(*src);
-    };
-    for (const auto& o : requested) {
-        int i = graph.indexOf(o.node);
-        if (nodes[i].type->isSink()) {
-            if (!info(i)) continue;
-            execute(i);
-            if (std::find(plan.sinks.begin(), plan.sinks.end(), i) == plan.sinks.end()) plan.sinks.push_back(i);
-            continue;
-        }
-        auto v = unfold(requestedValue(o));
-        if (!v) continue;
-        demand(*v);
-        const Node& rn = nodes[i];
-        std::string name = rn.id + "." + rn.type->outputs[requestedValue(o).output];
-        if (std::find(plan.outputNames.begin(), plan.outputNames.end(), name) == plan.outputNames.end()) {
-            plan.outputs.push_back(*v);
-            plan.outputNames.push_back(name);
-        }
     }
-    if (!resolvedAll || !resolver.problems.empty()) return problemsError(resolver.problems, resolver.kind);
-    for (auto k : plan.outputs) values[k].requested = true;
-    // A value demanded from the cache whose node runs anyway is produced, not fetched.
-    for (auto& [k, v] : values)
-        if (executes[k.node]) v.fromCache = false;
+    void execute(int i) {
+        if (executes_[i]) return;
+        executes_[i] = true;
+        for (std::size_t p = 0; p < nodes_[i].type->inputs.size(); ++p)
+            if (auto src = sourceOf(i, p)) demandValue(*src);
+    }
+    Status demand() {
+        for (const auto& o : requested_) {
+            int i = graph_.indexOf(o.node);
+            if (nodes_[i].type->isSink()) {
+                if (!info(i)) continue;
+                execute(i);
+                if (std::find(plan_.sinks.begin(), plan_.sinks.end(), i) == plan_.sinks.end()) plan_.sinks.push_back(i);
+                continue;
+            }
+            auto v = unfold(requestedValue(o));
+            if (!v) continue;
+            demandValue(*v);
+            const Node& rn = nodes_[i];
+            std::string name = rn.id + "." + rn.type->outputs[requestedValue(o).output];
+            if (std::find(plan_.outputNames.begin(), plan_.outputNames.end(), name) == plan_.outputNames.end()) {
+                plan_.outputs.push_back(*v);
+                plan_.outputNames.push_back(name);
+            }
+        }
+        if (!resolvedAll_ || !resolver_.problems.empty()) return problemsError(resolver_.problems, resolver_.kind);
+        for (auto k : plan_.outputs) values_[k].requested = true;
+        // A value demanded from the cache whose node runs anyway is produced, not fetched.
+        for (auto& [k, v] : values_)
+            if (executes_[k.node]) v.fromCache = false;
+        return {};
+    }
 
-    // Order: depth first from the outputs, heaviest input first, so that a long chain's
-    // side inputs are made just before they are consumed (fewest textures alive at once).
-    std::vector<int> weight(nodes.size(), -1);
-    std::function<int(int)> weigh = [&](int i) -> int {
-        if (weight[i] >= 0) return weight[i];
+    // --- order: depth first from the outputs, heaviest input first, so that a long chain's side
+    // inputs are made just before they are consumed (fewest textures alive at once).
+    int weigh(int i) {
+        if (weight_[i] >= 0) return weight_[i];
         int w = 1;
         std::set<int> seen;
-        for (std::size_t p = 0; p < nodes[i].type->inputs.size(); ++p)
-            if (auto s = sourceOf(i, p); s && executes[s->node] && seen.insert(s->node).second) w += weigh(s->node);
-        return weight[i] = w;
-    };
-    std::vector<bool> visited(nodes.size(), false);
-    std::vector<int> order;
-    std::function<void(int)> schedule = [&](int i) {
-        if (visited[i]) return;
-        visited[i] = true;
+        for (std::size_t p = 0; p < nodes_[i].type->inputs.size(); ++p)
+            if (auto s = sourceOf(i, p); s && executes_[s->node] && seen.insert(s->node).second) w += weigh(s->node);
+        return weight_[i] = w;
+    }
+    void schedule(int i) {
+        if (visited_[i]) return;
+        visited_[i] = true;
         std::vector<int> ins;
-        for (std::size_t p = 0; p < nodes[i].type->inputs.size(); ++p)
-            if (auto s = sourceOf(i, p); s && executes[s->node] && !values[*s].fromCache) ins.push_back(s->node);
+        for (std::size_t p = 0; p < nodes_[i].type->inputs.size(); ++p)
+            if (auto s = sourceOf(i, p); s && executes_[s->node] && !values_[*s].fromCache) ins.push_back(s->node);
         std::stable_sort(ins.begin(), ins.end(), [&](int a, int b) { return weigh(a) > weigh(b); });
         for (int j : ins) schedule(j);
-        order.push_back(i);
-    };
-    for (const auto& o : requested) {
-        int i = graph.indexOf(o.node);
-        if (nodes[i].type->isSink()) schedule(i);
-        else if (auto v = unfold(requestedValue(o)); v && executes[v->node]) schedule(v->node);
+        order_.push_back(i);
+    }
+    void order() {
+        for (const auto& o : requested_) {
+            int i = graph_.indexOf(o.node);
+            if (nodes_[i].type->isSink()) schedule(i);
+            else if (auto v = unfold(requestedValue(o)); v && executes_[v->node]) schedule(v->node);
+        }
     }
 
-    // Steps and lifetimes.
-    std::map<ValueKey, int> lastUse;
-    std::vector<int> foldedNodes;
-    for (std::size_t s = 0; s < order.size(); ++s) {
-        const Node& n = nodes[order[s]];
-        PlanStep step;
-        step.node = order[s];
-        for (std::size_t p = 0; p < n.type->inputs.size(); ++p) step.inputs.push_back(sourceOf(order[s], p));
-        for (std::size_t o = 0; o < n.type->outputs.size(); ++o) {
-            ValueKey k{order[s], int(o)};
-            step.outputs.push_back(k);
-            describeValue(k);
+    // --- steps and lifetimes: a step per ordered node (but those folded to a constant), their
+    // scratch, folded values filled for the consumers that need a texture, last uses and releases.
+    void stepsAndLifetimes() {
+        std::map<ValueKey, int> lastUse;
+        for (std::size_t s = 0; s < order_.size(); ++s) {
+            const Node& n = nodes_[order_[s]];
+            PlanStep step;
+            step.node = order_[s];
+            for (std::size_t p = 0; p < n.type->inputs.size(); ++p) step.inputs.push_back(sourceOf(order_[s], p));
+            for (std::size_t o = 0; o < n.type->outputs.size(); ++o) {
+                ValueKey k{order_[s], int(o)};
+                step.outputs.push_back(k);
+                describeValue(k);
+            }
+            const NodeInfo* ni = info(order_[s]);
+            step.region = nodeRegion_[order_[s]] ? *nodeRegion_[order_[s]] : extentOf(ni);
+            step.outsideRegion = outsideRegion_[order_[s]];
+            if (!step.outsideRegion && (n.type->scratchSizes || n.type->scissorScratch)) {
+                // What the node sees at run time: sizes of the inputs it reads, and its region.
+                std::vector<std::optional<Size>> inSizes(n.type->inputs.size());
+                for (std::size_t p = 0; p < inSizes.size(); ++p)
+                    if (step.inputs[p]) inSizes[p] = info(step.inputs[p]->node)->sizes.at(step.inputs[p]->output);
+                ParamSet params = n.paramSet(frame_);
+                SizeContext sc{params, inSizes, graph_.settings(), graph_.baseDir(), step.region};
+                if (n.type->scratchSizes) step.scratch = n.type->scratchSizes(sc);
+                if (n.type->scissorScratch && !ni->sizes.empty() && !step.region.covers(ni->sizes[0])) {
+                    const Rect out = Rect::of(ni->sizes[0]);
+                    step.scratchRegion = (n.type->inputRegion ? n.type->inputRegion(sc, step.region, 0) : step.region)
+                                             .intersect(out);
+                }
+            }
+            if (options_.foldConstants && !ni->sizes.empty())
+                if (auto c = foldedColour(graph_, step, values_, ni->sizes[0])) {
+                    values_[step.outputs[0]].constant = *c;
+                    foldedNodes_.push_back(step.node);
+                    continue;  // no step: consumers read the colour, or a texture filled with it
+                }
+            for (const auto& src : step.inputs)
+                if (src) lastUse[*src] = int(plan_.steps.size());
+            plan_.steps.push_back(std::move(step));
         }
-        const NodeInfo* ni = info(order[s]);
-        step.region = nodeRegion[order[s]] ? *nodeRegion[order[s]] : extentOf(ni);
-        step.outsideRegion = outsideRegion[order[s]];
-        if (!step.outsideRegion && (n.type->scratchSizes || n.type->scissorScratch)) {
-            // What the node sees at run time: sizes of the inputs it reads, and its region.
-            std::vector<std::optional<Size>> inSizes(n.type->inputs.size());
-            for (std::size_t p = 0; p < inSizes.size(); ++p)
-                if (step.inputs[p]) inSizes[p] = info(step.inputs[p]->node)->sizes.at(step.inputs[p]->output);
-            ParamSet params = n.paramSet(frame);
-            SizeContext sc{params, inSizes, graph.settings(), graph.baseDir(), step.region};
-            if (n.type->scratchSizes) step.scratch = n.type->scratchSizes(sc);
-            if (n.type->scissorScratch && !ni->sizes.empty() && !step.region.covers(ni->sizes[0])) {
-                const Rect out = Rect::of(ni->sizes[0]);
-                step.scratchRegion = (n.type->inputRegion ? n.type->inputRegion(sc, step.region, 0) : step.region)
-                                         .intersect(out);
+        // Folded values a consumer needs as a texture: filled before its first such consumer.
+        {
+            std::set<ValueKey> filled;
+            for (auto& st : plan_.steps) {
+                const bool pixel = pixelWiseStep(graph_, st);
+                for (const auto& in : st.inputs)
+                    if (in && values_[*in].constant && !pixel && filled.insert(*in).second) st.materialize.push_back(*in);
+            }
+            for (auto k : plan_.outputs)
+                if (values_[k].constant && !filled.count(k)) plan_.materializeOutputs.push_back(k);
+        }
+        for (std::size_t s = 0; s < plan_.steps.size(); ++s) {
+            auto& st = plan_.steps[s];
+            const bool optional = nodes_[st.node].type->optionalOutputs;
+            for (auto k : st.outputs) {
+                const bool read = lastUse.count(k) || values_[k].requested;
+                st.outputUsed.push_back(read || !optional);
+                if (!lastUse.count(k)) lastUse[k] = int(s);  // produced, never read: free at once
             }
         }
-        if (options.foldConstants && !ni->sizes.empty())
-            if (auto c = foldedColour(graph, step, values, ni->sizes[0])) {
-                values[step.outputs[0]].constant = *c;
-                foldedNodes.push_back(step.node);
-                continue;  // no step: consumers read the colour, or a texture filled with it
+        for (auto& [k, s] : lastUse)
+            if (!values_[k].requested) plan_.steps[s].releaseAfter.push_back(k);
+    }
+
+    // --- peak estimate: outputs are allocated before a step runs; cache hits are taken at the start.
+    void peakEstimate() {
+        std::set<ValueKey> live;
+        std::size_t liveBytes = 0;
+        auto bytesOf = [&](ValueKey k) { return valueBytes(values_[k], plan_.settings.format); };
+        for (const auto& [k, v] : values_)
+            if (v.fromCache && live.insert(k).second) liveBytes += bytesOf(k);
+        plan_.peakLiveTextures = int(live.size());
+        plan_.peakLiveBytes = liveBytes;
+        for (const auto& step : plan_.steps) {
+            for (auto k : step.materialize)
+                if (live.insert(k).second) liveBytes += bytesOf(k);
+            for (std::size_t o = 0; o < step.outputs.size(); ++o) {
+                const ValueKey k = step.outputs[o];
+                if (step.outputUsed[o] && !values_[k].fused && live.insert(k).second) liveBytes += bytesOf(k);
             }
-        for (const auto& src : step.inputs)
-            if (src) lastUse[*src] = int(plan.steps.size());
-        plan.steps.push_back(std::move(step));
-    }
-    // Folded values a consumer needs as a texture: filled before its first such consumer.
-    {
-        std::set<ValueKey> filled;
-        for (auto& st : plan.steps) {
-            const bool pixel = pixelWiseStep(graph, st);
-            for (const auto& in : st.inputs)
-                if (in && values[*in].constant && !pixel && filled.insert(*in).second) st.materialize.push_back(*in);
+            // An in-place output took over its input's texture (released at this step anyway).
+            if (step.inPlaceOf && live.erase(*step.inPlaceOf)) liveBytes -= bytesOf(*step.inPlaceOf);
+            // Scratch is acquired while the node runs and returned when it ends.
+            std::size_t scratchBytes = 0;
+            for (const auto& sc : step.scratch)
+                scratchBytes += std::size_t(sc.size.width) * sc.size.height *
+                                gpu::bytesPerPixel(sc.format.value_or(plan_.settings.format));
+            plan_.peakLiveTextures = std::max(plan_.peakLiveTextures, int(live.size() + step.scratch.size()));
+            plan_.peakLiveBytes = std::max(plan_.peakLiveBytes, liveBytes + scratchBytes);
+            for (auto k : step.releaseAfter)
+                if (live.erase(k)) liveBytes -= bytesOf(k);
         }
-        for (auto k : plan.outputs)
-            if (values[k].constant && !filled.count(k)) plan.materializeOutputs.push_back(k);
+        for (auto k : plan_.materializeOutputs)
+            if (live.insert(k).second) {
+                liveBytes += bytesOf(k);
+                plan_.peakLiveTextures = std::max(plan_.peakLiveTextures, int(live.size()));
+                plan_.peakLiveBytes = std::max(plan_.peakLiveBytes, liveBytes);
+            }
     }
-    for (std::size_t s = 0; s < plan.steps.size(); ++s) {
-        auto& st = plan.steps[s];
-        const bool optional = nodes[st.node].type->optionalOutputs;
-        for (auto k : st.outputs) {
-            const bool read = lastUse.count(k) || values[k].requested;
-            st.outputUsed.push_back(read || !optional);
-            if (!lastUse.count(k)) lastUse[k] = int(s);  // produced, never read: free at once
+
+    // --- skip reasons: why each other node does not run.
+    void skipReasons() {
+        std::vector<bool> linked(nodes_.size(), false), needed(nodes_.size(), false);
+        std::function<void(int)> reachLinked = [&](int i) {
+            if (linked[i]) return;
+            linked[i] = true;
+            for (std::size_t p = 0; p < nodes_[i].type->inputs.size(); ++p)
+                if (auto s = rawSource(nodes_[i], p)) reachLinked(s->node);
+        };
+        std::function<void(int)> reachNeeded = [&](int i) {
+            if (needed[i]) return;
+            needed[i] = true;
+            const NodeInfo* ni = info(i);
+            for (std::size_t p = 0; p < nodes_[i].type->inputs.size(); ++p) {
+                if (!ni || !ni->inputNeeded[p] || (ni->passthrough && *ni->passthrough != int(p))) continue;
+                if (auto s = rawSource(nodes_[i], p)) reachNeeded(s->node);
+            }
+        };
+        for (const auto& o : requested_) {
+            reachLinked(graph_.indexOf(o.node));
+            reachNeeded(graph_.indexOf(o.node));
+        }
+        for (int i : foldedNodes_) plan_.skipped.push_back({i, SkipReason::FoldedToConstant});
+        for (std::size_t i = 0; i < nodes_.size(); ++i) {
+            if (executes_[i] && outsideRegion_[i]) plan_.skipped.push_back({int(i), SkipReason::OutsideRegion});
+            if (executes_[i]) continue;
+            bool cached = false;
+            for (const auto& [k, v] : values_)
+                if (k.node == int(i) && v.fromCache) cached = true;
+            const NodeInfo* ni = needed[i] ? info(int(i)) : nullptr;
+            SkipReason why = cached                       ? SkipReason::CacheHit
+                             : regionFold_[i]             ? SkipReason::FoldedInRegion
+                             : (ni && ni->passthrough)    ? SkipReason::Folded
+                             : (needed[i] && !nodeRegion_[i] && !ni->passthrough) ? SkipReason::OutsideRegion
+                             : needed[i]                  ? SkipReason::CoveredByCache
+                             : linked[i]                  ? SkipReason::NotNeeded
+                                                          : SkipReason::Unreachable;
+            plan_.skipped.push_back({int(i), why});
         }
     }
-    for (auto& [k, s] : lastUse)
-        if (!values[k].requested) plan.steps[s].releaseAfter.push_back(k);
 
-    // Fused units (graph/Fusion.h): their links are never allocated; releases move to the unit's end.
-    if (options.fuse) plan.fused = fusion::findUnits(graph, plan.steps, values, plan.outputs);
+    const Graph& graph_;
+    const PlanOptions& options_;
+    const std::vector<Node>& nodes_;
+    Plan plan_;
+    std::vector<PortRef> requested_;
+    Resolver resolver_;
+    bool resolvedAll_ = true;
+    // regions
+    std::vector<std::optional<int>> regionFold_;
+    std::vector<std::vector<bool>> regionNeeded_;  // empty: as the resolver says
+    std::vector<bool> outsideRegion_;
+    std::vector<std::optional<Rect>> nodeRegion_;   // unset: the whole outputs
+    std::vector<std::optional<Rect>> domains_;
+    // demand
+    std::vector<bool> executes_;
+    std::map<ValueKey, ValueInfo> values_;
+    // order
+    std::vector<int> weight_;
+    std::vector<bool> visited_;
+    std::vector<int> order_;
+    // steps
+    std::vector<int> foldedNodes_;
+    const int frame_;
+};
 
-    // 8-bit values: before in place, which never writes over one.
-    if (options.keepBytes) assignKeptBytes(graph, plan, values);
-    // In place: pixel-wise steps that write into an input dying there.
-    if (options.inPlace) assignInPlace(graph, plan, values, options.inPlace);
-
-    // Peak estimate: outputs are allocated before a step runs; cache hits are taken at the start.
-    std::set<ValueKey> live;
-    std::size_t liveBytes = 0;
-    auto bytesOf = [&](ValueKey k) {
-        return valueBytes(values[k], plan.settings.format);
-    };
-    for (const auto& [k, v] : values)
-        if (v.fromCache && live.insert(k).second) liveBytes += bytesOf(k);
-    plan.peakLiveTextures = int(live.size());
-    plan.peakLiveBytes = liveBytes;
-    for (const auto& step : plan.steps) {
-        for (auto k : step.materialize)
-            if (live.insert(k).second) liveBytes += bytesOf(k);
-        for (std::size_t o = 0; o < step.outputs.size(); ++o) {
-            const ValueKey k = step.outputs[o];
-            if (step.outputUsed[o] && !values[k].fused && live.insert(k).second) liveBytes += bytesOf(k);
-        }
-        // An in-place output took over its input's texture (released at this step anyway).
-        if (step.inPlaceOf && live.erase(*step.inPlaceOf)) liveBytes -= bytesOf(*step.inPlaceOf);
-        // Scratch is acquired while the node runs and returned when it ends.
-        std::size_t scratchBytes = 0;
-        for (const auto& sc : step.scratch)
-            scratchBytes += std::size_t(sc.size.width) * sc.size.height *
-                            gpu::bytesPerPixel(sc.format.value_or(plan.settings.format));
-        plan.peakLiveTextures = std::max(plan.peakLiveTextures, int(live.size() + step.scratch.size()));
-        plan.peakLiveBytes = std::max(plan.peakLiveBytes, liveBytes + scratchBytes);
-        for (auto k : step.releaseAfter)
-            if (live.erase(k)) liveBytes -= bytesOf(k);
-    }
-    for (auto k : plan.materializeOutputs)
-        if (live.insert(k).second) {
-            liveBytes += bytesOf(k);
-            plan.peakLiveTextures = std::max(plan.peakLiveTextures, int(live.size()));
-            plan.peakLiveBytes = std::max(plan.peakLiveBytes, liveBytes);
-        }
-
-    for (auto& [k, v] : values) plan.values.push_back(v);
-
-    // Why each other node is skipped.
-    std::vector<bool> linked(nodes.size(), false), needed(nodes.size(), false);
-    std::function<void(int)> reachLinked = [&](int i) {
-        if (linked[i]) return;
-        linked[i] = true;
-        for (std::size_t p = 0; p < nodes[i].type->inputs.size(); ++p)
-            if (auto s = rawSource(nodes[i], p)) reachLinked(s->node);
-    };
-    std::function<void(int)> reachNeeded = [&](int i) {
-        if (needed[i]) return;
-        needed[i] = true;
-        const NodeInfo* ni = info(i);
-        for (std::size_t p = 0; p < nodes[i].type->inputs.size(); ++p) {
-            if (!ni || !ni->inputNeeded[p] || (ni->passthrough && *ni->passthrough != int(p))) continue;
-            if (auto s = rawSource(nodes[i], p)) reachNeeded(s->node);
-        }
-    };
-    for (const auto& o : requested) {
-        reachLinked(graph.indexOf(o.node));
-        reachNeeded(graph.indexOf(o.node));
-    }
-    for (int i : foldedNodes) plan.skipped.push_back({i, SkipReason::FoldedToConstant});
-    for (std::size_t i = 0; i < nodes.size(); ++i) {
-        if (executes[i] && outsideRegion[i]) plan.skipped.push_back({int(i), SkipReason::OutsideRegion});
-        if (executes[i]) continue;
-        bool cached = false;
-        for (const auto& [k, v] : values)
-            if (k.node == int(i) && v.fromCache) cached = true;
-        const NodeInfo* ni = needed[i] ? info(int(i)) : nullptr;
-        SkipReason why = cached                       ? SkipReason::CacheHit
-                         : regionFold[i]              ? SkipReason::FoldedInRegion
-                         : (ni && ni->passthrough)    ? SkipReason::Folded
-                         : (needed[i] && !nodeRegion[i] && !ni->passthrough) ? SkipReason::OutsideRegion
-                         : needed[i]                  ? SkipReason::CoveredByCache
-                         : linked[i]                  ? SkipReason::NotNeeded
-                                                      : SkipReason::Unreachable;
-        plan.skipped.push_back({int(i), why});
-    }
-    return plan;
-}
+Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) { return PlanBuilder(graph, options).run(); }
 
 }  // namespace
 
