@@ -53,6 +53,65 @@ void Evaluator::releaseHeld() {
     heldNames_.clear();
 }
 
+// One evaluate(): the textures alive in it and what the plan found in the disk cache.
+// Whatever way evaluate() leaves (an error at any step included), every texture still live goes
+// back: the run's destructor, not a release before each return.
+struct Evaluator::Run {
+    explicit Run(Evaluator& e) : ev(e) {}
+    ~Run() { releaseAll(); }
+    Run(const Run&) = delete;
+    Run& operator=(const Run&) = delete;
+
+    void releaseAll() {
+        if (handedOver) live.erase(*handedOver);
+        for (const auto& [k, t] : live) ev.backend_.releaseTexture(t);
+        live.clear();
+    }
+    // An 8-bit value (a cache hit) for a reader that needs floats: decoded into a texture first.
+    Result<gpu::TextureRef> decodedForFloatReaders(const Plan& plan, ValueKey k, gpu::TextureRef t) {
+        if (!t.decode || plan.value(k)->keptAsBytes) return t;
+        auto f = ev.backend_.acquireTexture(t.size, t.format);
+        if (!f.ok()) {
+            ev.backend_.releaseTexture(t);
+            return f.error();
+        }
+        Status st = ev.backend_.decodeBytes(t, *f);
+        ev.backend_.releaseTexture(t);
+        if (!st.ok()) {
+            ev.backend_.releaseTexture(*f);
+            return st.error();
+        }
+        return *f;
+    }
+    // A folded value as a texture, for a consumer that is not pixel-wise (or a requested output).
+    Status materialize(const Graph& graph, const Plan& plan, ValueKey k);
+
+    Evaluator& ev;
+    std::map<std::uint64_t, ImageF> fromDisk;
+    std::set<std::uint64_t> refused;  // read back with the wrong size: recompute
+    std::map<ValueKey, gpu::TextureRef> live;
+    // While an in-place step runs, its dying input and its output name the same texture.
+    std::optional<ValueKey> handedOver;
+};
+
+// A folded value as a texture, for a consumer that is not pixel-wise (or a requested output).
+Status Evaluator::Run::materialize(const Graph& graph, const Plan& plan, ValueKey k) {
+    if (live.count(k)) return {};
+    const ValueInfo* v = plan.value(k);
+    auto t = ev.backend_.acquireTexture(v->size, plan.settings.format);
+    if (!t.ok()) return t.error();
+    live[k] = *t;
+    gpu::PassDesc fill;
+    fill.label = graph.nodes()[std::size_t(k.node)].id + "/fill (folded to constant)";
+    fill.fragmentSource = "uniform vec4 u_color;\nvoid main() { o_color = u_color; }\n";
+    const auto& c = *v->constant;
+    fill.uniforms = {gpu::Uniform::vec4("u_color", {c[0], c[1], c[2], c[3]})};
+    fill.target = *t;
+    return ev.backend_.runPass(fill);
+}
+
+// Evaluation in its phases: plan (with the caches' answers), pin the cache hits, run the steps,
+// hold the requested outputs.
 Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outputs) {
     PhaseScope phase(Phase::Passes);  // uploads, readbacks and file I/O inside charge their own phases
     releaseHeld();
@@ -60,24 +119,36 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
     backend_.takeTimings();
     backend_.resetPeaks();
     const std::uint64_t passesBefore = backend_.stats().passes;
+    Run run(*this);
+    GOUACHE_TRY(planFor(graph, outputs, run));
+    GOUACHE_TRY(takeCacheHits(run));
+    for (const auto& step : plan_->steps) GOUACHE_TRY(runStep(graph, step, run));
+    GOUACHE_TRY(holdOutputs(graph, run));
 
+    auto bs = backend_.stats();
+    stats_.passes = bs.passes - passesBefore;
+    stats_.peakLiveTextures = bs.peakLiveTextures;
+    stats_.peakLiveBytes = bs.peakLiveBytes;
+    stats_.timings = backend_.takeTimings();
+    return {};
+}
+
+// The plan, asking the memory cache and the disk cache (graph/DiskCache.h) about each hash: a file
+// is read (and checked) when the plan asks about it, so an unusable file makes its node run instead.
+Status Evaluator::planFor(const Graph& graph, const std::vector<PortRef>& outputs, Run& run) {
     PlanOptions po;
     po.outputs = outputs;
     po.roi = roi_;
-    // The disk cache is consulted at plan time: a file is read (and checked) when the plan asks
-    // about its hash, so an unusable file makes its node run instead (graph/DiskCache.h).
     DiskCache* disk = options_.diskCache;
     const gpu::Format diskFormat = graph.settings().format;
-    std::map<std::uint64_t, ImageF> fromDisk;
-    std::set<std::uint64_t> refused;  // read back with the wrong size: recompute
     if (cache_.enabled() || disk)
         po.cacheHas = [&, this](std::uint64_t h) {
             if (cache_.enabled() && cache_.contains(h)) return true;
-            if (!disk || refused.count(h)) return false;
-            if (fromDisk.count(h)) return true;
+            if (!disk || run.refused.count(h)) return false;
+            if (run.fromDisk.count(h)) return true;
             auto img = disk->load(h, diskFormat);
             if (!img) return false;
-            fromDisk.emplace(h, std::move(*img));
+            run.fromDisk.emplace(h, std::move(*img));
             return true;
         };
     po.fuse = options_.fuse;
@@ -92,65 +163,37 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
         if (!planned.ok()) return planned.error();
         bool again = false;
         for (const auto& v : planned->values)
-            if (auto d = fromDisk.find(v.hash); v.fromCache && d != fromDisk.end() && !(d->second.size() == v.size) &&
+            if (auto d = run.fromDisk.find(v.hash); v.fromCache && d != run.fromDisk.end() && !(d->second.size() == v.size) &&
                                                 !(cache_.enabled() && cache_.contains(v.hash))) {
-                refused.insert(v.hash);
-                fromDisk.erase(d);
+                run.refused.insert(v.hash);
+                run.fromDisk.erase(d);
                 again = true;
             }
         plan_ = std::move(planned.value());
         if (!again || attempt >= 3) break;
     }
     const Plan& plan = *plan_;
-    const auto& nodes = graph.nodes();
     {
         gpu::DeviceLimits limits = backend_.limits();
         if (options_.memoryLimit && (!limits.memoryBytes || options_.memoryLimit < limits.memoryBytes))
             limits.memoryBytes = options_.memoryLimit, limits.memorySource = options_.memoryLimitSource;
         GOUACHE_TRY(checkPlanFits(graph, plan, limits));
     }
+    return {};
+}
 
-    std::map<ValueKey, gpu::TextureRef> live;
-    // While an in-place step runs, its dying input and its output name the same texture.
-    std::optional<ValueKey> handedOver;
-    auto releaseAll = [&] {
-        if (handedOver) live.erase(*handedOver);
-        for (const auto& [k, t] : live) backend_.releaseTexture(t);
-        live.clear();
-    };
-    // Whatever way evaluate() leaves (an error at any step included), every texture still live
-    // goes back: a lease on them all, not a release before each return.
-    struct Lease {
-        std::function<void()> release;
-        ~Lease() { release(); }
-    } lease{releaseAll};
-    // An 8-bit value (a cache hit) for a reader that needs floats: decoded into a texture first.
-    auto decodedForFloatReaders = [&](ValueKey k, gpu::TextureRef t) -> Result<gpu::TextureRef> {
-        if (!t.decode || plan.value(k)->keptAsBytes) return t;
-        auto f = backend_.acquireTexture(t.size, t.format);
-        if (!f.ok()) {
-            backend_.releaseTexture(t);
-            return f.error();
-        }
-        Status st = backend_.decodeBytes(t, *f);
-        backend_.releaseTexture(t);
-        if (!st.ok()) {
-            backend_.releaseTexture(*f);
-            return st.error();
-        }
-        return *f;
-    };
-
-    // Pin cache hits first, so that what this run puts in the cache cannot evict them.
+// Pin cache hits first, so that what this run puts in the cache cannot evict them.
+Status Evaluator::takeCacheHits(Run& run) {
+    const Plan& plan = *plan_;
     for (const auto& v : plan.values)
         if (v.fromCache) {
             auto t = cache_.take(v.hash);
-            if (auto d = fromDisk.find(v.hash); !t && d != fromDisk.end() && d->second.size() == v.size) {
+            if (auto d = run.fromDisk.find(v.hash); !t && d != run.fromDisk.end() && d->second.size() == v.size) {
                 auto nt = backend_.acquireTexture(v.size, plan.settings.format);
                 if (!nt.ok()) {
                     return nt.error();
                 }
-                live[v.key] = *nt;
+                run.live[v.key] = *nt;
                 if (Status up = backend_.upload(*nt, d->second); !up.ok()) {
                     return up.error();
                 }
@@ -160,176 +203,171 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             if (!t) {
                 return Error(ErrorKind::Internal, "Evaluator::evaluate: cache entry vanished before use");
             }
-            auto usable = decodedForFloatReaders(v.key, *t);
+            auto usable = run.decodedForFloatReaders(plan, v.key, *t);
             if (!usable.ok()) {
                 return usable.error();
             }
-            live[v.key] = *usable;
+            run.live[v.key] = *usable;
             ++stats_.cacheHits;
         }
+    return {};
+}
 
-    // A folded value as a texture, for a consumer that is not pixel-wise (or a requested output).
-    auto materialize = [&](ValueKey k) -> Status {
-        if (live.count(k)) return {};
-        const ValueInfo* v = plan.value(k);
-        auto t = backend_.acquireTexture(v->size, plan.settings.format);
-        if (!t.ok()) return t.error();
-        live[k] = *t;
-        gpu::PassDesc fill;
-        fill.label = nodes[std::size_t(k.node)].id + "/fill (folded to constant)";
-        fill.fragmentSource = "uniform vec4 u_color;\nvoid main() { o_color = u_color; }\n";
-        const auto& c = *v->constant;
-        fill.uniforms = {gpu::Uniform::vec4("u_color", {c[0], c[1], c[2], c[3]})};
-        fill.target = *t;
-        return backend_.runPass(fill);
-    };
-
-    for (const auto& step : plan.steps) {
-        const Node& node = nodes[step.node];
-        const NodeType& type = *node.type;
-        // A fused unit runs as one generated pass at its last step (graph/Fusion.h).
-        const FusedUnit* unit = step.fusedUnit >= 0 ? &plan.fused.at(std::size_t(step.fusedUnit)) : nullptr;
-        if (unit && &step != &plan.steps[std::size_t(unit->steps.back())]) continue;
-        for (auto k : step.materialize)
-            if (Status m = materialize(k); !m.ok()) {
-                return Error(m.error().kind, "node '" + node.id + "' (" + type.name + "): " + m.error().message);
-            }
-        std::vector<std::optional<gpu::TextureRef>> inputs;
-        std::vector<std::optional<NodeGpuContext::ConstantInput>> constants;  // folded inputs read as operands
-        for (const auto& in : step.inputs) {
-            const ValueInfo* v = in ? plan.value(*in) : nullptr;
-            if (v && !unit && type.pixel && !live.count(*in) && readsAsConstant(*v)) {
-                inputs.push_back(std::nullopt);
-                const auto& c = *v->constant;
-                constants.push_back(NodeGpuContext::ConstantInput{{float(c[0]), float(c[1]), float(c[2]), float(c[3])}, v->size});
-                continue;
-            }
-            constants.push_back(std::nullopt);
-            if (in && !unit) inputs.push_back(live.at(*in));
-            else inputs.push_back(std::nullopt);
+Status Evaluator::runStep(const Graph& graph, const PlanStep& step, Run& run) {
+    const Plan& plan = *plan_;
+    const auto& nodes = graph.nodes();
+    DiskCache* disk = options_.diskCache;
+    const gpu::Format diskFormat = graph.settings().format;
+    const Node& node = nodes[step.node];
+    const NodeType& type = *node.type;
+    // A fused unit runs as one generated pass at its last step (graph/Fusion.h).
+    const FusedUnit* unit = step.fusedUnit >= 0 ? &plan.fused.at(std::size_t(step.fusedUnit)) : nullptr;
+    if (unit && &step != &plan.steps[std::size_t(unit->steps.back())]) return {};
+    for (auto k : step.materialize)
+        if (Status m = run.materialize(graph, plan, k); !m.ok()) {
+            return Error(m.error().kind, "node '" + node.id + "' (" + type.name + "): " + m.error().message);
         }
-        std::vector<gpu::TextureRef> outs;
-        for (std::size_t o = 0; o < step.outputs.size(); ++o) {
-            const ValueKey k = step.outputs[o];
-            if (!step.outputUsed[o]) {  // nobody reads it: not allocated (NodeType::optionalOutputs)
-                outs.push_back(gpu::TextureRef{});
-                continue;
-            }
-            if (step.inPlaceOf) {  // the output takes over a dying input's texture (PlanOptions::inPlace)
-                auto in = live.find(*step.inPlaceOf);
-                if (in == live.end()) {
-                    return Error(ErrorKind::Internal, "node '" + node.id + "': in-place input is not live");
-                }
-                if (in->second.decode) {  // the plan never writes over 8-bit texels (ValueInfo::keptAsBytes)
-                    return Error(ErrorKind::Internal, "node '" + node.id + "': in place of an 8-bit value");
-                }
-                live[k] = in->second;
-                outs.push_back(in->second);
-                handedOver = *step.inPlaceOf;  // still sampled by the step; dropped after it
-                continue;
-            }
-            auto t = backend_.acquireTexture(plan.value(k)->size, plan.settings.format);
-            if (!t.ok()) {
-                return Error(t.error().kind, "node '" + node.id + "' (" + type.name + "): " + t.error().message);
-            }
-            live[k] = *t;
-            outs.push_back(*t);
-            backend_.labelTexture(*t, type.outputs.size() > 1 ? node.id + "/" + type.outputs[o] : node.id);
-        }
-        if (step.outsideRegion) {
-            // Nothing of the node shows in its region: transparent there, no node pass.
-            for (const auto& o : outs) {
-                if (step.region.empty()) break;
-                if (!o.valid()) continue;
-                gpu::PassDesc clear;
-                clear.label = node.id + "/clear (outside region)";
-                clear.fragmentSource = "void main() { o_color = vec4(0.0); }\n";
-                clear.target = o;
-                clear.scissor = step.region;
-                Status cs = backend_.runPass(clear);
-                if (!cs.ok()) {
-                    return Error(cs.error().kind, "node '" + node.id + "' (" + type.name + "): " + cs.error().message);
-                }
-            }
-            for (auto k : step.releaseAfter) {
-                auto it = live.find(k);
-                if (it == live.end()) continue;
-                retire(plan, k, it->second);
-                live.erase(it);
-            }
+    std::vector<std::optional<gpu::TextureRef>> inputs;
+    std::vector<std::optional<NodeGpuContext::ConstantInput>> constants;  // folded inputs read as operands
+    for (const auto& in : step.inputs) {
+        const ValueInfo* v = in ? plan.value(*in) : nullptr;
+        if (v && !unit && type.pixel && !run.live.count(*in) && readsAsConstant(*v)) {
+            inputs.push_back(std::nullopt);
+            const auto& c = *v->constant;
+            constants.push_back(NodeGpuContext::ConstantInput{{float(c[0]), float(c[1]), float(c[2]), float(c[3])}, v->size});
             continue;
         }
-        if (!type.gpu) {
-            return Error(ErrorKind::Internal, "node '" + node.id + "' (" + type.name + ") has no GPU implementation");
+        constants.push_back(std::nullopt);
+        if (in && !unit) inputs.push_back(run.live.at(*in));
+        else inputs.push_back(std::nullopt);
+    }
+    std::vector<gpu::TextureRef> outs;
+    for (std::size_t o = 0; o < step.outputs.size(); ++o) {
+        const ValueKey k = step.outputs[o];
+        if (!step.outputUsed[o]) {  // nobody reads it: not allocated (NodeType::optionalOutputs)
+            outs.push_back(gpu::TextureRef{});
+            continue;
         }
-        Status st;
-        if (unit) {
-            // The unit's region is its output's region (the last step's).
-            std::optional<Rect> scissor;
-            if (!step.region.covers(outs.at(0).size)) scissor = step.region;
-            st = fusion::runUnit(graph, plan, *unit, [&](ValueKey k) { return live.at(k); }, outs.at(0), backend_,
-                                 scissor);
-            // Every member counts as executed (in execution order), though the unit is one pass.
-            for (int s : unit->steps) {
-                const std::string& id = nodes[plan.steps[std::size_t(s)].node].id;
-                ++executionCounts_[id];
-                stats_.executedNodes.push_back(id);
+        if (step.inPlaceOf) {  // the output takes over a dying input's texture (PlanOptions::inPlace)
+            auto in = run.live.find(*step.inPlaceOf);
+            if (in == run.live.end()) {
+                return Error(ErrorKind::Internal, "node '" + node.id + "': in-place input is not run.live");
             }
-        } else {
-            ParamSet params = node.paramSet(plan.settings.frame);
-            NodeGpuContext ctx(node.id, params, inputs, outs, backend_, plan.settings, graph.baseDir());
-            ctx.setServices(services_);
-            ctx.setConstantInputs(std::move(constants));
-            std::vector<bool> keep(step.outputs.size(), false);  // planned 8-bit (PlanOptions::keepBytes)
-            for (std::size_t o = 0; o < step.outputs.size(); ++o)
-                keep[o] = outs[o].valid() && plan.value(step.outputs[o])->keptAsBytes &&
-                          !(disk && diskCacheWorthy(graph, plan, step, *plan.value(step.outputs[o])));
-            ctx.allowKeepingBytes(std::move(keep));
-            if (!outs.empty() && !step.region.covers(outs[0].size))
-                ctx.setRegion(step.region, step.scratchRegion, type.scissorOutputs);
-            std::vector<std::uint64_t> inputHashes;  // writers stamp them into file headers
-            for (const auto& in : step.inputs) inputHashes.push_back(in ? plan.value(*in)->hash : 0);
-            ctx.setInputHashes(std::move(inputHashes));
-            st = type.gpu(ctx);
-            for (std::size_t o = 0; st.ok() && o < step.outputs.size(); ++o)
-                if (auto kept = ctx.takeKeptBytes(o)) live[step.outputs[o]] = *kept;  // outs[o] went back (keepBytes)
-            ++executionCounts_[node.id];
-            stats_.executedNodes.push_back(node.id);
-        }
-        if (!st.ok()) {
-            return Error(st.error().kind, "node '" + node.id + "' (" + type.name + "): " + st.error().message);
-        }
-        if (disk)  // values worth keeping across processes go to disk as soon as they exist
-            for (auto k : step.outputs) {
-                const ValueInfo* v = plan.value(k);
-                auto it = live.find(k);
-                if (!v || it == live.end() || !diskCacheWorthy(graph, plan, step, *v) || disk->has(v->hash, diskFormat))
-                    continue;
-                auto img = backend_.download(it->second);
-                if (img.ok() && disk->store(v->hash, diskFormat, *img).ok()) ++stats_.diskStores;
+            if (in->second.decode) {  // the plan never writes over 8-bit texels (ValueInfo::keptAsBytes)
+                return Error(ErrorKind::Internal, "node '" + node.id + "': in place of an 8-bit value");
             }
-        if (handedOver) {  // its texture is the output's now
-            live.erase(*handedOver);
-            handedOver.reset();
+            run.live[k] = in->second;
+            outs.push_back(in->second);
+            run.handedOver = *step.inPlaceOf;  // still sampled by the step; dropped after it
+            continue;
+        }
+        auto t = backend_.acquireTexture(plan.value(k)->size, plan.settings.format);
+        if (!t.ok()) {
+            return Error(t.error().kind, "node '" + node.id + "' (" + type.name + "): " + t.error().message);
+        }
+        run.live[k] = *t;
+        outs.push_back(*t);
+        backend_.labelTexture(*t, type.outputs.size() > 1 ? node.id + "/" + type.outputs[o] : node.id);
+    }
+    if (step.outsideRegion) {
+        // Nothing of the node shows in its region: transparent there, no node pass.
+        for (const auto& o : outs) {
+            if (step.region.empty()) break;
+            if (!o.valid()) continue;
+            gpu::PassDesc clear;
+            clear.label = node.id + "/clear (outside region)";
+            clear.fragmentSource = "void main() { o_color = vec4(0.0); }\n";
+            clear.target = o;
+            clear.scissor = step.region;
+            Status cs = backend_.runPass(clear);
+            if (!cs.ok()) {
+                return Error(cs.error().kind, "node '" + node.id + "' (" + type.name + "): " + cs.error().message);
+            }
         }
         for (auto k : step.releaseAfter) {
-            auto it = live.find(k);
-            if (it == live.end()) continue;
+            auto it = run.live.find(k);
+            if (it == run.live.end()) continue;
             retire(plan, k, it->second);
-            live.erase(it);
+            run.live.erase(it);
         }
+        return {};
     }
+    if (!type.gpu) {
+        return Error(ErrorKind::Internal, "node '" + node.id + "' (" + type.name + ") has no GPU implementation");
+    }
+    Status st;
+    if (unit) {
+        // The unit's region is its output's region (the last step's).
+        std::optional<Rect> scissor;
+        if (!step.region.covers(outs.at(0).size)) scissor = step.region;
+        st = fusion::runUnit(graph, plan, *unit, [&](ValueKey k) { return run.live.at(k); }, outs.at(0), backend_,
+                             scissor);
+        // Every member counts as executed (in execution order), though the unit is one pass.
+        for (int s : unit->steps) {
+            const std::string& id = nodes[plan.steps[std::size_t(s)].node].id;
+            ++executionCounts_[id];
+            stats_.executedNodes.push_back(id);
+        }
+    } else {
+        ParamSet params = node.paramSet(plan.settings.frame);
+        NodeGpuContext ctx(node.id, params, inputs, outs, backend_, plan.settings, graph.baseDir());
+        ctx.setServices(services_);
+        ctx.setConstantInputs(std::move(constants));
+        std::vector<bool> keep(step.outputs.size(), false);  // planned 8-bit (PlanOptions::keepBytes)
+        for (std::size_t o = 0; o < step.outputs.size(); ++o)
+            keep[o] = outs[o].valid() && plan.value(step.outputs[o])->keptAsBytes &&
+                      !(disk && diskCacheWorthy(graph, plan, step, *plan.value(step.outputs[o])));
+        ctx.allowKeepingBytes(std::move(keep));
+        if (!outs.empty() && !step.region.covers(outs[0].size))
+            ctx.setRegion(step.region, step.scratchRegion, type.scissorOutputs);
+        std::vector<std::uint64_t> inputHashes;  // writers stamp them into file headers
+        for (const auto& in : step.inputs) inputHashes.push_back(in ? plan.value(*in)->hash : 0);
+        ctx.setInputHashes(std::move(inputHashes));
+        st = type.gpu(ctx);
+        for (std::size_t o = 0; st.ok() && o < step.outputs.size(); ++o)
+            if (auto kept = ctx.takeKeptBytes(o)) run.live[step.outputs[o]] = *kept;  // outs[o] went back (keepBytes)
+        ++executionCounts_[node.id];
+        stats_.executedNodes.push_back(node.id);
+    }
+    if (!st.ok()) {
+        return Error(st.error().kind, "node '" + node.id + "' (" + type.name + "): " + st.error().message);
+    }
+    if (disk)  // values worth keeping across processes go to disk as soon as they exist
+        for (auto k : step.outputs) {
+            const ValueInfo* v = plan.value(k);
+            auto it = run.live.find(k);
+            if (!v || it == run.live.end() || !diskCacheWorthy(graph, plan, step, *v) || disk->has(v->hash, diskFormat))
+                continue;
+            auto img = backend_.download(it->second);
+            if (img.ok() && disk->store(v->hash, diskFormat, *img).ok()) ++stats_.diskStores;
+        }
+    if (run.handedOver) {  // its texture is the output's now
+        run.live.erase(*run.handedOver);
+        run.handedOver.reset();
+    }
+    for (auto k : step.releaseAfter) {
+        auto it = run.live.find(k);
+        if (it == run.live.end()) continue;
+        retire(plan, k, it->second);
+        run.live.erase(it);
+    }
+    return {};
+}
 
+// The requested outputs stay readable (read(), texture()) until the next evaluate().
+Status Evaluator::holdOutputs(const Graph& graph, Run& run) {
+    const Plan& plan = *plan_;
+    const auto& nodes = graph.nodes();
     for (auto k : plan.materializeOutputs)
-        if (Status m = materialize(k); !m.ok()) {
+        if (Status m = run.materialize(graph, plan, k); !m.ok()) {
             return m.error();
         }
     for (std::size_t o = 0; o < plan.outputs.size(); ++o) {
         ValueKey k = plan.outputs[o];
-        auto it = live.find(k);
-        if (it != live.end()) {
+        auto it = run.live.find(k);
+        if (it != run.live.end()) {
             held_[k] = it->second;
-            live.erase(it);
+            run.live.erase(it);
         }
         if (held_.count(k)) {
             const std::string& name = plan.outputNames[o];
@@ -339,13 +377,7 @@ Status Evaluator::evaluate(const Graph& graph, const std::vector<PortRef>& outpu
             if (n.type->outputs.at(0) == name.substr(dot + 1)) heldNames_[n.id] = k;  // "node" = first output
         }
     }
-    releaseAll();  // nothing should be left; be safe
-
-    auto bs = backend_.stats();
-    stats_.passes = bs.passes - passesBefore;
-    stats_.peakLiveTextures = bs.peakLiveTextures;
-    stats_.peakLiveBytes = bs.peakLiveBytes;
-    stats_.timings = backend_.takeTimings();
+    run.releaseAll();  // nothing should be left; be safe
     return {};
 }
 

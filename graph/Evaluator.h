@@ -131,6 +131,11 @@ public:
     const std::map<std::string, int>& executionCounts() const { return executionCounts_; }
 
 private:
+    struct Run;  // one evaluate(): its live textures and disk lookups (Evaluator.cpp)
+    Status planFor(const Graph& graph, const std::vector<PortRef>& outputs, Run& run);
+    Status takeCacheHits(Run& run);
+    Status runStep(const Graph& graph, const PlanStep& step, Run& run);
+    Status holdOutputs(const Graph& graph, Run& run);
     void releaseHeld();
 
     gpu::Backend& backend_;
