@@ -652,12 +652,18 @@ void GlBackend::trimLutCache() {
     }
 }
 
-Status GlBackend::runPass(const PassDesc& pass) {
-    DebugGroup group(pass.label, maxLabelLength_);
-    const std::string& label = pass.label;
-    if (!pass.target.valid()) return Error(ErrorKind::Internal, "pass '" + label + "': no target texture");
+// Whether a pass samples the texture it renders into (an in-place pass).
+static bool samplesItsTarget(const PassDesc& pass) {
     bool samplesTarget = false;
     for (const auto& s : pass.samplers) samplesTarget |= s.texture.id == pass.target.id;
+    return samplesTarget;
+}
+
+// What a pass description must satisfy before any GL call; the errors name the pass.
+Status GlBackend::checkPass(const PassDesc& pass) const {
+    const std::string& label = pass.label;
+    if (!pass.target.valid()) return Error(ErrorKind::Internal, "pass '" + label + "': no target texture");
+    const bool samplesTarget = samplesItsTarget(pass);
     if (samplesTarget && !pass.readsTargetAtOwnPixel)
         return Error(ErrorKind::Internal, "pass '" + label + "': samples its own target (feedback loop)");
     if (samplesTarget && (pass.quads || pass.blend.enabled || pass.clear))
@@ -682,6 +688,41 @@ Status GlBackend::runPass(const PassDesc& pass) {
     if (units > std::size_t(maxTextureUnits_))
         return Error(ErrorKind::Execution, "pass '" + label + "': needs " + std::to_string(units) +
                                                " texture units, the GPU has " + std::to_string(maxTextureUnits_));
+    return {};
+}
+
+// The instanced quads of a pass: per-instance floats streamed into attributes 0..3.
+void GlBackend::drawInstancedQuads(const QuadInstances& quads) {
+    const int stride = quads.floatsPerInstance;
+    const std::size_t bytes = std::size_t(quads.count) * std::size_t(stride) * sizeof(float);
+    glBindVertexArray(quadVao_.id());
+    glBindBuffer(GL_ARRAY_BUFFER, instanceBuffer_.id());
+    // Orphan and refill: a fresh store each pass, so an earlier draw never waits on this one.
+    if (bytes > instanceBufferBytes_) instanceBufferBytes_ = bytes;
+    glBufferData(GL_ARRAY_BUFFER, GLsizeiptr(instanceBufferBytes_), nullptr, GL_STREAM_DRAW);
+    glBufferSubData(GL_ARRAY_BUFFER, 0, GLsizeiptr(bytes), quads.data.data());
+    for (int k = 0; k < 4; ++k) {
+        const int components = std::min(4, stride - 4 * k);
+        if (components <= 0) {
+            glDisableVertexAttribArray(GLuint(k));
+            glVertexAttrib4f(GLuint(k), 0.f, 0.f, 0.f, 1.f);
+            continue;
+        }
+        glEnableVertexAttribArray(GLuint(k));
+        glVertexAttribPointer(GLuint(k), components, GL_FLOAT, GL_FALSE, GLsizei(stride * sizeof(float)),
+                              reinterpret_cast<const void*>(std::size_t(4 * k) * sizeof(float)));
+        glVertexAttribDivisor(GLuint(k), 1);
+    }
+    glDrawArraysInstanced(GL_TRIANGLES, 0, 6, quads.count);
+    glBindBuffer(GL_ARRAY_BUFFER, 0);
+}
+
+Status GlBackend::runPass(const PassDesc& pass) {
+    DebugGroup group(pass.label, maxLabelLength_);
+    const std::string& label = pass.label;
+    GOUACHE_TRY(checkPass(pass));
+    const bool samplesTarget = samplesItsTarget(pass);
+    const QuadInstances* quads = pass.quads ? &*pass.quads : nullptr;
     auto prog = quads ? programs_.getQuads(quads->vertexSource, pass.fragmentSource, label)
                       : programs_.get(pass.fragmentSource, label);
     if (!prog.ok()) {
@@ -752,28 +793,7 @@ Status GlBackend::runPass(const PassDesc& pass) {
         glBindVertexArray(vao_.id());
         glDrawArrays(GL_TRIANGLES, 0, 3);
     } else if (quads->count > 0) {
-        const int stride = quads->floatsPerInstance;
-        const std::size_t bytes = std::size_t(quads->count) * std::size_t(stride) * sizeof(float);
-        glBindVertexArray(quadVao_.id());
-        glBindBuffer(GL_ARRAY_BUFFER, instanceBuffer_.id());
-        // Orphan and refill: a fresh store each pass, so an earlier draw never waits on this one.
-        if (bytes > instanceBufferBytes_) instanceBufferBytes_ = bytes;
-        glBufferData(GL_ARRAY_BUFFER, GLsizeiptr(instanceBufferBytes_), nullptr, GL_STREAM_DRAW);
-        glBufferSubData(GL_ARRAY_BUFFER, 0, GLsizeiptr(bytes), quads->data.data());
-        for (int k = 0; k < 4; ++k) {
-            const int components = std::min(4, stride - 4 * k);
-            if (components <= 0) {
-                glDisableVertexAttribArray(GLuint(k));
-                glVertexAttrib4f(GLuint(k), 0.f, 0.f, 0.f, 1.f);
-                continue;
-            }
-            glEnableVertexAttribArray(GLuint(k));
-            glVertexAttribPointer(GLuint(k), components, GL_FLOAT, GL_FALSE, GLsizei(stride * sizeof(float)),
-                                  reinterpret_cast<const void*>(std::size_t(4 * k) * sizeof(float)));
-            glVertexAttribDivisor(GLuint(k), 1);
-        }
-        glDrawArraysInstanced(GL_TRIANGLES, 0, 6, quads->count);
-        glBindBuffer(GL_ARRAY_BUFFER, 0);
+        drawInstancedQuads(*quads);
     }
     if (pass.blend.enabled) glDisable(GL_BLEND);
     if (pass.scissor) glDisable(GL_SCISSOR_TEST);

@@ -70,6 +70,8 @@ public:
 private:
     GlBackend() = default;
     Result<TextureRef> createTexture(Size size, Format format);
+    Status checkPass(const PassDesc& pass) const;
+    void drawInstancedQuads(const QuadInstances& quads);
     GLuint sampler(Filter f, Wrap w);
     // Turns pending GL errors and debug messages into one error naming `what`.
     Status check(const std::string& what);
