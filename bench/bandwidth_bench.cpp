@@ -83,7 +83,8 @@ int main(int argc, char** argv) {
             must(gl.runPass(fill));
             gpu::PassDesc copy;
             copy.label = "pass";
-            copy.fragmentSource = "uniform sampler2D u_src;\nvoid main() { o_color = texelFetch(u_src, ivec2(gl_FragCoord.xy), 0); }";
+            copy.fragmentSource =
+                "uniform sampler2D u_src;\nvoid main() { o_color = texelFetch(u_src, ivec2(gl_FragCoord.xy), 0); }";
             copy.samplers = {{"u_src", *a}};
             copy.target = *b;
             std::vector<double> passMs, copyMs;
@@ -101,13 +102,14 @@ int main(int argc, char** argv) {
             const double pg = p > 0 ? bytes / (p * 1e-3) / 1e9 : 0, dg = d > 0 ? bytes / (d * 1e-3) / 1e9 : 0;
             const char* fmt = gpu::formatName(f);
             char line[256];
-            std::snprintf(line, sizeof line, "%d,%s,%.3f,%.3f,%.2f,%.2f,%.3f\n", size, fmt, p, d, pg, dg, dg > 0 ? pg / dg : 0);
-            csv << line;
-            std::snprintf(line, sizeof line, "| %d² | %s | %.3f | %.3f | %.2f | %.2f | %.2f |\n", size, fmt, p, d, pg, dg,
+            std::snprintf(line, sizeof line, "%d,%s,%.3f,%.3f,%.2f,%.2f,%.3f\n", size, fmt, p, d, pg, dg,
                           dg > 0 ? pg / dg : 0);
+            csv << line;
+            std::snprintf(line, sizeof line, "| %d² | %s | %.3f | %.3f | %.2f | %.2f | %.2f |\n", size, fmt, p, d, pg,
+                          dg, dg > 0 ? pg / dg : 0);
             md << line;
-            std::printf("bandwidth %d² %s: pass %.3f ms (%.2f GB/s), device copy %.3f ms (%.2f GB/s), ratio %.2f\n", size,
-                        fmt, p, pg, d, dg, dg > 0 ? pg / dg : 0);
+            std::printf("bandwidth %d² %s: pass %.3f ms (%.2f GB/s), device copy %.3f ms (%.2f GB/s), ratio %.2f\n",
+                        size, fmt, p, pg, d, dg, dg > 0 ? pg / dg : 0);
             gl.releaseTexture(*a);
             gl.releaseTexture(*b);
         }

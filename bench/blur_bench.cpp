@@ -213,10 +213,11 @@ int main(int argc, char** argv) {
                         r.psnr = it->second.psnr;
                         r.errorFrom = it->second.errorFrom;
                     }
-                    std::printf("%-9s %-5s %4d² sigma %5.1f  gpu %9.3f ms  wall %9.3f ms  max abs %.3g  rms %.3g  "
-                                "PSNR %.1f  [%s]\n",
-                                alg.c_str(), r.format.c_str(), n, sigma, r.gpuMs, r.wallMs, r.maxAbs, r.rms, r.psnr,
-                                r.note.c_str());
+                    std::printf(
+                        "%-9s %-5s %4d² sigma %5.1f  gpu %9.3f ms  wall %9.3f ms  max abs %.3g  rms %.3g  "
+                        "PSNR %.1f  [%s]\n",
+                        alg.c_str(), r.format.c_str(), n, sigma, r.gpuMs, r.wallMs, r.maxAbs, r.rms, r.psnr,
+                        r.note.c_str());
                     std::fflush(stdout);
                     rows.push_back(r);
                 }
@@ -232,8 +233,8 @@ int main(int argc, char** argv) {
         csv << "algorithm,format,size,sigma,gpu_ms,wall_ms,max_abs,rms,psnr_db,error_from,note\n";
         for (const auto& r : rows)
             csv << r.algorithm << "," << r.format << "," << r.size << "," << r.sigma << "," << r.gpuMs << ","
-                << r.wallMs << "," << r.maxAbs << "," << r.rms << "," << r.psnr << "," << r.errorFrom << ",\""
-                << r.note << "\"\n";
+                << r.wallMs << "," << r.maxAbs << "," << r.rms << "," << r.psnr << "," << r.errorFrom << ",\"" << r.note
+                << "\"\n";
     }
     {
         std::ofstream md(out + "/blur.md");

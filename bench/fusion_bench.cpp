@@ -66,7 +66,9 @@ Chain curves() {
              {"blend_equation", "fg", "bg", {{"equation", std::string("subtract")}}},
              {"gamma", "in", nullptr, {}}},
             "gamma",
-            [](double e) { return ParamValue(std::vector<double>{2.0 + e, 2.0 + e, 2.0 + e}); }};
+            [](double e) {
+                return ParamValue(std::vector<double>{2.0 + e, 2.0 + e, 2.0 + e});
+            }};
 }
 
 // pattern a → blend(multiply) → over → porter_duff(src_atop) → blend(screen) → blend_equation(add)
@@ -164,17 +166,28 @@ int main(int argc, char** argv) {
         double cheapest, mean, dearest, fused;
     };
     std::vector<Members> members;  // the unfused chains' own passes, one per node
-    std::map<int, double> rawMs;    // fetch + write only, per size
+    std::map<int, double> rawMs;   // fetch + write only, per size
     const std::vector<Chain> chains{curves(), compositing()};
-    const char* kRawPass = "uniform sampler2D u_in;\n"
-                           "void main() { o_color = texelFetch(u_in, ivec2(gl_FragCoord.xy), 0); }\n";
+    const char* kRawPass =
+        "uniform sampler2D u_in;\n"
+        "void main() { o_color = texelFetch(u_in, ivec2(gl_FragCoord.xy), 0); }\n";
     for (int n : sizes) {
         std::vector<Case> cases;
         for (const Chain& ch : chains) {
-            cases.push_back({ch.name, std::string("one pass (") + ch.steps[0].type + ")", "s0", chainGraph(n, ch, 1),
-                             false, nullptr, {}, {}, 0, {}, &ch});
+            cases.push_back({ch.name,
+                             std::string("one pass (") + ch.steps[0].type + ")",
+                             "s0",
+                             chainGraph(n, ch, 1),
+                             false,
+                             nullptr,
+                             {},
+                             {},
+                             0,
+                             {},
+                             &ch});
             cases.push_back({ch.name, "8 nodes fused", "s7", chainGraph(n, ch, 8), true, nullptr, {}, {}, 0, {}, &ch});
-            cases.push_back({ch.name, "8 nodes unfused", "s7", chainGraph(n, ch, 8), false, nullptr, {}, {}, 0, {}, &ch});
+            cases.push_back(
+                {ch.name, "8 nodes unfused", "s7", chainGraph(n, ch, 8), false, nullptr, {}, {}, 0, {}, &ch});
         }
         for (auto& c : cases) {
             EvaluatorOptions o;
@@ -233,11 +246,15 @@ int main(int argc, char** argv) {
             const double base = median(cases[k].gpuMs);
             for (std::size_t j = k; j < k + 3; ++j) {
                 Case& c = cases[j];
-                Row row{n, c.chainName, c.name, c.passes, median(c.gpuMs), median(c.wallMs),
+                Row row{n,
+                        c.chainName,
+                        c.name,
+                        c.passes,
+                        median(c.gpuMs),
+                        median(c.wallMs),
                         base > 0 ? median(c.gpuMs) / base : 0};
-                std::printf("%5d  %-12s %-18s %2llu pass(es)  GPU %9.3f ms  (%.2fx one pass)\n", n,
-                            c.chainName.c_str(), c.name.c_str(), static_cast<unsigned long long>(row.passes),
-                            row.gpuMs, row.ratio);
+                std::printf("%5d  %-12s %-18s %2llu pass(es)  GPU %9.3f ms  (%.2fx one pass)\n", n, c.chainName.c_str(),
+                            c.name.c_str(), static_cast<unsigned long long>(row.passes), row.gpuMs, row.ratio);
                 rows.push_back(row);
             }
             // Each member's own pass, from the unfused evaluation's per-pass timer queries.
@@ -248,9 +265,10 @@ int main(int argc, char** argv) {
                 m.cheapest = *std::min_element(own.begin(), own.end());
                 m.dearest = *std::max_element(own.begin(), own.end());
                 for (double x : own) m.mean += x / double(own.size());
-                std::printf("%5d  %-12s members' own passes: cheapest %.3f, mean %.3f, dearest %.3f ms; fused = "
-                            "%.2fx the mean\n",
-                            n, m.chain.c_str(), m.cheapest, m.mean, m.dearest, m.mean > 0 ? m.fused / m.mean : 0.0);
+                std::printf(
+                    "%5d  %-12s members' own passes: cheapest %.3f, mean %.3f, dearest %.3f ms; fused = "
+                    "%.2fx the mean\n",
+                    n, m.chain.c_str(), m.cheapest, m.mean, m.dearest, m.mean > 0 ? m.fused / m.mean : 0.0);
             }
             members.push_back(m);
         }
@@ -281,7 +299,9 @@ int main(int argc, char** argv) {
     {
         std::ifstream load("/proc/loadavg");
         std::string l1;
-        if (load >> l1) md << "Load average (1 min) when the run ended: " << l1 << " on " << std::thread::hardware_concurrency() << " cores.\n\n";
+        if (load >> l1)
+            md << "Load average (1 min) when the run ended: " << l1 << " on " << std::thread::hardware_concurrency()
+               << " cores.\n\n";
     }
     md << "| size | chain | case | passes | GPU ms | wall ms | × one pass |\n|---:|---|---|---:|---:|---:|---:|\n";
     char buf[320];

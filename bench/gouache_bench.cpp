@@ -12,9 +12,9 @@
 // --sizes: square image sizes. Every case runs at the smallest; cases marked `big` (one or a few
 // variants per node type) also run at the larger sizes, to keep a full run near 10 minutes on a
 // 2-core llvmpipe machine. --ref-sizes: sizes at which the fp64 reference is computed (default: the
-// smallest; the reference is the slow part, and the error of these nodes hardly depends on size). --skip: node types left out (e.g.
-// `blur`, which bench/blur_bench sweeps on its own). --filter: only cases whose "node variant"
-// contains TEXT.
+// smallest; the reference is the slow part, and the error of these nodes hardly depends on size). --skip: node types
+// left out (e.g. `blur`, which bench/blur_bench sweeps on its own). --filter: only cases whose "node variant" contains
+// TEXT.
 #include <OpenColorIO/OpenColorIO.h>
 
 #include <algorithm>
@@ -23,14 +23,14 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
-#include <thread>
-#include <ctime>
 #include <functional>
 #include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "bench/RunStamp.h"
@@ -75,7 +75,8 @@ std::vector<double> subdividedPath(const std::vector<std::array<double, 3>>& cor
     std::vector<double> pts;
     for (std::size_t s = 0; s + 1 < corners.size(); ++s)
         for (int k = 0; k < pieces[s]; ++k)
-            for (int j = 0; j < 3; ++j) pts.push_back(corners[s][j] + (corners[s + 1][j] - corners[s][j]) * k / pieces[s]);
+            for (int j = 0; j < 3; ++j)
+                pts.push_back(corners[s][j] + (corners[s + 1][j] - corners[s][j]) * k / pieces[s]);
     pts.insert(pts.end(), corners.back().begin(), corners.back().end());
     return pts;
 }
@@ -156,9 +157,10 @@ std::string strokesJson(int n, int dabs, const char* extra, brush::StrokeKind ki
     std::ostringstream s;
     s.precision(17);
     s << "[{\"points\": [";
-    for (std::size_t i = 0; i < pts.size(); ++i) s << (i ? ", " : "") << "[" << pts[i].first << ", " << pts[i].second << "]";
-    s << "], \"radius\": " << r << ", \"spacing\": " << spacing << ", \"hardness\": 0.4, \"pressure\": \"none\"" << extra
-      << "}]";
+    for (std::size_t i = 0; i < pts.size(); ++i)
+        s << (i ? ", " : "") << "[" << pts[i].first << ", " << pts[i].second << "]";
+    s << "], \"radius\": " << r << ", \"spacing\": " << spacing << ", \"hardness\": 0.4, \"pressure\": \"none\""
+      << extra << "}]";
     // The variant names the dab count: hold the geometry to it.
     auto strokes = brush::parseStrokes(s.str(), kind);
     if (!strokes.ok() || int(brush::placeDabs(*strokes).size()) != dabs) {
@@ -203,8 +205,10 @@ std::vector<Case> cases() {
     for (int r : {2, 16})
         c.push_back(unary("filter", "box_blur", "r=" + std::to_string(r), r == 16, param("radius", std::int64_t(r))));
     for (int it : {1, 8}) {
-        c.push_back(unary("filter", "smooth", std::to_string(it) + " iter", it == 8, param("iterations", std::int64_t(it))));
-        c.push_back(unary("filter", "sharpen", std::to_string(it) + " iter", it == 1, param("iterations", std::int64_t(it))));
+        c.push_back(
+            unary("filter", "smooth", std::to_string(it) + " iter", it == 8, param("iterations", std::int64_t(it))));
+        c.push_back(
+            unary("filter", "sharpen", std::to_string(it) + " iter", it == 1, param("iterations", std::int64_t(it))));
     }
     c.push_back(unary("filter", "unsharp_mask", "r=2", true, params({{"radius", 2.0}, {"amount", 1.5}})));
     c.push_back(unary("filter", "convolve", "3x3 2-D", false, param("kernel", std::string("0 -1 0  -1 5 -1  0 -1 0"))));
@@ -217,7 +221,8 @@ std::vector<Case> cases() {
                 sep += std::to_string(b[j] * b[i]) + " ";
                 full += std::to_string(b[j] * b[i] + (i == 3 && j == 3 ? 1000 : 0)) + " ";
             }
-        c.push_back(unary("filter", "convolve", "7x7 separable", false, params({{"kernel", sep}, {"normalize", true}})));
+        c.push_back(
+            unary("filter", "convolve", "7x7 separable", false, params({{"kernel", sep}, {"normalize", true}})));
         c.push_back(unary("filter", "convolve", "7x7 2-D", true, params({{"kernel", full}, {"normalize", true}})));
     }
     c.push_back(unary("filter", "edge_detect", "gradient", false, param("mode", std::string("gradient"))));
@@ -238,9 +243,9 @@ std::vector<Case> cases() {
     for (const char* op : {"clear", "src", "dst", "src_over", "dst_over", "src_in", "dst_in", "src_out", "dst_out",
                            "src_atop", "dst_atop", "xor", "plus"})
         c.push_back(binary("blend", "porter_duff", op, std::string(op) == "xor", param("operator", std::string(op))));
-    for (const char* m : {"normal", "multiply", "screen", "overlay", "darken", "lighten", "color_dodge", "color_burn",
-                          "hard_light", "soft_light", "difference", "exclusion", "hue", "saturation", "color",
-                          "luminosity"}) {
+    for (const char* m :
+         {"normal", "multiply", "screen", "overlay", "darken", "lighten", "color_dodge", "color_burn", "hard_light",
+          "soft_light", "difference", "exclusion", "hue", "saturation", "color", "luminosity"}) {
         std::string s = m;
         c.push_back(binary("blend", "blend", m, s == "multiply" || s == "soft_light" || s == "hue", param("mode", s)));
     }
@@ -252,16 +257,19 @@ std::vector<Case> cases() {
     c.push_back(unary("color", "degamma", "2.2", false, nullptr));
     c.push_back(unary("color", "srgb", "to-linear", false, param("direction", std::string("to-linear"))));
     c.push_back(unary("color", "srgb", "to-srgb", true, param("direction", std::string("to-srgb"))));
-    c.push_back(unary("color", "grade", "lift/gain", false,
-                      params({{"lift", std::vector<double>{0.05, 0.0, 0.02}}, {"gain", std::vector<double>{1.2, 0.9, 1.1}}})));
+    c.push_back(
+        unary("color", "grade", "lift/gain", false,
+              params({{"lift", std::vector<double>{0.05, 0.0, 0.02}}, {"gain", std::vector<double>{1.2, 0.9, 1.1}}})));
     c.push_back(unary("color", "grade", "lift/gain/gamma", true,
-                      params({{"lift", std::vector<double>{0.05, 0.0, 0.02}}, {"gain", std::vector<double>{1.2, 0.9, 1.1}},
+                      params({{"lift", std::vector<double>{0.05, 0.0, 0.02}},
+                              {"gain", std::vector<double>{1.2, 0.9, 1.1}},
                               {"gamma", std::vector<double>{1.3, 1.3, 1.3}}})));
     struct OcioSpace {
         const char* dst;
         const char* what;
     };
-    for (OcioSpace o : {OcioSpace{"ACEScg", "matrix"}, OcioSpace{"log", "1-D LUT"}, OcioSpace{"film-sRGB", "3-D LUT"}}) {
+    for (OcioSpace o :
+         {OcioSpace{"ACEScg", "matrix"}, OcioSpace{"log", "1-D LUT"}, OcioSpace{"film-sRGB", "3-D LUT"}}) {
         Case k = unary("color", "ocio", std::string("linear->") + o.dst + " (" + o.what + ")", true,
                        params({{"config", kOcioConfig}, {"src", std::string("linear")}, {"dst", std::string(o.dst)}}));
         k.ocioCpu = [o] { return ocioColorspace("linear", o.dst); };
@@ -286,15 +294,15 @@ std::vector<Case> cases() {
 
     // watercolor
     for (int d : {4, 16})
-        c.push_back({"watercolor", "watercolor", "3 layers, " + std::to_string(d) + " smoothings", d == 4,
-                     [d](Graph& g, int) {
-                         pattern(g, "a", 1);
-                         pattern(g, "b", 2);
-                         must(g.addNode("watercolor", "out"));
-                         must(g.connect({"a", ""}, "out", "shading"));
-                         must(g.connect({"b", ""}, "out", "noise"));
-                         must(g.setParam("out", "unlit_distortions", std::int64_t(d)));
-                     }});
+        c.push_back(
+            {"watercolor", "watercolor", "3 layers, " + std::to_string(d) + " smoothings", d == 4, [d](Graph& g, int) {
+                 pattern(g, "a", 1);
+                 pattern(g, "b", 2);
+                 must(g.addNode("watercolor", "out"));
+                 must(g.connect({"a", ""}, "out", "shading"));
+                 must(g.connect({"b", ""}, "out", "noise"));
+                 must(g.setParam("out", "unlit_distortions", std::int64_t(d)));
+             }});
     for (int layers : {1, 4})
         c.push_back({"watercolor", "glaze", std::to_string(layers) + (layers == 1 ? " layer" : " layers"), layers == 4,
                      [layers](Graph& g, int) {
@@ -326,8 +334,8 @@ std::vector<Case> cases() {
                          for (int i = 0; i < 4; ++i) {
                              std::string in = "in" + std::to_string(i), d = "dist" + std::to_string(i);
                              must(g.connect({"r" + std::to_string(i), ""}, "out", in));
-                             must(g.setParam("out", d, std::vector<double>{0.1 * i, 0.1 * i + 0.05, 0.1 * i + 0.1,
-                                                                          0.1 * i + 0.2}));
+                             must(g.setParam(
+                                 "out", d, std::vector<double>{0.1 * i, 0.1 * i + 0.05, 0.1 * i + 0.1, 0.1 * i + 0.2}));
                          }
                      }});
     }
@@ -336,23 +344,29 @@ std::vector<Case> cases() {
     // the ground as 4 key points or the same path cut into 64 (the same geometry: the same image);
     // "3-D": the path's corners at heights 0.2 to 1 (not in a plane: a 3-D grid).
     for (bool flat : {true, false})
-    for (int points : {4, 64}) {
-        c.push_back({"render_mix", "render_mix", std::string(flat ? "world, " : "world 3-D, ") + std::to_string(points) + " points", true, [points, flat](Graph& g, int) {
-                         for (int i = 0; i < 3; ++i) pattern(g, "r" + std::to_string(i), i + 1);
-                         pattern(g, "bg", 9);
-                         must(g.addNode("bench_positions", "P"));
-                         const double y[4] = {flat ? 0.0 : 0.2, flat ? 0.0 : 0.8, flat ? 0.0 : 0.3, flat ? 0.0 : 1.0};
-                         const int per = points == 4 ? 1 : 21;  // 3 · 21 + 1 = 64
-                         worldMix(g, subdividedPath({{-3.4, y[0], 3.2}, {-0.1, y[1], 1.6}, {1.9, y[2], -0.2}, {4.5, y[3], -1.8}},
-                                                    {per, per, per}),
-                                  {"r0", "r1", "r2"}, "bg");
-                     }});
-    }
+        for (int points : {4, 64}) {
+            c.push_back(
+                {"render_mix", "render_mix",
+                 std::string(flat ? "world, " : "world 3-D, ") + std::to_string(points) + " points", true,
+                 [points, flat](Graph& g, int) {
+                     for (int i = 0; i < 3; ++i) pattern(g, "r" + std::to_string(i), i + 1);
+                     pattern(g, "bg", 9);
+                     must(g.addNode("bench_positions", "P"));
+                     const double y[4] = {flat ? 0.0 : 0.2, flat ? 0.0 : 0.8, flat ? 0.0 : 0.3, flat ? 0.0 : 1.0};
+                     const int per = points == 4 ? 1 : 21;  // 3 · 21 + 1 = 64
+                     worldMix(
+                         g,
+                         subdividedPath({{-3.4, y[0], 3.2}, {-0.1, y[1], 1.6}, {1.9, y[2], -0.2}, {4.5, y[3], -1.8}},
+                                        {per, per, per}),
+                         {"r0", "r1", "r2"}, "bg");
+                 }});
+        }
 
     // The example graph's mix (graphs/render-mix.json) on its scene (256 x 160 whatever the size):
     // its 7 key points, or the same path cut into 64 (each segment into pieces by length).
     for (int points : {7, 64}) {
-        c.push_back({"render_mix", "render_mix", "world scene, " + std::to_string(points) + " points", false, [points](Graph& g, int) {
+        c.push_back({"render_mix", "render_mix", "world scene, " + std::to_string(points) + " points", false,
+                     [points](Graph& g, int) {
                          const std::string scene = std::string(GOUACHE_SOURCE_DIR) + "/graphs/assets/scene.exr";
                          auto read = [&](const std::string& id, const std::string& channels) {
                              must(g.addNode("read", id));
@@ -363,11 +377,17 @@ std::vector<Case> cases() {
                          read("diffuse", "diffuse.R,diffuse.G,diffuse.B");
                          read("N", "N.X,N.Y,N.Z");
                          read("P", "P.X,P.Y,P.Z");
-                         const std::vector<int> pieces = points == 7 ? std::vector<int>(6, 1)
-                                                                     : std::vector<int>{13, 9, 10, 11, 8, 12};  // 63 in all, about one per 0.17
+                         const std::vector<int> pieces =
+                             points == 7 ? std::vector<int>(6, 1)
+                                         : std::vector<int>{13, 9, 10, 11, 8, 12};  // 63 in all, about one per 0.17
                          worldMix(g,
-                                  subdividedPath({{-3.4, 0, 3.2}, {-1.6, 0, 1.9}, {-0.1, 0, 1.6}, {1.6, 0, 1.6},
-                                                  {1.9, 0, -0.2}, {2.6, 0, -1.4}, {4.5, 0, -1.8}},
+                                  subdividedPath({{-3.4, 0, 3.2},
+                                                  {-1.6, 0, 1.9},
+                                                  {-0.1, 0, 1.6},
+                                                  {1.6, 0, 1.6},
+                                                  {1.9, 0, -0.2},
+                                                  {2.6, 0, -1.4},
+                                                  {4.5, 0, -1.8}},
                                                  pieces),
                                   {"beauty", "diffuse", "N"}, "diffuse");
                      }});
@@ -376,14 +396,16 @@ std::vector<Case> cases() {
     // paint: cost per dab (radius n/32).
     for (int dabs : {10, 100, 1000})
         c.push_back(unary("paint", "brush", std::to_string(dabs) + " dabs", true, [dabs](Graph& g, int n) {
-            must(g.setParam("out", "strokes", JsonText{strokesJson(n, dabs, ", \"color\": [0.9, 0.3, 0.1, 1], \"opacity\": 0.6")}));
+            must(g.setParam("out", "strokes",
+                            JsonText{strokesJson(n, dabs, ", \"color\": [0.9, 0.3, 0.1, 1], \"opacity\": 0.6")}));
         }));
     c.push_back(unary("paint", "clone_brush", "100 dabs", true, [](Graph& g, int n) {
         must(g.setParam("out", "strokes", JsonText{strokesJson(n, 100, "", brush::StrokeKind::Clone)}));
         must(g.setParam("out", "offset", std::vector<double>{n / 16.0, n / 24.0}));
     }));
     c.push_back(unary("paint", "liquefy", "100 dabs", true, [](Graph& g, int n) {
-        must(g.setParam("out", "strokes", JsonText{strokesJson(n, 100, ", \"strength\": 0.5", brush::StrokeKind::Liquefy)}));
+        must(g.setParam("out", "strokes",
+                        JsonText{strokesJson(n, 100, ", \"strength\": 0.5", brush::StrokeKind::Liquefy)}));
     }));
     c.push_back(unary("transform", "crop", "centre half", false, [](Graph& g, int n) {
         must(g.setParam("out", "x", std::int64_t(n / 4)));
@@ -397,7 +419,8 @@ std::vector<Case> cases() {
     for (const Case& k : c) covered.push_back(k.name);
     for (const NodeType* t : test::testNodes().all()) {
         const bool one = t->inputs.size() == 1 && t->inputs[0].name == "in";
-        if (t->family == "test" || t->isSink() || !one || std::find(covered.begin(), covered.end(), t->name) != covered.end())
+        if (t->family == "test" || t->isSink() || !one ||
+            std::find(covered.begin(), covered.end(), t->name) != covered.end())
             continue;
         c.push_back(unary(t->family, t->name, "defaults", false, nullptr));
     }
@@ -409,7 +432,8 @@ std::vector<Case> cases() {
 // ray's point 1000 away.
 ImageF benchPositions(Size s) {
     ImageF img(s.width, s.height);
-    const double eye[3] = {0, 1.8, 7}, spheres[3][4] = {{-1.5, 0.6, 0.5, 0.6}, {0.8, 0.9, -0.8, 0.9}, {2.4, 0.5, 1.2, 0.5}};
+    const double eye[3] = {0, 1.8, 7},
+                 spheres[3][4] = {{-1.5, 0.6, 0.5, 0.6}, {0.8, 0.9, -0.8, 0.9}, {2.4, 0.5, 1.2, 0.5}};
     double f[3] = {0 - eye[0], 0.6 - eye[1], 0 - eye[2]};
     const double fl = std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
     for (double& v : f) v /= fl;
@@ -420,7 +444,8 @@ ImageF benchPositions(Size s) {
     const double th = std::tan(0.5 * 50.0 * 3.14159265358979 / 180.0), aspect = double(s.width) / s.height;
     for (int y = 0; y < s.height; ++y)
         for (int x = 0; x < s.width; ++x) {
-            const double sx = (2.0 * (x + 0.5) / s.width - 1.0) * th * aspect, sy = (1.0 - 2.0 * (y + 0.5) / s.height) * th;
+            const double sx = (2.0 * (x + 0.5) / s.width - 1.0) * th * aspect,
+                         sy = (1.0 - 2.0 * (y + 0.5) / s.height) * th;
             double d[3];
             for (int k = 0; k < 3; ++k) d[k] = f[k] + sx * r[k] + sy * u[k];
             const double dl = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
@@ -586,7 +611,9 @@ int main(int argc, char** argv) {
         all.push_back(std::move(c));
     }
     if (list) {
-        for (const Case& c : all) std::printf("%-10s %-14s %-28s%s\n", c.family.c_str(), c.name.c_str(), c.variant.c_str(), c.big ? " big" : "");
+        for (const Case& c : all)
+            std::printf("%-10s %-14s %-28s%s\n", c.family.c_str(), c.name.c_str(), c.variant.c_str(),
+                        c.big ? " big" : "");
         return 0;
     }
 
@@ -628,13 +655,15 @@ int main(int argc, char** argv) {
                     }
                     auto t0 = std::chrono::steady_clock::now();
                     must(ev.evaluate(g, {{"out", ""}}));  // waits for the timer queries, so the GPU is done
-                    wall.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+                    wall.push_back(
+                        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
                     double ms = 0;
                     for (const auto& t : ev.lastStats().timings)
                         if (t.label == "out" || t.label.rfind("out/", 0) == 0) ms += t.gpuMilliseconds;
                     gpu.push_back(ms);
                     if (hasInputs && ev.lastStats().executedNodes != std::vector<std::string>{"out"}) {
-                        std::fprintf(stderr, "gouache_bench: %s: a timed run evaluated more than the node\n", c.name.c_str());
+                        std::fprintf(stderr, "gouache_bench: %s: a timed run evaluated more than the node\n",
+                                     c.name.c_str());
                         return 1;
                     }
                 }
@@ -644,13 +673,15 @@ int main(int argc, char** argv) {
                     if (!ref) {
                         auto r = evaluateReference(g, {{"out", ""}});
                         if (!r.ok()) {
-                            std::fprintf(stderr, "gouache_bench: %s: reference: %s\n", c.name.c_str(), r.geterror().c_str());
+                            std::fprintf(stderr, "gouache_bench: %s: reference: %s\n", c.name.c_str(),
+                                         r.geterror().c_str());
                             return 1;
                         }
                         ref = std::move((*r)[0]);
                     }
                     if (!img.ok()) {
-                        std::fprintf(stderr, "gouache_bench: %s: readback: %s\n", c.name.c_str(), img.geterror().c_str());
+                        std::fprintf(stderr, "gouache_bench: %s: readback: %s\n", c.name.c_str(),
+                                     img.geterror().c_str());
                         return 1;
                     }
                     err = compare(img->pixels, ref->pixels);
@@ -688,8 +719,8 @@ int main(int argc, char** argv) {
     std::string sizeList, refList;
     for (int s : sizes) sizeList += (sizeList.empty() ? "" : ", ") + std::to_string(s) + "²";
     for (int s : refSizes) refList += (refList.empty() ? "" : ", ") + std::to_string(s) + "²";
-    md << "# Node run time against error\n\n" << stamp.line() << "  \nDevice: " << device
-       << "  \nSizes: " << sizeList
+    md << "# Node run time against error\n\n"
+       << stamp.line() << "  \nDevice: " << device << "  \nSizes: " << sizeList
        << " (every case at the smallest; one or a few variants per node type at the larger ones).  \n"
        << "GPU ms: median of " << reps
        << " timed runs after a warm-up, GL timer queries around the node's own passes. Wall ms: one evaluation of "
@@ -704,7 +735,8 @@ int main(int argc, char** argv) {
        << "Max rel error: max |GPU − reference| / max(1, |reference|), the measure a node's tolerance bounds; "
           "tolerance: the node's stated bound for the row's params and format (`gouache nodes`); a row above it is "
           "marked **over** (and fails bench/check_tolerances.py, run by the tests).\n\n"
-       << "| family | node | variant | format | size | GPU ms | wall ms | max abs error | RMS error | PSNR dB | max rel error | tolerance |\n"
+       << "| family | node | variant | format | size | GPU ms | wall ms | max abs error | RMS error | PSNR dB | max "
+          "rel error | tolerance |\n"
           "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n";
     for (const auto& r : rows)
         md << "| " << r.family << " | " << r.name << " | " << (r.variant.empty() ? "—" : r.variant) << " | " << r.format
@@ -713,7 +745,8 @@ int main(int argc, char** argv) {
            << (std::isnan(r.err.rms) ? "—" : num(r.err.rms, "%.3g")) << " | "
            << (std::isnan(r.err.psnr) ? "—" : num(r.err.psnr, "%.1f")) << " | "
            << (std::isnan(r.err.maxRel) ? "—" : num(r.err.maxRel, "%.3g")) << " | "
-           << (std::isnan(r.tolerance) ? "—" : num(r.tolerance, "%.3g") + (r.err.maxRel > r.tolerance ? " **over**" : ""))
+           << (std::isnan(r.tolerance) ? "—"
+                                       : num(r.tolerance, "%.3g") + (r.err.maxRel > r.tolerance ? " **over**" : ""))
            << " |\n";
     std::printf("wrote %s/nodes.csv and %s/nodes.md (%zu rows, %.0f s)\n", outDir.c_str(), outDir.c_str(), rows.size(),
                 seconds);

@@ -19,24 +19,30 @@ namespace fs = std::filesystem;
 
 void addBatchOptions(CLI::App* cmd, BatchArgs& a) {
     cmd->add_option("GRAPHS", a.graphs, "graph files (with --manifest: at most one, the default graph of the items)");
-    cmd->add_option("--manifest", a.manifest,
-                    "JSON list of items {\"name\", \"graph\", \"set\": {\"NODE.PARAM\": VALUE}, \"output\", \"frames\"}");
+    cmd->add_option(
+        "--manifest", a.manifest,
+        "JSON list of items {\"name\", \"graph\", \"set\": {\"NODE.PARAM\": VALUE}, \"output\", \"frames\"}");
     cmd->add_option("--set", a.sets, "override a param in every item: NODE.PARAM=VALUE");
-    cmd->add_option("--frames", a.frames.frames, "frames in Nuke's syntax (items without their own \"frames\")")->check(NonEmpty);
+    cmd->add_option("--frames", a.frames.frames, "frames in Nuke's syntax (items without their own \"frames\")")
+        ->check(NonEmpty);
     cmd->add_option("--start", a.frames.start, "first frame (with --end)");
     cmd->add_option("--end", a.frames.end, "last frame, inclusive (with --start)");
     cmd->add_option("--step", a.frames.step, "frame step with --start/--end");
-    cmd->add_flag("--skip-existing", a.skipExisting, "skip frames whose every output file exists and opens as an image");
-    cmd->add_option("--progress", a.progress, "bar (stderr), json (JSON lines on stdout) or none; default: bar on a terminal")
+    cmd->add_flag("--skip-existing", a.skipExisting,
+                  "skip frames whose every output file exists and opens as an image");
+    cmd->add_option("--progress", a.progress,
+                    "bar (stderr), json (JSON lines on stdout) or none; default: bar on a terminal")
         ->check(CLI::IsMember({"auto", "bar", "json", "none"}));
     cmd->add_flag("--no-io-threads", a.noAsyncIO, "read and write files on the GPU thread");
     cmd->add_option("--gpu", a.gpu, "EGL platform: auto, surfaceless, device or device:N");
     cmd->add_option("--cache-size", a.cacheMb, "result cache budget in MiB, shared by all items (default 512)")
         ->check(FiniteNonNegative);
     cmd->add_flag("-q,--quiet", a.quiet, "print only failures and the summary");
-    cmd->add_option("--allow-read", a.allowRead, "sandbox for every item: files may be read only under this folder (repeatable)")
+    cmd->add_option("--allow-read", a.allowRead,
+                    "sandbox for every item: files may be read only under this folder (repeatable)")
         ->check(NonEmpty);
-    cmd->add_option("--allow-write", a.allowWrite, "sandbox for every item: outputs may be written only under this folder (repeatable)")
+    cmd->add_option("--allow-write", a.allowWrite,
+                    "sandbox for every item: outputs may be written only under this folder (repeatable)")
         ->check(NonEmpty);
     cmd->add_option("--memory-limit", a.memoryLimit,
                     "texture memory each item's plan may take at its peak (8G, 512MiB, bytes); an item beyond it, or "
@@ -54,7 +60,9 @@ Result<std::vector<BatchItem>> loadManifest(const std::string& path, const std::
     nlohmann::json j = nlohmann::json::parse(ss.str(), nullptr, false);
     if (j.is_discarded()) return Error(ErrorKind::InvalidGraph, path + ": not valid JSON");
     const fs::path base = fs::absolute(path).parent_path();
-    auto here = [&](const std::string& p) { return fs::path(p).is_absolute() ? p : (base / p).lexically_normal().string(); };
+    auto here = [&](const std::string& p) {
+        return fs::path(p).is_absolute() ? p : (base / p).lexically_normal().string();
+    };
     // "allow_read" / "allow_write": lists of folder names.
     auto folders = [&](const nlohmann::json& v, const std::string& at, std::vector<std::string>& into) -> Status {
         if (!v.is_array()) return Error(ErrorKind::InvalidGraph, at + ": expected a list of folders");
@@ -77,7 +85,8 @@ Result<std::vector<BatchItem>> loadManifest(const std::string& path, const std::
         nlohmann::json list = std::move(j["items"]);
         j = std::move(list);
     }
-    if (!j.is_array()) return Error(ErrorKind::InvalidGraph, path + ": expected a JSON array of items (or {\"items\": [...]})");
+    if (!j.is_array())
+        return Error(ErrorKind::InvalidGraph, path + ": expected a JSON array of items (or {\"items\": [...]})");
     std::vector<BatchItem> items;
     for (std::size_t i = 0; i < j.size(); ++i) {
         const auto& e = j[i];
@@ -103,16 +112,17 @@ Result<std::vector<BatchItem>> loadManifest(const std::string& path, const std::
             } else if (k == "allow_read" || k == "allow_write") {
                 GOUACHE_TRY(folders(v, at + "/" + k, k == "allow_read" ? item.allowRead : item.allowWrite));
             } else if (k == "set") {
-                if (!v.is_object()) return Error(ErrorKind::InvalidGraph, at + "/set: expected {\"NODE.PARAM\": VALUE, ...}");
+                if (!v.is_object())
+                    return Error(ErrorKind::InvalidGraph, at + "/set: expected {\"NODE.PARAM\": VALUE, ...}");
                 for (auto s = v.begin(); s != v.end(); ++s) item.sets.push_back(s.key() + "=" + s.value().dump());
             } else {
                 return Error(ErrorKind::InvalidGraph,
-                             at + "/" + k + ": unknown key (expected name, graph, set, output, frames, allow_read, allow_write)");
+                             at + "/" + k +
+                                 ": unknown key (expected name, graph, set, output, frames, allow_read, allow_write)");
             }
         }
         if (item.graph.empty()) item.graph = defaultGraph;
-        if (item.graph.empty())
-            return Error(ErrorKind::Usage, at + ": no \"graph\" and no graph on the command line");
+        if (item.graph.empty()) return Error(ErrorKind::Usage, at + ": no \"graph\" and no graph on the command line");
         if (item.name.empty()) item.name = "item " + std::to_string(i + 1);
         items.push_back(std::move(item));
     }
@@ -127,7 +137,8 @@ int cmdBatch(const BatchArgs& a, const BatchLoader& load) {
     std::vector<BatchItem> items;
     if (!a.manifest.empty()) {
         if (a.graphs.size() > 1)
-            return reportError("", Error(ErrorKind::Usage, "with --manifest give at most one graph (the items' default)"));
+            return reportError("",
+                               Error(ErrorKind::Usage, "with --manifest give at most one graph (the items' default)"));
         auto m = loadManifest(a.manifest, a.graphs.empty() ? "" : a.graphs[0]);
         if (!m.ok()) return reportError("", m.error());
         items = std::move(*m);
@@ -205,7 +216,8 @@ int cmdBatch(const BatchArgs& a, const BatchLoader& load) {
                     so.quiet = quiet;
                     so.item = label;
                     // renderSequence drains every write before `g` goes out of scope.
-                    sum = renderSequence(*g, ev, [&](const Graph& gr) { return ev.evaluate(gr); }, so);
+                    sum = renderSequence(
+                        *g, ev, [&](const Graph& gr) { return ev.evaluate(gr); }, so);
                     for (const auto& e : sum.errors) reportError(item.graph + ": ", e);
                     code = worstExitCode(sum.errors);
                 }
@@ -215,20 +227,20 @@ int cmdBatch(const BatchArgs& a, const BatchLoader& load) {
         if (code == 0) ++ok;
         if (rank(code) > rank(worstCode)) worstCode = code;
         if (progress == ProgressMode::Json) {
-            nlohmann::ordered_json j{{"event", "item"}, {"item", label}, {"index", i + 1}, {"total", items.size()},
-                                     {"graph", item.graph}, {"status", code == 0 ? "ok" : "failed"},
-                                     {"exit_code", code}, {"rendered", sum.rendered}, {"skipped", sum.skipped},
-                                     {"elapsed", std::round(seconds * 1000.0) / 1000.0}};
+            nlohmann::ordered_json j{{"event", "item"},        {"item", label},
+                                     {"index", i + 1},         {"total", items.size()},
+                                     {"graph", item.graph},    {"status", code == 0 ? "ok" : "failed"},
+                                     {"exit_code", code},      {"rendered", sum.rendered},
+                                     {"skipped", sum.skipped}, {"elapsed", std::round(seconds * 1000.0) / 1000.0}};
             std::printf("%s\n", j.dump().c_str());
             std::fflush(stdout);
         } else if (!a.quiet || code != 0) {
             std::printf("batch %zu/%zu %s: %s (%d rendered, %d skipped, %.3f s)\n", i + 1, items.size(), label.c_str(),
-                        code == 0 ? "ok" : ("failed, exit " + std::to_string(code)).c_str(), sum.rendered,
-                        sum.skipped, seconds);
+                        code == 0 ? "ok" : ("failed, exit " + std::to_string(code)).c_str(), sum.rendered, sum.skipped,
+                        seconds);
         }
     }
-    if (progress != ProgressMode::Json)
-        std::printf("batch: %d of %zu item(s) ok\n", ok, items.size());
+    if (progress != ProgressMode::Json) std::printf("batch: %d of %zu item(s) ok\n", ok, items.size());
     return worstCode;
 }
 

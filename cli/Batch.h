@@ -39,7 +39,7 @@ struct BatchArgs {
     double cacheMb = kSequenceCacheMiB;
     bool quiet = false;
     std::vector<std::string> allowRead, allowWrite;  // the sandbox for every item
-    std::string memoryLimit;  // --memory-limit for every item's plan ("": the device's)
+    std::string memoryLimit;                         // --memory-limit for every item's plan ("": the device's)
 };
 
 void addBatchOptions(CLI::App* cmd, BatchArgs& args);

@@ -8,8 +8,8 @@
 #include <sys/wait.h>
 
 #include "cli/Sequence.h"
-#include "core/FramePattern.h"
 #include "cli/Validators.h"
+#include "core/FramePattern.h"
 
 namespace gouache::cli {
 
@@ -25,8 +25,10 @@ void addCommon(CLI::App* cmd, FarmArgs& a) {
     cmd->add_option("--size", a.size, "graph size WxH (as render --size)");
     cmd->add_option("--format", a.format, "working format: half or float")->check(CLI::IsMember({"half", "float"}));
     cmd->add_option("--gpu", a.gpu, "EGL platform of the tasks (as render --gpu)");
-    cmd->add_option("--allow-read", a.allowRead, "sandbox of every task (as render --allow-read; repeatable)")->check(NonEmpty);
-    cmd->add_option("--allow-write", a.allowWrite, "sandbox of every task (as render --allow-write; repeatable)")->check(NonEmpty);
+    cmd->add_option("--allow-read", a.allowRead, "sandbox of every task (as render --allow-read; repeatable)")
+        ->check(NonEmpty);
+    cmd->add_option("--allow-write", a.allowWrite, "sandbox of every task (as render --allow-write; repeatable)")
+        ->check(NonEmpty);
     cmd->add_option("--gouache", a.gouache, "the gouache executable the tasks run (default: this one, absolute path)");
 }
 
@@ -46,8 +48,10 @@ std::vector<std::string> renderCommand(const FarmArgs& a) {
     if (!a.size.empty()) cmd.insert(cmd.end(), {"--size", a.size});
     if (!a.format.empty()) cmd.insert(cmd.end(), {"--format", a.format});
     if (!a.gpu.empty()) cmd.insert(cmd.end(), {"--gpu", a.gpu});
-    for (const auto& d : a.allowRead) cmd.insert(cmd.end(), {"--allow-read", fs::absolute(d).lexically_normal().string()});
-    for (const auto& d : a.allowWrite) cmd.insert(cmd.end(), {"--allow-write", fs::absolute(d).lexically_normal().string()});
+    for (const auto& d : a.allowRead)
+        cmd.insert(cmd.end(), {"--allow-read", fs::absolute(d).lexically_normal().string()});
+    for (const auto& d : a.allowWrite)
+        cmd.insert(cmd.end(), {"--allow-write", fs::absolute(d).lexically_normal().string()});
     cmd.insert(cmd.end(), {"--skip-existing", "--progress", "json"});
     return cmd;
 }
@@ -103,7 +107,8 @@ std::string slurmScript(const FarmArgs& a, const FrameList& frames, const std::v
     s << "#!/bin/bash\n"
       << "# Written by `gouache farm slurm` (gouache " << GOUACHE_VERSION << "): " << describeFrames(frames) << " of "
       << fs::absolute(a.graph).lexically_normal().string() << ",\n"
-      << "# " << chunks.size() << " array task(s) of up to " << a.chunk << " frame(s). Task i renders CHUNKS[i]; a failed task is\n"
+      << "# " << chunks.size() << " array task(s) of up to " << a.chunk
+      << " frame(s). Task i renders CHUNKS[i]; a failed task is\n"
       << "# retried alone with `sbatch --array=i THIS_SCRIPT` (frames already written are skipped).\n"
       << "#SBATCH --job-name=" << a.jobName << "\n"
       << "#SBATCH --array=0-" << chunks.size() - 1 << "\n"
@@ -113,11 +118,13 @@ std::string slurmScript(const FarmArgs& a, const FrameList& frames, const std::v
     if (!a.time.empty()) s << "#SBATCH --time=" << a.time << "\n";
     s << "set -u\n"
       << "CHUNKS=(\n";
-    for (std::size_t i = 0; i < chunks.size(); ++i) s << "  " << shellQuote(nukeFrames(chunks[i])) << "  # " << i << "\n";
+    for (std::size_t i = 0; i < chunks.size(); ++i)
+        s << "  " << shellQuote(nukeFrames(chunks[i])) << "  # " << i << "\n";
     s << ")\n"
       << "i=${SLURM_ARRAY_TASK_ID:-}\n"
       << "if ! [[ \"$i\" =~ ^[0-9]+$ ]] || (( i >= ${#CHUNKS[@]} )); then\n"
-      << "  echo \"gouache farm: SLURM_ARRAY_TASK_ID='$i' is not an index 0-$(( ${#CHUNKS[@]} - 1 )) of this job array\" >&2\n"
+      << "  echo \"gouache farm: SLURM_ARRAY_TASK_ID='$i' is not an index 0-$(( ${#CHUNKS[@]} - 1 )) of this job "
+         "array\" >&2\n"
       << "  exit 2\n"
       << "fi\n"
       << "echo \"gouache farm: task $i on ${HOSTNAME:-?}: frames ${CHUNKS[$i]}\" >&2\n"
@@ -135,10 +142,11 @@ Result<std::string> submit(const std::string& script) {
     const int status = pclose(p);
     while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
     if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
-        return Error(ErrorKind::Usage, "--submit: sbatch failed" +
-                                           (WIFEXITED(status) && WEXITSTATUS(status) == 127 ? std::string(" (not installed?)")
-                                                                                           : std::string()) +
-                                           (out.empty() ? "" : ": " + out) + "; the script is " + script);
+        return Error(
+            ErrorKind::Usage,
+            "--submit: sbatch failed" +
+                (WIFEXITED(status) && WEXITSTATUS(status) == 127 ? std::string(" (not installed?)") : std::string()) +
+                (out.empty() ? "" : ": " + out) + "; the script is " + script);
     // --parsable prints "jobid" or "jobid;cluster".
     std::string id = out.substr(out.rfind('\n') == std::string::npos ? 0 : out.rfind('\n') + 1);
     return id.substr(0, id.find(';'));
@@ -156,8 +164,9 @@ int cmdSlurm(const FarmArgs& a, const FarmLoader& load) {
     while (logDir.size() > 1 && logDir.back() == '/') logDir.pop_back();
     for (char c : a.jobName)
         if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.'))
-            return reportError("", Error(ErrorKind::Usage, "--job-name may hold letters, digits, '_', '-' and '.' only, found '" +
-                                                               a.jobName + "'"));
+            return reportError(
+                "", Error(ErrorKind::Usage,
+                          "--job-name may hold letters, digits, '_', '-' and '.' only, found '" + a.jobName + "'"));
     // Both go into the script as #SBATCH lines: a newline or a shell character would be a command.
     auto onlyChars = [](const std::string& v, const char* extra) {
         for (char c : v)
@@ -165,11 +174,13 @@ int cmdSlurm(const FarmArgs& a, const FarmLoader& load) {
         return true;
     };
     if (!onlyChars(a.partition, "_-.,"))
-        return reportError("", Error(ErrorKind::Usage, "--partition may hold letters, digits, '_', '-', '.' and ',' only, found " +
-                                                           ("'" + printable(a.partition) + "'")));
+        return reportError(
+            "", Error(ErrorKind::Usage, "--partition may hold letters, digits, '_', '-', '.' and ',' only, found " +
+                                            ("'" + printable(a.partition) + "'")));
     if (!onlyChars(a.time, ":-"))
-        return reportError("", Error(ErrorKind::Usage, "--time is Slurm's [D-]HH:MM:SS or minutes (digits, ':' and '-'), found " +
-                                                           ("'" + printable(a.time) + "'")));
+        return reportError(
+            "", Error(ErrorKind::Usage, "--time is Slurm's [D-]HH:MM:SS or minutes (digits, ':' and '-'), found " +
+                                            ("'" + printable(a.time) + "'")));
     // sbatch does not create the folder of --output; a task would fail without a log.
     fs::create_directories(logDir, ec);
     if (ec) return reportError("", Error(ErrorKind::Write, logDir + ": cannot create the log folder: " + ec.message()));
@@ -233,7 +244,8 @@ int cmdTemplate(const FarmArgs& a, const FarmLoader& load, bool deadline) {
 std::string shellQuote(const std::string& t) {
     bool plain = !t.empty();
     for (char c : t)
-        if (!(std::isalnum(static_cast<unsigned char>(c)) || std::string_view("_@%+=:,./-").find(c) != std::string_view::npos))
+        if (!(std::isalnum(static_cast<unsigned char>(c)) ||
+              std::string_view("_@%+=:,./-").find(c) != std::string_view::npos))
             plain = false;
     if (plain) return t;
     std::string q = "'";
@@ -275,11 +287,14 @@ std::string nukeFrames(const std::vector<int>& f) {
 }
 
 CLI::App* addFarmCommands(CLI::App& app, FarmArgs& a) {
-    CLI::App* farm = app.add_subcommand("farm", "render on a farm: Slurm job arrays, OpenCue and Deadline command templates");
+    CLI::App* farm =
+        app.add_subcommand("farm", "render on a farm: Slurm job arrays, OpenCue and Deadline command templates");
     farm->require_subcommand(1);
-    a.slurm = farm->add_subcommand("slurm", "write (and with --submit, sbatch) a job-array script: one array task per chunk");
+    a.slurm =
+        farm->add_subcommand("slurm", "write (and with --submit, sbatch) a job-array script: one array task per chunk");
     addCommon(a.slurm, a);
-    a.slurm->add_option("--frames", a.frames, "frames in Nuke's syntax: 1-1000, 1-100x2, 1,5,10-20 (required)")->check(NonEmpty);
+    a.slurm->add_option("--frames", a.frames, "frames in Nuke's syntax: 1-1000, 1-100x2, 1,5,10-20 (required)")
+        ->check(NonEmpty);
     a.slurm->add_option("--chunk", a.chunk, "frames per array task (default 10)")->check(CLI::Range(1, 1000000));
     a.slurm->add_option("--partition", a.partition, "Slurm partition (#SBATCH --partition)");
     a.slurm->add_option("--time", a.time, "time limit per task (#SBATCH --time), e.g. 00:30:00");
@@ -290,10 +305,12 @@ CLI::App* addFarmCommands(CLI::App& app, FarmArgs& a) {
     a.slurm->add_flag("--submit", a.submit, "submit the script with sbatch and print the job id");
     a.opencue = farm->add_subcommand("opencue", "print the OpenCue layer command (#FRAME_START# / #FRAME_END#)");
     addCommon(a.opencue, a);
-    a.deadline = farm->add_subcommand("deadline", "print Deadline CommandLine job and plugin info (<STARTFRAME> / <ENDFRAME>)");
+    a.deadline =
+        farm->add_subcommand("deadline", "print Deadline CommandLine job and plugin info (<STARTFRAME> / <ENDFRAME>)");
     addCommon(a.deadline, a);
     a.deadline->add_option("--frames", a.frames, "the job's frame list (Frames=), Nuke syntax")->check(NonEmpty);
-    a.deadline->add_option("--chunk", a.chunk, "frames per task (ChunkSize=, default 10)")->check(CLI::Range(1, 1000000));
+    a.deadline->add_option("--chunk", a.chunk, "frames per task (ChunkSize=, default 10)")
+        ->check(CLI::Range(1, 1000000));
     a.deadline->add_option("--job-name", a.jobName, "job name (default gouache)");
     return farm;
 }

@@ -9,8 +9,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
-#include <vector>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "core/FramePattern.h"
 #include "core/ImageFile.h"
@@ -37,8 +37,8 @@ Result<std::optional<FrameList>> framesFromOptions(const FrameOptions& o) {
         return std::optional<FrameList>(std::move(*list));
     }
     if (o.start.has_value() != o.end.has_value())
-        return Error(ErrorKind::Usage, std::string("--start and --end go together (") +
-                                           (o.start ? "--end" : "--start") + " is missing)");
+        return Error(ErrorKind::Usage,
+                     std::string("--start and --end go together (") + (o.start ? "--end" : "--start") + " is missing)");
     if (o.start) {
         auto list = frameRangeFromStartEnd(*o.start, *o.end, o.step);
         if (!list.ok()) return list.error();
@@ -90,8 +90,8 @@ int reportError(const std::string& prefix, const Error& e) {
 }
 
 int worstExitCode(const std::vector<Error>& errors) {
-    static const ErrorKind order[] = {ErrorKind::Internal, ErrorKind::Gpu,       ErrorKind::Execution,
-                                      ErrorKind::Write,    ErrorKind::Forbidden, ErrorKind::Input,
+    static const ErrorKind order[] = {ErrorKind::Internal,     ErrorKind::Gpu,       ErrorKind::Execution,
+                                      ErrorKind::Write,        ErrorKind::Forbidden, ErrorKind::Input,
                                       ErrorKind::InvalidGraph, ErrorKind::Usage};
     for (ErrorKind k : order)
         for (const auto& e : errors)
@@ -128,7 +128,8 @@ bool outputsExist(const Graph& g, const std::vector<int>& writes, int frame, std
             const imagefile::ImagePart& part = in->parts()[p];
             if (part.deep || part.channels.empty()) return false;
             std::vector<float> pixels(std::size_t(part.width) * std::size_t(part.height) * part.channels.size());
-            if (!in->read(int(p), 0, int(part.channels.size()), imagefile::PixelType::Float, pixels.data())) return false;
+            if (!in->read(int(p), 0, int(part.channels.size()), imagefile::PixelType::Float, pixels.data()))
+                return false;
         }
         paths.push_back(path);
     }

@@ -35,9 +35,9 @@ inline double cacheBudgetMiB(double given, std::size_t frames) {
 }
 
 struct FrameOptions {
-    std::string frames;                          // --frames, Nuke syntax
-    std::optional<std::int64_t> start, end;      // --start/--end
-    std::int64_t step = 1;                       // --step (with --start/--end)
+    std::string frames;                      // --frames, Nuke syntax
+    std::optional<std::int64_t> start, end;  // --start/--end
+    std::int64_t step = 1;                   // --step (with --start/--end)
     bool given() const { return !frames.empty() || start || end; }
 };
 // The list from --frames or --start/--end (Usage errors); nullopt when neither was given.
@@ -53,9 +53,9 @@ struct SequenceOptions {
     FrameList frames;  // at least one frame
     bool skipExisting = false;
     ProgressMode progress = ProgressMode::None;
-    bool asyncIO = true;    // worker threads for reads and writes
-    bool quiet = false;     // no "wrote ..." lines
-    std::string item;       // batch item label for messages and JSON lines ("" for render)
+    bool asyncIO = true;  // worker threads for reads and writes
+    bool quiet = false;   // no "wrote ..." lines
+    std::string item;     // batch item label for messages and JSON lines ("" for render)
     // The I/O threads to use, already started (render starts them before the GPU, to decode the
     // first frame's files while EGL initialises); null: renderSequence makes its own for a range.
     imageio::AsyncIO* io = nullptr;

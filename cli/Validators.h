@@ -6,8 +6,8 @@
 
 #include <cctype>
 #include <cmath>
-#include <optional>
 #include <cstdlib>
+#include <optional>
 #include <string>
 
 namespace gouache::cli {
@@ -50,7 +50,8 @@ inline std::optional<std::size_t> parseByteSize(const std::string& s) {
 
 inline const CLI::Validator ByteSize(
     [](std::string& s) {
-        return parseByteSize(s) ? std::string() : "must be a size in bytes such as 8G, 512MiB or 1073741824, found '" + s + "'";
+        return parseByteSize(s) ? std::string()
+                                : "must be a size in bytes such as 8G, 512MiB or 1073741824, found '" + s + "'";
     },
     "BYTES");
 

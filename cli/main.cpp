@@ -1,20 +1,20 @@
 // The `gouache` command: render, validate, plan-free checks, node docs and GPU info.
 #include <CLI/CLI.hpp>
 
-#include <chrono>
-#include <cstdlib>
 #include <cerrno>
-#include <cstring>
-#include <memory>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
-#include <thread>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <list>
 #include <map>
-#include <set>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <set>
+#include <thread>
 
 #include "cli/Batch.h"
 #include "cli/Farm.h"
@@ -25,11 +25,11 @@
 #include "core/Phases.h"
 #include "core/PixelAllocator.h"
 #include "gpu/GlBackend.h"
-#include "nodes/imageio/AsyncIO.h"
 #include "graph/DiskCache.h"
 #include "graph/Evaluator.h"
 #include "graph/Plan.h"
 #include "nodes/Nodes.h"
+#include "nodes/imageio/AsyncIO.h"
 #include "serialization/GraphJson.h"
 
 using namespace gouache;
@@ -69,7 +69,7 @@ struct GraphOptions {
     std::string size;
     std::string format;
     std::string ocio;
-    std::string roi;  // --roi x,y,w,h (render and plan)
+    std::string roi;                                 // --roi x,y,w,h (render and plan)
     std::vector<std::string> allowRead, allowWrite;  // the sandbox (core/PathPolicy.h); empty: none
     std::string memoryLimit;  // --memory-limit: texture memory a plan's peak may take ("" : the device's)
 };
@@ -90,10 +90,11 @@ Status fitsAnyDevice(const Graph& g, const Plan& plan, const GraphOptions& o) {
 }
 
 void addRoiOption(CLI::App* cmd, GraphOptions& o) {
-    cmd->add_option("--roi", o.roi,
-                    "region of interest x,y,w,h in output pixels (y from the top): only that rect of each output is "
-                    "computed, and each write and write_layers node writes a w x h image of it (an EXR keeps its place: "
-                    "data window at x,y in a display window of the full frame)");
+    cmd->add_option(
+        "--roi", o.roi,
+        "region of interest x,y,w,h in output pixels (y from the top): only that rect of each output is "
+        "computed, and each write and write_layers node writes a w x h image of it (an EXR keeps its place: "
+        "data window at x,y in a display window of the full frame)");
 }
 
 // --roi: a crop node in front of every input of every write and write_layers node (each then
@@ -147,8 +148,9 @@ int applyRoi(Graph& g, const std::string& roi, const std::string& graphPath, std
         for (const auto& [name, size] : fullSize) meets = meets || !out->intersect(Rect::of(size)).empty();
         if (!meets) {
             const Size s = fullSize.begin()->second;
-            return report("", Error(ErrorKind::Usage, "--roi " + roi + " lies wholly outside the " + std::to_string(s.width) +
-                                                          "x" + std::to_string(s.height) + " frame"));
+            return report(
+                "", Error(ErrorKind::Usage, "--roi " + roi + " lies wholly outside the " + std::to_string(s.width) +
+                                                "x" + std::to_string(s.height) + " frame"));
         }
     }
     int k = 0;
@@ -194,7 +196,8 @@ void addGraphOptions(CLI::App* cmd, GraphOptions& o) {
     cmd->add_option("--size", o.size, "graph size WxH for generators (overrides settings.width/height)");
     cmd->add_option("--format", o.format, "working format: half (RGBA16F) or float (RGBA32F)")
         ->check(CLI::IsMember({"half", "float"}));
-    cmd->add_option("--ocio", o.ocio, "OCIO config for colour nodes without their own (overrides settings.ocio_config)");
+    cmd->add_option("--ocio", o.ocio,
+                    "OCIO config for colour nodes without their own (overrides settings.ocio_config)");
     cmd->add_option("--allow-read", o.allowRead,
                     "sandbox: files the graph names may be read only under this folder (repeatable; also allowed: "
                     "the --allow-write folders). Without --allow-read/--allow-write: no restriction")
@@ -252,9 +255,9 @@ int applyOutput(Graph& g, const std::string& output, const std::string& graphPat
     for (const auto& o : g.effectiveOutputs())
         if (const Node* n = g.findNode(o.node); n && n->type->name == "write") writes.push_back(n->id);
     if (writes.size() > 1)
-        return report(graphPath + ": ", Error(ErrorKind::Usage, "-o is ambiguous: the graph writes " +
-                                                                    std::to_string(writes.size()) +
-                                                                    " files; use --set NODE.path=FILE instead"));
+        return report(graphPath + ": ",
+                      Error(ErrorKind::Usage, "-o is ambiguous: the graph writes " + std::to_string(writes.size()) +
+                                                  " files; use --set NODE.path=FILE instead"));
     if (writes.size() == 1) {
         Status st = g.setParam(writes[0], "path", abs);
         return st.ok() ? 0 : report(graphPath + ": ", st.error());
@@ -319,8 +322,8 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());
     eo.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
     eo.gpuTiming = stats;
-    eo.fuse = true;  // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
-    eo.foldConstants = true;  // pixel-wise nodes of constants: evaluated at plan time
+    eo.fuse = true;                              // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
+    eo.foldConstants = true;                     // pixel-wise nodes of constants: evaluated at plan time
     eo.cacheTimeDependent = frames.size() == 1;  // a range never asks for an earlier frame's values
     eo.memoryLimit = memoryLimitOf(go);
     eo.memoryLimitSource = "--memory-limit " + go.memoryLimit;
@@ -353,7 +356,8 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
         for (const auto& step : plan->steps)
             if (g->nodes()[std::size_t(step.node)].type->name == "read") reads.push_back(step.node);
         imageio::AsyncIOOptions ioOptions;
-        ioOptions.readThreads = int(std::clamp<std::size_t>(reads.size(), 1, std::max(1u, std::thread::hardware_concurrency())));
+        ioOptions.readThreads =
+            int(std::clamp<std::size_t>(reads.size(), 1, std::max(1u, std::thread::hardware_concurrency())));
         ioOptions.asyncWrites = frames.size() > 1;
         if (frames.size() > 1 || !reads.empty()) {
             io = std::make_unique<imageio::AsyncIO>(ioOptions);
@@ -377,7 +381,8 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
                         // A range writes on I/O threads from whole RGBA images; one frame stages less.
                         bytes += frames.size() > 1 || node.type->name != "write"
                                      ? std::size_t(size.width) * std::size_t(size.height) * 16
-                                     : writeStagingBytes(node.paramSet(g->settings().frame), g->settings(), g->baseDir(), size);
+                                     : writeStagingBytes(node.paramSet(g->settings().frame), g->settings(),
+                                                         g->baseDir(), size);
                     }
         // Slack for what else lands in that memory first (the driver's texture padding and its
         // small allocations): without it the readback buffer, allocated last, found a few MiB
@@ -416,12 +421,15 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     so.io = io.get();
     // Every frame: graph.settings().frame set, then this (wrote lines come from renderSequence).
     int diskHits = 0, diskStores = 0;
-    auto sum = cli::renderSequence(*g, ev, [&](const Graph& gr) {
-        Status st = ev.evaluate(gr);
-        diskHits += ev.lastStats().diskHits;
-        diskStores += ev.lastStats().diskStores;
-        return st;
-    }, so);
+    auto sum = cli::renderSequence(
+        *g, ev,
+        [&](const Graph& gr) {
+            Status st = ev.evaluate(gr);
+            diskHits += ev.lastStats().diskHits;
+            diskStores += ev.lastStats().diskStores;
+            return st;
+        },
+        so);
     for (const auto& e : sum.errors) report(go.graphPath + ": ", e);
     if (!sum.errors.empty()) return cli::worstExitCode(sum.errors);
     double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -436,19 +444,21 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
                         ev.lastStats().executedNodes.size(), static_cast<unsigned long long>(ev.lastStats().passes),
                         gpu::formatName(g->settings().format), seconds);
         else
-            std::printf("rendered %d frame(s), skipped %d, %s working format, in %.3f s (%.3f s/frame)\n",
-                        sum.rendered, sum.skipped, gpu::formatName(g->settings().format), seconds,
+            std::printf("rendered %d frame(s), skipped %d, %s working format, in %.3f s (%.3f s/frame)\n", sum.rendered,
+                        sum.skipped, gpu::formatName(g->settings().format), seconds,
                         sum.rendered ? seconds / sum.rendered : 0.0);
         if (disk) std::printf("disk cache: %d hit(s), %d stored (%s)\n", diskHits, diskStores, disk->dir().c_str());
     }
     if (stats) {
         for (const auto& s : p.skipped)
             std::printf("skipped %s: %s\n", g->nodes()[s.node].id.c_str(), skipReasonName(s.reason));
-        for (const auto& t : ev.lastStats().timings) std::printf("pass %-24s %9.3f ms GPU\n", t.label.c_str(), t.gpuMilliseconds);
+        for (const auto& t : ev.lastStats().timings)
+            std::printf("pass %-24s %9.3f ms GPU\n", t.label.c_str(), t.gpuMilliseconds);
         std::printf("peak live textures %d (%.1f MiB)\n", ev.lastStats().peakLiveTextures,
                     double(ev.lastStats().peakLiveBytes) / (1024.0 * 1024.0));
         std::fputs(phases::describe(phases::snapshot()).c_str(), stdout);
-        std::printf("openimageio module %s\n", imagefile::oiioModuleLoaded() ? "loaded (a file needed it)" : "not loaded");
+        std::printf("openimageio module %s\n",
+                    imagefile::oiioModuleLoaded() ? "loaded (a file needed it)" : "not loaded");
     }
     // Every output is written and renamed, the I/O threads drained: leave without tearing down
     // the GL context, the texture pool and the images (30-60 ms at 2048² on llvmpipe).
@@ -470,7 +480,8 @@ int cmdValidate(const GraphOptions& go) {
         asRendered.keepBytes = EvaluatorOptions{}.keepBytes;
         auto rendered = Plan::build(*g, asRendered);
         if (!rendered.ok()) return report(go.graphPath + ": ", rendered.error());
-        if (Status fits = fitsAnyDevice(*g, *rendered, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
+        if (Status fits = fitsAnyDevice(*g, *rendered, go); !fits.ok())
+            return report(go.graphPath + ": ", fits.error());
     }
     std::printf("%s: ok: %zu node(s), %zu will run, %zu unreachable\n", go.graphPath.c_str(), g->nodes().size(),
                 plan->steps.size(), plan->skipped.size());
@@ -527,13 +538,13 @@ private:
 // result cache the frames before it left (CacheModel), so values that do not change with the frame
 // come from the cache once computed, within the budget.
 struct LaterFrames {
-    std::size_t frames = 0;  // the whole list's length
-    std::optional<Plan> second;  // the second frame's plan
-    std::map<int, std::size_t> runs;         // graph node → on how many of frames 2..N it runs
-    std::map<int, std::size_t> fromCache;    // graph node → on how many it is a cache skip
-    std::size_t cachedBytes = 0;             // what the cache holds after the first frame
+    std::size_t frames = 0;                // the whole list's length
+    std::optional<Plan> second;            // the second frame's plan
+    std::map<int, std::size_t> runs;       // graph node → on how many of frames 2..N it runs
+    std::map<int, std::size_t> fromCache;  // graph node → on how many it is a cache skip
+    std::size_t cachedBytes = 0;           // what the cache holds after the first frame
     std::size_t budget = 0;
-    int peakLiveTextures = 0;                // the largest over frames 2..N
+    int peakLiveTextures = 0;  // the largest over frames 2..N
     std::size_t peakLiveBytes = 0;
 };
 
@@ -556,7 +567,8 @@ Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const Fra
             return Error(plan.error().kind, "frame " + std::to_string(frames.frames[i]) + ": " + plan.error().message);
         for (const auto& st : plan->steps) ++later.runs[st.node];
         for (const auto& sk : plan->skipped)
-            if (sk.reason == SkipReason::CacheHit || sk.reason == SkipReason::CoveredByCache) ++later.fromCache[sk.node];
+            if (sk.reason == SkipReason::CacheHit || sk.reason == SkipReason::CoveredByCache)
+                ++later.fromCache[sk.node];
         later.peakLiveTextures = std::max(later.peakLiveTextures, plan->peakLiveTextures);
         later.peakLiveBytes = std::max(later.peakLiveBytes, plan->peakLiveBytes);
         cache.run(*plan);
@@ -573,7 +585,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     if (!frameList.ok()) return report("", frameList.error());
     const FrameList frames = frameList->value_or(FrameList{{g->settings().frame}});
     // The checks render makes before it starts: a range needs frame patterns in its write paths.
-    if (Status fs = cli::checkOutputPatterns(*g, frames, false); !fs.ok()) return report(go.graphPath + ": ", fs.error());
+    if (Status fs = cli::checkOutputPatterns(*g, frames, false); !fs.ok())
+        return report(go.graphPath + ": ", fs.error());
     g->settings().frame = frames.frames.front();
     cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());  // render's budget
     EvaluatorOptions rendered;  // as `render` runs it: fused, in place where no cache keeps a value
@@ -613,15 +626,18 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
         j["steps"] = nlohmann::ordered_json::array();
         for (const auto& st : plan->steps) {
             const Node& n = nodes[st.node];
-            nlohmann::ordered_json sj{{"node", n.id}, {"type", n.type->name}, {"hash", hashToHex(plan->nodeHashes[st.node])},
+            nlohmann::ordered_json sj{{"node", n.id},
+                                      {"type", n.type->name},
+                                      {"hash", hashToHex(plan->nodeHashes[st.node])},
                                       {"time_dependent", bool(plan->timeDependent[st.node])}};
             sj["outputs"] = nlohmann::ordered_json::array();
             for (auto k : st.outputs) {
                 const ValueInfo* v = plan->value(k);
-                nlohmann::ordered_json o = {{"port", n.type->outputs[k.output]},
-                                            {"size", {v->size.width, v->size.height}},
-                                            {"bytes", std::size_t(v->size.width) * v->size.height *
-                                                          (v->keptAsBytes ? 4 : gpu::bytesPerPixel(plan->settings.format))}};
+                nlohmann::ordered_json o = {
+                    {"port", n.type->outputs[k.output]},
+                    {"size", {v->size.width, v->size.height}},
+                    {"bytes", std::size_t(v->size.width) * v->size.height *
+                                  (v->keptAsBytes ? 4 : gpu::bytesPerPixel(plan->settings.format))}};
                 if (v->keptAsBytes) o["kept_as_8_bit"] = true;
                 sj["outputs"].push_back(std::move(o));
             }
@@ -634,15 +650,18 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
                 sj["scratch"].push_back({{"size", {sc.size.width, sc.size.height}},
                                          {"format", gpu::formatName(sc.format.value_or(plan->settings.format))}});
             if (st.inPlaceOf)  // the output is written into this input's texture
-                sj["in_place_of"] = nodes[st.inPlaceOf->node].id + "." + nodes[st.inPlaceOf->node].type->outputs[st.inPlaceOf->output];
+                sj["in_place_of"] =
+                    nodes[st.inPlaceOf->node].id + "." + nodes[st.inPlaceOf->node].type->outputs[st.inPlaceOf->output];
             sj["releases"] = nlohmann::ordered_json::array();
-            for (auto k : st.releaseAfter) sj["releases"].push_back(nodes[k.node].id + "." + nodes[k.node].type->outputs[k.output]);
+            for (auto k : st.releaseAfter)
+                sj["releases"].push_back(nodes[k.node].id + "." + nodes[k.node].type->outputs[k.output]);
             j["steps"].push_back(sj);
         }
         j["skipped"] = nlohmann::ordered_json::array();
         for (const auto& sk : plan->skipped) {
             nlohmann::ordered_json sj{{"node", nodes[sk.node].id}, {"reason", skipReasonName(sk.reason)}};
-            if (const ValueInfo* v = plan->value({sk.node, 0}); v && v->constant && sk.reason == SkipReason::FoldedToConstant)
+            if (const ValueInfo* v = plan->value({sk.node, 0});
+                v && v->constant && sk.reason == SkipReason::FoldedToConstant)
                 sj["constant"] = {(*v->constant)[0], (*v->constant)[1], (*v->constant)[2], (*v->constant)[3]};
             j["skipped"].push_back(sj);
         }
@@ -652,7 +671,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
             uj["nodes"] = nlohmann::ordered_json::array();
             for (int s : u.steps) uj["nodes"].push_back(nodes[plan->steps[s].node].id);
             uj["samples"] = nlohmann::ordered_json::array();
-            for (auto k : u.inputs) uj["samples"].push_back(nodes[k.node].id + "." + nodes[k.node].type->outputs[k.output]);
+            for (auto k : u.inputs)
+                uj["samples"].push_back(nodes[k.node].id + "." + nodes[k.node].type->outputs[k.output]);
             j["fused"].push_back(uj);
         }
         j["peak_live_textures"] = plan->peakLiveTextures;
@@ -663,8 +683,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
             for (const auto& [n, k] : later->runs) runs[nodes[std::size_t(n)].id] = k;
             for (const auto& [n, k] : later->fromCache) from[nodes[std::size_t(n)].id] = k;
             j["later_frames"] = {{"frames", laterCount},
-                                 {"runs", runs},           // node → on how many of frames 2..N it runs
-                                 {"from_cache", from},     // node → on how many it is a cache skip
+                                 {"runs", runs},        // node → on how many of frames 2..N it runs
+                                 {"from_cache", from},  // node → on how many it is a cache skip
                                  {"cache_budget_bytes", later->budget},
                                  {"cached_bytes_after_first", later->cachedBytes},
                                  {"peak_live_textures", later->peakLiveTextures},
@@ -688,7 +708,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
                     outs.empty() ? "(sink)" : outs.c_str(), hashToHex(plan->nodeHashes[st.node]).c_str(),
                     plan->timeDependent[st.node] ? "  time" : "", rel.empty() ? "" : ("  frees " + rel).c_str());
         if (!note.empty()) std::printf("     %-16s [%s]\n", "", note.c_str());
-        if (st.inPlaceOf) std::printf("     %-16s [written in place of %s]\n", "", nodes[st.inPlaceOf->node].id.c_str());
+        if (st.inPlaceOf)
+            std::printf("     %-16s [written in place of %s]\n", "", nodes[st.inPlaceOf->node].id.c_str());
         if (!st.outputs.empty() && plan->value(st.outputs[0])->keptAsBytes)
             std::printf("     %-16s [kept as 8-bit: its readers decode as they sample]\n", "");
         {
@@ -699,8 +720,7 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
                 sc += (sc.empty() ? "" : ", ") + sizeText(t.size) + " " +
                       gpu::formatName(t.format.value_or(plan->settings.format));
             if (!whole || st.outsideRegion || !sc.empty())
-                std::printf("     %-16s [%s%s%s]\n", "",
-                            st.outsideRegion ? "outside region: cleared only, " : "",
+                std::printf("     %-16s [%s%s%s]\n", "", st.outsideRegion ? "outside region: cleared only, " : "",
                             whole ? "region: whole output" : ("region " + st.region.str()).c_str(),
                             sc.empty() ? "" : ("; scratch " + sc).c_str());
         }
@@ -715,7 +735,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     }
     for (const auto& sk : plan->skipped) {
         std::string colour;
-        if (const ValueInfo* v = plan->value({sk.node, 0}); v && v->constant && sk.reason == SkipReason::FoldedToConstant) {
+        if (const ValueInfo* v = plan->value({sk.node, 0});
+            v && v->constant && sk.reason == SkipReason::FoldedToConstant) {
             char buf[96];
             std::snprintf(buf, sizeof buf, " (%.6g, %.6g, %.6g, %.6g)", (*v->constant)[0], (*v->constant)[1],
                           (*v->constant)[2], (*v->constant)[3]);
@@ -734,15 +755,16 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
         std::vector<std::string> someText;
         for (const auto& [id, k] : some) someText.push_back(id + " (" + std::to_string(k) + ")");
         std::printf("%zu frames (first %d, last %d), with a %.0f MiB result cache: on the %zu frames after the first\n",
-                    frames.size(), frames.frames.front(), frames.frames.back(), double(later->budget) / (1024.0 * 1024.0),
-                    laterCount);
+                    frames.size(), frames.frames.front(), frames.frames.back(),
+                    double(later->budget) / (1024.0 * 1024.0), laterCount);
         std::printf("  run on every one: %s\n", join(every).c_str());
         if (!some.empty()) std::printf("  run on some (how many): %s\n", join(someText).c_str());
         std::printf("  from the result cache: %s (%.2f MiB held after the first frame)\n", join(cachedIds).c_str(),
                     double(later->cachedBytes) / (1024.0 * 1024.0));
-        std::printf("  peak on them: %d live texture(s), %.2f MiB (the cache's own memory aside; the disk cache is not "
-                    "counted)\n",
-                    later->peakLiveTextures, double(later->peakLiveBytes) / (1024.0 * 1024.0));
+        std::printf(
+            "  peak on them: %d live texture(s), %.2f MiB (the cache's own memory aside; the disk cache is not "
+            "counted)\n",
+            later->peakLiveTextures, double(later->peakLiveBytes) / (1024.0 * 1024.0));
     }
     return 0;
 }
@@ -750,7 +772,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
 nlohmann::ordered_json paramJson(const ParamValue& v) {
     return std::visit(
         [](const auto& x) {
-            if constexpr (std::is_same_v<std::decay_t<decltype(x)>, JsonText>) return nlohmann::ordered_json::parse(x.text);
+            if constexpr (std::is_same_v<std::decay_t<decltype(x)>, JsonText>)
+                return nlohmann::ordered_json::parse(x.text);
             else return nlohmann::ordered_json(x);
         },
         v);
@@ -763,8 +786,9 @@ int printNodesMarkdown(const std::vector<const NodeType*>& types) {
         for (char c : s) out += c == '|' ? std::string("\\|") : std::string(1, c);
         return out;
     };
-    std::printf("# Node reference\n\nGenerated from the node schema by `gouache nodes --markdown`; do not edit by hand.\n"
-                "Tolerances bound |GPU − fp64 reference| ≤ tol · max(1, |ref|) per working format.\n");
+    std::printf(
+        "# Node reference\n\nGenerated from the node schema by `gouache nodes --markdown`; do not edit by hand.\n"
+        "Tolerances bound |GPU − fp64 reference| ≤ tol · max(1, |ref|) per working format.\n");
     std::string family;
     for (const NodeType* t : types) {
         if (t->family != family) {
@@ -799,7 +823,8 @@ int printNodesMarkdown(const std::vector<const NodeType*>& types) {
             std::printf("\n");
         }
         std::printf("Tolerance (max |GPU - fp64 reference| / max(1, |reference|)): %g (float), %g (half)%s.\n",
-                    t->toleranceFloat, t->toleranceHalf, t->toleranceNote.empty() ? "" : ("; " + t->toleranceNote).c_str());
+                    t->toleranceFloat, t->toleranceHalf,
+                    t->toleranceNote.empty() ? "" : ("; " + t->toleranceNote).c_str());
     }
     return 0;
 }
@@ -808,7 +833,8 @@ int cmdNodes(const std::string& only, bool json, bool markdown) {
     auto types = builtinNodes().all();
     std::erase_if(types, [&](const NodeType* t) { return !only.empty() && t->name != only; });
     if (types.empty())
-        return report("", Error(ErrorKind::Usage, "unknown node type '" + only + "'; run `gouache nodes` for the list"));
+        return report("",
+                      Error(ErrorKind::Usage, "unknown node type '" + only + "'; run `gouache nodes` for the list"));
     if (markdown) return printNodesMarkdown(types);
     if (json) {
         nlohmann::ordered_json out = nlohmann::ordered_json::array();
@@ -823,8 +849,8 @@ int cmdNodes(const std::string& only, bool json, bool markdown) {
             j["outputs"] = t->outputs;
             j["params"] = nlohmann::ordered_json::array();
             for (const auto& p : t->params) {
-                nlohmann::ordered_json pj{{"name", p.name}, {"type", paramTypeName(p.type)},
-                                          {"default", paramJson(p.defaultValue)}};
+                nlohmann::ordered_json pj{
+                    {"name", p.name}, {"type", paramTypeName(p.type)}, {"default", paramJson(p.defaultValue)}};
                 if (p.min) pj["min"] = *p.min;
                 if (p.max) pj["max"] = *p.max;
                 if (!p.enumValues.empty()) pj["values"] = p.enumValues;
@@ -846,7 +872,8 @@ int cmdNodes(const std::string& only, bool json, bool markdown) {
         }
         std::printf("%s — %s\n", t->name.c_str(), t->description.c_str());
         for (const auto& p : t->inputs)
-            std::printf("  input  %-12s %s%s\n", p.name.c_str(), p.optional ? "(optional) " : "", p.description.c_str());
+            std::printf("  input  %-12s %s%s\n", p.name.c_str(), p.optional ? "(optional) " : "",
+                        p.description.c_str());
         for (const auto& o : t->outputs) std::printf("  output %s\n", o.c_str());
         for (const auto& p : t->params) {
             std::string range;
@@ -908,7 +935,7 @@ int run(int argc, char** argv) {
     // time, so these two commands re-execute themselves once with glibc.malloc.hugetlb=1 (~4 ms).
     if (argc > 1 && (std::strcmp(argv[1], "render") == 0 || std::strcmp(argv[1], "batch") == 0))
         phases::reexecWithHugePages(argv);
-    phases::markMain();  // first: the start-up phase is the time before this line
+    phases::markMain();             // first: the start-up phase is the time before this line
     cli::tuneAllocatorForFrames();  // before any thread (EGL, I/O threads): cli/Sequence.h
     // A file-size limit (ulimit -f, a farm's quota) makes writes past it fail with EFBIG, which
     // every encoder reports as a failed write (exit 6, temporary removed), instead of a signal
@@ -929,26 +956,35 @@ int run(int argc, char** argv) {
     auto* render = app.add_subcommand("render", "render a graph's outputs to files");
     addGraphOptions(render, renderGraph);
     addRoiOption(render, renderGraph);
-    render->add_option("-o,--output", output,
-                       "output file: sets the path of the graph's one write node, or writes its first output")->check(cli::NonEmpty);
+    render
+        ->add_option("-o,--output", output,
+                     "output file: sets the path of the graph's one write node, or writes its first output")
+        ->check(cli::NonEmpty);
     render->add_option("--gpu", gpuOption, "EGL platform: auto, surfaceless, device or device:N (or $GOUACHE_GPU)");
-    render->add_option("--cache-size", cacheMb, "result cache budget in MiB (0: off; default 0 for one frame, 512 for a range)")
+    render
+        ->add_option("--cache-size", cacheMb,
+                     "result cache budget in MiB (0: off; default 0 for one frame, 512 for a range)")
         ->check(cli::FiniteNonNegative);
     RenderSequenceArgs renderSeq;
     DiskCacheArgs diskArgs;
     render->add_option("--disk-cache", diskArgs.dir,
                        "persistent cache folder shared between processes (or $GOUACHE_DISK_CACHE): static values are "
                        "stored as EXR files and read back by later renders");
-    render->add_option("--disk-cache-size", diskArgs.sizeMb, "disk cache budget in MiB, oldest files pruned first (0: no limit)")
+    render
+        ->add_option("--disk-cache-size", diskArgs.sizeMb,
+                     "disk cache budget in MiB, oldest files pruned first (0: no limit)")
         ->check(cli::FiniteNonNegative);
-    render->add_option("--frames", renderSeq.frames.frames, "frames in Nuke's syntax: 1-100, 1-100x2, 1,5,10-20, -10--5")->check(cli::NonEmpty);
+    render
+        ->add_option("--frames", renderSeq.frames.frames, "frames in Nuke's syntax: 1-100, 1-100x2, 1,5,10-20, -10--5")
+        ->check(cli::NonEmpty);
     render->add_option("--start", renderSeq.frames.start, "first frame (with --end; farm templates' #FRAME_START#)");
     render->add_option("--end", renderSeq.frames.end, "last frame, inclusive (with --start)");
     render->add_option("--step", renderSeq.frames.step, "frame step with --start/--end (default 1)");
     render->add_flag("--skip-existing", renderSeq.skipExisting,
                      "skip frames whose every output file exists and opens as an image (retried farm tasks)");
-    render->add_option("--progress", renderSeq.progress,
-                       "bar (stderr), json (JSON lines on stdout) or none; default: bar on a terminal, else none")
+    render
+        ->add_option("--progress", renderSeq.progress,
+                     "bar (stderr), json (JSON lines on stdout) or none; default: bar on a terminal, else none")
         ->check(CLI::IsMember({"auto", "bar", "json", "none"}));
     render->add_flag("--no-io-threads", renderSeq.noAsyncIO, "read and write files on the GPU thread (for benchmarks)");
     render->add_flag("--stats", stats, "print skipped nodes, GPU time per pass and peak texture memory");
@@ -964,14 +1000,19 @@ int run(int argc, char** argv) {
     addRoiOption(planCmd, planGraph);
     planCmd->add_flag("--json", planJson, "the same as JSON");
     cli::FrameOptions planFrames;
-    planCmd->add_option("--frames", planFrames.frames,
-                        "plan the first frame of this list (Nuke's syntax), then say what frames 2..N run again and "
-                        "what comes from the result cache")->check(cli::NonEmpty);
+    planCmd
+        ->add_option("--frames", planFrames.frames,
+                     "plan the first frame of this list (Nuke's syntax), then say what frames 2..N run again and "
+                     "what comes from the result cache")
+        ->check(cli::NonEmpty);
     planCmd->add_option("--start", planFrames.start, "first frame (with --end)");
     planCmd->add_option("--end", planFrames.end, "last frame, inclusive (with --start)");
     planCmd->add_option("--step", planFrames.step, "frame step with --start/--end (default 1)");
     double planCacheMb = -1;
-    planCmd->add_option("--cache-size", planCacheMb, "the result cache budget render would have, in MiB (default as render: 0 for one frame, 512 for a range)")
+    planCmd
+        ->add_option(
+            "--cache-size", planCacheMb,
+            "the result cache budget render would have, in MiB (default as render: 0 for one frame, 512 for a range)")
         ->check(cli::FiniteNonNegative);
     planCmd->footer(kExitCodes);
 
@@ -981,7 +1022,8 @@ int run(int argc, char** argv) {
     nodes->add_flag("--markdown", nodesMarkdown, "the reference page docs/nodes.md");
 
     cli::BatchArgs batchArgs;
-    auto* batch = app.add_subcommand("batch", "render many graphs, or one graph's variants from a manifest, in one process");
+    auto* batch =
+        app.add_subcommand("batch", "render many graphs, or one graph's variants from a manifest, in one process");
     cli::addBatchOptions(batch, batchArgs);
     batch->footer(kExitCodes);
 

@@ -54,7 +54,9 @@ extern "C" void removeTemporariesAndExit(int) {
         for (auto& slot : g_temporaries)
             if (slot.state.load() == 2) ::unlink(slot.path);
         if (pass == 0) {
-            struct timespec wait {0, 20 * 1000 * 1000};
+            struct timespec wait {
+                0, 20 * 1000 * 1000
+            };
             ::nanosleep(&wait, nullptr);
         }
     }
@@ -82,7 +84,8 @@ void removeStaleTemporaries(const std::filesystem::path& folder) {
         if (!scanned.insert(folder.string()).second) return;
     }
     std::error_code ec;
-    for (std::filesystem::directory_iterator it(folder.empty() ? "." : folder, ec), end; !ec && it != end; it.increment(ec)) {
+    for (std::filesystem::directory_iterator it(folder.empty() ? "." : folder, ec), end; !ec && it != end;
+         it.increment(ec)) {
         const long pid = temporaryOwner(it->path().filename().string());
         if (pid <= 0 || pid == long(::getpid())) continue;
         if (::kill(pid_t(pid), 0) == 0 || errno != ESRCH) continue;  // alive, or not ours to judge

@@ -24,8 +24,8 @@ inline constexpr std::size_t kMaxGraphNodes = 50000;
 // returning. Exceptions travel back to the caller.
 template <class F>
 auto withStackForDepth(std::size_t depth, F&& f) -> decltype(f()) {
-    constexpr std::size_t kDirect = 4096;              // well inside a default stack
-    constexpr std::size_t kStackPerLevel = 4096;       // ~7× what a level of the plan uses (measured)
+    constexpr std::size_t kDirect = 4096;         // well inside a default stack
+    constexpr std::size_t kStackPerLevel = 4096;  // ~7× what a level of the plan uses (measured)
     using R = decltype(f());
     if (depth <= kDirect) return f();
     struct Job {

@@ -12,8 +12,8 @@
 // strings under their own names, oiio:* never), scanline parts, `type` set, zip by default. A
 // file is written through a stream that checks every write and the final close, so a full disk
 // is an error, never a truncated file reported as written.
-#include "core/ImageFile.h"
 #include "core/HalfFloat.h"
+#include "core/ImageFile.h"
 
 #include <ImfChannelList.h>
 #include <ImfCompression.h>
@@ -69,8 +69,8 @@ bool iequals(const std::string& a, const char* b) {
 
 // OpenImageIO's order of well-known channel names within a layer.
 int specialIndex(const std::string& suffix) {
-    static const char* special[] = {"R", "Red", "G", "Green", "B", "Blue", "Y", "real", "imag", "A", "Alpha",
-                                    "AR", "RA", "AG", "GA", "AB", "BA", "Z", "Depth", "Zback"};
+    static const char* special[] = {"R",     "Red", "G",  "Green", "B",  "Blue", "Y",  "real", "imag",  "A",
+                                    "Alpha", "AR",  "RA", "AG",    "GA", "AB",   "BA", "Z",    "Depth", "Zback"};
     for (int i = 0; i < int(std::size(special)); ++i)
         if (iequals(suffix, special[i])) return i;
     return 1000;
@@ -115,12 +115,30 @@ void onEveryCore(int chunks, Work& work) {
 
 // The stored size of OpenEXR's fixed-size attribute types; -1: variable or unknown.
 int fixedSizeOfExrType(const std::string& type) {
-    static const std::pair<const char*, int> sizes[] = {
-        {"box2i", 16},       {"box2f", 16},   {"compression", 1}, {"envmap", 1},  {"lineOrder", 1},
-        {"deepImageState", 1}, {"int", 4},    {"float", 4},       {"double", 8},  {"rational", 8},
-        {"timecode", 8},     {"keycode", 28}, {"chromaticities", 32}, {"tiledesc", 9}, {"v2i", 8},
-        {"v2f", 8},          {"v2d", 16},     {"v3i", 12},        {"v3f", 12},    {"v3d", 24},
-        {"m33f", 36},        {"m33d", 72},    {"m44f", 64},       {"m44d", 128}};
+    static const std::pair<const char*, int> sizes[] = {{"box2i", 16},
+                                                        {"box2f", 16},
+                                                        {"compression", 1},
+                                                        {"envmap", 1},
+                                                        {"lineOrder", 1},
+                                                        {"deepImageState", 1},
+                                                        {"int", 4},
+                                                        {"float", 4},
+                                                        {"double", 8},
+                                                        {"rational", 8},
+                                                        {"timecode", 8},
+                                                        {"keycode", 28},
+                                                        {"chromaticities", 32},
+                                                        {"tiledesc", 9},
+                                                        {"v2i", 8},
+                                                        {"v2f", 8},
+                                                        {"v2d", 16},
+                                                        {"v3i", 12},
+                                                        {"v3f", 12},
+                                                        {"v3d", 24},
+                                                        {"m33f", 36},
+                                                        {"m33d", 72},
+                                                        {"m44f", 64},
+                                                        {"m44d", 128}};
     for (const auto& [name, size] : sizes)
         if (type == name) return size;
     return -1;
@@ -128,7 +146,8 @@ int fixedSizeOfExrType(const std::string& type) {
 
 // The chunks of a tiled part: its tiles over every level, as OpenEXR's tile description counts
 // them (level mode and rounding in the low and high nibble of `mode`); -1: a mode it does not know.
-std::int64_t tileChunks(std::int64_t width, std::int64_t height, std::uint32_t tileX, std::uint32_t tileY, unsigned mode) {
+std::int64_t tileChunks(std::int64_t width, std::int64_t height, std::uint32_t tileX, std::uint32_t tileY,
+                        unsigned mode) {
     if (tileX == 0 || tileY == 0) return -1;
     const unsigned levelMode = mode & 0x0f, rounding = mode >> 4;
     if (levelMode > 2 || rounding > 1) return -1;
@@ -146,7 +165,8 @@ std::int64_t tileChunks(std::int64_t width, std::int64_t height, std::uint32_t t
     if (levelMode == 0) return tiles(width, height);
     std::int64_t n = 0;
     if (levelMode == 1) {
-        for (int l = 0, count = levels(std::max(width, height)); l < count; ++l) n += tiles(sideAt(width, l), sideAt(height, l));
+        for (int l = 0, count = levels(std::max(width, height)); l < count; ++l)
+            n += tiles(sideAt(width, l), sideAt(height, l));
     } else {
         for (int ly = 0, cy = levels(height); ly < cy; ++ly)
             for (int lx = 0, cx = levels(width); lx < cx; ++lx) n += tiles(sideAt(width, lx), sideAt(height, ly));
@@ -237,8 +257,8 @@ std::string exrHeaderProblem(const std::string& path) {
             // OpenEXR reads a fixed-size type's value whatever size the file gives, and a preview
             // allocates its width x height before reading: both must agree with the size.
             if (const int expected = fixedSizeOfExrType(type); expected >= 0 && bytes != expected)
-                return "its header's attribute \"" + attribute + "\" has " + std::to_string(bytes) + " bytes; a " + type +
-                       " has " + std::to_string(expected);
+                return "its header's attribute \"" + attribute + "\" has " + std::to_string(bytes) + " bytes; a " +
+                       type + " has " + std::to_string(expected);
             // OpenEXR reads a channel list up to its empty name, whatever size the file gives:
             // it must end exactly where the size says (name, then type, pLinear, 3 reserved
             // bytes, x and y sampling), or OpenEXR would read on into what follows.
@@ -292,7 +312,8 @@ std::string exrHeaderProblem(const std::string& path) {
         if (tiled) {
             pc.exactly = tileChunks(width, height, tileX, tileY, tileMode);
             if (tileX > 0 && tileY > 0)
-                pc.atLeast = ((std::uint64_t(width) + tileX - 1) / tileX) * ((std::uint64_t(height) + tileY - 1) / tileY);
+                pc.atLeast =
+                    ((std::uint64_t(width) + tileX - 1) / tileX) * ((std::uint64_t(height) + tileY - 1) / tileY);
         } else {
             // Lines per chunk of each compression (OpenEXR's numbering); an unknown one
             // (newer than this reader) counts as the largest, so that the bound stays a lower one.
@@ -361,8 +382,9 @@ public:
     bool readsHalf() const override { return true; }
 
     bool read(int partIndex, int begin, int end, PixelType as, void* out) override {
-        if (partIndex < 0 || partIndex >= int(parts_.size()) || begin < 0 || end > int(parts_[partIndex].channels.size()) ||
-            begin >= end || (as != PixelType::Float && as != PixelType::Double && as != PixelType::Half)) {
+        if (partIndex < 0 || partIndex >= int(parts_.size()) || begin < 0 ||
+            end > int(parts_[partIndex].channels.size()) || begin >= end ||
+            (as != PixelType::Float && as != PixelType::Double && as != PixelType::Half)) {
             error_ = path_ + ": bad channel range or type asked of the EXR reader";
             return false;
         }
@@ -405,7 +427,9 @@ private:
         if (file_->parts() != 1) return false;
         const Imf::Header& h = file_->header(partIndex);
         if (h.hasType() && h.type() != Imf::SCANLINEIMAGE) return false;
-        const int linesPerChunk = h.compression() == Imf::ZIP_COMPRESSION ? 16 : h.compression() == Imf::ZIPS_COMPRESSION ? 1 : 0;
+        const int linesPerChunk = h.compression() == Imf::ZIP_COMPRESSION    ? 16
+                                  : h.compression() == Imf::ZIPS_COMPRESSION ? 1
+                                                                             : 0;
         if (!linesPerChunk) return false;
         const ImagePart& p = parts_[partIndex];
         struct Chan {
@@ -445,13 +469,25 @@ private:
         // The header's attributes: name\0 type\0 size value, ended by an empty name.
         while (ok) {
             const void* z = at < size ? std::memchr(f + at, 0, size - at) : nullptr;
-            if (!z) { ok = false; break; }
+            if (!z) {
+                ok = false;
+                break;
+            }
             const std::size_t nameEnd = std::size_t(static_cast<const unsigned char*>(z) - f);
-            if (nameEnd == at) { ++at; break; }
+            if (nameEnd == at) {
+                ++at;
+                break;
+            }
             const void* z2 = std::memchr(f + nameEnd + 1, 0, size - nameEnd - 1);
-            if (!z2) { ok = false; break; }
+            if (!z2) {
+                ok = false;
+                break;
+            }
             const std::size_t typeEnd = std::size_t(static_cast<const unsigned char*>(z2) - f);
-            if (typeEnd + 5 > size) { ok = false; break; }
+            if (typeEnd + 5 > size) {
+                ok = false;
+                break;
+            }
             const std::size_t len = u32(typeEnd + 1);
             at = typeEnd + 5 + len;
             if (at > size) ok = false;
@@ -462,7 +498,10 @@ private:
         std::atomic<bool> bad{!ok};
         auto work = [&] {
             libdeflate_decompressor* z = libdeflate_alloc_decompressor();
-            if (!z) { bad = true; return; }
+            if (!z) {
+                bad = true;
+                return;
+            }
             std::vector<unsigned char> packed, raw;
             std::vector<std::uint16_t> rowHalves;
             std::vector<float> rowFloats;
@@ -470,11 +509,17 @@ private:
             for (int k = next.fetch_add(1); k < chunks && !bad; k = next.fetch_add(1)) {
                 std::uint64_t off = 0;
                 for (int i = 7; i >= 0; --i) off = (off << 8) | f[at + std::size_t(k) * 8 + std::size_t(i)];
-                if (off > size || size - off < 8) { bad = true; break; }  // (off + 8 could wrap)
+                if (off > size || size - off < 8) {
+                    bad = true;
+                    break;
+                }  // (off + 8 could wrap)
                 const std::int64_t y = std::int32_t(u32(std::size_t(off)));
                 const std::size_t n = u32(std::size_t(off) + 4);
                 const std::int64_t line = y - p.y;  // (in 64 bits: a hostile y minus p.y must not overflow)
-                if (line < 0 || line >= p.height || line % linesPerChunk != 0 || off + 8 + n > size) { bad = true; break; }
+                if (line < 0 || line >= p.height || line % linesPerChunk != 0 || off + 8 + n > size) {
+                    bad = true;
+                    break;
+                }
                 const int y0 = int(line);
                 const int rows = std::min(linesPerChunk, p.height - y0);
                 const std::size_t rawSize = lineBytes * std::size_t(rows);
@@ -484,7 +529,10 @@ private:
                     packed.resize(rawSize);
                     std::size_t got = 0;
                     if (libdeflate_zlib_decompress(z, src, n, packed.data(), rawSize, &got) != LIBDEFLATE_SUCCESS ||
-                        got != rawSize) { bad = true; break; }
+                        got != rawSize) {
+                        bad = true;
+                        break;
+                    }
                     // Undo the predictor, then interleave the two halves again.
                     unsigned char acc = packed[0];
                     for (std::size_t i = 1; i < rawSize; ++i) packed[i] = acc = (unsigned char)(acc + packed[i] - 128);
@@ -498,14 +546,23 @@ private:
                     if (rawSize & 1) raw[rawSize - 1] = even[rawSize / 2];
                 } else if (n == rawSize) {
                     std::memcpy(raw.data(), src, rawSize);
-                } else { bad = true; break; }
+                } else {
+                    bad = true;
+                    break;
+                }
                 const unsigned char* q = raw.data();
                 for (int r = 0; r < rows; ++r) {
                     const std::size_t rowStart = (std::size_t(y0 + r) * std::size_t(p.width)) * span;
                     for (const Chan& c : chans) {
-                        if (c.target < 0) { q += std::size_t(p.width) * std::size_t(c.bytes); continue; }
+                        if (c.target < 0) {
+                            q += std::size_t(p.width) * std::size_t(c.bytes);
+                            continue;
+                        }
                         if (halves) {
-                            if (c.bytes != 2) { bad = true; break; }
+                            if (c.bytes != 2) {
+                                bad = true;
+                                break;
+                            }
                             std::uint16_t* o = static_cast<std::uint16_t*>(dst) + rowStart + std::size_t(c.target);
                             for (int x = 0; x < p.width; ++x, q += 2) std::memcpy(&o[std::size_t(x) * span], q, 2);
                             continue;
@@ -542,8 +599,8 @@ private:
         Imf::FrameBuffer fb;
         for (int c = begin; c < end; ++c)
             fb.insert(layouts_[partIndex].fileNames[std::size_t(c)],
-                      Imf::Slice::Make(halves ? Imf::HALF : Imf::FLOAT, static_cast<char*>(dst) + std::size_t(c - begin) * bytes,
-                                       dw, xStride, yStride));
+                      Imf::Slice::Make(halves ? Imf::HALF : Imf::FLOAT,
+                                       static_cast<char*>(dst) + std::size_t(c - begin) * bytes, dw, xStride, yStride));
         part.setFrameBuffer(fb);
         part.readPixels(dw.min.y, dw.max.y);
     }
@@ -579,7 +636,8 @@ private:
 // (OpenEXR writes its offset table in a destructor, where errors cannot be thrown).
 class CheckedOStream final : public Imf::OStream {
 public:
-    explicit CheckedOStream(const std::string& path) : Imf::OStream(path.c_str()), file_(std::fopen(path.c_str(), "wb")) {
+    explicit CheckedOStream(const std::string& path)
+        : Imf::OStream(path.c_str()), file_(std::fopen(path.c_str(), "wb")) {
         if (!file_) error_ = std::strerror(errno);
     }
     ~CheckedOStream() override {
@@ -617,9 +675,9 @@ bool parseCompression(const std::string& value, Imf::Header& h, std::string& err
         level = value.substr(colon + 1);
     }
     static const std::pair<const char*, Imf::Compression> names[] = {
-        {"none", Imf::NO_COMPRESSION},     {"rle", Imf::RLE_COMPRESSION},     {"zips", Imf::ZIPS_COMPRESSION},
-        {"zip", Imf::ZIP_COMPRESSION},     {"piz", Imf::PIZ_COMPRESSION},     {"pxr24", Imf::PXR24_COMPRESSION},
-        {"b44", Imf::B44_COMPRESSION},     {"b44a", Imf::B44A_COMPRESSION},   {"dwaa", Imf::DWAA_COMPRESSION},
+        {"none", Imf::NO_COMPRESSION},  {"rle", Imf::RLE_COMPRESSION},   {"zips", Imf::ZIPS_COMPRESSION},
+        {"zip", Imf::ZIP_COMPRESSION},  {"piz", Imf::PIZ_COMPRESSION},   {"pxr24", Imf::PXR24_COMPRESSION},
+        {"b44", Imf::B44_COMPRESSION},  {"b44a", Imf::B44A_COMPRESSION}, {"dwaa", Imf::DWAA_COMPRESSION},
         {"dwab", Imf::DWAB_COMPRESSION}};
     if (name.empty()) name = "zip";
     for (const auto& [n, c] : names)
@@ -627,8 +685,10 @@ bool parseCompression(const std::string& value, Imf::Header& h, std::string& err
             h.compression() = c;
             if (!level.empty()) {
                 try {
-                    if (c == Imf::ZIP_COMPRESSION || c == Imf::ZIPS_COMPRESSION) h.zipCompressionLevel() = std::stoi(level);
-                    else if (c == Imf::DWAA_COMPRESSION || c == Imf::DWAB_COMPRESSION) h.dwaCompressionLevel() = std::stof(level);
+                    if (c == Imf::ZIP_COMPRESSION || c == Imf::ZIPS_COMPRESSION)
+                        h.zipCompressionLevel() = std::stoi(level);
+                    else if (c == Imf::DWAA_COMPRESSION || c == Imf::DWAB_COMPRESSION)
+                        h.dwaCompressionLevel() = std::stof(level);
                 } catch (const std::exception&) {
                     error = "compression level in \"" + value + "\" is not a number";
                     return false;
@@ -672,8 +732,9 @@ Imf::FrameBuffer frameBufferFor(const ImagePart& p, const Imf::Header& h, const 
     if (p.halfPixels) {  // every channel is half (takesHalf): OpenEXR reads the bits as they are
         const char* base = static_cast<const char*>(data);
         for (std::size_t c = 0; c < nch; ++c)
-            fb.insert(p.channels[c], Imf::Slice::Make(Imf::HALF, base + c * sizeof(Imath::half), h.dataWindow(),
-                                                      sizeof(Imath::half) * nch, sizeof(Imath::half) * nch * std::size_t(p.width)));
+            fb.insert(p.channels[c],
+                      Imf::Slice::Make(Imf::HALF, base + c * sizeof(Imath::half), h.dataWindow(),
+                                       sizeof(Imath::half) * nch, sizeof(Imath::half) * nch * std::size_t(p.width)));
         return fb;
     }
     const float* pixels = static_cast<const float*>(data);
@@ -693,8 +754,9 @@ Imf::FrameBuffer frameBufferFor(const ImagePart& p, const Imf::Header& h, const 
     for (std::size_t c = 0; c < nch; ++c) {
         const bool half = std::find(halfChannels.begin(), halfChannels.end(), c) != halfChannels.end();
         if (half)
-            fb.insert(p.channels[c], Imf::Slice::Make(Imf::HALF, halves.data() + c, h.dataWindow(),
-                                                      sizeof(Imath::half) * nch, sizeof(Imath::half) * nch * std::size_t(p.width)));
+            fb.insert(p.channels[c],
+                      Imf::Slice::Make(Imf::HALF, halves.data() + c, h.dataWindow(), sizeof(Imath::half) * nch,
+                                       sizeof(Imath::half) * nch * std::size_t(p.width)));
         else
             fb.insert(p.channels[c], Imf::Slice::Make(Imf::FLOAT, pixels + c, h.dataWindow(), sizeof(float) * nch,
                                                       sizeof(float) * nch * std::size_t(p.width)));
@@ -806,7 +868,8 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const void* pixel
     }
     const std::string type = "scanlineimage";
     attrs.push_back({"type", {"string", std::vector<unsigned char>(type.begin(), type.end())}});
-    if (!p.name.empty()) attrs.push_back({"name", {"string", std::vector<unsigned char>(p.name.begin(), p.name.end())}});
+    if (!p.name.empty())
+        attrs.push_back({"name", {"string", std::vector<unsigned char>(p.name.begin(), p.name.end())}});
     for (const auto& [key, value] : p.attributes) {
         if (key.rfind("oiio:", 0) == 0) continue;
         const std::string k = key == "DateTime" ? "capDate" : key;
@@ -843,7 +906,8 @@ bool writeFastZip(const std::string& path, const ImagePart& p, const void* pixel
             unsigned char* o = raw.data();
             const std::size_t rowBytes = std::size_t(p.width) * nch * (p.halfPixels ? 2 : 4);
             for (int y = y0; y < y0 + rows; ++y) {
-                const void* rowData = p.rows ? p.rows->rowData(y) : static_cast<const char*>(pixels) + std::size_t(y) * rowBytes;
+                const void* rowData =
+                    p.rows ? p.rows->rowData(y) : static_cast<const char*>(pixels) + std::size_t(y) * rowBytes;
                 const float* row = static_cast<const float*>(rowData);  // unless halfPixels
                 const std::uint16_t* halves = static_cast<const std::uint16_t*>(rowData);
                 if (anyHalf && !p.halfPixels) {
@@ -978,7 +1042,12 @@ public:
             std::vector<Named> chans;
             bool subsampled = false;
             for (auto c = h.channels().begin(); c != h.channels().end(); ++c) {
-                Named n{c.name(), "", c.name(), 0, int(chans.size()), c.channel().type,
+                Named n{c.name(),
+                        "",
+                        c.name(),
+                        0,
+                        int(chans.size()),
+                        c.channel().type,
                         c.channel().xSampling != 1 || c.channel().ySampling != 1};
                 if (auto dot = n.name.rfind('.'); dot != std::string::npos) {
                     n.layer = n.name.substr(0, dot);
@@ -995,8 +1064,9 @@ public:
                 // Luminance/chroma (Y, RY, BY; chroma at half resolution) is what OpenEXR's RGBA
                 // interface converts; any other subsampled layout is refused.
                 if (!(has("Y") && has("RY") && has("BY")) || i != 0 || file->parts() != 1) {
-                    error = path + ": subsampled channels other than a single-part luminance/chroma image (Y, RY, BY) "
-                                   "are not supported";
+                    error = path +
+                            ": subsampled channels other than a single-part luminance/chroma image (Y, RY, BY) "
+                            "are not supported";
                     return nullptr;
                 }
                 layout.lumaChroma = true;
@@ -1047,7 +1117,9 @@ public:
         }
         for (const ImagePart& p : parts)
             if (p.bytePixels || (p.halfPixels && !takesHalf(p))) {
-                error = path + ": half pixels for a part that does not store every channel as half, or bytes (EXR stores no 8-bit)";
+                error = path +
+                        ": half pixels for a part that does not store every channel as half, or bytes (EXR stores no "
+                        "8-bit)";
                 return false;
             }
         const bool multipart = parts.size() > 1;
@@ -1080,7 +1152,8 @@ public:
                 out.setFrameBuffer(frameBufferFor(parts[0], headers[0], pixels[0], halves));
                 out.writePixels(parts[0].height);
             } else {
-                Imf::MultiPartOutputFile out(stream, headers.data(), int(headers.size()), false, Imf::globalThreadCount());
+                Imf::MultiPartOutputFile out(stream, headers.data(), int(headers.size()), false,
+                                             Imf::globalThreadCount());
                 for (std::size_t i = 0; i < parts.size(); ++i) {
                     std::vector<Imath::half> halves;
                     Imf::OutputPart part(out, int(i));

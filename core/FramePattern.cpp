@@ -13,7 +13,8 @@ std::size_t printfToken(const std::string& s, std::size_t i, int& pad) {
     if (s[i] != '%') return 0;
     std::size_t p = i + 1;
     int width = 0;
-    while (p < s.size() && std::isdigit(static_cast<unsigned char>(s[p])) && p - i < 5) width = width * 10 + (s[p++] - '0');
+    while (p < s.size() && std::isdigit(static_cast<unsigned char>(s[p])) && p - i < 5)
+        width = width * 10 + (s[p++] - '0');
     if (p < s.size() && s[p] == 'd') {
         pad = width;
         return p + 1 - i;

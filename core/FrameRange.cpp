@@ -49,8 +49,8 @@ private:
 };
 
 Status tooMany(const std::string& token) {
-    return Error(ErrorKind::Usage, "--frames: '" + token + "' makes more than " + std::to_string(kMaxFrames) +
-                                       " frames");
+    return Error(ErrorKind::Usage,
+                 "--frames: '" + token + "' makes more than " + std::to_string(kMaxFrames) + " frames");
 }
 
 }  // namespace
@@ -81,11 +81,11 @@ Result<FrameList> parseFrameRanges(const std::string& text) {
             if (!readInt(tok, p, last)) return bad(tok, "expected the last frame after '-' (e.g. 1-10, -8--5)");
         }
         if (p < tok.size() && (tok[p] == 'x' || tok[p] == 'X')) {
-            if (!ranged)
-                return bad(tok, "a step needs a range (e.g. 1-10x2)");
+            if (!ranged) return bad(tok, "a step needs a range (e.g. 1-10x2)");
             ++p;
             std::size_t before = p;
-            if (!readInt(tok, p, step) || tok[before] == '-') return bad(tok, "the step after 'x' must be a positive integer");
+            if (!readInt(tok, p, step) || tok[before] == '-')
+                return bad(tok, "the step after 'x' must be a positive integer");
             if (step < 1) return bad(tok, "the step after 'x' must be a positive integer");
         }
         if (p != tok.size()) return bad(tok, "unexpected '" + tok.substr(p) + "'");
@@ -101,8 +101,7 @@ Result<FrameList> frameRangeFromStartEnd(std::int64_t start, std::int64_t end, s
         return Error(ErrorKind::Usage, "--start/--end: frame numbers must fit in 32 bits");
     if (step < 1) return Error(ErrorKind::Usage, "--step must be a positive integer, found " + std::to_string(step));
     Builder b;
-    if (!b.add(start, end, step))
-        return tooMany(std::to_string(start) + "-" + std::to_string(end)).error();
+    if (!b.add(start, end, step)) return tooMany(std::to_string(start) + "-" + std::to_string(end)).error();
     return b.take();
 }
 

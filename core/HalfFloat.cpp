@@ -7,7 +7,8 @@
 
 namespace gouache {
 
-static __attribute__((target("avx,f16c"))) bool floatsToHalvesF16c(const float* src, std::uint16_t* dst, std::size_t n) {
+static __attribute__((target("avx,f16c"))) bool floatsToHalvesF16c(const float* src, std::uint16_t* dst,
+                                                                   std::size_t n) {
     std::size_t i = 0;
     for (; i + 8 <= n; i += 8) {
         const __m256 v = _mm256_loadu_ps(src + i);
@@ -17,7 +18,8 @@ static __attribute__((target("avx,f16c"))) bool floatsToHalvesF16c(const float* 
     for (; i < n; ++i) dst[i] = Imath::half(src[i]).bits();
     return true;
 }
-static __attribute__((target("avx,f16c"))) void halvesToFloatsF16c(const std::uint16_t* src, float* dst, std::size_t n) {
+static __attribute__((target("avx,f16c"))) void halvesToFloatsF16c(const std::uint16_t* src, float* dst,
+                                                                   std::size_t n) {
     std::size_t i = 0;
     for (; i + 8 <= n; i += 8)
         _mm256_storeu_ps(dst + i, _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(src + i))));

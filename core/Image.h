@@ -44,8 +44,8 @@ struct Image {
     }
 };
 
-using ImageF = Image<float>;   // what the GPU hands back
-using ImageD = Image<double>;  // the fp64 CPU reference works in these
+using ImageF = Image<float>;          // what the GPU hands back
+using ImageD = Image<double>;         // the fp64 CPU reference works in these
 using ImageU8 = Image<std::uint8_t>;  // 8-bit samples as a file stores them
 using ImageH = Image<std::uint16_t>;  // half floats as their IEEE binary16 bit patterns (core/HalfFloat.h)
 

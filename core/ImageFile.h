@@ -21,8 +21,8 @@
 #pragma once
 
 #include <algorithm>
-#include <cstdint>
 #include <condition_variable>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <limits>
@@ -272,7 +272,8 @@ inline bool refusesHalfPixels(const std::string& path, const std::vector<ImagePa
 }
 
 // Opens a file with the codec its first bytes call for (EXR's magic number: OpenEXR; TIFF's:
-// libtiff, falling back to the module; anything else: the OpenImageIO module). Null with `error` set when it cannot be opened.
+// libtiff, falling back to the module; anything else: the OpenImageIO module). Null with `error` set when it cannot be
+// opened.
 std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& error);
 
 // The codec that writes files with `path`'s extension (.exr: OpenEXR), or null with `error` set

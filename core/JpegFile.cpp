@@ -243,7 +243,9 @@ bool writeJpeg(const std::string& path, const ImagePart& p, const void* pixels, 
     if (!ok || !flushed || !closed) {
         const int why = errors.savedErrno ? errors.savedErrno : errno;
         error = path + ": write failed: " +
-                (why ? std::strerror(why) : errors.message[0] ? std::string(errors.message) : std::strerror(EIO));
+                (why                 ? std::strerror(why)
+                 : errors.message[0] ? std::string(errors.message)
+                                     : std::strerror(EIO));
         return false;
     }
     return true;

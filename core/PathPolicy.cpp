@@ -41,14 +41,17 @@ std::optional<std::string> refuse(const std::string& path, const std::vector<std
         for (const auto& f : files)
             if (resolved == f) return std::nullopt;
     }
-    std::string where = resolved.empty() ? "cannot be resolved" : resolved == path ? "is" : "resolves to " + resolved + ",";
+    std::string where = resolved.empty()   ? "cannot be resolved"
+                        : resolved == path ? "is"
+                                           : "resolves to " + resolved + ",";
     if (dirs.empty()) return path + ": " + what + " is not allowed in this run (no " + option + " folder given)";
     return path + " " + where + " outside the folders this run may " + what + " (" + option + " " + list(dirs) + ")";
 }
 
 }  // namespace
 
-Result<PathPolicy> PathPolicy::make(const std::vector<std::string>& readDirs, const std::vector<std::string>& writeDirs) {
+Result<PathPolicy> PathPolicy::make(const std::vector<std::string>& readDirs,
+                                    const std::vector<std::string>& writeDirs) {
     PathPolicy p;
     for (const auto* dirs : {&readDirs, &writeDirs})
         for (const std::string& d : *dirs) {

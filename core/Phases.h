@@ -32,8 +32,8 @@ const char* phaseName(Phase p);  // "startup", "gpu_init", ...
 struct PhaseTotals {
     std::array<double, std::size_t(Phase::Count)> mainThread{};  // seconds
     std::array<double, std::size_t(Phase::Count)> background{};  // seconds, summed over other threads
-    double wall = 0;  // process start to now
-    double unaccounted() const;  // wall minus the main thread's phases
+    double wall = 0;                                             // process start to now
+    double unaccounted() const;                                  // wall minus the main thread's phases
 };
 
 // Charges the calling thread's time to `p` for the scope's life (the enclosing phase resumes after).

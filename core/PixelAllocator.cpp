@@ -11,7 +11,7 @@ namespace gouache::pixelmemory {
 
 namespace {
 
-constexpr std::size_t kLarge = std::size_t(2) << 20;     // from here on: mapped, huge pages
+constexpr std::size_t kLarge = std::size_t(2) << 20;         // from here on: mapped, huge pages
 constexpr std::size_t kCacheLimit = std::size_t(512) << 20;  // freed mappings kept for reuse, in all
 constexpr std::size_t kCacheEntries = 8;
 

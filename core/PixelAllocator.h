@@ -7,11 +7,11 @@
 // core/Phases.h for when that pays).
 #pragma once
 
-#include <cstddef>
 #include <atomic>
+#include <cstddef>
 #include <new>
-#include <utility>
 #include <thread>
+#include <utility>
 
 namespace gouache {
 
@@ -47,7 +47,9 @@ struct PixelAllocator {
     T* allocate(std::size_t n) { return static_cast<T*>(pixelmemory::allocate(n * sizeof(T))); }
     void deallocate(T* p, std::size_t n) noexcept { pixelmemory::deallocate(p, n * sizeof(T)); }
     template <class U>
-    bool operator==(const PixelAllocator<U>&) const noexcept { return true; }
+    bool operator==(const PixelAllocator<U>&) const noexcept {
+        return true;
+    }
     // Construction without a value leaves a pixel uninitialised (Image's NoInit constructor, for
     // buffers that are overwritten whole: zeroing 64 MiB first costs ~10 ms); with a value, as
     // std::allocator constructs.

@@ -64,7 +64,8 @@ public:
         const ImagePart& p = parts_[0];
         const int n = int(p.channels.size());
         const bool bytes = as == PixelType::UInt8 && bits_ == 8;
-        if (part != 0 || begin < 0 || end > n || begin >= end || (as != PixelType::Float && as != PixelType::Double && !bytes)) {
+        if (part != 0 || begin < 0 || end > n || begin >= end ||
+            (as != PixelType::Float && as != PixelType::Double && !bytes)) {
             error_ = path_ + ": bad channel range or type asked of the PNG reader";
             return false;
         }
@@ -119,12 +120,12 @@ private:
         unsigned char head[8];
         while (size >= 0 && at + 12 <= size) {
             if (std::fseek(file_, at, SEEK_SET) != 0 || std::fread(head, 1, 8, file_) != 8) break;
-            const unsigned long length = (unsigned long)head[0] << 24 | (unsigned long)head[1] << 16 |
-                                         (unsigned long)head[2] << 8 | head[3];
+            const unsigned long length =
+                (unsigned long)head[0] << 24 | (unsigned long)head[1] << 16 | (unsigned long)head[2] << 8 | head[3];
             if (length > (unsigned long)(size - at - 12)) {
                 error_ = "damaged PNG: chunk '" + std::string(reinterpret_cast<const char*>(head + 4), 4) +
-                         "' claims " + std::to_string(length) + " bytes, the file has " + std::to_string(size - at - 12) +
-                         " left";
+                         "' claims " + std::to_string(length) + " bytes, the file has " +
+                         std::to_string(size - at - 12) + " left";
                 for (char& c : error_)
                     if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) > 0x7e) c = '?';
                 return false;
@@ -159,7 +160,8 @@ private:
         const int channels = png_get_channels(png_, info_);
         bits_ = png_get_bit_depth(png_, info_);
         if ((bits_ != 8 && bits_ != 16) || channels < 1 || channels > 4) {
-            error_ = "unsupported PNG layout (" + std::to_string(channels) + " channels of " + std::to_string(bits_) + " bits)";
+            error_ = "unsupported PNG layout (" + std::to_string(channels) + " channels of " + std::to_string(bits_) +
+                     " bits)";
             return false;
         }
         ImagePart p;
@@ -251,7 +253,9 @@ bool runPngWrite(png_structp png, png_infop info, PngSink* sink, PngWriteJob* jo
     const ImagePart& p = *job->part;
     png_set_write_fn(png, sink, onPngWrite, onPngFlush);
     png_set_compression_level(png, job->level);
-    const int colour = job->channels == 1 ? PNG_COLOR_TYPE_GRAY : job->channels == 3 ? PNG_COLOR_TYPE_RGB : PNG_COLOR_TYPE_RGB_ALPHA;
+    const int colour = job->channels == 1   ? PNG_COLOR_TYPE_GRAY
+                       : job->channels == 3 ? PNG_COLOR_TYPE_RGB
+                                            : PNG_COLOR_TYPE_RGB_ALPHA;
     png_set_IHDR(png, info, png_uint_32(p.width), png_uint_32(p.height), job->bits, colour, PNG_INTERLACE_NONE,
                  PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
     if (job->srgb) png_set_sRGB_gAMA_and_cHRM(png, info, PNG_sRGB_INTENT_PERCEPTUAL);
@@ -271,7 +275,8 @@ bool runPngWrite(png_structp png, png_infop info, PngSink* sink, PngWriteJob* jo
                                      : static_cast<const unsigned char*>(job->pixels) + std::size_t(y) * rowSamples;
             std::memcpy(row, src, rowSamples);
         } else {
-            const float* src = p.rows ? p.rows->row(y) : static_cast<const float*>(job->pixels) + std::size_t(y) * rowSamples;
+            const float* src =
+                p.rows ? p.rows->row(y) : static_cast<const float*>(job->pixels) + std::size_t(y) * rowSamples;
             if (job->bits == 8) {
                 for (std::size_t i = 0; i < rowSamples; ++i) row[i] = storedInteger<std::uint8_t>(src[i]);
             } else {
@@ -338,12 +343,12 @@ bool writePng(const std::string& path, const ImagePart& p, const void* pixels, s
     const bool closed = std::fclose(sink.file) == 0;
     const int closeErrno = errno;
     if (!ok || sink.writeErrno || !closed) {
-        const std::string why = !failure.empty()            ? failure
-                                : sink.writeErrno           ? std::strerror(sink.writeErrno)
-                                : !messages.error.empty()   ? messages.error
-                                : !closed                   ? std::strerror(closeErrno ? closeErrno : EIO)
-                                : !png || !info             ? "out of memory for the PNG writer"
-                                                            : "libpng error";
+        const std::string why = !failure.empty()          ? failure
+                                : sink.writeErrno         ? std::strerror(sink.writeErrno)
+                                : !messages.error.empty() ? messages.error
+                                : !closed                 ? std::strerror(closeErrno ? closeErrno : EIO)
+                                : !png || !info           ? "out of memory for the PNG writer"
+                                                          : "libpng error";
         error = path + ": write failed: " + why;
         return false;
     }

@@ -124,8 +124,8 @@ inline std::string printable(const std::string& line) {
 }  // namespace gouache
 
 // Propagate an error from an expression returning Result<...>.
-#define GOUACHE_TRY(expr)                                \
-    do {                                                 \
-        auto&& gouache_try_r_ = (expr);                  \
+#define GOUACHE_TRY(expr)                                        \
+    do {                                                         \
+        auto&& gouache_try_r_ = (expr);                          \
         if (!gouache_try_r_.ok()) return gouache_try_r_.error(); \
     } while (0)

@@ -4,9 +4,9 @@
 // It takes the TIFFs a compositing pipeline writes and reads — one image, strips, contiguous
 // samples, RGB(A) or grey(+alpha), 8/16-bit unsigned or 32-bit float, any compression libtiff
 // decodes — and gives them exactly as OpenImageIO did: channels R,G,B(,A) or Y(,A), integers
-// normalised as float(v) × (1 / max) in float (a double read too), alpha associated or not as ExtraSamples says. Anything
-// else (tiles, planes, palettes, YCbCr, several directories, offsets, other depths, alpha not
-// marked) is declined, and the OpenImageIO module reads it instead.
+// normalised as float(v) × (1 / max) in float (a double read too), alpha associated or not as ExtraSamples says.
+// Anything else (tiles, planes, palettes, YCbCr, several directories, offsets, other depths, alpha not marked) is
+// declined, and the OpenImageIO module reads it instead.
 //
 // Writing stores what OpenImageIO's TIFF writer stored: 32-row strips, deflate by default with
 // the horizontal (integers) or floating-point predictor, ExtraSamples associated or not, top-left
@@ -21,10 +21,10 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
-#include <cerrno>
 #include <cstring>
 #include <limits>
 
@@ -93,8 +93,8 @@ public:
         // The strips must follow each other with no gap: then the file holds the image as one run.
         std::uint64_t* offsets = nullptr;
         std::uint64_t* counts = nullptr;
-        if (!TIFFGetField(tif_, TIFFTAG_STRIPOFFSETS, &offsets) || !TIFFGetField(tif_, TIFFTAG_STRIPBYTECOUNTS, &counts) ||
-            !offsets || !counts)
+        if (!TIFFGetField(tif_, TIFFTAG_STRIPOFFSETS, &offsets) ||
+            !TIFFGetField(tif_, TIFFTAG_STRIPBYTECOUNTS, &counts) || !offsets || !counts)
             return {};
         const std::uint64_t rowBytes = std::uint64_t(L.width) * 16;
         const tstrip_t strips = TIFFNumberOfStrips(tif_);
@@ -144,8 +144,9 @@ public:
             const tmsize_t want = tmsize_t(rowBytes) * rows;
             unsigned char* dst = direct ? static_cast<unsigned char*>(out) + rowBytes * std::size_t(y0) : strip.data();
             if (TIFFReadEncodedStrip(tif_, s, dst, want) < want) {
-                error_ = path_ + ": " + (messages_->error.empty() ? "truncated or corrupt strip " + std::to_string(s)
-                                                                    : messages_->error);
+                error_ =
+                    path_ + ": " +
+                    (messages_->error.empty() ? "truncated or corrupt strip " + std::to_string(s) : messages_->error);
                 return false;
             }
             if (direct) continue;
@@ -215,8 +216,9 @@ std::unique_ptr<ImageReader> openTiffNative(const std::string& path, std::string
     const std::uint16_t format = field<std::uint16_t>(tif, TIFFTAG_SAMPLEFORMAT, SAMPLEFORMAT_UINT);
     const std::uint16_t photometric = field<std::uint16_t>(tif, TIFFTAG_PHOTOMETRIC, 0xffff);
     const std::uint16_t planar = field<std::uint16_t>(tif, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
-    L.rowsPerStrip = int(std::min<std::uint32_t>(field<std::uint32_t>(tif, TIFFTAG_ROWSPERSTRIP, std::uint32_t(L.height)),
-                                                 std::uint32_t(std::max(L.height, 1))));
+    L.rowsPerStrip =
+        int(std::min<std::uint32_t>(field<std::uint32_t>(tif, TIFFTAG_ROWSPERSTRIP, std::uint32_t(L.height)),
+                                    std::uint32_t(std::max(L.height, 1))));
     float pos = 0;
     const bool offset = TIFFGetField(tif, TIFFTAG_XPOSITION, &pos) || TIFFGetField(tif, TIFFTAG_YPOSITION, &pos);
     std::uint16_t extraCount = 0;
@@ -228,10 +230,12 @@ std::unique_ptr<ImageReader> openTiffNative(const std::string& path, std::string
     const bool rgb = photometric == PHOTOMETRIC_RGB && (L.spp == 3 || L.spp == 4);
     const bool grey = photometric == PHOTOMETRIC_MINISBLACK && (L.spp == 1 || L.spp == 2);
     const int extras = rgb ? L.spp - 3 : grey ? L.spp - 1 : 0;
-    const bool alphaMarked = extras == 0 || (extraCount == 1 && extra &&
-                                             (extra[0] == EXTRASAMPLE_ASSOCALPHA || extra[0] == EXTRASAMPLE_UNASSALPHA));
-    if (TIFFIsTiled(tif) || planar != PLANARCONFIG_CONTIG || !(L.isFloat || integer) || !(rgb || grey) || !alphaMarked ||
-        offset || L.width <= 0 || L.height <= 0 || L.rowsPerStrip <= 0 || TIFFNumberOfDirectories(tif) != 1)
+    const bool alphaMarked =
+        extras == 0 ||
+        (extraCount == 1 && extra && (extra[0] == EXTRASAMPLE_ASSOCALPHA || extra[0] == EXTRASAMPLE_UNASSALPHA));
+    if (TIFFIsTiled(tif) || planar != PLANARCONFIG_CONTIG || !(L.isFloat || integer) || !(rgb || grey) ||
+        !alphaMarked || offset || L.width <= 0 || L.height <= 0 || L.rowsPerStrip <= 0 ||
+        TIFFNumberOfDirectories(tif) != 1)
         return decline();
 
     ImagePart p;
@@ -245,8 +249,9 @@ std::unique_ptr<ImageReader> openTiffNative(const std::string& path, std::string
     }
     p.type = L.isFloat ? PixelType::Float : L.bits == 8 ? PixelType::UInt8 : PixelType::UInt16;
     p.channelTypes.assign(p.channels.size(), p.type);
-    for (auto [tag, name] : {std::pair{TIFFTAG_SOFTWARE, "Software"}, std::pair{TIFFTAG_DATETIME, "DateTime"},
-                             std::pair{TIFFTAG_IMAGEDESCRIPTION, "ImageDescription"}, std::pair{TIFFTAG_ARTIST, "Artist"}})
+    for (auto [tag, name] :
+         {std::pair{TIFFTAG_SOFTWARE, "Software"}, std::pair{TIFFTAG_DATETIME, "DateTime"},
+          std::pair{TIFFTAG_IMAGEDESCRIPTION, "ImageDescription"}, std::pair{TIFFTAG_ARTIST, "Artist"}})
         if (std::string v = stringField(tif, ttag_t(tag)); !v.empty()) p.attributes.emplace_back(name, v);
     return std::make_unique<TiffReader>(path, tif, std::move(messages), std::move(p), L);
 }
@@ -257,8 +262,8 @@ bool tiffNativeWrites(const std::vector<ImagePart>& parts) {
     const ImagePart& p = parts[0];
     const std::string name = p.compression.substr(0, p.compression.find(':'));
     const bool known = name.empty() || name == "none" || name == "zip" || name == "lzw" || name == "packbits";
-    const bool types = (p.type == PixelType::UInt8 || p.type == PixelType::UInt16 || p.type == PixelType::Float) &&
-                       !p.mixedTypes();
+    const bool types =
+        (p.type == PixelType::UInt8 || p.type == PixelType::UInt16 || p.type == PixelType::Float) && !p.mixedTypes();
     const std::size_t n = p.channels.size();
     const bool layout = (n == 1 || n == 3 || n == 4) && p.x == 0 && p.y == 0 && (n != 4 || p.alpha == 3);
     return known && types && layout && p.width > 0 && p.height > 0;
@@ -267,8 +272,8 @@ bool tiffNativeWrites(const std::vector<ImagePart>& parts) {
 bool writeTiffNative(const std::string& path, const ImagePart& p, const void* data, std::string& error) {
     const float* pixels = static_cast<const float*>(data);  // unless bytePixels
     Messages messages;
-    TIFF* tif = openTiff(path, p.width * std::uint64_t(p.height) * p.channels.size() * 4 > (3ull << 30) ? "w8" : "w",
-                         messages);
+    TIFF* tif =
+        openTiff(path, p.width * std::uint64_t(p.height) * p.channels.size() * 4 > (3ull << 30) ? "w8" : "w", messages);
     if (!tif) {
         error = path + ": " + (messages.error.empty() ? "cannot create the file" : messages.error);
         return false;
@@ -276,9 +281,10 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const void* da
     const int spp = int(p.channels.size());
     const int bits = p.type == PixelType::UInt8 ? 8 : p.type == PixelType::UInt16 ? 16 : 32;
     const std::string name = p.compression.substr(0, p.compression.find(':'));
-    const std::string level = p.compression.find(':') == std::string::npos ? "" : p.compression.substr(p.compression.find(':') + 1);
-    const int compression = name == "none" ? COMPRESSION_NONE
-                            : name == "lzw" ? COMPRESSION_LZW
+    const std::string level =
+        p.compression.find(':') == std::string::npos ? "" : p.compression.substr(p.compression.find(':') + 1);
+    const int compression = name == "none"       ? COMPRESSION_NONE
+                            : name == "lzw"      ? COMPRESSION_LZW
                             : name == "packbits" ? COMPRESSION_PACKBITS
                                                  : COMPRESSION_ADOBE_DEFLATE;  // OpenImageIO's default: zip
     constexpr int kRowsPerStrip = 32;
@@ -297,7 +303,8 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const void* da
     TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, std::uint32_t(kRowsPerStrip));
     TIFFSetField(tif, TIFFTAG_PLANARCONFIG, std::uint16_t(PLANARCONFIG_CONTIG));
     if (compression == COMPRESSION_ADOBE_DEFLATE || compression == COMPRESSION_LZW)
-        TIFFSetField(tif, TIFFTAG_PREDICTOR, std::uint16_t(bits == 32 ? PREDICTOR_FLOATINGPOINT : PREDICTOR_HORIZONTAL));
+        TIFFSetField(tif, TIFFTAG_PREDICTOR,
+                     std::uint16_t(bits == 32 ? PREDICTOR_FLOATINGPOINT : PREDICTOR_HORIZONTAL));
     if (compression == COMPRESSION_ADOBE_DEFLATE && !level.empty()) {
         try {
             TIFFSetField(tif, TIFFTAG_ZIPQUALITY, std::clamp(std::stoi(level), 1, 9));
@@ -326,8 +333,9 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const void* da
         }
         // A strip's rows are contiguous in a ring too (RowsReady: 32 divides its rows).
         if (p.bytePixels) {  // the stored bytes already (8-bit, takesBytes)
-            const unsigned char* bytes = p.rows ? static_cast<const unsigned char*>(p.rows->rowData(y0))
-                                                : static_cast<const unsigned char*>(data) + std::size_t(y0) * rowSamples;
+            const unsigned char* bytes = p.rows
+                                             ? static_cast<const unsigned char*>(p.rows->rowData(y0))
+                                             : static_cast<const unsigned char*>(data) + std::size_t(y0) * rowSamples;
             std::memcpy(strip.data(), bytes, n);  // libtiff's predictors work in place: a copy
             if (p.rows) p.rows->release(y0 + rows);
             errno = 0;

@@ -12,8 +12,8 @@ namespace gouache {
 
 enum class WorkingFormat { RGBA16F, RGBA32F };
 
-const char* formatName(WorkingFormat f);               // "half" / "float"
-std::size_t bytesPerPixel(WorkingFormat f);            // 8 / 16
+const char* formatName(WorkingFormat f);                  // "half" / "float"
+std::size_t bytesPerPixel(WorkingFormat f);               // 8 / 16
 Result<WorkingFormat> parseFormat(const std::string& s);  // accepts half|float|rgba16f|rgba32f
 
 }  // namespace gouache

@@ -24,9 +24,11 @@ int main(int argc, char** argv) {
     // A half-transparent orange square over a slate background.
     Status st;
     if (!(st = g.addNode("constant", "bg")).ok()) return fail("addNode", st.geterror());
-    if (!(st = g.setParam("bg", "color", std::vector<double>{0.2, 0.3, 0.4, 1.0})).ok()) return fail("setParam", st.geterror());
+    if (!(st = g.setParam("bg", "color", std::vector<double>{0.2, 0.3, 0.4, 1.0})).ok())
+        return fail("setParam", st.geterror());
     if (!(st = g.addNode("constant", "square")).ok()) return fail("addNode", st.geterror());
-    if (!(st = g.setParam("square", "color", std::vector<double>{1.0, 0.5, 0.0, 0.5})).ok()) return fail("setParam", st.geterror());
+    if (!(st = g.setParam("square", "color", std::vector<double>{1.0, 0.5, 0.0, 0.5})).ok())
+        return fail("setParam", st.geterror());
     if (!(st = g.setParam("square", "width", std::int64_t(32))).ok()) return fail("setParam", st.geterror());
     if (!(st = g.setParam("square", "height", std::int64_t(24))).ok()) return fail("setParam", st.geterror());
     if (!(st = g.addNode("over", "comp")).ok()) return fail("addNode", st.geterror());

@@ -30,12 +30,17 @@ Status Backend::decodeBytes(TextureRef, TextureRef) {
 
 std::string byteDecodeGlsl(const std::string& function, const std::string& bytes, const std::string& table) {
     // Integer texels: no filtering, no normalisation by the driver. Row 256 of the table: alpha.
-    return "vec4 " + function + "(ivec2 p) {\n"
-           "    const uvec4 b = texelFetch(" + bytes + ", p, 0);\n"
+    return "vec4 " + function +
+           "(ivec2 p) {\n"
+           "    const uvec4 b = texelFetch(" +
+           bytes +
+           ", p, 0);\n"
            "    const int a = int(b.a);\n"
-           "    return vec4(texelFetch(" + table + ", ivec2(int(b.r), a), 0).r, texelFetch(" + table +
+           "    return vec4(texelFetch(" +
+           table + ", ivec2(int(b.r), a), 0).r, texelFetch(" + table +
            ", ivec2(int(b.g), a), 0).r,\n"
-           "                texelFetch(" + table + ", ivec2(int(b.b), a), 0).r, texelFetch(" + table +
+           "                texelFetch(" +
+           table + ", ivec2(int(b.b), a), 0).r, texelFetch(" + table +
            ", ivec2(a, 256), 0).r);\n"
            "}\n";
 }
@@ -84,7 +89,8 @@ Status Backend::downloadRows(TextureRef source, int channels, Sample sample, int
     if (!img.ok()) return img.error();
     const int w = img->width, h = img->height;
     const std::size_t sampleBytes = sample == Sample::Half ? 2 : 4;
-    if (bandRows <= 0) bandRows = bandRowsFor(std::size_t(w) * std::size_t(channels) * sampleBytes, std::size_t(2) << 20, 1);
+    if (bandRows <= 0)
+        bandRows = bandRowsFor(std::size_t(w) * std::size_t(channels) * sampleBytes, std::size_t(2) << 20, 1);
     std::vector<float> band;
     for (int y = 0; y < h; y += bandRows) {
         const int rows = std::min(bandRows, h - y);

@@ -8,8 +8,8 @@
 #include <cstdint>
 #include <cstring>
 #include <functional>
-#include <memory>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -38,9 +38,7 @@ struct TextureRef {
     // they fetch. The backend owns the table until the texture is released.
     const ByteDecodeTable* decode = nullptr;
     bool valid() const { return id != 0; }
-    std::size_t bytes() const {
-        return std::size_t(size.width) * size.height * (decode ? 4 : bytesPerPixel(format));
-    }
+    std::size_t bytes() const { return std::size_t(size.width) * size.height * (decode ? 4 : bytesPerPixel(format)); }
 };
 
 enum class Filter { Nearest, Linear };
@@ -64,7 +62,9 @@ struct Uniform {
 
     static Uniform integer(std::string n, int v) { return {std::move(n), Kind::Int, v, {}, {}}; }
     static Uniform scalar(std::string n, double v) { return {std::move(n), Kind::Float, 0, {float(v)}, {}}; }
-    static Uniform vec2(std::string n, double x, double y) { return {std::move(n), Kind::Vec2, 0, {float(x), float(y)}, {}}; }
+    static Uniform vec2(std::string n, double x, double y) {
+        return {std::move(n), Kind::Vec2, 0, {float(x), float(y)}, {}};
+    }
     static Uniform vec3(std::string n, double x, double y, double z) {
         return {std::move(n), Kind::Vec3, 0, {float(x), float(y), float(z)}, {}};
     }
@@ -75,8 +75,12 @@ struct Uniform {
         std::vector<float> m(columnMajor.begin(), columnMajor.end());
         return {std::move(n), Kind::Mat3, 0, std::move(m), {}};
     }
-    static Uniform floats(std::string n, std::vector<float> v) { return {std::move(n), Kind::FloatArray, 0, std::move(v), {}}; }
-    static Uniform vec4s(std::string n, std::vector<float> v) { return {std::move(n), Kind::Vec4Array, 0, std::move(v), {}}; }
+    static Uniform floats(std::string n, std::vector<float> v) {
+        return {std::move(n), Kind::FloatArray, 0, std::move(v), {}};
+    }
+    static Uniform vec4s(std::string n, std::vector<float> v) {
+        return {std::move(n), Kind::Vec4Array, 0, std::move(v), {}};
+    }
     static Uniform integers(std::string n, std::vector<std::int32_t> v) {
         return {std::move(n), Kind::IntArray, 0, {}, std::move(v)};
     }
@@ -88,11 +92,11 @@ struct Uniform {
 // uploaded textures in a cache keyed by a hash of the contents, so a big 3-D LUT that every pass
 // (or every evaluation) uses is uploaded once.
 struct LutTexture {
-    std::string samplerName;  // the sampler1D / sampler2D / sampler3D uniform in the fragment source
-    int dimensions = 1;       // 1, 2 or 3
+    std::string samplerName;               // the sampler1D / sampler2D / sampler3D uniform in the fragment source
+    int dimensions = 1;                    // 1, 2 or 3
     int width = 1, height = 1, depth = 1;  // texels; height and depth are 1 below their dimension
-    int channels = 1;         // 1 (R32F), 3 (RGB32F) or 4 (RGBA32F)
-    std::vector<float> data;  // width·height·depth·channels floats, x fastest, then y, then z
+    int channels = 1;                      // 1 (R32F), 3 (RGB32F) or 4 (RGBA32F)
+    std::vector<float> data;               // width·height·depth·channels floats, x fastest, then y, then z
     Filter filter = Filter::Linear;
     // Nonzero: the caller's key for `data` (equal keys ⇒ equal data, e.g. a hash of what the data
     // was built from), used by the backend's LUT cache instead of hashing the data every pass.
@@ -122,8 +126,16 @@ LutTexture byteDecodeLut(const ByteDecodeTable& table, const std::string& sample
 // On RGBA32F targets the blend runs in fp32; on RGBA16F targets dst is read as half and the result
 // rounded to half, like a pass that writes half.
 enum class BlendFactor {
-    Zero, One, SrcColor, OneMinusSrcColor, DstColor, OneMinusDstColor,
-    SrcAlpha, OneMinusSrcAlpha, DstAlpha, OneMinusDstAlpha
+    Zero,
+    One,
+    SrcColor,
+    OneMinusSrcColor,
+    DstColor,
+    OneMinusDstColor,
+    SrcAlpha,
+    OneMinusSrcAlpha,
+    DstAlpha,
+    OneMinusDstAlpha
 };
 enum class BlendOp { Add, Subtract, ReverseSubtract, Min, Max };  // Min/Max ignore the factors (GL)
 
@@ -135,12 +147,18 @@ struct BlendState {
 
     // Porter-Duff source-over of premultiplied fragments: dst = src + dst·(1 − src.a) on all four.
     static BlendState premultipliedOver() {
-        return {true, BlendFactor::One, BlendFactor::OneMinusSrcAlpha, BlendFactor::One, BlendFactor::OneMinusSrcAlpha,
-                BlendOp::Add, BlendOp::Add};
+        return {true,
+                BlendFactor::One,
+                BlendFactor::OneMinusSrcAlpha,
+                BlendFactor::One,
+                BlendFactor::OneMinusSrcAlpha,
+                BlendOp::Add,
+                BlendOp::Add};
     }
     // dst = src + dst on all four (accumulating offsets, weights, ...).
     static BlendState additive() {
-        return {true, BlendFactor::One, BlendFactor::One, BlendFactor::One, BlendFactor::One, BlendOp::Add, BlendOp::Add};
+        return {true,         BlendFactor::One, BlendFactor::One, BlendFactor::One, BlendFactor::One,
+                BlendOp::Add, BlendOp::Add};
     }
     bool operator==(const BlendState&) const = default;
 };
@@ -190,8 +208,8 @@ struct PassDesc {
     TextureRef target;
     std::vector<LutTexture> luts;  // on texture units samplers.size(), samplers.size() + 1, ...
     // Optional additions (their defaults keep the full-frame pass as it always was):
-    std::optional<QuadInstances> quads;        // set: draw these quads instead of the full frame
-    BlendState blend;                          // fixed-function blending with the target (off)
+    std::optional<QuadInstances> quads;         // set: draw these quads instead of the full frame
+    BlendState blend;                           // fixed-function blending with the target (off)
     std::optional<std::array<float, 4>> clear;  // set: clear the target to this RGBA first
     // Set: only these target pixels (x, y, w, h from the top-left, y down) are written, by the
     // clear and the draw alike (GL's scissor test); an empty rect writes nothing.
@@ -238,24 +256,24 @@ struct PassTiming {
 };
 
 struct BackendStats {
-    std::uint64_t passes = 0;          // runPass calls that succeeded
+    std::uint64_t passes = 0;             // runPass calls that succeeded
     std::uint64_t computeDispatches = 0;  // runCompute calls that succeeded (not in `passes`)
     std::uint64_t uploads = 0;
     std::uint64_t downloads = 0;
-    std::uint64_t uploadBytes = 0;    // host bytes handed to uploads (a half source moves half of float's)
-    std::uint64_t downloadBytes = 0;  // host bytes read back
+    std::uint64_t uploadBytes = 0;      // host bytes handed to uploads (a half source moves half of float's)
+    std::uint64_t downloadBytes = 0;    // host bytes read back
     std::uint64_t texturesCreated = 0;  // real allocations (a pool reuse does not count)
     int liveTextures = 0;               // acquired and not yet released
     int peakLiveTextures = 0;
     std::size_t liveBytes = 0;
     std::size_t peakLiveBytes = 0;
-    std::size_t pooledBytes = 0;        // free textures kept for reuse
+    std::size_t pooledBytes = 0;  // free textures kept for reuse
 };
 
 // What a device can hold, for refusing a plan before any work (graph/Plan.h checkPlanFits).
 // 0: not known (no limit applied).
 struct DeviceLimits {
-    int maxTextureSide = 0;       // GL_MAX_TEXTURE_SIZE
+    int maxTextureSide = 0;                  // GL_MAX_TEXTURE_SIZE
     std::string sideSource = "this device";  // whose maxTextureSide it is, for messages
     // The largest single texture in bytes the driver accepts (GL proxy textures: llvmpipe takes
     // at most 1 GiB, so 16384² float fails with GL_OUT_OF_MEMORY though its side is allowed).
@@ -297,7 +315,8 @@ public:
     // with releaseTexture. decodeBytes writes the decoded values into a texture of the working
     // format for any other reader. Backends that cannot (keepsBytes() false) refuse both.
     virtual bool keepsBytes() const { return false; }
-    virtual Result<TextureRef> uploadBytes(Size size, Format format, const std::uint8_t* rgba, const ByteDecodeTable& table);
+    virtual Result<TextureRef> uploadBytes(Size size, Format format, const std::uint8_t* rgba,
+                                           const ByteDecodeTable& table);
     virtual Status decodeBytes(TextureRef bytes, TextureRef target);
     virtual Result<ImageF> download(TextureRef source) = 0;
     // The same as half floats (IEEE binary16 bits): a half texture's values exactly, in half the

@@ -150,7 +150,7 @@ std::string EglContext::describe() const {
 
 // Opens a display on one platform and makes a core context current on it.
 Result<std::unique_ptr<EglContext>> EglContext::openOn(unsigned platform, void* nativeDisplay,
-                                                      const EglOptions& options, const std::string& label) {
+                                                       const EglOptions& options, const std::string& label) {
     EGLDisplay dpy = eglGetPlatformDisplayEXT(platform, nativeDisplay, nullptr);
     if (dpy == EGL_NO_DISPLAY)
         return Error(ErrorKind::Gpu, "eglGetPlatformDisplayEXT(" + label + "): " + eglErrorName(eglGetError()));
@@ -235,16 +235,19 @@ Result<std::unique_ptr<EglContext>> EglContext::create(const EglOptions& request
     auto devices = enumerateDevices(clientExt);
 
     auto onDevice = [&](int index) -> Result<std::unique_ptr<EglContext>> {
-        if (!haveDevicePlatform) return Error(ErrorKind::Gpu, "EglContext::create: EGL_EXT_platform_device is not supported");
+        if (!haveDevicePlatform)
+            return Error(ErrorKind::Gpu, "EglContext::create: EGL_EXT_platform_device is not supported");
         if (index < 0 || index >= int(devices.size()))
             return Error(ErrorKind::Gpu, "EglContext::create: EGL device " + std::to_string(index) + " requested, " +
                                              std::to_string(devices.size()) + " enumerated");
-        auto r = EglContext::openOn(EGL_PLATFORM_DEVICE_EXT, devices[index].device, options, "device " + std::to_string(index));
+        auto r = EglContext::openOn(EGL_PLATFORM_DEVICE_EXT, devices[index].device, options,
+                                    "device " + std::to_string(index));
         if (r.ok()) {
             (*r)->platform_ = "device";
             (*r)->deviceIndex_ = index;
             const auto& d = devices[index];
-            (*r)->deviceInfo_ = (d.drmFile.empty() ? "" : d.drmFile + " ") + (d.software ? "(software) " : "") + d.extensions;
+            (*r)->deviceInfo_ =
+                (d.drmFile.empty() ? "" : d.drmFile + " ") + (d.software ? "(software) " : "") + d.extensions;
         }
         return r;
     };

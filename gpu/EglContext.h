@@ -29,8 +29,8 @@ public:
     EglContext(const EglContext&) = delete;
     EglContext& operator=(const EglContext&) = delete;
 
-    const std::string& platform() const { return platform_; }  // "surfaceless" or "device"
-    int deviceIndex() const { return deviceIndex_; }            // -1 on surfaceless
+    const std::string& platform() const { return platform_; }      // "surfaceless" or "device"
+    int deviceIndex() const { return deviceIndex_; }               // -1 on surfaceless
     const std::string& deviceInfo() const { return deviceInfo_; }  // device extensions / DRM file
     const std::string& eglVersion() const { return eglVersion_; }
     const std::string& eglVendor() const { return eglVendor_; }
@@ -47,8 +47,8 @@ public:
 
 private:
     EglContext() = default;
-    static Result<std::unique_ptr<EglContext>> openOn(unsigned platform, void* nativeDisplay,
-                                                      const EglOptions& options, const std::string& label);
+    static Result<std::unique_ptr<EglContext>> openOn(unsigned platform, void* nativeDisplay, const EglOptions& options,
+                                                      const std::string& label);
     void* display_ = nullptr;
     void* context_ = nullptr;
     std::string platform_, deviceInfo_, eglVersion_, eglVendor_, glRenderer_, glVersion_, glVendor_, selectionNote_;

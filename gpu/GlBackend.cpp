@@ -39,8 +39,8 @@ void GLAPIENTRY onDebugMessage(GLenum, GLenum type, GLuint, GLenum severity, GLs
 class DebugGroup {
 public:
     DebugGroup(const std::string& label, GLint maxLength) {
-        glPushDebugGroup(GL_DEBUG_SOURCE_APPLICATION, 0, GLsizei(std::min<std::size_t>(label.size(), std::size_t(maxLength - 1))),
-                         label.c_str());
+        glPushDebugGroup(GL_DEBUG_SOURCE_APPLICATION, 0,
+                         GLsizei(std::min<std::size_t>(label.size(), std::size_t(maxLength - 1))), label.c_str());
     }
     ~DebugGroup() { glPopDebugGroup(); }
     DebugGroup(const DebugGroup&) = delete;
@@ -125,7 +125,8 @@ DeviceLimits deviceLimits() {
     } else if (epoxy_has_gl_extension("GL_ATI_meminfo")) {
         GLint info[4] = {0, 0, 0, 0};
         glGetIntegerv(0x87FC /* GL_TEXTURE_FREE_MEMORY_ATI */, info);
-        if (info[0] > 0) l.memoryBytes = std::size_t(info[0]) * 1024, l.memorySource = "the device's free texture memory";
+        if (info[0] > 0)
+            l.memoryBytes = std::size_t(info[0]) * 1024, l.memorySource = "the device's free texture memory";
     } else {
         if (softwareRenderer()) {
             std::FILE* f = std::fopen("/proc/meminfo", "r");
@@ -170,9 +171,8 @@ Result<std::unique_ptr<GlBackend>> GlBackend::create(const EglOptions& options) 
     std::unique_ptr<GlBackend> b(new GlBackend());
     b->egl_ = std::move(egl.value());
     GlBackend* self = b.get();
-    b->pool_ = std::make_unique<TexturePool>(
-        [self](Size s, Format f) { return self->createTexture(s, f); },
-        [self](TextureRef t) { self->textures_.erase(t.id); });
+    b->pool_ = std::make_unique<TexturePool>([self](Size s, Format f) { return self->createTexture(s, f); },
+                                             [self](TextureRef t) { self->textures_.erase(t.id); });
     if (epoxy_gl_version() >= 43 || epoxy_has_gl_extension("GL_KHR_debug")) {
         glEnable(GL_DEBUG_OUTPUT);
         glEnable(GL_DEBUG_OUTPUT_SYNCHRONOUS);
@@ -194,7 +194,8 @@ Result<std::unique_ptr<GlBackend>> GlBackend::create(const EglOptions& options) 
     glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
     glGetIntegerv(GL_MAX_TEXTURE_IMAGE_UNITS, &b->maxTextureUnits_);
     b->limits_ = deviceLimits();
-    b->mappedReadback_ = mappedReadbackWanted() && (epoxy_gl_version() >= 44 || epoxy_has_gl_extension("GL_ARB_buffer_storage"));
+    b->mappedReadback_ =
+        mappedReadbackWanted() && (epoxy_gl_version() >= 44 || epoxy_has_gl_extension("GL_ARB_buffer_storage"));
     for (GLuint i = 0; i < 3; ++i) glGetIntegeri_v(GL_MAX_COMPUTE_WORK_GROUP_COUNT, i, &b->maxComputeGroups_[i]);
     {
         // llvmpipe reports nonsense for the first timed draw of a context: spend it on a 1x1 pass.
@@ -275,8 +276,8 @@ void GlBackend::releaseTexture(TextureRef texture) {
 
 void GlBackend::labelTexture(TextureRef texture, const std::string& label) {
     if (!texture.valid()) return;
-    glObjectLabel(GL_TEXTURE, texture.id, GLsizei(std::min<std::size_t>(label.size(), std::size_t(maxLabelLength_ - 1))),
-                  label.c_str());
+    glObjectLabel(GL_TEXTURE, texture.id,
+                  GLsizei(std::min<std::size_t>(label.size(), std::size_t(maxLabelLength_ - 1))), label.c_str());
 }
 
 std::string GlBackend::objectLabel(TextureRef texture) const {
@@ -338,7 +339,8 @@ Status GlBackend::uploadRgba8(TextureRef target, const std::uint8_t* rgba, const
     return st;
 }
 
-Result<TextureRef> GlBackend::uploadBytes(Size size, Format format, const std::uint8_t* rgba, const ByteDecodeTable& table) {
+Result<TextureRef> GlBackend::uploadBytes(Size size, Format format, const std::uint8_t* rgba,
+                                          const ByteDecodeTable& table) {
     auto ref = uploadByteTexture(size, format, rgba, table);
     if (ref.ok()) pool_->countOutside(*ref);
     return ref;
@@ -397,7 +399,8 @@ Status GlBackend::uploadPixels(TextureRef target, GLenum type, std::size_t bytes
         for (int y = 0; y < h; y += band) {
             const int rows = std::min(band, h - y);
             for (int r = 0; r < rows; ++r) {
-                std::memcpy(row.data(), static_cast<const char*>(pixels) + std::size_t(y + r) * rowFloats * 4, rowFloats * 4);
+                std::memcpy(row.data(), static_cast<const char*>(pixels) + std::size_t(y + r) * rowFloats * 4,
+                            rowFloats * 4);
                 floatsToHalves(row.data(), halves.data() + std::size_t(r) * rowFloats, rowFloats);
             }
             glTexSubImage2D(GL_TEXTURE_2D, 0, 0, y, w, rows, GL_RGBA, GL_HALF_FLOAT, halves.data());
@@ -428,7 +431,8 @@ Status GlBackend::readPixels(TextureRef source, GLenum type, void* pixels, std::
 
 Result<ImageF> GlBackend::download(TextureRef source) {
     ImageF img(source.size.width, source.size.height, ImageF::NoInit{});  // the readback writes every texel
-    GOUACHE_TRY(readPixels(source, GL_FLOAT, img.pixels.data(), img.pixels.size() * sizeof(float), "GlBackend::download"));
+    GOUACHE_TRY(
+        readPixels(source, GL_FLOAT, img.pixels.data(), img.pixels.size() * sizeof(float), "GlBackend::download"));
     return img;
 }
 
@@ -524,7 +528,8 @@ Status GlBackend::downloadRows(TextureRef source, int channels, Sample sample, i
         }
         const std::size_t bytes = std::size_t(rows) * rowBytes;
         if (const MappedStaging* staged = mappedStagingHolding(dst, bytes)) {
-            const std::size_t offset = std::size_t(static_cast<unsigned char*>(dst) - static_cast<unsigned char*>(staged->area.data));
+            const std::size_t offset =
+                std::size_t(static_cast<unsigned char*>(dst) - static_cast<unsigned char*>(staged->area.data));
             glBindBuffer(GL_PIXEL_PACK_BUFFER, staged->buffer.id());
             glGetTextureSubImage(source.id, 0, 0, y, 0, w, rows, 1, format, type, GLsizei(bytes),
                                  reinterpret_cast<void*>(offset));
@@ -575,17 +580,18 @@ GLuint GlBackend::sampler(Filter f, Wrap w) {
 Result<const GlBackend::CachedLut*> GlBackend::lutTexture(const LutTexture& lut, const std::string& label) {
     const std::string what = "pass '" + label + "': LUT '" + lut.samplerName + "'";
     const int d = lut.dimensions;
-    if (d < 1 || d > 3) return Error(ErrorKind::Internal, what + ": dimensions must be 1, 2 or 3, not " + std::to_string(d));
+    if (d < 1 || d > 3)
+        return Error(ErrorKind::Internal, what + ": dimensions must be 1, 2 or 3, not " + std::to_string(d));
     if (lut.channels != 1 && lut.channels != 3 && lut.channels != 4)
         return Error(ErrorKind::Internal, what + ": channels must be 1, 3 or 4, not " + std::to_string(lut.channels));
     if (lut.width < 1 || lut.height < 1 || lut.depth < 1 || (d < 2 && lut.height != 1) || (d < 3 && lut.depth != 1))
         return Error(ErrorKind::Internal, what + ": bad shape " + std::to_string(lut.width) + "x" +
-                                              std::to_string(lut.height) + "x" + std::to_string(lut.depth) +
-                                              " for a " + std::to_string(d) + "-D texture");
+                                              std::to_string(lut.height) + "x" + std::to_string(lut.depth) + " for a " +
+                                              std::to_string(d) + "-D texture");
     const std::size_t count = std::size_t(lut.width) * lut.height * lut.depth * lut.channels;
     if (lut.data.size() != count)
-        return Error(ErrorKind::Internal, what + ": has " + std::to_string(lut.data.size()) + " floats, its shape needs " +
-                                              std::to_string(count));
+        return Error(ErrorKind::Internal, what + ": has " + std::to_string(lut.data.size()) +
+                                              " floats, its shape needs " + std::to_string(count));
 
     Hasher h;
     h.str("lut").i64(d).i64(lut.width).i64(lut.height).i64(lut.depth).i64(lut.channels).i64(int(lut.filter));
@@ -629,8 +635,8 @@ Result<const GlBackend::CachedLut*> GlBackend::lutTexture(const LutTexture& lut,
     glTexParameteri(target, GL_TEXTURE_MAX_LEVEL, 0);
     glBindTexture(target, 0);
     const std::string name = "LUT '" + lut.samplerName + "' (first for " + label + ")";
-    glObjectLabel(GL_TEXTURE, c.texture.id(), GLsizei(std::min<std::size_t>(name.size(), std::size_t(maxLabelLength_ - 1))),
-                  name.c_str());
+    glObjectLabel(GL_TEXTURE, c.texture.id(),
+                  GLsizei(std::min<std::size_t>(name.size(), std::size_t(maxLabelLength_ - 1))), name.c_str());
     GOUACHE_TRY(check(what + " (" + std::to_string(lut.width) + "x" + std::to_string(lut.height) + "x" +
                       std::to_string(lut.depth) + ", " + std::to_string(lut.channels) + " channels)"));
     ++lutUploads_;
@@ -644,7 +650,8 @@ void GlBackend::trimLutCache() {
     while (lutBytes_ > kLutCacheBudget) {
         auto victim = luts_.end();
         for (auto it = luts_.begin(); it != luts_.end(); ++it)
-            if (it->second.lastUse != lutClock_ && (victim == luts_.end() || it->second.lastUse < victim->second.lastUse))
+            if (it->second.lastUse != lutClock_ &&
+                (victim == luts_.end() || it->second.lastUse < victim->second.lastUse))
                 victim = it;
         if (victim == luts_.end()) break;
         lutBytes_ -= victim->second.bytes;
@@ -672,7 +679,8 @@ Status GlBackend::checkPass(const PassDesc& pass) const {
     const QuadInstances* quads = pass.quads ? &*pass.quads : nullptr;
     if (quads) {
         if (quads->count < 0)
-            return Error(ErrorKind::Internal, "pass '" + label + "': negative quad count " + std::to_string(quads->count));
+            return Error(ErrorKind::Internal,
+                         "pass '" + label + "': negative quad count " + std::to_string(quads->count));
         if (quads->floatsPerInstance < 1 || quads->floatsPerInstance > 16)
             return Error(ErrorKind::Internal, "pass '" + label + "': floatsPerInstance must be 1..16, not " +
                                                   std::to_string(quads->floatsPerInstance));
@@ -828,8 +836,8 @@ Status GlBackend::runCompute(const ComputeDesc& c) {
     const std::string what = "compute '" + label + "'";
     for (int i = 0; i < 3; ++i)
         if (c.groups[i] < 1 || c.groups[i] > maxComputeGroups_[i])
-            return Error(ErrorKind::Internal, what + ": work-group count " + std::to_string(c.groups[i]) +
-                                                  " on axis " + std::to_string(i) + " is outside 1.." +
+            return Error(ErrorKind::Internal, what + ": work-group count " + std::to_string(c.groups[i]) + " on axis " +
+                                                  std::to_string(i) + " is outside 1.." +
                                                   std::to_string(maxComputeGroups_[i]));
     for (const auto& im : c.images) {
         if (!im.texture.valid()) return Error(ErrorKind::Internal, what + ": image '" + im.name + "' has no texture");

@@ -30,14 +30,15 @@ public:
     Status uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) override;
     Status uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table) override;
     bool keepsBytes() const override { return true; }
-    Result<TextureRef> uploadBytes(Size size, Format format, const std::uint8_t* rgba, const ByteDecodeTable& table) override;
+    Result<TextureRef> uploadBytes(Size size, Format format, const std::uint8_t* rgba,
+                                   const ByteDecodeTable& table) override;
     Status decodeBytes(TextureRef bytes, TextureRef target) override;
     DeviceLimits limits() const override { return limits_; }
     Status copyTexture(TextureRef from, TextureRef to, const std::string& label) override;
     Result<ImageF> download(TextureRef source) override;
     Result<ImageH> downloadHalf(TextureRef source) override;
-    Status downloadRows(TextureRef source, int channels, Sample sample, int bandRows, const BandDestination& destination,
-                        const std::function<void(int)>& rowsDone) override;
+    Status downloadRows(TextureRef source, int channels, Sample sample, int bandRows,
+                        const BandDestination& destination, const std::function<void(int)>& rowsDone) override;
     Result<StagingArea> acquireStaging(std::size_t bytes) override;
     void releaseStaging(const StagingArea& area) override;
     void labelTexture(TextureRef texture, const std::string& label) override;
@@ -94,7 +95,8 @@ private:
         ByteDecodeTable table;
     };
     std::unordered_map<GLuint, std::unique_ptr<ByteTexture>> byteTextures_;
-    Result<TextureRef> uploadByteTexture(Size size, Format format, const std::uint8_t* rgba, const ByteDecodeTable& table);
+    Result<TextureRef> uploadByteTexture(Size size, Format format, const std::uint8_t* rgba,
+                                         const ByteDecodeTable& table);
     ProgramCache programs_;
     gl::Framebuffer fbo_{gl::NoCreate};
     gl::VertexArray vao_{gl::NoCreate};
@@ -122,7 +124,8 @@ private:
     std::size_t lutBytes_ = 0;
     std::uint64_t lutClock_ = 0, lutUploads_ = 0;
     // Interleaved RGBA rows of `type` (GL_FLOAT, GL_HALF_FLOAT) into the whole texture.
-    Status uploadPixels(TextureRef target, GLenum type, std::size_t bytesPerPixel, const void* pixels, const char* label);
+    Status uploadPixels(TextureRef target, GLenum type, std::size_t bytesPerPixel, const void* pixels,
+                        const char* label);
     // Waits for the queued passes (timed as Phase::Passes), before a readback.
     void finishQueuedPasses();
     // The whole texture as RGBA of `type` into `pixels` (bytes long), after the queued passes.

@@ -45,27 +45,51 @@ private:
 };
 
 struct TextureTraits {
-    static GLuint create() { GLuint n = 0; glGenTextures(1, &n); return n; }
+    static GLuint create() {
+        GLuint n = 0;
+        glGenTextures(1, &n);
+        return n;
+    }
     static void destroy(GLuint n) { glDeleteTextures(1, &n); }
 };
 struct FramebufferTraits {
-    static GLuint create() { GLuint n = 0; glGenFramebuffers(1, &n); return n; }
+    static GLuint create() {
+        GLuint n = 0;
+        glGenFramebuffers(1, &n);
+        return n;
+    }
     static void destroy(GLuint n) { glDeleteFramebuffers(1, &n); }
 };
 struct BufferTraits {
-    static GLuint create() { GLuint n = 0; glGenBuffers(1, &n); return n; }
+    static GLuint create() {
+        GLuint n = 0;
+        glGenBuffers(1, &n);
+        return n;
+    }
     static void destroy(GLuint n) { glDeleteBuffers(1, &n); }
 };
 struct VertexArrayTraits {
-    static GLuint create() { GLuint n = 0; glGenVertexArrays(1, &n); return n; }
+    static GLuint create() {
+        GLuint n = 0;
+        glGenVertexArrays(1, &n);
+        return n;
+    }
     static void destroy(GLuint n) { glDeleteVertexArrays(1, &n); }
 };
 struct SamplerTraits {
-    static GLuint create() { GLuint n = 0; glGenSamplers(1, &n); return n; }
+    static GLuint create() {
+        GLuint n = 0;
+        glGenSamplers(1, &n);
+        return n;
+    }
     static void destroy(GLuint n) { glDeleteSamplers(1, &n); }
 };
 struct QueryTraits {
-    static GLuint create() { GLuint n = 0; glGenQueries(1, &n); return n; }
+    static GLuint create() {
+        GLuint n = 0;
+        glGenQueries(1, &n);
+        return n;
+    }
     static void destroy(GLuint n) { glDeleteQueries(1, &n); }
 };
 struct ProgramTraits {

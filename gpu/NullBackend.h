@@ -40,7 +40,7 @@ public:
         stats_.peakLiveTextures = stats_.liveTextures;
         stats_.peakLiveBytes = stats_.liveBytes;
     }
-    std::vector<std::string> labels;  // every pass run, in order
+    std::vector<std::string> labels;         // every pass run, in order
     std::vector<std::string> computeLabels;  // every compute dispatch, in order (not in `labels`)
 
 private:

@@ -103,7 +103,9 @@ static Result<gl::Shader> compile(GLenum type, const std::string& source, const 
     glGetShaderiv(s.id(), GL_COMPILE_STATUS, &ok);
     if (!ok)
         return Error(ErrorKind::Execution, "pass '" + label + "': " +
-                                               (type == GL_VERTEX_SHADER ? "vertex" : type == GL_COMPUTE_SHADER ? "compute" : "fragment") +
+                                               (type == GL_VERTEX_SHADER    ? "vertex"
+                                                : type == GL_COMPUTE_SHADER ? "compute"
+                                                                            : "fragment") +
                                                " shader failed to compile: " + oneLine(shaderLog(s.id())));
     return s;
 }
@@ -160,8 +162,8 @@ Result<CachedProgram*> ProgramCache::linkProgram(const std::string& key, std::in
     // Named in GPU captures after the pass that linked it first ("pass 'blur1/horizontal'").
     GLint maxLabel = 256;
     glGetIntegerv(GL_MAX_LABEL_LENGTH, &maxLabel);
-    glObjectLabel(GL_PROGRAM, p.id(), GLsizei(std::min<std::size_t>(what.size(), std::size_t(std::max(maxLabel, 2) - 1))),
-                  what.c_str());
+    glObjectLabel(GL_PROGRAM, p.id(),
+                  GLsizei(std::min<std::size_t>(what.size(), std::size_t(std::max(maxLabel, 2) - 1))), what.c_str());
     CachedProgram& entry = programs_[key];
     entry.program = std::move(p);
     return &entry;

@@ -24,7 +24,7 @@ public:
     TexturePool& operator=(const TexturePool&) = delete;
 
     Result<TextureRef> acquire(Size size, Format format);
-    void release(TextureRef texture);  // releasing an unknown or already released texture is ignored
+    void release(TextureRef texture);      // releasing an unknown or already released texture is ignored
     void trim(std::size_t keepBytes = 0);  // destroys free textures until at most keepBytes remain
     // A texture made outside the pool (an 8-bit one, GlBackend::uploadBytes) counts in the live
     // and peak figures while it lives, so that they say what the GPU holds.

@@ -1,6 +1,5 @@
 #include "graph/DiskCache.h"
 
-
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -97,7 +96,8 @@ std::optional<ImageF> DiskCache::load(std::uint64_t hash, gpu::Format format, st
     const imagefile::ImagePart spec = in->parts().front();
     const PixelType want = format == gpu::Format::RGBA16F ? PixelType::Half : PixelType::Float;
     if (spec.attribute("gouache/cache_hash") != hashToHex(hash))
-        return reject("its header names another value (gouache/cache_hash '" + spec.attribute("gouache/cache_hash") + "')");
+        return reject("its header names another value (gouache/cache_hash '" + spec.attribute("gouache/cache_hash") +
+                      "')");
     if (spec.attribute("gouache/version") != GOUACHE_VERSION) return reject("written by another engine version");
     if (in->parts().size() != 1 || spec.channels.size() != 4 || spec.mixedTypes() || spec.type != want || spec.deep ||
         spec.depth > 1 || spec.channels != std::vector<std::string>{"R", "G", "B", "A"})
@@ -190,7 +190,7 @@ bool diskCacheWorthy(const Graph& graph, const Plan& plan, const PlanStep& step,
     const Node& node = graph.nodes().at(std::size_t(step.node));
     if (node.type->isSink()) return false;
     if (step.outsideRegion || value.fused) return false;
-    if (!value.region.empty() && !(value.region == Rect::of(value.size)) ) return false;  // a part only
+    if (!value.region.empty() && !(value.region == Rect::of(value.size))) return false;  // a part only
     if (std::size_t(step.node) < plan.timeDependent.size() && plan.timeDependent[std::size_t(step.node)]) return false;
     bool readsInput = false;
     for (const auto& in : step.inputs) readsInput = readsInput || in.has_value();

@@ -163,8 +163,9 @@ Status Evaluator::planFor(const Graph& graph, const std::vector<PortRef>& output
         if (!planned.ok()) return planned.error();
         bool again = false;
         for (const auto& v : planned->values)
-            if (auto d = run.fromDisk.find(v.hash); v.fromCache && d != run.fromDisk.end() && !(d->second.size() == v.size) &&
-                                                !(cache_.enabled() && cache_.contains(v.hash))) {
+            if (auto d = run.fromDisk.find(v.hash); v.fromCache && d != run.fromDisk.end() &&
+                                                    !(d->second.size() == v.size) &&
+                                                    !(cache_.enabled() && cache_.contains(v.hash))) {
                 run.refused.insert(v.hash);
                 run.fromDisk.erase(d);
                 again = true;
@@ -234,7 +235,8 @@ Status Evaluator::runStep(const Graph& graph, const PlanStep& step, Run& run) {
         if (v && !unit && type.pixel && !run.live.count(*in) && readsAsConstant(*v)) {
             inputs.push_back(std::nullopt);
             const auto& c = *v->constant;
-            constants.push_back(NodeGpuContext::ConstantInput{{float(c[0]), float(c[1]), float(c[2]), float(c[3])}, v->size});
+            constants.push_back(
+                NodeGpuContext::ConstantInput{{float(c[0]), float(c[1]), float(c[2]), float(c[3])}, v->size});
             continue;
         }
         constants.push_back(std::nullopt);
@@ -300,8 +302,8 @@ Status Evaluator::runStep(const Graph& graph, const PlanStep& step, Run& run) {
         // The unit's region is its output's region (the last step's).
         std::optional<Rect> scissor;
         if (!step.region.covers(outs.at(0).size)) scissor = step.region;
-        st = fusion::runUnit(graph, plan, *unit, [&](ValueKey k) { return run.live.at(k); }, outs.at(0), backend_,
-                             scissor);
+        st = fusion::runUnit(
+            graph, plan, *unit, [&](ValueKey k) { return run.live.at(k); }, outs.at(0), backend_, scissor);
         // Every member counts as executed (in execution order), though the unit is one pass.
         for (int s : unit->steps) {
             const std::string& id = nodes[plan.steps[std::size_t(s)].node].id;
@@ -384,7 +386,8 @@ Status Evaluator::holdOutputs(const Graph& graph, Run& run) {
 Result<gpu::TextureRef> Evaluator::texture(const PortRef& output) const {
     auto it = heldNames_.find(output.str());
     if (it == heldNames_.end())
-        return Error(ErrorKind::Usage, "Evaluator::read: '" + output.str() + "' is not an output of the last evaluation");
+        return Error(ErrorKind::Usage,
+                     "Evaluator::read: '" + output.str() + "' is not an output of the last evaluation");
     return held_.at(it->second);
 }
 
@@ -490,7 +493,8 @@ Result<std::vector<ImageD>> evaluateReference(const Graph& graph, const std::vec
         auto r = t.cpu(ctx);
         if (!r.ok()) return Error(r.error().kind, "node '" + node.id + "' (" + t.name + "): " + r.error().message);
         if (r->size() != t.outputs.size())
-            return Error(ErrorKind::Internal, "node '" + node.id + "': CPU reference returned the wrong number of images");
+            return Error(ErrorKind::Internal,
+                         "node '" + node.id + "': CPU reference returned the wrong number of images");
         live[std::size_t(i)] = std::move(*r);
         for (std::size_t p = 0; p < t.inputs.size(); ++p)
             if (const int j = sourceOf(i, p).first; j >= 0 && --readers[std::size_t(j)] == 0 && !keep[std::size_t(j)])

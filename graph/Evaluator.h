@@ -24,7 +24,8 @@ class DiskCache;  // graph/DiskCache.h
 // first once their bytes pass the budget. A budget of 0 turns caching off.
 class ResultCache {
 public:
-    explicit ResultCache(gpu::Backend& backend, std::size_t budgetBytes = 0) : backend_(backend), policy_(budgetBytes) {}
+    explicit ResultCache(gpu::Backend& backend, std::size_t budgetBytes = 0)
+        : backend_(backend), policy_(budgetBytes) {}
     ~ResultCache() { clear(); }
     ResultCache(const ResultCache&) = delete;
     ResultCache& operator=(const ResultCache&) = delete;
@@ -57,9 +58,9 @@ struct EvaluationStats {
     int cacheHits = 0;                       // values taken from the cache
     int peakLiveTextures = 0;                // measured on the backend, scratch included
     std::size_t peakLiveBytes = 0;
-    std::vector<gpu::PassTiming> timings;    // when timing is enabled
-    int diskHits = 0;                        // values read back from the disk cache
-    int diskStores = 0;                      // values written to the disk cache
+    std::vector<gpu::PassTiming> timings;  // when timing is enabled
+    int diskHits = 0;                      // values read back from the disk cache
+    int diskStores = 0;                    // values written to the disk cache
 };
 
 struct EvaluatorOptions {
@@ -146,8 +147,8 @@ private:
     // Puts the value's texture in the cache, or returns it to the pool (cacheTimeDependent).
     void retire(const Plan& plan, ValueKey k, gpu::TextureRef texture);
     std::optional<Plan> plan_;
-    std::map<ValueKey, gpu::TextureRef> held_;    // requested values of the last evaluation (of plan_)
-    std::map<std::string, ValueKey> heldNames_;   // "node.port" and "node" → value
+    std::map<ValueKey, gpu::TextureRef> held_;   // requested values of the last evaluation (of plan_)
+    std::map<std::string, ValueKey> heldNames_;  // "node.port" and "node" → value
     std::map<std::string, int> executionCounts_;
     std::optional<Rect> roi_;
 };

@@ -208,8 +208,9 @@ Generated generate(const std::vector<Member>& members, int samplerCount, const s
         src += gpu::byteDecodeGlsl("fx_decode" + n, "fx_in" + n, "fx_dec" + n);
     }
     // The two-input placement rule: transparent black outside the input's extent.
-    src += "vec4 fx_read(sampler2D s, ivec2 p) {\n"
-           "    return all(lessThan(p, textureSize(s, 0))) ? texelFetch(s, p, 0) : vec4(0.0);\n}\n";
+    src +=
+        "vec4 fx_read(sampler2D s, ivec2 p) {\n"
+        "    return all(lessThan(p, textureSize(s, 0))) ? texelFetch(s, p, 0) : vec4(0.0);\n}\n";
     for (std::size_t m = 0; m < members.size(); ++m) {
         const std::string prefix = "m" + std::to_string(m) + "_";
         src += "// ---- " + prefix + ": " + members[m].typeName + "\n";
@@ -248,7 +249,8 @@ Generated generate(const std::vector<Member>& members, int samplerCount, const s
                           : "all(lessThan(p, textureSize(fx_in" + n + ", 0))) ? fx_decode" + n + "(p) : vec4(0.0)") +
                    ";\n";
         else
-            src += "    vec4 x" + n + " = " + (whole ? "texelFetch(fx_in" + n + ", p, 0)" : "fx_read(fx_in" + n + ", p)") + ";\n";
+            src += "    vec4 x" + n + " = " +
+                   (whole ? "texelFetch(fx_in" + n + ", p, 0)" : "fx_read(fx_in" + n + ", p)") + ";\n";
     }
     for (int i = 0; i < samplerCount; ++i)  // after the members' LUTs
         if (bytesAt(i)) g.luts.push_back(gpu::byteDecodeLut(*decodes[std::size_t(i)], "fx_dec" + std::to_string(i)));
@@ -278,8 +280,8 @@ Generated generate(const std::vector<Member>& members, int samplerCount, const s
 }
 
 Status runUnit(const Graph& graph, const Plan& plan, const FusedUnit& unit,
-               const std::function<gpu::TextureRef(ValueKey)>& texture, gpu::TextureRef target,
-               gpu::Backend& backend, std::optional<Rect> scissor) {
+               const std::function<gpu::TextureRef(ValueKey)>& texture, gpu::TextureRef target, gpu::Backend& backend,
+               std::optional<Rect> scissor) {
     const auto& nodes = graph.nodes();
     std::map<ValueKey, int> memberOf;  // value → member position producing it
     std::vector<Member> members;
@@ -330,7 +332,8 @@ Status runUnit(const Graph& graph, const Plan& plan, const FusedUnit& unit,
     std::vector<const gpu::ByteDecodeTable*> decodes;
     for (auto k : unit.inputs) {
         inputs.push_back(texture(k));
-        covers.push_back(inputs.back().size.width >= target.size.width && inputs.back().size.height >= target.size.height);
+        covers.push_back(inputs.back().size.width >= target.size.width &&
+                         inputs.back().size.height >= target.size.height);
         decodes.push_back(inputs.back().decode);
     }
     Generated gen = generate(members, int(unit.inputs.size()), covers, decodes);
@@ -341,7 +344,7 @@ Status runUnit(const Graph& graph, const Plan& plan, const FusedUnit& unit,
     pass.uniforms = std::move(gen.uniforms);
     pass.luts = std::move(gen.luts);
     pass.target = target;
-    pass.scissor = scissor;  // the unit's region is its output's region
+    pass.scissor = scissor;             // the unit's region is its output's region
     pass.readsTargetAtOwnPixel = true;  // in place (PlanStep::inPlaceOf): inputs are read at p only
     return backend.runPass(pass);
 }

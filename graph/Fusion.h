@@ -60,11 +60,11 @@ struct Operand {
 
 struct Member {
     const PixelFunction* function = nullptr;
-    std::string typeName;               // written as a comment into the source
+    std::string typeName;                // written as a comment into the source
     std::vector<gpu::Uniform> uniforms;  // names still hold `$`
-    std::vector<Operand> args;          // one per input port
-    std::string glsl;                   // from PixelFunction::code where set (else function->glsl)
-    std::vector<gpu::LutTexture> luts;  // from PixelFunction::code; sampler names still hold `$`
+    std::vector<Operand> args;           // one per input port
+    std::string glsl;                    // from PixelFunction::code where set (else function->glsl)
+    std::vector<gpu::LutTexture> luts;   // from PixelFunction::code; sampler names still hold `$`
 };
 
 struct Generated {
@@ -86,8 +86,8 @@ std::size_t lutUnitsOf(const Graph& graph, const PlanStep& step);
 // Runs `unit` of `plan` (of `graph`) as one pass into `target`; `texture` gives the live texture of
 // each sampled value; `scissor` limits the written pixels (the output's region).
 Status runUnit(const Graph& graph, const Plan& plan, const FusedUnit& unit,
-               const std::function<gpu::TextureRef(ValueKey)>& texture, gpu::TextureRef target,
-               gpu::Backend& backend, std::optional<Rect> scissor = std::nullopt);
+               const std::function<gpu::TextureRef(ValueKey)>& texture, gpu::TextureRef target, gpu::Backend& backend,
+               std::optional<Rect> scissor = std::nullopt);
 
 // A pixel-wise node's own pass: the same generator with the node as the only member.
 Status runPixelPass(NodeGpuContext& c, const PixelFunction& f, std::size_t ports);

@@ -89,7 +89,8 @@ Status Graph::addNode(const std::string& type, const std::string& id) {
     if (!validId(id))
         return Error(ErrorKind::InvalidGraph,
                      nodePointer(id) + ": node id '" + id + "' must be non-empty letters, digits, '_' or '-'");
-    if (index_.count(id)) return Error(ErrorKind::InvalidGraph, nodePointer(id) + ": a node with this id already exists");
+    if (index_.count(id))
+        return Error(ErrorKind::InvalidGraph, nodePointer(id) + ": a node with this id already exists");
     Node n;
     n.id = id;
     n.type = t;
@@ -140,9 +141,8 @@ Status Graph::setParam(const std::string& id, const std::string& param, ParamVal
     const ParamSpec* spec = n->type->findParam(param);
     std::string where = nodePointer(id) + "/params/" + jsonPointerToken(param);
     if (!spec)
-        return Error(ErrorKind::InvalidGraph,
-                     where + ": node type '" + n->type->name + "' has no param '" + param + "'; params: " +
-                         paramNames(*n->type));
+        return Error(ErrorKind::InvalidGraph, where + ": node type '" + n->type->name + "' has no param '" + param +
+                                                  "'; params: " + paramNames(*n->type));
     if (auto problem = checkParamValue(*spec, value)) return Error(ErrorKind::InvalidGraph, where + ": " + *problem);
     value = normaliseParamValue(*spec, value);
     std::erase_if(n->animations, [&](const auto& a) { return a.first == param; });
@@ -161,9 +161,8 @@ Status Graph::setAnimation(const std::string& id, const std::string& param, Para
     const ParamSpec* spec = n->type->findParam(param);
     std::string where = nodePointer(id) + "/params/" + jsonPointerToken(param);
     if (!spec)
-        return Error(ErrorKind::InvalidGraph,
-                     where + ": node type '" + n->type->name + "' has no param '" + param + "'; params: " +
-                         paramNames(*n->type));
+        return Error(ErrorKind::InvalidGraph, where + ": node type '" + n->type->name + "' has no param '" + param +
+                                                  "'; params: " + paramNames(*n->type));
     if (auto problem = checkAnimation(*spec, animation))
         return Error(ErrorKind::InvalidGraph, where + problem->where + ": " + problem->message);
     for (auto& k : animation.keys) k.value = normaliseParamValue(*spec, k.value);
@@ -267,7 +266,8 @@ std::vector<Problem> Graph::validateUnbounded() const {
     }
     // Outputs.
     auto outs = effectiveOutputs();
-    if (outs.empty()) problems.push_back({"/outputs", "nothing to render: no outputs are marked and there is no write node"});
+    if (outs.empty())
+        problems.push_back({"/outputs", "nothing to render: no outputs are marked and there is no write node"});
     for (std::size_t i = 0; i < outputs_.size(); ++i) {
         const Node* s = findNode(outputs_[i].node);
         std::string where = "/outputs/" + std::to_string(i);

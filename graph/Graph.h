@@ -32,7 +32,7 @@ struct PortRef {
 struct Node {
     std::string id;
     const NodeType* type = nullptr;
-    ParamSet::Explicit params;                          // explicitly set, in the order they were set
+    ParamSet::Explicit params;                            // explicitly set, in the order they were set
     std::vector<std::pair<std::string, PortRef>> inputs;  // input port → source, in connection order
     // Animated params (keyframes or expressions). Each also has an entry in `params`, which keeps
     // the order they were set in and holds a stand-in value (the first key's value; for an

@@ -63,7 +63,8 @@ NodeGpuContext::~NodeGpuContext() {
 }
 
 Status NodeGpuContext::keepBytes(std::size_t index, const std::uint8_t* rgba, const gpu::ByteDecodeTable& table) {
-    if (!mayKeepBytes(index)) return Error(ErrorKind::Internal, "node '" + nodeId_ + "': output kept as bytes without leave");
+    if (!mayKeepBytes(index))
+        return Error(ErrorKind::Internal, "node '" + nodeId_ + "': output kept as bytes without leave");
     // The output texture goes back first (never written), so that the peak counts one of the two.
     const gpu::TextureRef out = output(index);
     backend_.releaseTexture(out);

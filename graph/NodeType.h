@@ -57,7 +57,7 @@ private:
 };
 
 struct GraphSettings {
-    Size size{256, 256};                          // what generators make unless told otherwise
+    Size size{256, 256};                            // what generators make unless told otherwise
     WorkingFormat format = WorkingFormat::RGBA32F;  // the working format of every value (core/WorkingFormat.h)
     std::string ocioConfig;  // OCIO config for colour nodes whose own `config` is empty ("" = $OCIO)
     // The frame being rendered. Not part of any hash by itself: only nodes whose resolved params
@@ -92,8 +92,13 @@ public:
     NodeGpuContext(std::string nodeId, const ParamSet& params, std::vector<std::optional<gpu::TextureRef>> inputs,
                    std::vector<gpu::TextureRef> outputs, gpu::Backend& backend, const GraphSettings& settings,
                    std::string baseDir)
-        : nodeId_(std::move(nodeId)), params_(params), inputs_(std::move(inputs)), outputs_(std::move(outputs)),
-          backend_(backend), settings_(settings), baseDir_(std::move(baseDir)) {}
+        : nodeId_(std::move(nodeId)),
+          params_(params),
+          inputs_(std::move(inputs)),
+          outputs_(std::move(outputs)),
+          backend_(backend),
+          settings_(settings),
+          baseDir_(std::move(baseDir)) {}
     ~NodeGpuContext();
 
     const std::string& nodeId() const { return nodeId_; }
@@ -132,7 +137,9 @@ public:
     // Interleaved RGBA float rows of target's size, top row first (e.g. a mapped file).
     Status uploadRgba(gpu::TextureRef target, const void* rgba) { return backend_.uploadRgba(target, rgba); }
     // The same from half floats (IEEE binary16 bits, as a half EXR stores them).
-    Status uploadRgbaHalf(gpu::TextureRef target, const std::uint16_t* rgba) { return backend_.uploadRgbaHalf(target, rgba); }
+    Status uploadRgbaHalf(gpu::TextureRef target, const std::uint16_t* rgba) {
+        return backend_.uploadRgbaHalf(target, rgba);
+    }
     // 8-bit RGBA decoded on the GPU (gpu::Backend::uploadRgba8).
     Status uploadRgba8(gpu::TextureRef target, const std::uint8_t* rgba, const gpu::ByteDecodeTable& table) {
         return backend_.uploadRgba8(target, rgba, table);
@@ -141,7 +148,9 @@ public:
     // a generated pixel pass, which decodes as it samples). keepBytes uploads them instead of a
     // decoded output(index) (gpu::Backend::uploadBytes); the evaluator then hands that texture to
     // the readers, and output(index) is never written.
-    bool mayKeepBytes(std::size_t index = 0) const { return index < keepBytesAllowed_.size() && keepBytesAllowed_[index]; }
+    bool mayKeepBytes(std::size_t index = 0) const {
+        return index < keepBytesAllowed_.size() && keepBytesAllowed_[index];
+    }
     Status keepBytes(std::size_t index, const std::uint8_t* rgba, const gpu::ByteDecodeTable& table);
     void allowKeepingBytes(std::vector<bool> allowed) { keepBytesAllowed_ = std::move(allowed); }
     std::optional<gpu::TextureRef> takeKeptBytes(std::size_t index) {  // released with the context if not taken
@@ -232,8 +241,8 @@ struct PixelCode {
 };
 
 struct PixelFunction {
-    using Uniforms =
-        std::function<std::vector<gpu::Uniform>(const ParamSet&, const GraphSettings&, const std::vector<bool>& connected)>;
+    using Uniforms = std::function<std::vector<gpu::Uniform>(const ParamSet&, const GraphSettings&,
+                                                             const std::vector<bool>& connected)>;
     // The common case: a fixed shader and its uniforms, every other member at its default.
     static PixelFunction of(std::string glsl, Uniforms uniforms) {
         PixelFunction f;

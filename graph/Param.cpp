@@ -1,8 +1,8 @@
 #include "graph/Param.h"
 
 #include <cmath>
-#include <limits>
 #include <cstdlib>
+#include <limits>
 #include <sstream>
 
 namespace gouache {
@@ -209,19 +209,18 @@ ParamSpec colorParam(std::string name, std::array<double, 4> def, std::string de
     return make(std::move(name), ParamType::Color, std::vector<double>(def.begin(), def.end()), std::nullopt,
                 std::nullopt, std::move(description));
 }
-ParamSpec vec2Param(std::string name, std::array<double, 2> def, std::optional<double> min,
-                    std::optional<double> max, std::string description) {
+ParamSpec vec2Param(std::string name, std::array<double, 2> def, std::optional<double> min, std::optional<double> max,
+                    std::string description) {
     return make(std::move(name), ParamType::Vec2, std::vector<double>(def.begin(), def.end()), min, max,
                 std::move(description));
 }
-ParamSpec vec3Param(std::string name, std::array<double, 3> def, std::optional<double> min,
-                    std::optional<double> max, std::string description) {
+ParamSpec vec3Param(std::string name, std::array<double, 3> def, std::optional<double> min, std::optional<double> max,
+                    std::string description) {
     return make(std::move(name), ParamType::Vec3, std::vector<double>(def.begin(), def.end()), min, max,
                 std::move(description));
 }
 ParamSpec stringParam(std::string name, std::string def, std::string description) {
-    return make(std::move(name), ParamType::String, std::move(def), std::nullopt, std::nullopt,
-                std::move(description));
+    return make(std::move(name), ParamType::String, std::move(def), std::nullopt, std::nullopt, std::move(description));
 }
 ParamSpec pathParam(std::string name, std::string def, std::string description) {
     return make(std::move(name), ParamType::Path, std::move(def), std::nullopt, std::nullopt, std::move(description));
@@ -240,8 +239,8 @@ ParamSpec jsonParam(std::string name, std::string defaultJson, std::string descr
     return s;
 }
 ParamSpec enumParam(std::string name, std::string def, std::vector<std::string> values, std::string description) {
-    ParamSpec s = make(std::move(name), ParamType::Enum, std::move(def), std::nullopt, std::nullopt,
-                       std::move(description));
+    ParamSpec s =
+        make(std::move(name), ParamType::Enum, std::move(def), std::nullopt, std::nullopt, std::move(description));
     s.enumValues = std::move(values);
     return s;
 }

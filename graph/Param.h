@@ -2,8 +2,8 @@
 #pragma once
 
 #include <array>
-#include <functional>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <utility>
@@ -16,12 +16,12 @@ enum class ParamType {
     Bool,
     Int,
     Float,
-    Vec2,    // two floats
-    Vec3,    // three floats
-    Color,   // four floats, RGBA
+    Vec2,   // two floats
+    Vec3,   // three floats
+    Color,  // four floats, RGBA
     String,
-    Enum,    // one of ParamSpec::enumValues
-    Path,    // a file path; relative paths resolve against the graph file's folder
+    Enum,       // one of ParamSpec::enumValues
+    Path,       // a file path; relative paths resolve against the graph file's folder
     FloatList,  // any number of floats, in groups of ParamSpec::group (2 for 2-D points, ...)
     Json,       // structured data (a list of brush strokes, ...): any JSON value, checked by the node
 };
@@ -71,10 +71,10 @@ ParamSpec intParam(std::string name, std::int64_t def, std::optional<double> min
                    std::string description);
 ParamSpec boolParam(std::string name, bool def, std::string description);
 ParamSpec colorParam(std::string name, std::array<double, 4> def, std::string description);
-ParamSpec vec2Param(std::string name, std::array<double, 2> def, std::optional<double> min,
-                    std::optional<double> max, std::string description);
-ParamSpec vec3Param(std::string name, std::array<double, 3> def, std::optional<double> min,
-                    std::optional<double> max, std::string description);
+ParamSpec vec2Param(std::string name, std::array<double, 2> def, std::optional<double> min, std::optional<double> max,
+                    std::string description);
+ParamSpec vec3Param(std::string name, std::array<double, 3> def, std::optional<double> min, std::optional<double> max,
+                    std::string description);
 ParamSpec stringParam(std::string name, std::string def, std::string description);
 ParamSpec pathParam(std::string name, std::string def, std::string description);
 ParamSpec floatListParam(std::string name, std::vector<double> def, std::size_t group, std::optional<double> min,

@@ -25,10 +25,10 @@ struct Function {
     const char* name;
     int arity;
 };
-constexpr Function kFunctions[] = {{"sin", 1},   {"cos", 1}, {"floor", 1}, {"ceil", 1}, {"round", 1},
-                                   {"abs", 1},   {"min", 2}, {"max", 2},   {"mod", 2}};
+constexpr Function kFunctions[] = {{"sin", 1}, {"cos", 1}, {"floor", 1}, {"ceil", 1}, {"round", 1},
+                                   {"abs", 1}, {"min", 2}, {"max", 2},   {"mod", 2}};
 constexpr std::size_t kMaxLength = 1000;
-constexpr int kMaxDepth = 64;  // parentheses, calls and unary signs nested deeper are refused
+constexpr int kMaxDepth = 64;             // parentheses, calls and unary signs nested deeper are refused
 constexpr std::size_t kMaxKeys = 100000;  // keys of one animated param
 
 // Recursive descent over the text, emitting postfix code:
@@ -193,8 +193,8 @@ Result<FrameExpression> FrameExpression::parse(const std::string& text) {
 
 Result<double> FrameExpression::evaluate(double frame) const {
     auto bad = [&](const std::string& what) {
-        return Error(ErrorKind::InvalidGraph, "expression \"" + text_ + "\" at frame " +
-                                                  paramValueToString(ParamValue(frame)) + ": " + what);
+        return Error(ErrorKind::InvalidGraph,
+                     "expression \"" + text_ + "\" at frame " + paramValueToString(ParamValue(frame)) + ": " + what);
     };
     if (!code_) return bad("not parsed");
     std::vector<double> st;
@@ -336,18 +336,18 @@ std::optional<AnimationProblem> checkAnimation(const ParamSpec& spec, const Para
             return AnimationProblem{"/expr", std::string(paramTypeName(spec.type)) +
                                                  " params cannot be driven by an expression; use \"keys\""};
         if (anim.exprs.size() != n)
-            return AnimationProblem{"/expr", n == 1 ? std::string("expected one expression (a string)")
-                                                    : "expected an array of " + std::to_string(n) +
-                                                          " expressions, one per component"};
+            return AnimationProblem{
+                "/expr", n == 1 ? std::string("expected one expression (a string)")
+                                : "expected an array of " + std::to_string(n) + " expressions, one per component"};
         return std::nullopt;
     }
     if (anim.keys.empty()) return AnimationProblem{"/keys", "expected at least one key [frame, value]"};
     if (anim.keys.size() > kMaxKeys)
-        return AnimationProblem{"/keys", "more than " + std::to_string(kMaxKeys) + " keys (" + std::to_string(anim.keys.size()) +
-                                             "); use an expression or fewer keys"};
+        return AnimationProblem{"/keys", "more than " + std::to_string(kMaxKeys) + " keys (" +
+                                             std::to_string(anim.keys.size()) + "); use an expression or fewer keys"};
     if (anim.interp != Interpolation::Step && !interpolable(spec.type))
-        return AnimationProblem{"/interp", std::string(paramTypeName(spec.type)) +
-                                               " params can only be keyed with \"interp\": \"step\""};
+        return AnimationProblem{
+            "/interp", std::string(paramTypeName(spec.type)) + " params can only be keyed with \"interp\": \"step\""};
     for (std::size_t i = 0; i < anim.keys.size(); ++i) {
         const ParamKey& k = anim.keys[i];
         std::string at = "/keys/" + std::to_string(i);
@@ -391,8 +391,7 @@ Result<ParamValue> resolveAnimation(const ParamSpec& spec, const ParamAnimation&
                                                  [](double f, const ParamKey& k) { return f < k.frame; }) -
                                 keys.begin()) -
                     1;
-    if (anim.interp == Interpolation::Step || !interpolable(spec.type) || frame == keys[i].frame)
-        return keys[i].value;
+    if (anim.interp == Interpolation::Step || !interpolable(spec.type) || frame == keys[i].frame) return keys[i].value;
     const double f0 = keys[i].frame, f1 = keys[i + 1].frame, h = f1 - f0;
     const double t = (frame - f0) / h;
     std::vector<double> a = numbers(keys[i].value), b = numbers(keys[i + 1].value);
@@ -417,8 +416,7 @@ Result<ParamValue> resolveAnimation(const ParamSpec& spec, const ParamAnimation&
     }
     const double t2 = t * t, t3 = t2 * t;
     const double h00 = 2 * t3 - 3 * t2 + 1, h10 = t3 - 2 * t2 + t, h01 = -2 * t3 + 3 * t2, h11 = t3 - t2;
-    for (std::size_t c = 0; c < a.size(); ++c)
-        out[c] = h00 * a[c] + h10 * h * m0[c] + h01 * b[c] + h11 * h * m1[c];
+    for (std::size_t c = 0; c < a.size(); ++c) out[c] = h00 * a[c] + h10 * h * m0[c] + h01 * b[c] + h11 * h * m1[c];
     return fromNumbers(spec, std::move(out));
 }
 

@@ -36,7 +36,7 @@ private:
 };
 
 enum class Interpolation { Linear, Smooth, Step };
-const char* interpolationName(Interpolation i);                      // "linear", "smooth", "step"
+const char* interpolationName(Interpolation i);  // "linear", "smooth", "step"
 std::optional<Interpolation> parseInterpolation(const std::string& s);
 
 struct ParamKey {

@@ -158,10 +158,9 @@ public:
         }
         for (std::size_t o = 0; o < info.sizes.size(); ++o)
             if (info.sizes[o].empty() || info.sizes[o].width > 65536 || info.sizes[o].height > 65536) {
-                problems.push_back({nodePointer(n.id), "output '" + t.outputs[o] + "' would be " +
-                                                           std::to_string(info.sizes[o].width) + "x" +
-                                                           std::to_string(info.sizes[o].height) +
-                                                           "; sizes must be 1..65536"});
+                problems.push_back({nodePointer(n.id),
+                                    "output '" + t.outputs[o] + "' would be " + std::to_string(info.sizes[o].width) +
+                                        "x" + std::to_string(info.sizes[o].height) + "; sizes must be 1..65536"});
                 failed_[i] = true;
                 return nullptr;
             }
@@ -182,7 +181,8 @@ public:
             int p = *info.passthrough;
             if (p < 0 || p >= int(t.inputs.size()) || !inputSizes[p] || info.sizes.size() != 1 ||
                 !(*inputSizes[p] == info.sizes[0])) {
-                problems.push_back({nodePointer(n.id), "internal: '" + t.name + "' folds onto an input it cannot forward"});
+                problems.push_back(
+                    {nodePointer(n.id), "internal: '" + t.name + "' folds onto an input it cannot forward"});
                 kind = ErrorKind::Internal;
                 failed_[i] = true;
                 return nullptr;
@@ -282,7 +282,7 @@ Result<std::vector<bool>> timeDependenceUnbounded(const Graph& graph) {
 // PlanOptions::foldConstants: the colour of a pixel-wise step whose inputs are all constants of
 // its size, from its fp64 reference on one pixel; nullopt where it does not fold.
 std::optional<std::array<double, 4>> foldedColour(const Graph& graph, const PlanStep& step,
-                                                 const std::map<ValueKey, ValueInfo>& values, Size out) {
+                                                  const std::map<ValueKey, ValueInfo>& values, Size out) {
     const Node& n = graph.nodes()[step.node];
     const NodeType& t = *n.type;
     if (!pixelWiseStep(graph, step) || !t.cpu || !step.scratch.empty() || t.timeVarying) return std::nullopt;
@@ -370,10 +370,12 @@ void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, Valu
         for (ValueKey k : sampled) {
             const ValueInfo& v = values.at(k);
             if (v.constant || v.keptAsBytes) continue;  // a constant operand or a filled texture; 8-bit texels
-            const bool dies = std::find(step.releaseAfter.begin(), step.releaseAfter.end(), k) != step.releaseAfter.end();
+            const bool dies =
+                std::find(step.releaseAfter.begin(), step.releaseAfter.end(), k) != step.releaseAfter.end();
             const bool timeDependent = k.node >= 0 && std::size_t(k.node) < plan.timeDependent.size() &&
                                        plan.timeDependent[std::size_t(k.node)];
-            if (!dies || v.fused || v.requested || v.fromCache || !(v.size == out.size) || !mayOverwrite(v, timeDependent))
+            if (!dies || v.fused || v.requested || v.fromCache || !(v.size == out.size) ||
+                !mayOverwrite(v, timeDependent))
                 continue;
             step.inPlaceOf = k;
             break;
@@ -387,10 +389,19 @@ void assignInPlace(const Graph& graph, Plan& plan, const std::map<ValueKey, Valu
 class PlanBuilder {
 public:
     PlanBuilder(const Graph& graph, const PlanOptions& options)
-        : graph_(graph), options_(options), nodes_(graph.nodes()), resolver_(graph), regionFold_(nodes_.size()),
-          regionNeeded_(nodes_.size()), outsideRegion_(nodes_.size(), false), nodeRegion_(nodes_.size()),
-          domains_(nodes_.size()), executes_(nodes_.size(), false), weight_(nodes_.size(), -1),
-          visited_(nodes_.size(), false), frame_(graph.settings().frame) {}
+        : graph_(graph),
+          options_(options),
+          nodes_(graph.nodes()),
+          resolver_(graph),
+          regionFold_(nodes_.size()),
+          regionNeeded_(nodes_.size()),
+          outsideRegion_(nodes_.size(), false),
+          nodeRegion_(nodes_.size()),
+          domains_(nodes_.size()),
+          executes_(nodes_.size(), false),
+          weight_(nodes_.size(), -1),
+          visited_(nodes_.size(), false),
+          frame_(graph.settings().frame) {}
 
     Result<Plan> run() {
         GOUACHE_TRY(validate());
@@ -425,7 +436,8 @@ private:
                 const Node* n = graph_.findNode(o.node);
                 if (!n) problems.push_back({"", "requested output '" + o.str() + "': no such node"});
                 else if (!o.port.empty() && n->type->findOutput(o.port) < 0)
-                    problems.push_back({nodePointer(o.node), "requested output '" + o.str() + "': no such output port"});
+                    problems.push_back(
+                        {nodePointer(o.node), "requested output '" + o.str() + "': no such output port"});
             }
         }
         if (!problems.empty()) return problemsError(problems, ErrorKind::InvalidGraph);
@@ -450,7 +462,9 @@ private:
         int out = src->port.empty() ? 0 : nodes_[j].type->findOutput(src->port);
         return ValueKey{j, out};
     }
-    std::optional<int> foldOf(int i, const NodeInfo* ni) const { return ni->passthrough ? ni->passthrough : regionFold_[i]; }
+    std::optional<int> foldOf(int i, const NodeInfo* ni) const {
+        return ni->passthrough ? ni->passthrough : regionFold_[i];
+    }
     // Follows folded (passthrough) nodes to the value that really holds the pixels.
     std::optional<ValueKey> unfold(ValueKey v) {
         for (int guard = 0; guard <= int(nodes_.size()); ++guard) {
@@ -705,8 +719,8 @@ private:
                 if (n.type->scratchSizes) step.scratch = n.type->scratchSizes(sc);
                 if (n.type->scissorScratch && !ni->sizes.empty() && !step.region.covers(ni->sizes[0])) {
                     const Rect out = Rect::of(ni->sizes[0]);
-                    step.scratchRegion = (n.type->inputRegion ? n.type->inputRegion(sc, step.region, 0) : step.region)
-                                             .intersect(out);
+                    step.scratchRegion =
+                        (n.type->inputRegion ? n.type->inputRegion(sc, step.region, 0) : step.region).intersect(out);
                 }
             }
             if (options_.foldConstants && !ni->sizes.empty())
@@ -725,7 +739,8 @@ private:
             for (auto& st : plan_.steps) {
                 const bool pixel = pixelWiseStep(graph_, st);
                 for (const auto& in : st.inputs)
-                    if (in && values_[*in].constant && !pixel && filled.insert(*in).second) st.materialize.push_back(*in);
+                    if (in && values_[*in].constant && !pixel && filled.insert(*in).second)
+                        st.materialize.push_back(*in);
             }
             for (auto k : plan_.outputs)
                 if (values_[k].constant && !filled.count(k)) plan_.materializeOutputs.push_back(k);
@@ -809,13 +824,13 @@ private:
             for (const auto& [k, v] : values_)
                 if (k.node == int(i) && v.fromCache) cached = true;
             const NodeInfo* ni = needed[i] ? info(int(i)) : nullptr;
-            SkipReason why = cached                       ? SkipReason::CacheHit
-                             : regionFold_[i]             ? SkipReason::FoldedInRegion
-                             : (ni && ni->passthrough)    ? SkipReason::Folded
+            SkipReason why = cached                                               ? SkipReason::CacheHit
+                             : regionFold_[i]                                     ? SkipReason::FoldedInRegion
+                             : (ni && ni->passthrough)                            ? SkipReason::Folded
                              : (needed[i] && !nodeRegion_[i] && !ni->passthrough) ? SkipReason::OutsideRegion
-                             : needed[i]                  ? SkipReason::CoveredByCache
-                             : linked[i]                  ? SkipReason::NotNeeded
-                                                          : SkipReason::Unreachable;
+                             : needed[i]                                          ? SkipReason::CoveredByCache
+                             : linked[i]                                          ? SkipReason::NotNeeded
+                                                                                  : SkipReason::Unreachable;
             plan_.skipped.push_back({int(i), why});
         }
     }
@@ -831,7 +846,7 @@ private:
     std::vector<std::optional<int>> regionFold_;
     std::vector<std::vector<bool>> regionNeeded_;  // empty: as the resolver says
     std::vector<bool> outsideRegion_;
-    std::vector<std::optional<Rect>> nodeRegion_;   // unset: the whole outputs
+    std::vector<std::optional<Rect>> nodeRegion_;  // unset: the whole outputs
     std::vector<std::optional<Rect>> domains_;
     // demand
     std::vector<bool> executes_;
@@ -845,7 +860,9 @@ private:
     const int frame_;
 };
 
-Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) { return PlanBuilder(graph, options).run(); }
+Result<Plan> buildUnbounded(const Graph& graph, const PlanOptions& options) {
+    return PlanBuilder(graph, options).run();
+}
 
 }  // namespace
 
@@ -866,15 +883,17 @@ Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimi
         if (v.fused) continue;  // no texture of its own
         const std::string image = nodePointer(nodes[std::size_t(v.key.node)].id) + ": its image is " +
                                   std::to_string(v.size.width) + "x" + std::to_string(v.size.height);
-        if (limits.maxTextureSide > 0 && (v.size.width > limits.maxTextureSide || v.size.height > limits.maxTextureSide))
-            return Error(ErrorKind::InvalidGraph, image + ", larger than the largest texture " + limits.sideSource + " takes (" +
-                                                      std::to_string(limits.maxTextureSide) + " a side)");
+        if (limits.maxTextureSide > 0 &&
+            (v.size.width > limits.maxTextureSide || v.size.height > limits.maxTextureSide))
+            return Error(ErrorKind::InvalidGraph, image + ", larger than the largest texture " + limits.sideSource +
+                                                      " takes (" + std::to_string(limits.maxTextureSide) + " a side)");
         if (limits.maxTextureBytes > 0 && bytesOf(v) > limits.maxTextureBytes)
-            return Error(ErrorKind::InvalidGraph,
-                         image + " " + gpu::formatName(plan.settings.format) + " (" + gib(bytesOf(v)) +
-                             "), more than one texture " + limits.sideSource + " takes (" + gib(limits.maxTextureBytes) + ")" +
-                             (plan.settings.format == gpu::Format::RGBA32F ? "; use the half working format or a smaller size"
-                                                                           : "; use a smaller size"));
+            return Error(
+                ErrorKind::InvalidGraph,
+                image + " " + gpu::formatName(plan.settings.format) + " (" + gib(bytesOf(v)) +
+                    "), more than one texture " + limits.sideSource + " takes (" + gib(limits.maxTextureBytes) + ")" +
+                    (plan.settings.format == gpu::Format::RGBA32F ? "; use the half working format or a smaller size"
+                                                                  : "; use a smaller size"));
     }
     if (limits.memoryBytes > 0 && plan.peakLiveBytes > limits.memoryBytes) {
         std::size_t largest = 0;

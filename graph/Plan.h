@@ -33,7 +33,7 @@ struct ValueInfo {
     // size; outside this rect its contents are undefined. When it is not the whole extent, `hash`
     // (the cache key) includes it, so a partial result never stands in for a whole one.
     Rect region;
-    bool fused = false;      // a link inside a fused unit: lives in registers, never allocated
+    bool fused = false;  // a link inside a fused unit: lives in registers, never allocated
     // Folded to this colour at plan time (PlanOptions::foldConstants): no step makes it.
     // Pixel-wise consumers read it as a constant; any other consumer, and a requested output,
     // gets a texture filled with it (PlanStep::materialize, Plan::materializeOutputs).
@@ -60,7 +60,7 @@ struct PlanStep;
 bool pixelWiseStep(const Graph& graph, const PlanStep& step);
 
 struct PlanStep {
-    int node = -1;  // index into Graph::nodes()
+    int node = -1;                                // index into Graph::nodes()
     std::vector<std::optional<ValueKey>> inputs;  // per input port of the node's type
     std::vector<ValueKey> outputs;
     // Per output: false where nothing reads it and it is not requested, for a type with
@@ -89,7 +89,7 @@ struct PlanStep {
 // its last step; the other members run nothing where they stand, and releases of the unit's
 // inputs are moved to the last step (they are sampled there).
 struct FusedUnit {
-    std::vector<int> steps;          // indices into Plan::steps, in execution order; the last makes `output`
+    std::vector<int> steps;  // indices into Plan::steps, in execution order; the last makes `output`
     ValueKey output;
     std::vector<ValueKey> inputs;    // values sampled by the generated pass (sampler order)
     std::vector<ValueKey> internal;  // links inside the unit (ValueInfo::fused)
@@ -137,7 +137,16 @@ struct PlanOptions {
 // FoldedInRegion: it passes an input through unchanged within the region asked of it (a brush
 // with no dab there).
 // FoldedToConstant: pixel-wise with constant inputs: evaluated at plan time (PlanOptions::foldConstants).
-enum class SkipReason { Unreachable, CacheHit, CoveredByCache, Folded, NotNeeded, OutsideRegion, FoldedInRegion, FoldedToConstant };
+enum class SkipReason {
+    Unreachable,
+    CacheHit,
+    CoveredByCache,
+    Folded,
+    NotNeeded,
+    OutsideRegion,
+    FoldedInRegion,
+    FoldedToConstant
+};
 const char* skipReasonName(SkipReason r);
 
 struct SkippedNode {
@@ -147,19 +156,19 @@ struct SkippedNode {
 
 struct Plan {
     GraphSettings settings;
-    std::vector<PlanStep> steps;         // execution order
-    std::vector<ValueInfo> values;       // every value some step or output touches, sorted by key
-    std::vector<ValueKey> outputs;       // requested values (after folding), in request order
-    std::vector<std::string> outputNames;  // parallel to outputs: "node.port" as requested
-    std::vector<int> sinks;              // requested sink nodes (they run for their side effects)
-    std::vector<SkippedNode> skipped;    // nodes that will not run, and why
+    std::vector<PlanStep> steps;            // execution order
+    std::vector<ValueInfo> values;          // every value some step or output touches, sorted by key
+    std::vector<ValueKey> outputs;          // requested values (after folding), in request order
+    std::vector<std::string> outputNames;   // parallel to outputs: "node.port" as requested
+    std::vector<int> sinks;                 // requested sink nodes (they run for their side effects)
+    std::vector<SkippedNode> skipped;       // nodes that will not run, and why
     std::vector<std::uint64_t> nodeHashes;  // per graph node (0 where not computed)
     // Per graph node: its output can change from frame to frame (an animated param, a
     // time-varying type, or a needed input that is time-dependent). False where not computed.
     std::vector<bool> timeDependent;
-    std::vector<FusedUnit> fused;        // with PlanOptions::fuse: units of two or more steps
+    std::vector<FusedUnit> fused;              // with PlanOptions::fuse: units of two or more steps
     std::vector<ValueKey> materializeOutputs;  // folded requested outputs: filled at the end
-    int peakLiveTextures = 0;            // estimate from the lifetimes, node scratch included
+    int peakLiveTextures = 0;                  // estimate from the lifetimes, node scratch included
     std::size_t peakLiveBytes = 0;
 
     const ValueInfo* value(ValueKey k) const;

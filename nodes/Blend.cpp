@@ -179,26 +179,26 @@ NodeType familyType(std::string name, std::string description) {
 // ---------------------------------------------------------------------------------------------
 // porter_duff
 
-const std::vector<std::string> kPorterDuffOps = {"clear",   "src",     "dst",      "src_over", "dst_over",
-                                                 "src_in",  "dst_in",  "src_out",  "dst_out",  "src_atop",
+const std::vector<std::string> kPorterDuffOps = {"clear",    "src",    "dst",     "src_over", "dst_over",
+                                                 "src_in",   "dst_in", "src_out", "dst_out",  "src_atop",
                                                  "dst_atop", "xor",    "plus"};
 
 // (Fa, Fb) of Porter & Duff (1984), table 1, plus `plus` (their "plus", Fa = Fb = 1).
 std::array<double, 2> porterDuffFactors(int op, double as, double ab) {
     switch (op) {
-        case 0: return {0, 0};              // clear
-        case 1: return {1, 0};              // src
-        case 2: return {0, 1};              // dst
-        case 3: return {1, 1 - as};         // src_over
-        case 4: return {1 - ab, 1};         // dst_over
-        case 5: return {ab, 0};             // src_in
-        case 6: return {0, as};             // dst_in
-        case 7: return {1 - ab, 0};         // src_out
-        case 8: return {0, 1 - as};         // dst_out
-        case 9: return {ab, 1 - as};        // src_atop
-        case 10: return {1 - ab, as};       // dst_atop
-        case 11: return {1 - ab, 1 - as};   // xor
-        default: return {1, 1};             // plus
+        case 0: return {0, 0};             // clear
+        case 1: return {1, 0};             // src
+        case 2: return {0, 1};             // dst
+        case 3: return {1, 1 - as};        // src_over
+        case 4: return {1 - ab, 1};        // dst_over
+        case 5: return {ab, 0};            // src_in
+        case 6: return {0, as};            // dst_in
+        case 7: return {1 - ab, 0};        // src_out
+        case 8: return {0, 1 - as};        // dst_out
+        case 9: return {ab, 1 - as};       // src_atop
+        case 10: return {1 - ab, as};      // dst_atop
+        case 11: return {1 - ab, 1 - as};  // xor
+        default: return {1, 1};            // plus
     }
 }
 
@@ -260,11 +260,13 @@ void registerPorterDuff(NodeRegistry& registry) {
 // blend_equation
 
 const std::vector<std::string> kEquations = {"add", "subtract", "reverse_subtract", "min", "max"};
-const std::vector<std::string> kFactors = {
-    "zero",      "one",           "src_color",      "one_minus_src_color",      "dst_color",
-    "one_minus_dst_color",        "src_alpha",      "one_minus_src_alpha",      "dst_alpha",
-    "one_minus_dst_alpha",        "constant_color", "one_minus_constant_color", "constant_alpha",
-    "one_minus_constant_alpha"};
+const std::vector<std::string> kFactors = {"zero",           "one",
+                                           "src_color",      "one_minus_src_color",
+                                           "dst_color",      "one_minus_dst_color",
+                                           "src_alpha",      "one_minus_src_alpha",
+                                           "dst_alpha",      "one_minus_dst_alpha",
+                                           "constant_color", "one_minus_constant_color",
+                                           "constant_alpha", "one_minus_constant_alpha"};
 
 std::vector<std::string> withSame(const std::vector<std::string>& v) {
     std::vector<std::string> r{"same"};
@@ -381,8 +383,7 @@ void registerBlendEquation(NodeRegistry& registry) {
                   "RGB destination factor df; the defaults (one, one_minus_src_alpha) give premultiplied over"),
         enumParam("src_alpha_factor", "same", withSame(kFactors),
                   "alpha source factor (its alpha component is used); same: as src_factor"),
-        enumParam("dst_alpha_factor", "same", withSame(kFactors),
-                  "alpha destination factor; same: as dst_factor"),
+        enumParam("dst_alpha_factor", "same", withSame(kFactors), "alpha destination factor; same: as dst_factor"),
         colorParam("constant", {0, 0, 0, 0},
                    "the constant colour of constant_color / constant_alpha factors (used as given, "
                    "like glBlendColor)"),
@@ -419,18 +420,15 @@ void registerBlendEquation(NodeRegistry& registry) {
 // blend: W3C Compositing and Blending Level 1, section 10 (blend modes) with simple alpha
 // compositing (source-over).
 
-const std::vector<std::string> kModes = {"normal",      "multiply",   "screen",     "overlay",
-                                         "darken",      "lighten",    "color_dodge", "color_burn",
-                                         "hard_light",  "soft_light", "difference", "exclusion",
-                                         "hue",         "saturation", "color",      "luminosity"};
+const std::vector<std::string> kModes = {
+    "normal",     "multiply",   "screen",     "overlay",   "darken", "lighten",    "color_dodge", "color_burn",
+    "hard_light", "soft_light", "difference", "exclusion", "hue",    "saturation", "color",       "luminosity"};
 
 using Rgb = std::array<double, 3>;
 
 double multiplyB(double cb, double cs) { return cb * cs; }
 double screenB(double cb, double cs) { return cb + cs - cb * cs; }
-double hardLightB(double cb, double cs) {
-    return cs <= 0.5 ? multiplyB(cb, 2 * cs) : screenB(cb, 2 * cs - 1);
-}
+double hardLightB(double cb, double cs) { return cs <= 0.5 ? multiplyB(cb, 2 * cs) : screenB(cb, 2 * cs - 1); }
 double softLightD(double cb) { return cb <= 0.25 ? ((16 * cb - 12) * cb + 4) * cb : std::sqrt(cb); }
 double softLightB(double cb, double cs) {
     return cs <= 0.5 ? cb - (1 - 2 * cs) * cb * (1 - cb) : cb + (2 * cs - 1) * (softLightD(cb) - cb);
@@ -448,18 +446,18 @@ double colorBurnB(double cb, double cs) {
 
 double separableB(int mode, double cb, double cs) {
     switch (mode) {
-        case 0: return cs;                                // normal
-        case 1: return multiplyB(cb, cs);                 // multiply
-        case 2: return screenB(cb, cs);                   // screen
-        case 3: return hardLightB(cs, cb);                // overlay = HardLight with the roles swapped
-        case 4: return std::min(cb, cs);                  // darken
-        case 5: return std::max(cb, cs);                  // lighten
+        case 0: return cs;                  // normal
+        case 1: return multiplyB(cb, cs);   // multiply
+        case 2: return screenB(cb, cs);     // screen
+        case 3: return hardLightB(cs, cb);  // overlay = HardLight with the roles swapped
+        case 4: return std::min(cb, cs);    // darken
+        case 5: return std::max(cb, cs);    // lighten
         case 6: return colorDodgeB(cb, cs);
         case 7: return colorBurnB(cb, cs);
         case 8: return hardLightB(cb, cs);
         case 9: return softLightB(cb, cs);
-        case 10: return std::abs(cb - cs);                // difference
-        default: return cb + cs - 2 * cb * cs;            // exclusion
+        case 10: return std::abs(cb - cs);      // difference
+        default: return cb + cs - 2 * cb * cs;  // exclusion
     }
 }
 
@@ -630,9 +628,10 @@ void registerBlend(NodeRegistry& registry) {
         if (mode == "color" || mode == "luminosity") return NodeType::Tolerance{2e-6, 1e-2};
         return NodeType::Tolerance{1e-6, 3e-3};
     };
-    t.toleranceNote = "by mode: the separable polynomial modes 1e-6 (float), 3e-3 (half); color, luminosity 2e-6, 1e-2; "
-                      "color_dodge, color_burn, hue, saturation 4e-6 in float and no bound below 1 in half (a pole or "
-                      "a division by a colour's range that rounding an input to half can cross)";
+    t.toleranceNote =
+        "by mode: the separable polynomial modes 1e-6 (float), 3e-3 (half); color, luminosity 2e-6, 1e-2; "
+        "color_dodge, color_burn, hue, saturation 4e-6 in float and no bound below 1 in half (a pole or "
+        "a division by a colour's range that rounding an input to half can cross)";
     useFamilyPixelFunction(t, kBlendGlsl, [](const ParamSet& p) {
         int mode = enumIndex(kModes, p.getString("mode"));
         return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$mode", mode)};

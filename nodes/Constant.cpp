@@ -43,9 +43,10 @@ void registerConstantNode(NodeRegistry& registry) {
         if (auto h = c.params.getInt("height")) s.height = int(h);
         return std::vector<Size>{s};
     };
-    fusion::usePixelFunction(t, PixelFunction::of(kPixelGlsl, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
-                                     return std::vector<gpu::Uniform>{gpu::Uniform::vec4("u_$color", outputColor(p))};
-                                 }));
+    fusion::usePixelFunction(
+        t, PixelFunction::of(kPixelGlsl, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
+            return std::vector<gpu::Uniform>{gpu::Uniform::vec4("u_$color", outputColor(p))};
+        }));
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         auto col = outputColor(c.params);
         ImageD img(c.outputSizes[0].width, c.outputSizes[0].height);

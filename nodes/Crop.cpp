@@ -35,8 +35,9 @@ void registerCropNode(NodeRegistry& registry) {
     NodeType t;
     t.name = "crop";
     t.family = "transform";
-    t.description = "The rect (x, y, width, height) of the input as its own image; transparent where the rect leaves "
-                    "the input (output size width x height)";
+    t.description =
+        "The rect (x, y, width, height) of the input as its own image; transparent where the rect leaves "
+        "the input (output size width x height)";
     t.inputs = {{"in", false, "the image to crop (premultiplied RGBA)"}};
     t.params = {
         intParam("x", 0, -65536, 65536, "left edge of the rect in input pixels (may lie outside the input)"),
@@ -52,7 +53,8 @@ void registerCropNode(NodeRegistry& registry) {
         const Size s = cropSize(c.params, c.inputs[0].value());
         if (s.empty())
             return Error(ErrorKind::InvalidGraph, "crop rect is empty (" + std::to_string(s.width) + "x" +
-                                                      std::to_string(s.height) + "): x/y lie beyond the input").about("x");
+                                                      std::to_string(s.height) + "): x/y lie beyond the input")
+                .about("x");
         return std::vector<Size>{s};
     };
     // The whole input at offset (0, 0) with the input's size is the input itself.

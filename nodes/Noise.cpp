@@ -166,7 +166,8 @@ Result<Setup> makeSetup(const ParamSet& p, Size size) {
                 return Error(ErrorKind::InvalidGraph,
                              std::string("noise: octave ") + std::to_string(i) + " has " + std::to_string(across) +
                                  " lattice cells " + (a < 2 ? "across the image" : "in its z period") +
-                                 " (scale·beta^i); at most 2^24 can be drawn in fp32 — lower scale, beta or octaves").about("scale");
+                                 " (scale·beta^i); at most 2^24 can be drawn in fp32 — lower scale, beta or octaves")
+                    .about("scale");
         }
         s.ampSum += amp;
         s.octaves.push_back(o);
@@ -205,11 +206,12 @@ double perlinD(const Perm& p, double x, double y, double z, const std::array<dou
     auto hash = [&](int X, int Y, int Z) { return p[(p[(p[X & 255] + (Y & 255)) & 255] + (Z & 255)) & 255]; };
     const double u = fadeD(f[0]), v = fadeD(f[1]), w = fadeD(f[2]);
     const double x0 = f[0], y0 = f[1], z0 = f[2], x1 = x0 - 1, y1 = y0 - 1, z1 = z0 - 1;
-    return lerpD(w,
-                 lerpD(v, lerpD(u, gradD(hash(c0[0], c0[1], c0[2]), x0, y0, z0), gradD(hash(c1[0], c0[1], c0[2]), x1, y0, z0)),
-                       lerpD(u, gradD(hash(c0[0], c1[1], c0[2]), x0, y1, z0), gradD(hash(c1[0], c1[1], c0[2]), x1, y1, z0))),
-                 lerpD(v, lerpD(u, gradD(hash(c0[0], c0[1], c1[2]), x0, y0, z1), gradD(hash(c1[0], c0[1], c1[2]), x1, y0, z1)),
-                       lerpD(u, gradD(hash(c0[0], c1[1], c1[2]), x0, y1, z1), gradD(hash(c1[0], c1[1], c1[2]), x1, y1, z1))));
+    return lerpD(
+        w,
+        lerpD(v, lerpD(u, gradD(hash(c0[0], c0[1], c0[2]), x0, y0, z0), gradD(hash(c1[0], c0[1], c0[2]), x1, y0, z0)),
+              lerpD(u, gradD(hash(c0[0], c1[1], c0[2]), x0, y1, z0), gradD(hash(c1[0], c1[1], c0[2]), x1, y1, z0))),
+        lerpD(v, lerpD(u, gradD(hash(c0[0], c0[1], c1[2]), x0, y0, z1), gradD(hash(c1[0], c0[1], c1[2]), x1, y0, z1)),
+              lerpD(u, gradD(hash(c0[0], c1[1], c1[2]), x0, y1, z1), gradD(hash(c1[0], c1[1], c1[2]), x1, y1, z1))));
 }
 
 double shade(const Setup& s, double sum) {
@@ -343,12 +345,9 @@ gpu::PassDesc makePass(const Setup& s) {
     gpu::PassDesc pass;
     pass.fragmentSource = kShader;
     pass.uniforms = {
-        gpu::Uniform::integers("u_perm", std::move(perm)),
-        gpu::Uniform::vec4s("u_oct", std::move(oct)),
-        gpu::Uniform::integer("u_octaves", int(s.octaves.size())),
-        gpu::Uniform::integer("u_mode", int(s.mode)),
-        gpu::Uniform::integer("u_unit", s.unit ? 1 : 0),
-        gpu::Uniform::scalar("u_ampSum", s.ampSum),
+        gpu::Uniform::integers("u_perm", std::move(perm)),         gpu::Uniform::vec4s("u_oct", std::move(oct)),
+        gpu::Uniform::integer("u_octaves", int(s.octaves.size())), gpu::Uniform::integer("u_mode", int(s.mode)),
+        gpu::Uniform::integer("u_unit", s.unit ? 1 : 0),           gpu::Uniform::scalar("u_ampSum", s.ampSum),
         gpu::Uniform::scalar("u_remapGain", s.volparam / 3.0),
     };
     return pass;
@@ -419,8 +418,9 @@ void registerNoiseNodes(NodeRegistry& registry) {
         const double lattice = 4.0 * std::ldexp(1.0, -24) * sum / norm;
         return NodeType::Tolerance{4e-6 + lattice, 1.5e-3 + lattice};
     };
-    t.toleranceNote = "plus 4·2^-24·Σ_i max(scale)·beta^i/alpha^i over the normalisation (S = Σ 1/alpha^i for unit "
-                      "range, S·3/volparam for seed_remap, 1 for raw): the fp32 in-image lattice position";
+    t.toleranceNote =
+        "plus 4·2^-24·Σ_i max(scale)·beta^i/alpha^i over the normalisation (S = Σ 1/alpha^i for unit "
+        "range, S·3/volparam for seed_remap, 1 for raw): the fp32 in-image lattice position";
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         Size s = sizeFor(c.params, c.settings);
         GOUACHE_TRY(makeSetup(c.params, s));  // report impossible lattices at planning time

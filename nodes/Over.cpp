@@ -58,12 +58,12 @@ void registerOverNode(NodeRegistry& registry) {
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         return std::vector<Size>{c.inputs[1].value()};
     };
-    fusion::usePixelFunction(t, PixelFunction::of(kShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
-                                     return std::vector<gpu::Uniform>{
-                                         gpu::Uniform::integer("u_$fgStraight", p.getBool("fg_straight") ? 1 : 0),
-                                         gpu::Uniform::integer("u_$bgStraight", p.getBool("bg_straight") ? 1 : 0),
-                                         gpu::Uniform::scalar("u_$opacity", p.getFloat("opacity"))};
-                                 }));
+    fusion::usePixelFunction(
+        t, PixelFunction::of(kShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
+            return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$fgStraight", p.getBool("fg_straight") ? 1 : 0),
+                                             gpu::Uniform::integer("u_$bgStraight", p.getBool("bg_straight") ? 1 : 0),
+                                             gpu::Uniform::scalar("u_$opacity", p.getFloat("opacity"))};
+        }));
     // The reference follows the family's rule literally: lerp(bg, over(fg, bg), k).
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const ImageD& fg = *c.inputs[0];

@@ -165,11 +165,19 @@ Mat3 inverseForSampling(Mat3 f, Size in) {
 void cosSinDegrees(double deg, double& c, double& s) {
     double r = std::fmod(deg, 360.0);
     if (r < 0) r += 360.0;
-    if (r == 0.0) { c = 1; s = 0; }
-    else if (r == 90.0) { c = 0; s = 1; }
-    else if (r == 180.0) { c = -1; s = 0; }
-    else if (r == 270.0) { c = 0; s = -1; }
-    else {
+    if (r == 0.0) {
+        c = 1;
+        s = 0;
+    } else if (r == 90.0) {
+        c = 0;
+        s = 1;
+    } else if (r == 180.0) {
+        c = -1;
+        s = 0;
+    } else if (r == 270.0) {
+        c = 0;
+        s = -1;
+    } else {
         double a = r * std::numbers::pi / 180.0;
         c = std::cos(a);
         s = std::sin(a);
@@ -319,8 +327,8 @@ int exactReductionLevel(const Mat3& inv, const Sampling& s, Size in, Size out) {
 // GLSL
 
 std::string defines(const Sampling& s, int levels) {
-    return "#define FILTER " + std::to_string(int(s.filter)) + "\n#define OUTSIDE " +
-           std::to_string(int(s.outside)) + "\n#define LEVELS " + std::to_string(levels) + "\n";
+    return "#define FILTER " + std::to_string(int(s.filter)) + "\n#define OUTSIDE " + std::to_string(int(s.outside)) +
+           "\n#define LEVELS " + std::to_string(levels) + "\n";
 }
 
 // The outside rule on integer texel indices; `raw` reads a texel known to be inside. GLSL leaves %
@@ -505,7 +513,8 @@ Status gpuResample(NodeGpuContext& c, const Mat3& inv, const Sampling& s) {
     pass.label = "sample";
     pass.fragmentSource = defines(s, n) + levelAccess(n) + kTexelRule + kSample;
     for (int k = 0; k < n; ++k) pass.samplers.push_back({"u_lev" + std::to_string(k), levels[std::size_t(k)]});
-    pass.uniforms = {gpu::Uniform::mat3("u_inv", columnMajor(inv)), gpu::Uniform::integer("u_maxAniso", s.maxAnisotropy)};
+    pass.uniforms = {gpu::Uniform::mat3("u_inv", columnMajor(inv)),
+                     gpu::Uniform::integer("u_maxAniso", s.maxAnisotropy)};
     pass.target = c.output();
     return c.runPass(std::move(pass));
 }
@@ -712,8 +721,9 @@ std::function<Result<std::vector<Size>>(const SizeContext&)> canvasRule() {
 void setTolerances(NodeType& t) {
     t.toleranceFloat = 4e-4;
     t.toleranceHalf = 3e-3;
-    t.toleranceNote = "float: for sample positions up to 1000 px from the origin; beyond, in proportion to the distance "
-                      "(fp32 position arithmetic times the picture's gradient)";
+    t.toleranceNote =
+        "float: for sample positions up to 1000 px from the origin; beyond, in proportion to the distance "
+        "(fp32 position arithmetic times the picture's gradient)";
 }
 
 // Regions: the input pixels that output rect `r` samples. Affine maps with nearest, bilinear or
@@ -791,14 +801,16 @@ void registerTransformNodes(NodeRegistry& registry) {
         t.params = {
             vec2Param("translate", {0, 0}, -1e6, 1e6, "offset in output pixels, applied after scale/skew/rotate"),
             vec2Param("scale", {1, 1}, -1e4, 1e4, "scale factors about the pivot (negative mirrors)"),
-            floatParam("rotate", 0, -36000, 36000, "rotation about the pivot in degrees; positive turns clockwise on screen (y down)"),
+            floatParam("rotate", 0, -36000, 36000,
+                       "rotation about the pivot in degrees; positive turns clockwise on screen (y down)"),
             vec2Param("skew", {0, 0}, -89, 89,
                       "shear angles in degrees: x' = x + tan(skew.x)·y, y' = y + tan(skew.y)·x (about the pivot)"),
             vec2Param("pivot", {0, 0}, -1e6, 1e6,
                       "the input point that scale/skew/rotate leave in place, in pixels from pivot_from"),
             enumParam("pivot_from", "center", {"center", "top-left"},
                       "pivot is measured from the input's centre or from its top-left corner"),
-            vec3Param("matrix_row0", {1, 0, 0}, -1e6, 1e6, "first row of the 3x3 perspective matrix M applied last (output pixels)"),
+            vec3Param("matrix_row0", {1, 0, 0}, -1e6, 1e6,
+                      "first row of the 3x3 perspective matrix M applied last (output pixels)"),
             vec3Param("matrix_row1", {0, 1, 0}, -1e6, 1e6, "second row of M"),
             vec3Param("matrix_row2", {0, 0, 1}, -1e6, 1e6, "third row of M: (0,0,1) keeps the map affine"),
         };
@@ -807,7 +819,8 @@ void registerTransformNodes(NodeRegistry& registry) {
         t.outputSizes = canvasRule();
         t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
             const Size in = *c.inputs[0];
-            return transformInputRegion(inverseForSampling(transformForward(c.params, in), in), samplingOf(c.params), in, r);
+            return transformInputRegion(inverseForSampling(transformForward(c.params, in), in), samplingOf(c.params),
+                                        in, r);
         };
         t.scratchSizes = [](const SizeContext& c) {
             const Size in = *c.inputs[0];
@@ -816,7 +829,8 @@ void registerTransformNodes(NodeRegistry& registry) {
         };
         t.domain = [](const SizeContext& c, const std::vector<Rect>& ins) {
             const Size in = *c.inputs[0];
-            return transformDomain(transformForward(c.params, in), samplingOf(c.params), ins.at(0), canvasSize(c.params, in));
+            return transformDomain(transformForward(c.params, in), samplingOf(c.params), ins.at(0),
+                                   canvasSize(c.params, in));
         };
         t.gpu = [](NodeGpuContext& c) -> Status {
             const Size in = c.input(0).size;

@@ -93,8 +93,8 @@ std::optional<std::string> checkRamp(const ParamValue& value) {
         if (v[4 * i] > 1.0)
             return "stop " + std::to_string(i + 1) + ": v = " + std::to_string(v[4 * i]) + " is outside [0, 1]";
         if (i > 0 && v[4 * i] < v[4 * (i - 1)])
-            return "stop " + std::to_string(i + 1) + ": stops must be sorted by v (found " +
-                   std::to_string(v[4 * i]) + " after " + std::to_string(v[4 * (i - 1)]) + ")";
+            return "stop " + std::to_string(i + 1) + ": stops must be sorted by v (found " + std::to_string(v[4 * i]) +
+                   " after " + std::to_string(v[4 * (i - 1)]) + ")";
     }
     return std::nullopt;
 }
@@ -145,7 +145,8 @@ uniform vec3 u_Ia;
 uniform float u_gain;
 uniform float u_bias;
 uniform int u_stops;
-uniform vec4 u_ramp[)" + std::to_string(kMaxStops) + R"(];   // (v, r, g, b)
+uniform vec4 u_ramp[)" + std::to_string(kMaxStops) +
+                                 R"(];   // (v, r, g, b)
 
 float channelOf(vec4 c) {
     if (u_channel == 1) return c.r;
@@ -265,8 +266,8 @@ Result<std::vector<ImageD>> reference(const NodeCpuContext& c) {
     const double gain = p.getFloat("gain"), bias = p.getFloat("bias");
 
     // SmoothVolume N times, in double.
-    const filter::Kernel2D binomial{3, {1 / 16.0, 2 / 16.0, 1 / 16.0, 2 / 16.0, 4 / 16.0, 2 / 16.0, 1 / 16.0,
-                                        2 / 16.0, 1 / 16.0}};
+    const filter::Kernel2D binomial{
+        3, {1 / 16.0, 2 / 16.0, 1 / 16.0, 2 / 16.0, 4 / 16.0, 2 / 16.0, 1 / 16.0, 2 / 16.0, 1 / 16.0}};
     ImageD smooth = shade;
     for (int i = 0; i < smoothingPasses(p); ++i) smooth = filter::convolve2D(smooth, binomial, boundaryOf(p));
 

@@ -10,7 +10,7 @@ packages=(
   libopenimageio-dev openimageio-tools libopenexr-dev libimath-dev libtiff-dev libdeflate-dev libpng-dev libjpeg-dev
   libopencolorio-dev libglm-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  clang libclang-rt-14-dev llvm                                  # the sanitizer build and libFuzzer (scripts/test.sh, fuzz.sh)
+  clang libclang-rt-14-dev llvm clang-format                     # the sanitizer build and libFuzzer (scripts/test.sh, fuzz.sh); the format check
 )
 
 # --tests: also what only the test suite needs (Slurm and munge for tests/slurm's integration test).

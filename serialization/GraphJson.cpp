@@ -55,9 +55,7 @@ bool isIdChar(char c) { return std::isalnum(static_cast<unsigned char>(c)) || c 
 // Node ids (and port names) exclude '.', which separates node from port in links.
 bool isValidId(const std::string& s) { return !s.empty() && std::all_of(s.begin(), s.end(), isIdChar); }
 
-std::string child(const std::string& pointer, const std::string& key) {
-    return pointer + "/" + jsonPointerToken(key);
-}
+std::string child(const std::string& pointer, const std::string& key) { return pointer + "/" + jsonPointerToken(key); }
 
 std::string child(const std::string& pointer, std::size_t index) { return pointer + "/" + std::to_string(index); }
 
@@ -99,9 +97,9 @@ std::string expectedFor(const ParamSpec& spec) {
         case ParamType::Enum: return "one of " + joined(spec.enumValues, "|");
         case ParamType::Path: return "path (string)";
         case ParamType::FloatList:
-            return spec.group > 1 ? "a list of numbers, or of [" + std::to_string(spec.group) + " numbers] items" +
-                                        rangeText(spec)
-                                  : "a list of numbers" + rangeText(spec);
+            return spec.group > 1
+                       ? "a list of numbers, or of [" + std::to_string(spec.group) + " numbers] items" + rangeText(spec)
+                       : "a list of numbers" + rangeText(spec);
         case ParamType::Json: return "JSON data";
     }
     return "a value";
@@ -194,8 +192,7 @@ Result<ParamValue> convertParam(const ParamSpec& spec, const Json& j) {
             }
             return ParamValue(std::move(v));
         }
-        case ParamType::Json:
-            return ParamValue(JsonText{dumpJson(j)});
+        case ParamType::Json: return ParamValue(JsonText{dumpJson(j)});
     }
     return mismatch();
 }
@@ -298,8 +295,9 @@ Result<ParamAnimation> animationFromJson(const ParamSpec& spec, const Json& j, c
         }
         if (auto it = j.find("interp"); it != j.end()) {
             auto interp = it->is_string() ? parseInterpolation(it->get<std::string>()) : std::nullopt;
-            if (!interp) return fail(child(where, "interp"), "expected \"linear\", \"smooth\" or \"step\", found " +
-                                                                 describe(*it));
+            if (!interp)
+                return fail(child(where, "interp"),
+                            "expected \"linear\", \"smooth\" or \"step\", found " + describe(*it));
             anim.interp = *interp;
         } else {
             anim.interp = interpolable(spec.type) ? Interpolation::Linear : Interpolation::Step;
@@ -492,10 +490,8 @@ public:
         checkKeys(root, "", {"format", "version", "settings", "nodes", "outputs", "comment"});
         if (!checkHeader(root)) return;
         if (auto it = root.find("settings"); it != root.end()) loadSettings(*it);
-        if (auto it = root.find("nodes"); it != root.end())
-            loadNodes(*it);
-        else
-            add("/nodes", "missing \"nodes\" (an object keyed by node id)");
+        if (auto it = root.find("nodes"); it != root.end()) loadNodes(*it);
+        else add("/nodes", "missing \"nodes\" (an object keyed by node id)");
         if (auto it = root.find("outputs"); it != root.end()) loadOutputs(*it);
         if (auto it = root.find("comment"); it != root.end()) checkComment(*it, "/comment");
 
@@ -569,8 +565,7 @@ private:
             auto it = s.find(key);
             if (it == s.end()) return;
             std::int64_t v = 0;
-            if (integralNumber(*it, v) && v >= 1 && v <= kMaxGraphSize)
-                out = static_cast<int>(v);
+            if (integralNumber(*it, v) && v >= 1 && v <= kMaxGraphSize) out = static_cast<int>(v);
             else
                 add(child("/settings", key), "expected integer in [1, " + std::to_string(kMaxGraphSize) + "], found " +
                                                  (it->is_number() ? dumpJson(*it) : describe(*it)));
@@ -583,10 +578,8 @@ private:
                 auto parsed = parseFormat(it->get<std::string>());
                 if (parsed) format = *parsed;
             }
-            if (format)
-                settings.format = *format;
-            else
-                add("/settings/working_format", "expected \"half\" or \"float\", found " + describe(*it));
+            if (format) settings.format = *format;
+            else add("/settings/working_format", "expected \"half\" or \"float\", found " + describe(*it));
         }
         if (auto it = s.find("ocio_config"); it != s.end()) {
             if (it->is_string()) settings.ocioConfig = it->get<std::string>();
@@ -631,10 +624,8 @@ private:
         bool added = false;
         if (type && idOk) {
             auto st = graph_.addNode(type->name, id);
-            if (st)
-                added = true;
-            else
-                add(pointer, st.error().message);
+            if (st) added = true;
+            else add(pointer, st.error().message);
         }
         if (!added) skipped_.insert(id);
 
@@ -755,7 +746,7 @@ private:
     std::set<std::string> reported_;  // pointers that already have a problem
     std::set<std::string> skipped_;   // node ids present in the file but not added to the graph
     std::vector<std::pair<std::string, std::string>> linksTo_;  // (pointer, source node id)
-    std::vector<std::size_t> outputFileIndex_;  // graph output index → index in "outputs"
+    std::vector<std::size_t> outputFileIndex_;                  // graph output index → index in "outputs"
 };
 
 // Pretty printer: two-space indent like dump(2), but arrays of scalars stay on one line so a
@@ -855,7 +846,6 @@ JsonShapeProblem jsonShapeProblem(const std::string& text) {
     return {};
 }
 
-
 std::string syntaxErrorMessage(const std::string& text, const Json::parse_error& e, const std::string& sourceName) {
     // e.byte counts the offending character (1-based); 0 when unknown.
     auto [line, column] = lineColumn(text, e.byte > 0 ? e.byte - 1 : 0);
@@ -884,14 +874,15 @@ GraphLoad loadGraphString(const std::string& text, const NodeRegistry& registry,
         GraphLoad out;
         out.kind = ErrorKind::InvalidGraph;
         out.problems.push_back({"", sourceName + ": the graph is " + std::to_string(text.size() >> 20) +
-                                        " MiB; graph files are at most " + std::to_string(kMaxGraphFileBytes >> 20) + " MiB"});
+                                        " MiB; graph files are at most " + std::to_string(kMaxGraphFileBytes >> 20) +
+                                        " MiB"});
         return out;
     }
     if (const JsonShapeProblem shape = jsonShapeProblem(text); shape.at != std::string::npos) {
         auto [line, column] = lineColumn(text, shape.at);
         GraphLoad out;
-        out.problems.push_back({"", sourceName + ":" + std::to_string(line) + ":" + std::to_string(column) +
-                                        ": refused: " + shape.what});
+        out.problems.push_back(
+            {"", sourceName + ":" + std::to_string(line) + ":" + std::to_string(column) + ": refused: " + shape.what});
         return out;
     }
     std::vector<Problem> duplicates;
@@ -934,7 +925,8 @@ GraphLoad loadGraphFile(const std::string& path, const NodeRegistry& registry) {
     char buffer[65536];
     std::size_t n = 0;
     // One byte past the limit is enough to refuse it (loadGraphString says how large it may be).
-    while (text.size() <= kMaxGraphFileBytes && (n = std::fread(buffer, 1, sizeof buffer, f)) > 0) text.append(buffer, n);
+    while (text.size() <= kMaxGraphFileBytes && (n = std::fread(buffer, 1, sizeof buffer, f)) > 0)
+        text.append(buffer, n);
     if (std::ferror(f)) {  // e.g. EISDIR: fopen succeeds on a folder, reading fails
         int err = errno;
         std::fclose(f);
@@ -1007,8 +999,8 @@ Status saveGraphFile(const Graph& graph, const std::string& path) {
     };
     std::FILE* f = std::fopen(tmp.c_str(), "wb");
     if (!f) return fail(errno);
-    bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size() && std::fflush(f) == 0 &&
-              ::fsync(::fileno(f)) == 0;
+    bool ok =
+        std::fwrite(text.data(), 1, text.size(), f) == text.size() && std::fflush(f) == 0 && ::fsync(::fileno(f)) == 0;
     int err = errno;
     if (std::fclose(f) != 0 && ok) {
         ok = false;
@@ -1024,8 +1016,7 @@ Status applyParamOverride(Graph& graph, const std::string& assignment) {
 
     auto eq = assignment.find('=');
     auto dot = assignment.find('.');
-    if (eq == std::string::npos || dot == std::string::npos || dot > eq)
-        return usage("expected NODE.PARAM=VALUE");
+    if (eq == std::string::npos || dot == std::string::npos || dot > eq) return usage("expected NODE.PARAM=VALUE");
     const std::string nodeId = assignment.substr(0, dot);
     const std::string param = assignment.substr(dot + 1, eq - dot - 1);
     const std::string text = assignment.substr(eq + 1);

@@ -16,12 +16,12 @@ inline constexpr const char* kGraphFormatName = "gouache-graph";
 inline constexpr int kGraphFormatVersion = 1;
 // Limits of what a graph file may be, refused with their own message before parsing.
 inline constexpr std::size_t kMaxGraphFileBytes = std::size_t(64) << 20;
-inline constexpr int kMaxJsonDepth = 256;  // nested arrays/objects (a graph file nests about six)
+inline constexpr int kMaxJsonDepth = 256;                    // nested arrays/objects (a graph file nests about six)
 inline constexpr std::size_t kMaxJsonObjectMembers = 50000;  // as many nodes as a graph may have
 
 struct GraphLoad {
-    std::optional<Graph> graph;     // set when there are no problems
-    std::vector<Problem> problems;  // one per problem, each with its JSON pointer
+    std::optional<Graph> graph;                // set when there are no problems
+    std::vector<Problem> problems;             // one per problem, each with its JSON pointer
     ErrorKind kind = ErrorKind::InvalidGraph;  // Input when the file cannot be read at all
 
     bool ok() const { return graph.has_value() && problems.empty(); }

@@ -121,8 +121,8 @@ TEST(AnimationTest, IntsRoundAndVectorsInterpolatePerComponent) {
     EXPECT_EQ(std::get<std::int64_t>(*resolveAnimation(i, a, 3)), 2);  // 2.25
 
     ParamSpec c = colorParam("c", {0, 0, 0, 1}, "");
-    auto col = keyed({{0, std::vector<double>{0, 0, 1, 1}}, {10, std::vector<double>{1, 0.5, 0, 1}}},
-                     Interpolation::Linear);
+    auto col =
+        keyed({{0, std::vector<double>{0, 0, 1, 1}}, {10, std::vector<double>{1, 0.5, 0, 1}}}, Interpolation::Linear);
     auto v = std::get<std::vector<double>>(*resolveAnimation(c, col, 4));
     ASSERT_EQ(v.size(), 4u);
     EXPECT_DOUBLE_EQ(v[0], 0.4);
@@ -183,7 +183,7 @@ TEST(AnimationTest, JsonKeysAndExpressionsLoad) {
     EXPECT_DOUBLE_EQ(p6.getFloat("z"), 1.0);
     EXPECT_EQ(p6.getVector("offset"), (std::vector<double>{6, 0, 12}));
     EXPECT_EQ(p6.getString("mode"), "turbulence");  // enums default to step
-    EXPECT_EQ(p6.getInt("octaves"), 4);              // 1 + 3 rounds to 4
+    EXPECT_EQ(p6.getInt("octaves"), 4);             // 1 + 3 rounds to 4
     EXPECT_EQ(n->paramSet(1).getString("mode"), "fbm");
     EXPECT_EQ(n->paramSet(40).getInt("octaves"), n->type->findParam("octaves")->max.value());  // clamped
     // The frame-less view reads the stand-in: the first key.
@@ -202,8 +202,7 @@ TEST(AnimationTest, JsonErrorsNameThePointer) {
         {R"({"alpha": {"keys": [[1, 2], [2, 1], [3, 99]]}})", "/nodes/n1/params/alpha/keys/2/1", "in [0.1, 16]"},
         {R"({"octaves": {"keys": [[1, 2.5]]}})", "/nodes/n1/params/octaves/keys/0/1", "expected int"},
         {R"({"z": {"keys": [[1, 0]], "interp": "cubic"}})", "/nodes/n1/params/z/interp", "\"smooth\""},
-        {R"({"wrap": {"keys": [[1, true], [2, false]], "interp": "linear"}})", "/nodes/n1/params/wrap/interp",
-         "step"},
+        {R"({"wrap": {"keys": [[1, true], [2, false]], "interp": "linear"}})", "/nodes/n1/params/wrap/interp", "step"},
         {R"({"z": {"expr": "frame * (2"}})", "/nodes/n1/params/z/expr", "at column 11"},
         {R"({"z": {"expr": 3}})", "/nodes/n1/params/z/expr", "expected an expression"},
         {R"({"offset": {"expr": ["frame", "1"]}})", "/nodes/n1/params/offset/expr", "array of 3 expressions"},

@@ -21,18 +21,19 @@ namespace {
 
 void must(const Status& s) { ASSERT_TRUE(s.ok()) << s.geterror(); }
 
-const std::vector<std::string> kModes = {"normal",     "multiply",   "screen",     "overlay",
-                                         "darken",     "lighten",    "color_dodge", "color_burn",
-                                         "hard_light", "soft_light", "difference", "exclusion",
-                                         "hue",        "saturation", "color",      "luminosity"};
-const std::vector<std::string> kOps = {"clear",  "src",     "dst",     "src_over", "dst_over", "src_in", "dst_in",
+const std::vector<std::string> kModes = {
+    "normal",     "multiply",   "screen",     "overlay",   "darken", "lighten",    "color_dodge", "color_burn",
+    "hard_light", "soft_light", "difference", "exclusion", "hue",    "saturation", "color",       "luminosity"};
+const std::vector<std::string> kOps = {"clear",   "src",     "dst",      "src_over", "dst_over", "src_in", "dst_in",
                                        "src_out", "dst_out", "src_atop", "dst_atop", "xor",      "plus"};
 const std::vector<std::string> kEquations = {"add", "subtract", "reverse_subtract", "min", "max"};
-const std::vector<std::string> kFactors = {
-    "zero",      "one",           "src_color",      "one_minus_src_color",      "dst_color",
-    "one_minus_dst_color",        "src_alpha",      "one_minus_src_alpha",      "dst_alpha",
-    "one_minus_dst_alpha",        "constant_color", "one_minus_constant_color", "constant_alpha",
-    "one_minus_constant_alpha"};
+const std::vector<std::string> kFactors = {"zero",           "one",
+                                           "src_color",      "one_minus_src_color",
+                                           "dst_color",      "one_minus_dst_color",
+                                           "src_alpha",      "one_minus_src_alpha",
+                                           "dst_alpha",      "one_minus_dst_alpha",
+                                           "constant_color", "one_minus_constant_color",
+                                           "constant_alpha", "one_minus_constant_alpha"};
 
 // The grid's values, for colour (premultiplied, so colour may exceed alpha: straight colours up
 // to 2/tiny) and for alpha alike.
@@ -285,9 +286,9 @@ void checkGrid(Graph& g, const std::string& type, gpu::Format format, const std:
     EXPECT_EQ(refNonFinite, 0) << what << ": the reference itself made NaN/Inf";
     EXPECT_EQ(nonFinite, 0) << what << " in " << gpu::formatName(format);
     std::size_t px = worstAt / 4;
-    EXPECT_EQ(bad, 0) << what << " in " << gpu::formatName(format) << ": worst " << worst << " at pixel ("
-                      << px % 125 << ", " << px / 125 << ") channel " << worstAt % 4 << ": gpu "
-                      << gpuImg.pixels[worstAt] << ", ref " << ref.pixels[worstAt];
+    EXPECT_EQ(bad, 0) << what << " in " << gpu::formatName(format) << ": worst " << worst << " at pixel (" << px % 125
+                      << ", " << px / 125 << ") channel " << worstAt % 4 << ": gpu " << gpuImg.pixels[worstAt]
+                      << ", ref " << ref.pixels[worstAt];
 }
 
 Graph gridGraph(const std::string& type, double tiny) {
@@ -353,10 +354,10 @@ GPU_TEST(BlendPorterDuff, EveryOperatorIsItsRegionsOfPorterAndDuff) {
         const char* op;
         char sourceOnly, backdropOnly, both;  // 'S' source, 'B' backdrop, 0 nothing
     };
-    const Regions table[] = {{"clear", 0, 0, 0},         {"src", 'S', 0, 'S'},      {"dst", 0, 'B', 'B'},
+    const Regions table[] = {{"clear", 0, 0, 0},          {"src", 'S', 0, 'S'},        {"dst", 0, 'B', 'B'},
                              {"src_over", 'S', 'B', 'S'}, {"dst_over", 'S', 'B', 'B'}, {"src_in", 0, 0, 'S'},
-                             {"dst_in", 0, 0, 'B'},       {"src_out", 'S', 0, 0},    {"dst_out", 0, 'B', 0},
-                             {"src_atop", 0, 'B', 'S'},   {"dst_atop", 'S', 0, 'B'}, {"xor", 'S', 'B', 0}};
+                             {"dst_in", 0, 0, 'B'},       {"src_out", 'S', 0, 0},      {"dst_out", 0, 'B', 0},
+                             {"src_atop", 0, 'B', 'S'},   {"dst_atop", 'S', 0, 'B'},   {"xor", 'S', 'B', 0}};
     Graph base(blendTestNodes());
     base.settings().size = {64, 48};
     must(base.addNode("pattern", "fg"));

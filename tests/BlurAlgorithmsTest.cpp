@@ -80,7 +80,9 @@ TEST(BlurAlgorithms, Box3WidthsMatchTheVariance) {
     for (double s : {1.0, 1.5, 2.0, 3.0, 5.0, 8.0, 16.0, 50.0, 100.0}) {
         filter::Box3 b = filter::box3Widths(s);
         // Kovesi's rule: within one width step of σ², i.e. |Δvar| ≤ (w_u² − w_l²)/12 / 2 per box.
-        const double step = ((2.0 * b.radius[2] + 1) * (2.0 * b.radius[2] + 1) - (2.0 * b.radius[0] + 1) * (2.0 * b.radius[0] + 1)) / 12.0;
+        const double step =
+            ((2.0 * b.radius[2] + 1) * (2.0 * b.radius[2] + 1) - (2.0 * b.radius[0] + 1) * (2.0 * b.radius[0] + 1)) /
+            12.0;
         EXPECT_LE(std::abs(b.variance() - s * s), std::max(step, 8.0 / 12.0)) << s;
         EXPECT_LE(b.radius[2] - b.radius[0], 1) << s;
         filter::Kernel1D k = filter::box3Kernel(b);
@@ -231,7 +233,8 @@ GPU_TEST(BlurAlgorithms, ConstantsStayConstant) {
     for (const char* a : {"box3", "recursive", "pyramid"}) {
         ImageF out = blur(flat, gpu::Format::RGBA32F, a, 5.0);
         double worst = 0;
-        for (std::size_t i = 0; i < out.pixels.size(); ++i) worst = std::max(worst, double(std::abs(out.pixels[i] - flat.pixels[i])));
+        for (std::size_t i = 0; i < out.pixels.size(); ++i)
+            worst = std::max(worst, double(std::abs(out.pixels[i] - flat.pixels[i])));
         // recursive: the fp32 IIR's roundoff (its coefficients give unit DC gain exactly).
         EXPECT_LE(worst, std::string(a) == "recursive" ? 1e-5 : 2e-6) << a;
     }
@@ -318,7 +321,8 @@ TEST(BlurAlgorithms, AutoPicksTheFastestWithinTolerance) {
                     auto o = filter::blurTableLookup(fmt, BlurAlgorithm(i), s);
                     if (o.found && o.error <= tol &&
                         filter::blurInapplicable(BlurAlgorithm(i), s, s, {2048, 2048}).empty())
-                        EXPECT_GE(o.msPerMegapixel, picked.msPerMegapixel) << why << " vs " << filter::blurAlgorithmNames()[i];
+                        EXPECT_GE(o.msPerMegapixel, picked.msPerMegapixel)
+                            << why << " vs " << filter::blurAlgorithmNames()[i];
                 }
             }
     }
@@ -345,8 +349,8 @@ GPU_TEST(BlurAlgorithms, AutoWithToleranceRendersWithinIt) {
                 auto r = test::runBlurNode(test::testNodes(), test::testBackend(), in, f, p);
                 ASSERT_TRUE(r.ok());
                 Err e = diff(*r, ref);
-                std::printf("[error] blur auto %-5s sigma %4.1f tolerance %.3g: %s: max abs %.3g\n", fmtName(f), sigma, tol,
-                            why.c_str(), e.maxAbs);
+                std::printf("[error] blur auto %-5s sigma %4.1f tolerance %.3g: %s: max abs %.3g\n", fmtName(f), sigma,
+                            tol, why.c_str(), e.maxAbs);
                 EXPECT_LE(e.maxAbs, tol) << fmtName(f) << " sigma " << sigma << ": " << why;
                 ++checked;
             }

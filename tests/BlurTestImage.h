@@ -29,7 +29,8 @@ inline ImageF blurTestImage(Size size) {
             float r = float(((x / 8) + (y / 8)) % 2);
             float g = float(stripe % 2);
             float b = float(h & 0xffff) / 65535.0f;
-            bool inSquare = x > size.width / 4 && x < 3 * size.width / 4 && y > size.height / 4 && y < 3 * size.height / 4;
+            bool inSquare =
+                x > size.width / 4 && x < 3 * size.width / 4 && y > size.height / 4 && y < 3 * size.height / 4;
             bool inCorner = x < size.width / 8 && y < size.height / 8;
             float a = inCorner ? 0.0f : inSquare ? 0.5f : 1.0f;
             float* p = img.at(x, y);

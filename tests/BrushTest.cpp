@@ -69,7 +69,7 @@ Graph plate(Size size, const char* type, const std::string& strokes, std::int64_
 
 struct Rendered {
     ImageF image;
-    std::uint64_t passes = 0;  // run by node "b"
+    std::uint64_t passes = 0;        // run by node "b"
     std::optional<SkipReason> skip;  // of node "b"
 };
 
@@ -106,13 +106,18 @@ GPU_TEST(BrushBackend, InstancedQuadsWriteExactlyTheirPixelsInInstanceOrder) {
     auto t = texture(size);
     gpu::PassDesc p;
     p.label = "quads-test";
-    p.fragmentSource = "flat in vec4 v_inst1; flat in int v_instance; in vec2 v_quad;\n"
-                       "void main() { o_color = vec4(v_inst1.xyz, float(v_instance) + 0.25 * v_quad.x); }";
+    p.fragmentSource =
+        "flat in vec4 v_inst1; flat in int v_instance; in vec2 v_quad;\n"
+        "void main() { o_color = vec4(v_inst1.xyz, float(v_instance) + 0.25 * v_quad.x); }";
     p.target = t;
     p.clear = std::array<float, 4>{0.1f, 0.2f, 0.3f, 0.4f};
-    struct R { int x0, y0, x1, y1; float r, g, b; };
+    struct R {
+        int x0, y0, x1, y1;
+        float r, g, b;
+    };
     // The third overlaps the first (drawn later: it wins without blending); the fourth leaves the target.
-    std::vector<R> rects = {{2, 3, 9, 7, 1, 0, 0}, {20, 1, 21, 2, 0, 1, 0}, {6, 5, 14, 12, 0, 0, 1}, {28, 20, 40, 30, 1, 1, 0}};
+    std::vector<R> rects = {
+        {2, 3, 9, 7, 1, 0, 0}, {20, 1, 21, 2, 0, 1, 0}, {6, 5, 14, 12, 0, 0, 1}, {28, 20, 40, 30, 1, 1, 0}};
     gpu::QuadInstances q;
     q.floatsPerInstance = 7;  // rect + rgb: a_inst1.w lies beyond the stride (reads 1; unused)
     q.count = int(rects.size());
@@ -142,7 +147,9 @@ GPU_TEST(BrushBackend, InstancedQuadsWriteExactlyTheirPixelsInInstanceOrder) {
     // A custom vertex body: a_inst0 = (centre x, centre y, half size), no clear: the rest stays.
     p.clear.reset();
     p.fragmentSource = "flat in float v_k; void main() { o_color = vec4(v_k); }";
-    p.quads = gpu::QuadInstances{1, 4, {16.f, 12.f, 2.f, 0.75f},
+    p.quads = gpu::QuadInstances{1,
+                                 4,
+                                 {16.f, 12.f, 2.f, 0.75f},
                                  "flat out float v_k;\n"
                                  "void main() {\n"
                                  "    v_k = a_inst0.w;\n"
@@ -154,8 +161,7 @@ GPU_TEST(BrushBackend, InstancedQuadsWriteExactlyTheirPixelsInInstanceOrder) {
     for (int y = 0; y < size.height; ++y)
         for (int x = 0; x < size.width; ++x) {
             bool in = x >= 14 && x < 18 && y >= 10 && y < 14;
-            for (int k = 0; k < 4; ++k)
-                ASSERT_EQ(img2.at(x, y)[k], in ? 0.75f : img.at(x, y)[k]) << x << "," << y;
+            for (int k = 0; k < 4; ++k) ASSERT_EQ(img2.at(x, y)[k], in ? 0.75f : img.at(x, y)[k]) << x << "," << y;
         }
 
     // Zero quads draw nothing, but the clear still happens.
@@ -201,7 +207,8 @@ GPU_TEST(BrushBackend, BlendingOnAndOffInBothFormatsAndItDoesNotLeak) {
                             worstOver = std::max(worstOver, std::abs(over.at(x, y)[k] - (src[k] + dst * (1 - src[3]))));
                             worstAdd = std::max(worstAdd, std::abs(add.at(x, y)[k] - (src[k] + dst)));
                         }
-                        EXPECT_NEAR(over.at(x, y)[k], drawn ? src[k] + dst * (1 - src[3]) : dst, tol * std::max(1.0, dst));
+                        EXPECT_NEAR(over.at(x, y)[k], drawn ? src[k] + dst * (1 - src[3]) : dst,
+                                    tol * std::max(1.0, dst));
                         EXPECT_NEAR(add.at(x, y)[k], drawn ? src[k] + dst : dst, tol * 2);
                         EXPECT_EQ(off.at(x, y)[k], drawn ? src[k] : float(dst)) << "blending off replaces";
                     }
@@ -486,10 +493,10 @@ GPU_TEST(BrushLiquefy, ZeroStrengthIsTheIdentity) {
 GPU_TEST(BrushFold, NoStrokesOrStrokesOffTheImageRunNoPass) {
     for (const char* type : {"brush", "clone_brush", "liquefy"}) {
         const std::string clone = std::string(type) == "clone_brush" ? R"(, "offset": [5, 5])" : "";
-        for (std::string strokes : {std::string("[]"),
-                                    R"([{"points": [[-30, -30], [-10, -40]], "radius": 8)" + clone + "}]",
-                                    R"([{"points": [[100, 10]], "radius": 20)" + clone + "}]",
-                                    R"([{"points": [[10, 10]], "radius": 5, "opacity": 0)" + clone + "}]"}) {
+        for (std::string strokes :
+             {std::string("[]"), R"([{"points": [[-30, -30], [-10, -40]], "radius": 8)" + clone + "}]",
+              R"([{"points": [[100, 10]], "radius": 20)" + clone + "}]",
+              R"([{"points": [[10, 10]], "radius": 5, "opacity": 0)" + clone + "}]"}) {
             Graph g = plate({40, 30}, type, strokes);
             test::NullBackend null;
             Rendered r = render(g, null);

@@ -79,3 +79,6 @@ add_test(NAME Bench.NodeErrorsWithinTheirTolerances
 set_tests_properties(Build.UpwardIncludeFailsToCompile Bench.ReadmeHeadlinesComeFromResults
                      Docs.NumericsTablesComeFromResults Bench.NodeErrorsWithinTheirTolerances
                      PROPERTIES LABELS nogpu)
+# Every source as .clang-format says (skipped where clang-format is not installed).
+add_test(NAME Build.SourcesAreFormatted COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/format-check.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(Build.SourcesAreFormatted PROPERTIES SKIP_RETURN_CODE 77 LABELS nogpu)

@@ -132,7 +132,7 @@ GPU_TEST(Cli, RenderWithOutputSetAndSize) {
     EXPECT_EQ(in->spec().height, 10);
     std::vector<float> px(24 * 10 * 4);
     ASSERT_TRUE(in->read_image(0, 0, 0, 4, OIIO::TypeDesc::FLOAT, px.data()));
-    EXPECT_FLOAT_EQ(px[0], 1.0f);                // fg at the top-left
+    EXPECT_FLOAT_EQ(px[0], 1.0f);                      // fg at the top-left
     EXPECT_FLOAT_EQ(px[(5 * 24 + 20) * 4 + 1], 1.0f);  // bg turned green by --set
     for (const auto& e : fs::directory_iterator(dir))
         EXPECT_EQ(e.path().filename().string().find(".gouache-tmp-"), std::string::npos) << "temporary left behind";
@@ -233,7 +233,8 @@ GPU_TEST(Cli, PlanExplainsWithoutAGpu) {
     EXPECT_NE(r.out.find("unreachable"), std::string::npos) << r.out;
     // The four constants fold (their colours printed) into the one pass of the three overs, which
     // is the only texture.
-    EXPECT_NE(r.out.find("skip spot             folded to constant (0.8, 0.68, 0.16, 0.8)"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("skip spot             folded to constant (0.8, 0.68, 0.16, 0.8)"), std::string::npos)
+        << r.out;
     EXPECT_NE(r.out.find("peak: 1 live texture(s)"), std::string::npos) << r.out;
     CliRun j = runCli("plan --json " + std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json");
     ASSERT_EQ(j.code, 0) << j.out;
@@ -266,7 +267,8 @@ GPU_TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
     // fits only as bytes, so the model must count it as the evaluator's cache does.
     const std::string bytes8 = dir + "/bytes8.json";
     std::ofstream(bytes8) << R"({ "format": "gouache-graph", "version": 1, "settings": { "width": 128, "height": 128 },
-  "nodes": { "plate": { "type": "read", "params": { "path": ")" << GOUACHE_SOURCE_DIR << R"(/graphs/assets/checker.png" } },
+  "nodes": { "plate": { "type": "read", "params": { "path": ")"
+                          << GOUACHE_SOURCE_DIR << R"(/graphs/assets/checker.png" } },
     "n": { "type": "noise", "params": { "z": { "expr": "frame * 0.05" } } },
     "comp": { "type": "blend", "inputs": { "fg": "n", "bg": "plate" }, "params": { "opacity": 0.5 } },
     "w": { "type": "write", "inputs": { "in": "comp" }, "params": { "path": "k8.####.exr" } } } })";
@@ -274,7 +276,8 @@ GPU_TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
     CliRun r = runCli("plan " + animated + pattern + " --frames 1-10");
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_NE(r.out.find("10 frames (first 1, last 10), with a 512 MiB result cache: on the 9 frames after the first"),
-              std::string::npos) << r.out;
+              std::string::npos)
+        << r.out;
     EXPECT_NE(r.out.find("run on every one: flow, comp, png"), std::string::npos) << r.out;
     EXPECT_NE(r.out.find("from the result cache: plate, soft (0.75 MiB"), std::string::npos) << r.out;
     EXPECT_EQ(runCli("plan " + animated + " --frames 1-3").code, 2) << "a range needs a frame pattern, as in render";
@@ -286,10 +289,10 @@ GPU_TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
         int first, count;
         double cacheMb;
     };
-    for (const Case& c : {Case{animated, pattern + " --start 5 --end 13 --step 2", 5, 5, 512},
-                          Case{animated, pattern + " --frames 1-4 --cache-size 0.3", 1, 4, 0.3},  // < one value
-                          Case{late, " --frames 1-4", 1, 4, 512},
-                          Case{bytes8, " --frames 1-4 --cache-size 0.1", 1, 4, 0.1}}) {
+    for (const Case& c :
+         {Case{animated, pattern + " --start 5 --end 13 --step 2", 5, 5, 512},
+          Case{animated, pattern + " --frames 1-4 --cache-size 0.3", 1, 4, 0.3},  // < one value
+          Case{late, " --frames 1-4", 1, 4, 512}, Case{bytes8, " --frames 1-4 --cache-size 0.1", 1, 4, 0.1}}) {
         SCOPED_TRACE(c.graph + c.args);
         CliRun j = runCli("plan --json " + c.graph + c.args);
         ASSERT_EQ(j.code, 0) << j.out;
@@ -315,7 +318,10 @@ GPU_TEST(Cli, PlanFramesSaysWhatLaterFramesRunAndWhatTheCacheHolds) {
             if (i == 0) afterFirst = ev.executionCounts();
         }
         for (const auto& n : g.nodes()) {
-            auto count = [&](const std::map<std::string, int>& m) { auto it = m.find(n.id); return it == m.end() ? 0 : it->second; };
+            auto count = [&](const std::map<std::string, int>& m) {
+                auto it = m.find(n.id);
+                return it == m.end() ? 0 : it->second;
+            };
             const int later = count(ev.executionCounts()) - count(afterFirst);
             EXPECT_EQ(lf["runs"].value(n.id, 0), later) << n.id << ": frames 2..N, plan vs render";
         }
@@ -335,8 +341,8 @@ GPU_TEST(Cli, RenderReportsWallTimePerPhase) {
       }})");
     CliRun s = runCli("render " + g + " --stats -q");
     ASSERT_EQ(s.code, 0) << s.out;
-    for (const char* phase : {"startup", "gpu_init", "prefault", "load_plan", "decode", "upload", "passes",
-                              "readback", "encode_write", "unaccounted", "wall"})
+    for (const char* phase : {"startup", "gpu_init", "prefault", "load_plan", "decode", "upload", "passes", "readback",
+                              "encode_write", "unaccounted", "wall"})
         EXPECT_NE(s.out.find(std::string("phase ") + phase + " "), std::string::npos) << phase << "\n" << s.out;
     EXPECT_NE(s.out.find("openimageio module not loaded"), std::string::npos) << s.out;  // an EXR-only render
 
@@ -480,8 +486,8 @@ GPU_TEST(Cli, MissingOpenImageIOModuleFailsOnlyTheFormatsThatNeedIt) {
       }})");
     // $GOUACHE_OIIO_MODULE, when set, is the only place looked in.
     auto withoutModule = [&](const std::string& graph, int& code) {
-        const std::string cmd = "GOUACHE_OIIO_MODULE=" + dir + "/none.so " + std::string(GOUACHE_CLI) + " render -q " +
-                                graph + " 2>&1";
+        const std::string cmd =
+            "GOUACHE_OIIO_MODULE=" + dir + "/none.so " + std::string(GOUACHE_CLI) + " render -q " + graph + " 2>&1";
         FILE* p = popen(cmd.c_str(), "r");
         char buf[4096];
         std::string out;

@@ -4,10 +4,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <limits>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "gpu/GlBackend.h"
@@ -129,8 +129,8 @@ std::pair<double, double> checkBoth(std::int64_t rampImage, const std::string& t
     for (std::int64_t img : {rampImage, patternIndex()}) {
         Graph g = chain(img, type, params);
         for (const auto& r : test::checkAgainstReference(g, "n", type))
-            (r.format == gpu::Format::RGBA32F ? f32 : f16) = std::max(r.format == gpu::Format::RGBA32F ? f32 : f16,
-                                                                      r.error.maxRel);
+            (r.format == gpu::Format::RGBA32F ? f32 : f16) =
+                std::max(r.format == gpu::Format::RGBA32F ? f32 : f16, r.error.maxRel);
     }
     std::string label = type;
     for (const auto& [name, value] : params)
@@ -161,7 +161,9 @@ GPU_TEST(ColorGrade, MatchesReferenceOnRampAndPattern) {
     static const std::int64_t r = addImage(ramp(-0.5, 2.0));
     using V = std::vector<double>;
     const std::vector<std::vector<std::pair<std::string, ParamValue>>> settings = {
-        {{"blackpoint", V{0.1, 0.05, 0.0}}, {"whitepoint", V{0.9, 1.2, 0.8}}, {"lift", V{0.02, 0.0, 0.1}},
+        {{"blackpoint", V{0.1, 0.05, 0.0}},
+         {"whitepoint", V{0.9, 1.2, 0.8}},
+         {"lift", V{0.02, 0.0, 0.1}},
          {"gain", V{1.1, 0.9, 1.3}}},
         {{"multiply", V{1.5, 0.7, 1.0}}, {"offset", V{-0.05, 0.1, 0.0}}, {"gamma", V{2.2, 1.0, 0.6}}},
         {{"lift", V{0.1, 0.1, 0.1}}, {"gamma", V{1.8, 1.8, 1.8}}, {"clamp_black", true}, {"clamp_white", true}},
@@ -175,16 +177,19 @@ GPU_TEST(ColorGrade, MatchesReferenceOnRampAndPattern) {
 
 GPU_TEST(ColorGrade, MapsBlackAndWhitePointsAndLeavesTransparentPixels) {
     ImageF img(4, 1);
-    const float px[4][4] = {{0.1f, 0.1f, 0.1f, 1.0f},       // the blackpoint
-                            {0.45f, 0.45f, 0.45f, 0.5f},   // straight 0.9: the whitepoint
-                            {0.0f, 0.0f, 0.0f, 0.0f},      // transparent
-                            {-0.2f, 2.0f, 0.5f, 1.0f}};    // below and above the range
+    const float px[4][4] = {{0.1f, 0.1f, 0.1f, 1.0f},     // the blackpoint
+                            {0.45f, 0.45f, 0.45f, 0.5f},  // straight 0.9: the whitepoint
+                            {0.0f, 0.0f, 0.0f, 0.0f},     // transparent
+                            {-0.2f, 2.0f, 0.5f, 1.0f}};   // below and above the range
     for (int x = 0; x < 4; ++x)
         for (int k = 0; k < 4; ++k) img.at(x, 0)[k] = px[x][k];
     const std::int64_t i = addImage(img);
     using V = std::vector<double>;
-    Graph g = chain(i, "grade", {{"blackpoint", V{0.1, 0.1, 0.1}}, {"whitepoint", V{0.9, 0.9, 0.9}},
-                                 {"lift", V{0.2, 0.2, 0.2}}, {"gain", V{0.8, 0.8, 0.8}}});
+    Graph g = chain(i, "grade",
+                    {{"blackpoint", V{0.1, 0.1, 0.1}},
+                     {"whitepoint", V{0.9, 0.9, 0.9}},
+                     {"lift", V{0.2, 0.2, 0.2}},
+                     {"gain", V{0.8, 0.8, 0.8}}});
     auto out = renderFloat(g);
     ASSERT_TRUE(out.ok()) << out.geterror();
     for (int k = 0; k < 3; ++k) {
@@ -221,8 +226,11 @@ GPU_TEST(ColorGrade, NanUnderTheClampsMatchesTheReference) {
     const std::int64_t i = addImage(img);
     for (auto [black, white] : {std::pair{false, true}, std::pair{true, false}, std::pair{true, true}}) {
         SCOPED_TRACE(std::string("clamp_black ") + (black ? "on" : "off") + ", clamp_white " + (white ? "on" : "off"));
-        Graph g = chain(i, "grade", {{"gain", std::vector<double>{1.5, 1.5, 1.5}}, {"clamp_black", black},
-                                     {"clamp_white", white}, {"premultiplied", false}});
+        Graph g = chain(i, "grade",
+                        {{"gain", std::vector<double>{1.5, 1.5, 1.5}},
+                         {"clamp_black", black},
+                         {"clamp_white", white},
+                         {"premultiplied", false}});
         g.addOutput({"n"});
         auto gpu = renderFloat(g);
         ASSERT_TRUE(gpu.ok()) << gpu.geterror();
@@ -243,7 +251,8 @@ TEST(ColorGrade, IdentityFoldsAndEqualPointsAreAnInvalidGraph) {
     auto plan = Plan::build(g);
     ASSERT_TRUE(plan.ok()) << plan.geterror();
     bool folded = false;
-    for (const auto& s : plan->skipped) folded = folded || (g.nodes()[s.node].id == "n" && s.reason == SkipReason::Folded);
+    for (const auto& s : plan->skipped)
+        folded = folded || (g.nodes()[s.node].id == "n" && s.reason == SkipReason::Folded);
     EXPECT_TRUE(folded) << "the default grade is the identity: no pass";
     must(g.setParam("n", "offset", std::vector<double>{0.0, 0.0, 0.01}));
     plan = Plan::build(g);
@@ -260,7 +269,8 @@ TEST(ColorGrade, IdentityFoldsAndEqualPointsAreAnInvalidGraph) {
 }
 
 GPU_TEST(ColorGrade, FusesWithTheColourNodesAroundIt) {
-    Graph g = chain(patternIndex(), "grade", {{"gain", std::vector<double>{1.2, 1.0, 0.9}}, {"gamma", std::vector<double>{1.4, 1.4, 1.4}}});
+    Graph g = chain(patternIndex(), "grade",
+                    {{"gain", std::vector<double>{1.2, 1.0, 0.9}}, {"gamma", std::vector<double>{1.4, 1.4, 1.4}}});
     must(g.addNode("srgb", "enc"));
     must(g.setParam("enc", "direction", std::string("to-srgb")));
     must(g.connect({"n"}, "enc", "in"));
@@ -272,7 +282,8 @@ GPU_TEST(ColorGrade, FusesWithTheColourNodesAroundIt) {
     EXPECT_EQ(plain.lastStats().passes, 2u);
     ImageF a = *fused.read({"enc"}), b = *plain.read({"enc"});
     double worst = 0;
-    for (std::size_t k = 0; k < a.pixels.size(); ++k) worst = std::max(worst, double(std::abs(a.pixels[k] - b.pixels[k])));
+    for (std::size_t k = 0; k < a.pixels.size(); ++k)
+        worst = std::max(worst, double(std::abs(a.pixels[k] - b.pixels[k])));
     EXPECT_LE(worst, 1e-6);
 }
 
@@ -325,8 +336,9 @@ GPU_TEST(ColorGamma, MatchesReferenceOnRampAndPattern) {
         for (bool premultiplied : {true, false}) {
             SCOPED_TRACE(std::string("invert ") + (invert ? "on" : "off") + ", premultiplied " +
                          (premultiplied ? "on" : "off"));
-            checkBoth(r, "gamma",
-                      {{"gamma", std::vector<double>{2.2, 1.8, 0.45}}, {"invert", invert}, {"premultiplied", premultiplied}});
+            checkBoth(
+                r, "gamma",
+                {{"gamma", std::vector<double>{2.2, 1.8, 0.45}}, {"invert", invert}, {"premultiplied", premultiplied}});
         }
     checkBoth(r, "degamma", {});
     checkBoth(r, "degamma", {{"gamma", 2.6}});
@@ -334,9 +346,9 @@ GPU_TEST(ColorGamma, MatchesReferenceOnRampAndPattern) {
 
 GPU_TEST(ColorGamma, WorksOnUnpremultipliedColourAndMirrorsNegatives) {
     ImageF img(4, 1);
-    const float px[4][4] = {{0.25f, 0.25f, 0.25f, 0.5f},   // straight 0.5
-                            {-0.5f, 0.5f, 0.0f, 1.0f},     // negative: mirrored
-                            {0.3f, 0.0f, 0.0f, 0.0f},      // additive light: curve on the stored value
+    const float px[4][4] = {{0.25f, 0.25f, 0.25f, 0.5f},  // straight 0.5
+                            {-0.5f, 0.5f, 0.0f, 1.0f},    // negative: mirrored
+                            {0.3f, 0.0f, 0.0f, 0.0f},     // additive light: curve on the stored value
                             {0.0f, 0.0f, 0.0f, 0.0f}};
     for (int x = 0; x < 4; ++x)
         for (int k = 0; k < 4; ++k) img.at(x, 0)[k] = px[x][k];
@@ -448,15 +460,15 @@ GPU_TEST(ColorOcio, ColourSpaceConversionsMatchCpu) {
         const char* dst;
         std::int64_t image;
     } cases[] = {
-        {"ACEScg", "sRGB", r},      // 3x3 matrix then the sRGB curve, analytic in the shader
-        {"linear", "log", hdr},     // 1024-entry mono 1-D LUT: a 1-D texture
-        {"linear", "monitor", r},   // 4500-entry RGB 1-D LUT: a 2-D texture (4096 x 2)
-        {"sRGB", "ACEScg", r},      // the inverse direction of both
+        {"ACEScg", "sRGB", r},     // 3x3 matrix then the sRGB curve, analytic in the shader
+        {"linear", "log", hdr},    // 1024-entry mono 1-D LUT: a 1-D texture
+        {"linear", "monitor", r},  // 4500-entry RGB 1-D LUT: a 2-D texture (4096 x 2)
+        {"sRGB", "ACEScg", r},     // the inverse direction of both
     };
     for (const auto& c : cases) {
         SCOPED_TRACE(std::string(c.src) + " -> " + c.dst);
-        auto [f32, f16] = checkBoth(c.image, "ocio",
-                                    {{"config", kConfig}, {"src", std::string(c.src)}, {"dst", std::string(c.dst)}});
+        auto [f32, f16] =
+            checkBoth(c.image, "ocio", {{"config", kConfig}, {"src", std::string(c.src)}, {"dst", std::string(c.dst)}});
         EXPECT_LE(f32, 1e-4);
     }
 }
@@ -466,13 +478,17 @@ GPU_TEST(ColorOcio, DisplayViewMatchesCpu) {
     for (const char* view : {"Film", "Standard", "Log"}) {
         SCOPED_TRACE(view);
         checkBoth(r, "ocio",
-                  {{"config", kConfig}, {"mode", std::string("display")}, {"display", std::string("sRGB")},
+                  {{"config", kConfig},
+                   {"mode", std::string("display")},
+                   {"display", std::string("sRGB")},
                    {"view", std::string(view)}});
     }
     // Defaults: the config's default display (sRGB) and its default view (Standard); and the inverse.
     checkBoth(r, "ocio", {{"config", kConfig}, {"mode", std::string("display")}});
     checkBoth(r, "ocio",
-              {{"config", kConfig}, {"mode", std::string("display")}, {"display", std::string("Monitor")},
+              {{"config", kConfig},
+               {"mode", std::string("display")},
+               {"display", std::string("Monitor")},
                {"direction", std::string("inverse")}});
 }
 
@@ -481,13 +497,14 @@ GPU_TEST(ColorOcio, CubeLutMatchesCpu) {
     const std::string cube = kOcioDir + "/film-stock.cube";
     for (const char* interp : {"best", "linear", "tetrahedral", "nearest"}) {
         SCOPED_TRACE(interp);
-        auto [f32, f16] = checkBoth(r, "ocio", {{"mode", std::string("file")}, {"file", cube},
-                                                {"interpolation", std::string(interp)}});
+        auto [f32, f16] = checkBoth(
+            r, "ocio", {{"mode", std::string("file")}, {"file", cube}, {"interpolation", std::string(interp)}});
         EXPECT_LE(f32, 1e-4);
     }
     // The interpolation param reaches OCIO: trilinear and tetrahedral differ between lattice points
     // (by ~2e-4 on this smooth LUT; OCIO treats "nearest" as linear for 3-D LUTs).
-    Graph lin = chain(r, "ocio", {{"mode", std::string("file")}, {"file", cube}, {"interpolation", std::string("linear")}});
+    Graph lin =
+        chain(r, "ocio", {{"mode", std::string("file")}, {"file", cube}, {"interpolation", std::string("linear")}});
     Graph tet = chain(r, "ocio", {{"mode", std::string("file")}, {"file", cube}});
     auto a = renderFloat(lin), b = renderFloat(tet);
     ASSERT_TRUE(a.ok() && b.ok());
@@ -583,7 +600,8 @@ TEST(ColorOcio, TheReferenceEvaluatesTheParsedOperationsItself) {
         must(color::ocioApplyCpu(c.processor, theirs, true));
         double worst = 0;
         for (std::size_t i = 0; i < ours.pixels.size(); ++i)
-            worst = std::max(worst, std::abs(ours.pixels[i] - theirs.pixels[i]) / std::max(1.0, std::abs(ours.pixels[i])));
+            worst =
+                std::max(worst, std::abs(ours.pixels[i] - theirs.pixels[i]) / std::max(1.0, std::abs(ours.pixels[i])));
         std::printf("[ocio ref] %-44s fp64 reference vs OCIO's F32 CPU: max rel %.3g\n", c.what, worst);
         EXPECT_LE(worst, 1e-6);
     }
@@ -592,7 +610,8 @@ TEST(ColorOcio, TheReferenceEvaluatesTheParsedOperationsItself) {
     must(color::ocioApplyReference(cube(OCIO::INTERP_LINEAR, OCIO::TRANSFORM_DIR_FORWARD), tri, true));
     must(color::ocioApplyReference(cube(OCIO::INTERP_TETRAHEDRAL, OCIO::TRANSFORM_DIR_FORWARD), tet, true));
     double apart = 0;
-    for (std::size_t i = 0; i < tri.pixels.size(); ++i) apart = std::max(apart, std::abs(tri.pixels[i] - tet.pixels[i]));
+    for (std::size_t i = 0; i < tri.pixels.size(); ++i)
+        apart = std::max(apart, std::abs(tri.pixels[i] - tet.pixels[i]));
     EXPECT_GT(apart, 50 * test::testNodes().find("ocio")->toleranceFloat);
 }
 
@@ -787,8 +806,8 @@ GPU_TEST(ColorOcio, EditingTheConfigOrTheLutChangesTheHashAndTheResult) {
     for (const char* f : {"config.ocio", "film-stock.cube", "log-curve.spi1d", "tint-rgb.spi1d"})
         fs::copy_file(kOcioDir + "/" + f, dir + "/" + f);
     static const std::int64_t r = addImage(ramp(0.0, 1.0));
-    Graph g = chain(r, "ocio", {{"config", dir + "/config.ocio"}, {"src", std::string("ACEScg")},
-                                {"dst", std::string("linear")}});
+    Graph g = chain(r, "ocio",
+                    {{"config", dir + "/config.ocio"}, {"src", std::string("ACEScg")}, {"dst", std::string("linear")}});
     must(g.addNode("ocio", "lut"));
     must(g.setParam("lut", "mode", std::string("file")));
     must(g.setParam("lut", "file", dir + "/film-stock.cube"));
@@ -830,7 +849,8 @@ GPU_TEST(ColorOcio, EditingTheConfigOrTheLutChangesTheHashAndTheResult) {
     // A different film: a 2³ LUT that swaps red and blue.
     std::ofstream(dir + "/film-stock.cube", std::ios::trunc)
         << "LUT_3D_SIZE 2\n0 0 0\n0 0 1\n0 1 0\n0 1 1\n1 0 0\n1 0 1\n1 1 0\n1 1 1\n";
-    fs::last_write_time(dir + "/film-stock.cube", fs::last_write_time(dir + "/film-stock.cube") + std::chrono::seconds(5));
+    fs::last_write_time(dir + "/film-stock.cube",
+                        fs::last_write_time(dir + "/film-stock.cube") + std::chrono::seconds(5));
     const auto h2 = hashes();
     EXPECT_NE(h1[2], h2[2]) << "LUT edit changes the file-mode node's hash";
     must(ev.evaluate(g));
@@ -843,8 +863,10 @@ GPU_TEST(ColorOcio, BigLutIsUploadedOncePerBackend) {
     auto* gl = dynamic_cast<gpu::GlBackend*>(&test::testBackend());
     ASSERT_NE(gl, nullptr);
     static const std::int64_t r = addImage(ramp(0.0, 1.0));
-    Graph g = chain(r, "ocio", {{"mode", std::string("file")}, {"file", kOcioDir + "/film-stock.cube"},
-                                {"interpolation", std::string("linear")}});
+    Graph g = chain(r, "ocio",
+                    {{"mode", std::string("file")},
+                     {"file", kOcioDir + "/film-stock.cube"},
+                     {"interpolation", std::string("linear")}});
     const auto before = gl->lutUploads();
     auto a = renderFloat(g);  // a fresh evaluator each time: no result cache
     ASSERT_TRUE(a.ok()) << a.geterror();
@@ -906,8 +928,10 @@ GPU_TEST(ColorOcio, DynamicPropertyUniformsMatchCpu) {
         ImageD ref = img.cast<double>();
         must(color::ocioApplyCpu(proc, ref, true));
         test::ImageError e = test::compare(*gpuImg, ref);
-        std::printf("[error] ocio dynamic %s fp32: max rel %.3g\n", t->getTransformType() ==
-                    OCIO::TRANSFORM_TYPE_EXPOSURE_CONTRAST ? "exposure/contrast" : "grading primary", e.maxRel);
+        std::printf(
+            "[error] ocio dynamic %s fp32: max rel %.3g\n",
+            t->getTransformType() == OCIO::TRANSFORM_TYPE_EXPOSURE_CONTRAST ? "exposure/contrast" : "grading primary",
+            e.maxRel);
         EXPECT_LE(e.maxRel, 1e-4);
     }
 
@@ -929,7 +953,8 @@ GPU_TEST(ColorLutTextures, OneTwoAndThreeDimensionsWithEachChannelCount) {
     auto run = [&](const std::string& decl, const std::string& expr, gpu::LutTexture lut) -> Result<ImageF> {
         gpu::PassDesc pass;
         pass.label = "lut-test";
-        pass.fragmentSource = decl + " u_lut;\nvoid main() { float x = (gl_FragCoord.x - 0.5) / 3.0; o_color = " + expr + "; }\n";
+        pass.fragmentSource =
+            decl + " u_lut;\nvoid main() { float x = (gl_FragCoord.x - 0.5) / 3.0; o_color = " + expr + "; }\n";
         lut.samplerName = "u_lut";
         pass.luts = {std::move(lut)};
         pass.target = *target;

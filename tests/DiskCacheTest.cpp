@@ -49,7 +49,8 @@ public:
     std::vector<std::string> cacheFiles() const {
         std::vector<std::string> v;
         for (const auto& e : fs::directory_iterator(path_))
-            if (e.path().extension() == ".exr" && e.path().filename().string()[0] != '.') v.push_back(e.path().string());
+            if (e.path().extension() == ".exr" && e.path().filename().string()[0] != '.')
+                v.push_back(e.path().string());
         std::sort(v.begin(), v.end());
         return v;
     }
@@ -157,8 +158,7 @@ GPU_TEST(DiskCache, SecondProcessRunsNothingOfTheStaticBranchAndIsBitIdentical) 
 
         // The files are named as documented.
         const std::string want = std::string("-") + gpu::formatName(format) + "-v" + GOUACHE_VERSION + ".exr";
-        for (const auto& f : dir.cacheFiles())
-            EXPECT_NE(f.find(want), std::string::npos) << f;
+        for (const auto& f : dir.cacheFiles()) EXPECT_NE(f.find(want), std::string::npos) << f;
     }
 }
 

@@ -16,8 +16,8 @@
 #include <ImfOutputFile.h>
 #include <ImfPartType.h>
 #include <ImfRgbaFile.h>
-#include <ImfStringAttribute.h>
 #include <ImfStandardAttributes.h>
+#include <ImfStringAttribute.h>
 #include <ImfTiledRgbaFile.h>
 
 #include <cmath>
@@ -158,7 +158,8 @@ TEST(ExrCodec, MultiViewLuminanceGivesTheDefaultView) {
         Imf::OutputFile out(file.c_str(), header);
         Imf::FrameBuffer fb;
         fb.insert("Y", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(left.data()), sizeof(float), sizeof(float) * w));
-        fb.insert("right.Y", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(right.data()), sizeof(float), sizeof(float) * w));
+        fb.insert("right.Y",
+                  Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(right.data()), sizeof(float), sizeof(float) * w));
         out.setFrameBuffer(fb);
         out.writePixels(h);
     }
@@ -183,7 +184,8 @@ TEST(ExrCodec, CubeMapReadsAsItsSixFaceFrame) {
     Imf::addEnvmap(header, Imf::ENVMAP_CUBE);
     std::vector<Imf::Rgba> px(std::size_t(face) * face * 6);
     for (int f = 0; f < 6; ++f)
-        for (int i = 0; i < face * face; ++i) px[std::size_t(f) * face * face + i] = Imf::Rgba(float(f) / 8.0f, 0, 0, 1);
+        for (int i = 0; i < face * face; ++i)
+            px[std::size_t(f) * face * face + i] = Imf::Rgba(float(f) / 8.0f, 0, 0, 1);
     {
         Imf::RgbaOutputFile out(file.c_str(), header, Imf::WRITE_RGBA);
         out.setFrameBuffer(px.data(), 1, std::size_t(face));
@@ -238,8 +240,8 @@ TEST(ExrCodec, DeepFilesAreRefusedSayingSo) {
         Imf::DeepFrameBuffer fb;
         fb.insertSampleCountSlice(Imf::Slice(Imf::UINT, reinterpret_cast<char*>(counts.data()), sizeof(unsigned int),
                                              sizeof(unsigned int) * w));
-        fb.insert("Z", Imf::DeepSlice(Imf::FLOAT, reinterpret_cast<char*>(zp.data()), sizeof(float*), sizeof(float*) * w,
-                                      sizeof(float)));
+        fb.insert("Z", Imf::DeepSlice(Imf::FLOAT, reinterpret_cast<char*>(zp.data()), sizeof(float*),
+                                      sizeof(float*) * w, sizeof(float)));
         out.setFrameBuffer(fb);
         out.writePixels(h);
     }
@@ -448,8 +450,7 @@ TEST(ExrCodec, WrittenHeaderKeepsWindowsAttributesAndTypes) {
     EXPECT_EQ(reader->parts()[0].channels, (std::vector<std::string>{"R", "G", "B", "A", "Z"}));
     std::vector<float> back(px.size());
     ASSERT_TRUE(reader->read(0, 0, 5, imagefile::PixelType::Float, back.data())) << reader->error();
-    for (std::size_t i = 0; i < px.size(); ++i)
-        EXPECT_EQ(back[i], i % 5 == 4 ? px[i] : float(Imath::half(px[i]))) << i;
+    for (std::size_t i = 0; i < px.size(); ++i) EXPECT_EQ(back[i], i % 5 == 4 ? px[i] : float(Imath::half(px[i]))) << i;
 }
 
 // ZIP and ZIPS files go through the codec's own writer (libdeflate): OpenEXR must read them back
@@ -484,7 +485,9 @@ TEST(ExrCodec, ZipFilesWrittenWithLibdeflateReadBackThroughOpenExr) {
         ASSERT_TRUE(imagefile::exrCodec().write(file, {part}, {px.data()}, err)) << err;
         Imf::InputFile in(file.c_str());
         const Imf::Header& h = in.header();
-        EXPECT_EQ(h.compression(), std::string(comp).rfind("zips", 0) == 0 ? Imf::ZIPS_COMPRESSION : Imf::ZIP_COMPRESSION) << comp;
+        EXPECT_EQ(h.compression(),
+                  std::string(comp).rfind("zips", 0) == 0 ? Imf::ZIPS_COMPRESSION : Imf::ZIP_COMPRESSION)
+            << comp;
         EXPECT_EQ(h.dataWindow().min, Imath::V2i(3, -5));
         EXPECT_EQ(h.displayWindow().max, Imath::V2i(49, 39));
         ASSERT_TRUE(h.findTypedAttribute<Imf::StringAttribute>("capDate"));
@@ -538,8 +541,8 @@ TEST(ExrCodec, ZipPathHalfConversionIsImathsBitForBit) {
     {
         // Write: floats through the codec, read back by OpenEXR as half bits.
         std::vector<float> v;
-        for (float f : {0.0f, -0.0f, 1.0f, 65504.0f, 65520.0f, 65519.99f, 1e-8f, 5.96e-8f, 2.98e-8f, 6.1e-5f,
-                        6.09e-5f, INFINITY, -INFINITY, NAN, 1.0f + 1.0f / 2048, 1.0f + 3.0f / 2048, -3.14159f})
+        for (float f : {0.0f, -0.0f, 1.0f, 65504.0f, 65520.0f, 65519.99f, 1e-8f, 5.96e-8f, 2.98e-8f, 6.1e-5f, 6.09e-5f,
+                        INFINITY, -INFINITY, NAN, 1.0f + 1.0f / 2048, 1.0f + 3.0f / 2048, -3.14159f})
             v.push_back(f);
         std::uint32_t state = 7;
         while (v.size() < 64 * 64) {
@@ -588,7 +591,8 @@ TEST(ExrCodec, HalfReadsGiveTheStoredBitsOnEveryPath) {
         if ((b & 0x7C00) == 0x7C00) b &= 0xFBFF;  // no Inf/NaN: OpenEXR may canonicalise NaN payloads
     }
     std::vector<float> depth(std::size_t(w) * h, 2.5f);
-    for (Imf::Compression comp : {Imf::ZIP_COMPRESSION, Imf::ZIPS_COMPRESSION, Imf::PIZ_COMPRESSION, Imf::NO_COMPRESSION}) {
+    for (Imf::Compression comp :
+         {Imf::ZIP_COMPRESSION, Imf::ZIPS_COMPRESSION, Imf::PIZ_COMPRESSION, Imf::NO_COMPRESSION}) {
         const std::string file = dir + "/h" + std::to_string(int(comp)) + ".exr";
         Imf::Header header(w, h);
         header.compression() = comp;
@@ -599,7 +603,8 @@ TEST(ExrCodec, HalfReadsGiveTheStoredBitsOnEveryPath) {
             Imf::OutputFile out(file.c_str(), header);
             Imf::FrameBuffer fb;
             for (int c = 0; c < 4; ++c)
-                fb.insert(names[c], Imf::Slice(Imf::HALF, reinterpret_cast<char*>(bits.data() + c), 8, 8 * std::size_t(w)));
+                fb.insert(names[c],
+                          Imf::Slice(Imf::HALF, reinterpret_cast<char*>(bits.data() + c), 8, 8 * std::size_t(w)));
             fb.insert("Z", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(depth.data()), 4, 4 * std::size_t(w)));
             out.setFrameBuffer(fb);
             out.writePixels(h);

@@ -107,7 +107,8 @@ void expectChannels(const ImageD& img, std::array<int, 4> k) {
     for (int p = 0; p < img.width * img.height; ++p)
         for (int c = 0; c < 4; ++c) {
             double want = k[c] >= 0 ? double(valueAt(p, k[c])) : k[c] == -2 ? 1.0 : 0.0;
-            EXPECT_EQ(img.pixels[std::size_t(p) * 4 + c], want) << "pixel " << p << " channel " << "RGBA"[c];
+            EXPECT_EQ(img.pixels[std::size_t(p) * 4 + c], want) << "pixel " << p << " channel "
+                                                                << "RGBA"[c];
         }
 }
 
@@ -118,9 +119,11 @@ TEST(ExrLayers, ReadLayerByNameInOnePart) {
     ExrDir dir;
     const std::string file = dir.file("layers.exr");
     //                        0      1      2      3          4            5            6
-    writeParts(file, 3, 2, {{"", {"R", "G", "B", "A", "diffuse.B", "diffuse.G", "diffuse.R",
-                                  //  7       8      9     10      11       12
-                                  "N.X", "N.Y", "N.Z", "Z", "spec.A", "spec.r"}}});
+    writeParts(file, 3, 2,
+               {{"",
+                 {"R", "G", "B", "A", "diffuse.B", "diffuse.G", "diffuse.R",
+                  //  7       8      9     10      11       12
+                  "N.X", "N.Y", "N.Z", "Z", "spec.A", "spec.r"}}});
     // OIIO reports the channels in file order: EXR sorts them by name, so look them up by name.
     auto in = OIIO::ImageInput::open(file);
     ASSERT_TRUE(in);
@@ -129,11 +132,9 @@ TEST(ExrLayers, ReadLayerByNameInOnePart) {
     auto k = [&](const std::string& name) { return spec.channelindex(name); };
     // Values follow the file's channel order as OIIO wrote them: index into what OIIO reports.
     // writeParts numbered channels by our list, so map names to our list's indices instead.
-    std::vector<std::string> ours = {"R", "G", "B", "A", "diffuse.B", "diffuse.G", "diffuse.R",
-                                     "N.X", "N.Y", "N.Z", "Z", "spec.A", "spec.r"};
-    auto id = [&](const std::string& name) {
-        return int(std::find(ours.begin(), ours.end(), name) - ours.begin());
-    };
+    std::vector<std::string> ours = {"R",   "G",   "B",   "A", "diffuse.B", "diffuse.G", "diffuse.R",
+                                     "N.X", "N.Y", "N.Z", "Z", "spec.A",    "spec.r"};
+    auto id = [&](const std::string& name) { return int(std::find(ours.begin(), ours.end(), name) - ours.begin()); };
     ASSERT_GE(k("diffuse.R"), 0);
 
     auto diffuse = readCpu(file, {{"layer", std::string("diffuse")}});
@@ -250,7 +251,8 @@ Graph layersGraph(const std::string& path, const std::string& layersJson,
     EXPECT_TRUE(s.ok()) << (s.ok() ? "" : s.geterror());
     for (const auto& [k, v] : params) EXPECT_TRUE(g.setParam("w", k, v).ok()) << k;
     EXPECT_TRUE(g.connect({"p0"}, "w", "in").ok());
-    for (int i = 1; i < 4; ++i) EXPECT_TRUE(g.connect({"p" + std::to_string(i)}, "w", "layer" + std::to_string(i)).ok());
+    for (int i = 1; i < 4; ++i)
+        EXPECT_TRUE(g.connect({"p" + std::to_string(i)}, "w", "layer" + std::to_string(i)).ok());
     return g;
 }
 
@@ -273,7 +275,8 @@ std::vector<Part> readParts(const std::string& file) {
         Part p;
         p.spec = in->spec();
         p.pixels.resize(std::size_t(p.spec.width) * p.spec.height * p.spec.nchannels);
-        EXPECT_TRUE(in->read_image(s, 0, 0, p.spec.nchannels, OIIO::TypeDesc::FLOAT, p.pixels.data())) << in->geterror();
+        EXPECT_TRUE(in->read_image(s, 0, 0, p.spec.nchannels, OIIO::TypeDesc::FLOAT, p.pixels.data()))
+            << in->geterror();
         parts.push_back(std::move(p));
     }
     return parts;
@@ -346,8 +349,9 @@ GPU_TEST(ExrLayersGpu, WriteLayersRoundTripNamesTypesCompressionAndHeader) {
 GPU_TEST(ExrLayersGpu, WriteLayersMultipartNamesEachPart) {
     ExrDir dir;
     const std::string file = dir.file("parts.exr");
-    Graph g = layersGraph(file, R"(["diffuse", {"name": "P", "channels": "xyz"}, {"name": "depth", "channels": "mono"}])",
-                          {{"multipart", true}, {"pixel_type", std::string("float")}, {"compression", std::string("dwaa:45")}});
+    Graph g = layersGraph(
+        file, R"(["diffuse", {"name": "P", "channels": "xyz"}, {"name": "depth", "channels": "mono"}])",
+        {{"multipart", true}, {"pixel_type", std::string("float")}, {"compression", std::string("dwaa:45")}});
     Evaluator ev(backend());
     Status st = ev.evaluate(g);
     ASSERT_TRUE(st.ok()) << st.geterror();
@@ -359,7 +363,8 @@ GPU_TEST(ExrLayersGpu, WriteLayersMultipartNamesEachPart) {
         EXPECT_EQ(p.spec.format, OIIO::TypeDesc::FLOAT);
         // OIIO stores a one-channel part with zip whatever DWA was asked for (measured, OIIO 2.4).
         if (p.spec.nchannels >= 3)
-            EXPECT_TRUE(contains(p.spec.get_string_attribute("compression"), "dwaa")) << p.spec.get_string_attribute("compression");
+            EXPECT_TRUE(contains(p.spec.get_string_attribute("compression"), "dwaa"))
+                << p.spec.get_string_attribute("compression");
         EXPECT_FALSE(p.spec.get_string_attribute("gouache/graph_hash").empty());
     }
     EXPECT_EQ(names, (std::vector<std::string>{"rgba", "diffuse", "P", "depth"}));
@@ -447,7 +452,8 @@ std::vector<float> ocioCpu(const std::string& src, const std::string& dst, std::
     auto cfg = color::OCIO::Config::CreateFromFile(testConfig().c_str());
     // The same optimisation as the nodes (exact log/exp/pow; see nodes/color/Ocio.h).
     auto cpu = cfg->getProcessor(src.c_str(), dst.c_str())
-                   ->getOptimizedCPUProcessor(color::OCIO::BIT_DEPTH_F32, color::OCIO::BIT_DEPTH_F32, color::ocioOptimization());
+                   ->getOptimizedCPUProcessor(color::OCIO::BIT_DEPTH_F32, color::OCIO::BIT_DEPTH_F32,
+                                              color::ocioOptimization());
     color::OCIO::PackedImageDesc desc(rgb.data(), long(rgb.size() / 3), 1, 3);
     cpu->apply(desc);
     return rgb;
@@ -458,8 +464,8 @@ TEST(ExrLayers, ReadColorspaceConvertsToSceneLinearLikeOcio) {
     const std::string file = dir.file("srgb.exr");
     // Premultiplied values whose colour is sRGB-encoded: the file's colour space.
     const int n = 6;
-    std::vector<float> straight = {0.0f, 0.2f, 0.5f, 0.04f, 0.9f, 1.0f, 0.3f, 0.6f, 0.1f, 0.75f, 0.25f, 0.5f,
-                                   0.8f, 0.1f, 0.3f, 0.02f, 0.7f, 0.95f};
+    std::vector<float> straight = {0.0f,  0.2f,  0.5f, 0.04f, 0.9f, 1.0f, 0.3f,  0.6f, 0.1f,
+                                   0.75f, 0.25f, 0.5f, 0.8f,  0.1f, 0.3f, 0.02f, 0.7f, 0.95f};
     std::vector<float> alpha = {1.0f, 0.5f, 0.25f, 1.0f, 0.0f, 0.8f};
     std::vector<float> px;
     for (int p = 0; p < n; ++p) {
@@ -478,7 +484,8 @@ TEST(ExrLayers, ReadColorspaceConvertsToSceneLinearLikeOcio) {
     // The straight colour recovered from the premultiplied file, as float, then OCIO.
     std::vector<float> un;
     for (int p = 0; p < n; ++p)
-        for (int c = 0; c < 3; ++c) un.push_back(alpha[p] > 0 ? float(double(px[p * 4 + c]) / alpha[p]) : px[p * 4 + c]);
+        for (int c = 0; c < 3; ++c)
+            un.push_back(alpha[p] > 0 ? float(double(px[p * 4 + c]) / alpha[p]) : px[p * 4 + c]);
     std::vector<float> lin = ocioCpu("sRGB", "linear", un);
     double worst = 0;
     for (int p = 0; p < n; ++p) {
@@ -525,7 +532,8 @@ GPU_TEST(ExrLayersGpu, WriteColorspaceConvertsFromSceneLinearLikeOcio) {
     std::vector<float> un;
     for (int p = 0; p < 16 * 8; ++p) {
         const float a = src.pixels[p * 4 + 3];
-        for (int c = 0; c < 3; ++c) un.push_back(a > 0 ? float(double(src.pixels[p * 4 + c]) / a) : src.pixels[p * 4 + c]);
+        for (int c = 0; c < 3; ++c)
+            un.push_back(a > 0 ? float(double(src.pixels[p * 4 + c]) / a) : src.pixels[p * 4 + c]);
     }
     std::vector<float> want = ocioCpu("linear", "ACEScg", un);
     auto parts = readParts(file);

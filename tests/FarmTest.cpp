@@ -54,7 +54,8 @@ protected:
           "outputs": ["w"]})";
         // Stands in for gouache in the tasks: records its arguments one per line, exits $FAKE_RC.
         fake = (dir / "fake-gouache").string();
-        std::ofstream(fake) << "#!/bin/bash\nprintf '%s\\n' \"$@\" > \"$(dirname \"$0\")/args.txt\"\nexit ${FAKE_RC:-0}\n";
+        std::ofstream(fake)
+            << "#!/bin/bash\nprintf '%s\\n' \"$@\" > \"$(dirname \"$0\")/args.txt\"\nexit ${FAKE_RC:-0}\n";
         fs::permissions(fake, fs::perms::owner_all);
     }
     void TearDown() override { fs::remove_all(dir); }
@@ -63,8 +64,8 @@ protected:
     // Writes the script for `frames`/`chunk`; returns its text.
     std::string script(const std::string& frames, int chunk, const std::string& extra = "") {
         ShRun r = sh(cli("farm slurm " + graph + " --frames=" + frames + " --chunk " + std::to_string(chunk) +
-                       " --gouache " + fake + " --script " + (dir / "job.sbatch").string() + " --output-dir " +
-                       (dir / "logs").string() + " " + extra));
+                         " --gouache " + fake + " --script " + (dir / "job.sbatch").string() + " --output-dir " +
+                         (dir / "logs").string() + " " + extra));
         EXPECT_EQ(r.code, 0) << r.out;
         return readFile(dir / "job.sbatch");
     }
@@ -159,8 +160,9 @@ TEST_F(Farm, OverridesAndOutputAreQuotedAndAbsolute) {
     const std::string out = "my frames/it's.####.exr";  // a space and a quote survive the shell
     script("1-3", 2, "--set 'c.color=[0,1,0,1]' -o \"" + (dir / out).string() + "\" --format half");
     ASSERT_EQ(task(0).code, 0);
-    const std::vector<std::string> expect{"render", graph, "-o", (dir / out).string(), "--set", "c.color=[0,1,0,1]",
-                                          "--format", "half", "--skip-existing", "--progress", "json", "--frames=1-2"};
+    const std::vector<std::string> expect{
+        "render",          graph,        "-o",   (dir / out).string(), "--set", "c.color=[0,1,0,1]", "--format", "half",
+        "--skip-existing", "--progress", "json", "--frames=1-2"};
     EXPECT_EQ(taskArgs(), expect);
 }
 
@@ -169,8 +171,18 @@ TEST_F(Farm, SandboxFoldersReachEveryTaskAndAreCheckedNow) {
     const std::string out = (dir / "out.####.exr").string();
     script("1-2", 2, "-o " + out + " --allow-read " + dir.string() + " --allow-write " + dir.string());
     ASSERT_EQ(task(0).code, 0);
-    const std::vector<std::string> expect{"render", graph, "-o", out, "--allow-read", dir.string(), "--allow-write",
-                                          dir.string(), "--skip-existing", "--progress", "json", "--frames=1-2"};
+    const std::vector<std::string> expect{"render",
+                                          graph,
+                                          "-o",
+                                          out,
+                                          "--allow-read",
+                                          dir.string(),
+                                          "--allow-write",
+                                          dir.string(),
+                                          "--skip-existing",
+                                          "--progress",
+                                          "json",
+                                          "--frames=1-2"};
     EXPECT_EQ(taskArgs(), expect);
     fs::create_directories(dir / "elsewhere");
     ShRun refused = sh(cli("farm slurm " + graph + " --frames 1-2 -o " + out + " --allow-write " +
@@ -181,8 +193,8 @@ TEST_F(Farm, SandboxFoldersReachEveryTaskAndAreCheckedNow) {
 
 TEST_F(Farm, ProblemsAreReportedBeforeAnyScriptIsWritten) {
     const std::string base = "farm slurm " + graph + " --script " + (dir / "s.sbatch").string();
-    EXPECT_EQ(sh(cli(base)).code, 2);                                   // no --frames
-    EXPECT_EQ(sh(cli(base + " --frames 1-5x0")).code, 2);               // bad step
+    EXPECT_EQ(sh(cli(base)).code, 2);                      // no --frames
+    EXPECT_EQ(sh(cli(base + " --frames 1-5x0")).code, 2);  // bad step
     EXPECT_EQ(sh(cli(base + " --frames 1-5 --chunk 0")).code, 2);
     EXPECT_EQ(sh(cli(base + " --frames 1-5 --set c.nope=1")).code, 2);  // unknown param
     EXPECT_EQ(sh(cli(base + " --frames 1-5 --job-name 'a b'")).code, 2);
@@ -197,7 +209,7 @@ TEST_F(Farm, ProblemsAreReportedBeforeAnyScriptIsWritten) {
 TEST_F(Farm, SubmitWithoutSbatchFailsAndKeepsTheScript) {
     fs::create_directories(dir / "empty-path");
     ShRun r = sh("PATH=" + (dir / "empty-path").string() + " " +
-               cli("farm slurm " + graph + " --frames 1-4 --submit --output-dir " + (dir / "logs").string()));
+                 cli("farm slurm " + graph + " --frames 1-4 --submit --output-dir " + (dir / "logs").string()));
     EXPECT_EQ(r.code, 2) << r.out;
     EXPECT_NE(r.out.find("sbatch"), std::string::npos) << r.out;
     EXPECT_TRUE(fs::exists(dir / "logs" / "gouache.sbatch"));
@@ -206,14 +218,17 @@ TEST_F(Farm, SubmitWithoutSbatchFailsAndKeepsTheScript) {
 TEST_F(Farm, OpenCueAndDeadlineTemplatesUseTheirFrameTokens) {
     ShRun cue = sh(cli("farm opencue " + graph + " --gouache " + fake));
     EXPECT_EQ(cue.code, 0) << cue.out;
-    EXPECT_EQ(cue.out, fake + " render " + graph + " --skip-existing --progress json --start #FRAME_START# --end #FRAME_END#\n");
+    EXPECT_EQ(cue.out,
+              fake + " render " + graph + " --skip-existing --progress json --start #FRAME_START# --end #FRAME_END#\n");
     ShRun dl = sh(cli("farm deadline " + graph + " --gouache " + fake + " --frames 1-100 --chunk 5"));
     EXPECT_EQ(dl.code, 0) << dl.out;
     EXPECT_NE(dl.out.find("Plugin=CommandLine\n"), std::string::npos) << dl.out;
     EXPECT_NE(dl.out.find("Frames=1-100\nChunkSize=5\n"), std::string::npos) << dl.out;
     EXPECT_NE(dl.out.find("Executable=" + fake + "\n"), std::string::npos) << dl.out;
-    EXPECT_NE(dl.out.find("Arguments=render " + graph + " --skip-existing --progress json --start <STARTFRAME> --end <ENDFRAME>\n"),
-              std::string::npos) << dl.out;
+    EXPECT_NE(dl.out.find("Arguments=render " + graph +
+                          " --skip-existing --progress json --start <STARTFRAME> --end <ENDFRAME>\n"),
+              std::string::npos)
+        << dl.out;
     // A graph whose write path has no pattern would overwrite one file per task.
     EXPECT_EQ(sh(cli("farm opencue " + graph + " -o " + (dir / "one.exr").string())).code, 2);
 }

@@ -142,8 +142,8 @@ TEST(FilterKernels, FloatWeightsOfNormalisedKernelsSumToOne) {
         for (std::size_t i = 0; i < lw.size(); ++i) ls += (long double)lw[i] * count[i];
         EXPECT_LE(std::fabs(double(ls - 1.0L)), 1e-9) << "sigma " << sigma << " (linear taps)";
     }
-    std::printf("[kernel] |sum of float weights - 1| over sigma 0.05..100: rounded one by one %.3g, ours %.3g\n", worstPlain,
-                worstOurs);
+    std::printf("[kernel] |sum of float weights - 1| over sigma 0.05..100: rounded one by one %.3g, ours %.3g\n",
+                worstPlain, worstOurs);
     EXPECT_GT(worstPlain, 1e-8);  // what the plain rounding leaves, so the check above can fail
     // A kernel that does not sum to 1 is rounded plainly.
     const std::vector<float> g = filter::floatWeightsSummingToOne({0.5, 0.75}, {1, 2});
@@ -158,9 +158,9 @@ TEST(FilterKernels, GaussianIsTheAnalyticSampledGaussian) {
         ASSERT_EQ(k.radius, r) << sigma;
         ASSERT_LE(k.radius, filter::kMaxRadius);
         long double sum = 0;
-        for (int j = -r; j <= r; ++j) sum += std::exp(-(long double)(j) * j / (2.0L * sigma * sigma));
+        for (int j = -r; j <= r; ++j) sum += std::exp(-(long double)(j)*j / (2.0L * sigma * sigma));
         for (int i = -r; i <= r; ++i) {
-            const long double want = std::exp(-(long double)(i) * i / (2.0L * sigma * sigma)) / sum;
+            const long double want = std::exp(-(long double)(i)*i / (2.0L * sigma * sigma)) / sum;
             EXPECT_NEAR(double(k.w[std::size_t(i + r)] / want), 1.0, 1e-13) << "sigma " << sigma << " tap " << i;
         }
         for (int i = 1; i <= r; ++i) {
@@ -269,7 +269,8 @@ GPU_TEST(FilterBlur, AutoPicksByFormatAndRadius) {
         must(g.setParam("f", "algorithm", std::string(cs.same)));
         ImageF picked = render(g, cs.format).image;
         EXPECT_EQ(autoImg.pixels, picked.pixels) << "sigma " << cs.sigma << " " << gpu::formatName(cs.format);
-        EXPECT_EQ(filter::autoUsesLinear(cs.format, filter::gaussianRadius(cs.sigma)), std::string(cs.same) == "linear");
+        EXPECT_EQ(filter::autoUsesLinear(cs.format, filter::gaussianRadius(cs.sigma)),
+                  std::string(cs.same) == "linear");
     }
 }
 
@@ -282,10 +283,8 @@ GPU_TEST(FilterBlur, LargestSigmaOnASmallImage) {
             must(g.setParam("f", "algorithm", algorithm));
             must(g.setParam("f", "boundary", b));
             std::printf("%s boundary %s\n", algorithm.c_str(), b.c_str());
-            if (algorithm == "linear")
-                checkLinear(g, filter::kMaxSigma);
-            else
-                test::checkAgainstReference(g, "f", "blur");
+            if (algorithm == "linear") checkLinear(g, filter::kMaxSigma);
+            else test::checkAgainstReference(g, "f", "blur");
         }
 }
 
@@ -322,9 +321,10 @@ void main() {
             worst = std::max(worst, std::abs(double(v) - (i + 0.5) / 65536.0));
             if (i > 0 && v != out->pixels[std::size_t(i - 1) * 4]) ++distinct;
         }
-        std::printf("[bilinear] %s texture: max |lerp - alpha| %.3g over 65536 fractions, %d distinct weights "
-                    "(~%.1f bits)\n",
-                    gpu::formatName(fmt), worst, distinct, std::log2(double(distinct)));
+        std::printf(
+            "[bilinear] %s texture: max |lerp - alpha| %.3g over 65536 fractions, %d distinct weights "
+            "(~%.1f bits)\n",
+            gpu::formatName(fmt), worst, distinct, std::log2(double(distinct)));
         EXPECT_LE(worst, filter::kLinearFractionStep) << "the bound Kernels.h assumes";
         be.releaseTexture(*src);
         be.releaseTexture(*dst);
@@ -456,8 +456,7 @@ GPU_TEST(FilterBoxBlur, IsTheWindowMean) {
         for (int c = 0; c < 4; ++c) {
             double s = 0;
             for (int j = -2; j <= 2; ++j)
-                for (int i = -2; i <= 2; ++i)
-                    s += in.at(std::clamp(x + i, 0, 63), std::clamp(y + j, 0, 47))[c];
+                for (int i = -2; i <= 2; ++i) s += in.at(std::clamp(x + i, 0, 63), std::clamp(y + j, 0, 47))[c];
             EXPECT_NEAR(r.image.at(x, y)[c], s / 25, 1e-6) << x << "," << y;
         }
     must(g.setParam("f", "radius", std::int64_t(0)));
@@ -496,7 +495,8 @@ GPU_TEST(FilterSmooth, FiftyIterationsKeepTheMean) {
     // And it did smooth: the pixel-to-pixel variation collapsed.
     EXPECT_LT(maxDiff(r.image, in), 1.0);
     double var = 0;
-    for (int x = 0; x + 1 < 64; ++x) var = std::max(var, double(std::abs(r.image.at(x + 1, 7)[0] - r.image.at(x, 7)[0])));
+    for (int x = 0; x + 1 < 64; ++x)
+        var = std::max(var, double(std::abs(r.image.at(x + 1, 7)[0] - r.image.at(x, 7)[0])));
     EXPECT_LT(var, 0.02);
 }
 
@@ -587,7 +587,8 @@ GPU_TEST(FilterUnsharpMask, ThresholdLeavesSmallDifferencesAlone) {
                         ++untouched;
                         EXPECT_DOUBLE_EQ(ref.pixels[i + c], in.pixels[i + c]);
                     }
-                    double e = std::abs(out.pixels[i + c] - ref.pixels[i + c]) / std::max(1.0, std::abs(ref.pixels[i + c]));
+                    double e =
+                        std::abs(out.pixels[i + c] - ref.pixels[i + c]) / std::max(1.0, std::abs(ref.pixels[i + c]));
                     worst = std::max(worst, e);
                 }
             }
@@ -626,9 +627,9 @@ GPU_TEST(FilterConvolve, SeparableKernelsRunTwoPassesOthersOne) {
         std::uint64_t passes;
     };
     const Case cases[] = {
-        {"1 2 1  2 4 2  1 2 1", 3, true, 2},                       // binomial: rank 1
-        {"-1 0 1; -2 0 2; -1 0 1", 0, false, 2},                    // Sobel x = [1 2 1]ᵀ ⊗ [−1 0 1]
-        {"0 1 0  1 -4 1  0 1 0", 3, false, 1},                      // Laplacian: rank 2
+        {"1 2 1  2 4 2  1 2 1", 3, true, 2},      // binomial: rank 1
+        {"-1 0 1; -2 0 2; -1 0 1", 0, false, 2},  // Sobel x = [1 2 1]ᵀ ⊗ [−1 0 1]
+        {"0 1 0  1 -4 1  0 1 0", 3, false, 1},    // Laplacian: rank 2
         {"0.1 0.3 -0.2 0.05 0.7  1 2 0.5 -1 0.25  0.3 -0.6 0.9 0.2 0.1  0 0 1 0 0  2 -1 0.5 0.4 0.3", 5, false, 1},
         {"1 2 3 2 1  2 4 6 4 2  3 6 9 6 3  2 4 6 4 2  1 2 3 2 1", 5, true, 2},
     };

@@ -130,9 +130,10 @@ GPU_TEST(Fold, GpuResultsMatchTheUnfoldedGraphAndTheReference) {
         double worst = 0;
         for (std::size_t i = 0; i < results[0].pixels.size(); ++i)
             worst = std::max(worst, double(std::abs(results[1].pixels[i] - results[0].pixels[i])));
-        std::printf("[fold] %s: passes %llu folded vs %llu unfolded (fused: %llu vs %llu), max |folded - unfolded| %.3g\n",
-                    out, (unsigned long long)passes[1], (unsigned long long)passes[0], (unsigned long long)fusedPasses[1],
-                    (unsigned long long)fusedPasses[0], worst);
+        std::printf(
+            "[fold] %s: passes %llu folded vs %llu unfolded (fused: %llu vs %llu), max |folded - unfolded| %.3g\n", out,
+            (unsigned long long)passes[1], (unsigned long long)passes[0], (unsigned long long)fusedPasses[1],
+            (unsigned long long)fusedPasses[0], worst);
         EXPECT_LE(worst, 2e-6);
     }
     // Against the fp64 reference, through the CLI's evaluator options (test::checkAgainstReference
@@ -207,7 +208,7 @@ struct SkipCase {
     const char* name;
     const char* skipped;  // the node the plan skips
     SkipReason reason;
-    const char* nodes;     // JSON of the graph's nodes besides "n" and "n2" (two exact patterns)
+    const char* nodes;  // JSON of the graph's nodes besides "n" and "n2" (two exact patterns)
     const char* output;
     const char* toleranceOf;  // the node type whose float tolerance applies
     std::optional<Rect> roi = std::nullopt;
@@ -216,7 +217,8 @@ struct SkipCase {
 GPU_TEST(Fold, EveryFoldAndSkipGivesTheReferencesResult) {
     const SkipCase cases[] = {
         {"blend opacity 0", "x", SkipReason::Folded,
-         R"("x": {"type": "blend", "params": {"mode": "color_dodge", "opacity": 0}, "inputs": {"fg": "n2", "bg": "n"}})", "x", "blend"},
+         R"("x": {"type": "blend", "params": {"mode": "color_dodge", "opacity": 0}, "inputs": {"fg": "n2", "bg": "n"}})",
+         "x", "blend"},
         {"over opacity 0", "x", SkipReason::Folded,
          R"("x": {"type": "over", "params": {"opacity": 0}, "inputs": {"fg": "n2", "bg": "n"}})", "x", "over"},
         {"blur sigma 0", "x", SkipReason::Folded,
@@ -228,9 +230,11 @@ GPU_TEST(Fold, EveryFoldAndSkipGivesTheReferencesResult) {
         {"sharpen 0 iterations", "x", SkipReason::Folded,
          R"("x": {"type": "sharpen", "params": {"iterations": 0}, "inputs": {"in": "n"}})", "x", "sharpen"},
         {"unsharp_mask amount 0", "x", SkipReason::Folded,
-         R"("x": {"type": "unsharp_mask", "params": {"amount": 0, "radius": 3}, "inputs": {"in": "n"}})", "x", "unsharp_mask"},
+         R"("x": {"type": "unsharp_mask", "params": {"amount": 0, "radius": 3}, "inputs": {"in": "n"}})", "x",
+         "unsharp_mask"},
         {"unsharp_mask radius 0", "x", SkipReason::Folded,
-         R"("x": {"type": "unsharp_mask", "params": {"amount": 2, "radius": 0}, "inputs": {"in": "n"}})", "x", "unsharp_mask"},
+         R"("x": {"type": "unsharp_mask", "params": {"amount": 2, "radius": 0}, "inputs": {"in": "n"}})", "x",
+         "unsharp_mask"},
         {"convolve identity 5x5", "x", SkipReason::Folded,
          R"("x": {"type": "convolve", "params": {"kernel": "0 0 0 0 0  0 0 0 0 0  0 0 1 0 0  0 0 0 0 0  0 0 0 0 0"}, "inputs": {"in": "n"}})",
          "x", "convolve"},
@@ -245,25 +249,31 @@ GPU_TEST(Fold, EveryFoldAndSkipGivesTheReferencesResult) {
          R"("x": {"type": "brush", "params": {"strokes": [{"points": [[100, 70], [110, 75]], "radius": 4, "color": [1, 0, 0, 1]}]}, "inputs": {"in": "n"}})",
          "x", "brush", Rect{0, 0, 40, 30}},
         {"crop wholly outside its input", "x", SkipReason::OutsideRegion,
-         R"("x": {"type": "crop", "params": {"x": 500, "y": 0, "width": 64, "height": 48}, "inputs": {"in": "n"}})", "x", "crop"},
+         R"("x": {"type": "crop", "params": {"x": 500, "y": 0, "width": 64, "height": 48}, "inputs": {"in": "n"}})",
+         "x", "crop"},
         {"render_mix input of weight 0 everywhere", "n2", SkipReason::NotNeeded,
          R"("x": {"type": "render_mix", "params": {"space": "normalized", "points": [0.5, 0.5, 0], "dist0": [0, 0, 0.3, 0.6],
-                                                   "dist1": [5, 5, 6, 6]}, "inputs": {"in0": "n", "in1": "n2"}})", "x", "render_mix"},
+                                                   "dist1": [5, 5, 6, 6]}, "inputs": {"in0": "n", "in1": "n2"}})",
+         "x", "render_mix"},
         {"watercolor without a perlin layer", "n2", SkipReason::NotNeeded,
-         R"("x": {"type": "watercolor", "params": {"perlin": false}, "inputs": {"shading": "n", "noise": "n2"}})", "x", "watercolor"},
+         R"("x": {"type": "watercolor", "params": {"perlin": false}, "inputs": {"shading": "n", "noise": "n2"}})", "x",
+         "watercolor"},
         {"glaze layer of scale 0", "n2", SkipReason::NotNeeded,
-         R"("x": {"type": "glaze", "params": {"scale1": 0}, "inputs": {"thickness0": "n", "thickness1": "n2"}})", "x", "glaze"},
+         R"("x": {"type": "glaze", "params": {"scale1": 0}, "inputs": {"thickness0": "n", "thickness1": "n2"}})", "x",
+         "glaze"},
         {"gamma of a constant", "x", SkipReason::FoldedToConstant,
          R"("c": {"type": "constant", "params": {"color": [0.6, 0.3, 0.2, 0.9]}},
             "x": {"type": "gamma", "params": {"gamma": [2.2, 1.8, 0.45]}, "inputs": {"in": "c"}},
-            "y": {"type": "over", "params": {"opacity": 0.7}, "inputs": {"fg": "x", "bg": "n"}})", "y", "over"},
+            "y": {"type": "over", "params": {"opacity": 0.7}, "inputs": {"fg": "x", "bg": "n"}})",
+         "y", "over"},
     };
     for (const SkipCase& c : cases) {
         SCOPED_TRACE(c.name);
         const std::string text = std::string(R"({"format": "gouache-graph", "version": 1,
             "settings": {"width": 128, "height": 96, "working_format": "float"},
             "nodes": {"n": {"type": "pattern", "params": {"seed": 4}}, "n2": {"type": "pattern", "params": {"seed": 8}},
-                      )") + c.nodes + R"(}, "outputs": [")" + c.output + R"("]})";
+                      )") + c.nodes +
+                                 R"(}, "outputs": [")" + c.output + R"("]})";
         auto loaded = loadGraphString(text, test::testNodes());
         ASSERT_TRUE(loaded.ok()) << loaded.message();
         Graph& g = *loaded.graph;

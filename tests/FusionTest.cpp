@@ -408,9 +408,10 @@ GPU_TEST(Fusion, FusedEqualsUnfusedInHalfWithinTheLinksRounding) {
     auto [rel, differing] = diff(b.fused, b.unfused);
     double fusedErr = test::compare(b.fused, (*ref)[0]).maxRel;
     double unfusedErr = test::compare(b.unfused, (*ref)[0]).maxRel;
-    std::printf("fp16 mixed chain: fused vs unfused max rel %.3g (%zu values differ); vs fp64: fused %.3g, "
-                "unfused %.3g\n",
-                rel, differing, fusedErr, unfusedErr);
+    std::printf(
+        "fp16 mixed chain: fused vs unfused max rel %.3g (%zu values differ); vs fp64: fused %.3g, "
+        "unfused %.3g\n",
+        rel, differing, fusedErr, unfusedErr);
     // Unfused rounds each of the 7 links to half (2^-11 relative), amplified by the curves
     // (gamma, sRGB encode/decode up to ~2.4×); fused keeps them in fp32.
     EXPECT_LE(rel, 7 * 2.5 * std::ldexp(1.0, -11));
@@ -556,8 +557,7 @@ Plan planWith(const Graph& g, const EvaluatorOptions& o) {
 // node id → the id whose texture it writes into ("" where it allocates its own).
 std::map<std::string, std::string> inPlaceOf(const Graph& g, const Plan& p) {
     std::map<std::string, std::string> m;
-    for (const auto& st : p.steps)
-        m[g.nodes()[st.node].id] = st.inPlaceOf ? g.nodes()[st.inPlaceOf->node].id : "";
+    for (const auto& st : p.steps) m[g.nodes()[st.node].id] = st.inPlaceOf ? g.nodes()[st.inPlaceOf->node].id : "";
     return m;
 }
 
@@ -571,7 +571,7 @@ TEST(InPlace, PixelStepsWriteIntoAnInputThatDiesThere) {
     o.fuse = false;
     Plan p = planWith(g, o);
     auto m = inPlaceOf(g, p);
-    EXPECT_EQ(m["p"], "");   // a source: nothing to write into
+    EXPECT_EQ(m["p"], "");  // a source: nothing to write into
     EXPECT_EQ(m["n1"], "p");
     EXPECT_EQ(m["n2"], "n1");  // fg = q is read again by n6 and n7
     EXPECT_EQ(m["n3"], "n2");

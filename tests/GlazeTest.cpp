@@ -257,8 +257,8 @@ GPU_TEST(GlazeStress, GridIsFiniteBoundedAndConservesEnergy) {
     auto ref = refRender(g, outs);
     struct Run {
         const char* name;
-        double slack;    // rounding allowance on the bounds
-        double tol;      // |gpu − ref| allowed
+        double slack;  // rounding allowance on the bounds
+        double tol;    // |gpu − ref| allowed
         std::vector<ImageD> imgs;
     };
     const NodeType* t = registry().find("glaze");
@@ -292,8 +292,8 @@ GPU_TEST(GlazeStress, GridIsFiniteBoundedAndConservesEnergy) {
                     }
                     ++checked;
                 }
-        std::printf("[glaze] stress grid %-9s: %d combinations, max |gpu - ref| %.3g, max R + T - 1 %.3g\n",
-                    run.name, checked, worstErr, worstSum);
+        std::printf("[glaze] stress grid %-9s: %d combinations, max |gpu - ref| %.3g, max R + T - 1 %.3g\n", run.name,
+                    checked, worstErr, worstSum);
         EXPECT_EQ(checked, 72);  // 64 combinations + 8 repeated (6 nodes x 3 channels = 18 pairs)
     }
 }
@@ -442,8 +442,7 @@ GPU_TEST(GlazeSingleLayer, ZeroThicknessGivesThePaperExactly) {
             for (int x = 0; x < 32; ++x)
                 for (int c = 0; c < 3; ++c) {
                     ASSERT_EQ(imgs[0].at(x, y)[c], imgs[2].at(x, y)[c]) << gpu::formatName(fmt) << " " << x << "," << y;
-                    if (fmt == gpu::Format::RGBA32F)
-                        ASSERT_EQ(imgs[1].at(x, y)[c], float(paperColour[c]));
+                    if (fmt == gpu::Format::RGBA32F) ASSERT_EQ(imgs[1].at(x, y)[c], float(paperColour[c]));
                 }
         EXPECT_EQ(imgs[0].at(5, 5)[3], 1.0f);
     }
@@ -640,7 +639,7 @@ GPU_TEST(GlazeNode, InputsThatCannotShowAreNotEvaluated) {
     must(g.connect({"paper"}, "gl", "paper"));
     must(g.setParam("gl", "scale1", 0.0));  // no layer
     must(g.setParam("gl", "k2", v3(0, 0, 0)));
-    must(g.setParam("gl", "s2", v3(0, 0, 0)));  // clear: R = 0, T = 1 at any thickness
+    must(g.setParam("gl", "s2", v3(0, 0, 0)));                           // clear: R = 0, T = 1 at any thickness
     must(g.setParam("gl", "result", std::string("stack_reflectance")));  // paper unused
     Evaluator ev(test::testBackend());
     must(ev.evaluate(g, {{"gl"}}));

@@ -28,7 +28,9 @@ namespace {
 using CliRun = gouache::test::ShellRun;
 
 // `timeout` turns a hang into exit 124, which no case expects.
-CliRun runCli(const std::string& args) { return gouache::test::runShell(gouache::test::timeoutFor(20) + std::string(GOUACHE_CLI) + " " + args); }
+CliRun runCli(const std::string& args) {
+    return gouache::test::runShell(gouache::test::timeoutFor(20) + std::string(GOUACHE_CLI) + " " + args);
+}
 
 std::string writeFile(const std::string& path, const std::string& text) {
     std::ofstream(path) << text;
@@ -37,7 +39,8 @@ std::string writeFile(const std::string& path, const std::string& text) {
 
 std::string readGraph(const std::string& path) {
     return R"({"format": "gouache-graph", "version": 1, "nodes": {
-        "r": {"type": "read", "params": {"path": ")" + path + R"("}},
+        "r": {"type": "read", "params": {"path": ")" +
+           path + R"("}},
         "w": {"type": "write", "inputs": {"in": "r"}, "params": {"path": "out.exr"}}}})";
 }
 
@@ -82,8 +85,9 @@ TEST(HostileInput, DeepNestingIsRefusedWithItsPlace) {
         EXPECT_NE(r.out.find("refused: nested deeper than 256"), std::string::npos) << r.out;
     }
     // Brackets inside strings do not count.
-    const std::string ok = writeFile(dir + "/strings.json", R"({"format": "gouache-graph", "version": 1, "comment": ")" +
-                                                                std::string(1000, '[') + R"(", "nodes": {
+    const std::string ok =
+        writeFile(dir + "/strings.json", R"({"format": "gouache-graph", "version": 1, "comment": ")" +
+                                             std::string(1000, '[') + R"(", "nodes": {
         "c": {"type": "constant"}, "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o.exr"}}}})");
     CliRun r = runCli("validate " + ok);
     EXPECT_EQ(r.code, 0) << r.out;
@@ -183,9 +187,10 @@ GPU_TEST(HostileInput, WritesThatRunOutOfRoomFailCleanly) {
         const std::string graph = writeFile(dir + "/g.json", std::string(R"({"format": "gouache-graph", "version": 1,
             "settings": {"width": 512, "height": 512}, "nodes": {
             "n": {"type": "noise", "params": {"octaves": 4}},
-            "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.)") + ext + R"("}}}})");
-        CliRun r = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && " + gouache::test::timeoutFor(20) + std::string(GOUACHE_CLI) +
-                                           " render g.json");
+            "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.)") +
+                                                                 ext + R"("}}}})");
+        CliRun r = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && " + gouache::test::timeoutFor(20) +
+                                           std::string(GOUACHE_CLI) + " render g.json");
         EXPECT_EQ(r.code, 6) << r.out;
         EXPECT_NE(r.out.find("File too large"), std::string::npos) << r.out;
         EXPECT_FALSE(std::ifstream(dir + "/out." + ext).good()) << "nothing under the final name";
@@ -198,7 +203,8 @@ GPU_TEST(HostileInput, WritesThatRunOutOfRoomFailCleanly) {
 
 std::size_t temporariesIn(const std::string& dir) {
     std::size_t n = 0;
-    for (const auto& e : std::filesystem::directory_iterator(dir)) n += e.path().filename().string().find("gouache-tmp") != std::string::npos;
+    for (const auto& e : std::filesystem::directory_iterator(dir))
+        n += e.path().filename().string().find("gouache-tmp") != std::string::npos;
     return n;
 }
 
@@ -216,10 +222,10 @@ GPU_TEST(HostileInput, SignalsRemoveTheTemporariesAndExit8) {
         std::filesystem::remove(dir + "/out.exr");
         std::filesystem::remove(dir + "/out.tif");
         const std::string delay = std::to_string(0.15 + 0.1 * i);
-        const std::string out =
-            gouache::test::runShell("cd " + dir + " && (" + std::string(GOUACHE_CLI) + " render g.json >/dev/null 2>&1 & pid=$!; sleep " +
-                                    delay + "; kill -" + signals[i % 3] + " $pid; wait $pid; echo rc=$?)")
-                .out;
+        const std::string out = gouache::test::runShell("cd " + dir + " && (" + std::string(GOUACHE_CLI) +
+                                                        " render g.json >/dev/null 2>&1 & pid=$!; sleep " + delay +
+                                                        "; kill -" + signals[i % 3] + " $pid; wait $pid; echo rc=$?)")
+                                    .out;
         const bool finished = out.find("rc=0") != std::string::npos;
         EXPECT_TRUE(finished || out.find("rc=8") != std::string::npos) << "after " << delay << " s: " << out;
         stopped += !finished;
@@ -250,14 +256,15 @@ GPU_TEST(HostileInput, KilledRendersLeaveOnlyCompleteFilesAndTheNextRunCleansUp)
     int killed = 0;
     for (int i = 0; i < 6; ++i) {
         const std::string delay = std::to_string(0.1 + 0.15 * i);
-        const std::string out =
-            gouache::test::runShell("cd " + dir + " && (" + std::string(GOUACHE_CLI) + " render g.json >/dev/null 2>&1 & pid=$!; sleep " +
-                                    delay + "; kill -KILL $pid; wait $pid; echo rc=$?)")
-                .out;
+        const std::string out = gouache::test::runShell("cd " + dir + " && (" + std::string(GOUACHE_CLI) +
+                                                        " render g.json >/dev/null 2>&1 & pid=$!; sleep " + delay +
+                                                        "; kill -KILL $pid; wait $pid; echo rc=$?)")
+                                    .out;
         killed += out.find("rc=137") != std::string::npos;
         for (const char* name : {"out.exr", "out.tif", "out.png"}) {
             const std::string file = dir + "/" + name;
-            if (std::filesystem::exists(file)) EXPECT_TRUE(decodesWhole(file)) << name << " after a kill at " << delay << " s";
+            if (std::filesystem::exists(file))
+                EXPECT_TRUE(decodesWhole(file)) << name << " after a kill at " << delay << " s";
         }
         // The same command again, to the end: every output whole, no temporary of either run left.
         CliRun again = runCli("render -q " + dir + "/g.json");
@@ -322,13 +329,14 @@ TEST(HostileInput, NonsenseOptionsAreUsageErrors) {
 // A compression its file's format does not have, or a level out of range, is refused at validation.
 TEST(HostileInput, CompressionsMustBeTheFormatsOwn) {
     const std::string graph = std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json";
-    for (const char* set : {"png.compression=piz", "exr.compression=lzw", "png.compression=zip:99", "exr.compression=zip:0",
-                            "exr.compression=zips:4.5"}) {
+    for (const char* set : {"png.compression=piz", "exr.compression=lzw", "png.compression=zip:99",
+                            "exr.compression=zip:0", "exr.compression=zips:4.5"}) {
         CliRun r = runCli("validate " + graph + " --set " + set);
         EXPECT_EQ(r.code, 3) << set << ": " << r.out;
         EXPECT_NE(r.out.find("compression"), std::string::npos) << r.out;
     }
-    for (const char* set : {"png.compression=zip:6", "exr.compression=dwaa:45", "exr.compression=piz", "png.compression=zip"}) {
+    for (const char* set :
+         {"png.compression=zip:6", "exr.compression=dwaa:45", "exr.compression=piz", "png.compression=zip"}) {
         CliRun r = runCli("validate " + graph + " --set " + set);
         EXPECT_EQ(r.code, 0) << set << ": " << r.out;
     }
@@ -343,9 +351,10 @@ GPU_TEST(HostileInput, AnItemThatCannotWriteNeverEndsABatch) {
                   "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "big.jpg"}}}})");
     writeFile(dir + "/small.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
         "nodes": {"c": {"type": "constant"}, "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "small.exr"}}}})");
-    const std::string out = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && " + gouache::test::timeoutFor(30) + std::string(GOUACHE_CLI) +
-                                                    " batch big.json small.json; echo rc=$?")
-                                .out;
+    const std::string out =
+        gouache::test::runShell("cd " + dir + " && ulimit -f 16 && " + gouache::test::timeoutFor(30) +
+                                std::string(GOUACHE_CLI) + " batch big.json small.json; echo rc=$?")
+            .out;
     EXPECT_NE(out.find("batch 1/2 big.json: failed, exit 6"), std::string::npos) << out;
     EXPECT_NE(out.find("batch 2/2 small.json: ok"), std::string::npos) << out;
     EXPECT_NE(out.find("1 of 2 item(s) ok"), std::string::npos) << out;
@@ -427,7 +436,9 @@ GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
             CliRun r = runCli(std::string(cmd) + " " + g + " --size " + size);
             EXPECT_EQ(r.code, 3) << cmd << " " << size << ": " << r.out;
             EXPECT_NE(r.out.find("/nodes/n: its image is"), std::string::npos) << r.out;
-            EXPECT_NE(r.out.find("larger than the largest texture any current GPU takes (32768 a side)"), std::string::npos) << r.out;
+            EXPECT_NE(r.out.find("larger than the largest texture any current GPU takes (32768 a side)"),
+                      std::string::npos)
+                << r.out;
         }
         CliRun m = runCli(std::string(cmd) + " " + g + " --size 4096x4096 --memory-limit 64MiB");
         EXPECT_EQ(m.code, 3) << cmd << ": " << m.out;
@@ -452,11 +463,12 @@ GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
 GPU_TEST(HostileInput, BatchMemoryLimitFailsOnlyTheItemOverIt) {
     const std::string dir = gouache::test::makeTempDir("hostile-batch-memory");
     auto graph = [&](const std::string& name, int side) {
-        writeFile(dir + "/" + name + ".json",
-                  R"({"format": "gouache-graph", "version": 1, "settings": {"width": )" + std::to_string(side) +
-                      R"(, "height": )" + std::to_string(side) + R"(}, "nodes": {"n": {"type": "noise"},
+        writeFile(dir + "/" + name + ".json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": )" +
+                                                  std::to_string(side) + R"(, "height": )" + std::to_string(side) +
+                                                  R"(}, "nodes": {"n": {"type": "noise"},
             "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 3}},
-            "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": ")" + name + R"(.exr"}}}})");
+            "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": ")" +
+                                                  name + R"(.exr"}}}})");
         return dir + "/" + name + ".json";
     };
     const std::string big = graph("big", 4096), small = graph("small", 32);
@@ -478,7 +490,8 @@ TEST(HostileInput, LongStringsInMessagesAreCut) {
     const std::string key(100000, 'k');
     for (const std::string& body :
          {R"("n": {"type": "noise", "params": {"z": {"expr": ")" + deep + R"("}}})",
-          R"("n": {"type": "noise", "params": {"z": {"expr": ")" + std::string(70, '(') + "1" + std::string(70, ')') + R"("}}})",
+          R"("n": {"type": "noise", "params": {"z": {"expr": ")" + std::string(70, '(') + "1" + std::string(70, ')') +
+              R"("}}})",
           R"("n": {"type": "noise", "params": {"z": {"expr": ")" + std::string(100000, '-') + R"(1"}}})",
           R"("n": {"type": "noise", "comment": {")" + key + R"(": 1, ")" + key + R"(": 2}})"}) {
         writeFile(dir + "/g.json", R"({"format": "gouache-graph", "version": 1, "nodes": {)" + body + "}}");
@@ -496,14 +509,17 @@ TEST(HostileInput, KeyCountsAreBounded) {
     for (int n : {100000, 100001}) {
         std::string keys;
         for (int i = 0; i < n; ++i) keys += (i ? "," : "") + std::string("[") + std::to_string(i) + ", [4, 4]]";
-        writeFile(dir + "/g.json", R"({"format": "gouache-graph", "version": 1, "nodes": {"n": {"type": "noise",
-            "params": {"scale": {"keys": [)" + keys + R"(]}}}, "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "o.exr"}}}})");
+        writeFile(dir + "/g.json",
+                  R"({"format": "gouache-graph", "version": 1, "nodes": {"n": {"type": "noise",
+            "params": {"scale": {"keys": [)" +
+                      keys + R"(]}}}, "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "o.exr"}}}})");
         CliRun r = runCli("validate " + dir + "/g.json");
         if (n == 100000) {
             EXPECT_EQ(r.code, 0) << r.out.substr(0, 300);
         } else {
             EXPECT_EQ(r.code, 3) << r.out.substr(0, 300);
-            EXPECT_NE(r.out.find("/nodes/n/params/scale/keys: more than 100000 keys"), std::string::npos) << r.out.substr(0, 300);
+            EXPECT_NE(r.out.find("/nodes/n/params/scale/keys: more than 100000 keys"), std::string::npos)
+                << r.out.substr(0, 300);
         }
     }
 }
@@ -515,7 +531,8 @@ TEST(HostileInput, KeyCountsAreBounded) {
 GPU_TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
     const std::string dir = gouache::test::makeTempDir("hostile-campaign");
     auto graph = [&](const std::string& name, const std::string& nodes) {
-        return writeFile(dir + "/" + name, R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
+        return writeFile(
+            dir + "/" + name, R"({"format": "gouache-graph", "version": 1, "settings": {"width": 8, "height": 8},
             "nodes": {)" + nodes + "}}");
     };
     auto expect = [](const CliRun& r, int code, const std::string& says, const char* what) {
@@ -525,8 +542,14 @@ GPU_TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
     // A file of a format whose OpenImageIO reader is not hardened (a damaged IFF corrupted the
     // heap: SIGABRT) is refused by its first bytes, renamed or not; so is writing one (JPEG 2000
     // under 32 px wrote a file that does not open, exit 0).
-    writeFile(dir + "/c.iff", std::string("FOR4\0\0\0\x40" "CIMG", 12) + std::string(64, 'x'));
-    writeFile(dir + "/c.png", std::string("FOR4\0\0\0\x40" "CIMG", 12) + std::string(64, 'x'));
+    writeFile(dir + "/c.iff", std::string("FOR4\0\0\0\x40"
+                                          "CIMG",
+                                          12) +
+                                  std::string(64, 'x'));
+    writeFile(dir + "/c.png", std::string("FOR4\0\0\0\x40"
+                                          "CIMG",
+                                          12) +
+                                  std::string(64, 'x'));
     for (const char* f : {"c.iff", "c.png"}) {
         const std::string g = graph(std::string("r-") + f + ".json",
                                     std::string(R"("r": {"type": "read", "params": {"path": ")") + f + R"("}},
@@ -545,16 +568,20 @@ GPU_TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
     expect(runCli("validate " + graph("nul-path.json", R"("c": {"type": "constant"},
             "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o\u0000x.png"}})")),
            3, "/nodes/w/params/path: path contains a NUL character", "NUL path");
-    expect(runCli("validate " + graph("nul-id.json", R"("c\u0000": {"type": "constant"})")), 3, "/nodes/c\\x00: invalid node id",
-           "NUL id");
+    expect(runCli("validate " + graph("nul-id.json", R"("c\u0000": {"type": "constant"})")), 3,
+           "/nodes/c\\x00: invalid node id", "NUL id");
     // A finite colour beyond float (1e39 became `inf` in a shader: exit 7).
     expect(runCli("validate " + graph("inf.json", R"("c": {"type": "constant", "params": {"color": [0, 1e39, 0, 1]}},
             "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o.exr"}})")),
            3, "/nodes/c/params/color: color: 1e+39 is beyond the 32-bit float range", "1e39");
     // Key frames of ±1e308 (their distance overflowed to a NaN value).
-    expect(runCli("validate " + graph("keys.json", R"("n": {"type": "noise", "params": {"z": {"keys": [[-1e308, 0], [1e308, 1]], "interp": "smooth"}}},
+    expect(
+        runCli(
+            "validate " +
+            graph("keys.json",
+                  R"("n": {"type": "noise", "params": {"z": {"keys": [[-1e308, 0], [1e308, 1]], "interp": "smooth"}}},
             "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "o.exr"}})")),
-           3, "/nodes/n/params/z/keys/0/0: frame -1e+308 is outside [-1e9, 1e9]", "keys");
+        3, "/nodes/n/params/z/keys/0/0: frame -1e+308 is outside [-1e9, 1e9]", "keys");
     // A constant larger than any texture (it passed validate; 16384x32768 took 17 GB, then exit 7).
     expect(runCli("validate " + graph("big.json", R"("c": {"type": "constant", "params": {"width": 40000, "height": 8}},
             "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o.png"}})")),
@@ -565,14 +592,15 @@ GPU_TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
             "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o.####.png"}})");
     expect(runCli("farm slurm " + one + " --frames 1-4 > /dev/full"), 6, "standard output: write failed", "/dev/full");
     expect(runCli("plan " + one + " > /dev/full"), 6, "standard output: write failed", "plan /dev/full");
-    CliRun piped = gouache::test::runShell("cd " + dir + " && (" + gouache::test::timeoutFor(20) + GOUACHE_CLI + " render " + one +
-                                           " --frames 1-40 --progress json 2>err.txt; echo $? >rc.txt) | head -c 1 >/dev/null; cat rc.txt err.txt");
+    CliRun piped = gouache::test::runShell(
+        "cd " + dir + " && (" + gouache::test::timeoutFor(20) + GOUACHE_CLI + " render " + one +
+        " --frames 1-40 --progress json 2>err.txt; echo $? >rc.txt) | head -c 1 >/dev/null; cat rc.txt err.txt");
     EXPECT_EQ(piped.out.rfind("6\n", 0), 0u) << piped.out;
     EXPECT_NE(piped.out.find("standard output: write failed: Broken pipe"), std::string::npos) << piped.out;
     // Slurm options are lines of the script: a newline would be a shell command. A FIFO as the
     // script blocked forever.
-    expect(runCli("farm slurm " + one + " --frames 1-2 --partition \"$(printf 'gpu\\ntouch " + dir + "/INJECTED')\""), 2,
-           "--partition may hold", "partition");
+    expect(runCli("farm slurm " + one + " --frames 1-2 --partition \"$(printf 'gpu\\ntouch " + dir + "/INJECTED')\""),
+           2, "--partition may hold", "partition");
     EXPECT_FALSE(std::filesystem::exists(dir + "/INJECTED"));
     expect(runCli("farm slurm " + one + " --frames 1-2 --time '1:00;id'"), 2, "--time is Slurm's", "time");
     ASSERT_EQ(::mkfifo((dir + "/fifo").c_str(), 0600), 0);
@@ -585,8 +613,8 @@ GPU_TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
             "settings": {"width": 16384, "height": 16384},
             "nodes": {"n": {"type": "noise", "params": {"octaves": 1}},
                       "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "o.exr"}}}})");
-        expect(runCli("render -q " + big), 3, "/nodes/n: its image is 16384x16384 float (4.0 GiB), more than one texture",
-               "16384^2 float");
+        expect(runCli("render -q " + big), 3,
+               "/nodes/n: its image is 16384x16384 float (4.0 GiB), more than one texture", "16384^2 float");
     }
     for (const auto& e : std::filesystem::directory_iterator(dir))
         EXPECT_EQ(e.path().filename().string().find("gouache-tmp"), std::string::npos) << e.path();

@@ -109,8 +109,7 @@ Graph readGraph(const std::string& file, const std::vector<std::pair<std::string
     return g;
 }
 
-Result<std::vector<Size>> sizesOf(const Graph& g, const std::string& id,
-                                  std::vector<std::optional<Size>> inputs = {}) {
+Result<std::vector<Size>> sizesOf(const Graph& g, const std::string& id, std::vector<std::optional<Size>> inputs = {}) {
     const Node* n = g.findNode(id);
     ParamSet ps = n->paramSet();
     SizeContext ctx{ps, std::move(inputs), g.settings(), g.baseDir()};
@@ -132,7 +131,8 @@ Result<ImageD> cpuRead(const Graph& g, const std::string& id = "r") {
 void expectPixel(const ImageD& img, int x, int y, std::array<double, 4> want, double tol) {
     const double* p = img.at(x, y);
     for (int c = 0; c < 4; ++c)
-        EXPECT_NEAR(p[c], want[c], tol) << "pixel (" << x << "," << y << ") channel " << "RGBA"[c];
+        EXPECT_NEAR(p[c], want[c], tol) << "pixel (" << x << "," << y << ") channel "
+                                        << "RGBA"[c];
 }
 
 // The process-wide GL backend (tests/TestSupport.h).
@@ -183,8 +183,8 @@ TEST(ImageIO, SrgbToBytesStoresTheChainsBytes) {
 TEST(ImageIO, SrgbToBytesStraightRowsStoreThePixelChain) {
     const imageio::SrgbToBytes bytes;
     const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
-    const std::vector<float> specials = {0.0f, -0.0f, 1.0f, -1.0f, 2.0f, nan, inf, -inf, 1e-40f, 1e-5f, 1.5259e-5f,
-                                         0.5f, 0.999999f, 1.000001f, 3e38f};
+    const std::vector<float> specials = {0.0f,   -0.0f, 1.0f,       -1.0f, 2.0f,      nan,       inf,  -inf,
+                                         1e-40f, 1e-5f, 1.5259e-5f, 0.5f,  0.999999f, 1.000001f, 3e38f};
     std::vector<float> px;
     std::uint32_t state = 12345;
     auto next = [&] {  // xorshift: reproducible
@@ -237,7 +237,8 @@ TEST(ImageIO, SrgbToBytesStraightRowsStoreThePixelChain) {
             if ((row[at] != want || each[at] != want) && differ++ == 0) first = at;
         }
     }
-    EXPECT_EQ(differ, 0u) << "first at sample " << first << ": row " << int(row[first]) << ", pixel " << int(each[first]);
+    EXPECT_EQ(differ, 0u) << "first at sample " << first << ": row " << int(row[first]) << ", pixel "
+                          << int(each[first]);
 }
 
 TEST(ImageIO, RegistersReadAndWrite) {
@@ -308,10 +309,10 @@ TEST(ImageIO, ReadTiff16IsStraightSrgbByDefault) {
     auto img = cpuRead(readGraph(file));
     ASSERT_TRUE(img.ok()) << img.geterror();
     double a = v[3] / 65535.0;
-    expectPixel(*img, 0, 0,
-                {srgbToLinear(v[0] / 65535.0) * a, srgbToLinear(v[1] / 65535.0) * a,
-                 srgbToLinear(v[2] / 65535.0) * a, a},
-                1e-6);
+    expectPixel(
+        *img, 0, 0,
+        {srgbToLinear(v[0] / 65535.0) * a, srgbToLinear(v[1] / 65535.0) * a, srgbToLinear(v[2] / 65535.0) * a, a},
+        1e-6);
 }
 
 TEST(ImageIO, ReadExrIsPassedThroughPremultiplied) {
@@ -341,7 +342,8 @@ TEST(ImageIO, ReadExrPlacesTheDataWindowInTheDisplayWindow) {
         std::vector<float> px(std::size_t(w) * h * 4);
         for (int j = 0; j < h; ++j)
             for (int i = 0; i < w; ++i)
-                for (int c = 0; c < 4; ++c) px[(std::size_t(j) * w + i) * 4 + c] = c == 3 ? 1.0f : float(100 * j + i + c) / 1000.f;
+                for (int c = 0; c < 4; ++c)
+                    px[(std::size_t(j) * w + i) * 4 + c] = c == 3 ? 1.0f : float(100 * j + i + c) / 1000.f;
         ASSERT_TRUE(out->open(file, spec)) << out->geterror();
         ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, px.data()));
         ASSERT_TRUE(out->close());
@@ -408,8 +410,7 @@ TEST(ImageIO, ReadExrLayerChannelsByName) {
 TEST(ImageIO, ReadUnknownChannelIsInputErrorListingChannels) {
     TempDir dir;
     std::string file = dir.file("layers.exr");
-    writeWithOiio(file, 1, 1, {"diffuse.R", "diffuse.G", "diffuse.B"}, OIIO::TypeDesc::HALF, {0.1f, 0.2f, 0.3f},
-                  false);
+    writeWithOiio(file, 1, 1, {"diffuse.R", "diffuse.G", "diffuse.B"}, OIIO::TypeDesc::HALF, {0.1f, 0.2f, 0.3f}, false);
     Graph g = readGraph(file, {{"channels", std::string("diffuse.R,diffuse.X,diffuse.B")}});
     for (int pass = 0; pass < 2; ++pass) {
         Error e = pass == 0 ? sizesOf(g, "r").error() : cpuRead(g).error();
@@ -435,7 +436,11 @@ TEST(ImageIO, ReadMissingFileIsInputErrorNamingPath) {
 
     // Not an image at all.
     std::string junk = dir.file("junk.png");
-    { std::FILE* f = std::fopen(junk.c_str(), "wb"); std::fputs("not a png", f); std::fclose(f); }
+    {
+        std::FILE* f = std::fopen(junk.c_str(), "wb");
+        std::fputs("not a png", f);
+        std::fclose(f);
+    }
     auto bad = sizesOf(readGraph(junk), "r");
     ASSERT_FALSE(bad.ok());
     EXPECT_EQ(bad.error().kind, ErrorKind::Input);
@@ -599,12 +604,12 @@ bool hasTemporary(const TempDir& dir) {
 
 // Premultiplied linear test pixels, including alpha 0 and colour above 1.
 const std::vector<float> kPremultiplied = {
-    0.5f, 0.25f, 0.125f, 0.5f,    // half transparent
-    0.9f, 0.05f, 0.4f, 1.0f,      // opaque
-    0.02f, 0.01f, 0.0f, 0.04f,    // nearly transparent
-    0.0f, 0.0f, 0.0f, 0.0f,       // empty
-    1.5f, 0.75f, 0.2f, 1.0f,      // over range: clamps in 8 bits
-    0.18f, 0.18f, 0.18f, 0.75f,
+    0.5f,  0.25f, 0.125f, 0.5f,   // half transparent
+    0.9f,  0.05f, 0.4f,   1.0f,   // opaque
+    0.02f, 0.01f, 0.0f,   0.04f,  // nearly transparent
+    0.0f,  0.0f,  0.0f,   0.0f,   // empty
+    1.5f,  0.75f, 0.2f,   1.0f,   // over range: clamps in 8 bits
+    0.18f, 0.18f, 0.18f,  0.75f,
 };
 constexpr int kW = 3, kH = 2;
 
@@ -684,12 +689,14 @@ GPU_TEST(ImageIOGpu, EightBitWritesStoreTheChainsBytes) {
         const char* channels;
         const char* transfer;
     };
-    for (const Case& c : {Case{"a.png", "rgba", "auto"}, Case{"b.png", "rgb", "auto"}, Case{"c.png", "y", "linear"},
-                          Case{"d.tif", "rgba", "auto"}, Case{"e.tif", "rgba", "linear"}, Case{"f.tif", "rgb", "srgb"}}) {
+    for (const Case& c :
+         {Case{"a.png", "rgba", "auto"}, Case{"b.png", "rgb", "auto"}, Case{"c.png", "y", "linear"},
+          Case{"d.tif", "rgba", "auto"}, Case{"e.tif", "rgba", "linear"}, Case{"f.tif", "rgb", "srgb"}}) {
         SCOPED_TRACE(c.file);
-        Status st = runReadWrite(src, dir.file(c.file), {{"channels", std::string(c.channels)},
-                                                          {"transfer", std::string(c.transfer)},
-                                                          {"datatype", std::string("uint8")}});
+        Status st = runReadWrite(src, dir.file(c.file),
+                                 {{"channels", std::string(c.channels)},
+                                  {"transfer", std::string(c.transfer)},
+                                  {"datatype", std::string("uint8")}});
         ASSERT_TRUE(st.ok()) << st.geterror();
         OIIO::ImageSpec config;
         config.attribute("oiio:UnassociatedAlpha", 1);  // the stored bytes, not premultiplied on reading
@@ -763,7 +770,8 @@ GPU_TEST(ImageIOGpu, WriteJpegHasThreeChannelsOverBlack) {
     TempDir dir;
     std::string src = dir.file("src.exr"), dst = dir.file("out.jpg");
     std::vector<float> px(8 * 8 * 4);
-    for (std::size_t p = 0; p < px.size(); p += 4) px[p] = 0.25f, px[p + 1] = 0.25f, px[p + 2] = 0.25f, px[p + 3] = 0.5f;
+    for (std::size_t p = 0; p < px.size(); p += 4)
+        px[p] = 0.25f, px[p + 1] = 0.25f, px[p + 2] = 0.25f, px[p + 3] = 0.5f;
     writeWithOiio(src, 8, 8, {"R", "G", "B", "A"}, OIIO::TypeDesc::FLOAT, px, false);
     Status st = runReadWrite(src, dst);
     ASSERT_TRUE(st.ok()) << st.geterror();
@@ -802,7 +810,11 @@ GPU_TEST(ImageIOGpu, SuccessfulWriteReplacesFileAndLeavesNoTemporary) {
     TempDir dir;
     std::string src = dir.file("src.exr"), dst = dir.file("out.exr");
     writeWithOiio(src, kW, kH, {"R", "G", "B", "A"}, OIIO::TypeDesc::FLOAT, kPremultiplied, false);
-    { std::FILE* f = std::fopen(dst.c_str(), "wb"); std::fputs("old contents", f); std::fclose(f); }
+    {
+        std::FILE* f = std::fopen(dst.c_str(), "wb");
+        std::fputs("old contents", f);
+        std::fclose(f);
+    }
     Status st = runReadWrite(src, dst, {{"datatype", std::string("float")}});
     ASSERT_TRUE(st.ok()) << st.geterror();
     FileData d = readWithOiio(dst);
@@ -834,7 +846,8 @@ GPU_TEST(ImageIOGpu, HalfExrIntoHalfTexturesUploadsItsOwnBits) {
         spec.channelnames = names;
         spec.channelformats = types;
         spec.alpha_channel = -1;
-        if (fullW) spec.x = x, spec.y = y, spec.full_x = 0, spec.full_y = 0, spec.full_width = fullW, spec.full_height = fullH;
+        if (fullW)
+            spec.x = x, spec.y = y, spec.full_x = 0, spec.full_y = 0, spec.full_width = fullW, spec.full_height = fullH;
         std::vector<float> px(std::size_t(w) * h * names.size());
         for (std::size_t i = 0; i < px.size(); ++i) px[i] = value(i);
         ASSERT_TRUE(out->open(file, spec)) << out->geterror();
@@ -860,7 +873,8 @@ GPU_TEST(ImageIOGpu, HalfExrIntoHalfTexturesUploadsItsOwnBits) {
                                      {"mixed.exr", {}, false}};
     for (const Case& c : cases)
         for (gpu::Format format : {gpu::Format::RGBA16F, gpu::Format::RGBA32F}) {
-            SCOPED_TRACE(std::string(c.file) + " " + gpu::formatName(format) + (c.params.empty() ? "" : " with params"));
+            SCOPED_TRACE(std::string(c.file) + " " + gpu::formatName(format) +
+                         (c.params.empty() ? "" : " with params"));
             Graph g = readGraph(dir.file(c.file), c.params);
             g.settings().format = format;
             g.addOutput({"r", ""});
@@ -892,7 +906,11 @@ GPU_TEST(ImageIOGpu, EightBitFilesDecodeOnTheGpuToTheCpuValuesExactly) {
         for (int y = 0; y < h; ++y)
             for (int x = 0; x < w; ++x)
                 for (int c = 0; c < channels; ++c) {
-                    const int b = channels < 3 ? (c == 0 ? x : y) : c == 0 ? x : c == 1 ? y : c == 2 ? (x + y) & 255 : y;
+                    const int b = channels < 3 ? (c == 0 ? x : y)
+                                  : c == 0     ? x
+                                  : c == 1     ? y
+                                  : c == 2     ? (x + y) & 255
+                                               : y;
                     px.push_back(float(b) / 255.0f);
                 }
         return px;
@@ -922,7 +940,8 @@ GPU_TEST(ImageIOGpu, EightBitFilesDecodeOnTheGpuToTheCpuValuesExactly) {
                                      {"rgba.png", {{"channels", std::string("A,B,G,R")}}}};
     for (const Case& c : cases)
         for (gpu::Format format : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
-            SCOPED_TRACE(std::string(c.file) + " " + gpu::formatName(format) + (c.params.empty() ? "" : " with params"));
+            SCOPED_TRACE(std::string(c.file) + " " + gpu::formatName(format) +
+                         (c.params.empty() ? "" : " with params"));
             Graph g = readGraph(dir.file(c.file), c.params);
             g.settings().format = format;
             g.addOutput({"r", ""});
@@ -942,7 +961,8 @@ GPU_TEST(ImageIOGpu, EightBitFilesDecodeOnTheGpuToTheCpuValuesExactly) {
                 if (format == gpu::Format::RGBA16F) want = float(half(want));
                 if (got->pixels[i] != want && differ++ == 0) first = i;
             }
-            EXPECT_EQ(differ, 0u) << "first at value " << first << ": " << got->pixels[first] << " vs " << ref->pixels[first];
+            EXPECT_EQ(differ, 0u) << "first at value " << first << ": " << got->pixels[first] << " vs "
+                                  << ref->pixels[first];
         }
 }
 

@@ -33,7 +33,8 @@ std::vector<float> smoothNoise(int w, int h, int n, unsigned seed) {
     return px;
 }
 
-void writeOiioJpeg(const std::string& file, int w, int h, int n, const std::vector<std::pair<std::string, std::string>>& attrs) {
+void writeOiioJpeg(const std::string& file, int w, int h, int n,
+                   const std::vector<std::pair<std::string, std::string>>& attrs) {
     auto out = OIIO::ImageOutput::create(file);
     ASSERT_TRUE(out) << OIIO::geterror();
     OIIO::ImageSpec spec(w, h, n, OIIO::TypeDesc::UINT8);
@@ -97,7 +98,8 @@ TEST(JpegCodec, WrittenFilesDecodeAsOpenImageIOsOwn) {
                 p.attributes = {{"Software", "Gouache test"}};
                 const std::string ours = dir + "/ours.jpg", theirs = dir + "/theirs.jpg";
                 std::string err;
-                ASSERT_TRUE(imagefile::jpegCodec().write(ours, {p}, {bytes ? static_cast<const void*>(b.data()) : px.data()}, err))
+                ASSERT_TRUE(imagefile::jpegCodec().write(ours, {p},
+                                                         {bytes ? static_cast<const void*>(b.data()) : px.data()}, err))
                     << err;
                 auto* module = imagefile::oiioCodec(err);
                 ASSERT_TRUE(module) << err;

@@ -32,8 +32,8 @@ TEST(NodeServices, OneCachePerTypePerOwnerMadeOnFirstUseAndDroppedByClear) {
     a.cache<Counter>().n = 3;
     EXPECT_EQ(a.cache<Counter>().n, 3);  // the same instance again
     EXPECT_EQ(&a.cache<Counter>(), &a.cache<Counter>());
-    EXPECT_EQ(a.cache<Other>().n, 0);   // another type: another instance
-    EXPECT_EQ(b.cache<Counter>().n, 0); // another owner: its own
+    EXPECT_EQ(a.cache<Other>().n, 0);    // another type: another instance
+    EXPECT_EQ(b.cache<Counter>().n, 0);  // another owner: its own
     a.clear();
     EXPECT_EQ(a.cache<Counter>().n, 0);
 }

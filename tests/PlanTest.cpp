@@ -286,10 +286,10 @@ TEST(Cache, OffMeansEverythingReturnsToThePool) {
 TEST(Plan, SizeRules) {
     Graph g(test::testNodes());
     g.settings().size = {40, 30};
-    must(g.addNode("constant", "gen"));             // graph size
+    must(g.addNode("constant", "gen"));  // graph size
     must(g.addNode("constant", "small"));
     must(g.setParam("small", "width", std::int64_t(10)));  // 10 x graph height
-    addOver(g, "o", "gen", "small");                 // over takes bg's size
+    addOver(g, "o", "gen", "small");                       // over takes bg's size
     g.addOutput({"o"});
     g.addOutput({"gen"});
     auto plan = Plan::build(g);
@@ -450,7 +450,8 @@ TEST(Plan, PlansBeyondTheDeviceAreRefusedBeforeAnyPass) {
     ASSERT_FALSE(side.ok());
     EXPECT_EQ(side.error().kind, ErrorKind::InvalidGraph);
     EXPECT_NE(side.error().message.find("is 300x200, larger than the largest texture this device takes (256 a side)"),
-              std::string::npos) << side.error().message;
+              std::string::npos)
+        << side.error().message;
     EXPECT_EQ(side.error().message.rfind("/nodes/", 0), 0u) << side.error().message;
     small.maxTextureSide = 300;
     EXPECT_TRUE(checkPlanFits(g, *plan, small).ok());

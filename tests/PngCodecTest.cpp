@@ -87,15 +87,24 @@ bool writeLibpng(const std::string& file, const Layout& l, int w, int h, unsigne
 TEST(PngCodec, EveryLayoutReadsAsOpenImageIOReadsIt) {
     const std::string dir = test::makeTempDir("png-codec");
     const std::vector<Layout> layouts = {
-        {"grey1", PNG_COLOR_TYPE_GRAY, 1},          {"grey2", PNG_COLOR_TYPE_GRAY, 2},
-        {"grey4", PNG_COLOR_TYPE_GRAY, 4},          {"grey8", PNG_COLOR_TYPE_GRAY, 8},
-        {"grey16", PNG_COLOR_TYPE_GRAY, 16},        {"greyalpha8", PNG_COLOR_TYPE_GRAY_ALPHA, 8},
-        {"greyalpha16", PNG_COLOR_TYPE_GRAY_ALPHA, 16}, {"rgb8", PNG_COLOR_TYPE_RGB, 8},
-        {"rgb16", PNG_COLOR_TYPE_RGB, 16},          {"rgba8", PNG_COLOR_TYPE_RGB_ALPHA, 8},
-        {"rgba16", PNG_COLOR_TYPE_RGB_ALPHA, 16},   {"palette8", PNG_COLOR_TYPE_PALETTE, 8},
-        {"palette4", PNG_COLOR_TYPE_PALETTE, 4},    {"palette8trns", PNG_COLOR_TYPE_PALETTE, 8, false, true},
-        {"rgb8trns", PNG_COLOR_TYPE_RGB, 8, false, true}, {"grey8trns", PNG_COLOR_TYPE_GRAY, 8, false, true},
-        {"rgba8interlaced", PNG_COLOR_TYPE_RGB_ALPHA, 8, true}, {"grey16interlaced", PNG_COLOR_TYPE_GRAY, 16, true},
+        {"grey1", PNG_COLOR_TYPE_GRAY, 1},
+        {"grey2", PNG_COLOR_TYPE_GRAY, 2},
+        {"grey4", PNG_COLOR_TYPE_GRAY, 4},
+        {"grey8", PNG_COLOR_TYPE_GRAY, 8},
+        {"grey16", PNG_COLOR_TYPE_GRAY, 16},
+        {"greyalpha8", PNG_COLOR_TYPE_GRAY_ALPHA, 8},
+        {"greyalpha16", PNG_COLOR_TYPE_GRAY_ALPHA, 16},
+        {"rgb8", PNG_COLOR_TYPE_RGB, 8},
+        {"rgb16", PNG_COLOR_TYPE_RGB, 16},
+        {"rgba8", PNG_COLOR_TYPE_RGB_ALPHA, 8},
+        {"rgba16", PNG_COLOR_TYPE_RGB_ALPHA, 16},
+        {"palette8", PNG_COLOR_TYPE_PALETTE, 8},
+        {"palette4", PNG_COLOR_TYPE_PALETTE, 4},
+        {"palette8trns", PNG_COLOR_TYPE_PALETTE, 8, false, true},
+        {"rgb8trns", PNG_COLOR_TYPE_RGB, 8, false, true},
+        {"grey8trns", PNG_COLOR_TYPE_GRAY, 8, false, true},
+        {"rgba8interlaced", PNG_COLOR_TYPE_RGB_ALPHA, 8, true},
+        {"grey16interlaced", PNG_COLOR_TYPE_GRAY, 16, true},
     };
     std::string err;
     auto* module = imagefile::oiioCodec(err);
@@ -123,11 +132,12 @@ TEST(PngCodec, WrittenFilesReadBackThroughOpenImageIO) {
         for (PixelType type : {PixelType::UInt8, PixelType::UInt16})
             for (bool bytes : {false, true}) {
                 if (bytes && type != PixelType::UInt8) continue;
-                SCOPED_TRACE(std::to_string(n) + " channels, " + imagefile::pixelTypeName(type) + (bytes ? " from bytes" : ""));
+                SCOPED_TRACE(std::to_string(n) + " channels, " + imagefile::pixelTypeName(type) +
+                             (bytes ? " from bytes" : ""));
                 imagefile::ImagePart p;
                 p.width = p.fullWidth = 41;
                 p.height = p.fullHeight = 19;
-                p.channels = n == 1 ? std::vector<std::string>{"Y"}
+                p.channels = n == 1   ? std::vector<std::string>{"Y"}
                              : n == 3 ? std::vector<std::string>{"R", "G", "B"}
                                       : std::vector<std::string>{"R", "G", "B", "A"};
                 p.type = type;
@@ -135,14 +145,17 @@ TEST(PngCodec, WrittenFilesReadBackThroughOpenImageIO) {
                 p.alpha = n == 4 ? 3 : -1;
                 p.unassociated = true;
                 p.bytePixels = bytes;
-                p.attributes = {{"oiio:ColorSpace", "sRGB"}, {"Software", "Gouache test"}, {"DateTime", "1970:01:01 00:00:00"}};
+                p.attributes = {
+                    {"oiio:ColorSpace", "sRGB"}, {"Software", "Gouache test"}, {"DateTime", "1970:01:01 00:00:00"}};
                 const std::size_t values = std::size_t(p.width) * std::size_t(p.height) * std::size_t(n);
                 std::vector<float> f(values);
                 std::vector<unsigned char> b(values);
                 for (std::size_t i = 0; i < values; ++i) f[i] = d(rng), b[i] = (unsigned char)(rng() & 0xff);
-                const std::string file = dir + "/w" + std::to_string(n) + imagefile::pixelTypeName(type) + (bytes ? "b" : "") + ".png";
+                const std::string file =
+                    dir + "/w" + std::to_string(n) + imagefile::pixelTypeName(type) + (bytes ? "b" : "") + ".png";
                 std::string err;
-                ASSERT_TRUE(imagefile::pngCodec().write(file, {p}, {bytes ? static_cast<const void*>(b.data()) : f.data()}, err))
+                ASSERT_TRUE(imagefile::pngCodec().write(file, {p},
+                                                        {bytes ? static_cast<const void*>(b.data()) : f.data()}, err))
                     << err;
                 OIIO::ImageSpec config;
                 config.attribute("oiio:UnassociatedAlpha", 1);
@@ -178,7 +191,7 @@ TEST(PngCodec, DamagedFilesGiveOneLineOfTheirOwn) {
         std::string data;
     };
     std::string flipped = bytes;
-    flipped[bytes.size() / 2] ^= 0x5a;                      // inside the image data: a CRC or zlib error
+    flipped[bytes.size() / 2] ^= 0x5a;                        // inside the image data: a CRC or zlib error
     std::string cut = bytes.substr(0, bytes.size() * 2 / 3);  // truncated
     std::string huge = bytes;
     huge[16] = 0x7f;  // IHDR width ~2^31: beyond the user limit

@@ -80,7 +80,8 @@ RoiRun renderBoth(const Graph& g, const std::string& out, Rect roi) {
         for (const Size& sz : sizes)
             for (int k = 0; k < 4; ++k)
                 if (auto t = be.acquireTexture(sz, gpu::Format::RGBA32F); t.ok()) {
-                    EXPECT_TRUE(be.upload(*t, ImageF(sz.width, sz.height, std::numeric_limits<float>::quiet_NaN())).ok());
+                    EXPECT_TRUE(
+                        be.upload(*t, ImageF(sz.width, sz.height, std::numeric_limits<float>::quiet_NaN())).ok());
                     held.push_back(*t);
                 }
         for (const auto& t : held) be.releaseTexture(t);
@@ -163,8 +164,8 @@ GPU_TEST(RegionExact, Filters) {
     }
     {
         Graph g = patternGraph();
-        add(g, "box_blur", "f", "p", {{"radius_x", std::int64_t(3)}, {"radius_y", std::int64_t(1)},
-                                       {"boundary", std::string("wrap")}});
+        add(g, "box_blur", "f", "p",
+            {{"radius_x", std::int64_t(3)}, {"radius_y", std::int64_t(1)}, {"boundary", std::string("wrap")}});
         expectRoiExact(g, "f", "box_blur wrap");
     }
     {
@@ -190,8 +191,8 @@ GPU_TEST(RegionExact, Filters) {
 GPU_TEST(RegionExact, TransformsAndPixelWise) {
     {
         Graph g = patternGraph();
-        add(g, "transform", "t", "p", {{"rotate", 30.0}, {"scale", std::vector<double>{1.3, 0.8}},
-                                        {"translate", std::vector<double>{5, -3}}});
+        add(g, "transform", "t", "p",
+            {{"rotate", 30.0}, {"scale", std::vector<double>{1.3, 0.8}}, {"translate", std::vector<double>{5, -3}}});
         expectRoiExact(g, "t", "transform bilinear black");
         must(g.setParam("t", "filter", std::string("bicubic")));
         must(g.setParam("t", "outside", std::string("clamp")));
@@ -221,8 +222,11 @@ GPU_TEST(RegionExact, TransformsAndPixelWise) {
     }
     {
         Graph g = patternGraph();
-        add(g, "crop", "k", "p", {{"x", std::int64_t(-5)}, {"y", std::int64_t(4)}, {"width", std::int64_t(60)},
-                                   {"height", std::int64_t(48)}});
+        add(g, "crop", "k", "p",
+            {{"x", std::int64_t(-5)},
+             {"y", std::int64_t(4)},
+             {"width", std::int64_t(60)},
+             {"height", std::int64_t(48)}});
         add(g, "blur", "b", "k", {{"sigma", 2.0}});
         expectRoiExact(g, "b", "crop (partly outside) -> blur");
     }
@@ -355,7 +359,8 @@ GPU_TEST(RegionPeak, PlanPeakEqualsMeasuredOnExampleGraphs) {
                 if (withRoi) ev.setRegionOfInterest(Rect{8, 8, 40, 24});
                 Status st = ev.evaluate(g, outs);
                 ASSERT_TRUE(st.ok()) << e.path() << ": " << st.geterror();
-                const std::string where = e.path().string() + (withRoi ? " with roi" : "") + (keepBytes ? " keeping bytes" : "");
+                const std::string where =
+                    e.path().string() + (withRoi ? " with roi" : "") + (keepBytes ? " keeping bytes" : "");
                 EXPECT_EQ(ev.lastPlan()->peakLiveBytes, ev.lastStats().peakLiveBytes) << where;
                 EXPECT_EQ(ev.lastPlan()->peakLiveTextures, ev.lastStats().peakLiveTextures) << where;
             }
@@ -388,7 +393,8 @@ GPU_TEST(RegionCli, RoiExrsKeepTheirPlaceInTheFrame) {
     EXPECT_EQ(spec.full_height, 160);
     EXPECT_GE(spec.nchannels, 8) << "every layer is there, cropped alike";
     // The whole frame, then both read back: the rect's pixels agree, and outside it the crop is empty.
-    const std::string full = cli + " render -q " + graph + " --set exr.path=" + beauty + " --set png.path=" + dir + "/full.png";
+    const std::string full =
+        cli + " render -q " + graph + " --set exr.path=" + beauty + " --set png.path=" + dir + "/full.png";
     ASSERT_EQ(std::system(full.c_str()), 0) << full;
     auto load = [](const std::string& file, int& w, int& h) {
         auto f = OIIO::ImageInput::open(file);
@@ -470,8 +476,8 @@ GPU_TEST(RegionCli, RoiRenderWritesTheRectAndPlanShowsRegions) {
     const auto out = std::filesystem::temp_directory_path() / "gouache_roi_test.png";
     const auto exr = std::filesystem::temp_directory_path() / "gouache_roi_test.exr";
     std::filesystem::remove(out);
-    const std::string cmd = cli + " render -q " + graph + " --set png.path=" + out.string() + " --set exr.path=" +
-                            exr.string() + " --roi 16,8,40,20";
+    const std::string cmd = cli + " render -q " + graph + " --set png.path=" + out.string() +
+                            " --set exr.path=" + exr.string() + " --roi 16,8,40,20";
     ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
     auto in = OIIO::ImageInput::open(out.string());
     ASSERT_TRUE(in) << out;

@@ -69,10 +69,10 @@ const NodeRegistry& registry() {
         NodeRegistry reg;
         registerBuiltinNodes(reg);
         reg.add(*test::testNodes().find("pattern"));
-        reg.add(test::imageSourceType(
-            "rm_listed_positions", "P from a list the test registered (tests only)",
-            [](Size size, const ParamSet& p) { return listedPositions(size, p.getInt("set")); },
-            {intParam("set", 0, 0, 1e6, "index into positionLists()")}));
+        reg.add(
+            test::imageSourceType("rm_listed_positions", "P from a list the test registered (tests only)",
+                                  [](Size size, const ParamSet& p) { return listedPositions(size, p.getInt("set")); },
+                                  {intParam("set", 0, 0, 1e6, "index into positionLists()")}));
         reg.add(test::imageSourceType("rm_positions", "synthetic P image (tests only)",
                                       [](Size size, const ParamSet&) { return positionImage(size); }));
         return reg;
@@ -140,13 +140,13 @@ void checkBoth(Graph& g, const char* what) {
 TEST(RenderMixWeight, SeedPiecewiseFormulaAtBreakpointsAndBetween) {
     const std::array<double, 4> dr{10, 20, 30, 40};
     EXPECT_EQ(rm::weight(9.999, dr), 0.0);
-    EXPECT_EQ(rm::weight(10, dr), 0.0);    // d = dr0: (d − dr0)/(dr1 − dr0) = 0
+    EXPECT_EQ(rm::weight(10, dr), 0.0);  // d = dr0: (d − dr0)/(dr1 − dr0) = 0
     EXPECT_EQ(rm::weight(15, dr), 0.5);
-    EXPECT_EQ(rm::weight(20, dr), 1.0);    // d = dr1: not < dr1, ≤ dr2
+    EXPECT_EQ(rm::weight(20, dr), 1.0);  // d = dr1: not < dr1, ≤ dr2
     EXPECT_EQ(rm::weight(25, dr), 1.0);
-    EXPECT_EQ(rm::weight(30, dr), 1.0);    // d = dr2
-    EXPECT_EQ(rm::weight(32.5, dr), 0.75); // (dr3 − d)/(dr3 − dr2)
-    EXPECT_EQ(rm::weight(40, dr), 0.0);    // d = dr3
+    EXPECT_EQ(rm::weight(30, dr), 1.0);     // d = dr2
+    EXPECT_EQ(rm::weight(32.5, dr), 0.75);  // (dr3 − d)/(dr3 − dr2)
+    EXPECT_EQ(rm::weight(40, dr), 0.0);     // d = dr3
     EXPECT_EQ(rm::weight(40.001, dr), 0.0);
     // Degenerate ramps: dr0 = dr1 and dr2 = dr3 give a box, never a division by zero.
     const std::array<double, 4> box{10, 10, 30, 30};
@@ -491,7 +491,8 @@ TEST(RenderMixGraph, InputSizeMismatchIsAnInvalidGraphNamingThePorts) {
 TEST(RenderMixGraph, DistanceOrderAndPointCountAreCheckedAtTheirPointer) {
     auto load = [](const std::string& params) {
         return loadGraphString(R"({"format": "gouache-graph", "version": 1, "nodes": {"m": {"type": "render_mix", )"
-                               R"("params": )" + params + R"(}}, "outputs": ["m"]})",
+                               R"("params": )" +
+                                   params + R"(}}, "outputs": ["m"]})",
                                registry());
     };
     auto good = load(R"({"mode": "loop", "points": [[1, 2, 0], [3, 4, 0]], "dist1": [0, 1, 1, 2]})");
@@ -541,7 +542,8 @@ GPU_TEST(RenderMixGpu, RandomGeometryMatchesReference) {
         const double off = space == "world" ? -3.0 : 0.0;
         std::vector<double> pts;
         const int n = 2 + int(u(rng) * 40);
-        for (int i = 0; i < n; ++i) pts.insert(pts.end(), {off + u(rng) * unit * 1.2 - 0.1 * unit, off + u(rng) * unit, u(rng)});
+        for (int i = 0; i < n; ++i)
+            pts.insert(pts.end(), {off + u(rng) * unit * 1.2 - 0.1 * unit, off + u(rng) * unit, u(rng)});
         Graph g = mixGraph({48, 40}, space, mode, pts, unit / 48);
         for (const char* d : {"dist0", "dist1", "dist3", "wb_distances"}) {
             // Ramps at least 5% of the unit wide: an fp32 distance error δ moves v by δ / ramp.
@@ -693,10 +695,12 @@ std::vector<std::array<float, 3>> hardPositions(const std::vector<rm::Element>& 
         out.push_back(q);
     };
     for (const auto& e : els) {
-        for (double t : {0.0, 0.5, 1.0, u(rng)}) add(e.a[0] + t * (e.b[0] - e.a[0]), e.a[1] + t * (e.b[1] - e.a[1]), e.a[2] + t * (e.b[2] - e.a[2]));
+        for (double t : {0.0, 0.5, 1.0, u(rng)})
+            add(e.a[0] + t * (e.b[0] - e.a[0]), e.a[1] + t * (e.b[1] - e.a[1]), e.a[2] + t * (e.b[2] - e.a[2]));
         for (int k = 0; k < 3; ++k) {
             const double r = u(rng) * 1.3 * cut, th = u(rng) * 6.2831853, ph = std::acos(2 * u(rng) - 1);
-            add(e.a[0] + r * std::sin(ph) * std::cos(th), e.a[1] + r * std::cos(ph), e.a[2] + r * std::sin(ph) * std::sin(th));
+            add(e.a[0] + r * std::sin(ph) * std::cos(th), e.a[1] + r * std::cos(ph),
+                e.a[2] + r * std::sin(ph) * std::sin(th));
         }
     }
     // A face coordinate along axis k (fp32, like the shader's) at the finest sub-cells of refined
@@ -704,7 +708,8 @@ std::vector<std::array<float, 3>> hardPositions(const std::vector<rm::Element>& 
     const int split = grid.split;
     auto face = [&](int k, int i) { return double(grid.origin[k]) + double(i) / (double(grid.scale[k]) * split); };
     auto inside = [&](int k) {  // on a flat axis: around the plane 0.25
-        return grid.scale[k] == 0.0f ? 0.25 + (u(rng) - 0.5) * cut : face(k, 0) + u(rng) * grid.cells[k] / double(grid.scale[k]);
+        return grid.scale[k] == 0.0f ? 0.25 + (u(rng) - 0.5) * cut
+                                     : face(k, 0) + u(rng) * grid.cells[k] / double(grid.scale[k]);
     };
     for (int n = 0; n < 400; ++n) {
         std::array<double, 3> q{inside(0), inside(1), inside(2)};
@@ -741,7 +746,8 @@ void checkFloat(Graph& g, const char* what) {
 }
 
 // mixGraph with P from a registered list; the cuts of its two passes.
-Graph listedGraph(const std::string& mode, const std::vector<double>& pts, double unit, std::vector<std::array<float, 3>> ps) {
+Graph listedGraph(const std::string& mode, const std::vector<double>& pts, double unit,
+                  std::vector<std::array<float, 3>> ps) {
     Graph g = mixGraph({64, 48}, "pixels", mode, pts, unit);
     must(g.setParam("m", "space", std::string("world")));
     positionLists().push_back(std::move(ps));
@@ -750,9 +756,9 @@ Graph listedGraph(const std::string& mode, const std::vector<double>& pts, doubl
     must(g.connect({"P"}, "m", "position"));
     return g;
 }
-constexpr double kUnit = 0.02;             // mixGraph's distances in world units
-constexpr double kMixCut = 60 * kUnit;     // dist3's dr3 (the largest of in0, in1, in3)
-constexpr double kWbCut = 14 * kUnit;      // wb_distances' dr3
+constexpr double kUnit = 0.02;          // mixGraph's distances in world units
+constexpr double kMixCut = 60 * kUnit;  // dist3's dr3 (the largest of in0, in1, in3)
+constexpr double kWbCut = 14 * kUnit;   // wb_distances' dr3
 
 }  // namespace
 
@@ -777,8 +783,8 @@ GPU_TEST(RenderMixGrid, ManyElementsOnHardPositionsMatchReference) {
                     EXPECT_GT(mixGrid->refinedCells, 0u) << mode;
                     EXPECT_GT(wbGrid->refinedCells, 0u) << mode;
                 }
-                std::printf("[grid] flat %d %s %d: split %d / %d, %zu / %zu refined cells\n", flat, mode, n, mixGrid->split,
-                            wbGrid->split, mixGrid->refinedCells, wbGrid->refinedCells);
+                std::printf("[grid] flat %d %s %d: split %d / %d, %zu / %zu refined cells\n", flat, mode, n,
+                            mixGrid->split, wbGrid->split, mixGrid->refinedCells, wbGrid->refinedCells);
                 const std::string what = "flat axis " + std::to_string(flat) + " " + mode + " " + std::to_string(n);
                 // Exact in half: both formats.
                 std::vector<std::array<float, 3>> ps = hardPositions(els, *mixGrid, kMixCut, true, 7);
@@ -811,9 +817,10 @@ TEST(RenderMixGrid, PlanarPathKeepsAboutOneElementPerCell) {
         EXPECT_GT(grid->listedCells, 0u);
         // 200 points: segments of 0.03, below the finest cells the texel budget allows (0.04).
         const double perCell = double(grid->entries) / grid->listedCells;
-        EXPECT_LT(perCell, n <= 64 ? 1.5 : 2.5) << n << " points: " << grid->entries << " entries in " << grid->listedCells << " cells";
-        std::printf("[grid] %d points: %dx%dx%d cells, %.3f elements per listed cell\n", n, grid->cells[0], grid->cells[1],
-                    grid->cells[2], perCell);
+        EXPECT_LT(perCell, n <= 64 ? 1.5 : 2.5)
+            << n << " points: " << grid->entries << " entries in " << grid->listedCells << " cells";
+        std::printf("[grid] %d points: %dx%dx%d cells, %.3f elements per listed cell\n", n, grid->cells[0],
+                    grid->cells[1], grid->cells[2], perCell);
     }
 }
 
@@ -846,7 +853,8 @@ TEST(RenderMixGrid, NonPlanarPathRefinedToAboutOneElementPerLookup) {
         std::uniform_real_distribution<double> u(0.0, 1.0);
         std::vector<std::array<float, 3>> ps;
         for (int i = 0; i < 20000; ++i)
-            ps.push_back({float(-7.0 + 15.0 * u(rng)), i % 2 == 0 ? 0.0f : float(-1.0 + 3.0 * u(rng)), float(-5.0 + 12.0 * u(rng))});
+            ps.push_back({float(-7.0 + 15.0 * u(rng)), i % 2 == 0 ? 0.0f : float(-1.0 + 3.0 * u(rng)),
+                          float(-5.0 + 12.0 * u(rng))});
         const auto cs = rm::worldGridCandidates(els, cut, ps);
         ASSERT_TRUE(cs);
         std::size_t lookups = 0, candidates = 0, nearLookups = 0, nearCandidates = 0;
@@ -858,10 +866,11 @@ TEST(RenderMixGrid, NonPlanarPathRefinedToAboutOneElementPerLookup) {
             if (rm::keyDistance(els, {ps[i][0], ps[i][1], ps[i][2]}) < 1.1) ++nearLookups, nearCandidates += c.size();
         }
         const double mean = double(candidates) / lookups, nearMean = double(nearCandidates) / nearLookups;
-        std::printf("[grid 3-D] %d points: %dx%dx%d cells, %zu refined (split up to %d); %.3f elements per listed coarse "
-                    "cell, %.3f per leaf (by volume); lookups: %.3f elements, %.3f within 1.1 of the path\n",
-                    n, grid->cells[0], grid->cells[1], grid->cells[2], grid->refinedCells, grid->split,
-                    double(grid->entries) / grid->listedCells, grid->leafVolumeMean, mean, nearMean);
+        std::printf(
+            "[grid 3-D] %d points: %dx%dx%d cells, %zu refined (split up to %d); %.3f elements per listed coarse "
+            "cell, %.3f per leaf (by volume); lookups: %.3f elements, %.3f within 1.1 of the path\n",
+            n, grid->cells[0], grid->cells[1], grid->cells[2], grid->refinedCells, grid->split,
+            double(grid->entries) / grid->listedCells, grid->leafVolumeMean, mean, nearMean);
         if (n == 64) {
             EXPECT_GT(grid->split, 1);
             EXPECT_GT(grid->refinedCells, 1000u);
@@ -913,8 +922,8 @@ TEST(RenderMixGrid, RefinedCellsListTheNearestElement) {
             for (int e : (*cs)[i]) best = std::min(best, rm::elementDistance(els[std::size_t(e)], f));
             if (!(best <= d * (1 + 1e-12) + 1e-12)) {
                 if (++missed <= 5)
-                    ADD_FAILURE() << c.mode << " cut " << c.cut << ": P (" << f[0] << ", " << f[1] << ", " << f[2] << ") d " << d
-                                  << ", listed best " << best << " of " << (*cs)[i].size();
+                    ADD_FAILURE() << c.mode << " cut " << c.cut << ": P (" << f[0] << ", " << f[1] << ", " << f[2]
+                                  << ") d " << d << ", listed best " << best << " of " << (*cs)[i].size();
             }
         }
         EXPECT_EQ(missed, 0u) << c.mode << " " << c.cut;

@@ -22,7 +22,8 @@ using gouache::PathPolicy;
 using CliRun = gouache::test::ShellRun;
 
 CliRun inDir(const std::string& dir, const std::string& args) {
-    return gouache::test::runShell("cd " + dir + " && " + gouache::test::timeoutFor(30) + std::string(GOUACHE_CLI) + " " + args);
+    return gouache::test::runShell("cd " + dir + " && " + gouache::test::timeoutFor(30) + std::string(GOUACHE_CLI) +
+                                   " " + args);
 }
 
 void writeFile(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
@@ -39,12 +40,13 @@ struct Tree {
         fs::copy_file(std::string(GOUACHE_SOURCE_DIR) + "/graphs/assets/checker.png", root + "/in/checker.png");
         fs::copy_file(root + "/in/checker.png", root + "/secret/s.png");
         fs::copy_file(root + "/in/checker.png", root + "/in2/p.png");
-        fs::create_symlink("../secret/s.png", root + "/in/link.png");   // a file link out
-        fs::create_symlink("../secret", root + "/in/secretdir");        // a folder link out
-        fs::create_symlink("../secret", root + "/out/escape");          // a write folder link out
+        fs::create_symlink("../secret/s.png", root + "/in/link.png");  // a file link out
+        fs::create_symlink("../secret", root + "/in/secretdir");       // a folder link out
+        fs::create_symlink("../secret", root + "/out/escape");         // a write folder link out
         fs::copy_file(std::string(GOUACHE_SOURCE_DIR) + "/tests/data/ocio/config.ocio", root + "/secret/config.ocio");
         fs::copy_file(std::string(GOUACHE_SOURCE_DIR) + "/tests/data/ocio/film-stock.cube", root + "/secret/film.cube");
-        writeFile(root + "/in/g.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 16, "height": 16},
+        writeFile(root + "/in/g.json",
+                  R"({"format": "gouache-graph", "version": 1, "settings": {"width": 16, "height": 16},
             "nodes": {"r": {"type": "read", "params": {"path": "checker.png"}},
                       "w": {"type": "write", "inputs": {"in": "r"}, "params": {"path": "../out/o.png"}}}})");
     }
@@ -68,9 +70,9 @@ GPU_TEST(Sandbox, InsideTheFoldersRenders) {
 TEST(Sandbox, ReadsThatResolveOutsideAreRefusedByEveryCommand) {
     Tree t;
     const std::string abs = t.root + "/secret/s.png";
-    for (const std::string& path : {std::string("../secret/s.png"), abs, std::string("link.png"),
-                                    std::string("secretdir/s.png"), std::string("../in2/p.png"),
-                                    std::string("./../in/../secret/s.png"), std::string("/etc/passwd")}) {
+    for (const std::string& path :
+         {std::string("../secret/s.png"), abs, std::string("link.png"), std::string("secretdir/s.png"),
+          std::string("../in2/p.png"), std::string("./../in/../secret/s.png"), std::string("/etc/passwd")}) {
         for (const char* cmd : {"validate", "plan", "render -q"}) {
             CliRun r = inDir(t.root, std::string(cmd) + " in/g.json" + t.sandbox() + " --set r.path=" + path);
             EXPECT_EQ(r.code, 9) << cmd << " " << path << ": " << r.out;
@@ -83,8 +85,8 @@ TEST(Sandbox, ReadsThatResolveOutsideAreRefusedByEveryCommand) {
 
 GPU_TEST(Sandbox, WritesOutsideTheWriteFoldersAreRefused) {
     Tree t;
-    for (const std::string& path : {std::string("../secret/x.png"), t.root + "/secret/x.png", std::string("../out/escape/x.png"),
-                                    std::string("x.png")}) {
+    for (const std::string& path : {std::string("../secret/x.png"), t.root + "/secret/x.png",
+                                    std::string("../out/escape/x.png"), std::string("x.png")}) {
         CliRun r = inDir(t.root, "render in/g.json -q" + t.sandbox() + " --set w.path=" + path);
         EXPECT_EQ(r.code, 9) << path << ": " << r.out;
         EXPECT_TRUE(has(r.out, "/nodes/w/params/path: ")) << r.out;
@@ -97,17 +99,20 @@ GPU_TEST(Sandbox, WritesOutsideTheWriteFoldersAreRefused) {
     EXPECT_EQ(none.code, 9) << none.out;
     EXPECT_TRUE(has(none.out, "no --allow-write folder given")) << none.out;
     for (const auto& e : fs::directory_iterator(t.root + "/secret"))
-        EXPECT_TRUE(e.path().filename() == "s.png" || e.path().extension() == ".ocio" || e.path().extension() == ".cube")
+        EXPECT_TRUE(e.path().filename() == "s.png" || e.path().extension() == ".ocio" ||
+                    e.path().extension() == ".cube")
             << "written outside: " << e.path();
     // What may be written may be read.
     ASSERT_EQ(inDir(t.root, "render in/g.json -q" + t.sandbox()).code, 0);
-    CliRun back = inDir(t.root, "render in/g.json -q --allow-write out --set r.path=../out/o.png --set w.path=../out/p.png");
+    CliRun back =
+        inDir(t.root, "render in/g.json -q --allow-write out --set r.path=../out/o.png --set w.path=../out/p.png");
     EXPECT_EQ(back.code, 0) << back.out;
 }
 
 TEST(Sandbox, OcioConfigsAndLutFilesAreJudgedToo) {
     Tree t;
-    writeFile(t.root + "/in/lut.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 16, "height": 16},
+    writeFile(t.root + "/in/lut.json",
+              R"({"format": "gouache-graph", "version": 1, "settings": {"width": 16, "height": 16},
         "nodes": {"r": {"type": "read", "params": {"path": "checker.png"}},
                   "c": {"type": "ocio", "inputs": {"in": "r"}, "params": {"mode": "file", "file": "../secret/film.cube"}},
                   "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "../out/o.png"}}}})");
@@ -145,12 +150,15 @@ GPU_TEST(Sandbox, AConfigTheGraphNamesReadsLutsOnlyInsideTheSandbox) {
     writeFile(t.root + "/in/cfg/config.ocio", text);
     const std::string dot = "search_path: \".\"";
     ASSERT_NE(text.find(dot), std::string::npos);
-    writeFile(t.root + "/in/cfg/outside.ocio", text.replace(text.find(dot), dot.size(), "search_path: \"../../secret\""));
+    writeFile(t.root + "/in/cfg/outside.ocio",
+              text.replace(text.find(dot), dot.size(), "search_path: \"../../secret\""));
     auto graph = [&](const std::string& config) {
-        writeFile(t.root + "/in/c.json", R"({"format": "gouache-graph", "version": 1, "settings": {"width": 16, "height": 16},
+        writeFile(t.root + "/in/c.json",
+                  R"({"format": "gouache-graph", "version": 1, "settings": {"width": 16, "height": 16},
             "nodes": {"r": {"type": "read", "params": {"path": "checker.png"}},
                       "c": {"type": "ocio", "inputs": {"in": "r"},
-                            "params": {"config": ")" + config + R"(", "src": "linear", "dst": "sRGB"}},
+                            "params": {"config": ")" +
+                      config + R"(", "src": "linear", "dst": "sRGB"}},
                       "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "../out/o.png"}}}})");
     };
     graph("cfg/outside.ocio");
@@ -210,9 +218,9 @@ TEST(Sandbox, PolicyJudgesResolvedPaths) {
     ASSERT_TRUE(p.ok()) << p.error().message;
     EXPECT_FALSE(p->refuseRead(t.root + "/in/checker.png"));
     EXPECT_FALSE(p->refuseRead(t.root + "/in"));
-    EXPECT_FALSE(p->refuseRead(t.root + "/in/not-yet/there.exr"));    // a file that does not exist yet
-    EXPECT_FALSE(p->refuseRead(t.root + "/out/x.exr"));               // writable, so readable
-    EXPECT_TRUE(p->refuseRead(t.root + "/in2/p.png"));                // a shared prefix is not inside
+    EXPECT_FALSE(p->refuseRead(t.root + "/in/not-yet/there.exr"));  // a file that does not exist yet
+    EXPECT_FALSE(p->refuseRead(t.root + "/out/x.exr"));             // writable, so readable
+    EXPECT_TRUE(p->refuseRead(t.root + "/in2/p.png"));              // a shared prefix is not inside
     EXPECT_TRUE(p->refuseRead(t.root + "/in/link.png"));
     EXPECT_TRUE(p->refuseRead(t.root + "/in/secretdir/s.png"));
     EXPECT_TRUE(p->refuseRead(t.root + "/in/nothere/../../secret/s.png"));

@@ -212,7 +212,8 @@ GPU_TEST(SequenceCli, NegativeFrames) {
     fs::create_directories(dir + "/out");
     CliResult r = cli("render " + g + " --frames=-2-0 -q");
     ASSERT_EQ(r.code, 0) << r.out;
-    for (const char* name : {"o.-0002.exr", "o.-0001.exr", "o.0000.exr"}) EXPECT_TRUE(fs::exists(dir + "/out/" + name)) << name;
+    for (const char* name : {"o.-0002.exr", "o.-0001.exr", "o.0000.exr"})
+        EXPECT_TRUE(fs::exists(dir + "/out/" + name)) << name;
 }
 
 GPU_TEST(SequenceCli, PatternlessOutputOnSeveralFramesIsAUsageError) {

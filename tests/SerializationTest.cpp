@@ -539,7 +539,8 @@ TEST(Serialization, OcioConfigSettingRoundTrips) {
     ASSERT_TRUE(again.ok());
     EXPECT_TRUE(*again.graph == *g.graph);
     auto bad = loadGraphString(R"({"format": "gouache-graph", "version": 1, "settings": {"ocio_config": 3},
-        "nodes": {"c": {"type": "constant"}}, "outputs": ["c"]})", builtinNodes());
+        "nodes": {"c": {"type": "constant"}}, "outputs": ["c"]})",
+                               builtinNodes());
     ASSERT_FALSE(bad.ok());
     EXPECT_EQ(bad.problems.at(0).where, "/settings/ocio_config");
 }

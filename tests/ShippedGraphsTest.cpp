@@ -67,8 +67,8 @@ GPU_TEST(ShippedGraphs, EveryStoredImageMatchesTheGraphsFp64Reference) {
             auto gpu = ev.read(images[i]);
             ASSERT_TRUE(gpu.ok()) << gpu.geterror();
             const test::ImageError err = test::compare(*gpu, (*ref)[i]);
-            std::printf("[shipped] %-20s %-16s max rel %.3g  rms %.3g  (bound %.3g)\n", name.c_str(), images[i].str().c_str(),
-                        err.maxRel, err.rms, bound);
+            std::printf("[shipped] %-20s %-16s max rel %.3g  rms %.3g  (bound %.3g)\n", name.c_str(),
+                        images[i].str().c_str(), err.maxRel, err.rms, bound);
             EXPECT_TRUE(err.finite) << images[i].str();
             EXPECT_LE(err.maxRel, bound) << images[i].str();
             ++checked;

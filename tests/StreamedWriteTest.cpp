@@ -143,7 +143,9 @@ TEST(StreamedWrite, AProducerThatFailsFailsTheWrite) {
         std::string err;
         const std::string ext = std::string(file).substr(std::string(file).rfind('.') + 1);
         const auto part = partFor(w, h, ext == "png" ? PixelType::UInt8 : PixelType::Half,
-                                  std::string(file).rfind("piz", 0) == 0 ? "piz" : ext == "tif" ? "none" : "");
+                                  std::string(file).rfind("piz", 0) == 0 ? "piz"
+                                  : ext == "tif"                         ? "none"
+                                                                         : "");
         EXPECT_FALSE(writeStreamed(dir + "/" + file, part, px, 56, err));
         EXPECT_NE(err.find("did not arrive"), std::string::npos) << err;
     }
@@ -182,9 +184,8 @@ GPU_TEST(StreamedWriteGpu, BandedReadbackEqualsAWholeOne) {
             std::vector<std::uint16_t> halves(banded.size(), 0xFFFF), expectedHalves(banded.size());
             floatsToHalves(expected.data(), expectedHalves.data(), expected.size());
             const std::uint64_t before = gl.stats().downloadBytes;
-            ASSERT_TRUE(gl.downloadRows(
-                              *t, channels, gpu::Backend::Sample::Half, 0,
-                              [&](int y, int) { return halves.data() + std::size_t(y) * rowFloats; }, {})
+            ASSERT_TRUE(gl.downloadRows(*t, channels, gpu::Backend::Sample::Half, 0,
+                                        [&](int y, int) { return halves.data() + std::size_t(y) * rowFloats; }, {})
                             .ok());
             EXPECT_TRUE(halves == expectedHalves);
             EXPECT_EQ(gl.stats().downloadBytes - before, halves.size() * 2);
@@ -195,7 +196,8 @@ GPU_TEST(StreamedWriteGpu, BandedReadbackEqualsAWholeOne) {
         floatsToHalves(whole->pixels.data(), expectedHalf.data(), expectedHalf.size());
         EXPECT_TRUE(std::equal(wholeHalf->pixels.begin(), wholeHalf->pixels.end(), expectedHalf.begin()));
         std::vector<float> two(std::size_t(w) * h * 2);
-        EXPECT_FALSE(gl.downloadRows(*t, 2, gpu::Backend::Sample::Float, 0, [&](int, int) { return two.data(); }, {}).ok())
+        EXPECT_FALSE(
+            gl.downloadRows(*t, 2, gpu::Backend::Sample::Float, 0, [&](int, int) { return two.data(); }, {}).ok())
             << "1, 3 or 4 channels only";
         // A destination that gives up stops the readback.
         EXPECT_FALSE(gl.downloadRows(*t, 4, gpu::Backend::Sample::Float, 64,
@@ -223,8 +225,8 @@ TEST(StreamedWrite, WriteStagingIsARingWhereTheCodecStreams) {
     EXPECT_EQ(bytesFor("a.tif", "y", "float"), 8 * MiB);     // bands of 256 rows of 8 KiB
     EXPECT_EQ(bytesFor("a.tif", "rgba"), 64 * MiB);          // uint16 sRGB, straight: a converted copy
     EXPECT_EQ(bytesFor("a.exr", "rgba", "float"), 8 * MiB);
-    EXPECT_EQ(bytesFor("a.png", "rgba"), 64 * MiB);          // the module takes the whole image
-    EXPECT_EQ(bytesFor("a.jpg", "rgba"), 48 * MiB);          // no alpha in JPEG: RGB, whole
+    EXPECT_EQ(bytesFor("a.png", "rgba"), 64 * MiB);  // the module takes the whole image
+    EXPECT_EQ(bytesFor("a.jpg", "rgba"), 48 * MiB);  // no alpha in JPEG: RGB, whole
     // A half working format is read back as half bits for a half EXR: bands of 128 rows of
     // 16 KiB, the same ring in bytes.
     g.settings().format = gpu::Format::RGBA16F;
@@ -275,7 +277,8 @@ GPU_TEST(StreamedWriteGpu, WritesThroughTheRingHoldTheImage) {
         ASSERT_TRUE(in->read_image(0, 0, 0, nch, OIIO::TypeDesc::FLOAT, v.data()));
         std::size_t differ = 0;
         for (std::size_t p = 0; p < std::size_t(1024) * 1024; ++p)
-            for (int c = 0; c < nch; ++c) differ += v[p * std::size_t(nch) + std::size_t(c)] != img->pixels[p * 4 + std::size_t(c)];
+            for (int c = 0; c < nch; ++c)
+                differ += v[p * std::size_t(nch) + std::size_t(c)] != img->pixels[p * 4 + std::size_t(c)];
         EXPECT_EQ(differ, 0u);
     }
 }
@@ -297,7 +300,8 @@ GPU_TEST(StreamedWriteGpu, HalfTexturesGoToHalfFilesAsTheyAre) {
         const char* compression;
         std::size_t readbackBytesPerPixel;
     };
-    const Out outs[] = {{"zip.exr", "auto", "zip", 8}, {"piz.exr", "half", "piz", 8}, {"float.exr", "float", "zip", 16}};
+    const Out outs[] = {
+        {"zip.exr", "auto", "zip", 8}, {"piz.exr", "half", "piz", 8}, {"float.exr", "float", "zip", 16}};
     for (const Out& o : outs) {
         const std::string id = "w" + std::to_string(&o - outs);
         ASSERT_TRUE(g.addNode("write", id).ok());

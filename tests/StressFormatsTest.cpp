@@ -11,8 +11,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstring>
 #include <cstdio>
+#include <cstring>
 #include <functional>
 #include <limits>
 #include <set>
@@ -33,14 +33,17 @@ const Size kSize{48, 40};
 // The transforms stay identities in the NaN test (see reachOf) but turn in the format test.
 std::vector<std::pair<std::string, ParamValue>> paramsFor(const std::string& type, bool forNaN) {
     if (type == "ocio")
-        return {{"config", kSource + "/tests/data/ocio/config.ocio"}, {"src", std::string("linear")},
+        return {{"config", kSource + "/tests/data/ocio/config.ocio"},
+                {"src", std::string("linear")},
                 {"dst", std::string("sRGB")}};
     if (type == "read") return {{"path", kSource + "/graphs/assets/checker.png"}};
     if (type == "grade")  // the defaults are the identity, which folds away
-        return {{"lift", std::vector<double>{0.05, 0.0, 0.02}}, {"gain", std::vector<double>{1.2, 0.9, 1.1}},
+        return {{"lift", std::vector<double>{0.05, 0.0, 0.02}},
+                {"gain", std::vector<double>{1.2, 0.9, 1.1}},
                 {"gamma", std::vector<double>{1.3, 1.0, 0.8}}};
     if (type == "brush")
-        return {{"strokes", JsonText{R"([{"points": [[6, 6], [40, 30]], "radius": 6, "color": [0.9, 0.4, 0.1, 0.8]}])"}}};
+        return {
+            {"strokes", JsonText{R"([{"points": [[6, 6], [40, 30]], "radius": 6, "color": [0.9, 0.4, 0.1, 0.8]}])"}}};
     if (type == "clone_brush")
         return {{"strokes", JsonText{R"([{"points": [[10, 10], [36, 28]], "radius": 5}])"}},
                 {"offset", std::vector<double>{6, 4}}};
@@ -48,9 +51,11 @@ std::vector<std::pair<std::string, ParamValue>> paramsFor(const std::string& typ
         return {{"strokes", JsonText{R"([{"points": [[8, 20], [38, 20]], "radius": 6, "strength": 0.5}])"}}};
     if (type == "convolve") return {{"kernel", std::string("0 -1 0  -1 5 -1  0 -1 0")}};
     if (type == "transform" && !forNaN)
-        return {{"rotate", 12.0}, {"scale", std::vector<double>{0.9, 1.1}}, {"translate", std::vector<double>{1.5, -2.25}}};
+        return {
+            {"rotate", 12.0}, {"scale", std::vector<double>{0.9, 1.1}}, {"translate", std::vector<double>{1.5, -2.25}}};
     if (type == "crop" && !forNaN)
-        return {{"x", std::int64_t(3)}, {"y", std::int64_t(-2)}, {"width", std::int64_t(40)}, {"height", std::int64_t(30)}};
+        return {
+            {"x", std::int64_t(3)}, {"y", std::int64_t(-2)}, {"width", std::int64_t(40)}, {"height", std::int64_t(30)}};
     if (type == "cornerpin" && !forNaN)
         return {{"top_left", std::vector<double>{0.05, 0.02}}, {"top_right", std::vector<double>{0.97, 0.1}}};
     return {};
@@ -70,17 +75,17 @@ int reachOf(const std::string& type, const std::string& port) {
     // A pixel function (NodeType::pixel) reads its inputs at the pixel it writes, by construction:
     // a new pixel-wise node needs no entry here.
     if (const NodeType* t = registry().find(type); t && t->pixel) return 0;
-    static const std::set<std::string> pixelwise = {"blend", "blend_equation", "over", "porter_duff", "gamma",
-                                                    "degamma", "srgb", "ocio", "grade", "glaze", "render_mix", "brush",
-                                                    "crop" /* identity with the defaults */};
+    static const std::set<std::string> pixelwise = {
+        "blend", "blend_equation", "over",  "porter_duff", "gamma", "degamma", "srgb",
+        "ocio",  "grade",          "glaze", "render_mix",  "brush", "crop" /* identity with the defaults */};
     if (pixelwise.count(type)) return 0;
     if (type == "smooth" || type == "sharpen" || type == "edge_detect" || type == "convolve") return 1;
-    if (type == "box_blur") return 2;   // radius 2
-    if (type == "blur") return 7;  // ceil(3 sigma) = 6 for sigma 2, +1 for the linear algorithm (half)
+    if (type == "box_blur") return 2;  // radius 2
+    if (type == "blur") return 7;      // ceil(3 sigma) = 6 for sigma 2, +1 for the linear algorithm (half)
     if (type == "unsharp_mask") return 6;
     if (type == "transform" || type == "cornerpin") return 1;  // identity map, bilinear footprint
-    if (type == "clone_brush") return 7;  // the dabs read the image 6, 4 pixels away (+1 bilinear)
-    if (type == "liquefy") return 8;      // the painted drag: at most the stroke's radius (6) + bilinear
+    if (type == "clone_brush") return 7;                       // the dabs read the image 6, 4 pixels away (+1 bilinear)
+    if (type == "liquefy") return 8;  // the painted drag: at most the stroke's radius (6) + bilinear
     if (type == "watercolor") return port == "transfer" ? -1 : 4;  // 4 smoothings; the LUT is global
     return -1;
 }
@@ -121,8 +126,7 @@ Graph nodeGraph(const NodeType& t, bool forNaN, int badPort = -1, const ImageF* 
         if (int(i) == badPort) addImage(g, src, *bad);
         else if (t.name == "watercolor" && t.inputs[i].name == "transfer")
             addImage(g, src, smoothLut(size));  // a LUT of random texels would amplify rounding by its slope
-        else
-            addImage(g, src, halfExactPattern(std::int64_t(40 + i), size, halfExact));
+        else addImage(g, src, halfExactPattern(std::int64_t(40 + i), size, halfExact));
         must(g.connect({src}, "n", t.inputs[i].name));
     }
     return g;
@@ -214,8 +218,9 @@ GPU_TEST(StressFormats, EveryNodeTypeAtTheEdgesOfItsParamRanges) {
     for (const NodeType* t : registry().all()) {
         if (!skipReason(*t).empty()) continue;
         for (const ParamSpec& spec : t->params) {
-            const bool numeric = spec.type == ParamType::Int || spec.type == ParamType::Float || spec.type == ParamType::Vec2 ||
-                                 spec.type == ParamType::Vec3 || spec.type == ParamType::Color;
+            const bool numeric = spec.type == ParamType::Int || spec.type == ParamType::Float ||
+                                 spec.type == ParamType::Vec2 || spec.type == ParamType::Vec3 ||
+                                 spec.type == ParamType::Color;
             if (!numeric) continue;
             for (const std::optional<double>& edge : {spec.min, spec.max}) {
                 if (!edge) continue;
@@ -271,9 +276,10 @@ GPU_TEST(StressFormats, EveryNodeTypeAtTheEdgesOfItsParamRanges) {
             }
         }
     }
-    std::printf("[edges] %d param edges rendered in both formats, %d refused cleanly; worst error / bound: float %.3g (%s), "
-                "half %.3g (%s)\n",
-                rendered, refused, worstFloat, worstFloatAt.c_str(), worstHalf, worstHalfAt.c_str());
+    std::printf(
+        "[edges] %d param edges rendered in both formats, %d refused cleanly; worst error / bound: float %.3g (%s), "
+        "half %.3g (%s)\n",
+        rendered, refused, worstFloat, worstFloatAt.c_str(), worstHalf, worstHalfAt.c_str());
     EXPECT_GE(rendered, 100);
 }
 
@@ -284,7 +290,7 @@ GPU_TEST(StressFormats, EveryNodeTypeAtTheEdgesOfItsParamRanges) {
 // float tolerance of the fp64 reference.
 GPU_TEST(StressFormats, EveryNodeTypeWithSubnormalInputsMatchesTheReference) {
     const float sub = std::numeric_limits<float>::denorm_min() * 1000.0f;  // 1.4e-42
-    const float subMax = std::numeric_limits<float>::min() * 0.5f;          // 5.9e-39, subnormal too
+    const float subMax = std::numeric_limits<float>::min() * 0.5f;         // 5.9e-39, subnormal too
     ASSERT_TRUE(std::fpclassify(sub) == FP_SUBNORMAL && std::fpclassify(subMax) == FP_SUBNORMAL);
     int covered = 0;
     for (const NodeType* t : registry().all()) {
@@ -299,10 +305,10 @@ GPU_TEST(StressFormats, EveryNodeTypeWithSubnormalInputsMatchesTheReference) {
                 for (int x = 0; x < img.width; ++x) {
                     float* px = img.at(x, y);
                     switch ((x * 7 + y * 3) % 8) {
-                        case 0: px[0] = px[1] = px[2] = sub, px[3] = subMax; break;      // subnormal premultiplied
+                        case 0: px[0] = px[1] = px[2] = sub, px[3] = subMax; break;           // subnormal premultiplied
                         case 1: px[0] = subMax, px[1] = sub, px[2] = -sub, px[3] = 1; break;  // under opaque
-                        case 2: px[0] = px[1] = px[2] = 0, px[3] = sub; break;            // subnormal alpha
-                        case 3: px[0] = -subMax, px[1] = -sub, px[2] = 0; break;          // negative colour
+                        case 2: px[0] = px[1] = px[2] = 0, px[3] = sub; break;                // subnormal alpha
+                        case 3: px[0] = -subMax, px[1] = -sub, px[2] = 0; break;              // negative colour
                         default: break;
                     }
                 }
@@ -335,8 +341,8 @@ struct BadPixel {
     int x, y;
     const char* what;
 };
-const std::vector<BadPixel> kBad = {{10, 10, "NaN"}, {36, 10, "+Inf"}, {10, 30, "-Inf"}, {36, 30, "NaN alpha"},
-                                    {24, 20, "NaN red"}};
+const std::vector<BadPixel> kBad = {
+    {10, 10, "NaN"}, {36, 10, "+Inf"}, {10, 30, "-Inf"}, {36, 30, "NaN alpha"}, {24, 20, "NaN red"}};
 
 ImageF badImage(std::int64_t seed) {
     ImageF img = halfExactPattern(seed);
@@ -362,10 +368,10 @@ int distanceToBad(int x, int y) {
 // Pixels (outside `reach` of every bad pixel) where `with` differs from `clean` or is not
 // finite where `clean` is, and the farthest non-finite pixel's distance.
 struct Spread {
-    int differing = 0;      // beyond the reach
-    int farthestBad = -1;   // Chebyshev distance of the farthest non-finite output pixel (−1: none)
-    int nonFiniteAtBad = 0; // bad input pixels whose output pixel is not finite (in some channel)
-    std::string which;      // their names
+    int differing = 0;       // beyond the reach
+    int farthestBad = -1;    // Chebyshev distance of the farthest non-finite output pixel (−1: none)
+    int nonFiniteAtBad = 0;  // bad input pixels whose output pixel is not finite (in some channel)
+    std::string which;       // their names
 };
 template <class T>
 Spread spreadOf(const Image<T>& with, const Image<T>& clean, int reach) {
@@ -420,10 +426,11 @@ GPU_TEST(StressNanInf, EveryNodeTypeRendersAndKeepsBadValuesWithinItsReach) {
                 const auto ok = gpuRender(clean, outs, fmt);
                 for (std::size_t o = 0; o < outs.size(); ++o) {
                     const Spread s = spreadOf(with[o], ok[o], reach);
-                    std::printf("[nan] %-15s %-10s %-7s %-5s bad pixels non-finite out: %d of %zu, farthest "
-                                "non-finite at distance %d (reach %d), changed beyond the reach: %d [%s]\n",
-                                t->name.c_str(), portName.c_str(), t->outputs[o].c_str(), gpu::formatName(fmt),
-                                s.nonFiniteAtBad, kBad.size(), s.farthestBad, reach, s.differing, s.which.c_str());
+                    std::printf(
+                        "[nan] %-15s %-10s %-7s %-5s bad pixels non-finite out: %d of %zu, farthest "
+                        "non-finite at distance %d (reach %d), changed beyond the reach: %d [%s]\n",
+                        t->name.c_str(), portName.c_str(), t->outputs[o].c_str(), gpu::formatName(fmt),
+                        s.nonFiniteAtBad, kBad.size(), s.farthestBad, reach, s.differing, s.which.c_str());
                     EXPECT_EQ(s.differing, 0) << outs[o] << " in " << gpu::formatName(fmt)
                                               << ": bad input values reached beyond " << reach << " pixels";
                     // Documented as finite whatever the input (they clamp what they read).
@@ -465,10 +472,10 @@ float halfTowardZero(float h) {
 }
 
 struct Banding {
-    int levels = 0;           // distinct output values along the row
-    int reversals = 0;        // steps that go down
-    double maxErr = 0;        // max |out − ideal|
-    double maxStep = 0;       // largest step between neighbours
+    int levels = 0;      // distinct output values along the row
+    int reversals = 0;   // steps that go down
+    double maxErr = 0;   // max |out − ideal|
+    double maxStep = 0;  // largest step between neighbours
     double minStep = INFINITY;
     int eightBitMismatches = 0;  // pixels whose round(255·out) differs from round(255·ideal)
     int worstX = 0;
@@ -560,11 +567,12 @@ GPU_TEST(StressFormats, GradientThroughTenNodesInHalfShowsNoBanding) {
         const double ideal = top / 255;
         for (auto fmt : {gpu::Format::RGBA32F, gpu::Format::RGBA16F}) {
             const Banding b = bandingOf(top, fmt);
-            std::printf("[banding] ramp [0, %g] %-5s: %d distinct levels of 256 (the format keeps %d), %d reversals, "
-                        "max |out - ideal| %.3g (%.3g steps, at x = %d), steps in [%.3g, %.3g] x the ideal step, "
-                        "8-bit mismatches %d\n",
-                        top, gpu::formatName(fmt), b.levels, b.formatLevels, b.reversals, b.maxErr, b.maxErr / ideal,
-                        b.worstX, b.minStep / ideal, b.maxStep / ideal, b.eightBitMismatches);
+            std::printf(
+                "[banding] ramp [0, %g] %-5s: %d distinct levels of 256 (the format keeps %d), %d reversals, "
+                "max |out - ideal| %.3g (%.3g steps, at x = %d), steps in [%.3g, %.3g] x the ideal step, "
+                "8-bit mismatches %d\n",
+                top, gpu::formatName(fmt), b.levels, b.formatLevels, b.reversals, b.maxErr, b.maxErr / ideal, b.worstX,
+                b.minStep / ideal, b.maxStep / ideal, b.eightBitMismatches);
             SCOPED_TRACE(std::string(gpu::formatName(fmt)) + " ramp top " + std::to_string(top));
             EXPECT_EQ(b.reversals, 0) << "the ramp stays monotonic";
             // The chain goes through c^2.2 twice (gamma, then degamma on already rounded values),

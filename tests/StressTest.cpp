@@ -63,7 +63,8 @@ MeanDrift meanDrift(const ImageF& gpu, const ImageD& ref, const ImageF& in) {
 // Smoothing chains (smooth, blur) converge to the mean: fp32 must keep the mean within meanBound,
 // stay finite, stay within the input's range (a weighted average cannot leave it, so a value
 // outside it is drift towards saturation), and end where the fp64 reference ends.
-void checkSmoothingChain(const std::string& what, Graph& g, const std::string& last, double meanBound, double tolAgainstRef) {
+void checkSmoothingChain(const std::string& what, Graph& g, const std::string& last, double meanBound,
+                         double tolAgainstRef) {
     const ImageF in = test::patternImage(kIterSize, kIterSeed);
     const ImageF out = gpuRender1(g, last);
     const ImageD ref = refRender1(g, last);
@@ -76,9 +77,10 @@ void checkSmoothingChain(const std::string& what, Graph& g, const std::string& l
         lo = std::min(lo, double(out.pixels[i])), hi = std::max(hi, double(out.pixels[i]));
         rlo = std::min(rlo, ref.pixels[i]), rhi = std::max(rhi, ref.pixels[i]);
     }
-    std::printf("[iter] %-8s x%d: mean drift fp32 %.3g (fp64 reference %.3g); max |fp32 - ref| %.3g (bound %.3g); "
-                "red range fp32 [%.7f, %.7f], ref [%.7f, %.7f]\n",
-                what.c_str(), kIterations, d.gpu, d.ref, e.maxAbs, tolAgainstRef, lo, hi, rlo, rhi);
+    std::printf(
+        "[iter] %-8s x%d: mean drift fp32 %.3g (fp64 reference %.3g); max |fp32 - ref| %.3g (bound %.3g); "
+        "red range fp32 [%.7f, %.7f], ref [%.7f, %.7f]\n",
+        what.c_str(), kIterations, d.gpu, d.ref, e.maxAbs, tolAgainstRef, lo, hi, rlo, rhi);
     EXPECT_EQ(countNonFinite(out), 0) << what;
     EXPECT_LE(d.gpu, meanBound) << what << ": mean preserved within " << meanBound << " in fp32";
     EXPECT_LE(d.ref, 1e-12) << what << ": the fp64 reference keeps the mean";
@@ -86,7 +88,8 @@ void checkSmoothingChain(const std::string& what, Graph& g, const std::string& l
     for (int c = 0; c < 4; ++c) {
         double inLo = INFINITY, inHi = -INFINITY;
         for (int y = 0; y < in.height; ++y)
-            for (int x = 0; x < in.width; ++x) inLo = std::min(inLo, double(in.at(x, y)[c])), inHi = std::max(inHi, double(in.at(x, y)[c]));
+            for (int x = 0; x < in.width; ++x)
+                inLo = std::min(inLo, double(in.at(x, y)[c])), inHi = std::max(inHi, double(in.at(x, y)[c]));
         for (int y = 0; y < out.height; ++y)
             for (int x = 0; x < out.width; ++x) {
                 const double v = out.at(x, y)[c];
@@ -163,13 +166,16 @@ GPU_TEST(StressIterate, SharpenThousandTimesFollowsTheReferenceUntilFp32Overflow
         EXPECT_LE(d.gpu / scale, 1e-4) << "after " << n << " passes: mean drift " << d.gpu << " at amplitude " << A;
         EXPECT_LE(d.ref / scale, 1e-12) << "after " << n << " passes";
         if (n % 100 == 0 || n <= 30)
-            std::printf("[iter] sharpen x%-4d amplitude %.3g: |fp32 - ref| / max(1, A) %.3g, mean drift fp32 %.3g "
-                        "(ref %.3g)\n", n, A, rel, d.gpu, d.ref);
+            std::printf(
+                "[iter] sharpen x%-4d amplitude %.3g: |fp32 - ref| / max(1, A) %.3g, mean drift fp32 %.3g "
+                "(ref %.3g)\n",
+                n, A, rel, d.gpu, d.ref);
     }
-    std::printf("[iter] sharpen: reference representable in fp32 (with the 3.5x margin) up to %d passes; fp32 first "
-                "non-finite after %d passes; worst |fp32 - ref| / (n max(1, A)) %.3g (tolerance %.3g per pass); "
-                "worst mean drift / max(1, A) %.3g; reference amplitude after 1000 passes %.3g\n",
-                lastRepresentable, firstNonFinite, worstRel, tol, worstMean, maxAbs(ref.back()));
+    std::printf(
+        "[iter] sharpen: reference representable in fp32 (with the 3.5x margin) up to %d passes; fp32 first "
+        "non-finite after %d passes; worst |fp32 - ref| / (n max(1, A)) %.3g (tolerance %.3g per pass); "
+        "worst mean drift / max(1, A) %.3g; reference amplitude after 1000 passes %.3g\n",
+        lastRepresentable, firstNonFinite, worstRel, tol, worstMean, maxAbs(ref.back()));
     EXPECT_GE(lastRepresentable, 100) << "the test sees the growth for at least 100 passes";
     EXPECT_TRUE(firstNonFinite < 0 || firstNonFinite > lastRepresentable);
 }
@@ -283,7 +289,8 @@ GridResult checkStressGrid(Graph& g, const std::string& type, gpu::Format format
         for (int x = 0; x < ref.width; ++x) {
             double M = 0;
             if (intermediatesOfInputSize)
-                for (int c = 0; c < 4; ++c) M = std::max({M, std::abs(refs[1].at(x, y)[c]), std::abs(refs[2].at(x, y)[c])});
+                for (int c = 0; c < 4; ++c)
+                    M = std::max({M, std::abs(refs[1].at(x, y)[c]), std::abs(refs[2].at(x, y)[c])});
             for (int c = 0; c < 4; ++c) {
                 const double termScale = std::max(cond.at(x, y)[c], M);
                 const double rv = ref.at(x, y)[c], v = out.at(x, y)[c];
@@ -307,8 +314,9 @@ GridResult checkStressGrid(Graph& g, const std::string& type, gpu::Format format
                 if (scaled > r.worstScaled) {
                     r.worstScaled = scaled;
                     char buf[240];
-                    std::snprintf(buf, sizeof buf, "pixel (%d, %d) channel %d: gpu %.9g, ref %.9g; fg (%g %g %g %g) bg (%g %g %g %g)",
-                                  x, y, c, v, rv, refs[1].at(x, y)[0], refs[1].at(x, y)[1], refs[1].at(x, y)[2],
+                    std::snprintf(buf, sizeof buf,
+                                  "pixel (%d, %d) channel %d: gpu %.9g, ref %.9g; fg (%g %g %g %g) bg (%g %g %g %g)", x,
+                                  y, c, v, rv, refs[1].at(x, y)[0], refs[1].at(x, y)[1], refs[1].at(x, y)[2],
                                   refs[1].at(x, y)[3], refs[2].at(x, y)[0], refs[2].at(x, y)[1], refs[2].at(x, y)[2],
                                   refs[2].at(x, y)[3]);
                     r.worstWhere = buf;
@@ -322,11 +330,10 @@ GridResult checkStressGrid(Graph& g, const std::string& type, gpu::Format format
     return r;
 }
 
-const std::vector<std::string> kModes = {"normal",     "multiply",   "screen",     "overlay",
-                                         "darken",     "lighten",    "color_dodge", "color_burn",
-                                         "hard_light", "soft_light", "difference", "exclusion",
-                                         "hue",        "saturation", "color",      "luminosity"};
-const std::vector<std::string> kOps = {"clear",  "src",     "dst",     "src_over", "dst_over", "src_in", "dst_in",
+const std::vector<std::string> kModes = {
+    "normal",     "multiply",   "screen",     "overlay",   "darken", "lighten",    "color_dodge", "color_burn",
+    "hard_light", "soft_light", "difference", "exclusion", "hue",    "saturation", "color",       "luminosity"};
+const std::vector<std::string> kOps = {"clear",   "src",     "dst",      "src_over", "dst_over", "src_in", "dst_in",
                                        "src_out", "dst_out", "src_atop", "dst_atop", "xor",      "plus"};
 
 }  // namespace
@@ -342,7 +349,8 @@ GPU_TEST(StressGrid, BlendModesOnTheIssueGridAreFiniteAndMatchTheReference) {
                 must(g.setParam("node", "fg_straight", straight));
                 must(g.setParam("node", "bg_straight", straight));
                 const bool setLum = mode == "hue" || mode == "saturation" || mode == "color" || mode == "luminosity";
-                const GridResult r = checkStressGrid(g, "blend", half ? gpu::Format::RGBA16F : gpu::Format::RGBA32F, setLum);
+                const GridResult r =
+                    checkStressGrid(g, "blend", half ? gpu::Format::RGBA16F : gpu::Format::RGBA32F, setLum);
                 std::printf("[grid] blend %-24s max |gpu-ref|/max(1,|ref|) %.3g, /scale %.3g%s\n", what.c_str(),
                             r.worstRel, r.worstScaled, r.overflow ? " (some results beyond the half range)" : "");
             }
@@ -355,7 +363,8 @@ GPU_TEST(StressGrid, PorterDuffOnTheIssueGridIsFiniteAndMatchesTheReference) {
             SCOPED_TRACE(what);
             Graph g = stressGridGraph("porter_duff", half);
             must(g.setParam("node", "operator", op));
-            const GridResult r = checkStressGrid(g, "porter_duff", half ? gpu::Format::RGBA16F : gpu::Format::RGBA32F, false);
+            const GridResult r =
+                checkStressGrid(g, "porter_duff", half ? gpu::Format::RGBA16F : gpu::Format::RGBA32F, false);
             std::printf("[grid] porter_duff %-18s max |gpu-ref|/max(1,|ref|) %.3g, /scale %.3g\n", what.c_str(),
                         r.worstRel, r.worstScaled);
         }
@@ -402,8 +411,7 @@ GPU_TEST(StressNoise, EveryModeFarFromTheOriginIsAsExactAsAtTheOrigin) {
             ASSERT_EQ(errs.size(), 2u);
             const double e = errs[0].error.maxRel;
             if (base == 0) errOrigin = e;
-            else
-                EXPECT_LE(e, 3 * errOrigin + 1e-6) << "no precision collapse away from the origin";
+            else EXPECT_LE(e, 3 * errOrigin + 1e-6) << "no precision collapse away from the origin";
         }
     }
 }
@@ -487,11 +495,13 @@ GPU_TEST(StressKubelkaMunk, FourLayerStacksOnTheGridAreFiniteBoundedAndConserveE
                     }
                     if (!ok && ++failures <= 5)
                         ADD_FAILURE() << run.name << " node " << n << " pixel " << x << " channel " << c << ": R " << R
-                                      << " T " << T << " over white " << P << " (ref " << ref[3 * n].at(x, 0)[c]
-                                      << ", " << ref[3 * n + 1].at(x, 0)[c] << ", " << ref[3 * n + 2].at(x, 0)[c] << ")";
+                                      << " T " << T << " over white " << P << " (ref " << ref[3 * n].at(x, 0)[c] << ", "
+                                      << ref[3 * n + 1].at(x, 0)[c] << ", " << ref[3 * n + 2].at(x, 0)[c] << ")";
                 }
-        std::printf("[km] 4-layer stacks %-9s: 4608 stacks, values in [%.3g, %.3g], max R + T - 1 %.3g, max |gpu - ref| "
-                    "%.3g\n", run.name, lo, hi, worstSum, worstErr);
+        std::printf(
+            "[km] 4-layer stacks %-9s: 4608 stacks, values in [%.3g, %.3g], max R + T - 1 %.3g, max |gpu - ref| "
+            "%.3g\n",
+            run.name, lo, hi, worstSum, worstErr);
         EXPECT_EQ(failures, 0) << run.name;
     }
 }

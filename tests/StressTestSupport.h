@@ -100,8 +100,7 @@ inline std::vector<ImageF> gpuRender(Graph& g, const std::vector<std::string>& o
     Status st = ev.evaluate(g, refs);
     g.settings().format = original;
     if (status) *status = st;
-    else
-        EXPECT_TRUE(st.ok()) << (st.ok() ? "" : st.geterror());
+    else EXPECT_TRUE(st.ok()) << (st.ok() ? "" : st.geterror());
     std::vector<ImageF> imgs;
     for (const auto& r : refs) {
         if (!st.ok()) {

@@ -23,8 +23,8 @@ ImageF patternImage(Size size, std::int64_t seed) {
     return img;
 }
 
-NodeType imageSourceType(std::string name, std::string description,
-                         std::function<ImageF(Size, const ParamSet&)> image, std::vector<ParamSpec> params) {
+NodeType imageSourceType(std::string name, std::string description, std::function<ImageF(Size, const ParamSet&)> image,
+                         std::vector<ParamSpec> params) {
     NodeType t;
     t.name = std::move(name);
     t.family = "test";

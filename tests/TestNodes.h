@@ -18,7 +18,7 @@ ImageF patternImage(Size size, std::int64_t seed);
 
 // A test-only source node type (family "test", exact tolerances): its output is image(size,
 // params), uploaded on the GPU and the same values in the reference.
-NodeType imageSourceType(std::string name, std::string description,
-                         std::function<ImageF(Size, const ParamSet&)> image, std::vector<ParamSpec> params = {});
+NodeType imageSourceType(std::string name, std::string description, std::function<ImageF(Size, const ParamSet&)> image,
+                         std::vector<ParamSpec> params = {});
 
 }  // namespace gouache::test

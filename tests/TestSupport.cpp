@@ -101,7 +101,8 @@ std::vector<FormatError> checkAgainstReference(Graph& g, const std::string& outp
         ImageError err = compare(*img, (*ref)[0]);
         // The bound for the node's own params where it is the node checked (NodeType::toleranceFor).
         NodeType::Tolerance bound{t->toleranceFloat, t->toleranceHalf};
-        if (const Node* n = g.findNode(PortRef::parse(output).node); n && n->type == t) bound = t->tolerance(n->paramSet());
+        if (const Node* n = g.findNode(PortRef::parse(output).node); n && n->type == t)
+            bound = t->tolerance(n->paramSet());
         double tol = toleranceScale * (fmt == gpu::Format::RGBA32F ? bound.fp32 : bound.fp16);
         std::printf("[error] %-12s %-5s max abs %.3g  max rel %.3g  rms %.3g  (tolerance %.3g)\n", toleranceOf.c_str(),
                     gpu::formatName(fmt), err.maxAbs, err.maxRel, err.rms, tol);

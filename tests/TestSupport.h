@@ -36,8 +36,8 @@ struct GpuTestScope {
 using gpu::NullBackend;
 
 struct ImageError {
-    double maxAbs = 0;   // max |a − b|
-    double maxRel = 0;   // max |a − b| / max(1, |b|): what node tolerances bound
+    double maxAbs = 0;  // max |a − b|
+    double maxRel = 0;  // max |a − b| / max(1, |b|): what node tolerances bound
     double rms = 0;
     bool finite = true;  // every value of `a` finite
     bool sameSize = true;
@@ -98,12 +98,12 @@ inline EvaluatorOptions unfused(std::size_t cacheBytes = 0, bool gpuTiming = fal
 // (every other test is `nogpu`), and the test NoGpu.EveryTestOutsideGpuTestsPassesWithoutGL runs
 // the whole binary with no GL driver to show the labels hold. The body is a function of its own so
 // that the skip comes first; ASSERT_*, GTEST_SKIP and return work in it as in a TEST.
-#define GPU_TEST(suite, name)                                                                     \
-    static void gouacheGpuTestBody_##suite##_##name();                                            \
-    TEST(suite, name) {                                                                           \
-        if (!::gouache::test::gpuAvailable())                                                     \
-            GTEST_SKIP() << "no OpenGL context: " << ::gouache::test::gpuUnavailableReason();     \
-        ::gouache::test::GpuTestScope gouacheGpuTestScope;                                        \
-        gouacheGpuTestBody_##suite##_##name();                                                    \
-    }                                                                                             \
+#define GPU_TEST(suite, name)                                                                 \
+    static void gouacheGpuTestBody_##suite##_##name();                                        \
+    TEST(suite, name) {                                                                       \
+        if (!::gouache::test::gpuAvailable())                                                 \
+            GTEST_SKIP() << "no OpenGL context: " << ::gouache::test::gpuUnavailableReason(); \
+        ::gouache::test::GpuTestScope gouacheGpuTestScope;                                    \
+        gouacheGpuTestBody_##suite##_##name();                                                \
+    }                                                                                         \
     static void gouacheGpuTestBody_##suite##_##name()

@@ -112,7 +112,7 @@ TEST(TiffCodec, WritesTheValuesOpenImageIOWrites) {
                 part.width = w;
                 part.height = h;
                 part.type = t;
-                part.channels = nch == 4 ? std::vector<std::string>{"R", "G", "B", "A"}
+                part.channels = nch == 4   ? std::vector<std::string>{"R", "G", "B", "A"}
                                 : nch == 3 ? std::vector<std::string>{"R", "G", "B"}
                                            : std::vector<std::string>{"Y"};
                 part.channelTypes.assign(std::size_t(nch), t);

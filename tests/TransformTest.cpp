@@ -44,7 +44,8 @@ const NodeRegistry& registry() {
         t.toleranceHalf = 5e-4;
         t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
             auto it = heldImages().find(c.params.getString("name"));
-            if (it == heldImages().end()) return Error(ErrorKind::Input, "held: no image " + c.params.getString("name"));
+            if (it == heldImages().end())
+                return Error(ErrorKind::Input, "held: no image " + c.params.getString("name"));
             return std::vector<Size>{it->second.size()};
         };
         t.gpu = [](NodeGpuContext& c) -> Status {
@@ -197,10 +198,15 @@ GPU_TEST(TransformReference, EveryFilterMatchesFp64InBothFormats) {
         {"perspective/clamp",
          {{"rotate", -11.0}, {"matrix_row2", v3(0.004, 0.0015, 1)}, {"outside", std::string("clamp")}}},
         {"minify/wrap",
-         {{"rotate", -31.0}, {"scale", v2(0.3, 0.22)}, {"matrix_row2", v3(-0.003, 0.002, 1)},
+         {{"rotate", -31.0},
+          {"scale", v2(0.3, 0.22)},
+          {"matrix_row2", v3(-0.003, 0.002, 1)},
           {"outside", std::string("wrap")}}},
         {"magnify/wrap",
-         {{"rotate", 37.0}, {"scale", v2(2.7, 1.9)}, {"outside", std::string("wrap")}, {"width", std::int64_t(72)},
+         {{"rotate", 37.0},
+          {"scale", v2(2.7, 1.9)},
+          {"outside", std::string("wrap")},
+          {"width", std::int64_t(72)},
           {"height", std::int64_t(64)}}},
     };
     for (const auto& c : cases)
@@ -549,8 +555,12 @@ GPU_TEST(TransformPyramid, AffineMapsBuildOnlyTheLevelsTheirLodReaches) {
     };
     const auto topLeft = std::string("top-left");
     auto reduction = [&](const std::string& image, double scale, int w, int h, const std::string& outside) {
-        return makeGraph(image, {{"filter", mip}, {"scale", v2(scale, scale)}, {"pivot_from", topLeft},
-                                 {"width", std::int64_t(w)}, {"height", std::int64_t(h)}, {"outside", outside}});
+        return makeGraph(image, {{"filter", mip},
+                                 {"scale", v2(scale, scale)},
+                                 {"pivot_from", topLeft},
+                                 {"width", std::int64_t(w)},
+                                 {"height", std::int64_t(h)},
+                                 {"outside", outside}});
     };
     EXPECT_EQ(labelsOf(reduction(noise, 0.5, 128, 128, "black")),
               (std::vector<std::string>{"t/pyramid1 (the output: an exact 2^-k box reduction)"}));

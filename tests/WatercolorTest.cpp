@@ -99,7 +99,8 @@ Graph patternGraph(Size size, bool noise, bool transfer, bool sharpenNoise = fal
         for (int y = 0; y < 2; ++y)
             for (int i = 0; i < 8; ++i) {
                 double t = i / 7.0;
-                if (y == 0) px.insert(px.end(), {0.9 - 0.6 * t, 0.3 + 0.5 * t * t, 0.7 * std::sin(3 * t) * std::sin(3 * t), 1});
+                if (y == 0)
+                    px.insert(px.end(), {0.9 - 0.6 * t, 0.3 + 0.5 * t * t, 0.7 * std::sin(3 * t) * std::sin(3 * t), 1});
                 else px.insert(px.end(), {4, 4, 4, 1});  // below the top row: never sampled
             }
         addImage(g, "lut", 8, 2, px);
@@ -436,20 +437,21 @@ GPU_TEST(WatercolorRamp, InterpolatesLinearlyBetweenStopsAndHoldsTheEndsBeyond) 
     addWatercolor(g, false, true, false, 0);
     must(g.setParam("w", "Ia", std::vector<double>{0, 0, 0, 1}));
     // Stops at .2, .5, .5 (a hard step: from .5 on the later colour) and .9.
-    must(g.setParam("w", "ramp", std::vector<double>{0.2, 0.1, 0.2, 0.3,  //
-                                                     0.5, 0.5, 0.6, 0.9,  //
-                                                     0.5, 0.9, 0.1, 0.4,  //
-                                                     0.9, 0.3, 0.3, 0.3}));
+    must(g.setParam("w", "ramp",
+                    std::vector<double>{0.2, 0.1, 0.2, 0.3,  //
+                                        0.5, 0.5, 0.6, 0.9,  //
+                                        0.5, 0.9, 0.1, 0.4,  //
+                                        0.9, 0.3, 0.3, 0.3}));
     must(g.connect({"shade"}, "w", "shading"));
     auto out = [](double r, double gg, double b) { return std::array<double, 3>{1 - r, 1 - gg, 1 - b}; };
-    expectPixels(g, {out(0.1, 0.2, 0.3),     // below the first stop: its colour
-                     out(0.1, 0.2, 0.3),     //
-                     out(0.1, 0.2, 0.3),     // at the first stop
-                     out(0.3, 0.4, 0.6),     // halfway between the first two
-                     out(0.9, 0.1, 0.4),     // at the step: the later stop
-                     out(0.6, 0.2, 0.35),    // halfway between .5 (second colour) and .9
-                     out(0.3, 0.3, 0.3),     // at the last stop
-                     out(0.3, 0.3, 0.3)});   // beyond it
+    expectPixels(g, {out(0.1, 0.2, 0.3),    // below the first stop: its colour
+                     out(0.1, 0.2, 0.3),    //
+                     out(0.1, 0.2, 0.3),    // at the first stop
+                     out(0.3, 0.4, 0.6),    // halfway between the first two
+                     out(0.9, 0.1, 0.4),    // at the step: the later stop
+                     out(0.6, 0.2, 0.35),   // halfway between .5 (second colour) and .9
+                     out(0.3, 0.3, 0.3),    // at the last stop
+                     out(0.3, 0.3, 0.3)});  // beyond it
     // One stop: a constant pigment.
     must(g.setParam("w", "ramp", std::vector<double>{0.5, 0.25, 0.5, 0.75}));
     expectPixels(g, std::vector<std::array<double, 3>>(vs.size(), out(0.25, 0.5, 0.75)));
@@ -465,8 +467,9 @@ TEST(WatercolorRamp, DefaultIsASinglePigmentDarkeningWithThickness) {
         const double* p = ref.at(x, 0);
         EXPECT_LT(p[0], p[1]) << "a blue paint: less red than green left";
         EXPECT_LT(p[1], p[2]) << "and less green than blue";
-        if (x > 0) EXPECT_GT(p[2] + p[1] + p[0], ref.at(x - 1, 0)[0] + ref.at(x - 1, 0)[1] + ref.at(x - 1, 0)[2])
-                       << "lighter where the light is brighter";
+        if (x > 0)
+            EXPECT_GT(p[2] + p[1] + p[0], ref.at(x - 1, 0)[0] + ref.at(x - 1, 0)[1] + ref.at(x - 1, 0)[2])
+                << "lighter where the light is brighter";
     }
 }
 
@@ -485,12 +488,14 @@ GPU_TEST(WatercolorTransfer, LutImageEqualsTheSameRampInParams) {
         if (name == "pixels") texels = std::get<std::vector<double>>(v);
     ASSERT_EQ(texels.size(), 64u);
     std::vector<double> stops;
-    for (int i = 0; i < 8; ++i) stops.insert(stops.end(), {(i + 0.5) / 8, texels[4 * i], texels[4 * i + 1], texels[4 * i + 2]});
+    for (int i = 0; i < 8; ++i)
+        stops.insert(stops.end(), {(i + 0.5) / 8, texels[4 * i], texels[4 * i + 1], texels[4 * i + 2]});
     must(ramp.setParam("w", "ramp", stops));
     ImageF a = render(lut), b = render(ramp);
     ImageD ra = reference(lut), rb = reference(ramp);
     double refDiff = 0;
-    for (std::size_t i = 0; i < ra.pixels.size(); ++i) refDiff = std::max(refDiff, std::abs(ra.pixels[i] - rb.pixels[i]));
+    for (std::size_t i = 0; i < ra.pixels.size(); ++i)
+        refDiff = std::max(refDiff, std::abs(ra.pixels[i] - rb.pixels[i]));
     std::printf("LUT vs ramp: gpu max diff %.3g, reference max diff %.3g\n", maxDiff(a, b), refDiff);
     EXPECT_LT(refDiff, 1e-12);
     EXPECT_LT(maxDiff(a, b), 1e-6);

@@ -26,9 +26,9 @@ V3 mix(V3 a, V3 b, double t) { return a * (1.0 - t) + b * t; }
 
 struct Material {
     V3 albedo;
-    double specular = 0;   // Blinn-Phong weight
+    double specular = 0;  // Blinn-Phong weight
     double shininess = 1;
-    double mirror = 0;     // share of one reflected ray
+    double mirror = 0;  // share of one reflected ray
 };
 
 struct Sphere {
@@ -39,12 +39,12 @@ struct Sphere {
 
 // Colours are linear. The mirror sphere is dark so its reflection dominates.
 const std::array<Sphere, 6> kSpheres = {{
-    {{-2.3, 0.75, -0.6}, 0.75, {{0.80, 0.12, 0.10}, 0.05, 8, 0}},      // red matte
-    {{-0.7, 0.55, 1.0}, 0.55, {{0.10, 0.25, 0.85}, 0.60, 80, 0}},      // blue glossy plastic
-    {{0.8, 1.0, -1.0}, 1.0, {{0.12, 0.12, 0.13}, 0.80, 200, 0.75}},    // chrome mirror
-    {{2.5, 0.5, 0.7}, 0.5, {{0.15, 0.65, 0.20}, 0.25, 30, 0}},         // green satin
-    {{0.6, 0.35, 2.1}, 0.35, {{0.90, 0.70, 0.10}, 0.40, 50, 0}},       // yellow glossy
-    {{3.4, 0.85, -2.6}, 0.85, {{0.55, 0.20, 0.70}, 0.10, 12, 0}},      // purple matte
+    {{-2.3, 0.75, -0.6}, 0.75, {{0.80, 0.12, 0.10}, 0.05, 8, 0}},    // red matte
+    {{-0.7, 0.55, 1.0}, 0.55, {{0.10, 0.25, 0.85}, 0.60, 80, 0}},    // blue glossy plastic
+    {{0.8, 1.0, -1.0}, 1.0, {{0.12, 0.12, 0.13}, 0.80, 200, 0.75}},  // chrome mirror
+    {{2.5, 0.5, 0.7}, 0.5, {{0.15, 0.65, 0.20}, 0.25, 30, 0}},       // green satin
+    {{0.6, 0.35, 2.1}, 0.35, {{0.90, 0.70, 0.10}, 0.40, 50, 0}},     // yellow glossy
+    {{3.4, 0.85, -2.6}, 0.85, {{0.55, 0.20, 0.70}, 0.10, 12, 0}},    // purple matte
 }};
 
 const V3 kEye{0.0, 1.8, 7.0};

@@ -18,10 +18,10 @@
 
 namespace {
 
+using gouache::imagefile::FileFormat;
 using gouache::imagefile::ImageCodec;
 using gouache::imagefile::ImagePart;
 using gouache::imagefile::ImageReader;
-using gouache::imagefile::FileFormat;
 using gouache::imagefile::PixelType;
 using gouache::imagefile::sniffFormat;
 
@@ -162,8 +162,9 @@ public:
         // some (its IFF reader) corrupt the heap on a damaged file.
         const char* format = formatOf(path);
         if (!format) {
-            error = path + ": not a PNG, JPEG, TIFF or EXR file (Gouache reads no other formats: their decoders are "
-                           "not hardened against damaged files)";
+            error = path +
+                    ": not a PNG, JPEG, TIFF or EXR file (Gouache reads no other formats: their decoders are "
+                    "not hardened against damaged files)";
             return nullptr;
         }
         OIIO::ImageSpec config;

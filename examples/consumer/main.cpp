@@ -98,8 +98,11 @@ int main(int argc, char** argv) {
     for (std::size_t i = 1; i < rendered.size(); ++i) {
         double diff = 0;
         for (int y = 0; y < rendered[i].height; ++y)
-            for (int x = 0; x < rendered[i].width; ++x) diff += std::abs(rendered[i].at(x, y)[0] - rendered[i - 1].at(x, y)[0]);
-        if (diff == 0) return fail("animation", "frames " + std::to_string(i) + " and " + std::to_string(i + 1) + " are identical");
+            for (int x = 0; x < rendered[i].width; ++x)
+                diff += std::abs(rendered[i].at(x, y)[0] - rendered[i - 1].at(x, y)[0]);
+        if (diff == 0)
+            return fail("animation",
+                        "frames " + std::to_string(i) + " and " + std::to_string(i + 1) + " are identical");
     }
     std::printf("ok: %zu frames rendered and verified with Gouache %s\n", frames->size(), GOUACHE_VERSION);
     return 0;

@@ -93,29 +93,29 @@ void main() { o_color = texelFetch(u_in, ivec2(gl_FragCoord.xy), 0); }
 )";
 
 // The profile of nodes/brush/Dabs.h; dab = (centre x, centre y, radius, hardness).
-#define GOUACHE_DAB_ALPHA_GLSL                                  \
-    "float dabAlpha(vec2 p, vec4 dab) {\n"                      \
-    "    float x = length(p - dab.xy) / dab.z;\n"               \
-    "    if (x >= 1.0) return 0.0;\n"                           \
-    "    if (x <= dab.w) return 1.0;\n"                         \
-    "    float t = (1.0 - x) / (1.0 - dab.w);\n"                \
-    "    return t * t * (3.0 - 2.0 * t);\n"                     \
+#define GOUACHE_DAB_ALPHA_GLSL                    \
+    "float dabAlpha(vec2 p, vec4 dab) {\n"        \
+    "    float x = length(p - dab.xy) / dab.z;\n" \
+    "    if (x >= 1.0) return 0.0;\n"             \
+    "    if (x <= dab.w) return 1.0;\n"           \
+    "    float t = (1.0 - x) / (1.0 - dab.w);\n"  \
+    "    return t * t * (3.0 - 2.0 * t);\n"       \
     "}\n"
 
 // Bilinear with clamp-to-edge from four taps; q in pixel coordinates (centres at +0.5).
-#define GOUACHE_BILINEAR_GLSL                                                  \
-    "vec4 bilinearClamp(sampler2D s, vec2 q) {\n"                              \
-    "    ivec2 last = textureSize(s, 0) - 1;\n"                                \
-    "    vec2 t = clamp(q, vec2(-1e6), vec2(1e6)) - 0.5;\n"                    \
-    "    vec2 i0 = floor(t);\n"                                                \
-    "    vec2 f = t - i0;\n"                                                   \
-    "    ivec2 a = clamp(ivec2(i0), ivec2(0), last);\n"                        \
-    "    ivec2 b = clamp(ivec2(i0) + 1, ivec2(0), last);\n"                    \
-    "    vec4 c00 = texelFetch(s, ivec2(a.x, a.y), 0);\n"                      \
-    "    vec4 c10 = texelFetch(s, ivec2(b.x, a.y), 0);\n"                      \
-    "    vec4 c01 = texelFetch(s, ivec2(a.x, b.y), 0);\n"                      \
-    "    vec4 c11 = texelFetch(s, ivec2(b.x, b.y), 0);\n"                      \
-    "    return mix(mix(c00, c10, f.x), mix(c01, c11, f.x), f.y);\n"          \
+#define GOUACHE_BILINEAR_GLSL                                        \
+    "vec4 bilinearClamp(sampler2D s, vec2 q) {\n"                    \
+    "    ivec2 last = textureSize(s, 0) - 1;\n"                      \
+    "    vec2 t = clamp(q, vec2(-1e6), vec2(1e6)) - 0.5;\n"          \
+    "    vec2 i0 = floor(t);\n"                                      \
+    "    vec2 f = t - i0;\n"                                         \
+    "    ivec2 a = clamp(ivec2(i0), ivec2(0), last);\n"              \
+    "    ivec2 b = clamp(ivec2(i0) + 1, ivec2(0), last);\n"          \
+    "    vec4 c00 = texelFetch(s, ivec2(a.x, a.y), 0);\n"            \
+    "    vec4 c10 = texelFetch(s, ivec2(b.x, a.y), 0);\n"            \
+    "    vec4 c01 = texelFetch(s, ivec2(a.x, b.y), 0);\n"            \
+    "    vec4 c11 = texelFetch(s, ivec2(b.x, b.y), 0);\n"            \
+    "    return mix(mix(c00, c10, f.x), mix(c01, c11, f.x), f.y);\n" \
     "}\n"
 
 const char* kPaintDabShader =
@@ -127,7 +127,7 @@ const char* kCloneDabShader =
     "uniform sampler2D u_img;\n"
     "flat in vec4 v_inst1;  // centre x, y, radius, hardness\n"
     "flat in vec4 v_inst2;  // offset x, y (source - destination), dab alpha\n" GOUACHE_DAB_ALPHA_GLSL
-    GOUACHE_BILINEAR_GLSL
+        GOUACHE_BILINEAR_GLSL
     "void main() {\n"
     "    vec2 p = gl_FragCoord.xy;\n"
     "    float a = v_inst2.z * dabAlpha(p, v_inst1);\n"
@@ -204,8 +204,7 @@ std::array<double, 4> dabExtra(const Dab& d, const Stroke& s, StrokeKind kind, c
             auto o = cloneOffset(s, p);
             return {o[0], o[1], d.alpha, 0};
         }
-        case StrokeKind::Liquefy:
-            return {d.motionX * s.strength * d.alpha, d.motionY * s.strength * d.alpha, 0, 0};
+        case StrokeKind::Liquefy: return {d.motionX * s.strength * d.alpha, d.motionY * s.strength * d.alpha, 0, 0};
     }
     return {0, 0, 0, 0};
 }
@@ -220,8 +219,8 @@ gpu::QuadInstances instances(const Work& w, std::size_t begin, std::size_t end, 
         const Dab& d = w.dabs[i];
         const PixelRect r = brush::dabRect(d, image);
         const auto extra = dabExtra(d, w.strokes[std::size_t(d.stroke)], kind, p);
-        const double v[kStride] = {double(r.x0), double(r.y0), double(r.x1), double(r.y1), d.x, d.y, d.radius,
-                                   d.hardness, extra[0], extra[1], extra[2], extra[3]};
+        const double v[kStride] = {double(r.x0), double(r.y0), double(r.x1), double(r.y1), d.x,      d.y,
+                                   d.radius,     d.hardness,   extra[0],     extra[1],     extra[2], extra[3]};
         for (double x : v) q.data.push_back(float(x));
     }
     return q;
@@ -271,9 +270,8 @@ std::string strokesDescription(StrokeKind kind) {
 }
 
 ParamSpec strokesParam(StrokeKind kind) {
-    return jsonParam("strokes", "[]", strokesDescription(kind), [kind](const ParamValue& v) {
-        return brush::checkStrokes(std::get<JsonText>(v).text, kind);
-    });
+    return jsonParam("strokes", "[]", strokesDescription(kind),
+                     [kind](const ParamValue& v) { return brush::checkStrokes(std::get<JsonText>(v).text, kind); });
 }
 
 NodeType baseType(const char* name, StrokeKind kind, const char* description) {
@@ -491,8 +489,9 @@ void registerLiquefy(NodeRegistry& registry) {
     t.toleranceFor = [](const ParamSet& ps) {
         return NodeType::Tolerance{4e-5, 3e-3 * std::max(1.0, std::abs(ps.getFloat("scale")) / 50.0)};
     };
-    t.toleranceNote = "float: for sampling positions up to 1000 px from the origin; beyond, in proportion to the "
-                      "distance; half: times max(1, |scale| / 50)";
+    t.toleranceNote =
+        "float: for sampling positions up to 1000 px from the origin; beyond, in proportion to the "
+        "distance; half: times max(1, |scale| / 50)";
     // Regions: the warp may fetch from anywhere the offsets reach: the whole input.
     t.inputRegion = [](const SizeContext& c, const Rect&, int) { return Rect::of(*c.inputs[0]); };
     t.scratchSizes = [](const SizeContext& c) { return std::vector<ScratchTexture>{{*c.inputs[0], {}}}; };

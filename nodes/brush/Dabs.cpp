@@ -51,7 +51,8 @@ Result<Stroke> parseStroke(const json& s, const std::string& p, StrokeKind kind)
             if (!v.is_string()) return Error(ErrorKind::InvalidGraph, at(kp, "expected a string, found " + v.dump()));
         } else if (key == "points") {
             if (!v.is_array() || v.empty())
-                return Error(ErrorKind::InvalidGraph, at(kp, "expected a non-empty array of [x, y] or [x, y, pressure]"));
+                return Error(ErrorKind::InvalidGraph,
+                             at(kp, "expected a non-empty array of [x, y] or [x, y, pressure]"));
             for (std::size_t i = 0; i < v.size(); ++i) {
                 const json& q = v[i];
                 const std::string qp = child(kp, i);
@@ -99,7 +100,8 @@ Result<Stroke> parseStroke(const json& s, const std::string& p, StrokeKind kind)
                              at(kp, "expected one of \"none\", \"radius\", \"opacity\", \"both\", found " + v.dump()));
         } else if (key == "color" && kind == StrokeKind::Paint) {
             if (!v.is_array() || v.size() != 4)
-                return Error(ErrorKind::InvalidGraph, at(kp, "expected [r, g, b, a] (straight colour), found " + v.dump()));
+                return Error(ErrorKind::InvalidGraph,
+                             at(kp, "expected [r, g, b, a] (straight colour), found " + v.dump()));
             for (std::size_t i = 0; i < 4; ++i) {
                 auto c = number(v[i], child(kp, i), 0, i == 3 ? 1 : 1e4);
                 if (!c.ok()) return c.error();
@@ -107,7 +109,8 @@ Result<Stroke> parseStroke(const json& s, const std::string& p, StrokeKind kind)
             }
         } else if (key == "offset" && kind == StrokeKind::Clone) {
             if (!v.is_array() || v.size() != 2)
-                return Error(ErrorKind::InvalidGraph, at(kp, "expected [dx, dy] (source − destination), found " + v.dump()));
+                return Error(ErrorKind::InvalidGraph,
+                             at(kp, "expected [dx, dy] (source − destination), found " + v.dump()));
             std::array<double, 2> o{};
             for (std::size_t i = 0; i < 2; ++i) {
                 auto c = number(v[i], child(kp, i), -kCoordinateLimit, kCoordinateLimit);
@@ -120,9 +123,13 @@ Result<Stroke> parseStroke(const json& s, const std::string& p, StrokeKind kind)
             if (!r.ok()) return r.error();
             st.strength = *r;
         } else {
-            const char* extra = kind == StrokeKind::Paint ? ", color" : kind == StrokeKind::Clone ? ", offset" : ", strength";
-            return Error(ErrorKind::InvalidGraph, at(kp, "unknown stroke key (expected points, radius, spacing, opacity, "
-                                                       "hardness, pressure" + std::string(extra) + ", comment)"));
+            const char* extra = kind == StrokeKind::Paint   ? ", color"
+                                : kind == StrokeKind::Clone ? ", offset"
+                                                            : ", strength";
+            return Error(ErrorKind::InvalidGraph, at(kp,
+                                                     "unknown stroke key (expected points, radius, spacing, opacity, "
+                                                     "hardness, pressure" +
+                                                         std::string(extra) + ", comment)"));
         }
     }
     if (st.points.empty()) return Error(ErrorKind::InvalidGraph, at(p, "a stroke needs \"points\""));
@@ -196,7 +203,7 @@ std::vector<Dab> placeDabs(const Stroke& s, int strokeIndex) {
     }
     dabs.push_back(make(s.points[0].x, s.points[0].y, s.points[0].pressure, firstDirX, firstDirY));
     if (!(step > 0)) return dabs;  // radius 0: the lone first dab, which draws nothing
-    double carry = step;  // path length from the segment start to the next dab, in (0, step]
+    double carry = step;           // path length from the segment start to the next dab, in (0, step]
     for (std::size_t i = 1; i < s.points.size(); ++i) {
         const StrokePoint& a = s.points[i - 1];
         const StrokePoint& b = s.points[i];
@@ -207,8 +214,8 @@ std::vector<Dab> placeDabs(const Stroke& s, int strokeIndex) {
         std::size_t k = 0;
         for (double t = carry; t <= len; t = carry + double(++k) * step) {
             const double f = t / len;
-            dabs.push_back(make(a.x + dx * f, a.y + dy * f, a.pressure + (b.pressure - a.pressure) * f, dx / len,
-                                dy / len));
+            dabs.push_back(
+                make(a.x + dx * f, a.y + dy * f, a.pressure + (b.pressure - a.pressure) * f, dx / len, dy / len));
             if (dabs.size() > kMaxDabsPerNode) return dabs;  // the check reports it
         }
         carry = carry + double(k) * step - len;

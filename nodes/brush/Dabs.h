@@ -47,18 +47,18 @@ struct Stroke {
     double opacity = 1;
     double hardness = 0.5;
     PressureMode pressure = PressureMode::Both;
-    std::array<double, 4> color{1, 1, 1, 1};        // Paint: straight (un-premultiplied) RGBA
-    std::optional<std::array<double, 2>> offset;    // Clone: source − destination, pixels
-    double strength = 1;                            // Liquefy: drag per unit of path length
+    std::array<double, 4> color{1, 1, 1, 1};      // Paint: straight (un-premultiplied) RGBA
+    std::optional<std::array<double, 2>> offset;  // Clone: source − destination, pixels
+    double strength = 1;                          // Liquefy: drag per unit of path length
 };
 
 struct Dab {
     double x = 0, y = 0;
-    double radius = 0;    // after pressure
-    double alpha = 0;     // opacity after pressure
+    double radius = 0;  // after pressure
+    double alpha = 0;   // opacity after pressure
     double hardness = 0;
     double motionX = 0, motionY = 0;  // unit segment direction × step (0 for a lone dab)
-    int stroke = 0;       // index of its stroke
+    int stroke = 0;                   // index of its stroke
 };
 
 // Limits that keep a node's work bounded; the `check` reports strokes beyond them.

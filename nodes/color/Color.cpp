@@ -114,15 +114,17 @@ void addPowerNode(NodeRegistry& registry, bool perChannel) {
     t.inputs = {{"in", false, "premultiplied RGBA"}};
     if (perChannel) {
         t.name = "gamma";
-        t.description = "Per-channel power curve out = c^gamma (or c^(1/gamma)) on un-premultiplied colour, sign "
-                        "mirrored (output has the input's size).";
+        t.description =
+            "Per-channel power curve out = c^gamma (or c^(1/gamma)) on un-premultiplied colour, sign "
+            "mirrored (output has the input's size).";
         t.params = {vec3Param("gamma", {2.2, 2.2, 2.2}, 0.05, 20.0, "exponent per channel (R, G, B)"),
                     boolParam("invert", false, "use 1/gamma: encode for a display of that gamma"),
                     boolParam("premultiplied", true, kPremultipliedHelp)};
     } else {
         t.name = "degamma";
-        t.description = "De-gamma out = c^gamma (2.2: display-encoded to linear) on un-premultiplied colour, sign "
-                        "mirrored (output has the input's size).";
+        t.description =
+            "De-gamma out = c^gamma (2.2: display-encoded to linear) on un-premultiplied colour, sign "
+            "mirrored (output has the input's size).";
         t.params = {floatParam("gamma", 2.2, 0.05, 20.0, "the encoding's gamma (the exponent applied)"),
                     boolParam("premultiplied", true, kPremultipliedHelp)};
     }
@@ -143,12 +145,13 @@ void addPowerNode(NodeRegistry& registry, bool perChannel) {
         }
         return e;
     };
-    fusion::usePixelFunction(t, PixelFunction::of(kGammaShader, [exponents](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
-                                     auto e = exponents(p);
-                                     return std::vector<gpu::Uniform>{
-                                         gpu::Uniform::vec3("u_$exponent", e[0], e[1], e[2]),
-                                         gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
-                                 }));
+    fusion::usePixelFunction(t, PixelFunction::of(kGammaShader, [exponents](const ParamSet& p, const GraphSettings&,
+                                                                            const std::vector<bool>&) {
+                                 auto e = exponents(p);
+                                 return std::vector<gpu::Uniform>{
+                                     gpu::Uniform::vec3("u_$exponent", e[0], e[1], e[2]),
+                                     gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
+                             }));
     t.cpu = [exponents](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         auto e = exponents(c.params);
         return std::vector<ImageD>{mapColour(*c.inputs[0], c.params.getBool("premultiplied"),
@@ -161,8 +164,9 @@ void addSrgbNode(NodeRegistry& registry) {
     NodeType t;
     t.name = "srgb";
     t.family = "color";
-    t.description = "Exact piecewise IEC 61966-2-1 sRGB curve, to linear or to sRGB, on un-premultiplied colour "
-                    "(output has the input's size).";
+    t.description =
+        "Exact piecewise IEC 61966-2-1 sRGB curve, to linear or to sRGB, on un-premultiplied colour "
+        "(output has the input's size).";
     t.inputs = {{"in", false, "premultiplied RGBA"}};
     t.params = {enumParam("direction", "to-linear", {"to-linear", "to-srgb"},
                           "to-linear: decode sRGB-encoded values; to-srgb: encode linear values"),
@@ -172,11 +176,12 @@ void addSrgbNode(NodeRegistry& registry) {
     // 2.4 of the power segment times the ~2^-10 error of c/α in half, plus the output rounding).
     t.toleranceFloat = 2e-6;
     t.toleranceHalf = 4e-3;
-    fusion::usePixelFunction(t, PixelFunction::of(kSrgbShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
-                                     return std::vector<gpu::Uniform>{
-                                         gpu::Uniform::integer("u_$toLinear", p.getString("direction") == "to-linear"),
-                                         gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
-                                 }));
+    fusion::usePixelFunction(
+        t, PixelFunction::of(kSrgbShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
+            return std::vector<gpu::Uniform>{
+                gpu::Uniform::integer("u_$toLinear", p.getString("direction") == "to-linear"),
+                gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
+        }));
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const bool toLinear = c.params.getString("direction") == "to-linear";
         return std::vector<ImageD>{mapColour(*c.inputs[0], c.params.getBool("premultiplied"), [&](double v, int) {
@@ -190,8 +195,9 @@ void addInvertNode(NodeRegistry& registry) {
     NodeType t;
     t.name = "invert";
     t.family = "color";
-    t.description = "The colour's complement under its alpha, alpha kept: alpha − c on premultiplied colour (1 − c "
-                    "on the stored values with premultiplied off); output has the input's size.";
+    t.description =
+        "The colour's complement under its alpha, alpha kept: alpha − c on premultiplied colour (1 − c "
+        "on the stored values with premultiplied off); output has the input's size.";
     t.inputs = {{"in", false, "premultiplied RGBA"}};
     t.params = {boolParam("premultiplied", true,
                           "input is premultiplied: alpha − c, the straight colour's 1 − c/alpha re-premultiplied "
@@ -200,15 +206,17 @@ void addInvertNode(NodeRegistry& registry) {
     // one half ulp, 2^-11) plus the inputs' own rounding to half on upload (2^-12 each).
     t.toleranceFloat = 1e-7;
     t.toleranceHalf = 1.5e-3;
-    fusion::usePixelFunction(t, PixelFunction::of(kInvertShader, [](const ParamSet& p, const GraphSettings&,
-                                                                    const std::vector<bool>&) {
-        return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
-    }));
+    fusion::usePixelFunction(
+        t, PixelFunction::of(kInvertShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
+            return std::vector<gpu::Uniform>{
+                gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
+        }));
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const bool premultiplied = c.params.getBool("premultiplied");
         ImageD out = *c.inputs[0];
         for (std::size_t i = 0; i < out.pixels.size(); i += 4)
-            for (std::size_t k = 0; k < 3; ++k) out.pixels[i + k] = (premultiplied ? out.pixels[i + 3] : 1.0) - out.pixels[i + k];
+            for (std::size_t k = 0; k < 3; ++k)
+                out.pixels[i + k] = (premultiplied ? out.pixels[i + 3] : 1.0) - out.pixels[i + k];
         return std::vector<ImageD>{std::move(out)};
     };
     registry.add(std::move(t));

@@ -134,7 +134,8 @@ void registerGradeNode(NodeRegistry& registry) {
             if (white[k] == black[k])
                 return Error(ErrorKind::InvalidGraph, "params whitepoint and blackpoint are both " +
                                                           std::to_string(white[k]) + " in channel " + kChannel[k] +
-                                                          ": they must differ in every channel").about("whitepoint");
+                                                          ": they must differ in every channel")
+                    .about("whitepoint");
         return std::vector<Size>{c.inputs[0].value()};
     };
     // The identity grade (the defaults) folds onto its input: no pass, and the plan says so.
@@ -145,18 +146,18 @@ void registerGradeNode(NodeRegistry& registry) {
         if (g.power || c.params.getBool("clamp_black") || c.params.getBool("clamp_white")) return std::nullopt;
         return 0;
     };
-    fusion::usePixelFunction(t, PixelFunction::of(kGradeShader,
-            [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
-                const GradeCoefficients g = coefficientsOf(p);
-                return std::vector<gpu::Uniform>{
-                    gpu::Uniform::vec3("u_$a", g.a[0], g.a[1], g.a[2]),
-                    gpu::Uniform::vec3("u_$b", g.b[0], g.b[1], g.b[2]),
-                    gpu::Uniform::vec3("u_$exponent", g.exponent[0], g.exponent[1], g.exponent[2]),
-                    gpu::Uniform::integer("u_$power", g.power ? 1 : 0),
-                    gpu::Uniform::integer("u_$clampBlack", p.getBool("clamp_black") ? 1 : 0),
-                    gpu::Uniform::integer("u_$clampWhite", p.getBool("clamp_white") ? 1 : 0),
-                    gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
-            }));
+    fusion::usePixelFunction(
+        t, PixelFunction::of(kGradeShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
+            const GradeCoefficients g = coefficientsOf(p);
+            return std::vector<gpu::Uniform>{
+                gpu::Uniform::vec3("u_$a", g.a[0], g.a[1], g.a[2]),
+                gpu::Uniform::vec3("u_$b", g.b[0], g.b[1], g.b[2]),
+                gpu::Uniform::vec3("u_$exponent", g.exponent[0], g.exponent[1], g.exponent[2]),
+                gpu::Uniform::integer("u_$power", g.power ? 1 : 0),
+                gpu::Uniform::integer("u_$clampBlack", p.getBool("clamp_black") ? 1 : 0),
+                gpu::Uniform::integer("u_$clampWhite", p.getBool("clamp_white") ? 1 : 0),
+                gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
+        }));
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const GradeCoefficients g = coefficientsOf(c.params);
         const bool premultiplied = c.params.getBool("premultiplied");

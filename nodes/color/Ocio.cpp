@@ -73,7 +73,7 @@ struct OcioState {
     std::map<std::string, CachedConfig> configs;  // by resolved path
     std::map<std::string, FileStamp> lutStamps;   // file-mode LUTs seen so far
     OCIO::ConstConfigRcPtr raw;
-    std::map<std::string, int> lutCounts;          // ocioLutCount, by processor cache ID
+    std::map<std::string, int> lutCounts;  // ocioLutCount, by processor cache ID
 
     // OCIO keeps LUT files (and processors) cached by path: after an edit on disk, start afresh.
     void forgetEverythingLocked() {
@@ -85,8 +85,8 @@ struct OcioState {
 OcioState g_ocio;
 
 struct ConfigChoice {
-    std::string path;  // empty: none given
-    std::string from;  // "param 'config'" or "$OCIO"
+    std::string path;              // empty: none given
+    std::string from;              // "param 'config'" or "$OCIO"
     std::optional<Error> refused;  // by the sandbox (core/PathPolicy.h): never opened
 };
 
@@ -150,7 +150,8 @@ std::vector<std::pair<std::string, std::string>> filesOfConfig(const OCIO::Const
         const char* name = cfg->getViewTransformNameByIndex(i);
         if (auto vt = cfg->getViewTransform(name)) {
             walk(vt->getTransform(OCIO::VIEWTRANSFORM_DIR_TO_REFERENCE), std::string("view transform '") + name + "'");
-            walk(vt->getTransform(OCIO::VIEWTRANSFORM_DIR_FROM_REFERENCE), std::string("view transform '") + name + "'");
+            walk(vt->getTransform(OCIO::VIEWTRANSFORM_DIR_FROM_REFERENCE),
+                 std::string("view transform '") + name + "'");
         }
     }
     for (int i = 0; i < cfg->getNumNamedTransforms(OCIO::NAMEDTRANSFORM_ALL); ++i) {
@@ -169,7 +170,8 @@ Status checkConfigFiles(const OCIO::ConstConfigRcPtr& cfg, const ConfigChoice& c
     if (!settings.paths || choice.from == "$OCIO" || settings.paths->namedByOperator(choice.path)) return {};
     for (const auto& [file, owner] : filesOfConfig(cfg))
         if (auto why = settings.paths->refuseRead(file)) {
-            Error e(ErrorKind::Forbidden, "config '" + choice.path + "' (" + owner + ") reads a LUT file outside the sandbox: " + *why);
+            Error e(ErrorKind::Forbidden,
+                    "config '" + choice.path + "' (" + owner + ") reads a LUT file outside the sandbox: " + *why);
             if (choice.from == "param 'config'") return std::move(e).about("config");
             e.message = "/settings/ocio_config: " + e.message;
             return e;
@@ -227,18 +229,22 @@ OCIO::Interpolation interpolationOf(const ParamSet& ps) {
 // Validates the params against the config and builds the processor; errors name the param and
 // list what the config offers.
 Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphSettings& settings,
-                                               const std::string& baseDir) {
+                                                const std::string& baseDir) {
     const std::string& mode = ps.getString("mode");
     const ConfigChoice choice = chooseConfig(ps, settings, baseDir);
     if (choice.refused) return *choice.refused;
     try {
         if (mode == "file") {
             const std::string& param = ps.getString("file");
-            if (param.empty()) return Error(ErrorKind::InvalidGraph, "param 'file' is empty: name a LUT file (.cube, .spi3d, ...)").about("file");
+            if (param.empty())
+                return Error(ErrorKind::InvalidGraph, "param 'file' is empty: name a LUT file (.cube, .spi3d, ...)")
+                    .about("file");
             const std::string path = resolvePath(baseDir, param);
             GOUACHE_TRY(allowedToRead(settings, path, "file"));
             FileStamp st = stampOf(path);
-            if (!st.exists) return Error(ErrorKind::Input, "param 'file': '" + path + "' does not exist or is not a file").about("file");
+            if (!st.exists)
+                return Error(ErrorKind::Input, "param 'file': '" + path + "' does not exist or is not a file")
+                    .about("file");
             {
                 std::lock_guard lock(g_ocio.mutex);
                 auto it = g_ocio.lutStamps.find(path);
@@ -266,8 +272,10 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
         }
 
         if (choice.path.empty())
-            return Error(ErrorKind::Input, "no OCIO config: param 'config' and the graph setting 'ocio_config' are empty and $OCIO is not set (mode '" +
-                                               mode + "' needs a config)");
+            return Error(ErrorKind::Input,
+                         "no OCIO config: param 'config' and the graph setting 'ocio_config' are empty and $OCIO is "
+                         "not set (mode '" +
+                             mode + "' needs a config)");
         auto c = loadConfig(choice);
         if (!c.ok()) return c.error();
         const OCIO::ConstConfigRcPtr& cfg = *c;
@@ -290,16 +298,20 @@ Result<OCIO::ConstProcessorRcPtr> makeProcessor(const ParamSet& ps, const GraphS
             std::string display = ps.getString("display");
             if (display.empty()) display = cfg->getDefaultDisplay();
             if (std::find(displays.begin(), displays.end(), display) == displays.end())
-                return Error(ErrorKind::InvalidGraph, "param 'display': '" + display + "' is not a display of config '" +
-                                                          choice.path + "'; it has " + listOf(displays)).about("display");
+                return Error(ErrorKind::InvalidGraph, "param 'display': '" + display +
+                                                          "' is not a display of config '" + choice.path +
+                                                          "'; it has " + listOf(displays))
+                    .about("display");
             std::vector<std::string> views;
-            for (int i = 0; i < cfg->getNumViews(display.c_str()); ++i) views.emplace_back(cfg->getView(display.c_str(), i));
+            for (int i = 0; i < cfg->getNumViews(display.c_str()); ++i)
+                views.emplace_back(cfg->getView(display.c_str(), i));
             std::string view = ps.getString("view");
             if (view.empty()) view = cfg->getDefaultView(display.c_str());
             if (std::find(views.begin(), views.end(), view) == views.end())
                 return Error(ErrorKind::InvalidGraph, "param 'view': '" + view + "' is not a view of display '" +
                                                           display + "' in config '" + choice.path + "'; it has " +
-                                                          listOf(views)).about("view");
+                                                          listOf(views))
+                    .about("view");
             auto t = OCIO::DisplayViewTransform::Create();
             t->setSrc(src.c_str());
             t->setDisplay(display.c_str());
@@ -383,7 +395,7 @@ Result<PixelCode> ocioPixelCode(const OCIO::ConstProcessorRcPtr& processor, bool
             // Tetrahedral interpolation is done in OCIO's shader from fetches at texel centres:
             // nearest filtering makes those fetches exact whatever the GPU's filter precision.
             lut.filter = interp == OCIO::INTERP_NEAREST || interp == OCIO::INTERP_TETRAHEDRAL ? gpu::Filter::Nearest
-                                                                                                : gpu::Filter::Linear;
+                                                                                              : gpu::Filter::Linear;
             prog.luts.push_back(std::move(lut));
         }
         // Dynamic properties become uniforms; their current values are what the CPU uses too.
@@ -392,7 +404,9 @@ Result<PixelCode> ocioPixelCode(const OCIO::ConstProcessorRcPtr& processor, bool
             const std::string name = desc->getUniform(i, u);
             switch (u.m_type) {
                 case OCIO::UNIFORM_DOUBLE: prog.uniforms.push_back(gpu::Uniform::scalar(name, u.m_getDouble())); break;
-                case OCIO::UNIFORM_BOOL: prog.uniforms.push_back(gpu::Uniform::integer(name, u.m_getBool() ? 1 : 0)); break;
+                case OCIO::UNIFORM_BOOL:
+                    prog.uniforms.push_back(gpu::Uniform::integer(name, u.m_getBool() ? 1 : 0));
+                    break;
                 case OCIO::UNIFORM_FLOAT3: {
                     const OCIO::Float3& v = u.m_getFloat3();
                     prog.uniforms.push_back(gpu::Uniform::vec3(name, v[0], v[1], v[2]));
@@ -511,16 +525,19 @@ void registerOcioNode(NodeRegistry& registry) {
         enumParam("mode", "colorspace", {"colorspace", "display", "file"},
                   "colorspace: src -> dst; display: src -> (display, view); file: apply the LUT file `file`"),
         pathParam("config", "",
-                  "OCIO config file; empty: the graph setting ocio_config, else $OCIO. Relative paths resolve against the graph's folder. colorspace and "
+                  "OCIO config file; empty: the graph setting ocio_config, else $OCIO. Relative paths resolve against "
+                  "the graph's folder. colorspace and "
                   "display modes need a config; file mode uses OCIO's raw config when there is none"),
         stringParam("src", "scene_linear", "colorspace/display modes: the input colour space (a name or a role)"),
         stringParam("dst", "", "colorspace mode: the output colour space (a name or a role)"),
         stringParam("display", "", "display mode: the display; empty: the config's default display"),
         stringParam("view", "", "display mode: the view; empty: the display's default view"),
-        pathParam("file", "", "file mode: the LUT file (.cube, .spi3d, .spi1d, .clf, ...), relative to the graph's folder"),
-        enumParam("interpolation", "best", {"best", "linear", "tetrahedral", "nearest"},
-                  "file mode: LUT interpolation (best: tetrahedral for 3-D LUTs, linear for 1-D; OCIO treats nearest as "
-                  "linear for 3-D LUTs)"),
+        pathParam("file", "",
+                  "file mode: the LUT file (.cube, .spi3d, .spi1d, .clf, ...), relative to the graph's folder"),
+        enumParam(
+            "interpolation", "best", {"best", "linear", "tetrahedral", "nearest"},
+            "file mode: LUT interpolation (best: tetrahedral for 3-D LUTs, linear for 1-D; OCIO treats nearest as "
+            "linear for 3-D LUTs)"),
         enumParam("direction", "forward", {"forward", "inverse"}, "apply the transform or its inverse"),
         boolParam("premultiplied", true,
                   "un-premultiply (alpha > 0) before and re-premultiply after; alpha <= 0 passes unchanged. Off: "

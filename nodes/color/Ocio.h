@@ -40,7 +40,7 @@ int ocioLutCount(const OCIO::ConstProcessorRcPtr& processor);
 // processor and writes o_color.
 struct OcioGpuProgram {
     std::string fragmentSource;
-    std::string input;                    // the sampler to bind the input texture to
+    std::string input;  // the sampler to bind the input texture to
     std::vector<gpu::Uniform> uniforms;
     std::vector<gpu::LutTexture> luts;
 };

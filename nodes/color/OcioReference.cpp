@@ -48,7 +48,8 @@ bool matrixOp(const OCIO::MatrixTransform& t, Op& op) {
             const Rgb u = {v[0] - off[0], v[1] - off[1], v[2] - off[2]};
             Rgb o{};
             for (int r = 0; r < 3; ++r)
-                o[std::size_t(r)] = inv[std::size_t(r * 3)] * u[0] + inv[std::size_t(r * 3 + 1)] * u[1] + inv[std::size_t(r * 3 + 2)] * u[2];
+                o[std::size_t(r)] = inv[std::size_t(r * 3)] * u[0] + inv[std::size_t(r * 3 + 1)] * u[1] +
+                                    inv[std::size_t(r * 3 + 2)] * u[2];
             return o;
         };
         return true;
@@ -56,7 +57,8 @@ bool matrixOp(const OCIO::MatrixTransform& t, Op& op) {
     op = [m, off](const Rgb& v) {
         Rgb o{};
         for (int r = 0; r < 3; ++r)
-            o[std::size_t(r)] = m[std::size_t(r * 4)] * v[0] + m[std::size_t(r * 4 + 1)] * v[1] + m[std::size_t(r * 4 + 2)] * v[2] + off[std::size_t(r)];
+            o[std::size_t(r)] = m[std::size_t(r * 4)] * v[0] + m[std::size_t(r * 4 + 1)] * v[1] +
+                                m[std::size_t(r * 4 + 2)] * v[2] + off[std::size_t(r)];
         return o;
     };
     return true;
@@ -211,18 +213,24 @@ bool lut3dOp(const OCIO::Lut3DTransform& t, Op& op) {
                 o[k] = c0 * (1 - fb) + c1 * fb;
             } else if (fr > fg) {
                 if (fg > fb)
-                    o[k] = (1 - fr) * c(0, 0, 0)[k] + (fr - fg) * c(1, 0, 0)[k] + (fg - fb) * c(1, 1, 0)[k] + fb * c(1, 1, 1)[k];
+                    o[k] = (1 - fr) * c(0, 0, 0)[k] + (fr - fg) * c(1, 0, 0)[k] + (fg - fb) * c(1, 1, 0)[k] +
+                           fb * c(1, 1, 1)[k];
                 else if (fr > fb)
-                    o[k] = (1 - fr) * c(0, 0, 0)[k] + (fr - fb) * c(1, 0, 0)[k] + (fb - fg) * c(1, 0, 1)[k] + fg * c(1, 1, 1)[k];
+                    o[k] = (1 - fr) * c(0, 0, 0)[k] + (fr - fb) * c(1, 0, 0)[k] + (fb - fg) * c(1, 0, 1)[k] +
+                           fg * c(1, 1, 1)[k];
                 else
-                    o[k] = (1 - fb) * c(0, 0, 0)[k] + (fb - fr) * c(0, 0, 1)[k] + (fr - fg) * c(1, 0, 1)[k] + fg * c(1, 1, 1)[k];
+                    o[k] = (1 - fb) * c(0, 0, 0)[k] + (fb - fr) * c(0, 0, 1)[k] + (fr - fg) * c(1, 0, 1)[k] +
+                           fg * c(1, 1, 1)[k];
             } else {
                 if (fb > fg)
-                    o[k] = (1 - fb) * c(0, 0, 0)[k] + (fb - fg) * c(0, 0, 1)[k] + (fg - fr) * c(0, 1, 1)[k] + fr * c(1, 1, 1)[k];
+                    o[k] = (1 - fb) * c(0, 0, 0)[k] + (fb - fg) * c(0, 0, 1)[k] + (fg - fr) * c(0, 1, 1)[k] +
+                           fr * c(1, 1, 1)[k];
                 else if (fb > fr)
-                    o[k] = (1 - fg) * c(0, 0, 0)[k] + (fg - fb) * c(0, 1, 0)[k] + (fb - fr) * c(0, 1, 1)[k] + fr * c(1, 1, 1)[k];
+                    o[k] = (1 - fg) * c(0, 0, 0)[k] + (fg - fb) * c(0, 1, 0)[k] + (fb - fr) * c(0, 1, 1)[k] +
+                           fr * c(1, 1, 1)[k];
                 else
-                    o[k] = (1 - fg) * c(0, 0, 0)[k] + (fg - fr) * c(0, 1, 0)[k] + (fr - fb) * c(1, 1, 0)[k] + fb * c(1, 1, 1)[k];
+                    o[k] = (1 - fg) * c(0, 0, 0)[k] + (fg - fr) * c(0, 1, 0)[k] + (fr - fb) * c(1, 1, 0)[k] +
+                           fb * c(1, 1, 1)[k];
             }
         }
         return o;
@@ -238,7 +246,8 @@ bool referenceOps(const OCIO::ConstProcessorRcPtr& processor, std::vector<Op>& o
         Op op;
         bool ok = false;
         if (auto m = OCIO::DynamicPtrCast<const OCIO::MatrixTransform>(t)) ok = matrixOp(*m, op);
-        else if (auto e = OCIO::DynamicPtrCast<const OCIO::ExponentWithLinearTransform>(t)) ok = exponentWithLinearOp(*e, op);
+        else if (auto e = OCIO::DynamicPtrCast<const OCIO::ExponentWithLinearTransform>(t))
+            ok = exponentWithLinearOp(*e, op);
         else if (auto x = OCIO::DynamicPtrCast<const OCIO::ExponentTransform>(t)) ok = exponentOp(*x, op);
         else if (auto r = OCIO::DynamicPtrCast<const OCIO::RangeTransform>(t)) ok = rangeOp(*r, op);
         else if (auto l1 = OCIO::DynamicPtrCast<const OCIO::Lut1DTransform>(t)) ok = lut1dOp(*l1, op);

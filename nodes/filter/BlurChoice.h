@@ -8,14 +8,15 @@
 namespace gouache::filter {
 
 struct BlurChoiceRow {
-    const char* format;     // "float" | "half"
+    const char* format;  // "float" | "half"
     double sigma;
     const char* algorithm;  // exact | linear | box3 | recursive | pyramid
     double maxAbsError;
     double gpuMsPerMegapixel;
 };
 
-// Measured on: EGL surfaceless platform | llvmpipe (LLVM 15.0.6, 256 bits) | OpenGL 4.5 (Core Profile) Mesa 22.3.6; sizes 512², 2048², 5 timed runs each.
+// Measured on: EGL surfaceless platform | llvmpipe (LLVM 15.0.6, 256 bits) | OpenGL 4.5 (Core Profile) Mesa 22.3.6;
+// sizes 512², 2048², 5 timed runs each.
 inline constexpr BlurChoiceRow kBlurChoiceRows[] = {
     {"float", 0.5, "box3", 0.343, 213},
     {"float", 0.5, "exact", 1.69e-07, 212.4},

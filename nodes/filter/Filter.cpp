@@ -12,8 +12,8 @@
 #include <vector>
 
 #include "nodes/Nodes.h"
-#include "nodes/filter/Kernels.h"
 #include "nodes/filter/GaussPasses.h"
+#include "nodes/filter/Kernels.h"
 
 namespace gouache {
 
@@ -25,7 +25,6 @@ using filter::Kernel2D;
 
 // ---------------------------------------------------------------------------------------------
 // GLSL building blocks.
-
 
 std::string withFetch(Boundary b, const char* body) { return boundaryFetchGlsl(b) + body; }
 
@@ -39,7 +38,8 @@ constexpr int kMaxTaps1D = 2 * filter::kMaxRadius + 1;
 const std::string kPass1DGlsl = R"(
 uniform int u_axis;
 uniform int u_radius;
-uniform float u_w[)" + std::to_string(kMaxTaps1D) + R"(];
+uniform float u_w[)" + std::to_string(kMaxTaps1D) +
+                                R"(];
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
     ivec2 d = u_axis == 0 ? ivec2(1, 0) : ivec2(0, 1);
@@ -57,8 +57,10 @@ const std::string kPassLinearGlsl = R"(
 uniform sampler2D u_src;
 uniform vec2 u_step;   // one texel along the axis, in uv
 uniform int u_taps;
-uniform float u_off[)" + std::to_string(kMaxLinearTaps) + R"(];
-uniform float u_wt[)" + std::to_string(kMaxLinearTaps) + R"(];
+uniform float u_off[)" + std::to_string(kMaxLinearTaps) +
+                                    R"(];
+uniform float u_wt[)" + std::to_string(kMaxLinearTaps) +
+                                    R"(];
 void main() {
     vec2 uv = gl_FragCoord.xy / vec2(textureSize(u_src, 0));
     vec4 sum = texelFetch(u_src, ivec2(gl_FragCoord.xy), 0) * u_wt[0];
@@ -74,7 +76,8 @@ void main() {
 constexpr int kMaxTaps2D = filter::kMaxKernelSize * filter::kMaxKernelSize;
 const std::string kPass2DGlsl = R"(
 uniform int u_size;
-uniform float u_k[)" + std::to_string(kMaxTaps2D) + R"(];
+uniform float u_k[)" + std::to_string(kMaxTaps2D) +
+                                R"(];
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
     int r = u_size / 2;
@@ -106,8 +109,8 @@ Status copyPass(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, con
     return c.runPass(std::move(pass));
 }
 
-Status pass1D(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, const Kernel1D& k, int axis,
-              Boundary b, const std::string& label) {
+Status pass1D(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, const Kernel1D& k, int axis, Boundary b,
+              const std::string& label) {
     gpu::PassDesc pass;
     pass.label = label;
     pass.fragmentSource = withFetch(b, kPass1DGlsl.c_str());
@@ -118,18 +121,17 @@ Status pass1D(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, const
     return c.runPass(std::move(pass));
 }
 
-Status passLinear(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, const Kernel1D& k, int axis,
-                  Boundary b, const std::string& label) {
+Status passLinear(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, const Kernel1D& k, int axis, Boundary b,
+                  const std::string& label) {
     filter::LinearTaps t = filter::linearTaps(k);
     gpu::PassDesc pass;
     pass.label = label;
     pass.fragmentSource = kPassLinearGlsl;
     pass.samplers = {{"u_src", from, gpu::Filter::Linear, filter::samplerWrap(b)}};
-    pass.uniforms = {gpu::Uniform::vec2("u_step", axis == 0 ? 1.0 / from.size.width : 0.0,
-                                        axis == 1 ? 1.0 / from.size.height : 0.0),
-                     gpu::Uniform::integer("u_taps", int(t.offset.size())),
-                     gpu::Uniform::floats("u_off", toFloats(t.offset)),
-                     gpu::Uniform::floats("u_wt", linearWeights(t))};
+    pass.uniforms = {
+        gpu::Uniform::vec2("u_step", axis == 0 ? 1.0 / from.size.width : 0.0, axis == 1 ? 1.0 / from.size.height : 0.0),
+        gpu::Uniform::integer("u_taps", int(t.offset.size())), gpu::Uniform::floats("u_off", toFloats(t.offset)),
+        gpu::Uniform::floats("u_wt", linearWeights(t))};
     pass.target = to;
     return c.runPass(std::move(pass));
 }
@@ -269,8 +271,7 @@ BlurRun blurRun(const ParamSet& p, gpu::Format format, Size size) {
     } else if (r.algorithm == filter::BlurAlgorithm::Pyramid) {
         auto pl = filter::pyramidPlan(sx, sy, size);
         char buf[96];
-        std::snprintf(buf, sizeof buf, "pyramid (%d levels, level sigma %.3g x %.3g)", pl.levels, pl.sigmaX,
-                      pl.sigmaY);
+        std::snprintf(buf, sizeof buf, "pyramid (%d levels, level sigma %.3g x %.3g)", pl.levels, pl.sigmaX, pl.sigmaY);
         r.note = buf;
     }
     return r;
@@ -333,8 +334,9 @@ void registerBlur(NodeRegistry& registry) {
         }
         return tol;
     };
-    t.toleranceNote = "algorithm box3, recursive or pyramid: that algorithm's bound at the sigma (filter::kBlurBounds); "
-                      "auto with a tolerance t > 0: at most t";
+    t.toleranceNote =
+        "algorithm box3, recursive or pyramid: that algorithm's bound at the sigma (filter::kBlurBounds); "
+        "auto with a tolerance t > 0: at most t";
     // σ 0 on both axes: the output is the input (no pass; the copy below is the fallback).
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
         if (axisValue(c.params, "sigma", "sigma_x") == 0 && axisValue(c.params, "sigma", "sigma_y") == 0) return 0;
@@ -401,8 +403,7 @@ void registerBlur(NodeRegistry& registry) {
         const Boundary b = boundaryOf(p);
         switch (blurRun(p, c.settings().format, c.input(0).size).algorithm) {
             case filter::BlurAlgorithm::Box3: return filter::box3Passes(c, c.input(0), c.output(), sx, sy, b);
-            case filter::BlurAlgorithm::Recursive:
-                return filter::recursivePasses(c, c.input(0), c.output(), sx, sy, b);
+            case filter::BlurAlgorithm::Recursive: return filter::recursivePasses(c, c.input(0), c.output(), sx, sy, b);
             case filter::BlurAlgorithm::Pyramid:
                 return pyramidPasses(c, c.input(0), c.output(), filter::pyramidPlan(sx, sy, c.input(0).size), b);
             case filter::BlurAlgorithm::Linear:
@@ -518,16 +519,17 @@ Status iteratePasses(NodeGpuContext& c, const Kernel2D& k, int n, Boundary b) {
 // one-pass bound, so e_N <= d (1 + g + ... + g^(N-1)), g = ||K||_1 (the sum of |weights|): N d for
 // the smoothing kernel (g = 1), d (2.5^N - 1) / 1.5 for sharpening (g = 2.5: it amplifies earlier
 // rounding as it amplifies detail).
-void registerIterated(NodeRegistry& registry, const char* name, Kernel2D (*kernel)(), const char* what,
-                      double tolFloat, double tolHalf) {
+void registerIterated(NodeRegistry& registry, const char* name, Kernel2D (*kernel)(), const char* what, double tolFloat,
+                      double tolHalf) {
     NodeType t;
     t.name = name;
     t.family = "filter";
     t.description = what;
     t.inputs = {{"in", false, "image (premultiplied RGBA, filtered as is)"}};
     t.params = {
-        intParam("iterations", 1, 0, 100, "how many times the 3x3 kernel is applied (Sokol's distortions); 0 = "
-                                          "pass through"),
+        intParam("iterations", 1, 0, 100,
+                 "how many times the 3x3 kernel is applied (Sokol's distortions); 0 = "
+                 "pass through"),
         boundaryParam(),
     };
     t.toleranceFloat = tolFloat;
@@ -687,8 +689,9 @@ void registerConvolve(NodeRegistry& registry) {
     NodeType t;
     t.name = "convolve";
     t.family = "filter";
-    t.description = "A general odd-sized kernel (up to 15x15); rank-1 kernels run as 2 separable passes, others "
-                    "as one 2-D pass (keeps input size)";
+    t.description =
+        "A general odd-sized kernel (up to 15x15); rank-1 kernels run as 2 separable passes, others "
+        "as one 2-D pass (keeps input size)";
     t.inputs = {{"in", false, "image to filter (premultiplied RGBA, filtered as is)"}};
     t.params = {
         intParam("size", 0, 0, filter::kMaxKernelSize,
@@ -846,7 +849,8 @@ void registerEdgeDetect(NodeRegistry& registry) {
                         }
                         e = std::sqrt(gx * gx + gy * gy);
                     } else {
-                        e = std::abs(px(x + 1, y, ch) - px(x - 1, y, ch)) + std::abs(px(x, y + 1, ch) - px(x, y - 1, ch));
+                        e = std::abs(px(x + 1, y, ch) - px(x - 1, y, ch)) +
+                            std::abs(px(x, y + 1, ch) - px(x, y - 1, ch));
                     }
                     o[ch] = scale * e;
                 }
@@ -870,10 +874,11 @@ void registerFilterNodes(NodeRegistry& registry) {
                      1e-6, 1e-3);
     // Measured (FilterSharpen.*, llvmpipe, noise): fp32 2.0e-7 / 7.2e-7, half 1.7e-3 / 4.1e-3 after
     // 1 / 3 iterations (sharpening also amplifies earlier rounding, by up to 2 per iteration).
-    registerIterated(registry, "sharpen", sharpenKernel,
-                     "Applies the 3x3 sharpening kernel 2 delta - smooth = 1/16 [-1 -2 -1; -2 28 -2; -1 -2 -1] N times, "
-                     "one pass each (Sokol's SharpVolume; keeps input size; tolerance per iteration)",
-                     1e-6, 2.5e-3);
+    registerIterated(
+        registry, "sharpen", sharpenKernel,
+        "Applies the 3x3 sharpening kernel 2 delta - smooth = 1/16 [-1 -2 -1; -2 28 -2; -1 -2 -1] N times, "
+        "one pass each (Sokol's SharpVolume; keeps input size; tolerance per iteration)",
+        1e-6, 2.5e-3);
     registerUnsharpMask(registry);
     registerConvolve(registry);
     registerEdgeDetect(registry);

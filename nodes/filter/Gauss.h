@@ -8,9 +8,9 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <optional>
-#include <cmath>
 #include <string>
 #include <vector>
 
@@ -199,7 +199,7 @@ constexpr double kPyramidMinLevelSigma = 2.0;
 constexpr int kPyramidMaxLevels = 8;
 
 struct Pyramid {
-    int levels = 0;          // k; 0 = not applicable (run exact)
+    int levels = 0;                 // k; 0 = not applicable (run exact)
     double sigmaX = 0, sigmaY = 0;  // σ_k per axis, in level-k texels
 };
 
@@ -611,8 +611,8 @@ inline TableEntry blurTableLookup(const char* format, BlurAlgorithm a, double si
 // autoUsesLinear). tolerance > 0: the fastest algorithm in the table whose measured error at σ
 // (the larger axis) is <= tolerance and that can run here; none → the original rule.
 // `why` tells the plan what was picked and on what grounds.
-inline BlurAlgorithm autoBlurAlgorithm(double sigmaX, double sigmaY, gpu::Format format, Size size,
-                                       double tolerance, std::string* why) {
+inline BlurAlgorithm autoBlurAlgorithm(double sigmaX, double sigmaY, gpu::Format format, Size size, double tolerance,
+                                       std::string* why) {
     const int radius = std::max(gaussianRadius(sigmaX), gaussianRadius(sigmaY));
     const BlurAlgorithm fallback = autoUsesLinear(format, radius) ? BlurAlgorithm::Linear : BlurAlgorithm::Exact;
     if (tolerance <= 0) {

@@ -38,10 +38,8 @@ inline Status box3Passes(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRe
         d.computeSource = computeDefines(axis, b, to.format) + kBox3Glsl;
         d.images = {{"u_a", *ta, gpu::ImageBinding::Access::ReadWrite},
                     {"u_b", *tb, gpu::ImageBinding::Access::ReadWrite}};
-        if (axis == 0)
-            d.samplers = {{"u_src", from}};
-        else
-            d.images.push_back({"u_dst", to, gpu::ImageBinding::Access::Write});
+        if (axis == 0) d.samplers = {{"u_src", from}};
+        else d.images.push_back({"u_dst", to, gpu::ImageBinding::Access::Write});
         const int lines = axis == 0 ? s.height : s.width;
         d.uniforms = {gpu::Uniform::integer("u_n", axis == 0 ? s.width : s.height),
                       gpu::Uniform::integer("u_lines", lines),
@@ -58,8 +56,8 @@ inline Status box3Passes(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRe
 
 // recursive on both axes: two dispatches through one RGBA32F scratch (W×H). An axis with σ 0
 // runs the identity filter (B = 1, a = 0) so the dispatches stay the same.
-inline Status recursivePasses(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, double sigmaX,
-                              double sigmaY, Boundary b) {
+inline Status recursivePasses(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, double sigmaX, double sigmaY,
+                              Boundary b) {
     const Size s = to.size;
     auto ta = c.scratch(s, gpu::Format::RGBA32F);
     if (!ta.ok()) return ta.error();
@@ -76,10 +74,8 @@ inline Status recursivePasses(NodeGpuContext& c, gpu::TextureRef from, gpu::Text
         d.label = axis == 0 ? "recursive-horizontal" : "recursive-vertical";
         d.computeSource = computeDefines(axis, b, to.format) + kRecursiveGlsl;
         d.images = {{"u_a", *ta, gpu::ImageBinding::Access::ReadWrite}};
-        if (axis == 0)
-            d.samplers = {{"u_src", from}};
-        else
-            d.images.push_back({"u_dst", to, gpu::ImageBinding::Access::Write});
+        if (axis == 0) d.samplers = {{"u_src", from}};
+        else d.images.push_back({"u_dst", to, gpu::ImageBinding::Access::Write});
         const int lines = axis == 0 ? s.height : s.width;
         d.uniforms = {gpu::Uniform::integer("u_n", axis == 0 ? s.width : s.height),
                       gpu::Uniform::integer("u_lines", lines),

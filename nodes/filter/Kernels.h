@@ -26,7 +26,9 @@ enum class Boundary { Clamp, Wrap, Black };
 // GLSL for src(p): texel p of u_src under the boundary rule BOUNDARY (0 clamp, 1 wrap, 2 black). GLSL's
 // % is undefined for negative operands, hence the floor-based wrap with its two fix-ups.
 inline std::string boundaryFetchGlsl(Boundary b) {
-    return "#define BOUNDARY " + std::to_string(int(b)) + "\n" R"(
+    return "#define BOUNDARY " + std::to_string(int(b)) +
+           "\n"
+           R"(
 uniform sampler2D u_src;
 int wrapIndex(int i, int n) {
     int m = i - n * int(floor(float(i) / float(n)));
@@ -161,7 +163,8 @@ inline std::vector<float> symmetricFloatWeights(const std::vector<double>& w) {
     std::vector<int> count(half.size(), 2);
     count[0] = 1;
     for (int i = 1; i <= r; ++i)
-        if (w[std::size_t(r - i)] != w[std::size_t(r + i)]) return std::vector<float>(w.begin(), w.end());  // not symmetric
+        if (w[std::size_t(r - i)] != w[std::size_t(r + i)])
+            return std::vector<float>(w.begin(), w.end());  // not symmetric
     const std::vector<float> h = floatWeightsSummingToOne(half, count);
     std::vector<float> f(w.size());
     for (int i = 0; i <= r; ++i) f[std::size_t(r + i)] = f[std::size_t(r - i)] = h[std::size_t(i)];
@@ -222,9 +225,7 @@ inline double linearErrorBoundPerPass(const Kernel1D& k, double neighbourContras
 // error on typical content is of that order (on pixel noise, estimated ≲ 1e-3 at 8 bits; the
 // worst-case bound above is larger) — the price of half the fetches. The benchmark issue is to
 // refine this with per-device timings and a measured NVIDIA error.
-inline bool autoUsesLinear(gpu::Format format, int radius) {
-    return format == gpu::Format::RGBA16F && radius >= 4;
-}
+inline bool autoUsesLinear(gpu::Format format, int radius) { return format == gpu::Format::RGBA16F && radius >= 4; }
 
 // ---------------------------------------------------------------------------------------------
 // General 2-D kernels (convolve): size × size numbers, row-major, row 0 = the top row.
@@ -258,8 +259,7 @@ inline Result<Kernel2D> parseKernel(const std::string& text, int size, bool norm
                          "kernel: '" + word + "' (number " + std::to_string(v.size() + 1) + ") is not a number");
         }
         if (!std::isfinite(x))
-            return Error(ErrorKind::InvalidGraph,
-                         "kernel: number " + std::to_string(v.size() + 1) + " is not finite");
+            return Error(ErrorKind::InvalidGraph, "kernel: number " + std::to_string(v.size() + 1) + " is not finite");
         v.push_back(x);
         i = std::size_t(end - text.c_str());
     }
@@ -272,12 +272,12 @@ inline Result<Kernel2D> parseKernel(const std::string& text, int size, bool norm
         size = n;
     }
     if (size % 2 == 0 || size < 1 || size > kMaxKernelSize)
-        return Error(ErrorKind::InvalidGraph, "size: a kernel must be odd-sized (1, 3, …, 15), found " +
-                                                  std::to_string(size));
+        return Error(ErrorKind::InvalidGraph,
+                     "size: a kernel must be odd-sized (1, 3, …, 15), found " + std::to_string(size));
     if (v.size() != std::size_t(size) * size)
         return Error(ErrorKind::InvalidGraph, "kernel: a " + std::to_string(size) + "x" + std::to_string(size) +
-                                                  " kernel needs " + std::to_string(size * size) +
-                                                  " numbers, found " + std::to_string(v.size()));
+                                                  " kernel needs " + std::to_string(size * size) + " numbers, found " +
+                                                  std::to_string(v.size()));
     if (normalize) {
         double sum = 0, mag = 0;
         for (double x : v) sum += x, mag += std::abs(x);

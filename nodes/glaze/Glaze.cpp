@@ -213,8 +213,7 @@ Result<std::vector<Size>> glazeSizes(const SizeContext& c) {
 std::vector<bool> glazeInputsNeeded(const SizeContext& c) {
     std::vector<bool> needed(kLayers + 1, true);
     auto layers = layersOf(c.params);
-    for (int i = 0; i < kLayers; ++i)
-        needed[i] = !layers.ok() || (layers->at(i).scale > 0 && !layers->at(i).clear());
+    for (int i = 0; i < kLayers; ++i) needed[i] = !layers.ok() || (layers->at(i).scale > 0 && !layers->at(i).clear());
     needed[kPaperPort] = resultOf(c.params) == ResultKind::OverPaper;
     return needed;
 }
@@ -308,7 +307,10 @@ void registerGlazeNodes(NodeRegistry& registry) {
         "reflectance, alpha 1, at the first connected thickness input's size (else paper's, else the graph's)";
     for (int i = 0; i < kLayers; ++i)
         t.inputs.push_back({idx("thickness", i), true,
-                            "layer " + std::to_string(i) + (i == 0 ? " (top)" : i == 3 ? " (bottom)" : "") +
+                            "layer " + std::to_string(i) +
+                                (i == 0   ? " (top)"
+                                 : i == 3 ? " (bottom)"
+                                          : "") +
                                 ": thickness per pixel from `thickness_channel`, times scale" + std::to_string(i) +
                                 "; unconnected: no such layer"});
     t.inputs.push_back({"paper", true, "paper reflectance (RGB, clamped to [0, 1]; alpha ignored); else paper_color"});

@@ -95,8 +95,9 @@ inline Result<Coefficients> fromColors(double overWhite, double overBlack, const
     if (!(rw >= 0 && rw <= 1 && rb >= 0 && rb <= 1)) return fail("colours must be reflectances in [0, 1]");
     if (rb == 0 && rw == 1) return Coefficients{0, 0};
     if (!(rb < rw))
-        return fail("the colour over black must be darker than the colour over white (an opaque layer "
-                    "looks the same on both, and its K and S are not determined)");
+        return fail(
+            "the colour over black must be darker than the colour over white (an opaque layer "
+            "looks the same on both, and its K and S are not determined)");
     Coefficients c;
     if (rb == 0) {
         if (rw == 0) return fail("a layer black over white absorbs everything: K would be infinite");

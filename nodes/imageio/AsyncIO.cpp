@@ -33,7 +33,8 @@ std::string nodeFilePath(const ParamSet& params, const GraphSettings& settings, 
 AsyncIO::AsyncIO(AsyncIOOptions options) : options_(options) {
     if (options_.writeThreads < 1) options_.writeThreads = 1;
     if (options_.maxPendingWrites < 1) options_.maxPendingWrites = 1;
-    for (int i = 0; i < std::max(1, options_.readThreads); ++i) threads_.emplace_back([this] { workerLoop(readQueue_, stop_); });
+    for (int i = 0; i < std::max(1, options_.readThreads); ++i)
+        threads_.emplace_back([this] { workerLoop(readQueue_, stop_); });
     for (int i = 0; i < options_.writeThreads; ++i) threads_.emplace_back([this] { workerLoop(writeQueue_, stop_); });
 }
 
@@ -90,7 +91,7 @@ void AsyncIO::prefetch(const Graph& graph, const std::vector<int>& readNodes, co
 }
 
 std::optional<Result<ReadPixels>> AsyncIO::takePrefetched(const std::string& nodeId, const ParamSet& params,
-                                                      const GraphSettings& settings, const std::string& baseDir) {
+                                                          const GraphSettings& settings, const std::string& baseDir) {
     std::string path = nodeFilePath(params, settings, baseDir);
     std::string key = readKey(nodeId, path);
     std::unique_lock lock(mutex_);

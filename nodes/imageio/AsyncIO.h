@@ -20,8 +20,8 @@
 #include <vector>
 
 #include "core/Image.h"
-#include "gpu/Backend.h"
 #include "core/Result.h"
+#include "gpu/Backend.h"
 #include "graph/Graph.h"
 
 namespace gouache::imageio {
@@ -34,12 +34,12 @@ std::string nodeFilePath(const ParamSet& params, const GraphSettings& settings, 
 // texture's RGBA float rows (an uncompressed float TIFF) — the file's own bytes, mapped, so that
 // the upload reads the page cache and no image-sized buffer is touched.
 struct ReadPixels {
-    ImageF image;                        // decoded; empty when `mapped` or `half` is set
-    ImageH half;                         // a half file's own bits for a half texture (RGBA interleaved)
-    ImageU8 bytes;                       // an 8-bit file's own bytes (RGBA), decoded on the GPU through `decode`
+    ImageF image;   // decoded; empty when `mapped` or `half` is set
+    ImageH half;    // a half file's own bits for a half texture (RGBA interleaved)
+    ImageU8 bytes;  // an 8-bit file's own bytes (RGBA), decoded on the GPU through `decode`
     gpu::ByteDecodeTable decode;
-    const void* mapped = nullptr;        // interleaved RGBA float, row 0 at the top, any alignment
-    std::shared_ptr<const void> mapping; // keeps `mapped` valid
+    const void* mapped = nullptr;         // interleaved RGBA float, row 0 at the top, any alignment
+    std::shared_ptr<const void> mapping;  // keeps `mapped` valid
     Size size;
 };
 // Defined in nodes/imageio/Read.cpp; safe on any thread.
@@ -69,7 +69,7 @@ public:
     // The prefetched image for this read (waiting for it if still decoding), or nullopt when it
     // was not prefetched or the file changed (size or mtime) since.
     std::optional<Result<ReadPixels>> takePrefetched(const std::string& nodeId, const ParamSet& params,
-                                                 const GraphSettings& settings, const std::string& baseDir);
+                                                     const GraphSettings& settings, const std::string& baseDir);
     // Drops prefetched images of `frame` nobody took (e.g. a read that came from the cache).
     void discardFrame(int frame);
 

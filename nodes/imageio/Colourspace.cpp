@@ -1,7 +1,7 @@
 // Colour spaces at the file boundary: the `colorspace` param of read and the writers (nodes/imageio/Colourspace.h).
 #include <algorithm>
-#include <atomic>
 #include <array>
+#include <atomic>
 #include <cctype>
 #include <cmath>
 #include <cstdlib>
@@ -11,27 +11,27 @@
 #include <mutex>
 #include <optional>
 #include <string>
-#include <thread>
 #include <system_error>
+#include <thread>
 #include <vector>
 
 #include "core/AtomicFile.h"
 #include "core/ColorMath.h"
 #include "core/DateStamp.h"
+#include "core/FramePattern.h"
 #include "core/HalfFloat.h"
 #include "core/Hash.h"
 #include "core/ImageFile.h"
 #include "core/Phases.h"
 #include "graph/Graph.h"
 #include "nodes/Nodes.h"
-#include "core/FramePattern.h"
-#include "nodes/imageio/AsyncIO.h"
-#include "nodes/imageio/SrgbToBytes.h"
 #include "nodes/color/Ocio.h"
-#include "nodes/imageio/FileErrors.h"
+#include "nodes/imageio/AsyncIO.h"
 #include "nodes/imageio/Colourspace.h"
-#include "nodes/imageio/WriteFile.h"
+#include "nodes/imageio/FileErrors.h"
 #include "nodes/imageio/ImageIOTypes.h"
+#include "nodes/imageio/SrgbToBytes.h"
+#include "nodes/imageio/WriteFile.h"
 
 namespace gouache::imageio {
 
@@ -80,7 +80,6 @@ std::optional<IoConfigStamp> stampFile(const std::string& path) {
     return s;
 }
 
-
 // The shared config cache (nodes/color/Ocio.h), reloaded when the file changes.
 Result<color::OCIO::ConstConfigRcPtr> loadIoConfig(const IoConfig& choice) {
     return color::loadConfigFile(choice.path, "OCIO config '" + choice.path + "' (from " + choice.from + ")");
@@ -92,8 +91,9 @@ Result<color::OCIO::ConstProcessorRcPtr> ioProcessor(const std::string& colorspa
     const IoConfig choice = chooseIoConfig(settings, baseDir);
     if (choice.refused) return Error(ErrorKind::Forbidden, "/settings/ocio_config: " + *choice.refused);
     if (choice.path.empty())
-        return Error(ErrorKind::Input, "colorspace \"" + colorspace +
-                                           "\" needs an OCIO config: set ocio_config in the graph, pass --ocio, or set $OCIO");
+        return Error(ErrorKind::Input,
+                     "colorspace \"" + colorspace +
+                         "\" needs an OCIO config: set ocio_config in the graph, pass --ocio, or set $OCIO");
     auto cfg = loadIoConfig(choice);
     if (!cfg.ok()) return cfg.error();
     try {

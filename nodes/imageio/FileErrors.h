@@ -51,7 +51,6 @@ inline Error writeError(const std::string& path, const std::string& what) {
     return Error(ErrorKind::Write, path + ": " + what);
 }
 
-
 inline std::string oneLine(std::string s) {
     for (char& c : s)
         if (c == '\n' || c == '\r') c = ' ';

@@ -1,7 +1,7 @@
 // `read`: a file → one premultiplied RGBA value (conventions: nodes/imageio/ImageIO.cpp).
 #include <algorithm>
-#include <atomic>
 #include <array>
+#include <atomic>
 #include <cctype>
 #include <cmath>
 #include <cstdlib>
@@ -11,27 +11,27 @@
 #include <mutex>
 #include <optional>
 #include <string>
-#include <thread>
 #include <system_error>
+#include <thread>
 #include <vector>
 
 #include "core/AtomicFile.h"
 #include "core/ColorMath.h"
 #include "core/DateStamp.h"
+#include "core/FramePattern.h"
 #include "core/HalfFloat.h"
 #include "core/Hash.h"
 #include "core/ImageFile.h"
 #include "core/Phases.h"
 #include "graph/Graph.h"
 #include "nodes/Nodes.h"
-#include "core/FramePattern.h"
-#include "nodes/imageio/AsyncIO.h"
-#include "nodes/imageio/SrgbToBytes.h"
 #include "nodes/color/Ocio.h"
-#include "nodes/imageio/FileErrors.h"
+#include "nodes/imageio/AsyncIO.h"
 #include "nodes/imageio/Colourspace.h"
-#include "nodes/imageio/WriteFile.h"
+#include "nodes/imageio/FileErrors.h"
 #include "nodes/imageio/ImageIOTypes.h"
+#include "nodes/imageio/SrgbToBytes.h"
+#include "nodes/imageio/WriteFile.h"
 
 namespace gouache::imageio {
 
@@ -65,10 +65,11 @@ Result<std::vector<std::string>> splitChannels(const std::string& channels, cons
         start = comma + 1;
     }
     if (names.size() > 4)
-        return Error(ErrorKind::InvalidGraph, path + ": channels \"" + channels +
-                                                  "\" names more than 4 channels (they map to R,G,B,A)");
+        return Error(ErrorKind::InvalidGraph,
+                     path + ": channels \"" + channels + "\" names more than 4 channels (they map to R,G,B,A)");
     for (const auto& n : names)
-        if (n.empty()) return Error(ErrorKind::InvalidGraph, path + ": channels \"" + channels + "\" has an empty name");
+        if (n.empty())
+            return Error(ErrorKind::InvalidGraph, path + ": channels \"" + channels + "\" has an empty name");
     return names;
 }
 
@@ -216,7 +217,8 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
             if (n == part) candidates.push_back(int(i));
             have += std::string(i ? ", " : "") + (n.empty() ? "(unnamed)" : "\"" + n + "\"");
         }
-        if (candidates.empty()) return inputError(f.path, "has no part named \"" + part + "\" (its parts: " + have + ")").about("part");
+        if (candidates.empty())
+            return inputError(f.path, "has no part named \"" + part + "\" (its parts: " + have + ")").about("part");
         candidates.resize(1);
     } else if (ps.isSet("subimage") || ps.getInt("subimage") != 0) {
         std::int64_t sub = ps.getInt("subimage");
@@ -266,17 +268,21 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
     f.spec = parts[f.subimage];
     if (f.spec.deep) return inputError(f.path, "deep images are not supported").about("path");
     if (f.spec.depth > 1) return inputError(f.path, "volume images are not supported").about("path");
-    if (f.spec.width <= 0 || f.spec.height <= 0 || f.spec.channels.empty()) return inputError(f.path, "image is empty").about("path");
+    if (f.spec.width <= 0 || f.spec.height <= 0 || f.spec.channels.empty())
+        return inputError(f.path, "image is empty").about("path");
     // Headers can claim anything (a damaged file, a fuzzer's): the stored pixels and the frame
     // must fit what a texture can hold before anything is allocated for them (validate sees it).
     const auto tooLarge = [](int w, int h) { return w > kMaxImageSide || h > kMaxImageSide; };
     if (tooLarge(f.spec.width, f.spec.height))
-        return inputError(f.path, "its header claims " + std::to_string(f.spec.width) + "x" + std::to_string(f.spec.height) +
-                                      " stored pixels; at most " + std::to_string(kMaxImageSide) + " on a side").about("path");
+        return inputError(f.path, "its header claims " + std::to_string(f.spec.width) + "x" +
+                                      std::to_string(f.spec.height) + " stored pixels; at most " +
+                                      std::to_string(kMaxImageSide) + " on a side")
+            .about("path");
     if (tooLarge(f.spec.fullWidth, f.spec.fullHeight))
         return inputError(f.path, "its header claims a " + std::to_string(f.spec.fullWidth) + "x" +
                                       std::to_string(f.spec.fullHeight) + " display window; at most " +
-                                      std::to_string(kMaxImageSide) + " on a side").about("path");
+                                      std::to_string(kMaxImageSide) + " on a side")
+            .about("path");
 
     const std::string& transfer = ps.getString("transfer");
     // With a colour space the OCIO conversion owns the curve: auto means no sRGB decode of its own.
@@ -350,7 +356,9 @@ std::optional<Result<ImageH>> loadStoredHalf(OpenedFile& f, const ParamSet& ps) 
     const int w = spec.width, h = spec.height;
     const std::size_t npix = std::size_t(w) * std::size_t(h);
     ImageH img(w, h, ImageH::NoInit{});  // every channel of every pixel is written below
-    auto failed = [&] { return Result<ImageH>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path)))); };
+    auto failed = [&] {
+        return Result<ImageH>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path))));
+    };
     const bool direct = src[0] >= 0 && src[1] == src[0] + 1 && src[2] == src[0] + 2 && src[3] == src[0] + 3;
     if (direct) {
         if (!f.in->read(f.subimage, src[0], src[0] + 4, PixelType::Half, img.pixels.data())) return failed();
@@ -364,8 +372,9 @@ std::optional<Result<ImageH>> loadStoredHalf(OpenedFile& f, const ParamSet& ps) 
         }
         for (std::size_t p = 0; p < npix; ++p)
             for (int c = 0; c < 4; ++c)
-                img.pixels[p * 4 + std::size_t(c)] = src[c] >= 0 ? data[p * std::size_t(span) + std::size_t(src[c] - chBegin)]
-                                                              : (c == 3 ? kHalfOne : kHalfZero);
+                img.pixels[p * 4 + std::size_t(c)] = src[c] >= 0
+                                                         ? data[p * std::size_t(span) + std::size_t(src[c] - chBegin)]
+                                                         : (c == 3 ? kHalfOne : kHalfZero);
     }
     f.in.reset();
     if (usesDisplayWindow(ps, spec)) return placeInDisplay(img, spec);
@@ -491,7 +500,8 @@ Result<ImageF> loadImage(const ParamSet& ps, const GraphSettings& settings, cons
 }
 
 // The data window's pixels.
-Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
+Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings,
+                          const std::string& baseDir) {
     const imagefile::ImagePart& spec = f.spec;
 
     // Read only the span of channels used (a multi-layer EXR may hold many more).
@@ -514,7 +524,8 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
     using imagefile::PixelType;
     const bool exactInFloat = spec.type == PixelType::Half || spec.type == PixelType::Float;
     bool channelsExact = true;
-    for (PixelType t : spec.channelTypes) channelsExact = channelsExact && (t == PixelType::Half || t == PixelType::Float);
+    for (PixelType t : spec.channelTypes)
+        channelsExact = channelsExact && (t == PixelType::Half || t == PixelType::Float);
     if (exactInFloat && channelsExact && !straight && !f.srgb && colorspace.empty()) {
         ImageF img(w, h, ImageF::NoInit{});  // every channel of every pixel is written below
         const auto& src = f.map.source;
@@ -584,7 +595,9 @@ NodeType makeReadType() {
     t.inputs = {};
     t.outputs = {"out"};
     t.params = {
-        pathParam("path", "", "image file to read: EXR, TIFF, PNG or JPEG, known by its first bytes; relative paths resolve against the graph file's folder"),
+        pathParam("path", "",
+                  "image file to read: EXR, TIFF, PNG or JPEG, known by its first bytes; relative paths resolve "
+                  "against the graph file's folder"),
         stringParam("channels", "",
                     "empty: R,G,B,A when present (one channel is replicated to RGB, missing alpha is 1); "
                     "or up to 4 comma-separated file channels mapped to R,G,B,A, e.g. diffuse.R,diffuse.G,diffuse.B"),
@@ -594,8 +607,9 @@ NodeType makeReadType() {
                     "a layer by name instead of channels: \"diffuse\" reads diffuse.R/G/B(/A) (also .X/.Y/.Z, "
                     ".r/.g/.b/.a; one channel is replicated; a lone channel named like the layer, e.g. Z, too), "
                     "searching every part of a multi-part file"),
-        stringParam("part", "", "the part (subimage) of a multi-part EXR by name; empty: subimage if set, else the "
-                                "first part holding the channels or layer asked for"),
+        stringParam("part", "",
+                    "the part (subimage) of a multi-part EXR by name; empty: subimage if set, else the "
+                    "first part holding the channels or layer asked for"),
         intParam("subimage", 0, 0.0, std::nullopt, "subimage (part) of a multi-part file by index"),
         stringParam("colorspace", "",
                     "OCIO colour space of the file, converted to the working space (the config's scene_linear "
@@ -678,7 +692,6 @@ NodeType makeReadType() {
     };
     return t;
 }
-
 
 Result<ReadPixels> loadReadNode(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir) {
     return loadPixels(params, settings, baseDir);

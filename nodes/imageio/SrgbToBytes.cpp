@@ -55,7 +55,8 @@ SrgbToBytes::SrgbToBytes() {
     const std::size_t count = std::size_t(kBinades) << kBucketBits;
     buckets_.resize(count);
     for (std::size_t i = 0; i < count; ++i) {
-        const double start = fromBits((firstBucketBits_ + i) << shift), end = fromBits((firstBucketBits_ + i + 1) << shift);
+        const double start = fromBits((firstBucketBits_ + i) << shift),
+                     end = fromBits((firstBucketBits_ + i + 1) << shift);
         const auto first = std::upper_bound(thresholds_.begin(), thresholds_.end(), start);
         const auto last = std::lower_bound(thresholds_.begin(), thresholds_.end(), end);
         Bucket& b = buckets_[i];
@@ -112,7 +113,8 @@ __attribute__((target("avx2"))) int SrgbToBytes::straightRgbaRowAvx2(const float
         bool searchedBucket = false;
         for (int c = 0; c < 3; ++c) {
             const __m256d s = _mm256_div_pd(_mm256_cvtps_pd(cols[c]), da);
-            const __m256d inRange = _mm256_and_pd(_mm256_cmp_pd(s, smallest, _CMP_GE_OQ), _mm256_cmp_pd(s, one, _CMP_LT_OQ));
+            const __m256d inRange =
+                _mm256_and_pd(_mm256_cmp_pd(s, smallest, _CMP_GE_OQ), _mm256_cmp_pd(s, one, _CMP_LT_OQ));
             const __m256d top = _mm256_cmp_pd(s, one, _CMP_GE_OQ);
             __m256i bucket = _mm256_sub_epi64(_mm256_srli_epi64(_mm256_castpd_si256(s), 52 - kBucketBits), first);
             bucket = _mm256_and_si256(bucket, _mm256_castpd_si256(inRange));  // 0 where not looked up
@@ -122,14 +124,14 @@ __attribute__((target("avx2"))) int SrgbToBytes::straightRgbaRowAvx2(const float
                 searchedBucket = true;
             // low + (s >= threshold): a true compare is all ones (−1) in each 64-bit lane.
             const __m256d above = _mm256_cmp_pd(s, threshold, _CMP_GE_OQ);
-            const __m128i aboveLanes = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
-                _mm256_castpd_si256(above), _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6)));
+            const __m128i aboveLanes = _mm256_castsi256_si128(
+                _mm256_permutevar8x32_epi32(_mm256_castpd_si256(above), _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6)));
             __m128i byte = _mm_sub_epi32(low, aboveLanes);
-            const __m128i inLanes = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
-                _mm256_castpd_si256(inRange), _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6)));
-            const __m128i topLanes = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
-                _mm256_castpd_si256(top), _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6)));
-            byte = _mm_and_si128(byte, inLanes);                                     // 0 below range, NaN
+            const __m128i inLanes = _mm256_castsi256_si128(
+                _mm256_permutevar8x32_epi32(_mm256_castpd_si256(inRange), _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6)));
+            const __m128i topLanes = _mm256_castsi256_si128(
+                _mm256_permutevar8x32_epi32(_mm256_castpd_si256(top), _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6)));
+            byte = _mm_and_si128(byte, inLanes);                                      // 0 below range, NaN
             byte = _mm_or_si128(byte, _mm_and_si128(topLanes, _mm_set1_epi32(255)));  // 255 from 1 up
             _mm_store_si128(reinterpret_cast<__m128i*>(bytes[c]), byte);
         }

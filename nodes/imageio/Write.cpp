@@ -1,7 +1,7 @@
 // `write`: a sink that encodes its input into a file, atomically (conventions: nodes/imageio/ImageIO.cpp).
 #include <algorithm>
-#include <atomic>
 #include <array>
+#include <atomic>
 #include <cctype>
 #include <cmath>
 #include <cstdlib>
@@ -11,27 +11,27 @@
 #include <mutex>
 #include <optional>
 #include <string>
-#include <thread>
 #include <system_error>
+#include <thread>
 #include <vector>
 
 #include "core/AtomicFile.h"
 #include "core/ColorMath.h"
 #include "core/DateStamp.h"
+#include "core/FramePattern.h"
 #include "core/HalfFloat.h"
 #include "core/Hash.h"
 #include "core/ImageFile.h"
 #include "core/Phases.h"
 #include "graph/Graph.h"
 #include "nodes/Nodes.h"
-#include "core/FramePattern.h"
-#include "nodes/imageio/AsyncIO.h"
-#include "nodes/imageio/SrgbToBytes.h"
 #include "nodes/color/Ocio.h"
-#include "nodes/imageio/FileErrors.h"
+#include "nodes/imageio/AsyncIO.h"
 #include "nodes/imageio/Colourspace.h"
-#include "nodes/imageio/WriteFile.h"
+#include "nodes/imageio/FileErrors.h"
 #include "nodes/imageio/ImageIOTypes.h"
+#include "nodes/imageio/SrgbToBytes.h"
+#include "nodes/imageio/WriteFile.h"
 
 namespace gouache::imageio {
 
@@ -46,14 +46,17 @@ NodeType makeWriteType() {
     t.inputs = {PortSpec{"in", false, "the image to write (linear premultiplied RGBA)"}};
     t.outputs = {};  // a sink
     t.params = {
-        pathParam("path", "", "file to write: .exr, .tif/.tiff, .png or .jpg/.jpeg, the extension picks the format; the folder must exist"),
+        pathParam("path", "",
+                  "file to write: .exr, .tif/.tiff, .png or .jpg/.jpeg, the extension picks the format; the folder "
+                  "must exist"),
         enumParam("datatype", "auto", {"auto", "uint8", "uint16", "half", "float"},
                   "stored type: auto = uint8 for png/jpg, uint16 for tif, half for exr, float otherwise"),
         enumParam("transfer", "auto", {"auto", "linear", "srgb"},
                   "how linear colour is stored: auto = srgb for integer datatypes, linear for half/float"),
-        compressionParam("", false,
-                         "compression: EXR none, rle, zip, zips, piz, pxr24, b44, b44a, dwaa, dwab (dwaa:45, zip:6 set a "
-                         "level); TIFF lzw, zip, packbits, none; jpeg:90 for JPEG quality; empty: the format's default"),
+        compressionParam(
+            "", false,
+            "compression: EXR none, rle, zip, zips, piz, pxr24, b44, b44a, dwaa, dwab (dwaa:45, zip:6 set a "
+            "level); TIFF lzw, zip, packbits, none; jpeg:90 for JPEG quality; empty: the format's default"),
         enumParam("channels", "rgba", {"rgba", "rgb", "y"},
                   "what is stored: rgba (rgb for formats without alpha, e.g. JPEG), rgb (the image over black), or y: "
                   "the red channel alone as one grey channel (Y), for masks, height maps and noise"),
@@ -73,7 +76,8 @@ NodeType makeWriteType() {
             return Error(ErrorKind::InvalidGraph, "write: the path param is empty").about("path");
         GOUACHE_TRY(allowedToWrite(ctx.settings, imageio::nodeFilePath(ctx.params, ctx.settings, ctx.baseDir), "path"));
         GOUACHE_TRY(checkWindowParams(ctx.params));
-        if (Status f = checkWritableFormat(ctx.params.getString("path")); !f.ok()) return Error(f.error()).about("path");
+        if (Status f = checkWritableFormat(ctx.params.getString("path")); !f.ok())
+            return Error(f.error()).about("path");
         if (Status c = checkCompressionForFormat(ctx.params); !c.ok()) return Error(c.error()).about("compression");
         if (const std::string cs = trim(ctx.params.getString("colorspace")); !cs.empty()) {
             auto proc = ioProcessor(cs, false, ctx.settings, ctx.baseDir);  // a bad name fails at validation

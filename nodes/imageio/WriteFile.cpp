@@ -1,8 +1,8 @@
 // What write and write_layers share: compression names, header stamps, windows, the prepared
 // write and its atomic run (nodes/imageio/WriteFile.h).
 #include <algorithm>
-#include <atomic>
 #include <array>
+#include <atomic>
 #include <cctype>
 #include <cmath>
 #include <cstdlib>
@@ -12,27 +12,27 @@
 #include <mutex>
 #include <optional>
 #include <string>
-#include <thread>
 #include <system_error>
+#include <thread>
 #include <vector>
 
 #include "core/AtomicFile.h"
 #include "core/ColorMath.h"
 #include "core/DateStamp.h"
+#include "core/FramePattern.h"
 #include "core/HalfFloat.h"
 #include "core/Hash.h"
 #include "core/ImageFile.h"
 #include "core/Phases.h"
 #include "graph/Graph.h"
 #include "nodes/Nodes.h"
-#include "core/FramePattern.h"
-#include "nodes/imageio/AsyncIO.h"
-#include "nodes/imageio/SrgbToBytes.h"
 #include "nodes/color/Ocio.h"
-#include "nodes/imageio/FileErrors.h"
+#include "nodes/imageio/AsyncIO.h"
 #include "nodes/imageio/Colourspace.h"
-#include "nodes/imageio/WriteFile.h"
+#include "nodes/imageio/FileErrors.h"
 #include "nodes/imageio/ImageIOTypes.h"
+#include "nodes/imageio/SrgbToBytes.h"
+#include "nodes/imageio/WriteFile.h"
 
 #ifndef GOUACHE_VERSION
 #define GOUACHE_VERSION "unknown"
@@ -46,7 +46,7 @@ namespace fs = std::filesystem;
 // compression names (checked by the schema, so a typo is reported at load with its JSON pointer)
 
 const std::vector<std::string>& exrCompressions() {
-    static const std::vector<std::string> names = {"none", "rle",  "zip",  "zips", "piz",
+    static const std::vector<std::string> names = {"none",  "rle", "zip",  "zips", "piz",
                                                    "pxr24", "b44", "b44a", "dwaa", "dwab"};
     return names;
 }
@@ -109,7 +109,8 @@ Status checkCompressionForFormat(const ParamSet& ps) {
     if (std::find(allowed.begin(), allowed.end(), name) == allowed.end()) {
         std::string list;
         for (const auto& n : allowed) list += (list.empty() ? "" : ", ") + n;
-        return Error(ErrorKind::InvalidGraph, "compression \"" + value + "\" is not a compression " + format + " files have (" + list + ")");
+        return Error(ErrorKind::InvalidGraph,
+                     "compression \"" + value + "\" is not a compression " + format + " files have (" + list + ")");
     }
     if (!level.empty()) {
         const double v = std::strtod(level.c_str(), nullptr);
@@ -184,7 +185,8 @@ Status checkWindowParams(const ParamSet& ps) {
         const auto& v = ps.getVector(name);
         for (double x : v)
             if (x != std::floor(x))
-                return Error(ErrorKind::InvalidGraph, std::string(name) + " must be whole pixels, found " + std::to_string(x));
+                return Error(ErrorKind::InvalidGraph,
+                             std::string(name) + " must be whole pixels, found " + std::to_string(x));
     }
     const auto& d = ps.getVector("display_size");
     if ((d[0] == 0) != (d[1] == 0))
@@ -218,7 +220,6 @@ Status checkOutputPath(const std::string& path) {
     if (fs::is_directory(path, ec)) return writeError(path, "is a folder");
     return {};
 }
-
 
 Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
                                    const std::string& graphHash, Size size) {
@@ -261,7 +262,8 @@ Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& sett
     spec.alpha = w.channels == 4 ? 3 : -1;
     spec.unassociated = w.straight;  // already straight: do not divide again
     spec.attributes.emplace_back("oiio:ColorSpace", !w.colorspace.empty() ? w.colorspace : w.srgb ? "sRGB" : "Linear");
-    if (!w.colorspace.empty()) spec.attributes.emplace_back("gouache/colorspace", w.colorspace);  // oiio:ColorSpace is not stored in EXR
+    if (!w.colorspace.empty())
+        spec.attributes.emplace_back("gouache/colorspace", w.colorspace);  // oiio:ColorSpace is not stored in EXR
     stampHeader(spec, graphHash);
     spec.compression = ps.getString("compression");
     applyWindow(spec, ps, w.ext);
@@ -270,7 +272,6 @@ Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& sett
     w.tmp = temporaryPathFor(w.path);
     return w;
 }
-
 
 Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const GraphSettings& settings,
                          const std::string& baseDir);
@@ -289,9 +290,12 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     imagefile::RowsReady* rows = src.rows;
     const auto notArrived = [&] { return writeError(w.path, "the pixels did not arrive (readback failed)"); };
     const float* floats = static_cast<const float*>(src.data);  // unless half, which passes through
-    const auto row = [&](int y) { return rows ? rows->row(y) : floats + std::size_t(y) * std::size_t(src.width) * std::size_t(src.channels); };
+    const auto row = [&](int y) {
+        return rows ? rows->row(y) : floats + std::size_t(y) * std::size_t(src.width) * std::size_t(src.channels);
+    };
     if (src.channels < w.channels) return Error(ErrorKind::Internal, w.path + ": fewer channels read back than stored");
-    if (src.half && !w.takesHalf(src.channels)) return Error(ErrorKind::Internal, w.path + ": half pixels for a write that converts");
+    if (src.half && !w.takesHalf(src.channels))
+        return Error(ErrorKind::Internal, w.path + ": half pixels for a write that converts");
     if (rows && rows->ringRows() > 0 && !w.streams(src.channels))
         return Error(ErrorKind::Internal, w.path + ": a ring of rows for a write that needs the whole image");
     const int width = src.width, h = src.height;
@@ -302,7 +306,8 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
         if (rows && !rows->waitFor(h)) return notArrived();
         converted = ImageD(width, h, ImageD::NoInit{});
         for (int y = 0; y < h; ++y)
-            std::copy(row(y), row(y) + std::size_t(width) * 4, converted->pixels.begin() + std::ptrdiff_t(y) * width * 4);
+            std::copy(row(y), row(y) + std::size_t(width) * 4,
+                      converted->pixels.begin() + std::ptrdiff_t(y) * width * 4);
         if (Status cs = convertColour(*converted, w.colorspace, false, settings, baseDir); !cs.ok())
             return Error(cs.error().kind, w.path + ": " + cs.error().message);
     }
@@ -314,7 +319,8 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     // below multiplies after encoding, so only the straight and alpha-less ones take it (every
     // integer file with alpha is straight).
     std::optional<imageio::SrgbToBytes> srgbBytes;
-    if (w.srgb && !passthrough && w.spec.type == imagefile::PixelType::UInt8 && (nch < 4 || w.straight)) srgbBytes.emplace();
+    if (w.srgb && !passthrough && w.spec.type == imagefile::PixelType::UInt8 && (nch < 4 || w.straight))
+        srgbBytes.emplace();
     const auto encode = [&](double x) { return srgbBytes ? srgbBytes->encode(x) : srgbEncode(x); };
     // An 8-bit file gets its bytes rounded here (as the codec would round the floats), a quarter
     // of the memory of a float copy, where its codec takes them.
@@ -326,8 +332,8 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     // The common 8-bit case (straight sRGB RGBA, or sRGB RGB, into bytes) in one tight loop: the
     // same bytes as the general loop below (byteOf(v / a) is what encode() then storedInteger
     // give), without the double round trip through k/255 and the per-sample branches.
-    const bool srgbToBytes = storeBytes && srgbBytes && !converted &&
-                             ((nch == 3 && sch >= 3) || (nch == 4 && sch == 4 && w.straight));
+    const bool srgbToBytes =
+        storeBytes && srgbBytes && !converted && ((nch == 3 && sch >= 3) || (nch == 4 && sch == 4 && w.straight));
     const auto bytesOfRows = [&](int y0, int y1) {
         const imageio::SrgbToBytes::Lookup byteOf = srgbBytes->lookup();
         for (int y = y0; y < y1; ++y) {
@@ -414,7 +420,6 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     }
     return commitTemporary(w.tmp, w.path);
 }
-
 
 WriteStaging stagingFor(const PreparedWrite& w, Size size, gpu::Format textureFormat) {
     WriteStaging s;

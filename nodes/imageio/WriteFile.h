@@ -19,7 +19,7 @@ struct PreparedWrite {
     // grey channel (a height map, a mask, a noise).
     int channels = 4;
     bool srgb = false, straight = false;
-    std::string colorspace;     // the OCIO conversion, done in double on a copy
+    std::string colorspace;  // the OCIO conversion, done in double on a copy
     // The given pixels go to the codec as they are (premultiplied RGBA in EXR or float TIFF,
     // linear grey or RGB read back with just those channels); the codec converts to the file's
     // type (half) on its own, the same bits as a float copy would give.

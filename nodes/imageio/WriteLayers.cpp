@@ -2,8 +2,8 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
-#include <atomic>
 #include <array>
+#include <atomic>
 #include <cctype>
 #include <cmath>
 #include <cstdlib>
@@ -13,27 +13,27 @@
 #include <mutex>
 #include <optional>
 #include <string>
-#include <thread>
 #include <system_error>
+#include <thread>
 #include <vector>
 
 #include "core/AtomicFile.h"
 #include "core/ColorMath.h"
 #include "core/DateStamp.h"
+#include "core/FramePattern.h"
 #include "core/HalfFloat.h"
 #include "core/Hash.h"
 #include "core/ImageFile.h"
 #include "core/Phases.h"
 #include "graph/Graph.h"
 #include "nodes/Nodes.h"
-#include "core/FramePattern.h"
-#include "nodes/imageio/AsyncIO.h"
-#include "nodes/imageio/SrgbToBytes.h"
 #include "nodes/color/Ocio.h"
-#include "nodes/imageio/FileErrors.h"
+#include "nodes/imageio/AsyncIO.h"
 #include "nodes/imageio/Colourspace.h"
-#include "nodes/imageio/WriteFile.h"
+#include "nodes/imageio/FileErrors.h"
 #include "nodes/imageio/ImageIOTypes.h"
+#include "nodes/imageio/SrgbToBytes.h"
+#include "nodes/imageio/WriteFile.h"
 
 namespace gouache::imageio {
 
@@ -64,8 +64,9 @@ Result<std::vector<LayerEntry>> parseLayers(const std::string& text) {
     }
     if (!j.is_array()) return Error(ErrorKind::InvalidGraph, "layers: expected an array of layer names or objects");
     if (j.size() > std::size_t(kMaxLayers))
-        return Error(ErrorKind::InvalidGraph, "layers: at most " + std::to_string(kMaxLayers) + " layers (inputs layer1..layer" +
-                                                  std::to_string(kMaxLayers) + "), found " + std::to_string(j.size()));
+        return Error(ErrorKind::InvalidGraph, "layers: at most " + std::to_string(kMaxLayers) +
+                                                  " layers (inputs layer1..layer" + std::to_string(kMaxLayers) +
+                                                  "), found " + std::to_string(j.size()));
     std::vector<LayerEntry> out;
     for (std::size_t i = 0; i < j.size(); ++i) {
         const auto& e = j[i];
@@ -76,7 +77,8 @@ Result<std::vector<LayerEntry>> parseLayers(const std::string& text) {
         } else if (e.is_object()) {
             for (const auto& [k, v] : e.items()) {
                 if (k != "name" && k != "channels" && k != "pixel_type")
-                    return Error(ErrorKind::InvalidGraph, where + ": unknown key \"" + k + "\" (expected name, channels, pixel_type)");
+                    return Error(ErrorKind::InvalidGraph,
+                                 where + ": unknown key \"" + k + "\" (expected name, channels, pixel_type)");
                 if (!v.is_string()) return Error(ErrorKind::InvalidGraph, where + "." + k + ": expected a string");
             }
             if (!e.contains("name")) return Error(ErrorKind::InvalidGraph, where + ": needs a \"name\"");
@@ -91,14 +93,16 @@ Result<std::vector<LayerEntry>> parseLayers(const std::string& text) {
         // EXR channel names are C strings: a NUL would cut the name (to nothing, a file no reader opens).
         for (unsigned char ch : l.name)
             if (ch < 0x20 || ch == 0x7f)
-                return Error(ErrorKind::InvalidGraph, where + ": the name has a control character (" +
-                                                          std::to_string(int(ch)) + ")");
+                return Error(ErrorKind::InvalidGraph,
+                             where + ": the name has a control character (" + std::to_string(int(ch)) + ")");
         if (l.channels != "rgba" && l.channels != "rgb" && l.channels != "xyz" && l.channels != "mono")
-            return Error(ErrorKind::InvalidGraph, where + ".channels: \"" + l.channels + "\" is not rgba, rgb, xyz or mono");
+            return Error(ErrorKind::InvalidGraph,
+                         where + ".channels: \"" + l.channels + "\" is not rgba, rgb, xyz or mono");
         if (!l.pixelType.empty() && l.pixelType != "half" && l.pixelType != "float")
             return Error(ErrorKind::InvalidGraph, where + ".pixel_type: \"" + l.pixelType + "\" is not half or float");
         for (const auto& o : out)
-            if (o.name == l.name) return Error(ErrorKind::InvalidGraph, where + ": layer \"" + l.name + "\" appears twice");
+            if (o.name == l.name)
+                return Error(ErrorKind::InvalidGraph, where + ": layer \"" + l.name + "\" appears twice");
         out.push_back(std::move(l));
     }
     return out;
@@ -124,8 +128,8 @@ struct PartData {
     int alpha = -1;
 };
 
-Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const ParamSet& ps, const GraphSettings& settings,
-                       const std::string& baseDir, const std::string& graphHash) {
+Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const ParamSet& ps,
+                       const GraphSettings& settings, const std::string& baseDir, const std::string& graphHash) {
     PhaseScope phase(Phase::Encode);
     const std::string path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded, as write
     GOUACHE_TRY(allowedToWrite(settings, path, "path"));
@@ -170,7 +174,7 @@ Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const P
         if (!images[i + 1]) return writeError(path, "input layer" + std::to_string(i + 1) + " is not connected");
         if (multipart || parts.empty()) parts.push_back(PartData{l.name, {}, {}, {}, {}, -1});
         PartData& p = parts.back();
-        const PixelType type = l.pixelType.empty() ? defaultType
+        const PixelType type = l.pixelType.empty()      ? defaultType
                                : l.pixelType == "float" ? PixelType::Float
                                                         : PixelType::Half;
         for (const auto& [name, comp] : layerChannels(l)) {
@@ -185,7 +189,8 @@ Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const P
 
     std::vector<imagefile::ImagePart> specs;
     for (const PartData& p : parts) {
-        const bool anyFloat = std::any_of(p.formats.begin(), p.formats.end(), [](auto f) { return f == PixelType::Float; });
+        const bool anyFloat =
+            std::any_of(p.formats.begin(), p.formats.end(), [](auto f) { return f == PixelType::Float; });
         imagefile::ImagePart spec;
         spec.width = w;
         spec.height = h;
@@ -240,8 +245,8 @@ NodeType makeWriteLayersType() {
     t.version = 1;
     t.inputs = {PortSpec{"in", true, "the main (beauty) layer, stored as R,G,B,A"}};
     for (int i = 1; i <= kMaxLayers; ++i)
-        t.inputs.push_back(PortSpec{"layer" + std::to_string(i), true,
-                                    "the layer named by layers[" + std::to_string(i - 1) + "]"});
+        t.inputs.push_back(
+            PortSpec{"layer" + std::to_string(i), true, "the layer named by layers[" + std::to_string(i - 1) + "]"});
     t.outputs = {};  // a sink
     t.params = {
         pathParam("path", "", "EXR file to write (.exr); the folder must exist"),
@@ -257,7 +262,9 @@ NodeType makeWriteLayersType() {
                       return std::nullopt;
                   }),
         enumParam("pixel_type", "half", {"half", "float"}, "stored type of every layer without its own pixel_type"),
-        compressionParam("zip", true, "EXR compression: none, rle, zip, zips, piz, pxr24, b44, b44a, dwaa, dwab (dwaa:45 sets a level)"),
+        compressionParam(
+            "zip", true,
+            "EXR compression: none, rle, zip, zips, piz, pxr24, b44, b44a, dwaa, dwab (dwaa:45 sets a level)"),
         boolParam("multipart", false,
                   "one part per layer (the part named after the layer, the main layer's part \"rgba\"); off: one part "
                   "with every channel"),
@@ -274,13 +281,14 @@ NodeType makeWriteLayersType() {
         if (path.empty()) return Error(ErrorKind::InvalidGraph, "write_layers: the path param is empty").about("path");
         GOUACHE_TRY(allowedToWrite(ctx.settings, imageio::nodeFilePath(ctx.params, ctx.settings, ctx.baseDir), "path"));
         if (extensionOf(path) != "exr")
-            return Error(ErrorKind::InvalidGraph, "write_layers: path \"" + path + "\" must end in .exr (layers are an EXR feature)");
+            return Error(ErrorKind::InvalidGraph,
+                         "write_layers: path \"" + path + "\" must end in .exr (layers are an EXR feature)");
         auto layers = parseLayers(ctx.params.getJson("layers"));
         if (!layers.ok()) return layers.error();
         auto connected = [&](std::size_t p) { return p < ctx.inputs.size() && ctx.inputs[p].has_value(); };
         std::optional<Size> size;
-        std::vector<std::string> channels = connected(0) ? std::vector<std::string>{"R", "G", "B", "A"}
-                                                         : std::vector<std::string>{};
+        std::vector<std::string> channels =
+            connected(0) ? std::vector<std::string>{"R", "G", "B", "A"} : std::vector<std::string>{};
         if (connected(0)) size = ctx.inputs[0];
         for (std::size_t p = 1; p <= std::size_t(kMaxLayers); ++p) {
             const std::string port = "layer" + std::to_string(p);
@@ -290,20 +298,22 @@ NodeType makeWriteLayersType() {
                                                               "\" for input " + port + ", which is not connected");
                 for (const auto& [name, comp] : layerChannels((*layers)[p - 1])) {
                     if (std::find(channels.begin(), channels.end(), name) != channels.end())
-                        return Error(ErrorKind::InvalidGraph, "write_layers: channel " + name + " would be written twice");
+                        return Error(ErrorKind::InvalidGraph,
+                                     "write_layers: channel " + name + " would be written twice");
                     channels.push_back(name);
                 }
             } else if (connected(p)) {
-                return Error(ErrorKind::InvalidGraph, "write_layers: input " + port + " is connected but layers has no entry " +
+                return Error(ErrorKind::InvalidGraph, "write_layers: input " + port +
+                                                          " is connected but layers has no entry " +
                                                           std::to_string(p - 1) + " naming it");
             }
             if (connected(p)) {
                 if (size && !(*size == *ctx.inputs[p]))
-                    return Error(ErrorKind::InvalidGraph, "write_layers: input " + port + " is " +
-                                                              std::to_string(ctx.inputs[p]->width) + "x" +
-                                                              std::to_string(ctx.inputs[p]->height) + ", the others " +
-                                                              std::to_string(size->width) + "x" + std::to_string(size->height) +
-                                                              " (every layer of an EXR has one size)");
+                    return Error(ErrorKind::InvalidGraph,
+                                 "write_layers: input " + port + " is " + std::to_string(ctx.inputs[p]->width) + "x" +
+                                     std::to_string(ctx.inputs[p]->height) + ", the others " +
+                                     std::to_string(size->width) + "x" + std::to_string(size->height) +
+                                     " (every layer of an EXR has one size)");
                 size = ctx.inputs[p];
             }
         }
@@ -330,10 +340,9 @@ NodeType makeWriteLayersType() {
         }
         // Sequences: encode + write on an I/O thread, as `write` does (AsyncIO.h).
         if (imageio::AsyncIO* io = ctx.services().lent<imageio::AsyncIO>(); io && io->asyncWrites())
-            return io->submitWrite([images = std::move(images), ps = ctx.params(), settings = ctx.settings(),
-                                    baseDir = ctx.baseDir(), hash = layersHash(ctx, ports)] {
-                return writeLayersFile(images, ps, settings, baseDir, hash);
-            });
+            return io->submitWrite(
+                [images = std::move(images), ps = ctx.params(), settings = ctx.settings(), baseDir = ctx.baseDir(),
+                 hash = layersHash(ctx, ports)] { return writeLayersFile(images, ps, settings, baseDir, hash); });
         return writeLayersFile(images, ctx.params(), ctx.settings(), ctx.baseDir(), layersHash(ctx, ports));
     };
     t.cpu = [](const NodeCpuContext&) -> Result<std::vector<ImageD>> { return std::vector<ImageD>{}; };

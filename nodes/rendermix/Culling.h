@@ -24,8 +24,8 @@ inline double searchCut(double maxDr3) { return maxDr3 * (1.0 + 1e-5) + 1e-20; }
 // (Tiles.cpp: the rule the tiles and the grid cells share; `slack` widens it for fp32 rounding).
 std::vector<int> keptElements(const std::vector<Element>& els, const std::vector<int>& subset, const Rect& r,
                               double cut, double slack);
-std::vector<int> keptElements(const std::vector<Element>& els, const std::vector<int>& subset, const Box& b,
-                              double cut, double slack);
+std::vector<int> keptElements(const std::vector<Element>& els, const std::vector<int>& subset, const Box& b, double cut,
+                              double slack);
 
 // The rectangle spanned by the pixel centres of `part` (default: the whole image), in the key
 // points' units.
@@ -62,7 +62,7 @@ std::optional<Tiles> buildTiles(NodeServices* services, const std::vector<Elemen
 struct Grid {
     std::array<float, 3> origin{}, scale{};  // cell index = floor((P − origin) · scale)
     std::array<int, 3> cells{};
-    std::array<float, 3> texelX{}, texelY{};  // cell c is texel (c·texelX, c·texelY) of the table
+    std::array<float, 3> texelX{}, texelY{};   // cell c is texel (c·texelX, c·texelY) of the table
     std::size_t listedCells = 0, entries = 0;  // coarse cells
     // Refined cells (see buildGridUncached): `split` the finest split of a block along an axis
     // (1: none), `fineShift` = log2 of fine's width.

@@ -138,7 +138,8 @@ inline double boxPointDistance(const Box& b, const P3& q) {
 
 inline std::array<P3, 8> corners(const Box& b) {
     std::array<P3, 8> c;
-    for (int i = 0; i < 8; ++i) c[i] = {(i & 1) ? b.hi[0] : b.lo[0], (i & 2) ? b.hi[1] : b.lo[1], (i & 4) ? b.hi[2] : b.lo[2]};
+    for (int i = 0; i < 8; ++i)
+        c[i] = {(i & 1) ? b.hi[0] : b.lo[0], (i & 2) ? b.hi[1] : b.lo[1], (i & 4) ? b.hi[2] : b.lo[2]};
     return c;
 }
 
@@ -165,7 +166,9 @@ inline double boxElementDistance(const Box& b, const Element& e) {
     // (At most 8: an insertion sort; std::sort inlined here draws a false -Warray-bounds.)
     for (int i = 1; i < n; ++i)
         for (int j = i; j > 0 && ts[j - 1] > ts[j]; --j) std::swap(ts[j - 1], ts[j]);
-    auto at = [&](double t) { return boxPointDistance(b, P3{e.a[0] + t * d[0], e.a[1] + t * d[1], e.a[2] + t * d[2]}); };
+    auto at = [&](double t) {
+        return boxPointDistance(b, P3{e.a[0] + t * d[0], e.a[1] + t * d[1], e.a[2] + t * d[2]});
+    };
     double m = at(0.0);
     for (int i = 0; i + 1 < n; ++i) {
         m = std::min(m, at(ts[i + 1]));

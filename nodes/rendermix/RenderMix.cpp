@@ -68,10 +68,10 @@
 // the size rule names the ports). With nothing connected: the graph size.
 //
 // Skipping renderings (NodeType::inputsNeeded): in the image spaces the host bounds d over the
-// rectangle of pixel centres (of the requested region, when the plan asks about one) (nodes/rendermix/Distance.h: exact lower bound, proven upper bound);
-// a rendering with dr3 below the lower bound or dr0 above the upper bound weighs 0 on every pixel
-// and is never evaluated. The position input is not needed in the image spaces. In world space
-// the distance depends on the pixels of `position`, so every connected input is needed.
+// rectangle of pixel centres (of the requested region, when the plan asks about one) (nodes/rendermix/Distance.h: exact
+// lower bound, proven upper bound); a rendering with dr3 below the lower bound or dr0 above the upper bound weighs 0 on
+// every pixel and is never evaluated. The position input is not needed in the image spaces. In world space the distance
+// depends on the pixels of `position`, so every connected input is needed.
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -138,7 +138,8 @@ std::vector<rendermix::P3> gpuKeyPoints(const ParamSet& p) {
     int axis = 0;
     for (int k = 1; k < 3; ++k)
         if (hi[k] - lo[k] > hi[axis] - lo[axis]) axis = k;
-    std::stable_sort(pts.begin(), pts.end(), [axis](const rendermix::P3& a, const rendermix::P3& b) { return a[axis] < b[axis]; });
+    std::stable_sort(pts.begin(), pts.end(),
+                     [axis](const rendermix::P3& a, const rendermix::P3& b) { return a[axis] < b[axis]; });
     return pts;
 }
 
@@ -198,7 +199,8 @@ std::vector<float> groupUniform(const std::vector<rendermix::Element>& els) {
         const rendermix::P3 c{(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
         double r = 0.0;
         for (std::size_t i = g; i < end; ++i)
-            r = std::max({r, rendermix::norm3(rendermix::sub(els[i].a, c)), rendermix::norm3(rendermix::sub(els[i].b, c))});
+            r = std::max(
+                {r, rendermix::norm3(rendermix::sub(els[i].a, c)), rendermix::norm3(rendermix::sub(els[i].b, c))});
         r = r * (1.0 + 1e-5) + 1e-5 * rendermix::norm3(c) + 1e-30;
         f.insert(f.end(), {float(c[0]), float(c[1]), float(c[2]), float(r)});
     }
@@ -214,7 +216,9 @@ std::vector<float> pointUniform(const std::vector<rendermix::P3>& pts) {
 enum class Lists { None, Tiles, Grid };
 
 std::string defines(Space space, Lists lists, bool segments, bool fine) {
-    std::string d = space == Space::World ? "#define WORLD 1\n" : space == Space::Normalized ? "#define NORMALIZED 1\n" : "";
+    std::string d = space == Space::World        ? "#define WORLD 1\n"
+                    : space == Space::Normalized ? "#define NORMALIZED 1\n"
+                                                 : "";
     if (lists == Lists::Tiles) d += "#define TILED 1\n";
     if (lists == Lists::Grid) d += segments ? "#define GRID 1\n#define SEGMENTS 1\n" : "#define GRID 1\n";
     if (lists == Lists::Grid && fine) d += "#define FINE 1\n";
@@ -231,10 +235,11 @@ NodeType makeRenderMixType() {
         "wb_dist (white-to-black distance halo). Output size: the first connected input's.";
     t.version = 1;
     for (int k = 0; k < kMaxInputs; ++k)
-        t.inputs.push_back({inName(k), true,
-                            "rendering " + std::to_string(k) + " (premultiplied RGBA), weighted by " + distName(k)});
-    t.inputs.push_back({"background", true,
-                        "shown where the renderings' summed weight is below 1: out += background * (1 - clamp(sum v, 0, 1))"});
+        t.inputs.push_back(
+            {inName(k), true, "rendering " + std::to_string(k) + " (premultiplied RGBA), weighted by " + distName(k)});
+    t.inputs.push_back(
+        {"background", true,
+         "shown where the renderings' summed weight is below 1: out += background * (1 - clamp(sum v, 0, 1))"});
     t.inputs.push_back({"position", true,
                         "world-space position per pixel in RGB (a P AOV); needed for space 'world', unused otherwise"});
     t.outputs = {"out", "wb_dist"};
@@ -291,8 +296,9 @@ NodeType makeRenderMixType() {
         if (ramp < 1e300) tol.fp16 += std::ldexp(1.0, -11) * std::sqrt(3.0) * 32.0 / ramp;
         return tol;
     };
-    t.toleranceNote = "half, world space: plus 2^-11·√3·32 / (the narrowest ramp of the distances), for positions up to "
-                      "32 units from the origin (the position input is rounded to half)";
+    t.toleranceNote =
+        "half, world space: plus 2^-11·√3·32 / (the narrowest ramp of the distances), for positions up to "
+        "32 units from the origin (the position input is rounded to half)";
 
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         auto s = mixSize(c);
@@ -343,7 +349,9 @@ NodeType makeRenderMixType() {
             std::vector<gpu::LutTexture> luts;
         };
         std::optional<Tiles> tiles;
-        if (space != Space::World) tiles = buildTiles(&c.services(), els, c.output(c.hasOutput(0) ? 0 : 1).size, space, std::max(mixCut, wbCut));
+        if (space != Space::World)
+            tiles =
+                buildTiles(&c.services(), els, c.output(c.hasOutput(0) ? 0 : 1).size, space, std::max(mixCut, wbCut));
         auto setup = [&](double cut) {
             Setup su;
             su.uniforms = common;
@@ -355,20 +363,28 @@ NodeType makeRenderMixType() {
                 su.uniforms.push_back(gpu::Uniform::integer("u_listWidth", tiles->list.width));
                 std::vector<float> segs;
                 for (const auto& e : els)
-                    segs.insert(segs.end(), {float(e.a[0]), float(e.a[1]), float(e.b[0] - e.a[0]), float(e.b[1] - e.a[1])});
+                    segs.insert(segs.end(),
+                                {float(e.a[0]), float(e.a[1]), float(e.b[0] - e.a[0]), float(e.b[1] - e.a[1])});
                 su.uniforms.push_back(gpu::Uniform::vec4s("u_segs", std::move(segs)));
                 su.luts = {tiles->table, tiles->list};
             } else if (auto grid = space == Space::World ? buildGrid(&c.services(), els, cut) : std::nullopt) {
                 lists = Lists::Grid;
                 su.uniforms.push_back(gpu::Uniform::integer("u_listWidth", grid->list.width));
-                su.uniforms.push_back(gpu::Uniform::vec3("u_gridOrigin", grid->origin[0], grid->origin[1], grid->origin[2]));
-                su.uniforms.push_back(gpu::Uniform::vec3("u_gridScale", grid->scale[0], grid->scale[1], grid->scale[2]));
-                su.uniforms.push_back(gpu::Uniform::vec3("u_gridCells", grid->cells[0], grid->cells[1], grid->cells[2]));
-                su.uniforms.push_back(gpu::Uniform::vec3("u_gridTexelX", grid->texelX[0], grid->texelX[1], grid->texelX[2]));
-                su.uniforms.push_back(gpu::Uniform::vec3("u_gridTexelY", grid->texelY[0], grid->texelY[1], grid->texelY[2]));
+                su.uniforms.push_back(
+                    gpu::Uniform::vec3("u_gridOrigin", grid->origin[0], grid->origin[1], grid->origin[2]));
+                su.uniforms.push_back(
+                    gpu::Uniform::vec3("u_gridScale", grid->scale[0], grid->scale[1], grid->scale[2]));
+                su.uniforms.push_back(
+                    gpu::Uniform::vec3("u_gridCells", grid->cells[0], grid->cells[1], grid->cells[2]));
+                su.uniforms.push_back(
+                    gpu::Uniform::vec3("u_gridTexelX", grid->texelX[0], grid->texelX[1], grid->texelX[2]));
+                su.uniforms.push_back(
+                    gpu::Uniform::vec3("u_gridTexelY", grid->texelY[0], grid->texelY[1], grid->texelY[2]));
                 if (!els.front().point) {
                     std::vector<float> d;  // element i starts at u_points[i] (elements() keeps that order)
-                    for (const auto& e : els) d.insert(d.end(), {float(e.b[0] - e.a[0]), float(e.b[1] - e.a[1]), float(e.b[2] - e.a[2]), 0.0f});
+                    for (const auto& e : els)
+                        d.insert(d.end(),
+                                 {float(e.b[0] - e.a[0]), float(e.b[1] - e.a[1]), float(e.b[2] - e.a[2]), 0.0f});
                     su.uniforms.push_back(gpu::Uniform::vec4s("u_segD", std::move(d)));
                 }
                 su.luts = {std::move(grid->table), std::move(grid->list)};
@@ -393,16 +409,17 @@ NodeType makeRenderMixType() {
             gpu::PassDesc mix;
             mix.label = "mix";
             mix.samplers = commonSamplers;
-            std::string main = "void main() {\n    ivec2 p = ivec2(gl_FragCoord.xy);\n    float d = pixelDistance();\n"
-                               "    vec4 sum = vec4(0.0);\n    float sv = 0.0;\n";
+            std::string main =
+                "void main() {\n    ivec2 p = ivec2(gl_FragCoord.xy);\n    float d = pixelDistance();\n"
+                "    vec4 sum = vec4(0.0);\n    float sv = 0.0;\n";
             std::vector<float> dist;
             for (int k = 0; k < kMaxInputs; ++k) {
                 for (double x : distancesOf(p, distName(k))) dist.push_back(float(x));
                 if (!c.hasInput(std::size_t(k))) continue;
                 const std::string s = "u_in" + std::to_string(k);
                 body += "uniform sampler2D " + s + ";\n";
-                main += "    { float v = mixWeight(d, u_dist[" + std::to_string(k) + "]); if (v > 0.0) { sum += v * texelFetch(" +
-                        s + ", p, 0); sv += v; } }\n";
+                main += "    { float v = mixWeight(d, u_dist[" + std::to_string(k) +
+                        "]); if (v > 0.0) { sum += v * texelFetch(" + s + ", p, 0); sv += v; } }\n";
                 mix.samplers.push_back({s, c.input(std::size_t(k))});
             }
             main += "    if (u_clamp != 0) sum = clamp(sum, 0.0, 1.0);\n";

@@ -32,7 +32,6 @@ rendermix::Rect centreRect(Size s, Space space, std::optional<gouache::Rect> par
     return r;
 }
 
-
 // The unit vector from element e's nearest point to q (q not on e).
 rendermix::P3 nearestDirection(const rendermix::Element& e, const rendermix::P3& q) {
     const rendermix::P3 ab = rendermix::sub(e.b, e.a), aq = rendermix::sub(q, e.a);
@@ -69,7 +68,8 @@ bool behindSharedEnd(const rendermix::Element& e, const rendermix::Element& o, c
 template <std::size_t N, class Lower>
 std::vector<int> keptElementsIn(const std::vector<rendermix::Element>& els, const std::vector<int>& subset,
                                 const rendermix::P3& c, double h, const std::array<rendermix::P3, N>& cs,
-                                const Lower& lower, double cut, double slack, const rendermix::P3* halfWidths = nullptr) {
+                                const Lower& lower, double cut, double slack,
+                                const rendermix::P3* halfWidths = nullptr) {
     // Cheap bounds first, the exact ones only where they can decide: dist(·, e) over the region
     // lies within [dc − h, dc + h] (dc = dist(c, e); distance is 1-Lipschitz), and its maximum
     // over the region (at a corner, by convexity) is >= dc.
@@ -186,8 +186,9 @@ std::vector<int> keptElements(const std::vector<rendermix::Element>& els, const 
                               const rendermix::Rect& r, double cut, double slack) {
     const rendermix::P3 c{(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, 0.0};
     const double h = 0.5 * std::hypot(r.x1 - r.x0, r.y1 - r.y0);
-    return keptElementsIn(els, subset, c, h, rendermix::corners(r),
-                          [&r](const rendermix::Element& e) { return rendermix::rectElementDistance(r, e); }, cut, slack);
+    return keptElementsIn(
+        els, subset, c, h, rendermix::corners(r),
+        [&r](const rendermix::Element& e) { return rendermix::rectElementDistance(r, e); }, cut, slack);
 }
 
 // The same rule over a world-space box.
@@ -213,10 +214,9 @@ constexpr std::size_t kMaxListEntries = std::size_t(1) << 22;
 
 std::optional<Tiles> buildTilesUncached(const std::vector<rendermix::Element>& els, Size size, Space space, double cut);
 
-
 // The lists depend only on (elements, size, space, cut).
-std::optional<Tiles> buildTiles(NodeServices* services, const std::vector<rendermix::Element>& els, Size size, Space space,
-                                double cut) {
+std::optional<Tiles> buildTiles(NodeServices* services, const std::vector<rendermix::Element>& els, Size size,
+                                Space space, double cut) {
     Hasher h;
     h.str("render_mix tiles").i64(size.width).i64(size.height).i64(int(space)).f64(cut);
     return recentlyBuilt<Tiles>(
@@ -227,7 +227,8 @@ std::optional<Tiles> buildTiles(NodeServices* services, const std::vector<render
         });
 }
 
-std::optional<Tiles> buildTilesUncached(const std::vector<rendermix::Element>& els, Size size, Space space, double cut) {
+std::optional<Tiles> buildTilesUncached(const std::vector<rendermix::Element>& els, Size size, Space space,
+                                        double cut) {
     Tiles t;
     t.tileSize = std::max(4, (std::max(size.width, size.height) + 255) / 256);  // at most 256 x 256 tiles
     const int T = t.tileSize;
@@ -246,7 +247,7 @@ std::optional<Tiles> buildTilesUncached(const std::vector<rendermix::Element>& e
     std::size_t total = 0;  // list entries over all tiles, inline ones included
     bool overflow = false;
     std::function<void(const std::vector<int>&, int, int, int, int)> visit = [&](const std::vector<int>& parent, int i0,
-                                                                                int j0, int i1, int j1) {
+                                                                                 int j0, int i1, int j1) {
         if (overflow) return;
         const auto kept = keptElements(els, parent, rect(i0, j0, i1, j1), cut, slack);
         if (kept.empty()) return;  // the table already says 0

@@ -46,7 +46,6 @@ constexpr int kFineMaxSplit = 8;
 constexpr std::size_t kFineAbove = 2;
 constexpr std::size_t kFineMaxTexels = std::size_t(1) << 18;
 
-
 std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els, double cut) {
     if (els.empty()) return std::nullopt;
     rendermix::P3 lo = els[0].a, hi = els[0].a;
@@ -80,7 +79,8 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
     double side = 0.0, volume = 1.0;
     for (int k = 0; k < 3; ++k)
         if (k != flat) side = std::max(side, extent[k] / maxAxis), volume *= extent[k];
-    side = std::max(side, flat >= 0 ? std::sqrt(volume / double(kGridMaxCells)) : std::cbrt(volume / double(kGridMaxCells)));
+    side = std::max(side,
+                    flat >= 0 ? std::sqrt(volume / double(kGridMaxCells)) : std::cbrt(volume / double(kGridMaxCells)));
     // No finer than needed: cells half the typical element (median segment length, or distance
     // between neighbouring points) keep ~1 element each (more than 3 in ~1% of the cells on the
     // example path cut into 64), and a smaller table is cheaper to hash and upload (the example's
@@ -217,13 +217,15 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
     // (i, j, k): sub-cell indices over the whole grid at 2^lb per cell; base: the block's first
     // texel, where sub-cell s is texel s_x + s_y·2^lb_x + s_z·2^(lb_x + lb_y).
     std::function<void(const std::vector<int>&, const Res&, std::size_t, int, int, int, int, int, int)> visitFine =
-        [&](const std::vector<int>& parent, const Res& lb, std::size_t base, int i0, int j0, int k0, int i1, int j1, int k1) {
+        [&](const std::vector<int>& parent, const Res& lb, std::size_t base, int i0, int j0, int k0, int i1, int j1,
+            int k1) {
             const Res res{1 << lb[0], 1 << lb[1], 1 << lb[2]};
             const rendermix::Box b = box(res, i0, j0, k0, i1, j1, k1);
             const auto kept = keptElements(els, parent, b, cut, slack);
             if (kept.empty()) return;
             auto texel = [&](int i, int j, int k) {
-                return base + std::size_t(i % res[0]) + (std::size_t(j % res[1]) << lb[0]) + (std::size_t(k % res[2]) << (lb[0] + lb[1]));
+                return base + std::size_t(i % res[0]) + (std::size_t(j % res[1]) << lb[0]) +
+                       (std::size_t(k % res[2]) << (lb[0] + lb[1]));
             };
             if (kept.size() == 1) {  // cannot get fewer (sub-cells past the cut would list none: as good)
                 const float v = encode(kept);
@@ -279,7 +281,8 @@ std::optional<Grid> buildGridUncached(const std::vector<rendermix::Element>& els
                 }
                 fine.resize(base);
                 list.resize(listBefore);
-                leafCells = leavesBefore, leafEntries = entriesBefore, leafVolume = volumeBefore, leafWeighted = weightedBefore;
+                leafCells = leavesBefore, leafEntries = entriesBefore, leafVolume = volumeBefore,
+                leafWeighted = weightedBefore;
             }
             leaf(kept, box(unit, i0, j0, k0, i1, j1, k1));
             cell = encode(kept);
@@ -348,8 +351,11 @@ std::vector<int> gridCandidates(const Grid& g, const std::array<float, 3>& p) {
         if (!(q[k] >= 0.0f && q[k] < float(g.cells[k]))) return out;
         c[k] = std::floor(q[k]);
     }
-    auto dot = [](const std::array<float, 3>& a, const std::array<float, 3>& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; };
-    int v = int(g.table.data[std::size_t(dot(c, g.texelY)) * std::size_t(g.table.width) + std::size_t(dot(c, g.texelX))]);
+    auto dot = [](const std::array<float, 3>& a, const std::array<float, 3>& b) {
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    };
+    int v =
+        int(g.table.data[std::size_t(dot(c, g.texelY)) * std::size_t(g.table.width) + std::size_t(dot(c, g.texelX))]);
     if (v < 0) {
         const int r = -1 - v, lb[3] = {r & 3, (r >> 2) & 3, (r >> 4) & 3};
         int sub[3];
@@ -379,7 +385,7 @@ std::optional<WorldGridInfo> worldGridInfo(const std::vector<Element>& els, doub
 
 // kCommon's GRID keyDistance on the host, in the same fp32 steps.
 std::optional<std::vector<std::vector<int>>> worldGridCandidates(const std::vector<Element>& els, double cut,
-                                                                            const std::vector<std::array<float, 3>>& ps) {
+                                                                 const std::vector<std::array<float, 3>>& ps) {
     const auto g = buildGrid(nullptr, els, cut);
     if (!g) return std::nullopt;
     std::vector<std::vector<int>> all;
