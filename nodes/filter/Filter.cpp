@@ -208,6 +208,25 @@ double axisValue(const ParamSet& p, const char* both, const char* axis) {
     return v >= 0 ? v : p.getFloat(both);
 }
 
+// blur's params, decoded once by every hook (the schema below names them).
+struct BlurParams {
+    double sigmaX = 0, sigmaY = 0;  // per axis, `sigma` where sigma_x / sigma_y are -1
+    Boundary boundary = Boundary::Clamp;
+    std::string algorithm;  // "auto" or a filter::BlurAlgorithm name
+    double tolerance = 0;   // for auto
+
+    static BlurParams of(const ParamSet& p) {
+        BlurParams b;
+        b.sigmaX = axisValue(p, "sigma", "sigma_x");
+        b.sigmaY = axisValue(p, "sigma", "sigma_y");
+        b.boundary = boundaryOf(p);
+        b.algorithm = p.getString("algorithm");
+        b.tolerance = p.getFloat("tolerance");
+        return b;
+    }
+    bool picksByTolerance() const { return algorithm == "auto" && tolerance > 0; }
+};
+
 // The pyramid (see filter::Pyramid in Gauss.h): k downsamples ×2, the exact blur at level k
 // with σ_k per axis, one cubic B-spline upsample into `to`. k + 3 passes.
 Status pyramidPasses(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, const filter::Pyramid& p,
@@ -254,12 +273,12 @@ struct BlurRun {
     std::string note;
 };
 
-BlurRun blurRun(const ParamSet& p, gpu::Format format, Size size) {
-    const double sx = axisValue(p, "sigma", "sigma_x"), sy = axisValue(p, "sigma", "sigma_y");
+BlurRun blurRun(const BlurParams& p, gpu::Format format, Size size) {
+    const double sx = p.sigmaX, sy = p.sigmaY;
     BlurRun r;
-    const std::string& name = p.getString("algorithm");
+    const std::string& name = p.algorithm;
     if (name == "auto") {
-        r.algorithm = filter::autoBlurAlgorithm(sx, sy, format, size, p.getFloat("tolerance"), &r.note);
+        r.algorithm = filter::autoBlurAlgorithm(sx, sy, format, size, p.tolerance, &r.note);
         return r;
     }
     r.algorithm = filter::parseBlurAlgorithm(name).value_or(filter::BlurAlgorithm::Exact);
@@ -321,14 +340,14 @@ void registerBlur(NodeRegistry& registry) {
     t.toleranceHalf = 2e-3;
     t.toleranceFor = [](const ParamSet& ps) {
         NodeType::Tolerance tol{1e-6, 2e-3};
-        const std::string name = ps.getString("algorithm");
-        if (name == "auto") {
-            const double t = ps.getFloat("tolerance");  // the pick's measured error is at most t
+        const BlurParams p = BlurParams::of(ps);
+        if (p.algorithm == "auto") {
+            const double t = p.tolerance;  // the pick's measured error is at most t
             if (t > 0) tol = {std::max(tol.fp32, t), std::max(tol.fp16, t)};
             return tol;
         }
-        const double sigma = std::max(axisValue(ps, "sigma", "sigma_x"), axisValue(ps, "sigma", "sigma_y"));
-        if (auto a = filter::parseBlurAlgorithm(name)) {
+        const double sigma = std::max(p.sigmaX, p.sigmaY);
+        if (auto a = filter::parseBlurAlgorithm(p.algorithm)) {
             if (auto b = filter::blurErrorBound(*a, sigma, gpu::Format::RGBA32F)) tol.fp32 = std::max(tol.fp32, *b);
             if (auto b = filter::blurErrorBound(*a, sigma, gpu::Format::RGBA16F)) tol.fp16 = std::max(tol.fp16, *b);
         }
@@ -339,37 +358,40 @@ void registerBlur(NodeRegistry& registry) {
         "auto with a tolerance t > 0: at most t";
     // σ 0 on both axes: the output is the input (no pass; the copy below is the fallback).
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
-        if (axisValue(c.params, "sigma", "sigma_x") == 0 && axisValue(c.params, "sigma", "sigma_y") == 0) return 0;
+        const BlurParams p = BlurParams::of(c.params);
+        if (p.sigmaX == 0 && p.sigmaY == 0) return 0;
         return std::nullopt;
     };
     // auto with a tolerance picks from the checked-in table: a regenerated table may change the
     // pick (and the pixels) for the same params, so the table is part of such a node's hash.
     t.hashExtra = [](const ParamSet& p, const GraphSettings&, const std::string&, Hasher& h) {
-        if (p.getString("algorithm") != "auto" || p.getFloat("tolerance") <= 0) return;
+        if (!BlurParams::of(p).picksByTolerance()) return;
         for (const auto& r : filter::kBlurChoiceRows)
             h.str(r.format).f64(r.sigma).str(r.algorithm).f64(r.maxAbsError).f64(r.gpuMsPerMegapixel);
     };
     t.describe = [](const SizeContext& c) -> std::string {
         Size size = c.inputs.empty() || !c.inputs[0] ? c.settings.size : *c.inputs[0];
-        return blurRun(c.params, c.settings.format, size).note;
+        return blurRun(BlurParams::of(c.params), c.settings.format, size).note;
     };
     // Regions: exact and linear read the kernel radius around each pixel; the other algorithms
     // (compute passes, the pyramid) read the whole input. Keep scratchSizes in step with gpu().
     t.scissorScratch = true;
     t.inputRegion = [](const SizeContext& c, const Rect& r, int) -> Rect {
         const Size in = inputSize(c);
-        const auto a = blurRun(c.params, c.settings.format, in).algorithm;
+        const BlurParams p = BlurParams::of(c.params);
+        const auto a = blurRun(p, c.settings.format, in).algorithm;
         if (a != filter::BlurAlgorithm::Exact && a != filter::BlurAlgorithm::Linear) return Rect::of(in);
         // linear: a bilinear fetch at the last tap touches the texel beyond it (with weight 0,
         // but 0 x an undefined NaN is NaN): one more pixel.
         const int extra = a == filter::BlurAlgorithm::Linear ? 1 : 0;
-        return grownRegion(c, r, filter::gaussianKernel(axisValue(c.params, "sigma", "sigma_x")).radius + extra,
-                           filter::gaussianKernel(axisValue(c.params, "sigma", "sigma_y")).radius + extra);
+        return grownRegion(c, r, filter::gaussianKernel(p.sigmaX).radius + extra,
+                           filter::gaussianKernel(p.sigmaY).radius + extra);
     };
     t.scratchSizes = [](const SizeContext& c) -> std::vector<ScratchTexture> {
         const Size in = inputSize(c);
-        const double sx = axisValue(c.params, "sigma", "sigma_x"), sy = axisValue(c.params, "sigma", "sigma_y");
-        switch (blurRun(c.params, c.settings.format, in).algorithm) {
+        const BlurParams p = BlurParams::of(c.params);
+        const double sx = p.sigmaX, sy = p.sigmaY;
+        switch (blurRun(p, c.settings.format, in).algorithm) {
             case filter::BlurAlgorithm::Box3: {
                 const Size padded{in.width + 2 * filter::box3Widths(sx).padding(),
                                   in.height + 2 * filter::box3Widths(sy).padding()};
@@ -398,10 +420,11 @@ void registerBlur(NodeRegistry& registry) {
         return separableScratch(filter::gaussianKernel(sx), filter::gaussianKernel(sy), in);
     };
     t.gpu = [](NodeGpuContext& c) -> Status {
-        const ParamSet& p = c.params();
-        const double sx = axisValue(p, "sigma", "sigma_x"), sy = axisValue(p, "sigma", "sigma_y");
-        const Boundary b = boundaryOf(p);
-        switch (blurRun(p, c.settings().format, c.input(0).size).algorithm) {
+        const BlurParams p = BlurParams::of(c.params());
+        const double sx = p.sigmaX, sy = p.sigmaY;
+        const Boundary b = p.boundary;
+        const filter::BlurAlgorithm algorithm = blurRun(p, c.settings().format, c.input(0).size).algorithm;
+        switch (algorithm) {
             case filter::BlurAlgorithm::Box3: return filter::box3Passes(c, c.input(0), c.output(), sx, sy, b);
             case filter::BlurAlgorithm::Recursive: return filter::recursivePasses(c, c.input(0), c.output(), sx, sy, b);
             case filter::BlurAlgorithm::Pyramid:
@@ -409,14 +432,14 @@ void registerBlur(NodeRegistry& registry) {
             case filter::BlurAlgorithm::Linear:
             case filter::BlurAlgorithm::Exact: break;
         }
-        const bool linear = blurRun(p, c.settings().format, c.input(0).size).algorithm == filter::BlurAlgorithm::Linear;
+        const bool linear = algorithm == filter::BlurAlgorithm::Linear;
         return separablePasses(c, c.input(0), c.output(), filter::gaussianKernel(sx), filter::gaussianKernel(sy), b,
                                linear);
     };
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        Kernel1D kx = filter::gaussianKernel(axisValue(c.params, "sigma", "sigma_x"));
-        Kernel1D ky = filter::gaussianKernel(axisValue(c.params, "sigma", "sigma_y"));
-        return one(separableReference(*c.inputs[0], kx, ky, boundaryOf(c.params)));
+        const BlurParams p = BlurParams::of(c.params);
+        return one(separableReference(*c.inputs[0], filter::gaussianKernel(p.sigmaX), filter::gaussianKernel(p.sigmaY),
+                                      p.boundary));
     };
     registry.add(std::move(t));
 }
@@ -428,6 +451,16 @@ int axisRadius(const ParamSet& p, const char* axis) {
     auto v = p.getInt(axis);
     return int(v >= 0 ? v : p.getInt("radius"));
 }
+
+// box_blur's params, decoded once by every hook.
+struct BoxBlurParams {
+    int radiusX = 0, radiusY = 0;  // per axis, `radius` where radius_x / radius_y are -1
+    Boundary boundary = Boundary::Clamp;
+
+    static BoxBlurParams of(const ParamSet& p) {
+        return {axisRadius(p, "radius_x"), axisRadius(p, "radius_y"), boundaryOf(p)};
+    }
+};
 
 void registerBoxBlur(NodeRegistry& registry) {
     NodeType t;
@@ -447,31 +480,34 @@ void registerBoxBlur(NodeRegistry& registry) {
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 2e-3;
     t.toleranceFor = [](const ParamSet& ps) {
-        const int r = std::max(axisRadius(ps, "radius_x"), axisRadius(ps, "radius_y"));
+        const BoxBlurParams bp = BoxBlurParams::of(ps);
+        const int r = std::max(bp.radiusX, bp.radiusY);
         return NodeType::Tolerance{std::max(1e-6, (2.0 * r + 1) * 1.2e-8), 2e-3};
     };
     t.toleranceNote = "float: max(1e-6, (2r + 1) x 1.2e-8) for the larger radius r (sums of 2r + 1 terms)";
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
-        if (axisRadius(c.params, "radius_x") == 0 && axisRadius(c.params, "radius_y") == 0) return 0;
+        const BoxBlurParams bp = BoxBlurParams::of(c.params);
+        if (bp.radiusX == 0 && bp.radiusY == 0) return 0;
         return std::nullopt;
     };
     t.scissorScratch = true;
     t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
-        return grownRegion(c, r, axisRadius(c.params, "radius_x"), axisRadius(c.params, "radius_y"));
+        const BoxBlurParams bp = BoxBlurParams::of(c.params);
+        return grownRegion(c, r, bp.radiusX, bp.radiusY);
     };
     t.scratchSizes = [](const SizeContext& c) {
-        return separableScratch(filter::boxKernel(axisRadius(c.params, "radius_x")),
-                                filter::boxKernel(axisRadius(c.params, "radius_y")), inputSize(c));
+        const BoxBlurParams bp = BoxBlurParams::of(c.params);
+        return separableScratch(filter::boxKernel(bp.radiusX), filter::boxKernel(bp.radiusY), inputSize(c));
     };
     t.gpu = [](NodeGpuContext& c) -> Status {
-        const ParamSet& p = c.params();
-        return separablePasses(c, c.input(0), c.output(), filter::boxKernel(axisRadius(p, "radius_x")),
-                               filter::boxKernel(axisRadius(p, "radius_y")), boundaryOf(p), false);
+        const BoxBlurParams p = BoxBlurParams::of(c.params());
+        return separablePasses(c, c.input(0), c.output(), filter::boxKernel(p.radiusX), filter::boxKernel(p.radiusY),
+                               p.boundary, false);
     };
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        const ParamSet& p = c.params;
-        return one(separableReference(*c.inputs[0], filter::boxKernel(axisRadius(p, "radius_x")),
-                                      filter::boxKernel(axisRadius(p, "radius_y")), boundaryOf(p)));
+        const BoxBlurParams p = BoxBlurParams::of(c.params);
+        return one(
+            separableReference(*c.inputs[0], filter::boxKernel(p.radiusX), filter::boxKernel(p.radiusY), p.boundary));
     };
     registry.add(std::move(t));
 }
