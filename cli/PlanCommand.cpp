@@ -1,0 +1,340 @@
+// `gouache validate` and `gouache plan`: what a render would do, without a device.
+#include <CLI/CLI.hpp>
+
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <list>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <thread>
+
+#include "cli/Batch.h"
+#include "cli/Commands.h"
+#include "cli/Farm.h"
+#include "cli/Sequence.h"
+#include "cli/Validators.h"
+#include "core/AtomicFile.h"
+#include "core/ImageFile.h"
+#include "core/Phases.h"
+#include "core/PixelAllocator.h"
+#include "gpu/GlBackend.h"
+#include "graph/DiskCache.h"
+#include "graph/Evaluator.h"
+#include "graph/Plan.h"
+#include "nodes/Nodes.h"
+#include "nodes/imageio/AsyncIO.h"
+#include "serialization/GraphJson.h"
+
+namespace gouache::cli {
+
+int cmdValidate(const GraphOptions& go) {
+    std::optional<Graph> g;
+    if (int rc = loadGraph(go, g)) return rc;
+    auto plan = Plan::build(*g);
+    if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
+    {
+        // Its memory as render would plan it (fused, folded, in place).
+        PlanOptions asRendered;
+        asRendered.fuse = asRendered.foldConstants = true;
+        asRendered.inPlace = inPlaceRule(EvaluatorOptions{});
+        asRendered.keepBytes = EvaluatorOptions{}.keepBytes;
+        auto rendered = Plan::build(*g, asRendered);
+        if (!rendered.ok()) return report(go.graphPath + ": ", rendered.error());
+        if (Status fits = fitsAnyDevice(*g, *rendered, go); !fits.ok())
+            return report(go.graphPath + ": ", fits.error());
+    }
+    std::printf("%s: ok: %zu node(s), %zu will run, %zu unreachable\n", go.graphPath.c_str(), g->nodes().size(),
+                plan->steps.size(), plan->skipped.size());
+    return 0;
+}
+
+// The node type's own line about this step (NodeType::describe), e.g. the blur algorithm picked.
+std::string stepNote(const Graph& g, const Plan& plan, const PlanStep& st) {
+    const Node& n = g.nodes()[st.node];
+    if (!n.type->describe) return {};
+    ParamSet params = n.paramSet(plan.settings.frame);
+    std::vector<std::optional<Size>> inputs;
+    for (const auto& k : st.inputs) inputs.push_back(k ? std::optional<Size>(plan.value(*k)->size) : std::nullopt);
+    SizeContext sc{params, inputs, plan.settings, g.baseDir(), std::nullopt};
+    return n.type->describe(sc);
+}
+
+// The result cache as a range render fills it (graph/Evaluator.cpp's ResultCache, with
+// cacheTimeDependent off): a frame takes its cache hits out, and every value it releases that does
+// not change with the frame goes back in, most recent first; a value larger than the budget is
+// refused, and the least recently put ones are evicted to stay within it.
+// The result cache as `render --frames` leaves it from frame to frame: the evaluator's policy
+// (graph/CachePolicy.h) over the values' sizes, and its retire rule (cacheTimeDependent off for a
+// range: only values that do not change with the frame are kept).
+class CacheModel {
+public:
+    explicit CacheModel(std::size_t budget) : policy_(budget) {}
+    bool has(std::uint64_t h) const { return policy_.contains(h); }
+    std::size_t bytes() const { return policy_.bytes(); }
+    // One frame's evaluation of `plan`.
+    void run(const Plan& plan) {
+        std::set<ValueKey> unused;  // optional outputs nobody reads are never allocated
+        for (const auto& st : plan.steps)
+            for (std::size_t o = 0; o < st.outputs.size() && o < st.outputUsed.size(); ++o)
+                if (!st.outputUsed[o]) unused.insert(st.outputs[o]);
+        auto retire = [&](ValueKey k) {
+            const ValueInfo* v = plan.value(k);
+            if (v && !plan.timeDependent[std::size_t(k.node)] && !unused.count(k))
+                policy_.put(v->hash, Held{}, valueBytes(*v, plan.settings.format));
+        };
+        for (const auto& v : plan.values)
+            if (v.fromCache) policy_.take(v.hash);
+        for (const auto& st : plan.steps)
+            for (auto k : st.releaseAfter) retire(k);
+        for (auto k : plan.outputs) retire(k);  // held until the next frame, then retired
+    }
+
+private:
+    struct Held {};  // a size is all the model needs
+    CachePolicy<Held> policy_;
+};
+
+// What frames 2..N of a range do, as `render --frames` runs them: each frame planned with the
+// result cache the frames before it left (CacheModel), so values that do not change with the frame
+// come from the cache once computed, within the budget.
+struct LaterFrames {
+    std::size_t frames = 0;                // the whole list's length
+    std::optional<Plan> second;            // the second frame's plan
+    std::map<int, std::size_t> runs;       // graph node → on how many of frames 2..N it runs
+    std::map<int, std::size_t> fromCache;  // graph node → on how many it is a cache skip
+    std::size_t cachedBytes = 0;           // what the cache holds after the first frame
+    std::size_t budget = 0;
+    int peakLiveTextures = 0;  // the largest over frames 2..N
+    std::size_t peakLiveBytes = 0;
+};
+
+Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const FrameList& frames,
+                                    const PlanOptions& options, std::size_t budget) {
+    LaterFrames later;
+    later.frames = frames.size();
+    later.budget = budget;
+    if (frames.size() < 2) return later;
+    CacheModel cache(budget);
+    cache.run(first);
+    later.cachedBytes = cache.bytes();
+    Graph next = g;
+    for (std::size_t i = 1; i < frames.size(); ++i) {
+        next.settings().frame = frames.frames[i];
+        PlanOptions o = options;
+        o.cacheHas = [&cache](std::uint64_t h) { return cache.has(h); };
+        auto plan = Plan::build(next, o);
+        if (!plan.ok())
+            return Error(plan.error().kind, "frame " + std::to_string(frames.frames[i]) + ": " + plan.error().message);
+        for (const auto& st : plan->steps) ++later.runs[st.node];
+        for (const auto& sk : plan->skipped)
+            if (sk.reason == SkipReason::CacheHit || sk.reason == SkipReason::CoveredByCache)
+                ++later.fromCache[sk.node];
+        later.peakLiveTextures = std::max(later.peakLiveTextures, plan->peakLiveTextures);
+        later.peakLiveBytes = std::max(later.peakLiveBytes, plan->peakLiveBytes);
+        cache.run(*plan);
+        if (i == 1) later.second = std::move(*plan);
+    }
+    return later;
+}
+
+// Explains what a render would do, without a GPU.
+int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions, double cacheMb) {
+    std::optional<Graph> g;
+    if (int rc = loadGraph(go, g)) return rc;
+    auto frameList = cli::framesFromOptions(frameOptions);
+    if (!frameList.ok()) return report("", frameList.error());
+    const FrameList frames = frameList->value_or(FrameList{{g->settings().frame}});
+    // The checks render makes before it starts: a range needs frame patterns in its write paths.
+    if (Status fs = cli::checkOutputPatterns(*g, frames, false); !fs.ok())
+        return report(go.graphPath + ": ", fs.error());
+    g->settings().frame = frames.frames.front();
+    cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());  // render's budget
+    EvaluatorOptions rendered;  // as `render` runs it: fused, in place where no cache keeps a value
+    rendered.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
+    rendered.cacheTimeDependent = frames.size() == 1;
+    PlanOptions planOptions;
+    planOptions.fuse = true;
+    planOptions.foldConstants = true;
+    planOptions.inPlace = inPlaceRule(rendered);
+    planOptions.keepBytes = rendered.keepBytes;
+    if (int rc = applyRoi(*g, go.roi, go.graphPath, planOptions.roi)) return rc;
+    auto plan = Plan::build(*g, planOptions);
+    if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
+    if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
+    auto later = planLaterFrames(*g, *plan, frames, planOptions, std::size_t(cacheMb * 1024 * 1024));
+    if (!later.ok()) return report(go.graphPath + ": ", later.error());
+    const auto& nodes = g->nodes();
+    // Over frames 2..N: nodes that run on every one, on some (with the count), and nodes of the
+    // first frame that never run again (their values come from the cache).
+    const std::size_t laterCount = frames.size() > 1 ? frames.size() - 1 : 0;
+    std::vector<std::string> every, cachedIds;
+    std::vector<std::pair<std::string, std::size_t>> some;
+    for (std::size_t n = 0; n < nodes.size(); ++n) {
+        auto it = later->runs.find(int(n));
+        const std::size_t k = it == later->runs.end() ? 0 : it->second;
+        if (k == laterCount && k > 0) every.push_back(nodes[n].id);
+        else if (k > 0) some.push_back({nodes[n].id, k});
+        else if (later->fromCache.count(int(n))) cachedIds.push_back(nodes[n].id);
+    }
+    auto sizeText = [](Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); };
+    if (json) {
+        nlohmann::ordered_json j;
+        j["graph"] = go.graphPath;
+        j["size"] = {g->settings().size.width, g->settings().size.height};
+        j["working_format"] = gpu::formatName(plan->settings.format);
+        j["frame"] = plan->settings.frame;
+        j["steps"] = nlohmann::ordered_json::array();
+        for (const auto& st : plan->steps) {
+            const Node& n = nodes[st.node];
+            nlohmann::ordered_json sj{{"node", n.id},
+                                      {"type", n.type->name},
+                                      {"hash", hashToHex(plan->nodeHashes[st.node])},
+                                      {"time_dependent", bool(plan->timeDependent[st.node])}};
+            sj["outputs"] = nlohmann::ordered_json::array();
+            for (auto k : st.outputs) {
+                const ValueInfo* v = plan->value(k);
+                nlohmann::ordered_json o = {
+                    {"port", n.type->outputs[k.output]},
+                    {"size", {v->size.width, v->size.height}},
+                    {"bytes", std::size_t(v->size.width) * v->size.height *
+                                  (v->keptAsBytes ? 4 : gpu::bytesPerPixel(plan->settings.format))}};
+                if (v->keptAsBytes) o["kept_as_8_bit"] = true;
+                sj["outputs"].push_back(std::move(o));
+            }
+            if (std::string note = stepNote(*g, *plan, st); !note.empty()) sj["note"] = note;
+            // Regions: the rect the step computes, its scratch textures, and whether it only clears.
+            sj["region"] = {st.region.x, st.region.y, st.region.w, st.region.h};
+            if (st.outsideRegion) sj["outside_region"] = true;
+            sj["scratch"] = nlohmann::ordered_json::array();
+            for (const auto& sc : st.scratch)
+                sj["scratch"].push_back({{"size", {sc.size.width, sc.size.height}},
+                                         {"format", gpu::formatName(sc.format.value_or(plan->settings.format))}});
+            if (st.inPlaceOf)  // the output is written into this input's texture
+                sj["in_place_of"] =
+                    nodes[st.inPlaceOf->node].id + "." + nodes[st.inPlaceOf->node].type->outputs[st.inPlaceOf->output];
+            sj["releases"] = nlohmann::ordered_json::array();
+            for (auto k : st.releaseAfter)
+                sj["releases"].push_back(nodes[k.node].id + "." + nodes[k.node].type->outputs[k.output]);
+            j["steps"].push_back(sj);
+        }
+        j["skipped"] = nlohmann::ordered_json::array();
+        for (const auto& sk : plan->skipped) {
+            nlohmann::ordered_json sj{{"node", nodes[sk.node].id}, {"reason", skipReasonName(sk.reason)}};
+            if (const ValueInfo* v = plan->value({sk.node, 0});
+                v && v->constant && sk.reason == SkipReason::FoldedToConstant)
+                sj["constant"] = {(*v->constant)[0], (*v->constant)[1], (*v->constant)[2], (*v->constant)[3]};
+            j["skipped"].push_back(sj);
+        }
+        j["fused"] = nlohmann::ordered_json::array();  // units run as one generated pass each
+        for (const auto& u : plan->fused) {
+            nlohmann::ordered_json uj{{"output", nodes[u.output.node].id}};
+            uj["nodes"] = nlohmann::ordered_json::array();
+            for (int s : u.steps) uj["nodes"].push_back(nodes[plan->steps[s].node].id);
+            uj["samples"] = nlohmann::ordered_json::array();
+            for (auto k : u.inputs)
+                uj["samples"].push_back(nodes[k.node].id + "." + nodes[k.node].type->outputs[k.output]);
+            j["fused"].push_back(uj);
+        }
+        j["peak_live_textures"] = plan->peakLiveTextures;
+        j["peak_live_bytes"] = plan->peakLiveBytes;
+        if (laterCount > 0) {
+            j["frames"] = {{"count", frames.size()}, {"first", frames.frames.front()}, {"last", frames.frames.back()}};
+            nlohmann::ordered_json runs = nlohmann::ordered_json::object(), from = nlohmann::ordered_json::object();
+            for (const auto& [n, k] : later->runs) runs[nodes[std::size_t(n)].id] = k;
+            for (const auto& [n, k] : later->fromCache) from[nodes[std::size_t(n)].id] = k;
+            j["later_frames"] = {{"frames", laterCount},
+                                 {"runs", runs},        // node → on how many of frames 2..N it runs
+                                 {"from_cache", from},  // node → on how many it is a cache skip
+                                 {"cache_budget_bytes", later->budget},
+                                 {"cached_bytes_after_first", later->cachedBytes},
+                                 {"peak_live_textures", later->peakLiveTextures},
+                                 {"peak_live_bytes", later->peakLiveBytes}};
+        }
+        std::printf("%s\n", j.dump(2).c_str());
+        return 0;
+    }
+    std::printf("plan for %s: graph size %s, %s working format, frame %d\n", go.graphPath.c_str(),
+                sizeText(g->settings().size).c_str(), gpu::formatName(plan->settings.format), plan->settings.frame);
+    int i = 0;
+    for (const auto& st : plan->steps) {
+        const Node& n = nodes[st.node];
+        std::string outs;
+        for (auto k : st.outputs) outs += (outs.empty() ? "" : ", ") + sizeText(plan->value(k)->size);
+        std::string rel;
+        for (auto k : st.releaseAfter) rel += (rel.empty() ? "" : ", ") + nodes[k.node].id;
+        const std::string note = stepNote(*g, *plan, st);
+        // "time": the node's output can change from frame to frame (animated or fed by something that is).
+        std::printf("%3d  %-16s %-12s %-10s hash %s%s%s\n", ++i, n.id.c_str(), n.type->name.c_str(),
+                    outs.empty() ? "(sink)" : outs.c_str(), hashToHex(plan->nodeHashes[st.node]).c_str(),
+                    plan->timeDependent[st.node] ? "  time" : "", rel.empty() ? "" : ("  frees " + rel).c_str());
+        if (!note.empty()) std::printf("     %-16s [%s]\n", "", note.c_str());
+        if (st.inPlaceOf)
+            std::printf("     %-16s [written in place of %s]\n", "", nodes[st.inPlaceOf->node].id.c_str());
+        if (!st.outputs.empty() && plan->value(st.outputs[0])->keptAsBytes)
+            std::printf("     %-16s [kept as 8-bit: its readers decode as they sample]\n", "");
+        {
+            // Regions: what the step computes when it is not the whole output; scratch textures.
+            const bool whole = st.outputs.empty() || st.region.covers(plan->value(st.outputs[0])->size);
+            std::string sc;
+            for (const auto& t : st.scratch)
+                sc += (sc.empty() ? "" : ", ") + sizeText(t.size) + " " +
+                      gpu::formatName(t.format.value_or(plan->settings.format));
+            if (!whole || st.outsideRegion || !sc.empty())
+                std::printf("     %-16s [%s%s%s]\n", "", st.outsideRegion ? "outside region: cleared only, " : "",
+                            whole ? "region: whole output" : ("region " + st.region.str()).c_str(),
+                            sc.empty() ? "" : ("; scratch " + sc).c_str());
+        }
+        if (st.fusedUnit >= 0 && &st == &plan->steps[plan->fused[st.fusedUnit].steps.back()])
+            std::printf("     %-16s [fused unit %d ends: one pass]\n", "", st.fusedUnit + 1);
+    }
+    for (std::size_t u = 0; u < plan->fused.size(); ++u) {
+        std::string ids;
+        for (int s : plan->fused[u].steps) ids += (ids.empty() ? "" : " + ") + nodes[plan->steps[s].node].id;
+        std::printf("fused %zu: %s  (one generated pass, %zu sampled input(s))\n", u + 1, ids.c_str(),
+                    plan->fused[u].inputs.size());
+    }
+    for (const auto& sk : plan->skipped) {
+        std::string colour;
+        if (const ValueInfo* v = plan->value({sk.node, 0});
+            v && v->constant && sk.reason == SkipReason::FoldedToConstant) {
+            char buf[96];
+            std::snprintf(buf, sizeof buf, " (%.6g, %.6g, %.6g, %.6g)", (*v->constant)[0], (*v->constant)[1],
+                          (*v->constant)[2], (*v->constant)[3]);
+            colour = buf;
+        }
+        std::printf("skip %-16s %s%s\n", nodes[sk.node].id.c_str(), skipReasonName(sk.reason), colour.c_str());
+    }
+    std::printf("peak: %d live texture(s), %.2f MiB\n", plan->peakLiveTextures,
+                double(plan->peakLiveBytes) / (1024.0 * 1024.0));
+    if (laterCount > 0) {
+        auto join = [](const std::vector<std::string>& ids) {
+            std::string out;
+            for (const auto& id : ids) out += (out.empty() ? "" : ", ") + id;
+            return out.empty() ? std::string("none") : out;
+        };
+        std::vector<std::string> someText;
+        for (const auto& [id, k] : some) someText.push_back(id + " (" + std::to_string(k) + ")");
+        std::printf("%zu frames (first %d, last %d), with a %.0f MiB result cache: on the %zu frames after the first\n",
+                    frames.size(), frames.frames.front(), frames.frames.back(),
+                    double(later->budget) / (1024.0 * 1024.0), laterCount);
+        std::printf("  run on every one: %s\n", join(every).c_str());
+        if (!some.empty()) std::printf("  run on some (how many): %s\n", join(someText).c_str());
+        std::printf("  from the result cache: %s (%.2f MiB held after the first frame)\n", join(cachedIds).c_str(),
+                    double(later->cachedBytes) / (1024.0 * 1024.0));
+        std::printf(
+            "  peak on them: %d live texture(s), %.2f MiB (the cache's own memory aside; the disk cache is not "
+            "counted)\n",
+            later->peakLiveTextures, double(later->peakLiveBytes) / (1024.0 * 1024.0));
+    }
+    return 0;
+}
+
+}  // namespace gouache::cli

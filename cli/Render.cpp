@@ -1,0 +1,217 @@
+// `gouache render`: one frame or a sequence, on the GPU, with the caches and I/O threads.
+#include <CLI/CLI.hpp>
+
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <list>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <thread>
+
+#include "cli/Batch.h"
+#include "cli/Commands.h"
+#include "cli/Farm.h"
+#include "cli/Sequence.h"
+#include "cli/Validators.h"
+#include "core/AtomicFile.h"
+#include "core/ImageFile.h"
+#include "core/Phases.h"
+#include "core/PixelAllocator.h"
+#include "gpu/GlBackend.h"
+#include "graph/DiskCache.h"
+#include "graph/Evaluator.h"
+#include "graph/Plan.h"
+#include "nodes/Nodes.h"
+#include "nodes/imageio/AsyncIO.h"
+#include "serialization/GraphJson.h"
+
+namespace gouache::cli {
+
+// Whether passes will run on the CPU (Mesa's llvmpipe): no render node or NVIDIA device to be
+// found, or the surfaceless platform asked for.
+bool softwareRasteriserLikely(const gpu::EglOptions& o) {
+    if (o.platform == gpu::EglOptions::Platform::Surfaceless) return true;
+    std::error_code ec;
+    if (std::filesystem::exists("/dev/nvidia0", ec)) return false;
+    for (const auto& e : std::filesystem::directory_iterator("/dev/dri", ec))
+        if (e.path().filename().string().rfind("renderD", 0) == 0) return false;
+    return true;
+}
+
+int cmdRender(const GraphOptions& go, const std::string& output, const std::string& gpuOption, double cacheMb,
+              bool stats, bool quiet, const RenderSequenceArgs& seq, DiskCacheArgs diskArgs) {
+    std::optional<Graph> g;
+    if (int rc = loadGraph(go, g)) return rc;
+    if (!output.empty())
+        if (int rc = applyOutput(*g, output, go.graphPath)) return rc;
+    // Frames: --frames or --start/--end, else the graph's own frame; checked before the GPU.
+    auto frameList = cli::framesFromOptions(seq.frames);
+    if (!frameList.ok()) return report("", frameList.error());
+    const FrameList frames = frameList->value_or(FrameList{{g->settings().frame}});
+    if (Status fs = cli::checkOutputPatterns(*g, frames, !output.empty()); !fs.ok())
+        return report(go.graphPath + ": ", fs.error());
+    g->settings().frame = frames.frames.front();
+    // After the first frame is set: the full frame's size comes from that frame's files.
+    std::optional<Rect> roi;
+    if (int rc = applyRoi(*g, go.roi, go.graphPath, roi)) return rc;
+    const cli::ProgressMode progress = cli::parseProgress(seq.progress);
+    if (progress == cli::ProgressMode::Json) quiet = true;  // stdout carries JSON lines only
+    EvaluatorOptions eo;
+    // No --cache-size: off for one frame, kSequenceCacheMiB for a range (static branches once).
+    cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());
+    eo.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
+    eo.gpuTiming = stats;
+    eo.fuse = true;                              // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
+    eo.foldConstants = true;                     // pixel-wise nodes of constants: evaluated at plan time
+    eo.cacheTimeDependent = frames.size() == 1;  // a range never asks for an earlier frame's values
+    eo.memoryLimit = memoryLimitOf(go);
+    eo.memoryLimitSource = "--memory-limit " + go.memoryLimit;
+    // Plan first: a bad graph is reported without starting the GPU. It is the plan the evaluator
+    // will make for the first frame (fused, in place), so its peak sizes the prefault below.
+    PlanOptions firstPlan;
+    firstPlan.roi = roi;
+    firstPlan.fuse = eo.fuse;
+    firstPlan.foldConstants = eo.foldConstants;
+    firstPlan.inPlace = inPlaceRule(eo);
+    firstPlan.keepBytes = eo.keepBytes;  // the GL backend keeps 8-bit values (gpu::Backend::keepsBytes)
+    auto plan = [&] {
+        PhaseScope phase(Phase::LoadPlan);
+        return Plan::build(*g, firstPlan);
+    }();
+    if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
+    // What no device holds is refused before one starts (and before the prefault below sizes
+    // itself by the plan); the device's own limits are the evaluator's to check.
+    if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
+
+    auto opts = gpu::parseGpuOption(gpuOption);
+    if (!opts.ok()) return report("", opts.error());
+    auto t0 = std::chrono::steady_clock::now();
+    // The first frame's files decode on I/O threads (one per file, up to the cores) while EGL and
+    // the driver start (~50 ms on llvmpipe), not after; a range keeps the threads for its
+    // prefetching and writes. --no-io-threads: everything synchronous, for comparison.
+    std::unique_ptr<imageio::AsyncIO> io;
+    if (!seq.noAsyncIO) {
+        std::vector<int> reads;
+        for (const auto& step : plan->steps)
+            if (g->nodes()[std::size_t(step.node)].type->name == "read") reads.push_back(step.node);
+        imageio::AsyncIOOptions ioOptions;
+        ioOptions.readThreads =
+            int(std::clamp<std::size_t>(reads.size(), 1, std::max(1u, std::thread::hardware_concurrency())));
+        ioOptions.asyncWrites = frames.size() > 1;
+        if (frames.size() > 1 || !reads.empty()) {
+            io = std::make_unique<imageio::AsyncIO>(ioOptions);
+            if (!reads.empty()) io->prefetch(*g, reads, g->settings(), /*includeStatic=*/true);
+        }
+    }
+    // On a software rasteriser (no GPU device node: Mesa's llvmpipe) textures live in host memory,
+    // which llvmpipe takes from malloc and zeroes, and a readback needs a frame-sized buffer too.
+    // Fault that memory in on the idle core while EGL starts; the texture allocations then find it
+    // (cli::tuneAllocatorForFrames keeps freed heap memory in the heap).
+    std::optional<pixelmemory::Prefault> warm;
+    if (softwareRasteriserLikely(*opts)) {
+        std::size_t bytes = plan->peakLiveBytes;
+        for (int w : cli::outputWriteNodes(*g))
+            for (const auto& step : plan->steps)
+                if (step.node == w)
+                    for (const auto& in : step.inputs) {
+                        if (!in || !plan->value(*in)) continue;
+                        const Size size = plan->value(*in)->size;
+                        const Node& node = g->nodes()[std::size_t(w)];
+                        // A range writes on I/O threads from whole RGBA images; one frame stages less.
+                        bytes += frames.size() > 1 || node.type->name != "write"
+                                     ? std::size_t(size.width) * std::size_t(size.height) * 16
+                                     : writeStagingBytes(node.paramSet(g->settings().frame), g->settings(),
+                                                         g->baseDir(), size);
+                    }
+        // Slack for what else lands in that memory first (the driver's texture padding and its
+        // small allocations): without it the readback buffer, allocated last, found a few MiB
+        // unfaulted and the readback of a 2048² float image took 35 ms instead of 7.
+        bytes += (std::size_t(4) << 20) * std::size_t(std::max(1, plan->peakLiveTextures));
+        warm.emplace(bytes);
+    }
+    auto backend = [&] {
+        PhaseScope phase(Phase::GpuInit);
+        return gpu::GlBackend::create(*opts);
+    }();
+    if (warm) {
+        PhaseScope phase(Phase::Prefault);
+        warm->finish();
+    }
+    if (!backend.ok()) return report("", backend.error());
+    if (!quiet) std::printf("gpu: %s\n", (*backend)->describe().c_str());
+
+    if (diskArgs.dir.empty())
+        if (const char* env = std::getenv("GOUACHE_DISK_CACHE"); env && *env) diskArgs.dir = env;
+    std::unique_ptr<DiskCache> disk;
+    if (!diskArgs.dir.empty()) {
+        auto d = DiskCache::open(diskArgs.dir, std::size_t(diskArgs.sizeMb * 1024 * 1024));
+        if (!d.ok()) return report("", d.error());
+        disk = std::move(*d);
+        eo.diskCache = disk.get();
+    }
+    Evaluator ev(**backend, eo);
+    ev.setRegionOfInterest(roi);
+    cli::SequenceOptions so;
+    so.frames = frames;
+    so.skipExisting = seq.skipExisting;
+    so.progress = progress;
+    so.asyncIO = !seq.noAsyncIO;
+    so.quiet = quiet;
+    so.io = io.get();
+    // Every frame: graph.settings().frame set, then this (wrote lines come from renderSequence).
+    int diskHits = 0, diskStores = 0;
+    auto sum = cli::renderSequence(
+        *g, ev,
+        [&](const Graph& gr) {
+            Status st = ev.evaluate(gr);
+            diskHits += ev.lastStats().diskHits;
+            diskStores += ev.lastStats().diskStores;
+            return st;
+        },
+        so);
+    for (const auto& e : sum.errors) report(go.graphPath + ": ", e);
+    if (!sum.errors.empty()) return cli::worstExitCode(sum.errors);
+    double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!ev.lastPlan()) {  // every frame skipped
+        if (!quiet) std::printf("skipped %d frame(s): outputs exist\n", sum.skipped);
+        return 0;
+    }
+    const Plan& p = *ev.lastPlan();
+    if (!quiet) {
+        if (frames.size() == 1)
+            std::printf("rendered %zu node(s), %llu pass(es), %s working format, in %.3f s\n",
+                        ev.lastStats().executedNodes.size(), static_cast<unsigned long long>(ev.lastStats().passes),
+                        gpu::formatName(g->settings().format), seconds);
+        else
+            std::printf("rendered %d frame(s), skipped %d, %s working format, in %.3f s (%.3f s/frame)\n", sum.rendered,
+                        sum.skipped, gpu::formatName(g->settings().format), seconds,
+                        sum.rendered ? seconds / sum.rendered : 0.0);
+        if (disk) std::printf("disk cache: %d hit(s), %d stored (%s)\n", diskHits, diskStores, disk->dir().c_str());
+    }
+    if (stats) {
+        for (const auto& s : p.skipped)
+            std::printf("skipped %s: %s\n", g->nodes()[s.node].id.c_str(), skipReasonName(s.reason));
+        for (const auto& t : ev.lastStats().timings)
+            std::printf("pass %-24s %9.3f ms GPU\n", t.label.c_str(), t.gpuMilliseconds);
+        std::printf("peak live textures %d (%.1f MiB)\n", ev.lastStats().peakLiveTextures,
+                    double(ev.lastStats().peakLiveBytes) / (1024.0 * 1024.0));
+        std::fputs(phases::describe(phases::snapshot()).c_str(), stdout);
+        std::printf("openimageio module %s\n",
+                    imagefile::oiioModuleLoaded() ? "loaded (a file needed it)" : "not loaded");
+    }
+    // Every output is written and renamed, the I/O threads drained: leave without tearing down
+    // the GL context, the texture pool and the images (30-60 ms at 2048² on llvmpipe).
+    std::cout.flush();
+    std::fflush(nullptr);
+    std::_Exit(finishStdout(0));
+}
+
+}  // namespace gouache::cli
