@@ -1,7 +1,7 @@
 // The result cache's policy, once: entries keyed by content hash, least recently put first out
 // once their bytes pass the budget, an entry larger than the budget never kept, a budget of 0
 // keeping nothing. The evaluator's ResultCache holds textures under it; `gouache plan`'s model
-// of a frame range (cli/main.cpp) holds sizes under it, so the two cannot disagree on what a
+// of a frame range (cli/PlanCommand.cpp) holds sizes under it, so the two cannot disagree on what a
 // later frame finds in the cache. Every entry that leaves (evicted, refused, cleared) is handed
 // back to the caller, who frees what it stands for.
 #pragma once
