@@ -290,6 +290,24 @@ public:
     };
     std::function<Tolerance(const ParamSet&)> toleranceFor;
     std::string toleranceNote;  // how toleranceFor depends on the params, for `gouache nodes`
+
+    // How the registry-wide tests exercise the type (tests/StressFormatsTest.cpp: every format,
+    // NaN and Inf inputs), stated beside the schema so that a new node brings its own.
+    struct Exercise {
+        using Params = std::vector<std::pair<std::string, ParamValue>>;
+        // Values that make the type do real work on a 48×40 image (the defaults where empty).
+        // Paths are relative to the source tree, which the tests make the graph's folder.
+        Params params;
+        // The params under which `reach` holds, where they are not `params` (a transform stays an
+        // identity map there, so that a bad pixel's reach is its filter footprint).
+        std::optional<Params> localParams;
+        // How far (Chebyshev distance in pixels) a pixel of input `port` can reach in the outputs
+        // under localParams; -1: not local (no bound promised). Unset: 0 for a pixel function,
+        // which reads its inputs at the pixel it writes by construction; every other type with
+        // image inputs must state it (test StressNanInf.EveryTypeWithInputsStatesItsReach).
+        std::function<int(const std::string& port)> reach;
+    };
+    Exercise exercise;
     Tolerance tolerance(const ParamSet& ps) const {
         return toleranceFor ? toleranceFor(ps) : Tolerance{toleranceFloat, toleranceHalf};
     }

@@ -92,6 +92,10 @@ void registerCropNode(NodeRegistry& registry) {
             }
         return std::vector<ImageD>{std::move(out)};
     };
+    t.exercise.params = {
+        {"x", std::int64_t(3)}, {"y", std::int64_t(-2)}, {"width", std::int64_t(40)}, {"height", std::int64_t(30)}};
+    t.exercise.localParams = NodeType::Exercise::Params{};
+    t.exercise.reach = [](const std::string&) { return 0; };  // the identity with the defaults
     registry.add(std::move(t));
 }
 

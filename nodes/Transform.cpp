@@ -840,6 +840,10 @@ void registerTransformNodes(NodeRegistry& registry) {
             const Size in = c.inputs[0]->size();
             return cpuResample(c, inverseForSampling(transformForward(c.params, in), in), samplingOf(c.params));
         };
+        t.exercise.params = {
+            {"rotate", 12.0}, {"scale", std::vector<double>{0.9, 1.1}}, {"translate", std::vector<double>{1.5, -2.25}}};
+        t.exercise.localParams = NodeType::Exercise::Params{};
+        t.exercise.reach = [](const std::string&) { return 1; };  // the identity map: the bilinear footprint
         registry.add(std::move(t));
     }
     {
@@ -881,6 +885,10 @@ void registerTransformNodes(NodeRegistry& registry) {
             const Mat3 f = cornerpinForward(c.params, in, c.outputSizes[0]);
             return cpuResample(c, inverseForSampling(f, in), samplingOf(c.params));
         };
+        t.exercise.params = {{"top_left", std::vector<double>{0.05, 0.02}},
+                             {"top_right", std::vector<double>{0.97, 0.1}}};
+        t.exercise.localParams = NodeType::Exercise::Params{};
+        t.exercise.reach = [](const std::string&) { return 1; };  // the identity map: the bilinear footprint
         registry.add(std::move(t));
     }
 }

@@ -448,6 +448,8 @@ void registerWatercolorNodes(NodeRegistry& registry) {
     };
     t.gpu = runGpu;
     t.cpu = reference;
+    // 4 smoothings of the shading and noise; the transfer LUT is looked up anywhere.
+    t.exercise.reach = [](const std::string& port) { return port == "transfer" ? -1 : 4; };
     registry.add(std::move(t));
 }
 

@@ -29,36 +29,10 @@ namespace {
 const std::string kSource = GOUACHE_SOURCE_DIR;
 const Size kSize{48, 40};
 
-// Param values that make a node type do real work on a 48×40 test image (defaults elsewhere).
-// The transforms stay identities in the NaN test (see reachOf) but turn in the format test.
-std::vector<std::pair<std::string, ParamValue>> paramsFor(const std::string& type, bool forNaN) {
-    if (type == "ocio")
-        return {{"config", kSource + "/tests/data/ocio/config.ocio"},
-                {"src", std::string("linear")},
-                {"dst", std::string("sRGB")}};
-    if (type == "read") return {{"path", kSource + "/graphs/assets/checker.png"}};
-    if (type == "grade")  // the defaults are the identity, which folds away
-        return {{"lift", std::vector<double>{0.05, 0.0, 0.02}},
-                {"gain", std::vector<double>{1.2, 0.9, 1.1}},
-                {"gamma", std::vector<double>{1.3, 1.0, 0.8}}};
-    if (type == "brush")
-        return {
-            {"strokes", JsonText{R"([{"points": [[6, 6], [40, 30]], "radius": 6, "color": [0.9, 0.4, 0.1, 0.8]}])"}}};
-    if (type == "clone_brush")
-        return {{"strokes", JsonText{R"([{"points": [[10, 10], [36, 28]], "radius": 5}])"}},
-                {"offset", std::vector<double>{6, 4}}};
-    if (type == "liquefy")
-        return {{"strokes", JsonText{R"([{"points": [[8, 20], [38, 20]], "radius": 6, "strength": 0.5}])"}}};
-    if (type == "convolve") return {{"kernel", std::string("0 -1 0  -1 5 -1  0 -1 0")}};
-    if (type == "transform" && !forNaN)
-        return {
-            {"rotate", 12.0}, {"scale", std::vector<double>{0.9, 1.1}}, {"translate", std::vector<double>{1.5, -2.25}}};
-    if (type == "crop" && !forNaN)
-        return {
-            {"x", std::int64_t(3)}, {"y", std::int64_t(-2)}, {"width", std::int64_t(40)}, {"height", std::int64_t(30)}};
-    if (type == "cornerpin" && !forNaN)
-        return {{"top_left", std::vector<double>{0.05, 0.02}}, {"top_right", std::vector<double>{0.97, 0.1}}};
-    return {};
+// The params a node type states for these tests (NodeType::Exercise): real work in the format
+// test, the params its reach holds under in the NaN test (forNaN).
+NodeType::Exercise::Params paramsFor(const NodeType& t, bool forNaN) {
+    return forNaN && t.exercise.localParams ? *t.exercise.localParams : t.exercise.params;
 }
 
 // Types the registry-wide tests leave out, and why.
@@ -69,25 +43,12 @@ std::string skipReason(const NodeType& t) {
 }
 
 // How far (Chebyshev distance in pixels) a bad input pixel on `port` may reach in the outputs
-// of `type` with paramsFor(type, true); −1: not local (no bound promised). Documented in
-// docs/numerics.md ("NaN and Inf"); the other node types here are listed by hand.
-int reachOf(const std::string& type, const std::string& port) {
-    // A pixel function (NodeType::pixel) reads its inputs at the pixel it writes, by construction:
-    // a new pixel-wise node needs no entry here.
-    if (const NodeType* t = registry().find(type); t && t->pixel) return 0;
-    static const std::set<std::string> pixelwise = {
-        "blend", "blend_equation", "over",  "porter_duff", "gamma", "degamma", "srgb",
-        "ocio",  "grade",          "glaze", "render_mix",  "brush", "crop" /* identity with the defaults */};
-    if (pixelwise.count(type)) return 0;
-    if (type == "smooth" || type == "sharpen" || type == "edge_detect" || type == "convolve") return 1;
-    if (type == "box_blur") return 2;  // radius 2
-    if (type == "blur") return 7;      // ceil(3 sigma) = 6 for sigma 2, +1 for the linear algorithm (half)
-    if (type == "unsharp_mask") return 6;
-    if (type == "transform" || type == "cornerpin") return 1;  // identity map, bilinear footprint
-    if (type == "clone_brush") return 7;                       // the dabs read the image 6, 4 pixels away (+1 bilinear)
-    if (type == "liquefy") return 8;  // the painted drag: at most the stroke's radius (6) + bilinear
-    if (type == "watercolor") return port == "transfer" ? -1 : 4;  // 4 smoothings; the LUT is global
-    return -1;
+// of `t` with paramsFor(t, true) (NodeType::Exercise::reach); −1: not local (no bound promised).
+// Documented in docs/numerics.md ("NaN and Inf").
+int reachOf(const NodeType& t, const std::string& port) {
+    // A pixel function (NodeType::pixel) reads its inputs at the pixel it writes, by construction.
+    if (t.pixel) return 0;
+    return t.exercise.reach ? t.exercise.reach(port) : -1;
 }
 
 // The pattern with every value rounded to half: the GPU sees the same input in both formats,
@@ -119,8 +80,9 @@ Graph nodeGraph(const NodeType& t, bool forNaN, int badPort = -1, const ImageF* 
                 bool halfExact = true) {
     Graph g(registry());
     g.settings().size = size;
+    g.setBaseDir(kSource);  // Exercise params name files relative to the source tree
     must(g.addNode(t.name, "n"));
-    for (const auto& [k, v] : paramsFor(t.name, forNaN)) must(g.setParam("n", k, v));
+    for (const auto& [k, v] : paramsFor(t, forNaN)) must(g.setParam("n", k, v));
     for (std::size_t i = 0; i < t.inputs.size(); ++i) {
         const std::string src = "in" + std::to_string(i);
         if (int(i) == badPort) addImage(g, src, *bad);
@@ -402,6 +364,19 @@ Spread spreadOf(const Image<T>& with, const Image<T>& clean, int reach) {
 
 }  // namespace
 
+// A new node type cannot be forgotten here: every type with image inputs either is a pixel
+// function (reach 0 by construction) or states its reach (NodeType::Exercise).
+TEST(StressNanInf, EveryTypeWithInputsStatesItsReach) {
+    int stated = 0;
+    for (const NodeType* t : registry().all()) {
+        if (!skipReason(*t).empty() || t->inputs.empty()) continue;
+        EXPECT_TRUE(t->pixel || t->exercise.reach) << t->name << ": a type with image inputs that is not a pixel "
+                                                   << "function states its reach (NodeType::Exercise::reach)";
+        stated += t->pixel || t->exercise.reach;
+    }
+    EXPECT_GE(stated, 20);
+}
+
 GPU_TEST(StressNanInf, EveryNodeTypeRendersAndKeepsBadValuesWithinItsReach) {
     int covered = 0;
     for (const NodeType* t : registry().all()) {
@@ -415,7 +390,7 @@ GPU_TEST(StressNanInf, EveryNodeTypeRendersAndKeepsBadValuesWithinItsReach) {
         for (std::size_t port = 0; port < t->inputs.size(); ++port) {
             const std::string& portName = t->inputs[port].name;
             SCOPED_TRACE(portName);
-            const int reach = reachOf(t->name, portName);
+            const int reach = reachOf(*t, portName);
             const ImageF bad = badImage(std::int64_t(40 + port));
             Graph g = nodeGraph(*t, true, int(port), &bad);
             Graph clean = nodeGraph(*t, true);

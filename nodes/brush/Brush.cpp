@@ -357,6 +357,9 @@ void registerBrush(NodeRegistry& registry) {
         }
         return std::vector<ImageD>{std::move(img)};
     };
+    t.exercise.params = {
+        {"strokes", JsonText{R"([{"points": [[6, 6], [40, 30]], "radius": 6, "color": [0.9, 0.4, 0.1, 0.8]}])"}}};
+    t.exercise.reach = [](const std::string&) { return 0; };  // dabs over the plate, read at the pixel
     registry.add(std::move(t));
 }
 
@@ -466,6 +469,9 @@ void registerCloneBrush(NodeRegistry& registry) {
         }
         return std::vector<ImageD>{std::move(img)};
     };
+    t.exercise.params = {{"strokes", JsonText{R"([{"points": [[10, 10], [36, 28]], "radius": 5}])"}},
+                         {"offset", std::vector<double>{6, 4}}};
+    t.exercise.reach = [](const std::string&) { return 7; };  // the dabs read the image 6, 4 pixels away (+1 bilinear)
     registry.add(std::move(t));
 }
 
@@ -542,6 +548,10 @@ void registerLiquefy(NodeRegistry& registry) {
             }
         return std::vector<ImageD>{std::move(out)};
     };
+    t.exercise.params = {{"strokes", JsonText{R"([{"points": [[8, 20], [38, 20]], "radius": 6, "strength": 0.5}])"}}};
+    t.exercise.reach = [](const std::string&) {
+        return 8;
+    };  // the painted drag: at most the stroke's radius (6) + bilinear
     registry.add(std::move(t));
 }
 

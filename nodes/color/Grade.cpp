@@ -174,6 +174,10 @@ void registerGradeNode(NodeRegistry& registry) {
         }
         return std::vector<ImageD>{std::move(out)};
     };
+    t.exercise.params = {
+        {"lift", std::vector<double>{0.05, 0.0, 0.02}},  // the defaults are the identity, which folds away
+        {"gain", std::vector<double>{1.2, 0.9, 1.1}},
+        {"gamma", std::vector<double>{1.3, 1.0, 0.8}}};
     registry.add(std::move(t));
 }
 

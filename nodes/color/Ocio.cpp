@@ -611,6 +611,9 @@ void registerOcioNode(NodeRegistry& registry) {
         GOUACHE_TRY(ocioApplyReference(*proc, out, c.params.getBool("premultiplied")));
         return std::vector<ImageD>{std::move(out)};
     };
+    t.exercise.params = {{"config", std::string("tests/data/ocio/config.ocio")},
+                         {"src", std::string("linear")},
+                         {"dst", std::string("sRGB")}};
     registry.add(std::move(t));
 }
 

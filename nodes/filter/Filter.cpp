@@ -441,6 +441,9 @@ void registerBlur(NodeRegistry& registry) {
         return one(separableReference(*c.inputs[0], filter::gaussianKernel(p.sigmaX), filter::gaussianKernel(p.sigmaY),
                                       p.boundary));
     };
+    t.exercise.reach = [](const std::string&) {
+        return 7;
+    };  // ceil(3 sigma) = 6 for sigma 2, +1 for the linear algorithm (half)
     registry.add(std::move(t));
 }
 
@@ -509,6 +512,7 @@ void registerBoxBlur(NodeRegistry& registry) {
         return one(
             separableReference(*c.inputs[0], filter::boxKernel(p.radiusX), filter::boxKernel(p.radiusY), p.boundary));
     };
+    t.exercise.reach = [](const std::string&) { return 2; };  // radius 2
     registry.add(std::move(t));
 }
 
@@ -604,6 +608,7 @@ void registerIterated(NodeRegistry& registry, const char* name, Kernel2D (*kerne
             img = filter::convolve2D(img, kernel(), boundaryOf(c.params));
         return one(std::move(img));
     };
+    t.exercise.reach = [](const std::string&) { return 1; };  // a 3×3 kernel, once at the default iterations
     registry.add(std::move(t));
 }
 
@@ -711,6 +716,7 @@ void registerUnsharpMask(NodeRegistry& registry) {
         }
         return one(std::move(out));
     };
+    t.exercise.reach = [](const std::string&) { return 6; };  // the blur of radius ceil(3 sigma) for sigma 2
     registry.add(std::move(t));
 }
 
@@ -786,6 +792,8 @@ void registerConvolve(NodeRegistry& registry) {
         if (!k.ok()) return k.error();
         return one(filter::convolve2D(*c.inputs[0], *k, boundaryOf(c.params)));
     };
+    t.exercise.params = {{"kernel", std::string("0 -1 0  -1 5 -1  0 -1 0")}};
+    t.exercise.reach = [](const std::string&) { return 1; };  // the 3×3 kernel above
     registry.add(std::move(t));
 }
 
@@ -894,6 +902,7 @@ void registerEdgeDetect(NodeRegistry& registry) {
             }
         return one(std::move(out));
     };
+    t.exercise.reach = [](const std::string&) { return 1; };  // a 3×3 kernel
     registry.add(std::move(t));
 }
 

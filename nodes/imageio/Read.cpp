@@ -690,6 +690,7 @@ NodeType makeReadType() {
         out.push_back(img->cast<double>());
         return out;
     };
+    t.exercise.params = {{"path", std::string("graphs/assets/checker.png")}};
     return t;
 }
 

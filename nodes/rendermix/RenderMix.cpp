@@ -506,6 +506,7 @@ NodeType makeRenderMixType() {
         r.push_back(std::move(wb));
         return r;
     };
+    t.exercise.reach = [](const std::string&) { return 0; };  // each pixel mixes the renderings at that pixel
     return t;
 }
 
