@@ -21,13 +21,16 @@ void main() {
 }
 )";
 
-Size cropSize(const ParamSet& p, Size in) {
-    const int x = int(p.getInt("x")), y = int(p.getInt("y"));
-    int w = int(p.getInt("width")), h = int(p.getInt("height"));
-    if (w == 0) w = in.width - x;
-    if (h == 0) h = in.height - y;
-    return {w, h};
-}
+// crop's params, decoded once by every hook.
+struct CropParams {
+    int x = 0, y = 0;           // the rect's top-left in input pixels
+    int width = 0, height = 0;  // 0: up to the input's right / bottom edge
+
+    static CropParams of(const ParamSet& p) {
+        return {int(p.getInt("x")), int(p.getInt("y")), int(p.getInt("width")), int(p.getInt("height"))};
+    }
+    Size sizeFor(Size in) const { return {width ? width : in.width - x, height ? height : in.height - y}; }
+};
 
 }  // namespace
 
@@ -50,7 +53,7 @@ void registerCropNode(NodeRegistry& registry) {
     t.toleranceFloat = 0;
     t.toleranceHalf = 0x1p-11;
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
-        const Size s = cropSize(c.params, c.inputs[0].value());
+        const Size s = CropParams::of(c.params).sizeFor(c.inputs[0].value());
         if (s.empty())
             return Error(ErrorKind::InvalidGraph, "crop rect is empty (" + std::to_string(s.width) + "x" +
                                                       std::to_string(s.height) + "): x/y lie beyond the input")
@@ -59,30 +62,33 @@ void registerCropNode(NodeRegistry& registry) {
     };
     // The whole input at offset (0, 0) with the input's size is the input itself.
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
-        if (c.params.getInt("x") == 0 && c.params.getInt("y") == 0 && cropSize(c.params, *c.inputs[0]) == *c.inputs[0])
-            return 0;
+        const CropParams p = CropParams::of(c.params);
+        if (p.x == 0 && p.y == 0 && p.sizeFor(*c.inputs[0]) == *c.inputs[0]) return 0;
         return std::nullopt;
     };
     t.domain = [](const SizeContext& c, const std::vector<Rect>& in) {
-        return in.at(0).translate(-int(c.params.getInt("x")), -int(c.params.getInt("y")));
+        const CropParams p = CropParams::of(c.params);
+        return in.at(0).translate(-p.x, -p.y);
     };
     t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
-        return r.translate(int(c.params.getInt("x")), int(c.params.getInt("y")));
+        const CropParams p = CropParams::of(c.params);
+        return r.translate(p.x, p.y);
     };
     t.gpu = [](NodeGpuContext& c) -> Status {
         gpu::PassDesc pass;
         pass.label = "crop";
         pass.fragmentSource = kCropGlsl;
         pass.samplers = {{"u_in", c.input(0)}};
-        pass.uniforms = {gpu::Uniform::integer("u_offX", int(c.params().getInt("x"))),
-                         gpu::Uniform::integer("u_offY", int(c.params().getInt("y")))};
+        const CropParams p = CropParams::of(c.params());
+        pass.uniforms = {gpu::Uniform::integer("u_offX", p.x), gpu::Uniform::integer("u_offY", p.y)};
         pass.target = c.output();
         return c.runPass(std::move(pass));
     };
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const ImageD& in = *c.inputs[0];
         const Size s = c.outputSizes[0];
-        const int x0 = int(c.params.getInt("x")), y0 = int(c.params.getInt("y"));
+        const CropParams p = CropParams::of(c.params);
+        const int x0 = p.x, y0 = p.y;
         ImageD out(s.width, s.height);
         for (int y = 0; y < s.height; ++y)
             for (int x = 0; x < s.width; ++x) {
