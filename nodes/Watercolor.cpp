@@ -111,8 +111,34 @@ Channel channelOf(const ParamSet& p) {
 
 Boundary boundaryOf(const ParamSet& p) { return filter::parseBoundary(p.getString("boundary")); }
 
-// Smoothing happens only for the unlit wash (Sokol: `if (unlit) for (...) SmoothVolume(vol)`).
-int smoothingPasses(const ParamSet& p) { return p.getBool("unlit") ? int(p.getInt("unlit_distortions")) : 0; }
+// watercolor's params, decoded once by every hook (the GPU passes and the reference alike).
+struct WatercolorParams {
+    Channel channel = Channel::Luminance;
+    Boundary boundary = Boundary::Clamp;
+    bool diffuse = false, unlit = false, perlin = false;  // the layers that paint
+    int smoothings =
+        0;  // SmoothVolume passes: only for the unlit wash (Sokol: `if (unlit) for (...) SmoothVolume(vol)`)
+    std::vector<double> ramp;  // transfer stops (v, r, g, b)...
+    std::array<double, 4> Il{}, Ia{};
+    double gain = 1, bias = 0;
+
+    static WatercolorParams of(const ParamSet& p) {
+        WatercolorParams w;
+        w.channel = channelOf(p);
+        w.boundary = boundaryOf(p);
+        w.diffuse = p.getBool("diffuse");
+        w.unlit = p.getBool("unlit");
+        w.perlin = p.getBool("perlin");
+        w.smoothings = w.unlit ? int(p.getInt("unlit_distortions")) : 0;
+        w.ramp = p.getVector("ramp");
+        w.Il = p.getColor("Il");
+        w.Ia = p.getColor("Ia");
+        w.gain = p.getFloat("gain");
+        w.bias = p.getFloat("bias");
+        return w;
+    }
+    bool anyLayer() const { return diffuse || unlit || perlin; }
+};
 
 // ---------------------------------------------------------------------------------------------
 // GLSL
@@ -254,22 +280,22 @@ struct Transfer {
 Rgb rgbOf(const std::array<double, 4>& c) { return {c[0], c[1], c[2]}; }
 
 Result<std::vector<ImageD>> reference(const NodeCpuContext& c) {
-    const ParamSet& p = c.params;
+    const WatercolorParams p = WatercolorParams::of(c.params);
     const ImageD& shade = *c.inputs[0];
     const ImageD* noise = c.inputs.size() > 1 ? c.inputs[1] : nullptr;
     Transfer T;
     T.lut = c.inputs.size() > 2 ? c.inputs[2] : nullptr;
-    T.ramp = p.getVector("ramp");
-    const Channel ch = channelOf(p);
-    const bool diffuse = p.getBool("diffuse"), unlit = p.getBool("unlit"), perlin = p.getBool("perlin");
-    const Rgb Il = rgbOf(p.getColor("Il")), Ia = rgbOf(p.getColor("Ia"));
-    const double gain = p.getFloat("gain"), bias = p.getFloat("bias");
+    T.ramp = p.ramp;
+    const Channel ch = p.channel;
+    const bool diffuse = p.diffuse, unlit = p.unlit, perlin = p.perlin;
+    const Rgb Il = rgbOf(p.Il), Ia = rgbOf(p.Ia);
+    const double gain = p.gain, bias = p.bias;
 
     // SmoothVolume N times, in double.
     const filter::Kernel2D binomial{
         3, {1 / 16.0, 2 / 16.0, 1 / 16.0, 2 / 16.0, 4 / 16.0, 2 / 16.0, 1 / 16.0, 2 / 16.0, 1 / 16.0}};
     ImageD smooth = shade;
-    for (int i = 0; i < smoothingPasses(p); ++i) smooth = filter::convolve2D(smooth, binomial, boundaryOf(p));
+    for (int i = 0; i < p.smoothings; ++i) smooth = filter::convolve2D(smooth, binomial, p.boundary);
 
     ImageD out(shade.width, shade.height);
     for (int y = 0; y < shade.height; ++y)
@@ -312,8 +338,8 @@ Status smoothPass(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, B
 }
 
 Status runGpu(NodeGpuContext& c) {
-    const ParamSet& p = c.params();
-    const int n = smoothingPasses(p);
+    const WatercolorParams p = WatercolorParams::of(c.params());
+    const int n = p.smoothings;
     const Size size = c.output().size;
 
     // SmoothVolume N times: input → s0 → s1 → s0 …; the combine pass reads the last one.
@@ -325,14 +351,14 @@ Status runGpu(NodeGpuContext& c) {
         ping[i] = *s;
     }
     for (int i = 0; i < n; ++i) {
-        GOUACHE_TRY(smoothPass(c, smoothed, ping[i % 2], boundaryOf(p), i + 1));
+        GOUACHE_TRY(smoothPass(c, smoothed, ping[i % 2], p.boundary, i + 1));
         smoothed = ping[i % 2];
     }
 
-    const auto& ramp = p.getVector("ramp");
+    const auto& ramp = p.ramp;
     std::vector<float> stops(std::size_t(kMaxStops) * 4, 0.0f);
     std::copy(ramp.begin(), ramp.end(), stops.begin());
-    const auto Il = p.getColor("Il"), Ia = p.getColor("Ia");
+    const auto Il = p.Il, Ia = p.Ia;
 
     gpu::PassDesc pass;
     pass.label = "combine";
@@ -342,14 +368,14 @@ Status runGpu(NodeGpuContext& c) {
     if (c.hasInput(2)) pass.samplers.push_back({"u_transfer", c.input(2)});
     pass.uniforms = {gpu::Uniform::integer("u_hasNoise", c.hasInput(1) ? 1 : 0),
                      gpu::Uniform::integer("u_hasTransfer", c.hasInput(2) ? 1 : 0),
-                     gpu::Uniform::integer("u_diffuse", p.getBool("diffuse") ? 1 : 0),
-                     gpu::Uniform::integer("u_unlit", p.getBool("unlit") ? 1 : 0),
-                     gpu::Uniform::integer("u_perlin", p.getBool("perlin") ? 1 : 0),
-                     gpu::Uniform::integer("u_channel", int(channelOf(p))),
+                     gpu::Uniform::integer("u_diffuse", p.diffuse ? 1 : 0),
+                     gpu::Uniform::integer("u_unlit", p.unlit ? 1 : 0),
+                     gpu::Uniform::integer("u_perlin", p.perlin ? 1 : 0),
+                     gpu::Uniform::integer("u_channel", int(p.channel)),
                      gpu::Uniform::vec3("u_Il", Il[0], Il[1], Il[2]),
                      gpu::Uniform::vec3("u_Ia", Ia[0], Ia[1], Ia[2]),
-                     gpu::Uniform::scalar("u_gain", p.getFloat("gain")),
-                     gpu::Uniform::scalar("u_bias", p.getFloat("bias")),
+                     gpu::Uniform::scalar("u_gain", p.gain),
+                     gpu::Uniform::scalar("u_bias", p.bias),
                      gpu::Uniform::integer("u_stops", int(ramp.size() / 4)),
                      gpu::Uniform::vec4s("u_ramp", std::move(stops))};
     pass.target = c.output();
@@ -416,7 +442,7 @@ void registerWatercolorNodes(NodeRegistry& registry) {
     // In half every smoothing pass rounds its scratch to half: the error walks with the number of
     // passes (measured 9.0e-3 after 100, the range's edge).
     t.toleranceFor = [](const ParamSet& ps) {
-        return NodeType::Tolerance{1e-6, 3e-3 * std::max(1.0, std::sqrt(smoothingPasses(ps) / 4.0))};
+        return NodeType::Tolerance{1e-6, 3e-3 * std::max(1.0, std::sqrt(WatercolorParams::of(ps).smoothings / 4.0))};
     };
     t.toleranceNote = "half: times max(1, sqrt(N / 4)) for N unlit smoothings (each rounds to half)";
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
@@ -424,8 +450,8 @@ void registerWatercolorNodes(NodeRegistry& registry) {
     };
     // The noise matters only to the perlin layer; the LUT only when some layer paints.
     t.inputsNeeded = [](const SizeContext& c) {
-        const bool any = c.params.getBool("diffuse") || c.params.getBool("unlit") || c.params.getBool("perlin");
-        return std::vector<bool>{true, c.params.getBool("perlin"), any};
+        const WatercolorParams p = WatercolorParams::of(c.params);
+        return std::vector<bool>{true, p.perlin, p.anyLayer()};
     };
     // Regions: the unlit smoothing reads unlit_distortions pixels around (wrap: the far side);
     // noise is read at the pixel; the transfer LUT whole. Scratch: runGpu's ping-pong pair.
@@ -434,16 +460,17 @@ void registerWatercolorNodes(NodeRegistry& registry) {
         if (port == 1) return r;
         const Size in = port == 0 ? c.inputs[0].value() : c.inputs[port].value_or(Size{});
         if (port == 2) return Rect::of(in);
-        const int n = smoothingPasses(c.params);
+        const WatercolorParams p = WatercolorParams::of(c.params);
+        const int n = p.smoothings;
         Rect g = r.grow(n);
-        if (boundaryOf(c.params) == Boundary::Wrap && !g.empty()) {
+        if (p.boundary == Boundary::Wrap && !g.empty()) {
             if (g.x < 0 || g.x1() > in.width) g = Rect{0, g.y, in.width, g.h};
             if (g.y < 0 || g.y1() > in.height) g = Rect{g.x, 0, g.w, in.height};
         }
         return g;
     };
     t.scratchSizes = [](const SizeContext& c) {
-        return std::vector<ScratchTexture>(std::size_t(std::min(smoothingPasses(c.params), 2)),
+        return std::vector<ScratchTexture>(std::size_t(std::min(WatercolorParams::of(c.params).smoothings, 2)),
                                            ScratchTexture{c.inputs[0].value(), {}});
     };
     t.gpu = runGpu;
