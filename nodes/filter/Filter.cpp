@@ -639,6 +639,19 @@ void main() {
 }
 )";
 
+// unsharp_mask's params, decoded once by every hook.
+struct UnsharpParams {
+    double radius = 0, amount = 0,
+           threshold = 0;    // the blur's sigma; the difference's gain; differences up to it are left alone
+    bool luminance = false;  // threshold_mode luminance (else per channel)
+    Boundary boundary = Boundary::Clamp;
+
+    static UnsharpParams of(const ParamSet& p) {
+        return {p.getFloat("radius"), p.getFloat("amount"), p.getFloat("threshold"),
+                p.getString("threshold_mode") == "luminance", boundaryOf(p)};
+    }
+};
+
 void registerUnsharpMask(NodeRegistry& registry) {
     NodeType t;
     t.name = "unsharp_mask";
@@ -661,50 +674,49 @@ void registerUnsharpMask(NodeRegistry& registry) {
     // amount multiplies the difference's error (measured at amount 100, the range's edge: fp32
     // 6.8e-6, half 0.062).
     t.toleranceFor = [](const ParamSet& ps) {
-        const double k = std::max(1.0, 0.25 * ps.getFloat("amount"));
+        const double k = std::max(1.0, 0.25 * UnsharpParams::of(ps).amount);
         return NodeType::Tolerance{1e-6 * k, 3e-3 * k};
     };
     t.toleranceNote = "times max(1, amount / 4) (the amount scales the difference's error)";
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
-        if (c.params.getFloat("amount") == 0 || c.params.getFloat("radius") == 0) return 0;
+        const UnsharpParams p = UnsharpParams::of(c.params);
+        if (p.amount == 0 || p.radius == 0) return 0;
         return std::nullopt;
     };
     t.scissorScratch = true;
     t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
-        const int k = filter::gaussianKernel(c.params.getFloat("radius")).radius;
+        const int k = filter::gaussianKernel(UnsharpParams::of(c.params).radius).radius;
         return grownRegion(c, r, k, k);
     };
     t.scratchSizes = [](const SizeContext& c) -> std::vector<ScratchTexture> {
-        Kernel1D k = filter::gaussianKernel(c.params.getFloat("radius"));
+        Kernel1D k = filter::gaussianKernel(UnsharpParams::of(c.params).radius);
         if (k.identity()) return {};
         auto v = separableScratch(k, k, inputSize(c));
         v.insert(v.begin(), ScratchTexture{inputSize(c), {}});  // `blurred`, then the separable's own
         return v;
     };
     t.gpu = [](NodeGpuContext& c) -> Status {
-        const ParamSet& p = c.params();
-        Kernel1D k = filter::gaussianKernel(p.getFloat("radius"));
+        const UnsharpParams p = UnsharpParams::of(c.params());
+        Kernel1D k = filter::gaussianKernel(p.radius);
         if (k.identity()) return copyPass(c, c.input(0), c.output(), "copy");
         auto blurred = c.scratch(c.output().size);
         if (!blurred.ok()) return blurred.error();
-        GOUACHE_TRY(separablePasses(c, c.input(0), *blurred, k, k, boundaryOf(p), false));
+        GOUACHE_TRY(separablePasses(c, c.input(0), *blurred, k, k, p.boundary, false));
         gpu::PassDesc pass;
         pass.label = "combine";
-        pass.fragmentSource = std::string("#define LUMINANCE ") +
-                              (p.getString("threshold_mode") == "luminance" ? "1" : "0") + "\n" + kUnsharpGlsl;
+        pass.fragmentSource = std::string("#define LUMINANCE ") + (p.luminance ? "1" : "0") + "\n" + kUnsharpGlsl;
         pass.samplers = {{"u_src", c.input(0)}, {"u_blur", *blurred}};
-        pass.uniforms = {gpu::Uniform::scalar("u_amount", p.getFloat("amount")),
-                         gpu::Uniform::scalar("u_threshold", p.getFloat("threshold"))};
+        pass.uniforms = {gpu::Uniform::scalar("u_amount", p.amount), gpu::Uniform::scalar("u_threshold", p.threshold)};
         pass.target = c.output();
         return c.runPass(std::move(pass));
     };
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        const ParamSet& p = c.params;
+        const UnsharpParams p = UnsharpParams::of(c.params);
         const ImageD& in = *c.inputs[0];
-        Kernel1D k = filter::gaussianKernel(p.getFloat("radius"));
-        ImageD blurred = separableReference(in, k, k, boundaryOf(p));
-        const double amount = p.getFloat("amount"), threshold = p.getFloat("threshold");
-        const bool luminance = p.getString("threshold_mode") == "luminance";
+        Kernel1D k = filter::gaussianKernel(p.radius);
+        ImageD blurred = separableReference(in, k, k, p.boundary);
+        const double amount = p.amount, threshold = p.threshold;
+        const bool luminance = p.luminance;
         ImageD out = in;
         for (std::size_t i = 0; i < in.pixels.size(); i += 4) {
             double d[4];
