@@ -516,7 +516,7 @@ GPU_TEST(TransformCanvas, WidthAndHeightSetTheOutputSizeAndTheInputStaysTopLeft)
 }
 
 // An affine map's LOD is the same at every pixel, so only the pyramid levels up to ⌊λ⌋ + 1 are
-// built (nodes/Transform.cpp, reachableLevels); a perspective map may reach any level. The fp64
+// built (nodes/transform/Transform.cpp, reachableLevels); a perspective map may reach any level. The fp64
 // reference always builds the whole pyramid, so the results below also check that no level the
 // sample pass needed was left out.
 GPU_TEST(TransformPyramid, AffineMapsBuildOnlyTheLevelsTheirLodReaches) {

@@ -1,5 +1,5 @@
 // over: Porter–Duff source-over on premultiplied RGBA, out = fg + bg·(1 − αfg), with the blend
-// family's opacity and mask (nodes/Blend.cpp): k = opacity · clamp(mask.a, 0, 1) (k = opacity
+// family's opacity and mask (nodes/blend/Blend.cpp): k = opacity · clamp(mask.a, 0, 1) (k = opacity
 // without a mask), out = lerp(bg, over(fg, bg), k) = k·fg + bg·(1 − k·αfg), i.e. over of the
 // foreground scaled by k. At the defaults (opacity 1, no mask) this is exactly fg + bg·(1 − αfg).
 // `fg_straight` / `bg_straight` mark straight-alpha inputs, premultiplied on read.
@@ -9,6 +9,7 @@
 
 #include "graph/Fusion.h"
 #include "nodes/Nodes.h"
+#include "nodes/blend/FamilyParams.h"
 
 namespace gouache {
 
@@ -52,7 +53,8 @@ void registerOverNode(NodeRegistry& registry) {
     t.toleranceHalf = 2e-3;
     // Zero opacity returns bg exactly: fold onto it, unless bg needs premultiplying first.
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
-        if (c.params.getFloat("opacity") == 0.0 && !c.params.getBool("bg_straight")) return 1;
+        const blend::FamilyParams f = blend::FamilyParams::of(c.params);
+        if (f.opacity == 0.0 && !f.bgStraight) return 1;
         return std::nullopt;
     };
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
@@ -60,18 +62,19 @@ void registerOverNode(NodeRegistry& registry) {
     };
     fusion::usePixelFunction(
         t, PixelFunction::of(kShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
-            return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$fgStraight", p.getBool("fg_straight") ? 1 : 0),
-                                             gpu::Uniform::integer("u_$bgStraight", p.getBool("bg_straight") ? 1 : 0),
-                                             gpu::Uniform::scalar("u_$opacity", p.getFloat("opacity"))};
+            const blend::FamilyParams f = blend::FamilyParams::of(p);
+            return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$fgStraight", f.fgStraight ? 1 : 0),
+                                             gpu::Uniform::integer("u_$bgStraight", f.bgStraight ? 1 : 0),
+                                             gpu::Uniform::scalar("u_$opacity", f.opacity)};
         }));
     // The reference follows the family's rule literally: lerp(bg, over(fg, bg), k).
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const ImageD& fg = *c.inputs[0];
         const ImageD& bg = *c.inputs[1];
         const ImageD* mask = c.inputs.size() > 2 ? c.inputs[2] : nullptr;
-        const bool fgStraight = c.params.getBool("fg_straight");
-        const bool bgStraight = c.params.getBool("bg_straight");
-        const double opacity = c.params.getFloat("opacity");
+        const blend::FamilyParams f = blend::FamilyParams::of(c.params);
+        const bool fgStraight = f.fgStraight, bgStraight = f.bgStraight;
+        const double opacity = f.opacity;
         ImageD out(bg.width, bg.height);
         for (int y = 0; y < bg.height; ++y)
             for (int x = 0; x < bg.width; ++x) {

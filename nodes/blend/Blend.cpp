@@ -1,4 +1,4 @@
-// The blend family (besides `over`, in nodes/Over.cpp): two-input compositing on premultiplied
+// The blend family (besides `over`, in nodes/blend/Over.cpp): two-input compositing on premultiplied
 // RGBA, all in the fragment shader (never GL fixed-function blending): the arithmetic is fp32
 // whatever the working format, with no fixed-function clamping or blend-unit precision.
 //
@@ -54,6 +54,7 @@
 
 #include "graph/Fusion.h"
 #include "nodes/Nodes.h"
+#include "nodes/blend/FamilyParams.h"
 
 namespace gouache {
 
@@ -115,9 +116,10 @@ void useFamilyPixelFunction(NodeType& t, const char* body,
                             std::function<std::vector<gpu::Uniform>(const ParamSet&)> own) {
     auto uniforms = [own = std::move(own)](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
         std::vector<gpu::Uniform> u = own(p);
-        u.push_back(gpu::Uniform::integer("u_$fgStraight", p.getBool("fg_straight") ? 1 : 0));
-        u.push_back(gpu::Uniform::integer("u_$bgStraight", p.getBool("bg_straight") ? 1 : 0));
-        u.push_back(gpu::Uniform::scalar("u_$opacity", p.getFloat("opacity")));
+        const blend::FamilyParams f = blend::FamilyParams::of(p);
+        u.push_back(gpu::Uniform::integer("u_$fgStraight", f.fgStraight ? 1 : 0));
+        u.push_back(gpu::Uniform::integer("u_$bgStraight", f.bgStraight ? 1 : 0));
+        u.push_back(gpu::Uniform::scalar("u_$opacity", f.opacity));
         return u;
     };
     fusion::usePixelFunction(t, PixelFunction::of(std::string(kPrologue) + body, std::move(uniforms)));
@@ -131,9 +133,9 @@ Result<std::vector<ImageD>> referenceFamily(const NodeCpuContext& c, const Compo
     const ImageD& fg = *c.inputs[kFg];
     const ImageD& bg = *c.inputs[kBg];
     const ImageD* mask = c.inputs.size() > std::size_t(kMask) ? c.inputs[kMask] : nullptr;
-    const bool fgStraight = c.params.getBool("fg_straight");
-    const bool bgStraight = c.params.getBool("bg_straight");
-    const double opacity = c.params.getFloat("opacity");
+    const blend::FamilyParams f = blend::FamilyParams::of(c.params);
+    const bool fgStraight = f.fgStraight, bgStraight = f.bgStraight;
+    const double opacity = f.opacity;
     ImageD out(bg.width, bg.height);
     for (int y = 0; y < bg.height; ++y)
         for (int x = 0; x < bg.width; ++x) {
@@ -170,7 +172,8 @@ NodeType familyType(std::string name, std::string description) {
     // Zero opacity returns bg exactly: fold onto it (no pass, fg and mask never run), unless bg
     // needs premultiplying first.
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
-        if (c.params.getFloat("opacity") == 0.0 && !c.params.getBool("bg_straight")) return int(kBg);
+        const blend::FamilyParams f = blend::FamilyParams::of(c.params);
+        if (f.opacity == 0.0 && !f.bgStraight) return int(kBg);
         return std::nullopt;
     };
     return t;
