@@ -52,9 +52,12 @@ vec4 $apply(vec4 p) {
 }
 )";
 
+// grade's params as the fold, GPU and reference hooks use them, decoded once: the per-channel line and
+// exponent, and the flags (the size and tolerance hooks check the raw points and gammas).
 struct GradeCoefficients {
     std::array<double, 3> a{}, b{}, exponent{};
     bool power = false;
+    bool clampBlack = false, clampWhite = false, premultiplied = true;
 };
 
 GradeCoefficients coefficientsOf(const ParamSet& p) {
@@ -73,6 +76,9 @@ GradeCoefficients coefficientsOf(const ParamSet& p) {
         g.exponent[k] = 1.0 / gamma[k];
         g.power = g.power || gamma[k] != 1.0;
     }
+    g.clampBlack = p.getBool("clamp_black");
+    g.clampWhite = p.getBool("clamp_white");
+    g.premultiplied = p.getBool("premultiplied");
     return g;
 }
 
@@ -143,7 +149,7 @@ void registerGradeNode(NodeRegistry& registry) {
         const GradeCoefficients g = coefficientsOf(c.params);
         for (int k = 0; k < 3; ++k)
             if (g.a[k] != 1.0 || g.b[k] != 0.0) return std::nullopt;
-        if (g.power || c.params.getBool("clamp_black") || c.params.getBool("clamp_white")) return std::nullopt;
+        if (g.power || g.clampBlack || g.clampWhite) return std::nullopt;
         return 0;
     };
     fusion::usePixelFunction(
@@ -154,14 +160,14 @@ void registerGradeNode(NodeRegistry& registry) {
                 gpu::Uniform::vec3("u_$b", g.b[0], g.b[1], g.b[2]),
                 gpu::Uniform::vec3("u_$exponent", g.exponent[0], g.exponent[1], g.exponent[2]),
                 gpu::Uniform::integer("u_$power", g.power ? 1 : 0),
-                gpu::Uniform::integer("u_$clampBlack", p.getBool("clamp_black") ? 1 : 0),
-                gpu::Uniform::integer("u_$clampWhite", p.getBool("clamp_white") ? 1 : 0),
-                gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
+                gpu::Uniform::integer("u_$clampBlack", g.clampBlack ? 1 : 0),
+                gpu::Uniform::integer("u_$clampWhite", g.clampWhite ? 1 : 0),
+                gpu::Uniform::integer("u_$premultiplied", g.premultiplied ? 1 : 0)};
         }));
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const GradeCoefficients g = coefficientsOf(c.params);
-        const bool premultiplied = c.params.getBool("premultiplied");
-        const bool clampBlack = c.params.getBool("clamp_black"), clampWhite = c.params.getBool("clamp_white");
+        const bool premultiplied = g.premultiplied;
+        const bool clampBlack = g.clampBlack, clampWhite = g.clampWhite;
         ImageD out = *c.inputs[0];
         for (std::size_t i = 0; i < out.pixels.size(); i += 4) {
             double* px = &out.pixels[i];

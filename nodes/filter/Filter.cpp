@@ -840,10 +840,18 @@ void main() {
 )";
 
 // ALPHA in the shader: 0 one, 1 keep, 2 zero.
-std::string alphaCode(const ParamSet& p) {
-    const std::string& a = p.getString("alpha");
-    return a == "keep" ? "1" : a == "zero" ? "2" : "0";
-}
+// edge_detect's params, decoded once by both hooks.
+struct EdgeParams {
+    bool sobel = false;  // mode sobel, else gradient
+    std::string alpha;   // the output's alpha: "one", "keep" (the input's) or "zero"
+    double scale = 1;
+    Boundary boundary = Boundary::Clamp;
+
+    static EdgeParams of(const ParamSet& p) {
+        return {p.getString("mode") == "sobel", p.getString("alpha"), p.getFloat("scale"), boundaryOf(p)};
+    }
+    const char* alphaCode() const { return alpha == "keep" ? "1" : alpha == "zero" ? "2" : "0"; }
+};
 
 void registerEdgeDetect(NodeRegistry& registry) {
     NodeType t;
@@ -867,24 +875,24 @@ void registerEdgeDetect(NodeRegistry& registry) {
     t.toleranceHalf = 3e-3;
     t.inputRegion = [](const SizeContext& c, const Rect& r, int) { return grownRegion(c, r, 1, 1); };
     t.gpu = [](NodeGpuContext& c) -> Status {
-        const ParamSet& p = c.params();
-        std::string defs = std::string("#define SOBEL ") + (p.getString("mode") == "sobel" ? "1" : "0") +
-                           "\n#define ALPHA " + alphaCode(p) + "\n";
+        const EdgeParams p = EdgeParams::of(c.params());
+        std::string defs =
+            std::string("#define SOBEL ") + (p.sobel ? "1" : "0") + "\n#define ALPHA " + p.alphaCode() + "\n";
         gpu::PassDesc pass;
         pass.label = "edges";
-        pass.fragmentSource = defs + withFetch(boundaryOf(p), kEdgeGlsl);
+        pass.fragmentSource = defs + withFetch(p.boundary, kEdgeGlsl);
         pass.samplers = {{"u_src", c.input(0)}};
-        pass.uniforms = {gpu::Uniform::scalar("u_scale", p.getFloat("scale"))};
+        pass.uniforms = {gpu::Uniform::scalar("u_scale", p.scale)};
         pass.target = c.output();
         return c.runPass(std::move(pass));
     };
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        const ParamSet& p = c.params;
+        const EdgeParams p = EdgeParams::of(c.params);
         const ImageD& in = *c.inputs[0];
-        const Boundary b = boundaryOf(p);
-        const bool sobel = p.getString("mode") == "sobel";
-        const std::string alpha = p.getString("alpha");
-        const double scale = p.getFloat("scale");
+        const Boundary b = p.boundary;
+        const bool sobel = p.sobel;
+        const std::string alpha = p.alpha;
+        const double scale = p.scale;
         ImageD out(in.width, in.height);
         auto px = [&](int x, int y, int ch) {
             double v[4];
