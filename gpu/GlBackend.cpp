@@ -39,8 +39,7 @@ void GLAPIENTRY onDebugMessage(GLenum, GLenum type, GLuint, GLenum severity, GLs
 class DebugGroup {
 public:
     DebugGroup(const std::string& label, GLint maxLength) {
-        glPushDebugGroup(GL_DEBUG_SOURCE_APPLICATION, 0,
-                         GLsizei(std::min<std::size_t>(label.size(), std::size_t(maxLength - 1))), label.c_str());
+        glPushDebugGroup(GL_DEBUG_SOURCE_APPLICATION, 0, gl::labelLength(label, maxLength), label.c_str());
     }
     ~DebugGroup() { glPopDebugGroup(); }
     DebugGroup(const DebugGroup&) = delete;
@@ -276,8 +275,7 @@ void GlBackend::releaseTexture(TextureRef texture) {
 
 void GlBackend::labelTexture(TextureRef texture, const std::string& label) {
     if (!texture.valid()) return;
-    glObjectLabel(GL_TEXTURE, texture.id,
-                  GLsizei(std::min<std::size_t>(label.size(), std::size_t(maxLabelLength_ - 1))), label.c_str());
+    gl::setLabel(GL_TEXTURE, texture.id, label, maxLabelLength_);
 }
 
 std::string GlBackend::objectLabel(TextureRef texture) const {
@@ -635,8 +633,7 @@ Result<const GlBackend::CachedLut*> GlBackend::lutTexture(const LutTexture& lut,
     glTexParameteri(target, GL_TEXTURE_MAX_LEVEL, 0);
     glBindTexture(target, 0);
     const std::string name = "LUT '" + lut.samplerName + "' (first for " + label + ")";
-    glObjectLabel(GL_TEXTURE, c.texture.id(),
-                  GLsizei(std::min<std::size_t>(name.size(), std::size_t(maxLabelLength_ - 1))), name.c_str());
+    gl::setLabel(GL_TEXTURE, c.texture.id(), name, maxLabelLength_);
     GOUACHE_TRY(check(what + " (" + std::to_string(lut.width) + "x" + std::to_string(lut.height) + "x" +
                       std::to_string(lut.depth) + ", " + std::to_string(lut.channels) + " channels)"));
     ++lutUploads_;

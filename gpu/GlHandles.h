@@ -5,9 +5,20 @@
 
 #include <epoxy/gl.h>
 
+#include <algorithm>
+#include <string>
 #include <utility>
 
 namespace gouache::gpu::gl {
+
+// A KHR_debug label's length for GL: the label cut to GL_MAX_LABEL_LENGTH - 1 characters.
+inline GLsizei labelLength(const std::string& label, GLint maxLength) {
+    return GLsizei(std::min<std::size_t>(label.size(), std::size_t(std::max(maxLength, 2) - 1)));
+}
+// Names a GL object in GPU captures (glObjectLabel), cut to the limit.
+inline void setLabel(GLenum identifier, GLuint name, const std::string& label, GLint maxLength) {
+    glObjectLabel(identifier, name, labelLength(label, maxLength), label.c_str());
+}
 
 struct NoCreateT {
     explicit constexpr NoCreateT() = default;

@@ -162,8 +162,7 @@ Result<CachedProgram*> ProgramCache::linkProgram(const std::string& key, std::in
     // Named in GPU captures after the pass that linked it first ("pass 'blur1/horizontal'").
     GLint maxLabel = 256;
     glGetIntegerv(GL_MAX_LABEL_LENGTH, &maxLabel);
-    glObjectLabel(GL_PROGRAM, p.id(),
-                  GLsizei(std::min<std::size_t>(what.size(), std::size_t(std::max(maxLabel, 2) - 1))), what.c_str());
+    gl::setLabel(GL_PROGRAM, p.id(), what, maxLabel);
     CachedProgram& entry = programs_[key];
     entry.program = std::move(p);
     return &entry;
