@@ -413,8 +413,9 @@ std::vector<Case> cases() {
         must(g.setParam("out", "width", std::int64_t(n / 2)));
         must(g.setParam("out", "height", std::int64_t(n / 2)));
     }));
-    // Every other built-in type with one image input `in` at its defaults, so that a new node has
-    // a row without an entry above (give it one there for variants that matter).
+    // Every other built-in type with one image input `in`, with the params it states for the
+    // registry-wide tests (NodeType::Exercise; its defaults where it states none), so that a new
+    // node has a row without an entry above (give it one there for variants that matter).
     std::vector<std::string> covered;
     for (const Case& k : c) covered.push_back(k.name);
     for (const NodeType* t : test::testNodes().all()) {
@@ -422,7 +423,9 @@ std::vector<Case> cases() {
         if (t->family == "test" || t->isSink() || !one ||
             std::find(covered.begin(), covered.end(), t->name) != covered.end())
             continue;
-        c.push_back(unary(t->family, t->name, "defaults", false, nullptr));
+        const auto& stated = t->exercise.params;
+        c.push_back(unary(t->family, t->name, stated.empty() ? "defaults" : "exercise", false,
+                          stated.empty() ? Setter{} : params(stated)));
     }
     return c;
 }

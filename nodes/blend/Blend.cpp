@@ -230,6 +230,9 @@ vec4 $composite(vec4 s, vec4 b) {
 }
 )";
 
+// porter_duff's one param, decoded once for both hooks: the operator's index in kPorterDuffOps.
+int porterDuffOperator(const ParamSet& p) { return enumIndex(kPorterDuffOps, p.getString("operator")); }
+
 void registerPorterDuff(NodeRegistry& registry) {
     NodeType t = familyType("porter_duff",
                             "Porter-Duff operator co = Fa*cs + Fb*cb on premultiplied fg (source) and bg "
@@ -244,11 +247,10 @@ void registerPorterDuff(NodeRegistry& registry) {
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 2e-3;
     useFamilyPixelFunction(t, kPorterDuffGlsl, [](const ParamSet& p) {
-        int op = enumIndex(kPorterDuffOps, p.getString("operator"));
-        return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$op", op)};
+        return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$op", porterDuffOperator(p))};
     });
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        int op = enumIndex(kPorterDuffOps, c.params.getString("operator"));
+        const int op = porterDuffOperator(c.params);
         return referenceFamily(c, [op](const Px& s, const Px& b) {
             auto f = porterDuffFactors(op, s[3], b[3]);
             Px r;
@@ -599,6 +601,9 @@ vec4 $composite(vec4 s, vec4 b) {
 }
 )";
 
+// blend's one param, decoded once for both hooks: the mode's index in kModes.
+int blendMode(const ParamSet& p) { return enumIndex(kModes, p.getString("mode")); }
+
 void registerBlend(NodeRegistry& registry) {
     NodeType t = familyType("blend",
                             "W3C blend mode B(Cb, Cs) of fg (source) onto bg (backdrop) with source-over "
@@ -636,11 +641,10 @@ void registerBlend(NodeRegistry& registry) {
         "color_dodge, color_burn, hue, saturation 4e-6 in float and no bound below 1 in half (a pole or "
         "a division by a colour's range that rounding an input to half can cross)";
     useFamilyPixelFunction(t, kBlendGlsl, [](const ParamSet& p) {
-        int mode = enumIndex(kModes, p.getString("mode"));
-        return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$mode", mode)};
+        return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$mode", blendMode(p))};
     });
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        int mode = enumIndex(kModes, c.params.getString("mode"));
+        const int mode = blendMode(c.params);
         return referenceFamily(c, [mode](const Px& s, const Px& b) {
             Rgb B = blendB(mode, unpremultiply(b), unpremultiply(s));
             Px r;

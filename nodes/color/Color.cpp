@@ -22,6 +22,7 @@
 // Negative values (out-of-gamut colour from matrix conversions) are mirrored: f(−x) = −f(x), for
 // both the power curves and sRGB (as in extended-range sRGB); values above 1 follow the curve's
 // upper segment unclamped.
+#include <array>
 #include <cmath>
 
 #include "core/ColorMath.h"
@@ -104,6 +105,32 @@ ImageD mapColour(const ImageD& in, bool premultiplied, F f) {
     return out;
 }
 
+// Params decoded once per hook call, the same way for the GPU and the reference.
+struct PowerParams {
+    std::array<double, 3> exponent;  // per channel; 1/gamma already taken for gamma's `invert`
+    bool premultiplied;
+
+    static PowerParams from(const ParamSet& ps, bool perChannel) {
+        PowerParams p{{}, ps.getBool("premultiplied")};
+        if (perChannel) {
+            const auto& g = ps.getVector("gamma");
+            for (int k = 0; k < 3; ++k) p.exponent[k] = ps.getBool("invert") ? 1.0 / g[k] : g[k];
+        } else {
+            p.exponent.fill(ps.getFloat("gamma"));
+        }
+        return p;
+    }
+};
+
+struct SrgbParams {
+    bool toLinear;
+    bool premultiplied;
+
+    static SrgbParams from(const ParamSet& ps) {
+        return {ps.getString("direction") == "to-linear", ps.getBool("premultiplied")};
+    }
+};
+
 const char* kPremultipliedHelp =
     "input is premultiplied: work on colour/alpha where alpha > 0 and re-premultiply; off: transform the stored RGB";
 
@@ -135,27 +162,18 @@ void addPowerNode(NodeRegistry& registry, bool perChannel) {
     // exponent multiplies that, and the output is rounded once more. Larger exponents scale it.
     t.toleranceFloat = 2e-6;
     t.toleranceHalf = 4e-3;
-    auto exponents = [perChannel](const ParamSet& ps) {
-        std::array<double, 3> e;
-        if (perChannel) {
-            const auto& g = ps.getVector("gamma");
-            for (int k = 0; k < 3; ++k) e[k] = ps.getBool("invert") ? 1.0 / g[k] : g[k];
-        } else {
-            e.fill(ps.getFloat("gamma"));
-        }
-        return e;
-    };
-    fusion::usePixelFunction(t, PixelFunction::of(kGammaShader, [exponents](const ParamSet& p, const GraphSettings&,
-                                                                            const std::vector<bool>&) {
-                                 auto e = exponents(p);
-                                 return std::vector<gpu::Uniform>{
-                                     gpu::Uniform::vec3("u_$exponent", e[0], e[1], e[2]),
-                                     gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
-                             }));
-    t.cpu = [exponents](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        auto e = exponents(c.params);
-        return std::vector<ImageD>{mapColour(*c.inputs[0], c.params.getBool("premultiplied"),
-                                             [&](double v, int k) { return signedPow(v, e[k]); })};
+    fusion::usePixelFunction(
+        t, PixelFunction::of(
+               kGammaShader, [perChannel](const ParamSet& ps, const GraphSettings&, const std::vector<bool>&) {
+                   const auto p = PowerParams::from(ps, perChannel);
+                   const auto& e = p.exponent;
+                   return std::vector<gpu::Uniform>{gpu::Uniform::vec3("u_$exponent", e[0], e[1], e[2]),
+                                                    gpu::Uniform::integer("u_$premultiplied", p.premultiplied ? 1 : 0)};
+               }));
+    t.cpu = [perChannel](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
+        const auto p = PowerParams::from(c.params, perChannel);
+        return std::vector<ImageD>{
+            mapColour(*c.inputs[0], p.premultiplied, [&](double v, int k) { return signedPow(v, p.exponent[k]); })};
     };
     registry.add(std::move(t));
 }
@@ -177,15 +195,15 @@ void addSrgbNode(NodeRegistry& registry) {
     t.toleranceFloat = 2e-6;
     t.toleranceHalf = 4e-3;
     fusion::usePixelFunction(
-        t, PixelFunction::of(kSrgbShader, [](const ParamSet& p, const GraphSettings&, const std::vector<bool>&) {
-            return std::vector<gpu::Uniform>{
-                gpu::Uniform::integer("u_$toLinear", p.getString("direction") == "to-linear"),
-                gpu::Uniform::integer("u_$premultiplied", p.getBool("premultiplied") ? 1 : 0)};
+        t, PixelFunction::of(kSrgbShader, [](const ParamSet& ps, const GraphSettings&, const std::vector<bool>&) {
+            const auto p = SrgbParams::from(ps);
+            return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$toLinear", p.toLinear ? 1 : 0),
+                                             gpu::Uniform::integer("u_$premultiplied", p.premultiplied ? 1 : 0)};
         }));
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        const bool toLinear = c.params.getString("direction") == "to-linear";
-        return std::vector<ImageD>{mapColour(*c.inputs[0], c.params.getBool("premultiplied"), [&](double v, int) {
-            return toLinear ? srgbToLinear(v) : linearToSrgb(v);
+        const auto p = SrgbParams::from(c.params);
+        return std::vector<ImageD>{mapColour(*c.inputs[0], p.premultiplied, [&](double v, int) {
+            return p.toLinear ? srgbToLinear(v) : linearToSrgb(v);
         })};
     };
     registry.add(std::move(t));

@@ -192,7 +192,7 @@ inline double boxElementDistance(const Box& b, const Element& e) {
 // dr3 is `cut`, as its shader sees it (for tests): cell index = floor((P − origin) · scale) per
 // axis, `cells` per axis (a planar grid has scale 0 and 1 cell on its flat axis); listedCells
 // cells list at least one element, entries elements in all. Empty when the pass falls back to
-// the runs of 8. `els` in the GPU's order (points sorted, see gpuKeyPoints; the layout and the
+// the runs of 8. `els` in the GPU's order (points sorted, see MixParams::gpuPoints; the layout and the
 // counts do not depend on it).
 // Refinement: refinedCells cells are split into 2^lb_k sub-cells along axis k, lb chosen per cell
 // (sub-cell index = floor(2^lb_k · (P − origin) · scale) − 2^lb_k · cell); `split` is the largest

@@ -100,48 +100,61 @@ constexpr int kBackgroundPort = kMaxInputs;
 constexpr int kPositionPort = kMaxInputs + 1;
 constexpr std::size_t kMaxPoints = 256;
 
-Space spaceOf(const ParamSet& p) {
-    const std::string& s = p.getString("space");
-    return s == "world" ? Space::World : s == "normalized" ? Space::Normalized : Space::Pixels;
-}
-
-rendermix::Mode modeOf(const ParamSet& p) {
-    const std::string& m = p.getString("mode");
-    return m == "loop" ? rendermix::Mode::Loop : m == "polyline" ? rendermix::Mode::Polyline : rendermix::Mode::Points;
-}
+using Distances = std::array<double, 4>;  // dr0 <= dr1 <= dr2 <= dr3 (Boyer & Sobczyk's ramps)
 
 std::string distName(int k) { return "dist" + std::to_string(k); }
 std::string inName(int k) { return "in" + std::to_string(k); }
 
-std::array<double, 4> distancesOf(const ParamSet& p, const std::string& name) {
-    const auto& v = p.getVector(name);
-    return {v[0], v[1], v[2], v[3]};
-}
+// render_mix's params, decoded once per hook call and read the same way by every hook (sizes,
+// needed inputs, tolerance, GPU and reference).
+struct MixParams {
+    Space space = Space::Pixels;
+    rendermix::Mode mode = rendermix::Mode::Points;
+    std::vector<rendermix::P3> points;  // as the distance code sees them: z = 0 in the image spaces
+    std::array<Distances, kMaxInputs> dist{};
+    Distances wb{};
+    bool clamp = false;
 
-// Key points as the distance code sees them: z = 0 in the image spaces.
-std::vector<rendermix::P3> keyPoints(const ParamSet& p) {
-    const auto& v = p.getVector("points");
-    const bool world = spaceOf(p) == Space::World;
-    std::vector<rendermix::P3> pts;
-    for (std::size_t i = 0; i + 2 < v.size(); i += 3) pts.push_back({v[i], v[i + 1], world ? v[i + 2] : 0.0});
-    return pts;
-}
+    static MixParams from(const ParamSet& p) {
+        MixParams m;
+        const std::string& space = p.getString("space");
+        m.space = space == "world" ? Space::World : space == "normalized" ? Space::Normalized : Space::Pixels;
+        const std::string& mode = p.getString("mode");
+        m.mode = mode == "loop"       ? rendermix::Mode::Loop
+                 : mode == "polyline" ? rendermix::Mode::Polyline
+                                      : rendermix::Mode::Points;
+        const auto& v = p.getVector("points");
+        const bool world = m.space == Space::World;
+        for (std::size_t i = 0; i + 2 < v.size(); i += 3) m.points.push_back({v[i], v[i + 1], world ? v[i + 2] : 0.0});
+        for (int k = 0; k < kMaxInputs; ++k) m.dist[k] = distancesOf(p.getVector(distName(k)));
+        m.wb = distancesOf(p.getVector("wb_distances"));
+        m.clamp = p.getBool("clamp");
+        return m;
+    }
 
-// The GPU's copy: single points are sorted along their longest extent so that runs of 8 are
-// compact (the minimum does not depend on the order); polylines keep theirs.
-std::vector<rendermix::P3> gpuKeyPoints(const ParamSet& p) {
-    auto pts = keyPoints(p);
-    if (modeOf(p) != rendermix::Mode::Points || pts.size() < 2) return pts;
-    rendermix::P3 lo = pts[0], hi = pts[0];
-    for (const auto& q : pts)
-        for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], q[k]), hi[k] = std::max(hi[k], q[k]);
-    int axis = 0;
-    for (int k = 1; k < 3; ++k)
-        if (hi[k] - lo[k] > hi[axis] - lo[axis]) axis = k;
-    std::stable_sort(pts.begin(), pts.end(),
-                     [axis](const rendermix::P3& a, const rendermix::P3& b) { return a[axis] < b[axis]; });
-    return pts;
-}
+    // The GPU's copy of the points: single points are sorted along their longest extent so that
+    // runs of 8 are compact (the minimum does not depend on the order); polylines keep theirs.
+    std::vector<rendermix::P3> gpuPoints() const {
+        auto pts = points;
+        if (mode != rendermix::Mode::Points || pts.size() < 2) return pts;
+        rendermix::P3 lo = pts[0], hi = pts[0];
+        for (const auto& q : pts)
+            for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], q[k]), hi[k] = std::max(hi[k], q[k]);
+        int axis = 0;
+        for (int k = 1; k < 3; ++k)
+            if (hi[k] - lo[k] > hi[axis] - lo[axis]) axis = k;
+        std::stable_sort(pts.begin(), pts.end(),
+                         [axis](const rendermix::P3& a, const rendermix::P3& b) { return a[axis] < b[axis]; });
+        return pts;
+    }
+
+private:
+    // The schema checks for 4 (checkDistances); anything else reads as no ramp at all.
+    static Distances distancesOf(const std::vector<double>& v) {
+        if (v.size() != 4) return {0.0, 0.0, 0.0, 0.0};
+        return {v[0], v[1], v[2], v[3]};
+    }
+};
 
 std::optional<std::string> checkDistances(const ParamValue& value) {
     const auto& v = std::get<std::vector<double>>(value);
@@ -284,15 +297,15 @@ NodeType makeRenderMixType() {
     // generated P on a 512² frame measures 9.1e-3 with ramps of 0.4.
     t.toleranceFor = [](const ParamSet& ps) {
         NodeType::Tolerance tol{5e-6, 2e-3};
-        if (ps.getString("space") != "world") return tol;
+        const auto m = MixParams::from(ps);
+        if (m.space != Space::World) return tol;
         double ramp = 1e300;
-        auto narrowest = [&](const std::vector<double>& d) {
-            if (d.size() != 4) return;
+        auto narrowest = [&](const Distances& d) {
             if (d[1] > d[0]) ramp = std::min(ramp, d[1] - d[0]);
             if (d[3] > d[2]) ramp = std::min(ramp, d[3] - d[2]);
         };
-        for (int k = 0; k < kMaxInputs; ++k) narrowest(ps.getVector(distName(k)));
-        narrowest(ps.getVector("wb_distances"));
+        for (const auto& d : m.dist) narrowest(d);
+        narrowest(m.wb);
         if (ramp < 1e300) tol.fp16 += std::ldexp(1.0, -11) * std::sqrt(3.0) * 32.0 / ramp;
         return tol;
     };
@@ -303,7 +316,7 @@ NodeType makeRenderMixType() {
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         auto s = mixSize(c);
         if (!s.ok()) return s.error();
-        if (spaceOf(c.params) == Space::World &&
+        if (MixParams::from(c.params).space == Space::World &&
             (c.inputs.size() <= std::size_t(kPositionPort) || !c.inputs[kPositionPort]))
             return Error(ErrorKind::InvalidGraph, "render_mix: space 'world' needs the 'position' input (a P AOV)");
         return std::vector<Size>{*s, *s};
@@ -311,34 +324,35 @@ NodeType makeRenderMixType() {
 
     t.inputsNeeded = [](const SizeContext& c) {
         std::vector<bool> needed(kMaxInputs + 2, true);
-        const Space space = spaceOf(c.params);
+        const auto m = MixParams::from(c.params);
+        const Space space = m.space;
         if (space == Space::World) return needed;
         needed[kPositionPort] = false;
         auto size = mixSize(c);
         if (!size.ok()) return needed;  // the size rule reports it
-        const auto els = rendermix::elements(keyPoints(c.params), modeOf(c.params));
+        const auto els = rendermix::elements(m.points, m.mode);
         // Over the region the plan asks about (a region of interest), else the whole image.
         if (c.region && c.region->empty()) return needed;
         const auto b = rendermix::distanceBounds(els, centreRect(*size, space, c.region));
         for (int k = 0; k < kMaxInputs; ++k) {
-            const auto dr = distancesOf(c.params, distName(k));
+            const auto& dr = m.dist[k];
             if (dr[3] < b.lower || dr[0] > b.upper) needed[k] = false;
         }
         return needed;
     };
 
     t.gpu = [](NodeGpuContext& c) -> Status {
-        const ParamSet& p = c.params();
-        const Space space = spaceOf(p);
-        const auto pts = gpuKeyPoints(p);
-        const auto els = rendermix::elements(pts, modeOf(p));
+        const auto m = MixParams::from(c.params());
+        const Space space = m.space;
+        const auto pts = m.gpuPoints();
+        const auto els = rendermix::elements(pts, m.mode);
         std::vector<gpu::Uniform> common = {gpu::Uniform::vec4s("u_points", pointUniform(pts)),
                                             gpu::Uniform::integer("u_count", int(pts.size())),
-                                            gpu::Uniform::integer("u_mode", int(modeOf(p)))};
-        const double wbCut = p.getVector("wb_distances")[3];
+                                            gpu::Uniform::integer("u_mode", int(m.mode))};
+        const double wbCut = m.wb[3];
         double mixCut = 0.0;
         for (int k = 0; k < kMaxInputs; ++k)
-            if (c.hasInput(std::size_t(k))) mixCut = std::max(mixCut, p.getVector(distName(k))[3]);
+            if (c.hasInput(std::size_t(k))) mixCut = std::max(mixCut, m.dist[k][3]);
         std::vector<gpu::SamplerBinding> commonSamplers;
         if (space == Space::World) commonSamplers.push_back({"u_position", c.input(kPositionPort)});
         // How a pass with this cut finds its elements: tiles (image spaces, one set for both
@@ -414,7 +428,7 @@ NodeType makeRenderMixType() {
                 "    vec4 sum = vec4(0.0);\n    float sv = 0.0;\n";
             std::vector<float> dist;
             for (int k = 0; k < kMaxInputs; ++k) {
-                for (double x : distancesOf(p, distName(k))) dist.push_back(float(x));
+                for (double x : m.dist[k]) dist.push_back(float(x));
                 if (!c.hasInput(std::size_t(k))) continue;
                 const std::string s = "u_in" + std::to_string(k);
                 body += "uniform sampler2D " + s + ";\n";
@@ -432,7 +446,7 @@ NodeType makeRenderMixType() {
             mix.fragmentSource = body + main;
             mix.uniforms = std::move(su.uniforms);
             mix.uniforms.push_back(gpu::Uniform::vec4s("u_dist", dist));
-            mix.uniforms.push_back(gpu::Uniform::integer("u_clamp", p.getBool("clamp") ? 1 : 0));
+            mix.uniforms.push_back(gpu::Uniform::integer("u_clamp", m.clamp ? 1 : 0));
             mix.luts = std::move(su.luts);
             mix.target = c.output(0);
             GOUACHE_TRY(c.runPass(std::move(mix)));
@@ -445,7 +459,7 @@ NodeType makeRenderMixType() {
         wb.fragmentSource = su.prologue + kWbMain;
         wb.samplers = commonSamplers;
         wb.uniforms = std::move(su.uniforms);
-        wb.uniforms.push_back(gpu::Uniform::vec4("u_wb", distancesOf(p, "wb_distances")));
+        wb.uniforms.push_back(gpu::Uniform::vec4("u_wb", m.wb));
         wb.luts = std::move(su.luts);
         wb.target = c.output(1);
         return c.runPass(std::move(wb));
@@ -453,9 +467,9 @@ NodeType makeRenderMixType() {
 
     // fp64 reference, straight from the formulas (Distance.h, Weight.h).
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        const ParamSet& p = c.params;
-        const Space space = spaceOf(p);
-        const auto els = rendermix::elements(keyPoints(p), modeOf(p));
+        const auto m = MixParams::from(c.params);
+        const Space space = m.space;
+        const auto els = rendermix::elements(m.points, m.mode);
         const Size size = c.outputSizes.at(0);
         auto input = [&](int port) -> const ImageD* {
             return std::size_t(port) < c.inputs.size() ? c.inputs[port] : nullptr;
@@ -463,10 +477,9 @@ NodeType makeRenderMixType() {
         const ImageD* position = input(kPositionPort);
         if (space == Space::World && !position)
             return Error(ErrorKind::InvalidGraph, "render_mix: space 'world' needs the 'position' input");
-        std::array<std::array<double, 4>, kMaxInputs> dr;
-        for (int k = 0; k < kMaxInputs; ++k) dr[k] = distancesOf(p, distName(k));
-        const auto wbDr = distancesOf(p, "wb_distances");
-        const bool clampSum = p.getBool("clamp");
+        const auto& dr = m.dist;
+        const auto& wbDr = m.wb;
+        const bool clampSum = m.clamp;
         const ImageD* bg = input(kBackgroundPort);
 
         ImageD out(size.width, size.height), wb(size.width, size.height);
