@@ -1,4 +1,4 @@
-// Regions of interest (graph/Plan.cpp regions): the cost of rendering a 1/16 crop of the frame
+// Regions of interest (graph/PlanBuilder.cpp regions): the cost of rendering a 1/16 crop of the frame
 // against the whole frame, on a realistic chain: noise (fbm) → blur (exact, σ 4) → blend
 // (multiply, with a second noise) → gamma, at N² (default 2048²). The crop is what
 // `gouache render --roi` builds: a crop node in front of the output, so only the rect (plus the

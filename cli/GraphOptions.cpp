@@ -75,7 +75,7 @@ void addRoiOption(CLI::App* cmd, GraphOptions& o) {
 // --roi: a crop node in front of every input of every write and write_layers node (each then
 // writes the w×h rect; an EXR records where it sits: data window at x, y in a display window of
 // the full frame's size), and the rect as the plan's region of interest for requested values that
-// are not written. The regions of graph/Plan.cpp then compute only what the rect needs.
+// are not written. The regions of graph/PlanBuilder.cpp then compute only what the rect needs.
 int applyRoi(Graph& g, const std::string& roi, const std::string& graphPath, std::optional<Rect>& out) {
     if (roi.empty()) return 0;
     int x = 0, y = 0, w = 0, h = 0;

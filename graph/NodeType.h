@@ -80,7 +80,7 @@ struct SizeContext {
     std::vector<std::optional<Size>> inputs;  // per input port; empty where unconnected
     const GraphSettings& settings;
     std::string baseDir;  // folder that relative paths resolve against
-    // The part of the output being computed (graph/Plan.cpp regions); unset = the whole output.
+    // The part of the output being computed (graph/PlanBuilder.cpp regions); unset = the whole output.
     // Unset for sizes and hashes; set when the plan asks inputsNeeded / passthrough about a region
     // (e.g. a brush with no dab inside it passes its input through).
     std::optional<Rect> region;
@@ -334,7 +334,7 @@ public:
     // must skip them (NodeGpuContext::hasOutput): e.g. render_mix's wb_dist pass when unused.
     bool optionalOutputs = false;
 
-    // ---- Regions (graph/Plan.cpp): requests flow from the outputs to the sources ----
+    // ---- Regions (graph/PlanBuilder.cpp): requests flow from the outputs to the sources ----
     // Where the output can be non-transparent, in output pixels, given the domains of the input
     // ports (an empty Rect where unconnected). Unset: the whole output (always safe). A node whose
     // requested region misses its domain runs nothing (its region is cleared to transparent).

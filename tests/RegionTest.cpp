@@ -1,4 +1,4 @@
-// Regions (graph/Plan.cpp, NodeType::domain / inputRegion / scratchSizes): a render restricted to
+// Regions (graph/PlanBuilder.cpp, NodeType::domain / inputRegion / scratchSizes): a render restricted to
 // a region of interest must equal the same rect of the full render, bit for bit in fp32, for every
 // node family; nodes outside the region run no pass; the plan's peak memory is what the backend
 // measures.

@@ -1,6 +1,6 @@
 // crop: the rect (x, y, width, height) of the input as an image of its own (width × height),
 // transparent where the rect leaves the input. Output size: width × height (0 = to the input's
-// right / bottom edge from x / y). With regions (graph/Plan.cpp) the input is computed only inside
+// right / bottom edge from x / y). With regions (graph/PlanBuilder.cpp) the input is computed only inside
 // the rect, which is what makes `gouache render --roi` cheap.
 #include <algorithm>
 
