@@ -214,35 +214,44 @@ Status Evaluator::takeCacheHits(Run& run) {
     return {};
 }
 
+namespace {
+// An error from a step, prefixed with the node it came from.
+Error stepError(const Node& node, const Error& e) {
+    return Error(e.kind, "node '" + node.id + "' (" + node.type->name + "): " + e.message);
+}
+}  // namespace
+
+// One step: its inputs gathered, its outputs acquired, then either the clear of a step outside
+// its region, a fused unit's one pass, or the node's own GPU hook; then the disk cache and the
+// releases the plan put after it.
 Status Evaluator::runStep(const Graph& graph, const PlanStep& step, Run& run) {
     const Plan& plan = *plan_;
-    const auto& nodes = graph.nodes();
-    DiskCache* disk = options_.diskCache;
-    const gpu::Format diskFormat = graph.settings().format;
-    const Node& node = nodes[step.node];
-    const NodeType& type = *node.type;
+    const Node& node = graph.nodes()[step.node];
     // A fused unit runs as one generated pass at its last step (graph/Fusion.h).
     const FusedUnit* unit = step.fusedUnit >= 0 ? &plan.fused.at(std::size_t(step.fusedUnit)) : nullptr;
     if (unit && &step != &plan.steps[std::size_t(unit->steps.back())]) return {};
     for (auto k : step.materialize)
-        if (Status m = run.materialize(graph, plan, k); !m.ok()) {
-            return Error(m.error().kind, "node '" + node.id + "' (" + type.name + "): " + m.error().message);
-        }
-    std::vector<std::optional<gpu::TextureRef>> inputs;
-    std::vector<std::optional<NodeGpuContext::ConstantInput>> constants;  // folded inputs read as operands
-    for (const auto& in : step.inputs) {
-        const ValueInfo* v = in ? plan.value(*in) : nullptr;
-        if (v && !unit && type.pixel && !run.live.count(*in) && readsAsConstant(*v)) {
-            inputs.push_back(std::nullopt);
-            const auto& c = *v->constant;
-            constants.push_back(
-                NodeGpuContext::ConstantInput{{float(c[0]), float(c[1]), float(c[2]), float(c[3])}, v->size});
-            continue;
-        }
-        constants.push_back(std::nullopt);
-        if (in && !unit) inputs.push_back(run.live.at(*in));
-        else inputs.push_back(std::nullopt);
+        if (Status m = run.materialize(graph, plan, k); !m.ok()) return stepError(node, m.error());
+    auto outs = acquireOutputs(step, node, run);
+    if (!outs.ok()) return outs.error();
+    if (step.outsideRegion) {
+        GOUACHE_TRY(clearOutsideRegion(step, node, *outs));
+    } else {
+        if (!node.type->gpu)
+            return Error(ErrorKind::Internal,
+                         "node '" + node.id + "' (" + node.type->name + ") has no GPU implementation");
+        Status st = unit ? runUnit(graph, step, *unit, *outs, run) : runNode(graph, step, *outs, run);
+        if (!st.ok()) return stepError(node, st.error());
+        storeOnDisk(graph, step, run);
     }
+    releaseAfter(step, run);
+    return {};
+}
+
+// The step's output textures, in output order: an invalid ref for an output nobody reads, the
+// dying input's texture for a step in place, else one from the pool named by node (and port).
+Result<std::vector<gpu::TextureRef>> Evaluator::acquireOutputs(const PlanStep& step, const Node& node, Run& run) {
+    const Plan& plan = *plan_;
     std::vector<gpu::TextureRef> outs;
     for (std::size_t o = 0; o < step.outputs.size(); ++o) {
         const ValueKey k = step.outputs[o];
@@ -252,97 +261,119 @@ Status Evaluator::runStep(const Graph& graph, const PlanStep& step, Run& run) {
         }
         if (step.inPlaceOf) {  // the output takes over a dying input's texture (PlanOptions::inPlace)
             auto in = run.live.find(*step.inPlaceOf);
-            if (in == run.live.end()) {
+            if (in == run.live.end())
                 return Error(ErrorKind::Internal, "node '" + node.id + "': in-place input is not run.live");
-            }
-            if (in->second.decode) {  // the plan never writes over 8-bit texels (ValueInfo::keptAsBytes)
+            if (in->second.decode)  // the plan never writes over 8-bit texels (ValueInfo::keptAsBytes)
                 return Error(ErrorKind::Internal, "node '" + node.id + "': in place of an 8-bit value");
-            }
             run.live[k] = in->second;
             outs.push_back(in->second);
             run.handedOver = *step.inPlaceOf;  // still sampled by the step; dropped after it
             continue;
         }
         auto t = backend_.acquireTexture(plan.value(k)->size, plan.settings.format);
-        if (!t.ok()) {
-            return Error(t.error().kind, "node '" + node.id + "' (" + type.name + "): " + t.error().message);
-        }
+        if (!t.ok()) return stepError(node, t.error());
         run.live[k] = *t;
         outs.push_back(*t);
-        backend_.labelTexture(*t, type.outputs.size() > 1 ? node.id + "/" + type.outputs[o] : node.id);
+        const auto& ports = node.type->outputs;
+        backend_.labelTexture(*t, ports.size() > 1 ? node.id + "/" + ports[o] : node.id);
     }
-    if (step.outsideRegion) {
-        // Nothing of the node shows in its region: transparent there, no node pass.
-        for (const auto& o : outs) {
-            if (step.region.empty()) break;
-            if (!o.valid()) continue;
-            gpu::PassDesc clear;
-            clear.label = node.id + "/clear (outside region)";
-            clear.fragmentSource = "void main() { o_color = vec4(0.0); }\n";
-            clear.target = o;
-            clear.scissor = step.region;
-            Status cs = backend_.runPass(clear);
-            if (!cs.ok()) {
-                return Error(cs.error().kind, "node '" + node.id + "' (" + type.name + "): " + cs.error().message);
-            }
+    return outs;
+}
+
+// Nothing of the node shows in its region: transparent there, no node pass.
+Status Evaluator::clearOutsideRegion(const PlanStep& step, const Node& node, const std::vector<gpu::TextureRef>& outs) {
+    if (step.region.empty()) return {};
+    for (const auto& o : outs) {
+        if (!o.valid()) continue;
+        gpu::PassDesc clear;
+        clear.label = node.id + "/clear (outside region)";
+        clear.fragmentSource = "void main() { o_color = vec4(0.0); }\n";
+        clear.target = o;
+        clear.scissor = step.region;
+        if (Status cs = backend_.runPass(clear); !cs.ok()) return stepError(node, cs.error());
+    }
+    return {};
+}
+
+// A fused unit's one generated pass; every member counts as executed (in execution order).
+Status Evaluator::runUnit(const Graph& graph, const PlanStep& step, const FusedUnit& unit,
+                          const std::vector<gpu::TextureRef>& outs, Run& run) {
+    const Plan& plan = *plan_;
+    // The unit's region is its output's region (the last step's).
+    std::optional<Rect> scissor;
+    if (!step.region.covers(outs.at(0).size)) scissor = step.region;
+    Status st = fusion::runUnit(
+        graph, plan, unit, [&](ValueKey k) { return run.live.at(k); }, outs.at(0), backend_, scissor);
+    for (int s : unit.steps) {
+        const std::string& id = graph.nodes()[plan.steps[std::size_t(s)].node].id;
+        ++executionCounts_[id];
+        stats_.executedNodes.push_back(id);
+    }
+    return st;
+}
+
+// The node's own GPU hook, with its inputs (textures, or folded constants a pixel function reads
+// as operands), its region, the 8-bit outputs the plan keeps and the hashes writers stamp.
+Status Evaluator::runNode(const Graph& graph, const PlanStep& step, const std::vector<gpu::TextureRef>& outs,
+                          Run& run) {
+    const Plan& plan = *plan_;
+    const Node& node = graph.nodes()[step.node];
+    const NodeType& type = *node.type;
+    std::vector<std::optional<gpu::TextureRef>> inputs;
+    std::vector<std::optional<NodeGpuContext::ConstantInput>> constants;
+    for (const auto& in : step.inputs) {
+        const ValueInfo* v = in ? plan.value(*in) : nullptr;
+        if (v && type.pixel && !run.live.count(*in) && readsAsConstant(*v)) {
+            inputs.push_back(std::nullopt);
+            const auto& c = *v->constant;
+            constants.push_back(
+                NodeGpuContext::ConstantInput{{float(c[0]), float(c[1]), float(c[2]), float(c[3])}, v->size});
+            continue;
         }
-        for (auto k : step.releaseAfter) {
-            auto it = run.live.find(k);
-            if (it == run.live.end()) continue;
-            retire(plan, k, it->second);
-            run.live.erase(it);
-        }
-        return {};
+        constants.push_back(std::nullopt);
+        if (in) inputs.push_back(run.live.at(*in));
+        else inputs.push_back(std::nullopt);
     }
-    if (!type.gpu) {
-        return Error(ErrorKind::Internal, "node '" + node.id + "' (" + type.name + ") has no GPU implementation");
+    ParamSet params = node.paramSet(plan.settings.frame);
+    NodeGpuContext ctx(node.id, params, inputs, outs, backend_, plan.settings, graph.baseDir());
+    ctx.setServices(services_);
+    ctx.setConstantInputs(std::move(constants));
+    DiskCache* disk = options_.diskCache;
+    std::vector<bool> keep(step.outputs.size(), false);  // planned 8-bit (PlanOptions::keepBytes)
+    for (std::size_t o = 0; o < step.outputs.size(); ++o)
+        keep[o] = outs[o].valid() && plan.value(step.outputs[o])->keptAsBytes &&
+                  !(disk && diskCacheWorthy(graph, plan, step, *plan.value(step.outputs[o])));
+    ctx.allowKeepingBytes(std::move(keep));
+    if (!outs.empty() && !step.region.covers(outs[0].size))
+        ctx.setRegion(step.region, step.scratchRegion, type.scissorOutputs);
+    std::vector<std::uint64_t> inputHashes;  // writers stamp them into file headers
+    for (const auto& in : step.inputs) inputHashes.push_back(in ? plan.value(*in)->hash : 0);
+    ctx.setInputHashes(std::move(inputHashes));
+    Status st = type.gpu(ctx);
+    for (std::size_t o = 0; st.ok() && o < step.outputs.size(); ++o)
+        if (auto kept = ctx.takeKeptBytes(o)) run.live[step.outputs[o]] = *kept;  // outs[o] went back (keepBytes)
+    ++executionCounts_[node.id];
+    stats_.executedNodes.push_back(node.id);
+    return st;
+}
+
+// Values worth keeping across processes go to the disk cache as soon as they exist.
+void Evaluator::storeOnDisk(const Graph& graph, const PlanStep& step, Run& run) {
+    DiskCache* disk = options_.diskCache;
+    if (!disk) return;
+    const gpu::Format format = graph.settings().format;
+    for (auto k : step.outputs) {
+        const ValueInfo* v = plan_->value(k);
+        auto it = run.live.find(k);
+        if (!v || it == run.live.end() || !diskCacheWorthy(graph, *plan_, step, *v) || disk->has(v->hash, format))
+            continue;
+        auto img = backend_.download(it->second);
+        if (img.ok() && disk->store(v->hash, format, *img).ok()) ++stats_.diskStores;
     }
-    Status st;
-    if (unit) {
-        // The unit's region is its output's region (the last step's).
-        std::optional<Rect> scissor;
-        if (!step.region.covers(outs.at(0).size)) scissor = step.region;
-        st = fusion::runUnit(
-            graph, plan, *unit, [&](ValueKey k) { return run.live.at(k); }, outs.at(0), backend_, scissor);
-        // Every member counts as executed (in execution order), though the unit is one pass.
-        for (int s : unit->steps) {
-            const std::string& id = nodes[plan.steps[std::size_t(s)].node].id;
-            ++executionCounts_[id];
-            stats_.executedNodes.push_back(id);
-        }
-    } else {
-        ParamSet params = node.paramSet(plan.settings.frame);
-        NodeGpuContext ctx(node.id, params, inputs, outs, backend_, plan.settings, graph.baseDir());
-        ctx.setServices(services_);
-        ctx.setConstantInputs(std::move(constants));
-        std::vector<bool> keep(step.outputs.size(), false);  // planned 8-bit (PlanOptions::keepBytes)
-        for (std::size_t o = 0; o < step.outputs.size(); ++o)
-            keep[o] = outs[o].valid() && plan.value(step.outputs[o])->keptAsBytes &&
-                      !(disk && diskCacheWorthy(graph, plan, step, *plan.value(step.outputs[o])));
-        ctx.allowKeepingBytes(std::move(keep));
-        if (!outs.empty() && !step.region.covers(outs[0].size))
-            ctx.setRegion(step.region, step.scratchRegion, type.scissorOutputs);
-        std::vector<std::uint64_t> inputHashes;  // writers stamp them into file headers
-        for (const auto& in : step.inputs) inputHashes.push_back(in ? plan.value(*in)->hash : 0);
-        ctx.setInputHashes(std::move(inputHashes));
-        st = type.gpu(ctx);
-        for (std::size_t o = 0; st.ok() && o < step.outputs.size(); ++o)
-            if (auto kept = ctx.takeKeptBytes(o)) run.live[step.outputs[o]] = *kept;  // outs[o] went back (keepBytes)
-        ++executionCounts_[node.id];
-        stats_.executedNodes.push_back(node.id);
-    }
-    if (!st.ok()) {
-        return Error(st.error().kind, "node '" + node.id + "' (" + type.name + "): " + st.error().message);
-    }
-    if (disk)  // values worth keeping across processes go to disk as soon as they exist
-        for (auto k : step.outputs) {
-            const ValueInfo* v = plan.value(k);
-            auto it = run.live.find(k);
-            if (!v || it == run.live.end() || !diskCacheWorthy(graph, plan, step, *v) || disk->has(v->hash, diskFormat))
-                continue;
-            auto img = backend_.download(it->second);
-            if (img.ok() && disk->store(v->hash, diskFormat, *img).ok()) ++stats_.diskStores;
-        }
+}
+
+// The values whose last reader was this step go to the cache (or the pool).
+void Evaluator::releaseAfter(const PlanStep& step, Run& run) {
     if (run.handedOver) {  // its texture is the output's now
         run.live.erase(*run.handedOver);
         run.handedOver.reset();
@@ -350,10 +381,9 @@ Status Evaluator::runStep(const Graph& graph, const PlanStep& step, Run& run) {
     for (auto k : step.releaseAfter) {
         auto it = run.live.find(k);
         if (it == run.live.end()) continue;
-        retire(plan, k, it->second);
+        retire(*plan_, k, it->second);
         run.live.erase(it);
     }
-    return {};
 }
 
 // The requested outputs stay readable (read(), texture()) until the next evaluate().

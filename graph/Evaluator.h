@@ -136,6 +136,14 @@ private:
     Status planFor(const Graph& graph, const std::vector<PortRef>& outputs, Run& run);
     Status takeCacheHits(Run& run);
     Status runStep(const Graph& graph, const PlanStep& step, Run& run);
+    // runStep's parts, in the order it calls them.
+    Result<std::vector<gpu::TextureRef>> acquireOutputs(const PlanStep& step, const Node& node, Run& run);
+    Status clearOutsideRegion(const PlanStep& step, const Node& node, const std::vector<gpu::TextureRef>& outs);
+    Status runUnit(const Graph& graph, const PlanStep& step, const FusedUnit& unit,
+                   const std::vector<gpu::TextureRef>& outs, Run& run);
+    Status runNode(const Graph& graph, const PlanStep& step, const std::vector<gpu::TextureRef>& outs, Run& run);
+    void storeOnDisk(const Graph& graph, const PlanStep& step, Run& run);
+    void releaseAfter(const PlanStep& step, Run& run);
     Status holdOutputs(const Graph& graph, Run& run);
     void releaseHeld();
 
