@@ -110,7 +110,7 @@ struct PowerParams {
     std::array<double, 3> exponent;  // per channel; 1/gamma already taken for gamma's `invert`
     bool premultiplied;
 
-    static PowerParams from(const ParamSet& ps, bool perChannel) {
+    static PowerParams of(const ParamSet& ps, bool perChannel) {
         PowerParams p{{}, ps.getBool("premultiplied")};
         if (perChannel) {
             const auto& g = ps.getVector("gamma");
@@ -126,7 +126,7 @@ struct SrgbParams {
     bool toLinear;
     bool premultiplied;
 
-    static SrgbParams from(const ParamSet& ps) {
+    static SrgbParams of(const ParamSet& ps) {
         return {ps.getString("direction") == "to-linear", ps.getBool("premultiplied")};
     }
 };
@@ -165,13 +165,13 @@ void addPowerNode(NodeRegistry& registry, bool perChannel) {
     fusion::usePixelFunction(
         t, PixelFunction::of(
                kGammaShader, [perChannel](const ParamSet& ps, const GraphSettings&, const std::vector<bool>&) {
-                   const auto p = PowerParams::from(ps, perChannel);
+                   const auto p = PowerParams::of(ps, perChannel);
                    const auto& e = p.exponent;
                    return std::vector<gpu::Uniform>{gpu::Uniform::vec3("u_$exponent", e[0], e[1], e[2]),
                                                     gpu::Uniform::integer("u_$premultiplied", p.premultiplied ? 1 : 0)};
                }));
     t.cpu = [perChannel](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        const auto p = PowerParams::from(c.params, perChannel);
+        const auto p = PowerParams::of(c.params, perChannel);
         return std::vector<ImageD>{
             mapColour(*c.inputs[0], p.premultiplied, [&](double v, int k) { return signedPow(v, p.exponent[k]); })};
     };
@@ -196,12 +196,12 @@ void addSrgbNode(NodeRegistry& registry) {
     t.toleranceHalf = 4e-3;
     fusion::usePixelFunction(
         t, PixelFunction::of(kSrgbShader, [](const ParamSet& ps, const GraphSettings&, const std::vector<bool>&) {
-            const auto p = SrgbParams::from(ps);
+            const auto p = SrgbParams::of(ps);
             return std::vector<gpu::Uniform>{gpu::Uniform::integer("u_$toLinear", p.toLinear ? 1 : 0),
                                              gpu::Uniform::integer("u_$premultiplied", p.premultiplied ? 1 : 0)};
         }));
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        const auto p = SrgbParams::from(c.params);
+        const auto p = SrgbParams::of(c.params);
         return std::vector<ImageD>{mapColour(*c.inputs[0], p.premultiplied, [&](double v, int) {
             return p.toLinear ? srgbToLinear(v) : linearToSrgb(v);
         })};

@@ -115,7 +115,7 @@ struct MixParams {
     Distances wb{};
     bool clamp = false;
 
-    static MixParams from(const ParamSet& p) {
+    static MixParams of(const ParamSet& p) {
         MixParams m;
         const std::string& space = p.getString("space");
         m.space = space == "world" ? Space::World : space == "normalized" ? Space::Normalized : Space::Pixels;
@@ -297,7 +297,7 @@ NodeType makeRenderMixType() {
     // generated P on a 512² frame measures 9.1e-3 with ramps of 0.4.
     t.toleranceFor = [](const ParamSet& ps) {
         NodeType::Tolerance tol{5e-6, 2e-3};
-        const auto m = MixParams::from(ps);
+        const auto m = MixParams::of(ps);
         if (m.space != Space::World) return tol;
         double ramp = 1e300;
         auto narrowest = [&](const Distances& d) {
@@ -316,7 +316,7 @@ NodeType makeRenderMixType() {
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         auto s = mixSize(c);
         if (!s.ok()) return s.error();
-        if (MixParams::from(c.params).space == Space::World &&
+        if (MixParams::of(c.params).space == Space::World &&
             (c.inputs.size() <= std::size_t(kPositionPort) || !c.inputs[kPositionPort]))
             return Error(ErrorKind::InvalidGraph, "render_mix: space 'world' needs the 'position' input (a P AOV)");
         return std::vector<Size>{*s, *s};
@@ -324,7 +324,7 @@ NodeType makeRenderMixType() {
 
     t.inputsNeeded = [](const SizeContext& c) {
         std::vector<bool> needed(kMaxInputs + 2, true);
-        const auto m = MixParams::from(c.params);
+        const auto m = MixParams::of(c.params);
         const Space space = m.space;
         if (space == Space::World) return needed;
         needed[kPositionPort] = false;
@@ -342,7 +342,7 @@ NodeType makeRenderMixType() {
     };
 
     t.gpu = [](NodeGpuContext& c) -> Status {
-        const auto m = MixParams::from(c.params());
+        const auto m = MixParams::of(c.params());
         const Space space = m.space;
         const auto pts = m.gpuPoints();
         const auto els = rendermix::elements(pts, m.mode);
@@ -467,7 +467,7 @@ NodeType makeRenderMixType() {
 
     // fp64 reference, straight from the formulas (Distance.h, Weight.h).
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        const auto m = MixParams::from(c.params);
+        const auto m = MixParams::of(c.params);
         const Space space = m.space;
         const auto els = rendermix::elements(m.points, m.mode);
         const Size size = c.outputSizes.at(0);
