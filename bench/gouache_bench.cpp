@@ -413,6 +413,27 @@ std::vector<Case> cases() {
         must(g.setParam("out", "width", std::int64_t(n / 2)));
         must(g.setParam("out", "height", std::int64_t(n / 2)));
     }));
+    // channel: shuffle across two inputs, and the dissolve under a mask (premultiply,
+    // unpremultiply and clamp come from the rows below; switch is a fold, never a pass).
+    c.push_back({"channel", "shuffle", "b.g a.a 1 a.r", false, [](Graph& g, int) {
+                     pattern(g, "a", 1);
+                     pattern(g, "b", 2);
+                     must(g.addNode("shuffle", "out"));
+                     must(g.connect({"a", ""}, "out", "a"));
+                     must(g.connect({"b", ""}, "out", "b"));
+                     for (const auto& [k, v] : std::vector<std::pair<std::string, std::string>>{
+                              {"red", "b.g"}, {"green", "a.a"}, {"blue", "1"}, {"alpha", "a.r"}})
+                         must(g.setParam("out", k, v));
+                 }});
+    c.push_back({"channel", "mix", "0.5 + mask", false, [](Graph& g, int) {
+                     pattern(g, "a", 1);
+                     pattern(g, "b", 2);
+                     pattern(g, "m", 3);
+                     must(g.addNode("mix", "out"));
+                     must(g.connect({"a", ""}, "out", "a"));
+                     must(g.connect({"b", ""}, "out", "b"));
+                     must(g.connect({"m", ""}, "out", "mask"));
+                 }});
     // Every other built-in type with one image input `in`, with the params it states for the
     // registry-wide tests (NodeType::Exercise; its defaults where it states none), so that a new
     // node has a row without an entry above (give it one there for variants that matter).

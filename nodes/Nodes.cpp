@@ -16,6 +16,7 @@ void registerBuiltinNodes(NodeRegistry& r) {
     registerRenderMixNodes(r);
     registerBrushNodes(r);
     registerCropNode(r);
+    registerChannelNodes(r);
 }
 
 const NodeRegistry& builtinNodes() {

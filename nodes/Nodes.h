@@ -29,5 +29,6 @@ void registerGlazeNodes(NodeRegistry& registry);       // nodes/glaze/Glaze.cpp 
 void registerRenderMixNodes(NodeRegistry& registry);   // nodes/rendermix/RenderMix.cpp
 void registerBrushNodes(NodeRegistry& registry);       // nodes/brush/Brush.cpp
 void registerCropNode(NodeRegistry& registry);         // nodes/transform/Crop.cpp
+void registerChannelNodes(NodeRegistry& registry);     // nodes/channel/: shuffle, premultiply, clamp, mix, switch
 
 }  // namespace gouache
