@@ -212,6 +212,29 @@ GPU_TEST(ChannelPremultiply, RoundTripsAndLeavesAlphaZeroAlone) {
         }
 }
 
+// unpremultiply's half bound where alpha is a normal half (its stated bound is 1: below 2^-14
+// alpha is a half subnormal, and c/alpha carries its rounding).
+GPU_TEST(ChannelPremultiply, UnpremultiplyInHalfIsWithin3e3WhereAlphaIsANormalHalf) {
+    ImageF img = test::patternImage({512, 512}, 11);
+    double smallest = 1;
+    for (std::size_t i = 0; i < img.pixels.size(); i += 4) {
+        float& a = img.pixels[i + 3];
+        if (a < 0x1p-14f) {  // every alpha a normal half: raised to the smallest one, colour under it
+            a = 0x1p-14f;
+            for (std::size_t k = 0; k < 3; ++k) img.pixels[i + k] = std::min(img.pixels[i + k], a);
+        }
+        smallest = std::min(smallest, double(a));
+    }
+    ASSERT_EQ(smallest, 0x1p-14);
+    Graph g(channelTestNodes());
+    addPixels(g, "src", img);
+    must(g.addNode("unpremultiply", "n"));
+    must(g.connect({"src"}, "n", "in"));
+    for (const auto& r : test::checkAgainstReference(g, "n", "unpremultiply"))
+        if (r.format == gpu::Format::RGBA16F) EXPECT_LE(r.error.maxRel, 3e-3);
+        else EXPECT_LE(r.error.maxRel, 3e-7);
+}
+
 GPU_TEST(ChannelPremultiply, FusesWithItsNeighboursIntoOnePass) {
     Graph g(channelTestNodes());
     g.settings().size = {32, 32};
