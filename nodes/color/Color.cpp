@@ -11,6 +11,8 @@
 //            stock 3-D LUT): nodes/color/Ocio.cpp
 //   grade    the compositor's remap (blackpoint/whitepoint → lift/gain, multiply, offset, gamma,
 //            clamps): nodes/color/Grade.cpp
+//   color_matrix, hsv  a 3×4 / 4×4 colour matrix (presets: saturation, sepia) and hexcone hue,
+//            saturation and value: nodes/color/Matrix.cpp
 //
 // All keep the input's size and pass alpha through. Input is premultiplied; these curves are
 // non-linear, so with `premultiplied` on (the default) they work on un-premultiplied colour:
@@ -33,8 +35,9 @@
 namespace gouache {
 
 namespace color {
-void registerGradeNode(NodeRegistry& registry);  // nodes/color/Grade.cpp
-}
+void registerGradeNode(NodeRegistry& registry);    // nodes/color/Grade.cpp
+void registerMatrixNodes(NodeRegistry& registry);  // nodes/color/Matrix.cpp: color_matrix, hsv
+}  // namespace color
 
 namespace {
 
@@ -249,6 +252,7 @@ void registerColorNodes(NodeRegistry& registry) {
     addInvertNode(registry);
     color::registerOcioNode(registry);
     color::registerGradeNode(registry);
+    color::registerMatrixNodes(registry);
 }
 
 }  // namespace gouache
