@@ -227,6 +227,16 @@ std::vector<Case> cases() {
     }
     c.push_back(unary("filter", "edge_detect", "gradient", false, param("mode", std::string("gradient"))));
     c.push_back(unary("filter", "edge_detect", "sobel", true, param("mode", std::string("sobel"))));
+    // morphology: the separable square against the disc's one 2-D pass, and the two medians.
+    for (int r : {2, 8})
+        for (const char* shape : {"box", "disc"}) {
+            const std::string s = shape;
+            c.push_back(unary("filter", "dilate", s + " r=" + std::to_string(r), r == 2,
+                              params({{"radius", std::int64_t(r)}, {"shape", s}})));
+        }
+    c.push_back(unary("filter", "erode", "box r=2", false, param("radius", std::int64_t(2))));
+    for (const char* size : {"3x3", "5x5"})
+        c.push_back(unary("filter", "median", size, std::string(size) == "5x5", param("size", std::string(size))));
 
     // blend
     c.push_back(binary("blend", "over", "", true, nullptr));

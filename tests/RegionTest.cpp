@@ -186,6 +186,14 @@ GPU_TEST(RegionExact, Filters) {
         add(g, "edge_detect", "e", "h", {{"mode", std::string("sobel")}, {"alpha", std::string("keep")}});
         expectRoiExact(g, "e", "convolve separable, convolve 2-D, edge_detect");
     }
+    {
+        Graph g = patternGraph();
+        add(g, "dilate", "d", "p",
+            {{"radius", std::int64_t(3)}, {"shape", std::string("disc")}, {"boundary", std::string("wrap")}});
+        add(g, "erode", "e", "d", {{"radius", std::int64_t(2)}});
+        add(g, "median", "f", "e", {{"size", std::string("5x5")}, {"boundary", std::string("black")}});
+        expectRoiExact(g, "f", "dilate disc wrap, erode box, median 5x5 black");
+    }
 }
 
 GPU_TEST(RegionExact, TransformsAndPixelWise) {

@@ -1,7 +1,7 @@
 // The filter family: blur (Gaussian), box_blur, smooth, sharpen, unsharp_mask, convolve and
-// edge_detect. Every filter keeps its input's size and works on premultiplied RGBA as it is
-// (all four channels alike, except edge_detect's alpha, see there). Boundary rules (clamp |
-// wrap | black) are the same in GLSL and in the fp64 references (filter::mapIndex).
+// edge_detect; dilate, erode and median in nodes/filter/Morphology.cpp. Every filter keeps its input's size and works
+// on premultiplied RGBA as it is (all four channels alike, except edge_detect's alpha, see there). Boundary rules
+// (clamp | wrap | black) are the same in GLSL and in the fp64 references (filter::mapIndex).
 //
 // Kernel maths (Gaussian taps, linear-sampling taps, kernel parsing, rank-1 test, reference
 // convolutions) live in nodes/filter/Kernels.h so the tests can use them too.
@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "nodes/Nodes.h"
+#include "nodes/filter/FilterParams.h"
 #include "nodes/filter/GaussPasses.h"
 #include "nodes/filter/Kernels.h"
 
@@ -169,26 +170,9 @@ ImageD separableReference(const ImageD& in, const Kernel1D& kx, const Kernel1D& 
     return ky.identity() ? out : filter::convolve1D(out, ky, 1, b);
 }
 
-ParamSpec boundaryParam() {
-    return enumParam("boundary", "clamp", filter::boundaryNames(),
-                     "beyond the edges: clamp = the edge pixel repeats, wrap = the image tiles, "
-                     "black = transparent black (darkens edges)");
-}
-
-Boundary boundaryOf(const ParamSet& p) { return filter::parseBoundary(p.getString("boundary")); }
-
-// Regions (NodeType::inputRegion): what a filter of radii (rx, ry) reads of its input for `r` of
-// its output: `r` grown by the radii. With wrap, an axis on which the growth crosses an edge reads
-// the far side too: the whole axis.
-Rect grownRegion(const SizeContext& c, const Rect& r, int rx, int ry) {
-    const Size in = c.inputs.empty() || !c.inputs[0] ? Size{} : *c.inputs[0];
-    Rect g = r.grow(rx, ry);
-    if (boundaryOf(c.params) == Boundary::Wrap && !g.empty()) {
-        if (g.x < 0 || g.x1() > in.width) g = Rect{0, g.y, in.width, g.h};
-        if (g.y < 0 || g.y1() > in.height) g = Rect{g.x, 0, g.w, in.height};
-    }
-    return g;
-}
+using filter::boundaryOf;
+using filter::boundaryParam;
+using filter::grownRegion;
 
 // NodeType::scratchSizes of separablePasses: one intermediate when both axes filter.
 std::vector<ScratchTexture> separableScratch(const Kernel1D& kx, const Kernel1D& ky, Size size) {
@@ -928,6 +912,8 @@ void registerEdgeDetect(NodeRegistry& registry) {
 
 }  // namespace
 
+void registerMorphologyNodes(NodeRegistry& registry);  // nodes/filter/Morphology.cpp: dilate, erode, median
+
 void registerFilterNodes(NodeRegistry& registry) {
     registerBlur(registry);
     registerBoxBlur(registry);
@@ -947,6 +933,7 @@ void registerFilterNodes(NodeRegistry& registry) {
     registerUnsharpMask(registry);
     registerConvolve(registry);
     registerEdgeDetect(registry);
+    registerMorphologyNodes(registry);
 }
 
 }  // namespace gouache
