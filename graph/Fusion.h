@@ -77,8 +77,10 @@ struct Generated {
 // rule's bounds test (missing entries: tested). decodes[i] set: sampler i holds 8-bit texels
 // (gpu::TextureRef::decode), declared usampler2D and decoded through its table, which takes one
 // more texture unit (a LUT after the members' own; the evaluator counts it, lutUnitsOf).
+// `target`: the pass's output size, which a member may read as `fx_size` (vec2; the expression
+// node's width and height): declared as a constant only where a member uses it.
 Generated generate(const std::vector<Member>& members, int samplerCount, const std::vector<bool>& covers = {},
-                   const std::vector<const gpu::ByteDecodeTable*>& decodes = {});
+                   const std::vector<const gpu::ByteDecodeTable*>& decodes = {}, Size target = {});
 
 // The texture units a pixel-wise step's LUTs may take (PixelFunction::lutUnits / lutCount).
 std::size_t lutUnitsOf(const Graph& graph, const PlanStep& step);

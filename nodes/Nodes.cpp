@@ -17,6 +17,7 @@ void registerBuiltinNodes(NodeRegistry& r) {
     registerBrushNodes(r);
     registerCropNode(r);
     registerChannelNodes(r);
+    registerExpressionNode(r);
 }
 
 const NodeRegistry& builtinNodes() {

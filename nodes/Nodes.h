@@ -30,5 +30,6 @@ void registerRenderMixNodes(NodeRegistry& registry);   // nodes/rendermix/Render
 void registerBrushNodes(NodeRegistry& registry);       // nodes/brush/Brush.cpp
 void registerCropNode(NodeRegistry& registry);         // nodes/transform/Crop.cpp
 void registerChannelNodes(NodeRegistry& registry);     // nodes/channel/: shuffle, premultiply, clamp, mix, switch
+void registerExpressionNode(NodeRegistry& registry);   // nodes/expression/: the per-pixel expression language
 
 }  // namespace gouache
