@@ -417,6 +417,18 @@ std::vector<Case> cases() {
         must(g.setParam("out", "strokes",
                         JsonText{strokesJson(n, 100, ", \"strength\": 0.5", brush::StrokeKind::Liquefy)}));
     }));
+    for (const char* f : {"box", "catmull-rom", "lanczos3"}) {
+        const std::string filter = f;
+        c.push_back(unary("transform", "resize", filter + " 3x down", filter == "lanczos3", [filter](Graph& g, int n) {
+            must(g.setParam("out", "width", std::int64_t(n / 3)));
+            must(g.setParam("out", "height", std::int64_t(n / 3)));
+            must(g.setParam("out", "filter", filter));
+        }));
+    }
+    c.push_back(unary("transform", "resize", "lanczos3 1.5x up", false, [](Graph& g, int n) {
+        must(g.setParam("out", "width", std::int64_t(n * 3 / 2)));
+        must(g.setParam("out", "height", std::int64_t(n * 3 / 2)));
+    }));
     c.push_back(unary("transform", "crop", "centre half", false, [](Graph& g, int n) {
         must(g.setParam("out", "x", std::int64_t(n / 4)));
         must(g.setParam("out", "y", std::int64_t(n / 4)));

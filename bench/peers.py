@@ -258,6 +258,24 @@ def operations(size):
                  "what": "our mipmap (2x2 box) vs vips shrink 2 2, one band"},
         "oracles": [("oiiotool", "our mipmap (2x2 box) vs oiiotool --resize:filter=box")],
     })
+    third = size // 3
+    ops.append({
+        "name": "resize lanczos3",
+        "what": f"{size}² -> {third}², lanczos3 widened by the factor (the resize node)",
+        "node": "op",
+        "graph": graph(size, {"a": read_node("a.tif"),
+                              "op": {"type": "resize", "inputs": {"in": "a"},
+                                     "params": {"width": third, "height": third, "filter": "lanczos3"}},
+                              "w": write_node("op", "lanczos.gouache.tif")}),
+        "ours": "lanczos.gouache.tif",
+        "peers": [
+            ("oiiotool", ["oiiotool", "a.tif", "--resize:filter=lanczos3", f"{third}x{third}", "--compression", "none",
+                          "-o", "lanczos.oiio.tif"], "lanczos.oiio.tif", "--resize:filter=lanczos3"),
+            ("vips", ["vips", "resize", "a.tif", "lanczos.vips.tif", str(third / size), "--kernel", "lanczos3"],
+             "lanczos.vips.tif", "resize --kernel lanczos3"),
+        ],
+        "oracles": [("oiiotool", "our resize lanczos3 vs oiiotool --resize:filter=lanczos3 (an independent oracle)")],
+    })
     return ops
 
 

@@ -16,6 +16,7 @@ void registerBuiltinNodes(NodeRegistry& r) {
     registerRenderMixNodes(r);
     registerBrushNodes(r);
     registerCropNode(r);
+    registerResizeNode(r);
     registerChannelNodes(r);
     registerExpressionNode(r);
 }

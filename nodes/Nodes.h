@@ -29,6 +29,7 @@ void registerGlazeNodes(NodeRegistry& registry);       // nodes/glaze/Glaze.cpp 
 void registerRenderMixNodes(NodeRegistry& registry);   // nodes/rendermix/RenderMix.cpp
 void registerBrushNodes(NodeRegistry& registry);       // nodes/brush/Brush.cpp
 void registerCropNode(NodeRegistry& registry);         // nodes/transform/Crop.cpp
+void registerResizeNode(NodeRegistry& registry);       // nodes/transform/Resize.cpp
 void registerChannelNodes(NodeRegistry& registry);     // nodes/channel/: shuffle, premultiply, clamp, mix, switch
 void registerExpressionNode(NodeRegistry& registry);   // nodes/expression/: the per-pixel expression language
 

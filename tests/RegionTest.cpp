@@ -198,6 +198,20 @@ GPU_TEST(RegionExact, Filters) {
 
 GPU_TEST(RegionExact, TransformsAndPixelWise) {
     {
+        Graph g = patternGraph({150, 110});
+        add(g, "resize", "r", "p", {{"width", std::int64_t(70)}, {"height", std::int64_t(52)}});
+        expectRoiExact(g, "r", "resize lanczos3 down");
+        must(g.setParam("r", "fit", std::string("fit")));
+        must(g.setParam("r", "filter", std::string("mitchell")));
+        must(g.setParam("r", "width", std::int64_t(90)));
+        expectRoiExact(g, "r", "resize mitchell fit");
+    }
+    {
+        Graph g = patternGraph({30, 20});
+        add(g, "resize", "r", "p", {{"scale", 2.5}, {"filter", std::string("box")}});
+        expectRoiExact(g, "r", "resize box up");
+    }
+    {
         Graph g = patternGraph();
         add(g, "transform", "t", "p",
             {{"rotate", 30.0}, {"scale", std::vector<double>{1.3, 0.8}}, {"translate", std::vector<double>{5, -3}}});
