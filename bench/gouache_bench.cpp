@@ -456,6 +456,19 @@ std::vector<Case> cases() {
                      must(g.connect({"b", ""}, "out", "b"));
                      must(g.connect({"m", ""}, "out", "mask"));
                  }});
+    // expression: the per-pixel language, compiled to GLSL; a few arithmetic operations and one
+    // transcendental over two inputs (the params its type states for the tests).
+    c.push_back({"expression", "expression", "exercise (2 inputs, sin, clamp)", false, [](Graph& g, int) {
+                     pattern(g, "a", 1);
+                     pattern(g, "b", 2);
+                     must(g.addNode("expression", "out"));
+                     must(g.connect({"a", ""}, "out", "in0"));
+                     must(g.connect({"b", ""}, "out", "in1"));
+                     must(g.connect({"a", ""}, "out", "in2"));
+                     must(g.connect({"b", ""}, "out", "in3"));
+                     for (const auto& [k, v] : test::testNodes().find("expression")->exercise.params)
+                         must(g.setParam("out", k, v));
+                 }});
     // Every other built-in type with one image input `in`, with the params it states for the
     // registry-wide tests (NodeType::Exercise; its defaults where it states none), so that a new
     // node has a row without an entry above (give it one there for variants that matter).

@@ -65,8 +65,8 @@ TEST(ExpressionLanguage, ErrorsNameTheColumnAndWhatWasFound) {
     EXPECT_NE(parseError("r * in4.g").find("at column 5: unknown name 'in4.g'"), std::string::npos);
     EXPECT_EQ(parseError("r ? g"), "at column 6: expected ':' of '?', found the end");
     EXPECT_EQ(parseError("1e400"), "at column 1: '1e400' is beyond the range of a 32-bit float");
-    EXPECT_EQ(parseError("r # 2"), "at column 3: unexpected '#'");
-    EXPECT_EQ(parseError("r \xc3\xa9"), "at column 3: unexpected byte 0xc3");
+    EXPECT_EQ(parseError("r # 2"), "at column 3: '#' is not part of the language");
+    EXPECT_EQ(parseError("r \xc3\xa9"), "at column 3: byte 0xc3 is not part of the language");
     EXPECT_EQ(parseError(""), "at column 1: expected a number, a name or '(', found the end");
     EXPECT_NE(parseError(std::string(70, '(') + "1" + std::string(70, ')')).find("nests deeper than 64"),
               std::string::npos);

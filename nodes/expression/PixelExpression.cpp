@@ -158,7 +158,7 @@ private:
         char shown[16];
         if (u >= 32 && u < 127) std::snprintf(shown, sizeof shown, "'%c'", c);
         else std::snprintf(shown, sizeof shown, "byte 0x%02x", u);
-        return fail(std::string("unexpected ") + shown);
+        return fail(std::string(shown) + " is not part of the language");
     }
 
     bool is(const char* op) const { return tok_.type == Token::Op && tok_.text == op; }
