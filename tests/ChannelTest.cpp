@@ -22,38 +22,6 @@ namespace {
 
 void must(const Status& s) { ASSERT_TRUE(s.ok()) << s.geterror(); }
 
-// Test images by index, served by the `pixels` node below (exact in float; the reference sees
-// the same floats).
-std::vector<ImageF>& images() {
-    static std::vector<ImageF> v;
-    return v;
-}
-std::int64_t addImage(ImageF img) {
-    images().push_back(std::move(img));
-    return std::int64_t(images().size() - 1);
-}
-
-const NodeRegistry& channelTestNodes() {
-    static const NodeRegistry registry = [] {
-        NodeRegistry r;
-        for (const NodeType* t : test::testNodes().all()) r.add(*t);
-        NodeType t =
-            test::imageSourceType("pixels", "a fixed test image (tests only)",
-                                  [](Size, const ParamSet& p) { return images().at(std::size_t(p.getInt("index"))); },
-                                  {intParam("index", 0, 0, 1e6, "which of images()")});
-        t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
-            return std::vector<Size>{images().at(std::size_t(c.params.getInt("index"))).size()};
-        };
-        t.hashExtra = [](const ParamSet& ps, const GraphSettings&, const std::string&, Hasher& h) {
-            const ImageF& img = images().at(std::size_t(ps.getInt("index")));
-            h.bytes(img.pixels.data(), img.pixels.size() * sizeof(float));
-        };
-        r.add(std::move(t));
-        return r;
-    }();
-    return registry;
-}
-
 // One pixel image per value list, w × h, every pixel the same RGBA.
 ImageF flat(Size s, std::array<float, 4> v) {
     ImageF img(s.width, s.height);
@@ -64,7 +32,7 @@ ImageF flat(Size s, std::array<float, 4> v) {
 
 void addPixels(Graph& g, const std::string& id, ImageF img) {
     must(g.addNode("pixels", id));
-    must(g.setParam(id, "index", addImage(std::move(img))));
+    must(g.setParam(id, "index", test::addPixelsImage(std::move(img))));
 }
 
 void addPattern(Graph& g, const std::string& id, std::int64_t seed) {
@@ -114,7 +82,7 @@ std::string planError(const Graph& g, const std::string& output) {
 // shuffle
 
 GPU_TEST(ChannelShuffle, RoutesEveryChannelFromEitherInputOrAConstant) {
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     g.settings().size = {8, 6};
     addPixels(g, "a", flat({8, 6}, {0.1f, 0.2f, 0.3f, 0.4f}));
     addPixels(g, "b", flat({4, 3}, {0.5f, 0.6f, 0.7f, 0.8f}));  // smaller: transparent beyond (4, 3)
@@ -139,7 +107,7 @@ GPU_TEST(ChannelShuffle, RoutesEveryChannelFromEitherInputOrAConstant) {
 }
 
 GPU_TEST(ChannelShuffle, AnInputNoChannelReadsIsNotEvaluatedAndTheIdentityIsAFold) {
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     g.settings().size = {16, 16};
     addPattern(g, "a", 1);
     addPattern(g, "b", 2);
@@ -159,7 +127,7 @@ GPU_TEST(ChannelShuffle, AnInputNoChannelReadsIsNotEvaluatedAndTheIdentityIsAFol
 }
 
 GPU_TEST(ChannelShuffle, ReadingAnUnconnectedBNamesTheParam) {
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     addPattern(g, "a", 1);
     must(g.addNode("shuffle", "n"));
     must(g.connect({"a"}, "n", "a"));
@@ -185,7 +153,7 @@ GPU_TEST(ChannelPremultiply, RoundTripsAndLeavesAlphaZeroAlone) {
             if (x == 6) p[3] = std::numeric_limits<float>::denorm_min() * 1000.0f;
             if (x == 7) p[3] = -0.5f;
         }
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     addPixels(g, "src", img);
     must(g.addNode("premultiply", "pre"));
     must(g.connect({"src"}, "pre", "in"));
@@ -226,7 +194,7 @@ GPU_TEST(ChannelPremultiply, UnpremultiplyInHalfIsWithin3e3WhereAlphaIsANormalHa
         smallest = std::min(smallest, double(a));
     }
     ASSERT_EQ(smallest, 0x1p-14);
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     addPixels(g, "src", img);
     must(g.addNode("unpremultiply", "n"));
     must(g.connect({"src"}, "n", "in"));
@@ -236,7 +204,7 @@ GPU_TEST(ChannelPremultiply, UnpremultiplyInHalfIsWithin3e3WhereAlphaIsANormalHa
 }
 
 GPU_TEST(ChannelPremultiply, FusesWithItsNeighboursIntoOnePass) {
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     g.settings().size = {32, 32};
     addPattern(g, "src", 3);
     must(g.addNode("unpremultiply", "un"));
@@ -266,7 +234,7 @@ GPU_TEST(ChannelClamp, ClampsTheChosenChannelsAndKeepsNaN) {
     const std::array<std::array<float, 4>, 4> px = {
         {{-1.0f, 0.5f, 2.0f, 1.5f}, {nan, 0.1f, inf, -inf}, {0.25f, 0.75f, 0.2f, 0.8f}, {0.0f, 1.0f, -0.0f, 0.5f}}};
     for (int x = 0; x < 4; ++x) std::copy(px[x].begin(), px[x].end(), img.at(x, 0));
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     addPixels(g, "src", img);
     must(g.addNode("clamp", "n"));
     must(g.connect({"src"}, "n", "in"));
@@ -293,7 +261,7 @@ GPU_TEST(ChannelClamp, ClampsTheChosenChannelsAndKeepsNaN) {
 }
 
 GPU_TEST(ChannelClamp, MaxBelowMinNamesTheParamAndNoBoundIsAFold) {
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     addPattern(g, "src", 1);
     must(g.addNode("clamp", "n"));
     must(g.connect({"src"}, "n", "in"));
@@ -312,7 +280,7 @@ GPU_TEST(ChannelClamp, MaxBelowMinNamesTheParamAndNoBoundIsAFold) {
 // mix
 
 GPU_TEST(ChannelMix, DissolvesUnderTheMaskAndIsExactAtItsEnds) {
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     g.settings().size = {64, 48};
     addPattern(g, "a", 1);
     addPattern(g, "b", 2);
@@ -327,7 +295,7 @@ GPU_TEST(ChannelMix, DissolvesUnderTheMaskAndIsExactAtItsEnds) {
         test::checkAgainstReference(g, "n", "mix");
     }
     // Without the mask: mix 0 is a and mix 1 is b, bit for bit, and the other is not evaluated.
-    Graph h(channelTestNodes());
+    Graph h(test::testNodesWithPixels());
     h.settings().size = {64, 48};
     addPattern(h, "a", 1);
     addPattern(h, "b", 2);
@@ -348,7 +316,7 @@ GPU_TEST(ChannelMix, DissolvesUnderTheMaskAndIsExactAtItsEnds) {
 
 GPU_TEST(ChannelMix, ANaNInTheInputAMaskHidesDoesNotShow) {
     const float nan = std::numeric_limits<float>::quiet_NaN();
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     addPixels(g, "a", flat({4, 4}, {0.2f, 0.3f, 0.4f, 1.0f}));
     addPixels(g, "b", flat({4, 4}, {nan, nan, nan, nan}));
     ImageF mask = flat({4, 4}, {0, 0, 0, 0});  // alpha 0 everywhere: k = 0
@@ -368,7 +336,7 @@ GPU_TEST(ChannelMix, ANaNInTheInputAMaskHidesDoesNotShow) {
 // switch
 
 GPU_TEST(ChannelSwitch, PassesTheChosenInputAndEvaluatesNoOther) {
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     g.settings().size = {16, 16};
     for (int k = 0; k < 3; ++k) {
         addPattern(g, "p" + std::to_string(k), k + 1);
@@ -393,7 +361,7 @@ GPU_TEST(ChannelSwitch, PassesTheChosenInputAndEvaluatesNoOther) {
 }
 
 GPU_TEST(ChannelSwitch, AnAnimatedChoiceRunsEachBranchOnceOverTheFrames) {
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     g.settings().size = {16, 16};
     for (int k = 0; k < 2; ++k) {
         addPattern(g, "p" + std::to_string(k), k + 1);
@@ -419,7 +387,7 @@ GPU_TEST(ChannelSwitch, AnAnimatedChoiceRunsEachBranchOnceOverTheFrames) {
 }
 
 GPU_TEST(ChannelSwitch, ChoosingAnUnconnectedInputNamesTheParam) {
-    Graph g(channelTestNodes());
+    Graph g(test::testNodesWithPixels());
     addPattern(g, "p", 1);
     must(g.addNode("switch", "sw"));
     must(g.connect({"p"}, "sw", "in0"));

@@ -17,38 +17,12 @@ namespace {
 
 void must(const Status& s) { ASSERT_TRUE(s.ok()) << s.geterror(); }
 
-std::vector<ImageF>& images() {
-    static std::vector<ImageF> v;
-    return v;
-}
-
-const NodeRegistry& nodes() {
-    static const NodeRegistry registry = [] {
-        NodeRegistry r;
-        for (const NodeType* t : test::testNodes().all()) r.add(*t);
-        NodeType t =
-            test::imageSourceType("pixels", "a fixed test image (tests only)",
-                                  [](Size, const ParamSet& p) { return images().at(std::size_t(p.getInt("index"))); },
-                                  {intParam("index", 0, 0, 1e6, "which of images()")});
-        t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
-            return std::vector<Size>{images().at(std::size_t(c.params.getInt("index"))).size()};
-        };
-        t.hashExtra = [](const ParamSet& ps, const GraphSettings&, const std::string&, Hasher& h) {
-            const ImageF& img = images().at(std::size_t(ps.getInt("index")));
-            h.bytes(img.pixels.data(), img.pixels.size() * sizeof(float));
-        };
-        r.add(std::move(t));
-        return r;
-    }();
-    return registry;
-}
-
 // pixels(img) → `type` as node "n" with `params`.
 Graph chain(ImageF img, const std::string& type, const std::vector<std::pair<std::string, ParamValue>>& params) {
-    images().push_back(std::move(img));
-    Graph g(nodes());
+    const std::int64_t index = test::addPixelsImage(std::move(img));
+    Graph g(test::testNodesWithPixels());
     EXPECT_TRUE(g.addNode("pixels", "src").ok());
-    EXPECT_TRUE(g.setParam("src", "index", std::int64_t(images().size() - 1)).ok());
+    EXPECT_TRUE(g.setParam("src", "index", index).ok());
     EXPECT_TRUE(g.addNode(type, "n").ok());
     for (const auto& [k, v] : params) {
         Status s = g.setParam("n", k, v);

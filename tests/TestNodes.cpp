@@ -69,4 +69,39 @@ const NodeRegistry& testNodes() {
     return registry;
 }
 
+namespace {
+std::vector<ImageF>& pixelsImages() {
+    static std::vector<ImageF> images;
+    return images;
+}
+}  // namespace
+
+std::int64_t addPixelsImage(ImageF image) {
+    pixelsImages().push_back(std::move(image));
+    return std::int64_t(pixelsImages().size() - 1);
+}
+
+const NodeRegistry& testNodesWithPixels() {
+    static const NodeRegistry registry = [] {
+        NodeRegistry r;
+        for (const NodeType* t : testNodes().all()) r.add(*t);
+        auto imageOf = [](const ParamSet& p) -> const ImageF& {
+            return pixelsImages().at(std::size_t(p.getInt("index")));
+        };
+        NodeType t = imageSourceType("pixels", "a fixed test image (tests only)",
+                                     [imageOf](Size, const ParamSet& p) { return imageOf(p); },
+                                     {intParam("index", 0, 0, 1e6, "which image addPixelsImage registered")});
+        t.outputSizes = [imageOf](const SizeContext& c) -> Result<std::vector<Size>> {
+            return std::vector<Size>{imageOf(c.params).size()};
+        };
+        t.hashExtra = [imageOf](const ParamSet& ps, const GraphSettings&, const std::string&, Hasher& h) {
+            const ImageF& img = imageOf(ps);
+            h.bytes(img.pixels.data(), img.pixels.size() * sizeof(float));
+        };
+        r.add(std::move(t));
+        return r;
+    }();
+    return registry;
+}
+
 }  // namespace gouache::test

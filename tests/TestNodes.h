@@ -21,4 +21,9 @@ ImageF patternImage(Size size, std::int64_t seed);
 NodeType imageSourceType(std::string name, std::string description, std::function<ImageF(Size, const ParamSet&)> image,
                          std::vector<ParamSpec> params = {});
 
+// testNodes() plus `pixels`: a fixed image the test registers with addPixelsImage (param
+// `index`), exact in float (the reference sees the same floats), hashed by its content.
+const NodeRegistry& testNodesWithPixels();
+std::int64_t addPixelsImage(ImageF image);  // the `index` to give a `pixels` node
+
 }  // namespace gouache::test

@@ -157,8 +157,10 @@ void registerExpressionNode(NodeRegistry& registry) {
         return needed;
     };
     t.timeVarying = [](const ParamSet& ps) {
-        for (const char* c : kChannels)
-            if (ps.getString(c).find("frame") != std::string::npos) return true;
+        auto e = ExpressionParams::of(ps);
+        if (!e.ok()) return false;
+        for (const auto& c : e->channel)
+            if (c.readsFrame()) return true;
         return false;
     };
     PixelFunction f;

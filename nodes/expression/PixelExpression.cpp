@@ -95,6 +95,7 @@ public:
     int operations = 0, transcendentals = 0;
     double approximation = 0;
     bool discontinuous = false;
+    bool frame = false;
 
 private:
     Error fail(const std::string& what) const {
@@ -305,6 +306,7 @@ private:
             return e;
         }
         if (n.kind == Kind::Variable && n.var < 16) inputs |= 1u << (n.var / 4);
+        if (n.kind == Kind::Variable && n.var == kFrame) frame = true;
         return add(n);
     }
 
@@ -462,6 +464,7 @@ Result<Program> Program::parse(const std::string& text) {
     prog.transcendentals_ = p.transcendentals;
     prog.discontinuous_ = p.discontinuous;
     prog.approximation_ = p.approximation;
+    prog.frame_ = p.frame;
     prog.nodes_ = std::make_shared<const std::vector<Node>>(std::move(p.nodes));
     return prog;
 }

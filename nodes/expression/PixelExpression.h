@@ -53,6 +53,7 @@ public:
     double evaluate(const Pixel& p) const;
 
     bool readsInput(int i) const { return (inputs_ >> i) & 1; }
+    bool readsFrame() const { return frame_; }
     int operations() const { return operations_; }            // arithmetic and calls
     int transcendentals() const { return transcendentals_; }  // sin, exp, pow, …
     // Whether the value can jump (comparisons, logic, ?:, floor, ceil, fract, round, trunc, mod,
@@ -70,6 +71,7 @@ private:
     unsigned inputs_ = 0;
     int operations_ = 0, transcendentals_ = 0;
     bool discontinuous_ = false;
+    bool frame_ = false;
     double approximation_ = 0;
 };
 

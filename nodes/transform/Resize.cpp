@@ -262,8 +262,7 @@ void registerResizeNode(NodeRegistry& registry) {
     };
     t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
         const ResizeParams p = ResizeParams::of(c.params);
-        const Size in = c.inputs[0].value();
-        const ResizeGeometry g = p.geometry(in);
+        const ResizeGeometry g = p.geometry(c.inputs[0].value());
         auto span = [&](int a0, int a1, const Axis& axis) {
             const double reach = kSupport[p.filter] * std::max(1.0, 1.0 / axis.scale()) + 2;
             const int lo = int(std::floor(axis.position(a0) - reach)),
@@ -271,7 +270,6 @@ void registerResizeNode(NodeRegistry& registry) {
             return std::pair<int, int>{std::clamp(lo, 0, axis.in), std::clamp(hi + 1, 0, axis.in)};
         };
         if (r.empty()) return r;
-        (void)in;
         const auto [x0, x1] = span(r.x, r.x1(), g.x);
         const auto [y0, y1] = span(r.y, r.y1(), g.y);
         return Rect{x0, y0, x1 - x0, y1 - y0};
