@@ -237,6 +237,35 @@ std::vector<Case> cases() {
     c.push_back(unary("filter", "erode", "box r=2", false, param("radius", std::int64_t(2))));
     for (const char* size : {"3x3", "5x5"})
         c.push_back(unary("filter", "median", size, std::string(size) == "5x5", param("size", std::string(size))));
+    // The render's AOVs: motion blur along a pattern read as vectors (0 … 8 px), and depth of
+    // field from a pattern read as depth (0 … 1 around a focal plane at 0.5, so the radii span
+    // 0 … max_radius): cost per sample, and per window (2r + 1)².
+    for (int samples : {8, 32})
+        c.push_back({"filter", "vector_blur", std::to_string(samples) + " samples, 8 px", samples == 8,
+                     [samples](Graph& g, int) {
+                         pattern(g, "src", 1);
+                         pattern(g, "m", 2);
+                         must(g.addNode("vector_blur", "out"));
+                         must(g.connect({"src", ""}, "out", "in"));
+                         must(g.connect({"m", ""}, "out", "motion"));
+                         must(g.setParam("out", "samples", std::int64_t(samples)));
+                         must(g.setParam("out", "scale", 8.0));
+                         must(g.setParam("out", "shutter", 1.0));
+                     }});
+    for (const auto& [radius, bokeh] :
+         std::vector<std::pair<int, std::string>>{{4, "disc"}, {8, "disc"}, {8, "polygon"}})
+        c.push_back({"filter", "z_defocus", bokeh + " r=" + std::to_string(radius), radius == 8 && bokeh == "disc",
+                     [radius, bokeh](Graph& g, int) {
+                         pattern(g, "src", 1);
+                         pattern(g, "z", 3);
+                         must(g.addNode("z_defocus", "out"));
+                         must(g.connect({"src", ""}, "out", "in"));
+                         must(g.connect({"z", ""}, "out", "depth"));
+                         must(g.setParam("out", "focal_distance", 0.5));
+                         must(g.setParam("out", "size", double(radius)));
+                         must(g.setParam("out", "max_radius", std::int64_t(radius)));
+                         must(g.setParam("out", "bokeh", bokeh));
+                     }});
 
     // blend
     c.push_back(binary("blend", "over", "", true, nullptr));

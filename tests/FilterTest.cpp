@@ -669,6 +669,77 @@ GPU_TEST(FilterConvolve, KernelRowZeroReachesUpAndColumnZeroLeft) {
     EXPECT_EQ(render(g).image.at(63, 7)[3], 0.0f);
 }
 
+// Linear sampling of the separable kernels: the results of the exact taps up to the rounding of
+// the fetch positions (llvmpipe's bilinear weights are exact), in two passes, for kernels of one sign, of mixed signs
+// (the Sobel's [-1 0 1] keeps one fetch per tap) and with zeros (skipped).
+GPU_TEST(FilterConvolve, LinearSamplingMatchesTheReference) {
+    for (const char* kernel :
+         {"1 2 1  2 4 2  1 2 1", "-1 0 1; -2 0 2; -1 0 1", "1 2 3 2 1  2 4 6 4 2  3 6 9 6 3  2 4 6 4 2  1 2 3 2 1",
+          "0 0 0 0 0  1 3 -2 -2 1  0 0 0 0 0  2 6 -4 -4 2  0 0 0 0 0"})
+        for (const auto& b : kBoundaries) {
+            Graph g = noiseInto("convolve");
+            must(g.setParam("f", "kernel", std::string(kernel)));
+            must(g.setParam("f", "sampling", std::string("linear")));
+            std::printf("linear kernel '%s' boundary %s\n", kernel, b.c_str());
+            test::checkAgainstReference(g, "f", "convolve");
+            must(g.setParam("f", "sampling", std::string("exact")));
+            const ImageF exact = render(g).image;
+            must(g.setParam("f", "sampling", std::string("linear")));
+            const Rendered linear = render(g);
+            EXPECT_EQ(linear.passes, 2u);
+            // Not bit-equal: a merged fetch's position is a normalised coordinate, rounded in fp32 to
+            // 2^-24 of the image (64 px: 4e-6 of a texel), times the kernel's weights and contrast.
+            EXPECT_LT(maxDiff(linear.image, exact), 64 * 0x1p-24 * 16 * 2) << kernel;
+        }
+}
+
+// The kernel from an image (Jargstorff samples it from a texture): its chosen channel, row 0 at
+// the top, odd sides up to 15, rectangular allowed, normalised on the GPU.
+GPU_TEST(FilterConvolve, KernelFromAnImage) {
+    auto graphWith = [](ImageF kernel, const std::vector<std::pair<std::string, ParamValue>>& params) {
+        const std::int64_t index = test::addPixelsImage(std::move(kernel));
+        Graph g(test::testNodesWithPixels());
+        g.settings().size = {96, 64};
+        must(g.addNode("pattern", "p"));
+        must(g.setParam("p", "seed", std::int64_t(7)));
+        must(g.addNode("pixels", "k"));
+        must(g.setParam("k", "index", index));
+        must(g.addNode("convolve", "f"));
+        must(g.connect({"p"}, "f", "in"));
+        must(g.connect({"k"}, "f", "kernel"));
+        for (const auto& [name, v] : params) must(g.setParam("f", name, v));
+        return g;
+    };
+    // A 3×1 kernel image whose right tap is 1: out(x, y) = in(x + 1, y) exactly.
+    ImageF shift(3, 1, 0.0f);
+    shift.at(2, 0)[0] = 1.0f;
+    const ImageF in = test::patternImage({96, 64}, 7);
+    Graph g = graphWith(shift, {});
+    const Rendered r = render(g);
+    EXPECT_EQ(r.passes, 1u);
+    for (int k = 0; k < 4; ++k) {
+        EXPECT_EQ(r.image.at(10, 7)[k], in.at(11, 7)[k]);
+        EXPECT_EQ(r.image.at(95, 7)[k], in.at(95, 7)[k]) << "clamp";
+    }
+    // Patterned kernels of several shapes, every channel choice, normalised or not.
+    for (const auto& [w, h] : std::vector<std::pair<int, int>>{{3, 3}, {5, 3}, {15, 9}, {1, 7}})
+        for (const char* channel : {"red", "alpha", "luminance"})
+            for (bool normalize : {false, true}) {
+                SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h) + " " + channel + (normalize ? " n" : ""));
+                Graph k = graphWith(test::patternImage({w, h}, w * 31 + h),
+                                    {{"kernel_channel", std::string(channel)}, {"normalize", normalize}});
+                test::checkAgainstReference(k, "f", "convolve");
+            }
+    // Even sides are refused at the input's pointer.
+    Graph bad = graphWith(ImageF(4, 3, 0.5f), {});
+    Evaluator ev(test::testBackend());
+    const Status st = ev.evaluate(bad, {{"f"}});
+    ASSERT_FALSE(st.ok());
+    EXPECT_EQ(st.error().kind, ErrorKind::InvalidGraph);
+    EXPECT_NE(st.geterror().find("/nodes/f/inputs/kernel"), std::string::npos) << st.geterror();
+    EXPECT_NE(st.geterror().find("4x3"), std::string::npos) << st.geterror();
+}
+
 GPU_TEST(FilterConvolve, IdentityKernelIsTheInput) {
     Graph g = noiseInto("convolve");  // the default kernel is the 3x3 identity
     Rendered r = render(g);
@@ -751,4 +822,32 @@ GPU_TEST(FilterEdgeDetect, StepEdgeValues) {
         EXPECT_FLOAT_EQ(sob.at(7, y)[0], 4.0f);
         EXPECT_FLOAT_EQ(sob.at(12, y)[0], 0.0f);
     }
+}
+
+// Jargstorff's vdeltaU / vdeltaV as `step`: taps 3 pixels out mark the 3 columns each side of the
+// step (5 … 10), and nothing beyond; on noise, every step matches the reference in both modes.
+GPU_TEST(FilterEdgeDetect, StepSetsHowFarTheTapsReach) {
+    Graph g(test::testNodes());
+    g.settings().size = {16, 8};
+    must(g.addNode("constant", "white"));
+    must(g.setParam("white", "color", std::vector<double>{1, 1, 1, 1}));
+    must(g.setParam("white", "width", std::int64_t(8)));
+    must(g.addNode("constant", "black"));
+    must(g.setParam("black", "color", std::vector<double>{0, 0, 0, 1}));
+    must(g.addNode("over", "step"));
+    must(g.connect({"white"}, "step", "fg"));
+    must(g.connect({"black"}, "step", "bg"));
+    must(g.addNode("edge_detect", "f"));
+    must(g.connect({"step"}, "f", "in"));
+    must(g.setParam("f", "step", std::int64_t(3)));
+    const ImageF grad = render(g).image;
+    for (int x = 0; x < 16; ++x) EXPECT_FLOAT_EQ(grad.at(x, 4)[0], x >= 5 && x <= 10 ? 1.0f : 0.0f) << x;
+    for (const std::string mode : {"gradient", "sobel"})
+        for (std::int64_t step : {2, 5, 64}) {
+            Graph n = noiseInto("edge_detect");
+            must(n.setParam("f", "mode", mode));
+            must(n.setParam("f", "step", step));
+            std::printf("mode %s step %d\n", mode.c_str(), int(step));
+            test::checkAgainstReference(n, "f", "edge_detect");
+        }
 }

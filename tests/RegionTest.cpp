@@ -183,8 +183,21 @@ GPU_TEST(RegionExact, Filters) {
         Graph g = patternGraph();
         add(g, "convolve", "f", "p", {{"kernel", std::string("1 2 1  2 4 2  1 2 1")}, {"normalize", true}});
         add(g, "convolve", "h", "f", {{"kernel", std::string("0 -1 0 -1 5 -1 0 -2 0")}});
-        add(g, "edge_detect", "e", "h", {{"mode", std::string("sobel")}, {"alpha", std::string("keep")}});
+        add(g, "edge_detect", "e", "h",
+            {{"mode", std::string("sobel")}, {"alpha", std::string("keep")}, {"step", std::int64_t(2)}});
         expectRoiExact(g, "e", "convolve separable, convolve 2-D, edge_detect");
+    }
+    {
+        Graph g = patternGraph();
+        must(g.addNode("pattern", "k"));  // a 5×3 kernel image
+        must(g.setParam("k", "width", std::int64_t(5)));
+        must(g.setParam("k", "height", std::int64_t(3)));
+        add(g, "convolve", "f", "p", {{"normalize", true}, {"boundary", std::string("wrap")}});
+        must(g.connect({"k"}, "f", "kernel"));
+        expectRoiExact(g, "f", "convolve with a kernel image");
+        add(g, "convolve", "h", "f",
+            {{"kernel", std::string("1 2 1  2 4 2  1 2 1")}, {"normalize", true}, {"sampling", std::string("linear")}});
+        expectRoiExact(g, "h", "convolve with a kernel image, then linear sampling");
     }
     {
         Graph g = patternGraph();
@@ -193,6 +206,25 @@ GPU_TEST(RegionExact, Filters) {
         add(g, "erode", "e", "d", {{"radius", std::int64_t(2)}});
         add(g, "median", "f", "e", {{"size", std::string("5x5")}, {"boundary", std::string("black")}});
         expectRoiExact(g, "f", "dilate disc wrap, erode box, median 5x5 black");
+    }
+    {
+        // The pattern's channels as vectors and depths: up to 6 px of motion; depths 0 … 1 around
+        // a focal distance of 0.5 (radii up to the max).
+        Graph g = patternGraph();
+        must(g.addNode("pattern", "m"));
+        must(g.setParam("m", "seed", std::int64_t(9)));
+        add(g, "vector_blur", "v", "p", {{"scale", 6.0}, {"samples", std::int64_t(9)}, {"max_length", 5.0}});
+        must(g.connect({"m"}, "v", "motion"));
+        add(g, "z_defocus", "d", "v",
+            {{"focal_distance", 0.5},
+             {"size", 3.0},
+             {"max_radius", std::int64_t(4)},
+             {"bokeh", std::string("polygon")}});
+        must(g.connect({"m"}, "d", "depth"));
+        expectRoiExact(g, "d", "vector_blur then z_defocus");
+        must(g.setParam("v", "boundary", std::string("wrap")));
+        must(g.setParam("d", "boundary", std::string("black")));
+        expectRoiExact(g, "d", "vector_blur wrap then z_defocus black");
     }
 }
 

@@ -329,6 +329,42 @@ GPU_TEST(RenderMixGpu, WbDistIsWhiteInsideAndAnAchromaticRampOutside) {
     }
 }
 
+// wb_mix: the wb dist rendering is one term of the mix, equal to the wb_dist output, and its
+// weight hides the background like any rendering's (Boyer & Sobczyk's Figure 3); against the
+// reference in every space.
+GPU_TEST(RenderMixGpu, WbDistTakesPartInTheMixWhenAsked) {
+    Graph g(registry());
+    g.settings().size = {48, 1};
+    addPattern(g, "bg", 4);
+    must(g.addNode("render_mix", "m"));
+    must(g.connect({"bg"}, "m", "background"));
+    must(g.setParam("m", "space", std::string("pixels")));
+    must(g.setParam("m", "points", std::vector<double>{0.5, 0.5, 0}));
+    must(g.setParam("m", "wb_distances", std::vector<double>{8, 16, 20, 40}));
+    must(g.setParam("m", "wb_mix", true));
+    must(g.setParam("m", "clamp", false));
+    Evaluator ev(test::testBackend());
+    must(ev.evaluate(g, {{"m"}, {"m", "wb_dist"}, {"bg"}}));
+    const ImageF out = *ev.read({"m"}), wb = *ev.read({"m", "wb_dist"}), bg = *ev.read({"bg"});
+    for (int x = 0; x < 48; ++x) {
+        const float v = wb.at(x, 0)[3];
+        for (int c = 0; c < 4; ++c)
+            EXPECT_NEAR(out.at(x, 0)[c], wb.at(x, 0)[c] + bg.at(x, 0)[c] * (1.0f - v), 1e-6) << x << " " << c;
+    }
+    EXPECT_EQ(out.at(18, 0)[0], 1.0f) << "white inside [dr1, dr2], the background hidden";
+    EXPECT_EQ(out.at(45, 0)[0], bg.at(45, 0)[0]) << "the background alone beyond dr3";
+    for (const char* space : {"pixels", "normalized", "world"}) {
+        const double unit = std::string(space) == "pixels" ? 1.0 : std::string(space) == "world" ? 0.1 : 1.0 / 64;
+        const std::vector<double> pts = std::string(space) == "world" ? std::vector<double>{-2, 0.2, -1, 1, 0.5, 1.5}
+                                        : std::string(space) == "pixels"
+                                            ? std::vector<double>{10, 10, 0, 50, 20, 0}
+                                            : std::vector<double>{0.2, 0.3, 0, 0.8, 0.2, 0};
+        Graph m = mixGraph({64, 48}, space, "polyline", pts, unit);
+        must(m.setParam("m", "wb_mix", true));
+        checkBoth(m, space);
+    }
+}
+
 // Polyline and loop differ only where the closing segment is nearer than the polyline.
 GPU_TEST(RenderMixGpu, PolylineAndLoopDifferOnlyNearTheClosingSegment) {
     const std::vector<double> pts{10, 10, 0, 54, 12, 0, 40, 54, 0};
@@ -991,7 +1027,8 @@ TEST(RenderMixScene, RegeneratedSceneEqualsTheCommittedAsset) {
     std::filesystem::remove_all(dir);
 }
 
-// The layers hold what SceneGen.h says: unit normals on geometry, 0 on the sky; Z = depth; A = 1.
+// The layers hold what SceneGen.h says: unit normals on geometry, 0 on the sky; Z = depth; A = 1;
+// motion 0 on the sky and the ground, bounded on the spheres.
 TEST(RenderMixScene, LayersFollowTheirDefinition) {
     scene::SceneLayers s = scene::renderScene(64, 40);
     auto ch = [&](const std::string& n) {
@@ -1000,7 +1037,7 @@ TEST(RenderMixScene, LayersFollowTheirDefinition) {
         return -1;
     };
     const std::size_t nch = s.channels.size();
-    int sky = 0, ground = 0, darkSky = 0;
+    int sky = 0, ground = 0, darkSky = 0, moving = 0;
     for (int y = 0; y < s.height; ++y)
         for (int x = 0; x < s.width; ++x) {
             const float* p = &s.data[(std::size_t(y) * s.width + x) * nch];
@@ -1011,11 +1048,19 @@ TEST(RenderMixScene, LayersFollowTheirDefinition) {
                 EXPECT_EQ(n2, 0.0);
                 // diffuse is supersampled: only sky pixels off the horizon are fully sky.
                 if (p[ch("diffuse.R")] == 0.0f) ++darkSky;
+                EXPECT_EQ(p[ch("motion.X")], 0.0f);
+                EXPECT_EQ(p[ch("motion.Y")], 0.0f);
             } else {
+                // Motion in pixels per frame: the ground stands still, a moving sphere's points
+                // move by less than its velocity's projection at the nearest depth (~0.45 m at 4 m).
+                const double m = std::hypot(p[ch("motion.X")], p[ch("motion.Y")]);
+                EXPECT_LT(m, 0.45 / 4.0 * 40 / std::tan(20.0 * M_PI / 180.0));
+                moving += m > 0.1;
                 EXPECT_NEAR(n2, 1.0, 1e-5);
                 EXPECT_GT(p[ch("Z")], 0.0f);
                 if (p[ch("N.Y")] == 1.0f) {
                     ++ground;
+                    EXPECT_EQ(m, 0.0);
                     EXPECT_NEAR(p[ch("P.Y")], 0.0, 1e-6);
                 }
             }
@@ -1023,4 +1068,5 @@ TEST(RenderMixScene, LayersFollowTheirDefinition) {
     EXPECT_GT(sky, 100);
     EXPECT_GT(darkSky, sky * 8 / 10);
     EXPECT_GT(ground, 500);
+    EXPECT_GT(moving, 100);
 }

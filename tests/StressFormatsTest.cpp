@@ -85,9 +85,16 @@ Graph nodeGraph(const NodeType& t, bool forNaN, int badPort = -1, const ImageF* 
     for (const auto& [k, v] : paramsFor(t, forNaN)) must(g.setParam("n", k, v));
     for (std::size_t i = 0; i < t.inputs.size(); ++i) {
         const std::string src = "in" + std::to_string(i);
-        if (int(i) == badPort) addImage(g, src, *bad);
+        if (int(i) == badPort && t.name == "convolve" && t.inputs[i].name == "kernel") {
+            ImageF k(3, 3);  // a kernel image: the bad image's top-left 3×3
+            for (int y = 0; y < 3; ++y)
+                for (int x = 0; x < 3; ++x) std::copy(bad->at(x, y), bad->at(x, y) + 4, k.at(x, y));
+            addImage(g, src, k);
+        } else if (int(i) == badPort) addImage(g, src, *bad);
         else if (t.name == "watercolor" && t.inputs[i].name == "transfer")
             addImage(g, src, smoothLut(size));  // a LUT of random texels would amplify rounding by its slope
+        else if (t.name == "convolve" && t.inputs[i].name == "kernel")
+            addImage(g, src, halfExactPattern(std::int64_t(40 + i), {3, 3}, halfExact));  // a 3×3 kernel image
         else addImage(g, src, halfExactPattern(std::int64_t(40 + i), size, halfExact));
         must(g.connect({src}, "n", t.inputs[i].name));
     }

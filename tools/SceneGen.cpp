@@ -35,16 +35,17 @@ struct Sphere {
     V3 centre;
     double radius;
     Material material;
+    V3 velocity;  // metres per frame (the motion layer); the ground and the camera stand still
 };
 
 // Colours are linear. The mirror sphere is dark so its reflection dominates.
 const std::array<Sphere, 6> kSpheres = {{
-    {{-2.3, 0.75, -0.6}, 0.75, {{0.80, 0.12, 0.10}, 0.05, 8, 0}},    // red matte
-    {{-0.7, 0.55, 1.0}, 0.55, {{0.10, 0.25, 0.85}, 0.60, 80, 0}},    // blue glossy plastic
-    {{0.8, 1.0, -1.0}, 1.0, {{0.12, 0.12, 0.13}, 0.80, 200, 0.75}},  // chrome mirror
-    {{2.5, 0.5, 0.7}, 0.5, {{0.15, 0.65, 0.20}, 0.25, 30, 0}},       // green satin
-    {{0.6, 0.35, 2.1}, 0.35, {{0.90, 0.70, 0.10}, 0.40, 50, 0}},     // yellow glossy
-    {{3.4, 0.85, -2.6}, 0.85, {{0.55, 0.20, 0.70}, 0.10, 12, 0}},    // purple matte
+    {{-2.3, 0.75, -0.6}, 0.75, {{0.80, 0.12, 0.10}, 0.05, 8, 0}, {0.30, 0.0, 0.0}},    // red matte
+    {{-0.7, 0.55, 1.0}, 0.55, {{0.10, 0.25, 0.85}, 0.60, 80, 0}, {0.0, 0.0, 0.45}},    // blue glossy plastic
+    {{0.8, 1.0, -1.0}, 1.0, {{0.12, 0.12, 0.13}, 0.80, 200, 0.75}, {0.12, 0.0, 0.0}},  // chrome mirror
+    {{2.5, 0.5, 0.7}, 0.5, {{0.15, 0.65, 0.20}, 0.25, 30, 0}, {0.0, 0.25, 0.0}},       // green satin
+    {{0.6, 0.35, 2.1}, 0.35, {{0.90, 0.70, 0.10}, 0.40, 50, 0}, {-0.35, 0.0, 0.1}},    // yellow glossy
+    {{3.4, 0.85, -2.6}, 0.85, {{0.55, 0.20, 0.70}, 0.10, 12, 0}, {0.0, 0.0, 0.0}},     // purple matte
 }};
 
 const V3 kEye{0.0, 1.8, 7.0};
@@ -63,6 +64,7 @@ struct Hit {
     double t = 0;
     V3 p, n;
     Material material;
+    V3 velocity;
 };
 
 // Nearest hit with t > tMin; the ground is the plane y = 0 (facing up).
@@ -84,6 +86,7 @@ bool trace(V3 o, V3 d, double tMin, Hit& hit) {
         hit.p = o + d * t;
         hit.n = normalize(hit.p - s.centre);
         hit.material = s.material;
+        hit.velocity = s.velocity;
         found = true;
     }
     if (d.y < 0) {
@@ -99,6 +102,7 @@ bool trace(V3 o, V3 d, double tMin, Hit& hit) {
             V3 a = odd ? V3{0.70, 0.66, 0.58} : V3{0.38, 0.36, 0.33};
             double fade = std::clamp((t - 10.0) / 30.0, 0.0, 1.0);
             hit.material = {mix(a, V3{0.54, 0.51, 0.455}, fade), 0.0, 1, 0};
+            hit.velocity = {};
             found = true;
         }
     }
@@ -144,8 +148,8 @@ SceneLayers renderScene(int width, int height) {
     SceneLayers out;
     out.width = width;
     out.height = height;
-    out.channels = {"beauty.R", "beauty.G", "beauty.B", "beauty.A", "diffuse.R", "diffuse.G", "diffuse.B",
-                    "N.X",      "N.Y",      "N.Z",      "P.X",      "P.Y",       "P.Z",       "Z"};
+    out.channels = {"beauty.R", "beauty.G", "beauty.B", "beauty.A", "diffuse.R", "diffuse.G", "diffuse.B", "N.X",
+                    "N.Y",      "N.Z",      "P.X",      "P.Y",      "P.Z",       "Z",         "motion.X",  "motion.Y"};
     const std::size_t nch = out.channels.size();
     out.data.assign(std::size_t(width) * height * nch, 0.0f);
 
@@ -159,6 +163,13 @@ SceneLayers renderScene(int width, int height) {
         double u = (sx / width * 2.0 - 1.0) * th * aspect;
         double v = (1.0 - sy / height * 2.0) * th;
         return normalize(forward + right * u + up * v);
+    };
+    // Its inverse: the image point (pixels, from the top-left corner) where world point w projects.
+    auto project = [&](V3 w) {
+        V3 rel = w - kEye;
+        double zc = dot(rel, forward);
+        double u = dot(rel, right) / zc, v = dot(rel, up) / zc;
+        return std::array<double, 2>{(u / (th * aspect) + 1.0) * 0.5 * width, (1.0 - v / th) * 0.5 * height};
     };
 
     constexpr int kSub = 4;
@@ -178,17 +189,20 @@ SceneLayers renderScene(int width, int height) {
             V3 d = ray(x + 0.5, y + 0.5);
             Hit h;
             V3 n, p;
-            double z;
+            double z, mx = 0, my = 0;
             if (trace(kEye, d, 0.0, h)) {
                 n = h.n;
                 p = h.p;
                 z = dot(p - kEye, forward);
+                const auto a = project(p), b = project(p + h.velocity);
+                mx = b[0] - a[0];
+                my = a[1] - b[1];  // y up
             } else {
                 z = kFar;
                 p = kEye + d * (kFar / dot(d, forward));
             }
-            const double v[14] = {beauty.x, beauty.y, beauty.z, 1.0, diffuse.x, diffuse.y, diffuse.z,
-                                  n.x,      n.y,      n.z,      p.x, p.y,       p.z,       z};
+            const double v[16] = {beauty.x, beauty.y, beauty.z, 1.0, diffuse.x, diffuse.y, diffuse.z, n.x,
+                                  n.y,      n.z,      p.x,      p.y, p.z,       z,         mx,        my};
             for (std::size_t c = 0; c < nch; ++c) px[c] = float(v[c]);
         }
     return out;

@@ -20,6 +20,11 @@
 //                   centre ray at camera depth kFar (1000), i.e. "very far away".
 //   Z               camera depth of the centre sample: (P − eye)·forward (not the ray length);
 //                   kFar on the sky.
+//   motion.X/Y      screen-space motion of the centre sample's surface point over one frame, in
+//                   pixels, x rightwards and y up (Nuke's, Arnold's and RenderMan's convention):
+//                   projection of (P + velocity) minus projection of P. Five spheres move (each at
+//                   its own velocity in metres per frame); the ground, the purple sphere, the
+//                   camera and the sky stand still (0). For vector_blur.
 // Everything is computed with plain double arithmetic, no randomness: the file is reproducible
 // (tests/RenderMixTest.cpp regenerates it and compares with the committed asset).
 #pragma once

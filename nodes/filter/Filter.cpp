@@ -1,5 +1,6 @@
 // The filter family: blur (Gaussian), box_blur, smooth, sharpen, unsharp_mask, convolve and
-// edge_detect; dilate, erode and median in nodes/filter/Morphology.cpp. Every filter keeps its input's size and works
+// edge_detect; dilate, erode and median in nodes/filter/Morphology.cpp; vector_blur and z_defocus (the render's AOVs)
+// in nodes/filter/VectorBlur.cpp and nodes/filter/Defocus.cpp. Every filter keeps its input's size and works
 // on premultiplied RGBA as it is (all four channels alike, except edge_detect's alpha, see there). Boundary rules
 // (clamp | wrap | black) are the same in GLSL and in the fp64 references (filter::mapIndex).
 //
@@ -718,9 +719,139 @@ void registerUnsharpMask(NodeRegistry& registry) {
 
 // ---------------------------------------------------------------------------------------------
 // convolve
+//   kernel   the `kernel` param's numbers, or the `kernel` input: an image whose chosen channel is
+//            the kernel, Jargstorff's kernel sampled from a texture (row 0 = the top row, odd
+//            width and height up to 15, rectangular allowed; its values are read on the GPU, so it
+//            always runs as one 2-D pass, and `normalize` divides by their sum there — a kernel
+//            image summing to 0 is applied as it is).
+//   sampling exact = one fetch per tap; linear (rank-1 param kernels) = Jargstorff's linear
+//            sampling in each 1-D pass: two neighbouring taps of the same sign become one bilinear
+//            fetch between them at offset i + w_{i+1}/(w_i + w_{i+1}) with weight w_i + w_{i+1}, a
+//            tap next to one of the other sign (or to a 0) stays a fetch of its own on its texel
+//            centre, and 0 taps are skipped. The symmetric blur's version is in linearTaps.
 
 Result<Kernel2D> kernelOf(const ParamSet& p) {
     return filter::parseKernel(p.getString("kernel"), int(p.getInt("size")), p.getBool("normalize"));
+}
+
+constexpr int kMaxLinearKernelTaps = filter::kMaxKernelSize;  // at worst one fetch per tap
+const std::string kPassGeneralLinearGlsl = R"(
+uniform sampler2D u_src;
+uniform vec2 u_step;   // one texel along the axis, in uv
+uniform int u_taps;
+uniform float u_off[)" + std::to_string(kMaxLinearKernelTaps) +
+                                           R"(];
+uniform float u_wt[)" + std::to_string(kMaxLinearKernelTaps) +
+                                           R"(];
+void main() {
+    vec2 uv = gl_FragCoord.xy / vec2(textureSize(u_src, 0));
+    vec4 sum = vec4(0.0);
+    for (int i = 0; i < u_taps; ++i) sum += texture(u_src, uv + u_step * u_off[i]) * u_wt[i];
+    o_color = sum;
+}
+)";
+
+// A kernel image's taps, fetched beside the pixels they weigh.
+const char* kPassImageKernelGlsl = R"(
+uniform sampler2D u_kernel;
+uniform int u_channel;  // 0..3, 4 = Rec. 709 luminance
+uniform int u_normalize;
+void main() {
+    ivec2 p = ivec2(gl_FragCoord.xy);
+    ivec2 n = textureSize(u_kernel, 0);
+    ivec2 r = n / 2;
+    vec4 sum = vec4(0.0);
+    float ks = 0.0;
+    for (int j = 0; j < n.y; ++j)
+        for (int i = 0; i < n.x; ++i) {
+            vec4 t = texelFetch(u_kernel, ivec2(i, j), 0);
+            float k = u_channel == 4 ? dot(t.rgb, vec3(0.2126, 0.7152, 0.0722)) : t[u_channel];
+            sum += src(p + ivec2(i, j) - r) * k;
+            ks += k;
+        }
+    o_color = (u_normalize != 0 && ks != 0.0) ? sum / ks : sum;
+}
+)";
+
+struct GeneralLinearTaps {
+    std::vector<double> offset, weight;
+};
+
+GeneralLinearTaps generalLinearTaps(const Kernel1D& k) {
+    GeneralLinearTaps t;
+    const int r = k.radius;
+    for (int i = -r; i <= r;) {
+        const double a = k.w[std::size_t(i + r)];
+        const double b = i < r ? k.w[std::size_t(i + 1 + r)] : 0.0;
+        if (a == 0.0) {
+            ++i;
+            continue;
+        }
+        if (b != 0.0 && (a > 0) == (b > 0)) {
+            t.offset.push_back(i + b / (a + b));
+            t.weight.push_back(a + b);
+            i += 2;
+        } else {
+            t.offset.push_back(i);
+            t.weight.push_back(a);
+            ++i;
+        }
+    }
+    return t;
+}
+
+Status passGeneralLinear(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, const Kernel1D& k, int axis,
+                         Boundary b, const std::string& label) {
+    const GeneralLinearTaps t = generalLinearTaps(k);
+    gpu::PassDesc pass;
+    pass.label = label;
+    pass.fragmentSource = kPassGeneralLinearGlsl;
+    pass.samplers = {{"u_src", from, gpu::Filter::Linear, filter::samplerWrap(b)}};
+    pass.uniforms = {
+        gpu::Uniform::vec2("u_step", axis == 0 ? 1.0 / from.size.width : 0.0, axis == 1 ? 1.0 / from.size.height : 0.0),
+        gpu::Uniform::integer("u_taps", int(t.offset.size())), gpu::Uniform::floats("u_off", toFloats(t.offset)),
+        gpu::Uniform::floats("u_wt", toFloats(t.weight))};
+    pass.target = to;
+    return c.runPass(std::move(pass));
+}
+
+constexpr std::size_t kKernelPort = 1;
+
+const std::vector<std::string>& kernelChannelNames() {
+    static const std::vector<std::string> names{"red", "green", "blue", "alpha", "luminance"};
+    return names;
+}
+
+// convolve's params, decoded once by every hook; the kernel input's size comes from the context.
+struct ConvolveParams {
+    Result<Kernel2D> kernel = Kernel2D{};  // the param kernel (checked even when the input replaces it)
+    bool linear = false;
+    bool normalize = false;
+    int channel = 0;
+    Boundary boundary = Boundary::Clamp;
+
+    static ConvolveParams of(const ParamSet& p) {
+        ConvolveParams c;
+        c.kernel = kernelOf(p);
+        c.linear = p.getString("sampling") == "linear";
+        c.normalize = p.getBool("normalize");
+        const auto& n = kernelChannelNames();
+        c.channel = int(std::find(n.begin(), n.end(), p.getString("kernel_channel")) - n.begin());
+        c.boundary = boundaryOf(p);
+        return c;
+    }
+};
+
+std::optional<Size> kernelImageSize(const SizeContext& c) {
+    return c.inputs.size() > kKernelPort ? c.inputs[kKernelPort] : std::nullopt;
+}
+
+// The separable factors the GPU runs for param kernels (none for a kernel image).
+std::optional<std::pair<Kernel1D, Kernel1D>> separableFactors(const SizeContext& c) {
+    if (kernelImageSize(c)) return std::nullopt;
+    auto k = kernelOf(c.params);
+    if (!k.ok()) return std::nullopt;
+    return filter::separate(*k);
 }
 
 void registerConvolve(NodeRegistry& registry) {
@@ -728,31 +859,74 @@ void registerConvolve(NodeRegistry& registry) {
     t.name = "convolve";
     t.family = "filter";
     t.description =
-        "A general odd-sized kernel (up to 15x15); rank-1 kernels run as 2 separable passes, others "
-        "as one 2-D pass (keeps input size)";
-    t.inputs = {{"in", false, "image to filter (premultiplied RGBA, filtered as is)"}};
+        "A general odd-sized kernel (up to 15x15) from numbers or from an image; rank-1 kernels run as 2 separable "
+        "passes (exact or linear sampling), others as one 2-D pass (keeps input size)";
+    t.inputs = {{"in", false, "image to filter (premultiplied RGBA, filtered as is)"},
+                {"kernel", true,
+                 "optional kernel image (odd width and height up to 15, row 0 = top): its kernel_channel replaces "
+                 "the kernel param"}};
     t.params = {
         intParam("size", 0, 0, filter::kMaxKernelSize,
                  "kernel width = height, odd (1, 3, ..., 15); 0 = from the count of numbers (an odd square)"),
         stringParam("kernel", "0 0 0  0 1 0  0 0 0",
                     "size x size numbers separated by spaces, commas or semicolons, row by row, first row = top. "
                     "Applied as a correlation: entry (row j, col i) weighs the pixel at (x + i - r, y + j - r)"),
-        boolParam("normalize", false, "divide the kernel by the sum of its numbers (an error when they sum to 0)"),
+        boolParam("normalize", false,
+                  "divide the kernel by the sum of its numbers (an error when they sum to 0; a kernel image summing "
+                  "to 0 is applied as it is)"),
+        enumParam("sampling", "exact", {"exact", "linear"},
+                  "separable kernels: exact = one fetch per tap; linear = neighbouring taps of one sign merged into "
+                  "one bilinear fetch (Jargstorff's linear sampling; fewer fetches, exact where the hardware's "
+                  "filter weights are)"),
+        enumParam("kernel_channel", "red", kernelChannelNames(), "the kernel input's channel that holds the kernel"),
         boundaryParam(),
     };
     // Measured (FilterConvolve.*, llvmpipe, noise, 3x3 and 5x5 kernels with sum |k| up to 14):
     // fp32 max rel 3.8e-7, half 2.5e-3. The half error grows with sum |k| (each half-rounded input
     // carries up to 2^-12 relative: bound ~ 2.4e-4 · sum |k|). Separable runs agree with the 2-D
-    // reference within the same figures (the rank-1 test's 1e-6 residual is below them).
+    // reference within the same figures (the rank-1 test's 1e-6 residual is below them); so do
+    // kernel images (FilterConvolve.KernelFromAnImage, up to 15x9: fp32 3.8e-7, half 2.0e-3).
+    // Linear sampling on llvmpipe, whose bilinear weights are exact, measured fp32 8.6e-6 (64x48,
+    // kernels with sum |k| to 81): a merged fetch sits at a normalised coordinate, rounded to
+    // 2^-24 of the image's side. On hardware with 8-bit filter fractions it adds up to 2^-8 of
+    // each merged weight per pass (Kernels.h): the linear bound below, which covers both.
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 4e-3;
+    t.toleranceFor = [](const ParamSet& ps) -> NodeType::Tolerance {
+        const ConvolveParams p = ConvolveParams::of(ps);
+        NodeType::Tolerance tol{1e-6, 4e-3};
+        if (!p.linear || !p.kernel.ok()) return tol;
+        auto sep = filter::separate(*p.kernel);
+        if (!sep) return tol;
+        double merged = 0;
+        for (const Kernel1D* k : {&sep->first, &sep->second}) {
+            const GeneralLinearTaps taps = generalLinearTaps(*k);
+            for (std::size_t i = 0; i < taps.offset.size(); ++i)
+                if (taps.offset[i] != std::round(taps.offset[i])) merged += std::abs(taps.weight[i]);
+        }
+        tol.fp32 += filter::kLinearFractionStep * merged;
+        tol.fp16 += filter::kLinearFractionStep * merged;
+        return tol;
+    };
+    t.toleranceNote = "sampling linear: plus 2^-8·Σ|merged weights| over both passes (hardware filter fractions)";
     t.outputSizes = [](const SizeContext& c) -> Result<std::vector<Size>> {
         auto k = kernelOf(c.params);
         if (!k.ok()) return Error(k.error()).about("kernel");
+        if (auto ks = kernelImageSize(c)) {
+            if (ks->width % 2 == 0 || ks->height % 2 == 0 || ks->width > filter::kMaxKernelSize ||
+                ks->height > filter::kMaxKernelSize) {
+                Error e(ErrorKind::InvalidGraph, "a kernel image must have odd sides up to " +
+                                                     std::to_string(filter::kMaxKernelSize) + ", found " +
+                                                     std::to_string(ks->width) + "x" + std::to_string(ks->height));
+                e.param = "/inputs/kernel";
+                return e;
+            }
+        }
         return std::vector<Size>{c.inputs[0].value()};
     };
     // The identity kernel (a lone 1 in the centre) forwards its input.
     t.passthrough = [](const SizeContext& c) -> std::optional<int> {
+        if (kernelImageSize(c)) return std::nullopt;
         auto k = kernelOf(c.params);
         if (!k.ok()) return std::nullopt;
         for (std::size_t i = 0; i < k->k.size(); ++i)
@@ -760,36 +934,95 @@ void registerConvolve(NodeRegistry& registry) {
         return 0;
     };
     t.scissorScratch = true;
-    t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int port) {
+        if (auto ks = kernelImageSize(c)) {
+            if (port == int(kKernelPort)) return Rect::of(*ks);
+            return grownRegion(c, r, ks->width / 2, ks->height / 2);
+        }
         auto k = kernelOf(c.params);
-        const int radius = k.ok() ? k->size / 2 : 0;
+        // linear: a bilinear fetch touches a 2x2 block, so a tap on a texel centre reads its
+        // neighbour after it with weight 0 (but 0 x an undefined NaN is NaN), along the pass (the
+        // last tap) and across it; the two passes chained: two more pixels.
+        const int extra = ConvolveParams::of(c.params).linear && separableFactors(c) ? 2 : 0;
+        const int radius = (k.ok() ? k->size / 2 : 0) + extra;
         return grownRegion(c, r, radius, radius);
     };
     t.scratchSizes = [](const SizeContext& c) -> std::vector<ScratchTexture> {
-        auto k = kernelOf(c.params);
-        if (k.ok() && filter::separate(*k)) return {{inputSize(c), {}}};
+        if (separableFactors(c)) return {{inputSize(c), {}}};
         return {};
     };
+    t.describe = [](const SizeContext& c) -> std::string {
+        if (auto ks = kernelImageSize(c))
+            return std::to_string(ks->width) + "x" + std::to_string(ks->height) + " kernel image: one 2-D pass";
+        if (separableFactors(c))
+            return std::string("rank 1: two 1-D passes, ") +
+                   (ConvolveParams::of(c.params).linear ? "linear sampling" : "exact taps");
+        return "one 2-D pass";
+    };
     t.gpu = [](NodeGpuContext& c) -> Status {
-        auto k = kernelOf(c.params());
-        if (!k.ok()) return k.error();
-        Boundary b = boundaryOf(c.params());
-        if (auto sep = filter::separate(*k)) {
+        const ConvolveParams p = ConvolveParams::of(c.params());
+        if (!p.kernel.ok()) return p.kernel.error();
+        const Boundary b = p.boundary;
+        if (c.hasInput(kKernelPort)) {
+            gpu::PassDesc pass;
+            pass.label = "2d kernel image";
+            pass.fragmentSource = withFetch(b, kPassImageKernelGlsl);
+            pass.samplers = {{"u_src", c.input(0)}, {"u_kernel", c.input(kKernelPort)}};
+            pass.uniforms = {gpu::Uniform::integer("u_channel", p.channel),
+                             gpu::Uniform::integer("u_normalize", p.normalize ? 1 : 0)};
+            pass.target = c.output();
+            return c.runPass(std::move(pass));
+        }
+        if (auto sep = filter::separate(*p.kernel)) {
             // Two passes, always (even when a factor is trivial), so pass counts say what ran.
             auto tmp = c.scratch(c.output().size);
             if (!tmp.ok()) return tmp.error();
+            if (p.linear) {
+                GOUACHE_TRY(passGeneralLinear(c, c.input(0), *tmp, sep->first, 0, b, "horizontal linear"));
+                return passGeneralLinear(c, *tmp, c.output(), sep->second, 1, b, "vertical linear");
+            }
             GOUACHE_TRY(pass1D(c, c.input(0), *tmp, sep->first, 0, b, "horizontal"));
             return pass1D(c, *tmp, c.output(), sep->second, 1, b, "vertical");
         }
-        return pass2D(c, c.input(0), c.output(), *k, b, "2d");
+        return pass2D(c, c.input(0), c.output(), *p.kernel, b, "2d");
     };
+    // The reference: a direct 2-D correlation in double with the whole kernel, never separated or
+    // merged; a kernel image's taps are read from it in double.
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
-        auto k = kernelOf(c.params);
-        if (!k.ok()) return k.error();
-        return one(filter::convolve2D(*c.inputs[0], *k, boundaryOf(c.params)));
+        const ConvolveParams p = ConvolveParams::of(c.params);
+        if (!p.kernel.ok()) return p.kernel.error();
+        const ImageD* kimg = c.inputs.size() > kKernelPort ? c.inputs[kKernelPort] : nullptr;
+        if (!kimg) return one(filter::convolve2D(*c.inputs[0], *p.kernel, p.boundary));
+        const ImageD& in = *c.inputs[0];
+        const int kw = kimg->width, kh = kimg->height, rx = kw / 2, ry = kh / 2;
+        std::vector<double> k(std::size_t(kw) * kh);
+        double ks = 0;
+        for (int j = 0; j < kh; ++j)
+            for (int i = 0; i < kw; ++i) {
+                const double* t = kimg->at(i, j);
+                const double v = p.channel == 4 ? 0.2126 * t[0] + 0.7152 * t[1] + 0.0722 * t[2] : t[p.channel];
+                k[std::size_t(j) * kw + i] = v;
+                ks += v;
+            }
+        const double scale = p.normalize && ks != 0.0 ? 1.0 / ks : 1.0;
+        ImageD out(in.width, in.height);
+        for (int y = 0; y < in.height; ++y)
+            for (int x = 0; x < in.width; ++x) {
+                double s[4] = {0, 0, 0, 0};
+                for (int j = 0; j < kh; ++j)
+                    for (int i = 0; i < kw; ++i) {
+                        double v[4];
+                        filter::sampleAt(in, x + i - rx, y + j - ry, p.boundary, v);
+                        for (int ch = 0; ch < 4; ++ch) s[ch] += k[std::size_t(j) * kw + i] * v[ch];
+                    }
+                for (int ch = 0; ch < 4; ++ch) out.at(x, y)[ch] = s[ch] * scale;
+            }
+        return one(std::move(out));
     };
     t.exercise.params = {{"kernel", std::string("0 -1 0  -1 5 -1  0 -1 0")}};
-    t.exercise.reach = [](const std::string&) { return 1; };  // the 3×3 kernel above
+    // The 3×3 kernel above, or a 3×3 kernel image (what the registry suites connect); a bad
+    // value in the kernel reaches every pixel.
+    t.exercise.reach = [](const std::string& port) { return port == "kernel" ? -1 : 1; };
     registry.add(std::move(t));
 }
 
@@ -798,7 +1031,10 @@ void registerConvolve(NodeRegistry& registry) {
 //   gradient: Jargstorff's central differences e = |in(x+1,y) − in(x−1,y)| + |in(x,y+1) − in(x,y−1)|
 //             per colour channel. (Jargstorff's shader subtracts vdeltav in its u term — a typo; the
 //             intent, both terms along their own axis, is what runs here.) No ½ factor, as in Jargstorff's.
-//   sobel:    gx = [−1 0 1; −2 0 2; −1 0 1] ⋆ in, gy = its transpose, e = sqrt(gx² + gy²) per channel.
+//             His vdeltaU / vdeltaV, the offsets of the taps, are `step` pixels along each axis
+//             (his shader takes one texel; a larger step finds broader edges and skips fine ones).
+//   sobel:    gx = [−1 0 1; −2 0 2; −1 0 1] ⋆ in, gy = its transpose, e = sqrt(gx² + gy²) per channel,
+//             its taps `step` pixels apart.
 // out.rgb = scale · e on the premultiplied colour; out.a = 1 (alpha "one": an opaque edge map), the
 // input's alpha ("keep": rgb may then exceed alpha, i.e. it is no longer a valid premultiplied
 // colour — composite it with care) or 0 ("zero": premultiplied light with no coverage, which
@@ -806,18 +1042,19 @@ void registerConvolve(NodeRegistry& registry) {
 
 const char* kEdgeGlsl = R"(
 uniform float u_scale;
+uniform int u_step;
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
+    ivec2 du = ivec2(u_step, 0), dv = ivec2(0, u_step);
 #if SOBEL
-    vec4 tl = src(p + ivec2(-1, -1)), t = src(p + ivec2(0, -1)), tr = src(p + ivec2(1, -1));
-    vec4 l = src(p + ivec2(-1, 0)), r = src(p + ivec2(1, 0));
-    vec4 bl = src(p + ivec2(-1, 1)), b = src(p + ivec2(0, 1)), br = src(p + ivec2(1, 1));
+    vec4 tl = src(p - du - dv), t = src(p - dv), tr = src(p + du - dv);
+    vec4 l = src(p - du), r = src(p + du);
+    vec4 bl = src(p - du + dv), b = src(p + dv), br = src(p + du + dv);
     vec3 gx = ((tr + 2.0 * r + br) - (tl + 2.0 * l + bl)).rgb;
     vec3 gy = ((bl + 2.0 * b + br) - (tl + 2.0 * t + tr)).rgb;
     vec3 e = sqrt(gx * gx + gy * gy);
 #else
-    vec3 e = abs((src(p + ivec2(1, 0)) - src(p - ivec2(1, 0))).rgb) +
-             abs((src(p + ivec2(0, 1)) - src(p - ivec2(0, 1))).rgb);
+    vec3 e = abs((src(p + du) - src(p - du)).rgb) + abs((src(p + dv) - src(p - dv)).rgb);
 #endif
     o_color = vec4(u_scale * e, ALPHA == 1 ? texelFetch(u_src, p, 0).a : float(ALPHA == 0));
 }
@@ -830,9 +1067,11 @@ struct EdgeParams {
     std::string alpha;   // the output's alpha: "one", "keep" (the input's) or "zero"
     double scale = 1;
     Boundary boundary = Boundary::Clamp;
+    int step = 1;  // Jargstorff's vdeltaU / vdeltaV, in pixels
 
     static EdgeParams of(const ParamSet& p) {
-        return {p.getString("mode") == "sobel", p.getString("alpha"), p.getFloat("scale"), boundaryOf(p)};
+        return {p.getString("mode") == "sobel", p.getString("alpha"), p.getFloat("scale"), boundaryOf(p),
+                int(p.getInt("step"))};
     }
     const char* alphaCode() const { return alpha == "keep" ? "1" : alpha == "zero" ? "2" : "0"; }
 };
@@ -851,13 +1090,19 @@ void registerEdgeDetect(NodeRegistry& registry) {
                   "output alpha: one = opaque edge map; keep = the input's alpha; zero = additive light (over adds "
                   "it to the background)"),
         floatParam("scale", 1.0, 0.0, 1000.0, "multiplies the edge magnitude"),
+        intParam("step", 1, 1, 64,
+                 "pixels between a tap and the centre along each axis (Jargstorff's vdeltaU, vdeltaV: one texel in "
+                 "his shader); larger steps find broader edges"),
         boundaryParam(),
     };
     // Measured (FilterEdgeDetect.*, llvmpipe, noise, both modes): fp32 max rel 3.2e-7, half 1.9e-3
     // (the rounding of up to 8 half inputs enters the differences).
     t.toleranceFloat = 1e-6;
     t.toleranceHalf = 3e-3;
-    t.inputRegion = [](const SizeContext& c, const Rect& r, int) { return grownRegion(c, r, 1, 1); };
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int) {
+        const int s = EdgeParams::of(c.params).step;
+        return grownRegion(c, r, s, s);
+    };
     t.gpu = [](NodeGpuContext& c) -> Status {
         const EdgeParams p = EdgeParams::of(c.params());
         std::string defs =
@@ -866,12 +1111,13 @@ void registerEdgeDetect(NodeRegistry& registry) {
         pass.label = "edges";
         pass.fragmentSource = defs + withFetch(p.boundary, kEdgeGlsl);
         pass.samplers = {{"u_src", c.input(0)}};
-        pass.uniforms = {gpu::Uniform::scalar("u_scale", p.scale)};
+        pass.uniforms = {gpu::Uniform::scalar("u_scale", p.scale), gpu::Uniform::integer("u_step", p.step)};
         pass.target = c.output();
         return c.runPass(std::move(pass));
     };
     t.cpu = [](const NodeCpuContext& c) -> Result<std::vector<ImageD>> {
         const EdgeParams p = EdgeParams::of(c.params);
+        const int h = p.step;
         const ImageD& in = *c.inputs[0];
         const Boundary b = p.boundary;
         const bool sobel = p.sobel;
@@ -890,15 +1136,15 @@ void registerEdgeDetect(NodeRegistry& registry) {
                     double e;
                     if (sobel) {
                         double gx = 0, gy = 0;
-                        for (int d = -1; d <= 1; ++d) {
+                        for (int d = -h; d <= h; d += h) {
                             double w = d == 0 ? 2.0 : 1.0;
-                            gx += w * (px(x + 1, y + d, ch) - px(x - 1, y + d, ch));
-                            gy += w * (px(x + d, y + 1, ch) - px(x + d, y - 1, ch));
+                            gx += w * (px(x + h, y + d, ch) - px(x - h, y + d, ch));
+                            gy += w * (px(x + d, y + h, ch) - px(x + d, y - h, ch));
                         }
                         e = std::sqrt(gx * gx + gy * gy);
                     } else {
-                        e = std::abs(px(x + 1, y, ch) - px(x - 1, y, ch)) +
-                            std::abs(px(x, y + 1, ch) - px(x, y - 1, ch));
+                        e = std::abs(px(x + h, y, ch) - px(x - h, y, ch)) +
+                            std::abs(px(x, y + h, ch) - px(x, y - h, ch));
                     }
                     o[ch] = scale * e;
                 }
@@ -913,6 +1159,8 @@ void registerEdgeDetect(NodeRegistry& registry) {
 }  // namespace
 
 void registerMorphologyNodes(NodeRegistry& registry);  // nodes/filter/Morphology.cpp: dilate, erode, median
+void registerVectorBlurNode(NodeRegistry& registry);   // nodes/filter/VectorBlur.cpp
+void registerDefocusNode(NodeRegistry& registry);      // nodes/filter/Defocus.cpp: z_defocus
 
 void registerFilterNodes(NodeRegistry& registry) {
     registerBlur(registry);
@@ -934,6 +1182,8 @@ void registerFilterNodes(NodeRegistry& registry) {
     registerConvolve(registry);
     registerEdgeDetect(registry);
     registerMorphologyNodes(registry);
+    registerVectorBlurNode(registry);
+    registerDefocusNode(registry);
 }
 
 }  // namespace gouache

@@ -61,7 +61,10 @@
 // wb_distances); the straight colour is the grey v with alpha v, so it is opaque white inside
 // [dr1, dr2] and a darker, more transparent grey towards dr0 and dr3 (alpha in [0, 1) there) and
 // transparent black outside [dr0, dr3]. Premultiplied: (v², v², v², v). Over a rendering it makes
-// a halo along the key geometry when dr1 is close to dr2.
+// a halo along the key geometry when dr1 is close to dr2. With `wb_mix` it is also a rendering of
+// the mix, as Boyer & Sobczyk use it ("fragments are rendered with texture, wb dist and
+// material"): step 3 adds (v², v², v², v) to the sum and v to Σ v_k (the weight of a rendering
+// built from its own coefficient is that coefficient; it is not weighted twice).
 //
 // Size rule: both outputs have the size of the first connected input in port order (in0..in7,
 // background, position); every connected input must have that size (an InvalidGraph error from
@@ -113,6 +116,7 @@ struct MixParams {
     std::vector<rendermix::P3> points;  // as the distance code sees them: z = 0 in the image spaces
     std::array<Distances, kMaxInputs> dist{};
     Distances wb{};
+    bool wbInMix = false;  // wb_dist is one more rendering of the mix
     bool clamp = false;
 
     static MixParams of(const ParamSet& p) {
@@ -128,6 +132,7 @@ struct MixParams {
         for (std::size_t i = 0; i + 2 < v.size(); i += 3) m.points.push_back({v[i], v[i + 1], world ? v[i + 2] : 0.0});
         for (int k = 0; k < kMaxInputs; ++k) m.dist[k] = distancesOf(p.getVector(distName(k)));
         m.wb = distancesOf(p.getVector("wb_distances"));
+        m.wbInMix = p.getBool("wb_mix");
         m.clamp = p.getBool("clamp");
         return m;
     }
@@ -278,6 +283,10 @@ NodeType makeRenderMixType() {
     t.params.push_back(floatListParam("wb_distances", {0.0, 0.0, 0.1, 0.2}, 4, 0.0, std::nullopt,
                                       "[dr0, dr1, dr2, dr3] of the wb_dist output: premultiplied (v^2, v^2, v^2, v)"));
     t.params.back().check = checkDistances;
+    t.params.push_back(boolParam("wb_mix", false,
+                                 "wb_dist takes part in the mix as a rendering of its own (Boyer & Sobczyk's Figure 3: "
+                                 "texture, wb dist and material summed): out += (v^2, v^2, v^2, v), and v counts in "
+                                 "the summed weight the background sees"));
     t.params.push_back(boolParam("clamp", true,
                                  "clamp the weighted sum to [0, 1] per component (Boyer & Sobczyk's rule) before the "
                                  "background is added"));
@@ -353,6 +362,7 @@ NodeType makeRenderMixType() {
         double mixCut = 0.0;
         for (int k = 0; k < kMaxInputs; ++k)
             if (c.hasInput(std::size_t(k))) mixCut = std::max(mixCut, m.dist[k][3]);
+        if (m.wbInMix) mixCut = std::max(mixCut, wbCut);
         std::vector<gpu::SamplerBinding> commonSamplers;
         if (space == Space::World) commonSamplers.push_back({"u_position", c.input(kPositionPort)});
         // How a pass with this cut finds its elements: tiles (image spaces, one set for both
@@ -419,7 +429,7 @@ NodeType makeRenderMixType() {
         // The mix: one fetch per rendering, and only where it weighs something.
         if (c.hasOutput(0)) {
             Setup su = setup(mixCut);
-            std::string body = su.prologue + "uniform vec4 u_dist[8];\nuniform int u_clamp;\n";
+            std::string body = su.prologue + "uniform vec4 u_dist[8];\nuniform int u_clamp;\nuniform vec4 u_wb;\n";
             gpu::PassDesc mix;
             mix.label = "mix";
             mix.samplers = commonSamplers;
@@ -436,6 +446,9 @@ NodeType makeRenderMixType() {
                         "]); if (v > 0.0) { sum += v * texelFetch(" + s + ", p, 0); sv += v; } }\n";
                 mix.samplers.push_back({s, c.input(std::size_t(k))});
             }
+            if (m.wbInMix)  // the wb dist rendering: its weight v is its colour too (grey v, alpha v)
+                main +=
+                    "    { float v = mixWeight(d, u_wb); if (v > 0.0) { sum += vec4(vec3(v * v), v); sv += v; } }\n";
             main += "    if (u_clamp != 0) sum = clamp(sum, 0.0, 1.0);\n";
             if (c.hasInput(kBackgroundPort)) {
                 body += "uniform sampler2D u_bg;\n";
@@ -447,6 +460,7 @@ NodeType makeRenderMixType() {
             mix.uniforms = std::move(su.uniforms);
             mix.uniforms.push_back(gpu::Uniform::vec4s("u_dist", dist));
             mix.uniforms.push_back(gpu::Uniform::integer("u_clamp", m.clamp ? 1 : 0));
+            mix.uniforms.push_back(gpu::Uniform::vec4("u_wb", m.wb));
             mix.luts = std::move(su.luts);
             mix.target = c.output(0);
             GOUACHE_TRY(c.runPass(std::move(mix)));
@@ -504,12 +518,17 @@ NodeType makeRenderMixType() {
                     for (int ch = 0; ch < 4; ++ch) sum[ch] += v * in->at(x, y)[ch];
                     sv += v;
                 }
+                const double v = rendermix::weight(d, wbDr);
+                if (m.wbInMix && v > 0) {
+                    for (int ch = 0; ch < 3; ++ch) sum[ch] += v * v;
+                    sum[3] += v;
+                    sv += v;
+                }
                 double* o = out.at(x, y);
                 for (int ch = 0; ch < 4; ++ch) {
                     o[ch] = clampSum ? std::clamp(sum[ch], 0.0, 1.0) : sum[ch];
                     if (bg) o[ch] += bg->at(x, y)[ch] * (1.0 - std::clamp(sv, 0.0, 1.0));
                 }
-                const double v = rendermix::weight(d, wbDr);
                 double* w = wb.at(x, y);
                 w[0] = w[1] = w[2] = v * v;
                 w[3] = v;
