@@ -300,10 +300,12 @@ GPU_TEST(WatercolorLayers, AllLayersPaintTheSumOfTheTerms) {
     for (int l = 0; l < 3; ++l) EXPECT_GT(maxDiff(one[l], ImageF(40, 32, 1.0f)), 0.05) << l;
 }
 
-GPU_TEST(WatercolorLayers, UnlitDistortionsChangeOnlyTheUnlitthickTerms) {
+GPU_TEST(WatercolorLayers, SmoothUnlitDistortionsChangeOnlyTheUnlitthickTerms) {
+    // smooth = unlit: the node before version 2.
     auto at = [](int n, bool d, bool u, bool p, double gain) {
         Graph g = patternGraph({40, 32}, true, false);
         addWatercolor(g, d, u, p, n);
+        must(g.setParam("w", "smooth", std::string("unlit")));
         must(g.setParam("w", "gain", gain));
         must(g.setParam("w", "Il", std::vector<double>{0.5, 0.6, 0.7, 1}));
         must(g.setParam("w", "Ia", std::vector<double>{0.6, 0.6, 0.6, 1}));
