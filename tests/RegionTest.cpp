@@ -271,6 +271,22 @@ GPU_TEST(RegionExact, PaintAndWatercolor) {
         must(g.connect({"n"}, "w", "noise"));
         expectRoiExact(g, "w", "watercolor");
     }
+    // The data input (smaller than the shading: placed at the top-left), smoothed in the pack pass.
+    for (const char* boundary : {"clamp", "wrap", "black"})
+        for (const char* smooth : {"all", "unlit"}) {
+            Graph g = patternGraph();
+            add(g, "watercolor", "w", "p",
+                {{"unlit_distortions", std::int64_t(3)},
+                 {"boundary", std::string(boundary)},
+                 {"smooth", std::string(smooth)}},
+                "shading");
+            must(g.addNode("pattern", "d"));
+            must(g.setParam("d", "seed", std::int64_t(8)));
+            must(g.setParam("d", "width", std::int64_t(50)));
+            must(g.setParam("d", "height", std::int64_t(40)));
+            must(g.connect({"d"}, "w", "data"));
+            expectRoiExact(g, "w", std::string("watercolor with data, ") + boundary + ", smooth " + smooth);
+        }
 }
 
 // A brush with no dab in the region passes its input through there (no pass); a node whose
