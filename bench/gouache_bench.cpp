@@ -224,6 +224,19 @@ std::vector<Case> cases() {
         c.push_back(
             unary("filter", "convolve", "7x7 separable", false, params({{"kernel", sep}, {"normalize", true}})));
         c.push_back(unary("filter", "convolve", "7x7 2-D", true, params({{"kernel", full}, {"normalize", true}})));
+        c.push_back(unary("filter", "convolve", "7x7 separable, linear sampling", false,
+                          params({{"kernel", sep}, {"normalize", true}, {"sampling", std::string("linear")}})));
+        // Jargstorff's kernel from a texture: a 7x7 kernel image (always one 2-D pass).
+        c.push_back({"filter", "convolve", "7x7 kernel image", false, [](Graph& g, int) {
+                         pattern(g, "src", 1);
+                         must(g.addNode("pattern", "k"));
+                         must(g.setParam("k", "width", std::int64_t(7)));
+                         must(g.setParam("k", "height", std::int64_t(7)));
+                         must(g.addNode("convolve", "out"));
+                         must(g.connect({"src", ""}, "out", "in"));
+                         must(g.connect({"k", ""}, "out", "kernel"));
+                         must(g.setParam("out", "normalize", true));
+                     }});
     }
     c.push_back(unary("filter", "edge_detect", "gradient", false, param("mode", std::string("gradient"))));
     c.push_back(unary("filter", "edge_detect", "sobel", true, param("mode", std::string("sobel"))));
@@ -438,6 +451,18 @@ std::vector<Case> cases() {
             must(g.setParam("out", "strokes",
                             JsonText{strokesJson(n, dabs, ", \"color\": [0.9, 0.3, 0.1, 1], \"opacity\": 0.6")}));
         }));
+    c.push_back(
+        {"paint", "brush", "100 dabs, 32x32 image tip", false, [](Graph& g, int n) {
+             pattern(g, "src", 1);
+             must(g.addNode("pattern", "tip"));
+             must(g.setParam("tip", "width", std::int64_t(32)));
+             must(g.setParam("tip", "height", std::int64_t(32)));
+             must(g.addNode("brush", "out"));
+             must(g.connect({"src", ""}, "out", "in"));
+             must(g.connect({"tip", ""}, "out", "tip"));
+             must(g.setParam("out", "strokes",
+                             JsonText{strokesJson(n, 100, ", \"color\": [0.9, 0.3, 0.1, 1], \"opacity\": 0.6")}));
+         }});
     c.push_back(unary("paint", "clone_brush", "100 dabs", true, [](Graph& g, int n) {
         must(g.setParam("out", "strokes", JsonText{strokesJson(n, 100, "", brush::StrokeKind::Clone)}));
         must(g.setParam("out", "offset", std::vector<double>{n / 16.0, n / 24.0}));

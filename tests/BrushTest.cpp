@@ -24,11 +24,18 @@ void must(const Status& s) { ASSERT_TRUE(s.ok()) << s.geterror(); }
 
 gpu::GlBackend& gl() { return static_cast<gpu::GlBackend&>(test::testBackend()); }
 
-// Jargstorff's smoothstep fall-off, written out again here (not brush::dabAlpha) for the profile test.
-double expectedAlpha(double x, double h) {
-    if (x >= 1) return 0;
-    if (x <= h) return 1;
-    double t = (1 - x) / (1 - h);
+// Jargstorff's smoothstep fall-off, written out again here (not brush::dabAlpha) for the profile
+// test: x = distance / radius; with `antialias` (the default) the fall-off is at least one pixel
+// wide: from min(h·r, r − ½) to max(r, that + 1) pixels.
+double expectedAlpha(double x, double h, double radius = 20, bool antialias = true) {
+    double inner = h, outer = 1;
+    if (antialias) {
+        inner = std::min(h * radius, radius - 0.5) / radius;
+        outer = std::max(radius, inner * radius + 1) / radius;
+    }
+    if (x >= outer) return 0;
+    if (x <= inner) return 1;
+    double t = (outer - x) / (outer - inner);
     return t * t * (3 - 2 * t);
 }
 
@@ -294,44 +301,87 @@ GPU_TEST(BrushBackend, ErrorPathsAndTextureUnitLimitStillWorkForQuads) {
 GPU_TEST(BrushProfile, AlphaAlongARadiusFollowsTheHardnessRule) {
     // One opaque dab centred on a pixel centre of row 8, on transparent black: along the row the
     // distances are whole pixels, x = d / 20.
-    for (double h : {0.0, 0.4, 0.85, 1.0}) {
+    for (bool antialias : {true, false})
+        for (double h : {0.0, 0.4, 0.85, 0.99, 1.0}) {
+            SCOPED_TRACE(std::string(antialias ? "antialiased" : "aliased") + " h " + std::to_string(h));
+            Graph g(test::testNodes());
+            g.settings().size = {64, 17};
+            must(g.addNode("constant", "clear"));
+            must(g.setParam("clear", "color", std::vector<double>{0, 0, 0, 0}));
+            must(g.addNode("brush", "b"));
+            must(g.connect({"clear"}, "b", "in"));
+            char strokes[240];
+            std::snprintf(strokes, sizeof strokes,
+                          R"([{"points": [[32.5, 8.5]], "radius": 20, "hardness": %.17g, "antialias": %s,
+                               "color": [1, 0.5, 0.25, 1]}])",
+                          h, antialias ? "true" : "false");
+            must(g.setParam("b", "strokes", JsonText{strokes}));
+            g.addOutput({"b"});
+            Rendered r = render(g);
+            EXPECT_EQ(r.passes, 2u) << "copy + one instanced draw";
+            int inside = 0, between = 0, outside = 0;
+            for (int x = 32; x < 64; ++x) {
+                const double d = x + 0.5 - 32.5;
+                const double xr = d / 20;
+                const double want = expectedAlpha(xr, h, 20, antialias);
+                const float* px = r.image.at(x, 8);
+                EXPECT_NEAR(px[3], want, 1e-6) << "x " << xr;
+                EXPECT_NEAR(px[1], 0.5 * want, 1e-6) << "premultiplied colour";
+                if (want == 0) {
+                    EXPECT_EQ(px[3], 0.f) << "transparent beyond the fall-off";
+                    ++outside;
+                } else if (want == 1) {
+                    EXPECT_EQ(px[3], 1.f) << "opaque core, x " << xr;
+                    ++inside;
+                } else {
+                    EXPECT_GT(px[3], 0.f);
+                    EXPECT_LT(px[3], 1.f);
+                    ++between;
+                }
+            }
+            EXPECT_GT(outside, 0);
+            if (h > 0) EXPECT_GT(inside, 0);
+            // Antialiased, even a hard dab has its outline pixel in between (d = 20, at the radius).
+            if (20 * (1 - h) >= 1 || antialias) EXPECT_GT(between, 0);  // a fall-off at least a pixel wide
+            if (h == 1 && !antialias) EXPECT_EQ(between, 0) << "an aliased disc";
+            test::checkAgainstReference(g, "b", "brush");
+        }
+}
+
+// A hard dab (hardness 1) is antialiased: moving it by a tenth of a pixel changes no pixel by
+// more than about that (its edge is a one-pixel smoothstep, slope ≤ 1.5 per pixel), and its
+// alpha sums to its area; "antialias": false is the aliased disc, whose edge pixels flip.
+GPU_TEST(BrushProfile, HardDabsAreAntialiasedUnlessAskedNot) {
+    auto dab = [](double cx, bool antialias) {
         Graph g(test::testNodes());
-        g.settings().size = {64, 17};
+        g.settings().size = {32, 32};
         must(g.addNode("constant", "clear"));
         must(g.setParam("clear", "color", std::vector<double>{0, 0, 0, 0}));
         must(g.addNode("brush", "b"));
         must(g.connect({"clear"}, "b", "in"));
         char strokes[200];
         std::snprintf(strokes, sizeof strokes,
-                      R"([{"points": [[32.5, 8.5]], "radius": 20, "hardness": %.17g, "color": [1, 0.5, 0.25, 1]}])", h);
+                      R"([{"points": [[%.17g, 15.3]], "radius": 6.3, "hardness": 1, "antialias": %s}])", cx,
+                      antialias ? "true" : "false");
         must(g.setParam("b", "strokes", JsonText{strokes}));
         g.addOutput({"b"});
-        Rendered r = render(g);
-        EXPECT_EQ(r.passes, 2u) << "copy + one instanced draw";
-        int inside = 0, between = 0, outside = 0;
-        for (int x = 32; x < 64; ++x) {
-            const double d = x + 0.5 - 32.5;
-            const double xr = d / 20;
-            const double want = expectedAlpha(xr, h);
-            const float* px = r.image.at(x, 8);
-            EXPECT_NEAR(px[3], want, 1e-6) << "h " << h << " x " << xr;
-            EXPECT_NEAR(px[1], 0.5 * want, 1e-6) << "premultiplied colour";
-            if (xr >= 1) {
-                EXPECT_EQ(px[3], 0.f) << "transparent from the radius on";
-                ++outside;
-            } else if (xr <= h) {
-                EXPECT_EQ(px[3], 1.f) << "opaque core, h " << h << " x " << xr;
-                ++inside;
-            } else {
-                EXPECT_GT(px[3], 0.f);
-                EXPECT_LT(px[3], 1.f);
-                ++between;
+        return render(g).image;
+    };
+    for (bool antialias : {true, false}) {
+        SCOPED_TRACE(antialias);
+        const ImageF a = dab(15.2, antialias), b = dab(15.3, antialias);
+        double change = 0, area = 0;
+        for (int y = 0; y < 32; ++y)
+            for (int x = 0; x < 32; ++x) {
+                change = std::max(change, double(std::abs(a.at(x, y)[3] - b.at(x, y)[3])));
+                area += a.at(x, y)[3];
             }
+        if (antialias) {
+            EXPECT_LE(change, 0.151);
+            EXPECT_NEAR(area, M_PI * 6.3 * 6.3, 1.0);
+        } else {
+            EXPECT_EQ(change, 1.0) << "an aliased disc's edge pixels flip";
         }
-        EXPECT_GT(outside, 0);
-        if (h > 0) EXPECT_GT(inside, 0);
-        if (h < 1) EXPECT_GT(between, 0);
-        test::checkAgainstReference(g, "b", "brush");
     }
 }
 
@@ -437,14 +487,14 @@ GPU_TEST(BrushGpu, LiquefyMatchesReferenceInBothFormats) {
 // Semantics.
 
 GPU_TEST(BrushClone, EachDabReadsTheImageTheDabBeforeLeft) {
-    // Two hard dabs, both copying from 4 px to the right. Dab 1 (centre x 12) fills x 10..13 with
+    // Two hard aliased dabs, both copying from 4 px to the right. Dab 1 (centre x 12) fills x 10..13 with
     // the plate from x 14..17; dab 2 (centre x 8) copies x 10..13 — which dab 1 has just painted —
     // into x 6..9. So dab 2's pixels end up holding the plate from 8 px to their right (reading the
     // untouched plate would give 4 px).
     const Size size{24, 16};
     Graph g = plate(size, "clone_brush", R"([
-        {"points": [[12, 8]], "radius": 2.5, "hardness": 1, "offset": [4, 0]},
-        {"points": [[8, 8]], "radius": 2.5, "hardness": 1, "offset": [4, 0]}])");
+        {"points": [[12, 8]], "radius": 2.5, "hardness": 1, "antialias": false, "offset": [4, 0]},
+        {"points": [[8, 8]], "radius": 2.5, "hardness": 1, "antialias": false, "offset": [4, 0]}])");
     ImageF in = test::patternImage(size, 7);
     auto inDab = [](int x, int y, double cx) { return std::hypot(x + 0.5 - cx, y + 0.5 - 8) < 2.5; };
     ImageF want = in;
@@ -552,4 +602,102 @@ TEST(BrushJson, BadStrokeDataIsReportedAtItsPointerOnLoad) {
     }
     auto good = load("brush", R"([{"points": [[1, 2], [3, 4, 0.5]], "radius": 3, "color": [1, 0, 0, 1]}])");
     EXPECT_TRUE(good.ok()) << good.message();
+}
+
+// liquefy's offset field: written out with `output: offset` and fed back into a liquefy with no
+// strokes it repeats the warp (whatever that node's scale); a uniform field alone translates; both
+// against the reference.
+GPU_TEST(BrushLiquefy, TheOffsetFieldCanBeSavedAndFedBack) {
+    const std::string strokes = R"([{"points": [[10, 40], [50, 35], [85, 50]], "radius": 14, "strength": 0.6}])";
+    Graph g = plate({96, 80}, "liquefy", strokes);
+    must(g.setParam("b", "scale", 1.5));
+    must(g.addNode("liquefy", "field"));
+    must(g.connect({"plate"}, "field", "in"));
+    must(g.setParam("field", "strokes", JsonText{strokes}));
+    must(g.setParam("field", "scale", 1.5));
+    must(g.setParam("field", "output", std::string("offset")));
+    must(g.addNode("liquefy", "again"));  // no strokes: the field alone
+    must(g.connect({"plate"}, "again", "in"));
+    must(g.connect({"field"}, "again", "offset"));
+    must(g.setParam("again", "scale", 7.0));  // scales painted offsets only: none here
+    Evaluator ev(test::testBackend());
+    must(ev.evaluate(g, {{"b"}, {"field"}, {"again"}}));
+    const ImageF direct = *ev.read({"b"}), field = *ev.read({"field"}), replay = *ev.read({"again"});
+    EXPECT_EQ(replay.pixels, direct.pixels) << "the same offsets, the same warp";
+    double longest = 0;
+    for (int y = 0; y < 80; ++y)
+        for (int x = 0; x < 96; ++x) {
+            longest = std::max(longest, double(std::hypot(field.at(x, y)[0], field.at(x, y)[1])));
+            EXPECT_EQ(field.at(x, y)[2], 0.0f);
+            EXPECT_EQ(field.at(x, y)[3], 1.0f);
+        }
+    EXPECT_GT(longest, 3.0) << "the strokes drag by several pixels";
+    test::checkAgainstReference(g, "field", "liquefy");
+    // In half the field is itself a half value, rounded by up to 2^-12 of its ~10 px, which the
+    // plate's contrast (up to ~6 per px) turns into up to 6 times the node's own half bound.
+    test::checkAgainstReference(g, "again", "liquefy", 6.0);
+
+    // A uniform field (3, -2) and no strokes: out(p) = in(p - (3, -2)), away from the clamped edges.
+    Graph t(test::testNodes());
+    t.settings().size = {40, 30};
+    must(t.addNode("pattern", "plate"));
+    must(t.addNode("constant", "shift"));
+    must(t.setParam("shift", "color", std::vector<double>{3, -2, 0, 1}));
+    must(t.addNode("liquefy", "b"));
+    must(t.connect({"plate"}, "b", "in"));
+    must(t.connect({"shift"}, "b", "offset"));
+    Evaluator e2(test::testBackend());
+    must(e2.evaluate(t, {{"b"}, {"plate"}}));
+    const ImageF moved = *e2.read({"b"}), in = *e2.read({"plate"});
+    for (int y = 0; y < 26; ++y)
+        for (int x = 3; x < 40; ++x)
+            for (int k = 0; k < 4; ++k) ASSERT_EQ(moved.at(x, y)[k], in.at(x - 3, y + 2)[k]) << x << "," << y;
+    test::checkAgainstReference(t, "b", "liquefy");
+}
+
+// An image tip: its channel stretched over each dab's square replaces the round profile. A flat
+// tip paints the whole square (pixel centres within radius of the centre on each axis) and nothing
+// else; a patterned tip matches the reference, by alpha and by luminance; sub-pixel dabs fade.
+GPU_TEST(BrushTip, AnImageTipShapesTheDabs) {
+    auto withTip = [](const std::string& strokes, const std::string& tipType, Size tipSize,
+                      const std::string& channel) {
+        Graph g = plate({64, 48}, "brush", strokes);
+        must(g.addNode(tipType, "tip"));
+        if (tipType == "constant") {
+            must(g.setParam("tip", "color", std::vector<double>{0.5, 0.5, 0.5, 1}));
+        } else {
+            must(g.setParam("tip", "seed", std::int64_t(3)));
+        }
+        must(g.setParam("tip", "width", std::int64_t(tipSize.width)));
+        must(g.setParam("tip", "height", std::int64_t(tipSize.height)));
+        must(g.connect({"tip"}, "b", "tip"));
+        must(g.setParam("b", "tip_channel", channel));
+        return g;
+    };
+    // One dab of radius 5.5 at (20.3, 20.8), opaque red, a flat tip: the square [14.8, 25.8) ×
+    // [15.3, 26.3] holds the centres x + 0.5 of x = 15 … 25 and y = 15 … 25.
+    Graph flat =
+        withTip(R"([{"points": [[20.3, 20.8]], "radius": 5.5, "color": [1, 0, 0, 1]}])", "constant", {8, 8}, "alpha");
+    const ImageF plateImg = test::patternImage({64, 48}, 7);
+    const Rendered r = render(flat);
+    int painted = 0;
+    for (int y = 0; y < 48; ++y)
+        for (int x = 0; x < 64; ++x) {
+            const bool inside = x >= 15 && x <= 25 && y >= 15 && y <= 25;
+            const bool red = r.image.at(x, y)[0] == 1.0f && r.image.at(x, y)[1] == 0.0f && r.image.at(x, y)[3] == 1.0f;
+            if (inside) EXPECT_TRUE(red) << x << "," << y;
+            else EXPECT_EQ(r.image.at(x, y)[1], plateImg.at(x, y)[1]) << x << "," << y << " untouched";
+            painted += red;
+        }
+    EXPECT_EQ(painted, 11 * 11);
+    test::checkAgainstReference(flat, "b", "brush");
+    const std::string strokes =
+        R"([{"points": [[8, 10], [40, 30], [56, 12]], "radius": 7, "spacing": 0.4, "color": [0.2, 0.6, 1, 0.8],
+             "opacity": 0.7},
+            {"points": [[10, 40], [50, 44]], "radius": 0.3, "spacing": 4, "color": [1, 1, 0, 1]}])";
+    for (const char* channel : {"alpha", "luminance", "green"}) {
+        SCOPED_TRACE(channel);
+        Graph g = withTip(strokes, "pattern", {9, 13}, channel);
+        test::checkAgainstReference(g, "b", "brush");
+    }
 }

@@ -12,7 +12,7 @@
 //   {"points": [[x, y] or [x, y, pressure], ...],  pixels of the input, (0,0) top-left, y down;
 //                                                  pressure in [0, 1], 1 when left out
 //    "radius": px (default 8), "spacing": fraction of radius between dabs (default 0.25),
-//    "opacity": 0..1 (1), "hardness": 0..1 (0.5),
+//    "opacity": 0..1 (1), "hardness": 0..1 (0.5), "antialias": true | false (true),
 //    "pressure": "none" | "radius" | "opacity" | "both" (default "both": what pressure scales),
 //    brush:       "color": [r, g, b, a], STRAIGHT colour (premultiplied by the node), default white
 //    clone_brush: "offset": [dx, dy], source − destination in pixels (default: the node's `offset`)
@@ -22,7 +22,8 @@
 // Dab placement and the profile are in nodes/brush/Dabs.h (shared with the references and tests):
 // dabs every spacing·radius along the polyline from the first point, the remainder carried across
 // segments; α(x) = 1 for x ≤ h, 0 for x ≥ 1, smoothstep((1 − x)/(1 − h)) between, x = distance/radius
-// measured from the pixel centre.
+// measured from the pixel centre — Jargstorff's profile — with its fall-off widened to at least one
+// pixel unless "antialias" is false, so that a hard dab is an antialiased disc (Dabs.h has the rule).
 //
 // brush. A dab with colour c (straight, alpha A), dab alpha k (opacity × pressure) and profile α is
 // the premultiplied fragment src = (c.rgb·A, A)·k·α, and every dab is composited with over onto
@@ -85,21 +86,25 @@ using brush::PixelRect;
 using brush::Stroke;
 using brush::StrokeKind;
 
-constexpr int kStride = 12;  // floats per dab instance: rect, (centre, radius, hardness), 4 more
+constexpr int kStride = 16;  // floats per dab instance: rect, (centre, inner, outer), 4 more, (radius, 0, 0, 0)
 
 const char* kCopyShader = R"(
 uniform sampler2D u_in;
 void main() { o_color = texelFetch(u_in, ivec2(gl_FragCoord.xy), 0); }
 )";
 
-// The profile of nodes/brush/Dabs.h; dab = (centre x, centre y, radius, hardness).
-#define GOUACHE_DAB_ALPHA_GLSL                    \
-    "float dabAlpha(vec2 p, vec4 dab) {\n"        \
-    "    float x = length(p - dab.xy) / dab.z;\n" \
-    "    if (x >= 1.0) return 0.0;\n"             \
-    "    if (x <= dab.w) return 1.0;\n"           \
-    "    float t = (1.0 - x) / (1.0 - dab.w);\n"  \
-    "    return t * t * (3.0 - 2.0 * t);\n"       \
+// The profile of nodes/brush/Dabs.h without its gain (folded into the dab's alpha on the host);
+// dab = (the centre's integer part x, y, inner, outer) in pixels, v_inst3.yz the centre's
+// fraction: p − centre is formed from two small exact differences, so a dab far from the origin
+// is placed as precisely as one near it.
+#define GOUACHE_DAB_ALPHA_GLSL                                 \
+    "flat in vec4 v_inst3;  // radius, centre fraction x, y\n" \
+    "float dabAlpha(vec2 p, vec4 dab) {\n"                     \
+    "    float rho = length((p - dab.xy) - v_inst3.yz);\n"     \
+    "    if (rho >= dab.w) return 0.0;\n"                      \
+    "    if (rho <= dab.z) return 1.0;\n"                      \
+    "    float t = (dab.w - rho) / (dab.w - dab.z);\n"         \
+    "    return t * t * (3.0 - 2.0 * t);\n"                    \
     "}\n"
 
 // Bilinear with clamp-to-edge from four taps; q in pixel coordinates (centres at +0.5).
@@ -119,13 +124,28 @@ void main() { o_color = texelFetch(u_in, ivec2(gl_FragCoord.xy), 0); }
     "}\n"
 
 const char* kPaintDabShader =
-    "flat in vec4 v_inst1;  // centre x, y, radius, hardness\n"
+    "flat in vec4 v_inst1;  // centre's integer part x, y, inner, outer (pixels)\n"
     "flat in vec4 v_inst2;  // premultiplied colour x dab alpha\n" GOUACHE_DAB_ALPHA_GLSL
     "void main() { o_color = v_inst2 * dabAlpha(gl_FragCoord.xy, v_inst1); }\n";
 
+// An image tip: its channel, stretched over the dab's square (side 2·radius), 0 outside it.
+const char* kPaintTipShader =
+    "uniform sampler2D u_tip;\n"
+    "uniform int u_tip_channel;  // 0..3, 4 = Rec. 709 luminance\n"
+    "flat in vec4 v_inst1;  // centre's integer part x, y, inner, outer (pixels)\n"
+    "flat in vec4 v_inst2;  // premultiplied colour x dab alpha\n"
+    "flat in vec4 v_inst3;  // radius, centre fraction x, y\n" GOUACHE_BILINEAR_GLSL
+    "void main() {\n"
+    "    vec2 rel = ((gl_FragCoord.xy - v_inst1.xy) - v_inst3.yz) / (2.0 * v_inst3.x) + 0.5;\n"
+    "    if (any(lessThan(rel, vec2(0.0))) || any(greaterThan(rel, vec2(1.0)))) { o_color = vec4(0.0); return; }\n"
+    "    vec4 t = bilinearClamp(u_tip, rel * vec2(textureSize(u_tip, 0)));\n"
+    "    float a = u_tip_channel == 4 ? dot(t.rgb, vec3(0.2126, 0.7152, 0.0722)) : t[u_tip_channel];\n"
+    "    o_color = v_inst2 * a;\n"
+    "}\n";
+
 const char* kCloneDabShader =
     "uniform sampler2D u_img;\n"
-    "flat in vec4 v_inst1;  // centre x, y, radius, hardness\n"
+    "flat in vec4 v_inst1;  // centre's integer part x, y, inner, outer (pixels)\n"
     "flat in vec4 v_inst2;  // offset x, y (source - destination), dab alpha\n" GOUACHE_DAB_ALPHA_GLSL
         GOUACHE_BILINEAR_GLSL
     "void main() {\n"
@@ -139,7 +159,7 @@ const char* kCloneDabShader =
 // The contribution c is split into hi (on a 1/16 px grid) in RG and the rest, |lo| ≤ 1/32 px, in
 // BA: sums of hi stay exact even in half below 128 px, so only the small lo sums round.
 const char* kLiquefyDabShader =
-    "flat in vec4 v_inst1;  // centre x, y, radius, hardness\n"
+    "flat in vec4 v_inst1;  // centre's integer part x, y, inner, outer (pixels)\n"
     "flat in vec4 v_inst2;  // motion x strength x dab alpha (pixels)\n" GOUACHE_DAB_ALPHA_GLSL
     "void main() {\n"
     "    vec2 c = v_inst2.xy * dabAlpha(gl_FragCoord.xy, v_inst1);\n"
@@ -147,15 +167,26 @@ const char* kLiquefyDabShader =
     "    o_color = vec4(hi, c - hi);\n"
     "}\n";
 
+// FIELD: an offset input is added; OFFSET_OUT: the node writes the field instead of the warp.
 const char* kLiquefyWarpShader =
     "uniform sampler2D u_in;\n"
     "uniform sampler2D u_offset;\n"
-    "uniform float u_scale;\n" GOUACHE_BILINEAR_GLSL
+    "uniform float u_scale;\n"
+    "#if FIELD\n"
+    "uniform sampler2D u_field;\n"
+    "#endif\n" GOUACHE_BILINEAR_GLSL
     "void main() {\n"
     "    vec2 p = gl_FragCoord.xy;\n"
     "    vec4 t = texelFetch(u_offset, ivec2(p), 0);\n"
-    "    vec2 off = t.xy + t.zw;\n"
-    "    o_color = bilinearClamp(u_in, p - u_scale * off);\n"
+    "    vec2 off = u_scale * (t.xy + t.zw);\n"
+    "#if FIELD\n"
+    "    if (all(lessThan(ivec2(p), textureSize(u_field, 0)))) off += texelFetch(u_field, ivec2(p), 0).xy;\n"
+    "#endif\n"
+    "#if OFFSET_OUT\n"
+    "    o_color = vec4(off, 0.0, 1.0);\n"
+    "#else\n"
+    "    o_color = bilinearClamp(u_in, p - off);\n"
+    "#endif\n"
     "}\n";
 
 // ---------------------------------------------------------------------------------------------
@@ -193,18 +224,20 @@ Work effectiveDabs(const ParamSet& p, StrokeKind kind, Size image) {
     return w;
 }
 
-// The per-dab floats after the rect and the dab (centre, radius, hardness).
+// The per-dab floats after the rect and the dab (centre, inner, outer); the profile's gain
+// scales the dab's alpha.
 std::array<double, 4> dabExtra(const Dab& d, const Stroke& s, StrokeKind kind, const ParamSet& p) {
+    const double a = d.alpha * brush::dabProfile(d).gain;
     switch (kind) {
         case StrokeKind::Paint: {
-            const double k = d.alpha * s.color[3];
+            const double k = a * s.color[3];
             return {s.color[0] * k, s.color[1] * k, s.color[2] * k, k};
         }
         case StrokeKind::Clone: {
             auto o = cloneOffset(s, p);
-            return {o[0], o[1], d.alpha, 0};
+            return {o[0], o[1], a, 0};
         }
-        case StrokeKind::Liquefy: return {d.motionX * s.strength * d.alpha, d.motionY * s.strength * d.alpha, 0, 0};
+        case StrokeKind::Liquefy: return {d.motionX * s.strength * a, d.motionY * s.strength * a, 0, 0};
     }
     return {0, 0, 0, 0};
 }
@@ -219,8 +252,11 @@ gpu::QuadInstances instances(const Work& w, std::size_t begin, std::size_t end, 
         const Dab& d = w.dabs[i];
         const PixelRect r = brush::dabRect(d, image);
         const auto extra = dabExtra(d, w.strokes[std::size_t(d.stroke)], kind, p);
-        const double v[kStride] = {double(r.x0), double(r.y0), double(r.x1), double(r.y1), d.x,      d.y,
-                                   d.radius,     d.hardness,   extra[0],     extra[1],     extra[2], extra[3]};
+        const brush::DabProfile f = brush::dabProfile(d);
+        const double cx = std::floor(d.x), cy = std::floor(d.y);  // exact in float below 2^24
+        const double v[kStride] = {double(r.x0), double(r.y0), double(r.x1), double(r.y1), cx,       cy,
+                                   f.inner,      f.outer,      extra[0],     extra[1],     extra[2], extra[3],
+                                   d.radius,     d.x - cx,     d.y - cy,     0.0};
         for (double x : v) q.data.push_back(float(x));
     }
     return q;
@@ -239,7 +275,7 @@ Status copyPass(NodeGpuContext& c, gpu::TextureRef from, gpu::TextureRef to, con
 // fp64 helpers for the references.
 
 double profileAt(const Dab& d, int x, int y) {
-    return brush::dabAlpha(std::hypot(x + 0.5 - d.x, y + 0.5 - d.y) / d.radius, d.hardness);
+    return brush::dabAlpha(brush::dabProfile(d), std::hypot(x + 0.5 - d.x, y + 0.5 - d.y));
 }
 
 // Bilinear with clamp-to-edge, q in pixel coordinates; writes 4 channels.
@@ -262,7 +298,8 @@ std::string strokesDescription(StrokeKind kind) {
         "JSON list of strokes {\"points\": [[x, y] or [x, y, pressure], ...] (input pixels, y down), "
         "\"radius\": px (8), \"spacing\": fraction of radius between dabs (0.25), \"opacity\": 0..1 (1), "
         "\"hardness\": 0..1 (0.5; opaque for distance/radius <= hardness, smooth fall-off to 0 at 1), "
-        "\"pressure\": none|radius|opacity|both (both)";
+        "\"antialias\": true|false (true: the fall-off at least one pixel wide, so hardness 1 is an antialiased "
+        "disc), \"pressure\": none|radius|opacity|both (both)";
     if (kind == StrokeKind::Paint) s += ", \"color\": [r, g, b, a] straight colour (white)";
     if (kind == StrokeKind::Clone) s += ", \"offset\": [dx, dy] source - destination px (the node's offset)";
     if (kind == StrokeKind::Liquefy) s += ", \"strength\": -10..10 drag per unit of path (1)";
@@ -278,6 +315,7 @@ NodeType baseType(const char* name, StrokeKind kind, const char* description) {
     NodeType t;
     t.name = name;
     t.family = "paint";
+    t.version = 2;  // 2: antialiased profiles (a fall-off at least one pixel wide) by default
     t.description = description;
     t.inputs = {{"in", false, "the plate (premultiplied RGBA); sets the output size"}};
     t.params = {strokesParam(kind)};
@@ -312,18 +350,39 @@ NodeType baseType(const char* name, StrokeKind kind, const char* description) {
 
 // ---------------------------------------------------------------------------------------------
 
+int tipChannel(const ParamSet& p) {
+    const std::string& c = p.getString("tip_channel");
+    return c == "red" ? 0 : c == "green" ? 1 : c == "blue" ? 2 : c == "alpha" ? 3 : 4;
+}
+
 void registerBrush(NodeRegistry& registry) {
     NodeType t = baseType("brush", StrokeKind::Paint,
-                          "Soft round brush strokes composited with over onto the input, dab after dab "
-                          "(output has the input's size).");
+                          "Soft round brush strokes, or an image tip, composited with over onto the input, dab after "
+                          "dab (output has the input's size).");
+    t.inputs.push_back({"tip", true,
+                        "optional brush tip: its tip_channel, stretched over each dab's square (side 2*radius, "
+                        "bilinear), is the dab's alpha instead of the round profile"});
+    t.params.push_back(enumParam("tip_channel", "alpha", {"red", "green", "blue", "alpha", "luminance"},
+                                 "the tip image's channel that shapes the dab"));
+    // The tip is read whole wherever a dab lands.
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int port) {
+        return port == 1 && c.inputs.size() > 1 && c.inputs[1] ? Rect::of(*c.inputs[1]) : r;
+    };
     // Measured (tests/BrushTest.cpp, 96x80 pattern plate, 4 strokes of 1..12 px radius, hardness
     // 0..1, pressure, HDR colour, overlapping build-up): fp32 max rel 8.2e-6, all of it from the
     // smallest soft dabs: the profile's slope is up to 1.5/(radius·(1 − hardness)) per px, and the
     // dab centre and pixel distance carry ~4e-6 px of float rounding near x = 100 (the same error is
-    // 4e-7 for radius 20 in the profile test). Tiny, nearly hard dabs (radius·(1 − hardness) well
-    // under 1 px) are aliased discs and can exceed this at their edge pixels. fp16 max rel 2.3e-3
+    // 4e-7 for radius 20 in the profile test). The fall-off is at least a pixel wide (antialias,
+    // the default), so the slope is at most 1.5 per px whatever the hardness; with "antialias":
+    // false tiny, nearly hard dabs are aliased discs and can exceed this at their edge pixels
+    // (a pixel centre that float places on the other side of the outline). fp16 max rel 2.3e-3
     // (max abs 3.8e-3 on colour 3): the target is rounded to half after every dab, and the
-    // roundings of overlapping dabs add up.
+    // roundings of overlapping dabs add up. Dab centres reach the GPU split into integer part and
+    // fraction, so placement does not degrade far from the origin (the 512² suites: 2.6e-6). An
+    // image tip is sampled at (p − centre)/(2·radius)·(tip side): its position error, 2^-24 of the
+    // tip's side in texels, meets the tip's texel-to-texel contrast when a large tip is shrunk onto
+    // a small dab (the 512² suite: a 512² noise tip on 12 px dabs, 1.7e-5): the bound holds for
+    // tips up to 512 px on a side (past that, in proportion to the side).
     t.toleranceFloat = 2e-5;
     t.toleranceHalf = 5e-3;
     t.gpu = [](NodeGpuContext& c) -> Status {
@@ -333,6 +392,12 @@ void registerBrush(NodeRegistry& registry) {
         gpu::PassDesc pass;
         pass.label = "dabs";
         pass.fragmentSource = kPaintDabShader;
+        if (c.hasInput(1)) {
+            pass.label = "tip dabs";
+            pass.fragmentSource = kPaintTipShader;
+            pass.samplers = {{"u_tip", c.input(1)}};
+            pass.uniforms = {gpu::Uniform::integer("u_tip_channel", tipChannel(c.params()))};
+        }
         pass.quads = instances(w, 0, w.dabs.size(), StrokeKind::Paint, c.params(), size);
         pass.blend = gpu::BlendState::premultipliedOver();
         pass.target = c.output();
@@ -342,6 +407,18 @@ void registerBrush(NodeRegistry& registry) {
         ImageD img = *c.inputs[0];
         const Size size{img.width, img.height};
         Work w = effectiveDabs(c.params, StrokeKind::Paint, size);
+        const ImageD* tip = c.inputs.size() > 1 ? c.inputs[1] : nullptr;
+        const int channel = tipChannel(c.params);
+        // The tip's value at pixel (x, y) of a dab: its channel at the pixel centre's place in the
+        // dab's square, bilinear with clamp-to-edge; 0 outside the square.
+        auto tipAt = [&](const Dab& d, int x, int y) {
+            const double rx = (x + 0.5 - d.x) / (2 * d.radius) + 0.5, ry = (y + 0.5 - d.y) / (2 * d.radius) + 0.5;
+            if (rx < 0 || rx > 1 || ry < 0 || ry > 1) return 0.0;
+            double t[4];
+            bilinearClamp(*tip, rx * tip->width, ry * tip->height, t);
+            const double v = channel == 4 ? 0.2126 * t[0] + 0.7152 * t[1] + 0.0722 * t[2] : t[channel];
+            return brush::dabProfile(d).gain * v;
+        };
         for (const Dab& d : w.dabs) {
             const Stroke& s = w.strokes[std::size_t(d.stroke)];
             const double k = d.alpha * s.color[3];
@@ -349,7 +426,7 @@ void registerBrush(NodeRegistry& registry) {
             const PixelRect r = brush::dabRect(d, size);
             for (int y = r.y0; y < r.y1; ++y)
                 for (int x = r.x0; x < r.x1; ++x) {
-                    const double a = profileAt(d, x, y);
+                    const double a = tip ? tipAt(d, x, y) : profileAt(d, x, y);
                     double* o = img.at(x, y);
                     const double keep = 1.0 - src[3] * a;
                     for (int ch = 0; ch < 4; ++ch) o[ch] = src[ch] * a + o[ch] * keep;
@@ -359,7 +436,8 @@ void registerBrush(NodeRegistry& registry) {
     };
     t.exercise.params = {
         {"strokes", JsonText{R"([{"points": [[6, 6], [40, 30]], "radius": 6, "color": [0.9, 0.4, 0.1, 0.8]}])"}}};
-    t.exercise.reach = [](const std::string&) { return 0; };  // dabs over the plate, read at the pixel
+    // Dabs over the plate, read at the pixel; a bad tip texel shapes every dab.
+    t.exercise.reach = [](const std::string& port) { return port == "tip" ? -1 : 0; };
     registry.add(std::move(t));
 }
 
@@ -475,13 +553,41 @@ void registerCloneBrush(NodeRegistry& registry) {
     registry.add(std::move(t));
 }
 
+// liquefy's offset field: F(p) = offset input(p) + scale·painted(p), in pixels (R = x, G = y; the
+// input placed at the top-left, 0 beyond it). out(p) = in(p − F(p)), or, with `output: offset`,
+// the field itself as (F.x, F.y, 0, 1): saved (e.g. to a float EXR) and fed back into another
+// liquefy's offset input, with no strokes, it repeats the warp whatever that node's scale.
+constexpr std::size_t kFieldPort = 1;
+
+bool writesField(const ParamSet& p) { return p.getString("output") == "offset"; }
+
 void registerLiquefy(NodeRegistry& registry) {
     NodeType t = baseType("liquefy", StrokeKind::Liquefy,
-                          "Liquefy brush: strokes paint motion into an offset field and the input is resampled at "
-                          "p - scale*offset, dragging colour along (output has the input's size).");
+                          "Liquefy brush: strokes paint motion into an offset field (plus an optional offset input) "
+                          "and the input is resampled at p - offset, dragging colour along; or the field itself "
+                          "(output has the input's size).");
+    t.inputs.push_back({"offset", true,
+                        "optional offset field in pixels (R = x, G = y), added to the painted one: a displacement "
+                        "saved from output 'offset' or made elsewhere"});
     t.params.push_back(floatParam("scale", 1.0, -100.0, 100.0,
-                                  "multiplies the painted offsets (pixels) before sampling: out(p) = in(p - "
-                                  "scale*offset(p)), bilinear, clamp-to-edge"));
+                                  "multiplies the painted offsets (pixels): F = offset input + scale*painted; out(p) "
+                                  "= in(p - F(p)), bilinear, clamp-to-edge"));
+    t.params.push_back(enumParam("output", "image", {"image", "offset"},
+                                 "image = the warped input; offset = the field F as (x, y, 0, 1), to save and reuse"));
+    {
+        // The plate folds through only when there is nothing to warp it by and it is what is written.
+        auto base = t.passthrough;
+        t.passthrough = [base](const SizeContext& c) -> std::optional<int> {
+            if (writesField(c.params) || (c.inputs.size() > kFieldPort && c.inputs[kFieldPort])) return std::nullopt;
+            return base(c);
+        };
+        auto baseDomain = t.domain;
+        t.domain = [baseDomain](const SizeContext& c, const std::vector<Rect>& in) {
+            if (writesField(c.params) || (c.inputs.size() > kFieldPort && c.inputs[kFieldPort]) || !c.inputs[0])
+                return c.inputs[0] ? Rect::of(*c.inputs[0]) : Rect{};
+            return baseDomain(c, in);
+        };
+    }
     // Measured (tests/BrushTest.cpp, 96x80 pattern plate, 2 strokes, scale 1.5, offsets up to
     // ~9 px): fp32 max rel 4.6e-6 (float sampling positions near 100 px carry ~1e-5 px, times the
     // noise plate's contrast between neighbours, up to 1); fp16 max rel 1.25e-3 with the hi/lo
@@ -498,8 +604,11 @@ void registerLiquefy(NodeRegistry& registry) {
     t.toleranceNote =
         "float: for sampling positions up to 1000 px from the origin; beyond, in proportion to the "
         "distance; half: times max(1, |scale| / 50)";
-    // Regions: the warp may fetch from anywhere the offsets reach: the whole input.
-    t.inputRegion = [](const SizeContext& c, const Rect&, int) { return Rect::of(*c.inputs[0]); };
+    // Regions: the warp may fetch from anywhere the offsets reach: the whole input; the field is
+    // read where the output is.
+    t.inputRegion = [](const SizeContext& c, const Rect& r, int port) {
+        return port == int(kFieldPort) ? r : Rect::of(*c.inputs[0]);
+    };
     t.scratchSizes = [](const SizeContext& c) { return std::vector<ScratchTexture>{{*c.inputs[0], {}}}; };
     t.gpu = [](NodeGpuContext& c) -> Status {
         const Size size = c.output().size;
@@ -515,10 +624,14 @@ void registerLiquefy(NodeRegistry& registry) {
         paint.clear = std::array<float, 4>{0, 0, 0, 0};
         paint.target = *offsets;
         GOUACHE_TRY(c.runPass(std::move(paint)));
+        const bool field = c.hasInput(kFieldPort), out = writesField(p);
         gpu::PassDesc warp;
-        warp.label = "warp";
-        warp.fragmentSource = kLiquefyWarpShader;
-        warp.samplers = {{"u_in", c.input(0)}, {"u_offset", *offsets}};
+        warp.label = out ? "field" : "warp";
+        warp.fragmentSource = std::string("#define FIELD ") + (field ? "1" : "0") + "\n#define OFFSET_OUT " +
+                              (out ? "1" : "0") + "\n" + kLiquefyWarpShader;
+        warp.samplers = {{"u_offset", *offsets}};
+        if (!out) warp.samplers.push_back({"u_in", c.input(0)});
+        if (field) warp.samplers.push_back({"u_field", c.input(kFieldPort)});
         warp.uniforms = {gpu::Uniform::scalar("u_scale", p.getFloat("scale"))};
         warp.target = c.output();
         return c.runPass(std::move(warp));
@@ -529,7 +642,9 @@ void registerLiquefy(NodeRegistry& registry) {
         Work w = effectiveDabs(c.params, StrokeKind::Liquefy, size);
         std::vector<double> off(std::size_t(size.width) * std::size_t(size.height) * 2, 0.0);
         for (const Dab& d : w.dabs) {
-            const auto m = dabExtra(d, w.strokes[std::size_t(d.stroke)], StrokeKind::Liquefy, c.params);
+            // The dab's drag, motion × strength × alpha (profileAt carries the profile's gain).
+            const double strength = w.strokes[std::size_t(d.stroke)].strength;
+            const double m[2] = {d.motionX * strength * d.alpha, d.motionY * strength * d.alpha};
             const PixelRect r = brush::dabRect(d, size);
             for (int y = r.y0; y < r.y1; ++y)
                 for (int x = r.x0; x < r.x1; ++x) {
@@ -540,18 +655,30 @@ void registerLiquefy(NodeRegistry& registry) {
                 }
         }
         const double scale = c.params.getFloat("scale");
+        const ImageD* field = c.inputs.size() > kFieldPort ? c.inputs[kFieldPort] : nullptr;
+        const bool writeField = writesField(c.params);
         ImageD out(size.width, size.height);
         for (int y = 0; y < size.height; ++y)
             for (int x = 0; x < size.width; ++x) {
                 const double* o = &off[(std::size_t(y) * std::size_t(size.width) + std::size_t(x)) * 2];
-                bilinearClamp(in, x + 0.5 - scale * o[0], y + 0.5 - scale * o[1], out.at(x, y));
+                double fx = scale * o[0], fy = scale * o[1];
+                if (field && x < field->width && y < field->height) {
+                    fx += field->at(x, y)[0];
+                    fy += field->at(x, y)[1];
+                }
+                if (writeField) {
+                    double* v = out.at(x, y);
+                    v[0] = fx, v[1] = fy, v[2] = 0, v[3] = 1;
+                } else {
+                    bilinearClamp(in, x + 0.5 - fx, y + 0.5 - fy, out.at(x, y));
+                }
             }
         return std::vector<ImageD>{std::move(out)};
     };
     t.exercise.params = {{"strokes", JsonText{R"([{"points": [[8, 20], [38, 20]], "radius": 6, "strength": 0.5}])"}}};
-    t.exercise.reach = [](const std::string&) {
-        return 8;
-    };  // the painted drag: at most the stroke's radius (6) + bilinear
+    // The painted drag (at most the stroke's radius, 6) + the offset input's (the suites' patterns,
+    // up to 1 px) + bilinear; a bad offset moves only its own pixel's sample.
+    t.exercise.reach = [](const std::string& port) { return port == "offset" ? 0 : 9; };
     registry.add(std::move(t));
 }
 

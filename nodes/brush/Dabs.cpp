@@ -89,6 +89,10 @@ Result<Stroke> parseStroke(const json& s, const std::string& p, StrokeKind kind)
             auto r = number(v, kp, 0, 1);
             if (!r.ok()) return r.error();
             st.hardness = *r;
+        } else if (key == "antialias") {
+            if (!v.is_boolean())
+                return Error(ErrorKind::InvalidGraph, at(kp, "expected true or false, found " + v.dump()));
+            st.antialias = v.get<bool>();
         } else if (key == "pressure") {
             const std::string m = v.is_string() ? v.get<std::string>() : "";
             if (m == "none") st.pressure = PressureMode::None;
@@ -128,7 +132,7 @@ Result<Stroke> parseStroke(const json& s, const std::string& p, StrokeKind kind)
                                                             : ", strength";
             return Error(ErrorKind::InvalidGraph, at(kp,
                                                      "unknown stroke key (expected points, radius, spacing, opacity, "
-                                                     "hardness, pressure" +
+                                                     "hardness, antialias, pressure" +
                                                          std::string(extra) + ", comment)"));
         }
     }
@@ -165,11 +169,19 @@ std::optional<std::string> checkStrokes(const std::string& text, StrokeKind kind
     return std::nullopt;
 }
 
-double dabAlpha(double x, double h) {
-    if (x >= 1.0) return 0.0;
-    if (x <= h) return 1.0;  // for h = 1 every x < 1 lands here: no division by 1 − h
-    const double t = (1.0 - x) / (1.0 - h);
-    return t * t * (3.0 - 2.0 * t);
+DabProfile dabProfile(const Dab& d) {
+    const double r = d.radius;
+    if (!(r > 0)) return {};
+    if (!d.antialias) return {d.hardness * r, r, 1.0};
+    const double inner = std::min(d.hardness * r, r - 0.5);
+    return {inner, std::max(r, inner + 1.0), std::min(1.0, 2.0 * r)};
+}
+
+double dabAlpha(const DabProfile& p, double rho) {
+    if (rho >= p.outer) return 0.0;
+    if (rho <= p.inner) return p.gain;  // a hard aliased disc (inner = outer) lands here: no division
+    const double t = (p.outer - rho) / (p.outer - p.inner);
+    return p.gain * t * t * (3.0 - 2.0 * t);
 }
 
 std::vector<Dab> placeDabs(const Stroke& s, int strokeIndex) {
@@ -184,6 +196,7 @@ std::vector<Dab> placeDabs(const Stroke& s, int strokeIndex) {
         d.radius = s.radius * (pr ? pressure : 1.0);
         d.alpha = s.opacity * (po ? pressure : 1.0);
         d.hardness = s.hardness;
+        d.antialias = s.antialias;
         d.motionX = dirX * step;
         d.motionY = dirY * step;
         d.stroke = strokeIndex;
@@ -235,10 +248,11 @@ std::vector<Dab> placeDabs(const std::vector<Stroke>& strokes) {
 PixelRect dabRect(const Dab& d, Size image) {
     PixelRect r;
     if (!(d.radius > 0)) return r;
-    r.x0 = int(std::max(0.0, std::floor(d.x - d.radius)));
-    r.y0 = int(std::max(0.0, std::floor(d.y - d.radius)));
-    r.x1 = int(std::min(double(image.width), std::ceil(d.x + d.radius)));
-    r.y1 = int(std::min(double(image.height), std::ceil(d.y + d.radius)));
+    const double R = dabProfile(d).outer;
+    r.x0 = int(std::max(0.0, std::floor(d.x - R)));
+    r.y0 = int(std::max(0.0, std::floor(d.y - R)));
+    r.x1 = int(std::min(double(image.width), std::ceil(d.x + R)));
+    r.y1 = int(std::min(double(image.height), std::ceil(d.y + R)));
     if (r.empty()) r = PixelRect{};
     return r;
 }
@@ -257,7 +271,7 @@ bool dabTouchesImage(const Dab& d, Size image) {
             if (px < r.x0 + 0.5 || px > r.x1 - 0.5 || py < r.y0 + 0.5 || py > r.y1 - 0.5) continue;
             best = std::min(best, std::hypot(px - d.x, py - d.y));
         }
-    return best < d.radius;
+    return best < dabProfile(d).outer;
 }
 
 }  // namespace gouache::brush

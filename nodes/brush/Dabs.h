@@ -17,9 +17,18 @@
 //   Its motion (liquefy) is the unit direction of its segment × step: the path length that dab stands
 //   for, so a stroke's total drag does not depend on its spacing. A single-point stroke has none.
 //
-// Profile (dabAlpha), with x = distance / radius and hardness h:
-//   α = 0 for x ≥ 1, α = 1 for x ≤ h, else smoothstep: t = (1 − x) / (1 − h), α = t²(3 − 2t).
-//   h = 1 is a hard disc (α = 1 inside, 0 from x = 1 on), with no division.
+// Profile (dabProfile, dabAlpha), over the distance ρ in pixels from the dab's centre, for radius
+// r and hardness h: a core of full alpha out to `inner`, Jargstorff's smoothstep fall-off to 0 at
+// `outer`, all scaled by `gain`:
+//   α(ρ) = gain · (1 for ρ ≤ inner, 0 for ρ ≥ outer, else t²(3 − 2t) with t = (outer − ρ)/(outer − inner))
+//   antialiased (the default):  inner = min(h·r, r − ½), outer = max(r, inner + 1), gain = min(1, 2r)
+//       The fall-off is at least one pixel wide. Where r·(1 − h) ≥ 1 (a soft dab) this is
+//       Jargstorff's profile exactly (inner = h·r, outer = r); a hard dab (h = 1) spreads its outline
+//       over the pixel it crosses, [r − ½, r + ½] (about that pixel's coverage), instead of an aliased
+//       disc; a dab under ½ px across fades with its diameter rather than vanishing or popping.
+//   "antialias": false:  inner = h·r, outer = r, gain 1 (Jargstorff's profile as it is; h = 1 is an
+//       aliased disc: α = 1 for ρ < r, 0 from ρ = r on).
+//   r = 0 draws nothing.
 #pragma once
 
 #include <array>
@@ -50,6 +59,7 @@ struct Stroke {
     std::array<double, 4> color{1, 1, 1, 1};      // Paint: straight (un-premultiplied) RGBA
     std::optional<std::array<double, 2>> offset;  // Clone: source − destination, pixels
     double strength = 1;                          // Liquefy: drag per unit of path length
+    bool antialias = true;                        // the profile's fall-off at least a pixel wide
 };
 
 struct Dab {
@@ -57,6 +67,7 @@ struct Dab {
     double radius = 0;  // after pressure
     double alpha = 0;   // opacity after pressure
     double hardness = 0;
+    bool antialias = true;
     double motionX = 0, motionY = 0;  // unit segment direction × step (0 for a lone dab)
     int stroke = 0;                   // index of its stroke
 };
@@ -71,7 +82,13 @@ Result<std::vector<Stroke>> parseStrokes(const std::string& json, StrokeKind kin
 // The `check` of a strokes param: parse problems, and more than kMaxDabsPerNode dabs in total.
 std::optional<std::string> checkStrokes(const std::string& json, StrokeKind kind);
 
-double dabAlpha(double x, double hardness);
+struct DabProfile {
+    double inner = 0, outer = 0;  // pixels from the centre: full alpha within inner, 0 from outer on
+    double gain = 0;              // scales the whole profile
+};
+DabProfile dabProfile(const Dab& d);
+// α at distance rho (pixels) from the centre.
+double dabAlpha(const DabProfile& p, double rho);
 
 // The dabs of one stroke, in painting order.
 std::vector<Dab> placeDabs(const Stroke& stroke, int strokeIndex = 0);
@@ -87,10 +104,10 @@ struct PixelRect {
     }
 };
 
-// The pixels whose centres can lie inside the dab (distance < radius), clipped to the image:
-// [floor(x − r), ceil(x + r)) × [floor(y − r), ceil(y + r)).
+// The pixels whose centres can lie inside the dab (distance < its profile's outer radius R),
+// clipped to the image: [floor(x − R), ceil(x + R)) × [floor(y − R), ceil(y + R)).
 PixelRect dabRect(const Dab& d, Size image);
-// Whether some pixel centre of the image lies strictly inside the dab's circle (radius > 0).
+// Whether some pixel centre of the image lies strictly inside the dab's outer circle (radius > 0).
 bool dabTouchesImage(const Dab& d, Size image);
 
 }  // namespace gouache::brush
