@@ -89,6 +89,11 @@ std::size_t ParamSpec::components() const {
     }
 }
 
+std::size_t ParamSpec::minComponents() const {
+    const std::size_t n = components();
+    return trailingDefaults.size() < n ? n - trailingDefaults.size() : 1;
+}
+
 static std::optional<std::string> checkType(const ParamSpec& spec, const ParamValue& value);
 
 std::optional<std::string> checkParamValue(const ParamSpec& spec, const ParamValue& value) {
@@ -134,9 +139,13 @@ static std::optional<std::string> checkType(const ParamSpec& spec, const ParamVa
         case ParamType::Vec2:
         case ParamType::Vec3:
         case ParamType::Color: {
-            std::string what = std::string(paramTypeName(spec.type)) + " (array of " +
-                               std::to_string(spec.components()) + " numbers" + rangeText(spec) + ")";
-            if (value.index() != 3 || std::get<3>(value).size() != spec.components()) return expected(what);
+            const std::size_t lo = spec.minComponents(), hi = spec.components();
+            std::string count = std::to_string(hi);
+            for (std::size_t n = hi; n-- > lo;) count = std::to_string(n) + (n + 1 == hi ? " or " : ", ") + count;
+            std::string what =
+                std::string(paramTypeName(spec.type)) + " (array of " + count + " numbers" + rangeText(spec) + ")";
+            if (value.index() != 3 || std::get<3>(value).size() < lo || std::get<3>(value).size() > hi)
+                return expected(what);
             for (double x : std::get<3>(value))
                 if (auto b = beyondFloat(x)) return b;
             for (double x : std::get<3>(value))
@@ -179,6 +188,13 @@ static std::optional<std::string> checkType(const ParamSpec& spec, const ParamVa
 
 ParamValue normaliseParamValue(const ParamSpec& spec, const ParamValue& value) {
     if (spec.type == ParamType::Float && value.index() == 1) return double(std::get<1>(value));
+    if (const auto* v = std::get_if<std::vector<double>>(&value);
+        v && !spec.trailingDefaults.empty() && v->size() >= spec.minComponents() && v->size() < spec.components()) {
+        std::vector<double> full = *v;
+        const std::size_t first = spec.components() - spec.trailingDefaults.size();
+        for (std::size_t i = full.size(); i < spec.components(); ++i) full.push_back(spec.trailingDefaults[i - first]);
+        return full;
+    }
     return value;
 }
 

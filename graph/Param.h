@@ -53,15 +53,23 @@ struct ParamSpec {
     // Extra check after the type and range checks (e.g. the structure of a Json param); returns
     // the problem, or nothing when the value is acceptable.
     std::function<std::optional<std::string>(const ParamValue&)> check;
+    // Vec2 / Vec3: the values of trailing components that a value may leave out, so that a param
+    // that grew a component still reads what was written before it (noise's `scale` was a vec2:
+    // with {1.0} a vec3 accepts [x, y] and stores [x, y, 1]). Accepted by checkParamValue and the
+    // graph file's parser; normaliseParamValue fills them in, so a node always sees components()
+    // numbers. Empty: exactly components() numbers.
+    std::vector<double> trailingDefaults;
 
-    std::size_t components() const;  // 1, 2, 3 or 4 for numeric types
+    std::size_t components() const;     // 1, 2, 3 or 4 for numeric types
+    std::size_t minComponents() const;  // components() less the trailing defaults a value may omit
 };
 
 // Returns the problem with `value` against `spec` ("expected float in [0, 100], found 250"),
 // or nothing when the value is acceptable. Ints are accepted where floats are expected.
 std::optional<std::string> checkParamValue(const ParamSpec& spec, const ParamValue& value);
 
-// Converts an accepted value to the canonical storage of the spec's type (int → double for Float).
+// Converts an accepted value to the canonical storage of the spec's type (int → double for Float;
+// omitted trailing components filled from ParamSpec::trailingDefaults).
 ParamValue normaliseParamValue(const ParamSpec& spec, const ParamValue& value);
 
 // Builders keep node tables short.

@@ -321,7 +321,7 @@ ParamValue fromNumbers(const ParamSpec& spec, std::vector<double> v) {
     }
     if (spec.type == ParamType::Int) return std::int64_t(v.at(0));
     if (spec.type == ParamType::Float) return v.at(0);
-    return v;
+    return normaliseParamValue(spec, v);  // omitted trailing components from their defaults
 }
 
 }  // namespace
@@ -335,10 +335,14 @@ std::optional<AnimationProblem> checkAnimation(const ParamSpec& spec, const Para
         if (n == 0)
             return AnimationProblem{"/expr", std::string(paramTypeName(spec.type)) +
                                                  " params cannot be driven by an expression; use \"keys\""};
-        if (anim.exprs.size() != n)
+        // Trailing components with a default may be left out (ParamSpec::trailingDefaults).
+        const std::size_t least = n > 1 ? spec.minComponents() : n;
+        if (anim.exprs.size() < least || anim.exprs.size() > n)
             return AnimationProblem{
-                "/expr", n == 1 ? std::string("expected one expression (a string)")
-                                : "expected an array of " + std::to_string(n) + " expressions, one per component"};
+                "/expr", n == 1       ? std::string("expected one expression (a string)")
+                         : least == n ? "expected an array of " + std::to_string(n) + " expressions, one per component"
+                                      : "expected an array of " + std::to_string(least) + " to " + std::to_string(n) +
+                                            " expressions, one per component"};
         return std::nullopt;
     }
     if (anim.keys.empty()) return AnimationProblem{"/keys", "expected at least one key [frame, value]"};

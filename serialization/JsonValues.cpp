@@ -85,8 +85,14 @@ std::string expectedFor(const ParamSpec& spec) {
         case ParamType::Bool: return "bool (true or false)";
         case ParamType::Int: return "int" + rangeText(spec);
         case ParamType::Float: return "float" + rangeText(spec);
-        case ParamType::Vec2: return "vec2 (array of 2 numbers" + rangeText(spec) + ")";
-        case ParamType::Vec3: return "vec3 (array of 3 numbers" + rangeText(spec) + ")";
+        case ParamType::Vec2:
+        case ParamType::Vec3: {
+            // "2 or 3 numbers" where trailing components may be left out (ParamSpec::trailingDefaults).
+            std::string count = std::to_string(spec.components());
+            for (std::size_t n = spec.components(); n-- > spec.minComponents();)
+                count = std::to_string(n) + (n + 1 == spec.components() ? " or " : ", ") + count;
+            return std::string(paramTypeName(spec.type)) + " (array of " + count + " numbers" + rangeText(spec) + ")";
+        }
         case ParamType::Color: return "color (array of 3 or 4 numbers" + rangeText(spec) + ")";
         case ParamType::String: return "string";
         case ParamType::Enum: return "one of " + joined(spec.enumValues, "|");
@@ -152,7 +158,8 @@ Result<ParamValue> convertParam(const ParamSpec& spec, const Json& j) {
         case ParamType::Vec3:
         case ParamType::Color: {
             std::size_t n = spec.type == ParamType::Vec2 ? 2 : spec.type == ParamType::Vec3 ? 3 : 4;
-            bool sizeOk = j.is_array() && (j.size() == n || (spec.type == ParamType::Color && j.size() == 3));
+            bool sizeOk = j.is_array() && ((j.size() >= spec.minComponents() && j.size() <= n) ||
+                                           (spec.type == ParamType::Color && j.size() == 3));
             if (!sizeOk) return mismatch();
             std::vector<double> v;
             for (const Json& e : j) {

@@ -22,6 +22,13 @@ const NodeRegistry& registry() {
                         return std::nullopt;
                     })};
         reg.add(std::move(t));
+        NodeType grown;  // a vec3 that was a vec2: [x, y] reads as [x, y, 1]
+        grown.name = "grown_test";
+        grown.family = "test";
+        ParamSpec v = vec3Param("v", {2, 3, 1}, 0, 10, "a vec3 that was a vec2");
+        v.trailingDefaults = {1.0};
+        grown.params = {v};
+        reg.add(std::move(grown));
         return reg;
     }();
     return r;
@@ -82,4 +89,60 @@ TEST(ParamTypes, OverrideSetsListsFromTheCommandLine) {
     ASSERT_TRUE(applyParamOverride(*g.graph, "p.points=[[5,6],[7,8]]").ok());
     EXPECT_EQ(g.graph->findNode("p")->paramSet().getVector("points"), (std::vector<double>{5, 6, 7, 8}));
     EXPECT_FALSE(applyParamOverride(*g.graph, "p.points=[5]").ok());
+}
+
+// ParamSpec::trailingDefaults: a param that grew a component (noise's scale) still takes the
+// shorter value, from C++, graph files, keys, expressions and the command line, and every one of
+// them is stored with all its components, so that the node and the hash see one value.
+TEST(ParamTypes, TrailingDefaultsFillAComponentAShorterValueLeavesOut) {
+    const ParamSpec* spec = registry().find("grown_test")->findParam("v");
+    ASSERT_NE(spec, nullptr);
+    EXPECT_EQ(spec->minComponents(), 2u);
+    const ParamValue two = std::vector<double>{4, 5}, three = std::vector<double>{4, 5, 1};
+    EXPECT_FALSE(checkParamValue(*spec, two).has_value());
+    EXPECT_FALSE(checkParamValue(*spec, three).has_value());
+    EXPECT_EQ(normaliseParamValue(*spec, two), three);
+    EXPECT_EQ(normaliseParamValue(*spec, ParamValue(std::vector<double>{4, 5, 6})),
+              ParamValue(std::vector<double>{4, 5, 6}));
+    for (const ParamValue& bad : {ParamValue(std::vector<double>{4}), ParamValue(std::vector<double>{1, 2, 3, 4}),
+                                  ParamValue(std::vector<double>{4, 50})}) {
+        auto problem = checkParamValue(*spec, bad);
+        ASSERT_TRUE(problem.has_value()) << paramValueToString(bad);
+        EXPECT_NE(problem->find("vec3 (array of 2 or 3 numbers in [0, "), std::string::npos) << *problem;
+    }
+    // Without trailing defaults a vec3 takes exactly three (the other vec3 params).
+    const ParamSpec plain = vec3Param("w", {0, 0, 0}, std::nullopt, std::nullopt, "");
+    EXPECT_EQ(plain.minComponents(), 3u);
+    EXPECT_TRUE(checkParamValue(plain, two).has_value());
+
+    Graph g(registry());
+    ASSERT_TRUE(g.addNode("grown_test", "n").ok());
+    ASSERT_TRUE(g.setParam("n", "v", two).ok());
+    EXPECT_EQ(g.findNode("n")->paramSet().get("v"), three) << "setParam stores all three";
+
+    auto file = [](const std::string& v) {
+        return R"({"format": "gouache-graph", "version": 1, "nodes": {"n": {"type": "grown_test", "params": {"v": )" +
+               v + R"(}}, "c": {"type": "constant"}}, "outputs": ["c"]})";
+    };
+    auto short_ = loadGraphString(file("[4, 5]"), registry()), full = loadGraphString(file("[4, 5, 1]"), registry());
+    ASSERT_TRUE(short_.ok()) << short_.message();
+    ASSERT_TRUE(full.ok()) << full.message();
+    EXPECT_TRUE(*short_.graph == *full.graph);
+    EXPECT_EQ(saveGraphString(*short_.graph), saveGraphString(*full.graph));
+    auto one = loadGraphString(file("[4]"), registry());
+    ASSERT_FALSE(one.ok());
+    EXPECT_NE(one.message().find("vec3 (array of 2 or 3 numbers"), std::string::npos) << one.message();
+
+    auto keys = loadGraphString(file(R"({"keys": [[1, [2, 2]], [3, [4, 4, 3]]]})"), registry());
+    ASSERT_TRUE(keys.ok()) << keys.message();
+    EXPECT_EQ(keys.graph->findNode("n")->paramSet(2).getVector("v"), (std::vector<double>{3, 3, 2}));
+    auto expr = loadGraphString(file(R"({"expr": ["frame", "2"]})"), registry());
+    ASSERT_TRUE(expr.ok()) << expr.message();
+    EXPECT_EQ(expr.graph->findNode("n")->paramSet(3).getVector("v"), (std::vector<double>{3, 2, 1}));
+    auto oneExpr = loadGraphString(file(R"({"expr": ["frame"]})"), registry());
+    ASSERT_FALSE(oneExpr.ok());
+    EXPECT_NE(oneExpr.message().find("2 to 3 expressions"), std::string::npos) << oneExpr.message();
+
+    ASSERT_TRUE(applyParamOverride(*full.graph, "n.v=[7,8]").ok());
+    EXPECT_EQ(full.graph->findNode("n")->paramSet().getVector("v"), (std::vector<double>{7, 8, 1}));
 }
