@@ -188,6 +188,12 @@ std::vector<Case> cases() {
                          must(g.addNode("noise", "out"));
                          must(g.setParam("out", "octaves", std::int64_t(oct)));
                      }});
+    // The classic basis (Perlin's 1985 noise, PerlinNoise3D's): its gradients come from a table.
+    c.push_back({"noise", "noise", "classic fbm 4 oct", false, [](Graph& g, int) {
+                     must(g.addNode("noise", "out"));
+                     must(g.setParam("out", "basis", std::string("classic")));
+                     must(g.setParam("out", "octaves", std::int64_t(4)));
+                 }});
     for (const char* mode : {"turbulence", "seed_remap"})
         c.push_back({"noise", "noise", std::string(mode) + " 4 oct", false, [mode](Graph& g, int) {
                          must(g.addNode("noise", "out"));

@@ -379,26 +379,30 @@ GPU_TEST(StressGrid, PorterDuffOnTheIssueGridIsFiniteAndMatchesTheReference) {
 // ---------------------------------------------------------------------------------------------
 // Noise at lattice offsets 0, 10³, 10⁶ and −10⁶. Existing: NoiseNode.FarFromTheOriginIsAsExactAsAtTheOrigin
 // (fbm, raw range, seed 0, β 2 and 1.9, offsets in x/y/z). Here the other modes, a shuffled
-// permutation, wrap (periodic lattice) and the z slice param at the same offsets: the error vs
-// the fp64 reference at an offset stays within the node's tolerance and within 3× the error at
-// the origin (+1e-6): no precision collapse.
+// permutation, wrap (periodic lattice), the classic basis and the z slice param at the same
+// offsets: the error vs the fp64 reference at an offset stays within the node's tolerance and
+// within 3× the error at the origin (+1e-6): no precision collapse.
 
 GPU_TEST(StressNoise, EveryModeFarFromTheOriginIsAsExactAsAtTheOrigin) {
     struct Case {
         std::string mode;
         bool wrap;
+        std::string basis = "improved";
     };
-    const std::vector<Case> cases = {{"turbulence", false}, {"seed_remap", false}, {"fbm", true}, {"turbulence", true}};
+    const std::vector<Case> cases = {{"turbulence", false}, {"seed_remap", false},     {"fbm", true},
+                                     {"turbulence", true},  {"fbm", false, "classic"}, {"seed_remap", true, "classic"}};
     for (const auto& c : cases) {
         double errOrigin = -1;
         for (double base : {0.0, 1e3, 1e6, -1e6}) {
-            const std::string what = c.mode + (c.wrap ? " wrap" : "") + " offset " + std::to_string(base);
+            const std::string what =
+                c.basis + " " + c.mode + (c.wrap ? " wrap" : "") + " offset " + std::to_string(base);
             SCOPED_TRACE(what);
             std::printf("[noise] %s\n", what.c_str());
             Graph g(registry());
             g.settings().size = {48, 48};
             must(g.addNode("noise", "n"));
             must(g.setParam("n", "mode", c.mode));
+            must(g.setParam("n", "basis", c.basis));
             must(g.setParam("n", "wrap", c.wrap));
             must(g.setParam("n", "seed", std::int64_t(7)));
             must(g.setParam("n", "octaves", std::int64_t(5)));
