@@ -126,3 +126,43 @@ GPU_TEST(Resize, TheSameSizeWithAnInterpolatingFilterFolds) {
         EXPECT_EQ(ev.executionCounts().count("n"), blurs ? 1u : 0u) << filter;
     }
 }
+
+// OpenImageIO's box is closed: an output centre exactly between two input centres (2 -> 3 puts
+// output pixel 1 at u = 1) averages both, as `oiiotool --resize:filter=box` does.
+GPU_TEST(Resize, ABoxTieAveragesTheTwoNeighbours) {
+    Graph g =
+        resizeGraph({2, 1}, {{"width", std::int64_t(3)}, {"height", std::int64_t(1)}, {"filter", std::string("box")}});
+    Evaluator ev(test::testBackend(), test::unfused());
+    must(ev.evaluate(g, {PortRef::parse("n"), PortRef::parse("p")}));
+    const ImageF out = *ev.read(PortRef::parse("n")), in = *ev.read(PortRef::parse("p"));
+    for (int k = 0; k < 4; ++k) {
+        EXPECT_EQ(out.at(0, 0)[k], in.at(0, 0)[k]);
+        EXPECT_FLOAT_EQ(out.at(1, 0)[k], 0.5f * (in.at(0, 0)[k] + in.at(1, 0)[k]));
+        EXPECT_EQ(out.at(2, 0)[k], in.at(1, 0)[k]);
+    }
+}
+
+// edge: clamp (oiiotool's rule) reads the edge pixel for taps beyond it: a flat image stays flat
+// either way, and every filter matches the reference down and up.
+GPU_TEST(Resize, ClampedEdgesMatchTheReference) {
+    for (const char* filter : {"box", "triangle", "gaussian", "catmull-rom", "mitchell", "lanczos3"})
+        for (const auto& [in, out] :
+             std::vector<std::pair<Size, Size>>{{{300, 200}, {97, 61}}, {{60, 40}, {150, 100}}}) {
+            SCOPED_TRACE(std::string(filter) + " -> " + std::to_string(out.width));
+            Graph g = resizeGraph(in, {{"width", std::int64_t(out.width)},
+                                       {"height", std::int64_t(out.height)},
+                                       {"filter", std::string(filter)},
+                                       {"edge", std::string("clamp")}});
+            test::checkAgainstReference(g, "n", "resize");
+        }
+    // At the edge the two rules differ (for a filter wider than a pixel), inside they agree.
+    Graph a = resizeGraph({60, 40}, {{"width", std::int64_t(150)}, {"height", std::int64_t(100)}});
+    Graph b = resizeGraph(
+        {60, 40}, {{"width", std::int64_t(150)}, {"height", std::int64_t(100)}, {"edge", std::string("clamp")}});
+    Evaluator ea(test::testBackend()), eb(test::testBackend());
+    must(ea.evaluate(a, {PortRef::parse("n")}));
+    must(eb.evaluate(b, {PortRef::parse("n")}));
+    const ImageF ra = *ea.read(PortRef::parse("n")), rb = *eb.read(PortRef::parse("n"));
+    EXPECT_NE(ra.at(0, 50)[0], rb.at(0, 50)[0]);
+    for (int k = 0; k < 4; ++k) EXPECT_EQ(ra.at(75, 50)[k], rb.at(75, 50)[k]);
+}

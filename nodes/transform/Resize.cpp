@@ -14,14 +14,15 @@
 // j + 0.5. Its weight is k((j + 0.5 − u) / f) with f = max(1, 1/s): downscaling widens the filter
 // by the factor (it integrates over the output pixel's footprint), upscaling interpolates. Taps
 // beyond the input's edge are left out and the weights of each output pixel normalised to sum to
-// 1 (so edges neither darken nor repeat). An output centre outside the image (fit's border) is
-// transparent.
+// 1 (so edges neither darken nor repeat; `edge: renormalize`), or read the edge pixel (`edge:
+// clamp`, oiiotool's rule). An output centre outside the image (fit's border) is transparent.
 //
-// Filters (support R in filter units): box (R 0.5), triangle (1), gaussian (exp(−2x²) − exp(−4.5),
-// R 1.5: shifted to reach 0 at its support, so no weight jumps there),
-// catmull-rom (the cubic B = 0, C = 1/2, R 2), mitchell (B = C = 1/3, R 2), lanczos3
-// (sinc(x)·sinc(x/3), R 3). The GPU runs it in two passes (horizontal into a W × inH scratch,
-// then vertical); the fp64 reference sums the 2-D product of the weights directly.
+// Filters (support R in filter units), each OpenImageIO's definition at its default width, so
+// that `oiiotool --resize:filter=NAME` is an oracle (bench/resize_oracle.py): box (R 0.5, closed:
+// a tap exactly at ±0.5 counts, so at a tie the two neighbours are averaged), triangle (1),
+// gaussian (exp(−2·(x/1.5)²), R 1.5, cut there), catmull-rom (the cubic B = 0, C = 1/2, R 2),
+// mitchell (B = C = 1/3, R 2), lanczos3 (sinc(x)·sinc(x/3), R 3). The GPU runs it in two passes (horizontal into a W ×
+// inH scratch, then vertical); the fp64 reference sums the 2-D product of the weights directly.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -64,9 +65,11 @@ struct ResizeParams {
     double scale = 1;
     Fit fit = Fit::Distort;
     int filter = 5;
+    bool clampEdge = false;
 
     static ResizeParams of(const ParamSet& p) {
         ResizeParams r;
+        r.clampEdge = p.getString("edge") == "clamp";
         r.width = int(p.getInt("width"));
         r.height = int(p.getInt("height"));
         r.scale = p.getFloat("scale");
@@ -113,9 +116,9 @@ double sinc(double x) {
 }
 double kernel(int filter, double x) {
     switch (filter) {
-        case 0: return x >= -0.5 && x < 0.5 ? 1.0 : 0.0;
+        case 0: return x >= -0.5 && x <= 0.5 ? 1.0 : 0.0;
         case 1: return std::max(0.0, 1 - std::abs(x));
-        case 2: return std::abs(x) < 1.5 ? std::exp(-2 * x * x) - std::exp(-4.5) : 0.0;
+        case 2: return std::abs(x) < 1.5 ? std::exp(-8.0 / 9.0 * x * x) : 0.0;
         case 3: return cubic(x, 0, 0.5);
         case 4: return cubic(x, 1.0 / 3, 1.0 / 3);
         default: return std::abs(x) < 3 ? sinc(x) * sinc(x / 3) : 0.0;
@@ -131,6 +134,7 @@ uniform int u_inLen;   // input pixels on this axis
 uniform int u_outLen;  // output pixels
 uniform int u_num;     // scale = num / den
 uniform int u_den;
+uniform int u_clampEdge;  // 1: taps beyond the edge read the edge pixel; 0: they are left out
 const float PI = 3.14159265358979;
 // Mitchell–Netravali; the outer piece written with its double root at 2, (2 − x)²·(αx + β), so
 // that fp32 does not cancel its terms near the support's end.
@@ -149,9 +153,9 @@ float sinpi(float x) {
 }
 float sinc(float x) { return x == 0.0 ? 1.0 : sinpi(x) / (PI * x); }
 float weight(float x) {
-    if (u_filter == 0) return x >= -0.5 && x < 0.5 ? 1.0 : 0.0;
+    if (u_filter == 0) return x >= -0.5 && x <= 0.5 ? 1.0 : 0.0;
     if (u_filter == 1) return max(0.0, 1.0 - abs(x));
-    if (u_filter == 2) return abs(x) < 1.5 ? exp(-2.0 * x * x) - exp(-4.5) : 0.0;
+    if (u_filter == 2) return abs(x) < 1.5 ? exp(-8.0 / 9.0 * x * x) : 0.0;
     if (u_filter == 3) return cubic(x, 0.0, 0.5);
     if (u_filter == 4) return cubic(x, 1.0 / 3.0, 1.0 / 3.0);
     return abs(x) < 3.0 ? sinc(x) * sinc(x / 3.0) : 0.0;
@@ -167,8 +171,12 @@ void main() {
     bool fills = double(u_outLen) * double(u_den) == double(len) * double(u_num);
     if (u < 0.0 || u >= double(len)) { o_color = vec4(0.0); return; }
     float f = max(1.0, float(u_den) / float(u_num));
-    int lo = max(0, int(ceil(float(u) - 0.5 - u_support * f)) - 1);  // one more either side: the weights decide
-    int hi = min(len - 1, int(floor(float(u) - 0.5 + u_support * f)) + 1);
+    int lo = int(ceil(float(u) - 0.5 - u_support * f)) - 1;  // one more either side: the weights decide
+    int hi = int(floor(float(u) - 0.5 + u_support * f)) + 1;
+    if (u_clampEdge == 0) {
+        lo = max(0, lo);
+        hi = min(len - 1, hi);
+    }
     vec4 sum = vec4(0.0);
     float wsum = 0.0;
     for (int j = lo; j <= hi; ++j) {
@@ -179,10 +187,11 @@ void main() {
             // does. (2j + 1)·out − (2p + 1)·in against ±max(in, out).
             double d = double(2 * j + 1) * double(u_outLen) - double(2 * pi + 1) * double(len);
             double b = double(max(len, u_outLen));
-            w = d >= -b && d < b ? 1.0 : 0.0;
+            w = d >= -b && d <= b ? 1.0 : 0.0;
         }
         if (w == 0.0) continue;
-        ivec2 q = u_axis == 0 ? ivec2(j, p.y) : ivec2(p.x, j);
+        int k = clamp(j, 0, len - 1);
+        ivec2 q = u_axis == 0 ? ivec2(k, p.y) : ivec2(p.x, k);
         sum += texelFetch(u_src, q, 0) * w;
         wsum += w;
     }
@@ -195,23 +204,23 @@ struct Taps {
     std::vector<int> index;
     std::vector<double> weight;
 };
-Taps tapsFor(int filter, int outIndex, const Axis& axis) {
+Taps tapsFor(int filter, int outIndex, const Axis& axis, bool clampEdge) {
     Taps t;
     const double u = axis.position(outIndex);
     const int len = axis.in;
     if (u < 0 || u >= len) return t;
     const double f = std::max(1.0, 1.0 / axis.scale()), r = kSupport[filter] * f;
     double sum = 0;
-    for (int j = std::max(0, int(std::ceil(u - 0.5 - r)) - 1); j <= std::min(len - 1, int(std::floor(u - 0.5 + r)) + 1);
-         ++j) {
+    const int first = int(std::ceil(u - 0.5 - r)) - 1, last = int(std::floor(u - 0.5 + r)) + 1;
+    for (int j = clampEdge ? first : std::max(0, first); j <= (clampEdge ? last : std::min(len - 1, last)); ++j) {
         double w = kernel(filter, (j + 0.5 - u) / f);
         if (filter == 0 && axis.fills()) {  // the box's edges in exact integers (see the shader)
             const std::int64_t d = std::int64_t(2 * j + 1) * axis.out - std::int64_t(2 * outIndex + 1) * len;
             const std::int64_t b = std::max(len, axis.out);
-            w = d >= -b && d < b ? 1.0 : 0.0;
+            w = d >= -b && d <= b ? 1.0 : 0.0;
         }
         if (w == 0) continue;
-        t.index.push_back(j);
+        t.index.push_back(std::clamp(j, 0, len - 1));
         t.weight.push_back(w);
         sum += w;
     }
@@ -226,6 +235,7 @@ void registerResizeNode(NodeRegistry& registry) {
     NodeType t;
     t.name = "resize";
     t.family = "transform";
+    t.version = 2;  // 2: OpenImageIO's gaussian (width 3) and closed box
     t.description =
         "Resample to width x height (one of them: the aspect kept; neither: by scale), distort / fit / fill, "
         "with box, triangle, gaussian, catmull-rom, mitchell or lanczos3 (output: the new size).";
@@ -237,9 +247,11 @@ void registerResizeNode(NodeRegistry& registry) {
                           "with width and height both set: distort = stretch to the box; fit = inside it, centred, "
                           "transparent around; fill = cover it, centred, cropped"),
                 enumParam("filter", "lanczos3", kFilters,
-                          "box, triangle, gaussian (exp(-2x^2), windowed to 0 at 1.5), catmull-rom, mitchell (B = C = "
-                          "1/3), lanczos3; "
-                          "widened by the factor when downscaling")};
+                          "box, triangle, gaussian (exp(-2(x/1.5)^2) within 1.5: OpenImageIO's, width 3), "
+                          "catmull-rom, mitchell (B = C = 1/3), lanczos3; widened by the factor when downscaling"),
+                enumParam("edge", "renormalize", {"renormalize", "clamp"},
+                          "taps beyond the input's edge: renormalize = left out, the others' weights renormalised "
+                          "(edges neither darken nor repeat); clamp = they read the edge pixel (oiiotool's rule)")};
     // Measured (tests/ResizeTest.cpp, pattern noise, 8x down to 4x up and a mixed 2.6x down / 1.31x
     // up, every filter): fp32 max rel 4.1e-7 (weights formed in fp32 at positions formed in double,
     // normalised by their fp32 sum); half 1.9e-3 (the inputs' and the intermediate pass's rounding,
@@ -296,7 +308,8 @@ void registerResizeNode(NodeRegistry& registry) {
                              gpu::Uniform::integer("u_inLen", ax.in),
                              gpu::Uniform::integer("u_outLen", ax.out),
                              gpu::Uniform::integer("u_num", int(ax.num)),
-                             gpu::Uniform::integer("u_den", int(ax.den))};
+                             gpu::Uniform::integer("u_den", int(ax.den)),
+                             gpu::Uniform::integer("u_clampEdge", p.clampEdge ? 1 : 0)};
             pass.target = axis == 0 ? *tmp : c.output();
             GOUACHE_TRY(c.runPass(std::move(pass)));
         }
@@ -308,8 +321,8 @@ void registerResizeNode(NodeRegistry& registry) {
         const ResizeGeometry g = p.geometry(in.size());
         ImageD out(g.out.width, g.out.height);
         std::vector<Taps> cols(std::size_t(g.out.width)), rows(std::size_t(g.out.height));
-        for (int x = 0; x < g.out.width; ++x) cols[std::size_t(x)] = tapsFor(p.filter, x, g.x);
-        for (int y = 0; y < g.out.height; ++y) rows[std::size_t(y)] = tapsFor(p.filter, y, g.y);
+        for (int x = 0; x < g.out.width; ++x) cols[std::size_t(x)] = tapsFor(p.filter, x, g.x, p.clampEdge);
+        for (int y = 0; y < g.out.height; ++y) rows[std::size_t(y)] = tapsFor(p.filter, y, g.y, p.clampEdge);
         for (int y = 0; y < g.out.height; ++y)
             for (int x = 0; x < g.out.width; ++x) {
                 const Taps& tx = cols[std::size_t(x)];
