@@ -1583,8 +1583,9 @@ class Campaign:
         if head.startswith(b"\x89PNG\r\n\x1a\n") and not self.oiiotool:
             return png_decodes(path)
         if self.oiiotool:
-            r = subprocess.run([self.oiiotool, path, "--printstats"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               timeout=60)
+            # --wildcardoff: a name such as out.%99999999d.png is a file, not a frame pattern.
+            r = subprocess.run([self.oiiotool, "--wildcardoff", path, "--printstats"], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL, timeout=60)
             return r.returncode == 0
         return None
 
