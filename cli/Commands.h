@@ -91,7 +91,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
 int cmdValidate(const GraphOptions& go);
 
 // Explains what a render would do, without a GPU.
-int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions, double cacheMb);
+int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions, double cacheMb, bool dot = false);
 
 int cmdNodes(const std::string& only, bool json, bool markdown);
 

@@ -32,6 +32,7 @@
 #include "nodes/Nodes.h"
 #include "nodes/imageio/AsyncIO.h"
 #include "serialization/GraphJson.h"
+#include "serialization/PlanDot.h"
 
 namespace gouache::cli {
 
@@ -146,7 +147,7 @@ Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const Fra
 }
 
 // Explains what a render would do, without a GPU.
-int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions, double cacheMb) {
+int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions, double cacheMb, bool dot) {
     std::optional<Graph> g;
     if (int rc = loadGraph(go, g)) return rc;
     auto frameList = cli::framesFromOptions(frameOptions);
@@ -185,6 +186,12 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
         else if (later->fromCache.count(int(n))) cachedIds.push_back(nodes[n].id);
     }
     auto sizeText = [](Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); };
+    if (dot) {
+        DotOptions d;
+        d.title = std::filesystem::path(go.graphPath).filename().string();
+        std::fputs(planToDot(*g, *plan, d).c_str(), stdout);
+        return 0;
+    }
     if (json) {
         nlohmann::ordered_json j;
         j["graph"] = go.graphPath;

@@ -116,6 +116,10 @@ int run(int argc, char** argv) {
     addGraphOptions(planCmd, planGraph);
     addRoiOption(planCmd, planGraph);
     planCmd->add_flag("--json", planJson, "the same as JSON");
+    bool planDot = false;
+    planCmd->add_flag("--dot", planDot,
+                      "the plan as a Graphviz DOT picture on stdout: types, set params, sizes, links by port, fused "
+                      "units as clusters, skipped nodes greyed with the reason (draw it with dot -Tsvg)");
     cli::FrameOptions planFrames;
     planCmd
         ->add_option("--frames", planFrames.frames,
@@ -168,7 +172,7 @@ int run(int argc, char** argv) {
     try {
         if (*render) return cmdRender(renderGraph, output, gpuOption, cacheMb, stats, quiet, renderSeq, diskArgs);
         if (*validate) return cmdValidate(validateGraph);
-        if (*planCmd) return cmdPlan(planGraph, planJson, planFrames, planCacheMb);
+        if (*planCmd) return cmdPlan(planGraph, planJson, planFrames, planCacheMb, planDot);
         if (*nodes) return cmdNodes(nodeType, nodesJson, nodesMarkdown);
         if (*info) return cmdInfo(infoGpu);
         if (farmArgs.slurm && (*farmArgs.slurm || *farmArgs.opencue || *farmArgs.deadline))

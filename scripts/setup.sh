@@ -15,7 +15,7 @@ packages=(
 
 # --tests: also what only the test suite needs (Slurm and munge for tests/slurm's integration test).
 if [ "${1:-}" = --tests ]; then
-  packages+=(slurmctld slurmd slurm-client munge)
+  packages+=(slurmctld slurmd slurm-client munge graphviz)  # graphviz: the plan --dot test draws its picture
 fi
 
 missing=()

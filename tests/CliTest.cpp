@@ -226,6 +226,47 @@ TEST(Cli, NodeReferenceDocIsUpToDate) {
     EXPECT_EQ(doc.str(), r.out) << "docs/nodes.md is stale: run `build/gouache nodes --markdown > docs/nodes.md`";
 }
 
+// plan --dot: a Graphviz picture of the plan, no GPU needed. Every node with its type and set
+// params, links labelled by port, the fused unit as a cluster, skipped nodes with their reason;
+// ids that need escaping stay valid DOT; Graphviz's dot draws it where it is installed.
+TEST(Cli, PlanDrawsTheGraphAsDot) {
+    const std::string dir = gouache::test::makeTempDir("plan-dot");
+    CliRun r = gouache::test::runShell(std::string(GOUACHE_CLI) + " plan " + GOUACHE_SOURCE_DIR +
+                                       "/graphs/hello-over.json --dot > " + dir + "/p.dot");
+    ASSERT_EQ(r.code, 0) << r.out;
+    std::ifstream f(dir + "/p.dot");
+    std::stringstream text;
+    text << f.rdbuf();
+    const std::string dot = text.str();
+    EXPECT_EQ(dot.rfind("digraph \"hello-over.json\" {", 0), 0u) << dot;
+    for (const char* id : {"\"paper\" [", "\"spot\" [", "\"unused\" [", "\"png\" [", "subgraph cluster_fused_1"})
+        EXPECT_NE(dot.find(id), std::string::npos) << id << "\n" << dot;
+    EXPECT_NE(dot.find("skipped: unreachable"), std::string::npos) << dot;
+    EXPECT_NE(dot.find("skipped: folded to constant"), std::string::npos) << dot;
+    EXPECT_NE(dot.find("[label=\"fg\""), std::string::npos) << "links name their port";
+    EXPECT_NE(dot.find("320x200 float"), std::string::npos) << "sizes and format";
+    // Param text with quotes, backslashes and HTML characters (node ids cannot have them).
+    const std::string odd = writeFile(dir, "odd.json", R"({"format": "gouache-graph", "version": 1,
+        "settings": {"width": 8, "height": 8},
+        "nodes": {"a": {"type": "constant", "params": {"color": [1, 0, 0, 1]}},
+                  "w": {"type": "write", "inputs": {"in": "a"}, "params": {"path": "o \"q\" \\ <b>&.png"}}}})");
+    CliRun o = gouache::test::runShell(std::string(GOUACHE_CLI) + " plan " + odd + " --dot > " + dir + "/odd.dot");
+    ASSERT_EQ(o.code, 0) << o.out;
+    if (gouache::test::runShell("command -v dot").code != 0) {
+        std::printf("[dot] graphviz not installed: the pictures are not drawn\n");
+        return;
+    }
+    for (const char* name : {"p", "odd"}) {
+        CliRun d = gouache::test::runShell("dot -Tsvg " + dir + "/" + name + ".dot -o " + dir + "/" + name + ".svg");
+        EXPECT_EQ(d.code, 0) << name << ": " << d.out;
+        std::ifstream svg(dir + "/" + name + ".svg");
+        std::stringstream s;
+        s << svg.rdbuf();
+        EXPECT_NE(s.str().find("<svg"), std::string::npos) << name;
+        EXPECT_NE(s.str().find(std::string(name) == "p" ? "spot" : "&lt;b&gt;&amp;"), std::string::npos) << name;
+    }
+}
+
 GPU_TEST(Cli, PlanExplainsWithoutAGpu) {
     CliRun r = runCli("plan " + std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json");
     ASSERT_EQ(r.code, 0) << r.out;
