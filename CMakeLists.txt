@@ -68,6 +68,25 @@ endif()
 set(GOUACHE_VERSION_STRING "${PROJECT_VERSION}")
 include(GNUInstallDirs)
 
+# The Python module (python/, pybind11 from Debian's pybind11-dev), on by default where pybind11
+# and Python's headers are found. Debian's own interpreter is preferred (its numpy and pytest are
+# the ones scripts/setup.sh installs), over whatever `python3` is first on PATH.
+option(GOUACHE_PYTHON "Build the gouache Python module (pybind11)" ON)
+if(GOUACHE_PYTHON)
+  if(NOT Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python_EXECUTABLE /usr/bin/python3)
+  endif()
+  set(PYBIND11_FINDPYTHON ON)
+  find_package(pybind11 CONFIG QUIET)
+  if(NOT pybind11_FOUND)
+    message(STATUS "gouache: pybind11 not found: no Python module (apt-get install pybind11-dev python3-dev)")
+    set(GOUACHE_PYTHON OFF)
+  else()
+    # The module is a shared object that links the engine's objects.
+    set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+  endif()
+endif()
+
 # The engine, one CMake target per layer: core <- gpu <- graph <- nodes, serialization. Each layer
 # is an object library that links only the layer(s) below it and compiles against a view of the
 # source tree that holds its own folder and the folders below, made of symbolic links under the
@@ -147,6 +166,18 @@ add_executable(gouache_cli ${GOUACHE_CLI_SOURCES})
 set_target_properties(gouache_cli PROPERTIES OUTPUT_NAME gouache)
 target_link_libraries(gouache_cli PRIVATE gouache CLI11::CLI11)
 target_compile_options(gouache_cli PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+if(GOUACHE_PYTHON)
+  # build/python/gouache*.so: `PYTHONPATH=build/python python3 -c 'import gouache'`; installed into
+  # Python's site-packages of the install prefix.
+  pybind11_add_module(gouache_python python/GouacheModule.cpp)
+  set_target_properties(gouache_python PROPERTIES OUTPUT_NAME gouache LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/python)
+  target_link_libraries(gouache_python PRIVATE gouache)
+  target_compile_options(gouache_python PRIVATE -Wall -Wextra -Wno-unused-parameter)
+  execute_process(COMMAND ${Python_EXECUTABLE} -c "import sysconfig; print(sysconfig.get_path('platlib', vars={'platbase': '', 'base': ''}).lstrip('/'))"
+                  OUTPUT_VARIABLE GOUACHE_PYTHON_SITE OUTPUT_STRIP_TRAILING_WHITESPACE)
+  install(TARGETS gouache_python LIBRARY DESTINATION ${GOUACHE_PYTHON_SITE})
+endif()
 
 # `cmake --install`: the library, its headers, the CLI and a CMake package (cmake/GouacheConfig.cmake.in)
 # so that a project finds it with find_package(Gouache) and links Gouache::gouache.

@@ -14,7 +14,7 @@ void registerBuiltinNodes(NodeRegistry& registry);
 // registerBuiltinNodes().
 void registerConstantNode(NodeRegistry& registry);  // nodes/Constant.cpp
 void registerOverNode(NodeRegistry& registry);      // nodes/blend/Over.cpp
-void registerImageIONodes(NodeRegistry& registry);  // nodes/imageio/: read, write, write_layers
+void registerImageIONodes(NodeRegistry& registry);  // nodes/imageio/: read, write, write_layers, image
 // Host memory a one-frame `write` of an image of `size` stages its readback in (nodes/imageio/Write.cpp:
 // the stored channels, through a ring of rows where the codec streams): what to prefault.
 std::size_t writeStagingBytes(const ParamSet& params, const GraphSettings& settings, const std::string& baseDir,

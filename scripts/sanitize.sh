@@ -16,7 +16,8 @@ generator=()
 command -v ninja >/dev/null 2>&1 && generator=(-G Ninja)
 if [ ! -f build-sanitize/CMakeCache.txt ]; then
   CC=clang CXX=clang++ cmake -S . -B build-sanitize "${generator[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DGOUACHE_SANITIZE=address,undefined -DGOUACHE_FUZZ=ON -DGOUACHE_BUILD_TESTS=ON
+    -DGOUACHE_SANITIZE=address,undefined -DGOUACHE_FUZZ=ON -DGOUACHE_BUILD_TESTS=ON \
+    -DGOUACHE_PYTHON=OFF  # a sanitized module would need libasan preloaded into Python
 fi
 cmake --build build-sanitize --parallel "$(nproc)"
 [ "${1:-}" = --build-only ] && exit 0

@@ -42,4 +42,10 @@ Status saveGraphFile(const Graph& graph, const std::string& path);  // atomic: t
 // otherwise as a plain string. The error names the node and param.
 Status applyParamOverride(Graph& graph, const std::string& assignment);
 
+// Sets param `param` of node `nodeId` from JSON text, as the graph file would give it (numbers,
+// arrays, strings, {"keys": ...} and {"expr": ...} animations): the reader's checks, errors of kind
+// InvalidGraph that start with the param's JSON pointer (/nodes/ID/params/PARAM). The Python
+// module's Graph.set.
+Status setParamFromJsonText(Graph& graph, const std::string& nodeId, const std::string& param, const std::string& text);
+
 }  // namespace gouache

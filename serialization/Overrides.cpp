@@ -27,6 +27,44 @@ namespace gouache {
 
 using namespace json;
 
+Status setParamFromJsonText(Graph& graph, const std::string& nodeId, const std::string& param,
+                            const std::string& text) {
+    const std::string where = "/nodes/" + nodeId + "/params/" + param + ": ";
+    auto invalid = [&](const std::string& message) { return Error(ErrorKind::InvalidGraph, where + message); };
+    const Node* node = graph.findNode(nodeId);
+    if (!node) {
+        std::vector<std::string> ids;
+        for (const Node& n : graph.nodes()) ids.push_back(n.id);
+        return Error(ErrorKind::InvalidGraph, "/nodes/" + nodeId + ": no node '" + nodeId + "'" +
+                                                  (ids.empty() ? std::string() : "; nodes: " + joined(ids)));
+    }
+    const ParamSpec* spec = node->type->findParam(param);
+    if (!spec)
+        return invalid("node '" + nodeId + "' (" + node->type->name + ") has no param '" + param + "'" +
+                       (node->type->params.empty() ? std::string() : "; params: " + paramNames(*node->type)));
+    if (const JsonShapeProblem shape = jsonShapeProblem(text); shape.at != std::string::npos)
+        return invalid("the value is refused: " + shape.what);
+    Json value = Json::parse(text, nullptr, /*allow_exceptions=*/false);
+    if (value.is_discarded()) return invalid("not JSON: " + text.substr(0, 80));
+    if (value.is_object() && spec->type != ParamType::Json) {  // keyframes or an expression, as in the file
+        Problem problem;
+        auto anim = animationFromJson(*spec, value, "", problem);
+        if (!anim) return invalid(problem.line());
+        auto st = graph.setAnimation(nodeId, param, std::move(*anim));
+        if (!st) return Error(ErrorKind::InvalidGraph, st.error().message);
+        return {};
+    }
+    auto v = paramFromJson(*spec, value);
+    if (!v) return invalid(v.error().message);
+    auto st = graph.setParam(nodeId, param, std::move(*v));
+    if (!st) {
+        Error e = st.error();
+        if (e.message.rfind("/nodes/", 0) != 0) e.message = where + e.message;
+        return e;
+    }
+    return {};
+}
+
 Status applyParamOverride(Graph& graph, const std::string& assignment) {
     const std::string prefix = "--set " + assignment + ": ";
     auto usage = [&](const std::string& message) { return Error(ErrorKind::Usage, prefix + message); };

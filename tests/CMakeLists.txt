@@ -56,6 +56,15 @@ add_test(NAME Build.UpwardIncludeFailsToCompile
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layers-check.sh ${CMAKE_CXX_COMPILER} ${PROJECT_BINARY_DIR}
                  ${PROJECT_SOURCE_DIR} "$<JOIN:$<TARGET_PROPERTY:gouache_gpu,INCLUDE_DIRECTORIES>,:>")
 
+# The Python module's pytest suite (tests/python), against the module in build/python.
+if(GOUACHE_PYTHON)
+  add_test(NAME Python.Pytest
+           COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(Python.Pytest PROPERTIES ENVIRONMENT
+                       "PYTHONPATH=${CMAKE_BINARY_DIR}/python;GOUACHE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+                       TIMEOUT 600 LABELS gpu)
+endif()
+
 # The README's speed headlines are what bench/headlines.py makes of the committed result files
 # (bench/results/*.csv): a hand edit, or a new result without --update, fails here.
 find_program(GOUACHE_PYTHON3 python3)

@@ -11,6 +11,6 @@ while IFS= read -r f; do
   if ! out=$(clang-format --style=file "$f" | diff -u "$f" - 2>&1); then
     echo "not formatted: $f (clang-format -i $f)"; echo "$out" | sed -n 3,12p; bad=$((bad + 1))
   fi
-done < <(find core gpu graph nodes serialization cli tests bench fuzz tools examples -name '*.cpp' -o -name '*.h' | sort)
+done < <(find core gpu graph nodes serialization cli python tests bench fuzz tools examples -name '*.cpp' -o -name '*.h' | sort)
 [ "$bad" -eq 0 ] || { echo "FAILED: $bad files differ from .clang-format"; exit 1; }
 echo "ok: every source is formatted"

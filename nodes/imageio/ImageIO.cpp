@@ -40,7 +40,10 @@
 
 namespace gouache {
 
+void registerMemoryImageNode(NodeRegistry& registry);  // nodes/imageio/MemoryImage.cpp: image
+
 void registerImageIONodes(NodeRegistry& registry) {
+    registerMemoryImageNode(registry);
     registry.add(imageio::makeReadType());
     registry.add(imageio::makeWriteType());
     registry.add(imageio::makeWriteLayersType());
