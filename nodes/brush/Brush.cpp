@@ -180,7 +180,9 @@ const char* kLiquefyWarpShader =
     "    vec4 t = texelFetch(u_offset, ivec2(p), 0);\n"
     "    vec2 off = u_scale * (t.xy + t.zw);\n"
     "#if FIELD\n"
-    "    if (all(lessThan(ivec2(p), textureSize(u_field, 0)))) off += texelFetch(u_field, ivec2(p), 0).xy;\n"
+    "    vec2 f = all(lessThan(ivec2(p), textureSize(u_field, 0))) ? texelFetch(u_field, ivec2(p), 0).xy : vec2(0.0);\n"
+    "    if (any(isnan(f)) || any(isinf(f))) f = vec2(0.0);  // a non-finite offset is no offset\n"
+    "    off += f;\n"
     "#endif\n"
     "#if OFFSET_OUT\n"
     "    o_color = vec4(off, 0.0, 1.0);\n"
@@ -280,6 +282,10 @@ double profileAt(const Dab& d, int x, int y) {
 
 // Bilinear with clamp-to-edge, q in pixel coordinates; writes 4 channels.
 void bilinearClamp(const ImageD& img, double qx, double qy, double out[4]) {
+    if (std::isnan(qx) || std::isnan(qy)) {  // no place to sample (and no int to convert it to)
+        for (int k = 0; k < 4; ++k) out[k] = qx + qy;
+        return;
+    }
     const double tx = std::clamp(qx, -1e6, 1e6) - 0.5, ty = std::clamp(qy, -1e6, 1e6) - 0.5;
     const double fx0 = std::floor(tx), fy0 = std::floor(ty);
     const double fx = tx - fx0, fy = ty - fy0;
@@ -554,8 +560,8 @@ void registerCloneBrush(NodeRegistry& registry) {
 }
 
 // liquefy's offset field: F(p) = offset input(p) + scale·painted(p), in pixels (R = x, G = y; the
-// input placed at the top-left, 0 beyond it). out(p) = in(p − F(p)), or, with `output: offset`,
-// the field itself as (F.x, F.y, 0, 1): saved (e.g. to a float EXR) and fed back into another
+// input placed at the top-left, 0 beyond it; a non-finite input offset counts as 0). out(p) = in(p − F(p)), or, with
+// `output: offset`, the field itself as (F.x, F.y, 0, 1): saved (e.g. to a float EXR) and fed back into another
 // liquefy's offset input, with no strokes, it repeats the warp whatever that node's scale.
 constexpr std::size_t kFieldPort = 1;
 
@@ -663,8 +669,11 @@ void registerLiquefy(NodeRegistry& registry) {
                 const double* o = &off[(std::size_t(y) * std::size_t(size.width) + std::size_t(x)) * 2];
                 double fx = scale * o[0], fy = scale * o[1];
                 if (field && x < field->width && y < field->height) {
-                    fx += field->at(x, y)[0];
-                    fy += field->at(x, y)[1];
+                    const double ix = field->at(x, y)[0], iy = field->at(x, y)[1];
+                    if (std::isfinite(ix) && std::isfinite(iy)) {  // a non-finite offset is no offset
+                        fx += ix;
+                        fy += iy;
+                    }
                 }
                 if (writeField) {
                     double* v = out.at(x, y);
