@@ -45,11 +45,6 @@ using filter::Boundary;
 constexpr int kMaxDefocusRadius = 64;
 constexpr int kMaxBlades = 16;
 
-const std::vector<std::string>& channelNames() {
-    static const std::vector<std::string> names{"red", "green", "blue", "alpha"};
-    return names;
-}
-
 struct DefocusParams {
     double focal = 5.0;
     double size = 8.0;
@@ -65,8 +60,7 @@ struct DefocusParams {
         d.focal = p.getFloat("focal_distance");
         d.size = p.getFloat("size");
         d.maxRadius = int(p.getInt("max_radius"));
-        const auto& n = channelNames();
-        d.channel = int(std::find(n.begin(), n.end(), p.getString("depth_channel")) - n.begin());
+        d.channel = filter::channelIndex(p.getString("depth_channel"));
         d.polygon = p.getString("bokeh") == "polygon";
         d.blades = int(p.getInt("blades"));
         d.rotation = p.getFloat("rotation");
@@ -169,7 +163,7 @@ void registerDefocusNode(NodeRegistry& registry) {
                    "circle-of-confusion radius in pixels of a point at infinity: r = size*|1 - focal/z|"),
         intParam("max_radius", 16, 0, kMaxDefocusRadius,
                  "radii are clamped to this; each pixel reads the (2r+1)^2 window around it"),
-        enumParam("depth_channel", "red", channelNames(), "the depth input's channel holding the depth"),
+        enumParam("depth_channel", "red", filter::channelNames(), "the depth input's channel holding the depth"),
         enumParam("bokeh", "disc", {"disc", "polygon"}, "the shape each out-of-focus point spreads into"),
         intParam("blades", 6, 3, kMaxBlades, "polygon bokeh: the number of sides"),
         floatParam("rotation", 0.0, -360.0, 360.0, "polygon bokeh: rotation in degrees (0: a vertex points right)"),
@@ -236,7 +230,7 @@ void registerDefocusNode(NodeRegistry& registry) {
         const ImageD& in = *c.inputs[0];
         const ImageD* depth = c.inputs[1];
         const auto normals = d.normals();
-        const double apothem = std::cos(std::numbers::pi / d.blades);
+        const double apothem = std::cos(std::numbers::pi / d.blades), area = d.areaFactor();
         const int R = d.maxRadius;
         // Depth at an input pixel under the boundary rule (black reads the edge's depth: the
         // rule darkens colour, not depth), 0 beyond the depth image.
@@ -280,7 +274,7 @@ void registerDefocusNode(NodeRegistry& registry) {
                         const double cover = std::clamp(re - norm(dx, -dy) + 0.5, 0.0, 1.0);
                         if (cover == 0.0) continue;
                         const double r = std::max(re, 0.5);
-                        const double w = cover / (d.areaFactor() * r * r);
+                        const double w = cover / (area * r * r);
                         const int sx = filter::mapIndex(x + dx, in.width, d.boundary);
                         const int sy = filter::mapIndex(y + dy, in.height, d.boundary);
                         wsum += w;

@@ -2,7 +2,9 @@
 // window: nodes/filter/Filter.cpp and nodes/filter/Morphology.cpp.
 #pragma once
 
+#include <algorithm>
 #include <string>
+#include <vector>
 
 #include "graph/NodeType.h"
 #include "nodes/filter/Kernels.h"
@@ -16,6 +18,17 @@ inline ParamSpec boundaryParam() {
 }
 
 inline Boundary boundaryOf(const ParamSet& p) { return parseBoundary(p.getString("boundary")); }
+
+// An auxiliary input's channel (vector_blur's vectors, z_defocus's depth): its names, and the
+// index of one of them.
+inline const std::vector<std::string>& channelNames() {
+    static const std::vector<std::string> names{"red", "green", "blue", "alpha"};
+    return names;
+}
+inline int channelIndex(const std::string& name) {
+    const auto& n = channelNames();
+    return int(std::find(n.begin(), n.end(), name) - n.begin());
+}
 
 // Regions (NodeType::inputRegion): what a filter of radii (rx, ry) reads of its input for `r` of
 // its output: `r` grown by the radii. With wrap, an axis on which the growth crosses an edge reads

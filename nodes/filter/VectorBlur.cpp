@@ -40,16 +40,6 @@ using filter::Boundary;
 
 constexpr int kMaxSamples = 256;
 
-const std::vector<std::string>& channelNames() {
-    static const std::vector<std::string> names{"red", "green", "blue", "alpha"};
-    return names;
-}
-
-int channelIndex(const std::string& name) {
-    const auto& n = channelNames();
-    return int(std::find(n.begin(), n.end(), name) - n.begin());
-}
-
 struct VectorBlurParams {
     int samples = 16;
     double shutter = 0.5;
@@ -68,8 +58,8 @@ struct VectorBlurParams {
         v.t0 = at == "start" ? 0.0 : at == "end" ? -v.shutter : -0.5 * v.shutter;
         v.scale = p.getFloat("scale");
         v.maxLength = p.getFloat("max_length");
-        v.xChannel = channelIndex(p.getString("x_channel"));
-        v.yChannel = channelIndex(p.getString("y_channel"));
+        v.xChannel = filter::channelIndex(p.getString("x_channel"));
+        v.yChannel = filter::channelIndex(p.getString("y_channel"));
         v.yUp = p.getBool("y_up");
         v.boundary = filter::boundaryOf(p);
         return v;
@@ -155,8 +145,9 @@ void registerVectorBlurNode(NodeRegistry& registry) {
         floatParam("max_length", 128.0, 0.0, 1024.0,
                    "longest vector in pixels after scale; longer ones are shortened to it (direction kept); "
                    "bounds what each pixel reads"),
-        enumParam("x_channel", "red", channelNames(), "motion's channel holding the vectors' x (pixels, rightwards)"),
-        enumParam("y_channel", "green", channelNames(), "motion's channel holding the vectors' y"),
+        enumParam("x_channel", "red", filter::channelNames(),
+                  "motion's channel holding the vectors' x (pixels, rightwards)"),
+        enumParam("y_channel", "green", filter::channelNames(), "motion's channel holding the vectors' y"),
         boolParam("y_up", true, "the vectors' y points up the image (Nuke, Arnold, RenderMan); off: down the rows"),
         filter::boundaryParam()};
     // Measured (tests/AovFiltersTest.cpp, 512², vectors up to 40 px (60 scaled), 1 … 64 samples,
