@@ -176,7 +176,14 @@ if(GOUACHE_PYTHON)
   target_compile_options(gouache_python PRIVATE -Wall -Wextra -Wno-unused-parameter)
   execute_process(COMMAND ${Python_EXECUTABLE} -c "import sysconfig; print(sysconfig.get_path('platlib', vars={'platbase': '', 'base': ''}).lstrip('/'))"
                   OUTPUT_VARIABLE GOUACHE_PYTHON_SITE OUTPUT_STRIP_TRAILING_WHITESPACE)
-  install(TARGETS gouache_python LIBRARY DESTINATION ${GOUACHE_PYTHON_SITE})
+  # Its bridge to OpenImageIO's Python bindings (ImageBuf in and out), a module of its own so that
+  # `import gouache` does not load OpenImageIO; gouache imports it when handed an ImageBuf.
+  pybind11_add_module(gouache_python_oiio python/OiioInterop.cpp)
+  set_target_properties(gouache_python_oiio PROPERTIES OUTPUT_NAME _gouache_oiio LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/python)
+  target_link_libraries(gouache_python_oiio PRIVATE PkgConfig::OIIO)
+  target_compile_options(gouache_python_oiio PRIVATE -Wall -Wextra -Wno-unused-parameter)
+  add_dependencies(gouache_python gouache_python_oiio)
+  install(TARGETS gouache_python gouache_python_oiio LIBRARY DESTINATION ${GOUACHE_PYTHON_SITE})
 endif()
 
 # `cmake --install`: the library, its headers, the CLI and a CMake package (cmake/GouacheConfig.cmake.in)

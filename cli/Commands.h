@@ -85,8 +85,15 @@ struct DiskCacheArgs {
     double sizeMb = 0;  // 0: no limit
 };
 
+// --report FILE and --dot FILE (cli/Report.h): written after the last frame, from its plan and timings.
+struct RenderReportArgs {
+    std::string report, dot;
+    std::string commandLine;  // as the report shows it
+};
+
 int cmdRender(const GraphOptions& go, const std::string& output, const std::string& gpuOption, double cacheMb,
-              bool stats, bool quiet, const RenderSequenceArgs& seq, DiskCacheArgs diskArgs = {});
+              bool stats, bool quiet, const RenderSequenceArgs& seq, DiskCacheArgs diskArgs = {},
+              const RenderReportArgs& reportArgs = {});
 
 int cmdValidate(const GraphOptions& go);
 

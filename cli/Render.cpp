@@ -19,6 +19,7 @@
 #include "cli/Batch.h"
 #include "cli/Commands.h"
 #include "cli/Farm.h"
+#include "cli/Report.h"
 #include "cli/Sequence.h"
 #include "cli/Validators.h"
 #include "core/AtomicFile.h"
@@ -32,6 +33,7 @@
 #include "nodes/Nodes.h"
 #include "nodes/imageio/AsyncIO.h"
 #include "serialization/GraphJson.h"
+#include "serialization/PlanDot.h"
 
 namespace gouache::cli {
 
@@ -47,7 +49,8 @@ bool softwareRasteriserLikely(const gpu::EglOptions& o) {
 }
 
 int cmdRender(const GraphOptions& go, const std::string& output, const std::string& gpuOption, double cacheMb,
-              bool stats, bool quiet, const RenderSequenceArgs& seq, DiskCacheArgs diskArgs) {
+              bool stats, bool quiet, const RenderSequenceArgs& seq, DiskCacheArgs diskArgs,
+              const RenderReportArgs& reportArgs) {
     std::optional<Graph> g;
     if (int rc = loadGraph(go, g)) return rc;
     if (!output.empty())
@@ -68,12 +71,15 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     // No --cache-size: off for one frame, kSequenceCacheMiB for a range (static branches once).
     cacheMb = cli::cacheBudgetMiB(cacheMb, frames.size());
     eo.cacheBytes = std::size_t(cacheMb * 1024 * 1024);
-    eo.gpuTiming = stats;
+    eo.gpuTiming = stats || !reportArgs.report.empty() || !reportArgs.dot.empty();
     eo.fuse = true;                              // runs of pixel-wise nodes as one generated pass each (graph/Fusion.h)
     eo.foldConstants = true;                     // pixel-wise nodes of constants: evaluated at plan time
     eo.cacheTimeDependent = frames.size() == 1;  // a range never asks for an earlier frame's values
     eo.memoryLimit = memoryLimitOf(go);
     eo.memoryLimitSource = "--memory-limit " + go.memoryLimit;
+    // The report's thumbnails read every value back: 8-bit files are decoded to the working
+    // format as a render without the report does for its outputs.
+    if (!reportArgs.report.empty()) eo.keepBytes = false;
     // Plan first: a bad graph is reported without starting the GPU. It is the plan the evaluator
     // will make for the first frame (fused, in place), so its peak sizes the prefault below.
     PlanOptions firstPlan;
@@ -157,7 +163,16 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
         disk = std::move(*d);
         eo.diskCache = disk.get();
     }
+    std::optional<ReportRecorder> recorder;
+    Evaluator* evaluator = nullptr;  // the recorder's hook runs inside evaluate(), after ev exists
+    if (!reportArgs.report.empty()) {
+        recorder.emplace(**backend);
+        eo.afterStep = [&](const PlanStep& step, const std::vector<gpu::TextureRef>& outs) {
+            recorder->afterStep(*g, *evaluator->lastPlan(), step, outs);
+        };
+    }
     Evaluator ev(**backend, eo);
+    evaluator = &ev;
     ev.setRegionOfInterest(roi);
     cli::SequenceOptions so;
     so.frames = frames;
@@ -195,6 +210,30 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
                         sum.skipped, gpu::formatName(g->settings().format), seconds,
                         sum.rendered ? seconds / sum.rendered : 0.0);
         if (disk) std::printf("disk cache: %d hit(s), %d stored (%s)\n", diskHits, diskStores, disk->dir().c_str());
+    }
+    if (!reportArgs.dot.empty()) {
+        DotOptions d;
+        d.title = std::filesystem::path(go.graphPath).filename().string();
+        d.gpuMs = gpuMsPerNode(ev.lastStats().timings);
+        if (Status w = writeTextFile(reportArgs.dot, planToDot(*g, p, d)); !w.ok()) return report("--dot: ", w.error());
+        if (!quiet) std::printf("wrote %s\n", reportArgs.dot.c_str());
+    }
+    if (recorder) {
+        ReportRun run;
+        run.graphPath = go.graphPath;
+        run.commandLine = reportArgs.commandLine;
+        run.gpu = (*backend)->describe();
+        run.frames = frames.size() == 1
+                         ? std::to_string(frames.frames.front())
+                         : std::to_string(frames.frames.front()) + "-" + std::to_string(frames.frames.back()) + " (" +
+                               std::to_string(frames.size()) + " frames)";
+        run.seconds = seconds;
+        run.peakTextures = ev.lastStats().peakLiveTextures;
+        run.peakBytes = ev.lastStats().peakLiveBytes;
+        run.timings = ev.lastStats().timings;
+        if (Status w = writeReport(reportArgs.report, *g, p, *recorder, run); !w.ok())
+            return report("--report: ", w.error());
+        if (!quiet) std::printf("wrote %s\n", reportArgs.report.c_str());
     }
     if (stats) {
         for (const auto& s : p.skipped)

@@ -19,6 +19,7 @@
 #include "cli/Batch.h"
 #include "cli/Commands.h"
 #include "cli/Farm.h"
+#include "cli/Report.h"
 #include "cli/Sequence.h"
 #include "cli/Validators.h"
 #include "core/AtomicFile.h"
@@ -106,6 +107,16 @@ int run(int argc, char** argv) {
     render->add_flag("--no-io-threads", renderSeq.noAsyncIO, "read and write files on the GPU thread (for benchmarks)");
     render->add_flag("--stats", stats, "print skipped nodes, GPU time per pass and peak texture memory");
     render->add_flag("-q,--quiet", quiet, "print nothing on success");
+    RenderReportArgs reportArgs;
+    render
+        ->add_option("--report", reportArgs.report,
+                     "write one self-contained HTML page: the graph's picture, a thumbnail of every value, GPU time "
+                     "and memory per node, what was skipped and why, tolerances, the command line")
+        ->check(cli::NonEmpty);
+    render
+        ->add_option("--dot", reportArgs.dot,
+                     "write the plan as Graphviz DOT with the GPU time of each node (plan --dot)")
+        ->check(cli::NonEmpty);
     render->footer(kExitCodes);
 
     auto* validate = app.add_subcommand("validate", "check a graph (schema, links, cycles, sizes) without rendering");
@@ -170,7 +181,10 @@ int run(int argc, char** argv) {
         return exitCodeFor(ErrorKind::Usage);
     }
     try {
-        if (*render) return cmdRender(renderGraph, output, gpuOption, cacheMb, stats, quiet, renderSeq, diskArgs);
+        if (*render) {
+            reportArgs.commandLine = shellCommandLine(argc, argv);
+            return cmdRender(renderGraph, output, gpuOption, cacheMb, stats, quiet, renderSeq, diskArgs, reportArgs);
+        }
         if (*validate) return cmdValidate(validateGraph);
         if (*planCmd) return cmdPlan(planGraph, planJson, planFrames, planCacheMb, planDot);
         if (*nodes) return cmdNodes(nodeType, nodesJson, nodesMarkdown);

@@ -283,6 +283,10 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error);
 ImageCodec& exrCodec();
 // PNG through libpng (core/PngFile.cpp): every PNG, read and written.
 ImageCodec& pngCodec();
+// An 8-bit RGBA PNG in memory (sRGB chunk, zlib level 6), for pages that embed images
+// (`render --report`); false with `error` when libpng fails.
+bool encodePngRgba8(int width, int height, const unsigned char* rgba, std::vector<unsigned char>& png,
+                    std::string& error);
 // JPEG through libjpeg (core/JpegFile.cpp): grey and RGB files; CMYK/YCCK go to the module.
 ImageCodec& jpegCodec();
 // TIFF through libtiff for the layouts pipelines use (core/TiffFile.cpp), the module for the rest.

@@ -376,7 +376,45 @@ public:
     bool takesBytes(const ImagePart& part) const override { return storesBytes(part); }
 };
 
+void onPngAppend(png_structp png, png_bytep data, png_size_t n) {
+    auto* out = static_cast<std::vector<unsigned char>*>(png_get_io_ptr(png));
+    out->insert(out->end(), data, data + n);
+}
+void onPngAppendFlush(png_structp) {}
+
+// encodePngRgba8's libpng calls under one setjmp (no destructors between it and them).
+bool runPngEncode(png_structp png, png_infop info, int width, int height, const unsigned char* rgba,
+                  std::vector<unsigned char>* out) {
+    if (setjmp(png_jmpbuf(png))) return false;
+    png_set_write_fn(png, out, onPngAppend, onPngAppendFlush);
+    png_set_compression_level(png, 6);
+    png_set_IHDR(png, info, png_uint_32(width), png_uint_32(height), 8, PNG_COLOR_TYPE_RGB_ALPHA, PNG_INTERLACE_NONE,
+                 PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+    png_set_sRGB_gAMA_and_cHRM(png, info, PNG_sRGB_INTENT_PERCEPTUAL);
+    png_write_info(png, info);
+    for (int y = 0; y < height; ++y)
+        png_write_row(png, const_cast<png_bytep>(rgba + std::size_t(y) * std::size_t(width) * 4));
+    png_write_end(png, info);
+    return true;
+}
+
 }  // namespace
+
+bool encodePngRgba8(int width, int height, const unsigned char* rgba, std::vector<unsigned char>& png,
+                    std::string& error) {
+    png.clear();
+    if (width <= 0 || height <= 0) {
+        error = "an empty image";
+        return false;
+    }
+    PngMessages messages;
+    png_structp w = png_create_write_struct(PNG_LIBPNG_VER_STRING, &messages, onPngError, onPngWarning);
+    png_infop info = w ? png_create_info_struct(w) : nullptr;
+    const bool ok = info && runPngEncode(w, info, width, height, rgba, &png);
+    png_destroy_write_struct(&w, info ? &info : nullptr);
+    if (!ok) error = messages.error.empty() ? "libpng could not start" : messages.error;
+    return ok;
+}
 
 ImageCodec& pngCodec() {
     static PngCodec codec;

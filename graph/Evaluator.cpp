@@ -243,6 +243,7 @@ Status Evaluator::runStep(const Graph& graph, const PlanStep& step, Run& run) {
         Status st = unit ? runUnit(graph, step, *unit, *outs, run) : runNode(graph, step, *outs, run);
         if (!st.ok()) return stepError(node, st.error());
         storeOnDisk(graph, step, run);
+        if (options_.afterStep) options_.afterStep(step, *outs);
     }
     releaseAfter(step, run);
     return {};

@@ -97,6 +97,10 @@ struct EvaluatorOptions {
     // beyond it, or beyond the device, is refused before any pass (checkPlanFits, exit 3).
     std::size_t memoryLimit = 0;
     std::string memoryLimitSource = "the memory limit";  // how messages name it ("--memory-limit")
+    // Called after each step whose passes ran (a fused unit: once, at its last step), with the
+    // step's output textures (invalid for a port nobody reads) before any is released or
+    // overwritten: `render --report` takes its thumbnails here. Not called for cache hits.
+    std::function<void(const PlanStep&, const std::vector<gpu::TextureRef>&)> afterStep;
 };
 
 // The in-place rule an evaluator with these options plans with (PlanOptions::inPlace), for code

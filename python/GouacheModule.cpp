@@ -1,14 +1,18 @@
 // The `gouache` Python module (pybind11): graphs loaded, built and saved from Python with the
-// validation and messages of the C++ API, evaluated on the GPU with the GIL released, values read
-// back as numpy arrays (H, W, 4) float32, row 0 on top; the node schema and the plan as Python
-// objects. Errors raise gouache.Error, whose message starts with the JSON pointer or node id and
-// whose `kind` is the error's kind ("invalid graph", "input", ...).
+// validation and messages of the C++ API, evaluated on the GPU with the GIL released (one frame,
+// or a range with a progress callback), values read back as numpy arrays (H, W, 4) float32, row 0
+// on top, or as OpenImageIO ImageBufs (python/OiioInterop.cpp); numpy arrays and ImageBufs in
+// through `image` nodes; the node schema and the plan as Python objects. Errors raise
+// gouache.Error, whose message starts with the JSON pointer or node id and whose `kind` is the
+// error's kind ("invalid graph", "input", ...).
 //
 //   import gouache
 //   g = gouache.load("graphs/noise.json")
 //   r = gouache.Renderer()
 //   r.evaluate(g, ["blur"])
 //   pixels = r.read("blur")          # numpy float32, shape (height, width, 4)
+//   r.render(g, range(1, 11), progress=lambda frame, done, total: print(done, "/", total))
+//   print(gouache.plan(g).steps)
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -26,6 +30,7 @@
 #include "nodes/Nodes.h"
 #include "nodes/imageio/MemoryImage.h"
 #include "serialization/GraphJson.h"
+#include "serialization/PlanDot.h"
 
 namespace py = pybind11;
 using namespace gouache;
@@ -65,6 +70,28 @@ py::object toPython(const ParamValue& v) {
 }
 
 PortRef portOf(const std::string& ref) { return PortRef::parse(ref); }
+
+constexpr py::ssize_t kMaxSide = 65536;
+
+// An OpenImageIO.ImageBuf (Debian's python3-openimageio), told by its type's name so that
+// importing gouache never loads OpenImageIO.
+bool isImageBuf(const py::handle& o) {
+    const py::handle t = py::type::handle_of(o);
+    return py::str(t.attr("__name__")).cast<std::string>() == "ImageBuf" &&
+           py::str(t.attr("__module__")).cast<std::string>() == "OpenImageIO";
+}
+
+// The companion module python/OiioInterop.cpp: it links OpenImageIO, which is loaded already
+// wherever there is an ImageBuf to pass.
+py::module_ oiioInterop(const std::string& where) {
+    try {
+        return py::module_::import("_gouache_oiio");
+    } catch (py::error_already_set& e) {
+        raise(Error(ErrorKind::Usage,
+                    where + ": OpenImageIO interop: " + std::string(py::str(e.value())) +
+                        " (the module _gouache_oiio is built beside gouache where OpenImageIO is found)"));
+    }
+}
 
 // A graph of the built-in node types.
 class PyGraph {
@@ -106,15 +133,25 @@ public:
     void disconnect(const std::string& id, const std::string& port) { check(graph_->disconnect(id, port)); }
     void addOutput(const std::string& ref) { graph_->addOutput(portOf(ref)); }
     // Pixels for an `image` node (added when it does not exist): a numpy array (H, W, 4)
-    // premultiplied RGBA or (H, W, 3) opaque RGB, row 0 on top, converted to float32; stored by
-    // content, so equal pixels are one cache entry.
-    std::string setImage(const std::string& id, const py::array& pixels) {
+    // premultiplied RGBA or (H, W, 3) opaque RGB, row 0 on top, converted to float32, or an
+    // OpenImageIO ImageBuf (imageBufPixels); stored by content, so equal pixels are one cache entry.
+    std::string setImage(const std::string& id, const py::object& pixels) {
+        const std::string where = "/nodes/" + id;
+        ImageF img = isImageBuf(pixels) ? imageBufPixels(pixels, where) : arrayPixels(pixels, where);
+        const std::string key = memimage::put(std::move(img));
+        if (!graph_->findNode(id)) check(graph_->addNode("image", id));
+        check(graph_->setParam(id, "key", key));
+        return key;
+    }
+    static ImageF arrayPixels(const py::object& pixels, const std::string& where) {
         auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(pixels);
         if (!a || a.ndim() != 3 || (a.shape(2) != 3 && a.shape(2) != 4) || a.shape(0) < 1 || a.shape(1) < 1 ||
-            a.shape(0) > 65536 || a.shape(1) > 65536)
-            raise(Error(ErrorKind::Usage, "/nodes/" + id +
-                                              ": set_image needs an array of shape (height, width, 4) "
-                                              "or (height, width, 3), at most 65536 on a side"));
+            a.shape(0) > kMaxSide || a.shape(1) > kMaxSide) {
+            PyErr_Clear();
+            raise(Error(ErrorKind::Usage,
+                        where + ": set_image needs an array of shape (height, width, 4) "
+                                "or (height, width, 3), at most 65536 on a side, or an OpenImageIO ImageBuf"));
+        }
         const int h = int(a.shape(0)), w = int(a.shape(1)), c = int(a.shape(2));
         ImageF img(w, h, ImageF::NoInit{});
         const float* src = a.data();
@@ -122,10 +159,27 @@ public:
             float* d = &img.pixels[i * 4];
             for (int k = 0; k < 4; ++k) d[k] = k < c ? src[i * std::size_t(c) + std::size_t(k)] : 1.0f;
         }
-        const std::string key = memimage::put(std::move(img));
-        if (!graph_->findNode(id)) check(graph_->addNode("image", id));
-        check(graph_->setParam(id, "key", key));
-        return key;
+        return img;
+    }
+    // An ImageBuf's data window, converted by OpenImageIO straight into the stored image (one
+    // copy, no numpy array between): channels 0-3 as RGBA (premultiplied, as OpenImageIO keeps
+    // them); 3 channels are opaque RGB, 1 is grey, 2 grey and alpha.
+    static ImageF imageBufPixels(const py::object& buf, const std::string& where) {
+        py::module_ interop = oiioInterop(where);
+        const auto size = interop.attr("size")(buf).cast<std::pair<int, int>>();
+        if (size.first < 1 || size.second < 1 || size.first > kMaxSide || size.second > kMaxSide)
+            raise(Error(ErrorKind::Usage, where + ": set_image: the ImageBuf is " + std::to_string(size.first) + "x" +
+                                              std::to_string(size.second) + "; at most 65536 on a side"));
+        ImageF img(size.first, size.second, ImageF::NoInit{});
+        const auto w = py::ssize_t(size.first), h = py::ssize_t(size.second);
+        py::memoryview view = py::memoryview::from_buffer(img.pixels.data(), {h, w, py::ssize_t(4)},
+                                                          {w * 16, py::ssize_t(16), py::ssize_t(4)});
+        try {
+            interop.attr("read_rgba")(buf, view);
+        } catch (py::error_already_set& e) {
+            raise(Error(ErrorKind::Input, where + ": set_image: " + std::string(py::str(e.value()))));
+        }
+        return img;
     }
     void validate() const {
         const std::vector<Problem> problems = graph_->validate();
@@ -151,42 +205,47 @@ private:
     std::shared_ptr<Graph> graph_;
 };
 
-// The plan as Python objects.
-py::dict planOf(const PyGraph& pg, const std::vector<std::string>& outputs) {
+// The plan as Python objects: what `gouache plan` prints.
+struct PyStep {
+    std::string node, type;
+    std::vector<std::pair<int, int>> outputs;  // (width, height) per output port
+    int fusedUnit = -1;                        // index into Plan.fused, -1: not fused
+};
+struct PySkip {
+    std::string node, reason;
+};
+struct PyPlan {
+    std::vector<PyStep> steps;
+    std::vector<PySkip> skipped;
+    std::vector<std::vector<std::string>> fused;  // node ids of each fused unit, in order
+    int peakTextures = 0;
+    std::size_t peakBytes = 0;
+    std::string dot;  // Graphviz DOT (`gouache plan --dot`)
+};
+
+PyPlan planOf(const PyGraph& pg, const std::vector<std::string>& outputs) {
     PlanOptions o;
     o.fuse = o.foldConstants = true;
     for (const auto& r : outputs) o.outputs.push_back(portOf(r));
     auto plan = Plan::build(pg.graph(), o);
     if (!plan.ok()) raise(plan.error());
     const auto& nodes = pg.graph().nodes();
-    py::list steps, skipped, fused;
+    PyPlan out;
     for (const auto& st : plan->steps) {
-        py::dict d;
-        d["node"] = nodes[std::size_t(st.node)].id;
-        d["type"] = nodes[std::size_t(st.node)].type->name;
-        py::list sizes;
-        for (auto k : st.outputs) sizes.append(py::make_tuple(plan->value(k)->size.width, plan->value(k)->size.height));
-        d["outputs"] = sizes;
-        d["fused_unit"] = st.fusedUnit;
-        steps.append(d);
+        PyStep s{nodes[std::size_t(st.node)].id, nodes[std::size_t(st.node)].type->name, {}, st.fusedUnit};
+        for (auto k : st.outputs) s.outputs.emplace_back(plan->value(k)->size.width, plan->value(k)->size.height);
+        out.steps.push_back(std::move(s));
     }
-    for (const auto& sk : plan->skipped) {
-        py::dict d;
-        d["node"] = nodes[std::size_t(sk.node)].id;
-        d["reason"] = skipReasonName(sk.reason);
-        skipped.append(d);
-    }
+    for (const auto& sk : plan->skipped)
+        out.skipped.push_back({nodes[std::size_t(sk.node)].id, skipReasonName(sk.reason)});
     for (const auto& u : plan->fused) {
-        py::list ids;
-        for (int s : u.steps) ids.append(nodes[std::size_t(plan->steps[std::size_t(s)].node)].id);
-        fused.append(ids);
+        std::vector<std::string> ids;
+        for (int s : u.steps) ids.push_back(nodes[std::size_t(plan->steps[std::size_t(s)].node)].id);
+        out.fused.push_back(std::move(ids));
     }
-    py::dict out;
-    out["steps"] = steps;
-    out["skipped"] = skipped;
-    out["fused"] = fused;
-    out["peak_textures"] = plan->peakLiveTextures;
-    out["peak_bytes"] = plan->peakLiveBytes;
+    out.peakTextures = plan->peakLiveTextures;
+    out.peakBytes = plan->peakLiveBytes;
+    out.dot = planToDot(pg.graph(), *plan);
     return out;
 }
 
@@ -234,6 +293,36 @@ public:
         py::array_t<float> a({img->height, img->width, 4});
         std::memcpy(a.mutable_data(), img->pixels.data(), img->pixels.size() * sizeof(float));
         return a;
+    }
+    // Frames in order, each as evaluate(frame=f): write nodes write each frame's files (frame
+    // patterns expanded) and static branches come from the cache after the first. After each
+    // frame, progress(frame, done, total) with the GIL held; a progress that returns False stops
+    // the range, one that raises stops it and the exception propagates. Returns the frames rendered.
+    std::vector<int> render(PyGraph& pg, const std::vector<int>& frames, const std::vector<std::string>& outputs,
+                            const py::object& progress) {
+        std::vector<int> done;
+        for (int f : frames) {
+            evaluate(pg, outputs, f);
+            done.push_back(f);
+            if (progress.is_none()) continue;
+            py::object answer = progress(f, done.size(), frames.size());
+            if (py::isinstance<py::bool_>(answer) && !answer.cast<bool>()) break;
+        }
+        return done;
+    }
+    // read() as an OpenImageIO ImageBuf (4 float channels, RGBA): one copy from the read-back.
+    py::object readImageBuf(const std::string& ref) {
+        py::module_ interop = oiioInterop(ref);
+        Result<ImageF> img = [&] {
+            py::gil_scoped_release release;
+            return evaluator_->read(portOf(ref));
+        }();
+        if (!img.ok()) raise(img.error());
+        const auto w = py::ssize_t(img->width), h = py::ssize_t(img->height);
+        py::memoryview view =
+            py::memoryview::from_buffer(static_cast<const float*>(img->pixels.data()), {h, w, py::ssize_t(4)},
+                                        {w * 16, py::ssize_t(16), py::ssize_t(4)});
+        return interop.attr("imagebuf_from_rgba")(view);
     }
     py::dict stats() const {
         const EvaluationStats& s = evaluator_->lastStats();
@@ -315,7 +404,7 @@ PYBIND11_MODULE(gouache, m) {
         .def("add_output", &PyGraph::addOutput, py::arg("ref"))
         .def("set_image", &PyGraph::setImage, py::arg("node"), py::arg("pixels"),
              "pixels for an image node (made if missing): numpy (H, W, 4) premultiplied RGBA or (H, W, 3), row 0 "
-             "on top; returns its content key")
+             "on top, or an OpenImageIO ImageBuf; returns its content key")
         .def("validate", &PyGraph::validate)
         .def("save", &PyGraph::save, py::arg("path"), "write the graph file (atomically)")
         .def("to_json", &PyGraph::toJson, "the canonical graph file text")
@@ -339,6 +428,28 @@ PYBIND11_MODULE(gouache, m) {
     m.def("load", &PyGraph::load, py::arg("path"), "load a graph file (relative paths resolve against its folder)");
     m.def("loads", &PyGraph::fromJson, py::arg("text"), py::arg("base_dir") = ".", "load a graph from its JSON text");
     m.def("nodes", &nodeSchema, "every node type: name, family, inputs, outputs, params (type, default, range)");
+    py::class_<PyStep>(m, "Step", "one node the plan runs")
+        .def_readonly("node", &PyStep::node)
+        .def_readonly("type", &PyStep::type)
+        .def_readonly("outputs", &PyStep::outputs, "(width, height) of each output port")
+        .def_readonly("fused_unit", &PyStep::fusedUnit, "index into Plan.fused; -1: runs alone")
+        .def("__repr__", [](const PyStep& s) { return "<Step " + s.node + " (" + s.type + ")>"; });
+    py::class_<PySkip>(m, "Skip", "a node the plan does not run, and why")
+        .def_readonly("node", &PySkip::node)
+        .def_readonly("reason", &PySkip::reason)
+        .def("__repr__", [](const PySkip& s) { return "<Skip " + s.node + ": " + s.reason + ">"; });
+    py::class_<PyPlan>(m, "Plan", "what a render would run (gouache.plan)")
+        .def_readonly("steps", &PyPlan::steps, "the nodes that run, in order")
+        .def_readonly("skipped", &PyPlan::skipped, "the nodes that do not, with the reason")
+        .def_readonly("fused", &PyPlan::fused, "node ids of each unit run as one generated pass")
+        .def_readonly("peak_textures", &PyPlan::peakTextures)
+        .def_readonly("peak_bytes", &PyPlan::peakBytes, "texture memory at the plan's peak")
+        .def(
+            "dot", [](const PyPlan& p) { return p.dot; }, "the picture as Graphviz DOT (gouache plan --dot)")
+        .def("__repr__", [](const PyPlan& p) {
+            return "<Plan " + std::to_string(p.steps.size()) + " steps, " + std::to_string(p.skipped.size()) +
+                   " skipped, peak " + std::to_string(p.peakBytes) + " bytes>";
+        });
     m.def("plan", &planOf, py::arg("graph"), py::arg("outputs") = std::vector<std::string>{},
           "what a render would run: steps, skipped (with the reason), fused units, peak_bytes");
 
@@ -348,6 +459,14 @@ PYBIND11_MODULE(gouache, m) {
              py::arg("frame") = std::nullopt, "evaluate the outputs (all the graph's when empty); releases the GIL")
         .def("read", &Renderer::read, py::arg("ref"),
              "a link's value from the last evaluation: numpy float32 (height, width, 4), row 0 on top")
+        .def("render", &Renderer::render, py::arg("graph"), py::arg("frames"),
+             py::arg("outputs") = std::vector<std::string>{}, py::arg("progress") = py::none(),
+             "evaluate each frame in order; progress(frame, done, total) after each (False stops); returns the "
+             "frames rendered")
+        .def("read_imagebuf", &Renderer::readImageBuf, py::arg("ref"),
+             "a link's value from the last evaluation as an OpenImageIO ImageBuf (float RGBA)")
+        .def_property_readonly(
+            "gpu", [](const Renderer&) { return backend().describe(); }, "the EGL platform, renderer and GL version")
         .def("stats", &Renderer::stats)
         .def("execution_counts", &Renderer::executionCounts, "node id -> times it ran in this renderer");
 }

@@ -16,7 +16,8 @@ packages=(
 # --tests: also what only the test suite needs (Slurm and munge for tests/slurm's integration test).
 if [ "${1:-}" = --tests ]; then
   packages+=(slurmctld slurmd slurm-client munge graphviz)  # graphviz: the plan --dot test draws its picture
-  packages+=(pybind11-dev python3-dev python3-numpy python3-pytest)  # the Python module and its pytest suite
+  packages+=(pybind11-dev python3-dev python3-numpy python3-pytest python3-openimageio)  # the Python module and its pytest suite
+  packages+=(chromium)  # the render --report test loads the page in a headless browser
 fi
 
 missing=()

@@ -126,7 +126,8 @@ std::string planToDot(const Graph& graph, const Plan& plan, const DotOptions& op
             }
             if (auto it = options.gpuMs.find(n.id); it != options.gpuMs.end()) {
                 char ms[48];
-                std::snprintf(ms, sizeof ms, "%.3f ms GPU", it->second);
+                const bool unitPass = st.fusedUnit >= 0;  // the unit's one pass is labelled by its last node
+                std::snprintf(ms, sizeof ms, unitPass ? "%.3f ms GPU (fused pass)" : "%.3f ms GPU", it->second);
                 label += "<br/><font point-size=\"9\"><b>" + std::string(ms) + "</b></font>";
                 fill = costColour(maxMs > 0 ? it->second / maxMs : 0);
             }

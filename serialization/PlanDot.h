@@ -14,8 +14,8 @@ namespace gouache {
 
 struct DotOptions {
     std::string title;  // the graph's name, shown in the picture's label
-    // GPU milliseconds per node id (a render's timings): shown on the node, which is coloured by
-    // its share of the most expensive one. Empty: no costs.
+    // GPU milliseconds per node id (a render's timings; a fused unit's pass under its last node):
+    // shown on the node, which is coloured by its share of the most expensive one. Empty: no costs.
     std::map<std::string, double> gpuMs;
 };
 

@@ -65,6 +65,18 @@ if(GOUACHE_PYTHON)
                        TIMEOUT 600 LABELS gpu)
 endif()
 
+# `render --report` in a headless browser (tests/report): Debian's chromium, and Debian's python3
+# for pytest and OpenImageIO's bindings (scripts/setup.sh --tests installs them).
+find_program(GOUACHE_SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT GOUACHE_SYSTEM_PYTHON3)
+  find_program(GOUACHE_SYSTEM_PYTHON3 python3)
+endif()
+add_test(NAME Report.Browser
+         COMMAND ${GOUACHE_SYSTEM_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/report)
+set_tests_properties(Report.Browser PROPERTIES ENVIRONMENT
+                     "GOUACHE_CLI=$<TARGET_FILE:gouache_cli>;GOUACHE_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+                     TIMEOUT 600 LABELS gpu)
+
 # The README's speed headlines are what bench/headlines.py makes of the committed result files
 # (bench/results/*.csv): a hand edit, or a new result without --update, fails here.
 find_program(GOUACHE_PYTHON3 python3)

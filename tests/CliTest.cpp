@@ -267,6 +267,63 @@ TEST(Cli, PlanDrawsTheGraphAsDot) {
     }
 }
 
+namespace {
+std::string fileText(const std::string& path) {
+    std::ifstream f(path, std::ios::binary);
+    std::stringstream text;
+    text << f.rdbuf();
+    return text.str();
+}
+}  // namespace
+
+GPU_TEST(Cli, RenderWritesAReportAndTheCostedPicture) {
+    const std::string dir = gouache::test::makeTempDir("report");
+    const std::string g = writeFile(dir, "r.json", R"({"format": "gouache-graph", "version": 1,
+        "settings": {"width": 96, "height": 64},
+        "nodes": {"grain": {"type": "noise", "params": {"scale": [6, 4]}},
+                  "soft": {"type": "blur", "inputs": {"in": "grain"}, "params": {"sigma": 2}},
+                  "tint": {"type": "constant", "params": {"color": [0.5, 0.1, 0.0, 0.5]}},
+                  "comp": {"type": "over", "inputs": {"fg": "tint", "bg": "soft"}},
+                  "unused": {"type": "gamma", "inputs": {"in": "grain"}},
+                  "out": {"type": "write", "inputs": {"in": "comp"}, "params": {"path": "r<b>&.png"}}},
+        "outputs": ["out"]})");
+    CliRun r = runCli("render " + g + " --report " + dir + "/r.html --dot " + dir + "/r.dot");
+    ASSERT_EQ(r.code, 0) << r.out;
+    const std::string page = fileText(dir + "/r.html");
+    EXPECT_EQ(page.rfind("<!DOCTYPE html>", 0), 0u);
+    for (const char* id : {"grain", "soft", "tint", "comp", "unused", "out"})
+        EXPECT_NE(page.find("data-node=\"" + std::string(id) + "\""), std::string::npos) << id << ": a card per node";
+    // Thumbnails of the values computed (noise, blur, the fused over) as embedded PNGs.
+    std::size_t thumbs = 0;
+    for (std::size_t at = 0; (at = page.find("src=\"data:image/png;base64,iVBORw0KGgo", at)) != std::string::npos; ++at)
+        ++thumbs;
+    EXPECT_GE(thumbs, 3u) << page;
+    EXPECT_NE(page.find("skipped: unreachable from the requested outputs"), std::string::npos) << "unused";
+    EXPECT_NE(page.find("r&lt;b&gt;&amp;.png"), std::string::npos) << "param text is escaped";
+    EXPECT_EQ(page.find("r<b>"), std::string::npos) << "param text is escaped";
+    EXPECT_NE(page.find("ms GPU"), std::string::npos);
+    EXPECT_NE(page.find("id=\"tolerances\""), std::string::npos);
+    EXPECT_NE(page.find(" --report " + dir + "/r.html"), std::string::npos) << "the command line";
+    // Self-contained: nothing fetched from anywhere.
+    for (const char* fetch : {"src=\"http", "href=\"http", "<link", "@import", "url(http"})
+        EXPECT_EQ(page.find(fetch), std::string::npos) << fetch;
+    const std::string dot = fileText(dir + "/r.dot");
+    EXPECT_EQ(dot.rfind("digraph \"r.json\" {", 0), 0u) << dot;
+    EXPECT_NE(dot.find("ms GPU"), std::string::npos) << "render --dot has the costs" << dot;
+    // No Graphviz on PATH: the page says so and still lists every node.
+    CliRun bare = gouache::test::runShell("PATH=/nonexistent " + std::string(GOUACHE_CLI) + " render " + g +
+                                          " -q --report " + dir + "/bare.html");
+    ASSERT_EQ(bare.code, 0) << bare.out;
+    const std::string barePage = fileText(dir + "/bare.html");
+    EXPECT_NE(barePage.find("no picture: Graphviz&#39;s dot was not found"), std::string::npos);
+    EXPECT_NE(barePage.find("data-node=\"soft\""), std::string::npos);
+    // A report that cannot be written fails the render with the write code, and leaves nothing.
+    CliRun bad = runCli("render " + g + " -q --report " + dir + "/no/such/dir/r.html");
+    EXPECT_EQ(bad.code, 6) << bad.out;
+    EXPECT_NE(bad.out.find("--report: "), std::string::npos) << bad.out;
+    EXPECT_FALSE(std::filesystem::exists(dir + "/no"));
+}
+
 GPU_TEST(Cli, PlanExplainsWithoutAGpu) {
     CliRun r = runCli("plan " + std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json");
     ASSERT_EQ(r.code, 0) << r.out;

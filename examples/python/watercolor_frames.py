@@ -50,16 +50,22 @@ g.set("png", "path", os.path.join(out, "watercolor.####.png"))
 g.add_output("png")
 
 r = gouache.Renderer()
-for frame in range(1, 5):
-    r.evaluate(g, frame=frame)
+print("gpu:", r.gpu)
+
+
+def progress(frame, done, total):
     s = r.stats()
-    print(f"frame {frame}: ran {', '.join(s['executed'])} ({s['passes']} passes, {s['cache_hits']} cache hits)")
+    print(f"frame {frame} ({done}/{total}): ran {', '.join(s['executed'])} "
+          f"({s['passes']} passes, {s['cache_hits']} cache hits)")
+
+
+r.render(g, range(1, 5), progress=progress)
 
 plan = gouache.plan(g)
 print("plan:")
-for step in plan["steps"]:
-    print(f"  {step['node']:8} {step['type']:12} {step['outputs']}")
-for skip in plan["skipped"]:
-    print(f"  skip {skip['node']}: {skip['reason']}")
-print(f"  peak {plan['peak_textures']} textures, {plan['peak_bytes'] / 2**20:.2f} MiB")
-print("wrote", ", ".join(sorted(f for f in os.listdir(out) if f.endswith(".png"))), "in", out)
+for step in plan.steps:
+    print(f"  {step.node:8} {step.type:12} {step.outputs}")
+for skip in plan.skipped:
+    print(f"  skip {skip.node}: {skip.reason}")
+print(f"  peak {plan.peak_textures} textures, {plan.peak_bytes / 2**20:.2f} MiB")
+print("wrote", ", ".join(sorted(f for f in os.listdir(out) if f.endswith(".png"))), "in", os.path.relpath(out))

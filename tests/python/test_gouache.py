@@ -131,10 +131,46 @@ def test_the_plan_as_python_objects():
     g.add_node("blur", "unused")
     g.connect("bg", "unused", "in")
     p = gouache.plan(g)
-    assert [s["node"] for s in p["steps"]][-1] == "comp"
-    assert {"node": "unused", "reason": "unreachable from the requested outputs"} in p["skipped"]
-    assert {"node": "bg", "reason": "folded to constant"} in p["skipped"]
-    assert p["peak_bytes"] == 64 * 48 * 16 * p["peak_textures"]
+    assert isinstance(p, gouache.Plan) and all(isinstance(s, gouache.Step) for s in p.steps)
+    assert p.steps[-1].node == "comp" and p.steps[-1].type == "over" and p.steps[-1].outputs == [(64, 48)]
+    skipped = {(s.node, s.reason) for s in p.skipped}
+    assert ("unused", "unreachable from the requested outputs") in skipped
+    assert ("bg", "folded to constant") in skipped
+    assert p.peak_bytes == 64 * 48 * 16 * p.peak_textures
+    assert "comp" in repr(p.steps[-1]) and "steps" in repr(p)
+    dot = p.dot()
+    assert dot.startswith("digraph") and '"comp"' in dot and "folded to constant" in dot
+
+
+def test_a_frame_range_renders_with_progress_and_writes_each_frame(tmp_path):
+    r = renderer()
+    g = gouache.Graph(16, 8)
+    g.add_node("constant", "c")
+    g.set("c", "color", {"expr": ["frame / 10", "0", "0", "1"]})
+    g.add_node("write", "out")
+    g.connect("c", "out", "in")
+    g.set("out", "path", str(tmp_path / "f.####.exr"))
+    g.add_output("out")
+    seen = []
+    assert r.render(g, range(1, 6), progress=lambda f, done, total: seen.append((f, done, total))) == [1, 2, 3, 4, 5]
+    assert seen == [(f, f, 5) for f in range(1, 6)]
+    assert sorted(os.listdir(tmp_path)) == [f"f.000{f}.exr" for f in range(1, 6)]
+    # A progress that answers False stops the range; one that raises stops it and propagates.
+    assert r.render(g, [7, 8, 9], progress=lambda f, done, total: f < 8) == [7, 8]
+    assert not (tmp_path / "f.0009.exr").exists()
+
+    def fail(f, done, total):
+        raise KeyError("stop here")
+
+    with pytest.raises(KeyError, match="stop here"):
+        r.render(g, [10, 11], progress=fail)
+    assert (tmp_path / "f.0010.exr").exists() and not (tmp_path / "f.0011.exr").exists()
+    # Each frame's file holds that frame's value.
+    c = gouache.Graph(16, 8)
+    c.add_node("read", "back")
+    c.set("back", "path", str(tmp_path / "f.0004.exr"))
+    r.evaluate(c, ["back"])
+    assert r.read("back")[0, 0, 0] == pytest.approx(0.4, abs=1e-3)
 
 
 def test_ten_frames_with_a_static_branch_run_it_once():
@@ -148,8 +184,7 @@ def test_ten_frames_with_a_static_branch_run_it_once():
     g.add_node("over", "comp")
     g.connect("tint", "comp", "fg")
     g.connect("soft", "comp", "bg")
-    for frame in range(1, 11):
-        r.evaluate(g, ["comp"], frame=frame)
+    assert r.render(g, range(1, 11), ["comp"]) == list(range(1, 11))
     counts = r.execution_counts()
     assert counts["soft"] == 1 and counts["plate"] == 1
     assert counts["comp"] == 10
@@ -189,8 +224,8 @@ def test_the_example_script_renders_four_frames(tmp_path):
     p = subprocess.run([sys.executable, script, str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     assert sorted(os.listdir(tmp_path)) == [f"watercolor.000{i}.png" for i in range(1, 5)]
-    assert "frame 2: ran perlin, brush, paint, png (" in p.stdout, "the static branch comes from the cache"
-    assert "peak" in p.stdout
+    assert "frame 2 (2/4): ran perlin, brush, paint, png (" in p.stdout, "the static branch comes from the cache"
+    assert "peak" in p.stdout and p.stdout.startswith("gpu: EGL ")
 
 
 def test_numpy_images_go_in_and_come_back_exactly():
@@ -221,3 +256,38 @@ def test_numpy_images_go_in_and_come_back_exactly():
     text = g.to_json().replace(key, "0000000000000000-53x37")
     with pytest.raises(gouache.Error, match="/nodes/src/params/key: no image"):
         gouache.plan(gouache.loads(text), ["src"])
+
+
+def test_openimageio_imagebufs_go_in_and_come_back():
+    import OpenImageIO as oiio  # python3-openimageio (scripts/setup.sh --tests)
+    r = renderer()
+    rng = np.random.default_rng(11)
+    rgba = rng.random((24, 40, 4), dtype=np.float32)
+    buf = oiio.ImageBuf(oiio.ImageSpec(40, 24, 4, "float"))
+    buf.set_pixels(buf.roi, rgba)
+    g = gouache.Graph(40, 24)
+    key = g.set_image("src", buf)
+    assert key == gouache.Graph(40, 24).set_image("same", rgba), "the same pixels are the same content key"
+    r.evaluate(g, ["src"])
+    out = r.read_imagebuf("src")
+    assert isinstance(out, oiio.ImageBuf)
+    assert (out.spec().width, out.spec().height, out.spec().nchannels) == (40, 24, 4)
+    assert out.spec().format == oiio.FLOAT and out.spec().alpha_channel == 3
+    np.testing.assert_array_equal(out.get_pixels(oiio.FLOAT), rgba)
+    # OpenImageIO converts other types and channel counts: uint8 RGB is opaque, one channel is grey.
+    rgb8 = oiio.ImageBuf(oiio.ImageSpec(5, 3, 3, "uint8"))
+    rgb8.set_pixels(rgb8.roi, np.arange(45, dtype=np.uint8).reshape(3, 5, 3))
+    small = gouache.Graph(5, 3)
+    small.set_image("c", rgb8)
+    r.evaluate(small, ["c"])
+    got = r.read("c")
+    np.testing.assert_allclose(got[..., :3], np.arange(45).reshape(3, 5, 3) / 255.0, atol=1e-7)
+    assert (got[..., 3] == 1).all()
+    grey = oiio.ImageBuf(oiio.ImageSpec(5, 3, 1, "half"))
+    grey.set_pixels(grey.roi, np.full((3, 5, 1), 0.25, dtype=np.float16))
+    small.set_image("c", grey)
+    r.evaluate(small, ["c"])
+    np.testing.assert_array_equal(r.read("c")[2, 4], [0.25, 0.25, 0.25, 1.0])
+    # A file's ImageBuf is read lazily; a missing file is an error naming the node.
+    with pytest.raises(gouache.Error, match="/nodes/c: set_image"):
+        small.set_image("c", oiio.ImageBuf("/nonexistent/plate.exr"))
