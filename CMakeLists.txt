@@ -174,7 +174,9 @@ if(GOUACHE_PYTHON)
   set_target_properties(gouache_python PROPERTIES OUTPUT_NAME gouache LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/python)
   target_link_libraries(gouache_python PRIVATE gouache)
   target_compile_options(gouache_python PRIVATE -Wall -Wextra -Wno-unused-parameter)
-  execute_process(COMMAND ${Python_EXECUTABLE} -c "import sysconfig; print(sysconfig.get_path('platlib', vars={'platbase': '', 'base': ''}).lstrip('/'))"
+  # lib/python3.X/dist-packages on Debian (whose default scheme, posix_local, puts a "local/" in
+  # front for /usr/local: dropped, so that the prefix is the prefix), site-packages elsewhere.
+  execute_process(COMMAND ${Python_EXECUTABLE} -c "import sysconfig, re; print(re.sub(r'^local/', '', sysconfig.get_path('platlib', vars={'platbase': '', 'base': ''}).lstrip('/')))"
                   OUTPUT_VARIABLE GOUACHE_PYTHON_SITE OUTPUT_STRIP_TRAILING_WHITESPACE)
   # Its bridge to OpenImageIO's Python bindings (ImageBuf in and out), a module of its own so that
   # `import gouache` does not load OpenImageIO; gouache imports it when handed an ImageBuf.

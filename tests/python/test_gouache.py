@@ -291,3 +291,25 @@ def test_openimageio_imagebufs_go_in_and_come_back():
     # A file's ImageBuf is read lazily; a missing file is an error naming the node.
     with pytest.raises(gouache.Error, match="/nodes/c: set_image"):
         small.set_image("c", oiio.ImageBuf("/nonexistent/plate.exr"))
+
+
+def test_cmake_install_puts_an_importable_module_in_the_prefix(tmp_path):
+    import subprocess
+    import sys
+    build = os.environ.get("GOUACHE_BUILD_DIR")
+    if not build:
+        pytest.skip("GOUACHE_BUILD_DIR is not set (ctest sets it)")
+    renderer()  # skips without a GPU
+    cmake = os.environ.get("GOUACHE_CMAKE", "cmake")
+    p = subprocess.run([cmake, "--install", build, "--prefix", str(tmp_path)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+    site = tmp_path / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}"
+    site = next(d for d in (site / "dist-packages", site / "site-packages") if d.is_dir())
+    assert sorted(f.name.split(".")[0] for f in site.iterdir()) == ["_gouache_oiio", "gouache"]
+    code = ("import gouache, OpenImageIO as oiio; g = gouache.Graph(4, 4); g.set_image('i', oiio.ImageBuf("
+            "oiio.ImageSpec(4, 4, 4, 'float'))); r = gouache.Renderer(); r.evaluate(g, ['i']); "
+            "print(gouache.__file__, r.read_imagebuf('i').spec().width)")
+    env = dict(os.environ, PYTHONPATH=str(site))
+    q = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert q.returncode == 0, q.stderr
+    assert q.stdout.startswith(str(site)) and q.stdout.split()[-1] == "4"
