@@ -7,6 +7,7 @@
 #include <sstream>
 #include <sys/wait.h>
 
+#include "cli/RangePlan.h"
 #include "cli/Sequence.h"
 #include "cli/Validators.h"
 #include "core/FramePattern.h"
@@ -52,6 +53,7 @@ std::vector<std::string> renderCommand(const FarmArgs& a) {
         cmd.insert(cmd.end(), {"--allow-read", fs::absolute(d).lexically_normal().string()});
     for (const auto& d : a.allowWrite)
         cmd.insert(cmd.end(), {"--allow-write", fs::absolute(d).lexically_normal().string()});
+    if (!a.memoryLimit.empty()) cmd.insert(cmd.end(), {"--memory-limit", a.memoryLimit});
     cmd.insert(cmd.end(), {"--skip-existing", "--progress", "json"});
     return cmd;
 }
@@ -79,9 +81,11 @@ std::string joinDoubleQuoted(const std::vector<std::string>& words) {
 
 // Renders nothing: the graph loads and checks with the same overrides the tasks use, and a
 // several-frame render has a frame pattern in each write path.
-int checkGraph(const FarmArgs& a, const FarmLoader& load, const FrameList& frames) {
+int checkGraph(const FarmArgs& a, const FarmLoader& load, const FrameList& frames,
+               std::optional<Graph>* loaded = nullptr) {
     std::optional<Graph> g;
     if (int rc = load(a, g)) return rc;
+    if (loaded) *loaded = g;
     if (Status st = checkOutputPatterns(*g, frames, !a.output.empty()); !st.ok())
         return reportError(a.graph + ": ", st.error());
     // The sandbox, on every path param at the first frame, without opening anything (inputs may
@@ -100,8 +104,63 @@ int checkGraph(const FarmArgs& a, const FarmLoader& load, const FrameList& frame
     return 0;
 }
 
+std::string mib(std::size_t bytes) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.0f MiB", double(bytes) / double(1 << 20));
+    return buf;
+}
+
+// What each array task asks for: the GPU and CPUs by the platform, memory from the plans of its
+// chunk's frames (the largest over the chunks) unless --mem gives it.
+SlurmResources slurmResources(const FarmArgs& a, const Graph& g, const std::vector<std::vector<int>>& chunks) {
+    SlurmResources r;
+    const bool device = a.gpu.rfind("device", 0) == 0;
+    r.softwareRasteriser = !device;
+    r.cpusPerTask = a.cpusPerTask > 0 ? a.cpusPerTask : device ? 2 : 4;
+    r.gres = a.gres == "none" ? "" : !a.gres.empty() ? a.gres : device ? "gpu:1" : "";
+    if (!a.mem.empty()) {
+        r.memBytes = parseByteSize(a.mem).value_or(0);
+        r.memWhy = "given (--mem " + a.mem + ")";
+        return r;
+    }
+    const std::size_t limit = a.memoryLimit.empty() ? 0 : parseByteSize(a.memoryLimit).value_or(0);
+    HostMemory worst;
+    std::size_t worstChunk = 0, planned = 0;
+    std::string unplanned;  // the first chunk that could not be planned (an input not there yet)
+    for (std::size_t c = 0; c < chunks.size(); ++c) {
+        const FrameList frames{chunks[c]};
+        const std::size_t budget = std::size_t(cacheBudgetMiB(-1, frames.size()) * 1024 * 1024);
+        auto m = estimateHostMemory(g, frames, r.softwareRasteriser, budget, limit);
+        if (!m.ok()) {
+            if (unplanned.empty()) unplanned = "task " + std::to_string(c) + ": " + m.error().message;
+            continue;
+        }
+        ++planned;
+        if (m->total() > worst.total()) worst = *m, worstChunk = c;
+    }
+    if (!planned) {
+        std::fprintf(stderr, "gouache: farm slurm: no #SBATCH --mem line: %s (give --mem)\n",
+                     printable(unplanned).c_str());
+        return r;
+    }
+    if (!unplanned.empty())
+        std::fprintf(stderr, "gouache: farm slurm: --mem sized from the %zu of %zu task(s) that could be planned; %s\n",
+                     planned, chunks.size(), printable(unplanned).c_str());
+    r.memBytes = slurmMemWithMargin(worst.total());
+    r.memWhy = "the plan's estimate for task " + std::to_string(worstChunk) + ", " + mib(worst.total()) + " = " +
+               mib(worst.baseline) + " baseline + " + mib(worst.textures) +
+               (r.softwareRasteriser ? " textures and result cache (llvmpipe: host memory)"
+                                     : " textures (GPU memory on the device platform)") +
+               " + " + mib(worst.writes) + " write staging + " + mib(worst.reads) +
+               " read staging; x1.2, rounded up to 64 MiB" +
+               (unplanned.empty() ? std::string()
+                                  : "; " + std::to_string(chunks.size() - planned) +
+                                        " task(s) could not be planned (an input missing) and ask for the same");
+    return r;
+}
+
 std::string slurmScript(const FarmArgs& a, const FrameList& frames, const std::vector<std::vector<int>>& chunks,
-                        const std::string& logDir) {
+                        const std::string& logDir, const SlurmResources& res) {
     std::ostringstream s;
     const std::vector<std::string> cmd = renderCommand(a);
     s << "#!/bin/bash\n"
@@ -116,8 +175,20 @@ std::string slurmScript(const FarmArgs& a, const FrameList& frames, const std::v
       << "#SBATCH --ntasks=1\n";
     if (!a.partition.empty()) s << "#SBATCH --partition=" << a.partition << "\n";
     if (!a.time.empty()) s << "#SBATCH --time=" << a.time << "\n";
-    s << "set -u\n"
-      << "CHUNKS=(\n";
+    s << "#SBATCH --cpus-per-task=" << res.cpusPerTask << "\n";
+    if (res.memBytes) {
+        s << "# --mem: " << res.memWhy << "\n";
+        s << "#SBATCH --mem=" << (res.memBytes >> 20) << "M\n";
+    }
+    if (!res.gres.empty()) s << "#SBATCH --gres=" << res.gres << "\n";
+    if (!a.account.empty()) s << "#SBATCH --account=" << a.account << "\n";
+    if (!a.qos.empty()) s << "#SBATCH --qos=" << a.qos << "\n";
+    if (!a.dependency.empty()) s << "#SBATCH --dependency=" << a.dependency << "\n";
+    for (const auto& line : a.sbatchLines) s << "#SBATCH " << line << "\n";
+    s << "set -u\n";
+    // llvmpipe starts a thread per core of the machine; the task has the CPUs it asked for.
+    if (res.softwareRasteriser) s << "export LP_NUM_THREADS=${SLURM_CPUS_PER_TASK:-" << res.cpusPerTask << "}\n";
+    s << "CHUNKS=(\n";
     for (std::size_t i = 0; i < chunks.size(); ++i)
         s << "  " << shellQuote(nukeFrames(chunks[i])) << "  # " << i << "\n";
     s << ")\n"
@@ -156,7 +227,8 @@ int cmdSlurm(const FarmArgs& a, const FarmLoader& load) {
     if (a.frames.empty()) return reportError("", Error(ErrorKind::Usage, "farm slurm: --frames is required"));
     auto frames = parseFrameRanges(a.frames);
     if (!frames.ok()) return reportError("--frames: ", frames.error());
-    if (int rc = checkGraph(a, load, *frames)) return rc;
+    std::optional<Graph> graph;
+    if (int rc = checkGraph(a, load, *frames, &graph)) return rc;
     const auto chunks = chunkFrames(*frames, a.chunk);
 
     std::error_code ec;
@@ -181,10 +253,35 @@ int cmdSlurm(const FarmArgs& a, const FarmLoader& load) {
         return reportError(
             "", Error(ErrorKind::Usage, "--time is Slurm's [D-]HH:MM:SS or minutes (digits, ':' and '-'), found " +
                                             ("'" + printable(a.time) + "'")));
+    struct Word {
+        const char* option;
+        const std::string& value;
+        const char* extra;
+        const char* what;
+    };
+    for (const Word& w : {Word{"--account", a.account, "_-.", "letters, digits, '_', '-' and '.'"},
+                          Word{"--qos", a.qos, "_-.", "letters, digits, '_', '-' and '.'"},
+                          Word{"--dependency", a.dependency, ":,?_+-", "Slurm's type:jobid[:jobid][,...] or singleton"},
+                          Word{"--gres", a.gres, ":,_.-", "Slurm's name[:type]:count[,...]"}})
+        if (!onlyChars(w.value, w.extra))
+            return reportError("", Error(ErrorKind::Usage, std::string(w.option) + " is " + w.what + ", found '" +
+                                                               printable(w.value) + "'"));
+    for (const auto& line : a.sbatchLines)
+        if (line.size() < 2 || line[0] != '-' || printable(line) != line || line.find('\n') != std::string::npos)
+            return reportError("", Error(ErrorKind::Usage,
+                                         "--sbatch takes one sbatch option per use, e.g. "
+                                         "--sbatch=--exclusive; found '" +
+                                             printable(line) + "'"));
+    for (const std::string* size : {&a.mem, &a.memoryLimit})
+        if (!size->empty() && !parseByteSize(*size))
+            return reportError(
+                "", Error(ErrorKind::Usage, std::string(size == &a.mem ? "--mem" : "--memory-limit") +
+                                                " is a size such as 8G or 512MiB, found '" + printable(*size) + "'"));
+    const SlurmResources resources = slurmResources(a, *graph, chunks);
     // sbatch does not create the folder of --output; a task would fail without a log.
     fs::create_directories(logDir, ec);
     if (ec) return reportError("", Error(ErrorKind::Write, logDir + ": cannot create the log folder: " + ec.message()));
-    const std::string text = slurmScript(a, *frames, chunks, logDir);
+    const std::string text = slurmScript(a, *frames, chunks, logDir, resources);
 
     std::string scriptPath = a.script;
     if (scriptPath.empty() && a.submit) scriptPath = logDir + "/" + a.jobName + ".sbatch";
@@ -253,6 +350,12 @@ std::string shellQuote(const std::string& t) {
     return q + "'";
 }
 
+std::size_t slurmMemWithMargin(std::size_t estimate) {
+    const std::size_t step = std::size_t(64) << 20;
+    const auto withMargin = std::size_t(double(estimate) * kSlurmMemMargin);
+    return (withMargin + step - 1) / step * step;
+}
+
 std::vector<std::vector<int>> chunkFrames(const FrameList& list, int chunk) {
     std::vector<std::vector<int>> out;
     const std::size_t n = chunk < 1 ? 1 : std::size_t(chunk);
@@ -303,6 +406,26 @@ CLI::App* addFarmCommands(CLI::App& app, FarmArgs& a) {
     a.slurm->add_option("--script", a.script,
                         "where to write the script (default: stdout; with --submit OUTPUT_DIR/NAME.sbatch)");
     a.slurm->add_flag("--submit", a.submit, "submit the script with sbatch and print the job id");
+    a.slurm->add_option("--mem", a.mem,
+                        "memory per task (#SBATCH --mem), e.g. 8G; default: the plan's estimate for the chunk's "
+                        "frames x1.2 (the script says how it was sized)");
+    a.slurm->add_option("--memory-limit", a.memoryLimit,
+                        "texture memory limit of every task (render --memory-limit); bounds the textures in the "
+                        "--mem estimate");
+    a.slurm->add_option("--gres", a.gres,
+                        "generic resources (#SBATCH --gres); default gpu:1 with --gpu device[:N], "
+                        "none otherwise; 'none' for no line");
+    a.slurm
+        ->add_option("--cpus-per-task", a.cpusPerTask,
+                     "CPUs per task (#SBATCH --cpus-per-task; llvmpipe's LP_NUM_THREADS follows it); default 2 "
+                     "with --gpu device, else 4")
+        ->check(CLI::Range(1, 4096));
+    a.slurm->add_option("--account", a.account, "Slurm account (#SBATCH --account)");
+    a.slurm->add_option("--qos", a.qos, "quality of service (#SBATCH --qos)");
+    a.slurm->add_option("--dependency", a.dependency,
+                        "run after other jobs (#SBATCH --dependency), e.g. afterok:1234 for a comp after its renders");
+    a.slurm->add_option("--sbatch", a.sbatchLines,
+                        "an extra #SBATCH line's option, e.g. --sbatch=--exclusive (repeatable)");
     a.opencue = farm->add_subcommand("opencue", "print the OpenCue layer command (#FRAME_START# / #FRAME_END#)");
     addCommon(a.opencue, a);
     a.deadline =

@@ -40,7 +40,25 @@ struct FarmArgs {
     std::vector<std::string> allowRead, allowWrite;  // the sandbox, checked now and passed to every task
     std::string partition, jobName = "gouache", logDir, gouache, script, time;
     bool submit = false;
+    // Slurm resources (cmdSlurm): --mem from the plan unless given; --memory-limit also goes to
+    // every task's render; --gres (default gpu:1 with --gpu device...); --cpus-per-task.
+    std::string mem, memoryLimit, gres, account, qos, dependency;
+    int cpusPerTask = 0;                   // 0: 2 on the EGL device platform, 4 on a software rasteriser
+    std::vector<std::string> sbatchLines;  // extra #SBATCH lines, e.g. "--exclusive"
 };
+
+// What `farm slurm` asks Slurm for, per array task.
+struct SlurmResources {
+    std::size_t memBytes = 0;  // #SBATCH --mem (0: no line)
+    std::string memWhy;        // how it was sized (a comment in the script)
+    std::string gres;          // #SBATCH --gres ("" : none)
+    int cpusPerTask = 1;
+    bool softwareRasteriser = true;  // the tasks render on llvmpipe: LP_NUM_THREADS follows the CPUs
+};
+// The margin --mem adds to the plan's estimate (cli/RangePlan.h estimateHostMemory): ×1.2, then
+// rounded up to a multiple of 64 MiB.
+inline constexpr double kSlurmMemMargin = 1.2;
+std::size_t slurmMemWithMargin(std::size_t estimate);
 
 // Adds `farm` and its subcommands slurm, opencue, deadline to the app; returns `farm`.
 CLI::App* addFarmCommands(CLI::App& app, FarmArgs& args);

@@ -19,6 +19,7 @@
 #include "cli/Batch.h"
 #include "cli/Commands.h"
 #include "cli/Farm.h"
+#include "cli/RangePlan.h"
 #include "cli/Sequence.h"
 #include "cli/Validators.h"
 #include "core/AtomicFile.h"
@@ -66,84 +67,6 @@ std::string stepNote(const Graph& g, const Plan& plan, const PlanStep& st) {
     for (const auto& k : st.inputs) inputs.push_back(k ? std::optional<Size>(plan.value(*k)->size) : std::nullopt);
     SizeContext sc{params, inputs, plan.settings, g.baseDir(), std::nullopt};
     return n.type->describe(sc);
-}
-
-// The result cache as a range render fills it (graph/Evaluator.cpp's ResultCache, with
-// cacheTimeDependent off): a frame takes its cache hits out, and every value it releases that does
-// not change with the frame goes back in, most recent first; a value larger than the budget is
-// refused, and the least recently put ones are evicted to stay within it.
-// The result cache as `render --frames` leaves it from frame to frame: the evaluator's policy
-// (graph/CachePolicy.h) over the values' sizes, and its retire rule (cacheTimeDependent off for a
-// range: only values that do not change with the frame are kept).
-class CacheModel {
-public:
-    explicit CacheModel(std::size_t budget) : policy_(budget) {}
-    bool has(std::uint64_t h) const { return policy_.contains(h); }
-    std::size_t bytes() const { return policy_.bytes(); }
-    // One frame's evaluation of `plan`.
-    void run(const Plan& plan) {
-        std::set<ValueKey> unused;  // optional outputs nobody reads are never allocated
-        for (const auto& st : plan.steps)
-            for (std::size_t o = 0; o < st.outputs.size() && o < st.outputUsed.size(); ++o)
-                if (!st.outputUsed[o]) unused.insert(st.outputs[o]);
-        auto retire = [&](ValueKey k) {
-            const ValueInfo* v = plan.value(k);
-            if (v && !plan.timeDependent[std::size_t(k.node)] && !unused.count(k))
-                policy_.put(v->hash, Held{}, valueBytes(*v, plan.settings.format));
-        };
-        for (const auto& v : plan.values)
-            if (v.fromCache) policy_.take(v.hash);
-        for (const auto& st : plan.steps)
-            for (auto k : st.releaseAfter) retire(k);
-        for (auto k : plan.outputs) retire(k);  // held until the next frame, then retired
-    }
-
-private:
-    struct Held {};  // a size is all the model needs
-    CachePolicy<Held> policy_;
-};
-
-// What frames 2..N of a range do, as `render --frames` runs them: each frame planned with the
-// result cache the frames before it left (CacheModel), so values that do not change with the frame
-// come from the cache once computed, within the budget.
-struct LaterFrames {
-    std::size_t frames = 0;                // the whole list's length
-    std::optional<Plan> second;            // the second frame's plan
-    std::map<int, std::size_t> runs;       // graph node → on how many of frames 2..N it runs
-    std::map<int, std::size_t> fromCache;  // graph node → on how many it is a cache skip
-    std::size_t cachedBytes = 0;           // what the cache holds after the first frame
-    std::size_t budget = 0;
-    int peakLiveTextures = 0;  // the largest over frames 2..N
-    std::size_t peakLiveBytes = 0;
-};
-
-Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const FrameList& frames,
-                                    const PlanOptions& options, std::size_t budget) {
-    LaterFrames later;
-    later.frames = frames.size();
-    later.budget = budget;
-    if (frames.size() < 2) return later;
-    CacheModel cache(budget);
-    cache.run(first);
-    later.cachedBytes = cache.bytes();
-    Graph next = g;
-    for (std::size_t i = 1; i < frames.size(); ++i) {
-        next.settings().frame = frames.frames[i];
-        PlanOptions o = options;
-        o.cacheHas = [&cache](std::uint64_t h) { return cache.has(h); };
-        auto plan = Plan::build(next, o);
-        if (!plan.ok())
-            return Error(plan.error().kind, "frame " + std::to_string(frames.frames[i]) + ": " + plan.error().message);
-        for (const auto& st : plan->steps) ++later.runs[st.node];
-        for (const auto& sk : plan->skipped)
-            if (sk.reason == SkipReason::CacheHit || sk.reason == SkipReason::CoveredByCache)
-                ++later.fromCache[sk.node];
-        later.peakLiveTextures = std::max(later.peakLiveTextures, plan->peakLiveTextures);
-        later.peakLiveBytes = std::max(later.peakLiveBytes, plan->peakLiveBytes);
-        cache.run(*plan);
-        if (i == 1) later.second = std::move(*plan);
-    }
-    return later;
 }
 
 // Explains what a render would do, without a GPU.

@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -234,3 +235,82 @@ TEST_F(Farm, OpenCueAndDeadlineTemplatesUseTheirFrameTokens) {
 }
 
 }  // namespace
+
+// What each array task asks Slurm for: the platform's GPU and CPUs, the account, QoS, dependency
+// and extra lines as given, and memory sized from the plan unless given.
+TEST_F(Farm, SlurmAsksForWhatThePlanNeeds) {
+    std::string text = script("1-10", 4);
+    EXPECT_NE(text.find("#SBATCH --cpus-per-task=4\n"), std::string::npos) << text;
+    EXPECT_NE(text.find("export LP_NUM_THREADS=${SLURM_CPUS_PER_TASK:-4}\n"), std::string::npos)
+        << "llvmpipe's threads";
+    EXPECT_EQ(text.find("--gres"), std::string::npos) << "no GPU asked for without --gpu device";
+    EXPECT_NE(text.find("# --mem: the plan's estimate for task 0, "), std::string::npos) << text;
+    // An 8x8 graph: the baseline and the margin only (128 MiB x1.2 → 192M after rounding up).
+    EXPECT_NE(text.find("#SBATCH --mem=192M\n"), std::string::npos) << text;
+
+    text = script("1-10", 4,
+                  "--gpu device:1 --account vfx_show --qos high --dependency afterok:1234:1235 "
+                  "--sbatch=--exclusive --sbatch=--constraint=a100 --mem 6G");
+    for (const char* line :
+         {"#SBATCH --gres=gpu:1\n", "#SBATCH --cpus-per-task=2\n", "#SBATCH --account=vfx_show\n",
+          "#SBATCH --qos=high\n", "#SBATCH --dependency=afterok:1234:1235\n", "#SBATCH --exclusive\n",
+          "#SBATCH --constraint=a100\n", "#SBATCH --mem=6144M\n", "# --mem: given (--mem 6G)\n"})
+        EXPECT_NE(text.find(line), std::string::npos) << line << text;
+    EXPECT_EQ(text.find("LP_NUM_THREADS"), std::string::npos) << "the device platform does not rasterise on CPUs";
+    text = script("1-10", 4, "--gpu device --gres none --cpus-per-task 8 --memory-limit 2G");
+    EXPECT_EQ(text.find("--gres"), std::string::npos);
+    EXPECT_NE(text.find("#SBATCH --cpus-per-task=8\n"), std::string::npos);
+    task(0);
+    const auto args = taskArgs();
+    EXPECT_NE(std::find(args.begin(), args.end(), "--memory-limit"), args.end()) << "the tasks get the limit";
+
+    // Values that would end the #SBATCH line or the script are refused before anything is written.
+    for (const char* bad : {"--account 'a b'", "--qos 'x;rm'", "--dependency 'afterok:1 2'", "--gres 'gpu:1;x'",
+                            "--sbatch=exclusive", "--sbatch=$'--x\\n--y'", "--mem lots", "--memory-limit 0"}) {
+        ShRun r =
+            sh(cli("farm slurm " + graph + " --frames 1-4 --script " + (dir / "bad.sbatch").string() + " " + bad));
+        EXPECT_EQ(r.code, 2) << bad << ": " << r.out;
+        EXPECT_FALSE(fs::exists(dir / "bad.sbatch")) << bad;
+    }
+}
+
+// The --mem estimate holds: a 3-frame 1024² render's measured peak RSS is below what the script
+// asks for, and the request is not wildly above it.
+TEST_F(Farm, SlurmMemCoversTheMeasuredPeakOfARender) {
+#if defined(__SANITIZE_ADDRESS__)
+    GTEST_SKIP() << "AddressSanitizer's shadow memory is not what a farm task holds";
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+    GTEST_SKIP() << "AddressSanitizer's shadow memory is not what a farm task holds";
+#endif
+#endif
+    const std::string g = (dir / "big.json").string();
+    std::ofstream(g) << R"({"format": "gouache-graph", "version": 1, "settings": {"width": 1024, "height": 1024},
+      "nodes": {"n": {"type": "noise"}, "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 4}},
+                "m": {"type": "noise", "params": {"z": {"expr": "frame * 0.1"}}},
+                "c": {"type": "over", "inputs": {"fg": "m", "bg": "b"}},
+                "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "big.####.exr"}}},
+      "outputs": ["w"]})";
+    ShRun s = sh(cli("farm slurm " + g + " --frames 1-3 --chunk 3"));
+    ASSERT_EQ(s.code, 0) << s.out;
+    const auto at = s.out.find("#SBATCH --mem=");
+    ASSERT_NE(at, std::string::npos) << s.out;
+    const double askedMiB = std::stod(s.out.substr(at + 14));
+    // The peak RSS of one render process, as the kernel counts it (a fresh parent: RUSAGE_CHILDREN).
+    ShRun r =
+        sh("python3 -c 'import resource, subprocess, sys; "
+           "rc = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode; "
+           "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, rc)' " +
+           cli("render " + g + " --frames 1-3 -q"));
+    ASSERT_EQ(r.code, 0) << r.out;
+    std::istringstream in(r.out);
+    double rssKiB = 0;
+    int rc = -1;
+    in >> rssKiB >> rc;
+    if (rc == 5) GTEST_SKIP() << "no GPU context";
+    ASSERT_EQ(rc, 0) << r.out;
+    const double rssMiB = rssKiB / 1024.0;
+    std::printf("[farm] 1024² x3 frames: peak RSS %.0f MiB, --mem %.0f MiB\n", rssMiB, askedMiB);
+    EXPECT_LT(rssMiB, askedMiB);
+    EXPECT_LT(askedMiB, 4 * rssMiB) << "the estimate is an upper bound, not a guess";
+}

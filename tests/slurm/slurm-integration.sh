@@ -3,7 +3,8 @@
 # localhost with a minimal slurm.conf (no cgroup plugins, no accounting), private ports, sockets
 # and state in a temporary folder. A 10-frame job in chunks of 4 is submitted with one injected
 # failure: frame 6's input file is missing, so array task 1 (frames 5-8) fails with gouache's exit
-# code 4. The input is then restored, only task 1 is resubmitted (sbatch --array=1), and every
+# code 4. slurmctld must record the memory (MinMemoryNode), CPUs and extra #SBATCH line the
+# script asked for (`scontrol show job`). The input is then restored, only task 1 is resubmitted (sbatch --array=1), and every
 # frame must exist, open as an image, and equal a local render of the same frames.
 #
 #   tests/slurm/slurm-integration.sh GOUACHE_BINARY [WORK_DIR]
@@ -100,6 +101,7 @@ say "munged running (pid ${PIDS[0]})"
 # 3. slurm.conf: one node (this host), one partition, no cgroups, no accounting, private ports.
 HOST=$(hostname -s 2>/dev/null || cat /proc/sys/kernel/hostname)
 CPUS=$(nproc)
+MEM_MIB=$(( $(awk '/^MemTotal:/ {print $2}' /proc/meminfo) / 1024 - 256 ))  # what jobs' --mem may ask for
 PORT=$((20000 + RANDOM % 20000))
 export SLURM_CONF=$WORK/etc/slurm.conf
 cat >"$SLURM_CONF" <<CONF
@@ -129,7 +131,7 @@ SlurmctldPidFile=$WORK/run/slurmctld.pid
 SlurmdPidFile=$WORK/run/slurmd.pid
 SlurmctldLogFile=$WORK/log/slurmctld.log
 SlurmdLogFile=$WORK/log/slurmd.log
-NodeName=$HOST NodeAddr=127.0.0.1 CPUs=$CPUS State=UNKNOWN
+NodeName=$HOST NodeAddr=127.0.0.1 CPUs=$CPUS RealMemory=$MEM_MIB State=UNKNOWN
 PartitionName=debug Nodes=$HOST Default=YES MaxTime=INFINITE State=UP
 CONF
 
@@ -164,7 +166,7 @@ mv "$WORK/in/in.0006.exr" "$WORK/in6.exr"   # the injected failure: task 1 (fram
 
 cd "$WORK/jobs"
 submit_out=$("$GOUACHE" farm slurm "$WORK/job.json" --frames 1-10 --chunk 4 --job-name gouache_it \
-    --output-dir "$WORK/jobs" --script "$WORK/jobs/job.sbatch" --submit) || fail "gouache farm slurm --submit: $submit_out"
+    --cpus-per-task 1 --sbatch=--comment=gouache-it --output-dir "$WORK/jobs" --script "$WORK/jobs/job.sbatch" --submit) || fail "gouache farm slurm --submit: $submit_out"
 echo "$submit_out"
 JOB=$(sed -n 's/^submitted job \([0-9][0-9]*\).*/\1/p' <<<"$submit_out")
 [[ -n $JOB ]] || fail "no job id in: $submit_out"
@@ -174,6 +176,14 @@ task_field() {  # task_field JOB TASK FIELD → the value in `scontrol show job`
     scontrol show job -o "$1" 2>/dev/null | grep -E "(^| )ArrayTaskId=$2( |$)" | grep -o "$3=[^ ]*" | head -n 1 | cut -d= -f2
 }
 wait_for "$TIMEOUT" "job $JOB" job_done "$JOB" || { squeue; fail "job $JOB did not finish in ${TIMEOUT}s"; }
+# What the script asked for is what slurmctld recorded for the job.
+MEM=$(sed -n 's/^#SBATCH --mem=\([0-9][0-9]*M\)$/\1/p' "$WORK/jobs/job.sbatch")
+[[ -n $MEM ]] || fail "no #SBATCH --mem line in the script"
+[[ $(task_field "$JOB" 0 MinMemoryNode) == "$MEM" ]] ||
+    fail "slurmctld records MinMemoryNode=$(task_field "$JOB" 0 MinMemoryNode), the script asked for --mem=$MEM"
+[[ $(task_field "$JOB" 0 NumCPUs) == 1 && $(task_field "$JOB" 0 Comment) == gouache-it ]] ||
+    fail "the job's CPUs ($(task_field "$JOB" 0 NumCPUs)) or comment ($(task_field "$JOB" 0 Comment)) are not the script's"
+say "job $JOB: slurmctld records --mem=$MEM as MinMemoryNode, 1 CPU per task, the extra #SBATCH line"
 for t in 0 1 2; do say "job $JOB task $t: $(task_field "$JOB" $t JobState) exit $(task_field "$JOB" $t ExitCode)"; done
 [[ $(task_field "$JOB" 0 JobState) == COMPLETED && $(task_field "$JOB" 2 JobState) == COMPLETED ]] ||
     fail "tasks 0 and 2 should have completed"
