@@ -27,6 +27,8 @@ const char* paramTypeName(ParamType t) {
 namespace {
 
 std::string number(double v) {
+    // Whole numbers below a million as integers: 10, not the shorter 1e+01.
+    if (v == std::floor(v) && std::fabs(v) < 1e6) return std::to_string(static_cast<long long>(v));
     std::ostringstream os;
     os.precision(17);
     os << v;
