@@ -98,7 +98,9 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
 int cmdValidate(const GraphOptions& go);
 
 // Explains what a render would do, without a GPU.
-int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions, double cacheMb, bool dot = false);
+// tile: --tile WxH or auto (sized to --memory-limit); "" : no tiles (graph/Tiling.h).
+int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions, double cacheMb, bool dot = false,
+            const std::string& tile = "");
 
 int cmdNodes(const std::string& only, bool json, bool markdown);
 

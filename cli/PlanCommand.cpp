@@ -30,6 +30,7 @@
 #include "graph/DiskCache.h"
 #include "graph/Evaluator.h"
 #include "graph/Plan.h"
+#include "graph/Tiling.h"
 #include "nodes/Nodes.h"
 #include "nodes/imageio/AsyncIO.h"
 #include "serialization/GraphJson.h"
@@ -70,7 +71,8 @@ std::string stepNote(const Graph& g, const Plan& plan, const PlanStep& st) {
 }
 
 // Explains what a render would do, without a GPU.
-int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions, double cacheMb, bool dot) {
+int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOptions, double cacheMb, bool dot,
+            const std::string& tile) {
     std::optional<Graph> g;
     if (int rc = loadGraph(go, g)) return rc;
     auto frameList = cli::framesFromOptions(frameOptions);
@@ -92,9 +94,34 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     if (int rc = applyRoi(*g, go.roi, go.graphPath, planOptions.roi)) return rc;
     auto plan = Plan::build(*g, planOptions);
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
-    if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
     auto later = planLaterFrames(*g, *plan, frames, planOptions, std::size_t(cacheMb * 1024 * 1024));
     if (!later.ok()) return report(go.graphPath + ": ", later.error());
+    // Tiles: --tile WxH, or --tile auto for the largest that fits --memory-limit.
+    std::optional<Tiling> tiling;
+    if (!tile.empty()) {
+        if (planOptions.roi) return report("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
+        TilingOptions to;
+        if (tile == "auto") {
+            to.memoryLimit = memoryLimitOf(go);
+            if (!to.memoryLimit)
+                return report("", Error(ErrorKind::Usage, "--tile auto sizes tiles to --memory-limit: give it"));
+        } else {
+            int w = 0, h = 0;
+            char x = 0, extra = 0;
+            if (std::sscanf(tile.c_str(), "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X') || w < 1 ||
+                h < 1 || w > 65536 || h > 65536)
+                return report("",
+                              Error(ErrorKind::Usage, "--tile: expected WxH with sides in [1, 65536] or auto, found '" +
+                                                          printable(tile) + "'"));
+            to.tile = {w, h};
+        }
+        auto t = planTiling(*g, planOptions, to);
+        if (!t.ok()) return report(go.graphPath + ": ", t.error());
+        tiling = std::move(*t);
+    }
+    // Untiled, the device must hold the whole plan; tiled, each tile's (planTiling checked).
+    if (!tiling)
+        if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
     const auto& nodes = g->nodes();
     // Over frames 2..N: nodes that run on every one, on some (with the count), and nodes of the
     // first frame that never run again (their values come from the cache).
@@ -175,6 +202,21 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
         }
         j["peak_live_textures"] = plan->peakLiveTextures;
         j["peak_live_bytes"] = plan->peakLiveBytes;
+        j["peak_region_bytes"] = plan->peakRegionBytes;
+        if (tiling) {
+            nlohmann::ordered_json tj{{"frame", {tiling->frame.width, tiling->frame.height}},
+                                      {"tile", {tiling->tile.width, tiling->tile.height}},
+                                      {"columns", tiling->columns},
+                                      {"rows", tiling->rows},
+                                      {"untiled_pixels", tiling->untiledPixels},
+                                      {"tiled_pixels", tiling->tiledPixels},
+                                      {"halo_overhead", tiling->haloOverhead()},
+                                      {"peak_bytes_per_tile", tiling->peakBytesPerTile},
+                                      {"untiled_peak_region_bytes", tiling->untiledPeakBytes}};
+            tj["whole_input_nodes"] = nlohmann::ordered_json::array();
+            for (int n : tiling->wholeInputNodes) tj["whole_input_nodes"].push_back(nodes[std::size_t(n)].id);
+            j["tiling"] = std::move(tj);
+        }
         if (laterCount > 0) {
             j["frames"] = {{"count", frames.size()}, {"first", frames.frames.front()}, {"last", frames.frames.back()}};
             nlohmann::ordered_json runs = nlohmann::ordered_json::object(), from = nlohmann::ordered_json::object();
@@ -244,6 +286,19 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     }
     std::printf("peak: %d live texture(s), %.2f MiB\n", plan->peakLiveTextures,
                 double(plan->peakLiveBytes) / (1024.0 * 1024.0));
+    if (tiling) {
+        std::string whole;
+        for (int n : tiling->wholeInputNodes) whole += (whole.empty() ? "" : ", ") + nodes[std::size_t(n)].id;
+        std::printf("tiles: %dx%d of %s over %s (planned: the evaluator does not run tiles yet)\n", tiling->columns,
+                    tiling->rows, sizeText(tiling->tile).c_str(), sizeText(tiling->frame).c_str());
+        std::printf("  halo overhead %.2f%%: the tiles compute %zu pixels, one untiled pass %zu\n",
+                    100.0 * tiling->haloOverhead(), tiling->tiledPixels, tiling->untiledPixels);
+        std::printf("  peak per tile %.2f MiB with textures sized to their regions (untiled: %.2f MiB)\n",
+                    double(tiling->peakBytesPerTile) / (1024.0 * 1024.0),
+                    double(tiling->untiledPeakBytes) / (1024.0 * 1024.0));
+        std::printf("  nodes that read a frame-sized input whole in a tile: %s\n",
+                    whole.empty() ? "none" : whole.c_str());
+    }
     if (laterCount > 0) {
         auto join = [](const std::vector<std::string>& ids) {
             std::string out;

@@ -128,6 +128,12 @@ int run(int argc, char** argv) {
     addRoiOption(planCmd, planGraph);
     planCmd->add_flag("--json", planJson, "the same as JSON");
     bool planDot = false;
+    std::string planTile;
+    planCmd
+        ->add_option("--tile", planTile,
+                     "plan the output in tiles of WxH (auto: the largest whose peak fits --memory-limit): the grid, "
+                     "halo overhead and peak memory per tile with region-sized textures")
+        ->check(cli::NonEmpty);
     planCmd->add_flag("--dot", planDot,
                       "the plan as a Graphviz DOT picture on stdout: types, set params, sizes, links by port, fused "
                       "units as clusters, skipped nodes greyed with the reason (draw it with dot -Tsvg)");
@@ -186,7 +192,7 @@ int run(int argc, char** argv) {
             return cmdRender(renderGraph, output, gpuOption, cacheMb, stats, quiet, renderSeq, diskArgs, reportArgs);
         }
         if (*validate) return cmdValidate(validateGraph);
-        if (*planCmd) return cmdPlan(planGraph, planJson, planFrames, planCacheMb, planDot);
+        if (*planCmd) return cmdPlan(planGraph, planJson, planFrames, planCacheMb, planDot, planTile);
         if (*nodes) return cmdNodes(nodeType, nodesJson, nodesMarkdown);
         if (*info) return cmdInfo(infoGpu);
         if (farmArgs.slurm && (*farmArgs.slurm || *farmArgs.opencue || *farmArgs.deadline))

@@ -170,6 +170,11 @@ struct Plan {
     std::vector<ValueKey> materializeOutputs;  // folded requested outputs: filled at the end
     int peakLiveTextures = 0;                  // estimate from the lifetimes, node scratch included
     std::size_t peakLiveBytes = 0;
+    // The same peak with every texture covering only its value's region (ValueInfo::region; a
+    // scratch texture of the output's size, the step's region): what an evaluation that sizes
+    // values to their regions holds, which tiles are planned by (graph/Tiling.h). The evaluator
+    // itself still allocates whole-size textures.
+    std::size_t peakRegionBytes = 0;
 
     const ValueInfo* value(ValueKey k) const;
 

@@ -727,13 +727,36 @@ private:
 
     // --- peak estimate: outputs are allocated before a step runs; cache hits are taken at the start.
     void peakEstimate() {
+        auto fullBytes = [&](ValueKey k) { return valueBytes(values_[k], plan_.settings.format); };
+        auto regionBytes = [&](ValueKey k) {
+            const ValueInfo& v = values_[k];
+            const std::size_t full = valueBytes(v, plan_.settings.format);
+            const std::size_t area = std::size_t(v.size.width) * std::size_t(v.size.height);
+            return area ? full / area * v.region.area() : full;
+        };
+        plan_.peakLiveBytes = peakOf(fullBytes, [&](const PlanStep&, const ScratchTexture& sc) {
+            return std::size_t(sc.size.width) * sc.size.height *
+                   gpu::bytesPerPixel(sc.format.value_or(plan_.settings.format));
+        });
+        plan_.peakRegionBytes = peakOf(regionBytes, [&](const PlanStep& step, const ScratchTexture& sc) {
+            const std::size_t full = std::size_t(sc.size.width) * sc.size.height *
+                                     gpu::bytesPerPixel(sc.format.value_or(plan_.settings.format));
+            const bool outputSized = !step.outputs.empty() && values_[step.outputs[0]].size == sc.size;
+            return outputSized ? full / (std::size_t(sc.size.width) * sc.size.height) * step.region.area() : full;
+        });
+    }
+
+    // The live-texture peak over the steps (outputs allocated before a step runs, cache hits taken
+    // at the start), with bytesOf per value and scratchBytesOf per scratch texture; sets
+    // peakLiveTextures on the way.
+    template <class ValueBytes, class ScratchBytes>
+    std::size_t peakOf(ValueBytes bytesOf, ScratchBytes scratchBytesOf) {
         std::set<ValueKey> live;
-        std::size_t liveBytes = 0;
-        auto bytesOf = [&](ValueKey k) { return valueBytes(values_[k], plan_.settings.format); };
+        std::size_t liveBytes = 0, peak = 0;
         for (const auto& [k, v] : values_)
             if (v.fromCache && live.insert(k).second) liveBytes += bytesOf(k);
         plan_.peakLiveTextures = int(live.size());
-        plan_.peakLiveBytes = liveBytes;
+        peak = liveBytes;
         for (const auto& step : plan_.steps) {
             for (auto k : step.materialize)
                 if (live.insert(k).second) liveBytes += bytesOf(k);
@@ -745,11 +768,9 @@ private:
             if (step.inPlaceOf && live.erase(*step.inPlaceOf)) liveBytes -= bytesOf(*step.inPlaceOf);
             // Scratch is acquired while the node runs and returned when it ends.
             std::size_t scratchBytes = 0;
-            for (const auto& sc : step.scratch)
-                scratchBytes += std::size_t(sc.size.width) * sc.size.height *
-                                gpu::bytesPerPixel(sc.format.value_or(plan_.settings.format));
+            for (const auto& sc : step.scratch) scratchBytes += scratchBytesOf(step, sc);
             plan_.peakLiveTextures = std::max(plan_.peakLiveTextures, int(live.size() + step.scratch.size()));
-            plan_.peakLiveBytes = std::max(plan_.peakLiveBytes, liveBytes + scratchBytes);
+            peak = std::max(peak, liveBytes + scratchBytes);
             for (auto k : step.releaseAfter)
                 if (live.erase(k)) liveBytes -= bytesOf(k);
         }
@@ -757,8 +778,9 @@ private:
             if (live.insert(k).second) {
                 liveBytes += bytesOf(k);
                 plan_.peakLiveTextures = std::max(plan_.peakLiveTextures, int(live.size()));
-                plan_.peakLiveBytes = std::max(plan_.peakLiveBytes, liveBytes);
+                peak = std::max(peak, liveBytes);
             }
+        return peak;
     }
 
     // --- skip reasons: why each other node does not run.

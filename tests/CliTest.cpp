@@ -324,6 +324,37 @@ GPU_TEST(Cli, RenderWritesAReportAndTheCostedPicture) {
     EXPECT_FALSE(std::filesystem::exists(dir + "/no"));
 }
 
+TEST(Cli, PlanCutsALargeFrameIntoTilesForAMemoryLimit) {
+    const std::string dir = gouache::test::makeTempDir("plan-tiles");
+    const std::string g = writeFile(dir, "huge.json", R"({"format": "gouache-graph", "version": 1,
+        "settings": {"width": 32768, "height": 32768},
+        "nodes": {"n": {"type": "noise"}, "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 8}},
+                  "g": {"type": "grade", "inputs": {"in": "b"}},
+                  "w": {"type": "write", "inputs": {"in": "g"}, "params": {"path": "huge.exr"}}},
+        "outputs": ["w"]})");
+    // Untiled, the plan is refused as render refuses it; --tile auto plans tiles that fit.
+    CliRun refused = runCli("plan " + g + " --memory-limit 2GiB");
+    EXPECT_EQ(refused.code, 3) << refused.out;
+    CliRun r = runCli("plan " + g + " --memory-limit 2GiB --tile auto");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find(" over 32768x32768 (planned: the evaluator does not run tiles yet)"), std::string::npos)
+        << r.out;
+    EXPECT_NE(r.out.find("  halo overhead "), std::string::npos) << r.out;
+    CliRun j = runCli("plan " + g + " --tile 8192x8192 --json");
+    ASSERT_EQ(j.code, 0) << j.out;
+    auto json = nlohmann::json::parse(j.out);
+    EXPECT_EQ(json["tiling"]["columns"], 4);
+    EXPECT_EQ(json["tiling"]["rows"], 4);
+    EXPECT_GT(json["tiling"]["halo_overhead"].get<double>(), 0.0);
+    EXPECT_LT(json["tiling"]["halo_overhead"].get<double>(), 0.01);
+    EXPECT_LT(json["tiling"]["peak_bytes_per_tile"].get<double>(), json["peak_live_bytes"].get<double>() / 8);
+    EXPECT_EQ(runCli("plan " + g + " --tile 12").code, 2);
+    EXPECT_EQ(runCli("plan " + g + " --tile auto").code, 2) << "auto needs a limit";
+    CliRun tiny = runCli("plan " + g + " --memory-limit 1K --tile auto");
+    EXPECT_EQ(tiny.code, 2) << tiny.out;
+    EXPECT_NE(tiny.out.find("no tile fits"), std::string::npos) << tiny.out;
+}
+
 GPU_TEST(Cli, PlanExplainsWithoutAGpu) {
     CliRun r = runCli("plan " + std::string(GOUACHE_SOURCE_DIR) + "/graphs/hello-over.json");
     ASSERT_EQ(r.code, 0) << r.out;

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "core/FrameRange.h"
+#include "tests/TestSupport.h"
 
 namespace fs = std::filesystem;
 
@@ -276,7 +277,7 @@ TEST_F(Farm, SlurmAsksForWhatThePlanNeeds) {
 
 // The --mem estimate holds: a 3-frame 1024² render's measured peak RSS is below what the script
 // asks for, and the request is not wildly above it.
-TEST_F(Farm, SlurmMemCoversTheMeasuredPeakOfARender) {
+GPU_TEST(FarmMemory, SlurmMemCoversTheMeasuredPeakOfARender) {
 #if defined(__SANITIZE_ADDRESS__)
     GTEST_SKIP() << "AddressSanitizer's shadow memory is not what a farm task holds";
 #elif defined(__has_feature)
@@ -284,7 +285,10 @@ TEST_F(Farm, SlurmMemCoversTheMeasuredPeakOfARender) {
     GTEST_SKIP() << "AddressSanitizer's shadow memory is not what a farm task holds";
 #endif
 #endif
+    const fs::path dir = fs::temp_directory_path() / ("gouache_farm_mem_" + std::to_string(getpid()));
+    fs::create_directories(dir);
     const std::string g = (dir / "big.json").string();
+    auto cli = [](const std::string& args) { return std::string(GOUACHE_CLI) + " " + args; };
     std::ofstream(g) << R"({"format": "gouache-graph", "version": 1, "settings": {"width": 1024, "height": 1024},
       "nodes": {"n": {"type": "noise"}, "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 4}},
                 "m": {"type": "noise", "params": {"z": {"expr": "frame * 0.1"}}},
@@ -307,7 +311,7 @@ TEST_F(Farm, SlurmMemCoversTheMeasuredPeakOfARender) {
     double rssKiB = 0;
     int rc = -1;
     in >> rssKiB >> rc;
-    if (rc == 5) GTEST_SKIP() << "no GPU context";
+    fs::remove_all(dir);
     ASSERT_EQ(rc, 0) << r.out;
     const double rssMiB = rssKiB / 1024.0;
     std::printf("[farm] 1024² x3 frames: peak RSS %.0f MiB, --mem %.0f MiB\n", rssMiB, askedMiB);

@@ -1,0 +1,123 @@
+// See Tiling.h.
+#include "graph/Tiling.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <map>
+#include <set>
+#include <string>
+
+namespace gouache {
+
+namespace {
+
+// The output the tiles cut: the first requested value, or what the first requested sink writes.
+Size outputSize(const Plan& plan) {
+    if (!plan.outputs.empty())
+        if (const ValueInfo* v = plan.value(plan.outputs.front())) return v->size;
+    for (int sink : plan.sinks)
+        for (const auto& st : plan.steps)
+            if (st.node == sink)
+                for (const auto& in : st.inputs)
+                    if (in)
+                        if (const ValueInfo* v = plan.value(*in)) return v->size;
+    return plan.settings.size;
+}
+
+std::size_t computedPixels(const Plan& plan) {
+    std::size_t n = 0;
+    for (const auto& v : plan.values)
+        if (!v.fromCache && !v.constant) n += v.region.area();
+    return n;
+}
+
+std::string mib(std::size_t b) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.1f MiB", double(b) / (1024.0 * 1024.0));
+    return buf;
+}
+
+struct TilePlans {
+    const Graph& graph;
+    const PlanOptions& base;
+    Result<Plan> at(const Rect& r) const {
+        PlanOptions o = base;
+        o.roi = r;
+        return Plan::build(graph, o);
+    }
+};
+
+}  // namespace
+
+Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, const TilingOptions& options) {
+    // A region of interest applies to values, not to sinks: the tiles are of what the requested
+    // sinks write (each tile's rect is written where it sits, as `render --roi` writes its rect).
+    PlanOptions base = requested;
+    base.outputs.clear();
+    for (const PortRef& o : requested.outputs.empty() ? graph.effectiveOutputs() : requested.outputs) {
+        const Node* n = graph.findNode(o.node);
+        if (n && n->type->isSink())
+            for (const auto& [port, src] : n->inputs) base.outputs.push_back(src);
+        else base.outputs.push_back(o);
+    }
+    PlanOptions whole = base;
+    whole.roi.reset();
+    auto untiled = Plan::build(graph, whole);
+    if (!untiled.ok()) return untiled.error();
+    Tiling t;
+    t.frame = outputSize(*untiled);
+    t.untiledPixels = computedPixels(*untiled);
+    t.untiledPeakBytes = untiled->peakRegionBytes;
+    const TilePlans plans{graph, base};
+
+    Size tile = options.tile;
+    if (tile.width <= 0 || tile.height <= 0) {
+        // From the whole frame down, halving the longer side, until the tile at the frame's centre
+        // (a full tile with halo on every side, the costliest kind) fits.
+        tile = t.frame;
+        while (true) {
+            const Rect probe{std::max(0, (t.frame.width - tile.width) / 2),
+                             std::max(0, (t.frame.height - tile.height) / 2), tile.width, tile.height};
+            auto p = plans.at(probe);
+            if (!p.ok()) return p.error();
+            if (!options.memoryLimit || p->peakRegionBytes <= options.memoryLimit) break;
+            if (std::max(tile.width, tile.height) <= 64)
+                return Error(ErrorKind::Usage, "no tile fits " + mib(options.memoryLimit) + ": a " +
+                                                   std::to_string(tile.width) + "x" + std::to_string(tile.height) +
+                                                   " tile needs " + mib(p->peakRegionBytes));
+            if (tile.width >= tile.height) tile.width = (tile.width + 1) / 2;
+            else tile.height = (tile.height + 1) / 2;
+        }
+    }
+    t.tile = {std::min(tile.width, t.frame.width), std::min(tile.height, t.frame.height)};
+    t.columns = (t.frame.width + t.tile.width - 1) / t.tile.width;
+    t.rows = (t.frame.height + t.tile.height - 1) / t.tile.height;
+    std::map<int, int> wholeCount;  // node → tiles in which it reads a frame-sized input whole
+    for (int r = 0; r < t.rows; ++r)
+        for (int c = 0; c < t.columns; ++c) {
+            const Rect rect =
+                Rect::corners(c * t.tile.width, r * t.tile.height, std::min(t.frame.width, (c + 1) * t.tile.width),
+                              std::min(t.frame.height, (r + 1) * t.tile.height));
+            auto p = plans.at(rect);
+            if (!p.ok()) return p.error();
+            PlannedTile pt{rect, computedPixels(*p), p->peakRegionBytes};
+            t.tiledPixels += pt.computedPixels;
+            t.peakBytesPerTile = std::max(t.peakBytesPerTile, pt.peakBytes);
+            t.tiles.push_back(pt);
+            if (rect.area() == std::size_t(t.frame.width) * std::size_t(t.frame.height)) continue;
+            for (const auto& st : p->steps)
+                for (const auto& in : st.inputs) {
+                    const ValueInfo* v = in ? p->value(*in) : nullptr;
+                    if (v && !v->constant && v->size == t.frame &&
+                        v->region.area() == std::size_t(v->size.width) * std::size_t(v->size.height)) {
+                        ++wholeCount[st.node];
+                        break;
+                    }
+                }
+        }
+    if (t.tiles.size() > 1)
+        for (const auto& [node, n] : wholeCount) t.wholeInputNodes.push_back(node);
+    return t;
+}
+
+}  // namespace gouache

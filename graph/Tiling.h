@@ -1,0 +1,53 @@
+// Tiles of a frame: the planner's part of tiled evaluation. The output is cut into a grid of
+// tiles; each tile is planned as a region of interest (PlanOptions::roi), so every node's region
+// is what that tile needs of it (filters widened by their halo, transforms mapped back, brushes
+// culled), and the tile's memory is its plan's peak with textures sized to their regions
+// (Plan::peakRegionBytes). The halo overhead is the pixels the tiles compute beyond what one
+// untiled pass computes. Nodes that need a frame-sized input whole in a tile (whole-input nodes:
+// clone_brush where a dab falls in the tile, pyramids, recursive filters) show up as such: every
+// tile that holds them computes that input whole.
+//
+// `gouache plan --tile WxH` / `--memory-limit` print it. The evaluator does not run tiles yet:
+// its textures are whole-size (Plan::peakLiveBytes), so this is what a tiled evaluation will
+// hold, not what a render holds today.
+#pragma once
+
+#include <cstddef>
+#include <vector>
+
+#include "core/Result.h"
+#include "graph/Graph.h"
+#include "graph/Plan.h"
+
+namespace gouache {
+
+struct TilingOptions {
+    Size tile{0, 0};              // the tile size; 0×0: the largest whose peak fits memoryLimit
+    std::size_t memoryLimit = 0;  // with tile 0×0: bytes a tile's region-sized peak may take
+};
+
+struct PlannedTile {
+    Rect rect;                       // in the output's pixels
+    std::size_t computedPixels = 0;  // Σ over the values the tile's plan computes, of their regions
+    std::size_t peakBytes = 0;       // its plan's Plan::peakRegionBytes
+};
+
+struct Tiling {
+    Size frame;  // the output's size (the first requested output, or the first write's input)
+    Size tile;
+    int columns = 0, rows = 0;
+    std::vector<PlannedTile> tiles;  // row by row, top first
+    std::size_t untiledPixels = 0;   // what one untiled plan computes
+    std::size_t tiledPixels = 0;     // Σ over the tiles
+    std::size_t untiledPeakBytes = 0;
+    std::size_t peakBytesPerTile = 0;  // the largest over the tiles
+    std::vector<int> wholeInputNodes;  // graph nodes that read a frame-sized input whole in some tile
+    double haloOverhead() const { return untiledPixels ? double(tiledPixels) / double(untiledPixels) - 1.0 : 0.0; }
+};
+
+// Plans the tiles of `graph` with `base` (its outputs, fusion, folding, in place; its roi is
+// replaced per tile). InvalidGraph when the graph does not plan; Usage when no tile of at least
+// 64×64 fits the memory limit, naming the smallest tried and its peak.
+Result<Tiling> planTiling(const Graph& graph, const PlanOptions& base, const TilingOptions& options);
+
+}  // namespace gouache
