@@ -88,20 +88,15 @@ void ReportRecorder::afterStep(const Graph& graph, const Plan& plan, const PlanS
         if (!outputs[o].valid()) continue;
         const ValueInfo* info = plan.value(step.outputs[o]);
         if (!info) continue;
-        auto pixels = backend_.download(outputs[o]);
-        if (!pixels.ok()) {
-            if (failure_.empty()) failure_ = node.id + ": " + pixels.error().message;
-            continue;
-        }
-        const ImageF& img = *pixels;
         ValueThumbnail t;
         t.size = info->size;
+        const Size tex = outputs[o].size;
         Rect r = step.region.empty() ? Rect::of(info->size) : step.region;
-        r = Rect::corners(std::max(r.x, 0), std::max(r.y, 0), std::min(r.x1(), img.width),
-                          std::min(r.y1(), img.height));
+        r = Rect::corners(std::max(r.x, 0), std::max(r.y, 0), std::min(r.x1(), tex.width),
+                          std::min(r.y1(), tex.height));
         if (r.empty()) continue;
         t.region = r;
-        // Box average over blocks of `step` pixels; the range over every sample of the region.
+        // Box average over blocks of `stride` pixels; the range over every sample of the region.
         const int stride = std::max(1, (std::max(r.w, r.h) + side_ - 1) / side_);
         t.width = std::max(1, r.w / stride);
         t.height = std::max(1, r.h / stride);
@@ -110,11 +105,12 @@ void ReportRecorder::afterStep(const Graph& graph, const Plan& plan, const PlanS
         double total[4] = {0, 0, 0, 0};
         std::size_t finite[4] = {0, 0, 0, 0};
         for (int c = 0; c < 4; ++c) t.min[c] = HUGE_VAL, t.max[c] = -HUGE_VAL;
-        for (int y = r.y; y < r.y1(); ++y) {
+        auto addRow = [&](int y, const float* row) {
+            if (y < r.y || y >= r.y1()) return;
             const int ty = std::min((y - r.y) / stride, t.height - 1);
             for (int x = r.x; x < r.x1(); ++x) {
                 const int tx = std::min((x - r.x) / stride, t.width - 1);
-                const float* p = &img.pixels[(std::size_t(y) * std::size_t(img.width) + std::size_t(x)) * 4];
+                const float* p = row + std::size_t(x) * 4;
                 const std::size_t ti = std::size_t(ty) * std::size_t(t.width) + std::size_t(tx);
                 ++count[ti];
                 for (int c = 0; c < 4; ++c) {
@@ -130,6 +126,25 @@ void ReportRecorder::afterStep(const Graph& graph, const Plan& plan, const PlanS
                     t.max[c] = std::max(t.max[c], v);
                 }
             }
+        };
+        // Read back in bands through a ring (a 16k-square value never lands in host memory whole);
+        // a band is summed once rowsDone says it is there.
+        constexpr int kBandRows = 32, kRing = 4;
+        const std::size_t rowFloats = std::size_t(tex.width) * 4;
+        std::vector<float> ring(std::size_t(kBandRows) * kRing * rowFloats);
+        int summed = 0;  // rows [0, summed) added
+        auto bandAt = [&](int y) { return ring.data() + std::size_t((y / kBandRows) % kRing) * kBandRows * rowFloats; };
+        Status read = backend_.downloadRows(
+            outputs[o], 4, gpu::Backend::Sample::Float, kBandRows, [&](int y, int) -> void* { return bandAt(y); },
+            [&](int done) {
+                for (; summed < done; ++summed)
+                    addRow(summed, bandAt(summed) + std::size_t(summed % kBandRows) * rowFloats);
+            });
+        if (!read.ok() || summed < tex.height) {
+            if (failure_.empty())
+                failure_ =
+                    node.id + ": " + (read.ok() ? std::string("the readback stopped early") : read.error().message);
+            continue;
         }
         for (int c = 0; c < 4; ++c) {
             t.mean[c] = finite[c] ? total[c] / double(finite[c]) : 0.0;
