@@ -150,17 +150,26 @@ void ReportRecorder::afterStep(const Graph& graph, const Plan& plan, const PlanS
             t.mean[c] = finite[c] ? total[c] / double(finite[c]) : 0.0;
             if (!finite[c]) t.min[c] = t.max[c] = 0;
         }
-        // Premultiplied linear → straight sRGB bytes (what a browser shows over the page).
+        // Premultiplied linear → straight sRGB bytes (what a browser shows over the page). Data far
+        // outside [0, 1] (depth, positions, motion vectors) is shown opaque, its range stretched
+        // from black to white, or it would be one flat colour.
+        double lo = std::min({t.min[0], t.min[1], t.min[2]}), hi = std::max({t.max[0], t.max[1], t.max[2]});
+        t.stretched = hi > 4.0 || lo < -0.5 || t.max[3] > 1.5 || t.min[3] < -0.5;
         std::vector<unsigned char> rgba(count.size() * 4);
         for (std::size_t i = 0; i < count.size(); ++i) {
             const double n = std::max(1, count[i]);
-            const double a = std::clamp(sum[i * 4 + 3] / n, 0.0, 1.0);
+            const double a = t.stretched ? 1.0 : std::clamp(sum[i * 4 + 3] / n, 0.0, 1.0);
             for (int c = 0; c < 3; ++c) {
                 const double v = sum[i * 4 + std::size_t(c)] / n;
-                rgba[i * 4 + std::size_t(c)] = srgbByte(a > 0 ? v / a : v);
+                rgba[i * 4 + std::size_t(c)] =
+                    t.stretched ? static_cast<unsigned char>(
+                                      std::lround(255.0 * std::clamp(hi > lo ? (v - lo) / (hi - lo) : 0.0, 0.0, 1.0)))
+                                : srgbByte(a > 0 ? v / a : v);
             }
             rgba[i * 4 + 3] = static_cast<unsigned char>(std::lround(a * 255.0));
         }
+        t.shownFrom = lo;
+        t.shownTo = hi;
         std::string why;
         if (!imagefile::encodePngRgba8(t.width, t.height, rgba.data(), t.png, why) && failure_.empty())
             failure_ = node.id + ": PNG thumbnail: " + why;
@@ -279,7 +288,7 @@ h1{font-size:22px;margin:0 0 4px}h2{font-size:17px;margin:28px 0 8px;border-bott
 .node.skipped{background:#eee;color:#777;border-style:dashed}.node.cached{background:#e6f5e6}
 .node .status{font-size:12px;margin:4px 0}.node table{font-size:11px;border-collapse:collapse;width:100%}
 .node td{padding:0 4px 0 0;vertical-align:top}.node td.k{color:#666;white-space:nowrap}
-.thumb{display:block;margin:6px 0;max-width:204px;cursor:zoom-in;image-rendering:pixelated;
+.thumb{display:block;margin:6px 0;max-width:204px;cursor:zoom-in;image-rendering:pixelated;border:1px solid #ccc;
 background:repeating-conic-gradient(#ccc 0% 25%,#fff 0% 50%) 0 0/12px 12px}
 .thumb.big{max-width:none;width:640px;cursor:zoom-out;position:relative;z-index:2}
 .swatch{display:inline-block;width:40px;height:16px;border:1px solid #999;vertical-align:middle}
@@ -358,6 +367,9 @@ table.list td.n{text-align:right;font-variant-numeric:tabular-nums}
                     page += "<img class=\"thumb\" alt=\"" + html(key) + "\" width=\"" + std::to_string(t.width) +
                             "\" height=\"" + std::to_string(t.height) + "\" src=\"data:image/png;base64," +
                             base64(t.png) + "\">\n";
+                    if (t.stretched)
+                        page += "<div class=\"status\">shown stretched: " + fmt("%.4g", t.shownFrom) + " black, " +
+                                fmt("%.4g", t.shownTo) + " white, opaque</div>\n";
                     page += "<table>";
                     if (n.type->outputs.size() > 1)
                         page += "<tr><td class=k>port</td><td>" + html(n.type->outputs[o]) + "</td></tr>";

@@ -24,6 +24,10 @@ struct ValueThumbnail {
     std::vector<unsigned char> png;  // 8-bit sRGB, straight alpha
     double min[4]{}, max[4]{}, mean[4]{};
     std::size_t nonFinite = 0;  // NaN or infinite samples
+    // Data far outside [0, 1] (depth, positions): the picture maps [shownFrom, shownTo] of RGB to
+    // black … white, opaque, instead of showing colour.
+    bool stretched = false;
+    double shownFrom = 0, shownTo = 1;
 };
 
 // Takes thumbnails (EvaluatorOptions::afterStep): each step's outputs are read back, reduced by
