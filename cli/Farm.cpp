@@ -178,7 +178,7 @@ std::string slurmScript(const FarmArgs& a, const FrameList& frames, const std::v
     s << "#SBATCH --cpus-per-task=" << res.cpusPerTask << "\n";
     if (res.memBytes) {
         s << "# --mem: " << res.memWhy << "\n";
-        s << "#SBATCH --mem=" << (res.memBytes >> 20) << "M\n";
+        s << "#SBATCH --mem=" << ((res.memBytes + (std::size_t(1) << 20) - 1) >> 20) << "M\n";  // MiB, up
     }
     if (!res.gres.empty()) s << "#SBATCH --gres=" << res.gres << "\n";
     if (!a.account.empty()) s << "#SBATCH --account=" << a.account << "\n";
@@ -273,10 +273,11 @@ int cmdSlurm(const FarmArgs& a, const FarmLoader& load) {
                                          "--sbatch=--exclusive; found '" +
                                              printable(line) + "'"));
     for (const std::string* size : {&a.mem, &a.memoryLimit})
-        if (!size->empty() && !parseByteSize(*size))
+        if (!size->empty() && parseByteSize(*size).value_or(0) < (std::size_t(1) << 20))
             return reportError(
                 "", Error(ErrorKind::Usage, std::string(size == &a.mem ? "--mem" : "--memory-limit") +
-                                                " is a size such as 8G or 512MiB, found '" + printable(*size) + "'"));
+                                                " is a size of at least 1 MiB such as 8G or 512MiB, found '" +
+                                                printable(*size) + "'"));
     const SlurmResources resources = slurmResources(a, *graph, chunks);
     // sbatch does not create the folder of --output; a task would fail without a log.
     fs::create_directories(logDir, ec);

@@ -117,9 +117,17 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
         }
         auto t = planTiling(*g, planOptions, to);
         if (!t.ok()) return report(go.graphPath + ": ", t.error());
+        if (const std::size_t limit = memoryLimitOf(go); limit && t->peakBytesPerTile > limit) {
+            char msg[160];
+            std::snprintf(msg, sizeof msg, "%dx%d tiles need %.1f MiB at their peak, more than the %.1f MiB of ",
+                          t->tile.width, t->tile.height, double(t->peakBytesPerTile) / (1024.0 * 1024.0),
+                          double(limit) / (1024.0 * 1024.0));
+            return report(go.graphPath + ": ", Error(ErrorKind::InvalidGraph,
+                                                     msg + ("--memory-limit " + go.memoryLimit) + "; try --tile auto"));
+        }
         tiling = std::move(*t);
     }
-    // Untiled, the device must hold the whole plan; tiled, each tile's (planTiling checked).
+    // Untiled, the device must hold the whole plan; tiled, each tile (checked above).
     if (!tiling)
         if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
     const auto& nodes = g->nodes();

@@ -54,6 +54,7 @@ Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const Fra
     LaterFrames later;
     later.frames = frames.size();
     later.budget = budget;
+    later.peakLiveAnyFrame = first.peakLiveBytes;
     if (frames.size() < 2) {
         later.peakTexturesAndCache = first.peakLiveBytes;
         return later;
@@ -77,6 +78,8 @@ Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const Fra
         later.peakLiveTextures = std::max(later.peakLiveTextures, plan->peakLiveTextures);
         later.peakLiveBytes = std::max(later.peakLiveBytes, plan->peakLiveBytes);
         later.peakTexturesAndCache = std::max(later.peakTexturesAndCache, cache.bytes() + plan->peakLiveBytes);
+        later.peakLiveAnyFrame = std::max(later.peakLiveAnyFrame, plan->peakLiveBytes);
+        later.peakCache = std::max(later.peakCache, cache.bytes());
         cache.run(*plan);
         if (i == 1) later.second = std::move(*plan);
     }
@@ -101,8 +104,11 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
     if (!later.ok()) return later.error();
     HostMemory m;
     m.baseline = kProcessBaselineBytes;
+    // --memory-limit bounds the live textures of a frame (the render refuses a plan beyond it);
+    // the result cache is a budget of its own on top.
     if (texturesInHostMemory)
-        m.textures = textureLimit ? std::min(textureLimit, later->peakTexturesAndCache) : later->peakTexturesAndCache;
+        m.textures = textureLimit ? std::min(textureLimit, later->peakLiveAnyFrame) + later->peakCache
+                                  : later->peakTexturesAndCache;
     const std::size_t queued = std::min<std::size_t>(3, frames.size());
     const auto& nodes = first.nodes();
     for (const auto& st : plan->steps) {
@@ -114,10 +120,9 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
                     m.writes += (queued + 1) * std::size_t(s.width) * std::size_t(s.height) * 16;
                 }
         } else if (n.type->name == "read") {
-            for (auto k : st.outputs) {
-                const Size s = plan->value(k)->size;
-                m.reads += 2 * std::size_t(s.width) * std::size_t(s.height) * 16;
-            }
+            for (auto k : st.outputs)
+                if (const ValueInfo* v = plan->value(k))
+                    m.reads += 2 * std::size_t(v->size.width) * std::size_t(v->size.height) * 16;
         }
     }
     return m;

@@ -28,6 +28,8 @@ struct LaterFrames {
     // The largest over every frame, the first included, of the frame's peak live texture bytes
     // plus what the result cache holds meanwhile: the texture memory the process holds at most.
     std::size_t peakTexturesAndCache = 0;
+    std::size_t peakLiveAnyFrame = 0;  // the largest live-texture peak, the first frame included
+    std::size_t peakCache = 0;         // the most the result cache holds while a frame runs
 };
 
 Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const FrameList& frames,

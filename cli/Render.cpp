@@ -167,8 +167,10 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     Evaluator* evaluator = nullptr;  // the recorder's hook runs inside evaluate(), after ev exists
     if (!reportArgs.report.empty()) {
         recorder.emplace(**backend);
+        // The page shows the last frame: the earlier ones are not read back.
         eo.afterStep = [&](const PlanStep& step, const std::vector<gpu::TextureRef>& outs) {
-            recorder->afterStep(*g, *evaluator->lastPlan(), step, outs);
+            if (g->settings().frame == frames.frames.back())
+                recorder->afterStep(*g, *evaluator->lastPlan(), step, outs);
         };
     }
     Evaluator ev(**backend, eo);
@@ -196,7 +198,9 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (!sum.errors.empty()) return cli::worstExitCode(sum.errors);
     double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!ev.lastPlan()) {  // every frame skipped
-        if (!quiet) std::printf("skipped %d frame(s): outputs exist\n", sum.skipped);
+        if (!quiet)
+            std::printf("skipped %d frame(s): outputs exist%s\n", sum.skipped,
+                        reportArgs.report.empty() && reportArgs.dot.empty() ? "" : "; no report: nothing rendered");
         return 0;
     }
     const Plan& p = *ev.lastPlan();

@@ -2,6 +2,7 @@
 #include "cli/Report.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -10,6 +11,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <ctime>
 #include <filesystem>
@@ -185,17 +187,22 @@ std::map<std::string, double> gpuMsPerNode(const std::vector<gpu::PassTiming>& t
 }
 
 std::string drawWithGraphviz(const std::string& dot, std::string& why) {
-    char dotPath[] = "/tmp/gouache-report-XXXXXX";
-    const int fd = mkstemp(dotPath);
-    if (fd < 0) {
-        why = "could not make a temporary file for Graphviz";
+    // A private folder (mkdtemp: mode 0700) under $TMPDIR holds the DOT text and dot's SVG, so no
+    // other user can stand a file of their own in for either.
+    const char* tmp = std::getenv("TMPDIR");
+    std::string folder = std::string(tmp && *tmp ? tmp : "/tmp") + "/gouache-report-XXXXXX";
+    if (!mkdtemp(folder.data())) {
+        why = "could not make a temporary folder for Graphviz";
         return {};
     }
-    const bool written = ::write(fd, dot.data(), dot.size()) == ssize_t(dot.size());
-    ::close(fd);
-    const std::string svgPath = std::string(dotPath) + ".svg";
+    const std::string dotPath = folder + "/plan.dot", svgPath = folder + "/plan.svg";
     std::string svg;
-    if (written) {
+    {
+        std::ofstream out(dotPath, std::ios::binary);
+        out << dot;
+        if (!out.flush()) why = "could not write the DOT text for Graphviz";
+    }
+    if (why.empty()) {
         posix_spawn_file_actions_t actions;
         posix_spawn_file_actions_init(&actions);
         posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
@@ -206,24 +213,35 @@ std::string drawWithGraphviz(const std::string& dot, std::string& why) {
         pid_t pid = 0;
         const int spawned = posix_spawnp(&pid, "dot", &actions, nullptr, argv, environ);
         posix_spawn_file_actions_destroy(&actions);
-        int status = 0;
-        if (spawned != 0) why = "Graphviz's dot was not found (apt-get install graphviz)";
-        else if (waitpid(pid, &status, 0) < 0 || !WIFEXITED(status) || WEXITSTATUS(status) != 0)
-            why = "Graphviz's dot failed";
-        else {
-            std::ifstream in(svgPath, std::ios::binary);
-            std::stringstream text;
-            text << in.rdbuf();
-            svg = text.str();
-            const std::size_t start = svg.find("<svg");
-            svg = start == std::string::npos ? std::string() : svg.substr(start);
-            if (svg.empty()) why = "Graphviz's dot wrote no SVG";
+        if (spawned != 0) {
+            why = "Graphviz's dot was not found (apt-get install graphviz)";
+        } else {
+            // Layout time grows with the graph; a report waits a minute for its picture at most.
+            int status = 0;
+            pid_t done = 0;
+            for (int waited = 0; (done = waitpid(pid, &status, WNOHANG)) == 0 && waited < 6000; ++waited) usleep(10000);
+            if (done == 0) {
+                kill(pid, SIGKILL);
+                waitpid(pid, &status, 0);
+                why = "Graphviz's dot took longer than a minute";
+            } else if (done < 0 || !WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+                why = "Graphviz's dot failed";
+            } else {
+                std::ifstream in(svgPath, std::ios::binary);
+                std::stringstream text;
+                text << in.rdbuf();
+                svg = text.str();
+                const std::size_t start = svg.find("<svg"), end = svg.rfind("</svg>");
+                svg = start == std::string::npos || end == std::string::npos || end < start
+                          ? std::string()
+                          : svg.substr(start, end + 6 - start);
+                if (svg.empty()) why = "Graphviz's dot wrote no SVG";
+            }
         }
-    } else {
-        why = "could not write the DOT text for Graphviz";
     }
-    std::remove(dotPath);
+    std::remove(dotPath.c_str());
     std::remove(svgPath.c_str());
+    rmdir(folder.c_str());
     return svg;
 }
 

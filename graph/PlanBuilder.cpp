@@ -742,7 +742,9 @@ private:
             const std::size_t full = std::size_t(sc.size.width) * sc.size.height *
                                      gpu::bytesPerPixel(sc.format.value_or(plan_.settings.format));
             const bool outputSized = !step.outputs.empty() && values_[step.outputs[0]].size == sc.size;
-            return outputSized ? full / (std::size_t(sc.size.width) * sc.size.height) * step.region.area() : full;
+            const std::size_t area = std::size_t(sc.size.width) * sc.size.height;
+            // Passes into it are scissored to what the step reads of its input (scratchRegion).
+            return outputSized && area ? full / area * step.scratchRegion.value_or(step.region).area() : full;
         });
     }
 

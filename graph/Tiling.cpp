@@ -69,11 +69,18 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
     t.untiledPixels = computedPixels(*untiled);
     t.untiledPeakBytes = untiled->peakRegionBytes;
     const TilePlans plans{graph, base};
+    std::map<int, int> wholeCount;  // node → tiles in which it reads a frame-sized input whole
 
+    auto halve = [](Size& s) {
+        if (s.width >= s.height) s.width = (s.width + 1) / 2;
+        else s.height = (s.height + 1) / 2;
+    };
     Size tile = options.tile;
-    if (tile.width <= 0 || tile.height <= 0) {
+    const bool chosen = tile.width <= 0 || tile.height <= 0;
+    if (chosen) {
         // From the whole frame down, halving the longer side, until the tile at the frame's centre
-        // (a full tile with halo on every side, the costliest kind) fits.
+        // (a full tile with halo on every side, usually the costliest) fits; the grid below checks
+        // every tile and halves again where one does not.
         tile = t.frame;
         while (true) {
             const Rect probe{std::max(0, (t.frame.width - tile.width) / 2),
@@ -81,40 +88,56 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
             auto p = plans.at(probe);
             if (!p.ok()) return p.error();
             if (!options.memoryLimit || p->peakRegionBytes <= options.memoryLimit) break;
-            if (std::max(tile.width, tile.height) <= 64)
+            if (std::max(tile.width, tile.height) <= kSmallestTileSide)
                 return Error(ErrorKind::Usage, "no tile fits " + mib(options.memoryLimit) + ": a " +
                                                    std::to_string(tile.width) + "x" + std::to_string(tile.height) +
                                                    " tile needs " + mib(p->peakRegionBytes));
-            if (tile.width >= tile.height) tile.width = (tile.width + 1) / 2;
-            else tile.height = (tile.height + 1) / 2;
+            halve(tile);
         }
     }
-    t.tile = {std::min(tile.width, t.frame.width), std::min(tile.height, t.frame.height)};
-    t.columns = (t.frame.width + t.tile.width - 1) / t.tile.width;
-    t.rows = (t.frame.height + t.tile.height - 1) / t.tile.height;
-    std::map<int, int> wholeCount;  // node → tiles in which it reads a frame-sized input whole
-    for (int r = 0; r < t.rows; ++r)
-        for (int c = 0; c < t.columns; ++c) {
-            const Rect rect =
-                Rect::corners(c * t.tile.width, r * t.tile.height, std::min(t.frame.width, (c + 1) * t.tile.width),
-                              std::min(t.frame.height, (r + 1) * t.tile.height));
-            auto p = plans.at(rect);
-            if (!p.ok()) return p.error();
-            PlannedTile pt{rect, computedPixels(*p), p->peakRegionBytes};
-            t.tiledPixels += pt.computedPixels;
-            t.peakBytesPerTile = std::max(t.peakBytesPerTile, pt.peakBytes);
-            t.tiles.push_back(pt);
-            if (rect.area() == std::size_t(t.frame.width) * std::size_t(t.frame.height)) continue;
-            for (const auto& st : p->steps)
-                for (const auto& in : st.inputs) {
-                    const ValueInfo* v = in ? p->value(*in) : nullptr;
-                    if (v && !v->constant && v->size == t.frame &&
-                        v->region.area() == std::size_t(v->size.width) * std::size_t(v->size.height)) {
-                        ++wholeCount[st.node];
-                        break;
+    while (true) {
+        t.tile = {std::min(tile.width, t.frame.width), std::min(tile.height, t.frame.height)};
+        t.columns = (t.frame.width + t.tile.width - 1) / t.tile.width;
+        t.rows = (t.frame.height + t.tile.height - 1) / t.tile.height;
+        if (std::size_t(t.columns) * std::size_t(t.rows) > kMostTiles)
+            return Error(ErrorKind::Usage, std::to_string(t.tile.width) + "x" + std::to_string(t.tile.height) +
+                                               " tiles cut the frame into " +
+                                               std::to_string(std::size_t(t.columns) * std::size_t(t.rows)) +
+                                               " tiles, more than " + std::to_string(kMostTiles) +
+                                               ": take larger ones");
+        t.tiles.clear();
+        t.tiledPixels = t.peakBytesPerTile = 0;
+        wholeCount.clear();
+        for (int r = 0; r < t.rows; ++r)
+            for (int c = 0; c < t.columns; ++c) {
+                const Rect rect =
+                    Rect::corners(c * t.tile.width, r * t.tile.height, std::min(t.frame.width, (c + 1) * t.tile.width),
+                                  std::min(t.frame.height, (r + 1) * t.tile.height));
+                auto p = plans.at(rect);
+                if (!p.ok()) return p.error();
+                PlannedTile pt{rect, computedPixels(*p), p->peakRegionBytes};
+                t.tiledPixels += pt.computedPixels;
+                t.peakBytesPerTile = std::max(t.peakBytesPerTile, pt.peakBytes);
+                t.tiles.push_back(pt);
+                if (rect.area() == std::size_t(t.frame.width) * std::size_t(t.frame.height)) continue;
+                for (const auto& st : p->steps)
+                    for (const auto& in : st.inputs) {
+                        const ValueInfo* v = in ? p->value(*in) : nullptr;
+                        if (v && !v->constant && v->size == t.frame &&
+                            v->region.area() == std::size_t(v->size.width) * std::size_t(v->size.height)) {
+                            ++wholeCount[st.node];
+                            break;
+                        }
                     }
-                }
-        }
+            }
+        // A chosen tile: every tile must fit, not only the centre one (a brush dab near an edge).
+        if (!chosen || !options.memoryLimit || t.peakBytesPerTile <= options.memoryLimit) break;
+        if (std::max(tile.width, tile.height) <= kSmallestTileSide)
+            return Error(ErrorKind::Usage, "no tile fits " + mib(options.memoryLimit) + ": with " +
+                                               std::to_string(t.tile.width) + "x" + std::to_string(t.tile.height) +
+                                               " tiles one needs " + mib(t.peakBytesPerTile));
+        halve(tile);
+    }
     if (t.tiles.size() > 1)
         for (const auto& [node, n] : wholeCount) t.wholeInputNodes.push_back(node);
     return t;

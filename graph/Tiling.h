@@ -45,9 +45,14 @@ struct Tiling {
     double haloOverhead() const { return untiledPixels ? double(tiledPixels) / double(untiledPixels) - 1.0 : 0.0; }
 };
 
+inline constexpr int kSmallestTileSide = 64;      // --tile auto halves no further
+inline constexpr std::size_t kMostTiles = 16384;  // a grid beyond it is refused (each tile is a plan)
+
 // Plans the tiles of `graph` with `base` (its outputs, fusion, folding, in place; its roi is
 // replaced per tile). InvalidGraph when the graph does not plan; Usage when no tile of at least
-// 64×64 fits the memory limit, naming the smallest tried and its peak.
+// 64 on its longer side fits the memory limit (naming the smallest tried and its peak), or when
+// the grid would have more than kMostTiles tiles. An explicit tile is not held to the limit: the
+// caller compares peakBytesPerTile with it.
 Result<Tiling> planTiling(const Graph& graph, const PlanOptions& base, const TilingOptions& options);
 
 }  // namespace gouache

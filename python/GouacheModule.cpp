@@ -13,6 +13,7 @@
 //   pixels = r.read("blur")          # numpy float32, shape (height, width, 4)
 //   r.render(g, range(1, 11), progress=lambda frame, done, total: print(done, "/", total))
 //   print(gouache.plan(g).steps)
+#include <pybind11/eval.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -83,13 +84,46 @@ bool isImageBuf(const py::handle& o) {
 
 // The companion module python/OiioInterop.cpp: it links OpenImageIO, which is loaded already
 // wherever there is an ImageBuf to pass.
-py::module_ oiioInterop(const std::string& where) {
+py::object oiioInterop(const std::string& where) {
+    // Loaded from gouache's own folder, not by name from sys.path (a stray _gouache_oiio in the
+    // working folder must not stand in for it).
+    static const char* loader = R"(
+import importlib.machinery, importlib.util, os, sys
+def load_companion(here):
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        path = os.path.join(here, "_gouache_oiio" + suffix)
+        if os.path.isfile(path):
+            spec = importlib.util.spec_from_file_location("_gouache_oiio", path)
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+            return module
+    raise ImportError("no _gouache_oiio module in " + here)
+)";
+    static py::object* companion = nullptr;  // never freed: it would outlive the interpreter
+    if (companion) return *companion;
     try {
-        return py::module_::import("_gouache_oiio");
+        py::dict scope;
+        py::exec(loader, scope);
+        const std::string here = py::module_::import("os.path")
+                                     .attr("dirname")(py::module_::import("gouache").attr("__file__"))
+                                     .cast<std::string>();
+        companion = new py::object(scope["load_companion"](here));
+        return *companion;
     } catch (py::error_already_set& e) {
         raise(Error(ErrorKind::Usage,
                     where + ": OpenImageIO interop: " + std::string(py::str(e.value())) +
                         " (the module _gouache_oiio is built beside gouache where OpenImageIO is found)"));
+    }
+}
+
+// A view lent to the companion for one call: released after it, so that nothing it kept can
+// reach the pixels once they move or go. False when something still holds it (BufferError).
+bool releaseView(py::memoryview& view) {
+    try {
+        view.attr("release")();
+        return true;
+    } catch (py::error_already_set&) {
+        return false;
     }
 }
 
@@ -165,21 +199,32 @@ public:
     // copy, no numpy array between): channels 0-3 as RGBA (premultiplied, as OpenImageIO keeps
     // them); 3 channels are opaque RGB, 1 is grey, 2 grey and alpha.
     static ImageF imageBufPixels(const py::object& buf, const std::string& where) {
-        py::module_ interop = oiioInterop(where);
-        const auto size = interop.attr("size")(buf).cast<std::pair<int, int>>();
-        if (size.first < 1 || size.second < 1 || size.first > kMaxSide || size.second > kMaxSide)
-            raise(Error(ErrorKind::Usage, where + ": set_image: the ImageBuf is " + std::to_string(size.first) + "x" +
-                                              std::to_string(size.second) + "; at most 65536 on a side"));
-        ImageF img(size.first, size.second, ImageF::NoInit{});
-        const auto w = py::ssize_t(size.first), h = py::ssize_t(size.second);
-        py::memoryview view = py::memoryview::from_buffer(img.pixels.data(), {h, w, py::ssize_t(4)},
-                                                          {w * 16, py::ssize_t(16), py::ssize_t(4)});
+        py::object interop = oiioInterop(where);
+        std::pair<int, int> size;
         try {
-            interop.attr("read_rgba")(buf, view);
+            size = interop.attr("size")(buf).cast<std::pair<int, int>>();
         } catch (py::error_already_set& e) {
             raise(Error(ErrorKind::Input, where + ": set_image: " + std::string(py::str(e.value()))));
         }
-        return img;
+        if (size.first < 1 || size.second < 1 || size.first > kMaxSide || size.second > kMaxSide)
+            raise(Error(ErrorKind::Usage, where + ": set_image: the ImageBuf is " + std::to_string(size.first) + "x" +
+                                              std::to_string(size.second) + "; at most 65536 on a side"));
+        auto img = std::make_unique<ImageF>(size.first, size.second, ImageF::NoInit{});
+        const auto w = py::ssize_t(size.first), h = py::ssize_t(size.second);
+        py::memoryview view = py::memoryview::from_buffer(img->pixels.data(), {h, w, py::ssize_t(4)},
+                                                          {w * 16, py::ssize_t(16), py::ssize_t(4)});
+        std::string failed;
+        try {
+            interop.attr("read_rgba")(buf, view);
+        } catch (py::error_already_set& e) {
+            failed = std::string(py::str(e.value()));
+        }
+        if (!releaseView(view)) {
+            (void)img.release();  // something kept the view: the pixels must outlive it
+            raise(Error(ErrorKind::Internal, where + ": set_image: the pixel view was kept past the call"));
+        }
+        if (!failed.empty()) raise(Error(ErrorKind::Input, where + ": set_image: " + failed));
+        return std::move(*img);
     }
     void validate() const {
         const std::vector<Problem> problems = graph_->validate();
@@ -296,7 +341,8 @@ public:
     }
     // Frames in order, each as evaluate(frame=f): write nodes write each frame's files (frame
     // patterns expanded) and static branches come from the cache after the first. After each
-    // frame, progress(frame, done, total) with the GIL held; a progress that returns False stops
+    // frame, progress(frame, done, total) with the GIL held; a progress that returns a false value
+    // (False, 0, numpy.False_; not None) stops
     // the range, one that raises stops it and the exception propagates. Returns the frames rendered.
     std::vector<int> render(PyGraph& pg, const std::vector<int>& frames, const std::vector<std::string>& outputs,
                             const py::object& progress) {
@@ -306,23 +352,39 @@ public:
             done.push_back(f);
             if (progress.is_none()) continue;
             py::object answer = progress(f, done.size(), frames.size());
-            if (py::isinstance<py::bool_>(answer) && !answer.cast<bool>()) break;
+            if (answer.is_none()) continue;
+            const int truth = PyObject_IsTrue(answer.ptr());  // numpy.False_ stops it too
+            if (truth < 0) throw py::error_already_set();
+            if (truth == 0) break;
         }
         return done;
     }
     // read() as an OpenImageIO ImageBuf (4 float channels, RGBA): one copy from the read-back.
     py::object readImageBuf(const std::string& ref) {
-        py::module_ interop = oiioInterop(ref);
-        Result<ImageF> img = [&] {
+        py::object interop = oiioInterop(ref);
+        auto img = std::make_unique<Result<ImageF>>([&] {
             py::gil_scoped_release release;
             return evaluator_->read(portOf(ref));
-        }();
-        if (!img.ok()) raise(img.error());
-        const auto w = py::ssize_t(img->width), h = py::ssize_t(img->height);
+        }());
+        if (!img->ok()) raise(img->error());
+        const ImageF& pixels = **img;
+        const auto w = py::ssize_t(pixels.width), h = py::ssize_t(pixels.height);
         py::memoryview view =
-            py::memoryview::from_buffer(static_cast<const float*>(img->pixels.data()), {h, w, py::ssize_t(4)},
+            py::memoryview::from_buffer(static_cast<const float*>(pixels.pixels.data()), {h, w, py::ssize_t(4)},
                                         {w * 16, py::ssize_t(16), py::ssize_t(4)});
-        return interop.attr("imagebuf_from_rgba")(view);
+        py::object out;
+        std::string failed;
+        try {
+            out = interop.attr("imagebuf_from_rgba")(view);
+        } catch (py::error_already_set& e) {
+            failed = std::string(py::str(e.value()));
+        }
+        if (!releaseView(view)) {
+            (void)img.release();  // something kept the view: the pixels must outlive it
+            raise(Error(ErrorKind::Internal, ref + ": read_imagebuf: the pixel view was kept past the call"));
+        }
+        if (!failed.empty()) raise(Error(ErrorKind::Internal, ref + ": read_imagebuf: " + failed));
+        return out;
     }
     py::dict stats() const {
         const EvaluationStats& s = evaluator_->lastStats();

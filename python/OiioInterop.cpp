@@ -20,8 +20,9 @@ namespace {
 // A C-contiguous float buffer of shape (height, width, 4).
 float* rgbaBuffer(const py::buffer_info& info, int width, int height) {
     if (info.format != py::format_descriptor<float>::format() || info.ndim != 3 || info.shape[0] != height ||
-        info.shape[1] != width || info.shape[2] != 4)
-        throw std::invalid_argument("expected a float buffer of shape (height, width, 4)");
+        info.shape[1] != width || info.shape[2] != 4 || info.strides[2] != 4 || info.strides[1] != 16 ||
+        info.strides[0] != 16 * py::ssize_t(width))
+        throw std::invalid_argument("expected a C-contiguous float buffer of shape (height, width, 4)");
     return static_cast<float*>(info.ptr);
 }
 
@@ -77,7 +78,8 @@ PYBIND11_MODULE(_gouache_oiio, m) {
     // A new float RGBA ImageBuf holding src (height, width, 4).
     m.def("imagebuf_from_rgba", [](py::buffer src) {
         py::buffer_info info = src.request();
-        if (info.ndim != 3) throw std::invalid_argument("expected a float buffer of shape (height, width, 4)");
+        if (info.ndim != 3)
+            throw std::invalid_argument("expected a C-contiguous float buffer of shape (height, width, 4)");
         const int h = int(info.shape[0]), w = int(info.shape[1]);
         const float* s = rgbaBuffer(info, w, h);
         oiio::ImageSpec spec(w, h, 4, oiio::TypeFloat);  // channels R, G, B, A; alpha_channel 3

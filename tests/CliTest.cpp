@@ -290,6 +290,13 @@ GPU_TEST(Cli, RenderWritesAReportAndTheCostedPicture) {
     CliRun r = runCli("render " + g + " --report " + dir + "/r.html --dot " + dir + "/r.dot");
     ASSERT_EQ(r.code, 0) << r.out;
     const std::string page = fileText(dir + "/r.html");
+    // The command line is escaped too (a file name with HTML and quote characters).
+    CliRun odd = runCli("render " + g + " -q --report '" + dir + "/x<pre><script>\"'\\''.html'");
+    ASSERT_EQ(odd.code, 0) << odd.out;
+    const std::string oddPage = fileText(dir + "/x<pre><script>\"'.html");
+    EXPECT_EQ(oddPage.find("<script>\""), std::string::npos);
+    EXPECT_NE(oddPage.find("x&lt;pre&gt;&lt;script&gt;&quot;&#39;\\&#39;&#39;.html"), std::string::npos)
+        << oddPage.substr(0, 3000);
     EXPECT_EQ(page.rfind("<!DOCTYPE html>", 0), 0u);
     for (const char* id : {"grain", "soft", "tint", "comp", "unused", "out"})
         EXPECT_NE(page.find("data-node=\"" + std::string(id) + "\""), std::string::npos) << id << ": a card per node";
@@ -349,6 +356,12 @@ TEST(Cli, PlanCutsALargeFrameIntoTilesForAMemoryLimit) {
     EXPECT_LT(json["tiling"]["halo_overhead"].get<double>(), 0.01);
     EXPECT_LT(json["tiling"]["peak_bytes_per_tile"].get<double>(), json["peak_live_bytes"].get<double>() / 8);
     EXPECT_EQ(runCli("plan " + g + " --tile 12").code, 2);
+    CliRun tooSmall = runCli("plan " + g + " --tile 64x64");
+    EXPECT_EQ(tooSmall.code, 2) << "a grid of 262144 tiles is refused";
+    EXPECT_NE(tooSmall.out.find("take larger ones"), std::string::npos) << tooSmall.out;
+    CliRun over = runCli("plan " + g + " --tile 32768x32768 --memory-limit 2GiB");
+    EXPECT_EQ(over.code, 3) << "a given tile beyond the limit is refused" << over.out;
+    EXPECT_NE(over.out.find("try --tile auto"), std::string::npos) << over.out;
     EXPECT_EQ(runCli("plan " + g + " --tile auto").code, 2) << "auto needs a limit";
     CliRun tiny = runCli("plan " + g + " --memory-limit 1K --tile auto");
     EXPECT_EQ(tiny.code, 2) << tiny.out;

@@ -258,6 +258,8 @@ TEST_F(Farm, SlurmAsksForWhatThePlanNeeds) {
           "#SBATCH --constraint=a100\n", "#SBATCH --mem=6144M\n", "# --mem: given (--mem 6G)\n"})
         EXPECT_NE(text.find(line), std::string::npos) << line << text;
     EXPECT_EQ(text.find("LP_NUM_THREADS"), std::string::npos) << "the device platform does not rasterise on CPUs";
+    text = script("1-10", 4, "--mem 1536K");
+    EXPECT_NE(text.find("#SBATCH --mem=2M\n"), std::string::npos) << "MiB, rounded up" << text;
     text = script("1-10", 4, "--gpu device --gres none --cpus-per-task 8 --memory-limit 2G");
     EXPECT_EQ(text.find("--gres"), std::string::npos);
     EXPECT_NE(text.find("#SBATCH --cpus-per-task=8\n"), std::string::npos);
@@ -266,8 +268,9 @@ TEST_F(Farm, SlurmAsksForWhatThePlanNeeds) {
     EXPECT_NE(std::find(args.begin(), args.end(), "--memory-limit"), args.end()) << "the tasks get the limit";
 
     // Values that would end the #SBATCH line or the script are refused before anything is written.
-    for (const char* bad : {"--account 'a b'", "--qos 'x;rm'", "--dependency 'afterok:1 2'", "--gres 'gpu:1;x'",
-                            "--sbatch=exclusive", "--sbatch=$'--x\\n--y'", "--mem lots", "--memory-limit 0"}) {
+    for (const char* bad :
+         {"--account 'a b'", "--qos 'x;rm'", "--dependency 'afterok:1 2'", "--gres 'gpu:1;x'", "--sbatch=exclusive",
+          "--sbatch=$'--x\\n--y'", "--mem lots", "--memory-limit 0", "--mem 100K"}) {
         ShRun r =
             sh(cli("farm slurm " + graph + " --frames 1-4 --script " + (dir / "bad.sbatch").string() + " " + bad));
         EXPECT_EQ(r.code, 2) << bad << ": " << r.out;

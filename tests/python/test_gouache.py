@@ -313,3 +313,33 @@ def test_cmake_install_puts_an_importable_module_in_the_prefix(tmp_path):
     q = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path)
     assert q.returncode == 0, q.stderr
     assert q.stdout.startswith(str(site)) and q.stdout.split()[-1] == "4"
+
+
+def test_the_imagebuf_bridge_is_gouaches_own_and_checks_its_buffers(tmp_path):
+    import subprocess
+    import sys
+    renderer()  # skips without a GPU
+    # A module of the same name in the working folder is not the one gouache loads.
+    (tmp_path / "_gouache_oiio.py").write_text("raise SystemExit('the stray module was imported')\n")
+    code = ("import sys; sys.path.insert(0, ''); import gouache, OpenImageIO as oiio; g = gouache.Graph(4, 4); "
+            "g.set_image('i', oiio.ImageBuf(oiio.ImageSpec(4, 4, 4, 'float'))); print('ok')")
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.abspath(gouache.__file__)))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stdout + p.stderr
+    # The bridge takes C-contiguous (height, width, 4) float buffers only.
+    import OpenImageIO as oiio
+    import _gouache_oiio
+    buf = oiio.ImageBuf(oiio.ImageSpec(4, 3, 4, "float"))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        _gouache_oiio.read_rgba(buf, np.zeros((6, 4, 4), np.float32)[::2])
+    with pytest.raises(ValueError, match="C-contiguous"):
+        _gouache_oiio.imagebuf_from_rgba(np.zeros((3, 8, 4), np.float32)[:, ::2])
+
+
+def test_a_false_like_progress_answer_stops_the_range():
+    r = renderer()
+    g = gouache.Graph(8, 8)
+    g.add_node("constant", "c")
+    g.add_output("c")
+    assert r.render(g, range(1, 6), progress=lambda f, done, total: np.False_ if f == 2 else None) == [1, 2]
+    assert r.render(g, range(1, 4), progress=lambda f, done, total: None) == [1, 2, 3]

@@ -179,7 +179,11 @@ wait_for "$TIMEOUT" "job $JOB" job_done "$JOB" || { squeue; fail "job $JOB did n
 # What the script asked for is what slurmctld recorded for the job.
 MEM=$(sed -n 's/^#SBATCH --mem=\([0-9][0-9]*M\)$/\1/p' "$WORK/jobs/job.sbatch")
 [[ -n $MEM ]] || fail "no #SBATCH --mem line in the script"
-[[ $(task_field "$JOB" 0 MinMemoryNode) == "$MEM" ]] ||
+to_mib() {  # 192M → 192, 2G → 2048 (scontrol prints whole GiB as G)
+    local v=${1%[MGT]} u=${1: -1}
+    case $u in M) echo "$v" ;; G) echo $((v * 1024)) ;; T) echo $((v * 1024 * 1024)) ;; *) echo "$1" ;; esac
+}
+[[ $(to_mib "$(task_field "$JOB" 0 MinMemoryNode)") == "$(to_mib "$MEM")" ]] ||
     fail "slurmctld records MinMemoryNode=$(task_field "$JOB" 0 MinMemoryNode), the script asked for --mem=$MEM"
 [[ $(task_field "$JOB" 0 NumCPUs) == 1 && $(task_field "$JOB" 0 Comment) == gouache-it ]] ||
     fail "the job's CPUs ($(task_field "$JOB" 0 NumCPUs)) or comment ($(task_field "$JOB" 0 Comment)) are not the script's"
