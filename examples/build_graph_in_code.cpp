@@ -1,7 +1,10 @@
 // Builds a small graph in C++ (no JSON), renders it on the GPU, reads the pixels back, checks
-// them, and writes the result to the file named on the command line.
+// them, and writes the result to the file named on the command line. With --json it prints the
+// graph file of what it built instead (the Python tests compare it with the same graph built in
+// Python).
 //
 //   build_graph_in_code out.exr
+//   build_graph_in_code --json
 #include <cmath>
 #include <cstdio>
 
@@ -9,6 +12,7 @@
 #include "graph/Evaluator.h"
 #include "graph/Graph.h"
 #include "nodes/Nodes.h"
+#include "serialization/GraphJson.h"
 
 using namespace gouache;
 
@@ -35,6 +39,10 @@ int main(int argc, char** argv) {
     if (!(st = g.connect({"square"}, "comp", "fg")).ok()) return fail("connect", st.geterror());
     if (!(st = g.connect({"bg"}, "comp", "bg")).ok()) return fail("connect", st.geterror());
     g.addOutput({"comp"});
+    if (argc > 1 && std::string(argv[1]) == "--json") {
+        std::fputs(saveGraphString(g).c_str(), stdout);
+        return 0;
+    }
     if (argc > 1) {
         if (!(st = g.addNode("write", "save")).ok()) return fail("addNode", st.geterror());
         if (!(st = g.setParam("save", "path", std::string(argv[1]))).ok()) return fail("setParam", st.geterror());

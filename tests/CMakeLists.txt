@@ -61,7 +61,7 @@ if(GOUACHE_PYTHON)
   add_test(NAME Python.Pytest
            COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
   set_tests_properties(Python.Pytest PROPERTIES ENVIRONMENT
-                       "PYTHONPATH=${CMAKE_BINARY_DIR}/python;GOUACHE_SOURCE_DIR=${PROJECT_SOURCE_DIR};GOUACHE_BUILD_DIR=${CMAKE_BINARY_DIR};GOUACHE_CMAKE=${CMAKE_COMMAND}"
+                       "PYTHONPATH=${CMAKE_BINARY_DIR}/python;GOUACHE_SOURCE_DIR=${PROJECT_SOURCE_DIR};GOUACHE_BUILD_DIR=${CMAKE_BINARY_DIR};GOUACHE_CMAKE=${CMAKE_COMMAND};GOUACHE_EXAMPLE_BIN=$<TARGET_FILE:build_graph_in_code>"
                        TIMEOUT 600 LABELS gpu)
 endif()
 

@@ -139,3 +139,26 @@ TEST(Tiling, ANodeThatReadsItsInputWholeIsNamed) {
     // A tile the dabs cross computes the whole noise: at least one whole noise more than untiled.
     EXPECT_GE(t->tiledPixels, t->untiledPixels + 256 * 256) << t->tiledPixels;
 }
+
+// --tile auto holds every tile to the limit, not only the centre one it starts from: a clone dab
+// in a corner makes that tile read the whole noise, which no tile size avoids.
+TEST(Tiling, AutoHoldsEveryTileToTheLimitNotOnlyTheCentre) {
+    const Graph g = load(R"({"format": "gouache-graph", "version": 1, "settings": {"width": 2048, "height": 2048},
+      "nodes": {"n": {"type": "noise"},
+                "clone": {"type": "clone_brush", "inputs": {"in": "n"}, "params": {"offset": [0, 40],
+                          "strokes": [{"points": [[30, 30], [60, 30]], "radius": 10}]}},
+                "g": {"type": "grade", "inputs": {"in": "clone"}},
+                "w": {"type": "write", "inputs": {"in": "g"}, "params": {"path": "out.exr"}}},
+      "outputs": ["w"]})");
+    TilingOptions to;
+    to.memoryLimit = std::size_t(40) << 20;  // the whole noise alone is 64 MiB
+    auto t = planTiling(g, rendered(), to);
+    ASSERT_FALSE(t.ok()) << "a " << t->tile.width << "x" << t->tile.height << " tiling with a " << t->peakBytesPerTile
+                         << "-byte tile";
+    EXPECT_NE(t.error().message.find("no tile fits"), std::string::npos) << t.error().message;
+    // With room for the whole noise, the corner tile fits and so does every other.
+    to.memoryLimit = std::size_t(200) << 20;
+    auto fits = planTiling(g, rendered(), to);
+    ASSERT_TRUE(fits.ok()) << fits.geterror();
+    EXPECT_LE(fits->peakBytesPerTile, to.memoryLimit);
+}

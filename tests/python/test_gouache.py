@@ -52,6 +52,13 @@ def test_the_schema_lists_every_type_with_its_params():
 def test_a_graph_built_in_python_saves_what_the_cpp_loader_makes_of_the_same_file():
     g = square_over_slate()
     text = g.to_json()
+    # The same graph built by the C++ API (examples/build_graph_in_code.cpp) saves the same file.
+    example = os.environ.get("GOUACHE_EXAMPLE_BIN")
+    if example:
+        import subprocess
+        built = subprocess.run([example, "--json"], capture_output=True, text=True, timeout=60)
+        assert built.returncode == 0, built.stderr
+        assert built.stdout == text
     again = gouache.loads(text)  # parsed and rebuilt by the C++ loader
     assert again.to_json() == text
     doc = json.loads(text)
