@@ -192,9 +192,13 @@ int loadGraph(const GraphOptions& o, std::optional<Graph>& out) {
     PhaseScope phase(Phase::LoadPlan);
     GraphLoad load = loadGraphFile(o.graphPath, builtinNodes());
     if (!load.ok()) {
-        // Problems without a pointer (syntax, unreadable file) already start with the file name.
+        // Problems without a pointer (syntax, unreadable file) mostly start with the file name;
+        // the rest (a top level that is not an object) get it here.
         for (const auto& p : load.problems)
-            if (p.where.empty()) std::fprintf(stderr, "gouache: %s\n", printable(p.message).c_str());
+            if (p.where.empty())
+                std::fprintf(stderr, "gouache: %s%s\n",
+                             p.message.rfind(o.graphPath + ":", 0) == 0 ? "" : (o.graphPath + ": ").c_str(),
+                             printable(p.message).c_str());
             else std::fprintf(stderr, "gouache: %s: %s\n", o.graphPath.c_str(), printable(p.line()).c_str());
         return exitCodeFor(load.kind);
     }

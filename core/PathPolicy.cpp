@@ -45,7 +45,8 @@ std::optional<std::string> refuse(const std::string& path, const std::vector<std
                         : resolved == path ? "is"
                                            : "resolves to " + resolved + ",";
     if (dirs.empty()) return path + ": " + what + " is not allowed in this run (no " + option + " folder given)";
-    return path + " " + where + " outside the folders this run may " + what + " (" + option + " " + list(dirs) + ")";
+    return printable(path) + " " + where + " outside the folders this run may " + what + " (" + option + " " +
+           list(dirs) + ")";
 }
 
 }  // namespace

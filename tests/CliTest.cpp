@@ -6,6 +6,7 @@
 
 #include <OpenImageIO/imageio.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -329,6 +330,26 @@ GPU_TEST(Cli, RenderWritesAReportAndTheCostedPicture) {
     EXPECT_EQ(bad.code, 6) << bad.out;
     EXPECT_NE(bad.out.find("--report: "), std::string::npos) << bad.out;
     EXPECT_FALSE(std::filesystem::exists(dir + "/no"));
+}
+
+// One line per problem, naming the file: a top level that is not an object, and names with
+// control characters (a colour space, a path) escaped rather than breaking the line.
+TEST(Cli, ProblemsNameTheFileAndStayOnOneLine) {
+    const std::string dir = gouache::test::makeTempDir("one-line");
+    const std::string five = writeFile(dir, "five.json", "5");
+    CliRun r = runCli("validate " + five);
+    EXPECT_EQ(r.code, 3);
+    EXPECT_EQ(r.out, "gouache: " + five + ": expected a JSON object at the top level, found number 5\n");
+    const std::string cs = writeFile(dir, "cs.json",
+                                     R"({"format": "gouache-graph", "version": 1,
+        "nodes": {"r": {"type": "read", "params": {"path": ")" +
+                                         std::string(GOUACHE_SOURCE_DIR) +
+                                         R"(/graphs/assets/checker.png", "colorspace": "a\nb"}},
+                  "w": {"type": "write", "inputs": {"in": "r"}, "params": {"path": "o.png"}}}})");
+    CliRun c = gouache::test::runShell("env -u OCIO " + std::string(GOUACHE_CLI) + " validate " + cs);
+    EXPECT_NE(c.code, 0);
+    EXPECT_EQ(std::count(c.out.begin(), c.out.end(), '\n'), 1) << c.out;
+    EXPECT_NE(c.out.find("colorspace \"a\\x0ab\""), std::string::npos) << c.out;
 }
 
 TEST(Cli, PlanCutsALargeFrameIntoTilesForAMemoryLimit) {

@@ -92,7 +92,7 @@ Result<color::OCIO::ConstProcessorRcPtr> ioProcessor(const std::string& colorspa
     if (choice.refused) return Error(ErrorKind::Forbidden, "/settings/ocio_config: " + *choice.refused);
     if (choice.path.empty())
         return Error(ErrorKind::Input,
-                     "colorspace \"" + colorspace +
+                     "colorspace \"" + printable(colorspace) +
                          "\" needs an OCIO config: set ocio_config in the graph, pass --ocio, or set $OCIO");
     auto cfg = loadIoConfig(choice);
     if (!cfg.ok()) return cfg.error();
