@@ -357,7 +357,9 @@ TEST(Cli, PlanCutsALargeFrameIntoTilesForAMemoryLimit) {
     const std::string g = writeFile(dir, "huge.json", R"({"format": "gouache-graph", "version": 1,
         "settings": {"width": 32768, "height": 32768},
         "nodes": {"n": {"type": "noise"}, "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 8}},
-                  "g": {"type": "grade", "inputs": {"in": "b"}},
+                  "c": {"type": "constant", "params": {"color": [0.2, 0.1, 0, 0.3]}},
+                  "o": {"type": "over", "inputs": {"fg": "c", "bg": "b"}},
+                  "g": {"type": "grade", "inputs": {"in": "o"}},
                   "w": {"type": "write", "inputs": {"in": "g"}, "params": {"path": "huge.exr"}}},
         "outputs": ["w"]})");
     // Untiled, the plan is refused as render refuses it; --tile auto plans tiles that fit.
@@ -365,7 +367,9 @@ TEST(Cli, PlanCutsALargeFrameIntoTilesForAMemoryLimit) {
     EXPECT_EQ(refused.code, 3) << refused.out;
     CliRun r = runCli("plan " + g + " --memory-limit 2GiB --tile auto");
     ASSERT_EQ(r.code, 0) << r.out;
-    EXPECT_NE(r.out.find(" over 32768x32768 (planned: the evaluator does not run tiles yet)"), std::string::npos)
+    // The README's example: noise, blur σ 8, over and grade in 2 GiB.
+    EXPECT_NE(r.out.find("tiles: 8x4 of 4096x8192 over 32768x32768 (planned: the evaluator does not run tiles yet)"),
+              std::string::npos)
         << r.out;
     EXPECT_NE(r.out.find("  halo overhead "), std::string::npos) << r.out;
     CliRun j = runCli("plan " + g + " --tile 8192x8192 --json");
