@@ -18,7 +18,9 @@
 #include <fstream>
 #include <sstream>
 
+#include "cli/Farm.h"
 #include "core/AtomicFile.h"
+#include "core/ColorMath.h"
 #include "core/ImageFile.h"
 #include "serialization/PlanDot.h"
 
@@ -28,21 +30,7 @@ namespace gouache::cli {
 
 namespace {
 
-std::string html(const std::string& s) {
-    std::string out;
-    out.reserve(s.size());
-    for (char c : s) {
-        switch (c) {
-            case '&': out += "&amp;"; break;
-            case '<': out += "&lt;"; break;
-            case '>': out += "&gt;"; break;
-            case '"': out += "&quot;"; break;
-            case '\'': out += "&#39;"; break;
-            default: out += (static_cast<unsigned char>(c) < 0x20 && c != '\n') ? ' ' : c;
-        }
-    }
-    return out;
-}
+std::string html(const std::string& s) { return htmlEscaped(s, /*keepNewlines=*/true); }
 
 std::string base64(const std::vector<unsigned char>& data) {
     static const char* digits = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
@@ -77,8 +65,7 @@ std::string sizeText(Size s) { return std::to_string(s.width) + "&times;" + std:
 unsigned char srgbByte(double v) {
     if (!(v > 0)) return 0;
     if (v >= 1) return 255;
-    const double e = v <= 0.0031308 ? 12.92 * v : 1.055 * std::pow(v, 1.0 / 2.4) - 0.055;
-    return static_cast<unsigned char>(std::lround(e * 255.0));
+    return static_cast<unsigned char>(std::lround(srgbEncode(v) * 255.0));
 }
 
 }  // namespace
@@ -247,15 +234,7 @@ std::string drawWithGraphviz(const std::string& dot, std::string& why) {
 
 std::string shellCommandLine(int argc, const char* const* argv) {
     std::string line;
-    for (int i = 0; i < argc; ++i) {
-        const std::string a = argv[i] ? argv[i] : "";
-        const bool plain = !a.empty() && a.find_first_not_of(
-                                             "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
-                                             "0123456789_./=:,+-@%") == std::string::npos;
-        std::string q = "'";
-        for (char c : a) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-        line += (i ? " " : "") + (plain ? a : q + "'");
-    }
+    for (int i = 0; i < argc; ++i) line += (i ? " " : "") + shellQuote(argv[i] ? argv[i] : "");
     return line;
 }
 

@@ -19,6 +19,7 @@
 #include <pybind11/stl.h>
 
 #include <cstring>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -116,9 +117,22 @@ def load_companion(here):
     }
 }
 
-// A view lent to the companion for one call: released after it, so that nothing it kept can
-// reach the pixels once they move or go. False when something still holds it (BufferError).
-bool releaseView(py::memoryview& view) {
+// A (height, width, 4) float view of RGBA pixels, lent to the companion for one call.
+template <class Float>
+py::memoryview rgbaView(Float* pixels, int width, int height) {
+    const auto w = py::ssize_t(width), h = py::ssize_t(height);
+    return py::memoryview::from_buffer(pixels, {h, w, py::ssize_t(4)}, {w * 16, py::ssize_t(16), py::ssize_t(4)});
+}
+
+// call(view), then the view released, so that nothing the companion kept can reach the pixels
+// once they move or go. `failed`: the companion's error, if it raised. Returns false when
+// something still holds the view (BufferError): the caller must then leak the pixels.
+bool lendView(py::memoryview& view, const std::function<void()>& call, std::string& failed) {
+    try {
+        call();
+    } catch (py::error_already_set& e) {
+        failed = std::string(py::str(e.value()));
+    }
     try {
         view.attr("release")();
         return true;
@@ -210,16 +224,10 @@ public:
             raise(Error(ErrorKind::Usage, where + ": set_image: the ImageBuf is " + std::to_string(size.first) + "x" +
                                               std::to_string(size.second) + "; at most 65536 on a side"));
         auto img = std::make_unique<ImageF>(size.first, size.second, ImageF::NoInit{});
-        const auto w = py::ssize_t(size.first), h = py::ssize_t(size.second);
-        py::memoryview view = py::memoryview::from_buffer(img->pixels.data(), {h, w, py::ssize_t(4)},
-                                                          {w * 16, py::ssize_t(16), py::ssize_t(4)});
+        py::memoryview view = rgbaView(img->pixels.data(), size.first, size.second);
         std::string failed;
-        try {
-            interop.attr("read_rgba")(buf, view);
-        } catch (py::error_already_set& e) {
-            failed = std::string(py::str(e.value()));
-        }
-        if (!releaseView(view)) {
+        if (!lendView(
+                view, [&] { interop.attr("read_rgba")(buf, view); }, failed)) {
             (void)img.release();  // something kept the view: the pixels must outlive it
             raise(Error(ErrorKind::Internal, where + ": set_image: the pixel view was kept past the call"));
         }
@@ -368,18 +376,11 @@ public:
         }());
         if (!img->ok()) raise(img->error());
         const ImageF& pixels = **img;
-        const auto w = py::ssize_t(pixels.width), h = py::ssize_t(pixels.height);
-        py::memoryview view =
-            py::memoryview::from_buffer(static_cast<const float*>(pixels.pixels.data()), {h, w, py::ssize_t(4)},
-                                        {w * 16, py::ssize_t(16), py::ssize_t(4)});
+        py::memoryview view = rgbaView(static_cast<const float*>(pixels.pixels.data()), pixels.width, pixels.height);
         py::object out;
         std::string failed;
-        try {
-            out = interop.attr("imagebuf_from_rgba")(view);
-        } catch (py::error_already_set& e) {
-            failed = std::string(py::str(e.value()));
-        }
-        if (!releaseView(view)) {
+        if (!lendView(
+                view, [&] { out = interop.attr("imagebuf_from_rgba")(view); }, failed)) {
             (void)img.release();  // something kept the view: the pixels must outlive it
             raise(Error(ErrorKind::Internal, ref + ": read_imagebuf: the pixel view was kept past the call"));
         }

@@ -10,21 +10,7 @@ namespace gouache {
 
 namespace {
 
-// Text in a DOT HTML-like label: the five characters it reserves escaped.
-std::string html(const std::string& s) {
-    std::string out;
-    for (char c : s) {
-        switch (c) {
-            case '&': out += "&amp;"; break;
-            case '<': out += "&lt;"; break;
-            case '>': out += "&gt;"; break;
-            case '"': out += "&quot;"; break;
-            case '\'': out += "&#39;"; break;
-            default: out += (static_cast<unsigned char>(c) < 0x20) ? ' ' : c;
-        }
-    }
-    return out;
-}
+std::string html(const std::string& s) { return htmlEscaped(s); }
 
 // A quoted DOT identifier.
 std::string quoted(const std::string& s) {
@@ -66,6 +52,22 @@ std::string costColour(double share) {
 }
 
 }  // namespace
+
+std::string htmlEscaped(const std::string& text, bool keepNewlines) {
+    std::string out;
+    out.reserve(text.size());
+    for (char c : text) {
+        switch (c) {
+            case '&': out += "&amp;"; break;
+            case '<': out += "&lt;"; break;
+            case '>': out += "&gt;"; break;
+            case '"': out += "&quot;"; break;
+            case '\'': out += "&#39;"; break;
+            default: out += static_cast<unsigned char>(c) < 0x20 && !(keepNewlines && c == '\n') ? ' ' : c;
+        }
+    }
+    return out;
+}
 
 std::string planToDot(const Graph& graph, const Plan& plan, const DotOptions& options) {
     const auto& nodes = graph.nodes();

@@ -21,4 +21,8 @@ struct DotOptions {
 
 std::string planToDot(const Graph& graph, const Plan& plan, const DotOptions& options = {});
 
+// Text for HTML, and for DOT's HTML-like labels: & < > " ' escaped, other control characters as
+// spaces (newlines kept with keepNewlines). Shared with the render report (cli/Report.cpp).
+std::string htmlEscaped(const std::string& text, bool keepNewlines = false);
+
 }  // namespace gouache
