@@ -74,6 +74,7 @@ int applyOutput(Graph& g, const std::string& output, const std::string& graphPat
 // Sequence options of `render` (cli/Sequence.h).
 struct RenderSequenceArgs {
     cli::FrameOptions frames;
+    std::string tile;  // --tile WxH|auto: tiled evaluation into tiled EXRs (cli/TiledRender.h)
     bool skipExisting = false;
     std::string progress = "auto";
     bool noAsyncIO = false;

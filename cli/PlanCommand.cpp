@@ -21,6 +21,7 @@
 #include "cli/Farm.h"
 #include "cli/RangePlan.h"
 #include "cli/Sequence.h"
+#include "cli/TiledRender.h"
 #include "cli/Validators.h"
 #include "core/AtomicFile.h"
 #include "core/ImageFile.h"
@@ -100,31 +101,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     std::optional<Tiling> tiling;
     if (!tile.empty()) {
         if (planOptions.roi) return report("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
-        TilingOptions to;
-        if (tile == "auto") {
-            to.memoryLimit = memoryLimitOf(go);
-            if (!to.memoryLimit)
-                return report("", Error(ErrorKind::Usage, "--tile auto sizes tiles to --memory-limit: give it"));
-        } else {
-            int w = 0, h = 0;
-            char x = 0, extra = 0;
-            if (std::sscanf(tile.c_str(), "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X') || w < 1 ||
-                h < 1 || w > 65536 || h > 65536)
-                return report("",
-                              Error(ErrorKind::Usage, "--tile: expected WxH with sides in [1, 65536] or auto, found '" +
-                                                          printable(tile) + "'"));
-            to.tile = {w, h};
-        }
-        auto t = planTiling(*g, planOptions, to);
-        if (!t.ok()) return report(go.graphPath + ": ", t.error());
-        if (const std::size_t limit = memoryLimitOf(go); limit && t->peakBytesPerTile > limit) {
-            char msg[160];
-            std::snprintf(msg, sizeof msg, "%dx%d tiles need %.1f MiB at their peak, more than the %.1f MiB of ",
-                          t->tile.width, t->tile.height, double(t->peakBytesPerTile) / (1024.0 * 1024.0),
-                          double(limit) / (1024.0 * 1024.0));
-            return report(go.graphPath + ": ", Error(ErrorKind::InvalidGraph,
-                                                     msg + ("--memory-limit " + go.memoryLimit) + "; try --tile auto"));
-        }
+        auto t = tilingFromOption(*g, planOptions, go, tile);
+        if (!t.ok()) return report(t.error().kind == ErrorKind::Usage ? "" : go.graphPath + ": ", t.error());
         tiling = std::move(*t);
     }
     // Untiled, the device must hold the whole plan; tiled, each tile (checked above).
@@ -297,8 +275,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     if (tiling) {
         std::string whole;
         for (int n : tiling->wholeInputNodes) whole += (whole.empty() ? "" : ", ") + nodes[std::size_t(n)].id;
-        std::printf("tiles: %dx%d of %s over %s (planned: the evaluator does not run tiles yet)\n", tiling->columns,
-                    tiling->rows, sizeText(tiling->tile).c_str(), sizeText(tiling->frame).c_str());
+        std::printf("tiles: %dx%d of %s over %s (render --tile runs them)\n", tiling->columns, tiling->rows,
+                    sizeText(tiling->tile).c_str(), sizeText(tiling->frame).c_str());
         std::printf("  halo overhead %.2f%%: the tiles compute %zu pixels, one untiled pass %zu\n",
                     100.0 * tiling->haloOverhead(), tiling->tiledPixels, tiling->untiledPixels);
         std::printf("  peak per tile %.2f MiB with textures sized to their regions (untiled: %.2f MiB)\n",

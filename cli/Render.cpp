@@ -21,6 +21,7 @@
 #include "cli/Farm.h"
 #include "cli/Report.h"
 #include "cli/Sequence.h"
+#include "cli/TiledRender.h"
 #include "cli/Validators.h"
 #include "core/AtomicFile.h"
 #include "core/ImageFile.h"
@@ -62,6 +63,11 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (Status fs = cli::checkOutputPatterns(*g, frames, !output.empty()); !fs.ok())
         return report(go.graphPath + ": ", fs.error());
     g->settings().frame = frames.frames.front();
+    if (!seq.tile.empty()) {
+        if (!reportArgs.report.empty() || !reportArgs.dot.empty())
+            return report("", Error(ErrorKind::Usage, "--tile does not go with --report or --dot yet"));
+        return renderTiled(go, *g, frames, seq.tile, gpuOption, stats, quiet);
+    }
     // After the first frame is set: the full frame's size comes from that frame's files.
     std::optional<Rect> roi;
     if (int rc = applyRoi(*g, go.roi, go.graphPath, roi)) return rc;

@@ -105,6 +105,12 @@ int run(int argc, char** argv) {
                      "bar (stderr), json (JSON lines on stdout) or none; default: bar on a terminal, else none")
         ->check(CLI::IsMember({"auto", "bar", "json", "none"}));
     render->add_flag("--no-io-threads", renderSeq.noAsyncIO, "read and write files on the GPU thread (for benchmarks)");
+    render
+        ->add_option("--tile", renderSeq.tile,
+                     "render in tiles of WxH (auto: the largest whose peak fits --memory-limit) with textures sized "
+                     "to their regions, into tiled EXRs written as tiles finish: frames larger than the GPU or its "
+                     "memory")
+        ->check(cli::NonEmpty);
     render->add_flag("--stats", stats, "print skipped nodes, GPU time per pass and peak texture memory");
     render->add_flag("-q,--quiet", quiet, "print nothing on success");
     RenderReportArgs reportArgs;

@@ -30,6 +30,7 @@
 #include <ImfRgbaFile.h>
 #include <ImfStringAttribute.h>
 #include <ImfThreading.h>
+#include <ImfTiledOutputFile.h>
 
 #include <fcntl.h>
 #include <immintrin.h>
@@ -1188,7 +1189,105 @@ public:
     }
 };
 
+class TiledWriter final : public TiledExrWriter {
+public:
+    TiledWriter(const std::string& path, const ImagePart& part, int tileSide)
+        : stream_(path), part_(part), side_(tileSide) {}
+
+    bool open(std::string& error) {
+        if (!stream_.opened()) {
+            error = stream_.error();
+            return false;
+        }
+        Imf::Header h = makeHeader(part_, false, error);
+        if (!error.empty()) return false;
+        h.setType(Imf::TILEDIMAGE);
+        h.setTileDescription(Imf::TileDescription(unsigned(side_), unsigned(side_), Imf::ONE_LEVEL));
+        h.lineOrder() = Imf::RANDOM_Y;
+        try {
+            initThreads();
+            file_ = std::make_unique<Imf::TiledOutputFile>(stream_, h, Imf::globalThreadCount());
+        } catch (const std::exception& e) {
+            error = oneLine(e.what());
+            return false;
+        }
+        total_ = std::int64_t(file_->numXTiles(0)) * file_->numYTiles(0);
+        return streamOk(error);
+    }
+
+    bool writeRegion(int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
+                     std::string& error) override {
+        if (!file_) return (error = "the file is not open"), false;
+        const int width = part_.width, height = part_.height;
+        const bool alignedEnd = (w % side_ == 0 || x + w == width) && (h % side_ == 0 || y + h == height);
+        if (x < 0 || y < 0 || w <= 0 || h <= 0 || x % side_ || y % side_ || x + w > width || y + h > height ||
+            !alignedEnd) {
+            error = "region " + std::to_string(x) + "," + std::to_string(y) + "," + std::to_string(w) + "x" +
+                    std::to_string(h) + " is not whole tiles of " + std::to_string(side_);
+            return false;
+        }
+        const std::size_t nch = part_.channels.size();
+        // The slices' origin is the region's corner in the data window.
+        const Imath::Box2i region(Imath::V2i(part_.x + x, part_.y + y),
+                                  Imath::V2i(part_.x + x + w - 1, part_.y + y + h - 1));
+        Imf::FrameBuffer fb;
+        for (std::size_t c = 0; c < nch; ++c)
+            fb.insert(part_.channels[c],
+                      Imf::Slice::Make(Imf::FLOAT, pixels + c, region, sizeof(float) * nch, sizeof(float) * rowFloats));
+        try {
+            file_->setFrameBuffer(fb);
+            const int tx0 = x / side_, ty0 = y / side_;
+            const int tx1 = (x + w - 1) / side_, ty1 = (y + h - 1) / side_;
+            file_->writeTiles(tx0, tx1, ty0, ty1);
+            written_ += std::int64_t(tx1 - tx0 + 1) * (ty1 - ty0 + 1);
+        } catch (const std::exception& e) {
+            error = oneLine(e.what());
+            return false;
+        }
+        return streamOk(error);
+    }
+
+    bool finish(std::string& error) override {
+        if (!file_) return (error = "the file is not open"), false;
+        if (written_ < total_) {
+            error = std::to_string(total_ - written_) + " of " + std::to_string(total_) + " tiles were not written";
+            return false;
+        }
+        try {
+            file_.reset();  // writes the tile offsets
+        } catch (const std::exception& e) {
+            error = oneLine(e.what());
+            return false;
+        }
+        error = stream_.finish();
+        return error.empty();
+    }
+
+private:
+    bool streamOk(std::string& error) const {
+        if (stream_.error().empty()) return true;
+        error = stream_.error();
+        return false;
+    }
+    CheckedOStream stream_;
+    ImagePart part_;
+    int side_;
+    std::unique_ptr<Imf::TiledOutputFile> file_;
+    std::int64_t total_ = 0, written_ = 0;
+};
+
 }  // namespace
+
+std::unique_ptr<TiledExrWriter> TiledExrWriter::create(const std::string& path, const ImagePart& part, int tileSide,
+                                                       std::string& error) {
+    if (tileSide < 1 || part.width < 1 || part.height < 1) {
+        error = "no tiles to write";
+        return nullptr;
+    }
+    auto w = std::make_unique<TiledWriter>(path, part, tileSide);
+    if (!w->open(error)) return nullptr;
+    return w;
+}
 
 ImageCodec& exrCodec() {
     static ExrCodec codec;

@@ -281,6 +281,27 @@ std::unique_ptr<ImageReader> openImage(const std::string& path, std::string& err
 ImageCodec* codecForWriting(const std::string& path, std::string& error);
 
 ImageCodec& exrCodec();
+
+// A one-part tiled EXR written region by region as the regions finish (tiled evaluation: the
+// image is never whole in memory). Tiles of `tileSide`² in random-Y line order, so each region's
+// tiles go to disk as they come and OpenEXR buffers none. `part` is as for write(): its
+// channels, types (float pixels are converted to half channels by OpenEXR), compression,
+// windows and attributes; part.rows and part.halfPixels are not used. The file is written where
+// asked (atomicity is the caller's) through a stream that checks every write and the close.
+class TiledExrWriter {
+public:
+    virtual ~TiledExrWriter() = default;
+    // Null with `error` set when the file cannot be created or the header is refused.
+    static std::unique_ptr<TiledExrWriter> create(const std::string& path, const ImagePart& part, int tileSide,
+                                                  std::string& error);
+    // Pixels [x, x + w) × [y, y + h) of the data window (0, 0 at its corner) as floats, the part's
+    // channels interleaved, rows `rowFloats` apart. x and y are multiples of the tile side; w and
+    // h are too, or reach the image's right and bottom edges. Each tile is written once.
+    virtual bool writeRegion(int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
+                             std::string& error) = 0;
+    // Every tile written: the file is complete and closed. False with `error` otherwise.
+    virtual bool finish(std::string& error) = 0;
+};
 // PNG through libpng (core/PngFile.cpp): every PNG, read and written.
 ImageCodec& pngCodec();
 // An 8-bit RGBA PNG in memory (sRGB chunk, zlib level 6), for pages that embed images

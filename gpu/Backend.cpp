@@ -4,6 +4,20 @@
 
 namespace gouache::gpu {
 
+Result<TextureRef> Backend::acquireRegion(Size size, Format format, Rect region) {
+    Rect r = region.intersect(Rect::of(size));
+    if (r.empty()) {  // nothing of the value is needed: one pixel stands for it
+        r = Rect{std::clamp(region.x, 0, std::max(size.width - 1, 0)),
+                 std::clamp(region.y, 0, std::max(size.height - 1, 0)), 1, 1};
+    }
+    if (r.covers(size) || !placesRegions()) return acquireTexture(size, format);
+    auto t = acquireTexture(Size{r.w, r.h}, format);
+    if (!t.ok()) return t;
+    t->size = size;
+    t->stored = r;
+    return t;
+}
+
 Status Backend::uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) {
     ImageF img(target.size.width, target.size.height, ImageF::NoInit{});
     halvesToFloats(rgba, img.pixels.data(), img.pixels.size());

@@ -30,15 +30,34 @@ using gouache::parseFormat;
 struct ByteDecodeTable;
 
 struct TextureRef {
-    std::uint32_t id = 0;  // backend-specific name; 0 = none
-    Size size;
+    std::uint32_t id = 0;             // backend-specific name; 0 = none
+    Size size;                        // the value's size: what passes, uniforms and nodes see
     Format format = Format::RGBA32F;  // the values' format as a pass sees them
     // Set: the texture holds 8-bit RGBA (RGBA8UI) that stands for the table's values in `format`
     // (Backend::uploadBytes); only generated pixel passes sample it (graph/Fusion.h), decoding as
     // they fetch. The backend owns the table until the texture is released.
     const ByteDecodeTable* decode = nullptr;
+    // Not empty: a region-sized texture (Backend::acquireRegion) that stores only these pixels
+    // of the value, in the value's coordinates; empty: it stores the whole `size`. Passes see
+    // such a texture at its place in the whole: the backend moves gl_FragCoord, texelFetch,
+    // texture() and textureSize() of the pass to the value's coordinates, so a node's shader
+    // computes the same pixels wherever its region sits.
+    Rect stored;
     bool valid() const { return id != 0; }
-    std::size_t bytes() const { return std::size_t(size.width) * size.height * (decode ? 4 : bytesPerPixel(format)); }
+    bool partial() const { return !stored.empty(); }
+    Rect storage() const { return partial() ? stored : Rect::of(size); }
+    Size storedSize() const { return partial() ? Size{stored.w, stored.h} : size; }
+    std::size_t bytes() const {
+        const Size s = storedSize();
+        return std::size_t(s.width) * s.height * (decode ? 4 : bytesPerPixel(format));
+    }
+    // The texture as the backend allocated it: its stored size, no place in a whole.
+    TextureRef allocated() const {
+        TextureRef t = *this;
+        t.size = storedSize();
+        t.stored = {};
+        return t;
+    }
 };
 
 enum class Filter { Nearest, Linear };
@@ -291,7 +310,16 @@ public:
 
     // Textures come from a pool keyed by (size, format); contents are undefined until written.
     virtual Result<TextureRef> acquireTexture(Size size, Format format) = 0;
+    // Released textures go back to the pool by their stored size (TextureRef::allocated).
     virtual void releaseTexture(TextureRef texture) = 0;
+    // A texture for a value of `size` that stores only `region` of it (clipped to the value; an
+    // empty region stores one pixel at its corner): a whole texture where the region covers the
+    // value. Uploads into it take the region's pixels from a whole-size image; downloads give the
+    // stored pixels; compute dispatches refuse it.
+    Result<TextureRef> acquireRegion(Size size, Format format, Rect region);
+    // The contents of a pass's target, sampler or download as they lie in the texture (its
+    // stored rect), for backends that place partial textures: see TextureRef::stored.
+    virtual bool placesRegions() const { return false; }
 
     virtual Status upload(TextureRef target, const ImageF& image) = 0;  // sizes must match
     // target.size's RGBA float pixels from memory the caller owns (a mapped file; any alignment):

@@ -7,6 +7,7 @@
 #include "core/HalfFloat.h"
 #include "core/Hash.h"
 #include "core/Phases.h"
+#include "gpu/RegionShader.h"
 
 namespace gouache::gpu {
 
@@ -266,6 +267,7 @@ Result<TextureRef> GlBackend::acquireTexture(Size size, Format format) {
 }
 
 void GlBackend::releaseTexture(TextureRef texture) {
+    texture = texture.allocated();
     if (texture.decode) {
         if (byteTextures_.erase(texture.id)) pool_->uncountOutside(texture);
     } else {
@@ -302,8 +304,9 @@ Status GlBackend::upload(TextureRef target, const ImageF& image) {
 }
 
 Status GlBackend::copyTexture(TextureRef from, TextureRef to, const std::string& label) {
-    if (from.size != to.size || from.format != to.format)
-        return Error(ErrorKind::Internal, "copy '" + label + "': the textures differ in size or format");
+    if (from.size != to.size || from.format != to.format || !(from.storage() == to.storage()))
+        return Error(ErrorKind::Internal, "copy '" + label + "': the textures differ in size, region or format");
+    from = from.allocated();
     DebugGroup group(label, maxLabelLength_);
     gl::Query query{gl::NoCreate};
     if (timing_) {
@@ -386,10 +389,13 @@ Status GlBackend::uploadPixels(TextureRef target, GLenum type, std::size_t bytes
                                const char* label) {
     PhaseScope phase(Phase::Upload);
     glBindTexture(GL_TEXTURE_2D, target.id);
+    // `pixels` is the whole value; a region-sized texture takes its stored rect of it.
+    const Rect stored = target.storage();
+    const std::size_t wholeRowBytes = std::size_t(target.size.width) * bytesPerPixel;
     if (type == GL_FLOAT && target.format == Format::RGBA16F) {
         // Floats into a half texture are rounded here, to nearest even, band by band: a driver's
         // own conversion may truncate (llvmpipe's does), and half moves half the bytes.
-        const int w = target.size.width, h = target.size.height;
+        const int w = stored.w, h = stored.h;
         const std::size_t rowFloats = std::size_t(w) * 4;
         const int band = bandRowsFor(rowFloats * 2, std::size_t(2) << 20, 1);
         std::vector<std::uint16_t> halves(rowFloats * std::size_t(std::min(band, h)));
@@ -397,18 +403,28 @@ Status GlBackend::uploadPixels(TextureRef target, GLenum type, std::size_t bytes
         for (int y = 0; y < h; y += band) {
             const int rows = std::min(band, h - y);
             for (int r = 0; r < rows; ++r) {
-                std::memcpy(row.data(), static_cast<const char*>(pixels) + std::size_t(y + r) * rowFloats * 4,
+                std::memcpy(row.data(),
+                            static_cast<const char*>(pixels) + std::size_t(stored.y + y + r) * wholeRowBytes +
+                                std::size_t(stored.x) * bytesPerPixel,
                             rowFloats * 4);
                 floatsToHalves(row.data(), halves.data() + std::size_t(r) * rowFloats, rowFloats);
             }
             glTexSubImage2D(GL_TEXTURE_2D, 0, 0, y, w, rows, GL_RGBA, GL_HALF_FLOAT, halves.data());
         }
+    } else if (target.partial()) {
+        glPixelStorei(GL_UNPACK_ROW_LENGTH, target.size.width);
+        glPixelStorei(GL_UNPACK_SKIP_PIXELS, stored.x);
+        glPixelStorei(GL_UNPACK_SKIP_ROWS, stored.y);
+        glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, stored.w, stored.h, GL_RGBA, type, pixels);
+        glPixelStorei(GL_UNPACK_ROW_LENGTH, 0);
+        glPixelStorei(GL_UNPACK_SKIP_PIXELS, 0);
+        glPixelStorei(GL_UNPACK_SKIP_ROWS, 0);
     } else {
         glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, target.size.width, target.size.height, GL_RGBA, type, pixels);
     }
     glBindTexture(GL_TEXTURE_2D, 0);
     ++uploads_;
-    uploadBytes_ += std::uint64_t(target.size.width) * std::uint64_t(target.size.height) * bytesPerPixel;
+    uploadBytes_ += std::uint64_t(stored.w) * std::uint64_t(stored.h) * bytesPerPixel;
     return check(label);
 }
 
@@ -427,7 +443,9 @@ Status GlBackend::readPixels(TextureRef source, GLenum type, void* pixels, std::
     return check(label);
 }
 
+// A region-sized texture gives its stored pixels (TextureRef::stored says where they lie).
 Result<ImageF> GlBackend::download(TextureRef source) {
+    source = source.allocated();
     ImageF img(source.size.width, source.size.height, ImageF::NoInit{});  // the readback writes every texel
     GOUACHE_TRY(
         readPixels(source, GL_FLOAT, img.pixels.data(), img.pixels.size() * sizeof(float), "GlBackend::download"));
@@ -435,6 +453,7 @@ Result<ImageF> GlBackend::download(TextureRef source) {
 }
 
 Result<ImageH> GlBackend::downloadHalf(TextureRef source) {
+    source = source.allocated();
     ImageH img(source.size.width, source.size.height, ImageH::NoInit{});
     GOUACHE_TRY(readPixels(source, GL_HALF_FLOAT, img.pixels.data(), img.pixels.size() * sizeof(std::uint16_t),
                            "GlBackend::downloadHalf"));
@@ -494,7 +513,7 @@ Status GlBackend::downloadRows(TextureRef source, int channels, Sample sample, i
     const GLenum type = sample == Sample::Half ? GL_HALF_FLOAT : GL_FLOAT;
     finishQueuedPasses();
     PhaseScope phase(Phase::Readback);
-    const int w = source.size.width, h = source.size.height;
+    const int w = source.storedSize().width, h = source.storedSize().height;  // the stored rows
     const std::size_t rowBytes = std::size_t(w) * std::size_t(channels) * (sample == Sample::Half ? 2 : 4);
     // Rows of half RGB or grey need not be a multiple of 4 bytes: pack them tightly.
     glPixelStorei(GL_PACK_ALIGNMENT, 1);
@@ -728,8 +747,35 @@ Status GlBackend::runPass(const PassDesc& pass) {
     GOUACHE_TRY(checkPass(pass));
     const bool samplesTarget = samplesItsTarget(pass);
     const QuadInstances* quads = pass.quads ? &*pass.quads : nullptr;
-    auto prog = quads ? programs_.getQuads(quads->vertexSource, pass.fragmentSource, label)
-                      : programs_.get(pass.fragmentSource, label);
+    // Region-sized target or inputs: the bodies are rewritten to the values' coordinates.
+    RegionPlacement placement;
+    placement.target = pass.target.partial();
+    for (const auto& s : pass.samplers) {
+        placement.bound.insert(s.name);
+        if (!s.texture.partial()) continue;
+        if (s.wrap == Wrap::Repeat || s.wrap == Wrap::Mirror)
+            return Error(ErrorKind::Internal,
+                         "pass '" + label + "': sampler '" + s.name + "' repeats or mirrors a region-sized texture");
+        placement.partial.insert(s.name);
+    }
+    for (const auto& l : pass.luts) placement.bound.insert(l.samplerName);
+    std::string fragment, vertex;
+    if (placement.any()) {
+        auto f = placeRegions(pass.fragmentSource, placement, label);
+        if (!f.ok()) return f.error();
+        fragment = std::move(*f);
+        if (quads && !quads->vertexSource.empty()) {
+            RegionPlacement vp = placement;
+            vp.target = false;  // no gl_FragCoord in a vertex stage
+            auto v = placeRegions(quads->vertexSource, vp, label);
+            if (!v.ok()) return v.error();
+            vertex = std::move(*v);
+        }
+    }
+    const std::string& fragmentSource = placement.any() ? fragment : pass.fragmentSource;
+    const std::string& quadVertex = !vertex.empty() ? vertex : quads ? quads->vertexSource : vertex;
+    auto prog = quads ? programs_.getQuads(quadVertex, fragmentSource, label, placement.target)
+                      : programs_.get(fragmentSource, label, placement.target);
     if (!prog.ok()) {
         (void)check("");  // the compiler's debug messages are already in the error
         return prog.error();
@@ -753,15 +799,26 @@ Status GlBackend::runPass(const PassDesc& pass) {
         glBindFramebuffer(GL_FRAMEBUFFER, 0);
         return Error(ErrorKind::Execution, "pass '" + label + "': " + buf);
     }
-    glViewport(0, 0, pass.target.size.width, pass.target.size.height);
+    const Rect stored = pass.target.storage();
+    glViewport(0, 0, stored.w, stored.h);
     glUseProgram(p.program.id());
     glUniform2f(p.location("u_outSize"), float(pass.target.size.width), float(pass.target.size.height));
+    if (placement.target) {
+        glUniform2f(p.location("gx_origin"), float(stored.x), float(stored.y));
+        glUniform2f(p.location("gx_stored"), float(stored.w), float(stored.h));
+    }
     for (std::size_t i = 0; i < pass.samplers.size(); ++i) {
         const auto& s = pass.samplers[i];
         glActiveTexture(GL_TEXTURE0 + GLenum(i));
         glBindTexture(GL_TEXTURE_2D, s.texture.id);
         glBindSampler(GLuint(i), sampler(s.filter, s.wrap));
         glUniform1i(p.location(s.name), GLint(i));
+        if (s.texture.partial()) {
+            const Rect r = s.texture.stored;
+            glUniform2i(p.location(regionOriginUniform(s.name)), r.x, r.y);
+            glUniform2i(p.location(regionWholeUniform(s.name)), s.texture.size.width, s.texture.size.height);
+            glUniform2i(p.location(regionStoredUniform(s.name)), r.w, r.h);
+        }
     }
     for (std::size_t j = 0; j < luts.size(); ++j) {
         const GLuint unit = GLuint(pass.samplers.size() + j);
@@ -778,7 +835,8 @@ Status GlBackend::runPass(const PassDesc& pass) {
     }
     // Image rows run top-down and so do the framebuffer's (row 0 = window y 0): no flip.
     if (pass.scissor) {
-        const Rect r = pass.scissor->empty() ? Rect{} : *pass.scissor;
+        // In the value's pixels; the framebuffer holds the stored rect.
+        const Rect r = pass.scissor->translate(-stored.x, -stored.y).intersect(Rect{0, 0, stored.w, stored.h});
         glEnable(GL_SCISSOR_TEST);
         glScissor(r.x, r.y, std::max(r.w, 0), std::max(r.h, 0));
     }
@@ -836,6 +894,11 @@ Status GlBackend::runCompute(const ComputeDesc& c) {
             return Error(ErrorKind::Internal, what + ": work-group count " + std::to_string(c.groups[i]) + " on axis " +
                                                   std::to_string(i) + " is outside 1.." +
                                                   std::to_string(maxComputeGroups_[i]));
+    // Compute bodies address texels themselves: a region-sized texture would be misplaced.
+    for (const auto& im : c.images)
+        if (im.texture.partial()) return Error(ErrorKind::Internal, what + ": image '" + im.name + "' is region-sized");
+    for (const auto& s : c.samplers)
+        if (s.texture.partial()) return Error(ErrorKind::Internal, what + ": sampler '" + s.name + "' is region-sized");
     for (const auto& im : c.images) {
         if (!im.texture.valid()) return Error(ErrorKind::Internal, what + ": image '" + im.name + "' has no texture");
         if (im.access != ImageBinding::Access::Read)

@@ -30,6 +30,7 @@ public:
     Status uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) override;
     Status uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table) override;
     bool keepsBytes() const override { return true; }
+    bool placesRegions() const override { return true; }
     Result<TextureRef> uploadBytes(Size size, Format format, const std::uint8_t* rgba,
                                    const ByteDecodeTable& table) override;
     Status decodeBytes(TextureRef bytes, TextureRef target) override;

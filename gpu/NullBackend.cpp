@@ -23,6 +23,7 @@ Result<TextureRef> NullBackend::acquireTexture(Size size, Format format) {
 }
 
 void NullBackend::releaseTexture(TextureRef texture) {
+    texture = texture.allocated();
     --stats_.liveTextures;
     stats_.liveBytes -= texture.bytes();
     free_.push_back(texture);

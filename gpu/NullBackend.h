@@ -17,6 +17,7 @@ public:
     std::string describe() const override { return "null backend"; }
     Result<TextureRef> acquireTexture(Size size, Format format) override;
     void releaseTexture(TextureRef texture) override;
+    bool placesRegions() const override { return true; }
     Status upload(TextureRef, const ImageF&) override {
         ++stats_.uploads;
         return {};

@@ -24,6 +24,22 @@ void main() {
 )";
 }
 
+// The same triangle over a region-sized target (TextureRef::stored): the viewport is the stored
+// rect, v_uv still the value's whole uv.
+const char* ProgramCache::regionVertexSource() {
+    return R"(#version 430 core
+uniform vec2 u_outSize;
+uniform vec2 gx_origin;
+uniform vec2 gx_stored;
+out vec2 v_uv;
+void main() {
+    vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
+    v_uv = (gx_origin + p * gx_stored) / u_outSize;
+    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+}
+)";
+}
+
 const char* ProgramCache::fragmentHeader() {
     return R"(#version 430 core
 layout(location = 0) out vec4 o_color;
@@ -33,7 +49,24 @@ in vec2 v_uv;
 )";
 }
 
-const char* ProgramCache::quadVertexHeader() {
+const char* ProgramCache::quadVertexHeader(bool regionTarget) {
+    if (regionTarget)  // pixel coordinates of the whole value, clip space of the stored rect
+        return R"(#version 430 core
+uniform vec2 u_outSize;
+uniform vec2 gx_origin;
+uniform vec2 gx_stored;
+layout(location = 0) in vec4 a_inst0;
+layout(location = 1) in vec4 a_inst1;
+layout(location = 2) in vec4 a_inst2;
+layout(location = 3) in vec4 a_inst3;
+vec2 quadCorner() {
+    const vec2 c[6] = vec2[6](vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(0.0, 1.0),
+                              vec2(0.0, 1.0), vec2(1.0, 0.0), vec2(1.0, 1.0));
+    return c[gl_VertexID];
+}
+vec4 pixelToClip(vec2 p) { return vec4((p - gx_origin) / gx_stored * 2.0 - 1.0, 0.0, 1.0); }
+#line 1
+)";
     return R"(#version 430 core
 uniform vec2 u_outSize;
 layout(location = 0) in vec4 a_inst0;
@@ -110,14 +143,16 @@ static Result<gl::Shader> compile(GLenum type, const std::string& source, const 
     return s;
 }
 
-Result<CachedProgram*> ProgramCache::get(const std::string& fragmentBody, const std::string& label) {
-    return link(vertexSource(), std::string(fragmentHeader()) + fragmentBody, label);
+Result<CachedProgram*> ProgramCache::get(const std::string& fragmentBody, const std::string& label, bool regionTarget) {
+    return link(regionTarget ? regionVertexSource() : vertexSource(), std::string(fragmentHeader()) + fragmentBody,
+                label);
 }
 
 Result<CachedProgram*> ProgramCache::getQuads(const std::string& vertexBody, const std::string& fragmentBody,
-                                              const std::string& label) {
-    return link(std::string(quadVertexHeader()) + (vertexBody.empty() ? standardQuadVertexBody() : vertexBody),
-                std::string(fragmentHeader()) + fragmentBody, label);
+                                              const std::string& label, bool regionTarget) {
+    return link(
+        std::string(quadVertexHeader(regionTarget)) + (vertexBody.empty() ? standardQuadVertexBody() : vertexBody),
+        std::string(fragmentHeader()) + fragmentBody, label);
 }
 
 Result<CachedProgram*> ProgramCache::getCompute(const std::string& computeBody, const std::string& label) {

@@ -21,20 +21,23 @@ class ProgramCache {
 public:
     // The full-frame triangle every pass draws; writes v_uv with (0,0) at the top-left pixel corner.
     static const char* vertexSource();
+    static const char* regionVertexSource();  // over a region-sized target (TextureRef::stored)
     // Prepended to every fragment body (see PassDesc in gpu/Backend.h).
     static const char* fragmentHeader();
 
     // Prepended to every vertex body of an instanced-quad pass, and the standard quad body
     // (see QuadInstances in gpu/Backend.h).
-    static const char* quadVertexHeader();
+    static const char* quadVertexHeader(bool regionTarget = false);
     static const char* standardQuadVertexBody();
 
     // Compiles and links on first use; the error carries the compiler log and `label`.
     // The full-frame program of a fragment body.
-    Result<CachedProgram*> get(const std::string& fragmentBody, const std::string& label);
+    // regionTarget: the target is region-sized (its vertex stage maps the stored rect, see
+    // gpu/RegionShader.h; the fragment body comes rewritten).
+    Result<CachedProgram*> get(const std::string& fragmentBody, const std::string& label, bool regionTarget = false);
     // The instanced-quad program of a vertex body (empty: the standard quad shader) and a fragment body.
     Result<CachedProgram*> getQuads(const std::string& vertexBody, const std::string& fragmentBody,
-                                    const std::string& label);
+                                    const std::string& label, bool regionTarget = false);
     // The compute program of a compute body (header: see ComputeDesc in gpu/Backend.h), keyed by
     // its source like the others.
     static const char* computeHeader();

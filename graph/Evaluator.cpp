@@ -98,7 +98,8 @@ struct Evaluator::Run {
 Status Evaluator::Run::materialize(const Graph& graph, const Plan& plan, ValueKey k) {
     if (live.count(k)) return {};
     const ValueInfo* v = plan.value(k);
-    auto t = ev.backend_.acquireTexture(v->size, plan.settings.format);
+    auto t = ev.options_.regionSizedValues ? ev.backend_.acquireRegion(v->size, plan.settings.format, v->region)
+                                           : ev.backend_.acquireTexture(v->size, plan.settings.format);
     if (!t.ok()) return t.error();
     live[k] = *t;
     gpu::PassDesc fill;
@@ -153,7 +154,9 @@ Status Evaluator::planFor(const Graph& graph, const std::vector<PortRef>& output
         };
     po.fuse = options_.fuse;
     po.inPlace = inPlaceRule(options_);
-    po.keepBytes = options_.keepBytes && backend_.keepsBytes();
+    // 8-bit textures are whole; region-sized floats are what tiles want.
+    po.keepBytes = options_.keepBytes && backend_.keepsBytes() && !options_.regionSizedValues;
+    po.regionSizedValues = options_.regionSizedValues;
     po.foldConstants = options_.foldConstants;
     for (int attempt = 0;; ++attempt) {
         auto planned = [&] {
@@ -178,7 +181,7 @@ Status Evaluator::planFor(const Graph& graph, const std::vector<PortRef>& output
         gpu::DeviceLimits limits = backend_.limits();
         if (options_.memoryLimit && (!limits.memoryBytes || options_.memoryLimit < limits.memoryBytes))
             limits.memoryBytes = options_.memoryLimit, limits.memorySource = options_.memoryLimitSource;
-        GOUACHE_TRY(checkPlanFits(graph, plan, limits));
+        GOUACHE_TRY(checkPlanFits(graph, plan, limits, options_.regionSizedValues));
     }
     return {};
 }
@@ -260,18 +263,24 @@ Result<std::vector<gpu::TextureRef>> Evaluator::acquireOutputs(const PlanStep& s
             outs.push_back(gpu::TextureRef{});
             continue;
         }
-        if (step.inPlaceOf) {  // the output takes over a dying input's texture (PlanOptions::inPlace)
+        // The output takes over a dying input's texture (PlanOptions::inPlace), where that texture
+        // stores what the output must (region-sized, it may hold less).
+        if (step.inPlaceOf) {
             auto in = run.live.find(*step.inPlaceOf);
             if (in == run.live.end())
                 return Error(ErrorKind::Internal, "node '" + node.id + "': in-place input is not run.live");
             if (in->second.decode)  // the plan never writes over 8-bit texels (ValueInfo::keptAsBytes)
                 return Error(ErrorKind::Internal, "node '" + node.id + "': in place of an 8-bit value");
+            if (!in->second.storage().contains(step.storage.intersect(Rect::of(in->second.size))))
+                return Error(ErrorKind::Internal, "node '" + node.id + "': in place of a texture that stores less");
             run.live[k] = in->second;
             outs.push_back(in->second);
             run.handedOver = *step.inPlaceOf;  // still sampled by the step; dropped after it
             continue;
         }
-        auto t = backend_.acquireTexture(plan.value(k)->size, plan.settings.format);
+        auto t = options_.regionSizedValues
+                     ? backend_.acquireRegion(plan.value(k)->size, plan.settings.format, step.storage)
+                     : backend_.acquireTexture(plan.value(k)->size, plan.settings.format);
         if (!t.ok()) return stepError(node, t.error());
         run.live[k] = *t;
         outs.push_back(*t);
@@ -347,6 +356,7 @@ Status Evaluator::runNode(const Graph& graph, const PlanStep& step, const std::v
     ctx.allowKeepingBytes(std::move(keep));
     if (!outs.empty() && !step.region.covers(outs[0].size))
         ctx.setRegion(step.region, step.scratchRegion, type.scissorOutputs);
+    ctx.setRegionSizedScratch(options_.regionSizedValues && !outs.empty() && !step.storage.covers(outs[0].size));
     std::vector<std::uint64_t> inputHashes;  // writers stamp them into file headers
     for (const auto& in : step.inputs) inputHashes.push_back(in ? plan.value(*in)->hash : 0);
     ctx.setInputHashes(std::move(inputHashes));
@@ -366,7 +376,8 @@ void Evaluator::storeOnDisk(const Graph& graph, const PlanStep& step, Run& run) 
     for (auto k : step.outputs) {
         const ValueInfo* v = plan_->value(k);
         auto it = run.live.find(k);
-        if (!v || it == run.live.end() || !diskCacheWorthy(graph, *plan_, step, *v) || disk->has(v->hash, format))
+        if (!v || it == run.live.end() || it->second.partial() || !diskCacheWorthy(graph, *plan_, step, *v) ||
+            disk->has(v->hash, format))
             continue;
         auto img = backend_.download(it->second);
         if (img.ok() && disk->store(v->hash, format, *img).ok()) ++stats_.diskStores;
@@ -425,7 +436,15 @@ Result<gpu::TextureRef> Evaluator::texture(const PortRef& output) const {
 Result<ImageF> Evaluator::read(const PortRef& output) const {
     auto t = texture(output);
     if (!t.ok()) return t.error();
-    return backend_.download(*t);
+    auto img = backend_.download(*t);
+    if (!img.ok() || !t->partial()) return img;
+    // A region-sized value: its stored pixels in place, transparent elsewhere.
+    ImageF whole(t->size.width, t->size.height);
+    const Rect r = t->stored;
+    for (int y = 0; y < r.h; ++y)
+        std::copy_n(img->pixels.begin() + std::ptrdiff_t(y) * r.w * 4, std::size_t(r.w) * 4,
+                    whole.pixels.begin() + (std::ptrdiff_t(r.y + y) * whole.width + r.x) * 4);
+    return whole;
 }
 
 // ---- fp64 reference ----

@@ -97,6 +97,12 @@ struct EvaluatorOptions {
     // beyond it, or beyond the device, is refused before any pass (checkPlanFits, exit 3).
     std::size_t memoryLimit = 0;
     std::string memoryLimitSource = "the memory limit";  // how messages name it ("--memory-limit")
+    // Each value's texture stores only its region (gpu::Backend::acquireRegion; Plan's
+    // peakRegionBytes is this peak), and same-size scratch only the part the node computes: what
+    // tiled evaluation runs with (graph/Tiling.h). Off: every texture is whole, as the regions'
+    // first implementation had it. Values read back whole (requested outputs, the disk cache)
+    // should be asked for whole.
+    bool regionSizedValues = false;
     // Called after each step whose passes ran (a fused unit: once, at its last step), with the
     // step's output textures (invalid for a port nobody reads) before any is released or
     // overwritten: `render --report` takes its thumbnails here. Not called for cache hits.

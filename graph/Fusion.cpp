@@ -213,10 +213,6 @@ Generated generate(const std::vector<Member>& members, int samplerCount, const s
         src += "uniform usampler2D fx_in" + n + ";\nuniform sampler2D fx_dec" + n + ";\n";
         src += gpu::byteDecodeGlsl("fx_decode" + n, "fx_in" + n, "fx_dec" + n);
     }
-    // The two-input placement rule: transparent black outside the input's extent.
-    src +=
-        "vec4 fx_read(sampler2D s, ivec2 p) {\n"
-        "    return all(lessThan(p, textureSize(s, 0))) ? texelFetch(s, p, 0) : vec4(0.0);\n}\n";
     for (std::size_t m = 0; m < members.size(); ++m) {
         const std::string prefix = "m" + std::to_string(m) + "_";
         src += "// ---- " + prefix + ": " + members[m].typeName + "\n";
@@ -256,7 +252,13 @@ Generated generate(const std::vector<Member>& members, int samplerCount, const s
                    ";\n";
         else
             src += "    vec4 x" + n + " = " +
-                   (whole ? "texelFetch(fx_in" + n + ", p, 0)" : "fx_read(fx_in" + n + ", p)") + ";\n";
+                   // The two-input placement rule: transparent black outside the input's extent.
+                   // Spelled out per sampler, not through a helper taking a sampler2D, so that a
+                   // region-sized input is placed (gpu/RegionShader.h).
+                   (whole ? "texelFetch(fx_in" + n + ", p, 0)"
+                          : "(all(lessThan(p, textureSize(fx_in" + n + ", 0))) ? texelFetch(fx_in" + n +
+                                ", p, 0) : vec4(0.0))") +
+                   ";\n";
     }
     for (int i = 0; i < samplerCount; ++i)  // after the members' LUTs
         if (bytesAt(i)) g.luts.push_back(gpu::byteDecodeLut(*decodes[std::size_t(i)], "fx_dec" + std::to_string(i)));

@@ -95,11 +95,7 @@ Status NodeGpuContext::runPass(gpu::PassDesc pass) {
     return backend_.runPass(pass);
 }
 
-Result<gpu::TextureRef> NodeGpuContext::scratch(Size size) {
-    auto t = backend_.acquireTexture(size, settings_.format);
-    if (t.ok()) scratch_.push_back(*t);
-    return t;
-}
+Result<gpu::TextureRef> NodeGpuContext::scratch(Size size) { return scratch(size, settings_.format); }
 
 Status NodeGpuContext::runCompute(gpu::ComputeDesc compute) {
     compute.label = compute.label.empty() ? nodeId_ : nodeId_ + "/" + compute.label;
@@ -107,7 +103,10 @@ Status NodeGpuContext::runCompute(gpu::ComputeDesc compute) {
 }
 
 Result<gpu::TextureRef> NodeGpuContext::scratch(Size size, gpu::Format format) {
-    auto t = backend_.acquireTexture(size, format);
+    const bool regionSized =
+        regionSizedScratch_ && regionSet_ && scratchRegion_ && !outputs_.empty() && size == outputs_[0].size;
+    auto t =
+        regionSized ? backend_.acquireRegion(size, format, *scratchRegion_) : backend_.acquireTexture(size, format);
     if (t.ok()) scratch_.push_back(*t);
     return t;
 }

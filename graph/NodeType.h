@@ -189,6 +189,9 @@ public:
     }
     // A scratch texture in a given format (e.g. RGBA32F intermediates of a half-format graph).
     Result<gpu::TextureRef> scratch(Size size, gpu::Format format);
+    // Scratch of the output's size stores only scratchRegion() where the type scissors its
+    // scratch (EvaluatorOptions::regionSizedValues); other scratch stays whole.
+    void setRegionSizedScratch(bool on) { regionSizedScratch_ = on; }
 
 private:
     std::string nodeId_;
@@ -207,6 +210,7 @@ private:
     std::optional<Rect> scratchRegion_;
     bool scissorOutputs_ = true;
     bool regionSet_ = false;  // unset: whole outputs, no scissor
+    bool regionSizedScratch_ = false;
     NodeServices* services_ = nullptr;
     std::unique_ptr<NodeServices> ownServices_;  // when none was set
 };

@@ -40,7 +40,7 @@ bool pixelWiseStep(const Graph& graph, const PlanStep& step) {
     return t.pixel && t.outputs.size() == 1 && step.outputs.size() == 1 && !step.outsideRegion;
 }
 
-Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimits& limits) {
+Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimits& limits, bool regionSized) {
     auto gib = [](std::size_t b) {
         char buf[32];
         std::snprintf(buf, sizeof buf, b >= (std::size_t(1) << 30) ? "%.1f GiB" : "%.0f MiB",
@@ -48,17 +48,26 @@ Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimi
         return std::string(buf);
     };
     const auto& nodes = graph.nodes();
-    auto bytesOf = [&](const ValueInfo& v) {
-        return std::size_t(v.size.width) * std::size_t(v.size.height) * gpu::bytesPerPixel(plan.settings.format);
+    // A region-sized value's texture is its region (at least its step's; the region bounds it).
+    auto storedOf = [&](const ValueInfo& v) {
+        if (!regionSized) return v.size;
+        const Rect r = v.region.intersect(Rect::of(v.size));
+        return r.empty() ? Size{1, 1} : Size{r.w, r.h};
     };
+    auto bytesOf = [&](const ValueInfo& v) {
+        const Size s = storedOf(v);
+        return std::size_t(s.width) * std::size_t(s.height) * gpu::bytesPerPixel(plan.settings.format);
+    };
+    const std::size_t peak = regionSized ? plan.peakRegionBytes : plan.peakLiveBytes;
     for (const auto& v : plan.values) {
         // A folded constant has no texture until a consumer that is not pixel-wise, or a
         // requested output, materialises it at its size: held to the same limits.
         if (v.fused) continue;  // no texture of its own
+        const Size s = storedOf(v);
         const std::string image = nodePointer(nodes[std::size_t(v.key.node)].id) + ": its image is " +
-                                  std::to_string(v.size.width) + "x" + std::to_string(v.size.height);
-        if (limits.maxTextureSide > 0 &&
-            (v.size.width > limits.maxTextureSide || v.size.height > limits.maxTextureSide))
+                                  std::to_string(s.width) + "x" + std::to_string(s.height) +
+                                  (regionSized && !(s == v.size) ? " in this tile" : "");
+        if (limits.maxTextureSide > 0 && (s.width > limits.maxTextureSide || s.height > limits.maxTextureSide))
             return Error(ErrorKind::InvalidGraph, image + ", larger than the largest texture " + limits.sideSource +
                                                       " takes (" + std::to_string(limits.maxTextureSide) + " a side)");
         if (limits.maxTextureBytes > 0 && bytesOf(v) > limits.maxTextureBytes)
@@ -69,13 +78,13 @@ Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimi
                     (plan.settings.format == gpu::Format::RGBA32F ? "; use the half working format or a smaller size"
                                                                   : "; use a smaller size"));
     }
-    if (limits.memoryBytes > 0 && plan.peakLiveBytes > limits.memoryBytes) {
+    if (limits.memoryBytes > 0 && peak > limits.memoryBytes) {
         std::size_t largest = 0;
         int at = -1;
         for (const auto& v : plan.values)
             if (!v.fused && bytesOf(v) > largest) largest = bytesOf(v), at = v.key.node;
         return Error(ErrorKind::InvalidGraph,
-                     "the plan needs " + gib(plan.peakLiveBytes) + " of textures at its peak (" +
+                     "the plan needs " + gib(peak) + " of textures at its peak (" +
                          std::to_string(plan.peakLiveTextures) + " live; the largest, " +
                          (at >= 0 ? "node '" + nodes[std::size_t(at)].id + "', " : std::string()) + gib(largest) +
                          "), more than the " + gib(limits.memoryBytes) + " of " +

@@ -70,6 +70,11 @@ struct PlanStep {
     // The part of the outputs the step computes (its values' regions united); passes into the
     // outputs are scissored to it.
     Rect region;
+    // What an evaluation with region-sized textures (EvaluatorOptions::regionSizedValues) stores
+    // of the outputs: `region`, or the whole outputs where the step reads an input of their size
+    // whole (recursive filters and pyramids compute over the whole image, addressing texels
+    // themselves).
+    Rect storage;
     // The requested region misses the node's domain (or is empty): the node runs nothing and its
     // outputs are only cleared to transparent inside `region` (listed in Plan::skipped too).
     bool outsideRegion = false;
@@ -96,6 +101,10 @@ struct FusedUnit {
 };
 
 struct PlanOptions {
+    // Textures will store only their steps' storage (EvaluatorOptions::regionSizedValues): an
+    // in-place step then writes into its input only where that input's texture stores enough,
+    // and PlanStep::storage of such a step is the input's.
+    bool regionSizedValues = false;
     std::vector<PortRef> outputs;  // empty: the graph's effective outputs
     // Tells whether the result cache holds a value with this hash; nodes whose every needed
     // output is cached are not scheduled, and neither is anything only they needed.
@@ -185,7 +194,9 @@ struct Plan {
 // Refuses, before any work, a plan the device cannot hold: an image a side larger than its
 // largest texture, or a peak of live textures beyond its memory (DeviceLimits; 0 checks
 // nothing). InvalidGraph (exit 3), naming the node and what would fit.
-Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimits& limits);
+// regionSized: textures sized to their regions (EvaluatorOptions::regionSizedValues), held to
+// the limits by their regions and Plan::peakRegionBytes.
+Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimits& limits, bool regionSized = false);
 // The largest texture any current GPU offers (NVIDIA: 32768 a side; llvmpipe 16384): what
 // `validate` and `plan`, which start no device, hold images to.
 inline constexpr int kLargestTextureSideOfAnyDevice = 32768;

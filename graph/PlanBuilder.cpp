@@ -385,6 +385,7 @@ public:
         if (options_.keepBytes) assignKeptBytes(graph_, plan_, values_);
         // In place: pixel-wise steps that write into an input dying there.
         if (options_.inPlace) assignInPlace(graph_, plan_, values_, options_.inPlace);
+        storage();
         peakEstimate();
         for (auto& [k, v] : values_) plan_.values.push_back(v);
         skipReasons();
@@ -725,14 +726,58 @@ private:
             if (!values_[k].requested) plan_.steps[s].releaseAfter.push_back(k);
     }
 
+    // --- storage: what region-sized textures hold of each step's outputs (PlanStep::storage).
+    // Sinks (writes) read their inputs back whole: those are stored whole too.
+    void storage() {
+        std::map<ValueKey, std::size_t> producer;
+        for (std::size_t s = 0; s < plan_.steps.size(); ++s) {
+            PlanStep& step = plan_.steps[s];
+            for (auto k : step.outputs) producer[k] = s;
+            const NodeInfo* ni = info(step.node);
+            step.storage = step.region;
+            if (ni->sizes.empty()) continue;
+            const Size out = ni->sizes[0];
+            for (const auto& in : step.inputs)
+                if (in && values_[*in].size == out && values_[*in].region.covers(out)) step.storage = Rect::of(out);
+        }
+        for (const auto& step : plan_.steps) {
+            if (!nodes_[std::size_t(step.node)].type->isSink()) continue;
+            for (const auto& in : step.inputs)
+                if (in)
+                    if (auto p = producer.find(*in); p != producer.end()) {
+                        PlanStep& src = plan_.steps[p->second];
+                        const NodeInfo* si = info(src.node);
+                        if (!si->sizes.empty()) src.storage = Rect::of(si->sizes[0]);
+                    }
+        }
+        // In place: the output's texture is its input's (region-sized, where that stores enough).
+        for (auto& step : plan_.steps) {
+            if (!step.inPlaceOf) continue;
+            const auto p = producer.find(*step.inPlaceOf);
+            const Rect input = p != producer.end() ? plan_.steps[p->second].storage : values_[*step.inPlaceOf].region;
+            const Rect need = step.storage.intersect(Rect::of(values_[*step.inPlaceOf].size));
+            if (input.contains(need)) step.storage = input;
+            else if (options_.regionSizedValues) step.inPlaceOf.reset();
+        }
+    }
+
     // --- peak estimate: outputs are allocated before a step runs; cache hits are taken at the start.
     void peakEstimate() {
         auto fullBytes = [&](ValueKey k) { return valueBytes(values_[k], plan_.settings.format); };
+        // As the evaluator allocates them (EvaluatorOptions::regionSizedValues): a step's outputs
+        // store the step's storage (its region, or whole), clipped to the value; an empty
+        // region stores one pixel; 8-bit values are whole.
+        std::map<ValueKey, Rect> stepRegion;
+        for (const auto& step : plan_.steps)
+            for (auto k : step.outputs) stepRegion[k] = step.storage;
         auto regionBytes = [&](ValueKey k) {
             const ValueInfo& v = values_[k];
             const std::size_t full = valueBytes(v, plan_.settings.format);
             const std::size_t area = std::size_t(v.size.width) * std::size_t(v.size.height);
-            return area ? full / area * v.region.area() : full;
+            if (!area || v.keptAsBytes) return full;
+            const auto it = stepRegion.find(k);
+            const Rect r = (it != stepRegion.end() ? it->second : v.region).intersect(Rect::of(v.size));
+            return full / area * std::max<std::size_t>(r.area(), 1);
         };
         plan_.peakLiveBytes = peakOf(fullBytes, [&](const PlanStep&, const ScratchTexture& sc) {
             return std::size_t(sc.size.width) * sc.size.height *
@@ -743,8 +788,10 @@ private:
                                      gpu::bytesPerPixel(sc.format.value_or(plan_.settings.format));
             const bool outputSized = !step.outputs.empty() && values_[step.outputs[0]].size == sc.size;
             const std::size_t area = std::size_t(sc.size.width) * sc.size.height;
-            // Passes into it are scissored to what the step reads of its input (scratchRegion).
-            return outputSized && area ? full / area * step.scratchRegion.value_or(step.region).area() : full;
+            // Passes into it are scissored to what the step reads of its input (scratchRegion, set
+            // where the type scissors its scratch); other scratch is written and read whole.
+            const bool partial = outputSized && !step.storage.covers(sc.size);
+            return partial && area && step.scratchRegion ? full / area * step.scratchRegion->area() : full;
         });
     }
 

@@ -53,6 +53,8 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
     // A region of interest applies to values, not to sinks: the tiles are of what the requested
     // sinks write (each tile's rect is written where it sits, as `render --roi` writes its rect).
     PlanOptions base = requested;
+    base.regionSizedValues = true;  // as the tiles are evaluated (Plan::peakRegionBytes)
+    base.keepBytes = false;         // region-sized floats, not whole 8-bit textures
     base.outputs.clear();
     for (const PortRef& o : requested.outputs.empty() ? graph.effectiveOutputs() : requested.outputs) {
         const Node* n = graph.findNode(o.node);

@@ -7,9 +7,9 @@
 // clone_brush where a dab falls in the tile, pyramids, recursive filters) show up as such: every
 // tile that holds them computes that input whole.
 //
-// `gouache plan --tile WxH` / `--memory-limit` print it. The evaluator does not run tiles yet:
-// its textures are whole-size (Plan::peakLiveBytes), so this is what a tiled evaluation will
-// hold, not what a render holds today.
+// `gouache plan --tile WxH` / `--memory-limit` print it; `gouache render --tile` runs it
+// (cli/TiledRender.h), each tile an evaluation with region-sized textures
+// (EvaluatorOptions::regionSizedValues), whose peak is the tile's Plan::peakRegionBytes.
 #pragma once
 
 #include <cstddef>

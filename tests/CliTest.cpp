@@ -368,8 +368,7 @@ TEST(Cli, PlanCutsALargeFrameIntoTilesForAMemoryLimit) {
     CliRun r = runCli("plan " + g + " --memory-limit 2GiB --tile auto");
     ASSERT_EQ(r.code, 0) << r.out;
     // The README's example: noise, blur σ 8, over and grade in 2 GiB.
-    EXPECT_NE(r.out.find("tiles: 8x4 of 4096x8192 over 32768x32768 (planned: the evaluator does not run tiles yet)"),
-              std::string::npos)
+    EXPECT_NE(r.out.find("tiles: 8x4 of 4096x8192 over 32768x32768 (render --tile runs them)"), std::string::npos)
         << r.out;
     EXPECT_NE(r.out.find("  halo overhead "), std::string::npos) << r.out;
     CliRun j = runCli("plan " + g + " --tile 8192x8192 --json");

@@ -6,6 +6,7 @@
 
 #include <OpenImageIO/imageio.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -57,7 +58,20 @@ int differingPixels(const ImageF& a, const ImageF& b, Rect r) {
 struct RoiRun {
     std::uint64_t fullPasses = 0, roiPasses = 0;
     int differing = 0;
+    int differingRegionSized = 0;  // the same ROI with region-sized textures (regionSizedValues)
+    double worstRegionSized = 0;   // their largest difference
 };
+
+double largestDifference(const ImageF& a, const ImageF& b, Rect r) {
+    double worst = 0;
+    for (int y = r.y; y < r.y1(); ++y)
+        for (int x = r.x; x < r.x1(); ++x)
+            for (int c = 0; c < 4; ++c) {
+                const double d = std::abs(double(a.at(x, y)[c]) - double(b.at(x, y)[c]));
+                worst = std::isnan(d) ? std::numeric_limits<double>::infinity() : std::max(worst, d);
+            }
+    return worst;
+}
 
 // Renders `out` whole, then with the region of interest `roi`, and compares the rect.
 RoiRun renderBoth(const Graph& g, const std::string& out, Rect roi) {
@@ -97,15 +111,38 @@ RoiRun renderBoth(const Graph& g, const std::string& out, Rect roi) {
     if (!a.ok() || !b.ok()) return r;
     const Rect clip = roi.intersect(Rect::of(a->size()));
     r.differing = differingPixels(*a, *b, clip);
+    // Every texture storing only its region: the same pixels (gpu/RegionShader.h places them).
+    EvaluatorOptions regionSized;
+    regionSized.regionSizedValues = true;
+    Evaluator small(be, regionSized);
+    small.setRegionOfInterest(roi);
+    s = small.evaluate(g, {{out, ""}});
+    EXPECT_TRUE(s.ok()) << s.geterror();
+    if (!s.ok()) return r;
+    auto c = small.read({out, ""});
+    EXPECT_TRUE(c.ok());
+    if (c.ok()) {
+        r.differingRegionSized = differingPixels(*a, *c, clip);
+        r.worstRegionSized = largestDifference(*a, *c, clip);
+    }
     return r;
 }
 
 const Rect kRois[] = {{10, 8, 20, 16}, {0, 0, 16, 12}, {44, 30, 20, 18}, {63, 0, 1, 48}};
 
-void expectRoiExact(const Graph& g, const std::string& out, const std::string& what) {
+// Region-sized textures give the same bits where passes fetch texels; where they sample with
+// texture() (bilinear taps), the coordinate is mapped through the stored rect, one more fp32
+// rounding: within `bilinearBound` of the full render.
+void expectRoiExact(const Graph& g, const std::string& out, const std::string& what, double bilinearBound = 0) {
     for (const Rect& roi : kRois) {
         RoiRun r = renderBoth(g, out, roi);
         EXPECT_EQ(r.differing, 0) << what << ": roi " << roi.str() << " differs from the full render";
+        if (bilinearBound == 0)
+            EXPECT_EQ(r.differingRegionSized, 0)
+                << what << ": roi " << roi.str() << " with region-sized textures differs from the full render (worst "
+                << r.worstRegionSized << ")";
+        EXPECT_LE(r.worstRegionSized, bilinearBound) << what << ": roi " << roi.str() << " with region-sized textures, "
+                                                     << r.differingRegionSized << " pixels differ";
     }
 }
 
@@ -160,7 +197,7 @@ GPU_TEST(RegionExact, Filters) {
     {
         Graph g = patternGraph();
         add(g, "blur", "f", "p", {{"sigma", 3.0}, {"algorithm", std::string("linear")}});
-        expectRoiExact(g, "f", "blur linear");
+        expectRoiExact(g, "f", "blur linear", 1e-6);
     }
     {
         Graph g = patternGraph();
@@ -197,7 +234,7 @@ GPU_TEST(RegionExact, Filters) {
         expectRoiExact(g, "f", "convolve with a kernel image");
         add(g, "convolve", "h", "f",
             {{"kernel", std::string("1 2 1  2 4 2  1 2 1")}, {"normalize", true}, {"sampling", std::string("linear")}});
-        expectRoiExact(g, "h", "convolve with a kernel image, then linear sampling");
+        expectRoiExact(g, "h", "convolve with a kernel image, then linear sampling", 1e-6);
     }
     {
         Graph g = patternGraph();
@@ -433,6 +470,27 @@ GPU_TEST(RegionPeak, PlanPeakEqualsMeasuredOnExampleGraphs) {
                     e.path().string() + (withRoi ? " with roi" : "") + (keepBytes ? " keeping bytes" : "");
                 EXPECT_EQ(ev.lastPlan()->peakLiveBytes, ev.lastStats().peakLiveBytes) << where;
                 EXPECT_EQ(ev.lastPlan()->peakLiveTextures, ev.lastStats().peakLiveTextures) << where;
+            }
+            // Region-sized textures: the plan's region peak is what they take, and every output
+            // has the same pixels in the rect as with whole textures.
+            Evaluator whole(test::testBackend());
+            EvaluatorOptions eo;
+            eo.regionSizedValues = true;
+            Evaluator small(test::testBackend(), eo);
+            const Rect roi = withRoi ? Rect{8, 8, 40, 24} : Rect{0, 0, 1 << 20, 1 << 20};
+            whole.setRegionOfInterest(roi);
+            small.setRegionOfInterest(roi);
+            // The region-sized run first: the whole run's held outputs would count in its peak.
+            Status st = small.evaluate(g, outs);
+            ASSERT_TRUE(st.ok()) << e.path() << " region-sized: " << st.geterror();
+            const std::string where = e.path().string() + (withRoi ? " with roi" : "") + ", region-sized";
+            EXPECT_EQ(small.lastPlan()->peakRegionBytes, small.lastStats().peakLiveBytes) << where;
+            st = whole.evaluate(g, outs);
+            ASSERT_TRUE(st.ok()) << e.path() << ": " << st.geterror();
+            for (const auto& o : outs) {
+                auto a = whole.read(o), b = small.read(o);
+                ASSERT_TRUE(a.ok() && b.ok()) << where << " " << o.str();
+                EXPECT_EQ(differingPixels(*a, *b, roi.intersect(Rect::of(a->size()))), 0) << where << " " << o.str();
             }
         }
         ++graphs;

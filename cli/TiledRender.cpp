@@ -1,0 +1,225 @@
+#include "cli/TiledRender.h"
+
+#include <chrono>
+#include <cstdio>
+#include <deque>
+#include <memory>
+
+#include "core/AtomicFile.h"
+#include "core/Hash.h"
+#include "core/ImageFile.h"
+#include "gpu/GlBackend.h"
+#include "graph/Evaluator.h"
+#include "nodes/imageio/WriteFile.h"
+
+namespace gouache::cli {
+
+Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, const GraphOptions& go,
+                                const std::string& tile) {
+    TilingOptions to;
+    if (tile == "auto") {
+        to.memoryLimit = memoryLimitOf(go);
+        if (!to.memoryLimit) return Error(ErrorKind::Usage, "--tile auto sizes tiles to --memory-limit: give it");
+    } else {
+        int w = 0, h = 0;
+        char x = 0, extra = 0;
+        if (std::sscanf(tile.c_str(), "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X') || w < 1 ||
+            h < 1 || w > 65536 || h > 65536)
+            return Error(ErrorKind::Usage,
+                         "--tile: expected WxH with sides in [1, 65536] or auto, found '" + printable(tile) + "'");
+        to.tile = {w, h};
+    }
+    auto t = planTiling(graph, base, to);
+    if (!t.ok()) return t.error();
+    if (const std::size_t limit = memoryLimitOf(go); limit && t->peakBytesPerTile > limit) {
+        char msg[160];
+        std::snprintf(msg, sizeof msg, "%dx%d tiles need %.1f MiB at their peak, more than the %.1f MiB of ",
+                      t->tile.width, t->tile.height, double(t->peakBytesPerTile) / (1024.0 * 1024.0),
+                      double(limit) / (1024.0 * 1024.0));
+        return Error(ErrorKind::InvalidGraph, msg + ("--memory-limit " + go.memoryLimit) + "; try --tile auto");
+    }
+    return t;
+}
+
+namespace {
+
+// The EXR's own tiles: the largest power of two up to 256 that divides both sides of the
+// render's tiles, so each render tile is whole EXR tiles (the frame's last row and column of
+// tiles may end short).
+int exrTileSide(Size tile) {
+    int side = 256;
+    while (side > 1 && (tile.width % side || tile.height % side)) side /= 2;
+    return side;
+}
+
+// One write node's file while its tiles arrive.
+struct TiledOutput {
+    int node = -1;
+    PortRef source;
+    imageio::PreparedWrite prepared;
+    std::unique_ptr<imagefile::TiledExrWriter> writer;
+    bool committed = false;
+    ~TiledOutput() {
+        writer.reset();
+        if (!prepared.tmp.empty() && !committed) discardTemporary(prepared.tmp);
+    }
+};
+
+// The tile's pixels of `texture` (a region-sized value that stores at least the tile), read back
+// in bands of `side` rows and handed to the writer as whole rows of EXR tiles.
+Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int side, TiledOutput& out) {
+    const Rect stored = texture.storage();
+    if (!stored.contains(tile))
+        return Error(ErrorKind::Internal, "tile " + tile.str() + " is not in the value's texture " + stored.str());
+    const int ch = out.prepared.channels;
+    const std::size_t rowFloats = std::size_t(tile.w) * std::size_t(ch);
+    std::vector<float> stage(std::size_t(stored.w) * std::size_t(ch) * std::size_t(side));
+    std::vector<float> rows(rowFloats * std::size_t(side));
+    int lastEnd = 0, bandTop = tile.y, filled = 0;
+    std::string error;
+    Status st = backend.downloadRows(
+        texture, ch, gpu::Backend::Sample::Float, side,
+        [&](int, int) -> void* { return error.empty() ? stage.data() : nullptr; },
+        [&](int end) {
+            for (int r = lastEnd; r < end && error.empty(); ++r) {
+                const int y = stored.y + r;
+                if (y < tile.y || y >= tile.y1()) continue;
+                const float* from = stage.data() + std::size_t(r - lastEnd) * std::size_t(stored.w) * std::size_t(ch) +
+                                    std::size_t(tile.x - stored.x) * std::size_t(ch);
+                std::copy_n(from, rowFloats, rows.data() + std::size_t(filled) * rowFloats);
+                if (++filled == side || y + 1 == tile.y1()) {
+                    if (!out.writer->writeRegion(tile.x, bandTop, tile.w, filled, rows.data(), rowFloats, error)) break;
+                    bandTop += filled;
+                    filled = 0;
+                }
+            }
+            lastEnd = end;
+        });
+    if (!error.empty()) return Error(ErrorKind::Write, out.prepared.path + ": " + error);
+    return st;
+}
+
+}  // namespace
+
+int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, const std::string& tile,
+                const std::string& gpuOption, bool stats, bool quiet) {
+    const std::string where = go.graphPath + ": ";
+    if (!go.roi.empty()) return report("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
+    // Every output is a write: its input is what the tiles compute.
+    std::deque<TiledOutput> outputs;  // not moved: each owns its temporary file
+    std::vector<PortRef> sources;
+    for (const auto& o : graph.effectiveOutputs()) {
+        const int i = graph.indexOf(o.node);
+        const Node& n = graph.nodes()[std::size_t(i)];
+        if (n.type->name != "write")
+            return report(where, Error(ErrorKind::Usage, "node '" + n.id + "' (" + n.type->name +
+                                                             "): render --tile writes only through write nodes"));
+        const PortRef* src = n.inputFor("in");
+        if (!src)
+            return report(where, Error(ErrorKind::InvalidGraph, "node '" + n.id + "': input 'in' is not connected"));
+        bool seen = false;
+        for (const auto& t : outputs) seen = seen || t.node == i;
+        if (seen) continue;
+        outputs.emplace_back();
+        outputs.back().node = i;
+        outputs.back().source = *src;
+        sources.push_back(*src);
+    }
+    if (outputs.empty()) return report(where, Error(ErrorKind::Usage, "render --tile: the graph writes nothing"));
+
+    EvaluatorOptions eo;
+    eo.regionSizedValues = true;
+    eo.fuse = true;
+    eo.foldConstants = true;
+    eo.cacheBytes = 0;  // each tile's values are its own regions: nothing to reuse across tiles
+    eo.keepBytes = false;
+    eo.memoryLimit = memoryLimitOf(go);
+    eo.memoryLimitSource = "--memory-limit " + go.memoryLimit;
+    PlanOptions base;
+    base.outputs = sources;
+    base.fuse = eo.fuse;
+    base.foldConstants = eo.foldConstants;
+    base.inPlace = inPlaceRule(eo);
+    base.keepBytes = false;
+    auto tiling = tilingFromOption(graph, base, go, tile);
+    if (!tiling.ok()) return report(where, tiling.error());
+    const int side = exrTileSide(tiling->tile);
+    if (side < 16)
+        return report("", Error(ErrorKind::Usage, "--tile " + tile +
+                                                      ": tile sides must be multiples of 16 (the EXR's "
+                                                      "tiles are whole within them)"));
+
+    auto opts = gpu::parseGpuOption(gpuOption);
+    if (!opts.ok()) return report("", opts.error());
+    const auto t0 = std::chrono::steady_clock::now();
+    auto backend = gpu::GlBackend::create(*opts);
+    if (!backend.ok()) return report("", backend.error());
+    if (!quiet) {
+        std::printf("gpu: %s\n", (*backend)->describe().c_str());
+        std::printf("tiles: %dx%d of %dx%d over %dx%d, halo overhead %.2f%%, EXR tiles of %d\n", tiling->columns,
+                    tiling->rows, tiling->tile.width, tiling->tile.height, tiling->frame.width, tiling->frame.height,
+                    100.0 * tiling->haloOverhead(), side);
+    }
+    Evaluator ev(**backend, eo);
+    std::size_t peakBytes = 0;
+    std::uint64_t passes = 0;
+    for (int frame : frames.frames) {
+        graph.settings().frame = frame;
+        auto whole = Plan::build(graph, base);  // the values' hashes, stamped into the files
+        if (!whole.ok()) return report(where, whole.error());
+        for (std::size_t o = 0; o < outputs.size(); ++o) {
+            TiledOutput& out = outputs[o];
+            out.committed = false;
+            const Node& n = graph.nodes()[std::size_t(out.node)];
+            const ValueInfo* v = whole->value(whole->outputs.at(o));
+            if (!v || !(v->size == tiling->frame))
+                return report(where, Error(ErrorKind::Usage, "node '" + n.id +
+                                                                 "': render --tile writes images of the "
+                                                                 "tiled frame's size only"));
+            auto prepared = imageio::prepareWrite(n.paramSet(frame), graph.settings(), graph.baseDir(),
+                                                  hashToHex(v->hash), v->size);
+            if (!prepared.ok()) return report(where, prepared.error());
+            out.prepared = std::move(*prepared);
+            const imageio::PreparedWrite& w = out.prepared;
+            if (w.ext != "exr" || !w.passthrough(w.channels))
+                return report(where, Error(ErrorKind::Usage, "node '" + n.id +
+                                                                 "': render --tile writes linear EXR "
+                                                                 "files (no colorspace, no sRGB curve), not '" +
+                                                                 w.path + "'"));
+            std::string error;
+            out.writer = imagefile::TiledExrWriter::create(w.tmp, w.spec, side, error);
+            if (!out.writer) return report("", Error(ErrorKind::Write, w.path + ": " + error));
+        }
+        for (const PlannedTile& t : tiling->tiles) {
+            ev.setRegionOfInterest(t.rect);
+            if (Status st = ev.evaluate(graph, sources); !st.ok()) return report(where, st.error());
+            peakBytes = std::max(peakBytes, ev.lastStats().peakLiveBytes);
+            passes += ev.lastStats().passes;
+            for (auto& out : outputs) {
+                auto tex = ev.texture(out.source);
+                if (!tex.ok()) return report(where, tex.error());
+                if (Status st = writeTile(**backend, *tex, t.rect, side, out); !st.ok()) return report("", st.error());
+            }
+        }
+        for (auto& out : outputs) {
+            std::string error;
+            if (!out.writer->finish(error))
+                return report("", Error(ErrorKind::Write, out.prepared.path + ": " + error));
+            out.writer.reset();
+            if (Status st = commitTemporary(out.prepared.tmp, out.prepared.path); !st.ok())
+                return report("", st.error());
+            out.committed = true;
+            if (!quiet) std::printf("wrote %s\n", out.prepared.path.c_str());
+        }
+    }
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!quiet)
+        std::printf("rendered %zu frame(s) in %zu tile(s), %llu pass(es), in %.3f s; peak textures per tile %.1f MiB\n",
+                    frames.size(), tiling->tiles.size(), static_cast<unsigned long long>(passes), seconds,
+                    double(peakBytes) / (1024.0 * 1024.0));
+    if (stats) std::printf("planned peak per tile %.1f MiB\n", double(tiling->peakBytesPerTile) / (1024.0 * 1024.0));
+    std::fflush(nullptr);
+    return finishStdout(0);
+}
+
+}  // namespace gouache::cli

@@ -1,0 +1,127 @@
+// `render --tile` (cli/TiledRender.cpp): a frame evaluated tile by tile with region-sized textures
+// and written into a tiled EXR must be the untiled render's pixels. Texel-fetching filters match
+// bit for bit across every seam; bilinear ones (texture() through the region's mapping) within a
+// stated bound; whole-input nodes (recursive blur, pyramids) compute their input whole per tile.
+#include <gtest/gtest.h>
+
+#include <OpenImageIO/imageio.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+#include "tests/TestSupport.h"
+
+namespace {
+
+using CliRun = gouache::test::ShellRun;
+
+CliRun runCli(const std::string& args) { return gouache::test::runShell(std::string(GOUACHE_CLI) + " " + args); }
+
+std::string writeGraph(const std::string& dir, const std::string& name, const std::string& blur, int w, int h,
+                       const std::string& out) {
+    const std::string path = dir + "/" + name;
+    std::ofstream(path) << R"({"format": "gouache-graph", "version": 1,
+        "settings": {"width": )"
+                        << w << R"(, "height": )" << h << R"(},
+        "nodes": {"n": {"type": "noise", "params": {"scale": [23, 17]}},
+                  "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 8, "algorithm": ")"
+                        << blur << R"("}},
+                  "c": {"type": "constant", "params": {"color": [0.2, 0.1, 0, 0.3]}},
+                  "o": {"type": "over", "inputs": {"fg": "c", "bg": "b"}},
+                  "g": {"type": "grade", "inputs": {"in": "o"}, "params": {"gain": [1.5, 1.2, 0.8]}},
+                  "w": {"type": "write", "inputs": {"in": "g"}, "params": {"path": ")"
+                        << out << R"(", "datatype": "float"}}},
+        "outputs": ["w"]})";
+    return path;
+}
+
+struct Exr {
+    int width = 0, height = 0, tileWidth = 0;
+    std::vector<float> pixels;
+};
+
+Exr readExr(const std::string& path) {
+    Exr e;
+    auto in = OIIO::ImageInput::open(path);
+    EXPECT_TRUE(in) << path << ": " << OIIO::geterror();
+    if (!in) return e;
+    const OIIO::ImageSpec& spec = in->spec();
+    e.width = spec.width;
+    e.height = spec.height;
+    e.tileWidth = spec.tile_width;
+    e.pixels.resize(std::size_t(e.width) * e.height * 4);
+    EXPECT_TRUE(in->read_image(0, 0, 0, 4, OIIO::TypeDesc::FLOAT, e.pixels.data())) << in->geterror();
+    return e;
+}
+
+// Pixels whose four floats differ bitwise, and the largest difference.
+std::pair<int, double> compare(const Exr& a, const Exr& b) {
+    int n = 0;
+    double worst = 0;
+    for (std::size_t i = 0; i < a.pixels.size(); i += 4) {
+        if (std::memcmp(&a.pixels[i], &b.pixels[i], 4 * sizeof(float)) != 0) ++n;
+        for (int c = 0; c < 4; ++c) worst = std::max(worst, std::abs(double(a.pixels[i + c]) - b.pixels[i + c]));
+    }
+    return {n, worst};
+}
+
+}  // namespace
+
+GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
+    const std::string dir = gouache::test::makeTempDir("tiled-render");
+    // 400×272: the last column and row of tiles end short; 96×80 tiles cut the blur's reach (3σ)
+    // many times over, with EXR tiles of 16.
+    struct Case {
+        std::string algorithm, tile;
+        double bound;  // 0: bit for bit
+    };
+    for (const Case& c :
+         {Case{"exact", "96x80", 0.0}, Case{"exact", "128x128", 0.0}, Case{"box3", "96x80", 0.0},
+          Case{"linear", "96x80", 1e-5}, Case{"recursive", "128x64", 0.0}, Case{"pyramid", "128x64", 1e-5}}) {
+        const std::string what = c.algorithm + " " + c.tile;
+        const std::string whole = writeGraph(dir, "whole.json", c.algorithm, 400, 272, dir + "/whole.exr");
+        CliRun a = runCli("render -q " + whole);
+        ASSERT_EQ(a.code, 0) << what << ": " << a.out;
+        const std::string tiled = writeGraph(dir, "tiled.json", c.algorithm, 400, 272, dir + "/tiled.exr");
+        CliRun b = runCli("render " + tiled + " --tile " + c.tile);
+        ASSERT_EQ(b.code, 0) << what << ": " << b.out;
+        EXPECT_NE(b.out.find("wrote " + dir + "/tiled.exr"), std::string::npos) << b.out;
+        const Exr x = readExr(dir + "/whole.exr"), y = readExr(dir + "/tiled.exr");
+        ASSERT_EQ(x.width, 400);
+        ASSERT_EQ(y.width, 400);
+        ASSERT_EQ(y.height, 272);
+        EXPECT_EQ(x.tileWidth, 0) << "the untiled render writes scanlines";
+        EXPECT_EQ(y.tileWidth, c.tile == "128x128" ? 128 : c.tile == "128x64" ? 64 : 16) << what;
+        const auto [differing, worst] = compare(x, y);
+        if (c.bound == 0.0) EXPECT_EQ(differing, 0) << what << ": worst " << worst;
+        EXPECT_LE(worst, c.bound) << what << " (" << differing << " pixels differ)";
+        double sum = 0;
+        for (float v : y.pixels) sum += v;
+        EXPECT_GT(sum, 1000.0) << what << ": not an empty image";
+    }
+}
+
+GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
+    const std::string dir = gouache::test::makeTempDir("tiled-refuse");
+    const std::string g = writeGraph(dir, "g.json", "exact", 256, 256, dir + "/out.exr");
+    EXPECT_EQ(runCli("render " + g + " --tile 100x100").code, 2) << "sides must be multiples of 16";
+    EXPECT_EQ(runCli("render " + g + " --tile auto").code, 2) << "auto needs --memory-limit";
+    EXPECT_EQ(runCli("render " + g + " --tile 64x64 --roi 0,0,10,10").code, 2);
+    CliRun over = runCli("render " + g + " --tile 256x256 --memory-limit 1M");
+    EXPECT_EQ(over.code, 3) << over.out;
+    const std::string png = writeGraph(dir, "png.json", "exact", 256, 256, dir + "/out.png");
+    CliRun p = runCli("render " + png + " --tile 64x64");
+    EXPECT_EQ(p.code, 2) << p.out;
+    EXPECT_NE(p.out.find("linear EXR"), std::string::npos) << p.out;
+    EXPECT_FALSE(std::filesystem::exists(dir + "/out.exr"));
+    EXPECT_FALSE(std::filesystem::exists(dir + "/out.png"));
+    for (const auto& e : std::filesystem::directory_iterator(dir))
+        EXPECT_EQ(e.path().extension(), ".json") << "left behind: " << e.path();
+    // auto with a limit renders: the largest tile that fits.
+    CliRun a = runCli("render " + g + " --tile auto --memory-limit 2M");
+    ASSERT_EQ(a.code, 0) << a.out;
+    EXPECT_NE(a.out.find("tiles: "), std::string::npos) << a.out;
+    EXPECT_TRUE(std::filesystem::exists(dir + "/out.exr"));
+}
