@@ -1230,10 +1230,32 @@ public:
         // The slices' origin is the region's corner in the data window.
         const Imath::Box2i region(Imath::V2i(part_.x + x, part_.y + y),
                                   Imath::V2i(part_.x + x + w - 1, part_.y + y + h - 1));
+        // A tiled file takes each channel from a slice of its own type: half channels are rounded
+        // here (Imath's round-to-nearest-even, as the scanline writer rounds), tightly packed.
         Imf::FrameBuffer fb;
+        const std::size_t rowHalves = std::size_t(w) * nch;
+        bool anyHalf = false;
         for (std::size_t c = 0; c < nch; ++c)
-            fb.insert(part_.channels[c],
-                      Imf::Slice::Make(Imf::FLOAT, pixels + c, region, sizeof(float) * nch, sizeof(float) * rowFloats));
+            anyHalf |= toExr(c < part_.channelTypes.size() ? part_.channelTypes[c] : part_.type) == Imf::HALF;
+        if (anyHalf) halves_.resize(rowHalves * std::size_t(h));
+        for (std::size_t c = 0; c < nch; ++c) {
+            const Imf::PixelType t = toExr(c < part_.channelTypes.size() ? part_.channelTypes[c] : part_.type);
+            if (t == Imf::HALF) {
+                for (int r = 0; r < h; ++r)
+                    for (int i = 0; i < w; ++i)
+                        halves_[std::size_t(r) * rowHalves + std::size_t(i) * nch + c] =
+                            Imath::half(pixels[std::size_t(r) * rowFloats + std::size_t(i) * nch + c]);
+                fb.insert(part_.channels[c],
+                          Imf::Slice::Make(Imf::HALF, halves_.data() + c, region, sizeof(Imath::half) * nch,
+                                           sizeof(Imath::half) * rowHalves));
+            } else if (t == Imf::FLOAT) {
+                fb.insert(part_.channels[c], Imf::Slice::Make(Imf::FLOAT, pixels + c, region, sizeof(float) * nch,
+                                                              sizeof(float) * rowFloats));
+            } else {
+                error = "channel " + part_.channels[c] + ": tiled files are written in half or float";
+                return false;
+            }
+        }
         try {
             file_->setFrameBuffer(fb);
             const int tx0 = x / side_, ty0 = y / side_;
@@ -1273,6 +1295,7 @@ private:
     ImagePart part_;
     int side_;
     std::unique_ptr<Imf::TiledOutputFile> file_;
+    std::vector<Imath::half> halves_;  // the region's half channels
     std::int64_t total_ = 0, written_ = 0;
 };
 

@@ -401,6 +401,9 @@ public:
     virtual std::vector<PassTiming> takeTimings() { return {}; }
     virtual void setTimingEnabled(bool) {}
 
+    // Destroys free pooled textures until at most keepBytes of them remain: tiles whose regions
+    // differ in size would otherwise each leave a set of free textures behind.
+    virtual void trimPool(std::size_t keepBytes) { (void)keepBytes; }
     virtual DeviceLimits limits() const { return {}; }
     virtual BackendStats stats() const = 0;
     virtual void resetPeaks() = 0;  // peak counters restart from the current live values

@@ -31,6 +31,7 @@ public:
     Status uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table) override;
     bool keepsBytes() const override { return true; }
     bool placesRegions() const override { return true; }
+    void trimPool(std::size_t keepBytes) override { pool_->trim(keepBytes); }
     Result<TextureRef> uploadBytes(Size size, Format format, const std::uint8_t* rgba,
                                    const ByteDecodeTable& table) override;
     Status decodeBytes(TextureRef bytes, TextureRef target) override;

@@ -20,7 +20,7 @@ using CliRun = gouache::test::ShellRun;
 CliRun runCli(const std::string& args) { return gouache::test::runShell(std::string(GOUACHE_CLI) + " " + args); }
 
 std::string writeGraph(const std::string& dir, const std::string& name, const std::string& blur, int w, int h,
-                       const std::string& out) {
+                       const std::string& out, const std::string& datatype = "float") {
     const std::string path = dir + "/" + name;
     std::ofstream(path) << R"({"format": "gouache-graph", "version": 1,
         "settings": {"width": )"
@@ -32,7 +32,7 @@ std::string writeGraph(const std::string& dir, const std::string& name, const st
                   "o": {"type": "over", "inputs": {"fg": "c", "bg": "b"}},
                   "g": {"type": "grade", "inputs": {"in": "o"}, "params": {"gain": [1.5, 1.2, 0.8]}},
                   "w": {"type": "write", "inputs": {"in": "g"}, "params": {"path": ")"
-                        << out << R"(", "datatype": "float"}}},
+                        << out << R"(", "datatype": ")" << datatype << R"("}}},
         "outputs": ["w"]})";
     return path;
 }
@@ -101,6 +101,13 @@ GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
         for (float v : y.pixels) sum += v;
         EXPECT_GT(sum, 1000.0) << what << ": not an empty image";
     }
+    // Half files: the same rounding of the same floats.
+    const std::string whole = writeGraph(dir, "whole.json", "exact", 400, 272, dir + "/whole.exr", "half");
+    ASSERT_EQ(runCli("render -q " + whole).code, 0);
+    const std::string tiled = writeGraph(dir, "tiled.json", "exact", 400, 272, dir + "/tiled.exr", "half");
+    CliRun b = runCli("render -q " + tiled + " --tile 128x64");
+    ASSERT_EQ(b.code, 0) << b.out;
+    EXPECT_EQ(compare(readExr(dir + "/whole.exr"), readExr(dir + "/tiled.exr")).first, 0) << "half";
 }
 
 GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
