@@ -21,6 +21,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BEGIN, END = "<!-- speed-headlines:begin -->", "<!-- speed-headlines:end -->"
 # The in-process node headlines, from bench/results/nodes.csv (gouache_bench).
 NODE_BEGIN, NODE_END = "<!-- node-headlines:begin -->", "<!-- node-headlines:end -->"
+# The tiled-evaluation headline, from bench/results/tiled.csv and tiled.md (tiled_bench.py).
+TILED_BEGIN, TILED_END = "<!-- tiled-headlines:begin -->", "<!-- tiled-headlines:end -->"
 
 
 def rows(path):
@@ -284,8 +286,41 @@ def node_block(results):
     return "\n".join(out) + "\n"
 
 
+def tiled_block(results):
+    """The tiled-evaluation headline, from tiled.csv and the run, commit and crop lines of tiled.md
+    (both written by bench/tiled_bench.py)."""
+    table = rows(os.path.join(results, "tiled.csv"))
+    with open(os.path.join(results, "tiled.md")) as f:
+        md = f.read()
+    run = re.search(r"- Run: (.*?) UTC, commit (\w+)( \(with uncommitted changes\))?", md)
+    crop = re.search(r"crop \[0, (\d+)\)², max abs difference ([0-9.e+-]+)", md)
+    limit = re.search(r"--memory-limit (\w+)", md)
+    big = max(table, key=lambda r: int(r["size"]))
+    size = int(big["size"])
+    limit_text = limit.group(1) if limit else "?"
+    limit_mib = {"2GiB": 2048.0}.get(limit_text)
+    over = f" (the {limit_text} limit + {num(big['peak_rss_mib']) - limit_mib:.0f} MiB)" if limit_mib else ""
+    per = " / ".join(f"{num(r['ms_per_mpx']):.0f}" for r in table)
+    sizes = " / ".join(f"{int(int(r['size']) / 1024)}k²" for r in table)
+    worst = max(num(r["ratio_to_4k"]) for r in table)
+    stamp = f"run {run.group(1)} UTC, commit {run.group(2)}" if run else "run unknown"
+    text = (f"- **A frame larger than the GPU: {size}² float RGBA ({size * size * 16 / 2**30:.0f} GiB of pixels)** "
+            f"through noise → blur σ 8 → over → grade → tiled half EXR, `render --tile auto --memory-limit "
+            f"{limit_text}`, whole process on llvmpipe: {num(big['wall_s']):.0f} s in {big['tiles']} tiles, "
+            f"halo overhead {num(big['halo_overhead_pct']):.2f}%, peak RSS {num(big['peak_rss_mib']):.0f} MiB{over}")
+    if crop:
+        text += (f"; a {crop.group(1)}² crop against the same graph rendered untiled at 4096² differs by at most "
+                 f"{float(crop.group(2)):.3g}")
+    text += (f". Time per megapixel at {sizes}: {per} ms, at most {worst:.2f}× the 4k² row "
+             f"([tiled.md](bench/results/tiled.md); {stamp}).\n")
+    return text
+
+
 def blocks(results):
-    return [(BEGIN, END, block(results)), (NODE_BEGIN, NODE_END, node_block(results))]
+    made = [(BEGIN, END, block(results)), (NODE_BEGIN, NODE_END, node_block(results))]
+    if os.path.exists(os.path.join(results, "tiled.csv")):
+        made.append((TILED_BEGIN, TILED_END, tiled_block(results)))
+    return made
 
 
 def main():

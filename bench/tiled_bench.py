@@ -135,7 +135,7 @@ def main():
                 json.dump(graph(small, spath), f)
             # The same per-pixel picture: the noise has one cell per 256 pixels at both sizes.
             run([args.gouache, "render", gpath], log)
-            crop = small - 64  # clear of the small frame's edge by more than the blur's reach (3σ = 24)
+            crop = small - 256  # whole EXR tiles, clear of the small frame's edge by more than the blur's reach (3σ = 24)
             diff = crop_difference(os.path.join(args.work, "tiled-%d.exr" % sizes[-1]), spath, crop)
             crop_row = {"crop": crop, "max_abs_difference": diff}
             os.remove(spath)

@@ -200,10 +200,10 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
                 if (!tex.ok()) return report(where, tex.error());
                 if (Status st = writeTile(**backend, *tex, t.rect, side, out); !st.ok()) return report("", st.error());
             }
-            // The next tile's regions may differ in size (the frame's edges clip the halo): free
-            // textures go back to the heap (cli::tuneAllocatorForFrames keeps it), where the next
-            // tile's allocations find them, instead of piling up in the pool beside new ones.
-            (*backend)->trimPool(0);
+            // The next tile reuses these textures (region-sized textures round their sides, so
+            // tiles whose halos the frame's edges clip take the interior's sizes: storedRectFor);
+            // free textures beyond one tile's peak go (sizes no later tile may ask for).
+            (*backend)->trimPool(tiling->peakBytesPerTile);
         }
         for (auto& out : outputs) {
             std::string error;

@@ -4,12 +4,26 @@
 
 namespace gouache::gpu {
 
-Result<TextureRef> Backend::acquireRegion(Size size, Format format, Rect region) {
+Rect storedRectFor(Rect region, Size size) {
     Rect r = region.intersect(Rect::of(size));
-    if (r.empty()) {  // nothing of the value is needed: one pixel stands for it
-        r = Rect{std::clamp(region.x, 0, std::max(size.width - 1, 0)),
-                 std::clamp(region.y, 0, std::max(size.height - 1, 0)), 1, 1};
-    }
+    if (r.empty())  // nothing of the value is needed: one pixel stands for it
+        return Rect{std::clamp(region.x, 0, std::max(size.width - 1, 0)),
+                    std::clamp(region.y, 0, std::max(size.height - 1, 0)), 1, 1};
+    // Sides rounded up to a multiple of a power of two near 1/32 of the side (within ~3%), the
+    // rect moved back inside the value where that pushes it out: tiles whose halos the frame's
+    // edges clip then take textures of the interior tiles' size, and their memory is reused
+    // instead of fragmenting the heap (on llvmpipe textures are host memory).
+    auto rounded = [](int side, int whole) {
+        int granule = 1;
+        while (granule * 64 <= side) granule *= 2;
+        return std::min(whole, (side + granule - 1) / granule * granule);
+    };
+    const int w = rounded(r.w, size.width), h = rounded(r.h, size.height);
+    return Rect{std::min(r.x, size.width - w), std::min(r.y, size.height - h), w, h};
+}
+
+Result<TextureRef> Backend::acquireRegion(Size size, Format format, Rect region) {
+    const Rect r = storedRectFor(region, size);
     if (r.covers(size) || !placesRegions()) return acquireTexture(size, format);
     auto t = acquireTexture(Size{r.w, r.h}, format);
     if (!t.ok()) return t;

@@ -29,6 +29,11 @@ using gouache::parseFormat;
 
 struct ByteDecodeTable;
 
+// The rect a region-sized texture stores for `region` of a value of `size` (Backend::acquireRegion,
+// and the plan's model of it): the region within the value, its sides rounded up a little so
+// that neighbouring tiles' textures share sizes; one pixel for an empty region.
+Rect storedRectFor(Rect region, Size size);
+
 struct TextureRef {
     std::uint32_t id = 0;             // backend-specific name; 0 = none
     Size size;                        // the value's size: what passes, uniforms and nodes see

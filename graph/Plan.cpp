@@ -51,8 +51,8 @@ Status checkPlanFits(const Graph& graph, const Plan& plan, const gpu::DeviceLimi
     // A region-sized value's texture is its region (at least its step's; the region bounds it).
     auto storedOf = [&](const ValueInfo& v) {
         if (!regionSized) return v.size;
-        const Rect r = v.region.intersect(Rect::of(v.size));
-        return r.empty() ? Size{1, 1} : Size{r.w, r.h};
+        const Rect r = gpu::storedRectFor(v.region, v.size);
+        return Size{r.w, r.h};
     };
     auto bytesOf = [&](const ValueInfo& v) {
         const Size s = storedOf(v);

@@ -776,8 +776,7 @@ private:
             const std::size_t area = std::size_t(v.size.width) * std::size_t(v.size.height);
             if (!area || v.keptAsBytes) return full;
             const auto it = stepRegion.find(k);
-            const Rect r = (it != stepRegion.end() ? it->second : v.region).intersect(Rect::of(v.size));
-            return full / area * std::max<std::size_t>(r.area(), 1);
+            return full / area * gpu::storedRectFor(it != stepRegion.end() ? it->second : v.region, v.size).area();
         };
         plan_.peakLiveBytes = peakOf(fullBytes, [&](const PlanStep&, const ScratchTexture& sc) {
             return std::size_t(sc.size.width) * sc.size.height *
@@ -791,7 +790,9 @@ private:
             // Passes into it are scissored to what the step reads of its input (scratchRegion, set
             // where the type scissors its scratch); other scratch is written and read whole.
             const bool partial = outputSized && !step.storage.covers(sc.size);
-            return partial && area && step.scratchRegion ? full / area * step.scratchRegion->area() : full;
+            return partial && area && step.scratchRegion
+                       ? full / area * gpu::storedRectFor(*step.scratchRegion, sc.size).area()
+                       : full;
         });
     }
 

@@ -10,6 +10,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include "tests/TestSupport.h"
 
@@ -131,4 +132,52 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     ASSERT_EQ(a.code, 0) << a.out;
     EXPECT_NE(a.out.find("tiles: "), std::string::npos) << a.out;
     EXPECT_TRUE(std::filesystem::exists(dir + "/out.exr"));
+}
+
+namespace {
+// Peak RSS in MiB of one command, as the kernel counts it (a fresh parent: RUSAGE_CHILDREN).
+double peakRssMiB(const std::string& args, std::string* out = nullptr) {
+    CliRun r = gouache::test::runShell(
+        "python3 -c 'import resource, subprocess, sys; "
+        "p = subprocess.run(sys.argv[1:], stdout=subprocess.PIPE, stderr=subprocess.STDOUT); "
+        "sys.stdout.write(p.stdout.decode()); "
+        "print(\"rss\", resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, p.returncode)' " +
+        std::string(GOUACHE_CLI) + " " + args);
+    EXPECT_EQ(r.code, 0) << r.out;
+    if (out) *out = r.out;
+    const auto at = r.out.rfind("rss ");
+    if (at == std::string::npos) return 0;
+    std::istringstream in(r.out.substr(at + 4));
+    double kib = 0;
+    int rc = -1;
+    in >> kib >> rc;
+    EXPECT_EQ(rc, 0) << r.out;
+    return kib / 1024.0;
+}
+}  // namespace
+
+// The tiles' textures are region-sized: a tiled render holds what one tile needs above the
+// process's own baseline (a 256² render of the same graph), not frame-sized textures.
+GPU_TEST(TiledRender, PeakMemoryFollowsTheTileNotTheFrame) {
+#if defined(__SANITIZE_ADDRESS__)
+    GTEST_SKIP() << "AddressSanitizer's shadow memory is not what a render holds";
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+    GTEST_SKIP() << "AddressSanitizer's shadow memory is not what a render holds";
+#endif
+#endif
+    const std::string dir = gouache::test::makeTempDir("tiled-rss");
+    const double baseline =
+        peakRssMiB("render -q " + writeGraph(dir, "small.json", "exact", 256, 256, dir + "/small.exr", "half"));
+    const std::string big = writeGraph(dir, "big.json", "exact", 3072, 3072, dir + "/big.exr", "half");
+    const double untiled = peakRssMiB("render -q " + big);
+    std::string out;
+    const double tiled = peakRssMiB("render --stats " + big + " --tile 512x512", &out);
+    const auto at = out.find("planned peak per tile ");
+    ASSERT_NE(at, std::string::npos) << out;
+    const double perTile = std::stod(out.substr(at + 22));
+    std::printf("[tiled] 3072²: peak RSS untiled %.0f MiB, tiled %.0f MiB (baseline %.0f, per tile %.1f MiB)\n",
+                untiled, tiled, baseline, perTile);
+    EXPECT_LT(tiled, baseline + perTile + 64) << out;
+    EXPECT_GT(untiled, tiled + 200) << "a 3072² float texture alone is 144 MiB";
 }
