@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The README's whole-process speed headlines, generated from the committed result files
-(bench/results/peers.csv, peers-phases.csv, io.csv, startup.csv; and nodes.csv for the in-process
-node headlines, a second block), so that every number there
+(bench/results/peers.csv, peers-phases.csv, io.csv, startup.csv; nodes.csv for the in-process
+node headlines, a second block; tiled.csv and tiled.md for the tiled-evaluation one), so that every number there
 comes from a result file through this script. Prints the block; with --update README.md replaces
 the text between <!-- speed-headlines:begin --> and <!-- speed-headlines:end -->; with --check
 README.md exits 1 (printing both) when the README's block is not what the result files give (a
@@ -299,18 +299,26 @@ def tiled_block(results):
     size = int(big["size"])
     limit_text = limit.group(1) if limit else "?"
     limit_mib = {"2GiB": 2048.0}.get(limit_text)
-    over = f" (the {limit_text} limit + {num(big['peak_rss_mib']) - limit_mib:.0f} MiB)" if limit_mib else ""
+    over = ""
+    if limit_mib:
+        extra = num(big["peak_rss_mib"]) - limit_mib
+        over = (f", {-extra:.0f} MiB under the {limit_text} limit" if extra < 0 else
+                f", the {limit_text} limit + {extra:.0f} MiB")
+    grid = re.match(r"(\d+)x(\d+) of (\d+)x(\d+)", big["tiles"])
+    tiles = f"{grid.group(1)}×{grid.group(2)} tiles of {grid.group(3)}×{grid.group(4)}" if grid else big["tiles"]
     per = " / ".join(f"{num(r['ms_per_mpx']):.0f}" for r in table)
     sizes = " / ".join(f"{int(int(r['size']) / 1024)}k²" for r in table)
-    worst = max(num(r["ratio_to_4k"]) for r in table)
+    ref = next((r for r in table if int(r["size"]) == 4096), table[0])
+    worst = max(num(r["ms_per_mpx"]) / num(ref["ms_per_mpx"]) for r in table)
     stamp = f"run {run.group(1)} UTC, commit {run.group(2)}" if run else "run unknown"
     text = (f"- **A frame larger than the GPU: {size}² float RGBA ({size * size * 16 / 2**30:.0f} GiB of pixels)** "
             f"through noise → blur σ 8 → over → grade → tiled half EXR, `render --tile auto --memory-limit "
-            f"{limit_text}`, whole process on llvmpipe: {num(big['wall_s']):.0f} s in {big['tiles']} tiles, "
+            f"{limit_text}`, whole process on llvmpipe: {num(big['wall_s']):.0f} s in {tiles}, "
             f"halo overhead {num(big['halo_overhead_pct']):.2f}%, peak RSS {num(big['peak_rss_mib']):.0f} MiB{over}")
     if crop:
-        text += (f"; a {crop.group(1)}² crop against the same graph rendered untiled at 4096² differs by at most "
-                 f"{float(crop.group(2)):.3g}")
+        d = float(crop.group(2))
+        text += (f"; a {crop.group(1)}² crop against the same graph rendered untiled at 4096² " +
+                 ("has the same half values" if d == 0 else f"differs by at most {d:.3g}"))
     text += (f". Time per megapixel at {sizes}: {per} ms, at most {worst:.2f}× the 4k² row "
              f"([tiled.md](bench/results/tiled.md); {stamp}).\n")
     return text

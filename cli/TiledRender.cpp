@@ -218,9 +218,10 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
     }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!quiet)
-        std::printf("rendered %zu frame(s) in %zu tile(s), %llu pass(es), in %.3f s; peak textures per tile %.1f MiB\n",
-                    frames.size(), tiling->tiles.size(), static_cast<unsigned long long>(passes), seconds,
-                    double(peakBytes) / (1024.0 * 1024.0));
+        std::printf(
+            "rendered %zu frame(s), %zu tile(s) each, %llu pass(es), in %.3f s; peak textures per tile %.1f MiB\n",
+            frames.size(), tiling->tiles.size(), static_cast<unsigned long long>(passes), seconds,
+            double(peakBytes) / (1024.0 * 1024.0));
     if (stats) std::printf("planned peak per tile %.1f MiB\n", double(tiling->peakBytesPerTile) / (1024.0 * 1024.0));
     std::fflush(nullptr);
     return finishStdout(0);

@@ -127,6 +127,18 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     EXPECT_FALSE(std::filesystem::exists(dir + "/out.png"));
     for (const auto& e : std::filesystem::directory_iterator(dir))
         EXPECT_EQ(e.path().extension(), ".json") << "left behind: " << e.path();
+    // A write that cannot be created: exit 6, nothing left.
+    const std::string bad = writeGraph(dir, "bad.json", "exact", 128, 96, "/proc/gouache-no/out.exr");
+    CliRun w = runCli("render " + bad + " --tile 64x32");
+    EXPECT_EQ(w.code, 6) << w.out;
+    EXPECT_EQ(runCli("render " + g + " --tile 64x64 --skip-existing").code, 2);
+    // A range: each frame's file, tile by tile.
+    const std::string seq = writeGraph(dir, "seq.json", "exact", 128, 96, dir + "/seq.####.exr");
+    CliRun f = runCli("render " + seq + " --tile 64x32 --frames 1-2");
+    ASSERT_EQ(f.code, 0) << f.out;
+    EXPECT_EQ(readExr(dir + "/seq.0001.exr").width, 128);
+    EXPECT_EQ(readExr(dir + "/seq.0002.exr").height, 96);
+    EXPECT_NE(f.out.find("rendered 2 frame(s), 6 tile(s) each"), std::string::npos) << f.out;
     // auto with a limit renders: the largest tile that fits.
     CliRun a = runCli("render " + g + " --tile auto --memory-limit 2M");
     ASSERT_EQ(a.code, 0) << a.out;
