@@ -419,6 +419,32 @@ public:
         return true;
     }
 
+    // OpenEXR reads only the chunks (scanline blocks or tiles) that hold the rows.
+    bool readRows(int partIndex, int begin, int end, int y0, int y1, float* out) override {
+        if (partIndex < 0 || partIndex >= int(parts_.size()) || layouts_[partIndex].lumaChroma || begin < 0 ||
+            end > int(parts_[partIndex].channels.size()) || begin >= end || y0 < 0 || y1 <= y0 ||
+            y1 > parts_[partIndex].height)
+            return false;
+        const ImagePart& p = parts_[partIndex];
+        try {
+            Imf::InputPart part(*file_, partIndex);
+            const Imath::Box2i dw = part.header().dataWindow();
+            const Imath::Box2i rows(Imath::V2i(dw.min.x, dw.min.y + y0), Imath::V2i(dw.max.x, dw.min.y + y1 - 1));
+            const std::size_t span = std::size_t(end - begin);
+            const std::size_t xStride = sizeof(float) * span, yStride = xStride * std::size_t(p.width);
+            Imf::FrameBuffer fb;
+            for (int c = begin; c < end; ++c)
+                fb.insert(layouts_[partIndex].fileNames[std::size_t(c)],
+                          Imf::Slice::Make(Imf::FLOAT, out + (c - begin), rows, xStride, yStride));
+            part.setFrameBuffer(fb);
+            part.readPixels(rows.min.y, rows.max.y);
+        } catch (const std::exception& e) {
+            error_ = path_ + ": " + oneLine(e.what());
+            return false;
+        }
+        return true;
+    }
+
 private:
     // ZIP/ZIPS scanline files of half/float channels, one part: the chunks inflated with
     // libdeflate on every core, straight into `dst` (the mirror of writeFastZip). False when the

@@ -167,6 +167,12 @@ public:
     // Where readsBytes(), `as` may be UInt8 when every channel asked for is stored as 8-bit: the
     // stored bytes (a quarter of float's, decoded on the GPU: gpu::Backend::uploadRgba8).
     virtual bool read(int part, int begin, int end, PixelType as, void* out) = 0;
+    // Rows [y0, y1) of the same (full width, as Float), for a tile that needs only those: false
+    // without error() where the reader cannot (the caller then reads the whole part).
+    virtual bool readRows(int part, int begin, int end, int y0, int y1, float* out) {
+        (void)part, (void)begin, (void)end, (void)y0, (void)y1, (void)out;
+        return false;
+    }
     virtual bool readsHalf() const { return false; }
     virtual bool readsBytes() const { return false; }
     virtual std::string error() const = 0;

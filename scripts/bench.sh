@@ -154,6 +154,7 @@ load_end=$(cut -d' ' -f1-3 /proc/loadavg)
       bandwidth.*) what="a copy pass's bytes/s against the device's own texture copy (bandwidth_bench)" ;;
       agreement.*) what="peers as independent oracles: max abs / RMS difference (peers.py)" ;;
       pareto.png) what="trade-offs: blur's algorithms per sigma with their Pareto fronts and stated tolerance, float and half; float vs half per node (pareto.py)" ;;
+      tiled.*) what="tiled evaluation, 1k² to 32k² in 2 GiB: time per megapixel, peak RSS, halo overhead, the 32k² crop against untiled 4096² (tiled_bench.py, run by hand: about 6 minutes)" ;;
       render-mix-keypoints.md) what="render_mix 4 vs 64 key points, image and world space: runs by hand with gouache_bench --filter, dated in the file" ;;
       *) what="from ${b%.*}_bench" ;;
     esac

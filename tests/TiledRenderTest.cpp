@@ -102,6 +102,23 @@ GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
         for (float v : y.pixels) sum += v;
         EXPECT_GT(sum, 1000.0) << what << ": not an empty image";
     }
+    // A file read back through a blur: each tile reads the rows its region needs (halo included).
+    {
+        auto readBlur = [&](const std::string& name, const std::string& out) {
+            const std::string path = dir + "/" + name;
+            std::ofstream(path) << R"({"format": "gouache-graph", "version": 1,
+                "nodes": {"r": {"type": "read", "params": {"path": ")"
+                                << dir << R"(/whole.exr"}},
+                          "b": {"type": "blur", "inputs": {"in": "r"}, "params": {"sigma": 5, "algorithm": "exact"}},
+                          "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": ")"
+                                << out << R"(", "datatype": "float"}}}, "outputs": ["w"]})";
+            return path;
+        };
+        ASSERT_EQ(runCli("render -q " + readBlur("rb-whole.json", dir + "/rb-whole.exr")).code, 0);
+        CliRun r = runCli("render -q " + readBlur("rb-tiled.json", dir + "/rb-tiled.exr") + " --tile 96x80");
+        ASSERT_EQ(r.code, 0) << r.out;
+        EXPECT_EQ(compare(readExr(dir + "/rb-whole.exr"), readExr(dir + "/rb-tiled.exr")).first, 0) << "read, blur";
+    }
     // Half files: the same rounding of the same floats.
     const std::string whole = writeGraph(dir, "whole.json", "exact", 400, 272, dir + "/whole.exr", "half");
     ASSERT_EQ(runCli("render -q " + whole).code, 0);
@@ -192,4 +209,26 @@ GPU_TEST(TiledRender, PeakMemoryFollowsTheTileNotTheFrame) {
                 untiled, tiled, baseline, perTile);
     EXPECT_LT(tiled, baseline + perTile + 64) << out;
     EXPECT_GT(untiled, tiled + 200) << "a 3072² float texture alone is 144 MiB";
+
+    // Reading that file back, the tiles read only their rows: no 3072² image in memory (float:
+    // 144 MiB). The result is the untiled read's, bit for bit.
+    const std::string readGraph = dir + "/read.json";
+    auto writeReadGraph = [&](const std::string& out) {
+        std::ofstream(readGraph) << R"({"format": "gouache-graph", "version": 1,
+            "nodes": {"r": {"type": "read", "params": {"path": ")"
+                                 << dir << R"(/big.exr"}},
+                      "g": {"type": "grade", "inputs": {"in": "r"}, "params": {"gain": [0.5, 0.7, 0.9]}},
+                      "w": {"type": "write", "inputs": {"in": "g"}, "params": {"path": ")"
+                                 << out << R"(", "datatype": "float"}}}, "outputs": ["w"]})";
+    };
+    writeReadGraph(dir + "/read-whole.exr");
+    const double readWhole = peakRssMiB("render -q " + readGraph);
+    writeReadGraph(dir + "/read-tiled.exr");
+    const double readTiled = peakRssMiB("render --stats " + readGraph + " --tile 512x512", &out);
+    std::printf("[tiled] reading 3072² back: peak RSS untiled %.0f MiB, tiled %.0f MiB\n", readWhole, readTiled);
+    // Above the baseline: one tile's textures, its band of rows (decoded and as RGBA: 2 × 25 MiB
+    // for 512 rows here) and OpenEXR's own buffers.
+    EXPECT_LT(readTiled, baseline + 100) << out;
+    EXPECT_LT(readTiled, readWhole - 144) << "the whole image was decoded";
+    EXPECT_EQ(compare(readExr(dir + "/read-whole.exr"), readExr(dir + "/read-tiled.exr")).first, 0);
 }

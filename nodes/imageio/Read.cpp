@@ -586,6 +586,37 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
     return img.cast<float>();
 }
 
+// Rows [y0, y1) of the file's values, for a region-sized texture (a tile: TextureRef::stored)
+// that needs only those: the hot path of loadStored (half or float, premultiplied, no transfer,
+// no colour space, the data window as the image), through a reader that reads rows. Nothing
+// where the file or the reader does not qualify: the whole image is read instead.
+std::optional<Result<ImageF>> loadStoredRows(OpenedFile& f, const ParamSet& ps, int y0, int y1) {
+    using imagefile::PixelType;
+    const imagefile::ImagePart& spec = f.spec;
+    if (spec.unassociated || f.srgb || !trim(ps.getString("colorspace")).empty() || usesDisplayWindow(ps, spec))
+        return std::nullopt;
+    for (PixelType t : spec.channelTypes)
+        if (t != PixelType::Half && t != PixelType::Float) return std::nullopt;
+    const auto& src = f.map.source;
+    int chBegin = int(spec.channels.size()), chEnd = 0;
+    for (int s : src)
+        if (s >= 0) chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
+    if (chEnd <= chBegin) return std::nullopt;
+    const int span = chEnd - chBegin, rows = y1 - y0;
+    const std::size_t npix = std::size_t(spec.width) * std::size_t(rows);
+    std::vector<float> data(npix * std::size_t(span));
+    if (!f.in->readRows(f.subimage, chBegin, chEnd, y0, y1, data.data())) {
+        if (f.in->error().empty()) return std::nullopt;
+        return Result<ImageF>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path))));
+    }
+    ImageF img(spec.width, rows, ImageF::NoInit{});
+    for (std::size_t p = 0; p < npix; ++p)
+        for (int c = 0; c < 4; ++c)
+            img.pixels[p * 4 + std::size_t(c)] =
+                src[c] >= 0 ? data[p * std::size_t(span) + std::size_t(src[c] - chBegin)] : (c == 3 ? 1.0f : 0.0f);
+    return Result<ImageF>(std::move(img));
+}
+
 NodeType makeReadType() {
     NodeType t;
     t.name = "read";
@@ -666,6 +697,23 @@ NodeType makeReadType() {
         std::optional<Result<imageio::ReadPixels>> pre;
         if (imageio::AsyncIO* io = ctx.services().lent<imageio::AsyncIO>())
             pre = io->takePrefetched(ctx.nodeId(), ctx.params(), ctx.settings(), ctx.baseDir());
+        // A region-sized output (a tile): only the rows it stores are read, where the file allows.
+        if (const gpu::TextureRef target = ctx.output(0); !pre && target.partial()) {
+            PhaseScope phase(Phase::Decode);
+            auto opened = openHeader(ctx.params(), ctx.settings(), ctx.baseDir());
+            if (!opened.ok()) return opened.error();
+            if (!(readSize(ctx.params(), opened->spec) == target.size))
+                return inputError(opened->path, "file changed size since the graph was planned");
+            const Rect r = target.stored;
+            if (auto rows = loadStoredRows(*opened, ctx.params(), r.y, r.y1())) {
+                if (!rows->ok()) return rows->error();
+                // The rows' texture as a whole of their height: its stored rect starts at row 0.
+                gpu::TextureRef band = target;
+                band.size.height = r.h;
+                band.stored.y = 0;
+                return ctx.upload(band, **rows);
+            }
+        }
         auto px = pre ? std::move(*pre) : loadPixels(ctx.params(), ctx.settings(), ctx.baseDir());
         if (!px.ok()) return px.error();
         gpu::TextureRef target = ctx.output(0);
