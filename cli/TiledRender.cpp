@@ -43,12 +43,12 @@ Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, con
 
 namespace {
 
-// The EXR's own tiles: the largest power of two up to 256 that divides both sides of the
-// render's tiles, so each render tile is whole EXR tiles (the frame's last row and column of
-// tiles may end short).
-int exrTileSide(Size tile) {
+// The EXR's own tiles: the largest power of two up to 256 that divides the render's tile sides
+// along each axis the frame is cut on, so each render tile is whole EXR tiles (the frame's last
+// row and column of tiles may end short, and a tile as wide or as tall as the frame is whole).
+int exrTileSide(const Tiling& t) {
     int side = 256;
-    while (side > 1 && (tile.width % side || tile.height % side)) side /= 2;
+    while (side > 1 && ((t.columns > 1 && t.tile.width % side) || (t.rows > 1 && t.tile.height % side))) side /= 2;
     return side;
 }
 
@@ -142,8 +142,11 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
     base.inPlace = inPlaceRule(eo);
     base.keepBytes = false;
     auto tiling = tilingFromOption(graph, base, go, tile);
-    if (!tiling.ok()) return report(where, tiling.error());
-    const int side = exrTileSide(tiling->tile);
+    if (!tiling.ok()) {  // the option's own problems are not the graph file's
+        const bool option = tiling.error().message.rfind("--tile", 0) == 0;
+        return report(option ? "" : where, tiling.error());
+    }
+    const int side = exrTileSide(*tiling);
     if (side < 16)
         return report("", Error(ErrorKind::Usage, "--tile " + tile +
                                                       ": tile sides must be multiples of 16 (the EXR's "

@@ -132,6 +132,13 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     const std::string dir = gouache::test::makeTempDir("tiled-refuse");
     const std::string g = writeGraph(dir, "g.json", "exact", 256, 256, dir + "/out.exr");
     EXPECT_EQ(runCli("render " + g + " --tile 100x100").code, 2) << "sides must be multiples of 16";
+    CliRun one = runCli("render " + g + " --tile 100x256");  // one row of tiles: the height is whole
+    EXPECT_EQ(one.code, 2) << one.out;
+    CliRun bigger = runCli("render " + writeGraph(dir, "odd.json", "exact", 300, 200, dir + "/odd.exr") +
+                           " --tile 4096x4096");
+    EXPECT_EQ(bigger.code, 0) << "one tile larger than the frame is the frame: " << bigger.out;
+    EXPECT_NE(bigger.out.find("tiles: 1x1 of 300x200"), std::string::npos) << bigger.out;
+    std::filesystem::remove(dir + "/odd.exr");
     EXPECT_EQ(runCli("render " + g + " --tile auto").code, 2) << "auto needs --memory-limit";
     EXPECT_EQ(runCli("render " + g + " --tile 64x64 --roi 0,0,10,10").code, 2);
     CliRun over = runCli("render " + g + " --tile 256x256 --memory-limit 1M");
