@@ -174,7 +174,13 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
             TiledOutput& out = outputs[o];
             out.committed = false;
             const Node& n = graph.nodes()[std::size_t(out.node)];
-            const ValueInfo* v = whole->value(whole->outputs.at(o));
+            // Two writes of one value share its output (the plan lists it once).
+            const Node& src = graph.nodes()[std::size_t(graph.indexOf(out.source.node))];
+            const std::string name =
+                out.source.node + "." + (out.source.port.empty() ? src.type->outputs.at(0) : out.source.port);
+            const ValueInfo* v = nullptr;
+            for (std::size_t i = 0; i < whole->outputs.size(); ++i)
+                if (whole->outputNames.at(i) == name) v = whole->value(whole->outputs[i]);
             if (!v || !(v->size == tiling->frame))
                 return report(where, Error(ErrorKind::Usage, "node '" + n.id +
                                                                  "': render --tile writes images of the "

@@ -6,11 +6,14 @@
 
 #include <OpenImageIO/imageio.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+
+#include <nlohmann/json.hpp>
 
 #include "tests/TestSupport.h"
 
@@ -134,8 +137,8 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     EXPECT_EQ(runCli("render " + g + " --tile 100x100").code, 2) << "sides must be multiples of 16";
     CliRun one = runCli("render " + g + " --tile 100x256");  // one row of tiles: the height is whole
     EXPECT_EQ(one.code, 2) << one.out;
-    CliRun bigger = runCli("render " + writeGraph(dir, "odd.json", "exact", 300, 200, dir + "/odd.exr") +
-                           " --tile 4096x4096");
+    CliRun bigger =
+        runCli("render " + writeGraph(dir, "odd.json", "exact", 300, 200, dir + "/odd.exr") + " --tile 4096x4096");
     EXPECT_EQ(bigger.code, 0) << "one tile larger than the frame is the frame: " << bigger.out;
     EXPECT_NE(bigger.out.find("tiles: 1x1 of 300x200"), std::string::npos) << bigger.out;
     std::filesystem::remove(dir + "/odd.exr");
@@ -238,4 +241,53 @@ GPU_TEST(TiledRender, PeakMemoryFollowsTheTileNotTheFrame) {
     EXPECT_LT(readTiled, baseline + 100) << out;
     EXPECT_LT(readTiled, readWhole - 144) << "the whole image was decoded";
     EXPECT_EQ(compare(readExr(dir + "/read-whole.exr"), readExr(dir + "/read-tiled.exr")).first, 0);
+}
+
+// Every shipped graph, its writes turned into float EXRs: tiled in 64×48 tiles (edge tiles short
+// on every graph's size), the same pixels as untiled, bit for bit: every node family placed in
+// region-sized textures, brushes, render_mix, watercolor, reads and transforms included.
+GPU_TEST(TiledRender, EveryShippedGraphTilesToTheSamePixels) {
+    namespace fs = std::filesystem;
+    const std::string dir = gouache::test::makeTempDir("tiled-graphs");
+    fs::create_directory_symlink(fs::path(GOUACHE_SOURCE_DIR) / "graphs" / "assets", fs::path(dir) / "assets");
+    int compared = 0;
+    for (const auto& e : fs::directory_iterator(fs::path(GOUACHE_SOURCE_DIR) / "graphs")) {
+        if (e.path().extension() != ".json") continue;
+        const std::string name = e.path().stem().string();
+        std::ifstream in(e.path());
+        nlohmann::json g = nlohmann::json::parse(in);
+        std::vector<std::string> writes;
+        for (auto& [id, node] : g["nodes"].items())
+            if (node["type"] == "write") writes.push_back(id);
+        if (writes.empty()) continue;
+        for (const char* mode : {"whole", "tiled"}) {
+            for (const auto& id : writes) {
+                auto& p = g["nodes"][id]["params"];
+                for (const char* drop : {"colorspace", "transfer", "compression", "channels"}) p.erase(drop);
+                p["path"] = dir + "/" + name + "-" + id + "-" + mode + ".exr";
+                p["datatype"] = "float";
+            }
+            if (g.contains("outputs")) {  // only the writes: render --tile writes through them alone
+                nlohmann::json kept = nlohmann::json::array();
+                for (const auto& o : g["outputs"]) {
+                    const std::string s = o.get<std::string>();
+                    if (std::find(writes.begin(), writes.end(), s.substr(0, s.find('.'))) != writes.end())
+                        kept.push_back(o);
+                }
+                g["outputs"] = kept;
+            }
+            const std::string path = dir + "/" + name + "-" + mode + ".json";
+            std::ofstream(path) << g.dump();
+            CliRun r = runCli("render -q " + path + (std::string(mode) == "tiled" ? " --tile 64x48" : ""));
+            ASSERT_EQ(r.code, 0) << name << " " << mode << ": " << r.out;
+        }
+        for (const auto& id : writes) {
+            const Exr a = readExr(dir + "/" + name + "-" + id + "-whole.exr");
+            const Exr b = readExr(dir + "/" + name + "-" + id + "-tiled.exr");
+            ASSERT_EQ(a.pixels.size(), b.pixels.size()) << name << " " << id;
+            EXPECT_EQ(compare(a, b).first, 0) << name << " " << id << ": worst " << compare(a, b).second;
+            ++compared;
+        }
+    }
+    EXPECT_GE(compared, 40);
 }
