@@ -66,9 +66,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (!seq.tile.empty()) {
         if (!reportArgs.report.empty() || !reportArgs.dot.empty())
             return report("", Error(ErrorKind::Usage, "--tile does not go with --report or --dot yet"));
-        // Its check reads each existing file whole: not for frames tiled because they are large.
-        if (seq.skipExisting) return report("", Error(ErrorKind::Usage, "--tile does not go with --skip-existing yet"));
-        return renderTiled(go, *g, frames, seq.tile, gpuOption, stats, quiet);
+        return renderTiled(go, *g, frames, seq.tile, gpuOption, stats, quiet, seq.skipExisting);
     }
     // After the first frame is set: the full frame's size comes from that frame's files.
     std::optional<Rect> roi;

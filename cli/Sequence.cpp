@@ -127,9 +127,21 @@ bool outputsExist(const Graph& g, const std::vector<int>& writes, int frame, std
         for (std::size_t p = 0; p < in->parts().size(); ++p) {
             const imagefile::ImagePart& part = in->parts()[p];
             if (part.deep || part.channels.empty()) return false;
-            std::vector<float> pixels(std::size_t(part.width) * std::size_t(part.height) * part.channels.size());
-            if (!in->read(int(p), 0, int(part.channels.size()), imagefile::PixelType::Float, pixels.data()))
-                return false;
+            const int nch = int(part.channels.size());
+            // In bands of rows where the reader reads rows (an EXR): a 32k² tiled render's file is
+            // checked without 16 GiB of floats; else whole.
+            constexpr int kBand = 256;
+            std::vector<float> band(std::size_t(part.width) * std::size_t(std::min(kBand, part.height)) *
+                                    std::size_t(nch));
+            bool banded = true;
+            for (int y = 0; y < part.height && banded; y += kBand) {
+                if (in->readRows(int(p), 0, nch, y, std::min(part.height, y + kBand), band.data())) continue;
+                if (!in->error().empty()) return false;  // a chunk that does not decode
+                banded = false;                          // the reader has no rows: whole
+            }
+            if (banded) continue;
+            std::vector<float> pixels(std::size_t(part.width) * std::size_t(part.height) * std::size_t(nch));
+            if (!in->read(int(p), 0, nch, imagefile::PixelType::Float, pixels.data())) return false;
         }
         paths.push_back(path);
     }
@@ -227,6 +239,10 @@ private:
 };
 
 }  // namespace
+
+bool outputFilesComplete(const Graph& g, const std::vector<int>& writes, int frame, std::vector<std::string>& paths) {
+    return outputsExist(g, writes, frame, paths);
+}
 
 void tuneAllocatorForFrames() {
     // Frame-sized buffers (33 MB for 1080p RGBA float: the decoded read, the download, OIIO's

@@ -102,7 +102,7 @@ Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int 
 }  // namespace
 
 int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, const std::string& tile,
-                const std::string& gpuOption, bool stats, bool quiet) {
+                const std::string& gpuOption, bool stats, bool quiet, bool skipExisting) {
     const std::string where = go.graphPath + ": ";
     if (!go.roi.empty()) return report("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
     // Every output is a write: its input is what the tiles compute.
@@ -166,7 +166,18 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
     Evaluator ev(**backend, eo);
     std::size_t peakBytes = 0;
     std::uint64_t passes = 0;
+    std::vector<int> writeNodes;
+    for (const auto& out : outputs) writeNodes.push_back(out.node);
+    int skipped = 0;
     for (int frame : frames.frames) {
+        std::vector<std::string> existing;
+        if (skipExisting && outputFilesComplete(graph, writeNodes, frame, existing)) {
+            ++skipped;
+            if (!quiet)
+                std::printf("skipped frame %d: its output%s exist%s\n", frame, existing.size() == 1 ? "" : "s",
+                            existing.size() == 1 ? "s" : "");
+            continue;
+        }
         graph.settings().frame = frame;
         auto whole = Plan::build(graph, base);  // the values' hashes, stamped into the files
         if (!whole.ok()) return report(where, whole.error());
@@ -226,11 +237,12 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
         }
     }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (!quiet)
+    if (!quiet && skipped) std::printf("skipped %d frame(s): outputs exist\n", skipped);
+    if (!quiet && std::size_t(skipped) < frames.size())
         std::printf(
             "rendered %zu frame(s), %zu tile(s) each, %llu pass(es), in %.3f s; peak textures per tile %.1f MiB\n",
-            frames.size(), tiling->tiles.size(), static_cast<unsigned long long>(passes), seconds,
-            double(peakBytes) / (1024.0 * 1024.0));
+            frames.size() - std::size_t(skipped), tiling->tiles.size(), static_cast<unsigned long long>(passes),
+            seconds, double(peakBytes) / (1024.0 * 1024.0));
     if (stats) std::printf("planned peak per tile %.1f MiB\n", double(tiling->peakBytesPerTile) / (1024.0 * 1024.0));
     std::fflush(nullptr);
     return finishStdout(0);

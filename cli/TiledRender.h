@@ -18,8 +18,9 @@ Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, con
                                 const std::string& tile);
 
 // The render: every output is a `write` of an EXR in linear light (no colour conversion, no
-// sRGB curve) at the frame's size. Returns the exit code.
+// sRGB curve) at the frame's size. skipExisting: frames whose files all exist and decode are
+// skipped (outputFilesComplete). Returns the exit code.
 int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, const std::string& tile,
-                const std::string& gpuOption, bool stats, bool quiet);
+                const std::string& gpuOption, bool stats, bool quiet, bool skipExisting = false);
 
 }  // namespace gouache::cli

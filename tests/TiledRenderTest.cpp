@@ -158,7 +158,6 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     const std::string bad = writeGraph(dir, "bad.json", "exact", 128, 96, "/proc/gouache-no/out.exr");
     CliRun w = runCli("render " + bad + " --tile 64x32");
     EXPECT_EQ(w.code, 6) << w.out;
-    EXPECT_EQ(runCli("render " + g + " --tile 64x64 --skip-existing").code, 2);
     // A range: each frame's file, tile by tile.
     const std::string seq = writeGraph(dir, "seq.json", "exact", 128, 96, dir + "/seq.####.exr");
     CliRun f = runCli("render " + seq + " --tile 64x32 --frames 1-2");
@@ -166,6 +165,16 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     EXPECT_EQ(readExr(dir + "/seq.0001.exr").width, 128);
     EXPECT_EQ(readExr(dir + "/seq.0002.exr").height, 96);
     EXPECT_NE(f.out.find("rendered 2 frame(s), 6 tile(s) each"), std::string::npos) << f.out;
+    // A farm retry: the complete frame is skipped, a cut-short one rendered again.
+    {
+        const auto full = std::filesystem::file_size(dir + "/seq.0002.exr");
+        std::filesystem::resize_file(dir + "/seq.0002.exr", full - 100);
+        CliRun again = runCli("render " + seq + " --tile 64x32 --frames 1-2 --skip-existing");
+        ASSERT_EQ(again.code, 0) << again.out;
+        EXPECT_NE(again.out.find("skipped frame 1"), std::string::npos) << again.out;
+        EXPECT_EQ(again.out.find("skipped frame 2"), std::string::npos) << again.out;
+        EXPECT_EQ(std::filesystem::file_size(dir + "/seq.0002.exr"), full);
+    }
     // auto with a limit renders: the largest tile that fits.
     CliRun a = runCli("render " + g + " --tile auto --memory-limit 2M");
     ASSERT_EQ(a.code, 0) << a.out;
