@@ -111,7 +111,8 @@ GraphSettings atFrame(const Graph& g, int frame) {
 
 // Every output file of the frame exists and opens as an image (outputs are written atomically,
 // so a file that is there and has a valid header was written completely).
-bool outputsExist(const Graph& g, const std::vector<int>& writes, int frame, std::vector<std::string>& paths) {
+bool outputsExist(const Graph& g, const std::vector<int>& writes, int frame, std::vector<std::string>& paths,
+                  std::size_t bandAboveFloats = std::size_t(64) << 20) {
     paths.clear();
     if (writes.empty()) return false;
     GraphSettings s = atFrame(g, frame);
@@ -128,19 +129,20 @@ bool outputsExist(const Graph& g, const std::vector<int>& writes, int frame, std
             const imagefile::ImagePart& part = in->parts()[p];
             if (part.deep || part.channels.empty()) return false;
             const int nch = int(part.channels.size());
-            // In bands of rows where the reader reads rows (an EXR): a 32k² tiled render's file is
-            // checked without 16 GiB of floats; else whole.
+            // A large image in bands of rows where the reader reads rows (an EXR): a 32k² tiled
+            // render's file is checked without 16 GiB of floats. Smaller ones are read whole (the
+            // EXR reader's fast path decodes on every core).
             constexpr int kBand = 256;
-            std::vector<float> band(std::size_t(part.width) * std::size_t(std::min(kBand, part.height)) *
-                                    std::size_t(nch));
-            bool banded = true;
+            const std::size_t floats = std::size_t(part.width) * std::size_t(part.height) * std::size_t(nch);
+            bool banded = floats > bandAboveFloats;
+            std::vector<float> band(banded ? std::size_t(part.width) * std::size_t(kBand) * std::size_t(nch) : 0);
             for (int y = 0; y < part.height && banded; y += kBand) {
                 if (in->readRows(int(p), 0, nch, y, std::min(part.height, y + kBand), band.data())) continue;
                 if (!in->error().empty()) return false;  // a chunk that does not decode
                 banded = false;                          // the reader has no rows: whole
             }
             if (banded) continue;
-            std::vector<float> pixels(std::size_t(part.width) * std::size_t(part.height) * std::size_t(nch));
+            std::vector<float> pixels(floats);
             if (!in->read(int(p), 0, nch, imagefile::PixelType::Float, pixels.data())) return false;
         }
         paths.push_back(path);
@@ -240,8 +242,9 @@ private:
 
 }  // namespace
 
-bool outputFilesComplete(const Graph& g, const std::vector<int>& writes, int frame, std::vector<std::string>& paths) {
-    return outputsExist(g, writes, frame, paths);
+bool outputFilesComplete(const Graph& g, const std::vector<int>& writes, int frame, std::vector<std::string>& paths,
+                         std::size_t bandAboveFloats) {
+    return outputsExist(g, writes, frame, paths, bandAboveFloats);
 }
 
 void tuneAllocatorForFrames() {

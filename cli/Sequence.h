@@ -45,10 +45,11 @@ Result<std::optional<FrameList>> framesFromOptions(const FrameOptions& options);
 
 // Indices of the write nodes among the graph's effective outputs.
 std::vector<int> outputWriteNodes(const Graph& graph);
-// --skip-existing's test: every write's file of the frame exists and decodes (EXRs in bands of
-// rows, so a huge file is checked in little memory); `paths` gets them.
-bool outputFilesComplete(const Graph& graph, const std::vector<int>& writes, int frame,
-                         std::vector<std::string>& paths);
+// --skip-existing's test: every write's file of the frame exists and decodes; `paths` gets
+// them. Images of more than bandAboveFloats values are read in bands of rows where the reader
+// reads rows (EXR), so a huge file is checked in little memory.
+bool outputFilesComplete(const Graph& graph, const std::vector<int>& writes, int frame, std::vector<std::string>& paths,
+                         std::size_t bandAboveFloats = std::size_t(64) << 20);
 // A render of several frames whose write path has no frame pattern would overwrite one file:
 // a Usage error naming the node (or -o) and the path.
 Status checkOutputPatterns(const Graph& graph, const FrameList& frames, bool fromDashO);

@@ -171,7 +171,7 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
     int skipped = 0;
     for (int frame : frames.frames) {
         std::vector<std::string> existing;
-        if (skipExisting && outputFilesComplete(graph, writeNodes, frame, existing)) {
+        if (skipExisting && outputFilesComplete(graph, writeNodes, frame, existing, /*bandAboveFloats=*/0)) {
             ++skipped;
             if (!quiet)
                 std::printf("skipped frame %d: its output%s exist%s\n", frame, existing.size() == 1 ? "" : "s",
