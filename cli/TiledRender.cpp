@@ -17,6 +17,7 @@ namespace gouache::cli {
 Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, const GraphOptions& go,
                                 const std::string& tile) {
     TilingOptions to;
+    to.align = 16;  // render --tile's EXR tiles (exrTileSide) are at least 16
     if (tile == "auto") {
         to.memoryLimit = memoryLimitOf(go);
         if (!to.memoryLimit) return Error(ErrorKind::Usage, "--tile auto sizes tiles to --memory-limit: give it");

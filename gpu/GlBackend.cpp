@@ -333,7 +333,8 @@ Status GlBackend::uploadRgbaHalf(TextureRef target, const std::uint16_t* rgba) {
 
 Status GlBackend::uploadRgba8(TextureRef target, const std::uint8_t* rgba, const ByteDecodeTable& table) {
     // A texture for the one pass only: not in the live figures (the plan counts the value once).
-    auto bytes = uploadByteTexture(target.size, target.format, rgba, table);
+    // A region-sized target: only its stored rect of the bytes goes up.
+    auto bytes = uploadByteTexture(target.size, target.format, rgba, table, target.stored);
     if (!bytes.ok()) return bytes.error();
     Status st = decodeBytes(*bytes, target);
     byteTextures_.erase(bytes->id);
@@ -348,7 +349,7 @@ Result<TextureRef> GlBackend::uploadBytes(Size size, Format format, const std::u
 }
 
 Result<TextureRef> GlBackend::uploadByteTexture(Size size, Format format, const std::uint8_t* rgba,
-                                                const ByteDecodeTable& table) {
+                                                const ByteDecodeTable& table, Rect stored) {
     constexpr int n = ByteDecodeTable::kSize;
     if (table.values.size() != std::size_t(n) * (n + 1))
         return Error(ErrorKind::Internal, "uploadBytes: the decode table has " + std::to_string(table.values.size()) +
@@ -357,19 +358,27 @@ Result<TextureRef> GlBackend::uploadByteTexture(Size size, Format format, const 
     PhaseScope phase(Phase::Upload);
     auto entry = std::make_unique<ByteTexture>(ByteTexture{gl::Texture(), table});
     glBindTexture(GL_TEXTURE_2D, entry->texture.id());
-    glTexStorage2D(GL_TEXTURE_2D, 1, GL_RGBA8UI, size.width, size.height);
-    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, size.width, size.height, GL_RGBA_INTEGER, GL_UNSIGNED_BYTE, rgba);
+    const Rect r = stored.empty() ? Rect::of(size) : stored;  // `rgba` is the whole image either way
+    glTexStorage2D(GL_TEXTURE_2D, 1, GL_RGBA8UI, r.w, r.h);
+    glPixelStorei(GL_UNPACK_ROW_LENGTH, size.width);
+    glPixelStorei(GL_UNPACK_SKIP_PIXELS, r.x);
+    glPixelStorei(GL_UNPACK_SKIP_ROWS, r.y);
+    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, r.w, r.h, GL_RGBA_INTEGER, GL_UNSIGNED_BYTE, rgba);
+    glPixelStorei(GL_UNPACK_ROW_LENGTH, 0);
+    glPixelStorei(GL_UNPACK_SKIP_PIXELS, 0);
+    glPixelStorei(GL_UNPACK_SKIP_ROWS, 0);
     glBindTexture(GL_TEXTURE_2D, 0);
     ++uploads_;
-    uploadBytes_ += std::uint64_t(size.width) * std::uint64_t(size.height) * 4;
+    uploadBytes_ += std::uint64_t(r.w) * std::uint64_t(r.h) * 4;
     GOUACHE_TRY(check("GlBackend::uploadBytes"));
     TextureRef ref{entry->texture.id(), size, format, &entry->table};
+    if (!stored.empty()) ref.stored = stored;
     byteTextures_.emplace(ref.id, std::move(entry));
     return ref;
 }
 
 Status GlBackend::decodeBytes(TextureRef bytes, TextureRef target) {
-    if (!bytes.decode || bytes.size != target.size || target.decode)
+    if (!bytes.decode || bytes.size != target.size || target.decode || !bytes.storage().contains(target.storage()))
         return Error(ErrorKind::Internal, "decodeBytes: not an 8-bit texture and a target of its size");
     // The table's floats are written as they are (rounded to half by a half target).
     PassDesc pass;

@@ -98,7 +98,7 @@ private:
     };
     std::unordered_map<GLuint, std::unique_ptr<ByteTexture>> byteTextures_;
     Result<TextureRef> uploadByteTexture(Size size, Format format, const std::uint8_t* rgba,
-                                         const ByteDecodeTable& table);
+                                         const ByteDecodeTable& table, Rect stored = {});
     ProgramCache programs_;
     gl::Framebuffer fbo_{gl::NoCreate};
     gl::VertexArray vao_{gl::NoCreate};

@@ -24,7 +24,7 @@ public:
     }
     Result<ImageF> download(TextureRef t) override {
         ++stats_.downloads;
-        return ImageF(t.size.width, t.size.height);
+        return ImageF(t.storedSize().width, t.storedSize().height);  // the stored pixels, as GL gives them
     }
     Status runPass(const PassDesc& pass) override {
         ++stats_.passes;

@@ -32,7 +32,7 @@ public:
     Rewriter(const RegionPlacement& p, const std::string& label, const std::set<std::string>& declared)
         : p_(p), label_(label), declared_(declared) {}
 
-    // Rewrites s[from, to); stops at the first error.
+    // Rewrites s; stops at the first error.
     std::string run(const std::string& s) {
         std::string out;
         out.reserve(s.size() + s.size() / 8);

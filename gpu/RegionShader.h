@@ -7,11 +7,13 @@
 // uniform gx_origin). With a sampler NAME region-sized:
 //   texelFetch(NAME, P, L)    → texelFetch(NAME, (P) - gx_o_NAME, L)
 //   textureSize(NAME, L)      → gx_f_NAME                       (the value's whole size)
-//   texture(NAME, UV...)      → texture(NAME, gx_uv(UV, NAME)...)  (whole uv → stored uv)
+//   texture(NAME, UV...)      → texture(NAME, ((UV) * whole - origin) / stored...)  (uv → stored uv)
 //   textureLod(NAME, UV, L)   → the same for its uv
 // Other lookups of a region-sized sampler, and any lookup through a name that is not a bound
 // sampler (a sampler passed as a function parameter) while some sampler is region-sized, are
 // refused: the rewrite cannot tell where such a texture sits, so it fails rather than guess.
+// Not caught: a function parameter that shadows a bound region-sized sampler's name is rewritten
+// as that sampler (no pass body does this; name helpers' parameters apart).
 #pragma once
 
 #include <set>

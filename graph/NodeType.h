@@ -157,13 +157,22 @@ public:
         if (index >= kept_.size()) return std::nullopt;
         return std::exchange(kept_[index], std::nullopt);
     }
-    Result<ImageF> download(gpu::TextureRef source) { return backend_.download(source); }
-    Result<ImageH> downloadHalf(gpu::TextureRef source) { return backend_.downloadHalf(source); }
+    // Readbacks give a texture's stored pixels; nodes read values back whole (sinks' inputs are
+    // stored whole: PlanStep::storage), so a region-sized one here is refused, never misread.
+    Result<ImageF> download(gpu::TextureRef source) {
+        GOUACHE_TRY(wholeForReadback(source));
+        return backend_.download(source);
+    }
+    Result<ImageH> downloadHalf(gpu::TextureRef source) {
+        GOUACHE_TRY(wholeForReadback(source));
+        return backend_.downloadHalf(source);
+    }
     // Host memory for downloadRows to land in, maybe read back asynchronously (gpu::Backend::acquireStaging).
     Result<gpu::Backend::StagingArea> acquireStaging(std::size_t bytes) { return backend_.acquireStaging(bytes); }
     void releaseStaging(const gpu::Backend::StagingArea& area) { backend_.releaseStaging(area); }
     Status downloadRows(gpu::TextureRef source, int channels, gpu::Backend::Sample sample, int bandRows,
                         const gpu::Backend::BandDestination& destination, const std::function<void(int)>& rowsDone) {
+        GOUACHE_TRY(wholeForReadback(source));
         return backend_.downloadRows(source, channels, sample, bandRows, destination, rowsDone);
     }
     // Content hash of the value on an input port (0 where unconnected or not set by the caller):
@@ -194,6 +203,10 @@ public:
     void setRegionSizedScratch(bool on) { regionSizedScratch_ = on; }
 
 private:
+    Status wholeForReadback(const gpu::TextureRef& t) const {
+        if (!t.partial()) return {};
+        return Error(ErrorKind::Internal, "node '" + nodeId_ + "': reads back a region-sized texture");
+    }
     std::string nodeId_;
     const ParamSet& params_;
     std::vector<std::optional<gpu::TextureRef>> inputs_;

@@ -735,10 +735,24 @@ private:
             for (auto k : step.outputs) producer[k] = s;
             const NodeInfo* ni = info(step.node);
             step.storage = step.region;
-            if (ni->sizes.empty()) continue;
+            if (ni->sizes.empty() || step.region.covers(ni->sizes[0])) continue;
             const Size out = ni->sizes[0];
-            for (const auto& in : step.inputs)
-                if (in && values_[*in].size == out && values_[*in].region.covers(out)) step.storage = Rect::of(out);
+            // What this step reads of each same-size input (not what all its readers need of it).
+            const Node& n = nodes_[std::size_t(step.node)];
+            if (!n.type->scissorOutputs) {  // it reads its own output back outside its region
+                step.storage = Rect::of(out);
+                continue;
+            }
+            std::vector<std::optional<Size>> inSizes(n.type->inputs.size());
+            for (std::size_t p = 0; p < inSizes.size(); ++p)
+                if (step.inputs[p]) inSizes[p] = values_[*step.inputs[p]].size;
+            const ParamSet params = n.paramSet(frame_);
+            const SizeContext sc{params, inSizes, graph_.settings(), graph_.baseDir(), step.region};
+            for (std::size_t p = 0; p < step.inputs.size(); ++p) {
+                if (!step.inputs[p] || !(values_[*step.inputs[p]].size == out)) continue;
+                const Rect reads = n.type->inputRegion ? n.type->inputRegion(sc, step.region, int(p)) : step.region;
+                if (reads.covers(out)) step.storage = Rect::of(out);
+            }
         }
         for (const auto& step : plan_.steps) {
             if (!nodes_[std::size_t(step.node)].type->isSink()) continue;

@@ -73,9 +73,11 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
     const TilePlans plans{graph, base};
     std::map<int, int> wholeCount;  // node → tiles in which it reads a frame-sized input whole
 
-    auto halve = [](Size& s) {
-        if (s.width >= s.height) s.width = (s.width + 1) / 2;
-        else s.height = (s.height + 1) / 2;
+    // Halved sides round up to the alignment (a file's own tiles must be whole in each tile).
+    const int align = std::max(1, options.align);
+    auto halve = [align](Size& s) {
+        int& side = s.width >= s.height ? s.width : s.height;
+        side = ((side + 1) / 2 + align - 1) / align * align;
     };
     Size tile = options.tile;
     const bool chosen = tile.width <= 0 || tile.height <= 0;

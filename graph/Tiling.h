@@ -24,6 +24,9 @@ namespace gouache {
 struct TilingOptions {
     Size tile{0, 0};              // the tile size; 0×0: the largest whose peak fits memoryLimit
     std::size_t memoryLimit = 0;  // with tile 0×0: bytes a tile's region-sized peak may take
+    // With tile 0×0: the chosen tile's sides are multiples of this (render --tile writes EXR tiles
+    // of at least 16 that must be whole in every tile); the whole frame is always allowed.
+    int align = 1;
 };
 
 struct PlannedTile {

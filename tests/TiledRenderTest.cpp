@@ -122,6 +122,33 @@ GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
         ASSERT_EQ(r.code, 0) << r.out;
         EXPECT_EQ(compare(readExr(dir + "/rb-whole.exr"), readExr(dir + "/rb-tiled.exr")).first, 0) << "read, blur";
     }
+    // liquefy with an offset field: the field is read only over each tile's region (region-sized),
+    // the plate wherever the offsets point (whole); the warp shader samples both.
+    {
+        auto liquefy = [&](const std::string& name, const std::string& out) {
+            const std::string path = dir + "/" + name;
+            std::ofstream(path) << R"({"format": "gouache-graph", "version": 1,
+                "settings": {"width": 400, "height": 272},
+                "nodes": {"n": {"type": "noise", "params": {"scale": [23, 17]}},
+                          "f": {"type": "noise", "params": {"scale": [3, 2], "seed": 4}},
+                          "l": {"type": "liquefy", "inputs": {"in": "n", "offset": "f"},
+                                "params": {"scale": 6, "strokes": [{"points": [[40, 40], [300, 200]], "radius": 30}]}},
+                          "w": {"type": "write", "inputs": {"in": "l"}, "params": {"path": ")"
+                                << out << R"(", "datatype": "float"}}}, "outputs": ["w"]})";
+            return path;
+        };
+        ASSERT_EQ(runCli("render -q " + liquefy("lq-whole.json", dir + "/lq-whole.exr")).code, 0);
+        CliRun r = runCli("render -q " + liquefy("lq-tiled.json", dir + "/lq-tiled.exr") + " --tile 96x80");
+        ASSERT_EQ(r.code, 0) << r.out;
+        EXPECT_EQ(compare(readExr(dir + "/lq-whole.exr"), readExr(dir + "/lq-tiled.exr")).first, 0) << "liquefy";
+    }
+    // auto on a frame that is no power of two: the chosen tiles are multiples of 16.
+    {
+        const std::string hd = writeGraph(dir, "hd.json", "exact", 480, 270, dir + "/hd.exr");
+        CliRun r = runCli("render " + hd + " --tile auto --memory-limit 3M");
+        ASSERT_EQ(r.code, 0) << r.out;
+        EXPECT_EQ(r.out.find("tiles: 1x1"), std::string::npos) << "the limit should cut it: " << r.out;
+    }
     // Half files: the same rounding of the same floats.
     const std::string whole = writeGraph(dir, "whole.json", "exact", 400, 272, dir + "/whole.exr", "half");
     ASSERT_EQ(runCli("render -q " + whole).code, 0);

@@ -107,19 +107,27 @@ void main() { o_color = texelFetch(u_in, ivec2(gl_FragCoord.xy), 0); }
     "    return t * t * (3.0 - 2.0 * t);\n"                    \
     "}\n"
 
-// Bilinear with clamp-to-edge from four taps; q in pixel coordinates (centres at +0.5).
-#define GOUACHE_BILINEAR_GLSL                                        \
-    "vec4 bilinearClamp(sampler2D s, vec2 q) {\n"                    \
-    "    ivec2 last = textureSize(s, 0) - 1;\n"                      \
+// Bilinear with clamp-to-edge from four taps; q in pixel coordinates (centres at +0.5). One
+// function per sampler (bilinear_<S>), not one taking a sampler2D: a region-sized texture is
+// placed by its uniform's name (gpu/RegionShader.h).
+#define GOUACHE_BILINEAR_GLSL(S)                                     \
+    "vec4 bilinear_" #S                                              \
+    "(vec2 q) {\n"                                                   \
+    "    ivec2 last = textureSize(" #S                               \
+    ", 0) - 1;\n"                                                    \
     "    vec2 t = clamp(q, vec2(-1e6), vec2(1e6)) - 0.5;\n"          \
     "    vec2 i0 = floor(t);\n"                                      \
     "    vec2 f = t - i0;\n"                                         \
     "    ivec2 a = clamp(ivec2(i0), ivec2(0), last);\n"              \
     "    ivec2 b = clamp(ivec2(i0) + 1, ivec2(0), last);\n"          \
-    "    vec4 c00 = texelFetch(s, ivec2(a.x, a.y), 0);\n"            \
-    "    vec4 c10 = texelFetch(s, ivec2(b.x, a.y), 0);\n"            \
-    "    vec4 c01 = texelFetch(s, ivec2(a.x, b.y), 0);\n"            \
-    "    vec4 c11 = texelFetch(s, ivec2(b.x, b.y), 0);\n"            \
+    "    vec4 c00 = texelFetch(" #S                                  \
+    ", ivec2(a.x, a.y), 0);\n"                                       \
+    "    vec4 c10 = texelFetch(" #S                                  \
+    ", ivec2(b.x, a.y), 0);\n"                                       \
+    "    vec4 c01 = texelFetch(" #S                                  \
+    ", ivec2(a.x, b.y), 0);\n"                                       \
+    "    vec4 c11 = texelFetch(" #S                                  \
+    ", ivec2(b.x, b.y), 0);\n"                                       \
     "    return mix(mix(c00, c10, f.x), mix(c01, c11, f.x), f.y);\n" \
     "}\n"
 
@@ -134,11 +142,11 @@ const char* kPaintTipShader =
     "uniform int u_tip_channel;  // 0..3, 4 = Rec. 709 luminance\n"
     "flat in vec4 v_inst1;  // centre's integer part x, y, inner, outer (pixels)\n"
     "flat in vec4 v_inst2;  // premultiplied colour x dab alpha\n"
-    "flat in vec4 v_inst3;  // radius, centre fraction x, y\n" GOUACHE_BILINEAR_GLSL
+    "flat in vec4 v_inst3;  // radius, centre fraction x, y\n" GOUACHE_BILINEAR_GLSL(u_tip)
     "void main() {\n"
     "    vec2 rel = ((gl_FragCoord.xy - v_inst1.xy) - v_inst3.yz) / (2.0 * v_inst3.x) + 0.5;\n"
     "    if (any(lessThan(rel, vec2(0.0))) || any(greaterThan(rel, vec2(1.0)))) { o_color = vec4(0.0); return; }\n"
-    "    vec4 t = bilinearClamp(u_tip, rel * vec2(textureSize(u_tip, 0)));\n"
+    "    vec4 t = bilinear_u_tip(rel * vec2(textureSize(u_tip, 0)));\n"
     "    float a = u_tip_channel == 4 ? dot(t.rgb, vec3(0.2126, 0.7152, 0.0722)) : t[u_tip_channel];\n"
     "    o_color = v_inst2 * a;\n"
     "}\n";
@@ -147,12 +155,12 @@ const char* kCloneDabShader =
     "uniform sampler2D u_img;\n"
     "flat in vec4 v_inst1;  // centre's integer part x, y, inner, outer (pixels)\n"
     "flat in vec4 v_inst2;  // offset x, y (source - destination), dab alpha\n" GOUACHE_DAB_ALPHA_GLSL
-        GOUACHE_BILINEAR_GLSL
+        GOUACHE_BILINEAR_GLSL(u_img)
     "void main() {\n"
     "    vec2 p = gl_FragCoord.xy;\n"
     "    float a = v_inst2.z * dabAlpha(p, v_inst1);\n"
     "    vec4 d = texelFetch(u_img, ivec2(p), 0);\n"
-    "    vec4 s = bilinearClamp(u_img, p + v_inst2.xy);\n"
+    "    vec4 s = bilinear_u_img(p + v_inst2.xy);\n"
     "    o_color = a * s + (1.0 - a) * d;\n"
     "}\n";
 
@@ -174,7 +182,7 @@ const char* kLiquefyWarpShader =
     "uniform float u_scale;\n"
     "#if FIELD\n"
     "uniform sampler2D u_field;\n"
-    "#endif\n" GOUACHE_BILINEAR_GLSL
+    "#endif\n" GOUACHE_BILINEAR_GLSL(u_in)
     "void main() {\n"
     "    vec2 p = gl_FragCoord.xy;\n"
     "    vec4 t = texelFetch(u_offset, ivec2(p), 0);\n"
@@ -187,7 +195,7 @@ const char* kLiquefyWarpShader =
     "#if OFFSET_OUT\n"
     "    o_color = vec4(off, 0.0, 1.0);\n"
     "#else\n"
-    "    o_color = bilinearClamp(u_in, p - off);\n"
+    "    o_color = bilinear_u_in(p - off);\n"
     "#endif\n"
     "}\n";
 
