@@ -53,7 +53,8 @@ std::size_t memoryLimitOf(const GraphOptions& o);
 
 // validate and plan start no device: a plan is held to the largest texture of any GPU and to
 // --memory-limit when given (render holds it to the device's own limits too).
-Status fitsAnyDevice(const Graph& g, const Plan& plan, const GraphOptions& o);
+// regionSized: held to the plan's regions (EvaluatorOptions::regionSizedValues: render --roi).
+Status fitsAnyDevice(const Graph& g, const Plan& plan, const GraphOptions& o, bool regionSized = false);
 
 void addRoiOption(CLI::App* cmd, GraphOptions& o);
 

@@ -55,13 +55,13 @@ std::size_t memoryLimitOf(const GraphOptions& o) {
 
 // validate and plan start no device: a plan is held to the largest texture of any GPU and to
 // --memory-limit when given (render holds it to the device's own limits too).
-Status fitsAnyDevice(const Graph& g, const Plan& plan, const GraphOptions& o) {
+Status fitsAnyDevice(const Graph& g, const Plan& plan, const GraphOptions& o, bool regionSized) {
     gpu::DeviceLimits limits;
     limits.maxTextureSide = kLargestTextureSideOfAnyDevice;
     limits.sideSource = "any current GPU";
     limits.memoryBytes = memoryLimitOf(o);
     limits.memorySource = "--memory-limit " + o.memoryLimit;
-    return checkPlanFits(g, plan, limits);
+    return checkPlanFits(g, plan, limits, regionSized);
 }
 
 void addRoiOption(CLI::App* cmd, GraphOptions& o) {

@@ -86,6 +86,9 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     // The report's thumbnails read every value back: 8-bit files are decoded to the working
     // format as a render without the report does for its outputs.
     if (!reportArgs.report.empty()) eo.keepBytes = false;
+    // --roi: every texture stores only its region (the report reads values back whole).
+    eo.regionSizedValues = roi.has_value() && reportArgs.report.empty();
+    if (eo.regionSizedValues) eo.keepBytes = false;
     // Plan first: a bad graph is reported without starting the GPU. It is the plan the evaluator
     // will make for the first frame (fused, in place), so its peak sizes the prefault below.
     PlanOptions firstPlan;
@@ -94,6 +97,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     firstPlan.foldConstants = eo.foldConstants;
     firstPlan.inPlace = inPlaceRule(eo);
     firstPlan.keepBytes = eo.keepBytes;  // the GL backend keeps 8-bit values (gpu::Backend::keepsBytes)
+    firstPlan.regionSizedValues = eo.regionSizedValues;
     auto plan = [&] {
         PhaseScope phase(Phase::LoadPlan);
         return Plan::build(*g, firstPlan);
@@ -101,7 +105,8 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
     // What no device holds is refused before one starts (and before the prefault below sizes
     // itself by the plan); the device's own limits are the evaluator's to check.
-    if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
+    if (Status fits = fitsAnyDevice(*g, *plan, go, eo.regionSizedValues); !fits.ok())
+        return report(go.graphPath + ": ", fits.error());
 
     auto opts = gpu::parseGpuOption(gpuOption);
     if (!opts.ok()) return report("", opts.error());
@@ -129,7 +134,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     // (cli::tuneAllocatorForFrames keeps freed heap memory in the heap).
     std::optional<pixelmemory::Prefault> warm;
     if (softwareRasteriserLikely(*opts)) {
-        std::size_t bytes = plan->peakLiveBytes;
+        std::size_t bytes = eo.regionSizedValues ? plan->peakRegionBytes : plan->peakLiveBytes;
         for (int w : cli::outputWriteNodes(*g))
             for (const auto& step : plan->steps)
                 if (step.node == w)

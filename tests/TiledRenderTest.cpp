@@ -327,3 +327,20 @@ GPU_TEST(TiledRender, EveryShippedGraphTilesToTheSamePixels) {
     }
     EXPECT_GE(compared, 40);
 }
+
+// render --roi: every texture covers its region, not the frame (a 4096² float texture alone is
+// 256 MiB; the rect's values with the blur's halo, well under 16).
+GPU_TEST(TiledRender, RoiTexturesCoverTheirRegionsNotTheFrame) {
+    const std::string dir = gouache::test::makeTempDir("roi-region-sized");
+    const std::string g = writeGraph(dir, "big.json", "exact", 4096, 4096, dir + "/roi.exr");
+    CliRun r = runCli("render --stats " + g + " --roi 1000,2000,256,192");
+    ASSERT_EQ(r.code, 0) << r.out;
+    const auto at = r.out.find("peak live textures ");
+    ASSERT_NE(at, std::string::npos) << r.out;
+    const auto mib = r.out.find('(', at);
+    ASSERT_NE(mib, std::string::npos) << r.out;
+    EXPECT_LT(std::stod(r.out.substr(mib + 1)), 16.0) << r.out;
+    const Exr e = readExr(dir + "/roi.exr");
+    EXPECT_EQ(e.width, 256);
+    EXPECT_EQ(e.height, 192);
+}
