@@ -341,6 +341,18 @@ Status GlBackend::uploadRgba8(TextureRef target, const std::uint8_t* rgba, const
     return st;
 }
 
+// Rect `r` of a whole image `rowLength` pixels wide at `pixels` into the bound texture's (0, 0):
+// how a region-sized texture takes its stored pixels.
+static void uploadRect(Rect r, int rowLength, GLenum format, GLenum type, const void* pixels) {
+    glPixelStorei(GL_UNPACK_ROW_LENGTH, rowLength);
+    glPixelStorei(GL_UNPACK_SKIP_PIXELS, r.x);
+    glPixelStorei(GL_UNPACK_SKIP_ROWS, r.y);
+    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, r.w, r.h, format, type, pixels);
+    glPixelStorei(GL_UNPACK_ROW_LENGTH, 0);
+    glPixelStorei(GL_UNPACK_SKIP_PIXELS, 0);
+    glPixelStorei(GL_UNPACK_SKIP_ROWS, 0);
+}
+
 Result<TextureRef> GlBackend::uploadBytes(Size size, Format format, const std::uint8_t* rgba,
                                           const ByteDecodeTable& table) {
     auto ref = uploadByteTexture(size, format, rgba, table);
@@ -360,13 +372,7 @@ Result<TextureRef> GlBackend::uploadByteTexture(Size size, Format format, const 
     glBindTexture(GL_TEXTURE_2D, entry->texture.id());
     const Rect r = stored.empty() ? Rect::of(size) : stored;  // `rgba` is the whole image either way
     glTexStorage2D(GL_TEXTURE_2D, 1, GL_RGBA8UI, r.w, r.h);
-    glPixelStorei(GL_UNPACK_ROW_LENGTH, size.width);
-    glPixelStorei(GL_UNPACK_SKIP_PIXELS, r.x);
-    glPixelStorei(GL_UNPACK_SKIP_ROWS, r.y);
-    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, r.w, r.h, GL_RGBA_INTEGER, GL_UNSIGNED_BYTE, rgba);
-    glPixelStorei(GL_UNPACK_ROW_LENGTH, 0);
-    glPixelStorei(GL_UNPACK_SKIP_PIXELS, 0);
-    glPixelStorei(GL_UNPACK_SKIP_ROWS, 0);
+    uploadRect(r, size.width, GL_RGBA_INTEGER, GL_UNSIGNED_BYTE, rgba);
     glBindTexture(GL_TEXTURE_2D, 0);
     ++uploads_;
     uploadBytes_ += std::uint64_t(r.w) * std::uint64_t(r.h) * 4;
@@ -421,13 +427,7 @@ Status GlBackend::uploadPixels(TextureRef target, GLenum type, std::size_t bytes
             glTexSubImage2D(GL_TEXTURE_2D, 0, 0, y, w, rows, GL_RGBA, GL_HALF_FLOAT, halves.data());
         }
     } else if (target.partial()) {
-        glPixelStorei(GL_UNPACK_ROW_LENGTH, target.size.width);
-        glPixelStorei(GL_UNPACK_SKIP_PIXELS, stored.x);
-        glPixelStorei(GL_UNPACK_SKIP_ROWS, stored.y);
-        glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, stored.w, stored.h, GL_RGBA, type, pixels);
-        glPixelStorei(GL_UNPACK_ROW_LENGTH, 0);
-        glPixelStorei(GL_UNPACK_SKIP_PIXELS, 0);
-        glPixelStorei(GL_UNPACK_SKIP_ROWS, 0);
+        uploadRect(stored, target.size.width, GL_RGBA, type, pixels);
     } else {
         glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, target.size.width, target.size.height, GL_RGBA, type, pixels);
     }

@@ -1,5 +1,6 @@
 #include "gpu/ProgramCache.h"
 
+#include <string>
 #include <vector>
 
 namespace gouache::gpu {
@@ -50,26 +51,10 @@ in vec2 v_uv;
 }
 
 const char* ProgramCache::quadVertexHeader(bool regionTarget) {
-    if (regionTarget)  // pixel coordinates of the whole value, clip space of the stored rect
-        return R"(#version 430 core
-uniform vec2 u_outSize;
-uniform vec2 gx_origin;
-uniform vec2 gx_stored;
-layout(location = 0) in vec4 a_inst0;
-layout(location = 1) in vec4 a_inst1;
-layout(location = 2) in vec4 a_inst2;
-layout(location = 3) in vec4 a_inst3;
-vec2 quadCorner() {
-    const vec2 c[6] = vec2[6](vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(0.0, 1.0),
-                              vec2(0.0, 1.0), vec2(1.0, 0.0), vec2(1.0, 1.0));
-    return c[gl_VertexID];
-}
-vec4 pixelToClip(vec2 p) { return vec4((p - gx_origin) / gx_stored * 2.0 - 1.0, 0.0, 1.0); }
-#line 1
-)";
-    return R"(#version 430 core
-uniform vec2 u_outSize;
-layout(location = 0) in vec4 a_inst0;
+    // One text for both: only the uniforms and pixelToClip differ.
+    auto header = [](const char* uniforms, const char* pixelToClip) {
+        return std::string("#version 430 core\nuniform vec2 u_outSize;\n") + uniforms +
+               R"(layout(location = 0) in vec4 a_inst0;
 layout(location = 1) in vec4 a_inst1;
 layout(location = 2) in vec4 a_inst2;
 layout(location = 3) in vec4 a_inst3;
@@ -79,10 +64,17 @@ vec2 quadCorner() {
                               vec2(0.0, 1.0), vec2(1.0, 0.0), vec2(1.0, 1.0));
     return c[gl_VertexID];
 }
-// Pixel row 0 is the top row, which is GL's window y = 0: no flip.
-vec4 pixelToClip(vec2 p) { return vec4(p / u_outSize * 2.0 - 1.0, 0.0, 1.0); }
-#line 1
-)";
+)" + pixelToClip +
+               "#line 1\n";
+    };
+    // Pixel row 0 is the top row, which is GL's window y = 0: no flip.
+    static const std::string whole =
+        header("", "vec4 pixelToClip(vec2 p) { return vec4(p / u_outSize * 2.0 - 1.0, 0.0, 1.0); }\n");
+    // A region-sized target: the value's pixel coordinates into the clip space of the stored rect.
+    static const std::string region =
+        header("uniform vec2 gx_origin;\nuniform vec2 gx_stored;\n",
+               "vec4 pixelToClip(vec2 p) { return vec4((p - gx_origin) / gx_stored * 2.0 - 1.0, 0.0, 1.0); }\n");
+    return regionTarget ? region.c_str() : whole.c_str();
 }
 
 const char* ProgramCache::standardQuadVertexBody() {
