@@ -12,6 +12,7 @@
 #include "cli/Sequence.h"
 #include "core/Rect.h"
 #include "core/Result.h"
+#include "gpu/EglContext.h"
 #include "graph/Graph.h"
 #include "graph/Plan.h"
 
@@ -51,10 +52,32 @@ int finishStdout(int rc);
 
 std::size_t memoryLimitOf(const GraphOptions& o);
 
+// The texture memory render sizes its tiles to (and tiles a frame beyond it without --tile):
+// --memory-limit when given; else what the device reports (NVIDIA's video memory); on a software
+// rasteriser, whose textures are host memory, kHostShareForTextures of the host's available
+// memory (its cgroup's limit included: Slurm's --mem), the rest left for readbacks, file staging
+// and the driver. `device`: the started device's limits, or null before one starts
+// (softwareLikely then says whether it will be a software rasteriser). bytes 0: not known.
+struct MemoryBudget {
+    std::size_t bytes = 0;
+    std::string source;  // "--memory-limit 2GiB", "half of the host's available memory (22.9 GiB)"
+    bool given = false;  // from --memory-limit
+};
+inline constexpr double kHostShareForTextures = 0.5;
+MemoryBudget textureBudget(const GraphOptions& o, const gpu::DeviceLimits* device, bool softwareLikely);
+
+// Whether passes will run on the CPU (Mesa's llvmpipe): no render node or NVIDIA device to be
+// found, or the surfaceless platform asked for.
+bool softwareRasteriserLikely(const gpu::EglOptions& o);
+
 // validate and plan start no device: a plan is held to the largest texture of any GPU and to
 // --memory-limit when given (render holds it to the device's own limits too).
 // regionSized: held to the plan's regions (EvaluatorOptions::regionSizedValues: render --roi).
 Status fitsAnyDevice(const Graph& g, const Plan& plan, const GraphOptions& o, bool regionSized = false);
+
+// checkPlanFits' line without its advice ("; lower the size …"): what the plan needs, for a
+// line that goes on to say that render tiles it.
+std::string withoutAdvice(const Error& e);
 
 void addRoiOption(CLI::App* cmd, GraphOptions& o);
 

@@ -22,6 +22,7 @@
 #include "cli/Sequence.h"
 #include "cli/Validators.h"
 #include "core/AtomicFile.h"
+#include "core/HostMemory.h"
 #include "core/ImageFile.h"
 #include "core/Phases.h"
 #include "core/PixelAllocator.h"
@@ -53,6 +54,40 @@ std::size_t memoryLimitOf(const GraphOptions& o) {
     return o.memoryLimit.empty() ? 0 : cli::parseByteSize(o.memoryLimit).value_or(0);
 }
 
+MemoryBudget textureBudget(const GraphOptions& o, const gpu::DeviceLimits* device, bool softwareLikely) {
+    MemoryBudget b;
+    if (const std::size_t given = memoryLimitOf(o)) {
+        b.bytes = given;
+        b.source = "--memory-limit " + o.memoryLimit;
+        b.given = true;
+        return b;
+    }
+    if (device && !device->hostMemoryTextures) {
+        b.bytes = device->memoryBytes;
+        b.source = device->memorySource;
+        return b;
+    }
+    if (device ? device->hostMemoryTextures : softwareLikely) {
+        const AvailableMemory host = hostMemoryAvailable();
+        b.bytes = std::size_t(double(host.availableBytes) * kHostShareForTextures);
+        static_assert(kHostShareForTextures == 0.5, "the message says half");
+        char share[96];
+        std::snprintf(share, sizeof share, "half of the %.1f GiB of ",
+                      double(host.availableBytes) / double(1ull << 30));
+        b.source = share + host.source;
+    }
+    return b;
+}
+
+bool softwareRasteriserLikely(const gpu::EglOptions& o) {
+    if (o.platform == gpu::EglOptions::Platform::Surfaceless) return true;
+    std::error_code ec;
+    if (std::filesystem::exists("/dev/nvidia0", ec)) return false;
+    for (const auto& e : std::filesystem::directory_iterator("/dev/dri", ec))
+        if (e.path().filename().string().rfind("renderD", 0) == 0) return false;
+    return true;
+}
+
 // validate and plan start no device: a plan is held to the largest texture of any GPU and to
 // --memory-limit when given (render holds it to the device's own limits too).
 Status fitsAnyDevice(const Graph& g, const Plan& plan, const GraphOptions& o, bool regionSized) {
@@ -62,6 +97,11 @@ Status fitsAnyDevice(const Graph& g, const Plan& plan, const GraphOptions& o, bo
     limits.memoryBytes = memoryLimitOf(o);
     limits.memorySource = "--memory-limit " + o.memoryLimit;
     return checkPlanFits(g, plan, limits, regionSized);
+}
+
+std::string withoutAdvice(const Error& e) {
+    const std::size_t advice = e.message.rfind("; ");
+    return advice == std::string::npos ? e.message : e.message.substr(0, advice);
 }
 
 void addRoiOption(CLI::App* cmd, GraphOptions& o) {

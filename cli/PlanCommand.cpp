@@ -40,6 +40,7 @@
 namespace gouache::cli {
 
 int cmdValidate(const GraphOptions& go) {
+    std::string tiledNote;
     std::optional<Graph> g;
     if (int rc = loadGraph(go, g)) return rc;
     auto plan = Plan::build(*g);
@@ -52,11 +53,17 @@ int cmdValidate(const GraphOptions& go) {
         asRendered.keepBytes = EvaluatorOptions{}.keepBytes;
         auto rendered = Plan::build(*g, asRendered);
         if (!rendered.ok()) return report(go.graphPath + ": ", rendered.error());
-        if (Status fits = fitsAnyDevice(*g, *rendered, go); !fits.ok())
-            return report(go.graphPath + ": ", fits.error());
+        // Too large for one texture or --memory-limit: render tiles it where it can.
+        if (Status fits = fitsAnyDevice(*g, *rendered, go); !fits.ok()) {
+            if (Status can = canRenderTiled(*g, go); !can.ok())
+                return report(go.graphPath + ": ",
+                              Error(fits.error().kind,
+                                    fits.error().message + "; it cannot be rendered in tiles: " + can.error().message));
+            tiledNote = " (render tiles it: untiled, " + withoutAdvice(fits.error()) + ")";
+        }
     }
-    std::printf("%s: ok: %zu node(s), %zu will run, %zu unreachable\n", go.graphPath.c_str(), g->nodes().size(),
-                plan->steps.size(), plan->skipped.size());
+    std::printf("%s: ok: %zu node(s), %zu will run, %zu unreachable%s\n", go.graphPath.c_str(), g->nodes().size(),
+                plan->steps.size(), plan->skipped.size(), tiledNote.c_str());
     return 0;
 }
 
@@ -99,15 +106,32 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     if (!later.ok()) return report(go.graphPath + ": ", later.error());
     // Tiles: --tile WxH, or --tile auto for the largest that fits --memory-limit.
     std::optional<Tiling> tiling;
-    if (!tile.empty()) {
+    if (!tile.empty() && tile != "off") {
         if (planOptions.roi) return report("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
-        auto t = tilingFromOption(*g, planOptions, go, tile);
+        const MemoryBudget budget = textureBudget(go, nullptr, softwareRasteriserLikely(gpu::EglOptions{}));
+        auto t = tilingFromOption(*g, planOptions, tile, budget);
         if (!t.ok()) return report(t.error().kind == ErrorKind::Usage ? "" : go.graphPath + ": ", t.error());
         tiling = std::move(*t);
     }
-    // Untiled, the device must hold the whole plan; tiled, each tile (checked above).
+    // Untiled, the device must hold the whole plan; tiled, each tile (checked above). A plan no
+    // device holds whole is tiled as render would tile it (--tile auto), where it can be.
+    std::string tiledBy = "render --tile runs them";
     if (!tiling)
-        if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
+        if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) {
+            if (tile == "off") return report(go.graphPath + ": ", fits.error());
+            Status can = canRenderTiled(*g, go);
+            if (!can.ok())
+                return report(go.graphPath + ": ",
+                              Error(fits.error().kind,
+                                    fits.error().message + "; it cannot be rendered in tiles: " + can.error().message));
+            gpu::DeviceLimits anyDevice;
+            anyDevice.maxTextureSide = kLargestTextureSideOfAnyDevice;
+            const MemoryBudget budget = textureBudget(go, nullptr, softwareRasteriserLikely(gpu::EglOptions{}));
+            auto t = tilingFromOption(*g, planOptions, "auto", budget, &anyDevice);
+            if (!t.ok()) return report(go.graphPath + ": ", t.error());
+            tiling = std::move(*t);
+            tiledBy = "render runs them: untiled, " + withoutAdvice(fits.error());
+        }
     const auto& nodes = g->nodes();
     // Over frames 2..N: nodes that run on every one, on some (with the count), and nodes of the
     // first frame that never run again (their values come from the cache).
@@ -275,8 +299,8 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     if (tiling) {
         std::string whole;
         for (int n : tiling->wholeInputNodes) whole += (whole.empty() ? "" : ", ") + nodes[std::size_t(n)].id;
-        std::printf("tiles: %dx%d of %s over %s (render --tile runs them)\n", tiling->columns, tiling->rows,
-                    sizeText(tiling->tile).c_str(), sizeText(tiling->frame).c_str());
+        std::printf("tiles: %dx%d of %s over %s (%s)\n", tiling->columns, tiling->rows, sizeText(tiling->tile).c_str(),
+                    sizeText(tiling->frame).c_str(), tiledBy.c_str());
         std::printf("  halo overhead %.2f%%: the tiles compute %zu pixels, one untiled pass %zu\n",
                     100.0 * tiling->haloOverhead(), tiling->tiledPixels, tiling->untiledPixels);
         std::printf("  peak per tile %.2f MiB with textures sized to their regions (untiled: %.2f MiB)\n",

@@ -38,17 +38,6 @@
 
 namespace gouache::cli {
 
-// Whether passes will run on the CPU (Mesa's llvmpipe): no render node or NVIDIA device to be
-// found, or the surfaceless platform asked for.
-bool softwareRasteriserLikely(const gpu::EglOptions& o) {
-    if (o.platform == gpu::EglOptions::Platform::Surfaceless) return true;
-    std::error_code ec;
-    if (std::filesystem::exists("/dev/nvidia0", ec)) return false;
-    for (const auto& e : std::filesystem::directory_iterator("/dev/dri", ec))
-        if (e.path().filename().string().rfind("renderD", 0) == 0) return false;
-    return true;
-}
-
 int cmdRender(const GraphOptions& go, const std::string& output, const std::string& gpuOption, double cacheMb,
               bool stats, bool quiet, const RenderSequenceArgs& seq, DiskCacheArgs diskArgs,
               const RenderReportArgs& reportArgs) {
@@ -63,11 +52,21 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (Status fs = cli::checkOutputPatterns(*g, frames, !output.empty()); !fs.ok())
         return report(go.graphPath + ": ", fs.error());
     g->settings().frame = frames.frames.front();
-    if (!seq.tile.empty()) {
+    TiledRenderOptions tiled;
+    tiled.gpuOption = gpuOption;
+    tiled.stats = stats;
+    tiled.quiet = quiet || cli::parseProgress(seq.progress) == cli::ProgressMode::Json;
+    tiled.skipExisting = seq.skipExisting;
+    if (!seq.tile.empty() && seq.tile != "off") {
         if (!reportArgs.report.empty() || !reportArgs.dot.empty())
             return report("", Error(ErrorKind::Usage, "--tile does not go with --report or --dot yet"));
-        return renderTiled(go, *g, frames, seq.tile, gpuOption, stats, quiet, seq.skipExisting);
+        tiled.tile = seq.tile;
+        return renderTiled(go, *g, frames, std::move(tiled));
     }
+    // Without --tile, a frame the device cannot hold whole is rendered in tiles where it can be
+    // (canRenderTiled), with --tile auto's tiles; --tile off, --roi, --report and --dot keep the
+    // untiled render (which refuses it).
+    const bool mayTile = seq.tile.empty() && go.roi.empty() && reportArgs.report.empty() && reportArgs.dot.empty();
     // After the first frame is set: the full frame's size comes from that frame's files.
     std::optional<Rect> roi;
     if (int rc = applyRoi(*g, go.roi, go.graphPath, roi)) return rc;
@@ -103,13 +102,40 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
         return Plan::build(*g, firstPlan);
     }();
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
+    auto opts = gpu::parseGpuOption(gpuOption);
+    if (!opts.ok()) return report("", opts.error());
+    // Too large for the budget (textureBudget: --memory-limit, else half the host's memory on a
+    // software rasteriser) or for any device's largest texture: tiled, before the GPU starts and
+    // before the prefault below sizes itself by the plan.
+    if (mayTile) {
+        const MemoryBudget budget = textureBudget(go, nullptr, softwareRasteriserLikely(*opts));
+        gpu::DeviceLimits anyDevice;
+        anyDevice.maxTextureSide = kLargestTextureSideOfAnyDevice;
+        anyDevice.sideSource = "any current GPU";
+        anyDevice.memoryBytes = budget.bytes;
+        anyDevice.memorySource = budget.source;
+        if (Status fits = checkPlanFits(*g, *plan, anyDevice); !fits.ok()) {
+            Status can = canRenderTiled(*g, go);
+            if (can.ok()) {
+                tiled.reason = "untiled, " + withoutAdvice(fits.error()) + ": rendering it in tiles";
+                return renderTiled(go, *g, frames, std::move(tiled));
+            }
+            // Beyond the host share alone, the untiled render goes on (held to the device's
+            // limits once it starts); beyond --memory-limit or any device's texture it is
+            // refused, saying why tiles would not do either.
+            gpu::DeviceLimits sideOnly;
+            sideOnly.maxTextureSide = anyDevice.maxTextureSide;
+            if (budget.given || !checkPlanFits(*g, *plan, sideOnly).ok())
+                return report(go.graphPath + ": ",
+                              Error(fits.error().kind,
+                                    fits.error().message + "; it cannot be rendered in tiles: " + can.error().message));
+        }
+    }
     // What no device holds is refused before one starts (and before the prefault below sizes
     // itself by the plan); the device's own limits are the evaluator's to check.
     if (Status fits = fitsAnyDevice(*g, *plan, go, eo.regionSizedValues); !fits.ok())
         return report(go.graphPath + ": ", fits.error());
 
-    auto opts = gpu::parseGpuOption(gpuOption);
-    if (!opts.ok()) return report("", opts.error());
     auto t0 = std::chrono::steady_clock::now();
     // The first frame's files decode on I/O threads (one per file, up to the cores) while EGL and
     // the driver start (~50 ms on llvmpipe), not after; a range keeps the threads for its
@@ -132,8 +158,16 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     // which llvmpipe takes from malloc and zeroes, and a readback needs a frame-sized buffer too.
     // Fault that memory in on the idle core while EGL starts; the texture allocations then find it
     // (cli::tuneAllocatorForFrames keeps freed heap memory in the heap).
+    // Not where one texture is beyond 1 GiB (the most llvmpipe may take: then the frame is tiled
+    // below, and the prefault would only raise the peak); at those sizes the faults are a small
+    // part of the time anyway.
+    std::size_t largestTexture = 0;
+    for (const auto& v : plan->values)
+        if (!v.fused)
+            largestTexture = std::max(largestTexture, std::size_t(v.size.width) * std::size_t(v.size.height) *
+                                                          gpu::bytesPerPixel(plan->settings.format));
     std::optional<pixelmemory::Prefault> warm;
-    if (softwareRasteriserLikely(*opts)) {
+    if (softwareRasteriserLikely(*opts) && largestTexture <= (std::size_t(1) << 30)) {
         std::size_t bytes = eo.regionSizedValues ? plan->peakRegionBytes : plan->peakLiveBytes;
         for (int w : cli::outputWriteNodes(*g))
             for (const auto& step : plan->steps)
@@ -164,6 +198,22 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     }
     if (!backend.ok()) return report("", backend.error());
     if (!quiet) std::printf("gpu: %s\n", (*backend)->describe().c_str());
+    // The device's own limits (its largest texture: llvmpipe takes 1 GiB; its video memory): a
+    // frame beyond them is tiled on the started device. What the I/O threads and the prefault
+    // took for the untiled render goes back first.
+    if (mayTile) {
+        gpu::DeviceLimits limits = (*backend)->limits();
+        if (eo.memoryLimit && (!limits.memoryBytes || eo.memoryLimit < limits.memoryBytes))
+            limits.memoryBytes = eo.memoryLimit, limits.memorySource = eo.memoryLimitSource;
+        if (Status fits = checkPlanFits(*g, *plan, limits); !fits.ok() && canRenderTiled(*g, go).ok()) {
+            io.reset();
+            warm.reset();
+            cli::releaseFreedHeap();
+            tiled.backend = std::move(*backend);
+            tiled.reason = "untiled, " + withoutAdvice(fits.error()) + ": rendering it in tiles";
+            return renderTiled(go, *g, frames, std::move(tiled));
+        }
+    }
 
     if (diskArgs.dir.empty())
         if (const char* env = std::getenv("GOUACHE_DISK_CACHE"); env && *env) diskArgs.dir = env;

@@ -261,6 +261,8 @@ void tuneAllocatorForFrames() {
     mallopt(M_ARENA_MAX, 1);
 }
 
+void releaseFreedHeap() { malloc_trim(0); }
+
 SequenceSummary renderSequence(Graph& g, Evaluator& ev, const EvaluateFn& evaluate, const SequenceOptions& o) {
     SequenceSummary sum;
     Progress progress(o.progress, o.frames.size(), o.item);

@@ -79,6 +79,9 @@ using EvaluateFn = std::function<Status(const Graph&)>;
 // Sets glibc's allocator up for frame-sized buffers (kept in one heap and reused, never mapped
 // per frame). Call first thing in main, before any thread starts.
 void tuneAllocatorForFrames();
+// Gives the heap's free memory back to the system (the trim threshold above keeps it otherwise):
+// after an untiled render's buffers go, before a tiled one that must stay small.
+void releaseFreedHeap();
 
 SequenceSummary renderSequence(Graph& graph, Evaluator& ev, const EvaluateFn& evaluate, const SequenceOptions& options);
 

@@ -14,13 +14,17 @@
 
 namespace gouache::cli {
 
-Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, const GraphOptions& go,
-                                const std::string& tile) {
+Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, const std::string& tile,
+                                const MemoryBudget& budget, const gpu::DeviceLimits* device) {
     TilingOptions to;
     to.align = 16;  // render --tile's EXR tiles (exrTileSide) are at least 16
     if (tile == "auto") {
-        to.memoryLimit = memoryLimitOf(go);
-        if (!to.memoryLimit) return Error(ErrorKind::Usage, "--tile auto sizes tiles to --memory-limit: give it");
+        to.memoryLimit = budget.bytes;
+        if (device) to.maxTextureSide = device->maxTextureSide, to.maxTextureBytes = device->maxTextureBytes;
+        if (!to.memoryLimit && !to.maxTextureSide && !to.maxTextureBytes)
+            return Error(
+                ErrorKind::Usage,
+                "--tile auto sizes tiles to the device's memory, not known before it starts: give --memory-limit");
     } else {
         int w = 0, h = 0;
         char x = 0, extra = 0;
@@ -32,12 +36,12 @@ Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, con
     }
     auto t = planTiling(graph, base, to);
     if (!t.ok()) return t.error();
-    if (const std::size_t limit = memoryLimitOf(go); limit && t->peakBytesPerTile > limit) {
+    if (budget.given && t->peakBytesPerTile > budget.bytes) {
         char msg[160];
         std::snprintf(msg, sizeof msg, "%dx%d tiles need %.1f MiB at their peak, more than the %.1f MiB of ",
                       t->tile.width, t->tile.height, double(t->peakBytesPerTile) / (1024.0 * 1024.0),
-                      double(limit) / (1024.0 * 1024.0));
-        return Error(ErrorKind::InvalidGraph, msg + ("--memory-limit " + go.memoryLimit) + "; try --tile auto");
+                      double(budget.bytes) / (1024.0 * 1024.0));
+        return Error(ErrorKind::InvalidGraph, msg + budget.source + "; try --tile auto");
     }
     return t;
 }
@@ -100,24 +104,17 @@ Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int 
     return st;
 }
 
-}  // namespace
-
-int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, const std::string& tile,
-                const std::string& gpuOption, bool stats, bool quiet, bool skipExisting) {
-    const std::string where = go.graphPath + ": ";
-    if (!go.roi.empty()) return report("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
-    // Every output is a write: its input is what the tiles compute.
-    std::deque<TiledOutput> outputs;  // not moved: each owns its temporary file
-    std::vector<PortRef> sources;
+// The write nodes the tiles feed (each once) and the values they write.
+Status collectOutputs(const Graph& graph, const std::string& where, std::deque<TiledOutput>& outputs,
+                      std::vector<PortRef>& sources) {
     for (const auto& o : graph.effectiveOutputs()) {
         const int i = graph.indexOf(o.node);
         const Node& n = graph.nodes()[std::size_t(i)];
         if (n.type->name != "write")
-            return report(where, Error(ErrorKind::Usage, "node '" + n.id + "' (" + n.type->name +
-                                                             "): render --tile writes only through write nodes"));
+            return Error(ErrorKind::Usage, where + "node '" + n.id + "' (" + n.type->name +
+                                               "): render --tile writes only through write nodes");
         const PortRef* src = n.inputFor("in");
-        if (!src)
-            return report(where, Error(ErrorKind::InvalidGraph, "node '" + n.id + "': input 'in' is not connected"));
+        if (!src) return Error(ErrorKind::InvalidGraph, where + "node '" + n.id + "': input 'in' is not connected");
         bool seen = false;
         for (const auto& t : outputs) seen = seen || t.node == i;
         if (seen) continue;
@@ -126,45 +123,132 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
         outputs.back().source = *src;
         sources.push_back(*src);
     }
-    if (outputs.empty()) return report(where, Error(ErrorKind::Usage, "render --tile: the graph writes nothing"));
+    if (outputs.empty()) return Error(ErrorKind::Usage, where + "render --tile: the graph writes nothing");
+    return {};
+}
 
+// Fused, folded, in place where the rule allows, textures region-sized, no cache (each tile's
+// values are its own regions: nothing to reuse across tiles).
+EvaluatorOptions tiledEvaluatorOptions() {
     EvaluatorOptions eo;
     eo.regionSizedValues = true;
     eo.fuse = true;
     eo.foldConstants = true;
-    eo.cacheBytes = 0;  // each tile's values are its own regions: nothing to reuse across tiles
+    eo.cacheBytes = 0;
     eo.keepBytes = false;
-    eo.memoryLimit = memoryLimitOf(go);
-    eo.memoryLimitSource = "--memory-limit " + go.memoryLimit;
+    return eo;
+}
+
+PlanOptions tiledPlanOptions(const EvaluatorOptions& eo, const std::vector<PortRef>& sources) {
     PlanOptions base;
     base.outputs = sources;
     base.fuse = eo.fuse;
     base.foldConstants = eo.foldConstants;
     base.inPlace = inPlaceRule(eo);
     base.keepBytes = false;
-    auto tiling = tilingFromOption(graph, base, go, tile);
+    return base;
+}
+
+// The output's file at `frame` (`whole`: that frame's untiled plan, for the value's size and
+// hash), refused unless it is a linear EXR of the frame's size.
+Result<imageio::PreparedWrite> prepareTiledWrite(const Graph& graph, const TiledOutput& out, const Plan& whole,
+                                                 Size frameSize, int frame, const std::string& where) {
+    const Node& n = graph.nodes()[std::size_t(out.node)];
+    // Two writes of one value share its output (the plan lists it once).
+    const Node& src = graph.nodes()[std::size_t(graph.indexOf(out.source.node))];
+    const std::string name =
+        out.source.node + "." + (out.source.port.empty() ? src.type->outputs.at(0) : out.source.port);
+    const ValueInfo* v = nullptr;
+    for (std::size_t i = 0; i < whole.outputs.size(); ++i)
+        if (whole.outputNames.at(i) == name) v = whole.value(whole.outputs[i]);
+    if (!v || !(v->size == frameSize))
+        return Error(ErrorKind::Usage,
+                     where + "node '" + n.id + "': render --tile writes images of the tiled frame's size only");
+    auto prepared =
+        imageio::prepareWrite(n.paramSet(frame), graph.settings(), graph.baseDir(), hashToHex(v->hash), v->size);
+    if (!prepared.ok()) {
+        Error e = prepared.error();
+        e.message = where + e.message;
+        return e;
+    }
+    if (prepared->ext != "exr" || !prepared->passthrough(prepared->channels)) {
+        discardTemporary(prepared->tmp);
+        return Error(ErrorKind::Usage, where + "node '" + n.id +
+                                           "': render --tile writes linear EXR files (no colorspace, no sRGB "
+                                           "curve), not '" +
+                                           prepared->path + "'");
+    }
+    return prepared;
+}
+
+}  // namespace
+
+Status canRenderTiled(const Graph& graph, const GraphOptions& go) {
+    if (!go.roi.empty()) return Error(ErrorKind::Usage, "--tile and --roi do not go together yet");
+    std::deque<TiledOutput> outputs;
+    std::vector<PortRef> sources;
+    GOUACHE_TRY(collectOutputs(graph, "", outputs, sources));
+    auto whole = Plan::build(graph, tiledPlanOptions(tiledEvaluatorOptions(), sources));
+    if (!whole.ok()) return whole.error();
+    const ValueInfo* first = whole->outputs.empty() ? nullptr : whole->value(whole->outputs.front());
+    if (!first) return Error(ErrorKind::Internal, "render --tile: the plan has no output");
+    for (const auto& out : outputs) {
+        auto prepared = prepareTiledWrite(graph, out, *whole, first->size, graph.settings().frame, "");
+        if (!prepared.ok()) return prepared.error();
+        discardTemporary(prepared->tmp);
+    }
+    return {};
+}
+
+int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, TiledRenderOptions options) {
+    const std::string where = go.graphPath + ": ";
+    if (!go.roi.empty()) return report("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
+    // Every output is a write: its input is what the tiles compute.
+    std::deque<TiledOutput> outputs;  // not moved: each owns its temporary file
+    std::vector<PortRef> sources;
+    if (Status st = collectOutputs(graph, where, outputs, sources); !st.ok()) return report("", st.error());
+    EvaluatorOptions eo = tiledEvaluatorOptions();
+    eo.memoryLimit = memoryLimitOf(go);
+    eo.memoryLimitSource = "--memory-limit " + go.memoryLimit;
+    const PlanOptions base = tiledPlanOptions(eo, sources);
+    const bool quiet = options.quiet;
+
+    // The device first: --tile auto sizes the tiles to its memory and its largest texture.
+    const auto t0 = std::chrono::steady_clock::now();
+    std::unique_ptr<gpu::Backend> backend = std::move(options.backend);
+    if (!backend) {
+        auto opts = gpu::parseGpuOption(options.gpuOption);
+        if (!opts.ok()) return report("", opts.error());
+        auto started = gpu::GlBackend::create(*opts);
+        if (!started.ok()) return report("", started.error());
+        backend = std::move(*started);
+        if (!quiet) std::printf("gpu: %s\n", backend->describe().c_str());
+    }
+    const gpu::DeviceLimits device = backend->limits();
+    const MemoryBudget budget = textureBudget(go, &device, false);
+    auto tiling = tilingFromOption(graph, base, options.tile, budget, &device);
     if (!tiling.ok()) {  // the option's own problems are not the graph file's
         const bool option = tiling.error().message.rfind("--tile", 0) == 0;
         return report(option ? "" : where, tiling.error());
     }
     const int side = exrTileSide(*tiling);
     if (side < 16)
-        return report("", Error(ErrorKind::Usage, "--tile " + tile +
+        return report("", Error(ErrorKind::Usage, "--tile " + options.tile +
                                                       ": tile sides must be multiples of 16 (the EXR's "
                                                       "tiles are whole within them)"));
-
-    auto opts = gpu::parseGpuOption(gpuOption);
-    if (!opts.ok()) return report("", opts.error());
-    const auto t0 = std::chrono::steady_clock::now();
-    auto backend = gpu::GlBackend::create(*opts);
-    if (!backend.ok()) return report("", backend.error());
     if (!quiet) {
-        std::printf("gpu: %s\n", (*backend)->describe().c_str());
-        std::printf("tiles: %dx%d of %dx%d over %dx%d, halo overhead %.2f%%, EXR tiles of %d\n", tiling->columns,
+        if (!options.reason.empty()) std::printf("%s\n", options.reason.c_str());
+        std::printf("tiles: %dx%d of %dx%d over %dx%d, halo overhead %.2f%%, EXR tiles of %d", tiling->columns,
                     tiling->rows, tiling->tile.width, tiling->tile.height, tiling->frame.width, tiling->frame.height,
                     100.0 * tiling->haloOverhead(), side);
+        if (options.tile == "auto")
+            std::printf(", each within %.1f MiB (%s)", double(budget.bytes) / (1024.0 * 1024.0), budget.source.c_str());
+        std::printf("\n");
     }
-    Evaluator ev(**backend, eo);
+    // Textures pooled across tiles stay within one tile's peak: a tile whose regions take other
+    // sizes (the frame's last column and row) replaces the free ones instead of adding to them.
+    backend->setPoolCapacity(tiling->peakBytesPerTile);
+    Evaluator ev(*backend, eo);
     std::size_t peakBytes = 0;
     std::uint64_t passes = 0;
     std::vector<int> writeNodes;
@@ -172,7 +256,7 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
     int skipped = 0;
     for (int frame : frames.frames) {
         std::vector<std::string> existing;
-        if (skipExisting && outputFilesComplete(graph, writeNodes, frame, existing, /*bandAboveFloats=*/0)) {
+        if (options.skipExisting && outputFilesComplete(graph, writeNodes, frame, existing, /*bandAboveFloats=*/0)) {
             ++skipped;
             if (!quiet)
                 std::printf("skipped frame %d: its output%s exist%s\n", frame, existing.size() == 1 ? "" : "s",
@@ -185,28 +269,10 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
         for (std::size_t o = 0; o < outputs.size(); ++o) {
             TiledOutput& out = outputs[o];
             out.committed = false;
-            const Node& n = graph.nodes()[std::size_t(out.node)];
-            // Two writes of one value share its output (the plan lists it once).
-            const Node& src = graph.nodes()[std::size_t(graph.indexOf(out.source.node))];
-            const std::string name =
-                out.source.node + "." + (out.source.port.empty() ? src.type->outputs.at(0) : out.source.port);
-            const ValueInfo* v = nullptr;
-            for (std::size_t i = 0; i < whole->outputs.size(); ++i)
-                if (whole->outputNames.at(i) == name) v = whole->value(whole->outputs[i]);
-            if (!v || !(v->size == tiling->frame))
-                return report(where, Error(ErrorKind::Usage, "node '" + n.id +
-                                                                 "': render --tile writes images of the "
-                                                                 "tiled frame's size only"));
-            auto prepared = imageio::prepareWrite(n.paramSet(frame), graph.settings(), graph.baseDir(),
-                                                  hashToHex(v->hash), v->size);
-            if (!prepared.ok()) return report(where, prepared.error());
+            auto prepared = prepareTiledWrite(graph, out, *whole, tiling->frame, frame, where);
+            if (!prepared.ok()) return report("", prepared.error());
             out.prepared = std::move(*prepared);
             const imageio::PreparedWrite& w = out.prepared;
-            if (w.ext != "exr" || !w.passthrough(w.channels))
-                return report(where, Error(ErrorKind::Usage, "node '" + n.id +
-                                                                 "': render --tile writes linear EXR "
-                                                                 "files (no colorspace, no sRGB curve), not '" +
-                                                                 w.path + "'"));
             std::string error;
             out.writer = imagefile::TiledExrWriter::create(w.tmp, w.spec, side, error);
             if (!out.writer) return report("", Error(ErrorKind::Write, w.path + ": " + error));
@@ -219,12 +285,12 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
             for (auto& out : outputs) {
                 auto tex = ev.texture(out.source);
                 if (!tex.ok()) return report(where, tex.error());
-                if (Status st = writeTile(**backend, *tex, t.rect, side, out); !st.ok()) return report("", st.error());
+                if (Status st = writeTile(*backend, *tex, t.rect, side, out); !st.ok()) return report("", st.error());
             }
             // The next tile reuses these textures (region-sized textures round their sides, so
             // tiles whose halos the frame's edges clip take the interior's sizes: storedRectFor);
             // free textures beyond one tile's peak go (sizes no later tile may ask for).
-            (*backend)->trimPool(tiling->peakBytesPerTile);
+            backend->trimPool(tiling->peakBytesPerTile);
         }
         for (auto& out : outputs) {
             std::string error;
@@ -244,7 +310,8 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, c
             "rendered %zu frame(s), %zu tile(s) each, %llu pass(es), in %.3f s; peak textures per tile %.1f MiB\n",
             frames.size() - std::size_t(skipped), tiling->tiles.size(), static_cast<unsigned long long>(passes),
             seconds, double(peakBytes) / (1024.0 * 1024.0));
-    if (stats) std::printf("planned peak per tile %.1f MiB\n", double(tiling->peakBytesPerTile) / (1024.0 * 1024.0));
+    if (options.stats)
+        std::printf("planned peak per tile %.1f MiB\n", double(tiling->peakBytesPerTile) / (1024.0 * 1024.0));
     std::fflush(nullptr);
     return finishStdout(0);
 }

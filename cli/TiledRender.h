@@ -1,26 +1,43 @@
-// `render --tile WxH|auto`: a frame evaluated tile by tile with textures sized to their regions
-// (EvaluatorOptions::regionSizedValues), each tile's pixels read back in bands and written into a
-// tiled EXR as they arrive, so neither the frame nor the file is ever whole in memory.
+// `render --tile WxH|auto`, and `render` of a frame too large for the device untiled: a frame
+// evaluated tile by tile with textures sized to their regions (EvaluatorOptions::regionSizedValues),
+// each tile's pixels read back in bands and written into a tiled EXR as they arrive, so neither
+// the frame nor the file is ever whole in memory.
 #pragma once
 
+#include <memory>
 #include <string>
 
 #include "cli/Commands.h"
 #include "cli/Sequence.h"
+#include "gpu/Backend.h"
 #include "graph/Tiling.h"
 
 namespace gouache::cli {
 
-// --tile WxH or auto (the largest tile whose region-sized peak fits --memory-limit), planned with
-// `base`: Usage for a bad option or auto without a limit, InvalidGraph for an explicit tile
-// beyond the limit. `plan --tile` and `render --tile` both take it.
-Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, const GraphOptions& go,
-                                const std::string& tile);
+// --tile WxH or auto (the largest tile whose region-sized peak fits `budget` and whose textures
+// fit `device`'s, when known), planned with `base`: Usage for a bad option or auto with nothing
+// to size to, InvalidGraph for an explicit tile beyond a budget given by --memory-limit.
+// `plan --tile` and `render --tile` both take it.
+Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, const std::string& tile,
+                                const MemoryBudget& budget, const gpu::DeviceLimits* device = nullptr);
 
-// The render: every output is a `write` of an EXR in linear light (no colour conversion, no
-// sRGB curve) at the frame's size. skipExisting: frames whose files all exist and decode are
-// skipped (outputFilesComplete). Returns the exit code.
-int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, const std::string& tile,
-                const std::string& gpuOption, bool stats, bool quiet, bool skipExisting = false);
+// Whether renderTiled can render `graph` at its current frame: every output is a `write` of an
+// EXR in linear light (no colour conversion, no sRGB curve) of the frame's size, and no --roi.
+// Usage naming the node (or option) that is not.
+Status canRenderTiled(const Graph& graph, const GraphOptions& go);
+
+struct TiledRenderOptions {
+    std::string tile = "auto";  // WxH or auto
+    std::string gpuOption;
+    bool stats = false, quiet = false;
+    bool skipExisting = false;  // frames whose files all exist and decode are skipped (outputFilesComplete)
+    // The device, when render started it already and found the frame too large for it untiled;
+    // null: renderTiled starts one.
+    std::unique_ptr<gpu::Backend> backend;
+    std::string reason;  // why a render without --tile is tiled (printed unless quiet)
+};
+
+// The render (canRenderTiled says what it takes). Returns the exit code.
+int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, TiledRenderOptions options);
 
 }  // namespace gouache::cli

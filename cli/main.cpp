@@ -107,9 +107,10 @@ int run(int argc, char** argv) {
     render->add_flag("--no-io-threads", renderSeq.noAsyncIO, "read and write files on the GPU thread (for benchmarks)");
     render
         ->add_option("--tile", renderSeq.tile,
-                     "render in tiles of WxH (auto: the largest whose peak fits --memory-limit) with textures sized "
-                     "to their regions, into tiled EXRs written as tiles finish: frames larger than the GPU or its "
-                     "memory")
+                     "render in tiles of WxH (auto: the largest whose peak fits --memory-limit, else the device's "
+                     "memory or half the host's on a software rasteriser) with textures sized to their regions, into "
+                     "tiled EXRs written as tiles finish. Without --tile a frame that does not fit is tiled auto when "
+                     "every output is a linear EXR; off: never tile (refuse it)")
         ->check(cli::NonEmpty);
     render->add_flag("--stats", stats, "print skipped nodes, GPU time per pass and peak texture memory");
     render->add_flag("-q,--quiet", quiet, "print nothing on success");
@@ -138,7 +139,8 @@ int run(int argc, char** argv) {
     planCmd
         ->add_option("--tile", planTile,
                      "plan the output in tiles of WxH (auto: the largest whose peak fits --memory-limit): the grid, "
-                     "halo overhead and peak memory per tile with region-sized textures")
+                     "halo overhead and peak memory per tile with region-sized textures. Without --tile a frame that "
+                     "does not fit is planned as render tiles it; off: never tile (refuse it)")
         ->check(cli::NonEmpty);
     planCmd->add_flag("--dot", planDot,
                       "the plan as a Graphviz DOT picture on stdout: types, set params, sizes, links by port, fused "

@@ -302,8 +302,9 @@ struct DeviceLimits {
     // The largest single texture in bytes the driver accepts (GL proxy textures: llvmpipe takes
     // at most 1 GiB, so 16384² float fails with GL_OUT_OF_MEMORY though its side is allowed).
     std::size_t maxTextureBytes = 0;
-    std::size_t memoryBytes = 0;  // texture memory the plan's peak must fit in
-    std::string memorySource;     // where memoryBytes comes from, for messages
+    std::size_t memoryBytes = 0;      // texture memory the plan's peak must fit in
+    std::string memorySource;         // where memoryBytes comes from, for messages
+    bool hostMemoryTextures = false;  // a software rasteriser: textures are host memory (memoryBytes: the host's)
 };
 
 class Backend {
@@ -409,6 +410,11 @@ public:
     // Destroys free pooled textures until at most keepBytes of them remain: tiles whose regions
     // differ in size would otherwise each leave a set of free textures behind.
     virtual void trimPool(std::size_t keepBytes) { (void)keepBytes; }
+    // Live and free pooled textures together stay within capBytes where they can: a texture the
+    // pool must create first destroys free ones of other sizes until it fits (0: no cap). A tiled
+    // render caps the pool at one tile's peak, so a tile whose regions take other sizes than the
+    // last one's replaces those textures instead of adding to them.
+    virtual void setPoolCapacity(std::size_t capBytes) { (void)capBytes; }
     virtual DeviceLimits limits() const { return {}; }
     virtual BackendStats stats() const = 0;
     virtual void resetPeaks() = 0;  // peak counters restart from the current live values

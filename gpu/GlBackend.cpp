@@ -6,6 +6,7 @@
 
 #include "core/HalfFloat.h"
 #include "core/Hash.h"
+#include "core/HostMemory.h"
 #include "core/Phases.h"
 #include "gpu/RegionShader.h"
 
@@ -93,7 +94,8 @@ bool mappedReadbackWanted() {
 
 // The largest texture, and the memory textures may take: NVIDIA's dedicated video memory
 // (GL_NVX_gpu_memory_info), AMD's free texture memory (GL_ATI_meminfo), and on a software
-// rasteriser (llvmpipe, softpipe: textures in host memory) the host's available memory.
+// rasteriser (llvmpipe, softpipe: textures in host memory) the host's available memory, bounded
+// by the process's memory cgroup (core/HostMemory.h).
 DeviceLimits deviceLimits() {
     DeviceLimits l;
     GLint side = 0;
@@ -129,16 +131,10 @@ DeviceLimits deviceLimits() {
             l.memoryBytes = std::size_t(info[0]) * 1024, l.memorySource = "the device's free texture memory";
     } else {
         if (softwareRenderer()) {
-            std::FILE* f = std::fopen("/proc/meminfo", "r");
-            char line[256];
-            while (f && std::fgets(line, sizeof line, f)) {
-                unsigned long long kib = 0;
-                if (std::sscanf(line, "MemAvailable: %llu kB", &kib) == 1) {
-                    l.memoryBytes = std::size_t(kib) * 1024;
-                    l.memorySource = "the host's available memory (a software rasteriser keeps textures there)";
-                }
-            }
-            if (f) std::fclose(f);
+            const AvailableMemory host = hostMemoryAvailable();
+            l.memoryBytes = host.availableBytes;
+            l.memorySource = host.source + " (a software rasteriser keeps textures there)";
+            l.hostMemoryTextures = true;
         }
     }
     return l;
@@ -256,7 +252,7 @@ Result<TextureRef> GlBackend::createTexture(Size size, Format format) {
     glBindTexture(GL_TEXTURE_2D, 0);
     GOUACHE_TRY(check("GlBackend::acquireTexture(" + std::to_string(size.width) + "x" + std::to_string(size.height) +
                       " " + formatName(format) + ")"));
-    TextureRef ref{t.id(), size, format};
+    TextureRef ref{t.id(), size, format, nullptr, {}};
     textures_.emplace(t.id(), std::move(t));
     return ref;
 }
@@ -377,7 +373,7 @@ Result<TextureRef> GlBackend::uploadByteTexture(Size size, Format format, const 
     ++uploads_;
     uploadBytes_ += std::uint64_t(r.w) * std::uint64_t(r.h) * 4;
     GOUACHE_TRY(check("GlBackend::uploadBytes"));
-    TextureRef ref{entry->texture.id(), size, format, &entry->table};
+    TextureRef ref{entry->texture.id(), size, format, &entry->table, {}};
     if (!stored.empty()) ref.stored = stored;
     byteTextures_.emplace(ref.id, std::move(entry));
     return ref;

@@ -32,6 +32,7 @@ public:
     bool keepsBytes() const override { return true; }
     bool placesRegions() const override { return true; }
     void trimPool(std::size_t keepBytes) override { pool_->trim(keepBytes); }
+    void setPoolCapacity(std::size_t capBytes) override { pool_->setCapacity(capBytes); }
     Result<TextureRef> uploadBytes(Size size, Format format, const std::uint8_t* rgba,
                                    const ByteDecodeTable& table) override;
     Status decodeBytes(TextureRef bytes, TextureRef target) override;

@@ -12,7 +12,7 @@ Result<TextureRef> NullBackend::acquireTexture(Size size, Format format) {
         t = *it;
         free_.erase(it);
     } else {
-        t = {next_++, size, format};
+        t = {next_++, size, format, nullptr, {}};
         ++stats_.texturesCreated;
     }
     ++stats_.liveTextures;

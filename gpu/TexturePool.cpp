@@ -15,6 +15,18 @@ Result<TextureRef> TexturePool::acquire(Size size, Format format) {
         it->second.pop_back();
         freeBytes_ -= t.bytes();
     } else {
+        // Over the cap: free textures of other sizes go first, the largest first.
+        const std::size_t bytes = std::size_t(size.width) * std::size_t(size.height) * bytesPerPixel(format);
+        while (capacity_ && freeBytes_ && liveBytes_ + freeBytes_ + bytes > capacity_) {
+            auto largest = free_.end();
+            for (auto f = free_.begin(); f != free_.end(); ++f)
+                if (!f->second.empty() &&
+                    (largest == free_.end() || f->second.back().bytes() > largest->second.back().bytes()))
+                    largest = f;
+            freeBytes_ -= largest->second.back().bytes();
+            destroy_(largest->second.back());
+            largest->second.pop_back();
+        }
         auto r = create_(size, format);
         if (!r.ok()) return r;
         t = *r;

@@ -26,6 +26,8 @@ public:
     Result<TextureRef> acquire(Size size, Format format);
     void release(TextureRef texture);      // releasing an unknown or already released texture is ignored
     void trim(std::size_t keepBytes = 0);  // destroys free textures until at most keepBytes remain
+    // Live + free within capBytes where free textures can make room (Backend::setPoolCapacity).
+    void setCapacity(std::size_t capBytes) { capacity_ = capBytes; }
     // A texture made outside the pool (an 8-bit one, GlBackend::uploadBytes) counts in the live
     // and peak figures while it lives, so that they say what the GPU holds.
     void countOutside(TextureRef texture);
@@ -51,6 +53,7 @@ private:
     std::uint64_t created_ = 0;
     int peakLive_ = 0;
     std::size_t liveBytes_ = 0, peakLiveBytes_ = 0, freeBytes_ = 0;
+    std::size_t capacity_ = 0;
 };
 
 }  // namespace gouache::gpu

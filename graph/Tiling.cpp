@@ -37,6 +37,17 @@ std::string mib(std::size_t b) {
     return buf;
 }
 
+// "2048.0 MiB", "2048.0 MiB and textures of at most 16384 a side, 1024.0 MiB".
+std::string limitsText(const TilingOptions& o) {
+    std::string s = o.memoryLimit ? mib(o.memoryLimit) : std::string();
+    if (o.maxTextureSide || o.maxTextureBytes) {
+        s += s.empty() ? "textures of at most " : " and textures of at most ";
+        if (o.maxTextureSide) s += std::to_string(o.maxTextureSide) + " a side";
+        if (o.maxTextureBytes) s += std::string(o.maxTextureSide ? ", " : "") + mib(o.maxTextureBytes);
+    }
+    return s;
+}
+
 struct TilePlans {
     const Graph& graph;
     const PlanOptions& base;
@@ -73,14 +84,29 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
     const TilePlans plans{graph, base};
     std::map<int, int> wholeCount;  // node → tiles in which it reads a frame-sized input whole
 
-    // Halved sides round up to the alignment (a file's own tiles must be whole in each tile).
+    // Halved sides round up to a unit: the alignment (a file's own tiles must be whole in each
+    // tile), or a larger power of two up to kPreferredTileUnit where that adds at most a quarter
+    // (render --tile's EXR tiles are then 256, not the 16 that 6000 = 16 × 375 would allow).
     const int align = std::max(1, options.align);
     auto halve = [align](Size& s) {
         int& side = s.width >= s.height ? s.width : s.height;
-        side = ((side + 1) / 2 + align - 1) / align * align;
+        const int half = (side + 1) / 2;
+        int unit = align;
+        while (unit * 2 <= kPreferredTileUnit && unit * 2 <= half / 4) unit *= 2;
+        side = (half + unit - 1) / unit * unit;
     };
     Size tile = options.tile;
     const bool chosen = tile.width <= 0 || tile.height <= 0;
+    gpu::DeviceLimits textures;
+    textures.maxTextureSide = options.maxTextureSide;
+    textures.maxTextureBytes = options.maxTextureBytes;
+    textures.sideSource = "the device";
+    const bool bounded = options.memoryLimit || options.maxTextureSide || options.maxTextureBytes;
+    // A tile's plan fits: its peak within the limit, each of its textures within the device's.
+    auto fits = [&](const Plan& p) {
+        return (!options.memoryLimit || p.peakRegionBytes <= options.memoryLimit) &&
+               checkPlanFits(graph, p, textures, /*regionSized=*/true).ok();
+    };
     if (chosen) {
         // From the whole frame down, halving the longer side, until the tile at the frame's centre
         // (a full tile with halo on every side, usually the costliest) fits; the grid below checks
@@ -91,9 +117,9 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
                              std::max(0, (t.frame.height - tile.height) / 2), tile.width, tile.height};
             auto p = plans.at(probe);
             if (!p.ok()) return p.error();
-            if (!options.memoryLimit || p->peakRegionBytes <= options.memoryLimit) break;
+            if (!bounded || fits(*p)) break;
             if (std::max(tile.width, tile.height) <= kSmallestTileSide)
-                return Error(ErrorKind::Usage, "no tile fits " + mib(options.memoryLimit) + ": a " +
+                return Error(ErrorKind::Usage, "no tile fits " + limitsText(options) + ": a " +
                                                    std::to_string(tile.width) + "x" + std::to_string(tile.height) +
                                                    " tile needs " + mib(p->peakRegionBytes));
             halve(tile);
@@ -111,6 +137,7 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
                                                ": take larger ones");
         t.tiles.clear();
         t.tiledPixels = t.peakBytesPerTile = 0;
+        bool allFit = true;
         wholeCount.clear();
         for (int r = 0; r < t.rows; ++r)
             for (int c = 0; c < t.columns; ++c) {
@@ -120,6 +147,7 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
                 auto p = plans.at(rect);
                 if (!p.ok()) return p.error();
                 PlannedTile pt{rect, computedPixels(*p), p->peakRegionBytes};
+                if (chosen && bounded && !fits(*p)) allFit = false;
                 t.tiledPixels += pt.computedPixels;
                 t.peakBytesPerTile = std::max(t.peakBytesPerTile, pt.peakBytes);
                 t.tiles.push_back(pt);
@@ -135,9 +163,9 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
                     }
             }
         // A chosen tile: every tile must fit, not only the centre one (a brush dab near an edge).
-        if (!chosen || !options.memoryLimit || t.peakBytesPerTile <= options.memoryLimit) break;
+        if (!chosen || !bounded || allFit) break;
         if (std::max(tile.width, tile.height) <= kSmallestTileSide)
-            return Error(ErrorKind::Usage, "no tile fits " + mib(options.memoryLimit) + ": with " +
+            return Error(ErrorKind::Usage, "no tile fits " + limitsText(options) + ": with " +
                                                std::to_string(t.tile.width) + "x" + std::to_string(t.tile.height) +
                                                " tiles one needs " + mib(t.peakBytesPerTile));
         halve(tile);

@@ -24,6 +24,10 @@ namespace gouache {
 struct TilingOptions {
     Size tile{0, 0};              // the tile size; 0×0: the largest whose peak fits memoryLimit
     std::size_t memoryLimit = 0;  // with tile 0×0: bytes a tile's region-sized peak may take
+    // With tile 0×0: what one texture may be (gpu::DeviceLimits; 0: not known). A chosen tile's
+    // textures, each its value's region, stay within them (llvmpipe takes 1 GiB a texture).
+    int maxTextureSide = 0;
+    std::size_t maxTextureBytes = 0;
     // With tile 0×0: the chosen tile's sides are multiples of this (render --tile writes EXR tiles
     // of at least 16 that must be whole in every tile); the whole frame is always allowed.
     int align = 1;
@@ -49,11 +53,12 @@ struct Tiling {
 };
 
 inline constexpr int kSmallestTileSide = 64;      // --tile auto halves no further
+inline constexpr int kPreferredTileUnit = 256;    // --tile auto's sides: multiples of it where they are large
 inline constexpr std::size_t kMostTiles = 16384;  // a grid beyond it is refused (each tile is a plan)
 
 // Plans the tiles of `graph` with `base` (its outputs, fusion, folding, in place; its roi is
 // replaced per tile). InvalidGraph when the graph does not plan; Usage when no tile of at least
-// 64 on its longer side fits the memory limit (naming the smallest tried and its peak), or when
+// 64 on its longer side fits the memory limit and the texture limits (naming the smallest tried and its peak), or when
 // the grid would have more than kMostTiles tiles. An explicit tile is not held to the limit: the
 // caller compares peakBytesPerTile with it.
 Result<Tiling> planTiling(const Graph& graph, const PlanOptions& base, const TilingOptions& options);

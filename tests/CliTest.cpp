@@ -362,9 +362,16 @@ TEST(Cli, PlanCutsALargeFrameIntoTilesForAMemoryLimit) {
                   "g": {"type": "grade", "inputs": {"in": "o"}},
                   "w": {"type": "write", "inputs": {"in": "g"}, "params": {"path": "huge.exr"}}},
         "outputs": ["w"]})");
-    // Untiled, the plan is refused as render refuses it; --tile auto plans tiles that fit.
-    CliRun refused = runCli("plan " + g + " --memory-limit 2GiB");
-    EXPECT_EQ(refused.code, 3) << refused.out;
+    // Untiled it does not fit: plan shows the tiles render cuts it into without asking, those
+    // of --tile auto; --tile off refuses it as render --tile off does.
+    CliRun untiled = runCli("plan " + g + " --memory-limit 2GiB");
+    EXPECT_EQ(untiled.code, 0) << untiled.out;
+    EXPECT_NE(untiled.out.find("tiles: 8x4 of 4096x8192 over 32768x32768 (render runs them: untiled, the plan needs "),
+              std::string::npos)
+        << untiled.out;
+    CliRun off = runCli("plan " + g + " --memory-limit 2GiB --tile off");
+    EXPECT_EQ(off.code, 3) << off.out;
+    EXPECT_NE(off.out.find("more than the 2.0 GiB of --memory-limit 2GiB"), std::string::npos) << off.out;
     CliRun r = runCli("plan " + g + " --memory-limit 2GiB --tile auto");
     ASSERT_EQ(r.code, 0) << r.out;
     // The README's example: noise, blur σ 8, over and grade in 2 GiB.
@@ -386,7 +393,13 @@ TEST(Cli, PlanCutsALargeFrameIntoTilesForAMemoryLimit) {
     CliRun over = runCli("plan " + g + " --tile 32768x32768 --memory-limit 2GiB");
     EXPECT_EQ(over.code, 3) << "a given tile beyond the limit is refused" << over.out;
     EXPECT_NE(over.out.find("try --tile auto"), std::string::npos) << over.out;
-    EXPECT_EQ(runCli("plan " + g + " --tile auto").code, 2) << "auto needs a limit";
+    // auto without --memory-limit: half the host's memory where passes run on the CPU; elsewhere
+    // the device's, which plan (no device started) does not know.
+    CliRun unlimited = runCli("plan " + g + " --tile auto");
+    EXPECT_TRUE(unlimited.code == 0
+                    ? unlimited.out.find("tiles: ") != std::string::npos
+                    : unlimited.code == 2 && unlimited.out.find("give --memory-limit") != std::string::npos)
+        << unlimited.out;
     CliRun tiny = runCli("plan " + g + " --memory-limit 1K --tile auto");
     EXPECT_EQ(tiny.code, 2) << tiny.out;
     EXPECT_NE(tiny.out.find("no tile fits"), std::string::npos) << tiny.out;

@@ -423,13 +423,15 @@ TEST(HostileInput, GraphsBuiltInCodeBeyondTheNodeLimitAreRefused) {
 }
 
 // Plans no device can hold are refused by validate, plan and render before any work, each with
-// its own line and exit 3; --memory-limit holds the peak to what the operator says (exit 2 for
-// a size that is not one). Nothing is written.
+// its own line and exit 3, where render cannot tile them (a PNG is not written in tiles; render
+// of a linear EXR tiles them: TiledRender.FramesBeyondTheDeviceAreTiledWithoutAsking);
+// --memory-limit holds the peak to what the operator says (exit 2 for a size that is not one).
+// Nothing is written.
 GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
     const std::string dir = gouache::test::makeTempDir("hostile-size");
     writeFile(dir + "/n.json", R"({"format": "gouache-graph", "version": 1, "nodes": {"n": {"type": "noise"},
         "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 3}},
-        "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": "n.exr"}}}})");
+        "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": "n.png"}}}})");
     const std::string g = dir + "/n.json";
     for (const char* cmd : {"validate", "plan", "render -q"}) {
         for (const char* size : {"65536x65536", "40000x8"}) {
@@ -437,6 +439,9 @@ GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
             EXPECT_EQ(r.code, 3) << cmd << " " << size << ": " << r.out;
             EXPECT_NE(r.out.find("/nodes/n: its image is"), std::string::npos) << r.out;
             EXPECT_NE(r.out.find("larger than the largest texture any current GPU takes (32768 a side)"),
+                      std::string::npos)
+                << r.out;
+            EXPECT_NE(r.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes linear EXR"),
                       std::string::npos)
                 << r.out;
         }
@@ -450,7 +455,7 @@ GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
         }
         EXPECT_EQ(runCli(std::string(cmd) + " " + g + " --size 64x64 --memory-limit 1G").code, 0) << cmd;
     }
-    EXPECT_FALSE(std::filesystem::exists(dir + "/n.exr") && std::filesystem::file_size(dir + "/n.exr") == 0);
+    EXPECT_FALSE(std::filesystem::exists(dir + "/n.png") && std::filesystem::file_size(dir + "/n.png") == 0);
     // Beyond this device (llvmpipe takes 16384 a side) but not every GPU: the evaluator refuses
     // it before any pass.
     CliRun dev = runCli("render -q " + g + " --size 20000x64");
@@ -613,7 +618,7 @@ GPU_TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
             "settings": {"width": 16384, "height": 16384},
             "nodes": {"n": {"type": "noise", "params": {"octaves": 1}},
                       "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "o.exr"}}}})");
-        expect(runCli("render -q " + big), 3,
+        expect(runCli("render -q --tile off " + big), 3,
                "/nodes/n: its image is 16384x16384 float (4.0 GiB), more than one texture", "16384^2 float");
     }
     for (const auto& e : std::filesystem::directory_iterator(dir))

@@ -169,7 +169,12 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     EXPECT_EQ(bigger.code, 0) << "one tile larger than the frame is the frame: " << bigger.out;
     EXPECT_NE(bigger.out.find("tiles: 1x1 of 300x200"), std::string::npos) << bigger.out;
     std::filesystem::remove(dir + "/odd.exr");
-    EXPECT_EQ(runCli("render " + g + " --tile auto").code, 2) << "auto needs --memory-limit";
+    // auto without --memory-limit: the device's memory (half the host's on llvmpipe).
+    CliRun deviceSized = runCli("render " + g + " --tile auto");
+    EXPECT_EQ(deviceSized.code, 0) << deviceSized.out;
+    EXPECT_NE(deviceSized.out.find("tiles: 1x1 of 256x256"), std::string::npos) << deviceSized.out;
+    EXPECT_NE(deviceSized.out.find(", each within "), std::string::npos) << deviceSized.out;
+    std::filesystem::remove(dir + "/out.exr");
     EXPECT_EQ(runCli("render " + g + " --tile 64x64 --roi 0,0,10,10").code, 2);
     CliRun over = runCli("render " + g + " --tile 256x256 --memory-limit 1M");
     EXPECT_EQ(over.code, 3) << over.out;
@@ -343,4 +348,70 @@ GPU_TEST(TiledRender, RoiTexturesCoverTheirRegionsNotTheFrame) {
     const Exr e = readExr(dir + "/roi.exr");
     EXPECT_EQ(e.width, 256);
     EXPECT_EQ(e.height, 192);
+}
+
+// A frame the device cannot hold whole is tiled without --tile where every output is a linear
+// EXR: beyond --memory-limit and beyond any GPU's largest texture (found before the GPU starts),
+// and beyond this device's (llvmpipe takes 16384 a side: found once it has started). Its pixels
+// are the untiled render's; --tile off refuses it (exit 3), and so does a PNG output, saying why
+// tiles would not do. Nothing is left behind by a refusal.
+GPU_TEST(TiledRender, FramesBeyondTheDeviceAreTiledWithoutAsking) {
+    const std::string dir = gouache::test::makeTempDir("tiled-auto");
+    ASSERT_EQ(runCli("render -q " + writeGraph(dir, "whole.json", "exact", 512, 384, dir + "/whole.exr")).code, 0);
+    const std::string limited = writeGraph(dir, "limited.json", "exact", 512, 384, dir + "/limited.exr");
+    CliRun r = runCli("render " + limited + " --memory-limit 6M");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("more than the 6 MiB of --memory-limit 6M: rendering it in tiles"), std::string::npos)
+        << r.out;
+    EXPECT_NE(r.out.find("each within 6.0 MiB (--memory-limit 6M)"), std::string::npos) << r.out;
+    const Exr whole = readExr(dir + "/whole.exr"), tiled = readExr(dir + "/limited.exr");
+    EXPECT_GT(tiled.tileWidth, 0) << "written in tiles";
+    ASSERT_EQ(tiled.pixels.size(), whole.pixels.size());
+    EXPECT_EQ(compare(whole, tiled).first, 0) << "exact blur: bit for bit across the seams";
+    std::filesystem::remove(dir + "/limited.exr");
+    CliRun off = runCli("render " + limited + " --memory-limit 6M --tile off");
+    EXPECT_EQ(off.code, 3) << off.out;
+    EXPECT_NE(off.out.find("more than the 6 MiB of --memory-limit 6M"), std::string::npos) << off.out;
+    CliRun png =
+        runCli("render " + writeGraph(dir, "png.json", "exact", 512, 384, dir + "/out.png") + " --memory-limit 6M");
+    EXPECT_EQ(png.code, 3) << png.out;
+    EXPECT_NE(png.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes linear EXR"),
+              std::string::npos)
+        << png.out;
+    EXPECT_FALSE(std::filesystem::exists(dir + "/limited.exr"));
+    EXPECT_FALSE(std::filesystem::exists(dir + "/out.png"));
+
+    // 40000 wide: no GPU takes it whole. A 4096-wide ROI of the same graph (its own code path:
+    // one evaluation, region-sized textures, a cropped EXR) gives the same pixels where they meet.
+    const std::string wide = writeGraph(dir, "wide.json", "exact", 40000, 16, dir + "/wide.exr");
+    CliRun w = runCli("render " + wide);
+    ASSERT_EQ(w.code, 0) << w.out;
+    EXPECT_NE(w.out.find("larger than the largest texture any current GPU takes (32768 a side): rendering it in tiles"),
+              std::string::npos)
+        << w.out;
+    const std::string crop = writeGraph(dir, "crop.json", "exact", 40000, 16, dir + "/crop.exr");
+    ASSERT_EQ(runCli("render -q " + crop + " --roi 20000,0,4096,16").code, 0);
+    const Exr all = readExr(dir + "/wide.exr"), part = readExr(dir + "/crop.exr");
+    ASSERT_EQ(all.width, 40000);
+    ASSERT_EQ(part.width, 4096);
+    ASSERT_EQ(part.height, 16);
+    int differ = 0;
+    for (int y = 0; y < 16; ++y)
+        for (int x = 0; x < 4096; ++x)
+            differ += std::memcmp(&all.pixels[(std::size_t(y) * 40000 + 20000 + x) * 4],
+                                  &part.pixels[(std::size_t(y) * 4096 + x) * 4], 4 * sizeof(float)) != 0;
+    EXPECT_EQ(differ, 0);
+
+    // Beyond this device's largest texture but not every GPU's: tiled once the device says so.
+    const int side = gouache::test::testBackend().limits().maxTextureSide;
+    if (side > 0 && side < 20000) {
+        const std::string dev = writeGraph(dir, "dev.json", "exact", 20000, 16, dir + "/dev.exr");
+        CliRun d = runCli("render " + dev);
+        ASSERT_EQ(d.code, 0) << d.out;
+        EXPECT_NE(d.out.find("larger than the largest texture this device takes (" + std::to_string(side) +
+                             " a side): rendering it in tiles"),
+                  std::string::npos)
+            << d.out;
+        EXPECT_EQ(readExr(dir + "/dev.exr").width, 20000);
+    }
 }

@@ -162,3 +162,46 @@ TEST(Tiling, AutoHoldsEveryTileToTheLimitNotOnlyTheCentre) {
     ASSERT_TRUE(fits.ok()) << fits.geterror();
     EXPECT_LE(fits->peakBytesPerTile, to.memoryLimit);
 }
+
+// --tile auto on a device whose textures are smaller than the frame's (llvmpipe: 16384 a side,
+// about 1.5 GiB each): the chosen tile's textures stay within both, whatever the memory; and
+// halved sides of a large frame are multiples of kPreferredTileUnit (an EXR's own tiles of 256,
+// not the 16 that 6000 = 16 × 375 allows).
+TEST(Tiling, AutoKeepsEveryTextureWithinTheDevicesLargest) {
+    const Graph g = chain(12000, 4);
+    TilingOptions to;
+    to.align = 16;
+    to.memoryLimit = std::size_t(64) << 30;  // no memory bound to speak of
+    to.maxTextureSide = 16384;
+    to.maxTextureBytes = std::size_t(1) << 30;
+    auto t = planTiling(g, rendered(), to);
+    ASSERT_TRUE(t.ok()) << t.geterror();
+    EXPECT_GT(t->tiles.size(), 1u) << "12000² float is 2.1 GiB a texture";
+    EXPECT_EQ(t->tile.width % kPreferredTileUnit, 0) << t->tile.width;
+    EXPECT_EQ(t->tile.height % kPreferredTileUnit == 0 || t->tile.height == 12000, true) << t->tile.height;
+    gpu::DeviceLimits device;
+    device.maxTextureSide = to.maxTextureSide;
+    device.maxTextureBytes = to.maxTextureBytes;
+    for (const PlannedTile& tile : t->tiles) {
+        PlanOptions o = rendered();  // as planTiling plans a tile: the write's input, region-sized
+        o.outputs = {*g.findNode("w")->inputFor("in")};
+        o.roi = tile.rect;
+        o.regionSizedValues = true;
+        auto p = Plan::build(g, o);
+        ASSERT_TRUE(p.ok());
+        EXPECT_TRUE(checkPlanFits(g, *p, device, /*regionSized=*/true).ok()) << tile.rect.str();
+    }
+    // The largest texture side alone (no memory limit) bounds the tile too.
+    TilingOptions side;
+    side.maxTextureSide = 4096;
+    auto s = planTiling(chain(10000, 2), rendered(), side);
+    ASSERT_TRUE(s.ok()) << s.geterror();
+    EXPECT_GT(s->tiles.size(), 1u);
+    EXPECT_LT(s->tile.width, 4096) << "the halo widens the tile's textures beyond the tile";
+    // No tile fits a texture limit below the smallest tile: refused, saying so.
+    TilingOptions tiny;
+    tiny.maxTextureBytes = 1024;
+    auto none = planTiling(chain(512, 2), rendered(), tiny);
+    ASSERT_FALSE(none.ok());
+    EXPECT_NE(none.error().message.find("no tile fits textures of at most"), std::string::npos) << none.error().message;
+}
