@@ -147,10 +147,15 @@ SlurmResources slurmResources(const FarmArgs& a, const Graph& g, const std::vect
         std::fprintf(stderr, "gouache: farm slurm: --mem sized from the %zu of %zu task(s) that could be planned; %s\n",
                      planned, chunks.size(), printable(unplanned).c_str());
     r.memBytes = slurmMemWithMargin(worst.total());
+    const std::string tiled =
+        worst.tiles > 0 ? " of one " + std::to_string(worst.tile.width) + "x" + std::to_string(worst.tile.height) +
+                              " tile (render cuts the frame into " + std::to_string(worst.tiles) + ")"
+                        : std::string();
     r.memWhy = "the plan's estimate for task " + std::to_string(worstChunk) + ", " + mib(worst.total()) + " = " +
                mib(worst.baseline) + " baseline + " + mib(worst.textures) +
-               (r.softwareRasteriser ? " textures and result cache (llvmpipe: host memory)"
-                                     : " textures (GPU memory on the device platform)") +
+               (r.softwareRasteriser
+                    ? " textures" + tiled + (worst.tiles ? "" : " and result cache") + " (llvmpipe: host memory)"
+                    : " textures" + tiled + " (GPU memory on the device platform)") +
                " + " + mib(worst.writes) + " write staging + " + mib(worst.reads) +
                " read staging; x1.2, rounded up to 64 MiB" +
                (unplanned.empty() ? std::string()

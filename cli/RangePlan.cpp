@@ -1,6 +1,8 @@
 // See RangePlan.h.
 #include "cli/RangePlan.h"
 
+#include "cli/TiledRender.h"
+
 #include <algorithm>
 #include <set>
 #include <string>
@@ -104,6 +106,29 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
     if (!later.ok()) return later.error();
     HostMemory m;
     m.baseline = kProcessBaselineBytes;
+    // Tiled by render itself: one tile's textures, bands of rows for the writes.
+    gpu::DeviceLimits anyDevice;
+    anyDevice.maxTextureSide = kLargestTextureSideOfAnyDevice;
+    anyDevice.memoryBytes = textureLimit;
+    if (!checkPlanFits(first, *plan, anyDevice).ok() && canRenderTiled(first, GraphOptions{}).ok()) {
+        MemoryBudget budget;
+        budget.bytes = textureLimit;
+        budget.given = textureLimit > 0;
+        budget.source = "the task's --memory-limit";
+        auto t = planTiledRender(first, "auto", budget, &anyDevice);
+        if (!t.ok()) return t.error();
+        m.tiles = int(t->tiles.size());
+        m.tile = t->tile;
+        if (texturesInHostMemory) m.textures = t->peakBytesPerTile;
+        const std::size_t tilePixels = std::size_t(t->tile.width) * std::size_t(t->tile.height);
+        for (const auto& st : plan->steps) {
+            const std::string& type = first.nodes()[std::size_t(st.node)].type->name;
+            // A readback stage of 256 rows of the stored width and the rows handed to the writer.
+            if (type == "write") m.writes += 2 * std::size_t(t->tile.width + 512) * 256 * 16;
+            else if (type == "read") m.reads += 2 * tilePixels * 16;
+        }
+        return m;
+    }
     // --memory-limit bounds the live textures of a frame (the render refuses a plan beyond it);
     // the result cache is a budget of its own on top.
     if (texturesInHostMemory)

@@ -42,8 +42,14 @@ Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const Fra
 //   + write staging: up to AsyncIO's 3 queued writes (fewer for fewer frames) of each write
 //     node's float RGBA image, and its readback
 //   + read staging: each read's decoded image and the next frame's prefetch.
+//
+// A frame render tiles without being asked (beyond textureLimit or any GPU's largest texture,
+// every output a linear EXR: cli/TiledRender.h) needs one tile's textures, and bands of rows
+// for its writes; its reads are counted as one tile's region of each.
 struct HostMemory {
     std::size_t baseline = 0, textures = 0, writes = 0, reads = 0;
+    int tiles = 0;  // > 0: the frame is rendered in this many tiles of `tile`
+    Size tile;
     std::size_t total() const { return baseline + textures + writes + reads; }
 };
 inline constexpr std::size_t kProcessBaselineBytes = std::size_t(128) << 20;

@@ -183,6 +183,14 @@ Result<imageio::PreparedWrite> prepareTiledWrite(const Graph& graph, const Tiled
 
 }  // namespace
 
+Result<Tiling> planTiledRender(const Graph& graph, const std::string& tile, const MemoryBudget& budget,
+                               const gpu::DeviceLimits* device) {
+    std::deque<TiledOutput> outputs;
+    std::vector<PortRef> sources;
+    GOUACHE_TRY(collectOutputs(graph, "", outputs, sources));
+    return tilingFromOption(graph, tiledPlanOptions(tiledEvaluatorOptions(), sources), tile, budget, device);
+}
+
 Status canRenderTiled(const Graph& graph, const GraphOptions& go) {
     if (!go.roi.empty()) return Error(ErrorKind::Usage, "--tile and --roi do not go together yet");
     std::deque<TiledOutput> outputs;

@@ -21,6 +21,11 @@ namespace gouache::cli {
 Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, const std::string& tile,
                                 const MemoryBudget& budget, const gpu::DeviceLimits* device = nullptr);
 
+// The tiles renderTiled cuts `graph` into at its current frame (its writes' inputs planned as
+// it plans them): `plan`, the farm's --mem estimate.
+Result<Tiling> planTiledRender(const Graph& graph, const std::string& tile, const MemoryBudget& budget,
+                               const gpu::DeviceLimits* device);
+
 // Whether renderTiled can render `graph` at its current frame: every output is a `write` of an
 // EXR in linear light (no colour conversion, no sRGB curve) of the frame's size, and no --roi.
 // Usage naming the node (or option) that is not.

@@ -237,6 +237,35 @@ TEST_F(Farm, OpenCueAndDeadlineTemplatesUseTheirFrameTokens) {
 
 }  // namespace
 
+// A frame render tiles by itself (32768² under --memory-limit 2GiB: tiled EXR output) asks for one
+// tile's textures and bands of rows, not the frame's 48 GiB of textures and 64 GiB of staging.
+TEST_F(Farm, SlurmMemoryOfATiledFrameIsOneTiles) {
+    std::ofstream(dir / "huge.json") << R"({"format": "gouache-graph", "version": 1,
+        "settings": {"width": 32768, "height": 32768},
+        "nodes": {"n": {"type": "noise"}, "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 8}},
+                  "c": {"type": "constant", "params": {"color": [0.2, 0.1, 0, 0.3]}},
+                  "o": {"type": "over", "inputs": {"fg": "c", "bg": "b"}}, "g": {"type": "grade", "inputs": {"in": "o"}},
+                  "w": {"type": "write", "inputs": {"in": "g"}, "params": {"path": "huge.####.exr"}}},
+        "outputs": ["w"]})";
+    auto mem = [&](const std::string& extra) {
+        ShRun r =
+            sh(cli("farm slurm " + (dir / "huge.json").string() + " --frames 1-4 --gouache " + fake + " " + extra));
+        EXPECT_EQ(r.code, 0) << r.out;
+        const auto at = r.out.find("#SBATCH --mem=");
+        EXPECT_NE(at, std::string::npos) << r.out;
+        return std::make_pair(at == std::string::npos ? 0.0 : std::stod(r.out.substr(at + 14)), r.out);
+    };
+    const auto [tiledMiB, tiled] = mem("--memory-limit 2GiB");
+    EXPECT_NE(tiled.find("textures of one 4096x8192 tile (render cuts the frame into 32)"), std::string::npos) << tiled;
+    // One tile's 1601 MiB of textures and the baseline, x1.2: under 2.5 GiB (bench/results/tiled.md
+    // measured 1743 MiB peak RSS for this render).
+    EXPECT_GT(tiledMiB, 1743);
+    EXPECT_LT(tiledMiB, 2560);
+    const auto [untiledMiB, untiled] = mem("");
+    EXPECT_EQ(untiled.find(" tile (render cuts"), std::string::npos) << "fits every device's texture: untiled";
+    EXPECT_GT(untiledMiB, 100000) << untiled;
+}
+
 // What each array task asks Slurm for: the platform's GPU and CPUs, the account, QoS, dependency
 // and extra lines as given, and memory sized from the plan unless given.
 TEST_F(Farm, SlurmAsksForWhatThePlanNeeds) {
