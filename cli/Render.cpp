@@ -55,7 +55,8 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     TiledRenderOptions tiled;
     tiled.gpuOption = gpuOption;
     tiled.stats = stats;
-    tiled.quiet = quiet || cli::parseProgress(seq.progress) == cli::ProgressMode::Json;
+    tiled.progress = cli::parseProgress(seq.progress);
+    tiled.quiet = quiet || tiled.progress == cli::ProgressMode::Json;
     tiled.skipExisting = seq.skipExisting;
     if (!seq.tile.empty() && seq.tile != "off") {
         if (!reportArgs.report.empty() || !reportArgs.dot.empty())

@@ -159,9 +159,12 @@ std::vector<int> sequenceReads(const Graph& g) {
     return out;
 }
 
-class Progress {
+}  // namespace
+
+// FrameProgress's state (cli/Sequence.h).
+class ProgressImpl {
 public:
-    Progress(ProgressMode mode, std::size_t total, std::string item)
+    ProgressImpl(ProgressMode mode, std::size_t total, std::string item)
         : mode_(mode), total_(total), item_(std::move(item)), t0_(Clock::now()) {}
 
     double elapsed() const { return std::chrono::duration<double>(Clock::now() - t0_).count(); }
@@ -203,6 +206,17 @@ public:
             std::fflush(stderr);
         }
     }
+    // A bar only: the tiles of the frame under way (render --tile).
+    void tile(int frame, std::size_t done, std::size_t total) {
+        if (mode_ != ProgressMode::Bar || !total) return;
+        const int width = 30;
+        const int fill =
+            int((double(done_) + double(done) / double(total)) / double(std::max<std::size_t>(total_, 1)) * width);
+        std::fprintf(stderr, "\r%s[%.*s%*s] %zu/%zu frame %d tile %zu/%zu  %.1fs elapsed   ",
+                     item_.empty() ? "" : (item_ + " ").c_str(), fill, "##############################", width - fill,
+                     "", done_, total_, frame, done, total, elapsed());
+        std::fflush(stderr);
+    }
     void end(const SequenceSummary& s) {
         if (mode_ == ProgressMode::Bar && done_ != total_) std::fprintf(stderr, "\n");
         if (mode_ != ProgressMode::Json) return;
@@ -240,7 +254,16 @@ private:
     Clock::time_point t0_;
 };
 
-}  // namespace
+FrameProgress::FrameProgress(ProgressMode mode, std::size_t frames, std::string item)
+    : impl_(std::make_unique<ProgressImpl>(mode, frames, std::move(item))) {}
+FrameProgress::~FrameProgress() = default;
+double FrameProgress::elapsed() const { return impl_->elapsed(); }
+void FrameProgress::frame(int frame, const char* status, const std::vector<std::string>& nodes,
+                          const std::vector<std::string>& paths, double frameSeconds) {
+    impl_->frame(frame, status, nodes, paths, frameSeconds);
+}
+void FrameProgress::tile(int frame, std::size_t done, std::size_t total) { impl_->tile(frame, done, total); }
+void FrameProgress::end(const SequenceSummary& s) { impl_->end(s); }
 
 bool outputFilesComplete(const Graph& g, const std::vector<int>& writes, int frame, std::vector<std::string>& paths,
                          std::size_t bandAboveFloats) {
@@ -265,7 +288,7 @@ void releaseFreedHeap() { malloc_trim(0); }
 
 SequenceSummary renderSequence(Graph& g, Evaluator& ev, const EvaluateFn& evaluate, const SequenceOptions& o) {
     SequenceSummary sum;
-    Progress progress(o.progress, o.frames.size(), o.item);
+    FrameProgress progress(o.progress, o.frames.size(), o.item);
     const std::vector<int> writes = outputWriteNodes(g);
     std::vector<std::string> writeIds;
     for (int i : writes) writeIds.push_back(g.nodes()[i].id);

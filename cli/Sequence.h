@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -71,6 +72,25 @@ struct SequenceSummary {
     int skipped = 0;
     double seconds = 0;
     std::vector<Error> errors;  // the first failed frame's error, and every failed write
+};
+
+// The progress of a render (renderSequence's, and render --tile's): per frame a bar on stderr or
+// one JSON line per write node on stdout ({"event": "frame", ...}), then {"event": "end", ...}
+// with the phases; the bar also moves with the tiles of a tiled frame.
+class ProgressImpl;
+class FrameProgress {
+public:
+    FrameProgress(ProgressMode mode, std::size_t frames, std::string item = "");
+    ~FrameProgress();
+    double elapsed() const;
+    // One frame finished ("rendered" or "skipped"); `nodes`/`paths`: its write nodes and files.
+    void frame(int frame, const char* status, const std::vector<std::string>& nodes,
+               const std::vector<std::string>& paths, double frameSeconds);
+    void tile(int frame, std::size_t done, std::size_t total);  // the bar only
+    void end(const SequenceSummary& s);
+
+private:
+    std::unique_ptr<ProgressImpl> impl_;
 };
 
 // Renders `graph` at each frame (graph.settings().frame is set before each evaluation) with

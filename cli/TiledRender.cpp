@@ -262,55 +262,76 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
     std::vector<int> writeNodes;
     for (const auto& out : outputs) writeNodes.push_back(out.node);
     int skipped = 0;
+    // As renderSequence reports frames: a bar (moving with the tiles) or JSON lines, and the end.
+    FrameProgress progress(options.progress, frames.size());
+    std::vector<std::string> writeIds;
+    for (int n : writeNodes) writeIds.push_back(graph.nodes()[std::size_t(n)].id);
+    const bool printWrites = !quiet && (frames.size() == 1 || options.progress == ProgressMode::None);
+    SequenceSummary summary;
+    auto fail = [&](const std::string& prefix, const Error& e) {
+        summary.errors.push_back(e);
+        progress.end(summary);
+        return report(prefix, e);
+    };
     for (int frame : frames.frames) {
         std::vector<std::string> existing;
         if (options.skipExisting && outputFilesComplete(graph, writeNodes, frame, existing, /*bandAboveFloats=*/0)) {
             ++skipped;
-            if (!quiet)
+            ++summary.skipped;
+            if (printWrites)
                 std::printf("skipped frame %d: its output%s exist%s\n", frame, existing.size() == 1 ? "" : "s",
                             existing.size() == 1 ? "s" : "");
+            progress.frame(frame, "skipped", writeIds, existing, 0.0);
             continue;
         }
+        const auto frameStart = std::chrono::steady_clock::now();
         graph.settings().frame = frame;
         auto whole = Plan::build(graph, base);  // the values' hashes, stamped into the files
-        if (!whole.ok()) return report(where, whole.error());
+        if (!whole.ok()) return fail(where, whole.error());
         for (std::size_t o = 0; o < outputs.size(); ++o) {
             TiledOutput& out = outputs[o];
             out.committed = false;
             auto prepared = prepareTiledWrite(graph, out, *whole, tiling->frame, frame, where);
-            if (!prepared.ok()) return report("", prepared.error());
+            if (!prepared.ok()) return fail("", prepared.error());
             out.prepared = std::move(*prepared);
             const imageio::PreparedWrite& w = out.prepared;
             std::string error;
             out.writer = imagefile::TiledExrWriter::create(w.tmp, w.spec, side, error);
-            if (!out.writer) return report("", Error(ErrorKind::Write, w.path + ": " + error));
+            if (!out.writer) return fail("", Error(ErrorKind::Write, w.path + ": " + error));
         }
+        std::size_t tilesDone = 0;
         for (const PlannedTile& t : tiling->tiles) {
             ev.setRegionOfInterest(t.rect);
-            if (Status st = ev.evaluate(graph, sources); !st.ok()) return report(where, st.error());
+            if (Status st = ev.evaluate(graph, sources); !st.ok()) return fail(where, st.error());
             peakBytes = std::max(peakBytes, ev.lastStats().peakLiveBytes);
             passes += ev.lastStats().passes;
             for (auto& out : outputs) {
                 auto tex = ev.texture(out.source);
-                if (!tex.ok()) return report(where, tex.error());
-                if (Status st = writeTile(*backend, *tex, t.rect, side, out); !st.ok()) return report("", st.error());
+                if (!tex.ok()) return fail(where, tex.error());
+                if (Status st = writeTile(*backend, *tex, t.rect, side, out); !st.ok()) return fail("", st.error());
             }
             // The next tile reuses these textures (region-sized textures round their sides, so
             // tiles whose halos the frame's edges clip take the interior's sizes: storedRectFor);
             // free textures beyond one tile's peak go (sizes no later tile may ask for).
             backend->trimPool(tiling->peakBytesPerTile);
+            progress.tile(frame, ++tilesDone, tiling->tiles.size());
         }
         for (auto& out : outputs) {
             std::string error;
-            if (!out.writer->finish(error))
-                return report("", Error(ErrorKind::Write, out.prepared.path + ": " + error));
+            if (!out.writer->finish(error)) return fail("", Error(ErrorKind::Write, out.prepared.path + ": " + error));
             out.writer.reset();
-            if (Status st = commitTemporary(out.prepared.tmp, out.prepared.path); !st.ok())
-                return report("", st.error());
+            if (Status st = commitTemporary(out.prepared.tmp, out.prepared.path); !st.ok()) return fail("", st.error());
             out.committed = true;
-            if (!quiet) std::printf("wrote %s\n", out.prepared.path.c_str());
+            if (printWrites) std::printf("wrote %s\n", out.prepared.path.c_str());
         }
+        ++summary.rendered;
+        std::vector<std::string> paths;
+        for (const auto& out : outputs) paths.push_back(out.prepared.path);
+        progress.frame(frame, "rendered", writeIds, paths,
+                       std::chrono::duration<double>(std::chrono::steady_clock::now() - frameStart).count());
     }
+    summary.seconds = progress.elapsed();
+    progress.end(summary);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!quiet && skipped) std::printf("skipped %d frame(s): outputs exist\n", skipped);
     if (!quiet && std::size_t(skipped) < frames.size())

@@ -36,6 +36,7 @@ struct TiledRenderOptions {
     std::string gpuOption;
     bool stats = false, quiet = false;
     bool skipExisting = false;  // frames whose files all exist and decode are skipped (outputFilesComplete)
+    ProgressMode progress = ProgressMode::None;  // --progress (json: also quiet)
     // The device, when render started it already and found the frame too large for it untiled;
     // null: renderTiled starts one.
     std::unique_ptr<gpu::Backend> backend;

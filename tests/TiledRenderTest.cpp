@@ -207,6 +207,31 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
         EXPECT_EQ(again.out.find("skipped frame 2"), std::string::npos) << again.out;
         EXPECT_EQ(std::filesystem::file_size(dir + "/seq.0002.exr"), full);
     }
+    // --progress json (what farm tasks run): a line per frame, rendered or skipped, and the end;
+    // a failure ends with its exit code.
+    {
+        std::filesystem::remove(dir + "/seq.0002.exr");
+        CliRun j = runCli("render " + seq + " --tile 64x32 --frames 1-2 --skip-existing --progress json");
+        ASSERT_EQ(j.code, 0) << j.out;
+        std::istringstream lines(j.out);
+        std::vector<nlohmann::json> events;
+        for (std::string line; std::getline(lines, line);) events.push_back(nlohmann::json::parse(line));
+        ASSERT_EQ(events.size(), 3u) << j.out;
+        EXPECT_EQ(events[0]["status"], "skipped");
+        EXPECT_EQ(events[1]["status"], "rendered");
+        EXPECT_EQ(events[1]["path"], dir + "/seq.0002.exr");
+        EXPECT_EQ(events[2]["event"], "end");
+        EXPECT_EQ(events[2]["rendered"], 1);
+        EXPECT_EQ(events[2]["skipped"], 1);
+        CliRun bad = runCli("render " + writeGraph(dir, "bad2.json", "exact", 128, 96, "/proc/gouache-no/o.####.exr") +
+                            " --tile 64x32 --frames 1-2 --progress json");
+        EXPECT_EQ(bad.code, 6) << bad.out;
+        const auto end = bad.out.find("{\"event\":\"end\"");
+        ASSERT_NE(end, std::string::npos) << bad.out;
+        const auto e = nlohmann::json::parse(bad.out.substr(end, bad.out.find('\n', end) - end));
+        EXPECT_EQ(e["failed"], true);
+        EXPECT_EQ(e["exit_code"], 6);
+    }
     // auto with a limit renders: the largest tile that fits.
     CliRun a = runCli("render " + g + " --tile auto --memory-limit 2M");
     ASSERT_EQ(a.code, 0) << a.out;
