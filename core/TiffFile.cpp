@@ -123,6 +123,24 @@ public:
     }
 
     bool read(int part, int begin, int end, PixelType as, void* out) override {
+        return readRange(part, begin, end, as, out, 0, layout_.height);
+    }
+
+    // Only the strips that hold rows [y0, y1) are decoded.
+    bool readRows(int part, int begin, int end, int y0, int y1, float* out) override {
+        if (y0 < 0 || y1 > layout_.height || y0 >= y1) {
+            error_ = path_ + ": rows " + std::to_string(y0) + ".." + std::to_string(y1) + " asked of a " +
+                     std::to_string(layout_.height) + "-row image";
+            return false;
+        }
+        return readRange(part, begin, end, PixelType::Float, out, y0, y1);
+    }
+
+    bool readsBytes() const override { return true; }
+
+private:
+    // Rows [top, bottom) of channels [begin, end) into `out` (its first row is `top`).
+    bool readRange(int part, int begin, int end, PixelType as, void* out, int top, int bottom) {
         const Layout& L = layout_;
         const bool bytes = as == PixelType::UInt8 && L.bits == 8 && !L.isFloat;
         if (part != 0 || begin < 0 || end > L.spp || begin >= end ||
@@ -135,32 +153,44 @@ public:
         const std::size_t rowBytes = std::size_t(L.width) * std::size_t(L.spp) * bytesPerSample;
         const bool direct = ((as == PixelType::Float && L.isFloat) || bytes) && begin == 0 && end == L.spp;
         std::vector<unsigned char> strip;
-        if (!direct) strip.resize(rowBytes * std::size_t(L.rowsPerStrip));
         const tstrip_t strips = TIFFNumberOfStrips(tif_);
-        for (tstrip_t s = 0; s < strips; ++s) {
+        // A strip the range cuts goes through the buffer; whole strips decode in place.
+        const bool partialRange = top > 0 || bottom < L.height;
+        if (!direct || partialRange) strip.resize(rowBytes * std::size_t(L.rowsPerStrip));
+        for (tstrip_t s = tstrip_t(top / L.rowsPerStrip); s < strips; ++s) {
             const int y0 = int(s) * L.rowsPerStrip;
-            if (y0 >= L.height) break;
+            if (y0 >= bottom) break;
             const int rows = std::min(L.rowsPerStrip, L.height - y0);
             const tmsize_t want = tmsize_t(rowBytes) * rows;
-            unsigned char* dst = direct ? static_cast<unsigned char*>(out) + rowBytes * std::size_t(y0) : strip.data();
+            const bool inPlace = direct && y0 >= top && y0 + rows <= bottom;
+            unsigned char* dst =
+                inPlace ? static_cast<unsigned char*>(out) + rowBytes * std::size_t(y0 - top) : strip.data();
             if (TIFFReadEncodedStrip(tif_, s, dst, want) < want) {
                 error_ =
                     path_ + ": " +
                     (messages_->error.empty() ? "truncated or corrupt strip " + std::to_string(s) : messages_->error);
                 return false;
             }
-            if (direct) continue;
-            const std::size_t n = std::size_t(rows) * std::size_t(L.width);
-            const std::size_t first = std::size_t(y0) * std::size_t(L.width) * span;
+            if (inPlace) continue;
+            const int from = std::max(y0, top), to = std::min(y0 + rows, bottom);  // rows of this strip kept
+            if (direct) {
+                std::memcpy(static_cast<unsigned char*>(out) + rowBytes * std::size_t(from - top),
+                            strip.data() + rowBytes * std::size_t(from - y0), rowBytes * std::size_t(to - from));
+                continue;
+            }
+            const std::size_t n = std::size_t(to - from) * std::size_t(L.width);
+            const std::size_t skip =
+                std::size_t(from - y0) * std::size_t(L.width);  // pixels of the strip before `from`
+            const std::size_t first = std::size_t(from - top) * std::size_t(L.width) * span;
             if (bytes) {
                 unsigned char* o = static_cast<unsigned char*>(out) + first;
                 for (std::size_t p = 0; p < n; ++p)
-                    for (int c = begin; c < end; ++c) *o++ = strip[p * std::size_t(L.spp) + std::size_t(c)];
+                    for (int c = begin; c < end; ++c) *o++ = strip[(skip + p) * std::size_t(L.spp) + std::size_t(c)];
                 continue;
             }
             for (std::size_t p = 0; p < n; ++p)
                 for (int c = begin; c < end; ++c) {
-                    const std::size_t i = p * std::size_t(L.spp) + std::size_t(c);
+                    const std::size_t i = (skip + p) * std::size_t(L.spp) + std::size_t(c);
                     double v;
                     if (L.isFloat) {
                         float f;
@@ -182,9 +212,6 @@ public:
         return true;
     }
 
-    bool readsBytes() const override { return true; }
-
-private:
     std::string path_;
     TIFF* tif_;
     std::unique_ptr<Messages> messages_;

@@ -33,6 +33,7 @@ void writeOiio(const std::string& file, int w, int h, int nch, OIIO::TypeDesc ty
     if (nch == 2) spec.alpha_channel = 1;
     if (unassociated) spec.attribute("oiio:UnassociatedAlpha", 1);
     spec.attribute("compression", compression);
+    spec.attribute("tiff:RowsPerStrip", 4);  // many strips: row reads cut some
     ASSERT_TRUE(out->open(file, spec)) << out->geterror();
     ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, px.data())) << out->geterror();
     ASSERT_TRUE(out->close()) << out->geterror();
@@ -73,6 +74,24 @@ void expectSameAsModule(const std::string& file, bool expectNative) {
     ASSERT_TRUE(native->read(0, 0, n, PixelType::Float, fa.data())) << native->error();
     ASSERT_TRUE(oiio->read(0, 0, n, PixelType::Float, fb.data())) << oiio->error();
     for (std::size_t i = 0; i < count; ++i) ASSERT_EQ(fa[i], fb[i]) << file << " value " << i;
+    // Rows (a tile's: only the strips holding them), whole channels and a later span: the same
+    // values as those rows of the whole read.
+    for (const auto& [y0, y1] : {std::pair{0, 1}, std::pair{3, 11}, std::pair{a.height - 5, a.height},
+                                 std::pair{0, a.height}, std::pair{a.height / 2, a.height / 2 + 1}})
+        for (int begin : {0, n > 1 ? 1 : 0}) {
+            const int span = n - begin;
+            std::vector<float> rows(std::size_t(a.width) * std::size_t(y1 - y0) * std::size_t(span));
+            ASSERT_TRUE(native->readRows(0, begin, n, y0, y1, rows.data())) << file << ": " << native->error();
+            for (int y = y0; y < y1; ++y)
+                for (int x = 0; x < a.width; ++x)
+                    for (int c = begin; c < n; ++c)
+                        ASSERT_EQ(rows[(std::size_t(y - y0) * a.width + x) * span + (c - begin)],
+                                  fa[(std::size_t(y) * a.width + x) * n + c])
+                            << file << " row " << y << " x " << x << " channel " << c;
+        }
+    std::vector<float> none(1);
+    EXPECT_FALSE(native->readRows(0, 0, n, 5, 5, none.data())) << "an empty range is refused";
+    EXPECT_FALSE(native->readRows(0, 0, n, 0, a.height + 1, none.data())) << "rows past the end are refused";
     (void)expectNative;
 }
 

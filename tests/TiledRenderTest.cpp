@@ -107,11 +107,11 @@ GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
     }
     // A file read back through a blur: each tile reads the rows its region needs (halo included).
     {
-        auto readBlur = [&](const std::string& name, const std::string& out) {
+        auto readBlur = [&](const std::string& name, const std::string& out, const std::string& in = "whole.exr") {
             const std::string path = dir + "/" + name;
             std::ofstream(path) << R"({"format": "gouache-graph", "version": 1,
                 "nodes": {"r": {"type": "read", "params": {"path": ")"
-                                << dir << R"(/whole.exr"}},
+                                << dir << "/" << in << R"("}},
                           "b": {"type": "blur", "inputs": {"in": "r"}, "params": {"sigma": 5, "algorithm": "exact"}},
                           "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": ")"
                                 << out << R"(", "datatype": "float"}}}, "outputs": ["w"]})";
@@ -121,6 +121,13 @@ GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
         CliRun r = runCli("render -q " + readBlur("rb-tiled.json", dir + "/rb-tiled.exr") + " --tile 96x80");
         ASSERT_EQ(r.code, 0) << r.out;
         EXPECT_EQ(compare(readExr(dir + "/rb-whole.exr"), readExr(dir + "/rb-tiled.exr")).first, 0) << "read, blur";
+        // A float TIFF: each tile decodes only the strips holding its rows (TiffCodec checks the rows).
+        ASSERT_EQ(runCli("render -q " + writeGraph(dir, "tif.json", "exact", 400, 272, dir + "/whole.tif")).code, 0);
+        ASSERT_EQ(runCli("render -q " + readBlur("tb-whole.json", dir + "/tb-whole.exr", "whole.tif")).code, 0);
+        CliRun t =
+            runCli("render -q " + readBlur("tb-tiled.json", dir + "/tb-tiled.exr", "whole.tif") + " --tile 96x80");
+        ASSERT_EQ(t.code, 0) << t.out;
+        EXPECT_EQ(compare(readExr(dir + "/tb-whole.exr"), readExr(dir + "/tb-tiled.exr")).first, 0) << "TIFF, blur";
     }
     // liquefy with an offset field: the field is read only over each tile's region (region-sized),
     // the plate wherever the offsets point (whole); the warp shader samples both.
