@@ -62,7 +62,7 @@ struct TiledOutput {
     int node = -1;
     PortRef source;
     imageio::PreparedWrite prepared;
-    std::unique_ptr<imagefile::TiledExrWriter> writer;
+    std::unique_ptr<imagefile::TiledImageWriter> writer;
     bool committed = false;
     ~TiledOutput() {
         writer.reset();
@@ -171,11 +171,11 @@ Result<imageio::PreparedWrite> prepareTiledWrite(const Graph& graph, const Tiled
         e.message = where + e.message;
         return e;
     }
-    if (prepared->ext != "exr" || !prepared->passthrough(prepared->channels)) {
+    if (!imagefile::tiledWriterSupports(prepared->path, prepared->spec) || !prepared->passthrough(prepared->channels)) {
         discardTemporary(prepared->tmp);
         return Error(ErrorKind::Usage, where + "node '" + n.id +
-                                           "': render --tile writes linear EXR files (no colorspace, no sRGB "
-                                           "curve), not '" +
+                                           "': render --tile writes linear EXR and TIFF files (no colorspace, no "
+                                           "sRGB curve), not '" +
                                            prepared->path + "'");
     }
     return prepared;
@@ -246,7 +246,7 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
                                                       "tiles are whole within them)"));
     if (!quiet) {
         if (!options.reason.empty()) std::printf("%s\n", options.reason.c_str());
-        std::printf("tiles: %dx%d of %dx%d over %dx%d, halo overhead %.2f%%, EXR tiles of %d", tiling->columns,
+        std::printf("tiles: %dx%d of %dx%d over %dx%d, halo overhead %.2f%%, file tiles of %d", tiling->columns,
                     tiling->rows, tiling->tile.width, tiling->tile.height, tiling->frame.width, tiling->frame.height,
                     100.0 * tiling->haloOverhead(), side);
         if (options.tile == "auto")
@@ -296,7 +296,7 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
             out.prepared = std::move(*prepared);
             const imageio::PreparedWrite& w = out.prepared;
             std::string error;
-            out.writer = imagefile::TiledExrWriter::create(w.tmp, w.spec, side, error);
+            out.writer = imagefile::TiledImageWriter::create(w.tmp, w.spec, side, error);
             if (!out.writer) return fail("", Error(ErrorKind::Write, w.path + ": " + error));
         }
         std::size_t tilesDone = 0;

@@ -1215,7 +1215,7 @@ public:
     }
 };
 
-class TiledWriter final : public TiledExrWriter {
+class TiledWriter final : public TiledImageWriter {
 public:
     TiledWriter(const std::string& path, const ImagePart& part, int tileSide)
         : stream_(path), part_(part), side_(tileSide) {}
@@ -1327,8 +1327,8 @@ private:
 
 }  // namespace
 
-std::unique_ptr<TiledExrWriter> TiledExrWriter::create(const std::string& path, const ImagePart& part, int tileSide,
-                                                       std::string& error) {
+std::unique_ptr<TiledImageWriter> createTiledExr(const std::string& path, const ImagePart& part, int tileSide,
+                                                 std::string& error) {
     if (tileSide < 1 || part.width < 1 || part.height < 1) {
         error = "no tiles to write";
         return nullptr;

@@ -144,4 +144,21 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error) {
     return oiioCodec(error);
 }
 
+bool tiledWriterSupports(const std::string& path, const ImagePart& part) {
+    const std::string ext = lowerExtension(path);
+    if (ext == ".exr") return true;
+    if (ext == ".tif" || ext == ".tiff") return tiffNativeWrites({part});
+    return false;
+}
+
+std::unique_ptr<TiledImageWriter> TiledImageWriter::create(const std::string& path, const ImagePart& part, int tileSide,
+                                                           std::string& error) {
+    const std::string ext = lowerExtension(path);
+    if (ext == ".exr") return createTiledExr(path, part, tileSide, error);
+    if ((ext == ".tif" || ext == ".tiff") && tiffNativeWrites({part}))
+        return createTiledTiff(path, part, tileSide, error);
+    error = "no tiled writer for '" + ext + "' files of this layout (tiled EXR and TIFF are written)";
+    return nullptr;
+}
+
 }  // namespace gouache::imagefile

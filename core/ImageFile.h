@@ -288,18 +288,22 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error);
 
 ImageCodec& exrCodec();
 
-// A one-part tiled EXR written region by region as the regions finish (tiled evaluation: the
-// image is never whole in memory). Tiles of `tileSide`² in random-Y line order, so each region's
-// tiles go to disk as they come and OpenEXR buffers none. `part` is as for write(): its
-// channels, types (float pixels are converted to half channels by OpenEXR), compression,
-// windows and attributes; part.rows and part.halfPixels are not used. The file is written where
-// asked (atomicity is the caller's) through a stream that checks every write and the close.
-class TiledExrWriter {
+// A one-part tiled image file written region by region as the regions finish (tiled evaluation:
+// the image is never whole in memory): a tiled EXR (core/ExrFile.cpp: tiles of `tileSide`² in
+// random-Y line order, so each region's tiles go to disk as they come and OpenEXR buffers none;
+// float pixels are converted to the part's half channels by OpenEXR) or a tiled TIFF
+// (core/TiffFile.cpp: tiles of `tileSide`², a multiple of 16 as TIFF requires, each encoded as it
+// arrives; 8, 16-bit or float samples, the layouts tiledWriterSupports names). `part` is as for
+// ImageCodec::write(): channels, types, compression, windows, attributes; part.rows and
+// part.halfPixels are not used. The file is written where asked (atomicity is the caller's) and
+// every write and the close are checked.
+class TiledImageWriter {
 public:
-    virtual ~TiledExrWriter() = default;
-    // Null with `error` set when the file cannot be created or the header is refused.
-    static std::unique_ptr<TiledExrWriter> create(const std::string& path, const ImagePart& part, int tileSide,
-                                                  std::string& error);
+    virtual ~TiledImageWriter() = default;
+    // By `path`'s extension (.exr, .tif, .tiff). Null with `error` set when the format has no
+    // tiled writer here, the file cannot be created or the header is refused.
+    static std::unique_ptr<TiledImageWriter> create(const std::string& path, const ImagePart& part, int tileSide,
+                                                    std::string& error);
     // Pixels [x, x + w) × [y, y + h) of the data window (0, 0 at its corner) as floats, the part's
     // channels interleaved, rows `rowFloats` apart. x and y are multiples of the tile side; w and
     // h are too, or reach the image's right and bottom edges. Each tile is written once.
@@ -308,6 +312,13 @@ public:
     // Every tile written: the file is complete and closed. False with `error` otherwise.
     virtual bool finish(std::string& error) = 0;
 };
+// Whether TiledImageWriter::create takes this part for `path` (a one-part EXR; a TIFF of 1, 3 or
+// 4 channels, alpha last, 8, 16-bit or float, none/zip/lzw/packbits).
+bool tiledWriterSupports(const std::string& path, const ImagePart& part);
+std::unique_ptr<TiledImageWriter> createTiledExr(const std::string& path, const ImagePart& part, int tileSide,
+                                                 std::string& error);
+std::unique_ptr<TiledImageWriter> createTiledTiff(const std::string& path, const ImagePart& part, int tileSide,
+                                                  std::string& error);
 // PNG through libpng (core/PngFile.cpp): every PNG, read and written.
 ImageCodec& pngCodec();
 // An 8-bit RGBA PNG in memory (sRGB chunk, zlib level 6), for pages that embed images
@@ -319,8 +330,10 @@ ImageCodec& jpegCodec();
 // TIFF through libtiff for the layouts pipelines use (core/TiffFile.cpp), the module for the rest.
 ImageCodec& tiffCodec();
 // The native TIFF reader alone: null with an empty `error` when it declines the file's layout
-// (tiles, planes, palettes, several directories, ...; tiffCodec() then asks the module).
+// (separate planes, palettes, several directories, ...; tiffCodec() then asks the module).
 std::unique_ptr<ImageReader> openTiffNative(const std::string& path, std::string& error);
+// Whether the native TIFF writer stores these parts (else the OpenImageIO module does).
+bool tiffNativeWrites(const std::vector<ImagePart>& parts);
 // The native JPEG reader alone: null with an empty `error` when it declines the file (CMYK,
 // YCCK: jpegCodec() then asks the module).
 std::unique_ptr<ImageReader> openJpegNative(const std::string& path, std::string& error);

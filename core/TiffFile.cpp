@@ -72,6 +72,8 @@ std::string stringField(TIFF* tif, ttag_t tag) {
 
 struct Layout {
     int width = 0, height = 0, spp = 0, bits = 0, rowsPerStrip = 0;
+    bool tiled = false;  // tiles of tileWidth × tileHeight instead of strips
+    int tileWidth = 0, tileHeight = 0;
     bool isFloat = false;
 };
 
@@ -86,7 +88,7 @@ public:
 
     Mapped mapRgbaFloat(int part) override {
         const Layout& L = layout_;
-        if (part != 0 || !L.isFloat || L.spp != 4 || TIFFIsByteSwapped(tif_) ||
+        if (part != 0 || L.tiled || !L.isFloat || L.spp != 4 || TIFFIsByteSwapped(tif_) ||
             field<std::uint16_t>(tif_, TIFFTAG_COMPRESSION, COMPRESSION_NONE) != COMPRESSION_NONE ||
             field<std::uint16_t>(tif_, TIFFTAG_PREDICTOR, PREDICTOR_NONE) != PREDICTOR_NONE)
             return {};
@@ -139,7 +141,8 @@ public:
     bool readsBytes() const override { return true; }
 
 private:
-    // Rows [top, bottom) of channels [begin, end) into `out` (its first row is `top`).
+    // Rows [top, bottom) of channels [begin, end) into `out` (its first row is `top`). A strip is
+    // a unit as wide as the image; a tile, one tileWidth × tileHeight unit of a row of them.
     bool readRange(int part, int begin, int end, PixelType as, void* out, int top, int bottom) {
         const Layout& L = layout_;
         const bool bytes = as == PixelType::UInt8 && L.bits == 8 && !L.isFloat;
@@ -150,65 +153,70 @@ private:
         }
         const std::size_t span = std::size_t(end - begin);
         const std::size_t bytesPerSample = std::size_t(L.bits / 8);
-        const std::size_t rowBytes = std::size_t(L.width) * std::size_t(L.spp) * bytesPerSample;
+        const std::size_t pixelBytes = std::size_t(L.spp) * bytesPerSample;
+        const std::size_t rowBytes = std::size_t(L.width) * pixelBytes;
         const bool direct = ((as == PixelType::Float && L.isFloat) || bytes) && begin == 0 && end == L.spp;
-        std::vector<unsigned char> strip;
-        const tstrip_t strips = TIFFNumberOfStrips(tif_);
-        // A strip the range cuts goes through the buffer; whole strips decode in place.
-        const bool partialRange = top > 0 || bottom < L.height;
-        if (!direct || partialRange) strip.resize(rowBytes * std::size_t(L.rowsPerStrip));
-        for (tstrip_t s = tstrip_t(top / L.rowsPerStrip); s < strips; ++s) {
-            const int y0 = int(s) * L.rowsPerStrip;
-            if (y0 >= bottom) break;
-            const int rows = std::min(L.rowsPerStrip, L.height - y0);
-            const tmsize_t want = tmsize_t(rowBytes) * rows;
-            const bool inPlace = direct && y0 >= top && y0 + rows <= bottom;
-            unsigned char* dst =
-                inPlace ? static_cast<unsigned char*>(out) + rowBytes * std::size_t(y0 - top) : strip.data();
-            if (TIFFReadEncodedStrip(tif_, s, dst, want) < want) {
-                error_ =
-                    path_ + ": " +
-                    (messages_->error.empty() ? "truncated or corrupt strip " + std::to_string(s) : messages_->error);
-                return false;
-            }
-            if (inPlace) continue;
-            const int from = std::max(y0, top), to = std::min(y0 + rows, bottom);  // rows of this strip kept
-            if (direct) {
-                std::memcpy(static_cast<unsigned char*>(out) + rowBytes * std::size_t(from - top),
-                            strip.data() + rowBytes * std::size_t(from - y0), rowBytes * std::size_t(to - from));
-                continue;
-            }
-            const std::size_t n = std::size_t(to - from) * std::size_t(L.width);
-            const std::size_t skip =
-                std::size_t(from - y0) * std::size_t(L.width);  // pixels of the strip before `from`
-            const std::size_t first = std::size_t(from - top) * std::size_t(L.width) * span;
-            if (bytes) {
-                unsigned char* o = static_cast<unsigned char*>(out) + first;
-                for (std::size_t p = 0; p < n; ++p)
-                    for (int c = begin; c < end; ++c) *o++ = strip[(skip + p) * std::size_t(L.spp) + std::size_t(c)];
-                continue;
-            }
-            for (std::size_t p = 0; p < n; ++p)
-                for (int c = begin; c < end; ++c) {
-                    const std::size_t i = (skip + p) * std::size_t(L.spp) + std::size_t(c);
-                    double v;
-                    if (L.isFloat) {
-                        float f;
-                        std::memcpy(&f, strip.data() + i * 4, 4);
-                        v = f;
-                    } else if (L.bits == 8) {
-                        // Through float, as OpenImageIO converts (a double read included).
-                        v = double(normalisedInteger(strip[i]));
-                    } else {
-                        std::uint16_t u;
-                        std::memcpy(&u, strip.data() + i * 2, 2);
-                        v = double(normalisedInteger(u));
-                    }
-                    const std::size_t o = first + p * span + std::size_t(c - begin);
-                    if (as == PixelType::Double) static_cast<double*>(out)[o] = v;
-                    else static_cast<float*>(out)[o] = float(v);
+        const int unitW = L.tiled ? L.tileWidth : L.width, unitH = L.tiled ? L.tileHeight : L.rowsPerStrip;
+        const std::size_t unitRowBytes = std::size_t(unitW) * pixelBytes;
+        std::vector<unsigned char> unit;
+        for (int y0 = top / unitH * unitH; y0 < bottom; y0 += unitH)
+            for (int x0 = 0; x0 < L.width; x0 += unitW) {
+                const int rows = std::min(unitH, L.height - y0);  // a strip's; a tile is always whole
+                const int from = std::max(y0, top), to = std::min(y0 + rows, bottom);
+                const int cols = std::min(unitW, L.width - x0);
+                // A whole strip of the caller's own layout decodes in place.
+                const bool inPlace = !L.tiled && direct && from == y0 && to == y0 + rows;
+                const tmsize_t want = L.tiled ? tmsize_t(unitRowBytes) * unitH : tmsize_t(rowBytes) * rows;
+                if (!inPlace && unit.size() < std::size_t(want)) unit.resize(std::size_t(want));
+                unsigned char* dst =
+                    inPlace ? static_cast<unsigned char*>(out) + rowBytes * std::size_t(y0 - top) : unit.data();
+                const tmsize_t got =
+                    L.tiled ? TIFFReadEncodedTile(
+                                  tif_, TIFFComputeTile(tif_, std::uint32_t(x0), std::uint32_t(y0), 0, 0), dst, want)
+                            : TIFFReadEncodedStrip(tif_, TIFFComputeStrip(tif_, std::uint32_t(y0), 0), dst, want);
+                if (got < want) {
+                    error_ = path_ + ": " +
+                             (messages_->error.empty()
+                                  ? std::string("truncated or corrupt ") + (L.tiled ? "tile" : "strip") + " at row " +
+                                        std::to_string(y0) + (L.tiled ? ", column " + std::to_string(x0) : "")
+                                  : messages_->error);
+                    return false;
                 }
-        }
+                if (inPlace) continue;
+                for (int y = from; y < to; ++y) {
+                    const unsigned char* src = unit.data() + std::size_t(y - y0) * unitRowBytes;
+                    const std::size_t firstPixel = std::size_t(y - top) * std::size_t(L.width) + std::size_t(x0);
+                    if (direct) {
+                        std::memcpy(static_cast<unsigned char*>(out) + firstPixel * pixelBytes, src,
+                                    std::size_t(cols) * pixelBytes);
+                        continue;
+                    }
+                    for (int x = 0; x < cols; ++x)
+                        for (int c = begin; c < end; ++c) {
+                            const std::size_t i = std::size_t(x) * std::size_t(L.spp) + std::size_t(c);
+                            const std::size_t o = (firstPixel + std::size_t(x)) * span + std::size_t(c - begin);
+                            if (bytes) {
+                                static_cast<unsigned char*>(out)[o] = src[i];
+                                continue;
+                            }
+                            double v;
+                            if (L.isFloat) {
+                                float f;
+                                std::memcpy(&f, src + i * 4, 4);
+                                v = f;
+                            } else if (L.bits == 8) {
+                                // Through float, as OpenImageIO converts (a double read included).
+                                v = double(normalisedInteger(src[i]));
+                            } else {
+                                std::uint16_t u;
+                                std::memcpy(&u, src + i * 2, 2);
+                                v = double(normalisedInteger(u));
+                            }
+                            if (as == PixelType::Double) static_cast<double*>(out)[o] = v;
+                            else static_cast<float*>(out)[o] = float(v);
+                        }
+                }
+            }
         return true;
     }
 
@@ -260,9 +268,23 @@ std::unique_ptr<ImageReader> openTiffNative(const std::string& path, std::string
     const bool alphaMarked =
         extras == 0 ||
         (extraCount == 1 && extra && (extra[0] == EXTRASAMPLE_ASSOCALPHA || extra[0] == EXTRASAMPLE_UNASSALPHA));
-    if (TIFFIsTiled(tif) || planar != PLANARCONFIG_CONTIG || !(L.isFloat || integer) || !(rgb || grey) ||
-        !alphaMarked || offset || L.width <= 0 || L.height <= 0 || L.rowsPerStrip <= 0 ||
-        TIFFNumberOfDirectories(tif) != 1)
+    if (TIFFIsTiled(tif)) {
+        L.tiled = true;
+        L.tileWidth = int(std::min<std::uint32_t>(field<std::uint32_t>(tif, TIFFTAG_TILEWIDTH, 0), 1u << 16));
+        L.tileHeight = int(std::min<std::uint32_t>(field<std::uint32_t>(tif, TIFFTAG_TILELENGTH, 0), 1u << 16));
+        // libtiff's own tile size must be what the reads compute (a hostile header that disagrees
+        // would overrun the buffer).
+        const std::uint64_t unitBytes =
+            std::uint64_t(L.tileWidth) * std::uint64_t(L.tileHeight) * std::uint64_t(std::max(L.spp, 0)) * (L.bits / 8);
+        // A tile far beyond the image (a hostile 65536² tile on a 16² image would allocate 64 GiB
+        // per read) is declined: at most 1024 or the image's side, rounded up to 16.
+        auto bound = [](int side) { return std::max(1024, (side + 15) / 16 * 16); };
+        if (L.tileWidth <= 0 || L.tileHeight <= 0 || L.tileWidth > bound(L.width) || L.tileHeight > bound(L.height) ||
+            std::uint64_t(TIFFTileSize64(tif)) != unitBytes)
+            return decline();
+    }
+    if (planar != PLANARCONFIG_CONTIG || !(L.isFloat || integer) || !(rgb || grey) || !alphaMarked || offset ||
+        L.width <= 0 || L.height <= 0 || L.rowsPerStrip <= 0 || TIFFNumberOfDirectories(tif) != 1)
         return decline();
 
     ImagePart p;
@@ -296,17 +318,18 @@ bool tiffNativeWrites(const std::vector<ImagePart>& parts) {
     return known && types && layout && p.width > 0 && p.height > 0;
 }
 
-bool writeTiffNative(const std::string& path, const ImagePart& p, const void* data, std::string& error) {
-    const float* pixels = static_cast<const float*>(data);  // unless bytePixels
-    Messages messages;
-    TIFF* tif =
-        openTiff(path, p.width * std::uint64_t(p.height) * p.channels.size() * 4 > (3ull << 30) ? "w8" : "w", messages);
-    if (!tif) {
-        error = path + ": " + (messages.error.empty() ? "cannot create the file" : messages.error);
-        return false;
-    }
-    const int spp = int(p.channels.size());
-    const int bits = p.type == PixelType::UInt8 ? 8 : p.type == PixelType::UInt16 ? 16 : 32;
+namespace {
+
+// The header every native TIFF write sets (strips or tiles are the caller's): size, samples,
+// compression and its predictor, alpha, attributes. Returns the bits per sample.
+struct TiffHeader {
+    int spp = 0, bits = 0, compression = COMPRESSION_NONE;
+};
+TiffHeader setTiffHeader(TIFF* tif, const ImagePart& p) {
+    TiffHeader t;
+    t.spp = int(p.channels.size());
+    t.bits = p.type == PixelType::UInt8 ? 8 : p.type == PixelType::UInt16 ? 16 : 32;
+    const int spp = t.spp, bits = t.bits;
     const std::string name = p.compression.substr(0, p.compression.find(':'));
     const std::string level =
         p.compression.find(':') == std::string::npos ? "" : p.compression.substr(p.compression.find(':') + 1);
@@ -314,7 +337,7 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const void* da
                             : name == "lzw"      ? COMPRESSION_LZW
                             : name == "packbits" ? COMPRESSION_PACKBITS
                                                  : COMPRESSION_ADOBE_DEFLATE;  // OpenImageIO's default: zip
-    constexpr int kRowsPerStrip = 32;
+    t.compression = compression;
     TIFFSetField(tif, TIFFTAG_IMAGEWIDTH, std::uint32_t(p.width));
     TIFFSetField(tif, TIFFTAG_IMAGELENGTH, std::uint32_t(p.height));
     TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, std::uint16_t(bits));
@@ -327,7 +350,6 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const void* da
     }
     TIFFSetField(tif, TIFFTAG_ORIENTATION, std::uint16_t(ORIENTATION_TOPLEFT));
     TIFFSetField(tif, TIFFTAG_SAMPLESPERPIXEL, std::uint16_t(spp));
-    TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, std::uint32_t(kRowsPerStrip));
     TIFFSetField(tif, TIFFTAG_PLANARCONFIG, std::uint16_t(PLANARCONFIG_CONTIG));
     if (compression == COMPRESSION_ADOBE_DEFLATE || compression == COMPRESSION_LZW)
         TIFFSetField(tif, TIFFTAG_PREDICTOR,
@@ -344,6 +366,39 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const void* da
         else if (key == "ImageDescription") TIFFSetField(tif, TIFFTAG_IMAGEDESCRIPTION, value.c_str());
         else if (key == "Artist") TIFFSetField(tif, TIFFTAG_ARTIST, value.c_str());
     }
+    return t;
+}
+
+// Floats as the file's samples (libtiff's predictors difference the buffer in place: always a copy).
+void storeSamples(const float* src, std::size_t n, int bits, unsigned char* out) {
+    if (bits == 32) std::memcpy(out, src, n * 4);
+    else if (bits == 16)
+        for (std::size_t i = 0; i < n; ++i) {
+            const std::uint16_t u = storedInteger<std::uint16_t>(src[i]);
+            std::memcpy(out + i * 2, &u, 2);
+        }
+    else
+        for (std::size_t i = 0; i < n; ++i) out[i] = storedInteger<std::uint8_t>(src[i]);
+}
+
+const char* bigTiffMode(const ImagePart& p) {
+    return p.width * std::uint64_t(p.height) * p.channels.size() * 4 > (3ull << 30) ? "w8" : "w";
+}
+
+}  // namespace
+
+bool writeTiffNative(const std::string& path, const ImagePart& p, const void* data, std::string& error) {
+    const float* pixels = static_cast<const float*>(data);  // unless bytePixels
+    Messages messages;
+    TIFF* tif = openTiff(path, bigTiffMode(p), messages);
+    if (!tif) {
+        error = path + ": " + (messages.error.empty() ? "cannot create the file" : messages.error);
+        return false;
+    }
+    const TiffHeader header = setTiffHeader(tif, p);
+    const int spp = header.spp, bits = header.bits, compression = header.compression;
+    constexpr int kRowsPerStrip = 32;
+    TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, std::uint32_t(kRowsPerStrip));
 
     const std::size_t rowSamples = std::size_t(p.width) * std::size_t(spp);
     const std::size_t rowBytes = rowSamples * std::size_t(bits / 8);
@@ -379,15 +434,7 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const void* da
             if (p.rows) p.rows->release(y0 + rows);
             continue;
         }
-        // libtiff's predictors difference the buffer in place: always hand it a copy.
-        if (bits == 32) std::memcpy(strip.data(), src, n * 4);
-        else if (bits == 16)
-            for (std::size_t i = 0; i < n; ++i) {
-                const std::uint16_t u = storedInteger<std::uint16_t>(src[i]);
-                std::memcpy(strip.data() + i * 2, &u, 2);
-            }
-        else
-            for (std::size_t i = 0; i < n; ++i) strip[i] = storedInteger<std::uint8_t>(src[i]);
+        storeSamples(src, n, bits, strip.data());
         if (p.rows) p.rows->release(y0 + rows);  // the strip holds a copy
         errno = 0;
         ok = TIFFWriteEncodedStrip(tif, tstrip_t(s), strip.data(), tmsize_t(rowBytes) * rows) >= 0;
@@ -407,6 +454,126 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const void* da
         return false;
     }
     return true;
+}
+
+namespace {
+
+// A tiled TIFF written tile by tile in any order (libtiff appends each encoded tile and records
+// its offset; the directory goes out at the end).
+class TiledTiffWriter final : public TiledImageWriter {
+public:
+    TiledTiffWriter(std::string path, const ImagePart& part, int side)
+        : path_(std::move(path)), part_(part), side_(side) {}
+    ~TiledTiffWriter() override {
+        if (tif_) TIFFClose(tif_);
+    }
+
+    bool open(std::string& error) {
+        tif_ = openTiff(path_, bigTiffMode(part_), messages_);
+        if (!tif_) {
+            error = path_ + ": " + (messages_.error.empty() ? "cannot create the file" : messages_.error);
+            return false;
+        }
+        header_ = setTiffHeader(tif_, part_);
+        TIFFSetField(tif_, TIFFTAG_TILEWIDTH, std::uint32_t(side_));
+        TIFFSetField(tif_, TIFFTAG_TILELENGTH, std::uint32_t(side_));
+        if (!messages_.error.empty()) {
+            error = path_ + ": " + messages_.error;
+            return false;
+        }
+        total_ = std::int64_t(TIFFNumberOfTiles(tif_));
+        written_.assign(std::size_t(total_), false);
+        tile_.resize(std::size_t(side_) * std::size_t(side_) * std::size_t(header_.spp));
+        encoded_.resize(tile_.size() * std::size_t(header_.bits / 8));
+        return true;
+    }
+
+    bool writeRegion(int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
+                     std::string& error) override {
+        const int spp = header_.spp;
+        if (x < 0 || y < 0 || w < 1 || h < 1 || x % side_ || y % side_ || x + w > part_.width || y + h > part_.height ||
+            (w % side_ && x + w != part_.width) || (h % side_ && y + h != part_.height)) {
+            error = path_ + ": region " + std::to_string(x) + "," + std::to_string(y) + " " + std::to_string(w) + "x" +
+                    std::to_string(h) + " is not whole tiles of " + std::to_string(side_);
+            return false;
+        }
+        for (int ty = y; ty < y + h; ty += side_)
+            for (int tx = x; tx < x + w; tx += side_) {
+                const ttile_t index = TIFFComputeTile(tif_, std::uint32_t(tx), std::uint32_t(ty), 0, 0);
+                if (index >= ttile_t(total_) || written_[index]) {
+                    error = path_ + ": tile at " + std::to_string(tx) + "," + std::to_string(ty) + " written twice";
+                    return false;
+                }
+                // The tile's pixels; beyond the image's right and bottom edges, zeros.
+                std::fill(tile_.begin(), tile_.end(), 0.0f);
+                const int cols = std::min(side_, part_.width - tx), rows = std::min(side_, part_.height - ty);
+                for (int r = 0; r < rows; ++r)
+                    std::copy_n(pixels + std::size_t(ty - y + r) * rowFloats + std::size_t(tx - x) * std::size_t(spp),
+                                std::size_t(cols) * std::size_t(spp),
+                                tile_.begin() + std::ptrdiff_t(std::size_t(r) * std::size_t(side_) * std::size_t(spp)));
+                storeSamples(tile_.data(), tile_.size(), header_.bits, encoded_.data());
+                errno = 0;
+                if (TIFFWriteEncodedTile(tif_, index, encoded_.data(), tmsize_t(encoded_.size())) < 0) {
+                    error = failure("write failed", errno);
+                    return false;
+                }
+                written_[index] = true;
+                ++count_;
+            }
+        return true;
+    }
+
+    bool finish(std::string& error) override {
+        if (count_ != total_) {
+            error = path_ + ": " + std::to_string(total_ - count_) + " of " + std::to_string(total_) +
+                    " tiles were not written";
+            return false;
+        }
+        // TIFFClose writes the directory; a failure there (a full disk) shows only through TIFFFlush.
+        errno = 0;
+        const bool flushed = TIFFFlush(tif_) == 1;
+        const int flushErrno = errno;
+        TIFFClose(tif_);
+        tif_ = nullptr;
+        if (!flushed || !messages_.error.empty()) {
+            error = failure("write failed", flushed ? 0 : flushErrno);
+            return false;
+        }
+        return true;
+    }
+
+private:
+    std::string failure(const char* what, int err) const {
+        return path_ + ": " + (messages_.error.empty() ? std::string(what) : messages_.error) +
+               (err ? std::string(": ") + std::strerror(err) : std::string());
+    }
+    std::string path_;
+    ImagePart part_;
+    int side_;
+    Messages messages_;
+    TIFF* tif_ = nullptr;
+    TiffHeader header_;
+    std::int64_t total_ = 0, count_ = 0;
+    std::vector<bool> written_;
+    std::vector<float> tile_;
+    std::vector<unsigned char> encoded_;
+};
+
+}  // namespace
+
+std::unique_ptr<TiledImageWriter> createTiledTiff(const std::string& path, const ImagePart& part, int tileSide,
+                                                  std::string& error) {
+    if (tileSide < 16 || tileSide % 16 || part.width < 1 || part.height < 1) {
+        error = path + ": TIFF tiles are multiples of 16 (asked: " + std::to_string(tileSide) + ")";
+        return nullptr;
+    }
+    if (!tiffNativeWrites({part})) {
+        error = path + ": no tiled TIFF writer for this layout";
+        return nullptr;
+    }
+    auto w = std::make_unique<TiledTiffWriter>(path, part, tileSide);
+    if (!w->open(error)) return nullptr;
+    return w;
 }
 
 }  // namespace gouache::imagefile

@@ -4,10 +4,11 @@
 // (core/JpegFile.cpp). Headers are read; every
 // part whose size `read` would accept (at most 65536 on a side, and here at most 4 Mi values so
 // the run stays fast) is read in float, in double and, where the reader offers it, as half bits
-// or 8-bit bytes; a TIFF is also mapped. What the native readers decline (CMYK JPEGs, tiled
-// TIFFs) is left to the OpenImageIO module, which is not fuzzed here (it is Debian's code). A crash, hang, sanitizer
-// report or escaping exception is a finding; a refusal with an error is the expected outcome
-// for most inputs.
+// or 8-bit bytes, and in bands of rows where the reader reads rows (EXR, TIFF strips and tiles:
+// what a tile of render --tile reads); a TIFF is also mapped. What the native readers decline
+// (CMYK JPEGs, TIFFs of separate planes) is left to the OpenImageIO module, which is not fuzzed here (it is Debian's
+// code). A crash, hang, sanitizer report or escaping exception is a finding; a refusal with an error is the expected
+// outcome for most inputs.
 #include <unistd.h>
 
 #include <cstddef>
@@ -52,6 +53,10 @@ void readEveryPart(gouache::imagefile::ImageReader& in) {
         if (values > (std::size_t(4) << 20)) continue;
         std::vector<float> f(values);
         (void)in.read(int(i), 0, n, PixelType::Float, f.data());
+        // Rows: a band from a third of the way down, and one from a later channel on.
+        const int y0 = p.height / 3, y1 = std::min(p.height, y0 + 7);
+        (void)in.readRows(int(i), 0, n, y0, y1, f.data());
+        if (n > 1) (void)in.readRows(int(i), 1, n, y0, y1, f.data());
         std::vector<double> d(values);
         (void)in.read(int(i), 0, n, PixelType::Double, d.data());
         if (n > 1) {  // a channel range that does not start at 0

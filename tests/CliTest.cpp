@@ -567,11 +567,12 @@ bool loadsOpenImageIO(const std::string& args, int& code) {
 }  // namespace
 
 // A 32×32 tiled RGBA float TIFF (16×16 tiles): a layout libtiff's direct path leaves to the module.
-void writeTiledTiff(const std::string& file) {
+// A TIFF of separate planes: a layout the native reader declines (the module reads it).
+void writePlanarTiff(const std::string& file) {
     auto out = OIIO::ImageOutput::create(file);
     ASSERT_TRUE(out) << OIIO::geterror();
     OIIO::ImageSpec spec(32, 32, 4, OIIO::TypeDesc::FLOAT);
-    spec.tile_width = spec.tile_height = 16;
+    spec.attribute("planarconfig", "separate");
     ASSERT_TRUE(out->open(file, spec)) << out->geterror();
     std::vector<float> px(32 * 32 * 4, 0.5f);
     ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, px.data())) << out->geterror();
@@ -633,8 +634,9 @@ GPU_TEST(Cli, OpenImageIOIsLoadedOnlyForTheFormatsThatNeedIt) {
     EXPECT_FALSE(loadsOpenImageIO("render -q " + jpg, code));
     EXPECT_EQ(code, 0);
     EXPECT_TRUE(fs::exists(dir + "/out.jpg"));
-    // And the check can fail: a tiled TIFF (a layout libtiff's direct path declines) needs OpenImageIO.
-    writeTiledTiff(dir + "/tiled.tif");
+    // And the check can fail: a TIFF of separate planes (a layout libtiff's direct path declines)
+    // needs OpenImageIO.
+    writePlanarTiff(dir + "/tiled.tif");
     std::string tiled = writeFile(dir, "tiled.json", std::string("{") + kHeader + R"(
       "nodes": {
         "r": {"type": "read", "params": {"path": "tiled.tif"}},
@@ -657,7 +659,7 @@ GPU_TEST(Cli, MissingOpenImageIOModuleFailsOnlyTheFormatsThatNeedIt) {
         "p": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.png"}},
         "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "out.jpg"}}
       }})");
-    writeTiledTiff(dir + "/tiled.tif");
+    writePlanarTiff(dir + "/tiled.tif");
     std::string tiled = writeFile(dir, "tiled.json", std::string("{") + kHeader + R"(
       "nodes": {
         "r": {"type": "read", "params": {"path": "tiled.tif"}},

@@ -182,15 +182,18 @@ TEST(HostileInput, ImageHeadersClaimingHugeSizesAreRefused) {
 // the size limit's signal killed the process with the temporary left behind.
 GPU_TEST(HostileInput, WritesThatRunOutOfRoomFailCleanly) {
     const std::string dir = gouache::test::makeTempDir("hostile-full");
-    for (const char* ext : {"png", "jpg", "exr", "tif"}) {
-        SCOPED_TRACE(ext);
-        const std::string graph = writeFile(dir + "/g.json", std::string(R"({"format": "gouache-graph", "version": 1,
+    // Tiled EXR and TIFF (render --tile: tiles encoded as they come) too.
+    for (const std::string run : {"png", "jpg", "exr", "tif", "exr --tile 128x128", "tif --tile 128x128"}) {
+        SCOPED_TRACE(run);
+        const std::string ext = run.substr(0, 3), tile = run.substr(3);
+        const std::string graph =
+            writeFile(dir + "/g.json", std::string(R"({"format": "gouache-graph", "version": 1,
             "settings": {"width": 512, "height": 512}, "nodes": {
             "n": {"type": "noise", "params": {"octaves": 4}},
             "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.)") +
-                                                                 ext + R"("}}}})");
+                                           ext + "\"" + (tile.empty() ? "" : R"(, "datatype": "float")") + R"(}}}})");
         CliRun r = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && " + gouache::test::timeoutFor(20) +
-                                           std::string(GOUACHE_CLI) + " render g.json");
+                                           std::string(GOUACHE_CLI) + " render g.json" + tile);
         EXPECT_EQ(r.code, 6) << r.out;
         EXPECT_NE(r.out.find("File too large"), std::string::npos) << r.out;
         EXPECT_FALSE(std::ifstream(dir + "/out." + ext).good()) << "nothing under the final name";

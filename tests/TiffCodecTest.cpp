@@ -163,16 +163,110 @@ TEST(TiffCodec, WritesTheValuesOpenImageIOWrites) {
             }
 }
 
-// Tiles, separate planes and several directories are the module's.
+// The tiled TIFF writer (render --tile) stores what OpenImageIO's strip writer stores for the same
+// floats, tiles arriving in any order (partial tiles at the edges), and refuses a region off the
+// tile grid, a tile written twice, and a file whose tiles are not all written.
+TEST(TiffCodec, TiledWriterStoresWhatOpenImageIOWrites) {
+    const std::string dir = test::makeTempDir("tiff-tiled-write");
+    const int w = 72, h = 40;
+    for (PixelType t : {PixelType::UInt8, PixelType::UInt16, PixelType::Float})
+        for (int nch : {1, 3, 4})
+            for (const char* comp : {"none", "zip", "lzw"})
+                for (int side : {16, 32}) {
+                    SCOPED_TRACE(std::to_string(int(t)) + " " + std::to_string(nch) + " " + comp + " " +
+                                 std::to_string(side));
+                    auto px = randomValues(std::size_t(w) * h * nch, unsigned(nch * 5 + int(t) + side), -0.3f, 1.4f);
+                    imagefile::ImagePart part;
+                    part.width = w;
+                    part.height = h;
+                    part.type = t;
+                    part.channels = nch == 4   ? std::vector<std::string>{"R", "G", "B", "A"}
+                                    : nch == 3 ? std::vector<std::string>{"R", "G", "B"}
+                                               : std::vector<std::string>{"Y"};
+                    part.channelTypes.assign(std::size_t(nch), t);
+                    part.alpha = nch == 4 ? 3 : -1;
+                    part.compression = comp;
+                    const std::string ours = dir + "/tiled.tif", theirs = dir + "/strips.tif";
+                    std::string err;
+                    ASSERT_TRUE(imagefile::tiledWriterSupports(ours, part));
+                    auto writer = imagefile::TiledImageWriter::create(ours, part, side, err);
+                    ASSERT_TRUE(writer) << err;
+                    // Tiles from the bottom right up, one at a time, then the first row in one region.
+                    const int cols = (w + side - 1) / side, rows = (h + side - 1) / side;
+                    const std::size_t rowFloats = std::size_t(w) * nch;
+                    for (int r = rows - 1; r >= 1; --r)
+                        for (int c = cols - 1; c >= 0; --c) {
+                            const int x = c * side, y = r * side;
+                            ASSERT_TRUE(writer->writeRegion(
+                                x, y, std::min(side, w - x), std::min(side, h - y),
+                                px.data() + std::size_t(y) * rowFloats + std::size_t(x) * nch, rowFloats, err))
+                                << err;
+                        }
+                    EXPECT_FALSE(writer->finish(err)) << "the first row is missing";
+                    writer.reset();
+                    writer = imagefile::TiledImageWriter::create(ours, part, side, err);
+                    ASSERT_TRUE(writer) << err;
+                    EXPECT_FALSE(writer->writeRegion(8, 0, side, side, px.data(), rowFloats, err)) << "off the grid";
+                    for (int r = 0; r < rows; ++r)
+                        ASSERT_TRUE(writer->writeRegion(0, r * side, w, std::min(side, h - r * side),
+                                                        px.data() + std::size_t(r * side) * rowFloats, rowFloats, err))
+                            << err;
+                    EXPECT_FALSE(writer->writeRegion(0, 0, side, side, px.data(), rowFloats, err)) << "written twice";
+                    ASSERT_TRUE(writer->finish(err)) << err;
+                    auto* module = imagefile::oiioCodec(err);
+                    ASSERT_TRUE(module) << err;
+                    ASSERT_TRUE(module->write(theirs, {part}, {px.data()}, err)) << err;
+                    auto a = OIIO::ImageInput::open(ours);
+                    auto b = OIIO::ImageInput::open(theirs);
+                    ASSERT_TRUE(a && b) << OIIO::geterror();
+                    EXPECT_EQ(a->spec().tile_width, side);
+                    EXPECT_EQ(a->spec().format, b->spec().format);
+                    const std::size_t count = std::size_t(w) * h * nch;
+                    std::vector<double> da(count), db(count);
+                    ASSERT_TRUE(a->read_image(0, 0, 0, nch, OIIO::TypeDesc::DOUBLE, da.data())) << a->geterror();
+                    ASSERT_TRUE(b->read_image(0, 0, 0, nch, OIIO::TypeDesc::DOUBLE, db.data()));
+                    for (std::size_t i = 0; i < count; ++i) ASSERT_EQ(da[i], db[i]) << "value " << i;
+                    // And the native reader reads it back, rows included (expectSameAsModule).
+                    expectSameAsModule(ours, true);
+                }
+}
+
+// Tiled TIFFs (what render --tile writes) are read natively, tile by tile, the same as the
+// module reads them: partial tiles at the right and bottom edges, every sample type and
+// compression, rows read through only the tiles that hold them.
+TEST(TiffCodec, TiledFilesReadAsOpenImageIOReadsThem) {
+    const std::string dir = test::makeTempDir("tiff-tiled");
+    int k = 0;
+    for (auto type : {OIIO::TypeDesc::UINT8, OIIO::TypeDesc::UINT16, OIIO::TypeDesc::FLOAT})
+        for (int nch : {1, 3, 4})
+            for (const char* comp : {"none", "zip"}) {
+                const std::string file = dir + "/t" + std::to_string(k++) + ".tif";
+                auto out = OIIO::ImageOutput::create(file);
+                ASSERT_TRUE(out);
+                OIIO::ImageSpec spec(40, 24, nch, type);  // 3 × 2 tiles of 16, the last ones partial
+                spec.tile_width = 16;
+                spec.tile_height = 16;
+                if (nch == 4) spec.alpha_channel = 3;
+                spec.attribute("compression", comp);
+                ASSERT_TRUE(out->open(file, spec)) << out->geterror();
+                auto px = randomValues(std::size_t(40) * 24 * nch, unsigned(k), -0.2f, 1.3f);
+                ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, px.data()));
+                ASSERT_TRUE(out->close());
+                std::string err;
+                EXPECT_TRUE(imagefile::openTiffNative(file, err)) << file << ": " << err;
+                expectSameAsModule(file, true);
+            }
+}
+
+// Separate planes and several directories are the module's.
 TEST(TiffCodec, LayoutsItDeclinesAreReadByTheModule) {
     const std::string dir = test::makeTempDir("tiff-decline");
-    const std::string file = dir + "/tiled.tif";
+    const std::string file = dir + "/planes.tif";
     {
         auto out = OIIO::ImageOutput::create(file);
         ASSERT_TRUE(out);
         OIIO::ImageSpec spec(40, 24, 4, OIIO::TypeDesc::FLOAT);
-        spec.tile_width = 16;
-        spec.tile_height = 16;
+        spec.attribute("planarconfig", "separate");
         spec.alpha_channel = 3;
         ASSERT_TRUE(out->open(file, spec)) << out->geterror();
         auto px = randomValues(40 * 24 * 4, 3, 0, 1);

@@ -128,6 +128,13 @@ GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
             runCli("render -q " + readBlur("tb-tiled.json", dir + "/tb-tiled.exr", "whole.tif") + " --tile 96x80");
         ASSERT_EQ(t.code, 0) << t.out;
         EXPECT_EQ(compare(readExr(dir + "/tb-whole.exr"), readExr(dir + "/tb-tiled.exr")).first, 0) << "TIFF, blur";
+        // A float TIFF written through tiles: a tiled TIFF of the untiled one's values.
+        CliRun tt =
+            runCli("render " + writeGraph(dir, "tt.json", "exact", 400, 272, dir + "/tiled.tif") + " --tile 96x80");
+        ASSERT_EQ(tt.code, 0) << tt.out;
+        const Exr tiffWhole = readExr(dir + "/whole.tif"), tiffTiled = readExr(dir + "/tiled.tif");
+        EXPECT_EQ(tiffTiled.tileWidth, 16);
+        EXPECT_EQ(compare(tiffWhole, tiffTiled).first, 0) << "tiled TIFF output";
     }
     // liquefy with an offset field: the field is read only over each tile's region (region-sized),
     // the plate wherever the offsets point (whole); the warp shader samples both.
