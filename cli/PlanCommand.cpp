@@ -127,7 +127,7 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
             gpu::DeviceLimits anyDevice;
             anyDevice.maxTextureSide = kLargestTextureSideOfAnyDevice;
             const MemoryBudget budget = textureBudget(go, nullptr, softwareRasteriserLikely(gpu::EglOptions{}));
-            auto t = tilingFromOption(*g, planOptions, "auto", budget, &anyDevice);
+            auto t = planTiledRender(*g, "auto", budget, &anyDevice);  // as render will plan them
             if (!t.ok()) return report(go.graphPath + ": ", t.error());
             tiling = std::move(*t);
             tiledBy = "render runs them: untiled, " + withoutAdvice(fits.error());
