@@ -55,16 +55,21 @@ std::size_t memoryLimitOf(const GraphOptions& o);
 // The texture memory render sizes its tiles to (and tiles a frame beyond it without --tile):
 // --memory-limit when given; else what the device reports (NVIDIA's video memory); on a software
 // rasteriser, whose textures are host memory, kHostShareForTextures of the host's available
-// memory (its cgroup's limit included: Slurm's --mem), the rest left for readbacks, file staging
-// and the driver. `device`: the started device's limits, or null before one starts
-// (softwareLikely then says whether it will be a software rasteriser). bytes 0: not known.
+// memory (its cgroup's limit included: Slurm's --mem) less `hostExtras`, what the process needs
+// besides textures (its baseline, readbacks, file staging). `device`: the started device's
+// limits, or null before one starts (softwareLikely then says whether it will be a software
+// rasteriser). bytes 0: not known; a host with nothing left gives 1.
 struct MemoryBudget {
     std::size_t bytes = 0;
-    std::string source;  // "--memory-limit 2GiB", "half of the host's available memory (22.9 GiB)"
+    std::string source;  // "--memory-limit 2GiB", "90% of the 22.9 GiB of the host's available memory, less …"
     bool given = false;  // from --memory-limit
 };
-inline constexpr double kHostShareForTextures = 0.5;
-MemoryBudget textureBudget(const GraphOptions& o, const gpu::DeviceLimits* device, bool softwareLikely);
+inline constexpr double kHostShareForTextures = 0.9;
+MemoryBudget textureBudget(const GraphOptions& o, const gpu::DeviceLimits* device, bool softwareLikely,
+                           std::size_t hostExtras);
+
+// Any current GPU's limits, for commands that start none: the largest texture side (32768).
+gpu::DeviceLimits anyDeviceLimits();
 
 // Whether passes will run on the CPU (Mesa's llvmpipe): no render node or NVIDIA device to be
 // found, or the surfaceless platform asked for.

@@ -54,7 +54,8 @@ std::size_t memoryLimitOf(const GraphOptions& o) {
     return o.memoryLimit.empty() ? 0 : cli::parseByteSize(o.memoryLimit).value_or(0);
 }
 
-MemoryBudget textureBudget(const GraphOptions& o, const gpu::DeviceLimits* device, bool softwareLikely) {
+MemoryBudget textureBudget(const GraphOptions& o, const gpu::DeviceLimits* device, bool softwareLikely,
+                           std::size_t hostExtras) {
     MemoryBudget b;
     if (const std::size_t given = memoryLimitOf(o)) {
         b.bytes = given;
@@ -69,14 +70,25 @@ MemoryBudget textureBudget(const GraphOptions& o, const gpu::DeviceLimits* devic
     }
     if (device ? device->hostMemoryTextures : softwareLikely) {
         const AvailableMemory host = hostMemoryAvailable();
-        b.bytes = std::size_t(double(host.availableBytes) * kHostShareForTextures);
-        static_assert(kHostShareForTextures == 0.5, "the message says half");
-        char share[96];
-        std::snprintf(share, sizeof share, "half of the %.1f GiB of ",
+        if (!host.known) return b;
+        const double share = double(host.availableBytes) * kHostShareForTextures;
+        b.bytes = share > double(hostExtras) ? std::size_t(share - double(hostExtras)) : 1;
+        char text[160];
+        std::snprintf(text, sizeof text, "%.0f%% of the %.1f GiB of ", 100.0 * kHostShareForTextures,
                       double(host.availableBytes) / double(1ull << 30));
-        b.source = share + host.source;
+        char less[96];
+        std::snprintf(less, sizeof less, ", less %.0f MiB for the process and its file buffers",
+                      double(hostExtras) / double(1 << 20));
+        b.source = text + host.source + less;
     }
     return b;
+}
+
+gpu::DeviceLimits anyDeviceLimits() {
+    gpu::DeviceLimits limits;
+    limits.maxTextureSide = kLargestTextureSideOfAnyDevice;
+    limits.sideSource = "any current GPU";
+    return limits;
 }
 
 bool softwareRasteriserLikely(const gpu::EglOptions& o) {
@@ -91,9 +103,7 @@ bool softwareRasteriserLikely(const gpu::EglOptions& o) {
 // validate and plan start no device: a plan is held to the largest texture of any GPU and to
 // --memory-limit when given (render holds it to the device's own limits too).
 Status fitsAnyDevice(const Graph& g, const Plan& plan, const GraphOptions& o, bool regionSized) {
-    gpu::DeviceLimits limits;
-    limits.maxTextureSide = kLargestTextureSideOfAnyDevice;
-    limits.sideSource = "any current GPU";
+    gpu::DeviceLimits limits = anyDeviceLimits();
     limits.memoryBytes = memoryLimitOf(o);
     limits.memorySource = "--memory-limit " + o.memoryLimit;
     return checkPlanFits(g, plan, limits, regionSized);

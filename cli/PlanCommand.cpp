@@ -53,14 +53,11 @@ int cmdValidate(const GraphOptions& go) {
         asRendered.keepBytes = EvaluatorOptions{}.keepBytes;
         auto rendered = Plan::build(*g, asRendered);
         if (!rendered.ok()) return report(go.graphPath + ": ", rendered.error());
-        // Too large for one texture or --memory-limit: render tiles it where it can.
-        if (Status fits = fitsAnyDevice(*g, *rendered, go); !fits.ok()) {
-            if (Status can = canRenderTiled(*g, go); !can.ok())
-                return report(go.graphPath + ": ",
-                              Error(fits.error().kind,
-                                    fits.error().message + "; it cannot be rendered in tiles: " + can.error().message));
-            tiledNote = " (render tiles it: untiled, " + withoutAdvice(fits.error()) + ")";
-        }
+        // Too large for one texture, --memory-limit or the host's share: render tiles it where it can.
+        const UntiledVerdict verdict = judgeUntiled(*g, *rendered, go, softwareRasteriserLikely(gpu::EglOptions{}), 1);
+        if (verdict.kind == UntiledVerdict::Refused) return report(go.graphPath + ": ", verdict.error);
+        if (verdict.kind == UntiledVerdict::Tiles)
+            tiledNote = " (render tiles it: " + verdict.reason.substr(0, verdict.reason.rfind(':')) + ")";
     }
     std::printf("%s: ok: %zu node(s), %zu will run, %zu unreachable%s\n", go.graphPath.c_str(), g->nodes().size(),
                 plan->steps.size(), plan->skipped.size(), tiledNote.c_str());
@@ -105,33 +102,32 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     auto later = planLaterFrames(*g, *plan, frames, planOptions, std::size_t(cacheMb * 1024 * 1024));
     if (!later.ok()) return report(go.graphPath + ": ", later.error());
     // Tiles: --tile WxH, or --tile auto for the largest that fits --memory-limit.
+    const bool softwareLikely = softwareRasteriserLikely(gpu::EglOptions{});
     std::optional<Tiling> tiling;
     if (!tile.empty() && tile != "off") {
         if (planOptions.roi) return report("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
-        const MemoryBudget budget = textureBudget(go, nullptr, softwareRasteriserLikely(gpu::EglOptions{}));
+        const MemoryBudget budget = textureBudget(go, nullptr, softwareLikely, kTiledHostExtras);
         auto t = tilingFromOption(*g, planOptions, tile, budget);
         if (!t.ok()) return report(t.error().kind == ErrorKind::Usage ? "" : go.graphPath + ": ", t.error());
         tiling = std::move(*t);
     }
-    // Untiled, the device must hold the whole plan; tiled, each tile (checked above). A plan no
-    // device holds whole is tiled as render would tile it (--tile auto), where it can be.
+    // Untiled, the device must hold the whole plan; tiled, each tile (checked above). Without
+    // --tile, the frame render tiles by itself is planned as render plans its tiles (any GPU's
+    // largest texture: on llvmpipe render cuts smaller ones, to its 16384 a side).
     std::string tiledBy = "render --tile runs them";
-    if (!tiling)
-        if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) {
-            if (tile == "off") return report(go.graphPath + ": ", fits.error());
-            Status can = canRenderTiled(*g, go);
-            if (!can.ok())
-                return report(go.graphPath + ": ",
-                              Error(fits.error().kind,
-                                    fits.error().message + "; it cannot be rendered in tiles: " + can.error().message));
-            gpu::DeviceLimits anyDevice;
-            anyDevice.maxTextureSide = kLargestTextureSideOfAnyDevice;
-            const MemoryBudget budget = textureBudget(go, nullptr, softwareRasteriserLikely(gpu::EglOptions{}));
-            auto t = planTiledRender(*g, "auto", budget, &anyDevice);  // as render will plan them
+    if (tile.empty()) {
+        const UntiledVerdict verdict = judgeUntiled(*g, *plan, go, softwareLikely, frames.size());
+        if (verdict.kind == UntiledVerdict::Refused) return report(go.graphPath + ": ", verdict.error);
+        if (verdict.kind == UntiledVerdict::Tiles) {
+            const gpu::DeviceLimits sides = anyDeviceLimits();
+            auto t = planTiledRender(*g, "auto", textureBudget(go, nullptr, softwareLikely, kTiledHostExtras), &sides);
             if (!t.ok()) return report(go.graphPath + ": ", t.error());
             tiling = std::move(*t);
-            tiledBy = "render runs them: untiled, " + withoutAdvice(fits.error());
+            tiledBy = "render runs them: " + verdict.reason.substr(0, verdict.reason.rfind(':'));
         }
+    }
+    if (!tiling)
+        if (Status fits = fitsAnyDevice(*g, *plan, go); !fits.ok()) return report(go.graphPath + ": ", fits.error());
     const auto& nodes = g->nodes();
     // Over frames 2..N: nodes that run on every one, on some (with the count), and nodes of the
     // first frame that never run again (their values come from the cache).

@@ -4,6 +4,8 @@
 #include "cli/TiledRender.h"
 
 #include <algorithm>
+#include <cctype>
+#include <filesystem>
 #include <set>
 #include <string>
 
@@ -11,6 +13,8 @@
 #include "graph/Evaluator.h"
 
 namespace gouache::cli {
+
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -120,12 +124,22 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
         m.tiles = int(t->tiles.size());
         m.tile = t->tile;
         if (texturesInHostMemory) m.textures = t->peakBytesPerTile;
-        const std::size_t tilePixels = std::size_t(t->tile.width) * std::size_t(t->tile.height);
         for (const auto& st : plan->steps) {
-            const std::string& type = first.nodes()[std::size_t(st.node)].type->name;
+            const Node& node = first.nodes()[std::size_t(st.node)];
             // A readback stage of 256 rows of the stored width and the rows handed to the writer.
-            if (type == "write") m.writes += 2 * std::size_t(t->tile.width + 512) * 256 * 16;
-            else if (type == "read") m.reads += 2 * tilePixels * 16;
+            if (node.type->name == "write") m.writes += 2 * std::size_t(t->tile.width + 512) * 256 * 16;
+            else if (node.type->name == "read")
+                for (auto k : st.outputs)
+                    if (const ValueInfo* v = plan->value(k)) {
+                        // An EXR or TIFF read in a tile decodes full-width rows of the tile's
+                        // height and halo (Read.cpp loadStoredRows); other files whole.
+                        std::string ext = fs::path(node.paramSet(first.settings().frame).getString("path")).extension();
+                        for (auto& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+                        const bool rows = ext == ".exr" || ext == ".tif" || ext == ".tiff";
+                        const std::size_t height =
+                            rows ? std::min(v->size.height, t->tile.height + 256) : v->size.height;
+                        m.reads += 2 * std::size_t(v->size.width) * std::size_t(height) * 16;
+                    }
         }
         return m;
     }

@@ -105,31 +105,15 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     if (!plan.ok()) return report(go.graphPath + ": ", plan.error());
     auto opts = gpu::parseGpuOption(gpuOption);
     if (!opts.ok()) return report("", opts.error());
-    // Too large for the budget (textureBudget: --memory-limit, else half the host's memory on a
-    // software rasteriser) or for any device's largest texture: tiled, before the GPU starts and
-    // before the prefault below sizes itself by the plan.
+    // Too large for --memory-limit, the host's share on a software rasteriser (textureBudget) or
+    // any device's largest texture: tiled where it can be (judgeUntiled), before the GPU starts
+    // and before the prefault below sizes itself by the plan.
     if (mayTile) {
-        const MemoryBudget budget = textureBudget(go, nullptr, softwareRasteriserLikely(*opts));
-        gpu::DeviceLimits anyDevice;
-        anyDevice.maxTextureSide = kLargestTextureSideOfAnyDevice;
-        anyDevice.sideSource = "any current GPU";
-        anyDevice.memoryBytes = budget.bytes;
-        anyDevice.memorySource = budget.source;
-        if (Status fits = checkPlanFits(*g, *plan, anyDevice); !fits.ok()) {
-            Status can = canRenderTiled(*g, go);
-            if (can.ok()) {
-                tiled.reason = "untiled, " + withoutAdvice(fits.error()) + ": rendering it in tiles";
-                return renderTiled(go, *g, frames, std::move(tiled));
-            }
-            // Beyond the host share alone, the untiled render goes on (held to the device's
-            // limits once it starts); beyond --memory-limit or any device's texture it is
-            // refused, saying why tiles would not do either.
-            gpu::DeviceLimits sideOnly;
-            sideOnly.maxTextureSide = anyDevice.maxTextureSide;
-            if (budget.given || !checkPlanFits(*g, *plan, sideOnly).ok())
-                return report(go.graphPath + ": ",
-                              Error(fits.error().kind,
-                                    fits.error().message + "; it cannot be rendered in tiles: " + can.error().message));
+        const UntiledVerdict verdict = judgeUntiled(*g, *plan, go, softwareRasteriserLikely(*opts), frames.size());
+        if (verdict.kind == UntiledVerdict::Refused) return report(go.graphPath + ": ", verdict.error);
+        if (verdict.kind == UntiledVerdict::Tiles) {
+            tiled.reason = verdict.reason;
+            return renderTiled(go, *g, frames, std::move(tiled));
         }
     }
     // What no device holds is refused before one starts (and before the prefault below sizes
@@ -204,6 +188,9 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     // took for the untiled render goes back first.
     if (mayTile) {
         gpu::DeviceLimits limits = (*backend)->limits();
+        // Host memory was judged before the start (the prefault and the I/O threads hold some of
+        // it now): here only the device's textures, and its video memory where it has its own.
+        if (limits.hostMemoryTextures) limits.memoryBytes = 0;
         if (eo.memoryLimit && (!limits.memoryBytes || eo.memoryLimit < limits.memoryBytes))
             limits.memoryBytes = eo.memoryLimit, limits.memorySource = eo.memoryLimitSource;
         if (Status fits = checkPlanFits(*g, *plan, limits); !fits.ok() && canRenderTiled(*g, go).ok()) {

@@ -1,5 +1,7 @@
 #include "cli/TiledRender.h"
 
+#include "cli/RangePlan.h"
+
 #include <chrono>
 #include <cstdio>
 #include <deque>
@@ -171,12 +173,15 @@ Result<imageio::PreparedWrite> prepareTiledWrite(const Graph& graph, const Tiled
         e.message = where + e.message;
         return e;
     }
-    if (!imagefile::tiledWriterSupports(prepared->path, prepared->spec) || !prepared->passthrough(prepared->channels)) {
+    const bool format = imagefile::tiledWriterSupports(prepared->path, prepared->spec);
+    if (!format || !prepared->passthrough(prepared->channels)) {
         discardTemporary(prepared->tmp);
-        return Error(ErrorKind::Usage, where + "node '" + n.id +
-                                           "': render --tile writes linear EXR and TIFF files (no colorspace, no "
-                                           "sRGB curve), not '" +
-                                           prepared->path + "'");
+        return Error(ErrorKind::Usage,
+                     where + "node '" + n.id + "': render --tile writes linear EXR and TIFF files " +
+                         (format ? "(no colorspace, no sRGB curve, no straight alpha)"
+                                 : "only (a TIFF of 1, 3 or 4 channels, 8, 16-bit or float, none, zip, lzw or "
+                                   "packbits)") +
+                         ", not '" + prepared->path + "'");
     }
     return prepared;
 }
@@ -208,13 +213,72 @@ Status canRenderTiled(const Graph& graph, const GraphOptions& go) {
     return {};
 }
 
+std::size_t untiledHostExtras(const Graph& graph, const Plan& plan, std::size_t frames) {
+    std::size_t bytes = kProcessBaselineBytes;
+    const std::size_t queued = std::min<std::size_t>(3, std::max<std::size_t>(frames, 1));
+    for (const auto& st : plan.steps) {
+        const std::string& type = graph.nodes()[std::size_t(st.node)].type->name;
+        if (type == "write" || type == "write_layers") {
+            for (const auto& in : st.inputs)
+                if (const ValueInfo* v = in ? plan.value(*in) : nullptr)
+                    bytes += (queued + 1) * std::size_t(v->size.width) * std::size_t(v->size.height) * 16;
+        } else if (type == "read") {
+            for (auto k : st.outputs)
+                if (const ValueInfo* v = plan.value(k))
+                    bytes += 2 * std::size_t(v->size.width) * std::size_t(v->size.height) * 16;
+        }
+    }
+    return bytes;
+}
+
+UntiledVerdict judgeUntiled(const Graph& graph, const Plan& plan, const GraphOptions& go, bool softwareLikely,
+                            std::size_t frames) {
+    UntiledVerdict v;
+    const MemoryBudget budget = textureBudget(go, nullptr, softwareLikely, untiledHostExtras(graph, plan, frames));
+    gpu::DeviceLimits anyDevice = anyDeviceLimits();
+    anyDevice.memoryBytes = budget.bytes;
+    anyDevice.memorySource = budget.source;
+    const Status fits = checkPlanFits(graph, plan, anyDevice);
+    if (fits.ok()) return v;
+    const bool sideFits = checkPlanFits(graph, plan, anyDeviceLimits()).ok();
+    auto refuse = [&](const std::string& why) {
+        v.kind = UntiledVerdict::Refused;
+        v.error = Error(fits.error().kind, fits.error().message + why);
+        return v;
+    };
+    // Beyond the host's share alone, a frame that tiles cannot help renders untiled, as before.
+    const bool hostShareOnly = !budget.given && sideFits;
+    if (Status can = canRenderTiled(graph, go); !can.ok()) {
+        if (hostShareOnly) return v;
+        return refuse("; it cannot be rendered in tiles: " + can.error().message);
+    }
+    const gpu::DeviceLimits sides = anyDeviceLimits();
+    auto tiles = planTiledRender(graph, "auto", textureBudget(go, nullptr, softwareLikely, kTiledHostExtras), &sides);
+    if (!tiles.ok()) {
+        if (hostShareOnly) return v;
+        return refuse("; no tiles fit either: " + tiles.error().message);
+    }
+    v.kind = UntiledVerdict::Tiles;
+    v.reason = "untiled, " + withoutAdvice(fits.error()) + ": rendering it in tiles";
+    return v;
+}
+
 int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, TiledRenderOptions options) {
     const std::string where = go.graphPath + ": ";
-    if (!go.roi.empty()) return report("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
+    // As renderSequence reports frames: a bar (moving with the tiles) or JSON lines, and the end
+    // event, which a failure before the first frame sends too.
+    FrameProgress progress(options.progress, frames.size());
+    SequenceSummary summary;
+    auto fail = [&](const std::string& prefix, const Error& e) {
+        summary.errors.push_back(e);
+        progress.end(summary);
+        return report(prefix, e);
+    };
+    if (!go.roi.empty()) return fail("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
     // Every output is a write: its input is what the tiles compute.
     std::deque<TiledOutput> outputs;  // not moved: each owns its temporary file
     std::vector<PortRef> sources;
-    if (Status st = collectOutputs(graph, where, outputs, sources); !st.ok()) return report("", st.error());
+    if (Status st = collectOutputs(graph, where, outputs, sources); !st.ok()) return fail("", st.error());
     EvaluatorOptions eo = tiledEvaluatorOptions();
     eo.memoryLimit = memoryLimitOf(go);
     eo.memoryLimitSource = "--memory-limit " + go.memoryLimit;
@@ -226,24 +290,24 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
     std::unique_ptr<gpu::Backend> backend = std::move(options.backend);
     if (!backend) {
         auto opts = gpu::parseGpuOption(options.gpuOption);
-        if (!opts.ok()) return report("", opts.error());
+        if (!opts.ok()) return fail("", opts.error());
         auto started = gpu::GlBackend::create(*opts);
-        if (!started.ok()) return report("", started.error());
+        if (!started.ok()) return fail("", started.error());
         backend = std::move(*started);
         if (!quiet) std::printf("gpu: %s\n", backend->describe().c_str());
     }
     const gpu::DeviceLimits device = backend->limits();
-    const MemoryBudget budget = textureBudget(go, &device, false);
+    const MemoryBudget budget = textureBudget(go, &device, false, kTiledHostExtras);
     auto tiling = tilingFromOption(graph, base, options.tile, budget, &device);
     if (!tiling.ok()) {  // the option's own problems are not the graph file's
         const bool option = tiling.error().message.rfind("--tile", 0) == 0;
-        return report(option ? "" : where, tiling.error());
+        return fail(option ? "" : where, tiling.error());
     }
     const int side = exrTileSide(*tiling);
     if (side < 16)
-        return report("", Error(ErrorKind::Usage, "--tile " + options.tile +
-                                                      ": tile sides must be multiples of 16 (the EXR's "
-                                                      "tiles are whole within them)"));
+        return fail("", Error(ErrorKind::Usage, "--tile " + options.tile +
+                                                    ": tile sides must be multiples of 16 (the file's "
+                                                    "tiles are whole within them)"));
     if (!quiet) {
         if (!options.reason.empty()) std::printf("%s\n", options.reason.c_str());
         std::printf("tiles: %dx%d of %dx%d over %dx%d, halo overhead %.2f%%, file tiles of %d", tiling->columns,
@@ -262,17 +326,9 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
     std::vector<int> writeNodes;
     for (const auto& out : outputs) writeNodes.push_back(out.node);
     int skipped = 0;
-    // As renderSequence reports frames: a bar (moving with the tiles) or JSON lines, and the end.
-    FrameProgress progress(options.progress, frames.size());
     std::vector<std::string> writeIds;
     for (int n : writeNodes) writeIds.push_back(graph.nodes()[std::size_t(n)].id);
     const bool printWrites = !quiet && (frames.size() == 1 || options.progress == ProgressMode::None);
-    SequenceSummary summary;
-    auto fail = [&](const std::string& prefix, const Error& e) {
-        summary.errors.push_back(e);
-        progress.end(summary);
-        return report(prefix, e);
-    };
     for (int frame : frames.frames) {
         std::vector<std::string> existing;
         if (options.skipExisting && outputFilesComplete(graph, writeNodes, frame, existing, /*bandAboveFloats=*/0)) {

@@ -1,6 +1,6 @@
 // `render --tile WxH|auto`, and `render` of a frame too large for the device untiled: a frame
 // evaluated tile by tile with textures sized to their regions (EvaluatorOptions::regionSizedValues),
-// each tile's pixels read back in bands and written into a tiled EXR as they arrive, so neither
+// each tile's pixels read back in bands and written into a tiled EXR or TIFF as they arrive, so neither
 // the frame nor the file is ever whole in memory.
 #pragma once
 
@@ -27,9 +27,31 @@ Result<Tiling> planTiledRender(const Graph& graph, const std::string& tile, cons
                                const gpu::DeviceLimits* device);
 
 // Whether renderTiled can render `graph` at its current frame: every output is a `write` of an
-// EXR in linear light (no colour conversion, no sRGB curve) of the frame's size, and no --roi.
+// EXR or TIFF in linear light (no colour conversion, no sRGB curve) of the frame's size, and no
+// --roi.
 // Usage naming the node (or option) that is not.
 Status canRenderTiled(const Graph& graph, const GraphOptions& go);
+
+// What render does with a frame before the GPU starts, given its untiled plan (the first frame's)
+// and no --tile: Fits: untiled. Tiles: render tiles it (--tile auto's tiles), `reason` saying
+// why ("untiled, the plan needs …: rendering it in tiles"). Refused: `error`, also saying why
+// tiles would not do. Beyond --memory-limit or any GPU's largest texture a frame that cannot be
+// tiled is refused; beyond the host's share alone (textureBudget) it is rendered untiled as
+// before, held to the device's own limits once it starts. `plan` and `validate` ask the same.
+struct UntiledVerdict {
+    enum Kind { Fits, Tiles, Refused } kind = Fits;
+    std::string reason;
+    Error error;
+};
+UntiledVerdict judgeUntiled(const Graph& graph, const Plan& plan, const GraphOptions& go, bool softwareLikely,
+                            std::size_t frames);
+
+// What a render process needs in host memory besides textures (textureBudget's hostExtras):
+// untiled, its baseline, up to three queued writes and the readback of each write's image, and
+// each read's decoded image and prefetch (as cli/RangePlan.h estimates them); tiled, the
+// baseline and its bands of rows.
+std::size_t untiledHostExtras(const Graph& graph, const Plan& plan, std::size_t frames);
+inline constexpr std::size_t kTiledHostExtras = std::size_t(192) << 20;
 
 struct TiledRenderOptions {
     std::string tile = "auto";  // WxH or auto

@@ -63,7 +63,8 @@ void boundByCgroup(const std::string& mount, const std::string& path, const Cgro
             readKeyed((dir / "memory.stat").string(), files.inactive, inactive);
             const unsigned long long used = usage > inactive ? usage - inactive : 0;
             const std::size_t left = limit > used ? std::size_t(limit - used) : 0;
-            if (!m.availableBytes || left < m.availableBytes) {
+            if (!m.known || left < m.availableBytes) {
+                m.known = true;
                 m.availableBytes = left;
                 const std::string rel = dir.lexically_normal().lexically_relative(top).generic_string();
                 m.source = "the memory cgroup /" + (rel == "." ? std::string() : rel) + " (limit " + gib(limit) + ")";
@@ -82,6 +83,7 @@ AvailableMemory hostMemoryAvailable(const std::string& root) {
     AvailableMemory m;
     unsigned long long kib = 0;
     if (readKeyed(root + "/proc/meminfo", "MemAvailable", kib)) {
+        m.known = true;
         m.availableBytes = std::size_t(kib) * 1024;
         m.source = "the host's available memory";
     }

@@ -11,7 +11,8 @@
 namespace gouache {
 
 struct AvailableMemory {
-    std::size_t availableBytes = 0;  // 0: not known
+    bool known = false;              // read from /proc/meminfo or a cgroup
+    std::size_t availableBytes = 0;  // with known: may be 0 (a cgroup at its limit)
     std::string source;              // "MemAvailable" or "the memory cgroup /slurm/uid_0/job_12 (limit 8.0 GiB)"
 };
 

@@ -270,18 +270,17 @@ std::unique_ptr<ImageReader> openTiffNative(const std::string& path, std::string
         (extraCount == 1 && extra && (extra[0] == EXTRASAMPLE_ASSOCALPHA || extra[0] == EXTRASAMPLE_UNASSALPHA));
     if (TIFFIsTiled(tif)) {
         L.tiled = true;
-        L.tileWidth = int(std::min<std::uint32_t>(field<std::uint32_t>(tif, TIFFTAG_TILEWIDTH, 0), 1u << 16));
-        L.tileHeight = int(std::min<std::uint32_t>(field<std::uint32_t>(tif, TIFFTAG_TILELENGTH, 0), 1u << 16));
-        // libtiff's own tile size must be what the reads compute (a hostile header that disagrees
-        // would overrun the buffer).
-        const std::uint64_t unitBytes =
-            std::uint64_t(L.tileWidth) * std::uint64_t(L.tileHeight) * std::uint64_t(std::max(L.spp, 0)) * (L.bits / 8);
-        // A tile far beyond the image (a hostile 65536² tile on a 16² image would allocate 64 GiB
-        // per read) is declined: at most 1024 or the image's side, rounded up to 16.
-        auto bound = [](int side) { return std::max(1024, (side + 15) / 16 * 16); };
-        if (L.tileWidth <= 0 || L.tileHeight <= 0 || L.tileWidth > bound(L.width) || L.tileHeight > bound(L.height) ||
+        const std::uint64_t tw = field<std::uint32_t>(tif, TIFFTAG_TILEWIDTH, 0);
+        const std::uint64_t th = field<std::uint32_t>(tif, TIFFTAG_TILELENGTH, 0);
+        // A tile is at most 4096 a side and 256 MiB (a hostile 65536² tile would allocate 64 GiB
+        // for each read), and libtiff's own tile size must be what the reads compute (a header
+        // that disagrees would overrun the buffer); else the module's.
+        const std::uint64_t unitBytes = tw * th * std::uint64_t(std::max(L.spp, 0)) * std::uint64_t(L.bits / 8);
+        if (tw == 0 || th == 0 || tw > 4096 || th > 4096 || unitBytes > (std::uint64_t(256) << 20) ||
             std::uint64_t(TIFFTileSize64(tif)) != unitBytes)
             return decline();
+        L.tileWidth = int(tw);
+        L.tileHeight = int(th);
     }
     if (planar != PLANARCONFIG_CONTIG || !(L.isFloat || integer) || !(rgb || grey) || !alphaMarked || offset ||
         L.width <= 0 || L.height <= 0 || L.rowsPerStrip <= 0 || TIFFNumberOfDirectories(tif) != 1)

@@ -132,7 +132,7 @@ DeviceLimits deviceLimits() {
     } else {
         if (softwareRenderer()) {
             const AvailableMemory host = hostMemoryAvailable();
-            l.memoryBytes = host.availableBytes;
+            l.memoryBytes = host.known ? std::max<std::size_t>(host.availableBytes, 1) : 0;  // 0: not known
             l.memorySource = host.source + " (a software rasteriser keeps textures there)";
             l.hostMemoryTextures = true;
         }

@@ -103,6 +103,12 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
     textures.sideSource = "the device";
     const bool bounded = options.memoryLimit || options.maxTextureSide || options.maxTextureBytes;
     // A tile's plan fits: its peak within the limit, each of its textures within the device's.
+    // Where a tile's textures, not its peak, are what does not fit: what checkPlanFits says.
+    auto whyNot = [&](const Plan& p) {
+        const Status st = checkPlanFits(graph, p, textures, /*regionSized=*/true);
+        return st.ok() ? std::string() : " (" + st.error().message + ")";
+    };
+    std::optional<Plan> lastMisfit;
     auto fits = [&](const Plan& p) {
         return (!options.memoryLimit || p.peakRegionBytes <= options.memoryLimit) &&
                checkPlanFits(graph, p, textures, /*regionSized=*/true).ok();
@@ -121,7 +127,7 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
             if (std::max(tile.width, tile.height) <= kSmallestTileSide)
                 return Error(ErrorKind::Usage, "no tile fits " + limitsText(options) + ": a " +
                                                    std::to_string(tile.width) + "x" + std::to_string(tile.height) +
-                                                   " tile needs " + mib(p->peakRegionBytes));
+                                                   " tile needs " + mib(p->peakRegionBytes) + whyNot(*p));
             halve(tile);
         }
     }
@@ -138,6 +144,7 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
         t.tiles.clear();
         t.tiledPixels = t.peakBytesPerTile = 0;
         bool allFit = true;
+        lastMisfit.reset();
         wholeCount.clear();
         for (int r = 0; r < t.rows; ++r)
             for (int c = 0; c < t.columns; ++c) {
@@ -147,7 +154,7 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
                 auto p = plans.at(rect);
                 if (!p.ok()) return p.error();
                 PlannedTile pt{rect, computedPixels(*p), p->peakRegionBytes};
-                if (chosen && bounded && !fits(*p)) allFit = false;
+                if (chosen && bounded && !fits(*p)) allFit = false, lastMisfit = *p;
                 t.tiledPixels += pt.computedPixels;
                 t.peakBytesPerTile = std::max(t.peakBytesPerTile, pt.peakBytes);
                 t.tiles.push_back(pt);
@@ -167,7 +174,8 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
         if (std::max(tile.width, tile.height) <= kSmallestTileSide)
             return Error(ErrorKind::Usage, "no tile fits " + limitsText(options) + ": with " +
                                                std::to_string(t.tile.width) + "x" + std::to_string(t.tile.height) +
-                                               " tiles one needs " + mib(t.peakBytesPerTile));
+                                               " tiles one needs " + mib(t.peakBytesPerTile) +
+                                               (lastMisfit ? whyNot(*lastMisfit) : std::string()));
         halve(tile);
     }
     if (t.tiles.size() > 1)

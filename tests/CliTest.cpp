@@ -393,7 +393,7 @@ TEST(Cli, PlanCutsALargeFrameIntoTilesForAMemoryLimit) {
     CliRun over = runCli("plan " + g + " --tile 32768x32768 --memory-limit 2GiB");
     EXPECT_EQ(over.code, 3) << "a given tile beyond the limit is refused" << over.out;
     EXPECT_NE(over.out.find("try --tile auto"), std::string::npos) << over.out;
-    // auto without --memory-limit: half the host's memory where passes run on the CPU; elsewhere
+    // auto without --memory-limit: 90% of the host's memory where passes run on the CPU; elsewhere
     // the device's, which plan (no device started) does not know.
     CliRun unlimited = runCli("plan " + g + " --tile auto");
     EXPECT_TRUE(unlimited.code == 0

@@ -66,6 +66,12 @@ TEST(HostMemory, ACgroupV1LimitBoundsIt) {
     put(mem + "/memory.limit_in_bytes", "9223372036854771712\n");
     m = gouache::hostMemoryAvailable(root);
     EXPECT_EQ(m.availableBytes, 20 * kGiB);
-    // Nothing readable: not known (0), never a guess.
-    EXPECT_EQ(gouache::hostMemoryAvailable(root + "/nowhere").availableBytes, 0u);
+    // A cgroup at its limit: known, nothing left (not "not known", which would bound nothing).
+    put(mem + "/memory.limit_in_bytes", std::to_string(2 * kGiB) + "\n");
+    put(mem + "/memory.usage_in_bytes", std::to_string(3 * kGiB) + "\n");
+    m = gouache::hostMemoryAvailable(root);
+    EXPECT_TRUE(m.known);
+    EXPECT_EQ(m.availableBytes, 0u);
+    // Nothing readable: not known, never a guess.
+    EXPECT_FALSE(gouache::hostMemoryAvailable(root + "/nowhere").known);
 }

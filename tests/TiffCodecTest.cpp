@@ -50,8 +50,8 @@ std::vector<float> randomValues(std::size_t n, unsigned seed, float lo, float hi
 // Both codecs' views of one file: the same parts, the same values.
 void expectSameAsModule(const std::string& file, bool expectNative) {
     std::string err;
-    auto native = imagefile::tiffCodec().open(file, err);
-    ASSERT_TRUE(native) << err;
+    auto native = expectNative ? imagefile::openTiffNative(file, err) : imagefile::tiffCodec().open(file, err);
+    ASSERT_TRUE(native) << file << ": " << err;
     auto* module = imagefile::oiioCodec(err);
     ASSERT_TRUE(module) << err;
     auto oiio = module->open(file, err);
@@ -74,6 +74,13 @@ void expectSameAsModule(const std::string& file, bool expectNative) {
     ASSERT_TRUE(native->read(0, 0, n, PixelType::Float, fa.data())) << native->error();
     ASSERT_TRUE(oiio->read(0, 0, n, PixelType::Float, fb.data())) << oiio->error();
     for (std::size_t i = 0; i < count; ++i) ASSERT_EQ(fa[i], fb[i]) << file << " value " << i;
+    // 8-bit files as their bytes (an 8-bit texture upload), strips or tiles.
+    if (native->readsBytes() && a.type == PixelType::UInt8) {
+        std::vector<std::uint8_t> bytes(count);
+        ASSERT_TRUE(native->read(0, 0, n, PixelType::UInt8, bytes.data())) << native->error();
+        for (std::size_t i = 0; i < count; ++i)
+            ASSERT_EQ(long(bytes[i]), std::lround(fa[i] * 255.0f)) << file << " " << i;
+    }
     // Rows (a tile's: only the strips holding them), whole channels and a later span: the same
     // values as those rows of the whole read.
     for (const auto& [y0, y1] : {std::pair{0, 1}, std::pair{3, 11}, std::pair{a.height - 5, a.height},
@@ -92,7 +99,6 @@ void expectSameAsModule(const std::string& file, bool expectNative) {
     std::vector<float> none(1);
     EXPECT_FALSE(native->readRows(0, 0, n, 5, 5, none.data())) << "an empty range is refused";
     EXPECT_FALSE(native->readRows(0, 0, n, 0, a.height + 1, none.data())) << "rows past the end are refused";
-    (void)expectNative;
 }
 
 TEST(TiffCodec, ReadsWhatOpenImageIOWroteExactlyAsOpenImageIOReadsIt) {

@@ -183,7 +183,7 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     EXPECT_EQ(bigger.code, 0) << "one tile larger than the frame is the frame: " << bigger.out;
     EXPECT_NE(bigger.out.find("tiles: 1x1 of 300x200"), std::string::npos) << bigger.out;
     std::filesystem::remove(dir + "/odd.exr");
-    // auto without --memory-limit: the device's memory (half the host's on llvmpipe).
+    // auto without --memory-limit: the device's memory (90% of the host's on llvmpipe, less the process's needs).
     CliRun deviceSized = runCli("render " + g + " --tile auto");
     EXPECT_EQ(deviceSized.code, 0) << deviceSized.out;
     EXPECT_NE(deviceSized.out.find("tiles: 1x1 of 256x256"), std::string::npos) << deviceSized.out;
@@ -245,6 +245,11 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
         const auto e = nlohmann::json::parse(bad.out.substr(end, bad.out.find('\n', end) - end));
         EXPECT_EQ(e["failed"], true);
         EXPECT_EQ(e["exit_code"], 6);
+        // A refusal before the first frame (tile sides) ends the JSON lines too.
+        CliRun early = runCli("render " + seq + " --tile 100x100 --frames 1-2 --progress json");
+        EXPECT_EQ(early.code, 2) << early.out;
+        EXPECT_NE(early.out.find("\"event\":\"end\""), std::string::npos) << early.out;
+        EXPECT_NE(early.out.find("\"exit_code\":2"), std::string::npos) << early.out;
     }
     // auto with a limit renders: the largest tile that fits.
     CliRun a = runCli("render " + g + " --tile auto --memory-limit 2M");
