@@ -167,11 +167,7 @@ int cmdBatch(const BatchArgs& a, const BatchLoader& load) {
     eo.memoryLimitSource = "--memory-limit " + a.memoryLimit;
     // What an item's plan is held to before its first frame: the device's own limits and
     // --memory-limit, with the evaluator's messages.
-    gpu::DeviceLimits limits = (*backend)->limits();
-    if (eo.memoryLimit && (!limits.memoryBytes || eo.memoryLimit < limits.memoryBytes)) {
-        limits.memoryBytes = eo.memoryLimit;
-        limits.memorySource = eo.memoryLimitSource;
-    }
+    const gpu::DeviceLimits limits = (*backend)->limits().cappedAt(eo.memoryLimit, eo.memoryLimitSource);
     Evaluator ev(**backend, eo);
 
     std::vector<Error> failures;

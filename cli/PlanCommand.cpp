@@ -119,10 +119,7 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
         const UntiledVerdict verdict = judgeUntiled(*g, *plan, go, softwareLikely, frames.size());
         if (verdict.kind == UntiledVerdict::Refused) return report(go.graphPath + ": ", verdict.error);
         if (verdict.kind == UntiledVerdict::Tiles) {
-            const gpu::DeviceLimits sides = anyDeviceLimits();
-            auto t = planTiledRender(*g, "auto", textureBudget(go, nullptr, softwareLikely, kTiledHostExtras), &sides);
-            if (!t.ok()) return report(go.graphPath + ": ", t.error());
-            tiling = std::move(*t);
+            tiling = verdict.tiling;
             tiledBy = "render runs them: " + verdict.reason.substr(0, verdict.reason.rfind(':'));
         }
     }

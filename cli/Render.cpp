@@ -191,8 +191,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
         // Host memory was judged before the start (the prefault and the I/O threads hold some of
         // it now): here only the device's textures, and its video memory where it has its own.
         if (limits.hostMemoryTextures) limits.memoryBytes = 0;
-        if (eo.memoryLimit && (!limits.memoryBytes || eo.memoryLimit < limits.memoryBytes))
-            limits.memoryBytes = eo.memoryLimit, limits.memorySource = eo.memoryLimitSource;
+        limits = limits.cappedAt(eo.memoryLimit, eo.memoryLimitSource);
         if (Status fits = checkPlanFits(*g, *plan, limits); !fits.ok() && canRenderTiled(*g, go).ok()) {
             io.reset();
             warm.reset();

@@ -260,6 +260,7 @@ UntiledVerdict judgeUntiled(const Graph& graph, const Plan& plan, const GraphOpt
     }
     v.kind = UntiledVerdict::Tiles;
     v.reason = "untiled, " + withoutAdvice(fits.error()) + ": rendering it in tiles";
+    v.tiling = std::move(*tiles);
     return v;
 }
 

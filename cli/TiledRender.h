@@ -5,6 +5,7 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "cli/Commands.h"
@@ -42,6 +43,7 @@ struct UntiledVerdict {
     enum Kind { Fits, Tiles, Refused } kind = Fits;
     std::string reason;
     Error error;
+    std::optional<Tiling> tiling;  // Tiles: --tile auto's tiles for any GPU (render re-plans them for its device)
 };
 UntiledVerdict judgeUntiled(const Graph& graph, const Plan& plan, const GraphOptions& go, bool softwareLikely,
                             std::size_t frames);

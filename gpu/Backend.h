@@ -305,6 +305,12 @@ struct DeviceLimits {
     std::size_t memoryBytes = 0;      // texture memory the plan's peak must fit in
     std::string memorySource;         // where memoryBytes comes from, for messages
     bool hostMemoryTextures = false;  // a software rasteriser: textures are host memory (memoryBytes: the host's)
+    // These limits with memory held to `bytes` too where it is lower (or none was known); 0: as they are.
+    DeviceLimits cappedAt(std::size_t bytes, const std::string& source) const {
+        DeviceLimits l = *this;
+        if (bytes && (!l.memoryBytes || bytes < l.memoryBytes)) l.memoryBytes = bytes, l.memorySource = source;
+        return l;
+    }
 };
 
 class Backend {

@@ -178,9 +178,7 @@ Status Evaluator::planFor(const Graph& graph, const std::vector<PortRef>& output
     }
     const Plan& plan = *plan_;
     {
-        gpu::DeviceLimits limits = backend_.limits();
-        if (options_.memoryLimit && (!limits.memoryBytes || options_.memoryLimit < limits.memoryBytes))
-            limits.memoryBytes = options_.memoryLimit, limits.memorySource = options_.memoryLimitSource;
+        const gpu::DeviceLimits limits = backend_.limits().cappedAt(options_.memoryLimit, options_.memoryLimitSource);
         GOUACHE_TRY(checkPlanFits(graph, plan, limits, options_.regionSizedValues));
     }
     return {};

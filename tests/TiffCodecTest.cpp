@@ -47,6 +47,21 @@ std::vector<float> randomValues(std::size_t n, unsigned seed, float lo, float hi
     return v;
 }
 
+// A part for the TIFF writers: w × h of `nch` channels (Y, RGB or RGBA, alpha last) of type t.
+imagefile::ImagePart tiffPart(int w, int h, PixelType t, int nch, const char* compression) {
+    imagefile::ImagePart part;
+    part.width = w;
+    part.height = h;
+    part.type = t;
+    part.channels = nch == 4   ? std::vector<std::string>{"R", "G", "B", "A"}
+                    : nch == 3 ? std::vector<std::string>{"R", "G", "B"}
+                               : std::vector<std::string>{"Y"};
+    part.channelTypes.assign(std::size_t(nch), t);
+    part.alpha = nch == 4 ? 3 : -1;
+    part.compression = compression;
+    return part;
+}
+
 // Both codecs' views of one file: the same parts, the same values.
 void expectSameAsModule(const std::string& file, bool expectNative) {
     std::string err;
@@ -133,16 +148,7 @@ TEST(TiffCodec, WritesTheValuesOpenImageIOWrites) {
                 px[1] = INFINITY;
                 px[2] = -INFINITY;
                 px[3] = 0.5f / 255.0f;  // a rounding tie for uint8
-                imagefile::ImagePart part;
-                part.width = w;
-                part.height = h;
-                part.type = t;
-                part.channels = nch == 4   ? std::vector<std::string>{"R", "G", "B", "A"}
-                                : nch == 3 ? std::vector<std::string>{"R", "G", "B"}
-                                           : std::vector<std::string>{"Y"};
-                part.channelTypes.assign(std::size_t(nch), t);
-                part.alpha = nch == 4 ? 3 : -1;
-                part.compression = comp;
+                const imagefile::ImagePart part = tiffPart(w, h, t, nch, comp);
                 const std::string ours = dir + "/ours.tif", theirs = dir + "/theirs.tif";
                 std::string err;
                 ASSERT_TRUE(imagefile::tiffCodec().write(ours, {part}, {px.data()}, err)) << err;
@@ -182,16 +188,7 @@ TEST(TiffCodec, TiledWriterStoresWhatOpenImageIOWrites) {
                     SCOPED_TRACE(std::to_string(int(t)) + " " + std::to_string(nch) + " " + comp + " " +
                                  std::to_string(side));
                     auto px = randomValues(std::size_t(w) * h * nch, unsigned(nch * 5 + int(t) + side), -0.3f, 1.4f);
-                    imagefile::ImagePart part;
-                    part.width = w;
-                    part.height = h;
-                    part.type = t;
-                    part.channels = nch == 4   ? std::vector<std::string>{"R", "G", "B", "A"}
-                                    : nch == 3 ? std::vector<std::string>{"R", "G", "B"}
-                                               : std::vector<std::string>{"Y"};
-                    part.channelTypes.assign(std::size_t(nch), t);
-                    part.alpha = nch == 4 ? 3 : -1;
-                    part.compression = comp;
+                    const imagefile::ImagePart part = tiffPart(w, h, t, nch, comp);
                     const std::string ours = dir + "/tiled.tif", theirs = dir + "/strips.tif";
                     std::string err;
                     ASSERT_TRUE(imagefile::tiledWriterSupports(ours, part));

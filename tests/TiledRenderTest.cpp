@@ -105,29 +105,31 @@ GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
         for (float v : y.pixels) sum += v;
         EXPECT_GT(sum, 1000.0) << what << ": not an empty image";
     }
+    // A graph (its JSON after the header, the write's path written OUT) rendered untiled and in
+    // 96x80 tiles: how many pixels differ.
+    auto tiledDiffers = [&](const std::string& name, const std::string& body) {
+        for (const std::string kind : {"whole", "tiled"}) {
+            std::string text = R"({"format": "gouache-graph", "version": 1, )" + body;
+            text.replace(text.find("OUT"), 3, dir + "/" + name + "-" + kind + ".exr");
+            const std::string path = dir + "/" + name + "-" + kind + ".json";
+            std::ofstream(path) << text;
+            CliRun r = runCli("render -q " + path + (kind == "tiled" ? " --tile 96x80" : ""));
+            EXPECT_EQ(r.code, 0) << name << " " << kind << ": " << r.out;
+        }
+        return compare(readExr(dir + "/" + name + "-whole.exr"), readExr(dir + "/" + name + "-tiled.exr")).first;
+    };
     // A file read back through a blur: each tile reads the rows its region needs (halo included).
     {
-        auto readBlur = [&](const std::string& name, const std::string& out, const std::string& in = "whole.exr") {
-            const std::string path = dir + "/" + name;
-            std::ofstream(path) << R"({"format": "gouache-graph", "version": 1,
-                "nodes": {"r": {"type": "read", "params": {"path": ")"
-                                << dir << "/" << in << R"("}},
+        auto readBlur = [&](const std::string& in) {
+            return R"("nodes": {"r": {"type": "read", "params": {"path": ")" + dir + "/" + in + R"("}},
                           "b": {"type": "blur", "inputs": {"in": "r"}, "params": {"sigma": 5, "algorithm": "exact"}},
-                          "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": ")"
-                                << out << R"(", "datatype": "float"}}}, "outputs": ["w"]})";
-            return path;
+                          "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": "OUT", "datatype": "float"}}},
+                "outputs": ["w"]})";
         };
-        ASSERT_EQ(runCli("render -q " + readBlur("rb-whole.json", dir + "/rb-whole.exr")).code, 0);
-        CliRun r = runCli("render -q " + readBlur("rb-tiled.json", dir + "/rb-tiled.exr") + " --tile 96x80");
-        ASSERT_EQ(r.code, 0) << r.out;
-        EXPECT_EQ(compare(readExr(dir + "/rb-whole.exr"), readExr(dir + "/rb-tiled.exr")).first, 0) << "read, blur";
+        EXPECT_EQ(tiledDiffers("rb", readBlur("whole.exr")), 0) << "read, blur";
         // A float TIFF: each tile decodes only the strips holding its rows (TiffCodec checks the rows).
         ASSERT_EQ(runCli("render -q " + writeGraph(dir, "tif.json", "exact", 400, 272, dir + "/whole.tif")).code, 0);
-        ASSERT_EQ(runCli("render -q " + readBlur("tb-whole.json", dir + "/tb-whole.exr", "whole.tif")).code, 0);
-        CliRun t =
-            runCli("render -q " + readBlur("tb-tiled.json", dir + "/tb-tiled.exr", "whole.tif") + " --tile 96x80");
-        ASSERT_EQ(t.code, 0) << t.out;
-        EXPECT_EQ(compare(readExr(dir + "/tb-whole.exr"), readExr(dir + "/tb-tiled.exr")).first, 0) << "TIFF, blur";
+        EXPECT_EQ(tiledDiffers("tb", readBlur("whole.tif")), 0) << "TIFF, blur";
         // A float TIFF written through tiles: a tiled TIFF of the untiled one's values.
         CliRun tt =
             runCli("render " + writeGraph(dir, "tt.json", "exact", 400, 272, dir + "/tiled.tif") + " --tile 96x80");
@@ -138,24 +140,15 @@ GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
     }
     // liquefy with an offset field: the field is read only over each tile's region (region-sized),
     // the plate wherever the offsets point (whole); the warp shader samples both.
-    {
-        auto liquefy = [&](const std::string& name, const std::string& out) {
-            const std::string path = dir + "/" + name;
-            std::ofstream(path) << R"({"format": "gouache-graph", "version": 1,
-                "settings": {"width": 400, "height": 272},
+    EXPECT_EQ(tiledDiffers("lq", R"("settings": {"width": 400, "height": 272},
                 "nodes": {"n": {"type": "noise", "params": {"scale": [23, 17]}},
                           "f": {"type": "noise", "params": {"scale": [3, 2], "seed": 4}},
                           "l": {"type": "liquefy", "inputs": {"in": "n", "offset": "f"},
                                 "params": {"scale": 6, "strokes": [{"points": [[40, 40], [300, 200]], "radius": 30}]}},
-                          "w": {"type": "write", "inputs": {"in": "l"}, "params": {"path": ")"
-                                << out << R"(", "datatype": "float"}}}, "outputs": ["w"]})";
-            return path;
-        };
-        ASSERT_EQ(runCli("render -q " + liquefy("lq-whole.json", dir + "/lq-whole.exr")).code, 0);
-        CliRun r = runCli("render -q " + liquefy("lq-tiled.json", dir + "/lq-tiled.exr") + " --tile 96x80");
-        ASSERT_EQ(r.code, 0) << r.out;
-        EXPECT_EQ(compare(readExr(dir + "/lq-whole.exr"), readExr(dir + "/lq-tiled.exr")).first, 0) << "liquefy";
-    }
+                          "w": {"type": "write", "inputs": {"in": "l"}, "params": {"path": "OUT", "datatype": "float"}}},
+                "outputs": ["w"]})"),
+              0)
+        << "liquefy";
     // auto on a frame that is no power of two: the chosen tiles are multiples of 16.
     {
         const std::string hd = writeGraph(dir, "hd.json", "exact", 480, 270, dir + "/hd.exr");
