@@ -126,9 +126,14 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
         if (texturesInHostMemory) m.textures = t->peakBytesPerTile;
         for (const auto& st : plan->steps) {
             const Node& node = first.nodes()[std::size_t(st.node)];
-            // A readback stage of 256 rows of the stored width and the rows handed to the writer.
-            if (node.type->name == "write") m.writes += 2 * std::size_t(t->tile.width + 512) * 256 * 16;
-            else if (node.type->name == "read")
+            // A readback stage of 256 rows of the stored width and the rows handed to the writer,
+            // per value written; a one-part write_layers assembles blocks of its layers' rows
+            // (cli/TiledRender.cpp writeMixedTile: at most 32 MiB).
+            if (node.type->name == "write" || node.type->name == "write_layers") {
+                for (const auto& in : st.inputs)
+                    if (in) m.writes += 2 * std::size_t(t->tile.width + 512) * 256 * 16;
+                if (node.type->name == "write_layers") m.writes += std::size_t(32) << 20;
+            } else if (node.type->name == "read")
                 for (auto k : st.outputs)
                     if (const ValueInfo* v = plan->value(k)) {
                         // An EXR or TIFF read in a tile decodes full-width rows of the tile's

@@ -59,26 +59,42 @@ int exrTileSide(const Tiling& t) {
     return side;
 }
 
-// One write node's file while its tiles arrive.
+// One write or write_layers node's file while its tiles arrive.
 struct TiledOutput {
     int node = -1;
-    PortRef source;
-    imageio::PreparedWrite prepared;
+    bool layers = false;           // write_layers
+    std::vector<PortRef> sources;  // the values it writes: write: in; write_layers: its connected ports
+    std::vector<int> ports;        // each source's port (0: in, N: layerN)
+    // Per frame: the file, its parts, and per part and channel the source (an index into
+    // `sources`) and the RGBA component stored.
+    std::string path, tmp;
+    std::vector<imagefile::ImagePart> parts;
+    std::vector<std::vector<imageio::LayerChannel>> channels;
     std::unique_ptr<imagefile::TiledImageWriter> writer;
     bool committed = false;
     ~TiledOutput() {
         writer.reset();
-        if (!prepared.tmp.empty() && !committed) discardTemporary(prepared.tmp);
+        if (!tmp.empty() && !committed) discardTemporary(tmp);
     }
 };
 
+// The part's channels are one source's first 1, 3 or 4 components in order (every write, every
+// part of a multi-part write_layers): read back as they are stored.
+int inOrderChannels(const std::vector<imageio::LayerChannel>& channels) {
+    const std::size_t n = channels.size();
+    if (n != 1 && n != 3 && n != 4) return 0;
+    for (std::size_t c = 0; c < n; ++c)
+        if (channels[c].port != channels[0].port || channels[c].component != int(c)) return 0;
+    return int(n);
+}
+
 // The tile's pixels of `texture` (a region-sized value that stores at least the tile), read back
-// in bands of `side` rows and handed to the writer as whole rows of EXR tiles.
-Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int side, TiledOutput& out) {
+// in bands of `side` rows and handed to the writer as whole rows of file tiles of part `part`.
+Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int side, int ch, std::size_t part,
+                 TiledOutput& out) {
     const Rect stored = texture.storage();
     if (!stored.contains(tile))
         return Error(ErrorKind::Internal, "tile " + tile.str() + " is not in the value's texture " + stored.str());
-    const int ch = out.prepared.channels;
     const std::size_t rowFloats = std::size_t(tile.w) * std::size_t(ch);
     std::vector<float> stage(std::size_t(stored.w) * std::size_t(ch) * std::size_t(side));
     std::vector<float> rows(rowFloats * std::size_t(side));
@@ -95,35 +111,106 @@ Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int 
                                     std::size_t(tile.x - stored.x) * std::size_t(ch);
                 std::copy_n(from, rowFloats, rows.data() + std::size_t(filled) * rowFloats);
                 if (++filled == side || y + 1 == tile.y1()) {
-                    if (!out.writer->writeRegion(tile.x, bandTop, tile.w, filled, rows.data(), rowFloats, error)) break;
+                    if (!out.writer->writePartRegion(part, tile.x, bandTop, tile.w, filled, rows.data(), rowFloats,
+                                                     error))
+                        break;
                     bandTop += filled;
                     filled = 0;
                 }
             }
             lastEnd = end;
         });
-    if (!error.empty()) return Error(ErrorKind::Write, out.prepared.path + ": " + error);
+    if (!error.empty()) return Error(ErrorKind::Write, out.path + ": " + error);
     return st;
 }
 
-// The write nodes the tiles feed (each once) and the values they write.
+// A part whose channels come from several sources (a one-part write_layers): blocks of `side`
+// rows and a few file tiles across, each source's block read back with the components it gives,
+// assembled into the part's channels and written. The host holds a block per source, not the tile.
+Status writeMixedTile(gpu::Backend& backend, const std::vector<gpu::TextureRef>& textures, Rect tile, int side,
+                      std::size_t part, TiledOutput& out) {
+    const std::vector<imageio::LayerChannel>& chans = out.channels[part];
+    const std::size_t nch = chans.size();
+    std::vector<int> need(textures.size(), 0);  // components read from each source: 1, 3 or 4
+    for (const auto& c : chans) need[std::size_t(c.port)] = std::max(need[std::size_t(c.port)], c.component + 1);
+    std::size_t floatsPerPixel = nch;
+    for (int& n : need) {
+        if (n == 2) n = 3;
+        floatsPerPixel += std::size_t(n);
+    }
+    for (std::size_t s = 0; s < textures.size(); ++s)
+        if (need[s] && !textures[s].storage().contains(tile))
+            return Error(ErrorKind::Internal,
+                         "tile " + tile.str() + " is not in the value's texture " + textures[s].storage().str());
+    // Blocks of at most 32 MiB of floats (what farm slurm's --mem counts: cli/RangePlan.cpp), whole
+    // file tiles across (or the tile's width).
+    const std::size_t budget = std::size_t(32) << 20;
+    int across = int(std::max<std::size_t>(1, budget / (std::size_t(side) * std::size_t(side) * floatsPerPixel * 4)));
+    const int block = std::min(tile.w, across * side);
+    std::vector<std::vector<float>> got(textures.size());
+    std::vector<float> assembled(std::size_t(block) * std::size_t(side) * nch);
+    std::string error;
+    for (int y = tile.y; y < tile.y1(); y += side) {
+        const int rows = std::min(side, tile.y1() - y);
+        for (int x = tile.x; x < tile.x1(); x += block) {
+            const Rect r{x, y, std::min(block, tile.x1() - x), rows};
+            const std::size_t pixels = std::size_t(r.w) * std::size_t(r.h);
+            for (std::size_t s = 0; s < textures.size(); ++s) {
+                if (!need[s]) continue;
+                got[s].resize(pixels * std::size_t(need[s]));
+                GOUACHE_TRY(backend.downloadRegion(textures[s], r, need[s], got[s].data(),
+                                                   std::size_t(r.w) * std::size_t(need[s])));
+            }
+            for (std::size_t c = 0; c < nch; ++c) {
+                const std::size_t s = std::size_t(chans[c].port), n = std::size_t(need[s]);
+                const float* from = got[s].data() + chans[c].component;
+                for (std::size_t i = 0; i < pixels; ++i) assembled[i * nch + c] = from[i * n];
+            }
+            if (!out.writer->writePartRegion(part, r.x, r.y, r.w, r.h, assembled.data(), std::size_t(r.w) * nch, error))
+                return Error(ErrorKind::Write, out.path + ": " + error);
+        }
+    }
+    return {};
+}
+
+// Every part of the output's tile.
+Status writeOutputTile(gpu::Backend& backend, const std::vector<gpu::TextureRef>& textures, Rect tile, int side,
+                       TiledOutput& out) {
+    for (std::size_t p = 0; p < out.parts.size(); ++p) {
+        const int ch = inOrderChannels(out.channels[p]);
+        Status st = ch ? writeTile(backend, textures[std::size_t(out.channels[p][0].port)], tile, side, ch, p, out)
+                       : writeMixedTile(backend, textures, tile, side, p, out);
+        if (!st.ok()) return st;
+    }
+    return {};
+}
+
+// The write and write_layers nodes the tiles feed (each once) and the values they write.
 Status collectOutputs(const Graph& graph, const std::string& where, std::deque<TiledOutput>& outputs,
                       std::vector<PortRef>& sources) {
     for (const auto& o : graph.effectiveOutputs()) {
         const int i = graph.indexOf(o.node);
         const Node& n = graph.nodes()[std::size_t(i)];
-        if (n.type->name != "write")
+        const bool layers = n.type->name == "write_layers";
+        if (n.type->name != "write" && !layers)
             return Error(ErrorKind::Usage, where + "node '" + n.id + "' (" + n.type->name +
-                                               "): render --tile writes only through write nodes");
-        const PortRef* src = n.inputFor("in");
-        if (!src) return Error(ErrorKind::InvalidGraph, where + "node '" + n.id + "': input 'in' is not connected");
+                                               "): render --tile writes only through write and write_layers nodes");
         bool seen = false;
         for (const auto& t : outputs) seen = seen || t.node == i;
         if (seen) continue;
-        outputs.emplace_back();
-        outputs.back().node = i;
-        outputs.back().source = *src;
-        sources.push_back(*src);
+        outputs.emplace_back();  // not moved: it owns its temporary file
+        TiledOutput& out = outputs.back();
+        out.node = i;
+        out.layers = layers;
+        for (std::size_t p = 0; p < n.type->inputs.size(); ++p)
+            if (const PortRef* src = n.inputFor(n.type->inputs[p].name)) {
+                out.sources.push_back(*src);
+                out.ports.push_back(int(p));
+            }
+        if (out.sources.empty() || (!layers && out.ports.front() != 0))
+            return Error(ErrorKind::InvalidGraph, where + "node '" + n.id + "': input 'in' is not connected");
+        for (const PortRef& src : out.sources)  // each value once: a value written twice is one output
+            if (std::find(sources.begin(), sources.end(), src) == sources.end()) sources.push_back(src);
     }
     if (outputs.empty()) return Error(ErrorKind::Usage, where + "render --tile: the graph writes nothing");
     return {};
@@ -151,39 +238,71 @@ PlanOptions tiledPlanOptions(const EvaluatorOptions& eo, const std::vector<PortR
     return base;
 }
 
-// The output's file at `frame` (`whole`: that frame's untiled plan, for the value's size and
-// hash), refused unless it is a linear EXR of the frame's size.
-Result<imageio::PreparedWrite> prepareTiledWrite(const Graph& graph, const TiledOutput& out, const Plan& whole,
-                                                 Size frameSize, int frame, const std::string& where) {
+// The output's file at `frame` (`whole`: that frame's untiled plan, for the values' sizes and
+// hashes), refused unless it is a linear EXR or TIFF of the frame's size.
+Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole, Size frameSize, int frame,
+                         const std::string& where) {
     const Node& n = graph.nodes()[std::size_t(out.node)];
-    // Two writes of one value share its output (the plan lists it once).
-    const Node& src = graph.nodes()[std::size_t(graph.indexOf(out.source.node))];
-    const std::string name =
-        out.source.node + "." + (out.source.port.empty() ? src.type->outputs.at(0) : out.source.port);
-    const ValueInfo* v = nullptr;
-    for (std::size_t i = 0; i < whole.outputs.size(); ++i)
-        if (whole.outputNames.at(i) == name) v = whole.value(whole.outputs[i]);
-    if (!v || !(v->size == frameSize))
-        return Error(ErrorKind::Usage,
-                     where + "node '" + n.id + "': render --tile writes images of the tiled frame's size only");
+    out.path.clear();
+    out.tmp.clear();
+    std::vector<std::uint64_t> hashes(std::size_t(imageio::kWriteLayersPorts), 0);
+    std::vector<bool> connected(std::size_t(imageio::kWriteLayersPorts), false);
+    for (std::size_t s = 0; s < out.sources.size(); ++s) {
+        // Two writes of one value share its output (the plan lists it once).
+        const PortRef& source = out.sources[s];
+        const Node& src = graph.nodes()[std::size_t(graph.indexOf(source.node))];
+        const std::string name = source.node + "." + (source.port.empty() ? src.type->outputs.at(0) : source.port);
+        const ValueInfo* v = nullptr;
+        for (std::size_t i = 0; i < whole.outputs.size(); ++i)
+            if (whole.outputNames.at(i) == name) v = whole.value(whole.outputs[i]);
+        if (!v || !(v->size == frameSize))
+            return Error(ErrorKind::Usage,
+                         where + "node '" + n.id + "': render --tile writes images of the tiled frame's size only");
+        const std::size_t port = std::size_t(out.ports[s]);
+        if (port < hashes.size()) hashes[port] = v->hash, connected[port] = true;
+    }
+    auto refuse = [&](const std::string& what) {
+        return Error(ErrorKind::Usage, where + "node '" + n.id + "': render --tile writes linear EXR and TIFF files " +
+                                           what + ", not '" + out.path + "'");
+    };
+    out.parts.clear();
+    out.channels.clear();
+    if (out.layers) {
+        auto prepared = imageio::prepareLayers(n.paramSet(frame), graph.settings(), graph.baseDir(), connected,
+                                               frameSize, imageio::layersHashOf(hashes));
+        if (!prepared.ok()) {
+            Error e = prepared.error();
+            e.message = where + e.message;
+            return e;
+        }
+        out.path = prepared->path;
+        out.tmp = prepared->tmp;
+        if (!prepared->colorspace.empty()) return refuse("(no colorspace)");
+        out.parts = std::move(prepared->parts);
+        for (auto& part : prepared->sources) {
+            for (auto& c : part)  // port → source index
+                c.port = int(std::find(out.ports.begin(), out.ports.end(), c.port) - out.ports.begin());
+            out.channels.push_back(std::move(part));
+        }
+        return {};
+    }
     auto prepared =
-        imageio::prepareWrite(n.paramSet(frame), graph.settings(), graph.baseDir(), hashToHex(v->hash), v->size);
+        imageio::prepareWrite(n.paramSet(frame), graph.settings(), graph.baseDir(), hashToHex(hashes[0]), frameSize);
     if (!prepared.ok()) {
         Error e = prepared.error();
         e.message = where + e.message;
         return e;
     }
+    out.path = prepared->path;
+    out.tmp = prepared->tmp;
     const bool format = imagefile::tiledWriterSupports(prepared->path, prepared->spec);
-    if (!format || !prepared->passthrough(prepared->channels)) {
-        discardTemporary(prepared->tmp);
-        return Error(ErrorKind::Usage,
-                     where + "node '" + n.id + "': render --tile writes linear EXR and TIFF files " +
-                         (format ? "(no colorspace, no sRGB curve, no straight alpha)"
-                                 : "only (a TIFF of 1, 3 or 4 channels, 8, 16-bit or float, none, zip, lzw or "
-                                   "packbits)") +
-                         ", not '" + prepared->path + "'");
-    }
-    return prepared;
+    if (!format || !prepared->passthrough(prepared->channels))
+        return refuse(format ? "(no colorspace, no sRGB curve, no straight alpha)"
+                             : "only (a TIFF of 1, 3 or 4 channels, 8, 16-bit or float, none, zip, lzw or packbits)");
+    out.parts = {prepared->spec};
+    out.channels.emplace_back();
+    for (int c = 0; c < prepared->channels; ++c) out.channels.back().push_back({0, c});
+    return {};
 }
 
 }  // namespace
@@ -205,10 +324,11 @@ Status canRenderTiled(const Graph& graph, const GraphOptions& go) {
     if (!whole.ok()) return whole.error();
     const ValueInfo* first = whole->outputs.empty() ? nullptr : whole->value(whole->outputs.front());
     if (!first) return Error(ErrorKind::Internal, "render --tile: the plan has no output");
-    for (const auto& out : outputs) {
-        auto prepared = prepareTiledWrite(graph, out, *whole, first->size, graph.settings().frame, "");
-        if (!prepared.ok()) return prepared.error();
-        discardTemporary(prepared->tmp);
+    for (auto& out : outputs) {
+        Status st = prepareTiledWrite(graph, out, *whole, first->size, graph.settings().frame, "");
+        if (!out.tmp.empty()) discardTemporary(out.tmp);
+        out.tmp.clear();
+        if (!st.ok()) return st;
     }
     return {};
 }
@@ -345,16 +465,13 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
         graph.settings().frame = frame;
         auto whole = Plan::build(graph, base);  // the values' hashes, stamped into the files
         if (!whole.ok()) return fail(where, whole.error());
-        for (std::size_t o = 0; o < outputs.size(); ++o) {
-            TiledOutput& out = outputs[o];
+        for (TiledOutput& out : outputs) {
             out.committed = false;
-            auto prepared = prepareTiledWrite(graph, out, *whole, tiling->frame, frame, where);
-            if (!prepared.ok()) return fail("", prepared.error());
-            out.prepared = std::move(*prepared);
-            const imageio::PreparedWrite& w = out.prepared;
+            if (Status st = prepareTiledWrite(graph, out, *whole, tiling->frame, frame, where); !st.ok())
+                return fail("", st.error());
             std::string error;
-            out.writer = imagefile::TiledImageWriter::create(w.tmp, w.spec, side, error);
-            if (!out.writer) return fail("", Error(ErrorKind::Write, w.path + ": " + error));
+            out.writer = imagefile::TiledImageWriter::create(out.tmp, out.parts, side, error);
+            if (!out.writer) return fail("", Error(ErrorKind::Write, out.path + ": " + error));
         }
         std::size_t tilesDone = 0;
         for (const PlannedTile& t : tiling->tiles) {
@@ -363,9 +480,14 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
             peakBytes = std::max(peakBytes, ev.lastStats().peakLiveBytes);
             passes += ev.lastStats().passes;
             for (auto& out : outputs) {
-                auto tex = ev.texture(out.source);
-                if (!tex.ok()) return fail(where, tex.error());
-                if (Status st = writeTile(*backend, *tex, t.rect, side, out); !st.ok()) return fail("", st.error());
+                std::vector<gpu::TextureRef> textures;
+                for (const PortRef& src : out.sources) {
+                    auto tex = ev.texture(src);
+                    if (!tex.ok()) return fail(where, tex.error());
+                    textures.push_back(*tex);
+                }
+                if (Status st = writeOutputTile(*backend, textures, t.rect, side, out); !st.ok())
+                    return fail("", st.error());
             }
             // The next tile reuses these textures (region-sized textures round their sides, so
             // tiles whose halos the frame's edges clip take the interior's sizes: storedRectFor);
@@ -375,15 +497,15 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
         }
         for (auto& out : outputs) {
             std::string error;
-            if (!out.writer->finish(error)) return fail("", Error(ErrorKind::Write, out.prepared.path + ": " + error));
+            if (!out.writer->finish(error)) return fail("", Error(ErrorKind::Write, out.path + ": " + error));
             out.writer.reset();
-            if (Status st = commitTemporary(out.prepared.tmp, out.prepared.path); !st.ok()) return fail("", st.error());
+            if (Status st = commitTemporary(out.tmp, out.path); !st.ok()) return fail("", st.error());
             out.committed = true;
-            if (printWrites) std::printf("wrote %s\n", out.prepared.path.c_str());
+            if (printWrites) std::printf("wrote %s\n", out.path.c_str());
         }
         ++summary.rendered;
         std::vector<std::string> paths;
-        for (const auto& out : outputs) paths.push_back(out.prepared.path);
+        for (const auto& out : outputs) paths.push_back(out.path);
         progress.frame(frame, "rendered", writeIds, paths,
                        std::chrono::duration<double>(std::chrono::steady_clock::now() - frameStart).count());
     }

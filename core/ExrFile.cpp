@@ -31,6 +31,7 @@
 #include <ImfStringAttribute.h>
 #include <ImfThreading.h>
 #include <ImfTiledOutputFile.h>
+#include <ImfTiledOutputPart.h>
 
 #include <fcntl.h>
 #include <immintrin.h>
@@ -1217,34 +1218,57 @@ public:
 
 class TiledWriter final : public TiledImageWriter {
 public:
-    TiledWriter(const std::string& path, const ImagePart& part, int tileSide)
-        : stream_(path), part_(part), side_(tileSide) {}
+    TiledWriter(const std::string& path, const std::vector<ImagePart>& parts, int tileSide)
+        : stream_(path), parts_(parts), side_(tileSide) {}
 
     bool open(std::string& error) {
+        error.clear();  // makeHeader reports through it
         if (!stream_.opened()) {
             error = stream_.error();
             return false;
         }
-        Imf::Header h = makeHeader(part_, false, error);
-        if (!error.empty()) return false;
-        h.setType(Imf::TILEDIMAGE);
-        h.setTileDescription(Imf::TileDescription(unsigned(side_), unsigned(side_), Imf::ONE_LEVEL));
-        h.lineOrder() = Imf::RANDOM_Y;
+        const bool multipart = parts_.size() > 1;
+        std::vector<Imf::Header> headers;
+        for (const ImagePart& p : parts_) {
+            if (p.width != parts_[0].width || p.height != parts_[0].height) {
+                error = "every part of a tiled file has the first part's size";
+                return false;
+            }
+            Imf::Header h = makeHeader(p, multipart, error);
+            if (!error.empty()) return false;
+            h.setType(Imf::TILEDIMAGE);
+            h.setTileDescription(Imf::TileDescription(unsigned(side_), unsigned(side_), Imf::ONE_LEVEL));
+            h.lineOrder() = Imf::RANDOM_Y;
+            headers.push_back(std::move(h));
+        }
         try {
             initThreads();
-            file_ = std::make_unique<Imf::TiledOutputFile>(stream_, h, Imf::globalThreadCount());
+            // One part: the classic single-part file every reader opens (as the scanline writer).
+            if (!multipart) {
+                file_ = std::make_unique<Imf::TiledOutputFile>(stream_, headers[0], Imf::globalThreadCount());
+                total_ = std::int64_t(file_->numXTiles(0)) * file_->numYTiles(0);
+            } else {
+                multi_ = std::make_unique<Imf::MultiPartOutputFile>(stream_, headers.data(), int(headers.size()), false,
+                                                                    Imf::globalThreadCount());
+                for (std::size_t i = 0; i < parts_.size(); ++i) {
+                    partFiles_.emplace_back(*multi_, int(i));
+                    total_ += std::int64_t(partFiles_.back().numXTiles(0)) * partFiles_.back().numYTiles(0);
+                }
+            }
         } catch (const std::exception& e) {
             error = oneLine(e.what());
             return false;
         }
-        total_ = std::int64_t(file_->numXTiles(0)) * file_->numYTiles(0);
         return streamOk(error);
     }
 
-    bool writeRegion(int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
-                     std::string& error) override {
-        if (!file_) return (error = "the file is not open"), false;
-        const int width = part_.width, height = part_.height;
+    bool writePartRegion(std::size_t part, int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
+                         std::string& error) override {
+        if (!file_ && !multi_) return (error = "the file is not open"), false;
+        if (part >= parts_.size())
+            return (error = "part " + std::to_string(part) + " of " + std::to_string(parts_.size())), false;
+        const ImagePart& p = parts_[part];
+        const int width = p.width, height = p.height;
         const bool alignedEnd = (w % side_ == 0 || x + w == width) && (h % side_ == 0 || y + h == height);
         if (x < 0 || y < 0 || w <= 0 || h <= 0 || x % side_ || y % side_ || x + w > width || y + h > height ||
             !alignedEnd) {
@@ -1252,41 +1276,44 @@ public:
                     std::to_string(h) + " is not whole tiles of " + std::to_string(side_);
             return false;
         }
-        const std::size_t nch = part_.channels.size();
+        const std::size_t nch = p.channels.size();
         // The slices' origin is the region's corner in the data window.
-        const Imath::Box2i region(Imath::V2i(part_.x + x, part_.y + y),
-                                  Imath::V2i(part_.x + x + w - 1, part_.y + y + h - 1));
+        const Imath::Box2i region(Imath::V2i(p.x + x, p.y + y), Imath::V2i(p.x + x + w - 1, p.y + y + h - 1));
         // A tiled file takes each channel from a slice of its own type: half channels are rounded
         // here (Imath's round-to-nearest-even, as the scanline writer rounds), tightly packed.
         Imf::FrameBuffer fb;
         const std::size_t rowHalves = std::size_t(w) * nch;
         bool anyHalf = false;
         for (std::size_t c = 0; c < nch; ++c)
-            anyHalf |= toExr(c < part_.channelTypes.size() ? part_.channelTypes[c] : part_.type) == Imf::HALF;
+            anyHalf |= toExr(c < p.channelTypes.size() ? p.channelTypes[c] : p.type) == Imf::HALF;
         if (anyHalf) halves_.resize(rowHalves * std::size_t(h));
         for (std::size_t c = 0; c < nch; ++c) {
-            const Imf::PixelType t = toExr(c < part_.channelTypes.size() ? part_.channelTypes[c] : part_.type);
+            const Imf::PixelType t = toExr(c < p.channelTypes.size() ? p.channelTypes[c] : p.type);
             if (t == Imf::HALF) {
                 for (int r = 0; r < h; ++r)
                     for (int i = 0; i < w; ++i)
                         halves_[std::size_t(r) * rowHalves + std::size_t(i) * nch + c] =
                             Imath::half(pixels[std::size_t(r) * rowFloats + std::size_t(i) * nch + c]);
-                fb.insert(part_.channels[c],
-                          Imf::Slice::Make(Imf::HALF, halves_.data() + c, region, sizeof(Imath::half) * nch,
-                                           sizeof(Imath::half) * rowHalves));
+                fb.insert(p.channels[c], Imf::Slice::Make(Imf::HALF, halves_.data() + c, region,
+                                                          sizeof(Imath::half) * nch, sizeof(Imath::half) * rowHalves));
             } else if (t == Imf::FLOAT) {
-                fb.insert(part_.channels[c], Imf::Slice::Make(Imf::FLOAT, pixels + c, region, sizeof(float) * nch,
-                                                              sizeof(float) * rowFloats));
+                fb.insert(p.channels[c], Imf::Slice::Make(Imf::FLOAT, pixels + c, region, sizeof(float) * nch,
+                                                          sizeof(float) * rowFloats));
             } else {
-                error = "channel " + part_.channels[c] + ": tiled files are written in half or float";
+                error = "channel " + p.channels[c] + ": tiled files are written in half or float";
                 return false;
             }
         }
         try {
-            file_->setFrameBuffer(fb);
             const int tx0 = x / side_, ty0 = y / side_;
             const int tx1 = (x + w - 1) / side_, ty1 = (y + h - 1) / side_;
-            file_->writeTiles(tx0, tx1, ty0, ty1);
+            if (file_) {
+                file_->setFrameBuffer(fb);
+                file_->writeTiles(tx0, tx1, ty0, ty1);
+            } else {
+                partFiles_[part].setFrameBuffer(fb);
+                partFiles_[part].writeTiles(tx0, tx1, ty0, ty1);
+            }
             written_ += std::int64_t(tx1 - tx0 + 1) * (ty1 - ty0 + 1);
         } catch (const std::exception& e) {
             error = oneLine(e.what());
@@ -1296,13 +1323,15 @@ public:
     }
 
     bool finish(std::string& error) override {
-        if (!file_) return (error = "the file is not open"), false;
+        if (!file_ && !multi_) return (error = "the file is not open"), false;
         if (written_ < total_) {
             error = std::to_string(total_ - written_) + " of " + std::to_string(total_) + " tiles were not written";
             return false;
         }
         try {
             file_.reset();  // writes the tile offsets
+            partFiles_.clear();
+            multi_.reset();
         } catch (const std::exception& e) {
             error = oneLine(e.what());
             return false;
@@ -1318,22 +1347,24 @@ private:
         return false;
     }
     CheckedOStream stream_;
-    ImagePart part_;
+    std::vector<ImagePart> parts_;
     int side_;
-    std::unique_ptr<Imf::TiledOutputFile> file_;
-    std::vector<Imath::half> halves_;  // the region's half channels
+    std::unique_ptr<Imf::TiledOutputFile> file_;       // one part
+    std::unique_ptr<Imf::MultiPartOutputFile> multi_;  // several
+    std::vector<Imf::TiledOutputPart> partFiles_;      // multi_'s parts
+    std::vector<Imath::half> halves_;                  // the region's half channels
     std::int64_t total_ = 0, written_ = 0;
 };
 
 }  // namespace
 
-std::unique_ptr<TiledImageWriter> createTiledExr(const std::string& path, const ImagePart& part, int tileSide,
-                                                 std::string& error) {
-    if (tileSide < 1 || part.width < 1 || part.height < 1) {
+std::unique_ptr<TiledImageWriter> createTiledExr(const std::string& path, const std::vector<ImagePart>& parts,
+                                                 int tileSide, std::string& error) {
+    if (tileSide < 1 || parts.empty() || parts[0].width < 1 || parts[0].height < 1) {
         error = "no tiles to write";
         return nullptr;
     }
-    auto w = std::make_unique<TiledWriter>(path, part, tileSide);
+    auto w = std::make_unique<TiledWriter>(path, parts, tileSide);
     if (!w->open(error)) return nullptr;
     return w;
 }

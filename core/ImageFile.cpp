@@ -144,19 +144,20 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error) {
     return oiioCodec(error);
 }
 
-bool tiledWriterSupports(const std::string& path, const ImagePart& part) {
+bool tiledWriterSupports(const std::string& path, const std::vector<ImagePart>& parts) {
     const std::string ext = lowerExtension(path);
+    if (parts.empty()) return false;
     if (ext == ".exr") return true;
-    if (ext == ".tif" || ext == ".tiff") return tiffNativeWrites({part});
+    if (ext == ".tif" || ext == ".tiff") return parts.size() == 1 && tiffNativeWrites(parts);
     return false;
 }
 
-std::unique_ptr<TiledImageWriter> TiledImageWriter::create(const std::string& path, const ImagePart& part, int tileSide,
-                                                           std::string& error) {
+std::unique_ptr<TiledImageWriter> TiledImageWriter::create(const std::string& path, const std::vector<ImagePart>& parts,
+                                                           int tileSide, std::string& error) {
     const std::string ext = lowerExtension(path);
-    if (ext == ".exr") return createTiledExr(path, part, tileSide, error);
-    if ((ext == ".tif" || ext == ".tiff") && tiffNativeWrites({part}))
-        return createTiledTiff(path, part, tileSide, error);
+    if (ext == ".exr") return createTiledExr(path, parts, tileSide, error);
+    if ((ext == ".tif" || ext == ".tiff") && parts.size() == 1 && tiffNativeWrites(parts))
+        return createTiledTiff(path, parts[0], tileSide, error);
     error = "no tiled writer for '" + ext + "' files of this layout (tiled EXR and TIFF are written)";
     return nullptr;
 }

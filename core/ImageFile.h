@@ -288,35 +288,47 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error);
 
 ImageCodec& exrCodec();
 
-// A one-part tiled image file written region by region as the regions finish (tiled evaluation:
-// the image is never whole in memory): a tiled EXR (core/ExrFile.cpp: tiles of `tileSide`² in
-// random-Y line order, so each region's tiles go to disk as they come and OpenEXR buffers none;
-// float pixels are converted to the part's half channels by OpenEXR) or a tiled TIFF
-// (core/TiffFile.cpp: tiles of `tileSide`², a multiple of 16 as TIFF requires, each encoded as it
-// arrives; 8, 16-bit or float samples, the layouts tiledWriterSupports names). `part` is as for
-// ImageCodec::write(): channels, types, compression, windows, attributes; part.rows and
-// part.halfPixels are not used. The file is written where asked (atomicity is the caller's) and
-// every write and the close are checked.
+// A tiled image file written region by region as the regions finish (tiled evaluation: the
+// image is never whole in memory): a tiled EXR of one or more parts (core/ExrFile.cpp: tiles of
+// `tileSide`² in random-Y line order, so each region's tiles go to disk as they come and OpenEXR
+// buffers none; float pixels are converted to the part's half channels by OpenEXR; several parts:
+// a multi-part file, each part named) or a one-part tiled TIFF (core/TiffFile.cpp: tiles of
+// `tileSide`², a multiple of 16 as TIFF requires, each encoded as it arrives; 8, 16-bit or float
+// samples, the layouts tiledWriterSupports names). Each part is as for ImageCodec::write():
+// channels, types, compression, windows, attributes; part.rows and part.halfPixels are not used.
+// Every part has the first's size. The file is written where asked (atomicity is the caller's)
+// and every write and the close are checked.
 class TiledImageWriter {
 public:
     virtual ~TiledImageWriter() = default;
     // By `path`'s extension (.exr, .tif, .tiff). Null with `error` set when the format has no
-    // tiled writer here, the file cannot be created or the header is refused.
+    // tiled writer here for these parts, the file cannot be created or a header is refused.
+    static std::unique_ptr<TiledImageWriter> create(const std::string& path, const std::vector<ImagePart>& parts,
+                                                    int tileSide, std::string& error);
     static std::unique_ptr<TiledImageWriter> create(const std::string& path, const ImagePart& part, int tileSide,
-                                                    std::string& error);
-    // Pixels [x, x + w) × [y, y + h) of the data window (0, 0 at its corner) as floats, the part's
-    // channels interleaved, rows `rowFloats` apart. x and y are multiples of the tile side; w and
-    // h are too, or reach the image's right and bottom edges. Each tile is written once.
-    virtual bool writeRegion(int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
-                             std::string& error) = 0;
-    // Every tile written: the file is complete and closed. False with `error` otherwise.
+                                                    std::string& error) {
+        return create(path, std::vector<ImagePart>{part}, tileSide, error);
+    }
+    // Pixels [x, x + w) × [y, y + h) of part `part`'s data window (0, 0 at its corner) as floats,
+    // the part's channels interleaved, rows `rowFloats` apart. x and y are multiples of the tile
+    // side; w and h are too, or reach the image's right and bottom edges. Each tile of each part
+    // is written once.
+    virtual bool writePartRegion(std::size_t part, int x, int y, int w, int h, const float* pixels,
+                                 std::size_t rowFloats, std::string& error) = 0;
+    bool writeRegion(int x, int y, int w, int h, const float* pixels, std::size_t rowFloats, std::string& error) {
+        return writePartRegion(0, x, y, w, h, pixels, rowFloats, error);
+    }
+    // Every tile of every part written: the file is complete and closed. False with `error` otherwise.
     virtual bool finish(std::string& error) = 0;
 };
-// Whether TiledImageWriter::create takes this part for `path` (a one-part EXR; a TIFF of 1, 3 or
-// 4 channels, alpha last, 8, 16-bit or float, none/zip/lzw/packbits).
-bool tiledWriterSupports(const std::string& path, const ImagePart& part);
-std::unique_ptr<TiledImageWriter> createTiledExr(const std::string& path, const ImagePart& part, int tileSide,
-                                                 std::string& error);
+// Whether TiledImageWriter::create takes these parts for `path` (an EXR of any number of parts;
+// a TIFF of one part of 1, 3 or 4 channels, alpha last, 8, 16-bit or float, none/zip/lzw/packbits).
+bool tiledWriterSupports(const std::string& path, const std::vector<ImagePart>& parts);
+inline bool tiledWriterSupports(const std::string& path, const ImagePart& part) {
+    return tiledWriterSupports(path, std::vector<ImagePart>{part});
+}
+std::unique_ptr<TiledImageWriter> createTiledExr(const std::string& path, const std::vector<ImagePart>& parts,
+                                                 int tileSide, std::string& error);
 std::unique_ptr<TiledImageWriter> createTiledTiff(const std::string& path, const ImagePart& part, int tileSide,
                                                   std::string& error);
 // PNG through libpng (core/PngFile.cpp): every PNG, read and written.

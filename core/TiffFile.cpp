@@ -487,8 +487,9 @@ public:
         return true;
     }
 
-    bool writeRegion(int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
-                     std::string& error) override {
+    bool writePartRegion(std::size_t part, int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
+                         std::string& error) override {
+        if (part != 0) return (error = path_ + ": a TIFF has one part"), false;
         const int spp = header_.spp;
         if (x < 0 || y < 0 || w < 1 || h < 1 || x % side_ || y % side_ || x + w > part_.width || y + h > part_.height ||
             (w % side_ && x + w != part_.width) || (h % side_ && y + h != part_.height)) {

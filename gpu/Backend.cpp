@@ -137,4 +137,25 @@ Status Backend::downloadRows(TextureRef source, int channels, Sample sample, int
     return {};
 }
 
+Status Backend::downloadRegion(TextureRef source, Rect region, int channels, float* destination,
+                               std::size_t rowFloats) {
+    const Rect stored = source.storage();
+    if ((channels != 1 && channels != 3 && channels != 4) || region.empty() || !stored.contains(region) ||
+        rowFloats < std::size_t(region.w) * std::size_t(channels))
+        return Error(ErrorKind::Internal, "downloadRegion: region " + region.str() + " of " + stored.str() + ", " +
+                                              std::to_string(channels) + " channel(s)");
+    auto img = download(source);
+    if (!img.ok()) return img.error();
+    for (int r = 0; r < region.h; ++r) {
+        const float* from =
+            img->pixels.data() +
+            (std::size_t(region.y - stored.y + r) * std::size_t(img->width) + std::size_t(region.x - stored.x)) * 4;
+        float* to = destination + std::size_t(r) * rowFloats;
+        for (int i = 0; i < region.w; ++i)
+            for (int c = 0; c < channels; ++c)
+                to[std::size_t(i) * std::size_t(channels) + std::size_t(c)] = from[std::size_t(i) * 4 + std::size_t(c)];
+    }
+    return {};
+}
+
 }  // namespace gouache::gpu

@@ -374,6 +374,13 @@ public:
     using BandDestination = std::function<void*(int y, int rows)>;
     virtual Status downloadRows(TextureRef source, int channels, Sample sample, int bandRows,
                                 const BandDestination& destination, const std::function<void(int)>& rowsDone);
+    // The first `channels` (1, 3 or 4) of `region`'s pixels (in the value's coordinates, within
+    // the stored rect) as floats, interleaved, rows `rowFloats` apart (at least region.w ·
+    // channels), row 0 at the region's top; synchronous. For consumers that take a few rows of
+    // several textures at once (a tiled multi-layer file). The default downloads the whole
+    // stored image and copies.
+    virtual Status downloadRegion(TextureRef source, Rect region, int channels, float* destination,
+                                  std::size_t rowFloats);
     // Host memory for readbacks to land in, owned by the backend until released: downloadRows
     // into it may run asynchronously. On GL (unless $GOUACHE_READBACK=host) it is a
     // persistently mapped pixel-pack buffer:

@@ -578,6 +578,30 @@ Status GlBackend::downloadRows(TextureRef source, int channels, Sample sample, i
     return result;
 }
 
+Status GlBackend::downloadRegion(TextureRef source, Rect region, int channels, float* destination,
+                                 std::size_t rowFloats) {
+    const Rect stored = source.storage();
+    if ((channels != 1 && channels != 3 && channels != 4) || region.empty() || !stored.contains(region) ||
+        rowFloats < std::size_t(region.w) * std::size_t(channels) || rowFloats % std::size_t(channels))
+        return Error(ErrorKind::Internal, "downloadRegion: region " + region.str() + " of " + stored.str() + ", " +
+                                              std::to_string(channels) + " channel(s)");
+    finishQueuedPasses();
+    PhaseScope phase(Phase::Readback);
+    const GLenum format = channels == 1 ? GL_RED : channels == 3 ? GL_RGB : GL_RGBA;
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    glPixelStorei(GL_PACK_ROW_LENGTH, GLint(rowFloats / std::size_t(channels)));
+    const std::size_t bytes =
+        (std::size_t(region.h - 1) * rowFloats + std::size_t(region.w) * std::size_t(channels)) * sizeof(float);
+    glGetTextureSubImage(source.id, 0, region.x - stored.x, region.y - stored.y, 0, region.w, region.h, 1, format,
+                         GL_FLOAT, GLsizei(bytes), destination);
+    glPixelStorei(GL_PACK_ROW_LENGTH, 0);
+    glPixelStorei(GL_PACK_ALIGNMENT, 4);
+    GOUACHE_TRY(check("GlBackend::downloadRegion"));
+    downloadBytes_ += std::size_t(region.w) * std::size_t(region.h) * std::size_t(channels) * sizeof(float);
+    ++downloads_;
+    return {};
+}
+
 GLuint GlBackend::sampler(Filter f, Wrap w) {
     auto key = std::pair{int(f), int(w)};
     auto it = samplers_.find(key);

@@ -42,6 +42,8 @@ public:
     Result<ImageH> downloadHalf(TextureRef source) override;
     Status downloadRows(TextureRef source, int channels, Sample sample, int bandRows,
                         const BandDestination& destination, const std::function<void(int)>& rowsDone) override;
+    Status downloadRegion(TextureRef source, Rect region, int channels, float* destination,
+                          std::size_t rowFloats) override;
     Result<StagingArea> acquireStaging(std::size_t bytes) override;
     void releaseStaging(const StagingArea& area) override;
     void labelTexture(TextureRef texture, const std::string& label) override;

@@ -12,12 +12,14 @@
 #include <ImfFrameBuffer.h>
 #include <ImfHeader.h>
 #include <ImfInputFile.h>
+#include <ImfMultiPartInputFile.h>
 #include <ImfMultiView.h>
 #include <ImfOutputFile.h>
 #include <ImfPartType.h>
 #include <ImfRgbaFile.h>
 #include <ImfStandardAttributes.h>
 #include <ImfStringAttribute.h>
+#include <ImfTiledInputPart.h>
 #include <ImfTiledRgbaFile.h>
 
 #include <cmath>
@@ -451,6 +453,98 @@ TEST(ExrCodec, WrittenHeaderKeepsWindowsAttributesAndTypes) {
     std::vector<float> back(px.size());
     ASSERT_TRUE(reader->read(0, 0, 5, imagefile::PixelType::Float, back.data())) << reader->error();
     for (std::size_t i = 0; i < px.size(); ++i) EXPECT_EQ(back[i], i % 5 == 4 ? px[i] : float(Imath::half(px[i]))) << i;
+}
+
+// The tiled writer with several parts (render --tile's multi-part write_layers): a multi-part
+// tiled file whose parts keep their names, channels, types and values (read back through
+// OpenEXR's own multi-part interface), tiles given in any order and part; a part out of range, a
+// region off the grid and a tile written twice are refused, and a file with a part's tiles
+// missing is not finished.
+TEST(ExrCodec, TiledWriterOfSeveralPartsIsWhatOpenExrReads) {
+    const std::string dir = test::makeTempDir("exr-tiled-parts");
+    const int w = 40, h = 24, side = 16;
+    std::vector<imagefile::ImagePart> parts(2);
+    parts[0].name = "rgba";
+    parts[0].channels = {"R", "G", "B", "A"};
+    parts[0].type = imagefile::PixelType::Half;
+    parts[1].name = "N";
+    parts[1].channels = {"N.X", "N.Y", "N.Z"};
+    parts[1].type = imagefile::PixelType::Float;
+    for (auto& p : parts) p.width = w, p.height = h, p.compression = "zip";
+    auto value = [](std::size_t part, int x, int y, std::size_t c) {
+        return float(part * 1000 + std::size_t(y) * 40 + std::size_t(x)) * 0.001f + float(c) * 0.25f + 1.0f / 3.0f;
+    };
+    auto region = [&](std::size_t part, int x0, int y0, int rw, int rh) {
+        const std::size_t nch = parts[part].channels.size();
+        std::vector<float> px(std::size_t(rw) * std::size_t(rh) * nch);
+        for (int y = 0; y < rh; ++y)
+            for (int x = 0; x < rw; ++x)
+                for (std::size_t c = 0; c < nch; ++c)
+                    px[(std::size_t(y) * std::size_t(rw) + std::size_t(x)) * nch + c] = value(part, x0 + x, y0 + y, c);
+        return px;
+    };
+    auto writeAll = [&](imagefile::TiledImageWriter& writer, bool skipLast) {
+        std::string err;
+        for (int ty = 1; ty >= 0; --ty)  // bottom row first: any order
+            for (std::size_t p : {std::size_t(1), std::size_t(0)})
+                for (int tx = 0; tx < 3; ++tx) {
+                    if (skipLast && p == 1 && tx == 2 && ty == 0) continue;
+                    const int x0 = tx * side, y0 = ty * side;
+                    const int rw = std::min(side, w - x0), rh = std::min(side, h - y0);
+                    const auto px = region(p, x0, y0, rw, rh);
+                    EXPECT_TRUE(writer.writePartRegion(p, x0, y0, rw, rh, px.data(),
+                                                       std::size_t(rw) * parts[p].channels.size(), err))
+                        << err;
+                }
+    };
+    const std::string file = dir + "/parts.exr";
+    std::string err;
+    auto writer = imagefile::TiledImageWriter::create(file, parts, side, err);
+    ASSERT_TRUE(writer) << err;
+    const auto one = region(0, 0, 0, side, side);
+    EXPECT_FALSE(writer->writePartRegion(2, 0, 0, side, side, one.data(), std::size_t(side) * 4, err)) << "no part 2";
+    EXPECT_FALSE(writer->writePartRegion(0, 8, 0, side, side, one.data(), std::size_t(side) * 4, err)) << "off grid";
+    writeAll(*writer, false);
+    EXPECT_FALSE(writer->writePartRegion(0, 0, 0, side, side, one.data(), std::size_t(side) * 4, err)) << "twice";
+    ASSERT_TRUE(writer->finish(err)) << err;
+
+    Imf::MultiPartInputFile in(file.c_str());
+    ASSERT_EQ(in.parts(), 2);
+    for (int p = 0; p < 2; ++p) {
+        const Imf::Header& hd = in.header(p);
+        EXPECT_EQ(hd.name(), parts[std::size_t(p)].name);
+        EXPECT_EQ(hd.type(), Imf::TILEDIMAGE);
+        EXPECT_EQ(hd.tileDescription().xSize, unsigned(side));
+        Imf::TiledInputPart part(in, p);
+        const std::size_t nch = parts[std::size_t(p)].channels.size();
+        std::vector<float> back(std::size_t(w) * h * nch);
+        Imf::FrameBuffer fb;
+        for (std::size_t c = 0; c < nch; ++c) {
+            const std::string& name = parts[std::size_t(p)].channels[c];
+            EXPECT_EQ(hd.channels().findChannel(name)->type, p == 0 ? Imf::HALF : Imf::FLOAT) << name;
+            fb.insert(name, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(back.data() + c), sizeof(float) * nch,
+                                       sizeof(float) * nch * std::size_t(w)));
+        }
+        part.setFrameBuffer(fb);
+        part.readTiles(0, part.numXTiles(0) - 1, 0, part.numYTiles(0) - 1);
+        for (int y = 0; y < h; ++y)
+            for (int x = 0; x < w; ++x)
+                for (std::size_t c = 0; c < nch; ++c) {
+                    const float v = value(std::size_t(p), x, y, c);
+                    ASSERT_EQ(back[(std::size_t(y) * w + std::size_t(x)) * nch + c], p == 0 ? float(Imath::half(v)) : v)
+                        << "part " << p << " at " << x << "," << y << " channel " << c;
+                }
+    }
+    // A part's tile missing: not finished.
+    auto partial = imagefile::TiledImageWriter::create(dir + "/partial.exr", parts, side, err);
+    ASSERT_TRUE(partial) << err;
+    writeAll(*partial, true);
+    EXPECT_FALSE(partial->finish(err));
+    EXPECT_NE(err.find("1 of 12 tiles were not written"), std::string::npos) << err;
+    // Parts of different sizes are refused.
+    parts[1].width = 20;
+    EXPECT_FALSE(imagefile::TiledImageWriter::create(dir + "/sizes.exr", parts, side, err));
+    EXPECT_NE(err.find("first part's size"), std::string::npos) << err;
 }
 
 // ZIP and ZIPS files go through the codec's own writer (libdeflate): OpenEXR must read them back

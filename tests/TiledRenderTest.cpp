@@ -71,6 +71,56 @@ std::pair<int, double> compare(const Exr& a, const Exr& b) {
     return {n, worst};
 }
 
+// Every part of a (multi-layer) EXR as OpenImageIO reads it: the part's name, its channels'
+// names and types, its tile width, and every channel's values as float.
+struct ExrPart {
+    std::string name;
+    std::vector<std::string> channels, types;
+    int width = 0, height = 0, tileWidth = 0;
+    std::vector<float> pixels;
+};
+
+std::vector<ExrPart> readParts(const std::string& path) {
+    std::vector<ExrPart> parts;
+    auto in = OIIO::ImageInput::open(path);
+    EXPECT_TRUE(in) << path << ": " << OIIO::geterror();
+    if (!in) return parts;
+    for (int sub = 0; in->seek_subimage(sub, 0); ++sub) {
+        const OIIO::ImageSpec& spec = in->spec();
+        ExrPart p;
+        p.name = spec.get_string_attribute("name");
+        for (int c = 0; c < spec.nchannels; ++c) {
+            p.channels.push_back(spec.channelnames[std::size_t(c)]);
+            p.types.push_back(spec.channelformat(c).c_str());
+        }
+        p.width = spec.width;
+        p.height = spec.height;
+        p.tileWidth = spec.tile_width;
+        p.pixels.resize(std::size_t(spec.width) * std::size_t(spec.height) * std::size_t(spec.nchannels));
+        EXPECT_TRUE(in->read_image(sub, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, p.pixels.data()))
+            << in->geterror();
+        parts.push_back(std::move(p));
+    }
+    return parts;
+}
+
+// The two files' parts: the same layout, and the count of values that differ bitwise.
+std::size_t compareParts(const std::string& a, const std::string& b) {
+    const auto x = readParts(a), y = readParts(b);
+    EXPECT_EQ(x.size(), y.size()) << a << " vs " << b;
+    std::size_t differing = 0;
+    for (std::size_t i = 0; i < std::min(x.size(), y.size()); ++i) {
+        EXPECT_EQ(x[i].name, y[i].name) << a << " part " << i;
+        EXPECT_EQ(x[i].channels, y[i].channels) << a << " part " << i;
+        EXPECT_EQ(x[i].types, y[i].types) << a << " part " << i;
+        EXPECT_EQ(x[i].pixels.size(), y[i].pixels.size()) << a << " part " << i;
+        if (x[i].pixels.size() != y[i].pixels.size()) return ~std::size_t(0);
+        for (std::size_t v = 0; v < x[i].pixels.size(); ++v)
+            differing += std::memcmp(&x[i].pixels[v], &y[i].pixels[v], sizeof(float)) != 0;
+    }
+    return differing;
+}
+
 }  // namespace
 
 GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
@@ -336,14 +386,14 @@ GPU_TEST(TiledRender, EveryShippedGraphTilesToTheSamePixels) {
         nlohmann::json g = nlohmann::json::parse(in);
         std::vector<std::string> writes;
         for (auto& [id, node] : g["nodes"].items())
-            if (node["type"] == "write") writes.push_back(id);
+            if (node["type"] == "write" || node["type"] == "write_layers") writes.push_back(id);
         if (writes.empty()) continue;
         for (const char* mode : {"whole", "tiled"}) {
             for (const auto& id : writes) {
                 auto& p = g["nodes"][id]["params"];
                 for (const char* drop : {"colorspace", "transfer", "compression", "channels"}) p.erase(drop);
                 p["path"] = dir + "/" + name + "-" + id + "-" + mode + ".exr";
-                p["datatype"] = "float";
+                if (g["nodes"][id]["type"] == "write") p["datatype"] = "float";
             }
             if (g.contains("outputs")) {  // only the writes: render --tile writes through them alone
                 nlohmann::json kept = nlohmann::json::array();
@@ -360,14 +410,84 @@ GPU_TEST(TiledRender, EveryShippedGraphTilesToTheSamePixels) {
             ASSERT_EQ(r.code, 0) << name << " " << mode << ": " << r.out;
         }
         for (const auto& id : writes) {
-            const Exr a = readExr(dir + "/" + name + "-" + id + "-whole.exr");
-            const Exr b = readExr(dir + "/" + name + "-" + id + "-tiled.exr");
+            const std::string whole = dir + "/" + name + "-" + id + "-whole.exr";
+            const std::string tiled = dir + "/" + name + "-" + id + "-tiled.exr";
+            if (g["nodes"][id]["type"] == "write_layers") {  // every part and channel
+                EXPECT_EQ(compareParts(whole, tiled), 0u) << name << " " << id;
+                ++compared;
+                continue;
+            }
+            const Exr a = readExr(whole);
+            const Exr b = readExr(tiled);
             ASSERT_EQ(a.pixels.size(), b.pixels.size()) << name << " " << id;
             EXPECT_EQ(compare(a, b).first, 0) << name << " " << id << ": worst " << compare(a, b).second;
             ++compared;
         }
     }
     EXPECT_GE(compared, 40);
+}
+
+// write_layers through tiles: the untiled file's parts, channels, types and values, bit for bit,
+// one part (each block assembled from every layer's texture: rgba, rgb, xyz and mono, half and
+// float) and one part per layer; a frame wide enough that a block of file tiles is narrower
+// than the tile; tiled without --tile when it does not fit; a colorspace refused, leaving nothing.
+GPU_TEST(TiledRender, LayersTileToTheUntiledChannels) {
+    const std::string dir = gouache::test::makeTempDir("tiled-layers");
+    auto graph = [&](const std::string& name, int w, int h, bool multipart, const std::string& extra) {
+        const std::string path = dir + "/" + name + ".json";
+        std::ofstream(path) << R"({"format": "gouache-graph", "version": 1,
+            "settings": {"width": )"
+                            << w << R"(, "height": )" << h << R"(},
+            "nodes": {"n": {"type": "noise", "params": {"scale": [23, 17]}},
+                      "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 5, "algorithm": "exact"}},
+                      "f": {"type": "noise", "params": {"scale": [3, 2], "seed": 4}},
+                      "g": {"type": "grade", "inputs": {"in": "f"}, "params": {"gain": [1.5, 1.2, 0.8]}},
+                      "k": {"type": "blur", "inputs": {"in": "g"}, "params": {"sigma": 2, "algorithm": "exact"}},
+                      "w": {"type": "write_layers",
+                            "inputs": {"in": "b", "layer1": "f", "layer2": "g", "layer3": "k", "layer4": "b",
+                                       "layer5": "n", "layer6": "k", "layer7": "f", "layer8": "g"},
+                            "params": {"path": ")"
+                            << dir << "/" << name << R"(.exr", "multipart": )" << (multipart ? "true" : "false")
+                            << extra << R"(,
+                                "layers": ["diffuse", {"name": "N", "channels": "xyz", "pixel_type": "float"},
+                                           {"name": "spec", "channels": "rgb"},
+                                           {"name": "Z", "channels": "mono", "pixel_type": "float"},
+                                           {"name": "noise", "pixel_type": "float"}, "glow",
+                                           {"name": "P", "channels": "xyz"}, {"name": "mask", "channels": "mono"}]}}},
+            "outputs": ["w"]})";
+        return path;
+    };
+    for (const bool multipart : {false, true}) {
+        const std::string kind = multipart ? "multi" : "one";
+        ASSERT_EQ(runCli("render -q " + graph(kind + "-whole", 400, 272, multipart, "")).code, 0);
+        CliRun r = runCli("render " + graph(kind + "-tiled", 400, 272, multipart, "") + " --tile 96x80");
+        ASSERT_EQ(r.code, 0) << r.out;
+        EXPECT_EQ(compareParts(dir + "/" + kind + "-whole.exr", dir + "/" + kind + "-tiled.exr"), 0u) << kind;
+        const auto parts = readParts(dir + "/" + kind + "-tiled.exr");
+        ASSERT_EQ(parts.size(), multipart ? 9u : 1u) << kind;
+        EXPECT_EQ(parts[0].tileWidth, 16) << kind;
+        std::size_t channels = 0;
+        for (const auto& p : parts) channels += p.channels.size();
+        EXPECT_EQ(channels, 4u + 4 + 3 + 3 + 1 + 4 + 4 + 3 + 1) << kind;
+    }
+    // 4096 wide in tiles of 4096x64 with file tiles of 64: a block (~32 MiB of nine sources' 27
+    // components and the part's 27 channels: 37 file tiles, 2368 pixels) is narrower than the tile.
+    ASSERT_EQ(runCli("render -q " + graph("wide-whole", 4096, 128, false, "")).code, 0);
+    CliRun wide = runCli("render " + graph("wide-tiled", 4096, 128, false, "") + " --tile 4096x64");
+    ASSERT_EQ(wide.code, 0) << wide.out;
+    EXPECT_NE(wide.out.find("file tiles of 64"), std::string::npos) << wide.out;
+    EXPECT_EQ(compareParts(dir + "/wide-whole.exr", dir + "/wide-tiled.exr"), 0u) << "wide";
+    // Beyond --memory-limit: tiled by itself.
+    CliRun limited = runCli("render " + graph("limited", 400, 272, false, "") + " --memory-limit 3M");
+    ASSERT_EQ(limited.code, 0) << limited.out;
+    EXPECT_NE(limited.out.find(": rendering it in tiles"), std::string::npos) << limited.out;
+    EXPECT_EQ(compareParts(dir + "/one-whole.exr", dir + "/limited.exr"), 0u) << "--memory-limit";
+    // A colour space is a conversion render --tile does not run: refused, nothing written.
+    CliRun cs = runCli("render " + graph("cs", 400, 272, false, R"(, "colorspace": "sRGB")") + " --tile 96x80");
+    EXPECT_NE(cs.code, 0) << cs.out;
+    EXPECT_NE(cs.out.find("no colorspace"), std::string::npos) << cs.out;
+    for (const auto& e : std::filesystem::directory_iterator(dir))
+        EXPECT_EQ(e.path().filename().string().find("cs.exr"), std::string::npos) << e.path();
 }
 
 // render --roi: every texture covers its region, not the frame (a 4096² float texture alone is

@@ -96,4 +96,26 @@ Status runWrite(const PreparedWrite& w, const PixelsToWrite& src, const GraphSet
                 const std::string& baseDir);
 WriteStaging stagingFor(const PreparedWrite& w, Size size, gpu::Format textureFormat);
 
+// A write_layers node's file decided before its pixels exist (nodes/imageio/WriteLayers.cpp):
+// the parts (one with every channel, or one per layer with `multipart`) and, per part and
+// channel, the input port (0: in, N: layerN) and the RGBA component it stores.
+struct LayerChannel {
+    int port = 0;
+    int component = 0;
+};
+struct PreparedLayers {
+    std::string path, tmp;
+    std::vector<imagefile::ImagePart> parts;
+    std::vector<std::vector<LayerChannel>> sources;  // per part, per channel
+    std::string colorspace;                          // the OCIO conversion of colourPorts
+    std::vector<int> colourPorts;                    // the ports holding colour (in, rgb and rgba layers)
+};
+// `connected`: per port (in, layer1..); `size`: every connected input's.
+Result<PreparedLayers> prepareLayers(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
+                                     const std::vector<bool>& connected, Size size, const std::string& graphHash);
+// The content hash a write_layers node stamps into its file: of its inputs' hashes in port
+// order (0 for a port not connected), every port from in to layer8.
+std::string layersHashOf(const std::vector<std::uint64_t>& inputHashes);
+inline constexpr int kWriteLayersPorts = 9;  // in, layer1..layer8
+
 }  // namespace gouache::imageio

@@ -47,7 +47,7 @@ namespace fs = std::filesystem;
 // EXR reader), or with `multipart` one part per layer named after it (channels keep their layer
 // prefix, as Nuke writes them; the main part is named "rgba"). Per-layer pixel type half or float.
 
-constexpr int kMaxLayers = 8;
+constexpr int kMaxLayers = kWriteLayersPorts - 1;
 
 struct LayerEntry {
     std::string name;
@@ -118,20 +118,11 @@ std::vector<std::pair<std::string, int>> layerChannels(const LayerEntry& l) {
     return c;
 }
 
-// One part's worth of channels.
-struct PartData {
-    std::string name;  // multipart: the part's name
-    std::vector<std::string> channels;
-    std::vector<imagefile::PixelType> formats;
-    std::vector<const ImageF*> images;  // per channel
-    std::vector<int> components;        // per channel
-    int alpha = -1;
-};
-
-Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const ParamSet& ps,
-                       const GraphSettings& settings, const std::string& baseDir, const std::string& graphHash) {
-    PhaseScope phase(Phase::Encode);
-    const std::string path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded, as write
+Result<PreparedLayers> prepareLayers(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
+                                     const std::vector<bool>& connected, Size size, const std::string& graphHash) {
+    PreparedLayers out;
+    out.path = imageio::nodeFilePath(ps, settings, baseDir);  // frame patterns expanded, as write
+    const std::string& path = out.path;
     GOUACHE_TRY(allowedToWrite(settings, path, "path"));
     GOUACHE_TRY(checkOutputPath(path));
     auto layers = parseLayers(ps.getJson("layers"));
@@ -139,99 +130,131 @@ Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const P
     using imagefile::PixelType;
     const PixelType defaultType = ps.getString("pixel_type") == "float" ? PixelType::Float : PixelType::Half;
     const bool multipart = ps.getBool("multipart");
+    out.colorspace = trim(ps.getString("colorspace"));
+    auto isConnected = [&](std::size_t p) { return p < connected.size() && connected[p]; };
 
-    // Colour spaces convert colour, never data: the main layer and rgb/rgba layers only.
-    const std::string colorspace = trim(ps.getString("colorspace"));
-    // The conversion runs in double and is rounded to float once, as the file stores it.
-    std::vector<std::optional<ImageF>> conv(images.size());
-    for (std::size_t i = 0; i < images.size(); ++i) {
-        if (!images[i]) continue;
-        const bool colour = i == 0 || (*layers)[i - 1].channels == "rgba" || (*layers)[i - 1].channels == "rgb";
-        if (colour && !colorspace.empty()) {
-            ImageD d = images[i]->cast<double>();
-            if (Status cs = convertColour(d, colorspace, false, settings, baseDir); !cs.ok())
-                return Error(cs.error().kind, path + ": " + cs.error().message);
-            conv[i] = d.cast<float>();
-        }
-    }
-    auto imageOf = [&](std::size_t i) -> const ImageF* { return conv[i] ? &*conv[i] : &*images[i]; };
-
-    std::vector<PartData> parts;
-    if (images[0]) {
-        PartData p;
+    struct PartLayout {
+        std::string name;  // multipart: the part's name
+        std::vector<std::string> channels;
+        std::vector<PixelType> formats;
+        std::vector<LayerChannel> sources;
+        int alpha = -1;
+    };
+    std::vector<PartLayout> parts;
+    if (isConnected(0)) {
+        PartLayout p;
         p.name = "rgba";
         for (int c = 0; c < 4; ++c) {
             p.channels.push_back(std::string(1, "RGBA"[c]));
             p.formats.push_back(defaultType);
-            p.images.push_back(imageOf(0));
-            p.components.push_back(c);
+            p.sources.push_back({0, c});
         }
         p.alpha = 3;
         parts.push_back(std::move(p));
     }
     for (std::size_t i = 0; i < layers->size(); ++i) {
         const LayerEntry& l = (*layers)[i];
-        if (!images[i + 1]) return writeError(path, "input layer" + std::to_string(i + 1) + " is not connected");
-        if (multipart || parts.empty()) parts.push_back(PartData{l.name, {}, {}, {}, {}, -1});
-        PartData& p = parts.back();
+        if (!isConnected(i + 1)) return writeError(path, "input layer" + std::to_string(i + 1) + " is not connected");
+        if (multipart || parts.empty()) parts.push_back(PartLayout{l.name, {}, {}, {}, -1});
+        PartLayout& p = parts.back();
         const PixelType type = l.pixelType.empty()      ? defaultType
                                : l.pixelType == "float" ? PixelType::Float
                                                         : PixelType::Half;
         for (const auto& [name, comp] : layerChannels(l)) {
             p.channels.push_back(name);
             p.formats.push_back(type);
-            p.images.push_back(imageOf(i + 1));
-            p.components.push_back(comp);
+            p.sources.push_back({int(i) + 1, comp});
         }
+        if (l.channels == "rgba" || l.channels == "rgb") out.colourPorts.push_back(int(i) + 1);
     }
+    if (isConnected(0)) out.colourPorts.push_back(0);
     if (parts.empty()) return writeError(path, "nothing to write: connect in or a layer input");
-    const int w = parts[0].images[0]->width, h = parts[0].images[0]->height;
 
-    std::vector<imagefile::ImagePart> specs;
-    for (const PartData& p : parts) {
+    for (const PartLayout& p : parts) {
         const bool anyFloat =
             std::any_of(p.formats.begin(), p.formats.end(), [](auto f) { return f == PixelType::Float; });
         imagefile::ImagePart spec;
-        spec.width = w;
-        spec.height = h;
+        spec.width = size.width;
+        spec.height = size.height;
         spec.type = anyFloat ? PixelType::Float : PixelType::Half;
         spec.channels = p.channels;
         spec.channelTypes = p.formats;
         spec.alpha = p.alpha;
         if (multipart) spec.name = p.name;
-        spec.attributes.emplace_back("oiio:ColorSpace", colorspace.empty() ? "Linear" : colorspace);
-        if (!colorspace.empty()) spec.attributes.emplace_back("gouache/colorspace", colorspace);
+        spec.attributes.emplace_back("oiio:ColorSpace", out.colorspace.empty() ? "Linear" : out.colorspace);
+        if (!out.colorspace.empty()) spec.attributes.emplace_back("gouache/colorspace", out.colorspace);
         stampHeader(spec, graphHash);
         spec.compression = ps.getString("compression");
         applyWindow(spec, ps, "exr");
-        specs.push_back(std::move(spec));
+        out.parts.push_back(std::move(spec));
+        out.sources.push_back(p.sources);
     }
+    out.tmp = temporaryPathFor(path);
+    return out;
+}
 
-    const std::string tmp = temporaryPathFor(path);
-    const std::size_t npix = std::size_t(w) * h;
-    std::vector<std::vector<float>> data(parts.size());
+Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const ParamSet& ps,
+                       const GraphSettings& settings, const std::string& baseDir, const std::string& graphHash) {
+    PhaseScope phase(Phase::Encode);
+    std::vector<bool> connected;
+    Size size;
+    for (const auto& img : images) {
+        connected.push_back(img.has_value());
+        if (img && size.width == 0) size = {img->width, img->height};
+    }
+    auto prepared = prepareLayers(ps, settings, baseDir, connected, size, graphHash);
+    if (!prepared.ok()) return prepared.error();
+    const PreparedLayers& w = *prepared;
+    const std::string& path = w.path;
+
+    // Colour spaces convert colour, never data: the main layer and rgb/rgba layers only.
+    // The conversion runs in double and is rounded to float once, as the file stores it.
+    std::vector<std::optional<ImageF>> conv(images.size());
+    if (!w.colorspace.empty())
+        for (int i : w.colourPorts) {
+            ImageD d = images[std::size_t(i)]->cast<double>();
+            if (Status cs = convertColour(d, w.colorspace, false, settings, baseDir); !cs.ok()) {
+                discardTemporary(w.tmp);
+                return Error(cs.error().kind, path + ": " + cs.error().message);
+            }
+            conv[std::size_t(i)] = d.cast<float>();
+        }
+    auto imageOf = [&](int i) -> const ImageF& {
+        return conv[std::size_t(i)] ? *conv[std::size_t(i)] : *images[std::size_t(i)];
+    };
+
+    const std::size_t npix = std::size_t(size.width) * size.height;
+    std::vector<std::vector<float>> data(w.parts.size());
     std::vector<const void*> pixels;
-    for (std::size_t s = 0; s < parts.size(); ++s) {
-        const PartData& p = parts[s];
-        const std::size_t nch = p.channels.size();
+    for (std::size_t s = 0; s < w.parts.size(); ++s) {
+        const std::vector<LayerChannel>& src = w.sources[s];
+        const std::size_t nch = src.size();
         data[s].resize(npix * nch);
-        for (std::size_t px = 0; px < npix; ++px)
-            for (std::size_t c = 0; c < nch; ++c) data[s][px * nch + c] = p.images[c]->pixels[px * 4 + p.components[c]];
+        for (std::size_t c = 0; c < nch; ++c) {
+            const float* from = imageOf(src[c].port).pixels.data() + src[c].component;
+            for (std::size_t px = 0; px < npix; ++px) data[s][px * nch + c] = from[px * 4];
+        }
         pixels.push_back(data[s].data());
     }
     std::string err;
-    if (!imagefile::exrCodec().write(tmp, specs, pixels, err)) {
-        discardTemporary(tmp);
-        return writeError(path, tidyIoError(stripPathPrefix(err, tmp), tmp, path));
+    if (!imagefile::exrCodec().write(w.tmp, w.parts, pixels, err)) {
+        discardTemporary(w.tmp);
+        return writeError(path, tidyIoError(stripPathPrefix(err, w.tmp), w.tmp, path));
     }
-    return commitTemporary(tmp, path);
+    return commitTemporary(w.tmp, path);
 }
 
 // The content hash of everything a write_layers node writes (its inputs in port order).
 std::string layersHash(const NodeGpuContext& ctx, std::size_t ports) {
+    std::vector<std::uint64_t> hashes;
+    for (std::size_t p = 0; p < ports; ++p) hashes.push_back(ctx.hasInput(p) ? ctx.inputHash(p) : 0);
+    return layersHashOf(hashes);
+}
+
+std::string layersHashOf(const std::vector<std::uint64_t>& inputHashes) {
     Hasher h;
     h.str("gouache-write-layers");
-    for (std::size_t p = 0; p < ports; ++p) h.u64(ctx.hasInput(p) ? ctx.inputHash(p) : 0);
+    for (std::uint64_t v : inputHashes) h.u64(v);
     return hashToHex(h.digest());
 }
 
