@@ -105,7 +105,6 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     const bool softwareLikely = softwareRasteriserLikely(gpu::EglOptions{});
     std::optional<Tiling> tiling;
     if (!tile.empty() && tile != "off") {
-        if (planOptions.roi) return report("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
         const MemoryBudget budget = textureBudget(go, nullptr, softwareLikely, kTiledHostExtras);
         auto t = tilingFromOption(*g, planOptions, tile, budget);
         if (!t.ok()) return report(t.error().kind == ErrorKind::Usage ? "" : go.graphPath + ": ", t.error());
@@ -116,7 +115,9 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     // largest texture: on llvmpipe render cuts smaller ones, to its 16384 a side).
     std::string tiledBy = "render --tile runs them";
     if (tile.empty()) {
-        const UntiledVerdict verdict = judgeUntiled(*g, *plan, go, softwareLikely, frames.size());
+        // As render judges it: --roi's textures are region-sized.
+        const UntiledVerdict verdict =
+            judgeUntiled(*g, *plan, go, softwareLikely, frames.size(), planOptions.roi.has_value());
         if (verdict.kind == UntiledVerdict::Refused) return report(go.graphPath + ": ", verdict.error);
         if (verdict.kind == UntiledVerdict::Tiles) {
             tiling = verdict.tiling;

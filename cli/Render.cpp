@@ -58,19 +58,20 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     tiled.progress = cli::parseProgress(seq.progress);
     tiled.quiet = quiet || tiled.progress == cli::ProgressMode::Json;
     tiled.skipExisting = seq.skipExisting;
+    // After the first frame is set: the full frame's size comes from that frame's files. Tiled
+    // or not, the writes then write the rect (crops in front of them).
+    std::optional<Rect> roi;
+    if (int rc = applyRoi(*g, go.roi, go.graphPath, roi)) return rc;
     if (!seq.tile.empty() && seq.tile != "off") {
         if (!reportArgs.report.empty() || !reportArgs.dot.empty())
             return report("", Error(ErrorKind::Usage, "--tile does not go with --report or --dot yet"));
         tiled.tile = seq.tile;
         return renderTiled(go, *g, frames, std::move(tiled));
     }
-    // Without --tile, a frame the device cannot hold whole is rendered in tiles where it can be
-    // (canRenderTiled), with --tile auto's tiles; --tile off, --roi, --report and --dot keep the
-    // untiled render (which refuses it).
-    const bool mayTile = seq.tile.empty() && go.roi.empty() && reportArgs.report.empty() && reportArgs.dot.empty();
-    // After the first frame is set: the full frame's size comes from that frame's files.
-    std::optional<Rect> roi;
-    if (int rc = applyRoi(*g, go.roi, go.graphPath, roi)) return rc;
+    // Without --tile, a frame (or --roi's rect) the device cannot hold whole is rendered in tiles
+    // where it can be (canRenderTiled), with --tile auto's tiles; --tile off, --report and --dot
+    // keep the untiled render (which refuses it).
+    const bool mayTile = seq.tile.empty() && reportArgs.report.empty() && reportArgs.dot.empty();
     const cli::ProgressMode progress = cli::parseProgress(seq.progress);
     if (progress == cli::ProgressMode::Json) quiet = true;  // stdout carries JSON lines only
     EvaluatorOptions eo;
@@ -109,7 +110,8 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     // any device's largest texture: tiled where it can be (judgeUntiled), before the GPU starts
     // and before the prefault below sizes itself by the plan.
     if (mayTile) {
-        const UntiledVerdict verdict = judgeUntiled(*g, *plan, go, softwareRasteriserLikely(*opts), frames.size());
+        const UntiledVerdict verdict =
+            judgeUntiled(*g, *plan, go, softwareRasteriserLikely(*opts), frames.size(), eo.regionSizedValues);
         if (verdict.kind == UntiledVerdict::Refused) return report(go.graphPath + ": ", verdict.error);
         if (verdict.kind == UntiledVerdict::Tiles) {
             tiled.reason = verdict.reason;

@@ -316,7 +316,6 @@ Result<Tiling> planTiledRender(const Graph& graph, const std::string& tile, cons
 }
 
 Status canRenderTiled(const Graph& graph, const GraphOptions& go) {
-    if (!go.roi.empty()) return Error(ErrorKind::Usage, "--tile and --roi do not go together yet");
     std::deque<TiledOutput> outputs;
     std::vector<PortRef> sources;
     GOUACHE_TRY(collectOutputs(graph, "", outputs, sources));
@@ -352,15 +351,15 @@ std::size_t untiledHostExtras(const Graph& graph, const Plan& plan, std::size_t 
 }
 
 UntiledVerdict judgeUntiled(const Graph& graph, const Plan& plan, const GraphOptions& go, bool softwareLikely,
-                            std::size_t frames) {
+                            std::size_t frames, bool regionSized) {
     UntiledVerdict v;
     const MemoryBudget budget = textureBudget(go, nullptr, softwareLikely, untiledHostExtras(graph, plan, frames));
     gpu::DeviceLimits anyDevice = anyDeviceLimits();
     anyDevice.memoryBytes = budget.bytes;
     anyDevice.memorySource = budget.source;
-    const Status fits = checkPlanFits(graph, plan, anyDevice);
+    const Status fits = checkPlanFits(graph, plan, anyDevice, regionSized);
     if (fits.ok()) return v;
-    const bool sideFits = checkPlanFits(graph, plan, anyDeviceLimits()).ok();
+    const bool sideFits = checkPlanFits(graph, plan, anyDeviceLimits(), regionSized).ok();
     auto refuse = [&](const std::string& why) {
         v.kind = UntiledVerdict::Refused;
         v.error = Error(fits.error().kind, fits.error().message + why);
@@ -395,7 +394,6 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
         progress.end(summary);
         return report(prefix, e);
     };
-    if (!go.roi.empty()) return fail("", Error(ErrorKind::Usage, "--tile and --roi do not go together yet"));
     // Every output is a write: its input is what the tiles compute.
     std::deque<TiledOutput> outputs;  // not moved: each owns its temporary file
     std::vector<PortRef> sources;

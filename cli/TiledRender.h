@@ -27,10 +27,10 @@ Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, con
 Result<Tiling> planTiledRender(const Graph& graph, const std::string& tile, const MemoryBudget& budget,
                                const gpu::DeviceLimits* device);
 
-// Whether renderTiled can render `graph` at its current frame: every output is a `write` of an
-// EXR or TIFF in linear light (no colour conversion, no sRGB curve) of the frame's size, and no
-// --roi.
-// Usage naming the node (or option) that is not.
+// Whether renderTiled can render `graph` at its current frame: every output is a `write` or
+// `write_layers` of an EXR or TIFF in linear light (no colour conversion, no sRGB curve) of the
+// frame's size (under --roi: the rect's, applyRoi's crops in front of them). Usage naming the
+// node that is not.
 Status canRenderTiled(const Graph& graph, const GraphOptions& go);
 
 // What render does with a frame before the GPU starts, given its untiled plan (the first frame's)
@@ -45,8 +45,9 @@ struct UntiledVerdict {
     Error error;
     std::optional<Tiling> tiling;  // Tiles: --tile auto's tiles for any GPU (render re-plans them for its device)
 };
+// regionSized: the untiled render stores region-sized textures (--roi).
 UntiledVerdict judgeUntiled(const Graph& graph, const Plan& plan, const GraphOptions& go, bool softwareLikely,
-                            std::size_t frames);
+                            std::size_t frames, bool regionSized = false);
 
 // What a render process needs in host memory besides textures (textureBudget's hostExtras):
 // untiled, its baseline, up to three queued writes and the readback of each write's image, and

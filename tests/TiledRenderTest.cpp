@@ -490,6 +490,68 @@ GPU_TEST(TiledRender, LayersTileToTheUntiledChannels) {
         EXPECT_EQ(e.path().filename().string().find("cs.exr"), std::string::npos) << e.path();
 }
 
+// --roi under tiles: the rect (crops in front of the writes) cut into tiles, by --tile or by
+// itself beyond --memory-limit, is the untiled --roi render's file: the same data and display
+// windows, the same values bit for bit, for write and write_layers; plan shows the same tiles.
+GPU_TEST(TiledRender, RoiRectsTileToTheUntiledRect) {
+    const std::string dir = gouache::test::makeTempDir("tiled-roi");
+    const std::string roi = " --roi 37,21,250,190";
+    struct Window {
+        int x = 0, y = 0, w = 0, h = 0, fullW = 0, fullH = 0, tile = 0;
+    };
+    auto window = [](const std::string& path) {
+        Window w;
+        auto in = OIIO::ImageInput::open(path);
+        EXPECT_TRUE(in) << path;
+        if (!in) return w;
+        const OIIO::ImageSpec& s = in->spec();
+        return Window{s.x, s.y, s.width, s.height, s.full_width, s.full_height, s.tile_width};
+    };
+    for (const std::string how : {"", " --tile 64x48", " --memory-limit 1M"}) {
+        const std::string name = how.empty() ? "whole" : how.find("tile") != std::string::npos ? "tiled" : "auto";
+        CliRun r = runCli("render " + writeGraph(dir, name + ".json", "exact", 400, 272, dir + "/" + name + ".exr") +
+                          roi + how);
+        ASSERT_EQ(r.code, 0) << name << ": " << r.out;
+        if (name == "auto") EXPECT_NE(r.out.find(": rendering it in tiles"), std::string::npos) << r.out;
+        if (name == "tiled") EXPECT_NE(r.out.find("tiles: 4x4 of 64x48 over 250x190"), std::string::npos) << r.out;
+        const Window w = window(dir + "/" + name + ".exr");
+        EXPECT_EQ(w.x, 37) << name;
+        EXPECT_EQ(w.y, 21) << name;
+        EXPECT_EQ(w.w, 250) << name;
+        EXPECT_EQ(w.h, 190) << name;
+        EXPECT_EQ(w.fullW, 400) << name;
+        EXPECT_EQ(w.fullH, 272) << name;
+        EXPECT_EQ(w.tile == 0, name == "whole") << name;
+        if (name != "whole")
+            EXPECT_EQ(compare(readExr(dir + "/whole.exr"), readExr(dir + "/" + name + ".exr")).first, 0) << name;
+    }
+    // write_layers: its inputs share one crop each; the parts keep the rect's place.
+    auto layers = [&](const std::string& name) {
+        const std::string path = dir + "/" + name + ".json";
+        std::ofstream(path) << R"({"format": "gouache-graph", "version": 1, "settings": {"width": 400, "height": 272},
+            "nodes": {"n": {"type": "noise", "params": {"scale": [23, 17]}},
+                      "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 5, "algorithm": "exact"}},
+                      "w": {"type": "write_layers", "inputs": {"in": "b", "layer1": "n", "layer2": "b"},
+                            "params": {"path": ")"
+                            << dir << "/" << name << R"(.exr",
+                                       "layers": ["noise", {"name": "Z", "channels": "mono"}]}}},
+            "outputs": ["w"]})";
+        return path;
+    };
+    ASSERT_EQ(runCli("render -q " + layers("lw") + roi).code, 0);
+    CliRun lt = runCli("render -q " + layers("lt") + roi + " --tile 64x48");
+    ASSERT_EQ(lt.code, 0) << lt.out;
+    EXPECT_EQ(compareParts(dir + "/lw.exr", dir + "/lt.exr"), 0u);
+    EXPECT_EQ(window(dir + "/lt.exr").x, 37);
+    // plan: the rect's tiles, as render cut them.
+    CliRun plan = runCli("plan " + dir + "/tiled.json" + roi + " --tile 64x48");
+    ASSERT_EQ(plan.code, 0) << plan.out;
+    EXPECT_NE(plan.out.find("tiles: 4x4 of 64x48 over 250x190"), std::string::npos) << plan.out;
+    CliRun planAuto = runCli("plan " + dir + "/auto.json" + roi + " --memory-limit 1M");
+    ASSERT_EQ(planAuto.code, 0) << planAuto.out;
+    EXPECT_NE(planAuto.out.find("(render runs them: untiled"), std::string::npos) << planAuto.out;
+}
+
 // render --roi: every texture covers its region, not the frame (a 4096² float texture alone is
 // 256 MiB; the rect's values with the blur's halo, well under 16).
 GPU_TEST(TiledRender, RoiTexturesCoverTheirRegionsNotTheFrame) {
