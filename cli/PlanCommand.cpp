@@ -295,13 +295,20 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
         for (int n : tiling->wholeInputNodes) whole += (whole.empty() ? "" : ", ") + nodes[std::size_t(n)].id;
         std::printf("tiles: %dx%d of %s over %s (%s)\n", tiling->columns, tiling->rows, sizeText(tiling->tile).c_str(),
                     sizeText(tiling->frame).c_str(), tiledBy.c_str());
-        std::printf("  halo overhead %.2f%%: the tiles compute %zu pixels, one untiled pass %zu\n",
+        std::printf("  halo overhead %.2f%%: the tiles compute %zu pixels, one untiled pass %zu",
                     100.0 * tiling->haloOverhead(), tiling->tiledPixels, tiling->untiledPixels);
+        if (tiling->tiledPixelsSharingWhole != tiling->tiledPixels)
+            std::printf("; %.2f%% (%zu) with each whole value computed once",
+                        100.0 * tiling->haloOverheadSharingWhole(), tiling->tiledPixelsSharingWhole);
+        std::printf("\n");
         std::printf("  peak per tile %.2f MiB with textures sized to their regions (untiled: %.2f MiB)\n",
                     double(tiling->peakBytesPerTile) / (1024.0 * 1024.0),
                     double(tiling->untiledPeakBytes) / (1024.0 * 1024.0));
-        std::printf("  nodes that read a frame-sized input whole in a tile: %s\n",
-                    whole.empty() ? "none" : whole.c_str());
+        std::printf("  nodes that read a frame-sized input whole in a tile: %s%s\n",
+                    whole.empty() ? "none" : whole.c_str(),
+                    whole.empty() ? ""
+                                  : " (render computes those inputs once and keeps them across tiles where the "
+                                    "memory budget leaves room)");
     }
     if (laterCount > 0) {
         auto join = [](const std::vector<std::string>& ids) {

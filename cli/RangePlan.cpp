@@ -124,6 +124,10 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
         m.tiles = int(t->tiles.size());
         m.tile = t->tile;
         if (texturesInHostMemory) m.textures = t->peakBytesPerTile;
+        // Values computed whole in a tile stay in the result cache across tiles, within what the
+        // limit leaves beside a tile's peak (cli/TiledRender.cpp).
+        if (texturesInHostMemory && !t->wholeInputNodes.empty() && textureLimit > t->peakBytesPerTile)
+            m.textures = textureLimit;
         for (const auto& st : plan->steps) {
             const Node& node = first.nodes()[std::size_t(st.node)];
             // A readback stage of 256 rows of the stored width and the rows handed to the writer,

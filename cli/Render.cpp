@@ -58,6 +58,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     tiled.progress = cli::parseProgress(seq.progress);
     tiled.quiet = quiet || tiled.progress == cli::ProgressMode::Json;
     tiled.skipExisting = seq.skipExisting;
+    tiled.cacheMb = cacheMb;
     // After the first frame is set: the full frame's size comes from that frame's files. Tiled
     // or not, the writes then write the rect (crops in front of them).
     std::optional<Rect> roi;

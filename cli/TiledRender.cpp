@@ -216,14 +216,18 @@ Status collectOutputs(const Graph& graph, const std::string& where, std::deque<T
     return {};
 }
 
-// Fused, folded, in place where the rule allows, textures region-sized, no cache (each tile's
-// values are its own regions: nothing to reuse across tiles).
+// Fused, folded, in place where the rule allows, textures region-sized; the result cache keeps
+// whole values only (EvaluatorOptions::cacheWholeValuesOnly: what a tile computes whole is the
+// same in every tile, its own regions never come again). Tiles are planned as if the cache were
+// on, so whole values are not overwritten in place: their peaks hold whatever budget the render
+// gives the cache (renderTiled sets it), none included.
 EvaluatorOptions tiledEvaluatorOptions() {
     EvaluatorOptions eo;
     eo.regionSizedValues = true;
     eo.fuse = true;
     eo.foldConstants = true;
-    eo.cacheBytes = 0;
+    eo.cacheBytes = 1;  // on, for the in-place rule; renderTiled sets the budget
+    eo.cacheWholeValuesOnly = true;
     eo.keepBytes = false;
     return eo;
 }
@@ -439,7 +443,13 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
     // Textures pooled across tiles stay within one tile's peak: a tile whose regions take other
     // sizes (the frame's last column and row) replaces the free ones instead of adding to them.
     backend->setPoolCapacity(tiling->peakBytesPerTile);
+    // The cache of whole values: --cache-size, else what the budget leaves beside a tile's peak,
+    // so that the textures and the cache together stay within it.
+    eo.cacheBytes = options.cacheMb >= 0                      ? std::size_t(options.cacheMb * 1024 * 1024)
+                    : budget.bytes > tiling->peakBytesPerTile ? budget.bytes - tiling->peakBytesPerTile
+                                                              : 0;
     Evaluator ev(*backend, eo);
+    int cacheHits = 0;
     std::size_t peakBytes = 0;
     std::uint64_t passes = 0;
     std::vector<int> writeNodes;
@@ -477,6 +487,7 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
             if (Status st = ev.evaluate(graph, sources); !st.ok()) return fail(where, st.error());
             peakBytes = std::max(peakBytes, ev.lastStats().peakLiveBytes);
             passes += ev.lastStats().passes;
+            cacheHits += ev.lastStats().cacheHits;
             for (auto& out : outputs) {
                 std::vector<gpu::TextureRef> textures;
                 for (const PortRef& src : out.sources) {
@@ -511,13 +522,16 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
     progress.end(summary);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!quiet && skipped) std::printf("skipped %d frame(s): outputs exist\n", skipped);
-    if (!quiet && std::size_t(skipped) < frames.size())
-        std::printf(
-            "rendered %zu frame(s), %zu tile(s) each, %llu pass(es), in %.3f s; peak textures per tile %.1f MiB\n",
-            frames.size() - std::size_t(skipped), tiling->tiles.size(), static_cast<unsigned long long>(passes),
-            seconds, double(peakBytes) / (1024.0 * 1024.0));
+    if (!quiet && std::size_t(skipped) < frames.size()) {
+        std::printf("rendered %zu frame(s), %zu tile(s) each, %llu pass(es)", frames.size() - std::size_t(skipped),
+                    tiling->tiles.size(), static_cast<unsigned long long>(passes));
+        if (cacheHits) std::printf(", %d whole value(s) from the cache", cacheHits);
+        std::printf(", in %.3f s; peak textures per tile %.1f MiB\n", seconds, double(peakBytes) / (1024.0 * 1024.0));
+    }
     if (options.stats)
-        std::printf("planned peak per tile %.1f MiB\n", double(tiling->peakBytesPerTile) / (1024.0 * 1024.0));
+        std::printf("planned peak per tile %.1f MiB; result cache for whole values %.1f MiB (%zu held at the end)\n",
+                    double(tiling->peakBytesPerTile) / (1024.0 * 1024.0), double(eo.cacheBytes) / (1024.0 * 1024.0),
+                    ev.cache().entries());
     std::fflush(nullptr);
     return finishStdout(0);
 }

@@ -66,6 +66,8 @@ struct TiledRenderOptions {
     // null: renderTiled starts one.
     std::unique_ptr<gpu::Backend> backend;
     std::string reason;  // why a render without --tile is tiled (printed unless quiet)
+    // --cache-size (MiB) for the whole values tiles share; < 0: what the budget leaves beside a tile's peak.
+    double cacheMb = -1;
 };
 
 // The render (canRenderTiled says what it takes). Returns the exit code.

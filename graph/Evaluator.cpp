@@ -15,8 +15,9 @@ std::function<bool(const ValueInfo&, bool)> inPlaceRule(const EvaluatorOptions& 
     if (!o.inPlace) return {};
     // Only where retire() hands the released texture back to the pool instead of caching it.
     const bool cacheOn = o.cacheBytes > 0, cacheTimeDependent = o.cacheTimeDependent;
-    return [cacheOn, cacheTimeDependent](const ValueInfo&, bool timeDependent) {
-        return !cacheOn || (timeDependent && !cacheTimeDependent);
+    const bool wholeOnly = o.cacheWholeValuesOnly;
+    return [cacheOn, cacheTimeDependent, wholeOnly](const ValueInfo& v, bool timeDependent) {
+        return !cacheOn || (timeDependent && !cacheTimeDependent) || (wholeOnly && !v.region.covers(v.size));
     };
 }
 
@@ -38,8 +39,11 @@ bool timeDependentValue(const Plan& plan, ValueKey k) {
 }  // namespace
 
 void Evaluator::retire(const Plan& plan, ValueKey k, gpu::TextureRef texture) {
-    if (!options_.cacheTimeDependent && timeDependentValue(plan, k)) backend_.releaseTexture(texture);
-    else cache_.put(plan.value(k)->hash, texture);
+    const ValueInfo* v = plan.value(k);
+    if ((!options_.cacheTimeDependent && timeDependentValue(plan, k)) ||
+        (options_.cacheWholeValuesOnly && !v->region.covers(v->size)))
+        backend_.releaseTexture(texture);
+    else cache_.put(v->hash, texture);
 }
 
 void Evaluator::releaseHeld() {

@@ -93,6 +93,12 @@ struct EvaluatorOptions {
     // fresh textures (fresh GPU memory; on llvmpipe in a VM its first touch costs ~3 ms per MiB).
     // `gouache render` turns it off for ranges; on (the default) suits re-evaluating one frame.
     bool cacheTimeDependent = true;
+    // Only values computed over their whole extent enter the result cache. Tiled evaluation:
+    // a value computed whole in a tile (the input of a node that reads it whole: a recursive
+    // blur, a pyramid) is the same value in every tile and, when static, on every frame, so it
+    // is computed once; a tile's region is never asked for again in a frame, and keeping every
+    // tile's would take what the tiles were cut to save.
+    bool cacheWholeValuesOnly = false;
     // Texture memory a plan's peak may take (bytes; 0: the device's own, Backend::limits). A plan
     // beyond it, or beyond the device, is refused before any pass (checkPlanFits, exit 3).
     std::size_t memoryLimit = 0;

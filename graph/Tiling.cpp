@@ -142,7 +142,8 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
                                                " tiles, more than " + std::to_string(kMostTiles) +
                                                ": take larger ones");
         t.tiles.clear();
-        t.tiledPixels = t.peakBytesPerTile = 0;
+        t.tiledPixels = t.tiledPixelsSharingWhole = t.peakBytesPerTile = 0;
+        std::set<std::uint64_t> wholeSeen;  // hashes of the whole values a tile has computed
         bool allFit = true;
         lastMisfit.reset();
         wholeCount.clear();
@@ -156,6 +157,9 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
                 PlannedTile pt{rect, computedPixels(*p), p->peakRegionBytes};
                 if (chosen && bounded && !fits(*p)) allFit = false, lastMisfit = *p;
                 t.tiledPixels += pt.computedPixels;
+                for (const auto& v : p->values)
+                    if (!v.fromCache && !v.constant && (!v.region.covers(v.size) || wholeSeen.insert(v.hash).second))
+                        t.tiledPixelsSharingWhole += v.region.area();
                 t.peakBytesPerTile = std::max(t.peakBytesPerTile, pt.peakBytes);
                 t.tiles.push_back(pt);
                 if (rect.area() == std::size_t(t.frame.width) * std::size_t(t.frame.height)) continue;

@@ -46,10 +46,16 @@ struct Tiling {
     std::vector<PlannedTile> tiles;  // row by row, top first
     std::size_t untiledPixels = 0;   // what one untiled plan computes
     std::size_t tiledPixels = 0;     // Σ over the tiles
+    // The same with each value computed whole counted once (what render computes when its cache
+    // holds them: EvaluatorOptions::cacheWholeValuesOnly; equal to tiledPixels when none is).
+    std::size_t tiledPixelsSharingWhole = 0;
     std::size_t untiledPeakBytes = 0;
     std::size_t peakBytesPerTile = 0;  // the largest over the tiles
     std::vector<int> wholeInputNodes;  // graph nodes that read a frame-sized input whole in some tile
     double haloOverhead() const { return untiledPixels ? double(tiledPixels) / double(untiledPixels) - 1.0 : 0.0; }
+    double haloOverheadSharingWhole() const {
+        return untiledPixels ? double(tiledPixelsSharingWhole) / double(untiledPixels) - 1.0 : 0.0;
+    }
 };
 
 inline constexpr int kSmallestTileSide = 64;      // --tile auto halves no further

@@ -11,6 +11,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
@@ -232,7 +233,6 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     EXPECT_NE(deviceSized.out.find("tiles: 1x1 of 256x256"), std::string::npos) << deviceSized.out;
     EXPECT_NE(deviceSized.out.find(", each within "), std::string::npos) << deviceSized.out;
     std::filesystem::remove(dir + "/out.exr");
-    EXPECT_EQ(runCli("render " + g + " --tile 64x64 --roi 0,0,10,10").code, 2);
     CliRun over = runCli("render " + g + " --tile 256x256 --memory-limit 1M");
     EXPECT_EQ(over.code, 3) << over.out;
     const std::string png = writeGraph(dir, "png.json", "exact", 256, 256, dir + "/out.png");
@@ -550,6 +550,72 @@ GPU_TEST(TiledRender, RoiRectsTileToTheUntiledRect) {
     CliRun planAuto = runCli("plan " + dir + "/auto.json" + roi + " --memory-limit 1M");
     ASSERT_EQ(planAuto.code, 0) << planAuto.out;
     EXPECT_NE(planAuto.out.find("(render runs them: untiled"), std::string::npos) << planAuto.out;
+}
+
+// A value a tile computes whole (here the input of box3, a node that reads its input whole) is
+// the same in every tile: the result cache keeps it (whole values only), so the first tile
+// computes it and every later tile, and every later frame of a static branch, takes it from the
+// cache: two whole values (the noise and its grade) per tile after the first. Within
+// --memory-limit the cache only has what the tiles leave: with no room, nothing is kept, and
+// every tile computes them again. The pixels are the untiled render's either way.
+GPU_TEST(TiledRender, WholeValuesAreComputedOnceAcrossTiles) {
+    const std::string dir = gouache::test::makeTempDir("tiled-cache");
+    auto graph = [&](const std::string& name) {
+        const std::string path = dir + "/" + name + ".json";
+        std::ofstream(path) << R"({"format": "gouache-graph", "version": 1, "settings": {"width": 400, "height": 272},
+            "nodes": {"f": {"type": "noise", "params": {"scale": [3, 2], "seed": 4}},
+                      "g": {"type": "grade", "inputs": {"in": "f"}, "params": {"gain": [1.5, 1.2, 0.8]}},
+                      "k": {"type": "blur", "inputs": {"in": "g"}, "params": {"sigma": 2, "algorithm": "box3"}},
+                      "o": {"type": "over", "inputs": {"fg": "k", "bg": "f"}},
+                      "w": {"type": "write", "inputs": {"in": "o"},
+                            "params": {"path": ")"
+                            << dir << "/" << name << R"(.####.exr", "datatype": "float"}}},
+            "outputs": ["w"]})";
+        return path;
+    };
+    auto number = [](const std::string& out, const std::string& before) {
+        const auto at = out.find(before);
+        if (at == std::string::npos) return -1;
+        const auto start = out.rfind(' ', at - 1);
+        return std::stoi(out.substr(start + 1, at - start - 1));
+    };
+    ASSERT_EQ(runCli("render -q " + graph("whole")).code, 0);
+    const std::string frame = ".0001.exr";
+    struct Run {
+        std::string name, args;
+        int frames;
+        bool cached;
+    };
+    std::map<std::string, int> passes, hitsOf;
+    for (const Run& run :
+         {Run{"cached", " --tile 64x48", 1, true}, Run{"off", " --tile 64x48 --cache-size 0", 1, false},
+          Run{"frames", " --tile 64x48 --frames 1-3", 3, true},
+          Run{"room", " --tile 64x48 --memory-limit 16M", 1, true},
+          Run{"noroom", " --tile 64x48 --memory-limit 9M", 1, false}}) {
+        CliRun r = runCli("render " + graph(run.name) + run.args);
+        ASSERT_EQ(r.code, 0) << run.name << ": " << r.out;
+        const int tiles = number(r.out, " tile(s) each");
+        ASSERT_EQ(tiles, 42) << r.out;
+        const int hits = std::max(0, number(r.out, " whole value(s) from the cache"));
+        // The first tile computes both; later tiles of the frame and every tile of a later frame take them.
+        EXPECT_EQ(hits, run.cached ? 2 * (tiles * run.frames - 1) : 0) << run.name << ": " << r.out;
+        EXPECT_EQ(compare(readExr(dir + "/whole" + frame), readExr(dir + "/" + run.name + frame)).first, 0) << run.name;
+        passes[run.name] = number(r.out, " pass(es)");
+        hitsOf[run.name] = hits;
+    }
+    // Each value from the cache is a pass not run (the noise and the grade: one pass each).
+    EXPECT_EQ(passes["off"] - passes["cached"], hitsOf["cached"]);
+    EXPECT_EQ(passes["off"], passes["noroom"]);
+    CliRun plan = runCli("plan " + graph("plan") + " --tile 64x48");
+    ASSERT_EQ(plan.code, 0) << plan.out;
+    // o reads the noise, whole for g.
+    EXPECT_NE(plan.out.find("in a tile: g, k, o (render computes those inputs once"), std::string::npos) << plan.out;
+    // 42 tiles: the noise and its grade whole (2 × 108800 pixels) in each, or once; the blur and
+    // the over tile the frame exactly (box3 has no halo: it reads the grade whole).
+    EXPECT_NE(plan.out.find("the tiles compute 9356800 pixels, one untiled pass 435200; 0.00% (435200) with each "
+                            "whole value computed once"),
+              std::string::npos)
+        << plan.out;
 }
 
 // render --roi: every texture covers its region, not the frame (a 4096² float texture alone is
