@@ -141,7 +141,7 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
                 for (auto k : st.outputs)
                     if (const ValueInfo* v = plan->value(k)) {
                         // An EXR or TIFF read in a tile decodes full-width rows of the tile's
-                        // height and halo (Read.cpp loadStoredRows); other files whole.
+                        // height and halo (Read.cpp loadValueRows); other files whole.
                         std::string ext = fs::path(node.paramSet(first.settings().frame).getString("path")).extension();
                         for (auto& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
                         const bool rows = ext == ".exr" || ext == ".tif" || ext == ".tiff";

@@ -131,8 +131,14 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     std::unique_ptr<imageio::AsyncIO> io;
     if (!seq.noAsyncIO) {
         std::vector<int> reads;
-        for (const auto& step : plan->steps)
-            if (g->nodes()[std::size_t(step.node)].type->name == "read") reads.push_back(step.node);
+        // Not a read whose texture stores only part of it (--roi): the read node decodes just the
+        // rows it stores, where the prefetch would decode the whole file.
+        for (const auto& step : plan->steps) {
+            if (g->nodes()[std::size_t(step.node)].type->name != "read") continue;
+            const ValueInfo* v = step.outputs.empty() ? nullptr : plan->value(step.outputs[0]);
+            if (eo.regionSizedValues && v && !step.storage.covers(v->size)) continue;
+            reads.push_back(step.node);
+        }
         imageio::AsyncIOOptions ioOptions;
         ioOptions.readThreads =
             int(std::clamp<std::size_t>(reads.size(), 1, std::max(1u, std::thread::hardware_concurrency())));

@@ -618,6 +618,75 @@ GPU_TEST(TiledRender, WholeValuesAreComputedOnceAcrossTiles) {
         << plan.out;
 }
 
+// A read in a tile decodes only the rows its region needs, whatever the file needs done to its
+// values: 8-bit and 16-bit TIFFs (straight alpha, the sRGB curve), an EXR whose data window sits
+// in a larger display window, an EXR read through an OCIO colour space. Tiled, each is the
+// untiled render's bit for bit; and a display-window EXR whose last chunks are corrupt renders
+// the rect of its first rows (tiled, and untiled under --roi, which no longer prefetches it
+// whole) as the intact file does, where a whole read fails (exit 4).
+GPU_TEST(TiledRender, ReadsDecodeOnlyTheRowsTheirTilesNeed) {
+    const std::string dir = gouache::test::makeTempDir("tiled-reads");
+    const std::string ocio = std::string(GOUACHE_SOURCE_DIR) + "/tests/data/ocio/config.ocio";
+    {
+        const std::string make = dir + "/make.json";
+        std::ofstream(make) << R"({"format": "gouache-graph", "version": 1, "settings": {"width": 400, "height": 272},
+            "nodes": {"n": {"type": "noise", "params": {"scale": [23, 17]}},
+                      "s": {"type": "shuffle", "inputs": {"a": "n"}, "params": {"alpha": "a.g"}},
+                      "a": {"type": "premultiply", "inputs": {"in": "s"}},
+                      "w8": {"type": "write", "inputs": {"in": "a"},
+                             "params": {"path": "in8.tif", "datatype": "uint8", "compression": "zip"}},
+                      "w16": {"type": "write", "inputs": {"in": "n"},
+                              "params": {"path": "in16.tif", "datatype": "uint16", "channels": "rgb"}},
+                      "we": {"type": "write", "inputs": {"in": "n"},
+                             "params": {"path": "window.exr", "datatype": "half", "origin": [30, 20],
+                                        "display_size": [460, 300], "compression": "zip"}}},
+            "outputs": ["w8", "w16", "we"]})";
+        ASSERT_EQ(runCli("render -q " + make).code, 0);
+    }
+    auto readGraph = [&](const std::string& name, const std::string& in, const std::string& readParams) {
+        const std::string path = dir + "/" + name + ".json";
+        std::ofstream(path) << R"({"format": "gouache-graph", "version": 1,
+            "nodes": {"r": {"type": "read", "params": {"path": ")"
+                            << in << "\"" << readParams << R"(}},
+                      "b": {"type": "blur", "inputs": {"in": "r"}, "params": {"sigma": 3, "algorithm": "exact"}},
+                      "w": {"type": "write", "inputs": {"in": "b"},
+                            "params": {"path": ")"
+                            << name << R"(.exr", "datatype": "float"}}},
+            "outputs": ["w"]})";
+        return path;
+    };
+    struct Case {
+        std::string name, file, params;
+    };
+    for (const Case& c : {Case{"t8", "in8.tif", ""}, Case{"t16", "in16.tif", ""}, Case{"win", "window.exr", ""},
+                          Case{"cs", "window.exr", R"(, "colorspace": "ACEScg", "window": "data")"}}) {
+        const std::string extra = c.name == "cs" ? " --ocio " + ocio : "";
+        ASSERT_EQ(runCli("render -q " + readGraph(c.name + "-whole", c.file, c.params) + extra).code, 0) << c.name;
+        CliRun r = runCli("render -q " + readGraph(c.name + "-tiled", c.file, c.params) + extra + " --tile 64x48");
+        ASSERT_EQ(r.code, 0) << c.name << ": " << r.out;
+        const Exr whole = readExr(dir + "/" + c.name + "-whole.exr"),
+                  tiled = readExr(dir + "/" + c.name + "-tiled.exr");
+        ASSERT_EQ(whole.pixels.size(), tiled.pixels.size()) << c.name;
+        EXPECT_EQ(compare(whole, tiled).first, 0) << c.name << ": worst " << compare(whole, tiled).second;
+    }
+    // The display-window EXR with its last fifth corrupt (zip chunks that do not decompress).
+    {
+        std::ifstream in(dir + "/window.exr", std::ios::binary);
+        std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        for (std::size_t i = bytes.size() * 4 / 5; i < bytes.size() * 4 / 5 + 64; ++i) bytes[i] = char(bytes[i] ^ 0x5a);
+        std::ofstream(dir + "/corrupt.exr", std::ios::binary) << bytes;
+    }
+    const std::string rect = " --roi 0,0,460,40";
+    ASSERT_EQ(runCli("render -q " + readGraph("intact", "window.exr", "") + rect).code, 0);
+    EXPECT_EQ(runCli("render -q " + readGraph("broken", "corrupt.exr", "")).code, 4) << "a whole read fails";
+    CliRun tiled = runCli("render -q " + readGraph("rows-tiled", "corrupt.exr", "") + rect + " --tile 96x48");
+    ASSERT_EQ(tiled.code, 0) << tiled.out;
+    CliRun untiled = runCli("render -q " + readGraph("rows", "corrupt.exr", "") + rect);
+    ASSERT_EQ(untiled.code, 0) << untiled.out;
+    EXPECT_EQ(compare(readExr(dir + "/intact.exr"), readExr(dir + "/rows-tiled.exr")).first, 0);
+    EXPECT_EQ(compare(readExr(dir + "/intact.exr"), readExr(dir + "/rows.exr")).first, 0);
+}
+
 // render --roi: every texture covers its region, not the frame (a 4096² float texture alone is
 // 256 MiB; the rect's values with the blur's halo, well under 16).
 GPU_TEST(TiledRender, RoiTexturesCoverTheirRegionsNotTheFrame) {

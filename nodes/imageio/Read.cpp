@@ -586,34 +586,76 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
     return img.cast<float>();
 }
 
-// Rows [y0, y1) of the file's values, for a region-sized texture (a tile: TextureRef::stored)
-// that needs only those: the hot path of loadStored (half or float, premultiplied, no transfer,
-// no colour space, the data window as the image), through a reader that reads rows. Nothing
-// where the file or the reader does not qualify: the whole image is read instead.
-std::optional<Result<ImageF>> loadStoredRows(OpenedFile& f, const ParamSet& ps, int y0, int y1) {
+// Rows [y0, y1) of the read's value (of readSize: the display window, or the data window), for
+// a region-sized texture (a tile: TextureRef::stored) that needs only those: the values
+// loadStored and placeInDisplay give for those rows (half and float as stored; integer samples,
+// straight alpha, the sRGB curve and a colour space through the same double path, per pixel),
+// through a reader that reads rows (EXR, TIFF). Nothing where the reader cannot: the whole
+// image is read instead.
+std::optional<Result<ImageF>> loadValueRows(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings,
+                                            const std::string& baseDir, int y0, int y1) {
     using imagefile::PixelType;
     const imagefile::ImagePart& spec = f.spec;
-    if (spec.unassociated || f.srgb || !trim(ps.getString("colorspace")).empty() || usesDisplayWindow(ps, spec))
-        return std::nullopt;
-    for (PixelType t : spec.channelTypes)
-        if (t != PixelType::Half && t != PixelType::Float) return std::nullopt;
     const auto& src = f.map.source;
     int chBegin = int(spec.channels.size()), chEnd = 0;
     for (int s : src)
         if (s >= 0) chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
-    if (chEnd <= chBegin) return std::nullopt;
-    const int span = chEnd - chBegin, rows = y1 - y0;
+    const bool display = usesDisplayWindow(ps, spec);
+    const int width = display ? spec.fullWidth : spec.width;
+    const int dx = display ? spec.x - spec.fullX : 0, dy = display ? spec.y - spec.fullY : 0;
+    // The data window's rows that fall in [y0, y1) and the columns that fall in the value.
+    const int d0 = std::max(0, y0 - dy), d1 = std::min(spec.height, y1 - dy);
+    const int x0 = std::max(0, dx), x1 = std::min(width, dx + spec.width);
+    ImageF img(width, y1 - y0, 0.0f);  // transparent where the data window has nothing
+    if (d1 <= d0 || x1 <= x0) return Result<ImageF>(std::move(img));
+    const int rows = d1 - d0, span = std::max(0, chEnd - chBegin);
     const std::size_t npix = std::size_t(spec.width) * std::size_t(rows);
     std::vector<float> data(npix * std::size_t(span));
-    if (!f.in->readRows(f.subimage, chBegin, chEnd, y0, y1, data.data())) {
+    if (span > 0 && !f.in->readRows(f.subimage, chBegin, chEnd, d0, d1, data.data())) {
         if (f.in->error().empty()) return std::nullopt;
         return Result<ImageF>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path))));
     }
-    ImageF img(spec.width, rows, ImageF::NoInit{});
-    for (std::size_t p = 0; p < npix; ++p)
-        for (int c = 0; c < 4; ++c)
-            img.pixels[p * 4 + std::size_t(c)] =
-                src[c] >= 0 ? data[p * std::size_t(span) + std::size_t(src[c] - chBegin)] : (c == 3 ? 1.0f : 0.0f);
+    auto sample = [&](std::size_t p, int c) {
+        return src[c] >= 0 ? data[p * std::size_t(span) + std::size_t(src[c] - chBegin)] : (c == 3 ? 1.0f : 0.0f);
+    };
+    // Where a pixel of the data rows lands in `img`.
+    auto place = [&](int row, int x) {
+        return img.pixels.data() + (std::size_t(d0 + dy - y0 + row) * std::size_t(width) + std::size_t(x + dx)) * 4;
+    };
+    const bool straight = spec.unassociated;
+    const std::string colorspace = trim(ps.getString("colorspace"));
+    bool exact = spec.type == PixelType::Half || spec.type == PixelType::Float;
+    for (PixelType t : spec.channelTypes) exact = exact && (t == PixelType::Half || t == PixelType::Float);
+    if (exact && !straight && !f.srgb && colorspace.empty()) {  // loadStored's hot path: as stored
+        for (int r = 0; r < rows; ++r)
+            for (int x = x0 - dx; x < x1 - dx; ++x) {
+                float* out = place(r, x);
+                for (int c = 0; c < 4; ++c)
+                    out[c] = sample(std::size_t(r) * std::size_t(spec.width) + std::size_t(x), c);
+            }
+        return Result<ImageF>(std::move(img));
+    }
+    // loadStored's double path on these rows (a float sample is what a double read gives).
+    ImageD conv(spec.width, rows);
+    for (std::size_t p = 0; p < npix; ++p) {
+        double v[4];
+        for (int c = 0; c < 4; ++c) v[c] = double(sample(p, c));
+        const double a = v[3];
+        if (straight) {
+            for (int c = 0; c < 3; ++c) v[c] = (f.srgb ? srgbDecode(v[c]) : v[c]) * a;
+        } else if (f.srgb) {
+            for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbDecode(v[c] / a) * a : srgbDecode(v[c]);
+        }
+        for (int c = 0; c < 4; ++c) conv.pixels[p * 4 + std::size_t(c)] = v[c];
+    }
+    if (Status cs = convertColour(conv, colorspace, true, settings, baseDir); !cs.ok())
+        return Result<ImageF>(Error(cs.error().kind, f.path + ": " + cs.error().message));
+    for (int r = 0; r < rows; ++r)
+        for (int x = x0 - dx; x < x1 - dx; ++x) {
+            float* out = place(r, x);
+            const double* in = &conv.pixels[(std::size_t(r) * std::size_t(spec.width) + std::size_t(x)) * 4];
+            for (int c = 0; c < 4; ++c) out[c] = float(in[c]);
+        }
     return Result<ImageF>(std::move(img));
 }
 
@@ -705,7 +747,7 @@ NodeType makeReadType() {
             if (!(readSize(ctx.params(), opened->spec) == target.size))
                 return inputError(opened->path, "file changed size since the graph was planned");
             const Rect r = target.stored;
-            if (auto rows = loadStoredRows(*opened, ctx.params(), r.y, r.y1())) {
+            if (auto rows = loadValueRows(*opened, ctx.params(), ctx.settings(), ctx.baseDir(), r.y, r.y1())) {
                 if (!rows->ok()) return rows->error();
                 // The rows' texture as a whole of their height: its stored rect starts at row 0.
                 gpu::TextureRef band = target;
