@@ -44,7 +44,7 @@ Result<LaterFrames> planLaterFrames(const Graph& g, const Plan& first, const Fra
 //   + read staging: each read's decoded image and the next frame's prefetch.
 //
 // A frame render tiles without being asked (beyond textureLimit or any GPU's largest texture,
-// every output a linear EXR or TIFF: cli/TiledRender.h) needs one tile's textures, and bands of rows
+// every output an EXR or TIFF: cli/TiledRender.h) needs one tile's textures, and bands of rows
 // for its writes; its reads are counted as one tile's region of each.
 struct HostMemory {
     std::size_t baseline = 0, textures = 0, writes = 0, reads = 0;

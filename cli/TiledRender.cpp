@@ -71,6 +71,11 @@ struct TiledOutput {
     std::vector<imagefile::ImagePart> parts;
     std::vector<std::vector<imageio::LayerChannel>> channels;
     std::unique_ptr<imagefile::TiledImageWriter> writer;
+    // A write whose file stores other values than the texture's (straight alpha, the sRGB curve,
+    // a colour space): its rule, applied to each band (the untiled file's values).
+    std::unique_ptr<imageio::PreparedWrite> write;
+    std::unique_ptr<imageio::StoredValues> stored;
+    int readChannels = 0;  // what the stored values are made from (RGBA for a colour space)
     bool committed = false;
     ~TiledOutput() {
         writer.reset();
@@ -91,28 +96,40 @@ int inOrderChannels(const std::vector<imageio::LayerChannel>& channels) {
 // The tile's pixels of `texture` (a region-sized value that stores at least the tile), read back
 // in bands of `side` rows and handed to the writer as whole rows of file tiles of part `part`.
 Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int side, int ch, std::size_t part,
-                 TiledOutput& out) {
+                 TiledOutput& out, const Graph& graph) {
     const Rect stored = texture.storage();
     if (!stored.contains(tile))
         return Error(ErrorKind::Internal, "tile " + tile.str() + " is not in the value's texture " + stored.str());
-    const std::size_t rowFloats = std::size_t(tile.w) * std::size_t(ch);
-    std::vector<float> stage(std::size_t(stored.w) * std::size_t(ch) * std::size_t(side));
+    // A converting write reads readChannels and stores ch.
+    const int read = out.stored ? out.readChannels : ch;
+    const std::size_t rowFloats = std::size_t(tile.w) * std::size_t(read);
+    const std::size_t fileRowFloats = std::size_t(tile.w) * std::size_t(ch);
+    std::vector<float> stage(std::size_t(stored.w) * std::size_t(read) * std::size_t(side));
     std::vector<float> rows(rowFloats * std::size_t(side));
+    std::vector<float> converted(out.stored ? fileRowFloats * std::size_t(side) : 0);
     int lastEnd = 0, bandTop = tile.y, filled = 0;
     std::string error;
+    Status conversion;
     Status st = backend.downloadRows(
-        texture, ch, gpu::Backend::Sample::Float, side,
-        [&](int, int) -> void* { return error.empty() ? stage.data() : nullptr; },
+        texture, read, gpu::Backend::Sample::Float, side,
+        [&](int, int) -> void* { return error.empty() && conversion.ok() ? stage.data() : nullptr; },
         [&](int end) {
-            for (int r = lastEnd; r < end && error.empty(); ++r) {
+            for (int r = lastEnd; r < end && error.empty() && conversion.ok(); ++r) {
                 const int y = stored.y + r;
                 if (y < tile.y || y >= tile.y1()) continue;
-                const float* from = stage.data() + std::size_t(r - lastEnd) * std::size_t(stored.w) * std::size_t(ch) +
-                                    std::size_t(tile.x - stored.x) * std::size_t(ch);
+                const float* from = stage.data() +
+                                    std::size_t(r - lastEnd) * std::size_t(stored.w) * std::size_t(read) +
+                                    std::size_t(tile.x - stored.x) * std::size_t(read);
                 std::copy_n(from, rowFloats, rows.data() + std::size_t(filled) * rowFloats);
                 if (++filled == side || y + 1 == tile.y1()) {
-                    if (!out.writer->writePartRegion(part, tile.x, bandTop, tile.w, filled, rows.data(), rowFloats,
-                                                     error))
+                    const float* band = rows.data();
+                    if (out.stored) {
+                        conversion = out.stored->rows(rows.data(), tile.w, filled, read, converted.data(),
+                                                      graph.settings(), graph.baseDir());
+                        if (!conversion.ok()) break;
+                        band = converted.data();
+                    }
+                    if (!out.writer->writePartRegion(part, tile.x, bandTop, tile.w, filled, band, fileRowFloats, error))
                         break;
                     bandTop += filled;
                     filled = 0;
@@ -120,6 +137,7 @@ Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int 
             }
             lastEnd = end;
         });
+    if (!conversion.ok()) return conversion;
     if (!error.empty()) return Error(ErrorKind::Write, out.path + ": " + error);
     return st;
 }
@@ -175,11 +193,12 @@ Status writeMixedTile(gpu::Backend& backend, const std::vector<gpu::TextureRef>&
 
 // Every part of the output's tile.
 Status writeOutputTile(gpu::Backend& backend, const std::vector<gpu::TextureRef>& textures, Rect tile, int side,
-                       TiledOutput& out) {
+                       TiledOutput& out, const Graph& graph) {
     for (std::size_t p = 0; p < out.parts.size(); ++p) {
         const int ch = inOrderChannels(out.channels[p]);
-        Status st = ch ? writeTile(backend, textures[std::size_t(out.channels[p][0].port)], tile, side, ch, p, out)
-                       : writeMixedTile(backend, textures, tile, side, p, out);
+        Status st =
+            ch ? writeTile(backend, textures[std::size_t(out.channels[p][0].port)], tile, side, ch, p, out, graph)
+               : writeMixedTile(backend, textures, tile, side, p, out);
         if (!st.ok()) return st;
     }
     return {};
@@ -243,7 +262,7 @@ PlanOptions tiledPlanOptions(const EvaluatorOptions& eo, const std::vector<PortR
 }
 
 // The output's file at `frame` (`whole`: that frame's untiled plan, for the values' sizes and
-// hashes), refused unless it is a linear EXR or TIFF of the frame's size.
+// hashes), refused unless it is an EXR or TIFF of the frame's size (write_layers: without a colorspace).
 Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole, Size frameSize, int frame,
                          const std::string& where) {
     const Node& n = graph.nodes()[std::size_t(out.node)];
@@ -266,8 +285,8 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
         if (port < hashes.size()) hashes[port] = v->hash, connected[port] = true;
     }
     auto refuse = [&](const std::string& what) {
-        return Error(ErrorKind::Usage, where + "node '" + n.id + "': render --tile writes linear EXR and TIFF files " +
-                                           what + ", not '" + out.path + "'");
+        return Error(ErrorKind::Usage,
+                     where + "node '" + n.id + "': render --tile writes " + what + ", not '" + out.path + "'");
     };
     out.parts.clear();
     out.channels.clear();
@@ -281,7 +300,7 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
         }
         out.path = prepared->path;
         out.tmp = prepared->tmp;
-        if (!prepared->colorspace.empty()) return refuse("(no colorspace)");
+        if (!prepared->colorspace.empty()) return refuse("multi-layer EXRs without a colorspace");
         out.parts = std::move(prepared->parts);
         for (auto& part : prepared->sources) {
             for (auto& c : part)  // port → source index
@@ -299,13 +318,18 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
     }
     out.path = prepared->path;
     out.tmp = prepared->tmp;
-    const bool format = imagefile::tiledWriterSupports(prepared->path, prepared->spec);
-    if (!format || !prepared->passthrough(prepared->channels))
-        return refuse(format ? "(no colorspace, no sRGB curve, no straight alpha)"
-                             : "only (a TIFF of 1, 3 or 4 channels, 8, 16-bit or float, none, zip, lzw or packbits)");
+    if (!imagefile::tiledWriterSupports(prepared->path, prepared->spec))
+        return refuse(
+            "EXR and TIFF files only (a TIFF of 1, 3 or 4 channels, 8, 16-bit or float, none, zip, lzw or packbits)");
     out.parts = {prepared->spec};
     out.channels.emplace_back();
     for (int c = 0; c < prepared->channels; ++c) out.channels.back().push_back({0, c});
+    out.stored.reset();
+    out.write = std::make_unique<imageio::PreparedWrite>(std::move(*prepared));
+    if (!out.write->passthrough(out.write->channels)) {  // the stored values are converted band by band
+        out.stored = std::make_unique<imageio::StoredValues>(*out.write);
+        out.readChannels = out.write->colorspace.empty() ? out.write->channels : 4;
+    }
     return {};
 }
 
@@ -495,7 +519,7 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
                     if (!tex.ok()) return fail(where, tex.error());
                     textures.push_back(*tex);
                 }
-                if (Status st = writeOutputTile(*backend, textures, t.rect, side, out); !st.ok())
+                if (Status st = writeOutputTile(*backend, textures, t.rect, side, out, graph); !st.ok())
                     return fail("", st.error());
             }
             // The next tile reuses these textures (region-sized textures round their sides, so

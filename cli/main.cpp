@@ -110,7 +110,7 @@ int run(int argc, char** argv) {
                      "render in tiles of WxH (auto: the largest whose peak fits --memory-limit, else the device's "
                      "memory or 90% of the host's on a software rasteriser) with textures sized to their regions, into "
                      "tiled EXRs or TIFFs written as tiles finish. Without --tile a frame that does not fit is tiled "
-                     "auto when every output is a linear EXR or TIFF; off: never tile (refuse it)")
+                     "auto when every output is an EXR or TIFF; off: never tile (refuse it)")
         ->check(cli::NonEmpty);
     render->add_flag("--stats", stats, "print skipped nodes, GPU time per pass and peak texture memory");
     render->add_flag("-q,--quiet", quiet, "print nothing on success");

@@ -427,7 +427,7 @@ TEST(HostileInput, GraphsBuiltInCodeBeyondTheNodeLimitAreRefused) {
 
 // Plans no device can hold are refused by validate, plan and render before any work, each with
 // its own line and exit 3, where render cannot tile them (a PNG is not written in tiles; render
-// of a linear EXR tiles them: TiledRender.FramesBeyondTheDeviceAreTiledWithoutAsking);
+// of an EXR tiles them: TiledRender.FramesBeyondTheDeviceAreTiledWithoutAsking);
 // --memory-limit holds the peak to what the operator says (exit 2 for a size that is not one).
 // Nothing is written.
 GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
@@ -444,8 +444,9 @@ GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
             EXPECT_NE(r.out.find("larger than the largest texture any current GPU takes (32768 a side)"),
                       std::string::npos)
                 << r.out;
-            EXPECT_NE(r.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes linear EXR"),
-                      std::string::npos)
+            EXPECT_NE(
+                r.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes EXR and TIFF files only"),
+                std::string::npos)
                 << r.out;
         }
         CliRun m = runCli(std::string(cmd) + " " + g + " --size 4096x4096 --memory-limit 64MiB");

@@ -238,7 +238,7 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     const std::string png = writeGraph(dir, "png.json", "exact", 256, 256, dir + "/out.png");
     CliRun p = runCli("render " + png + " --tile 64x64");
     EXPECT_EQ(p.code, 2) << p.out;
-    EXPECT_NE(p.out.find("linear EXR"), std::string::npos) << p.out;
+    EXPECT_NE(p.out.find("EXR and TIFF files only"), std::string::npos) << p.out;
     EXPECT_FALSE(std::filesystem::exists(dir + "/out.exr"));
     EXPECT_FALSE(std::filesystem::exists(dir + "/out.png"));
     for (const auto& e : std::filesystem::directory_iterator(dir))
@@ -485,7 +485,7 @@ GPU_TEST(TiledRender, LayersTileToTheUntiledChannels) {
     // A colour space is a conversion render --tile does not run: refused, nothing written.
     CliRun cs = runCli("render " + graph("cs", 400, 272, false, R"(, "colorspace": "sRGB")") + " --tile 96x80");
     EXPECT_NE(cs.code, 0) << cs.out;
-    EXPECT_NE(cs.out.find("no colorspace"), std::string::npos) << cs.out;
+    EXPECT_NE(cs.out.find("multi-layer EXRs without a colorspace"), std::string::npos) << cs.out;
     for (const auto& e : std::filesystem::directory_iterator(dir))
         EXPECT_EQ(e.path().filename().string().find("cs.exr"), std::string::npos) << e.path();
 }
@@ -687,6 +687,74 @@ GPU_TEST(TiledRender, ReadsDecodeOnlyTheRowsTheirTilesNeed) {
     EXPECT_EQ(compare(readExr(dir + "/intact.exr"), readExr(dir + "/rows.exr")).first, 0);
 }
 
+// Writes whose files store other values than the texture's go through tiles too: the rule of
+// the untiled write (straight alpha, the sRGB curve, an OCIO colour space) on each band, so an
+// 8-bit straight sRGB TIFF, 16-bit RGB and RGBA TIFFs (one through a colour space) and a float
+// EXR through a colour space hold the untiled file's stored values exactly; beyond
+// --memory-limit such a frame is tiled by itself.
+GPU_TEST(TiledRender, ConvertingWritesStoreTheUntiledValues) {
+    const std::string dir = gouache::test::makeTempDir("tiled-convert");
+    const std::string ocio = std::string(GOUACHE_SOURCE_DIR) + "/tests/data/ocio/config.ocio";
+    auto graph = [&](const std::string& name, const std::string& file, const std::string& writeParams) {
+        const std::string path = dir + "/" + name + ".json";
+        std::ofstream(path) << R"({"format": "gouache-graph", "version": 1,
+            "settings": {"width": 400, "height": 272, "ocio_config": ")"
+                            << ocio << R"("},
+            "nodes": {"n": {"type": "noise", "params": {"scale": [23, 17]}},
+                      "s": {"type": "shuffle", "inputs": {"a": "n"}, "params": {"alpha": "a.g"}},
+                      "a": {"type": "premultiply", "inputs": {"in": "s"}},
+                      "b": {"type": "blur", "inputs": {"in": "a"}, "params": {"sigma": 3, "algorithm": "exact"}},
+                      "w": {"type": "write", "inputs": {"in": "b"},
+                            "params": {"path": ")"
+                            << file << "\"" << writeParams << R"(}}},
+            "outputs": ["w"]})";
+        return path;
+    };
+    auto stored = [](const std::string& path, int& tileWidth) {
+        std::vector<float> px;
+        // The stored samples: OpenImageIO premultiplies a straight TIFF as it reads (and its 2.4
+        // does it twice in a tiled file's partial edge tiles).
+        OIIO::ImageSpec config;
+        config.attribute("oiio:UnassociatedAlpha", 1);
+        auto in = OIIO::ImageInput::open(path, &config);
+        EXPECT_TRUE(in) << path;
+        if (!in) return px;
+        const OIIO::ImageSpec& spec = in->spec();
+        tileWidth = spec.tile_width;
+        px.resize(std::size_t(spec.width) * std::size_t(spec.height) * std::size_t(spec.nchannels));
+        // As stored: integers scaled exactly into float (an 8 or 16-bit sample is exact in float).
+        EXPECT_TRUE(in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, px.data())) << in->geterror();
+        return px;
+    };
+    struct Case {
+        std::string name, ext, params;
+    };
+    for (const Case& c : {Case{"s8", "tif", R"(, "datatype": "uint8", "compression": "zip")"},
+                          Case{"rgb16", "tif", R"(, "datatype": "uint16", "channels": "rgb")"},
+                          Case{"cs16", "tif", R"(, "datatype": "uint16", "colorspace": "ACEScg")"},
+                          Case{"csexr", "exr", R"(, "datatype": "float", "colorspace": "ACEScg")"}}) {
+        ASSERT_EQ(runCli("render -q " + graph(c.name + "-w", c.name + "-whole." + c.ext, c.params)).code, 0) << c.name;
+        CliRun r = runCli("render -q " + graph(c.name + "-t", c.name + "-tiled." + c.ext, c.params) + " --tile 64x48");
+        ASSERT_EQ(r.code, 0) << c.name << ": " << r.out;
+        int wholeTile = -1, tiledTile = -1;
+        const auto a = stored(dir + "/" + c.name + "-whole." + c.ext, wholeTile);
+        const auto b = stored(dir + "/" + c.name + "-tiled." + c.ext, tiledTile);
+        EXPECT_EQ(tiledTile, 16) << c.name << ": a tiled file";
+        ASSERT_EQ(a.size(), b.size()) << c.name;
+        std::size_t differing = 0;
+        for (std::size_t i = 0; i < a.size(); ++i) differing += std::memcmp(&a[i], &b[i], sizeof(float)) != 0;
+        EXPECT_EQ(differing, 0u) << c.name;
+    }
+    // A print-sized 8-bit sRGB TIFF beyond --memory-limit: tiled by itself, the same bytes.
+    CliRun limited =
+        runCli("render " + graph("s8-l", "s8-limited.tif", R"(, "datatype": "uint8", "compression": "zip")") +
+               " --memory-limit 3M");
+    ASSERT_EQ(limited.code, 0) << limited.out;
+    EXPECT_NE(limited.out.find(": rendering it in tiles"), std::string::npos) << limited.out;
+    int tile = 0;
+    EXPECT_EQ(stored(dir + "/s8-whole.tif", tile), stored(dir + "/s8-limited.tif", tile));
+}
+
 // render --roi: every texture covers its region, not the frame (a 4096² float texture alone is
 // 256 MiB; the rect's values with the blur's halo, well under 16).
 GPU_TEST(TiledRender, RoiTexturesCoverTheirRegionsNotTheFrame) {
@@ -729,7 +797,7 @@ GPU_TEST(TiledRender, FramesBeyondTheDeviceAreTiledWithoutAsking) {
     CliRun png =
         runCli("render " + writeGraph(dir, "png.json", "exact", 512, 384, dir + "/out.png") + " --memory-limit 6M");
     EXPECT_EQ(png.code, 3) << png.out;
-    EXPECT_NE(png.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes linear EXR"),
+    EXPECT_NE(png.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes EXR and TIFF files only"),
               std::string::npos)
         << png.out;
     EXPECT_FALSE(std::filesystem::exists(dir + "/limited.exr"));

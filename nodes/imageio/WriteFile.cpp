@@ -273,6 +273,58 @@ Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& sett
     return w;
 }
 
+StoredValues::StoredValues(const PreparedWrite& w) : w_(w) {
+    // sRGB into 8 bits: the stored bytes without a pow per sample. The premultiplied-sRGB branch
+    // multiplies after encoding, so only the straight and alpha-less ones take it (every integer
+    // file with alpha is straight).
+    if (w.srgb && w.spec.type == imagefile::PixelType::UInt8 && (w.channels < 4 || w.straight))
+        srgbBytes_ = std::make_shared<SrgbToBytes>();
+}
+
+void StoredValues::pixel(double v[4]) const {
+    const auto encode = [&](double x) { return srgbBytes_ ? srgbBytes_->encode(x) : srgbEncode(x); };
+    const double a = v[3];
+    if (w_.channels < 4) {
+        // No alpha in the file: the premultiplied colour is the image over black.
+        if (w_.srgb)
+            for (int c = 0; c < 3; ++c) v[c] = encode(v[c]);
+    } else if (w_.straight) {
+        for (int c = 0; c < 3; ++c) {
+            double s = a > 0 ? v[c] / a : (std::isnan(a) ? v[c] / a : 0.0);
+            v[c] = w_.srgb ? encode(s) : s;
+        }
+    } else if (w_.srgb) {
+        for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbEncode(v[c] / a) * a : srgbEncode(v[c]);
+    }
+}
+
+Status StoredValues::rows(const float* in, int width, int rows, int sourceChannels, float* out,
+                          const GraphSettings& settings, const std::string& baseDir) const {
+    const std::size_t npix = std::size_t(width) * std::size_t(rows), sch = std::size_t(sourceChannels);
+    const std::size_t nch = std::size_t(w_.channels);
+    if (!w_.colorspace.empty()) {
+        if (sourceChannels != 4) return Error(ErrorKind::Internal, w_.path + ": a colour conversion needs RGBA pixels");
+        ImageD converted(width, rows, ImageD::NoInit{});
+        std::copy(in, in + npix * 4, converted.pixels.begin());
+        if (Status cs = convertColour(converted, w_.colorspace, false, settings, baseDir); !cs.ok())
+            return Error(cs.error().kind, w_.path + ": " + cs.error().message);
+        for (std::size_t p = 0; p < npix; ++p) {
+            double v[4];
+            for (std::size_t c = 0; c < 4; ++c) v[c] = converted.pixels[p * 4 + c];
+            pixel(v);
+            for (std::size_t c = 0; c < nch; ++c) out[p * nch + c] = float(v[c]);
+        }
+        return {};
+    }
+    for (std::size_t p = 0; p < npix; ++p) {
+        double v[4] = {0, 0, 0, 1};
+        for (std::size_t c = 0; c < sch; ++c) v[c] = in[p * sch + c];
+        pixel(v);
+        for (std::size_t c = 0; c < nch; ++c) out[p * nch + c] = float(v[c]);
+    }
+    return {};
+}
+
 Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const GraphSettings& settings,
                          const std::string& baseDir);
 
@@ -315,13 +367,9 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
     const int nch = w.channels;
     const std::size_t sch = std::size_t(src.channels);
     const bool passthrough = w.passthrough(src.channels);
-    // sRGB into 8 bits: the stored bytes without a pow per sample. The premultiplied-sRGB branch
-    // below multiplies after encoding, so only the straight and alpha-less ones take it (every
-    // integer file with alpha is straight).
-    std::optional<imageio::SrgbToBytes> srgbBytes;
-    if (w.srgb && !passthrough && w.spec.type == imagefile::PixelType::UInt8 && (nch < 4 || w.straight))
-        srgbBytes.emplace();
-    const auto encode = [&](double x) { return srgbBytes ? srgbBytes->encode(x) : srgbEncode(x); };
+    std::optional<StoredValues> storedValues;
+    if (!passthrough) storedValues.emplace(w);
+    const SrgbToBytes* srgbBytes = storedValues ? storedValues->srgbBytes() : nullptr;
     // An 8-bit file gets its bytes rounded here (as the codec would round the floats), a quarter
     // of the memory of a float copy, where its codec takes them.
     const bool storeBytes = !passthrough && w.spec.type == imagefile::PixelType::UInt8 && w.codec->takesBytes(w.spec);
@@ -359,19 +407,7 @@ Status runWriteUnguarded(const PreparedWrite& w, const PixelsToWrite& src, const
                     for (int c = 0; c < 4; ++c) v[c] = converted->pixels[(std::size_t(y) * width + x) * 4 + c];
                 else
                     for (std::size_t c = 0; c < sch; ++c) v[c] = in[std::size_t(x) * sch + c];
-                const double a = v[3];
-                if (nch < 4) {
-                    // No alpha in the file: the premultiplied colour is the image over black.
-                    if (w.srgb)
-                        for (int c = 0; c < 3; ++c) v[c] = encode(v[c]);
-                } else if (w.straight) {
-                    for (int c = 0; c < 3; ++c) {
-                        double s = a > 0 ? v[c] / a : (std::isnan(a) ? v[c] / a : 0.0);
-                        v[c] = w.srgb ? encode(s) : s;
-                    }
-                } else if (w.srgb) {
-                    for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbEncode(v[c] / a) * a : srgbEncode(v[c]);
-                }
+                storedValues->pixel(v);
                 const std::size_t at = (std::size_t(y) * width + x) * nch;
                 if (storeBytes)
                     for (int c = 0; c < nch; ++c) stored[at + c] = imagefile::storedInteger<std::uint8_t>(float(v[c]));

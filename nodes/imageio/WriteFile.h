@@ -1,6 +1,7 @@
 // What `write` and `write_layers` share (nodes/imageio/WriteFile.cpp).
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -31,6 +32,27 @@ struct PreparedWrite {
     // And it takes them as half bits (a half EXR): a half texture is read back as it is, half
     // the bytes of float and no conversion on either side (the same file: half → float → half is exact).
     bool takesHalf(int sourceChannels) const { return passthrough(sourceChannels) && codec->takesHalf(spec); }
+};
+
+class SrgbToBytes;
+// How a converting write (not passthrough) turns premultiplied linear RGBA into the values its
+// file stores, per pixel: un-premultiplied where the file is straight, the sRGB curve where
+// asked (runWrite's rule; a colour space is converted before, in double). The tiled writer
+// (render --tile) stores rows of a tile through it: the untiled file's values.
+class StoredValues {
+public:
+    explicit StoredValues(const PreparedWrite& w);
+    // v: the pixel in; its first w.channels values are the stored ones out.
+    void pixel(double v[4]) const;
+    // `rows` rows of `width` pixels of `sourceChannels` floats (RGBA where a colour space
+    // converts) into w.channels floats per pixel at `out`, the colour space converted first.
+    Status rows(const float* in, int width, int rows, int sourceChannels, float* out, const GraphSettings& settings,
+                const std::string& baseDir) const;
+    const SrgbToBytes* srgbBytes() const { return srgbBytes_.get(); }
+
+private:
+    const PreparedWrite& w_;
+    std::shared_ptr<SrgbToBytes> srgbBytes_;  // 8-bit sRGB straight or alpha-less: exact bytes, no pow
 };
 
 // The pixels a write encodes: `channels` interleaved floats per pixel (the first of RGBA), row 0
