@@ -62,9 +62,9 @@ int exrTileSide(const Tiling& t) {
 // One write or write_layers node's file while its tiles arrive.
 struct TiledOutput {
     int node = -1;
-    bool layers = false;           // write_layers
-    std::vector<PortRef> sources;  // the values it writes: write: in; write_layers: its connected ports
-    std::vector<int> ports;        // each source's port (0: in, N: layerN)
+    bool layers = false;            // write_layers
+    std::vector<PortRef> sources;   // the values it writes, each once: write: in; write_layers: its layers'
+    std::vector<int> sourceOfPort;  // per input port (0: in, N: layerN): its index in `sources`, or -1
     // Per frame: the file, its parts, and per part and channel the source (an index into
     // `sources`) and the RGBA component stored.
     std::string path, tmp;
@@ -221,12 +221,15 @@ Status collectOutputs(const Graph& graph, const std::string& where, std::deque<T
         TiledOutput& out = outputs.back();
         out.node = i;
         out.layers = layers;
+        out.sourceOfPort.assign(n.type->inputs.size(), -1);
         for (std::size_t p = 0; p < n.type->inputs.size(); ++p)
             if (const PortRef* src = n.inputFor(n.type->inputs[p].name)) {
-                out.sources.push_back(*src);
-                out.ports.push_back(int(p));
+                // A value on several ports (the beauty as a layer too) is read back once per block.
+                auto at = std::find(out.sources.begin(), out.sources.end(), *src);
+                out.sourceOfPort[p] = int(at - out.sources.begin());
+                if (at == out.sources.end()) out.sources.push_back(*src);
             }
-        if (out.sources.empty() || (!layers && out.ports.front() != 0))
+        if (out.sources.empty() || (!layers && out.sourceOfPort.front() != 0))
             return Error(ErrorKind::InvalidGraph, where + "node '" + n.id + "': input 'in' is not connected");
         for (const PortRef& src : out.sources)  // each value once: a value written twice is one output
             if (std::find(sources.begin(), sources.end(), src) == sources.end()) sources.push_back(src);
@@ -270,6 +273,7 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
     out.tmp.clear();
     std::vector<std::uint64_t> hashes(std::size_t(imageio::kWriteLayersPorts), 0);
     std::vector<bool> connected(std::size_t(imageio::kWriteLayersPorts), false);
+    std::vector<std::uint64_t> sourceHash(out.sources.size(), 0);
     for (std::size_t s = 0; s < out.sources.size(); ++s) {
         // Two writes of one value share its output (the plan lists it once).
         const PortRef& source = out.sources[s];
@@ -281,9 +285,10 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
         if (!v || !(v->size == frameSize))
             return Error(ErrorKind::Usage,
                          where + "node '" + n.id + "': render --tile writes images of the tiled frame's size only");
-        const std::size_t port = std::size_t(out.ports[s]);
-        if (port < hashes.size()) hashes[port] = v->hash, connected[port] = true;
+        sourceHash[s] = v->hash;
     }
+    for (std::size_t p = 0; p < out.sourceOfPort.size() && p < hashes.size(); ++p)
+        if (const int s = out.sourceOfPort[p]; s >= 0) hashes[p] = sourceHash[std::size_t(s)], connected[p] = true;
     auto refuse = [&](const std::string& what) {
         return Error(ErrorKind::Usage,
                      where + "node '" + n.id + "': render --tile writes " + what + ", not '" + out.path + "'");
@@ -304,7 +309,7 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
         out.parts = std::move(prepared->parts);
         for (auto& part : prepared->sources) {
             for (auto& c : part)  // port → source index
-                c.port = int(std::find(out.ports.begin(), out.ports.end(), c.port) - out.ports.begin());
+                c.port = out.sourceOfPort.at(std::size_t(c.port));
             out.channels.push_back(std::move(part));
         }
         return {};

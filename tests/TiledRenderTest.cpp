@@ -470,8 +470,9 @@ GPU_TEST(TiledRender, LayersTileToTheUntiledChannels) {
         for (const auto& p : parts) channels += p.channels.size();
         EXPECT_EQ(channels, 4u + 4 + 3 + 3 + 1 + 4 + 4 + 3 + 1) << kind;
     }
-    // 4096 wide in tiles of 4096x64 with file tiles of 64: a block (~32 MiB of nine sources' 27
-    // components and the part's 27 channels: 37 file tiles, 2368 pixels) is narrower than the tile.
+    // 4096 wide in tiles of 4096x64 with file tiles of 64: a block (~32 MiB of the five values'
+    // 19 components read and the part's 27 channels: 44 file tiles, 2816 pixels) is narrower than
+    // the tile.
     ASSERT_EQ(runCli("render -q " + graph("wide-whole", 4096, 128, false, "")).code, 0);
     CliRun wide = runCli("render " + graph("wide-tiled", 4096, 128, false, "") + " --tile 4096x64");
     ASSERT_EQ(wide.code, 0) << wide.out;
