@@ -106,7 +106,9 @@ int cmdPlan(const GraphOptions& go, bool json, const cli::FrameOptions& frameOpt
     std::optional<Tiling> tiling;
     if (!tile.empty() && tile != "off") {
         const MemoryBudget budget = textureBudget(go, nullptr, softwareLikely, kTiledHostExtras);
-        auto t = tilingFromOption(*g, planOptions, tile, budget);
+        PlanOptions tiles = tiledPlanBase(planOptions.outputs);  // as render --tile plans them
+        tiles.roi = planOptions.roi;
+        auto t = tilingFromOption(*g, tiles, tile, budget);
         if (!t.ok()) return report(t.error().kind == ErrorKind::Usage ? "" : go.graphPath + ": ", t.error());
         tiling = std::move(*t);
     }

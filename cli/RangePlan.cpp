@@ -126,8 +126,11 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
         if (texturesInHostMemory) m.textures = t->peakBytesPerTile;
         // Values computed whole in a tile stay in the result cache across tiles, within what the
         // limit leaves beside a tile's peak (cli/TiledRender.cpp).
-        if (texturesInHostMemory && !t->wholeInputNodes.empty() && textureLimit > t->peakBytesPerTile)
-            m.textures = textureLimit;
+        if (texturesInHostMemory)
+            m.textures += textureLimit ? std::min(t->wholeValueBytes, textureLimit > t->peakBytesPerTile
+                                                                          ? textureLimit - t->peakBytesPerTile
+                                                                          : std::size_t(0))
+                                       : t->wholeValueBytes;
         for (const auto& st : plan->steps) {
             const Node& node = first.nodes()[std::size_t(st.node)];
             // A readback stage of 256 rows of the stored width and the rows handed to the writer,
@@ -147,7 +150,8 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
                         const bool rows = ext == ".exr" || ext == ".tif" || ext == ".tiff";
                         const std::size_t height =
                             rows ? std::min(v->size.height, t->tile.height + 256) : v->size.height;
-                        m.reads += 2 * std::size_t(v->size.width) * std::size_t(height) * 16;
+                        // The samples, the float rows and, where values convert, a double copy.
+                        m.reads += std::size_t(v->size.width) * std::size_t(height) * (rows ? 64 : 32);
                     }
         }
         return m;

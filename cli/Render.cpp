@@ -1,6 +1,7 @@
 // `gouache render`: one frame or a sequence, on the GPU, with the caches and I/O threads.
 #include <CLI/CLI.hpp>
 
+#include <cctype>
 #include <cerrno>
 #include <chrono>
 #include <csignal>
@@ -131,12 +132,16 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     std::unique_ptr<imageio::AsyncIO> io;
     if (!seq.noAsyncIO) {
         std::vector<int> reads;
-        // Not a read whose texture stores only part of it (--roi): the read node decodes just the
-        // rows it stores, where the prefetch would decode the whole file.
+        // Not an EXR or TIFF read whose texture stores only part of it (--roi): the read node
+        // decodes just the rows it stores, where the prefetch would decode the whole file.
         for (const auto& step : plan->steps) {
-            if (g->nodes()[std::size_t(step.node)].type->name != "read") continue;
+            const Node& node = g->nodes()[std::size_t(step.node)];
+            if (node.type->name != "read") continue;
             const ValueInfo* v = step.outputs.empty() ? nullptr : plan->value(step.outputs[0]);
-            if (eo.regionSizedValues && v && !step.storage.covers(v->size)) continue;
+            std::string ext = std::filesystem::path(node.paramSet(g->settings().frame).getString("path")).extension();
+            for (auto& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+            const bool rowReads = ext == ".exr" || ext == ".tif" || ext == ".tiff";
+            if (eo.regionSizedValues && v && rowReads && !step.storage.covers(v->size)) continue;
             reads.push_back(step.node);
         }
         imageio::AsyncIOOptions ioOptions;

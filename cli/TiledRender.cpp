@@ -104,12 +104,29 @@ Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int 
     const int read = out.stored ? out.readChannels : ch;
     const std::size_t rowFloats = std::size_t(tile.w) * std::size_t(read);
     const std::size_t fileRowFloats = std::size_t(tile.w) * std::size_t(ch);
-    std::vector<float> stage(std::size_t(stored.w) * std::size_t(read) * std::size_t(side));
     std::vector<float> rows(rowFloats * std::size_t(side));
     std::vector<float> converted(out.stored ? fileRowFloats * std::size_t(side) : 0);
-    int lastEnd = 0, bandTop = tile.y, filled = 0;
     std::string error;
     Status conversion;
+    // A value stored much larger than the tile (whole: the output of a node that stores it so, such
+    // as box3): only the tile's rectangle, band by band, not every stored row in every tile.
+    if (std::size_t(stored.w) * std::size_t(stored.h) > 2 * tile.area()) {
+        for (int y = tile.y; y < tile.y1(); y += side) {
+            const int filled = std::min(side, tile.y1() - y);
+            GOUACHE_TRY(backend.downloadRegion(texture, Rect{tile.x, y, tile.w, filled}, read, rows.data(), rowFloats));
+            const float* band = rows.data();
+            if (out.stored) {
+                GOUACHE_TRY(out.stored->rows(rows.data(), tile.w, filled, read, converted.data(), graph.settings(),
+                                             graph.baseDir()));
+                band = converted.data();
+            }
+            if (!out.writer->writePartRegion(part, tile.x, y, tile.w, filled, band, fileRowFloats, error))
+                return Error(ErrorKind::Write, out.path + ": " + error);
+        }
+        return {};
+    }
+    std::vector<float> stage(std::size_t(stored.w) * std::size_t(read) * std::size_t(side));
+    int lastEnd = 0, bandTop = tile.y, filled = 0;
     Status st = backend.downloadRows(
         texture, read, gpu::Backend::Sample::Float, side,
         [&](int, int) -> void* { return error.empty() && conversion.ok() ? stage.data() : nullptr; },
@@ -230,7 +247,9 @@ Status collectOutputs(const Graph& graph, const std::string& where, std::deque<T
                 if (at == out.sources.end()) out.sources.push_back(*src);
             }
         if (out.sources.empty() || (!layers && out.sourceOfPort.front() != 0))
-            return Error(ErrorKind::InvalidGraph, where + "node '" + n.id + "': input 'in' is not connected");
+            return Error(
+                ErrorKind::InvalidGraph,
+                where + "node '" + n.id + "': " + (layers ? "nothing is connected" : "input 'in' is not connected"));
         for (const PortRef& src : out.sources)  // each value once: a value written twice is one output
             if (std::find(sources.begin(), sources.end(), src) == sources.end()) sources.push_back(src);
     }
@@ -339,6 +358,10 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
 }
 
 }  // namespace
+
+PlanOptions tiledPlanBase(const std::vector<PortRef>& outputs) {
+    return tiledPlanOptions(tiledEvaluatorOptions(), outputs);
+}
 
 Result<Tiling> planTiledRender(const Graph& graph, const std::string& tile, const MemoryBudget& budget,
                                const gpu::DeviceLimits* device) {
@@ -469,14 +492,16 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
             std::printf(", each within %.1f MiB (%s)", double(budget.bytes) / (1024.0 * 1024.0), budget.source.c_str());
         std::printf("\n");
     }
-    // Textures pooled across tiles stay within one tile's peak: a tile whose regions take other
-    // sizes (the frame's last column and row) replaces the free ones instead of adding to them.
-    backend->setPoolCapacity(tiling->peakBytesPerTile);
-    // The cache of whole values: --cache-size, else what the budget leaves beside a tile's peak,
-    // so that the textures and the cache together stay within it.
-    eo.cacheBytes = options.cacheMb >= 0                      ? std::size_t(options.cacheMb * 1024 * 1024)
-                    : budget.bytes > tiling->peakBytesPerTile ? budget.bytes - tiling->peakBytesPerTile
-                                                              : 0;
+    // The cache of whole values: --cache-size, else as much as they take; within --memory-limit
+    // (and by default within the device's or host's budget) only what it leaves beside a tile's
+    // peak, so that the textures and the cache together stay within it.
+    const std::size_t leftover = budget.bytes > tiling->peakBytesPerTile ? budget.bytes - tiling->peakBytesPerTile : 0;
+    eo.cacheBytes = options.cacheMb >= 0 ? std::size_t(options.cacheMb * 1024 * 1024) : tiling->wholeValueBytes;
+    if (budget.given || options.cacheMb < 0) eo.cacheBytes = std::min(eo.cacheBytes, leftover);
+    // Textures pooled across tiles stay within one tile's peak and the cache: a tile whose
+    // regions take other sizes (the frame's last column and row) replaces the free ones instead
+    // of adding to them.
+    backend->setPoolCapacity(tiling->peakBytesPerTile + eo.cacheBytes);
     Evaluator ev(*backend, eo);
     int cacheHits = 0;
     std::size_t peakBytes = 0;
@@ -530,7 +555,7 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
             // The next tile reuses these textures (region-sized textures round their sides, so
             // tiles whose halos the frame's edges clip take the interior's sizes: storedRectFor);
             // free textures beyond one tile's peak go (sizes no later tile may ask for).
-            backend->trimPool(tiling->peakBytesPerTile);
+            backend->trimPool(tiling->peakBytesPerTile + eo.cacheBytes);
             progress.tile(frame, ++tilesDone, tiling->tiles.size());
         }
         for (auto& out : outputs) {

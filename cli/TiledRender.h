@@ -27,10 +27,10 @@ Result<Tiling> tilingFromOption(const Graph& graph, const PlanOptions& base, con
 Result<Tiling> planTiledRender(const Graph& graph, const std::string& tile, const MemoryBudget& budget,
                                const gpu::DeviceLimits* device);
 
-// Whether renderTiled can render `graph` at its current frame: every output is a `write` or
-// `write_layers` of an EXR or TIFF in linear light (no colour conversion, no sRGB curve) of the
-// frame's size (under --roi: the rect's, applyRoi's crops in front of them). Usage naming the
-// node that is not.
+// Whether renderTiled can render `graph` at its current frame: every output is a `write` of an
+// EXR or TIFF (straight alpha, the sRGB curve and a colour space converted band by band) or a
+// `write_layers` without a colour space, of the frame's size (under --roi: the rect's, applyRoi's
+// crops in front of them). Usage naming the node that is not.
 Status canRenderTiled(const Graph& graph, const GraphOptions& go);
 
 // What render does with a frame before the GPU starts, given its untiled plan (the first frame's)
@@ -69,6 +69,10 @@ struct TiledRenderOptions {
     // --cache-size (MiB) for the whole values tiles share; < 0: what the budget leaves beside a tile's peak.
     double cacheMb = -1;
 };
+
+// How render --tile plans tiles for `outputs` (empty: the graph's): fused, folded, region-sized,
+// whole values not overwritten in place (its result cache keeps them). `plan --tile` plans with it.
+PlanOptions tiledPlanBase(const std::vector<PortRef>& outputs);
 
 // The render (canRenderTiled says what it takes). Returns the exit code.
 int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, TiledRenderOptions options);

@@ -142,7 +142,7 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
                                                " tiles, more than " + std::to_string(kMostTiles) +
                                                ": take larger ones");
         t.tiles.clear();
-        t.tiledPixels = t.tiledPixelsSharingWhole = t.peakBytesPerTile = 0;
+        t.tiledPixels = t.tiledPixelsSharingWhole = t.peakBytesPerTile = t.wholeValueBytes = 0;
         std::set<std::uint64_t> wholeSeen;  // hashes of the whole values a tile has computed
         bool allFit = true;
         lastMisfit.reset();
@@ -157,9 +157,13 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
                 PlannedTile pt{rect, computedPixels(*p), p->peakRegionBytes};
                 if (chosen && bounded && !fits(*p)) allFit = false, lastMisfit = *p;
                 t.tiledPixels += pt.computedPixels;
-                for (const auto& v : p->values)
-                    if (!v.fromCache && !v.constant && (!v.region.covers(v.size) || wholeSeen.insert(v.hash).second))
-                        t.tiledPixelsSharingWhole += v.region.area();
+                for (const auto& v : p->values) {
+                    if (v.fromCache || v.constant) continue;
+                    const bool whole = v.region.covers(v.size);
+                    if (!whole || wholeSeen.insert(v.hash).second) t.tiledPixelsSharingWhole += v.region.area();
+                    else continue;
+                    if (whole) t.wholeValueBytes += v.region.area() * bytesPerPixel(p->settings.format);
+                }
                 t.peakBytesPerTile = std::max(t.peakBytesPerTile, pt.peakBytes);
                 t.tiles.push_back(pt);
                 if (rect.area() == std::size_t(t.frame.width) * std::size_t(t.frame.height)) continue;
@@ -184,6 +188,7 @@ Result<Tiling> planTiling(const Graph& graph, const PlanOptions& requested, cons
     }
     if (t.tiles.size() > 1)
         for (const auto& [node, n] : wholeCount) t.wholeInputNodes.push_back(node);
+    else t.wholeValueBytes = 0;  // one tile: nothing comes again
     return t;
 }
 

@@ -49,6 +49,9 @@ struct Tiling {
     // The same with each value computed whole counted once (what render computes when its cache
     // holds them: EvaluatorOptions::cacheWholeValuesOnly; equal to tiledPixels when none is).
     std::size_t tiledPixelsSharingWhole = 0;
+    // Σ over the distinct values some tile computes whole (non-constant) of their bytes: what a
+    // result cache of whole values holds at most (render --tile's; 0 for one tile).
+    std::size_t wholeValueBytes = 0;
     std::size_t untiledPeakBytes = 0;
     std::size_t peakBytesPerTile = 0;  // the largest over the tiles
     std::vector<int> wholeInputNodes;  // graph nodes that read a frame-sized input whole in some tile

@@ -487,8 +487,11 @@ GPU_TEST(TiledRender, LayersTileToTheUntiledChannels) {
     CliRun cs = runCli("render " + graph("cs", 400, 272, false, R"(, "colorspace": "sRGB")") + " --tile 96x80");
     EXPECT_NE(cs.code, 0) << cs.out;
     EXPECT_NE(cs.out.find("multi-layer EXRs without a colorspace"), std::string::npos) << cs.out;
-    for (const auto& e : std::filesystem::directory_iterator(dir))
-        EXPECT_EQ(e.path().filename().string().find("cs.exr"), std::string::npos) << e.path();
+    for (const auto& e : std::filesystem::directory_iterator(dir)) {
+        const std::string name = e.path().filename().string();
+        EXPECT_TRUE(name.find("cs") == std::string::npos || name == "cs.json") << e.path();
+        EXPECT_EQ(name.find("gouache-tmp"), std::string::npos) << e.path();
+    }
 }
 
 // --roi under tiles: the rect (crops in front of the writes) cut into tiles, by --tile or by
@@ -592,7 +595,8 @@ GPU_TEST(TiledRender, WholeValuesAreComputedOnceAcrossTiles) {
          {Run{"cached", " --tile 64x48", 1, true}, Run{"off", " --tile 64x48 --cache-size 0", 1, false},
           Run{"frames", " --tile 64x48 --frames 1-3", 3, true},
           Run{"room", " --tile 64x48 --memory-limit 16M", 1, true},
-          Run{"noroom", " --tile 64x48 --memory-limit 9M", 1, false}}) {
+          Run{"noroom", " --tile 64x48 --memory-limit 9M", 1, false},
+          Run{"clamped", " --tile 64x48 --memory-limit 9M --cache-size 100", 1, false}}) {
         CliRun r = runCli("render " + graph(run.name) + run.args);
         ASSERT_EQ(r.code, 0) << run.name << ": " << r.out;
         const int tiles = number(r.out, " tile(s) each");
@@ -607,6 +611,23 @@ GPU_TEST(TiledRender, WholeValuesAreComputedOnceAcrossTiles) {
     // Each value from the cache is a pass not run (the noise and the grade: one pass each).
     EXPECT_EQ(passes["off"] - passes["cached"], hitsOf["cached"]);
     EXPECT_EQ(passes["off"], passes["noroom"]);
+    EXPECT_EQ(passes["off"], passes["clamped"]) << "--cache-size within --memory-limit: what the tiles leave";
+    // The box3 blur written as it is: its value is stored whole in every tile, and each tile
+    // reads back only its own rectangle of it.
+    {
+        const std::string path = dir + "/k.json";
+        std::ifstream in(graph("k-src"));
+        std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        text.replace(text.find(R"("inputs": {"in": "o"})"), 21, R"("inputs": {"in": "k"})");
+        for (const std::string kind : {"whole", "tiled"}) {
+            std::string t = text;
+            t.replace(t.find("k-src.####.exr"), 14, "k-" + kind + ".####.exr");
+            std::ofstream(path) << t;
+            CliRun r = runCli("render -q " + path + (kind == "tiled" ? " --tile 64x48" : ""));
+            ASSERT_EQ(r.code, 0) << kind << ": " << r.out;
+        }
+        EXPECT_EQ(compare(readExr(dir + "/k-whole" + frame), readExr(dir + "/k-tiled" + frame)).first, 0);
+    }
     CliRun plan = runCli("plan " + graph("plan") + " --tile 64x48");
     ASSERT_EQ(plan.code, 0) << plan.out;
     // o reads the noise, whole for g.
@@ -686,6 +707,14 @@ GPU_TEST(TiledRender, ReadsDecodeOnlyTheRowsTheirTilesNeed) {
     ASSERT_EQ(untiled.code, 0) << untiled.out;
     EXPECT_EQ(compare(readExr(dir + "/intact.exr"), readExr(dir + "/rows-tiled.exr")).first, 0);
     EXPECT_EQ(compare(readExr(dir + "/intact.exr"), readExr(dir + "/rows.exr")).first, 0);
+    // The same rows through an OCIO conversion (the converting path reads rows too). The TIFF
+    // readers' row reads are TiffCodec's to check (its rows against whole reads).
+    const std::string cs = R"(, "colorspace": "ACEScg")";
+    ASSERT_EQ(runCli("render -q " + readGraph("intact-cs", "window.exr", cs) + rect + " --ocio " + ocio).code, 0);
+    CliRun converted =
+        runCli("render -q " + readGraph("rows-cs", "corrupt.exr", cs) + rect + " --tile 96x48 --ocio " + ocio);
+    ASSERT_EQ(converted.code, 0) << converted.out;
+    EXPECT_EQ(compare(readExr(dir + "/intact-cs.exr"), readExr(dir + "/rows-cs.exr")).first, 0);
 }
 
 // Writes whose files store other values than the texture's go through tiles too: the rule of
