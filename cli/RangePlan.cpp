@@ -1,6 +1,8 @@
 // See RangePlan.h.
 #include "cli/RangePlan.h"
 
+#include "core/ImageFile.h"
+
 #include "cli/TiledRender.h"
 
 #include <algorithm>
@@ -145,9 +147,8 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
                     if (const ValueInfo* v = plan->value(k)) {
                         // An EXR or TIFF read in a tile decodes full-width rows of the tile's
                         // height and halo (Read.cpp loadValueRows); other files whole.
-                        std::string ext = fs::path(node.paramSet(first.settings().frame).getString("path")).extension();
-                        for (auto& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
-                        const bool rows = ext == ".exr" || ext == ".tif" || ext == ".tiff";
+                        const bool rows =
+                            imagefile::readsRowsByName(node.paramSet(first.settings().frame).getString("path"));
                         const std::size_t height =
                             rows ? std::min(v->size.height, t->tile.height + 256) : v->size.height;
                         // The samples, the float rows and, where values convert, a double copy.

@@ -1,7 +1,6 @@
 // `gouache render`: one frame or a sequence, on the GPU, with the caches and I/O threads.
 #include <CLI/CLI.hpp>
 
-#include <cctype>
 #include <cerrno>
 #include <chrono>
 #include <csignal>
@@ -138,9 +137,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
             const Node& node = g->nodes()[std::size_t(step.node)];
             if (node.type->name != "read") continue;
             const ValueInfo* v = step.outputs.empty() ? nullptr : plan->value(step.outputs[0]);
-            std::string ext = std::filesystem::path(node.paramSet(g->settings().frame).getString("path")).extension();
-            for (auto& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
-            const bool rowReads = ext == ".exr" || ext == ".tif" || ext == ".tiff";
+            const bool rowReads = imagefile::readsRowsByName(node.paramSet(g->settings().frame).getString("path"));
             if (eo.regionSizedValues && v && rowReads && !step.storage.covers(v->size)) continue;
             reads.push_back(step.node);
         }

@@ -106,32 +106,38 @@ Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int 
     const std::size_t fileRowFloats = std::size_t(tile.w) * std::size_t(ch);
     std::vector<float> rows(rowFloats * std::size_t(side));
     std::vector<float> converted(out.stored ? fileRowFloats * std::size_t(side) : 0);
-    std::string error;
-    Status conversion;
+    // Rows [top, top + count) of the tile, in `rows`, into the file (converted first where it
+    // stores other values).
+    auto flush = [&](int top, int count) -> Status {
+        const float* band = rows.data();
+        if (out.stored) {
+            GOUACHE_TRY(out.stored->rows(rows.data(), tile.w, count, read, converted.data(), graph.settings(),
+                                         graph.baseDir()));
+            band = converted.data();
+        }
+        std::string error;
+        if (!out.writer->writePartRegion(part, tile.x, top, tile.w, count, band, fileRowFloats, error))
+            return Error(ErrorKind::Write, out.path + ": " + error);
+        return {};
+    };
     // A value stored much larger than the tile (whole: the output of a node that stores it so, such
     // as box3): only the tile's rectangle, band by band, not every stored row in every tile.
     if (std::size_t(stored.w) * std::size_t(stored.h) > 2 * tile.area()) {
         for (int y = tile.y; y < tile.y1(); y += side) {
-            const int filled = std::min(side, tile.y1() - y);
-            GOUACHE_TRY(backend.downloadRegion(texture, Rect{tile.x, y, tile.w, filled}, read, rows.data(), rowFloats));
-            const float* band = rows.data();
-            if (out.stored) {
-                GOUACHE_TRY(out.stored->rows(rows.data(), tile.w, filled, read, converted.data(), graph.settings(),
-                                             graph.baseDir()));
-                band = converted.data();
-            }
-            if (!out.writer->writePartRegion(part, tile.x, y, tile.w, filled, band, fileRowFloats, error))
-                return Error(ErrorKind::Write, out.path + ": " + error);
+            const int count = std::min(side, tile.y1() - y);
+            GOUACHE_TRY(backend.downloadRegion(texture, Rect{tile.x, y, tile.w, count}, read, rows.data(), rowFloats));
+            GOUACHE_TRY(flush(y, count));
         }
         return {};
     }
+    Status flushed;
     std::vector<float> stage(std::size_t(stored.w) * std::size_t(read) * std::size_t(side));
     int lastEnd = 0, bandTop = tile.y, filled = 0;
     Status st = backend.downloadRows(
         texture, read, gpu::Backend::Sample::Float, side,
-        [&](int, int) -> void* { return error.empty() && conversion.ok() ? stage.data() : nullptr; },
+        [&](int, int) -> void* { return flushed.ok() ? stage.data() : nullptr; },
         [&](int end) {
-            for (int r = lastEnd; r < end && error.empty() && conversion.ok(); ++r) {
+            for (int r = lastEnd; r < end && flushed.ok(); ++r) {
                 const int y = stored.y + r;
                 if (y < tile.y || y >= tile.y1()) continue;
                 const float* from = stage.data() +
@@ -139,23 +145,14 @@ Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int 
                                     std::size_t(tile.x - stored.x) * std::size_t(read);
                 std::copy_n(from, rowFloats, rows.data() + std::size_t(filled) * rowFloats);
                 if (++filled == side || y + 1 == tile.y1()) {
-                    const float* band = rows.data();
-                    if (out.stored) {
-                        conversion = out.stored->rows(rows.data(), tile.w, filled, read, converted.data(),
-                                                      graph.settings(), graph.baseDir());
-                        if (!conversion.ok()) break;
-                        band = converted.data();
-                    }
-                    if (!out.writer->writePartRegion(part, tile.x, bandTop, tile.w, filled, band, fileRowFloats, error))
-                        break;
+                    flushed = flush(bandTop, filled);
                     bandTop += filled;
                     filled = 0;
                 }
             }
             lastEnd = end;
         });
-    if (!conversion.ok()) return conversion;
-    if (!error.empty()) return Error(ErrorKind::Write, out.path + ": " + error);
+    if (!flushed.ok()) return flushed;
     return st;
 }
 
@@ -312,16 +309,16 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
         return Error(ErrorKind::Usage,
                      where + "node '" + n.id + "': render --tile writes " + what + ", not '" + out.path + "'");
     };
+    auto placed = [&](Error e) {  // the node's own error, after the graph file's name
+        e.message = where + e.message;
+        return e;
+    };
     out.parts.clear();
     out.channels.clear();
     if (out.layers) {
         auto prepared = imageio::prepareLayers(n.paramSet(frame), graph.settings(), graph.baseDir(), connected,
                                                frameSize, imageio::layersHashOf(hashes));
-        if (!prepared.ok()) {
-            Error e = prepared.error();
-            e.message = where + e.message;
-            return e;
-        }
+        if (!prepared.ok()) return placed(prepared.error());
         out.path = prepared->path;
         out.tmp = prepared->tmp;
         if (!prepared->colorspace.empty()) return refuse("multi-layer EXRs without a colorspace");
@@ -335,11 +332,7 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
     }
     auto prepared =
         imageio::prepareWrite(n.paramSet(frame), graph.settings(), graph.baseDir(), hashToHex(hashes[0]), frameSize);
-    if (!prepared.ok()) {
-        Error e = prepared.error();
-        e.message = where + e.message;
-        return e;
-    }
+    if (!prepared.ok()) return placed(prepared.error());
     out.path = prepared->path;
     out.tmp = prepared->tmp;
     if (!imagefile::tiledWriterSupports(prepared->path, prepared->spec))

@@ -144,6 +144,11 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error) {
     return oiioCodec(error);
 }
 
+bool readsRowsByName(const std::string& path) {
+    const std::string ext = lowerExtension(path);
+    return ext == ".exr" || ext == ".tif" || ext == ".tiff";
+}
+
 bool tiledWriterSupports(const std::string& path, const std::vector<ImagePart>& parts) {
     const std::string ext = lowerExtension(path);
     if (parts.empty()) return false;

@@ -314,6 +314,17 @@ Image<T> placeInDisplay(const Image<T>& data, const imagefile::ImagePart& spec) 
 }
 
 Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir);
+// A stored pixel (RGBA in double) as linear premultiplied: a straight file's colour decoded and
+// multiplied by alpha, an associated sRGB file's decoded under its alpha. The whole read and the
+// rows of a tile both take it.
+void toPremultipliedLinear(double v[4], bool straight, bool srgb) {
+    const double a = v[3];
+    if (straight) {
+        for (int c = 0; c < 3; ++c) v[c] = (srgb ? srgbDecode(v[c]) : v[c]) * a;
+    } else if (srgb) {
+        for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbDecode(v[c] / a) * a : srgbDecode(v[c]);
+    }
+}
 
 // The file's own bytes when they are the texture's: RGBA float as stored, premultiplied, no
 // transfer, no colour space, the data window the whole image (an uncompressed float TIFF such
@@ -571,12 +582,7 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
             int s = f.map.source[c];
             v[c] = s >= 0 ? data[p * span + (s - chBegin)] : (c == 3 ? 1.0 : 0.0);
         }
-        const double a = v[3];
-        if (straight) {
-            for (int c = 0; c < 3; ++c) v[c] = (f.srgb ? srgbDecode(v[c]) : v[c]) * a;
-        } else if (f.srgb) {
-            for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbDecode(v[c] / a) * a : srgbDecode(v[c]);
-        }
+        toPremultipliedLinear(v, straight, f.srgb);
         double* out = &img.pixels[p * 4];
         for (int c = 0; c < 4; ++c) out[c] = v[c];
     }
@@ -640,12 +646,7 @@ std::optional<Result<ImageF>> loadValueRows(OpenedFile& f, const ParamSet& ps, c
     for (std::size_t p = 0; p < npix; ++p) {
         double v[4];
         for (int c = 0; c < 4; ++c) v[c] = double(sample(p, c));
-        const double a = v[3];
-        if (straight) {
-            for (int c = 0; c < 3; ++c) v[c] = (f.srgb ? srgbDecode(v[c]) : v[c]) * a;
-        } else if (f.srgb) {
-            for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbDecode(v[c] / a) * a : srgbDecode(v[c]);
-        }
+        toPremultipliedLinear(v, straight, f.srgb);
         for (int c = 0; c < 4; ++c) conv.pixels[p * 4 + std::size_t(c)] = v[c];
     }
     if (Status cs = convertColour(conv, colorspace, true, settings, baseDir); !cs.ok())

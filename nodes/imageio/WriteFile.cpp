@@ -302,23 +302,21 @@ Status StoredValues::rows(const float* in, int width, int rows, int sourceChanne
                           const GraphSettings& settings, const std::string& baseDir) const {
     const std::size_t npix = std::size_t(width) * std::size_t(rows), sch = std::size_t(sourceChannels);
     const std::size_t nch = std::size_t(w_.channels);
+    // The double copy exists only for the OCIO conversion (done in double, rounded once).
+    std::optional<ImageD> converted;
     if (!w_.colorspace.empty()) {
         if (sourceChannels != 4) return Error(ErrorKind::Internal, w_.path + ": a colour conversion needs RGBA pixels");
-        ImageD converted(width, rows, ImageD::NoInit{});
-        std::copy(in, in + npix * 4, converted.pixels.begin());
-        if (Status cs = convertColour(converted, w_.colorspace, false, settings, baseDir); !cs.ok())
+        converted.emplace(width, rows, ImageD::NoInit{});
+        std::copy(in, in + npix * 4, converted->pixels.begin());
+        if (Status cs = convertColour(*converted, w_.colorspace, false, settings, baseDir); !cs.ok())
             return Error(cs.error().kind, w_.path + ": " + cs.error().message);
-        for (std::size_t p = 0; p < npix; ++p) {
-            double v[4];
-            for (std::size_t c = 0; c < 4; ++c) v[c] = converted.pixels[p * 4 + c];
-            pixel(v);
-            for (std::size_t c = 0; c < nch; ++c) out[p * nch + c] = float(v[c]);
-        }
-        return {};
     }
     for (std::size_t p = 0; p < npix; ++p) {
         double v[4] = {0, 0, 0, 1};
-        for (std::size_t c = 0; c < sch; ++c) v[c] = in[p * sch + c];
+        if (converted)
+            for (std::size_t c = 0; c < 4; ++c) v[c] = converted->pixels[p * 4 + c];
+        else
+            for (std::size_t c = 0; c < sch; ++c) v[c] = in[p * sch + c];
         pixel(v);
         for (std::size_t c = 0; c < nch; ++c) out[p * nch + c] = float(v[c]);
     }
