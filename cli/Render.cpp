@@ -59,20 +59,21 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     tiled.quiet = quiet || tiled.progress == cli::ProgressMode::Json;
     tiled.skipExisting = seq.skipExisting;
     tiled.cacheMb = cacheMb;
+    tiled.reportPath = reportArgs.report;
+    tiled.dotPath = reportArgs.dot;
+    tiled.commandLine = reportArgs.commandLine;
     // After the first frame is set: the full frame's size comes from that frame's files. Tiled
     // or not, the writes then write the rect (crops in front of them).
     std::optional<Rect> roi;
     if (int rc = applyRoi(*g, go.roi, go.graphPath, roi)) return rc;
     if (!seq.tile.empty() && seq.tile != "off") {
-        if (!reportArgs.report.empty() || !reportArgs.dot.empty())
-            return report("", Error(ErrorKind::Usage, "--tile does not go with --report or --dot yet"));
         tiled.tile = seq.tile;
         return renderTiled(go, *g, frames, std::move(tiled));
     }
     // Without --tile, a frame (or --roi's rect) the device cannot hold whole is rendered in tiles
-    // where it can be (canRenderTiled), with --tile auto's tiles; --tile off, --report and --dot
-    // keep the untiled render (which refuses it).
-    const bool mayTile = seq.tile.empty() && reportArgs.report.empty() && reportArgs.dot.empty();
+    // where it can be (canRenderTiled), with --tile auto's tiles; --tile off keeps the untiled
+    // render (which refuses it).
+    const bool mayTile = seq.tile.empty();
     const cli::ProgressMode progress = cli::parseProgress(seq.progress);
     if (progress == cli::ProgressMode::Json) quiet = true;  // stdout carries JSON lines only
     EvaluatorOptions eo;
@@ -88,8 +89,8 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
     // The report's thumbnails read every value back: 8-bit files are decoded to the working
     // format as a render without the report does for its outputs.
     if (!reportArgs.report.empty()) eo.keepBytes = false;
-    // --roi: every texture stores only its region (the report reads values back whole).
-    eo.regionSizedValues = roi.has_value() && reportArgs.report.empty();
+    // --roi: every texture stores only its region.
+    eo.regionSizedValues = roi.has_value();
     if (eo.regionSizedValues) eo.keepBytes = false;
     // Plan first: a bad graph is reported without starting the GPU. It is the plan the evaluator
     // will make for the first frame (fused, in place), so its peak sizes the prefault below.
@@ -294,6 +295,7 @@ int cmdRender(const GraphOptions& go, const std::string& output, const std::stri
         run.peakTextures = ev.lastStats().peakLiveTextures;
         run.peakBytes = ev.lastStats().peakLiveBytes;
         run.timings = ev.lastStats().timings;
+        recorder->finish();
         if (Status w = writeReport(reportArgs.report, *g, p, *recorder, run); !w.ok())
             return report("--report: ", w.error());
         if (!quiet) std::printf("wrote %s\n", reportArgs.report.c_str());

@@ -70,86 +70,147 @@ unsigned char srgbByte(double v) {
 
 }  // namespace
 
+namespace {
+
+// The parts of `a` outside `b` (at most four, disjoint).
+void subtract(const Rect& a, const Rect& b, std::vector<Rect>& out) {
+    const Rect c = a.intersect(b);
+    if (c.empty()) {
+        out.push_back(a);
+        return;
+    }
+    for (Rect r : {Rect::corners(a.x, a.y, a.x1(), c.y), Rect::corners(a.x, c.y1(), a.x1(), a.y1()),
+                   Rect::corners(a.x, c.y, c.x, c.y1()), Rect::corners(c.x1(), c.y, a.x1(), c.y1())})
+        if (!r.empty()) out.push_back(r);
+}
+
+}  // namespace
+
 void ReportRecorder::afterStep(const Graph& graph, const Plan& plan, const PlanStep& step,
                                const std::vector<gpu::TextureRef>& outputs) {
-    const Node& node = graph.nodes()[std::size_t(step.node)];
     for (std::size_t o = 0; o < outputs.size() && o < step.outputs.size(); ++o) {
         if (!outputs[o].valid()) continue;
         const ValueInfo* info = plan.value(step.outputs[o]);
         if (!info) continue;
-        ValueThumbnail t;
-        t.size = info->size;
-        const Size tex = outputs[o].size;
-        Rect r = step.region.empty() ? Rect::of(info->size) : step.region;
-        r = Rect::corners(std::max(r.x, 0), std::max(r.y, 0), std::min(r.x1(), tex.width),
-                          std::min(r.y1(), tex.height));
-        if (r.empty()) continue;
-        t.region = r;
+        const Rect region = step.region.empty() ? Rect::of(info->size) : step.region;
+        record(graph, step.node, int(o), info->size, outputs[o], region, step.region);
+        // Nodes this plan folds onto the value (a tile where a brush has no stroke passes its
+        // input through): their pixels there are the value's.
+        for (const SkippedNode& skip : plan.skipped)
+            if (skip.passesThrough == step.outputs[o] && !skip.region.empty() && whole_)
+                record(graph, skip.node, 0, info->size, outputs[o], skip.region, skip.region);
+    }
+}
+
+// Adds the pixels of `texture` over `region` that no earlier step gave to the thumbnail of
+// (node, output); `canvas`: the region a thumbnail made here for the first time covers when
+// there is no untiled plan (empty: the whole value).
+void ReportRecorder::record(const Graph& graph, int nodeIndex, int output, Size size, gpu::TextureRef texture,
+                            Rect region, Rect canvas) {
+    const Node& node = graph.nodes()[std::size_t(nodeIndex)];
+    // The node's region in the untiled plan: what the thumbnail covers; only what that plan
+    // stores in a texture (not a value inside its fused pass there: a tile's plan may end a unit
+    // early where it folds the unit's last node).
+    if (whole_) {
+        const ValueInfo* untiled = whole_->value(ValueKey{nodeIndex, output});
+        if (!untiled || untiled->fused || untiled->constant) return;
+        canvas = untiled->region;
+        for (const auto& s : whole_->steps)
+            if (s.node == nodeIndex) canvas = s.region;
+    }
+    const std::string key = output == 0 ? node.id : node.id + "." + node.type->outputs[std::size_t(output)];
+    auto [at, fresh] = partial_.try_emplace(key);
+    Partial& p = at->second;
+    if (fresh) {
+        p.node = node.id;
+        p.thumbnail.size = size;
+        p.thumbnail.region = (canvas.empty() ? Rect::of(size) : canvas).intersect(Rect::of(size));
+        const Rect r = p.thumbnail.region;
+        if (r.empty()) return;
         // Box average over blocks of `stride` pixels; the range over every sample of the region.
-        const int stride = std::max(1, (std::max(r.w, r.h) + side_ - 1) / side_);
-        t.width = std::max(1, r.w / stride);
-        t.height = std::max(1, r.h / stride);
-        std::vector<double> sum(std::size_t(t.width) * std::size_t(t.height) * 4, 0.0);
-        std::vector<int> count(std::size_t(t.width) * std::size_t(t.height), 0);
-        double total[4] = {0, 0, 0, 0};
-        std::size_t finite[4] = {0, 0, 0, 0};
-        for (int c = 0; c < 4; ++c) t.min[c] = HUGE_VAL, t.max[c] = -HUGE_VAL;
-        auto addRow = [&](int y, const float* row) {
-            if (y < r.y || y >= r.y1()) return;
-            const int ty = std::min((y - r.y) / stride, t.height - 1);
-            for (int x = r.x; x < r.x1(); ++x) {
-                const int tx = std::min((x - r.x) / stride, t.width - 1);
-                const float* p = row + std::size_t(x) * 4;
+        p.stride = std::max(1, (std::max(r.w, r.h) + side_ - 1) / side_);
+        p.thumbnail.width = std::max(1, r.w / p.stride);
+        p.thumbnail.height = std::max(1, r.h / p.stride);
+        p.sum.assign(std::size_t(p.thumbnail.width) * std::size_t(p.thumbnail.height) * 4, 0.0);
+        p.count.assign(std::size_t(p.thumbnail.width) * std::size_t(p.thumbnail.height), 0);
+        for (int c = 0; c < 4; ++c) p.min[c] = HUGE_VAL, p.max[c] = -HUGE_VAL;
+    }
+    // The pixels of the region that no earlier step gave.
+    std::vector<Rect> parts{region.intersect(texture.storage()).intersect(p.thumbnail.region)}, rest;
+    for (const Rect& done : p.added) {
+        rest.clear();
+        for (const Rect& r : parts)
+            if (!r.empty()) subtract(r, done, rest);
+        parts.swap(rest);
+    }
+    for (const Rect& r : parts)
+        if (!r.empty() && add(p, texture, r)) p.added.push_back(r);
+}
+
+// Sums `part` of the texture (in the value's coordinates) into `p`, read back in bands; false
+// (failure_ says why) when the readback failed.
+bool ReportRecorder::add(Partial& p, gpu::TextureRef texture, Rect part) {
+    ValueThumbnail& t = p.thumbnail;
+    const Rect& r = t.region;
+    const int bandRows = int(std::clamp<std::size_t>((std::size_t(8) << 20) / (std::size_t(part.w) * 16), 1, 256));
+    std::vector<float> band(std::size_t(part.w) * 4 * std::size_t(std::min(bandRows, part.h)));
+    for (int y0 = part.y; y0 < part.y1(); y0 += bandRows) {
+        const int rows = std::min(bandRows, part.y1() - y0);
+        if (Status read = backend_.downloadRegion(texture, Rect{part.x, y0, part.w, rows}, 4, band.data(),
+                                                  std::size_t(part.w) * 4);
+            !read.ok()) {
+            if (failure_.empty()) failure_ = p.node + ": " + read.error().message;
+            return false;
+        }
+        for (int y = y0; y < y0 + rows; ++y) {
+            const int ty = std::min((y - r.y) / p.stride, t.height - 1);
+            const float* row = band.data() + std::size_t(y - y0) * std::size_t(part.w) * 4;
+            for (int x = part.x; x < part.x1(); ++x) {
+                const int tx = std::min((x - r.x) / p.stride, t.width - 1);
+                const float* px = row + std::size_t(x - part.x) * 4;
                 const std::size_t ti = std::size_t(ty) * std::size_t(t.width) + std::size_t(tx);
-                ++count[ti];
+                ++p.count[ti];
                 for (int c = 0; c < 4; ++c) {
-                    const double v = p[c];
+                    const double v = px[c];
                     if (!std::isfinite(v)) {
                         ++t.nonFinite;
                         continue;
                     }
-                    sum[ti * 4 + std::size_t(c)] += v;
-                    total[c] += v;
-                    ++finite[c];
-                    t.min[c] = std::min(t.min[c], v);
-                    t.max[c] = std::max(t.max[c], v);
+                    p.sum[ti * 4 + std::size_t(c)] += v;
+                    p.total[c] += v;
+                    ++p.finite[c];
+                    p.min[c] = std::min(p.min[c], v);
+                    p.max[c] = std::max(p.max[c], v);
                 }
             }
-        };
-        // Read back in bands through a ring (a 16k-square value never lands in host memory whole);
-        // a band is summed once rowsDone says it is there.
-        constexpr int kBandRows = 32, kRing = 4;
-        const std::size_t rowFloats = std::size_t(tex.width) * 4;
-        std::vector<float> ring(std::size_t(kBandRows) * kRing * rowFloats);
-        int summed = 0;  // rows [0, summed) added
-        auto bandAt = [&](int y) { return ring.data() + std::size_t((y / kBandRows) % kRing) * kBandRows * rowFloats; };
-        Status read = backend_.downloadRows(
-            outputs[o], 4, gpu::Backend::Sample::Float, kBandRows, [&](int y, int) -> void* { return bandAt(y); },
-            [&](int done) {
-                for (; summed < done; ++summed)
-                    addRow(summed, bandAt(summed) + std::size_t(summed % kBandRows) * rowFloats);
-            });
-        if (!read.ok() || summed < tex.height) {
-            if (failure_.empty())
-                failure_ =
-                    node.id + ": " + (read.ok() ? std::string("the readback stopped early") : read.error().message);
-            continue;
         }
+    }
+    return true;
+}
+
+void ReportRecorder::finish() {
+    for (auto& [key, p] : partial_) {
+        ValueThumbnail t = p.thumbnail;
+        if (t.region.empty()) continue;
+        std::size_t summed = 0;
+        for (const Rect& r : p.added) summed += r.area();
+        t.notComputed = t.region.area() - summed;
         for (int c = 0; c < 4; ++c) {
-            t.mean[c] = finite[c] ? total[c] / double(finite[c]) : 0.0;
-            if (!finite[c]) t.min[c] = t.max[c] = 0;
+            t.mean[c] = p.finite[c] ? p.total[c] / double(p.finite[c]) : 0.0;
+            t.min[c] = p.finite[c] ? p.min[c] : 0.0;
+            t.max[c] = p.finite[c] ? p.max[c] : 0.0;
         }
         // Premultiplied linear → straight sRGB bytes (what a browser shows over the page). Data far
         // outside [0, 1] (depth, positions, motion vectors) is shown opaque, its range stretched
         // from black to white, or it would be one flat colour.
         double lo = std::min({t.min[0], t.min[1], t.min[2]}), hi = std::max({t.max[0], t.max[1], t.max[2]});
         t.stretched = hi > 4.0 || lo < -0.5 || t.max[3] > 1.5 || t.min[3] < -0.5;
-        std::vector<unsigned char> rgba(count.size() * 4);
-        for (std::size_t i = 0; i < count.size(); ++i) {
-            const double n = std::max(1, count[i]);
-            const double a = t.stretched ? 1.0 : std::clamp(sum[i * 4 + 3] / n, 0.0, 1.0);
+        std::vector<unsigned char> rgba(p.count.size() * 4);
+        for (std::size_t i = 0; i < p.count.size(); ++i) {
+            const double n = std::max<std::uint32_t>(1, p.count[i]);
+            const double a = t.stretched ? 1.0 : std::clamp(p.sum[i * 4 + 3] / n, 0.0, 1.0);
             for (int c = 0; c < 3; ++c) {
-                const double v = sum[i * 4 + std::size_t(c)] / n;
+                const double v = p.sum[i * 4 + std::size_t(c)] / n;
                 rgba[i * 4 + std::size_t(c)] =
                     t.stretched ? static_cast<unsigned char>(
                                       std::lround(255.0 * std::clamp(hi > lo ? (v - lo) / (hi - lo) : 0.0, 0.0, 1.0)))
@@ -161,10 +222,10 @@ void ReportRecorder::afterStep(const Graph& graph, const Plan& plan, const PlanS
         t.shownTo = hi;
         std::string why;
         if (!imagefile::encodePngRgba8(t.width, t.height, rgba.data(), t.png, why) && failure_.empty())
-            failure_ = node.id + ": PNG thumbnail: " + why;
-        const auto& ports = node.type->outputs;
-        values_[o == 0 ? node.id : node.id + "." + ports[o]] = std::move(t);
+            failure_ = p.node + ": PNG thumbnail: " + why;
+        values_[key] = std::move(t);
     }
+    partial_.clear();
 }
 
 std::map<std::string, double> gpuMsPerNode(const std::vector<gpu::PassTiming>& timings) {
@@ -307,7 +368,10 @@ table.list td.n{text-align:right;font-variant-numeric:tabular-nums}
     std::strftime(when, sizeof when, "%Y-%m-%d %H:%M:%S UTC", std::gmtime(&now));
     page += "<p class=\"meta\">rendered in " + fmt("%.3f", run.seconds) + " s (wall, GPU start-up and I/O included); " +
             fmt("%.3f", totalMs) + " ms of GPU passes in the last frame; peak " + std::to_string(run.peakTextures) +
-            " live texture(s), " + bytesText(run.peakBytes) + "</p>\n";
+            " live texture(s), " + bytesText(run.peakBytes) + (run.tiling.empty() ? "" : " per tile") + "</p>\n";
+    if (!run.tiling.empty())
+        page += "<p class=\"meta\" id=\"tiling\">rendered in " + html(run.tiling) +
+                "; the pictures and numbers below are each value's whole region, assembled from the tiles</p>\n";
     page += "<p class=\"meta\">gouache " GOUACHE_VERSION " on " + html(run.gpu) + " &middot; " + when + "</p>\n";
     page += "<pre class=\"cmd\">" + html(run.commandLine) + "</pre>\n";
     if (!recorder.failure().empty())
@@ -349,6 +413,7 @@ table.list td.n{text-align:right;font-variant-numeric:tabular-nums}
                 status = "ran";
             }
             if (auto t = ms.find(n.id); t != ms.end()) status += "; " + fmt("%.3f", t->second) + " ms GPU";
+            if (auto t = run.tileNotes.find(n.id); t != run.tileNotes.end()) status += "; " + t->second;
         } else if (sk) {
             status = std::string(cached ? "from the cache: " : "skipped: ") + skipReasonName(sk->reason);
         } else {
@@ -386,6 +451,9 @@ table.list td.n{text-align:right;font-variant-numeric:tabular-nums}
                     if (t.nonFinite)
                         page += "<tr><td class=k>non-finite</td><td class=warn>" + std::to_string(t.nonFinite) +
                                 " sample(s)</td></tr>";
+                    if (t.notComputed)
+                        page += "<tr><td class=k>not computed</td><td>" + std::to_string(t.notComputed) +
+                                " pixel(s) of the untiled region: no tile computed them</td></tr>";
                     page += "</table>\n";
                 } else if (v && v->constant) {
                     const auto& c = *v->constant;

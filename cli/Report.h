@@ -5,6 +5,7 @@
 // tolerance, what was skipped and why, the passes, and the command line.
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <string>
 #include <vector>
@@ -24,6 +25,10 @@ struct ValueThumbnail {
     std::vector<unsigned char> png;  // 8-bit sRGB, straight alpha
     double min[4]{}, max[4]{}, mean[4]{};
     std::size_t nonFinite = 0;  // NaN or infinite samples
+    // Pixels of the region no step computed: tiles that fold the node there (it passes its input
+    // through), leave it outside their region, or need less of its untiled bounding box. The
+    // picture shows them transparent; the numbers leave them out.
+    std::size_t notComputed = 0;
     // Data far outside [0, 1] (depth, positions): the picture maps [shownFrom, shownTo] of RGB to
     // black … white, opaque, instead of showing colour.
     bool stretched = false;
@@ -32,17 +37,40 @@ struct ValueThumbnail {
 
 // Takes thumbnails (EvaluatorOptions::afterStep): each step's outputs are read back, reduced by
 // box averaging to at most `side` pixels a side, and kept by "node" ("node.port" past the first).
+// A value may come in parts (render's tiles): each thumbnail covers the value's region in the
+// frame's untiled plan (setWholePlan), and each step adds only the pixels no earlier step of that
+// value added, so the picture and the numbers are the untiled render's.
 class ReportRecorder {
 public:
     explicit ReportRecorder(gpu::Backend& backend, int side = 160) : backend_(backend), side_(side) {}
+    // The untiled plan whose regions the thumbnails cover; without one, a value's first step's.
+    void setWholePlan(const Plan* whole) { whole_ = whole; }
     void afterStep(const Graph& graph, const Plan& plan, const PlanStep& step,
                    const std::vector<gpu::TextureRef>& outputs);
+    // The thumbnails of what the steps read back (once every step has run).
+    void finish();
     const std::map<std::string, ValueThumbnail>& values() const { return values_; }
     const std::string& failure() const { return failure_; }  // the first read-back that failed
 
 private:
+    // A thumbnail being summed: per picture pixel the sums of its samples and their count.
+    struct Partial {
+        std::string node;
+        ValueThumbnail thumbnail;  // size, region, width, height, nonFinite
+        int stride = 1;
+        std::vector<double> sum;
+        std::vector<std::uint32_t> count;
+        double total[4]{}, min[4], max[4];
+        std::size_t finite[4]{};
+        std::vector<Rect> added;  // disjoint parts of the region already summed
+    };
+    void record(const Graph& graph, int node, int output, Size size, gpu::TextureRef texture, Rect region, Rect canvas);
+    bool add(Partial& p, gpu::TextureRef texture, Rect part);
+
     gpu::Backend& backend_;
     int side_;
+    const Plan* whole_ = nullptr;
+    std::map<std::string, Partial> partial_;
     std::map<std::string, ValueThumbnail> values_;
     std::string failure_;
 };
@@ -54,7 +82,10 @@ struct ReportRun {
     double seconds = 0;
     int peakTextures = 0;
     std::size_t peakBytes = 0;
-    std::vector<gpu::PassTiming> timings;  // the last frame's
+    std::vector<gpu::PassTiming> timings;  // the last frame's (tiled: each pass's label once, summed over the tiles)
+    std::string tiling;                    // tiled: "42 tiles of 64x48, halo overhead 3.1%"
+    // Tiled, per node id: the tiles that did not run it and why ("in 5 of 42 tiles: folded in its region …").
+    std::map<std::string, std::string> tileNotes;
 };
 
 // GPU milliseconds per node id from pass labels ("blur1/horizontal", "comp/fused[a+b+comp]"):

@@ -5,14 +5,17 @@
 #include <chrono>
 #include <cstdio>
 #include <deque>
+#include <filesystem>
 #include <memory>
 
+#include "cli/Report.h"
 #include "core/AtomicFile.h"
 #include "core/Hash.h"
 #include "core/ImageFile.h"
 #include "gpu/GlBackend.h"
 #include "graph/Evaluator.h"
 #include "nodes/imageio/WriteFile.h"
+#include "serialization/PlanDot.h"
 
 namespace gouache::cli {
 
@@ -495,7 +498,24 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
     // regions take other sizes (the frame's last column and row) replaces the free ones instead
     // of adding to them.
     backend->setPoolCapacity(tiling->peakBytesPerTile + eo.cacheBytes);
+    // --report and --dot: the last frame's values read back tile by tile, its passes summed.
+    const bool reporting = !options.reportPath.empty() || !options.dotPath.empty();
+    eo.gpuTiming = reporting;
+    std::optional<ReportRecorder> recorder;
+    bool recording = false;
+    const Evaluator* evaluator = nullptr;  // its lastPlan() is the tile's while the tile runs
+    if (!options.reportPath.empty()) {
+        recorder.emplace(*backend);
+        eo.afterStep = [&](const PlanStep& step, const std::vector<gpu::TextureRef>& outs) {
+            if (recording && evaluator->lastPlan()) recorder->afterStep(graph, *evaluator->lastPlan(), step, outs);
+        };
+    }
+    std::vector<gpu::PassTiming> lastTimings;  // per label, summed over the last frame's tiles
+    int peakTextures = 0;
+    std::optional<Plan> reportPlan;                     // the last frame's untiled plan, the writes included
+    std::map<std::pair<int, int>, std::size_t> notRun;  // (node, SkipReason): the last frame's tiles
     Evaluator ev(*backend, eo);
+    evaluator = &ev;
     int cacheHits = 0;
     std::size_t peakBytes = 0;
     std::uint64_t passes = 0;
@@ -520,6 +540,17 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
         graph.settings().frame = frame;
         auto whole = Plan::build(graph, base);  // the values' hashes, stamped into the files
         if (!whole.ok()) return fail(where, whole.error());
+        recording = reporting && frame == frames.frames.back();
+        if (recording) {
+            PlanOptions withWrites = base;
+            withWrites.outputs.clear();
+            auto p = Plan::build(graph, withWrites);
+            if (!p.ok()) return fail(where, p.error());
+            reportPlan = std::move(*p);
+            lastTimings.clear();
+            notRun.clear();
+            if (recorder) recorder->setWholePlan(&*whole);
+        }
         for (TiledOutput& out : outputs) {
             out.committed = false;
             if (Status st = prepareTiledWrite(graph, out, *whole, tiling->frame, frame, where); !st.ok())
@@ -533,6 +564,19 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
             ev.setRegionOfInterest(t.rect);
             if (Status st = ev.evaluate(graph, sources); !st.ok()) return fail(where, st.error());
             peakBytes = std::max(peakBytes, ev.lastStats().peakLiveBytes);
+            peakTextures = std::max(peakTextures, ev.lastStats().peakLiveTextures);
+            if (recording)
+                for (const SkippedNode& skip : ev.lastPlan()->skipped)
+                    if (skip.reason != SkipReason::Unreachable && skip.reason != SkipReason::NotNeeded &&
+                        skip.reason != SkipReason::CacheHit && skip.reason != SkipReason::CoveredByCache)
+                        ++notRun[{skip.node, int(skip.reason)}];
+            if (recording)
+                for (const auto& timing : ev.lastStats().timings) {
+                    auto same = std::find_if(lastTimings.begin(), lastTimings.end(),
+                                             [&](const gpu::PassTiming& x) { return x.label == timing.label; });
+                    if (same == lastTimings.end()) lastTimings.push_back(timing);
+                    else same->gpuMilliseconds += timing.gpuMilliseconds;
+                }
             passes += ev.lastStats().passes;
             cacheHits += ev.lastStats().cacheHits;
             for (auto& out : outputs) {
@@ -574,6 +618,46 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
                     tiling->tiles.size(), static_cast<unsigned long long>(passes));
         if (cacheHits) std::printf(", %d whole value(s) from the cache", cacheHits);
         std::printf(", in %.3f s; peak textures per tile %.1f MiB\n", seconds, double(peakBytes) / (1024.0 * 1024.0));
+    }
+    if (reportPlan) {
+        char tilingText[160];
+        std::snprintf(tilingText, sizeof tilingText, "%zu tiles of %dx%d (%d across, %d down), halo overhead %.2f%%",
+                      tiling->tiles.size(), tiling->tile.width, tiling->tile.height, tiling->columns, tiling->rows,
+                      100.0 * tiling->haloOverhead());
+        if (!options.dotPath.empty()) {
+            DotOptions d;
+            d.title = std::filesystem::path(go.graphPath).filename().string();
+            d.gpuMs = gpuMsPerNode(lastTimings);
+            if (Status w = writeTextFile(options.dotPath, planToDot(graph, *reportPlan, d)); !w.ok())
+                return report("--dot: ", w.error());
+            if (!quiet) std::printf("wrote %s\n", options.dotPath.c_str());
+        }
+        if (recorder) {
+            recorder->finish();
+            ReportRun run;
+            run.graphPath = go.graphPath;
+            run.commandLine = options.commandLine;
+            run.gpu = backend->describe();
+            run.frames = frames.size() == 1
+                             ? std::to_string(frames.frames.front())
+                             : std::to_string(frames.frames.front()) + "-" + std::to_string(frames.frames.back()) +
+                                   " (" + std::to_string(frames.size()) + " frames)";
+            run.seconds = seconds;
+            run.peakTextures = peakTextures;
+            run.peakBytes = peakBytes;
+            run.timings = lastTimings;
+            run.tiling = tilingText;
+            for (const auto& [what, count] : notRun) {
+                std::string& note = run.tileNotes[graph.nodes()[std::size_t(what.first)].id];
+                note += (note.empty() ? "" : "; ") + std::string("in ") + std::to_string(count) + " of " +
+                        std::to_string(tiling->tiles.size()) + " tiles " + skipReasonName(SkipReason(what.second));
+            }
+            if (Status w = writeReport(options.reportPath, graph, *reportPlan, *recorder, run); !w.ok())
+                return report("--report: ", w.error());
+            if (!quiet) std::printf("wrote %s\n", options.reportPath.c_str());
+        }
+    } else if (reporting && !quiet) {
+        std::printf("no report: the last frame was not rendered\n");
     }
     if (options.stats)
         std::printf("planned peak per tile %.1f MiB; result cache for whole values %.1f MiB (%zu held at the end)\n",

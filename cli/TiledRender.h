@@ -68,6 +68,9 @@ struct TiledRenderOptions {
     std::string reason;  // why a render without --tile is tiled (printed unless quiet)
     // --cache-size (MiB) for the whole values tiles share; < 0: what the budget leaves beside a tile's peak.
     double cacheMb = -1;
+    // --report and --dot (cli/Report.h) of the last frame: each value's thumbnail assembled from
+    // the tiles, the passes summed over them.
+    std::string reportPath, dotPath, commandLine;
 };
 
 // How render --tile plans tiles for `outputs` (empty: the graph's): fused, folded, region-sized,

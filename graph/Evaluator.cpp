@@ -248,8 +248,8 @@ Status Evaluator::runStep(const Graph& graph, const PlanStep& step, Run& run) {
         Status st = unit ? runUnit(graph, step, *unit, *outs, run) : runNode(graph, step, *outs, run);
         if (!st.ok()) return stepError(node, st.error());
         storeOnDisk(graph, step, run);
-        if (options_.afterStep) options_.afterStep(step, *outs);
     }
+    if (options_.afterStep) options_.afterStep(step, *outs);  // cleared or computed
     releaseAfter(step, run);
     return {};
 }

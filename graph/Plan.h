@@ -161,6 +161,10 @@ const char* skipReasonName(SkipReason r);
 struct SkippedNode {
     int node = -1;
     SkipReason reason = SkipReason::Unreachable;
+    // Folded, FoldedInRegion: the value whose pixels its output is (folds followed), and the
+    // region its consumers read of it (what --report shows of it under tiles).
+    std::optional<ValueKey> passesThrough;
+    Rect region;
 };
 
 struct Plan {

@@ -869,9 +869,10 @@ private:
             reachLinked(graph_.indexOf(o.node));
             reachNeeded(graph_.indexOf(o.node));
         }
-        for (int i : foldedNodes_) plan_.skipped.push_back({i, SkipReason::FoldedToConstant});
+        for (int i : foldedNodes_) plan_.skipped.push_back({i, SkipReason::FoldedToConstant, std::nullopt, Rect{}});
         for (std::size_t i = 0; i < nodes_.size(); ++i) {
-            if (executes_[i] && outsideRegion_[i]) plan_.skipped.push_back({int(i), SkipReason::OutsideRegion});
+            if (executes_[i] && outsideRegion_[i])
+                plan_.skipped.push_back({int(i), SkipReason::OutsideRegion, std::nullopt, Rect{}});
             if (executes_[i]) continue;
             bool cached = false;
             for (const auto& [k, v] : values_)
@@ -884,7 +885,12 @@ private:
                              : needed[i]                                          ? SkipReason::CoveredByCache
                              : linked[i]                                          ? SkipReason::NotNeeded
                                                                                   : SkipReason::Unreachable;
-            plan_.skipped.push_back({int(i), why});
+            SkippedNode skip{int(i), why, std::nullopt, Rect{}};
+            if (why == SkipReason::FoldedInRegion || why == SkipReason::Folded) {
+                skip.passesThrough = unfold(ValueKey{int(i), 0});
+                if (ni) skip.region = nodeRegion_[i] ? nodeRegion_[i]->intersect(extentOf(ni)) : extentOf(ni);
+            }
+            plan_.skipped.push_back(skip);
         }
     }
 

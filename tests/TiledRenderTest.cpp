@@ -122,6 +122,32 @@ std::size_t compareParts(const std::string& a, const std::string& b) {
     return differing;
 }
 
+// The file's bytes.
+std::string fileText(const std::string& path) {
+    std::ifstream f(path, std::ios::binary);
+    std::stringstream text;
+    text << f.rdbuf();
+    return text.str();
+}
+
+// A --report page's pictures and numbers per node card (cli/Report.cpp): from each thumbnail's
+// <img> to the end of its table (the port, size, region, range, mean, non-finite and
+// not-computed rows); the status line with its GPU times is left out.
+std::map<std::string, std::string> reportCards(const std::string& page) {
+    std::map<std::string, std::string> cards;
+    const std::string open = "<div class=\"node", idAttr = "data-node=\"";
+    for (std::size_t at = page.find(open); at != std::string::npos;) {
+        const std::size_t next = page.find(open, at + 1);
+        const std::string card = page.substr(at, next == std::string::npos ? std::string::npos : next - at);
+        const std::size_t id = card.find(idAttr) + idAttr.size();
+        std::string& pictures = cards[card.substr(id, card.find('"', id) - id)];
+        for (std::size_t img = card.find("<img"); img != std::string::npos; img = card.find("<img", img + 1))
+            pictures += card.substr(img, card.find("</table>", img) - img);
+        at = next;
+    }
+    return cards;
+}
+
 }  // namespace
 
 GPU_TEST(TiledRender, TilesEqualTheUntiledRenderAcrossEverySeam) {
@@ -378,7 +404,7 @@ GPU_TEST(TiledRender, EveryShippedGraphTilesToTheSamePixels) {
     namespace fs = std::filesystem;
     const std::string dir = gouache::test::makeTempDir("tiled-graphs");
     fs::create_directory_symlink(fs::path(GOUACHE_SOURCE_DIR) / "graphs" / "assets", fs::path(dir) / "assets");
-    int compared = 0;
+    int compared = 0, thumbnails = 0;
     for (const auto& e : fs::directory_iterator(fs::path(GOUACHE_SOURCE_DIR) / "graphs")) {
         if (e.path().extension() != ".json") continue;
         const std::string name = e.path().stem().string();
@@ -406,8 +432,23 @@ GPU_TEST(TiledRender, EveryShippedGraphTilesToTheSamePixels) {
             }
             const std::string path = dir + "/" + name + "-" + mode + ".json";
             std::ofstream(path) << g.dump();
-            CliRun r = runCli("render -q " + path + (std::string(mode) == "tiled" ? " --tile 64x48" : ""));
+            const std::string page = dir + "/" + name + "-" + mode + ".html";
+            CliRun r = runCli("render -q " + path + " --report " + page +
+                              (std::string(mode) == "tiled" ? " --tile 64x48" : ""));
             ASSERT_EQ(r.code, 0) << name << " " << mode << ": " << r.out;
+        }
+        // --report under tiles: each value's thumbnail and numbers assembled from the tiles are
+        // the untiled page's, byte for byte (a brush folded where a tile has no stroke, a
+        // transform outside some tiles' regions, values a tile computes whole).
+        const std::string wholePage = fileText(dir + "/" + name + "-whole.html");
+        const std::string tiledPage = fileText(dir + "/" + name + "-tiled.html");
+        EXPECT_NE(tiledPage.find("id=\"tiling\">rendered in "), std::string::npos) << name;
+        EXPECT_EQ(tiledPage.find("some thumbnails are missing"), std::string::npos) << name;
+        const auto wholeCards = reportCards(wholePage), tiledCards = reportCards(tiledPage);
+        EXPECT_EQ(wholeCards.size(), tiledCards.size()) << name;
+        for (const auto& [id, pictures] : wholeCards) {
+            EXPECT_EQ(pictures, tiledCards.count(id) ? tiledCards.at(id) : "") << name << " " << id;
+            thumbnails += pictures.empty() ? 0 : 1;
         }
         for (const auto& id : writes) {
             const std::string whole = dir + "/" + name + "-" + id + "-whole.exr";
@@ -425,6 +466,7 @@ GPU_TEST(TiledRender, EveryShippedGraphTilesToTheSamePixels) {
         }
     }
     EXPECT_GE(compared, 40);
+    EXPECT_GE(thumbnails, 100);
 }
 
 // write_layers through tiles: the untiled file's parts, channels, types and values, bit for bit,
@@ -866,4 +908,85 @@ GPU_TEST(TiledRender, FramesBeyondTheDeviceAreTiledWithoutAsking) {
             << d.out;
         EXPECT_EQ(readExr(dir + "/dev.exr").width, 20000);
     }
+}
+
+// render --report and --dot under tiles (cli/TiledRender.cpp, cli/Report.cpp): the page is the
+// frame's untiled plan, each pass listed once with its GPU time summed over the tiles, a node that
+// some tiles fold says in how many; the picture has every node and the costs. A frame beyond
+// --memory-limit tiles by itself with a report asked for; the last frame of a range is the one
+// shown, and a range whose frames all exist writes none.
+GPU_TEST(TiledRender, ReportsAndPicturesAssembleTheFrameFromItsTiles) {
+    const std::string dir = gouache::test::makeTempDir("tiled-report");
+    const std::string graph = dir + "/r.json";
+    std::ofstream(graph) << R"({"format": "gouache-graph", "version": 1,
+        "settings": {"width": 300, "height": 200},
+        "nodes": {"grain": {"type": "noise", "params": {"scale": [6, 4]}},
+                  "soft": {"type": "blur", "inputs": {"in": "grain"}, "params": {"sigma": 2}},
+                  "dab": {"type": "brush", "inputs": {"in": "soft"}, "params": {"strokes": [
+                      {"points": [[20, 20], [60, 30]], "radius": 8, "color": [0.9, 0.2, 0.1, 1]}]}},
+                  "unused": {"type": "gamma", "inputs": {"in": "grain"}},
+                  "out": {"type": "write", "inputs": {"in": "dab"}, "params": {"path": ")"
+                         << dir << R"(/r.####.exr"}}},
+        "outputs": ["out"]})";
+    CliRun whole = runCli("render -q " + graph + " --report " + dir + "/whole.html --dot " + dir + "/whole.dot");
+    ASSERT_EQ(whole.code, 0) << whole.out;
+    CliRun r = runCli("render " + graph + " --tile 64x48 --report " + dir + "/t.html --dot " + dir + "/t.dot");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("wrote " + dir + "/t.html"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("wrote " + dir + "/t.dot"), std::string::npos) << r.out;
+    const std::string page = fileText(dir + "/t.html");
+    EXPECT_NE(page.find("rendered in 25 tiles of 64x48 (5 across, 5 down), halo overhead "), std::string::npos);
+    EXPECT_NE(page.find(" per tile</p>"), std::string::npos) << "the peak is a tile's";
+    // The brush's one stroke is in the top-left tiles: the others fold it onto the blur.
+    EXPECT_NE(page.find("; in 23 of 25 tiles folded in its region"), std::string::npos) << page.substr(0, 4000);
+    EXPECT_NE(page.find("skipped: unreachable from the requested outputs"), std::string::npos) << "unused";
+    EXPECT_NE(page.find("data-node=\"out\""), std::string::npos);
+    EXPECT_EQ(reportCards(page), reportCards(fileText(dir + "/whole.html")));
+    // Each pass once (its label), not once per tile.
+    const std::size_t passes = page.find("id=\"passes\""), end = page.find("</table>", passes);
+    ASSERT_NE(passes, std::string::npos);
+    const std::string table = page.substr(passes, end - passes);
+    for (const char* label : {"grain", "soft/", "dab/"}) {
+        const std::size_t first = table.find("<tr><td>" + std::string(label));
+        EXPECT_NE(first, std::string::npos) << label << table;
+    }
+    std::size_t rows = 0;
+    for (std::size_t at = 0; (at = table.find("<tr><td>", at)) != std::string::npos; ++at) ++rows;
+    const std::string wholePage = fileText(dir + "/whole.html");
+    const std::size_t wp = wholePage.find("id=\"passes\"");
+    std::size_t wholeRows = 0;
+    const std::string wholeTable = wholePage.substr(wp, wholePage.find("</table>", wp) - wp);
+    for (std::size_t at = 0; (at = wholeTable.find("<tr><td>", at)) != std::string::npos; ++at) ++wholeRows;
+    EXPECT_EQ(rows, wholeRows) << table;
+    // The picture: the untiled plan's nodes and edges, with costs.
+    const std::string dot = fileText(dir + "/t.dot"), wholeDot = fileText(dir + "/whole.dot");
+    EXPECT_EQ(dot.rfind("digraph \"r.json\" {", 0), 0u) << dot;
+    EXPECT_NE(dot.find("ms GPU"), std::string::npos) << dot;
+    auto structure = [](const std::string& text) {  // the DOT text without times and their colours
+        std::string out;
+        std::istringstream in(text);
+        for (std::string line; std::getline(in, line);)
+            out += line.substr(0, line.find("<br/><font point-size=\"9\"><b>")) + "\n";
+        return out;
+    };
+    EXPECT_EQ(structure(dot), structure(wholeDot));
+
+    // Beyond --memory-limit: tiled by itself, report and all.
+    CliRun limited = runCli("render " + graph + " --memory-limit 600K --report " + dir + "/l.html");
+    ASSERT_EQ(limited.code, 0) << limited.out;
+    EXPECT_NE(limited.out.find("rendering it in tiles"), std::string::npos) << limited.out;
+    EXPECT_EQ(reportCards(fileText(dir + "/l.html")), reportCards(wholePage));
+    // A range: the last frame's page; every frame there already: no page.
+    CliRun range = runCli("render -q " + graph + " --frames 1-3 --tile 64x48 --report " + dir + "/range.html");
+    ASSERT_EQ(range.code, 0) << range.out;
+    EXPECT_NE(fileText(dir + "/range.html").find("frames 1-3 (3 frames)"), std::string::npos);
+    CliRun skipped =
+        runCli("render " + graph + " --frames 1-3 --tile 64x48 --skip-existing --report " + dir + "/none.html");
+    ASSERT_EQ(skipped.code, 0) << skipped.out;
+    EXPECT_NE(skipped.out.find("no report: the last frame was not rendered"), std::string::npos) << skipped.out;
+    EXPECT_FALSE(std::filesystem::exists(dir + "/none.html"));
+    // A report that cannot be written: the write's code, nothing left behind.
+    CliRun bad = runCli("render -q " + graph + " --tile 64x48 --report " + dir + "/no/such/r.html");
+    EXPECT_EQ(bad.code, 6) << bad.out;
+    EXPECT_NE(bad.out.find("--report: "), std::string::npos) << bad.out;
 }
