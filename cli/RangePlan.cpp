@@ -145,14 +145,19 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
             } else if (node.type->name == "read")
                 for (auto k : st.outputs)
                     if (const ValueInfo* v = plan->value(k)) {
-                        // An EXR or TIFF read in a tile decodes full-width rows of the tile's
-                        // height and halo (Read.cpp loadValueRows); other files whole.
-                        const bool rows =
-                            imagefile::readsRowsByName(node.paramSet(first.settings().frame).getString("path"));
+                        // An EXR, TIFF, PNG or JPEG read in a tile decodes full-width rows of the
+                        // tile's height and halo (Read.cpp loadValueRect); other files whole.
+                        const std::string path = node.paramSet(first.settings().frame).getString("path");
+                        const bool rows = imagefile::readsRowsByName(path);
                         const std::size_t height =
                             rows ? std::min(v->size.height, t->tile.height + 256) : v->size.height;
-                        // The samples, the float rows and, where values convert, a double copy.
-                        m.reads += std::size_t(v->size.width) * std::size_t(height) * (rows ? 64 : 32);
+                        // The samples, the float rows and, where values convert, a double copy;
+                        // a PNG or JPEG also keeps its decoded rows (core/RowWindow.h: at most 8
+                        // bytes a pixel).
+                        std::string ext = std::filesystem::path(path).extension().string();
+                        for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+                        const bool window = ext == ".png" || ext == ".jpg" || ext == ".jpeg";
+                        m.reads += std::size_t(v->size.width) * std::size_t(height) * (rows ? (window ? 72 : 64) : 32);
                     }
         }
         return m;

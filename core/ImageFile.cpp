@@ -146,7 +146,7 @@ ImageCodec* codecForWriting(const std::string& path, std::string& error) {
 
 bool readsRowsByName(const std::string& path) {
     const std::string ext = lowerExtension(path);
-    return ext == ".exr" || ext == ".tif" || ext == ".tiff";
+    return ext == ".exr" || ext == ".tif" || ext == ".tiff" || ext == ".png" || ext == ".jpg" || ext == ".jpeg";
 }
 
 bool tiledWriterSupports(const std::string& path, const std::vector<ImagePart>& parts) {

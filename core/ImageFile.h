@@ -321,8 +321,9 @@ public:
     // Every tile of every part written: the file is complete and closed. False with `error` otherwise.
     virtual bool finish(std::string& error) = 0;
 };
-// Whether a file named `path` is read by a reader that reads rows (ImageReader::readRows: EXR
-// and TIFF, by extension), so a tile decodes only its rows (others are decoded whole).
+// Whether a file named `path` is read by a reader that reads rows (ImageReader::readRows: EXR,
+// TIFF, PNG and JPEG, by extension), so a tile decodes only its rows (others are decoded whole,
+// and so is an interlaced PNG).
 bool readsRowsByName(const std::string& path);
 // Whether TiledImageWriter::create takes these parts for `path` (an EXR of any number of parts;
 // a TIFF of one part of 1, 3 or 4 channels, alpha last, 8, 16-bit or float, none/zip/lzw/packbits).

@@ -8,6 +8,7 @@
 // otherwise (4:2:0 chroma, a JFIF header), the attributes in a comment marker; every write is
 // checked, so a full disk is an error.
 #include "core/ImageFile.h"
+#include "core/RowWindow.h"
 
 #include <cstdio>
 // jpeglib.h needs size_t and FILE declared first.
@@ -18,6 +19,7 @@
 #include <csetjmp>
 #include <cstring>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -96,6 +98,35 @@ public:
         return true;
     }
 
+    // Rows [y0, y1) through a RowWindow (core/RowWindow.h): libjpeg gives scanlines in order,
+    // a progressive file's too (its coefficients buffered, as a whole decode buffers them).
+    bool readRows(int part, int begin, int end, int y0, int y1, float* out) override {
+        const ImagePart& p = parts_[0];
+        const int n = int(p.channels.size());
+        if (part != 0 || begin < 0 || end > n || begin >= end || y0 < 0 || y1 > p.height || y0 >= y1) {
+            error_ = path_ + ": bad channel or row range asked of the JPEG reader";
+            return false;
+        }
+        if (decodeFailed_) return false;
+        const std::size_t rowBytes = std::size_t(p.width) * std::size_t(n);
+        if (!window_) window_.emplace(rowBytes);
+        const unsigned char* from =
+            !pixels_.empty() ? pixels_.data() + std::size_t(y0) * rowBytes
+                             : window_->rows(
+                                   y0, y1, [&] { return restart(); },
+                                   [&](int first, int to, auto rowAt) { return scanlineCalls(first, to, rowAt); });
+        if (!from) {
+            decodeFailed_ = true;
+            error_ = path_ + ": " + (errors_.message[0] ? errors_.message : "damaged JPEG data");
+            return false;
+        }
+        const std::size_t npix = std::size_t(p.width) * std::size_t(y1 - y0), span = std::size_t(end - begin);
+        for (std::size_t i = 0; i < npix; ++i)
+            for (int c = begin; c < end; ++c)
+                out[i * span + std::size_t(c - begin)] = normalisedInteger(from[i * std::size_t(n) + std::size_t(c)]);
+        return true;
+    }
+
 private:
     explicit JpegReader(std::string path) : path_(std::move(path)), file_(std::fopen(path_.c_str(), "rb")) {
         installErrors(reinterpret_cast<jpeg_common_struct*>(&cinfo_), &errors_);
@@ -118,6 +149,36 @@ private:
         }
         jpeg_finish_decompress(&cinfo_);
         return true;
+    }
+
+    // Scanlines [first, to) (the decompressor started at the first), row y into rowAt(y).
+    template <class RowAt>
+    bool scanlineCalls(int first, int to, RowAt& rowAt) {
+        if (setjmp(errors_.jump)) return false;
+        if (!scanning_) jpeg_start_decompress(&cinfo_);
+        scanning_ = true;
+        if (cinfo_.output_components != int(parts_[0].channels.size()) || int(cinfo_.output_scanline) != first)
+            return false;
+        for (int y = first; y < to; ++y) {
+            JSAMPROW row = rowAt(y);
+            jpeg_read_scanlines(&cinfo_, &row, 1);
+        }
+        return true;
+    }
+    // The decompressor back at the file's start, its header read (rows come only in order).
+    bool restartCalls() {
+        if (setjmp(errors_.jump)) return false;
+        jpeg_abort_decompress(&cinfo_);
+        std::rewind(file_);
+        jpeg_stdio_src(&cinfo_, file_);
+        jpeg_read_header(&cinfo_, TRUE);
+        cinfo_.out_color_space = cinfo_.num_components == 1 ? JCS_GRAYSCALE : JCS_RGB;
+        cinfo_.mem->max_memory_to_use = 1L << 30;
+        return true;
+    }
+    bool restart() {
+        scanning_ = false;
+        return restartCalls();
     }
 
     bool readHeader() {
@@ -151,6 +212,12 @@ private:
     bool decode() {
         const ImagePart& p = parts_[0];
         const std::size_t rowBytes = std::size_t(p.width) * p.channels.size();
+        // After readRows the decompressor is part way down: the whole image starts from the top.
+        if (window_ && window_->started() && !restart()) {
+            error_ = errors_.message[0] ? errors_.message : "damaged JPEG data";
+            return false;
+        }
+        if (window_) window_->release();
         pixels_.resize(rowBytes * std::size_t(p.height));
         if (!decodeCalls(pixels_.data(), rowBytes) || cinfo_.output_components != int(p.channels.size())) {
             error_ = errors_.message[0] ? errors_.message : "damaged JPEG data";
@@ -167,6 +234,8 @@ private:
     std::vector<ImagePart> parts_;
     std::vector<unsigned char> pixels_;
     bool declined_ = false, decodeFailed_ = false;
+    bool scanning_ = false;            // jpeg_start_decompress called (readRows)
+    std::optional<RowWindow> window_;  // readRows' rows
     std::string error_;
 };
 

@@ -10,6 +10,7 @@
 // level 6 (or compression "zip:N"), an sRGB chunk for sRGB data and gAMA 1.0 for linear, tEXt
 // for the attributes, tIME from DateTime; every write is checked, so a full disk is an error.
 #include "core/ImageFile.h"
+#include "core/RowWindow.h"
 
 #include <png.h>
 
@@ -19,6 +20,7 @@
 #include <cstdio>
 #include <cstring>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -70,10 +72,12 @@ public:
             return false;
         }
         if (decodeFailed_) return false;  // libpng's state after an error is not to be used again
-        if (pixels_.empty() && !decode()) {
+        // After readRows the decoder is part way down: the whole image starts from the top.
+        if (pixels_.empty() && ((window_ && window_->started() && !restart()) || !decode())) {
             decodeFailed_ = true;
             return false;
         }
+        if (window_) window_->release();
         const std::size_t npix = std::size_t(p.width) * std::size_t(p.height), span = std::size_t(end - begin);
         for (std::size_t i = 0; i < npix; ++i)
             for (int c = begin; c < end; ++c) {
@@ -96,7 +100,64 @@ public:
         return true;
     }
 
+    // Rows [y0, y1) of a non-interlaced PNG through a RowWindow (core/RowWindow.h). Interlaced:
+    // false without error (the caller decodes the whole image; Adam7 gives no row until its last
+    // pass).
+    bool readRows(int part, int begin, int end, int y0, int y1, float* out) override {
+        const ImagePart& p = parts_[0];
+        const int n = int(p.channels.size());
+        if (part != 0 || begin < 0 || end > n || begin >= end || y0 < 0 || y1 > p.height || y0 >= y1) {
+            error_ = path_ + ": bad channel or row range asked of the PNG reader";
+            return false;
+        }
+        if (decodeFailed_) return false;
+        if (interlaced_ && pixels_.empty()) return false;
+        const std::size_t rowBytes = std::size_t(p.width) * std::size_t(n) * std::size_t(bits_ / 8);
+        if (!window_) window_.emplace(rowBytes);
+        const unsigned char* from =
+            !pixels_.empty() ? pixels_.data() + std::size_t(y0) * rowBytes
+                             : window_->rows(
+                                   y0, y1, [&] { return restart(); },
+                                   [&](int from, int to, auto rowAt) { return decodeRows(from, to, rowAt); });
+        if (!from) {
+            decodeFailed_ = true;
+            return false;
+        }
+        const std::size_t npix = std::size_t(p.width) * std::size_t(y1 - y0), span = std::size_t(end - begin);
+        for (std::size_t i = 0; i < npix; ++i)
+            for (int c = begin; c < end; ++c) {
+                const std::size_t s = i * std::size_t(n) + std::size_t(c);
+                out[i * span + std::size_t(c - begin)] =
+                    bits_ == 8 ? normalisedInteger(from[s])
+                               : normalisedInteger(std::uint16_t(from[2 * s] << 8 | from[2 * s + 1]));
+            }
+        return true;
+    }
+
 private:
+    // libpng from the top of the image again (its rows come only in order).
+    bool restart() {
+        png_destroy_read_struct(&png_, &info_, nullptr);
+        std::rewind(file_);
+        if (!start()) return false;
+        png_uint_32 w = 0, h = 0;
+        int interlace = 0;
+        if (startDecoder(w, h, interlace)) return true;
+        error_ = path_ + ": " + error_;
+        return false;
+    }
+
+    // Rows [from, to), row y into rowAt(y).
+    template <class RowAt>
+    bool decodeRows(int from, int to, RowAt& rowAt) {
+        if (setjmp(png_jmpbuf(png_))) {
+            error_ = path_ + ": " + (messages_.error.empty() ? "damaged PNG data" : messages_.error);
+            return false;
+        }
+        for (int y = from; y < to; ++y) png_read_row(png_, rowAt(y), nullptr);
+        return true;
+    }
+
     explicit PngReader(std::string path) : path_(std::move(path)), file_(std::fopen(path_.c_str(), "rb")) {}
 
     bool start() {
@@ -137,8 +198,9 @@ private:
         return true;
     }
 
-    bool readHeader() {
-        if (!chunksFitTheFile() || !start()) return false;
+    // libpng's reader at the file's first image data, its transforms set: the header read here,
+    // and again where rows are read from the top once more (readRows). w, h, interlace: the IHDR's.
+    bool startDecoder(png_uint_32& w, png_uint_32& h, int& interlace) {
         if (setjmp(png_jmpbuf(png_))) {
             error_ = messages_.error.empty() ? "not a readable PNG file" : messages_.error;
             return false;
@@ -148,8 +210,7 @@ private:
         png_set_chunk_cache_max(png_, 1000);        // and so are thousands of ancillary chunks
         png_init_io(png_, file_);
         png_read_info(png_, info_);
-        png_uint_32 w = 0, h = 0;
-        int depth = 0, colour = 0, interlace = 0;
+        int depth = 0, colour = 0;
         png_get_IHDR(png_, info_, &w, &h, &depth, &colour, &interlace, nullptr, nullptr);
         // What OpenImageIO hands back: palettes and low bit depths as 8 bits, tRNS as alpha.
         if (colour == PNG_COLOR_TYPE_PALETTE) png_set_palette_to_rgb(png_);
@@ -157,6 +218,19 @@ private:
         if (png_get_valid(png_, info_, PNG_INFO_tRNS)) png_set_tRNS_to_alpha(png_);
         if (interlace != PNG_INTERLACE_NONE) (void)png_set_interlace_handling(png_);  // png_read_image does the passes
         png_read_update_info(png_, info_);
+        return true;
+    }
+
+    bool readHeader() {
+        if (!chunksFitTheFile() || !start()) return false;
+        png_uint_32 w = 0, h = 0;
+        int interlace = 0;
+        if (!startDecoder(w, h, interlace)) return false;
+        interlaced_ = interlace != PNG_INTERLACE_NONE;
+        if (setjmp(png_jmpbuf(png_))) {
+            error_ = messages_.error.empty() ? "not a readable PNG file" : messages_.error;
+            return false;
+        }
         const int channels = png_get_channels(png_, info_);
         bits_ = png_get_bit_depth(png_, info_);
         if ((bits_ != 8 && bits_ != 16) || channels < 1 || channels > 4) {
@@ -215,7 +289,9 @@ private:
     std::vector<ImagePart> parts_;
     int bits_ = 8;
     bool decodeFailed_ = false;
+    bool interlaced_ = false;
     std::vector<unsigned char> pixels_;  // the decoded rows as libpng gives them (16-bit big-endian)
+    std::optional<RowWindow> window_;    // readRows' rows (as pixels_ holds them)
     std::string error_;
 };
 

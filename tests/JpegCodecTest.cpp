@@ -72,6 +72,7 @@ TEST(JpegCodec, FilesReadAsOpenImageIOReadsThem) {
         auto oiio = module->open(file, err);
         ASSERT_TRUE(oiio) << err;
         test::expectReadsAlike(*native, *oiio);
+        test::expectRowsAsTheWhole(imagefile::jpegCodec(), file);
     }
 }
 

@@ -1,8 +1,8 @@
 // The PNG codec (core/PngFile.cpp) against OpenImageIO, the reader and writer it replaces: files
 // of every PNG layout (grey, grey + alpha, RGB, RGBA, palettes with and without tRNS, 1/2/4/8/16
 // bits, interlaced) read the same through both, headers and every value bit for bit in float,
-// double and bytes; files the codec writes hold the values OpenImageIO reads back; damaged files
-// give one line of our own.
+// double and bytes, and a tile's rows as the whole read's; files the codec writes hold the values OpenImageIO reads
+// back; damaged files give one line of our own.
 #include <gtest/gtest.h>
 
 #include <png.h>
@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "core/ImageFile.h"
+#include "core/RowWindow.h"
 #include "tests/CodecCompare.h"
 #include "tests/TestSupport.h"
 
@@ -119,6 +120,7 @@ TEST(PngCodec, EveryLayoutReadsAsOpenImageIOReadsIt) {
         ASSERT_TRUE(oiio) << err;
         EXPECT_EQ(native->parts().at(0).attribute("Software"), "a test");
         test::expectReadsAlike(*native, *oiio);
+        test::expectRowsAsTheWhole(imagefile::pngCodec(), file, l.interlaced);
     }
 }
 
@@ -208,6 +210,53 @@ TEST(PngCodec, DamagedFilesGiveOneLineOfTheirOwn) {
         EXPECT_NE(err.find(file), std::string::npos) << err;
         EXPECT_EQ(err.find('\n'), std::string::npos) << err;
     }
+}
+
+}  // namespace
+}  // namespace gouache
+
+namespace gouache {
+namespace {
+
+// The cost of rows read as tiles ask for them (core/RowWindow.h): a frame of 4 rows of tiles,
+// 5 tiles across, each asking for its 64 rows and a halo of 8 (the next band overlaps the last by
+// 16 rows), decodes each of the 256 rows once; an ask above the kept rows starts again from the top.
+TEST(RowWindow, TilesDecodeEachRowOnceInOrder) {
+    const std::size_t rowBytes = 3;
+    imagefile::RowWindow window(rowBytes);
+    int restarts = 0, decoded = 0, next = 0;
+    bool inOrder = true;
+    auto restart = [&] {
+        ++restarts;
+        next = 0;
+        return true;
+    };
+    auto decode = [&](int from, int to, auto rowAt) {
+        inOrder = inOrder && from == next;
+        for (int y = from; y < to; ++y, ++decoded) std::fill_n(rowAt(y), rowBytes, static_cast<unsigned char>(y));
+        next = to;
+        return true;
+    };
+    for (int band = 0; band < 4; ++band)
+        for (int tile = 0; tile < 5; ++tile) {
+            const int y0 = std::max(0, band * 64 - 8), y1 = std::min(256, band * 64 + 72);
+            const unsigned char* rows = window.rows(y0, y1, restart, decode);
+            ASSERT_NE(rows, nullptr);
+            for (int y = y0; y < y1; ++y)
+                ASSERT_EQ(rows[std::size_t(y - y0) * rowBytes + 2], static_cast<unsigned char>(y)) << y;
+        }
+    EXPECT_TRUE(inOrder);
+    EXPECT_EQ(decoded, 256) << "each row once";
+    EXPECT_EQ(restarts, 0);
+    // Above the kept rows (they start at 184): from the top again, rows above the ask dropped.
+    const unsigned char* top = window.rows(10, 20, restart, decode);
+    ASSERT_NE(top, nullptr);
+    EXPECT_EQ(top[0], 10);
+    EXPECT_EQ(restarts, 1);
+    EXPECT_EQ(decoded, 256 + 20);
+    EXPECT_TRUE(inOrder);
+    // A failed decode gives null.
+    EXPECT_EQ(window.rows(30, 40, restart, [](int, int, auto) { return false; }), nullptr);
 }
 
 }  // namespace

@@ -703,8 +703,12 @@ GPU_TEST(TiledRender, ReadsDecodeOnlyTheRowsTheirTilesNeed) {
                               "params": {"path": "in16.tif", "datatype": "uint16", "channels": "rgb"}},
                       "we": {"type": "write", "inputs": {"in": "n"},
                              "params": {"path": "window.exr", "datatype": "half", "origin": [30, 20],
-                                        "display_size": [460, 300], "compression": "zip"}}},
-            "outputs": ["w8", "w16", "we"]})";
+                                        "display_size": [460, 300], "compression": "zip"}},
+                      "p8": {"type": "write", "inputs": {"in": "a"}, "params": {"path": "in8.png"}},
+                      "p16": {"type": "write", "inputs": {"in": "n"},
+                              "params": {"path": "in16.png", "datatype": "uint16", "channels": "rgb"}},
+                      "j": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "in.jpg"}}},
+            "outputs": ["w8", "w16", "we", "p8", "p16", "j"]})";
         ASSERT_EQ(runCli("render -q " + make).code, 0);
     }
     auto readGraph = [&](const std::string& name, const std::string& in, const std::string& readParams) {
@@ -723,8 +727,10 @@ GPU_TEST(TiledRender, ReadsDecodeOnlyTheRowsTheirTilesNeed) {
         std::string name, file, params;
     };
     for (const Case& c : {Case{"t8", "in8.tif", ""}, Case{"t16", "in16.tif", ""}, Case{"win", "window.exr", ""},
-                          Case{"cs", "window.exr", R"(, "colorspace": "ACEScg", "window": "data")"}}) {
-        const std::string extra = c.name == "cs" ? " --ocio " + ocio : "";
+                          Case{"cs", "window.exr", R"(, "colorspace": "ACEScg", "window": "data")"},
+                          Case{"p8", "in8.png", ""}, Case{"p16", "in16.png", ""}, Case{"jpg", "in.jpg", ""},
+                          Case{"pcs", "in8.png", R"(, "colorspace": "ACEScg")"}}) {
+        const std::string extra = c.name == "cs" || c.name == "pcs" ? " --ocio " + ocio : "";
         ASSERT_EQ(runCli("render -q " + readGraph(c.name + "-whole", c.file, c.params) + extra).code, 0) << c.name;
         CliRun r = runCli("render -q " + readGraph(c.name + "-tiled", c.file, c.params) + extra + " --tile 64x48");
         ASSERT_EQ(r.code, 0) << c.name << ": " << r.out;
@@ -757,6 +763,26 @@ GPU_TEST(TiledRender, ReadsDecodeOnlyTheRowsTheirTilesNeed) {
         runCli("render -q " + readGraph("rows-cs", "corrupt.exr", cs) + rect + " --tile 96x48 --ocio " + ocio);
     ASSERT_EQ(converted.code, 0) << converted.out;
     EXPECT_EQ(compare(readExr(dir + "/intact-cs.exr"), readExr(dir + "/rows-cs.exr")).first, 0);
+    // A PNG decodes in order from the top (core/RowWindow.h): one whose image data is damaged
+    // three fifths in renders the rows above, tiled or through --roi, where a whole read fails.
+    // (A damaged JPEG decodes whole with grey where its data went wrong: libjpeg warns only.)
+    {
+        std::ifstream in(dir + "/in8.png", std::ios::binary);
+        std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        for (std::size_t i = bytes.size() * 3 / 5; i < bytes.size() * 3 / 5 + 64; ++i) bytes[i] = char(bytes[i] ^ 0x5a);
+        std::ofstream(dir + "/damaged.png", std::ios::binary) << bytes;
+        const std::string top = " --roi 0,0,400,40";
+        ASSERT_EQ(runCli("render -q " + readGraph("intact-png", "in8.png", "") + top).code, 0);
+        CliRun whole = runCli("render -q " + readGraph("damaged-whole", "damaged.png", ""));
+        EXPECT_EQ(whole.code, 4) << whole.out;
+        CliRun rows = runCli("render -q " + readGraph("damaged-tiled", "damaged.png", "") + top + " --tile 96x48");
+        ASSERT_EQ(rows.code, 0) << rows.out;
+        CliRun roi = runCli("render -q " + readGraph("damaged-roi", "damaged.png", "") + top);
+        ASSERT_EQ(roi.code, 0) << roi.out;
+        const Exr intact = readExr(dir + "/intact-png.exr");
+        EXPECT_EQ(compare(intact, readExr(dir + "/damaged-tiled.exr")).first, 0);
+        EXPECT_EQ(compare(intact, readExr(dir + "/damaged-roi.exr")).first, 0);
+    }
 }
 
 // Writes whose files store other values than the texture's go through tiles too: the rule of

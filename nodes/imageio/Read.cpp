@@ -178,7 +178,29 @@ struct OpenedFile {
 // its own part).
 using imagefile::kMaxImageSide;
 
-Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir) {
+// The readers that region-sized reads (tiles) leave open for the node's next tile, one per read
+// node, in the evaluator's NodeServices: a PNG reader keeps its decoder and the rows it decoded
+// last, so the tiles of one row of tiles decode those rows once between them and the next row of
+// tiles goes on down the file; no tile parses the header again. A reader is taken only for the
+// same file as it was opened on (fileStamp: path, size and modification time).
+struct OpenRowReaders {
+    std::mutex mutex;
+    std::map<std::string, std::pair<std::string, std::unique_ptr<imagefile::ImageReader>>> readers;  // by node id
+};
+
+// The path with its size and modification time; empty where it cannot be read (not kept then).
+std::string fileStamp(const std::string& path) {
+    std::error_code ec;
+    const auto size = fs::file_size(path, ec);
+    if (ec) return {};
+    const auto mtime = fs::last_write_time(path, ec);
+    if (ec) return {};
+    return path + "\n" + std::to_string(size) + "\n" + std::to_string(mtime.time_since_epoch().count());
+}
+
+// `reuse`: a reader of this file left open earlier (OpenRowReaders), taken instead of opening it again.
+Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir,
+                              std::unique_ptr<imagefile::ImageReader>* reuse = nullptr) {
     const std::string& param = ps.getString("path");
     if (param.empty()) return Error(ErrorKind::Input, "read: the path param is empty").about("path");
     OpenedFile f;
@@ -202,7 +224,7 @@ Result<OpenedFile> openHeader(const ParamSet& ps, const GraphSettings& settings,
     }
 
     std::string openError;
-    f.in = imagefile::openImage(f.path, openError);
+    f.in = reuse && *reuse ? std::move(*reuse) : imagefile::openImage(f.path, openError);
     if (!f.in) return inputError(f.path, tidyIoError(stripPathPrefix(openError, f.path))).about("path");
 
     // Every part's header (cheap: no pixels).
@@ -592,14 +614,15 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
     return img.cast<float>();
 }
 
-// Rows [y0, y1) of the read's value (of readSize: the display window, or the data window), for
-// a region-sized texture (a tile: TextureRef::stored) that needs only those: the values
-// loadStored and placeInDisplay give for those rows (half and float as stored; integer samples,
-// straight alpha, the sRGB curve and a colour space through the same double path, per pixel),
-// through a reader that reads rows (EXR, TIFF). Nothing where the reader cannot: the whole
-// image is read instead.
-std::optional<Result<ImageF>> loadValueRows(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings,
-                                            const std::string& baseDir, int y0, int y1) {
+// The pixels of `rect` (in the value's coordinates, of readSize: the display window, or the data
+// window) of the read's value, for a region-sized texture (a tile: TextureRef::stored) that needs
+// only those: the values loadStored and placeInDisplay give there (half and float as stored;
+// integer samples, straight alpha, the sRGB curve and a colour space through the same double
+// path, per pixel), through a reader that reads rows (EXR, TIFF, PNG): the rect's rows are read
+// whole across, only its columns converted. Nothing where the reader cannot: the whole image is
+// read instead.
+std::optional<Result<ImageF>> loadValueRect(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings,
+                                            const std::string& baseDir, Rect rect) {
     using imagefile::PixelType;
     const imagefile::ImagePart& spec = f.spec;
     const auto& src = f.map.source;
@@ -607,26 +630,27 @@ std::optional<Result<ImageF>> loadValueRows(OpenedFile& f, const ParamSet& ps, c
     for (int s : src)
         if (s >= 0) chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
     const bool display = usesDisplayWindow(ps, spec);
-    const int width = display ? spec.fullWidth : spec.width;
     const int dx = display ? spec.x - spec.fullX : 0, dy = display ? spec.y - spec.fullY : 0;
-    // The data window's rows that fall in [y0, y1) and the columns that fall in the value.
-    const int d0 = std::max(0, y0 - dy), d1 = std::min(spec.height, y1 - dy);
-    const int x0 = std::max(0, dx), x1 = std::min(width, dx + spec.width);
-    ImageF img(width, y1 - y0, 0.0f);  // transparent where the data window has nothing
-    if (d1 <= d0 || x1 <= x0) return Result<ImageF>(std::move(img));
-    const int rows = d1 - d0, span = std::max(0, chEnd - chBegin);
-    const std::size_t npix = std::size_t(spec.width) * std::size_t(rows);
-    std::vector<float> data(npix * std::size_t(span));
+    // The data window's rows and columns that fall in the rect.
+    const int d0 = std::max(0, rect.y - dy), d1 = std::min(spec.height, rect.y1() - dy);
+    const int c0 = std::max(0, rect.x - dx), c1 = std::min(spec.width, rect.x1() - dx);
+    ImageF img(rect.w, rect.h, 0.0f);  // transparent where the data window has nothing
+    if (d1 <= d0 || c1 <= c0) return Result<ImageF>(std::move(img));
+    const int rows = d1 - d0, columns = c1 - c0, span = std::max(0, chEnd - chBegin);
+    std::vector<float> data(std::size_t(spec.width) * std::size_t(rows) * std::size_t(span));
     if (span > 0 && !f.in->readRows(f.subimage, chBegin, chEnd, d0, d1, data.data())) {
         if (f.in->error().empty()) return std::nullopt;
         return Result<ImageF>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path))));
     }
-    auto sample = [&](std::size_t p, int c) {
+    // Sample c of data pixel (row, x), row counted from d0.
+    auto sample = [&](int row, int x, int c) {
+        const std::size_t p = std::size_t(row) * std::size_t(spec.width) + std::size_t(x);
         return src[c] >= 0 ? data[p * std::size_t(span) + std::size_t(src[c] - chBegin)] : (c == 3 ? 1.0f : 0.0f);
     };
-    // Where a pixel of the data rows lands in `img`.
+    // Where data pixel (row, x) lands in `img`.
     auto place = [&](int row, int x) {
-        return img.pixels.data() + (std::size_t(d0 + dy - y0 + row) * std::size_t(width) + std::size_t(x + dx)) * 4;
+        return img.pixels.data() +
+               (std::size_t(d0 + row + dy - rect.y) * std::size_t(rect.w) + std::size_t(x + dx - rect.x)) * 4;
     };
     const bool straight = spec.unassociated;
     const std::string colorspace = trim(ps.getString("colorspace"));
@@ -634,27 +658,28 @@ std::optional<Result<ImageF>> loadValueRows(OpenedFile& f, const ParamSet& ps, c
     for (PixelType t : spec.channelTypes) exact = exact && (t == PixelType::Half || t == PixelType::Float);
     if (exact && !straight && !f.srgb && colorspace.empty()) {  // loadStored's hot path: as stored
         for (int r = 0; r < rows; ++r)
-            for (int x = x0 - dx; x < x1 - dx; ++x) {
+            for (int x = c0; x < c1; ++x) {
                 float* out = place(r, x);
-                for (int c = 0; c < 4; ++c)
-                    out[c] = sample(std::size_t(r) * std::size_t(spec.width) + std::size_t(x), c);
+                for (int c = 0; c < 4; ++c) out[c] = sample(r, x, c);
             }
         return Result<ImageF>(std::move(img));
     }
-    // loadStored's double path on these rows (a float sample is what a double read gives).
-    ImageD conv(spec.width, rows);
-    for (std::size_t p = 0; p < npix; ++p) {
-        double v[4];
-        for (int c = 0; c < 4; ++c) v[c] = double(sample(p, c));
-        toPremultipliedLinear(v, straight, f.srgb);
-        for (int c = 0; c < 4; ++c) conv.pixels[p * 4 + std::size_t(c)] = v[c];
-    }
+    // loadStored's double path on these pixels (a float sample is what a double read gives).
+    ImageD conv(columns, rows);
+    for (int r = 0; r < rows; ++r)
+        for (int x = c0; x < c1; ++x) {
+            double v[4];
+            for (int c = 0; c < 4; ++c) v[c] = double(sample(r, x, c));
+            toPremultipliedLinear(v, straight, f.srgb);
+            double* to = &conv.pixels[(std::size_t(r) * std::size_t(columns) + std::size_t(x - c0)) * 4];
+            for (int c = 0; c < 4; ++c) to[c] = v[c];
+        }
     if (Status cs = convertColour(conv, colorspace, true, settings, baseDir); !cs.ok())
         return Result<ImageF>(Error(cs.error().kind, f.path + ": " + cs.error().message));
     for (int r = 0; r < rows; ++r)
-        for (int x = x0 - dx; x < x1 - dx; ++x) {
+        for (int x = c0; x < c1; ++x) {
             float* out = place(r, x);
-            const double* in = &conv.pixels[(std::size_t(r) * std::size_t(spec.width) + std::size_t(x)) * 4];
+            const double* in = &conv.pixels[(std::size_t(r) * std::size_t(columns) + std::size_t(x - c0)) * 4];
             for (int c = 0; c < 4; ++c) out[c] = float(in[c]);
         }
     return Result<ImageF>(std::move(img));
@@ -740,21 +765,31 @@ NodeType makeReadType() {
         std::optional<Result<imageio::ReadPixels>> pre;
         if (imageio::AsyncIO* io = ctx.services().lent<imageio::AsyncIO>())
             pre = io->takePrefetched(ctx.nodeId(), ctx.params(), ctx.settings(), ctx.baseDir());
-        // A region-sized output (a tile): only the rows it stores are read, where the file allows.
+        // A region-sized output (a tile): only the rows it stores are read, where the file allows,
+        // through the reader the node's last tile left open (OpenRowReaders).
         if (const gpu::TextureRef target = ctx.output(0); !pre && target.partial()) {
             PhaseScope phase(Phase::Decode);
-            auto opened = openHeader(ctx.params(), ctx.settings(), ctx.baseDir());
+            OpenRowReaders& open = ctx.services().cache<OpenRowReaders>();
+            const std::string stamp = fileStamp(nodeFilePath(ctx.params(), ctx.settings(), ctx.baseDir()));
+            std::unique_ptr<imagefile::ImageReader> kept;
+            {
+                std::lock_guard lock(open.mutex);
+                auto it = open.readers.find(ctx.nodeId());
+                if (it != open.readers.end() && it->second.first == stamp) kept = std::move(it->second.second);
+                if (it != open.readers.end()) open.readers.erase(it);
+            }
+            auto opened = openHeader(ctx.params(), ctx.settings(), ctx.baseDir(), &kept);
             if (!opened.ok()) return opened.error();
             if (!(readSize(ctx.params(), opened->spec) == target.size))
                 return inputError(opened->path, "file changed size since the graph was planned");
             const Rect r = target.stored;
-            if (auto rows = loadValueRows(*opened, ctx.params(), ctx.settings(), ctx.baseDir(), r.y, r.y1())) {
+            if (auto rows = loadValueRect(*opened, ctx.params(), ctx.settings(), ctx.baseDir(), r)) {
                 if (!rows->ok()) return rows->error();
-                // The rows' texture as a whole of their height: its stored rect starts at row 0.
-                gpu::TextureRef band = target;
-                band.size.height = r.h;
-                band.stored.y = 0;
-                return ctx.upload(band, **rows);
+                if (!stamp.empty()) {
+                    std::lock_guard lock(open.mutex);
+                    open.readers[ctx.nodeId()] = {stamp, std::move(opened->in)};
+                }
+                return ctx.upload(target.allocated(), **rows);  // the rect's pixels, the texture's whole
             }
         }
         auto px = pre ? std::move(*pre) : loadPixels(ctx.params(), ctx.settings(), ctx.baseDir());
