@@ -142,6 +142,12 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
                 for (const auto& in : st.inputs)
                     if (in) m.writes += 2 * std::size_t(t->tile.width + 512) * 256 * 16;
                 if (node.type->name == "write_layers") m.writes += std::size_t(32) << 20;
+                // A PNG or JPEG streams its staged TIFF through a ring of 128 float rows (cli/TiledRender.cpp).
+                std::string ext =
+                    std::filesystem::path(node.paramSet(first.settings().frame).getString("path")).extension().string();
+                for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+                if (ext == ".png" || ext == ".jpg" || ext == ".jpeg")
+                    m.writes += std::size_t(t->frame.width) * 128 * 16;
             } else if (node.type->name == "read")
                 for (auto k : st.outputs)
                     if (const ValueInfo* v = plan->value(k)) {

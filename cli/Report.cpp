@@ -88,6 +88,7 @@ void subtract(const Rect& a, const Rect& b, std::vector<Rect>& out) {
 
 void ReportRecorder::afterStep(const Graph& graph, const Plan& plan, const PlanStep& step,
                                const std::vector<gpu::TextureRef>& outputs) {
+    if (step.outsideRegion && step.region.empty()) return;  // nothing asked of it: not even cleared
     for (std::size_t o = 0; o < outputs.size() && o < step.outputs.size(); ++o) {
         if (!outputs[o].valid()) continue;
         const ValueInfo* info = plan.value(step.outputs[o]);

@@ -25,8 +25,8 @@ struct ValueThumbnail {
     std::vector<unsigned char> png;  // 8-bit sRGB, straight alpha
     double min[4]{}, max[4]{}, mean[4]{};
     std::size_t nonFinite = 0;  // NaN or infinite samples
-    // Pixels of the region no step computed: tiles that fold the node there (it passes its input
-    // through), leave it outside their region, or need less of its untiled bounding box. The
+    // Pixels of the region no step gave: tiles that need less of its untiled bounding box, or
+    // that compute it inside a fused pass, or fold it onto a value they take from the cache. The
     // picture shows them transparent; the numbers leave them out.
     std::size_t notComputed = 0;
     // Data far outside [0, 1] (depth, positions): the picture maps [shownFrom, shownTo] of RGB to

@@ -7,6 +7,7 @@
 #include <deque>
 #include <filesystem>
 #include <memory>
+#include <thread>
 
 #include "cli/Report.h"
 #include "core/AtomicFile.h"
@@ -79,12 +80,62 @@ struct TiledOutput {
     std::unique_ptr<imageio::PreparedWrite> write;
     std::unique_ptr<imageio::StoredValues> stored;
     int readChannels = 0;  // what the stored values are made from (RGBA for a colour space)
+    // A PNG or JPEG (no tiled layout): the tiles store the file's values into this tiled TIFF of
+    // the same samples (a temporary beside it), which is then read in bands of rows into the
+    // codec (streamStage); empty for a file written in tiles directly.
+    std::string stage;
     bool committed = false;
     ~TiledOutput() {
         writer.reset();
         if (!tmp.empty() && !committed) discardTemporary(tmp);
+        if (!stage.empty()) discardTemporary(stage);
     }
 };
+
+// Files whose codec writes rows once each, in order, of 8 or 16-bit samples (PNG, JPEG): tiled
+// through a staged TIFF.
+bool writesThroughStage(const imageio::PreparedWrite& w) {
+    const bool integer = w.spec.type == imagefile::PixelType::UInt8 || w.spec.type == imagefile::PixelType::UInt16;
+    return integer && (w.ext == "png" || w.ext == "jpg" || w.ext == "jpeg");
+}
+
+// The staged TIFF's rows, in bands, into the output's codec (its file's values as they are: the
+// tiles converted them), through a ring of rows the codec reads on a thread of its own.
+Status streamStage(const TiledOutput& out) {
+    std::string error;
+    auto reader = imagefile::openImage(out.stage, error);
+    if (!reader) return Error(ErrorKind::Write, out.path + ": the staged rows: " + error);
+    imagefile::ImagePart spec = out.write->spec;
+    const int n = int(spec.channels.size()), width = spec.width, height = spec.height;
+    constexpr int kBand = 64, kRing = 2 * kBand;
+    const std::size_t rowFloats = std::size_t(width) * std::size_t(n);
+    std::vector<float> ring(rowFloats * kRing);
+    imagefile::RowsReady rows(ring.data(), rowFloats * sizeof(float));
+    rows.setRing(kRing);
+    spec.rows = &rows;
+    spec.bytePixels = spec.halfPixels = false;
+    bool written = false;
+    std::string writeError;
+    std::thread encoder([&] {
+        written = out.write->codec->write(out.tmp, {spec}, {ring.data()}, writeError);
+        rows.abandon();
+    });
+    Status read;
+    for (int y = 0; y < height && read.ok(); y += kBand) {
+        const int end = std::min(height, y + kBand);
+        if (!rows.waitForRoom(end)) break;  // the codec gave up: its error says why
+        if (!reader->readRows(0, 0, n, y, end, static_cast<float*>(rows.rowForWriting(y)))) {
+            read = Error(ErrorKind::Write,
+                         out.path + ": the staged rows: " + (reader->error().empty() ? "unreadable" : reader->error()));
+            rows.fail();
+            break;
+        }
+        rows.publish(end);
+    }
+    encoder.join();
+    if (!written) return Error(ErrorKind::Write, writeError.empty() ? out.path + ": write failed" : writeError);
+    return read;
+}
 
 // The part's channels are one source's first 1, 3 or 4 components in order (every write, every
 // part of a multi-part write_layers): read back as they are stored.
@@ -338,10 +389,21 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
     if (!prepared.ok()) return placed(prepared.error());
     out.path = prepared->path;
     out.tmp = prepared->tmp;
-    if (!imagefile::tiledWriterSupports(prepared->path, prepared->spec))
-        return refuse(
-            "EXR and TIFF files only (a TIFF of 1, 3 or 4 channels, 8, 16-bit or float, none, zip, lzw or packbits)");
+    if (!out.stage.empty()) discardTemporary(out.stage);
+    out.stage.clear();
     out.parts = {prepared->spec};
+    if (writesThroughStage(*prepared)) {
+        // The file's own samples (straight, sRGB-encoded: what the codec would store), deflated.
+        imagefile::ImagePart staged = prepared->spec;
+        staged.attributes.clear();
+        staged.compression = "zip";
+        out.stage = temporaryPathFor(prepared->path + ".tif");
+        out.parts = {staged};
+    } else if (!imagefile::tiledWriterSupports(prepared->path, prepared->spec)) {
+        return refuse(
+            "EXR, TIFF, PNG and JPEG files only (a TIFF of 1, 3 or 4 channels, 8, 16-bit or float, none, zip, lzw or "
+            "packbits)");
+    }
     out.channels.emplace_back();
     for (int c = 0; c < prepared->channels; ++c) out.channels.back().push_back({0, c});
     out.stored.reset();
@@ -556,7 +618,8 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
             if (Status st = prepareTiledWrite(graph, out, *whole, tiling->frame, frame, where); !st.ok())
                 return fail("", st.error());
             std::string error;
-            out.writer = imagefile::TiledImageWriter::create(out.tmp, out.parts, side, error);
+            out.writer =
+                imagefile::TiledImageWriter::create(out.stage.empty() ? out.tmp : out.stage, out.parts, side, error);
             if (!out.writer) return fail("", Error(ErrorKind::Write, out.path + ": " + error));
         }
         std::size_t tilesDone = 0;
@@ -567,8 +630,7 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
             peakTextures = std::max(peakTextures, ev.lastStats().peakLiveTextures);
             if (recording)
                 for (const SkippedNode& skip : ev.lastPlan()->skipped)
-                    if (skip.reason != SkipReason::Unreachable && skip.reason != SkipReason::NotNeeded &&
-                        skip.reason != SkipReason::CacheHit && skip.reason != SkipReason::CoveredByCache)
+                    if (skip.reason != SkipReason::Unreachable && skip.reason != SkipReason::NotNeeded)
                         ++notRun[{skip.node, int(skip.reason)}];
             if (recording)
                 for (const auto& timing : ev.lastStats().timings) {
@@ -599,6 +661,12 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
             std::string error;
             if (!out.writer->finish(error)) return fail("", Error(ErrorKind::Write, out.path + ": " + error));
             out.writer.reset();
+            if (!out.stage.empty()) {
+                Status streamed = streamStage(out);
+                discardTemporary(out.stage);
+                out.stage.clear();
+                if (!streamed.ok()) return fail("", streamed.error());
+            }
             if (Status st = commitTemporary(out.tmp, out.path); !st.ok()) return fail("", st.error());
             out.committed = true;
             if (printWrites) std::printf("wrote %s\n", out.path.c_str());
@@ -609,8 +677,7 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
         progress.frame(frame, "rendered", writeIds, paths,
                        std::chrono::duration<double>(std::chrono::steady_clock::now() - frameStart).count());
     }
-    summary.seconds = progress.elapsed();
-    progress.end(summary);
+    if (recorder) recorder->setWholePlan(nullptr);  // the last frame's plan is gone
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!quiet && skipped) std::printf("skipped %d frame(s): outputs exist\n", skipped);
     if (!quiet && std::size_t(skipped) < frames.size()) {
@@ -629,7 +696,7 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
             d.title = std::filesystem::path(go.graphPath).filename().string();
             d.gpuMs = gpuMsPerNode(lastTimings);
             if (Status w = writeTextFile(options.dotPath, planToDot(graph, *reportPlan, d)); !w.ok())
-                return report("--dot: ", w.error());
+                return fail("--dot: ", w.error());
             if (!quiet) std::printf("wrote %s\n", options.dotPath.c_str());
         }
         if (recorder) {
@@ -653,12 +720,14 @@ int renderTiled(const GraphOptions& go, Graph& graph, const FrameList& frames, T
                         std::to_string(tiling->tiles.size()) + " tiles " + skipReasonName(SkipReason(what.second));
             }
             if (Status w = writeReport(options.reportPath, graph, *reportPlan, *recorder, run); !w.ok())
-                return report("--report: ", w.error());
+                return fail("--report: ", w.error());
             if (!quiet) std::printf("wrote %s\n", options.reportPath.c_str());
         }
     } else if (reporting && !quiet) {
         std::printf("no report: the last frame was not rendered\n");
     }
+    summary.seconds = progress.elapsed();
+    progress.end(summary);
     if (options.stats)
         std::printf("planned peak per tile %.1f MiB; result cache for whole values %.1f MiB (%zu held at the end)\n",
                     double(tiling->peakBytesPerTile) / (1024.0 * 1024.0), double(eo.cacheBytes) / (1024.0 * 1024.0),

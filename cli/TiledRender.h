@@ -1,7 +1,7 @@
 // `render --tile WxH|auto`, and `render` of a frame too large for the device untiled: a frame
 // evaluated tile by tile with textures sized to their regions (EvaluatorOptions::regionSizedValues),
-// each tile's pixels read back in bands and written into a tiled EXR or TIFF as they arrive, so neither
-// the frame nor the file is ever whole in memory.
+// each tile's pixels read back in bands and written into a tiled EXR or TIFF as they arrive (a PNG
+// or JPEG through a staged TIFF), so neither the frame nor the file is ever whole in memory.
 #pragma once
 
 #include <memory>
@@ -28,8 +28,9 @@ Result<Tiling> planTiledRender(const Graph& graph, const std::string& tile, cons
                                const gpu::DeviceLimits* device);
 
 // Whether renderTiled can render `graph` at its current frame: every output is a `write` of an
-// EXR or TIFF (straight alpha, the sRGB curve and a colour space converted band by band) or a
-// `write_layers` without a colour space, of the frame's size (under --roi: the rect's, applyRoi's
+// EXR or TIFF (straight alpha, the sRGB curve and a colour space converted band by band), of a
+// PNG or JPEG (the same, into a staged tiled TIFF of the file's samples, streamed into the codec
+// at the end), or a `write_layers` without a colour space, of the frame's size (under --roi: the rect's, applyRoi's
 // crops in front of them). Usage naming the node that is not.
 Status canRenderTiled(const Graph& graph, const GraphOptions& go);
 

@@ -239,9 +239,11 @@ private:
     std::string error_;
 };
 
-// The libjpeg calls of a write under one setjmp. rows: height rows of width·components bytes.
+// The libjpeg calls of a write under one setjmp: height rows of width·components bytes, or of
+// floats rounded into `scratch` row by row; from p->rows where they are still arriving.
 bool jpegWriteCalls(jpeg_compress_struct* c, JpegErrors* e, std::FILE* file, int width, int height, int components,
-                    int quality, const std::string* comment, const unsigned char* pixels, const ImagePart* p) {
+                    int quality, const std::string* comment, const void* pixels, const ImagePart* p,
+                    unsigned char* scratch) {
     if (setjmp(e->jump)) return false;
     jpeg_create_compress(c);
     jpeg_stdio_dest(c, file);
@@ -262,8 +264,18 @@ bool jpegWriteCalls(jpeg_compress_struct* c, JpegErrors* e, std::FILE* file, int
             std::snprintf(e->message, sizeof e->message, "the pixels did not arrive (readback failed)");
             return false;
         }
-        JSAMPROW row = const_cast<JSAMPROW>(pixels + std::size_t(y) * rowBytes);
+        // Row y as the file stores it: given (bytePixels) or rounded from floats into `scratch`.
+        const void* in = p->rows ? p->rows->rowData(y)
+                                 : static_cast<const unsigned char*>(pixels) +
+                                       std::size_t(y) * rowBytes * (p->bytePixels ? 1 : sizeof(float));
+        JSAMPROW row = const_cast<JSAMPROW>(static_cast<const unsigned char*>(in));
+        if (!p->bytePixels) {
+            const float* f = static_cast<const float*>(in);
+            for (std::size_t i = 0; i < rowBytes; ++i) scratch[i] = storedInteger<std::uint8_t>(f[i]);
+            row = scratch;
+        }
         jpeg_write_scanlines(c, &row, 1);
+        if (p->rows) p->rows->release(y + 1);  // written: over a ring the producer may reuse it
     }
     jpeg_finish_compress(c);
     return true;
@@ -278,20 +290,8 @@ bool writeJpeg(const std::string& path, const ImagePart& p, const void* pixels, 
     int quality = 98;  // OpenImageIO's default; "jpeg:Q" sets it
     if (auto c = p.compression.find(':'); c != std::string::npos)
         quality = std::clamp(std::atoi(p.compression.c_str() + c + 1), 1, 100);
-    // Bytes as the file stores them: given (bytePixels) or rounded from floats.
-    const std::size_t values = std::size_t(p.width) * std::size_t(p.height) * std::size_t(n);
-    std::vector<unsigned char> converted;
-    const unsigned char* bytes = static_cast<const unsigned char*>(pixels);
-    if (!p.bytePixels) {
-        if (!p.rowsArrived(p.height)) {
-            error = path + ": the pixels did not arrive (readback failed)";
-            return false;
-        }
-        converted.resize(values);
-        const float* f = static_cast<const float*>(pixels);
-        for (std::size_t i = 0; i < values; ++i) converted[i] = storedInteger<std::uint8_t>(f[i]);
-        bytes = converted.data();
-    }
+    // Floats are rounded to the stored bytes a row at a time, as they arrive (a ring of rows will do).
+    std::vector<unsigned char> scratch(std::size_t(p.width) * std::size_t(n));
     std::string comment;  // provenance, as the other formats carry it in their headers
     for (const auto& [key, value] : p.attributes)
         if (key.rfind("oiio:", 0) != 0) comment += (comment.empty() ? "" : "\n") + key + ": " + value;
@@ -304,7 +304,8 @@ bool writeJpeg(const std::string& path, const ImagePart& p, const void* pixels, 
     JpegErrors errors;
     jpeg_compress_struct c{};
     installErrors(reinterpret_cast<jpeg_common_struct*>(&c), &errors);
-    const bool ok = jpegWriteCalls(&c, &errors, file, p.width, p.height, n, quality, &comment, bytes, &p);
+    const bool ok =
+        jpegWriteCalls(&c, &errors, file, p.width, p.height, n, quality, &comment, pixels, &p, scratch.data());
     jpeg_destroy_compress(&c);
     errno = 0;
     const bool flushed = std::fflush(file) == 0 && !std::ferror(file);

@@ -362,6 +362,7 @@ bool runPngWrite(png_structp png, png_infop info, PngSink* sink, PngWriteJob* jo
                 }
             }
         }
+        if (p.rows) p.rows->release(y + 1);  // copied: over a ring the producer may reuse it
         png_write_row(png, row);
     }
     if (!sink->writeErrno) png_write_end(png, info);

@@ -110,7 +110,7 @@ struct EvaluatorOptions {
     // should be asked for whole.
     bool regionSizedValues = false;
     // Called after each step whose passes ran or whose outputs were cleared (outside its region;
-    // a fused unit: once, at its last step), with the
+    // with an empty region nothing is cleared; a fused unit: once, at its last step), with the
     // step's output textures (invalid for a port nobody reads) before any is released or
     // overwritten: `render --report` takes its thumbnails here. Not called for cache hits.
     std::function<void(const PlanStep&, const std::vector<gpu::TextureRef>&)> afterStep;

@@ -162,7 +162,8 @@ struct SkippedNode {
     int node = -1;
     SkipReason reason = SkipReason::Unreachable;
     // Folded, FoldedInRegion: the value whose pixels its output is (folds followed), and the
-    // region its consumers read of it (what --report shows of it under tiles).
+    // region its consumers read of it, its whole extent where the plan keeps no region (what
+    // --report shows of it under tiles).
     std::optional<ValueKey> passesThrough;
     Rect region;
 };

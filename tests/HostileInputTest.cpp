@@ -182,16 +182,20 @@ TEST(HostileInput, ImageHeadersClaimingHugeSizesAreRefused) {
 // the size limit's signal killed the process with the temporary left behind.
 GPU_TEST(HostileInput, WritesThatRunOutOfRoomFailCleanly) {
     const std::string dir = gouache::test::makeTempDir("hostile-full");
-    // Tiled EXR and TIFF (render --tile: tiles encoded as they come) too.
-    for (const std::string run : {"png", "jpg", "exr", "tif", "exr --tile 128x128", "tif --tile 128x128"}) {
+    // Tiled EXR and TIFF (render --tile: tiles encoded as they come), PNG and JPEG (through a
+    // staged TIFF) too.
+    for (const std::string run : {"png", "jpg", "exr", "tif", "exr --tile 128x128", "tif --tile 128x128",
+                                  "png --tile 128x128", "jpg --tile 128x128"}) {
         SCOPED_TRACE(run);
         const std::string ext = run.substr(0, 3), tile = run.substr(3);
         const std::string graph =
-            writeFile(dir + "/g.json", std::string(R"({"format": "gouache-graph", "version": 1,
+            writeFile(dir + "/g.json",
+                      std::string(R"({"format": "gouache-graph", "version": 1,
             "settings": {"width": 512, "height": 512}, "nodes": {
             "n": {"type": "noise", "params": {"octaves": 4}},
             "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "out.)") +
-                                           ext + "\"" + (tile.empty() ? "" : R"(, "datatype": "float")") + R"(}}}})");
+                          ext + "\"" +
+                          (tile.empty() || ext == "png" || ext == "jpg" ? "" : R"(, "datatype": "float")") + R"(}}}})");
         CliRun r = gouache::test::runShell("cd " + dir + " && ulimit -f 16 && " + gouache::test::timeoutFor(20) +
                                            std::string(GOUACHE_CLI) + " render g.json" + tile);
         EXPECT_EQ(r.code, 6) << r.out;
@@ -426,16 +430,17 @@ TEST(HostileInput, GraphsBuiltInCodeBeyondTheNodeLimitAreRefused) {
 }
 
 // Plans no device can hold are refused by validate, plan and render before any work, each with
-// its own line and exit 3, where render cannot tile them (a PNG is not written in tiles; render
-// of an EXR tiles them: TiledRender.FramesBeyondTheDeviceAreTiledWithoutAsking);
+// its own line and exit 3, where render cannot tile them (a multi-layer EXR through a colour
+// space is not written in tiles; render of a write tiles them:
+// TiledRender.FramesBeyondTheDeviceAreTiledWithoutAsking);
 // --memory-limit holds the peak to what the operator says (exit 2 for a size that is not one).
 // Nothing is written.
 GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
     const std::string dir = gouache::test::makeTempDir("hostile-size");
     writeFile(dir + "/n.json", R"({"format": "gouache-graph", "version": 1, "nodes": {"n": {"type": "noise"},
         "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 3}},
-        "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": "n.png"}}}})");
-    const std::string g = dir + "/n.json";
+        "w": {"type": "write_layers", "inputs": {"in": "b"}, "params": {"path": "n.exr", "colorspace": "ACEScg"}}}})");
+    const std::string g = dir + "/n.json --ocio " + std::string(GOUACHE_SOURCE_DIR) + "/tests/data/ocio/config.ocio";
     for (const char* cmd : {"validate", "plan", "render -q"}) {
         for (const char* size : {"65536x65536", "40000x8"}) {
             CliRun r = runCli(std::string(cmd) + " " + g + " --size " + size);
@@ -444,9 +449,10 @@ GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
             EXPECT_NE(r.out.find("larger than the largest texture any current GPU takes (32768 a side)"),
                       std::string::npos)
                 << r.out;
-            EXPECT_NE(
-                r.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes EXR and TIFF files only"),
-                std::string::npos)
+            EXPECT_NE(r.out.find(
+                          "; it cannot be rendered in tiles: node 'w': render --tile writes multi-layer EXRs without a "
+                          "colorspace"),
+                      std::string::npos)
                 << r.out;
         }
         CliRun m = runCli(std::string(cmd) + " " + g + " --size 4096x4096 --memory-limit 64MiB");
@@ -459,7 +465,7 @@ GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
         }
         EXPECT_EQ(runCli(std::string(cmd) + " " + g + " --size 64x64 --memory-limit 1G").code, 0) << cmd;
     }
-    EXPECT_FALSE(std::filesystem::exists(dir + "/n.png") && std::filesystem::file_size(dir + "/n.png") == 0);
+    EXPECT_FALSE(std::filesystem::exists(dir + "/n.exr") && std::filesystem::file_size(dir + "/n.exr") == 0);
     // Beyond this device (llvmpipe takes 16384 a side) but not every GPU: the evaluator refuses
     // it before any pass.
     CliRun dev = runCli("render -q " + g + " --size 20000x64");
@@ -591,10 +597,12 @@ GPU_TEST(HostileInput, CampaignFindingsAreRefusedCleanly) {
                   R"("n": {"type": "noise", "params": {"z": {"keys": [[-1e308, 0], [1e308, 1]], "interp": "smooth"}}},
             "w": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "o.exr"}})")),
         3, "/nodes/n/params/z/keys/0/0: frame -1e+308 is outside [-1e9, 1e9]", "keys");
-    // A constant larger than any texture (it passed validate; 16384x32768 took 17 GB, then exit 7).
+    // A constant larger than any texture (it passed validate; 16384x32768 took 17 GB, then exit 7):
+    // validate says render tiles it (a PNG is written through tiles too).
     expect(runCli("validate " + graph("big.json", R"("c": {"type": "constant", "params": {"width": 40000, "height": 8}},
             "w": {"type": "write", "inputs": {"in": "c"}, "params": {"path": "o.png"}})")),
-           3, "/nodes/c: its image is 40000x8, larger than the largest texture", "big constant");
+           0, "(render tiles it: untiled, /nodes/c: its image is 40000x8, larger than the largest texture",
+           "big constant");
     // stdout is an output: a full one is exit 6 (it was 0 with the job script lost), and a reader
     // that goes away is a failed write, not SIGPIPE (which left temporaries).
     const std::string one = graph("one.json", R"("c": {"type": "constant"},

@@ -16,6 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "tests/LibpngFile.h"
 #include "tests/TestSupport.h"
 
 namespace {
@@ -139,7 +140,10 @@ std::map<std::string, std::string> reportCards(const std::string& page) {
     for (std::size_t at = page.find(open); at != std::string::npos;) {
         const std::size_t next = page.find(open, at + 1);
         const std::string card = page.substr(at, next == std::string::npos ? std::string::npos : next - at);
-        const std::size_t id = card.find(idAttr) + idAttr.size();
+        const std::size_t found = card.find(idAttr);
+        EXPECT_NE(found, std::string::npos) << card.substr(0, 200);
+        if (found == std::string::npos) break;
+        const std::size_t id = found + idAttr.size();
         std::string& pictures = cards[card.substr(id, card.find('"', id) - id)];
         for (std::size_t img = card.find("<img"); img != std::string::npos; img = card.find("<img", img + 1))
             pictures += card.substr(img, card.find("</table>", img) - img);
@@ -261,10 +265,13 @@ GPU_TEST(TiledRender, RefusesWhatItCannotTileAndLeavesNothing) {
     std::filesystem::remove(dir + "/out.exr");
     CliRun over = runCli("render " + g + " --tile 256x256 --memory-limit 1M");
     EXPECT_EQ(over.code, 3) << over.out;
+    // A PNG of floats is no PNG: refused before any tile, tiled or not.
     const std::string png = writeGraph(dir, "png.json", "exact", 256, 256, dir + "/out.png");
-    CliRun p = runCli("render " + png + " --tile 64x64");
-    EXPECT_EQ(p.code, 2) << p.out;
-    EXPECT_NE(p.out.find("EXR and TIFF files only"), std::string::npos) << p.out;
+    for (const char* tile : {" --tile 64x64", ""}) {
+        CliRun p = runCli("render " + png + tile);
+        EXPECT_EQ(p.code, 3) << p.out;
+        EXPECT_NE(p.out.find("PNG stores uint8 or uint16 samples, not datatype float"), std::string::npos) << p.out;
+    }
     EXPECT_FALSE(std::filesystem::exists(dir + "/out.exr"));
     EXPECT_FALSE(std::filesystem::exists(dir + "/out.png"));
     for (const auto& e : std::filesystem::directory_iterator(dir))
@@ -763,6 +770,28 @@ GPU_TEST(TiledRender, ReadsDecodeOnlyTheRowsTheirTilesNeed) {
         runCli("render -q " + readGraph("rows-cs", "corrupt.exr", cs) + rect + " --tile 96x48 --ocio " + ocio);
     ASSERT_EQ(converted.code, 0) << converted.out;
     EXPECT_EQ(compare(readExr(dir + "/intact-cs.exr"), readExr(dir + "/rows-cs.exr")).first, 0);
+    // An interlaced PNG has no rows until its last pass: decoded whole once a frame and kept for
+    // the node's other tiles (one file per frame here: the next frame's is not the last's).
+    for (int frame : {1, 2}) {
+        const gouache::test::Layout l{"rgba8interlaced", PNG_COLOR_TYPE_RGB_ALPHA, 8, true};
+        ASSERT_TRUE(
+            gouache::test::writeLibpng(dir + "/laced." + std::to_string(frame) + ".png", l, 300, 200, unsigned(frame)));
+        ASSERT_EQ(runCli("render -q " + readGraph("laced-whole-" + std::to_string(frame),
+                                                  "laced." + std::to_string(frame) + ".png", ""))
+                      .code,
+                  0);
+    }
+    {
+        CliRun laced =
+            runCli("render -q " + readGraph("laced-tiled.#", "laced.#.png", "") + " --frames 1-2 --tile 64x48");
+        ASSERT_EQ(laced.code, 0) << laced.out;
+        for (int frame : {1, 2}) {
+            const Exr whole = readExr(dir + "/laced-whole-" + std::to_string(frame) + ".exr");
+            const Exr tiled = readExr(dir + "/laced-tiled." + std::to_string(frame) + ".exr");
+            ASSERT_EQ(whole.pixels.size(), tiled.pixels.size()) << frame;
+            EXPECT_EQ(compare(whole, tiled).first, 0) << "frame " << frame;
+        }
+    }
     // A PNG decodes in order from the top (core/RowWindow.h): one whose image data is damaged
     // three fifths in renders the rows above, tiled or through --roi, where a whole read fails.
     // (A damaged JPEG decodes whole with grey where its data went wrong: libjpeg warns only.)
@@ -892,14 +921,30 @@ GPU_TEST(TiledRender, FramesBeyondTheDeviceAreTiledWithoutAsking) {
     CliRun off = runCli("render " + limited + " --memory-limit 6M --tile off");
     EXPECT_EQ(off.code, 3) << off.out;
     EXPECT_NE(off.out.find("more than the 6 MiB of --memory-limit 6M"), std::string::npos) << off.out;
-    CliRun png =
-        runCli("render " + writeGraph(dir, "png.json", "exact", 512, 384, dir + "/out.png") + " --memory-limit 6M");
-    EXPECT_EQ(png.code, 3) << png.out;
-    EXPECT_NE(png.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes EXR and TIFF files only"),
+    // A PNG too (through a staged TIFF): the untiled file's bytes.
+    ASSERT_EQ(runCli("render -q " + writeGraph(dir, "png.json", "exact", 512, 384, dir + "/whole.png", "uint8")).code,
+              0);
+    CliRun png = runCli("render " + writeGraph(dir, "png.json", "exact", 512, 384, dir + "/out.png", "uint8") +
+                        " --memory-limit 6M");
+    EXPECT_EQ(png.code, 0) << png.out;
+    EXPECT_NE(png.out.find("rendering it in tiles"), std::string::npos) << png.out;
+    EXPECT_EQ(fileText(dir + "/out.png"), fileText(dir + "/whole.png"));
+    // What cannot be tiled (a multi-layer EXR through a colour space) is refused, nothing written.
+    const std::string layers = dir + "/layers.json";
+    std::ofstream(layers) << R"({"format": "gouache-graph", "version": 1, "settings": {"width": 512, "height": 384},
+        "nodes": {"n": {"type": "noise"}, "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 8}},
+                  "w": {"type": "write_layers", "inputs": {"in": "b"},
+                        "params": {"path": ")"
+                          << dir << R"(/layers.exr", "colorspace": "ACEScg"}}}})";
+    CliRun refused = runCli("render " + layers + " --memory-limit 6M --ocio " + std::string(GOUACHE_SOURCE_DIR) +
+                            "/tests/data/ocio/config.ocio");
+    EXPECT_EQ(refused.code, 3) << refused.out;
+    EXPECT_NE(refused.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes multi-layer EXRs "
+                               "without a colorspace"),
               std::string::npos)
-        << png.out;
+        << refused.out;
     EXPECT_FALSE(std::filesystem::exists(dir + "/limited.exr"));
-    EXPECT_FALSE(std::filesystem::exists(dir + "/out.png"));
+    EXPECT_FALSE(std::filesystem::exists(dir + "/layers.exr"));
 
     // 40000 wide: no GPU takes it whole. A 4096-wide ROI of the same graph (its own code path:
     // one evaluation, region-sized textures, a cropped EXR) gives the same pixels where they meet.
@@ -946,7 +991,7 @@ GPU_TEST(TiledRender, ReportsAndPicturesAssembleTheFrameFromItsTiles) {
     const std::string graph = dir + "/r.json";
     std::ofstream(graph) << R"({"format": "gouache-graph", "version": 1,
         "settings": {"width": 300, "height": 200},
-        "nodes": {"grain": {"type": "noise", "params": {"scale": [6, 4]}},
+        "nodes": {"grain": {"type": "noise", "params": {"scale": [6, 4], "z": {"expr": "frame * 0.37"}}},
                   "soft": {"type": "blur", "inputs": {"in": "grain"}, "params": {"sigma": 2}},
                   "dab": {"type": "brush", "inputs": {"in": "soft"}, "params": {"strokes": [
                       {"points": [[20, 20], [60, 30]], "radius": 8, "color": [0.9, 0.2, 0.1, 1]}]}},
@@ -967,7 +1012,10 @@ GPU_TEST(TiledRender, ReportsAndPicturesAssembleTheFrameFromItsTiles) {
     EXPECT_NE(page.find("; in 23 of 25 tiles folded in its region"), std::string::npos) << page.substr(0, 4000);
     EXPECT_NE(page.find("skipped: unreachable from the requested outputs"), std::string::npos) << "unused";
     EXPECT_NE(page.find("data-node=\"out\""), std::string::npos);
-    EXPECT_EQ(reportCards(page), reportCards(fileText(dir + "/whole.html")));
+    const auto cards = reportCards(page);
+    EXPECT_EQ(cards, reportCards(fileText(dir + "/whole.html")));
+    for (const char* id : {"grain", "soft", "dab"})
+        EXPECT_NE(cards.count(id) ? cards.at(id).find("<img") : std::string::npos, std::string::npos) << id;
     // Each pass once (its label), not once per tile.
     const std::size_t passes = page.find("id=\"passes\""), end = page.find("</table>", passes);
     ASSERT_NE(passes, std::string::npos);
@@ -1002,10 +1050,14 @@ GPU_TEST(TiledRender, ReportsAndPicturesAssembleTheFrameFromItsTiles) {
     ASSERT_EQ(limited.code, 0) << limited.out;
     EXPECT_NE(limited.out.find("rendering it in tiles"), std::string::npos) << limited.out;
     EXPECT_EQ(reportCards(fileText(dir + "/l.html")), reportCards(wholePage));
-    // A range: the last frame's page; every frame there already: no page.
+    // A range: the last frame's page (the noise moves with the frame); every frame there
+    // already: no page.
     CliRun range = runCli("render -q " + graph + " --frames 1-3 --tile 64x48 --report " + dir + "/range.html");
     ASSERT_EQ(range.code, 0) << range.out;
     EXPECT_NE(fileText(dir + "/range.html").find("frames 1-3 (3 frames)"), std::string::npos);
+    ASSERT_EQ(runCli("render -q " + graph + " --frames 3 --report " + dir + "/three.html").code, 0);
+    EXPECT_EQ(reportCards(fileText(dir + "/range.html")), reportCards(fileText(dir + "/three.html")));
+    EXPECT_NE(reportCards(fileText(dir + "/range.html")).at("grain"), cards.at("grain")) << "frame 3, not 1";
     CliRun skipped =
         runCli("render " + graph + " --frames 1-3 --tile 64x48 --skip-existing --report " + dir + "/none.html");
     ASSERT_EQ(skipped.code, 0) << skipped.out;
@@ -1015,4 +1067,42 @@ GPU_TEST(TiledRender, ReportsAndPicturesAssembleTheFrameFromItsTiles) {
     CliRun bad = runCli("render -q " + graph + " --tile 64x48 --report " + dir + "/no/such/r.html");
     EXPECT_EQ(bad.code, 6) << bad.out;
     EXPECT_NE(bad.out.find("--report: "), std::string::npos) << bad.out;
+}
+
+// PNG and JPEG have no tiled layout: the tiles store the file's samples (straight, sRGB-encoded,
+// rounded as the codec rounds) into a staged TIFF beside it, which is then read in bands of rows
+// into the codec. The files are the untiled render's byte for byte: 8-bit straight RGBA and
+// 16-bit RGB PNGs, RGB and grey JPEGs; nothing but them is left in the folder.
+GPU_TEST(TiledRender, PngAndJpegOutputsAreTheUntiledFilesByteForByte) {
+    const std::string dir = gouache::test::makeTempDir("tiled-png");
+    auto graph = [&](const std::string& prefix) {
+        const std::string path = dir + "/" + prefix + ".json";
+        std::ofstream(path) << R"({"format": "gouache-graph", "version": 1, "settings": {"width": 300, "height": 200},
+            "nodes": {"n": {"type": "noise", "params": {"scale": [23, 17]}},
+                      "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 3, "algorithm": "exact"}},
+                      "s": {"type": "shuffle", "inputs": {"a": "b"}, "params": {"alpha": "a.g"}},
+                      "a": {"type": "premultiply", "inputs": {"in": "s"}},
+                      "p8": {"type": "write", "inputs": {"in": "a"}, "params": {"path": ")"
+                            << prefix << R"(-8.png"}},
+                      "p16": {"type": "write", "inputs": {"in": "b"},
+                              "params": {"path": ")"
+                            << prefix << R"(-16.png", "datatype": "uint16", "channels": "rgb"}},
+                      "j": {"type": "write", "inputs": {"in": "b"}, "params": {"path": ")"
+                            << prefix << R"(.jpg", "compression": "jpeg:90"}},
+                      "jy": {"type": "write", "inputs": {"in": "b"}, "params": {"path": ")"
+                            << prefix << R"(-y.jpg", "channels": "y"}}},
+            "outputs": ["p8", "p16", "j", "jy"]})";
+        return path;
+    };
+    ASSERT_EQ(runCli("render -q " + graph("whole")).code, 0);
+    CliRun tiled = runCli("render " + graph("tiled") + " --tile 64x48");
+    ASSERT_EQ(tiled.code, 0) << tiled.out;
+    EXPECT_NE(tiled.out.find("tiles: 5x5 of 64x48"), std::string::npos) << tiled.out;
+    for (const char* file : {"-8.png", "-16.png", ".jpg", "-y.jpg"}) {
+        const std::string a = fileText(dir + "/whole" + file), b = fileText(dir + "/tiled" + file);
+        EXPECT_GT(a.size(), 1000u) << file;
+        EXPECT_EQ(a, b) << file;
+    }
+    for (const auto& e : std::filesystem::directory_iterator(dir))
+        EXPECT_EQ(e.path().filename().string().find("gouache-tmp"), std::string::npos) << "left: " << e.path();
 }

@@ -179,14 +179,34 @@ struct OpenedFile {
 using imagefile::kMaxImageSide;
 
 // The readers that region-sized reads (tiles) leave open for the node's next tile, one per read
-// node, in the evaluator's NodeServices: a PNG reader keeps its decoder and the rows it decoded
-// last, so the tiles of one row of tiles decode those rows once between them and the next row of
-// tiles goes on down the file; no tile parses the header again. A reader is taken only for the
-// same file as it was opened on (fileStamp: path, size and modification time).
+// node, in the evaluator's NodeServices (and the whole decode of a file that has no rows to read): a PNG reader keeps
+// its decoder and the rows it decoded last, so the tiles of one row of tiles decode those rows once between them and
+// the next row of tiles goes on down the file; no tile parses the header again. A reader is taken only for the same
+// file as it was opened on (fileStamp: path, size and modification time).
 struct OpenRowReaders {
+    static constexpr std::size_t kKept = 64;  // readers kept at most (each an open file)
     std::mutex mutex;
     std::map<std::string, std::pair<std::string, std::unique_ptr<imagefile::ImageReader>>> readers;  // by node id
+    // A file that cannot be read by rows, decoded whole for the frame (by node id; the key adds the frame).
+    std::map<std::string, std::pair<std::string, std::shared_ptr<const ReadPixels>>> wholes;
 };
+
+// Uploads a decoded file to the read's output (its region where the texture stores only that).
+Status uploadReadPixels(NodeGpuContext& ctx, const ReadPixels& px) {
+    gpu::TextureRef target = ctx.output(0);
+    if (target.size != px.size) {
+        return inputError(imageio::nodeFilePath(ctx.params(), ctx.settings(), ctx.baseDir()),
+                          "file changed size since the graph was planned");
+    }
+    if (px.mapped) return ctx.uploadRgba(target, px.mapped);
+    if (!px.half.pixels.empty()) return ctx.uploadRgbaHalf(target, px.half.pixels.data());
+    if (!px.bytes.pixels.empty()) {
+        // Where every reader is a pixel pass, they decode as they sample: no float copy at all.
+        if (ctx.mayKeepBytes(0)) return ctx.keepBytes(0, px.bytes.pixels.data(), px.decode);
+        return ctx.uploadRgba8(target, px.bytes.pixels.data(), px.decode);
+    }
+    return ctx.upload(target, px.image);
+}
 
 // The path with its size and modification time; empty where it cannot be read (not kept then).
 std::string fileStamp(const std::string& path) {
@@ -787,26 +807,40 @@ NodeType makeReadType() {
                 if (!rows->ok()) return rows->error();
                 if (!stamp.empty()) {
                     std::lock_guard lock(open.mutex);
-                    open.readers[ctx.nodeId()] = {stamp, std::move(opened->in)};
+                    // Open files stay well within the process's limit: a graph of more reads
+                    // than kKept opens the rest per tile, as before.
+                    if (open.readers.size() < OpenRowReaders::kKept || open.readers.count(ctx.nodeId()))
+                        open.readers[ctx.nodeId()] = {stamp, std::move(opened->in)};
                 }
                 return ctx.upload(target.allocated(), **rows);  // the rect's pixels, the texture's whole
             }
+            // No rows to read (an interlaced PNG, a format of the OpenImageIO module): decoded
+            // whole once for the frame and kept for the node's other tiles, not once per tile.
+            // The file at this frame, and what its pixels are made with (params, the OCIO config).
+            std::string key = stamp + "\n" + std::to_string(ctx.settings().frame) + "\n" + ctx.settings().ocioConfig;
+            for (const char* param : {"channels", "transfer", "layer", "part", "subimage", "colorspace", "window"})
+                key += "\n" + paramValueToString(ctx.params().get(param));
+            std::shared_ptr<const ReadPixels> whole;
+            {
+                std::lock_guard lock(open.mutex);
+                auto it = open.wholes.find(ctx.nodeId());
+                if (it != open.wholes.end() && it->second.first == key) whole = it->second.second;
+                else if (it != open.wholes.end()) open.wholes.erase(it);  // another file's or frame's
+            }
+            if (!whole) {
+                auto px = loadPixels(ctx.params(), ctx.settings(), ctx.baseDir());
+                if (!px.ok()) return px.error();
+                whole = std::make_shared<const ReadPixels>(std::move(*px));
+                if (!stamp.empty()) {
+                    std::lock_guard lock(open.mutex);
+                    open.wholes[ctx.nodeId()] = {key, whole};
+                }
+            }
+            return uploadReadPixels(ctx, *whole);
         }
         auto px = pre ? std::move(*pre) : loadPixels(ctx.params(), ctx.settings(), ctx.baseDir());
         if (!px.ok()) return px.error();
-        gpu::TextureRef target = ctx.output(0);
-        if (target.size != px->size) {
-            return inputError(imageio::nodeFilePath(ctx.params(), ctx.settings(), ctx.baseDir()),
-                              "file changed size since the graph was planned");
-        }
-        if (px->mapped) return ctx.uploadRgba(target, px->mapped);
-        if (!px->half.pixels.empty()) return ctx.uploadRgbaHalf(target, px->half.pixels.data());
-        if (!px->bytes.pixels.empty()) {
-            // Where every reader is a pixel pass, they decode as they sample: no float copy at all.
-            if (ctx.mayKeepBytes(0)) return ctx.keepBytes(0, px->bytes.pixels.data(), px->decode);
-            return ctx.uploadRgba8(target, px->bytes.pixels.data(), px->decode);
-        }
-        return ctx.upload(target, px->image);
+        return uploadReadPixels(ctx, *px);
     };
 
     t.cpu = [](const NodeCpuContext& ctx) -> Result<std::vector<ImageD>> {

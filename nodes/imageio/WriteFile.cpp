@@ -233,6 +233,14 @@ Result<PreparedWrite> prepareWrite(const ParamSet& ps, const GraphSettings& sett
 
     w.ext = extensionOf(w.path);
     const imagefile::PixelType type = datatypeFor(ps.getString("datatype"), w.ext);
+    // What the format stores, refused here (before any pass) rather than by its encoder.
+    if ((w.ext == "png" && type != imagefile::PixelType::UInt8 && type != imagefile::PixelType::UInt16) ||
+        ((w.ext == "jpg" || w.ext == "jpeg") && type != imagefile::PixelType::UInt8))
+        return Error(ErrorKind::InvalidGraph,
+                     w.path + ": " +
+                         (w.ext == "png" ? "PNG stores uint8 or uint16 samples" : "JPEG stores uint8 samples") +
+                         ", not datatype " + ps.getString("datatype"))
+            .about("datatype");
     const bool integer = isIntegerFormat(type);
     const std::string& transfer = ps.getString("transfer");
     w.colorspace = trim(ps.getString("colorspace"));
