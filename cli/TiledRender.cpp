@@ -133,8 +133,9 @@ Status streamStage(const TiledOutput& out) {
         rows.publish(end);
     }
     encoder.join();
+    if (!read.ok()) return read;  // the codec then only says the rows did not arrive
     if (!written) return Error(ErrorKind::Write, writeError.empty() ? out.path + ": write failed" : writeError);
-    return read;
+    return {};
 }
 
 // The part's channels are one source's first 1, 3 or 4 components in order (every write, every
