@@ -13,6 +13,7 @@
 
 #include "graph/CachePolicy.h"
 #include "graph/Evaluator.h"
+#include "nodes/imageio/WriteFile.h"
 
 namespace gouache::cli {
 
@@ -143,11 +144,8 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
                     if (in) m.writes += 2 * std::size_t(t->tile.width + 512) * 256 * 16;
                 if (node.type->name == "write_layers") m.writes += std::size_t(32) << 20;
                 // A PNG or JPEG streams its staged TIFF through a ring of 128 float rows (cli/TiledRender.cpp).
-                std::string ext =
-                    std::filesystem::path(node.paramSet(first.settings().frame).getString("path")).extension().string();
-                for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
-                if (ext == ".png" || ext == ".jpg" || ext == ".jpeg")
-                    m.writes += std::size_t(t->frame.width) * 128 * 16;
+                const std::string ext = imageio::extensionOf(node.paramSet(first.settings().frame).getString("path"));
+                if (ext == "png" || ext == "jpg" || ext == "jpeg") m.writes += std::size_t(t->frame.width) * 128 * 16;
             } else if (node.type->name == "read")
                 for (auto k : st.outputs)
                     if (const ValueInfo* v = plan->value(k)) {
@@ -160,9 +158,8 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
                         // The samples, the float rows and, where values convert, a double copy;
                         // a PNG or JPEG also keeps its decoded rows (core/RowWindow.h: at most 8
                         // bytes a pixel).
-                        std::string ext = std::filesystem::path(path).extension().string();
-                        for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
-                        const bool window = ext == ".png" || ext == ".jpg" || ext == ".jpeg";
+                        const std::string ext = imageio::extensionOf(path);
+                        const bool window = ext == "png" || ext == "jpg" || ext == "jpeg";
                         m.reads += std::size_t(v->size.width) * std::size_t(height) * (rows ? (window ? 72 : 64) : 32);
                     }
         }

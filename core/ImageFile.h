@@ -321,6 +321,13 @@ public:
     // Every tile of every part written: the file is complete and closed. False with `error` otherwise.
     virtual bool finish(std::string& error) = 0;
 };
+// Whether a readRows ask of a one-part reader (PNG, JPEG) names part 0, a span of its channels
+// and a non-empty range of its rows.
+inline bool rowsAskFits(const ImagePart& p, int part, int begin, int end, int y0, int y1) {
+    return part == 0 && begin >= 0 && end <= int(p.channels.size()) && begin < end && y0 >= 0 && y1 <= p.height &&
+           y0 < y1;
+}
+
 // Whether a file named `path` is read by a reader that reads rows (ImageReader::readRows: EXR,
 // TIFF, PNG and JPEG, by extension), so a tile decodes only its rows (others are decoded whole,
 // and so is an interlaced PNG).

@@ -106,7 +106,7 @@ public:
     bool readRows(int part, int begin, int end, int y0, int y1, float* out) override {
         const ImagePart& p = parts_[0];
         const int n = int(p.channels.size());
-        if (part != 0 || begin < 0 || end > n || begin >= end || y0 < 0 || y1 > p.height || y0 >= y1) {
+        if (!rowsAskFits(p, part, begin, end, y0, y1)) {
             error_ = path_ + ": bad channel or row range asked of the PNG reader";
             return false;
         }
