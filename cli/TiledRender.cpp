@@ -15,6 +15,7 @@
 #include "core/ImageFile.h"
 #include "gpu/GlBackend.h"
 #include "graph/Evaluator.h"
+#include "nodes/imageio/Colourspace.h"
 #include "nodes/imageio/WriteFile.h"
 #include "serialization/PlanDot.h"
 
@@ -74,6 +75,10 @@ struct TiledOutput {
     std::string path, tmp;
     std::vector<imagefile::ImagePart> parts;
     std::vector<std::vector<imageio::LayerChannel>> channels;
+    // write_layers with a colorspace: per part and channel, whether it is converted (a colour
+    // port's: in, rgb and rgba layers; xyz and mono layers are data), and the space.
+    std::vector<std::vector<bool>> converted;
+    std::string layersColorspace;
     std::unique_ptr<imagefile::TiledImageWriter> writer;
     // A write whose file stores other values than the texture's (straight alpha, the sRGB curve,
     // a colour space): its rule, applied to each band (the untiled file's values).
@@ -211,19 +216,32 @@ Status writeTile(gpu::Backend& backend, gpu::TextureRef texture, Rect tile, int 
     return st;
 }
 
-// A part whose channels come from several sources (a one-part write_layers): blocks of `side`
-// rows and a few file tiles across, each source's block read back with the components it gives,
-// assembled into the part's channels and written. The host holds a block per source, not the tile.
+// A part whose channels come from several sources (a one-part write_layers), or any part of a
+// write_layers through a colour space: blocks of `side` rows and a few file tiles across, each
+// source's block read back with the components it gives (RGBA where a channel of it is converted:
+// the conversion un-premultiplies by its alpha), converted as the untiled write converts (in
+// double, rounded to float once, per pixel), assembled into the part's channels and written. The
+// host holds a block per source, not the tile.
 Status writeMixedTile(gpu::Backend& backend, const std::vector<gpu::TextureRef>& textures, Rect tile, int side,
-                      std::size_t part, TiledOutput& out) {
+                      std::size_t part, TiledOutput& out, const Graph& graph) {
     const std::vector<imageio::LayerChannel>& chans = out.channels[part];
     const std::size_t nch = chans.size();
-    std::vector<int> need(textures.size(), 0);  // components read from each source: 1, 3 or 4
-    for (const auto& c : chans) need[std::size_t(c.port)] = std::max(need[std::size_t(c.port)], c.component + 1);
+    auto isConverted = [&](std::size_t c) {
+        return part < out.converted.size() && c < out.converted[part].size() && out.converted[part][c];
+    };
+    std::vector<int> need(textures.size(), 0);          // components read from each source: 1, 3 or 4
+    std::vector<bool> convert(textures.size(), false);  // a converted copy of the source's block
+    for (std::size_t c = 0; c < nch; ++c) {
+        const std::size_t s = std::size_t(chans[c].port);
+        need[s] = std::max(need[s], isConverted(c) ? 4 : chans[c].component + 1);
+        if (isConverted(c)) convert[s] = true;
+    }
     std::size_t floatsPerPixel = nch;
-    for (int& n : need) {
-        if (n == 2) n = 3;
-        floatsPerPixel += std::size_t(n);
+    for (std::size_t s = 0; s < need.size(); ++s) {
+        if (need[s] == 2) need[s] = 3;
+        floatsPerPixel += std::size_t(need[s]);
+        // The conversion's double copy, OCIO's float RGB and the converted floats.
+        if (convert[s]) floatsPerPixel += 8 + 3 + 4;
     }
     for (std::size_t s = 0; s < textures.size(); ++s)
         if (need[s] && !textures[s].storage().contains(tile))
@@ -234,7 +252,7 @@ Status writeMixedTile(gpu::Backend& backend, const std::vector<gpu::TextureRef>&
     const std::size_t budget = std::size_t(32) << 20;
     int across = int(std::max<std::size_t>(1, budget / (std::size_t(side) * std::size_t(side) * floatsPerPixel * 4)));
     const int block = std::min(tile.w, across * side);
-    std::vector<std::vector<float>> got(textures.size());
+    std::vector<std::vector<float>> got(textures.size()), conv(textures.size());
     std::vector<float> assembled(std::size_t(block) * std::size_t(side) * nch);
     std::string error;
     for (int y = tile.y; y < tile.y1(); y += side) {
@@ -247,10 +265,18 @@ Status writeMixedTile(gpu::Backend& backend, const std::vector<gpu::TextureRef>&
                 got[s].resize(pixels * std::size_t(need[s]));
                 GOUACHE_TRY(backend.downloadRegion(textures[s], r, need[s], got[s].data(),
                                                    std::size_t(r.w) * std::size_t(need[s])));
+                if (!convert[s]) continue;
+                ImageD d(r.w, r.h, ImageD::NoInit{});
+                std::copy(got[s].begin(), got[s].end(), d.pixels.begin());
+                if (Status cs =
+                        imageio::convertColour(d, out.layersColorspace, false, graph.settings(), graph.baseDir());
+                    !cs.ok())
+                    return Error(cs.error().kind, out.path + ": " + cs.error().message);
+                conv[s].assign(d.pixels.begin(), d.pixels.end());  // rounded to float once
             }
             for (std::size_t c = 0; c < nch; ++c) {
                 const std::size_t s = std::size_t(chans[c].port), n = std::size_t(need[s]);
-                const float* from = got[s].data() + chans[c].component;
+                const float* from = (isConverted(c) ? conv[s] : got[s]).data() + chans[c].component;
                 for (std::size_t i = 0; i < pixels; ++i) assembled[i * nch + c] = from[i * n];
             }
             if (!out.writer->writePartRegion(part, r.x, r.y, r.w, r.h, assembled.data(), std::size_t(r.w) * nch, error))
@@ -264,10 +290,10 @@ Status writeMixedTile(gpu::Backend& backend, const std::vector<gpu::TextureRef>&
 Status writeOutputTile(gpu::Backend& backend, const std::vector<gpu::TextureRef>& textures, Rect tile, int side,
                        TiledOutput& out, const Graph& graph) {
     for (std::size_t p = 0; p < out.parts.size(); ++p) {
-        const int ch = inOrderChannels(out.channels[p]);
+        const int ch = out.layersColorspace.empty() ? inOrderChannels(out.channels[p]) : 0;
         Status st =
             ch ? writeTile(backend, textures[std::size_t(out.channels[p][0].port)], tile, side, ch, p, out, graph)
-               : writeMixedTile(backend, textures, tile, side, p, out);
+               : writeMixedTile(backend, textures, tile, side, p, out, graph);
         if (!st.ok()) return st;
     }
     return {};
@@ -336,7 +362,7 @@ PlanOptions tiledPlanOptions(const EvaluatorOptions& eo, const std::vector<PortR
 }
 
 // The output's file at `frame` (`whole`: that frame's untiled plan, for the values' sizes and
-// hashes), refused unless it is an EXR or TIFF of the frame's size (write_layers: without a colorspace).
+// hashes), refused unless it is an EXR, TIFF, PNG or JPEG of the frame's size.
 Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole, Size frameSize, int frame,
                          const std::string& where) {
     const Node& n = graph.nodes()[std::size_t(out.node)];
@@ -370,17 +396,24 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
     };
     out.parts.clear();
     out.channels.clear();
+    out.converted.clear();
+    out.layersColorspace.clear();
     if (out.layers) {
         auto prepared = imageio::prepareLayers(n.paramSet(frame), graph.settings(), graph.baseDir(), connected,
                                                frameSize, imageio::layersHashOf(hashes));
         if (!prepared.ok()) return placed(prepared.error());
         out.path = prepared->path;
         out.tmp = prepared->tmp;
-        if (!prepared->colorspace.empty()) return refuse("multi-layer EXRs without a colorspace");
         out.parts = std::move(prepared->parts);
+        out.layersColorspace = prepared->colorspace;
+        const auto& colour = prepared->colourPorts;
         for (auto& part : prepared->sources) {
-            for (auto& c : part)  // port → source index
+            out.converted.emplace_back();
+            for (auto& c : part) {  // port → source index
+                out.converted.back().push_back(!out.layersColorspace.empty() &&
+                                               std::find(colour.begin(), colour.end(), c.port) != colour.end());
                 c.port = out.sourceOfPort.at(std::size_t(c.port));
+            }
             out.channels.push_back(std::move(part));
         }
         return {};

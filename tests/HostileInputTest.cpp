@@ -430,17 +430,16 @@ TEST(HostileInput, GraphsBuiltInCodeBeyondTheNodeLimitAreRefused) {
 }
 
 // Plans no device can hold are refused by validate, plan and render before any work, each with
-// its own line and exit 3, where render cannot tile them (a multi-layer EXR through a colour
-// space is not written in tiles; render of a write tiles them:
-// TiledRender.FramesBeyondTheDeviceAreTiledWithoutAsking);
+// its own line and exit 3, where render cannot tile them (a half TIFF is not written in tiles; render of a write tiles
+// them: TiledRender.FramesBeyondTheDeviceAreTiledWithoutAsking);
 // --memory-limit holds the peak to what the operator says (exit 2 for a size that is not one).
 // Nothing is written.
 GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
     const std::string dir = gouache::test::makeTempDir("hostile-size");
     writeFile(dir + "/n.json", R"({"format": "gouache-graph", "version": 1, "nodes": {"n": {"type": "noise"},
         "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 3}},
-        "w": {"type": "write_layers", "inputs": {"in": "b"}, "params": {"path": "n.exr", "colorspace": "ACEScg"}}}})");
-    const std::string g = dir + "/n.json --ocio " + std::string(GOUACHE_SOURCE_DIR) + "/tests/data/ocio/config.ocio";
+        "w": {"type": "write", "inputs": {"in": "b"}, "params": {"path": "n.tif", "datatype": "half"}}}})");
+    const std::string g = dir + "/n.json";
     for (const char* cmd : {"validate", "plan", "render -q"}) {
         for (const char* size : {"65536x65536", "40000x8"}) {
             CliRun r = runCli(std::string(cmd) + " " + g + " --size " + size);
@@ -449,9 +448,8 @@ GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
             EXPECT_NE(r.out.find("larger than the largest texture any current GPU takes (32768 a side)"),
                       std::string::npos)
                 << r.out;
-            EXPECT_NE(r.out.find(
-                          "; it cannot be rendered in tiles: node 'w': render --tile writes multi-layer EXRs without a "
-                          "colorspace"),
+            EXPECT_NE(r.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes EXR, TIFF, PNG and "
+                                 "JPEG files only (a TIFF of 1, 3 or 4 channels, 8, 16-bit or float"),
                       std::string::npos)
                 << r.out;
         }
@@ -465,7 +463,7 @@ GPU_TEST(HostileInput, PlansTooBigForTheDeviceAreRefusedBeforeWork) {
         }
         EXPECT_EQ(runCli(std::string(cmd) + " " + g + " --size 64x64 --memory-limit 1G").code, 0) << cmd;
     }
-    EXPECT_FALSE(std::filesystem::exists(dir + "/n.exr") && std::filesystem::file_size(dir + "/n.exr") == 0);
+    EXPECT_FALSE(std::filesystem::exists(dir + "/n.tif") && std::filesystem::file_size(dir + "/n.tif") == 0);
     // Beyond this device (llvmpipe takes 16384 a side) but not every GPU: the evaluator refuses
     // it before any pass.
     CliRun dev = runCli("render -q " + g + " --size 20000x64");

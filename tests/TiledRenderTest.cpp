@@ -479,7 +479,7 @@ GPU_TEST(TiledRender, EveryShippedGraphTilesToTheSamePixels) {
 // write_layers through tiles: the untiled file's parts, channels, types and values, bit for bit,
 // one part (each block assembled from every layer's texture: rgba, rgb, xyz and mono, half and
 // float) and one part per layer; a frame wide enough that a block of file tiles is narrower
-// than the tile; tiled without --tile when it does not fit; a colorspace refused, leaving nothing.
+// than the tile; tiled without --tile when it does not fit; through a colour space.
 GPU_TEST(TiledRender, LayersTileToTheUntiledChannels) {
     const std::string dir = gouache::test::makeTempDir("tiled-layers");
     auto graph = [&](const std::string& name, int w, int h, bool multipart, const std::string& extra) {
@@ -532,10 +532,47 @@ GPU_TEST(TiledRender, LayersTileToTheUntiledChannels) {
     ASSERT_EQ(limited.code, 0) << limited.out;
     EXPECT_NE(limited.out.find(": rendering it in tiles"), std::string::npos) << limited.out;
     EXPECT_EQ(compareParts(dir + "/one-whole.exr", dir + "/limited.exr"), 0u) << "--memory-limit";
-    // A colour space is a conversion render --tile does not run: refused, nothing written.
-    CliRun cs = runCli("render " + graph("cs", 400, 272, false, R"(, "colorspace": "sRGB")") + " --tile 96x80");
-    EXPECT_NE(cs.code, 0) << cs.out;
-    EXPECT_NE(cs.out.find("multi-layer EXRs without a colorspace"), std::string::npos) << cs.out;
+    // Through a colour space (an exponent, a 1-D LUT): the colour layers (in, rgba, rgb) converted
+    // block by block as the untiled write converts them, the data layers (xyz, mono) not; one
+    // part and one per layer, by --tile and by --memory-limit.
+    const std::string ocio = " --ocio " + std::string(GOUACHE_SOURCE_DIR) + "/tests/data/ocio/config.ocio";
+    for (const char* space : {"sRGB", "log"}) {
+        for (const bool multipart : {false, true}) {
+            const std::string kind = std::string(space) + (multipart ? "-multi" : "-one");
+            const std::string cs = std::string(R"(, "colorspace": ")") + space + "\"";
+            ASSERT_EQ(runCli("render -q " + graph(kind + "-whole", 400, 272, multipart, cs) + ocio).code, 0) << kind;
+            CliRun t = runCli("render " + graph(kind + "-tiled", 400, 272, multipart, cs) + ocio + " --tile 96x80");
+            ASSERT_EQ(t.code, 0) << kind << ": " << t.out;
+            EXPECT_NE(t.out.find("tiles"), std::string::npos) << t.out;
+            EXPECT_EQ(compareParts(dir + "/" + kind + "-whole.exr", dir + "/" + kind + "-tiled.exr"), 0u) << kind;
+            // The conversion is not a no-op: the untiled colour layers differ from linear ones.
+            EXPECT_GT(
+                compareParts(dir + "/" + kind + "-whole.exr", dir + "/" + (multipart ? "multi" : "one") + "-whole.exr"),
+                0u)
+                << kind;
+        }
+        const std::string kind = std::string(space) + "-limited";
+        const std::string cs = std::string(R"(, "colorspace": ")") + space + "\"";
+        CliRun m = runCli("render " + graph(kind, 400, 272, false, cs) + ocio + " --memory-limit 3M");
+        ASSERT_EQ(m.code, 0) << m.out;
+        EXPECT_NE(m.out.find(": rendering it in tiles"), std::string::npos) << m.out;
+        EXPECT_EQ(compareParts(dir + "/" + space + "-one-whole.exr", dir + "/" + kind + ".exr"), 0u) << kind;
+    }
+    // Only the colour layers: the data layers equal the linear file's.
+    {
+        const auto linear = readParts(dir + "/multi-whole.exr"), log = readParts(dir + "/log-multi-tiled.exr");
+        ASSERT_EQ(linear.size(), log.size());
+        for (std::size_t p = 0; p < linear.size(); ++p) {
+            ASSERT_FALSE(linear[p].channels.empty());
+            const std::string& first = linear[p].channels[0];  // N.X, P.X, Z, mask: data
+            const bool data = first == "N.X" || first == "P.X" || first == "Z" || first == "mask";
+            EXPECT_EQ(data, linear[p].pixels == log[p].pixels) << first;
+        }
+    }
+    // A colour space without a config fails before any pass, leaving nothing.
+    CliRun noConfig = runCli("render " + graph("cs", 400, 272, false, R"(, "colorspace": "sRGB")") + " --tile 96x80");
+    EXPECT_NE(noConfig.code, 0) << noConfig.out;
+    EXPECT_NE(noConfig.out.find("needs an OCIO config"), std::string::npos) << noConfig.out;
     for (const auto& e : std::filesystem::directory_iterator(dir)) {
         const std::string name = e.path().filename().string();
         EXPECT_TRUE(name.find("cs") == std::string::npos || name == "cs.json") << e.path();
@@ -899,11 +936,11 @@ GPU_TEST(TiledRender, RoiTexturesCoverTheirRegionsNotTheFrame) {
     EXPECT_EQ(e.height, 192);
 }
 
-// A frame the device cannot hold whole is tiled without --tile where every output is a linear
-// EXR: beyond --memory-limit and beyond any GPU's largest texture (found before the GPU starts),
-// and beyond this device's (llvmpipe takes 16384 a side: found once it has started). Its pixels
-// are the untiled render's; --tile off refuses it (exit 3), and so does a PNG output, saying why
-// tiles would not do. Nothing is left behind by a refusal.
+// A frame the device cannot hold whole is tiled without --tile where every output can be written
+// in tiles: beyond --memory-limit and beyond any GPU's largest texture (found before the GPU
+// starts), and beyond this device's (llvmpipe takes 16384 a side: found once it has started). Its
+// pixels are the untiled render's (a PNG's bytes too); --tile off refuses it (exit 3), and so does
+// a half TIFF output, saying why tiles would not do. Nothing is left behind by a refusal.
 GPU_TEST(TiledRender, FramesBeyondTheDeviceAreTiledWithoutAsking) {
     const std::string dir = gouache::test::makeTempDir("tiled-auto");
     ASSERT_EQ(runCli("render -q " + writeGraph(dir, "whole.json", "exact", 512, 384, dir + "/whole.exr")).code, 0);
@@ -929,22 +966,17 @@ GPU_TEST(TiledRender, FramesBeyondTheDeviceAreTiledWithoutAsking) {
     EXPECT_EQ(png.code, 0) << png.out;
     EXPECT_NE(png.out.find("rendering it in tiles"), std::string::npos) << png.out;
     EXPECT_EQ(fileText(dir + "/out.png"), fileText(dir + "/whole.png"));
-    // What cannot be tiled (a multi-layer EXR through a colour space) is refused, nothing written.
-    const std::string layers = dir + "/layers.json";
-    std::ofstream(layers) << R"({"format": "gouache-graph", "version": 1, "settings": {"width": 512, "height": 384},
-        "nodes": {"n": {"type": "noise"}, "b": {"type": "blur", "inputs": {"in": "n"}, "params": {"sigma": 8}},
-                  "w": {"type": "write_layers", "inputs": {"in": "b"},
-                        "params": {"path": ")"
-                          << dir << R"(/layers.exr", "colorspace": "ACEScg"}}}})";
-    CliRun refused = runCli("render " + layers + " --memory-limit 6M --ocio " + std::string(GOUACHE_SOURCE_DIR) +
-                            "/tests/data/ocio/config.ocio");
+    // What cannot be tiled (a half TIFF: no tiled writer stores half samples) is refused, nothing
+    // written.
+    CliRun refused = runCli("render " + writeGraph(dir, "half.json", "exact", 512, 384, dir + "/half.tif", "half") +
+                            " --memory-limit 6M");
     EXPECT_EQ(refused.code, 3) << refused.out;
-    EXPECT_NE(refused.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes multi-layer EXRs "
-                               "without a colorspace"),
+    EXPECT_NE(refused.out.find("; it cannot be rendered in tiles: node 'w': render --tile writes EXR, TIFF, PNG and "
+                               "JPEG files only"),
               std::string::npos)
         << refused.out;
     EXPECT_FALSE(std::filesystem::exists(dir + "/limited.exr"));
-    EXPECT_FALSE(std::filesystem::exists(dir + "/layers.exr"));
+    EXPECT_FALSE(std::filesystem::exists(dir + "/half.tif"));
 
     // 40000 wide: no GPU takes it whole. A 4096-wide ROI of the same graph (its own code path:
     // one evaluation, region-sized textures, a cropped EXR) gives the same pixels where they meet.
