@@ -150,7 +150,8 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
                 for (auto k : st.outputs)
                     if (const ValueInfo* v = plan->value(k)) {
                         // An EXR, TIFF, PNG or JPEG read in a tile decodes full-width rows of the
-                        // tile's height and halo (Read.cpp loadValueRect); other files whole.
+                        // tile's height and halo (Read.cpp loadValueRect), kept for the node's next
+                        // tile (core/RowBand.h); other files whole.
                         const std::string path = node.paramSet(first.settings().frame).getString("path");
                         const bool rows = imagefile::readsRowsByName(path);
                         const std::size_t height =

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "core/ImageFile.h"
+#include "core/RowBand.h"
 #include "core/RowWindow.h"
 #include "tests/CodecCompare.h"
 #include "tests/LibpngFile.h"
@@ -201,6 +202,43 @@ TEST(RowWindow, TilesDecodeEachRowOnceInOrder) {
     EXPECT_TRUE(inOrder);
     // A failed decode gives null.
     EXPECT_EQ(window.rows(30, 40, restart, [](int, int, auto) { return false; }), nullptr);
+}
+
+// The rows a tile's read keeps for the next (core/RowBand.h): the 5 tiles of each of 4 rows of
+// tiles ask for the same rows with their halo, read once per row of tiles; a tile asking for
+// fewer of them (a culled region) is served too; another part or span of channels, or rows the
+// band does not hold, reads again; a failed read keeps nothing.
+TEST(RowBand, TilesOfOneRowReadItsRowsOnce) {
+    imagefile::RowBand band;
+    const std::size_t rowFloats = 6;  // 3 pixels of 2 channels
+    int reads = 0;
+    auto read = [&](int y0, int y1, float* out) {
+        ++reads;
+        for (int y = y0; y < y1; ++y)
+            for (std::size_t i = 0; i < rowFloats; ++i)
+                out[std::size_t(y - y0) * rowFloats + i] = float(y * 10 + int(i));
+        return true;
+    };
+    for (int row = 0; row < 4; ++row)
+        for (int tile = 0; tile < 5; ++tile) {
+            const int y0 = std::max(0, row * 64 - 8), y1 = std::min(256, row * 64 + 72);
+            const int a = tile == 2 ? y0 + 4 : y0, b = tile == 2 ? y1 - 4 : y1;  // the middle tile asks less
+            const float* rows = band.rows(0, 1, 3, a, b, rowFloats, read);
+            ASSERT_NE(rows, nullptr);
+            for (int y = a; y < b; ++y) ASSERT_EQ(rows[std::size_t(y - a) * rowFloats + 5], float(y * 10 + 5)) << y;
+        }
+    EXPECT_EQ(reads, 4) << "once per row of tiles";
+    ASSERT_NE(band.rows(0, 1, 3, 190, 200, rowFloats, read), nullptr);
+    EXPECT_EQ(reads, 4) << "held";
+    ASSERT_NE(band.rows(0, 0, 3, 190, 200, rowFloats, read), nullptr);
+    EXPECT_EQ(reads, 5) << "another span of channels";
+    ASSERT_NE(band.rows(1, 0, 3, 190, 200, rowFloats, read), nullptr);
+    EXPECT_EQ(reads, 6) << "another part";
+    ASSERT_NE(band.rows(1, 0, 3, 185, 200, rowFloats, read), nullptr);
+    EXPECT_EQ(reads, 7) << "rows above the band";
+    EXPECT_EQ(band.rows(1, 0, 3, 0, 10, rowFloats, [](int, int, float*) { return false; }), nullptr);
+    ASSERT_NE(band.rows(1, 0, 3, 190, 200, rowFloats, read), nullptr);
+    EXPECT_EQ(reads, 8) << "a failed read keeps nothing";
 }
 
 }  // namespace

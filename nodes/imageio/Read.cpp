@@ -4,8 +4,10 @@
 #include <atomic>
 #include <cctype>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -23,6 +25,7 @@
 #include "core/Hash.h"
 #include "core/ImageFile.h"
 #include "core/Phases.h"
+#include "core/RowBand.h"
 #include "graph/Graph.h"
 #include "nodes/Nodes.h"
 #include "nodes/color/Ocio.h"
@@ -183,10 +186,16 @@ using imagefile::kMaxImageSide;
 // its decoder and the rows it decoded last, so the tiles of one row of tiles decode those rows once between them and
 // the next row of tiles goes on down the file; no tile parses the header again. A reader is taken only for the same
 // file as it was opened on (fileStamp: path, size and modification time).
+struct KeptReader {
+    std::string stamp;  // fileStamp of the file it reads
+    std::unique_ptr<imagefile::ImageReader> reader;
+    imagefile::RowBand band;  // the rows the node's last tile read (core/RowBand.h)
+};
+
 struct OpenRowReaders {
     static constexpr std::size_t kKept = 64;  // readers kept at most (each an open file)
     std::mutex mutex;
-    std::map<std::string, std::pair<std::string, std::unique_ptr<imagefile::ImageReader>>> readers;  // by node id
+    std::map<std::string, KeptReader> readers;  // by node id
     // A file that cannot be read by rows, decoded whole for the frame (by node id; the key adds the frame).
     std::map<std::string, std::pair<std::string, std::shared_ptr<const ReadPixels>>> wholes;
 };
@@ -359,12 +368,44 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
 // A stored pixel (RGBA in double) as linear premultiplied: a straight file's colour decoded and
 // multiplied by alpha, an associated sRGB file's decoded under its alpha. The whole read and the
 // rows of a tile both take it.
+// srgbDecode(v), from a table where v is an 8 or 16-bit sample as the readers give it
+// (imagefile::normalisedInteger): the same function's results for each code, looked up only where
+// the code's value is exactly v, so the table changes no result; anything else takes pow.
+template <class T>
+struct SrgbDecodeTable {
+    std::vector<double> key, value;  // per code: its sample, srgbDecode of it
+    SrgbDecodeTable() {
+        const std::size_t codes = std::size_t(std::numeric_limits<T>::max()) + 1;
+        key.resize(codes);
+        value.resize(codes);
+        for (std::size_t k = 0; k < codes; ++k) {
+            key[k] = double(imagefile::normalisedInteger(T(k)));
+            value[k] = srgbDecode(key[k]);
+        }
+    }
+    const double* find(double v) const {
+        if (!(v >= 0.0 && v <= 1.0)) return nullptr;
+        const std::size_t k = std::size_t(v * double(key.size() - 1) + 0.5);
+        return key[k] == v ? &value[k] : nullptr;
+    }
+};
+
+double srgbDecodeSample(double v) {
+    static const SrgbDecodeTable<std::uint8_t> bytes;
+    if (const double* d = bytes.find(v)) return *d;
+    static const SrgbDecodeTable<std::uint16_t> words;
+    if (const double* d = words.find(v)) return *d;
+    return srgbDecode(v);
+}
+
 void toPremultipliedLinear(double v[4], bool straight, bool srgb) {
     const double a = v[3];
     if (straight) {
-        for (int c = 0; c < 3; ++c) v[c] = (srgb ? srgbDecode(v[c]) : v[c]) * a;
+        for (int c = 0; c < 3; ++c) v[c] = (srgb ? srgbDecodeSample(v[c]) : v[c]) * a;
     } else if (srgb) {
-        for (int c = 0; c < 3; ++c) v[c] = a > 0 ? srgbDecode(v[c] / a) * a : srgbDecode(v[c]);
+        // An opaque pixel's v / a is v (a table's code); a translucent one's is not.
+        for (int c = 0; c < 3; ++c)
+            v[c] = a == 1.0 ? srgbDecodeSample(v[c]) : a > 0 ? srgbDecode(v[c] / a) * a : srgbDecodeSample(v[c]);
     }
 }
 
@@ -638,11 +679,11 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
 // window) of the read's value, for a region-sized texture (a tile: TextureRef::stored) that needs
 // only those: the values loadStored and placeInDisplay give there (half and float as stored;
 // integer samples, straight alpha, the sRGB curve and a colour space through the same double
-// path, per pixel), through a reader that reads rows (EXR, TIFF, PNG): the rect's rows are read
-// whole across, only its columns converted. Nothing where the reader cannot: the whole image is
-// read instead.
+// path, per pixel), through a reader that reads rows (EXR, TIFF, PNG, JPEG): the rect's rows are
+// read whole across into `band` (or taken from it where the node's last tile read them), only its
+// columns converted. Nothing where the reader cannot: the whole image is read instead.
 std::optional<Result<ImageF>> loadValueRect(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings,
-                                            const std::string& baseDir, Rect rect) {
+                                            const std::string& baseDir, Rect rect, imagefile::RowBand& band) {
     using imagefile::PixelType;
     const imagefile::ImagePart& spec = f.spec;
     const auto& src = f.map.source;
@@ -657,10 +698,16 @@ std::optional<Result<ImageF>> loadValueRect(OpenedFile& f, const ParamSet& ps, c
     ImageF img(rect.w, rect.h, 0.0f);  // transparent where the data window has nothing
     if (d1 <= d0 || c1 <= c0) return Result<ImageF>(std::move(img));
     const int rows = d1 - d0, columns = c1 - c0, span = std::max(0, chEnd - chBegin);
-    std::vector<float> data(std::size_t(spec.width) * std::size_t(rows) * std::size_t(span));
-    if (span > 0 && !f.in->readRows(f.subimage, chBegin, chEnd, d0, d1, data.data())) {
-        if (f.in->error().empty()) return std::nullopt;
-        return Result<ImageF>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path))));
+    const std::size_t rowFloats = std::size_t(spec.width) * std::size_t(span);
+    const float* data = nullptr;
+    if (span > 0) {
+        data = band.rows(f.subimage, chBegin, chEnd, d0, d1, rowFloats, [&](int y0, int y1, float* out) {
+            return f.in->readRows(f.subimage, chBegin, chEnd, y0, y1, out);
+        });
+        if (!data) {
+            if (f.in->error().empty()) return std::nullopt;
+            return Result<ImageF>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path))));
+        }
     }
     // Sample c of data pixel (row, x), row counted from d0.
     auto sample = [&](int row, int x, int c) {
@@ -792,10 +839,14 @@ NodeType makeReadType() {
             OpenRowReaders& open = ctx.services().cache<OpenRowReaders>();
             const std::string stamp = fileStamp(nodeFilePath(ctx.params(), ctx.settings(), ctx.baseDir()));
             std::unique_ptr<imagefile::ImageReader> kept;
+            imagefile::RowBand band;
             {
                 std::lock_guard lock(open.mutex);
                 auto it = open.readers.find(ctx.nodeId());
-                if (it != open.readers.end() && it->second.first == stamp) kept = std::move(it->second.second);
+                if (it != open.readers.end() && it->second.stamp == stamp) {
+                    kept = std::move(it->second.reader);
+                    band = std::move(it->second.band);
+                }
                 if (it != open.readers.end()) open.readers.erase(it);
             }
             auto opened = openHeader(ctx.params(), ctx.settings(), ctx.baseDir(), &kept);
@@ -803,14 +854,14 @@ NodeType makeReadType() {
             if (!(readSize(ctx.params(), opened->spec) == target.size))
                 return inputError(opened->path, "file changed size since the graph was planned");
             const Rect r = target.stored;
-            if (auto rows = loadValueRect(*opened, ctx.params(), ctx.settings(), ctx.baseDir(), r)) {
+            if (auto rows = loadValueRect(*opened, ctx.params(), ctx.settings(), ctx.baseDir(), r, band)) {
                 if (!rows->ok()) return rows->error();
                 if (!stamp.empty()) {
                     std::lock_guard lock(open.mutex);
                     // Open files stay well within the process's limit: a graph of more reads
                     // than kKept opens the rest per tile, as before.
                     if (open.readers.size() < OpenRowReaders::kKept || open.readers.count(ctx.nodeId()))
-                        open.readers[ctx.nodeId()] = {stamp, std::move(opened->in)};
+                        open.readers[ctx.nodeId()] = {stamp, std::move(opened->in), std::move(band)};
                 }
                 return ctx.upload(target.allocated(), **rows);  // the rect's pixels, the texture's whole
             }
