@@ -427,10 +427,11 @@ Status prepareTiledWrite(const Graph& graph, TiledOutput& out, const Plan& whole
     out.stage.clear();
     out.parts = {prepared->spec};
     if (writesThroughStage(*prepared)) {
-        // The file's own samples (straight, sRGB-encoded: what the codec would store), deflated.
+        // The file's own samples (straight, sRGB-encoded: what the codec would store), deflated at
+        // level 1: read once, it is not worth level 6's time (twice the whole render's, for a JPEG).
         imagefile::ImagePart staged = prepared->spec;
         staged.attributes.clear();
-        staged.compression = "zip";
+        staged.compression = "zip:1";
         out.stage = temporaryPathFor(prepared->path + ".tif");
         out.parts = {staged};
     } else if (!imagefile::tiledWriterSupports(prepared->path, prepared->spec)) {
