@@ -81,6 +81,8 @@ def same_pixels(a, b):
             sys.exit("tiled_io_bench: cannot open " + path + ": " + oiio.geterror())
         px = inp.read_image(0, 0, 0, inp.spec().nchannels, oiio.FLOAT)
         inp.close()
+        if px is None:
+            sys.exit("tiled_io_bench: cannot read " + path + ": " + oiio.geterror())
         return px
 
     x, y = read(a), read(b)

@@ -137,8 +137,8 @@ Result<HostMemory> estimateHostMemory(const Graph& g, const FrameList& frames, b
         for (const auto& st : plan->steps) {
             const Node& node = first.nodes()[std::size_t(st.node)];
             // A readback stage of 256 rows of the stored width and the rows handed to the writer,
-            // per value written; a one-part write_layers assembles blocks of its layers' rows
-            // (cli/TiledRender.cpp writeMixedTile: at most 32 MiB).
+            // per value written; a write_layers assembles blocks of its layers' rows (one part, or
+            // through a colour space: cli/TiledRender.cpp writeMixedTile, at most 32 MiB).
             if (node.type->name == "write" || node.type->name == "write_layers") {
                 for (const auto& in : st.inputs)
                     if (in) m.writes += 2 * std::size_t(t->tile.width + 512) * 256 * 16;

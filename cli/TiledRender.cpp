@@ -144,7 +144,7 @@ Status streamStage(const TiledOutput& out) {
 }
 
 // The part's channels are one source's first 1, 3 or 4 components in order (every write, every
-// part of a multi-part write_layers): read back as they are stored.
+// part of a multi-part write_layers without a colorspace): read back as they are stored.
 int inOrderChannels(const std::vector<imageio::LayerChannel>& channels) {
     const std::size_t n = channels.size();
     if (n != 1 && n != 3 && n != 4) return 0;

@@ -21,6 +21,7 @@ public:
             part == part_ && begin == begin_ && end == end_ && rowFloats == rowFloats_ && top_ <= y0 && y1 <= bottom_;
         if (!held) {
             part_ = -1;
+            samples_.clear();  // not copied into a larger buffer
             samples_.resize(rowFloats * std::size_t(y1 - y0));
             if (!read(y0, y1, samples_.data())) {
                 samples_ = {};

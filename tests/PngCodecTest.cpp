@@ -212,11 +212,11 @@ TEST(RowBand, TilesOfOneRowReadItsRowsOnce) {
     imagefile::RowBand band;
     const std::size_t rowFloats = 6;  // 3 pixels of 2 channels
     int reads = 0;
+    std::size_t stride = rowFloats;  // the floats of a row read asks for
     auto read = [&](int y0, int y1, float* out) {
         ++reads;
         for (int y = y0; y < y1; ++y)
-            for (std::size_t i = 0; i < rowFloats; ++i)
-                out[std::size_t(y - y0) * rowFloats + i] = float(y * 10 + int(i));
+            for (std::size_t i = 0; i < stride; ++i) out[std::size_t(y - y0) * stride + i] = float(y * 10 + int(i));
         return true;
     };
     for (int row = 0; row < 4; ++row)
@@ -236,9 +236,17 @@ TEST(RowBand, TilesOfOneRowReadItsRowsOnce) {
     EXPECT_EQ(reads, 6) << "another part";
     ASSERT_NE(band.rows(1, 0, 3, 185, 200, rowFloats, read), nullptr);
     EXPECT_EQ(reads, 7) << "rows above the band";
+    ASSERT_NE(band.rows(1, 0, 3, 190, 201, rowFloats, read), nullptr);
+    EXPECT_EQ(reads, 8) << "rows below the band";
+    stride = rowFloats + 2;
+    const float* wider = band.rows(1, 0, 3, 190, 201, stride, read);
+    ASSERT_NE(wider, nullptr);
+    EXPECT_EQ(reads, 9) << "rows of another width";
+    EXPECT_EQ(wider[stride + 7], float(191 * 10 + 7));
+    stride = rowFloats;
     EXPECT_EQ(band.rows(1, 0, 3, 0, 10, rowFloats, [](int, int, float*) { return false; }), nullptr);
     ASSERT_NE(band.rows(1, 0, 3, 190, 200, rowFloats, read), nullptr);
-    EXPECT_EQ(reads, 8) << "a failed read keeps nothing";
+    EXPECT_EQ(reads, 10) << "a failed read keeps nothing";
 }
 
 }  // namespace

@@ -365,12 +365,10 @@ Image<T> placeInDisplay(const Image<T>& data, const imagefile::ImagePart& spec) 
 }
 
 Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings, const std::string& baseDir);
-// A stored pixel (RGBA in double) as linear premultiplied: a straight file's colour decoded and
-// multiplied by alpha, an associated sRGB file's decoded under its alpha. The whole read and the
-// rows of a tile both take it.
 // srgbDecode(v), from a table where v is an 8 or 16-bit sample as the readers give it
 // (imagefile::normalisedInteger): the same function's results for each code, looked up only where
-// the code's value is exactly v, so the table changes no result; anything else takes pow.
+// the code's value is exactly v, so the table changes no result; anything else (0 and -0 among
+// them: -0 decodes to -0) takes the function.
 template <class T>
 struct SrgbDecodeTable {
     std::vector<double> key, value;  // per code: its sample, srgbDecode of it
@@ -384,7 +382,7 @@ struct SrgbDecodeTable {
         }
     }
     const double* find(double v) const {
-        if (!(v >= 0.0 && v <= 1.0)) return nullptr;
+        if (!(v > 0.0 && v <= 1.0)) return nullptr;
         const std::size_t k = std::size_t(v * double(key.size() - 1) + 0.5);
         return key[k] == v ? &value[k] : nullptr;
     }
@@ -398,6 +396,9 @@ double srgbDecodeSample(double v) {
     return srgbDecode(v);
 }
 
+// A stored pixel (RGBA in double) as linear premultiplied: a straight file's colour decoded and
+// multiplied by alpha, an associated sRGB file's decoded under its alpha. The whole read and the
+// rows of a tile both take it.
 void toPremultipliedLinear(double v[4], bool straight, bool srgb) {
     const double a = v[3];
     if (straight) {
