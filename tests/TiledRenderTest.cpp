@@ -751,9 +751,23 @@ GPU_TEST(TiledRender, ReadsDecodeOnlyTheRowsTheirTilesNeed) {
                       "p8": {"type": "write", "inputs": {"in": "a"}, "params": {"path": "in8.png"}},
                       "p16": {"type": "write", "inputs": {"in": "n"},
                               "params": {"path": "in16.png", "datatype": "uint16", "channels": "rgb"}},
-                      "j": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "in.jpg"}}},
-            "outputs": ["w8", "w16", "we", "p8", "p16", "j"]})";
+                      "j": {"type": "write", "inputs": {"in": "n"}, "params": {"path": "in.jpg"}},
+                      "g8": {"type": "write", "inputs": {"in": "a"}, "params": {"path": "grey.png", "channels": "y"}}},
+            "outputs": ["w8", "w16", "we", "p8", "p16", "j", "g8"]})";
         ASSERT_EQ(runCli("render -q " + make).code, 0);
+        // An 8-bit TIFF of associated alpha (OpenImageIO's default for RGBA TIFF): colour at most
+        // alpha, some pixels transparent, some opaque.
+        OIIO::ImageSpec spec(400, 272, 4, OIIO::TypeDesc::UINT8);
+        std::vector<std::uint8_t> px(std::size_t(400) * 272 * 4);
+        for (std::size_t i = 0; i < 400 * 272; ++i) {
+            const auto a = std::uint8_t(i % 7 == 0 ? 0 : i % 5 == 0 ? 255 : (i * 37) % 256);
+            for (int c = 0; c < 3; ++c) px[i * 4 + std::size_t(c)] = std::uint8_t(a ? (i * (11 + c)) % (a + 1) : 0);
+            px[i * 4 + 3] = a;
+        }
+        auto out = OIIO::ImageOutput::create(dir + "/assoc8.tif");
+        ASSERT_TRUE(out && out->open(dir + "/assoc8.tif", spec));
+        ASSERT_TRUE(out->write_image(OIIO::TypeDesc::UINT8, px.data()));
+        out->close();
     }
     auto readGraph = [&](const std::string& name, const std::string& in, const std::string& readParams) {
         const std::string path = dir + "/" + name + ".json";
@@ -768,13 +782,19 @@ GPU_TEST(TiledRender, ReadsDecodeOnlyTheRowsTheirTilesNeed) {
         return path;
     };
     struct Case {
-        std::string name, file, params;
+        std::string name, file, params, options;
     };
-    for (const Case& c : {Case{"t8", "in8.tif", ""}, Case{"t16", "in16.tif", ""}, Case{"win", "window.exr", ""},
-                          Case{"cs", "window.exr", R"(, "colorspace": "ACEScg", "window": "data")"},
-                          Case{"p8", "in8.png", ""}, Case{"p16", "in16.png", ""}, Case{"jpg", "in.jpg", ""},
-                          Case{"pcs", "in8.png", R"(, "colorspace": "ACEScg")"}}) {
-        const std::string extra = c.name == "cs" || c.name == "pcs" ? " --ocio " + ocio : "";
+    // 8-bit files without a colour space go up as bytes and are decoded on the GPU, untiled and
+    // tiled alike (byteDecodeTable): straight and associated alpha, a grey file's missing channels,
+    // in float and in half textures.
+    for (const Case& c :
+         {Case{"t8", "in8.tif", ""}, Case{"t16", "in16.tif", ""}, Case{"win", "window.exr", ""},
+          Case{"cs", "window.exr", R"(, "colorspace": "ACEScg", "window": "data")"}, Case{"p8", "in8.png", ""},
+          Case{"p16", "in16.png", ""}, Case{"jpg", "in.jpg", ""}, Case{"pcs", "in8.png", R"(, "colorspace": "ACEScg")"},
+          Case{"grey", "grey.png", ""}, Case{"assoc8", "assoc8.tif", R"(, "transfer": "srgb")"},
+          Case{"p8-half", "in8.png", "", " --format half"}, Case{"assoc8-half", "assoc8.tif", "", " --format half"},
+          Case{"jpg-half", "in.jpg", "", " --format half"}}) {
+        const std::string extra = (c.name == "cs" || c.name == "pcs" ? " --ocio " + ocio : "") + c.options;
         ASSERT_EQ(runCli("render -q " + readGraph(c.name + "-whole", c.file, c.params) + extra).code, 0) << c.name;
         CliRun r = runCli("render -q " + readGraph(c.name + "-tiled", c.file, c.params) + extra + " --tile 64x48");
         ASSERT_EQ(r.code, 0) << c.name << ": " << r.out;

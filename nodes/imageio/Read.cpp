@@ -15,6 +15,7 @@
 #include <string>
 #include <system_error>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "core/AtomicFile.h"
@@ -683,33 +684,51 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
 // path, per pixel), through a reader that reads rows (EXR, TIFF, PNG, JPEG): the rect's rows are
 // read whole across into `band` (or taken from it where the node's last tile read them), only its
 // columns converted. Nothing where the reader cannot: the whole image is read instead.
+// What of the data window a rect of the read's value (in readSize's coordinates) covers, with
+// its rows' samples: full-width rows [d0, d1) of channels [chBegin, chEnd) as floats, `span` a
+// pixel, through the node's band (core/RowBand.h).
+struct RectSamples {
+    int dx = 0, dy = 0;  // the data window's place in the value
+    int d0 = 0, d1 = 0, c0 = 0, c1 = 0, chBegin = 0, chEnd = 0, span = 0;
+    const float* data = nullptr;
+    bool empty() const { return d1 <= d0 || c1 <= c0; }
+};
+
+// Nothing where the reader has no rows to read (the whole image is read instead).
+std::optional<Result<RectSamples>> rectSamples(OpenedFile& f, const ParamSet& ps, Rect rect, imagefile::RowBand& band) {
+    const imagefile::ImagePart& spec = f.spec;
+    RectSamples s;
+    s.chBegin = int(spec.channels.size());
+    for (int c : f.map.source)
+        if (c >= 0) s.chBegin = std::min(s.chBegin, c), s.chEnd = std::max(s.chEnd, c + 1);
+    if (usesDisplayWindow(ps, spec)) s.dx = spec.x - spec.fullX, s.dy = spec.y - spec.fullY;
+    s.d0 = std::max(0, rect.y - s.dy), s.d1 = std::min(spec.height, rect.y1() - s.dy);
+    s.c0 = std::max(0, rect.x - s.dx), s.c1 = std::min(spec.width, rect.x1() - s.dx);
+    s.span = std::max(0, s.chEnd - s.chBegin);
+    if (s.empty() || s.span == 0) return Result<RectSamples>(s);
+    const std::size_t rowFloats = std::size_t(spec.width) * std::size_t(s.span);
+    s.data = band.rows(f.subimage, s.chBegin, s.chEnd, s.d0, s.d1, rowFloats, [&](int y0, int y1, float* out) {
+        return f.in->readRows(f.subimage, s.chBegin, s.chEnd, y0, y1, out);
+    });
+    if (!s.data) {
+        if (f.in->error().empty()) return std::nullopt;
+        return Result<RectSamples>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path))));
+    }
+    return Result<RectSamples>(s);
+}
+
 std::optional<Result<ImageF>> loadValueRect(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings,
                                             const std::string& baseDir, Rect rect, imagefile::RowBand& band) {
     using imagefile::PixelType;
     const imagefile::ImagePart& spec = f.spec;
     const auto& src = f.map.source;
-    int chBegin = int(spec.channels.size()), chEnd = 0;
-    for (int s : src)
-        if (s >= 0) chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
-    const bool display = usesDisplayWindow(ps, spec);
-    const int dx = display ? spec.x - spec.fullX : 0, dy = display ? spec.y - spec.fullY : 0;
-    // The data window's rows and columns that fall in the rect.
-    const int d0 = std::max(0, rect.y - dy), d1 = std::min(spec.height, rect.y1() - dy);
-    const int c0 = std::max(0, rect.x - dx), c1 = std::min(spec.width, rect.x1() - dx);
+    auto got = rectSamples(f, ps, rect, band);
+    if (!got) return std::nullopt;
+    if (!got->ok()) return Result<ImageF>(got->error());
+    const auto [dx, dy, d0, d1, c0, c1, chBegin, chEnd, span, data] = **got;
     ImageF img(rect.w, rect.h, 0.0f);  // transparent where the data window has nothing
-    if (d1 <= d0 || c1 <= c0) return Result<ImageF>(std::move(img));
-    const int rows = d1 - d0, columns = c1 - c0, span = std::max(0, chEnd - chBegin);
-    const std::size_t rowFloats = std::size_t(spec.width) * std::size_t(span);
-    const float* data = nullptr;
-    if (span > 0) {
-        data = band.rows(f.subimage, chBegin, chEnd, d0, d1, rowFloats, [&](int y0, int y1, float* out) {
-            return f.in->readRows(f.subimage, chBegin, chEnd, y0, y1, out);
-        });
-        if (!data) {
-            if (f.in->error().empty()) return std::nullopt;
-            return Result<ImageF>(inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path))));
-        }
-    }
+    if (got->value().empty()) return Result<ImageF>(std::move(img));
+    const int rows = d1 - d0, columns = c1 - c0;
     // Sample c of data pixel (row, x), row counted from d0.
     auto sample = [&](int row, int x, int c) {
         const std::size_t p = std::size_t(row) * std::size_t(spec.width) + std::size_t(x);
@@ -751,6 +770,52 @@ std::optional<Result<ImageF>> loadValueRect(OpenedFile& f, const ParamSet& ps, c
             for (int c = 0; c < 4; ++c) out[c] = float(in[c]);
         }
     return Result<ImageF>(std::move(img));
+}
+
+// The same rect as its 8-bit samples, RGBA (a missing colour channel 0, a missing alpha 255, as
+// loadStoredBytes), where the file qualifies for the GPU's byte decode (storedBytesSpan): the
+// texture then takes them through byteDecodeTable, as an untiled read does, instead of a double
+// conversion on the host. Each sample goes back to its byte exactly (normalisedInteger's inverse,
+// checked); nothing where one does not, or where the reader has no rows.
+std::optional<Result<ImageU8>> loadValueRectBytes(OpenedFile& f, const ParamSet& ps, Rect rect,
+                                                  imagefile::RowBand& band) {
+    if (!storedBytesSpan(f, ps)) return std::nullopt;
+    const auto& src = f.map.source;
+    auto got = rectSamples(f, ps, rect, band);
+    if (!got) return std::nullopt;
+    if (!got->ok()) return Result<ImageU8>(got->error());
+    const RectSamples& s = **got;
+    ImageU8 img(rect.w, rect.h);  // 0: transparent where the data window has nothing
+    if (s.empty()) return Result<ImageU8>(std::move(img));
+    const std::size_t width = std::size_t(f.spec.width), span = std::size_t(s.span);
+    for (int r = s.d0; r < s.d1; ++r) {
+        const float* row = s.data + std::size_t(r - s.d0) * width * span;
+        std::uint8_t* out =
+            img.pixels.data() +
+            (std::size_t(r + s.dy - rect.y) * std::size_t(rect.w) + std::size_t(s.c0 + s.dx - rect.x)) * 4;
+        for (int x = s.c0; x < s.c1; ++x, out += 4)
+            for (int c = 0; c < 4; ++c) {
+                if (src[c] < 0) {
+                    out[c] = c == 3 ? 255 : 0;
+                    continue;
+                }
+                const float v = row[std::size_t(x) * span + std::size_t(src[c] - s.chBegin)];
+                const long b = std::lrint(v * 255.0f);
+                if (b < 0 || b > 255 || imagefile::normalisedInteger(std::uint8_t(b)) != v) return std::nullopt;
+                out[c] = std::uint8_t(b);
+            }
+    }
+    return Result<ImageU8>(std::move(img));
+}
+
+// byteDecodeTable, built once per kind (a table for an associated sRGB file costs 65536 pow).
+const gpu::ByteDecodeTable& sharedByteDecodeTable(bool straight, bool srgb, gpu::Format format) {
+    static std::mutex mutex;
+    static std::map<std::tuple<bool, bool, int>, std::unique_ptr<gpu::ByteDecodeTable>> tables;
+    std::lock_guard lock(mutex);
+    auto& t = tables[{straight, srgb, int(format)}];
+    if (!t) t = std::make_unique<gpu::ByteDecodeTable>(byteDecodeTable(straight, srgb, format));
+    return *t;
 }
 
 NodeType makeReadType() {
@@ -855,16 +920,27 @@ NodeType makeReadType() {
             if (!(readSize(ctx.params(), opened->spec) == target.size))
                 return inputError(opened->path, "file changed size since the graph was planned");
             const Rect r = target.stored;
+            auto keep = [&] {
+                if (stamp.empty()) return;
+                std::lock_guard lock(open.mutex);
+                // Open files stay well within the process's limit: a graph of more reads than
+                // kKept opens the rest per tile, as before.
+                if (open.readers.size() < OpenRowReaders::kKept || open.readers.count(ctx.nodeId()))
+                    open.readers[ctx.nodeId()] = {stamp, std::move(opened->in), std::move(band)};
+            };
+            // The rect's pixels, each the texture's whole: an 8-bit file's bytes decoded on the
+            // GPU as an untiled read decodes them, else floats.
+            if (auto bytes = loadValueRectBytes(*opened, ctx.params(), r, band)) {
+                if (!bytes->ok()) return bytes->error();
+                const bool straight = opened->spec.unassociated, srgb = opened->srgb;
+                keep();
+                return ctx.uploadRgba8(target.allocated(), (*bytes)->pixels.data(),
+                                       sharedByteDecodeTable(straight, srgb, ctx.settings().format));
+            }
             if (auto rows = loadValueRect(*opened, ctx.params(), ctx.settings(), ctx.baseDir(), r, band)) {
                 if (!rows->ok()) return rows->error();
-                if (!stamp.empty()) {
-                    std::lock_guard lock(open.mutex);
-                    // Open files stay well within the process's limit: a graph of more reads
-                    // than kKept opens the rest per tile, as before.
-                    if (open.readers.size() < OpenRowReaders::kKept || open.readers.count(ctx.nodeId()))
-                        open.readers[ctx.nodeId()] = {stamp, std::move(opened->in), std::move(band)};
-                }
-                return ctx.upload(target.allocated(), **rows);  // the rect's pixels, the texture's whole
+                keep();
+                return ctx.upload(target.allocated(), **rows);
             }
             // No rows to read (an interlaced PNG, a format of the OpenImageIO module): decoded
             // whole once for the frame and kept for the node's other tiles, not once per tile.
