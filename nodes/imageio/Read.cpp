@@ -677,13 +677,6 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
     return img.cast<float>();
 }
 
-// The pixels of `rect` (in the value's coordinates, of readSize: the display window, or the data
-// window) of the read's value, for a region-sized texture (a tile: TextureRef::stored) that needs
-// only those: the values loadStored and placeInDisplay give there (half and float as stored;
-// integer samples, straight alpha, the sRGB curve and a colour space through the same double
-// path, per pixel), through a reader that reads rows (EXR, TIFF, PNG, JPEG): the rect's rows are
-// read whole across into `band` (or taken from it where the node's last tile read them), only its
-// columns converted. Nothing where the reader cannot: the whole image is read instead.
 // What of the data window a rect of the read's value (in readSize's coordinates) covers, with
 // its rows' samples: full-width rows [d0, d1) of channels [chBegin, chEnd) as floats, `span` a
 // pixel, through the node's band (core/RowBand.h).
@@ -717,6 +710,13 @@ std::optional<Result<RectSamples>> rectSamples(OpenedFile& f, const ParamSet& ps
     return Result<RectSamples>(s);
 }
 
+// The pixels of `rect` (in the value's coordinates, of readSize: the display window, or the data
+// window) of the read's value, for a region-sized texture (a tile: TextureRef::stored) that needs
+// only those: the values loadStored and placeInDisplay give there (half and float as stored;
+// integer samples, straight alpha, the sRGB curve and a colour space through the same double
+// path, per pixel), through a reader that reads rows (EXR, TIFF, PNG, JPEG): the rect's rows are
+// read whole across into `band` (or taken from it where the node's last tile read them), only its
+// columns converted. Nothing where the reader cannot: the whole image is read instead.
 std::optional<Result<ImageF>> loadValueRect(OpenedFile& f, const ParamSet& ps, const GraphSettings& settings,
                                             const std::string& baseDir, Rect rect, imagefile::RowBand& band) {
     using imagefile::PixelType;
