@@ -725,7 +725,11 @@ std::optional<Result<ImageF>> loadValueRect(OpenedFile& f, const ParamSet& ps, c
     auto got = rectSamples(f, ps, rect, band);
     if (!got) return std::nullopt;
     if (!got->ok()) return Result<ImageF>(got->error());
-    const auto [dx, dy, d0, d1, c0, c1, chBegin, chEnd, span, data] = **got;
+    // Plain copies: lambdas below use them (clang before 16 does not capture structured bindings).
+    const RectSamples& rs = **got;
+    const int dx = rs.dx, dy = rs.dy, d0 = rs.d0, d1 = rs.d1, c0 = rs.c0, c1 = rs.c1, chBegin = rs.chBegin,
+              span = rs.span;
+    const float* data = rs.data;
     ImageF img(rect.w, rect.h, 0.0f);  // transparent where the data window has nothing
     if (got->value().empty()) return Result<ImageF>(std::move(img));
     const int rows = d1 - d0, columns = c1 - c0;
