@@ -17,7 +17,6 @@ Writes bench/results/tiled.csv, tiled.md and logs/tiled_bench.log (the render's 
 Needs python3-openimageio for the crop (Debian's, hence /usr/bin/python3).
 """
 import argparse
-import datetime
 import json
 import os
 import platform
@@ -25,6 +24,8 @@ import re
 import subprocess
 import sys
 import time
+
+from run_stamp import start_run  # bench/run_stamp.py
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -93,13 +94,7 @@ def main():
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     os.makedirs(args.work, exist_ok=True)
-    results = os.path.join(ROOT, "bench", "results")
-    os.makedirs(os.path.join(results, "logs"), exist_ok=True)
-    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip()
-    dirty = subprocess.run(["git", "-C", ROOT, "status", "--porcelain", "--untracked-files=no"],
-                           capture_output=True, text=True).stdout.strip()
-    started = datetime.datetime.utcnow()
+    results, commit, dirty, started = start_run()
     rows = []
     gpu = ""
     with open(os.path.join(results, "logs", "tiled_bench.log"), "w") as log:

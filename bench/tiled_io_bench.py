@@ -16,13 +16,14 @@ Writes bench/results/tiled-io.csv, tiled-io.md and logs/tiled_io_bench.log (pair
 Needs python3-openimageio and numpy (Debian's, hence /usr/bin/python3).
 """
 import argparse
-import datetime
 import json
 import os
 import platform
 import re
 import subprocess
 import sys
+
+from run_stamp import start_run  # bench/run_stamp.py
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -98,13 +99,7 @@ def main():
     ap.add_argument("--work", default="/tmp/gouache-tiled-io-bench")
     args = ap.parse_args()
     os.makedirs(args.work, exist_ok=True)
-    results = os.path.join(ROOT, "bench", "results")
-    os.makedirs(os.path.join(results, "logs"), exist_ok=True)
-    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip()
-    dirty = subprocess.run(["git", "-C", ROOT, "status", "--porcelain", "--untracked-files=no"],
-                           capture_output=True, text=True).stdout.strip()
-    started = datetime.datetime.utcnow()
+    results, commit, dirty, started = start_run()
     tool = pair_time()
     gen = os.path.join(args.work, "sources.json")
     write_json(gen, sources(args.size, args.work))
