@@ -266,13 +266,12 @@ Status writeMixedTile(gpu::Backend& backend, const std::vector<gpu::TextureRef>&
                 GOUACHE_TRY(backend.downloadRegion(textures[s], r, need[s], got[s].data(),
                                                    std::size_t(r.w) * std::size_t(need[s])));
                 if (!convert[s]) continue;
-                ImageD d(r.w, r.h, ImageD::NoInit{});
-                std::copy(got[s].begin(), got[s].end(), d.pixels.begin());
+                conv[s].resize(got[s].size());
                 if (Status cs =
-                        imageio::convertColour(d, out.layersColorspace, false, graph.settings(), graph.baseDir());
+                        imageio::convertColourFloats(got[s].data(), r.w, r.h, conv[s].data(), out.layersColorspace,
+                                                     false, graph.settings(), graph.baseDir());
                     !cs.ok())
                     return Error(cs.error().kind, out.path + ": " + cs.error().message);
-                conv[s].assign(d.pixels.begin(), d.pixels.end());  // rounded to float once
             }
             for (std::size_t c = 0; c < nch; ++c) {
                 const std::size_t s = std::size_t(chans[c].port), n = std::size_t(need[s]);

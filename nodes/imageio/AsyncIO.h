@@ -37,9 +37,9 @@ struct ReadPixels {
     ImageF image;   // decoded; empty when `mapped` or `half` is set
     ImageH half;    // a half file's own bits for a half texture (RGBA interleaved)
     ImageU8 bytes;  // an 8-bit file's own bytes (RGBA), decoded on the GPU through `decode`
-    gpu::ByteDecodeTable decode;
-    const void* mapped = nullptr;         // interleaved RGBA float, row 0 at the top, any alignment
-    std::shared_ptr<const void> mapping;  // keeps `mapped` valid
+    const gpu::ByteDecodeTable* decode = nullptr;  // set with `bytes`; shared, lives to process end
+    const void* mapped = nullptr;                  // interleaved RGBA float, row 0 at the top, any alignment
+    std::shared_ptr<const void> mapping;           // keeps `mapped` valid
     Size size;
 };
 // Defined in nodes/imageio/Read.cpp; safe on any thread.

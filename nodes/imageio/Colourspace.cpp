@@ -142,4 +142,18 @@ Status convertColour(ImageD& img, const std::string& colorspace, bool toWorking,
     return color::ocioApplyCpu(*proc, img, true);
 }
 
+Status convertColourFloats(const float* in, int width, int height, float* out, const std::string& colorspace,
+                           bool toWorking, const GraphSettings& settings, const std::string& baseDir) {
+    const std::size_t n = std::size_t(width) * std::size_t(height) * 4;
+    if (trim(colorspace).empty()) {
+        if (out != in) std::copy(in, in + n, out);
+        return {};
+    }
+    ImageD d(width, height, ImageD::NoInit{});
+    std::copy(in, in + n, d.pixels.begin());
+    GOUACHE_TRY(convertColour(d, colorspace, toWorking, settings, baseDir));
+    std::copy(d.pixels.begin(), d.pixels.end(), out);
+    return {};
+}
+
 }  // namespace gouache::imageio

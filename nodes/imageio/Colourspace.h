@@ -25,4 +25,9 @@ void hashColorConfig(const std::string& colorspace, const GraphSettings& setting
 Status convertColour(ImageD& img, const std::string& colorspace, bool toWorking, const GraphSettings& settings,
                      const std::string& baseDir);
 
+// The same for width × height RGBA floats, `in` to `out` (which may be `in`): converted in double and
+// rounded to float once, as a float file stores them.
+Status convertColourFloats(const float* in, int width, int height, float* out, const std::string& colorspace,
+                           bool toWorking, const GraphSettings& settings, const std::string& baseDir);
+
 }  // namespace gouache::imageio

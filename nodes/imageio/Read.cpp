@@ -47,6 +47,14 @@ namespace fs = std::filesystem;
 // Which file channel feeds each of R, G, B, A (-1: a constant, 0 for colour and 1 for alpha).
 struct ChannelMap {
     std::array<int, 4> source{-1, -1, -1, -1};
+    // The span of file channels [begin, end) the read covers (a multi-layer EXR may hold many
+    // more); begin >= end when no channel is read.
+    std::pair<int, int> span(int fileChannels) const {
+        int begin = fileChannels, end = 0;
+        for (int s : source)
+            if (s >= 0) begin = std::min(begin, s), end = std::max(end, s + 1);
+        return {begin, end};
+    }
 };
 
 std::string channelList(const imagefile::ImagePart& spec) {
@@ -212,8 +220,8 @@ Status uploadReadPixels(NodeGpuContext& ctx, const ReadPixels& px) {
     if (!px.half.pixels.empty()) return ctx.uploadRgbaHalf(target, px.half.pixels.data());
     if (!px.bytes.pixels.empty()) {
         // Where every reader is a pixel pass, they decode as they sample: no float copy at all.
-        if (ctx.mayKeepBytes(0)) return ctx.keepBytes(0, px.bytes.pixels.data(), px.decode);
-        return ctx.uploadRgba8(target, px.bytes.pixels.data(), px.decode);
+        if (ctx.mayKeepBytes(0)) return ctx.keepBytes(0, px.bytes.pixels.data(), *px.decode);
+        return ctx.uploadRgba8(target, px.bytes.pixels.data(), *px.decode);
     }
     return ctx.upload(target, px.image);
 }
@@ -441,12 +449,7 @@ std::optional<Result<ImageH>> loadStoredHalf(OpenedFile& f, const ParamSet& ps) 
     const auto& src = f.map.source;
     if (!f.in->readsHalf() || spec.unassociated || f.srgb || !trim(ps.getString("colorspace")).empty())
         return std::nullopt;
-    int chBegin = int(spec.channels.size()), chEnd = 0;
-    for (int s : src) {
-        if (s < 0) continue;
-        if (spec.channelTypes[std::size_t(s)] != PixelType::Half) return std::nullopt;
-        chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
-    }
+    const auto [chBegin, chEnd] = f.map.span(int(spec.channels.size()));
     for (int c = chBegin; c < chEnd; ++c)  // the span read may hold channels not used
         if (spec.channelTypes[std::size_t(c)] != PixelType::Half) return std::nullopt;
     const int w = spec.width, h = spec.height;
@@ -509,6 +512,16 @@ gpu::ByteDecodeTable byteDecodeTable(bool straight, bool srgb, gpu::Format forma
     return t;
 }
 
+// byteDecodeTable, built once per kind (a table for an associated sRGB file costs 65536 pow).
+const gpu::ByteDecodeTable& sharedByteDecodeTable(bool straight, bool srgb, gpu::Format format) {
+    static std::mutex mutex;
+    static std::map<std::tuple<bool, bool, int>, std::unique_ptr<gpu::ByteDecodeTable>> tables;
+    std::lock_guard lock(mutex);
+    auto& t = tables[{straight, srgb, int(format)}];
+    if (!t) t = std::make_unique<gpu::ByteDecodeTable>(byteDecodeTable(straight, srgb, format));
+    return *t;
+}
+
 // 8-bit files (PNG, JPEG, 8-bit TIFF) as their own bytes, RGBA interleaved, for the GPU to decode
 // (byteDecodeTable), when the reader gives bytes, every channel read is 8-bit and no OCIO
 // conversion follows. A missing colour channel is byte 0 and a missing alpha 255, which decode to
@@ -518,9 +531,7 @@ gpu::ByteDecodeTable byteDecodeTable(bool straight, bool srgb, gpu::Format forma
 std::optional<std::pair<int, int>> storedBytesSpan(const OpenedFile& f, const ParamSet& ps) {
     const imagefile::ImagePart& spec = f.spec;
     if (!f.in->readsBytes() || !trim(ps.getString("colorspace")).empty()) return std::nullopt;
-    int chBegin = int(spec.channels.size()), chEnd = 0;
-    for (int s : f.map.source)
-        if (s >= 0) chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
+    const auto [chBegin, chEnd] = f.map.span(int(spec.channels.size()));
     if (chEnd <= chBegin) return std::nullopt;
     for (int c = chBegin; c < chEnd; ++c)  // the span read may hold channels not used
         if (spec.channelTypes[std::size_t(c)] != imagefile::PixelType::UInt8) return std::nullopt;
@@ -555,7 +566,7 @@ std::optional<Result<imageio::ReadPixels>> loadStoredBytes(OpenedFile& f, const 
     imageio::ReadPixels px;
     px.bytes = usesDisplayWindow(ps, spec) ? placeInDisplay(img, spec) : std::move(img);
     px.size = px.bytes.size();
-    px.decode = byteDecodeTable(spec.unassociated, f.srgb, format);
+    px.decode = &sharedByteDecodeTable(spec.unassociated, f.srgb, format);
     return px;
 }
 
@@ -600,10 +611,10 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
                           const std::string& baseDir) {
     const imagefile::ImagePart& spec = f.spec;
 
-    // Read only the span of channels used (a multi-layer EXR may hold many more).
-    int chBegin = int(spec.channels.size()), chEnd = 0;
-    for (int s : f.map.source)
-        if (s >= 0) chBegin = std::min(chBegin, s), chEnd = std::max(chEnd, s + 1);
+    // Read only the span of channels used (a multi-layer EXR may hold many more). Plain ints, not
+    // a structured binding: a lambda below captures them (clang 14 refuses a binding's capture).
+    const std::pair<int, int> channels = f.map.span(int(spec.channels.size()));
+    const int chBegin = channels.first, chEnd = channels.second;
 
     const int w = spec.width, h = spec.height;
     const std::size_t npix = std::size_t(w) * h;
@@ -630,7 +641,7 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
             if (!f.in->read(f.subimage, src[0], src[0] + 4, PixelType::Float, img.pixels.data()))
                 return inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path)));
         } else {
-            std::vector<float> data;
+            std::vector<float, PixelAllocator<float>> data;  // the reader writes every sample
             int span = 0;
             if (chEnd > chBegin) {
                 span = chEnd - chBegin;
@@ -650,27 +661,50 @@ Result<ImageF> loadStored(OpenedFile& f, const ParamSet& ps, const GraphSettings
         return img;
     }
 
-    std::vector<double> data;
-    int span = 0;
-    if (chEnd > chBegin) {
-        span = chEnd - chBegin;
-        data.resize(npix * span);
-        if (!f.in->read(f.subimage, chBegin, chEnd, imagefile::PixelType::Double, data.data()))
-            return inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path)));
+    // The samples are widened to double for the conversions below. A reader hands an 8/16-bit
+    // sample scaled in float and a double read takes that float as it is (imagefile::
+    // normalisedInteger), and half and float are exact in float: such spans are read as float,
+    // half the memory (and page faults) of a double buffer, to the same values. Others (double,
+    // 32-bit and signed integers) are read as double.
+    bool floatExact = true;
+    for (int c = chBegin; c < chEnd; ++c) {
+        const PixelType t = spec.channelTypes[std::size_t(c)];
+        floatExact = floatExact &&
+                     (t == PixelType::UInt8 || t == PixelType::UInt16 || t == PixelType::Half || t == PixelType::Float);
+    }
+    const int span = std::max(0, chEnd - chBegin);
+    std::vector<float, PixelAllocator<float>> floats;     // the reader writes every sample
+    std::vector<double, PixelAllocator<double>> doubles;  // of one of these
+    if (span) {
+        const bool ok = floatExact ? (floats.resize(npix * std::size_t(span)),
+                                      f.in->read(f.subimage, chBegin, chEnd, PixelType::Float, floats.data()))
+                                   : (doubles.resize(npix * std::size_t(span)),
+                                      f.in->read(f.subimage, chBegin, chEnd, PixelType::Double, doubles.data()));
+        if (!ok) return inputError(f.path, tidyIoError(stripPathPrefix(f.in->error(), f.path)));
     }
     f.in.reset();
 
-    ImageD img(w, h);
-    for (std::size_t p = 0; p < npix; ++p) {
+    // Pixel p's stored values through the transfer and premultiply, in double, into `out`.
+    const auto decode = [&](std::size_t p, auto* out) {
+        const std::size_t at = p * std::size_t(span);
         double v[4];
         for (int c = 0; c < 4; ++c) {
-            int s = f.map.source[c];
-            v[c] = s >= 0 ? data[p * span + (s - chBegin)] : (c == 3 ? 1.0 : 0.0);
+            const int s = f.map.source[c];
+            v[c] = s < 0        ? (c == 3 ? 1.0 : 0.0)
+                   : floatExact ? double(floats[at + std::size_t(s - chBegin)])
+                                : doubles[at + std::size_t(s - chBegin)];
         }
         toPremultipliedLinear(v, straight, f.srgb);
-        double* out = &img.pixels[p * 4];
-        for (int c = 0; c < 4; ++c) out[c] = v[c];
+        for (int c = 0; c < 4; ++c) out[c] = decltype(+*out)(v[c]);
+    };
+    if (colorspace.empty()) {
+        // Rounded to float once, as below, without a double image (twice the float image's size).
+        ImageF img(w, h, ImageF::NoInit{});  // every channel of every pixel is written below
+        for (std::size_t p = 0; p < npix; ++p) decode(p, &img.pixels[p * 4]);
+        return img;
     }
+    ImageD img(w, h, ImageD::NoInit{});
+    for (std::size_t p = 0; p < npix; ++p) decode(p, &img.pixels[p * 4]);
     // The colour space conversion works in double and the result is rounded to float once.
     Status cs = convertColour(img, colorspace, true, settings, baseDir);
     if (!cs.ok()) return Error(cs.error().kind, f.path + ": " + cs.error().message);
@@ -691,9 +725,7 @@ struct RectSamples {
 std::optional<Result<RectSamples>> rectSamples(OpenedFile& f, const ParamSet& ps, Rect rect, imagefile::RowBand& band) {
     const imagefile::ImagePart& spec = f.spec;
     RectSamples s;
-    s.chBegin = int(spec.channels.size());
-    for (int c : f.map.source)
-        if (c >= 0) s.chBegin = std::min(s.chBegin, c), s.chEnd = std::max(s.chEnd, c + 1);
+    std::tie(s.chBegin, s.chEnd) = f.map.span(int(spec.channels.size()));
     if (usesDisplayWindow(ps, spec)) s.dx = spec.x - spec.fullX, s.dy = spec.y - spec.fullY;
     s.d0 = std::max(0, rect.y - s.dy), s.d1 = std::min(spec.height, rect.y1() - s.dy);
     s.c0 = std::max(0, rect.x - s.dx), s.c1 = std::min(spec.width, rect.x1() - s.dx);
@@ -810,16 +842,6 @@ std::optional<Result<ImageU8>> loadValueRectBytes(OpenedFile& f, const ParamSet&
             }
     }
     return Result<ImageU8>(std::move(img));
-}
-
-// byteDecodeTable, built once per kind (a table for an associated sRGB file costs 65536 pow).
-const gpu::ByteDecodeTable& sharedByteDecodeTable(bool straight, bool srgb, gpu::Format format) {
-    static std::mutex mutex;
-    static std::map<std::tuple<bool, bool, int>, std::unique_ptr<gpu::ByteDecodeTable>> tables;
-    std::lock_guard lock(mutex);
-    auto& t = tables[{straight, srgb, int(format)}];
-    if (!t) t = std::make_unique<gpu::ByteDecodeTable>(byteDecodeTable(straight, srgb, format));
-    return *t;
 }
 
 NodeType makeReadType() {

@@ -212,12 +212,14 @@ Status writeLayersFile(const std::vector<std::optional<ImageF>>& images, const P
     std::vector<std::optional<ImageF>> conv(images.size());
     if (!w.colorspace.empty())
         for (int i : w.colourPorts) {
-            ImageD d = images[std::size_t(i)]->cast<double>();
-            if (Status cs = convertColour(d, w.colorspace, false, settings, baseDir); !cs.ok()) {
+            const ImageF& img = *images[std::size_t(i)];
+            ImageF& to = conv[std::size_t(i)].emplace(img.width, img.height, ImageF::NoInit{});
+            if (Status cs = convertColourFloats(img.pixels.data(), img.width, img.height, to.pixels.data(),
+                                                w.colorspace, false, settings, baseDir);
+                !cs.ok()) {
                 discardTemporary(w.tmp);
                 return Error(cs.error().kind, path + ": " + cs.error().message);
             }
-            conv[std::size_t(i)] = d.cast<float>();
         }
     auto imageOf = [&](int i) -> const ImageF& {
         return conv[std::size_t(i)] ? *conv[std::size_t(i)] : *images[std::size_t(i)];
