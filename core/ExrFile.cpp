@@ -12,6 +12,7 @@
 // strings under their own names, oiio:* never), scanline parts, `type` set, zip by default. A
 // file is written through a stream that checks every write and the final close, so a full disk
 // is an error, never a truncated file reported as written.
+#include "core/EveryCore.h"
 #include "core/HalfFloat.h"
 #include "core/ImageFile.h"
 
@@ -102,17 +103,6 @@ void initThreads() {
         // As OpenImageIO did: OpenEXR's pool decodes and encodes chunks on every core.
         Imf::setGlobalThreadCount(int(std::max(1u, std::thread::hardware_concurrency())));
     });
-}
-
-// Runs `work` (which takes chunks from a shared counter until none is left) on the calling thread
-// and on up to one more thread per core, no more threads than there are chunks.
-template <class Work>
-void onEveryCore(int chunks, Work& work) {
-    const int threads = std::clamp(int(std::thread::hardware_concurrency()), 1, std::max(1, chunks));
-    std::vector<std::thread> pool;
-    for (int t = 1; t < threads; ++t) pool.emplace_back(std::ref(work));
-    work();
-    for (auto& t : pool) t.join();
 }
 
 // The stored size of OpenEXR's fixed-size attribute types; -1: variable or unknown.

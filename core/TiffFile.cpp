@@ -14,6 +14,8 @@
 // not write OpenImageIO's EXIF sub-directory (ColorSpace = sRGB for integer files).
 #include "core/ImageFile.h"
 
+#include <libdeflate.h>
+
 #include <fcntl.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
@@ -21,12 +23,18 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
 #include <cstring>
 #include <limits>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "core/EveryCore.h"
 
 namespace gouache::imagefile {
 
@@ -158,6 +166,59 @@ private:
         const bool direct = ((as == PixelType::Float && L.isFloat) || bytes) && begin == 0 && end == L.spp;
         const int unitW = L.tiled ? L.tileWidth : L.width, unitH = L.tiled ? L.tileHeight : L.rowsPerStrip;
         const std::size_t unitRowBytes = std::size_t(unitW) * pixelBytes;
+        // Rows [from, to) of the unit at (x0, y0), `cols` wide, from its decoded samples into `out`.
+        const auto convert = [&](const unsigned char* unit, int y0, int x0, int from, int to, int cols) {
+            for (int y = from; y < to; ++y) {
+                const unsigned char* src = unit + std::size_t(y - y0) * unitRowBytes;
+                const std::size_t firstPixel = std::size_t(y - top) * std::size_t(L.width) + std::size_t(x0);
+                if (direct) {
+                    std::memcpy(static_cast<unsigned char*>(out) + firstPixel * pixelBytes, src,
+                                std::size_t(cols) * pixelBytes);
+                    continue;
+                }
+                for (int x = 0; x < cols; ++x)
+                    for (int c = begin; c < end; ++c) {
+                        const std::size_t i = std::size_t(x) * std::size_t(L.spp) + std::size_t(c);
+                        const std::size_t o = (firstPixel + std::size_t(x)) * span + std::size_t(c - begin);
+                        if (bytes) {
+                            static_cast<unsigned char*>(out)[o] = src[i];
+                            continue;
+                        }
+                        double v;
+                        if (L.isFloat) {
+                            float f;
+                            std::memcpy(&f, src + i * 4, 4);
+                            v = f;
+                        } else if (L.bits == 8) {
+                            // Through float, as OpenImageIO converts (a double read included).
+                            v = double(normalisedInteger(src[i]));
+                        } else {
+                            std::uint16_t u;
+                            std::memcpy(&u, src + i * 2, 2);
+                            v = double(normalisedInteger(u));
+                        }
+                        if (as == PixelType::Double) static_cast<double*>(out)[o] = v;
+                        else static_cast<float*>(out)[o] = float(v);
+                    }
+            }
+        };
+        // libtiff's decode of one unit into dst (`want` bytes); false with error_ set.
+        const auto decodeUnit = [&](int x0, int y0, unsigned char* dst, tmsize_t want) {
+            const tmsize_t got =
+                L.tiled ? TIFFReadEncodedTile(tif_, TIFFComputeTile(tif_, std::uint32_t(x0), std::uint32_t(y0), 0, 0),
+                                              dst, want)
+                        : TIFFReadEncodedStrip(tif_, TIFFComputeStrip(tif_, std::uint32_t(y0), 0), dst, want);
+            if (got >= want) return true;
+            error_ = path_ + ": " +
+                     (messages_->error.empty()
+                          ? std::string("truncated or corrupt ") + (L.tiled ? "tile" : "strip") + " at row " +
+                                std::to_string(y0) + (L.tiled ? ", column " + std::to_string(x0) : "")
+                          : messages_->error);
+            return false;
+        };
+        const int firstStrip = top / unitH, strips = (bottom - firstStrip * unitH + unitH - 1) / unitH;
+        if (!L.tiled && strips > 1 && std::thread::hardware_concurrency() > 1 && deflatedStrips())
+            return readDeflatedStrips(firstStrip, strips, top, bottom, direct, rowBytes, out, convert, decodeUnit);
         std::vector<unsigned char> unit;
         for (int y0 = top / unitH * unitH; y0 < bottom; y0 += unitH)
             for (int x0 = 0; x0 < L.width; x0 += unitW) {
@@ -170,54 +231,95 @@ private:
                 if (!inPlace && unit.size() < std::size_t(want)) unit.resize(std::size_t(want));
                 unsigned char* dst =
                     inPlace ? static_cast<unsigned char*>(out) + rowBytes * std::size_t(y0 - top) : unit.data();
-                const tmsize_t got =
-                    L.tiled ? TIFFReadEncodedTile(
-                                  tif_, TIFFComputeTile(tif_, std::uint32_t(x0), std::uint32_t(y0), 0, 0), dst, want)
-                            : TIFFReadEncodedStrip(tif_, TIFFComputeStrip(tif_, std::uint32_t(y0), 0), dst, want);
-                if (got < want) {
-                    error_ = path_ + ": " +
-                             (messages_->error.empty()
-                                  ? std::string("truncated or corrupt ") + (L.tiled ? "tile" : "strip") + " at row " +
-                                        std::to_string(y0) + (L.tiled ? ", column " + std::to_string(x0) : "")
-                                  : messages_->error);
-                    return false;
-                }
-                if (inPlace) continue;
-                for (int y = from; y < to; ++y) {
-                    const unsigned char* src = unit.data() + std::size_t(y - y0) * unitRowBytes;
-                    const std::size_t firstPixel = std::size_t(y - top) * std::size_t(L.width) + std::size_t(x0);
-                    if (direct) {
-                        std::memcpy(static_cast<unsigned char*>(out) + firstPixel * pixelBytes, src,
-                                    std::size_t(cols) * pixelBytes);
-                        continue;
-                    }
-                    for (int x = 0; x < cols; ++x)
-                        for (int c = begin; c < end; ++c) {
-                            const std::size_t i = std::size_t(x) * std::size_t(L.spp) + std::size_t(c);
-                            const std::size_t o = (firstPixel + std::size_t(x)) * span + std::size_t(c - begin);
-                            if (bytes) {
-                                static_cast<unsigned char*>(out)[o] = src[i];
-                                continue;
-                            }
-                            double v;
-                            if (L.isFloat) {
-                                float f;
-                                std::memcpy(&f, src + i * 4, 4);
-                                v = f;
-                            } else if (L.bits == 8) {
-                                // Through float, as OpenImageIO converts (a double read included).
-                                v = double(normalisedInteger(src[i]));
-                            } else {
-                                std::uint16_t u;
-                                std::memcpy(&u, src + i * 2, 2);
-                                v = double(normalisedInteger(u));
-                            }
-                            if (as == PixelType::Double) static_cast<double*>(out)[o] = v;
-                            else static_cast<float*>(out)[o] = float(v);
-                        }
-                }
+                if (!decodeUnit(x0, y0, dst, want)) return false;
+                if (!inPlace) convert(unit.data(), y0, x0, from, to, cols);
             }
         return true;
+    }
+
+    // Whether the strips are deflated with no predictor or the 8/16-bit horizontal one, in the
+    // machine's byte order: what readDeflatedStrips inflates itself.
+    bool deflatedStrips() const {
+        const auto compression = field<std::uint16_t>(tif_, TIFFTAG_COMPRESSION, COMPRESSION_NONE);
+        const auto predictor = field<std::uint16_t>(tif_, TIFFTAG_PREDICTOR, PREDICTOR_NONE);
+        return (compression == COMPRESSION_ADOBE_DEFLATE || compression == COMPRESSION_DEFLATE) &&
+               (predictor == PREDICTOR_NONE ||
+                (predictor == PREDICTOR_HORIZONTAL && !layout_.isFloat && (layout_.bits == 8 || layout_.bits == 16))) &&
+               !TIFFIsByteSwapped(tif_);
+    }
+
+    // Strips [firstStrip, firstStrip + strips) inflated on every core (libtiff decodes one strip
+    // at a time): each strip's bytes read raw under a lock, inflated by libdeflate, the horizontal
+    // predictor undone per row as libtiff undoes it, and converted into the strip's own rows of
+    // `out`. A strip libdeflate does not take whole (a stream longer or shorter than the strip, an
+    // implausible byte count) is decoded by libtiff instead, under the lock, with its messages.
+    template <class Convert, class DecodeUnit>
+    bool readDeflatedStrips(int firstStrip, int strips, int top, int bottom, bool direct, std::size_t rowBytes,
+                            void* out, const Convert& convert, const DecodeUnit& decodeUnit) {
+        const Layout& L = layout_;
+        const bool horizontal = field<std::uint16_t>(tif_, TIFFTAG_PREDICTOR, PREDICTOR_NONE) == PREDICTOR_HORIZONTAL;
+        const std::size_t rowSamples = std::size_t(L.width) * std::size_t(L.spp);
+        std::mutex handle;  // libtiff's handle is one thread's at a time
+        std::atomic<int> next{0};
+        std::atomic<bool> failed{false};
+        auto work = [&] {
+            libdeflate_decompressor* z = libdeflate_alloc_decompressor();
+            std::vector<unsigned char> raw, unit;
+            for (int k = next.fetch_add(1); k < strips && !failed; k = next.fetch_add(1)) {
+                const int y0 = (firstStrip + k) * L.rowsPerStrip, rows = std::min(L.rowsPerStrip, L.height - y0);
+                const int from = std::max(y0, top), to = std::min(y0 + rows, bottom);
+                const bool inPlace = direct && from == y0 && to == y0 + rows;
+                const std::size_t want = rowBytes * std::size_t(rows);
+                if (!inPlace && unit.size() < want) unit.resize(want);
+                unsigned char* dst =
+                    inPlace ? static_cast<unsigned char*>(out) + rowBytes * std::size_t(y0 - top) : unit.data();
+                bool inflated = false;
+                {
+                    std::unique_lock lock(handle);
+                    const tstrip_t s = tstrip_t(firstStrip + k);
+                    const tmsize_t size = TIFFRawStripSize(tif_, s);
+                    // Deflated, a strip is at worst a little larger than its samples: a larger byte
+                    // count (a hostile file's) is libtiff's to judge, as before.
+                    if (z && size > 0 && std::uint64_t(size) <= std::uint64_t(want) + want / 8 + (1u << 20)) {
+                        raw.resize(std::size_t(size));
+                        const tmsize_t got = TIFFReadRawStrip(tif_, s, raw.data(), size);
+                        lock.unlock();
+                        std::size_t n = 0;
+                        inflated = got == size &&
+                                   libdeflate_zlib_decompress(z, raw.data(), raw.size(), dst, want, &n) ==
+                                       LIBDEFLATE_SUCCESS &&
+                                   n == want;
+                        lock.lock();
+                    }
+                    if (!inflated) {
+                        if (!decodeUnit(0, y0, dst, tmsize_t(want))) {
+                            failed = true;
+                            break;
+                        }
+                    }
+                }
+                if (inflated && horizontal)
+                    for (int r = 0; r < rows; ++r) {
+                        unsigned char* row = dst + std::size_t(r) * rowBytes;
+                        if (L.bits == 16) {
+                            for (std::size_t i = std::size_t(L.spp); i < rowSamples; ++i) {
+                                std::uint16_t a, b;
+                                std::memcpy(&a, row + 2 * i, 2);
+                                std::memcpy(&b, row + 2 * (i - std::size_t(L.spp)), 2);
+                                a = std::uint16_t(a + b);
+                                std::memcpy(row + 2 * i, &a, 2);
+                            }
+                        } else {
+                            for (std::size_t i = std::size_t(L.spp); i < rowSamples; ++i)
+                                row[i] = (unsigned char)(row[i] + row[i - std::size_t(L.spp)]);
+                        }
+                    }
+                if (!inPlace) convert(unit.data(), y0, 0, from, to, L.width);
+            }
+            if (z) libdeflate_free_decompressor(z);
+        };
+        onEveryCore(strips, work);
+        return !failed;
     }
 
     std::string path_;
@@ -323,6 +425,7 @@ namespace {
 // compression and its predictor, alpha, attributes. Returns the bits per sample.
 struct TiffHeader {
     int spp = 0, bits = 0, compression = COMPRESSION_NONE;
+    int zipLevel = 6;  // deflate's: libtiff's default (with libdeflate, which Debian's libtiff uses)
 };
 TiffHeader setTiffHeader(TIFF* tif, const ImagePart& p) {
     TiffHeader t;
@@ -355,7 +458,8 @@ TiffHeader setTiffHeader(TIFF* tif, const ImagePart& p) {
                      std::uint16_t(bits == 32 ? PREDICTOR_FLOATINGPOINT : PREDICTOR_HORIZONTAL));
     if (compression == COMPRESSION_ADOBE_DEFLATE && !level.empty()) {
         try {
-            TIFFSetField(tif, TIFFTAG_ZIPQUALITY, std::clamp(std::stoi(level), 1, 9));
+            t.zipLevel = std::clamp(std::stoi(level), 1, 9);
+            TIFFSetField(tif, TIFFTAG_ZIPQUALITY, t.zipLevel);
         } catch (const std::exception&) {
         }
     }
@@ -380,6 +484,97 @@ void storeSamples(const float* src, std::size_t n, int bits, unsigned char* out)
         for (std::size_t i = 0; i < n; ++i) out[i] = storedInteger<std::uint8_t>(src[i]);
 }
 
+// Deflated 8/16-bit strips, compressed on every core where libtiff compresses one strip at a
+// time: each strip's samples stored, differenced per row as libtiff's horizontal predictor does
+// (each sample less the one a pixel before, modulo its width) and deflated by libdeflate at the
+// header's level, as libtiff's deflate codec does, then written raw in order (TIFFWriteRawStrip).
+// Only for a file in the machine's byte order (the predictor works on native samples).
+bool writeDeflatedStrips(TIFF* tif, const ImagePart& p, const void* data, const TiffHeader& header, int rowsPerStrip,
+                         std::string& error, int& writeErrno) {
+    const int spp = header.spp, bits = header.bits;
+    const std::size_t rowSamples = std::size_t(p.width) * std::size_t(spp);
+    const std::size_t sampleBytes = std::size_t(bits / 8), rowBytes = rowSamples * sampleBytes;
+    const int strips = (p.height + rowsPerStrip - 1) / rowsPerStrip;
+    std::vector<std::vector<unsigned char>> deflated(static_cast<std::size_t>(strips));
+    std::atomic<int> next{0};
+    std::atomic<bool> failed{false}, starved{false};
+    std::mutex releaseMutex;  // strips finish out of order; a ring's rows are released in order
+    std::vector<char> copied(static_cast<std::size_t>(strips), 0);
+    int releasedStrips = 0;
+    auto work = [&] {
+        libdeflate_compressor* z = libdeflate_alloc_compressor(header.zipLevel);
+        if (!z) {
+            failed = true;
+            return;
+        }
+        std::vector<unsigned char> raw;
+        for (int s = next.fetch_add(1); s < strips && !failed; s = next.fetch_add(1)) {
+            const int y0 = s * rowsPerStrip, rows = std::min(rowsPerStrip, p.height - y0);
+            if (!p.rowsArrived(y0 + rows)) {  // strips are taken in order: rows arrive in order
+                starved = true;
+                break;
+            }
+            const std::size_t n = std::size_t(rows) * rowSamples;
+            raw.resize(n * sampleBytes);
+            // A strip's rows are contiguous in a ring too (RowsReady: 32 divides its rows).
+            if (p.bytePixels)  // the stored bytes already (8-bit, takesBytes)
+                std::memcpy(raw.data(),
+                            p.rows ? static_cast<const unsigned char*>(p.rows->rowData(y0))
+                                   : static_cast<const unsigned char*>(data) + std::size_t(y0) * rowSamples,
+                            n);
+            else
+                storeSamples(p.rows ? p.rows->row(y0) : static_cast<const float*>(data) + std::size_t(y0) * rowSamples,
+                             n, bits, raw.data());
+            if (p.rows) {
+                std::lock_guard<std::mutex> lock(releaseMutex);
+                copied[std::size_t(s)] = 1;
+                while (releasedStrips < strips && copied[std::size_t(releasedStrips)]) ++releasedStrips;
+                p.rows->release(std::min(p.height, releasedStrips * rowsPerStrip));
+            }
+            for (int r = 0; r < rows; ++r) {  // backwards, so each difference takes the stored sample
+                unsigned char* row = raw.data() + std::size_t(r) * rowBytes;
+                if (bits == 16) {
+                    for (std::size_t i = rowSamples; i-- > std::size_t(spp);) {
+                        std::uint16_t a, b;
+                        std::memcpy(&a, row + 2 * i, 2);
+                        std::memcpy(&b, row + 2 * (i - std::size_t(spp)), 2);
+                        a = std::uint16_t(a - b);
+                        std::memcpy(row + 2 * i, &a, 2);
+                    }
+                } else {
+                    for (std::size_t i = rowSamples; i-- > std::size_t(spp);)
+                        row[i] = (unsigned char)(row[i] - row[i - std::size_t(spp)]);
+                }
+            }
+            std::vector<unsigned char>& out = deflated[std::size_t(s)];
+            out.resize(libdeflate_zlib_compress_bound(z, raw.size()));
+            const std::size_t m = libdeflate_zlib_compress(z, raw.data(), raw.size(), out.data(), out.size());
+            if (m == 0) failed = true;
+            out.resize(m);
+        }
+        libdeflate_free_compressor(z);
+    };
+    onEveryCore(strips, work);
+    if (failed) {
+        error = "cannot compress a strip";
+        return false;
+    }
+    if (starved) {
+        error = "the pixels did not arrive (readback failed)";
+        return false;
+    }
+    for (int s = 0; s < strips; ++s) {
+        std::vector<unsigned char>& out = deflated[std::size_t(s)];
+        errno = 0;
+        if (TIFFWriteRawStrip(tif, tstrip_t(s), out.data(), tmsize_t(out.size())) < 0) {
+            writeErrno = errno;
+            return false;
+        }
+        std::vector<unsigned char>().swap(out);  // written: its memory goes back
+    }
+    return true;
+}
+
 const char* bigTiffMode(const ImagePart& p) {
     return p.width * std::uint64_t(p.height) * p.channels.size() * 4 > (3ull << 30) ? "w8" : "w";
 }
@@ -401,10 +596,16 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const void* da
 
     const std::size_t rowSamples = std::size_t(p.width) * std::size_t(spp);
     const std::size_t rowBytes = rowSamples * std::size_t(bits / 8);
-    std::vector<unsigned char> strip(rowBytes * kRowsPerStrip);
     bool ok = true;
     int writeErrno = 0;  // libtiff's messages do not say why a write failed (a full disk)
-    for (int y0 = 0, s = 0; y0 < p.height && ok; y0 += kRowsPerStrip, ++s) {
+    const bool parallel = compression == COMPRESSION_ADOBE_DEFLATE && bits != 32 && !TIFFIsByteSwapped(tif);
+    std::vector<unsigned char> strip(parallel ? 0 : rowBytes * kRowsPerStrip);
+    if (parallel) {
+        std::string why;
+        ok = writeDeflatedStrips(tif, p, data, header, kRowsPerStrip, why, writeErrno);
+        if (!ok && !why.empty()) messages.error = why;
+    }
+    for (int y0 = 0, s = 0; y0 < p.height && ok && !parallel; y0 += kRowsPerStrip, ++s) {
         const int rows = std::min(kRowsPerStrip, p.height - y0);
         const std::size_t n = std::size_t(rows) * rowSamples;
         if (!p.rowsArrived(y0 + rows)) {

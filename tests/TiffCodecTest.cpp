@@ -9,6 +9,8 @@
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <random>
 #include <string>
 #include <vector>
@@ -173,6 +175,60 @@ TEST(TiffCodec, WritesTheValuesOpenImageIOWrites) {
                                             << "' value " << i << " from " << px[i];
                 }
             }
+}
+
+// Deflated 8/16-bit strips are compressed and inflated on every core (core/TiffFile.cpp: the
+// horizontal predictor and libdeflate, not libtiff's codec): many strips, a partial last one and
+// both levels give files OpenImageIO (libtiff's own decode) reads to the values written, read back
+// natively the same, rows included; a corrupt strip fails the read with the file named, and the
+// rows of the strips before it still read.
+TEST(TiffCodec, DeflatedStripsOnEveryCoreAreLibtiffs) {
+    const std::string dir = test::makeTempDir("tiff-deflate");
+    const int w = 53, h = 301;  // 10 strips of 32 rows, the last of 13
+    for (PixelType t : {PixelType::UInt8, PixelType::UInt16})
+        for (int nch : {1, 3, 4})
+            for (const char* comp : {"zip", "zip:1"}) {
+                SCOPED_TRACE(std::to_string(int(t)) + " " + std::to_string(nch) + " " + comp);
+                auto px = randomValues(std::size_t(w) * h * nch, unsigned(nch * 3 + int(t)), -0.1f, 1.1f);
+                const std::string ours = dir + "/ours.tif", theirs = dir + "/theirs.tif";
+                std::string err;
+                ASSERT_TRUE(imagefile::tiffCodec().write(ours, {tiffPart(w, h, t, nch, comp)}, {px.data()}, err))
+                    << err;
+                auto* module = imagefile::oiioCodec(err);
+                ASSERT_TRUE(module) << err;
+                ASSERT_TRUE(module->write(theirs, {tiffPart(w, h, t, nch, comp)}, {px.data()}, err)) << err;
+                auto a = OIIO::ImageInput::open(ours);
+                auto b = OIIO::ImageInput::open(theirs);
+                ASSERT_TRUE(a && b) << OIIO::geterror();
+                const std::size_t count = std::size_t(w) * h * nch;
+                std::vector<double> da(count), db(count);
+                ASSERT_TRUE(a->read_image(0, 0, 0, nch, OIIO::TypeDesc::DOUBLE, da.data())) << a->geterror();
+                ASSERT_TRUE(b->read_image(0, 0, 0, nch, OIIO::TypeDesc::DOUBLE, db.data())) << b->geterror();
+                for (std::size_t i = 0; i < count; ++i) ASSERT_EQ(da[i], db[i]) << "value " << i;
+                a.reset();
+                expectSameAsModule(ours, true);
+                expectSameAsModule(theirs, true);
+            }
+    // A 16-bit file with garbage in the middle of its strips (the directory is at the end).
+    const int nch = 4;
+    auto px = randomValues(std::size_t(w) * h * nch, 11, 0.0f, 1.0f);
+    const std::string file = dir + "/corrupt.tif";
+    std::string err;
+    ASSERT_TRUE(imagefile::tiffCodec().write(file, {tiffPart(w, h, PixelType::UInt16, nch, "zip")}, {px.data()}, err))
+        << err;
+    const auto size = std::filesystem::file_size(file);
+    {
+        std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+        f.seekp(std::streamoff(size / 2));
+        for (int i = 0; i < 256; ++i) f.put(char(i * 37 + 11));
+    }
+    auto r = imagefile::openTiffNative(file, err);
+    ASSERT_TRUE(r) << err;
+    std::vector<float> all(std::size_t(w) * h * nch);
+    EXPECT_FALSE(r->read(0, 0, nch, PixelType::Float, all.data()));
+    EXPECT_NE(r->error().find(file), std::string::npos) << r->error();
+    std::vector<float> first(std::size_t(w) * 32 * nch);
+    EXPECT_TRUE(r->readRows(0, 0, nch, 0, 32, first.data())) << r->error();
 }
 
 // The tiled TIFF writer (render --tile) stores what OpenImageIO's strip writer stores for the same
