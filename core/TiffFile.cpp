@@ -484,11 +484,44 @@ void storeSamples(const float* src, std::size_t n, int bits, unsigned char* out)
         for (std::size_t i = 0; i < n; ++i) out[i] = storedInteger<std::uint8_t>(src[i]);
 }
 
+// One strip or tile of stored 8/16-bit samples (`rows` rows of `rowSamples`, `spp` a pixel) as
+// libtiff's deflate codec stores it with the horizontal predictor: each row's samples less the one
+// a pixel before (modulo their width, in place, from the end), then deflated into `out` by
+// libdeflate (libtiff's own deflate library, at the header's level). False if it does not fit.
+bool deflatePredicted(libdeflate_compressor* z, unsigned char* samples, int rows, std::size_t rowSamples, int spp,
+                      int bits, std::vector<unsigned char>& out) {
+    const std::size_t rowBytes = rowSamples * std::size_t(bits / 8);
+    for (int r = 0; r < rows; ++r) {
+        unsigned char* row = samples + std::size_t(r) * rowBytes;
+        if (bits == 16) {
+            for (std::size_t i = rowSamples; i-- > std::size_t(spp);) {
+                std::uint16_t a, b;
+                std::memcpy(&a, row + 2 * i, 2);
+                std::memcpy(&b, row + 2 * (i - std::size_t(spp)), 2);
+                a = std::uint16_t(a - b);
+                std::memcpy(row + 2 * i, &a, 2);
+            }
+        } else {
+            for (std::size_t i = rowSamples; i-- > std::size_t(spp);)
+                row[i] = (unsigned char)(row[i] - row[i - std::size_t(spp)]);
+        }
+    }
+    const std::size_t n = rowBytes * std::size_t(rows);
+    out.resize(libdeflate_zlib_compress_bound(z, n));
+    const std::size_t m = libdeflate_zlib_compress(z, samples, n, out.data(), out.size());
+    out.resize(m);
+    return m > 0;
+}
+
+// Whether a header's samples are deflated with the horizontal predictor in the machine's byte
+// order: what deflatePredicted stores.
+bool deflatesPredicted(TIFF* tif, const TiffHeader& header) {
+    return header.compression == COMPRESSION_ADOBE_DEFLATE && header.bits != 32 && !TIFFIsByteSwapped(tif);
+}
+
 // Deflated 8/16-bit strips, compressed on every core where libtiff compresses one strip at a
-// time: each strip's samples stored, differenced per row as libtiff's horizontal predictor does
-// (each sample less the one a pixel before, modulo its width) and deflated by libdeflate at the
-// header's level, as libtiff's deflate codec does, then written raw in order (TIFFWriteRawStrip).
-// Only for a file in the machine's byte order (the predictor works on native samples).
+// time: each strip's samples stored and deflated as libtiff would (deflatePredicted), then written
+// raw in order (TIFFWriteRawStrip).
 bool writeDeflatedStrips(TIFF* tif, const ImagePart& p, const void* data, const TiffHeader& header, int rowsPerStrip,
                          std::string& error, int& writeErrno) {
     const int spp = header.spp, bits = header.bits;
@@ -531,26 +564,7 @@ bool writeDeflatedStrips(TIFF* tif, const ImagePart& p, const void* data, const 
                 while (releasedStrips < strips && copied[std::size_t(releasedStrips)]) ++releasedStrips;
                 p.rows->release(std::min(p.height, releasedStrips * rowsPerStrip));
             }
-            for (int r = 0; r < rows; ++r) {  // backwards, so each difference takes the stored sample
-                unsigned char* row = raw.data() + std::size_t(r) * rowBytes;
-                if (bits == 16) {
-                    for (std::size_t i = rowSamples; i-- > std::size_t(spp);) {
-                        std::uint16_t a, b;
-                        std::memcpy(&a, row + 2 * i, 2);
-                        std::memcpy(&b, row + 2 * (i - std::size_t(spp)), 2);
-                        a = std::uint16_t(a - b);
-                        std::memcpy(row + 2 * i, &a, 2);
-                    }
-                } else {
-                    for (std::size_t i = rowSamples; i-- > std::size_t(spp);)
-                        row[i] = (unsigned char)(row[i] - row[i - std::size_t(spp)]);
-                }
-            }
-            std::vector<unsigned char>& out = deflated[std::size_t(s)];
-            out.resize(libdeflate_zlib_compress_bound(z, raw.size()));
-            const std::size_t m = libdeflate_zlib_compress(z, raw.data(), raw.size(), out.data(), out.size());
-            if (m == 0) failed = true;
-            out.resize(m);
+            if (!deflatePredicted(z, raw.data(), rows, rowSamples, spp, bits, deflated[std::size_t(s)])) failed = true;
         }
         libdeflate_free_compressor(z);
     };
@@ -598,7 +612,7 @@ bool writeTiffNative(const std::string& path, const ImagePart& p, const void* da
     const std::size_t rowBytes = rowSamples * std::size_t(bits / 8);
     bool ok = true;
     int writeErrno = 0;  // libtiff's messages do not say why a write failed (a full disk)
-    const bool parallel = compression == COMPRESSION_ADOBE_DEFLATE && bits != 32 && !TIFFIsByteSwapped(tif);
+    const bool parallel = deflatesPredicted(tif, header);
     std::vector<unsigned char> strip(parallel ? 0 : rowBytes * kRowsPerStrip);
     if (parallel) {
         std::string why;
@@ -698,6 +712,7 @@ public:
                     std::to_string(h) + " is not whole tiles of " + std::to_string(side_);
             return false;
         }
+        if (deflatesPredicted(tif_, header_)) return writeDeflatedTiles(x, y, w, h, pixels, rowFloats, error);
         for (int ty = y; ty < y + h; ty += side_)
             for (int tx = x; tx < x + w; tx += side_) {
                 const ttile_t index = TIFFComputeTile(tif_, std::uint32_t(tx), std::uint32_t(ty), 0, 0);
@@ -744,6 +759,68 @@ public:
     }
 
 private:
+    // The region's tiles (whole tiles of a checked region) deflated on every core as libtiff
+    // would (deflatePredicted), then written raw in order: none is written if one was before.
+    bool writeDeflatedTiles(int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
+                            std::string& error) {
+        struct Tile {
+            ttile_t index;
+            int tx, ty;
+            std::vector<unsigned char> deflated;
+        };
+        std::vector<Tile> tiles;
+        for (int ty = y; ty < y + h; ty += side_)
+            for (int tx = x; tx < x + w; tx += side_) {
+                const ttile_t index = TIFFComputeTile(tif_, std::uint32_t(tx), std::uint32_t(ty), 0, 0);
+                if (index >= ttile_t(total_) || written_[index]) {
+                    error = path_ + ": tile at " + std::to_string(tx) + "," + std::to_string(ty) + " written twice";
+                    return false;
+                }
+                tiles.push_back({index, tx, ty, {}});
+            }
+        const int spp = header_.spp;
+        const std::size_t tileSamples = std::size_t(side_) * std::size_t(side_) * std::size_t(spp);
+        std::atomic<int> next{0};
+        std::atomic<bool> failed{false};
+        auto work = [&] {
+            libdeflate_compressor* z = libdeflate_alloc_compressor(header_.zipLevel);
+            std::vector<float> tile(tileSamples);
+            std::vector<unsigned char> stored(tileSamples * std::size_t(header_.bits / 8));
+            for (int k = next.fetch_add(1); z && k < int(tiles.size()) && !failed; k = next.fetch_add(1)) {
+                Tile& t = tiles[std::size_t(k)];
+                // The tile's pixels; beyond the image's right and bottom edges, zeros.
+                std::fill(tile.begin(), tile.end(), 0.0f);
+                const int cols = std::min(side_, part_.width - t.tx), rows = std::min(side_, part_.height - t.ty);
+                for (int r = 0; r < rows; ++r)
+                    std::copy_n(
+                        pixels + std::size_t(t.ty - y + r) * rowFloats + std::size_t(t.tx - x) * std::size_t(spp),
+                        std::size_t(cols) * std::size_t(spp),
+                        tile.begin() + std::ptrdiff_t(std::size_t(r) * std::size_t(side_) * std::size_t(spp)));
+                storeSamples(tile.data(), tile.size(), header_.bits, stored.data());
+                if (!deflatePredicted(z, stored.data(), side_, std::size_t(side_) * std::size_t(spp), spp, header_.bits,
+                                      t.deflated))
+                    failed = true;
+            }
+            if (!z) failed = true;
+            if (z) libdeflate_free_compressor(z);
+        };
+        onEveryCore(int(tiles.size()), work);
+        if (failed) {
+            error = path_ + ": cannot compress a tile";
+            return false;
+        }
+        for (Tile& t : tiles) {
+            errno = 0;
+            if (TIFFWriteRawTile(tif_, t.index, t.deflated.data(), tmsize_t(t.deflated.size())) < 0) {
+                error = failure("write failed", errno);
+                return false;
+            }
+            written_[t.index] = true;
+            ++count_;
+        }
+        return true;
+    }
+
     std::string failure(const char* what, int err) const {
         return path_ + ": " + (messages_.error.empty() ? std::string(what) : messages_.error) +
                (err ? std::string(": ") + std::strerror(err) : std::string());
