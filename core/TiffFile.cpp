@@ -11,7 +11,9 @@
 // Writing stores what OpenImageIO's TIFF writer stored: 32-row strips, deflate by default with
 // the horizontal (integers) or floating-point predictor, ExtraSamples associated or not, top-left
 // orientation, Software and DateTime; integers rounded half away from zero and clamped. It does
-// not write OpenImageIO's EXIF sub-directory (ColorSpace = sRGB for integer files).
+// not write OpenImageIO's EXIF sub-directory (ColorSpace = sRGB for integer files). Deflated
+// 8/16-bit strips and tiles are coded on every core with libdeflate (deflatePredicted,
+// readDeflatedStrips), libtiff writing and reading them raw; the rest goes through libtiff's codecs.
 #include "core/ImageFile.h"
 
 #include <libdeflate.h>
