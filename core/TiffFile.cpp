@@ -528,7 +528,7 @@ bool writeDeflatedStrips(TIFF* tif, const ImagePart& p, const void* data, const 
                          std::string& error, int& writeErrno) {
     const int spp = header.spp, bits = header.bits;
     const std::size_t rowSamples = std::size_t(p.width) * std::size_t(spp);
-    const std::size_t sampleBytes = std::size_t(bits / 8), rowBytes = rowSamples * sampleBytes;
+    const std::size_t sampleBytes = std::size_t(bits / 8);
     const int strips = (p.height + rowsPerStrip - 1) / rowsPerStrip;
     std::vector<std::vector<unsigned char>> deflated(static_cast<std::size_t>(strips));
     std::atomic<int> next{0};
@@ -707,14 +707,13 @@ public:
     bool writePartRegion(std::size_t part, int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
                          std::string& error) override {
         if (part != 0) return (error = path_ + ": a TIFF has one part"), false;
-        const int spp = header_.spp;
         if (x < 0 || y < 0 || w < 1 || h < 1 || x % side_ || y % side_ || x + w > part_.width || y + h > part_.height ||
             (w % side_ && x + w != part_.width) || (h % side_ && y + h != part_.height)) {
             error = path_ + ": region " + std::to_string(x) + "," + std::to_string(y) + " " + std::to_string(w) + "x" +
                     std::to_string(h) + " is not whole tiles of " + std::to_string(side_);
             return false;
         }
-        if (deflatesPredicted(tif_, header_)) return writeDeflatedTiles(x, y, w, h, pixels, rowFloats, error);
+        std::vector<RegionTile> tiles;
         for (int ty = y; ty < y + h; ty += side_)
             for (int tx = x; tx < x + w; tx += side_) {
                 const ttile_t index = TIFFComputeTile(tif_, std::uint32_t(tx), std::uint32_t(ty), 0, 0);
@@ -722,22 +721,21 @@ public:
                     error = path_ + ": tile at " + std::to_string(tx) + "," + std::to_string(ty) + " written twice";
                     return false;
                 }
-                // The tile's pixels; beyond the image's right and bottom edges, zeros.
-                std::fill(tile_.begin(), tile_.end(), 0.0f);
-                const int cols = std::min(side_, part_.width - tx), rows = std::min(side_, part_.height - ty);
-                for (int r = 0; r < rows; ++r)
-                    std::copy_n(pixels + std::size_t(ty - y + r) * rowFloats + std::size_t(tx - x) * std::size_t(spp),
-                                std::size_t(cols) * std::size_t(spp),
-                                tile_.begin() + std::ptrdiff_t(std::size_t(r) * std::size_t(side_) * std::size_t(spp)));
-                storeSamples(tile_.data(), tile_.size(), header_.bits, encoded_.data());
-                errno = 0;
-                if (TIFFWriteEncodedTile(tif_, index, encoded_.data(), tmsize_t(encoded_.size())) < 0) {
-                    error = failure("write failed", errno);
-                    return false;
-                }
-                written_[index] = true;
-                ++count_;
+                tiles.push_back({index, tx - x, ty - y, {}});
             }
+        const Region region{pixels, rowFloats, x, y};
+        if (deflatesPredicted(tif_, header_)) return writeDeflatedTiles(tiles, region, error);
+        for (const RegionTile& t : tiles) {
+            fillTile(region, t, tile_.data());
+            storeSamples(tile_.data(), tile_.size(), header_.bits, encoded_.data());
+            errno = 0;
+            if (TIFFWriteEncodedTile(tif_, t.index, encoded_.data(), tmsize_t(encoded_.size())) < 0) {
+                error = failure("write failed", errno);
+                return false;
+            }
+            written_[t.index] = true;
+            ++count_;
+        }
         return true;
     }
 
@@ -761,25 +759,33 @@ public:
     }
 
 private:
-    // The region's tiles (whole tiles of a checked region) deflated on every core as libtiff
-    // would (deflatePredicted), then written raw in order: none is written if one was before.
-    bool writeDeflatedTiles(int x, int y, int w, int h, const float* pixels, std::size_t rowFloats,
-                            std::string& error) {
-        struct Tile {
-            ttile_t index;
-            int tx, ty;
-            std::vector<unsigned char> deflated;
-        };
-        std::vector<Tile> tiles;
-        for (int ty = y; ty < y + h; ty += side_)
-            for (int tx = x; tx < x + w; tx += side_) {
-                const ttile_t index = TIFFComputeTile(tif_, std::uint32_t(tx), std::uint32_t(ty), 0, 0);
-                if (index >= ttile_t(total_) || written_[index]) {
-                    error = path_ + ": tile at " + std::to_string(tx) + "," + std::to_string(ty) + " written twice";
-                    return false;
-                }
-                tiles.push_back({index, tx, ty, {}});
-            }
+    // A region's pixels (`rowFloats` a row, its top left at x, y) and its file tiles (their place in
+    // the region).
+    struct Region {
+        const float* pixels;
+        std::size_t rowFloats;
+        int x, y;
+    };
+    struct RegionTile {
+        ttile_t index;
+        int dx, dy;
+        std::vector<unsigned char> deflated;  // writeDeflatedTiles'
+    };
+
+    // The tile's pixels into `tile` (side_ × side_); beyond the image's right and bottom edges, zeros.
+    void fillTile(const Region& region, const RegionTile& t, float* tile) const {
+        const std::size_t spp = std::size_t(header_.spp), tileRow = std::size_t(side_) * spp;
+        std::fill(tile, tile + tileRow * std::size_t(side_), 0.0f);
+        const int cols = std::min(side_, part_.width - region.x - t.dx),
+                  rows = std::min(side_, part_.height - region.y - t.dy);
+        for (int r = 0; r < rows; ++r)
+            std::copy_n(region.pixels + std::size_t(t.dy + r) * region.rowFloats + std::size_t(t.dx) * spp,
+                        std::size_t(cols) * spp, tile + std::size_t(r) * tileRow);
+    }
+
+    // The region's tiles deflated on every core as libtiff would (deflatePredicted), then written
+    // raw in order.
+    bool writeDeflatedTiles(std::vector<RegionTile>& tiles, const Region& region, std::string& error) {
         const int spp = header_.spp;
         const std::size_t tileSamples = std::size_t(side_) * std::size_t(side_) * std::size_t(spp);
         std::atomic<int> next{0};
@@ -789,15 +795,8 @@ private:
             std::vector<float> tile(tileSamples);
             std::vector<unsigned char> stored(tileSamples * std::size_t(header_.bits / 8));
             for (int k = next.fetch_add(1); z && k < int(tiles.size()) && !failed; k = next.fetch_add(1)) {
-                Tile& t = tiles[std::size_t(k)];
-                // The tile's pixels; beyond the image's right and bottom edges, zeros.
-                std::fill(tile.begin(), tile.end(), 0.0f);
-                const int cols = std::min(side_, part_.width - t.tx), rows = std::min(side_, part_.height - t.ty);
-                for (int r = 0; r < rows; ++r)
-                    std::copy_n(
-                        pixels + std::size_t(t.ty - y + r) * rowFloats + std::size_t(t.tx - x) * std::size_t(spp),
-                        std::size_t(cols) * std::size_t(spp),
-                        tile.begin() + std::ptrdiff_t(std::size_t(r) * std::size_t(side_) * std::size_t(spp)));
+                RegionTile& t = tiles[std::size_t(k)];
+                fillTile(region, t, tile.data());
                 storeSamples(tile.data(), tile.size(), header_.bits, stored.data());
                 if (!deflatePredicted(z, stored.data(), side_, std::size_t(side_) * std::size_t(spp), spp, header_.bits,
                                       t.deflated))
@@ -811,7 +810,7 @@ private:
             error = path_ + ": cannot compress a tile";
             return false;
         }
-        for (Tile& t : tiles) {
+        for (RegionTile& t : tiles) {
             errno = 0;
             if (TIFFWriteRawTile(tif_, t.index, t.deflated.data(), tmsize_t(t.deflated.size())) < 0) {
                 error = failure("write failed", errno);
